@@ -1,0 +1,37 @@
+"""rapm-pin: dynamics of redundantly actuated parallel mechanisms held by higher kinematic pairs."""
+
+from importlib.metadata import PackageNotFoundError, version
+
+from .errors import MechanismError, RapmError, TrajectoryError, WorkspaceError
+from .mechanism import Mechanism, load_mechanism, reference_mechanism_path
+from .trajectory import (
+    Trajectory,
+    incisor_to_task,
+    read_incisor_csv,
+    read_trajectory_csv,
+    reference_trajectory,
+    trajectory_from_samples,
+    write_trajectory_csv,
+)
+
+try:
+    __version__ = version("rapm-pin")
+except PackageNotFoundError:  # source tree without installation
+    __version__ = "0.0.0+unknown"
+
+__all__ = [
+    "Mechanism",
+    "MechanismError",
+    "RapmError",
+    "Trajectory",
+    "TrajectoryError",
+    "WorkspaceError",
+    "incisor_to_task",
+    "load_mechanism",
+    "read_incisor_csv",
+    "read_trajectory_csv",
+    "reference_mechanism_path",
+    "reference_trajectory",
+    "trajectory_from_samples",
+    "write_trajectory_csv",
+]

@@ -1,0 +1,394 @@
+"""Mechanism parameters: load a TOML file into immutable, validated objects.
+
+The file format is the one of ``models/rapm_reference.toml``: a gravity vector, the HKP plane
+(Eq. 1), the end effector and six RSS chains. All quantities are SI and expressed in ``{S}``
+unless the field says ``{M}`` (end-effector frame) or a principal frame of the body.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import MechanismError
+
+#: Relative tolerance of the geometric checks (unit axes, perpendicular crank, condyles on plane).
+GEOMETRY_TOL = 1e-9
+
+
+def models_dir() -> Path:
+    """Directory of the packaged models (installed wheel), or ``models/`` of a source checkout."""
+    packaged = Path(__file__).resolve().parent / "models"
+    if packaged.is_dir():
+        return packaged
+    return Path(__file__).resolve().parents[2] / "models"
+
+
+def reference_mechanism_path() -> Path:
+    return models_dir() / "rapm_reference.toml"
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrix ``[v]x`` for ``v`` of shape ``(..., 3)``."""
+    v = np.asarray(v)
+    z = np.zeros_like(v[..., 0])
+    return np.stack(
+        [
+            np.stack([z, -v[..., 2], v[..., 1]], -1),
+            np.stack([v[..., 2], z, -v[..., 0]], -1),
+            np.stack([-v[..., 1], v[..., 0], z], -1),
+        ],
+        -2,
+    )
+
+
+@dataclass(frozen=True)
+class HKP:
+    """The two condyle planes ``Z_i = p1 X_i + p2`` (Eq. 1) and their limits."""
+
+    p1: float
+    p2: float
+    x_range: tuple[float, float]
+    y_abs_range: tuple[float, float]
+    condyle_left: np.ndarray  # T_L in {M}; the right condyle mirrors Y
+
+    @property
+    def condyle_right(self) -> np.ndarray:
+        return _frozen(self.condyle_left * np.array([1.0, -1.0, 1.0]))
+
+    @property
+    def condyles(self) -> np.ndarray:
+        """``(2, 3)``: left and right condyle centres in ``{M}``."""
+        return _frozen(np.stack([self.condyle_left, self.condyle_right]))
+
+    @property
+    def normal(self) -> np.ndarray:
+        """Unit plane normal ``n = (-p1, 0, 1)/sqrt(1 + p1^2)``; HKP forces are positive along it."""
+        return _frozen(np.array([-self.p1, 0.0, 1.0]) / math.sqrt(1.0 + self.p1**2))
+
+
+@dataclass(frozen=True)
+class EndEffector:
+    mass: float
+    com_inertia: np.ndarray  # (3, 3) about the mass centre, in {M}
+    incisor: np.ndarray  # in {M}
+    bite_point: np.ndarray  # in {M}
+
+
+@dataclass(frozen=True)
+class Chain:
+    """One RSS chain: crank ``G -> S`` about ``axis`` and coupler ``S -> M`` (spherical ends)."""
+
+    name: str
+    G: np.ndarray
+    axis: np.ndarray  # Z_Ci in {S}
+    S0: np.ndarray  # crank tip at home, in {S}
+    M: np.ndarray  # coupler attachment on the end effector, in {M}
+    crank_mass: float
+    crank_inertia: np.ndarray  # principal, in {C_i}
+    coupler_mass: float
+    coupler_inertia: np.ndarray  # principal, in {N_i}
+    torque_limit: float | None = None
+
+    @property
+    def crank_radius(self) -> float:
+        return float(np.linalg.norm(self.S0 - self.G))
+
+    @property
+    def coupler_length(self) -> float:
+        # {M} = {S} at home, so M in {M} is also M at home in {S}.
+        return float(np.linalg.norm(self.M - self.S0))
+
+    @property
+    def R_C0(self) -> np.ndarray:
+        """Orientation of ``{C_i}`` at home: columns ``X_Ci`` (G->S0), ``Y_Ci``, ``Z_Ci``."""
+        x = (self.S0 - self.G) / self.crank_radius
+        z = self.axis
+        return _frozen(np.column_stack([x, np.cross(z, x), z]))
+
+    @property
+    def R_N0(self) -> np.ndarray:
+        """Orientation of ``{N_i}`` at home: X from S to M, Y parallel to ``X_N x X_S``."""
+        x = (self.M - self.S0) / self.coupler_length
+        y = np.cross(x, [1.0, 0.0, 0.0])
+        y = y / np.linalg.norm(y)
+        return _frozen(np.column_stack([x, y, np.cross(x, y)]))
+
+
+@dataclass(frozen=True)
+class Mechanism:
+    """A validated RAPM: gravity, HKP planes, end effector and the RSS chains."""
+
+    gravity: np.ndarray
+    hkp: HKP
+    end_effector: EndEffector
+    chains: tuple[Chain, ...]
+    source: str = "<memory>"
+    sha256: str = ""
+
+    # ---- convenience arrays over chains (shape (6, ...)) -------------------------------
+    @cached_property
+    def chain_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.chains)
+
+    @cached_property
+    def n_chains(self) -> int:
+        return len(self.chains)
+
+    @cached_property
+    def G(self) -> np.ndarray:
+        return _frozen(np.stack([c.G for c in self.chains]))
+
+    @cached_property
+    def Z_C(self) -> np.ndarray:
+        return _frozen(np.stack([c.axis for c in self.chains]))
+
+    @cached_property
+    def R_C0(self) -> np.ndarray:
+        return _frozen(np.stack([c.R_C0 for c in self.chains]))
+
+    @cached_property
+    def M_local(self) -> np.ndarray:
+        """``(6, 3)``: coupler attachments ``M_i`` in ``{M}``."""
+        return _frozen(np.stack([c.M for c in self.chains]))
+
+    @cached_property
+    def crank_radius(self) -> np.ndarray:
+        return _frozen([c.crank_radius for c in self.chains])
+
+    @cached_property
+    def coupler_length(self) -> np.ndarray:
+        return _frozen([c.coupler_length for c in self.chains])
+
+    @cached_property
+    def crank_inertia_S0(self) -> np.ndarray:
+        """``(6, 3, 3)`` crank inertia about G in {S} at home (rotates with theta)."""
+        return _frozen([c.R_C0 @ np.diag(c.crank_inertia) @ c.R_C0.T for c in self.chains])
+
+    @cached_property
+    def crank_mass(self) -> np.ndarray:
+        return _frozen([c.crank_mass for c in self.chains])
+
+    @cached_property
+    def coupler_mass(self) -> np.ndarray:
+        return _frozen([c.coupler_mass for c in self.chains])
+
+    @cached_property
+    def coupler_transverse_inertia(self) -> np.ndarray:
+        """``(6,)``: the coupler's moment about any axis through E_i perpendicular to the rod."""
+        return _frozen([c.coupler_inertia[1] for c in self.chains])
+
+    @cached_property
+    def torque_limits(self) -> np.ndarray | None:
+        lims = [c.torque_limit for c in self.chains]
+        return None if any(v is None for v in lims) else _frozen(lims)
+
+    # ---- kinematics (delegates to the one implementation in ``kinematics``) -------------
+    def parasitic(self, q):
+        """``Z, gamma`` of Eq. (5) for ``q = [X, Y, alpha, beta]`` of shape (4,) or (N, 4)."""
+        from .kinematics import parasitic
+
+        return parasitic(self, q)
+
+    def inverse_kinematics(self, q, *, check: bool = True):
+        """Crank angles ``theta`` (6,) or (N, 6) for the task pose(s) ``q``."""
+        from .kinematics import inverse_kinematics
+
+        return inverse_kinematics(self, q, check=check)
+
+    def forward_kinematics(self, theta, q0=None, **kwargs):
+        """Task pose(s) ``q_EE`` from crank angles by warm-started Gauss-Newton."""
+        from .kinematics import forward_kinematics
+
+        return forward_kinematics(self, theta, q0=q0, **kwargs)
+
+
+# ---------------------------------------------------------------------------------------
+# Loading and validation
+# ---------------------------------------------------------------------------------------
+class _Reader:
+    """Reads typed fields and raises ``MechanismError`` naming the file and the field."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def fail(self, field: str, reason: str) -> MechanismError:
+        return MechanismError(f"{self.source}: {field}: {reason}")
+
+    def get(self, table: dict, key: str, field: str) -> Any:
+        if not isinstance(table, dict):
+            raise self.fail(field.rsplit(".", 1)[0], "must be a table")
+        if key not in table:
+            raise self.fail(field, "missing required field")
+        return table[key]
+
+    def number(self, table: dict, key: str, field: str, positive: bool = False) -> float:
+        v = self.get(table, key, field)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise self.fail(field, f"must be a number, got {type(v).__name__}")
+        v = float(v)
+        if not math.isfinite(v):
+            raise self.fail(field, f"must be finite, got {v}")
+        if positive and not v > 0.0:
+            raise self.fail(field, f"must be positive, got {v}")
+        return v
+
+    def array(self, table: dict, key: str, field: str, shape: tuple[int, ...]) -> np.ndarray:
+        v = self.get(table, key, field)
+        try:
+            a = np.array(v, dtype=float)
+        except (TypeError, ValueError):
+            raise self.fail(field, f"must be an array of numbers of shape {shape}") from None
+        if a.shape != shape:
+            raise self.fail(field, f"must have shape {shape}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise self.fail(field, "must contain only finite numbers")
+        return _frozen(a)
+
+    def inertia_principal(self, a: np.ndarray, field: str) -> None:
+        if np.any(a < 0.0):
+            raise self.fail(field, f"principal moments must be >= 0 (positive semi-definite), got {a.tolist()}")
+        self.triangle(a, field)
+
+    def triangle(self, m: np.ndarray, field: str) -> None:
+        tol = 1e-12 * max(float(np.max(m)), 1e-300)
+        for k in range(3):
+            if m[k] > m[(k + 1) % 3] + m[(k + 2) % 3] + tol:
+                raise self.fail(
+                    field, f"principal moments {m.tolist()} violate the triangle inequality (I{k + 1} > sum of the others)"
+                )
+
+
+def load_mechanism(path: str | Path | None = None) -> Mechanism:
+    """Load and validate a mechanism TOML file; without ``path`` the packaged reference."""
+    path = Path(path) if path is not None else reference_mechanism_path()
+    source = str(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise MechanismError(f"{source}: cannot read file ({exc.strerror or exc})") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise MechanismError(f"{source}: not valid TOML ({exc})") from None
+    return mechanism_from_dict(data, source=source, sha256=hashlib.sha256(raw).hexdigest())
+
+
+def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") -> Mechanism:
+    """Build a validated ``Mechanism`` from the parsed TOML tables."""
+    rd = _Reader(source)
+    if not isinstance(data, dict):
+        raise rd.fail("<root>", "must be a table")
+    gravity = rd.array(data, "gravity", "gravity", (3,))
+
+    hkp_t = rd.get(data, "hkp", "hkp")
+    p1 = rd.number(hkp_t, "p1", "hkp.p1")
+    p2 = rd.number(hkp_t, "p2", "hkp.p2")
+    x_range = rd.array(hkp_t, "x_range", "hkp.x_range", (2,))
+    y_range = rd.array(hkp_t, "y_abs_range", "hkp.y_abs_range", (2,))
+    if not x_range[0] < x_range[1]:
+        raise rd.fail("hkp.x_range", f"must be increasing, got {x_range.tolist()}")
+    if not 0.0 < y_range[0] < y_range[1]:
+        raise rd.fail("hkp.y_abs_range", f"must be increasing and positive, got {y_range.tolist()}")
+    condyle = rd.array(hkp_t, "condyle_left", "hkp.condyle_left", (3,))
+    # At home {M} = {S}: the condyle must lie on the plane and inside its limits.
+    scale = max(1.0, float(np.max(np.abs(condyle))))
+    off = condyle[2] - (p1 * condyle[0] + p2)
+    if abs(off) > GEOMETRY_TOL * scale:
+        raise rd.fail("hkp.condyle_left", f"not on the plane Z = p1*X + p2 at home (off by {off:.3e} m)")
+    if not x_range[0] <= condyle[0] <= x_range[1]:
+        raise rd.fail("hkp.condyle_left", f"X = {condyle[0]} outside hkp.x_range {x_range.tolist()}")
+    if not y_range[0] <= condyle[1] <= y_range[1]:
+        raise rd.fail("hkp.condyle_left", f"Y = {condyle[1]} outside hkp.y_abs_range {y_range.tolist()}")
+    hkp = HKP(p1, p2, (float(x_range[0]), float(x_range[1])), (float(y_range[0]), float(y_range[1])), condyle)
+
+    ee_t = rd.get(data, "end_effector", "end_effector")
+    ee_mass = rd.number(ee_t, "mass", "end_effector.mass", positive=True)
+    inertia = rd.array(ee_t, "com_inertia", "end_effector.com_inertia", (3, 3))
+    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-12 * np.max(np.abs(inertia))):
+        raise rd.fail("end_effector.com_inertia", "must be symmetric")
+    eig = np.linalg.eigvalsh(inertia)
+    if eig[0] < -1e-12 * eig[-1]:
+        raise rd.fail("end_effector.com_inertia", f"not positive semi-definite (eigenvalues {eig.tolist()})")
+    rd.triangle(eig, "end_effector.com_inertia")
+    ee = EndEffector(
+        ee_mass,
+        inertia,
+        rd.array(ee_t, "incisor", "end_effector.incisor", (3,)),
+        rd.array(ee_t, "bite_point", "end_effector.bite_point", (3,)),
+    )
+
+    chains_t = rd.get(data, "chain", "chain")
+    if not isinstance(chains_t, list) or len(chains_t) != 6:
+        n = len(chains_t) if isinstance(chains_t, list) else "no"
+        raise rd.fail("chain", f"need exactly 6 [[chain]] tables, got {n}")
+    chains = tuple(_read_chain(rd, c, i) for i, c in enumerate(chains_t))
+    names = [c.name for c in chains]
+    if len(set(names)) != len(names):
+        raise rd.fail("chain", f"chain names must be unique, got {names}")
+    return Mechanism(gravity, hkp, ee, chains, source=source, sha256=sha256)
+
+
+def _read_chain(rd: _Reader, t: dict, i: int) -> Chain:
+    f = f"chain[{i}]"
+    if not isinstance(t, dict):
+        raise rd.fail(f, "must be a table")
+    name = rd.get(t, "name", f"{f}.name")
+    if not isinstance(name, str) or not name.strip():
+        raise rd.fail(f"{f}.name", "must be a non-empty string")
+    G = rd.array(t, "G", f"{f}.G", (3,))
+    axis = rd.array(t, "axis", f"{f}.axis", (3,))
+    if abs(np.linalg.norm(axis) - 1.0) > GEOMETRY_TOL:
+        raise rd.fail(f"{f}.axis", f"must be a unit vector, |axis| = {np.linalg.norm(axis):.12g}")
+    S0 = rd.array(t, "S0", f"{f}.S0", (3,))
+    r = S0 - G
+    radius = np.linalg.norm(r)
+    if radius <= 0.0:
+        raise rd.fail(f"{f}.S0", "coincides with G (zero crank length)")
+    if abs(np.dot(r, axis)) > GEOMETRY_TOL * radius:
+        raise rd.fail(
+            f"{f}.S0", f"S0 - G must be perpendicular to the axis (cos angle = {np.dot(r, axis) / radius:.3e})"
+        )
+    M = rd.array(t, "M", f"{f}.M", (3,))
+    if np.linalg.norm(M - S0) <= 0.0:
+        raise rd.fail(f"{f}.M", "coincides with S0 (zero coupler length)")
+    crank_inertia = rd.array(t, "crank_inertia", f"{f}.crank_inertia", (3,))
+    rd.inertia_principal(crank_inertia, f"{f}.crank_inertia")
+    coupler_inertia = rd.array(t, "coupler_inertia", f"{f}.coupler_inertia", (3,))
+    rd.inertia_principal(coupler_inertia, f"{f}.coupler_inertia")
+    # Eq. (14) drops the coupler's spin; that is exact only for a rod with no axial moment and
+    # equal transverse moments, which every method here (and the URDF tree) relies on.
+    Ix, Iy, Iz = coupler_inertia
+    if Ix != 0.0 or abs(Iy - Iz) > 1e-12 * max(Iy, Iz, 1e-300):
+        raise rd.fail(
+            f"{f}.coupler_inertia",
+            f"must be [0, I, I] (axisymmetric rod without axial moment, Eq. 14), got {coupler_inertia.tolist()}",
+        )
+    torque_limit = None
+    if "torque_limit" in t:
+        torque_limit = rd.number(t, "torque_limit", f"{f}.torque_limit", positive=True)
+    return Chain(
+        name=name,
+        G=G,
+        axis=axis,
+        S0=S0,
+        M=M,
+        crank_mass=rd.number(t, "crank_mass", f"{f}.crank_mass", positive=True),
+        crank_inertia=crank_inertia,
+        coupler_mass=rd.number(t, "coupler_mass", f"{f}.coupler_mass", positive=True),
+        coupler_inertia=coupler_inertia,
+        torque_limit=torque_limit,
+    )

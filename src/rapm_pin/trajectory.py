@@ -1,0 +1,350 @@
+"""Task-space trajectories: the reference peanut chew, CSV input/output, incisor-path input.
+
+A ``Trajectory`` holds ``t (N,)``, ``q, qd, qdd (N, 4)`` with ``q = [X, Y, alpha, beta]`` (m, rad)
+and the bite force ``bite_force (N, 3)`` (N, in ``{S}``, acting on the mandible at the bite point).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import TrajectoryError
+
+Q_COLUMNS = ("X", "Y", "alpha", "beta")
+QD_COLUMNS = tuple(c + "_d" for c in Q_COLUMNS)
+QDD_COLUMNS = tuple(c + "_dd" for c in Q_COLUMNS)
+FORCE_COLUMNS = ("Fx", "Fy", "Fz")
+INCISOR_COLUMNS = ("x", "y", "z")
+#: Fewest samples for which the spline derivative estimate is meaningful.
+MIN_SAMPLES = 6
+
+
+def _frozen(a) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Sampled task motion with its derivatives and the bite force."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    bite_force: np.ndarray | None = None
+    source: str = field(default="<memory>", compare=False)
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float)
+        if t.ndim != 1:
+            raise TrajectoryError(f"{self.source}: t must have shape (N,), got {t.shape}")
+        N = t.shape[0]
+        if N < 1:
+            raise TrajectoryError(f"{self.source}: the trajectory has no samples")
+        f = np.zeros((N, 3)) if self.bite_force is None else self.bite_force
+        arrays = {"t": t}
+        for name, a, width in (("q", self.q, 4), ("qd", self.qd, 4), ("qdd", self.qdd, 4), ("bite_force", f, 3)):
+            a = np.asarray(a, dtype=float)
+            if a.shape != (N, width):
+                raise TrajectoryError(f"{self.source}: {name} must have shape ({N}, {width}), got {a.shape}")
+            arrays[name] = a
+        for name, a in arrays.items():
+            finite = np.isfinite(a.reshape(N, -1)).all(axis=1)
+            if not finite.all():
+                n = int(np.argmin(finite))
+                raise TrajectoryError(f"{self.source}: sample {n} (t = {t[n]:.6g} s): {name} is not finite")
+        if N > 1:
+            dt = np.diff(t)
+            if not (dt > 0).all():
+                n = int(np.argmin(dt > 0)) + 1
+                raise TrajectoryError(
+                    f"{self.source}: sample {n}: times must be strictly increasing (t = {t[n]:.9g} s after {t[n - 1]:.9g} s)"
+                )
+        for name, a in arrays.items():
+            object.__setattr__(self, name, _frozen(a))
+
+    @property
+    def n_samples(self) -> int:
+        return self.t.shape[0]
+
+    def __len__(self) -> int:
+        return self.n_samples
+
+    def slice(self, start: int, stop: int) -> "Trajectory":
+        return Trajectory(
+            self.t[start:stop], self.q[start:stop], self.qd[start:stop], self.qdd[start:stop],
+            self.bite_force[start:stop], source=self.source,
+        )
+
+
+# ---------------------------------------------------------------------------------------
+# The reference peanut chew (shared/reference/README.md)
+# ---------------------------------------------------------------------------------------
+RAMP_TIME = 0.4
+CHEW_FREQUENCY = 1.25  # Hz
+BITE_DIRECTION = np.array([-0.15, 0.05, -1.0]) / np.linalg.norm([-0.15, 0.05, -1.0])
+
+
+def _ramp(t: np.ndarray):
+    """C2 ramp ``s = 6u^5 - 15u^4 + 10u^3``, ``u = clip(t/0.4, 0, 1)``, with its derivatives."""
+    u = np.clip(t / RAMP_TIME, 0.0, 1.0)
+    inside = (t > 0.0) & (t < RAMP_TIME)
+    s = 6 * u**5 - 15 * u**4 + 10 * u**3
+    s_d = np.where(inside, (30 * u**4 - 60 * u**3 + 30 * u**2) / RAMP_TIME, 0.0)
+    s_dd = np.where(inside, (120 * u**3 - 180 * u**2 + 60 * u) / RAMP_TIME**2, 0.0)
+    return s, s_d, s_dd
+
+
+def reference_bite_force(t: np.ndarray) -> np.ndarray:
+    """Bite force on the mandible (N, 3): a decaying sin^2 pulse in the closing part of each cycle."""
+    t = np.asarray(t, dtype=float)
+    ph = 2 * np.pi * CHEW_FREQUENCY * t
+    k = np.floor(CHEW_FREQUENCY * t)
+    phi = np.mod(ph, 2 * np.pi)
+    on = phi >= 1.4 * np.pi
+    mag = np.where(on, 20.0 * 0.75**k * np.sin(np.pi * (phi - 1.4 * np.pi) / (0.6 * np.pi)) ** 2, 0.0)
+    return mag[:, None] * BITE_DIRECTION
+
+
+def reference_trajectory(duration: float = 5.0, rate: float = 1000.0) -> Trajectory:
+    """The 5 s peanut chew at 1 kHz (5001 samples) with analytic first and second derivatives."""
+    n = int(round(duration * rate)) + 1
+    t = np.linspace(0.0, duration, n)
+    return reference_trajectory_at(t)
+
+
+def reference_trajectory_at(t: np.ndarray) -> Trajectory:
+    """The reference chew evaluated at arbitrary times ``t``."""
+    t = np.asarray(t, dtype=float)
+    w = 2 * np.pi * CHEW_FREQUENCY
+    ph = w * t
+    s, s_d, s_dd = _ramp(t)
+    c, sn = np.cos(ph), np.sin(ph)
+    op = s * (1 - c) / 2
+    op_d = s_d * (1 - c) / 2 + s * sn * w / 2
+    op_dd = s_dd * (1 - c) / 2 + s_d * sn * w + s * c * w**2 / 2
+
+    def wave(amp, shift):
+        sh, ch = np.sin(ph - shift), np.cos(ph - shift)
+        return (
+            amp * s * sh,
+            amp * (s_d * sh + s * w * ch),
+            amp * (s_dd * sh + 2 * s_d * w * ch - s * w**2 * sh),
+        )
+
+    Y = wave(0.0015, 0.6)
+    alpha = wave(0.015, 0.3)
+    q = np.column_stack([0.002 * op, Y[0], alpha[0], 0.10 * op])
+    qd = np.column_stack([0.002 * op_d, Y[1], alpha[1], 0.10 * op_d])
+    qdd = np.column_stack([0.002 * op_dd, Y[2], alpha[2], 0.10 * op_dd])
+    return Trajectory(t, q, qd, qdd, reference_bite_force(t), source="reference chew")
+
+
+# ---------------------------------------------------------------------------------------
+# Derivative estimation
+# ---------------------------------------------------------------------------------------
+def spline_derivatives(t: np.ndarray, y: np.ndarray, smoothing: float | None = 0.0):
+    """First and second derivatives of sampled data ``y (N, m)``.
+
+    ``smoothing = 0`` (default): an interpolating quintic spline (exact data, e.g. generated
+    trajectories; C4, so accelerations are smooth). ``smoothing = None``: a cubic smoothing
+    spline whose penalty is chosen by generalised cross-validation (noisy measured data,
+    ``scipy.interpolate.make_smoothing_spline``). ``smoothing > 0``: that penalty ``lam``.
+    """
+    from scipy.interpolate import make_interp_spline, make_smoothing_spline
+
+    if smoothing == 0.0:
+        spl = make_interp_spline(t, y, k=5, axis=0)
+        return spl(t), spl.derivative(1)(t), spl.derivative(2)(t)
+    cols = [make_smoothing_spline(t, y[:, j], lam=smoothing) for j in range(y.shape[1])]
+    return (
+        np.column_stack([c(t) for c in cols]),
+        np.column_stack([c.derivative(1)(t) for c in cols]),
+        np.column_stack([c.derivative(2)(t) for c in cols]),
+    )
+
+
+def trajectory_from_samples(
+    t, q, bite_force=None, *, smoothing: float | None = 0.0, source: str = "<memory>"
+) -> Trajectory:
+    """Trajectory from sampled poses only; velocities and accelerations by ``spline_derivatives``."""
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if t.shape[0] < MIN_SAMPLES:
+        raise TrajectoryError(
+            f"{source}: {t.shape[0]} samples are too few to estimate derivatives (need at least {MIN_SAMPLES})"
+        )
+    Trajectory(t, q, q, q, bite_force, source=source)  # validate before fitting
+    q_fit, qd, qdd = spline_derivatives(t, q, smoothing)
+    if smoothing == 0.0:
+        q_fit = q
+    return Trajectory(t, q_fit, qd, qdd, bite_force, source=source)
+
+
+# ---------------------------------------------------------------------------------------
+# CSV
+# ---------------------------------------------------------------------------------------
+def _read_csv_columns(path: Path, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]):
+    source = str(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise TrajectoryError(f"{source}: cannot read file ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise TrajectoryError(f"{source}: not a UTF-8 text file") from None
+    rows = list(csv.reader(io.StringIO(text)))
+    # skip comment lines starting with '#'
+    numbered = [(i + 1, r) for i, r in enumerate(rows) if r and not r[0].lstrip().startswith("#")]
+    if not numbered:
+        raise TrajectoryError(f"{source}: empty file (expected a header {','.join(required)})")
+    header_line, header = numbered[0]
+    header = [h.strip() for h in header]
+    known = set(required).union(*optional_groups.values())
+    for name in header:
+        if name not in known:
+            raise TrajectoryError(
+                f"{source}: line {header_line}: unknown column '{name}' (expected {', '.join(required)} and "
+                f"optionally {'; '.join(','.join(g) for g in optional_groups.values())})"
+            )
+    if len(set(header)) != len(header):
+        dup = next(h for h in header if header.count(h) > 1)
+        raise TrajectoryError(f"{source}: line {header_line}: column '{dup}' appears twice")
+    for name in required:
+        if name not in header:
+            raise TrajectoryError(f"{source}: line {header_line}: missing column '{name}'")
+    present = {}
+    for gname, group in optional_groups.items():
+        have = [c for c in group if c in header]
+        if have and len(have) != len(group):
+            missing = [c for c in group if c not in header]
+            raise TrajectoryError(
+                f"{source}: line {header_line}: column '{missing[0]}' missing (the {gname} columns {','.join(group)} come together)"
+            )
+        present[gname] = bool(have)
+    data = np.empty((len(numbered) - 1, len(header)))
+    for r, (line_no, row) in enumerate(numbered[1:]):
+        if len(row) != len(header):
+            raise TrajectoryError(f"{source}: line {line_no}: {len(row)} values for {len(header)} columns")
+        for j, cell in enumerate(row):
+            try:
+                v = float(cell)
+            except ValueError:
+                raise TrajectoryError(f"{source}: line {line_no}: column '{header[j]}': '{cell.strip()}' is not a number") from None
+            if not math.isfinite(v):
+                raise TrajectoryError(f"{source}: line {line_no}: column '{header[j]}': value {cell.strip()} is not finite")
+            data[r, j] = v
+    if data.shape[0] == 0:
+        raise TrajectoryError(f"{source}: no data rows after the header")
+    return {name: data[:, j] for j, name in enumerate(header)}, present, [ln for ln, _ in numbered[1:]]
+
+
+def _check_times(source: str, t: np.ndarray, line_numbers: list[int]) -> None:
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        n = int(np.argmax(dt <= 0)) + 1
+        raise TrajectoryError(
+            f"{source}: line {line_numbers[n]}: column 't': times must be strictly increasing ({t[n]:.9g} s after {t[n - 1]:.9g} s)"
+        )
+
+
+def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> Trajectory:
+    """Read ``t,X,Y,alpha,beta`` [``X_d..beta_d,X_dd..beta_dd``] [``Fx,Fy,Fz``] (SI, radians).
+
+    Without derivative columns, velocities and accelerations come from ``spline_derivatives``
+    with the given ``smoothing``.
+    """
+    path = Path(path)
+    source = str(path)
+    cols, present, line_numbers = _read_csv_columns(
+        path, ("t",) + Q_COLUMNS, {"velocity": QD_COLUMNS, "acceleration": QDD_COLUMNS, "bite force": FORCE_COLUMNS}
+    )
+    if present["velocity"] != present["acceleration"]:
+        raise TrajectoryError(
+            f"{source}: give both the velocity columns {','.join(QD_COLUMNS)} and the acceleration columns "
+            f"{','.join(QDD_COLUMNS)}, or neither"
+        )
+    t = cols["t"]
+    _check_times(source, t, line_numbers)
+    q = np.column_stack([cols[c] for c in Q_COLUMNS])
+    f = np.column_stack([cols[c] for c in FORCE_COLUMNS]) if present["bite force"] else None
+    if present["velocity"]:
+        qd = np.column_stack([cols[c] for c in QD_COLUMNS])
+        qdd = np.column_stack([cols[c] for c in QDD_COLUMNS])
+        return Trajectory(t, q, qd, qdd, f, source=source)
+    return trajectory_from_samples(t, q, f, smoothing=smoothing, source=source)
+
+
+def trajectory_csv_text(traj: Trajectory, *, derivatives: bool = True, force: bool = True) -> str:
+    cols = ["t", *Q_COLUMNS]
+    blocks = [traj.t[:, None], traj.q]
+    if derivatives:
+        cols += [*QD_COLUMNS, *QDD_COLUMNS]
+        blocks += [traj.qd, traj.qdd]
+    if force:
+        cols += list(FORCE_COLUMNS)
+        blocks.append(traj.bite_force)
+    data = np.hstack(blocks)
+    out = io.StringIO()
+    out.write(",".join(cols) + "\n")
+    np.savetxt(out, data, delimiter=",", fmt="%.17g")
+    return out.getvalue()
+
+
+def write_trajectory_csv(traj: Trajectory, path: str | Path, *, derivatives: bool = True, force: bool = True) -> None:
+    from .io import atomic_write_text
+
+    atomic_write_text(Path(path), trajectory_csv_text(traj, derivatives=derivatives, force=force))
+
+
+# ---------------------------------------------------------------------------------------
+# Incisor-path input (minimum-norm differential inverse kinematics)
+# ---------------------------------------------------------------------------------------
+def read_incisor_csv(path: str | Path):
+    """Read an incisor path ``t,x,y,z`` [``Fx,Fy,Fz``] (m, in ``{S}``); returns ``t, p, f``."""
+    path = Path(path)
+    cols, present, line_numbers = _read_csv_columns(path, ("t",) + INCISOR_COLUMNS, {"bite force": FORCE_COLUMNS})
+    _check_times(str(path), cols["t"], line_numbers)
+    p = np.column_stack([cols[c] for c in INCISOR_COLUMNS])
+    f = np.column_stack([cols[c] for c in FORCE_COLUMNS]) if present["bite force"] else None
+    return cols["t"], p, f
+
+
+def incisor_to_task(mech, t, incisor, bite_force=None, *, q0=None, tol: float = 1e-13, max_iter: int = 20,
+                    source: str = "<incisor path>") -> Trajectory:
+    """Turn a 3-D incisor path into ``q_EE`` by minimum-norm differential inverse kinematics.
+
+    Each sample takes the minimum-norm step ``dq = J_I^+ (p_target - p_I(q))`` from the previous
+    pose (the 3x4 incisor Jacobian's pseudo-inverse), repeated until the incisor is on the path:
+    the repetition is the drift correction, so no error accumulates. Velocities and accelerations
+    then come from the interpolating spline of ``q``.
+    """
+    from .kinematics import ee_motion, point_jacobian, point_position
+
+    t = np.asarray(t, dtype=float)
+    incisor = np.asarray(incisor, dtype=float)
+    if incisor.ndim != 2 or incisor.shape[1] != 3 or incisor.shape[0] != t.shape[0]:
+        raise TrajectoryError(f"{source}: incisor path must have shape ({t.shape[0]}, 3), got {incisor.shape}")
+    r = mech.end_effector.incisor
+    q = np.zeros((t.shape[0], 4))
+    qk = np.zeros(4) if q0 is None else np.asarray(q0, dtype=float).copy()
+    for k in range(t.shape[0]):
+        for _ in range(max_iter):
+            m = ee_motion(mech, qk[None])
+            err = incisor[k] - point_position(m, r)[0]
+            if np.max(np.abs(err)) < tol:
+                break
+            qk = qk + np.linalg.pinv(point_jacobian(m, r)[0]) @ err
+        else:
+            raise TrajectoryError(
+                f"{source}: sample {k} (t = {t[k]:.6g} s): incisor point unreachable (residual {np.max(np.abs(err)):.3e} m)"
+            )
+        q[k] = qk
+    return trajectory_from_samples(t, q, bite_force, smoothing=0.0, source=source)

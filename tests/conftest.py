@@ -1,0 +1,60 @@
+import numpy as np
+import pytest
+
+import rapm_pin as rp
+
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="session")
+def mech():
+    return rp.load_mechanism()
+
+
+@pytest.fixture(scope="session")
+def traj():
+    return rp.reference_trajectory()
+
+
+@pytest.fixture(scope="session")
+def golden():
+    return dict(np.load(DATA / "golden_reference_chew.npz"))
+
+
+def central_difference(f, x, h):
+    """Fourth-order central difference of ``f`` at ``x`` along the last axis entries of ``x``."""
+    x = np.asarray(x, dtype=float)
+    cols = []
+    for j in range(x.shape[-1]):
+        e = np.zeros_like(x)
+        e[..., j] = h
+        cols.append((-f(x + 2 * e) + 8 * f(x + e) - 8 * f(x - e) + f(x - 2 * e)) / (12 * h))
+    return np.stack(cols, -1)
+
+
+def time_derivative(f, t, h=1e-4):
+    """Fourth-order central difference in time of ``f(t)``."""
+    return (-f(t + 2 * h) + 8 * f(t + h) - 8 * f(t - h) + f(t - 2 * h)) / (12 * h)
+
+
+def assert_rel(a, b, rtol, what=""):
+    a, b = np.asarray(a), np.asarray(b)
+    scale = max(np.max(np.abs(b)), 1e-300)
+    err = np.max(np.abs(a - b)) / scale
+    assert err <= rtol, f"{what}: relative error {err:.3e} > {rtol:.1e}"
+
+
+def random_feasible_poses(mech, n, seed=0):
+    """Random task poses spread over (and a little beyond) the reference chew's range."""
+    rng = np.random.default_rng(seed)
+    lo = np.array([-0.0005, -0.003, -0.03, -0.02])
+    hi = np.array([0.004, 0.003, 0.03, 0.2])
+    out = []
+    while len(out) < n:
+        q = lo + (hi - lo) * rng.random(4)
+        try:
+            mech.inverse_kinematics(q)
+        except rp.WorkspaceError:
+            continue
+        out.append(q)
+    return np.array(out)
