@@ -4,6 +4,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from .errors import MechanismError, RapmError, TrajectoryError, WorkspaceError
 from .mechanism import Mechanism, load_mechanism, reference_mechanism_path
+from .solve import Solution, inverse_dynamics
 from .trajectory import (
     Trajectory,
     incisor_to_task,
@@ -23,10 +24,12 @@ __all__ = [
     "Mechanism",
     "MechanismError",
     "RapmError",
+    "Solution",
     "Trajectory",
     "TrajectoryError",
     "WorkspaceError",
     "incisor_to_task",
+    "inverse_dynamics",
     "load_mechanism",
     "read_incisor_csv",
     "read_trajectory_csv",

@@ -227,9 +227,13 @@ def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -
     if qd is None:
         return EEMotion(x6, x6[:, :3].copy(), R, A, Phi_q)
     qd, _ = as_batch(qd, n, "qd")
-    Phi_q_dot = 0.0 if Phi_qq is None else np.einsum("nijk,nk->nij", Phi_qq, qd)
     x6_d = np.einsum("nij,nj->ni", Phi_q, qd)
-    A_dot = _A6_dot(x6, x6_d) @ Phi_q + A6 @ Phi_q_dot
+    if Phi_qq is None:
+        Phi_q_dot = np.zeros((N, 6, 6))
+        A_dot = _A6_dot(x6, x6_d)
+    else:
+        Phi_q_dot = np.einsum("nijk,nk->nij", Phi_qq, qd)
+        A_dot = _A6_dot(x6, x6_d) @ Phi_q + A6 @ Phi_q_dot
     t_EE = np.einsum("nij,nj->ni", A, qd)
     if qdd is None:
         return EEMotion(x6, x6[:, :3].copy(), R, A, Phi_q, qd, None, x6_d, None, A_dot, t_EE, None)
@@ -600,11 +604,11 @@ def universal_angles(mech: Mechanism, ck: ChainKinematics) -> np.ndarray:
     return np.stack([np.arctan2(-u[..., 2], u[..., 0]), np.arcsin(np.clip(u[..., 1], -1.0, 1.0))], -1)
 
 
-def tree_joint_values(mech: Mechanism, q, *, check: bool = True) -> dict[str, np.ndarray]:
+def tree_joint_values(mech: Mechanism, q, *, check: bool = True, six_dof: bool = False) -> dict[str, np.ndarray]:
     """Joint values ``(N,)`` of the URDF tree (see ``rapm_pin.urdf``) that close every loop at
-    the task pose(s) ``q``: the six end-effector joints, the cranks and the universal joints."""
-    qb, _ = as_batch(q, 4, "q")
-    motion = ee_motion(mech, qb)
+    the task pose(s) ``q`` (or 6-D poses ``x6``): the end-effector joints, cranks and universal joints."""
+    qb, _ = as_batch(q, 6 if six_dof else 4, "x6" if six_dof else "q")
+    motion = ee_motion(mech, qb, six_dof=six_dof)
     ck = chain_kinematics(mech, motion, check=check)
     ua = universal_angles(mech, ck)
     out = {j: motion.x6[:, k] for k, j in enumerate(("PX", "PY", "PZ", "RX", "RY", "RZ"))}

@@ -1,0 +1,253 @@
+"""Redundant inverse dynamics of a closed-loop Pinocchio model (generic, not tied to the RAPM).
+
+A kinematic tree (``pin.Model``) is closed by constraints: Pinocchio ``RigidConstraintModel``s
+(``CONTACT_3D`` in ``LOCAL_WORLD_ALIGNED``, or ``CONTACT_6D`` in ``LOCAL`` welding a frame to the
+world) and one-dimensional bilateral plane contacts ``n^T p_frame = offset`` (Pinocchio 4.1 has no
+1-D bilateral constraint model; each row is ``n^T J_frame`` from the frame's
+``LOCAL_WORLD_ALIGNED`` Jacobian, its drift ``n^T`` times the frame's classical acceleration at
+zero joint acceleration). With actuated joints ``S`` and external point forces ``f`` the dynamics are
+
+    S^T tau + J_c^T lambda = M a + h - J_f^T f.                         (*)
+
+Projected on a basis ``N`` of the null space of ``J_c`` they give ``(S N)^T tau = N^T (M a + h -
+J_f^T f)``: fewer equations than actuators for a redundantly actuated mechanism, solved with the
+minimum norm; ``lambda`` then follows from (*). The task selection (a set of joints whose rates
+are independent) both completes the state and gives ``N = dv/dv_task``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+
+
+@dataclass(frozen=True)
+class PlaneContact:
+    """Bilateral contact keeping the origin of ``frame_id`` on the plane ``normal . p = offset``;
+    its force is positive along ``normal`` (pushing the frame's body)."""
+
+    name: str
+    frame_id: int
+    normal: np.ndarray
+    offset: float
+
+
+@dataclass(frozen=True)
+class PointForce:
+    """External force ``force (3,)`` in the world frame at the origin of ``frame_id``."""
+
+    frame_id: int
+
+
+@dataclass
+class CompletedState:
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    residuals: dict = field(default_factory=dict)  # position (m), velocity (m/s), acceleration (m/s^2)
+
+
+class ConstrainedModel:
+    """A tree, its closing constraints, the actuated joints and (optionally) the task joints."""
+
+    def __init__(
+        self,
+        model: pin.Model,
+        rigid: list[pin.RigidConstraintModel] | tuple = (),
+        planes: list[PlaneContact] | tuple = (),
+        actuated: list[str] | tuple = (),
+        task: list[str] | None = None,
+    ):
+        self.model = model
+        self.data = model.createData()
+        self.rigid = list(rigid)
+        self.rigid_data = [c.createData() for c in self.rigid]
+        for c in self.rigid:
+            ok3 = c.type == pin.ContactType.CONTACT_3D and c.reference_frame == pin.LOCAL_WORLD_ALIGNED
+            ok6 = c.type == pin.ContactType.CONTACT_6D and c.reference_frame == pin.LOCAL and c.joint2_id == 0
+            if not (ok3 or ok6):
+                raise ValueError(
+                    f"constraint {c.name!r}: supported are CONTACT_3D in LOCAL_WORLD_ALIGNED and CONTACT_6D in LOCAL to the world"
+                )
+        self.planes = list(planes)
+        self.actuated_v = np.array([self._v_index(j) for j in actuated], dtype=int)
+        self.task_v = None if task is None else np.array([self._v_index(j) for j in task], dtype=int)
+        self.n_rigid_rows = sum(3 if c.type == pin.ContactType.CONTACT_3D else 6 for c in self.rigid)
+        self.n_rows = self.n_rigid_rows + len(self.planes)
+        if self.task_v is not None:
+            self.other_v = np.setdiff1d(np.arange(model.nv), self.task_v)
+            if self.other_v.size != self.n_rows:
+                raise ValueError(
+                    f"task selection leaves {self.other_v.size} dependent joint rates for {self.n_rows} constraint rows"
+                )
+        # one frame Jacobian buffer per plane contact, reused
+        self._zero = np.zeros(model.nv)
+
+    def _v_index(self, joint_name: str) -> int:
+        if not self.model.existJointName(joint_name):
+            raise ValueError(f"no joint named {joint_name!r} in the model")
+        j = self.model.joints[self.model.getJointId(joint_name)]
+        if j.nv != 1:
+            raise ValueError(f"joint {joint_name!r} has {j.nv} DOF; only 1-DOF joints can be selected")
+        return j.idx_v
+
+    # ---- constraint level quantities from Pinocchio --------------------------------------
+    def residual(self, q: np.ndarray) -> np.ndarray:
+        """Position-level constraint residual (m; rad for the rotation part of 6-D welds)."""
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q)
+        pin.updateFramePlacements(model, data)
+        out = []
+        for c, cd in zip(self.rigid, self.rigid_data):
+            c.calc(model, data, cd)
+            if c.type == pin.ContactType.CONTACT_3D:
+                out.append(cd.oMc1.translation - cd.oMc2.translation)
+            else:
+                out.append(pin.log6(c.joint2_placement.inverse() * cd.oMc1).vector)
+        for p in self.planes:
+            out.append([p.normal @ data.oMf[p.frame_id].translation - p.offset])
+        return np.concatenate(out) if out else np.zeros(0)
+
+    def jacobian_and_drift(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``J_c (m, nv)`` and the drift ``J_c_dot v (m,)``, so that ``J_c a + drift = 0``.
+
+        Order matters in Pinocchio 4.1: kinematics with ``a = 0`` first, then
+        ``computeJointJacobians``, then each constraint's ``calc``, and only then its Jacobian
+        (``getConstraintJacobian`` would otherwise return a stale matrix)."""
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q, v, self._zero)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J = np.empty((self.n_rows, model.nv))
+        drift = np.empty(self.n_rows)
+        r = 0
+        for c, cd in zip(self.rigid, self.rigid_data):
+            c.calc(model, data, cd)
+            Jc = pin.getConstraintJacobian(model, data, c, cd)
+            k = Jc.shape[0]
+            J[r : r + k] = Jc
+            if c.type == pin.ContactType.CONTACT_3D:
+                a1 = _point_classical_acceleration(model, data, c.joint1_id, c.joint1_placement)
+                a2 = _point_classical_acceleration(model, data, c.joint2_id, c.joint2_placement)
+                drift[r : r + k] = a1 - a2
+            else:  # welded frame: body-fixed spatial acceleration at a = 0
+                drift[r : r + k] = (c.joint1_placement.actInv(data.a[c.joint1_id])).vector
+            r += k
+        for p in self.planes:
+            Jf = pin.getFrameJacobian(model, data, p.frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+            J[r] = p.normal @ Jf
+            drift[r] = p.normal @ pin.getFrameClassicalAcceleration(model, data, p.frame_id, pin.LOCAL_WORLD_ALIGNED).linear
+            r += 1
+        return J, drift
+
+    # ---- state completion -----------------------------------------------------------------
+    def complete_state(self, q_guess, v_task, a_task, *, tol: float = 1e-13, max_iter: int = 20) -> CompletedState:
+        """Full ``q, v, a`` with the task joints at ``q_guess[task], v_task, a_task`` that satisfy
+        every constraint: Newton on the dependent joints at position level, then the linear
+        velocity and acceleration constraints."""
+        if self.task_v is None:
+            raise ValueError("complete_state needs a task selection")
+        q = np.array(q_guess, dtype=float)
+        t, o = self.task_v, self.other_v
+        for _ in range(max_iter):
+            res = self.residual(q)
+            if np.max(np.abs(res), initial=0.0) < tol:
+                break
+            J, _ = self.jacobian_and_drift(q, self._zero)
+            q[o] -= np.linalg.solve(J[:, o], res)
+        pos_res = float(np.max(np.abs(self.residual(q)), initial=0.0))
+        v = np.zeros(self.model.nv)
+        v[t] = v_task
+        J, _ = self.jacobian_and_drift(q, v)  # drift of v would need v complete: recomputed below
+        v[o] = -np.linalg.solve(J[:, o], J[:, t] @ v_task)
+        J, drift = self.jacobian_and_drift(q, v)
+        a = np.zeros(self.model.nv)
+        a[t] = a_task
+        a[o] = -np.linalg.solve(J[:, o], J[:, t] @ a_task + drift)
+        return CompletedState(
+            q, v, a,
+            dict(position=pos_res, velocity=float(np.max(np.abs(J @ v), initial=0.0)),
+                 acceleration=float(np.max(np.abs(J @ a + drift), initial=0.0))),
+        )
+
+    def null_space_basis(self, J: np.ndarray) -> np.ndarray:
+        """``N (nv, k)`` with ``J N = 0``: ``dv/dv_task`` for a task selection, else from the SVD."""
+        if self.task_v is not None:
+            N = np.zeros((self.model.nv, self.task_v.size))
+            N[self.task_v] = np.eye(self.task_v.size)
+            N[self.other_v] = -np.linalg.solve(J[:, self.other_v], J[:, self.task_v])
+            return N
+        if J.shape[0] == 0:
+            return np.eye(self.model.nv)
+        u, s, vt = np.linalg.svd(J)
+        rank = int(np.sum(s > 1e-10 * s[0]))
+        return vt[rank:].T
+
+    # ---- dynamics -------------------------------------------------------------------------
+    def external_joint_forces(self, q: np.ndarray, forces: list[tuple[int, np.ndarray]]) -> list:
+        """Point forces (world frame, at frame origins) as Pinocchio joint-local ``Force``s."""
+        fext = [pin.Force.Zero() for _ in range(self.model.njoints)]
+        for frame_id, f in forces:
+            frame = self.model.frames[frame_id]
+            oMi = self.data.oMi[frame.parentJoint]
+            p = self.data.oMf[frame_id].translation
+            f_local = oMi.rotation.T @ f
+            r_local = oMi.rotation.T @ (p - oMi.translation)
+            fext[frame.parentJoint] += pin.Force(f_local, np.cross(r_local, f_local))
+        return fext
+
+    def bias(self, q, v, a, forces=()) -> np.ndarray:
+        """``M a + h - J_f^T f`` by ``pin.rnea`` with external forces."""
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        fext = self.external_joint_forces(q, list(forces))
+        return pin.rnea(self.model, self.data, q, v, a, fext).copy()
+
+    def inverse_dynamics(self, q, v, a, forces=(), J=None):
+        """Minimum-norm actuator torques and constraint forces at a consistent state.
+
+        Returns ``tau (na,)``, ``lambda (m,)`` and the residual of (*) (N or N*m).
+        """
+        if J is None:
+            J, _ = self.jacobian_and_drift(q, v)
+        b = self.bias(q, v, a, forces)
+        N = self.null_space_basis(J)
+        SN = N[self.actuated_v]  # (na, k): the analogue of J_theta1
+        tau = np.linalg.pinv(SN.T) @ (N.T @ b)
+        rhs = b.copy()
+        rhs[self.actuated_v] -= tau
+        if J.shape[0]:
+            lam = np.linalg.lstsq(J.T, rhs, rcond=None)[0]
+            resid = rhs - J.T @ lam
+        else:
+            lam, resid = np.zeros(0), rhs
+        return tau, lam, float(np.max(np.abs(resid)))
+
+    def forward_dynamics(self, q, v, tau, forces=()):
+        """Accelerations and constraint forces from the KKT system
+        ``[[M, -J^T], [J, 0]] [a; lambda] = [S^T tau - h + J_f^T f; -drift]``."""
+        model, data = self.model, self.data
+        J, drift = self.jacobian_and_drift(q, v)
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        rhs_dyn = -self.bias(q, v, self._zero, forces)
+        rhs_dyn[self.actuated_v] += tau
+        m = J.shape[0]
+        kkt = np.block([[M, -J.T], [J, np.zeros((m, m))]])
+        sol = np.linalg.solve(kkt, np.concatenate([rhs_dyn, -drift]))
+        return sol[: model.nv], sol[model.nv :]
+
+
+def _point_classical_acceleration(model, data, joint_id: int, placement: pin.SE3) -> np.ndarray:
+    """World-frame classical acceleration of the point ``placement`` on joint ``joint_id`` from
+    ``data.v``/``data.a`` (after ``forwardKinematics``); zero for the world (joint 0)."""
+    if joint_id == 0:
+        return placement.translation * 0.0
+    oMi = data.oMi[joint_id]
+    v = placement.actInv(data.v[joint_id])
+    a = placement.actInv(data.a[joint_id])
+    R = (oMi * placement).rotation
+    return R @ (a.linear + np.cross(v.angular, v.linear))

@@ -1,0 +1,304 @@
+"""DeNOC inverse dynamics in the joint space (section "Dynamics modelling" of the paper).
+
+Thirteen bodies in the paper's order: ``crank_1, coupler_1, ..., crank_6, coupler_6, EE``. The
+system twist is ``t = T_h T_d theta_d`` (Eqs. 22-23) and the NOC of the RAPM is
+``T = T_h T_d J_theta1`` (Eq. 26); the 6RSS counterpart uses the two-factor ``T_h T_d``.
+
+The dense matrices (``T_h``, ``T_h_dot``, ``T_d``, ``M``, ``W``, ``w_W``) are available for reading
+the code next to the paper; the solver uses their block structure (``*_blocks``):
+``T_h T_d`` has, per chain ``i``, the crank block ``M_1GS_i e_i^T`` and the coupler block
+``C_EE_i K + D_EE_i M_1GS_i e_i^T``, and the end-effector block ``K = J_EE^-1 Q_GS T_d``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kinematics as K
+from .mechanism import Mechanism, skew
+
+N_BODIES = 13
+EE = 12  # index of the end effector among the bodies
+
+
+def crank_index(i: int) -> int:
+    return 2 * i
+
+
+def coupler_index(i: int) -> int:
+    return 2 * i + 1
+
+
+# ---------------------------------------------------------------------------------------
+# Velocity level: T_h T_d in blocks, its derivative, and the system twist (Eqs. 21-24)
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class NOCBlocks:
+    """``T_h T_d`` (twist of each body per unit ``theta_d``) by blocks.
+
+    ``K (N,6,6)``: the end-effector block. ``C (N,6,6,6)``/``D1 (N,6,6)``: per chain, the coupler
+    twist is ``C_i t_EE + D1_i theta_d_i`` with ``D1_i = D_EE_i M_1GS_i``; the crank twist is
+    ``M_1GS_i theta_d_i``. ``*_dot``: the time derivatives along the motion.
+    """
+
+    K: np.ndarray
+    C: np.ndarray
+    D1: np.ndarray
+    M_1GS: np.ndarray
+    K_dot: np.ndarray | None = None
+    C_dot: np.ndarray | None = None
+    D1_dot: np.ndarray | None = None
+
+    def body_twists(self, theta_d: np.ndarray, t_EE: np.ndarray | None = None) -> np.ndarray:
+        """``(N, 13, 6)`` twists ``T_h T_d theta_d`` (Eq. 23)."""
+        if t_EE is None:
+            t_EE = np.einsum("nij,nj->ni", self.K, theta_d)
+        t = np.empty(theta_d.shape[:1] + (N_BODIES, 6))
+        t[:, 0:12:2] = self.M_1GS * theta_d[..., None]
+        t[:, 1:12:2] = np.einsum("nkij,nj->nki", self.C, t_EE) + self.D1 * theta_d[..., None]
+        t[:, EE] = t_EE
+        return t
+
+    def body_twist_rates(self, theta_d, theta_dd, t_EE, t_EE_dot) -> np.ndarray:
+        """``(N, 13, 6)`` twist derivatives ``T_h_dot T_d theta_d + T_h T_d theta_dd`` (Eq. 24)."""
+        td = np.empty(theta_d.shape[:1] + (N_BODIES, 6))
+        td[:, 0:12:2] = self.M_1GS * theta_dd[..., None]
+        td[:, 1:12:2] = (
+            np.einsum("nkij,nj->nki", self.C_dot, t_EE)
+            + np.einsum("nkij,nj->nki", self.C, t_EE_dot)
+            + self.D1_dot * theta_d[..., None]
+            + self.D1 * theta_dd[..., None]
+        )
+        td[:, EE] = t_EE_dot
+        return td
+
+    def project(self, w: np.ndarray) -> np.ndarray:
+        """``(T_h T_d)^T w`` for body wrenches ``w (N, 13, 6)``: the joint-space forces (N, 6)."""
+        crank = np.einsum("ki,nki->nk", self.M_1GS, w[:, 0:12:2])
+        coupler = w[:, 1:12:2]
+        w_ee = w[:, EE] + np.einsum("nkji,nkj->ni", self.C, coupler)
+        return crank + np.einsum("nki,nki->nk", self.D1, coupler) + np.einsum("nji,nj->ni", self.K, w_ee)
+
+
+def noc_blocks(mech: Mechanism, ck: K.ChainKinematics, with_rates: bool = True) -> NOCBlocks:
+    """The blocks of ``T_h T_d`` (Eqs. 20-23) and, if asked, of ``T_h_dot T_d`` (Eq. 24)."""
+    M_1GS = ck.M_1GS
+    K_ = ck.K
+    C = ck.C_EE
+    D1 = np.einsum("nkij,kj->nki", ck.D_EE, M_1GS)
+    if not with_rates:
+        return NOCBlocks(K_, C, D1, M_1GS)
+    r = K.chain_rates_dot(mech, ck)
+    # K = J_EE^-1 diag(q_GS):  K_dot = J_EE^-1 (diag(q_GS_dot) - J_EE_dot K)
+    K_dot = np.linalg.solve(ck.J_EE, np.eye(6) * r["q_GS"][:, None, :] - r["J_EE"] @ K_)
+    D1_dot = np.einsum("nkij,kj->nki", r["D_EE"], M_1GS)
+    return NOCBlocks(K_, C, D1, M_1GS, K_dot, r["C_EE"], D1_dot)
+
+
+# ---------------------------------------------------------------------------------------
+# Dense matrices of the paper (for reading and for the tests of the block forms)
+# ---------------------------------------------------------------------------------------
+def T_h(ck: K.ChainKinematics) -> np.ndarray:
+    """``(N, 78, 36)``: ``T_h = E_EE J_EE^-1 Q_GS + F_EE`` (Eq. 23)."""
+    N = ck.theta.shape[0]
+    JQ = np.linalg.solve(ck.J_EE, ck.Q_GS)  # J_EE^-1 Q_GS, (N, 6, 36)
+    out = np.zeros((N, 78, 36))
+    C, D = ck.C_EE, ck.D_EE
+    for i in range(6):
+        out[:, 12 * i : 12 * i + 6, 6 * i : 6 * i + 6] = np.eye(6)  # crank rows: [0_6 | E_6]
+        out[:, 12 * i + 6 : 12 * i + 12] = C[:, i] @ JQ
+        out[:, 12 * i + 6 : 12 * i + 12, 6 * i : 6 * i + 6] += D[:, i]
+    out[:, 72:] = JQ
+    return out
+
+
+def T_h_dot(mech: Mechanism, ck: K.ChainKinematics) -> np.ndarray:
+    """``(N, 78, 36)``: analytic time derivative of ``T_h`` along the motion (Eq. 24)."""
+    r = K.chain_rates_dot(mech, ck)
+    N = ck.theta.shape[0]
+    JQ = np.linalg.solve(ck.J_EE, ck.Q_GS)
+    Q_GS_dot = np.einsum("nki,nkij->nkj", ck.V_M - ck.V_S, ck.M_2GS) + np.einsum("nki,nkij->nkj", ck.SM, r["M_2GS"])
+    JQ_dot = np.linalg.solve(ck.J_EE, K._block_diag_rows(Q_GS_dot) - r["J_EE"] @ JQ)
+    out = np.zeros((N, 78, 36))
+    for i in range(6):
+        out[:, 12 * i + 6 : 12 * i + 12] = r["C_EE"][:, i] @ JQ + ck.C_EE[:, i] @ JQ_dot
+        out[:, 12 * i + 6 : 12 * i + 12, 6 * i : 6 * i + 6] += r["D_EE"][:, i]
+    out[:, 72:] = JQ_dot
+    return out
+
+
+def block_diag_13(blocks: np.ndarray) -> np.ndarray:
+    """``(N, 13, 6, 6)`` -> ``(N, 78, 78)``."""
+    N = blocks.shape[0]
+    out = np.zeros((N, 78, 78))
+    for b in range(N_BODIES):
+        out[:, 6 * b : 6 * b + 6, 6 * b : 6 * b + 6] = blocks[:, b]
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# Newton-Euler of the uncoupled bodies (Eqs. 27-33)
+# ---------------------------------------------------------------------------------------
+def body_inertias(mech: Mechanism, ck: K.ChainKinematics) -> tuple[np.ndarray, np.ndarray]:
+    """Inertia tensors in ``{S}`` about the mass centres ``(N, 13, 3, 3)`` and masses ``(13,)``."""
+    N = ck.theta.shape[0]
+    I = np.empty((N, N_BODIES, 3, 3))
+    c, s = np.cos(ck.theta), np.sin(ck.theta)
+    Rz = np.zeros((N, 6, 3, 3))
+    Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1], Rz[..., 2, 2] = c, -s, s, c, 1.0
+    R_C = mech.R_C0 @ Rz  # crank frames {C_i}
+    Ic = np.stack([np.diag(ch.crank_inertia) for ch in mech.chains])
+    I[:, 0:12:2] = R_C @ Ic @ np.swapaxes(R_C, -1, -2)
+    x = ck.SM / mech.coupler_length[:, None]  # X_Ni
+    It = mech.coupler_transverse_inertia
+    I[:, 1:12:2] = It[:, None, None] * (np.eye(3) - x[..., :, None] * x[..., None, :])
+    R = ck.motion.R
+    I[:, EE] = R @ mech.end_effector.com_inertia @ np.swapaxes(R, -1, -2)
+    return I, body_masses(mech)
+
+
+def mass_blocks(I: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """``(N, 13, 6, 6)``: inertia dyads ``diag(I, m E_3)`` (Eq. 29)."""
+    Mb = np.zeros(I.shape[:2] + (6, 6))
+    Mb[..., :3, :3] = I
+    Mb[..., 3:, 3:] = m[:, None, None] * np.eye(3)
+    return Mb
+
+
+def angular_velocity_blocks(t: np.ndarray) -> np.ndarray:
+    """``(N, 13, 6, 6)``: angular velocity dyads ``diag([omega]x, 0)`` (Eq. 30)."""
+    Wb = np.zeros(t.shape[:2] + (6, 6))
+    Wb[..., :3, :3] = skew(t[..., :3])
+    return Wb
+
+
+def working_wrenches(mech: Mechanism, ck: K.ChainKinematics, bite_force: np.ndarray) -> np.ndarray:
+    """``(N, 13, 6)``: gravity on every body (Eqs. 31-33) and the bite wrench on the end
+    effector about ``O_M``; the actuator wrenches ``M_1GS tau`` are kept apart (they are the unknowns)."""
+    N = ck.theta.shape[0]
+    m = body_masses(mech)
+    w = np.zeros((N, N_BODIES, 6))
+    w[..., 3:] = m[:, None] * mech.gravity
+    r_b = np.einsum("nij,j->ni", ck.motion.R, mech.end_effector.bite_point)
+    w[:, EE, :3] += np.cross(r_b, bite_force)
+    w[:, EE, 3:] += bite_force
+    return w
+
+
+def body_masses(mech: Mechanism) -> np.ndarray:
+    """``(13,)`` masses in the body order."""
+    m = np.empty(N_BODIES)
+    m[0:12:2] = mech.crank_mass
+    m[1:12:2] = mech.coupler_mass
+    m[EE] = mech.end_effector.mass
+    return m
+
+
+def inertia_wrenches(I: np.ndarray, m: np.ndarray, t: np.ndarray, t_dot: np.ndarray) -> np.ndarray:
+    """``M t_dot + W M t`` per body, ``(N, 13, 6)``: ``[I w_dot + w x I w; m v_dot]``."""
+    w, wd = t[..., :3], t_dot[..., :3]
+    Iw = np.einsum("nbij,nbj->nbi", I, w)
+    out = np.empty_like(t)
+    out[..., :3] = np.einsum("nbij,nbj->nbi", I, wd) + np.cross(w, Iw)
+    out[..., 3:] = m[:, None] * t_dot[..., 3:]
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# The solve (Eqs. 34-38)
+# ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class DeNOCResult:
+    tau: np.ndarray  # (N, 6)
+    tau_6rss: np.ndarray  # (N, 6): the counterpart's torques on the same 6-D motion
+    R: np.ndarray | None  # (N, 4): right-hand side of Eq. (37) (RAPM only)
+    hkp_force: np.ndarray | None  # (N, 2)
+    chains: K.ChainKinematics
+    twists: np.ndarray  # (N, 13, 6)
+    twist_rates: np.ndarray  # (N, 13, 6)
+    blocks: NOCBlocks
+
+
+def min_norm_torques(J_theta1: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Eq. (38), ``tau = (J_theta1^T)^+ R`` (the paper writes ``J_theta``; it is ``J_theta1``).
+
+    ``J_theta1`` has full column rank (checked by ``kinematics.check_conditioning``), so
+    ``(J^T)^+ = J (J^T J)^-1``.
+    """
+    JtJ = np.swapaxes(J_theta1, 1, 2) @ J_theta1
+    return np.einsum("nij,nj->ni", J_theta1, np.linalg.solve(JtJ, R[..., None])[..., 0])
+
+
+def hkp_wrench_basis(mech: Mechanism, motion: K.EEMotion) -> np.ndarray:
+    """``(N, 6, 2)``: wrench on the end effector (about ``O_M``) of a unit normal force at each condyle."""
+    n = mech.hkp.normal
+    cols = []
+    for T in mech.hkp.condyles:
+        r = np.einsum("nij,j->ni", motion.R, T)
+        cols.append(np.concatenate([np.cross(r, n), np.broadcast_to(n, r.shape)], -1))
+    return np.stack(cols, -1)
+
+
+def hkp_forces(mech: Mechanism, blocks: NOCBlocks, motion: K.EEMotion, tau_6rss: np.ndarray, tau: np.ndarray):
+    """Normal forces ``lambda (N, 2)`` with ``K^T W_hkp lambda = tau_6rss - tau``: the 6-D joint-space
+    equations of the free end effector, closed by the two HKP reactions."""
+    G = np.swapaxes(blocks.K, 1, 2) @ hkp_wrench_basis(mech, motion)  # (N, 6, 2)
+    Gt = np.swapaxes(G, 1, 2)
+    return np.linalg.solve(Gt @ G, np.einsum("nij,nj->ni", Gt, tau_6rss - tau)[..., None])[..., 0]
+
+
+def solve(
+    mech: Mechanism,
+    x,
+    xd,
+    xdd,
+    bite_force,
+    *,
+    counterpart: bool = False,
+    sample_offset: int = 0,
+    check: bool = True,
+) -> DeNOCResult:
+    """DeNOC inverse dynamics on samples of the task motion (``x = q_EE``) or, with
+    ``counterpart=True``, of the 6RSS on the 6-D motion (``x = [X, Y, Z, alpha, beta, gamma]``)."""
+    motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
+    ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset)
+    blocks = noc_blocks(mech, ck)
+    # Eqs. (23)-(24); t_EE and t_EE_dot from the task motion equal K theta_d and the EE rows of
+    # Eq. (24) (a test checks that), and are cheaper.
+    t = blocks.body_twists(ck.theta_d, motion.t_EE)
+    t_dot = blocks.body_twist_rates(ck.theta_d, ck.theta_dd, motion.t_EE, motion.t_EE_dot)
+    I, m = body_inertias(mech, ck)
+    # Eq. (36): T^T (M t_dot + W M t - w^W) = 0 with the actuator wrenches moved to the left.
+    # As T^T = J_theta1^T T_d^T T_h^T, the joint-space forces (T_h T_d)^T(...) are the 6RSS
+    # torques, and the RAPM's R of Eq. (37) is J_theta1^T times them. (Eq. (37) as printed
+    # groups the velocity terms as (M + W M) T_h_dot T_d theta_d; the physics is
+    # M (T_h_dot T_d theta_d + T_h T_d theta_dd) + W M T_h T_d theta_d, which is what is used.)
+    w_hat = inertia_wrenches(I, m, t, t_dot) - working_wrenches(mech, ck, np.asarray(bite_force, float))
+    tau_6rss = blocks.project(w_hat)
+    if counterpart:
+        return DeNOCResult(tau_6rss, tau_6rss, None, None, ck, t, t_dot, blocks)
+    R = np.einsum("nki,nk->ni", ck.J_theta1, tau_6rss)
+    tau = min_norm_torques(ck.J_theta1, R)
+    lam = hkp_forces(mech, blocks, motion, tau_6rss, tau)
+    return DeNOCResult(tau, tau_6rss, R, lam, ck, t, t_dot, blocks)
+
+
+# ---------------------------------------------------------------------------------------
+# Body Jacobians with respect to generalised coordinates (used by the Lagrangian model)
+# ---------------------------------------------------------------------------------------
+def body_jacobians(blocks: NOCBlocks, J_theta: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """``(N, 13, 6, n)``: ``T = T_h T_d J_theta`` (Eq. 26) by body, column by column."""
+    n = J_theta.shape[2]
+    cols = [blocks.body_twists(J_theta[:, :, j], A[:, :, j]) for j in range(n)]
+    return np.stack(cols, -1)
+
+
+def body_jacobian_rates(blocks: NOCBlocks, J_theta, J_theta_dot, A, A_dot) -> np.ndarray:
+    """``(N, 13, 6, n)``: time derivative of ``T`` along the motion carried by ``blocks``."""
+    n = J_theta.shape[2]
+    cols = [
+        blocks.body_twist_rates(J_theta[:, :, j], J_theta_dot[:, :, j], A[:, :, j], A_dot[:, :, j]) for j in range(n)
+    ]
+    return np.stack(cols, -1)

@@ -1,0 +1,143 @@
+"""The public entry point ``rp.inverse_dynamics`` and its ``Solution``."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import kinematics as K
+from .mechanism import Mechanism
+from .trajectory import Trajectory
+
+METHODS = ("denoc", "lagrange", "pinocchio")
+#: Samples per chunk: bounds the memory of long trajectories (a few hundred MB at most).
+DEFAULT_CHUNK = 2000
+
+
+@dataclass(frozen=True)
+class Solution:
+    """Inverse-dynamics result on a trajectory (chain order of the mechanism file)."""
+
+    method: str
+    counterpart: bool
+    t: np.ndarray  # (N,)
+    tau: np.ndarray  # (N, 6) N*m
+    hkp_force: np.ndarray | None  # (N, 2) N, left/right, positive along +n (None for the 6RSS)
+    theta: np.ndarray  # (N, 6) rad
+    theta_d: np.ndarray
+    theta_dd: np.ndarray
+    elapsed: float  # s spent in the solve
+    loop_forces: np.ndarray | None = None  # (N, 6, 3) N: force of coupler i on the end effector at M_i, in {S}
+    chain_names: tuple[str, ...] = ()
+    extras: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def F(self) -> float:
+        """Eq. (39): the mean over samples of ``||tau||_2``."""
+        return float(np.mean(np.linalg.norm(self.tau, axis=1)))
+
+    @property
+    def n_samples(self) -> int:
+        return self.t.shape[0]
+
+
+def task_motion_6d(mech: Mechanism, traj: Trajectory):
+    """The 6-D motion ``x6, x6_d, x6_dd`` of the RAPM (Eq. 5 and its derivatives), which the
+    6RSS counterpart follows."""
+    m = K.ee_motion(mech, traj.q, traj.qd, traj.qdd)
+    return m.x6, m.x6_d, m.x6_dd
+
+
+def inverse_dynamics(
+    mech: Mechanism,
+    traj: Trajectory,
+    method: str = "denoc",
+    *,
+    counterpart: bool = False,
+    chunk_size: int = DEFAULT_CHUNK,
+    progress: Callable[[int, int], None] | None = None,
+    check: bool = True,
+) -> Solution:
+    """Actuator torques (and HKP normal forces) of ``mech`` along ``traj``.
+
+    ``method``: ``"denoc"`` (the paper's joint-space DeNOC), ``"lagrange"`` (task-space Lagrange)
+    or ``"pinocchio"`` (URDF tree + Pinocchio constraint models). ``counterpart=True`` solves the
+    6RSS without HKPs on the same 6-D motion. Samples are processed in chunks of ``chunk_size``;
+    ``progress(done, total)`` is called after each chunk.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    N = traj.n_samples
+    if counterpart:
+        x, xd, xdd = task_motion_6d(mech, traj)
+    else:
+        x, xd, xdd = traj.q, traj.qd, traj.qdd
+    f = traj.bite_force
+    parts: dict[str, list] = {k: [] for k in ("tau", "hkp", "theta", "theta_d", "theta_dd", "loop")}
+    solver = _solver(mech, method)
+    start = time.perf_counter()
+    for a in range(0, N, chunk_size):
+        b = min(N, a + chunk_size)
+        out = solver(x[a:b], xd[a:b], xdd[a:b], f[a:b], counterpart=counterpart, sample_offset=a, check=check)
+        for k in parts:
+            parts[k].append(out.get(k))
+        if progress is not None:
+            progress(b, N)
+    elapsed = time.perf_counter() - start
+
+    def cat(k):
+        return None if parts[k][0] is None else np.concatenate(parts[k])
+
+    return Solution(
+        method=method,
+        counterpart=counterpart,
+        t=traj.t,
+        tau=cat("tau"),
+        hkp_force=cat("hkp"),
+        theta=cat("theta"),
+        theta_d=cat("theta_d"),
+        theta_dd=cat("theta_dd"),
+        elapsed=elapsed,
+        loop_forces=cat("loop"),
+        chain_names=mech.chain_names,
+    )
+
+
+def _solver(mech: Mechanism, method: str):
+    if method == "denoc":
+        from . import denoc
+
+        def run(x, xd, xdd, f, **kw):
+            r = denoc.solve(mech, x, xd, xdd, f, **kw)
+            ck = r.chains
+            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=ck.theta_dd)
+
+        return run
+    if method == "lagrange":
+        from . import lagrange
+
+        def run(x, xd, xdd, f, **kw):
+            r = lagrange.solve(mech, x, xd, xdd, f, **kw)
+            # the Lagrangian model works with velocities only; crank accelerations from Eq. (25)
+            ck = r.chains
+            m = K.ee_motion(mech, x, xd, xdd, six_dof=kw["counterpart"])
+            theta_dd = np.einsum("nkj,nj->nk", ck.J_theta1, np.asarray(xdd)) + np.einsum(
+                "nkj,nj->nk", K.J_theta1_dot(mech, K.chain_kinematics(mech, m, check=False)), np.asarray(xd)
+            )
+            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=theta_dd)
+
+        return run
+    from .pinocchio_model import PinocchioRAPM
+
+    model = PinocchioRAPM.from_mechanism(mech)
+
+    def run(x, xd, xdd, f, **kw):
+        r = model.inverse_dynamics(x, xd, xdd, f, counterpart=kw["counterpart"], sample_offset=kw["sample_offset"],
+                                   check=kw["check"])
+        return dict(tau=r.tau, hkp=r.hkp_force, theta=r.theta, theta_d=r.theta_d, theta_dd=r.theta_dd,
+                    loop=r.loop_forces)
+
+    return run
