@@ -47,6 +47,7 @@ class CompletedState:
     q: np.ndarray
     v: np.ndarray
     a: np.ndarray
+    J: np.ndarray  # constraint Jacobian at q
     residuals: dict = field(default_factory=dict)  # position (m), velocity (m/s), acceleration (m/s^2)
 
 
@@ -61,9 +62,20 @@ class ConstrainedModel:
         actuated: list[str] | tuple = (),
         task: list[str] | None = None,
     ):
-        self.model = model
-        self.data = model.createData()
+        # a copy of the model, with a frame at each constrained point (for its acceleration)
+        self.model = model = pin.Model(model)
         self.rigid = list(rigid)
+        self._rigid_frames = []
+        for k, c in enumerate(self.rigid):
+            ids = []
+            for side, (jid, M) in enumerate(((c.joint1_id, c.joint1_placement), (c.joint2_id, c.joint2_placement))):
+                if jid == 0:
+                    ids.append(None)
+                    continue
+                parent_frame = model.getFrameId(model.names[jid], pin.JOINT)
+                ids.append(model.addFrame(pin.Frame(f"_constraint{k}_{side}", jid, parent_frame, M, pin.OP_FRAME)))
+            self._rigid_frames.append(tuple(ids))
+        self.data = model.createData()
         self.rigid_data = [c.createData() for c in self.rigid]
         for c in self.rigid:
             ok3 = c.type == pin.ContactType.CONTACT_3D and c.reference_frame == pin.LOCAL_WORLD_ALIGNED
@@ -111,37 +123,49 @@ class ConstrainedModel:
             out.append([p.normal @ data.oMf[p.frame_id].translation - p.offset])
         return np.concatenate(out) if out else np.zeros(0)
 
-    def jacobian_and_drift(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``J_c (m, nv)`` and the drift ``J_c_dot v (m,)``, so that ``J_c a + drift = 0``.
-
-        Order matters in Pinocchio 4.1: kinematics with ``a = 0`` first, then
-        ``computeJointJacobians``, then each constraint's ``calc``, and only then its Jacobian
-        (``getConstraintJacobian`` would otherwise return a stale matrix)."""
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """``J_c (m, nv)`` from Pinocchio. Order matters in Pinocchio 4.1:
+        ``computeJointJacobians`` (which also places the joints) and each constraint's ``calc``
+        must run before ``getConstraintJacobian``, which otherwise returns a stale matrix."""
         model, data = self.model, self.data
-        pin.forwardKinematics(model, data, q, v, self._zero)
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         J = np.empty((self.n_rows, model.nv))
-        drift = np.empty(self.n_rows)
         r = 0
         for c, cd in zip(self.rigid, self.rigid_data):
             c.calc(model, data, cd)
             Jc = pin.getConstraintJacobian(model, data, c, cd)
-            k = Jc.shape[0]
-            J[r : r + k] = Jc
-            if c.type == pin.ContactType.CONTACT_3D:
-                a1 = _point_classical_acceleration(model, data, c.joint1_id, c.joint1_placement)
-                a2 = _point_classical_acceleration(model, data, c.joint2_id, c.joint2_placement)
-                drift[r : r + k] = a1 - a2
-            else:  # welded frame: body-fixed spatial acceleration at a = 0
-                drift[r : r + k] = (c.joint1_placement.actInv(data.a[c.joint1_id])).vector
-            r += k
+            J[r : r + Jc.shape[0]] = Jc
+            r += Jc.shape[0]
         for p in self.planes:
-            Jf = pin.getFrameJacobian(model, data, p.frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
-            J[r] = p.normal @ Jf
-            drift[r] = p.normal @ pin.getFrameClassicalAcceleration(model, data, p.frame_id, pin.LOCAL_WORLD_ALIGNED).linear
+            J[r] = p.normal @ pin.getFrameJacobian(model, data, p.frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
             r += 1
-        return J, drift
+        return J
+
+    def drift(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``J_c_dot v (m,)``: the constraint acceleration at zero joint acceleration, from the
+        classical accelerations of the constrained points (``J_c a + drift = 0``)."""
+        model, data = self.model, self.data
+        pin.forwardKinematics(model, data, q, v, self._zero)
+        out = np.empty(self.n_rows)
+        r = 0
+        for c, (f1, f2) in zip(self.rigid, self._rigid_frames):
+            if c.type == pin.ContactType.CONTACT_3D:
+                a = pin.getFrameClassicalAcceleration(model, data, f1, pin.LOCAL_WORLD_ALIGNED).linear
+                if f2 is not None:
+                    a = a - pin.getFrameClassicalAcceleration(model, data, f2, pin.LOCAL_WORLD_ALIGNED).linear
+                out[r : r + 3] = a
+                r += 3
+            else:  # welded frame: body-fixed spatial acceleration at a = 0
+                out[r : r + 6] = pin.getFrameAcceleration(model, data, f1, pin.LOCAL).vector
+                r += 6
+        for p in self.planes:
+            out[r] = p.normal @ pin.getFrameClassicalAcceleration(model, data, p.frame_id, pin.LOCAL_WORLD_ALIGNED).linear
+            r += 1
+        return out
+
+    def jacobian_and_drift(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.jacobian(q), self.drift(q, v)
 
     # ---- state completion -----------------------------------------------------------------
     def complete_state(self, q_guess, v_task, a_task, *, tol: float = 1e-13, max_iter: int = 20) -> CompletedState:
@@ -156,19 +180,20 @@ class ConstrainedModel:
             res = self.residual(q)
             if np.max(np.abs(res), initial=0.0) < tol:
                 break
-            J, _ = self.jacobian_and_drift(q, self._zero)
-            q[o] -= np.linalg.solve(J[:, o], res)
-        pos_res = float(np.max(np.abs(self.residual(q)), initial=0.0))
+            q[o] -= np.linalg.solve(self.jacobian(q)[:, o], res)
+        else:
+            res = self.residual(q)
+        pos_res = float(np.max(np.abs(res), initial=0.0))
+        J = self.jacobian(q)
         v = np.zeros(self.model.nv)
         v[t] = v_task
-        J, _ = self.jacobian_and_drift(q, v)  # drift of v would need v complete: recomputed below
         v[o] = -np.linalg.solve(J[:, o], J[:, t] @ v_task)
-        J, drift = self.jacobian_and_drift(q, v)
+        drift = self.drift(q, v)
         a = np.zeros(self.model.nv)
         a[t] = a_task
         a[o] = -np.linalg.solve(J[:, o], J[:, t] @ a_task + drift)
         return CompletedState(
-            q, v, a,
+            q, v, a, J,
             dict(position=pos_res, velocity=float(np.max(np.abs(J @ v), initial=0.0)),
                  acceleration=float(np.max(np.abs(J @ a + drift), initial=0.0))),
         )
@@ -228,26 +253,24 @@ class ConstrainedModel:
 
     def forward_dynamics(self, q, v, tau, forces=()):
         """Accelerations and constraint forces from the KKT system
-        ``[[M, -J^T], [J, 0]] [a; lambda] = [S^T tau - h + J_f^T f; -drift]``."""
+        ``[[M, -J^T], [J, 0]] [a; lambda] = [S^T tau - h + J_f^T f; -drift]``. Dependent
+        constraint rows (e.g. the out-of-plane row of a planar loop) are reduced first; their
+        forces are then the minimum-norm ones."""
         model, data = self.model, self.data
         J, drift = self.jacobian_and_drift(q, v)
         M = pin.crba(model, data, q)
         M = np.triu(M) + np.triu(M, 1).T
         rhs_dyn = -self.bias(q, v, self._zero, forces)
         rhs_dyn[self.actuated_v] += tau
+        U = None
+        if J.shape[0]:
+            u, sv, vt = np.linalg.svd(J, full_matrices=False)
+            rank = int(np.sum(sv > 1e-12 * sv[0]))
+            if rank < J.shape[0]:
+                U = u[:, :rank]
+                J, drift = sv[:rank, None] * vt[:rank], U.T @ drift
         m = J.shape[0]
         kkt = np.block([[M, -J.T], [J, np.zeros((m, m))]])
         sol = np.linalg.solve(kkt, np.concatenate([rhs_dyn, -drift]))
-        return sol[: model.nv], sol[model.nv :]
-
-
-def _point_classical_acceleration(model, data, joint_id: int, placement: pin.SE3) -> np.ndarray:
-    """World-frame classical acceleration of the point ``placement`` on joint ``joint_id`` from
-    ``data.v``/``data.a`` (after ``forwardKinematics``); zero for the world (joint 0)."""
-    if joint_id == 0:
-        return placement.translation * 0.0
-    oMi = data.oMi[joint_id]
-    v = placement.actInv(data.v[joint_id])
-    a = placement.actInv(data.a[joint_id])
-    R = (oMi * placement).rotation
-    return R @ (a.linear + np.cross(v.angular, v.linear))
+        lam = sol[model.nv :]
+        return sol[: model.nv], (lam if U is None else U @ lam)

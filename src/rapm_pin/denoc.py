@@ -302,3 +302,28 @@ def body_jacobian_rates(blocks: NOCBlocks, J_theta, J_theta_dot, A, A_dot) -> np
         blocks.body_twist_rates(J_theta[:, :, j], J_theta_dot[:, :, j], A[:, :, j], A_dot[:, :, j]) for j in range(n)
     ]
     return np.stack(cols, -1)
+
+
+# ---------------------------------------------------------------------------------------
+# Joint reactions: loop forces at M_i from the chains' Newton-Euler equations
+# ---------------------------------------------------------------------------------------
+def loop_forces(mech: Mechanism, r: DeNOCResult) -> np.ndarray:
+    """``(N, 6, 3)``: force of coupler ``i`` on the end effector at ``M_i`` (in ``{S}``).
+
+    Per chain, the coupler's Newton-Euler equations give its end forces up to their axial
+    difference (no axial inertia, Eq. 14), which the crank's shaft equation with ``tau_i`` fixes.
+    """
+    ck = r.chains
+    I, m = body_inertias(mech, ck)
+    h = inertia_wrenches(I, m, r.twists, r.twist_rates)  # (N, 13, 6)
+    L = mech.coupler_length[:, None]
+    x = ck.SM / L
+    h_cpl = h[:, 1:12:2]
+    F_c = h_cpl[..., 3:] - mech.coupler_mass[:, None] * mech.gravity  # f_S + f_M
+    u_perp = (2.0 / L) * np.cross(h_cpl[..., :3], x)  # (f_M - f_S) perpendicular to the rod
+    # crank about its shaft: Z_C . h_crank = tau - Z_C . (GS x f_S),  f_S = (F_c - u_perp - mu x)/2
+    h_ax = np.einsum("ki,nki->nk", mech.Z_C, h[:, 0:12:2, :3])
+    zc_gs = np.cross(mech.Z_C, ck.GS)  # Z_C . (GS x y) = (Z_C x GS) . y
+    mu = (np.einsum("nki,nki->nk", zc_gs, F_c - u_perp) - 2.0 * (r.tau - h_ax)) / np.einsum("nki,nki->nk", zc_gs, x)
+    f_M = 0.5 * (F_c + u_perp + mu[..., None] * x)  # force of the end effector on the coupler
+    return -f_M

@@ -112,8 +112,7 @@ class PinocchioRAPM:
                     f"sample {n + sample_offset}: all chains: the Pinocchio constraints do not close "
                     f"(residual {st.residuals['position']:.3e} m)"
                 )
-            J, _ = cm.jacobian_and_drift(st.q, st.v)
-            tau[n], lam[n], res = cm.inverse_dynamics(st.q, st.v, st.a, [(self.bite_frame, f[n])], J=J)
+            tau[n], lam[n], res = cm.inverse_dynamics(st.q, st.v, st.a, [(self.bite_frame, f[n])], J=st.J)
             th[n], thd[n], thdd[n] = st.q[crank_q], st.v[self.crank_v], st.a[self.crank_v]
             for k in ("position", "velocity", "acceleration"):
                 worst[k] = max(worst[k], st.residuals[k])

@@ -1,0 +1,111 @@
+"""Meshcat views of the mechanism: poses, animations and self-contained HTML exports.
+
+The tree configuration of a pose closes every loop (closed-form inverse kinematics), so the
+couplers visibly meet the mandible at ``M_i``. ``initViewer(open=False)`` starts a meshcat
+server subprocess; ``RapmViewer.close()`` stops it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .mechanism import Mechanism
+from .urdf import urdf_string
+
+
+class RapmViewer:
+    """A meshcat viewer of one mechanism."""
+
+    def __init__(self, mech: Mechanism, *, zmq_url: str | None = None, open: bool = False):
+        from pinocchio.visualize import MeshcatVisualizer
+
+        from .pinocchio_model import PinocchioRAPM, build_model
+
+        self.mech = mech
+        self.model = build_model(mech)
+        self.visual_model = pin.buildGeomFromUrdfString(self.model, urdf_string(mech), pin.GeometryType.VISUAL)
+        self.pinocchio = PinocchioRAPM(mech, self.model)
+        self.viz = MeshcatVisualizer(self.model, self.visual_model, self.visual_model)
+        self.viz.initViewer(open=open, zmq_url=zmq_url)
+        self.viz.loadViewerModel(rootNodeName="rapm")
+        self.viz.setBackgroundColor("white")
+        self.set_camera()
+
+    @property
+    def url(self) -> str:
+        return self.viz.viewer.url()
+
+    def set_camera(self) -> None:
+        """A front-left view of the mandible, about 0.35 m away."""
+        self.viz.viewer["/Cameras/default"].set_transform(_translation([0.0, 0.0, 0.0]))
+        self.viz.viewer["/Cameras/default/rotated/<object>"].set_property("position", [0.25, 0.18, 0.2])
+
+    def configurations(self, q_EE) -> np.ndarray:
+        """Tree configurations ``(N, nq)`` for task poses ``(N, 4)`` (or one ``(4,)``)."""
+        return self.pinocchio.seed_configuration(np.atleast_2d(np.asarray(q_EE, float)))
+
+    def show(self, q_EE) -> None:
+        """Display one pose ``q_EE = [X, Y, alpha, beta]``."""
+        self.viz.display(self.configurations(q_EE)[0])
+
+    def animate(self, q_EE: np.ndarray, fps: float = 30.0, *, play: bool = True, repetitions: int = 1) -> None:
+        """Record the poses ``q_EE (N, 4)`` as a meshcat animation at ``fps`` frames per second."""
+        from meshcat.animation import Animation
+
+        anim = Animation(default_framerate=fps)
+        viewer = self.viz.viewer
+        try:
+            for k, qt in enumerate(self.configurations(q_EE)):
+                with anim.at_frame(viewer, k) as frame:
+                    self.viz.viewer = frame  # updatePlacements writes into the animation frame
+                    self.viz.display(qt)
+        finally:
+            self.viz.viewer = viewer
+        viewer.set_animation(anim, play=play, repetitions=repetitions)
+
+    def static_html(self) -> str:
+        """The current scene (and animation) as one self-contained HTML page."""
+        return self.viz.viewer.static_html()
+
+    def close(self) -> None:
+        """Stop the meshcat server subprocess this viewer started (if any)."""
+        window = self.viz.viewer.window
+        proc = getattr(window, "server_proc", None)
+        if proc is not None and proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=5)
+            except Exception:  # pragma: no cover - a server that ignores SIGTERM
+                proc.kill()
+                proc.wait(timeout=5)
+
+    def __enter__(self) -> "RapmViewer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _translation(p) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, 3] = p
+    return T
+
+
+def show(mech: Mechanism, q_EE, viewer: RapmViewer | None = None, *, open: bool = False) -> RapmViewer:
+    """Display ``mech`` at the pose ``q_EE`` in a (new or given) meshcat viewer."""
+    viewer = viewer or RapmViewer(mech, open=open)
+    viewer.show(q_EE)
+    return viewer
+
+
+def scene_commands(html: str) -> list[dict]:
+    """Decode the meshcat commands embedded in a ``static_html`` page (msgpack, base64)."""
+    import base64
+    import re
+
+    import umsgpack
+
+    blobs = re.findall(r'data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"', html)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]

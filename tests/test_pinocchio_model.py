@@ -1,0 +1,199 @@
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import rapm_pin as rp
+from rapm_pin import denoc as D
+from rapm_pin import kinematics as K
+from rapm_pin.pinocchio_model import PinocchioRAPM
+
+from conftest import assert_rel, random_feasible_poses
+
+
+@pytest.fixture(scope="module")
+def pmodel(mech):
+    return PinocchioRAPM.from_mechanism(mech)
+
+
+@pytest.fixture(scope="module")
+def pin_sols(mech, traj):
+    return {cp: rp.inverse_dynamics(mech, traj, method="pinocchio", counterpart=cp) for cp in (False, True)}
+
+
+@pytest.fixture(scope="module")
+def denoc_sols(mech, traj):
+    return {cp: rp.inverse_dynamics(mech, traj, method="denoc", counterpart=cp) for cp in (False, True)}
+
+
+@pytest.mark.parametrize("counterpart", [False, True])
+def test_pinocchio_layer_agrees_with_denoc(pin_sols, denoc_sols, counterpart):
+    p, d = pin_sols[counterpart], denoc_sols[counterpart]
+    assert_rel(p.tau, d.tau, 1e-8, "tau")
+    for name in ("theta", "theta_d", "theta_dd"):
+        assert_rel(getattr(p, name), getattr(d, name), 1e-8, name)
+    if not counterpart:
+        assert_rel(p.hkp_force, d.hkp_force, 1e-8, "hkp")
+    assert p.loop_forces.shape == (len(p.t), 6, 3)
+
+
+def test_loop_forces_agree_with_the_chain_equations(mech, traj, pin_sols):
+    r = D.solve(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    assert_rel(pin_sols[False].loop_forces, D.loop_forces(mech, r), 1e-8, "loop forces")
+
+
+def test_state_completion_residuals(pmodel, mech, traj):
+    res = pmodel.inverse_dynamics(traj.q[::97], traj.qd[::97], traj.qdd[::97], traj.bite_force[::97])
+    assert res.residuals["position"] < 1e-12
+    assert res.residuals["velocity"] < 1e-12
+    assert res.residuals["acceleration"] < 1e-9
+    assert res.residuals["dynamics"] < 1e-9
+
+
+def test_constraint_jacobian_against_finite_differences(pmodel, mech):
+    q = random_feasible_poses(mech, 1, seed=21)
+    cm = pmodel.rapm
+    qt = pmodel.seed_configuration(q)[0]
+    J = cm.jacobian(qt)
+    h = 1e-6
+    fd = np.column_stack([(cm.residual(qt + h * e) - cm.residual(qt - h * e)) / (2 * h) for e in np.eye(24)])
+    assert J.shape == (20, 24)
+    assert_rel(J, fd, 1e-7, "J_c")
+
+
+def test_drift_against_finite_differences(pmodel, mech, traj):
+    cm = pmodel.rapm
+    n = 2345
+    st = cm.complete_state(pmodel.seed_configuration(traj.q[n : n + 1])[0], traj.qd[n], traj.qdd[n])
+    h = 1e-6
+    Jdot_v = (cm.jacobian(st.q + h * st.v) @ st.v - cm.jacobian(st.q - h * st.v) @ st.v) / (2 * h)
+    assert_rel(cm.drift(st.q, st.v), Jdot_v, 1e-6, "drift")
+
+
+def test_loop_frames_agree_with_kinematics(pmodel, mech):
+    q = random_feasible_poses(mech, 30, seed=22)
+    model, data = pmodel.model, pmodel.model.createData()
+    ck = K.chain_kinematics(mech, K.ee_motion(mech, q))
+    for n, qt in enumerate(pmodel.seed_configuration(q)):
+        assert np.max(np.abs(pmodel.rapm.residual(qt))) < 1e-14
+        pin.framesForwardKinematics(model, data, qt)
+        for k, c in enumerate(mech.chains):
+            tip = data.oMf[model.getFrameId(f"{c.name}_M_coupler", pin.BODY)].translation
+            np.testing.assert_allclose(tip, mech.G[k] + ck.GS[n, k] + ck.SM[n, k], atol=1e-14)
+
+
+def test_forward_dynamics_reproduces_the_task_acceleration(pmodel, mech, traj):
+    for cp in (False, True):
+        cm = pmodel.free if cp else pmodel.rapm
+        for n in (120, 777, 2100, 3999):
+            if cp:
+                m = K.ee_motion(mech, traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1])
+                x, xd, xdd = m.x6, m.x6_d, m.x6_dd
+            else:
+                x, xd, xdd = traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1]
+            r = pmodel.inverse_dynamics(x, xd, xdd, traj.bite_force[n : n + 1], counterpart=cp)
+            st = cm.complete_state(pmodel.seed_configuration(x, six_dof=cp)[0], xd[0], xdd[0])
+            a, lam = pmodel.forward_dynamics(st.q, st.v, r.tau[0], traj.bite_force[n], counterpart=cp)
+            assert_rel(a[cm.task_v], xdd[0], 1e-8, f"qdd_EE (counterpart={cp}, sample {n})")
+            assert_rel(a, st.a, 1e-8, "tree accelerations")
+            if not cp:
+                assert_rel(lam[-2:], r.hkp_force[0], 1e-8, "HKP forces")
+
+
+# ---------------------------------------------------------------------------------------
+# The generic layer on other mechanisms
+# ---------------------------------------------------------------------------------------
+def _rod_inertia(m, length):
+    return pin.Inertia(m, np.array([length / 2, 0, 0]), np.diag([0.0, m * length**2 / 12, m * length**2 / 12]))
+
+
+def test_parallelogram_four_bar_with_two_motors():
+    """Hand-derived: a parallelogram whose coupler only translates; both cranks turn by phi, so
+    tau_1 + tau_2 = (2 m l^2/3 + m_c l^2) phi_dd + (m + m_c) g l cos(phi), and the minimum-norm
+    split is half each."""
+    from rapm_pin.constrained_dynamics import ConstrainedModel
+
+    l, d, m, mc, g = 0.3, 0.5, 1.2, 0.7, 9.81
+    model = pin.Model()
+    model.gravity.linear = np.array([0.0, -g, 0.0])
+    j1 = model.addJoint(0, pin.JointModelRZ(), pin.SE3.Identity(), "crank1")
+    model.appendBodyToJoint(j1, _rod_inertia(m, l), pin.SE3.Identity())
+    jc = model.addJoint(j1, pin.JointModelRZ(), pin.SE3(np.eye(3), np.array([l, 0, 0])), "coupler")
+    model.appendBodyToJoint(jc, _rod_inertia(mc, d), pin.SE3.Identity())
+    j2 = model.addJoint(0, pin.JointModelRZ(), pin.SE3(np.eye(3), np.array([d, 0, 0])), "crank2")
+    model.appendBodyToJoint(j2, _rod_inertia(m, l), pin.SE3.Identity())
+    loop = pin.RigidConstraintModel(pin.ContactType.CONTACT_3D, model, jc, pin.SE3(np.eye(3), np.array([d, 0, 0])),
+                                    j2, pin.SE3(np.eye(3), np.array([l, 0, 0])), pin.LOCAL_WORLD_ALIGNED)
+    cm = ConstrainedModel(model, [loop], [], ["crank1", "crank2"])
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        phi, phid, phidd = rng.uniform(-2, 2, 3)
+        q = np.array([phi, -phi, phi])
+        v = np.array([phid, -phid, phid])
+        a = np.array([phidd, -phidd, phidd])
+        assert np.max(np.abs(cm.residual(q))) < 1e-15
+        J, drift = cm.jacobian_and_drift(q, v)
+        assert np.max(np.abs(J @ a + drift)) < 1e-12
+        tau, lam, res = cm.inverse_dynamics(q, v, a)
+        total = (2 * m * l**2 / 3 + mc * l**2) * phidd + (m + mc) * g * l * np.cos(phi)
+        np.testing.assert_allclose(tau, [total / 2, total / 2], rtol=1e-12, atol=1e-12)
+        assert res < 1e-12
+        a_fd, _ = cm.forward_dynamics(q, v, tau)
+        np.testing.assert_allclose(a_fd, a, rtol=1e-9, atol=1e-9)
+
+
+def _erd_urdf(relative):
+    from importlib.metadata import distribution
+
+    return str(distribution("example-robot-data").locate_file(f"cmeel.prefix/share/example-robot-data/robots/{relative}"))
+
+
+@pytest.fixture(scope="module")
+def panda():
+    return pin.buildModelFromUrdf(_erd_urdf("panda_description/urdf/panda.urdf"))
+
+
+def test_generic_layer_reduces_to_rnea_without_constraints(panda):
+    from rapm_pin.constrained_dynamics import ConstrainedModel
+
+    names = [panda.names[j] for j in range(1, panda.njoints)]
+    cm = ConstrainedModel(panda, [], [], names)
+    rng = np.random.default_rng(4)
+    data = panda.createData()
+    for _ in range(5):
+        q = pin.randomConfiguration(panda)
+        v, a = rng.standard_normal(panda.nv), rng.standard_normal(panda.nv)
+        tau, lam, res = cm.inverse_dynamics(q, v, a)
+        np.testing.assert_allclose(tau, pin.rnea(panda, data, q, v, a), rtol=1e-12, atol=1e-12)
+        assert lam.size == 0
+
+
+def test_generic_layer_with_the_hand_welded_to_the_world(panda):
+    from rapm_pin.constrained_dynamics import ConstrainedModel
+
+    data = panda.createData()
+    q0 = pin.neutral(panda)
+    q0[:7] = [0.3, -0.4, 0.2, -1.9, 0.1, 1.6, 0.5]
+    hand = panda.getFrameId("panda_hand")
+    frame = panda.frames[hand]
+    pin.framesForwardKinematics(panda, data, q0)
+    weld = pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, panda, frame.parentJoint, frame.placement, 0,
+                                    data.oMf[hand].copy(), pin.LOCAL)
+    names = [panda.names[j] for j in range(1, panda.njoints)]
+    cm = ConstrainedModel(panda, [weld], [], names)
+    assert np.max(np.abs(cm.residual(q0))) < 1e-12
+    J = cm.jacobian(q0)
+    N = cm.null_space_basis(J)
+    assert N.shape == (panda.nv, panda.nv - 6)
+    rng = np.random.default_rng(5)
+    v = N @ rng.standard_normal(N.shape[1])
+    drift = cm.drift(q0, v)
+    a = N @ rng.standard_normal(N.shape[1]) - np.linalg.pinv(J) @ drift
+    tau, lam, res = cm.inverse_dynamics(q0, v, a)
+    assert res < 1e-10
+    a_fd, lam_fd = cm.forward_dynamics(q0, v, tau)
+    np.testing.assert_allclose(a_fd, a, rtol=1e-8, atol=1e-8)
+    np.testing.assert_allclose(lam_fd, lam, rtol=1e-8, atol=1e-8)
+    # the minimum-norm torques are orthogonal to the internal (null-space) torques
+    SN = N[cm.actuated_v]
+    assert np.linalg.norm(tau) <= np.linalg.norm(pin.rnea(panda, data, q0, v, a)) + 1e-12
+    assert np.allclose(tau, SN @ np.linalg.lstsq(SN, tau, rcond=None)[0], atol=1e-10)
