@@ -108,8 +108,18 @@
       <inertia ixx="0.0006" ixy="0" ixz="1.5e-05" iyy="0.0003" iyz="0" izz="0.0007"/>
     </inertial>
     <visual>
-      <origin xyz="0.02 0 0" rpy="0 0 0"/>
-      <geometry><box size="0.07 0.11 0.02"/></geometry>
+      <origin xyz="0.046 0.021 -0.006" rpy="2.2538440902936223 -1.2120256565243244 3.141592653589793"/>
+      <geometry><cylinder radius="0.0045" length="0.05414794548272354"/></geometry>
+      <material name="bone"/>
+    </visual>
+    <visual>
+      <origin xyz="0.004 0.052 -0.014" rpy="2.7754060933845137 -1.4940244355251187 3.141592653589793"/>
+      <geometry><cylinder radius="0.0045" length="0.055856960175075764"/></geometry>
+      <material name="bone"/>
+    </visual>
+    <visual>
+      <origin xyz="-0.024 0.06699999999999999 0.0109075" rpy="-0.18323207472936576 -0.0741922879836339 0"/>
+      <geometry><cylinder radius="0.0045" length="0.05488218495103853"/></geometry>
       <material name="bone"/>
     </visual>
     <visual>
@@ -118,8 +128,18 @@
       <material name="bone"/>
     </visual>
     <visual>
-      <origin xyz="-0.013 0.036 0.0169075" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.003" length="0.045"/></geometry>
+      <origin xyz="0.046 -0.021 -0.006" rpy="-2.2538440902936223 -1.2120256565243244 3.141592653589793"/>
+      <geometry><cylinder radius="0.0045" length="0.05414794548272354"/></geometry>
+      <material name="bone"/>
+    </visual>
+    <visual>
+      <origin xyz="0.004 -0.052 -0.014" rpy="-2.7754060933845137 -1.4940244355251187 3.141592653589793"/>
+      <geometry><cylinder radius="0.0045" length="0.055856960175075764"/></geometry>
+      <material name="bone"/>
+    </visual>
+    <visual>
+      <origin xyz="-0.024 -0.06699999999999999 0.0109075" rpy="0.18323207472936576 -0.0741922879836339 0"/>
+      <geometry><cylinder radius="0.0045" length="0.05488218495103853"/></geometry>
       <material name="bone"/>
     </visual>
     <visual>
@@ -128,13 +148,8 @@
       <material name="bone"/>
     </visual>
     <visual>
-      <origin xyz="-0.013 -0.036 0.0169075" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.003" length="0.045"/></geometry>
-      <material name="bone"/>
-    </visual>
-    <visual>
       <origin xyz="0.068 0 0.012" rpy="0 0 0"/>
-      <geometry><sphere radius="0.003"/></geometry>
+      <geometry><sphere radius="0.004"/></geometry>
       <material name="bone"/>
     </visual>
     <visual>

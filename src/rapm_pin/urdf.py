@@ -58,6 +58,18 @@ def _visual(geometry: str, xyz=(0.0, 0.0, 0.0), R=None, material: str = "grey") 
 _ALONG_X = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # cylinder z -> x
 
 
+def _rod_visual(a, b, radius: float, material: str) -> str:
+    """A cylinder from point ``a`` to point ``b`` (same frame)."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    d = b - a
+    length = float(np.linalg.norm(d))
+    z = d / length
+    x = np.cross([0.0, 1.0, 0.0], z) if abs(z[1]) < 0.9 else np.cross([1.0, 0.0, 0.0], z)
+    x /= np.linalg.norm(x)
+    R = np.column_stack([x, np.cross(z, x), z])
+    return _visual(f'<cylinder radius="{_f(radius)}" length="{_f(length)}"/>', 0.5 * (a + b), R, material)
+
+
 def _link(name: str, body: str = "") -> str:
     return f'  <link name="{escape(name)}">\n{body}  </link>\n'
 
@@ -116,11 +128,16 @@ def urdf_string(mech: Mechanism, name: str = "rapm") -> str:
         parent = child
 
     body = _inertial(ee.mass, ee.com_inertia)
-    body += _visual('<box size="0.07 0.11 0.02"/>', [0.02, 0.0, 0.0], None, "bone")
+    # a U-shaped mandible: chin, two bodies, two rami up to the condyles
+    chin = np.array([ee.incisor[0] - 0.006, 0.0, ee.incisor[2] - 0.012])
     for T in mech.hkp.condyles:
+        s = np.sign(T[1])
+        molar = np.array([0.03, s * 0.042, -0.012])
+        angle = np.array([T[0] + 0.004, s * (abs(T[1]) - 0.01), -0.016])
+        for a, b in ((chin, molar), (molar, angle), (angle, T - [0, 0, r_ball])):
+            body += _rod_visual(a, b, 0.0045, "bone")
         body += _visual(f'<sphere radius="{_f(r_ball)}"/>', T, None, "bone")
-        body += _visual('<cylinder radius="0.003" length="0.045"/>', 0.5 * T + [0, 0, -0.004], None, "bone")
-    body += _visual('<sphere radius="0.003"/>', ee.incisor, None, "bone")
+    body += _visual('<sphere radius="0.004"/>', ee.incisor, None, "bone")
     for c in mech.chains:
         body += _visual('<sphere radius="0.0025"/>', c.M, None, "joint")
     out.append(_link("mandible", body))

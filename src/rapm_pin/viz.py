@@ -37,9 +37,13 @@ class RapmViewer:
         return self.viz.viewer.url()
 
     def set_camera(self) -> None:
-        """A front-left view of the mandible, about 0.35 m away."""
-        self.viz.viewer["/Cameras/default"].set_transform(_translation([0.0, 0.0, 0.0]))
-        self.viz.viewer["/Cameras/default/rotated/<object>"].set_property("position", [0.25, 0.18, 0.2])
+        """A front-left view of the mandible from about 0.25 m, without grid and axes."""
+        viewer = self.viz.viewer
+        viewer["/Grid"].set_property("visible", False)
+        viewer["/Axes"].set_property("visible", False)
+        viewer["/Cameras/default"].set_transform(_translation([0.0, 0.0, 0.03]))
+        # meshcat's camera frame is Y-up: [x, z, -y] of {S}
+        viewer["/Cameras/default/rotated/<object>"].set_property("position", [0.2, 0.07, -0.13])
 
     def configurations(self, q_EE) -> np.ndarray:
         """Tree configurations ``(N, nq)`` for task poses ``(N, 4)`` (or one ``(4,)``)."""

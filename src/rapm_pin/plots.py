@@ -1,0 +1,98 @@
+"""PNG plots of solutions (matplotlib, Agg backend; every figure is written atomically)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .io import atomic_write
+
+
+def _figure(rows: int = 1, cols: int = 1, height: float = 3.2, width: float = 9.0):
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(rows, cols, figsize=(width, height * rows), squeeze=False, sharex=True)
+    return fig, axes[:, 0] if cols == 1 else axes
+
+
+def _save(fig, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    atomic_write(Path(path), lambda p: fig.savefig(p, dpi=110, format="png"))
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_torques(path: Path, t: np.ndarray, series: dict[str, np.ndarray], names) -> Path:
+    """Torques over time per chain; one panel per entry of ``series`` (e.g. RAPM and 6RSS)."""
+    fig, axes = _figure(len(series))
+    for ax, (label, tau) in zip(axes, series.items()):
+        for k, name in enumerate(names):
+            ax.plot(t, tau[:, k], lw=1.0, label=name)
+        ax.set_ylabel("torque (N m)")
+        ax.set_title(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(ncol=3, fontsize=8)
+    axes[-1].set_xlabel("t (s)")
+    return _save(fig, path)
+
+
+def plot_differences(path: Path, t: np.ndarray, reference: np.ndarray, others: dict[str, np.ndarray], names,
+                     title: str = "torque differences") -> Path:
+    """``other - reference`` per chain, one panel per other method (the paper's Fig. 4)."""
+    fig, axes = _figure(len(others))
+    for ax, (label, tau) in zip(axes, others.items()):
+        for k, name in enumerate(names):
+            ax.plot(t, tau[:, k] - reference[:, k], lw=0.8, label=name)
+        ax.set_ylabel("difference (N m)")
+        ax.set_title(f"{title}: {label}")
+        ax.grid(alpha=0.3)
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(0, 0))
+    axes[0].legend(ncol=3, fontsize=8)
+    axes[-1].set_xlabel("t (s)")
+    return _save(fig, path)
+
+
+def plot_hkp(path: Path, t: np.ndarray, hkp: np.ndarray) -> Path:
+    fig, axes = _figure(1)
+    axes[0].plot(t, hkp[:, 0], label="left condyle")
+    axes[0].plot(t, hkp[:, 1], label="right condyle")
+    axes[0].axhline(0.0, color="k", lw=0.6)
+    axes[0].set_ylabel("normal force (N), + along n")
+    axes[0].set_xlabel("t (s)")
+    axes[0].legend()
+    axes[0].grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_pose(path: Path, t: np.ndarray, x6: np.ndarray) -> Path:
+    """``q_EE`` and the parasitic ``Z, gamma`` (mm, deg)."""
+    fig, axes = _figure(2)
+    for k, name in ((0, "X"), (1, "Y"), (2, "Z (parasitic)")):
+        axes[0].plot(t, x6[:, k] * 1e3, label=name, ls="--" if k == 2 else "-")
+    axes[0].set_ylabel("position (mm)")
+    for k, name in ((3, "alpha"), (4, "beta"), (5, "gamma (parasitic)")):
+        axes[1].plot(t, np.degrees(x6[:, k]), label=name, ls="--" if k == 5 else "-")
+    axes[1].set_ylabel("angle (deg)")
+    axes[1].set_xlabel("t (s)")
+    for ax in axes:
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_bite_force(path: Path, t: np.ndarray, f: np.ndarray) -> Path:
+    fig, axes = _figure(1)
+    for k, name in enumerate(("Fx", "Fy", "Fz")):
+        axes[0].plot(t, f[:, k], label=name)
+    axes[0].plot(t, np.linalg.norm(f, axis=1), "k", lw=0.8, label="|F|")
+    axes[0].set_ylabel("bite force on the mandible (N)")
+    axes[0].set_xlabel("t (s)")
+    axes[0].legend(fontsize=8)
+    axes[0].grid(alpha=0.3)
+    return _save(fig, path)
