@@ -21,12 +21,23 @@ def sols(mech, traj):
     }
 
 
-def _result(mech, t, counterpart=False):
+def _result(mech, t, counterpart=False, solver=D.solve_blocks):
     tr = reference_trajectory_at(np.atleast_1d(t))
     if counterpart:
         m = K.ee_motion(mech, tr.q, tr.qd, tr.qdd)
-        return D.solve(mech, m.x6, m.x6_d, m.x6_dd, tr.bite_force, counterpart=True)
-    return D.solve(mech, tr.q, tr.qd, tr.qdd, tr.bite_force)
+        return solver(mech, m.x6, m.x6_d, m.x6_dd, tr.bite_force, counterpart=True)
+    return solver(mech, tr.q, tr.qd, tr.qdd, tr.bite_force)
+
+
+@pytest.mark.parametrize("counterpart", [False, True])
+def test_fast_path_equals_the_paper_matrices(mech, traj, counterpart):
+    """The body-by-body projection gives the torques of the explicit T_h, T_d blocks to 1e-12."""
+    t = traj.t[::7]
+    fast, ref = _result(mech, t, counterpart, D.solve), _result(mech, t, counterpart, D.solve_blocks)
+    assert_rel(fast.tau, ref.tau, 1e-12, "tau")
+    if not counterpart:
+        assert_rel(fast.hkp_force, ref.hkp_force, 1e-12, "hkp")
+        assert_rel(fast.R, ref.R, 1e-12, "R")
 
 
 @pytest.mark.parametrize("counterpart", [False, True])
@@ -68,7 +79,7 @@ def test_rapm_needs_no_more_torque_than_6rss(sols, mech, traj):
     t_rapm, t_6rss = sols[("denoc", False)].tau, sols[("denoc", True)].tau
     assert np.all(np.linalg.norm(t_rapm, axis=1) <= np.linalg.norm(t_6rss, axis=1) * (1 + 1e-12))
     # the 6RSS torques also satisfy the RAPM's four equations J_theta1^T tau = R
-    r = D.solve(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    r = D.solve_blocks(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
     lhs = np.einsum("nki,nk->ni", r.chains.J_theta1, t_6rss)
     assert_rel(lhs, r.R, 1e-12, "J_theta1^T tau_6RSS = R")
     assert_rel(np.einsum("nki,nk->ni", r.chains.J_theta1, r.tau), r.R, 1e-12, "J_theta1^T tau = R")
@@ -95,8 +106,7 @@ def test_energy_derivative_matches_finite_difference_in_time(mech):
         tr = reference_trajectory_at(t)
         lt = L.lagrange_terms(mech, tr.q, tr.qd, np.zeros((len(t), 3)))
         kin = 0.5 * np.einsum("ni,nij,nj->n", tr.qd, lt.M_q, tr.qd)
-        r = D.solve(mech, tr.q, tr.qd, tr.qdd, np.zeros((len(t), 3)))
-        return kin, r
+        return kin, None
     kin_fd = time_derivative(lambda t: energy(t)[0], T_CHECK)
     tr = reference_trajectory_at(T_CHECK)
     lt = L.lagrange_terms(mech, tr.q, tr.qd, np.zeros((len(T_CHECK), 3)))
@@ -143,8 +153,8 @@ def test_dense_matrices_match_the_block_forms(mech):
 
 
 def test_end_effector_newton_euler_closes_with_hkp_and_loop_forces(mech, traj):
-    r = D.solve(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
-    f_loop = D.loop_forces(mech, r)  # on the end effector at M_i
+    r = D.solve_blocks(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    f_loop = D.loop_forces(mech, r.chains, r.tau)  # on the end effector at M_i
     ck = r.chains
     I, m = D.body_inertias(mech, ck)
     h_ee = D.inertia_wrenches(I, m, r.twists, r.twist_rates)[:, D.EE]

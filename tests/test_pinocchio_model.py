@@ -38,7 +38,7 @@ def test_pinocchio_layer_agrees_with_denoc(pin_sols, denoc_sols, counterpart):
 
 def test_loop_forces_agree_with_the_chain_equations(mech, traj, pin_sols):
     r = D.solve(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
-    assert_rel(pin_sols[False].loop_forces, D.loop_forces(mech, r), 1e-8, "loop forces")
+    assert_rel(pin_sols[False].loop_forces, D.loop_forces(mech, r.chains, r.tau), 1e-8, "loop forces")
 
 
 def test_state_completion_residuals(pmodel, mech, traj):

@@ -109,28 +109,37 @@ class ConstrainedModel:
     # ---- constraint level quantities from Pinocchio --------------------------------------
     def residual(self, q: np.ndarray) -> np.ndarray:
         """Position-level constraint residual (m; rad for the rotation part of 6-D welds)."""
-        model, data = self.model, self.data
-        pin.forwardKinematics(model, data, q)
-        pin.updateFramePlacements(model, data)
-        out = []
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
         for c, cd in zip(self.rigid, self.rigid_data):
-            c.calc(model, data, cd)
-            if c.type == pin.ContactType.CONTACT_3D:
-                out.append(cd.oMc1.translation - cd.oMc2.translation)
-            else:
-                out.append(pin.log6(c.joint2_placement.inverse() * cd.oMc1).vector)
-        for p in self.planes:
-            out.append([p.normal @ data.oMf[p.frame_id].translation - p.offset])
-        return np.concatenate(out) if out else np.zeros(0)
+            c.calc(self.model, self.data, cd)
+        return self._residual_from_data()
 
-    def jacobian(self, q: np.ndarray) -> np.ndarray:
+    def _residual_from_data(self) -> np.ndarray:
+        """The residual at the placements in ``data`` (after the constraints' ``calc``)."""
+        out = np.empty(self.n_rows)
+        r = 0
+        for c, cd in zip(self.rigid, self.rigid_data):
+            if c.type == pin.ContactType.CONTACT_3D:
+                out[r : r + 3] = cd.oMc1.translation - cd.oMc2.translation
+                r += 3
+            else:
+                out[r : r + 6] = pin.log6(c.joint2_placement.inverse() * cd.oMc1).vector
+                r += 6
+        for p in self.planes:
+            out[r] = p.normal @ self.data.oMf[p.frame_id].translation - p.offset
+            r += 1
+        return out
+
+    def jacobian(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``J_c (m, nv)`` from Pinocchio. Order matters in Pinocchio 4.1:
         ``computeJointJacobians`` (which also places the joints) and each constraint's ``calc``
-        must run before ``getConstraintJacobian``, which otherwise returns a stale matrix."""
+        must run before ``getConstraintJacobian``, which otherwise returns a stale matrix.
+        Leaves ``data`` placed at ``q`` (``_residual_from_data`` is then valid)."""
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
-        J = np.empty((self.n_rows, model.nv))
+        J = np.empty((self.n_rows, model.nv)) if out is None else out
         r = 0
         for c, cd in zip(self.rigid, self.rigid_data):
             c.calc(model, data, cd)
@@ -142,12 +151,12 @@ class ConstrainedModel:
             r += 1
         return J
 
-    def drift(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def drift(self, q: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``J_c_dot v (m,)``: the constraint acceleration at zero joint acceleration, from the
         classical accelerations of the constrained points (``J_c a + drift = 0``)."""
         model, data = self.model, self.data
         pin.forwardKinematics(model, data, q, v, self._zero)
-        out = np.empty(self.n_rows)
+        out = np.empty(self.n_rows) if out is None else out
         r = 0
         for c, (f1, f2) in zip(self.rigid, self._rigid_frames):
             if c.type == pin.ContactType.CONTACT_3D:
@@ -216,12 +225,7 @@ class ConstrainedModel:
         """Point forces (world frame, at frame origins) as Pinocchio joint-local ``Force``s."""
         fext = [pin.Force.Zero() for _ in range(self.model.njoints)]
         for frame_id, f in forces:
-            frame = self.model.frames[frame_id]
-            oMi = self.data.oMi[frame.parentJoint]
-            p = self.data.oMf[frame_id].translation
-            f_local = oMi.rotation.T @ f
-            r_local = oMi.rotation.T @ (p - oMi.translation)
-            fext[frame.parentJoint] += pin.Force(f_local, np.cross(r_local, f_local))
+            fext[self.model.frames[frame_id].parentJoint] += self._joint_force(frame_id, f)
         return fext
 
     def bias(self, q, v, a, forces=()) -> np.ndarray:
@@ -274,3 +278,82 @@ class ConstrainedModel:
         sol = np.linalg.solve(kkt, np.concatenate([rhs_dyn, -drift]))
         lam = sol[model.nv :]
         return sol[: model.nv], (lam if U is None else U @ lam)
+
+
+    # ---- many samples: Pinocchio per sample, linear algebra batched -----------------------
+    def batch_inverse_dynamics(self, Q_seed, V_task, A_task, forces=(), *, tol: float = 1e-13):
+        """State completion and minimum-norm inverse dynamics for ``N`` samples.
+
+        ``Q_seed (N, nq)`` are configurations near the constraint manifold (Newton-corrected
+        where their residual exceeds ``tol``), ``V_task, A_task (N, k)`` the task rates;
+        ``forces`` a list of ``(frame_id, F (N, 3))``. Pinocchio is called once per sample and
+        quantity (kinematics + Jacobians, drift, ``rnea``); the solves run on all samples at once.
+        Returns ``tau (N, na)``, ``lambda (N, m)``, the completed ``Q, V, A`` and the residuals.
+        """
+        if self.task_v is None:
+            raise ValueError("batch_inverse_dynamics needs a task selection")
+        model, data = self.model, self.data
+        Q = np.array(Q_seed, dtype=float)
+        N, nv, m = Q.shape[0], model.nv, self.n_rows
+        t, o = self.task_v, self.other_v
+        J = np.empty((N, m, nv))
+        J_f = np.empty((len(forces), N, 3, nv))  # point-force Jacobians (LOCAL_WORLD_ALIGNED)
+        pos_res = np.empty(N)
+        for n in range(N):
+            self.jacobian(Q[n], out=J[n])
+            res = self._residual_from_data()
+            if np.max(np.abs(res), initial=0.0) > tol:  # rare: the seed is off the manifold
+                st = self.complete_state(Q[n], V_task[n], A_task[n], tol=tol)
+                Q[n], J[n] = st.q, st.J
+                res = self.residual(Q[n])
+                self.jacobian(Q[n])
+            pos_res[n] = np.max(np.abs(res), initial=0.0)
+            for i, (frame_id, _) in enumerate(forces):
+                J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+        Jo, Jt = J[:, :, o], J[:, :, t]
+        Jo_inv = np.linalg.inv(Jo)
+        X = Jo_inv @ Jt  # dv_o / dv_t
+        V = np.empty((N, nv))
+        V[:, t] = V_task
+        V[:, o] = -(X @ V_task[..., None])[..., 0]
+        drift = np.empty((N, m))
+        for n in range(N):
+            self.drift(Q[n], V[n], out=drift[n])
+        A = np.empty((N, nv))
+        A[:, t] = A_task
+        A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
+        B = np.empty((N, nv))
+        for n in range(N):
+            B[n] = pin.rnea(model, data, Q[n], V[n], A[n])
+        for i, (_, F) in enumerate(forces):  # M a + h - J_f^T f
+            B -= (np.swapaxes(J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
+        # N = [I; -X] (task rows, other rows); (S N)^T tau = N^T b
+        k = t.size
+        Nb = np.zeros((N, nv, k))
+        Nb[:, t] = np.eye(k)
+        Nb[:, o] = -X
+        SN = Nb[:, self.actuated_v]
+        rhs = (np.swapaxes(Nb, 1, 2) @ B[..., None])[..., 0]
+        G = np.swapaxes(SN, 1, 2) @ SN
+        tau = (SN @ np.linalg.solve(G, rhs[..., None]))[..., 0]
+        R = B.copy()
+        R[:, self.actuated_v] -= tau
+        lam = (np.swapaxes(Jo_inv, 1, 2) @ R[:, o, None])[..., 0]  # J_o^T lambda = R_o
+        dyn = R - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]
+        residuals = dict(
+            position=float(pos_res.max(initial=0.0)),
+            velocity=float(np.abs((J @ V[..., None])[..., 0]).max(initial=0.0)),
+            acceleration=float(np.abs((J @ A[..., None])[..., 0] + drift).max(initial=0.0)),
+            dynamics=float(np.abs(dyn).max(initial=0.0)),
+        )
+        return tau, lam, Q, V, A, residuals
+
+    def _joint_force(self, frame_id: int, f: np.ndarray) -> pin.Force:
+        """A world-frame point force at a frame origin as the parent joint's local ``Force``
+        (``data`` must hold the placements)."""
+        frame = self.model.frames[frame_id]
+        oMi = self.data.oMi[frame.parentJoint]
+        R = oMi.rotation
+        f_local = R.T @ f
+        r_local = R.T @ (self.data.oMf[frame_id].translation - oMi.translation)
+        return pin.Force(f_local, np.cross(r_local, f_local))

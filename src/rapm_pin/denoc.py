@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import batched
 from . import kinematics as K
 from .mechanism import Mechanism, skew
 
@@ -207,7 +208,97 @@ def inertia_wrenches(I: np.ndarray, m: np.ndarray, t: np.ndarray, t_dot: np.ndar
 
 
 # ---------------------------------------------------------------------------------------
-# The solve (Eqs. 34-38)
+# The projection by T^T body by body (the fast path)
+# ---------------------------------------------------------------------------------------
+def crank_axial_inertia(mech: Mechanism) -> np.ndarray:
+    """``(6,)``: ``Z_C^T I_crank Z_C`` (constant: the crank turns about ``Z_C``)."""
+    return np.array([c.crank_inertia[2] for c in mech.chains])
+
+
+def coupler_wrenches(mech: Mechanism, ck: K.ChainKinematics) -> tuple[np.ndarray, np.ndarray]:
+    """``M t_dot + W M t - w^G`` of the couplers (moment about ``E_i``, force), ``(N, 6, 3)`` each.
+
+    With ``omega = S_iM_i x (V_M - V_S) / L^2`` (Eq. 14), ``omega_dot = S_iM_i x (A_M - A_S) / L^2``;
+    both are perpendicular to the rod, so for the inertia ``I (E - x x^T)`` the moment is
+    ``I omega_dot`` and the gyroscopic term vanishes."""
+    L2 = (mech.coupler_length**2)[:, None]
+    omega_d = K.cross(ck.SM, ck.A_M - ck.A_S) / L2
+    n_c = mech.coupler_transverse_inertia[:, None] * omega_d
+    F_c = mech.coupler_mass[:, None] * (0.5 * (ck.A_S + ck.A_M) - mech.gravity)
+    return n_c, F_c
+
+
+def ee_wrench(mech: Mechanism, motion: K.EEMotion, bite_force: np.ndarray) -> np.ndarray:
+    """``(N, 6)``: ``M t_dot + W M t`` of the end effector minus gravity and bite (about ``O_M``)."""
+    R = motion.R
+    I = R @ mech.end_effector.com_inertia @ np.swapaxes(R, -1, -2)
+    w, wd = motion.t_EE[:, :3], motion.t_EE_dot[:, :3]
+    r_b = np.einsum("nij,j->ni", R, mech.end_effector.bite_point)
+    moment = np.einsum("nij,nj->ni", I, wd) + K.cross(w, np.einsum("nij,nj->ni", I, w)) - K.cross(r_b, bite_force)
+    force = mech.end_effector.mass * (motion.t_EE_dot[:, 3:] - mech.gravity) - bite_force
+    return np.concatenate([moment, force], -1)
+
+
+def joint_and_ee_terms(mech: Mechanism, ck: K.ChainKinematics, bite_force: np.ndarray):
+    """``T^T (M t_dot + W M t - w^W)`` split along ``t = T_h T_d theta_d`` (Eqs. 21-23):
+    ``(T_h T_d)^T w = c + K^T W`` with ``c (N, 6)`` the part carried by each chain's own rate
+    (crank, and the coupler through ``D_EE M_1GS``) and ``W (N, 6)`` the wrench reaching the end
+    effector (its own, and the couplers' through ``C_EE``)."""
+    n_c, F_c = coupler_wrenches(mech, ck)
+    L2 = (mech.coupler_length**2)[:, None]
+    nxSM = K.cross(n_c, ck.SM) / L2
+    g_M = nxSM + 0.5 * F_c  # C_EE^T w_coupler = A_EE^T g_M
+    g_S = 0.5 * F_c - nxSM  # D_EE^T w_coupler = M_2GS^T g_S
+    c = crank_axial_inertia(mech) * ck.theta_dd + K.dot(g_S, K.cross(mech.Z_C, ck.GS))
+    W = ee_wrench(mech, ck.motion, bite_force)
+    W[:, :3] += K.cross(ck.r_M, g_M).sum(1)
+    W[:, 3:] += g_M.sum(1)
+    return c, W
+
+
+@dataclass(frozen=True)
+class Result:
+    """Fast-path result: torques, HKP forces and the chain kinematics they came from."""
+
+    tau: np.ndarray
+    hkp_force: np.ndarray | None
+    R: np.ndarray | None
+    chains: K.ChainKinematics
+
+
+def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
+          check: bool = True) -> Result:
+    """DeNOC inverse dynamics, projecting body by body (same equations as ``solve_blocks``).
+
+    RAPM: ``R = J_theta1^T c + A^T W`` (Eq. 37 with ``T = T_h T_d J_theta1`` and
+    ``t_EE = A q_EE_dot``), ``tau = (J_theta1^T)^+ R`` (Eq. 38), and the HKP forces from the 6-D
+    balance ``J_EE^T diag(1/q_GS) (tau - c) = W - W_hkp lambda``. 6RSS: ``tau = c + K^T W``.
+    """
+    f = np.atleast_2d(np.asarray(bite_force, dtype=float))
+    motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
+    ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset)
+    c, W = joint_and_ee_terms(mech, ck, f)
+    if counterpart:  # K^T W = diag(q_GS) J_EE^-T W
+        y = np.linalg.solve(np.swapaxes(ck.J_EE, 1, 2), W[..., None])[..., 0]
+        return Result(c + ck.q_GS * y, None, None, ck)
+    J = ck.J_theta1
+    R = np.einsum("nki,nk->ni", J, c) + np.einsum("nji,nj->ni", motion.A, W)
+    L = ck.gram_chol if ck.gram_chol is not None else batched.cholesky(np.swapaxes(J, 1, 2) @ J)
+    tau = np.einsum("nij,nj->ni", J, batched.cholesky_solve(L, R))
+    rhs = W - np.einsum("nji,nj->ni", ck.J_EE, (tau - c) / ck.q_GS)
+    B = hkp_wrench_basis(mech, motion)  # (N, 6, 2)
+    lam = _solve2(np.swapaxes(B, 1, 2) @ B, np.einsum("nji,nj->ni", B, rhs))
+    return Result(tau, lam, R, ck)
+
+
+def _solve2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Closed-form solve of ``(N, 2, 2)`` systems."""
+    det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
+    return np.stack([A[:, 1, 1] * b[:, 0] - A[:, 0, 1] * b[:, 1], A[:, 0, 0] * b[:, 1] - A[:, 1, 0] * b[:, 0]], -1) / det[:, None]
+
+
+# ---------------------------------------------------------------------------------------
+# The solve with the paper's matrices (Eqs. 34-38)
 # ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class DeNOCResult:
@@ -249,7 +340,7 @@ def hkp_forces(mech: Mechanism, blocks: NOCBlocks, motion: K.EEMotion, tau_6rss:
     return np.linalg.solve(Gt @ G, np.einsum("nij,nj->ni", Gt, tau_6rss - tau)[..., None])[..., 0]
 
 
-def solve(
+def solve_blocks(
     mech: Mechanism,
     x,
     xd,
@@ -260,8 +351,10 @@ def solve(
     sample_offset: int = 0,
     check: bool = True,
 ) -> DeNOCResult:
-    """DeNOC inverse dynamics on samples of the task motion (``x = q_EE``) or, with
-    ``counterpart=True``, of the 6RSS on the 6-D motion (``x = [X, Y, Z, alpha, beta, gamma]``)."""
+    """DeNOC inverse dynamics with the paper's matrices (the straightforward form): ``T_h T_d``
+    by blocks, the system twist and its rate (Eqs. 23-24), ``M t_dot + W M t - w^W`` per body
+    and the projection by ``T^T`` (Eqs. 36-38). Samples of the task motion (``x = q_EE``) or,
+    with ``counterpart=True``, of the 6RSS on the 6-D motion (``x = [X, Y, Z, alpha, beta, gamma]``)."""
     motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
     ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset)
     blocks = noc_blocks(mech, ck)
@@ -307,23 +400,19 @@ def body_jacobian_rates(blocks: NOCBlocks, J_theta, J_theta_dot, A, A_dot) -> np
 # ---------------------------------------------------------------------------------------
 # Joint reactions: loop forces at M_i from the chains' Newton-Euler equations
 # ---------------------------------------------------------------------------------------
-def loop_forces(mech: Mechanism, r: DeNOCResult) -> np.ndarray:
+def loop_forces(mech: Mechanism, ck: K.ChainKinematics, tau: np.ndarray) -> np.ndarray:
     """``(N, 6, 3)``: force of coupler ``i`` on the end effector at ``M_i`` (in ``{S}``).
 
     Per chain, the coupler's Newton-Euler equations give its end forces up to their axial
     difference (no axial inertia, Eq. 14), which the crank's shaft equation with ``tau_i`` fixes.
     """
-    ck = r.chains
-    I, m = body_inertias(mech, ck)
-    h = inertia_wrenches(I, m, r.twists, r.twist_rates)  # (N, 13, 6)
+    n_c, F_c = coupler_wrenches(mech, ck)  # F_c = f_S + f_M, n_c = (L/2) x X (f_M - f_S)
     L = mech.coupler_length[:, None]
     x = ck.SM / L
-    h_cpl = h[:, 1:12:2]
-    F_c = h_cpl[..., 3:] - mech.coupler_mass[:, None] * mech.gravity  # f_S + f_M
-    u_perp = (2.0 / L) * np.cross(h_cpl[..., :3], x)  # (f_M - f_S) perpendicular to the rod
-    # crank about its shaft: Z_C . h_crank = tau - Z_C . (GS x f_S),  f_S = (F_c - u_perp - mu x)/2
-    h_ax = np.einsum("ki,nki->nk", mech.Z_C, h[:, 0:12:2, :3])
-    zc_gs = np.cross(mech.Z_C, ck.GS)  # Z_C . (GS x y) = (Z_C x GS) . y
-    mu = (np.einsum("nki,nki->nk", zc_gs, F_c - u_perp) - 2.0 * (r.tau - h_ax)) / np.einsum("nki,nki->nk", zc_gs, x)
+    u_perp = (2.0 / L) * K.cross(n_c, x)  # (f_M - f_S) perpendicular to the rod
+    # crank about its shaft: Izz theta_dd = tau - (Z_C x GS) . f_S,  f_S = (F_c - u_perp - mu x)/2
+    zc_gs = K.cross(mech.Z_C, ck.GS)
+    h_ax = crank_axial_inertia(mech) * ck.theta_dd
+    mu = (K.dot(zc_gs, F_c - u_perp) - 2.0 * (tau - h_ax)) / K.dot(zc_gs, x)
     f_M = 0.5 * (F_c + u_perp + mu[..., None] * x)  # force of the end effector on the coupler
     return -f_M

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import batched
 from .errors import WorkspaceError
 from .mechanism import Mechanism, skew
 
@@ -24,6 +25,24 @@ COND_LIMIT = 1e8
 DEAD_POINT_COS = 1.0 - 1e-10
 
 _I3 = np.eye(3)
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` over the last axis (broadcasting); faster than ``np.cross`` on small trailing axes."""
+    out = np.empty(np.broadcast_shapes(np.shape(a), np.shape(b)))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    np.multiply(a1, b2, out=out[..., 0])
+    out[..., 0] -= a2 * b1
+    np.multiply(a2, b0, out=out[..., 1])
+    out[..., 1] -= a0 * b2
+    np.multiply(a0, b1, out=out[..., 2])
+    out[..., 2] -= a1 * b0
+    return out
+
+
+def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", a, b)
 
 
 # ---------------------------------------------------------------------------------------
@@ -96,18 +115,22 @@ def parasitic_derivatives(mech: Mechanism, q: np.ndarray) -> Parasitic:
     d = p1 * cb + ca * sb
     d_a, d_b = -sa * sb, -p1 * sb + ca * cb
     d_aa, d_ab, d_bb = -ca * sb, -sa * cb, -d
-    u = sa / d
-    u_a = ca / d - sa * d_a / d**2
-    u_b = -sa * d_b / d**2
-    u_aa = -sa / d - 2 * ca * d_a / d**2 - sa * d_aa / d**2 + 2 * sa * d_a**2 / d**3
-    u_ab = -ca * d_b / d**2 - sa * d_ab / d**2 + 2 * sa * d_a * d_b / d**3
-    u_bb = -sa * d_bb / d**2 + 2 * sa * d_b**2 / d**3
-    w = 1.0 / (1.0 + u**2)
+    i1 = 1.0 / d
+    i2 = i1 * i1
+    i3 = i2 * i1
+    u = sa * i1
+    u_a = ca * i1 - sa * d_a * i2
+    u_b = -sa * d_b * i2
+    u_aa = -sa * i1 - 2 * ca * d_a * i2 - sa * d_aa * i2 + 2 * sa * d_a * d_a * i3
+    u_ab = -ca * d_b * i2 - sa * d_ab * i2 + 2 * sa * d_a * d_b * i3
+    u_bb = -sa * d_bb * i2 + 2 * sa * d_b * d_b * i3
+    w = 1.0 / (1.0 + u * u)
     gamma = -np.arctan(u)
     g_a, g_b = -u_a * w, -u_b * w
-    g_aa = -u_aa * w + 2 * u * u_a * u_a * w**2
-    g_ab = -u_ab * w + 2 * u * u_a * u_b * w**2
-    g_bb = -u_bb * w + 2 * u * u_b * u_b * w**2
+    w2u = 2 * u * w * w
+    g_aa = -u_aa * w + w2u * u_a * u_a
+    g_ab = -u_ab * w + w2u * u_a * u_b
+    g_bb = -u_bb * w + w2u * u_b * u_b
 
     # Z = p1 X + p2 + f(alpha, beta, gamma), f = (p1 R[0,:] - R[2,:]) . [tx, 0, tz]
     cg, sg = np.cos(gamma), np.sin(gamma)
@@ -181,36 +204,18 @@ class EEMotion:
         return self.A.shape[2]
 
 
-def _A6(x6: np.ndarray) -> np.ndarray:
-    """``d t_EE / d x6_dot``: ``[[0, E], [I, 0]]`` (N, 6, 6)."""
-    N = x6.shape[0]
-    A6 = np.zeros((N, 6, 6))
-    A6[:, :3, 3:] = angular_velocity_map(x6[:, 3], x6[:, 4])
-    A6[:, 3:, :3] = _I3
-    return A6
-
-
-def _A6_dot(x6: np.ndarray, x6_d: np.ndarray) -> np.ndarray:
-    """Time derivative of ``_A6``: ``E_dot = [0, w1 x e2, (w1 + w2) x e3]``."""
-    E = angular_velocity_map(x6[:, 3], x6[:, 4])
-    w1 = E[:, :, 0] * x6_d[:, 3:4]
-    w2 = E[:, :, 1] * x6_d[:, 4:5]
-    out = np.zeros((x6.shape[0], 6, 6))
-    out[:, :3, 4] = np.cross(w1, E[:, :, 1])
-    out[:, :3, 5] = np.cross(w1 + w2, E[:, :, 2])
-    return out
-
-
 def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -> EEMotion:
     """End-effector motion for the RAPM task coordinates ``q`` (``six_dof=False``, Eqs. 5-6) or
-    the 6RSS coordinates ``x6`` (``six_dof=True``). ``qd``/``qdd`` are optional."""
+    the 6RSS coordinates ``x6`` (``six_dof=True``). ``qd``/``qdd`` are optional.
+
+    ``A = [[E Phi_ang], [Phi_pos]]`` with ``Phi = d x6/dq`` and ``E`` the angular velocity map, so
+    only 3x3 products are formed (no 6x6 ones)."""
     n = 6 if six_dof else 4
     q, _ = as_batch(q, n, "x6" if six_dof else "q")
     N = q.shape[0]
     if six_dof:
         x6 = q
         Phi_q = np.broadcast_to(np.eye(6), (N, 6, 6))
-        Phi_qq = None
     else:
         par = parasitic_derivatives(mech, q)
         x6 = np.column_stack([q[:, 0], q[:, 1], par.Z, q[:, 2], q[:, 3], par.gamma])
@@ -218,29 +223,61 @@ def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -
         Phi_q[:, 0, 0] = Phi_q[:, 1, 1] = Phi_q[:, 3, 2] = Phi_q[:, 4, 3] = 1.0
         Phi_q[:, 2] = par.Z_q
         Phi_q[:, 5] = par.gamma_q
-        Phi_qq = np.zeros((N, 6, 4, 4))
-        Phi_qq[:, 2] = par.Z_qq
-        Phi_qq[:, 5] = par.gamma_qq
-    A6 = _A6(x6)
-    A = A6 @ Phi_q
-    R = rotation_xyz(x6[:, 3], x6[:, 4], x6[:, 5])
-    if qd is None:
-        return EEMotion(x6, x6[:, :3].copy(), R, A, Phi_q)
-    qd, _ = as_batch(qd, n, "qd")
-    x6_d = np.einsum("nij,nj->ni", Phi_q, qd)
-    if Phi_qq is None:
-        Phi_q_dot = np.zeros((N, 6, 6))
-        A_dot = _A6_dot(x6, x6_d)
+    E = angular_velocity_map(x6[:, 3], x6[:, 4])
+    A = np.zeros((N, 6, n))
+    if six_dof:
+        A[:, :3, 3:] = E
     else:
-        Phi_q_dot = np.einsum("nijk,nk->nij", Phi_qq, qd)
-        A_dot = _A6_dot(x6, x6_d) @ Phi_q + A6 @ Phi_q_dot
-    t_EE = np.einsum("nij,nj->ni", A, qd)
+        A[:, :3] = E @ Phi_q[:, 3:]
+    A[:, 3:] = Phi_q[:, :3]
+    R = rotation_xyz(x6[:, 3], x6[:, 4], x6[:, 5])
+    p = x6[:, :3].copy()
+    if qd is None:
+        return EEMotion(x6, p, R, A, Phi_q)
+    qd, _ = as_batch(qd, n, "qd")
+    if six_dof:
+        x6_d = qd
+        Phi_q_dot = None
+    else:  # only the Z and gamma rows of Phi depend on q
+        x6_d = np.column_stack([qd[:, 0], qd[:, 1], _rowdot(par.Z_q, qd), qd[:, 2], qd[:, 3], _rowdot(par.gamma_q, qd)])
+        Phi_q_dot = np.zeros((N, 6, 4))
+        Phi_q_dot[:, 2] = (par.Z_qq @ qd[..., None])[..., 0]
+        Phi_q_dot[:, 5] = (par.gamma_qq @ qd[..., None])[..., 0]
+    E_dot = _E_dot(E, x6_d)
+    A_dot = np.zeros((N, 6, n))
+    if six_dof:
+        A_dot[:, :3, 3:] = E_dot
+    else:
+        A_dot[:, :3] = E_dot @ Phi_q[:, 3:] + E @ Phi_q_dot[:, 3:]
+        A_dot[:, 3:] = Phi_q_dot[:, :3]
+    rates = x6_d[:, 3:, None]
+    t_EE = np.concatenate([(E @ rates)[..., 0], x6_d[:, :3]], -1)
     if qdd is None:
-        return EEMotion(x6, x6[:, :3].copy(), R, A, Phi_q, qd, None, x6_d, None, A_dot, t_EE, None)
+        return EEMotion(x6, p, R, A, Phi_q, qd, None, x6_d, None, A_dot, t_EE, None)
     qdd, _ = as_batch(qdd, n, "qdd")
-    x6_dd = np.einsum("nij,nj->ni", Phi_q, qdd) + np.einsum("nij,nj->ni", Phi_q_dot, qd)
-    t_EE_dot = np.einsum("nij,nj->ni", A, qdd) + np.einsum("nij,nj->ni", A_dot, qd)
-    return EEMotion(x6, x6[:, :3].copy(), R, A, Phi_q, qd, qdd, x6_d, x6_dd, A_dot, t_EE, t_EE_dot)
+    if six_dof:
+        x6_dd = qdd
+    else:
+        x6_dd = np.column_stack([
+            qdd[:, 0], qdd[:, 1], _rowdot(par.Z_q, qdd) + _rowdot(Phi_q_dot[:, 2], qd),
+            qdd[:, 2], qdd[:, 3], _rowdot(par.gamma_q, qdd) + _rowdot(Phi_q_dot[:, 5], qd),
+        ])
+    t_EE_dot = np.concatenate([(E @ x6_dd[:, 3:, None] + E_dot @ rates)[..., 0], x6_dd[:, :3]], -1)
+    return EEMotion(x6, p, R, A, Phi_q, qd, qdd, x6_d, x6_dd, A_dot, t_EE, t_EE_dot)
+
+
+def _rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("ni,ni->n", a, b)
+
+
+def _E_dot(E: np.ndarray, x6_d: np.ndarray) -> np.ndarray:
+    """Time derivative of the angular velocity map: ``[0, w1 x e2, (w1 + w2) x e3]``."""
+    w1 = E[:, :, 0] * x6_d[:, 3:4]
+    w2 = E[:, :, 1] * x6_d[:, 4:5]
+    out = np.zeros_like(E)
+    out[:, :, 1] = cross(w1, E[:, :, 1])
+    out[:, :, 2] = cross(w1 + w2, E[:, :, 2])
+    return out
 
 
 def point_jacobian(motion: EEMotion, r_local: np.ndarray) -> np.ndarray:
@@ -270,16 +307,21 @@ def _wrap(x):
     return x - 2 * np.pi * np.round(x / (2 * np.pi))
 
 
-def _crank_angles(mech: Mechanism, p, R):
+def attachment_vectors(mech: Mechanism, R: np.ndarray) -> np.ndarray:
+    """``(N, 6, 3)``: ``O_M M_i`` in ``{S}``."""
+    return np.swapaxes(R @ mech.M_local.T, 1, 2)
+
+
+def _crank_angles(mech: Mechanism, p, R, r_M=None):
     """``a cos(theta) + b sin(theta) = c`` per chain: returns ``phi = atan2(b, a)``,
     ``delta = acos(c / rho)`` (NaN where no real solution) and ``c / rho``."""
-    P_M = p[:, None, :] + np.einsum("nij,kj->nki", R, mech.M_local)
-    d = P_M - mech.G
+    r_M = attachment_vectors(mech, R) if r_M is None else r_M
+    d = p[:, None, :] + r_M - mech.G
     X_C, Y_C = mech.R_C0[:, :, 0], mech.R_C0[:, :, 1]
-    a = np.einsum("nki,ki->nk", d, X_C)
-    b = np.einsum("nki,ki->nk", d, Y_C)
+    a = dot(d, X_C)
+    b = dot(d, Y_C)
     rc, L = mech.crank_radius, mech.coupler_length
-    c = (np.einsum("nki,nki->nk", d, d) + rc**2 - L**2) / (2 * rc)
+    c = (dot(d, d) + rc * rc - L * L) / (2 * rc)
     ratio = c / np.hypot(a, b)
     with np.errstate(invalid="ignore"):
         delta = np.arccos(ratio)
@@ -305,6 +347,9 @@ class ChainKinematics:
     theta_dd: np.ndarray | None = None
     V_S: np.ndarray | None = None
     V_M: np.ndarray | None = None
+    A_S: np.ndarray | None = None  # (N, 6, 3) acceleration of S_i
+    A_M: np.ndarray | None = None  # (N, 6, 3) acceleration of M_i
+    gram_chol: np.ndarray | None = None  # (N, n, n) Cholesky factor of J_theta1^T J_theta1
     Z_C: np.ndarray | None = None  # (6, 3) shaft axes
     L: np.ndarray | None = None  # (6,) coupler lengths
 
@@ -385,7 +430,8 @@ def chain_kinematics(
     """Crank angles (closed form, home branch), Eqs. (11)-(20) and (25) and, when the motion
     carries velocities/accelerations, ``theta_d`` (Eq. 25) and ``theta_dd``."""
     p, R = motion.p, motion.R
-    phi, delta, ratio = _crank_angles(mech, p, R)
+    r_M = attachment_vectors(mech, R)
+    phi, delta, ratio = _crank_angles(mech, p, R, r_M)
     if check:
         bad = ~(np.abs(ratio) <= 1.0)
         if np.any(bad):
@@ -401,48 +447,42 @@ def chain_kinematics(
     c, s = np.cos(theta), np.sin(theta)
     rc = mech.crank_radius
     GS = rc[:, None] * (c[..., None] * mech.R_C0[:, :, 0] + s[..., None] * mech.R_C0[:, :, 1])
-    r_M = np.einsum("nij,kj->nki", R, mech.M_local)
     SM = p[:, None, :] + r_M - (mech.G + GS)
-    q_GS = np.einsum("nki,nki->nk", SM, np.cross(mech.Z_C, GS))
-    J_EE = np.concatenate([np.cross(r_M, SM), SM], -1)
+    Z_x_GS = cross(mech.Z_C, GS)  # velocity of S_i per unit theta_d
+    q_GS = dot(SM, Z_x_GS)
+    J_EE = np.concatenate([cross(r_M, SM), SM], -1)
     if check:
         _check_dead_points(mech, SM, GS, q_GS, sample_offset)
     J_theta1 = (J_EE @ motion.A) / q_GS[..., None]
-    if check:
-        check_conditioning(mech, J_EE, J_theta1, sample_offset)
-    kw = dict(Z_C=mech.Z_C, L=mech.coupler_length)
+    gram_chol = (
+        check_conditioning(mech, J_EE if motion.n == 6 else None, J_theta1, sample_offset) if check else None
+    )
+    kw = dict(Z_C=mech.Z_C, L=mech.coupler_length, gram_chol=gram_chol)
     if motion.qd is None:
         return ChainKinematics(motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, **kw)
     theta_d = np.einsum("nkj,nj->nk", J_theta1, motion.qd)
-    V_S = np.cross(mech.Z_C, GS) * theta_d[..., None]
-    omega, v = motion.t_EE[:, :3], motion.t_EE[:, 3:]
-    V_M = v[:, None, :] + np.cross(omega[:, None, :], r_M)
+    V_S = Z_x_GS * theta_d[..., None]
+    omega, v = motion.t_EE[:, None, :3], motion.t_EE[:, None, 3:]
+    w_x_r = cross(omega, r_M)
+    V_M = v + w_x_r
     if motion.qdd is None:
         return ChainKinematics(motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, None, V_S, V_M, **kw)
-    # d/dt [S_iM_i . (V_M - V_S)] = 0 with V_S_dot = Z_C x GS theta_dd - GS theta_d^2 (GS _|_ Z_C)
-    omega_d, v_d = motion.t_EE_dot[:, :3], motion.t_EE_dot[:, 3:]
-    A_M = (
-        v_d[:, None, :]
-        + np.cross(omega_d[:, None, :], r_M)
-        + np.cross(omega[:, None, :], np.cross(omega[:, None, :], r_M))
-    )
+    # d/dt [S_iM_i . (V_M - V_S)] = 0 with A_S = Z_C x GS theta_dd - GS theta_d^2 (GS _|_ Z_C)
+    A_M = motion.t_EE_dot[:, None, 3:] + cross(motion.t_EE_dot[:, None, :3], r_M) + cross(omega, w_x_r)
     dV = V_M - V_S
-    theta_dd = (
-        np.einsum("nki,nki->nk", dV, dV)
-        + np.einsum("nki,nki->nk", SM, A_M)
-        + np.einsum("nki,nki->nk", SM, GS) * theta_d**2
-    ) / q_GS
-    return ChainKinematics(motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, theta_dd, V_S, V_M, **kw)
-
-
-_BRANCH_CACHE: dict[int, np.ndarray] = {}
+    theta_d2 = theta_d**2
+    theta_dd = (dot(dV, dV) + dot(SM, A_M) + dot(SM, GS) * theta_d2) / q_GS
+    A_S = Z_x_GS * theta_dd[..., None] - GS * theta_d2[..., None]
+    return ChainKinematics(motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M,
+                           **kw)
 
 
 def _branch(mech: Mechanism) -> np.ndarray:
-    key = id(mech)
-    if key not in _BRANCH_CACHE:
-        _BRANCH_CACHE[key] = _crank_home_branch(mech)
-    return _BRANCH_CACHE[key]
+    """The home branch, computed once per mechanism object (kept in its instance dict)."""
+    b = mech.__dict__.get("_crank_branch")
+    if b is None:
+        b = mech.__dict__["_crank_branch"] = _crank_home_branch(mech)
+    return b
 
 
 def check_condyles(mech: Mechanism, motion: EEMotion, sample_offset: int = 0) -> None:
@@ -472,23 +512,38 @@ def _check_dead_points(mech, SM, GS, q_GS, sample_offset):
         )
 
 
-def check_conditioning(mech, J_EE, J_theta1, sample_offset: int = 0, limit: float = COND_LIMIT) -> None:
-    """Raise ``WorkspaceError`` where ``J_EE`` is singular or ``J_theta1`` rank deficient."""
-    for name, J in (("J_EE", J_EE), ("J_theta1", J_theta1)):
-        cond = np.linalg.cond(J)
+def check_conditioning(mech, J_EE, J_theta1, sample_offset: int = 0, limit: float = COND_LIMIT) -> np.ndarray:
+    """Raise ``WorkspaceError`` where ``J_EE`` is singular or ``J_theta1`` rank deficient.
+
+    ``J_theta1`` (the RAPM's ``theta_d = J_theta1 q_EE_dot``) is always checked; ``J_EE`` only
+    where it is inverted (the 6RSS, ``J_EE`` given; pass None to skip): a singular ``J_EE`` in
+    a direction the HKPs forbid does not affect the RAPM, and one they allow shows in
+    ``J_theta1``. ``cond(J)`` is estimated from the extreme eigenvalues of ``J^T J``
+    (``batched.spd_cond``; no SVD per sample). Returns the Cholesky factor of
+    ``J_theta1^T J_theta1`` for reuse by the minimum-norm solve (Eq. 38).
+    """
+    G_t = np.swapaxes(J_theta1, 1, 2) @ J_theta1
+    L_t = batched.cholesky(G_t)
+    checks = [("J_theta1", G_t, L_t)]
+    if J_EE is not None:
+        checks.insert(0, ("J_EE", np.swapaxes(J_EE, 1, 2) @ J_EE, None))
+    for name, G, L in checks:
+        with np.errstate(invalid="ignore"):
+            cond = np.sqrt(batched.spd_cond(G, L))
         bad = ~(cond < limit)
         if np.any(bad):
             n = int(np.argmax(bad))
             raise WorkspaceError(
                 f"sample {n + sample_offset}: all chains: {name} is singular (cond = {cond[n]:.3e} >= {limit:.0e})"
             )
+    return L_t
 
 
 def chain_rates_dot(mech: Mechanism, ck: ChainKinematics) -> dict[str, np.ndarray]:
     """Time derivatives (along the motion of ``ck``) of the per-chain blocks of Eqs. (11)-(19)."""
     dV = ck.V_M - ck.V_S
     omega = ck.motion.t_EE[:, :3]
-    r_M_d = np.cross(omega[:, None, :], ck.r_M)
+    r_M_d = cross(omega[:, None, :], ck.r_M)
     zeros3 = np.zeros(ck.GS.shape + (3,))
     M_2GS_d = np.concatenate([-skew(ck.V_S), zeros3], -1)
     A_EE_d = np.concatenate([-skew(r_M_d), zeros3], -1)
@@ -497,10 +552,10 @@ def chain_rates_dot(mech: Mechanism, ck: ChainKinematics) -> dict[str, np.ndarra
     half = np.broadcast_to(0.5 * _I3, B_SM_d.shape)
     C_EE_d = np.concatenate([B_SM_d, zero_blk], -2) @ ck.A_EE + np.concatenate([ck.B_SM, half], -2) @ A_EE_d
     D_EE_d = np.concatenate([-B_SM_d, zero_blk], -2) @ ck.M_2GS + np.concatenate([-ck.B_SM, half], -2) @ M_2GS_d
-    q_GS_d = np.einsum("nki,nki->nk", dV, np.cross(mech.Z_C, ck.GS)) + np.einsum(
-        "nki,nki->nk", ck.SM, np.cross(mech.Z_C, ck.V_S)
+    q_GS_d = np.einsum("nki,nki->nk", dV, cross(mech.Z_C, ck.GS)) + np.einsum(
+        "nki,nki->nk", ck.SM, cross(mech.Z_C, ck.V_S)
     )
-    J_EE_d = np.concatenate([np.cross(r_M_d, ck.SM) + np.cross(ck.r_M, dV), dV], -1)
+    J_EE_d = np.concatenate([cross(r_M_d, ck.SM) + cross(ck.r_M, dV), dV], -1)
     return dict(M_2GS=M_2GS_d, A_EE=A_EE_d, B_SM=B_SM_d, C_EE=C_EE_d, D_EE=D_EE_d, q_GS=q_GS_d, J_EE=J_EE_d)
 
 
@@ -536,7 +591,7 @@ def loop_residual(mech: Mechanism, motion: EEMotion, theta: np.ndarray):
     SM = motion.p[:, None, :] + r_M - (mech.G + GS)
     L = mech.coupler_length
     res = (np.einsum("nki,nki->nk", SM, SM) - L**2) / (2 * L)
-    J_EE = np.concatenate([np.cross(r_M, SM), SM], -1)
+    J_EE = np.concatenate([cross(r_M, SM), SM], -1)
     return res, (J_EE @ motion.A) / L[:, None]
 
 

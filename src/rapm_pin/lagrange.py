@@ -53,14 +53,10 @@ def lagrange_terms(mech: Mechanism, x, xd, bite_force, *, six_dof: bool = False,
     # dI/dq_k with the body's angular velocity per unit q_k
     w_k = np.moveaxis(T[:, :, :3, :], -1, 1)  # (N, k, 13, 3)
     Wk = skew(w_k)
-    dI = Wk @ I[:, None] - I[:, None] @ Wk
-    dMb = np.zeros(dI.shape[:3] + (6, 6))
-    dMb[..., :3, :3] = dI
-    dM = (
-        np.einsum("nkbij,nbjl->nkil", np.swapaxes(dT, -1, -2), MT)
-        + np.einsum("nbji,nkbjl->nkil", MT, dT)
-        + np.einsum("nbik,nqbij,nbjl->nqkl", T, dMb, T)
-    )
+    dI = Wk @ I[:, None] - I[:, None] @ Wk  # (N, k, 13, 3, 3)
+    Tw = T[:, None, :, :3, :]  # angular rows, (N, 1, 13, 3, n)
+    dTMT = (np.swapaxes(dT, -1, -2) @ MT[:, None]).sum(2)  # sum over bodies of dT_k^T M T
+    dM = dTMT + np.swapaxes(dTMT, -1, -2) + (np.swapaxes(Tw, -1, -2) @ (dI @ Tw)).sum(2)
     dM_q = np.moveaxis(dM, 1, -1)  # (N, i, j, k)
     qd = motion.qd
     c = np.einsum("nijk,nj,nk->ni", dM_q, qd, qd) - 0.5 * np.einsum("njki,nj,nk->ni", dM_q, qd, qd)

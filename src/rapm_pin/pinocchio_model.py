@@ -98,28 +98,18 @@ class PinocchioRAPM:
         if check:  # the same workspace checks (and messages) as the other methods
             K.chain_kinematics(self.mech, K.ee_motion(self.mech, x, six_dof=counterpart), sample_offset=sample_offset)
         seeds = self.seed_configuration(x, six_dof=counterpart)
-        N = x.shape[0]
-        nm = len(cm.planes)
-        tau = np.empty((N, 6))
-        lam = np.empty((N, cm.n_rows))
-        th, thd, thdd = (np.empty((N, 6)) for _ in range(3))
-        worst = dict(position=0.0, velocity=0.0, acceleration=0.0, dynamics=0.0)
+        tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(seeds, xd, xdd, [(self.bite_frame, f)])
+        if residuals["position"] > POSITION_TOL:
+            n = int(np.argmax([np.max(np.abs(cm.residual(q))) for q in Q]))
+            raise WorkspaceError(
+                f"sample {n + sample_offset}: all chains: the Pinocchio constraints do not close "
+                f"(residual {residuals['position']:.3e} m)"
+            )
         crank_q = np.array([self._q_index[f"{c.name}_crank"] for c in self.mech.chains])
-        for n in range(N):
-            st = cm.complete_state(seeds[n], xd[n], xdd[n])
-            if st.residuals["position"] > POSITION_TOL:
-                raise WorkspaceError(
-                    f"sample {n + sample_offset}: all chains: the Pinocchio constraints do not close "
-                    f"(residual {st.residuals['position']:.3e} m)"
-                )
-            tau[n], lam[n], res = cm.inverse_dynamics(st.q, st.v, st.a, [(self.bite_frame, f[n])], J=st.J)
-            th[n], thd[n], thdd[n] = st.q[crank_q], st.v[self.crank_v], st.a[self.crank_v]
-            for k in ("position", "velocity", "acceleration"):
-                worst[k] = max(worst[k], st.residuals[k])
-            worst["dynamics"] = max(worst["dynamics"], res)
+        N = x.shape[0]
         loops = -lam[:, : cm.n_rigid_rows].reshape(N, 6, 3)
-        hkp = lam[:, cm.n_rigid_rows :] if nm else None
-        return PinocchioResult(tau, hkp, loops, th, thd, thdd, worst)
+        hkp = lam[:, cm.n_rigid_rows :] if cm.planes else None
+        return PinocchioResult(tau, hkp, loops, Q[:, crank_q], V[:, self.crank_v], A[:, self.crank_v], residuals)
 
     def forward_dynamics(self, q, v, tau, bite_force, *, counterpart: bool = False):
         """Tree accelerations and constraint forces for given crank torques (KKT solve)."""
