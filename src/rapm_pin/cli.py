@@ -303,6 +303,13 @@ def cmd_animate(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    from .benchmark import main as bench_main
+
+    return bench_main((["--smoke"] if args.smoke else []) + (["--json", args.json] if args.json else [])
+                      + (["--quiet"] if args.quiet else []))
+
+
 # ---------------------------------------------------------------------------------------
 def _sub(sub, name, help, example, func):
     p = sub.add_parser(name, help=help, description=f"{help[0].upper()}{help[1:]}.\n\nexample:\n  {example}",
@@ -367,6 +374,11 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--html", required=True, help="output HTML file")
     a.add_argument("--fps", type=float, default=25.0)
     a.add_argument("--force", action="store_true")
+
+    b = _sub(sub, "bench", "time every method on the reference chew at 1 kHz, as ratios to one pin.rnea call",
+             "rapm bench --json benchmark.json", cmd_bench)
+    b.add_argument("--smoke", action="store_true", help="a few samples only")
+    b.add_argument("--json", help="report file (default: benchmark.json)")
     return p
 
 

@@ -103,8 +103,9 @@ class Parasitic:
     gamma_qq: np.ndarray
 
 
-def parasitic_derivatives(mech: Mechanism, q: np.ndarray) -> Parasitic:
-    """Eq. (5) and its first and second derivatives with respect to ``q`` (``(N, 4)``)."""
+def parasitic_derivatives(mech: Mechanism, q: np.ndarray, order: int = 2) -> Parasitic:
+    """Eq. (5) and its first and (``order=2``) second derivatives with respect to ``q`` (``(N, 4)``);
+    with ``order=1`` the Hessians are None."""
     p1, p2 = mech.hkp.p1, mech.hkp.p2
     tx, tz = mech.hkp.condyle_left[0], mech.hkp.condyle_left[2]
     X, a, b = q[:, 0], q[:, 2], q[:, 3]
@@ -121,39 +122,40 @@ def parasitic_derivatives(mech: Mechanism, q: np.ndarray) -> Parasitic:
     u = sa * i1
     u_a = ca * i1 - sa * d_a * i2
     u_b = -sa * d_b * i2
-    u_aa = -sa * i1 - 2 * ca * d_a * i2 - sa * d_aa * i2 + 2 * sa * d_a * d_a * i3
-    u_ab = -ca * d_b * i2 - sa * d_ab * i2 + 2 * sa * d_a * d_b * i3
-    u_bb = -sa * d_bb * i2 + 2 * sa * d_b * d_b * i3
     w = 1.0 / (1.0 + u * u)
     gamma = -np.arctan(u)
     g_a, g_b = -u_a * w, -u_b * w
+    cg, sg = np.cos(gamma), np.sin(gamma)
+    f = p1 * (tx * cb * cg + tz * sb) - tx * (sa * sg - ca * sb * cg) - tz * ca * cb
+    f_a = -tx * ca * sg - tx * sa * sb * cg + tz * sa * cb
+    f_b = -p1 * tx * sb * cg + p1 * tz * cb + tx * ca * cb * cg + tz * ca * sb
+    f_g = -p1 * tx * cb * sg - tx * sa * cg - tx * ca * sb * sg
+    Z = p1 * X + p2 + f
+    Z_a = f_a + f_g * g_a
+    Z_b = f_b + f_g * g_b
+    zero = np.zeros(N)
+    Z_q = np.stack([np.full(N, p1), zero, Z_a, Z_b], -1)
+    gamma_q = np.stack([zero, zero, g_a, g_b], -1)
+    if order < 2:
+        return Parasitic(Z, gamma, Z_q, gamma_q, None, None)
+    u_aa = -sa * i1 - 2 * ca * d_a * i2 - sa * d_aa * i2 + 2 * sa * d_a * d_a * i3
+    u_ab = -ca * d_b * i2 - sa * d_ab * i2 + 2 * sa * d_a * d_b * i3
+    u_bb = -sa * d_bb * i2 + 2 * sa * d_b * d_b * i3
     w2u = 2 * u * w * w
     g_aa = -u_aa * w + w2u * u_a * u_a
     g_ab = -u_ab * w + w2u * u_a * u_b
     g_bb = -u_bb * w + w2u * u_b * u_b
 
     # Z = p1 X + p2 + f(alpha, beta, gamma), f = (p1 R[0,:] - R[2,:]) . [tx, 0, tz]
-    cg, sg = np.cos(gamma), np.sin(gamma)
-    f = p1 * (tx * cb * cg + tz * sb) - tx * (sa * sg - ca * sb * cg) - tz * ca * cb
-    f_a = -tx * ca * sg - tx * sa * sb * cg + tz * sa * cb
-    f_b = -p1 * tx * sb * cg + p1 * tz * cb + tx * ca * cb * cg + tz * ca * sb
-    f_g = -p1 * tx * cb * sg - tx * sa * cg - tx * ca * sb * sg
     f_aa = tx * sa * sg - tx * ca * sb * cg + tz * ca * cb
     f_ab = -tx * sa * cb * cg - tz * sa * sb
     f_ag = -tx * ca * cg + tx * sa * sb * sg
     f_bb = -p1 * tx * cb * cg - p1 * tz * sb - tx * ca * sb * cg + tz * ca * cb
     f_bg = p1 * tx * sb * sg - tx * ca * cb * sg
     f_gg = -p1 * tx * cb * cg + tx * sa * sg - tx * ca * sb * cg
-    Z = p1 * X + p2 + f
-    Z_a = f_a + f_g * g_a
-    Z_b = f_b + f_g * g_b
     Z_aa = f_aa + 2 * f_ag * g_a + f_gg * g_a * g_a + f_g * g_aa
     Z_ab = f_ab + f_ag * g_b + f_bg * g_a + f_gg * g_a * g_b + f_g * g_ab
     Z_bb = f_bb + 2 * f_bg * g_b + f_gg * g_b * g_b + f_g * g_bb
-
-    zero = np.zeros(N)
-    Z_q = np.stack([np.full(N, p1), zero, Z_a, Z_b], -1)
-    gamma_q = np.stack([zero, zero, g_a, g_b], -1)
     Z_qq = np.zeros((N, 4, 4))
     gamma_qq = np.zeros((N, 4, 4))
     for H, (haa, hab, hbb) in ((Z_qq, (Z_aa, Z_ab, Z_bb)), (gamma_qq, (g_aa, g_ab, g_bb))):
@@ -164,7 +166,7 @@ def parasitic_derivatives(mech: Mechanism, q: np.ndarray) -> Parasitic:
 def parasitic(mech: Mechanism, q) -> tuple[np.ndarray, np.ndarray]:
     """``Z, gamma`` (Eq. 5) for ``q`` of shape (4,) or (N, 4)."""
     qb, single = as_batch(q, 4, "q")
-    par = parasitic_derivatives(mech, qb)
+    par = parasitic_derivatives(mech, qb, order=1)
     return _unbatch(par.Z, single), _unbatch(par.gamma, single)
 
 
@@ -217,7 +219,7 @@ def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -
         x6 = q
         Phi_q = np.broadcast_to(np.eye(6), (N, 6, 6))
     else:
-        par = parasitic_derivatives(mech, q)
+        par = parasitic_derivatives(mech, q, order=1 if qd is None else 2)
         x6 = np.column_stack([q[:, 0], q[:, 1], par.Z, q[:, 2], q[:, 3], par.gamma])
         Phi_q = np.zeros((N, 6, 4))
         Phi_q[:, 0, 0] = Phi_q[:, 1, 1] = Phi_q[:, 3, 2] = Phi_q[:, 4, 3] = 1.0

@@ -1,0 +1,56 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import rapm_pin as rp
+from rapm_pin.online import OnlineInverseDynamics
+
+RAPM = str(Path(sys.executable).parent / "rapm")
+
+
+def test_benchmark_smoke_json(tmp_path):
+    out = tmp_path / "bench.json"
+    r = subprocess.run([sys.executable, "scripts/benchmark.py", "--smoke", "--json", str(out)],
+                       capture_output=True, text=True, timeout=600, cwd=Path(__file__).parents[1])
+    assert r.returncode == 0, r.stderr
+    rep = json.loads(out.read_text())
+    assert rep["smoke"] is True and rep["rnea_unit_s"] > 0
+    keys = {f"{m}/{k}" for m in ("denoc", "pinocchio", "lagrange") for k in ("RAPM", "6RSS")}
+    keys |= {"online/RAPM", "forward_kinematics_warm/RAPM", "forward_kinematics_batch/RAPM"}
+    assert keys <= set(rep["results"])
+    for key, row in rep["results"].items():
+        assert row["seconds"] > 0 and row["us_per_sample"] > 0
+        assert np.isclose(row["rnea_units_per_sample"], row["seconds"] / row["samples"] / rep["rnea_unit_s"])
+    for m in ("denoc", "pinocchio", "lagrange"):
+        row = rep["results"][f"{m}/RAPM"]
+        assert np.isclose(row["ratio_to_6RSS"], row["seconds"] / rep["results"][f"{m}/6RSS"]["seconds"])
+    assert rep["memory"]["peak_MB"] > 0 and rep["memory"]["samples"] == 2001
+    assert "rnea unit" in r.stdout and "denoc/RAPM" in r.stdout
+
+
+def test_rapm_bench_entry_point(tmp_path):
+    r = subprocess.run([RAPM, "bench", "--smoke", "--json", str(tmp_path / "b.json"), "--quiet"],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "b.json").read_text())["smoke"] is True
+
+
+def test_online_call_equals_the_batch_solve(mech, traj):
+    """Encoder angles in (forward kinematics, rates by least squares), torques out."""
+    sol = rp.inverse_dynamics(mech, traj)
+    online = OnlineInverseDynamics(mech)
+    for n in range(0, 1500, 37):
+        tau = online(sol.theta[n], sol.theta_d[n], sol.theta_dd[n], traj.bite_force[n])
+        np.testing.assert_allclose(tau, sol.tau[n], rtol=0, atol=1e-10 * np.abs(sol.tau).max())
+        np.testing.assert_allclose(online.q[0], traj.q[n], atol=1e-12)
+
+
+def test_chunked_solve_equals_one_pass(mech, traj):
+    sub = traj.slice(0, 1500)
+    a = rp.inverse_dynamics(mech, sub, chunk_size=10_000)
+    b = rp.inverse_dynamics(mech, sub, chunk_size=333)
+    np.testing.assert_array_equal(a.tau, b.tau)
+    np.testing.assert_array_equal(a.hkp_force, b.hkp_force)
