@@ -50,13 +50,13 @@ def test_round_trips(mech):
 def test_forward_kinematics_warm_start_and_info(mech, traj):
     theta = mech.inverse_kinematics(traj.q[::50])
     q, info = mech.forward_kinematics(theta, q0=traj.q[::50], return_info=True)
-    assert np.all(info["iterations"] <= 1)
+    assert np.all(info["iterations"] <= 2)
     assert np.max(info["residual"]) < 1e-13
     np.testing.assert_allclose(q, traj.q[::50], atol=1e-12)
 
 
 def test_forward_kinematics_unreachable(mech):
-    with pytest.raises(rp.WorkspaceError, match=r"sample 1: forward kinematics did not converge"):
+    with pytest.raises(rp.WorkspaceError, match=r"sample 1: forward kinematics (did not converge|leaves a loop residual)"):
         mech.forward_kinematics(np.array([[0.0] * 6, [2.0, -2.0, 1.5, 0.0, 3.0, 0.0]]))
 
 

@@ -86,6 +86,12 @@ def test_csv_without_derivatives_uses_the_spline(tmp_path, traj):
         ("t,X,Y,alpha,beta\n0,0,0,0\n", r"line 2: 4 values for 5 columns"),
         ("t,X,Y,alpha,beta\n0,0,0,0,0\n0.001,0,0,0,0\n", r"2 samples are too few to estimate derivatives \(need at least 6\)"),
         ("", r"empty file"),
+        ("t,X,Y,alpha,beta\n" + "".join(f"{k * 0.01},0,0,0,{5.7 * k / 9}\n" for k in range(10)),
+         r"sample 2 \(t = 0\.02 s\): beta = 1\.26667 rad is beyond \+-1 rad: angles look like degrees; give radians"),
+        ("t,X,Y,alpha,beta\n" + "".join(f"{k * 0.01},{k * 0.3},0,0,0\n" for k in range(10)),
+         r"sample 1 \(t = 0\.01 s\): X = 0\.3 m is beyond \+-0\.1 m: positions look like millimetres; give metres"),
+        ("t,X,Y,alpha,beta,Fx,Fy,Fz\n" + "".join(f"{k * 0.01},0,0,0,0,0,0,{float(k)}\n" for k in range(10)),
+         r"bite force points up \(Fz > 0\) at 9 of 9 loaded samples: Fx,Fy,Fz must be the force of the food ON THE MANDIBLE"),
     ],
 )
 def test_csv_errors(tmp_path, text, message):

@@ -83,16 +83,28 @@ def cmd_solve(args) -> int:
     mech = _load_mechanism(args)
     traj = _load_trajectory(args, mech)
     label = f"{args.method} {'6RSS' if args.counterpart else 'RAPM'}"
-    sol = inverse_dynamics(mech, traj, args.method, counterpart=args.counterpart, progress=Progress(label, args.quiet))
-    # a second method for the differences plot: DeNOC, or Lagrange when DeNOC was asked
-    ref_method = "lagrange" if args.method == "denoc" else "denoc"
-    ref = inverse_dynamics(mech, traj, ref_method, counterpart=args.counterpart,
-                           progress=Progress(f"{ref_method} (check)", args.quiet))
+    import warnings
+
+    from .errors import NearSingularWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", NearSingularWarning)
+        sol = inverse_dynamics(mech, traj, args.method, counterpart=args.counterpart,
+                               progress=Progress(label, args.quiet), allow_near_singular=args.allow_near_singular)
+        # a second method for the differences plot: DeNOC, or Lagrange when DeNOC was asked
+        ref_method = "lagrange" if args.method == "denoc" else "denoc"
+        ref = inverse_dynamics(mech, traj, ref_method, counterpart=args.counterpart,
+                               progress=Progress(f"{ref_method} (check)", args.quiet),
+                               allow_near_singular=args.allow_near_singular)
+    near_singular = sorted({str(w.message) for w in caught if issubclass(w.category, NearSingularWarning)})
+    for msg in near_singular:
+        print(f"rapm solve: warning: {msg}", file=sys.stderr)
     out = prepare_output_dir(Path(args.out), args.force)
     x6, _, _ = task_motion_6d(mech, traj)
     settings = dict(command="solve", method=args.method, counterpart=args.counterpart, format=args.format,
                     trajectory=str(args.trajectory or args.incisor or "reference"), smoothing=args.smoothing,
-                    check_method=ref_method)
+                    check_method=ref_method, allow_near_singular=args.allow_near_singular,
+                    near_singular_warnings=near_singular)
     write_solution(out, sol, mech, traj, x6, settings, args.format)
     _plots(out, mech, traj, x6, {label: sol}, sol, {f"{ref_method} - {args.method}": ref})
     diff = float(np.max(np.abs(ref.tau - sol.tau)))
@@ -187,7 +199,7 @@ def cmd_demo(args) -> int:
         "paper": {"time_s": {"RAPM": 22.709, "6RSS": 2.526}, "F": {"RAPM": 0.1985, "6RSS": 0.2727}, "F_ratio": 1.37},
         "differences_from_denoc": diffs,
     }
-    write_json(out / "comparison.json", table)
+    write_json(out / "comparison.json", table)  # holds the timings of Table 1
     write_npz(out / "comparison.npz", {f"tau_{m}_{k.lower()}": sols[(m, k)].tau for m in methods for k in ("RAPM", "6RSS")}
               | {"t": traj.t, "hkp_denoc": rapm.hkp_force, "hkp_pinocchio": sols[("pinocchio", "RAPM")].hkp_force,
                  "hkp_lagrange": sols[("lagrange", "RAPM")].hkp_force})
@@ -310,6 +322,18 @@ def cmd_bench(args) -> int:
                       + (["--quiet"] if args.quiet else []))
 
 
+def _smoothing(text: str):
+    if text.strip().lower() == "gcv":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'gcv' or a number >= 0, got {text!r}") from None
+    if not value >= 0.0:
+        raise argparse.ArgumentTypeError(f"expected 'gcv' or a number >= 0, got {text!r}")
+    return value
+
+
 # ---------------------------------------------------------------------------------------
 def _sub(sub, name, help, example, func):
     p = sub.add_parser(name, help=help, description=f"{help[0].upper()}{help[1:]}.\n\nexample:\n  {example}",
@@ -340,10 +364,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--method", choices=("denoc", "lagrange", "pinocchio"), default="denoc")
     s.add_argument("--counterpart", action="store_true", help="solve the 6RSS counterpart on the same 6-D motion")
     s.add_argument("--format", choices=("csv", "npz", "both"), default="both")
-    s.add_argument("--smoothing", type=float, default=0.0,
-                   help="derivative estimate for CSVs without derivatives: 0 = interpolating quintic spline")
+    s.add_argument("--smoothing", type=_smoothing, default=0.0,
+                   help="derivative estimate for CSVs without derivatives: 0 = interpolating quintic spline "
+                        "(exact data, default), 'gcv' = smoothing spline with the penalty by cross-validation "
+                        "(measured data), or a penalty > 0")
     s.add_argument("--out", required=True, help="output directory")
     s.add_argument("--force", action="store_true", help="overwrite files in a non-empty output directory")
+    s.add_argument("--allow-near-singular", action="store_true",
+                   help=f"warn instead of failing where cond(J_EE) or cond(J_theta1) >= {1e4:.0e} (samples are listed)")
 
     c = _sub(sub, "compare", "reproduce Table 1: RAPM vs 6RSS (NOC factors, time, F, ratio) with plots",
              "rapm compare --out table1", cmd_compare)

@@ -267,7 +267,7 @@ class Result:
 
 
 def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
-          check: bool = True) -> Result:
+          check: bool = True, allow_near_singular: bool = False) -> Result:
     """DeNOC inverse dynamics, projecting body by body (same equations as ``solve_blocks``).
 
     RAPM: ``R = J_theta1^T c + A^T W`` (Eq. 37 with ``T = T_h T_d J_theta1`` and
@@ -276,7 +276,8 @@ def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False,
     """
     f = np.atleast_2d(np.asarray(bite_force, dtype=float))
     motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
-    ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset)
+    ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset,
+                            allow_near_singular=allow_near_singular)
     c, W = joint_and_ee_terms(mech, ck, f)
     if counterpart:  # K^T W = diag(q_GS) J_EE^-T W
         y = np.linalg.solve(np.swapaxes(ck.J_EE, 1, 2), W[..., None])[..., 0]

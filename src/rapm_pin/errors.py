@@ -10,7 +10,28 @@ class MechanismError(RapmError, ValueError):
 
 
 class WorkspaceError(RapmError, ValueError):
-    """A pose is outside the workspace: no real crank solution, condyle off limits, singular Jacobian."""
+    """A pose is outside the workspace: no real crank solution, condyle off limits, singular Jacobian.
+
+    ``sample`` is the index of the first bad sample (when known); messages start with
+    ``"sample N: "`` so that ``with_time`` can add the time of that sample."""
+
+    def __init__(self, message: str, sample: int | None = None):
+        super().__init__(message)
+        self.sample = sample
+
+    def with_time(self, t) -> "WorkspaceError":
+        """The same error with ``(t = ... s)`` after the sample index."""
+        if self.sample is None or t is None:
+            return self
+        prefix = f"sample {self.sample}: "
+        msg = str(self)
+        if msg.startswith(prefix):
+            msg = f"sample {self.sample} (t = {float(t[self.sample]):.6g} s): " + msg[len(prefix):]
+        return WorkspaceError(msg, self.sample)
+
+
+class NearSingularWarning(UserWarning):
+    """Samples whose Jacobian condition number exceeds the limit, accepted on request."""
 
 
 class TrajectoryError(RapmError, ValueError):

@@ -11,16 +11,20 @@ Arrays carry a leading sample axis ``N``; chain quantities a second axis of leng
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import batched
-from .errors import WorkspaceError
+from .errors import NearSingularWarning, WorkspaceError
 from .mechanism import Mechanism, skew
 
-#: ``cond(J_EE)`` and ``cond(J_theta1)`` above this are treated as singular (WorkspaceError).
-COND_LIMIT = 1e8
+#: ``cond(J_EE)`` or ``cond(J_theta1)`` at or above this is near-singular: a WorkspaceError, or a
+#: NearSingularWarning with ``allow_near_singular`` (torque errors grow like cond * data errors).
+COND_LIMIT = 1e4
+#: At or above this (or where the factorisation fails) the Jacobian is singular: always an error.
+COND_HARD_LIMIT = 1e12
 #: ``|cos|`` of the crank-coupler transmission angle above this is a dead point.
 DEAD_POINT_COS = 1.0 - 1e-10
 
@@ -428,6 +432,7 @@ def chain_kinematics(
     check: bool = True,
     sample_offset: int = 0,
     theta_hint: np.ndarray | None = None,
+    allow_near_singular: bool = False,
 ) -> ChainKinematics:
     """Crank angles (closed form, home branch), Eqs. (11)-(20) and (25) and, when the motion
     carries velocities/accelerations, ``theta_d`` (Eq. 25) and ``theta_dd``."""
@@ -440,7 +445,8 @@ def chain_kinematics(
             n, k = np.argwhere(bad)[0]
             raise WorkspaceError(
                 f"sample {n + sample_offset}: chain {mech.chain_names[k]}: no real crank solution "
-                f"(the coupler cannot reach the crank circle, |c/rho| = {abs(ratio[n, k]):.6g} > 1)"
+                f"(the coupler cannot reach the crank circle, |c/rho| = {abs(ratio[n, k]):.6g} > 1)",
+                n + sample_offset,
             )
         check_condyles(mech, motion, sample_offset)
     theta = _wrap(phi + _branch(mech) * delta)
@@ -455,9 +461,12 @@ def chain_kinematics(
     J_EE = np.concatenate([cross(r_M, SM), SM], -1)
     if check:
         _check_dead_points(mech, SM, GS, q_GS, sample_offset)
+        _check_universal_joints(mech, theta, SM, sample_offset)
     J_theta1 = (J_EE @ motion.A) / q_GS[..., None]
     gram_chol = (
-        check_conditioning(mech, J_EE if motion.n == 6 else None, J_theta1, sample_offset) if check else None
+        check_conditioning(mech, J_EE if motion.n == 6 else None, J_theta1, sample_offset,
+                           allow_near_singular=allow_near_singular)
+        if check else None
     )
     kw = dict(Z_C=mech.Z_C, L=mech.coupler_length, gram_chol=gram_chol)
     if motion.qd is None:
@@ -499,7 +508,8 @@ def check_condyles(mech: Mechanism, motion: EEMotion, sample_offset: int = 0) ->
             n = int(np.argmax(bad))
             raise WorkspaceError(
                 f"sample {n + sample_offset}: {side} condyle at X = {P[n, 0]:.6g} m, Y = {P[n, 1]:.6g} m is outside "
-                f"hkp.x_range {list(mech.hkp.x_range)} / hkp.y_abs_range {list(mech.hkp.y_abs_range)}"
+                f"hkp.x_range {list(mech.hkp.x_range)} / hkp.y_abs_range {list(mech.hkp.y_abs_range)}",
+                n + sample_offset,
             )
 
 
@@ -510,11 +520,40 @@ def _check_dead_points(mech, SM, GS, q_GS, sample_offset):
         n, k = np.argwhere(bad)[0]
         raise WorkspaceError(
             f"sample {n + sample_offset}: chain {mech.chain_names[k]}: dead point, the coupler is in the plane "
-            f"of the crank shaft (Q_GS = {q_GS[n, k]:.3e}), theta_d is unbounded"
+            f"of the crank shaft (Q_GS = {q_GS[n, k]:.3e}), theta_d is unbounded",
+            n + sample_offset,
         )
 
 
-def check_conditioning(mech, J_EE, J_theta1, sample_offset: int = 0, limit: float = COND_LIMIT) -> np.ndarray:
+#: ``|cos|`` of the angle between a coupler and the first universal-joint axis of the URDF tree
+#: below which the tree's universal joint is at gimbal lock.
+UJOINT_MIN_SIN = 1e-4
+
+
+def _check_universal_joints(mech, theta, SM, sample_offset):
+    """The URDF tree models the spherical joint at ``S_i`` as a universal joint whose first axis
+    is ``Y_Ni`` (home) turning with the crank; a coupler along that axis locks it."""
+    c, s = np.cos(theta), np.sin(theta)
+    Y0 = np.stack([ch.R_N0[:, 1] for ch in mech.chains])  # (6, 3) in {S} at home
+    Yc = mech.R_C0.transpose(0, 2, 1) @ Y0[..., None]  # in {C_i}
+    Yx, Yy, Yz = Yc[:, 0, 0], Yc[:, 1, 0], Yc[:, 2, 0]
+    # rotate by theta about Z_C, back to {S}
+    Yr = np.stack([c * Yx - s * Yy, s * Yx + c * Yy, np.broadcast_to(Yz, c.shape)], -1)
+    axis = np.einsum("kij,nkj->nki", mech.R_C0, Yr)
+    cos = dot(axis, SM) / mech.coupler_length
+    sin = np.sqrt(np.clip(1.0 - cos * cos, 0.0, None))
+    bad = sin < UJOINT_MIN_SIN
+    if np.any(bad):
+        n, k = np.argwhere(bad)[0]
+        raise WorkspaceError(
+            f"sample {n + sample_offset}: chain {mech.chain_names[k]}: coupler aligned with the universal-joint "
+            f"axis Y_N at S (angle {np.degrees(np.arcsin(sin[n, k])):.3g} deg): the URDF tree is at gimbal lock",
+            n + sample_offset,
+        )
+
+
+def check_conditioning(mech, J_EE, J_theta1, sample_offset: int = 0, limit: float | None = None, *,
+                       allow_near_singular: bool = False) -> np.ndarray:
     """Raise ``WorkspaceError`` where ``J_EE`` is singular or ``J_theta1`` rank deficient.
 
     ``J_theta1`` (the RAPM's ``theta_d = J_theta1 q_EE_dot``) is always checked; ``J_EE`` only
@@ -524,6 +563,7 @@ def check_conditioning(mech, J_EE, J_theta1, sample_offset: int = 0, limit: floa
     (``batched.spd_cond``; no SVD per sample). Returns the Cholesky factor of
     ``J_theta1^T J_theta1`` for reuse by the minimum-norm solve (Eq. 38).
     """
+    limit = COND_LIMIT if limit is None else limit
     G_t = np.swapaxes(J_theta1, 1, 2) @ J_theta1
     L_t = batched.cholesky(G_t)
     checks = [("J_theta1", G_t, L_t)]
@@ -532,11 +572,24 @@ def check_conditioning(mech, J_EE, J_theta1, sample_offset: int = 0, limit: floa
     for name, G, L in checks:
         with np.errstate(invalid="ignore"):
             cond = np.sqrt(batched.spd_cond(G, L))
-        bad = ~(cond < limit)
+        hard = ~(cond < COND_HARD_LIMIT)
+        near = ~(cond < limit)
+        bad = hard if allow_near_singular else near
         if np.any(bad):
             n = int(np.argmax(bad))
+            what = "singular" if hard[n] else "near-singular"
+            lim = COND_HARD_LIMIT if hard[n] else limit
+            hint = "" if hard[n] else " (allow_near_singular / --allow-near-singular accepts it with a warning)"
             raise WorkspaceError(
-                f"sample {n + sample_offset}: all chains: {name} is singular (cond = {cond[n]:.3e} >= {limit:.0e})"
+                f"sample {n + sample_offset}: all chains: {name} is {what} (cond = {cond[n]:.3e} >= {lim:.0e}){hint}",
+                n + sample_offset,
+            )
+        if np.any(near):
+            idx = np.nonzero(near)[0] + sample_offset
+            listed = ", ".join(map(str, idx[:20])) + (" ..." if idx.size > 20 else "")
+            warnings.warn(
+                f"{name} near-singular (cond >= {limit:.0e}, max {np.nanmax(cond):.3e}) at {idx.size} samples: {listed}",
+                NearSingularWarning, stacklevel=3,
             )
     return L_t
 
@@ -597,50 +650,53 @@ def loop_residual(mech: Mechanism, motion: EEMotion, theta: np.ndarray):
     return res, (J_EE @ motion.A) / L[:, None]
 
 
+#: Largest loop residual (m) accepted from the forward kinematics: measured (quantised, noisy)
+#: encoder angles make the six loop equations slightly inconsistent, so the solution is a
+#: least-squares one; a residual beyond this means the angles do not fit the mechanism.
+FK_RESIDUAL_LIMIT = 1e-5
+
+
 def forward_kinematics(
     mech: Mechanism,
     theta,
     q0=None,
     *,
-    tol: float = 1e-13,
+    step_tol: float = 1e-13,
     max_iter: int = 30,
+    residual_limit: float = FK_RESIDUAL_LIMIT,
     return_info: bool = False,
 ):
     """Task pose(s) ``q_EE`` from crank angles: Gauss-Newton on the six loop equations in four
-    unknowns, all samples at once, warm-started from ``q0`` (default home). Raises
-    ``WorkspaceError`` naming the sample if a residual stays above ``1e-9`` m."""
+    unknowns (least squares), all samples at once, warm-started from ``q0`` (default home).
+    A sample has converged when its step is below ``step_tol``; a residual above
+    ``residual_limit`` (m) or no convergence raises ``WorkspaceError`` naming the sample."""
     th, single = as_batch(theta, 6, "theta")
     N = th.shape[0]
     q = np.zeros((N, 4)) if q0 is None else np.array(np.broadcast_to(as_batch(q0, 4, "q0")[0], (N, 4)))
     active = np.arange(N)
-    iters = np.zeros(N, dtype=int)
-    res_norm = np.full(N, np.inf)
+    iters = np.full(N, max_iter)
+    res_norm = np.zeros(N)
     for it in range(max_iter):
         motion = ee_motion(mech, q[active])
         res, J = loop_residual(mech, motion, th[active])
-        rn = np.max(np.abs(res), axis=1)
-        res_norm[active] = rn
-        done = rn < tol
-        iters[active[done]] = it
+        res_norm[active] = np.max(np.abs(res), axis=1)
+        JT = np.swapaxes(J, 1, 2)
+        step = np.linalg.solve(JT @ J, (JT @ res[..., None]))[..., 0]  # Gauss-Newton (normal equations)
+        q[active] -= step
+        done = np.max(np.abs(step), axis=1) < step_tol
+        iters[active[done]] = it + 1
         active = active[~done]
         if active.size == 0:
             break
-        J, res = J[~done], res[~done]
-        # Gauss-Newton step via the normal equations of the 6x4 system
-        JT = np.swapaxes(J, 1, 2)
-        step = np.linalg.solve(JT @ J, np.einsum("nij,nj->ni", JT, res)[..., None])[..., 0]
-        q[active] -= step
-    if active.size:
-        motion = ee_motion(mech, q[active])
-        res, _ = loop_residual(mech, motion, th[active])
-        res_norm[active] = np.max(np.abs(res), axis=1)
-        iters[active] = max_iter
-    bad = res_norm > 1e-9
+    bad = (res_norm > residual_limit) | (iters >= max_iter)
     if np.any(bad):
         n = int(np.argmax(bad))
+        why = "did not converge" if iters[n] >= max_iter else "leaves a loop residual"
         raise WorkspaceError(
-            f"sample {n}: forward kinematics did not converge (loop residual {res_norm[n]:.3e} m after "
-            f"{max_iter} Gauss-Newton iterations); the crank angles may be outside the workspace"
+            f"sample {n}: forward kinematics {why} (loop residual {res_norm[n]:.3e} m, limit {residual_limit:.0e} m, "
+            f"after {iters[n]} Gauss-Newton iterations): the crank angles do not fit the mechanism or are outside "
+            f"the workspace",
+            n,
         )
     out = _unbatch(q, single)
     if return_info:

@@ -31,10 +31,11 @@ class LagrangeTerms:
 
 
 def lagrange_terms(mech: Mechanism, x, xd, bite_force, *, six_dof: bool = False, check: bool = True,
-                   sample_offset: int = 0) -> LagrangeTerms:
+                   sample_offset: int = 0, allow_near_singular: bool = False) -> LagrangeTerms:
     """Mass matrix, its configuration derivatives, Coriolis/centrifugal and generalised forces."""
     motion = K.ee_motion(mech, x, xd, six_dof=six_dof)
-    ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset)
+    ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset,
+                            allow_near_singular=allow_near_singular)
     N, n = motion.A.shape[0], motion.A.shape[2]
     T = D.body_jacobians(D.noc_blocks(mech, ck, with_rates=False), ck.J_theta1, motion.A)  # (N,13,6,n)
     I, m = D.body_inertias(mech, ck)
@@ -75,15 +76,17 @@ class LagrangeResult:
 
 
 def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
-          check: bool = True) -> LagrangeResult:
+          check: bool = True, allow_near_singular: bool = False) -> LagrangeResult:
     """Torques from Lagrange's equations: minimum norm (Eq. 38) for the RAPM, the square solve
     for the 6RSS. For the RAPM the HKP normal forces come from the 6-coordinate equations."""
     if counterpart:
-        L6 = lagrange_terms(mech, x, xd, bite_force, six_dof=True, check=check, sample_offset=sample_offset)
+        L6 = lagrange_terms(mech, x, xd, bite_force, six_dof=True, check=check, sample_offset=sample_offset,
+                            allow_near_singular=allow_near_singular)
         R6 = np.einsum("nij,nj->ni", L6.M_q, np.asarray(xdd, float)) + L6.c - L6.Q
         tau = np.linalg.solve(np.swapaxes(L6.J_theta, 1, 2), R6[..., None])[..., 0]
         return LagrangeResult(tau, R6, None, L6.chains, L6)
-    L = lagrange_terms(mech, x, xd, bite_force, check=check, sample_offset=sample_offset)
+    L = lagrange_terms(mech, x, xd, bite_force, check=check, sample_offset=sample_offset,
+                       allow_near_singular=allow_near_singular)
     R = np.einsum("nij,nj->ni", L.M_q, np.asarray(xdd, float)) + L.c - L.Q
     tau = D.min_norm_torques(L.J_theta, R)
     # HKP forces: the six equations in x6 with the two normal-force generalised forces

@@ -84,9 +84,17 @@ def solution_arrays(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str
 
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Compressed NPZ with fixed zip timestamps, so equal arrays give equal bytes."""
+    import zipfile
+
     def write(p: Path):
-        with open(p, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
+        with zipfile.ZipFile(p, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for name, a in arrays.items():
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = zipfile.ZIP_DEFLATED
+                buf = io.BytesIO()
+                np.lib.format.write_array(buf, np.asanyarray(a), allow_pickle=False)
+                zf.writestr(info, buf.getvalue())
 
     atomic_write(path, write)
 
@@ -102,7 +110,6 @@ def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) ->
         "method": sol.method,
         "mechanism_type": "6RSS" if sol.counterpart else "RAPM",
         "F": sol.F,
-        "elapsed_s": sol.elapsed,
         "peak_abs_torque": dict(zip(sol.chain_names, map(float, peak))),
         "units": UNITS,
     }
@@ -128,5 +135,7 @@ def write_solution(out: Path, sol: Solution, mech: Mechanism, traj: Trajectory, 
         write_npz(out / "results.npz", solution_arrays(sol, traj, x6))
         written.append(out / "results.npz")
     write_json(out / "summary.json", summary(sol, mech, traj, settings))
-    written.append(out / "summary.json")
+    # the only output that differs between runs: kept apart so the rest is bit-for-bit reproducible
+    write_json(out / "timing.json", {"method": sol.method, "elapsed_s": sol.elapsed, "samples": int(sol.n_samples)})
+    written += [out / "summary.json", out / "timing.json"]
     return written

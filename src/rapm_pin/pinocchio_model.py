@@ -89,21 +89,23 @@ class PinocchioRAPM:
         return Q
 
     def inverse_dynamics(self, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
-                         check: bool = True) -> PinocchioResult:
+                         check: bool = True, allow_near_singular: bool = False) -> PinocchioResult:
         """Torques, HKP and loop forces along samples of the task motion (``x = q_EE``) or, for
         the counterpart, the 6-D motion ``x6``."""
         x, xd, xdd = (np.atleast_2d(np.asarray(a, float)) for a in (x, xd, xdd))
         f = np.atleast_2d(np.asarray(bite_force, float))
         cm = self.free if counterpart else self.rapm
         if check:  # the same workspace checks (and messages) as the other methods
-            K.chain_kinematics(self.mech, K.ee_motion(self.mech, x, six_dof=counterpart), sample_offset=sample_offset)
+            K.chain_kinematics(self.mech, K.ee_motion(self.mech, x, six_dof=counterpart), sample_offset=sample_offset,
+                               allow_near_singular=allow_near_singular)
         seeds = self.seed_configuration(x, six_dof=counterpart)
         tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(seeds, xd, xdd, [(self.bite_frame, f)])
         if residuals["position"] > POSITION_TOL:
             n = int(np.argmax([np.max(np.abs(cm.residual(q))) for q in Q]))
             raise WorkspaceError(
                 f"sample {n + sample_offset}: all chains: the Pinocchio constraints do not close "
-                f"(residual {residuals['position']:.3e} m)"
+                f"(residual {residuals['position']:.3e} m)",
+                n + sample_offset,
             )
         crank_q = np.array([self._q_index[f"{c.name}_crank"] for c in self.mech.chains])
         N = x.shape[0]

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kinematics as K
+from .errors import WorkspaceError
 from .mechanism import Mechanism
 from .trajectory import Trajectory
 
@@ -60,13 +61,16 @@ def inverse_dynamics(
     chunk_size: int = DEFAULT_CHUNK,
     progress: Callable[[int, int], None] | None = None,
     check: bool = True,
+    allow_near_singular: bool = False,
 ) -> Solution:
     """Actuator torques (and HKP normal forces) of ``mech`` along ``traj``.
 
     ``method``: ``"denoc"`` (the paper's joint-space DeNOC), ``"lagrange"`` (task-space Lagrange)
     or ``"pinocchio"`` (URDF tree + Pinocchio constraint models). ``counterpart=True`` solves the
     6RSS without HKPs on the same 6-D motion. Samples are processed in chunks of ``chunk_size``;
-    ``progress(done, total)`` is called after each chunk.
+    ``progress(done, total)`` is called after each chunk. Workspace problems raise
+    ``WorkspaceError`` naming the first bad sample and its time; ``allow_near_singular`` turns
+    the near-singular condition-number error into a ``NearSingularWarning`` listing the samples.
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
@@ -81,7 +85,11 @@ def inverse_dynamics(
     start = time.perf_counter()
     for a in range(0, N, chunk_size):
         b = min(N, a + chunk_size)
-        out = solver(x[a:b], xd[a:b], xdd[a:b], f[a:b], counterpart=counterpart, sample_offset=a, check=check)
+        try:
+            out = solver(x[a:b], xd[a:b], xdd[a:b], f[a:b], counterpart=counterpart, sample_offset=a, check=check,
+                         allow_near_singular=allow_near_singular)
+        except WorkspaceError as exc:
+            raise exc.with_time(traj.t) from None
         for k in parts:
             parts[k].append(out.get(k))
         if progress is not None:
@@ -135,8 +143,7 @@ def _solver(mech: Mechanism, method: str):
     model = PinocchioRAPM.from_mechanism(mech)
 
     def run(x, xd, xdd, f, **kw):
-        r = model.inverse_dynamics(x, xd, xdd, f, counterpart=kw["counterpart"], sample_offset=kw["sample_offset"],
-                                   check=kw["check"])
+        r = model.inverse_dynamics(x, xd, xdd, f, **kw)
         return dict(tau=r.tau, hkp=r.hkp_force, theta=r.theta, theta_d=r.theta_d, theta_dd=r.theta_dd,
                     loop=r.loop_forces)
 

@@ -41,6 +41,7 @@ class Trajectory:
     qdd: np.ndarray
     bite_force: np.ndarray | None = None
     source: str = field(default="<memory>", compare=False)
+    check_units: bool = field(default=True, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, dtype=float)
@@ -68,6 +69,8 @@ class Trajectory:
                 raise TrajectoryError(
                     f"{self.source}: sample {n}: times must be strictly increasing (t = {t[n]:.9g} s after {t[n - 1]:.9g} s)"
                 )
+        if self.check_units:
+            _check_units(self.source, arrays)
         for name, a in arrays.items():
             object.__setattr__(self, name, _frozen(a))
 
@@ -82,6 +85,35 @@ class Trajectory:
         return Trajectory(
             self.t[start:stop], self.q[start:stop], self.qd[start:stop], self.qdd[start:stop],
             self.bite_force[start:stop], source=self.source,
+        )
+
+
+#: Task angles beyond this (rad) look like degrees; positions beyond this (m) like millimetres.
+MAX_ANGLE = 1.0
+MAX_POSITION = 0.1
+
+
+def _check_units(source: str, a: dict) -> None:
+    """Plausibility of units and sign conventions (a jaw never turns 1 rad or slides 10 cm)."""
+    for j, name in enumerate(Q_COLUMNS):
+        col = a["q"][:, j]
+        limit = MAX_ANGLE if j >= 2 else MAX_POSITION
+        bad = np.abs(col) > limit
+        if np.any(bad):
+            n = int(np.argmax(bad))
+            unit, hint = ("rad", "angles look like degrees; give radians") if j >= 2 else (
+                "m", "positions look like millimetres; give metres")
+            raise TrajectoryError(
+                f"{source}: sample {n} (t = {a['t'][n]:.6g} s): {name} = {col[n]:.6g} {unit} is beyond "
+                f"+-{limit:g} {unit}: {hint}"
+            )
+    f = a["bite_force"]
+    loaded = np.linalg.norm(f, axis=1) > 1e-9
+    if np.count_nonzero(loaded) and np.count_nonzero(f[loaded, 2] > 0) > 0.5 * np.count_nonzero(loaded):
+        raise TrajectoryError(
+            f"{source}: bite force points up (Fz > 0) at {np.count_nonzero(f[loaded, 2] > 0)} of "
+            f"{np.count_nonzero(loaded)} loaded samples: Fx,Fy,Fz must be the force of the food ON THE MANDIBLE "
+            f"(it resists closing, so Fz < 0); negate the columns if they are the force on the food"
         )
 
 
@@ -157,7 +189,9 @@ def spline_derivatives(t: np.ndarray, y: np.ndarray, smoothing: float | None = 0
     ``smoothing = 0`` (default): an interpolating quintic spline (exact data, e.g. generated
     trajectories; C4, so accelerations are smooth). ``smoothing = None``: a cubic smoothing
     spline whose penalty is chosen by generalised cross-validation (noisy measured data,
-    ``scipy.interpolate.make_smoothing_spline``). ``smoothing > 0``: that penalty ``lam``.
+    ``scipy.interpolate.make_smoothing_spline``; about 1 ms per sample and column, so a 5 s chew
+    at 1 kHz takes ~20 s; fitting GCV to decimated samples over-smoothed quantised data, so
+    it is not done). ``smoothing > 0``: that penalty ``lam``.
     """
     from scipy.interpolate import make_interp_spline, make_smoothing_spline
 
@@ -182,7 +216,7 @@ def trajectory_from_samples(
         raise TrajectoryError(
             f"{source}: {t.shape[0]} samples are too few to estimate derivatives (need at least {MIN_SAMPLES})"
         )
-    Trajectory(t, q, q, q, bite_force, source=source)  # validate before fitting
+    Trajectory(t, q, np.zeros_like(q), np.zeros_like(q), bite_force, source=source)  # validate before fitting
     q_fit, qd, qdd = spline_derivatives(t, q, smoothing)
     if smoothing == 0.0:
         q_fit = q
