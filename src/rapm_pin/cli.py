@@ -90,7 +90,8 @@ def cmd_solve(args) -> int:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", NearSingularWarning)
         sol = inverse_dynamics(mech, traj, args.method, counterpart=args.counterpart,
-                               progress=Progress(label, args.quiet), allow_near_singular=args.allow_near_singular)
+                               progress=Progress(label, args.quiet), allow_near_singular=args.allow_near_singular,
+                               distribution=args.distribution, distribution_options=_distribution_options(args))
         # a second method for the differences plot: DeNOC, or Lagrange when DeNOC was asked
         ref_method = "lagrange" if args.method == "denoc" else "denoc"
         ref = inverse_dynamics(mech, traj, ref_method, counterpart=args.counterpart,
@@ -104,13 +105,37 @@ def cmd_solve(args) -> int:
     settings = dict(command="solve", method=args.method, counterpart=args.counterpart, format=args.format,
                     trajectory=str(args.trajectory or args.incisor or "reference"), smoothing=args.smoothing,
                     check_method=ref_method, allow_near_singular=args.allow_near_singular,
-                    near_singular_warnings=near_singular)
+                    near_singular_warnings=near_singular, distribution=args.distribution,
+                    distribution_options={k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                                          for k, v in _distribution_options(args).items()},
+                    infeasible_samples=(np.nonzero(sol.extras["infeasible"])[0].tolist()
+                                        if "infeasible" in sol.extras else []))
     write_solution(out, sol, mech, traj, x6, settings, args.format)
     _plots(out, mech, traj, x6, {label: sol}, sol, {f"{ref_method} - {args.method}": ref})
     diff = float(np.max(np.abs(ref.tau - sol.tau)))
     _say(args, f"{label}: {traj.n_samples} samples in {sol.elapsed:.3f} s, F = {sol.F:.6g} N*m",
          f"max |tau_{ref_method} - tau_{args.method}| = {diff:.3e} N*m", f"results in {out}/")
     return 0
+
+
+def _distribution_options(args) -> dict:
+    opts = {}
+    if getattr(args, "torque_limit", None) is not None:
+        opts["torque_limit"] = args.torque_limit
+    if getattr(args, "weights", None) is not None:
+        opts["weights"] = args.weights
+    if getattr(args, "margin", None) is not None:
+        opts["margin"] = args.margin
+    if getattr(args, "fallback", False):
+        opts["fallback"] = True
+    return opts
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
 
 
 def _plots(out: Path, mech, traj, x6, torque_series: dict, reference, others: dict) -> None:
@@ -221,6 +246,8 @@ def cmd_compare(args) -> int:
     check_output_dir(Path(args.out), args.force)
     mech = load_mechanism(args.mechanism)
     traj = _load_trajectory(args, mech) if args.trajectory else reference_trajectory()
+    if args.distributions:
+        return _compare_distributions(args, mech, traj)
     methods = ("denoc", "lagrange")
     sols = _run_all(args, mech, traj, methods)
     out = prepare_output_dir(Path(args.out), args.force)
@@ -237,6 +264,47 @@ def cmd_compare(args) -> int:
                                          for k in ("RAPM", "6RSS")},
     })
     _say(args, *_table1(sols, methods), f"results in {out}/")
+    return 0
+
+
+def _compare_distributions(args, mech, traj) -> int:
+    from . import plots
+    from .distribution import STRATEGIES
+    from .outputs import prepare_output_dir, write_json
+    from .solve import inverse_dynamics
+
+    opts = _distribution_options(args)
+    limit = opts.get("torque_limit", mech.torque_limits)
+    rows, sols = {}, {}
+    for strategy in STRATEGIES:
+        if strategy in ("bounded", "min-hkp-load") and limit is None:
+            rows[strategy] = {"skipped": "needs torque limits (--torque-limit or torque_limit in the file)"}
+            continue
+        o = {k: v for k, v in opts.items() if k != "torque_limit"} | ({"torque_limit": limit} if limit is not None else {})
+        o = {k: v for k, v in o.items() if (k != "weights" or strategy == "weighted")}
+        sol = inverse_dynamics(mech, traj, distribution=strategy, distribution_options=o,
+                               progress=Progress(strategy, args.quiet))
+        sols[strategy] = sol
+        flags = sol.extras.get("infeasible")
+        rows[strategy] = {
+            "F": sol.F, "peak_abs_torque": float(np.abs(sol.tau).max()),
+            "hkp_min": float(sol.hkp_force.min()), "hkp_max": float(sol.hkp_force.max()),
+            "hkp_rms": float(np.sqrt(np.mean(sol.hkp_force**2))),
+            "infeasible_samples": int(flags.sum()) if flags is not None else 0,
+        }
+    out = prepare_output_dir(Path(args.out), args.force)
+    write_json(out / "distributions.json", {"options": {k: (list(v) if isinstance(v, (list, np.ndarray)) else v)
+                                                         for k, v in opts.items()}, "strategies": rows})
+    plots.plot_distributions(out / "distributions.png", traj.t, sols)
+    w = 12
+    lines = [f"{'strategy':<17}{'F (N*m)':>{w}}{'peak |tau|':>{w}}{'HKP min':>{w}}{'HKP max':>{w}}{'HKP rms':>{w}}{'flagged':>9}"]
+    for strategy, r in rows.items():
+        if "skipped" in r:
+            lines.append(f"{strategy:<17}  skipped: {r['skipped']}")
+            continue
+        lines.append(f"{strategy:<17}{r['F']:>{w}.5f}{r['peak_abs_torque']:>{w}.4f}{r['hkp_min']:>{w}.3f}"
+                     f"{r['hkp_max']:>{w}.3f}{r['hkp_rms']:>{w}.3f}{r['infeasible_samples']:>9}")
+    _say(args, *lines, f"results in {out}/")
     return 0
 
 
@@ -322,6 +390,19 @@ def cmd_bench(args) -> int:
                       + (["--quiet"] if args.quiet else []))
 
 
+def _distribution_arguments(p) -> None:
+    from .distribution import STRATEGIES
+
+    p.add_argument("--distribution", choices=STRATEGIES, default="min-norm",
+                   help="how the redundant torques are chosen (default: min-norm, Eq. 38)")
+    p.add_argument("--torque-limit", type=_floats, help="N*m, one value or six (bounded, min-hkp-load); "
+                   "default: torque_limit of the mechanism file")
+    p.add_argument("--weights", type=_floats, help="six positive torque weights (weighted)")
+    p.add_argument("--margin", type=float, help="N, smallest HKP normal force (compressive-hkp; default 0)")
+    p.add_argument("--fallback", action="store_true",
+                   help="keep the minimum-norm torques at infeasible samples and flag them instead of failing")
+
+
 def _smoothing(text: str):
     if text.strip().lower() == "gcv":
         return None
@@ -370,6 +451,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(measured data), or a penalty > 0")
     s.add_argument("--out", required=True, help="output directory")
     s.add_argument("--force", action="store_true", help="overwrite files in a non-empty output directory")
+    _distribution_arguments(s)
     s.add_argument("--allow-near-singular", action="store_true",
                    help=f"warn instead of failing where cond(J_EE) or cond(J_theta1) >= {1e4:.0e} (samples are listed)")
 
@@ -379,6 +461,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--trajectory", help="task trajectory CSV (default: the reference chew)")
     c.add_argument("--out", default="results/table1", help="output directory")
     c.add_argument("--force", action="store_true")
+    c.add_argument("--distributions", action="store_true",
+                   help="compare the torque distributions instead (peak torque, F, HKP loads) with a plot")
+    _distribution_arguments(c)
 
     k = _sub(sub, "check", "validate a mechanism file and print its workspace summary",
              "rapm check models/rapm_reference.toml", cmd_check)

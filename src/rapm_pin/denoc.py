@@ -292,6 +292,15 @@ def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False,
     return Result(tau, lam, R, ck)
 
 
+def hkp_sensitivity(mech: Mechanism, ck: K.ChainKinematics, N2: np.ndarray) -> np.ndarray:
+    """``(N, 2, 2)``: change of the HKP forces per unit null-space torque coordinate ``z``
+    (``tau = tau_min + N2 z``), from ``W_hkp lambda = W - J_EE^T diag(1/q_GS) (tau - c)``."""
+    B = hkp_wrench_basis(mech, ck.motion)
+    Bt = np.swapaxes(B, 1, 2)
+    rhs = -(np.swapaxes(ck.J_EE, 1, 2) @ (N2 / ck.q_GS[..., None]))  # (N, 6, 2)
+    return np.linalg.solve(Bt @ B, Bt @ rhs)
+
+
 def _solve2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Closed-form solve of ``(N, 2, 2)`` systems."""
     det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]

@@ -96,3 +96,34 @@ def plot_bite_force(path: Path, t: np.ndarray, f: np.ndarray) -> Path:
     axes[0].legend(fontsize=8)
     axes[0].grid(alpha=0.3)
     return _save(fig, path)
+
+
+def plot_distributions(path: Path, t: np.ndarray, sols: dict) -> Path:
+    """Strategies side by side: largest |torque| over time, HKP forces, and F / peak bars."""
+    fig, axes = _figure(2, height=2.8)
+    import matplotlib.pyplot as plt
+
+    fig.set_size_inches(9.0, 8.4)
+    gs = fig.add_gridspec(3, 1)
+    for k in range(2):
+        axes[k].set_subplotspec(gs[k])
+    axes = [axes[0], axes[1], fig.add_subplot(gs[2])]
+    del plt
+    for name, sol in sols.items():
+        axes[0].plot(t, np.abs(sol.tau).max(axis=1), lw=1.0, label=name)
+        axes[1].plot(t, sol.hkp_force[:, 0], lw=1.0, label=f"{name}")
+    axes[0].set_ylabel("max_i |tau_i| (N m)")
+    axes[1].set_ylabel("left HKP force (N)")
+    axes[1].axhline(0.0, color="k", lw=0.6)
+    names = list(sols)
+    x = np.arange(len(names))
+    axes[2].bar(x - 0.2, [sols[n].F for n in names], 0.4, label="F (N m)")
+    axes[2].bar(x + 0.2, [np.abs(sols[n].tau).max() for n in names], 0.4, label="peak |tau| (N m)")
+    axes[2].set_xticks(x, names, fontsize=8)
+    axes[2].legend(fontsize=8)
+    axes[1].tick_params(labelbottom=True)
+    axes[0].legend(fontsize=7, ncol=3)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[1].set_xlabel("t (s)")
+    return _save(fig, path)

@@ -62,6 +62,8 @@ def inverse_dynamics(
     progress: Callable[[int, int], None] | None = None,
     check: bool = True,
     allow_near_singular: bool = False,
+    distribution: str = "min-norm",
+    distribution_options: dict | None = None,
 ) -> Solution:
     """Actuator torques (and HKP normal forces) of ``mech`` along ``traj``.
 
@@ -71,16 +73,30 @@ def inverse_dynamics(
     ``progress(done, total)`` is called after each chunk. Workspace problems raise
     ``WorkspaceError`` naming the first bad sample and its time; ``allow_near_singular`` turns
     the near-singular condition-number error into a ``NearSingularWarning`` listing the samples.
+
+    ``distribution`` picks the torques among the redundant family (``rapm_pin.distribution``:
+    ``min-norm`` (default, Eq. 38), ``weighted``, ``min-max``, ``bounded``, ``compressive-hkp``,
+    ``min-hkp-load``); ``distribution_options`` holds ``weights``, ``torque_limit`` (default: the
+    mechanism file's), ``margin`` and ``fallback``. HKP and loop forces follow the chosen torques.
     """
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    from .distribution import STRATEGIES
+
+    if distribution not in STRATEGIES:
+        raise ValueError(f"unknown distribution {distribution!r}; choose one of {', '.join(STRATEGIES)}")
+    if counterpart and distribution != "min-norm":
+        raise ValueError("the 6RSS counterpart has no redundancy: its torques are unique (distribution='min-norm')")
+    options = dict(distribution_options or {})
+    if distribution in ("bounded", "min-hkp-load") and options.get("torque_limit") is None:
+        options["torque_limit"] = mech.torque_limits
     N = traj.n_samples
     if counterpart:
         x, xd, xdd = task_motion_6d(mech, traj)
     else:
         x, xd, xdd = traj.q, traj.qd, traj.qdd
     f = traj.bite_force
-    parts: dict[str, list] = {k: [] for k in ("tau", "hkp", "theta", "theta_d", "theta_dd", "loop")}
+    parts: dict[str, list] = {k: [] for k in ("tau", "hkp", "theta", "theta_d", "theta_dd", "loop", "z", "flag")}
     solver = _solver(mech, method)
     start = time.perf_counter()
     for a in range(0, N, chunk_size):
@@ -90,6 +106,8 @@ def inverse_dynamics(
                          allow_near_singular=allow_near_singular)
         except WorkspaceError as exc:
             raise exc.with_time(traj.t) from None
+        if distribution != "min-norm":
+            out.update(_distribute(mech, distribution, options, out, x[a:b], xd[a:b], xdd[a:b], traj.t[a:b], a))
         for k in parts:
             parts[k].append(out.get(k))
         if progress is not None:
@@ -99,6 +117,9 @@ def inverse_dynamics(
     def cat(k):
         return None if parts[k][0] is None else np.concatenate(parts[k])
 
+    extras = {}
+    if distribution != "min-norm":
+        extras = {"distribution": distribution, "z": cat("z"), "infeasible": cat("flag"), "options": options}
     return Solution(
         method=method,
         counterpart=counterpart,
@@ -111,7 +132,23 @@ def inverse_dynamics(
         elapsed=elapsed,
         loop_forces=cat("loop"),
         chain_names=mech.chain_names,
+        extras=extras,
     )
+
+
+def _distribute(mech, strategy, options, out, x, xd, xdd, t, offset) -> dict:
+    """Re-distribute the minimum-norm torques of one chunk; HKP and loop forces follow."""
+    from . import denoc
+    from .distribution import distribute, null_space_basis
+
+    ck = out.get("ck") or K.chain_kinematics(mech, K.ee_motion(mech, x, xd, xdd), check=False)
+    N2 = null_space_basis(ck.J_theta1)
+    d = distribute(strategy, out["tau"], out["hkp"], N2, denoc.hkp_sensitivity(mech, ck, N2), t=t,
+                   sample_offset=offset, **options)
+    res = {"tau": d.tau, "hkp": d.hkp_force, "z": d.z, "flag": d.infeasible}
+    if out.get("loop") is not None:
+        res["loop"] = denoc.loop_forces(mech, ck, d.tau)
+    return res
 
 
 def _solver(mech: Mechanism, method: str):
@@ -121,7 +158,7 @@ def _solver(mech: Mechanism, method: str):
         def run(x, xd, xdd, f, **kw):
             r = denoc.solve(mech, x, xd, xdd, f, **kw)
             ck = r.chains
-            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=ck.theta_dd)
+            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=ck.theta_dd, ck=ck)
 
         return run
     if method == "lagrange":

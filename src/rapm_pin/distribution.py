@@ -1,0 +1,220 @@
+"""Torque distribution over the redundancy: ``tau = tau_min + N2 z`` (Eq. 38 plus null space).
+
+``N2 (N, 6, 2)`` is an orthonormal basis of the null space of ``J_theta1^T``: every ``z`` keeps
+``J_theta1^T tau = R``. The HKP normal forces are affine in ``z`` as well,
+``lambda = lambda_min + Lambda z``, from the 6-D balance of the free end effector
+(``denoc.hkp_sensitivity``). Each strategy is a convex problem in the two coordinates ``z``:
+
+==================  ==========================================  ===============================
+strategy            objective                                   constraints
+==================  ==========================================  ===============================
+``min-norm``        ``|tau|^2`` (the paper, Eq. 38)             none (``z = 0``)
+``weighted``        ``tau^T W tau``, ``W`` positive definite    none (closed form)
+``min-max``         ``max_i |tau_i|``                           none (LP, HiGHS)
+``bounded``         ``|tau|^2``                                 ``|tau_i| <= limit_i`` (QP)
+``compressive-hkp`` ``|tau|^2``                                 ``lambda >= margin`` (QP)
+``min-hkp-load``    ``|lambda|^2``                              ``|tau_i| <= limit_i`` (QP)
+==================  ==========================================  ===============================
+
+QPs are solved with ProxQP (proxsuite, warm-started along the trajectory) and then polished on
+their active set to machine precision; the LP with scipy's HiGHS (about 2 ms per sample). Infeasible samples raise
+``DistributionError`` listing them, or with ``fallback=True`` keep the minimum-norm torques and
+are flagged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import RapmError
+
+STRATEGIES = ("min-norm", "weighted", "min-max", "bounded", "compressive-hkp", "min-hkp-load")
+#: Constraint violation accepted after polishing (N*m or N).
+FEASIBILITY_TOL = 1e-9
+
+
+class DistributionError(RapmError):
+    """A torque distribution is infeasible at some samples."""
+
+
+@dataclass(frozen=True)
+class Distributed:
+    tau: np.ndarray  # (N, 6)
+    hkp_force: np.ndarray  # (N, 2)
+    z: np.ndarray  # (N, 2) null-space coordinates
+    infeasible: np.ndarray  # (N,) bool: samples that kept the minimum-norm torques
+    strategy: str
+
+
+def null_space_basis(J_theta1: np.ndarray) -> np.ndarray:
+    """``(N, 6, 2)`` orthonormal basis of the null space of ``J_theta1^T`` (from the SVD of ``J``)."""
+    u, _, _ = np.linalg.svd(J_theta1, full_matrices=True)
+    return u[:, :, J_theta1.shape[2]:]
+
+
+def distribute(
+    strategy: str,
+    tau_min: np.ndarray,
+    hkp_min: np.ndarray,
+    N2: np.ndarray,
+    Lam: np.ndarray,
+    *,
+    weights=None,
+    torque_limit=None,
+    margin: float = 0.0,
+    fallback: bool = False,
+    t: np.ndarray | None = None,
+    sample_offset: int = 0,
+) -> Distributed:
+    """Choose ``z`` per sample for ``strategy`` (see the module table)."""
+    if strategy not in STRATEGIES:
+        raise ValueError(f"unknown distribution {strategy!r}; choose one of {', '.join(STRATEGIES)}")
+    N = tau_min.shape[0]
+    z = np.zeros((N, 2))
+    infeasible = np.zeros(N, dtype=bool)
+    if strategy == "weighted":
+        W = _weight_matrix(weights)
+        A = np.swapaxes(N2, 1, 2) @ W @ N2
+        b = np.swapaxes(N2, 1, 2) @ (W @ tau_min[..., None])
+        z = -np.linalg.solve(A, b)[..., 0]
+    elif strategy == "min-max":
+        z, infeasible = _min_max(tau_min, N2)
+    elif strategy != "min-norm":
+        lim = _limits(torque_limit, strategy) if strategy in ("bounded", "min-hkp-load") else None
+        if strategy == "compressive-hkp":
+            # lambda_min + Lam z >= margin   ->   -Lam z <= lambda_min - margin
+            C, upper = -Lam, hkp_min - margin
+            H, g = np.swapaxes(N2, 1, 2) @ N2, (np.swapaxes(N2, 1, 2) @ tau_min[..., None])[..., 0]
+        else:
+            # |tau_min + N2 z| <= lim   ->   [N2; -N2] z <= [lim - tau_min; lim + tau_min]
+            C = np.concatenate([N2, -N2], axis=1)
+            upper = np.concatenate([lim - tau_min, lim + tau_min], axis=1)
+            if strategy == "bounded":
+                H, g = np.swapaxes(N2, 1, 2) @ N2, (np.swapaxes(N2, 1, 2) @ tau_min[..., None])[..., 0]
+            else:  # min |lambda|^2
+                H = np.swapaxes(Lam, 1, 2) @ Lam
+                g = (np.swapaxes(Lam, 1, 2) @ hkp_min[..., None])[..., 0]
+        z, infeasible = solve_qps(H, g, C, upper)
+    if np.any(infeasible):
+        idx = np.nonzero(infeasible)[0]
+        where = ", ".join(f"{i + sample_offset}" + (f" (t = {t[i]:.4g} s)" if t is not None else "") for i in idx[:10])
+        more = " ..." if idx.size > 10 else ""
+        if not fallback:
+            raise DistributionError(
+                f"{strategy}: infeasible at samples {where}{more} (fallback=True / --fallback keeps "
+                f"the minimum-norm torques there and flags the samples)"
+            )
+        z[infeasible] = 0.0
+    tau = tau_min + (N2 @ z[..., None])[..., 0]
+    hkp = hkp_min + (Lam @ z[..., None])[..., 0]
+    return Distributed(tau, hkp, z, infeasible, strategy)
+
+
+def _weight_matrix(weights) -> np.ndarray:
+    if weights is None:
+        return np.eye(6)
+    W = np.asarray(weights, dtype=float)
+    W = np.diag(W) if W.ndim == 1 else W
+    if W.shape != (6, 6) or not np.allclose(W, W.T) or np.linalg.eigvalsh(W)[0] <= 0:
+        raise ValueError("weights must be 6 positive numbers or a symmetric positive-definite 6x6 matrix")
+    return W
+
+
+def _limits(torque_limit, strategy: str) -> np.ndarray:
+    if torque_limit is None:
+        raise ValueError(
+            f"{strategy} needs torque limits: add torque_limit to every [[chain]] of the mechanism file or pass torque_limit"
+        )
+    lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (6,))
+    if not np.all(lim > 0):
+        raise ValueError(f"torque limits must be positive, got {lim.tolist()}")
+    return lim
+
+
+def solve_qps(H: np.ndarray, g: np.ndarray, C: np.ndarray, upper: np.ndarray, *, eps: float = 1e-11):
+    """``min 1/2 z^T H z + g^T z  s.t.  C z <= upper`` for every sample (``z`` in R^2).
+
+    ProxQP, warm-started from the previous sample, then polished on the active set (exact KKT
+    solve). Returns ``z (N, 2)`` and the infeasible flags."""
+    import proxsuite
+
+    N, m, n = C.shape
+    qp = proxsuite.proxqp.dense.QP(n, 0, m)
+    qp.settings.eps_abs = eps
+    qp.settings.eps_rel = 0.0
+    qp.settings.max_iter = 2000
+    qp.settings.verbose = False
+    low = np.full(m, -1e20)
+    z = np.zeros((N, n))
+    infeasible = np.zeros(N, dtype=bool)
+    solved = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+    started = False
+    for k in range(N):
+        if not started:
+            qp.init(H[k], g[k], None, None, C[k], low, upper[k])
+            qp.solve()
+            started = True
+        else:
+            qp.update(H=H[k], g=g[k], C=C[k], u=upper[k])
+            qp.solve(qp.results.x, qp.results.y, qp.results.z)
+        x = np.array(qp.results.x)
+        x = _polish(H[k], g[k], C[k], upper[k], x)
+        viol = np.max(C[k] @ x - upper[k])
+        if qp.results.info.status != solved and viol > FEASIBILITY_TOL:
+            infeasible[k] = True
+            started = False  # a failed solve is no warm start
+        elif viol > FEASIBILITY_TOL * max(1.0, np.max(np.abs(upper[k]))):
+            infeasible[k] = True
+        z[k] = x
+    return z, infeasible
+
+
+def _polish(H, g, C, u, x, tol: float = 1e-7) -> np.ndarray:
+    """Exact KKT solve on the constraints active at the solver's ``x`` (at most two in R^2)."""
+    slack = u - C @ x
+    scale = max(1.0, float(np.max(np.abs(u))))
+    n = x.size
+    active = np.nonzero(slack < tol * scale)[0]
+    if active.size > n:
+        active = active[np.argsort(slack[active])[:n]]
+    if active.size == 0:
+        cand = np.linalg.solve(H, -g) if np.linalg.cond(H) < 1e12 else x
+    else:
+        A = C[active]
+        if np.linalg.matrix_rank(A) < active.size:
+            return x
+        if active.size == n:
+            cand = np.linalg.solve(A, u[active])
+        else:
+            K = np.block([[H, A.T], [A, np.zeros((active.size, active.size))]])
+            if np.linalg.cond(K) > 1e12:
+                return x
+            cand = np.linalg.solve(K, np.concatenate([-g, u[active]]))[:n]
+    if np.max(C @ cand - u) <= FEASIBILITY_TOL * scale:
+        obj = lambda y: 0.5 * y @ H @ y + g @ y  # noqa: E731
+        if obj(cand) <= obj(x) + 1e-12 * max(1.0, abs(obj(x))):
+            return cand
+    return x
+
+
+def _min_max(tau_min: np.ndarray, N2: np.ndarray):
+    """``min t  s.t.  -t <= tau_min + N2 z <= t``: an LP in ``(z1, z2, t)`` per sample, HiGHS
+    (scipy), about 2 ms each. (ProxQP reports these LPs primal infeasible, so it is not used.)"""
+    from scipy.optimize import linprog
+
+    N = tau_min.shape[0]
+    z = np.zeros((N, 2))
+    infeasible = np.zeros(N, dtype=bool)
+    c = np.array([0.0, 0.0, 1.0])
+    ones = -np.ones((6, 1))
+    for k in range(N):
+        A = np.block([[N2[k], ones], [-N2[k], ones]])
+        b = np.concatenate([-tau_min[k], tau_min[k]])
+        r = linprog(c, A_ub=A, b_ub=b, bounds=[(None, None)] * 3, method="highs")
+        if r.status != 0:
+            infeasible[k] = True
+        else:
+            z[k] = r.x[:2]
+    return z, infeasible
