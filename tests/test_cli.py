@@ -10,7 +10,7 @@ import rapm_pin as rp
 from rapm_pin.trajectory import trajectory_csv_text
 
 RAPM = str(Path(sys.executable).parent / "rapm")
-SUBCOMMANDS = ("demo", "solve", "compare", "check", "urdf", "view", "animate", "bench")
+SUBCOMMANDS = ("demo", "solve", "compare", "check", "urdf", "view", "animate", "bench", "simulate")
 
 
 def run(*args, cwd=None, timeout=600):

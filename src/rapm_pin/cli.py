@@ -308,6 +308,87 @@ def _compare_distributions(args, mech, traj) -> int:
     return 0
 
 
+def _model_error(text: str) -> float:
+    """``mass=+10%`` -> 0.10 (relative change of the controller's mandible mass)."""
+    key, _, value = text.partition("=")
+    if key.strip() != "mass" or not value:
+        raise argparse.ArgumentTypeError(f"expected mass=+10% (only the mandible mass is supported), got {text!r}")
+    v = value.strip()
+    try:
+        return float(v[:-1]) / 100 if v.endswith("%") else float(v)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected mass=+10%, got {text!r}") from None
+
+
+def cmd_simulate(args) -> int:
+    from . import plots
+    from . import simulation as S
+    from .io import atomic_write_text
+    from .outputs import _csv, check_output_dir, prepare_output_dir, write_json
+    from .viz import RapmViewer
+
+    check_output_dir(Path(args.out), args.force)
+    mech = _load_mechanism(args)
+    traj = _load_trajectory(args, mech)
+    if args.duration is not None:
+        n = int(np.searchsorted(traj.t, traj.t[0] + args.duration, side="right"))
+        traj = traj.slice(0, max(n, 2))
+    dt = float(np.median(np.diff(traj.t)))
+    if not np.allclose(np.diff(traj.t), dt, rtol=1e-6, atol=1e-12):
+        raise RapmError(f"{traj.source}: simulate needs a uniformly sampled trajectory (the control period)")
+    model = S.with_model_error(mech, args.model_error) if args.model_error else mech
+    encoders = S.Encoders(bits=args.encoder_bits, sigma=args.noise, seed=args.seed)
+    plant = S.Plant(mech)
+    controllers = {
+        "computed-torque": lambda: S.ComputedTorque(model, distribution=args.distribution,
+                                                    distribution_options=_distribution_options(args), hold=dt),
+        "pd": lambda: S.PDOnly(),
+    }
+    chosen = list(controllers) if args.controller == "both" else [args.controller]
+    results = {}
+    for name in chosen:
+        results[name] = S.simulate(plant, controllers[name](), traj, dt=dt, encoders=encoders,
+                                   progress=Progress(f"simulate {name}", args.quiet))
+    out = prepare_output_dir(Path(args.out), args.force)
+    summary = {"mechanism": {"file": mech.source, "sha256": mech.sha256}, "samples": int(traj.n_samples),
+               "control_period_s": dt, "model_error_mass": args.model_error,
+               "encoders": {"bits": args.encoder_bits, "noise_rad": args.noise, "seed": args.seed},
+               "velocity_filter_hz": 40.0, "max_constraint_residual_m": max(r.max_constraint_residual for r in results.values()),
+               "tracking": {k: r.tracking() for k, r in results.items()}}
+    if len(results) == 2:
+        ct, pd = (results[k].tracking()["incisor_rms_m"] for k in ("computed-torque", "pd"))
+        summary["pd_over_computed_torque_incisor_rms"] = pd / ct
+    write_json(out / "simulation.json", summary)
+    names = list(mech.chain_names)
+    for k, r in results.items():
+        cols = ["t", "X", "Y", "alpha", "beta", "X_ref", "Y_ref", "alpha_ref", "beta_ref"] + [f"tau_{c}" for c in names]
+        data = [r.t, r.x, r.x_ref, r.tau]
+        if r.hkp_force is not None:
+            cols += ["hkp_left", "hkp_right"]
+            data.append(r.hkp_force)
+        atomic_write_text(out / f"simulation_{k}.csv", _csv(cols, data))
+    plots.plot_tracking(out / "tracking.png", results)
+    first = results[chosen[0]]
+    plots.plot_torques(out / "torques.png", first.t, {f"{k}: applied torques": r.tau for k, r in results.items()}, names)
+    if first.hkp_force is not None:
+        plots.plot_hkp(out / "hkp_forces.png", first.t, first.hkp_force)
+    step = max(1, int(round(1.0 / (25.0 * dt))))
+    with RapmViewer(mech) as viewer:
+        viewer.add_reference()
+        viewer.show(first.x[0])
+        viewer.animate(first.x[::step], fps=25.0, repetitions=1000, q_reference=first.x_ref[::step])
+        atomic_write_text(out / "simulation.html", viewer.static_html())
+    lines = [f"{'controller':<18}{'incisor rms (mm)':>18}{'incisor max (mm)':>18}{'max |q err|':>14}"]
+    for k, r in results.items():
+        tr = r.tracking()
+        lines.append(f"{k:<18}{tr['incisor_rms_m'] * 1e3:>18.5f}{tr['incisor_max_m'] * 1e3:>18.5f}{max(tr['q_max']):>14.3e}")
+    if "pd_over_computed_torque_incisor_rms" in summary:
+        lines.append(f"PD-only / computed torque (incisor RMS): {summary['pd_over_computed_torque_incisor_rms']:.1f}")
+    lines.append(f"largest constraint residual in the plant: {summary['max_constraint_residual_m']:.1e} m")
+    _say(args, *lines, f"results in {out}/ (simulation.html: simulated motion beside the reference)")
+    return 0
+
+
 def cmd_check(args) -> int:
     from . import kinematics as K
     from .trajectory import reference_trajectory
@@ -487,6 +568,22 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--html", required=True, help="output HTML file")
     a.add_argument("--fps", type=float, default=25.0)
     a.add_argument("--force", action="store_true")
+
+    m = _sub(sub, "simulate", "simulate joint-space control of the chew: computed torque from encoder angles vs "
+             "PD only, with model error and encoder noise", "rapm simulate --duration 1 --model-error mass=+10% "
+             "--noise 2e-5 --out sim", cmd_simulate)
+    m.add_argument("--mechanism", help="the plant (default: the packaged reference)")
+    m.add_argument("--trajectory", help="reference trajectory CSV (default: the reference chew)")
+    m.add_argument("--duration", type=float, help="simulate only the first DURATION seconds")
+    m.add_argument("--model-error", type=_model_error, default=0.0, metavar="mass=+10%",
+                   help="error of the controller's model: relative mandible mass (and inertia) change")
+    m.add_argument("--noise", type=float, default=0.0, help="encoder noise, standard deviation (rad)")
+    m.add_argument("--encoder-bits", type=int, default=17, help="encoder resolution, counts = 2^bits per turn")
+    m.add_argument("--seed", type=int, default=0, help="noise seed")
+    m.add_argument("--controller", choices=("both", "computed-torque", "pd"), default="both")
+    _distribution_arguments(m)
+    m.add_argument("--out", required=True, help="output directory")
+    m.add_argument("--force", action="store_true")
 
     b = _sub(sub, "bench", "time every method on the reference chew at 1 kHz, as ratios to one pin.rnea call",
              "rapm bench --json benchmark.json", cmd_bench)

@@ -29,12 +29,13 @@ def build_model(mech: Mechanism, urdf_path: str | Path | None = None) -> pin.Mod
     """``pin.Model`` of the tree: from ``urdf_path``, the checked-in reference URDF when ``mech``
     generates exactly that file, or else the URDF generated from ``mech``."""
     if urdf_path is not None:
-        return pin.buildModelFromUrdf(str(urdf_path))
-    text = urdf_string(mech)
-    ref = reference_urdf_path()
-    if ref.is_file() and ref.read_text() == text:
-        return pin.buildModelFromUrdf(str(ref))
-    return pin.buildModelFromXML(text)
+        model = pin.buildModelFromUrdf(str(urdf_path))
+    else:
+        text = urdf_string(mech)
+        ref = reference_urdf_path()
+        model = pin.buildModelFromUrdf(str(ref)) if ref.is_file() and ref.read_text() == text else pin.buildModelFromXML(text)
+    model.gravity.linear = np.asarray(mech.gravity, float)  # URDF has no gravity; the mechanism file does
+    return model
 
 
 @dataclass(frozen=True)

@@ -127,3 +127,22 @@ def plot_distributions(path: Path, t: np.ndarray, sols: dict) -> Path:
         ax.grid(alpha=0.3)
     axes[1].set_xlabel("t (s)")
     return _save(fig, path)
+
+
+def plot_tracking(path: Path, results: dict) -> Path:
+    """Task tracking errors (mm, mrad) and incisor error of each simulated controller."""
+    fig, axes = _figure(3, height=2.6)
+    for name, r in results.items():
+        e = r.x - r.x_ref
+        axes[0].plot(r.t, np.linalg.norm(e[:, :2], axis=1) * 1e3, lw=1.0, label=name)
+        axes[1].plot(r.t, np.linalg.norm(e[:, 2:4] if e.shape[1] == 4 else e[:, 3:], axis=1) * 1e3, lw=1.0, label=name)
+        axes[2].plot(r.t, np.linalg.norm(r.incisor - r.incisor_ref, axis=1) * 1e3, lw=1.0, label=name)
+    axes[0].set_ylabel("|X, Y error| (mm)")
+    axes[1].set_ylabel("angle error (mrad)")
+    axes[2].set_ylabel("incisor error (mm)")
+    axes[2].set_xlabel("t (s)")
+    for ax in axes:
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    return _save(fig, path)

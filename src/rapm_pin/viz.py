@@ -7,6 +7,9 @@ server subprocess; ``RapmViewer.close()`` stops it.
 
 from __future__ import annotations
 
+import contextlib
+import io
+
 import numpy as np
 import pinocchio as pin
 
@@ -27,7 +30,8 @@ class RapmViewer:
         self.visual_model = pin.buildGeomFromUrdfString(self.model, urdf_string(mech), pin.GeometryType.VISUAL)
         self.pinocchio = PinocchioRAPM(mech, self.model)
         self.viz = MeshcatVisualizer(self.model, self.visual_model, self.visual_model)
-        self.viz.initViewer(open=open, zmq_url=zmq_url)
+        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL; we expose .url
+            self.viz.initViewer(open=open, zmq_url=zmq_url)
         self.viz.loadViewerModel(rootNodeName="rapm")
         self.viz.setBackgroundColor("white")
         self.set_camera()
@@ -53,19 +57,38 @@ class RapmViewer:
         """Display one pose ``q_EE = [X, Y, alpha, beta]``."""
         self.viz.display(self.configurations(q_EE)[0])
 
-    def animate(self, q_EE: np.ndarray, fps: float = 30.0, *, play: bool = True, repetitions: int = 1) -> None:
-        """Record the poses ``q_EE (N, 4)`` as a meshcat animation at ``fps`` frames per second."""
+    def add_reference(self, offset=(0.0, -0.22, 0.0)) -> None:
+        """A second copy of the mechanism (root node ``reference``), shifted by ``offset`` (m),
+        to show a reference motion beside the main one."""
+        from pinocchio.visualize import MeshcatVisualizer
+
+        self.ref_viz = MeshcatVisualizer(self.model, self.visual_model, self.visual_model)
+        self.ref_viz.initViewer(viewer=self.viz.viewer)
+        self.ref_viz.loadViewerModel(rootNodeName="reference")
+        self.viz.viewer["reference"].set_transform(_translation(offset))
+
+    def animate(self, q_EE: np.ndarray, fps: float = 30.0, *, play: bool = True, repetitions: int = 1,
+                q_reference: np.ndarray | None = None) -> None:
+        """Record the poses ``q_EE (N, 4)`` (and, beside them, ``q_reference``; see
+        ``add_reference``) as a meshcat animation at ``fps`` frames per second."""
         from meshcat.animation import Animation
 
+        pairs = [(self.viz, self.configurations(q_EE))]
+        if q_reference is not None:
+            if not hasattr(self, "ref_viz"):
+                self.add_reference()
+            pairs.append((self.ref_viz, self.configurations(q_reference)))
         anim = Animation(default_framerate=fps)
         viewer = self.viz.viewer
         try:
-            for k, qt in enumerate(self.configurations(q_EE)):
+            for k in range(len(pairs[0][1])):
                 with anim.at_frame(viewer, k) as frame:
-                    self.viz.viewer = frame  # updatePlacements writes into the animation frame
-                    self.viz.display(qt)
+                    for viz, Q in pairs:
+                        viz.viewer = frame  # updatePlacements writes into the animation frame
+                        viz.display(Q[k])
         finally:
-            self.viz.viewer = viewer
+            for viz, _ in pairs:
+                viz.viewer = viewer
         viewer.set_animation(anim, play=play, repetitions=repetitions)
 
     def static_html(self) -> str:

@@ -1,0 +1,263 @@
+"""Closed-loop simulation: constrained forward dynamics and joint-space controllers.
+
+Plant: the Pinocchio tree with its constraints (``pinocchio_model``). The state is the task
+``x, xd`` (``q_EE`` for the RAPM, ``x6`` for the 6RSS); each evaluation completes the tree state
+exactly (closed-form seed, Newton on the Pinocchio constraints, velocities from the constraint
+Jacobian), so the constraints hold to rounding at every stage and do not drift. The tree
+accelerations come from the KKT system ``[[M, -J^T], [J, 0]]`` (``pin.crba``, the bias by
+``pin.rnea`` with ``a = 0``, the 20 constraint rows and their drift). Integration: classical RK4
+on ``(x, xd)`` with the torques held over each control period (zero-order hold).
+
+Controllers see only crank encoders (quantised, noisy): the computed-torque law maps joint
+errors through ``J_theta1`` (``OnlineInverseDynamics`` on ``theta, theta_d_est,
+theta_dd_ref + Kd e_d + Kp e``); the PD-only baseline applies ``Kp e + Kd e_d`` per joint.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import pinocchio as pin
+
+from . import kinematics as K
+from .mechanism import Mechanism
+from .pinocchio_model import PinocchioRAPM
+
+
+class Plant:
+    """Constrained forward dynamics of the RAPM (or, ``counterpart=True``, the 6RSS)."""
+
+    def __init__(self, mech: Mechanism, counterpart: bool = False):
+        self.mech = mech
+        self.counterpart = counterpart
+        self.model = PinocchioRAPM.from_mechanism(mech)
+        self.cm = self.model.free if counterpart else self.model.rapm
+        self.n = 6 if counterpart else 4
+        self.crank_v = self.model.crank_v
+        self.max_residual = 0.0  # largest position residual seen after completion (m)
+
+    def complete(self, x: np.ndarray, xd: np.ndarray):
+        """Tree configuration and velocity closing every constraint."""
+        seed = self.model.seed_configuration(x[None], six_dof=self.counterpart)[0]
+        if not np.all(np.isfinite(seed)):
+            from .errors import WorkspaceError
+
+            K.chain_kinematics(self.mech, K.ee_motion(self.mech, x[None], six_dof=self.counterpart))  # names the chain
+            raise WorkspaceError(f"the simulated state {x.tolist()} left the workspace")
+        st = self.cm.complete_state(seed, xd, np.zeros(self.n))
+        self.max_residual = max(self.max_residual, st.residuals["position"])
+        return st.q, st.v
+
+    def acceleration(self, x, xd, tau, bite_force):
+        """Task accelerations and constraint forces for crank torques ``tau``."""
+        q, v = self.complete(x, xd)
+        a, lam = self.cm.forward_dynamics(q, v, tau, [(self.model.bite_frame, np.asarray(bite_force, float))])
+        return a[self.cm.task_v], lam
+
+    def crank_state(self, x, xd):
+        q, v = self.complete(x, xd)
+        crank_q = [self.model._q_index[f"{c.name}_crank"] for c in self.mech.chains]
+        return q[crank_q], v[self.crank_v]
+
+    def energy(self, x, xd) -> tuple[float, float]:
+        """Kinetic ``1/2 v^T M v`` and potential energy of the tree at a task state."""
+        q, v = self.complete(x, xd)
+        model, data = self.cm.model, self.cm.data
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        return 0.5 * v @ M @ v, pin.computePotentialEnergy(model, data, q)
+
+    def rk4(self, x, xd, tau, bite_force, dt):
+        """One RK4 step of ``d/dt (x, xd) = (xd, xdd(x, xd, tau))`` with ``tau`` held."""
+        def f(y, yd):
+            return yd, self.acceleration(y, yd, tau, bite_force)[0]
+
+        k1 = f(x, xd)
+        k2 = f(x + 0.5 * dt * k1[0], xd + 0.5 * dt * k1[1])
+        k3 = f(x + 0.5 * dt * k2[0], xd + 0.5 * dt * k2[1])
+        k4 = f(x + dt * k3[0], xd + dt * k3[1])
+        return (x + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+                xd + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]))
+
+
+@dataclass(frozen=True)
+class Encoders:
+    """Crank encoders: quantisation ``2 pi / 2^bits`` and Gaussian noise ``sigma`` (rad)."""
+
+    bits: int | None = 17
+    sigma: float = 0.0
+    seed: int = 0
+
+    def sampler(self):
+        rng = np.random.default_rng(self.seed)
+        quantum = None if self.bits is None else 2 * np.pi / 2**self.bits
+
+        def measure(theta):
+            th = theta + (self.sigma * rng.standard_normal(theta.shape) if self.sigma else 0.0)
+            return th if quantum is None else np.round(th / quantum) * quantum
+
+        return measure
+
+
+@dataclass
+class ComputedTorque:
+    """Computed torque in the joint space: ``theta_dd_cmd = theta_dd_ref + Kd e_d + Kp e`` mapped
+    to the task through ``J_theta1`` and solved with the (possibly wrong) model ``mech``."""
+
+    mech: Mechanism
+    kp: float = (2 * np.pi * 15) ** 2
+    kd: float = 2 * 2 * np.pi * 15
+    distribution: str = "min-norm"
+    distribution_options: dict = field(default_factory=dict)
+    hold: float = 1e-3  # control period (s): the model is evaluated mid-period (see __call__)
+    name: str = "computed torque"
+
+    def __post_init__(self):
+        from .online import OnlineInverseDynamics
+
+        self.online = OnlineInverseDynamics(self.mech)
+
+    def __call__(self, th, thd, th_ref, thd_ref, thdd_ref, f) -> np.ndarray:
+        cmd = thdd_ref + self.kd * (thd_ref - thd) + self.kp * (th_ref - th)
+        # the torque is held for one period: evaluate the model at the period's middle (state
+        # predicted with the commanded acceleration), so the hold applies the mean torque
+        h = 0.5 * self.hold
+        th, thd = th + h * thd + 0.5 * h * h * cmd, thd + h * cmd
+        if self.distribution == "min-norm":
+            return self.online(th, thd, cmd, f)
+        from .solve import inverse_dynamics
+        from .trajectory import Trajectory
+
+        q, qd, qdd = self.online.task_state(th, thd, cmd)
+        tr = Trajectory(t=np.zeros(1), q=q, qd=qd, qdd=qdd, bite_force=np.asarray(f, float)[None], check_units=False)
+        return inverse_dynamics(self.mech, tr, distribution=self.distribution,
+                                distribution_options=self.distribution_options).tau[0]
+
+
+@dataclass
+class PDOnly:
+    """Independent joint PD: ``tau = Kp e + Kd e_d`` (no model)."""
+
+    kp: float = 5.0  # N*m/rad; 10 already destabilises the loop at 1 kHz with the filtered rates
+    kd: float = 0.02  # N*m*s/rad
+    name: str = "PD only"
+
+    def __call__(self, th, thd, th_ref, thd_ref, thdd_ref, f) -> np.ndarray:
+        return self.kp * (th_ref - th) + self.kd * (thd_ref - thd)
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    t: np.ndarray
+    x: np.ndarray  # (N, n) simulated task motion
+    x_ref: np.ndarray
+    tau: np.ndarray  # (N, 6) applied
+    hkp_force: np.ndarray | None
+    incisor: np.ndarray
+    incisor_ref: np.ndarray
+    max_constraint_residual: float
+    controller: str
+
+    def tracking(self) -> dict:
+        e = self.x - self.x_ref
+        ei = np.linalg.norm(self.incisor - self.incisor_ref, axis=1)
+        return {
+            "q_rms": np.sqrt(np.mean(e**2, axis=0)).tolist(),
+            "q_max": np.max(np.abs(e), axis=0).tolist(),
+            "incisor_rms_m": float(np.sqrt(np.mean(ei**2))),
+            "incisor_max_m": float(np.max(ei)),
+        }
+
+
+def simulate(plant: Plant, controller, reference, *, dt: float = 1e-3, encoders: Encoders | None = None,
+             velocity_cutoff: float = 40.0, x0=None, xd0=None, progress=None, reference_at=None) -> SimulationResult:
+    """Track ``reference`` (a ``Trajectory``) at ``1/dt`` Hz: measure the cranks, command torques,
+    integrate one period. Joint rates come from differenced encoder angles, low-pass filtered at
+    ``velocity_cutoff`` Hz (first order). ``controller=None`` replays the motion open loop with the
+    exact inverse-dynamics torques of the plant's own mechanism at every RK4 stage; it needs
+    ``reference_at(t) -> Trajectory`` to evaluate the motion between samples."""
+    from .solve import inverse_dynamics
+
+    if controller is None and reference_at is None:
+        raise ValueError("open-loop replay needs reference_at(t), the motion between samples")
+
+    mech = plant.mech
+    t = reference.t
+    N = t.size
+    ref_sol = inverse_dynamics(mech, reference, counterpart=plant.counterpart)
+    if plant.counterpart:
+        x_ref = K.ee_motion(mech, reference.q, reference.qd, reference.qdd).x6
+        xd_ref = K.ee_motion(mech, reference.q, reference.qd, reference.qdd).x6_d
+    else:
+        x_ref, xd_ref = reference.q, reference.qd
+    x = np.array(x_ref[0] if x0 is None else x0, float)
+    xd = np.array(xd_ref[0] if xd0 is None else xd0, float)
+    measure = (encoders or Encoders(bits=None)).sampler()
+    X = np.empty((N, plant.n))
+    TAU = np.zeros((N, 6))
+    HKP = np.zeros((N, 2)) if not plant.counterpart else None
+    alpha = 1.0 - np.exp(-2 * np.pi * velocity_cutoff * dt)
+    th_prev, thd_est = None, None
+    for k in range(N):
+        X[k] = x
+        f = reference.bite_force[k]
+        if controller is None:
+            tau = ref_sol.tau[k]
+        else:
+            th_true, thd_true = plant.crank_state(x, xd)
+            th = measure(th_true)
+            if encoders is None:
+                thd_est = thd_true  # ideal sensing: exact rates
+            elif th_prev is None:
+                thd_est = ref_sol.theta_d[k].copy()
+            else:
+                thd_est = thd_est + alpha * ((th - th_prev) / dt - thd_est)
+            th_prev = th
+            # feed-forward at the middle of the hold period: the zero-order hold then applies the
+            # period's mean torque to second order (errors use the reference at the sample time)
+            thdd_mid = 0.5 * (ref_sol.theta_dd[k] + ref_sol.theta_dd[min(k + 1, N - 1)])
+            tau = controller(th, thd_est, ref_sol.theta[k], ref_sol.theta_d[k], thdd_mid, f)
+        TAU[k] = tau
+        if HKP is not None:
+            HKP[k] = plant.acceleration(x, xd, tau, f)[1][-2:]
+        if k + 1 < N:
+            h = t[k + 1] - t[k]
+            if controller is None:  # exact feed-forward at every RK4 stage time
+                x, xd = _rk4_replay(plant, x, xd, t[k], h, reference_at)
+            else:
+                x, xd = plant.rk4(x, xd, tau, f, h)
+        if progress is not None and (k + 1) % 100 == 0:
+            progress(k + 1, N)
+    if plant.counterpart:
+        inc = K.point_position(K.ee_motion(mech, X, six_dof=True), mech.end_effector.incisor)
+        inc_ref = K.point_position(K.ee_motion(mech, x_ref, six_dof=True), mech.end_effector.incisor)
+    else:
+        inc = K.incisor_position(mech, X)
+        inc_ref = K.incisor_position(mech, x_ref)
+    name = "open loop" if controller is None else controller.name
+    return SimulationResult(t, X, x_ref, TAU, HKP, inc, inc_ref, plant.max_residual, name)
+
+
+def _rk4_replay(plant, x, xd, t0, h, ref_at):
+    """RK4 with the torques of the reference motion at each stage time (open-loop replay)."""
+    from .solve import inverse_dynamics
+
+    def tau_at(t):
+        return inverse_dynamics(plant.mech, ref_at(np.array([t])), counterpart=plant.counterpart).tau[0]
+
+    def fn(y, yd, t):
+        return yd, plant.acceleration(y, yd, tau_at(t), ref_at(np.array([t])).bite_force[0])[0]
+
+    k1 = fn(x, xd, t0)
+    k2 = fn(x + 0.5 * h * k1[0], xd + 0.5 * h * k1[1], t0 + 0.5 * h)
+    k3 = fn(x + 0.5 * h * k2[0], xd + 0.5 * h * k2[1], t0 + 0.5 * h)
+    k4 = fn(x + h * k3[0], xd + h * k3[1], t0 + h)
+    return (x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]), xd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]))
+
+
+def with_model_error(mech: Mechanism, mass: float = 0.0) -> Mechanism:
+    """A copy of ``mech`` whose mandible mass and inertia are scaled by ``1 + mass``."""
+    ee = mech.end_effector
+    scaled = replace(ee, mass=ee.mass * (1 + mass), com_inertia=ee.com_inertia * (1 + mass))
+    return replace(mech, end_effector=scaled, source=f"{mech.source} (mandible mass {mass:+.0%})")

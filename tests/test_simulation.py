@@ -1,0 +1,87 @@
+"""Closed-loop chewing: constrained forward dynamics, energy, open-loop replay, controllers."""
+
+import json
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rapm_pin as rp
+from rapm_pin import simulation as S
+from rapm_pin.trajectory import reference_trajectory_at
+
+
+@pytest.fixture(scope="module")
+def plant(mech):
+    return S.Plant(mech)
+
+
+def test_open_loop_replay_reproduces_the_motion(plant):
+    """Inverse-dynamics torques fed open loop (at every RK4 stage) over 1 s: the simulated task
+    motion stays on the commanded one; documented tolerance 1e-8 (m, rad), measured ~1e-10."""
+    ref = rp.reference_trajectory(duration=1.0)
+    r = S.simulate(plant, None, ref, reference_at=reference_trajectory_at)
+    assert np.max(np.abs(r.x - r.x_ref)) < 1e-8
+    assert r.max_constraint_residual < 1e-12
+
+
+def test_energy_is_conserved_without_gravity_bite_and_torques(mech):
+    free = S.Plant(replace(mech, gravity=np.zeros(3)))
+    x, xd = np.array([0.001, 0.0, 0.005, 0.04]), np.array([0.002, -0.001, 0.01, 0.03])
+    E0 = free.energy(x, xd)
+    assert E0[1] == 0.0 and E0[0] > 0
+    for _ in range(1000):  # 1 s at 1 kHz
+        x, xd = free.rk4(x, xd, np.zeros(6), np.zeros(3), 1e-3)
+    assert abs(free.energy(x, xd)[0] - E0[0]) <= 1e-6 * E0[0]
+    assert free.max_residual < 1e-12
+
+
+def test_forward_dynamics_inverts_the_inverse_dynamics(plant, mech, traj):
+    for n in (333, 1500, 4100):
+        sol = rp.inverse_dynamics(mech, traj.slice(n, n + 1))
+        xdd, lam = plant.acceleration(traj.q[n], traj.qd[n], sol.tau[0], traj.bite_force[n])
+        np.testing.assert_allclose(xdd, traj.qdd[n], rtol=1e-8, atol=1e-8 * np.abs(traj.qdd).max())
+        np.testing.assert_allclose(lam[-2:], sol.hkp_force[0], atol=1e-8 * np.abs(sol.hkp_force).max())
+
+
+def test_computed_torque_with_a_perfect_model_tracks_below_a_microradian(plant, mech):
+    r = S.simulate(plant, S.ComputedTorque(mech), rp.reference_trajectory(duration=1.0))
+    assert np.max(np.abs(r.x - r.x_ref)) < 1e-6
+
+
+def test_computed_torque_beats_pd_with_model_error_and_noise(plant, mech):
+    """+10 % mandible mass in the controller's model, 17-bit encoders with 2e-5 rad noise, 0.8 s:
+    the incisor RMS error of PD only is about 11x that of computed torque (asserted > 3x)."""
+    ref = rp.reference_trajectory(duration=0.8)
+    enc = S.Encoders(bits=17, sigma=2e-5, seed=1)
+    ct = S.simulate(plant, S.ComputedTorque(S.with_model_error(mech, 0.10)), ref, encoders=enc)
+    pd = S.simulate(plant, S.PDOnly(), ref, encoders=enc)
+    ratio = pd.tracking()["incisor_rms_m"] / ct.tracking()["incisor_rms_m"]
+    assert ratio > 3.0, ratio
+    assert ct.tracking()["incisor_max_m"] < 5e-4
+
+
+def test_rapm_simulate_end_to_end(tmp_path):
+    rapm = str(Path(sys.executable).parent / "rapm")
+    out = tmp_path / "sim"
+    r = subprocess.run([rapm, "simulate", "--duration", "0.25", "--model-error", "mass=+10%", "--noise", "2e-5",
+                        "--out", out], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "simulation.json").read_text())
+    assert set(s["tracking"]) == {"computed-torque", "pd"} and s["model_error_mass"] == pytest.approx(0.10)
+    assert s["pd_over_computed_torque_incisor_rms"] > 1.0
+    data = np.loadtxt(out / "simulation_computed-torque.csv", delimiter=",", skiprows=1)
+    assert data.shape == (251, 1 + 8 + 6 + 2)
+    for f in ("tracking.png", "torques.png", "hkp_forces.png", "simulation.html"):
+        assert (out / f).stat().st_size > 1000
+    from rapm_pin import viz
+
+    paths = {c.get("path", "") for c in viz.scene_commands((out / "simulation.html").read_text())}
+    assert any(p.startswith("/meshcat/reference/visuals/") for p in paths)
+    assert "PD-only / computed torque" in r.stdout
+    bad = subprocess.run([rapm, "simulate", "--model-error", "stiffness=2", "--out", tmp_path / "x"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "expected mass=+10%" in bad.stderr
