@@ -324,7 +324,8 @@ def cmd_simulate(args) -> int:
     from . import plots
     from . import simulation as S
     from .io import atomic_write_text
-    from .outputs import _csv, check_output_dir, prepare_output_dir, write_json
+    from .io import csv_text
+    from .outputs import check_output_dir, prepare_output_dir, write_json
     from .viz import RapmViewer
 
     check_output_dir(Path(args.out), args.force)
@@ -366,7 +367,7 @@ def cmd_simulate(args) -> int:
         if r.hkp_force is not None:
             cols += ["hkp_left", "hkp_right"]
             data.append(r.hkp_force)
-        atomic_write_text(out / f"simulation_{k}.csv", _csv(cols, data))
+        atomic_write_text(out / f"simulation_{k}.csv", csv_text(cols, data))
     plots.plot_tracking(out / "tracking.png", results)
     first = results[chosen[0]]
     plots.plot_torques(out / "torques.png", first.t, {f"{k}: applied torques": r.tau for k, r in results.items()}, names)

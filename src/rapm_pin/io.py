@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import io
 import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+
+import numpy as np
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
@@ -29,3 +32,12 @@ def atomic_write_text(path: Path, text: str) -> None:
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     atomic_write(path, lambda p: p.write_bytes(data))
+
+
+def csv_text(header: list[str], columns: list[np.ndarray]) -> str:
+    """A CSV table: the header line, then the columns (stacked side by side) at full precision."""
+    data = np.column_stack(columns)
+    out = io.StringIO()
+    out.write(",".join(header) + "\n")
+    np.savetxt(out, data, delimiter=",", fmt="%.17g")
+    return out.getvalue()

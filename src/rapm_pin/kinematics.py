@@ -440,21 +440,13 @@ def chain_kinematics(
     r_M = attachment_vectors(mech, R)
     phi, delta, ratio = _crank_angles(mech, p, R, r_M)
     if check:
-        bad = ~(np.abs(ratio) <= 1.0)
-        if np.any(bad):
-            n, k = np.argwhere(bad)[0]
-            raise WorkspaceError(
-                f"sample {n + sample_offset}: chain {mech.chain_names[k]}: no real crank solution "
-                f"(the coupler cannot reach the crank circle, |c/rho| = {abs(ratio[n, k]):.6g} > 1)",
-                n + sample_offset,
-            )
+        _raise_first_chain(mech, ~(np.abs(ratio) <= 1.0), sample_offset, lambda n, k: (
+            f"no real crank solution (the coupler cannot reach the crank circle, |c/rho| = {abs(ratio[n, k]):.6g} > 1)"))
         check_condyles(mech, motion, sample_offset)
     theta = _wrap(phi + _branch(mech) * delta)
     if theta_hint is not None:
         theta = theta_hint + _wrap(theta - theta_hint)
-    c, s = np.cos(theta), np.sin(theta)
-    rc = mech.crank_radius
-    GS = rc[:, None] * (c[..., None] * mech.R_C0[:, :, 0] + s[..., None] * mech.R_C0[:, :, 1])
+    GS = crank_vectors(mech, theta)
     SM = p[:, None, :] + r_M - (mech.G + GS)
     Z_x_GS = cross(mech.Z_C, GS)  # velocity of S_i per unit theta_d
     q_GS = dot(SM, Z_x_GS)
@@ -513,16 +505,24 @@ def check_condyles(mech: Mechanism, motion: EEMotion, sample_offset: int = 0) ->
             )
 
 
-def _check_dead_points(mech, SM, GS, q_GS, sample_offset):
-    cos = q_GS / (np.linalg.norm(SM, axis=-1) * np.linalg.norm(GS, axis=-1))
-    bad = np.abs(cos) < 1.0 - DEAD_POINT_COS
+def crank_vectors(mech: Mechanism, theta: np.ndarray) -> np.ndarray:
+    """``(N, 6, 3)``: ``G_i S_i`` for crank angles ``theta (N, 6)`` (Eq. 9: rotation about ``Z_Ci``)."""
+    c, s = np.cos(theta), np.sin(theta)
+    return mech.crank_radius[:, None] * (c[..., None] * mech.R_C0[:, :, 0] + s[..., None] * mech.R_C0[:, :, 1])
+
+
+def _raise_first_chain(mech, bad: np.ndarray, sample_offset: int, reason) -> None:
+    """``WorkspaceError`` for the first ``(sample, chain)`` flagged in ``bad (N, 6)``."""
     if np.any(bad):
         n, k = np.argwhere(bad)[0]
-        raise WorkspaceError(
-            f"sample {n + sample_offset}: chain {mech.chain_names[k]}: dead point, the coupler is in the plane "
-            f"of the crank shaft (Q_GS = {q_GS[n, k]:.3e}), theta_d is unbounded",
-            n + sample_offset,
-        )
+        raise WorkspaceError(f"sample {n + sample_offset}: chain {mech.chain_names[k]}: {reason(n, k)}",
+                             int(n + sample_offset))
+
+
+def _check_dead_points(mech, SM, GS, q_GS, sample_offset):
+    cos = q_GS / (np.linalg.norm(SM, axis=-1) * np.linalg.norm(GS, axis=-1))
+    _raise_first_chain(mech, np.abs(cos) < 1.0 - DEAD_POINT_COS, sample_offset, lambda n, k: (
+        f"dead point, the coupler is in the plane of the crank shaft (Q_GS = {q_GS[n, k]:.3e}), theta_d is unbounded"))
 
 
 #: ``|cos|`` of the angle between a coupler and the first universal-joint axis of the URDF tree
@@ -542,14 +542,9 @@ def _check_universal_joints(mech, theta, SM, sample_offset):
     axis = np.einsum("kij,nkj->nki", mech.R_C0, Yr)
     cos = dot(axis, SM) / mech.coupler_length
     sin = np.sqrt(np.clip(1.0 - cos * cos, 0.0, None))
-    bad = sin < UJOINT_MIN_SIN
-    if np.any(bad):
-        n, k = np.argwhere(bad)[0]
-        raise WorkspaceError(
-            f"sample {n + sample_offset}: chain {mech.chain_names[k]}: coupler aligned with the universal-joint "
-            f"axis Y_N at S (angle {np.degrees(np.arcsin(sin[n, k])):.3g} deg): the URDF tree is at gimbal lock",
-            n + sample_offset,
-        )
+    _raise_first_chain(mech, sin < UJOINT_MIN_SIN, sample_offset, lambda n, k: (
+        f"coupler aligned with the universal-joint axis Y_N at S (angle {np.degrees(np.arcsin(sin[n, k])):.3g} deg): "
+        f"the URDF tree is at gimbal lock"))
 
 
 def check_conditioning(mech, J_EE, J_theta1, sample_offset: int = 0, limit: float | None = None, *,
@@ -640,9 +635,8 @@ def incisor_position(mech: Mechanism, q) -> np.ndarray:
 
 def loop_residual(mech: Mechanism, motion: EEMotion, theta: np.ndarray):
     """Residual ``(|S_iM_i|^2 - L_i^2) / (2 L_i)`` (m) of the six loops and its Jacobian ``(N, 6, n)``."""
-    c, s = np.cos(theta), np.sin(theta)
-    GS = mech.crank_radius[:, None] * (c[..., None] * mech.R_C0[:, :, 0] + s[..., None] * mech.R_C0[:, :, 1])
-    r_M = np.einsum("nij,kj->nki", motion.R, mech.M_local)
+    GS = crank_vectors(mech, theta)
+    r_M = attachment_vectors(mech, motion.R)
     SM = motion.p[:, None, :] + r_M - (mech.G + GS)
     L = mech.coupler_length
     res = (np.einsum("nki,nki->nk", SM, SM) - L**2) / (2 * L)

@@ -10,7 +10,7 @@ import numpy as np
 
 from . import __version__
 from .errors import RapmError
-from .io import atomic_write, atomic_write_text
+from .io import atomic_write, atomic_write_text, csv_text
 from .mechanism import Mechanism
 from .solve import Solution
 from .trajectory import Trajectory
@@ -45,30 +45,22 @@ def prepare_output_dir(path: Path, force: bool) -> Path:
     return path
 
 
-def _csv(header: list[str], columns: list[np.ndarray]) -> str:
-    data = np.column_stack(columns)
-    out = io.StringIO()
-    out.write(",".join(header) + "\n")
-    np.savetxt(out, data, delimiter=",", fmt="%.17g")
-    return out.getvalue()
-
-
 def solution_tables(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str, str]:
     """The CSV files of a solution, name -> text."""
     names = list(sol.chain_names)
     t = sol.t
-    files = {"torques.csv": _csv(["t", *names], [t, sol.tau])}
-    files["joints.csv"] = _csv(
+    files = {"torques.csv": csv_text(["t", *names], [t, sol.tau])}
+    files["joints.csv"] = csv_text(
         ["t"] + [f"theta_{n}" for n in names] + [f"theta_d_{n}" for n in names] + [f"theta_dd_{n}" for n in names],
         [t, sol.theta, sol.theta_d, sol.theta_dd],
     )
     if sol.hkp_force is not None:
-        files["hkp_forces.csv"] = _csv(["t", "left", "right"], [t, sol.hkp_force])
+        files["hkp_forces.csv"] = csv_text(["t", "left", "right"], [t, sol.hkp_force])
     if sol.loop_forces is not None:
-        files["loop_forces.csv"] = _csv(
+        files["loop_forces.csv"] = csv_text(
             ["t"] + [f"{n}_{c}" for n in names for c in ("Fx", "Fy", "Fz")], [t, sol.loop_forces.reshape(len(t), -1)]
         )
-    files["task.csv"] = _csv(["t", "X", "Y", "Z", "alpha", "beta", "gamma", "Fx", "Fy", "Fz"], [t, x6, traj.bite_force])
+    files["task.csv"] = csv_text(["t", "X", "Y", "Z", "alpha", "beta", "gamma", "Fx", "Fy", "Fz"], [t, x6, traj.bite_force])
     return files
 
 

@@ -325,11 +325,9 @@ def trajectory_csv_text(traj: Trajectory, *, derivatives: bool = True, force: bo
     if force:
         cols += list(FORCE_COLUMNS)
         blocks.append(traj.bite_force)
-    data = np.hstack(blocks)
-    out = io.StringIO()
-    out.write(",".join(cols) + "\n")
-    np.savetxt(out, data, delimiter=",", fmt="%.17g")
-    return out.getvalue()
+    from .io import csv_text
+
+    return csv_text(cols, blocks)
 
 
 def write_trajectory_csv(traj: Trajectory, path: str | Path, *, derivatives: bool = True, force: bool = True) -> None:
