@@ -165,3 +165,25 @@ def test_compare_table(tmp_path):
     assert max(t1["max_abs_denoc_minus_lagrange"].values()) < 1e-10
     assert "F_6RSS / F_RAPM" in r.stdout
     assert (out / "table1_torques.png").exists() and (out / "table1_denoc_lagrange.png").exists()
+
+
+def test_demo_end_to_end(tmp_path, mech, traj):
+    out = tmp_path / "results"
+    r = run("demo", "--out", out)
+    assert r.returncode == 0, r.stderr
+    for text in ("matrices in the NOC", "F_6RSS / F_RAPM", "Largest differences from DeNOC", "peak |torque|",
+                 "HKP normal forces"):
+        assert text in r.stdout
+    header, data = read_csv(out / "torques.csv")
+    assert header == ["t", *mech.chain_names]
+    sol = rp.inverse_dynamics(mech, traj)
+    np.testing.assert_allclose(data[:, 1:], sol.tau, atol=1e-15)
+    _, six = read_csv(out / "6rss" / "torques.csv")
+    np.testing.assert_allclose(six[:, 1:], rp.inverse_dynamics(mech, traj, counterpart=True).tau, atol=1e-15)
+    c = json.loads((out / "comparison.json").read_text())
+    assert c["noc_factors"] == {"RAPM": 3, "6RSS": 2}
+    assert c["F"]["RAPM"] == pytest.approx(sol.F, rel=1e-12)
+    assert all(d["tau_rel"] < 1e-9 for d in c["differences_from_denoc"].values())
+    for png in ("torques.png", "method_differences.png", "hkp_forces.png", "pose.png", "bite_force.png"):
+        assert (out / png).exists()
+    assert run("demo", "--out", out).returncode == 2  # not empty any more: needs --force

@@ -166,3 +166,12 @@ def test_incisor_position_matches_pose(mech):
     x6 = K.full_pose(mech, q)
     R = K.rotation_xyz(x6[:, 3], x6[:, 4], x6[:, 5])
     np.testing.assert_allclose(K.incisor_position(mech, q), x6[:, :3] + R @ mech.end_effector.incisor, atol=1e-16)
+
+
+def test_coupler_angles_rebuild_the_coupler_directions(mech):
+    q = random_feasible_poses(mech, 10, seed=9)
+    ck = K.chain_kinematics(mech, K.ee_motion(mech, q))
+    b, g = np.moveaxis(K.coupler_angles(ck), -1, 0)
+    rebuilt = np.stack([np.cos(b) * np.cos(g), np.sin(g), -np.sin(b) * np.cos(g)], -1)
+    np.testing.assert_allclose(rebuilt, K.coupler_directions(ck), atol=1e-14)
+    np.testing.assert_allclose(np.linalg.norm(K.coupler_directions(ck), axis=-1), 1.0, atol=1e-14)

@@ -15,6 +15,15 @@ from .trajectory import (
     write_trajectory_csv,
 )
 
+def __getattr__(name: str):
+    """``rp.viz`` (meshcat) and ``rp.simulation`` load on first use."""
+    if name in ("viz", "simulation", "distribution", "kinematics", "denoc", "lagrange"):
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'rapm_pin' has no attribute {name!r}")
+
+
 try:
     __version__ = version("rapm-pin")
 except PackageNotFoundError:  # source tree without installation

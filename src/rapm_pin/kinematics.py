@@ -698,6 +698,18 @@ def forward_kinematics(
     return out
 
 
+def coupler_directions(ck: ChainKinematics) -> np.ndarray:
+    """``(N, 6, 3)``: unit vectors ``X_Ni`` from ``S_i`` to ``M_i``."""
+    return ck.SM / ck.L[:, None]
+
+
+def coupler_angles(ck: ChainKinematics) -> np.ndarray:
+    """``(N, 6, 2)``: the angles ``beta_i, gamma_i`` of ``{N_i}`` (about ``Y`` then ``Z``, no spin,
+    Eq. 14): ``X_Ni = Ry(beta_i) Rz(gamma_i) X_S``."""
+    x = coupler_directions(ck)
+    return np.stack([np.arctan2(-x[..., 2], x[..., 0]), np.arcsin(np.clip(x[..., 1], -1.0, 1.0))], -1)
+
+
 def universal_angles(mech: Mechanism, ck: ChainKinematics) -> np.ndarray:
     """``(N, 6, 2)``: the universal-joint angles at ``S_i`` of the URDF tree (first about
     ``Y_Ni``, then about the rotated ``Z_Ni``) that point the coupler along ``S_iM_i``."""
