@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -201,9 +202,25 @@ class EEMotion:
     qdd: np.ndarray | None = None
     x6_d: np.ndarray | None = None
     x6_dd: np.ndarray | None = None
-    A_dot: np.ndarray | None = None
     t_EE: np.ndarray | None = None
     t_EE_dot: np.ndarray | None = None
+    E: np.ndarray | None = None  # (N, 3, 3) angular velocity map
+    E_dot: np.ndarray | None = None
+    Phi_q_dot: np.ndarray | None = None
+
+    @cached_property
+    def A_dot(self) -> np.ndarray | None:
+        """``(N, 6, n)``: time derivative of ``A`` (computed on first use; the DeNOC needs only
+        ``t_EE_dot``)."""
+        if self.E_dot is None:
+            return None
+        A_dot = np.zeros(self.A.shape)
+        if self.Phi_q_dot is None:  # 6-D coordinates
+            A_dot[:, :3, 3:] = self.E_dot
+        else:
+            A_dot[:, :3] = self.E_dot @ self.Phi_q[:, 3:] + self.E @ self.Phi_q_dot[:, 3:]
+            A_dot[:, 3:] = self.Phi_q_dot[:, :3]
+        return A_dot
 
     @property
     def n(self) -> int:
@@ -239,7 +256,7 @@ def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -
     R = rotation_xyz(x6[:, 3], x6[:, 4], x6[:, 5])
     p = x6[:, :3].copy()
     if qd is None:
-        return EEMotion(x6, p, R, A, Phi_q)
+        return EEMotion(x6, p, R, A, Phi_q, E=E)
     qd, _ = as_batch(qd, n, "qd")
     if six_dof:
         x6_d = qd
@@ -250,16 +267,10 @@ def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -
         Phi_q_dot[:, 2] = (par.Z_qq @ qd[..., None])[..., 0]
         Phi_q_dot[:, 5] = (par.gamma_qq @ qd[..., None])[..., 0]
     E_dot = _E_dot(E, x6_d)
-    A_dot = np.zeros((N, 6, n))
-    if six_dof:
-        A_dot[:, :3, 3:] = E_dot
-    else:
-        A_dot[:, :3] = E_dot @ Phi_q[:, 3:] + E @ Phi_q_dot[:, 3:]
-        A_dot[:, 3:] = Phi_q_dot[:, :3]
     rates = x6_d[:, 3:, None]
     t_EE = np.concatenate([(E @ rates)[..., 0], x6_d[:, :3]], -1)
     if qdd is None:
-        return EEMotion(x6, p, R, A, Phi_q, qd, None, x6_d, None, A_dot, t_EE, None)
+        return EEMotion(x6, p, R, A, Phi_q, qd, None, x6_d, None, t_EE, None, E, E_dot, Phi_q_dot)
     qdd, _ = as_batch(qdd, n, "qdd")
     if six_dof:
         x6_dd = qdd
@@ -269,7 +280,7 @@ def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -
             qdd[:, 2], qdd[:, 3], _rowdot(par.gamma_q, qdd) + _rowdot(Phi_q_dot[:, 5], qd),
         ])
     t_EE_dot = np.concatenate([(E @ x6_dd[:, 3:, None] + E_dot @ rates)[..., 0], x6_dd[:, :3]], -1)
-    return EEMotion(x6, p, R, A, Phi_q, qd, qdd, x6_d, x6_dd, A_dot, t_EE, t_EE_dot)
+    return EEMotion(x6, p, R, A, Phi_q, qd, qdd, x6_d, x6_dd, t_EE, t_EE_dot, E, E_dot, Phi_q_dot)
 
 
 def _rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -532,15 +543,13 @@ UJOINT_MIN_SIN = 1e-4
 
 def _check_universal_joints(mech, theta, SM, sample_offset):
     """The URDF tree models the spherical joint at ``S_i`` as a universal joint whose first axis
-    is ``Y_Ni`` (home) turning with the crank; a coupler along that axis locks it."""
-    c, s = np.cos(theta), np.sin(theta)
-    Y0 = np.stack([ch.R_N0[:, 1] for ch in mech.chains])  # (6, 3) in {S} at home
-    Yc = mech.R_C0.transpose(0, 2, 1) @ Y0[..., None]  # in {C_i}
-    Yx, Yy, Yz = Yc[:, 0, 0], Yc[:, 1, 0], Yc[:, 2, 0]
-    # rotate by theta about Z_C, back to {S}
-    Yr = np.stack([c * Yx - s * Yy, s * Yx + c * Yy, np.broadcast_to(Yz, c.shape)], -1)
-    axis = np.einsum("kij,nkj->nki", mech.R_C0, Yr)
-    cos = dot(axis, SM) / mech.coupler_length
+    is ``Y_Ni`` (home) turning with the crank about ``Z_Ci``; a coupler along that axis locks it."""
+    Y0 = mech.R_N0[:, :, 1]  # (6, 3)
+    a = np.einsum("ki,ki->k", Y0, mech.Z_C)
+    Y_perp = Y0 - a[:, None] * mech.Z_C
+    Z_x_Y = np.cross(mech.Z_C, Y_perp)
+    # axis(theta) = cos(theta) Y_perp + sin(theta) Z_C x Y_perp + a Z_C (rotation about Z_C)
+    cos = (np.cos(theta) * dot(SM, Y_perp) + np.sin(theta) * dot(SM, Z_x_Y) + a * dot(SM, mech.Z_C)) / mech.coupler_length
     sin = np.sqrt(np.clip(1.0 - cos * cos, 0.0, None))
     _raise_first_chain(mech, sin < UJOINT_MIN_SIN, sample_offset, lambda n, k: (
         f"coupler aligned with the universal-joint axis Y_N at S (angle {np.degrees(np.arcsin(sin[n, k])):.3g} deg): "
@@ -718,7 +727,7 @@ def universal_angles(mech: Mechanism, ck: ChainKinematics) -> np.ndarray:
     N = ck.theta.shape[0]
     Rz = np.zeros((N, 6, 3, 3))
     Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1], Rz[..., 2, 2] = c, -s, s, c, 1.0
-    R_u0 = mech.R_C0 @ Rz @ np.swapaxes(mech.R_C0, -1, -2) @ np.stack([ch.R_N0 for ch in mech.chains])
+    R_u0 = mech.R_C0 @ Rz @ np.swapaxes(mech.R_C0, -1, -2) @ mech.R_N0
     u = np.einsum("nkji,nkj->nki", R_u0, ck.SM / mech.coupler_length[:, None])
     return np.stack([np.arctan2(-u[..., 2], u[..., 0]), np.arcsin(np.clip(u[..., 1], -1.0, 1.0))], -1)
 

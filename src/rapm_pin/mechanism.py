@@ -161,6 +161,11 @@ class Mechanism:
         return _frozen(np.stack([c.R_C0 for c in self.chains]))
 
     @cached_property
+    def R_N0(self) -> np.ndarray:
+        """``(6, 3, 3)``: ``{N_i}`` at home."""
+        return _frozen(np.stack([c.R_N0 for c in self.chains]))
+
+    @cached_property
     def M_local(self) -> np.ndarray:
         """``(6, 3)``: coupler attachments ``M_i`` in ``{M}``."""
         return _frozen(np.stack([c.M for c in self.chains]))
