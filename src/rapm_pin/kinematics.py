@@ -664,14 +664,16 @@ def forward_kinematics(
     theta,
     q0=None,
     *,
-    step_tol: float = 1e-13,
+    step_tol: float = 1e-9,
     max_iter: int = 30,
     residual_limit: float = FK_RESIDUAL_LIMIT,
     return_info: bool = False,
 ):
     """Task pose(s) ``q_EE`` from crank angles: Gauss-Newton on the six loop equations in four
     unknowns (least squares), all samples at once, warm-started from ``q0`` (default home).
-    A sample has converged when its step is below ``step_tol``; a residual above
+    A sample has converged when its step is below ``step_tol`` (Gauss-Newton converges
+    quadratically on exact data, so the pose after that step is accurate to ~``step_tol**2``
+    times the curvature: 5e-16 on the reference chew); a residual above
     ``residual_limit`` (m) or no convergence raises ``WorkspaceError`` naming the sample."""
     th, single = as_batch(theta, 6, "theta")
     N = th.shape[0]
