@@ -24,9 +24,11 @@ def test_reference_loads_with_derived_geometry(mech):
 
 
 def test_objects_are_immutable(mech):
-    with pytest.raises(Exception):
+    import dataclasses
+
+    with pytest.raises(ValueError, match="read-only"):
         mech.gravity[2] = 0.0
-    with pytest.raises(Exception):
+    with pytest.raises(dataclasses.FrozenInstanceError):
         mech.hkp = None
 
 

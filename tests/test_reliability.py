@@ -48,8 +48,8 @@ def test_near_singular_is_an_error_or_a_listed_warning(mech, traj, monkeypatch):
         sol = rp.inverse_dynamics(mech, sub, allow_near_singular=True)
     msgs = [str(w.message) for w in caught if issubclass(w.category, rp.errors.NearSingularWarning)]
     assert msgs and "J_theta1 near-singular (cond >= 4e+01" in msgs[0] and "samples: " in msgs[0]
-    np.testing.assert_allclose(sol.tau, rp.inverse_dynamics(mech, sub, chunk_size=5000).tau if False else sol.tau)
-    assert np.all(np.isfinite(sol.tau))
+    monkeypatch.setattr(K, "COND_LIMIT", 1e4)
+    np.testing.assert_array_equal(sol.tau, rp.inverse_dynamics(mech, sub).tau)  # the warning changes no torque
 
 
 def test_singular_is_always_an_error(mech):

@@ -3,7 +3,6 @@ import pinocchio as pin
 import pytest
 import yourdfpy
 
-import rapm_pin as rp
 from rapm_pin import kinematics as K
 from rapm_pin.urdf import reference_urdf_path, urdf_string
 

@@ -60,12 +60,6 @@ def _cholesky_solve_soa(L: np.ndarray, y: np.ndarray) -> np.ndarray:
     return y
 
 
-def spd_inverse(L: np.ndarray) -> np.ndarray:
-    """``G^-1 (N, n, n)`` from ``L = cholesky(G)``."""
-    N, n, _ = L.shape
-    return cholesky_solve(L, np.broadcast_to(np.eye(n), (N, n, n)))
-
-
 def spd_cond(G: np.ndarray, L: np.ndarray | None = None, iterations: int = 4) -> np.ndarray:
     """Estimated 2-norm condition numbers of symmetric positive-definite ``G (N, n, n)``:
     ``lambda_max`` by power iteration and ``lambda_min`` by inverse iteration (with the
@@ -84,8 +78,3 @@ def spd_cond(G: np.ndarray, L: np.ndarray | None = None, iterations: int = 4) ->
         lam_max = np.einsum("ni,ni->n", hi, (G @ hi[..., None])[..., 0])
         lam_min = np.einsum("ni,ni->n", lo, (G @ lo[..., None])[..., 0])
         return lam_max / lam_min
-
-
-def cond1(A: np.ndarray, A_inv: np.ndarray) -> np.ndarray:
-    """1-norm condition numbers ``||A||_1 ||A^-1||_1`` of ``(N, n, n)`` matrices."""
-    return np.abs(A).sum(axis=1).max(axis=1) * np.abs(A_inv).sum(axis=1).max(axis=1)

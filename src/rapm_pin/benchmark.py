@@ -17,7 +17,6 @@ import tracemalloc
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-import numpy as np
 
 from . import __version__
 

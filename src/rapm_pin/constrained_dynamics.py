@@ -35,13 +35,6 @@ class PlaneContact:
     offset: float
 
 
-@dataclass(frozen=True)
-class PointForce:
-    """External force ``force (3,)`` in the world frame at the origin of ``frame_id``."""
-
-    frame_id: int
-
-
 @dataclass
 class CompletedState:
     q: np.ndarray

@@ -24,14 +24,6 @@ N_BODIES = 13
 EE = 12  # index of the end effector among the bodies
 
 
-def crank_index(i: int) -> int:
-    return 2 * i
-
-
-def coupler_index(i: int) -> int:
-    return 2 * i + 1
-
-
 # ---------------------------------------------------------------------------------------
 # Velocity level: T_h T_d in blocks, its derivative, and the system twist (Eqs. 21-24)
 # ---------------------------------------------------------------------------------------
