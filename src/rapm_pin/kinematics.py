@@ -734,12 +734,15 @@ def universal_angles(mech: Mechanism, ck: ChainKinematics) -> np.ndarray:
     return np.stack([np.arctan2(-u[..., 2], u[..., 0]), np.arcsin(np.clip(u[..., 1], -1.0, 1.0))], -1)
 
 
-def tree_joint_values(mech: Mechanism, q, *, check: bool = True, six_dof: bool = False) -> dict[str, np.ndarray]:
+def tree_joint_values(mech: Mechanism, q, *, check: bool = True, six_dof: bool = False, sample_offset: int = 0,
+                      allow_near_singular: bool = False) -> dict[str, np.ndarray]:
     """Joint values ``(N,)`` of the URDF tree (see ``rapm_pin.urdf``) that close every loop at
-    the task pose(s) ``q`` (or 6-D poses ``x6``): the end-effector joints, cranks and universal joints."""
+    the task pose(s) ``q`` (or 6-D poses ``x6``): the end-effector joints, cranks and universal joints.
+    With ``check`` the workspace checks of ``chain_kinematics`` run on the way."""
     qb, _ = as_batch(q, 6 if six_dof else 4, "x6" if six_dof else "q")
     motion = ee_motion(mech, qb, six_dof=six_dof)
-    ck = chain_kinematics(mech, motion, check=check)
+    ck = chain_kinematics(mech, motion, check=check, sample_offset=sample_offset,
+                          allow_near_singular=allow_near_singular)
     ua = universal_angles(mech, ck)
     out = {j: motion.x6[:, k] for k, j in enumerate(("PX", "PY", "PZ", "RX", "RY", "RZ"))}
     for k, c in enumerate(mech.chains):

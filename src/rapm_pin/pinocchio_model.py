@@ -80,10 +80,11 @@ class PinocchioRAPM:
     def from_mechanism(cls, mech: Mechanism, urdf_path: str | Path | None = None) -> "PinocchioRAPM":
         return cls(mech, build_model(mech, urdf_path))
 
-    def seed_configuration(self, x: np.ndarray, six_dof: bool = False) -> np.ndarray:
+    def seed_configuration(self, x: np.ndarray, six_dof: bool = False, **checks) -> np.ndarray:
         """Tree configurations ``(N, nq)`` from the closed-form inverse kinematics (a Newton
-        seed; the state completion then closes the Pinocchio constraints)."""
-        values = K.tree_joint_values(self.mech, x, check=False, six_dof=six_dof)
+        seed; the state completion then closes the Pinocchio constraints). ``checks``
+        (``check``, ``sample_offset``, ``allow_near_singular``) run the workspace checks on the way."""
+        values = K.tree_joint_values(self.mech, x, six_dof=six_dof, **({"check": False} | checks))
         Q = np.zeros((np.atleast_2d(x).shape[0], self.model.nq))
         for name, v in values.items():
             Q[:, self._q_index[name]] = v
@@ -96,10 +97,9 @@ class PinocchioRAPM:
         x, xd, xdd = (np.atleast_2d(np.asarray(a, float)) for a in (x, xd, xdd))
         f = np.atleast_2d(np.asarray(bite_force, float))
         cm = self.free if counterpart else self.rapm
-        if check:  # the same workspace checks (and messages) as the other methods
-            K.chain_kinematics(self.mech, K.ee_motion(self.mech, x, six_dof=counterpart), sample_offset=sample_offset,
-                               allow_near_singular=allow_near_singular)
-        seeds = self.seed_configuration(x, six_dof=counterpart)
+        # the same workspace checks (and messages) as the other methods, on the seed's kinematics
+        seeds = self.seed_configuration(x, six_dof=counterpart, check=check, sample_offset=sample_offset,
+                                        allow_near_singular=allow_near_singular)
         tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(seeds, xd, xdd, [(self.bite_frame, f)])
         if residuals["position"] > POSITION_TOL:
             n = int(np.argmax([np.max(np.abs(cm.residual(q))) for q in Q]))
