@@ -85,3 +85,14 @@ def test_rapm_simulate_end_to_end(tmp_path):
     bad = subprocess.run([rapm, "simulate", "--model-error", "stiffness=2", "--out", tmp_path / "x"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "expected mass=+10%" in bad.stderr
+
+
+def test_6rss_forward_dynamics_inverts_its_inverse_dynamics(mech, traj):
+    from rapm_pin import kinematics as K
+
+    six = S.Plant(mech, counterpart=True)
+    m = K.ee_motion(mech, traj.q, traj.qd, traj.qdd)
+    for n in (700, 2600):
+        sol = rp.inverse_dynamics(mech, traj.slice(n, n + 1), counterpart=True)
+        xdd, _ = six.acceleration(m.x6[n], m.x6_d[n], sol.tau[0], traj.bite_force[n])
+        np.testing.assert_allclose(xdd, m.x6_dd[n], rtol=1e-8, atol=1e-8 * np.abs(m.x6_dd).max())
