@@ -87,7 +87,7 @@ def test_cli_allow_near_singular(tmp_path, traj, monkeypatch):
 def test_noisy_encoders_give_bounded_torque_errors(mech):
     """17-bit encoders (quantum 4.8e-5 rad) plus 2e-5 rad Gaussian noise on a 2 s chew at 1 kHz:
     forward kinematics (least squares), GCV smoothing spline, DeNOC. Measured here: torque RMS
-    error about 0.05 % of the RMS torque (documented bound: 2 %), max 0.1 % (bound 5 %)."""
+    error 0.028 % of the RMS torque (documented bound: 2 %), max 0.033 % (bound 5 %)."""
     tr = rp.reference_trajectory(duration=2.0)
     exact = rp.inverse_dynamics(mech, tr)
     theta = mech.inverse_kinematics(tr.q)

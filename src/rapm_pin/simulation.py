@@ -36,9 +36,13 @@ class Plant:
         self.n = 6 if counterpart else 4
         self.crank_v = self.model.crank_v
         self.max_residual = 0.0  # largest position residual seen after completion (m)
+        self._last = None  # (key, q, v): the controller, the HKP record and RK4's first stage share a state
 
     def complete(self, x: np.ndarray, xd: np.ndarray):
-        """Tree configuration and velocity closing every constraint."""
+        """Tree configuration and velocity closing every constraint (the last one is reused)."""
+        key = (np.asarray(x, float).tobytes(), np.asarray(xd, float).tobytes())
+        if self._last is not None and self._last[0] == key:
+            return self._last[1], self._last[2]
         seed = self.model.seed_configuration(x[None], six_dof=self.counterpart)[0]
         if not np.all(np.isfinite(seed)):
             from .errors import WorkspaceError
@@ -47,6 +51,7 @@ class Plant:
             raise WorkspaceError(f"the simulated state {x.tolist()} left the workspace")
         st = self.cm.complete_state(seed, xd, np.zeros(self.n))
         self.max_residual = max(self.max_residual, st.residuals["position"])
+        self._last = (key, st.q, st.v)
         return st.q, st.v
 
     def acceleration(self, x, xd, tau, bite_force):
@@ -68,12 +73,13 @@ class Plant:
         M = np.triu(M) + np.triu(M, 1).T
         return 0.5 * v @ M @ v, pin.computePotentialEnergy(model, data, q)
 
-    def rk4(self, x, xd, tau, bite_force, dt):
-        """One RK4 step of ``d/dt (x, xd) = (xd, xdd(x, xd, tau))`` with ``tau`` held."""
+    def rk4(self, x, xd, tau, bite_force, dt, xdd0=None):
+        """One RK4 step of ``d/dt (x, xd) = (xd, xdd(x, xd, tau))`` with ``tau`` held; ``xdd0`` is
+        the first stage's acceleration when the caller already has it."""
         def f(y, yd):
             return yd, self.acceleration(y, yd, tau, bite_force)[0]
 
-        k1 = f(x, xd)
+        k1 = (xd, xdd0) if xdd0 is not None else f(x, xd)
         k2 = f(x + 0.5 * dt * k1[0], xd + 0.5 * dt * k1[1])
         k3 = f(x + 0.5 * dt * k2[0], xd + 0.5 * dt * k2[1])
         k4 = f(x + dt * k3[0], xd + dt * k3[1])
@@ -219,14 +225,16 @@ def simulate(plant: Plant, controller, reference, *, dt: float = 1e-3, encoders:
             thdd_mid = 0.5 * (ref_sol.theta_dd[k] + ref_sol.theta_dd[min(k + 1, N - 1)])
             tau = controller(th, thd_est, ref_sol.theta[k], ref_sol.theta_d[k], thdd_mid, f)
         TAU[k] = tau
+        xdd0 = None
         if HKP is not None:
-            HKP[k] = plant.acceleration(x, xd, tau, f)[1][-2:]
+            xdd0, lam = plant.acceleration(x, xd, tau, f)
+            HKP[k] = lam[-2:]
         if k + 1 < N:
             h = t[k + 1] - t[k]
             if controller is None:  # exact feed-forward at every RK4 stage time
                 x, xd = _rk4_replay(plant, x, xd, t[k], h, reference_at)
             else:
-                x, xd = plant.rk4(x, xd, tau, f, h)
+                x, xd = plant.rk4(x, xd, tau, f, h, xdd0=xdd0)
         if progress is not None and (k + 1) % 100 == 0:
             progress(k + 1, N)
     if plant.counterpart:
