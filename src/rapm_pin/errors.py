@@ -36,3 +36,12 @@ class NearSingularWarning(UserWarning):
 
 class TrajectoryError(RapmError, ValueError):
     """A trajectory file or array is malformed (shape, NaN, non-increasing time, missing column)."""
+
+
+class InfeasibleMotionError(RapmError, ValueError):
+    """The actuators cannot produce the asked motion (under-actuation, or a state off the
+    constraints); ``residual`` is the norm of what is left unbalanced."""
+
+    def __init__(self, message: str, residual: float | None = None):
+        super().__init__(message)
+        self.residual = residual

@@ -1,0 +1,43 @@
+"""Sanity bounds on results: a torque or HKP force far beyond the mechanism's static scale is
+the sign of bad input (near-duplicate time stamps, a jump in a path, wrong units), not physics.
+
+The static scale of a sample is the load the mechanism carries standing still under its own
+weight and the bite force of that sample:
+
+- force scale ``F_s = m_total |g| + |f|`` (N), ``m_total`` the mass of all 13 bodies;
+- torque scale ``tau_s = F_s * max_i |G_i S_i|`` (N*m), the same load on the longest crank.
+
+A result is absurd when ``max_i |tau_i| > SANITY_FACTOR * tau_s`` or ``max_k |N_k| >
+SANITY_FACTOR * F_s``. On the reference chew the peak torque is 0.53 ``tau_s`` and the peak HKP
+force 0.39 ``F_s``, so the default factor of 1000 leaves three orders of magnitude for fast motions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .mechanism import Mechanism
+
+#: Multiple of the static scale beyond which a torque or HKP force is reported as absurd.
+SANITY_FACTOR = 1e3
+
+
+def total_mass(mech: Mechanism) -> float:
+    """Mass (kg) of the end effector, the six cranks and the six couplers."""
+    return float(mech.end_effector.mass + np.sum(mech.crank_mass) + np.sum(mech.coupler_mass))
+
+
+def static_scales(mech: Mechanism, bite_force=None) -> tuple[np.ndarray, np.ndarray]:
+    """Torque scale (N*m) and force scale (N) per sample.
+
+    Args:
+        mech: the mechanism.
+        bite_force: ``(N, 3)`` bite force on the mandible (N), or None for none.
+
+    Returns:
+        ``tau_s (N,)`` and ``F_s (N,)`` (shape ``(1,)`` without a bite force).
+    """
+    weight = total_mass(mech) * float(np.linalg.norm(mech.gravity))
+    f = np.zeros((1, 3)) if bite_force is None else np.atleast_2d(np.asarray(bite_force, float))
+    F_s = weight + np.linalg.norm(f, axis=1)
+    return F_s * float(np.max(mech.crank_radius)), F_s
