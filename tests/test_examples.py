@@ -1,0 +1,69 @@
+"""Every script in ``examples/`` runs as a user would run it, and says what it should."""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def numbers(pattern: str, text: str) -> list[float]:
+    """The floats captured by ``pattern`` in ``text`` (fails when it does not match)."""
+    m = re.search(pattern, text)
+    assert m, f"{pattern!r} not found in:\n{text}"
+    return [float(g) for g in m.groups()]
+
+
+def check_reference_chew(out: str) -> None:
+    F_rapm, F_6rss, _ = numbers(r"F \(Eq. 39\): RAPM ([\d.]+) N\*m, 6RSS ([\d.]+) N\*m, ratio ([\d.]+)", out)
+    assert 0 < F_rapm < F_6rss  # the HKPs carry part of the load (||tau_RAPM|| <= ||tau_6RSS||)
+    for method in ("pinocchio", "lagrange"):
+        (gap,) = numbers(rf"{method} vs denoc: largest torque difference ([\d.e+-]+)", out)
+        assert gap < 1e-9
+
+
+def check_custom_mechanism(out: str) -> None:
+    m0, m1 = numbers(r"mandible mass: ([\d.]+) kg -> ([\d.]+) kg", out)
+    assert m1 == pytest.approx(1.5 * m0)
+    F0, F1 = numbers(r"reference ([\d.]+) N\*m, heavier mandible ([\d.]+) N\*m", out)
+    assert F1 > F0
+
+
+def check_torque_distribution(out: str) -> None:
+    rows = {m.group(1): [float(x) for x in m.groups()[1:]]
+            for m in re.finditer(r"^(\S+)\s+([\d.-]+)\s+([\d.-]+)\s+([\d.-]+)$", out, re.M)}
+    assert set(rows) == {"min-norm", "min-max", "compressive-hkp", "bounded"}
+    assert all(rows["min-norm"][0] <= r[0] + 1e-9 for r in rows.values())  # least F: min-norm
+    assert all(rows["min-max"][1] <= r[1] + 1e-4 for r in rows.values())  # least peak: min-max
+    assert rows["compressive-hkp"][2] >= 0.5 - 1e-3  # both condyles pressed with >= 0.5 N
+    assert rows["bounded"][1] <= 0.3 + 1e-4
+
+
+def check_closed_loop_simulation(out: str) -> None:
+    (ct,) = numbers(r"computed torque: incisor RMS error ([\d.]+) mm", out)
+    (pd,) = numbers(r"PD only: incisor RMS error ([\d.]+) mm", out)
+    assert pd > 3 * ct  # the model (10 % off) still beats no model by far
+
+
+CHECKS = {
+    "reference_chew.py": (["--duration", "1"], check_reference_chew),
+    "custom_mechanism.py": ([], check_custom_mechanism),
+    "torque_distribution.py": ([], check_torque_distribution),
+    "closed_loop_simulation.py": ([], check_closed_loop_simulation),
+}
+
+
+def test_every_example_is_checked():
+    assert sorted(p.name for p in EXAMPLES.glob("*.py")) == sorted(CHECKS)
+
+
+@pytest.mark.parametrize("name", sorted(CHECKS))
+def test_example_runs(name, tmp_path):
+    args, check = CHECKS[name]
+    r = subprocess.run([sys.executable, str(EXAMPLES / name), *args], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=300)
+    assert r.returncode == 0, r.stderr
+    check(r.stdout)
