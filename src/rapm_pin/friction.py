@@ -1,0 +1,226 @@
+"""Friction at the jaw joints (HKPs) and in the motors: the model and its exact minimum norm.
+
+The model (issue 16, kept exactly so that results compare):
+
+- condyle ``k`` (left, right) carries the signed normal force ``N_k n`` and the tangential force
+  ``T_k = -mu |N_k| u_k`` with ``u_k = v_k / sqrt(|v_k|^2 + v_s^2)``, ``v_k`` the velocity of the
+  mandible's condyle point (in the plane) and ``v_s`` the regularisation speed; the slot holds
+  the ball both ways, so ``|N_k|`` carries the friction whatever the sign of ``N_k``;
+- motor ``i`` delivers ``tau_i = tau_dyn_i + b_i theta_d_i + c_i tanh(theta_d_i / w_i)``.
+
+With the 6-D balance of the end effector, the torques the chains need are
+``tau_dyn = a + sum_k (g_k N_k + mu |N_k| h_k)`` (``a``: the 6RSS torques, ``g_k``: the torques per
+unit normal force, ``h_k``: per unit friction force along ``-u_k``), piecewise linear in
+``N = (N_L, N_R)``. On the sign quadrant ``s`` (``|N_k| = s_k N_k``) it is linear, so each
+quadrant is a least-squares problem in ``y_k = s_k N_k >= 0`` (``nnls2``: the interior solution,
+the faces ``y_k = 0`` or the corner, whichever is feasible and least); the best of the four
+quadrants is the exact global minimum (``min_norm_normal_forces``). Nothing is warm-started, so
+two quadrants that tie to 1e-6 are still told apart to rounding.
+
+Every function here is a numba kernel for one sample; the ``*_batch`` functions loop over
+samples inside numba and call the same kernels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+#: The four sign patterns of ``(N_L, N_R)``, in the order they are searched (ties keep the first).
+QUADRANTS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+
+
+@njit(cache=True)
+def motor_friction_torque(theta_d, b, c, w, out):
+    """Motor friction ``b_i theta_d_i + c_i tanh(theta_d_i / w_i)`` (N*m) into ``out (6,)``.
+
+    Args:
+        theta_d: crank rates ``(6,)`` (rad/s).
+        b: viscous coefficients ``(6,)`` (N*m*s/rad).
+        c: Coulomb torques ``(6,)`` (N*m).
+        w: regularisation speeds ``(6,)`` (rad/s, positive where ``c_i != 0``).
+        out: ``(6,)`` output.
+    """
+    for i in range(theta_d.shape[0]):
+        coulomb = c[i] * np.tanh(theta_d[i] / w[i]) if c[i] != 0.0 else 0.0
+        out[i] = b[i] * theta_d[i] + coulomb
+
+
+@njit(cache=True)
+def motor_friction_power(theta_d, b, c, w):
+    """Power dissipated in the motors, ``sum_i b_i theta_d_i^2 + c_i theta_d_i tanh(theta_d_i/w_i)`` (W)."""
+    p = 0.0
+    for i in range(theta_d.shape[0]):
+        p += b[i] * theta_d[i] * theta_d[i]
+        if c[i] != 0.0:
+            p += c[i] * theta_d[i] * np.tanh(theta_d[i] / w[i])
+    return p
+
+
+@njit(cache=True)
+def slip_direction(v, v_s, out):
+    """``u = v / sqrt(|v|^2 + v_s^2)`` into ``out (3,)``: ``T_k = -mu |N_k| u``, ``|u| < 1``.
+
+    Args:
+        v: velocity ``(3,)`` of the condyle point of the mandible (m/s, in ``{S}``).
+        v_s: regularisation speed (m/s, positive).
+        out: ``(3,)`` output.
+    """
+    s = 1.0 / np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v_s * v_s)
+    for j in range(3):
+        out[j] = v[j] * s
+
+
+@njit(cache=True)
+def _residual_norm2(a, C, y0, y1):
+    r2 = 0.0
+    for i in range(a.shape[0]):
+        r = a[i] + C[i, 0] * y0 + C[i, 1] * y1
+        r2 += r * r
+    return r2
+
+
+@njit(cache=True)
+def nnls2(a, C, y):
+    """Exact ``min ||a + C y||^2`` subject to ``y >= 0`` for ``C (m, 2)``; ``y (2,)`` is written.
+
+    A convex problem in two unknowns: its minimum is the least-squares point of one of the four
+    active sets (none, ``y_1 = 0``, ``y_0 = 0``, both), and of those that are feasible it is the
+    least. The two-column least squares uses a Gram-Schmidt QR, so its accuracy is that of
+    ``C``'s condition number, not its square.
+
+    Returns:
+        The minimum ``||a + C y||^2``.
+    """
+    m = a.shape[0]
+    best = _residual_norm2(a, C, 0.0, 0.0)
+    y[0] = 0.0
+    y[1] = 0.0
+    # one unknown free, the other at zero
+    for k in range(2):
+        cc = 0.0
+        ca = 0.0
+        for i in range(m):
+            cc += C[i, k] * C[i, k]
+            ca += C[i, k] * a[i]
+        if cc > 0.0 and -ca / cc > 0.0:
+            t = -ca / cc
+            r2 = _residual_norm2(a, C, t if k == 0 else 0.0, t if k == 1 else 0.0)
+            if r2 < best:
+                best = r2
+                y[0] = t if k == 0 else 0.0
+                y[1] = t if k == 1 else 0.0
+    # both free: C = Q R by Gram-Schmidt, y = -R^-1 Q^T a
+    r11 = 0.0
+    for i in range(m):
+        r11 += C[i, 0] * C[i, 0]
+    r11 = np.sqrt(r11)
+    if r11 == 0.0:
+        return best
+    r12 = 0.0
+    for i in range(m):
+        r12 += C[i, 0] / r11 * C[i, 1]
+    r22 = 0.0
+    for i in range(m):
+        e = C[i, 1] - r12 * C[i, 0] / r11
+        r22 += e * e
+    r22 = np.sqrt(r22)
+    if r22 <= 1e-14 * r11:  # parallel columns: the faces above hold the minimum
+        return best
+    qa0 = 0.0
+    qa1 = 0.0
+    for i in range(m):
+        q0 = C[i, 0] / r11
+        qa0 += q0 * a[i]
+        qa1 += (C[i, 1] - r12 * q0) / r22 * a[i]
+    y1 = -qa1 / r22
+    y0 = (-qa0 - r12 * y1) / r11
+    if y0 >= 0.0 and y1 >= 0.0:
+        r2 = _residual_norm2(a, C, y0, y1)
+        if r2 <= best:
+            best = r2
+            y[0] = y0
+            y[1] = y1
+    return best
+
+
+@njit(cache=True)
+def min_norm_normal_forces(a, G, H, mu, L_T, N_out):
+    """The normal forces ``N (2,)`` of least ``||L_T tau_dyn||`` over all four sign quadrants.
+
+    ``tau_dyn(N) = a + sum_k (G[:, k] N_k + mu |N_k| H[:, k])``. ``L_T`` is the transposed Cholesky
+    factor of the weight (``W = L L^T``: the objective ``tau_dyn^T W tau_dyn``; the identity for
+    the minimum norm).
+
+    Args:
+        a: ``(6,)`` torques at ``N = 0`` (N*m).
+        G: ``(6, 2)`` torques per unit normal force (N*m/N).
+        H: ``(6, 2)`` torques per unit friction magnitude ``mu |N_k|`` (N*m/N).
+        mu: Coulomb coefficient.
+        L_T: ``(6, 6)`` weight factor.
+        N_out: ``(2,)`` output, the normal forces (N).
+
+    Returns:
+        The index of the winning quadrant in ``QUADRANTS``.
+    """
+    n = a.shape[0]
+    aw = L_T @ a
+    C = np.empty((n, 2))
+    Cw = np.empty((n, 2))
+    y = np.empty(2)
+    best = np.inf
+    winner = 0
+    for q in range(4):
+        for k in range(2):
+            s = QUADRANTS[q, k]
+            for i in range(n):
+                C[i, k] = s * G[i, k] + mu * H[i, k]
+        Cw[:, :] = L_T @ C
+        r2 = nnls2(aw, Cw, y)
+        if r2 < best:
+            best = r2
+            winner = q
+            N_out[0] = QUADRANTS[q, 0] * y[0]
+            N_out[1] = QUADRANTS[q, 1] * y[1]
+    return winner
+
+
+@njit(cache=True)
+def torques_at(a, G, H, mu, N, out):
+    """``tau_dyn = a + sum_k (G_k N_k + mu |N_k| H_k)`` into ``out (6,)``."""
+    for i in range(a.shape[0]):
+        out[i] = a[i] + G[i, 0] * N[0] + G[i, 1] * N[1] + mu * (abs(N[0]) * H[i, 0] + abs(N[1]) * H[i, 1])
+
+
+@njit(cache=True)
+def min_norm_batch(a, G, H, mu, L_T, N_out, tau_out, quadrant_out):
+    """``min_norm_normal_forces`` and ``torques_at`` over samples: ``a (S, 6)``, ``G, H (S, 6, 2)``,
+    outputs ``N_out (S, 2)``, ``tau_out (S, 6)``, ``quadrant_out (S,)``."""
+    for n in range(a.shape[0]):
+        quadrant_out[n] = min_norm_normal_forces(a[n], G[n], H[n], mu, L_T, N_out[n])
+        torques_at(a[n], G[n], H[n], mu, N_out[n], tau_out[n])
+
+
+def min_norm(a: np.ndarray, G: np.ndarray, H: np.ndarray, mu: float, weight: np.ndarray | None = None):
+    """Exact minimum-(weighted-)norm torques with HKP friction over samples.
+
+    Args:
+        a: ``(S, 6)`` torques at zero normal force (the 6RSS torques, N*m).
+        G: ``(S, 6, 2)`` torques per unit normal force of each condyle.
+        H: ``(S, 6, 2)`` torques per unit friction magnitude ``mu |N_k|`` of each condyle.
+        mu: Coulomb coefficient (``0``: today's minimum norm, Eq. 38).
+        weight: ``(6, 6)`` symmetric positive-definite ``W`` of ``tau_dyn^T W tau_dyn`` (None:
+            the identity).
+
+    Returns:
+        ``tau_dyn (S, 6)``, ``N (S, 2)`` and the winning quadrant index ``(S,)`` (rows of
+        ``QUADRANTS``).
+    """
+    a = np.ascontiguousarray(a, dtype=float)
+    G = np.ascontiguousarray(G, dtype=float)
+    H = np.ascontiguousarray(H, dtype=float)
+    L_T = np.eye(6) if weight is None else np.ascontiguousarray(np.linalg.cholesky(weight).T)
+    S = a.shape[0]
+    N, tau, quadrant = np.empty((S, 2)), np.empty((S, 6)), np.empty(S, dtype=np.int64)
+    min_norm_batch(a, G, H, float(mu), L_T, N, tau, quadrant)
+    return tau, N, quadrant
