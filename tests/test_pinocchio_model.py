@@ -110,7 +110,7 @@ def test_parallelogram_four_bar_with_two_motors():
     """Hand-derived: a parallelogram whose coupler only translates; both cranks turn by phi, so
     tau_1 + tau_2 = (2 m l^2/3 + m_c l^2) phi_dd + (m + m_c) g l cos(phi), and the minimum-norm
     split is half each."""
-    from rapm_pin.constrained_dynamics import ConstrainedModel
+    from rapm_pin.closed_loop import ConstrainedModel
 
     l, d, m, mc, g = 0.3, 0.5, 1.2, 0.7, 9.81
     model = pin.Model()
@@ -123,7 +123,7 @@ def test_parallelogram_four_bar_with_two_motors():
     model.appendBodyToJoint(j2, _rod_inertia(m, l), pin.SE3.Identity())
     loop = pin.RigidConstraintModel(pin.ContactType.CONTACT_3D, model, jc, pin.SE3(np.eye(3), np.array([d, 0, 0])),
                                     j2, pin.SE3(np.eye(3), np.array([l, 0, 0])), pin.LOCAL_WORLD_ALIGNED)
-    cm = ConstrainedModel(model, [loop], [], ["crank1", "crank2"])
+    cm = ConstrainedModel(model, [loop], ["crank1", "crank2"])
     rng = np.random.default_rng(3)
     for _ in range(5):
         phi, phid, phidd = rng.uniform(-2, 2, 3)
@@ -133,7 +133,8 @@ def test_parallelogram_four_bar_with_two_motors():
         assert np.max(np.abs(cm.residual(q))) < 1e-15
         J, drift = cm.jacobian_and_drift(q, v)
         assert np.max(np.abs(J @ a + drift)) < 1e-12
-        tau, lam, res = cm.inverse_dynamics(q, v, a)
+        r = cm.inverse_dynamics(q, v, a)
+        tau, lam, res = r.tau, r.lam, r.residual
         total = (2 * m * l**2 / 3 + mc * l**2) * phidd + (m + mc) * g * l * np.cos(phi)
         np.testing.assert_allclose(tau, [total / 2, total / 2], rtol=1e-12, atol=1e-12)
         assert res < 1e-12
@@ -153,22 +154,23 @@ def panda():
 
 
 def test_generic_layer_reduces_to_rnea_without_constraints(panda):
-    from rapm_pin.constrained_dynamics import ConstrainedModel
+    from rapm_pin.closed_loop import ConstrainedModel
 
     names = [panda.names[j] for j in range(1, panda.njoints)]
-    cm = ConstrainedModel(panda, [], [], names)
+    cm = ConstrainedModel(panda, [], names)
     rng = np.random.default_rng(4)
     data = panda.createData()
     for _ in range(5):
         q = pin.randomConfiguration(panda)
         v, a = rng.standard_normal(panda.nv), rng.standard_normal(panda.nv)
-        tau, lam, res = cm.inverse_dynamics(q, v, a)
+        r = cm.inverse_dynamics(q, v, a)
+        tau, lam, res = r.tau, r.lam, r.residual
         np.testing.assert_allclose(tau, pin.rnea(panda, data, q, v, a), rtol=1e-12, atol=1e-12)
         assert lam.size == 0
 
 
 def test_generic_layer_with_the_hand_welded_to_the_world(panda):
-    from rapm_pin.constrained_dynamics import ConstrainedModel
+    from rapm_pin.closed_loop import ConstrainedModel
 
     data = panda.createData()
     q0 = pin.neutral(panda)
@@ -179,7 +181,7 @@ def test_generic_layer_with_the_hand_welded_to_the_world(panda):
     weld = pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, panda, frame.parentJoint, frame.placement, 0,
                                     data.oMf[hand].copy(), pin.LOCAL)
     names = [panda.names[j] for j in range(1, panda.njoints)]
-    cm = ConstrainedModel(panda, [weld], [], names)
+    cm = ConstrainedModel(panda, [weld], names)
     assert np.max(np.abs(cm.residual(q0))) < 1e-12
     J = cm.jacobian(q0)
     N = cm.null_space_basis(J)
@@ -188,7 +190,8 @@ def test_generic_layer_with_the_hand_welded_to_the_world(panda):
     v = N @ rng.standard_normal(N.shape[1])
     drift = cm.drift(q0, v)
     a = N @ rng.standard_normal(N.shape[1]) - np.linalg.pinv(J) @ drift
-    tau, lam, res = cm.inverse_dynamics(q0, v, a)
+    r = cm.inverse_dynamics(q0, v, a)
+    tau, lam, res = r.tau, r.lam, r.residual
     assert res < 1e-10
     a_fd, lam_fd = cm.forward_dynamics(q0, v, tau)
     np.testing.assert_allclose(a_fd, a, rtol=1e-8, atol=1e-8)

@@ -45,3 +45,22 @@ class InfeasibleMotionError(RapmError, ValueError):
     def __init__(self, message: str, residual: float | None = None):
         super().__init__(message)
         self.residual = residual
+
+
+class ConstraintModelError(RapmError, ValueError):
+    """A closed-loop model or file is not usable: unsupported constraint, unknown joint or frame,
+    a field the loader cannot represent. The message names the constraint, file or field."""
+
+
+class ClosureError(RapmError, ValueError):
+    """The loops cannot be closed from the given configuration; the message names the worst
+    constraint and its residual."""
+
+    def __init__(self, message: str, residual: float | None = None):
+        super().__init__(message)
+        self.residual = residual
+
+
+class SingularDynamicsError(RapmError, ValueError):
+    """The forward dynamics has no unique answer: the mass matrix is singular on the motion
+    space of the constraints (e.g. massless bodies without armature)."""

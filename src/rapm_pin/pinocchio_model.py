@@ -15,7 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import kinematics as K
-from .constrained_dynamics import ConstrainedModel, PlaneContact
+from .closed_loop import ConstrainedModel, PlaneContact
 from .errors import WorkspaceError
 from .mechanism import Mechanism
 from .urdf import EE_JOINTS, reference_urdf_path, urdf_string
@@ -70,8 +70,8 @@ class PinocchioRAPM:
         offset = mech.hkp.p2 / np.sqrt(1.0 + mech.hkp.p1**2)  # Z = p1 X + p2  <=>  n . p = offset
         planes = [PlaneContact(f"hkp_{side}", fid(f"condyle_{side}"), n, offset) for side in ("L", "R")]
         cranks = [f"{c.name}_crank" for c in mech.chains]
-        self.rapm = ConstrainedModel(model, loops, planes, cranks, list(RAPM_TASK))
-        self.free = ConstrainedModel(model, loops, [], cranks, list(EE_JOINTS))
+        self.rapm = ConstrainedModel(model, loops, cranks, list(RAPM_TASK), planes)
+        self.free = ConstrainedModel(model, loops, cranks, list(EE_JOINTS))
         self.bite_frame = fid("bite_point")
         self._q_index = {model.names[j]: model.joints[j].idx_q for j in range(1, model.njoints)}
         self.crank_v = self.rapm.actuated_v

@@ -1,0 +1,17 @@
+"""Generic constrained dynamics of closed-loop Pinocchio models.
+
+``constraints`` (rows of every constraint kind and frame), ``dynamics`` (completion, inverse and
+forward dynamics, infeasibility), ``loaders`` (URDF + YAML closures, MJCF equality constraints).
+"""
+
+from .constraints import PlaneContact
+from .dynamics import CompletedState, ConstrainedModel, InverseDynamicsResult
+from .loaders import load_closed_loop
+
+__all__ = [
+    "CompletedState",
+    "ConstrainedModel",
+    "InverseDynamicsResult",
+    "PlaneContact",
+    "load_closed_loop",
+]

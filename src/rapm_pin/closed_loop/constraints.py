@@ -1,0 +1,226 @@
+"""Rows of the closing constraints: residual, Jacobian and drift of each constraint.
+
+Three kinds of constraint close a kinematic tree, each a block of rows ``phi(q) = 0`` with
+velocity rows ``J_c v = 0`` and acceleration rows ``J_c a + drift = 0`` (``drift = J_c_dot v``):
+
+* a ``CONTACT_3D`` ``RigidConstraintModel``: the origins of the frames ``c1`` (on ``joint1``) and
+  ``c2`` (on ``joint2``; joint 0 is the world) coincide; 3 rows;
+* a ``CONTACT_6D`` ``RigidConstraintModel``: the frames ``c1`` and ``c2`` are welded; 6 rows
+  (linear, then angular);
+* a :class:`PlaneContact`: the origin of a frame stays on a fixed plane ``n . p = offset``; 1 row.
+
+The rows of a rigid constraint are those of Pinocchio's ``getConstraintJacobian`` in its
+``reference_frame`` (``LOCAL``: axes of ``c1``; ``LOCAL_WORLD_ALIGNED``: world axes at the origin of
+``c1``; ``WORLD`` (6-D only): the twist of ``c1`` relative to ``c2`` at the world origin; for a
+3-D contact, which Pinocchio refuses in ``WORLD``, its point velocity in world axes). With
+``^{c1}X_{c2}`` the action of ``c1Mc2`` and ``v_1, v_2`` the frames' body twists, the ``LOCAL``
+rows are ``J_1 - ^{c1}X_{c2} J_2`` (6-D) and ``J_1,lin - c1Rc2 J_2,lin`` (3-D). The force
+``lambda`` of a block is expressed in the same frame: ``J_c^T lambda`` is the generalised force
+it exerts (Pinocchio's sign: ``M a + h = tau + J_c^T lambda``).
+
+The position residual (what ``project_configuration`` drives to zero) is frame independent:
+``p_1 - p_2`` in world axes (m) for a 3-D contact, ``log6(c1Mc2)`` (m, rad) for a weld, ``n . p -
+offset`` (m) for a plane; :meth:`ConstraintRows.residual_jacobian` is its exact derivative with
+respect to a tangent displacement ``dq`` (``q + dq`` taken with ``pin.integrate``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ConstraintModelError
+
+CONTACT_3D = pin.ContactType.CONTACT_3D
+CONTACT_6D = pin.ContactType.CONTACT_6D
+
+
+@dataclass(frozen=True)
+class PlaneContact:
+    """Bilateral contact keeping the origin of ``frame_id`` on the plane ``normal . p = offset``.
+
+    Its force is positive along ``normal`` (pushing the frame's body).
+    """
+
+    name: str
+    frame_id: int
+    normal: np.ndarray
+    offset: float
+
+
+def _skew(w: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def as_rigid_constraint(model: pin.Model, constraint) -> pin.RigidConstraintModel:
+    """A ``RigidConstraintModel`` from itself or from Pinocchio 4's newer anchor constraints.
+
+    Raises:
+        ConstraintModelError: a constraint type that has no rigid equivalent.
+    """
+    if isinstance(constraint, pin.RigidConstraintModel):
+        return constraint
+    try:
+        converted = pin.convertToRigidConstraintModel(model, constraint)
+    except Exception as exc:  # Boost.Python raises ArgumentError for unsupported types
+        name = getattr(constraint, "name", "")
+        raise ConstraintModelError(
+            f"constraint {name!r}: {type(constraint).__name__} has no rigid (3-D/6-D) equivalent"
+        ) from exc
+    converted.name = getattr(constraint, "name", "") or converted.name
+    return converted
+
+
+def generated_name(model: pin.Model, c: pin.RigidConstraintModel) -> str:
+    """``"<kind> <joint1>-<joint2>"`` for a constraint the file left unnamed."""
+    kind = "connect" if c.type == CONTACT_3D else "weld"
+    return f"{kind} {model.names[c.joint1_id]}-{model.names[c.joint2_id]}"
+
+
+class ConstraintRows:
+    """The rows of one rigid constraint, evaluated on a model that carries its two frames.
+
+    Args:
+        model: the (copied) model; two operational frames are added to it here.
+        constraint: a ``CONTACT_3D`` or ``CONTACT_6D`` ``RigidConstraintModel``.
+        name: the constraint's name (used in every message).
+
+    Raises:
+        ConstraintModelError: unsupported type, joints out of range, or a desired placement
+            other than the identity.
+    """
+
+    def __init__(self, model: pin.Model, constraint: pin.RigidConstraintModel, name: str):
+        self.constraint = constraint
+        self.name = name
+        if constraint.type not in (CONTACT_3D, CONTACT_6D):
+            raise ConstraintModelError(
+                f"constraint {name!r}: type {constraint.type} (only CONTACT_3D and CONTACT_6D)"
+            )
+        if constraint.reference_frame not in (pin.LOCAL, pin.LOCAL_WORLD_ALIGNED, pin.WORLD):
+            raise ConstraintModelError(f"constraint {name!r}: unknown reference frame")
+        for jid in (constraint.joint1_id, constraint.joint2_id):
+            if not 0 <= jid < model.njoints:
+                raise ConstraintModelError(f"constraint {name!r}: no joint {jid} in the model")
+        if constraint.joint1_id == constraint.joint2_id:
+            raise ConstraintModelError(f"constraint {name!r}: both sides on the same joint")
+        if not constraint.desired_contact_placement.isIdentity():
+            raise ConstraintModelError(
+                f"constraint {name!r}: a desired contact placement other than the identity"
+            )
+        self.dim = 3 if constraint.type == CONTACT_3D else 6
+        self.reference_frame = constraint.reference_frame
+        self.frames = []
+        for side, (jid, placement) in enumerate(
+            ((constraint.joint1_id, constraint.joint1_placement),
+             (constraint.joint2_id, constraint.joint2_placement))
+        ):
+            parent = model.getFrameId(model.names[jid], pin.JOINT) if jid else 0
+            frame = pin.Frame(f"_{name}_c{side + 1}", jid, parent, placement, pin.OP_FRAME)
+            self.frames.append(model.addFrame(frame, False))
+
+    # -- helpers on a data placed at q ------------------------------------------------------
+    def _frame_transform(self, data: pin.Data, rows: np.ndarray, oMc1: pin.SE3) -> np.ndarray:
+        """LOCAL rows (or vectors) expressed in the constraint's reference frame."""
+        if self.reference_frame == pin.LOCAL:
+            return rows
+        R1 = oMc1.rotation
+        if self.dim == 3:
+            return R1 @ rows
+        if self.reference_frame == pin.LOCAL_WORLD_ALIGNED:
+            return np.concatenate([R1 @ rows[:3], R1 @ rows[3:]])
+        return oMc1.toActionMatrix() @ rows
+
+    def placements(self, data: pin.Data) -> tuple[pin.SE3, pin.SE3]:
+        """``oMc1, oMc2`` (``data`` after ``updateFramePlacements``)."""
+        return data.oMf[self.frames[0]], data.oMf[self.frames[1]]
+
+    def residual(self, data: pin.Data) -> np.ndarray:
+        """Position residual (``dim,``): ``p_1 - p_2`` (m) or ``log6(c1Mc2)`` (m, rad)."""
+        oMc1, oMc2 = self.placements(data)
+        if self.dim == 3:
+            return oMc1.translation - oMc2.translation
+        return pin.log6(oMc1.actInv(oMc2)).vector
+
+    def local_jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """The LOCAL rows ``(dim, nv)`` (``data`` after ``computeJointJacobians``)."""
+        oMc1, oMc2 = self.placements(data)
+        c1Mc2 = oMc1.actInv(oMc2)
+        J1 = pin.getFrameJacobian(model, data, self.frames[0], pin.LOCAL)
+        J2 = pin.getFrameJacobian(model, data, self.frames[1], pin.LOCAL)
+        if self.dim == 3:
+            return J1[:3] - c1Mc2.rotation @ J2[:3]
+        return J1 - c1Mc2.toActionMatrix() @ J2
+
+    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """Rows ``(dim, nv)`` in the reference frame (Pinocchio's ``getConstraintJacobian``)."""
+        return self._frame_transform(data, self.local_jacobian(model, data), self.placements(data)[0])
+
+    def residual_jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """``d residual / d dq (dim, nv)``, exact (``Jlog6`` for a weld)."""
+        oMc1, oMc2 = self.placements(data)
+        L = self.local_jacobian(model, data)
+        if self.dim == 3:
+            return oMc1.rotation @ L
+        c1Mc2 = oMc1.actInv(oMc2)
+        # log6(c1Mc2 exp(d)) with d = -c2Xc1 (v_1 - c1Xc2 v_2): the twist of c2 relative to c1
+        return -pin.Jlog6(c1Mc2) @ c1Mc2.inverse().toActionMatrix() @ L
+
+    def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """``J_c_dot v (dim,)`` (``data`` after ``forwardKinematics(q, v, 0)`` and placements)."""
+        f1, f2 = self.frames
+        oMc1, oMc2 = self.placements(data)
+        c1Mc2 = oMc1.actInv(oMc2)
+        v1 = pin.getFrameVelocity(model, data, f1, pin.LOCAL)
+        if self.dim == 3:
+            w1 = v1.angular
+            R1 = oMc1.rotation
+            dp = (pin.getFrameVelocity(model, data, f1, pin.LOCAL_WORLD_ALIGNED).linear
+                  - pin.getFrameVelocity(model, data, f2, pin.LOCAL_WORLD_ALIGNED).linear)
+            ddp = (pin.getFrameClassicalAcceleration(model, data, f1, pin.LOCAL_WORLD_ALIGNED).linear
+                   - pin.getFrameClassicalAcceleration(model, data, f2, pin.LOCAL_WORLD_ALIGNED).linear)
+            if self.reference_frame != pin.LOCAL:
+                return ddp  # d/dt (p_1_dot - p_2_dot)
+            return R1.T @ ddp - np.cross(w1, R1.T @ dp)  # d/dt (R1^T (p_1_dot - p_2_dot))
+        v2 = pin.getFrameVelocity(model, data, f2, pin.LOCAL)
+        a1 = pin.getFrameAcceleration(model, data, f1, pin.LOCAL)
+        a2 = pin.getFrameAcceleration(model, data, f2, pin.LOCAL)
+        X = c1Mc2.toActionMatrix()
+        v2_in_c1 = X @ v2.vector
+        nu = v1.vector - v2_in_c1
+        local = a1.vector - X @ a2.vector + v1.cross(pin.Motion(v2_in_c1)).vector
+        if self.reference_frame == pin.LOCAL:
+            return local
+        if self.reference_frame == pin.LOCAL_WORLD_ALIGNED:
+            R1, w = oMc1.rotation, _skew(v1.angular)
+            return np.concatenate([R1 @ (local[:3] + w @ nu[:3]), R1 @ (local[3:] + w @ nu[3:])])
+        return oMc1.toActionMatrix() @ (local + v1.cross(pin.Motion(nu)).vector)
+
+
+class PlaneRows:
+    """The single row of a :class:`PlaneContact`."""
+
+    dim = 1
+
+    def __init__(self, plane: PlaneContact):
+        self.plane = plane
+        self.name = plane.name
+        self.normal = np.asarray(plane.normal, float)
+
+    def residual(self, data: pin.Data) -> np.ndarray:
+        """``n . p - offset`` (m)."""
+        return np.array([self.normal @ data.oMf[self.plane.frame_id].translation - self.plane.offset])
+
+    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """``n^T J_frame,lin (1, nv)``."""
+        J = pin.getFrameJacobian(model, data, self.plane.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        return (self.normal @ J[:3])[None]
+
+    residual_jacobian = jacobian
+
+    def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """``n . (classical acceleration at a = 0)``."""
+        acc = pin.getFrameClassicalAcceleration(model, data, self.plane.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        return np.array([self.normal @ acc.linear])

@@ -1,0 +1,614 @@
+"""Completion, inverse and forward dynamics of a tree closed by constraints (any Pinocchio model).
+
+With actuated joints ``S`` (rows of the identity), passive joint torques ``tau_p`` (springs,
+dampers), external point forces ``f`` and the constraint rows ``J_c`` of :mod:`.constraints`,
+
+    M a + h - J_f^T f - tau_p = S^T tau + J_c^T lambda,        J_c a + drift = 0.       (*)
+
+Everything is rank revealing: ``J_c = U diag(s) V^T`` (SVD); rows whose singular value is below
+``RANK_RTOL * s_max`` are dependent (a planar loop closed in 3-D or 6-D). ``N`` (the last
+``nv - rank`` columns of ``V``) spans the motions the constraints allow; its dimension is the
+mobility. Inverse dynamics solves ``(S N)^T tau = N^T b`` with the minimum-norm ``tau`` (a
+redundantly actuated mechanism has internal torques that do no work), refuses the motion when
+this system has no solution (under-actuation), and then takes the minimum-norm ``lambda`` of
+``J_c^T lambda = b - S^T tau`` (forces in dependent directions are not determined by rigid
+bodies: the reported ones are the minimum-norm ones). Forward dynamics is the null-space form of
+the KKT system: ``a = -J_c^+ drift + N z`` with ``(N^T M N) z = N^T (rhs - M a_p)``; it refuses to
+answer when ``N^T M N`` is singular (massless bodies that move freely).
+
+Configurations move with ``pin.integrate`` and ``pin.difference`` only, so ball joints,
+free-flyers and other ``nq != nv`` joints are handled like revolute ones.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import (
+    ClosureError,
+    ConstraintModelError,
+    InfeasibleMotionError,
+    SingularDynamicsError,
+)
+from .constraints import (
+    ConstraintRows,
+    PlaneContact,
+    PlaneRows,
+    as_rigid_constraint,
+    generated_name,
+)
+
+#: Singular values of ``J_c`` below ``RANK_RTOL * s_max`` count as dependent rows.
+RANK_RTOL = 1e-9
+#: A state given to :meth:`ConstrainedModel.inverse_dynamics` must satisfy the constraints to
+#: this (m, rad; m/s; m/s^2), times ``1 + |q|, |v|, |a|``.
+STATE_TOL = 1e-8
+#: The actuators must balance ``N^T b`` to this fraction of ``|b|`` (else the motion is refused).
+FEASIBILITY_RTOL = 1e-8
+#: ``N^T M N`` is singular when its smallest eigenvalue is below this fraction of its largest.
+MASS_RTOL = 1e-11
+
+
+@dataclass
+class CompletedState:
+    """A full state on the constraints and how well it satisfies them."""
+
+    q: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    J: np.ndarray  #: constraint rows at ``q`` (m, nv)
+    residuals: dict = field(default_factory=dict)  #: position, velocity, acceleration (max abs)
+
+
+@dataclass(frozen=True)
+class InverseDynamicsResult:
+    """Actuator torques and constraint forces of one state (Eq. (*) of the module).
+
+    Attributes:
+        tau: ``(na,)`` torques (N*m) or forces (N) of the actuated joints, in their order.
+        constraint_forces: ``lambda`` of each constraint by name, in its reference frame.
+        residual: max abs of ``b - S^T tau - J_c^T lambda`` (N, N*m): zero up to rounding.
+        rank: independent constraint rows; ``n_rows - rank`` force directions are minimum-norm.
+        mobility: ``nv - rank``, the dimension of the motion space.
+        internal: dimension of the internal torques ``tau`` is minimal against (redundancy).
+    """
+
+    tau: np.ndarray
+    constraint_forces: dict
+    residual: float
+    rank: int
+    mobility: int
+    internal: int
+    lam: np.ndarray  #: all constraint forces stacked in constraint order (n_rows,)
+
+    @property
+    def minimum_norm_rows(self) -> int:
+        """Number of force directions that rigid bodies leave undetermined (dependent rows)."""
+        return self.lam.size - self.rank
+
+
+def _joint_v_indices(model: pin.Model, names, what: str) -> np.ndarray:
+    idx = []
+    for name in names:
+        if not model.existJointName(name):
+            raise ConstraintModelError(f"{what}: no joint named {name!r} in the model")
+        joint = model.joints[model.getJointId(name)]
+        idx.extend(range(joint.idx_v, joint.idx_v + joint.nv))
+    if len(set(idx)) != len(idx):
+        raise ConstraintModelError(f"{what}: a joint is listed twice")
+    return np.array(idx, dtype=int)
+
+
+def _svd(J: np.ndarray):
+    """``U, s, V^T`` and the numerical rank of ``J`` (relative tolerance ``RANK_RTOL``)."""
+    u, s, vt = np.linalg.svd(J, full_matrices=True)
+    rank = int(np.sum(s > RANK_RTOL * s[0])) if s.size and s[0] > 0 else 0
+    return u, s, vt, rank
+
+
+class ConstrainedModel:
+    """A kinematic tree, the constraints that close it, its actuated and (optionally) task joints.
+
+    Args:
+        model: the tree (copied; two frames per rigid constraint are added to the copy).
+        constraints: ``RigidConstraintModel``s (``CONTACT_3D``/``CONTACT_6D``, any reference
+            frame, between any two joints) or Pinocchio 4 anchor constraints that convert.
+            Unnamed ones get ``"connect <joint1>-<joint2>"`` / ``"weld <joint1>-<joint2>"``.
+        actuated: joint names; their velocity coordinates, in this order, are ``tau``.
+        task: joint names whose coordinates parametrise the motion (for :meth:`complete_state`).
+        planes: bilateral :class:`PlaneContact`s.
+
+    Raises:
+        ConstraintModelError: an unsupported constraint, an unknown joint, a duplicate name.
+    """
+
+    def __init__(self, model: pin.Model, constraints=(), actuated=(), task=None, planes=()):
+        self.model = pin.Model(model)
+        self.constraints = []
+        self.rows = []
+        seen = set()
+        for c in constraints:
+            c = as_rigid_constraint(self.model, c)
+            name = c.name or generated_name(self.model, c)
+            base, k = name, 2
+            while name in seen and not c.name:
+                name, k = f"{base} #{k}", k + 1
+            if name in seen:
+                raise ConstraintModelError(f"constraint {name!r}: the name is used twice")
+            seen.add(name)
+            self.constraints.append(c)
+            self.rows.append(ConstraintRows(self.model, c, name))
+        self.planes = list(planes)
+        for p in self.planes:
+            if p.name in seen:
+                raise ConstraintModelError(f"constraint {p.name!r}: the name is used twice")
+            seen.add(p.name)
+            self.rows.append(PlaneRows(p))
+        self.data = self.model.createData()
+        self.actuated = tuple(actuated)
+        self.actuated_v = _joint_v_indices(self.model, self.actuated, "actuated joints")
+        self.task = None if task is None else tuple(task)
+        self.task_v = None if task is None else _joint_v_indices(self.model, self.task, "task joints")
+        self.other_v = None if task is None else np.setdiff1d(np.arange(self.model.nv), self.task_v)
+        self.n_rigid_rows = sum(r.dim for r in self.rows[: len(self.constraints)])
+        self.n_rows = sum(r.dim for r in self.rows)
+        self.slices, start = {}, 0
+        for r in self.rows:
+            self.slices[r.name] = slice(start, start + r.dim)
+            start += r.dim
+        self.names = tuple(self.slices)
+        #: joint torque per unit motor command of each actuated coordinate (1 unless loaded)
+        self.gear = np.ones(self.actuated_v.size)
+        #: joint springs ``tau = -k * difference(spring_reference, q)`` per velocity coordinate
+        self.stiffness = np.zeros(self.model.nv)
+        self.spring_reference = pin.neutral(self.model)
+        #: a configuration on (or near) the constraints, used for the rank and the mobility
+        self.q_reference = pin.neutral(self.model)
+        self._zero = np.zeros(self.model.nv)
+        self._rank_at_reference = None
+
+    # ---- rows -----------------------------------------------------------------------------
+    def _place(self, q: np.ndarray) -> None:
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+
+    def residual(self, q: np.ndarray) -> np.ndarray:
+        """Position residual ``(n_rows,)``: m for points and planes, (m, rad) for welds."""
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        return self._residual_from_data()
+
+    def _residual_from_data(self) -> np.ndarray:
+        return np.concatenate([r.residual(self.data) for r in self.rows]) if self.rows else np.zeros(0)
+
+    def jacobian(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``J_c (n_rows, nv)`` in each constraint's reference frame; leaves ``data`` at ``q``."""
+        self._place(q)
+        J = np.empty((self.n_rows, self.model.nv)) if out is None else out
+        for r in self.rows:
+            J[self.slices[r.name]] = r.jacobian(self.model, self.data)
+        return J
+
+    def residual_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The residual and its exact derivative ``(n_rows, nv)`` w.r.t. a tangent step."""
+        self._place(q)
+        J = np.empty((self.n_rows, self.model.nv))
+        for r in self.rows:
+            J[self.slices[r.name]] = r.residual_jacobian(self.model, self.data)
+        return self._residual_from_data(), J
+
+    def drift(self, q: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``J_c_dot v (n_rows,)``, so that ``J_c a + drift = 0`` on the constraints."""
+        pin.forwardKinematics(self.model, self.data, q, v, self._zero)
+        pin.updateFramePlacements(self.model, self.data)
+        out = np.empty(self.n_rows) if out is None else out
+        for r in self.rows:
+            out[self.slices[r.name]] = r.drift(self.model, self.data)
+        return out
+
+    def jacobian_and_drift(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``J_c`` and ``J_c_dot v`` at ``(q, v)``."""
+        return self.jacobian(q), self.drift(q, v)
+
+    def split(self, lam: np.ndarray) -> dict:
+        """Stacked constraint forces ``(n_rows,)`` by constraint name."""
+        return {name: lam[s].copy() for name, s in self.slices.items()}
+
+    def worst_constraint(self, values: np.ndarray) -> tuple[str, float]:
+        """The constraint with the largest ``|values|`` in its rows, and that value."""
+        best = ("", 0.0)
+        for name, s in self.slices.items():
+            x = float(np.max(np.abs(values[s]), initial=0.0))
+            if x >= best[1]:
+                best = (name, x)
+        return best
+
+    # ---- rank and mobility ----------------------------------------------------------------
+    def rank(self, q: np.ndarray) -> int:
+        """Independent constraint rows at ``q``."""
+        return _svd(self.jacobian(q))[3] if self.n_rows else 0
+
+    def _reference_rank(self) -> int:
+        if self._rank_at_reference is None:
+            self._rank_at_reference = self.rank(self.project_configuration(self.q_reference))
+        return self._rank_at_reference
+
+    @property
+    def n_independent_rows(self) -> int:
+        """Independent constraint rows at the (closed) reference configuration."""
+        return self._reference_rank()
+
+    @property
+    def mobility(self) -> int:
+        """Degrees of freedom of the closed mechanism at the reference configuration."""
+        return self.model.nv - self._reference_rank()
+
+    def null_space_basis(self, J: np.ndarray) -> np.ndarray:
+        """``N (nv, k)`` with ``J N = 0``: ``dv/dv_task`` for a task selection, else orthonormal."""
+        if self.task_v is not None:
+            t, o = self.task_v, self.other_v
+            N = np.zeros((self.model.nv, t.size))
+            N[t] = np.eye(t.size)
+            N[o] = -np.linalg.lstsq(J[:, o], J[:, t], rcond=RANK_RTOL)[0]
+            return N
+        if J.shape[0] == 0:
+            return np.eye(self.model.nv)
+        return _svd(J)[2][_svd(J)[3]:].T
+
+    # ---- configurations -------------------------------------------------------------------
+    def project_configuration(self, q_guess: np.ndarray, *, fixed=None, tol: float = 1e-12,
+                              max_iter: int = 100) -> np.ndarray:
+        """A configuration near ``q_guess`` that satisfies every constraint.
+
+        Gauss-Newton on the exact residual Jacobian with minimum-norm, rank-truncated steps
+        (dependent rows are harmless), a backtracking line search on ``|r|^2`` and
+        Levenberg-Marquardt damping when a step fails; ``q`` moves by ``pin.integrate``.
+
+        Args:
+            q_guess: ``(nq,)`` starting configuration.
+            fixed: velocity indices that must not move (e.g. ``task_v``).
+            tol: largest accepted residual (max abs, m and rad).
+            max_iter: iteration limit.
+
+        Returns:
+            ``q (nq,)`` with ``max |residual(q)| <= tol``.
+
+        Raises:
+            ClosureError: no convergence; the message names the worst constraint.
+        """
+        model = self.model
+        q = np.array(q_guess, dtype=float)
+        if q.shape != (model.nq,) or not np.all(np.isfinite(q)):
+            raise ClosureError(f"configuration of shape {q.shape} (expected ({model.nq},), finite)")
+        q = pin.normalize(model, q)
+        free = np.arange(model.nv) if fixed is None else np.setdiff1d(np.arange(model.nv), fixed)
+        r, Jr = self.residual_jacobian(q)
+        cost = float(r @ r)
+        damping = 0.0
+        for _ in range(max_iter):
+            if np.max(np.abs(r), initial=0.0) <= tol:
+                return q
+            u, s, vt, rank = _svd(Jr[:, free])
+            if rank == 0:
+                break
+            s_r = s[:rank]
+            gain = s_r / (s_r**2 + damping * s_r[0] ** 2)
+            step = np.zeros(model.nv)
+            step[free] = -(vt[:rank].T * gain) @ (u[:, :rank].T @ r)
+            alpha, accepted = 1.0, False
+            while alpha > 1e-4:
+                q_new = pin.integrate(model, q, alpha * step)
+                r_new, J_new = self.residual_jacobian(q_new)
+                cost_new = float(r_new @ r_new)
+                if cost_new < cost * (1.0 - 1e-4 * alpha) or cost_new < tol**2:
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if accepted:
+                q, r, Jr, cost = q_new, r_new, J_new, cost_new
+                damping = damping / 10.0 if damping > 1e-12 else 0.0
+            else:
+                damping = max(1e-8, damping * 100.0)
+                if damping > 1e4:
+                    break
+        name, worst = self.worst_constraint(r)
+        if worst <= tol:
+            return q
+        raise ClosureError(
+            f"constraint {name!r}: the loops do not close from this configuration "
+            f"(residual {worst:.3e} after {max_iter} iterations at most)", worst,
+        )
+
+    def complete_state(self, q_guess, v_task, a_task, *, tol: float = 1e-12,
+                       max_iter: int = 100) -> CompletedState:
+        """Full ``q, v, a`` on the constraints with the task coordinates given.
+
+        The task joints keep their values of ``q_guess``; the other joints close the loops
+        (:meth:`project_configuration`); then the velocity and acceleration rows give the other
+        rates (minimum-norm, rank-revealing).
+
+        Args:
+            q_guess: ``(nq,)`` configuration near the constraints.
+            v_task: ``(len(task_v),)`` task velocity coordinates.
+            a_task: ``(len(task_v),)`` task accelerations.
+            tol: position tolerance of the projection.
+            max_iter: iteration limit of the projection.
+
+        Returns:
+            The :class:`CompletedState` with its residuals.
+
+        Raises:
+            ConstraintModelError: no task, or task joints that are not independent coordinates.
+            ClosureError: the loops do not close.
+        """
+        if self.task_v is None:
+            raise ConstraintModelError("complete_state needs a task selection")
+        t, o = self.task_v, self.other_v
+        q = self.project_configuration(q_guess, fixed=t, tol=tol, max_iter=max_iter)
+        pos_res = float(np.max(np.abs(self._residual_from_data()), initial=0.0))
+        J = self.jacobian(q)
+        v = np.zeros(self.model.nv)
+        a = np.zeros(self.model.nv)
+        v[t], a[t] = v_task, a_task
+        if self.n_rows:
+            u, s, vt, rank_o = _svd(J[:, o])
+            if rank_o < _svd(J)[3]:
+                raise ConstraintModelError(
+                    f"task joints {list(self.task)}: not independent coordinates of the motion here "
+                    f"(the other joints leave {_svd(J)[3] - rank_o} constraint directions unresolved)"
+                )
+            pinv_o = (vt[:rank_o].T / s[:rank_o]) @ u[:, :rank_o].T
+            v[o] = -pinv_o @ (J[:, t] @ v[t])
+            drift = self.drift(q, v)
+            a[o] = -pinv_o @ (J[:, t] @ a[t] + drift)
+        else:
+            drift = np.zeros(0)
+        return CompletedState(
+            q, v, a, J,
+            dict(position=pos_res, velocity=float(np.max(np.abs(J @ v), initial=0.0)),
+                 acceleration=float(np.max(np.abs(J @ a + drift), initial=0.0))),
+        )
+
+    # ---- dynamics -------------------------------------------------------------------------
+    def external_joint_forces(self, q: np.ndarray, forces) -> list:
+        """Point forces ``(frame_id, f (3,))`` (world axes, at frame origins) as joint ``Force``s.
+
+        ``data`` must hold the placements at ``q``.
+        """
+        fext = [pin.Force.Zero() for _ in range(self.model.njoints)]
+        for frame_id, f in forces:
+            frame = self.model.frames[frame_id]
+            oMi = self.data.oMi[frame.parentJoint]
+            R = oMi.rotation
+            f_local = R.T @ np.asarray(f, float)
+            r_local = R.T @ (self.data.oMf[frame_id].translation - oMi.translation)
+            fext[frame.parentJoint] += pin.Force(f_local, np.cross(r_local, f_local))
+        return fext
+
+    def bias(self, q, v, a, forces=()) -> np.ndarray:
+        """``M a + h - J_f^T f (nv,)`` by ``pin.rnea`` with external forces."""
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        fext = self.external_joint_forces(q, list(forces))
+        return pin.rnea(self.model, self.data, q, v, a, fext).copy()
+
+    def passive_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Joint springs and dampers ``-k * difference(spring_reference, q) - d * v (nv,)``."""
+        spring = -self.stiffness * pin.difference(self.model, self.spring_reference, q)
+        return spring - self.model.damping * v
+
+    def state_residuals(self, q, v, a) -> dict:
+        """``{"position"|"velocity"|"acceleration": (worst constraint, value)}`` of a state."""
+        J = self.jacobian(q)
+        r = self._residual_from_data()
+        drift = self.drift(q, v)
+        return {
+            "position": self.worst_constraint(r),
+            "velocity": self.worst_constraint(J @ v),
+            "acceleration": self.worst_constraint(J @ a + drift),
+        }
+
+    def inverse_dynamics(self, q, v, a, forces=(), passive=None, *,
+                         state_tol: float = STATE_TOL) -> InverseDynamicsResult:
+        """Minimum-norm actuator torques and constraint forces at a state on the constraints.
+
+        Args:
+            q: ``(nq,)`` configuration.
+            v: ``(nv,)`` velocity.
+            a: ``(nv,)`` acceleration.
+            forces: external point forces ``[(frame_id, f (3,))]`` in world axes.
+            passive: ``(nv,)`` passive joint torques acting on the tree (springs, dampers).
+            state_tol: tolerance on the state's constraint residuals (see ``STATE_TOL``).
+
+        Returns:
+            The :class:`InverseDynamicsResult`.
+
+        Raises:
+            InfeasibleMotionError: the state is off the constraints, or the actuators cannot
+                produce the motion (``residual`` holds the unbalanced generalised force).
+        """
+        q, v, a = (np.asarray(x, float) for x in (q, v, a))
+        nv = self.model.nv
+        J = self.jacobian(q)
+        res = self.state_residuals(q, v, a) if self.n_rows else {}
+        for level, scale in (("position", 1 + np.abs(q).max()), ("velocity", 1 + np.abs(v).max()),
+                             ("acceleration", 1 + np.abs(a).max())):
+            if level in res and res[level][1] > state_tol * scale:
+                name, x = res[level]
+                raise InfeasibleMotionError(
+                    f"constraint {name!r}: the state is off the constraints ({level} residual "
+                    f"{x:.3e})", x,
+                )
+        b = self.bias(q, v, a, forces)
+        if passive is not None:
+            b -= np.asarray(passive, float)
+        if self.n_rows:
+            u, s, vt, rank = _svd(J)
+        else:
+            u, s, vt, rank = np.zeros((0, 0)), np.zeros(0), np.eye(nv), 0
+        N = vt[rank:].T
+        SN_T = N[self.actuated_v].T  # (k, na): the analogue of J_theta1^T
+        rhs = N.T @ b
+        tau, *_ = np.linalg.lstsq(SN_T, rhs, rcond=RANK_RTOL) if SN_T.size else (np.zeros(0),)
+        unbalanced = float(np.linalg.norm(SN_T @ tau - rhs)) if rhs.size else 0.0
+        if unbalanced > FEASIBILITY_RTOL * (1.0 + np.linalg.norm(b)):
+            spanned = np.linalg.matrix_rank(SN_T, tol=RANK_RTOL * max(np.abs(SN_T).max(initial=0), 1e-300)) \
+                if SN_T.size else 0
+            raise InfeasibleMotionError(
+                f"the actuators cannot produce this motion: {N.shape[1]} directions of motion, "
+                f"the actuated joints {list(self.actuated)} span {spanned} of them; "
+                f"unbalanced generalised force {unbalanced:.3e} (N, N*m)", unbalanced,
+            )
+        rest = b.copy()
+        rest[self.actuated_v] -= tau
+        lam = (u[:, :rank] / s[:rank]) @ (vt[:rank] @ rest) if rank else np.zeros(self.n_rows)
+        resid = rest - J.T @ lam
+        internal = self.actuated_v.size - (np.linalg.matrix_rank(SN_T) if SN_T.size else 0)
+        return InverseDynamicsResult(
+            tau, self.split(lam), float(np.max(np.abs(resid), initial=0.0)), rank, nv - rank,
+            int(internal), lam,
+        )
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """``M (nv, nv)`` (``pin.crba`` fills one triangle; armature included)."""
+        M = pin.crba(self.model, self.data, q)
+        return np.triu(M) + np.triu(M, 1).T
+
+    def forward_dynamics(self, q, v, tau, forces=(), passive=None) -> tuple[np.ndarray, np.ndarray]:
+        """Accelerations and constraint forces for given actuator torques.
+
+        Null-space form of ``[[M, -J_c^T], [J_c, 0]] [a; lambda] = [S^T tau + tau_p - h + J_f^T
+        f; -drift]`` on the independent rows of ``J_c``; forces in dependent directions are the
+        minimum-norm ones.
+
+        Args:
+            q: ``(nq,)`` configuration on the constraints.
+            v: ``(nv,)`` velocity on the constraints.
+            tau: ``(na,)`` actuator torques.
+            forces: external point forces ``[(frame_id, f (3,))]``.
+            passive: ``(nv,)`` passive joint torques.
+
+        Returns:
+            ``a (nv,)`` and ``lambda (n_rows,)``.
+
+        Raises:
+            SingularDynamicsError: ``N^T M N`` singular; the message names the joints that move
+                without inertia.
+        """
+        q, v = np.asarray(q, float), np.asarray(v, float)
+        nv = self.model.nv
+        J, drift = self.jacobian_and_drift(q, v)
+        M = self.mass_matrix(q)
+        rhs = -self.bias(q, v, self._zero, forces)
+        rhs[self.actuated_v] += tau
+        if passive is not None:
+            rhs += np.asarray(passive, float)
+        if self.n_rows:
+            u, s, vt, rank = _svd(J)
+        else:
+            u, s, vt, rank = np.zeros((0, 0)), np.zeros(0), np.eye(nv), 0
+        N = vt[rank:].T
+        a_p = -(vt[:rank].T / s[:rank]) @ (u[:, :rank].T @ drift) if rank else np.zeros(nv)
+        Mr = N.T @ M @ N
+        if N.shape[1]:
+            w, vec = np.linalg.eigh(Mr)
+            if w[0] <= MASS_RTOL * max(w[-1], 1e-300):
+                direction = N @ vec[:, 0]
+                joints = sorted({self.model.names[j] for j in range(1, self.model.njoints)
+                                 if np.any(np.abs(direction[self.model.joints[j].idx_v:
+                                                            self.model.joints[j].idx_v
+                                                            + self.model.joints[j].nv]) > 1e-6)})
+                raise SingularDynamicsError(
+                    f"forward dynamics: the mass matrix is singular on the {N.shape[1]}-dimensional "
+                    f"motion space of the constraints (smallest eigenvalue {w[0]:.3e}, largest "
+                    f"{w[-1]:.3e}): joints {joints} move without inertia; give their bodies mass "
+                    f"or the joints armature"
+                )
+            z = np.linalg.solve(Mr, N.T @ (rhs - M @ a_p))
+            a = a_p + N @ z
+        else:
+            a = a_p
+        lam = (u[:, :rank] / s[:rank]) @ (vt[:rank] @ (M @ a - rhs)) if rank else np.zeros(self.n_rows)
+        return a, lam
+
+    # ---- many samples: Pinocchio per sample, linear algebra batched -----------------------
+    def batch_inverse_dynamics(self, Q_seed, V_task, A_task, forces=(), *, tol: float = 1e-13):
+        """State completion and minimum-norm inverse dynamics for ``N`` samples.
+
+        For a task selection whose other joints resolve the constraint rows one to one (square,
+        invertible ``J_o``, e.g. the RAPM). ``Q_seed (N, nq)`` are configurations near the
+        constraints (projected where their residual exceeds ``tol``), ``V_task, A_task (N, k)``
+        the task rates; ``forces`` a list of ``(frame_id, F (N, 3))``. Pinocchio is called once
+        per sample and quantity; the solves run on all samples at once.
+
+        Returns:
+            ``tau (N, na)``, ``lambda (N, m)``, the completed ``Q, V, A`` and the residuals.
+
+        Raises:
+            ConstraintModelError: no task selection, or ``J_o`` not square.
+        """
+        if self.task_v is None or self.other_v.size != self.n_rows:
+            raise ConstraintModelError(
+                "batch_inverse_dynamics needs a task selection leaving one other joint rate per "
+                f"constraint row ({self.n_rows} rows)"
+            )
+        model, data = self.model, self.data
+        Q = np.array(Q_seed, dtype=float)
+        N, nv, m = Q.shape[0], model.nv, self.n_rows
+        t, o = self.task_v, self.other_v
+        J = np.empty((N, m, nv))
+        J_f = np.empty((len(forces), N, 3, nv))  # point-force Jacobians (LOCAL_WORLD_ALIGNED)
+        pos_res = np.empty(N)
+        for n in range(N):
+            self.jacobian(Q[n], out=J[n])
+            res = self._residual_from_data()
+            if np.max(np.abs(res), initial=0.0) > tol:  # rare: the seed is off the manifold
+                try:
+                    Q[n] = self.project_configuration(Q[n], fixed=t, tol=tol)
+                except ClosureError:
+                    pass  # reported through the position residual
+                res = self.residual(Q[n])
+                self.jacobian(Q[n], out=J[n])
+            pos_res[n] = np.max(np.abs(res), initial=0.0)
+            for i, (frame_id, _) in enumerate(forces):
+                J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+        Jo, Jt = J[:, :, o], J[:, :, t]
+        Jo_inv = np.linalg.inv(Jo)
+        X = Jo_inv @ Jt  # dv_o / dv_t
+        V = np.empty((N, nv))
+        V[:, t] = V_task
+        V[:, o] = -(X @ V_task[..., None])[..., 0]
+        drift = np.empty((N, m))
+        for n in range(N):
+            self.drift(Q[n], V[n], out=drift[n])
+        A = np.empty((N, nv))
+        A[:, t] = A_task
+        A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
+        B = np.empty((N, nv))
+        for n in range(N):
+            B[n] = pin.rnea(model, data, Q[n], V[n], A[n])
+        for i, (_, F) in enumerate(forces):  # M a + h - J_f^T f
+            B -= (np.swapaxes(J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
+        # N = [I; -X] (task rows, other rows); (S N)^T tau = N^T b
+        k = t.size
+        Nb = np.zeros((N, nv, k))
+        Nb[:, t] = np.eye(k)
+        Nb[:, o] = -X
+        SN = Nb[:, self.actuated_v]
+        rhs = (np.swapaxes(Nb, 1, 2) @ B[..., None])[..., 0]
+        G = np.swapaxes(SN, 1, 2) @ SN
+        tau = (SN @ np.linalg.solve(G, rhs[..., None]))[..., 0]
+        R = B.copy()
+        R[:, self.actuated_v] -= tau
+        lam = (np.swapaxes(Jo_inv, 1, 2) @ R[:, o, None])[..., 0]  # J_o^T lambda = R_o
+        dyn = R - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]
+        residuals = dict(
+            position=float(pos_res.max(initial=0.0)),
+            velocity=float(np.abs((J @ V[..., None])[..., 0]).max(initial=0.0)),
+            acceleration=float(np.abs((J @ A[..., None])[..., 0] + drift).max(initial=0.0)),
+            dynamics=float(np.abs(dyn).max(initial=0.0)),
+        )
+        return tau, lam, Q, V, A, residuals
