@@ -28,11 +28,11 @@ def denoc_sols(mech, traj):
 @pytest.mark.parametrize("counterpart", [False, True])
 def test_pinocchio_layer_agrees_with_denoc(pin_sols, denoc_sols, counterpart):
     p, d = pin_sols[counterpart], denoc_sols[counterpart]
-    assert_rel(p.tau, d.tau, 1e-8, "tau")
+    assert_rel(p.tau, d.tau, 1e-12, "tau")  # the generic closed_loop layer vs the DeNOC
     for name in ("theta", "theta_d", "theta_dd"):
         assert_rel(getattr(p, name), getattr(d, name), 1e-8, name)
     if not counterpart:
-        assert_rel(p.hkp_force, d.hkp_force, 1e-8, "hkp")
+        assert_rel(p.hkp_force, d.hkp_force, 1e-12, "hkp")
     assert p.loop_forces.shape == (len(p.t), 6, 3)
 
 

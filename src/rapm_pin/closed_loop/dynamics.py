@@ -347,19 +347,18 @@ class ConstrainedModel:
         if self.task_v is None:
             raise ConstraintModelError("complete_state needs a task selection")
         t, o = self.task_v, self.other_v
-        q = self.project_configuration(q_guess, fixed=t, tol=tol, max_iter=max_iter)
+        try:
+            q = self.project_configuration(q_guess, fixed=t, tol=tol, max_iter=max_iter)
+        except ClosureError as exc:  # a task that cannot be held is the likelier cause
+            self._check_task(self.jacobian(np.asarray(q_guess, float)))
+            raise exc
         pos_res = float(np.max(np.abs(self._residual_from_data()), initial=0.0))
         J = self.jacobian(q)
         v = np.zeros(self.model.nv)
         a = np.zeros(self.model.nv)
         v[t], a[t] = v_task, a_task
         if self.n_rows:
-            u, s, vt, rank_o = _svd(J[:, o])
-            if rank_o < _svd(J)[3]:
-                raise ConstraintModelError(
-                    f"task joints {list(self.task)}: not independent coordinates of the motion here "
-                    f"(the other joints leave {_svd(J)[3] - rank_o} constraint directions unresolved)"
-                )
+            u, s, vt, rank_o = self._check_task(J)
             pinv_o = (vt[:rank_o].T / s[:rank_o]) @ u[:, :rank_o].T
             v[o] = -pinv_o @ (J[:, t] @ v[t])
             drift = self.drift(q, v)
@@ -371,6 +370,17 @@ class ConstrainedModel:
             dict(position=pos_res, velocity=float(np.max(np.abs(J @ v), initial=0.0)),
                  acceleration=float(np.max(np.abs(J @ a + drift), initial=0.0))),
         )
+
+    def _check_task(self, J: np.ndarray):
+        """SVD of the other joints' columns; they must resolve every independent row."""
+        u, s, vt, rank_o = _svd(J[:, self.other_v])
+        rank = _svd(J)[3]
+        if rank_o < rank:
+            raise ConstraintModelError(
+                f"task joints {list(self.task)}: not independent coordinates of the motion here "
+                f"(the other joints resolve {rank_o} of the {rank} independent constraint rows)"
+            )
+        return u, s, vt, rank_o
 
     # ---- dynamics -------------------------------------------------------------------------
     def external_joint_forces(self, q: np.ndarray, forces) -> list:

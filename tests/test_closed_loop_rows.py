@@ -1,0 +1,173 @@
+"""Constraint rows of every kind and frame against Pinocchio and finite differences, and the
+loaders' errors."""
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rapm_pin.closed_loop import ConstrainedModel, load_closed_loop
+from rapm_pin.errors import ConstraintModelError
+
+PEERS = Path(__file__).parent / "data" / "peer_models"
+DELTA = PEERS / "example_parallel_robots" / "robot_delta"
+CASSIE = PEERS / "mujoco_menagerie" / "cassie_dyn.xml"
+
+TYPES = [pin.ContactType.CONTACT_3D, pin.ContactType.CONTACT_6D]
+FRAMES = [pin.LOCAL, pin.LOCAL_WORLD_ALIGNED]
+
+
+def _between_moving_joints(model, ctype, frame):
+    """A constraint between two moving bodies at arbitrary placements (an open loop)."""
+    rng = np.random.default_rng(0)
+    j1, j2 = model.getJointId("free2_rod1"), model.getJointId("free1_rod2")
+    p1 = pin.SE3(pin.exp3(rng.standard_normal(3)), rng.standard_normal(3) * 0.05)
+    p2 = pin.SE3(pin.exp3(rng.standard_normal(3)), rng.standard_normal(3) * 0.05)
+    c = pin.RigidConstraintModel(ctype, model, j1, p1, j2, p2, frame)
+    c.name = "test"
+    return c
+
+
+def _random_q(model, rng):
+    return pin.integrate(model, pin.neutral(model), rng.uniform(-np.pi, np.pi, model.nv))
+
+
+@pytest.fixture(scope="module")
+def delta_tree():
+    return pin.buildModelFromUrdf(str(DELTA / "robot.urdf"))
+
+
+@pytest.mark.parametrize("ctype", TYPES)
+@pytest.mark.parametrize("frame", FRAMES)
+def test_rows_equal_pinocchio_constraint_jacobian(delta_tree, ctype, frame):
+    c = _between_moving_joints(delta_tree, ctype, frame)
+    cm = ConstrainedModel(delta_tree, [c], ["mot1_rod1"])
+    data = delta_tree.createData()
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        q = _random_q(delta_tree, rng)
+        J = cm.jacobian(q)
+        pin.computeJointJacobians(delta_tree, data, q)
+        cd = c.createData()
+        c.calc(delta_tree, data, cd)
+        J_pin = pin.getConstraintJacobian(delta_tree, data, c, cd)
+        np.testing.assert_allclose(J, J_pin, rtol=0, atol=1e-14)
+        # the residual vanishes exactly when Pinocchio's c1Mc2 is the identity
+        r = cm.residual(q)
+        if ctype == pin.ContactType.CONTACT_3D:
+            np.testing.assert_allclose(np.linalg.norm(r), np.linalg.norm(cd.c1Mc2.translation), rtol=1e-13)
+        else:
+            np.testing.assert_allclose(r, pin.log6(cd.c1Mc2).vector, rtol=0, atol=1e-14)
+
+
+def _fd(cm, q, v, h=1e-6):
+    """Central differences along ``v`` with ``pin.integrate``: residual and ``J v``."""
+    qp, qm = pin.integrate(cm.model, q, h * v), pin.integrate(cm.model, q, -h * v)
+    return (cm.residual(qp) - cm.residual(qm)) / (2 * h), (cm.jacobian(qp) @ v - cm.jacobian(qm) @ v) / (2 * h)
+
+
+@pytest.mark.parametrize("ctype", TYPES)
+@pytest.mark.parametrize("frame", FRAMES + [pin.WORLD])
+def test_residual_jacobian_and_drift_against_finite_differences(delta_tree, ctype, frame):
+    c = _between_moving_joints(delta_tree, ctype, pin.LOCAL)
+    c.reference_frame = frame  # Pinocchio's constructor refuses WORLD; the attribute takes it
+    cm = ConstrainedModel(delta_tree, [c], ["mot1_rod1"])
+    rng = np.random.default_rng(2)
+    q = _random_q(delta_tree, rng)
+    v = rng.standard_normal(delta_tree.nv)
+    d_res, d_Jv = _fd(cm, q, v)
+    r, Jr = cm.residual_jacobian(q)
+    np.testing.assert_allclose(Jr @ v, d_res, rtol=0, atol=1e-7 * np.abs(d_res).max())
+    drift = cm.drift(q, v)
+    np.testing.assert_allclose(drift, d_Jv, rtol=0, atol=1e-6 * np.abs(d_Jv).max())
+
+
+def test_world_rows_are_the_relative_twist_at_the_world_origin(delta_tree):
+    c = _between_moving_joints(delta_tree, pin.ContactType.CONTACT_6D, pin.LOCAL)
+    local = ConstrainedModel(delta_tree, [c], [])
+    c_world = pin.RigidConstraintModel(c)
+    c_world.reference_frame = pin.WORLD
+    world = ConstrainedModel(delta_tree, [c_world], [])
+    q = _random_q(delta_tree, np.random.default_rng(4))
+    J_local = local.jacobian(q)
+    oMc1 = local.data.oMf[local.rows[0].frames[0]]
+    np.testing.assert_allclose(world.jacobian(q), oMc1.toActionMatrix() @ J_local, atol=1e-14)
+
+
+def test_rows_on_ball_and_free_flyer_joints_against_finite_differences():
+    cm = load_closed_loop(CASSIE)
+    rng = np.random.default_rng(3)
+    q = pin.integrate(cm.model, cm.q_reference, 0.3 * rng.standard_normal(cm.model.nv))
+    v = rng.standard_normal(cm.model.nv)
+    d_res, d_Jv = _fd(cm, q, v)
+    r, Jr = cm.residual_jacobian(q)
+    np.testing.assert_allclose(Jr @ v, d_res, rtol=0, atol=1e-7 * np.abs(d_res).max())
+    np.testing.assert_allclose(cm.drift(q, v), d_Jv, rtol=0, atol=1e-6 * np.abs(d_Jv).max())
+
+
+def test_constraint_names_come_from_the_files():
+    cassie = load_closed_loop(CASSIE)
+    assert cassie.names == (
+        "connect left-achilles-rod-left-heel-spring", "connect left-plantar-rod-left-foot",
+        "connect right-achilles-rod-right-heel-spring", "connect right-plantar-rod-right-foot",
+    )
+    assert load_closed_loop(DELTA).names[0] == "closedloop1_A=closedloop1_B"
+
+
+def test_unsupported_constraint_errors_name_the_constraint(delta_tree):
+    c = _between_moving_joints(delta_tree, pin.ContactType.CONTACT_3D, pin.LOCAL)
+    c.name = "knee loop"
+    c.desired_contact_placement = pin.SE3(np.eye(3), np.ones(3))
+    with pytest.raises(ConstraintModelError, match="constraint 'knee loop': a desired contact placement"):
+        ConstrainedModel(delta_tree, [c], [])
+    with pytest.raises(ConstraintModelError, match="actuated joints: no joint named 'nope'"):
+        ConstrainedModel(delta_tree, [], ["nope"])
+
+
+def _write(tmp_path, text, name="robot.xml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_mjcf_second_top_level_body_is_an_error(tmp_path):
+    text = CASSIE.read_text().replace("  </worldbody>", '    <body name="box"><inertial pos="0 0 0" '
+                                      'mass="1" diaginertia="1 1 1"/><freejoint/></body>\n  </worldbody>')
+    with pytest.raises(ConstraintModelError, match=r"2 top-level bodies \['cassie-pelvis', 'box'\]"):
+        load_closed_loop(_write(tmp_path, text))
+
+
+def test_mjcf_unsupported_equality_and_actuator_are_errors(tmp_path):
+    text = CASSIE.read_text().replace("<equality>", '<equality>\n    <joint joint1="left-shin" joint2="right-shin"/>')
+    with pytest.raises(ConstraintModelError, match=r"<equality><joint> \(only connect and weld\)"):
+        load_closed_loop(_write(tmp_path, text))
+    text = CASSIE.read_text().replace('<motor name="left-foot" ', '<position name="left-foot" ')
+    with pytest.raises(ConstraintModelError, match="actuator 'left-foot': only <motor joint=...>"):
+        load_closed_loop(_write(tmp_path, text))
+
+
+def test_yaml_errors_name_the_file_and_field(tmp_path):
+    folder = tmp_path / "robot"
+    folder.mkdir()
+    (folder / "robot.urdf").write_text((DELTA / "robot.urdf").read_text())
+    (folder / "robot.yaml").write_text("closed_loop: [['closedloop1_A', 'nowhere']]\ntype: ['6d']\nname_mot: ['mot1_rod1']\n")
+    with pytest.raises(ConstraintModelError, match=r"robot.yaml: closed_loop\[0\]: no frame 'nowhere'"):
+        load_closed_loop(folder)
+    (folder / "robot.yaml").write_text("closed_loop: []\nname_mot: []\nspeed: 3\n")
+    with pytest.raises(ConstraintModelError, match=r"robot.yaml: unsupported field\(s\) \['speed'\]"):
+        load_closed_loop(folder)
+    (folder / "robot.yaml").write_text("closed_loop: [['closedloop1_A', 'closedloop1_B']]\ntype: ['2d']\nname_mot: []\n")
+    with pytest.raises(ConstraintModelError, match=r"type\[0\] = '2d' \(3d or 6d\)"):
+        load_closed_loop(folder)
+
+
+def test_yaml_spherical_joint_type_is_applied(tmp_path):
+    folder = tmp_path / "robot"
+    folder.mkdir()
+    (folder / "robot.urdf").write_text((DELTA / "robot.urdf").read_text())
+    (folder / "robot.yaml").write_text(
+        (DELTA / "robot.yaml").read_text() + "joint_name: ['free2_rod1']\njoint_type: ['SPHERICAL']\n")
+    cm = load_closed_loop(folder)
+    assert cm.model.nq == cm.model.nv + 1
+    assert cm.model.joints[cm.model.getJointId("free2_rod1")].shortname() == "JointModelSpherical"
