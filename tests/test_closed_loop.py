@@ -220,7 +220,7 @@ def test_a_task_that_does_not_parametrise_the_motion_is_refused(models):
                                      for j in ("hip-roll", "hip-yaw", "hip-pitch", "achilles-rod", "shin", "foot")]
     cm = ConstrainedModel(src.model, src.constraints, src.actuated, task)
     with pytest.raises(ConstraintModelError, match=r"task joints \['cassie-pelvis_free', .*not independent"):
-        cm.complete_state(src.q_reference, np.zeros(22), np.zeros(22))
+        cm.complete_state(src.project_configuration(src.q_reference), np.zeros(22), np.zeros(22))
 
 
 def test_cassie_springs_and_gears_come_from_the_file(models):

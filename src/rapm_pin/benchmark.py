@@ -91,6 +91,9 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     rows["forward_kinematics_warm/RAPM"] = {"seconds": statistics.median(fk_t), "samples": 1}
     rows["forward_kinematics_batch/RAPM"] = {
         "seconds": median_time(lambda: mech.forward_kinematics(sol.theta), 3), "samples": N}
+    from .closed_loop.benchmark import time_models  # the generic layer on the peer models
+
+    rows.update(time_models(smoke))
     for key, r in rows.items():
         r["us_per_sample"] = r["seconds"] / r["samples"] * 1e6
         r["rnea_units_per_sample"] = r["seconds"] / r["samples"] / unit

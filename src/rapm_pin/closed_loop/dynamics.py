@@ -443,7 +443,12 @@ class ConstrainedModel:
         q, v, a = (np.asarray(x, float) for x in (q, v, a))
         nv = self.model.nv
         J = self.jacobian(q)
-        res = self.state_residuals(q, v, a) if self.n_rows else {}
+        res = {}
+        if self.n_rows:
+            r = self._residual_from_data()
+            drift = self.drift(q, v)
+            res = {"position": self.worst_constraint(r), "velocity": self.worst_constraint(J @ v),
+                   "acceleration": self.worst_constraint(J @ a + drift)}
         for level, scale in (("position", 1 + np.abs(q).max()), ("velocity", 1 + np.abs(v).max()),
                              ("acceleration", 1 + np.abs(a).max())):
             if level in res and res[level][1] > state_tol * scale:
@@ -462,11 +467,12 @@ class ConstrainedModel:
         N = vt[rank:].T
         SN_T = N[self.actuated_v].T  # (k, na): the analogue of J_theta1^T
         rhs = N.T @ b
-        tau, *_ = np.linalg.lstsq(SN_T, rhs, rcond=RANK_RTOL) if SN_T.size else (np.zeros(0),)
+        if SN_T.size:
+            tau, _, spanned, _ = np.linalg.lstsq(SN_T, rhs, rcond=RANK_RTOL)
+        else:
+            tau, spanned = np.zeros(self.actuated_v.size), 0
         unbalanced = float(np.linalg.norm(SN_T @ tau - rhs)) if rhs.size else 0.0
         if unbalanced > FEASIBILITY_RTOL * (1.0 + np.linalg.norm(b)):
-            spanned = np.linalg.matrix_rank(SN_T, tol=RANK_RTOL * max(np.abs(SN_T).max(initial=0), 1e-300)) \
-                if SN_T.size else 0
             raise InfeasibleMotionError(
                 f"the actuators cannot produce this motion: {N.shape[1]} directions of motion, "
                 f"the actuated joints {list(self.actuated)} span {spanned} of them; "
@@ -476,7 +482,7 @@ class ConstrainedModel:
         rest[self.actuated_v] -= tau
         lam = (u[:, :rank] / s[:rank]) @ (vt[:rank] @ rest) if rank else np.zeros(self.n_rows)
         resid = rest - J.T @ lam
-        internal = self.actuated_v.size - (np.linalg.matrix_rank(SN_T) if SN_T.size else 0)
+        internal = self.actuated_v.size - spanned
         return InverseDynamicsResult(
             tau, self.split(lam), float(np.max(np.abs(resid), initial=0.0)), rank, nv - rank,
             int(internal), lam,

@@ -236,7 +236,7 @@ def _load_mjcf(path: Path) -> ConstrainedModel:
             spring_ref[cm.model.joints[cm.model.getJointId(name)].idx_q] = ref
     cm.spring_reference = spring_ref
     keys = [k.key() for k in cm.model.referenceConfigurations]
-    for key in ("qpos0", "home"):
+    for key in ("home", "qpos0"):  # the authors' standing pose; qpos0 is a singular one
         if key in keys:
             cm.q_reference = cm.model.referenceConfigurations[key].copy()
             break

@@ -1,0 +1,86 @@
+"""Timing of the generic layer on the peer models (rows for ``rapm_pin.benchmark``).
+
+For each model: consistent states (closed configuration, velocity and the accelerations of random
+motor torques) are prepared once; then :meth:`~.ConstrainedModel.inverse_dynamics` and
+:meth:`~.ConstrainedModel.forward_dynamics` are timed over them, one sample per call. The caller
+divides by its ``pin.rnea`` unit of the same run.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .dynamics import ConstrainedModel
+from .four_bar import four_bar
+from .loaders import load_closed_loop
+
+#: the peer models shipped with the test data of a source tree
+PEER_MODELS = Path(__file__).resolve().parents[3] / "tests" / "data" / "peer_models"
+
+
+def peer_models() -> dict[str, ConstrainedModel]:
+    """Pinocchio's four-bar and the peer models found in the source tree (name -> model)."""
+    models = {"four_bar": four_bar()}
+    epr = PEER_MODELS / "example_parallel_robots"
+    for name in ("5bar_linkage", "5bar_linkage_iso3d", "robot_delta", "digit_like"):
+        if (epr / name).is_dir():
+            models[name] = load_closed_loop(epr / name)
+    cassie = PEER_MODELS / "mujoco_menagerie" / "cassie_dyn.xml"
+    if cassie.is_file():
+        models["cassie"] = load_closed_loop(cassie)
+    return models
+
+
+def consistent_states(cm: ConstrainedModel, n: int, seed: int = 0) -> list[tuple]:
+    """``n`` states ``(q, v, a, tau)`` on the constraints: ``a`` from random motor torques."""
+    rng = np.random.default_rng(seed)
+    q0 = cm.project_configuration(cm.q_reference)
+    states = []
+    for _ in range(n):
+        q = cm.project_configuration(pin.integrate(cm.model, q0, 0.05 * rng.standard_normal(cm.model.nv)))
+        N = cm.null_space_basis(cm.jacobian(q))
+        v = N @ rng.standard_normal(N.shape[1])
+        tau = rng.standard_normal(cm.actuated_v.size)
+        a, _ = cm.forward_dynamics(q, v, tau)
+        states.append((q, v, a, tau))
+    return states
+
+
+def _median_per_call(fn, states, repeat: int) -> float:
+    fn(*states[0])  # warm-up
+    runs = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        for s in states:
+            fn(*s)
+        runs.append(time.perf_counter() - t)
+    return statistics.median(runs)
+
+
+def time_models(smoke: bool = False) -> dict:
+    """Benchmark rows ``closed_loop_id/<model>`` and ``closed_loop_fd/<model>``.
+
+    Args:
+        smoke: a few samples only.
+
+    Returns:
+        ``{key: {"seconds", "samples", "rows", "rank", "mobility", "motors", "nq", "nv"}}``:
+        seconds for ``samples`` single-sample calls (median of repetitions).
+    """
+    n, repeat = (3, 1) if smoke else (50, 5)
+    rows = {}
+    for name, cm in peer_models().items():
+        states = consistent_states(cm, n)
+        info = {"samples": n, "rows": cm.n_rows, "rank": cm.n_independent_rows,
+                "mobility": cm.mobility, "motors": int(cm.actuated_v.size),
+                "nq": cm.model.nq, "nv": cm.model.nv}
+        rows[f"closed_loop_id/{name}"] = info | {
+            "seconds": _median_per_call(lambda q, v, a, tau: cm.inverse_dynamics(q, v, a), states, repeat)}
+        rows[f"closed_loop_fd/{name}"] = info | {
+            "seconds": _median_per_call(lambda q, v, a, tau: cm.forward_dynamics(q, v, tau), states, repeat)}
+    return rows
