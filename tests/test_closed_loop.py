@@ -217,9 +217,11 @@ def test_cassie_completion_with_a_floating_base_and_ball_joints_in_the_task(mode
 def test_a_task_that_does_not_parametrise_the_motion_is_refused(models):
     src = models["cassie"]
     task = ["cassie-pelvis_free"] + [f"{side}-{j}" for side in ("left", "right")
-                                     for j in ("hip-roll", "hip-yaw", "hip-pitch", "achilles-rod", "shin", "foot")]
-    cm = ConstrainedModel(src.model, src.constraints, src.actuated, task)
-    with pytest.raises(ConstraintModelError, match=r"task joints \['cassie-pelvis_free', .*not independent"):
+                                     for j in ("hip-roll", "hip-yaw", "hip-pitch", "knee", "shin", "foot",
+                                               "foot-crank", "plantar-rod")]
+    cm = ConstrainedModel(src.model, src.constraints, src.actuated, task)  # the plantar loops held
+    with pytest.raises(ConstraintModelError, match=r"task joints \['cassie-pelvis_free', .*not independent "
+                       r"coordinates of the motion here \(the other joints resolve 6 of the 10"):
         cm.complete_state(src.project_configuration(src.q_reference), np.zeros(22), np.zeros(22))
 
 
