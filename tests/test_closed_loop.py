@@ -1,6 +1,8 @@
-"""The generic closed-loop layer on models written by others (tests/data/peer_models) and on
-Pinocchio's four-bar: closure as Pinocchio evaluates it, forward dynamics against
-``pin.constraintDynamics`` and ``J a + drift = 0``, inverse dynamics returning the torques."""
+"""The generic closed-loop layer on models written by others and on Pinocchio's four-bar.
+
+Models in tests/data/peer_models: closure as Pinocchio evaluates it, forward dynamics against
+``pin.constraintDynamics`` and ``J a + drift = 0``, inverse dynamics returning the torques.
+"""
 
 from pathlib import Path
 
@@ -56,10 +58,15 @@ def pinocchio_residual(cm: ConstrainedModel, q: np.ndarray) -> float:
 
 
 def random_state(cm: ConstrainedModel, rng, spread: float = 0.05):
-    """A configuration closed by ``project_configuration`` from a random guess near the
-    reference, a random consistent velocity and the orthonormal motion basis ``N``."""
+    """A closed configuration, a consistent velocity and the motion basis ``N``.
+
+    The configuration is closed by ``project_configuration`` from a random guess near the
+    reference, a random consistent velocity and the orthonormal motion basis ``N``.
+    """
     q0 = cm.project_configuration(cm.q_reference)
-    q = cm.project_configuration(pin.integrate(cm.model, q0, spread * rng.standard_normal(cm.model.nv)))
+    q = cm.project_configuration(
+        pin.integrate(cm.model, q0, spread * rng.standard_normal(cm.model.nv))
+    )
     J = cm.jacobian(q)
     N = cm.null_space_basis(J) if cm.task_v is None else None
     v = N @ rng.standard_normal(N.shape[1])
@@ -67,8 +74,11 @@ def random_state(cm: ConstrainedModel, rng, spread: float = 0.05):
 
 
 def static_scale(cm: ConstrainedModel, q: np.ndarray) -> float:
-    """Size of the gravity torques at the motors: random torques of this size give
-    accelerations of order one (the 5-bar's closure bodies weigh 654,498 kg each)."""
+    """Size of the gravity torques at the motors.
+
+    Random torques of this size give accelerations of order one (the 5-bar's closure bodies
+    weigh 654,498 kg each).
+    """
     g = cm.bias(q, np.zeros(cm.model.nv), np.zeros(cm.model.nv))
     return max(1.0, float(np.abs(g[cm.actuated_v]).max()))
 
@@ -99,9 +109,12 @@ def test_rows_rank_mobility_and_names(models, name):
 
 @pytest.mark.parametrize("name", list(EXPECTED))
 def test_projection_velocity_forward_and_inverse_dynamics(models, name):
-    """Closure to 1e-10 as Pinocchio evaluates it; our forward dynamics agrees with
+    """Closure, forward dynamics against Pinocchio, inverse dynamics returning the torques.
+
+    Closure to 1e-10 as Pinocchio evaluates it; our forward dynamics agrees with
     ``pin.constraintDynamics`` and satisfies ``J a + drift = 0``; our inverse dynamics returns
-    the random motor torques (unique: mobility >= motors) to 1e-8."""
+    the random motor torques (unique: mobility >= motors) to 1e-8.
+    """
     cm = models[name]
     rng = np.random.default_rng(11)
     for _ in range(3):
@@ -119,7 +132,9 @@ def test_projection_velocity_forward_and_inverse_dynamics(models, name):
         result = cm.inverse_dynamics(q, v, a)
         np.testing.assert_allclose(result.tau, tau, rtol=0, atol=1e-8 * np.abs(tau).max())
         assert result.residual < 1e-8 * (1 + np.abs(cm.mass_matrix(q) @ a).max())
-        assert result.rank == EXPECTED[name][1] and result.minimum_norm_rows == cm.n_rows - result.rank
+        assert (
+            result.rank == EXPECTED[name][1] and result.minimum_norm_rows == cm.n_rows - result.rank
+        )
         assert set(result.constraint_forces) == set(cm.names)
 
 
@@ -148,8 +163,10 @@ def test_redundant_four_bar_torques_replay_to_the_accelerations():
 
 
 def _massless_delta(armature: float) -> ConstrainedModel:
-    """The Delta with the closure bodies exactly massless, as the issue describes it (the
-    published file gives them 6.5 mg and 1.6e-11 kg m^2), and ``armature`` on passive joints."""
+    """The Delta with exactly massless closure bodies and ``armature`` on passive joints.
+
+    As the issue describes it (the published file gives them 6.5 mg and 1.6e-11 kg m^2).
+    """
     cm = load_closed_loop(EPR / "robot_delta")
     model = cm.model
     for j in range(1, model.njoints):
@@ -172,7 +189,9 @@ def test_massless_delta_forward_dynamics_says_why_and_armature_fixes_it():
     tau = rng.standard_normal(2)
     a, _ = cm.forward_dynamics(q, v, tau)
     assert np.abs(cm.jacobian(q) @ a + cm.drift(q, v)).max() < 1e-9 * np.abs(a).max()
-    np.testing.assert_allclose(cm.inverse_dynamics(q, v, a).tau, tau, rtol=0, atol=1e-8 * np.abs(tau).max())
+    np.testing.assert_allclose(
+        cm.inverse_dynamics(q, v, a).tau, tau, rtol=0, atol=1e-8 * np.abs(tau).max()
+    )
 
 
 def test_cassie_random_accelerations_are_infeasible(models):
@@ -180,7 +199,9 @@ def test_cassie_random_accelerations_are_infeasible(models):
     rng = np.random.default_rng(9)
     q, v, J, N = random_state(cm, rng)
     a = N @ rng.standard_normal(N.shape[1]) - np.linalg.pinv(J) @ cm.drift(q, v)
-    with pytest.raises(InfeasibleMotionError, match="cannot produce this motion: 22 directions") as err:
+    with pytest.raises(
+        InfeasibleMotionError, match="cannot produce this motion: 22 directions"
+    ) as err:
         cm.inverse_dynamics(q, v, a)
     assert err.value.residual > 1.0
 
@@ -188,17 +209,26 @@ def test_cassie_random_accelerations_are_infeasible(models):
 def test_a_state_off_the_constraints_is_refused_with_the_constraint_name(models):
     cm = models["cassie"]
     q, v, _, _ = random_state(cm, np.random.default_rng(2))
-    with pytest.raises(InfeasibleMotionError, match=r"constraint 'connect .*': the state is off the constraints \(velocity"):
+    with pytest.raises(
+        InfeasibleMotionError,
+        match=r"constraint 'connect .*': the state is off the constraints \(velocity",
+    ):
         cm.inverse_dynamics(q, v + 0.1, np.zeros(cm.model.nv))
 
 
 def test_cassie_completion_with_a_floating_base_and_ball_joints_in_the_task(models):
-    """nq != nv: the task holds the free-flyer (7 q, 6 v), the dependent joints the Achilles ball
+    """Cassie's completion with nq != nv.
+
+    The task holds the free-flyer (7 q, 6 v), the dependent joints the Achilles ball
     joints (their spin about the rod is left at the minimum-norm rate); no NaN, and the
-    completion reports its residuals."""
+    completion reports its residuals.
+    """
     src = models["cassie"]
-    task = ["cassie-pelvis_free"] + [f"{side}-{j}" for side in ("left", "right")
-                                     for j in ("hip-roll", "hip-yaw", "hip-pitch", "knee", "shin", "heel-spring", "plantar-rod")]
+    task = ["cassie-pelvis_free"] + [
+        f"{side}-{j}"
+        for side in ("left", "right")
+        for j in ("hip-roll", "hip-yaw", "hip-pitch", "knee", "shin", "heel-spring", "plantar-rod")
+    ]
     cm = ConstrainedModel(src.model, src.constraints, src.actuated, task)
     rng = np.random.default_rng(4)
     q0 = cm.project_configuration(src.q_reference)
@@ -216,12 +246,26 @@ def test_cassie_completion_with_a_floating_base_and_ball_joints_in_the_task(mode
 
 def test_a_task_that_does_not_parametrise_the_motion_is_refused(models):
     src = models["cassie"]
-    task = ["cassie-pelvis_free"] + [f"{side}-{j}" for side in ("left", "right")
-                                     for j in ("hip-roll", "hip-yaw", "hip-pitch", "knee", "shin", "foot",
-                                               "foot-crank", "plantar-rod")]
+    task = ["cassie-pelvis_free"] + [
+        f"{side}-{j}"
+        for side in ("left", "right")
+        for j in (
+            "hip-roll",
+            "hip-yaw",
+            "hip-pitch",
+            "knee",
+            "shin",
+            "foot",
+            "foot-crank",
+            "plantar-rod",
+        )
+    ]
     cm = ConstrainedModel(src.model, src.constraints, src.actuated, task)  # the plantar loops held
-    with pytest.raises(ConstraintModelError, match=r"task joints \['cassie-pelvis_free', .*not independent "
-                       r"coordinates of the motion here \(the other joints resolve 6 of the 10"):
+    with pytest.raises(
+        ConstraintModelError,
+        match=r"task joints \['cassie-pelvis_free', .*not independent "
+        r"coordinates of the motion here \(the other joints resolve 6 of the 10",
+    ):
         cm.complete_state(src.project_configuration(src.q_reference), np.zeros(22), np.zeros(22))
 
 

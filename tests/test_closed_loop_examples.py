@@ -15,8 +15,13 @@ ROOT = Path(__file__).parents[1]
 
 def _run(script, *args):
     env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
-    r = subprocess.run([sys.executable, str(ROOT / "examples" / script), *args], capture_output=True,
-                       text=True, timeout=120, env=env)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / script), *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=env,
+    )
     assert r.returncode == 0, r.stderr
     return r.stdout
 
@@ -29,13 +34,27 @@ def test_four_bar_example_both_cranks_share_the_torque():
     assert "internal torques: 1" in out
 
 
-@pytest.mark.parametrize("script, expected", [
-    ("delta.py", ["rows 18, independent 9, mobility 5, motors 2", "9 dependent rows",
-                  "tau[mot1_rod1] = +5.000000e-02"]),
-    ("cassie.py", ["nq 35, nv 32; rows 12, independent 10, mobility 22, motors 10",
-                   "tau[left-foot       ] = +2.000000 N*m   motor command +0.040000",
-                   "the actuators cannot produce this motion: 22 directions"]),
-])
+@pytest.mark.parametrize(
+    "script, expected",
+    [
+        (
+            "delta.py",
+            [
+                "rows 18, independent 9, mobility 5, motors 2",
+                "9 dependent rows",
+                "tau[mot1_rod1] = +5.000000e-02",
+            ],
+        ),
+        (
+            "cassie.py",
+            [
+                "nq 35, nv 32; rows 12, independent 10, mobility 22, motors 10",
+                "tau[left-foot       ] = +2.000000 N*m   motor command +0.040000",
+                "the actuators cannot produce this motion: 22 directions",
+            ],
+        ),
+    ],
+)
 def test_examples_recover_the_torques(script, expected):
     out = _run(script)
     for text in expected:

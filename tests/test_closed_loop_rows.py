@@ -1,5 +1,7 @@
-"""Constraint rows of every kind and frame against Pinocchio and finite differences, and the
-loaders' errors."""
+"""Constraint rows of every kind and frame against Pinocchio and finite differences; loaders.
+
+Also the loaders' errors.
+"""
 
 from pathlib import Path
 
@@ -56,7 +58,9 @@ def test_rows_equal_pinocchio_constraint_jacobian(delta_tree, ctype, frame):
         # the residual vanishes exactly when Pinocchio's c1Mc2 is the identity
         r = cm.residual(q)
         if ctype == pin.ContactType.CONTACT_3D:
-            np.testing.assert_allclose(np.linalg.norm(r), np.linalg.norm(cd.c1Mc2.translation), rtol=1e-13)
+            np.testing.assert_allclose(
+                np.linalg.norm(r), np.linalg.norm(cd.c1Mc2.translation), rtol=1e-13
+            )
         else:
             np.testing.assert_allclose(r, pin.log6(cd.c1Mc2).vector, rtol=0, atol=1e-14)
 
@@ -64,7 +68,9 @@ def test_rows_equal_pinocchio_constraint_jacobian(delta_tree, ctype, frame):
 def _fd(cm, q, v, h=1e-6):
     """Central differences along ``v`` with ``pin.integrate``: residual and ``J v``."""
     qp, qm = pin.integrate(cm.model, q, h * v), pin.integrate(cm.model, q, -h * v)
-    return (cm.residual(qp) - cm.residual(qm)) / (2 * h), (cm.jacobian(qp) @ v - cm.jacobian(qm) @ v) / (2 * h)
+    return (cm.residual(qp) - cm.residual(qm)) / (2 * h), (
+        cm.jacobian(qp) @ v - cm.jacobian(qm) @ v
+    ) / (2 * h)
 
 
 @pytest.mark.parametrize("ctype", TYPES)
@@ -109,8 +115,10 @@ def test_rows_on_ball_and_free_flyer_joints_against_finite_differences():
 def test_constraint_names_come_from_the_files():
     cassie = load_closed_loop(CASSIE)
     assert cassie.names == (
-        "connect left-achilles-rod-left-heel-spring", "connect left-plantar-rod-left-foot",
-        "connect right-achilles-rod-right-heel-spring", "connect right-plantar-rod-right-foot",
+        "connect left-achilles-rod-left-heel-spring",
+        "connect left-plantar-rod-left-foot",
+        "connect right-achilles-rod-right-heel-spring",
+        "connect right-plantar-rod-right-foot",
     )
     assert load_closed_loop(DELTA).names[0] == "closedloop1_A=closedloop1_B"
 
@@ -119,7 +127,9 @@ def test_unsupported_constraint_errors_name_the_constraint(delta_tree):
     c = _between_moving_joints(delta_tree, pin.ContactType.CONTACT_3D, pin.LOCAL)
     c.name = "knee loop"
     c.desired_contact_placement = pin.SE3(np.eye(3), np.ones(3))
-    with pytest.raises(ConstraintModelError, match="constraint 'knee loop': a desired contact placement"):
+    with pytest.raises(
+        ConstraintModelError, match="constraint 'knee loop': a desired contact placement"
+    ):
         ConstrainedModel(delta_tree, [c], [])
     with pytest.raises(ConstraintModelError, match="actuated joints: no joint named 'nope'"):
         ConstrainedModel(delta_tree, [], ["nope"])
@@ -132,14 +142,21 @@ def _write(tmp_path, text, name="robot.xml"):
 
 
 def test_mjcf_second_top_level_body_is_an_error(tmp_path):
-    text = CASSIE.read_text().replace("  </worldbody>", '    <body name="box"><inertial pos="0 0 0" '
-                                      'mass="1" diaginertia="1 1 1"/><freejoint/></body>\n  </worldbody>')
-    with pytest.raises(ConstraintModelError, match=r"2 top-level bodies \['cassie-pelvis', 'box'\]"):
+    text = CASSIE.read_text().replace(
+        "  </worldbody>",
+        '    <body name="box"><inertial pos="0 0 0" '
+        'mass="1" diaginertia="1 1 1"/><freejoint/></body>\n  </worldbody>',
+    )
+    with pytest.raises(
+        ConstraintModelError, match=r"2 top-level bodies \['cassie-pelvis', 'box'\]"
+    ):
         load_closed_loop(_write(tmp_path, text))
 
 
 def test_mjcf_unsupported_equality_and_actuator_are_errors(tmp_path):
-    text = CASSIE.read_text().replace("<equality>", '<equality>\n    <joint joint1="left-shin" joint2="right-shin"/>')
+    text = CASSIE.read_text().replace(
+        "<equality>", '<equality>\n    <joint joint1="left-shin" joint2="right-shin"/>'
+    )
     with pytest.raises(ConstraintModelError, match=r"<equality><joint> \(only connect and weld\)"):
         load_closed_loop(_write(tmp_path, text))
     text = CASSIE.read_text().replace('<motor name="left-foot" ', '<position name="left-foot" ')
@@ -151,13 +168,21 @@ def test_yaml_errors_name_the_file_and_field(tmp_path):
     folder = tmp_path / "robot"
     folder.mkdir()
     (folder / "robot.urdf").write_text((DELTA / "robot.urdf").read_text())
-    (folder / "robot.yaml").write_text("closed_loop: [['closedloop1_A', 'nowhere']]\ntype: ['6d']\nname_mot: ['mot1_rod1']\n")
-    with pytest.raises(ConstraintModelError, match=r"robot.yaml: closed_loop\[0\]: no frame 'nowhere'"):
+    (folder / "robot.yaml").write_text(
+        "closed_loop: [['closedloop1_A', 'nowhere']]\ntype: ['6d']\nname_mot: ['mot1_rod1']\n"
+    )
+    with pytest.raises(
+        ConstraintModelError, match=r"robot.yaml: closed_loop\[0\]: no frame 'nowhere'"
+    ):
         load_closed_loop(folder)
     (folder / "robot.yaml").write_text("closed_loop: []\nname_mot: []\nspeed: 3\n")
-    with pytest.raises(ConstraintModelError, match=r"robot.yaml: unsupported field\(s\) \['speed'\]"):
+    with pytest.raises(
+        ConstraintModelError, match=r"robot.yaml: unsupported field\(s\) \['speed'\]"
+    ):
         load_closed_loop(folder)
-    (folder / "robot.yaml").write_text("closed_loop: [['closedloop1_A', 'closedloop1_B']]\ntype: ['2d']\nname_mot: []\n")
+    (folder / "robot.yaml").write_text(
+        "closed_loop: [['closedloop1_A', 'closedloop1_B']]\ntype: ['2d']\nname_mot: []\n"
+    )
     with pytest.raises(ConstraintModelError, match=r"type\[0\] = '2d' \(3d or 6d\)"):
         load_closed_loop(folder)
 
@@ -167,7 +192,9 @@ def test_yaml_spherical_joint_type_is_applied(tmp_path):
     folder.mkdir()
     (folder / "robot.urdf").write_text((DELTA / "robot.urdf").read_text())
     (folder / "robot.yaml").write_text(
-        (DELTA / "robot.yaml").read_text() + "joint_name: ['free2_rod1']\njoint_type: ['SPHERICAL']\n")
+        (DELTA / "robot.yaml").read_text()
+        + "joint_name: ['free2_rod1']\njoint_type: ['SPHERICAL']\n"
+    )
     cm = load_closed_loop(folder)
     assert cm.model.nq == cm.model.nv + 1
     assert cm.model.joints[cm.model.getJointId("free2_rod1")].shortname() == "JointModelSpherical"
@@ -178,6 +205,8 @@ def test_pinocchio_4_anchor_constraints_convert_to_the_same_rows():
     assert {type(c).__name__ for c in anchors} == {"PointAnchorConstraintModel"}
     converted = ConstrainedModel(model, list(anchors), [])
     legacy = load_closed_loop(CASSIE)
-    q = pin.integrate(model, legacy.q_reference, np.random.default_rng(5).standard_normal(model.nv) * 0.1)
+    q = pin.integrate(
+        model, legacy.q_reference, np.random.default_rng(5).standard_normal(model.nv) * 0.1
+    )
     np.testing.assert_allclose(converted.jacobian(q), legacy.jacobian(q), rtol=0, atol=1e-15)
     np.testing.assert_allclose(converted.residual(q), legacy.residual(q), rtol=0, atol=1e-15)

@@ -21,6 +21,10 @@ def __getattr__(name: str):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)
+    if name == "load_closed_loop":  # the generic closed-loop layer; Pinocchio loads on first use
+        from .closed_loop import load_closed_loop
+
+        return load_closed_loop
     raise AttributeError(f"module 'rapm_pin' has no attribute {name!r}")
 
 

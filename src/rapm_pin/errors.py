@@ -48,19 +48,28 @@ class InfeasibleMotionError(RapmError, ValueError):
 
 
 class ConstraintModelError(RapmError, ValueError):
-    """A closed-loop model or file is not usable: unsupported constraint, unknown joint or frame,
-    a field the loader cannot represent. The message names the constraint, file or field."""
+    """A closed-loop model or file is not usable.
+
+    Unsupported constraint, unknown joint or frame, a field the loader cannot represent; the
+    message names the constraint, file or field.
+    """
 
 
 class ClosureError(RapmError, ValueError):
-    """The loops cannot be closed from the given configuration; the message names the worst
-    constraint and its residual."""
+    """The loops cannot be closed from the given configuration.
+
+    The message names the worst constraint; ``residual`` is its residual.
+    """
 
     def __init__(self, message: str, residual: float | None = None):
+        """Keep the residual beside the message."""
         super().__init__(message)
         self.residual = residual
 
 
 class SingularDynamicsError(RapmError, ValueError):
-    """The forward dynamics has no unique answer: the mass matrix is singular on the motion
-    space of the constraints (e.g. massless bodies without armature)."""
+    """The forward dynamics has no unique answer.
+
+    The mass matrix is singular on the motion space of the constraints (e.g. massless bodies
+    without armature); the message names the joints that move without inertia.
+    """

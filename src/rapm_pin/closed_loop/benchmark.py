@@ -42,7 +42,9 @@ def consistent_states(cm: ConstrainedModel, n: int, seed: int = 0) -> list[tuple
     q0 = cm.project_configuration(cm.q_reference)
     states = []
     for _ in range(n):
-        q = cm.project_configuration(pin.integrate(cm.model, q0, 0.05 * rng.standard_normal(cm.model.nv)))
+        q = cm.project_configuration(
+            pin.integrate(cm.model, q0, 0.05 * rng.standard_normal(cm.model.nv))
+        )
         N = cm.null_space_basis(cm.jacobian(q))
         v = N @ rng.standard_normal(N.shape[1])
         tau = rng.standard_normal(cm.actuated_v.size)
@@ -71,16 +73,29 @@ def time_models(smoke: bool = False) -> dict:
     Returns:
         ``{key: {"seconds", "samples", "rows", "rank", "mobility", "motors", "nq", "nv"}}``:
         seconds for ``samples`` single-sample calls (median of repetitions).
+
     """
     n, repeat = (3, 1) if smoke else (50, 5)
     rows = {}
     for name, cm in peer_models().items():
         states = consistent_states(cm, n)
-        info = {"samples": n, "rows": cm.n_rows, "rank": cm.n_independent_rows,
-                "mobility": cm.mobility, "motors": int(cm.actuated_v.size),
-                "nq": cm.model.nq, "nv": cm.model.nv}
+        info = {
+            "samples": n,
+            "rows": cm.n_rows,
+            "rank": cm.n_independent_rows,
+            "mobility": cm.mobility,
+            "motors": int(cm.actuated_v.size),
+            "nq": cm.model.nq,
+            "nv": cm.model.nv,
+        }
         rows[f"closed_loop_id/{name}"] = info | {
-            "seconds": _median_per_call(lambda q, v, a, tau: cm.inverse_dynamics(q, v, a), states, repeat)}
+            "seconds": _median_per_call(
+                lambda q, v, a, tau: cm.inverse_dynamics(q, v, a), states, repeat
+            )
+        }
         rows[f"closed_loop_fd/{name}"] = info | {
-            "seconds": _median_per_call(lambda q, v, a, tau: cm.forward_dynamics(q, v, tau), states, repeat)}
+            "seconds": _median_per_call(
+                lambda q, v, a, tau: cm.forward_dynamics(q, v, tau), states, repeat
+            )
+        }
     return rows

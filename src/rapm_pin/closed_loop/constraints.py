@@ -59,6 +59,7 @@ def as_rigid_constraint(model: pin.Model, constraint) -> pin.RigidConstraintMode
 
     Raises:
         ConstraintModelError: a constraint type that has no rigid equivalent.
+
     """
     if isinstance(constraint, pin.RigidConstraintModel):
         return constraint
@@ -90,9 +91,11 @@ class ConstraintRows:
     Raises:
         ConstraintModelError: unsupported type, joints out of range, or a desired placement
             other than the identity.
+
     """
 
     def __init__(self, model: pin.Model, constraint: pin.RigidConstraintModel, name: str):
+        """Check the constraint and add its two frames to ``model``."""
         self.constraint = constraint
         self.name = name
         if constraint.type not in (CONTACT_3D, CONTACT_6D):
@@ -114,8 +117,10 @@ class ConstraintRows:
         self.reference_frame = constraint.reference_frame
         self.frames = []
         for side, (jid, placement) in enumerate(
-            ((constraint.joint1_id, constraint.joint1_placement),
-             (constraint.joint2_id, constraint.joint2_placement))
+            (
+                (constraint.joint1_id, constraint.joint1_placement),
+                (constraint.joint2_id, constraint.joint2_placement),
+            )
         ):
             parent = model.getFrameId(model.names[jid], pin.JOINT) if jid else 0
             frame = pin.Frame(f"_{name}_c{side + 1}", jid, parent, placement, pin.OP_FRAME)
@@ -156,7 +161,9 @@ class ConstraintRows:
 
     def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
         """Rows ``(dim, nv)`` in the reference frame (Pinocchio's ``getConstraintJacobian``)."""
-        return self._frame_transform(data, self.local_jacobian(model, data), self.placements(data)[0])
+        return self._frame_transform(
+            data, self.local_jacobian(model, data), self.placements(data)[0]
+        )
 
     def residual_jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
         """``d residual / d dq (dim, nv)``, exact (``Jlog6`` for a weld)."""
@@ -177,10 +184,14 @@ class ConstraintRows:
         if self.dim == 3:
             w1 = v1.angular
             R1 = oMc1.rotation
-            dp = (pin.getFrameVelocity(model, data, f1, pin.LOCAL_WORLD_ALIGNED).linear
-                  - pin.getFrameVelocity(model, data, f2, pin.LOCAL_WORLD_ALIGNED).linear)
-            ddp = (pin.getFrameClassicalAcceleration(model, data, f1, pin.LOCAL_WORLD_ALIGNED).linear
-                   - pin.getFrameClassicalAcceleration(model, data, f2, pin.LOCAL_WORLD_ALIGNED).linear)
+            dp = (
+                pin.getFrameVelocity(model, data, f1, pin.LOCAL_WORLD_ALIGNED).linear
+                - pin.getFrameVelocity(model, data, f2, pin.LOCAL_WORLD_ALIGNED).linear
+            )
+            ddp = (
+                pin.getFrameClassicalAcceleration(model, data, f1, pin.LOCAL_WORLD_ALIGNED).linear
+                - pin.getFrameClassicalAcceleration(model, data, f2, pin.LOCAL_WORLD_ALIGNED).linear
+            )
             if self.reference_frame != pin.LOCAL:
                 return ddp  # d/dt (p_1_dot - p_2_dot)
             return R1.T @ ddp - np.cross(w1, R1.T @ dp)  # d/dt (R1^T (p_1_dot - p_2_dot))
@@ -205,13 +216,16 @@ class PlaneRows:
     dim = 1
 
     def __init__(self, plane: PlaneContact):
+        """Wrap ``plane``."""
         self.plane = plane
         self.name = plane.name
         self.normal = np.asarray(plane.normal, float)
 
     def residual(self, data: pin.Data) -> np.ndarray:
         """``n . p - offset`` (m)."""
-        return np.array([self.normal @ data.oMf[self.plane.frame_id].translation - self.plane.offset])
+        return np.array(
+            [self.normal @ data.oMf[self.plane.frame_id].translation - self.plane.offset]
+        )
 
     def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
         """``n^T J_frame,lin (1, nv)``."""
@@ -222,5 +236,7 @@ class PlaneRows:
 
     def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
         """``n . (classical acceleration at a = 0)``."""
-        acc = pin.getFrameClassicalAcceleration(model, data, self.plane.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        acc = pin.getFrameClassicalAcceleration(
+            model, data, self.plane.frame_id, pin.LOCAL_WORLD_ALIGNED
+        )
         return np.array([self.normal @ acc.linear])

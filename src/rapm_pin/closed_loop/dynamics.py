@@ -35,7 +35,6 @@ from ..errors import (
 )
 from .constraints import (
     ConstraintRows,
-    PlaneContact,
     PlaneRows,
     as_rigid_constraint,
     generated_name,
@@ -74,6 +73,7 @@ class InverseDynamicsResult:
         rank: independent constraint rows; ``n_rows - rank`` force directions are minimum-norm.
         mobility: ``nv - rank``, the dimension of the motion space.
         internal: dimension of the internal torques ``tau`` is minimal against (redundancy).
+
     """
 
     tau: np.ndarray
@@ -123,9 +123,11 @@ class ConstrainedModel:
 
     Raises:
         ConstraintModelError: an unsupported constraint, an unknown joint, a duplicate name.
+
     """
 
     def __init__(self, model: pin.Model, constraints=(), actuated=(), task=None, planes=()):
+        """Copy the model, add the constraint frames and index the rows (see the class)."""
         self.model = pin.Model(model)
         self.constraints = []
         self.rows = []
@@ -151,7 +153,9 @@ class ConstrainedModel:
         self.actuated = tuple(actuated)
         self.actuated_v = _joint_v_indices(self.model, self.actuated, "actuated joints")
         self.task = None if task is None else tuple(task)
-        self.task_v = None if task is None else _joint_v_indices(self.model, self.task, "task joints")
+        self.task_v = (
+            None if task is None else _joint_v_indices(self.model, self.task, "task joints")
+        )
         self.other_v = None if task is None else np.setdiff1d(np.arange(self.model.nv), self.task_v)
         self.n_rigid_rows = sum(r.dim for r in self.rows[: len(self.constraints)])
         self.n_rows = sum(r.dim for r in self.rows)
@@ -182,7 +186,9 @@ class ConstrainedModel:
         return self._residual_from_data()
 
     def _residual_from_data(self) -> np.ndarray:
-        return np.concatenate([r.residual(self.data) for r in self.rows]) if self.rows else np.zeros(0)
+        return (
+            np.concatenate([r.residual(self.data) for r in self.rows]) if self.rows else np.zeros(0)
+        )
 
     def jacobian(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``J_c (n_rows, nv)`` in each constraint's reference frame; leaves ``data`` at ``q``."""
@@ -256,11 +262,12 @@ class ConstrainedModel:
             return N
         if J.shape[0] == 0:
             return np.eye(self.model.nv)
-        return _svd(J)[2][_svd(J)[3]:].T
+        return _svd(J)[2][_svd(J)[3] :].T
 
     # ---- configurations -------------------------------------------------------------------
-    def project_configuration(self, q_guess: np.ndarray, *, fixed=None, tol: float = 1e-12,
-                              max_iter: int = 100) -> np.ndarray:
+    def project_configuration(
+        self, q_guess: np.ndarray, *, fixed=None, tol: float = 1e-12, max_iter: int = 100
+    ) -> np.ndarray:
         """A configuration near ``q_guess`` that satisfies every constraint.
 
         Gauss-Newton on the exact residual Jacobian with minimum-norm, rank-truncated steps
@@ -278,6 +285,7 @@ class ConstrainedModel:
 
         Raises:
             ClosureError: no convergence; the message names the worst constraint.
+
         """
         model = self.model
         q = np.array(q_guess, dtype=float)
@@ -319,11 +327,13 @@ class ConstrainedModel:
             return q
         raise ClosureError(
             f"constraint {name!r}: the loops do not close from this configuration "
-            f"(residual {worst:.3e} after {max_iter} iterations at most)", worst,
+            f"(residual {worst:.3e} after {max_iter} iterations at most)",
+            worst,
         )
 
-    def complete_state(self, q_guess, v_task, a_task, *, tol: float = 1e-12,
-                       max_iter: int = 100) -> CompletedState:
+    def complete_state(
+        self, q_guess, v_task, a_task, *, tol: float = 1e-12, max_iter: int = 100
+    ) -> CompletedState:
         """Full ``q, v, a`` on the constraints with the task coordinates given.
 
         The task joints keep their values of ``q_guess``; the other joints close the loops
@@ -343,6 +353,7 @@ class ConstrainedModel:
         Raises:
             ConstraintModelError: no task, or task joints that are not independent coordinates.
             ClosureError: the loops do not close.
+
         """
         if self.task_v is None:
             raise ConstraintModelError("complete_state needs a task selection")
@@ -366,9 +377,15 @@ class ConstrainedModel:
         else:
             drift = np.zeros(0)
         return CompletedState(
-            q, v, a, J,
-            dict(position=pos_res, velocity=float(np.max(np.abs(J @ v), initial=0.0)),
-                 acceleration=float(np.max(np.abs(J @ a + drift), initial=0.0))),
+            q,
+            v,
+            a,
+            J,
+            dict(
+                position=pos_res,
+                velocity=float(np.max(np.abs(J @ v), initial=0.0)),
+                acceleration=float(np.max(np.abs(J @ a + drift), initial=0.0)),
+            ),
         )
 
     def _check_task(self, J: np.ndarray):
@@ -421,8 +438,9 @@ class ConstrainedModel:
             "acceleration": self.worst_constraint(J @ a + drift),
         }
 
-    def inverse_dynamics(self, q, v, a, forces=(), passive=None, *,
-                         state_tol: float = STATE_TOL) -> InverseDynamicsResult:
+    def inverse_dynamics(
+        self, q, v, a, forces=(), passive=None, *, state_tol: float = STATE_TOL
+    ) -> InverseDynamicsResult:
         """Minimum-norm actuator torques and constraint forces at a state on the constraints.
 
         Args:
@@ -439,6 +457,7 @@ class ConstrainedModel:
         Raises:
             InfeasibleMotionError: the state is off the constraints, or the actuators cannot
                 produce the motion (``residual`` holds the unbalanced generalised force).
+
         """
         q, v, a = (np.asarray(x, float) for x in (q, v, a))
         nv = self.model.nv
@@ -447,15 +466,22 @@ class ConstrainedModel:
         if self.n_rows:
             r = self._residual_from_data()
             drift = self.drift(q, v)
-            res = {"position": self.worst_constraint(r), "velocity": self.worst_constraint(J @ v),
-                   "acceleration": self.worst_constraint(J @ a + drift)}
-        for level, scale in (("position", 1 + np.abs(q).max()), ("velocity", 1 + np.abs(v).max()),
-                             ("acceleration", 1 + np.abs(a).max())):
+            res = {
+                "position": self.worst_constraint(r),
+                "velocity": self.worst_constraint(J @ v),
+                "acceleration": self.worst_constraint(J @ a + drift),
+            }
+        for level, scale in (
+            ("position", 1 + np.abs(q).max()),
+            ("velocity", 1 + np.abs(v).max()),
+            ("acceleration", 1 + np.abs(a).max()),
+        ):
             if level in res and res[level][1] > state_tol * scale:
                 name, x = res[level]
                 raise InfeasibleMotionError(
                     f"constraint {name!r}: the state is off the constraints ({level} residual "
-                    f"{x:.3e})", x,
+                    f"{x:.3e})",
+                    x,
                 )
         b = self.bias(q, v, a, forces)
         if passive is not None:
@@ -476,7 +502,8 @@ class ConstrainedModel:
             raise InfeasibleMotionError(
                 f"the actuators cannot produce this motion: {N.shape[1]} directions of motion, "
                 f"the actuated joints {list(self.actuated)} span {spanned} of them; "
-                f"unbalanced generalised force {unbalanced:.3e} (N, N*m)", unbalanced,
+                f"unbalanced generalised force {unbalanced:.3e} (N, N*m)",
+                unbalanced,
             )
         rest = b.copy()
         rest[self.actuated_v] -= tau
@@ -484,9 +511,23 @@ class ConstrainedModel:
         resid = rest - J.T @ lam
         internal = self.actuated_v.size - spanned
         return InverseDynamicsResult(
-            tau, self.split(lam), float(np.max(np.abs(resid), initial=0.0)), rank, nv - rank,
-            int(internal), lam,
+            tau,
+            self.split(lam),
+            float(np.max(np.abs(resid), initial=0.0)),
+            rank,
+            nv - rank,
+            int(internal),
+            lam,
         )
+
+    def _joints_moving(self, direction: np.ndarray, tol: float = 1e-6) -> list[str]:
+        """Names of the joints whose rates in ``direction (nv,)`` exceed ``tol``."""
+        names = []
+        for j in range(1, self.model.njoints):
+            joint = self.model.joints[j]
+            if np.any(np.abs(direction[joint.idx_v : joint.idx_v + joint.nv]) > tol):
+                names.append(self.model.names[j])
+        return sorted(names)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """``M (nv, nv)`` (``pin.crba`` fills one triangle; armature included)."""
@@ -513,6 +554,7 @@ class ConstrainedModel:
         Raises:
             SingularDynamicsError: ``N^T M N`` singular; the message names the joints that move
                 without inertia.
+
         """
         q, v = np.asarray(q, float), np.asarray(v, float)
         nv = self.model.nv
@@ -532,14 +574,11 @@ class ConstrainedModel:
         if N.shape[1]:
             w, vec = np.linalg.eigh(Mr)
             if w[0] <= MASS_RTOL * max(w[-1], 1e-300):
-                direction = N @ vec[:, 0]
-                joints = sorted({self.model.names[j] for j in range(1, self.model.njoints)
-                                 if np.any(np.abs(direction[self.model.joints[j].idx_v:
-                                                            self.model.joints[j].idx_v
-                                                            + self.model.joints[j].nv]) > 1e-6)})
+                joints = self._joints_moving(N @ vec[:, 0])
                 raise SingularDynamicsError(
-                    f"forward dynamics: the mass matrix is singular on the {N.shape[1]}-dimensional "
-                    f"motion space of the constraints (smallest eigenvalue {w[0]:.3e}, largest "
+                    f"forward dynamics: the mass matrix is singular on the {N.shape[1]}-"
+                    f"dimensional motion space of the constraints (smallest eigenvalue "
+                    f"{w[0]:.3e}, largest "
                     f"{w[-1]:.3e}): joints {joints} move without inertia; give their bodies mass "
                     f"or the joints armature"
                 )
@@ -547,7 +586,11 @@ class ConstrainedModel:
             a = a_p + N @ z
         else:
             a = a_p
-        lam = (u[:, :rank] / s[:rank]) @ (vt[:rank] @ (M @ a - rhs)) if rank else np.zeros(self.n_rows)
+        lam = (
+            (u[:, :rank] / s[:rank]) @ (vt[:rank] @ (M @ a - rhs))
+            if rank
+            else np.zeros(self.n_rows)
+        )
         return a, lam
 
     # ---- many samples: Pinocchio per sample, linear algebra batched -----------------------
@@ -565,6 +608,7 @@ class ConstrainedModel:
 
         Raises:
             ConstraintModelError: no task selection, or ``J_o`` not square.
+
         """
         if self.task_v is None or self.other_v.size != self.n_rows:
             raise ConstraintModelError(

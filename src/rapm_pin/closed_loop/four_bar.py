@@ -19,7 +19,9 @@ LENGTH_B, MASS_B = 0.6, 5.0
 WIDTH, HEIGHT = 0.01, 0.1
 
 
-def _link(model: pin.Model, parent: int, offset: float, name: str, length: float, mass: float) -> int:
+def _link(
+    model: pin.Model, parent: int, offset: float, name: str, length: float, mass: float
+) -> int:
     placement = pin.SE3(np.eye(3), np.array([offset, 0.0, 0.0]))
     jid = model.addJoint(parent, pin.JointModelRY(), placement, name)
     centre = pin.SE3(np.eye(3), np.array([length / 2, 0.0, 0.0]))
@@ -35,8 +37,13 @@ def four_bar_model() -> tuple[pin.Model, pin.RigidConstraintModel]:
     j2 = _link(model, j1, LENGTH_B, "link_A2", LENGTH_A, MASS_A)
     j3 = _link(model, j2, LENGTH_A, "link_B2", LENGTH_B, MASS_B)
     loop = pin.RigidConstraintModel(
-        pin.ContactType.CONTACT_3D, model, j3, pin.SE3(np.eye(3), np.array([LENGTH_B, 0.0, 0.0])),
-        0, pin.SE3(np.eye(3), np.array([-LENGTH_A / 2, 0.0, 0.0])), pin.LOCAL,
+        pin.ContactType.CONTACT_3D,
+        model,
+        j3,
+        pin.SE3(np.eye(3), np.array([LENGTH_B, 0.0, 0.0])),
+        0,
+        pin.SE3(np.eye(3), np.array([-LENGTH_A / 2, 0.0, 0.0])),
+        pin.LOCAL,
     )
     loop.name = "four-bar loop"
     return model, loop

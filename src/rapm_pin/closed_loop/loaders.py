@@ -41,13 +41,16 @@ def load_closed_loop(path: str | Path) -> ConstrainedModel:
     Raises:
         ConstraintModelError: a missing file, field or frame, or content the loader cannot
             represent; the message names the file and the field.
+
     """
     path = Path(path)
     if path.is_dir():
         return _load_urdf_yaml(path)
     if path.suffix.lower() in (".xml", ".mjcf") and path.is_file():
         return _load_mjcf(path)
-    raise ConstraintModelError(f"{path}: neither a robot.urdf + robot.yaml directory nor an MJCF file")
+    raise ConstraintModelError(
+        f"{path}: neither a robot.urdf + robot.yaml directory nor an MJCF file"
+    )
 
 
 # ---- URDF + YAML ----------------------------------------------------------------------------
@@ -91,7 +94,9 @@ def _retyped(model: pin.Model, names: list, types: list, where: str) -> pin.Mode
         if kinds.get(name) == "FIXED":
             fixed.append(jid)
     for f in list(model.frames)[1:]:
-        new.addFrame(pin.Frame(f.name, f.parentJoint, f.parentFrame, f.placement, f.type, f.inertia), False)
+        new.addFrame(
+            pin.Frame(f.name, f.parentJoint, f.parentFrame, f.placement, f.type, f.inertia), False
+        )
     return pin.buildReducedModel(new, fixed, pin.neutral(new)) if fixed else new
 
 
@@ -103,8 +108,12 @@ def _load_urdf_yaml(folder: Path) -> ConstrainedModel:
     content = _read_yaml(yml)
     model = pin.buildModelFromUrdf(str(urdf))
     if "joint_name" in content or "joint_type" in content:
-        model = _retyped(model, list(content.get("joint_name") or []),
-                         list(content.get("joint_type") or []), str(yml))
+        model = _retyped(
+            model,
+            list(content.get("joint_name") or []),
+            list(content.get("joint_type") or []),
+            str(yml),
+        )
     pairs = content["closed_loop"] or []
     types = content.get("type") or ["6d"] * len(pairs)  # the authors' default
     if len(types) != len(pairs):
@@ -116,14 +125,23 @@ def _load_urdf_yaml(folder: Path) -> ConstrainedModel:
         ends = []
         for name in pair:
             if not model.existFrame(str(name)):
-                raise ConstraintModelError(f"{yml}: closed_loop[{k}]: no frame {name!r} in {urdf.name}")
+                raise ConstraintModelError(
+                    f"{yml}: closed_loop[{k}]: no frame {name!r} in {urdf.name}"
+                )
             ends.append(model.frames[model.getFrameId(str(name))])
         kind = str(kind).lower()
         if kind not in ("3d", "6d"):
             raise ConstraintModelError(f"{yml}: type[{k}] = {kind!r} (3d or 6d)")
         ctype = pin.ContactType.CONTACT_3D if kind == "3d" else pin.ContactType.CONTACT_6D
-        c = pin.RigidConstraintModel(ctype, model, ends[0].parentJoint, ends[0].placement,
-                                     ends[1].parentJoint, ends[1].placement, pin.LOCAL)
+        c = pin.RigidConstraintModel(
+            ctype,
+            model,
+            ends[0].parentJoint,
+            ends[0].placement,
+            ends[1].parentJoint,
+            ends[1].placement,
+            pin.LOCAL,
+        )
         c.name = f"{pair[0]}={pair[1]}"
         constraints.append(c)
     motors = [str(m) for m in content["name_mot"] or []]
@@ -134,8 +152,21 @@ def _load_urdf_yaml(folder: Path) -> ConstrainedModel:
 
 
 # ---- MJCF -----------------------------------------------------------------------------------
-_ALLOWED_TOP = {"compiler", "option", "size", "worldbody", "equality", "actuator", "keyframe",
-                "asset", "visual", "statistic", "sensor", "contact", "extension"}
+_ALLOWED_TOP = {
+    "compiler",
+    "option",
+    "size",
+    "worldbody",
+    "equality",
+    "actuator",
+    "keyframe",
+    "asset",
+    "visual",
+    "statistic",
+    "sensor",
+    "contact",
+    "extension",
+}
 
 
 def _mjcf_checks(root: ET.Element, path: Path) -> None:
@@ -206,7 +237,9 @@ def _load_mjcf(path: Path) -> ConstrainedModel:
     for k, act in enumerate([] if actuator is None else list(actuator)):
         label = act.get("name", str(k))
         if act.tag != "motor" or act.get("joint") is None:
-            raise ConstraintModelError(f"{path}: actuator {label!r}: only <motor joint=...> is supported")
+            raise ConstraintModelError(
+                f"{path}: actuator {label!r}: only <motor joint=...> is supported"
+            )
         _joint_slice(model, act.get("joint"), path, f"actuator {label!r}")
         motors.append(act.get("joint"))
         gears.append(float(act.get("gear", "1").split()[0]))
@@ -228,7 +261,9 @@ def _load_mjcf(path: Path) -> ConstrainedModel:
                 cm.model.damping[s] = float(joint.get(attr))
                 continue
             if joint.get("type", "hinge") not in ("hinge", "slide"):
-                raise ConstraintModelError(f"{path}: joint {name!r}: stiffness on a {joint.get('type')} joint")
+                raise ConstraintModelError(
+                    f"{path}: joint {name!r}: stiffness on a {joint.get('type')} joint"
+                )
             cm.stiffness[s] = float(joint.get(attr))
             ref = float(joint.get("springref", "0"))
             if joint.get("type", "hinge") == "hinge":

@@ -21,6 +21,7 @@ def simple_geometry(cm: ConstrainedModel, radius: float | None = None) -> pin.Ge
 
     Returns:
         The geometry (one sphere per joint, one cylinder per segment).
+
     """
     import coal  # the collision library Pinocchio 4 ships; only the visuals need it
 
@@ -34,12 +35,16 @@ def simple_geometry(cm: ConstrainedModel, radius: float | None = None) -> pin.Ge
         for fid in rows.frames:
             frame = model.frames[fid]
             if frame.parentJoint:
-                segments.append((frame.parentJoint, np.zeros(3), frame.placement.translation.copy()))
+                segments.append(
+                    (frame.parentJoint, np.zeros(3), frame.placement.translation.copy())
+                )
     longest = max((np.linalg.norm(e - s) for _, s, e in segments), default=0.1)
     radius = radius or 0.03 * max(longest, 1e-3)
     geom = pin.GeometryModel()
     for j in range(1, model.njoints):
-        obj = pin.GeometryObject(f"joint_{model.names[j]}", j, pin.SE3.Identity(), coal.Sphere(radius))
+        obj = pin.GeometryObject(
+            f"joint_{model.names[j]}", j, pin.SE3.Identity(), coal.Sphere(radius)
+        )
         obj.meshColor = np.array([0.8, 0.2, 0.2, 1.0])
         geom.addGeometryObject(obj)
     for k, (j, start, end) in enumerate(segments):
