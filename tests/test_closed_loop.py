@@ -11,8 +11,13 @@ import pinocchio as pin
 import pytest
 
 from rapm_pin.closed_loop import ConstrainedModel, load_closed_loop
-from rapm_pin.closed_loop.four_bar import four_bar
-from rapm_pin.errors import ConstraintModelError, InfeasibleMotionError, SingularDynamicsError
+from rapm_pin.closed_loop.four_bar import four_bar, four_bar_model
+from rapm_pin.errors import (
+    ClosureError,
+    ConstraintModelError,
+    InfeasibleMotionError,
+    SingularDynamicsError,
+)
 
 PEERS = Path(__file__).parent / "data" / "peer_models"
 EPR = PEERS / "example_parallel_robots"
@@ -292,3 +297,30 @@ def test_nq_differs_from_nv_without_nan(models):
     for x in (q, v, J, r, Jr, a, lam):
         assert np.all(np.isfinite(x))
     assert np.linalg.norm(q[3:7]) == pytest.approx(1.0, abs=1e-14)
+
+
+def test_projection_that_cannot_close_names_the_worst_constraint():
+    model, loop = four_bar_model()
+    loop.joint2_placement = pin.SE3(np.eye(3), np.array([-5.0, 0.0, 0.0]))  # out of reach
+    cm = ConstrainedModel(model, [loop], ["link_B1"])
+    with pytest.raises(
+        ClosureError, match=r"constraint 'four-bar loop': the loops do not close"
+    ) as err:
+        cm.project_configuration(np.array([1.2, 1.5, 1.7]))
+    assert err.value.residual > 1.0
+
+
+def test_passive_torques_enter_both_directions(models):
+    """Springs and dampers given to forward dynamics are balanced by inverse dynamics."""
+    cm = models["cassie"]
+    rng = np.random.default_rng(12)
+    q, v, J, N = random_state(cm, rng, spread=0.1)
+    passive = cm.passive_torques(q, v)
+    assert np.abs(passive).max() > 1.0  # the shin and heel springs are loaded
+    tau = rng.standard_normal(len(cm.actuated_v))
+    a, _ = cm.forward_dynamics(q, v, tau, passive=passive)
+    np.testing.assert_allclose(
+        cm.inverse_dynamics(q, v, a, passive=passive).tau, tau, rtol=0, atol=1e-8
+    )
+    with pytest.raises(InfeasibleMotionError):  # without the springs the motion is not the same
+        cm.inverse_dynamics(q, v, a)

@@ -50,11 +50,13 @@ def test_rows_equal_pinocchio_constraint_jacobian(delta_tree, ctype, frame):
     for _ in range(3):
         q = _random_q(delta_tree, rng)
         J = cm.jacobian(q)
+        J_frames = cm.rows[0].frame_jacobian(cm.model, cm.data)  # our derivation (used for WORLD)
         pin.computeJointJacobians(delta_tree, data, q)
         cd = c.createData()
         c.calc(delta_tree, data, cd)
         J_pin = pin.getConstraintJacobian(delta_tree, data, c, cd)
         np.testing.assert_allclose(J, J_pin, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(J_frames, J_pin, rtol=0, atol=1e-14)
         # the residual vanishes exactly when Pinocchio's c1Mc2 is the identity
         r = cm.residual(q)
         if ctype == pin.ContactType.CONTACT_3D:

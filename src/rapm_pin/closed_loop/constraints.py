@@ -113,6 +113,7 @@ class ConstraintRows:
             raise ConstraintModelError(
                 f"constraint {name!r}: a desired contact placement other than the identity"
             )
+        self.constraint_data = constraint.createData()
         self.dim = 3 if constraint.type == CONTACT_3D else 6
         self.reference_frame = constraint.reference_frame
         self.frames = []
@@ -159,11 +160,22 @@ class ConstraintRows:
             return J1[:3] - c1Mc2.rotation @ J2[:3]
         return J1 - c1Mc2.toActionMatrix() @ J2
 
-    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """Rows ``(dim, nv)`` in the reference frame (Pinocchio's ``getConstraintJacobian``)."""
+    def frame_jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """Rows ``(dim, nv)`` in the reference frame, from the two frames' Jacobians."""
         return self._frame_transform(
             data, self.local_jacobian(model, data), self.placements(data)[0]
         )
+
+    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """Rows ``(dim, nv)`` in the reference frame (``data`` after ``computeJointJacobians``).
+
+        Pinocchio's ``getConstraintJacobian`` (one C++ call) where it has the frame;
+        :meth:`frame_jacobian`, which equals it there (tested), for ``WORLD``.
+        """
+        if self.reference_frame == pin.WORLD:
+            return self.frame_jacobian(model, data)
+        self.constraint.calc(model, data, self.constraint_data)
+        return pin.getConstraintJacobian(model, data, self.constraint, self.constraint_data)
 
     def residual_jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
         """``d residual / d dq (dim, nv)``, exact (``Jlog6`` for a weld)."""
@@ -178,23 +190,22 @@ class ConstraintRows:
     def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
         """``J_c_dot v (dim,)`` (``data`` after ``forwardKinematics(q, v, 0)`` and placements)."""
         f1, f2 = self.frames
-        oMc1, oMc2 = self.placements(data)
-        c1Mc2 = oMc1.actInv(oMc2)
-        v1 = pin.getFrameVelocity(model, data, f1, pin.LOCAL)
         if self.dim == 3:
-            w1 = v1.angular
-            R1 = oMc1.rotation
-            dp = (
-                pin.getFrameVelocity(model, data, f1, pin.LOCAL_WORLD_ALIGNED).linear
-                - pin.getFrameVelocity(model, data, f2, pin.LOCAL_WORLD_ALIGNED).linear
-            )
+            lwa = pin.LOCAL_WORLD_ALIGNED
             ddp = (
-                pin.getFrameClassicalAcceleration(model, data, f1, pin.LOCAL_WORLD_ALIGNED).linear
-                - pin.getFrameClassicalAcceleration(model, data, f2, pin.LOCAL_WORLD_ALIGNED).linear
+                pin.getFrameClassicalAcceleration(model, data, f1, lwa).linear
+                - pin.getFrameClassicalAcceleration(model, data, f2, lwa).linear
             )
             if self.reference_frame != pin.LOCAL:
                 return ddp  # d/dt (p_1_dot - p_2_dot)
-            return R1.T @ ddp - np.cross(w1, R1.T @ dp)  # d/dt (R1^T (p_1_dot - p_2_dot))
+            R1 = data.oMf[f1].rotation
+            v1 = pin.getFrameVelocity(model, data, f1, lwa)
+            dp = v1.linear - pin.getFrameVelocity(model, data, f2, lwa).linear
+            # d/dt (R1^T dp) = R1^T ddp - w1_local x R1^T dp
+            return R1.T @ ddp - np.cross(R1.T @ v1.angular, R1.T @ dp)
+        oMc1, oMc2 = self.placements(data)
+        c1Mc2 = oMc1.actInv(oMc2)
+        v1 = pin.getFrameVelocity(model, data, f1, pin.LOCAL)
         v2 = pin.getFrameVelocity(model, data, f2, pin.LOCAL)
         a1 = pin.getFrameAcceleration(model, data, f1, pin.LOCAL)
         a2 = pin.getFrameAcceleration(model, data, f2, pin.LOCAL)

@@ -292,7 +292,15 @@ class ConstrainedModel:
         if q.shape != (model.nq,) or not np.all(np.isfinite(q)):
             raise ClosureError(f"configuration of shape {q.shape} (expected ({model.nq},), finite)")
         q = pin.normalize(model, q)
-        free = np.arange(model.nv) if fixed is None else np.setdiff1d(np.arange(model.nv), fixed)
+        if fixed is None:
+            free = np.arange(model.nv)
+        elif fixed is self.task_v:
+            free = self.other_v
+        else:
+            free = np.setdiff1d(np.arange(model.nv), fixed)
+        r = self.residual(q)
+        if np.max(np.abs(r), initial=0.0) <= tol:  # the common case: already closed
+            return q
         r, Jr = self.residual_jacobian(q)
         cost = float(r @ r)
         damping = 0.0
@@ -391,7 +399,7 @@ class ConstrainedModel:
     def _check_task(self, J: np.ndarray):
         """SVD of the other joints' columns; they must resolve every independent row."""
         u, s, vt, rank_o = _svd(J[:, self.other_v])
-        rank = _svd(J)[3]
+        rank = rank_o if rank_o == self.n_rows else _svd(J)[3]
         if rank_o < rank:
             raise ConstraintModelError(
                 f"task joints {list(self.task)}: not independent coordinates of the motion here "
