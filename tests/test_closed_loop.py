@@ -324,3 +324,25 @@ def test_passive_torques_enter_both_directions(models):
     )
     with pytest.raises(InfeasibleMotionError):  # without the springs the motion is not the same
         cm.inverse_dynamics(q, v, a)
+
+
+def test_external_point_force_round_trip():
+    """A world-frame force at a point of the coupler: forward then inverse dynamics."""
+    model, loop = four_bar_model()
+    coupler = model.getJointId("link_A2")
+    point = pin.Frame(
+        "mid",
+        coupler,
+        model.getFrameId("link_A2"),
+        pin.SE3(np.eye(3), np.array([0.4, 0.0, 0.0])),
+        pin.OP_FRAME,
+    )
+    frame = model.addFrame(point)
+    cm = ConstrainedModel(model, [loop], ["link_B1"])
+    q = cm.project_configuration(np.array([1.2, 1.5, 1.7]))
+    N = cm.null_space_basis(cm.jacobian(q))
+    v = N[:, 0] * 0.7
+    force = [(frame, np.array([3.0, 0.0, -20.0]))]
+    a, _ = cm.forward_dynamics(q, v, np.array([1.5]), force)
+    assert cm.inverse_dynamics(q, v, a, force).tau == pytest.approx([1.5], rel=1e-10)
+    assert cm.inverse_dynamics(q, v, a).tau != pytest.approx([1.5], rel=1e-3)

@@ -212,3 +212,36 @@ def test_pinocchio_4_anchor_constraints_convert_to_the_same_rows():
     )
     np.testing.assert_allclose(converted.jacobian(q), legacy.jacobian(q), rtol=0, atol=1e-15)
     np.testing.assert_allclose(converted.residual(q), legacy.residual(q), rtol=0, atol=1e-15)
+
+
+WELD_MJCF = """<mujoco model="weld_chain">
+  <worldbody>
+    <body name="b1" pos="0.5 0 0">
+      <inertial pos="0.3 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+      <joint name="j1" type="hinge" axis="0 1 0"/>
+      <body name="b2" pos="0.6 0 0">
+        <inertial pos="0.5 0 0" mass="2" diaginertia="0.02 0.02 0.02"/>
+        <joint name="j2" type="hinge" axis="0 1 0"/>
+        <body name="b3" pos="1.0 0 0">
+          <inertial pos="0.3 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
+          <joint name="j3" type="hinge" axis="0 1 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <equality><weld name="tip" body1="b3" body2="b1"/></equality>
+  <actuator><motor name="m1" joint="j1" gear="3"/></actuator>
+</mujoco>
+"""
+
+
+def test_mjcf_weld_between_moving_bodies(tmp_path):
+    """A weld of b3 to its grand-parent b1 locks j2 and j3 (6 rows of rank 2) and leaves j1."""
+    cm = load_closed_loop(_write(tmp_path, WELD_MJCF))
+    assert cm.names == ("tip",) and cm.constraints[0].type == pin.ContactType.CONTACT_6D
+    assert (cm.n_rows, cm.n_independent_rows, cm.mobility) == (6, 2, 1)
+    assert list(cm.gear) == [3.0] and cm.actuated == ("j1",)
+    q = cm.project_configuration(np.array([0.3, 0.2, -0.1]))
+    np.testing.assert_allclose(q[1:], [0.0, 0.0], atol=1e-12)  # the welded relative pose
+    a, _ = cm.forward_dynamics(q, np.array([0.5, 0.0, 0.0]), np.array([1.0]))
+    np.testing.assert_allclose(cm.inverse_dynamics(q, np.array([0.5, 0.0, 0.0]), a).tau, [1.0])

@@ -50,7 +50,8 @@ class PlaneContact:
     offset: float
 
 
-def _skew(w: np.ndarray) -> np.ndarray:
+def skew(w: np.ndarray) -> np.ndarray:
+    """``[w]_x (3, 3)``: ``skew(a) @ b`` is ``a x b`` (np.cross is slow on one vector)."""
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
 
@@ -202,7 +203,7 @@ class ConstraintRows:
             v1 = pin.getFrameVelocity(model, data, f1, lwa)
             dp = v1.linear - pin.getFrameVelocity(model, data, f2, lwa).linear
             # d/dt (R1^T dp) = R1^T ddp - w1_local x R1^T dp
-            return R1.T @ ddp - np.cross(R1.T @ v1.angular, R1.T @ dp)
+            return R1.T @ ddp - skew(R1.T @ v1.angular) @ (R1.T @ dp)
         oMc1, oMc2 = self.placements(data)
         c1Mc2 = oMc1.actInv(oMc2)
         v1 = pin.getFrameVelocity(model, data, f1, pin.LOCAL)
@@ -216,7 +217,7 @@ class ConstraintRows:
         if self.reference_frame == pin.LOCAL:
             return local
         if self.reference_frame == pin.LOCAL_WORLD_ALIGNED:
-            R1, w = oMc1.rotation, _skew(v1.angular)
+            R1, w = oMc1.rotation, skew(v1.angular)
             return np.concatenate([R1 @ (local[:3] + w @ nu[:3]), R1 @ (local[3:] + w @ nu[3:])])
         return oMc1.toActionMatrix() @ (local + v1.cross(pin.Motion(nu)).vector)
 

@@ -34,6 +34,7 @@ from ..errors import (
     SingularDynamicsError,
 )
 from .constraints import (
+    skew,
     ConstraintRows,
     PlaneRows,
     as_rigid_constraint,
@@ -420,7 +421,7 @@ class ConstrainedModel:
             R = oMi.rotation
             f_local = R.T @ np.asarray(f, float)
             r_local = R.T @ (self.data.oMf[frame_id].translation - oMi.translation)
-            fext[frame.parentJoint] += pin.Force(f_local, np.cross(r_local, f_local))
+            fext[frame.parentJoint] += pin.Force(f_local, skew(r_local) @ f_local)
         return fext
 
     def bias(self, q, v, a, forces=()) -> np.ndarray:
