@@ -34,11 +34,11 @@ from ..errors import (
     SingularDynamicsError,
 )
 from .constraints import (
-    skew,
     ConstraintRows,
     PlaneRows,
     as_rigid_constraint,
     generated_name,
+    skew,
 )
 
 #: Singular values of ``J_c`` below ``RANK_RTOL * s_max`` count as dependent rows.
