@@ -245,3 +245,15 @@ def test_mjcf_weld_between_moving_bodies(tmp_path):
     np.testing.assert_allclose(q[1:], [0.0, 0.0], atol=1e-12)  # the welded relative pose
     a, _ = cm.forward_dynamics(q, np.array([0.5, 0.0, 0.0]), np.array([1.0]))
     np.testing.assert_allclose(cm.inverse_dynamics(q, np.array([0.5, 0.0, 0.0]), a).tau, [1.0])
+
+
+def test_mjcf_gravity_option_and_geom_inertia(tmp_path):
+    text = WELD_MJCF.replace("<worldbody>", '<option gravity="0 0 -1.62"/>\n  <worldbody>')
+    cm = load_closed_loop(_write(tmp_path, text))
+    np.testing.assert_allclose(cm.model.gravity.linear, [0, 0, -1.62])
+    text = WELD_MJCF.replace(
+        '<inertial pos="0.3 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>\n      <joint name="j1"',
+        '<geom type="sphere" size="0.1"/>\n      <joint name="j1"',
+    )
+    with pytest.raises(ConstraintModelError, match="body 'b1' has no <inertial>"):
+        load_closed_loop(_write(tmp_path, text))

@@ -188,6 +188,12 @@ def _mjcf_checks(root: ET.Element, path: Path) -> None:
     compiler = root.find("compiler")
     if compiler is not None and compiler.get("angle", "degree") != "degree":
         raise ConstraintModelError(f"{path}: <compiler angle=...> other than degree")
+    for body in world.iter("body"):
+        if body.find("inertial") is None and body.find("geom") is not None:
+            raise ConstraintModelError(
+                f"{path}: body {body.get('name', '?')!r} has no <inertial>; inertia from geoms "
+                "is not supported by this loader"
+            )
 
 
 def _joint_slice(model: pin.Model, name: str, path: Path, where: str) -> slice:
@@ -243,6 +249,9 @@ def _load_mjcf(path: Path) -> ConstrainedModel:
         _joint_slice(model, act.get("joint"), path, f"actuator {label!r}")
         motors.append(act.get("joint"))
         gears.append(float(act.get("gear", "1").split()[0]))
+    option = root.find("option")
+    if option is not None and option.get("gravity") is not None:  # read it whatever Pinocchio did
+        model.gravity.linear = np.array([float(x) for x in option.get("gravity").split()])
     cm = ConstrainedModel(model, constraints, motors)
     cm.gear = np.array(gears)
     # springs and dampers Pinocchio does not keep
