@@ -346,3 +346,22 @@ def test_external_point_force_round_trip():
     a, _ = cm.forward_dynamics(q, v, np.array([1.5]), force)
     assert cm.inverse_dynamics(q, v, a, force).tau == pytest.approx([1.5], rel=1e-10)
     assert cm.inverse_dynamics(q, v, a).tau != pytest.approx([1.5], rel=1e-3)
+
+
+def test_four_bar_completion_with_a_dependent_row():
+    """3 rows of rank 2 resolved by 2 other joints.
+
+    The completed state satisfies all 3 rows; the task basis spans the orthonormal one's motion.
+    """
+    base = four_bar()
+    cm = ConstrainedModel(base.model, base.constraints, base.actuated, task=["link_B1"])
+    st = cm.complete_state(base.q_reference + 0.01, np.array([0.8]), np.array([-1.5]))
+    assert st.q[0] == base.q_reference[0] + 0.01  # the task joint is held
+    assert max(st.residuals.values()) < 1e-12
+    assert pinocchio_residual(cm, st.q) < 1e-12
+    N_task = cm.null_space_basis(st.J)
+    N_orth = base.null_space_basis(st.J)
+    assert N_task.shape == N_orth.shape == (3, 1)
+    np.testing.assert_allclose(
+        np.abs(N_task[:, 0] / np.linalg.norm(N_task)), np.abs(N_orth[:, 0]), atol=1e-12
+    )
