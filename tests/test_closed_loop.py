@@ -365,3 +365,20 @@ def test_four_bar_completion_with_a_dependent_row():
     np.testing.assert_allclose(
         np.abs(N_task[:, 0] / np.linalg.norm(N_task)), np.abs(N_orth[:, 0]), atol=1e-12
     )
+
+
+def test_samples_batch_returns_the_torques_and_names_the_bad_sample(models):
+    cm = models["digit_like"]
+    rng = np.random.default_rng(13)
+    states = [random_state(cm, rng) for _ in range(4)]
+    Q = np.array([s[0] for s in states])
+    V = np.array([s[1] for s in states])
+    T = rng.standard_normal((4, len(cm.actuated_v)))
+    A = np.array([cm.forward_dynamics(q, v, t)[0] for q, v, t in zip(Q, V, T)])
+    batch = cm.inverse_dynamics_samples(Q, V, A)
+    np.testing.assert_allclose(batch.tau, T, rtol=0, atol=1e-8 * np.abs(T).max())
+    assert batch.constraint_forces[cm.names[1]].shape == (4, 6)
+    assert list(batch.rank) == [18] * 4 and list(batch.internal) == [0] * 4
+    A[2] += states[2][3] @ rng.standard_normal(states[2][3].shape[1])  # an unpowered motion
+    with pytest.raises(InfeasibleMotionError, match="^sample 2: the actuators cannot produce"):
+        cm.inverse_dynamics_samples(Q, V, A)

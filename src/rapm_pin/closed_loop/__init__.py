@@ -5,13 +5,19 @@ forward dynamics, infeasibility), ``loaders`` (URDF + YAML closures, MJCF equali
 """
 
 from .constraints import PlaneContact
-from .dynamics import CompletedState, ConstrainedModel, InverseDynamicsResult
+from .dynamics import (
+    CompletedState,
+    ConstrainedModel,
+    InverseDynamicsResult,
+    InverseDynamicsSamples,
+)
 from .loaders import load_closed_loop
 
 __all__ = [
     "CompletedState",
     "ConstrainedModel",
     "InverseDynamicsResult",
+    "InverseDynamicsSamples",
     "PlaneContact",
     "load_closed_loop",
 ]

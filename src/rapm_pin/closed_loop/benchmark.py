@@ -65,14 +65,18 @@ def _median_per_call(fn, states, repeat: int) -> float:
 
 
 def time_models(smoke: bool = False) -> dict:
-    """Benchmark rows ``closed_loop_id/<model>`` and ``closed_loop_fd/<model>``.
+    """Benchmark rows of the generic layer on every peer model.
+
+    ``closed_loop_id/<model>`` (one sample per call), ``closed_loop_id_batch/<model>`` (all
+    samples in one :meth:`~.ConstrainedModel.inverse_dynamics_samples` call) and
+    ``closed_loop_fd/<model>``.
 
     Args:
         smoke: a few samples only.
 
     Returns:
         ``{key: {"seconds", "samples", "rows", "rank", "mobility", "motors", "nq", "nv"}}``:
-        seconds for ``samples`` single-sample calls (median of repetitions).
+        seconds for the ``samples`` samples (median of repetitions).
 
     """
     n, repeat = (3, 1) if smoke else (50, 5)
@@ -91,6 +95,12 @@ def time_models(smoke: bool = False) -> dict:
         rows[f"closed_loop_id/{name}"] = info | {
             "seconds": _median_per_call(
                 lambda q, v, a, tau: cm.inverse_dynamics(q, v, a), states, repeat
+            )
+        }
+        Q, V, A = (np.array([s[k] for s in states]) for k in range(3))
+        rows[f"closed_loop_id_batch/{name}"] = info | {
+            "seconds": _median_per_call(
+                lambda *_: cm.inverse_dynamics_samples(Q, V, A), states[:1], repeat
             )
         }
         rows[f"closed_loop_fd/{name}"] = info | {

@@ -91,6 +91,31 @@ class InverseDynamicsResult:
         return self.lam.size - self.rank
 
 
+@dataclass(frozen=True)
+class InverseDynamicsSamples:
+    """:class:`InverseDynamicsResult` of ``N`` samples, as arrays.
+
+    Attributes:
+        tau: ``(N, na)`` actuator torques.
+        lam: ``(N, n_rows)`` constraint forces, stacked in constraint order.
+        residual: ``(N,)`` max abs of ``b - S^T tau - J_c^T lambda``.
+        rank: ``(N,)`` independent constraint rows.
+        internal: ``(N,)`` internal-torque directions (redundancy).
+    """
+
+    tau: np.ndarray
+    lam: np.ndarray
+    residual: np.ndarray
+    rank: np.ndarray
+    internal: np.ndarray
+    slices: dict
+
+    @property
+    def constraint_forces(self) -> dict:
+        """``lambda`` by constraint name, ``(N, dim)`` each."""
+        return {name: self.lam[:, s] for name, s in self.slices.items()}
+
+
 def _joint_v_indices(model: pin.Model, names, what: str) -> np.ndarray:
     idx = []
     for name in names:
@@ -452,6 +477,8 @@ class ConstrainedModel:
     ) -> InverseDynamicsResult:
         """Minimum-norm actuator torques and constraint forces at a state on the constraints.
 
+        One sample of :meth:`inverse_dynamics_samples` (the same computation).
+
         Args:
             q: ``(nq,)`` configuration.
             v: ``(nv,)`` velocity.
@@ -466,67 +493,145 @@ class ConstrainedModel:
         Raises:
             InfeasibleMotionError: the state is off the constraints, or the actuators cannot
                 produce the motion (``residual`` holds the unbalanced generalised force).
-
         """
-        q, v, a = (np.asarray(x, float) for x in (q, v, a))
-        nv = self.model.nv
-        J = self.jacobian(q)
-        res = {}
-        if self.n_rows:
-            r = self._residual_from_data()
-            drift = self.drift(q, v)
-            res = {
-                "position": self.worst_constraint(r),
-                "velocity": self.worst_constraint(J @ v),
-                "acceleration": self.worst_constraint(J @ a + drift),
-            }
-        for level, scale in (
-            ("position", 1 + np.abs(q).max()),
-            ("velocity", 1 + np.abs(v).max()),
-            ("acceleration", 1 + np.abs(a).max()),
-        ):
-            if level in res and res[level][1] > state_tol * scale:
-                name, x = res[level]
-                raise InfeasibleMotionError(
-                    f"constraint {name!r}: the state is off the constraints ({level} residual "
-                    f"{x:.3e})",
-                    x,
-                )
-        b = self.bias(q, v, a, forces)
-        if passive is not None:
-            b -= np.asarray(passive, float)
-        if self.n_rows:
-            u, s, vt, rank = _svd(J)
-        else:
-            u, s, vt, rank = np.zeros((0, 0)), np.zeros(0), np.eye(nv), 0
-        N = vt[rank:].T
-        SN_T = N[self.actuated_v].T  # (k, na): the analogue of J_theta1^T
-        rhs = N.T @ b
-        if SN_T.size:
-            tau, _, spanned, _ = np.linalg.lstsq(SN_T, rhs, rcond=RANK_RTOL)
-        else:
-            tau, spanned = np.zeros(self.actuated_v.size), 0
-        unbalanced = float(np.linalg.norm(SN_T @ tau - rhs)) if rhs.size else 0.0
-        if unbalanced > FEASIBILITY_RTOL * (1.0 + np.linalg.norm(b)):
-            raise InfeasibleMotionError(
-                f"the actuators cannot produce this motion: {N.shape[1]} directions of motion, "
-                f"the actuated joints {list(self.actuated)} span {spanned} of them; "
-                f"unbalanced generalised force {unbalanced:.3e} (N, N*m)",
-                unbalanced,
-            )
-        rest = b.copy()
-        rest[self.actuated_v] -= tau
-        lam = (u[:, :rank] / s[:rank]) @ (vt[:rank] @ rest) if rank else np.zeros(self.n_rows)
-        resid = rest - J.T @ lam
-        internal = self.actuated_v.size - spanned
+        batch = self.inverse_dynamics_samples(
+            np.asarray(q, float)[None],
+            np.asarray(v, float)[None],
+            np.asarray(a, float)[None],
+            [(frame_id, np.asarray(f, float)[None]) for frame_id, f in forces],
+            None if passive is None else np.asarray(passive, float)[None],
+            state_tol=state_tol,
+            _one_sample=True,
+        )
+        rank = int(batch.rank[0])
         return InverseDynamicsResult(
-            tau,
-            self.split(lam),
-            float(np.max(np.abs(resid), initial=0.0)),
+            batch.tau[0],
+            self.split(batch.lam[0]),
+            float(batch.residual[0]),
             rank,
-            nv - rank,
-            int(internal),
+            self.model.nv - rank,
+            int(batch.internal[0]),
+            batch.lam[0],
+        )
+
+    def _gather(self, Q, V, A, forces, passive):
+        """Pinocchio per sample: ``J (N, m, nv)``, residual, drift ``(N, m)``, ``b (N, nv)``."""
+        n_samples, m, nv = Q.shape[0], self.n_rows, self.model.nv
+        J = np.empty((n_samples, m, nv))
+        R = np.empty((n_samples, m))
+        D = np.empty((n_samples, m))
+        B = np.empty((n_samples, nv))
+        for n in range(n_samples):
+            self.jacobian(Q[n], out=J[n])
+            R[n] = self._residual_from_data()
+            self.drift(Q[n], V[n], out=D[n])
+            B[n] = self.bias(Q[n], V[n], A[n], [(fid, F[n]) for fid, F in forces])
+        if passive is not None:
+            B -= passive
+        return J, R, D, B
+
+    def _check_states(self, Q, V, A, J, R, D, state_tol: float, prefix) -> None:
+        """Refuse the first sample whose state is off the constraints (names the constraint)."""
+        levels = (
+            ("position", R, Q),
+            ("velocity", (J @ V[..., None])[..., 0], V),
+            ("acceleration", (J @ A[..., None])[..., 0] + D, A),
+        )
+        for level, values, x in levels:
+            bad = np.abs(values).max(axis=1, initial=0.0) > state_tol * (1 + np.abs(x).max(axis=1))
+            if np.any(bad):
+                n = int(np.argmax(bad))
+                name, worst = self.worst_constraint(values[n])
+                raise InfeasibleMotionError(
+                    f"{prefix(n)}constraint {name!r}: the state is off the constraints "
+                    f"({level} residual {worst:.3e})",
+                    worst,
+                )
+
+    def inverse_dynamics_samples(
+        self,
+        Q,
+        V,
+        A,
+        forces=(),
+        passive=None,
+        *,
+        state_tol: float = STATE_TOL,
+        _one_sample: bool = False,
+    ) -> InverseDynamicsSamples:
+        """Minimum-norm torques and constraint forces of ``N`` states, the algebra batched.
+
+        Pinocchio runs once per sample (rows, drift, ``rnea``); the SVDs and solves run on all
+        samples at once. With ``P = I - V_r V_r^T`` the projector on the allowed motions
+        (``V_r``: the independent rows of the SVD of ``J_c``), ``(S N)^T tau = N^T b`` is
+        ``P S^T tau = P b``: its minimum-norm least-squares solution (truncated SVD) is the
+        torque, and ``|P S^T tau - P b|`` what the actuators leave unbalanced.
+
+        Args:
+            Q: ``(N, nq)`` configurations.
+            V: ``(N, nv)`` velocities.
+            A: ``(N, nv)`` accelerations.
+            forces: ``[(frame_id, F (N, 3))]`` point forces in world axes.
+            passive: ``(N, nv)`` passive joint torques.
+            state_tol: tolerance on the states' constraint residuals.
+
+        Returns:
+            The :class:`InverseDynamicsSamples`.
+
+        Raises:
+            InfeasibleMotionError: the first sample off the constraints or beyond the actuators,
+                its message starting with ``"sample n: "``.
+        """
+        Q, V, A = (np.atleast_2d(np.asarray(x, float)) for x in (Q, V, A))
+        n_samples, nv, m = Q.shape[0], self.model.nv, self.n_rows
+        prefix = (lambda n: "") if _one_sample else (lambda n: f"sample {n}: ")
+        J, R, D, B = self._gather(Q, V, A, forces, passive)
+        if m:
+            self._check_states(Q, V, A, J, R, D, state_tol, prefix)
+            u, s, vt = np.linalg.svd(J)
+            keep = s > RANK_RTOL * s[:, :1]
+            rank = keep.sum(axis=1)
+            rows = vt[:, : s.shape[1], :] * keep[..., None]  # V_r^T, zero beyond the rank
+            P = np.eye(nv) - np.swapaxes(rows, 1, 2) @ rows
+        else:
+            rank = np.zeros(n_samples, dtype=int)
+            P = np.broadcast_to(np.eye(nv), (n_samples, nv, nv))
+        PS = P[:, :, self.actuated_v]  # (N, nv, na) = P S^T
+        Pb = (P @ B[..., None])[..., 0]
+        tau = np.zeros((n_samples, self.actuated_v.size))
+        spanned = np.zeros(n_samples, dtype=int)
+        if self.actuated_v.size:
+            u2, s2, vt2 = np.linalg.svd(PS, full_matrices=False)
+            keep2 = s2 > RANK_RTOL * s2[:, :1]
+            inv2 = np.divide(1.0, s2, out=np.zeros_like(s2), where=keep2)
+            coef = inv2 * (np.swapaxes(u2, 1, 2) @ Pb[..., None])[..., 0]
+            tau = (np.swapaxes(vt2, 1, 2) @ coef[..., None])[..., 0]
+            spanned = keep2.sum(axis=1)
+        unbalanced = np.linalg.norm((PS @ tau[..., None])[..., 0] - Pb, axis=1)
+        bad = unbalanced > FEASIBILITY_RTOL * (1.0 + np.linalg.norm(B, axis=1))
+        if np.any(bad):
+            n = int(np.argmax(bad))
+            raise InfeasibleMotionError(
+                f"{prefix(n)}the actuators cannot produce this motion: {nv - rank[n]} directions "
+                f"of motion, the actuated joints {list(self.actuated)} span {spanned[n]} of them; "
+                f"unbalanced generalised force {unbalanced[n]:.3e} (N, N*m)",
+                float(unbalanced[n]),
+            )
+        rest = B.copy()
+        rest[:, self.actuated_v] -= tau
+        lam = np.zeros((n_samples, m))
+        if m:  # minimum-norm lambda of J^T lambda = rest: U_r S_r^-1 V_r^T rest
+            inv = np.divide(1.0, s, out=np.zeros_like(s), where=keep)
+            coef = inv * (vt[:, : s.shape[1], :] @ rest[..., None])[..., 0]
+            lam = (u[:, :, : s.shape[1]] @ coef[..., None])[..., 0]
+        resid = rest - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]
+        return InverseDynamicsSamples(
+            tau,
             lam,
+            np.abs(resid).max(axis=1, initial=0.0),
+            rank,
+            self.actuated_v.size - spanned,
+            self.slices,
         )
 
     def _joints_moving(self, direction: np.ndarray, tol: float = 1e-6) -> list[str]:
