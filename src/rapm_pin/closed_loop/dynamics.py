@@ -583,11 +583,17 @@ class ConstrainedModel:
                 its message starting with ``"sample n: "``.
         """
         Q, V, A = (np.atleast_2d(np.asarray(x, float)) for x in (Q, V, A))
-        n_samples, nv, m = Q.shape[0], self.model.nv, self.n_rows
+        m = self.n_rows
         prefix = (lambda n: "") if _one_sample else (lambda n: f"sample {n}: ")
         J, R, D, B = self._gather(Q, V, A, forces, passive)
         if m:
             self._check_states(Q, V, A, J, R, D, state_tol, prefix)
+        return self._minimum_norm(J, B, prefix)
+
+    def _minimum_norm(self, J: np.ndarray, B: np.ndarray, prefix) -> InverseDynamicsSamples:
+        """The batched algebra of :meth:`inverse_dynamics_samples` on ``J (N, m, nv)``, ``b``."""
+        n_samples, m, nv = J.shape
+        if m:
             u, s, vt = np.linalg.svd(J)
             keep = s > RANK_RTOL * s[:, :1]
             rank = keep.sum(axis=1)
@@ -766,23 +772,12 @@ class ConstrainedModel:
             B[n] = pin.rnea(model, data, Q[n], V[n], A[n])
         for i, (_, F) in enumerate(forces):  # M a + h - J_f^T f
             B -= (np.swapaxes(J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
-        # N = [I; -X] (task rows, other rows); (S N)^T tau = N^T b
-        k = t.size
-        Nb = np.zeros((N, nv, k))
-        Nb[:, t] = np.eye(k)
-        Nb[:, o] = -X
-        SN = Nb[:, self.actuated_v]
-        rhs = (np.swapaxes(Nb, 1, 2) @ B[..., None])[..., 0]
-        G = np.swapaxes(SN, 1, 2) @ SN
-        tau = (SN @ np.linalg.solve(G, rhs[..., None]))[..., 0]
-        R = B.copy()
-        R[:, self.actuated_v] -= tau
-        lam = (np.swapaxes(Jo_inv, 1, 2) @ R[:, o, None])[..., 0]  # J_o^T lambda = R_o
-        dyn = R - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]
+        solution = self._minimum_norm(J, B, lambda n: f"sample {n}: ")
+        tau, lam = solution.tau, solution.lam
         residuals = dict(
             position=float(pos_res.max(initial=0.0)),
             velocity=float(np.abs((J @ V[..., None])[..., 0]).max(initial=0.0)),
             acceleration=float(np.abs((J @ A[..., None])[..., 0] + drift).max(initial=0.0)),
-            dynamics=float(np.abs(dyn).max(initial=0.0)),
+            dynamics=float(solution.residual.max(initial=0.0)),
         )
         return tau, lam, Q, V, A, residuals
