@@ -382,3 +382,12 @@ def test_samples_batch_returns_the_torques_and_names_the_bad_sample(models):
     A[2] += states[2][3] @ rng.standard_normal(states[2][3].shape[1])  # an unpowered motion
     with pytest.raises(InfeasibleMotionError, match="^sample 2: the actuators cannot produce"):
         cm.inverse_dynamics_samples(Q, V, A)
+
+
+def test_cassie_closes_from_pinocchios_neutral_configuration(models):
+    """``pin.neutral`` leaves the Achilles loops 0.4 m open; the projection still closes them."""
+    cm = models["cassie"]
+    q0 = pin.neutral(cm.model)
+    assert np.abs(cm.residual(q0)).max() > 0.3
+    q = cm.project_configuration(q0)
+    assert pinocchio_residual(cm, q) < 1e-10 and cm.rank(q) == 10
