@@ -8,7 +8,8 @@ dampers), external point forces ``f`` and the constraint rows ``J_c`` of :mod:`.
 Everything is rank revealing: ``J_c = U diag(s) V^T`` (SVD); rows whose singular value is below
 ``RANK_RTOL * s_max`` are dependent (a planar loop closed in 3-D or 6-D). ``N`` (the last
 ``nv - rank`` columns of ``V``) spans the motions the constraints allow; its dimension is the
-mobility. Inverse dynamics solves ``(S N)^T tau = N^T b`` with the minimum-norm ``tau`` (a
+mobility. Inverse dynamics solves ``(S N)^T tau = N^T b`` (as ``P S^T tau = P b`` with the
+projector ``P = N N^T``, batched over samples) with the minimum-norm ``tau`` (a
 redundantly actuated mechanism has internal torques that do no work), refuses the motion when
 this system has no solution (under-actuation), and then takes the minimum-norm ``lambda`` of
 ``J_c^T lambda = b - S^T tau`` (forces in dependent directions are not determined by rigid
@@ -288,7 +289,8 @@ class ConstrainedModel:
             return N
         if J.shape[0] == 0:
             return np.eye(self.model.nv)
-        return _svd(J)[2][_svd(J)[3] :].T
+        _, _, vt, rank = _svd(J)
+        return vt[rank:].T
 
     # ---- configurations -------------------------------------------------------------------
     def project_configuration(
