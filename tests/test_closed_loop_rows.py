@@ -257,3 +257,15 @@ def test_mjcf_gravity_option_and_geom_inertia(tmp_path):
     )
     with pytest.raises(ConstraintModelError, match="body 'b1' has no <inertial>"):
         load_closed_loop(_write(tmp_path, text))
+
+
+def test_yaml_fixed_joint_type_freezes_the_joint(tmp_path):
+    folder = tmp_path / "robot"
+    folder.mkdir()
+    (folder / "robot.urdf").write_text((DELTA / "robot.urdf").read_text())
+    (folder / "robot.yaml").write_text(
+        (DELTA / "robot.yaml").read_text() + "joint_name: ['free1_rod3']\njoint_type: ['FIXED']\n"
+    )
+    cm = load_closed_loop(folder)
+    assert cm.model.nv == 13 and not cm.model.existJointName("free1_rod3")
+    assert (cm.n_rows, cm.n_independent_rows, cm.mobility) == (18, 9, 4)
