@@ -48,11 +48,34 @@ def check_closed_loop_simulation(out: str) -> None:
     assert pd > 3 * ct  # the model (10 % off) still beats no model by far
 
 
+def check_four_bar(out: str) -> None:
+    assert "rows 3, independent 2, mobility 1, motors 2" in out
+    lines = [line for line in out.splitlines() if line.startswith("tau[")]
+    assert len(lines) == 2 and lines[0].split("=")[1] == lines[1].split("=")[1]  # parallelogram
+    assert "internal torques: 1" in out
+
+
+def check_delta(out: str) -> None:
+    for text in ("rows 18, independent 9, mobility 5, motors 2", "9 dependent rows",
+                 "tau[mot1_rod1] = +5.000000e-02"):
+        assert text in out, out
+
+
+def check_cassie(out: str) -> None:
+    for text in ("nq 35, nv 32; rows 12, independent 10, mobility 22, motors 10",
+                 "tau[left-foot       ] = +2.000000 N*m   motor command +0.040000",
+                 "the actuators cannot produce this motion: 22 directions"):
+        assert text in out, out
+
+
 CHECKS = {
     "reference_chew.py": (["--duration", "1"], check_reference_chew),
     "custom_mechanism.py": ([], check_custom_mechanism),
     "torque_distribution.py": ([], check_torque_distribution),
     "closed_loop_simulation.py": ([], check_closed_loop_simulation),
+    "four_bar.py": (["--both"], check_four_bar),  # both cranks driven: the redundant variant
+    "delta.py": ([], check_delta),
+    "cassie.py": ([], check_cassie),
 }
 
 
