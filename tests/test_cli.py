@@ -38,7 +38,8 @@ def test_help_for_every_subcommand(sub):
 
 def test_solve_end_to_end(tmp_path, short_csv, mech):
     out = tmp_path / "out"
-    r = run("solve", "--mechanism", rp.reference_mechanism_path(), "--trajectory", short_csv, "--method", "pinocchio", "--out", out)
+    r = run("solve", "--mechanism", rp.reference_mechanism_path(), "--trajectory", short_csv, "--method", "pinocchio",
+            "--check-methods", "--out", out)
     assert r.returncode == 0, r.stderr
     header, data = read_csv(out / "torques.csv")
     assert header == ["t", *mech.chain_names]
@@ -59,6 +60,11 @@ def test_solve_end_to_end(tmp_path, short_csv, mech):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["method"] == "pinocchio" and summary["mechanism"]["sha256"] == mech.sha256
     assert summary["F"] == pytest.approx(sol.F, rel=1e-12)
+    # --check-methods: the other two methods, their largest differences in summary.json
+    assert sorted(summary["method_check"]) == ["denoc", "lagrange"]
+    assert all(d["tau_rel"] < 1e-9 and d["hkp_rel"] < 1e-9 for d in summary["method_check"].values())
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["complete"] and set(manifest["files"]) == {p.name for p in out.iterdir()} - {"manifest.json"}
     for png in ("torques.png", "hkp_forces.png", "pose.png", "bite_force.png", "method_differences.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "F = " in r.stdout
@@ -96,10 +102,17 @@ def test_non_empty_output_needs_force(tmp_path, short_csv):
     (out / "keep.txt").write_text("mine")
     r = run("solve", "--trajectory", short_csv, "--out", out)
     assert r.returncode == 2
-    assert r.stderr.strip() == f"rapm solve: error: {out}: output directory is not empty (use --force to overwrite its files)"
+    assert r.stderr.strip() == f"rapm solve: error: {out}: output directory is not empty (use --force to replace a previous run)"
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
-    assert run("solve", "--trajectory", short_csv, "--out", out, "--force", "-q").returncode == 0
-    assert (out / "torques.csv").exists() and (out / "keep.txt").read_text() == "mine"
+    # --force replaces only a finished run's files (its manifest); a foreign file needs --force-all
+    r = run("solve", "--trajectory", short_csv, "--out", out, "--force", "-q")
+    assert r.returncode == 2
+    assert r.stderr.strip() == (
+        f"rapm solve: error: {out}: holds no manifest.json (an interrupted run or other files), e.g. 'keep.txt' "
+        "(1 file(s)); --force replaces only the files of a finished run: use --force-all to remove everything in it")
+    assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    assert run("solve", "--trajectory", short_csv, "--out", out, "--force-all", "-q").returncode == 0
+    assert (out / "torques.csv").exists() and not (out / "keep.txt").exists()
 
 
 def test_bad_mechanism_file(tmp_path, short_csv):
@@ -149,10 +162,29 @@ def test_urdf_and_check(tmp_path, mech):
         assert name in r.stdout
 
 
-def test_view_prints_url():
+def test_view_no_wait_leaves_the_server_running():
+    """--no-wait: the URL stays usable after the command ends; the printed pid stops the server."""
+    import os
+    import re
+    import signal
+    import time
+    import urllib.request
+
     r = run("view", "--no-wait", timeout=120)
     assert r.returncode == 0, r.stderr
-    assert "meshcat viewer: http://127.0.0.1:" in r.stdout
+    url = re.search(r"meshcat viewer: (http://127\.0\.0\.1:\d+/static/)", r.stdout).group(1)
+    pid = int(re.search(r"server \(pid (\d+)\) keeps running; stop it with: kill \d+", r.stdout).group(1))
+    try:
+        with urllib.request.urlopen(url, timeout=10) as page:
+            assert page.status == 200
+    finally:
+        os.kill(pid, signal.SIGTERM)
+    for _ in range(100):
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
 
 
 def test_compare_table(tmp_path):

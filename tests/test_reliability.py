@@ -271,10 +271,15 @@ def test_outputs_are_bit_for_bit_reproducible(tmp_path, traj, mech):
         assert cli.main(["solve", "--trajectory", str(p), "--out", str(tmp_path / name), "-q"]) == 0
     files = sorted(x.name for x in (tmp_path / "a").iterdir())
     assert "timing.json" in files and "results.npz" in files
-    for name in files:
-        if name != "timing.json":
-            assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
     import json
+
+    for name in files:
+        if name not in ("timing.json", "manifest.json"):
+            assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    # the manifests differ only in the hash of timing.json (the elapsed time)
+    m_a, m_b = (json.loads((tmp_path / n / "manifest.json").read_text()) for n in ("a", "b"))
+    m_a["files"].pop("timing.json"), m_b["files"].pop("timing.json")
+    assert m_a == m_b and sorted(m_a["files"]) == [f for f in files if f not in ("timing.json", "manifest.json")]
 
     s = json.loads((tmp_path / "a" / "summary.json").read_text())
     assert s["rapm_pin_version"] == rp.__version__

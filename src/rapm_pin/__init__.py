@@ -2,7 +2,19 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .errors import MechanismError, RapmError, TrajectoryError, WorkspaceError
+from .distribution import DistributionError
+from .errors import (
+    ImplausibleResultError,
+    InfeasibleMotionError,
+    IrregularSamplingWarning,
+    MechanismError,
+    NearSingularWarning,
+    OptionError,
+    OutputDirError,
+    RapmError,
+    TrajectoryError,
+    WorkspaceError,
+)
 from .mechanism import Mechanism, load_mechanism, reference_mechanism_path
 from .solve import Solution, inverse_dynamics
 from .trajectory import (
@@ -30,8 +42,15 @@ except PackageNotFoundError:  # source tree without installation
     __version__ = "0.0.0+unknown"
 
 __all__ = [
+    "DistributionError",
+    "ImplausibleResultError",
+    "InfeasibleMotionError",
+    "IrregularSamplingWarning",
     "Mechanism",
     "MechanismError",
+    "NearSingularWarning",
+    "OptionError",
+    "OutputDirError",
     "RapmError",
     "Solution",
     "Trajectory",

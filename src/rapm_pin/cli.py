@@ -14,6 +14,9 @@ from . import __version__
 from .errors import RapmError
 
 NOC_FACTORS = {"RAPM": 3, "6RSS": 2}
+#: Default of ``solve --sanity-factor`` (``rapm_pin.sanity.SANITY_FACTOR``, kept here so that the
+#: parser does not import numerical modules).
+SANITY_FACTOR_DEFAULT = 1e3
 
 
 class Progress:
@@ -56,6 +59,10 @@ def _load_mechanism(args):
     return load_mechanism(getattr(args, "mechanism", None))
 
 
+def _warn(args, message: str) -> None:
+    print(f"rapm {args.command}: warning: {message}", file=sys.stderr)
+
+
 def _load_trajectory(args, mech):
     from .trajectory import incisor_to_task, read_incisor_csv, read_trajectory_csv, reference_trajectory
 
@@ -66,56 +73,105 @@ def _load_trajectory(args, mech):
         raise RapmError("give either --trajectory or --incisor, not both")
     if incisor:
         t, p, f = read_incisor_csv(incisor)
-        return incisor_to_task(mech, t, p, f, source=str(incisor))
-    if traj_path:
-        return read_trajectory_csv(traj_path, smoothing=smoothing)
-    return reference_trajectory()
+        traj = incisor_to_task(mech, t, p, f, source=str(incisor))
+    elif traj_path:
+        traj = read_trajectory_csv(traj_path, smoothing=smoothing)
+    else:
+        return reference_trajectory()
+    sampling = traj.sampling
+    if sampling["irregular"]:
+        _warn(args, f"{traj.source}: irregular sampling: steps from {sampling['min_step_s']:.6g} s to "
+                    f"{sampling['max_step_s']:.6g} s (median {sampling['median_step_s']:.6g} s)")
+    return traj
+
+
+def _check_workspace(mech, traj) -> None:
+    """The whole trajectory inside the workspace (cranks, condyle limits, conditioning)."""
+    from .trajectory import check_workspace
+
+    check_workspace(mech, traj.q, traj.t, traj.source)
+
+
+def _checked_distribution(args, mech) -> dict:
+    """The distribution options of the command line, validated before any work."""
+    from .validation import check_distribution
+
+    opts = _distribution_options(args)
+    check_distribution("min-norm", opts, n_chains=mech.n_chains)  # values, whatever the strategy
+    return check_distribution(getattr(args, "distribution", "min-norm"), opts,
+                              counterpart=getattr(args, "counterpart", False), n_chains=mech.n_chains,
+                              mechanism_limits=mech.torque_limits)
+
+
+def _plain(options: dict) -> dict:
+    return {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in options.items()}
 
 
 # ---------------------------------------------------------------------------------------
 # subcommands
 # ---------------------------------------------------------------------------------------
 def cmd_solve(args) -> int:
-    from .outputs import check_output_dir, prepare_output_dir, write_solution
-    from .solve import inverse_dynamics, task_motion_6d
-
-    check_output_dir(Path(args.out), args.force)
-    mech = _load_mechanism(args)
-    traj = _load_trajectory(args, mech)
-    label = f"{args.method} {'6RSS' if args.counterpart else 'RAPM'}"
     import warnings
 
     from .errors import NearSingularWarning
+    from .outputs import OutputRun, write_solution
+    from .solve import METHODS, inverse_dynamics, task_motion_6d
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", NearSingularWarning)
-        sol = inverse_dynamics(mech, traj, args.method, counterpart=args.counterpart,
-                               progress=Progress(label, args.quiet), allow_near_singular=args.allow_near_singular,
-                               distribution=args.distribution, distribution_options=_distribution_options(args))
-        # a second method for the differences plot: DeNOC, or Lagrange when DeNOC was asked
-        ref_method = "lagrange" if args.method == "denoc" else "denoc"
-        ref = inverse_dynamics(mech, traj, ref_method, counterpart=args.counterpart,
-                               progress=Progress(f"{ref_method} (check)", args.quiet),
-                               allow_near_singular=args.allow_near_singular)
-    near_singular = sorted({str(w.message) for w in caught if issubclass(w.category, NearSingularWarning)})
-    for msg in near_singular:
-        print(f"rapm solve: warning: {msg}", file=sys.stderr)
-    out = prepare_output_dir(Path(args.out), args.force)
-    x6, _, _ = task_motion_6d(mech, traj)
-    settings = dict(command="solve", method=args.method, counterpart=args.counterpart, format=args.format,
-                    trajectory=str(args.trajectory or args.incisor or "reference"), smoothing=args.smoothing,
-                    check_method=ref_method, allow_near_singular=args.allow_near_singular,
-                    near_singular_warnings=near_singular, distribution=args.distribution,
-                    distribution_options={k: (v.tolist() if isinstance(v, np.ndarray) else v)
-                                          for k, v in _distribution_options(args).items()},
-                    infeasible_samples=(np.nonzero(sol.extras["infeasible"])[0].tolist()
-                                        if "infeasible" in sol.extras else []))
-    write_solution(out, sol, mech, traj, x6, settings, args.format)
-    _plots(out, mech, traj, x6, {label: sol}, sol, {f"{ref_method} - {args.method}": ref})
-    diff = float(np.max(np.abs(ref.tau - sol.tau)))
-    _say(args, f"{label}: {traj.n_samples} samples in {sol.elapsed:.3f} s, F = {sol.F:.6g} N*m",
-         f"max |tau_{ref_method} - tau_{args.method}| = {diff:.3e} N*m", f"results in {out}/")
+    mech = _load_mechanism(args)
+    _checked_distribution(args, mech)
+    traj = _load_trajectory(args, mech)
+    label = f"{args.method} {'6RSS' if args.counterpart else 'RAPM'}"
+    options = _distribution_options(args)
+    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="solve") as run:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", NearSingularWarning)
+            sol = inverse_dynamics(mech, traj, args.method, counterpart=args.counterpart,
+                                   progress=Progress(label, args.quiet), allow_near_singular=args.allow_near_singular,
+                                   distribution=args.distribution, distribution_options=options,
+                                   sanity_factor=args.sanity_factor)
+            # the independent methods, only on request (--check-methods): same torques expected
+            checks = {}
+            if args.check_methods:
+                for m in (m for m in METHODS if m != args.method):
+                    checks[m] = inverse_dynamics(mech, traj, m, counterpart=args.counterpart,
+                                                 progress=Progress(f"{m} (check)", args.quiet),
+                                                 allow_near_singular=args.allow_near_singular,
+                                                 distribution=args.distribution, distribution_options=options,
+                                                 sanity_factor=args.sanity_factor)
+        near_singular = sorted({str(w.message) for w in caught if issubclass(w.category, NearSingularWarning)})
+        for msg in near_singular:
+            _warn(args, msg)
+        x6, _, _ = task_motion_6d(mech, traj)
+        differences = {m: _differences(sol, c) for m, c in checks.items()}
+        settings = dict(command="solve", method=args.method, counterpart=args.counterpart, format=args.format,
+                        trajectory=str(args.trajectory or args.incisor or "reference"), smoothing=args.smoothing,
+                        check_methods=sorted(checks), allow_near_singular=args.allow_near_singular,
+                        near_singular_warnings=near_singular, distribution=args.distribution,
+                        distribution_options=_plain(options), sanity_factor=args.sanity_factor,
+                        sampling=traj.sampling,
+                        infeasible_samples=(np.nonzero(sol.extras["infeasible"])[0].tolist()
+                                            if "infeasible" in sol.extras else []))
+        out = run.path
+        run.clear()
+        write_solution(out, sol, mech, traj, x6, settings, args.format,
+                       extra={"method_check": differences} if checks else None)
+        _plots(out, mech, traj, x6, {label: sol}, sol,
+               {f"{m} - {args.method}": c for m, c in checks.items()})
+        run.finish(settings)
+    lines = [f"{label}: {traj.n_samples} samples in {sol.elapsed:.3f} s, F = {sol.F:.6g} N*m"]
+    lines += [f"max |tau_{m} - tau_{args.method}| / max |tau| = {d['tau_rel']:.3e}" for m, d in differences.items()]
+    _say(args, *lines, f"results in {out}/")
     return 0
+
+
+def _differences(sol, other) -> dict:
+    """Largest differences of ``other`` from ``sol``: absolute and relative to the peak of ``sol``."""
+    d = float(np.max(np.abs(other.tau - sol.tau)))
+    out = {"tau_abs": d, "tau_rel": d / max(float(np.max(np.abs(sol.tau))), 1e-300)}
+    if sol.hkp_force is not None and other.hkp_force is not None:
+        dh = float(np.max(np.abs(other.hkp_force - sol.hkp_force)))
+        out |= {"hkp_abs": dh, "hkp_rel": dh / max(float(np.max(np.abs(sol.hkp_force))), 1e-300)}
+    return out
 
 
 def _distribution_options(args) -> dict:
@@ -133,9 +189,54 @@ def _distribution_options(args) -> dict:
 
 def _floats(text: str) -> list[float]:
     try:
-        return [float(v) for v in text.split(",")]
+        values = [float(v) for v in text.split(",")]
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if not all(np.isfinite(values)):
+        raise argparse.ArgumentTypeError(f"expected finite numbers, got {text!r}")
+    return values
+
+
+def _number(text: str, *, lo: float = -np.inf, lo_open: bool = False, allow_inf: bool = False) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if np.isnan(v) or (np.isinf(v) and not allow_inf):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    if v < lo or (lo_open and v == lo):
+        raise argparse.ArgumentTypeError(f"expected a number {'>' if lo_open else '>='} {lo:g}, got {text!r}")
+    return v
+
+
+def _finite(text: str) -> float:
+    return _number(text)
+
+
+def _positive(text: str) -> float:
+    return _number(text, lo=0.0, lo_open=True)
+
+
+def _non_negative(text: str) -> float:
+    return _number(text, lo=0.0)
+
+
+def _sanity(text: str) -> float:
+    return _number(text, lo=0.0, lo_open=True, allow_inf=True)
+
+
+#: Encoder resolutions accepted by ``simulate --encoder-bits`` (counts = 2^bits per turn).
+ENCODER_BITS = (1, 48)
+
+
+def _encoder_bits(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if not ENCODER_BITS[0] <= v <= ENCODER_BITS[1]:
+        raise argparse.ArgumentTypeError(f"expected {ENCODER_BITS[0]} to {ENCODER_BITS[1]} bits, got {v}")
+    return v
 
 
 def _plots(out: Path, mech, traj, x6, torque_series: dict, reference, others: dict) -> None:
@@ -143,8 +244,9 @@ def _plots(out: Path, mech, traj, x6, torque_series: dict, reference, others: di
 
     names = mech.chain_names
     plots.plot_torques(out / "torques.png", traj.t, {k: s.tau for k, s in torque_series.items()}, names)
-    plots.plot_differences(out / "method_differences.png", traj.t, reference.tau,
-                           {k: s.tau for k, s in others.items()}, names)
+    if others:
+        plots.plot_differences(out / "method_differences.png", traj.t, reference.tau,
+                               {k: s.tau for k, s in others.items()}, names)
     sol_hkp = next((s for s in torque_series.values() if s.hkp_force is not None), None)
     if sol_hkp is not None:
         plots.plot_hkp(out / "hkp_forces.png", traj.t, sol_hkp.hkp_force)
@@ -178,13 +280,22 @@ def _table1(sols, methods) -> list[str]:
 
 
 def cmd_demo(args) -> int:
+    from .outputs import OutputRun
+
+    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="demo") as run:
+        _demo(args, run)
+        run.finish({"command": "demo", "trajectory": "reference"})
+    return 0
+
+
+def _demo(args, run) -> None:
     from . import plots
     from .mechanism import load_mechanism
-    from .outputs import prepare_output_dir, write_json, write_npz, write_solution
+    from .outputs import write_json, write_npz, write_solution
     from .solve import task_motion_6d
     from .trajectory import reference_trajectory
 
-    out = prepare_output_dir(Path(args.out), args.force)
+    out = run.path
     mech = load_mechanism()
     traj = reference_trajectory()
     methods = ("denoc", "pinocchio", "lagrange")
@@ -215,6 +326,7 @@ def cmd_demo(args) -> int:
               + ", ".join(f"{side} [{rapm.hkp_force[:, j].min():.3f}, {rapm.hkp_force[:, j].max():.3f}]"
                           for j, side in enumerate(("left", "right")))]
     settings = dict(command="demo", trajectory="reference")
+    run.clear()
     write_solution(out, rapm, mech, traj, x6, settings)
     write_solution(out / "6rss", six, mech, traj, x6, settings)
     table = {
@@ -234,23 +346,34 @@ def cmd_demo(args) -> int:
                            {f"{m} - DeNOC, 6RSS": sols[(m, "6RSS")].tau for m in methods[1:]}, mech.chain_names)
     lines += ["", f"results in {out}/"]
     _say(args, *lines)
-    return 0
 
 
 def cmd_compare(args) -> int:
-    from . import plots
     from .mechanism import load_mechanism
-    from .outputs import check_output_dir, prepare_output_dir, write_json
-    from .trajectory import reference_trajectory
+    from .outputs import OutputRun
 
-    check_output_dir(Path(args.out), args.force)
     mech = load_mechanism(args.mechanism)
-    traj = _load_trajectory(args, mech) if args.trajectory else reference_trajectory()
-    if args.distributions:
-        return _compare_distributions(args, mech, traj)
+    _checked_distribution(args, mech)
+    traj = _load_trajectory(args, mech)
+    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="compare") as run:
+        if args.distributions:
+            _compare_distributions(args, mech, traj, run)
+        else:
+            _compare_table1(args, mech, traj, run)
+        run.finish({"command": "compare", "distributions": args.distributions,
+                    "trajectory": str(args.trajectory or "reference"),
+                    "distribution_options": _plain(_distribution_options(args))})
+    return 0
+
+
+def _compare_table1(args, mech, traj, run) -> None:
+    from . import plots
+    from .outputs import write_json
+
     methods = ("denoc", "lagrange")
     sols = _run_all(args, mech, traj, methods)
-    out = prepare_output_dir(Path(args.out), args.force)
+    run.clear()
+    out = run.path
     rapm, six = sols[("denoc", "RAPM")], sols[("denoc", "6RSS")]
     plots.plot_torques(out / "table1_torques.png", traj.t, {"RAPM (DeNOC)": rapm.tau, "6RSS (DeNOC)": six.tau},
                        mech.chain_names)
@@ -264,13 +387,12 @@ def cmd_compare(args) -> int:
                                          for k in ("RAPM", "6RSS")},
     })
     _say(args, *_table1(sols, methods), f"results in {out}/")
-    return 0
 
 
-def _compare_distributions(args, mech, traj) -> int:
+def _compare_distributions(args, mech, traj, run) -> None:
     from . import plots
     from .distribution import STRATEGIES
-    from .outputs import prepare_output_dir, write_json
+    from .outputs import write_json
     from .solve import inverse_dynamics
 
     opts = _distribution_options(args)
@@ -292,7 +414,8 @@ def _compare_distributions(args, mech, traj) -> int:
             "hkp_rms": float(np.sqrt(np.mean(sol.hkp_force**2))),
             "infeasible_samples": int(flags.sum()) if flags is not None else 0,
         }
-    out = prepare_output_dir(Path(args.out), args.force)
+    run.clear()
+    out = run.path
     write_json(out / "distributions.json", {"options": {k: (list(v) if isinstance(v, (list, np.ndarray)) else v)
                                                          for k, v in opts.items()}, "strategies": rows})
     plots.plot_distributions(out / "distributions.png", traj.t, sols)
@@ -305,7 +428,6 @@ def _compare_distributions(args, mech, traj) -> int:
         lines.append(f"{strategy:<17}{r['F']:>{w}.5f}{r['peak_abs_torque']:>{w}.4f}{r['hkp_min']:>{w}.3f}"
                      f"{r['hkp_max']:>{w}.3f}{r['hkp_rms']:>{w}.3f}{r['infeasible_samples']:>9}")
     _say(args, *lines, f"results in {out}/")
-    return 0
 
 
 def _model_error(text: str) -> float:
@@ -315,25 +437,40 @@ def _model_error(text: str) -> float:
         raise argparse.ArgumentTypeError(f"expected mass=+10% (only the mandible mass is supported), got {text!r}")
     v = value.strip()
     try:
-        return float(v[:-1]) / 100 if v.endswith("%") else float(v)
+        rel = float(v[:-1]) / 100 if v.endswith("%") else float(v)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected mass=+10%, got {text!r}") from None
+    if not (np.isfinite(rel) and rel > -1.0):
+        raise argparse.ArgumentTypeError(f"the mass change must be finite and above -100% (a positive mass), got {text!r}")
+    return rel
 
 
 def cmd_simulate(args) -> int:
-    from . import plots
-    from . import simulation as S
-    from .io import atomic_write_text
-    from .io import csv_text
-    from .outputs import check_output_dir, prepare_output_dir, write_json
-    from .viz import RapmViewer
+    from .outputs import OutputRun
 
-    check_output_dir(Path(args.out), args.force)
     mech = _load_mechanism(args)
+    _checked_distribution(args, mech)
     traj = _load_trajectory(args, mech)
+    if traj.n_samples < 2:
+        raise RapmError(f"{traj.source}: simulate needs at least 2 samples (the control period), got {traj.n_samples}")
     if args.duration is not None:
         n = int(np.searchsorted(traj.t, traj.t[0] + args.duration, side="right"))
         traj = traj.slice(0, max(n, 2))
+    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="simulate") as run:
+        _simulate(args, mech, traj, run)
+        run.finish({"command": "simulate", "samples": int(traj.n_samples), "model_error_mass": args.model_error,
+                    "encoder_bits": args.encoder_bits, "noise_rad": args.noise, "seed": args.seed,
+                    "controller": args.controller, "distribution": args.distribution})
+    return 0
+
+
+def _simulate(args, mech, traj, run) -> None:
+    from . import plots
+    from . import simulation as S
+    from .io import atomic_write_text, csv_text
+    from .outputs import write_json
+    from .viz import RapmViewer
+
     dt = float(np.median(np.diff(traj.t)))
     if not np.allclose(np.diff(traj.t), dt, rtol=1e-6, atol=1e-12):
         raise RapmError(f"{traj.source}: simulate needs a uniformly sampled trajectory (the control period)")
@@ -350,7 +487,8 @@ def cmd_simulate(args) -> int:
     for name in chosen:
         results[name] = S.simulate(plant, controllers[name](), traj, dt=dt, encoders=encoders,
                                    progress=Progress(f"simulate {name}", args.quiet))
-    out = prepare_output_dir(Path(args.out), args.force)
+    run.clear()
+    out = run.path
     summary = {"mechanism": {"file": mech.source, "sha256": mech.sha256}, "samples": int(traj.n_samples),
                "control_period_s": dt, "model_error_mass": args.model_error,
                "encoders": {"bits": args.encoder_bits, "noise_rad": args.noise, "seed": args.seed},
@@ -387,7 +525,6 @@ def cmd_simulate(args) -> int:
         lines.append(f"PD-only / computed torque (incisor RMS): {summary['pd_over_computed_torque_incisor_rms']:.1f}")
     lines.append(f"largest constraint residual in the plant: {summary['max_constraint_residual_m']:.1e} m")
     _say(args, *lines, f"results in {out}/ (simulation.html: simulated motion beside the reference)")
-    return 0
 
 
 def cmd_check(args) -> int:
@@ -417,45 +554,66 @@ def cmd_check(args) -> int:
 
 
 def cmd_urdf(args) -> int:
+    from .outputs import check_output_file
     from .urdf import write_urdf
 
+    out = check_output_file(args.out, args.force)
     mech = _load_mechanism(args)
-    _say(args, str(write_urdf(mech, args.out)))
+    _say(args, str(write_urdf(mech, out)))
     return 0
 
 
+def _frame_step(traj, fps: float) -> int:
+    """Every how many samples a frame is drawn at ``fps`` (1 for a single pose)."""
+    if traj.n_samples < 2:
+        return 1
+    return max(1, int(round(1.0 / (fps * float(np.median(np.diff(traj.t)))))))
+
+
 def cmd_view(args) -> int:
-    from .viz import RapmViewer
+    from .viz import RapmViewer, start_detached_server
 
     mech = _load_mechanism(args)
     traj = _load_trajectory(args, mech)
+    _check_workspace(mech, traj)
+    step = _frame_step(traj, args.fps)
+    if args.no_wait:
+        # the server must outlive this command: our own, in its own session, stopped by its pid
+        proc, zmq_url, _ = start_detached_server()
+        try:
+            viewer = RapmViewer(mech, zmq_url=zmq_url)
+            viewer.show(traj.q[0])
+            viewer.animate(traj.q[::step], fps=args.fps, repetitions=1000)
+        except BaseException:
+            proc.terminate()
+            raise
+        print(f"meshcat viewer: {viewer.url}", flush=True)
+        _say(args, f"the meshcat server (pid {proc.pid}) keeps running; stop it with: kill {proc.pid}")
+        return 0
     viewer = RapmViewer(mech)
     try:
-        step = max(1, int(round(1.0 / (args.fps * np.median(np.diff(traj.t))))))
         viewer.show(traj.q[0])
         viewer.animate(traj.q[::step], fps=args.fps, repetitions=1000)
         print(f"meshcat viewer: {viewer.url}", flush=True)
-        if args.no_wait:
-            return 0
         print("press Ctrl-C to stop", flush=True)
         while True:
             time.sleep(1.0)
     except KeyboardInterrupt:
         return 0
     finally:
-        viewer.close()
+        viewer.close()  # also on SIGTERM (raised as Terminated): no orphaned server
 
 
 def cmd_animate(args) -> int:
     from .io import atomic_write_text
+    from .outputs import check_output_file
     from .viz import RapmViewer
 
+    out = check_output_file(args.html, args.force)
     mech = _load_mechanism(args)
     traj = _load_trajectory(args, mech)
-    out = Path(args.html)
-    if out.exists() and not args.force:
-        raise RapmError(f"{out}: exists (use --force to overwrite)")
-    step = max(1, int(round(1.0 / (args.fps * np.median(np.diff(traj.t))))))
+    _check_workspace(mech, traj)
+    step = _frame_step(traj, args.fps)
     with RapmViewer(mech) as viewer:
         viewer.show(traj.q[0])
         viewer.animate(traj.q[::step], fps=args.fps, repetitions=1000)
@@ -467,8 +625,10 @@ def cmd_animate(args) -> int:
 
 def cmd_bench(args) -> int:
     from .benchmark import main as bench_main
+    from .outputs import check_output_file
 
-    return bench_main((["--smoke"] if args.smoke else []) + (["--json", args.json] if args.json else [])
+    out = check_output_file(args.json or "benchmark.json", args.force)
+    return bench_main((["--smoke"] if args.smoke else []) + ["--json", str(out)]
                       + (["--quiet"] if args.quiet else []))
 
 
@@ -480,7 +640,7 @@ def _distribution_arguments(p) -> None:
     p.add_argument("--torque-limit", type=_floats, help="N*m, one value or six (bounded, min-hkp-load); "
                    "default: torque_limit of the mechanism file")
     p.add_argument("--weights", type=_floats, help="six positive torque weights (weighted)")
-    p.add_argument("--margin", type=float, help="N, smallest HKP normal force (compressive-hkp; default 0)")
+    p.add_argument("--margin", type=_finite, help="N, smallest HKP normal force (compressive-hkp; default 0)")
     p.add_argument("--fallback", action="store_true",
                    help="keep the minimum-norm torques at infeasible samples and flag them instead of failing")
 
@@ -492,8 +652,8 @@ def _smoothing(text: str):
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected 'gcv' or a number >= 0, got {text!r}") from None
-    if not value >= 0.0:
-        raise argparse.ArgumentTypeError(f"expected 'gcv' or a number >= 0, got {text!r}")
+    if not (np.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"expected 'gcv' or a finite number >= 0, got {text!r}")
     return value
 
 
@@ -517,7 +677,9 @@ def build_parser() -> argparse.ArgumentParser:
     d = _sub(sub, "demo", "run the main job on the packaged reference model: the reference chew through DeNOC, "
              "Pinocchio and Lagrange for the RAPM and the 6RSS", "rapm demo --out results", cmd_demo)
     d.add_argument("--out", default="results", help="output directory (default: results)")
-    d.add_argument("--force", action="store_true", help="overwrite files in a non-empty output directory")
+    d.add_argument("--force", action="store_true", help="replace the files of a previous run (listed in its manifest.json)")
+    d.add_argument("--force-all", action="store_true",
+                   help="remove every file of a non-empty output directory, also files no manifest lists")
 
     s = _sub(sub, "solve", "solve the inverse dynamics of a mechanism along a trajectory",
              "rapm solve --mechanism models/rapm_reference.toml --trajectory chew.csv --out out", cmd_solve)
@@ -532,7 +694,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "(exact data, default), 'gcv' = smoothing spline with the penalty by cross-validation "
                         "(measured data), or a penalty > 0")
     s.add_argument("--out", required=True, help="output directory")
-    s.add_argument("--force", action="store_true", help="overwrite files in a non-empty output directory")
+    s.add_argument("--force", action="store_true", help="replace the files of a previous run (listed in its manifest.json)")
+    s.add_argument("--force-all", action="store_true",
+                   help="remove every file of a non-empty output directory, also files no manifest lists")
+    s.add_argument("--check-methods", action="store_true",
+                   help="also solve with the other two methods; their largest differences go into summary.json")
+    s.add_argument("--sanity-factor", type=_sanity, default=SANITY_FACTOR_DEFAULT,
+                   help="fail where a torque or HKP force exceeds this many static scales (rapm_pin.sanity; "
+                        "default %(default)g, inf: no bound)")
     _distribution_arguments(s)
     s.add_argument("--allow-near-singular", action="store_true",
                    help=f"warn instead of failing where cond(J_EE) or cond(J_theta1) >= {1e4:.0e} (samples are listed)")
@@ -542,7 +711,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--mechanism", help="mechanism TOML file (default: the packaged reference)")
     c.add_argument("--trajectory", help="task trajectory CSV (default: the reference chew)")
     c.add_argument("--out", default="results/table1", help="output directory")
-    c.add_argument("--force", action="store_true")
+    c.add_argument("--force", action="store_true", help="replace the files of a previous run (listed in its manifest.json)")
+    c.add_argument("--force-all", action="store_true",
+                   help="remove every file of a non-empty output directory, also files no manifest lists")
     c.add_argument("--distributions", action="store_true",
                    help="compare the torque distributions instead (peak torque, F, HKP loads) with a plot")
     _distribution_arguments(c)
@@ -555,55 +726,87 @@ def build_parser() -> argparse.ArgumentParser:
              "rapm urdf models/rapm_reference.toml -o rapm.urdf", cmd_urdf)
     u.add_argument("mechanism", help="mechanism TOML file")
     u.add_argument("-o", "--out", required=True, help="output URDF file")
+    u.add_argument("--force", action="store_true", help="overwrite an existing file")
 
     v = _sub(sub, "view", "open a live meshcat viewer of the chew (prints its URL)", "rapm view", cmd_view)
     v.add_argument("--mechanism")
     v.add_argument("--trajectory")
-    v.add_argument("--fps", type=float, default=30.0)
-    v.add_argument("--no-wait", action="store_true", help="exit after printing the URL")
+    v.add_argument("--fps", type=_positive, default=30.0, help="frames per second (> 0)")
+    v.add_argument("--no-wait", action="store_true",
+                   help="exit after printing the URL, leaving the meshcat server running (its pid is printed)")
 
     a = _sub(sub, "animate", "write a self-contained HTML animation of the chew",
              "rapm animate --html chew.html", cmd_animate)
     a.add_argument("--mechanism")
     a.add_argument("--trajectory")
     a.add_argument("--html", required=True, help="output HTML file")
-    a.add_argument("--fps", type=float, default=25.0)
-    a.add_argument("--force", action="store_true")
+    a.add_argument("--fps", type=_positive, default=25.0, help="frames per second (> 0)")
+    a.add_argument("--force", action="store_true", help="overwrite an existing file")
 
     m = _sub(sub, "simulate", "simulate joint-space control of the chew: computed torque from encoder angles vs "
              "PD only, with model error and encoder noise", "rapm simulate --duration 1 --model-error mass=+10% "
              "--noise 2e-5 --out sim", cmd_simulate)
     m.add_argument("--mechanism", help="the plant (default: the packaged reference)")
     m.add_argument("--trajectory", help="reference trajectory CSV (default: the reference chew)")
-    m.add_argument("--duration", type=float, help="simulate only the first DURATION seconds")
+    m.add_argument("--duration", type=_positive, help="simulate only the first DURATION seconds (> 0)")
     m.add_argument("--model-error", type=_model_error, default=0.0, metavar="mass=+10%",
                    help="error of the controller's model: relative mandible mass (and inertia) change")
-    m.add_argument("--noise", type=float, default=0.0, help="encoder noise, standard deviation (rad)")
-    m.add_argument("--encoder-bits", type=int, default=17, help="encoder resolution, counts = 2^bits per turn")
+    m.add_argument("--noise", type=_non_negative, default=0.0, help="encoder noise, standard deviation (rad)")
+    m.add_argument("--encoder-bits", type=_encoder_bits, default=17,
+                   help=f"encoder resolution, counts = 2^bits per turn ({ENCODER_BITS[0]} to {ENCODER_BITS[1]})")
     m.add_argument("--seed", type=int, default=0, help="noise seed")
     m.add_argument("--controller", choices=("both", "computed-torque", "pd"), default="both")
     _distribution_arguments(m)
     m.add_argument("--out", required=True, help="output directory")
-    m.add_argument("--force", action="store_true")
+    m.add_argument("--force", action="store_true", help="replace the files of a previous run (listed in its manifest.json)")
+    m.add_argument("--force-all", action="store_true",
+                   help="remove every file of a non-empty output directory, also files no manifest lists")
 
     b = _sub(sub, "bench", "time every method on the reference chew at 1 kHz, as ratios to one pin.rnea call",
              "rapm bench --json benchmark.json", cmd_bench)
     b.add_argument("--smoke", action="store_true", help="a few samples only")
     b.add_argument("--json", help="report file (default: benchmark.json)")
+    b.add_argument("--force", action="store_true", help="overwrite an existing report file")
     return p
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that every ``finally`` (temporary files, output
+    rollback, the meshcat server) runs as for Ctrl-C."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``rapm`` command line; returns the exit status (2: bad input, 130/143: signal)."""
+    import signal
+    import threading
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         return args.func(args)
     except (RapmError, OSError) as exc:
-        print(f"rapm {args.command}: error: {exc}", file=sys.stderr)
+        print(f"rapm {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("rapm: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("rapm: terminated", file=sys.stderr)
+        return 143
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split("\n")).strip()
 
 
 if __name__ == "__main__":

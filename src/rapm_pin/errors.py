@@ -45,3 +45,23 @@ class InfeasibleMotionError(RapmError, ValueError):
     def __init__(self, message: str, residual: float | None = None):
         super().__init__(message)
         self.residual = residual
+
+
+class OptionError(RapmError, ValueError):
+    """An argument of an API call or a command-line option is invalid (unknown name, wrong
+    shape, out of range); the message names the argument and the accepted values."""
+
+
+class OutputDirError(RapmError):
+    """An output file or directory cannot be used: exists without ``--force``, holds files no
+    previous run's manifest lists, is claimed by another run, or is not writable."""
+
+
+class ImplausibleResultError(WorkspaceError):
+    """A torque or HKP force beyond ``sanity_factor`` times the mechanism's static scale
+    (``rapm_pin.sanity``): the sign of bad input, not of physics. ``sample`` is the first
+    offending sample."""
+
+
+class IrregularSamplingWarning(UserWarning):
+    """The time steps of a trajectory differ by more than ``IRREGULAR_TOLERANCE`` of the median."""

@@ -1,23 +1,41 @@
-"""Atomic output: write to a temporary file in the target directory, then rename."""
+"""Atomic output: write to a temporary file in the target directory, then rename.
+
+The temporary file is created with mode ``0o666`` filtered by the process umask (as ``open``
+does), so results get the permissions the user's umask asks for; it is removed on any
+exception, including ``KeyboardInterrupt`` and the ``Terminated`` the CLI raises on SIGTERM.
+"""
 
 from __future__ import annotations
 
 import io
 import os
-import tempfile
+import secrets
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+
+#: Suffix of the temporary files ``atomic_write`` creates beside their target.
+TMP_SUFFIX = ".tmp"
+
+
+def _temporary_path(path: Path) -> Path:
+    """Create an empty, exclusive temporary file beside ``path`` (mode 0o666 & ~umask)."""
+    while True:
+        tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}{TMP_SUFFIX}"
+        try:
+            fd = os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        return tmp
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
     """Call ``write(tmp_path)`` and move the result onto ``path``; nothing is left on failure."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
+    tmp_path = _temporary_path(path)
     try:
         write(tmp_path)
         os.replace(tmp_path, path)
@@ -27,10 +45,12 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
 
 
 def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
     atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically."""
     atomic_write(path, lambda p: p.write_bytes(data))
 
 

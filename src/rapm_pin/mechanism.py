@@ -7,8 +7,10 @@ unless the field says ``{M}`` (end-effector frame) or a principal frame of the b
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from functools import cached_property
@@ -21,6 +23,17 @@ from .errors import MechanismError
 
 #: Relative tolerance of the geometric checks (unit axes, perpendicular crank, condyles on plane).
 GEOMETRY_TOL = 1e-9
+#: Chain names become CSV headers, URDF link names and meshcat paths: a letter, then letters,
+#: digits, '_' or '-' (at most 64 characters).
+NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
+#: The keys each table of a mechanism file may hold; anything else is a (mistyped) error.
+KEYS = {
+    "<root>": ("gravity", "hkp", "end_effector", "chain"),
+    "hkp": ("p1", "p2", "x_range", "y_abs_range", "condyle_left"),
+    "end_effector": ("mass", "com_inertia", "incisor", "bite_point"),
+    "chain": ("name", "G", "axis", "S0", "M", "crank_mass", "crank_inertia", "coupler_mass",
+              "coupler_inertia", "torque_limit"),
+}
 
 
 def models_dir() -> Path:
@@ -233,6 +246,17 @@ class _Reader:
     def fail(self, field: str, reason: str) -> MechanismError:
         return MechanismError(f"{self.source}: {field}: {reason}")
 
+    def known_keys(self, table: Any, kind: str, field: str) -> None:
+        """Refuse keys outside ``KEYS[kind]``, with the closest accepted key as a hint."""
+        if not isinstance(table, dict):
+            return
+        for key in table:
+            if key not in KEYS[kind]:
+                close = difflib.get_close_matches(key, KEYS[kind], n=1, cutoff=0.6)
+                hint = f" (did you mean '{close[0]}'?)" if close else ""
+                where = key if field == "<root>" else f"{field}.{key}"
+                raise self.fail(where, f"unknown key{hint}; accepted: {', '.join(KEYS[kind])}")
+
     def get(self, table: dict, key: str, field: str) -> Any:
         if not isinstance(table, dict):
             raise self.fail(field.rsplit(".", 1)[0], "must be a table")
@@ -286,7 +310,7 @@ def load_mechanism(path: str | Path | None = None) -> Mechanism:
     except OSError as exc:
         raise MechanismError(f"{source}: cannot read file ({exc.strerror or exc})") from None
     try:
-        data = tomllib.loads(raw.decode("utf-8"))
+        data = tomllib.loads(raw.decode("utf-8-sig"))  # a BOM is an encoding mark, not TOML
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise MechanismError(f"{source}: not valid TOML ({exc})") from None
     return mechanism_from_dict(data, source=source, sha256=hashlib.sha256(raw).hexdigest())
@@ -297,6 +321,9 @@ def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") 
     rd = _Reader(source)
     if not isinstance(data, dict):
         raise rd.fail("<root>", "must be a table")
+    rd.known_keys(data, "<root>", "<root>")
+    rd.known_keys(data.get("hkp"), "hkp", "hkp")
+    rd.known_keys(data.get("end_effector"), "end_effector", "end_effector")
     gravity = rd.array(data, "gravity", "gravity", (3,))
 
     hkp_t = rd.get(data, "hkp", "hkp")
@@ -351,9 +378,15 @@ def _read_chain(rd: _Reader, t: dict, i: int) -> Chain:
     f = f"chain[{i}]"
     if not isinstance(t, dict):
         raise rd.fail(f, "must be a table")
+    rd.known_keys(t, "chain", f)
     name = rd.get(t, "name", f"{f}.name")
     if not isinstance(name, str) or not name.strip():
         raise rd.fail(f"{f}.name", "must be a non-empty string")
+    if not NAME_PATTERN.fullmatch(name):
+        raise rd.fail(
+            f"{f}.name", f"{name!r} is not a safe name (a letter, then letters, digits, '_' or '-'; at most 64): "
+            "it becomes CSV headers and URDF link names"
+        )
     G = rd.array(t, "G", f"{f}.G", (3,))
     axis = rd.array(t, "axis", f"{f}.axis", (3,))
     if abs(np.linalg.norm(axis) - 1.0) > GEOMETRY_TOL:

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
-from .errors import RapmError
+from .errors import OutputDirError, RapmError
 from .io import atomic_write, atomic_write_text, csv_text
 from .mechanism import Mechanism
 from .solve import Solution
@@ -24,24 +26,220 @@ UNITS = {
 }
 
 
-class OutputDirError(RapmError):
-    """The output directory cannot be used (not empty without --force, or a file)."""
+#: Lock file of the run that owns an output directory (holds its pid); removed when it ends.
+LOCK_NAME = ".rapm-run.lock"
+#: Written last by every run: its files (size, SHA-256) and settings. Without it a directory
+#: holds an interrupted run.
+MANIFEST_NAME = "manifest.json"
 
 
-def check_output_dir(path: Path, force: bool) -> Path:
-    """Refuse a file or a non-empty directory (unless ``force``); creates nothing."""
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, owned by someone else
+        return True
+    return True
+
+
+def _contents(root: Path) -> list[str]:
+    """Every regular file (and symlink) below ``root`` as a POSIX relative path, sorted."""
+    out = []
+    for dirpath, dirnames, filenames in os.walk(root):
+        for name in filenames + [d for d in dirnames if os.path.islink(os.path.join(dirpath, d))]:
+            out.append(Path(dirpath, name).relative_to(root).as_posix())
+    return sorted(out)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_manifest(path: Path) -> dict | None:
+    """The manifest of a finished run in directory ``path``, or None (absent or unreadable)."""
+    try:
+        data = json.loads((Path(path) / MANIFEST_NAME).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict) or not isinstance(data.get("files"), dict):
+        return None
+    return data
+
+
+class OutputRun:
+    """Exclusive use of an output directory by one run.
+
+    ``claim()`` creates the directory atomically (``mkdir``) or takes an existing one, then the
+    lock file ``.rapm-run.lock`` (``O_EXCL``): of two runs into one directory exactly one gets
+    it, and the writability of the directory is known before any work. A non-empty directory
+    is refused unless ``force`` (then it may hold only the files that its ``manifest.json``
+    lists) or ``force_all`` (any files). ``clear()`` removes those old files, manifest first, just
+    before the new ones are written; ``finish(settings)`` writes ``manifest.json`` last and
+    releases the lock. An exception (including Ctrl-C and SIGTERM, see ``cli``) before
+    ``finish`` rolls back: the files of this run are removed, and the directory too when this
+    run created it, so no directory ever looks like a complete run that is not one.
+
+    Used as a context manager around the work: ``with OutputRun(out, force=...) as run: ...``.
+    """
+
+    def __init__(self, path: str | Path, *, force: bool = False, force_all: bool = False, command: str = ""):
+        self.path = Path(path)
+        self.force, self.force_all, self.command = force, force_all, command
+        self.created = self.cleared = self.locked = self.finished = False
+        self._old: list[str] = []
+
+    # -- claiming ---------------------------------------------------------------------------
+    def claim(self) -> "OutputRun":
+        """Create or take the directory and its lock; refuse what may not be overwritten."""
+        path = self.path
+        if path.exists() and not path.is_dir():
+            raise OutputDirError(f"{path}: exists and is not a directory")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputDirError(f"{path}: cannot create the output directory ({exc.strerror or exc})") from None
+        try:
+            os.mkdir(path)
+            self.created = True
+        except FileExistsError:
+            if not path.is_dir():
+                raise OutputDirError(f"{path}: exists and is not a directory") from None
+        except OSError as exc:
+            raise OutputDirError(f"{path}: cannot create the output directory ({exc.strerror or exc})") from None
+        self._lock()
+        try:
+            self._check_contents()
+        except BaseException:
+            self.release()
+            raise
+        return self
+
+    def _lock(self) -> None:
+        lock = self.path / LOCK_NAME
+        for _ in range(2):
+            try:
+                fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666)
+            except FileExistsError:
+                try:
+                    pid = int(lock.read_text().split()[0])
+                except (OSError, ValueError, IndexError):
+                    pid = -1
+                if pid > 0 and _pid_alive(pid):
+                    raise OutputDirError(f"{self.path}: in use by another rapm run (pid {pid}, lock file {LOCK_NAME})") from None
+                if not self.force_all:
+                    raise OutputDirError(
+                        f"{self.path}: left by an interrupted rapm run (stale {LOCK_NAME}); its files are "
+                        f"unverified: use --force-all to replace them"
+                    ) from None
+                lock.unlink(missing_ok=True)
+                continue
+            except PermissionError:
+                raise OutputDirError(f"{self.path}: output directory is not writable (permission denied)") from None
+            with os.fdopen(fd, "w") as f:
+                f.write(f"{os.getpid()} {self.command}\n")
+            self.locked = True
+            return
+        raise OutputDirError(f"{self.path}: cannot take the lock file {LOCK_NAME}")
+
+    def _check_contents(self) -> None:
+        present = [f for f in _contents(self.path) if f != LOCK_NAME]
+        if not present:
+            return
+        if not (self.force or self.force_all):
+            raise OutputDirError(f"{self.path}: output directory is not empty (use --force to replace a previous run)")
+        manifest = read_manifest(self.path)
+        listed = set(manifest["files"]) if manifest else set()
+        foreign = [f for f in present if f not in listed and f != MANIFEST_NAME]
+        if foreign and not self.force_all:
+            what = "no manifest.json (an interrupted run or other files)" if manifest is None else \
+                "files that its manifest.json does not list"
+            raise OutputDirError(
+                f"{self.path}: holds {what}, e.g. '{foreign[0]}' ({len(foreign)} file(s)); --force replaces only the "
+                f"files of a finished run: use --force-all to remove everything in it"
+            )
+        self._old = present
+
+    # -- writing ----------------------------------------------------------------------------
+    def clear(self) -> None:
+        """Remove the previous run's files (manifest first) just before the new ones are written."""
+        if self.cleared:
+            return
+        self.cleared = True
+        old = sorted(self._old, key=lambda f: f != MANIFEST_NAME)
+        for rel in old:
+            (self.path / rel).unlink(missing_ok=True)
+        self._remove_empty_dirs()
+
+    def _remove_empty_dirs(self) -> None:
+        for dirpath, _, _ in sorted(os.walk(self.path), key=lambda w: -len(w[0])):
+            if Path(dirpath) != self.path and not os.listdir(dirpath):
+                os.rmdir(dirpath)
+
+    def finish(self, settings: dict | None = None) -> Path:
+        """Write ``manifest.json`` (files, sizes, SHA-256, settings) last and release the lock."""
+        self.clear()
+        files = {}
+        for rel in _contents(self.path):
+            if rel in (LOCK_NAME, MANIFEST_NAME):
+                continue
+            p = self.path / rel
+            files[rel] = {"bytes": p.stat().st_size, "sha256": _sha256(p)}
+        manifest = {"rapm_pin_version": __version__, "command": self.command, "complete": True,
+                    "settings": settings or {}, "files": files}
+        write_json(self.path / MANIFEST_NAME, manifest)
+        self.finished = True
+        self.release()
+        return self.path / MANIFEST_NAME
+
+    def rollback(self) -> None:
+        """Undo this run: remove what it wrote (everything after ``clear``), its lock, and the
+        directory when this run created it."""
+        if self.cleared:
+            for rel in _contents(self.path):
+                if rel != LOCK_NAME:
+                    (self.path / rel).unlink(missing_ok=True)
+            self._remove_empty_dirs()
+        self.release()
+        if self.created:
+            try:
+                os.rmdir(self.path)
+            except OSError:
+                pass
+
+    def release(self) -> None:
+        """Remove the lock file (if this run holds it)."""
+        if self.locked:
+            (self.path / LOCK_NAME).unlink(missing_ok=True)
+            self.locked = False
+
+    def __enter__(self) -> "OutputRun":
+        return self.claim()
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is not None or not self.finished:
+            self.rollback()
+
+
+def check_output_file(path: str | Path, force: bool) -> Path:
+    """Refuse an existing ``path`` without ``force``, a directory, or an unwritable parent; the
+    one rule of every command that writes a single file (``urdf -o``, ``bench --json``,
+    ``animate --html``)."""
     path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise OutputDirError(f"{path}: exists and is not a directory")
-    if path.is_dir() and any(path.iterdir()) and not force:
-        raise OutputDirError(f"{path}: output directory is not empty (use --force to overwrite its files)")
-    return path
-
-
-def prepare_output_dir(path: Path, force: bool) -> Path:
-    """``check_output_dir``, then create the directory."""
-    path = check_output_dir(path, force)
-    path.mkdir(parents=True, exist_ok=True)
+    if path.is_dir():
+        raise OutputDirError(f"{path}: is a directory")
+    if path.exists() and not force:
+        raise OutputDirError(f"{path}: exists (use --force to overwrite)")
+    parent = path.parent if str(path.parent) else Path(".")
+    existing = parent
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+        raise OutputDirError(f"{path}: cannot write into {existing} (permission denied)")
     return path
 
 
@@ -112,12 +310,18 @@ def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) ->
 
 
 def write_json(path: Path, data: dict) -> None:
-    atomic_write_text(Path(path), json.dumps(data, indent=2, sort_keys=False) + "\n")
+    """Write ``data`` as strict JSON (a NaN or infinity is an error, never a bare ``NaN``)."""
+    try:
+        text = json.dumps(data, indent=2, sort_keys=False, allow_nan=False)
+    except ValueError as exc:
+        raise RapmError(f"{path}: cannot write a non-finite number as JSON ({exc})") from None
+    atomic_write_text(Path(path), text + "\n")
 
 
 def write_solution(out: Path, sol: Solution, mech: Mechanism, traj: Trajectory, x6: np.ndarray, settings: dict,
-                   fmt: str = "both") -> list[Path]:
-    """Write the tables (``fmt`` csv, npz or both) and ``summary.json`` into ``out``."""
+                   fmt: str = "both", extra: dict | None = None) -> list[Path]:
+    """Write the tables (``fmt`` csv, npz or both) and ``summary.json`` (with the ``extra``
+    top-level entries, e.g. ``method_check``) into ``out``."""
     written = []
     if fmt in ("csv", "both"):
         for name, text in solution_tables(sol, traj, x6).items():
@@ -126,7 +330,7 @@ def write_solution(out: Path, sol: Solution, mech: Mechanism, traj: Trajectory, 
     if fmt in ("npz", "both"):
         write_npz(out / "results.npz", solution_arrays(sol, traj, x6))
         written.append(out / "results.npz")
-    write_json(out / "summary.json", summary(sol, mech, traj, settings))
+    write_json(out / "summary.json", summary(sol, mech, traj, settings) | (extra or {}))
     # the only output that differs between runs: kept apart so the rest is bit-for-bit reproducible
     write_json(out / "timing.json", {"method": sol.method, "elapsed_s": sol.elapsed, "samples": int(sol.n_samples)})
     written += [out / "summary.json", out / "timing.json"]

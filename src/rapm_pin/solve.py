@@ -9,9 +9,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import kinematics as K
-from .errors import WorkspaceError
+from .errors import ImplausibleResultError, OptionError, WorkspaceError
 from .mechanism import Mechanism
+from .sanity import SANITY_FACTOR, static_scales
 from .trajectory import Trajectory
+from .validation import check_choice, check_distribution, check_positive_int, check_sanity_factor
 
 METHODS = ("denoc", "lagrange", "pinocchio")
 #: Samples per chunk: bounds the memory of long trajectories (a few hundred MB at most).
@@ -64,6 +66,7 @@ def inverse_dynamics(
     allow_near_singular: bool = False,
     distribution: str = "min-norm",
     distribution_options: dict | None = None,
+    sanity_factor: float | None = SANITY_FACTOR,
 ) -> Solution:
     """Actuator torques (and HKP normal forces) of ``mech`` along ``traj``.
 
@@ -78,18 +81,25 @@ def inverse_dynamics(
     ``min-norm`` (default, Eq. 38), ``weighted``, ``min-max``, ``bounded``, ``compressive-hkp``,
     ``min-hkp-load``); ``distribution_options`` holds ``weights``, ``torque_limit`` (default: the
     mechanism file's), ``margin`` and ``fallback``. HKP and loop forces follow the chosen torques.
-    """
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
-    from .distribution import STRATEGIES
 
-    if distribution not in STRATEGIES:
-        raise ValueError(f"unknown distribution {distribution!r}; choose one of {', '.join(STRATEGIES)}")
-    if counterpart and distribution != "min-norm":
-        raise ValueError("the 6RSS counterpart has no redundancy: its torques are unique (distribution='min-norm')")
-    options = dict(distribution_options or {})
-    if distribution in ("bounded", "min-hkp-load") and options.get("torque_limit") is None:
-        options["torque_limit"] = mech.torque_limits
+    ``sanity_factor`` bounds the result (``rapm_pin.sanity``): a torque beyond ``sanity_factor *
+    tau_s`` or an HKP force beyond ``sanity_factor * F_s`` raises ``ImplausibleResultError``
+    naming the sample (``None`` or ``inf``: no bound).
+
+    Raises:
+        OptionError: an unknown method or distribution, bad options, a non-positive chunk size.
+        WorkspaceError: a pose outside the workspace (``ImplausibleResultError``: an absurd result).
+        TrajectoryError: raised when ``traj`` was built.
+    """
+    if not isinstance(mech, Mechanism):
+        raise OptionError(f"mech must be a Mechanism (rapm_pin.load_mechanism), got {type(mech).__name__}")
+    if not isinstance(traj, Trajectory):
+        raise OptionError(f"traj must be a Trajectory (rapm_pin.Trajectory, read_trajectory_csv), got {type(traj).__name__}")
+    check_choice("method", method, METHODS)
+    chunk_size = check_positive_int("chunk_size", chunk_size)
+    sanity_factor = check_sanity_factor(sanity_factor)
+    options = check_distribution(distribution, distribution_options, counterpart=counterpart,
+                                 n_chains=mech.n_chains, mechanism_limits=mech.torque_limits)
     N = traj.n_samples
     if counterpart:
         x, xd, xdd = task_motion_6d(mech, traj)
@@ -108,6 +118,8 @@ def inverse_dynamics(
             raise exc.with_time(traj.t) from None
         if distribution != "min-norm":
             out.update(_distribute(mech, distribution, options, out, x[a:b], xd[a:b], xdd[a:b], traj.t[a:b], a))
+        if sanity_factor is not None:
+            check_sanity(mech, out["tau"], out.get("hkp"), f[a:b], traj.t, sanity_factor, a)
         for k in parts:
             parts[k].append(out.get(k))
         if progress is not None:
@@ -133,6 +145,36 @@ def inverse_dynamics(
         loop_forces=cat("loop"),
         chain_names=mech.chain_names,
         extras=extras,
+    )
+
+
+def check_sanity(mech: Mechanism, tau: np.ndarray, hkp_force: np.ndarray | None, bite_force: np.ndarray,
+                 t: np.ndarray, factor: float = SANITY_FACTOR, sample_offset: int = 0) -> None:
+    """Raise ``ImplausibleResultError`` at the first sample beyond ``factor`` static scales.
+
+    Args:
+        mech: the mechanism (its static scales, ``rapm_pin.sanity.static_scales``).
+        tau: ``(n, 6)`` torques (N*m) of samples ``sample_offset ...``.
+        hkp_force: ``(n, 2)`` HKP normal forces (N), or None (6RSS).
+        bite_force: ``(n, 3)`` bite force (N).
+        t: ``(N,)`` times of the whole trajectory (for the message).
+        factor: the bound, in static scales.
+        sample_offset: index of the first row.
+    """
+    tau_s, F_s = static_scales(mech, bite_force)
+    ratio = np.max(np.abs(tau), axis=1) / tau_s
+    hkp_ratio = np.zeros_like(ratio) if hkp_force is None else np.max(np.abs(hkp_force), axis=1) / F_s
+    bad = (ratio > factor) | (hkp_ratio > factor)
+    if not np.any(bad):
+        return
+    n = int(np.argmax(bad))
+    k = n + sample_offset
+    what = (f"|tau| = {np.max(np.abs(tau[n])):.4g} N*m is {ratio[n]:.3g} times" if ratio[n] > factor else
+            f"|N| = {np.max(np.abs(hkp_force[n])):.4g} N is {hkp_ratio[n]:.3g} times")
+    raise ImplausibleResultError(
+        f"sample {k} (t = {float(t[k]):.6g} s): {what} the static scale (bound {factor:g}, rapm_pin.sanity): "
+        f"look for near-duplicate time stamps, a jump in the path or wrong units "
+        f"(sanity_factor / --sanity-factor raises the bound)", k,
     )
 
 

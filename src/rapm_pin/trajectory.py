@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import TrajectoryError
+from .errors import OptionError, TrajectoryError
+from .validation import MAX_MEDIAN_STEP, check_derivatives, check_sampling
 
 Q_COLUMNS = ("X", "Y", "alpha", "beta")
 QD_COLUMNS = tuple(c + "_d" for c in Q_COLUMNS)
@@ -62,13 +63,8 @@ class Trajectory:
             if not finite.all():
                 n = int(np.argmin(finite))
                 raise TrajectoryError(f"{self.source}: sample {n} (t = {t[n]:.6g} s): {name} is not finite")
-        if N > 1:
-            dt = np.diff(t)
-            if not (dt > 0).all():
-                n = int(np.argmin(dt > 0)) + 1
-                raise TrajectoryError(
-                    f"{self.source}: sample {n}: times must be strictly increasing (t = {t[n]:.9g} s after {t[n - 1]:.9g} s)"
-                )
+        # strictly increasing, no near-duplicate stamp, seconds (validation.check_sampling)
+        check_sampling(self.source, t, check_units=self.check_units)
         if self.check_units:
             _check_units(self.source, arrays)
         for name, a in arrays.items():
@@ -76,7 +72,13 @@ class Trajectory:
 
     @property
     def n_samples(self) -> int:
+        """Number of samples ``N``."""
         return self.t.shape[0]
+
+    @property
+    def sampling(self) -> dict:
+        """Median, smallest and largest time step (s) and whether the steps are irregular."""
+        return check_sampling(self.source, self.t, check_units=False)
 
     def __len__(self) -> int:
         return self.n_samples
@@ -84,13 +86,17 @@ class Trajectory:
     def slice(self, start: int, stop: int) -> "Trajectory":
         return Trajectory(
             self.t[start:stop], self.q[start:stop], self.qd[start:stop], self.qdd[start:stop],
-            self.bite_force[start:stop], source=self.source,
+            self.bite_force[start:stop], source=self.source, check_units=self.check_units,
         )
 
 
 #: Task angles beyond this (rad) look like degrees; positions beyond this (m) like millimetres.
 MAX_ANGLE = 1.0
 MAX_POSITION = 0.1
+#: Rates and accelerations no jaw reaches (the reference chew peaks at 0.012 m/s, 0.55 rad/s,
+#: 0.15 m/s^2, 5.5 rad/s^2): beyond them the input has a jump, near-duplicate times or wrong units.
+MAX_RATE = (2.0, 100.0)  # m/s, rad/s
+MAX_ACCELERATION = (500.0, 1.0e4)  # m/s^2, rad/s^2
 
 
 def _check_units(source: str, a: dict) -> None:
@@ -107,6 +113,18 @@ def _check_units(source: str, a: dict) -> None:
                 f"{source}: sample {n} (t = {a['t'][n]:.6g} s): {name} = {col[n]:.6g} {unit} is beyond "
                 f"+-{limit:g} {unit}: {hint}"
             )
+    for key, bounds, unit in (("qd", MAX_RATE, "/s"), ("qdd", MAX_ACCELERATION, "/s^2")):
+        for j, name in enumerate(Q_COLUMNS):
+            limit, base = (bounds[1], "rad") if j >= 2 else (bounds[0], "m")
+            col = a[key][:, j]
+            bad = np.abs(col) > limit
+            if np.any(bad):
+                n = int(np.argmax(bad))
+                label = name + ("_d" if key == "qd" else "_dd")
+                raise TrajectoryError(
+                    f"{source}: sample {n} (t = {a['t'][n]:.6g} s): {label} = {col[n]:.6g} {base}{unit} is beyond "
+                    f"+-{limit:g} {base}{unit}: a jump in the path, near-duplicate times or wrong units"
+                )
     f = a["bite_force"]
     loaded = np.linalg.norm(f, axis=1) > 1e-9
     if np.count_nonzero(loaded) and np.count_nonzero(f[loaded, 2] > 0) > 0.5 * np.count_nonzero(loaded):
@@ -177,7 +195,8 @@ def reference_trajectory_at(t: np.ndarray) -> Trajectory:
     q = np.column_stack([0.002 * op, Y[0], alpha[0], 0.10 * op])
     qd = np.column_stack([0.002 * op_d, Y[1], alpha[1], 0.10 * op_d])
     qdd = np.column_stack([0.002 * op_dd, Y[2], alpha[2], 0.10 * op_dd])
-    return Trajectory(t, q, qd, qdd, reference_bite_force(t), source="reference chew")
+    # analytic, so any set of times is valid (finite-difference stencils are not a sampling)
+    return Trajectory(t, q, qd, qdd, reference_bite_force(t), source="reference chew", check_units=False)
 
 
 # ---------------------------------------------------------------------------------------
@@ -195,15 +214,32 @@ def spline_derivatives(t: np.ndarray, y: np.ndarray, smoothing: float | None = 0
     """
     from scipy.interpolate import make_interp_spline, make_smoothing_spline
 
+    smoothing = check_smoothing(smoothing)
     if smoothing == 0.0:
         spl = make_interp_spline(t, y, k=5, axis=0)
         return spl(t), spl.derivative(1)(t), spl.derivative(2)(t)
-    cols = [make_smoothing_spline(t, y[:, j], lam=smoothing) for j in range(y.shape[1])]
+    try:
+        cols = [make_smoothing_spline(t, y[:, j], lam=smoothing) for j in range(y.shape[1])]
+    except ValueError as exc:  # scipy: too few points, ill-conditioned penalty
+        raise TrajectoryError(f"smoothing spline (lam = {smoothing}): {exc}") from None
     return (
         np.column_stack([c(t) for c in cols]),
         np.column_stack([c.derivative(1)(t) for c in cols]),
         np.column_stack([c.derivative(2)(t) for c in cols]),
     )
+
+
+def check_smoothing(smoothing) -> float | None:
+    """``None`` (GCV) or a finite penalty >= 0, else ``OptionError``."""
+    if smoothing is None:
+        return None
+    try:
+        value = float(smoothing)
+    except (TypeError, ValueError):
+        raise OptionError(f"smoothing must be None ('gcv') or a finite number >= 0, got {smoothing!r}") from None
+    if not (math.isfinite(value) and value >= 0.0):
+        raise OptionError(f"smoothing must be None ('gcv') or a finite number >= 0, got {smoothing!r}")
+    return value
 
 
 def trajectory_from_samples(
@@ -212,12 +248,18 @@ def trajectory_from_samples(
     """Trajectory from sampled poses only; velocities and accelerations by ``spline_derivatives``."""
     t = np.asarray(t, dtype=float)
     q = np.asarray(q, dtype=float)
+    smoothing = check_smoothing(smoothing)
+    if t.ndim != 1:
+        raise TrajectoryError(f"{source}: t must have shape (N,), got {t.shape}")
     if t.shape[0] < MIN_SAMPLES:
         raise TrajectoryError(
             f"{source}: {t.shape[0]} samples are too few to estimate derivatives (need at least {MIN_SAMPLES})"
         )
     Trajectory(t, q, np.zeros_like(q), np.zeros_like(q), bite_force, source=source)  # validate before fitting
-    q_fit, qd, qdd = spline_derivatives(t, q, smoothing)
+    try:
+        q_fit, qd, qdd = spline_derivatives(t, q, smoothing)
+    except TrajectoryError as exc:
+        raise TrajectoryError(f"{source}: {exc}") from None
     if smoothing == 0.0:
         q_fit = q
     return Trajectory(t, q_fit, qd, qdd, bite_force, source=source)
@@ -229,7 +271,7 @@ def trajectory_from_samples(
 def _read_csv_columns(path: Path, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]):
     source = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a BOM (Excel "CSV UTF-8") is not data
     except OSError as exc:
         raise TrajectoryError(f"{source}: cannot read file ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
@@ -281,12 +323,7 @@ def _read_csv_columns(path: Path, required: tuple[str, ...], optional_groups: di
 
 
 def _check_times(source: str, t: np.ndarray, line_numbers: list[int]) -> None:
-    dt = np.diff(t)
-    if np.any(dt <= 0):
-        n = int(np.argmax(dt <= 0)) + 1
-        raise TrajectoryError(
-            f"{source}: line {line_numbers[n]}: column 't': times must be strictly increasing ({t[n]:.9g} s after {t[n - 1]:.9g} s)"
-        )
+    check_sampling(source, t, max_median_step=MAX_MEDIAN_STEP, where=lambda n: f"line {line_numbers[n]}: column 't'")
 
 
 def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> Trajectory:
@@ -312,7 +349,9 @@ def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> T
     if present["velocity"]:
         qd = np.column_stack([cols[c] for c in QD_COLUMNS])
         qdd = np.column_stack([cols[c] for c in QDD_COLUMNS])
-        return Trajectory(t, q, qd, qdd, f, source=source)
+        traj = Trajectory(t, q, qd, qdd, f, source=source)
+        check_derivatives(source, t, q, qd, qdd, Q_COLUMNS)
+        return traj
     return trajectory_from_samples(t, q, f, smoothing=smoothing, source=source)
 
 
@@ -362,8 +401,16 @@ def incisor_to_task(mech, t, incisor, bite_force=None, *, q0=None, tol: float = 
 
     t = np.asarray(t, dtype=float)
     incisor = np.asarray(incisor, dtype=float)
+    if t.ndim != 1:
+        raise TrajectoryError(f"{source}: t must have shape (N,), got {t.shape}")
     if incisor.ndim != 2 or incisor.shape[1] != 3 or incisor.shape[0] != t.shape[0]:
         raise TrajectoryError(f"{source}: incisor path must have shape ({t.shape[0]}, 3), got {incisor.shape}")
+    for name, a in (("t", t[:, None]), ("incisor path", incisor)):
+        finite = np.isfinite(a).all(axis=1)
+        if not finite.all():
+            n = int(np.argmin(finite))
+            raise TrajectoryError(f"{source}: sample {n}: {name} is not finite")
+    check_sampling(source, t)
     r = mech.end_effector.incisor
     q = np.zeros((t.shape[0], 4))
     qk = np.zeros(4) if q0 is None else np.asarray(q0, dtype=float).copy()
@@ -375,8 +422,47 @@ def incisor_to_task(mech, t, incisor, bite_force=None, *, q0=None, tol: float = 
                 break
             qk = qk + np.linalg.pinv(point_jacobian(m, r)[0]) @ err
         else:
+            _check_incisor_workspace(mech, t, q[:k], source)
             raise TrajectoryError(
                 f"{source}: sample {k} (t = {t[k]:.6g} s): incisor point unreachable (residual {np.max(np.abs(err)):.3e} m)"
             )
         q[k] = qk
+    # the first pose the cranks cannot reach is the error, before any units hint on q
+    _check_incisor_workspace(mech, t, q, source)
     return trajectory_from_samples(t, q, bite_force, smoothing=0.0, source=source)
+
+
+def first_workspace_error(mech, q):
+    """The ``WorkspaceError`` of the earliest pose of ``q (N, 4)`` outside the workspace, or None.
+
+    ``kinematics.chain_kinematics`` runs its checks one kind after the other over all samples;
+    repeating them on the samples before the reported one finds the earliest of any kind.
+    """
+    from .errors import WorkspaceError
+    from .kinematics import chain_kinematics, ee_motion
+
+    q = np.asarray(q, dtype=float)
+    found = None
+    while len(q):
+        try:
+            chain_kinematics(mech, ee_motion(mech, q), check=True)
+            return found
+        except WorkspaceError as exc:
+            if exc.sample is None:
+                return exc
+            found, q = exc, q[: exc.sample]
+    return found
+
+
+def check_workspace(mech, q, t, source: str) -> None:
+    """Raise the ``WorkspaceError`` of the first pose outside the workspace, with ``source`` and the time."""
+    from .errors import WorkspaceError
+
+    err = first_workspace_error(mech, q)
+    if err is not None:
+        err = err.with_time(t)
+        raise WorkspaceError(f"{source}: {err}", err.sample)
+
+
+def _check_incisor_workspace(mech, t, q, source: str) -> None:
+    check_workspace(mech, q, t, source)

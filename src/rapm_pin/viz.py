@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -112,6 +113,43 @@ class RapmViewer:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def start_detached_server(timeout: float = 30.0):
+    """A meshcat server in its own session that outlives this process (``rapm view --no-wait``).
+
+    Its output goes to an unlinked temporary file (so no pipe breaks when we exit).
+
+    Returns:
+        ``(proc, zmq_url, web_url)``; stop the server with ``proc.terminate()`` or ``kill pid``.
+
+    Raises:
+        RuntimeError: the server did not report its URLs within ``timeout`` seconds.
+    """
+    import os
+    import re
+    import subprocess
+    import sys
+    import tempfile
+    import time
+
+    log = tempfile.NamedTemporaryFile(prefix="rapm-meshcat-", suffix=".log", delete=False)
+    try:
+        proc = subprocess.Popen([sys.executable, "-u", "-m", "meshcat.servers.zmqserver"], stdin=subprocess.DEVNULL,
+                                stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        deadline = time.monotonic() + timeout
+        while True:
+            text = Path(log.name).read_text(errors="replace")
+            zmq, web = re.search(r"zmq_url=(\S+)", text), re.search(r"web_url=(\S+)", text)
+            if zmq and web:
+                return proc, zmq.group(1), web.group(1)
+            if proc.poll() is not None or time.monotonic() > deadline:
+                proc.kill()
+                raise RuntimeError(f"the meshcat server did not start: {text.strip()[-300:]}")
+            time.sleep(0.05)
+    finally:
+        log.close()
+        os.unlink(log.name)
 
 
 def _translation(p) -> np.ndarray:
