@@ -210,7 +210,8 @@ def test_methods_agree_on_random_mechanisms(mech, traj):
 def _corrupt(draw, text: str) -> str:
     lines = text.splitlines()
     for _ in range(draw(st.integers(1, 3))):
-        kind = draw(st.sampled_from(["delete", "number", "truncate", "duplicate", "garbage", "swap"]))
+        kind = draw(st.sampled_from(["delete", "number", "truncate", "duplicate", "garbage", "swap", "rename",
+                                     "bom", "time"]))
         i = draw(st.integers(0, len(lines) - 1))
         if kind == "delete":
             del lines[i]
@@ -225,6 +226,18 @@ def _corrupt(draw, text: str) -> str:
             lines.insert(i, lines[i])
         elif kind == "garbage":
             lines[i] = draw(st.text(max_size=20))
+        elif kind == "rename":  # a mistyped key or column name
+            import re
+
+            lines[i] = re.sub(r"[A-Za-z_]+", lambda m: m.group(0)[:-1] + "q", lines[i], count=1)
+        elif kind == "bom":
+            lines[0] = "\ufeff" + lines[0]
+        elif kind == "time":  # a near-duplicate or shifted first field (time stamp in a CSV)
+            head, sep, rest = lines[i].partition(",")
+            try:
+                lines[i] = repr(float(head) * draw(st.sampled_from([1.0 + 1e-12, 1e3, 0.5, -1.0]))) + sep + rest
+            except ValueError:
+                pass
         else:
             j = draw(st.integers(0, len(lines) - 1))
             lines[i], lines[j] = lines[j], lines[i]

@@ -449,3 +449,28 @@ def test_18_solve_runs_only_the_asked_method(tmp_path, capsys, traj, monkeypatch
 
 def test_reference_model_is_unchanged_by_the_new_key_checks():
     assert sorted(tomllib.loads(REFERENCE_TEXT)) == ["chain", "end_effector", "gravity", "hkp"]
+
+
+def test_irregular_sampling_is_flagged(tmp_path, capsys, traj):
+    sub = traj.slice(500, 560)
+    t = sub.t.copy()
+    t[30:] += 0.0005  # one step of 1.5 ms among 1 ms steps
+    p = write_csv(tmp_path / "irr.csv", rp.Trajectory(t=t, q=sub.q, qd=sub.qd, qdd=sub.qdd, check_units=False),
+                  derivatives=False)
+    with pytest.warns(rp.IrregularSamplingWarning, match=r"irregular sampling: steps from 0\.001 s to 0\.0015 s"):
+        rp.read_trajectory_csv(p)
+    code, _, err = rapm(capsys, "solve", "--trajectory", p, "--out", tmp_path / "o", "-q")
+    assert code == 0
+    assert err.strip() == f"rapm solve: warning: {p}: irregular sampling: steps from 0.001 s to 0.0015 s (median 0.001 s)"
+    sampling = json.loads((tmp_path / "o" / "summary.json").read_text())["settings"]["sampling"]
+    assert sampling["irregular"] is True and sampling["max_step_s"] == pytest.approx(0.0015)
+
+
+def test_urdf_comment_is_safe_for_any_file_name(tmp_path):
+    import xml.dom.minidom
+
+    from rapm_pin.urdf import urdf_string
+
+    f = tmp_path / "a--b<c>.toml"
+    f.write_text(REFERENCE_TEXT)
+    xml.dom.minidom.parseString(urdf_string(rp.load_mechanism(f)))

@@ -71,17 +71,22 @@ def _load_trajectory(args, mech):
     smoothing = getattr(args, "smoothing", 0.0)
     if traj_path and incisor:
         raise RapmError("give either --trajectory or --incisor, not both")
-    if incisor:
-        t, p, f = read_incisor_csv(incisor)
-        traj = incisor_to_task(mech, t, p, f, source=str(incisor))
-    elif traj_path:
-        traj = read_trajectory_csv(traj_path, smoothing=smoothing)
-    else:
+    if not (incisor or traj_path):
         return reference_trajectory()
-    sampling = traj.sampling
-    if sampling["irregular"]:
-        _warn(args, f"{traj.source}: irregular sampling: steps from {sampling['min_step_s']:.6g} s to "
-                    f"{sampling['max_step_s']:.6g} s (median {sampling['median_step_s']:.6g} s)")
+    import warnings
+
+    from .errors import IrregularSamplingWarning
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", IrregularSamplingWarning)
+        if incisor:
+            t, p, f = read_incisor_csv(incisor)
+            traj = incisor_to_task(mech, t, p, f, source=str(incisor))
+        else:
+            traj = read_trajectory_csv(traj_path, smoothing=smoothing)
+    for w in caught:
+        if issubclass(w.category, IrregularSamplingWarning):
+            _warn(args, str(w.message))
     return traj
 
 
@@ -147,7 +152,8 @@ def cmd_solve(args) -> int:
                         trajectory=str(args.trajectory or args.incisor or "reference"), smoothing=args.smoothing,
                         check_methods=sorted(checks), allow_near_singular=args.allow_near_singular,
                         near_singular_warnings=near_singular, distribution=args.distribution,
-                        distribution_options=_plain(options), sanity_factor=args.sanity_factor,
+                        distribution_options=_plain(options),
+                        sanity_factor=None if np.isinf(args.sanity_factor) else args.sanity_factor,
                         sampling=traj.sampling,
                         infeasible_samples=(np.nonzero(sol.extras["infeasible"])[0].tolist()
                                             if "infeasible" in sol.extras else []))

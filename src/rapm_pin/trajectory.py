@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import OptionError, TrajectoryError
-from .validation import MAX_MEDIAN_STEP, check_derivatives, check_sampling
+from .validation import MAX_MEDIAN_STEP, check_derivatives, check_sampling, warn_irregular
 
 Q_COLUMNS = ("X", "Y", "alpha", "beta")
 QD_COLUMNS = tuple(c + "_d" for c in Q_COLUMNS)
@@ -323,7 +323,11 @@ def _read_csv_columns(path: Path, required: tuple[str, ...], optional_groups: di
 
 
 def _check_times(source: str, t: np.ndarray, line_numbers: list[int]) -> None:
-    check_sampling(source, t, max_median_step=MAX_MEDIAN_STEP, where=lambda n: f"line {line_numbers[n]}: column 't'")
+    """The sampling rules of ``validation.check_sampling`` with file line numbers; irregular
+    steps give an ``IrregularSamplingWarning``."""
+    sampling = check_sampling(source, t, max_median_step=MAX_MEDIAN_STEP,
+                              where=lambda n: f"line {line_numbers[n]}: column 't'")
+    warn_irregular(source, sampling)
 
 
 def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> Trajectory:

@@ -102,7 +102,7 @@ def warn_irregular(source: str, sampling: dict) -> None:
         warnings.warn(
             f"{source}: irregular sampling: steps from {sampling['min_step_s']:.6g} s to "
             f"{sampling['max_step_s']:.6g} s (median {sampling['median_step_s']:.6g} s)",
-            IrregularSamplingWarning, stacklevel=3,
+            IrregularSamplingWarning, stacklevel=4,
         )
 
 
