@@ -1,5 +1,7 @@
-"""Output directories: exclusive claim, manifest, --force rules, rollback, signals (issue 14,
-defects 4, 5, 11) and atomic files."""
+"""Output directories: exclusive claim, manifest, --force rules, rollback, signals.
+
+Issue 14, defects 4, 5 and 11, and atomic files.
+"""
 
 import json
 import os
@@ -57,14 +59,20 @@ def test_force_removes_only_listed_files(tmp_path):
     with OutputRun(out, force=True) as run:
         assert (out / "old.csv").exists()  # nothing removed before the new results are ready
         run.clear()
-        assert sorted(os.listdir(out)) == [LOCK_NAME]  # manifest, files and the emptied subdirectory
+        assert sorted(os.listdir(out)) == [
+            LOCK_NAME
+        ]  # manifest, files and the emptied subdirectory
         atomic_write_text(out / "new.csv", "2")
         run.finish()
     assert sorted(os.listdir(out)) == sorted([MANIFEST_NAME, "new.csv"])
     (out / "notes.txt").write_text("mine")
-    with pytest.raises(rp.OutputDirError, match=r"files that its manifest\.json does not list, e\.g\. 'notes\.txt'"):
+    with pytest.raises(
+        rp.OutputDirError, match=r"files that its manifest\.json does not list, e\.g\. 'notes\.txt'"
+    ):
         OutputRun(out, force=True).claim()
-    assert sorted(os.listdir(out)) == sorted([MANIFEST_NAME, "new.csv", "notes.txt"])  # refused: untouched, no lock
+    assert sorted(os.listdir(out)) == sorted(
+        [MANIFEST_NAME, "new.csv", "notes.txt"]
+    )  # refused: untouched, no lock
 
 
 def test_failure_before_clear_keeps_the_previous_run(tmp_path):
@@ -90,7 +98,9 @@ def test_live_and_stale_locks(tmp_path):
     dead.wait()
     (out / LOCK_NAME).write_text(f"{dead.pid} solve\n")
     (out / "torques.csv").write_text("partial")
-    with pytest.raises(rp.OutputDirError, match=r"left by an interrupted rapm run .* use --force-all"):
+    with pytest.raises(
+        rp.OutputDirError, match=r"left by an interrupted rapm run .* use --force-all"
+    ):
         OutputRun(out, force=True).claim()
     with OutputRun(out, force_all=True) as run:
         run.clear()
@@ -115,14 +125,23 @@ def test_atomic_write_leaves_nothing_on_an_interrupt(tmp_path):
 # ---------------------------------------------------------------------------------------
 def test_4_concurrent_runs_exactly_one_succeeds(tmp_path, chew_csv):
     out = tmp_path / "shared"
-    procs = [subprocess.Popen([RAPM, "solve", "--trajectory", str(chew_csv), "--out", str(out), "-q"],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(3)]
+    procs = [
+        subprocess.Popen(
+            [RAPM, "solve", "--trajectory", str(chew_csv), "--out", str(out), "-q"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(3)
+    ]
     results = [(p.wait(timeout=300), p.stderr.read()) for p in procs]
     codes = sorted(code for code, _ in results)
     assert codes == [0, 2, 2], results
     for code, err in results:
         if code == 2:
-            assert err.startswith(f"rapm solve: error: {out}: ") and len(err.strip().splitlines()) == 1
+            assert (
+                err.startswith(f"rapm solve: error: {out}: ") and len(err.strip().splitlines()) == 1
+            )
             assert "in use by another rapm run" in err or "output directory is not empty" in err
     assert read_manifest(out)["complete"] and not (out / LOCK_NAME).exists()
 
@@ -136,8 +155,12 @@ def test_5_signal_during_a_run_cleans_up(tmp_path, traj, sig, status):
     p = tmp_path / "long.csv"
     p.write_text(trajectory_csv_text(long))
     out = tmp_path / "out"
-    proc = subprocess.Popen([RAPM, "solve", "--trajectory", str(p), "--out", str(out), "--method", "lagrange"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [RAPM, "solve", "--trajectory", str(p), "--out", str(out), "--method", "lagrange"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     deadline = time.monotonic() + 120
     while not (out / LOCK_NAME).exists() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -146,7 +169,9 @@ def test_5_signal_during_a_run_cleans_up(tmp_path, traj, sig, status):
     proc.send_signal(sig)
     assert proc.wait(timeout=120) == status
     assert proc.stderr.read().strip().splitlines()[-1] in ("rapm: terminated", "rapm: interrupted")
-    assert not out.exists()  # created by the run, removed with it: no lock, no .tmp, no partial table
+    assert (
+        not out.exists()
+    )  # created by the run, removed with it: no lock, no .tmp, no partial table
 
 
 # ---------------------------------------------------------------------------------------
@@ -169,7 +194,9 @@ def _alive(pid: int) -> bool:
 
 
 def test_11_view_sigterm_stops_the_server(tmp_path):
-    proc = subprocess.Popen([RAPM, "view", "--fps", "5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [RAPM, "view", "--fps", "5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     line = ""
     deadline = time.monotonic() + 120
     while "press Ctrl-C" not in line and time.monotonic() < deadline:
@@ -186,6 +213,11 @@ def test_11_view_sigterm_stops_the_server(tmp_path):
 
 
 def test_summary_and_manifest_are_strict_json(tmp_path, chew_csv):
-    assert cli.main(["solve", "--trajectory", str(chew_csv), "--out", str(tmp_path / "o"), "-q"]) == 0
+    assert (
+        cli.main(["solve", "--trajectory", str(chew_csv), "--out", str(tmp_path / "o"), "-q"]) == 0
+    )
     for name in ("summary.json", MANIFEST_NAME):
-        json.loads((tmp_path / "o" / name).read_text(), parse_constant=lambda c: pytest.fail(f"{name}: {c}"))
+        json.loads(
+            (tmp_path / "o" / name).read_text(),
+            parse_constant=lambda c: pytest.fail(f"{name}: {c}"),
+        )

@@ -1,5 +1,8 @@
-"""One test per defect of the second reliability pass (issue 14), each from a generated input:
-the exact exit status, a one-line message naming the problem, and the files left behind."""
+"""One test per defect of the second reliability pass (issue 14).
+
+Each starts from a generated input and asserts the exact exit status, a one-line message naming
+the problem, and the files left behind.
+"""
 
 import json
 import os
@@ -49,12 +52,18 @@ def test_1_near_duplicate_time_stamp_is_refused(tmp_path, capsys, traj, gap):
     sub = traj.slice(0, 200)
     t = sub.t.copy()
     t[100] = t[99] + gap
-    bad = rp.Trajectory(t=t, q=sub.q, qd=sub.qd, qdd=sub.qdd, bite_force=sub.bite_force, check_units=False)
+    bad = rp.Trajectory(
+        t=t, q=sub.q, qd=sub.qd, qdd=sub.qdd, bite_force=sub.bite_force, check_units=False
+    )
     p = write_csv(tmp_path / "dup.csv", bad, derivatives=False)
     code, _, err = rapm(capsys, "solve", "--trajectory", p, "--out", tmp_path / "out", "-q")
     assert code == 2
     line = one_line_error(err, "solve")
-    assert f"{p}: line 102: column 't': time step {gap:.3g} s after t = 0.099 s is shorter than 0.25 of the median" in line
+    assert (
+        f"{p}: line 102: column 't': time step {gap:.3g} s after t = 0.099 s"
+        f" is shorter than 0.25 of the median"
+        in line
+    )
     assert not (tmp_path / "out").exists()
 
 
@@ -67,7 +76,10 @@ def test_1_jump_in_the_incisor_path_is_refused(tmp_path, capsys, mech, traj):
     code, _, err = rapm(capsys, "solve", "--incisor", p, "--out", tmp_path / "out", "-q")
     assert code == 2
     line = one_line_error(err, "solve")
-    assert "a jump in the path, near-duplicate times or wrong units" in line or "no real crank solution" in line
+    assert (
+        "a jump in the path, near-duplicate times or wrong units" in line
+        or "no real crank solution" in line
+    )
     assert not (tmp_path / "out").exists()
 
 
@@ -76,9 +88,14 @@ def test_1_sanity_bound_names_the_sample(mech, traj):
     sub = traj.slice(0, 50)
     qdd = sub.qdd.copy()
     qdd[30] = [1e5, 1e5, 1e6, 1e6]  # m/s^2, rad/s^2
-    bad = rp.Trajectory(t=sub.t, q=sub.q, qd=sub.qd, qdd=qdd, bite_force=sub.bite_force, check_units=False)
-    with pytest.raises(rp.ImplausibleResultError, match=r"^sample 30 \(t = 0\.03 s\): \|tau\| = .* N\*m is .* times "
-                                                        r"the static scale \(bound 1000") as e:
+    bad = rp.Trajectory(
+        t=sub.t, q=sub.q, qd=sub.qd, qdd=qdd, bite_force=sub.bite_force, check_units=False
+    )
+    with pytest.raises(
+        rp.ImplausibleResultError,
+        match=r"^sample 30 \(t = 0\.03 s\): \|tau\| = .* N\*m is .* times "
+        r"the static scale \(bound 1000",
+    ) as e:
         rp.inverse_dynamics(mech, bad)
     assert e.value.sample == 30 and isinstance(e.value, rp.WorkspaceError)
     sol = rp.inverse_dynamics(mech, bad, sanity_factor=None)  # overridable
@@ -86,7 +103,9 @@ def test_1_sanity_bound_names_the_sample(mech, traj):
 
     tau_s, _ = static_scales(mech, bad.bite_force)
     assert np.max(np.abs(sol.tau[30])) > 1e3 * tau_s[30]
-    assert np.max(np.abs(sol.tau[:30]) / tau_s[:30, None]) < 1.0  # the unchanged samples are ordinary
+    assert (
+        np.max(np.abs(sol.tau[:30]) / tau_s[:30, None]) < 1.0
+    )  # the unchanged samples are ordinary
 
 
 # ---------------------------------------------------------------------------------------
@@ -99,12 +118,28 @@ def test_2_force_replaces_exactly_the_previous_run(tmp_path, capsys, traj):
     first = json.loads((out / "manifest.json").read_text())
     assert "hkp_forces.csv" in first["files"]
     p2 = write_csv(tmp_path / "short.csv", traj.slice(500, 506))
-    assert rapm(capsys, "solve", "--trajectory", p2, "--counterpart", "--format", "csv", "--out", out, "--force",
-                "-q")[0] == 0
+    assert (
+        rapm(
+            capsys,
+            "solve",
+            "--trajectory",
+            p2,
+            "--counterpart",
+            "--format",
+            "csv",
+            "--out",
+            out,
+            "--force",
+            "-q",
+        )[0]
+        == 0
+    )
     manifest = json.loads((out / "manifest.json").read_text())
     present = sorted(f.name for f in out.iterdir())
     assert present == sorted([*manifest["files"], "manifest.json"])
-    assert "hkp_forces.csv" not in present and "results.npz" not in present  # the RAPM run's files are gone
+    assert (
+        "hkp_forces.csv" not in present and "results.npz" not in present
+    )  # the RAPM run's files are gone
     assert json.loads((out / "summary.json").read_text())["mechanism_type"] == "6RSS"
     assert np.loadtxt(out / "torques.csv", delimiter=",", skiprows=1).shape == (6, 7)
     for name, entry in manifest["files"].items():
@@ -117,16 +152,31 @@ def test_2_force_replaces_exactly_the_previous_run(tmp_path, capsys, traj):
 # ---------------------------------------------------------------------------------------
 # 3. bad options: status 2 and one line, never a traceback
 # ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("args, message", [
-    (("solve", "--weights", "1,2,3"), "weights must be 6 positive numbers (one per chain), got [1.0, 2.0, 3.0]"),
-    (("solve", "--weights", "1,-1,1,1,1,1"), "weights must be 6 positive numbers"),
-    (("solve", "--distribution", "bounded"), "bounded needs torque limits: --torque-limit"),
-    (("solve", "--torque-limit", "1,1,1"), "torque_limit must be one value or 6 (one per chain, N*m), got [1.0, 1.0, 1.0]"),
-    (("solve", "--torque-limit", "0"), "torque_limit must be positive (N*m), got [0.0]"),
-    (("solve", "--counterpart", "--distribution", "min-max"), "the 6RSS counterpart has no redundancy"),
-    (("compare", "--distributions", "--torque-limit", "1,1"), "torque_limit must be one value or 6"),
-    (("compare", "--distributions", "--weights", "1,2"), "weights must be 6 positive numbers"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (
+            ("solve", "--weights", "1,2,3"),
+            "weights must be 6 positive numbers (one per chain), got [1.0, 2.0, 3.0]",
+        ),
+        (("solve", "--weights", "1,-1,1,1,1,1"), "weights must be 6 positive numbers"),
+        (("solve", "--distribution", "bounded"), "bounded needs torque limits: --torque-limit"),
+        (
+            ("solve", "--torque-limit", "1,1,1"),
+            "torque_limit must be one value or 6 (one per chain, N*m), got [1.0, 1.0, 1.0]",
+        ),
+        (("solve", "--torque-limit", "0"), "torque_limit must be positive (N*m), got [0.0]"),
+        (
+            ("solve", "--counterpart", "--distribution", "min-max"),
+            "the 6RSS counterpart has no redundancy",
+        ),
+        (
+            ("compare", "--distributions", "--torque-limit", "1,1"),
+            "torque_limit must be one value or 6",
+        ),
+        (("compare", "--distributions", "--weights", "1,2"), "weights must be 6 positive numbers"),
+    ],
+)
 def test_3_bad_options_are_one_line_errors(tmp_path, capsys, mech, args, message):
     assert mech.torque_limits is None  # the packaged model has none: bounded needs --torque-limit
     code, _, err = rapm(capsys, *args, "--out", tmp_path / "out", "-q")
@@ -135,8 +185,15 @@ def test_3_bad_options_are_one_line_errors(tmp_path, capsys, mech, args, message
     assert not (tmp_path / "out").exists()
 
 
-@pytest.mark.parametrize("args", [("--smoothing", "inf"), ("--smoothing", "-1"), ("--margin", "nan"),
-                                  ("--torque-limit", "1,nan")])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("--smoothing", "inf"),
+        ("--smoothing", "-1"),
+        ("--margin", "nan"),
+        ("--torque-limit", "1,nan"),
+    ],
+)
 def test_3_14_non_finite_option_values_are_refused_by_the_parser(tmp_path, capsys, args):
     code, _, err = rapm(capsys, "solve", *args, "--out", tmp_path / "out")
     assert code == 2
@@ -148,7 +205,9 @@ def test_3_14_non_finite_option_values_are_refused_by_the_parser(tmp_path, capsy
 # 5. interrupted runs leave nothing that looks finished
 # ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("signal_exc, status", [(KeyboardInterrupt, 130), (cli.Terminated, 143)])
-def test_5_interrupt_while_writing_rolls_back(tmp_path, capsys, traj, monkeypatch, signal_exc, status):
+def test_5_interrupt_while_writing_rolls_back(
+    tmp_path, capsys, traj, monkeypatch, signal_exc, status
+):
     from rapm_pin import plots
 
     p = write_csv(tmp_path / "chew.csv", traj.slice(500, 540))
@@ -159,12 +218,18 @@ def test_5_interrupt_while_writing_rolls_back(tmp_path, capsys, traj, monkeypatc
     def interrupted(*a, **k):
         raise signal_exc()
 
-    monkeypatch.setattr(plots, "plot_pose", interrupted)  # after the tables and summary.json are written
+    monkeypatch.setattr(
+        plots, "plot_pose", interrupted
+    )  # after the tables and summary.json are written
     code, _, err = rapm(capsys, "solve", "--trajectory", p, "--out", out, "--force", "-q")
     assert code == status and err.strip() in ("rapm: interrupted", "rapm: terminated")
-    assert sorted(os.listdir(out)) == []  # neither the old run nor a partial new one, no temporary file
+    assert (
+        sorted(os.listdir(out)) == []
+    )  # neither the old run nor a partial new one, no temporary file
     monkeypatch.undo()
-    assert rapm(capsys, "solve", "--trajectory", p, "--out", out, "-q")[0] == 0  # the directory is usable again
+    assert (
+        rapm(capsys, "solve", "--trajectory", p, "--out", out, "-q")[0] == 0
+    )  # the directory is usable again
     assert sorted(f.name for f in out.iterdir()) == sorted(old)
     monkeypatch.setattr(plots, "plot_pose", interrupted)
     assert rapm(capsys, "solve", "--trajectory", p, "--out", tmp_path / "fresh", "-q")[0] == status
@@ -181,16 +246,29 @@ def test_6_unsafe_chain_names_are_refused(tmp_path, capsys, name):
     code, _, err = rapm(capsys, "check", f)
     assert code == 2
     assert one_line_error(err, "check").startswith(
-        f"rapm check: error: {f}: chain[0].name: {name!r} is not a safe name (a letter, then letters, digits")
+        f"rapm check: error: {f}: chain[0].name: {name!r}"
+        f" is not a safe name (a letter, then letters, digits"
+    )
 
 
-@pytest.mark.parametrize("edit, message", [
-    (('crank_mass = 0.020', 'crank_mass = 0.020\ntorque_limt = 0.5'),
-     "chain[0].torque_limt: unknown key (did you mean 'torque_limit'?)"),
-    (("mass = 0.30", "mass = 0.30\nmas = 3.0"), "end_effector.mas: unknown key (did you mean 'mass'?)"),
-    (("gravity =", 'units = "mm"\ngravity ='), "units: unknown key; accepted: gravity, hkp, end_effector, chain"),
-    (("p1 = -1.1", "p1 = -1.1\np_2 = 0"), "hkp.p_2: unknown key (did you mean 'p2'?)"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (
+            ("crank_mass = 0.020", "crank_mass = 0.020\ntorque_limt = 0.5"),
+            "chain[0].torque_limt: unknown key (did you mean 'torque_limit'?)",
+        ),
+        (
+            ("mass = 0.30", "mass = 0.30\nmas = 3.0"),
+            "end_effector.mas: unknown key (did you mean 'mass'?)",
+        ),
+        (
+            ("gravity =", 'units = "mm"\ngravity ='),
+            "units: unknown key; accepted: gravity, hkp, end_effector, chain",
+        ),
+        (("p1 = -1.1", "p1 = -1.1\np_2 = 0"), "hkp.p_2: unknown key (did you mean 'p2'?)"),
+    ],
+)
 def test_9_unknown_keys_are_errors_with_a_hint(tmp_path, capsys, edit, message):
     f = tmp_path / "m.toml"
     f.write_text(REFERENCE_TEXT.replace(*edit, 1))
@@ -218,19 +296,33 @@ def _with(traj, **changes):
     return rp.Trajectory(**(fields | changes), check_units=False)
 
 
-@pytest.mark.parametrize("case, message", [
-    ("degrees", r"column '(alpha|beta)_d': rates do not match the positions '(alpha|beta)' \(integral off by .* "
-                r"tolerance 5 %\) \(degrees per second\? give radians and seconds\)"),
-    ("zeros", r"column '\w+_d': rates do not match the positions '\w+' .* \(all zero\)"),
-    ("accelerations", r"column 'beta_dd': accelerations do not match the positions 'beta_d'"),
-    ("milliseconds", r"median time step 1 s is longer than 0\.05 s: times look like milliseconds; give seconds"),
-])
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        (
+            "degrees",
+            r"column '(alpha|beta)_d': rates do not match the positions '(alpha|beta)'"
+            r" \(integral off by .* "
+            r"tolerance 5 %\) \(degrees per second\? give radians and seconds\)",
+        ),
+        ("zeros", r"column '\w+_d': rates do not match the positions '\w+' .* \(all zero\)"),
+        ("accelerations", r"column 'beta_dd': accelerations do not match the positions 'beta_d'"),
+        (
+            "milliseconds",
+            r"median time step 1 s is longer than 0\.05 s:"
+            r" times look like milliseconds; give seconds",
+        ),
+    ],
+)
 def test_7_derivative_columns_and_time_units_are_checked(tmp_path, capsys, traj, case, message):
     sub = traj.slice(500, 700)
     qd, qdd = sub.qd.copy(), sub.qdd.copy()
     if case == "degrees":
-        bad = _with(sub, qd=np.column_stack([qd[:, :2], np.degrees(qd[:, 2:])]),
-                    qdd=np.column_stack([qdd[:, :2], np.degrees(qdd[:, 2:])]))
+        bad = _with(
+            sub,
+            qd=np.column_stack([qd[:, :2], np.degrees(qd[:, 2:])]),
+            qdd=np.column_stack([qdd[:, :2], np.degrees(qdd[:, 2:])]),
+        )
     elif case == "zeros":
         bad = _with(sub, qd=0 * qd, qdd=0 * qdd)
     elif case == "accelerations":
@@ -251,18 +343,33 @@ def test_7_derivative_columns_and_time_units_are_checked(tmp_path, capsys, traj,
 # ---------------------------------------------------------------------------------------
 # 8. animate / view validate
 # ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("case, message", [
-    ("forward", r"far\.csv: sample (\d+) \(t = [\d.]+ s\): left condyle at X = .* is outside hkp\.x_range"),
-    ("backward", r"far\.csv: sample (\d+) \(t = [\d.]+ s\): (left|right) condyle at X = .* is outside hkp\.x_range"),
-])
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        (
+            "forward",
+            r"far\.csv: sample (\d+) \(t = [\d.]+ s\):"
+            r" left condyle at X = .* is outside hkp\.x_range",
+        ),
+        (
+            "backward",
+            r"far\.csv: sample (\d+) \(t = [\d.]+ s\):"
+            r" (left|right) condyle at X = .* is outside hkp\.x_range",
+        ),
+    ],
+)
 @pytest.mark.parametrize("command", ["animate", "view"])
-def test_8_animate_and_view_check_the_workspace(tmp_path, capsys, mech, traj, case, message, command):
+def test_8_animate_and_view_check_the_workspace(
+    tmp_path, capsys, mech, traj, case, message, command
+):
     import re
 
     sub = traj.slice(500, 900)
     u = np.linspace(0.0, 1.0, sub.n_samples)
     q = sub.q.copy()
-    q[:, 0] += (0.05 if case == "forward" else -0.004) * (10 * u**3 - 15 * u**4 + 6 * u**5)  # leaves smoothly
+    q[:, 0] += (0.05 if case == "forward" else -0.004) * (
+        10 * u**3 - 15 * u**4 + 6 * u**5
+    )  # leaves smoothly
     p = write_csv(tmp_path / "far.csv", _with(sub, q=q), derivatives=False)
     extra = ["--html", tmp_path / "a.html"] if command == "animate" else ["--no-wait"]
     code, _, err = rapm(capsys, command, "--trajectory", p, *extra)
@@ -292,15 +399,21 @@ def test_8_one_sample_trajectory_is_one_frame(tmp_path, capsys, traj):
 # ---------------------------------------------------------------------------------------
 # 12. simulate parameters
 # ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("args, message", [
-    (("--encoder-bits", "0"), "argument --encoder-bits: expected 1 to 48 bits, got 0"),
-    (("--encoder-bits", "-3"), "argument --encoder-bits: expected 1 to 48 bits, got -3"),
-    (("--encoder-bits", "2000"), "argument --encoder-bits: expected 1 to 48 bits, got 2000"),
-    (("--duration", "0"), "argument --duration: expected a number > 0, got '0'"),
-    (("--duration", "-1"), "argument --duration: expected a number > 0, got '-1'"),
-    (("--model-error", "mass=-150%"), "argument --model-error: the mass change must be finite and above -100%"),
-    (("--noise=-1e-5",), "argument --noise: expected a number >= 0"),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("--encoder-bits", "0"), "argument --encoder-bits: expected 1 to 48 bits, got 0"),
+        (("--encoder-bits", "-3"), "argument --encoder-bits: expected 1 to 48 bits, got -3"),
+        (("--encoder-bits", "2000"), "argument --encoder-bits: expected 1 to 48 bits, got 2000"),
+        (("--duration", "0"), "argument --duration: expected a number > 0, got '0'"),
+        (("--duration", "-1"), "argument --duration: expected a number > 0, got '-1'"),
+        (
+            ("--model-error", "mass=-150%"),
+            "argument --model-error: the mass change must be finite and above -100%",
+        ),
+        (("--noise=-1e-5",), "argument --noise: expected a number >= 0"),
+    ],
+)
 def test_12_simulate_parameters(tmp_path, capsys, args, message):
     code, _, err = rapm(capsys, "simulate", *args, "--out", tmp_path / "sim")
     assert code == 2 and message in err.strip().splitlines()[-1]
@@ -311,7 +424,9 @@ def test_12_simulate_needs_two_samples(tmp_path, capsys, traj):
     p = write_csv(tmp_path / "one.csv", traj.slice(700, 701))
     code, _, err = rapm(capsys, "simulate", "--trajectory", p, "--out", tmp_path / "sim")
     assert code == 2
-    assert one_line_error(err, "simulate").endswith(f"{p}: simulate needs at least 2 samples (the control period), got 1")
+    assert one_line_error(err, "simulate").endswith(
+        f"{p}: simulate needs at least 2 samples (the control period), got 1"
+    )
     assert not (tmp_path / "sim").exists()
 
 
@@ -344,16 +459,33 @@ def test_14_json_never_holds_nan(tmp_path):
 # ---------------------------------------------------------------------------------------
 # 15. API errors are our errors
 # ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("kwargs, error, message", [
-    (dict(method="denco"), rp.OptionError, r"unknown method 'denco' \(did you mean 'denoc'\?\); choose one of denoc"),
-    (dict(distribution="minnorm"), rp.OptionError, r"unknown distribution 'minnorm' \(did you mean 'min-norm'\?\)"),
-    (dict(chunk_size=-5), rp.OptionError, r"chunk_size must be a positive integer, got -5"),
-    (dict(distribution="bounded", distribution_options={"torque_limit": [1, 1, 1]}), rp.OptionError,
-     r"torque_limit must be one value or 6"),
-    (dict(distribution="weighted", distribution_options={"wieghts": [1] * 6}), rp.OptionError,
-     r"unknown distribution option 'wieghts' \(did you mean 'weights'\?\)"),
-    (dict(sanity_factor=0), rp.OptionError, r"sanity_factor must be > 0"),
-])
+@pytest.mark.parametrize(
+    "kwargs, error, message",
+    [
+        (
+            dict(method="denco"),
+            rp.OptionError,
+            r"unknown method 'denco' \(did you mean 'denoc'\?\); choose one of denoc",
+        ),
+        (
+            dict(distribution="minnorm"),
+            rp.OptionError,
+            r"unknown distribution 'minnorm' \(did you mean 'min-norm'\?\)",
+        ),
+        (dict(chunk_size=-5), rp.OptionError, r"chunk_size must be a positive integer, got -5"),
+        (
+            dict(distribution="bounded", distribution_options={"torque_limit": [1, 1, 1]}),
+            rp.OptionError,
+            r"torque_limit must be one value or 6",
+        ),
+        (
+            dict(distribution="weighted", distribution_options={"wieghts": [1] * 6}),
+            rp.OptionError,
+            r"unknown distribution option 'wieghts' \(did you mean 'weights'\?\)",
+        ),
+        (dict(sanity_factor=0), rp.OptionError, r"sanity_factor must be > 0"),
+    ],
+)
 def test_15_api_argument_errors(mech, traj, kwargs, error, message):
     with pytest.raises(error, match=message) as e:
         rp.inverse_dynamics(mech, traj.slice(0, 10), **kwargs)
@@ -365,11 +497,17 @@ def test_15_api_input_errors(mech, traj):
         rp.inverse_dynamics(mech, traj.q)
     path = incisor_position(mech, traj.q[:20])
     path[7, 1] = np.nan
-    with pytest.raises(rp.TrajectoryError, match=r"^<incisor path>: sample 7: incisor path is not finite"):
+    with pytest.raises(
+        rp.TrajectoryError, match=r"^<incisor path>: sample 7: incisor path is not finite"
+    ):
         rp.incisor_to_task(mech, traj.t[:20], path)
-    with pytest.raises(rp.OptionError, match=r"smoothing must be None \('gcv'\) or a finite number >= 0, got -1"):
+    with pytest.raises(
+        rp.OptionError, match=r"smoothing must be None \('gcv'\) or a finite number >= 0, got -1"
+    ):
         rp.trajectory_from_samples(traj.t[:20], traj.q[:20], smoothing=-1)
-    with pytest.raises(rp.TrajectoryError, match=r"^<memory>: q must have shape \(20, 4\), got \(20, 3\)"):
+    with pytest.raises(
+        rp.TrajectoryError, match=r"^<memory>: q must have shape \(20, 4\), got \(20, 3\)"
+    ):
         rp.trajectory_from_samples(traj.t[:20], traj.q[:20, :3])
 
 
@@ -385,13 +523,18 @@ def test_15_every_error_is_exported():
 # ---------------------------------------------------------------------------------------
 # 16. permissions follow the umask
 # ---------------------------------------------------------------------------------------
-@pytest.mark.parametrize("umask, file_mode, dir_mode", [(0o022, 0o644, 0o755), (0o077, 0o600, 0o700)])
+@pytest.mark.parametrize(
+    "umask, file_mode, dir_mode", [(0o022, 0o644, 0o755), (0o077, 0o600, 0o700)]
+)
 def test_16_permissions_follow_the_umask(tmp_path, capsys, traj, umask, file_mode, dir_mode):
     p = write_csv(tmp_path / "chew.csv", traj.slice(500, 520))
     old = os.umask(umask)
     try:
         assert rapm(capsys, "solve", "--trajectory", p, "--out", tmp_path / "out", "-q")[0] == 0
-        assert rapm(capsys, "urdf", reference_mechanism_path(), "-o", tmp_path / "r.urdf", "-q")[0] == 0
+        assert (
+            rapm(capsys, "urdf", reference_mechanism_path(), "-o", tmp_path / "r.urdf", "-q")[0]
+            == 0
+        )
     finally:
         os.umask(old)
     assert stat.S_IMODE((tmp_path / "out").stat().st_mode) == dir_mode
@@ -403,14 +546,25 @@ def test_16_permissions_follow_the_umask(tmp_path, capsys, traj, umask, file_mod
 # 17. every command that writes a file refuses an existing one without --force
 # ---------------------------------------------------------------------------------------
 def test_17_urdf_and_bench_refuse_an_existing_file(tmp_path, capsys):
-    for command, args in (("urdf", [reference_mechanism_path(), "-o"]), ("bench", ["--smoke", "--json"])):
+    for command, args in (
+        ("urdf", [reference_mechanism_path(), "-o"]),
+        ("bench", ["--smoke", "--json"]),
+    ):
         f = tmp_path / f"{command}.out"
         f.write_text("mine")
         code, _, err = rapm(capsys, command, *args, f, "-q")
         assert code == 2
-        assert one_line_error(err, command) == f"rapm {command}: error: {f}: exists (use --force to overwrite)"
+        assert (
+            one_line_error(err, command)
+            == f"rapm {command}: error: {f}: exists (use --force to overwrite)"
+        )
         assert f.read_text() == "mine"
-    assert rapm(capsys, "urdf", reference_mechanism_path(), "-o", tmp_path / "urdf.out", "--force", "-q")[0] == 0
+    assert (
+        rapm(
+            capsys, "urdf", reference_mechanism_path(), "-o", tmp_path / "urdf.out", "--force", "-q"
+        )[0]
+        == 0
+    )
     assert (tmp_path / "urdf.out").read_text().startswith("<?xml")
 
 
@@ -434,17 +588,27 @@ def test_18_solve_runs_only_the_asked_method(tmp_path, capsys, traj, monkeypatch
     assert not (tmp_path / "a" / "method_differences.png").exists()
     assert "method_check" not in json.loads((tmp_path / "a" / "summary.json").read_text())
     calls.clear()
-    assert rapm(capsys, "solve", "--trajectory", p, "--out", tmp_path / "b", "--check-methods", "-q")[0] == 0
+    assert (
+        rapm(capsys, "solve", "--trajectory", p, "--out", tmp_path / "b", "--check-methods", "-q")[
+            0
+        ]
+        == 0
+    )
     assert calls == ["denoc", "lagrange", "pinocchio"]
     check = json.loads((tmp_path / "b" / "summary.json").read_text())["method_check"]
-    assert sorted(check) == ["lagrange", "pinocchio"] and max(d["tau_rel"] for d in check.values()) < 1e-9
+    assert (
+        sorted(check) == ["lagrange", "pinocchio"]
+        and max(d["tau_rel"] for d in check.values()) < 1e-9
+    )
     # an output that cannot be created fails before any work
     calls.clear()
     blocker = tmp_path / "file"
     blocker.write_text("x")
     code, _, err = rapm(capsys, "solve", "--trajectory", p, "--out", blocker / "out", "-q")
     assert code == 2 and calls == []
-    assert one_line_error(err, "solve").startswith(f"rapm solve: error: {blocker / 'out'}: cannot create the output directory")
+    assert one_line_error(err, "solve").startswith(
+        f"rapm solve: error: {blocker / 'out'}: cannot create the output directory"
+    )
 
 
 def test_reference_model_is_unchanged_by_the_new_key_checks():
@@ -455,13 +619,22 @@ def test_irregular_sampling_is_flagged(tmp_path, capsys, traj):
     sub = traj.slice(500, 560)
     t = sub.t.copy()
     t[30:] += 0.0005  # one step of 1.5 ms among 1 ms steps
-    p = write_csv(tmp_path / "irr.csv", rp.Trajectory(t=t, q=sub.q, qd=sub.qd, qdd=sub.qdd, check_units=False),
-                  derivatives=False)
-    with pytest.warns(rp.IrregularSamplingWarning, match=r"irregular sampling: steps from 0\.001 s to 0\.0015 s"):
+    p = write_csv(
+        tmp_path / "irr.csv",
+        rp.Trajectory(t=t, q=sub.q, qd=sub.qd, qdd=sub.qdd, check_units=False),
+        derivatives=False,
+    )
+    with pytest.warns(
+        rp.IrregularSamplingWarning, match=r"irregular sampling: steps from 0\.001 s to 0\.0015 s"
+    ):
         rp.read_trajectory_csv(p)
     code, _, err = rapm(capsys, "solve", "--trajectory", p, "--out", tmp_path / "o", "-q")
     assert code == 0
-    assert err.strip() == f"rapm solve: warning: {p}: irregular sampling: steps from 0.001 s to 0.0015 s (median 0.001 s)"
+    assert (
+        err.strip()
+        == f"rapm solve: warning: {p}: irregular sampling: steps from 0.001 s to 0.0015 s"
+            f" (median 0.001 s)"
+    )
     sampling = json.loads((tmp_path / "o" / "summary.json").read_text())["settings"]["sampling"]
     assert sampling["irregular"] is True and sampling["max_step_s"] == pytest.approx(0.0015)
 

@@ -384,8 +384,9 @@ def _read_chain(rd: _Reader, t: dict, i: int) -> Chain:
         raise rd.fail(f"{f}.name", "must be a non-empty string")
     if not NAME_PATTERN.fullmatch(name):
         raise rd.fail(
-            f"{f}.name", f"{name!r} is not a safe name (a letter, then letters, digits, '_' or '-'; at most 64): "
-            "it becomes CSV headers and URDF link names"
+            f"{f}.name",
+            f"{name!r} is not a safe name (a letter, then letters, digits, '_' or '-'; "
+            "at most 64): it becomes CSV headers and URDF link names",
         )
     G = rd.array(t, "G", f"{f}.G", (3,))
     axis = rd.array(t, "axis", f"{f}.axis", (3,))

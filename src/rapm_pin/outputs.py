@@ -21,8 +21,10 @@ UNITS = {
     "torques.csv": "t [s]; one column per chain [N*m]",
     "joints.csv": "t [s]; theta_<chain> [rad], theta_d_<chain> [rad/s], theta_dd_<chain> [rad/s^2]",
     "hkp_forces.csv": "t [s]; left, right [N], positive when the base pushes the condyle along +n",
-    "loop_forces.csv": "t [s]; <chain>_Fx,Fy,Fz [N]: force of the coupler on the mandible at M_i, in {S}",
-    "task.csv": "t [s]; X, Y, Z [m]; alpha, beta, gamma [rad] (Z, gamma parasitic, Eq. 5); Fx, Fy, Fz bite force [N]",
+    "loop_forces.csv": "t [s]; <chain>_Fx,Fy,Fz [N]: force of the coupler on the mandible at M_i, "
+    "in {S}",
+    "task.csv": "t [s]; X, Y, Z [m]; alpha, beta, gamma [rad] (Z, gamma parasitic, Eq. 5); "
+    "Fx, Fy, Fz bite force [N]",
 }
 
 
@@ -87,7 +89,9 @@ class OutputRun:
     Used as a context manager around the work: ``with OutputRun(out, force=...) as run: ...``.
     """
 
-    def __init__(self, path: str | Path, *, force: bool = False, force_all: bool = False, command: str = ""):
+    def __init__(  # noqa: D107
+        self, path: str | Path, *, force: bool = False, force_all: bool = False, command: str = ""
+    ):
         self.path = Path(path)
         self.force, self.force_all, self.command = force, force_all, command
         self.created = self.cleared = self.locked = self.finished = False
@@ -102,7 +106,9 @@ class OutputRun:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise OutputDirError(f"{path}: cannot create the output directory ({exc.strerror or exc})") from None
+            raise OutputDirError(
+                f"{path}: cannot create the output directory ({exc.strerror or exc})"
+            ) from None
         try:
             os.mkdir(path)
             self.created = True
@@ -110,7 +116,9 @@ class OutputRun:
             if not path.is_dir():
                 raise OutputDirError(f"{path}: exists and is not a directory") from None
         except OSError as exc:
-            raise OutputDirError(f"{path}: cannot create the output directory ({exc.strerror or exc})") from None
+            raise OutputDirError(
+                f"{path}: cannot create the output directory ({exc.strerror or exc})"
+            ) from None
         self._lock()
         try:
             self._check_contents()
@@ -130,16 +138,22 @@ class OutputRun:
                 except (OSError, ValueError, IndexError):
                     pid = -1
                 if pid > 0 and _pid_alive(pid):
-                    raise OutputDirError(f"{self.path}: in use by another rapm run (pid {pid}, lock file {LOCK_NAME})") from None
+                    raise OutputDirError(
+                        f"{self.path}: in use by another rapm run "
+                        f"(pid {pid}, lock file {LOCK_NAME})"
+                    ) from None
                 if not self.force_all:
                     raise OutputDirError(
-                        f"{self.path}: left by an interrupted rapm run (stale {LOCK_NAME}); its files are "
+                        f"{self.path}: left by an interrupted rapm run (stale {LOCK_NAME}); "
+                        f"its files are "
                         f"unverified: use --force-all to replace them"
                     ) from None
                 lock.unlink(missing_ok=True)
                 continue
             except PermissionError:
-                raise OutputDirError(f"{self.path}: output directory is not writable (permission denied)") from None
+                raise OutputDirError(
+                    f"{self.path}: output directory is not writable (permission denied)"
+                ) from None
             with os.fdopen(fd, "w") as f:
                 f.write(f"{os.getpid()} {self.command}\n")
             self.locked = True
@@ -151,15 +165,22 @@ class OutputRun:
         if not present:
             return
         if not (self.force or self.force_all):
-            raise OutputDirError(f"{self.path}: output directory is not empty (use --force to replace a previous run)")
+            raise OutputDirError(
+                f"{self.path}: output directory is not empty "
+                f"(use --force to replace a previous run)"
+            )
         manifest = read_manifest(self.path)
         listed = set(manifest["files"]) if manifest else set()
         foreign = [f for f in present if f not in listed and f != MANIFEST_NAME]
         if foreign and not self.force_all:
-            what = "no manifest.json (an interrupted run or other files)" if manifest is None else \
-                "files that its manifest.json does not list"
+            what = (
+                "no manifest.json (an interrupted run or other files)"
+                if manifest is None
+                else "files that its manifest.json does not list"
+            )
             raise OutputDirError(
-                f"{self.path}: holds {what}, e.g. '{foreign[0]}' ({len(foreign)} file(s)); --force replaces only the "
+                f"{self.path}: holds {what}, e.g. '{foreign[0]}' ({len(foreign)} file(s)); "
+                f"--force replaces only the "
                 f"files of a finished run: use --force-all to remove everything in it"
             )
         self._old = present
@@ -189,16 +210,24 @@ class OutputRun:
                 continue
             p = self.path / rel
             files[rel] = {"bytes": p.stat().st_size, "sha256": _sha256(p)}
-        manifest = {"rapm_pin_version": __version__, "command": self.command, "complete": True,
-                    "settings": settings or {}, "files": files}
+        manifest = {
+            "rapm_pin_version": __version__,
+            "command": self.command,
+            "complete": True,
+            "settings": settings or {},
+            "files": files,
+        }
         write_json(self.path / MANIFEST_NAME, manifest)
         self.finished = True
         self.release()
         return self.path / MANIFEST_NAME
 
     def rollback(self) -> None:
-        """Undo this run: remove what it wrote (everything after ``clear``), its lock, and the
-        directory when this run created it."""
+        """Undo this run.
+
+        Removes what it wrote (everything after ``clear``), its lock, and the directory when
+        this run created it.
+        """
         if self.cleared:
             for rel in _contents(self.path):
                 if rel != LOCK_NAME:
@@ -218,17 +247,21 @@ class OutputRun:
             self.locked = False
 
     def __enter__(self) -> "OutputRun":
+        """Claim the directory."""
         return self.claim()
 
     def __exit__(self, exc_type, exc, tb) -> None:
+        """Roll back unless ``finish`` ran."""
         if exc_type is not None or not self.finished:
             self.rollback()
 
 
 def check_output_file(path: str | Path, force: bool) -> Path:
-    """Refuse an existing ``path`` without ``force``, a directory, or an unwritable parent; the
-    one rule of every command that writes a single file (``urdf -o``, ``bench --json``,
-    ``animate --html``)."""
+    """Refuse an existing ``path`` without ``force``, a directory, or an unwritable parent.
+
+    The one rule of every command that writes a single file (``urdf -o``, ``bench --json``,
+    ``animate --html``).
+    """
     path = Path(path)
     if path.is_dir():
         raise OutputDirError(f"{path}: is a directory")
@@ -249,23 +282,40 @@ def solution_tables(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str
     t = sol.t
     files = {"torques.csv": csv_text(["t", *names], [t, sol.tau])}
     files["joints.csv"] = csv_text(
-        ["t"] + [f"theta_{n}" for n in names] + [f"theta_d_{n}" for n in names] + [f"theta_dd_{n}" for n in names],
+        ["t"]
+        + [f"theta_{n}" for n in names]
+        + [f"theta_d_{n}" for n in names]
+        + [f"theta_dd_{n}" for n in names],
         [t, sol.theta, sol.theta_d, sol.theta_dd],
     )
     if sol.hkp_force is not None:
         files["hkp_forces.csv"] = csv_text(["t", "left", "right"], [t, sol.hkp_force])
     if sol.loop_forces is not None:
         files["loop_forces.csv"] = csv_text(
-            ["t"] + [f"{n}_{c}" for n in names for c in ("Fx", "Fy", "Fz")], [t, sol.loop_forces.reshape(len(t), -1)]
+            ["t"] + [f"{n}_{c}" for n in names for c in ("Fx", "Fy", "Fz")],
+            [t, sol.loop_forces.reshape(len(t), -1)],
         )
-    files["task.csv"] = csv_text(["t", "X", "Y", "Z", "alpha", "beta", "gamma", "Fx", "Fy", "Fz"], [t, x6, traj.bite_force])
+    files["task.csv"] = csv_text(
+        ["t", "X", "Y", "Z", "alpha", "beta", "gamma", "Fx", "Fy", "Fz"], [t, x6, traj.bite_force]
+    )
     return files
 
 
 def solution_arrays(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str, np.ndarray]:
-    arrays = dict(t=sol.t, tau=sol.tau, theta=sol.theta, theta_d=sol.theta_d, theta_dd=sol.theta_dd,
-                  q=traj.q, qd=traj.qd, qdd=traj.qdd, x6=x6, bite_force=traj.bite_force,
-                  chain_names=np.array(sol.chain_names))
+    """The arrays of ``results.npz``, name -> array."""
+    arrays = dict(
+        t=sol.t,
+        tau=sol.tau,
+        theta=sol.theta,
+        theta_d=sol.theta_d,
+        theta_dd=sol.theta_dd,
+        q=traj.q,
+        qd=traj.qd,
+        qdd=traj.qdd,
+        x6=x6,
+        bite_force=traj.bite_force,
+        chain_names=np.array(sol.chain_names),
+    )
     if sol.hkp_force is not None:
         arrays["hkp_force"] = sol.hkp_force
     if sol.loop_forces is not None:
@@ -290,12 +340,17 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 
 def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) -> dict:
+    """The content of ``summary.json``: provenance, settings, F, peak torques and HKP forces."""
     peak = np.max(np.abs(sol.tau), axis=0)
     out = {
         "rapm_pin_version": __version__,
         "mechanism": {"file": mech.source, "sha256": mech.sha256},
-        "trajectory": {"source": traj.source, "samples": int(traj.n_samples), "t0": float(traj.t[0]),
-                       "t1": float(traj.t[-1])},
+        "trajectory": {
+            "source": traj.source,
+            "samples": int(traj.n_samples),
+            "t0": float(traj.t[0]),
+            "t1": float(traj.t[-1]),
+        },
         "settings": settings,
         "method": sol.method,
         "mechanism_type": "6RSS" if sol.counterpart else "RAPM",
@@ -304,8 +359,10 @@ def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) ->
         "units": UNITS,
     }
     if sol.hkp_force is not None:
-        out["peak_hkp_force"] = {"left": [float(sol.hkp_force[:, 0].min()), float(sol.hkp_force[:, 0].max())],
-                                 "right": [float(sol.hkp_force[:, 1].min()), float(sol.hkp_force[:, 1].max())]}
+        out["peak_hkp_force"] = {
+            "left": [float(sol.hkp_force[:, 0].min()), float(sol.hkp_force[:, 0].max())],
+            "right": [float(sol.hkp_force[:, 1].min()), float(sol.hkp_force[:, 1].max())],
+        }
     return out
 
 
@@ -318,10 +375,20 @@ def write_json(path: Path, data: dict) -> None:
     atomic_write_text(Path(path), text + "\n")
 
 
-def write_solution(out: Path, sol: Solution, mech: Mechanism, traj: Trajectory, x6: np.ndarray, settings: dict,
-                   fmt: str = "both", extra: dict | None = None) -> list[Path]:
-    """Write the tables (``fmt`` csv, npz or both) and ``summary.json`` (with the ``extra``
-    top-level entries, e.g. ``method_check``) into ``out``."""
+def write_solution(
+    out: Path,
+    sol: Solution,
+    mech: Mechanism,
+    traj: Trajectory,
+    x6: np.ndarray,
+    settings: dict,
+    fmt: str = "both",
+    extra: dict | None = None,
+) -> list[Path]:
+    """Write the tables (``fmt`` csv, npz or both) and ``summary.json`` into ``out``.
+
+    ``extra`` holds further top-level entries of ``summary.json`` (e.g. ``method_check``).
+    """
     written = []
     if fmt in ("csv", "both"):
         for name, text in solution_tables(sol, traj, x6).items():
@@ -332,6 +399,9 @@ def write_solution(out: Path, sol: Solution, mech: Mechanism, traj: Trajectory, 
         written.append(out / "results.npz")
     write_json(out / "summary.json", summary(sol, mech, traj, settings) | (extra or {}))
     # the only output that differs between runs: kept apart so the rest is bit-for-bit reproducible
-    write_json(out / "timing.json", {"method": sol.method, "elapsed_s": sol.elapsed, "samples": int(sol.n_samples)})
+    write_json(
+        out / "timing.json",
+        {"method": sol.method, "elapsed_s": sol.elapsed, "samples": int(sol.n_samples)},
+    )
     written += [out / "summary.json", out / "timing.json"]
     return written

@@ -92,9 +92,14 @@ def inverse_dynamics(
         TrajectoryError: raised when ``traj`` was built.
     """
     if not isinstance(mech, Mechanism):
-        raise OptionError(f"mech must be a Mechanism (rapm_pin.load_mechanism), got {type(mech).__name__}")
+        raise OptionError(
+            f"mech must be a Mechanism (rapm_pin.load_mechanism), got {type(mech).__name__}"
+        )
     if not isinstance(traj, Trajectory):
-        raise OptionError(f"traj must be a Trajectory (rapm_pin.Trajectory, read_trajectory_csv), got {type(traj).__name__}")
+        raise OptionError(
+            f"traj must be a Trajectory (rapm_pin.Trajectory, read_trajectory_csv), "
+            f"got {type(traj).__name__}"
+        )
     check_choice("method", method, METHODS)
     chunk_size = check_positive_int("chunk_size", chunk_size)
     sanity_factor = check_sanity_factor(sanity_factor)
@@ -148,8 +153,15 @@ def inverse_dynamics(
     )
 
 
-def check_sanity(mech: Mechanism, tau: np.ndarray, hkp_force: np.ndarray | None, bite_force: np.ndarray,
-                 t: np.ndarray, factor: float = SANITY_FACTOR, sample_offset: int = 0) -> None:
+def check_sanity(
+    mech: Mechanism,
+    tau: np.ndarray,
+    hkp_force: np.ndarray | None,
+    bite_force: np.ndarray,
+    t: np.ndarray,
+    factor: float = SANITY_FACTOR,
+    sample_offset: int = 0,
+) -> None:
     """Raise ``ImplausibleResultError`` at the first sample beyond ``factor`` static scales.
 
     Args:
@@ -163,16 +175,21 @@ def check_sanity(mech: Mechanism, tau: np.ndarray, hkp_force: np.ndarray | None,
     """
     tau_s, F_s = static_scales(mech, bite_force)
     ratio = np.max(np.abs(tau), axis=1) / tau_s
-    hkp_ratio = np.zeros_like(ratio) if hkp_force is None else np.max(np.abs(hkp_force), axis=1) / F_s
+    hkp_ratio = np.zeros_like(ratio)
+    if hkp_force is not None:
+        hkp_ratio = np.max(np.abs(hkp_force), axis=1) / F_s
     bad = (ratio > factor) | (hkp_ratio > factor)
     if not np.any(bad):
         return
     n = int(np.argmax(bad))
     k = n + sample_offset
-    what = (f"|tau| = {np.max(np.abs(tau[n])):.4g} N*m is {ratio[n]:.3g} times" if ratio[n] > factor else
-            f"|N| = {np.max(np.abs(hkp_force[n])):.4g} N is {hkp_ratio[n]:.3g} times")
+    if ratio[n] > factor:
+        what = f"|tau| = {np.max(np.abs(tau[n])):.4g} N*m is {ratio[n]:.3g} times"
+    else:
+        what = f"|N| = {np.max(np.abs(hkp_force[n])):.4g} N is {hkp_ratio[n]:.3g} times"
     raise ImplausibleResultError(
-        f"sample {k} (t = {float(t[k]):.6g} s): {what} the static scale (bound {factor:g}, rapm_pin.sanity): "
+        f"sample {k} (t = {float(t[k]):.6g} s): {what} the static scale "
+        f"(bound {factor:g}, rapm_pin.sanity): "
         f"look for near-duplicate time stamps, a jump in the path or wrong units "
         f"(sanity_factor / --sanity-factor raises the bound)", k,
     )

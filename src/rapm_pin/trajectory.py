@@ -122,8 +122,9 @@ def _check_units(source: str, a: dict) -> None:
                 n = int(np.argmax(bad))
                 label = name + ("_d" if key == "qd" else "_dd")
                 raise TrajectoryError(
-                    f"{source}: sample {n} (t = {a['t'][n]:.6g} s): {label} = {col[n]:.6g} {base}{unit} is beyond "
-                    f"+-{limit:g} {base}{unit}: a jump in the path, near-duplicate times or wrong units"
+                    f"{source}: sample {n} (t = {a['t'][n]:.6g} s): {label} = {col[n]:.6g} "
+                    f"{base}{unit} is beyond +-{limit:g} {base}{unit}: a jump in the path, "
+                    f"near-duplicate times or wrong units"
                 )
     f = a["bite_force"]
     loaded = np.linalg.norm(f, axis=1) > 1e-9
@@ -196,7 +197,9 @@ def reference_trajectory_at(t: np.ndarray) -> Trajectory:
     qd = np.column_stack([0.002 * op_d, Y[1], alpha[1], 0.10 * op_d])
     qdd = np.column_stack([0.002 * op_dd, Y[2], alpha[2], 0.10 * op_dd])
     # analytic, so any set of times is valid (finite-difference stencils are not a sampling)
-    return Trajectory(t, q, qd, qdd, reference_bite_force(t), source="reference chew", check_units=False)
+    return Trajectory(
+        t, q, qd, qdd, reference_bite_force(t), source="reference chew", check_units=False
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -236,9 +239,11 @@ def check_smoothing(smoothing) -> float | None:
     try:
         value = float(smoothing)
     except (TypeError, ValueError):
-        raise OptionError(f"smoothing must be None ('gcv') or a finite number >= 0, got {smoothing!r}") from None
+        value = math.nan
     if not (math.isfinite(value) and value >= 0.0):
-        raise OptionError(f"smoothing must be None ('gcv') or a finite number >= 0, got {smoothing!r}")
+        raise OptionError(
+            f"smoothing must be None ('gcv') or a finite number >= 0, got {smoothing!r}"
+        )
     return value
 
 
@@ -459,7 +464,7 @@ def first_workspace_error(mech, q):
 
 
 def check_workspace(mech, q, t, source: str) -> None:
-    """Raise the ``WorkspaceError`` of the first pose outside the workspace, with ``source`` and the time."""
+    """Raise the ``WorkspaceError`` of the first pose outside the workspace (source and time)."""
     from .errors import WorkspaceError
 
     err = first_workspace_error(mech, q)

@@ -48,8 +48,14 @@ def did_you_mean(name: str, choices: Iterable[str]) -> str:
 # ---------------------------------------------------------------------------------------
 # trajectories
 # ---------------------------------------------------------------------------------------
-def check_sampling(source: str, t: np.ndarray, *, check_units: bool = True, max_median_step: float | None = None,
-                   where=None) -> dict:
+def check_sampling(
+    source: str,
+    t: np.ndarray,
+    *,
+    check_units: bool = True,
+    max_median_step: float | None = None,
+    where=None,
+) -> dict:
     """Validate the time stamps ``t (N,)`` and describe the sampling.
 
     Args:
@@ -67,6 +73,7 @@ def check_sampling(source: str, t: np.ndarray, *, check_units: bool = True, max_
     Raises:
         TrajectoryError: non-increasing times, a near-duplicate time stamp or times that look
             like milliseconds.
+
     """
     where = where or (lambda n: f"sample {n}")
     t = np.asarray(t, dtype=float)
@@ -76,14 +83,16 @@ def check_sampling(source: str, t: np.ndarray, *, check_units: bool = True, max_
     if not (dt > 0).all():
         n = int(np.argmin(dt > 0)) + 1
         raise TrajectoryError(
-            f"{source}: {where(n)}: times must be strictly increasing (t = {t[n]:.9g} s after {t[n - 1]:.9g} s)"
+            f"{source}: {where(n)}: times must be strictly increasing "
+            f"(t = {t[n]:.9g} s after {t[n - 1]:.9g} s)"
         )
     median = float(np.median(dt))
     short = dt < MIN_STEP_FRACTION * median
     if check_units and short.any():
         n = int(np.argmax(short)) + 1
         raise TrajectoryError(
-            f"{source}: {where(n)}: time step {dt[n - 1]:.3g} s after t = {t[n - 1]:.9g} s is shorter than "
+            f"{source}: {where(n)}: time step {dt[n - 1]:.3g} s after t = {t[n - 1]:.9g} s "
+            f"is shorter than "
             f"{MIN_STEP_FRACTION:g} of the median step {median:.3g} s (near-duplicate time stamp)"
         )
     if max_median_step is not None and median > max_median_step:
@@ -92,8 +101,12 @@ def check_sampling(source: str, t: np.ndarray, *, check_units: bool = True, max_
             f"times look like milliseconds; give seconds"
         )
     irregular = bool(np.any(np.abs(dt - median) > IRREGULAR_TOLERANCE * median))
-    return {"median_step_s": median, "min_step_s": float(dt.min()), "max_step_s": float(dt.max()),
-            "irregular": irregular}
+    return {
+        "median_step_s": median,
+        "min_step_s": float(dt.min()),
+        "max_step_s": float(dt.max()),
+        "irregular": irregular,
+    }
 
 
 def warn_irregular(source: str, sampling: dict) -> None:
@@ -102,13 +115,17 @@ def warn_irregular(source: str, sampling: dict) -> None:
         warnings.warn(
             f"{source}: irregular sampling: steps from {sampling['min_step_s']:.6g} s to "
             f"{sampling['max_step_s']:.6g} s (median {sampling['median_step_s']:.6g} s)",
-            IrregularSamplingWarning, stacklevel=4,
+            IrregularSamplingWarning,
+            stacklevel=4,
         )
 
 
 def _integral_mismatch(t: np.ndarray, y: np.ndarray, y_d: np.ndarray):
-    """Per column: RMS of ``y - (c + integral of y_d)`` (best constant ``c``) over max(ptp), and
-    the ratio of the ranges ``ptp(integral) / ptp(y)``."""
+    """Per column: the misfit of ``y`` and the integral of ``y_d``, and the ratio of the ranges.
+
+    The misfit is the RMS of ``y - (c + integral of y_d)`` (best constant ``c``) over the larger
+    range; the ratio is ``ptp(integral) / ptp(y)``.
+    """
     from scipy.interpolate import make_interp_spline
 
     integral = make_interp_spline(t, y_d, k=3, axis=0).antiderivative()(t)
@@ -128,12 +145,15 @@ def check_derivatives(source: str, t, q, qd, qdd, names: tuple[str, ...]) -> Non
     Args:
         source: file name for the messages.
         t: ``(N,)`` times (s).
-        q, qd, qdd: ``(N, m)`` positions and their given first and second derivatives.
+        q: ``(N, m)`` positions.
+        qd: ``(N, m)`` their given first derivatives.
+        qdd: ``(N, m)`` their given second derivatives.
         names: the ``m`` position column names (``X``...).
 
     Raises:
         TrajectoryError: naming the column whose rates or accelerations do not integrate to the
             positions (wrong units, zeros, another trajectory's derivatives).
+
     """
     t = np.asarray(t, dtype=float)
     if t.size < 6:  # too few samples for a meaningful spline comparison
@@ -145,11 +165,16 @@ def check_derivatives(source: str, t, q, qd, qdd, names: tuple[str, ...]) -> Non
             base = names[j]
             hint = " (all zero)" if not np.any(y_d[:, j]) else ""
             if ratio[j] > 20 and not hint:
-                hint = " (degrees per second? give radians and seconds)" if j >= 2 else " (wrong units?)"
+                hint = (
+                    " (degrees per second? give radians and seconds)"
+                    if j >= 2
+                    else " (wrong units?)"
+                )
             of = base if suffix == "_d" else base + "_d"
             raise TrajectoryError(
                 f"{source}: column '{base}{suffix}': {label} do not match the positions '{of}' "
-                f"(integral off by {100 * err[j]:.3g} % of the range, tolerance {100 * DERIVATIVE_TOL:g} %){hint}"
+                f"(integral off by {100 * err[j]:.3g} % of the range, "
+                f"tolerance {100 * DERIVATIVE_TOL:g} %){hint}"
             )
 
 
@@ -160,7 +185,10 @@ def check_choice(what: str, value, choices: Iterable[str]) -> str:
     """``value`` if it is one of ``choices``, else ``OptionError`` listing them."""
     choices = tuple(choices)
     if value not in choices:
-        raise OptionError(f"unknown {what} {value!r}{did_you_mean(value, choices)}; choose one of {', '.join(choices)}")
+        raise OptionError(
+            f"unknown {what} {value!r}{did_you_mean(value, choices)}; "
+            f"choose one of {', '.join(choices)}"
+        )
     return value
 
 
@@ -178,7 +206,9 @@ def check_positive(what: str, value, *, allow_zero: bool = False) -> float:
     except (TypeError, ValueError):
         raise OptionError(f"{what} must be a number, got {value!r}") from None
     if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise OptionError(f"{what} must be a finite number {'>=' if allow_zero else '>'} 0, got {value!r}")
+        raise OptionError(
+            f"{what} must be a finite number {'>=' if allow_zero else '>'} 0, got {value!r}"
+        )
     return v
 
 
@@ -199,8 +229,14 @@ def check_sanity_factor(value) -> float | None:
 DISTRIBUTION_OPTIONS = ("weights", "torque_limit", "margin", "fallback")
 
 
-def check_distribution(distribution: str, options: dict | None, *, counterpart: bool = False,
-                       n_chains: int = 6, mechanism_limits=None) -> dict:
+def check_distribution(
+    distribution: str,
+    options: dict | None,
+    *,
+    counterpart: bool = False,
+    n_chains: int = 6,
+    mechanism_limits=None,
+) -> dict:
     """Validate a distribution strategy and its options before any sample is solved.
 
     Args:
@@ -218,13 +254,15 @@ def check_distribution(distribution: str, options: dict | None, *, counterpart: 
     Raises:
         OptionError: unknown strategy or option, wrong shape, non-positive or non-finite value,
             limits missing for ``bounded``/``min-hkp-load``, a strategy for the 6RSS.
+
     """
     from .distribution import STRATEGIES
 
     check_choice("distribution", distribution, STRATEGIES)
     if counterpart and distribution != "min-norm":
         raise OptionError(
-            f"distribution {distribution!r}: the 6RSS counterpart has no redundancy, its torques are unique "
+            f"distribution {distribution!r}: the 6RSS counterpart has no redundancy, "
+            f"its torques are unique "
             f"(only min-norm)"
         )
     out = {}
@@ -276,17 +314,23 @@ def _weights(value, n: int) -> np.ndarray:
     W = _numbers("weights", value)
     if W.ndim == 1:
         if W.shape != (n,) or not np.all(W > 0):
-            raise OptionError(f"weights must be {n} positive numbers (one per chain), got {W.tolist()}")
+            raise OptionError(
+                f"weights must be {n} positive numbers (one per chain), got {W.tolist()}"
+            )
         return W
     if W.shape != (n, n) or not np.allclose(W, W.T) or np.linalg.eigvalsh(W)[0] <= 0:
-        raise OptionError(f"weights must be {n} positive numbers or a symmetric positive-definite {n}x{n} matrix")
+        raise OptionError(
+            f"weights must be {n} positive numbers or a symmetric positive-definite {n}x{n} matrix"
+        )
     return W
 
 
 def _torque_limit(value, n: int) -> np.ndarray:
     lim = np.atleast_1d(_numbers("torque_limit", value))
     if lim.ndim != 1 or lim.shape[0] not in (1, n):
-        raise OptionError(f"torque_limit must be one value or {n} (one per chain, N*m), got {lim.tolist()}")
+        raise OptionError(
+            f"torque_limit must be one value or {n} (one per chain, N*m), got {lim.tolist()}"
+        )
     if not np.all(lim > 0):
         raise OptionError(f"torque_limit must be positive (N*m), got {lim.tolist()}")
     return np.broadcast_to(lim, (n,)).copy()

@@ -135,8 +135,10 @@ def start_detached_server(timeout: float = 30.0):
 
     log = tempfile.NamedTemporaryFile(prefix="rapm-meshcat-", suffix=".log", delete=False)
     try:
-        proc = subprocess.Popen([sys.executable, "-u", "-m", "meshcat.servers.zmqserver"], stdin=subprocess.DEVNULL,
-                                stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        proc = subprocess.Popen(
+            [sys.executable, "-u", "-m", "meshcat.servers.zmqserver"],
+            stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+        )
         deadline = time.monotonic() + timeout
         while True:
             text = Path(log.name).read_text(errors="replace")
