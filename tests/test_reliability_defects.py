@@ -647,3 +647,19 @@ def test_urdf_comment_is_safe_for_any_file_name(tmp_path):
     f = tmp_path / "a--b<c>.toml"
     f.write_text(REFERENCE_TEXT)
     xml.dom.minidom.parseString(urdf_string(rp.load_mechanism(f)))
+
+
+def test_real_time_checks_give_a_status_code(mech, traj):
+    from rapm_pin.validation import SampleStatus, sample_status
+
+    sol = rp.inverse_dynamics(mech, traj.slice(1200, 1201))
+    args = (traj.qd[1200], traj.qdd[1200], sol.tau[0], sol.hkp_force[0], traj.bite_force[1200])
+    assert sample_status(mech, *args) is SampleStatus.OK
+    qd, qdd, tau, hkp, f = (np.array(a, dtype=float) for a in args)
+    assert sample_status(mech, qd, qdd, np.full(6, np.nan), hkp, f) is SampleStatus.NOT_FINITE
+    fast = SampleStatus.IMPLAUSIBLE_STATE
+    assert sample_status(mech, qd + [0, 0, 0, 200.0], qdd, tau, hkp, f) is fast
+    assert sample_status(mech, qd, qdd + [600.0, 0, 0, 0], tau, hkp, f) is fast
+    assert sample_status(mech, qd, qdd, tau * 1e5, hkp, f) is SampleStatus.IMPLAUSIBLE_RESULT
+    assert sample_status(mech, qd, qdd, tau, hkp * 1e6, f) is SampleStatus.IMPLAUSIBLE_RESULT
+    assert sample_status(mech, qd, qdd, tau * 1e5, hkp, f, sanity_factor=1e9) is SampleStatus.OK

@@ -15,7 +15,14 @@ from pathlib import Path
 import numpy as np
 
 from .errors import OptionError, TrajectoryError
-from .validation import MAX_MEDIAN_STEP, check_derivatives, check_sampling, warn_irregular
+from .validation import (
+    MAX_ACCELERATION,
+    MAX_MEDIAN_STEP,
+    MAX_RATE,
+    check_derivatives,
+    check_sampling,
+    warn_irregular,
+)
 
 Q_COLUMNS = ("X", "Y", "alpha", "beta")
 QD_COLUMNS = tuple(c + "_d" for c in Q_COLUMNS)
@@ -93,10 +100,6 @@ class Trajectory:
 #: Task angles beyond this (rad) look like degrees; positions beyond this (m) like millimetres.
 MAX_ANGLE = 1.0
 MAX_POSITION = 0.1
-#: Rates and accelerations no jaw reaches (the reference chew peaks at 0.012 m/s, 0.55 rad/s,
-#: 0.15 m/s^2, 5.5 rad/s^2): beyond them the input has a jump, near-duplicate times or wrong units.
-MAX_RATE = (2.0, 100.0)  # m/s, rad/s
-MAX_ACCELERATION = (500.0, 1.0e4)  # m/s^2, rad/s^2
 
 
 def _check_units(source: str, a: dict) -> None:

@@ -16,6 +16,7 @@ Mechanism files are validated where they are read (``mechanism``); results are b
 from __future__ import annotations
 
 import difflib
+import enum
 import math
 import warnings
 from collections.abc import Iterable
@@ -30,6 +31,11 @@ MIN_STEP_FRACTION = 0.25
 #: Largest median time step (s): a chewing cycle (~1 Hz) needs at least 20 samples per second;
 #: a larger step is taken for times in milliseconds.
 MAX_MEDIAN_STEP = 0.05
+#: Rates and accelerations no jaw reaches (the reference chew peaks at 0.012 m/s, 0.55 rad/s,
+#: 0.15 m/s^2, 5.5 rad/s^2): beyond them the input has a jump, near-duplicate times or wrong
+#: units. ``(translation, rotation)`` in m/s, rad/s and m/s^2, rad/s^2.
+MAX_RATE = (2.0, 100.0)
+MAX_ACCELERATION = (500.0, 1.0e4)
 #: Steps that differ from the median step by more than this fraction are flagged as irregular.
 IRREGULAR_TOLERANCE = 0.01
 #: Largest relative disagreement of given derivative columns with the positions: the RMS of
@@ -334,3 +340,63 @@ def _torque_limit(value, n: int) -> np.ndarray:
     if not np.all(lim > 0):
         raise OptionError(f"torque_limit must be positive (N*m), got {lim.tolist()}")
     return np.broadcast_to(lim, (n,)).copy()
+
+
+# ---------------------------------------------------------------------------------------
+# the real-time path: the same bounds as a status code
+# ---------------------------------------------------------------------------------------
+class SampleStatus(enum.IntEnum):
+    """Outcome of ``sample_status``: what a controller should know about one sample."""
+
+    OK = 0
+    #: a state or result entry is NaN or infinite
+    NOT_FINITE = 1
+    #: a task rate or acceleration beyond ``MAX_RATE`` / ``MAX_ACCELERATION``
+    IMPLAUSIBLE_STATE = 2
+    #: a torque or HKP force beyond ``sanity_factor`` static scales (``rapm_pin.sanity``)
+    IMPLAUSIBLE_RESULT = 3
+
+
+def sample_status(
+    mech,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    tau: np.ndarray,
+    hkp_force: np.ndarray | None = None,
+    bite_force: np.ndarray | None = None,
+    sanity_factor: float | None = None,
+) -> SampleStatus:
+    """The checks of the batch path for one real-time sample, as a code instead of an exception.
+
+    Args:
+        mech: the mechanism (its static scales).
+        qd: ``(4,)`` task rates (m/s, rad/s).
+        qdd: ``(4,)`` task accelerations.
+        tau: ``(6,)`` torques (N*m).
+        hkp_force: ``(2,)`` HKP normal forces (N), or None.
+        bite_force: ``(3,)`` bite force (N), or None.
+        sanity_factor: bound in static scales (default ``rapm_pin.sanity.SANITY_FACTOR``).
+
+    Returns:
+        The first failed check, or ``SampleStatus.OK``.
+    """
+    from .sanity import SANITY_FACTOR, static_scales
+
+    hkp = np.zeros(0) if hkp_force is None else np.ravel(hkp_force)
+    v = np.abs(np.concatenate([np.ravel(qd), np.ravel(qdd), np.ravel(tau), hkp]))
+    if not np.isfinite(v).all():
+        return SampleStatus.NOT_FINITE
+    lin_rate, ang_rate = MAX_RATE
+    lin_acc, ang_acc = MAX_ACCELERATION
+    if max(v[0], v[1]) > lin_rate or max(v[2], v[3]) > ang_rate:
+        return SampleStatus.IMPLAUSIBLE_STATE
+    if max(v[4], v[5]) > lin_acc or max(v[6], v[7]) > ang_acc:
+        return SampleStatus.IMPLAUSIBLE_STATE
+    f = None if bite_force is None else np.reshape(bite_force, (1, 3))
+    tau_s, F_s = (float(x[0]) for x in static_scales(mech, f))
+    factor = SANITY_FACTOR if sanity_factor is None else sanity_factor
+    if v[8:14].max() > factor * tau_s:
+        return SampleStatus.IMPLAUSIBLE_RESULT
+    if hkp.size and v[14:].max() > factor * F_s:
+        return SampleStatus.IMPLAUSIBLE_RESULT
+    return SampleStatus.OK
