@@ -252,13 +252,19 @@ def test_corrupted_mechanism_files(tmp_path_factory, traj, data):
     f = d / "m.toml"
     f.write_text(_corrupt(data.draw, reference_mechanism_path().read_text()))
     try:
-        rp.load_mechanism(f)
+        m = rp.load_mechanism(f)
     except rp.MechanismError as exc:
         assert str(exc).startswith(str(f))
         csv = d / "c.csv"
         csv.write_text(trajectory_csv_text(traj.slice(0, 20)))
         assert cli.main(["solve", "--mechanism", str(f), "--trajectory", str(csv), "--out", str(d / "out"), "-q"]) == 2
         assert not (d / "out").exists()
+    else:  # a file that still loads gives a result or one of our errors, never another exception
+        try:
+            sol = rp.inverse_dynamics(m, traj.slice(0, 20))
+        except rp.RapmError:
+            return
+        assert np.isfinite(sol.tau).all()
 
 
 @given(st.data())
@@ -267,11 +273,17 @@ def test_corrupted_trajectory_files(tmp_path_factory, traj, data):
     f = d / "c.csv"
     f.write_text(_corrupt(data.draw, trajectory_csv_text(traj.slice(0, 30))))
     try:
-        rp.read_trajectory_csv(f)
+        tr = rp.read_trajectory_csv(f)
     except rp.TrajectoryError as exc:
         assert str(exc).startswith(str(f))
         assert cli.main(["solve", "--trajectory", str(f), "--out", str(d / "out"), "-q"]) == 2
         assert not (d / "out").exists()
+    else:  # a file that still reads gives a result or one of our errors, never another exception
+        try:
+            sol = rp.inverse_dynamics(rp.load_mechanism(), tr)
+        except rp.RapmError:
+            return
+        assert np.isfinite(sol.tau).all()
 
 
 # ---------------------------------------------------------------------------------------
