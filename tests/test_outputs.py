@@ -221,3 +221,14 @@ def test_summary_and_manifest_are_strict_json(tmp_path, chew_csv):
             (tmp_path / "o" / name).read_text(),
             parse_constant=lambda c: pytest.fail(f"{name}: {c}"),
         )
+
+
+def test_streamed_csv_equals_the_text_table(tmp_path):
+    import numpy as np
+
+    from rapm_pin.io import csv_text, write_csv
+
+    rng = np.random.default_rng(3)
+    cols = [np.arange(70_000) * 1e-3, rng.standard_normal((70_000, 3))]
+    write_csv(tmp_path / "a.csv", ["t", "a", "b", "c"], cols)
+    assert (tmp_path / "a.csv").read_text() == csv_text(["t", "a", "b", "c"], cols)

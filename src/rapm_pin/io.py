@@ -54,6 +54,19 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     atomic_write(path, lambda p: p.write_bytes(data))
 
 
+def write_csv(path: Path, header: list[str], columns: list[np.ndarray]) -> None:
+    """Write the same table as ``csv_text`` to ``path`` atomically, streamed to the file."""
+
+    def write(p: Path) -> None:
+        data = np.column_stack(columns)
+        with open(p, "w", encoding="utf-8", newline="") as f:
+            f.write(",".join(header) + "\n")
+            for a in range(0, data.shape[0], 65536):  # bounded text buffers
+                np.savetxt(f, data[a : a + 65536], delimiter=",", fmt="%.17g")
+
+    atomic_write(path, write)
+
+
 def csv_text(header: list[str], columns: list[np.ndarray]) -> str:
     """A CSV table: the header line, then the columns (stacked side by side) at full precision."""
     data = np.column_stack(columns)

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import __version__
 from .errors import OutputDirError, RapmError
-from .io import atomic_write, atomic_write_text, csv_text
+from .io import atomic_write, atomic_write_text, csv_text, write_csv
 from .mechanism import Mechanism
 from .solve import Solution
 from .trajectory import Trajectory
@@ -276,12 +276,12 @@ def check_output_file(path: str | Path, force: bool) -> Path:
     return path
 
 
-def solution_tables(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str, str]:
-    """The CSV files of a solution, name -> text."""
+def solution_table_columns(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str, tuple]:
+    """The CSV tables of a solution, name -> ``(header, columns)``."""
     names = list(sol.chain_names)
     t = sol.t
-    files = {"torques.csv": csv_text(["t", *names], [t, sol.tau])}
-    files["joints.csv"] = csv_text(
+    files = {"torques.csv": (["t", *names], [t, sol.tau])}
+    files["joints.csv"] = (
         ["t"]
         + [f"theta_{n}" for n in names]
         + [f"theta_d_{n}" for n in names]
@@ -289,16 +289,21 @@ def solution_tables(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str
         [t, sol.theta, sol.theta_d, sol.theta_dd],
     )
     if sol.hkp_force is not None:
-        files["hkp_forces.csv"] = csv_text(["t", "left", "right"], [t, sol.hkp_force])
+        files["hkp_forces.csv"] = (["t", "left", "right"], [t, sol.hkp_force])
     if sol.loop_forces is not None:
-        files["loop_forces.csv"] = csv_text(
+        files["loop_forces.csv"] = (
             ["t"] + [f"{n}_{c}" for n in names for c in ("Fx", "Fy", "Fz")],
             [t, sol.loop_forces.reshape(len(t), -1)],
         )
-    files["task.csv"] = csv_text(
+    files["task.csv"] = (
         ["t", "X", "Y", "Z", "alpha", "beta", "gamma", "Fx", "Fy", "Fz"], [t, x6, traj.bite_force]
     )
     return files
+
+
+def solution_tables(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str, str]:
+    """The CSV files of a solution, name -> text."""
+    return {name: csv_text(*table) for name, table in solution_table_columns(sol, traj, x6).items()}
 
 
 def solution_arrays(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str, np.ndarray]:
@@ -391,8 +396,8 @@ def write_solution(
     """
     written = []
     if fmt in ("csv", "both"):
-        for name, text in solution_tables(sol, traj, x6).items():
-            atomic_write_text(out / name, text)
+        for name, (header, columns) in solution_table_columns(sol, traj, x6).items():
+            write_csv(out / name, header, columns)  # streamed: no table is held as text
             written.append(out / name)
     if fmt in ("npz", "both"):
         write_npz(out / "results.npz", solution_arrays(sol, traj, x6))

@@ -7,7 +7,6 @@ and the bite force ``bite_force (N, 3)`` (N, in ``{S}``, acting on the mandible 
 from __future__ import annotations
 
 import csv
-import io
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -277,20 +276,31 @@ def trajectory_from_samples(
 # CSV
 # ---------------------------------------------------------------------------------------
 def _read_csv_columns(path: Path, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]):
+    """Stream a CSV into ``(N, columns)`` floats (a few bytes per cell beyond the data: a 10-minute
+    file at 1 kHz is not held as text or lists of strings)."""
     source = str(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")  # a BOM (Excel "CSV UTF-8") is not data
+        # a BOM (Excel "CSV UTF-8") is not data
+        with open(path, encoding="utf-8-sig", newline="") as fh:
+            return _parse_csv(source, csv.reader(fh), required, optional_groups)
     except OSError as exc:
         raise TrajectoryError(f"{source}: cannot read file ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
         raise TrajectoryError(f"{source}: not a UTF-8 text file") from None
-    rows = list(csv.reader(io.StringIO(text)))
-    # skip comment lines starting with '#'
-    numbered = [(i + 1, r) for i, r in enumerate(rows) if r and not r[0].lstrip().startswith("#")]
-    if not numbered:
+    except csv.Error as exc:
+        raise TrajectoryError(f"{source}: not a CSV file ({exc})") from None
+
+
+def _parse_csv(
+    source: str, reader, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]
+):
+    header = None
+    for row in reader:
+        if row and not row[0].lstrip().startswith("#"):  # skip comment lines starting with '#'
+            header_line, header = reader.line_num, [h.strip() for h in row]
+            break
+    if header is None:
         raise TrajectoryError(f"{source}: empty file (expected a header {','.join(required)})")
-    header_line, header = numbered[0]
-    header = [h.strip() for h in header]
     known = set(required).union(*optional_groups.values())
     for name in header:
         if name not in known:
@@ -313,21 +323,44 @@ def _read_csv_columns(path: Path, required: tuple[str, ...], optional_groups: di
                 f"{source}: line {header_line}: column '{missing[0]}' missing (the {gname} columns {','.join(group)} come together)"
             )
         present[gname] = bool(have)
-    data = np.empty((len(numbered) - 1, len(header)))
-    for r, (line_no, row) in enumerate(numbered[1:]):
-        if len(row) != len(header):
-            raise TrajectoryError(f"{source}: line {line_no}: {len(row)} values for {len(header)} columns")
-        for j, cell in enumerate(row):
-            try:
-                v = float(cell)
-            except ValueError:
-                raise TrajectoryError(f"{source}: line {line_no}: column '{header[j]}': '{cell.strip()}' is not a number") from None
-            if not math.isfinite(v):
-                raise TrajectoryError(f"{source}: line {line_no}: column '{header[j]}': value {cell.strip()} is not finite")
-            data[r, j] = v
-    if data.shape[0] == 0:
+    width = len(header)
+    blocks, block, line_numbers = [], [], []
+    for row in reader:
+        if not row or row[0].lstrip().startswith("#"):
+            continue
+        line_no = reader.line_num
+        if len(row) != width:
+            raise TrajectoryError(
+                f"{source}: line {line_no}: {len(row)} values for {width} columns"
+            )
+        try:
+            block.append([float(cell) for cell in row])
+        except ValueError:
+            for j, cell in enumerate(row):
+                try:
+                    float(cell)
+                except ValueError:
+                    raise TrajectoryError(
+                        f"{source}: line {line_no}: column '{header[j]}': "
+                        f"'{cell.strip()}' is not a number"
+                    ) from None
+        line_numbers.append(line_no)
+        if len(block) == 8192:
+            blocks.append(np.array(block))
+            block = []
+    if block:
+        blocks.append(np.array(block))
+    if not blocks:
         raise TrajectoryError(f"{source}: no data rows after the header")
-    return {name: data[:, j] for j, name in enumerate(header)}, present, [ln for ln, _ in numbered[1:]]
+    data = np.concatenate(blocks)
+    finite = np.isfinite(data)
+    if not finite.all():
+        r, j = np.argwhere(~finite)[0]
+        raise TrajectoryError(
+            f"{source}: line {line_numbers[r]}: column '{header[j]}': "
+            f"value {data[r, j]:g} is not finite"
+        )
+    return {name: data[:, j] for j, name in enumerate(header)}, present, line_numbers
 
 
 def _check_times(source: str, t: np.ndarray, line_numbers: list[int]) -> None:
