@@ -43,6 +43,9 @@ IRREGULAR_TOLERANCE = 0.01
 #: column's range. Integrating (a cubic spline of the given rates) keeps noise at its own
 #: level; rates in deg/s fail by a factor 57, all-zero columns by about 100 %.
 DERIVATIVE_TOL = 0.05
+#: Smallest range (m, rad, m/s, rad/s) the misfit is measured against: a constant column with
+#: rounding-level rates is not a mismatch.
+DERIVATIVE_FLOOR = 1e-6
 
 
 def did_you_mean(name: str, choices: Iterable[str]) -> str:
@@ -130,19 +133,16 @@ def _integral_mismatch(t: np.ndarray, y: np.ndarray, y_d: np.ndarray):
     """Per column: the misfit of ``y`` and the integral of ``y_d``, and the ratio of the ranges.
 
     The misfit is the RMS of ``y - (c + integral of y_d)`` (best constant ``c``) over the larger
-    range; the ratio is ``ptp(integral) / ptp(y)``.
+    range (at least ``DERIVATIVE_FLOOR``); the ratio is ``ptp(integral) / ptp(y)``.
     """
     from scipy.interpolate import make_interp_spline
 
     integral = make_interp_spline(t, y_d, k=3, axis=0).antiderivative()(t)
     r = y - integral
     r = r - r.mean(axis=0)
-    scale = np.maximum(np.ptp(y, axis=0), np.ptp(integral, axis=0))
+    scale = np.maximum(np.maximum(np.ptp(y, axis=0), np.ptp(integral, axis=0)), DERIVATIVE_FLOOR)
     rms = np.sqrt(np.mean(r**2, axis=0))
-    out = np.zeros(y.shape[1])
-    tiny = scale <= 1e-12 * max(float(np.max(np.abs(y))), 1e-300)
-    out[~tiny] = rms[~tiny] / scale[~tiny]
-    return out, np.ptp(integral, axis=0) / np.maximum(np.ptp(y, axis=0), 1e-300)
+    return rms / scale, np.ptp(integral, axis=0) / np.maximum(np.ptp(y, axis=0), 1e-300)
 
 
 def check_derivatives(source: str, t, q, qd, qdd, names: tuple[str, ...]) -> None:
