@@ -50,8 +50,12 @@ class Solution:
 def task_motion_6d(mech: Mechanism, traj: Trajectory):
     """The 6-D motion ``x6, x6_d, x6_dd`` of the RAPM (Eq. 5 and its derivatives), which the
     6RSS counterpart follows."""
-    m = K.ee_motion(mech, traj.q, traj.qd, traj.qdd)
-    return m.x6, m.x6_d, m.x6_dd
+    parts = []
+    for a in range(0, traj.n_samples, DEFAULT_CHUNK):  # chunks bound the memory of long runs
+        b = a + DEFAULT_CHUNK
+        m = K.ee_motion(mech, traj.q[a:b], traj.qd[a:b], traj.qdd[a:b])
+        parts.append((m.x6, m.x6_d, m.x6_dd))
+    return tuple(np.concatenate(p) for p in zip(*parts))
 
 
 def inverse_dynamics(
