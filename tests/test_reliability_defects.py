@@ -669,6 +669,7 @@ def test_7_constant_column_with_rounding_level_rates_passes(tmp_path, traj):
     sub = traj.slice(500, 700)
     q, qd, qdd = sub.q.copy(), sub.qd.copy(), sub.qdd.copy()
     rng = np.random.default_rng(0)
-    q[:, 0], qd[:, 0], qdd[:, 0] = 0.0, 1e-18 * rng.standard_normal(200), 1e-15 * rng.standard_normal(200)
+    q[:, 0] = 0.0
+    qd[:, 0], qdd[:, 0] = 1e-18 * rng.standard_normal(200), 1e-15 * rng.standard_normal(200)
     p = write_csv(tmp_path / "c.csv", _with(sub, q=q, qd=qd, qdd=qdd))
     np.testing.assert_array_equal(rp.read_trajectory_csv(p).qd, qd)
