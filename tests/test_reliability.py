@@ -210,7 +210,8 @@ def test_methods_agree_on_random_mechanisms(mech, traj):
 def _corrupt(draw, text: str) -> str:
     lines = text.splitlines()
     for _ in range(draw(st.integers(1, 3))):
-        kind = draw(st.sampled_from(["delete", "number", "truncate", "duplicate", "garbage", "swap"]))
+        kind = draw(st.sampled_from(["delete", "number", "truncate", "duplicate", "garbage", "swap", "rename",
+                                     "bom", "time"]))
         i = draw(st.integers(0, len(lines) - 1))
         if kind == "delete":
             del lines[i]
@@ -225,6 +226,18 @@ def _corrupt(draw, text: str) -> str:
             lines.insert(i, lines[i])
         elif kind == "garbage":
             lines[i] = draw(st.text(max_size=20))
+        elif kind == "rename":  # a mistyped key or column name
+            import re
+
+            lines[i] = re.sub(r"[A-Za-z_]+", lambda m: m.group(0)[:-1] + "q", lines[i], count=1)
+        elif kind == "bom":
+            lines[0] = "\ufeff" + lines[0]
+        elif kind == "time":  # a near-duplicate or shifted first field (time stamp in a CSV)
+            head, sep, rest = lines[i].partition(",")
+            try:
+                lines[i] = repr(float(head) * draw(st.sampled_from([1.0 + 1e-12, 1e3, 0.5, -1.0]))) + sep + rest
+            except ValueError:
+                pass
         else:
             j = draw(st.integers(0, len(lines) - 1))
             lines[i], lines[j] = lines[j], lines[i]
@@ -239,13 +252,19 @@ def test_corrupted_mechanism_files(tmp_path_factory, traj, data):
     f = d / "m.toml"
     f.write_text(_corrupt(data.draw, reference_mechanism_path().read_text()))
     try:
-        rp.load_mechanism(f)
+        m = rp.load_mechanism(f)
     except rp.MechanismError as exc:
         assert str(exc).startswith(str(f))
         csv = d / "c.csv"
         csv.write_text(trajectory_csv_text(traj.slice(0, 20)))
         assert cli.main(["solve", "--mechanism", str(f), "--trajectory", str(csv), "--out", str(d / "out"), "-q"]) == 2
         assert not (d / "out").exists()
+    else:  # a file that still loads gives a result or one of our errors, never another exception
+        try:
+            sol = rp.inverse_dynamics(m, traj.slice(0, 20))
+        except rp.RapmError:
+            return
+        assert np.isfinite(sol.tau).all()
 
 
 @given(st.data())
@@ -254,11 +273,17 @@ def test_corrupted_trajectory_files(tmp_path_factory, traj, data):
     f = d / "c.csv"
     f.write_text(_corrupt(data.draw, trajectory_csv_text(traj.slice(0, 30))))
     try:
-        rp.read_trajectory_csv(f)
+        tr = rp.read_trajectory_csv(f)
     except rp.TrajectoryError as exc:
         assert str(exc).startswith(str(f))
         assert cli.main(["solve", "--trajectory", str(f), "--out", str(d / "out"), "-q"]) == 2
         assert not (d / "out").exists()
+    else:  # a file that still reads gives a result or one of our errors, never another exception
+        try:
+            sol = rp.inverse_dynamics(rp.load_mechanism(), tr)
+        except rp.RapmError:
+            return
+        assert np.isfinite(sol.tau).all()
 
 
 # ---------------------------------------------------------------------------------------
@@ -271,10 +296,15 @@ def test_outputs_are_bit_for_bit_reproducible(tmp_path, traj, mech):
         assert cli.main(["solve", "--trajectory", str(p), "--out", str(tmp_path / name), "-q"]) == 0
     files = sorted(x.name for x in (tmp_path / "a").iterdir())
     assert "timing.json" in files and "results.npz" in files
-    for name in files:
-        if name != "timing.json":
-            assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
     import json
+
+    for name in files:
+        if name not in ("timing.json", "manifest.json"):
+            assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    # the manifests differ only in the hash of timing.json (the elapsed time)
+    m_a, m_b = (json.loads((tmp_path / n / "manifest.json").read_text()) for n in ("a", "b"))
+    m_a["files"].pop("timing.json"), m_b["files"].pop("timing.json")
+    assert m_a == m_b and sorted(m_a["files"]) == [f for f in files if f not in ("timing.json", "manifest.json")]
 
     s = json.loads((tmp_path / "a" / "summary.json").read_text())
     assert s["rapm_pin_version"] == rp.__version__

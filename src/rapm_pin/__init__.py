@@ -2,7 +2,22 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .errors import MechanismError, RapmError, TrajectoryError, WorkspaceError
+from .distribution import DistributionError
+from .errors import (
+    ClosureError,
+    ConstraintModelError,
+    ImplausibleResultError,
+    InfeasibleMotionError,
+    IrregularSamplingWarning,
+    MechanismError,
+    NearSingularWarning,
+    OptionError,
+    OutputDirError,
+    RapmError,
+    SingularDynamicsError,
+    TrajectoryError,
+    WorkspaceError,
+)
 from .mechanism import Mechanism, load_mechanism, reference_mechanism_path
 from .solve import Solution, inverse_dynamics
 from .trajectory import (
@@ -34,15 +49,26 @@ except PackageNotFoundError:  # source tree without installation
     __version__ = "0.0.0+unknown"
 
 __all__ = [
+    "ClosureError",
+    "ConstraintModelError",
+    "DistributionError",
+    "ImplausibleResultError",
+    "InfeasibleMotionError",
+    "IrregularSamplingWarning",
     "Mechanism",
     "MechanismError",
+    "NearSingularWarning",
+    "OptionError",
+    "OutputDirError",
     "RapmError",
+    "SingularDynamicsError",
     "Solution",
     "Trajectory",
     "TrajectoryError",
     "WorkspaceError",
     "incisor_to_task",
     "inverse_dynamics",
+    "load_closed_loop",
     "load_mechanism",
     "read_incisor_csv",
     "read_trajectory_csv",

@@ -7,14 +7,21 @@ and the bite force ``bite_force (N, 3)`` (N, in ``{S}``, acting on the mandible 
 from __future__ import annotations
 
 import csv
-import io
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .errors import TrajectoryError
+from .errors import OptionError, TrajectoryError
+from .validation import (
+    MAX_ACCELERATION,
+    MAX_MEDIAN_STEP,
+    MAX_RATE,
+    check_derivatives,
+    check_sampling,
+    warn_irregular,
+)
 
 Q_COLUMNS = ("X", "Y", "alpha", "beta")
 QD_COLUMNS = tuple(c + "_d" for c in Q_COLUMNS)
@@ -62,13 +69,8 @@ class Trajectory:
             if not finite.all():
                 n = int(np.argmin(finite))
                 raise TrajectoryError(f"{self.source}: sample {n} (t = {t[n]:.6g} s): {name} is not finite")
-        if N > 1:
-            dt = np.diff(t)
-            if not (dt > 0).all():
-                n = int(np.argmin(dt > 0)) + 1
-                raise TrajectoryError(
-                    f"{self.source}: sample {n}: times must be strictly increasing (t = {t[n]:.9g} s after {t[n - 1]:.9g} s)"
-                )
+        # strictly increasing, no near-duplicate stamp, seconds (validation.check_sampling)
+        check_sampling(self.source, t, check_units=self.check_units)
         if self.check_units:
             _check_units(self.source, arrays)
         for name, a in arrays.items():
@@ -76,7 +78,13 @@ class Trajectory:
 
     @property
     def n_samples(self) -> int:
+        """Number of samples ``N``."""
         return self.t.shape[0]
+
+    @property
+    def sampling(self) -> dict:
+        """Median, smallest and largest time step (s) and whether the steps are irregular."""
+        return check_sampling(self.source, self.t, check_units=False)
 
     def __len__(self) -> int:
         return self.n_samples
@@ -84,7 +92,7 @@ class Trajectory:
     def slice(self, start: int, stop: int) -> "Trajectory":
         return Trajectory(
             self.t[start:stop], self.q[start:stop], self.qd[start:stop], self.qdd[start:stop],
-            self.bite_force[start:stop], source=self.source,
+            self.bite_force[start:stop], source=self.source, check_units=self.check_units,
         )
 
 
@@ -107,6 +115,19 @@ def _check_units(source: str, a: dict) -> None:
                 f"{source}: sample {n} (t = {a['t'][n]:.6g} s): {name} = {col[n]:.6g} {unit} is beyond "
                 f"+-{limit:g} {unit}: {hint}"
             )
+    for key, bounds, unit in (("qd", MAX_RATE, "/s"), ("qdd", MAX_ACCELERATION, "/s^2")):
+        for j, name in enumerate(Q_COLUMNS):
+            limit, base = (bounds[1], "rad") if j >= 2 else (bounds[0], "m")
+            col = a[key][:, j]
+            bad = np.abs(col) > limit
+            if np.any(bad):
+                n = int(np.argmax(bad))
+                label = name + ("_d" if key == "qd" else "_dd")
+                raise TrajectoryError(
+                    f"{source}: sample {n} (t = {a['t'][n]:.6g} s): {label} = {col[n]:.6g} "
+                    f"{base}{unit} is beyond +-{limit:g} {base}{unit}: a jump in the path, "
+                    f"near-duplicate times or wrong units"
+                )
     f = a["bite_force"]
     loaded = np.linalg.norm(f, axis=1) > 1e-9
     if np.count_nonzero(loaded) and np.count_nonzero(f[loaded, 2] > 0) > 0.5 * np.count_nonzero(loaded):
@@ -177,7 +198,10 @@ def reference_trajectory_at(t: np.ndarray) -> Trajectory:
     q = np.column_stack([0.002 * op, Y[0], alpha[0], 0.10 * op])
     qd = np.column_stack([0.002 * op_d, Y[1], alpha[1], 0.10 * op_d])
     qdd = np.column_stack([0.002 * op_dd, Y[2], alpha[2], 0.10 * op_dd])
-    return Trajectory(t, q, qd, qdd, reference_bite_force(t), source="reference chew")
+    # analytic, so any set of times is valid (finite-difference stencils are not a sampling)
+    return Trajectory(
+        t, q, qd, qdd, reference_bite_force(t), source="reference chew", check_units=False
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -195,15 +219,34 @@ def spline_derivatives(t: np.ndarray, y: np.ndarray, smoothing: float | None = 0
     """
     from scipy.interpolate import make_interp_spline, make_smoothing_spline
 
+    smoothing = check_smoothing(smoothing)
     if smoothing == 0.0:
         spl = make_interp_spline(t, y, k=5, axis=0)
         return spl(t), spl.derivative(1)(t), spl.derivative(2)(t)
-    cols = [make_smoothing_spline(t, y[:, j], lam=smoothing) for j in range(y.shape[1])]
+    try:
+        cols = [make_smoothing_spline(t, y[:, j], lam=smoothing) for j in range(y.shape[1])]
+    except ValueError as exc:  # scipy: too few points, ill-conditioned penalty
+        raise TrajectoryError(f"smoothing spline (lam = {smoothing}): {exc}") from None
     return (
         np.column_stack([c(t) for c in cols]),
         np.column_stack([c.derivative(1)(t) for c in cols]),
         np.column_stack([c.derivative(2)(t) for c in cols]),
     )
+
+
+def check_smoothing(smoothing) -> float | None:
+    """``None`` (GCV) or a finite penalty >= 0, else ``OptionError``."""
+    if smoothing is None:
+        return None
+    try:
+        value = float(smoothing)
+    except (TypeError, ValueError):
+        value = math.nan
+    if not (math.isfinite(value) and value >= 0.0):
+        raise OptionError(
+            f"smoothing must be None ('gcv') or a finite number >= 0, got {smoothing!r}"
+        )
+    return value
 
 
 def trajectory_from_samples(
@@ -212,12 +255,18 @@ def trajectory_from_samples(
     """Trajectory from sampled poses only; velocities and accelerations by ``spline_derivatives``."""
     t = np.asarray(t, dtype=float)
     q = np.asarray(q, dtype=float)
+    smoothing = check_smoothing(smoothing)
+    if t.ndim != 1:
+        raise TrajectoryError(f"{source}: t must have shape (N,), got {t.shape}")
     if t.shape[0] < MIN_SAMPLES:
         raise TrajectoryError(
             f"{source}: {t.shape[0]} samples are too few to estimate derivatives (need at least {MIN_SAMPLES})"
         )
     Trajectory(t, q, np.zeros_like(q), np.zeros_like(q), bite_force, source=source)  # validate before fitting
-    q_fit, qd, qdd = spline_derivatives(t, q, smoothing)
+    try:
+        q_fit, qd, qdd = spline_derivatives(t, q, smoothing)
+    except TrajectoryError as exc:
+        raise TrajectoryError(f"{source}: {exc}") from None
     if smoothing == 0.0:
         q_fit = q
     return Trajectory(t, q_fit, qd, qdd, bite_force, source=source)
@@ -227,20 +276,31 @@ def trajectory_from_samples(
 # CSV
 # ---------------------------------------------------------------------------------------
 def _read_csv_columns(path: Path, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]):
+    """Stream a CSV into ``(N, columns)`` floats (a few bytes per cell beyond the data: a 10-minute
+    file at 1 kHz is not held as text or lists of strings)."""
     source = str(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        # a BOM (Excel "CSV UTF-8") is not data
+        with open(path, encoding="utf-8-sig", newline="") as fh:
+            return _parse_csv(source, csv.reader(fh), required, optional_groups)
     except OSError as exc:
         raise TrajectoryError(f"{source}: cannot read file ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
         raise TrajectoryError(f"{source}: not a UTF-8 text file") from None
-    rows = list(csv.reader(io.StringIO(text)))
-    # skip comment lines starting with '#'
-    numbered = [(i + 1, r) for i, r in enumerate(rows) if r and not r[0].lstrip().startswith("#")]
-    if not numbered:
+    except csv.Error as exc:
+        raise TrajectoryError(f"{source}: not a CSV file ({exc})") from None
+
+
+def _parse_csv(
+    source: str, reader, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]
+):
+    header = None
+    for row in reader:
+        if row and not row[0].lstrip().startswith("#"):  # skip comment lines starting with '#'
+            header_line, header = reader.line_num, [h.strip() for h in row]
+            break
+    if header is None:
         raise TrajectoryError(f"{source}: empty file (expected a header {','.join(required)})")
-    header_line, header = numbered[0]
-    header = [h.strip() for h in header]
     known = set(required).union(*optional_groups.values())
     for name in header:
         if name not in known:
@@ -263,30 +323,52 @@ def _read_csv_columns(path: Path, required: tuple[str, ...], optional_groups: di
                 f"{source}: line {header_line}: column '{missing[0]}' missing (the {gname} columns {','.join(group)} come together)"
             )
         present[gname] = bool(have)
-    data = np.empty((len(numbered) - 1, len(header)))
-    for r, (line_no, row) in enumerate(numbered[1:]):
-        if len(row) != len(header):
-            raise TrajectoryError(f"{source}: line {line_no}: {len(row)} values for {len(header)} columns")
-        for j, cell in enumerate(row):
-            try:
-                v = float(cell)
-            except ValueError:
-                raise TrajectoryError(f"{source}: line {line_no}: column '{header[j]}': '{cell.strip()}' is not a number") from None
-            if not math.isfinite(v):
-                raise TrajectoryError(f"{source}: line {line_no}: column '{header[j]}': value {cell.strip()} is not finite")
-            data[r, j] = v
-    if data.shape[0] == 0:
+    width = len(header)
+    blocks, block, line_numbers = [], [], []
+    for row in reader:
+        if not row or row[0].lstrip().startswith("#"):
+            continue
+        line_no = reader.line_num
+        if len(row) != width:
+            raise TrajectoryError(
+                f"{source}: line {line_no}: {len(row)} values for {width} columns"
+            )
+        try:
+            block.append([float(cell) for cell in row])
+        except ValueError:
+            for j, cell in enumerate(row):
+                try:
+                    float(cell)
+                except ValueError:
+                    raise TrajectoryError(
+                        f"{source}: line {line_no}: column '{header[j]}': "
+                        f"'{cell.strip()}' is not a number"
+                    ) from None
+        line_numbers.append(line_no)
+        if len(block) == 8192:
+            blocks.append(np.array(block))
+            block = []
+    if block:
+        blocks.append(np.array(block))
+    if not blocks:
         raise TrajectoryError(f"{source}: no data rows after the header")
-    return {name: data[:, j] for j, name in enumerate(header)}, present, [ln for ln, _ in numbered[1:]]
+    data = np.concatenate(blocks)
+    finite = np.isfinite(data)
+    if not finite.all():
+        r, j = np.argwhere(~finite)[0]
+        raise TrajectoryError(
+            f"{source}: line {line_numbers[r]}: column '{header[j]}': "
+            f"value {data[r, j]:g} is not finite"
+        )
+    return {name: data[:, j] for j, name in enumerate(header)}, present, line_numbers
 
 
 def _check_times(source: str, t: np.ndarray, line_numbers: list[int]) -> None:
-    dt = np.diff(t)
-    if np.any(dt <= 0):
-        n = int(np.argmax(dt <= 0)) + 1
-        raise TrajectoryError(
-            f"{source}: line {line_numbers[n]}: column 't': times must be strictly increasing ({t[n]:.9g} s after {t[n - 1]:.9g} s)"
-        )
+    """The sampling rules of ``validation.check_sampling`` with file line numbers; irregular
+    steps give an ``IrregularSamplingWarning``."""
+    sampling = check_sampling(source, t, max_median_step=MAX_MEDIAN_STEP,
+                              where=lambda n: f"line {line_numbers[n]}: column 't'")
+    warn_irregular(source, sampling)
 
 
 def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> Trajectory:
@@ -312,7 +394,9 @@ def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> T
     if present["velocity"]:
         qd = np.column_stack([cols[c] for c in QD_COLUMNS])
         qdd = np.column_stack([cols[c] for c in QDD_COLUMNS])
-        return Trajectory(t, q, qd, qdd, f, source=source)
+        traj = Trajectory(t, q, qd, qdd, f, source=source)
+        check_derivatives(source, t, q, qd, qdd, Q_COLUMNS)
+        return traj
     return trajectory_from_samples(t, q, f, smoothing=smoothing, source=source)
 
 
@@ -362,8 +446,16 @@ def incisor_to_task(mech, t, incisor, bite_force=None, *, q0=None, tol: float = 
 
     t = np.asarray(t, dtype=float)
     incisor = np.asarray(incisor, dtype=float)
+    if t.ndim != 1:
+        raise TrajectoryError(f"{source}: t must have shape (N,), got {t.shape}")
     if incisor.ndim != 2 or incisor.shape[1] != 3 or incisor.shape[0] != t.shape[0]:
         raise TrajectoryError(f"{source}: incisor path must have shape ({t.shape[0]}, 3), got {incisor.shape}")
+    for name, a in (("t", t[:, None]), ("incisor path", incisor)):
+        finite = np.isfinite(a).all(axis=1)
+        if not finite.all():
+            n = int(np.argmin(finite))
+            raise TrajectoryError(f"{source}: sample {n}: {name} is not finite")
+    check_sampling(source, t)
     r = mech.end_effector.incisor
     q = np.zeros((t.shape[0], 4))
     qk = np.zeros(4) if q0 is None else np.asarray(q0, dtype=float).copy()
@@ -375,8 +467,47 @@ def incisor_to_task(mech, t, incisor, bite_force=None, *, q0=None, tol: float = 
                 break
             qk = qk + np.linalg.pinv(point_jacobian(m, r)[0]) @ err
         else:
+            _check_incisor_workspace(mech, t, q[:k], source)
             raise TrajectoryError(
                 f"{source}: sample {k} (t = {t[k]:.6g} s): incisor point unreachable (residual {np.max(np.abs(err)):.3e} m)"
             )
         q[k] = qk
+    # the first pose the cranks cannot reach is the error, before any units hint on q
+    _check_incisor_workspace(mech, t, q, source)
     return trajectory_from_samples(t, q, bite_force, smoothing=0.0, source=source)
+
+
+def first_workspace_error(mech, q):
+    """The ``WorkspaceError`` of the earliest pose of ``q (N, 4)`` outside the workspace, or None.
+
+    ``kinematics.chain_kinematics`` runs its checks one kind after the other over all samples;
+    repeating them on the samples before the reported one finds the earliest of any kind.
+    """
+    from .errors import WorkspaceError
+    from .kinematics import chain_kinematics, ee_motion
+
+    q = np.asarray(q, dtype=float)
+    found = None
+    while len(q):
+        try:
+            chain_kinematics(mech, ee_motion(mech, q), check=True)
+            return found
+        except WorkspaceError as exc:
+            if exc.sample is None:
+                return exc
+            found, q = exc, q[: exc.sample]
+    return found
+
+
+def check_workspace(mech, q, t, source: str) -> None:
+    """Raise the ``WorkspaceError`` of the first pose outside the workspace (source and time)."""
+    from .errors import WorkspaceError
+
+    err = first_workspace_error(mech, q)
+    if err is not None:
+        err = err.with_time(t)
+        raise WorkspaceError(f"{source}: {err}", err.sample)
+
+
+def _check_incisor_workspace(mech, t, q, source: str) -> None:
+    check_workspace(mech, q, t, source)
