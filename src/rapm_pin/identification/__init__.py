@@ -1,0 +1,38 @@
+"""Identification of the RAPM's dynamic parameters from its encoders and motor torques.
+
+``parameters`` (the vector ``pi``: Pinocchio's ten per body, the coupler's three, motor
+friction), ``regressor_denoc`` and ``regressor_pinocchio`` (two independent constructions of
+``J_theta1^T tau = Y pi + known``), ``base_parameters`` (the identifiable combinations, pivoted
+QR) and ``estimation`` (weighted least squares, standard deviations, residuals).
+"""
+
+from .base_parameters import BaseParameters, base_parameters, random_states
+from .estimation import (
+    Estimate,
+    IdentificationError,
+    estimate,
+    task_states_from_encoders,
+    task_states_from_joints,
+)
+from .parameters import ParameterLayout, mechanism_parameters, motor_friction, parameter_layout
+from .regressor import ProjectedRegressor
+from .regressor_denoc import denoc_regressor
+from .regressor_pinocchio import pinocchio_regressor
+
+__all__ = [
+    "BaseParameters",
+    "Estimate",
+    "IdentificationError",
+    "ParameterLayout",
+    "ProjectedRegressor",
+    "base_parameters",
+    "denoc_regressor",
+    "estimate",
+    "mechanism_parameters",
+    "motor_friction",
+    "parameter_layout",
+    "pinocchio_regressor",
+    "random_states",
+    "task_states_from_encoders",
+    "task_states_from_joints",
+]

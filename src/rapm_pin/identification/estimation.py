@@ -1,0 +1,180 @@
+"""Estimation of the base parameters from measured motion and motor torques (linear).
+
+Per sample the model is ``J_theta1^T tau = Y_b beta + known`` (``regressor.py``). Torque noise
+``e`` with covariance ``diag(s^2) sigma^2`` on the six motors reaches the four projected
+equations as ``J_theta1^T e``, covariance ``G sigma^2`` with ``G = J_theta1^T diag(s^2)
+J_theta1``; weighted least squares whitens every sample with the Cholesky factor of ``G``. The
+residual ``r`` of a sample corresponds to the smallest (weighted) torque change that explains
+it, ``delta_tau = diag(s^2) J_theta1 G^-1 r``: its RMS per motor is the reported residual (the
+null-space part of measured torques, internal preload, is invisible to any model). ``sigma^2``
+is estimated from the weighted residual, and the standard deviations of ``beta`` follow from
+``sigma^2 (A^T A)^-1`` (``A`` the whitened base regressor). Nothing here depends on how the
+motion was excited.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import kinematics
+from ..errors import RapmError
+from ..mechanism import Mechanism
+from ..trajectory import spline_derivatives
+from .base_parameters import BaseParameters
+from .regressor import ProjectedRegressor
+
+
+class IdentificationError(RapmError, ValueError):
+    """Measurements that cannot identify the base parameters (shapes, too few samples, no
+    excitation of some base parameter)."""
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """Identified base parameters.
+
+    Attributes:
+        base: the base parameters (names, expressions, map from ``pi``).
+        values: ``(n_b,)`` estimated ``beta``.
+        std: ``(n_b,)`` their standard deviations.
+        sigma: estimated torque-noise scale (N*m; per motor ``sigma * s_i``).
+        condition_number: of the whitened base regressor with columns scaled by
+            ``base.scale`` (how well the motion excites the base parameters).
+        residual_rms: ``(6,)`` RMS per motor of the unexplained torques (N*m).
+        n_samples: number of samples used.
+    """
+
+    base: BaseParameters
+    values: np.ndarray
+    std: np.ndarray
+    sigma: float
+    condition_number: float
+    residual_rms: np.ndarray
+    n_samples: int
+
+    def predict(self, regressor: ProjectedRegressor) -> np.ndarray:
+        """Projected torques ``Y_b beta + known (N, 4)`` on another motion."""
+        return self.base.regressor(regressor.Y) @ self.values + regressor.known
+
+    def relative_errors(self, truth: np.ndarray) -> np.ndarray:
+        """``|beta_hat - beta| / max(|beta|, scale)`` per base parameter for the true ``beta``
+        (the scale keeps base parameters that are zero, e.g. a balanced crank's ``mc_y``)."""
+        truth = np.asarray(truth, float)
+        return np.abs(self.values - truth) / np.maximum(np.abs(truth), self.base.scale)
+
+    def table(self) -> list[dict]:
+        """One row per base parameter: name, expression, value, standard deviation."""
+        return [
+            {"name": n, "expression": e, "value": float(v), "std": float(s)}
+            for n, e, v, s in zip(self.base.names, self.base.expressions(), self.values, self.std)
+        ]
+
+
+def _check_torques(regressor: ProjectedRegressor, tau) -> np.ndarray:
+    tau = np.asarray(tau, float)
+    n = regressor.n_samples
+    if tau.shape != (n, regressor.J_theta1.shape[1]):
+        raise IdentificationError(f"torques must have shape ({n}, {regressor.J_theta1.shape[1]}) to match the "
+                                  f"motion, got {tau.shape}")
+    finite = np.isfinite(tau).all(axis=1)
+    if not finite.all():
+        raise IdentificationError(f"torques: sample {int(np.argmin(finite))} is not finite")
+    return tau
+
+
+def estimate(base: BaseParameters, regressor: ProjectedRegressor, tau, *, torque_std=None) -> Estimate:
+    """Weighted least squares of the base parameters from measured torques.
+
+    Args:
+        base: the base parameters of the (nominal) mechanism.
+        regressor: the projected regressor on the measured motion (DeNOC or Pinocchio side).
+        tau: ``(N, 6)`` measured motor torques (N*m).
+        torque_std: ``(6,)`` relative noise level of each motor's torque (default equal); the
+            absolute level is estimated from the residual.
+
+    Returns:
+        The ``Estimate``.
+
+    Raises:
+        IdentificationError: bad torque array, fewer equations than base parameters, or a
+            motion that does not excite every base parameter.
+    """
+    tau = _check_torques(regressor, tau)
+    N, n_m = tau.shape
+    n_b = base.size
+    if 4 * N <= n_b:
+        raise IdentificationError(f"{N} samples give {4 * N} equations for {n_b} base parameters")
+    s2 = np.ones(n_m) if torque_std is None else np.broadcast_to(np.asarray(torque_std, float), (n_m,)) ** 2
+    if not np.all(np.isfinite(s2) & (s2 > 0)):
+        raise IdentificationError(f"torque_std must be positive and finite, got {np.sqrt(s2).tolist()}")
+    J = regressor.J_theta1
+    G = np.swapaxes(J, 1, 2) @ (s2[:, None] * J)
+    L = np.linalg.cholesky(G)
+    Yb = base.regressor(regressor.Y) * base.scale  # scaled columns
+    y = regressor.project(tau) - regressor.known
+    A = np.linalg.solve(L, Yb).reshape(-1, n_b)
+    b = np.linalg.solve(L, y[..., None]).reshape(-1)
+    U, sv, Vt = np.linalg.svd(A, full_matrices=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf
+    if not cond < 1e12:
+        weakest = int(np.argmax(np.abs(Vt[-1])))
+        raise IdentificationError(f"the motion does not excite the base parameters (condition number {cond:.3e}); "
+                                  f"worst determined: {base.names[weakest]}")
+    x = Vt.T @ ((U.T @ b) / sv)
+    r_w = b - A @ x
+    dof = A.shape[0] - n_b
+    sigma2 = float(r_w @ r_w) / dof
+    cov_x = (Vt.T / sv**2) @ Vt
+    values = x * base.scale
+    std = np.sqrt(sigma2 * np.diag(cov_x)) * base.scale
+    r = y - (base.regressor(regressor.Y) @ values)
+    delta_tau = s2 * np.einsum("nki,ni->nk", J, np.linalg.solve(G, r[..., None])[..., 0])
+    rms = np.sqrt(np.mean(delta_tau**2, axis=0))
+    return Estimate(base, values, std, float(np.sqrt(sigma2)), cond, rms, N)
+
+
+def task_states_from_joints(mech: Mechanism, theta, theta_d, theta_dd, q0=None):
+    """Task motion from measured crank angles, rates and accelerations.
+
+    ``q`` by forward kinematics; ``q_EE_dot`` and ``q_EE_ddot`` by least squares on
+    ``theta_d = J_theta1 q_EE_dot`` and ``theta_dd = J_theta1 q_EE_ddot + J_theta1_dot q_EE_dot``
+    (six equations, four unknowns: the redundant encoders average).
+
+    Args:
+        mech: the mechanism.
+        theta, theta_d, theta_dd: ``(N, 6)`` crank angles (rad), rates, accelerations.
+        q0: warm start of the forward kinematics (default home).
+
+    Returns:
+        ``q, qd, qdd (N, 4)``.
+    """
+    theta, theta_d, theta_dd = (np.atleast_2d(np.asarray(a, float)) for a in (theta, theta_d, theta_dd))
+    q = kinematics.forward_kinematics(mech, theta, q0)
+    J = kinematics.chain_kinematics(mech, kinematics.ee_motion(mech, q)).J_theta1
+    pinv = np.linalg.solve(np.swapaxes(J, 1, 2) @ J, np.swapaxes(J, 1, 2))  # (J^T J)^-1 J^T
+    qd = np.einsum("nij,nj->ni", pinv, theta_d)
+    ck = kinematics.chain_kinematics(mech, kinematics.ee_motion(mech, q, qd), check=False)
+    J_dot = kinematics.J_theta1_dot(mech, ck)
+    qdd = np.einsum("nij,nj->ni", pinv, theta_dd - np.einsum("nkj,nj->nk", J_dot, qd))
+    return q, qd, qdd
+
+
+def task_states_from_encoders(mech: Mechanism, t, theta, *, smoothing: float | None = None, q0=None):
+    """Task motion from encoder angles alone: forward kinematics of every sample, then rates and
+    accelerations by ``rapm_pin.trajectory.spline_derivatives`` on the poses (``smoothing=None``:
+    a smoothing spline chosen by generalised cross-validation, for quantised angles).
+
+    Args:
+        mech: the mechanism.
+        t: ``(N,)`` sample times (s).
+        theta: ``(N, 6)`` crank angles (rad).
+        smoothing: passed to ``spline_derivatives``.
+        q0: warm start of the forward kinematics (default home).
+
+    Returns:
+        ``q, qd, qdd (N, 4)`` (``q`` the smoothed poses).
+    """
+    q = kinematics.forward_kinematics(mech, np.atleast_2d(np.asarray(theta, float)), q0)
+    return spline_derivatives(np.asarray(t, float), q, smoothing)

@@ -1,0 +1,360 @@
+"""Identification: regressors (two constructions), base parameters, estimation round trips."""
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import rapm_pin as rp
+from rapm_pin.identification import (
+    IdentificationError,
+    base_parameters,
+    denoc_regressor,
+    estimate,
+    mechanism_parameters,
+    motor_friction,
+    parameter_layout,
+    pinocchio_regressor,
+    random_states,
+    task_states_from_encoders,
+    task_states_from_joints,
+)
+from rapm_pin.identification.parameters import friction_speeds, inertia_vector
+from rapm_pin.identification.regressor_pinocchio import complete_tree_states
+from rapm_pin.pinocchio_model import PinocchioRAPM
+
+ENCODER_BITS = 17
+#: Smoothing penalty of the spline through the poses from quantised encoders (1 kHz-500 Hz
+#: data; the GCV choice over-smooths the quantised X, see ``task_states_from_encoders``).
+SMOOTHING = 1e-6
+
+
+# ---------------------------------------------------------------------------------------
+# data generators
+# ---------------------------------------------------------------------------------------
+def fourier_trajectory(duration, rate, seed, base_frequency=1.0, harmonics=5):
+    """A multi-sine motion of the four task coordinates inside the reference workspace, with
+    the reference bite force (a test excitation; the optimised one is ``rapm excite``'s job)."""
+    rng = np.random.default_rng(seed)
+    centre = np.array([0.0017, 0.0, 0.0, 0.09])
+    amplitude = np.array([0.0019, 0.0026, 0.026, 0.095])
+    t = np.linspace(0.0, duration, int(round(duration * rate)) + 1)
+    w = 2 * np.pi * base_frequency * np.arange(1, harmonics + 1)
+    a = rng.dirichlet(np.ones(harmonics), size=4) * amplitude[:, None]
+    arg = t[:, None, None] * w + rng.uniform(0, 2 * np.pi, size=(4, harmonics))
+    q = centre + np.einsum("jk,njk->nj", a, np.sin(arg))
+    qd = np.einsum("jk,njk->nj", a * w, np.cos(arg))
+    qdd = -np.einsum("jk,njk->nj", a * w**2, np.sin(arg))
+    return rp.Trajectory(t, q, qd, qdd, rp.trajectory.reference_bite_force(t))
+
+
+def perturbed_mechanism(mech, seed, spread=0.3):
+    """The "true" robot: every inertial value of ``mech`` scaled by a factor in ``1 +- spread``
+    (balanced cranks and uniform rods stay so: the file format holds only those)."""
+    rng = np.random.default_rng(seed)
+
+    def f(n=None):
+        return 1.0 + rng.uniform(-spread, spread, n)
+
+    chains = []
+    for c in mech.chains:
+        Ic = np.sort(np.asarray(c.crank_inertia) * f(3))
+        Ic[2] = min(Ic[2], Ic[0] + Ic[1])  # keep the triangle inequality
+        It = c.coupler_inertia[1] * f()
+        chains.append(dataclasses.replace(c, crank_mass=c.crank_mass * f(), crank_inertia=Ic,
+                                          coupler_mass=c.coupler_mass * f(), coupler_inertia=np.array([0.0, It, It])))
+    ee = mech.end_effector
+    D = np.diag(f(3))
+    I = D @ np.asarray(ee.com_inertia) @ D  # congruence: stays positive definite
+    ee = dataclasses.replace(ee, mass=ee.mass * f(), com_inertia=I)
+    return dataclasses.replace(mech, chains=tuple(chains), end_effector=ee)
+
+
+TRUE_VISCOUS = np.array([3e-3, 4e-3, 2e-3, 5e-3, 3.5e-3, 2.5e-3])  # N*m*s/rad
+TRUE_COULOMB = np.array([4e-3, 3e-3, 5e-3, 2e-3, 2.5e-3, 4.5e-3])  # N*m
+
+
+def measured_torques(true_mech, traj):
+    """Torques of the true robot on ``traj``: rigid-body inverse dynamics plus motor friction."""
+    sol = rp.inverse_dynamics(true_mech, traj)
+    w = friction_speeds(true_mech)
+    return sol.tau + motor_friction(sol.theta_d, TRUE_VISCOUS, TRUE_COULOMB, w), sol
+
+
+@pytest.fixture(scope="module")
+def base(mech):
+    return base_parameters(mech)
+
+
+@pytest.fixture(scope="module")
+def truth(mech, base):
+    true_mech = perturbed_mechanism(mech, seed=11)
+    pi = mechanism_parameters(true_mech, TRUE_VISCOUS, TRUE_COULOMB)
+    return true_mech, pi, base.values(pi)
+
+
+@pytest.fixture(scope="module")
+def fit_data(mech, truth):
+    traj = fourier_trajectory(3.0, 500.0, seed=2)
+    tau, sol = measured_torques(truth[0], traj)
+    return traj, tau, sol
+
+
+# ---------------------------------------------------------------------------------------
+# parameters
+# ---------------------------------------------------------------------------------------
+def test_parameters_are_pinocchios_dynamic_parameters(mech):
+    """The nominal ``pi`` is ``toDynamicParameters`` of the URDF tree's bodies (body frames:
+    crank at G_i, coupler at S_i, mandible at O_M)."""
+    lay = parameter_layout(mech)
+    pi = mechanism_parameters(mech, 0.1, 0.2)
+    model = PinocchioRAPM.from_mechanism(mech).model
+    dyn = lambda joint: model.inertias[model.getJointId(joint)].toDynamicParameters()  # noqa: E731
+    for k, c in enumerate(mech.chains):
+        np.testing.assert_allclose(pi[lay.crank[k]], dyn(f"{c.name}_crank"), rtol=1e-14, atol=1e-20)
+        p = dyn(f"{c.name}_u2")
+        np.testing.assert_allclose(pi[lay.coupler[k]], p[[0, 1, 6]], rtol=1e-14)
+        assert p[9] == pytest.approx(p[6], rel=1e-14)  # I_yy = I_zz: the one transverse moment
+        np.testing.assert_array_equal(p[[2, 3, 4, 5, 7, 8]], 0.0)  # the fixed ones
+    np.testing.assert_allclose(pi[lay.mandible], dyn("RZ"), rtol=1e-14)
+    np.testing.assert_array_equal(pi[lay.viscous], 0.1)
+    np.testing.assert_array_equal(pi[lay.coulomb], 0.2)
+    assert lay.names[lay.crank[0, 9]] == f"{mech.chains[0].name}.crank.I_zz"
+    assert lay.index("mandible.mc_x") == lay.mandible[1]
+    assert lay.size == 100
+
+
+# ---------------------------------------------------------------------------------------
+# regressors
+# ---------------------------------------------------------------------------------------
+def _states_with_bite(mech, traj):
+    """Random consistent states and samples of the reference chew, with bite forces."""
+    q, qd, qdd = random_states(mech, 30, seed=3)
+    f = np.random.default_rng(4).normal(size=(30, 3)) * 10.0
+    sl = slice(0, traj.n_samples, 250)
+    return (np.vstack([q, traj.q[sl]]), np.vstack([qd, traj.qd[sl]]), np.vstack([qdd, traj.qdd[sl]]),
+            np.vstack([f, traj.bite_force[sl]]))
+
+
+def test_two_regressors_agree(mech, traj):
+    """DeNOC (Newton-Euler per body, kinematics of this package) and Pinocchio (joint-torque
+    regressor of the tree through the constraint null space) on every parameter column."""
+    lay = parameter_layout(mech)
+    q, qd, qdd, f = _states_with_bite(mech, traj)
+    a = denoc_regressor(mech, q, qd, qdd, f)
+    b = pinocchio_regressor(mech, q, qd, qdd, f)
+    Ya, Yb = a.Y * lay.scale, b.Y * lay.scale  # columns compared at their parameters' sizes
+    err = np.abs(Ya - Yb).max() / np.abs(Ya).max()
+    assert err < 1e-10, err
+    np.testing.assert_allclose(b.known, a.known, rtol=0, atol=1e-10 * np.abs(a.known).max())
+    np.testing.assert_allclose(b.J_theta1, a.J_theta1, rtol=0, atol=1e-10 * np.abs(a.J_theta1).max())
+
+
+@pytest.mark.parametrize("method", rp.solve.METHODS)
+def test_regressor_reproduces_every_method(mech, traj, golden, method):
+    """``Y pi_nominal + known = J_theta1^T tau`` of each method on the reference chew, and of
+    the golden data (an independent implementation)."""
+    sub = traj.slice(0, traj.n_samples)
+    idx = np.arange(0, traj.n_samples, 10)
+    sub = rp.Trajectory(traj.t[idx], traj.q[idx], traj.qd[idx], traj.qdd[idx], traj.bite_force[idx])
+    reg = denoc_regressor(mech, sub.q, sub.qd, sub.qdd, sub.bite_force)
+    pred = reg.predict(mechanism_parameters(mech))
+    lhs = reg.project(rp.inverse_dynamics(mech, sub, method).tau)
+    err = np.abs(pred - lhs).max() / np.abs(lhs).max()
+    assert err < 1e-10, err
+    gold = reg.project(golden["tau_rapm"][idx])
+    assert np.abs(pred - gold).max() / np.abs(gold).max() < 1e-9
+
+
+def test_regressor_holds_general_bodies(mech, traj):
+    """Bodies the mechanism file cannot hold (unbalanced cranks with a full inertia tensor,
+    couplers with the mass centre anywhere on the axis, a general mandible): the DeNOC
+    regressor times their parameters equals Pinocchio's ``rnea`` on the tree, projected."""
+    rng = np.random.default_rng(7)
+    lay = parameter_layout(mech)
+    rapm = PinocchioRAPM.from_mechanism(mech)
+    model = pin.Model(rapm.model)
+    pi = np.zeros(lay.size)
+    for k, c in enumerate(mech.chains):
+        crank = pin.Inertia(0.02, rng.normal(size=3) * 0.01, _random_inertia(rng, 1e-5))
+        model.inertias[model.getJointId(f"{c.name}_crank")] = crank
+        pi[lay.crank[k]] = crank.toDynamicParameters()
+        m, x = 0.015, rng.uniform(0.1, 0.9) * c.coupler_length
+        I_t = m * x**2 + rng.uniform(1e-6, 5e-6)  # a rod about S: transverse moment only
+        model.inertias[model.getJointId(f"{c.name}_u2")] = pin.Inertia.FromDynamicParameters(
+            np.array([m, m * x, 0, 0, 0, 0, I_t, 0, 0, I_t]))
+        pi[lay.coupler[k]] = [m, m * x, I_t]
+    ee = pin.Inertia(0.3, rng.normal(size=3) * 0.01, _random_inertia(rng, 5e-4))
+    model.inertias[model.getJointId("RZ")] = ee
+    pi[lay.mandible] = ee.toDynamicParameters()
+    q, qd, qdd, f = _states_with_bite(mech, traj)
+    reg = denoc_regressor(mech, q, qd, qdd, f)
+    st = complete_tree_states(rapm, q, qd, qdd)
+    data = model.createData()
+    ref = np.empty((q.shape[0], 4))
+    for n in range(q.shape[0]):
+        pin.computeJointJacobians(model, data, st.q[n])
+        pin.updateFramePlacements(model, data)
+        J_bite = pin.getFrameJacobian(model, data, rapm.bite_frame, pin.LOCAL_WORLD_ALIGNED)[:3]
+        b = pin.rnea(model, data, st.q[n], st.v[n], st.a[n]) - J_bite.T @ f[n]
+        ref[n] = st.null_space[n].T @ b
+    err = np.abs(reg.predict(pi) - ref).max() / np.abs(ref).max()
+    assert err < 1e-10, err
+
+
+def _random_inertia(rng, size):
+    """A random physically consistent rotational inertia about the mass centre."""
+    R = pin.exp3(rng.normal(size=3))
+    d = rng.uniform(0.3, 1.0, 3) * size
+    d[2] = min(d[2], d[0] + d[1])
+    return R @ np.diag(d) @ R.T
+
+
+def test_friction_columns(mech, fit_data):
+    """With motor friction added to the torques, ``Y pi`` with ``b, c`` still balances them."""
+    traj, tau, sol = fit_data
+    reg = denoc_regressor(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    tau_rigid = tau - motor_friction(sol.theta_d, TRUE_VISCOUS, TRUE_COULOMB, friction_speeds(mech))
+    nominal = mechanism_parameters(mech)
+    with_friction = mechanism_parameters(mech, TRUE_VISCOUS, TRUE_COULOMB)
+    rigid = rp.inverse_dynamics(mech, traj).tau
+    lhs = reg.project(rigid + (tau - tau_rigid))
+    np.testing.assert_allclose(reg.predict(with_friction), lhs, rtol=0, atol=1e-10 * np.abs(lhs).max())
+    assert np.abs(reg.predict(nominal) - lhs).max() > 1e-3 * np.abs(lhs).max()  # friction is seen
+
+
+# ---------------------------------------------------------------------------------------
+# base parameters
+# ---------------------------------------------------------------------------------------
+def test_base_parameters(mech, base):
+    """42 base parameters on the reference mechanism, with the groupings of the physics."""
+    lay = base.layout
+    assert base.size == 42
+    # a wide gap in the pivoted QR's diagonal: the rank does not depend on the tolerance
+    assert base.rank_ratios[base.size - 1] > 1e-4 and base.rank_ratios[base.size] < 1e-12
+    g = mech.gravity / np.linalg.norm(mech.gravity)
+    P = base.matrix
+    row = {name: P[k] for k, name in enumerate(base.names)}
+    for c in mech.chains:
+        n, r, L = c.name, c.crank_radius, c.coupler_length
+        # the coupler is two point masses m_S = m - mc_x/L at S_i, m_M = mc_x/L at M_i and a
+        # transverse moment I_t - L mc_x: m_S joins the crank, m_M the mandible
+        expected = {f"{n}.crank.I_zz": 1.0, f"{n}.coupler.m": r**2, f"{n}.coupler.mc_x": -r**2 / L}
+        _assert_row(lay, row[f"{n}.crank.I_zz"], expected)
+        _assert_row(lay, row[f"{n}.coupler.I_t"], {f"{n}.coupler.I_t": 1.0, f"{n}.coupler.mc_x": -L})
+        for k in ("m", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz"):  # the shaft is fixed
+            assert lay.index(f"{n}.crank.{k}") in base.unused
+        vertical = np.linalg.norm(np.cross(c.axis, g)) < 1e-12
+        for k in ("mc_x", "mc_y"):  # felt through gravity only, unless the shaft is vertical
+            assert (lay.index(f"{n}.crank.{k}") in base.unused) == vertical
+        assert f"{n}.b" in base.names and f"{n}.c" in base.names
+    _assert_row(lay, row["mandible.m"], {"mandible.m": 1.0} | {
+        f"{c.name}.coupler.mc_x": 1.0 / c.coupler_length for c in mech.chains})
+    assert "masseter_L.crank.I_zz + 0.000625 masseter_L.coupler.m" in base.expressions()[2]
+    assert base.describe().startswith("42 base parameters (of 100):")
+
+
+def _assert_row(lay, row, expected):
+    want = np.zeros(lay.size)
+    for name, v in expected.items():
+        want[lay.index(name)] = v
+    np.testing.assert_allclose(row, want, rtol=1e-9, atol=1e-12)
+
+
+def test_base_regressor_reproduces_the_full_one(mech, base):
+    """``Y pi = Y_b beta`` on states not used to find the base, for any ``pi``."""
+    q, qd, qdd = random_states(mech, 40, seed=99)
+    reg = denoc_regressor(mech, q, qd, qdd)
+    pi = base.layout.scale * np.random.default_rng(5).normal(size=base.layout.size)
+    full = reg.Y @ pi
+    assert np.abs(full - base.regressor(reg.Y) @ base.values(pi)).max() < 1e-12 * np.abs(full).max()
+
+
+# ---------------------------------------------------------------------------------------
+# estimation
+# ---------------------------------------------------------------------------------------
+def test_noise_free_recovery(mech, base, truth, fit_data):
+    """Exact states and torques of a robot 30 % off the nominal: the true base parameters."""
+    traj, tau, _ = fit_data
+    for build in (denoc_regressor, pinocchio_regressor):
+        n = traj.n_samples if build is denoc_regressor else 400
+        reg = build(mech, traj.q[:n], traj.qd[:n], traj.qdd[:n], traj.bite_force[:n])
+        est = estimate(base, reg, tau[:n])
+        err = est.relative_errors(truth[2]).max()
+        assert err < 1e-8, (build.__name__, err)
+        assert est.residual_rms.max() < 1e-10 * np.abs(tau).max()
+
+
+def test_torque_noise_within_three_standard_deviations(mech, base, truth, fit_data):
+    """Torque noise of 1 % of the torque scale, exact states: every base parameter within 3
+    standard deviations, the normalised errors of unit variance (the deviations are honest),
+    the noise level and the per-motor residual recovered."""
+    traj, tau, _ = fit_data
+    sigma = 0.01 * np.abs(tau).max()
+    noisy = tau + np.random.default_rng(21).normal(size=tau.shape) * sigma
+    est = estimate(base, denoc_regressor(mech, traj.q, traj.qd, traj.qdd, traj.bite_force), noisy)
+    z = (est.values - truth[2]) / est.std
+    assert np.abs(z).max() < 3.0, np.abs(z).max()
+    assert 0.5 < np.mean(z**2) < 1.6, np.mean(z**2)
+    assert est.sigma == pytest.approx(sigma, rel=0.05)
+    # four of six torque directions reach the model: residual RMS below sigma, above 0.3 sigma
+    assert np.all((est.residual_rms < sigma) & (est.residual_rms > 0.3 * sigma))
+
+
+def test_quantised_encoders_predict_a_held_out_motion(mech, base, truth, fit_data):
+    """17-bit encoders (states by forward kinematics and a smoothing spline) and 1 % torque
+    noise: the projected torques of another motion within 2 % of their scale, their
+    motion-dependent part within 5 % of its own; the nominal model is far off."""
+    traj, tau, sol = fit_data
+    step = 2 * np.pi / 2**ENCODER_BITS
+    theta = np.round(sol.theta / step) * step
+    q, qd, qdd = task_states_from_encoders(mech, traj.t, theta, smoothing=SMOOTHING)
+    inner = slice(50, -50)  # the spline's ends (natural boundary conditions) are biased
+    noisy = tau + np.random.default_rng(22).normal(size=tau.shape) * 0.01 * np.abs(tau).max()
+    reg = denoc_regressor(mech, q[inner], qd[inner], qdd[inner], traj.bite_force[inner])
+    est = estimate(base, reg, noisy[inner])
+
+    held = fourier_trajectory(2.0, 500.0, seed=0, base_frequency=0.8, harmonics=4)
+    tau_h, _ = measured_torques(truth[0], held)
+    rh = denoc_regressor(mech, held.q, held.qd, held.qdd, held.bite_force)
+    static = denoc_regressor(mech, held.q, 0 * held.qd, 0 * held.qdd, held.bite_force)
+    measured = rh.project(tau_h)
+    moving = measured - static.predict(truth[1])
+    pred, pred_moving = est.predict(rh), est.predict(rh) - est.predict(static)
+    err = np.abs(pred - measured).max() / np.abs(measured).max()
+    err_moving = np.abs(pred_moving - moving).max() / np.abs(moving).max()
+    nominal = rh.predict(mechanism_parameters(mech))
+    nominal_moving = nominal - static.predict(mechanism_parameters(mech))
+    err_nominal = np.abs(nominal - measured).max() / np.abs(measured).max()
+    err_nominal_moving = np.abs(nominal_moving - moving).max() / np.abs(moving).max()
+    assert err < 0.02, err
+    assert err_moving < 0.05, err_moving
+    assert err_nominal > 5 * err and err_nominal_moving > 5 * err_moving, (err_nominal, err_nominal_moving)
+
+
+def test_task_states_from_joints(mech, fit_data):
+    """Crank angles, rates and accelerations back to the task motion (FK + least squares)."""
+    traj, _, sol = fit_data
+    q, qd, qdd = task_states_from_joints(mech, sol.theta[::20], sol.theta_d[::20], sol.theta_dd[::20])
+    np.testing.assert_allclose(q, traj.q[::20], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(qd, traj.qd[::20], rtol=0, atol=1e-10 * np.abs(traj.qd).max())
+    np.testing.assert_allclose(qdd, traj.qdd[::20], rtol=0, atol=1e-9 * np.abs(traj.qdd).max())
+
+
+def test_bad_measurements_are_refused(mech, base, fit_data):
+    traj, tau, _ = fit_data
+    reg = denoc_regressor(mech, traj.q[:200], traj.qd[:200], traj.qdd[:200], traj.bite_force[:200])
+    with pytest.raises(IdentificationError, match=r"torques must have shape \(200, 6\) to match the motion, got \(199, 6\)"):
+        estimate(base, reg, tau[:199])
+    bad = tau[:200].copy()
+    bad[17, 2] = np.nan
+    with pytest.raises(IdentificationError, match="torques: sample 17 is not finite"):
+        estimate(base, reg, bad)
+    few = denoc_regressor(mech, traj.q[:10], traj.qd[:10], traj.qdd[:10])
+    with pytest.raises(IdentificationError, match="10 samples give 40 equations for 42 base parameters"):
+        estimate(base, few, tau[:10])
+    # standing still: nothing but gravity is excited
+    still = denoc_regressor(mech, traj.q[:200], 0 * traj.qd[:200], 0 * traj.qdd[:200])
+    with pytest.raises(IdentificationError, match="the motion does not excite the base parameters"):
+        estimate(base, still, tau[:200])
