@@ -20,13 +20,13 @@ from rapm_pin.identification import (
     task_states_from_encoders,
     task_states_from_joints,
 )
-from rapm_pin.identification.parameters import friction_speeds, inertia_vector
+from rapm_pin.identification.parameters import friction_speeds
 from rapm_pin.identification.regressor_pinocchio import complete_tree_states
 from rapm_pin.pinocchio_model import PinocchioRAPM
 
 ENCODER_BITS = 17
-#: Smoothing penalty of the spline through the poses from quantised encoders (1 kHz-500 Hz
-#: data; the GCV choice over-smooths the quantised X, see ``task_states_from_encoders``).
+#: Smoothing penalty of the spline through the poses from quantised encoders (1 kHz data;
+#: the GCV choice over-smooths the quantised X, see ``task_states_from_encoders``).
 SMOOTHING = 1e-6
 
 
@@ -34,8 +34,10 @@ SMOOTHING = 1e-6
 # data generators
 # ---------------------------------------------------------------------------------------
 def fourier_trajectory(duration, rate, seed, base_frequency=1.0, harmonics=5):
-    """A multi-sine motion of the four task coordinates inside the reference workspace, with
-    the reference bite force (a test excitation; the optimised one is ``rapm excite``'s job)."""
+    """A multi-sine motion of the task coordinates inside the reference workspace.
+
+    With the reference bite force; a test excitation (the optimised one is ``rapm excite``'s).
+    """
     rng = np.random.default_rng(seed)
     centre = np.array([0.0017, 0.0, 0.0, 0.09])
     amplitude = np.array([0.0019, 0.0026, 0.026, 0.095])
@@ -50,8 +52,10 @@ def fourier_trajectory(duration, rate, seed, base_frequency=1.0, harmonics=5):
 
 
 def perturbed_mechanism(mech, seed, spread=0.3):
-    """The "true" robot: every inertial value of ``mech`` scaled by a factor in ``1 +- spread``
-    (balanced cranks and uniform rods stay so: the file format holds only those)."""
+    """The "true" robot: every inertial value of ``mech`` scaled by ``1 +- spread``.
+
+    Balanced cranks and uniform rods stay so: the file format holds only those.
+    """
     rng = np.random.default_rng(seed)
 
     def f(n=None):
@@ -62,8 +66,15 @@ def perturbed_mechanism(mech, seed, spread=0.3):
         Ic = np.sort(np.asarray(c.crank_inertia) * f(3))
         Ic[2] = min(Ic[2], Ic[0] + Ic[1])  # keep the triangle inequality
         It = c.coupler_inertia[1] * f()
-        chains.append(dataclasses.replace(c, crank_mass=c.crank_mass * f(), crank_inertia=Ic,
-                                          coupler_mass=c.coupler_mass * f(), coupler_inertia=np.array([0.0, It, It])))
+        chains.append(
+            dataclasses.replace(
+                c,
+                crank_mass=c.crank_mass * f(),
+                crank_inertia=Ic,
+                coupler_mass=c.coupler_mass * f(),
+                coupler_inertia=np.array([0.0, It, It]),
+            )
+        )
     ee = mech.end_effector
     D = np.diag(f(3))
     I = D @ np.asarray(ee.com_inertia) @ D  # congruence: stays positive definite
@@ -96,7 +107,7 @@ def truth(mech, base):
 
 @pytest.fixture(scope="module")
 def fit_data(mech, truth):
-    traj = fourier_trajectory(3.0, 500.0, seed=2)
+    traj = fourier_trajectory(3.0, 1000.0, seed=2, base_frequency=1.2)
     tau, sol = measured_torques(truth[0], traj)
     return traj, tau, sol
 
@@ -105,8 +116,10 @@ def fit_data(mech, truth):
 # parameters
 # ---------------------------------------------------------------------------------------
 def test_parameters_are_pinocchios_dynamic_parameters(mech):
-    """The nominal ``pi`` is ``toDynamicParameters`` of the URDF tree's bodies (body frames:
-    crank at G_i, coupler at S_i, mandible at O_M)."""
+    """The nominal ``pi`` is ``toDynamicParameters`` of the URDF tree's bodies.
+
+    Body frames: crank at G_i, coupler at S_i, mandible at O_M.
+    """
     lay = parameter_layout(mech)
     pi = mechanism_parameters(mech, 0.1, 0.2)
     model = PinocchioRAPM.from_mechanism(mech).model
@@ -133,13 +146,20 @@ def _states_with_bite(mech, traj):
     q, qd, qdd = random_states(mech, 30, seed=3)
     f = np.random.default_rng(4).normal(size=(30, 3)) * 10.0
     sl = slice(0, traj.n_samples, 250)
-    return (np.vstack([q, traj.q[sl]]), np.vstack([qd, traj.qd[sl]]), np.vstack([qdd, traj.qdd[sl]]),
-            np.vstack([f, traj.bite_force[sl]]))
+    return (
+        np.vstack([q, traj.q[sl]]),
+        np.vstack([qd, traj.qd[sl]]),
+        np.vstack([qdd, traj.qdd[sl]]),
+        np.vstack([f, traj.bite_force[sl]]),
+    )
 
 
 def test_two_regressors_agree(mech, traj):
-    """DeNOC (Newton-Euler per body, kinematics of this package) and Pinocchio (joint-torque
-    regressor of the tree through the constraint null space) on every parameter column."""
+    """DeNOC and Pinocchio regressors agree on every parameter column.
+
+    DeNOC: Newton-Euler per body, kinematics of this package. Pinocchio: the joint-torque
+    regressor of the tree through the constraint null space.
+    """
     lay = parameter_layout(mech)
     q, qd, qdd, f = _states_with_bite(mech, traj)
     a = denoc_regressor(mech, q, qd, qdd, f)
@@ -148,13 +168,17 @@ def test_two_regressors_agree(mech, traj):
     err = np.abs(Ya - Yb).max() / np.abs(Ya).max()
     assert err < 1e-10, err
     np.testing.assert_allclose(b.known, a.known, rtol=0, atol=1e-10 * np.abs(a.known).max())
-    np.testing.assert_allclose(b.J_theta1, a.J_theta1, rtol=0, atol=1e-10 * np.abs(a.J_theta1).max())
+    np.testing.assert_allclose(
+        b.J_theta1, a.J_theta1, rtol=0, atol=1e-10 * np.abs(a.J_theta1).max()
+    )
 
 
 @pytest.mark.parametrize("method", rp.solve.METHODS)
 def test_regressor_reproduces_every_method(mech, traj, golden, method):
-    """``Y pi_nominal + known = J_theta1^T tau`` of each method on the reference chew, and of
-    the golden data (an independent implementation)."""
+    """``Y pi_nominal + known = J_theta1^T tau`` of each method on the reference chew.
+
+    And of the golden data (an independent implementation).
+    """
     sub = traj.slice(0, traj.n_samples)
     idx = np.arange(0, traj.n_samples, 10)
     sub = rp.Trajectory(traj.t[idx], traj.q[idx], traj.qd[idx], traj.qdd[idx], traj.bite_force[idx])
@@ -168,9 +192,11 @@ def test_regressor_reproduces_every_method(mech, traj, golden, method):
 
 
 def test_regressor_holds_general_bodies(mech, traj):
-    """Bodies the mechanism file cannot hold (unbalanced cranks with a full inertia tensor,
-    couplers with the mass centre anywhere on the axis, a general mandible): the DeNOC
-    regressor times their parameters equals Pinocchio's ``rnea`` on the tree, projected."""
+    """Bodies the mechanism file cannot hold: DeNOC ``Y pi`` equals the tree's ``rnea``.
+
+    Unbalanced cranks with a full inertia tensor, couplers with the mass centre anywhere on
+    the axis, a general mandible: Pinocchio's ``rnea`` on the tree, projected.
+    """
     rng = np.random.default_rng(7)
     lay = parameter_layout(mech)
     rapm = PinocchioRAPM.from_mechanism(mech)
@@ -183,7 +209,8 @@ def test_regressor_holds_general_bodies(mech, traj):
         m, x = 0.015, rng.uniform(0.1, 0.9) * c.coupler_length
         I_t = m * x**2 + rng.uniform(1e-6, 5e-6)  # a rod about S: transverse moment only
         model.inertias[model.getJointId(f"{c.name}_u2")] = pin.Inertia.FromDynamicParameters(
-            np.array([m, m * x, 0, 0, 0, 0, I_t, 0, 0, I_t]))
+            np.array([m, m * x, 0, 0, 0, 0, I_t, 0, 0, I_t])
+        )
         pi[lay.coupler[k]] = [m, m * x, I_t]
     ee = pin.Inertia(0.3, rng.normal(size=3) * 0.01, _random_inertia(rng, 5e-4))
     model.inertias[model.getJointId("RZ")] = ee
@@ -220,7 +247,9 @@ def test_friction_columns(mech, fit_data):
     with_friction = mechanism_parameters(mech, TRUE_VISCOUS, TRUE_COULOMB)
     rigid = rp.inverse_dynamics(mech, traj).tau
     lhs = reg.project(rigid + (tau - tau_rigid))
-    np.testing.assert_allclose(reg.predict(with_friction), lhs, rtol=0, atol=1e-10 * np.abs(lhs).max())
+    np.testing.assert_allclose(
+        reg.predict(with_friction), lhs, rtol=0, atol=1e-10 * np.abs(lhs).max()
+    )
     assert np.abs(reg.predict(nominal) - lhs).max() > 1e-3 * np.abs(lhs).max()  # friction is seen
 
 
@@ -240,17 +269,27 @@ def test_base_parameters(mech, base):
         n, r, L = c.name, c.crank_radius, c.coupler_length
         # the coupler is two point masses m_S = m - mc_x/L at S_i, m_M = mc_x/L at M_i and a
         # transverse moment I_t - L mc_x: m_S joins the crank, m_M the mandible
-        expected = {f"{n}.crank.I_zz": 1.0, f"{n}.coupler.m": r**2, f"{n}.coupler.mc_x": -r**2 / L}
+        expected = {
+            f"{n}.crank.I_zz": 1.0,
+            f"{n}.coupler.m": r**2,
+            f"{n}.coupler.mc_x": -(r**2) / L,
+        }
         _assert_row(lay, row[f"{n}.crank.I_zz"], expected)
-        _assert_row(lay, row[f"{n}.coupler.I_t"], {f"{n}.coupler.I_t": 1.0, f"{n}.coupler.mc_x": -L})
+        _assert_row(
+            lay, row[f"{n}.coupler.I_t"], {f"{n}.coupler.I_t": 1.0, f"{n}.coupler.mc_x": -L}
+        )
         for k in ("m", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz"):  # the shaft is fixed
             assert lay.index(f"{n}.crank.{k}") in base.unused
         vertical = np.linalg.norm(np.cross(c.axis, g)) < 1e-12
         for k in ("mc_x", "mc_y"):  # felt through gravity only, unless the shaft is vertical
             assert (lay.index(f"{n}.crank.{k}") in base.unused) == vertical
         assert f"{n}.b" in base.names and f"{n}.c" in base.names
-    _assert_row(lay, row["mandible.m"], {"mandible.m": 1.0} | {
-        f"{c.name}.coupler.mc_x": 1.0 / c.coupler_length for c in mech.chains})
+    _assert_row(
+        lay,
+        row["mandible.m"],
+        {"mandible.m": 1.0}
+        | {f"{c.name}.coupler.mc_x": 1.0 / c.coupler_length for c in mech.chains},
+    )
     assert "masseter_L.crank.I_zz + 0.000625 masseter_L.coupler.m" in base.expressions()[2]
     assert base.describe().startswith("42 base parameters (of 100):")
 
@@ -287,30 +326,39 @@ def test_noise_free_recovery(mech, base, truth, fit_data):
 
 
 def test_torque_noise_within_three_standard_deviations(mech, base, truth, fit_data):
-    """Torque noise of 1 % of the torque scale, exact states: every base parameter within 3
-    standard deviations, the normalised errors of unit variance (the deviations are honest),
-    the noise level and the per-motor residual recovered."""
+    """Torque noise of 1 % of the torque scale, exact states: within 3 standard deviations.
+
+    Every base parameter within 3 standard deviations, the normalised errors of unit variance
+    (the deviations are honest), the noise level and the per-motor residual recovered.
+    """
     traj, tau, _ = fit_data
     sigma = 0.01 * np.abs(tau).max()
     noisy = tau + np.random.default_rng(21).normal(size=tau.shape) * sigma
-    est = estimate(base, denoc_regressor(mech, traj.q, traj.qd, traj.qdd, traj.bite_force), noisy)
+    est_reg = denoc_regressor(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    est = estimate(base, est_reg, noisy)
     z = (est.values - truth[2]) / est.std
     assert np.abs(z).max() < 3.0, np.abs(z).max()
     assert 0.5 < np.mean(z**2) < 1.6, np.mean(z**2)
     assert est.sigma == pytest.approx(sigma, rel=0.05)
-    # four of six torque directions reach the model: residual RMS below sigma, above 0.3 sigma
-    assert np.all((est.residual_rms < sigma) & (est.residual_rms > 0.3 * sigma))
+    # four of six torque directions reach the model: per motor, the residual RMS is sigma times
+    # the root of the mean diagonal of the projector J_theta1 (J_theta1^T J_theta1)^-1 J_theta1^T
+    J = est_reg.J_theta1
+    proj = np.einsum("nki,nij,nkj->nk", J, np.linalg.inv(np.swapaxes(J, 1, 2) @ J), J)
+    np.testing.assert_allclose(est.residual_rms, sigma * np.sqrt(proj.mean(0)), rtol=0.05)
 
 
 def test_quantised_encoders_predict_a_held_out_motion(mech, base, truth, fit_data):
-    """17-bit encoders (states by forward kinematics and a smoothing spline) and 1 % torque
-    noise: the projected torques of another motion within 2 % of their scale, their
-    motion-dependent part within 5 % of its own; the nominal model is far off."""
+    """17-bit encoders and 1 % torque noise: a held-out motion predicted.
+
+    States by forward kinematics and a smoothing spline. The projected torques of another
+    motion within 2 % of their scale, their motion-dependent part within 5 % of its own; the
+    nominal model is far off.
+    """
     traj, tau, sol = fit_data
     step = 2 * np.pi / 2**ENCODER_BITS
     theta = np.round(sol.theta / step) * step
     q, qd, qdd = task_states_from_encoders(mech, traj.t, theta, smoothing=SMOOTHING)
-    inner = slice(50, -50)  # the spline's ends (natural boundary conditions) are biased
+    inner = slice(100, -100)  # the spline's ends (natural boundary conditions) are biased
     noisy = tau + np.random.default_rng(22).normal(size=tau.shape) * 0.01 * np.abs(tau).max()
     reg = denoc_regressor(mech, q[inner], qd[inner], qdd[inner], traj.bite_force[inner])
     est = estimate(base, reg, noisy[inner])
@@ -330,13 +378,18 @@ def test_quantised_encoders_predict_a_held_out_motion(mech, base, truth, fit_dat
     err_nominal_moving = np.abs(nominal_moving - moving).max() / np.abs(moving).max()
     assert err < 0.02, err
     assert err_moving < 0.05, err_moving
-    assert err_nominal > 5 * err and err_nominal_moving > 5 * err_moving, (err_nominal, err_nominal_moving)
+    assert err_nominal > 5 * err and err_nominal_moving > 5 * err_moving, (
+        err_nominal,
+        err_nominal_moving,
+    )
 
 
 def test_task_states_from_joints(mech, fit_data):
     """Crank angles, rates and accelerations back to the task motion (FK + least squares)."""
     traj, _, sol = fit_data
-    q, qd, qdd = task_states_from_joints(mech, sol.theta[::20], sol.theta_d[::20], sol.theta_dd[::20])
+    q, qd, qdd = task_states_from_joints(
+        mech, sol.theta[::20], sol.theta_d[::20], sol.theta_dd[::20]
+    )
     np.testing.assert_allclose(q, traj.q[::20], rtol=0, atol=1e-12)
     np.testing.assert_allclose(qd, traj.qd[::20], rtol=0, atol=1e-10 * np.abs(traj.qd).max())
     np.testing.assert_allclose(qdd, traj.qdd[::20], rtol=0, atol=1e-9 * np.abs(traj.qdd).max())
@@ -345,14 +398,19 @@ def test_task_states_from_joints(mech, fit_data):
 def test_bad_measurements_are_refused(mech, base, fit_data):
     traj, tau, _ = fit_data
     reg = denoc_regressor(mech, traj.q[:200], traj.qd[:200], traj.qdd[:200], traj.bite_force[:200])
-    with pytest.raises(IdentificationError, match=r"torques must have shape \(200, 6\) to match the motion, got \(199, 6\)"):
+    with pytest.raises(
+        IdentificationError,
+        match=r"torques must have shape \(200, 6\) to match the motion, got \(199, 6\)",
+    ):
         estimate(base, reg, tau[:199])
     bad = tau[:200].copy()
     bad[17, 2] = np.nan
     with pytest.raises(IdentificationError, match="torques: sample 17 is not finite"):
         estimate(base, reg, bad)
     few = denoc_regressor(mech, traj.q[:10], traj.qd[:10], traj.qdd[:10])
-    with pytest.raises(IdentificationError, match="10 samples give 40 equations for 42 base parameters"):
+    with pytest.raises(
+        IdentificationError, match="10 samples give 40 equations for 42 base parameters"
+    ):
         estimate(base, few, tau[:10])
     # standing still: nothing but gravity is excited
     still = denoc_regressor(mech, traj.q[:200], 0 * traj.qd[:200], 0 * traj.qdd[:200])

@@ -93,12 +93,14 @@ class BaseParameters:
         return self.matrix @ np.asarray(pi, float)
 
     def regressor(self, Y: np.ndarray) -> np.ndarray:
-        """The base regressor ``Y_b (..., n_b)`` of a full one ``Y (..., P)`` (``Y pi = Y_b beta``)."""
+        """The base regressor ``Y_b (..., n_b)`` of a full ``Y (..., P)``: ``Y pi = Y_b beta``."""
         return Y[..., self.independent]
 
     def expressions(self, digits: int = 6) -> list[str]:
-        """A readable expression of each base parameter, e.g.
-        ``masseter_L.crank.I_zz + 0.000625 masseter_L.coupler.m``."""
+        """A readable expression of each base parameter.
+
+        E.g. ``masseter_L.crank.I_zz + 0.000625 masseter_L.coupler.m - ...``.
+        """
         names = self.layout.names
         out = []
         for k, i in enumerate(self.independent):
@@ -120,9 +122,10 @@ class BaseParameters:
 
 
 def random_states(mech: Mechanism, n: int, seed: int = 0, pose_box=POSE_BOX):
-    """``n`` random consistent task states ``q, qd, qdd (n, 4)``: poses uniform in ``pose_box``
-    that pass every workspace check, rates and accelerations normal with ``RATE_SCALE`` and
-    ``ACCELERATION_SCALE``.
+    """``n`` random consistent task states ``q, qd, qdd (n, 4)``.
+
+    Poses uniform in ``pose_box`` that pass every workspace check, rates and accelerations
+    normal with ``RATE_SCALE`` and ``ACCELERATION_SCALE``.
 
     Raises:
         WorkspaceError: the box holds (almost) no feasible pose.
@@ -134,8 +137,10 @@ def random_states(mech: Mechanism, n: int, seed: int = 0, pose_box=POSE_BOX):
     while len(poses) < n:
         tries += 1
         if tries > 50 * n + 100:
-            raise WorkspaceError(f"only {len(poses)} of {tries} random poses in {lo.tolist()}..{hi.tolist()} are "
-                                 f"inside the workspace")
+            raise WorkspaceError(
+                f"only {len(poses)} of {tries} random poses in {lo.tolist()}..{hi.tolist()} are "
+                f"inside the workspace"
+            )
         qk = lo + (hi - lo) * rng.random(4)
         try:
             kinematics.chain_kinematics(mech, kinematics.ee_motion(mech, qk[None]))
@@ -147,17 +152,26 @@ def random_states(mech: Mechanism, n: int, seed: int = 0, pose_box=POSE_BOX):
 
 
 def _preference(lay: ParameterLayout) -> np.ndarray:
-    """Rank of each parameter in the choice of the leading ones: proximal before distal (the
-    cranks, the couplers' transverse moment, the mandible, the friction), then the couplers'
-    mass and first moment, which split into point masses at ``S_i`` (joining the crank) and at
-    ``M_i`` (joining the mandible)."""
+    """Rank of each parameter in the choice of the leading ones.
+
+    Proximal before distal (the cranks, the couplers' transverse moment, the mandible, the
+    friction), then the couplers' mass and first moment, which split into point masses at
+    ``S_i`` (joining the crank) and at ``M_i`` (joining the mandible).
+    """
     late = np.zeros(lay.size, dtype=int)
     late[lay.coupler[:, :2].ravel()] = 1
     return late
 
 
-def base_parameters(mech: Mechanism, *, w=None, n_samples: int = 200, seed: int = 0,
-                    zero_tol: float = ZERO_TOL, rank_tol: float = RANK_TOL) -> BaseParameters:
+def base_parameters(
+    mech: Mechanism,
+    *,
+    w=None,
+    n_samples: int = 200,
+    seed: int = 0,
+    zero_tol: float = ZERO_TOL,
+    rank_tol: float = RANK_TOL,
+) -> BaseParameters:
     """The base parameters of ``mech`` from the regressor stacked on random consistent states.
 
     Args:
@@ -189,8 +203,10 @@ def base_parameters(mech: Mechanism, *, w=None, n_samples: int = 200, seed: int 
     R_pref = scipy.linalg.qr(Y[:, pref] / norms[pref], mode="r")[0]
     lead = np.abs(np.diag(R_pref)) > rank_tol * diag[0]
     if np.count_nonzero(lead) != rank:
-        raise RuntimeError(f"base parameters: {np.count_nonzero(lead)} leading columns for rank {rank}; "
-                           f"the tolerance {rank_tol:g} sits in a gap-free part of the spectrum")
+        raise RuntimeError(
+            f"base parameters: {np.count_nonzero(lead)} leading columns for rank {rank}; "
+            f"the tolerance {rank_tol:g} sits in a gap-free part of the spectrum"
+        )
     b, d = np.sort(pref[lead]), np.sort(pref[~lead])
     Yb, Yd = Y[:, b] / norms[b], Y[:, d] / norms[d]
     Ks = np.linalg.lstsq(Yb, Yd, rcond=None)[0]  # scaled, normalised columns: Y_d = Y_b Ks

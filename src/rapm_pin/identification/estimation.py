@@ -27,8 +27,10 @@ from .regressor import ProjectedRegressor
 
 
 class IdentificationError(RapmError, ValueError):
-    """Measurements that cannot identify the base parameters (shapes, too few samples, no
-    excitation of some base parameter)."""
+    """Measurements that cannot identify the base parameters.
+
+    Bad shapes, too few samples, or no excitation of some base parameter.
+    """
 
 
 @dataclass(frozen=True)
@@ -59,8 +61,10 @@ class Estimate:
         return self.base.regressor(regressor.Y) @ self.values + regressor.known
 
     def relative_errors(self, truth: np.ndarray) -> np.ndarray:
-        """``|beta_hat - beta| / max(|beta|, scale)`` per base parameter for the true ``beta``
-        (the scale keeps base parameters that are zero, e.g. a balanced crank's ``mc_y``)."""
+        """``|beta_hat - beta| / max(|beta|, scale)`` per base parameter for the true ``beta``.
+
+        The scale keeps base parameters that are zero (e.g. a balanced crank's ``mc_y``).
+        """
         truth = np.asarray(truth, float)
         return np.abs(self.values - truth) / np.maximum(np.abs(truth), self.base.scale)
 
@@ -76,15 +80,19 @@ def _check_torques(regressor: ProjectedRegressor, tau) -> np.ndarray:
     tau = np.asarray(tau, float)
     n = regressor.n_samples
     if tau.shape != (n, regressor.J_theta1.shape[1]):
-        raise IdentificationError(f"torques must have shape ({n}, {regressor.J_theta1.shape[1]}) to match the "
-                                  f"motion, got {tau.shape}")
+        raise IdentificationError(
+            f"torques must have shape ({n}, {regressor.J_theta1.shape[1]}) to match the "
+            f"motion, got {tau.shape}"
+        )
     finite = np.isfinite(tau).all(axis=1)
     if not finite.all():
         raise IdentificationError(f"torques: sample {int(np.argmin(finite))} is not finite")
     return tau
 
 
-def estimate(base: BaseParameters, regressor: ProjectedRegressor, tau, *, torque_std=None) -> Estimate:
+def estimate(
+    base: BaseParameters, regressor: ProjectedRegressor, tau, *, torque_std=None
+) -> Estimate:
     """Weighted least squares of the base parameters from measured torques.
 
     Args:
@@ -106,9 +114,15 @@ def estimate(base: BaseParameters, regressor: ProjectedRegressor, tau, *, torque
     n_b = base.size
     if 4 * N <= n_b:
         raise IdentificationError(f"{N} samples give {4 * N} equations for {n_b} base parameters")
-    s2 = np.ones(n_m) if torque_std is None else np.broadcast_to(np.asarray(torque_std, float), (n_m,)) ** 2
+    s2 = (
+        np.ones(n_m)
+        if torque_std is None
+        else np.broadcast_to(np.asarray(torque_std, float), (n_m,)) ** 2
+    )
     if not np.all(np.isfinite(s2) & (s2 > 0)):
-        raise IdentificationError(f"torque_std must be positive and finite, got {np.sqrt(s2).tolist()}")
+        raise IdentificationError(
+            f"torque_std must be positive and finite, got {np.sqrt(s2).tolist()}"
+        )
     J = regressor.J_theta1
     G = np.swapaxes(J, 1, 2) @ (s2[:, None] * J)
     L = np.linalg.cholesky(G)
@@ -120,8 +134,10 @@ def estimate(base: BaseParameters, regressor: ProjectedRegressor, tau, *, torque
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf
     if not cond < 1e12:
         weakest = int(np.argmax(np.abs(Vt[-1])))
-        raise IdentificationError(f"the motion does not excite the base parameters (condition number {cond:.3e}); "
-                                  f"worst determined: {base.names[weakest]}")
+        raise IdentificationError(
+            f"the motion does not excite the base parameters (condition number {cond:.3e}); "
+            f"worst determined: {base.names[weakest]}"
+        )
     x = Vt.T @ ((U.T @ b) / sv)
     r_w = b - A @ x
     dof = A.shape[0] - n_b
@@ -144,13 +160,17 @@ def task_states_from_joints(mech: Mechanism, theta, theta_d, theta_dd, q0=None):
 
     Args:
         mech: the mechanism.
-        theta, theta_d, theta_dd: ``(N, 6)`` crank angles (rad), rates, accelerations.
+        theta: ``(N, 6)`` crank angles (rad).
+        theta_d: ``(N, 6)`` crank rates (rad/s).
+        theta_dd: ``(N, 6)`` crank accelerations (rad/s^2).
         q0: warm start of the forward kinematics (default home).
 
     Returns:
         ``q, qd, qdd (N, 4)``.
     """
-    theta, theta_d, theta_dd = (np.atleast_2d(np.asarray(a, float)) for a in (theta, theta_d, theta_dd))
+    theta, theta_d, theta_dd = (
+        np.atleast_2d(np.asarray(a, float)) for a in (theta, theta_d, theta_dd)
+    )
     q = kinematics.forward_kinematics(mech, theta, q0)
     J = kinematics.chain_kinematics(mech, kinematics.ee_motion(mech, q)).J_theta1
     pinv = np.linalg.solve(np.swapaxes(J, 1, 2) @ J, np.swapaxes(J, 1, 2))  # (J^T J)^-1 J^T
@@ -161,16 +181,20 @@ def task_states_from_joints(mech: Mechanism, theta, theta_d, theta_dd, q0=None):
     return q, qd, qdd
 
 
-def task_states_from_encoders(mech: Mechanism, t, theta, *, smoothing: float | None = None, q0=None):
-    """Task motion from encoder angles alone: forward kinematics of every sample, then rates and
-    accelerations by ``rapm_pin.trajectory.spline_derivatives`` on the poses (``smoothing=None``:
-    a smoothing spline chosen by generalised cross-validation, for quantised angles).
+def task_states_from_encoders(mech: Mechanism, t, theta, *, smoothing: float | None, q0=None):
+    """Task motion from encoder angles alone.
+
+    Forward kinematics of every sample, then rates and accelerations by
+    ``rapm_pin.trajectory.spline_derivatives`` on the poses. Choose ``smoothing`` for the data:
+    on 17-bit angles at 1 kHz, ``1e-6`` gives accelerations within ~1 % inside the record;
+    ``None`` (generalised cross-validation) over-smooths the quantised ``X`` there, and the
+    first and last ~0.1 s are biased by the spline's natural end conditions (drop them).
 
     Args:
         mech: the mechanism.
         t: ``(N,)`` sample times (s).
         theta: ``(N, 6)`` crank angles (rad).
-        smoothing: passed to ``spline_derivatives``.
+        smoothing: penalty of the smoothing spline (``spline_derivatives``; 0 interpolates).
         q0: warm start of the forward kinematics (default home).
 
     Returns:

@@ -104,13 +104,17 @@ def parameter_layout(mech: Mechanism) -> ParameterLayout:
 
     for c in mech.chains:
         crank.append(body(f"{c.name}.crank", BODY_PARAMETERS, c.crank_mass, c.crank_radius))
-        coupler.append(body(f"{c.name}.coupler", COUPLER_PARAMETERS, c.coupler_mass, c.coupler_length))
+        coupler.append(
+            body(f"{c.name}.coupler", COUPLER_PARAMETERS, c.coupler_mass, c.coupler_length)
+        )
     ee = mech.end_effector
     size = float(np.sqrt(np.trace(ee.com_inertia) / (2.0 * ee.mass)))  # radius of gyration
     mandible = body("mandible", BODY_PARAMETERS, ee.mass, size)
     # friction scales: the torque of the static load on the crank (see rapm_pin.sanity), per
     # unit rate for b; 1 rad/s is a typical crank rate of a chew
-    tau_scale = float(np.linalg.norm(mech.gravity)) * (ee.mass + np.sum(mech.crank_mass + mech.coupler_mass))
+    tau_scale = float(np.linalg.norm(mech.gravity)) * (
+        ee.mass + np.sum(mech.crank_mass + mech.coupler_mass)
+    )
     tau_scale *= float(np.max(mech.crank_radius))
     viscous = list(range(len(names), len(names) + mech.n_chains))
     names += [f"{c.name}.b" for c in mech.chains]
@@ -118,8 +122,15 @@ def parameter_layout(mech: Mechanism) -> ParameterLayout:
     names += [f"{c.name}.c" for c in mech.chains]
     scale += [tau_scale] * (2 * mech.n_chains)
     arr = lambda a: np.asarray(a, dtype=int)  # noqa: E731
-    return ParameterLayout(tuple(names), arr(crank), arr(coupler), arr(mandible), arr(viscous), arr(coulomb),
-                           np.asarray(scale, dtype=float))
+    return ParameterLayout(
+        tuple(names),
+        arr(crank),
+        arr(coupler),
+        arr(mandible),
+        arr(viscous),
+        arr(coulomb),
+        np.asarray(scale, dtype=float),
+    )
 
 
 def inertia_vector(I: np.ndarray) -> np.ndarray:
@@ -148,7 +159,11 @@ def mechanism_parameters(mech: Mechanism, viscous=None, coulomb=None) -> np.ndar
         pi[lay.crank[k, 0]] = c.crank_mass
         pi[lay.crank[k, 4:]] = inertia_vector(np.diag(c.crank_inertia))
         L = c.coupler_length
-        pi[lay.coupler[k]] = [c.coupler_mass, 0.5 * c.coupler_mass * L, c.coupler_inertia[1] + 0.25 * c.coupler_mass * L**2]
+        pi[lay.coupler[k]] = [
+            c.coupler_mass,
+            0.5 * c.coupler_mass * L,
+            c.coupler_inertia[1] + 0.25 * c.coupler_mass * L**2,
+        ]
     ee = mech.end_effector
     pi[lay.mandible[0]] = ee.mass
     pi[lay.mandible[4:]] = inertia_vector(np.asarray(ee.com_inertia))
@@ -164,14 +179,23 @@ def friction_speeds(mech: Mechanism, w=None) -> np.ndarray:
     Raises:
         ValueError: a speed is not positive and finite.
     """
-    w = np.broadcast_to(DEFAULT_FRICTION_SPEED if w is None else np.asarray(w, float), (mech.n_chains,)).copy()
+    w = np.broadcast_to(
+        DEFAULT_FRICTION_SPEED if w is None else np.asarray(w, float), (mech.n_chains,)
+    ).copy()
     if not np.all(np.isfinite(w) & (w > 0)):
-        raise ValueError(f"friction regularisation speeds w must be positive and finite, got {w.tolist()}")
+        raise ValueError(
+            f"friction regularisation speeds w must be positive and finite, got {w.tolist()}"
+        )
     return w
 
 
 def motor_friction(theta_d: np.ndarray, viscous, coulomb, w) -> np.ndarray:
-    """``tau_f = b theta_d + c tanh(theta_d / w)`` per motor, ``(N, 6)``, the torque the motors
-    spend on their own friction (so the measured torque is the rigid-body one plus ``tau_f``)."""
+    """``tau_f = b theta_d + c tanh(theta_d / w)`` per motor, ``(N, 6)``.
+
+    The torque the motors spend on their own friction: the measured torque is the rigid-body
+    one plus ``tau_f``.
+    """
     theta_d = np.asarray(theta_d, float)
-    return np.asarray(viscous, float) * theta_d + np.asarray(coulomb, float) * np.tanh(theta_d / np.asarray(w, float))
+    return np.asarray(viscous, float) * theta_d + np.asarray(coulomb, float) * np.tanh(
+        theta_d / np.asarray(w, float)
+    )

@@ -48,7 +48,10 @@ class ProjectedRegressor:
 
 
 def friction_columns(J_theta1: np.ndarray, theta_d: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``(N, 4, 12)``: ``[J_theta1^T diag(theta_d), J_theta1^T diag(tanh(theta_d / w))]``, the
-    columns of ``b`` and ``c`` (the motor friction ``b theta_d + c tanh(theta_d / w)``)."""
+    """``(N, 4, 12)``: the columns of ``b`` and ``c``.
+
+    ``[J_theta1^T diag(theta_d), J_theta1^T diag(tanh(theta_d / w))]`` for the motor friction
+    ``b theta_d + c tanh(theta_d / w)``.
+    """
     Jt = np.swapaxes(J_theta1, 1, 2)
     return np.concatenate([Jt * theta_d[:, None, :], Jt * np.tanh(theta_d / w)[:, None, :]], -1)

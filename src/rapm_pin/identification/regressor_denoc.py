@@ -33,12 +33,14 @@ for _p, (_i, _j) in enumerate(_PAIRS):
 
 
 def body_wrench_regressor(R, omega, omega_dot, a_O, gravity) -> np.ndarray:
-    """``(..., 6, 10)`` columns of the Newton-Euler wrench ``[moment about O; force]`` in body
-    coordinates for each of the ten parameters (Pinocchio's order).
+    """``(..., 6, 10)``: Newton-Euler wrench ``[moment about O; force]`` per parameter.
+
+    In body coordinates, one column for each of the ten parameters (Pinocchio's order).
 
     Args:
         R: ``(..., 3, 3)`` body rotation (body to ``{S}``).
-        omega, omega_dot: ``(..., 3)`` angular velocity and acceleration in ``{S}``.
+        omega: ``(..., 3)`` angular velocity in ``{S}``.
+        omega_dot: ``(..., 3)`` angular acceleration in ``{S}``.
         a_O: ``(..., 3)`` classical acceleration of the frame origin in ``{S}``.
         gravity: ``(3,)`` gravity in ``{S}``.
 
@@ -72,8 +74,10 @@ def _project(R, J_omega, J_O, columns) -> np.ndarray:
 
 
 def _frame_from_axis(x: np.ndarray) -> np.ndarray:
-    """``(..., 3, 3)`` rotations whose first column is the unit vector ``x`` (any spin about it:
-    the coupler's parameters do not depend on it)."""
+    """``(..., 3, 3)`` rotations whose first column is the unit vector ``x``.
+
+    Any spin about ``x`` does: the coupler's parameters do not depend on it.
+    """
     ref = np.where(np.abs(x[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
     y = kinematics.cross(x, ref)
     y /= np.linalg.norm(y, axis=-1, keepdims=True)
@@ -81,8 +85,11 @@ def _frame_from_axis(x: np.ndarray) -> np.ndarray:
 
 
 def inertial_regressor(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.ndarray:
-    """``(N, 4, P_inertial)``: the body columns of ``Y`` on the motion of ``ck`` (which must carry
-    rates and accelerations, e.g. ``chain_kinematics(mech, ee_motion(mech, q, qd, qdd))``)."""
+    """``(N, 4, P_inertial)``: the body columns of ``Y`` on the motion of ``ck``.
+
+    ``ck`` must carry rates and accelerations, e.g.
+    ``chain_kinematics(mech, ee_motion(mech, q, qd, qdd))``.
+    """
     lay = parameter_layout(mech)
     motion = ck.motion
     N, n = motion.A.shape[0], motion.A.shape[2]
@@ -101,7 +108,9 @@ def inertial_regressor(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.nd
     # cranks: frame {C_i} at G_i, omega = Z_C theta_d, G_i fixed
     R_C = mech.R_C0 @ Rz
     Zc = np.broadcast_to(mech.Z_C, ck.theta.shape + (3,))
-    cols = body_wrench_regressor(R_C, Zc * ck.theta_d[..., None], Zc * ck.theta_dd[..., None], np.zeros_like(Zc), g)
+    cols = body_wrench_regressor(
+        R_C, Zc * ck.theta_d[..., None], Zc * ck.theta_dd[..., None], np.zeros_like(Zc), g
+    )
     J_w = Zc[..., :, None] * J_th[..., None, :]
     crank = _project(R_C, J_w, None, cols)  # (N, 6, n, 10)
 
@@ -114,34 +123,51 @@ def inertial_regressor(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.nd
     J_VS = zc_gs[..., :, None] * J_th[..., None, :]
     J_w = skew(ck.SM) @ (J_VM - J_VS) / (mech.coupler_length**2)[:, None, None]
     full = _project(R_N, J_w, J_VS, cols)  # (N, 6, n, 10)
-    coupler = np.stack([full[..., 0], full[..., 1], full[..., 6] + full[..., 9]], -1)  # m, mc_x, I_t
+    coupler = np.stack(
+        [full[..., 0], full[..., 1], full[..., 6] + full[..., 9]], -1
+    )  # m, mc_x, I_t
 
     for k in range(mech.n_chains):
         Y[:, :, lay.crank[k]] = crank[:, k]
         Y[:, :, lay.coupler[k]] = coupler[:, k]
 
     # mandible: frame {M} at O_M, twist t_EE = A q_EE_dot
-    cols = body_wrench_regressor(motion.R, motion.t_EE[:, :3], motion.t_EE_dot[:, :3], motion.t_EE_dot[:, 3:], g)
+    cols = body_wrench_regressor(
+        motion.R, motion.t_EE[:, :3], motion.t_EE_dot[:, :3], motion.t_EE_dot[:, 3:], g
+    )
     Y[:, :, lay.mandible] = _project(motion.R, A[:, :3], A[:, 3:], cols)
     return Y
 
 
 def bite_term(mech: Mechanism, motion: kinematics.EEMotion, bite_force) -> np.ndarray:
-    """``(N, n)``: ``-A^T [r_b x f; f]``, the known part of the projected torques (the food's
-    force ``f`` on the mandible at the bite point)."""
+    """``(N, n)``: ``-A^T [r_b x f; f]``, the known part of the projected torques.
+
+    ``f`` is the food's force on the mandible at the bite point.
+    """
     f = np.broadcast_to(np.asarray(bite_force, float), motion.p.shape)
     r_b = np.einsum("nij,j->ni", motion.R, mech.end_effector.bite_point)
     w = np.concatenate([kinematics.cross(r_b, f), f], -1)
     return -np.einsum("nji,nj->ni", motion.A, w)
 
 
-def denoc_regressor(mech: Mechanism, q, qd, qdd, bite_force=None, *, w=None, check: bool = True,
-                    allow_near_singular: bool = False) -> ProjectedRegressor:
+def denoc_regressor(
+    mech: Mechanism,
+    q,
+    qd,
+    qdd,
+    bite_force=None,
+    *,
+    w=None,
+    check: bool = True,
+    allow_near_singular: bool = False,
+) -> ProjectedRegressor:
     """The projected regressor from the kinematics and Newton-Euler per body.
 
     Args:
         mech: the mechanism (geometry; its inertial values are not used).
-        q, qd, qdd: ``(N, 4)`` task motion ``q_EE = [X, Y, alpha, beta]`` and its derivatives.
+        q: ``(N, 4)`` task poses ``q_EE = [X, Y, alpha, beta]`` (m, rad).
+        qd: ``(N, 4)`` their rates.
+        qdd: ``(N, 4)`` their accelerations.
         bite_force: ``(N, 3)`` force of the food on the mandible (N, in ``{S}``), default none.
         w: regularisation speeds of the Coulomb friction (scalar or ``(6,)``, rad/s).
         check: run the workspace checks of ``chain_kinematics``.
@@ -155,8 +181,12 @@ def denoc_regressor(mech: Mechanism, q, qd, qdd, bite_force=None, *, w=None, che
     """
     w = friction_speeds(mech, w)
     motion = kinematics.ee_motion(mech, q, qd, qdd)
-    ck = kinematics.chain_kinematics(mech, motion, check=check, allow_near_singular=allow_near_singular)
+    ck = kinematics.chain_kinematics(
+        mech, motion, check=check, allow_near_singular=allow_near_singular
+    )
     N = motion.A.shape[0]
     f = np.zeros((N, 3)) if bite_force is None else np.atleast_2d(np.asarray(bite_force, float))
-    Y = np.concatenate([inertial_regressor(mech, ck), friction_columns(ck.J_theta1, ck.theta_d, w)], -1)
+    Y = np.concatenate(
+        [inertial_regressor(mech, ck), friction_columns(ck.J_theta1, ck.theta_d, w)], -1
+    )
     return ProjectedRegressor(Y, bite_term(mech, motion, f), ck.J_theta1, ck.theta_d)

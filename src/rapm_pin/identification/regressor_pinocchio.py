@@ -75,13 +75,16 @@ def _tree_columns(mech: Mechanism, model: pin.Model) -> tuple[list[int], list[np
     return cranks, couplers, start("RZ")
 
 
-def pinocchio_regressor(mech: Mechanism, q, qd, qdd, bite_force=None, *, w=None,
-                        rapm: PinocchioRAPM | None = None) -> ProjectedRegressor:
+def pinocchio_regressor(
+    mech: Mechanism, q, qd, qdd, bite_force=None, *, w=None, rapm: PinocchioRAPM | None = None
+) -> ProjectedRegressor:
     """The projected regressor from ``pin.computeJointTorqueRegressor`` on the tree.
 
     Args:
         mech: the mechanism (geometry; its inertial values are not used).
-        q, qd, qdd: ``(N, 4)`` task motion and its derivatives.
+        q: ``(N, 4)`` task poses ``q_EE = [X, Y, alpha, beta]`` (m, rad).
+        qd: ``(N, 4)`` their rates.
+        qdd: ``(N, 4)`` their accelerations.
         bite_force: ``(N, 3)`` force of the food on the mandible (N, in ``{S}``), default none.
         w: regularisation speeds of the Coulomb friction (scalar or ``(6,)``, rad/s).
         rapm: the Pinocchio model of ``mech`` (built when None).
