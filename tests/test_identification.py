@@ -20,6 +20,8 @@ from rapm_pin.identification import (
     task_states_from_encoders,
     task_states_from_joints,
 )
+from rapm_pin.identification.consistent import _parameters, _unknowns, consistent_mechanism
+from rapm_pin.identification.mechanism_toml import mechanism_table, mechanism_toml
 from rapm_pin.identification.parameters import friction_speeds
 from rapm_pin.identification.regressor_pinocchio import complete_tree_states
 from rapm_pin.pinocchio_model import PinocchioRAPM
@@ -64,7 +66,7 @@ def perturbed_mechanism(mech, seed, spread=0.3):
     chains = []
     for c in mech.chains:
         Ic = np.sort(np.asarray(c.crank_inertia) * f(3))
-        Ic[2] = min(Ic[2], Ic[0] + Ic[1])  # keep the triangle inequality
+        Ic[2] = min(Ic[2], 0.95 * (Ic[0] + Ic[1]))  # strictly inside the triangle inequality
         It = c.coupler_inertia[1] * f()
         chains.append(
             dataclasses.replace(
@@ -76,8 +78,12 @@ def perturbed_mechanism(mech, seed, spread=0.3):
             )
         )
     ee = mech.end_effector
+    # scale the second moment of the mass Sigma = tr(I)/2 E - I by congruence: it stays
+    # positive definite, so I = tr(Sigma) E - Sigma satisfies the triangle inequality
+    I0 = np.asarray(ee.com_inertia)
     D = np.diag(f(3))
-    I = D @ np.asarray(ee.com_inertia) @ D  # congruence: stays positive definite
+    Sigma = D @ (0.5 * np.trace(I0) * np.eye(3) - I0) @ D
+    I = np.trace(Sigma) * np.eye(3) - Sigma
     ee = dataclasses.replace(ee, mass=ee.mass * f(), com_inertia=I)
     return dataclasses.replace(mech, chains=tuple(chains), end_effector=ee)
 
@@ -416,3 +422,88 @@ def test_bad_measurements_are_refused(mech, base, fit_data):
     still = denoc_regressor(mech, traj.q[:200], 0 * traj.qd[:200], 0 * traj.qdd[:200])
     with pytest.raises(IdentificationError, match="the motion does not excite the base parameters"):
         estimate(base, still, tau[:200])
+
+
+# ---------------------------------------------------------------------------------------
+# a physically consistent mechanism from the base parameters
+# ---------------------------------------------------------------------------------------
+def test_consistent_parametrisation_jacobian(mech, base):
+    """The analytic ``d pi / d x`` of the physical parametrisation (central differences)."""
+    x = _unknowns(mech, np.full(6, 0.01), np.full(6, 0.02))
+    x = x + np.random.default_rng(0).normal(size=x.size) * 0.1
+    D = _parameters(mech, x, base.layout)[1]
+    h = 1e-6
+    Dn = np.stack(
+        [
+            (
+                _parameters(mech, x + h * e, base.layout)[0]
+                - _parameters(mech, x - h * e, base.layout)[0]
+            )
+            / (2 * h)
+            for e in np.eye(x.size)
+        ],
+        1,
+    )
+    assert np.abs(D - Dn).max() < 1e-8 * np.abs(D).max()
+
+
+def test_consistent_mechanism_from_exact_data(mech, base, truth, fit_data, tmp_path):
+    """Noise-free data of a physical robot: a mechanism file with its base parameters.
+
+    The parameters the dynamics never sees are kept at the nominal; the file loads and
+    gives the robot's projected torques.
+    """
+    traj, tau, _ = fit_data
+    reg = denoc_regressor(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    fit = consistent_mechanism(mech, estimate(base, reg, tau))
+    assert fit.success
+    rel = np.abs(base.values(fit.pi) - truth[2]) / np.maximum(np.abs(truth[2]), base.scale)
+    assert rel.max() < 1e-9, rel.max()
+    np.testing.assert_allclose(fit.viscous, TRUE_VISCOUS, rtol=1e-9)
+    np.testing.assert_allclose(fit.coulomb, TRUE_COULOMB, rtol=1e-9)
+    # a crank's mass does not enter the dynamics (its shaft is fixed): it stays at the nominal
+    np.testing.assert_allclose(
+        [c.crank_mass for c in fit.mechanism.chains], mech.crank_mass, rtol=1e-6
+    )
+    path = tmp_path / "identified.toml"
+    path.write_text(mechanism_toml(fit.mechanism, header="identified"))
+    loaded = rp.load_mechanism(path)  # the file validation accepts it
+    np.testing.assert_array_equal(mechanism_parameters(loaded, fit.viscous, fit.coulomb), fit.pi)
+    # and every method on it gives the robot's torques (projected)
+    sub = traj.slice(0, 300)
+    tau_fit = rp.inverse_dynamics(loaded, sub, "pinocchio").tau
+    tau_fit = tau_fit + motor_friction(
+        reg.theta_d[:300], fit.viscous, fit.coulomb, friction_speeds(mech)
+    )
+    P = reg.project(tau)[:300]
+    np.testing.assert_allclose(
+        np.einsum("nki,nk->ni", reg.J_theta1[:300], tau_fit), P, rtol=0, atol=1e-8 * np.abs(P).max()
+    )
+
+
+def test_consistent_mechanism_from_noisy_data(mech, base, truth, fit_data):
+    """1 % torque noise: the base parameters matched within their deviations, physical bodies."""
+    traj, tau, _ = fit_data
+    noisy = tau + np.random.default_rng(23).normal(size=tau.shape) * 0.01 * np.abs(tau).max()
+    reg = denoc_regressor(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    est = estimate(base, reg, noisy)
+    fit = consistent_mechanism(mech, est)
+    assert np.abs(fit.base_residual).max() < 3.0
+    rp.mechanism.mechanism_from_dict(mechanism_table(fit.mechanism))  # validation passes
+    assert np.all(fit.viscous >= 0) and np.all(fit.coulomb >= 0)
+    held = fourier_trajectory(2.0, 500.0, seed=0, base_frequency=0.8, harmonics=4)
+    tau_h, _ = measured_torques(truth[0], held)
+    rh = denoc_regressor(mech, held.q, held.qd, held.qdd, held.bite_force)
+    measured = rh.project(tau_h)
+    assert np.abs(rh.predict(fit.pi) - measured).max() < 0.02 * np.abs(measured).max()
+
+
+def test_mechanism_toml_round_trip(mech, tmp_path):
+    path = tmp_path / "m.toml"
+    path.write_text(mechanism_toml(mech))
+    back = rp.load_mechanism(path)
+    assert mechanism_table(back) == mechanism_table(mech)  # every value, bit for bit
+    assert back.torque_limits is None or np.array_equal(back.torque_limits, mech.torque_limits)
+    bad = dataclasses.replace(mech, gravity=np.array([0.0, 0.0, np.nan]))
+    with pytest.raises(ValueError, match="cannot write the non-finite number nan to TOML"):
+        mechanism_toml(bad)

@@ -6,14 +6,18 @@ rates and accelerations) and each column is scaled by its parameter's typical si
 
 - A parameter whose scaled column is below ``zero_tol`` times the largest one does not matter
   at all (e.g. a crank's mass and transverse inertia: its shaft is fixed).
-- A pivoted QR (``scipy.linalg.qr``) of the remaining columns gives the rank: the diagonal of
-  ``R`` (falling in magnitude) is cut where ``|R_kk| < rank_tol |R_00|``. The pivot columns are
-  the independent parameters ``pi_b``; the others are ``pi_d = `` (linear in ``pi_b`` on every
-  state), and ``Y pi = Y_b beta`` with ``beta = pi_b + K pi_d``.
+- A pivoted QR (``scipy.linalg.qr``) of the remaining (normalised) columns gives the rank:
+  the diagonal of ``R`` (falling in magnitude) is cut where ``|R_kk| < rank_tol |R_00|``.
+- Which parameters lead the combinations is a choice; the readable one is proximal before
+  distal (``_preference``): an unpivoted QR of the columns in that order keeps a column when
+  it adds ``|R_kk| >= rank_tol |R_00|`` to those before it. The kept ones are ``pi_b``, the
+  others ``pi_d`` (their columns are combinations of the kept ones on every state), and
+  ``Y pi = Y_b beta`` with ``beta = pi_b + K pi_d`` (``K`` by least squares).
 
-Defaults: ``zero_tol = rank_tol = 1e-9``. On the reference mechanism the smallest kept
-``|R_kk|/|R_00|`` is ~1e-3 and the largest dropped one ~1e-14, so any tolerance between
-1e-11 and 1e-5 gives the same base.
+Defaults: ``zero_tol = rank_tol = 1e-9``. On the reference mechanism (200 states) the unused
+columns are below 3e-18 of the largest and the used ones above 8e-5; the smallest kept
+``|R_kk|/|R_00|`` is 1.9e-2 and the largest dropped 9e-16: any tolerance between ~1e-13 and
+~1e-3 gives the same base.
 """
 
 from __future__ import annotations
