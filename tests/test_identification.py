@@ -12,12 +12,12 @@ from rapm_pin.identification import (
     base_parameters,
     denoc_regressor,
     estimate,
+    identify,
     mechanism_parameters,
     motor_friction,
     parameter_layout,
     pinocchio_regressor,
     random_states,
-    task_states_from_encoders,
     task_states_from_joints,
 )
 from rapm_pin.identification.consistent import _parameters, _unknowns, consistent_mechanism
@@ -363,11 +363,11 @@ def test_quantised_encoders_predict_a_held_out_motion(mech, base, truth, fit_dat
     traj, tau, sol = fit_data
     step = 2 * np.pi / 2**ENCODER_BITS
     theta = np.round(sol.theta / step) * step
-    q, qd, qdd = task_states_from_encoders(mech, traj.t, theta, smoothing=SMOOTHING)
-    inner = slice(100, -100)  # the spline's ends (natural boundary conditions) are biased
     noisy = tau + np.random.default_rng(22).normal(size=tau.shape) * 0.01 * np.abs(tau).max()
-    reg = denoc_regressor(mech, q[inner], qd[inner], qdd[inner], traj.bite_force[inner])
-    est = estimate(base, reg, noisy[inner])
+    # the spline's first and last 0.1 s (natural end conditions) are biased: trimmed
+    est, _ = identify(
+        mech, base, traj.t, theta, noisy, bite_force=traj.bite_force, smoothing=SMOOTHING, trim=100
+    )
 
     held = fourier_trajectory(2.0, 500.0, seed=0, base_frequency=0.8, harmonics=4)
     tau_h, _ = measured_torques(truth[0], held)
@@ -388,6 +388,23 @@ def test_quantised_encoders_predict_a_held_out_motion(mech, base, truth, fit_dat
         err_nominal,
         err_nominal_moving,
     )
+
+
+def test_identify_from_measured_joint_rates(mech, base, truth, fit_data):
+    """Exact crank angles, rates and accelerations (no task states given): the truth."""
+    traj, tau, sol = fit_data
+    est, reg = identify(
+        mech,
+        base,
+        traj.t,
+        sol.theta,
+        tau,
+        bite_force=traj.bite_force,
+        theta_d=sol.theta_d,
+        theta_dd=sol.theta_dd,
+    )
+    assert est.relative_errors(truth[2]).max() < 1e-8
+    assert reg.n_samples == traj.n_samples
 
 
 def test_task_states_from_joints(mech, fit_data):
@@ -418,6 +435,15 @@ def test_bad_measurements_are_refused(mech, base, fit_data):
         IdentificationError, match="10 samples give 40 equations for 42 base parameters"
     ):
         estimate(base, few, tau[:10])
+    t, th = traj.t[:100], np.zeros((100, 6))
+    with pytest.raises(
+        IdentificationError, match=r"theta must have shape \(100, 6\), got \(99, 6\)"
+    ):
+        identify(mech, base, t, th[:99], tau[:100])
+    with pytest.raises(IdentificationError, match="give both theta_d and theta_dd, or neither"):
+        identify(mech, base, t, th, tau[:100], theta_d=th)
+    with pytest.raises(IdentificationError, match="trim = 50 leaves no samples of 100"):
+        identify(mech, base, t, th, tau[:100], smoothing=0.0, trim=50)
     # standing still: nothing but gravity is excited
     still = denoc_regressor(mech, traj.q[:200], 0 * traj.qd[:200], 0 * traj.qdd[:200])
     with pytest.raises(IdentificationError, match="the motion does not excite the base parameters"):

@@ -11,6 +11,7 @@ from .estimation import (
     Estimate,
     IdentificationError,
     estimate,
+    identify,
     task_states_from_encoders,
     task_states_from_joints,
 )
@@ -28,6 +29,7 @@ __all__ = [
     "base_parameters",
     "denoc_regressor",
     "estimate",
+    "identify",
     "mechanism_parameters",
     "motor_friction",
     "parameter_layout",

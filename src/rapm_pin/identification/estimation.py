@@ -202,3 +202,86 @@ def task_states_from_encoders(mech: Mechanism, t, theta, *, smoothing: float | N
     """
     q = kinematics.forward_kinematics(mech, np.atleast_2d(np.asarray(theta, float)), q0)
     return spline_derivatives(np.asarray(t, float), q, smoothing)
+
+
+def _measured(name: str, a, shape: tuple[int, ...]) -> np.ndarray:
+    a = np.asarray(a, float)
+    if a.shape != shape:
+        raise IdentificationError(f"{name} must have shape {shape}, got {a.shape}")
+    finite = np.isfinite(a.reshape(a.shape[0], -1)).all(axis=1)
+    if not finite.all():
+        raise IdentificationError(f"{name}: sample {int(np.argmin(finite))} is not finite")
+    return a
+
+
+def identify(
+    mech: Mechanism,
+    base: BaseParameters,
+    t,
+    theta,
+    tau,
+    *,
+    bite_force=None,
+    theta_d=None,
+    theta_dd=None,
+    smoothing: float | None = None,
+    trim: int = 0,
+    torque_std=None,
+    regressor=None,
+) -> tuple[Estimate, ProjectedRegressor]:
+    """Base parameters from measured crank angles and motor torques (the whole chain).
+
+    With ``theta_d`` and ``theta_dd`` the task motion follows by ``task_states_from_joints``;
+    without, by ``task_states_from_encoders`` with ``smoothing``. ``trim`` samples are dropped
+    at each end (where spline derivatives are biased) before the weighted least squares.
+
+    Args:
+        mech: the nominal mechanism (geometry).
+        base: its base parameters (``base_parameters(mech)``).
+        t: ``(N,)`` sample times (s).
+        theta: ``(N, 6)`` crank angles (rad).
+        tau: ``(N, 6)`` motor torques (N*m).
+        bite_force: ``(N, 3)`` force of the food on the mandible (N, ``{S}``); default none.
+        theta_d: ``(N, 6)`` measured crank rates (rad/s), with ``theta_dd``.
+        theta_dd: ``(N, 6)`` measured crank accelerations (rad/s^2).
+        smoothing: spline penalty when the rates are estimated (see
+            ``task_states_from_encoders``).
+        trim: samples dropped at each end.
+        torque_std: relative noise level per motor (``estimate``).
+        regressor: the construction, ``denoc_regressor`` (default) or ``pinocchio_regressor``.
+
+    Returns:
+        The ``Estimate`` and the ``ProjectedRegressor`` of the samples used.
+
+    Raises:
+        IdentificationError: arrays of the wrong shape or not finite, too few samples.
+        WorkspaceError: angles that do not fit the mechanism (forward kinematics).
+    """
+    from .regressor_denoc import denoc_regressor
+
+    t = np.asarray(t, float)
+    if t.ndim != 1:
+        raise IdentificationError(f"t must have shape (N,), got {t.shape}")
+    N = t.shape[0]
+    theta = _measured("theta", theta, (N, 6))
+    tau = _measured("tau", tau, (N, 6))
+    f = np.zeros((N, 3)) if bite_force is None else _measured("bite_force", bite_force, (N, 3))
+    if (theta_d is None) != (theta_dd is None):
+        raise IdentificationError(
+            "give both theta_d and theta_dd, or neither (then they are estimated)"
+        )
+    if not 0 <= 2 * trim < N:
+        raise IdentificationError(f"trim = {trim} leaves no samples of {N}")
+    if theta_d is None:
+        q, qd, qdd = task_states_from_encoders(mech, t, theta, smoothing=smoothing)
+    else:
+        q, qd, qdd = task_states_from_joints(
+            mech,
+            theta,
+            _measured("theta_d", theta_d, (N, 6)),
+            _measured("theta_dd", theta_dd, (N, 6)),
+        )
+    keep = slice(trim, N - trim)
+    build = denoc_regressor if regressor is None else regressor
+    reg = build(mech, q[keep], qd[keep], qdd[keep], f[keep], w=base.w)
+    return estimate(base, reg, tau[keep], torque_std=torque_std), reg
