@@ -130,7 +130,9 @@ def estimate(
     y = regressor.project(tau) - regressor.known
     A = np.linalg.solve(L, Yb).reshape(-1, n_b)
     b = np.linalg.solve(L, y[..., None]).reshape(-1)
-    U, sv, Vt = np.linalg.svd(A, full_matrices=False)
+    Q, R = np.linalg.qr(A)  # then the SVD of the small R (A = Q U S V^T)
+    U, sv, Vt = np.linalg.svd(R)
+    U = Q @ U
     cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf
     if not cond < 1e12:
         weakest = int(np.argmax(np.abs(Vt[-1])))
