@@ -533,3 +533,21 @@ def test_mechanism_toml_round_trip(mech, tmp_path):
     bad = dataclasses.replace(mech, gravity=np.array([0.0, 0.0, np.nan]))
     with pytest.raises(ValueError, match="cannot write the non-finite number nan to TOML"):
         mechanism_toml(bad)
+
+
+def test_plots(mech, base, truth, fit_data, tmp_path):
+    from rapm_pin.identification.plots import plot_base_parameters, plot_projected_torques
+
+    traj, tau, _ = fit_data
+    reg = denoc_regressor(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    est = estimate(base, reg, tau + 1e-3 * np.random.default_rng(0).normal(size=tau.shape))
+    p1 = plot_projected_torques(
+        tmp_path / "torques.png",
+        traj.t,
+        reg.project(tau),
+        est.predict(reg),
+        reg.predict(mechanism_parameters(mech)),
+    )
+    p2 = plot_base_parameters(tmp_path / "base.png", est, truth[2])
+    for p in (p1, p2):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
