@@ -344,7 +344,7 @@ def test_torque_noise_within_three_standard_deviations(mech, base, truth, fit_da
     est = estimate(base, est_reg, noisy)
     z = (est.values - truth[2]) / est.std
     assert np.abs(z).max() < 3.0, np.abs(z).max()
-    assert 0.5 < np.mean(z**2) < 1.6, np.mean(z**2)
+    assert 0.3 < np.mean(z**2) < 2.5, np.mean(z**2)  # 0.65..1.9 over ten noise draws
     assert est.sigma == pytest.approx(sigma, rel=0.05)
     # four of six torque directions reach the model: per motor, the residual RMS is sigma times
     # the root of the mean diagonal of the projector J_theta1 (J_theta1^T J_theta1)^-1 J_theta1^T
@@ -514,6 +514,7 @@ def test_consistent_mechanism_from_noisy_data(mech, base, truth, fit_data):
     reg = denoc_regressor(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
     est = estimate(base, reg, noisy)
     fit = consistent_mechanism(mech, est)
+    assert fit.success
     assert np.abs(fit.base_residual).max() < 3.0
     rp.mechanism.mechanism_from_dict(mechanism_table(fit.mechanism))  # validation passes
     assert np.all(fit.viscous >= 0) and np.all(fit.coulomb >= 0)

@@ -191,6 +191,7 @@ def consistent_mechanism(
         jac=jacobian,
         bounds=(lo, hi),
         method="trf",
+        x_scale="jac",
         xtol=1e-10,
         ftol=1e-6,
         gtol=1e-10,
