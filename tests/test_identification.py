@@ -24,7 +24,7 @@ from rapm_pin.identification.consistent import _parameters, _unknowns, consisten
 from rapm_pin.identification.mechanism_toml import mechanism_table, mechanism_toml
 from rapm_pin.identification.parameters import friction_speeds
 from rapm_pin.identification.regressor_pinocchio import complete_tree_states
-from rapm_pin.pinocchio_model import PinocchioRAPM
+from rapm_pin.pinocchio_model import PinocchioRAPM, build_model
 
 ENCODER_BITS = 17
 #: Smoothing penalty of the spline through the poses from quantised encoders (1 kHz data;
@@ -128,7 +128,7 @@ def test_parameters_are_pinocchios_dynamic_parameters(mech):
     """
     lay = parameter_layout(mech)
     pi = mechanism_parameters(mech, 0.1, 0.2)
-    model = PinocchioRAPM.from_mechanism(mech).model
+    model = build_model(mech)
     dyn = lambda joint: model.inertias[model.getJointId(joint)].toDynamicParameters()  # noqa: E731
     for k, c in enumerate(mech.chains):
         np.testing.assert_allclose(pi[lay.crank[k]], dyn(f"{c.name}_crank"), rtol=1e-14, atol=1e-20)
@@ -205,8 +205,9 @@ def test_regressor_holds_general_bodies(mech, traj):
     """
     rng = np.random.default_rng(7)
     lay = parameter_layout(mech)
-    rapm = PinocchioRAPM.from_mechanism(mech)
-    model = pin.Model(rapm.model)
+    q, qd, qdd, f = _states_with_bite(mech, traj)
+    st = complete_tree_states(PinocchioRAPM.from_mechanism(mech), q, qd, qdd)
+    model = pin.Model(st.model)
     pi = np.zeros(lay.size)
     for k, c in enumerate(mech.chains):
         crank = pin.Inertia(0.02, rng.normal(size=3) * 0.01, _random_inertia(rng, 1e-5))
@@ -221,15 +222,13 @@ def test_regressor_holds_general_bodies(mech, traj):
     ee = pin.Inertia(0.3, rng.normal(size=3) * 0.01, _random_inertia(rng, 5e-4))
     model.inertias[model.getJointId("RZ")] = ee
     pi[lay.mandible] = ee.toDynamicParameters()
-    q, qd, qdd, f = _states_with_bite(mech, traj)
     reg = denoc_regressor(mech, q, qd, qdd, f)
-    st = complete_tree_states(rapm, q, qd, qdd)
     data = model.createData()
     ref = np.empty((q.shape[0], 4))
     for n in range(q.shape[0]):
         pin.computeJointJacobians(model, data, st.q[n])
         pin.updateFramePlacements(model, data)
-        J_bite = pin.getFrameJacobian(model, data, rapm.bite_frame, pin.LOCAL_WORLD_ALIGNED)[:3]
+        J_bite = pin.getFrameJacobian(model, data, st.bite_frame, pin.LOCAL_WORLD_ALIGNED)[:3]
         b = pin.rnea(model, data, st.q[n], st.v[n], st.a[n]) - J_bite.T @ f[n]
         ref[n] = st.null_space[n].T @ b
     err = np.abs(reg.predict(pi) - ref).max() / np.abs(ref).max()

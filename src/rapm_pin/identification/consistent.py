@@ -87,7 +87,8 @@ def _unknowns(mech: Mechanism, viscous, coulomb) -> np.ndarray:
     lv = np.array([Lc[i, j] for i, j in _TRIL])
     lv[list(_DIAG)] = np.log(lv[list(_DIAG)])
     x += [np.log(ee.mass), *lv]
-    return np.concatenate([x, np.broadcast_to(viscous, (6,)), np.broadcast_to(coulomb, (6,))])
+    n = mech.n_chains
+    return np.concatenate([x, np.broadcast_to(viscous, (n,)), np.broadcast_to(coulomb, (n,))])
 
 
 def _parameters(mech: Mechanism, x: np.ndarray, layout):
@@ -134,8 +135,9 @@ def _parameters(mech: Mechanism, x: np.ndarray, layout):
         dS = E @ Lc.T + Lc @ E.T
         D[md[4:], k + 1 + n] = inertia_vector(np.trace(dS) * np.eye(3) - dS) * dl[n]
     k += 7
-    pi[layout.viscous], D[layout.viscous, k : k + 6] = x[k : k + 6], np.eye(6)
-    pi[layout.coulomb], D[layout.coulomb, k + 6 : k + 12] = x[k + 6 : k + 12], np.eye(6)
+    n = len(mech.chains)
+    pi[layout.viscous], D[layout.viscous, k : k + n] = x[k : k + n], np.eye(n)
+    pi[layout.coulomb], D[layout.coulomb, k + n : k + 2 * n] = x[k + n : k + 2 * n], np.eye(n)
     return pi, D, bodies, (me, I_ee)
 
 
@@ -158,7 +160,8 @@ def consistent_mechanism(
     base = est.base
     lay = base.layout
     Pb = base.matrix
-    viscous, coulomb = (np.broadcast_to(np.asarray(v, float), (6,)) for v in (viscous, coulomb))
+    n = mech.n_chains
+    viscous, coulomb = (np.broadcast_to(np.asarray(v, float), (n,)) for v in (viscous, coulomb))
     # noise-free data have standard deviations at rounding level: floor them
     std = np.maximum(est.std, STD_FLOOR * base.scale)
     x0 = _unknowns(mech, np.maximum(viscous, 0.0), np.maximum(coulomb, 0.0))
@@ -166,9 +169,9 @@ def consistent_mechanism(
     # Cholesky factor's off-diagonal entries against its diagonal, friction against its scale
     x_scale = np.ones(x0.size)
     k = 6 * len(mech.chains)
-    off = [k + 1 + n for n in range(6) if n not in _DIAG]
+    off = [k + 1 + j for j in range(6) if j not in _DIAG]  # Cholesky off-diagonals
     x_scale[off] = np.sqrt(np.trace(np.asarray(mech.end_effector.com_inertia)) / 6.0)  # ~ L_kk
-    x_scale[-12:] = lay.scale[lay.viscous[0]]
+    x_scale[-2 * n :] = lay.scale[lay.viscous[0]]
 
     def residual(x):
         pi = _parameters(mech, x, lay)[0]
@@ -181,10 +184,10 @@ def consistent_mechanism(
     # bounds: friction >= 0; masses and moments within a factor RANGE of the nominal (the
     # logarithms would otherwise run to -inf where the data push a moment to zero, e.g. a
     # flat crank's second moment along its shaft)
-    logs = np.setdiff1d(np.arange(x0.size - 12), off)
+    logs = np.setdiff1d(np.arange(x0.size - 2 * n), off)
     lo, hi = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)
     lo[logs], hi[logs] = x0[logs] - np.log(RANGE), x0[logs] + np.log(RANGE)
-    lo[-12:] = 0.0
+    lo[-2 * n :] = 0.0
     sol = least_squares(
         residual,
         x0,

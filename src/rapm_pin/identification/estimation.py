@@ -24,6 +24,7 @@ from ..mechanism import Mechanism
 from ..trajectory import spline_derivatives
 from .base_parameters import BaseParameters
 from .regressor import ProjectedRegressor
+from .regressor_denoc import denoc_regressor
 
 
 class IdentificationError(RapmError, ValueError):
@@ -259,8 +260,6 @@ def identify(
         IdentificationError: arrays of the wrong shape or not finite, too few samples.
         WorkspaceError: angles that do not fit the mechanism (forward kinematics).
     """
-    from .regressor_denoc import denoc_regressor
-
     t = np.asarray(t, float)
     if t.ndim != 1:
         raise IdentificationError(f"t must have shape (N,), got {t.shape}")
