@@ -129,11 +129,11 @@ def _parameters(mech: Mechanism, x: np.ndarray, layout):
     md = layout.mandible
     pi[md[0]], D[md[0], k] = me, me
     pi[md[4:]] = inertia_vector(I_ee)
-    for n, (i, j) in enumerate(_TRIL):
+    for t, (i, j) in enumerate(_TRIL):  # d Sigma / d L_ij = E_ij L^T + L E_ji
         E = np.zeros((3, 3))
         E[i, j] = 1.0
         dS = E @ Lc.T + Lc @ E.T
-        D[md[4:], k + 1 + n] = inertia_vector(np.trace(dS) * np.eye(3) - dS) * dl[n]
+        D[md[4:], k + 1 + t] = inertia_vector(np.trace(dS) * np.eye(3) - dS) * dl[t]
     k += 7
     n = len(mech.chains)
     pi[layout.viscous], D[layout.viscous, k : k + n] = x[k : k + n], np.eye(n)
