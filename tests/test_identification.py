@@ -551,3 +551,16 @@ def test_plots(mech, base, truth, fit_data, tmp_path):
     p2 = plot_base_parameters(tmp_path / "base.png", est, truth[2])
     for p in (p1, p2):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_regressors_refuse_poses_outside_the_workspace(mech):
+    q = np.array([[0.001, 0.0, 0.0, 0.05], [0.03, 0.0, 0.0, 0.0]])  # the second: out of reach
+    z = np.zeros_like(q)
+    msgs = []
+    for build in (denoc_regressor, pinocchio_regressor):
+        with pytest.raises(
+            rp.WorkspaceError, match="sample 1: chain temporalis_L: no real crank"
+        ) as info:
+            build(mech, q, z, z)
+        msgs.append(str(info.value))
+    assert msgs[0] == msgs[1]

@@ -17,8 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from ..errors import WorkspaceError
 from ..mechanism import Mechanism
-from ..pinocchio_model import PinocchioRAPM
+from ..pinocchio_model import POSITION_TOL, PinocchioRAPM
 from .parameters import friction_speeds, parameter_layout
 from .regressor import ProjectedRegressor, friction_columns
 
@@ -51,13 +52,19 @@ def complete_tree_states(rapm: PinocchioRAPM, q, qd, qdd) -> TreeStates:
     null-space basis of the constrained model); everything else here is plain Pinocchio.
     """
     cm = rapm.rapm
-    seeds = rapm.seed_configuration(q)
+    seeds = rapm.seed_configuration(q, check=True)  # the workspace checks, same messages
     n = seeds.shape[0]
     nv = rapm.model.nv
     Q, V, A = np.empty_like(seeds), np.empty((n, nv)), np.empty((n, nv))
     Nb = np.empty((n, nv, 4))
     for k in range(n):
         st = cm.complete_state(seeds[k], qd[k], qdd[k])
+        if not st.residuals["position"] <= POSITION_TOL:
+            raise WorkspaceError(
+                f"sample {k}: all chains: the Pinocchio constraints do not close "
+                f"(residual {st.residuals['position']:.3e} m)",
+                k,
+            )
         Q[k], V[k], A[k] = st.q, st.v, st.a
         Nb[k] = cm.null_space_basis(st.J)
     return TreeStates(rapm.model, Q, V, A, Nb, np.asarray(rapm.crank_v), rapm.bite_frame)
