@@ -20,7 +20,14 @@ from rapm_pin.identification import (
     random_states,
     task_states_from_joints,
 )
-from rapm_pin.identification.consistent import _parameters, _unknowns, consistent_mechanism
+from rapm_pin.identification.consistent import (
+    _general_model,
+    _parameters,
+    _unknowns,
+    consistent_mechanism,
+    consistent_parameters,
+    pseudo_inertia,
+)
 from rapm_pin.identification.mechanism_toml import mechanism_table, mechanism_toml
 from rapm_pin.identification.parameters import friction_speeds
 from rapm_pin.identification.regressor_pinocchio import complete_tree_states
@@ -564,3 +571,59 @@ def test_regressors_refuse_poses_outside_the_workspace(mech):
             build(mech, q, z, z)
         msgs.append(str(info.value))
     assert msgs[0] == msgs[1]
+
+
+def _general_truth(mech, rng):
+    """Parameters of physical bodies the mechanism file cannot hold (as a robot would have)."""
+    lay = parameter_layout(mech)
+    pi = mechanism_parameters(mech, TRUE_VISCOUS, TRUE_COULOMB)
+    for k, c in enumerate(mech.chains):
+        crank = pin.Inertia(
+            0.02 * rng.uniform(0.7, 1.3), rng.normal(size=3) * 0.005, _random_inertia(rng, 1e-5)
+        )
+        pi[lay.crank[k]] = crank.toDynamicParameters()
+        m, x = 0.015 * rng.uniform(0.7, 1.3), rng.uniform(0.3, 0.7) * c.coupler_length
+        pi[lay.coupler[k]] = [m, m * x, m * x**2 + rng.uniform(1e-6, 5e-6)]
+    ee = pin.Inertia(
+        0.3 * rng.uniform(0.7, 1.3), rng.normal(size=3) * 0.003, _random_inertia(rng, 5e-4)
+    )
+    pi[lay.mandible] = ee.toDynamicParameters()
+    return pi
+
+
+def test_general_parametrisation_jacobian(mech):
+    lay = parameter_layout(mech)
+    x0, _, _, params = _general_model(lay, mechanism_parameters(mech, 0.01, 0.02))
+    x = x0 + np.random.default_rng(1).normal(size=x0.size) * 0.1
+    D = params(x)[1]
+    h = 1e-6
+    Dn = np.stack(
+        [(params(x + h * e)[0] - params(x - h * e)[0]) / (2 * h) for e in np.eye(x.size)], 1
+    )
+    assert np.abs(D - Dn).max() < 1e-8 * np.abs(D).max()
+
+
+def test_consistent_general_parameters(mech, base, fit_data):
+    """General bodies, exact data: a physical full parameter set with the base parameters.
+
+    The robot has unbalanced cranks, off-centre couplers and an offset mandible mass centre
+    (torques: the minimum-norm ones of its projected dynamics); every pseudo-inertia of the
+    fit is positive definite.
+    """
+    traj = fit_data[0]
+    lay = base.layout
+    pi_true = _general_truth(mech, np.random.default_rng(8))
+    reg = denoc_regressor(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    J = reg.J_theta1
+    rhs = reg.predict(pi_true)[..., None]
+    tau = np.einsum("nkj,nj->nk", J, np.linalg.solve(np.swapaxes(J, 1, 2) @ J, rhs)[..., 0])
+    fit = consistent_parameters(estimate(base, reg, tau), mechanism_parameters(mech))
+    truth = base.values(pi_true)
+    rel = np.abs(base.values(fit.pi) - truth) / np.maximum(np.abs(truth), base.scale)
+    assert rel.max() < 1e-8, rel.max()
+    for idx in [*lay.crank, lay.mandible]:
+        assert np.linalg.eigvalsh(pseudo_inertia(fit.pi[idx]))[0] > 0
+    for idx in lay.coupler:  # [[I_t, mc_x], [mc_x, m]]
+        m, h, I_t = fit.pi[idx]
+        assert m > 0 and m * I_t - h * h > 0
+    assert np.all(fit.pi[lay.viscous] >= 0) and np.all(fit.pi[lay.coulomb] >= 0)

@@ -1,8 +1,11 @@
-"""A physically consistent mechanism that reproduces identified base parameters.
+"""Physically consistent parameters that reproduce identified base parameters.
 
 Plain least squares on all parameters is not physical (the unidentifiable ones are arbitrary,
-masses may turn negative). Here the bodies the mechanism file can hold are parametrised so
-that every value of the unknowns is physical:
+masses may turn negative). Here the bodies are parametrised so that every value of the
+unknowns is physical. ``consistent_parameters``: general bodies, the log-Cholesky
+parametrisation of each body's pseudo-inertia (a 2x2 one for a coupler, whose mass lies on its
+axis). ``consistent_mechanism``: the bodies the mechanism file can hold, written back as a
+``Mechanism``:
 
 - crank ``i`` (balanced, principal axes ``{C_i}``): ``m = exp(a)`` and the principal second
   moments of the mass ``Sigma_k = exp(s_k)`` (``I_1 = Sigma_2 + Sigma_3`` etc., so the
@@ -141,6 +144,48 @@ def _parameters(mech: Mechanism, x: np.ndarray, layout):
     return pi, D, bodies, (me, I_ee)
 
 
+def _fit(
+    est: Estimate, params, x0, x_scale, logs, n_friction: int, weight: float, max_nfev: int = 200
+):
+    """Least squares of the base misfit plus ``weight`` times the distance to ``x0``.
+
+    The misfit is in standard deviations, the distance in ``x_scale``;
+    ``params(x) -> (pi, d pi / dx)``.
+
+    Bounds: friction (the last ``2 n_friction`` unknowns) ``>= 0``; the logarithms ``logs``
+    within ``log(RANGE)`` of the nominal (they would otherwise run to -inf where the data push
+    a moment to zero, e.g. a flat crank's second moment along its shaft).
+    """
+    Pb = est.base.matrix
+    # noise-free data have standard deviations at rounding level: floor them
+    std = np.maximum(est.std, STD_FLOOR * est.base.scale)
+
+    def residual(x):
+        pi = params(x)[0]
+        return np.concatenate([(Pb @ pi - est.values) / std, weight * (x - x0) / x_scale])
+
+    def jacobian(x):
+        D = params(x)[1]
+        return np.vstack([(Pb @ D) / std[:, None], weight * np.diag(1.0 / x_scale)])
+
+    lo, hi = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)
+    lo[logs], hi[logs] = x0[logs] - np.log(RANGE), x0[logs] + np.log(RANGE)
+    lo[-2 * n_friction :] = 0.0
+    sol = least_squares(
+        residual,
+        x0,
+        jac=jacobian,
+        bounds=(lo, hi),
+        method="trf",
+        x_scale="jac",
+        xtol=1e-10,
+        ftol=1e-6,
+        gtol=1e-10,
+        max_nfev=max_nfev,
+    )
+    return sol, std
+
+
 def consistent_mechanism(
     mech: Mechanism, est: Estimate, *, viscous=0.0, coulomb=0.0, weight: float = 1e-3
 ) -> ConsistentFit:
@@ -157,13 +202,9 @@ def consistent_mechanism(
     Returns:
         The ``ConsistentFit``.
     """
-    base = est.base
-    lay = base.layout
-    Pb = base.matrix
+    lay = est.base.layout
     n = mech.n_chains
     viscous, coulomb = (np.broadcast_to(np.asarray(v, float), (n,)) for v in (viscous, coulomb))
-    # noise-free data have standard deviations at rounding level: floor them
-    std = np.maximum(est.std, STD_FLOOR * base.scale)
     x0 = _unknowns(mech, np.maximum(viscous, 0.0), np.maximum(coulomb, 0.0))
     # distance to the nominal: logarithms (relative changes) for the positive quantities, the
     # Cholesky factor's off-diagonal entries against its diagonal, friction against its scale
@@ -172,34 +213,8 @@ def consistent_mechanism(
     off = [k + 1 + j for j in range(6) if j not in _DIAG]  # Cholesky off-diagonals
     x_scale[off] = np.sqrt(np.trace(np.asarray(mech.end_effector.com_inertia)) / 6.0)  # ~ L_kk
     x_scale[-2 * n :] = lay.scale[lay.viscous[0]]
-
-    def residual(x):
-        pi = _parameters(mech, x, lay)[0]
-        return np.concatenate([(Pb @ pi - est.values) / std, weight * (x - x0) / x_scale])
-
-    def jacobian(x):
-        D = _parameters(mech, x, lay)[1]
-        return np.vstack([(Pb @ D) / std[:, None], weight * np.diag(1.0 / x_scale)])
-
-    # bounds: friction >= 0; masses and moments within a factor RANGE of the nominal (the
-    # logarithms would otherwise run to -inf where the data push a moment to zero, e.g. a
-    # flat crank's second moment along its shaft)
     logs = np.setdiff1d(np.arange(x0.size - 2 * n), off)
-    lo, hi = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)
-    lo[logs], hi[logs] = x0[logs] - np.log(RANGE), x0[logs] + np.log(RANGE)
-    lo[-2 * n :] = 0.0
-    sol = least_squares(
-        residual,
-        x0,
-        jac=jacobian,
-        bounds=(lo, hi),
-        method="trf",
-        x_scale="jac",
-        xtol=1e-10,
-        ftol=1e-6,
-        gtol=1e-10,
-        max_nfev=200,
-    )
+    sol, std = _fit(est, lambda x: _parameters(mech, x, lay)[:2], x0, x_scale, logs, n, weight)
     pi, _, bodies, (me, I_ee) = _parameters(mech, sol.x, lay)
     chains = tuple(
         dataclasses.replace(
@@ -220,7 +235,169 @@ def consistent_mechanism(
         pi[lay.viscous].copy(),
         pi[lay.coulomb].copy(),
         pi,
-        (Pb @ pi - est.values) / std,
+        (est.base.matrix @ pi - est.values) / std,
         bool(sol.success),
         int(sol.nfev),
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# General bodies: log-Cholesky of the pseudo-inertia (for when the file holds them)
+# ---------------------------------------------------------------------------------------
+#: Upper-triangular entries of the 4x4 factor ``U`` (``J = U U^T``) and of the coupler's 2x2.
+_UPPER4 = tuple((i, j) for i in range(4) for j in range(i, 4))
+_UPPER2 = ((0, 0), (0, 1), (1, 1))
+
+
+@dataclass(frozen=True)
+class GeneralFit:
+    """Result of ``consistent_parameters``.
+
+    Attributes:
+        pi: ``(P,)`` physically consistent parameters (every body's pseudo-inertia positive
+            definite, friction ``>= 0``).
+        base_residual: ``(n_b,)`` ``(beta(pi) - beta_hat) / std`` per base parameter.
+        success: the optimiser's convergence flag; nfev: its function evaluations.
+    """
+
+    pi: np.ndarray
+    base_residual: np.ndarray
+    success: bool
+    nfev: int
+
+
+def pseudo_inertia(p: np.ndarray) -> np.ndarray:
+    """``(4, 4)`` pseudo-inertia ``[[Sigma, h], [h^T, m]]`` of Pinocchio's ten parameters.
+
+    ``Sigma = tr(I)/2 E - I`` is the second moment of the mass about the frame origin.
+
+    A body is physically consistent (a mass distribution exists) iff it is positive
+    semi-definite (Wensing, Kim, Slotine 2018).
+    """
+    m, h = p[0], p[1:4]
+    I = np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])
+    J = np.zeros((4, 4))
+    J[:3, :3] = 0.5 * np.trace(I) * np.eye(3) - I
+    J[:3, 3] = J[3, :3] = h
+    J[3, 3] = m
+    return J
+
+
+def _from_pseudo(J: np.ndarray) -> np.ndarray:
+    """Pinocchio's ten parameters of a pseudo-inertia (linear in ``J``)."""
+    S = J[:3, :3]
+    return np.concatenate([[J[3, 3]], J[:3, 3], inertia_vector(np.trace(S) * np.eye(3) - S)])
+
+
+def _upper_factor(J: np.ndarray) -> np.ndarray:
+    """Upper-triangular ``U`` with ``J = U U^T`` (positive diagonal)."""
+    P = np.eye(J.shape[0])[::-1]
+    return P @ np.linalg.cholesky(P @ J @ P) @ P
+
+
+def _factor_unknowns(J: np.ndarray, pairs) -> np.ndarray:
+    """Unknowns of a factor: ``log U_ii`` on the diagonal, ``U_ij`` above it."""
+    U = _upper_factor(J)
+    return np.array([np.log(U[i, j]) if i == j else U[i, j] for i, j in pairs])
+
+
+def _factor(x: np.ndarray, pairs, size: int):
+    """``U`` from its unknowns and ``dU/dx`` as ``(n_x, size, size)``."""
+    U = np.zeros((size, size))
+    dU = np.zeros((len(pairs), size, size))
+    for t, (i, j) in enumerate(pairs):
+        U[i, j] = np.exp(x[t]) if i == j else x[t]
+        dU[t, i, j] = U[i, j] if i == j else 1.0
+    return U, dU
+
+
+def _floored(J: np.ndarray, k: int) -> np.ndarray:
+    """``J`` made positive definite by a little extra second moment (a flat or point body)."""
+    floor = 1e-3 * max(np.trace(J[:k, :k]), 1e-300)
+    while np.linalg.eigvalsh(J)[0] <= 1e-12 * np.abs(J).max():
+        J = J + floor * np.diag([1.0] * k + [0.0] * (J.shape[0] - k))
+    return J
+
+
+def _general_model(lay, pi_nominal: np.ndarray):
+    """Unknowns of the general bodies: ``x0``, their scales, the logarithms, ``params(x)``."""
+    pi_nominal = np.asarray(pi_nominal, float)
+    bodies = (
+        [(idx, 4) for idx in lay.crank] + [(idx, 2) for idx in lay.coupler] + [(lay.mandible, 4)]
+    )
+    x0, x_scale, logs, slices = [], [], [], []
+    for idx, size in bodies:
+        p = pi_nominal[idx]
+        J = pseudo_inertia(p) if size == 4 else np.array([[p[2], p[1]], [p[1], p[0]]])
+        J = _floored(J, 3 if size == 4 else 1)
+        pairs = _UPPER4 if size == 4 else _UPPER2
+        start = len(x0)
+        x0 += list(_factor_unknowns(J, pairs))
+        for t, (i, j) in enumerate(pairs):
+            logs += [start + t] if i == j else []
+            x_scale.append(1.0 if i == j else np.sqrt(J[i, i]))  # U_ij against sqrt(J_ii)
+        slices.append((idx, size, pairs, slice(start, len(x0))))
+    n = lay.viscous.size
+    x0 += list(np.maximum(pi_nominal[lay.viscous], 0.0)) + list(
+        np.maximum(pi_nominal[lay.coulomb], 0.0)
+    )
+    x_scale += [lay.scale[lay.viscous[0]]] * (2 * n)
+    x0, x_scale = np.asarray(x0), np.asarray(x_scale)
+
+    def params(x):
+        pi = np.zeros(lay.size)
+        D = np.zeros((lay.size, x.size))
+        for idx, size, pairs, sl in slices:
+            U, dU = _factor(x[sl], pairs, size)
+            dJ = dU @ U.T + U @ np.swapaxes(dU, 1, 2)
+            if size == 4:
+                pi[idx] = _from_pseudo(U @ U.T)
+                D[np.ix_(idx, np.arange(sl.start, sl.stop))] = np.stack(
+                    [_from_pseudo(d) for d in dJ], 1
+                )
+            else:
+                J = U @ U.T
+                pi[idx] = [J[1, 1], J[0, 1], J[0, 0]]
+                D[np.ix_(idx, np.arange(sl.start, sl.stop))] = np.stack(
+                    [dJ[:, 1, 1], dJ[:, 0, 1], dJ[:, 0, 0]]
+                )
+        k = x.size - 2 * n
+        pi[lay.viscous], pi[lay.coulomb] = x[k : k + n], x[k + n :]
+        D[lay.viscous, k : k + n] = D[lay.coulomb, k + n :] = np.eye(n)
+        return pi, D
+
+    return x0, x_scale, np.asarray(logs), params
+
+
+def consistent_parameters(
+    est: Estimate, pi_nominal: np.ndarray, *, weight: float = 1e-3, max_nfev: int = 60
+) -> GeneralFit:
+    """Physically consistent general parameters nearest ``pi_nominal`` that reproduce ``est``.
+
+    Every crank and the mandible: the log-Cholesky parametrisation of the pseudo-inertia
+    (``J = U U^T``, ``U`` upper triangular with diagonal ``exp(x)``: ten unknowns, every value
+    physical; Rucker and Wensing 2022). A coupler (mass on its axis): the 2x2 pseudo-inertia
+    ``[[I_t, mc_x], [mc_x, m]] = U U^T`` (three). Friction ``>= 0``. The fit is that of
+    ``consistent_mechanism`` (``_fit``). These bodies need the general mechanism file
+    (unbalanced cranks, off-centre couplers, a mandible mass centre off ``O_M``) to be written.
+
+    Args:
+        est: the identified base parameters.
+        pi_nominal: ``(P,)`` nominal parameters (e.g. ``mechanism_parameters(mech)``).
+        weight: of the distance to the nominal against the base misfit (in standard deviations).
+        max_nfev: evaluations of the optimiser. The base misfit converges in a few; the many
+            directions the data do not see (a crank's transverse inertia, its products) drift
+            slowly towards the nominal after that, which is not worth the time: ``success`` is
+            then False while ``base_residual`` is converged.
+
+    Returns:
+        The ``GeneralFit``.
+    """
+    lay = est.base.layout
+    x0, x_scale, logs, params = _general_model(lay, pi_nominal)
+    n = lay.viscous.size
+    sol, std = _fit(est, params, x0, x_scale, logs, n, weight, max_nfev)
+    pi = params(sol.x)[0]
+    return GeneralFit(
+        pi, (est.base.matrix @ pi - est.values) / std, bool(sol.success), int(sol.nfev)
     )
