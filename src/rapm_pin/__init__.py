@@ -6,6 +6,7 @@ from .distribution import DistributionError
 from .errors import (
     ClosureError,
     ConstraintModelError,
+    IdentificationError,
     ImplausibleResultError,
     InfeasibleMotionError,
     IrregularSamplingWarning,
@@ -32,7 +33,7 @@ from .trajectory import (
 
 def __getattr__(name: str):
     """``rp.viz`` (meshcat) and ``rp.simulation`` load on first use."""
-    if name in ("viz", "simulation", "distribution", "kinematics", "denoc", "lagrange"):
+    if name in ("viz", "simulation", "distribution", "kinematics", "denoc", "lagrange", "identification"):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)
@@ -52,6 +53,7 @@ __all__ = [
     "ClosureError",
     "ConstraintModelError",
     "DistributionError",
+    "IdentificationError",
     "ImplausibleResultError",
     "InfeasibleMotionError",
     "IrregularSamplingWarning",

@@ -93,3 +93,10 @@ class ImplausibleResultError(WorkspaceError):
 
 class IrregularSamplingWarning(UserWarning):
     """The time steps of a trajectory differ by more than ``IRREGULAR_TOLERANCE`` of the median."""
+
+
+class IdentificationError(RapmError, ValueError):
+    """Measurements that cannot identify the base parameters.
+
+    Bad shapes, too few samples, or no excitation of some base parameter.
+    """

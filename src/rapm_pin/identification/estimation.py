@@ -19,19 +19,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import kinematics
-from ..errors import RapmError
+from ..errors import IdentificationError
 from ..mechanism import Mechanism
 from ..trajectory import spline_derivatives
 from .base_parameters import BaseParameters
 from .regressor import ProjectedRegressor
 from .regressor_denoc import denoc_regressor
-
-
-class IdentificationError(RapmError, ValueError):
-    """Measurements that cannot identify the base parameters.
-
-    Bad shapes, too few samples, or no excitation of some base parameter.
-    """
 
 
 @dataclass(frozen=True)
