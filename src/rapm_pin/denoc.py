@@ -16,8 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import batched
 from . import kinematics as K
+from .kernels import batch
+from .kernels.params import pack
 from .mechanism import Mechanism, skew
 
 N_BODIES = 13
@@ -208,44 +209,14 @@ def crank_axial_inertia(mech: Mechanism) -> np.ndarray:
 
 
 def coupler_wrenches(mech: Mechanism, ck: K.ChainKinematics) -> tuple[np.ndarray, np.ndarray]:
-    """``M t_dot + W M t - w^G`` of the couplers (moment about ``E_i``, force), ``(N, 6, 3)`` each.
-
-    With ``omega = S_iM_i x (V_M - V_S) / L^2`` (Eq. 14), ``omega_dot = S_iM_i x (A_M - A_S) / L^2``;
-    both are perpendicular to the rod, so for the inertia ``I (E - x x^T)`` the moment is
-    ``I omega_dot`` and the gyroscopic term vanishes."""
-    L2 = (mech.coupler_length**2)[:, None]
-    omega_d = K.cross(ck.SM, ck.A_M - ck.A_S) / L2
-    n_c = mech.coupler_transverse_inertia[:, None] * omega_d
-    F_c = mech.coupler_mass[:, None] * (0.5 * (ck.A_S + ck.A_M) - mech.gravity)
+    """``M t_dot + W M t - w^G`` of the couplers (moment about ``E_i``, force), ``(N, 6, 3)`` each
+    (kernel ``kernels.dynamics.coupler_wrench``)."""
+    N = ck.theta.shape[0]
+    n_c, F_c = np.empty((N, 6, 3)), np.empty((N, 6, 3))
+    pk = pack(mech)
+    batch.coupler_wrenches(pk.P, pk.C, np.ascontiguousarray(ck.SM), np.ascontiguousarray(ck.A_S),
+                           np.ascontiguousarray(ck.A_M), n_c, F_c)
     return n_c, F_c
-
-
-def ee_wrench(mech: Mechanism, motion: K.EEMotion, bite_force: np.ndarray) -> np.ndarray:
-    """``(N, 6)``: ``M t_dot + W M t`` of the end effector minus gravity and bite (about ``O_M``)."""
-    R = motion.R
-    I = R @ mech.end_effector.com_inertia @ np.swapaxes(R, -1, -2)
-    w, wd = motion.t_EE[:, :3], motion.t_EE_dot[:, :3]
-    r_b = np.einsum("nij,j->ni", R, mech.end_effector.bite_point)
-    moment = np.einsum("nij,nj->ni", I, wd) + K.cross(w, np.einsum("nij,nj->ni", I, w)) - K.cross(r_b, bite_force)
-    force = mech.end_effector.mass * (motion.t_EE_dot[:, 3:] - mech.gravity) - bite_force
-    return np.concatenate([moment, force], -1)
-
-
-def joint_and_ee_terms(mech: Mechanism, ck: K.ChainKinematics, bite_force: np.ndarray):
-    """``T^T (M t_dot + W M t - w^W)`` split along ``t = T_h T_d theta_d`` (Eqs. 21-23):
-    ``(T_h T_d)^T w = c + K^T W`` with ``c (N, 6)`` the part carried by each chain's own rate
-    (crank, and the coupler through ``D_EE M_1GS``) and ``W (N, 6)`` the wrench reaching the end
-    effector (its own, and the couplers' through ``C_EE``)."""
-    n_c, F_c = coupler_wrenches(mech, ck)
-    L2 = (mech.coupler_length**2)[:, None]
-    nxSM = K.cross(n_c, ck.SM) / L2
-    g_M = nxSM + 0.5 * F_c  # C_EE^T w_coupler = A_EE^T g_M
-    g_S = 0.5 * F_c - nxSM  # D_EE^T w_coupler = M_2GS^T g_S
-    c = crank_axial_inertia(mech) * ck.theta_dd + K.dot(g_S, K.cross(mech.Z_C, ck.GS))
-    W = ee_wrench(mech, ck.motion, bite_force)
-    W[:, :3] += K.cross(ck.r_M, g_M).sum(1)
-    W[:, 3:] += g_M.sum(1)
-    return c, W
 
 
 @dataclass(frozen=True)
@@ -260,27 +231,30 @@ class Result:
 
 def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
           check: bool = True, allow_near_singular: bool = False) -> Result:
-    """DeNOC inverse dynamics, projecting body by body (same equations as ``solve_blocks``).
+    """DeNOC inverse dynamics, projecting body by body (same equations as ``solve_blocks``;
+    kernels ``kernels.dynamics``).
 
     RAPM: ``R = J_theta1^T c + A^T W`` (Eq. 37 with ``T = T_h T_d J_theta1`` and
     ``t_EE = A q_EE_dot``), ``tau = (J_theta1^T)^+ R`` (Eq. 38), and the HKP forces from the 6-D
     balance ``J_EE^T diag(1/q_GS) (tau - c) = W - W_hkp lambda``. 6RSS: ``tau = c + K^T W``.
     """
-    f = np.atleast_2d(np.asarray(bite_force, dtype=float))
+    f = np.ascontiguousarray(np.atleast_2d(np.asarray(bite_force, dtype=float)))
     motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
     ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset,
                             allow_near_singular=allow_near_singular)
-    c, W = joint_and_ee_terms(mech, ck, f)
-    if counterpart:  # K^T W = diag(q_GS) J_EE^-T W
-        y = np.linalg.solve(np.swapaxes(ck.J_EE, 1, 2), W[..., None])[..., 0]
-        return Result(c + ck.q_GS * y, None, None, ck)
-    J = ck.J_theta1
-    R = np.einsum("nki,nk->ni", J, c) + np.einsum("nji,nj->ni", motion.A, W)
-    L = ck.gram_chol if ck.gram_chol is not None else batched.cholesky(np.swapaxes(J, 1, 2) @ J)
-    tau = np.einsum("nij,nj->ni", J, batched.cholesky_solve(L, R))
-    rhs = W - np.einsum("nji,nj->ni", ck.J_EE, (tau - c) / ck.q_GS)
-    B = hkp_wrench_basis(mech, motion)  # (N, 6, 2)
-    lam = _solve2(np.swapaxes(B, 1, 2) @ B, np.einsum("nji,nj->ni", B, rhs))
+    N, n = ck.theta.shape[0], motion.n
+    if ck.gram_chol is not None:
+        L = ck.gram_chol
+    else:
+        L = np.empty((N, n, n))
+        batch.conditioning(ck.J_theta1, np.empty((N, n, n)), L, np.empty(N))
+    c, W, tau = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6))
+    R, lam = np.empty((N, n)), np.empty((N, 2))
+    pk = pack(mech)
+    batch.denoc(pk.P, pk.C, counterpart, motion.R, motion.A, motion.t_EE, motion.t_EE_dot, ck.GS, ck.r_M,
+                ck.SM, ck.q_GS, ck.J_EE, ck.J_theta1, ck.theta_dd, ck.A_S, ck.A_M, L, f, c, W, R, tau, lam)
+    if counterpart:
+        return Result(tau, None, None, ck)
     return Result(tau, lam, R, ck)
 
 
@@ -291,12 +265,6 @@ def hkp_sensitivity(mech: Mechanism, ck: K.ChainKinematics, N2: np.ndarray) -> n
     Bt = np.swapaxes(B, 1, 2)
     rhs = -(np.swapaxes(ck.J_EE, 1, 2) @ (N2 / ck.q_GS[..., None]))  # (N, 6, 2)
     return np.linalg.solve(Bt @ B, Bt @ rhs)
-
-
-def _solve2(A: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Closed-form solve of ``(N, 2, 2)`` systems."""
-    det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
-    return np.stack([A[:, 1, 1] * b[:, 0] - A[:, 0, 1] * b[:, 1], A[:, 0, 0] * b[:, 1] - A[:, 1, 0] * b[:, 0]], -1) / det[:, None]
 
 
 # ---------------------------------------------------------------------------------------
@@ -325,13 +293,11 @@ def min_norm_torques(J_theta1: np.ndarray, R: np.ndarray) -> np.ndarray:
 
 
 def hkp_wrench_basis(mech: Mechanism, motion: K.EEMotion) -> np.ndarray:
-    """``(N, 6, 2)``: wrench on the end effector (about ``O_M``) of a unit normal force at each condyle."""
-    n = mech.hkp.normal
-    cols = []
-    for T in mech.hkp.condyles:
-        r = np.einsum("nij,j->ni", motion.R, T)
-        cols.append(np.concatenate([np.cross(r, n), np.broadcast_to(n, r.shape)], -1))
-    return np.stack(cols, -1)
+    """``(N, 6, 2)``: wrench on the end effector (about ``O_M``) of a unit normal force at each condyle
+    (kernel ``kernels.dynamics.hkp_wrench_basis``)."""
+    B = np.empty((motion.R.shape[0], 6, 2))
+    batch.hkp_wrench_basis(pack(mech).P, np.ascontiguousarray(motion.R), B)
+    return B
 
 
 def hkp_forces(mech: Mechanism, blocks: NOCBlocks, motion: K.EEMotion, tau_6rss: np.ndarray, tau: np.ndarray):

@@ -1,4 +1,8 @@
-"""Kinematics of the RAPM, vectorised over samples: the one implementation every method calls.
+"""Kinematics of the RAPM over arrays of samples: the numpy interface every method calls.
+
+The numbers come from the compiled per-sample kernels of ``rapm_pin.kernels`` run over the
+samples (``kernels.batch``); this module allocates the arrays, wraps them in ``EEMotion`` and
+``ChainKinematics`` and turns the kernels' workspace flags into ``WorkspaceError``.
 
 Coordinates
     ``q = [X, Y, alpha, beta]`` (task, Eq. 6); ``x6 = [X, Y, Z, alpha, beta, gamma]`` (full pose,
@@ -17,8 +21,9 @@ from functools import cached_property
 
 import numpy as np
 
-from . import batched
 from .errors import NearSingularWarning, WorkspaceError
+from .kernels import batch, checks
+from .kernels.params import BRANCH, pack
 from .mechanism import Mechanism, skew
 
 #: ``cond(J_EE)`` or ``cond(J_theta1)`` at or above this is near-singular: a WorkspaceError, or a
@@ -27,7 +32,7 @@ COND_LIMIT = 1e4
 #: At or above this (or where the factorisation fails) the Jacobian is singular: always an error.
 COND_HARD_LIMIT = 1e12
 #: ``|cos|`` of the crank-coupler transmission angle above this is a dead point.
-DEAD_POINT_COS = 1.0 - 1e-10
+DEAD_POINT_COS = checks.DEAD_POINT_COS
 
 _I3 = np.eye(3)
 
@@ -72,28 +77,18 @@ def _unbatch(x: np.ndarray, single: bool) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 def rotation_xyz(alpha, beta, gamma) -> np.ndarray:
     """``Rx(alpha) Ry(beta) Rz(gamma)`` for arrays of angles, shape ``(..., 3, 3)``."""
-    ca, sa = np.cos(alpha), np.sin(alpha)
-    cb, sb = np.cos(beta), np.sin(beta)
-    cg, sg = np.cos(gamma), np.sin(gamma)
-    return np.stack(
-        [
-            np.stack([cb * cg, -cb * sg, sb], -1),
-            np.stack([ca * sg + sa * sb * cg, ca * cg - sa * sb * sg, -sa * cb], -1),
-            np.stack([sa * sg - ca * sb * cg, sa * cg + ca * sb * sg, ca * cb], -1),
-        ],
-        -2,
-    )
+    a, b, g = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (alpha, beta, gamma)))
+    R = np.empty((a.size, 3, 3))
+    batch.rotation_xyz(a.ravel(), b.ravel(), g.ravel(), R)
+    return R.reshape(a.shape + (3, 3))
 
 
 def angular_velocity_map(alpha, beta) -> np.ndarray:
     """``E`` with ``omega = E [alpha_d, beta_d, gamma_d]``: columns ``e_x, Rx e_y, Rx Ry e_z``."""
-    ca, sa = np.cos(alpha), np.sin(alpha)
-    cb, sb = np.cos(beta), np.sin(beta)
-    one, zero = np.ones_like(alpha), np.zeros_like(alpha)
-    e1 = np.stack([one, zero, zero], -1)
-    e2 = np.stack([zero, ca, sa], -1)
-    e3 = np.stack([sb, -sa * cb, ca * cb], -1)
-    return np.stack([e1, e2, e3], -1)
+    a, b = np.broadcast_arrays(np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float))
+    E = np.empty((a.size, 3, 3))
+    batch.angular_velocity_map(a.ravel(), b.ravel(), E)
+    return E.reshape(a.shape + (3, 3))
 
 
 @dataclass(frozen=True)
@@ -111,60 +106,14 @@ class Parasitic:
 def parasitic_derivatives(mech: Mechanism, q: np.ndarray, order: int = 2) -> Parasitic:
     """Eq. (5) and its first and (``order=2``) second derivatives with respect to ``q`` (``(N, 4)``);
     with ``order=1`` the Hessians are None."""
-    p1, p2 = mech.hkp.p1, mech.hkp.p2
-    tx, tz = mech.hkp.condyle_left[0], mech.hkp.condyle_left[2]
-    X, a, b = q[:, 0], q[:, 2], q[:, 3]
-    ca, sa, cb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+    q = np.ascontiguousarray(q, dtype=float)
     N = q.shape[0]
-
-    # gamma = -atan(u), u = sin(alpha)/d, d = p1 cos(beta) + cos(alpha) sin(beta)
-    d = p1 * cb + ca * sb
-    d_a, d_b = -sa * sb, -p1 * sb + ca * cb
-    d_aa, d_ab, d_bb = -ca * sb, -sa * cb, -d
-    i1 = 1.0 / d
-    i2 = i1 * i1
-    i3 = i2 * i1
-    u = sa * i1
-    u_a = ca * i1 - sa * d_a * i2
-    u_b = -sa * d_b * i2
-    w = 1.0 / (1.0 + u * u)
-    gamma = -np.arctan(u)
-    g_a, g_b = -u_a * w, -u_b * w
-    cg, sg = np.cos(gamma), np.sin(gamma)
-    f = p1 * (tx * cb * cg + tz * sb) - tx * (sa * sg - ca * sb * cg) - tz * ca * cb
-    f_a = -tx * ca * sg - tx * sa * sb * cg + tz * sa * cb
-    f_b = -p1 * tx * sb * cg + p1 * tz * cb + tx * ca * cb * cg + tz * ca * sb
-    f_g = -p1 * tx * cb * sg - tx * sa * cg - tx * ca * sb * sg
-    Z = p1 * X + p2 + f
-    Z_a = f_a + f_g * g_a
-    Z_b = f_b + f_g * g_b
-    zero = np.zeros(N)
-    Z_q = np.stack([np.full(N, p1), zero, Z_a, Z_b], -1)
-    gamma_q = np.stack([zero, zero, g_a, g_b], -1)
+    Z, gamma = np.empty(N), np.empty(N)
+    Z_q, gamma_q = np.empty((N, 4)), np.empty((N, 4))
+    Z_qq, gamma_qq = np.empty((N, 4, 4)), np.empty((N, 4, 4))
+    batch.parasitic(pack(mech).P, q, order, Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq)
     if order < 2:
         return Parasitic(Z, gamma, Z_q, gamma_q, None, None)
-    u_aa = -sa * i1 - 2 * ca * d_a * i2 - sa * d_aa * i2 + 2 * sa * d_a * d_a * i3
-    u_ab = -ca * d_b * i2 - sa * d_ab * i2 + 2 * sa * d_a * d_b * i3
-    u_bb = -sa * d_bb * i2 + 2 * sa * d_b * d_b * i3
-    w2u = 2 * u * w * w
-    g_aa = -u_aa * w + w2u * u_a * u_a
-    g_ab = -u_ab * w + w2u * u_a * u_b
-    g_bb = -u_bb * w + w2u * u_b * u_b
-
-    # Z = p1 X + p2 + f(alpha, beta, gamma), f = (p1 R[0,:] - R[2,:]) . [tx, 0, tz]
-    f_aa = tx * sa * sg - tx * ca * sb * cg + tz * ca * cb
-    f_ab = -tx * sa * cb * cg - tz * sa * sb
-    f_ag = -tx * ca * cg + tx * sa * sb * sg
-    f_bb = -p1 * tx * cb * cg - p1 * tz * sb - tx * ca * sb * cg + tz * ca * cb
-    f_bg = p1 * tx * sb * sg - tx * ca * cb * sg
-    f_gg = -p1 * tx * cb * cg + tx * sa * sg - tx * ca * sb * cg
-    Z_aa = f_aa + 2 * f_ag * g_a + f_gg * g_a * g_a + f_g * g_aa
-    Z_ab = f_ab + f_ag * g_b + f_bg * g_a + f_gg * g_a * g_b + f_g * g_ab
-    Z_bb = f_bb + 2 * f_bg * g_b + f_gg * g_b * g_b + f_g * g_bb
-    Z_qq = np.zeros((N, 4, 4))
-    gamma_qq = np.zeros((N, 4, 4))
-    for H, (haa, hab, hbb) in ((Z_qq, (Z_aa, Z_ab, Z_bb)), (gamma_qq, (g_aa, g_ab, g_bb))):
-        H[:, 2, 2], H[:, 2, 3], H[:, 3, 2], H[:, 3, 3] = haa, hab, hab, hbb
     return Parasitic(Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq)
 
 
@@ -231,70 +180,37 @@ def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -
     """End-effector motion for the RAPM task coordinates ``q`` (``six_dof=False``, Eqs. 5-6) or
     the 6RSS coordinates ``x6`` (``six_dof=True``). ``qd``/``qdd`` are optional.
 
-    ``A = [[E Phi_ang], [Phi_pos]]`` with ``Phi = d x6/dq`` and ``E`` the angular velocity map, so
-    only 3x3 products are formed (no 6x6 ones)."""
+    ``A = [[E Phi_ang], [Phi_pos]]`` with ``Phi = d x6/dq`` and ``E`` the angular velocity map
+    (kernel ``kernels.task.ee_motion``)."""
     n = 6 if six_dof else 4
     q, _ = as_batch(q, n, "x6" if six_dof else "q")
+    q = np.ascontiguousarray(q)
     N = q.shape[0]
-    if six_dof:
-        x6 = q
-        Phi_q = np.broadcast_to(np.eye(6), (N, 6, 6))
-    else:
-        par = parasitic_derivatives(mech, q, order=1 if qd is None else 2)
-        x6 = np.column_stack([q[:, 0], q[:, 1], par.Z, q[:, 2], q[:, 3], par.gamma])
-        Phi_q = np.zeros((N, 6, 4))
-        Phi_q[:, 0, 0] = Phi_q[:, 1, 1] = Phi_q[:, 3, 2] = Phi_q[:, 4, 3] = 1.0
-        Phi_q[:, 2] = par.Z_q
-        Phi_q[:, 5] = par.gamma_q
-    E = angular_velocity_map(x6[:, 3], x6[:, 4])
-    A = np.zeros((N, 6, n))
-    if six_dof:
-        A[:, :3, 3:] = E
-    else:
-        A[:, :3] = E @ Phi_q[:, 3:]
-    A[:, 3:] = Phi_q[:, :3]
-    R = rotation_xyz(x6[:, 3], x6[:, 4], x6[:, 5])
+    level = 0
+    if qd is not None:
+        qd = np.ascontiguousarray(as_batch(qd, n, "qd")[0])
+        level = 1
+        if qdd is not None:
+            qdd = np.ascontiguousarray(as_batch(qdd, n, "qdd")[0])
+            level = 2
+    N1 = N if level >= 1 else 1
+    N2 = N if level >= 2 else 1
+    qd_in = qd if level >= 1 else np.zeros((1, n))
+    qdd_in = qdd if level >= 2 else np.zeros((1, n))
+    x6, R, E = np.empty((N, 6)), np.empty((N, 3, 3)), np.empty((N, 3, 3))
+    A, Phi_q = np.empty((N, 6, n)), np.empty((N, 6, n))
+    x6_d, t_EE = np.empty((N1, 6)), np.empty((N1, 6))
+    E_dot, Phi_q_dot = np.empty((N1, 3, 3)), np.empty((N1, 6, n))
+    x6_dd, t_EE_dot = np.empty((N2, 6)), np.empty((N2, 6))
+    batch.ee_motion(pack(mech).P, q, qd_in, qdd_in, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE,
+                    t_EE_dot, E_dot, Phi_q_dot)
     p = x6[:, :3].copy()
-    if qd is None:
+    if level == 0:
         return EEMotion(x6, p, R, A, Phi_q, E=E)
-    qd, _ = as_batch(qd, n, "qd")
-    if six_dof:
-        x6_d = qd
-        Phi_q_dot = None
-    else:  # only the Z and gamma rows of Phi depend on q
-        x6_d = np.column_stack([qd[:, 0], qd[:, 1], _rowdot(par.Z_q, qd), qd[:, 2], qd[:, 3], _rowdot(par.gamma_q, qd)])
-        Phi_q_dot = np.zeros((N, 6, 4))
-        Phi_q_dot[:, 2] = (par.Z_qq @ qd[..., None])[..., 0]
-        Phi_q_dot[:, 5] = (par.gamma_qq @ qd[..., None])[..., 0]
-    E_dot = _E_dot(E, x6_d)
-    rates = x6_d[:, 3:, None]
-    t_EE = np.concatenate([(E @ rates)[..., 0], x6_d[:, :3]], -1)
-    if qdd is None:
+    Phi_q_dot = None if six_dof else Phi_q_dot
+    if level == 1:
         return EEMotion(x6, p, R, A, Phi_q, qd, None, x6_d, None, t_EE, None, E, E_dot, Phi_q_dot)
-    qdd, _ = as_batch(qdd, n, "qdd")
-    if six_dof:
-        x6_dd = qdd
-    else:
-        x6_dd = np.column_stack([
-            qdd[:, 0], qdd[:, 1], _rowdot(par.Z_q, qdd) + _rowdot(Phi_q_dot[:, 2], qd),
-            qdd[:, 2], qdd[:, 3], _rowdot(par.gamma_q, qdd) + _rowdot(Phi_q_dot[:, 5], qd),
-        ])
-    t_EE_dot = np.concatenate([(E @ x6_dd[:, 3:, None] + E_dot @ rates)[..., 0], x6_dd[:, :3]], -1)
     return EEMotion(x6, p, R, A, Phi_q, qd, qdd, x6_d, x6_dd, t_EE, t_EE_dot, E, E_dot, Phi_q_dot)
-
-
-def _rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.einsum("ni,ni->n", a, b)
-
-
-def _E_dot(E: np.ndarray, x6_d: np.ndarray) -> np.ndarray:
-    """Time derivative of the angular velocity map: ``[0, w1 x e2, (w1 + w2) x e3]``."""
-    w1 = E[:, :, 0] * x6_d[:, 3:4]
-    w2 = E[:, :, 1] * x6_d[:, 4:5]
-    out = np.zeros_like(E)
-    out[:, :, 1] = cross(w1, E[:, :, 1])
-    out[:, :, 2] = cross(w1 + w2, E[:, :, 2])
-    return out
 
 
 def point_jacobian(motion: EEMotion, r_local: np.ndarray) -> np.ndarray:
@@ -311,40 +227,6 @@ def point_position(motion: EEMotion, r_local: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 # Chains: inverse kinematics, Eqs. (7)-(20), (25) and their time derivatives
 # ---------------------------------------------------------------------------------------
-def _crank_home_branch(mech: Mechanism) -> np.ndarray:
-    """Sign of ``acos`` in the crank solution that gives ``theta = 0`` at home, per chain."""
-    home = ee_motion(mech, np.zeros((1, 4)))
-    phi, delta, _ = _crank_angles(mech, home.p, home.R)
-    plus = np.abs(_wrap(phi + delta))[0]
-    minus = np.abs(_wrap(phi - delta))[0]
-    return np.where(plus <= minus, 1.0, -1.0)
-
-
-def _wrap(x):
-    return x - 2 * np.pi * np.round(x / (2 * np.pi))
-
-
-def attachment_vectors(mech: Mechanism, R: np.ndarray) -> np.ndarray:
-    """``(N, 6, 3)``: ``O_M M_i`` in ``{S}``."""
-    return np.swapaxes(R @ mech.M_local.T, 1, 2)
-
-
-def _crank_angles(mech: Mechanism, p, R, r_M=None):
-    """``a cos(theta) + b sin(theta) = c`` per chain: returns ``phi = atan2(b, a)``,
-    ``delta = acos(c / rho)`` (NaN where no real solution) and ``c / rho``."""
-    r_M = attachment_vectors(mech, R) if r_M is None else r_M
-    d = p[:, None, :] + r_M - mech.G
-    X_C, Y_C = mech.R_C0[:, :, 0], mech.R_C0[:, :, 1]
-    a = dot(d, X_C)
-    b = dot(d, Y_C)
-    rc, L = mech.crank_radius, mech.coupler_length
-    c = (dot(d, d) + rc * rc - L * L) / (2 * rc)
-    ratio = c / np.hypot(a, b)
-    with np.errstate(invalid="ignore"):
-        delta = np.arccos(ratio)
-    return np.arctan2(b, a), delta, ratio
-
-
 @dataclass(frozen=True)
 class ChainKinematics:
     """Configuration, velocity and acceleration of the six chains (paper names, Eqs. 9-25).
@@ -446,80 +328,74 @@ def chain_kinematics(
     allow_near_singular: bool = False,
 ) -> ChainKinematics:
     """Crank angles (closed form, home branch), Eqs. (11)-(20) and (25) and, when the motion
-    carries velocities/accelerations, ``theta_d`` (Eq. 25) and ``theta_dd``."""
-    p, R = motion.p, motion.R
-    r_M = attachment_vectors(mech, R)
-    phi, delta, ratio = _crank_angles(mech, p, R, r_M)
+    carries velocities/accelerations, ``theta_d`` (Eq. 25) and ``theta_dd``
+    (kernel ``kernels.chains.chain_kinematics``).
+
+    With ``check`` the workspace checks (``kernels.checks``) raise ``WorkspaceError`` for the
+    first sample that fails, in this order: no real crank solution, condyle out of range, dead
+    point, universal-joint lock, conditioning (see ``check_conditioning``)."""
+    x6 = np.ascontiguousarray(motion.x6)
+    N, n = x6.shape[0], motion.n
+    level = 0 if motion.qd is None else (1 if motion.qdd is None else 2)
+    N1, N2 = (N if level >= 1 else 1), (N if level >= 2 else 1)
+    qd = np.ascontiguousarray(motion.qd) if level >= 1 else np.zeros((1, n))
+    t_EE = np.ascontiguousarray(motion.t_EE) if level >= 1 else np.zeros((1, 6))
+    t_EE_dot = np.ascontiguousarray(motion.t_EE_dot) if level >= 2 else np.zeros((1, 6))
+    use_hint = theta_hint is not None
+    hint = (np.ascontiguousarray(np.broadcast_to(theta_hint, (N, 6)), dtype=float) if use_hint
+            else np.zeros((1, 6)))
+    Nc = N if check else 1
+    theta, ratio, q_GS = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6))
+    GS, r_M, SM = np.empty((N, 6, 3)), np.empty((N, 6, 3)), np.empty((N, 6, 3))
+    J_EE, J_theta1, gram_chol = np.empty((N, 6, 6)), np.empty((N, 6, n)), np.empty((N, n, n))
+    theta_d, V_S, V_M = np.empty((N1, 6)), np.empty((N1, 6, 3)), np.empty((N1, 6, 3))
+    theta_dd, A_S, A_M = np.empty((N2, 6)), np.empty((N2, 6, 3)), np.empty((N2, 6, 3))
+    flags, ujoint_sin = np.zeros((Nc, 6), dtype=np.int64), np.empty((Nc, 6))
+    condyle_flags, condyles = np.zeros(Nc, dtype=np.int64), np.empty((Nc, 2, 3))
+    cond_J_theta1, cond_J_EE = np.empty(Nc), np.empty(Nc)
+    pk = pack(mech)
+    batch.chain_kinematics(pk.P, pk.C, x6, np.ascontiguousarray(motion.R), np.ascontiguousarray(motion.A),
+                           qd, t_EE, t_EE_dot, level, use_hint, hint, check, n == 6, theta, ratio, GS,
+                           r_M, SM, q_GS, J_EE, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M,
+                           gram_chol, flags, ujoint_sin, condyle_flags, condyles, cond_J_theta1,
+                           cond_J_EE)
     if check:
-        _raise_first_chain(mech, ~(np.abs(ratio) <= 1.0), sample_offset, lambda n, k: (
-            f"no real crank solution (the coupler cannot reach the crank circle, |c/rho| = {abs(ratio[n, k]):.6g} > 1)"))
-        check_condyles(mech, motion, sample_offset)
-    theta = _wrap(phi + _branch(mech) * delta)
-    if theta_hint is not None:
-        theta = theta_hint + _wrap(theta - theta_hint)
-    GS = crank_vectors(mech, theta)
-    SM = p[:, None, :] + r_M - (mech.G + GS)
-    Z_x_GS = cross(mech.Z_C, GS)  # velocity of S_i per unit theta_d
-    q_GS = dot(SM, Z_x_GS)
-    J_EE = np.concatenate([cross(r_M, SM), SM], -1)
-    if check:
-        _check_dead_points(mech, SM, GS, q_GS, sample_offset)
-        _check_universal_joints(mech, theta, SM, sample_offset)
-    J_theta1 = (J_EE @ motion.A) / q_GS[..., None]
-    gram_chol = (
-        check_conditioning(mech, J_EE if motion.n == 6 else None, J_theta1, sample_offset,
-                           allow_near_singular=allow_near_singular)
-        if check else None
-    )
-    kw = dict(Z_C=mech.Z_C, L=mech.coupler_length, gram_chol=gram_chol)
-    if motion.qd is None:
+        _raise_workspace(mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_GS, sample_offset)
+        conds = ([("J_EE", cond_J_EE)] if n == 6 else []) + [("J_theta1", cond_J_theta1)]
+        _check_conds(conds, sample_offset, COND_LIMIT, allow_near_singular)
+    kw = dict(Z_C=mech.Z_C, L=mech.coupler_length, gram_chol=gram_chol if check else None)
+    if level == 0:
         return ChainKinematics(motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, **kw)
-    theta_d = np.einsum("nkj,nj->nk", J_theta1, motion.qd)
-    V_S = Z_x_GS * theta_d[..., None]
-    omega, v = motion.t_EE[:, None, :3], motion.t_EE[:, None, 3:]
-    w_x_r = cross(omega, r_M)
-    V_M = v + w_x_r
-    if motion.qdd is None:
+    if level == 1:
         return ChainKinematics(motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, None, V_S, V_M, **kw)
-    # d/dt [S_iM_i . (V_M - V_S)] = 0 with A_S = Z_C x GS theta_dd - GS theta_d^2 (GS _|_ Z_C)
-    A_M = motion.t_EE_dot[:, None, 3:] + cross(motion.t_EE_dot[:, None, :3], r_M) + cross(omega, w_x_r)
-    dV = V_M - V_S
-    theta_d2 = theta_d**2
-    theta_dd = (dot(dV, dV) + dot(SM, A_M) + dot(SM, GS) * theta_d2) / q_GS
-    A_S = Z_x_GS * theta_dd[..., None] - GS * theta_d2[..., None]
     return ChainKinematics(motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M,
                            **kw)
 
 
 def _branch(mech: Mechanism) -> np.ndarray:
-    """The home branch, computed once per mechanism object (kept in its instance dict)."""
-    b = mech.__dict__.get("_crank_branch")
-    if b is None:
-        b = mech.__dict__["_crank_branch"] = _crank_home_branch(mech)
-    return b
+    """The home branch (sign of ``acos`` per chain), packed once per mechanism object."""
+    return pack(mech).C[:, BRANCH]
 
 
-def check_condyles(mech: Mechanism, motion: EEMotion, sample_offset: int = 0) -> None:
-    """Raise ``WorkspaceError`` for the first sample whose condyle leaves the plane's limits."""
-    lo, hi = mech.hkp.x_range
-    ylo, yhi = mech.hkp.y_abs_range
-    for side, T in zip(("left", "right"), mech.hkp.condyles):
-        P = point_position(motion, T)
-        tol = 1e-12
-        bad = (P[:, 0] < lo - tol) | (P[:, 0] > hi + tol) | (np.abs(P[:, 1]) < ylo - tol) | (np.abs(P[:, 1]) > yhi + tol)
+def _raise_workspace(mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_GS, sample_offset):
+    """``WorkspaceError`` for the first sample flagged by ``kernels.checks``, check by check."""
+    _raise_first_chain(mech, (flags & checks.NO_CRANK_SOLUTION) != 0, sample_offset, lambda n, k: (
+        f"no real crank solution (the coupler cannot reach the crank circle, |c/rho| = {abs(ratio[n, k]):.6g} > 1)"))
+    for side, bit, s in (("left", checks.CONDYLE_LEFT, 0), ("right", checks.CONDYLE_RIGHT, 1)):
+        bad = (condyle_flags & bit) != 0
         if np.any(bad):
             n = int(np.argmax(bad))
+            P = condyles[:, s]
             raise WorkspaceError(
                 f"sample {n + sample_offset}: {side} condyle at X = {P[n, 0]:.6g} m, Y = {P[n, 1]:.6g} m is outside "
                 f"hkp.x_range {list(mech.hkp.x_range)} / hkp.y_abs_range {list(mech.hkp.y_abs_range)}",
                 n + sample_offset,
             )
-
-
-def crank_vectors(mech: Mechanism, theta: np.ndarray) -> np.ndarray:
-    """``(N, 6, 3)``: ``G_i S_i`` for crank angles ``theta (N, 6)`` (Eq. 9: rotation about ``Z_Ci``)."""
-    c, s = np.cos(theta), np.sin(theta)
-    return mech.crank_radius[:, None] * (c[..., None] * mech.R_C0[:, :, 0] + s[..., None] * mech.R_C0[:, :, 1])
+    _raise_first_chain(mech, (flags & checks.DEAD_POINT) != 0, sample_offset, lambda n, k: (
+        f"dead point, the coupler is in the plane of the crank shaft (Q_GS = {q_GS[n, k]:.3e}), theta_d is unbounded"))
+    _raise_first_chain(mech, (flags & checks.UJOINT_LOCK) != 0, sample_offset, lambda n, k: (
+        f"coupler aligned with the universal-joint axis Y_N at S (angle {np.degrees(np.arcsin(ujoint_sin[n, k])):.3g} "
+        f"deg): the URDF tree is at gimbal lock"))
 
 
 def _raise_first_chain(mech, bad: np.ndarray, sample_offset: int, reason) -> None:
@@ -530,30 +406,19 @@ def _raise_first_chain(mech, bad: np.ndarray, sample_offset: int, reason) -> Non
                              int(n + sample_offset))
 
 
-def _check_dead_points(mech, SM, GS, q_GS, sample_offset):
-    cos = q_GS / (np.linalg.norm(SM, axis=-1) * np.linalg.norm(GS, axis=-1))
-    _raise_first_chain(mech, np.abs(cos) < 1.0 - DEAD_POINT_COS, sample_offset, lambda n, k: (
-        f"dead point, the coupler is in the plane of the crank shaft (Q_GS = {q_GS[n, k]:.3e}), theta_d is unbounded"))
-
-
 #: ``|cos|`` of the angle between a coupler and the first universal-joint axis of the URDF tree
 #: below which the tree's universal joint is at gimbal lock.
-UJOINT_MIN_SIN = 1e-4
+UJOINT_MIN_SIN = checks.UJOINT_MIN_SIN
 
 
 def _check_universal_joints(mech, theta, SM, sample_offset):
-    """The URDF tree models the spherical joint at ``S_i`` as a universal joint whose first axis
-    is ``Y_Ni`` (home) turning with the crank about ``Z_Ci``; a coupler along that axis locks it."""
-    Y0 = mech.R_N0[:, :, 1]  # (6, 3)
-    a = np.einsum("ki,ki->k", Y0, mech.Z_C)
-    Y_perp = Y0 - a[:, None] * mech.Z_C
-    Z_x_Y = np.cross(mech.Z_C, Y_perp)
-    # axis(theta) = cos(theta) Y_perp + sin(theta) Z_C x Y_perp + a Z_C (rotation about Z_C)
-    cos = (np.cos(theta) * dot(SM, Y_perp) + np.sin(theta) * dot(SM, Z_x_Y) + a * dot(SM, mech.Z_C)) / mech.coupler_length
-    sin = np.sqrt(np.clip(1.0 - cos * cos, 0.0, None))
-    _raise_first_chain(mech, sin < UJOINT_MIN_SIN, sample_offset, lambda n, k: (
-        f"coupler aligned with the universal-joint axis Y_N at S (angle {np.degrees(np.arcsin(sin[n, k])):.3g} deg): "
-        f"the URDF tree is at gimbal lock"))
+    """``WorkspaceError`` where a coupler ``SM (N, 6, 3)`` is along the first universal-joint axis
+    of the URDF tree at cranks ``theta (N, 6)`` (``kernels.checks.ujoint_sine``)."""
+    sin = np.empty(np.shape(theta))
+    batch.ujoint_sines(pack(mech).C, np.ascontiguousarray(theta, dtype=float), np.ascontiguousarray(SM, dtype=float),
+                       sin)
+    flags = np.where(sin < UJOINT_MIN_SIN, checks.UJOINT_LOCK, 0)
+    _raise_workspace(mech, flags, sin, np.zeros(len(sin), dtype=np.int64), None, None, None, sample_offset)
 
 
 def check_conditioning(mech, J_EE, J_theta1, sample_offset: int = 0, limit: float | None = None, *,
@@ -564,18 +429,27 @@ def check_conditioning(mech, J_EE, J_theta1, sample_offset: int = 0, limit: floa
     where it is inverted (the 6RSS, ``J_EE`` given; pass None to skip): a singular ``J_EE`` in
     a direction the HKPs forbid does not affect the RAPM, and one they allow shows in
     ``J_theta1``. ``cond(J)`` is estimated from the extreme eigenvalues of ``J^T J``
-    (``batched.spd_cond``; no SVD per sample). Returns the Cholesky factor of
+    (``kernels.checks.spd_cond``; no SVD per sample). Returns the Cholesky factor of
     ``J_theta1^T J_theta1`` for reuse by the minimum-norm solve (Eq. 38).
     """
     limit = COND_LIMIT if limit is None else limit
-    G_t = np.swapaxes(J_theta1, 1, 2) @ J_theta1
-    L_t = batched.cholesky(G_t)
-    checks = [("J_theta1", G_t, L_t)]
-    if J_EE is not None:
-        checks.insert(0, ("J_EE", np.swapaxes(J_EE, 1, 2) @ J_EE, None))
-    for name, G, L in checks:
-        with np.errstate(invalid="ignore"):
-            cond = np.sqrt(batched.spd_cond(G, L))
+    conds = []
+    L_t = None
+    for name, J in (("J_EE", J_EE), ("J_theta1", J_theta1)):
+        if J is None:
+            continue
+        J = np.ascontiguousarray(J, dtype=float)
+        N, n = J.shape[0], J.shape[2]
+        G, L, cond = np.empty((N, n, n)), np.empty((N, n, n)), np.empty(N)
+        batch.conditioning(J, G, L, cond)
+        conds.append((name, cond))
+        L_t = L
+    _check_conds(conds, sample_offset, limit, allow_near_singular)
+    return L_t
+
+
+def _check_conds(conds, sample_offset, limit, allow_near_singular):
+    for name, cond in conds:
         hard = ~(cond < COND_HARD_LIMIT)
         near = ~(cond < limit)
         bad = hard if allow_near_singular else near
@@ -593,9 +467,8 @@ def check_conditioning(mech, J_EE, J_theta1, sample_offset: int = 0, limit: floa
             listed = ", ".join(map(str, idx[:20])) + (" ..." if idx.size > 20 else "")
             warnings.warn(
                 f"{name} near-singular (cond >= {limit:.0e}, max {np.nanmax(cond):.3e}) at {idx.size} samples: {listed}",
-                NearSingularWarning, stacklevel=3,
+                NearSingularWarning, stacklevel=4,
             )
-    return L_t
 
 
 def chain_rates_dot(mech: Mechanism, ck: ChainKinematics) -> dict[str, np.ndarray]:
@@ -642,17 +515,6 @@ def incisor_position(mech: Mechanism, q) -> np.ndarray:
     return _unbatch(point_position(ee_motion(mech, qb), mech.end_effector.incisor), single)
 
 
-def loop_residual(mech: Mechanism, motion: EEMotion, theta: np.ndarray):
-    """Residual ``(|S_iM_i|^2 - L_i^2) / (2 L_i)`` (m) of the six loops and its Jacobian ``(N, 6, n)``."""
-    GS = crank_vectors(mech, theta)
-    r_M = attachment_vectors(mech, motion.R)
-    SM = motion.p[:, None, :] + r_M - (mech.G + GS)
-    L = mech.coupler_length
-    res = (np.einsum("nki,nki->nk", SM, SM) - L**2) / (2 * L)
-    J_EE = np.concatenate([cross(r_M, SM), SM], -1)
-    return res, (J_EE @ motion.A) / L[:, None]
-
-
 #: Largest loop residual (m) accepted from the forward kinematics: measured (quantised, noisy)
 #: encoder angles make the six loop equations slightly inconsistent, so the solution is a
 #: least-squares one; a residual beyond this means the angles do not fit the mechanism.
@@ -676,23 +538,13 @@ def forward_kinematics(
     times the curvature: 5e-16 on the reference chew); a residual above
     ``residual_limit`` (m) or no convergence raises ``WorkspaceError`` naming the sample."""
     th, single = as_batch(theta, 6, "theta")
+    th = np.ascontiguousarray(th)
     N = th.shape[0]
     q = np.zeros((N, 4)) if q0 is None else np.array(np.broadcast_to(as_batch(q0, 4, "q0")[0], (N, 4)))
-    active = np.arange(N)
-    iters = np.full(N, max_iter)
-    res_norm = np.zeros(N)
-    for it in range(max_iter):
-        motion = ee_motion(mech, q[active])
-        res, J = loop_residual(mech, motion, th[active])
-        res_norm[active] = np.max(np.abs(res), axis=1)
-        JT = np.swapaxes(J, 1, 2)
-        step = np.linalg.solve(JT @ J, (JT @ res[..., None]))[..., 0]  # Gauss-Newton (normal equations)
-        q[active] -= step
-        done = np.max(np.abs(step), axis=1) < step_tol
-        iters[active[done]] = it + 1
-        active = active[~done]
-        if active.size == 0:
-            break
+    iters = np.empty(N, dtype=np.int64)
+    res_norm = np.empty(N)
+    pk = pack(mech)
+    batch.forward_kinematics(pk.P, pk.C, th, q, step_tol, max_iter, iters, res_norm)
     bad = (res_norm > residual_limit) | (iters >= max_iter)
     if np.any(bad):
         n = int(np.argmax(bad))

@@ -1,0 +1,14 @@
+"""One source of the per-sample mathematics, as numba ``@njit(cache=True)`` kernels.
+
+- ``params``: the mechanism's constants packed once into contiguous arrays;
+- ``task``: Eq. (5) with its derivatives and the end-effector motion;
+- ``chains``: closed-form crank inverse kinematics (home branch) and the chain quantities;
+- ``checks``: workspace and conditioning checks as flags (kernels never raise);
+- ``dynamics``: DeNOC terms, minimum-norm torques (Eq. 38), HKP forces, 6RSS torques;
+- ``fk``: warm-started Gauss-Newton forward kinematics;
+- ``batch``: the same kernels looped over samples (``rapm_pin.kinematics``/``denoc`` call these);
+- ``online``: one compiled call from encoder state to torques (``rapm_pin.online``).
+
+Kernels write into arrays they are given and allocate nothing; the division-by-zero model is
+numpy's (NaN/inf, flagged by the checks) so a kernel never raises.
+"""

@@ -1,0 +1,143 @@
+"""The batch path: compiled loops over samples that call the per-sample kernels, writing into
+``(N, ...)`` arrays (``rapm_pin.kinematics`` and ``rapm_pin.denoc`` allocate and wrap them)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from . import chains, checks, dynamics, fk, task
+
+
+@njit(cache=True, error_model="numpy")
+def parasitic(P, q, order, Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq):
+    """Eq. (5) and its derivatives for ``q (N, 4)``."""
+    for i in range(q.shape[0]):
+        Z[i], gamma[i] = task.parasitic(P, q[i], order, Z_q[i], gamma_q[i], Z_qq[i], gamma_qq[i])
+
+
+@njit(cache=True, error_model="numpy")
+def rotation_xyz(alpha, beta, gamma, R):
+    """``Rx Ry Rz`` for flat angle arrays ``(M,)`` into ``R (M, 3, 3)``."""
+    for i in range(alpha.shape[0]):
+        task.rotation_xyz(alpha[i], beta[i], gamma[i], R[i])
+
+
+@njit(cache=True, error_model="numpy")
+def angular_velocity_map(alpha, beta, E):
+    """``E`` for flat angle arrays ``(M,)`` into ``E (M, 3, 3)``."""
+    for i in range(alpha.shape[0]):
+        task.angular_velocity_map(alpha[i], beta[i], E[i])
+
+
+@njit(cache=True, error_model="numpy")
+def ee_motion(P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
+              Phi_q_dot):
+    """``task.ee_motion`` for every sample; the rate outputs have one row below their level."""
+    H1 = np.empty((4, 4))
+    H2 = np.empty((4, 4))
+    for i in range(q.shape[0]):
+        j1 = i if level >= 1 else 0
+        j2 = i if level >= 2 else 0
+        task.ee_motion(P, q[i], qd[j1], qdd[j2], level, x6[i], R[i], E[i], A[i], Phi_q[i], x6_d[j1],
+                       x6_dd[j2], t_EE[j1], t_EE_dot[j2], E_dot[j1], Phi_q_dot[j1], H1, H2)
+
+
+@njit(cache=True, error_model="numpy")
+def chain_kinematics(P, C, x6, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_hint, check,
+                     check_J_EE, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d,
+                     theta_dd, V_S, V_M, A_S, A_M, gram_chol, flags, ujoint_sin, condyle_flags,
+                     condyles, cond_J_theta1, cond_J_EE):
+    """``chains.chain_kinematics``, the Cholesky factor of ``J_theta1^T J_theta1`` and, with
+    ``check``, the workspace flags and condition numbers of every sample."""
+    n = A.shape[2]
+    G = np.empty((n, n))
+    G6 = np.empty((6, 6))
+    L6 = np.empty((6, 6))
+    hi, lo, w = np.empty(6), np.empty(6), np.empty(6)
+    for i in range(x6.shape[0]):
+        j1 = i if level >= 1 else 0
+        j2 = i if level >= 2 else 0
+        h = i if use_hint else 0
+        chains.chain_kinematics(C, x6[i, :3], R[i], A[i], qd[j1], t_EE[j1], t_EE_dot[j2], level,
+                                use_hint, theta_hint[h], theta[i], ratio[i], GS[i], r_M[i], SM[i],
+                                q_GS[i], J_EE[i], J_theta1[i], theta_d[j1], theta_dd[j2], V_S[j1],
+                                V_M[j1], A_S[j2], A_M[j2])
+        checks.gram(J_theta1[i], G)
+        checks.cholesky(G, gram_chol[i])
+        if check:
+            checks.chain_flags(C, theta[i], ratio[i], GS[i], SM[i], q_GS[i], flags[i], ujoint_sin[i])
+            condyle_flags[i] = checks.condyle_flags(P, x6[i, :3], R[i], condyles[i])
+            cond_J_theta1[i] = np.sqrt(checks.spd_cond(G, gram_chol[i], hi[:n], lo[:n], w[:n]))
+            if check_J_EE:
+                cond_J_EE[i] = checks.conditioning(J_EE[i], G6, L6, hi, lo, w)
+
+
+@njit(cache=True, error_model="numpy")
+def conditioning(J, G, Lf, cond):
+    """``cond(J[i])`` estimates and the Cholesky factors of ``J[i]^T J[i]`` for ``J (N, m, n)``."""
+    n = J.shape[2]
+    hi, lo, w = np.empty(n), np.empty(n), np.empty(n)
+    for i in range(J.shape[0]):
+        cond[i] = checks.conditioning(J[i], G[i], Lf[i], hi, lo, w)
+
+
+@njit(cache=True, error_model="numpy")
+def denoc(P, C, counterpart, R, A, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_dd,
+          A_S, A_M, gram_chol, bite, c, W, R_rhs, tau, lam):
+    """DeNOC of every sample (``dynamics``): the RAPM's minimum-norm torques and HKP forces, or
+    with ``counterpart`` the 6RSS's torques."""
+    n = A.shape[2]
+    x = np.empty(n)
+    B = np.empty((6, 2))
+    LU = np.empty((6, 6))
+    for i in range(R.shape[0]):
+        b = bite[i if bite.shape[0] > 1 else 0]
+        dynamics.joint_and_ee_terms(P, C, R[i], t_EE[i], t_EE_dot[i], GS[i], r_M[i], SM[i],
+                                    theta_dd[i], A_S[i], A_M[i], b, c[i], W[i])
+        if counterpart:
+            dynamics.counterpart_torques(J_EE[i], q_GS[i], c[i], W[i], LU, tau[i])
+        else:
+            dynamics.min_norm_torques(J_theta1[i], A[i], gram_chol[i], c[i], W[i], R_rhs[i], x, tau[i])
+            dynamics.hkp_forces(P, R[i], J_EE[i], q_GS[i], c[i], tau[i], W[i], B, lam[i])
+
+
+@njit(cache=True, error_model="numpy")
+def forward_kinematics(P, C, theta, q, step_tol, max_iter, iterations, residual):
+    """``fk.forward_kinematics`` for every sample (``q (N, 4)`` holds the seeds, updated)."""
+    x6 = np.empty(6)
+    R, E = np.empty((3, 3)), np.empty((3, 3))
+    A, Phi_q = np.empty((6, 4)), np.empty((6, 4))
+    H1, H2 = np.empty((4, 4)), np.empty((4, 4))
+    r_M, GS, SM = np.empty((6, 3)), np.empty((6, 3)), np.empty((6, 3))
+    lengths, res = np.empty(6), np.empty(6)
+    J_EE, J = np.empty((6, 6)), np.empty((6, 4))
+    G, Lf, step = np.empty((4, 4)), np.empty((4, 4)), np.empty(4)
+    for i in range(theta.shape[0]):
+        iterations[i], residual[i] = fk.forward_kinematics(
+            P, C, theta[i], q[i], step_tol, max_iter, x6, R, E, A, Phi_q, H1, H2, r_M, GS, SM,
+            lengths, res, J_EE, J, G, Lf, step)
+
+
+@njit(cache=True, error_model="numpy")
+def coupler_wrenches(P, C, SM, A_S, A_M, n_c, F_c):
+    """``dynamics.coupler_wrench`` of every chain and sample into ``n_c, F_c (N, 6, 3)``."""
+    for i in range(SM.shape[0]):
+        for k in range(6):
+            (n_c[i, k, 0], n_c[i, k, 1], n_c[i, k, 2], F_c[i, k, 0], F_c[i, k, 1],
+             F_c[i, k, 2]) = dynamics.coupler_wrench(P, C, k, SM[i], A_S[i], A_M[i])
+
+
+@njit(cache=True, error_model="numpy")
+def hkp_wrench_basis(P, R, B):
+    """``dynamics.hkp_wrench_basis`` of every sample into ``B (N, 6, 2)``."""
+    for i in range(R.shape[0]):
+        dynamics.hkp_wrench_basis(P, R[i], B[i])
+
+
+@njit(cache=True, error_model="numpy")
+def ujoint_sines(C, theta, SM, out):
+    """``checks.ujoint_sine`` of every chain and sample into ``out (N, 6)``."""
+    for i in range(theta.shape[0]):
+        for k in range(6):
+            out[i, k] = checks.ujoint_sine(C, k, theta[i, k], SM[i])

@@ -1,0 +1,182 @@
+"""Workspace and conditioning checks of one sample as flags and values (kernels never raise).
+
+Per chain (``chain_flags``): no real crank solution, dead point (the coupler in the plane of the
+crank shaft), universal-joint lock of the URDF tree. Per sample: a condyle outside the HKP
+plane's limits (``condyle_flags``) and the estimated condition numbers (``spd_cond``).
+``rapm_pin.kinematics`` turns the first flagged sample into a ``WorkspaceError``;
+``rapm_pin.online`` into a status code.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .params import L, T_LEFT, T_RIGHT, UJ_A, X_HI, X_LO, Y_HI, Y_LO, Y_PERP, Z_C, Z_X_Y
+
+NO_CRANK_SOLUTION = 1  # chain flag bits
+DEAD_POINT = 2
+UJOINT_LOCK = 4
+CONDYLE_LEFT = 1  # condyle flag bits
+CONDYLE_RIGHT = 2
+
+#: ``|cos|`` of the crank-coupler transmission angle above this is a dead point.
+DEAD_POINT_COS = 1.0 - 1e-10
+#: ``|cos|`` of the angle between a coupler and the first universal-joint axis of the URDF tree
+#: below which the tree's universal joint is at gimbal lock.
+UJOINT_MIN_SIN = 1e-4
+#: Tolerance (m) of the condyle range check.
+CONDYLE_TOL = 1e-12
+
+
+@njit(cache=True, error_model="numpy")
+def ujoint_sine(C, k, theta, SM):
+    """Sine of the angle between coupler ``k`` and the first universal-joint axis ``Y_N`` of the
+    URDF tree (home ``Y_N0`` turned by the crank angle ``theta`` about ``Z_C``)."""
+    # axis(theta) = cos(theta) Y_perp + sin(theta) Z_C x Y_perp + a Z_C
+    sm_y = SM[k, 0] * C[k, Y_PERP] + SM[k, 1] * C[k, Y_PERP + 1] + SM[k, 2] * C[k, Y_PERP + 2]
+    sm_zy = SM[k, 0] * C[k, Z_X_Y] + SM[k, 1] * C[k, Z_X_Y + 1] + SM[k, 2] * C[k, Z_X_Y + 2]
+    sm_z = SM[k, 0] * C[k, Z_C] + SM[k, 1] * C[k, Z_C + 1] + SM[k, 2] * C[k, Z_C + 2]
+    cos = (math.cos(theta) * sm_y + math.sin(theta) * sm_zy + C[k, UJ_A] * sm_z) / C[k, L]
+    return math.sqrt(max(1.0 - cos * cos, 0.0)) if cos == cos else np.nan
+
+
+@njit(cache=True, error_model="numpy")
+def chain_flags(C, theta, ratio, GS, SM, q_GS, flags, ujoint_sin):
+    """Flag bits ``flags (6,)`` per chain and ``ujoint_sin (6,)`` (``ujoint_sine``). Returns the
+    OR of the flags."""
+    out = 0
+    for k in range(6):
+        f = 0
+        if not abs(ratio[k]) <= 1.0:
+            f |= NO_CRANK_SOLUTION
+        nSM = math.sqrt(SM[k, 0] ** 2 + SM[k, 1] ** 2 + SM[k, 2] ** 2)
+        nGS = math.sqrt(GS[k, 0] ** 2 + GS[k, 1] ** 2 + GS[k, 2] ** 2)
+        if abs(q_GS[k] / (nSM * nGS)) < 1.0 - DEAD_POINT_COS:
+            f |= DEAD_POINT
+        s = ujoint_sine(C, k, theta[k], SM)
+        ujoint_sin[k] = s
+        if s < UJOINT_MIN_SIN:
+            f |= UJOINT_LOCK
+        flags[k] = f
+        out |= f
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def condyle_flags(P, p, R, condyles):
+    """Condyle positions ``condyles (2, 3)`` (left, right) in ``{S}`` and their flag bits."""
+    f = 0
+    for s in range(2):
+        o = T_LEFT if s == 0 else T_RIGHT
+        for i in range(3):
+            condyles[s, i] = p[i] + R[i, 0] * P[o] + R[i, 1] * P[o + 1] + R[i, 2] * P[o + 2]
+        x, y = condyles[s, 0], abs(condyles[s, 1])
+        tol = CONDYLE_TOL
+        if x < P[X_LO] - tol or x > P[X_HI] + tol or y < P[Y_LO] - tol or y > P[Y_HI] + tol:
+            f |= CONDYLE_LEFT if s == 0 else CONDYLE_RIGHT
+    return f
+
+
+@njit(cache=True, error_model="numpy")
+def gram(J, G):
+    """``G = J^T J`` ``(n, n)``."""
+    m, n = J.shape
+    for a in range(n):
+        for b in range(a, n):
+            s = 0.0
+            for i in range(m):
+                s += J[i, a] * J[i, b]
+            G[a, b] = s
+            G[b, a] = s
+
+
+@njit(cache=True, error_model="numpy")
+def cholesky(G, Lf):
+    """Lower Cholesky factor ``Lf`` of ``G`` (NaN entries where ``G`` is not positive definite)."""
+    n = G.shape[0]
+    Lf[:] = 0.0
+    for j in range(n):
+        d = G[j, j]
+        for k in range(j):
+            d -= Lf[j, k] * Lf[j, k]
+        Lf[j, j] = math.sqrt(d) if d >= 0.0 else np.nan
+        for i in range(j + 1, n):
+            s = G[i, j]
+            for k in range(j):
+                s -= Lf[i, k] * Lf[j, k]
+            Lf[i, j] = s / Lf[j, j] if Lf[j, j] != 0.0 else np.nan
+
+
+@njit(cache=True, error_model="numpy")
+def cholesky_solve(Lf, y):
+    """Solve ``Lf Lf^T x = y`` in place (``y (n,)``)."""
+    n = Lf.shape[0]
+    for i in range(n):
+        s = y[i]
+        for k in range(i):
+            s -= Lf[i, k] * y[k]
+        y[i] = s / Lf[i, i]
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= Lf[k, i] * y[k]
+        y[i] = s / Lf[i, i]
+
+
+@njit(cache=True, error_model="numpy")
+def _normalise(v):
+    s = 0.0
+    for i in range(v.shape[0]):
+        s += v[i] * v[i]
+    s = math.sqrt(s)
+    for i in range(v.shape[0]):
+        v[i] /= s
+
+
+@njit(cache=True, error_model="numpy")
+def _matvec(G, v, w):
+    n = v.shape[0]
+    for i in range(n):
+        t = 0.0
+        for j in range(n):
+            t += G[i, j] * v[j]
+        w[i] = t
+
+
+@njit(cache=True, error_model="numpy")
+def _rayleigh(G, v, w):
+    _matvec(G, v, w)
+    q = 0.0
+    for i in range(v.shape[0]):
+        q += v[i] * w[i]
+    return q
+
+
+@njit(cache=True, error_model="numpy")
+def spd_cond(G, Lf, hi, lo, w, iterations=4):
+    """Estimated 2-norm condition number of symmetric positive-definite ``G (n, n)`` given its
+    Cholesky factor ``Lf``: ``lambda_max`` by power iteration, ``lambda_min`` by inverse
+    iteration (``hi, lo, w (n,)`` are scratch). NaN where the factorisation broke down."""
+    n = G.shape[0]
+    for i in range(n):
+        hi[i] = 1.0 + 0.37 * i / n
+    _normalise(hi)
+    lo[:] = hi
+    for _ in range(iterations):
+        _matvec(G, hi, w)
+        hi[:] = w
+        _normalise(hi)
+        cholesky_solve(Lf, lo)
+        _normalise(lo)
+    return _rayleigh(G, hi, w) / _rayleigh(G, lo, w)
+
+
+@njit(cache=True, error_model="numpy")
+def conditioning(J, G, Lf, hi, lo, w):
+    """``cond(J)`` estimated from ``J^T J`` (into ``G``) with its Cholesky factor ``Lf``."""
+    gram(J, G)
+    cholesky(G, Lf)
+    return math.sqrt(spd_cond(G, Lf, hi, lo, w))

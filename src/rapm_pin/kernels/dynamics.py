@@ -1,0 +1,201 @@
+"""DeNOC kernels for one sample: the body-by-body projection of Eqs. (27)-(37), the minimum-norm
+torques of Eq. (38) and the HKP forces, and the 6RSS counterpart's torques.
+
+Every kernel writes into the arrays it is given and allocates nothing.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from .checks import cholesky_solve
+from .params import (
+    BITE_POINT,
+    COUPLER_IT,
+    COUPLER_MASS,
+    CRANK_IZZ,
+    EE_INERTIA,
+    EE_MASS,
+    GRAVITY,
+    NORMAL,
+    T_LEFT,
+    T_RIGHT,
+    Z_C,
+)
+from .params import L as L_COL
+
+
+@njit(cache=True, error_model="numpy")
+def coupler_wrench(P, C, k, SM, A_S, A_M):
+    """``M t_dot + W M t - w^G`` of coupler ``k``: moment about its centre and force (Eq. 14).
+
+    ``omega_dot = S_iM_i x (A_M - A_S) / L^2`` is perpendicular to the rod, so for the inertia
+    ``I (E - x x^T)`` the moment is ``I omega_dot`` and the gyroscopic term vanishes. Returns the
+    six components ``(n_c, F_c)``."""
+    L2 = C[k, L_COL] ** 2
+    e0, e1, e2 = A_M[k, 0] - A_S[k, 0], A_M[k, 1] - A_S[k, 1], A_M[k, 2] - A_S[k, 2]
+    s0, s1, s2 = SM[k, 0], SM[k, 1], SM[k, 2]
+    It, mc = C[k, COUPLER_IT], C[k, COUPLER_MASS]
+    return (It * (s1 * e2 - s2 * e1) / L2, It * (s2 * e0 - s0 * e2) / L2, It * (s0 * e1 - s1 * e0) / L2,
+            mc * (0.5 * (A_S[k, 0] + A_M[k, 0]) - P[GRAVITY]),
+            mc * (0.5 * (A_S[k, 1] + A_M[k, 1]) - P[GRAVITY + 1]),
+            mc * (0.5 * (A_S[k, 2] + A_M[k, 2]) - P[GRAVITY + 2]))
+
+
+@njit(cache=True, error_model="numpy")
+def joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, theta_dd, A_S, A_M, bite, c, W):
+    """``T^T (M t_dot + W M t - w^W)`` split along ``t = T_h T_d theta_d`` (Eqs. 21-23):
+    ``c (6,)`` carried by each chain's own rate (crank, and coupler through ``D_EE M_1GS``) and
+    ``W (6,)`` the wrench reaching the end effector about ``O_M`` (its own, gravity and bite
+    included, and the couplers' through ``C_EE``)."""
+    gx, gy, gz = P[GRAVITY], P[GRAVITY + 1], P[GRAVITY + 2]
+    Wm0 = Wm1 = Wm2 = Wf0 = Wf1 = Wf2 = 0.0
+    for k in range(6):
+        L2 = C[k, L_COL] ** 2
+        s0, s1, s2 = SM[k, 0], SM[k, 1], SM[k, 2]
+        n0, n1, n2, F0, F1, F2 = coupler_wrench(P, C, k, SM, A_S, A_M)
+        x0, x1, x2 = (n1 * s2 - n2 * s1) / L2, (n2 * s0 - n0 * s2) / L2, (n0 * s1 - n1 * s0) / L2
+        gM0, gM1, gM2 = x0 + 0.5 * F0, x1 + 0.5 * F1, x2 + 0.5 * F2  # C_EE^T w_c = A_EE^T g_M
+        gS0, gS1, gS2 = 0.5 * F0 - x0, 0.5 * F1 - x1, 0.5 * F2 - x2  # D_EE^T w_c = M_2GS^T g_S
+        z0, z1, z2 = C[k, Z_C], C[k, Z_C + 1], C[k, Z_C + 2]
+        zg0 = z1 * GS[k, 2] - z2 * GS[k, 1]
+        zg1 = z2 * GS[k, 0] - z0 * GS[k, 2]
+        zg2 = z0 * GS[k, 1] - z1 * GS[k, 0]
+        c[k] = C[k, CRANK_IZZ] * theta_dd[k] + gS0 * zg0 + gS1 * zg1 + gS2 * zg2
+        r0, r1, r2 = r_M[k, 0], r_M[k, 1], r_M[k, 2]
+        Wm0 += r1 * gM2 - r2 * gM1
+        Wm1 += r2 * gM0 - r0 * gM2
+        Wm2 += r0 * gM1 - r1 * gM0
+        Wf0 += gM0
+        Wf1 += gM1
+        Wf2 += gM2
+    # end effector: I = R I_com R^T, moment I w_dot + w x I w - r_b x f, force m (a - g) - f
+    w0, w1, w2 = t_EE[0], t_EE[1], t_EE[2]
+    a0, a1, a2 = t_EE_dot[0], t_EE_dot[1], t_EE_dot[2]
+    # body-frame vectors: R^T w, R^T w_dot
+    bw0 = R[0, 0] * w0 + R[1, 0] * w1 + R[2, 0] * w2
+    bw1 = R[0, 1] * w0 + R[1, 1] * w1 + R[2, 1] * w2
+    bw2 = R[0, 2] * w0 + R[1, 2] * w1 + R[2, 2] * w2
+    ba0 = R[0, 0] * a0 + R[1, 0] * a1 + R[2, 0] * a2
+    ba1 = R[0, 1] * a0 + R[1, 1] * a1 + R[2, 1] * a2
+    ba2 = R[0, 2] * a0 + R[1, 2] * a1 + R[2, 2] * a2
+    o = EE_INERTIA
+    hw0 = P[o] * bw0 + P[o + 1] * bw1 + P[o + 2] * bw2
+    hw1 = P[o + 3] * bw0 + P[o + 4] * bw1 + P[o + 5] * bw2
+    hw2 = P[o + 6] * bw0 + P[o + 7] * bw1 + P[o + 8] * bw2
+    ha0 = P[o] * ba0 + P[o + 1] * ba1 + P[o + 2] * ba2
+    ha1 = P[o + 3] * ba0 + P[o + 4] * ba1 + P[o + 5] * ba2
+    ha2 = P[o + 6] * ba0 + P[o + 7] * ba1 + P[o + 8] * ba2
+    Iw0 = R[0, 0] * hw0 + R[0, 1] * hw1 + R[0, 2] * hw2
+    Iw1 = R[1, 0] * hw0 + R[1, 1] * hw1 + R[1, 2] * hw2
+    Iw2 = R[2, 0] * hw0 + R[2, 1] * hw1 + R[2, 2] * hw2
+    Ia0 = R[0, 0] * ha0 + R[0, 1] * ha1 + R[0, 2] * ha2
+    Ia1 = R[1, 0] * ha0 + R[1, 1] * ha1 + R[1, 2] * ha2
+    Ia2 = R[2, 0] * ha0 + R[2, 1] * ha1 + R[2, 2] * ha2
+    b = BITE_POINT
+    rb0 = R[0, 0] * P[b] + R[0, 1] * P[b + 1] + R[0, 2] * P[b + 2]
+    rb1 = R[1, 0] * P[b] + R[1, 1] * P[b + 1] + R[1, 2] * P[b + 2]
+    rb2 = R[2, 0] * P[b] + R[2, 1] * P[b + 1] + R[2, 2] * P[b + 2]
+    f0, f1, f2 = bite[0], bite[1], bite[2]
+    W[0] = Ia0 + (w1 * Iw2 - w2 * Iw1) - (rb1 * f2 - rb2 * f1) + Wm0
+    W[1] = Ia1 + (w2 * Iw0 - w0 * Iw2) - (rb2 * f0 - rb0 * f2) + Wm1
+    W[2] = Ia2 + (w0 * Iw1 - w1 * Iw0) - (rb0 * f1 - rb1 * f0) + Wm2
+    m = P[EE_MASS]
+    W[3] = m * (t_EE_dot[3] - gx) - f0 + Wf0
+    W[4] = m * (t_EE_dot[4] - gy) - f1 + Wf1
+    W[5] = m * (t_EE_dot[5] - gz) - f2 + Wf2
+
+
+@njit(cache=True, error_model="numpy")
+def hkp_wrench_basis(P, R, B):
+    """``B (6, 2)``: wrench on the end effector (about ``O_M``) of a unit normal force at each
+    condyle, ``[r x n; n]``."""
+    n0, n1, n2 = P[NORMAL], P[NORMAL + 1], P[NORMAL + 2]
+    for s in range(2):
+        o = T_LEFT if s == 0 else T_RIGHT
+        r0 = R[0, 0] * P[o] + R[0, 1] * P[o + 1] + R[0, 2] * P[o + 2]
+        r1 = R[1, 0] * P[o] + R[1, 1] * P[o + 1] + R[1, 2] * P[o + 2]
+        r2 = R[2, 0] * P[o] + R[2, 1] * P[o + 1] + R[2, 2] * P[o + 2]
+        B[0, s], B[1, s], B[2, s] = r1 * n2 - r2 * n1, r2 * n0 - r0 * n2, r0 * n1 - r1 * n0
+        B[3, s], B[4, s], B[5, s] = n0, n1, n2
+
+
+@njit(cache=True, error_model="numpy")
+def min_norm_torques(J_theta1, A, gram_chol, c, W, R_rhs, x, tau):
+    """Eq. (37)-(38): ``R = J_theta1^T c + A^T W`` into ``R_rhs (n,)`` and the minimum-norm
+    ``tau = (J_theta1^T)^+ R = J_theta1 (J_theta1^T J_theta1)^-1 R`` into ``tau (6,)``
+    (``gram_chol`` is the Cholesky factor of ``J_theta1^T J_theta1``, ``x (n,)`` scratch)."""
+    n = A.shape[1]
+    for j in range(n):
+        s = 0.0
+        for k in range(6):
+            s += J_theta1[k, j] * c[k] + A[k, j] * W[k]
+        R_rhs[j] = s
+        x[j] = s
+    cholesky_solve(gram_chol, x)
+    for k in range(6):
+        s = 0.0
+        for j in range(n):
+            s += J_theta1[k, j] * x[j]
+        tau[k] = s
+
+
+@njit(cache=True, error_model="numpy")
+def hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, lam):
+    """HKP normal forces ``lam (2,)`` from the 6-D balance of the end effector,
+    ``W_hkp lam = W - J_EE^T diag(1/q_GS) (tau - c)``, in the least-squares sense (``B (6, 2)``
+    scratch for ``W_hkp``)."""
+    hkp_wrench_basis(P, R, B)
+    a00 = a01 = a11 = b0 = b1 = 0.0
+    for i in range(6):
+        rhs = W[i]
+        for k in range(6):
+            rhs -= J_EE[k, i] * (tau[k] - c[k]) / q_GS[k]
+        a00 += B[i, 0] * B[i, 0]
+        a01 += B[i, 0] * B[i, 1]
+        a11 += B[i, 1] * B[i, 1]
+        b0 += B[i, 0] * rhs
+        b1 += B[i, 1] * rhs
+    det = a00 * a11 - a01 * a01
+    lam[0] = (a11 * b0 - a01 * b1) / det
+    lam[1] = (a00 * b1 - a01 * b0) / det
+
+
+@njit(cache=True, error_model="numpy")
+def lu_solve_transpose(M, b, LU):
+    """Solve ``M^T x = b`` in place (``b (n,)``) by Gaussian elimination with partial pivoting
+    (``LU (n, n)`` scratch)."""
+    n = M.shape[0]
+    for i in range(n):
+        for j in range(n):
+            LU[i, j] = M[j, i]
+    for j in range(n):
+        p = j
+        for i in range(j + 1, n):
+            if abs(LU[i, j]) > abs(LU[p, j]):
+                p = i
+        if p != j:
+            for k in range(n):
+                LU[j, k], LU[p, k] = LU[p, k], LU[j, k]
+            b[j], b[p] = b[p], b[j]
+        for i in range(j + 1, n):
+            f = LU[i, j] / LU[j, j]
+            for k in range(j + 1, n):
+                LU[i, k] -= f * LU[j, k]
+            b[i] -= f * b[j]
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for k in range(i + 1, n):
+            s -= LU[i, k] * b[k]
+        b[i] = s / LU[i, i]
+
+
+@njit(cache=True, error_model="numpy")
+def counterpart_torques(J_EE, q_GS, c, W, LU, tau):
+    """6RSS: ``tau = c + K^T W = c + diag(q_GS) J_EE^-T W`` (Eq. 20) into ``tau (6,)``."""
+    for i in range(6):
+        tau[i] = W[i]
+    lu_solve_transpose(J_EE, tau, LU)
+    for i in range(6):
+        tau[i] = c[i] + q_GS[i] * tau[i]
+

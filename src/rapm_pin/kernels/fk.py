@@ -1,0 +1,45 @@
+"""Forward kinematics kernel for one sample: Gauss-Newton on the six loop equations
+``(|S_iM_i|^2 - L_i^2) / (2 L_i) = 0`` in the four task coordinates (least squares),
+warm-started from the previous pose."""
+
+from __future__ import annotations
+
+from numba import njit
+
+from .chains import jacobians, loop_geometry
+from .checks import cholesky, cholesky_solve, gram
+from .params import L
+from .task import ee_motion
+
+
+@njit(cache=True, error_model="numpy")
+def forward_kinematics(P, C, theta, q, step_tol, max_iter, x6, R, E, A, Phi_q, H1, H2, r_M, GS,
+                       SM, lengths, res, J_EE, J, G, Lf, step):
+    """Gauss-Newton from ``q (4,)`` (updated in place) to the pose that closes the loops at
+    ``theta (6,)``. Returns ``(iterations, max |residual| before the last step)``;
+    ``iterations == max_iter`` means no convergence. The other arguments are scratch."""
+    worst = 0.0
+    for it in range(max_iter):
+        ee_motion(P, q, q, q, 0, x6, R, E, A, Phi_q, x6, x6, x6, x6, E, Phi_q, H1, H2)
+        loop_geometry(C, x6[:3], R, theta, r_M, GS, SM)
+        worst = 0.0
+        for k in range(6):
+            lengths[k] = C[k, L]
+            res[k] = (SM[k, 0] ** 2 + SM[k, 1] ** 2 + SM[k, 2] ** 2 - lengths[k] ** 2) / (2 * lengths[k])
+            worst = max(worst, abs(res[k]))
+        jacobians(C, A, r_M, SM, lengths, J_EE, J)
+        gram(J, G)
+        cholesky(G, Lf)
+        for j in range(4):
+            s = 0.0
+            for k in range(6):
+                s += J[k, j] * res[k]
+            step[j] = s
+        cholesky_solve(Lf, step)
+        big = 0.0
+        for j in range(4):
+            q[j] -= step[j]
+            big = max(big, abs(step[j]))
+        if big < step_tol:
+            return it + 1, worst
+    return max_iter, worst

@@ -1,0 +1,155 @@
+"""End-effector kernels for one sample: Eq. (5) with its derivatives and the end-effector motion.
+
+Coordinates ``q = [X, Y, alpha, beta]`` (task, Eq. 6) or ``x6 = [X, Y, Z, alpha, beta, gamma]``
+(6RSS); ``R = Rx(alpha) Ry(beta) Rz(gamma)``; twists ``[omega; v]`` of ``O_M`` in ``{S}``.
+Every kernel writes into the arrays it is given and allocates nothing.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .params import P1, P2, TX, TZ
+
+
+@njit(cache=True, error_model="numpy")
+def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq):
+    """Eq. (5): ``Z(q), gamma(q)`` with gradients ``Z_q, gamma_q (4,)`` and, for ``order >= 2``,
+    Hessians ``Z_qq, gamma_qq (4, 4)`` (written in place). Returns ``(Z, gamma)``."""
+    p1, p2, tx, tz = P[P1], P[P2], P[TX], P[TZ]
+    X, a, b = q[0], q[2], q[3]
+    ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
+    # gamma = -atan(u), u = sin(alpha)/d, d = p1 cos(beta) + cos(alpha) sin(beta)
+    d = p1 * cb + ca * sb
+    d_a, d_b = -sa * sb, -p1 * sb + ca * cb
+    i1 = 1.0 / d
+    i2 = i1 * i1
+    u = sa * i1
+    u_a = ca * i1 - sa * d_a * i2
+    u_b = -sa * d_b * i2
+    w = 1.0 / (1.0 + u * u)
+    gamma = -math.atan(u)
+    g_a, g_b = -u_a * w, -u_b * w
+    cg, sg = math.cos(gamma), math.sin(gamma)
+    # Z = p1 X + p2 + f(alpha, beta, gamma), f = (p1 R[0,:] - R[2,:]) . [tx, 0, tz]
+    f = p1 * (tx * cb * cg + tz * sb) - tx * (sa * sg - ca * sb * cg) - tz * ca * cb
+    f_a = -tx * ca * sg - tx * sa * sb * cg + tz * sa * cb
+    f_b = -p1 * tx * sb * cg + p1 * tz * cb + tx * ca * cb * cg + tz * ca * sb
+    f_g = -p1 * tx * cb * sg - tx * sa * cg - tx * ca * sb * sg
+    Z = p1 * X + p2 + f
+    Z_q[0], Z_q[1], Z_q[2], Z_q[3] = p1, 0.0, f_a + f_g * g_a, f_b + f_g * g_b
+    gamma_q[0], gamma_q[1], gamma_q[2], gamma_q[3] = 0.0, 0.0, g_a, g_b
+    if order < 2:
+        return Z, gamma
+    d_aa, d_ab, d_bb = -ca * sb, -sa * cb, -d
+    i3 = i2 * i1
+    u_aa = -sa * i1 - 2 * ca * d_a * i2 - sa * d_aa * i2 + 2 * sa * d_a * d_a * i3
+    u_ab = -ca * d_b * i2 - sa * d_ab * i2 + 2 * sa * d_a * d_b * i3
+    u_bb = -sa * d_bb * i2 + 2 * sa * d_b * d_b * i3
+    w2u = 2 * u * w * w
+    g_aa = -u_aa * w + w2u * u_a * u_a
+    g_ab = -u_ab * w + w2u * u_a * u_b
+    g_bb = -u_bb * w + w2u * u_b * u_b
+    f_aa = tx * sa * sg - tx * ca * sb * cg + tz * ca * cb
+    f_ab = -tx * sa * cb * cg - tz * sa * sb
+    f_ag = -tx * ca * cg + tx * sa * sb * sg
+    f_bb = -p1 * tx * cb * cg - p1 * tz * sb - tx * ca * sb * cg + tz * ca * cb
+    f_bg = p1 * tx * sb * sg - tx * ca * cb * sg
+    f_gg = -p1 * tx * cb * cg + tx * sa * sg - tx * ca * sb * cg
+    Z_aa = f_aa + 2 * f_ag * g_a + f_gg * g_a * g_a + f_g * g_aa
+    Z_ab = f_ab + f_ag * g_b + f_bg * g_a + f_gg * g_a * g_b + f_g * g_ab
+    Z_bb = f_bb + 2 * f_bg * g_b + f_gg * g_b * g_b + f_g * g_bb
+    Z_qq[:] = 0.0
+    gamma_qq[:] = 0.0
+    Z_qq[2, 2], Z_qq[2, 3], Z_qq[3, 2], Z_qq[3, 3] = Z_aa, Z_ab, Z_ab, Z_bb
+    gamma_qq[2, 2], gamma_qq[2, 3], gamma_qq[3, 2], gamma_qq[3, 3] = g_aa, g_ab, g_ab, g_bb
+    return Z, gamma
+
+
+@njit(cache=True, error_model="numpy")
+def rotation_xyz(alpha, beta, gamma, R):
+    """``R = Rx(alpha) Ry(beta) Rz(gamma)`` into ``R (3, 3)``."""
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    cb, sb = math.cos(beta), math.sin(beta)
+    cg, sg = math.cos(gamma), math.sin(gamma)
+    R[0, 0], R[0, 1], R[0, 2] = cb * cg, -cb * sg, sb
+    R[1, 0], R[1, 1], R[1, 2] = ca * sg + sa * sb * cg, ca * cg - sa * sb * sg, -sa * cb
+    R[2, 0], R[2, 1], R[2, 2] = sa * sg - ca * sb * cg, sa * cg + ca * sb * sg, ca * cb
+
+
+@njit(cache=True, error_model="numpy")
+def angular_velocity_map(alpha, beta, E):
+    """``E (3, 3)`` with ``omega = E [alpha_d, beta_d, gamma_d]``: columns ``e_x, Rx e_y, Rx Ry e_z``."""
+    ca, sa = math.cos(alpha), math.sin(alpha)
+    cb, sb = math.cos(beta), math.sin(beta)
+    E[0, 0], E[1, 0], E[2, 0] = 1.0, 0.0, 0.0
+    E[0, 1], E[1, 1], E[2, 1] = 0.0, ca, sa
+    E[0, 2], E[1, 2], E[2, 2] = sb, -sa * cb, ca * cb
+
+
+@njit(cache=True, error_model="numpy")
+def ee_motion(P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
+              Phi_q_dot, Z_qq, gamma_qq):
+    """End-effector motion of one sample (Eqs. 5-6) for ``n = len(q)`` coordinates (4: RAPM task,
+    6: the 6RSS's ``x6``). ``level`` 0: pose, ``A = [[E Phi_ang], [Phi_pos]]`` and
+    ``Phi_q = d x6/dq (6, n)``; 1: also ``x6_d, t_EE, E_dot, Phi_q_dot`` from ``qd``; 2: also
+    ``x6_dd, t_EE_dot`` from ``qdd``. ``Z_qq, gamma_qq (4, 4)`` are scratch (Hessians of Eq. 5)."""
+    n = q.shape[0]
+    Phi_q[:] = 0.0
+    if n == 6:
+        for i in range(6):
+            x6[i] = q[i]
+            Phi_q[i, i] = 1.0
+    else:
+        Z, gamma = parasitic(P, q, 2 if level >= 1 else 1, Phi_q[2], Phi_q[5], Z_qq, gamma_qq)
+        x6[0], x6[1], x6[2], x6[3], x6[4], x6[5] = q[0], q[1], Z, q[2], q[3], gamma
+        Phi_q[0, 0] = Phi_q[1, 1] = Phi_q[3, 2] = Phi_q[4, 3] = 1.0
+    angular_velocity_map(x6[3], x6[4], E)
+    rotation_xyz(x6[3], x6[4], x6[5], R)
+    for j in range(n):
+        for i in range(3):
+            A[i, j] = E[i, 0] * Phi_q[3, j] + E[i, 1] * Phi_q[4, j] + E[i, 2] * Phi_q[5, j]
+            A[3 + i, j] = Phi_q[i, j]
+    if level < 1:
+        return
+    Phi_q_dot[:] = 0.0
+    for i in range(6):
+        s = 0.0
+        for j in range(n):
+            s += Phi_q[i, j] * qd[j]
+        x6_d[i] = s
+    if n == 4:  # only the Z and gamma rows of Phi depend on q
+        for i in range(4):
+            z = 0.0
+            g = 0.0
+            for j in range(4):
+                z += Z_qq[i, j] * qd[j]
+                g += gamma_qq[i, j] * qd[j]
+            Phi_q_dot[2, i] = z
+            Phi_q_dot[5, i] = g
+    # E_dot = [0, w1 x e2, (w1 + w2) x e3] with w1 = e1 alpha_d, w2 = e2 beta_d
+    w1x, w1y, w1z = E[0, 0] * x6_d[3], E[1, 0] * x6_d[3], E[2, 0] * x6_d[3]
+    wx, wy, wz = w1x + E[0, 1] * x6_d[4], w1y + E[1, 1] * x6_d[4], w1z + E[2, 1] * x6_d[4]
+    E_dot[0, 0] = E_dot[1, 0] = E_dot[2, 0] = 0.0
+    E_dot[0, 1] = w1y * E[2, 1] - w1z * E[1, 1]
+    E_dot[1, 1] = w1z * E[0, 1] - w1x * E[2, 1]
+    E_dot[2, 1] = w1x * E[1, 1] - w1y * E[0, 1]
+    E_dot[0, 2] = wy * E[2, 2] - wz * E[1, 2]
+    E_dot[1, 2] = wz * E[0, 2] - wx * E[2, 2]
+    E_dot[2, 2] = wx * E[1, 2] - wy * E[0, 2]
+    for i in range(3):
+        t_EE[i] = E[i, 0] * x6_d[3] + E[i, 1] * x6_d[4] + E[i, 2] * x6_d[5]
+        t_EE[3 + i] = x6_d[i]
+    if level < 2:
+        return
+    for i in range(6):
+        s = 0.0
+        for j in range(n):
+            s += Phi_q[i, j] * qdd[j] + Phi_q_dot[i, j] * qd[j]
+        x6_dd[i] = s
+    for i in range(3):
+        t_EE_dot[i] = (E[i, 0] * x6_dd[3] + E[i, 1] * x6_dd[4] + E[i, 2] * x6_dd[5]
+                       + E_dot[i, 0] * x6_d[3] + E_dot[i, 1] * x6_d[4] + E_dot[i, 2] * x6_d[5])
+        t_EE_dot[3 + i] = x6_dd[i]
