@@ -43,7 +43,7 @@ def test_online_call_equals_the_batch_solve(mech, traj):
     sol = rp.inverse_dynamics(mech, traj)
     online = OnlineInverseDynamics(mech)
     for n in range(0, 1500, 37):
-        tau = online(sol.theta[n], sol.theta_d[n], sol.theta_dd[n], traj.bite_force[n])
+        tau = online(sol.theta[n], sol.theta_d[n], sol.theta_dd[n], traj.bite_force[n]).tau
         np.testing.assert_allclose(tau, sol.tau[n], rtol=0, atol=1e-10 * np.abs(sol.tau).max())
         np.testing.assert_allclose(online.q[0], traj.q[n], atol=1e-12)
 

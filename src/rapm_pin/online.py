@@ -1,43 +1,172 @@
-"""Single-sample calls for a controller: encoder angles in, torques out.
+"""Single-sample inverse dynamics for a controller: encoder state in, torques and HKP forces out.
 
-``OnlineInverseDynamics`` keeps the last task pose to warm-start the forward kinematics, so each
-call is: Gauss-Newton on the six loop equations (usually one iteration), the task rates from
-``theta_d = J_theta1 qd`` and ``theta_dd = J_theta1 qdd + J_theta1_dot qd`` (Eq. 25 and its
-derivative, least squares: six equations, four unknowns), then the DeNOC (Eq. 38).
+``OnlineInverseDynamics`` runs one compiled kernel per call (``kernels.online``): warm-started
+forward kinematics from the crank angles, the task rates from ``theta_d = J_theta1 qd`` and
+``theta_dd = J_theta1 qdd + J_theta1_dot qd`` (Eq. 25 and its derivative, least squares: six
+equations, four unknowns), the workspace and conditioning checks, the DeNOC (Eq. 38) and the HKP
+forces, all in preallocated arrays. The kernels are compiled (or loaded from numba's cache) at
+construction (``warmup``), so a control loop never meets a JIT compile.
+
+Two calls:
+
+- ``compute(theta, theta_d, theta_dd, bite, tau_out, hkp_out) -> status`` writes into the given
+  arrays, allocates nothing and never raises: it returns a ``Status`` code;
+- ``solve(...)`` / ``__call__(...)`` return an ``OnlineResult`` and raise the same
+  ``WorkspaceError`` as the batch path (``rapm_pin.denoc.solve``) on a bad state.
 """
 
 from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import IntEnum
 
 import numpy as np
 
 from . import denoc
 from . import kinematics as K
+from .errors import WorkspaceError
+from .kernels import online as kernel
+from .kernels.params import pack
 from .mechanism import Mechanism
+from .sanity import SANITY_FACTOR, static_scales
+
+
+class Status(IntEnum):
+    """Result of ``OnlineInverseDynamics.compute`` (0 is success)."""
+
+    OK = kernel.OK
+    #: a coupler cannot reach its crank circle (no real crank solution)
+    NO_CRANK_SOLUTION = kernel.NO_CRANK_SOLUTION
+    #: a condyle is outside ``hkp.x_range`` / ``hkp.y_abs_range``
+    CONDYLE_OUT_OF_RANGE = kernel.CONDYLE_OUT_OF_RANGE
+    #: a coupler in the plane of its crank shaft (``theta_d`` unbounded)
+    DEAD_POINT = kernel.DEAD_POINT
+    #: a coupler along the first universal-joint axis of the URDF tree
+    UJOINT_LOCK = kernel.UJOINT_LOCK
+    #: ``cond(J_theta1) >= COND_LIMIT`` (or singular)
+    NEAR_SINGULAR = kernel.NEAR_SINGULAR
+    #: the forward kinematics did not converge or leaves a loop residual above its limit
+    FK_NOT_CONVERGED = kernel.FK_NOT_CONVERGED
+    #: a torque or HKP force beyond ``SANITY_FACTOR`` times the static scale (``rapm_pin.sanity``)
+    BEYOND_SANITY_BOUND = kernel.BEYOND_SANITY_BOUND
+
+
+@dataclass(frozen=True)
+class OnlineResult:
+    """One call's result: torques ``tau (6,)`` (N*m), HKP normal forces ``hkp_force (2,)`` (N)
+    and the task state ``q, qd, qdd (4,)`` it was computed at."""
+
+    tau: np.ndarray
+    hkp_force: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
 
 
 class OnlineInverseDynamics:
-    """Joint-space inverse dynamics one state at a time (the paper's use: encoders only)."""
+    """Joint-space inverse dynamics one state at a time (the paper's use: encoders only).
 
-    def __init__(self, mech: Mechanism, q0=None):
+    Args:
+        mech: the mechanism.
+        q0: the first warm start of the forward kinematics ``(4,)`` (default home).
+        step_tol, max_iter, residual_limit: forward kinematics (see
+            ``kinematics.forward_kinematics``).
+        cond_limit: ``cond(J_theta1)`` at or above this is ``NEAR_SINGULAR``.
+        sanity_factor: multiple of the static scale beyond which a result is absurd.
+        warmup: compile (or load from cache) the kernels now.
+    """
+
+    def __init__(self, mech: Mechanism, q0=None, *, step_tol: float = 1e-9, max_iter: int = 30,
+                 residual_limit: float = K.FK_RESIDUAL_LIMIT, cond_limit: float = K.COND_LIMIT,
+                 sanity_factor: float = SANITY_FACTOR, warmup: bool = True):
         self.mech = mech
-        self.q = np.zeros((1, 4)) if q0 is None else np.asarray(q0, float).reshape(1, 4)
+        self._packed = pack(mech)
+        self._opts = np.zeros(kernel.N_OPT)
+        self._opts[kernel.OPT_STEP_TOL] = step_tol
+        self._opts[kernel.OPT_MAX_ITER] = max_iter
+        self._opts[kernel.OPT_RESIDUAL_LIMIT] = residual_limit
+        self._opts[kernel.OPT_COND_LIMIT] = cond_limit
+        self._opts[kernel.OPT_SANITY_FACTOR] = sanity_factor
+        self.residual_limit = residual_limit
+        self.sanity_factor = sanity_factor
+        self._ws = np.zeros(kernel.WORK_SIZE)
+        self._flags = np.zeros(6, dtype=np.int64)
+        self._state = np.zeros((3, 4))
+        self._tau = np.zeros(6)
+        self._hkp = np.zeros(2)
+        self._bite = np.zeros(3)
+        #: the last task pose ``(1, 4)`` (a view of the warm start of the next call)
+        self.q = self._state[0:1]
+        if q0 is not None:
+            self.q[0] = np.asarray(q0, float).reshape(4)
+        self.warmup_seconds = self.warmup() if warmup else None
+
+    def warmup(self) -> float:
+        """Compile (or load from numba's cache) the kernel with a call at the warm start; returns
+        the seconds it took. The warm start is left as it was."""
+        t = time.perf_counter()
+        saved = self._state.copy()
+        theta = K.inverse_kinematics(self.mech, self.q[0], check=False)
+        kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, self._ws, self._flags, theta,
+                                np.zeros(6), np.zeros(6), self._bite, self._state, self._tau, self._hkp)
+        self._state[:] = saved
+        return time.perf_counter() - t
+
+    def compute(self, theta, theta_d, theta_dd, bite, tau_out, hkp_out) -> int:
+        """Torques and HKP forces into ``tau_out (6,)`` and ``hkp_out (2,)`` (float64 arrays).
+
+        Args:
+            theta, theta_d, theta_dd: crank angles (rad), rates, accelerations, float64 ``(6,)``.
+            bite: bite force on the mandible (N), float64 ``(3,)``.
+            tau_out, hkp_out: outputs, written in place (meaningless unless the status is OK).
+
+        Returns:
+            A ``Status`` code (an int; 0 is OK). Never raises, allocates nothing.
+        """
+        return kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, self._ws, self._flags,
+                                       theta, theta_d, theta_dd, bite, self._state, tau_out, hkp_out)
+
+    def solve(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
+        """Torques and HKP forces for one joint-space state.
+
+        Raises:
+            WorkspaceError: the state is outside the workspace (the message of the batch path),
+                the forward kinematics failed, or the result is beyond the sanity bound.
+        """
+        th = np.ascontiguousarray(theta, dtype=float).reshape(6)
+        thd = np.ascontiguousarray(theta_d, dtype=float).reshape(6)
+        thdd = np.ascontiguousarray(theta_dd, dtype=float).reshape(6)
+        f = np.zeros(3) if bite_force is None else np.ascontiguousarray(bite_force, dtype=float).reshape(3)
+        tau, hkp = np.empty(6), np.empty(2)
+        q_prev = self._state[0].copy()
+        status = self.compute(th, thd, thdd, f, tau, hkp)
+        if status != Status.OK:
+            self._raise(Status(status), th, f, q_prev, tau, hkp)
+        return OnlineResult(tau, hkp, self._state[0].copy(), self._state[1].copy(), self._state[2].copy())
+
+    def __call__(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
+        """``solve``."""
+        return self.solve(theta, theta_d, theta_dd, bite_force)
 
     def task_state(self, theta, theta_d, theta_dd):
-        """``q, qd, qdd`` (each ``(1, 4)``) from crank angles, rates and accelerations."""
-        th = np.asarray(theta, float).reshape(1, 6)
-        q = K.forward_kinematics(self.mech, th, q0=self.q)
-        self.q = q
-        J = K.chain_kinematics(self.mech, K.ee_motion(self.mech, q), check=False).J_theta1[0]
-        pinv = np.linalg.pinv(J)
-        qd = (pinv @ np.asarray(theta_d, float))[None]
-        # theta_dd at qdd = 0 is the velocity-product term J_theta1_dot qd
-        zero = np.zeros((1, 4))
-        bias = K.chain_kinematics(self.mech, K.ee_motion(self.mech, q, qd, zero), check=False).theta_dd[0]
-        qdd = (pinv @ (np.asarray(theta_dd, float) - bias))[None]
-        return q, qd, qdd
+        """``q, qd, qdd`` (each ``(1, 4)``) from crank angles, rates and accelerations (raises
+        like ``solve``)."""
+        r = self.solve(theta, theta_d, theta_dd)
+        return r.q[None], r.qd[None], r.qdd[None]
 
-    def __call__(self, theta, theta_d, theta_dd, bite_force=None) -> np.ndarray:
-        """Six minimum-norm torques (N*m) for one joint-space state."""
-        q, qd, qdd = self.task_state(theta, theta_d, theta_dd)
-        f = np.zeros((1, 3)) if bite_force is None else np.asarray(bite_force, float).reshape(1, 3)
-        return denoc.solve(self.mech, q, qd, qdd, f).tau[0]
+    def _raise(self, status: Status, theta, f, q_prev, tau, hkp):
+        """Raise the batch path's error for a bad status (the batch code names the chain)."""
+        if status == Status.FK_NOT_CONVERGED:
+            K.forward_kinematics(self.mech, theta, q0=q_prev, step_tol=self._opts[kernel.OPT_STEP_TOL],
+                                 max_iter=int(self._opts[kernel.OPT_MAX_ITER]), residual_limit=self.residual_limit)
+        elif status != Status.BEYOND_SANITY_BOUND:
+            q, qd, qdd = (self._state[i][None] for i in range(3))
+            denoc.solve(self.mech, q, qd, qdd, f[None])
+        else:
+            tau_s, F_s = static_scales(self.mech, f[None])
+            raise WorkspaceError(
+                f"sample 0: result beyond the sanity bound (max |tau| = {np.max(np.abs(tau)):.3e} N*m, "
+                f"max |N| = {np.max(np.abs(hkp)):.3e} N; bound {self.sanity_factor:g} x the static scale "
+                f"tau_s = {tau_s[0]:.3e} N*m, F_s = {F_s[0]:.3e} N): the state is not a physical one", 0)
+        raise WorkspaceError(f"sample 0: {status.name.lower().replace('_', ' ')} (status {int(status)})", 0)

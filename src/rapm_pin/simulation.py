@@ -131,7 +131,7 @@ class ComputedTorque:
         h = 0.5 * self.hold
         th, thd = th + h * thd + 0.5 * h * h * cmd, thd + h * cmd
         if self.distribution == "min-norm":
-            return self.online(th, thd, cmd, f)
+            return self.online(th, thd, cmd, f).tau
         from .solve import inverse_dynamics
         from .trajectory import Trajectory
 

@@ -1,0 +1,83 @@
+"""The real-time call: warm-started, checked, status codes, and the batch path's errors."""
+
+import numpy as np
+import pytest
+
+import rapm_pin as rp
+from rapm_pin import denoc
+from rapm_pin import kinematics as K
+from rapm_pin.online import OnlineInverseDynamics, Status
+
+
+@pytest.fixture(scope="module")
+def chew(mech, traj):
+    return rp.inverse_dynamics(mech, traj)
+
+
+def test_whole_chew_sample_by_sample_equals_the_batch_denoc(mech, traj, chew):
+    online = OnlineInverseDynamics(mech, traj.q[0])
+    tau, hkp = np.empty(6), np.empty(2)
+    th, thd, thdd, f = (np.ascontiguousarray(a) for a in (chew.theta, chew.theta_d, chew.theta_dd, traj.bite_force))
+    err_tau = err_hkp = err_q = 0.0
+    for n in range(traj.n_samples):
+        assert online.compute(th[n], thd[n], thdd[n], f[n], tau, hkp) == Status.OK
+        err_tau = max(err_tau, np.max(np.abs(tau - chew.tau[n])))
+        err_hkp = max(err_hkp, np.max(np.abs(hkp - chew.hkp_force[n])))
+        err_q = max(err_q, np.max(np.abs(online.q[0] - traj.q[n])))
+    assert err_tau <= 1e-10 * np.abs(chew.tau).max()
+    assert err_hkp <= 1e-10 * np.abs(chew.hkp_force).max()
+    assert err_q <= 1e-12
+    r = online(th[-1], thd[-1], thdd[-1], f[-1])
+    assert r.tau.shape == (6,) and r.hkp_force.shape == (2,)
+    np.testing.assert_allclose(r.qd, traj.qd[-1], rtol=0, atol=1e-10 * np.abs(traj.qd).max())
+    np.testing.assert_allclose(r.qdd, traj.qdd[-1], rtol=0, atol=1e-9 * np.abs(traj.qdd).max())
+
+
+def _bad_state(mech, q):
+    """Crank angles of a task pose (unchecked) and zero rates."""
+    return K.inverse_kinematics(mech, q, check=False), np.zeros(6), np.zeros(6)
+
+
+def test_bad_state_status_and_the_batch_error(mech):
+    q = np.array([-0.003, 0.0, 0.0, 0.0])  # condyles pushed behind x_range
+    theta, thd, thdd = _bad_state(mech, q)
+    online = OnlineInverseDynamics(mech, q)
+    tau, hkp = np.empty(6), np.empty(2)
+    assert online.compute(theta, thd, thdd, np.zeros(3), tau, hkp) == Status.CONDYLE_OUT_OF_RANGE
+    with pytest.raises(rp.WorkspaceError) as batch_error:
+        denoc.solve(mech, q[None], np.zeros((1, 4)), np.zeros((1, 4)), np.zeros((1, 3)))
+    with pytest.raises(rp.WorkspaceError) as online_error:
+        online(theta, thd, thdd)
+    assert str(online_error.value) == str(batch_error.value)
+    assert str(online_error.value).startswith("sample 0: left condyle at X = -0.029 m")
+
+
+def test_forward_kinematics_failure_is_a_status_and_keeps_the_warm_start(mech):
+    online = OnlineInverseDynamics(mech)
+    theta = np.full(6, 2.5)  # no pose closes these loops
+    tau, hkp = np.empty(6), np.empty(2)
+    assert online.compute(theta, np.zeros(6), np.zeros(6), np.zeros(3), tau, hkp) == Status.FK_NOT_CONVERGED
+    assert np.all(online.q == 0.0)
+    with pytest.raises(rp.WorkspaceError) as batch_error:
+        K.forward_kinematics(mech, theta)
+    with pytest.raises(rp.WorkspaceError) as online_error:
+        online(theta, np.zeros(6), np.zeros(6))
+    assert str(online_error.value) == str(batch_error.value)
+
+
+def test_result_beyond_the_sanity_bound(mech, traj, chew):
+    online = OnlineInverseDynamics(mech, traj.q[100])
+    tau, hkp = np.empty(6), np.empty(2)
+    absurd = np.full(6, 1e9)  # rad/s^2: a wrong unit or a jump in a path
+    n = 100
+    status = online.compute(chew.theta[n], chew.theta_d[n], absurd, traj.bite_force[n], tau, hkp)
+    assert status == Status.BEYOND_SANITY_BOUND
+    with pytest.raises(rp.WorkspaceError, match=r"^sample 0: result beyond the sanity bound"):
+        online(chew.theta[n], chew.theta_d[n], absurd, traj.bite_force[n])
+
+
+def test_warmup_is_documented_and_repeatable(mech):
+    online = OnlineInverseDynamics(mech, warmup=False)
+    assert online.warmup_seconds is None
+    assert online.warmup() > 0.0
+    assert np.all(online.q == 0.0)
