@@ -81,3 +81,12 @@ def test_warmup_is_documented_and_repeatable(mech):
     assert online.warmup_seconds is None
     assert online.warmup() > 0.0
     assert np.all(online.q == 0.0)
+
+
+def test_forward_kinematics_alone(mech, traj, chew):
+    online = OnlineInverseDynamics(mech, traj.q[10])
+    q = np.empty(4)
+    assert online.forward_kinematics(np.ascontiguousarray(chew.theta[11]), q) == Status.OK
+    np.testing.assert_allclose(q, traj.q[11], rtol=0, atol=1e-13)
+    np.testing.assert_array_equal(online.q[0], traj.q[10])
+    assert online.forward_kinematics(np.full(6, 2.5), q) == Status.FK_NOT_CONVERGED

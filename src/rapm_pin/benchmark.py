@@ -1,22 +1,29 @@
 """Benchmark: every figure measured in one run, as seconds, microseconds per sample and ratios.
 
 The unit of work is one ``pin.rnea`` call on the 24-joint tree, timed in the same run, so the
-ratios carry over between machines. Each timing is the median of several repetitions after a
-warm-up. ``--smoke`` runs a few samples only (for the test suite).
+ratios carry over between machines. Each batch timing is the median of several repetitions after
+a warm-up; the online call and the warm forward kinematics are timed call by call (median and
+99th percentile over 10,000 calls). Also reported: the JIT compile time of the kernels (cold and
+cached), the torque distributions, the closed-loop simulation per 1 ms control period and the
+speed-up over the paper's MATLAB times. ``--smoke`` runs a few samples only (for the test suite).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 import tracemalloc
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+import numpy as np
 
 from . import __version__
 
@@ -52,9 +59,50 @@ def rnea_unit(repeat: int = 2000) -> float:
     return (time.perf_counter() - t) / repeat
 
 
+def percentile_times(fn: Callable[[int], object], calls: int) -> tuple[float, float]:
+    """Median and 99th percentile (s) of ``fn(k)`` timed call by call, ``k = 0 .. calls - 1``."""
+    times = np.empty(calls)
+    clock = time.perf_counter
+    for k in range(calls):
+        t = clock()
+        fn(k)
+        times[k] = clock() - t
+    return float(np.median(times)), float(np.percentile(times, 99))
+
+
+def jit_times(smoke: bool) -> dict:
+    """Compile time of the kernels: cold (an empty numba cache, in a fresh interpreter; skipped in
+    smoke mode) and cached (a fresh interpreter loading the cache), each the seconds from the
+    first batch solve to a constructed ``OnlineInverseDynamics``."""
+    script = (
+        "import time, rapm_pin as rp\n"
+        "from rapm_pin.online import OnlineInverseDynamics\n"
+        "m = rp.load_mechanism(); tr = rp.reference_trajectory().slice(0, 10)\n"
+        "t = time.perf_counter()\n"
+        "rp.inverse_dynamics(m, tr); rp.inverse_dynamics(m, tr, counterpart=True); OnlineInverseDynamics(m)\n"
+        "print(time.perf_counter() - t)\n"
+    )
+    src = str(Path(__file__).resolve().parents[1])
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([src, os.environ.get("PYTHONPATH", "")]))
+
+    def once(extra: dict) -> float:
+        r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env={**env, **extra},
+                           check=True)
+        return float(r.stdout.strip().splitlines()[-1])
+
+    out = {"cold_s": None, "cached_s": None}
+    if smoke:
+        out["cached_s"] = once({})
+        return out
+    with tempfile.TemporaryDirectory() as cache:
+        out["cold_s"] = once({"NUMBA_CACHE_DIR": cache})
+        out["cached_s"] = once({"NUMBA_CACHE_DIR": cache})
+    return out
+
+
 def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> dict:
     from .mechanism import load_mechanism
-    from .online import OnlineInverseDynamics
+    from .online import OnlineInverseDynamics, Status
     from .solve import inverse_dynamics
     from .trajectory import reference_trajectory
 
@@ -64,6 +112,10 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     if smoke:
         traj = traj.slice(1000, 1200)
     N = traj.n_samples
+    say("JIT compile (cold and cached, fresh interpreters) ...")
+    jit = jit_times(smoke)
+    online = OnlineInverseDynamics(mech, traj.q[0])
+    jit["warmup_in_process_s"] = online.warmup_seconds
     unit = rnea_unit(200 if smoke else 5000)
     say(f"rnea unit: {unit * 1e6:.2f} us")
     repeats = {"denoc": 3 if smoke else 15, "pinocchio": 1 if smoke else 3, "lagrange": 1 if smoke else 3}
@@ -73,29 +125,63 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
             say(f"{method} {kind} ...")
             sec = median_time(lambda: inverse_dynamics(mech, traj, method, counterpart=(kind == "6RSS")), rep)
             rows[f"{method}/{kind}"] = {"seconds": sec, "samples": N}
-    # a controller's call: encoder angles in, torques out; and forward kinematics from encoders
+    # a controller's call: encoder angles in, torques and HKP forces out, every check included
     sol = inverse_dynamics(mech, traj)
-    calls = range(0, N, max(1, N // (20 if smoke else 400)))
-    online = OnlineInverseDynamics(mech, traj.q[0])
-    online_t, fk_t = [], []
-    for n in calls:
-        t = time.perf_counter()
-        online(sol.theta[n], sol.theta_d[n], sol.theta_dd[n], traj.bite_force[n])
-        online_t.append(time.perf_counter() - t)
-    q_prev = traj.q[0]
-    for n in calls:
-        t = time.perf_counter()
-        q_prev = mech.forward_kinematics(sol.theta[n], q0=q_prev)
-        fk_t.append(time.perf_counter() - t)
-    rows["online/RAPM"] = {"seconds": statistics.median(online_t), "samples": 1}
-    rows["forward_kinematics_warm/RAPM"] = {"seconds": statistics.median(fk_t), "samples": 1}
+    th, thd, thdd, f = (np.ascontiguousarray(a) for a in (sol.theta, sol.theta_d, sol.theta_dd, traj.bite_force))
+    calls = 1000 if smoke else 10_000
+    tau, hkp, q = np.empty(6), np.empty(2), np.empty(4)
+    say(f"online: {calls} calls ...")
+    online.q[0] = traj.q[0]
+    statuses = set()
+
+    def online_call(k):
+        n = k % N
+        statuses.add(online.compute(th[n], thd[n], thdd[n], f[n], tau, hkp))
+
+    med, p99 = percentile_times(online_call, calls)
+    if statuses != {Status.OK}:
+        raise RuntimeError(f"online call statuses {statuses} on the reference chew")
+    rows["online/RAPM"] = {"seconds": med, "samples": 1, "calls": calls, "p99_seconds": p99}
+    med, p99 = percentile_times(lambda k: online.solve(th[k % N], thd[k % N], thdd[k % N], f[k % N]),
+                                calls // 10)
+    rows["online_solve/RAPM"] = {"seconds": med, "samples": 1, "calls": calls // 10, "p99_seconds": p99}
+
+    def fk_call(k):  # warm start: the previous sample's pose
+        n = k % N
+        online.q[0] = traj.q[n - 1] if n else traj.q[0]
+        online.forward_kinematics(th[n], q)
+
+    med, p99 = percentile_times(fk_call, calls)
+    rows["forward_kinematics_warm/RAPM"] = {"seconds": med, "samples": 1, "calls": calls, "p99_seconds": p99}
     rows["forward_kinematics_batch/RAPM"] = {
         "seconds": median_time(lambda: mech.forward_kinematics(sol.theta), 3), "samples": N}
+    # torque distributions (batch)
+    limit = 0.9 * float(np.max(np.abs(sol.tau)))
+    for name, opts in (("min-max", {}), ("bounded", {"torque_limit": limit}), ("compressive-hkp", {})):
+        say(f"distribution {name} ...")
+        sec = median_time(lambda: inverse_dynamics(mech, traj, distribution=name, distribution_options=opts),
+                          1, warmup=0 if name == "min-max" else 1)
+        rows[f"distribution_{name}/RAPM"] = {"seconds": sec, "samples": N}
+    # closed loop: plant + computed-torque controller, per 1 ms control period
+    from . import simulation
+
+    say("simulate ...")
+    duration = 0.02 if smoke else 0.3
+    ref = reference_trajectory(duration=duration)
+    plant = simulation.Plant(mech)
+    controller = simulation.ComputedTorque(mech)
+    t0 = time.perf_counter()
+    simulation.simulate(plant, controller, ref)
+    rows["simulate/RAPM"] = {"seconds": time.perf_counter() - t0, "samples": ref.n_samples, "per": "1 ms period"}
     for key, r in rows.items():
         r["us_per_sample"] = r["seconds"] / r["samples"] * 1e6
         r["rnea_units_per_sample"] = r["seconds"] / r["samples"] / unit
+        if "p99_seconds" in r:
+            r["p99_rnea_units"] = r["p99_seconds"] / unit
     for method in repeats:
         rows[f"{method}/RAPM"]["ratio_to_6RSS"] = rows[f"{method}/RAPM"]["seconds"] / rows[f"{method}/6RSS"]["seconds"]
+    paper = {"RAPM": 22.709, "6RSS": 2.526, "samples": 5001}
+    speedup = {kind: paper[kind] / paper["samples"] / (rows[f"denoc/{kind}"]["seconds"] / N) for kind in ("RAPM", "6RSS")}
     memory = peak_memory(mech, 2.0 if smoke else 60.0)
     say(f"memory: {memory['peak_MB']:.1f} MB for {memory['samples']} samples")
     return {
@@ -106,8 +192,10 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
         "trajectory_samples": N,
         "rnea_unit_s": unit,
         "results": rows,
+        "jit": jit,
         "memory": memory,
-        "paper_matlab_s": {"RAPM": 22.709, "6RSS": 2.526, "samples": 5001},
+        "paper_matlab_s": paper,
+        "speedup_over_paper": speedup,
     }
 
 
@@ -128,11 +216,18 @@ def peak_memory(mech, duration: float) -> dict:
 
 
 def table(report: dict) -> str:
-    lines = [f"{'':<34}{'s/trajectory':>14}{'us/sample':>12}{'rnea units':>12}{'RAPM/6RSS':>11}"]
+    lines = [f"{'':<34}{'s/trajectory':>14}{'us/sample':>12}{'rnea units':>12}{'p99 units':>11}{'RAPM/6RSS':>11}"]
     for key, r in report["results"].items():
         ratio = f"{r['ratio_to_6RSS']:.2f}" if "ratio_to_6RSS" in r else ""
-        lines.append(f"{key:<34}{r['seconds']:>14.4f}{r['us_per_sample']:>12.2f}{r['rnea_units_per_sample']:>12.2f}{ratio:>11}")
+        p99 = f"{r['p99_rnea_units']:.2f}" if "p99_rnea_units" in r else ""
+        lines.append(f"{key:<34}{r['seconds']:>14.4f}{r['us_per_sample']:>12.2f}{r['rnea_units_per_sample']:>12.2f}"
+                     f"{p99:>11}{ratio:>11}")
     m = report["memory"]
+    j = report["jit"]
+    cold = "skipped (smoke)" if j["cold_s"] is None else f"{j['cold_s']:.1f} s"
+    lines.append(f"JIT compile: cold {cold}, cached {j['cached_s']:.2f} s, in process {j['warmup_in_process_s']:.3f} s")
+    sp = report["speedup_over_paper"]
+    lines.append(f"speed-up over the paper's MATLAB (per sample): RAPM {sp['RAPM']:.0f}x, 6RSS {sp['6RSS']:.0f}x")
     lines.append(f"rnea unit: {report['rnea_unit_s'] * 1e6:.2f} us; {report['trajectory_samples']} samples per trajectory")
     lines.append(f"memory: peak {m['peak_MB']:.1f} MB (traced) for a {m['duration_s']:.0f} s chew, "
                  f"{m['samples']} samples, in {m['seconds']:.2f} s")

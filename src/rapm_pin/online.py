@@ -127,6 +127,16 @@ class OnlineInverseDynamics:
         return kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, self._ws, self._flags,
                                        theta, theta_d, theta_dd, bite, self._state, tau_out, hkp_out)
 
+    def forward_kinematics(self, theta, q_out) -> int:
+        """Warm-started forward kinematics alone (the warm start is the last pose, which this
+        call does not change): the task pose of crank angles ``theta (6,)`` into ``q_out (4,)``.
+
+        Returns:
+            ``Status.OK`` or ``Status.FK_NOT_CONVERGED``. Never raises, allocates nothing.
+        """
+        q_out[:] = self._state[0]
+        return kernel.forward_kinematics(self._packed.P, self._packed.C, self._opts, self._ws, theta, q_out)
+
     def solve(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
         """Torques and HKP forces for one joint-space state.
 

@@ -145,6 +145,26 @@ def inverse_dynamics(P, C, opts, ws, flags, theta, theta_d, theta_dd, bite, stat
 
 
 @njit(cache=True, error_model="numpy")
+def forward_kinematics(P, C, opts, ws, theta, q):
+    """Warm-started forward kinematics alone: ``q (4,)`` holds the warm start and receives the
+    pose (left unchanged on failure). Returns ``OK`` or ``FK_NOT_CONVERGED``."""
+    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, th, ratio, q_GS,
+     th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero) = _views(ws)
+    for j in range(4):
+        q_ws[j] = q[j]
+    max_iter = int(opts[OPT_MAX_ITER])
+    iters, worst = fk.forward_kinematics(P, C, theta, q_ws, opts[OPT_STEP_TOL], max_iter, x6, R, E,
+                                         A, Phi_q, H1, H2, r_M, GS, SM, lengths, res, J_EE, J, G, Lf,
+                                         x)
+    if iters >= max_iter or not worst <= opts[OPT_RESIDUAL_LIMIT]:
+        return FK_NOT_CONVERGED
+    for j in range(4):
+        q[j] = q_ws[j]
+    return OK
+
+
+@njit(cache=True, error_model="numpy")
 def task_inverse_dynamics(P, C, opts, ws, flags, q, qd, qdd, bite, tau, hkp):
     """The checked DeNOC of one task state ``q, qd, qdd (4,)``: minimum-norm torques ``tau (6,)``
     and HKP forces ``hkp (2,)`` (``ws``/``flags`` as in ``inverse_dynamics``). Returns a status."""
