@@ -19,10 +19,10 @@ def single_sample_solve(mech, q, qd, qdd, f):
     pk = pack(mech)
     opts = np.zeros(kernel.N_OPT)
     opts[kernel.OPT_COND_LIMIT], opts[kernel.OPT_SANITY_FACTOR] = K.COND_LIMIT, rp.sanity.SANITY_FACTOR
-    ws, flags = np.zeros(kernel.WORK_SIZE), np.zeros(6, dtype=np.int64)
+    work, flags = kernel.new_workspace(), np.zeros(6, dtype=np.int64)
     tau, hkp = np.empty((len(q), 6)), np.empty((len(q), 2))
     for n in range(len(q)):
-        status = kernel.task_inverse_dynamics(pk.P, pk.C, opts, ws, flags, q[n], qd[n], qdd[n], f[n],
+        status = kernel.task_inverse_dynamics(pk.P, pk.C, opts, *work, flags, q[n], qd[n], qdd[n], f[n],
                                               tau[n], hkp[n])
         assert status == kernel.OK, (n, status)
     return tau, hkp

@@ -90,7 +90,7 @@ class OnlineInverseDynamics:
         self._opts[kernel.OPT_SANITY_FACTOR] = sanity_factor
         self.residual_limit = residual_limit
         self.sanity_factor = sanity_factor
-        self._ws = np.zeros(kernel.WORK_SIZE)
+        self._work = kernel.new_workspace()
         self._flags = np.zeros(6, dtype=np.int64)
         self._state = np.zeros((3, 4))
         self._tau = np.zeros(6)
@@ -108,7 +108,7 @@ class OnlineInverseDynamics:
         t = time.perf_counter()
         saved = self._state.copy()
         theta = K.inverse_kinematics(self.mech, self.q[0], check=False)
-        kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, self._ws, self._flags, theta,
+        kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, *self._work, self._flags, theta,
                                 np.zeros(6), np.zeros(6), self._bite, self._state, self._tau, self._hkp)
         self._state[:] = saved
         return time.perf_counter() - t
@@ -124,7 +124,7 @@ class OnlineInverseDynamics:
         Returns:
             A ``Status`` code (an int; 0 is OK). Never raises, allocates nothing.
         """
-        return kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, self._ws, self._flags,
+        return kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, *self._work, self._flags,
                                        theta, theta_d, theta_dd, bite, self._state, tau_out, hkp_out)
 
     def forward_kinematics(self, theta, q_out) -> int:
@@ -135,7 +135,7 @@ class OnlineInverseDynamics:
             ``Status.OK`` or ``Status.FK_NOT_CONVERGED``. Never raises, allocates nothing.
         """
         q_out[:] = self._state[0]
-        return kernel.forward_kinematics(self._packed.P, self._packed.C, self._opts, self._ws, theta, q_out)
+        return kernel.forward_kinematics(self._packed.P, self._packed.C, self._opts, *self._work, theta, q_out)
 
     def solve(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
         """Torques and HKP forces for one joint-space state.

@@ -12,22 +12,25 @@ from . import chains, checks, dynamics, fk, task
 @njit(cache=True, error_model="numpy")
 def parasitic(P, q, order, Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq):
     """Eq. (5) and its derivatives for ``q (N, 4)``."""
+    trig = np.empty(6)
     for i in range(q.shape[0]):
-        Z[i], gamma[i] = task.parasitic(P, q[i], order, Z_q[i], gamma_q[i], Z_qq[i], gamma_qq[i])
+        Z[i], gamma[i] = task.parasitic(P, q[i], order, Z_q[i], gamma_q[i], Z_qq[i], gamma_qq[i], trig)
 
 
 @njit(cache=True, error_model="numpy")
 def rotation_xyz(alpha, beta, gamma, R):
     """``Rx Ry Rz`` for flat angle arrays ``(M,)`` into ``R (M, 3, 3)``."""
+    trig = np.empty(6)
     for i in range(alpha.shape[0]):
-        task.rotation_xyz(alpha[i], beta[i], gamma[i], R[i])
+        task.rotation_xyz(alpha[i], beta[i], gamma[i], R[i], trig)
 
 
 @njit(cache=True, error_model="numpy")
 def angular_velocity_map(alpha, beta, E):
     """``E`` for flat angle arrays ``(M,)`` into ``E (M, 3, 3)``."""
+    trig = np.empty(6)
     for i in range(alpha.shape[0]):
-        task.angular_velocity_map(alpha[i], beta[i], E[i])
+        task.angular_velocity_map(alpha[i], beta[i], E[i], trig)
 
 
 @njit(cache=True, error_model="numpy")
@@ -36,11 +39,12 @@ def ee_motion(P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_
     """``task.ee_motion`` for every sample; the rate outputs have one row below their level."""
     H1 = np.empty((4, 4))
     H2 = np.empty((4, 4))
+    trig = np.empty(6)
     for i in range(q.shape[0]):
         j1 = i if level >= 1 else 0
         j2 = i if level >= 2 else 0
         task.ee_motion(P, q[i], qd[j1], qdd[j2], level, x6[i], R[i], E[i], A[i], Phi_q[i], x6_d[j1],
-                       x6_dd[j2], t_EE[j1], t_EE_dot[j2], E_dot[j1], Phi_q_dot[j1], H1, H2)
+                       x6_dd[j2], t_EE[j1], t_EE_dot[j2], E_dot[j1], Phi_q_dot[j1], H1, H2, trig)
 
 
 @njit(cache=True, error_model="numpy")
@@ -108,14 +112,14 @@ def forward_kinematics(P, C, theta, q, step_tol, max_iter, iterations, residual)
     x6 = np.empty(6)
     R, E = np.empty((3, 3)), np.empty((3, 3))
     A, Phi_q = np.empty((6, 4)), np.empty((6, 4))
-    H1, H2 = np.empty((4, 4)), np.empty((4, 4))
+    H, trig = np.empty((4, 4)), np.empty(6)
     r_M, GS, SM = np.empty((6, 3)), np.empty((6, 3)), np.empty((6, 3))
     lengths, res = np.empty(6), np.empty(6)
     J_EE, J = np.empty((6, 6)), np.empty((6, 4))
     G, Lf, step = np.empty((4, 4)), np.empty((4, 4)), np.empty(4)
     for i in range(theta.shape[0]):
         iterations[i], residual[i] = fk.forward_kinematics(
-            P, C, theta[i], q[i], step_tol, max_iter, x6, R, E, A, Phi_q, H1, H2, r_M, GS, SM,
+            P, C, theta[i], q[i], step_tol, max_iter, x6, R, E, A, Phi_q, H, trig, r_M, GS, SM,
             lengths, res, J_EE, J, G, Lf, step)
 
 

@@ -11,7 +11,7 @@ import numpy as np
 from numba import njit
 
 from .params import BRANCH, G, L, M_LOCAL, RC, X_C, Y_C, Z_C
-from .task import parasitic, rotation_xyz
+from .task import parasitic, rotation
 
 TWO_PI = 2.0 * math.pi
 
@@ -60,10 +60,10 @@ def crank_vector(C, k, theta, GS):
 def home_branch(P, C):
     """``(6,)``: the sign of ``acos`` in the crank solution that gives ``theta = 0`` at home."""
     q = np.zeros(4)
-    grad, hess = np.empty(4), np.empty((4, 4))
-    Z, gamma = parasitic(P, q, 1, grad, grad, hess, hess)
+    grad, hess, trig = np.empty(4), np.empty((4, 4)), np.empty(6)
+    Z, _ = parasitic(P, q, 1, grad, grad, hess, hess, trig)
     R = np.empty((3, 3))
-    rotation_xyz(0.0, 0.0, gamma, R)
+    rotation(trig, R)
     p = np.array([0.0, 0.0, Z])
     r_M = np.empty((6, 3))
     attachment_vectors(C, R, r_M)
@@ -75,11 +75,17 @@ def home_branch(P, C):
 
 
 @njit(cache=True, error_model="numpy")
-def loop_geometry(C, p, R, theta, r_M, GS, SM):
-    """``r_M``, ``GS = G_iS_i`` and ``SM = S_iM_i (6, 3)`` for the pose ``p, R`` and cranks ``theta``."""
-    attachment_vectors(C, R, r_M)
+def crank_vectors(C, theta, GS):
+    """``GS (6, 3)``: ``G_i S_i`` of every chain at the crank angles ``theta (6,)`` (Eq. 9)."""
     for k in range(6):
         crank_vector(C, k, theta[k], GS)
+
+
+@njit(cache=True, error_model="numpy")
+def coupler_vectors(C, p, R, GS, r_M, SM):
+    """``r_M = O_M M_i`` and ``SM = S_iM_i (6, 3)`` for the pose ``p, R`` and the crank vectors."""
+    attachment_vectors(C, R, r_M)
+    for k in range(6):
         for i in range(3):
             SM[k, i] = p[i] + r_M[k, i] - C[k, G + i] - GS[k, i]
 
@@ -102,12 +108,11 @@ def jacobians(C, A, r_M, SM, q_GS, J_EE, J_theta1):
 
 
 @njit(cache=True, error_model="numpy")
-def chain_kinematics(C, p, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_hint, theta, ratio,
-                     GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M):
-    """Crank angles (closed form, home branch; ``theta_hint`` unwraps them when ``use_hint``),
-    ``GS, r_M, SM, q_GS`` (the diagonal of ``Q_GS T_d``, ``S_iM_i . (Z_Ci x G_iS_i)``),
-    ``J_EE``, ``J_theta1`` and the crank ratio ``c / rho`` of every chain; with ``level >= 1``
-    ``theta_d`` (Eq. 25), ``V_S``, ``V_M``; with ``level >= 2`` ``theta_dd``, ``A_S``, ``A_M``."""
+def chain_pose(C, p, R, A, use_hint, theta_hint, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1):
+    """Crank angles (closed form, home branch; ``theta_hint`` unwraps them when ``use_hint``), the
+    crank ratio ``c / rho``, ``GS, r_M, SM``, ``q_GS`` (the diagonal of ``Q_GS T_d``,
+    ``S_iM_i . (Z_Ci x G_iS_i)``, Eq. 19), ``J_EE`` and ``J_theta1`` (Eq. 25) at the pose
+    ``p, R`` (``A`` its twist Jacobian)."""
     attachment_vectors(C, R, r_M)
     for k in range(6):
         phi, delta, ratio[k] = crank_equation(C, k, p, r_M)
@@ -115,32 +120,44 @@ def chain_kinematics(C, p, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_hint
         if use_hint:
             th = theta_hint[k] + wrap(th - theta_hint[k])
         theta[k] = th
-    loop_geometry(C, p, R, theta, r_M, GS, SM)
+    crank_vectors(C, theta, GS)
+    coupler_vectors(C, p, R, GS, r_M, SM)
     for k in range(6):
-        zx = C[k, Z_C + 1] * GS[k, 2] - C[k, Z_C + 2] * GS[k, 1]  # Z_C x GS: S_i's velocity per theta_d
-        zy = C[k, Z_C + 2] * GS[k, 0] - C[k, Z_C] * GS[k, 2]
-        zz = C[k, Z_C] * GS[k, 1] - C[k, Z_C + 1] * GS[k, 0]
+        zx, zy, zz = _z_x_gs(C, k, GS)
         q_GS[k] = SM[k, 0] * zx + SM[k, 1] * zy + SM[k, 2] * zz
     jacobians(C, A, r_M, SM, q_GS, J_EE, J_theta1)
+
+
+@njit(cache=True, error_model="numpy")
+def _z_x_gs(C, k, GS):
+    """``Z_C x G_iS_i``: the velocity of ``S_i`` per unit ``theta_d``."""
+    return (C[k, Z_C + 1] * GS[k, 2] - C[k, Z_C + 2] * GS[k, 1],
+            C[k, Z_C + 2] * GS[k, 0] - C[k, Z_C] * GS[k, 2],
+            C[k, Z_C] * GS[k, 1] - C[k, Z_C + 1] * GS[k, 0])
+
+
+@njit(cache=True, error_model="numpy")
+def chain_rates(C, level, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta_d, theta_dd,
+                V_S, V_M, A_S, A_M):
+    """At the configuration of ``chain_pose``: with ``level >= 1`` ``theta_d`` (Eq. 25), ``V_S``,
+    ``V_M``; with ``level >= 2`` ``theta_dd``, ``A_S``, ``A_M`` from ``d/dt [S_iM_i . (V_M -
+    V_S)] = 0`` with ``A_S = Z_C x GS theta_dd - GS theta_d^2`` (``GS`` is normal to ``Z_C``)."""
     if level < 1:
         return
-    n = A.shape[1]
+    n = J_theta1.shape[1]
     wx, wy, wz = t_EE[0], t_EE[1], t_EE[2]
     for k in range(6):
         s = 0.0
         for j in range(n):
             s += J_theta1[k, j] * qd[j]
         theta_d[k] = s
-        zx = C[k, Z_C + 1] * GS[k, 2] - C[k, Z_C + 2] * GS[k, 1]
-        zy = C[k, Z_C + 2] * GS[k, 0] - C[k, Z_C] * GS[k, 2]
-        zz = C[k, Z_C] * GS[k, 1] - C[k, Z_C + 1] * GS[k, 0]
+        zx, zy, zz = _z_x_gs(C, k, GS)
         V_S[k, 0], V_S[k, 1], V_S[k, 2] = zx * s, zy * s, zz * s
         rx, ry, rz = r_M[k, 0], r_M[k, 1], r_M[k, 2]
         wrx, wry, wrz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx  # omega x r_M
         V_M[k, 0], V_M[k, 1], V_M[k, 2] = t_EE[3] + wrx, t_EE[4] + wry, t_EE[5] + wrz
         if level < 2:
             continue
-        # d/dt [S_iM_i . (V_M - V_S)] = 0 with A_S = Z_C x GS theta_dd - GS theta_d^2 (GS _|_ Z_C)
         ax, ay, az = t_EE_dot[0], t_EE_dot[1], t_EE_dot[2]
         A_M[k, 0] = t_EE_dot[3] + (ay * rz - az * ry) + (wy * wrz - wz * wry)
         A_M[k, 1] = t_EE_dot[4] + (az * rx - ax * rz) + (wz * wrx - wx * wrz)
@@ -154,3 +171,12 @@ def chain_kinematics(C, p, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_hint
         A_S[k, 0] = zx * tdd - GS[k, 0] * s2
         A_S[k, 1] = zy * tdd - GS[k, 1] * s2
         A_S[k, 2] = zz * tdd - GS[k, 2] * s2
+
+
+@njit(cache=True, error_model="numpy")
+def chain_kinematics(C, p, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_hint, theta, ratio,
+                     GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M):
+    """``chain_pose`` then ``chain_rates`` (Eqs. 9-25) of one sample."""
+    chain_pose(C, p, R, A, use_hint, theta_hint, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
+    chain_rates(C, level, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta_d, theta_dd, V_S,
+                V_M, A_S, A_M)

@@ -6,25 +6,28 @@ from __future__ import annotations
 
 from numba import njit
 
-from .chains import jacobians, loop_geometry
+from .chains import coupler_vectors, crank_vectors, jacobians
 from .checks import cholesky, cholesky_solve, gram
 from .params import L
-from .task import ee_motion
+from .task import ee_pose
 
 
 @njit(cache=True, error_model="numpy")
-def forward_kinematics(P, C, theta, q, step_tol, max_iter, x6, R, E, A, Phi_q, H1, H2, r_M, GS,
+def forward_kinematics(P, C, theta, q, step_tol, max_iter, x6, R, E, A, Phi_q, H, trig, r_M, GS,
                        SM, lengths, res, J_EE, J, G, Lf, step):
     """Gauss-Newton from ``q (4,)`` (updated in place) to the pose that closes the loops at
-    ``theta (6,)``. Returns ``(iterations, max |residual| before the last step)``;
-    ``iterations == max_iter`` means no convergence. The other arguments are scratch."""
+    ``theta (6,)``; the Jacobian of the residuals is ``J_EE A / L``. Returns ``(iterations,
+    max |residual| before the last step)``; ``iterations == max_iter`` means no convergence. The
+    other arguments are scratch."""
+    crank_vectors(C, theta, GS)
+    for k in range(6):
+        lengths[k] = C[k, L]
     worst = 0.0
     for it in range(max_iter):
-        ee_motion(P, q, q, q, 0, x6, R, E, A, Phi_q, x6, x6, x6, x6, E, Phi_q, H1, H2)
-        loop_geometry(C, x6[:3], R, theta, r_M, GS, SM)
+        ee_pose(P, q, False, x6, R, E, A, Phi_q, H, H, trig)
+        coupler_vectors(C, x6[:3], R, GS, r_M, SM)
         worst = 0.0
         for k in range(6):
-            lengths[k] = C[k, L]
             res[k] = (SM[k, 0] ** 2 + SM[k, 1] ** 2 + SM[k, 2] ** 2 - lengths[k] ** 2) / (2 * lengths[k])
             worst = max(worst, abs(res[k]))
         jacobians(C, A, r_M, SM, lengths, J_EE, J)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from . import chains, checks, dynamics, fk, task
@@ -33,130 +34,115 @@ N_OPT = 5
 
 
 @njit(cache=True, error_model="numpy")
-def _vec(ws, o, n):
-    return ws[o:o + n], o + n
+def _views(ws, w33, w44, w63, w64, w66):
+    """The intermediates of one call as views of the workspace (slices only: no reshape, which
+    would cost ~60 ns a view). ``condyles (2, 3)`` and ``B (6, 2)`` use the leading part of a
+    ``(6, 3)`` and a ``(6, 4)`` slot."""
+    x6 = ws[0:6]
+    x6_d = ws[6:12]
+    x6_dd = ws[12:18]
+    t_EE = ws[18:24]
+    t_EE_dot = ws[24:30]
+    trig = ws[30:36]
+    th = ws[36:42]
+    ratio = ws[42:48]
+    q_GS = ws[48:54]
+    th_d = ws[54:60]
+    th_dd = ws[60:66]
+    hi = ws[66:70]
+    lo = ws[70:74]
+    w = ws[74:78]
+    ujs = ws[78:84]
+    lengths = ws[84:90]
+    res = ws[90:96]
+    q_ws = ws[96:100]
+    x = ws[100:104]
+    c = ws[104:110]
+    W = ws[110:116]
+    Rr = ws[116:120]
+    zero = ws[120:124]
+    R = w33[0]
+    E = w33[1]
+    E_dot = w33[2]
+    H1 = w44[0]
+    H2 = w44[1]
+    G = w44[2]
+    Lf = w44[3]
+    GS = w63[0]
+    r_M = w63[1]
+    SM = w63[2]
+    V_S = w63[3]
+    V_M = w63[4]
+    A_S = w63[5]
+    A_M = w63[6]
+    condyles = w63[7]
+    A = w64[0]
+    Phi_q = w64[1]
+    Phi_q_dot = w64[2]
+    J_theta1 = w64[3]
+    J = w64[4]
+    B = w64[5]
+    J_EE = w66[0]
+    return (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig,
+            th, ratio, q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1,
+            G, Lf, hi, lo, w, ujs, condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero)
+
+
+#: floats of the 1-D workspace
+WORK_SIZE = 124
+
+
+def new_workspace():
+    """``(ws, w33, w44, w63, w64, w66)``: the preallocated workspace of the kernels below."""
+    return (np.zeros(WORK_SIZE), np.zeros((3, 3, 3)), np.zeros((4, 4, 4)), np.zeros((8, 6, 3)),
+            np.zeros((6, 6, 4)), np.zeros((1, 6, 6)))
 
 
 @njit(cache=True, error_model="numpy")
-def _mat(ws, o, r, c):
-    return ws[o:o + r * c].reshape((r, c)), o + r * c
-
-
-@njit(cache=True, error_model="numpy")
-def _views(ws):
-    """The intermediates of one call as views of the workspace ``ws``."""
-    o = 0
-    x6, o = _vec(ws, o, 6)
-    x6_d, o = _vec(ws, o, 6)
-    x6_dd, o = _vec(ws, o, 6)
-    t_EE, o = _vec(ws, o, 6)
-    t_EE_dot, o = _vec(ws, o, 6)
-    R, o = _mat(ws, o, 3, 3)
-    E, o = _mat(ws, o, 3, 3)
-    E_dot, o = _mat(ws, o, 3, 3)
-    A, o = _mat(ws, o, 6, 4)
-    Phi_q, o = _mat(ws, o, 6, 4)
-    Phi_q_dot, o = _mat(ws, o, 6, 4)
-    H1, o = _mat(ws, o, 4, 4)
-    H2, o = _mat(ws, o, 4, 4)
-    th, o = _vec(ws, o, 6)
-    ratio, o = _vec(ws, o, 6)
-    q_GS, o = _vec(ws, o, 6)
-    th_d, o = _vec(ws, o, 6)
-    th_dd, o = _vec(ws, o, 6)
-    GS, o = _mat(ws, o, 6, 3)
-    r_M, o = _mat(ws, o, 6, 3)
-    SM, o = _mat(ws, o, 6, 3)
-    V_S, o = _mat(ws, o, 6, 3)
-    V_M, o = _mat(ws, o, 6, 3)
-    A_S, o = _mat(ws, o, 6, 3)
-    A_M, o = _mat(ws, o, 6, 3)
-    J_EE, o = _mat(ws, o, 6, 6)
-    J_theta1, o = _mat(ws, o, 6, 4)
-    G, o = _mat(ws, o, 4, 4)
-    Lf, o = _mat(ws, o, 4, 4)
-    hi, o = _vec(ws, o, 4)
-    lo, o = _vec(ws, o, 4)
-    w, o = _vec(ws, o, 4)
-    ujs, o = _vec(ws, o, 6)
-    condyles, o = _mat(ws, o, 2, 3)
-    lengths, o = _vec(ws, o, 6)
-    res, o = _vec(ws, o, 6)
-    J, o = _mat(ws, o, 6, 4)
-    q_ws, o = _vec(ws, o, 4)
-    x, o = _vec(ws, o, 4)
-    c, o = _vec(ws, o, 6)
-    W, o = _vec(ws, o, 6)
-    Rr, o = _vec(ws, o, 4)
-    B, o = _mat(ws, o, 6, 2)
-    zero, o = _vec(ws, o, 4)
-    return (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, th,
-            ratio, q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G,
-            Lf, hi, lo, w, ujs, condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero)
-
-
-#: floats of the workspace of ``inverse_dynamics``
-WORK_SIZE = 700
-
-
-@njit(cache=True, error_model="numpy")
-def inverse_dynamics(P, C, opts, ws, flags, theta, theta_d, theta_dd, bite, state, tau, hkp):
+def inverse_dynamics(P, C, opts, ws, w33, w44, w63, w64, w66, flags, theta, theta_d, theta_dd, bite, state, tau, hkp):
     """Minimum-norm torques ``tau (6,)`` and HKP forces ``hkp (2,)`` for one joint-space state.
 
     ``state (3, 4)``: row 0 holds the warm start of the forward kinematics on entry and ``q`` on
     return (left unchanged when the forward kinematics fails); rows 1-2 receive ``qd, qdd``.
     ``ws (WORK_SIZE,)`` and ``flags (6,)`` (int64) are the preallocated workspace.
     Returns a status code (``OK`` = 0; see ``rapm_pin.online.Status``)."""
-    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, th, ratio, q_GS,
-     th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero) = _views(ws)
-    qd = state[1]
-    qdd = state[2]
-
-    # forward kinematics, warm-started from the last pose
-    for j in range(4):
-        q_ws[j] = state[0, j]
-        zero[j] = 0.0
-    max_iter = int(opts[OPT_MAX_ITER])
-    iters, worst = fk.forward_kinematics(P, C, theta, q_ws, opts[OPT_STEP_TOL], max_iter, x6, R, E, A,
-                                         Phi_q, H1, H2, r_M, GS, SM, lengths, res, J_EE, J, G, Lf, x)
-    if iters >= max_iter or not worst <= opts[OPT_RESIDUAL_LIMIT]:
-        return FK_NOT_CONVERGED
-    for j in range(4):
-        state[0, j] = q_ws[j]
-
-    # task rates: qd = J_theta1^+ theta_d, qdd = J_theta1^+ (theta_dd - J_theta1_dot qd)
-    task.ee_motion(P, q_ws, zero, zero, 0, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
-                   Phi_q_dot, H1, H2)
-    chains.chain_kinematics(C, x6[:3], R, A, zero, t_EE, t_EE_dot, 0, False, th, th, ratio, GS, r_M,
-                            SM, q_GS, J_EE, J_theta1, th_d, th_dd, V_S, V_M, A_S, A_M)
+    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
+     q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero) = _views(ws, w33, w44, w63, w64, w66)
+    q, qd, qdd = state[0], state[1], state[2]
+    status = forward_kinematics(P, C, opts, ws, w33, w44, w63, w64, w66, theta, q)
+    if status != OK:
+        return status
+    # the pose once; task rates qd = J_theta1^+ theta_d, qdd = J_theta1^+ (theta_dd - J_theta1_dot qd)
+    task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
+    chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
     checks.gram(J_theta1, G)
     checks.cholesky(G, Lf)
     _least_squares(J_theta1, Lf, theta_d, qd)
-    task.ee_motion(P, q_ws, qd, zero, 2, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
-                   Phi_q_dot, H1, H2)
-    chains.chain_kinematics(C, x6[:3], R, A, qd, t_EE, t_EE_dot, 2, False, th, th, ratio, GS, r_M,
-                            SM, q_GS, J_EE, J_theta1, th_d, th_dd, V_S, V_M, A_S, A_M)
+    for j in range(4):
+        zero[j] = 0.0
+    task.ee_rates(qd, zero, 2, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
+    chains.chain_rates(C, 2, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, th_d, th_dd, V_S, V_M,
+                       A_S, A_M)
     for k in range(6):
         res[k] = theta_dd[k] - th_dd[k]
     _least_squares(J_theta1, Lf, res, qdd)
-
-    return task_inverse_dynamics(P, C, opts, ws, flags, state[0], qd, qdd, bite, tau, hkp)
+    return _dynamics_at_pose(P, C, opts, ws, w33, w44, w63, w64, w66, flags, qd, qdd, bite, tau, hkp)
 
 
 @njit(cache=True, error_model="numpy")
-def forward_kinematics(P, C, opts, ws, theta, q):
+def forward_kinematics(P, C, opts, ws, w33, w44, w63, w64, w66, theta, q):
     """Warm-started forward kinematics alone: ``q (4,)`` holds the warm start and receives the
     pose (left unchanged on failure). Returns ``OK`` or ``FK_NOT_CONVERGED``."""
-    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, th, ratio, q_GS,
-     th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero) = _views(ws)
+    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
+     q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero) = _views(ws, w33, w44, w63, w64, w66)
     for j in range(4):
         q_ws[j] = q[j]
     max_iter = int(opts[OPT_MAX_ITER])
     iters, worst = fk.forward_kinematics(P, C, theta, q_ws, opts[OPT_STEP_TOL], max_iter, x6, R, E,
-                                         A, Phi_q, H1, H2, r_M, GS, SM, lengths, res, J_EE, J, G, Lf,
-                                         x)
+                                         A, Phi_q, H1, trig, r_M, GS, SM, lengths, res, J_EE, J, G,
+                                         Lf, x)
     if iters >= max_iter or not worst <= opts[OPT_RESIDUAL_LIMIT]:
         return FK_NOT_CONVERGED
     for j in range(4):
@@ -165,16 +151,26 @@ def forward_kinematics(P, C, opts, ws, theta, q):
 
 
 @njit(cache=True, error_model="numpy")
-def task_inverse_dynamics(P, C, opts, ws, flags, q, qd, qdd, bite, tau, hkp):
+def task_inverse_dynamics(P, C, opts, ws, w33, w44, w63, w64, w66, flags, q, qd, qdd, bite, tau, hkp):
     """The checked DeNOC of one task state ``q, qd, qdd (4,)``: minimum-norm torques ``tau (6,)``
     and HKP forces ``hkp (2,)`` (``ws``/``flags`` as in ``inverse_dynamics``). Returns a status."""
-    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, th, ratio, q_GS,
-     th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero) = _views(ws)
-    task.ee_motion(P, q, qd, qdd, 2, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
-                   Phi_q_dot, H1, H2)
-    chains.chain_kinematics(C, x6[:3], R, A, qd, t_EE, t_EE_dot, 2, False, th, th, ratio, GS, r_M,
-                            SM, q_GS, J_EE, J_theta1, th_d, th_dd, V_S, V_M, A_S, A_M)
+    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
+     q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero) = _views(ws, w33, w44, w63, w64, w66)
+    task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
+    chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
+    return _dynamics_at_pose(P, C, opts, ws, w33, w44, w63, w64, w66, flags, qd, qdd, bite, tau, hkp)
+
+
+@njit(cache=True, error_model="numpy")
+def _dynamics_at_pose(P, C, opts, ws, w33, w44, w63, w64, w66, flags, qd, qdd, bite, tau, hkp):
+    """Rates, checks and DeNOC at the pose already in the workspace (``ee_pose``, ``chain_pose``)."""
+    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
+     q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero) = _views(ws, w33, w44, w63, w64, w66)
+    task.ee_rates(qd, qdd, 2, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
+    chains.chain_rates(C, 2, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, th_d, th_dd, V_S, V_M,
+                       A_S, A_M)
     status = _check(P, C, opts, flags, th, ratio, GS, SM, q_GS, x6, R, condyles, ujs, J_theta1, G,
                     Lf, hi, lo, w)
     if status != OK:

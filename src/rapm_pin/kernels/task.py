@@ -15,9 +15,10 @@ from .params import P1, P2, TX, TZ
 
 
 @njit(cache=True, error_model="numpy")
-def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq):
+def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig):
     """Eq. (5): ``Z(q), gamma(q)`` with gradients ``Z_q, gamma_q (4,)`` and, for ``order >= 2``,
-    Hessians ``Z_qq, gamma_qq (4, 4)`` (written in place). Returns ``(Z, gamma)``."""
+    Hessians ``Z_qq, gamma_qq (4, 4)`` (written in place); ``trig (6,)`` receives the cosines and
+    sines of ``alpha, beta, gamma`` (see ``rotation``). Returns ``(Z, gamma)``."""
     p1, p2, tx, tz = P[P1], P[P2], P[TX], P[TZ]
     X, a, b = q[0], q[2], q[3]
     ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
@@ -33,6 +34,7 @@ def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq):
     gamma = -math.atan(u)
     g_a, g_b = -u_a * w, -u_b * w
     cg, sg = math.cos(gamma), math.sin(gamma)
+    trig[0], trig[1], trig[2], trig[3], trig[4], trig[5] = ca, sa, cb, sb, cg, sg
     # Z = p1 X + p2 + f(alpha, beta, gamma), f = (p1 R[0,:] - R[2,:]) . [tx, 0, tz]
     f = p1 * (tx * cb * cg + tz * sb) - tx * (sa * sg - ca * sb * cg) - tz * ca * cb
     f_a = -tx * ca * sg - tx * sa * sb * cg + tz * sa * cb
@@ -69,49 +71,64 @@ def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq):
 
 
 @njit(cache=True, error_model="numpy")
-def rotation_xyz(alpha, beta, gamma, R):
-    """``R = Rx(alpha) Ry(beta) Rz(gamma)`` into ``R (3, 3)``."""
-    ca, sa = math.cos(alpha), math.sin(alpha)
-    cb, sb = math.cos(beta), math.sin(beta)
-    cg, sg = math.cos(gamma), math.sin(gamma)
+def angles_trig(alpha, beta, gamma, trig):
+    """``trig = [cos alpha, sin alpha, cos beta, sin beta, cos gamma, sin gamma]``."""
+    trig[0], trig[1] = math.cos(alpha), math.sin(alpha)
+    trig[2], trig[3] = math.cos(beta), math.sin(beta)
+    trig[4], trig[5] = math.cos(gamma), math.sin(gamma)
+
+
+@njit(cache=True, error_model="numpy")
+def rotation(trig, R):
+    """``R = Rx(alpha) Ry(beta) Rz(gamma)`` into ``R (3, 3)`` (``trig`` of ``angles_trig``)."""
+    ca, sa, cb, sb, cg, sg = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5]
     R[0, 0], R[0, 1], R[0, 2] = cb * cg, -cb * sg, sb
     R[1, 0], R[1, 1], R[1, 2] = ca * sg + sa * sb * cg, ca * cg - sa * sb * sg, -sa * cb
     R[2, 0], R[2, 1], R[2, 2] = sa * sg - ca * sb * cg, sa * cg + ca * sb * sg, ca * cb
 
 
 @njit(cache=True, error_model="numpy")
-def angular_velocity_map(alpha, beta, E):
-    """``E (3, 3)`` with ``omega = E [alpha_d, beta_d, gamma_d]``: columns ``e_x, Rx e_y, Rx Ry e_z``."""
-    ca, sa = math.cos(alpha), math.sin(alpha)
-    cb, sb = math.cos(beta), math.sin(beta)
+def angular_velocity(trig, E):
+    """``E (3, 3)`` with ``omega = E [alpha_d, beta_d, gamma_d]``: columns ``e_x, Rx e_y,
+    Rx Ry e_z`` (``trig`` of ``angles_trig``)."""
+    ca, sa, cb, sb = trig[0], trig[1], trig[2], trig[3]
     E[0, 0], E[1, 0], E[2, 0] = 1.0, 0.0, 0.0
     E[0, 1], E[1, 1], E[2, 1] = 0.0, ca, sa
     E[0, 2], E[1, 2], E[2, 2] = sb, -sa * cb, ca * cb
 
 
 @njit(cache=True, error_model="numpy")
-def ee_motion(P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
-              Phi_q_dot, Z_qq, gamma_qq):
-    """End-effector motion of one sample (Eqs. 5-6) for ``n = len(q)`` coordinates (4: RAPM task,
-    6: the 6RSS's ``x6``). ``level`` 0: pose, ``A = [[E Phi_ang], [Phi_pos]]`` and
-    ``Phi_q = d x6/dq (6, n)``; 1: also ``x6_d, t_EE, E_dot, Phi_q_dot`` from ``qd``; 2: also
-    ``x6_dd, t_EE_dot`` from ``qdd``. ``Z_qq, gamma_qq (4, 4)`` are scratch (Hessians of Eq. 5)."""
+def ee_pose(P, q, hessians, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig):
+    """Pose of one sample (Eqs. 5-6) for ``n = len(q)`` coordinates (4: RAPM task, 6: the 6RSS's
+    ``x6``): ``x6``, ``R``, ``E``, ``Phi_q = d x6/dq (6, n)`` and ``A = [[E Phi_ang],
+    [Phi_pos]]`` (``t_EE = A qd``); with ``hessians`` also ``Z_qq, gamma_qq (4, 4)`` of Eq. (5)
+    for ``ee_rates`` (``trig (6,)`` scratch)."""
     n = q.shape[0]
     Phi_q[:] = 0.0
     if n == 6:
         for i in range(6):
             x6[i] = q[i]
             Phi_q[i, i] = 1.0
+        angles_trig(q[3], q[4], q[5], trig)
     else:
-        Z, gamma = parasitic(P, q, 2 if level >= 1 else 1, Phi_q[2], Phi_q[5], Z_qq, gamma_qq)
+        Z, gamma = parasitic(P, q, 2 if hessians else 1, Phi_q[2], Phi_q[5], Z_qq, gamma_qq, trig)
         x6[0], x6[1], x6[2], x6[3], x6[4], x6[5] = q[0], q[1], Z, q[2], q[3], gamma
         Phi_q[0, 0] = Phi_q[1, 1] = Phi_q[3, 2] = Phi_q[4, 3] = 1.0
-    angular_velocity_map(x6[3], x6[4], E)
-    rotation_xyz(x6[3], x6[4], x6[5], R)
+    angular_velocity(trig, E)
+    rotation(trig, R)
     for j in range(n):
         for i in range(3):
             A[i, j] = E[i, 0] * Phi_q[3, j] + E[i, 1] * Phi_q[4, j] + E[i, 2] * Phi_q[5, j]
             A[3 + i, j] = Phi_q[i, j]
+
+
+@njit(cache=True, error_model="numpy")
+def ee_rates(qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
+             Phi_q_dot):
+    """Motion of one sample at the pose of ``ee_pose`` (computed with its Hessians for the RAPM):
+    with ``level >= 1`` ``x6_d, t_EE, E_dot, Phi_q_dot`` from ``qd``; with ``level >= 2``
+    ``x6_dd, t_EE_dot`` from ``qdd``."""
+    n = Phi_q.shape[1]
     if level < 1:
         return
     Phi_q_dot[:] = 0.0
@@ -153,3 +170,27 @@ def ee_motion(P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_
         t_EE_dot[i] = (E[i, 0] * x6_dd[3] + E[i, 1] * x6_dd[4] + E[i, 2] * x6_dd[5]
                        + E_dot[i, 0] * x6_d[3] + E_dot[i, 1] * x6_d[4] + E_dot[i, 2] * x6_d[5])
         t_EE_dot[3 + i] = x6_dd[i]
+
+
+@njit(cache=True, error_model="numpy")
+def ee_motion(P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
+              Phi_q_dot, Z_qq, gamma_qq, trig):
+    """``ee_pose`` and ``ee_rates`` of one sample (``level`` 0: pose only; scratch ``Z_qq,
+    gamma_qq (4, 4)``, ``trig (6,)``)."""
+    ee_pose(P, q, level >= 1, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig)
+    ee_rates(qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
+             Phi_q_dot)
+
+
+@njit(cache=True, error_model="numpy")
+def rotation_xyz(alpha, beta, gamma, R, trig):
+    """``R = Rx(alpha) Ry(beta) Rz(gamma)`` into ``R (3, 3)`` (``trig (6,)`` scratch)."""
+    angles_trig(alpha, beta, gamma, trig)
+    rotation(trig, R)
+
+
+@njit(cache=True, error_model="numpy")
+def angular_velocity_map(alpha, beta, E, trig):
+    """``E (3, 3)`` from the angles (``trig (6,)`` scratch)."""
+    angles_trig(alpha, beta, 0.0, trig)
+    angular_velocity(trig, E)
