@@ -20,7 +20,7 @@ def test_benchmark_smoke_json(tmp_path):
     assert rep["smoke"] is True and rep["rnea_unit_s"] > 0
     keys = {f"{m}/{k}" for m in ("denoc", "pinocchio", "lagrange") for k in ("RAPM", "6RSS")}
     keys |= {"online/RAPM", "online_solve/RAPM", "forward_kinematics_warm/RAPM", "forward_kinematics_batch/RAPM",
-             "simulate/RAPM"}
+             "simulate/RAPM", "simulate_pinocchio_plant/RAPM"}
     keys |= {f"distribution_{d}/RAPM" for d in ("min-max", "bounded", "compressive-hkp")}
     assert keys <= set(rep["results"])
     for key in ("online/RAPM", "forward_kinematics_warm/RAPM"):

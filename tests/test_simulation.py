@@ -13,6 +13,8 @@ import rapm_pin as rp
 from rapm_pin import simulation as S
 from rapm_pin.trajectory import reference_trajectory_at
 
+DATA = Path(__file__).parent / "data"
+
 
 @pytest.fixture(scope="module")
 def plant(mech):
@@ -96,3 +98,48 @@ def test_6rss_forward_dynamics_inverts_its_inverse_dynamics(mech, traj):
         sol = rp.inverse_dynamics(mech, traj.slice(n, n + 1), counterpart=True)
         xdd, _ = six.acceleration(m.x6[n], m.x6_d[n], sol.tau[0], traj.bite_force[n])
         np.testing.assert_allclose(xdd, m.x6_dd[n], rtol=1e-8, atol=1e-8 * np.abs(m.x6_dd).max())
+
+
+# ---------------------------------------------------------------------------------------
+# the lean plant (compiled DeNOC in task coordinates) against the Pinocchio plant
+# ---------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def lean(mech):
+    return S.LeanPlant(mech)
+
+
+def test_lean_plant_equals_the_pinocchio_plant(plant, lean, mech, traj):
+    """Off the reference torques (so that the accelerations differ from the chew's), at three states."""
+    rng = np.random.default_rng(3)
+    for n in (333, 1500, 4100):
+        tau = rp.inverse_dynamics(mech, traj.slice(n, n + 1)).tau[0] + 0.02 * rng.standard_normal(6)
+        a_pin, lam_pin = plant.acceleration(traj.q[n], traj.qd[n], tau, traj.bite_force[n])
+        a_lean, lam_lean = lean.acceleration(traj.q[n], traj.qd[n], tau, traj.bite_force[n])
+        np.testing.assert_allclose(a_lean, a_pin, rtol=0, atol=1e-12 * np.abs(a_pin).max())
+        np.testing.assert_allclose(lam_lean, lam_pin[-2:], rtol=0, atol=1e-12 * np.abs(lam_pin[-2:]).max())
+        for got, want in zip(lean.crank_state(traj.q[n], traj.qd[n]), plant.crank_state(traj.q[n], traj.qd[n])):
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
+    assert lean.max_residual < 1e-14
+
+
+def test_lean_plant_leaving_the_workspace_names_the_chain(lean):
+    with pytest.raises(rp.WorkspaceError, match=r"^sample 0: chain \w+: no real crank solution"):
+        lean.acceleration(np.array([0.05, 0.0, 0.0, 0.0]), np.zeros(4), np.zeros(6), np.zeros(3))
+
+
+def test_simulation_unchanged_from_before_the_compiled_path(lean, mech):
+    """``tests/data/simulation_before.npz`` was recorded at commit fc77082, before the compiled
+    kernels (Pinocchio plant, Python online controller), by ``tests/data/simulation_before.py``.
+    Noise and quantisation off: motion, torques and HKP forces unchanged to 1e-9 with the lean
+    plant and the compiled controller; on: the tracking figures within 1 %."""
+    before = np.load(DATA / "simulation_before.npz")
+    ref = rp.reference_trajectory(duration=0.3)
+    r = S.simulate(lean, S.ComputedTorque(mech), ref)
+    assert np.max(np.abs(r.x - before["x"])) <= 1e-9 * np.abs(before["x"]).max()
+    assert np.max(np.abs(r.tau - before["tau"])) <= 1e-9 * np.abs(before["tau"]).max()
+    assert np.max(np.abs(r.hkp_force - before["hkp_force"])) <= 1e-9 * np.abs(before["hkp_force"]).max()
+    enc = S.Encoders(bits=17, sigma=2e-5, seed=1)
+    tr = S.simulate(lean, S.ComputedTorque(S.with_model_error(mech, 0.10)), ref, encoders=enc).tracking()
+    assert tr["incisor_rms_m"] == pytest.approx(float(before["noisy_incisor_rms_m"]), rel=0.01)
+    assert tr["incisor_max_m"] == pytest.approx(float(before["noisy_incisor_max_m"]), rel=0.01)
+    np.testing.assert_allclose(tr["q_rms"], before["noisy_q_rms"], rtol=0.01)

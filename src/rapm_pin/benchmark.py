@@ -168,11 +168,13 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     say("simulate ...")
     duration = 0.02 if smoke else 0.3
     ref = reference_trajectory(duration=duration)
-    plant = simulation.Plant(mech)
     controller = simulation.ComputedTorque(mech)
-    t0 = time.perf_counter()
-    simulation.simulate(plant, controller, ref)
-    rows["simulate/RAPM"] = {"seconds": time.perf_counter() - t0, "samples": ref.n_samples, "per": "1 ms period"}
+    for key, plant in (("simulate/RAPM", simulation.LeanPlant(mech)),
+                       ("simulate_pinocchio_plant/RAPM", simulation.Plant(mech))):
+        simulation.simulate(plant, controller, reference_trajectory(duration=0.005))  # warm-up
+        t0 = time.perf_counter()
+        simulation.simulate(plant, controller, ref)
+        rows[key] = {"seconds": time.perf_counter() - t0, "samples": ref.n_samples, "per": "1 ms period"}
     for key, r in rows.items():
         r["us_per_sample"] = r["seconds"] / r["samples"] * 1e6
         r["rnea_units_per_sample"] = r["seconds"] / r["samples"] / unit

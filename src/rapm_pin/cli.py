@@ -339,7 +339,7 @@ def cmd_simulate(args) -> int:
         raise RapmError(f"{traj.source}: simulate needs a uniformly sampled trajectory (the control period)")
     model = S.with_model_error(mech, args.model_error) if args.model_error else mech
     encoders = S.Encoders(bits=args.encoder_bits, sigma=args.noise, seed=args.seed)
-    plant = S.Plant(mech)
+    plant = S.LeanPlant(mech) if args.plant == "lean" else S.Plant(mech)
     controllers = {
         "computed-torque": lambda: S.ComputedTorque(model, distribution=args.distribution,
                                                     distribution_options=_distribution_options(args), hold=dt),
@@ -354,7 +354,7 @@ def cmd_simulate(args) -> int:
     summary = {"mechanism": {"file": mech.source, "sha256": mech.sha256}, "samples": int(traj.n_samples),
                "control_period_s": dt, "model_error_mass": args.model_error,
                "encoders": {"bits": args.encoder_bits, "noise_rad": args.noise, "seed": args.seed},
-               "velocity_filter_hz": 40.0, "max_constraint_residual_m": max(r.max_constraint_residual for r in results.values()),
+               "velocity_filter_hz": 40.0, "plant": args.plant, "max_constraint_residual_m": max(r.max_constraint_residual for r in results.values()),
                "tracking": {k: r.tracking() for k, r in results.items()}}
     if len(results) == 2:
         ct, pd = (results[k].tracking()["incisor_rms_m"] for k in ("computed-torque", "pd"))
@@ -582,6 +582,9 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--encoder-bits", type=int, default=17, help="encoder resolution, counts = 2^bits per turn")
     m.add_argument("--seed", type=int, default=0, help="noise seed")
     m.add_argument("--controller", choices=("both", "computed-torque", "pd"), default="both")
+    m.add_argument("--plant", choices=("lean", "pinocchio"), default="lean",
+                   help="forward dynamics of the plant: lean = the compiled DeNOC in task coordinates "
+                        "(fast); pinocchio = the constrained Pinocchio tree (independent of the controller's model)")
     _distribution_arguments(m)
     m.add_argument("--out", required=True, help="output directory")
     m.add_argument("--force", action="store_true")

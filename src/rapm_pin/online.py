@@ -55,7 +55,8 @@ class Status(IntEnum):
 @dataclass(frozen=True)
 class OnlineResult:
     """One call's result: torques ``tau (6,)`` (N*m), HKP normal forces ``hkp_force (2,)`` (N)
-    and the task state ``q, qd, qdd (4,)`` it was computed at."""
+    and the task state ``q, qd, qdd (4,)`` it was computed at.
+    """
 
     tau: np.ndarray
     hkp_force: np.ndarray
@@ -104,7 +105,8 @@ class OnlineInverseDynamics:
 
     def warmup(self) -> float:
         """Compile (or load from numba's cache) the kernel with a call at the warm start; returns
-        the seconds it took. The warm start is left as it was."""
+        the seconds it took. The warm start is left as it was.
+        """
         t = time.perf_counter()
         saved = self._state.copy()
         theta = K.inverse_kinematics(self.mech, self.q[0], check=False)
@@ -161,7 +163,8 @@ class OnlineInverseDynamics:
 
     def task_state(self, theta, theta_d, theta_dd):
         """``q, qd, qdd`` (each ``(1, 4)``) from crank angles, rates and accelerations (raises
-        like ``solve``)."""
+        like ``solve``).
+        """
         r = self.solve(theta, theta_d, theta_dd)
         return r.q[None], r.qd[None], r.qdd[None]
 

@@ -25,8 +25,26 @@ from .mechanism import Mechanism
 from .pinocchio_model import PinocchioRAPM
 
 
-class Plant:
-    """Constrained forward dynamics of the RAPM (or, ``counterpart=True``, the 6RSS)."""
+class _RK4:
+    """Classical RK4 on ``(x, xd)`` with the torques held (zero-order hold)."""
+
+    def rk4(self, x, xd, tau, bite_force, dt, xdd0=None):
+        """One RK4 step of ``d/dt (x, xd) = (xd, xdd(x, xd, tau))`` with ``tau`` held; ``xdd0`` is
+        the first stage's acceleration when the caller already has it."""
+        def f(y, yd):
+            return yd, self.acceleration(y, yd, tau, bite_force)[0]
+
+        k1 = (xd, xdd0) if xdd0 is not None else f(x, xd)
+        k2 = f(x + 0.5 * dt * k1[0], xd + 0.5 * dt * k1[1])
+        k3 = f(x + 0.5 * dt * k2[0], xd + 0.5 * dt * k2[1])
+        k4 = f(x + dt * k3[0], xd + dt * k3[1])
+        return (x + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+                xd + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]))
+
+
+class Plant(_RK4):
+    """Constrained forward dynamics of the RAPM (or, ``counterpart=True``, the 6RSS) on the
+    Pinocchio tree: independent of the DeNOC kernels that the controller uses."""
 
     def __init__(self, mech: Mechanism, counterpart: bool = False):
         self.mech = mech
@@ -73,18 +91,58 @@ class Plant:
         M = np.triu(M) + np.triu(M, 1).T
         return 0.5 * v @ M @ v, pin.computePotentialEnergy(model, data, q)
 
-    def rk4(self, x, xd, tau, bite_force, dt, xdd0=None):
-        """One RK4 step of ``d/dt (x, xd) = (xd, xdd(x, xd, tau))`` with ``tau`` held; ``xdd0`` is
-        the first stage's acceleration when the caller already has it."""
-        def f(y, yd):
-            return yd, self.acceleration(y, yd, tau, bite_force)[0]
 
-        k1 = (xd, xdd0) if xdd0 is not None else f(x, xd)
-        k2 = f(x + 0.5 * dt * k1[0], xd + 0.5 * dt * k1[1])
-        k3 = f(x + 0.5 * dt * k2[0], xd + 0.5 * dt * k2[1])
-        k4 = f(x + dt * k3[0], xd + dt * k3[1])
-        return (x + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
-                xd + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]))
+class LeanPlant(_RK4):
+    """Forward dynamics of the RAPM from the compiled DeNOC (``kernels.online.forward_dynamics``):
+    ``J_theta1^T tau = M(q) qdd + b(q, qd)`` in the four task coordinates, ``M`` and ``b`` from
+    the inverse dynamics at probe accelerations; the loops are closed by construction (closed-form
+    inverse kinematics). About 100x faster than ``Plant``, which stays the independent check
+    (tests compare the two). RAPM only.
+    """
+
+    counterpart = False
+    n = 4
+
+    def __init__(self, mech: Mechanism):
+        from .kernels import online as kernel
+        from .kernels.params import pack
+
+        self.mech = mech
+        self._kernel = kernel
+        self._packed = pack(mech)
+        self._opts = np.zeros(kernel.N_OPT)
+        self._opts[kernel.OPT_COND_LIMIT] = K.COND_LIMIT
+        self._work = kernel.new_workspace()
+        self._flags = np.zeros(6, dtype=np.int64)
+        self.max_residual = 0.0  # largest loop residual of the crank states handed out (m)
+
+    def acceleration(self, x, xd, tau, bite_force):
+        """Task accelerations ``(4,)`` and HKP normal forces ``(2,)`` for crank torques ``tau``."""
+        x, xd = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(xd, dtype=float)
+        xdd, lam = np.empty(4), np.empty(2)
+        status = self._kernel.forward_dynamics(
+            self._packed.P, self._packed.C, self._opts, *self._work, self._flags, x, xd,
+            np.ascontiguousarray(tau, dtype=float), np.ascontiguousarray(bite_force, dtype=float), xdd, lam)
+        if status != self._kernel.OK:
+            self._left_workspace(x)
+        return xdd, lam
+
+    def crank_state(self, x, xd):
+        """Crank angles and rates (6,) at the task state."""
+        theta, theta_d = np.empty(6), np.empty(6)
+        res = self._kernel.crank_state(self._packed.P, self._packed.C, *self._work,
+                                       np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(xd, dtype=float),
+                                       theta, theta_d)
+        if not res <= 1e-9:
+            self._left_workspace(x)
+        self.max_residual = max(self.max_residual, res)
+        return theta, theta_d
+
+    def _left_workspace(self, x):
+        from .errors import WorkspaceError
+
+        K.chain_kinematics(self.mech, K.ee_motion(self.mech, np.asarray(x, float)[None]))  # names the chain
+        raise WorkspaceError(f"the simulated state {np.asarray(x).tolist()} left the workspace")
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,6 @@
 """The batch path: compiled loops over samples that call the per-sample kernels, writing into
-``(N, ...)`` arrays (``rapm_pin.kinematics`` and ``rapm_pin.denoc`` allocate and wrap them)."""
+``(N, ...)`` arrays (``rapm_pin.kinematics`` and ``rapm_pin.denoc`` allocate and wrap them).
+"""
 
 from __future__ import annotations
 
@@ -53,7 +54,8 @@ def chain_kinematics(P, C, x6, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_
                      theta_dd, V_S, V_M, A_S, A_M, gram_chol, flags, ujoint_sin, condyle_flags,
                      condyles, cond_J_theta1, cond_J_EE):
     """``chains.chain_kinematics``, the Cholesky factor of ``J_theta1^T J_theta1`` and, with
-    ``check``, the workspace flags and condition numbers of every sample."""
+    ``check``, the workspace flags and condition numbers of every sample.
+    """
     n = A.shape[2]
     G = np.empty((n, n))
     G6 = np.empty((6, 6))
@@ -90,7 +92,8 @@ def conditioning(J, G, Lf, cond):
 def denoc(P, C, counterpart, R, A, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_dd,
           A_S, A_M, gram_chol, bite, c, W, R_rhs, tau, lam):
     """DeNOC of every sample (``dynamics``): the RAPM's minimum-norm torques and HKP forces, or
-    with ``counterpart`` the 6RSS's torques."""
+    with ``counterpart`` the 6RSS's torques.
+    """
     n = A.shape[2]
     x = np.empty(n)
     B = np.empty((6, 2))

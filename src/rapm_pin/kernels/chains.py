@@ -10,7 +10,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .params import BRANCH, G, L, M_LOCAL, RC, X_C, Y_C, Z_C
+from .params import BRANCH, M_LOCAL, RC, X_C, Y_C, Z_C, G, L
 from .task import parasitic, rotation
 
 TWO_PI = 2.0 * math.pi
@@ -34,7 +34,8 @@ def attachment_vectors(C, R, r_M):
 @njit(cache=True, error_model="numpy")
 def crank_equation(C, k, p, r_M):
     """``a cos(theta) + b sin(theta) = c`` of chain ``k``: returns ``phi = atan2(b, a)``,
-    ``delta = acos(c / rho)`` (NaN where there is no real solution) and ``c / rho``."""
+    ``delta = acos(c / rho)`` (NaN where there is no real solution) and ``c / rho``.
+    """
     d0 = p[0] + r_M[k, 0] - C[k, G]
     d1 = p[1] + r_M[k, 1] - C[k, G + 1]
     d2 = p[2] + r_M[k, 2] - C[k, G + 2]
@@ -93,7 +94,8 @@ def coupler_vectors(C, p, R, GS, r_M, SM):
 @njit(cache=True, error_model="numpy")
 def jacobians(C, A, r_M, SM, q_GS, J_EE, J_theta1):
     """``J_EE (6, 6)`` rows ``[r_M x SM, SM]`` (Eq. 19) and ``J_theta1 = diag(1/q_GS) J_EE A``
-    ``(6, n)`` (Eq. 25)."""
+    ``(6, n)`` (Eq. 25).
+    """
     n = A.shape[1]
     for k in range(6):
         J_EE[k, 0] = r_M[k, 1] * SM[k, 2] - r_M[k, 2] * SM[k, 1]
@@ -112,7 +114,8 @@ def chain_pose(C, p, R, A, use_hint, theta_hint, theta, ratio, GS, r_M, SM, q_GS
     """Crank angles (closed form, home branch; ``theta_hint`` unwraps them when ``use_hint``), the
     crank ratio ``c / rho``, ``GS, r_M, SM``, ``q_GS`` (the diagonal of ``Q_GS T_d``,
     ``S_iM_i . (Z_Ci x G_iS_i)``, Eq. 19), ``J_EE`` and ``J_theta1`` (Eq. 25) at the pose
-    ``p, R`` (``A`` its twist Jacobian)."""
+    ``p, R`` (``A`` its twist Jacobian).
+    """
     attachment_vectors(C, R, r_M)
     for k in range(6):
         phi, delta, ratio[k] = crank_equation(C, k, p, r_M)
@@ -141,7 +144,8 @@ def chain_rates(C, level, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta
                 V_S, V_M, A_S, A_M):
     """At the configuration of ``chain_pose``: with ``level >= 1`` ``theta_d`` (Eq. 25), ``V_S``,
     ``V_M``; with ``level >= 2`` ``theta_dd``, ``A_S``, ``A_M`` from ``d/dt [S_iM_i . (V_M -
-    V_S)] = 0`` with ``A_S = Z_C x GS theta_dd - GS theta_d^2`` (``GS`` is normal to ``Z_C``)."""
+    V_S)] = 0`` with ``A_S = Z_C x GS theta_dd - GS theta_d^2`` (``GS`` is normal to ``Z_C``).
+    """
     if level < 1:
         return
     n = J_theta1.shape[1]

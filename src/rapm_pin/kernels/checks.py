@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .params import L, T_LEFT, T_RIGHT, UJ_A, X_HI, X_LO, Y_HI, Y_LO, Y_PERP, Z_C, Z_X_Y
+from .params import T_LEFT, T_RIGHT, UJ_A, X_HI, X_LO, Y_HI, Y_LO, Y_PERP, Z_C, Z_X_Y, L
 
 NO_CRANK_SOLUTION = 1  # chain flag bits
 DEAD_POINT = 2
@@ -34,7 +34,8 @@ CONDYLE_TOL = 1e-12
 @njit(cache=True, error_model="numpy")
 def ujoint_sine(C, k, theta, SM):
     """Sine of the angle between coupler ``k`` and the first universal-joint axis ``Y_N`` of the
-    URDF tree (home ``Y_N0`` turned by the crank angle ``theta`` about ``Z_C``)."""
+    URDF tree (home ``Y_N0`` turned by the crank angle ``theta`` about ``Z_C``).
+    """
     # axis(theta) = cos(theta) Y_perp + sin(theta) Z_C x Y_perp + a Z_C
     sm_y = SM[k, 0] * C[k, Y_PERP] + SM[k, 1] * C[k, Y_PERP + 1] + SM[k, 2] * C[k, Y_PERP + 2]
     sm_zy = SM[k, 0] * C[k, Z_X_Y] + SM[k, 1] * C[k, Z_X_Y + 1] + SM[k, 2] * C[k, Z_X_Y + 2]
@@ -46,7 +47,8 @@ def ujoint_sine(C, k, theta, SM):
 @njit(cache=True, error_model="numpy")
 def chain_flags(C, theta, ratio, GS, SM, q_GS, flags, ujoint_sin):
     """Flag bits ``flags (6,)`` per chain and ``ujoint_sin (6,)`` (``ujoint_sine``). Returns the
-    OR of the flags."""
+    OR of the flags.
+    """
     out = 0
     for k in range(6):
         f = 0
@@ -159,7 +161,8 @@ def _rayleigh(G, v, w):
 def spd_cond(G, Lf, hi, lo, w, iterations=4):
     """Estimated 2-norm condition number of symmetric positive-definite ``G (n, n)`` given its
     Cholesky factor ``Lf``: ``lambda_max`` by power iteration, ``lambda_min`` by inverse
-    iteration (``hi, lo, w (n,)`` are scratch). NaN where the factorisation broke down."""
+    iteration (``hi, lo, w (n,)`` are scratch). NaN where the factorisation broke down.
+    """
     n = G.shape[0]
     for i in range(n):
         hi[i] = 1.0 + 0.37 * i / n

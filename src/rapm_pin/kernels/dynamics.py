@@ -31,7 +31,8 @@ def coupler_wrench(P, C, k, SM, A_S, A_M):
 
     ``omega_dot = S_iM_i x (A_M - A_S) / L^2`` is perpendicular to the rod, so for the inertia
     ``I (E - x x^T)`` the moment is ``I omega_dot`` and the gyroscopic term vanishes. Returns the
-    six components ``(n_c, F_c)``."""
+    six components ``(n_c, F_c)``.
+    """
     L2 = C[k, L_COL] ** 2
     e0, e1, e2 = A_M[k, 0] - A_S[k, 0], A_M[k, 1] - A_S[k, 1], A_M[k, 2] - A_S[k, 2]
     s0, s1, s2 = SM[k, 0], SM[k, 1], SM[k, 2]
@@ -47,7 +48,8 @@ def joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, theta_dd, A_S, A_M,
     """``T^T (M t_dot + W M t - w^W)`` split along ``t = T_h T_d theta_d`` (Eqs. 21-23):
     ``c (6,)`` carried by each chain's own rate (crank, and coupler through ``D_EE M_1GS``) and
     ``W (6,)`` the wrench reaching the end effector about ``O_M`` (its own, gravity and bite
-    included, and the couplers' through ``C_EE``)."""
+    included, and the couplers' through ``C_EE``).
+    """
     gx, gy, gz = P[GRAVITY], P[GRAVITY + 1], P[GRAVITY + 2]
     Wm0 = Wm1 = Wm2 = Wf0 = Wf1 = Wf2 = 0.0
     for k in range(6):
@@ -109,7 +111,8 @@ def joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, theta_dd, A_S, A_M,
 @njit(cache=True, error_model="numpy")
 def hkp_wrench_basis(P, R, B):
     """``B (6, 2)``: wrench on the end effector (about ``O_M``) of a unit normal force at each
-    condyle, ``[r x n; n]``."""
+    condyle, ``[r x n; n]``.
+    """
     n0, n1, n2 = P[NORMAL], P[NORMAL + 1], P[NORMAL + 2]
     for s in range(2):
         o = T_LEFT if s == 0 else T_RIGHT
@@ -121,17 +124,26 @@ def hkp_wrench_basis(P, R, B):
 
 
 @njit(cache=True, error_model="numpy")
-def min_norm_torques(J_theta1, A, gram_chol, c, W, R_rhs, x, tau):
-    """Eq. (37)-(38): ``R = J_theta1^T c + A^T W`` into ``R_rhs (n,)`` and the minimum-norm
-    ``tau = (J_theta1^T)^+ R = J_theta1 (J_theta1^T J_theta1)^-1 R`` into ``tau (6,)``
-    (``gram_chol`` is the Cholesky factor of ``J_theta1^T J_theta1``, ``x (n,)`` scratch)."""
+def task_forces(J_theta1, A, c, W, R_rhs):
+    """Eq. (37): ``R = J_theta1^T c + A^T W (n,)`` into ``R_rhs``, the generalised forces that the
+    torques balance (``J_theta1^T tau = R``)."""
     n = A.shape[1]
     for j in range(n):
         s = 0.0
         for k in range(6):
             s += J_theta1[k, j] * c[k] + A[k, j] * W[k]
         R_rhs[j] = s
-        x[j] = s
+
+
+@njit(cache=True, error_model="numpy")
+def min_norm_torques(J_theta1, A, gram_chol, c, W, R_rhs, x, tau):
+    """Eq. (38): ``R`` of ``task_forces`` into ``R_rhs (n,)`` and the minimum-norm
+    ``tau = (J_theta1^T)^+ R = J_theta1 (J_theta1^T J_theta1)^-1 R`` into ``tau (6,)``
+    (``gram_chol`` is the Cholesky factor of ``J_theta1^T J_theta1``, ``x (n,)`` scratch)."""
+    n = A.shape[1]
+    task_forces(J_theta1, A, c, W, R_rhs)
+    for j in range(n):
+        x[j] = R_rhs[j]
     cholesky_solve(gram_chol, x)
     for k in range(6):
         s = 0.0
@@ -144,7 +156,8 @@ def min_norm_torques(J_theta1, A, gram_chol, c, W, R_rhs, x, tau):
 def hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, lam):
     """HKP normal forces ``lam (2,)`` from the 6-D balance of the end effector,
     ``W_hkp lam = W - J_EE^T diag(1/q_GS) (tau - c)``, in the least-squares sense (``B (6, 2)``
-    scratch for ``W_hkp``)."""
+    scratch for ``W_hkp``).
+    """
     hkp_wrench_basis(P, R, B)
     a00 = a01 = a11 = b0 = b1 = 0.0
     for i in range(6):
@@ -164,7 +177,8 @@ def hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, lam):
 @njit(cache=True, error_model="numpy")
 def lu_solve_transpose(M, b, LU):
     """Solve ``M^T x = b`` in place (``b (n,)``) by Gaussian elimination with partial pivoting
-    (``LU (n, n)`` scratch)."""
+    (``LU (n, n)`` scratch).
+    """
     n = M.shape[0]
     for i in range(n):
         for j in range(n):

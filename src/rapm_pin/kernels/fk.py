@@ -1,6 +1,7 @@
 """Forward kinematics kernel for one sample: Gauss-Newton on the six loop equations
 ``(|S_iM_i|^2 - L_i^2) / (2 L_i) = 0`` in the four task coordinates (least squares),
-warm-started from the previous pose."""
+warm-started from the previous pose.
+"""
 
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ def forward_kinematics(P, C, theta, q, step_tol, max_iter, x6, R, E, A, Phi_q, H
     """Gauss-Newton from ``q (4,)`` (updated in place) to the pose that closes the loops at
     ``theta (6,)``; the Jacobian of the residuals is ``J_EE A / L``. Returns ``(iterations,
     max |residual| before the last step)``; ``iterations == max_iter`` means no convergence. The
-    other arguments are scratch."""
+    other arguments are scratch.
+    """
     crank_vectors(C, theta, GS)
     for k in range(6):
         lengths[k] = C[k, L]

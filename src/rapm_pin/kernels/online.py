@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 from . import chains, checks, dynamics, fk, task
-from .params import CRANK_RADIUS_MAX, WEIGHT
+from .params import CRANK_RADIUS_MAX, WEIGHT, L
 
 # status codes (documented in rapm_pin.online.Status)
 OK = 0
@@ -37,7 +37,8 @@ N_OPT = 5
 def _views(ws, w33, w44, w63, w64, w66):
     """The intermediates of one call as views of the workspace (slices only: no reshape, which
     would cost ~60 ns a view). ``condyles (2, 3)`` and ``B (6, 2)`` use the leading part of a
-    ``(6, 3)`` and a ``(6, 4)`` slot."""
+    ``(6, 3)`` and a ``(6, 4)`` slot.
+    """
     x6 = ws[0:6]
     x6_d = ws[6:12]
     x6_dd = ws[12:18]
@@ -82,10 +83,11 @@ def _views(ws, w33, w44, w63, w64, w66):
     J_theta1 = w64[3]
     J = w64[4]
     B = w64[5]
+    M = w44[4]
     J_EE = w66[0]
     return (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig,
             th, ratio, q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1,
-            G, Lf, hi, lo, w, ujs, condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero)
+            G, Lf, hi, lo, w, ujs, condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M)
 
 
 #: floats of the 1-D workspace
@@ -94,7 +96,7 @@ WORK_SIZE = 124
 
 def new_workspace():
     """``(ws, w33, w44, w63, w64, w66)``: the preallocated workspace of the kernels below."""
-    return (np.zeros(WORK_SIZE), np.zeros((3, 3, 3)), np.zeros((4, 4, 4)), np.zeros((8, 6, 3)),
+    return (np.zeros(WORK_SIZE), np.zeros((3, 3, 3)), np.zeros((5, 4, 4)), np.zeros((8, 6, 3)),
             np.zeros((6, 6, 4)), np.zeros((1, 6, 6)))
 
 
@@ -105,10 +107,11 @@ def inverse_dynamics(P, C, opts, ws, w33, w44, w63, w64, w66, flags, theta, thet
     ``state (3, 4)``: row 0 holds the warm start of the forward kinematics on entry and ``q`` on
     return (left unchanged when the forward kinematics fails); rows 1-2 receive ``qd, qdd``.
     ``ws (WORK_SIZE,)`` and ``flags (6,)`` (int64) are the preallocated workspace.
-    Returns a status code (``OK`` = 0; see ``rapm_pin.online.Status``)."""
+    Returns a status code (``OK`` = 0; see ``rapm_pin.online.Status``).
+    """
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero) = _views(ws, w33, w44, w63, w64, w66)
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M) = _views(ws, w33, w44, w63, w64, w66)
     q, qd, qdd = state[0], state[1], state[2]
     status = forward_kinematics(P, C, opts, ws, w33, w44, w63, w64, w66, theta, q)
     if status != OK:
@@ -133,10 +136,11 @@ def inverse_dynamics(P, C, opts, ws, w33, w44, w63, w64, w66, flags, theta, thet
 @njit(cache=True, error_model="numpy")
 def forward_kinematics(P, C, opts, ws, w33, w44, w63, w64, w66, theta, q):
     """Warm-started forward kinematics alone: ``q (4,)`` holds the warm start and receives the
-    pose (left unchanged on failure). Returns ``OK`` or ``FK_NOT_CONVERGED``."""
+    pose (left unchanged on failure). Returns ``OK`` or ``FK_NOT_CONVERGED``.
+    """
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero) = _views(ws, w33, w44, w63, w64, w66)
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M) = _views(ws, w33, w44, w63, w64, w66)
     for j in range(4):
         q_ws[j] = q[j]
     max_iter = int(opts[OPT_MAX_ITER])
@@ -153,10 +157,11 @@ def forward_kinematics(P, C, opts, ws, w33, w44, w63, w64, w66, theta, q):
 @njit(cache=True, error_model="numpy")
 def task_inverse_dynamics(P, C, opts, ws, w33, w44, w63, w64, w66, flags, q, qd, qdd, bite, tau, hkp):
     """The checked DeNOC of one task state ``q, qd, qdd (4,)``: minimum-norm torques ``tau (6,)``
-    and HKP forces ``hkp (2,)`` (``ws``/``flags`` as in ``inverse_dynamics``). Returns a status."""
+    and HKP forces ``hkp (2,)`` (``ws``/``flags`` as in ``inverse_dynamics``). Returns a status.
+    """
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero) = _views(ws, w33, w44, w63, w64, w66)
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M) = _views(ws, w33, w44, w63, w64, w66)
     task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
     chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
     return _dynamics_at_pose(P, C, opts, ws, w33, w44, w63, w64, w66, flags, qd, qdd, bite, tau, hkp)
@@ -167,7 +172,7 @@ def _dynamics_at_pose(P, C, opts, ws, w33, w44, w63, w64, w66, flags, qd, qdd, b
     """Rates, checks and DeNOC at the pose already in the workspace (``ee_pose``, ``chain_pose``)."""
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero) = _views(ws, w33, w44, w63, w64, w66)
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M) = _views(ws, w33, w44, w63, w64, w66)
     task.ee_rates(qd, qdd, 2, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
     chains.chain_rates(C, 2, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, th_d, th_dd, V_S, V_M,
                        A_S, A_M)
@@ -197,7 +202,8 @@ def _least_squares(J, Lf, b, out):
 def _check(P, C, opts, flags, theta, ratio, GS, SM, q_GS, x6, R, condyles, ujs, J_theta1, G, Lf,
            hi, lo, w):
     """The workspace checks of ``rapm_pin.kinematics.chain_kinematics`` as one status code, in the
-    same order (crank solution, condyles, dead points, universal joints, conditioning)."""
+    same order (crank solution, condyles, dead points, universal joints, conditioning).
+    """
     any_chain = checks.chain_flags(C, theta, ratio, GS, SM, q_GS, flags, ujs)
     if any_chain & checks.NO_CRANK_SOLUTION:
         return NO_CRANK_SOLUTION
@@ -218,7 +224,8 @@ def _check(P, C, opts, flags, theta, ratio, GS, SM, q_GS, x6, R, condyles, ujs, 
 def sanity_status(P, factor, bite, tau, hkp):
     """``BEYOND_SANITY_BOUND`` when a torque or HKP force exceeds ``factor`` times the static
     scale of ``rapm_pin.sanity`` (``F_s = m_total |g| + |f|``, ``tau_s = F_s max |G_iS_i|``);
-    also for a non-finite result."""
+    also for a non-finite result.
+    """
     F_s = P[WEIGHT] + math.sqrt(bite[0] ** 2 + bite[1] ** 2 + bite[2] ** 2)
     tau_s = F_s * P[CRANK_RADIUS_MAX]
     for k in range(6):
@@ -228,3 +235,85 @@ def sanity_status(P, factor, bite, tau, hkp):
         if not abs(hkp[k]) <= factor * F_s:
             return BEYOND_SANITY_BOUND
     return OK
+
+
+#: magnitude of the unit accelerations that probe the mass matrix (large, so that the velocity
+#: and gravity terms subtracted from them cost no digits)
+PROBE = 1e3
+
+
+@njit(cache=True, error_model="numpy")
+def forward_dynamics(P, C, opts, ws, w33, w44, w63, w64, w66, flags, q, qd, tau, bite, qdd, hkp):
+    """Task accelerations ``qdd (4,)`` and HKP forces ``hkp (2,)`` under crank torques ``tau``.
+
+    ``J_theta1^T tau = R(q, qd, qdd)`` (Eq. 37) is affine in ``qdd``: ``R = M qdd + b``, with
+    ``b = R(q, qd, 0)`` and the columns of the task-space mass matrix ``M`` from ``R`` at probe
+    accelerations (the DeNOC of ``dynamics``, no other model). The HKP forces follow from the 6-D
+    balance at the solved ``qdd`` with the applied ``tau``. Returns a status of the workspace
+    checks at ``q``."""
+    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
+     q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero,
+     M) = _views(ws, w33, w44, w63, w64, w66)
+    task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
+    chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
+    for j in range(4):
+        zero[j] = 0.0
+    _generalised_forces(P, C, qd, zero, bite, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot,
+                        E_dot, Phi_q_dot, R, GS, r_M, SM, q_GS, J_theta1, A, th_d, th_dd, V_S,
+                        V_M, A_S, A_M, c, W, hi)
+    for j in range(4):
+        for i in range(4):
+            lo[i] = PROBE if i == j else 0.0
+        _generalised_forces(P, C, qd, lo, bite, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot,
+                            E_dot, Phi_q_dot, R, GS, r_M, SM, q_GS, J_theta1, A, th_d, th_dd,
+                            V_S, V_M, A_S, A_M, c, W, Rr)
+        for i in range(4):
+            M[i, j] = (Rr[i] - hi[i]) / PROBE
+    for i in range(4):  # symmetric in exact arithmetic: use the mean of both triangles
+        for j in range(i):
+            M[i, j] = M[j, i] = 0.5 * (M[i, j] + M[j, i])
+        s = -hi[i]
+        for k in range(6):
+            s += J_theta1[k, i] * tau[k]
+        qdd[i] = s
+    checks.cholesky(M, Lf)
+    checks.cholesky_solve(Lf, qdd)
+    _generalised_forces(P, C, qd, qdd, bite, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
+                        Phi_q_dot, R, GS, r_M, SM, q_GS, J_theta1, A, th_d, th_dd, V_S, V_M, A_S,
+                        A_M, c, W, Rr)
+    dynamics.hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, hkp)
+    return _check(P, C, opts, flags, th, ratio, GS, SM, q_GS, x6, R, condyles, ujs, J_theta1, G, Lf,
+                  hi, lo, w)
+
+
+@njit(cache=True, error_model="numpy")
+def _generalised_forces(P, C, qd, qdd, bite, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
+                        Phi_q_dot, R, GS, r_M, SM, q_GS, J_theta1, A, th_d, th_dd, V_S, V_M, A_S,
+                        A_M, c, W, out):
+    """``R(q, qd, qdd)`` of Eq. (37) into ``out (4,)`` at the pose in the workspace."""
+    task.ee_rates(qd, qdd, 2, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
+    chains.chain_rates(C, 2, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, th_d, th_dd, V_S, V_M,
+                       A_S, A_M)
+    dynamics.joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, th_dd, A_S, A_M, bite, c, W)
+    dynamics.task_forces(J_theta1, A, c, W, out)
+
+
+@njit(cache=True, error_model="numpy")
+def crank_state(P, C, ws, w33, w44, w63, w64, w66, q, qd, theta, theta_d):
+    """Crank angles and rates ``(6,)`` at the task state ``q, qd``; returns the largest loop
+    residual ``| |S_iM_i| - L_i |`` (m) of the closed-form solution (NaN off the workspace)."""
+    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
+     q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero,
+     M) = _views(ws, w33, w44, w63, w64, w66)
+    task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
+    chains.chain_pose(C, x6[:3], R, A, False, th, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
+    task.ee_rates(qd, qd, 1, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
+    chains.chain_rates(C, 1, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta_d, th_dd, V_S,
+                       V_M, A_S, A_M)
+    worst = 0.0
+    for k in range(6):
+        d = abs(math.sqrt(SM[k, 0] ** 2 + SM[k, 1] ** 2 + SM[k, 2] ** 2) - C[k, L])
+        worst = d if not d <= worst else worst
+    return worst

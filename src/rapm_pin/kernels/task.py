@@ -18,7 +18,8 @@ from .params import P1, P2, TX, TZ
 def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig):
     """Eq. (5): ``Z(q), gamma(q)`` with gradients ``Z_q, gamma_q (4,)`` and, for ``order >= 2``,
     Hessians ``Z_qq, gamma_qq (4, 4)`` (written in place); ``trig (6,)`` receives the cosines and
-    sines of ``alpha, beta, gamma`` (see ``rotation``). Returns ``(Z, gamma)``."""
+    sines of ``alpha, beta, gamma`` (see ``rotation``). Returns ``(Z, gamma)``.
+    """
     p1, p2, tx, tz = P[P1], P[P2], P[TX], P[TZ]
     X, a, b = q[0], q[2], q[3]
     ca, sa, cb, sb = math.cos(a), math.sin(a), math.cos(b), math.sin(b)
@@ -90,7 +91,8 @@ def rotation(trig, R):
 @njit(cache=True, error_model="numpy")
 def angular_velocity(trig, E):
     """``E (3, 3)`` with ``omega = E [alpha_d, beta_d, gamma_d]``: columns ``e_x, Rx e_y,
-    Rx Ry e_z`` (``trig`` of ``angles_trig``)."""
+    Rx Ry e_z`` (``trig`` of ``angles_trig``).
+    """
     ca, sa, cb, sb = trig[0], trig[1], trig[2], trig[3]
     E[0, 0], E[1, 0], E[2, 0] = 1.0, 0.0, 0.0
     E[0, 1], E[1, 1], E[2, 1] = 0.0, ca, sa
@@ -102,7 +104,8 @@ def ee_pose(P, q, hessians, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig):
     """Pose of one sample (Eqs. 5-6) for ``n = len(q)`` coordinates (4: RAPM task, 6: the 6RSS's
     ``x6``): ``x6``, ``R``, ``E``, ``Phi_q = d x6/dq (6, n)`` and ``A = [[E Phi_ang],
     [Phi_pos]]`` (``t_EE = A qd``); with ``hessians`` also ``Z_qq, gamma_qq (4, 4)`` of Eq. (5)
-    for ``ee_rates`` (``trig (6,)`` scratch)."""
+    for ``ee_rates`` (``trig (6,)`` scratch).
+    """
     n = q.shape[0]
     Phi_q[:] = 0.0
     if n == 6:
@@ -127,7 +130,8 @@ def ee_rates(qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_d
              Phi_q_dot):
     """Motion of one sample at the pose of ``ee_pose`` (computed with its Hessians for the RAPM):
     with ``level >= 1`` ``x6_d, t_EE, E_dot, Phi_q_dot`` from ``qd``; with ``level >= 2``
-    ``x6_dd, t_EE_dot`` from ``qdd``."""
+    ``x6_dd, t_EE_dot`` from ``qdd``.
+    """
     n = Phi_q.shape[1]
     if level < 1:
         return
@@ -176,7 +180,8 @@ def ee_rates(qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_d
 def ee_motion(P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
               Phi_q_dot, Z_qq, gamma_qq, trig):
     """``ee_pose`` and ``ee_rates`` of one sample (``level`` 0: pose only; scratch ``Z_qq,
-    gamma_qq (4, 4)``, ``trig (6,)``)."""
+    gamma_qq (4, 4)``, ``trig (6,)``).
+    """
     ee_pose(P, q, level >= 1, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig)
     ee_rates(qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
              Phi_q_dot)
