@@ -173,3 +173,18 @@ def test_cli_distribution(tmp_path, traj):
     r = subprocess.run([rapm, "solve", "--trajectory", p, "--distribution", "bounded", "--torque-limit", "0.01",
                         "--out", tmp_path / "bad"], capture_output=True, text=True)
     assert r.returncode == 2 and "bounded: infeasible at samples" in r.stderr and not (tmp_path / "bad").exists()
+
+
+@pytest.mark.parametrize("strategy", ["min-max", "bounded", "compressive-hkp", "min-hkp-load"])
+def test_exact_solvers_equal_proxqp_and_highs_on_the_reference_chew(mech, traj, strategy):
+    """The compiled enumeration (default) against the library solvers on the whole chew."""
+    tau_scale = 0.9 * np.abs(rp.inverse_dynamics(mech, traj).tau).max()
+    opts = {"min-max": {}, "bounded": {"torque_limit": tau_scale}, "compressive-hkp": {"margin": 0.3},
+            "min-hkp-load": {"torque_limit": tau_scale}}[strategy]
+    sub = traj if strategy != "min-max" else traj.slice(500, 1500)  # HiGHS: ~1 ms a sample
+    exact = rp.inverse_dynamics(mech, sub, distribution=strategy, distribution_options=opts)
+    library = rp.inverse_dynamics(mech, sub, distribution=strategy, distribution_options={**opts, "solver": "library"})
+    changed = np.abs(exact.extras["z"]).max(axis=1) > 0
+    assert changed.sum() >= 10  # the constraints or the objective do move the torques
+    assert np.max(np.abs(exact.tau - library.tau)) <= 1e-9 * np.abs(library.tau).max()
+    assert np.max(np.abs(exact.hkp_force - library.hkp_force)) <= 1e-9 * np.abs(library.hkp_force).max()

@@ -16,8 +16,11 @@ strategy            objective                                   constraints
 ``min-hkp-load``    ``|lambda|^2``                              ``|tau_i| <= limit_i`` (QP)
 ==================  ==========================================  ===============================
 
-QPs are solved with ProxQP (proxsuite, warm-started along the trajectory) and then polished on
-their active set to machine precision; the LP with scipy's HiGHS (about 2 ms per sample). Infeasible samples raise
+With ``solver="exact"`` (the default) every QP and the LP is solved exactly by the compiled
+enumeration of ``kernels.distribution`` (in two dimensions the optimum is at the unconstrained
+minimum, on one constraint or at a vertex; about 0.2-4 us per sample). ``solver="library"``
+keeps the general solvers as the cross-check: ProxQP (proxsuite, warm-started along the
+trajectory, then polished on the active set) and scipy's HiGHS (about 1 ms per sample). Infeasible samples raise
 ``DistributionError`` listing them, or with ``fallback=True`` keep the minimum-norm torques and
 are flagged.
 """
@@ -29,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import RapmError
+from .kernels import batch
 
 STRATEGIES = ("min-norm", "weighted", "min-max", "bounded", "compressive-hkp", "min-hkp-load")
 #: Constraint violation accepted after polishing (N*m or N).
@@ -49,9 +53,12 @@ class Distributed:
 
 
 def null_space_basis(J_theta1: np.ndarray) -> np.ndarray:
-    """``(N, 6, 2)`` orthonormal basis of the null space of ``J_theta1^T`` (from the SVD of ``J``)."""
-    u, _, _ = np.linalg.svd(J_theta1, full_matrices=True)
-    return u[:, :, J_theta1.shape[2]:]
+    """``(N, 6, 2)`` orthonormal basis of the null space of ``J_theta1^T`` (Householder QR of ``J``,
+    kernel ``kernels.distribution.null_space``)."""
+    J = np.ascontiguousarray(J_theta1, dtype=float)
+    N2 = np.empty((J.shape[0], J.shape[1], J.shape[1] - J.shape[2]))
+    batch.null_space_basis(J, N2)
+    return N2
 
 
 def distribute(
@@ -67,10 +74,14 @@ def distribute(
     fallback: bool = False,
     t: np.ndarray | None = None,
     sample_offset: int = 0,
+    solver: str = "exact",
 ) -> Distributed:
-    """Choose ``z`` per sample for ``strategy`` (see the module table)."""
+    """Choose ``z`` per sample for ``strategy`` (see the module table); ``solver`` is ``"exact"``
+    (compiled enumeration) or ``"library"`` (ProxQP / HiGHS)."""
     if strategy not in STRATEGIES:
         raise ValueError(f"unknown distribution {strategy!r}; choose one of {', '.join(STRATEGIES)}")
+    if solver not in ("exact", "library"):
+        raise ValueError(f"unknown solver {solver!r}; choose exact or library")
     N = tau_min.shape[0]
     z = np.zeros((N, 2))
     infeasible = np.zeros(N, dtype=bool)
@@ -80,7 +91,7 @@ def distribute(
         b = np.swapaxes(N2, 1, 2) @ (W @ tau_min[..., None])
         z = -np.linalg.solve(A, b)[..., 0]
     elif strategy == "min-max":
-        z, infeasible = _min_max(tau_min, N2)
+        z, infeasible = _min_max(tau_min, N2) if solver == "library" else _min_max_exact(tau_min, N2)
     elif strategy != "min-norm":
         lim = _limits(torque_limit, strategy) if strategy in ("bounded", "min-hkp-load") else None
         if strategy == "compressive-hkp":
@@ -96,7 +107,7 @@ def distribute(
             else:  # min |lambda|^2
                 H = np.swapaxes(Lam, 1, 2) @ Lam
                 g = (np.swapaxes(Lam, 1, 2) @ hkp_min[..., None])[..., 0]
-        z, infeasible = solve_qps(H, g, C, upper)
+        z, infeasible = solve_qps(H, g, C, upper) if solver == "library" else solve_qps_exact(H, g, C, upper)
     if np.any(infeasible):
         idx = np.nonzero(infeasible)[0]
         where = ", ".join(f"{i + sample_offset}" + (f" (t = {t[i]:.4g} s)" if t is not None else "") for i in idx[:10])
@@ -131,6 +142,25 @@ def _limits(torque_limit, strategy: str) -> np.ndarray:
     if not np.all(lim > 0):
         raise ValueError(f"torque limits must be positive, got {lim.tolist()}")
     return lim
+
+
+def solve_qps_exact(H: np.ndarray, g: np.ndarray, C: np.ndarray, upper: np.ndarray):
+    """``min 1/2 z^T H z + g^T z  s.t.  C z <= upper`` for every sample (``z`` in R^2), exactly
+    (kernel ``kernels.distribution.qp2``). Returns ``z (N, 2)`` and the infeasible flags."""
+    N = H.shape[0]
+    z, infeasible = np.zeros((N, 2)), np.zeros(N, dtype=bool)
+    batch.qp2(*(np.ascontiguousarray(a, dtype=float) for a in (H, g, C, upper)), z, infeasible)
+    z[infeasible] = 0.0
+    return z, infeasible
+
+
+def _min_max_exact(tau_min: np.ndarray, N2: np.ndarray):
+    """``min t  s.t.  -t <= tau_min + N2 z <= t`` per sample, exactly (kernel
+    ``kernels.distribution.min_max``)."""
+    N = tau_min.shape[0]
+    z, infeasible = np.zeros((N, 2)), np.zeros(N, dtype=bool)
+    batch.min_max(np.ascontiguousarray(tau_min, dtype=float), np.ascontiguousarray(N2, dtype=float), z, infeasible)
+    return z, infeasible
 
 
 def solve_qps(H: np.ndarray, g: np.ndarray, C: np.ndarray, upper: np.ndarray, *, eps: float = 1e-11):

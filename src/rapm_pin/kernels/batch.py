@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from . import chains, checks, dynamics, fk, task
+from . import chains, checks, distribution, dynamics, fk, task
 
 
 @njit(cache=True, error_model="numpy")
@@ -148,3 +148,27 @@ def ujoint_sines(C, theta, SM, out):
     for i in range(theta.shape[0]):
         for k in range(6):
             out[i, k] = checks.ujoint_sine(C, k, theta[i, k], SM[i])
+
+
+@njit(cache=True, error_model="numpy")
+def null_space_basis(J, N2):
+    """``distribution.null_space`` of every sample: ``N2 (N, m, m - n)``."""
+    m, n = J.shape[1], J.shape[2]
+    Q, A, v = np.empty((m, m)), np.empty((m, n)), np.empty(m)
+    for i in range(J.shape[0]):
+        distribution.null_space(J[i], Q, A, v)
+        N2[i] = Q[:, n:]
+
+
+@njit(cache=True, error_model="numpy")
+def qp2(H, g, C, u, z, infeasible):
+    """``distribution.qp2`` of every sample."""
+    for i in range(H.shape[0]):
+        infeasible[i] = not distribution.qp2(H[i], g[i], C[i], u[i], z[i])
+
+
+@njit(cache=True, error_model="numpy")
+def min_max(tau_min, N2, z, infeasible):
+    """``distribution.min_max`` of every sample."""
+    for i in range(tau_min.shape[0]):
+        infeasible[i] = not distribution.min_max(tau_min[i], N2[i], z[i]) < np.inf

@@ -1,0 +1,194 @@
+"""Torque distribution kernels on the 2-D null space: ``tau = tau_min + N2 z``, ``lambda =
+lambda_min + Lam z`` (see ``rapm_pin.distribution``), solved exactly by enumeration.
+
+In two dimensions a convex QP with linear constraints has its minimiser at the unconstrained
+minimum, on one constraint line or at the intersection of two; a 2-variable min-max (an LP in
+``(z, t)``) at a vertex where three of the twelve signed torques are equal. Each candidate is a
+tiny linear solve and the feasible one with the best objective is exact (no iterations, no
+tolerance other than the feasibility test). ProxQP/HiGHS stay as the cross-check in the tests.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .checks import cholesky
+
+#: feasibility tolerance of a candidate, relative to the constraint scale
+CANDIDATE_TOL = 1e-12
+
+
+@njit(cache=True, error_model="numpy")
+def null_space(J, Q, A, v):
+    """``Q (m, m)``: the orthogonal factor of a Householder QR of ``J (m, n)``; its last ``m - n``
+    columns are an orthonormal basis of the null space of ``J^T`` (``A (m, n)``, ``v (m,)``
+    scratch)."""
+    m, n = J.shape
+    for i in range(m):
+        for j in range(m):
+            Q[i, j] = 1.0 if i == j else 0.0
+    A[:, :] = J
+    for k in range(n):
+        s = 0.0
+        for i in range(k, m):
+            s += A[i, k] * A[i, k]
+        alpha = -math.sqrt(s) if A[k, k] >= 0 else math.sqrt(s)
+        for i in range(m):
+            v[i] = 0.0
+        for i in range(k, m):
+            v[i] = A[i, k]
+        v[k] -= alpha
+        vn = 0.0
+        for i in range(k, m):
+            vn += v[i] * v[i]
+        if vn == 0.0:
+            continue
+        for j in range(k, n):  # A <- (I - 2 v v^T / v^T v) A
+            d = 0.0
+            for i in range(k, m):
+                d += v[i] * A[i, j]
+            f = 2.0 * d / vn
+            for i in range(k, m):
+                A[i, j] -= f * v[i]
+        for r in range(m):  # Q <- Q (I - 2 v v^T / v^T v)
+            d = 0.0
+            for i in range(k, m):
+                d += Q[r, i] * v[i]
+            f = 2.0 * d / vn
+            for i in range(k, m):
+                Q[r, i] -= f * v[i]
+
+
+@njit(cache=True, error_model="numpy")
+def qp2(H, g, C, u, z):
+    """``min 1/2 z^T H z + g^T z  s.t.  C z <= u`` for ``z (2,)`` and ``C (m, 2)``, exactly:
+    with ``H = L L^T`` and ``y = L^T z`` it is the projection of ``y0 = -L^-1 g`` onto a polygon,
+    attained at ``y0``, on one edge line or at a vertex. Returns False when infeasible."""
+    m = C.shape[0]
+    Lh = np.empty((2, 2))
+    cholesky(H, Lh)
+    # y0 = -L^-1 g ; constraints in y: (C L^-T) y <= u
+    y00 = -g[0] / Lh[0, 0]
+    y01 = -(g[1] + Lh[1, 0] * y00) / Lh[1, 1]
+    D = np.empty((m, 2))
+    scale = 1.0
+    for i in range(m):
+        d0 = C[i, 0] / Lh[0, 0]  # row of C L^-T: L d^T = c^T
+        d1 = (C[i, 1] - Lh[1, 0] * d0) / Lh[1, 1]
+        D[i, 0], D[i, 1] = d0, d1
+        scale = max(scale, abs(u[i]))
+    tol = CANDIDATE_TOL * scale
+    best = np.inf
+    b0 = b1 = 0.0
+    # the candidates: y0, its projections on each line, the vertices of each pair of lines
+    for i in range(-1, m):
+        for j in range(i, m):
+            if i < 0:
+                c0, c1 = y00, y01
+                if j >= 0:
+                    nn = D[j, 0] ** 2 + D[j, 1] ** 2
+                    if nn == 0.0:
+                        continue
+                    t = (D[j, 0] * y00 + D[j, 1] * y01 - u[j]) / nn
+                    c0, c1 = y00 - t * D[j, 0], y01 - t * D[j, 1]
+            else:
+                if j == i:
+                    continue
+                det = D[i, 0] * D[j, 1] - D[i, 1] * D[j, 0]
+                if det == 0.0:
+                    continue
+                c0 = (u[i] * D[j, 1] - D[i, 1] * u[j]) / det
+                c1 = (D[i, 0] * u[j] - u[i] * D[j, 0]) / det
+            dist = (c0 - y00) ** 2 + (c1 - y01) ** 2
+            if dist >= best:
+                continue
+            ok = True
+            for k in range(m):
+                if D[k, 0] * c0 + D[k, 1] * c1 - u[k] > tol:
+                    ok = False
+                    break
+            if ok:
+                best, b0, b1 = dist, c0, c1
+            if i < 0 and j < 0 and ok:
+                break
+    if best == np.inf:
+        return False
+    # z = L^-T y
+    z[1] = b1 / Lh[1, 1]
+    z[0] = (b0 - Lh[1, 0] * z[1]) / Lh[0, 0]
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def min_max(tau_min, N2, z):
+    """``min_z max_i |tau_min + N2 z|_i`` exactly: the vertex of the LP in ``(z, t)`` where three
+    signed torques equal ``t`` with every other one below. Returns the optimal ``t``."""
+    m = tau_min.shape[0]
+    best = np.inf
+    scale = 0.0
+    for i in range(m):
+        scale = max(scale, abs(tau_min[i]))
+    tol = CANDIDATE_TOL * max(scale, 1e-300)
+    M = np.empty((3, 3))
+    rhs = np.empty(3)
+    for a in range(2 * m):
+        for b in range(a + 1, 2 * m):
+            for c in range(b + 1, 2 * m):
+                # s_k (tau_k + n_k . z) = t for the three picked signed rows
+                idx = (a, b, c)
+                for r in range(3):
+                    k = idx[r] % m
+                    s = 1.0 if idx[r] < m else -1.0
+                    M[r, 0], M[r, 1], M[r, 2] = s * N2[k, 0], s * N2[k, 1], -1.0
+                    rhs[r] = -s * tau_min[k]
+                det = (M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
+                       - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+                       + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]))
+                if abs(det) < 1e-14:
+                    continue
+                z0 = (rhs[0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
+                      - M[0, 1] * (rhs[1] * M[2, 2] - M[1, 2] * rhs[2])
+                      + M[0, 2] * (rhs[1] * M[2, 1] - M[1, 1] * rhs[2])) / det
+                z1 = (M[0, 0] * (rhs[1] * M[2, 2] - M[1, 2] * rhs[2])
+                      - rhs[0] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+                      + M[0, 2] * (M[1, 0] * rhs[2] - rhs[1] * M[2, 0])) / det
+                t = (M[0, 0] * (M[1, 1] * rhs[2] - rhs[1] * M[2, 1])
+                     - M[0, 1] * (M[1, 0] * rhs[2] - rhs[1] * M[2, 0])
+                     + rhs[0] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0])) / det
+                if t >= best:
+                    continue
+                ok = True
+                for k in range(m):
+                    if abs(tau_min[k] + N2[k, 0] * z0 + N2[k, 1] * z1) > t + tol:
+                        ok = False
+                        break
+                if ok:
+                    best = t
+                    z[0], z[1] = z0, z1
+    return best
+
+
+@njit(cache=True, error_model="numpy")
+def hkp_sensitivity(B, J_EE, q_GS, N2, Lam):
+    """``Lam (2, 2)``: change of the HKP forces per unit ``z`` from ``W_hkp lambda = W - J_EE^T
+    diag(1/q_GS) (tau - c)`` (least squares in ``B = W_hkp (6, 2)``)."""
+    a00 = a01 = a11 = 0.0
+    for i in range(6):
+        a00 += B[i, 0] * B[i, 0]
+        a01 += B[i, 0] * B[i, 1]
+        a11 += B[i, 1] * B[i, 1]
+    det = a00 * a11 - a01 * a01
+    for col in range(2):
+        b0 = b1 = 0.0
+        for i in range(6):
+            r = 0.0
+            for k in range(6):
+                r -= J_EE[k, i] * N2[k, col] / q_GS[k]
+            b0 += B[i, 0] * r
+            b1 += B[i, 1] * r
+        Lam[0, col] = (a11 * b0 - a01 * b1) / det
+        Lam[1, col] = (a00 * b1 - a01 * b0) / det
+
