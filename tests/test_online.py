@@ -90,3 +90,29 @@ def test_forward_kinematics_alone(mech, traj, chew):
     np.testing.assert_allclose(q, traj.q[11], rtol=0, atol=1e-13)
     np.testing.assert_array_equal(online.q[0], traj.q[10])
     assert online.forward_kinematics(np.full(6, 2.5), q) == Status.FK_NOT_CONVERGED
+
+
+@pytest.mark.parametrize("strategy,opts", [("bounded", {"torque_limit": 0.31}), ("compressive-hkp", {"margin": 0.3}),
+                                           ("min-max", {}), ("min-hkp-load", {"torque_limit": 0.45})])
+def test_online_distribution_equals_the_batch_library_solvers(mech, traj, strategy, opts):
+    """Chosen at construction, solved exactly in the compiled call; ProxQP / HiGHS in the batch."""
+    sub = traj.slice(560, 860)  # the first bite (the largest torques and HKP loads)
+    batch = rp.inverse_dynamics(mech, sub, distribution=strategy, distribution_options={**opts, "solver": "library"})
+    online = OnlineInverseDynamics(mech, sub.q[0], distribution=strategy, distribution_options=opts)
+    assert np.abs(batch.extras["z"]).max() > 0
+    for n in range(sub.n_samples):
+        r = online(batch.theta[n], batch.theta_d[n], batch.theta_dd[n], sub.bite_force[n])
+        np.testing.assert_allclose(r.tau, batch.tau[n], rtol=0, atol=1e-9 * np.abs(batch.tau).max())
+        np.testing.assert_allclose(r.hkp_force, batch.hkp_force[n], rtol=0, atol=1e-9 * np.abs(batch.hkp_force).max())
+
+
+def test_infeasible_online_distribution(mech, traj, chew):
+    online = OnlineInverseDynamics(mech, traj.q[700], distribution="bounded", distribution_options={"torque_limit": 0.05})
+    tau, hkp = np.empty(6), np.empty(2)
+    args = (chew.theta[700], chew.theta_d[700], chew.theta_dd[700], traj.bite_force[700])
+    assert online.compute(*args, tau, hkp) == Status.INFEASIBLE_DISTRIBUTION
+    with pytest.raises(rp.RapmError, match=r"^bounded: infeasible at samples 0 \(fallback=True"):
+        online(*args)
+    kept = OnlineInverseDynamics(mech, traj.q[700], distribution="bounded",
+                                 distribution_options={"torque_limit": 0.05, "fallback": True})
+    np.testing.assert_allclose(kept(*args).tau, chew.tau[700], rtol=0, atol=1e-10 * np.abs(chew.tau).max())

@@ -83,6 +83,16 @@ def distribute(
     if solver not in ("exact", "library"):
         raise ValueError(f"unknown solver {solver!r}; choose exact or library")
     N = tau_min.shape[0]
+    if solver == "exact":
+        lim = _limits(torque_limit, strategy) if strategy in ("bounded", "min-hkp-load") else np.zeros(6)
+        W = _weight_matrix(weights) if strategy == "weighted" else np.eye(6)
+        tau, hkp = np.array(tau_min, dtype=float), np.array(hkp_min, dtype=float)
+        z, infeasible = np.zeros((N, 2)), np.zeros(N, dtype=bool)
+        batch.distribute(STRATEGIES.index(strategy), np.ascontiguousarray(lim, dtype=float), float(margin), W, tau,
+                         hkp, np.ascontiguousarray(N2, dtype=float), np.ascontiguousarray(Lam, dtype=float), z,
+                         infeasible)
+        _check_feasible(strategy, infeasible, fallback, t, sample_offset)
+        return Distributed(tau, hkp, z, infeasible, strategy)
     z = np.zeros((N, 2))
     infeasible = np.zeros(N, dtype=bool)
     if strategy == "weighted":
@@ -91,7 +101,7 @@ def distribute(
         b = np.swapaxes(N2, 1, 2) @ (W @ tau_min[..., None])
         z = -np.linalg.solve(A, b)[..., 0]
     elif strategy == "min-max":
-        z, infeasible = _min_max(tau_min, N2) if solver == "library" else _min_max_exact(tau_min, N2)
+        z, infeasible = _min_max(tau_min, N2)
     elif strategy != "min-norm":
         lim = _limits(torque_limit, strategy) if strategy in ("bounded", "min-hkp-load") else None
         if strategy == "compressive-hkp":
@@ -107,20 +117,23 @@ def distribute(
             else:  # min |lambda|^2
                 H = np.swapaxes(Lam, 1, 2) @ Lam
                 g = (np.swapaxes(Lam, 1, 2) @ hkp_min[..., None])[..., 0]
-        z, infeasible = solve_qps(H, g, C, upper) if solver == "library" else solve_qps_exact(H, g, C, upper)
-    if np.any(infeasible):
-        idx = np.nonzero(infeasible)[0]
-        where = ", ".join(f"{i + sample_offset}" + (f" (t = {t[i]:.4g} s)" if t is not None else "") for i in idx[:10])
-        more = " ..." if idx.size > 10 else ""
-        if not fallback:
-            raise DistributionError(
-                f"{strategy}: infeasible at samples {where}{more} (fallback=True / --fallback keeps "
-                f"the minimum-norm torques there and flags the samples)"
-            )
-        z[infeasible] = 0.0
+        z, infeasible = solve_qps(H, g, C, upper)
+    _check_feasible(strategy, infeasible, fallback, t, sample_offset)
+    z[infeasible] = 0.0
     tau = tau_min + (N2 @ z[..., None])[..., 0]
     hkp = hkp_min + (Lam @ z[..., None])[..., 0]
     return Distributed(tau, hkp, z, infeasible, strategy)
+
+
+def _check_feasible(strategy, infeasible, fallback, t, sample_offset):
+    if np.any(infeasible) and not fallback:
+        idx = np.nonzero(infeasible)[0]
+        where = ", ".join(f"{i + sample_offset}" + (f" (t = {t[i]:.4g} s)" if t is not None else "") for i in idx[:10])
+        more = " ..." if idx.size > 10 else ""
+        raise DistributionError(
+            f"{strategy}: infeasible at samples {where}{more} (fallback=True / --fallback keeps "
+            f"the minimum-norm torques there and flags the samples)"
+        )
 
 
 def _weight_matrix(weights) -> np.ndarray:
@@ -142,25 +155,6 @@ def _limits(torque_limit, strategy: str) -> np.ndarray:
     if not np.all(lim > 0):
         raise ValueError(f"torque limits must be positive, got {lim.tolist()}")
     return lim
-
-
-def solve_qps_exact(H: np.ndarray, g: np.ndarray, C: np.ndarray, upper: np.ndarray):
-    """``min 1/2 z^T H z + g^T z  s.t.  C z <= upper`` for every sample (``z`` in R^2), exactly
-    (kernel ``kernels.distribution.qp2``). Returns ``z (N, 2)`` and the infeasible flags."""
-    N = H.shape[0]
-    z, infeasible = np.zeros((N, 2)), np.zeros(N, dtype=bool)
-    batch.qp2(*(np.ascontiguousarray(a, dtype=float) for a in (H, g, C, upper)), z, infeasible)
-    z[infeasible] = 0.0
-    return z, infeasible
-
-
-def _min_max_exact(tau_min: np.ndarray, N2: np.ndarray):
-    """``min t  s.t.  -t <= tau_min + N2 z <= t`` per sample, exactly (kernel
-    ``kernels.distribution.min_max``)."""
-    N = tau_min.shape[0]
-    z, infeasible = np.zeros((N, 2)), np.zeros(N, dtype=bool)
-    batch.min_max(np.ascontiguousarray(tau_min, dtype=float), np.ascontiguousarray(N2, dtype=float), z, infeasible)
-    return z, infeasible
 
 
 def solve_qps(H: np.ndarray, g: np.ndarray, C: np.ndarray, upper: np.ndarray, *, eps: float = 1e-11):

@@ -50,6 +50,8 @@ class Status(IntEnum):
     FK_NOT_CONVERGED = kernel.FK_NOT_CONVERGED
     #: a torque or HKP force beyond ``SANITY_FACTOR`` times the static scale (``rapm_pin.sanity``)
     BEYOND_SANITY_BOUND = kernel.BEYOND_SANITY_BOUND
+    #: the distribution chosen at construction has no solution at this state
+    INFEASIBLE_DISTRIBUTION = kernel.INFEASIBLE_DISTRIBUTION
 
 
 @dataclass(frozen=True)
@@ -75,12 +77,19 @@ class OnlineInverseDynamics:
             ``kinematics.forward_kinematics``).
         cond_limit: ``cond(J_theta1)`` at or above this is ``NEAR_SINGULAR``.
         sanity_factor: multiple of the static scale beyond which a result is absurd.
+        distribution: a strategy of ``rapm_pin.distribution`` (default the paper's minimum norm),
+            solved exactly in the compiled call.
+        distribution_options: its options (``torque_limit``, ``margin``, ``weights``; ``fallback``
+            keeps the minimum-norm torques where it is infeasible, as in the batch path).
         warmup: compile (or load from cache) the kernels now.
     """
 
     def __init__(self, mech: Mechanism, q0=None, *, step_tol: float = 1e-9, max_iter: int = 30,
                  residual_limit: float = K.FK_RESIDUAL_LIMIT, cond_limit: float = K.COND_LIMIT,
-                 sanity_factor: float = SANITY_FACTOR, warmup: bool = True):
+                 sanity_factor: float = SANITY_FACTOR, distribution: str = "min-norm",
+                 distribution_options: dict | None = None, warmup: bool = True):
+        from . import distribution as dist
+
         self.mech = mech
         self._packed = pack(mech)
         self._opts = np.zeros(kernel.N_OPT)
@@ -92,6 +101,19 @@ class OnlineInverseDynamics:
         self.residual_limit = residual_limit
         self.sanity_factor = sanity_factor
         self._work = kernel.new_workspace()
+        if distribution not in dist.STRATEGIES:
+            raise ValueError(f"unknown distribution {distribution!r}; choose one of {', '.join(dist.STRATEGIES)}")
+        opts = dict(distribution_options or {})
+        unknown = set(opts) - {"torque_limit", "margin", "weights", "fallback"}
+        if unknown:
+            raise ValueError(f"unknown distribution options {sorted(unknown)} for the online call")
+        self.distribution = distribution
+        self._opts[kernel.OPT_STRATEGY] = dist.STRATEGIES.index(distribution)
+        self._opts[kernel.OPT_MARGIN] = float(opts.get("margin", 0.0))
+        self._opts[kernel.OPT_FALLBACK] = float(bool(opts.get("fallback", False)))
+        if distribution in ("bounded", "min-hkp-load"):
+            self._opts[kernel.OPT_LIMIT:kernel.OPT_LIMIT + 6] = dist._limits(opts.get("torque_limit"), distribution)
+        self._work[6][2] = dist._weight_matrix(opts.get("weights"))
         self._flags = np.zeros(6, dtype=np.int64)
         self._state = np.zeros((3, 4))
         self._tau = np.zeros(6)
@@ -145,6 +167,7 @@ class OnlineInverseDynamics:
         Raises:
             WorkspaceError: the state is outside the workspace (the message of the batch path),
                 the forward kinematics failed, or the result is beyond the sanity bound.
+            DistributionError: the distribution has no solution at this state.
         """
         th = np.ascontiguousarray(theta, dtype=float).reshape(6)
         thd = np.ascontiguousarray(theta_d, dtype=float).reshape(6)
@@ -170,6 +193,10 @@ class OnlineInverseDynamics:
 
     def _raise(self, status: Status, theta, f, q_prev, tau, hkp):
         """Raise the batch path's error for a bad status (the batch code names the chain)."""
+        if status == Status.INFEASIBLE_DISTRIBUTION:
+            from .distribution import _check_feasible
+
+            _check_feasible(self.distribution, np.array([True]), False, None, 0)
         if status == Status.FK_NOT_CONVERGED:
             K.forward_kinematics(self.mech, theta, q0=q_prev, step_tol=self._opts[kernel.OPT_STEP_TOL],
                                  max_iter=int(self._opts[kernel.OPT_MAX_ITER]), residual_limit=self.residual_limit)

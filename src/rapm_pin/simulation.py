@@ -180,7 +180,8 @@ class ComputedTorque:
     def __post_init__(self):
         from .online import OnlineInverseDynamics
 
-        self.online = OnlineInverseDynamics(self.mech)
+        self.online = OnlineInverseDynamics(self.mech, distribution=self.distribution,
+                                            distribution_options=self.distribution_options)
 
     def __call__(self, th, thd, th_ref, thd_ref, thdd_ref, f) -> np.ndarray:
         cmd = thdd_ref + self.kd * (thd_ref - thd) + self.kp * (th_ref - th)
@@ -188,15 +189,7 @@ class ComputedTorque:
         # predicted with the commanded acceleration), so the hold applies the mean torque
         h = 0.5 * self.hold
         th, thd = th + h * thd + 0.5 * h * h * cmd, thd + h * cmd
-        if self.distribution == "min-norm":
-            return self.online(th, thd, cmd, f).tau
-        from .solve import inverse_dynamics
-        from .trajectory import Trajectory
-
-        q, qd, qdd = self.online.task_state(th, thd, cmd)
-        tr = Trajectory(t=np.zeros(1), q=q, qd=qd, qdd=qdd, bite_force=np.asarray(f, float)[None], check_units=False)
-        return inverse_dynamics(self.mech, tr, distribution=self.distribution,
-                                distribution_options=self.distribution_options).tau[0]
+        return self.online(th, thd, cmd, f).tau
 
 
 @dataclass

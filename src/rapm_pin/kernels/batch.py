@@ -161,14 +161,11 @@ def null_space_basis(J, N2):
 
 
 @njit(cache=True, error_model="numpy")
-def qp2(H, g, C, u, z, infeasible):
-    """``distribution.qp2`` of every sample."""
-    for i in range(H.shape[0]):
-        infeasible[i] = not distribution.qp2(H[i], g[i], C[i], u[i], z[i])
-
-
-@njit(cache=True, error_model="numpy")
-def min_max(tau_min, N2, z, infeasible):
-    """``distribution.min_max`` of every sample."""
-    for i in range(tau_min.shape[0]):
-        infeasible[i] = not distribution.min_max(tau_min[i], N2[i], z[i]) < np.inf
+def distribute(strategy, limit, margin, W, tau, hkp, N2, Lam, z, infeasible):
+    """``distribution.distribute`` of every sample (``tau (N, 6)``, ``hkp (N, 2)`` in place)."""
+    H, Lh, M3 = np.empty((2, 2)), np.empty((2, 2)), np.empty((3, 3))
+    g, u, rhs = np.empty(2), np.empty(12), np.empty(3)
+    C, D = np.empty((12, 2)), np.empty((12, 2))
+    for i in range(tau.shape[0]):
+        infeasible[i] = not distribution.distribute(strategy, limit, margin, W, tau[i], hkp[i], N2[i],
+                                                    Lam[i], z[i], H, g, C, u, Lh, D, M3, rhs)

@@ -63,17 +63,16 @@ def null_space(J, Q, A, v):
 
 
 @njit(cache=True, error_model="numpy")
-def qp2(H, g, C, u, z):
+def qp2(H, g, C, u, z, Lh, D):
     """``min 1/2 z^T H z + g^T z  s.t.  C z <= u`` for ``z (2,)`` and ``C (m, 2)``, exactly:
     with ``H = L L^T`` and ``y = L^T z`` it is the projection of ``y0 = -L^-1 g`` onto a polygon,
-    attained at ``y0``, on one edge line or at a vertex. Returns False when infeasible."""
+    attained at ``y0``, on one edge line or at a vertex (``Lh (2, 2)``, ``D (m, 2)`` scratch).
+    Returns False when infeasible."""
     m = C.shape[0]
-    Lh = np.empty((2, 2))
     cholesky(H, Lh)
     # y0 = -L^-1 g ; constraints in y: (C L^-T) y <= u
     y00 = -g[0] / Lh[0, 0]
     y01 = -(g[1] + Lh[1, 0] * y00) / Lh[1, 1]
-    D = np.empty((m, 2))
     scale = 1.0
     for i in range(m):
         d0 = C[i, 0] / Lh[0, 0]  # row of C L^-T: L d^T = c^T
@@ -123,17 +122,16 @@ def qp2(H, g, C, u, z):
 
 
 @njit(cache=True, error_model="numpy")
-def min_max(tau_min, N2, z):
+def min_max(tau_min, N2, z, M, rhs):
     """``min_z max_i |tau_min + N2 z|_i`` exactly: the vertex of the LP in ``(z, t)`` where three
-    signed torques equal ``t`` with every other one below. Returns the optimal ``t``."""
+    signed torques equal ``t`` with every other one below (``M (3, 3)``, ``rhs (3,)`` scratch).
+    Returns the optimal ``t`` (inf when there is none)."""
     m = tau_min.shape[0]
     best = np.inf
     scale = 0.0
     for i in range(m):
         scale = max(scale, abs(tau_min[i]))
     tol = CANDIDATE_TOL * max(scale, 1e-300)
-    M = np.empty((3, 3))
-    rhs = np.empty(3)
     for a in range(2 * m):
         for b in range(a + 1, 2 * m):
             for c in range(b + 1, 2 * m):
@@ -192,3 +190,73 @@ def hkp_sensitivity(B, J_EE, q_GS, N2, Lam):
         Lam[0, col] = (a11 * b0 - a01 * b1) / det
         Lam[1, col] = (a00 * b1 - a01 * b0) / det
 
+
+
+# strategies (the order of rapm_pin.distribution.STRATEGIES)
+MIN_NORM, WEIGHTED, MIN_MAX, BOUNDED, COMPRESSIVE_HKP, MIN_HKP_LOAD = 0, 1, 2, 3, 4, 5
+
+
+@njit(cache=True, error_model="numpy")
+def distribute(strategy, limit, margin, W, tau, hkp, N2, Lam, z, H, g, C, u, Lh, D, M3, rhs):
+    """Move ``tau (6,)`` and ``hkp (2,)`` (minimum norm on entry) along the null space,
+    ``tau += N2 z``, ``hkp += Lam z``, for ``strategy`` (see ``rapm_pin.distribution``):
+    weighted (``W (6, 6)``), min-max, bounded (``|tau_i| <= limit_i``), compressive-hkp
+    (``hkp >= margin``), min-hkp-load (``|tau_i| <= limit_i``). ``z (2,)`` receives the
+    coordinates; the rest is scratch (``C``, ``D (12, 2)``, ``u (12,)``). Returns False when
+    infeasible (``tau``, ``hkp`` then unchanged)."""
+    z[0] = z[1] = 0.0
+    if strategy == MIN_NORM:
+        return True
+    ok = True
+    if strategy == MIN_MAX:
+        ok = min_max(tau, N2, z, M3, rhs) < np.inf
+    else:
+        # objective: |tau|^2 (bounded, compressive-hkp), tau^T W tau (weighted), |hkp|^2
+        for a in range(2):
+            for b in range(2):
+                s = 0.0
+                for k in range(6):
+                    if strategy == WEIGHTED:
+                        for j in range(6):
+                            s += N2[k, a] * W[k, j] * N2[j, b]
+                    elif strategy == MIN_HKP_LOAD:
+                        if k < 2:
+                            s += Lam[k, a] * Lam[k, b]
+                    else:
+                        s += N2[k, a] * N2[k, b]
+                H[a, b] = s
+            s = 0.0
+            for k in range(6):
+                if strategy == WEIGHTED:
+                    for j in range(6):
+                        s += N2[k, a] * W[k, j] * tau[j]
+                elif strategy == MIN_HKP_LOAD:
+                    if k < 2:
+                        s += Lam[k, a] * hkp[k]
+                else:
+                    s += N2[k, a] * tau[k]
+            g[a] = s
+        if strategy == WEIGHTED:
+            det = H[0, 0] * H[1, 1] - H[0, 1] * H[1, 0]
+            z[0] = -(H[1, 1] * g[0] - H[0, 1] * g[1]) / det
+            z[1] = -(H[0, 0] * g[1] - H[1, 0] * g[0]) / det
+        elif strategy == COMPRESSIVE_HKP:  # hkp + Lam z >= margin
+            for k in range(2):
+                C[k, 0], C[k, 1] = -Lam[k, 0], -Lam[k, 1]
+                u[k] = hkp[k] - margin
+            ok = qp2(H, g, C[:2], u[:2], z, Lh, D[:2])
+        else:  # |tau + N2 z| <= limit
+            for k in range(6):
+                C[k, 0], C[k, 1] = N2[k, 0], N2[k, 1]
+                C[6 + k, 0], C[6 + k, 1] = -N2[k, 0], -N2[k, 1]
+                u[k] = limit[k] - tau[k]
+                u[6 + k] = limit[k] + tau[k]
+            ok = qp2(H, g, C, u, z, Lh, D)
+    if not ok:
+        z[0] = z[1] = 0.0
+        return False
+    for k in range(6):
+        tau[k] += N2[k, 0] * z[0] + N2[k, 1] * z[1]
+    for k in range(2):
+        hkp[k] += Lam[k, 0] * z[0] + Lam[k, 1] * z[1]
+    return True

@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from . import chains, checks, dynamics, fk, task
+from . import chains, checks, distribution, dynamics, fk, task
 from .params import CRANK_RADIUS_MAX, WEIGHT, L
 
 # status codes (documented in rapm_pin.online.Status)
@@ -27,14 +27,17 @@ UJOINT_LOCK = 4
 NEAR_SINGULAR = 5
 FK_NOT_CONVERGED = 6
 BEYOND_SANITY_BOUND = 7
+INFEASIBLE_DISTRIBUTION = 8
 
 # options vector
 OPT_STEP_TOL, OPT_MAX_ITER, OPT_RESIDUAL_LIMIT, OPT_COND_LIMIT, OPT_SANITY_FACTOR = 0, 1, 2, 3, 4
-N_OPT = 5
+OPT_STRATEGY, OPT_MARGIN, OPT_LIMIT = 5, 6, 7  # distribution (kernels.distribution); limits: 6
+OPT_FALLBACK = 13  # nonzero: an infeasible distribution keeps the minimum-norm torques
+N_OPT = 14
 
 
 @njit(cache=True, error_model="numpy")
-def _views(ws, w33, w44, w63, w64, w66):
+def _views(ws, w22, w33, w44, w63, w64, w66, wd):
     """The intermediates of one call as views of the workspace (slices only: no reshape, which
     would cost ~60 ns a view). ``condyles (2, 3)`` and ``B (6, 2)`` use the leading part of a
     ``(6, 3)`` and a ``(6, 4)`` slot.
@@ -62,6 +65,11 @@ def _views(ws, w33, w44, w63, w64, w66):
     W = ws[110:116]
     Rr = ws[116:120]
     zero = ws[120:124]
+    v6 = ws[124:130]
+    g2 = ws[130:132]
+    u12 = ws[132:144]
+    z2 = ws[144:146]
+    rhs3 = ws[146:149]
     R = w33[0]
     E = w33[1]
     E_dot = w33[2]
@@ -84,24 +92,31 @@ def _views(ws, w33, w44, w63, w64, w66):
     J = w64[4]
     B = w64[5]
     M = w44[4]
+    M3 = w33[3]
+    A_scratch = w64[6]
+    Q = w66[1]
+    W_weights = w66[2]
+    H22, Lh, Lam = w22[0], w22[1], w22[2]
+    C_d, D_d, N2 = wd[0], wd[1], wd[2]
     J_EE = w66[0]
     return (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig,
             th, ratio, q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1,
-            G, Lf, hi, lo, w, ujs, condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M)
+            G, Lf, hi, lo, w, ujs, condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3, A_scratch, Q, W_weights, H22, Lh, Lam, C_d, D_d, N2, v6, g2, u12,
+            z2, rhs3)
 
 
 #: floats of the 1-D workspace
-WORK_SIZE = 124
+WORK_SIZE = 149
 
 
 def new_workspace():
-    """``(ws, w33, w44, w63, w64, w66)``: the preallocated workspace of the kernels below."""
-    return (np.zeros(WORK_SIZE), np.zeros((3, 3, 3)), np.zeros((5, 4, 4)), np.zeros((8, 6, 3)),
-            np.zeros((6, 6, 4)), np.zeros((1, 6, 6)))
+    """``(ws, w22, w33, w44, w63, w64, w66, wd)``: the preallocated workspace of the kernels below."""
+    return (np.zeros(WORK_SIZE), np.zeros((3, 2, 2)), np.zeros((4, 3, 3)), np.zeros((5, 4, 4)),
+            np.zeros((8, 6, 3)), np.zeros((7, 6, 4)), np.zeros((3, 6, 6)), np.zeros((3, 12, 2)))
 
 
 @njit(cache=True, error_model="numpy")
-def inverse_dynamics(P, C, opts, ws, w33, w44, w63, w64, w66, flags, theta, theta_d, theta_dd, bite, state, tau, hkp):
+def inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, theta, theta_d, theta_dd, bite, state, tau, hkp):
     """Minimum-norm torques ``tau (6,)`` and HKP forces ``hkp (2,)`` for one joint-space state.
 
     ``state (3, 4)``: row 0 holds the warm start of the forward kinematics on entry and ``q`` on
@@ -111,9 +126,10 @@ def inverse_dynamics(P, C, opts, ws, w33, w44, w63, w64, w66, flags, theta, thet
     """
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M) = _views(ws, w33, w44, w63, w64, w66)
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3, A_scratch, Q, W_weights, H22, Lh,
+     Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     q, qd, qdd = state[0], state[1], state[2]
-    status = forward_kinematics(P, C, opts, ws, w33, w44, w63, w64, w66, theta, q)
+    status = forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, q)
     if status != OK:
         return status
     # the pose once; task rates qd = J_theta1^+ theta_d, qdd = J_theta1^+ (theta_dd - J_theta1_dot qd)
@@ -130,17 +146,18 @@ def inverse_dynamics(P, C, opts, ws, w33, w44, w63, w64, w66, flags, theta, thet
     for k in range(6):
         res[k] = theta_dd[k] - th_dd[k]
     _least_squares(J_theta1, Lf, res, qdd)
-    return _dynamics_at_pose(P, C, opts, ws, w33, w44, w63, w64, w66, flags, qd, qdd, bite, tau, hkp)
+    return _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd, bite, tau, hkp)
 
 
 @njit(cache=True, error_model="numpy")
-def forward_kinematics(P, C, opts, ws, w33, w44, w63, w64, w66, theta, q):
+def forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, q):
     """Warm-started forward kinematics alone: ``q (4,)`` holds the warm start and receives the
     pose (left unchanged on failure). Returns ``OK`` or ``FK_NOT_CONVERGED``.
     """
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M) = _views(ws, w33, w44, w63, w64, w66)
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3, A_scratch, Q, W_weights, H22, Lh,
+     Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     for j in range(4):
         q_ws[j] = q[j]
     max_iter = int(opts[OPT_MAX_ITER])
@@ -155,24 +172,26 @@ def forward_kinematics(P, C, opts, ws, w33, w44, w63, w64, w66, theta, q):
 
 
 @njit(cache=True, error_model="numpy")
-def task_inverse_dynamics(P, C, opts, ws, w33, w44, w63, w64, w66, flags, q, qd, qdd, bite, tau, hkp):
+def task_inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q, qd, qdd, bite, tau, hkp):
     """The checked DeNOC of one task state ``q, qd, qdd (4,)``: minimum-norm torques ``tau (6,)``
     and HKP forces ``hkp (2,)`` (``ws``/``flags`` as in ``inverse_dynamics``). Returns a status.
     """
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M) = _views(ws, w33, w44, w63, w64, w66)
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3, A_scratch, Q, W_weights, H22, Lh,
+     Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
     chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
-    return _dynamics_at_pose(P, C, opts, ws, w33, w44, w63, w64, w66, flags, qd, qdd, bite, tau, hkp)
+    return _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd, bite, tau, hkp)
 
 
 @njit(cache=True, error_model="numpy")
-def _dynamics_at_pose(P, C, opts, ws, w33, w44, w63, w64, w66, flags, qd, qdd, bite, tau, hkp):
+def _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd, bite, tau, hkp):
     """Rates, checks and DeNOC at the pose already in the workspace (``ee_pose``, ``chain_pose``)."""
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M) = _views(ws, w33, w44, w63, w64, w66)
+     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3, A_scratch, Q, W_weights, H22, Lh,
+     Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     task.ee_rates(qd, qdd, 2, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
     chains.chain_rates(C, 2, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, th_d, th_dd, V_S, V_M,
                        A_S, A_M)
@@ -183,6 +202,16 @@ def _dynamics_at_pose(P, C, opts, ws, w33, w44, w63, w64, w66, flags, qd, qdd, b
     dynamics.joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, th_dd, A_S, A_M, bite, c, W)
     dynamics.min_norm_torques(J_theta1, A, Lf, c, W, Rr, x, tau)
     dynamics.hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, hkp)
+    strategy = int(opts[OPT_STRATEGY])
+    if strategy != distribution.MIN_NORM:
+        distribution.null_space(J_theta1, Q, A_scratch, v6)
+        for k in range(6):
+            N2[k, 0], N2[k, 1] = Q[k, 4], Q[k, 5]
+        distribution.hkp_sensitivity(B, J_EE, q_GS, N2, Lam)
+        if not distribution.distribute(strategy, opts[OPT_LIMIT:OPT_LIMIT + 6], opts[OPT_MARGIN],
+                                       W_weights, tau, hkp, N2, Lam, z2, H22, g2, C_d, u12, Lh, D_d,
+                                       M3, rhs3) and opts[OPT_FALLBACK] == 0.0:
+            return INFEASIBLE_DISTRIBUTION
     return sanity_status(P, opts[OPT_SANITY_FACTOR], bite, tau, hkp)
 
 
@@ -243,7 +272,7 @@ PROBE = 1e3
 
 
 @njit(cache=True, error_model="numpy")
-def forward_dynamics(P, C, opts, ws, w33, w44, w63, w64, w66, flags, q, qd, tau, bite, qdd, hkp):
+def forward_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q, qd, tau, bite, qdd, hkp):
     """Task accelerations ``qdd (4,)`` and HKP forces ``hkp (2,)`` under crank torques ``tau``.
 
     ``J_theta1^T tau = R(q, qd, qdd)`` (Eq. 37) is affine in ``qdd``: ``R = M qdd + b``, with
@@ -254,7 +283,8 @@ def forward_dynamics(P, C, opts, ws, w33, w44, w63, w64, w66, flags, q, qd, tau,
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
      condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero,
-     M) = _views(ws, w33, w44, w63, w64, w66)
+     M, M3, A_scratch, Q, W_weights, H22, Lh,
+     Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
     chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
     for j in range(4):
@@ -300,13 +330,14 @@ def _generalised_forces(P, C, qd, qdd, bite, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE
 
 
 @njit(cache=True, error_model="numpy")
-def crank_state(P, C, ws, w33, w44, w63, w64, w66, q, qd, theta, theta_d):
+def crank_state(P, C, ws, w22, w33, w44, w63, w64, w66, wd, q, qd, theta, theta_d):
     """Crank angles and rates ``(6,)`` at the task state ``q, qd``; returns the largest loop
     residual ``| |S_iM_i| - L_i |`` (m) of the closed-form solution (NaN off the workspace)."""
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
      condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero,
-     M) = _views(ws, w33, w44, w63, w64, w66)
+     M, M3, A_scratch, Q, W_weights, H22, Lh,
+     Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
     chains.chain_pose(C, x6[:3], R, A, False, th, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
     task.ee_rates(qd, qd, 1, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
