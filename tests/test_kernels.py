@@ -18,11 +18,13 @@ def single_sample_solve(mech, q, qd, qdd, f):
     """The checked DeNOC one compiled call per sample (``kernels.online.task_inverse_dynamics``)."""
     pk = pack(mech)
     opts = np.zeros(kernel.N_OPT)
-    opts[kernel.OPT_COND_LIMIT], opts[kernel.OPT_SANITY_FACTOR] = K.COND_LIMIT, rp.sanity.SANITY_FACTOR
+    opts[kernel.OPT_COND_LIMIT] = K.COND_LIMIT
+    opts[kernel.OPT_SANITY_FACTOR] = rp.sanity.SANITY_FACTOR
     work, flags = kernel.new_workspace(), np.zeros(6, dtype=np.int64)
     tau, hkp = np.empty((len(q), 6)), np.empty((len(q), 2))
     for n in range(len(q)):
-        status = kernel.task_inverse_dynamics(pk.P, pk.C, opts, *work, flags, q[n], qd[n], qdd[n], f[n],
+        status = kernel.task_inverse_dynamics(pk.P, pk.C, opts, *work, flags,
+                                              q[n], qd[n], qdd[n], f[n],
                                               tau[n], hkp[n])
         assert status == kernel.OK, (n, status)
     return tau, hkp
@@ -64,7 +66,8 @@ def test_single_sample_online_and_batch_agree_on_random_mechanisms(mech, traj):
     ck = batch.chains
     for n in range(len(traj.t)):
         r = online(ck.theta[n], ck.theta_d[n], ck.theta_dd[n], traj.bite_force[n])
-        np.testing.assert_allclose(r.tau, batch.tau[n], rtol=0, atol=1e-10 * np.abs(batch.tau).max())
+        np.testing.assert_allclose(r.tau, batch.tau[n], rtol=0,
+                                   atol=1e-10 * np.abs(batch.tau).max())
         np.testing.assert_allclose(r.hkp_force, batch.hkp_force[n], rtol=0,
                                    atol=1e-10 * np.abs(batch.hkp_force).max() + 1e-12)
 
@@ -72,7 +75,8 @@ def test_single_sample_online_and_batch_agree_on_random_mechanisms(mech, traj):
 def test_kernels_do_not_raise_on_bad_states(mech):
     """NaN and unreachable poses give flags (then our WorkspaceError), never a numba exception."""
     q = np.array([[0.05, 0.0, 0.0, 0.0], [np.nan, 0.0, 0.0, 0.0]])
-    ck = K.chain_kinematics(mech, K.ee_motion(mech, q, np.zeros((2, 4)), np.zeros((2, 4))), check=False)
+    ck = K.chain_kinematics(mech, K.ee_motion(mech, q, np.zeros((2, 4)), np.zeros((2, 4))),
+                            check=False)
     assert np.all(np.isnan(ck.theta[1]))
     with pytest.raises(rp.WorkspaceError, match=r"^sample 0: chain \w+: no real crank solution"):
         K.chain_kinematics(mech, K.ee_motion(mech, q))

@@ -160,7 +160,7 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     for name, opts in (("min-max", {}), ("bounded", {"torque_limit": limit}), ("compressive-hkp", {})):
         say(f"distribution {name} ...")
         sec = median_time(lambda: inverse_dynamics(mech, traj, distribution=name, distribution_options=opts),
-                          1, warmup=0 if name == "min-max" else 1)
+                          3)
         rows[f"distribution_{name}/RAPM"] = {"seconds": sec, "samples": N}
     # closed loop: plant + computed-torque controller, per 1 ms control period
     from . import simulation

@@ -56,7 +56,9 @@ class Status(IntEnum):
 
 @dataclass(frozen=True)
 class OnlineResult:
-    """One call's result: torques ``tau (6,)`` (N*m), HKP normal forces ``hkp_force (2,)`` (N)
+    """One call's result.
+
+    One call's result: torques ``tau (6,)`` (N*m), HKP normal forces ``hkp_force (2,)`` (N)
     and the task state ``q, qd, qdd (4,)`` it was computed at.
     """
 
@@ -88,6 +90,7 @@ class OnlineInverseDynamics:
                  residual_limit: float = K.FK_RESIDUAL_LIMIT, cond_limit: float = K.COND_LIMIT,
                  sanity_factor: float = SANITY_FACTOR, distribution: str = "min-norm",
                  distribution_options: dict | None = None, warmup: bool = True):
+        """Pack the options and the workspace; compile the kernel unless ``warmup=False``."""
         from . import distribution as dist
 
         self.mech = mech
@@ -102,7 +105,8 @@ class OnlineInverseDynamics:
         self.sanity_factor = sanity_factor
         self._work = kernel.new_workspace()
         if distribution not in dist.STRATEGIES:
-            raise ValueError(f"unknown distribution {distribution!r}; choose one of {', '.join(dist.STRATEGIES)}")
+            choices = ", ".join(dist.STRATEGIES)
+            raise ValueError(f"unknown distribution {distribution!r}; choose one of {choices}")
         opts = dict(distribution_options or {})
         unknown = set(opts) - {"torque_limit", "margin", "weights", "fallback"}
         if unknown:
@@ -112,7 +116,8 @@ class OnlineInverseDynamics:
         self._opts[kernel.OPT_MARGIN] = float(opts.get("margin", 0.0))
         self._opts[kernel.OPT_FALLBACK] = float(bool(opts.get("fallback", False)))
         if distribution in ("bounded", "min-hkp-load"):
-            self._opts[kernel.OPT_LIMIT:kernel.OPT_LIMIT + 6] = dist._limits(opts.get("torque_limit"), distribution)
+            limits = dist._limits(opts.get("torque_limit"), distribution)
+            self._opts[kernel.OPT_LIMIT:kernel.OPT_LIMIT + 6] = limits
         self._work[6][2] = dist._weight_matrix(opts.get("weights"))
         self._flags = np.zeros(6, dtype=np.int64)
         self._state = np.zeros((3, 4))
@@ -126,14 +131,17 @@ class OnlineInverseDynamics:
         self.warmup_seconds = self.warmup() if warmup else None
 
     def warmup(self) -> float:
-        """Compile (or load from numba's cache) the kernel with a call at the warm start; returns
+        """Compile (or load from numba's cache) the kernel.
+
+        Compile (or load from numba's cache) the kernel with a call at the warm start; returns
         the seconds it took. The warm start is left as it was.
         """
         t = time.perf_counter()
         saved = self._state.copy()
         theta = K.inverse_kinematics(self.mech, self.q[0], check=False)
-        kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, *self._work, self._flags, theta,
-                                np.zeros(6), np.zeros(6), self._bite, self._state, self._tau, self._hkp)
+        kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, *self._work,
+                                self._flags, theta, np.zeros(6), np.zeros(6), self._bite,
+                                self._state, self._tau, self._hkp)
         self._state[:] = saved
         return time.perf_counter() - t
 
@@ -141,25 +149,32 @@ class OnlineInverseDynamics:
         """Torques and HKP forces into ``tau_out (6,)`` and ``hkp_out (2,)`` (float64 arrays).
 
         Args:
-            theta, theta_d, theta_dd: crank angles (rad), rates, accelerations, float64 ``(6,)``.
+            theta: crank angles (rad), float64 ``(6,)``.
+            theta_d: crank rates (rad/s), float64 ``(6,)``.
+            theta_dd: crank accelerations (rad/s^2), float64 ``(6,)``.
             bite: bite force on the mandible (N), float64 ``(3,)``.
-            tau_out, hkp_out: outputs, written in place (meaningless unless the status is OK).
+            tau_out: the torques (N*m), written in place (meaningless unless the status is OK).
+            hkp_out: the HKP normal forces (N), written in place.
 
         Returns:
             A ``Status`` code (an int; 0 is OK). Never raises, allocates nothing.
         """
-        return kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, *self._work, self._flags,
-                                       theta, theta_d, theta_dd, bite, self._state, tau_out, hkp_out)
+        return kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, *self._work,
+                                       self._flags, theta, theta_d, theta_dd, bite, self._state,
+                                       tau_out, hkp_out)
 
     def forward_kinematics(self, theta, q_out) -> int:
-        """Warm-started forward kinematics alone (the warm start is the last pose, which this
+        """Warm-started forward kinematics alone.
+
+        Warm-started forward kinematics alone (the warm start is the last pose, which this
         call does not change): the task pose of crank angles ``theta (6,)`` into ``q_out (4,)``.
 
         Returns:
             ``Status.OK`` or ``Status.FK_NOT_CONVERGED``. Never raises, allocates nothing.
         """
         q_out[:] = self._state[0]
-        return kernel.forward_kinematics(self._packed.P, self._packed.C, self._opts, *self._work, theta, q_out)
+        return kernel.forward_kinematics(self._packed.P, self._packed.C, self._opts, *self._work,
+                                         theta, q_out)
 
     def solve(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
         """Torques and HKP forces for one joint-space state.
@@ -172,20 +187,24 @@ class OnlineInverseDynamics:
         th = np.ascontiguousarray(theta, dtype=float).reshape(6)
         thd = np.ascontiguousarray(theta_d, dtype=float).reshape(6)
         thdd = np.ascontiguousarray(theta_dd, dtype=float).reshape(6)
-        f = np.zeros(3) if bite_force is None else np.ascontiguousarray(bite_force, dtype=float).reshape(3)
+        f = np.zeros(3) if bite_force is None else np.ascontiguousarray(bite_force,
+                                                                        dtype=float).reshape(3)
         tau, hkp = np.empty(6), np.empty(2)
         q_prev = self._state[0].copy()
         status = self.compute(th, thd, thdd, f, tau, hkp)
         if status != Status.OK:
             self._raise(Status(status), th, f, q_prev, tau, hkp)
-        return OnlineResult(tau, hkp, self._state[0].copy(), self._state[1].copy(), self._state[2].copy())
+        return OnlineResult(tau, hkp, self._state[0].copy(), self._state[1].copy(),
+                            self._state[2].copy())
 
     def __call__(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
         """``solve``."""
         return self.solve(theta, theta_d, theta_dd, bite_force)
 
     def task_state(self, theta, theta_d, theta_dd):
-        """``q, qd, qdd`` (each ``(1, 4)``) from crank angles, rates and accelerations (raises
+        """``q, qd, qdd`` from crank angles, rates and accelerations.
+
+        ``q, qd, qdd`` (each ``(1, 4)``) from crank angles, rates and accelerations (raises
         like ``solve``).
         """
         r = self.solve(theta, theta_d, theta_dd)
@@ -198,15 +217,19 @@ class OnlineInverseDynamics:
 
             _check_feasible(self.distribution, np.array([True]), False, None, 0)
         if status == Status.FK_NOT_CONVERGED:
-            K.forward_kinematics(self.mech, theta, q0=q_prev, step_tol=self._opts[kernel.OPT_STEP_TOL],
-                                 max_iter=int(self._opts[kernel.OPT_MAX_ITER]), residual_limit=self.residual_limit)
+            K.forward_kinematics(self.mech, theta, q0=q_prev,
+                                 step_tol=self._opts[kernel.OPT_STEP_TOL],
+                                 max_iter=int(self._opts[kernel.OPT_MAX_ITER]),
+                                 residual_limit=self.residual_limit)
         elif status != Status.BEYOND_SANITY_BOUND:
             q, qd, qdd = (self._state[i][None] for i in range(3))
             denoc.solve(self.mech, q, qd, qdd, f[None])
         else:
             tau_s, F_s = static_scales(self.mech, f[None])
             raise WorkspaceError(
-                f"sample 0: result beyond the sanity bound (max |tau| = {np.max(np.abs(tau)):.3e} N*m, "
-                f"max |N| = {np.max(np.abs(hkp)):.3e} N; bound {self.sanity_factor:g} x the static scale "
-                f"tau_s = {tau_s[0]:.3e} N*m, F_s = {F_s[0]:.3e} N): the state is not a physical one", 0)
-        raise WorkspaceError(f"sample 0: {status.name.lower().replace('_', ' ')} (status {int(status)})", 0)
+                f"sample 0: result beyond the sanity bound (max |tau| = "
+                f"{np.max(np.abs(tau)):.3e} N*m, max |N| = {np.max(np.abs(hkp)):.3e} N; bound "
+                f"{self.sanity_factor:g} x the static scale tau_s = {tau_s[0]:.3e} N*m, "
+                f"F_s = {F_s[0]:.3e} N): the state is not a physical one", 0)
+        what = status.name.lower().replace("_", " ")
+        raise WorkspaceError(f"sample 0: {what} (status {int(status)})", 0)

@@ -1,4 +1,6 @@
-"""The batch path: compiled loops over samples that call the per-sample kernels, writing into
+"""The batch path: the per-sample kernels looped over samples.
+
+The batch path: compiled loops over samples that call the per-sample kernels, writing into
 ``(N, ...)`` arrays (``rapm_pin.kinematics`` and ``rapm_pin.denoc`` allocate and wrap them).
 """
 
@@ -15,7 +17,8 @@ def parasitic(P, q, order, Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq):
     """Eq. (5) and its derivatives for ``q (N, 4)``."""
     trig = np.empty(6)
     for i in range(q.shape[0]):
-        Z[i], gamma[i] = task.parasitic(P, q[i], order, Z_q[i], gamma_q[i], Z_qq[i], gamma_qq[i], trig)
+        Z[i], gamma[i] = task.parasitic(P, q[i], order, Z_q[i], gamma_q[i], Z_qq[i], gamma_qq[i],
+                                        trig)
 
 
 @njit(cache=True, error_model="numpy")
@@ -53,7 +56,9 @@ def chain_kinematics(P, C, x6, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_
                      check_J_EE, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d,
                      theta_dd, V_S, V_M, A_S, A_M, gram_chol, flags, ujoint_sin, condyle_flags,
                      condyles, cond_J_theta1, cond_J_EE):
-    """``chains.chain_kinematics``, the Cholesky factor of ``J_theta1^T J_theta1`` and, with
+    """Chain kinematics, Gram factors and (with ``check``) workspace flags of every sample.
+
+    ``chains.chain_kinematics``, the Cholesky factor of ``J_theta1^T J_theta1`` and, with
     ``check``, the workspace flags and condition numbers of every sample.
     """
     n = A.shape[2]
@@ -72,7 +77,8 @@ def chain_kinematics(P, C, x6, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_
         checks.gram(J_theta1[i], G)
         checks.cholesky(G, gram_chol[i])
         if check:
-            checks.chain_flags(C, theta[i], ratio[i], GS[i], SM[i], q_GS[i], flags[i], ujoint_sin[i])
+            checks.chain_flags(C, theta[i], ratio[i], GS[i], SM[i], q_GS[i], flags[i],
+                               ujoint_sin[i])
             condyle_flags[i] = checks.condyle_flags(P, x6[i, :3], R[i], condyles[i])
             cond_J_theta1[i] = np.sqrt(checks.spd_cond(G, gram_chol[i], hi[:n], lo[:n], w[:n]))
             if check_J_EE:
@@ -91,7 +97,9 @@ def conditioning(J, G, Lf, cond):
 @njit(cache=True, error_model="numpy")
 def denoc(P, C, counterpart, R, A, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_dd,
           A_S, A_M, gram_chol, bite, c, W, R_rhs, tau, lam):
-    """DeNOC of every sample (``dynamics``): the RAPM's minimum-norm torques and HKP forces, or
+    """DeNOC torques (and HKP forces) of every sample.
+
+    DeNOC of every sample (``dynamics``): the RAPM's minimum-norm torques and HKP forces, or
     with ``counterpart`` the 6RSS's torques.
     """
     n = A.shape[2]
@@ -105,7 +113,8 @@ def denoc(P, C, counterpart, R, A, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, J_th
         if counterpart:
             dynamics.counterpart_torques(J_EE[i], q_GS[i], c[i], W[i], LU, tau[i])
         else:
-            dynamics.min_norm_torques(J_theta1[i], A[i], gram_chol[i], c[i], W[i], R_rhs[i], x, tau[i])
+            dynamics.min_norm_torques(J_theta1[i], A[i], gram_chol[i], c[i], W[i], R_rhs[i], x,
+                                      tau[i])
             dynamics.hkp_forces(P, R[i], J_EE[i], q_GS[i], c[i], tau[i], W[i], B, lam[i])
 
 
@@ -167,5 +176,6 @@ def distribute(strategy, limit, margin, W, tau, hkp, N2, Lam, z, infeasible):
     g, u, rhs = np.empty(2), np.empty(12), np.empty(3)
     C, D = np.empty((12, 2)), np.empty((12, 2))
     for i in range(tau.shape[0]):
-        infeasible[i] = not distribution.distribute(strategy, limit, margin, W, tau[i], hkp[i], N2[i],
+        infeasible[i] = not distribution.distribute(strategy, limit, margin, W, tau[i], hkp[i],
+                                                    N2[i],
                                                     Lam[i], z[i], H, g, C, u, Lh, D, M3, rhs)

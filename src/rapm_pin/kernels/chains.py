@@ -1,4 +1,6 @@
-"""Chain kernels for one sample: closed-form crank inverse kinematics on the home branch and the
+"""Chain kernels for one sample: closed-form crank inverse kinematics and Eqs. (9)-(25).
+
+Chain kernels for one sample: closed-form crank inverse kinematics on the home branch and the
 chain quantities of Eqs. (9)-(25) (paper names). Vectors are rows of ``(6, 3)`` arrays, one per
 chain; every kernel writes into the arrays it is given and allocates nothing.
 """
@@ -33,7 +35,9 @@ def attachment_vectors(C, R, r_M):
 
 @njit(cache=True, error_model="numpy")
 def crank_equation(C, k, p, r_M):
-    """``a cos(theta) + b sin(theta) = c`` of chain ``k``: returns ``phi = atan2(b, a)``,
+    """The crank equation ``a cos(theta) + b sin(theta) = c`` of chain ``k``.
+
+    ``a cos(theta) + b sin(theta) = c`` of chain ``k``: returns ``phi = atan2(b, a)``,
     ``delta = acos(c / rho)`` (NaN where there is no real solution) and ``c / rho``.
     """
     d0 = p[0] + r_M[k, 0] - C[k, G]
@@ -93,7 +97,9 @@ def coupler_vectors(C, p, R, GS, r_M, SM):
 
 @njit(cache=True, error_model="numpy")
 def jacobians(C, A, r_M, SM, q_GS, J_EE, J_theta1):
-    """``J_EE (6, 6)`` rows ``[r_M x SM, SM]`` (Eq. 19) and ``J_theta1 = diag(1/q_GS) J_EE A``
+    """``J_EE`` (Eq. 19) and ``J_theta1`` (Eq. 25) of one sample.
+
+    ``J_EE (6, 6)`` rows ``[r_M x SM, SM]`` (Eq. 19) and ``J_theta1 = diag(1/q_GS) J_EE A``
     ``(6, n)`` (Eq. 25).
     """
     n = A.shape[1]
@@ -111,7 +117,9 @@ def jacobians(C, A, r_M, SM, q_GS, J_EE, J_theta1):
 
 @njit(cache=True, error_model="numpy")
 def chain_pose(C, p, R, A, use_hint, theta_hint, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1):
-    """Crank angles (closed form, home branch; ``theta_hint`` unwraps them when ``use_hint``), the
+    """Crank angles and the chain quantities of one sample's pose (Eqs. 9-19, 25).
+
+    Crank angles (closed form, home branch; ``theta_hint`` unwraps them when ``use_hint``), the
     crank ratio ``c / rho``, ``GS, r_M, SM``, ``q_GS`` (the diagonal of ``Q_GS T_d``,
     ``S_iM_i . (Z_Ci x G_iS_i)``, Eq. 19), ``J_EE`` and ``J_theta1`` (Eq. 25) at the pose
     ``p, R`` (``A`` its twist Jacobian).
@@ -142,7 +150,9 @@ def _z_x_gs(C, k, GS):
 @njit(cache=True, error_model="numpy")
 def chain_rates(C, level, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta_d, theta_dd,
                 V_S, V_M, A_S, A_M):
-    """At the configuration of ``chain_pose``: with ``level >= 1`` ``theta_d`` (Eq. 25), ``V_S``,
+    """Crank rates and accelerations, joint velocities and accelerations of one sample.
+
+    At the configuration of ``chain_pose``: with ``level >= 1`` ``theta_d`` (Eq. 25), ``V_S``,
     ``V_M``; with ``level >= 2`` ``theta_dd``, ``A_S``, ``A_M`` from ``d/dt [S_iM_i . (V_M -
     V_S)] = 0`` with ``A_S = Z_C x GS theta_dd - GS theta_d^2`` (``GS`` is normal to ``Z_C``).
     """

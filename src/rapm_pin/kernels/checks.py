@@ -33,7 +33,9 @@ CONDYLE_TOL = 1e-12
 
 @njit(cache=True, error_model="numpy")
 def ujoint_sine(C, k, theta, SM):
-    """Sine of the angle between coupler ``k`` and the first universal-joint axis ``Y_N`` of the
+    """Sine of the angle between coupler ``k`` and its universal-joint axis.
+
+    Sine of the angle between coupler ``k`` and the first universal-joint axis ``Y_N`` of the
     URDF tree (home ``Y_N0`` turned by the crank angle ``theta`` about ``Z_C``).
     """
     # axis(theta) = cos(theta) Y_perp + sin(theta) Z_C x Y_perp + a Z_C
@@ -46,7 +48,9 @@ def ujoint_sine(C, k, theta, SM):
 
 @njit(cache=True, error_model="numpy")
 def chain_flags(C, theta, ratio, GS, SM, q_GS, flags, ujoint_sin):
-    """Flag bits ``flags (6,)`` per chain and ``ujoint_sin (6,)`` (``ujoint_sine``). Returns the
+    """Per-chain workspace flags of one sample.
+
+    Flag bits ``flags (6,)`` per chain and ``ujoint_sin (6,)`` (``ujoint_sine``). Returns the
     OR of the flags.
     """
     out = 0
@@ -159,7 +163,9 @@ def _rayleigh(G, v, w):
 
 @njit(cache=True, error_model="numpy")
 def spd_cond(G, Lf, hi, lo, w, iterations=4):
-    """Estimated 2-norm condition number of symmetric positive-definite ``G (n, n)`` given its
+    """Estimated 2-norm condition number of a symmetric positive-definite matrix.
+
+    Estimated 2-norm condition number of symmetric positive-definite ``G (n, n)`` given its
     Cholesky factor ``Lf``: ``lambda_max`` by power iteration, ``lambda_min`` by inverse
     iteration (``hi, lo, w (n,)`` are scratch). NaN where the factorisation broke down.
     """

@@ -1,4 +1,6 @@
-"""Torque distribution kernels on the 2-D null space: ``tau = tau_min + N2 z``, ``lambda =
+"""Torque distribution kernels on the 2-D null space, solved exactly by enumeration.
+
+Torque distribution kernels on the 2-D null space: ``tau = tau_min + N2 z``, ``lambda =
 lambda_min + Lam z`` (see ``rapm_pin.distribution``), solved exactly by enumeration.
 
 In two dimensions a convex QP with linear constraints has its minimiser at the unconstrained
@@ -23,9 +25,12 @@ CANDIDATE_TOL = 1e-12
 
 @njit(cache=True, error_model="numpy")
 def null_space(J, Q, A, v):
-    """``Q (m, m)``: the orthogonal factor of a Householder QR of ``J (m, n)``; its last ``m - n``
+    """Orthonormal null-space basis of ``J^T`` by Householder QR.
+
+    ``Q (m, m)``: the orthogonal factor of a Householder QR of ``J (m, n)``; its last ``m - n``
     columns are an orthonormal basis of the null space of ``J^T`` (``A (m, n)``, ``v (m,)``
-    scratch)."""
+    scratch).
+    """
     m, n = J.shape
     for i in range(m):
         for j in range(m):
@@ -64,10 +69,13 @@ def null_space(J, Q, A, v):
 
 @njit(cache=True, error_model="numpy")
 def qp2(H, g, C, u, z, Lh, D):
-    """``min 1/2 z^T H z + g^T z  s.t.  C z <= u`` for ``z (2,)`` and ``C (m, 2)``, exactly:
+    """Exact solution of a two-variable convex QP with linear constraints.
+
+    ``min 1/2 z^T H z + g^T z  s.t.  C z <= u`` for ``z (2,)`` and ``C (m, 2)``, exactly:
     with ``H = L L^T`` and ``y = L^T z`` it is the projection of ``y0 = -L^-1 g`` onto a polygon,
     attained at ``y0``, on one edge line or at a vertex (``Lh (2, 2)``, ``D (m, 2)`` scratch).
-    Returns False when infeasible."""
+    Returns False when infeasible.
+    """
     m = C.shape[0]
     cholesky(H, Lh)
     # y0 = -L^-1 g ; constraints in y: (C L^-T) y <= u
@@ -123,9 +131,12 @@ def qp2(H, g, C, u, z, Lh, D):
 
 @njit(cache=True, error_model="numpy")
 def min_max(tau_min, N2, z, M, rhs):
-    """``min_z max_i |tau_min + N2 z|_i`` exactly: the vertex of the LP in ``(z, t)`` where three
+    """Exact ``min_z max_i |tau_min + N2 z|_i`` by vertex enumeration.
+
+    ``min_z max_i |tau_min + N2 z|_i`` exactly: the vertex of the LP in ``(z, t)`` where three
     signed torques equal ``t`` with every other one below (``M (3, 3)``, ``rhs (3,)`` scratch).
-    Returns the optimal ``t`` (inf when there is none)."""
+    Returns the optimal ``t`` (inf when there is none).
+    """
     m = tau_min.shape[0]
     best = np.inf
     scale = 0.0
@@ -171,8 +182,11 @@ def min_max(tau_min, N2, z, M, rhs):
 
 @njit(cache=True, error_model="numpy")
 def hkp_sensitivity(B, J_EE, q_GS, N2, Lam):
-    """``Lam (2, 2)``: change of the HKP forces per unit ``z`` from ``W_hkp lambda = W - J_EE^T
-    diag(1/q_GS) (tau - c)`` (least squares in ``B = W_hkp (6, 2)``)."""
+    """Change of the HKP forces per unit null-space coordinate.
+
+    ``Lam (2, 2)``: change of the HKP forces per unit ``z`` from ``W_hkp lambda = W - J_EE^T
+    diag(1/q_GS) (tau - c)`` (least squares in ``B = W_hkp (6, 2)``).
+    """
     a00 = a01 = a11 = 0.0
     for i in range(6):
         a00 += B[i, 0] * B[i, 0]
@@ -198,12 +212,15 @@ MIN_NORM, WEIGHTED, MIN_MAX, BOUNDED, COMPRESSIVE_HKP, MIN_HKP_LOAD = 0, 1, 2, 3
 
 @njit(cache=True, error_model="numpy")
 def distribute(strategy, limit, margin, W, tau, hkp, N2, Lam, z, H, g, C, u, Lh, D, M3, rhs):
-    """Move ``tau (6,)`` and ``hkp (2,)`` (minimum norm on entry) along the null space,
+    """Move the minimum-norm torques and HKP forces along the null space.
+
+    Move ``tau (6,)`` and ``hkp (2,)`` (minimum norm on entry) along the null space,
     ``tau += N2 z``, ``hkp += Lam z``, for ``strategy`` (see ``rapm_pin.distribution``):
     weighted (``W (6, 6)``), min-max, bounded (``|tau_i| <= limit_i``), compressive-hkp
     (``hkp >= margin``), min-hkp-load (``|tau_i| <= limit_i``). ``z (2,)`` receives the
     coordinates; the rest is scratch (``C``, ``D (12, 2)``, ``u (12,)``). Returns False when
-    infeasible (``tau``, ``hkp`` then unchanged)."""
+    infeasible (``tau``, ``hkp`` then unchanged).
+    """
     z[0] = z[1] = 0.0
     if strategy == MIN_NORM:
         return True

@@ -1,4 +1,6 @@
-"""DeNOC kernels for one sample: the body-by-body projection of Eqs. (27)-(37), the minimum-norm
+"""DeNOC kernels for one sample: Eqs. (27)-(38), HKP forces, 6RSS torques.
+
+DeNOC kernels for one sample: the body-by-body projection of Eqs. (27)-(37), the minimum-norm
 torques of Eq. (38) and the HKP forces, and the 6RSS counterpart's torques.
 
 Every kernel writes into the arrays it is given and allocates nothing.
@@ -37,7 +39,8 @@ def coupler_wrench(P, C, k, SM, A_S, A_M):
     e0, e1, e2 = A_M[k, 0] - A_S[k, 0], A_M[k, 1] - A_S[k, 1], A_M[k, 2] - A_S[k, 2]
     s0, s1, s2 = SM[k, 0], SM[k, 1], SM[k, 2]
     It, mc = C[k, COUPLER_IT], C[k, COUPLER_MASS]
-    return (It * (s1 * e2 - s2 * e1) / L2, It * (s2 * e0 - s0 * e2) / L2, It * (s0 * e1 - s1 * e0) / L2,
+    return (It * (s1 * e2 - s2 * e1) / L2, It * (s2 * e0 - s0 * e2) / L2,
+            It * (s0 * e1 - s1 * e0) / L2,
             mc * (0.5 * (A_S[k, 0] + A_M[k, 0]) - P[GRAVITY]),
             mc * (0.5 * (A_S[k, 1] + A_M[k, 1]) - P[GRAVITY + 1]),
             mc * (0.5 * (A_S[k, 2] + A_M[k, 2]) - P[GRAVITY + 2]))
@@ -45,7 +48,9 @@ def coupler_wrench(P, C, k, SM, A_S, A_M):
 
 @njit(cache=True, error_model="numpy")
 def joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, theta_dd, A_S, A_M, bite, c, W):
-    """``T^T (M t_dot + W M t - w^W)`` split along ``t = T_h T_d theta_d`` (Eqs. 21-23):
+    """The joint-space and end-effector terms of the DeNOC projection.
+
+    ``T^T (M t_dot + W M t - w^W)`` split along ``t = T_h T_d theta_d`` (Eqs. 21-23):
     ``c (6,)`` carried by each chain's own rate (crank, and coupler through ``D_EE M_1GS``) and
     ``W (6,)`` the wrench reaching the end effector about ``O_M`` (its own, gravity and bite
     included, and the couplers' through ``C_EE``).
@@ -110,7 +115,9 @@ def joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, theta_dd, A_S, A_M,
 
 @njit(cache=True, error_model="numpy")
 def hkp_wrench_basis(P, R, B):
-    """``B (6, 2)``: wrench on the end effector (about ``O_M``) of a unit normal force at each
+    """Wrench of a unit normal force at each condyle.
+
+    ``B (6, 2)``: wrench on the end effector (about ``O_M``) of a unit normal force at each
     condyle, ``[r x n; n]``.
     """
     n0, n1, n2 = P[NORMAL], P[NORMAL + 1], P[NORMAL + 2]
@@ -125,8 +132,11 @@ def hkp_wrench_basis(P, R, B):
 
 @njit(cache=True, error_model="numpy")
 def task_forces(J_theta1, A, c, W, R_rhs):
-    """Eq. (37): ``R = J_theta1^T c + A^T W (n,)`` into ``R_rhs``, the generalised forces that the
-    torques balance (``J_theta1^T tau = R``)."""
+    """Eq. (37): the generalised forces ``R`` that the torques balance.
+
+    Eq. (37): ``R = J_theta1^T c + A^T W (n,)`` into ``R_rhs``, the generalised forces that the
+    torques balance (``J_theta1^T tau = R``).
+    """
     n = A.shape[1]
     for j in range(n):
         s = 0.0
@@ -137,9 +147,12 @@ def task_forces(J_theta1, A, c, W, R_rhs):
 
 @njit(cache=True, error_model="numpy")
 def min_norm_torques(J_theta1, A, gram_chol, c, W, R_rhs, x, tau):
-    """Eq. (38): ``R`` of ``task_forces`` into ``R_rhs (n,)`` and the minimum-norm
+    """Eq. (38): the minimum-norm torques.
+
+    Eq. (38): ``R`` of ``task_forces`` into ``R_rhs (n,)`` and the minimum-norm
     ``tau = (J_theta1^T)^+ R = J_theta1 (J_theta1^T J_theta1)^-1 R`` into ``tau (6,)``
-    (``gram_chol`` is the Cholesky factor of ``J_theta1^T J_theta1``, ``x (n,)`` scratch)."""
+    (``gram_chol`` is the Cholesky factor of ``J_theta1^T J_theta1``, ``x (n,)`` scratch).
+    """
     n = A.shape[1]
     task_forces(J_theta1, A, c, W, R_rhs)
     for j in range(n):
@@ -154,7 +167,9 @@ def min_norm_torques(J_theta1, A, gram_chol, c, W, R_rhs, x, tau):
 
 @njit(cache=True, error_model="numpy")
 def hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, lam):
-    """HKP normal forces ``lam (2,)`` from the 6-D balance of the end effector,
+    """HKP normal forces from the 6-D balance of the end effector.
+
+    HKP normal forces ``lam (2,)`` from the 6-D balance of the end effector,
     ``W_hkp lam = W - J_EE^T diag(1/q_GS) (tau - c)``, in the least-squares sense (``B (6, 2)``
     scratch for ``W_hkp``).
     """
@@ -176,7 +191,9 @@ def hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, lam):
 
 @njit(cache=True, error_model="numpy")
 def lu_solve_transpose(M, b, LU):
-    """Solve ``M^T x = b`` in place (``b (n,)``) by Gaussian elimination with partial pivoting
+    """Solve ``M^T x = b`` in place by Gaussian elimination.
+
+    Solve ``M^T x = b`` in place (``b (n,)``) by Gaussian elimination with partial pivoting
     (``LU (n, n)`` scratch).
     """
     n = M.shape[0]

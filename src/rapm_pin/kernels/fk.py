@@ -1,4 +1,6 @@
-"""Forward kinematics kernel for one sample: Gauss-Newton on the six loop equations
+"""Forward kinematics kernel for one sample: Gauss-Newton on the six loop equations.
+
+Forward kinematics kernel for one sample: Gauss-Newton on the six loop equations
 ``(|S_iM_i|^2 - L_i^2) / (2 L_i) = 0`` in the four task coordinates (least squares),
 warm-started from the previous pose.
 """
@@ -16,7 +18,9 @@ from .task import ee_pose
 @njit(cache=True, error_model="numpy")
 def forward_kinematics(P, C, theta, q, step_tol, max_iter, x6, R, E, A, Phi_q, H, trig, r_M, GS,
                        SM, lengths, res, J_EE, J, G, Lf, step):
-    """Gauss-Newton from ``q (4,)`` (updated in place) to the pose that closes the loops at
+    """Warm-started Gauss-Newton forward kinematics of one sample.
+
+    Gauss-Newton from ``q (4,)`` (updated in place) to the pose that closes the loops at
     ``theta (6,)``; the Jacobian of the residuals is ``J_EE A / L``. Returns ``(iterations,
     max |residual| before the last step)``; ``iterations == max_iter`` means no convergence. The
     other arguments are scratch.
@@ -30,7 +34,8 @@ def forward_kinematics(P, C, theta, q, step_tol, max_iter, x6, R, E, A, Phi_q, H
         coupler_vectors(C, x6[:3], R, GS, r_M, SM)
         worst = 0.0
         for k in range(6):
-            res[k] = (SM[k, 0] ** 2 + SM[k, 1] ** 2 + SM[k, 2] ** 2 - lengths[k] ** 2) / (2 * lengths[k])
+            sm2 = SM[k, 0] ** 2 + SM[k, 1] ** 2 + SM[k, 2] ** 2
+            res[k] = (sm2 - lengths[k] ** 2) / (2 * lengths[k])
             worst = max(worst, abs(res[k]))
         jacobians(C, A, r_M, SM, lengths, J_EE, J)
         gram(J, G)

@@ -1,4 +1,6 @@
-"""One compiled call for a controller: crank angles, rates and accelerations in, the six torques
+"""One compiled call for a controller: encoder state in, torques and HKP forces out.
+
+One compiled call for a controller: crank angles, rates and accelerations in, the six torques
 and both HKP forces out, with every check, writing into preallocated arrays (never raising).
 
 The call is the same kernels as the batch path: warm-started forward kinematics (``fk``), the
@@ -38,7 +40,9 @@ N_OPT = 14
 
 @njit(cache=True, error_model="numpy")
 def _views(ws, w22, w33, w44, w63, w64, w66, wd):
-    """The intermediates of one call as views of the workspace (slices only: no reshape, which
+    """The intermediates of one call as views of the workspace.
+
+    The intermediates of one call as views of the workspace (slices only: no reshape, which
     would cost ~60 ns a view). ``condyles (2, 3)`` and ``B (6, 2)`` use the leading part of a
     ``(6, 3)`` and a ``(6, 4)`` slot.
     """
@@ -101,8 +105,8 @@ def _views(ws, w22, w33, w44, w63, w64, w66, wd):
     J_EE = w66[0]
     return (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig,
             th, ratio, q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1,
-            G, Lf, hi, lo, w, ujs, condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3, A_scratch, Q, W_weights, H22, Lh, Lam, C_d, D_d, N2, v6, g2, u12,
-            z2, rhs3)
+            G, Lf, hi, lo, w, ujs, condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3,
+            A_scratch, Q, W_weights, H22, Lh, Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3)
 
 
 #: floats of the 1-D workspace
@@ -110,13 +114,14 @@ WORK_SIZE = 149
 
 
 def new_workspace():
-    """``(ws, w22, w33, w44, w63, w64, w66, wd)``: the preallocated workspace of the kernels below."""
+    """The preallocated workspace ``(ws, w22, w33, w44, w63, w64, w66, wd)`` of these kernels."""
     return (np.zeros(WORK_SIZE), np.zeros((3, 2, 2)), np.zeros((4, 3, 3)), np.zeros((5, 4, 4)),
             np.zeros((8, 6, 3)), np.zeros((7, 6, 4)), np.zeros((3, 6, 6)), np.zeros((3, 12, 2)))
 
 
 @njit(cache=True, error_model="numpy")
-def inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, theta, theta_d, theta_dd, bite, state, tau, hkp):
+def inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, theta, theta_d,
+                     theta_dd, bite, state, tau, hkp):
     """Minimum-norm torques ``tau (6,)`` and HKP forces ``hkp (2,)`` for one joint-space state.
 
     ``state (3, 4)``: row 0 holds the warm start of the forward kinematics on entry and ``q`` on
@@ -132,7 +137,8 @@ def inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, th
     status = forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, q)
     if status != OK:
         return status
-    # the pose once; task rates qd = J_theta1^+ theta_d, qdd = J_theta1^+ (theta_dd - J_theta1_dot qd)
+    # the pose once; task rates qd = J_theta1^+ theta_d, qdd = J_theta1^+ (theta_dd -
+    # J_theta1_dot qd)
     task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
     chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
     checks.gram(J_theta1, G)
@@ -146,12 +152,15 @@ def inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, th
     for k in range(6):
         res[k] = theta_dd[k] - th_dd[k]
     _least_squares(J_theta1, Lf, res, qdd)
-    return _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd, bite, tau, hkp)
+    return _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd,
+                             bite, tau, hkp)
 
 
 @njit(cache=True, error_model="numpy")
 def forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, q):
-    """Warm-started forward kinematics alone: ``q (4,)`` holds the warm start and receives the
+    """Warm-started forward kinematics alone.
+
+    Warm-started forward kinematics alone: ``q (4,)`` holds the warm start and receives the
     pose (left unchanged on failure). Returns ``OK`` or ``FK_NOT_CONVERGED``.
     """
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
@@ -172,8 +181,11 @@ def forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, 
 
 
 @njit(cache=True, error_model="numpy")
-def task_inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q, qd, qdd, bite, tau, hkp):
-    """The checked DeNOC of one task state ``q, qd, qdd (4,)``: minimum-norm torques ``tau (6,)``
+def task_inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q, qd, qdd,
+                          bite, tau, hkp):
+    """The checked DeNOC of one task state.
+
+    The checked DeNOC of one task state ``q, qd, qdd (4,)``: minimum-norm torques ``tau (6,)``
     and HKP forces ``hkp (2,)`` (``ws``/``flags`` as in ``inverse_dynamics``). Returns a status.
     """
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
@@ -182,12 +194,14 @@ def task_inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flag
      Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
     chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
-    return _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd, bite, tau, hkp)
+    return _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd,
+                             bite, tau, hkp)
 
 
 @njit(cache=True, error_model="numpy")
-def _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd, bite, tau, hkp):
-    """Rates, checks and DeNOC at the pose already in the workspace (``ee_pose``, ``chain_pose``)."""
+def _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd, bite, tau,
+                      hkp):
+    """Rates, checks and DeNOC at the pose in the workspace (``ee_pose``, ``chain_pose``)."""
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
      condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3, A_scratch, Q, W_weights, H22, Lh,
@@ -230,7 +244,9 @@ def _least_squares(J, Lf, b, out):
 @njit(cache=True, error_model="numpy")
 def _check(P, C, opts, flags, theta, ratio, GS, SM, q_GS, x6, R, condyles, ujs, J_theta1, G, Lf,
            hi, lo, w):
-    """The workspace checks of ``rapm_pin.kinematics.chain_kinematics`` as one status code, in the
+    """The workspace checks as one status code.
+
+    The workspace checks of ``rapm_pin.kinematics.chain_kinematics`` as one status code, in the
     same order (crank solution, condyles, dead points, universal joints, conditioning).
     """
     any_chain = checks.chain_flags(C, theta, ratio, GS, SM, q_GS, flags, ujs)
@@ -251,7 +267,9 @@ def _check(P, C, opts, flags, theta, ratio, GS, SM, q_GS, x6, R, condyles, ujs, 
 
 @njit(cache=True, error_model="numpy")
 def sanity_status(P, factor, bite, tau, hkp):
-    """``BEYOND_SANITY_BOUND`` when a torque or HKP force exceeds ``factor`` times the static
+    """Status of a result against the sanity bound.
+
+    ``BEYOND_SANITY_BOUND`` when a torque or HKP force exceeds ``factor`` times the static
     scale of ``rapm_pin.sanity`` (``F_s = m_total |g| + |f|``, ``tau_s = F_s max |G_iS_i|``);
     also for a non-finite result.
     """
@@ -272,14 +290,16 @@ PROBE = 1e3
 
 
 @njit(cache=True, error_model="numpy")
-def forward_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q, qd, tau, bite, qdd, hkp):
+def forward_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q, qd, tau, bite,
+                     qdd, hkp):
     """Task accelerations ``qdd (4,)`` and HKP forces ``hkp (2,)`` under crank torques ``tau``.
 
     ``J_theta1^T tau = R(q, qd, qdd)`` (Eq. 37) is affine in ``qdd``: ``R = M qdd + b``, with
     ``b = R(q, qd, 0)`` and the columns of the task-space mass matrix ``M`` from ``R`` at probe
     accelerations (the DeNOC of ``dynamics``, no other model). The HKP forces follow from the 6-D
     balance at the solved ``qdd`` with the applied ``tau``. Returns a status of the workspace
-    checks at ``q``."""
+    checks at ``q``.
+    """
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
      condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero,
@@ -331,8 +351,11 @@ def _generalised_forces(P, C, qd, qdd, bite, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE
 
 @njit(cache=True, error_model="numpy")
 def crank_state(P, C, ws, w22, w33, w44, w63, w64, w66, wd, q, qd, theta, theta_d):
-    """Crank angles and rates ``(6,)`` at the task state ``q, qd``; returns the largest loop
-    residual ``| |S_iM_i| - L_i |`` (m) of the closed-form solution (NaN off the workspace)."""
+    """Crank angles and rates at a task state.
+
+    Crank angles and rates ``(6,)`` at the task state ``q, qd``; returns the largest loop
+    residual ``| |S_iM_i| - L_i |`` (m) of the closed-form solution (NaN off the workspace).
+    """
     (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
      q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
      condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero,

@@ -16,7 +16,9 @@ from .params import P1, P2, TX, TZ
 
 @njit(cache=True, error_model="numpy")
 def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig):
-    """Eq. (5): ``Z(q), gamma(q)`` with gradients ``Z_q, gamma_q (4,)`` and, for ``order >= 2``,
+    """Eq. (5): the parasitic motions with their derivatives.
+
+    Eq. (5): ``Z(q), gamma(q)`` with gradients ``Z_q, gamma_q (4,)`` and, for ``order >= 2``,
     Hessians ``Z_qq, gamma_qq (4, 4)`` (written in place); ``trig (6,)`` receives the cosines and
     sines of ``alpha, beta, gamma`` (see ``rotation``). Returns ``(Z, gamma)``.
     """
@@ -90,7 +92,9 @@ def rotation(trig, R):
 
 @njit(cache=True, error_model="numpy")
 def angular_velocity(trig, E):
-    """``E (3, 3)`` with ``omega = E [alpha_d, beta_d, gamma_d]``: columns ``e_x, Rx e_y,
+    """The angular velocity map ``E``.
+
+    ``E (3, 3)`` with ``omega = E [alpha_d, beta_d, gamma_d]``: columns ``e_x, Rx e_y,
     Rx Ry e_z`` (``trig`` of ``angles_trig``).
     """
     ca, sa, cb, sb = trig[0], trig[1], trig[2], trig[3]
@@ -101,7 +105,9 @@ def angular_velocity(trig, E):
 
 @njit(cache=True, error_model="numpy")
 def ee_pose(P, q, hessians, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig):
-    """Pose of one sample (Eqs. 5-6) for ``n = len(q)`` coordinates (4: RAPM task, 6: the 6RSS's
+    """Pose of one sample (Eqs. 5-6).
+
+    Pose of one sample (Eqs. 5-6) for ``n = len(q)`` coordinates (4: RAPM task, 6: the 6RSS's
     ``x6``): ``x6``, ``R``, ``E``, ``Phi_q = d x6/dq (6, n)`` and ``A = [[E Phi_ang],
     [Phi_pos]]`` (``t_EE = A qd``); with ``hessians`` also ``Z_qq, gamma_qq (4, 4)`` of Eq. (5)
     for ``ee_rates`` (``trig (6,)`` scratch).
@@ -128,7 +134,9 @@ def ee_pose(P, q, hessians, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig):
 @njit(cache=True, error_model="numpy")
 def ee_rates(qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
              Phi_q_dot):
-    """Motion of one sample at the pose of ``ee_pose`` (computed with its Hessians for the RAPM):
+    """Velocity and acceleration of the end effector at the pose of ``ee_pose``.
+
+    Motion of one sample at the pose of ``ee_pose`` (computed with its Hessians for the RAPM):
     with ``level >= 1`` ``x6_d, t_EE, E_dot, Phi_q_dot`` from ``qd``; with ``level >= 2``
     ``x6_dd, t_EE_dot`` from ``qdd``.
     """
@@ -179,7 +187,9 @@ def ee_rates(qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_d
 @njit(cache=True, error_model="numpy")
 def ee_motion(P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
               Phi_q_dot, Z_qq, gamma_qq, trig):
-    """``ee_pose`` and ``ee_rates`` of one sample (``level`` 0: pose only; scratch ``Z_qq,
+    """``ee_pose`` and ``ee_rates`` of one sample.
+
+    ``ee_pose`` and ``ee_rates`` of one sample (``level`` 0: pose only; scratch ``Z_qq,
     gamma_qq (4, 4)``, ``trig (6,)``).
     """
     ee_pose(P, q, level >= 1, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig)
