@@ -11,4 +11,9 @@
 
 Kernels write into arrays they are given and allocate nothing; the division-by-zero model is
 numpy's (NaN/inf, flagged by the checks) so a kernel never raises.
+
+Development note: numba's cache (``__pycache__/*.nbi, *.nbc`` here) is invalidated by a change of
+the file that defines a compiled function, not by a change of the kernels it calls from another
+file. After editing a kernel, delete ``src/rapm_pin/kernels/__pycache__`` (the next run then
+compiles everything again, 40-45 s).
 """

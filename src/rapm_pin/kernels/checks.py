@@ -14,7 +14,22 @@ import math
 import numpy as np
 from numba import njit
 
-from .params import T_LEFT, T_RIGHT, UJ_A, X_HI, X_LO, Y_HI, Y_LO, Y_PERP, Z_C, Z_X_Y, L
+from .params import (
+    RC,
+    T_LEFT,
+    T_RIGHT,
+    UJ_A,
+    X_C,
+    X_HI,
+    X_LO,
+    Y_C,
+    Y_HI,
+    Y_LO,
+    Y_PERP,
+    Z_C,
+    Z_X_Y,
+    L,
+)
 
 NO_CRANK_SOLUTION = 1  # chain flag bits
 DEAD_POINT = 2
@@ -32,37 +47,48 @@ CONDYLE_TOL = 1e-12
 
 
 @njit(cache=True, error_model="numpy")
-def ujoint_sine(C, k, theta, SM):
+def ujoint_sine_cs(C, k, cos_theta, sin_theta, SM):
     """Sine of the angle between coupler ``k`` and its universal-joint axis.
 
-    Sine of the angle between coupler ``k`` and the first universal-joint axis ``Y_N`` of the
-    URDF tree (home ``Y_N0`` turned by the crank angle ``theta`` about ``Z_C``).
+    The axis is the first one ``Y_N`` of the URDF tree's universal joint: home ``Y_N0`` turned by
+    the crank angle (given by its cosine and sine) about ``Z_C``.
     """
     # axis(theta) = cos(theta) Y_perp + sin(theta) Z_C x Y_perp + a Z_C
     sm_y = SM[k, 0] * C[k, Y_PERP] + SM[k, 1] * C[k, Y_PERP + 1] + SM[k, 2] * C[k, Y_PERP + 2]
     sm_zy = SM[k, 0] * C[k, Z_X_Y] + SM[k, 1] * C[k, Z_X_Y + 1] + SM[k, 2] * C[k, Z_X_Y + 2]
     sm_z = SM[k, 0] * C[k, Z_C] + SM[k, 1] * C[k, Z_C + 1] + SM[k, 2] * C[k, Z_C + 2]
-    cos = (math.cos(theta) * sm_y + math.sin(theta) * sm_zy + C[k, UJ_A] * sm_z) / C[k, L]
+    cos = (cos_theta * sm_y + sin_theta * sm_zy + C[k, UJ_A] * sm_z) / C[k, L]
     return math.sqrt(max(1.0 - cos * cos, 0.0)) if cos == cos else np.nan
+
+
+@njit(cache=True, error_model="numpy")
+def ujoint_sine(C, k, theta, SM):
+    """``ujoint_sine_cs`` at the crank angle ``theta``."""
+    return ujoint_sine_cs(C, k, math.cos(theta), math.sin(theta), SM)
 
 
 @njit(cache=True, error_model="numpy")
 def chain_flags(C, theta, ratio, GS, SM, q_GS, flags, ujoint_sin):
     """Per-chain workspace flags of one sample.
 
-    Flag bits ``flags (6,)`` per chain and ``ujoint_sin (6,)`` (``ujoint_sine``). Returns the
-    OR of the flags.
+    Flag bits ``flags (6,)`` per chain and ``ujoint_sin (6,)`` (``ujoint_sine_cs``, with the
+    crank angle's cosine and sine read off ``G_iS_i``). Returns the OR of the flags.
     """
     out = 0
+    dead = (1.0 - DEAD_POINT_COS) ** 2
     for k in range(6):
         f = 0
         if not abs(ratio[k]) <= 1.0:
             f |= NO_CRANK_SOLUTION
-        nSM = math.sqrt(SM[k, 0] ** 2 + SM[k, 1] ** 2 + SM[k, 2] ** 2)
-        nGS = math.sqrt(GS[k, 0] ** 2 + GS[k, 1] ** 2 + GS[k, 2] ** 2)
-        if abs(q_GS[k] / (nSM * nGS)) < 1.0 - DEAD_POINT_COS:
+        sm2 = SM[k, 0] ** 2 + SM[k, 1] ** 2 + SM[k, 2] ** 2
+        gs2 = GS[k, 0] ** 2 + GS[k, 1] ** 2 + GS[k, 2] ** 2
+        # |cos| of the transmission angle below 1 - DEAD_POINT_COS, without square roots
+        if q_GS[k] ** 2 < dead * (sm2 * gs2):
             f |= DEAD_POINT
-        s = ujoint_sine(C, k, theta[k], SM)
+        rc = C[k, RC]
+        c = (GS[k, 0] * C[k, X_C] + GS[k, 1] * C[k, X_C + 1] + GS[k, 2] * C[k, X_C + 2]) / rc
+        sn = (GS[k, 0] * C[k, Y_C] + GS[k, 1] * C[k, Y_C + 1] + GS[k, 2] * C[k, Y_C + 2]) / rc
+        s = ujoint_sine_cs(C, k, c, sn, SM)
         ujoint_sin[k] = s
         if s < UJOINT_MIN_SIN:
             f |= UJOINT_LOCK
