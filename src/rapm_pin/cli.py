@@ -670,7 +670,7 @@ def _simulate(args, mech, traj, run) -> None:
         )
     model = S.with_model_error(mech, args.model_error) if args.model_error else mech
     encoders = S.Encoders(bits=args.encoder_bits, sigma=args.noise, seed=args.seed)
-    plant = S.Plant(mech)
+    plant = S.LeanPlant(mech) if args.plant == "lean" else S.Plant(mech)
     controllers = {
         "computed-torque": lambda: S.ComputedTorque(
             model,
@@ -700,6 +700,7 @@ def _simulate(args, mech, traj, run) -> None:
         "model_error_mass": args.model_error,
         "encoders": {"bits": args.encoder_bits, "noise_rad": args.noise, "seed": args.seed},
         "velocity_filter_hz": 40.0,
+        "plant": args.plant,
         "max_constraint_residual_m": max(r.max_constraint_residual for r in results.values()),
         "tracking": {k: r.tracking() for k, r in results.items()},
     }
@@ -1129,6 +1130,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     m.add_argument("--seed", type=int, default=0, help="noise seed")
     m.add_argument("--controller", choices=("both", "computed-torque", "pd"), default="both")
+    m.add_argument("--plant", choices=("lean", "pinocchio"), default="lean",
+                   help="forward dynamics of the plant: lean = the compiled DeNOC in task coordinates "
+                        "(fast); pinocchio = the constrained Pinocchio tree (independent of the controller's model)")
     _distribution_arguments(m)
     m.add_argument("--out", required=True, help="output directory")
     m.add_argument(

@@ -16,8 +16,11 @@ strategy            objective                                   constraints
 ``min-hkp-load``    ``|lambda|^2``                              ``|tau_i| <= limit_i`` (QP)
 ==================  ==========================================  ===============================
 
-QPs are solved with ProxQP (proxsuite, warm-started along the trajectory) and then polished on
-their active set to machine precision; the LP with scipy's HiGHS (about 2 ms per sample). Infeasible samples raise
+With ``solver="exact"`` (the default) every QP and the LP is solved exactly by the compiled
+enumeration of ``kernels.distribution`` (in two dimensions the optimum is at the unconstrained
+minimum, on one constraint or at a vertex; about 0.2-4 us per sample). ``solver="library"``
+keeps the general solvers as the cross-check: ProxQP (proxsuite, warm-started along the
+trajectory, then polished on the active set) and scipy's HiGHS (about 1 ms per sample). Infeasible samples raise
 ``DistributionError`` listing them, or with ``fallback=True`` keep the minimum-norm torques and
 are flagged.
 """
@@ -29,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import RapmError
+from .kernels import batch
 
 STRATEGIES = ("min-norm", "weighted", "min-max", "bounded", "compressive-hkp", "min-hkp-load")
 #: Constraint violation accepted after polishing (N*m or N).
@@ -49,9 +53,12 @@ class Distributed:
 
 
 def null_space_basis(J_theta1: np.ndarray) -> np.ndarray:
-    """``(N, 6, 2)`` orthonormal basis of the null space of ``J_theta1^T`` (from the SVD of ``J``)."""
-    u, _, _ = np.linalg.svd(J_theta1, full_matrices=True)
-    return u[:, :, J_theta1.shape[2]:]
+    """``(N, 6, 2)`` orthonormal basis of the null space of ``J_theta1^T`` (Householder QR of ``J``,
+    kernel ``kernels.distribution.null_space``)."""
+    J = np.ascontiguousarray(J_theta1, dtype=float)
+    N2 = np.empty((J.shape[0], J.shape[1], J.shape[1] - J.shape[2]))
+    batch.null_space_basis(J, N2)
+    return N2
 
 
 def distribute(
@@ -67,11 +74,25 @@ def distribute(
     fallback: bool = False,
     t: np.ndarray | None = None,
     sample_offset: int = 0,
+    solver: str = "exact",
 ) -> Distributed:
-    """Choose ``z`` per sample for ``strategy`` (see the module table)."""
+    """Choose ``z`` per sample for ``strategy`` (see the module table); ``solver`` is ``"exact"``
+    (compiled enumeration) or ``"library"`` (ProxQP / HiGHS)."""
     if strategy not in STRATEGIES:
         raise ValueError(f"unknown distribution {strategy!r}; choose one of {', '.join(STRATEGIES)}")
+    if solver not in ("exact", "library"):
+        raise ValueError(f"unknown solver {solver!r}; choose exact or library")
     N = tau_min.shape[0]
+    if solver == "exact":
+        lim = _limits(torque_limit, strategy) if strategy in ("bounded", "min-hkp-load") else np.zeros(6)
+        W = _weight_matrix(weights) if strategy == "weighted" else np.eye(6)
+        tau, hkp = np.array(tau_min, dtype=float), np.array(hkp_min, dtype=float)
+        z, infeasible = np.zeros((N, 2)), np.zeros(N, dtype=bool)
+        batch.distribute(STRATEGIES.index(strategy), np.ascontiguousarray(lim, dtype=float), float(margin), W, tau,
+                         hkp, np.ascontiguousarray(N2, dtype=float), np.ascontiguousarray(Lam, dtype=float), z,
+                         infeasible)
+        _check_feasible(strategy, infeasible, fallback, t, sample_offset)
+        return Distributed(tau, hkp, z, infeasible, strategy)
     z = np.zeros((N, 2))
     infeasible = np.zeros(N, dtype=bool)
     if strategy == "weighted":
@@ -97,19 +118,22 @@ def distribute(
                 H = np.swapaxes(Lam, 1, 2) @ Lam
                 g = (np.swapaxes(Lam, 1, 2) @ hkp_min[..., None])[..., 0]
         z, infeasible = solve_qps(H, g, C, upper)
-    if np.any(infeasible):
-        idx = np.nonzero(infeasible)[0]
-        where = ", ".join(f"{i + sample_offset}" + (f" (t = {t[i]:.4g} s)" if t is not None else "") for i in idx[:10])
-        more = " ..." if idx.size > 10 else ""
-        if not fallback:
-            raise DistributionError(
-                f"{strategy}: infeasible at samples {where}{more} (fallback=True / --fallback keeps "
-                f"the minimum-norm torques there and flags the samples)"
-            )
-        z[infeasible] = 0.0
+    _check_feasible(strategy, infeasible, fallback, t, sample_offset)
+    z[infeasible] = 0.0
     tau = tau_min + (N2 @ z[..., None])[..., 0]
     hkp = hkp_min + (Lam @ z[..., None])[..., 0]
     return Distributed(tau, hkp, z, infeasible, strategy)
+
+
+def _check_feasible(strategy, infeasible, fallback, t, sample_offset):
+    if np.any(infeasible) and not fallback:
+        idx = np.nonzero(infeasible)[0]
+        where = ", ".join(f"{i + sample_offset}" + (f" (t = {t[i]:.4g} s)" if t is not None else "") for i in idx[:10])
+        more = " ..." if idx.size > 10 else ""
+        raise DistributionError(
+            f"{strategy}: infeasible at samples {where}{more} (fallback=True / --fallback keeps "
+            f"the minimum-norm torques there and flags the samples)"
+        )
 
 
 def _weight_matrix(weights) -> np.ndarray:

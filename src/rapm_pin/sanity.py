@@ -14,7 +14,10 @@ force 0.39 ``F_s``, so the default factor of 1000 leaves three orders of magnitu
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from .mechanism import Mechanism
 
@@ -39,5 +42,29 @@ def static_scales(mech: Mechanism, bite_force=None) -> tuple[np.ndarray, np.ndar
     """
     weight = total_mass(mech) * float(np.linalg.norm(mech.gravity))
     f = np.zeros((1, 3)) if bite_force is None else np.atleast_2d(np.asarray(bite_force, float))
-    F_s = weight + np.linalg.norm(f, axis=1)
-    return F_s * float(np.max(mech.crank_radius)), F_s
+    f = np.ascontiguousarray(f, dtype=float)
+    tau_s, F_s = np.empty(f.shape[0]), np.empty(f.shape[0])
+    _scales_batch(weight, float(np.max(mech.crank_radius)), f, tau_s, F_s)
+    return tau_s, F_s
+
+
+@njit(cache=True)
+def sample_scales(weight: float, crank_radius_max: float, bite) -> tuple[float, float]:
+    """The static scales of one sample (the one formula; the online kernel calls it too).
+
+    Args:
+        weight: ``m_total |g|`` (N).
+        crank_radius_max: ``max_i |G_i S_i|`` (m).
+        bite: ``(3,)`` bite force (N).
+
+    Returns:
+        ``tau_s`` (N*m) and ``F_s`` (N).
+    """
+    F_s = weight + math.sqrt(bite[0] * bite[0] + bite[1] * bite[1] + bite[2] * bite[2])
+    return F_s * crank_radius_max, F_s
+
+
+@njit(cache=True)
+def _scales_batch(weight, crank_radius_max, bite, tau_s, F_s):
+    for n in range(bite.shape[0]):
+        tau_s[n], F_s[n] = sample_scales(weight, crank_radius_max, bite[n])

@@ -16,7 +16,6 @@ Mechanism files are validated where they are read (``mechanism``); results are b
 from __future__ import annotations
 
 import difflib
-import enum
 import math
 import warnings
 from collections.abc import Iterable
@@ -232,7 +231,9 @@ def check_sanity_factor(value) -> float | None:
 
 
 #: Options of ``distribution_options`` (``rapm_pin.distribution.distribute``).
-DISTRIBUTION_OPTIONS = ("weights", "torque_limit", "margin", "fallback")
+DISTRIBUTION_OPTIONS = ("weights", "torque_limit", "margin", "fallback", "solver")
+#: ``solver``: the compiled exact solvers, or the library ones (ProxQP, HiGHS) as the cross-check.
+DISTRIBUTION_SOLVERS = ("exact", "library")
 
 
 def check_distribution(
@@ -292,6 +293,9 @@ def check_distribution(
             if not math.isfinite(margin):
                 raise OptionError(f"margin must be finite (N), got {value!r}")
             out[key] = margin
+        elif key == "solver":
+            check_choice("solver", value, DISTRIBUTION_SOLVERS)
+            out[key] = value
         else:
             if not isinstance(value, (bool, np.bool_)):
                 raise OptionError(f"fallback must be True or False, got {value!r}")
@@ -340,63 +344,3 @@ def _torque_limit(value, n: int) -> np.ndarray:
     if not np.all(lim > 0):
         raise OptionError(f"torque_limit must be positive (N*m), got {lim.tolist()}")
     return np.broadcast_to(lim, (n,)).copy()
-
-
-# ---------------------------------------------------------------------------------------
-# the real-time path: the same bounds as a status code
-# ---------------------------------------------------------------------------------------
-class SampleStatus(enum.IntEnum):
-    """Outcome of ``sample_status``: what a controller should know about one sample."""
-
-    OK = 0
-    #: a state or result entry is NaN or infinite
-    NOT_FINITE = 1
-    #: a task rate or acceleration beyond ``MAX_RATE`` / ``MAX_ACCELERATION``
-    IMPLAUSIBLE_STATE = 2
-    #: a torque or HKP force beyond ``sanity_factor`` static scales (``rapm_pin.sanity``)
-    IMPLAUSIBLE_RESULT = 3
-
-
-def sample_status(
-    mech,
-    qd: np.ndarray,
-    qdd: np.ndarray,
-    tau: np.ndarray,
-    hkp_force: np.ndarray | None = None,
-    bite_force: np.ndarray | None = None,
-    sanity_factor: float | None = None,
-) -> SampleStatus:
-    """The checks of the batch path for one real-time sample, as a code instead of an exception.
-
-    Args:
-        mech: the mechanism (its static scales).
-        qd: ``(4,)`` task rates (m/s, rad/s).
-        qdd: ``(4,)`` task accelerations.
-        tau: ``(6,)`` torques (N*m).
-        hkp_force: ``(2,)`` HKP normal forces (N), or None.
-        bite_force: ``(3,)`` bite force (N), or None.
-        sanity_factor: bound in static scales (default ``rapm_pin.sanity.SANITY_FACTOR``).
-
-    Returns:
-        The first failed check, or ``SampleStatus.OK``.
-    """
-    from .sanity import SANITY_FACTOR, static_scales
-
-    hkp = np.zeros(0) if hkp_force is None else np.ravel(hkp_force)
-    v = np.abs(np.concatenate([np.ravel(qd), np.ravel(qdd), np.ravel(tau), hkp]))
-    if not np.isfinite(v).all():
-        return SampleStatus.NOT_FINITE
-    lin_rate, ang_rate = MAX_RATE
-    lin_acc, ang_acc = MAX_ACCELERATION
-    if max(v[0], v[1]) > lin_rate or max(v[2], v[3]) > ang_rate:
-        return SampleStatus.IMPLAUSIBLE_STATE
-    if max(v[4], v[5]) > lin_acc or max(v[6], v[7]) > ang_acc:
-        return SampleStatus.IMPLAUSIBLE_STATE
-    f = None if bite_force is None else np.reshape(bite_force, (1, 3))
-    tau_s, F_s = (float(x[0]) for x in static_scales(mech, f))
-    factor = SANITY_FACTOR if sanity_factor is None else sanity_factor
-    if v[8:14].max() > factor * tau_s:
-        return SampleStatus.IMPLAUSIBLE_RESULT
-    if hkp.size and v[14:].max() > factor * F_s:
-        return SampleStatus.IMPLAUSIBLE_RESULT
-    return SampleStatus.OK
