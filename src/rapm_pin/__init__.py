@@ -2,10 +2,10 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .distribution import DistributionError
 from .errors import (
     ClosureError,
     ConstraintModelError,
+    DistributionError,
     IdentificationError,
     ImplausibleResultError,
     InfeasibleMotionError,

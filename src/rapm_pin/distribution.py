@@ -31,16 +31,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import RapmError
+from .errors import DistributionError
 from .kernels import batch
 
 STRATEGIES = ("min-norm", "weighted", "min-max", "bounded", "compressive-hkp", "min-hkp-load")
 #: Constraint violation accepted after polishing (N*m or N).
 FEASIBILITY_TOL = 1e-9
-
-
-class DistributionError(RapmError):
-    """A torque distribution is infeasible at some samples."""
 
 
 @dataclass(frozen=True)

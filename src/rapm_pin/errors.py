@@ -100,3 +100,7 @@ class IdentificationError(RapmError, ValueError):
 
     Bad shapes, too few samples, or no excitation of some base parameter.
     """
+
+
+class DistributionError(RapmError):
+    """A torque distribution is infeasible at some samples."""
