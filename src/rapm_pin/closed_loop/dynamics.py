@@ -191,6 +191,12 @@ class ConstrainedModel:
             self.slices[r.name] = slice(start, start + r.dim)
             start += r.dim
         self.names = tuple(self.slices)
+        self._row_slices = [(r, self.slices[r.name]) for r in self.rows]
+        #: the drift of a 6-D or LOCAL 3-D constraint reads ``data.oMf``; the others do not
+        self._drift_reads_frames = any(
+            isinstance(r, ConstraintRows) and (r.dim == 6 or r.reference_frame == pin.LOCAL)
+            for r in self.rows
+        )
         #: joint torque per unit motor command of each actuated coordinate (1 unless loaded)
         self.gear = np.ones(self.actuated_v.size)
         #: joint springs ``tau = -k * difference(spring_reference, q)`` per velocity coordinate
@@ -200,6 +206,18 @@ class ConstrainedModel:
         self.q_reference = pin.neutral(self.model)
         self._zero = np.zeros(self.model.nv)
         self._rank_at_reference = None
+        # All rigid rows in one ``getConstraintsJacobian`` call (Pinocchio has no WORLD 3-D
+        # contact, so a model with a WORLD constraint keeps the per-row path). The Python
+        # references to the vector's elements are taken once: indexing a StdVec costs ~1 us.
+        self._stacked = None
+        rigid = self.rows[: len(self.constraints)]
+        if rigid and all(r.reference_frame != pin.WORLD for r in rigid):
+            models, datas = pin.StdVec_RigidConstraintModel(), pin.StdVec_RigidConstraintData()
+            for c in self.constraints:
+                models.append(c)
+                datas.append(c.createData())
+            pairs = [(models[i], datas[i]) for i in range(len(self.constraints))]
+            self._stacked = (models, datas, pairs)
 
     # ---- rows -----------------------------------------------------------------------------
     def _place(self, q: np.ndarray) -> None:
@@ -212,16 +230,24 @@ class ConstrainedModel:
         pin.updateFramePlacements(self.model, self.data)
         return self._residual_from_data()
 
-    def _residual_from_data(self) -> np.ndarray:
-        return (
-            np.concatenate([r.residual(self.data) for r in self.rows]) if self.rows else np.zeros(0)
-        )
+    def _residual_from_data(self, out: np.ndarray | None = None) -> np.ndarray:
+        out = np.empty(self.n_rows) if out is None else out
+        for r, s in self._row_slices:
+            out[s] = r.residual(self.data)
+        return out
 
     def jacobian(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``J_c (n_rows, nv)`` in each constraint's reference frame; leaves ``data`` at ``q``."""
         self._place(q)
         J = np.empty((self.n_rows, self.model.nv)) if out is None else out
-        for r in self.rows:
+        rows = self.rows
+        if self._stacked is not None:
+            models, datas, pairs = self._stacked
+            for c, cd in pairs:
+                c.calc(self.model, self.data, cd)
+            J[: self.n_rigid_rows] = pin.getConstraintsJacobian(self.model, self.data, models, datas)
+            rows = self.rows[len(self.constraints) :]
+        for r in rows:
             J[self.slices[r.name]] = r.jacobian(self.model, self.data)
         return J
 
@@ -236,10 +262,11 @@ class ConstrainedModel:
     def drift(self, q: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``J_c_dot v (n_rows,)``, so that ``J_c a + drift = 0`` on the constraints."""
         pin.forwardKinematics(self.model, self.data, q, v, self._zero)
-        pin.updateFramePlacements(self.model, self.data)
+        if self._drift_reads_frames:
+            pin.updateFramePlacements(self.model, self.data)
         out = np.empty(self.n_rows) if out is None else out
-        for r in self.rows:
-            out[self.slices[r.name]] = r.drift(self.model, self.data)
+        for r, s in self._row_slices:
+            out[s] = r.drift(self.model, self.data)
         return out
 
     def jacobian_and_drift(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -722,14 +749,17 @@ class ConstrainedModel:
         For a task selection whose other joints resolve the constraint rows one to one (square,
         invertible ``J_o``, e.g. the RAPM). ``Q_seed (N, nq)`` are configurations near the
         constraints (projected where their residual exceeds ``tol``), ``V_task, A_task (N, k)``
-        the task rates; ``forces`` a list of ``(frame_id, F (N, 3))``. Pinocchio is called once
-        per sample and quantity; the solves run on all samples at once.
+        the task rates; ``forces`` a list of ``(frame_id, F (N, 3))``. Pinocchio runs twice per
+        sample (rows at ``q``; drift and ``rnea`` at ``(q, v)``); the solves run on all samples
+        at once (:func:`task_minimum_norm`, with the SVD of :meth:`inverse_dynamics_samples` for
+        the samples it cannot certify).
 
         Returns:
             ``tau (N, na)``, ``lambda (N, m)``, the completed ``Q, V, A`` and the residuals.
 
         Raises:
             ConstraintModelError: no task selection, or ``J_o`` not square.
+            InfeasibleMotionError: a sample beyond the actuators (``"sample n: "``).
 
         """
         if self.task_v is None or self.other_v.size != self.n_rows:
@@ -739,42 +769,44 @@ class ConstrainedModel:
             )
         model, data = self.model, self.data
         Q = np.array(Q_seed, dtype=float)
+        V_task, A_task = np.asarray(V_task, float), np.asarray(A_task, float)
         N, nv, m = Q.shape[0], model.nv, self.n_rows
         t, o = self.task_v, self.other_v
         J = np.empty((N, m, nv))
         J_f = np.empty((len(forces), N, 3, nv))  # point-force Jacobians (LOCAL_WORLD_ALIGNED)
+        force_frames = [frame_id for frame_id, _ in forces]
+        lwa = pin.LOCAL_WORLD_ALIGNED
         pos_res = np.empty(N)
         for n in range(N):
             self.jacobian(Q[n], out=J[n])
             res = self._residual_from_data()
-            if np.max(np.abs(res), initial=0.0) > tol:  # rare: the seed is off the manifold
+            pos_res[n] = np.abs(res).max(initial=0.0)
+            if pos_res[n] > tol:  # rare: the seed is off the manifold
                 try:
                     Q[n] = self.project_configuration(Q[n], fixed=t, tol=tol)
                 except ClosureError:
                     pass  # reported through the position residual
-                res = self.residual(Q[n])
+                pos_res[n] = np.abs(self.residual(Q[n])).max(initial=0.0)
                 self.jacobian(Q[n], out=J[n])
-            pos_res[n] = np.max(np.abs(res), initial=0.0)
-            for i, (frame_id, _) in enumerate(forces):
-                J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
-        Jo, Jt = J[:, :, o], J[:, :, t]
-        Jo_inv = np.linalg.inv(Jo)
-        X = Jo_inv @ Jt  # dv_o / dv_t
+            for i, frame_id in enumerate(force_frames):
+                J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, lwa)[:3]
+        Jo_inv = np.linalg.inv(J[:, :, o])  # used three times; its norm certifies the rank
+        X = Jo_inv @ J[:, :, t]  # dv_o / dv_t
         V = np.empty((N, nv))
         V[:, t] = V_task
         V[:, o] = -(X @ V_task[..., None])[..., 0]
         drift = np.empty((N, m))
-        for n in range(N):
-            self.drift(Q[n], V[n], out=drift[n])
         A = np.empty((N, nv))
         A[:, t] = A_task
-        A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
         B = np.empty((N, nv))
+        for n in range(N):
+            self.drift(Q[n], V[n], out=drift[n])
+        A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
         for n in range(N):
             B[n] = pin.rnea(model, data, Q[n], V[n], A[n])
         for i, (_, F) in enumerate(forces):  # M a + h - J_f^T f
             B -= (np.swapaxes(J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
-        solution = self._minimum_norm(J, B, lambda n: f"sample {n}: ")
+        solution = self._task_minimum_norm(J, Jo_inv, X, B)
         tau, lam = solution.tau, solution.lam
         residuals = dict(
             position=float(pos_res.max(initial=0.0)),
@@ -783,3 +815,67 @@ class ConstrainedModel:
             dynamics=float(solution.residual.max(initial=0.0)),
         )
         return tau, lam, Q, V, A, residuals
+
+    def _task_minimum_norm(self, J, Jo_inv, X, B) -> InverseDynamicsSamples:
+        """:meth:`_minimum_norm` through the task coordinates, SVD-free where it is certified.
+
+        With ``N = [I; -X]`` (rows ``task_v``, ``other_v``) a basis of the allowed motions and
+        ``G = (S N)^T (k, na)``, the torques are ``tau = G^T (G G^T)^-1 N^T b`` (the same
+        minimum-norm solution: ``P S^T tau = P b`` holds iff ``N^T S^T tau = N^T b``) and
+        ``lambda = J_o^-T (b - S^T tau)_o`` (unique when ``J`` has full row rank). A sample
+        takes this path when both ranks are certain with a margin of 10 over ``RANK_RTOL``:
+        ``J`` has full row rank (``s_min(J) >= 1 / |J_o^-1|_F`` and ``s_max(J) <= |J|_F``) and
+        the singular values of ``P S^T = N (N^T N)^-1 G``, whose condition number is at most
+        ``cond(G) cond(N)``, are all kept. The other samples go through the SVDs.
+
+        Args:
+            J: ``(N, m, nv)`` constraint rows.
+            Jo_inv: ``(N, m, m)`` inverse of the other joints' columns.
+            X: ``(N, m, k)`` ``J_o^-1 J_t``.
+            B: ``(N, nv)`` ``M a + h - J_f^T f - tau_p``.
+
+        Returns:
+            The :class:`InverseDynamicsSamples`.
+
+        Raises:
+            InfeasibleMotionError: the first sample beyond the actuators.
+
+        """
+        n_samples, m, nv = J.shape
+        t, o, act = self.task_v, self.other_v, self.actuated_v
+        k, na = t.size, act.size
+        Nb = np.empty((n_samples, nv, k))  # N = [I; -X]
+        Nb[:, t] = np.eye(k)
+        Nb[:, o] = -X
+        G = np.swapaxes(Nb[:, act], 1, 2)  # (N, k, na)
+        GGt = G @ np.swapaxes(G, 1, 2)
+        NtN = np.swapaxes(Nb, 1, 2) @ Nb
+        w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
+        w_N = np.linalg.eigvalsh(NtN)
+        margin = (0.1 / RANK_RTOL) ** 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond2 = (w_G[:, -1] / w_G[:, 0]) * (w_N[:, -1] / w_N[:, 0])
+            full_J = np.sqrt((Jo_inv**2).sum(axis=(1, 2)) * (J**2).sum(axis=(1, 2)))
+        fast = (w_G[:, 0] > 0) & (cond2 < margin) & (full_J < 0.1 / RANK_RTOL) & (k <= na)
+        tau = np.empty((n_samples, na))
+        lam = np.empty((n_samples, m))
+        resid = np.empty(n_samples)
+        rank = np.full(n_samples, m)
+        internal = np.full(n_samples, na - k)
+        f = np.flatnonzero(fast)
+        if f.size:
+            Ntb = B[f][:, t] - (np.swapaxes(X[f], 1, 2) @ B[f][:, o, None])[..., 0]
+            y = np.linalg.solve(GGt[f], Ntb[..., None])
+            tau[f] = (np.swapaxes(G[f], 1, 2) @ y)[..., 0]
+            rest = B[f].copy()
+            rest[:, act] -= tau[f]
+            lam[f] = (np.swapaxes(Jo_inv[f], 1, 2) @ rest[:, o, None])[..., 0]
+            resid[f] = np.abs(rest - (np.swapaxes(J[f], 1, 2) @ lam[f][..., None])[..., 0]).max(
+                axis=1, initial=0.0
+            )
+        slow = np.flatnonzero(~fast)
+        if slow.size:
+            sol = self._minimum_norm(J[slow], B[slow], lambda i: f"sample {slow[i]}: ")
+            tau[slow], lam[slow], resid[slow] = sol.tau, sol.lam, sol.residual
+            rank[slow], internal[slow] = sol.rank, sol.internal
+        return InverseDynamicsSamples(tau, lam, resid, rank, internal, self.slices)
