@@ -41,6 +41,7 @@ from .constraints import (
     generated_name,
     skew,
 )
+from .points import FramePoints
 
 #: Singular values of ``J_c`` below ``RANK_RTOL * s_max`` count as dependent rows.
 RANK_RTOL = 1e-9
@@ -49,6 +50,9 @@ RANK_RTOL = 1e-9
 STATE_TOL = 1e-8
 #: The actuators must balance ``N^T b`` to this fraction of ``|b|`` (else the motion is refused).
 FEASIBILITY_RTOL = 1e-8
+#: threads of ``pin.rneaInParallel`` in the batch (1: on a shared 2-core machine a second
+#: thread was slower than none; the batched call still saves the Python loop)
+RNEA_THREADS = 1
 #: ``N^T M N`` is singular when its smallest eigenvalue is below this fraction of its largest.
 MASS_RTOL = 1e-11
 
@@ -218,6 +222,37 @@ class ConstrainedModel:
                 datas.append(c.createData())
             pairs = [(models[i], datas[i]) for i in range(len(self.constraints))]
             self._stacked = (models, datas, pairs)
+        self._points = self._point_rows()
+
+    def _point_rows(self):
+        """``(FramePoints, i1, i2, i_plane, normals, offsets)`` when every row is a point row.
+
+        Point rows (3-D contacts in ``LOCAL_WORLD_ALIGNED`` or ``WORLD``, planes) depend on
+        the frames' positions and classical accelerations only: the batch reads them in bulk
+        (:mod:`.points`). ``None`` for any other model.
+        """
+        rigid, planes = self.rows[: len(self.constraints)], self.rows[len(self.constraints) :]
+        if not self.rows or any(r.dim != 3 or r.reference_frame == pin.LOCAL for r in rigid):
+            return None
+        frames = [f for r in rigid for f in r.frames] + [r.plane.frame_id for r in planes]
+        n_rigid = len(rigid)
+        return (
+            FramePoints(self.model, frames),
+            np.arange(0, 2 * n_rigid, 2),
+            np.arange(1, 2 * n_rigid, 2),
+            np.arange(2 * n_rigid, len(frames)),
+            np.array([r.normal for r in planes]).reshape(-1, 3),
+            np.array([r.plane.offset for r in planes]),
+        )
+
+    def _point_values(self, X: np.ndarray, offsets: np.ndarray | float = 0.0) -> np.ndarray:
+        """Rows ``(N, n_rows)`` from frame vectors ``X (N, n_frames, 3)``: ``x_1 - x_2`` for a
+        contact, ``n . x - offset`` for a plane (positions: the residual; classical
+        accelerations at ``a = 0``: the drift, as in :mod:`.constraints`)."""
+        _, i1, i2, ip, normals, _ = self._points
+        contact = (X[:, i1] - X[:, i2]).reshape(X.shape[0], -1)
+        plane = np.einsum("npk,pk->np", X[:, ip], normals) - offsets
+        return np.concatenate([contact, plane], axis=1)
 
     # ---- rows -----------------------------------------------------------------------------
     def _place(self, q: np.ndarray) -> None:
@@ -236,9 +271,18 @@ class ConstrainedModel:
             out[s] = r.residual(self.data)
         return out
 
-    def jacobian(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """``J_c (n_rows, nv)`` in each constraint's reference frame; leaves ``data`` at ``q``."""
-        self._place(q)
+    def jacobian(
+        self, q: np.ndarray, out: np.ndarray | None = None, *, frames: bool = True
+    ) -> np.ndarray:
+        """``J_c (n_rows, nv)`` in each constraint's reference frame; leaves ``data`` at ``q``.
+
+        ``frames=False`` skips ``updateFramePlacements`` (``data.oMf`` is then stale): only
+        for rows whose Jacobians read the joint placements alone (``getConstraintsJacobian``
+        and planes).
+        """
+        pin.computeJointJacobians(self.model, self.data, q)
+        if frames:
+            pin.updateFramePlacements(self.model, self.data)
         J = np.empty((self.n_rows, self.model.nv)) if out is None else out
         rows = self.rows
         if self._stacked is not None:
@@ -767,43 +811,21 @@ class ConstrainedModel:
                 "batch_inverse_dynamics needs a task selection leaving one other joint rate per "
                 f"constraint row ({self.n_rows} rows)"
             )
-        model, data = self.model, self.data
         Q = np.array(Q_seed, dtype=float)
         V_task, A_task = np.asarray(V_task, float), np.asarray(A_task, float)
-        N, nv, m = Q.shape[0], model.nv, self.n_rows
+        N, nv, m = Q.shape[0], self.model.nv, self.n_rows
         t, o = self.task_v, self.other_v
-        J = np.empty((N, m, nv))
-        J_f = np.empty((len(forces), N, 3, nv))  # point-force Jacobians (LOCAL_WORLD_ALIGNED)
-        force_frames = [frame_id for frame_id, _ in forces]
-        lwa = pin.LOCAL_WORLD_ALIGNED
-        pos_res = np.empty(N)
-        for n in range(N):
-            self.jacobian(Q[n], out=J[n])
-            res = self._residual_from_data()
-            pos_res[n] = np.abs(res).max(initial=0.0)
-            if pos_res[n] > tol:  # rare: the seed is off the manifold
-                try:
-                    Q[n] = self.project_configuration(Q[n], fixed=t, tol=tol)
-                except ClosureError:
-                    pass  # reported through the position residual
-                pos_res[n] = np.abs(self.residual(Q[n])).max(initial=0.0)
-                self.jacobian(Q[n], out=J[n])
-            for i, frame_id in enumerate(force_frames):
-                J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, lwa)[:3]
+        J, J_f, pos_res, P = self._batch_rows(Q, [frame_id for frame_id, _ in forces], tol)
         Jo_inv = np.linalg.inv(J[:, :, o])  # used three times; its norm certifies the rank
         X = Jo_inv @ J[:, :, t]  # dv_o / dv_t
         V = np.empty((N, nv))
         V[:, t] = V_task
         V[:, o] = -(X @ V_task[..., None])[..., 0]
-        drift = np.empty((N, m))
+        drift = self._batch_drift(Q, V, P)
         A = np.empty((N, nv))
         A[:, t] = A_task
-        B = np.empty((N, nv))
-        for n in range(N):
-            self.drift(Q[n], V[n], out=drift[n])
         A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
-        for n in range(N):
-            B[n] = pin.rnea(model, data, Q[n], V[n], A[n])
+        B = self._batch_rnea(Q, V, A)
         for i, (_, F) in enumerate(forces):  # M a + h - J_f^T f
             B -= (np.swapaxes(J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
         solution = self._task_minimum_norm(J, Jo_inv, X, B)
@@ -815,6 +837,79 @@ class ConstrainedModel:
             dynamics=float(solution.residual.max(initial=0.0)),
         )
         return tau, lam, Q, V, A, residuals
+
+    def _batch_rows(self, Q: np.ndarray, force_frames, tol: float):
+        """Rows ``J (N, m, nv)``, force Jacobians ``(len(force_frames), N, 3, nv)``, the
+        position residuals ``(N,)`` of ``Q`` and, for point rows, the frame positions ``P``;
+        configurations whose residual exceeds ``tol`` are projected in place (the task joints
+        fixed)."""
+        model, data = self.model, self.data
+        N, nv, m = Q.shape[0], model.nv, self.n_rows
+        J = np.empty((N, m, nv))
+        J_f = np.empty((len(force_frames), N, 3, nv))  # LOCAL_WORLD_ALIGNED, linear rows
+        lwa = pin.LOCAL_WORLD_ALIGNED
+        points = None if self._points is None else self._points[0]
+        R = np.empty((N, m))
+        H = None if points is None else np.empty((N, len(points.joints), 4, 4))
+        # stacked LWA point rows read no frame placement (a WORLD contact's rows do)
+        read_frames = points is None or self._stacked is None
+
+        def evaluate(n: int) -> None:
+            self.jacobian(Q[n], out=J[n], frames=read_frames)
+            if points is None:
+                self._residual_from_data(out=R[n])
+            else:
+                points.read_placements(data, H[n])
+            for i, frame_id in enumerate(force_frames):
+                J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, lwa)[:3]
+
+        for n in range(N):
+            evaluate(n)
+        P = None
+        if points is not None:
+            P = points.positions(H)
+            R = self._point_values(P, self._points[5])
+        pos_res = np.abs(R).max(axis=1, initial=0.0)
+        for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
+            try:
+                Q[n] = self.project_configuration(Q[n], fixed=self.task_v, tol=tol)
+            except ClosureError:
+                pass  # reported through the position residual
+            pos_res[n] = np.abs(self.residual(Q[n])).max(initial=0.0)
+            evaluate(n)
+            if points is not None:
+                P[n] = points.positions(H[n : n + 1])[0]
+        return J, J_f, pos_res, P
+
+    def _batch_drift(self, Q: np.ndarray, V: np.ndarray, P) -> np.ndarray:
+        """``J_c_dot v (N, m)``: two bulk reads per sample for point rows (frame positions
+        ``P`` from :meth:`_batch_rows`), else per row."""
+        N = Q.shape[0]
+        drift = np.empty((N, self.n_rows))
+        if self._points is None:
+            for n in range(N):
+                self.drift(Q[n], V[n], out=drift[n])
+            return drift
+        model, data = self.model, self.data
+        points = self._points[0]
+        nv = model.nv
+        Jw, dJw = np.empty((N, 6, nv)), np.empty((N, 6, nv))
+        for n in range(N):
+            pin.computeJointJacobiansTimeVariation(model, data, Q[n], V[n])
+            Jw[n] = data.J
+            dJw[n] = data.dJ
+        return self._point_values(points.classical_accelerations(Jw, dJw, V, P))
+
+    def _batch_rnea(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> np.ndarray:
+        """``M a + h (N, nv)`` in one call (``pin.rneaInParallel``, ``RNEA_THREADS`` threads).
+
+        The pool copies the model now: ``self.model`` may have been edited since construction
+        (loaders set damping and armature).
+        """
+        B = np.empty((Q.shape[0], self.model.nv))
+        pool = pin.ModelPool(self.model, RNEA_THREADS)
+        pin.rneaInParallel(RNEA_THREADS, pool, Q.T, V.T, A.T, B.T)
+        return B
 
     def _task_minimum_norm(self, J, Jo_inv, X, B) -> InverseDynamicsSamples:
         """:meth:`_minimum_norm` through the task coordinates, SVD-free where it is certified.
@@ -849,12 +944,12 @@ class ConstrainedModel:
         Nb[:, o] = -X
         G = np.swapaxes(Nb[:, act], 1, 2)  # (N, k, na)
         GGt = G @ np.swapaxes(G, 1, 2)
-        NtN = np.swapaxes(Nb, 1, 2) @ Nb
         w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
-        w_N = np.linalg.eigvalsh(NtN)
+        # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
+        cond2_N = 1.0 + (X**2).sum(axis=(1, 2))
         margin = (0.1 / RANK_RTOL) ** 2
         with np.errstate(divide="ignore", invalid="ignore"):
-            cond2 = (w_G[:, -1] / w_G[:, 0]) * (w_N[:, -1] / w_N[:, 0])
+            cond2 = (w_G[:, -1] / w_G[:, 0]) * cond2_N
             full_J = np.sqrt((Jo_inv**2).sum(axis=(1, 2)) * (J**2).sum(axis=(1, 2)))
         fast = (w_G[:, 0] > 0) & (cond2 < margin) & (full_J < 0.1 / RANK_RTOL) & (k <= na)
         tau = np.empty((n_samples, na))

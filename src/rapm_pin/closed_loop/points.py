@@ -1,0 +1,76 @@
+"""Positions and classical accelerations of many frame origins from a few Pinocchio reads.
+
+Reading one placement or one frame acceleration through the bindings costs about as much as a
+``pin.rnea`` on a small tree, so a model whose rows are all point contacts (3-D contacts in
+``LOCAL_WORLD_ALIGNED`` or ``WORLD``) and plane contacts reads, per sample, only the placements
+of the distinct parent joints and the world Jacobian ``J`` and its time variation ``dJ``
+(``pin.computeJointJacobiansTimeVariation``); the rest is array arithmetic over all samples.
+
+With ``J_j`` the columns of ``J`` on the support of joint ``j``, ``(v_j; w_j) = J_j v`` is the
+spatial velocity of the joint (world axes, at the world origin) and ``(a_j; alpha_j) = dJ_j v``
+its spatial acceleration at ``a = 0``. A point ``p`` of that body moves with ``p_dot = v_j + w_j
+x p`` and has the classical acceleration
+
+    p_ddot = a_j + alpha_j x p + w_j x p_dot    (+ J_point a, zero here).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+
+class FramePoints:
+    """The origins of ``frame_ids``, grouped by parent joint.
+
+    Args:
+        model: the model carrying the frames.
+        frame_ids: the frames whose origins are needed.
+
+    """
+
+    def __init__(self, model: pin.Model, frame_ids):
+        """Index the parent joints, their support columns and the frames' local origins."""
+        self.frame_ids = list(frame_ids)
+        parents = [model.frames[f].parentJoint for f in self.frame_ids]
+        self.joints = sorted(set(parents))
+        slot = {j: k for k, j in enumerate(self.joints)}
+        #: for each frame: index into ``joints``
+        self.joint_of = np.array([slot[j] for j in parents], dtype=int)
+        #: ``(n_frames, 3)`` frame origins in their joint's axes
+        self.local = np.array([model.frames[f].placement.translation for f in self.frame_ids])
+        #: ``(n_joints, nv)`` 1 on the velocity columns of the joint's support (root to joint)
+        self.support = np.zeros((len(self.joints), model.nv))
+        for k, j in enumerate(self.joints):
+            for i in model.supports[j]:
+                if i:
+                    joint = model.joints[i]
+                    self.support[k, joint.idx_v : joint.idx_v + joint.nv] = 1.0
+
+    def read_placements(self, data: pin.Data, out: np.ndarray) -> None:
+        """``oMi`` of the parent joints as ``(n_joints, 4, 4)`` (``data`` after kinematics)."""
+        oMi = data.oMi.tolist()  # one conversion; indexing the StdVec costs ~1 us a read
+        for k, j in enumerate(self.joints):
+            out[k] = oMi[j].homogeneous
+
+    def positions(self, H: np.ndarray) -> np.ndarray:
+        """World positions ``(N, n_frames, 3)`` from ``H (N, n_joints, 4, 4)``."""
+        Hf = H[:, self.joint_of]
+        return (Hf[..., :3, :3] @ self.local[..., None])[..., 0] + Hf[..., :3, 3]
+
+    def classical_accelerations(self, J, dJ, v, P) -> np.ndarray:
+        """``p_ddot (N, n_frames, 3)`` at ``a = 0`` (module equation).
+
+        Args:
+            J: ``(N, 6, nv)`` world Jacobian ``data.J``.
+            dJ: ``(N, 6, nv)`` its time variation ``data.dJ``.
+            v: ``(N, nv)`` velocities.
+            P: ``(N, n_frames, 3)`` positions.
+
+        """
+        masked_v = v[:, :, None] * self.support.T  # (N, nv, n_joints)
+        twist = np.swapaxes(J @ masked_v, 1, 2)[:, self.joint_of]  # (N, n_frames, 6)
+        acc = np.swapaxes(dJ @ masked_v, 1, 2)[:, self.joint_of]
+        w = twist[..., 3:]
+        p_dot = twist[..., :3] + np.cross(w, P)
+        return acc[..., :3] + np.cross(acc[..., 3:], P) + np.cross(w, p_dot)
