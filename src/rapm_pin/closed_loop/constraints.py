@@ -81,6 +81,20 @@ def generated_name(model: pin.Model, c: pin.RigidConstraintModel) -> str:
     return f"{kind} {model.names[c.joint1_id]}-{model.names[c.joint2_id]}"
 
 
+def frame_point_constraint(model: pin.Model, frame_id: int) -> pin.RigidConstraintModel:
+    """A ``CONTACT_3D`` of the origin of ``frame_id`` with the world (``LOCAL_WORLD_ALIGNED``).
+
+    Its rows are the frame's linear Jacobian in world axes, so that stacked with the loop
+    constraints one ``getConstraintsJacobian`` call also gives the Jacobians of plane contacts
+    and of the points where external forces act.
+    """
+    frame = model.frames[frame_id]
+    return pin.RigidConstraintModel(
+        CONTACT_3D, model, frame.parentJoint, frame.placement, 0, pin.SE3.Identity(),
+        pin.LOCAL_WORLD_ALIGNED,
+    )
+
+
 class ConstraintRows:
     """The rows of one rigid constraint, evaluated on a model that carries its two frames.
 

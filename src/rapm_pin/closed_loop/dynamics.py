@@ -38,6 +38,7 @@ from .constraints import (
     ConstraintRows,
     PlaneRows,
     as_rigid_constraint,
+    frame_point_constraint,
     generated_name,
     skew,
 )
@@ -223,6 +224,7 @@ class ConstrainedModel:
             pairs = [(models[i], datas[i]) for i in range(len(self.constraints))]
             self._stacked = (models, datas, pairs)
         self._points = self._point_rows()
+        self._point_stacks = {}  # force frames -> the stacked constraints of the point batch
 
     def _point_rows(self):
         """``(FramePoints, i1, i2, i_plane, normals, offsets)`` when every row is a point row.
@@ -271,18 +273,9 @@ class ConstrainedModel:
             out[s] = r.residual(self.data)
         return out
 
-    def jacobian(
-        self, q: np.ndarray, out: np.ndarray | None = None, *, frames: bool = True
-    ) -> np.ndarray:
-        """``J_c (n_rows, nv)`` in each constraint's reference frame; leaves ``data`` at ``q``.
-
-        ``frames=False`` skips ``updateFramePlacements`` (``data.oMf`` is then stale): only
-        for rows whose Jacobians read the joint placements alone (``getConstraintsJacobian``
-        and planes).
-        """
-        pin.computeJointJacobians(self.model, self.data, q)
-        if frames:
-            pin.updateFramePlacements(self.model, self.data)
+    def jacobian(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """``J_c (n_rows, nv)`` in each constraint's reference frame; leaves ``data`` at ``q``."""
+        self._place(q)
         J = np.empty((self.n_rows, self.model.nv)) if out is None else out
         rows = self.rows
         if self._stacked is not None:
@@ -845,41 +838,75 @@ class ConstrainedModel:
         fixed)."""
         model, data = self.model, self.data
         N, nv, m = Q.shape[0], model.nv, self.n_rows
+        if self._points is not None and self._stacked is not None:
+            return self._batch_point_rows(Q, list(force_frames), tol)
         J = np.empty((N, m, nv))
         J_f = np.empty((len(force_frames), N, 3, nv))  # LOCAL_WORLD_ALIGNED, linear rows
-        lwa = pin.LOCAL_WORLD_ALIGNED
-        points = None if self._points is None else self._points[0]
         R = np.empty((N, m))
-        H = None if points is None else np.empty((N, len(points.joints), 4, 4))
-        # stacked LWA point rows read no frame placement (a WORLD contact's rows do)
-        read_frames = points is None or self._stacked is None
 
         def evaluate(n: int) -> None:
-            self.jacobian(Q[n], out=J[n], frames=read_frames)
-            if points is None:
-                self._residual_from_data(out=R[n])
-            else:
-                points.read_placements(data, H[n])
+            self.jacobian(Q[n], out=J[n])
+            self._residual_from_data(out=R[n])
             for i, frame_id in enumerate(force_frames):
-                J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, lwa)[:3]
+                J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
 
         for n in range(N):
             evaluate(n)
-        P = None
-        if points is not None:
-            P = points.positions(H)
-            R = self._point_values(P, self._points[5])
         pos_res = np.abs(R).max(axis=1, initial=0.0)
         for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
-            try:
-                Q[n] = self.project_configuration(Q[n], fixed=self.task_v, tol=tol)
-            except ClosureError:
-                pass  # reported through the position residual
-            pos_res[n] = np.abs(self.residual(Q[n])).max(initial=0.0)
+            self._project_sample(Q, n, tol, pos_res)
             evaluate(n)
-            if points is not None:
-                P[n] = points.positions(H[n : n + 1])[0]
-        return J, J_f, pos_res, P
+        return J, J_f, pos_res, None
+
+    def _project_sample(self, Q: np.ndarray, n: int, tol: float, pos_res: np.ndarray) -> None:
+        try:
+            Q[n] = self.project_configuration(Q[n], fixed=self.task_v, tol=tol)
+        except ClosureError:
+            pass  # reported through the position residual
+        pos_res[n] = np.abs(self.residual(Q[n])).max(initial=0.0)
+
+    def _batch_point_rows(self, Q: np.ndarray, force_frames: list, tol: float):
+        """:meth:`_batch_rows` for point rows: per sample one ``computeJointJacobians``, one
+        ``getConstraintsJacobian`` (loops, plane points and force points stacked, see
+        :func:`.frame_point_constraint`) and the parent joints' placements."""
+        model, data = self.model, self.data
+        N, nv, m = Q.shape[0], model.nv, self.n_rows
+        points, *_, normals, offsets = self._points
+        n_rigid, n_planes = self.n_rigid_rows, normals.shape[0]
+        key = tuple(force_frames)
+        if key not in self._point_stacks:
+            models, datas = pin.StdVec_RigidConstraintModel(), pin.StdVec_RigidConstraintData()
+            aux = [r.plane.frame_id for r in self.rows[len(self.constraints) :]] + force_frames
+            for c in self.constraints + [frame_point_constraint(model, f) for f in aux]:
+                models.append(c)
+                datas.append(c.createData())
+            pairs = [(models[i], datas[i]) for i in range(len(models))]
+            self._point_stacks[key] = (models, datas, pairs)
+        models, datas, pairs = self._point_stacks[key]
+        stacked = np.empty((N, n_rigid + 3 * (n_planes + len(force_frames)), nv))
+        H = np.empty((N, len(points.joints), 4, 4))
+
+        def evaluate(n: int) -> None:
+            pin.computeJointJacobians(model, data, Q[n])
+            for c, cd in pairs:
+                c.calc(model, data, cd)
+            stacked[n] = pin.getConstraintsJacobian(model, data, models, datas)
+            points.read_placements(data, H[n])
+
+        for n in range(N):
+            evaluate(n)
+        P = points.positions(H)
+        pos_res = np.abs(self._point_values(P, offsets)).max(axis=1, initial=0.0)
+        for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
+            self._project_sample(Q, n, tol, pos_res)
+            evaluate(n)
+            P[n] = points.positions(H[n : n + 1])[0]
+        J = np.empty((N, m, nv))
+        J[:, :n_rigid] = stacked[:, :n_rigid]
+        plane_points = stacked[:, n_rigid : n_rigid + 3 * n_planes].reshape(N, n_planes, 3, nv)
+        J[:, n_rigid:] = np.einsum("npkv,pk->npv", plane_points, normals)
+        J_f = stacked[:, n_rigid + 3 * n_planes :].reshape(N, len(force_frames), 3, nv)
+        return J, np.swapaxes(J_f, 0, 1), pos_res, P
 
     def _batch_drift(self, Q: np.ndarray, V: np.ndarray, P) -> np.ndarray:
         """``J_c_dot v (N, m)``: two bulk reads per sample for point rows (frame positions
