@@ -141,6 +141,18 @@ def _svd(J: np.ndarray):
     return u, s, vt, rank
 
 
+def _certainly_full_row_rank(J: np.ndarray, Jo_inv: np.ndarray) -> np.ndarray:
+    """Whether ``J (..., m, nv)`` has full row rank with a margin of 10 over ``RANK_RTOL``.
+
+    ``s_min(J) >= s_min(J_o) >= 1 / |J_o^-1|_F`` (``J_o``: ``m`` of its columns) and ``s_max(J)
+    <= |J|_F``, so the SVD's rank test keeps every row when ``|J_o^-1|_F |J|_F < 0.1 /
+    RANK_RTOL``.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        bound = np.sqrt((Jo_inv**2).sum(axis=(-2, -1)) * (J**2).sum(axis=(-2, -1)))
+    return bound < 0.1 / RANK_RTOL
+
+
 class ConstrainedModel:
     """A kinematic tree, the constraints that close it, its actuated and (optionally) task joints.
 
@@ -211,6 +223,7 @@ class ConstrainedModel:
         self.q_reference = pin.neutral(self.model)
         self._zero = np.zeros(self.model.nv)
         self._rank_at_reference = None
+        self._last_rows = None  # (q, v bytes, J, drift, J_o^-1) of the last complete_state
         # All rigid rows in one ``getConstraintsJacobian`` call (Pinocchio has no WORLD 3-D
         # contact, so a model with a WORLD constraint keeps the per-row path). The Python
         # references to the vector's elements are taken once: indexing a StdVec costs ~1 us.
@@ -469,13 +482,16 @@ class ConstrainedModel:
         a = np.zeros(self.model.nv)
         v[t], a[t] = v_task, a_task
         if self.n_rows:
-            u, s, vt, rank_o = self._check_task(J)
-            pinv_o = (vt[:rank_o].T / s[:rank_o]) @ u[:, :rank_o].T
+            Jo_inv = pinv_o = self._task_inverse(J)  # the common square case: no SVD
+            if pinv_o is None:
+                u, s, vt, rank_o = self._check_task(J)
+                pinv_o = (vt[:rank_o].T / s[:rank_o]) @ u[:, :rank_o].T
             v[o] = -pinv_o @ (J[:, t] @ v[t])
             drift = self.drift(q, v)
             a[o] = -pinv_o @ (J[:, t] @ a[t] + drift)
         else:
-            drift = np.zeros(0)
+            drift, Jo_inv = np.zeros(0), None
+        self._last_rows = (q.tobytes(), v.tobytes(), J.copy(), drift.copy(), Jo_inv)
         return CompletedState(
             q,
             v,
@@ -487,6 +503,18 @@ class ConstrainedModel:
                 acceleration=float(np.max(np.abs(J @ a + drift), initial=0.0)),
             ),
         )
+
+    def _task_inverse(self, J: np.ndarray) -> np.ndarray | None:
+        """``J_o^-1`` when the other joints' columns are square and ``J`` certainly has full
+        row rank (then the SVDs of :meth:`_check_task` and :func:`_svd` would keep every
+        row); ``None`` otherwise (the caller takes the SVD path)."""
+        if self.task_v is None or self.other_v.size != self.n_rows or not self.n_rows:
+            return None
+        try:
+            Jo_inv = np.linalg.inv(J[:, self.other_v])
+        except np.linalg.LinAlgError:
+            return None
+        return Jo_inv if _certainly_full_row_rank(J, Jo_inv) else None
 
     def _check_task(self, J: np.ndarray):
         """SVD of the other joints' columns; they must resolve every independent row."""
@@ -660,7 +688,7 @@ class ConstrainedModel:
         """The batched algebra of :meth:`inverse_dynamics_samples` on ``J (N, m, nv)``, ``b``."""
         n_samples, m, nv = J.shape
         if m:
-            u, s, vt = np.linalg.svd(J)
+            u, s, vt = np.linalg.svd(J, full_matrices=False)  # V_r is within the thin factors
             keep = s > RANK_RTOL * s[:, :1]
             rank = keep.sum(axis=1)
             rows = vt[:, : s.shape[1], :] * keep[..., None]  # V_r^T, zero beyond the rank
@@ -744,12 +772,21 @@ class ConstrainedModel:
         """
         q, v = np.asarray(q, float), np.asarray(v, float)
         nv = self.model.nv
-        J, drift = self.jacobian_and_drift(q, v)
+        last = self._last_rows  # the state complete_state just returned (a simulation step)
+        if last is not None and last[0] == q.tobytes() and last[1] == v.tobytes():
+            J, drift, Jo_inv = last[2:]
+        else:
+            J, drift = self.jacobian_and_drift(q, v)
+            Jo_inv = self._task_inverse(J)
         M = self.mass_matrix(q)
         rhs = -self.bias(q, v, self._zero, forces)
         rhs[self.actuated_v] += tau
         if passive is not None:
             rhs += np.asarray(passive, float)
+        if Jo_inv is not None:
+            solved = self._task_forward_dynamics(J, Jo_inv, drift, M, rhs)
+            if solved is not None:
+                return solved
         if self.n_rows:
             u, s, vt, rank = _svd(J)
         else:
@@ -777,6 +814,30 @@ class ConstrainedModel:
             if rank
             else np.zeros(self.n_rows)
         )
+        return a, lam
+
+    def _task_forward_dynamics(self, J, Jo_inv, drift, M, rhs):
+        """:meth:`forward_dynamics` in the task basis ``N = [I; -J_o^-1 J_t]``, or ``None``.
+
+        The same accelerations (``J a + drift = 0`` and ``N^T (M a - rhs) = 0`` determine
+        them) and forces (``lambda = J_o^-T (M a - rhs)_o``, unique at full row rank). It
+        answers only when ``N^T M N`` is certainly regular: with ``N_o`` the orthonormal basis
+        of the SVD path, ``cond(N_o^T M N_o) <= cond(N^T M N) cond(N^T N)`` and ``cond(N^T N)
+        <= 1 + |X|_F^2``; else the SVD path decides (and explains).
+        """
+        t, o = self.task_v, self.other_v
+        X = Jo_inv @ J[:, t]
+        Nb = np.empty((self.model.nv, t.size))
+        Nb[t] = np.eye(t.size)
+        Nb[o] = -X
+        a_p = np.zeros(self.model.nv)
+        a_p[o] = -Jo_inv @ drift
+        Mr = Nb.T @ M @ Nb
+        w = np.linalg.eigvalsh(Mr)
+        if not w[0] > 10.0 * MASS_RTOL * w[-1] * (1.0 + float((X**2).sum())):
+            return None
+        a = a_p + Nb @ np.linalg.solve(Mr, Nb.T @ (rhs - M @ a_p))
+        lam = Jo_inv.T @ (M @ a - rhs)[o]
         return a, lam
 
     # ---- many samples: Pinocchio per sample, linear algebra batched -----------------------
@@ -977,8 +1038,8 @@ class ConstrainedModel:
         margin = (0.1 / RANK_RTOL) ** 2
         with np.errstate(divide="ignore", invalid="ignore"):
             cond2 = (w_G[:, -1] / w_G[:, 0]) * cond2_N
-            full_J = np.sqrt((Jo_inv**2).sum(axis=(1, 2)) * (J**2).sum(axis=(1, 2)))
-        fast = (w_G[:, 0] > 0) & (cond2 < margin) & (full_J < 0.1 / RANK_RTOL) & (k <= na)
+        fast = (w_G[:, 0] > 0) & (cond2 < margin) & _certainly_full_row_rank(J, Jo_inv)
+        fast &= k <= na
         tau = np.empty((n_samples, na))
         lam = np.empty((n_samples, m))
         resid = np.empty(n_samples)
