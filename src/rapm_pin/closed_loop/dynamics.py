@@ -261,9 +261,11 @@ class ConstrainedModel:
         )
 
     def _point_values(self, X: np.ndarray, offsets: np.ndarray | float = 0.0) -> np.ndarray:
-        """Rows ``(N, n_rows)`` from frame vectors ``X (N, n_frames, 3)``: ``x_1 - x_2`` for a
-        contact, ``n . x - offset`` for a plane (positions: the residual; classical
-        accelerations at ``a = 0``: the drift, as in :mod:`.constraints`)."""
+        """Rows ``(N, n_rows)`` of point rows from frame vectors ``X (N, n_frames, 3)``.
+
+        ``x_1 - x_2`` for a contact, ``n . x - offset`` for a plane (positions: the residual;
+        classical accelerations at ``a = 0``: the drift, as in :mod:`.constraints`).
+        """
         _, i1, i2, ip, normals, _ = self._points
         contact = (X[:, i1] - X[:, i2]).reshape(X.shape[0], -1)
         plane = np.einsum("npk,pk->np", X[:, ip], normals) - offsets
@@ -295,7 +297,9 @@ class ConstrainedModel:
             models, datas, pairs = self._stacked
             for c, cd in pairs:
                 c.calc(self.model, self.data, cd)
-            J[: self.n_rigid_rows] = pin.getConstraintsJacobian(self.model, self.data, models, datas)
+            J[: self.n_rigid_rows] = pin.getConstraintsJacobian(
+                self.model, self.data, models, datas
+            )
             rows = self.rows[len(self.constraints) :]
         for r in rows:
             J[self.slices[r.name]] = r.jacobian(self.model, self.data)
@@ -505,9 +509,11 @@ class ConstrainedModel:
         )
 
     def _task_inverse(self, J: np.ndarray) -> np.ndarray | None:
-        """``J_o^-1`` when the other joints' columns are square and ``J`` certainly has full
-        row rank (then the SVDs of :meth:`_check_task` and :func:`_svd` would keep every
-        row); ``None`` otherwise (the caller takes the SVD path)."""
+        """``J_o^-1`` when ``J_o`` is square and ``J`` certainly has full row rank, else ``None``.
+
+        At full rank the SVDs of :meth:`_check_task` and :func:`_svd` would keep every row;
+        on ``None`` the caller takes the SVD path.
+        """
         if self.task_v is None or self.other_v.size != self.n_rows or not self.n_rows:
             return None
         try:
@@ -867,10 +873,10 @@ class ConstrainedModel:
             )
         Q = np.array(Q_seed, dtype=float)
         V_task, A_task = np.asarray(V_task, float), np.asarray(A_task, float)
-        N, nv, m = Q.shape[0], self.model.nv, self.n_rows
+        N, nv = Q.shape[0], self.model.nv
         t, o = self.task_v, self.other_v
         J, J_f, pos_res, P = self._batch_rows(Q, [frame_id for frame_id, _ in forces], tol)
-        Jo_inv = np.linalg.inv(J[:, :, o])  # used three times; its norm certifies the rank
+        Jo_inv = self._batch_task_inverse(J)
         X = Jo_inv @ J[:, :, t]  # dv_o / dv_t
         V = np.empty((N, nv))
         V[:, t] = V_task
@@ -892,11 +898,33 @@ class ConstrainedModel:
         )
         return tau, lam, Q, V, A, residuals
 
+    def _batch_task_inverse(self, J: np.ndarray) -> np.ndarray:
+        """``J_o^-1 (N, m, m)``: used three times, and its norm certifies the rank.
+
+        Raises:
+            ConstraintModelError: ``J_o`` singular at a sample (names the first).
+
+        """
+        try:
+            return np.linalg.inv(J[:, :, self.other_v])
+        except np.linalg.LinAlgError:
+            for n, Jo in enumerate(J[:, :, self.other_v]):
+                try:
+                    np.linalg.inv(Jo)
+                except np.linalg.LinAlgError:
+                    raise ConstraintModelError(
+                        f"sample {n}: task joints {list(self.task)}: not independent "
+                        "coordinates of the motion here (the other joints' columns are singular)"
+                    ) from None
+            raise
+
     def _batch_rows(self, Q: np.ndarray, force_frames, tol: float):
-        """Rows ``J (N, m, nv)``, force Jacobians ``(len(force_frames), N, 3, nv)``, the
-        position residuals ``(N,)`` of ``Q`` and, for point rows, the frame positions ``P``;
-        configurations whose residual exceeds ``tol`` are projected in place (the task joints
-        fixed)."""
+        """Rows, point-force Jacobians and position residuals of ``N`` configurations.
+
+        Returns ``J (N, m, nv)``, ``J_f (len(force_frames), N, 3, nv)``, ``(N,)`` residuals and,
+        for point rows, the frame positions ``P`` (else ``None``); configurations whose
+        residual exceeds ``tol`` are projected in place (the task joints fixed).
+        """
         model, data = self.model, self.data
         N, nv, m = Q.shape[0], model.nv, self.n_rows
         if self._points is not None and self._stacked is not None:
@@ -927,9 +955,12 @@ class ConstrainedModel:
         pos_res[n] = np.abs(self.residual(Q[n])).max(initial=0.0)
 
     def _batch_point_rows(self, Q: np.ndarray, force_frames: list, tol: float):
-        """:meth:`_batch_rows` for point rows: per sample one ``computeJointJacobians``, one
-        ``getConstraintsJacobian`` (loops, plane points and force points stacked, see
-        :func:`.frame_point_constraint`) and the parent joints' placements."""
+        """:meth:`_batch_rows` for point rows, three reads per sample.
+
+        One ``computeJointJacobians``, one ``getConstraintsJacobian`` (loops, plane points and
+        force points stacked, see :func:`.frame_point_constraint`) and the parent joints'
+        placements.
+        """
         model, data = self.model, self.data
         N, nv, m = Q.shape[0], model.nv, self.n_rows
         points, *_, normals, offsets = self._points
@@ -970,8 +1001,11 @@ class ConstrainedModel:
         return J, np.swapaxes(J_f, 0, 1), pos_res, P
 
     def _batch_drift(self, Q: np.ndarray, V: np.ndarray, P) -> np.ndarray:
-        """``J_c_dot v (N, m)``: two bulk reads per sample for point rows (frame positions
-        ``P`` from :meth:`_batch_rows`), else per row."""
+        """``J_c_dot v (N, m)`` of ``N`` states.
+
+        Point rows: ``J`` and ``dJ`` read once per sample (frame positions ``P`` from
+        :meth:`_batch_rows`); other rows: row by row.
+        """
         N = Q.shape[0]
         drift = np.empty((N, self.n_rows))
         if self._points is None:

@@ -1,0 +1,101 @@
+"""The batch paths of the generic layer equal its per-sample, rank-revealing paths.
+
+The batch reads point rows in bulk (``closed_loop.points``), stacks every rigid row in one
+``getConstraintsJacobian`` and solves without SVD where the rank is certified; each shortcut
+is compared with the path it replaces, on the RAPM and its 6RSS counterpart.
+"""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from conftest import assert_rel, random_feasible_poses
+
+from rapm_pin import kinematics as K
+from rapm_pin.errors import ConstraintModelError
+from rapm_pin.pinocchio_model import PinocchioRAPM
+
+
+@pytest.fixture(scope="module")
+def pmodel(mech):
+    return PinocchioRAPM.from_mechanism(mech)
+
+
+def _seeds(pmodel, mech, counterpart, n=12, seed=31):
+    q = random_feasible_poses(mech, n, seed=seed)
+    if counterpart:
+        x = K.ee_motion(mech, q).x6
+        return pmodel.free, pmodel.seed_configuration(x, six_dof=True)
+    return pmodel.rapm, pmodel.seed_configuration(q)
+
+
+@pytest.mark.parametrize("counterpart", [False, True])
+def test_batch_rows_drift_and_force_jacobians_equal_the_per_row_ones(pmodel, mech, counterpart):
+    cm, Q = _seeds(pmodel, mech, counterpart)
+    assert cm._points is not None and cm._stacked is not None  # the bulk path is the one tested
+    Q[3, cm.other_v[:2]] += 1e-3  # one seed off the constraints: projected in the batch
+    bite = pmodel.bite_frame
+    J, J_f, pos_res, P = cm._batch_rows(Q, [bite], tol=1e-13)
+    rng = np.random.default_rng(5)
+    V = rng.standard_normal((Q.shape[0], cm.model.nv))  # J_dot v holds for any v
+    drift = cm._batch_drift(Q, V, P)
+    assert pos_res.max() < 1e-13
+    for n, q in enumerate(Q):
+        assert np.abs(cm.residual(q)).max() < 1e-13
+        assert_rel(J[n], cm.jacobian(q), 1e-13, f"rows, sample {n}")
+        J_bite = pin.getFrameJacobian(cm.model, cm.data, bite, pin.LOCAL_WORLD_ALIGNED)[:3]
+        assert_rel(J_f[0, n], J_bite, 1e-13, f"bite-point Jacobian, sample {n}")
+        assert_rel(drift[n], cm.drift(q, V[n]), 1e-12, f"drift, sample {n}")
+
+
+def test_certified_minimum_norm_equals_the_svd_and_hands_doubtful_samples_to_it(pmodel, mech):
+    cm, Q = _seeds(pmodel, mech, False)
+    J, _, _, _ = cm._batch_rows(Q, [], tol=1e-13)
+    J[4, 7] *= 1e-11  # a nearly dependent row: the SVD drops it, the certificate must refuse
+    B = np.random.default_rng(6).standard_normal((Q.shape[0], cm.model.nv))
+    Jo_inv = np.linalg.inv(J[:, :, cm.other_v])
+    fast = cm._task_minimum_norm(J, Jo_inv, Jo_inv @ J[:, :, cm.task_v], B)
+    svd = cm._minimum_norm(J, B, lambda n: f"sample {n}: ")
+    assert list(svd.rank) == [20] * 4 + [19] + [20] * (Q.shape[0] - 5)
+    np.testing.assert_array_equal(fast.rank, svd.rank)
+    np.testing.assert_array_equal(fast.internal, svd.internal)
+    assert_rel(fast.tau, svd.tau, 1e-11, "tau")
+    assert_rel(fast.lam, svd.lam, 1e-11, "lambda")
+    assert fast.residual.max() < 1e-9
+
+
+def test_singular_other_columns_name_the_sample(pmodel, mech):
+    cm, Q = _seeds(pmodel, mech, False, n=4)
+    J, _, _, _ = cm._batch_rows(Q, [], tol=1e-13)
+    J[2, 1] = J[2, 0]
+    with pytest.raises(ConstraintModelError, match=r"^sample 2: task joints .*singular"):
+        cm._batch_task_inverse(J)
+
+
+@pytest.mark.parametrize("counterpart", [False, True])
+def test_svd_free_completion_and_forward_dynamics_equal_the_svd_path(
+    pmodel, mech, traj, counterpart
+):
+    cm = pmodel.free if counterpart else pmodel.rapm
+    svd_cm = PinocchioRAPM(mech, pmodel.model)
+    svd_cm = svd_cm.free if counterpart else svd_cm.rapm
+    svd_cm._task_inverse = lambda J: None  # force the rank-revealing path
+    tau = np.random.default_rng(7).standard_normal(6)
+    for n in (300, 2500):
+        if counterpart:
+            m = K.ee_motion(mech, traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1])
+            x, xd, xdd = m.x6, m.x6_d[0], m.x6_dd[0]
+        else:
+            x, xd, xdd = traj.q[n : n + 1], traj.qd[n], traj.qdd[n]
+        seed = pmodel.seed_configuration(x, six_dof=counterpart)[0]
+        st, ref = cm.complete_state(seed, xd, xdd), svd_cm.complete_state(seed, xd, xdd)
+        for name in ("q", "v", "a"):
+            assert_rel(getattr(st, name), getattr(ref, name), 1e-12, f"completed {name}")
+        f = [(pmodel.bite_frame, traj.bite_force[n])]
+        a, lam = cm.forward_dynamics(st.q, st.v, tau, f)  # reuses the completed rows
+        a_ref, lam_ref = svd_cm.forward_dynamics(st.q, st.v, tau, f)
+        assert_rel(a, a_ref, 1e-10, "accelerations")
+        assert_rel(lam, lam_ref, 1e-10, "constraint forces")
+        cm._last_rows = None  # and from scratch
+        a2, lam2 = cm.forward_dynamics(st.q, st.v, tau, f)
+        assert_rel(a2, a, 1e-13, "accelerations (rows recomputed)")
+        assert_rel(lam2, lam, 1e-13, "constraint forces (rows recomputed)")
