@@ -396,6 +396,10 @@ class ConstrainedModel:
             ClosureError: no convergence; the message names the worst constraint.
 
         """
+        return self._project(q_guess, fixed, tol, max_iter)[0]
+
+    def _project(self, q_guess, fixed, tol: float, max_iter: int):
+        """:meth:`project_configuration`, also returning the residual at the answer."""
         model = self.model
         q = np.array(q_guess, dtype=float)
         if q.shape != (model.nq,) or not np.all(np.isfinite(q)):
@@ -409,13 +413,13 @@ class ConstrainedModel:
             free = np.setdiff1d(np.arange(model.nv), fixed)
         r = self.residual(q)
         if np.max(np.abs(r), initial=0.0) <= tol:  # the common case: already closed
-            return q
+            return q, r
         r, Jr = self.residual_jacobian(q)
         cost = float(r @ r)
         damping = 0.0
         for _ in range(max_iter):
             if np.max(np.abs(r), initial=0.0) <= tol:
-                return q
+                return q, r
             u, s, vt, rank = _svd(Jr[:, free])
             if rank == 0:
                 break
@@ -441,7 +445,7 @@ class ConstrainedModel:
                     break
         name, worst = self.worst_constraint(r)
         if worst <= tol:
-            return q
+            return q, r
         raise ClosureError(
             f"constraint {name!r}: the loops do not close from this configuration "
             f"(residual {worst:.3e} after {max_iter} iterations at most)",
@@ -476,11 +480,11 @@ class ConstrainedModel:
             raise ConstraintModelError("complete_state needs a task selection")
         t, o = self.task_v, self.other_v
         try:
-            q = self.project_configuration(q_guess, fixed=t, tol=tol, max_iter=max_iter)
+            q, r = self._project(q_guess, t, tol, max_iter)
         except ClosureError as exc:  # a task that cannot be held is the likelier cause
             self._check_task(self.jacobian(np.asarray(q_guess, float)))
             raise exc
-        pos_res = float(np.max(np.abs(self._residual_from_data()), initial=0.0))
+        pos_res = float(np.max(np.abs(r), initial=0.0))
         J = self.jacobian(q)
         v = np.zeros(self.model.nv)
         a = np.zeros(self.model.nv)
