@@ -267,8 +267,8 @@ class ConstrainedModel:
         classical accelerations at ``a = 0``: the drift, as in :mod:`.constraints`).
         """
         _, i1, i2, ip, normals, _ = self._points
-        contact = (X[:, i1] - X[:, i2]).reshape(X.shape[0], -1)
-        plane = np.einsum("npk,pk->np", X[:, ip], normals) - offsets
+        contact = (np.take(X, i1, axis=1) - np.take(X, i2, axis=1)).reshape(X.shape[0], -1)
+        plane = np.einsum("npk,pk->np", np.take(X, ip, axis=1), normals) - offsets
         return np.concatenate([contact, plane], axis=1)
 
     # ---- rows -----------------------------------------------------------------------------
@@ -881,7 +881,7 @@ class ConstrainedModel:
         t, o = self.task_v, self.other_v
         J, J_f, pos_res, P = self._batch_rows(Q, [frame_id for frame_id, _ in forces], tol)
         Jo_inv = self._batch_task_inverse(J)
-        X = Jo_inv @ J[:, :, t]  # dv_o / dv_t
+        X = Jo_inv @ np.take(J, t, axis=2)  # dv_o / dv_t
         V = np.empty((N, nv))
         V[:, t] = V_task
         V[:, o] = -(X @ V_task[..., None])[..., 0]
@@ -910,7 +910,7 @@ class ConstrainedModel:
 
         """
         try:
-            return np.linalg.inv(J[:, :, self.other_v])
+            return np.linalg.inv(np.take(J, self.other_v, axis=2))  # take: 3x faster than J[..., o]
         except np.linalg.LinAlgError:
             for n, Jo in enumerate(J[:, :, self.other_v]):
                 try:
@@ -1068,7 +1068,7 @@ class ConstrainedModel:
         Nb = np.empty((n_samples, nv, k))  # N = [I; -X]
         Nb[:, t] = np.eye(k)
         Nb[:, o] = -X
-        G = np.swapaxes(Nb[:, act], 1, 2)  # (N, k, na)
+        G = np.swapaxes(np.take(Nb, act, axis=1), 1, 2)  # (N, k, na)
         GGt = G @ np.swapaxes(G, 1, 2)
         w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
         # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
@@ -1078,20 +1078,19 @@ class ConstrainedModel:
             cond2 = (w_G[:, -1] / w_G[:, 0]) * cond2_N
         fast = (w_G[:, 0] > 0) & (cond2 < margin) & _certainly_full_row_rank(J, Jo_inv)
         fast &= k <= na
-        tau = np.empty((n_samples, na))
-        lam = np.empty((n_samples, m))
-        resid = np.empty(n_samples)
         rank = np.full(n_samples, m)
         internal = np.full(n_samples, na - k)
-        f = np.flatnonzero(fast)
-        if f.size:
-            Ntb = B[f][:, t] - (np.swapaxes(X[f], 1, 2) @ B[f][:, o, None])[..., 0]
-            y = np.linalg.solve(GGt[f], Ntb[..., None])
-            tau[f] = (np.swapaxes(G[f], 1, 2) @ y)[..., 0]
-            rest = B[f].copy()
-            rest[:, act] -= tau[f]
-            lam[f] = (np.swapaxes(Jo_inv[f], 1, 2) @ rest[:, o, None])[..., 0]
-            resid[f] = np.abs(rest - (np.swapaxes(J[f], 1, 2) @ lam[f][..., None])[..., 0]).max(
+        # every sample through the fast formulas (no gathers), the doubtful ones overwritten
+        GGt[~fast] = np.eye(k)
+        with np.errstate(all="ignore"):
+            B_o = np.take(B, o, axis=1)
+            Ntb = np.take(B, t, axis=1) - (np.swapaxes(X, 1, 2) @ B_o[..., None])[..., 0]
+            tau = (np.swapaxes(G, 1, 2) @ np.linalg.solve(GGt, Ntb[..., None]))[..., 0]
+            rest = B.copy()
+            rest[:, act] -= tau
+            rest_o = np.take(rest, o, axis=1)
+            lam = (np.swapaxes(Jo_inv, 1, 2) @ rest_o[..., None])[..., 0]
+            resid = np.abs(rest - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]).max(
                 axis=1, initial=0.0
             )
         slow = np.flatnonzero(~fast)

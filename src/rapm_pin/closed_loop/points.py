@@ -55,7 +55,7 @@ class FramePoints:
 
     def positions(self, H: np.ndarray) -> np.ndarray:
         """World positions ``(N, n_frames, 3)`` from ``H (N, n_joints, 4, 4)``."""
-        Hf = H[:, self.joint_of]
+        Hf = np.take(H, self.joint_of, axis=1)  # np.take: ~3x faster than fancy indexing
         return (Hf[..., :3, :3] @ self.local[..., None])[..., 0] + Hf[..., :3, 3]
 
     def classical_accelerations(self, J, dJ, v, P) -> np.ndarray:
@@ -69,8 +69,8 @@ class FramePoints:
 
         """
         masked_v = v[:, :, None] * self.support.T  # (N, nv, n_joints)
-        twist = np.swapaxes(J @ masked_v, 1, 2)[:, self.joint_of]  # (N, n_frames, 6)
-        acc = np.swapaxes(dJ @ masked_v, 1, 2)[:, self.joint_of]
+        twist = np.take(np.swapaxes(J @ masked_v, 1, 2), self.joint_of, axis=1)  # (N, n_f, 6)
+        acc = np.take(np.swapaxes(dJ @ masked_v, 1, 2), self.joint_of, axis=1)
         w = twist[..., 3:]
         p_dot = twist[..., :3] + np.cross(w, P)
         return acc[..., :3] + np.cross(acc[..., 3:], P) + np.cross(w, p_dot)
