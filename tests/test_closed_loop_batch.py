@@ -5,12 +5,15 @@ The batch reads point rows in bulk (``closed_loop.points``), stacks every rigid 
 is compared with the path it replaces, on the RAPM and its 6RSS counterpart.
 """
 
+from pathlib import Path
+
 import numpy as np
 import pinocchio as pin
 import pytest
 from conftest import assert_rel, random_feasible_poses
 
 from rapm_pin import kinematics as K
+from rapm_pin.closed_loop import ConstrainedModel, load_closed_loop
 from rapm_pin.errors import ConstraintModelError
 from rapm_pin.pinocchio_model import PinocchioRAPM
 
@@ -99,3 +102,25 @@ def test_svd_free_completion_and_forward_dynamics_equal_the_svd_path(
         a2, lam2 = cm.forward_dynamics(st.q, st.v, tau, f)
         assert_rel(a2, a, 1e-13, "accelerations (rows recomputed)")
         assert_rel(lam2, lam, 1e-13, "constraint forces (rows recomputed)")
+
+
+def test_batch_on_a_local_frame_peer_model_equals_the_per_sample_path():
+    """The 3-D 5-bar (a LOCAL contact: no bulk point path) with its motors as the task."""
+    peer = Path(__file__).parent / "data" / "peer_models" / "example_parallel_robots"
+    src = load_closed_loop(peer / "5bar_linkage_iso3d")
+    base = pin.Model(src.model)
+    cm = ConstrainedModel(base, src.constraints, src.actuated, task=src.actuated)
+    assert cm._points is None and cm.other_v.size == cm.n_rows
+    rng = np.random.default_rng(8)
+    q0 = src.project_configuration(src.q_reference)
+    Q = np.array([pin.integrate(base, q0, 0.05 * rng.standard_normal(base.nv)) for _ in range(6)])
+    V_t, A_t = rng.standard_normal((6, 2)), rng.standard_normal((6, 2))
+    tau, lam, Qc, V, A, res = cm.batch_inverse_dynamics(Q, V_t, A_t, tol=1e-12)
+    assert res["position"] < 1e-12 and res["dynamics"] < 1e-9
+    for n in range(6):
+        st = cm.complete_state(Q[n], V_t[n], A_t[n])
+        ref = cm.inverse_dynamics(st.q, st.v, st.a)
+        assert_rel(V[n], st.v, 1e-10, "velocity")
+        assert_rel(A[n], st.a, 1e-10, "acceleration")
+        assert_rel(tau[n], ref.tau, 1e-10, "torques")
+        assert_rel(lam[n], ref.lam, 1e-10, "constraint forces")
