@@ -1,7 +1,8 @@
 """Generic constrained dynamics of closed-loop Pinocchio models.
 
 ``constraints`` (rows of every constraint kind and frame), ``dynamics`` (completion, inverse and
-forward dynamics, infeasibility), ``loaders`` (URDF + YAML closures, MJCF equality constraints).
+forward dynamics, infeasibility), ``points`` (positions and accelerations of many frames for the
+batch), ``loaders`` (URDF + YAML closures, MJCF equality constraints).
 """
 
 from .constraints import PlaneContact

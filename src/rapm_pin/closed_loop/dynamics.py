@@ -17,6 +17,13 @@ bodies: the reported ones are the minimum-norm ones). Forward dynamics is the nu
 the KKT system: ``a = -J_c^+ drift + N z`` with ``(N^T M N) z = N^T (rhs - M a_p)``; it refuses to
 answer when ``N^T M N`` is singular (massless bodies that move freely).
 
+Where a task selection leaves a square ``J_o`` (the other joints' columns, e.g. the RAPM) the
+same answers come without SVD when the ranks are certain: ``|J_o^-1|_F |J_c|_F < 0.1 /
+RANK_RTOL`` proves full row rank, ``N = [I; -J_o^-1 J_t]`` is then a basis of the motions, and
+the solves run in it (:meth:`ConstrainedModel._task_minimum_norm`,
+:meth:`ConstrainedModel._task_forward_dynamics`); a sample or state without the certificate
+takes the SVD path, which keeps the last word on rank, infeasibility and singular mass.
+
 Configurations move with ``pin.integrate`` and ``pin.difference`` only, so ball joints,
 free-flyers and other ``nq != nv`` joints are handled like revolute ones.
 """
