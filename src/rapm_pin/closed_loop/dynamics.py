@@ -1039,8 +1039,9 @@ class ConstrainedModel:
         The pool copies the model now: ``self.model`` may have been edited since construction
         (loaders set damping and armature).
         """
-        B = np.empty((Q.shape[0], self.model.nv))
+        B = np.empty((Q.shape[0], self.model.nv))  # B.T is column-major: written in place
         pool = pin.ModelPool(self.model, RNEA_THREADS)
+        Q, V, A = (np.ascontiguousarray(x) for x in (Q, V, A))
         pin.rneaInParallel(RNEA_THREADS, pool, Q.T, V.T, A.T, B.T)
         return B
 
