@@ -81,6 +81,20 @@ def generated_name(model: pin.Model, c: pin.RigidConstraintModel) -> str:
     return f"{kind} {model.names[c.joint1_id]}-{model.names[c.joint2_id]}"
 
 
+def frame_point_constraint(model: pin.Model, frame_id: int) -> pin.RigidConstraintModel:
+    """A ``CONTACT_3D`` of the origin of ``frame_id`` with the world (``LOCAL_WORLD_ALIGNED``).
+
+    Its rows are the frame's linear Jacobian in world axes, so that stacked with the loop
+    constraints one ``getConstraintsJacobian`` call also gives the Jacobians of plane contacts
+    and of the points where external forces act.
+    """
+    frame = model.frames[frame_id]
+    return pin.RigidConstraintModel(
+        CONTACT_3D, model, frame.parentJoint, frame.placement, 0, pin.SE3.Identity(),
+        pin.LOCAL_WORLD_ALIGNED,
+    )
+
+
 class ConstraintRows:
     """The rows of one rigid constraint, evaluated on a model that carries its two frames.
 
@@ -146,9 +160,10 @@ class ConstraintRows:
 
     def residual(self, data: pin.Data) -> np.ndarray:
         """Position residual (``dim,``): ``p_1 - p_2`` (m) or ``log6(c1Mc2)`` (m, rad)."""
+        if self.dim == 3:  # ``homogeneous`` is read ~3x faster than ``translation``
+            f1, f2 = self.frames
+            return data.oMf[f1].homogeneous[:3, 3] - data.oMf[f2].homogeneous[:3, 3]
         oMc1, oMc2 = self.placements(data)
-        if self.dim == 3:
-            return oMc1.translation - oMc2.translation
         return pin.log6(oMc1.actInv(oMc2)).vector
 
     def local_jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
@@ -235,9 +250,8 @@ class PlaneRows:
 
     def residual(self, data: pin.Data) -> np.ndarray:
         """``n . p - offset`` (m)."""
-        return np.array(
-            [self.normal @ data.oMf[self.plane.frame_id].translation - self.plane.offset]
-        )
+        p = data.oMf[self.plane.frame_id].homogeneous[:3, 3]
+        return np.array([self.normal @ p - self.plane.offset])
 
     def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
         """``n^T J_frame,lin (1, nv)``."""

@@ -17,6 +17,13 @@ bodies: the reported ones are the minimum-norm ones). Forward dynamics is the nu
 the KKT system: ``a = -J_c^+ drift + N z`` with ``(N^T M N) z = N^T (rhs - M a_p)``; it refuses to
 answer when ``N^T M N`` is singular (massless bodies that move freely).
 
+Where a task selection leaves a square ``J_o`` (the other joints' columns, e.g. the RAPM) the
+same answers come without SVD when the ranks are certain: ``|J_o^-1|_F |J_c|_F < 0.1 /
+RANK_RTOL`` proves full row rank, ``N = [I; -J_o^-1 J_t]`` is then a basis of the motions, and
+the solves run in it (:meth:`ConstrainedModel._task_minimum_norm`,
+:meth:`ConstrainedModel._task_forward_dynamics`); a sample or state without the certificate
+takes the SVD path, which keeps the last word on rank, infeasibility and singular mass.
+
 Configurations move with ``pin.integrate`` and ``pin.difference`` only, so ball joints,
 free-flyers and other ``nq != nv`` joints are handled like revolute ones.
 """
@@ -38,9 +45,11 @@ from .constraints import (
     ConstraintRows,
     PlaneRows,
     as_rigid_constraint,
+    frame_point_constraint,
     generated_name,
     skew,
 )
+from .points import FramePoints
 
 #: Singular values of ``J_c`` below ``RANK_RTOL * s_max`` count as dependent rows.
 RANK_RTOL = 1e-9
@@ -49,6 +58,9 @@ RANK_RTOL = 1e-9
 STATE_TOL = 1e-8
 #: The actuators must balance ``N^T b`` to this fraction of ``|b|`` (else the motion is refused).
 FEASIBILITY_RTOL = 1e-8
+#: threads of ``pin.rneaInParallel`` in the batch (1: on a shared 2-core machine a second
+#: thread was slower than none; the batched call still saves the Python loop)
+RNEA_THREADS = 1
 #: ``N^T M N`` is singular when its smallest eigenvalue is below this fraction of its largest.
 MASS_RTOL = 1e-11
 
@@ -136,6 +148,18 @@ def _svd(J: np.ndarray):
     return u, s, vt, rank
 
 
+def _certainly_full_row_rank(J: np.ndarray, Jo_inv: np.ndarray) -> np.ndarray:
+    """Whether ``J (..., m, nv)`` has full row rank with a margin of 10 over ``RANK_RTOL``.
+
+    ``s_min(J) >= s_min(J_o) >= 1 / |J_o^-1|_F`` (``J_o``: ``m`` of its columns) and ``s_max(J)
+    <= |J|_F``, so the SVD's rank test keeps every row when ``|J_o^-1|_F |J|_F < 0.1 /
+    RANK_RTOL``.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        bound = np.sqrt((Jo_inv**2).sum(axis=(-2, -1)) * (J**2).sum(axis=(-2, -1)))
+    return bound < 0.1 / RANK_RTOL
+
+
 class ConstrainedModel:
     """A kinematic tree, the constraints that close it, its actuated and (optionally) task joints.
 
@@ -191,6 +215,12 @@ class ConstrainedModel:
             self.slices[r.name] = slice(start, start + r.dim)
             start += r.dim
         self.names = tuple(self.slices)
+        self._row_slices = [(r, self.slices[r.name]) for r in self.rows]
+        #: the drift of a 6-D or LOCAL 3-D constraint reads ``data.oMf``; the others do not
+        self._drift_reads_frames = any(
+            isinstance(r, ConstraintRows) and (r.dim == 6 or r.reference_frame == pin.LOCAL)
+            for r in self.rows
+        )
         #: joint torque per unit motor command of each actuated coordinate (1 unless loaded)
         self.gear = np.ones(self.actuated_v.size)
         #: joint springs ``tau = -k * difference(spring_reference, q)`` per velocity coordinate
@@ -200,6 +230,53 @@ class ConstrainedModel:
         self.q_reference = pin.neutral(self.model)
         self._zero = np.zeros(self.model.nv)
         self._rank_at_reference = None
+        self._last_rows = None  # (q, v bytes, J, drift, J_o^-1) of the last complete_state
+        # All rigid rows in one ``getConstraintsJacobian`` call (Pinocchio has no WORLD 3-D
+        # contact, so a model with a WORLD constraint keeps the per-row path). The Python
+        # references to the vector's elements are taken once: indexing a StdVec costs ~1 us.
+        self._stacked = None
+        rigid = self.rows[: len(self.constraints)]
+        if rigid and all(r.reference_frame != pin.WORLD for r in rigid):
+            models, datas = pin.StdVec_RigidConstraintModel(), pin.StdVec_RigidConstraintData()
+            for c in self.constraints:
+                models.append(c)
+                datas.append(c.createData())
+            pairs = [(models[i], datas[i]) for i in range(len(self.constraints))]
+            self._stacked = (models, datas, pairs)
+        self._points = self._point_rows()
+        self._point_stacks = {}  # force frames -> the stacked constraints of the point batch
+
+    def _point_rows(self):
+        """``(FramePoints, i1, i2, i_plane, normals, offsets)`` when every row is a point row.
+
+        Point rows (3-D contacts in ``LOCAL_WORLD_ALIGNED`` or ``WORLD``, planes) depend on
+        the frames' positions and classical accelerations only: the batch reads them in bulk
+        (:mod:`.points`). ``None`` for any other model.
+        """
+        rigid, planes = self.rows[: len(self.constraints)], self.rows[len(self.constraints) :]
+        if not self.rows or any(r.dim != 3 or r.reference_frame == pin.LOCAL for r in rigid):
+            return None
+        frames = [f for r in rigid for f in r.frames] + [r.plane.frame_id for r in planes]
+        n_rigid = len(rigid)
+        return (
+            FramePoints(self.model, frames),
+            np.arange(0, 2 * n_rigid, 2),
+            np.arange(1, 2 * n_rigid, 2),
+            np.arange(2 * n_rigid, len(frames)),
+            np.array([r.normal for r in planes]).reshape(-1, 3),
+            np.array([r.plane.offset for r in planes]),
+        )
+
+    def _point_values(self, X: np.ndarray, offsets: np.ndarray | float = 0.0) -> np.ndarray:
+        """Rows ``(N, n_rows)`` of point rows from frame vectors ``X (N, n_frames, 3)``.
+
+        ``x_1 - x_2`` for a contact, ``n . x - offset`` for a plane (positions: the residual;
+        classical accelerations at ``a = 0``: the drift, as in :mod:`.constraints`).
+        """
+        _, i1, i2, ip, normals, _ = self._points
+        contact = (np.take(X, i1, axis=1) - np.take(X, i2, axis=1)).reshape(X.shape[0], -1)
+        plane = np.einsum("npk,pk->np", np.take(X, ip, axis=1), normals) - offsets
+        return np.concatenate([contact, plane], axis=1)
 
     # ---- rows -----------------------------------------------------------------------------
     def _place(self, q: np.ndarray) -> None:
@@ -212,16 +289,26 @@ class ConstrainedModel:
         pin.updateFramePlacements(self.model, self.data)
         return self._residual_from_data()
 
-    def _residual_from_data(self) -> np.ndarray:
-        return (
-            np.concatenate([r.residual(self.data) for r in self.rows]) if self.rows else np.zeros(0)
-        )
+    def _residual_from_data(self, out: np.ndarray | None = None) -> np.ndarray:
+        out = np.empty(self.n_rows) if out is None else out
+        for r, s in self._row_slices:
+            out[s] = r.residual(self.data)
+        return out
 
     def jacobian(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``J_c (n_rows, nv)`` in each constraint's reference frame; leaves ``data`` at ``q``."""
         self._place(q)
         J = np.empty((self.n_rows, self.model.nv)) if out is None else out
-        for r in self.rows:
+        rows = self.rows
+        if self._stacked is not None:
+            models, datas, pairs = self._stacked
+            for c, cd in pairs:
+                c.calc(self.model, self.data, cd)
+            J[: self.n_rigid_rows] = pin.getConstraintsJacobian(
+                self.model, self.data, models, datas
+            )
+            rows = self.rows[len(self.constraints) :]
+        for r in rows:
             J[self.slices[r.name]] = r.jacobian(self.model, self.data)
         return J
 
@@ -236,10 +323,11 @@ class ConstrainedModel:
     def drift(self, q: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """``J_c_dot v (n_rows,)``, so that ``J_c a + drift = 0`` on the constraints."""
         pin.forwardKinematics(self.model, self.data, q, v, self._zero)
-        pin.updateFramePlacements(self.model, self.data)
+        if self._drift_reads_frames:
+            pin.updateFramePlacements(self.model, self.data)
         out = np.empty(self.n_rows) if out is None else out
-        for r in self.rows:
-            out[self.slices[r.name]] = r.drift(self.model, self.data)
+        for r, s in self._row_slices:
+            out[s] = r.drift(self.model, self.data)
         return out
 
     def jacobian_and_drift(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -315,6 +403,10 @@ class ConstrainedModel:
             ClosureError: no convergence; the message names the worst constraint.
 
         """
+        return self._project(q_guess, fixed, tol, max_iter)[0]
+
+    def _project(self, q_guess, fixed, tol: float, max_iter: int):
+        """:meth:`project_configuration`, also returning the residual at the answer."""
         model = self.model
         q = np.array(q_guess, dtype=float)
         if q.shape != (model.nq,) or not np.all(np.isfinite(q)):
@@ -328,13 +420,13 @@ class ConstrainedModel:
             free = np.setdiff1d(np.arange(model.nv), fixed)
         r = self.residual(q)
         if np.max(np.abs(r), initial=0.0) <= tol:  # the common case: already closed
-            return q
+            return q, r
         r, Jr = self.residual_jacobian(q)
         cost = float(r @ r)
         damping = 0.0
         for _ in range(max_iter):
             if np.max(np.abs(r), initial=0.0) <= tol:
-                return q
+                return q, r
             u, s, vt, rank = _svd(Jr[:, free])
             if rank == 0:
                 break
@@ -360,7 +452,7 @@ class ConstrainedModel:
                     break
         name, worst = self.worst_constraint(r)
         if worst <= tol:
-            return q
+            return q, r
         raise ClosureError(
             f"constraint {name!r}: the loops do not close from this configuration "
             f"(residual {worst:.3e} after {max_iter} iterations at most)",
@@ -395,23 +487,26 @@ class ConstrainedModel:
             raise ConstraintModelError("complete_state needs a task selection")
         t, o = self.task_v, self.other_v
         try:
-            q = self.project_configuration(q_guess, fixed=t, tol=tol, max_iter=max_iter)
+            q, r = self._project(q_guess, t, tol, max_iter)
         except ClosureError as exc:  # a task that cannot be held is the likelier cause
             self._check_task(self.jacobian(np.asarray(q_guess, float)))
             raise exc
-        pos_res = float(np.max(np.abs(self._residual_from_data()), initial=0.0))
+        pos_res = float(np.max(np.abs(r), initial=0.0))
         J = self.jacobian(q)
         v = np.zeros(self.model.nv)
         a = np.zeros(self.model.nv)
         v[t], a[t] = v_task, a_task
         if self.n_rows:
-            u, s, vt, rank_o = self._check_task(J)
-            pinv_o = (vt[:rank_o].T / s[:rank_o]) @ u[:, :rank_o].T
+            Jo_inv = pinv_o = self._task_inverse(J)  # the common square case: no SVD
+            if pinv_o is None:
+                u, s, vt, rank_o = self._check_task(J)
+                pinv_o = (vt[:rank_o].T / s[:rank_o]) @ u[:, :rank_o].T
             v[o] = -pinv_o @ (J[:, t] @ v[t])
             drift = self.drift(q, v)
             a[o] = -pinv_o @ (J[:, t] @ a[t] + drift)
         else:
-            drift = np.zeros(0)
+            drift, Jo_inv = np.zeros(0), None
+        self._last_rows = (q.tobytes(), v.tobytes(), J.copy(), drift.copy(), Jo_inv)
         return CompletedState(
             q,
             v,
@@ -423,6 +518,20 @@ class ConstrainedModel:
                 acceleration=float(np.max(np.abs(J @ a + drift), initial=0.0)),
             ),
         )
+
+    def _task_inverse(self, J: np.ndarray) -> np.ndarray | None:
+        """``J_o^-1`` when ``J_o`` is square and ``J`` certainly has full row rank, else ``None``.
+
+        At full rank the SVDs of :meth:`_check_task` and :func:`_svd` would keep every row;
+        on ``None`` the caller takes the SVD path.
+        """
+        if self.task_v is None or self.other_v.size != self.n_rows or not self.n_rows:
+            return None
+        try:
+            Jo_inv = np.linalg.inv(J[:, self.other_v])
+        except np.linalg.LinAlgError:
+            return None
+        return Jo_inv if _certainly_full_row_rank(J, Jo_inv) else None
 
     def _check_task(self, J: np.ndarray):
         """SVD of the other joints' columns; they must resolve every independent row."""
@@ -596,7 +705,7 @@ class ConstrainedModel:
         """The batched algebra of :meth:`inverse_dynamics_samples` on ``J (N, m, nv)``, ``b``."""
         n_samples, m, nv = J.shape
         if m:
-            u, s, vt = np.linalg.svd(J)
+            u, s, vt = np.linalg.svd(J, full_matrices=False)  # V_r is within the thin factors
             keep = s > RANK_RTOL * s[:, :1]
             rank = keep.sum(axis=1)
             rows = vt[:, : s.shape[1], :] * keep[..., None]  # V_r^T, zero beyond the rank
@@ -680,12 +789,21 @@ class ConstrainedModel:
         """
         q, v = np.asarray(q, float), np.asarray(v, float)
         nv = self.model.nv
-        J, drift = self.jacobian_and_drift(q, v)
+        last = self._last_rows  # the state complete_state just returned (a simulation step)
+        if last is not None and last[0] == q.tobytes() and last[1] == v.tobytes():
+            J, drift, Jo_inv = last[2:]
+        else:
+            J, drift = self.jacobian_and_drift(q, v)
+            Jo_inv = self._task_inverse(J)
         M = self.mass_matrix(q)
         rhs = -self.bias(q, v, self._zero, forces)
         rhs[self.actuated_v] += tau
         if passive is not None:
             rhs += np.asarray(passive, float)
+        if Jo_inv is not None:
+            solved = self._task_forward_dynamics(J, Jo_inv, drift, M, rhs)
+            if solved is not None:
+                return solved
         if self.n_rows:
             u, s, vt, rank = _svd(J)
         else:
@@ -715,6 +833,30 @@ class ConstrainedModel:
         )
         return a, lam
 
+    def _task_forward_dynamics(self, J, Jo_inv, drift, M, rhs):
+        """:meth:`forward_dynamics` in the task basis ``N = [I; -J_o^-1 J_t]``, or ``None``.
+
+        The same accelerations (``J a + drift = 0`` and ``N^T (M a - rhs) = 0`` determine
+        them) and forces (``lambda = J_o^-T (M a - rhs)_o``, unique at full row rank). It
+        answers only when ``N^T M N`` is certainly regular: with ``N_o`` the orthonormal basis
+        of the SVD path, ``cond(N_o^T M N_o) <= cond(N^T M N) cond(N^T N)`` and ``cond(N^T N)
+        <= 1 + |X|_F^2``; else the SVD path decides (and explains).
+        """
+        t, o = self.task_v, self.other_v
+        X = Jo_inv @ J[:, t]
+        Nb = np.empty((self.model.nv, t.size))
+        Nb[t] = np.eye(t.size)
+        Nb[o] = -X
+        a_p = np.zeros(self.model.nv)
+        a_p[o] = -Jo_inv @ drift
+        Mr = Nb.T @ M @ Nb
+        w = np.linalg.eigvalsh(Mr)
+        if not w[0] > 10.0 * MASS_RTOL * w[-1] * (1.0 + float((X**2).sum())):
+            return None
+        a = a_p + Nb @ np.linalg.solve(Mr, Nb.T @ (rhs - M @ a_p))
+        lam = Jo_inv.T @ (M @ a - rhs)[o]
+        return a, lam
+
     # ---- many samples: Pinocchio per sample, linear algebra batched -----------------------
     def batch_inverse_dynamics(self, Q_seed, V_task, A_task, forces=(), *, tol: float = 1e-13):
         """State completion and minimum-norm inverse dynamics for ``N`` samples.
@@ -722,14 +864,17 @@ class ConstrainedModel:
         For a task selection whose other joints resolve the constraint rows one to one (square,
         invertible ``J_o``, e.g. the RAPM). ``Q_seed (N, nq)`` are configurations near the
         constraints (projected where their residual exceeds ``tol``), ``V_task, A_task (N, k)``
-        the task rates; ``forces`` a list of ``(frame_id, F (N, 3))``. Pinocchio is called once
-        per sample and quantity; the solves run on all samples at once.
+        the task rates; ``forces`` a list of ``(frame_id, F (N, 3))``. Pinocchio runs twice per
+        sample (rows at ``q``; drift and ``rnea`` at ``(q, v)``); the solves run on all samples
+        at once (:func:`task_minimum_norm`, with the SVD of :meth:`inverse_dynamics_samples` for
+        the samples it cannot certify).
 
         Returns:
             ``tau (N, na)``, ``lambda (N, m)``, the completed ``Q, V, A`` and the residuals.
 
         Raises:
             ConstraintModelError: no task selection, or ``J_o`` not square.
+            InfeasibleMotionError: a sample beyond the actuators (``"sample n: "``).
 
         """
         if self.task_v is None or self.other_v.size != self.n_rows:
@@ -737,44 +882,24 @@ class ConstrainedModel:
                 "batch_inverse_dynamics needs a task selection leaving one other joint rate per "
                 f"constraint row ({self.n_rows} rows)"
             )
-        model, data = self.model, self.data
         Q = np.array(Q_seed, dtype=float)
-        N, nv, m = Q.shape[0], model.nv, self.n_rows
+        V_task, A_task = np.asarray(V_task, float), np.asarray(A_task, float)
+        N, nv = Q.shape[0], self.model.nv
         t, o = self.task_v, self.other_v
-        J = np.empty((N, m, nv))
-        J_f = np.empty((len(forces), N, 3, nv))  # point-force Jacobians (LOCAL_WORLD_ALIGNED)
-        pos_res = np.empty(N)
-        for n in range(N):
-            self.jacobian(Q[n], out=J[n])
-            res = self._residual_from_data()
-            if np.max(np.abs(res), initial=0.0) > tol:  # rare: the seed is off the manifold
-                try:
-                    Q[n] = self.project_configuration(Q[n], fixed=t, tol=tol)
-                except ClosureError:
-                    pass  # reported through the position residual
-                res = self.residual(Q[n])
-                self.jacobian(Q[n], out=J[n])
-            pos_res[n] = np.max(np.abs(res), initial=0.0)
-            for i, (frame_id, _) in enumerate(forces):
-                J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
-        Jo, Jt = J[:, :, o], J[:, :, t]
-        Jo_inv = np.linalg.inv(Jo)
-        X = Jo_inv @ Jt  # dv_o / dv_t
+        J, J_f, pos_res, P = self._batch_rows(Q, [frame_id for frame_id, _ in forces], tol)
+        Jo_inv = self._batch_task_inverse(J)
+        X = Jo_inv @ np.take(J, t, axis=2)  # dv_o / dv_t
         V = np.empty((N, nv))
         V[:, t] = V_task
         V[:, o] = -(X @ V_task[..., None])[..., 0]
-        drift = np.empty((N, m))
-        for n in range(N):
-            self.drift(Q[n], V[n], out=drift[n])
+        drift = self._batch_drift(Q, V, P)
         A = np.empty((N, nv))
         A[:, t] = A_task
         A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
-        B = np.empty((N, nv))
-        for n in range(N):
-            B[n] = pin.rnea(model, data, Q[n], V[n], A[n])
+        B = self._batch_rnea(Q, V, A)
         for i, (_, F) in enumerate(forces):  # M a + h - J_f^T f
             B -= (np.swapaxes(J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
-        solution = self._minimum_norm(J, B, lambda n: f"sample {n}: ")
+        solution = self._task_minimum_norm(J, Jo_inv, X, B)
         tau, lam = solution.tau, solution.lam
         residuals = dict(
             position=float(pos_res.max(initial=0.0)),
@@ -783,3 +908,206 @@ class ConstrainedModel:
             dynamics=float(solution.residual.max(initial=0.0)),
         )
         return tau, lam, Q, V, A, residuals
+
+    def _batch_task_inverse(self, J: np.ndarray) -> np.ndarray:
+        """``J_o^-1 (N, m, m)``: used three times, and its norm certifies the rank.
+
+        Raises:
+            ConstraintModelError: ``J_o`` singular at a sample (names the first).
+
+        """
+        Jo = np.take(J, self.other_v, axis=2)  # take: 3x faster than J[..., o]
+        try:
+            inv = np.linalg.inv(Jo)
+            with np.errstate(over="ignore", invalid="ignore"):
+                size = np.sqrt((inv**2).sum(axis=(-2, -1)) * (Jo**2).sum(axis=(-2, -1)))
+            # LU meets an exact zero pivot only by luck of rounding: judge by the condition bound
+            singular = ~(size < 1.0 / np.finfo(float).eps)
+        except np.linalg.LinAlgError:
+            inv = None
+            singular = np.array([np.linalg.matrix_rank(a) < a.shape[0] for a in Jo])
+        if np.any(singular):
+            raise ConstraintModelError(
+                f"sample {int(np.argmax(singular))}: task joints {list(self.task)}: not independent "
+                "coordinates of the motion here (the other joints' columns are singular)"
+            )
+        return inv
+
+    def _batch_rows(self, Q: np.ndarray, force_frames, tol: float):
+        """Rows, point-force Jacobians and position residuals of ``N`` configurations.
+
+        Returns ``J (N, m, nv)``, ``J_f (len(force_frames), N, 3, nv)``, ``(N,)`` residuals and,
+        for point rows, the frame positions ``P`` (else ``None``); configurations whose
+        residual exceeds ``tol`` are projected in place (the task joints fixed).
+        """
+        model, data = self.model, self.data
+        N, nv, m = Q.shape[0], model.nv, self.n_rows
+        if self._points is not None and self._stacked is not None:
+            return self._batch_point_rows(Q, list(force_frames), tol)
+        J = np.empty((N, m, nv))
+        J_f = np.empty((len(force_frames), N, 3, nv))  # LOCAL_WORLD_ALIGNED, linear rows
+        R = np.empty((N, m))
+
+        def evaluate(n: int) -> None:
+            self.jacobian(Q[n], out=J[n])
+            self._residual_from_data(out=R[n])
+            for i, frame_id in enumerate(force_frames):
+                J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+
+        for n in range(N):
+            evaluate(n)
+        pos_res = np.abs(R).max(axis=1, initial=0.0)
+        for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
+            self._project_sample(Q, n, tol, pos_res)
+            evaluate(n)
+        return J, J_f, pos_res, None
+
+    def _project_sample(self, Q: np.ndarray, n: int, tol: float, pos_res: np.ndarray) -> None:
+        try:
+            Q[n] = self.project_configuration(Q[n], fixed=self.task_v, tol=tol)
+        except ClosureError:
+            pass  # reported through the position residual
+        pos_res[n] = np.abs(self.residual(Q[n])).max(initial=0.0)
+
+    def _batch_point_rows(self, Q: np.ndarray, force_frames: list, tol: float):
+        """:meth:`_batch_rows` for point rows, three reads per sample.
+
+        One ``computeJointJacobians``, one ``getConstraintsJacobian`` (loops, plane points and
+        force points stacked, see :func:`.frame_point_constraint`) and the parent joints'
+        placements.
+        """
+        model, data = self.model, self.data
+        N, nv, m = Q.shape[0], model.nv, self.n_rows
+        points, *_, normals, offsets = self._points
+        n_rigid, n_planes = self.n_rigid_rows, normals.shape[0]
+        key = tuple(force_frames)
+        if key not in self._point_stacks:
+            models, datas = pin.StdVec_RigidConstraintModel(), pin.StdVec_RigidConstraintData()
+            aux = [r.plane.frame_id for r in self.rows[len(self.constraints) :]] + force_frames
+            for c in self.constraints + [frame_point_constraint(model, f) for f in aux]:
+                models.append(c)
+                datas.append(c.createData())
+            pairs = [(models[i], datas[i]) for i in range(len(models))]
+            self._point_stacks[key] = (models, datas, pairs)
+        models, datas, pairs = self._point_stacks[key]
+        stacked = np.empty((N, n_rigid + 3 * (n_planes + len(force_frames)), nv))
+        H = np.empty((N, len(points.joints), 4, 4))
+
+        def evaluate(n: int) -> None:
+            pin.computeJointJacobians(model, data, Q[n])
+            for c, cd in pairs:
+                c.calc(model, data, cd)
+            stacked[n] = pin.getConstraintsJacobian(model, data, models, datas)
+            points.read_placements(data, H[n])
+
+        for n in range(N):
+            evaluate(n)
+        P = points.positions(H)
+        pos_res = np.abs(self._point_values(P, offsets)).max(axis=1, initial=0.0)
+        for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
+            self._project_sample(Q, n, tol, pos_res)
+            evaluate(n)
+            P[n] = points.positions(H[n : n + 1])[0]
+        J = np.empty((N, m, nv))
+        J[:, :n_rigid] = stacked[:, :n_rigid]
+        plane_points = stacked[:, n_rigid : n_rigid + 3 * n_planes].reshape(N, n_planes, 3, nv)
+        J[:, n_rigid:] = np.einsum("npkv,pk->npv", plane_points, normals)
+        J_f = stacked[:, n_rigid + 3 * n_planes :].reshape(N, len(force_frames), 3, nv)
+        return J, np.swapaxes(J_f, 0, 1), pos_res, P
+
+    def _batch_drift(self, Q: np.ndarray, V: np.ndarray, P) -> np.ndarray:
+        """``J_c_dot v (N, m)`` of ``N`` states.
+
+        Point rows: ``J`` and ``dJ`` read once per sample (frame positions ``P`` from
+        :meth:`_batch_rows`); other rows: row by row.
+        """
+        N = Q.shape[0]
+        drift = np.empty((N, self.n_rows))
+        if self._points is None:
+            for n in range(N):
+                self.drift(Q[n], V[n], out=drift[n])
+            return drift
+        model, data = self.model, self.data
+        points = self._points[0]
+        nv = model.nv
+        Jw, dJw = np.empty((N, 6, nv)), np.empty((N, 6, nv))
+        for n in range(N):
+            pin.computeJointJacobiansTimeVariation(model, data, Q[n], V[n])
+            Jw[n] = data.J
+            dJw[n] = data.dJ
+        return self._point_values(points.classical_accelerations(Jw, dJw, V, P))
+
+    def _batch_rnea(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> np.ndarray:
+        """``M a + h (N, nv)`` in one call (``pin.rneaInParallel``, ``RNEA_THREADS`` threads).
+
+        The pool copies the model now: ``self.model`` may have been edited since construction
+        (loaders set damping and armature).
+        """
+        B = np.empty((Q.shape[0], self.model.nv))  # B.T is column-major: written in place
+        pool = pin.ModelPool(self.model, RNEA_THREADS)
+        Q, V, A = (np.ascontiguousarray(x) for x in (Q, V, A))
+        pin.rneaInParallel(RNEA_THREADS, pool, Q.T, V.T, A.T, B.T)
+        return B
+
+    def _task_minimum_norm(self, J, Jo_inv, X, B) -> InverseDynamicsSamples:
+        """:meth:`_minimum_norm` through the task coordinates, SVD-free where it is certified.
+
+        With ``N = [I; -X]`` (rows ``task_v``, ``other_v``) a basis of the allowed motions and
+        ``G = (S N)^T (k, na)``, the torques are ``tau = G^T (G G^T)^-1 N^T b`` (the same
+        minimum-norm solution: ``P S^T tau = P b`` holds iff ``N^T S^T tau = N^T b``) and
+        ``lambda = J_o^-T (b - S^T tau)_o`` (unique when ``J`` has full row rank). A sample
+        takes this path when both ranks are certain with a margin of 10 over ``RANK_RTOL``:
+        ``J`` has full row rank (``s_min(J) >= 1 / |J_o^-1|_F`` and ``s_max(J) <= |J|_F``) and
+        the singular values of ``P S^T = N (N^T N)^-1 G``, whose condition number is at most
+        ``cond(G) cond(N)``, are all kept. The other samples go through the SVDs.
+
+        Args:
+            J: ``(N, m, nv)`` constraint rows.
+            Jo_inv: ``(N, m, m)`` inverse of the other joints' columns.
+            X: ``(N, m, k)`` ``J_o^-1 J_t``.
+            B: ``(N, nv)`` ``M a + h - J_f^T f - tau_p``.
+
+        Returns:
+            The :class:`InverseDynamicsSamples`.
+
+        Raises:
+            InfeasibleMotionError: the first sample beyond the actuators.
+
+        """
+        n_samples, m, nv = J.shape
+        t, o, act = self.task_v, self.other_v, self.actuated_v
+        k, na = t.size, act.size
+        Nb = np.empty((n_samples, nv, k))  # N = [I; -X]
+        Nb[:, t] = np.eye(k)
+        Nb[:, o] = -X
+        G = np.swapaxes(np.take(Nb, act, axis=1), 1, 2)  # (N, k, na)
+        GGt = G @ np.swapaxes(G, 1, 2)
+        w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
+        # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
+        cond2_N = 1.0 + (X**2).sum(axis=(1, 2))
+        margin = (0.1 / RANK_RTOL) ** 2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond2 = (w_G[:, -1] / w_G[:, 0]) * cond2_N
+        fast = (w_G[:, 0] > 0) & (cond2 < margin) & _certainly_full_row_rank(J, Jo_inv)
+        fast &= k <= na
+        rank = np.full(n_samples, m)
+        internal = np.full(n_samples, na - k)
+        # every sample through the fast formulas (no gathers), the doubtful ones overwritten
+        GGt[~fast] = np.eye(k)
+        with np.errstate(all="ignore"):
+            B_o = np.take(B, o, axis=1)
+            Ntb = np.take(B, t, axis=1) - (np.swapaxes(X, 1, 2) @ B_o[..., None])[..., 0]
+            tau = (np.swapaxes(G, 1, 2) @ np.linalg.solve(GGt, Ntb[..., None]))[..., 0]
+            rest = B.copy()
+            rest[:, act] -= tau
+            rest_o = np.take(rest, o, axis=1)
+            lam = (np.swapaxes(Jo_inv, 1, 2) @ rest_o[..., None])[..., 0]
+            resid = np.abs(rest - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]).max(
+                axis=1, initial=0.0
+            )
+        slow = np.flatnonzero(~fast)
+        if slow.size:
+            sol = self._minimum_norm(J[slow], B[slow], lambda i: f"sample {slow[i]}: ")
+            tau[slow], lam[slow], resid[slow] = sol.tau, sol.lam, sol.residual
+            rank[slow], internal[slow] = sol.rank, sol.internal
+        return InverseDynamicsSamples(tau, lam, resid, rank, internal, self.slices)
