@@ -33,5 +33,7 @@ def main(duration: float = 0.8) -> dict:
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--duration", type=float, default=0.8, help="simulated seconds (default 0.8)")
+    parser.add_argument(
+        "--duration", type=float, default=0.8, help="simulated seconds (default 0.8)"
+    )
     main(parser.parse_args().duration)

@@ -22,7 +22,8 @@ import rapm_pin as rp
 
 def heavier_mandible_toml(reference: rp.Mechanism, factor: float = 1.5) -> str:
     """The reference file's text with the mandible's mass (kg) and inertia (kg*m^2) scaled by
-    ``factor`` and the bite point (m, in {M}) mirrored to the right molar (Y -> -Y)."""
+    ``factor`` and the bite point (m, in {M}) mirrored to the right molar (Y -> -Y).
+    """
     ee = reference.end_effector
     new = {
         "mass": ee.mass * factor,  # only [end_effector] has a plain "mass" key
@@ -45,10 +46,17 @@ def main(out: Path | None = None) -> dict:
     path.write_text(heavier_mandible_toml(reference))
     custom = rp.load_mechanism(path)  # validated: raises rp.MechanismError on a bad field
     traj = rp.reference_trajectory(duration=2.0)
-    print(f"mandible mass: {reference.end_effector.mass:.3g} kg -> {custom.end_effector.mass:.3g} kg")
+    print(
+        f"mandible mass: {reference.end_effector.mass:.3g} kg -> {custom.end_effector.mass:.3g} kg"
+    )
     theta = custom.inverse_kinematics(traj.q)  # (N, 6) rad; WorkspaceError if a pose is unreachable
-    print(f"crank angles over the chew: {np.degrees(theta.min()):.2f} .. {np.degrees(theta.max()):.2f} deg")
-    F = {name: rp.inverse_dynamics(m, traj).F for name, m in (("reference", reference), ("custom", custom))}
+    print(
+        f"crank angles over the chew: {np.degrees(theta.min()):.2f} .. {np.degrees(theta.max()):.2f} deg"
+    )
+    F = {
+        name: rp.inverse_dynamics(m, traj).F
+        for name, m in (("reference", reference), ("custom", custom))
+    }
     print(f"F (Eq. 39): reference {F['reference']:.5f} N*m, heavier mandible {F['custom']:.5f} N*m")
     return F
 

@@ -26,7 +26,8 @@ STRATEGIES = {
 
 def main(duration: float = 0.8) -> dict:
     """Solve the first ``duration`` seconds with each strategy; return ``F``, peak torque and the
-    smallest HKP force of each."""
+    smallest HKP force of each.
+    """
     mech = rp.load_mechanism()
     traj = rp.reference_trajectory(duration=duration)
     print(f"{'strategy':<16}{'F (N*m)':>10}{'peak |tau| (N*m)':>18}{'min HKP force (N)':>19}")
@@ -34,7 +35,9 @@ def main(duration: float = 0.8) -> dict:
     for name, options in STRATEGIES.items():
         sol = rp.inverse_dynamics(mech, traj, distribution=name, distribution_options=options)
         figures[name] = (sol.F, float(np.max(np.abs(sol.tau))), float(np.min(sol.hkp_force)))
-        print(f"{name:<16}{figures[name][0]:>10.5f}{figures[name][1]:>18.4f}{figures[name][2]:>19.3f}")
+        print(
+            f"{name:<16}{figures[name][0]:>10.5f}{figures[name][1]:>18.4f}{figures[name][2]:>19.3f}"
+        )
     return figures
 
 

@@ -7,9 +7,15 @@ from hypothesis import HealthCheck, settings
 import rapm_pin as rp
 
 # Property-based tests: a fast default profile; HYPOTHESIS_PROFILE=thorough for a long run.
-settings.register_profile("fast", max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-settings.register_profile("thorough", max_examples=200, deadline=None,
-                          suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+settings.register_profile(
+    "fast", max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.register_profile(
+    "thorough",
+    max_examples=200,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
+)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "fast"))
 
 DATA = __import__("pathlib").Path(__file__).parent / "data"

@@ -13,37 +13,62 @@ RAPM = str(Path(sys.executable).parent / "rapm")
 
 def test_benchmark_smoke_json(tmp_path):
     out = tmp_path / "bench.json"
-    r = subprocess.run([sys.executable, "scripts/benchmark.py", "--smoke", "--json", str(out)],
-                       capture_output=True, text=True, timeout=600, cwd=Path(__file__).parents[1])
+    r = subprocess.run(
+        [sys.executable, "scripts/benchmark.py", "--smoke", "--json", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        cwd=Path(__file__).parents[1],
+    )
     assert r.returncode == 0, r.stderr
     rep = json.loads(out.read_text())
     assert rep["smoke"] is True and rep["rnea_unit_s"] > 0
     keys = {f"{m}/{k}" for m in ("denoc", "pinocchio", "lagrange") for k in ("RAPM", "6RSS")}
-    keys |= {"online/RAPM", "online_solve/RAPM", "forward_kinematics_warm/RAPM", "forward_kinematics_batch/RAPM",
-             "simulate/RAPM", "simulate_pinocchio_plant/RAPM"}
+    keys |= {
+        "online/RAPM",
+        "online_solve/RAPM",
+        "forward_kinematics_warm/RAPM",
+        "forward_kinematics_batch/RAPM",
+        "simulate/RAPM",
+        "simulate_pinocchio_plant/RAPM",
+    }
     keys |= {f"distribution_{d}/RAPM" for d in ("min-max", "bounded", "compressive-hkp")}
     assert keys <= set(rep["results"])
     for key in ("online/RAPM", "forward_kinematics_warm/RAPM"):
         row = rep["results"][key]
         assert row["calls"] >= 1000 and row["p99_seconds"] >= row["seconds"]
         assert np.isclose(row["p99_rnea_units"], row["p99_seconds"] / rep["rnea_unit_s"])
-    assert rep["jit"]["cold_s"] is None and rep["jit"]["cached_s"] > 0 and rep["jit"]["warmup_in_process_s"] > 0
+    assert (
+        rep["jit"]["cold_s"] is None
+        and rep["jit"]["cached_s"] > 0
+        and rep["jit"]["warmup_in_process_s"] > 0
+    )
     for kind in ("RAPM", "6RSS"):
         per_sample = rep["results"][f"denoc/{kind}"]["seconds"] / rep["trajectory_samples"]
-        assert np.isclose(rep["speedup_over_paper"][kind], rep["paper_matlab_s"][kind] / 5001 / per_sample)
+        assert np.isclose(
+            rep["speedup_over_paper"][kind], rep["paper_matlab_s"][kind] / 5001 / per_sample
+        )
     for key, row in rep["results"].items():
         assert row["seconds"] > 0 and row["us_per_sample"] > 0
-        assert np.isclose(row["rnea_units_per_sample"], row["seconds"] / row["samples"] / rep["rnea_unit_s"])
+        assert np.isclose(
+            row["rnea_units_per_sample"], row["seconds"] / row["samples"] / rep["rnea_unit_s"]
+        )
     for m in ("denoc", "pinocchio", "lagrange"):
         row = rep["results"][f"{m}/RAPM"]
-        assert np.isclose(row["ratio_to_6RSS"], row["seconds"] / rep["results"][f"{m}/6RSS"]["seconds"])
+        assert np.isclose(
+            row["ratio_to_6RSS"], row["seconds"] / rep["results"][f"{m}/6RSS"]["seconds"]
+        )
     assert rep["memory"]["peak_MB"] > 0 and rep["memory"]["samples"] == 2001
     assert "rnea unit" in r.stdout and "denoc/RAPM" in r.stdout and "JIT compile" in r.stdout
 
 
 def test_rapm_bench_entry_point(tmp_path):
-    r = subprocess.run([RAPM, "bench", "--smoke", "--json", str(tmp_path / "b.json"), "--quiet"],
-                       capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [RAPM, "bench", "--smoke", "--json", str(tmp_path / "b.json"), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr
     assert json.loads((tmp_path / "b.json").read_text())["smoke"] is True
 

@@ -10,28 +10,52 @@ from PIL import Image
 
 ARTIFACTS = Path(__file__).parent / "artifacts"
 RAPM = str(Path(sys.executable).parent / "rapm")
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                  "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 
 
 def _chromium() -> str:
     exe = shutil.which("chromium") or shutil.which("chromium-browser")
-    assert exe, "Debian's chromium is needed for this test (apt-get install chromium; .ci/run installs it)"
+    assert exe, (
+        "Debian's chromium is needed for this test (apt-get install chromium; .ci/run installs it)"
+    )
     return exe
 
 
 def test_animation_html_renders_in_chromium(tmp_path):
     html = tmp_path / "chew.html"
-    r = subprocess.run([RAPM, "animate", "--html", html, "--fps", "10"], capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [RAPM, "animate", "--html", html, "--fps", "10"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     assert "frames at 10 fps" in r.stdout
     ARTIFACTS.mkdir(exist_ok=True)
     shot = ARTIFACTS / "animate_screenshot.png"
     shot.unlink(missing_ok=True)
     subprocess.run(
-        [_chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'profile'}", "--window-size=1000,700",
-         "--virtual-time-budget=8000", f"--screenshot={shot}", html.as_uri()],
-        capture_output=True, timeout=180, check=True,
+        [
+            _chromium(),
+            *CHROMIUM_FLAGS,
+            f"--user-data-dir={tmp_path / 'profile'}",
+            "--window-size=1000,700",
+            "--virtual-time-budget=8000",
+            f"--screenshot={shot}",
+            html.as_uri(),
+        ],
+        capture_output=True,
+        timeout=180,
+        check=True,
     )
     img = np.asarray(Image.open(shot).convert("RGB")).astype(int)
     assert img.shape == (700, 1000, 3)

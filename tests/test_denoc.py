@@ -1,13 +1,12 @@
 import numpy as np
 import pytest
+from conftest import assert_rel, central_difference, random_feasible_poses, time_derivative
 
 import rapm_pin as rp
 from rapm_pin import denoc as D
 from rapm_pin import kinematics as K
 from rapm_pin import lagrange as L
 from rapm_pin.trajectory import reference_trajectory_at
-
-from conftest import assert_rel, central_difference, random_feasible_poses, time_derivative
 
 T_CHECK = np.array([0.13, 0.41, 0.9, 1.37, 2.2, 3.71, 4.6])
 
@@ -33,7 +32,10 @@ def _result(mech, t, counterpart=False, solver=D.solve_blocks):
 def test_fast_path_equals_the_paper_matrices(mech, traj, counterpart):
     """The body-by-body projection gives the torques of the explicit T_h, T_d blocks to 1e-12."""
     t = traj.t[::7]
-    fast, ref = _result(mech, t, counterpart, D.solve), _result(mech, t, counterpart, D.solve_blocks)
+    fast, ref = (
+        _result(mech, t, counterpart, D.solve),
+        _result(mech, t, counterpart, D.solve_blocks),
+    )
     assert_rel(fast.tau, ref.tau, 1e-12, "tau")
     if not counterpart:
         assert_rel(fast.hkp_force, ref.hkp_force, 1e-12, "hkp")
@@ -68,7 +70,9 @@ def test_solution_fields(sols, traj):
     assert s.tau.shape == (traj.n_samples, 6) and s.hkp_force.shape == (traj.n_samples, 2)
     for name in ("theta", "theta_d", "theta_dd"):
         assert getattr(s, name).shape == (traj.n_samples, 6)
-        np.testing.assert_allclose(getattr(s, name), getattr(sols[("lagrange", False)], name), atol=1e-12)
+        np.testing.assert_allclose(
+            getattr(s, name), getattr(sols[("lagrange", False)], name), atol=1e-12
+        )
     assert s.F == pytest.approx(np.mean(np.linalg.norm(s.tau, axis=1)))
     assert s.elapsed > 0
     with pytest.raises(ValueError, match="unknown method 'newton'"):
@@ -86,10 +90,12 @@ def test_rapm_needs_no_more_torque_than_6rss(sols, mech, traj):
 
 
 def test_power_balance(mech, traj, sols):
-    """tau . theta_d = dE/dt - f . v_bite, with dE/dt from the Lagrangian model's M_q and dM_q/dq."""
+    """Tau . theta_d = dE/dt - f . v_bite, with dE/dt from the Lagrangian model's M_q and dM_q/dq."""
     lt = L.lagrange_terms(mech, traj.q, traj.qd, np.zeros_like(traj.bite_force))
     qd, qdd = traj.qd, traj.qdd
-    dT = np.einsum("ni,nij,nj->n", qd, lt.M_q, qdd) + 0.5 * np.einsum("ni,nijk,nj,nk->n", qd, lt.dM_q, qd, qd)
+    dT = np.einsum("ni,nij,nj->n", qd, lt.M_q, qdd) + 0.5 * np.einsum(
+        "ni,nijk,nj,nk->n", qd, lt.dM_q, qd, qd
+    )
     dV = -np.einsum("ni,ni->n", lt.Q, qd)  # lt.Q is gravity only here
     m = K.ee_motion(mech, traj.q, traj.qd)
     v_bite = np.einsum("nij,nj->ni", K.point_jacobian(m, mech.end_effector.bite_point), qd)
@@ -102,15 +108,19 @@ def test_power_balance(mech, traj, sols):
 
 def test_energy_derivative_matches_finite_difference_in_time(mech):
     """The model's dE/dt against a time difference of E = 1/2 qd^T M_q qd + V (sanity of dM_q)."""
+
     def energy(t):
         tr = reference_trajectory_at(t)
         lt = L.lagrange_terms(mech, tr.q, tr.qd, np.zeros((len(t), 3)))
         kin = 0.5 * np.einsum("ni,nij,nj->n", tr.qd, lt.M_q, tr.qd)
         return kin, None
+
     kin_fd = time_derivative(lambda t: energy(t)[0], T_CHECK)
     tr = reference_trajectory_at(T_CHECK)
     lt = L.lagrange_terms(mech, tr.q, tr.qd, np.zeros((len(T_CHECK), 3)))
-    dT = np.einsum("ni,nij,nj->n", tr.qd, lt.M_q, tr.qdd) + 0.5 * np.einsum("ni,nijk,nj,nk->n", tr.qd, lt.dM_q, tr.qd, tr.qd)
+    dT = np.einsum("ni,nij,nj->n", tr.qd, lt.M_q, tr.qdd) + 0.5 * np.einsum(
+        "ni,nijk,nj,nk->n", tr.qd, lt.dM_q, tr.qd, tr.qd
+    )
     assert_rel(dT, kin_fd, 1e-7, "dT/dt")
 
 
@@ -119,7 +129,9 @@ def test_mass_matrix_is_symmetric_positive_definite(mech, traj):
     np.testing.assert_allclose(lt.M_q, np.swapaxes(lt.M_q, 1, 2), rtol=0, atol=1e-15)
     assert np.all(np.linalg.eigvalsh(lt.M_q) > 0)
     q = traj.q[[300, 1700, 4200]]
-    fd = central_difference(lambda x: L.lagrange_terms(mech, x, np.zeros_like(x), np.zeros((len(x), 3))).M_q, q, 1e-5)
+    fd = central_difference(
+        lambda x: L.lagrange_terms(mech, x, np.zeros_like(x), np.zeros((len(x), 3))).M_q, q, 1e-5
+    )
     lt = L.lagrange_terms(mech, q, np.zeros_like(q), np.zeros((3, 3)))
     assert_rel(lt.dM_q, fd, 1e-7, "dM_q/dq")
 
@@ -131,12 +143,18 @@ def test_dense_matrices_match_the_block_forms(mech):
     t_dense = (Th @ Td @ ck.theta_d[..., None])[..., 0].reshape(-1, 13, 6)
     assert_rel(t_dense, r.twists, 1e-12, "t = T_h T_d theta_d (Eq. 23)")
     Thd = D.T_h_dot(mech, ck)
-    td_dense = (Thd @ Td @ ck.theta_d[..., None] + Th @ Td @ ck.theta_dd[..., None])[..., 0].reshape(-1, 13, 6)
+    td_dense = (Thd @ Td @ ck.theta_d[..., None] + Th @ Td @ ck.theta_dd[..., None])[
+        ..., 0
+    ].reshape(-1, 13, 6)
     assert_rel(td_dense, r.twist_rates, 1e-12, "t_dot (Eq. 24)")
-    assert_rel(Thd, time_derivative(lambda t: D.T_h(_result(mech, t).chains), T_CHECK), 1e-7, "T_h_dot")
+    assert_rel(
+        Thd, time_derivative(lambda t: D.T_h(_result(mech, t).chains), T_CHECK), 1e-7, "T_h_dot"
+    )
     # the EE rows of Eq. (24) equal the task-space t_EE_dot used by the solver
     b = r.blocks
-    t_ee_24 = np.einsum("nij,nj->ni", b.K, ck.theta_dd) + np.einsum("nij,nj->ni", b.K_dot, ck.theta_d)
+    t_ee_24 = np.einsum("nij,nj->ni", b.K, ck.theta_dd) + np.einsum(
+        "nij,nj->ni", b.K_dot, ck.theta_d
+    )
     assert_rel(t_ee_24, ck.motion.t_EE_dot, 1e-12, "EE rows of Eq. 24")
     # the NOC T = T_h T_d J_theta1 (Eq. 26) and the dense solve of Eq. (36)
     T = Th @ Td @ ck.J_theta1
@@ -146,7 +164,9 @@ def test_dense_matrices_match_the_block_forms(mech):
     tr = reference_trajectory_at(T_CHECK)
     wW = D.working_wrenches(mech, ck, tr.bite_force).reshape(-1, 78)
     t, td = r.twists.reshape(-1, 78), r.twist_rates.reshape(-1, 78)
-    R_dense = np.einsum("nji,nj->ni", T, (Mbig @ td[..., None] + Wbig @ Mbig @ t[..., None])[..., 0] - wW)
+    R_dense = np.einsum(
+        "nji,nj->ni", T, (Mbig @ td[..., None] + Wbig @ Mbig @ t[..., None])[..., 0] - wW
+    )
     assert_rel(R_dense, r.R, 1e-12, "R of Eq. (37)")
     tau_dense = np.einsum("nij,nj->ni", np.linalg.pinv(np.swapaxes(ck.J_theta1, 1, 2)), R_dense)
     assert_rel(tau_dense, r.tau, 1e-12, "Eq. (38)")
@@ -196,5 +216,9 @@ def test_statics_by_virtual_work(mech):
     tau_vw = np.einsum("nij,nj->ni", np.linalg.pinv(np.swapaxes(J, 1, 2)), rhs)
     z = np.zeros_like(q)
     for method in ("denoc", "lagrange"):
-        sol = rp.inverse_dynamics(mech, rp.Trajectory(t=np.arange(len(q)) * 1.0, q=q, qd=z, qdd=z, bite_force=f), method=method)
+        sol = rp.inverse_dynamics(
+            mech,
+            rp.Trajectory(t=np.arange(len(q)) * 1.0, q=q, qd=z, qdd=z, bite_force=f),
+            method=method,
+        )
         assert_rel(sol.tau, tau_vw, 1e-9, method)

@@ -33,7 +33,10 @@ CASES = {
 
 @pytest.fixture(scope="module")
 def sols(mech, chew):
-    return {k: rp.inverse_dynamics(mech, chew, distribution=k, distribution_options=o) for k, o in CASES.items()}
+    return {
+        k: rp.inverse_dynamics(mech, chew, distribution=k, distribution_options=o)
+        for k, o in CASES.items()
+    }
 
 
 def objective(strategy, tau, hkp, opts):
@@ -65,7 +68,9 @@ def test_dynamics_and_constraints_hold(sols, base, strategy, mech, chew):
     ck = r.chains
     I, m = D.body_inertias(mech, ck)
     twists = D.noc_blocks(mech, ck).body_twists(ck.theta_d, ck.motion.t_EE)
-    rates = D.noc_blocks(mech, ck).body_twist_rates(ck.theta_d, ck.theta_dd, ck.motion.t_EE, ck.motion.t_EE_dot)
+    rates = D.noc_blocks(mech, ck).body_twist_rates(
+        ck.theta_d, ck.theta_dd, ck.motion.t_EE, ck.motion.t_EE_dot
+    )
     h_ee = D.inertia_wrenches(I, m, twists, rates)[:, D.EE]
     w_ee = D.working_wrenches(mech, ck, chew.bite_force)[:, D.EE]
     f_loop = D.loop_forces(mech, ck, s.tau)
@@ -78,14 +83,17 @@ def test_min_norm_and_identity_weights_are_the_pseudo_inverse(sols, base, mech, 
     r, _, _ = base
     pinv = np.einsum("nij,nj->ni", np.linalg.pinv(np.swapaxes(r.chains.J_theta1, 1, 2)), r.R)
     np.testing.assert_allclose(sols["min-norm"].tau, pinv, atol=1e-12 * np.abs(pinv).max())
-    same = rp.inverse_dynamics(mech, chew, distribution="weighted", distribution_options={"weights": np.ones(6)})
+    same = rp.inverse_dynamics(
+        mech, chew, distribution="weighted", distribution_options={"weights": np.ones(6)}
+    )
     np.testing.assert_allclose(same.tau, pinv, atol=1e-12 * np.abs(pinv).max())
 
 
 @pytest.mark.parametrize("strategy", [k for k in CASES if k != "min-norm"])
 def test_optimal_against_brute_force(sols, base, strategy):
     """On sampled instants, no feasible point of a fine grid in the 2-D null-space coordinates
-    beats the solution (the grid is centred on it and then refined around the grid's best)."""
+    beats the solution (the grid is centred on it and then refined around the grid's best).
+    """
     r, N2, Lam = base
     s = sols[strategy]
     opts = CASES[strategy]
@@ -109,10 +117,18 @@ def test_optimal_against_brute_force(sols, base, strategy):
 def test_compressive_hkp_pushes_and_reports_infeasible(mech, chew, sols):
     assert sols["min-norm"].hkp_force.min() < 0  # the minimum-norm torques pull on the condyles
     assert sols["compressive-hkp"].hkp_force.min() >= 0.3 - 1e-9
-    with pytest.raises(DistributionError, match=r"^bounded: infeasible at samples \d+ \(t = .* s\)"):
-        rp.inverse_dynamics(mech, chew, distribution="bounded", distribution_options={"torque_limit": 0.05})
-    s = rp.inverse_dynamics(mech, chew, distribution="bounded",
-                            distribution_options={"torque_limit": 0.05, "fallback": True})
+    with pytest.raises(
+        DistributionError, match=r"^bounded: infeasible at samples \d+ \(t = .* s\)"
+    ):
+        rp.inverse_dynamics(
+            mech, chew, distribution="bounded", distribution_options={"torque_limit": 0.05}
+        )
+    s = rp.inverse_dynamics(
+        mech,
+        chew,
+        distribution="bounded",
+        distribution_options={"torque_limit": 0.05, "fallback": True},
+    )
     flagged = s.extras["infeasible"]
     assert flagged.any() and not flagged.all()
     np.testing.assert_array_equal(s.tau[flagged], sols["min-norm"].tau[flagged])
@@ -121,7 +137,9 @@ def test_compressive_hkp_pushes_and_reports_infeasible(mech, chew, sols):
 
 def test_min_hkp_load_without_active_limits_is_the_6rss(mech, chew):
     """Two redundant actuators can cancel both HKP forces: the torques become the 6RSS ones."""
-    s = rp.inverse_dynamics(mech, chew, distribution="min-hkp-load", distribution_options={"torque_limit": 100.0})
+    s = rp.inverse_dynamics(
+        mech, chew, distribution="min-hkp-load", distribution_options={"torque_limit": 100.0}
+    )
     six = rp.inverse_dynamics(mech, chew, counterpart=True)
     np.testing.assert_allclose(s.tau, six.tau, atol=1e-10 * np.abs(six.tau).max())
     assert np.max(np.abs(s.hkp_force)) < 1e-9
@@ -137,8 +155,13 @@ def test_options_are_checked(mech, chew):
 
 
 def test_pinocchio_method_with_a_distribution(mech, chew, sols):
-    s = rp.inverse_dynamics(mech, chew, method="pinocchio", distribution="compressive-hkp",
-                            distribution_options=CASES["compressive-hkp"])
+    s = rp.inverse_dynamics(
+        mech,
+        chew,
+        method="pinocchio",
+        distribution="compressive-hkp",
+        distribution_options=CASES["compressive-hkp"],
+    )
     ref = sols["compressive-hkp"]
     np.testing.assert_allclose(s.tau, ref.tau, atol=1e-9 * np.abs(ref.tau).max())
     np.testing.assert_allclose(s.hkp_force, ref.hkp_force, atol=1e-9)
@@ -156,35 +179,90 @@ def test_cli_distribution(tmp_path, traj):
     rapm = str(Path(sys.executable).parent / "rapm")
     p = tmp_path / "chew.csv"
     p.write_text(trajectory_csv_text(traj.slice(600, 760)))
-    r = subprocess.run([rapm, "solve", "--trajectory", p, "--distribution", "bounded", "--torque-limit", "0.3",
-                        "--out", tmp_path / "o", "-q"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            rapm,
+            "solve",
+            "--trajectory",
+            p,
+            "--distribution",
+            "bounded",
+            "--torque-limit",
+            "0.3",
+            "--out",
+            tmp_path / "o",
+            "-q",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     tau = np.loadtxt(tmp_path / "o" / "torques.csv", delimiter=",", skiprows=1)[:, 1:]
     assert np.abs(tau).max() <= 0.3 + 1e-9
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["settings"]["distribution"] == "bounded"
-    r = subprocess.run([rapm, "compare", "--distributions", "--trajectory", p, "--torque-limit", "0.45",
-                        "--out", tmp_path / "c"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            rapm,
+            "compare",
+            "--distributions",
+            "--trajectory",
+            p,
+            "--torque-limit",
+            "0.45",
+            "--out",
+            tmp_path / "c",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     assert "compressive-hkp" in r.stdout and "min-hkp-load" in r.stdout
     d = json.loads((tmp_path / "c" / "distributions.json").read_text())
     assert d["strategies"]["compressive-hkp"]["hkp_min"] >= -1e-9
     assert (tmp_path / "c" / "distributions.png").exists()
-    r = subprocess.run([rapm, "solve", "--trajectory", p, "--distribution", "bounded", "--torque-limit", "0.01",
-                        "--out", tmp_path / "bad"], capture_output=True, text=True)
-    assert r.returncode == 2 and "bounded: infeasible at samples" in r.stderr and not (tmp_path / "bad").exists()
+    r = subprocess.run(
+        [
+            rapm,
+            "solve",
+            "--trajectory",
+            p,
+            "--distribution",
+            "bounded",
+            "--torque-limit",
+            "0.01",
+            "--out",
+            tmp_path / "bad",
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert (
+        r.returncode == 2
+        and "bounded: infeasible at samples" in r.stderr
+        and not (tmp_path / "bad").exists()
+    )
 
 
 @pytest.mark.parametrize("strategy", ["min-max", "bounded", "compressive-hkp", "min-hkp-load"])
 def test_exact_solvers_equal_proxqp_and_highs_on_the_reference_chew(mech, traj, strategy):
     """The compiled enumeration (default) against the library solvers on the whole chew."""
     tau_scale = 0.9 * np.abs(rp.inverse_dynamics(mech, traj).tau).max()
-    opts = {"min-max": {}, "bounded": {"torque_limit": tau_scale}, "compressive-hkp": {"margin": 0.3},
-            "min-hkp-load": {"torque_limit": tau_scale}}[strategy]
+    opts = {
+        "min-max": {},
+        "bounded": {"torque_limit": tau_scale},
+        "compressive-hkp": {"margin": 0.3},
+        "min-hkp-load": {"torque_limit": tau_scale},
+    }[strategy]
     sub = traj if strategy != "min-max" else traj.slice(500, 1500)  # HiGHS: ~1 ms a sample
     exact = rp.inverse_dynamics(mech, sub, distribution=strategy, distribution_options=opts)
-    library = rp.inverse_dynamics(mech, sub, distribution=strategy, distribution_options={**opts, "solver": "library"})
+    library = rp.inverse_dynamics(
+        mech, sub, distribution=strategy, distribution_options={**opts, "solver": "library"}
+    )
     changed = np.abs(exact.extras["z"]).max(axis=1) > 0
     assert changed.sum() >= 10  # the constraints or the objective do move the torques
     assert np.max(np.abs(exact.tau - library.tau)) <= 1e-9 * np.abs(library.tau).max()
-    assert np.max(np.abs(exact.hkp_force - library.hkp_force)) <= 1e-9 * np.abs(library.hkp_force).max()
+    assert (
+        np.max(np.abs(exact.hkp_force - library.hkp_force))
+        <= 1e-9 * np.abs(library.hkp_force).max()
+    )

@@ -18,7 +18,9 @@ def numbers(pattern: str, text: str) -> list[float]:
 
 
 def check_reference_chew(out: str) -> None:
-    F_rapm, F_6rss, _ = numbers(r"F \(Eq. 39\): RAPM ([\d.]+) N\*m, 6RSS ([\d.]+) N\*m, ratio ([\d.]+)", out)
+    F_rapm, F_6rss, _ = numbers(
+        r"F \(Eq. 39\): RAPM ([\d.]+) N\*m, 6RSS ([\d.]+) N\*m, ratio ([\d.]+)", out
+    )
     assert 0 < F_rapm < F_6rss  # the HKPs carry part of the load (||tau_RAPM|| <= ||tau_6RSS||)
     for method in ("pinocchio", "lagrange"):
         (gap,) = numbers(rf"{method} vs denoc: largest torque difference ([\d.e+-]+)", out)
@@ -33,8 +35,10 @@ def check_custom_mechanism(out: str) -> None:
 
 
 def check_torque_distribution(out: str) -> None:
-    rows = {m.group(1): [float(x) for x in m.groups()[1:]]
-            for m in re.finditer(r"^(\S+)\s+([\d.-]+)\s+([\d.-]+)\s+([\d.-]+)$", out, re.M)}
+    rows = {
+        m.group(1): [float(x) for x in m.groups()[1:]]
+        for m in re.finditer(r"^(\S+)\s+([\d.-]+)\s+([\d.-]+)\s+([\d.-]+)$", out, re.M)
+    }
     assert set(rows) == {"min-norm", "min-max", "compressive-hkp", "bounded"}
     assert all(rows["min-norm"][0] <= r[0] + 1e-9 for r in rows.values())  # least F: min-norm
     assert all(rows["min-max"][1] <= r[1] + 1e-4 for r in rows.values())  # least peak: min-max
@@ -56,15 +60,20 @@ def check_four_bar(out: str) -> None:
 
 
 def check_delta(out: str) -> None:
-    for text in ("rows 18, independent 9, mobility 5, motors 2", "9 dependent rows",
-                 "tau[mot1_rod1] = +5.000000e-02"):
+    for text in (
+        "rows 18, independent 9, mobility 5, motors 2",
+        "9 dependent rows",
+        "tau[mot1_rod1] = +5.000000e-02",
+    ):
         assert text in out, out
 
 
 def check_cassie(out: str) -> None:
-    for text in ("nq 35, nv 32; rows 12, independent 10, mobility 22, motors 10",
-                 "tau[left-foot       ] = +2.000000 N*m   motor command +0.040000",
-                 "the actuators cannot produce this motion: 22 directions"):
+    for text in (
+        "nq 35, nv 32; rows 12, independent 10, mobility 22, motors 10",
+        "tau[left-foot       ] = +2.000000 N*m   motor command +0.040000",
+        "the actuators cannot produce this motion: 22 directions",
+    ):
         assert text in out, out
 
 
@@ -86,7 +95,12 @@ def test_every_example_is_checked():
 @pytest.mark.parametrize("name", sorted(CHECKS))
 def test_example_runs(name, tmp_path):
     args, check = CHECKS[name]
-    r = subprocess.run([sys.executable, str(EXAMPLES / name), *args], capture_output=True, text=True,
-                       cwd=tmp_path, timeout=300)
+    r = subprocess.run(
+        [sys.executable, str(EXAMPLES / name), *args],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     check(r.stdout)

@@ -23,9 +23,9 @@ def single_sample_solve(mech, q, qd, qdd, f):
     work, flags = kernel.new_workspace(), np.zeros(6, dtype=np.int64)
     tau, hkp = np.empty((len(q), 6)), np.empty((len(q), 2))
     for n in range(len(q)):
-        status = kernel.task_inverse_dynamics(pk.P, pk.C, opts, *work, flags,
-                                              q[n], qd[n], qdd[n], f[n],
-                                              tau[n], hkp[n])
+        status = kernel.task_inverse_dynamics(
+            pk.P, pk.C, opts, *work, flags, q[n], qd[n], qdd[n], f[n], tau[n], hkp[n]
+        )
         assert status == kernel.OK, (n, status)
     return tau, hkp
 
@@ -39,8 +39,14 @@ def test_single_sample_equals_batch_and_golden(mech, golden):
     assert_rel(batch.tau, golden["tau_rapm"], 1e-12, "tau vs golden")
     assert_rel(batch.hkp_force, golden["hkp_normal"], 1e-12, "hkp vs golden")
     assert_rel(batch.chains.theta, golden["theta"], 1e-12, "theta vs golden")
-    six = denoc.solve(mech, K.full_pose(mech, args[0]), K.ee_motion(mech, *args[:2]).x6_d,
-                      K.ee_motion(mech, *args[:3]).x6_dd, args[3], counterpart=True)
+    six = denoc.solve(
+        mech,
+        K.full_pose(mech, args[0]),
+        K.ee_motion(mech, *args[:2]).x6_d,
+        K.ee_motion(mech, *args[:3]).x6_dd,
+        args[3],
+        counterpart=True,
+    )
     assert_rel(six.tau, golden["tau_6rss"], 1e-12, "6RSS tau vs golden")
 
 
@@ -66,17 +72,23 @@ def test_single_sample_online_and_batch_agree_on_random_mechanisms(mech, traj):
     ck = batch.chains
     for n in range(len(traj.t)):
         r = online(ck.theta[n], ck.theta_d[n], ck.theta_dd[n], traj.bite_force[n])
-        np.testing.assert_allclose(r.tau, batch.tau[n], rtol=0,
-                                   atol=1e-10 * np.abs(batch.tau).max())
-        np.testing.assert_allclose(r.hkp_force, batch.hkp_force[n], rtol=0,
-                                   atol=1e-10 * np.abs(batch.hkp_force).max() + 1e-12)
+        np.testing.assert_allclose(
+            r.tau, batch.tau[n], rtol=0, atol=1e-10 * np.abs(batch.tau).max()
+        )
+        np.testing.assert_allclose(
+            r.hkp_force,
+            batch.hkp_force[n],
+            rtol=0,
+            atol=1e-10 * np.abs(batch.hkp_force).max() + 1e-12,
+        )
 
 
 def test_kernels_do_not_raise_on_bad_states(mech):
     """NaN and unreachable poses give flags (then our WorkspaceError), never a numba exception."""
     q = np.array([[0.05, 0.0, 0.0, 0.0], [np.nan, 0.0, 0.0, 0.0]])
-    ck = K.chain_kinematics(mech, K.ee_motion(mech, q, np.zeros((2, 4)), np.zeros((2, 4))),
-                            check=False)
+    ck = K.chain_kinematics(
+        mech, K.ee_motion(mech, q, np.zeros((2, 4)), np.zeros((2, 4))), check=False
+    )
     assert np.all(np.isnan(ck.theta[1]))
     with pytest.raises(rp.WorkspaceError, match=r"^sample 0: chain \w+: no real crank solution"):
         K.chain_kinematics(mech, K.ee_motion(mech, q))

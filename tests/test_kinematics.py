@@ -1,11 +1,10 @@
 import numpy as np
 import pytest
+from conftest import assert_rel, central_difference, random_feasible_poses, time_derivative
 
 import rapm_pin as rp
 from rapm_pin import kinematics as K
 from rapm_pin.trajectory import reference_trajectory_at
-
-from conftest import assert_rel, central_difference, random_feasible_poses, time_derivative
 
 # interior instants of the reference chew (ramp, opening, closing, biting)
 T_CHECK = np.array([0.13, 0.41, 0.9, 1.37, 2.2, 3.71, 4.6])
@@ -56,7 +55,10 @@ def test_forward_kinematics_warm_start_and_info(mech, traj):
 
 
 def test_forward_kinematics_unreachable(mech):
-    with pytest.raises(rp.WorkspaceError, match=r"sample 1: forward kinematics (did not converge|leaves a loop residual)"):
+    with pytest.raises(
+        rp.WorkspaceError,
+        match=r"sample 1: forward kinematics (did not converge|leaves a loop residual)",
+    ):
         mech.forward_kinematics(np.array([[0.0] * 6, [2.0, -2.0, 1.5, 0.0, 3.0, 0.0]]))
 
 
@@ -98,7 +100,9 @@ def test_twist_jacobian_against_finite_differences(mech, six_dof):
 def test_task_motion_time_derivatives(mech):
     m = _motion(mech, T_CHECK)
     assert_rel(m.A_dot, time_derivative(lambda t: _motion(mech, t).A, T_CHECK), 1e-7, "A_dot")
-    assert_rel(m.t_EE_dot, time_derivative(lambda t: _motion(mech, t).t_EE, T_CHECK), 1e-7, "t_EE_dot")
+    assert_rel(
+        m.t_EE_dot, time_derivative(lambda t: _motion(mech, t).t_EE, T_CHECK), 1e-7, "t_EE_dot"
+    )
     assert_rel(m.x6_d, time_derivative(lambda t: _motion(mech, t).x6, T_CHECK), 1e-7, "x6_d")
     assert_rel(m.x6_dd, time_derivative(lambda t: _motion(mech, t).x6_d, T_CHECK), 1e-7, "x6_dd")
 
@@ -115,8 +119,12 @@ def test_J_theta1_against_finite_differences(mech):
 
 def test_chain_rates_against_time_finite_differences(mech):
     ck = _chains(mech, T_CHECK)
-    assert_rel(ck.theta_d, time_derivative(lambda t: _chains(mech, t).theta, T_CHECK), 1e-7, "theta_d")
-    assert_rel(ck.theta_dd, time_derivative(lambda t: _chains(mech, t).theta_d, T_CHECK), 1e-7, "theta_dd")
+    assert_rel(
+        ck.theta_d, time_derivative(lambda t: _chains(mech, t).theta, T_CHECK), 1e-7, "theta_d"
+    )
+    assert_rel(
+        ck.theta_dd, time_derivative(lambda t: _chains(mech, t).theta_d, T_CHECK), 1e-7, "theta_dd"
+    )
     rates = K.chain_rates_dot(mech, ck)
     for name in ("M_2GS", "A_EE", "B_SM", "C_EE", "D_EE", "q_GS", "J_EE"):
         fd = time_derivative(lambda t: getattr(_chains(mech, t), name), T_CHECK)
@@ -152,12 +160,17 @@ def test_workspace_errors(mech):
         mech.inverse_kinematics(q)
     q = np.zeros((2, 4))
     q[1, 0] = -0.003  # condyles pushed behind x_range
-    with pytest.raises(rp.WorkspaceError, match=r"^sample 1: left condyle at X = -0\.029 m, Y = 0\.072 m is outside hkp\.x_range"):
+    with pytest.raises(
+        rp.WorkspaceError,
+        match=r"^sample 1: left condyle at X = -0\.029 m, Y = 0\.072 m is outside hkp\.x_range",
+    ):
         mech.inverse_kinematics(q)
     J = np.tile(np.eye(6), (3, 1, 1))
     Jt = np.tile(np.eye(6)[:, :4], (3, 1, 1))
     Jt[2, :, 3] = Jt[2, :, 2]
-    with pytest.raises(rp.WorkspaceError, match=r"^sample 7: all chains: J_theta1 is singular \(cond = "):
+    with pytest.raises(
+        rp.WorkspaceError, match=r"^sample 7: all chains: J_theta1 is singular \(cond = "
+    ):
         K.check_conditioning(mech, J, Jt, sample_offset=5)
 
 
@@ -165,7 +178,9 @@ def test_incisor_position_matches_pose(mech):
     q = random_feasible_poses(mech, 5, seed=5)
     x6 = K.full_pose(mech, q)
     R = K.rotation_xyz(x6[:, 3], x6[:, 4], x6[:, 5])
-    np.testing.assert_allclose(K.incisor_position(mech, q), x6[:, :3] + R @ mech.end_effector.incisor, atol=1e-16)
+    np.testing.assert_allclose(
+        K.incisor_position(mech, q), x6[:, :3] + R @ mech.end_effector.incisor, atol=1e-16
+    )
 
 
 def test_coupler_angles_rebuild_the_coupler_directions(mech):

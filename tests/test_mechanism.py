@@ -49,7 +49,9 @@ def _write(tmp_path, data):
         return repr(v)
 
     for k, v in data.items():
-        if not isinstance(v, (dict, list)) or (isinstance(v, list) and not all(isinstance(x, dict) for x in v)):
+        if not isinstance(v, (dict, list)) or (
+            isinstance(v, list) and not all(isinstance(x, dict) for x in v)
+        ):
             lines.append(f"{k} = {val(v)}")
     for k, v in data.items():
         if isinstance(v, dict):
@@ -87,25 +89,65 @@ CASES = [
     (("hkp", "p1"), "a", r"hkp\.p1: must be a number, got str"),
     (("hkp", "p2"), 0.02, r"hkp\.condyle_left: not on the plane Z = p1\*X \+ p2 at home"),
     (("hkp", "x_range"), [-0.02, -0.01], r"hkp\.condyle_left: X = -0\.026 outside hkp\.x_range"),
-    (("hkp", "y_abs_range"), [0.07, 0.071], r"hkp\.condyle_left: Y = 0\.072 outside hkp\.y_abs_range"),
+    (
+        ("hkp", "y_abs_range"),
+        [0.07, 0.071],
+        r"hkp\.condyle_left: Y = 0\.072 outside hkp\.y_abs_range",
+    ),
     (("end_effector", "mass"), 0.0, r"end_effector\.mass: must be positive, got 0\.0"),
     (("end_effector", "mass"), float("nan"), r"end_effector\.mass: must be finite, got nan"),
-    (("end_effector", "com_inertia"), [[1e-4, 0, 0], [0, 1e-4, 0], [0, 0, -1e-5]], r"end_effector\.com_inertia: not positive semi-definite"),
-    (("end_effector", "com_inertia"), [[1e-4, 0, 0], [0, 1e-4, 0], [0, 0, 5e-4]], r"end_effector\.com_inertia: principal moments .* violate the triangle inequality"),
-    (("end_effector", "com_inertia"), [[1e-4, 1e-5, 0], [0, 1e-4, 0], [0, 0, 1e-4]], r"end_effector\.com_inertia: must be symmetric"),
-    (("end_effector", "incisor"), [0.0, float("inf"), 0.0], r"end_effector\.incisor: must contain only finite numbers"),
+    (
+        ("end_effector", "com_inertia"),
+        [[1e-4, 0, 0], [0, 1e-4, 0], [0, 0, -1e-5]],
+        r"end_effector\.com_inertia: not positive semi-definite",
+    ),
+    (
+        ("end_effector", "com_inertia"),
+        [[1e-4, 0, 0], [0, 1e-4, 0], [0, 0, 5e-4]],
+        r"end_effector\.com_inertia: principal moments .* violate the triangle inequality",
+    ),
+    (
+        ("end_effector", "com_inertia"),
+        [[1e-4, 1e-5, 0], [0, 1e-4, 0], [0, 0, 1e-4]],
+        r"end_effector\.com_inertia: must be symmetric",
+    ),
+    (
+        ("end_effector", "incisor"),
+        [0.0, float("inf"), 0.0],
+        r"end_effector\.incisor: must contain only finite numbers",
+    ),
     (("chain", 3, "axis"), [0.0, 1.0, 0.1], r"chain\[3\]\.axis: must be a unit vector"),
-    (("chain", 0, "S0"), [0.0051623266064206585, 0.06, 0.03920775535473553], r"chain\[0\]\.S0: S0 - G must be perpendicular to the axis"),
+    (
+        ("chain", 0, "S0"),
+        [0.0051623266064206585, 0.06, 0.03920775535473553],
+        r"chain\[0\]\.S0: S0 - G must be perpendicular to the axis",
+    ),
     (("chain", 2, "crank_mass"), -0.01, r"chain\[2\]\.crank_mass: must be positive, got -0\.01"),
-    (("chain", 1, "crank_inertia"), [5e-6, -5e-6, 1e-5], r"chain\[1\]\.crank_inertia: principal moments must be >= 0"),
-    (("chain", 1, "crank_inertia"), [1e-6, 1e-6, 1e-5], r"chain\[1\]\.crank_inertia: principal moments .* violate the triangle inequality"),
-    (("chain", 5, "coupler_inertia"), [1e-7, 3.7813e-06, 3.7813e-06], r"chain\[5\]\.coupler_inertia: must be \[0, I, I\]"),
+    (
+        ("chain", 1, "crank_inertia"),
+        [5e-6, -5e-6, 1e-5],
+        r"chain\[1\]\.crank_inertia: principal moments must be >= 0",
+    ),
+    (
+        ("chain", 1, "crank_inertia"),
+        [1e-6, 1e-6, 1e-5],
+        r"chain\[1\]\.crank_inertia: principal moments .* violate the triangle inequality",
+    ),
+    (
+        ("chain", 5, "coupler_inertia"),
+        [1e-7, 3.7813e-06, 3.7813e-06],
+        r"chain\[5\]\.coupler_inertia: must be \[0, I, I\]",
+    ),
     (("chain", 4, "M"), KeyError, r"chain\[4\]\.M: missing required field"),
     (("chain", 4, "name"), "masseter_L", r"chain: chain names must be unique"),
 ]
 
 
-@pytest.mark.parametrize("path,value,message", CASES, ids=[".".join(map(str, c[0])) + f"-{i}" for i, c in enumerate(CASES)])
+@pytest.mark.parametrize(
+    "path,value,message",
+    CASES,
+    ids=[".".join(map(str, c[0])) + f"-{i}" for i, c in enumerate(CASES)],
+)
 def test_validation_errors_name_file_and_field(tmp_path, path, value, message):
     f = _write(tmp_path, _mutate(path, value))
     with pytest.raises(rp.MechanismError) as exc:
@@ -117,7 +159,9 @@ def test_validation_errors_name_file_and_field(tmp_path, path, value, message):
 def test_wrong_number_of_chains(tmp_path):
     d = _raw()
     d["chain"] = d["chain"][:5]
-    with pytest.raises(rp.MechanismError, match=r"chain: need exactly 6 \[\[chain\]\] tables, got 5"):
+    with pytest.raises(
+        rp.MechanismError, match=r"chain: need exactly 6 \[\[chain\]\] tables, got 5"
+    ):
         rp.load_mechanism(_write(tmp_path, d))
 
 

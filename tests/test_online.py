@@ -17,8 +17,9 @@ def chew(mech, traj):
 def test_whole_chew_sample_by_sample_equals_the_batch_denoc(mech, traj, chew):
     online = OnlineInverseDynamics(mech, traj.q[0])
     tau, hkp = np.empty(6), np.empty(2)
-    th, thd, thdd, f = (np.ascontiguousarray(a) for a in (chew.theta, chew.theta_d, chew.theta_dd,
-                                                          traj.bite_force))
+    th, thd, thdd, f = (
+        np.ascontiguousarray(a) for a in (chew.theta, chew.theta_d, chew.theta_dd, traj.bite_force)
+    )
     err_tau = err_hkp = err_q = 0.0
     for n in range(traj.n_samples):
         assert online.compute(th[n], thd[n], thdd[n], f[n], tau, hkp) == Status.OK
@@ -94,8 +95,12 @@ def test_forward_kinematics_alone(mech, traj, chew):
     assert online.forward_kinematics(np.full(6, 2.5), q) == Status.FK_NOT_CONVERGED
 
 
-DISTRIBUTIONS = [("bounded", {"torque_limit": 0.31}), ("compressive-hkp", {"margin": 0.3}),
-                 ("min-max", {}), ("min-hkp-load", {"torque_limit": 0.45})]
+DISTRIBUTIONS = [
+    ("bounded", {"torque_limit": 0.31}),
+    ("compressive-hkp", {"margin": 0.3}),
+    ("min-max", {}),
+    ("min-hkp-load", {"torque_limit": 0.45}),
+]
 
 
 @pytest.mark.parametrize("strategy,opts", DISTRIBUTIONS)
@@ -109,19 +114,26 @@ def test_online_distribution_equals_the_batch_library_solvers(mech, traj, strate
     for n in range(sub.n_samples):
         r = online(batch.theta[n], batch.theta_d[n], batch.theta_dd[n], sub.bite_force[n])
         np.testing.assert_allclose(r.tau, batch.tau[n], rtol=0, atol=1e-9 * np.abs(batch.tau).max())
-        np.testing.assert_allclose(r.hkp_force, batch.hkp_force[n], rtol=0,
-                                   atol=1e-9 * np.abs(batch.hkp_force).max())
+        np.testing.assert_allclose(
+            r.hkp_force, batch.hkp_force[n], rtol=0, atol=1e-9 * np.abs(batch.hkp_force).max()
+        )
 
 
 def test_infeasible_online_distribution(mech, traj, chew):
-    online = OnlineInverseDynamics(mech, traj.q[700], distribution="bounded",
-                                   distribution_options={"torque_limit": 0.05})
+    online = OnlineInverseDynamics(
+        mech, traj.q[700], distribution="bounded", distribution_options={"torque_limit": 0.05}
+    )
     tau, hkp = np.empty(6), np.empty(2)
     args = (chew.theta[700], chew.theta_d[700], chew.theta_dd[700], traj.bite_force[700])
     assert online.compute(*args, tau, hkp) == Status.INFEASIBLE_DISTRIBUTION
     with pytest.raises(rp.RapmError, match=r"^bounded: infeasible at samples 0 \(fallback=True"):
         online(*args)
-    kept = OnlineInverseDynamics(mech, traj.q[700], distribution="bounded",
-                                 distribution_options={"torque_limit": 0.05, "fallback": True})
-    np.testing.assert_allclose(kept(*args).tau, chew.tau[700], rtol=0,
-                               atol=1e-10 * np.abs(chew.tau).max())
+    kept = OnlineInverseDynamics(
+        mech,
+        traj.q[700],
+        distribution="bounded",
+        distribution_options={"torque_limit": 0.05, "fallback": True},
+    )
+    np.testing.assert_allclose(
+        kept(*args).tau, chew.tau[700], rtol=0, atol=1e-10 * np.abs(chew.tau).max()
+    )

@@ -1,13 +1,12 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import assert_rel, random_feasible_poses
 
 import rapm_pin as rp
 from rapm_pin import denoc as D
 from rapm_pin import kinematics as K
 from rapm_pin.pinocchio_model import PinocchioRAPM
-
-from conftest import assert_rel, random_feasible_poses
 
 
 @pytest.fixture(scope="module")
@@ -17,12 +16,17 @@ def pmodel(mech):
 
 @pytest.fixture(scope="module")
 def pin_sols(mech, traj):
-    return {cp: rp.inverse_dynamics(mech, traj, method="pinocchio", counterpart=cp) for cp in (False, True)}
+    return {
+        cp: rp.inverse_dynamics(mech, traj, method="pinocchio", counterpart=cp)
+        for cp in (False, True)
+    }
 
 
 @pytest.fixture(scope="module")
 def denoc_sols(mech, traj):
-    return {cp: rp.inverse_dynamics(mech, traj, method="denoc", counterpart=cp) for cp in (False, True)}
+    return {
+        cp: rp.inverse_dynamics(mech, traj, method="denoc", counterpart=cp) for cp in (False, True)
+    }
 
 
 @pytest.mark.parametrize("counterpart", [False, True])
@@ -38,11 +42,15 @@ def test_pinocchio_layer_agrees_with_denoc(pin_sols, denoc_sols, counterpart):
 
 def test_loop_forces_agree_with_the_chain_equations(mech, traj, pin_sols):
     r = D.solve(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
-    assert_rel(pin_sols[False].loop_forces, D.loop_forces(mech, r.chains, r.tau), 1e-8, "loop forces")
+    assert_rel(
+        pin_sols[False].loop_forces, D.loop_forces(mech, r.chains, r.tau), 1e-8, "loop forces"
+    )
 
 
 def test_state_completion_residuals(pmodel, mech, traj):
-    res = pmodel.inverse_dynamics(traj.q[::97], traj.qd[::97], traj.qdd[::97], traj.bite_force[::97])
+    res = pmodel.inverse_dynamics(
+        traj.q[::97], traj.qd[::97], traj.qdd[::97], traj.bite_force[::97]
+    )
     assert res.residuals["position"] < 1e-12
     assert res.residuals["velocity"] < 1e-12
     assert res.residuals["acceleration"] < 1e-9
@@ -55,7 +63,9 @@ def test_constraint_jacobian_against_finite_differences(pmodel, mech):
     qt = pmodel.seed_configuration(q)[0]
     J = cm.jacobian(qt)
     h = 1e-6
-    fd = np.column_stack([(cm.residual(qt + h * e) - cm.residual(qt - h * e)) / (2 * h) for e in np.eye(24)])
+    fd = np.column_stack(
+        [(cm.residual(qt + h * e) - cm.residual(qt - h * e)) / (2 * h) for e in np.eye(24)]
+    )
     assert J.shape == (20, 24)
     assert_rel(J, fd, 1e-7, "J_c")
 
@@ -92,7 +102,9 @@ def test_forward_dynamics_reproduces_the_task_acceleration(pmodel, mech, traj):
                 x, xd, xdd = traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1]
             r = pmodel.inverse_dynamics(x, xd, xdd, traj.bite_force[n : n + 1], counterpart=cp)
             st = cm.complete_state(pmodel.seed_configuration(x, six_dof=cp)[0], xd[0], xdd[0])
-            a, lam = pmodel.forward_dynamics(st.q, st.v, r.tau[0], traj.bite_force[n], counterpart=cp)
+            a, lam = pmodel.forward_dynamics(
+                st.q, st.v, r.tau[0], traj.bite_force[n], counterpart=cp
+            )
             assert_rel(a[cm.task_v], xdd[0], 1e-8, f"qdd_EE (counterpart={cp}, sample {n})")
             assert_rel(a, st.a, 1e-8, "tree accelerations")
             if not cp:
@@ -103,13 +115,16 @@ def test_forward_dynamics_reproduces_the_task_acceleration(pmodel, mech, traj):
 # The generic layer on other mechanisms
 # ---------------------------------------------------------------------------------------
 def _rod_inertia(m, length):
-    return pin.Inertia(m, np.array([length / 2, 0, 0]), np.diag([0.0, m * length**2 / 12, m * length**2 / 12]))
+    return pin.Inertia(
+        m, np.array([length / 2, 0, 0]), np.diag([0.0, m * length**2 / 12, m * length**2 / 12])
+    )
 
 
 def test_parallelogram_four_bar_with_two_motors():
     """Hand-derived: a parallelogram whose coupler only translates; both cranks turn by phi, so
     tau_1 + tau_2 = (2 m l^2/3 + m_c l^2) phi_dd + (m + m_c) g l cos(phi), and the minimum-norm
-    split is half each."""
+    split is half each.
+    """
     from rapm_pin.closed_loop import ConstrainedModel
 
     l, d, m, mc, g = 0.3, 0.5, 1.2, 0.7, 9.81
@@ -121,8 +136,15 @@ def test_parallelogram_four_bar_with_two_motors():
     model.appendBodyToJoint(jc, _rod_inertia(mc, d), pin.SE3.Identity())
     j2 = model.addJoint(0, pin.JointModelRZ(), pin.SE3(np.eye(3), np.array([d, 0, 0])), "crank2")
     model.appendBodyToJoint(j2, _rod_inertia(m, l), pin.SE3.Identity())
-    loop = pin.RigidConstraintModel(pin.ContactType.CONTACT_3D, model, jc, pin.SE3(np.eye(3), np.array([d, 0, 0])),
-                                    j2, pin.SE3(np.eye(3), np.array([l, 0, 0])), pin.LOCAL_WORLD_ALIGNED)
+    loop = pin.RigidConstraintModel(
+        pin.ContactType.CONTACT_3D,
+        model,
+        jc,
+        pin.SE3(np.eye(3), np.array([d, 0, 0])),
+        j2,
+        pin.SE3(np.eye(3), np.array([l, 0, 0])),
+        pin.LOCAL_WORLD_ALIGNED,
+    )
     cm = ConstrainedModel(model, [loop], ["crank1", "crank2"])
     rng = np.random.default_rng(3)
     for _ in range(5):
@@ -145,7 +167,11 @@ def test_parallelogram_four_bar_with_two_motors():
 def _erd_urdf(relative):
     from importlib.metadata import distribution
 
-    return str(distribution("example-robot-data").locate_file(f"cmeel.prefix/share/example-robot-data/robots/{relative}"))
+    return str(
+        distribution("example-robot-data").locate_file(
+            f"cmeel.prefix/share/example-robot-data/robots/{relative}"
+        )
+    )
 
 
 @pytest.fixture(scope="module")
@@ -178,8 +204,15 @@ def test_generic_layer_with_the_hand_welded_to_the_world(panda):
     hand = panda.getFrameId("panda_hand")
     frame = panda.frames[hand]
     pin.framesForwardKinematics(panda, data, q0)
-    weld = pin.RigidConstraintModel(pin.ContactType.CONTACT_6D, panda, frame.parentJoint, frame.placement, 0,
-                                    data.oMf[hand].copy(), pin.LOCAL)
+    weld = pin.RigidConstraintModel(
+        pin.ContactType.CONTACT_6D,
+        panda,
+        frame.parentJoint,
+        frame.placement,
+        0,
+        data.oMf[hand].copy(),
+        pin.LOCAL,
+    )
     names = [panda.names[j] for j in range(1, panda.njoints)]
     cm = ConstrainedModel(panda, [weld], names)
     assert np.max(np.abs(cm.residual(q0))) < 1e-12

@@ -27,13 +27,17 @@ def test_workspace_error_names_sample_time_and_chain(mech, traj, method):
     q = sub.q.copy()
     q[6, 0] = 0.05
     bad = rp.Trajectory(t=sub.t, q=q, qd=sub.qd, qdd=sub.qdd, bite_force=sub.bite_force)
-    with pytest.raises(rp.WorkspaceError, match=r"^sample 6 \(t = 0\.006 s\): chain \w+: no real crank solution") as e:
+    with pytest.raises(
+        rp.WorkspaceError, match=r"^sample 6 \(t = 0\.006 s\): chain \w+: no real crank solution"
+    ) as e:
         rp.inverse_dynamics(mech, bad, method=method)
     assert e.value.sample == 6
     q = sub.q.copy()
     q[4, 0] = -0.003
     bad = rp.Trajectory(t=sub.t, q=q, qd=sub.qd, qdd=sub.qdd, bite_force=sub.bite_force)
-    with pytest.raises(rp.WorkspaceError, match=r"^sample 4 \(t = 0\.004 s\): left condyle at X = "):
+    with pytest.raises(
+        rp.WorkspaceError, match=r"^sample 4 \(t = 0\.004 s\): left condyle at X = "
+    ):
         rp.inverse_dynamics(mech, bad, method=method, counterpart=False)
 
 
@@ -41,7 +45,10 @@ def test_near_singular_is_an_error_or_a_listed_warning(mech, traj, monkeypatch):
     """Lower the documented limit below the chew's cond(J_theta1) (about 51) to exercise both paths."""
     monkeypatch.setattr(K, "COND_LIMIT", 45.0)
     sub = traj.slice(0, 2000)
-    with pytest.raises(rp.WorkspaceError, match=r"J_theta1 is near-singular \(cond = .* >= 4e\+01\) \(allow_near_singular"):
+    with pytest.raises(
+        rp.WorkspaceError,
+        match=r"J_theta1 is near-singular \(cond = .* >= 4e\+01\) \(allow_near_singular",
+    ):
         rp.inverse_dynamics(mech, sub)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -49,7 +56,9 @@ def test_near_singular_is_an_error_or_a_listed_warning(mech, traj, monkeypatch):
     msgs = [str(w.message) for w in caught if issubclass(w.category, rp.errors.NearSingularWarning)]
     assert msgs and "J_theta1 near-singular (cond >= 4e+01" in msgs[0] and "samples: " in msgs[0]
     monkeypatch.setattr(K, "COND_LIMIT", 1e4)
-    np.testing.assert_array_equal(sol.tau, rp.inverse_dynamics(mech, sub).tau)  # the warning changes no torque
+    np.testing.assert_array_equal(
+        sol.tau, rp.inverse_dynamics(mech, sub).tau
+    )  # the warning changes no torque
 
 
 def test_singular_is_always_an_error(mech):
@@ -64,7 +73,10 @@ def test_universal_joint_gimbal_lock_is_detected(mech):
     SM = ck.SM.copy()
     # point chain 2's coupler along its universal-joint axis (Y_N at home, crank at theta = 0)
     SM[1, 2] = mech.chains[2].R_N0[:, 1] * mech.coupler_length[2]
-    with pytest.raises(rp.WorkspaceError, match=r"^sample 1: chain temporalis_L: coupler aligned with the universal-joint axis"):
+    with pytest.raises(
+        rp.WorkspaceError,
+        match=r"^sample 1: chain temporalis_L: coupler aligned with the universal-joint axis",
+    ):
         K._check_universal_joints(mech, ck.theta, SM, 0)
 
 
@@ -74,7 +86,20 @@ def test_cli_allow_near_singular(tmp_path, traj, monkeypatch):
     p.write_text(trajectory_csv_text(traj.slice(600, 800)))
     assert cli.main(["solve", "--trajectory", str(p), "--out", str(tmp_path / "a"), "-q"]) == 2
     assert not (tmp_path / "a").exists()
-    assert cli.main(["solve", "--trajectory", str(p), "--out", str(tmp_path / "b"), "-q", "--allow-near-singular"]) == 0
+    assert (
+        cli.main(
+            [
+                "solve",
+                "--trajectory",
+                str(p),
+                "--out",
+                str(tmp_path / "b"),
+                "-q",
+                "--allow-near-singular",
+            ]
+        )
+        == 0
+    )
     import json
 
     s = json.loads((tmp_path / "b" / "summary.json").read_text())
@@ -87,7 +112,8 @@ def test_cli_allow_near_singular(tmp_path, traj, monkeypatch):
 def test_noisy_encoders_give_bounded_torque_errors(mech):
     """17-bit encoders (quantum 4.8e-5 rad) plus 2e-5 rad Gaussian noise on a 2 s chew at 1 kHz:
     forward kinematics (least squares), GCV smoothing spline, DeNOC. Measured here: torque RMS
-    error 0.028 % of the RMS torque (documented bound: 2 %), max 0.033 % (bound 5 %)."""
+    error 0.028 % of the RMS torque (documented bound: 2 %), max 0.033 % (bound 5 %).
+    """
     tr = rp.reference_trajectory(duration=2.0)
     exact = rp.inverse_dynamics(mech, tr)
     theta = mech.inverse_kinematics(tr.q)
@@ -108,7 +134,8 @@ def test_noisy_encoders_give_bounded_torque_errors(mech):
 
 def test_ten_minutes_of_forward_kinematics_without_drift(mech):
     """600001 samples of encoder angles, solved chunk by chunk, each chunk warm-started from the
-    end of the previous one: the error stays at rounding level from the first to the last minute."""
+    end of the previous one: the error stays at rounding level from the first to the last minute.
+    """
     t = np.linspace(0.0, 600.0, 600_001)
     worst = []
     q_prev = np.zeros(4)
@@ -127,7 +154,11 @@ def test_ten_minutes_of_forward_kinematics_without_drift(mech):
 # ---------------------------------------------------------------------------------------
 def _rotate(v, axis, angle):
     axis = axis / np.linalg.norm(axis)
-    return v * np.cos(angle) + np.cross(axis, v) * np.sin(angle) + axis * np.dot(axis, v) * (1 - np.cos(angle))
+    return (
+        v * np.cos(angle)
+        + np.cross(axis, v) * np.sin(angle)
+        + axis * np.dot(axis, v) * (1 - np.cos(angle))
+    )
 
 
 @st.composite
@@ -182,7 +213,9 @@ def smooth_trajectories(draw):
 @given(mechanisms(), smooth_trajectories())
 def test_methods_agree_on_random_mechanisms(mech, traj):
     try:
-        sols = {m: rp.inverse_dynamics(mech, traj, method=m) for m in ("denoc", "lagrange", "pinocchio")}
+        sols = {
+            m: rp.inverse_dynamics(mech, traj, method=m) for m in ("denoc", "lagrange", "pinocchio")
+        }
         six = rp.inverse_dynamics(mech, traj, counterpart=True)
     except rp.WorkspaceError:
         assume(False)
@@ -190,16 +223,23 @@ def test_methods_agree_on_random_mechanisms(mech, traj):
     scale = np.max(np.abs(ref.tau))
     for m in ("lagrange", "pinocchio"):
         assert np.max(np.abs(sols[m].tau - ref.tau)) <= 1e-9 * scale, m
-        assert np.max(np.abs(sols[m].hkp_force - ref.hkp_force)) <= 1e-9 * np.max(np.abs(ref.hkp_force)) + 1e-12, m
+        assert (
+            np.max(np.abs(sols[m].hkp_force - ref.hkp_force))
+            <= 1e-9 * np.max(np.abs(ref.hkp_force)) + 1e-12
+        ), m
     assert np.all(np.linalg.norm(ref.tau, axis=1) <= np.linalg.norm(six.tau, axis=1) * (1 + 1e-12))
     # power balance against the Lagrangian energy rate
     from rapm_pin import lagrange as L
 
     lt = L.lagrange_terms(mech, traj.q, traj.qd, np.zeros_like(traj.bite_force))
-    dT = np.einsum("ni,nij,nj->n", traj.qd, lt.M_q, traj.qdd) + 0.5 * np.einsum("ni,nijk,nj,nk->n", traj.qd, lt.dM_q, traj.qd, traj.qd)
+    dT = np.einsum("ni,nij,nj->n", traj.qd, lt.M_q, traj.qdd) + 0.5 * np.einsum(
+        "ni,nijk,nj,nk->n", traj.qd, lt.dM_q, traj.qd, traj.qd
+    )
     m = K.ee_motion(mech, traj.q, traj.qd)
     v_bite = np.einsum("nij,nj->ni", K.point_jacobian(m, mech.end_effector.bite_point), traj.qd)
-    expected = dT - np.einsum("ni,ni->n", lt.Q, traj.qd) - np.einsum("ni,ni->n", traj.bite_force, v_bite)
+    expected = (
+        dT - np.einsum("ni,ni->n", lt.Q, traj.qd) - np.einsum("ni,ni->n", traj.bite_force, v_bite)
+    )
     power = np.einsum("ni,ni->n", ref.tau, ref.theta_d)
     assert np.max(np.abs(power - expected)) <= 1e-9 * max(np.max(np.abs(expected)), 1e-12)
 
@@ -210,13 +250,30 @@ def test_methods_agree_on_random_mechanisms(mech, traj):
 def _corrupt(draw, text: str) -> str:
     lines = text.splitlines()
     for _ in range(draw(st.integers(1, 3))):
-        kind = draw(st.sampled_from(["delete", "number", "truncate", "duplicate", "garbage", "swap", "rename",
-                                     "bom", "time"]))
+        kind = draw(
+            st.sampled_from(
+                [
+                    "delete",
+                    "number",
+                    "truncate",
+                    "duplicate",
+                    "garbage",
+                    "swap",
+                    "rename",
+                    "bom",
+                    "time",
+                ]
+            )
+        )
         i = draw(st.integers(0, len(lines) - 1))
         if kind == "delete":
             del lines[i]
         elif kind == "number":
-            tok = draw(st.sampled_from(["nan", "inf", "-1e9", "0", "1e308", '"x"', "[]", "[1, 2]", "true", "-0.0"]))
+            tok = draw(
+                st.sampled_from(
+                    ["nan", "inf", "-1e9", "0", "1e308", '"x"', "[]", "[1, 2]", "true", "-0.0"]
+                )
+            )
             import re
 
             lines[i] = re.sub(r"-?\d+\.?\d*(e-?\d+)?", tok, lines[i], count=1)
@@ -235,7 +292,11 @@ def _corrupt(draw, text: str) -> str:
         elif kind == "time":  # a near-duplicate or shifted first field (time stamp in a CSV)
             head, sep, rest = lines[i].partition(",")
             try:
-                lines[i] = repr(float(head) * draw(st.sampled_from([1.0 + 1e-12, 1e3, 0.5, -1.0]))) + sep + rest
+                lines[i] = (
+                    repr(float(head) * draw(st.sampled_from([1.0 + 1e-12, 1e3, 0.5, -1.0])))
+                    + sep
+                    + rest
+                )
             except ValueError:
                 pass
         else:
@@ -257,7 +318,21 @@ def test_corrupted_mechanism_files(tmp_path_factory, traj, data):
         assert str(exc).startswith(str(f))
         csv = d / "c.csv"
         csv.write_text(trajectory_csv_text(traj.slice(0, 20)))
-        assert cli.main(["solve", "--mechanism", str(f), "--trajectory", str(csv), "--out", str(d / "out"), "-q"]) == 2
+        assert (
+            cli.main(
+                [
+                    "solve",
+                    "--mechanism",
+                    str(f),
+                    "--trajectory",
+                    str(csv),
+                    "--out",
+                    str(d / "out"),
+                    "-q",
+                ]
+            )
+            == 2
+        )
         assert not (d / "out").exists()
     else:  # a file that still loads gives a result or one of our errors, never another exception
         try:
@@ -300,11 +375,15 @@ def test_outputs_are_bit_for_bit_reproducible(tmp_path, traj, mech):
 
     for name in files:
         if name not in ("timing.json", "manifest.json"):
-            assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+            assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), (
+                name
+            )
     # the manifests differ only in the hash of timing.json (the elapsed time)
     m_a, m_b = (json.loads((tmp_path / n / "manifest.json").read_text()) for n in ("a", "b"))
     m_a["files"].pop("timing.json"), m_b["files"].pop("timing.json")
-    assert m_a == m_b and sorted(m_a["files"]) == [f for f in files if f not in ("timing.json", "manifest.json")]
+    assert m_a == m_b and sorted(m_a["files"]) == [
+        f for f in files if f not in ("timing.json", "manifest.json")
+    ]
 
     s = json.loads((tmp_path / "a" / "summary.json").read_text())
     assert s["rapm_pin_version"] == rp.__version__

@@ -61,8 +61,7 @@ def test_1_near_duplicate_time_stamp_is_refused(tmp_path, capsys, traj, gap):
     line = one_line_error(err, "solve")
     assert (
         f"{p}: line 102: column 't': time step {gap:.3g} s after t = 0.099 s"
-        f" is shorter than 0.25 of the median"
-        in line
+        f" is shorter than 0.25 of the median" in line
     )
     assert not (tmp_path / "out").exists()
 
@@ -633,7 +632,7 @@ def test_irregular_sampling_is_flagged(tmp_path, capsys, traj):
     assert (
         err.strip()
         == f"rapm solve: warning: {p}: irregular sampling: steps from 0.001 s to 0.0015 s"
-            f" (median 0.001 s)"
+        f" (median 0.001 s)"
     )
     sampling = json.loads((tmp_path / "o" / "summary.json").read_text())["settings"]["sampling"]
     assert sampling["irregular"] is True and sampling["max_step_s"] == pytest.approx(0.0015)

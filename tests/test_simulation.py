@@ -23,7 +23,8 @@ def plant(mech):
 
 def test_open_loop_replay_reproduces_the_motion(plant):
     """Inverse-dynamics torques fed open loop (at every RK4 stage) over 1 s: the simulated task
-    motion stays on the commanded one; documented tolerance 1e-8 (m, rad), measured ~1e-10."""
+    motion stays on the commanded one; documented tolerance 1e-8 (m, rad), measured ~1e-10.
+    """
     ref = rp.reference_trajectory(duration=1.0)
     r = S.simulate(plant, None, ref, reference_at=reference_trajectory_at)
     assert np.max(np.abs(r.x - r.x_ref)) < 1e-8
@@ -46,7 +47,9 @@ def test_forward_dynamics_inverts_the_inverse_dynamics(plant, mech, traj):
         sol = rp.inverse_dynamics(mech, traj.slice(n, n + 1))
         xdd, lam = plant.acceleration(traj.q[n], traj.qd[n], sol.tau[0], traj.bite_force[n])
         np.testing.assert_allclose(xdd, traj.qdd[n], rtol=1e-8, atol=1e-8 * np.abs(traj.qdd).max())
-        np.testing.assert_allclose(lam[-2:], sol.hkp_force[0], atol=1e-8 * np.abs(sol.hkp_force).max())
+        np.testing.assert_allclose(
+            lam[-2:], sol.hkp_force[0], atol=1e-8 * np.abs(sol.hkp_force).max()
+        )
 
 
 def test_computed_torque_with_a_perfect_model_tracks_below_a_microradian(plant, mech):
@@ -56,7 +59,8 @@ def test_computed_torque_with_a_perfect_model_tracks_below_a_microradian(plant, 
 
 def test_computed_torque_beats_pd_with_model_error_and_noise(plant, mech):
     """+10 % mandible mass in the controller's model, 17-bit encoders with 2e-5 rad noise, 0.8 s:
-    the incisor RMS error of PD only is about 11x that of computed torque (asserted > 3x)."""
+    the incisor RMS error of PD only is about 11x that of computed torque (asserted > 3x).
+    """
     ref = rp.reference_trajectory(duration=0.8)
     enc = S.Encoders(bits=17, sigma=2e-5, seed=1)
     ct = S.simulate(plant, S.ComputedTorque(S.with_model_error(mech, 0.10)), ref, encoders=enc)
@@ -69,11 +73,28 @@ def test_computed_torque_beats_pd_with_model_error_and_noise(plant, mech):
 def test_rapm_simulate_end_to_end(tmp_path):
     rapm = str(Path(sys.executable).parent / "rapm")
     out = tmp_path / "sim"
-    r = subprocess.run([rapm, "simulate", "--duration", "0.25", "--model-error", "mass=+10%", "--noise", "2e-5",
-                        "--out", out], capture_output=True, text=True, timeout=600)
+    r = subprocess.run(
+        [
+            rapm,
+            "simulate",
+            "--duration",
+            "0.25",
+            "--model-error",
+            "mass=+10%",
+            "--noise",
+            "2e-5",
+            "--out",
+            out,
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "simulation.json").read_text())
-    assert set(s["tracking"]) == {"computed-torque", "pd"} and s["model_error_mass"] == pytest.approx(0.10)
+    assert set(s["tracking"]) == {"computed-torque", "pd"} and s[
+        "model_error_mass"
+    ] == pytest.approx(0.10)
     assert s["pd_over_computed_torque_incisor_rms"] > 1.0
     data = np.loadtxt(out / "simulation_computed-torque.csv", delimiter=",", skiprows=1)
     assert data.shape == (251, 1 + 8 + 6 + 2)
@@ -84,8 +105,11 @@ def test_rapm_simulate_end_to_end(tmp_path):
     paths = {c.get("path", "") for c in viz.scene_commands((out / "simulation.html").read_text())}
     assert any(p.startswith("/meshcat/reference/visuals/") for p in paths)
     assert "PD-only / computed torque" in r.stdout
-    bad = subprocess.run([rapm, "simulate", "--model-error", "stiffness=2", "--out", tmp_path / "x"],
-                         capture_output=True, text=True)
+    bad = subprocess.run(
+        [rapm, "simulate", "--model-error", "stiffness=2", "--out", tmp_path / "x"],
+        capture_output=True,
+        text=True,
+    )
     assert bad.returncode == 2 and "expected mass=+10%" in bad.stderr
 
 
@@ -116,8 +140,12 @@ def test_lean_plant_equals_the_pinocchio_plant(plant, lean, mech, traj):
         a_pin, lam_pin = plant.acceleration(traj.q[n], traj.qd[n], tau, traj.bite_force[n])
         a_lean, lam_lean = lean.acceleration(traj.q[n], traj.qd[n], tau, traj.bite_force[n])
         np.testing.assert_allclose(a_lean, a_pin, rtol=0, atol=1e-12 * np.abs(a_pin).max())
-        np.testing.assert_allclose(lam_lean, lam_pin[-2:], rtol=0, atol=1e-12 * np.abs(lam_pin[-2:]).max())
-        for got, want in zip(lean.crank_state(traj.q[n], traj.qd[n]), plant.crank_state(traj.q[n], traj.qd[n])):
+        np.testing.assert_allclose(
+            lam_lean, lam_pin[-2:], rtol=0, atol=1e-12 * np.abs(lam_pin[-2:]).max()
+        )
+        for got, want in zip(
+            lean.crank_state(traj.q[n], traj.qd[n]), plant.crank_state(traj.q[n], traj.qd[n])
+        ):
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
     assert lean.max_residual < 1e-14
 
@@ -131,15 +159,21 @@ def test_simulation_unchanged_from_before_the_compiled_path(lean, mech):
     """``tests/data/simulation_before.npz`` was recorded at commit fc77082, before the compiled
     kernels (Pinocchio plant, Python online controller), by ``tests/data/simulation_before.py``.
     Noise and quantisation off: motion, torques and HKP forces unchanged to 1e-9 with the lean
-    plant and the compiled controller; on: the tracking figures within 1 %."""
+    plant and the compiled controller; on: the tracking figures within 1 %.
+    """
     before = np.load(DATA / "simulation_before.npz")
     ref = rp.reference_trajectory(duration=0.3)
     r = S.simulate(lean, S.ComputedTorque(mech), ref)
     assert np.max(np.abs(r.x - before["x"])) <= 1e-9 * np.abs(before["x"]).max()
     assert np.max(np.abs(r.tau - before["tau"])) <= 1e-9 * np.abs(before["tau"]).max()
-    assert np.max(np.abs(r.hkp_force - before["hkp_force"])) <= 1e-9 * np.abs(before["hkp_force"]).max()
+    assert (
+        np.max(np.abs(r.hkp_force - before["hkp_force"]))
+        <= 1e-9 * np.abs(before["hkp_force"]).max()
+    )
     enc = S.Encoders(bits=17, sigma=2e-5, seed=1)
-    tr = S.simulate(lean, S.ComputedTorque(S.with_model_error(mech, 0.10)), ref, encoders=enc).tracking()
+    tr = S.simulate(
+        lean, S.ComputedTorque(S.with_model_error(mech, 0.10)), ref, encoders=enc
+    ).tracking()
     assert tr["incisor_rms_m"] == pytest.approx(float(before["noisy_incisor_rms_m"]), rel=0.01)
     assert tr["incisor_max_m"] == pytest.approx(float(before["noisy_incisor_max_m"]), rel=0.01)
     np.testing.assert_allclose(tr["q_rms"], before["noisy_q_rms"], rtol=0.01)

@@ -2,11 +2,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yourdfpy
+from conftest import random_feasible_poses
 
 from rapm_pin import kinematics as K
 from rapm_pin.urdf import reference_urdf_path, urdf_string
-
-from conftest import random_feasible_poses
 
 
 def test_checked_in_urdf_is_regenerated_identically(mech):
@@ -52,8 +51,13 @@ def test_pinocchio_frames_match_kinematics(mech, poses):
             qt[model.joints[model.getJointId(name)].idx_q] = v[n]
         pin.framesForwardKinematics(model, data, qt)
         for fname, pos in expected.items():
-            worst = max(worst, np.max(np.abs(data.oMf[model.getFrameId(fname, pin.BODY)].translation - pos[n])))
-        np.testing.assert_allclose(data.oMf[model.getFrameId("mandible", pin.BODY)].rotation, m.R[n], atol=1e-12)
+            worst = max(
+                worst,
+                np.max(np.abs(data.oMf[model.getFrameId(fname, pin.BODY)].translation - pos[n])),
+            )
+        np.testing.assert_allclose(
+            data.oMf[model.getFrameId("mandible", pin.BODY)].rotation, m.R[n], atol=1e-12
+        )
         # crank frame X axis points from G to S
         Rc = data.oMf[model.getFrameId(f"{mech.chain_names[0]}_crank", pin.BODY)].rotation
         np.testing.assert_allclose(Rc[:, 0] * mech.crank_radius[0], ck.GS[n, 0], atol=1e-12)
@@ -61,7 +65,9 @@ def test_pinocchio_frames_match_kinematics(mech, poses):
 
 
 def test_yourdfpy_frames_match_kinematics(mech, poses):
-    robot = yourdfpy.URDF.load(str(reference_urdf_path()), load_meshes=False, build_scene_graph=True)
+    robot = yourdfpy.URDF.load(
+        str(reference_urdf_path()), load_meshes=False, build_scene_graph=True
+    )
     values = K.tree_joint_values(mech, poses)
     expected, _, _ = _expected_frames(mech, poses)
     worst = 0.0
@@ -78,4 +84,6 @@ def test_inertias_in_the_urdf(mech):
     expected = mech.end_effector.mass + float(np.sum(mech.crank_mass) + np.sum(mech.coupler_mass))
     assert total == pytest.approx(expected, rel=1e-14)
     jid = model.getJointId("RZ")
-    np.testing.assert_allclose(model.inertias[jid].inertia, mech.end_effector.com_inertia, rtol=1e-14)
+    np.testing.assert_allclose(
+        model.inertias[jid].inertia, mech.end_effector.com_inertia, rtol=1e-14
+    )

@@ -31,9 +31,18 @@ from .trajectory import (
     write_trajectory_csv,
 )
 
+
 def __getattr__(name: str):
     """``rp.viz`` (meshcat) and ``rp.simulation`` load on first use."""
-    if name in ("viz", "simulation", "distribution", "kinematics", "denoc", "lagrange", "identification"):
+    if name in (
+        "viz",
+        "simulation",
+        "distribution",
+        "kinematics",
+        "denoc",
+        "lagrange",
+        "identification",
+    ):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)

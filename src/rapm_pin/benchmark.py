@@ -50,7 +50,9 @@ def rnea_unit(repeat: int = 2000) -> float:
     mech = load_mechanism()
     traj = reference_trajectory()
     model = PinocchioRAPM.from_mechanism(mech)
-    st = model.rapm.complete_state(model.seed_configuration(traj.q[1200:1201])[0], traj.qd[1200], traj.qdd[1200])
+    st = model.rapm.complete_state(
+        model.seed_configuration(traj.q[1200:1201])[0], traj.qd[1200], traj.qdd[1200]
+    )
     data = model.model.createData()
     pin.rnea(model.model, data, st.q, st.v, st.a)
     t = time.perf_counter()
@@ -73,7 +75,8 @@ def percentile_times(fn: Callable[[int], object], calls: int) -> tuple[float, fl
 def jit_times(smoke: bool) -> dict:
     """Compile time of the kernels: cold (an empty numba cache, in a fresh interpreter; skipped in
     smoke mode) and cached (a fresh interpreter loading the cache), each the seconds from the
-    first batch solve to a constructed ``OnlineInverseDynamics``."""
+    first batch solve to a constructed ``OnlineInverseDynamics``.
+    """
     script = (
         "import time, rapm_pin as rp\n"
         "from rapm_pin.online import OnlineInverseDynamics\n"
@@ -86,8 +89,13 @@ def jit_times(smoke: bool) -> dict:
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([src, os.environ.get("PYTHONPATH", "")]))
 
     def once(extra: dict) -> float:
-        r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env={**env, **extra},
-                           check=True)
+        r = subprocess.run(
+            [sys.executable, "-c", script],
+            capture_output=True,
+            text=True,
+            env={**env, **extra},
+            check=True,
+        )
         return float(r.stdout.strip().splitlines()[-1])
 
     out = {"cold_s": None, "cached_s": None}
@@ -118,16 +126,24 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     jit["warmup_in_process_s"] = online.warmup_seconds
     unit = rnea_unit(200 if smoke else 5000)
     say(f"rnea unit: {unit * 1e6:.2f} us")
-    repeats = {"denoc": 3 if smoke else 15, "pinocchio": 1 if smoke else 3, "lagrange": 1 if smoke else 3}
+    repeats = {
+        "denoc": 3 if smoke else 15,
+        "pinocchio": 1 if smoke else 3,
+        "lagrange": 1 if smoke else 3,
+    }
     rows = {}
     for method, rep in repeats.items():
         for kind in ("RAPM", "6RSS"):
             say(f"{method} {kind} ...")
-            sec = median_time(lambda: inverse_dynamics(mech, traj, method, counterpart=(kind == "6RSS")), rep)
+            sec = median_time(
+                lambda: inverse_dynamics(mech, traj, method, counterpart=(kind == "6RSS")), rep
+            )
             rows[f"{method}/{kind}"] = {"seconds": sec, "samples": N}
     # a controller's call: encoder angles in, torques and HKP forces out, every check included
     sol = inverse_dynamics(mech, traj)
-    th, thd, thdd, f = (np.ascontiguousarray(a) for a in (sol.theta, sol.theta_d, sol.theta_dd, traj.bite_force))
+    th, thd, thdd, f = (
+        np.ascontiguousarray(a) for a in (sol.theta, sol.theta_d, sol.theta_dd, traj.bite_force)
+    )
     calls = 1000 if smoke else 10_000
     tau, hkp, q = np.empty(6), np.empty(2), np.empty(4)
     say(f"online: {calls} calls ...")
@@ -142,9 +158,15 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     if statuses != {Status.OK}:
         raise RuntimeError(f"online call statuses {statuses} on the reference chew")
     rows["online/RAPM"] = {"seconds": med, "samples": 1, "calls": calls, "p99_seconds": p99}
-    med, p99 = percentile_times(lambda k: online.solve(th[k % N], thd[k % N], thdd[k % N], f[k % N]),
-                                calls // 10)
-    rows["online_solve/RAPM"] = {"seconds": med, "samples": 1, "calls": calls // 10, "p99_seconds": p99}
+    med, p99 = percentile_times(
+        lambda k: online.solve(th[k % N], thd[k % N], thdd[k % N], f[k % N]), calls // 10
+    )
+    rows["online_solve/RAPM"] = {
+        "seconds": med,
+        "samples": 1,
+        "calls": calls // 10,
+        "p99_seconds": p99,
+    }
 
     def fk_call(k):  # warm start: the previous sample's pose
         n = k % N
@@ -152,15 +174,27 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
         online.forward_kinematics(th[n], q)
 
     med, p99 = percentile_times(fk_call, calls)
-    rows["forward_kinematics_warm/RAPM"] = {"seconds": med, "samples": 1, "calls": calls, "p99_seconds": p99}
+    rows["forward_kinematics_warm/RAPM"] = {
+        "seconds": med,
+        "samples": 1,
+        "calls": calls,
+        "p99_seconds": p99,
+    }
     rows["forward_kinematics_batch/RAPM"] = {
-        "seconds": median_time(lambda: mech.forward_kinematics(sol.theta), 3), "samples": N}
+        "seconds": median_time(lambda: mech.forward_kinematics(sol.theta), 3),
+        "samples": N,
+    }
     # torque distributions (batch)
     limit = 0.9 * float(np.max(np.abs(sol.tau)))
-    for name, opts in (("min-max", {}), ("bounded", {"torque_limit": limit}), ("compressive-hkp", {})):
+    for name, opts in (
+        ("min-max", {}),
+        ("bounded", {"torque_limit": limit}),
+        ("compressive-hkp", {}),
+    ):
         say(f"distribution {name} ...")
-        sec = median_time(lambda: inverse_dynamics(mech, traj, distribution=name, distribution_options=opts),
-                          3)
+        sec = median_time(
+            lambda: inverse_dynamics(mech, traj, distribution=name, distribution_options=opts), 3
+        )
         rows[f"distribution_{name}/RAPM"] = {"seconds": sec, "samples": N}
     # closed loop: plant + computed-torque controller, per 1 ms control period
     from . import simulation
@@ -169,12 +203,18 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     duration = 0.02 if smoke else 0.3
     ref = reference_trajectory(duration=duration)
     controller = simulation.ComputedTorque(mech)
-    for key, plant in (("simulate/RAPM", simulation.LeanPlant(mech)),
-                       ("simulate_pinocchio_plant/RAPM", simulation.Plant(mech))):
+    for key, plant in (
+        ("simulate/RAPM", simulation.LeanPlant(mech)),
+        ("simulate_pinocchio_plant/RAPM", simulation.Plant(mech)),
+    ):
         simulation.simulate(plant, controller, reference_trajectory(duration=0.005))  # warm-up
         t0 = time.perf_counter()
         simulation.simulate(plant, controller, ref)
-        rows[key] = {"seconds": time.perf_counter() - t0, "samples": ref.n_samples, "per": "1 ms period"}
+        rows[key] = {
+            "seconds": time.perf_counter() - t0,
+            "samples": ref.n_samples,
+            "per": "1 ms period",
+        }
     from .closed_loop.benchmark import time_models  # the generic layer on the peer models
 
     rows.update(time_models(smoke))
@@ -184,9 +224,14 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
         if "p99_seconds" in r:
             r["p99_rnea_units"] = r["p99_seconds"] / unit
     for method in repeats:
-        rows[f"{method}/RAPM"]["ratio_to_6RSS"] = rows[f"{method}/RAPM"]["seconds"] / rows[f"{method}/6RSS"]["seconds"]
+        rows[f"{method}/RAPM"]["ratio_to_6RSS"] = (
+            rows[f"{method}/RAPM"]["seconds"] / rows[f"{method}/6RSS"]["seconds"]
+        )
     paper = {"RAPM": 22.709, "6RSS": 2.526, "samples": 5001}
-    speedup = {kind: paper[kind] / paper["samples"] / (rows[f"denoc/{kind}"]["seconds"] / N) for kind in ("RAPM", "6RSS")}
+    speedup = {
+        kind: paper[kind] / paper["samples"] / (rows[f"denoc/{kind}"]["seconds"] / N)
+        for kind in ("RAPM", "6RSS")
+    }
     memory = peak_memory(mech, 2.0 if smoke else 60.0)
     say(f"memory: {memory['peak_MB']:.1f} MB for {memory['samples']} samples")
     return {
@@ -216,32 +261,50 @@ def peak_memory(mech, duration: float) -> dict:
     elapsed = time.perf_counter() - t
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    return {"duration_s": duration, "samples": traj.n_samples, "peak_MB": peak / 1e6, "seconds": elapsed,
-            "input_and_output_MB": (traj.n_samples * (1 + 12 + 3 + 6 * 3 + 2) * 8) / 1e6}
+    return {
+        "duration_s": duration,
+        "samples": traj.n_samples,
+        "peak_MB": peak / 1e6,
+        "seconds": elapsed,
+        "input_and_output_MB": (traj.n_samples * (1 + 12 + 3 + 6 * 3 + 2) * 8) / 1e6,
+    }
 
 
 def table(report: dict) -> str:
-    lines = [f"{'':<34}{'s/trajectory':>14}{'us/sample':>12}{'rnea units':>12}{'p99 units':>11}{'RAPM/6RSS':>11}"]
+    lines = [
+        f"{'':<34}{'s/trajectory':>14}{'us/sample':>12}{'rnea units':>12}{'p99 units':>11}{'RAPM/6RSS':>11}"
+    ]
     for key, r in report["results"].items():
         ratio = f"{r['ratio_to_6RSS']:.2f}" if "ratio_to_6RSS" in r else ""
         p99 = f"{r['p99_rnea_units']:.2f}" if "p99_rnea_units" in r else ""
-        lines.append(f"{key:<34}{r['seconds']:>14.4f}{r['us_per_sample']:>12.2f}{r['rnea_units_per_sample']:>12.2f}"
-                     f"{p99:>11}{ratio:>11}")
+        lines.append(
+            f"{key:<34}{r['seconds']:>14.4f}{r['us_per_sample']:>12.2f}{r['rnea_units_per_sample']:>12.2f}"
+            f"{p99:>11}{ratio:>11}"
+        )
     m = report["memory"]
     j = report["jit"]
     cold = "skipped (smoke)" if j["cold_s"] is None else f"{j['cold_s']:.1f} s"
-    lines.append(f"JIT compile: cold {cold}, cached {j['cached_s']:.2f} s, in process {j['warmup_in_process_s']:.3f} s")
+    lines.append(
+        f"JIT compile: cold {cold}, cached {j['cached_s']:.2f} s, in process {j['warmup_in_process_s']:.3f} s"
+    )
     sp = report["speedup_over_paper"]
-    lines.append(f"speed-up over the paper's MATLAB (per sample): RAPM {sp['RAPM']:.0f}x, 6RSS {sp['6RSS']:.0f}x")
-    lines.append(f"rnea unit: {report['rnea_unit_s'] * 1e6:.2f} us; {report['trajectory_samples']} samples per trajectory")
-    lines.append(f"memory: peak {m['peak_MB']:.1f} MB (traced) for a {m['duration_s']:.0f} s chew, "
-                 f"{m['samples']} samples, in {m['seconds']:.2f} s")
+    lines.append(
+        f"speed-up over the paper's MATLAB (per sample): RAPM {sp['RAPM']:.0f}x, 6RSS {sp['6RSS']:.0f}x"
+    )
+    lines.append(
+        f"rnea unit: {report['rnea_unit_s'] * 1e6:.2f} us; {report['trajectory_samples']} samples per trajectory"
+    )
+    lines.append(
+        f"memory: peak {m['peak_MB']:.1f} MB (traced) for a {m['duration_s']:.0f} s chew, "
+        f"{m['samples']} samples, in {m['seconds']:.2f} s"
+    )
     return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="rapm bench", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        prog="rapm bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--smoke", action="store_true", help="a few samples only (checks that it runs)")
     ap.add_argument("--json", default=None, help="write the report here (default: benchmark.json)")
     ap.add_argument("--quiet", "-q", action="store_true")

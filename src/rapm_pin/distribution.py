@@ -50,7 +50,8 @@ class Distributed:
 
 def null_space_basis(J_theta1: np.ndarray) -> np.ndarray:
     """``(N, 6, 2)`` orthonormal basis of the null space of ``J_theta1^T`` (Householder QR of ``J``,
-    kernel ``kernels.distribution.null_space``)."""
+    kernel ``kernels.distribution.null_space``).
+    """
     J = np.ascontiguousarray(J_theta1, dtype=float)
     N2 = np.empty((J.shape[0], J.shape[1], J.shape[1] - J.shape[2]))
     batch.null_space_basis(J, N2)
@@ -73,20 +74,36 @@ def distribute(
     solver: str = "exact",
 ) -> Distributed:
     """Choose ``z`` per sample for ``strategy`` (see the module table); ``solver`` is ``"exact"``
-    (compiled enumeration) or ``"library"`` (ProxQP / HiGHS)."""
+    (compiled enumeration) or ``"library"`` (ProxQP / HiGHS).
+    """
     if strategy not in STRATEGIES:
-        raise ValueError(f"unknown distribution {strategy!r}; choose one of {', '.join(STRATEGIES)}")
+        raise ValueError(
+            f"unknown distribution {strategy!r}; choose one of {', '.join(STRATEGIES)}"
+        )
     if solver not in ("exact", "library"):
         raise ValueError(f"unknown solver {solver!r}; choose exact or library")
     N = tau_min.shape[0]
     if solver == "exact":
-        lim = _limits(torque_limit, strategy) if strategy in ("bounded", "min-hkp-load") else np.zeros(6)
+        lim = (
+            _limits(torque_limit, strategy)
+            if strategy in ("bounded", "min-hkp-load")
+            else np.zeros(6)
+        )
         W = _weight_matrix(weights) if strategy == "weighted" else np.eye(6)
         tau, hkp = np.array(tau_min, dtype=float), np.array(hkp_min, dtype=float)
         z, infeasible = np.zeros((N, 2)), np.zeros(N, dtype=bool)
-        batch.distribute(STRATEGIES.index(strategy), np.ascontiguousarray(lim, dtype=float), float(margin), W, tau,
-                         hkp, np.ascontiguousarray(N2, dtype=float), np.ascontiguousarray(Lam, dtype=float), z,
-                         infeasible)
+        batch.distribute(
+            STRATEGIES.index(strategy),
+            np.ascontiguousarray(lim, dtype=float),
+            float(margin),
+            W,
+            tau,
+            hkp,
+            np.ascontiguousarray(N2, dtype=float),
+            np.ascontiguousarray(Lam, dtype=float),
+            z,
+            infeasible,
+        )
         _check_feasible(strategy, infeasible, fallback, t, sample_offset)
         return Distributed(tau, hkp, z, infeasible, strategy)
     z = np.zeros((N, 2))
@@ -109,7 +126,10 @@ def distribute(
             C = np.concatenate([N2, -N2], axis=1)
             upper = np.concatenate([lim - tau_min, lim + tau_min], axis=1)
             if strategy == "bounded":
-                H, g = np.swapaxes(N2, 1, 2) @ N2, (np.swapaxes(N2, 1, 2) @ tau_min[..., None])[..., 0]
+                H, g = (
+                    np.swapaxes(N2, 1, 2) @ N2,
+                    (np.swapaxes(N2, 1, 2) @ tau_min[..., None])[..., 0],
+                )
             else:  # min |lambda|^2
                 H = np.swapaxes(Lam, 1, 2) @ Lam
                 g = (np.swapaxes(Lam, 1, 2) @ hkp_min[..., None])[..., 0]
@@ -124,7 +144,10 @@ def distribute(
 def _check_feasible(strategy, infeasible, fallback, t, sample_offset):
     if np.any(infeasible) and not fallback:
         idx = np.nonzero(infeasible)[0]
-        where = ", ".join(f"{i + sample_offset}" + (f" (t = {t[i]:.4g} s)" if t is not None else "") for i in idx[:10])
+        where = ", ".join(
+            f"{i + sample_offset}" + (f" (t = {t[i]:.4g} s)" if t is not None else "")
+            for i in idx[:10]
+        )
         more = " ..." if idx.size > 10 else ""
         raise DistributionError(
             f"{strategy}: infeasible at samples {where}{more} (fallback=True / --fallback keeps "
@@ -138,7 +161,9 @@ def _weight_matrix(weights) -> np.ndarray:
     W = np.asarray(weights, dtype=float)
     W = np.diag(W) if W.ndim == 1 else W
     if W.shape != (6, 6) or not np.allclose(W, W.T) or np.linalg.eigvalsh(W)[0] <= 0:
-        raise ValueError("weights must be 6 positive numbers or a symmetric positive-definite 6x6 matrix")
+        raise ValueError(
+            "weights must be 6 positive numbers or a symmetric positive-definite 6x6 matrix"
+        )
     return W
 
 
@@ -153,11 +178,14 @@ def _limits(torque_limit, strategy: str) -> np.ndarray:
     return lim
 
 
-def solve_qps(H: np.ndarray, g: np.ndarray, C: np.ndarray, upper: np.ndarray, *, eps: float = 1e-11):
+def solve_qps(
+    H: np.ndarray, g: np.ndarray, C: np.ndarray, upper: np.ndarray, *, eps: float = 1e-11
+):
     """``min 1/2 z^T H z + g^T z  s.t.  C z <= upper`` for every sample (``z`` in R^2).
 
     ProxQP, warm-started from the previous sample, then polished on the active set (exact KKT
-    solve). Returns ``z (N, 2)`` and the infeasible flags."""
+    solve). Returns ``z (N, 2)`` and the infeasible flags.
+    """
     import proxsuite
 
     N, m, n = C.shape
@@ -221,7 +249,8 @@ def _polish(H, g, C, u, x, tol: float = 1e-7) -> np.ndarray:
 
 def _min_max(tau_min: np.ndarray, N2: np.ndarray):
     """``min t  s.t.  -t <= tau_min + N2 z <= t``: an LP in ``(z1, z2, t)`` per sample, HiGHS
-    (scipy), about 2 ms each. (ProxQP reports these LPs primal infeasible, so it is not used.)"""
+    (scipy), about 2 ms each. (ProxQP reports these LPs primal infeasible, so it is not used.)
+    """
     from scipy.optimize import linprog
 
     N = tau_min.shape[0]

@@ -13,7 +13,8 @@ class WorkspaceError(RapmError, ValueError):
     """A pose is outside the workspace: no real crank solution, condyle off limits, singular Jacobian.
 
     ``sample`` is the index of the first bad sample (when known); messages start with
-    ``"sample N: "`` so that ``with_time`` can add the time of that sample."""
+    ``"sample N: "`` so that ``with_time`` can add the time of that sample.
+    """
 
     def __init__(self, message: str, sample: int | None = None):
         super().__init__(message)
@@ -26,7 +27,7 @@ class WorkspaceError(RapmError, ValueError):
         prefix = f"sample {self.sample}: "
         msg = str(self)
         if msg.startswith(prefix):
-            msg = f"sample {self.sample} (t = {float(t[self.sample]):.6g} s): " + msg[len(prefix):]
+            msg = f"sample {self.sample} (t = {float(t[self.sample]):.6g} s): " + msg[len(prefix) :]
         return WorkspaceError(msg, self.sample)
 
 
@@ -40,7 +41,8 @@ class TrajectoryError(RapmError, ValueError):
 
 class InfeasibleMotionError(RapmError, ValueError):
     """The actuators cannot produce the asked motion (under-actuation, or a state off the
-    constraints); ``residual`` is the norm of what is left unbalanced."""
+    constraints); ``residual`` is the norm of what is left unbalanced.
+    """
 
     def __init__(self, message: str, residual: float | None = None):
         super().__init__(message)
@@ -77,18 +79,21 @@ class SingularDynamicsError(RapmError, ValueError):
 
 class OptionError(RapmError, ValueError):
     """An argument of an API call or a command-line option is invalid (unknown name, wrong
-    shape, out of range); the message names the argument and the accepted values."""
+    shape, out of range); the message names the argument and the accepted values.
+    """
 
 
 class OutputDirError(RapmError):
     """An output file or directory cannot be used: exists without ``--force``, holds files no
-    previous run's manifest lists, is claimed by another run, or is not writable."""
+    previous run's manifest lists, is claimed by another run, or is not writable.
+    """
 
 
 class ImplausibleResultError(WorkspaceError):
     """A torque or HKP force beyond ``sanity_factor`` times the mechanism's static scale
     (``rapm_pin.sanity``): the sign of bad input, not of physics. ``sample`` is the first
-    offending sample."""
+    offending sample.
+    """
 
 
 class IrregularSamplingWarning(UserWarning):

@@ -105,7 +105,8 @@ class Parasitic:
 
 def parasitic_derivatives(mech: Mechanism, q: np.ndarray, order: int = 2) -> Parasitic:
     """Eq. (5) and its first and (``order=2``) second derivatives with respect to ``q`` (``(N, 4)``);
-    with ``order=1`` the Hessians are None."""
+    with ``order=1`` the Hessians are None.
+    """
     q = np.ascontiguousarray(q, dtype=float)
     N = q.shape[0]
     Z, gamma = np.empty(N), np.empty(N)
@@ -160,7 +161,8 @@ class EEMotion:
     @cached_property
     def A_dot(self) -> np.ndarray | None:
         """``(N, 6, n)``: time derivative of ``A`` (computed on first use; the DeNOC needs only
-        ``t_EE_dot``)."""
+        ``t_EE_dot``).
+        """
         if self.E_dot is None:
             return None
         A_dot = np.zeros(self.A.shape)
@@ -181,7 +183,8 @@ def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -
     the 6RSS coordinates ``x6`` (``six_dof=True``). ``qd``/``qdd`` are optional.
 
     ``A = [[E Phi_ang], [Phi_pos]]`` with ``Phi = d x6/dq`` and ``E`` the angular velocity map
-    (kernel ``kernels.task.ee_motion``)."""
+    (kernel ``kernels.task.ee_motion``).
+    """
     n = 6 if six_dof else 4
     q, _ = as_batch(q, n, "x6" if six_dof else "q")
     q = np.ascontiguousarray(q)
@@ -202,8 +205,24 @@ def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -
     x6_d, t_EE = np.empty((N1, 6)), np.empty((N1, 6))
     E_dot, Phi_q_dot = np.empty((N1, 3, 3)), np.empty((N1, 6, n))
     x6_dd, t_EE_dot = np.empty((N2, 6)), np.empty((N2, 6))
-    batch.ee_motion(pack(mech).P, q, qd_in, qdd_in, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE,
-                    t_EE_dot, E_dot, Phi_q_dot)
+    batch.ee_motion(
+        pack(mech).P,
+        q,
+        qd_in,
+        qdd_in,
+        level,
+        x6,
+        R,
+        E,
+        A,
+        Phi_q,
+        x6_d,
+        x6_dd,
+        t_EE,
+        t_EE_dot,
+        E_dot,
+        Phi_q_dot,
+    )
     p = x6[:, :3].copy()
     if level == 0:
         return EEMotion(x6, p, R, A, Phi_q, E=E)
@@ -276,12 +295,17 @@ class ChainKinematics:
     @property
     def C_EE(self) -> np.ndarray:
         """``(N, 6, 6, 6)``: ``[B_SM; E/2] A_EE`` (Eq. 16)."""
-        return np.concatenate([self.B_SM, np.broadcast_to(0.5 * _I3, self.B_SM.shape)], -2) @ self.A_EE
+        return (
+            np.concatenate([self.B_SM, np.broadcast_to(0.5 * _I3, self.B_SM.shape)], -2) @ self.A_EE
+        )
 
     @property
     def D_EE(self) -> np.ndarray:
         """``(N, 6, 6, 6)``: ``[-B_SM; E/2] M_2GS`` (Eq. 16)."""
-        return np.concatenate([-self.B_SM, np.broadcast_to(0.5 * _I3, self.B_SM.shape)], -2) @ self.M_2GS
+        return (
+            np.concatenate([-self.B_SM, np.broadcast_to(0.5 * _I3, self.B_SM.shape)], -2)
+            @ self.M_2GS
+        )
 
     @property
     def Q_GS(self) -> np.ndarray:
@@ -301,7 +325,6 @@ class ChainKinematics:
     def K(self) -> np.ndarray:
         """``(N, 6, 6)``: ``J_EE^-1 Q_GS T_d``, so that ``t_EE = K theta_d`` (Eq. 20)."""
         return np.linalg.solve(self.J_EE, np.eye(6) * self.q_GS[:, None, :])
-
 
 
 def _point_velocity_operator(r: np.ndarray) -> np.ndarray:
@@ -333,7 +356,8 @@ def chain_kinematics(
 
     With ``check`` the workspace checks (``kernels.checks``) raise ``WorkspaceError`` for the
     first sample that fails, in this order: no real crank solution, condyle out of range, dead
-    point, universal-joint lock, conditioning (see ``check_conditioning``)."""
+    point, universal-joint lock, conditioning (see ``check_conditioning``).
+    """
     x6 = np.ascontiguousarray(motion.x6)
     N, n = x6.shape[0], motion.n
     level = 0 if motion.qd is None else (1 if motion.qdd is None else 2)
@@ -342,8 +366,11 @@ def chain_kinematics(
     t_EE = np.ascontiguousarray(motion.t_EE) if level >= 1 else np.zeros((1, 6))
     t_EE_dot = np.ascontiguousarray(motion.t_EE_dot) if level >= 2 else np.zeros((1, 6))
     use_hint = theta_hint is not None
-    hint = (np.ascontiguousarray(np.broadcast_to(theta_hint, (N, 6)), dtype=float) if use_hint
-            else np.zeros((1, 6)))
+    hint = (
+        np.ascontiguousarray(np.broadcast_to(theta_hint, (N, 6)), dtype=float)
+        if use_hint
+        else np.zeros((1, 6))
+    )
     Nc = N if check else 1
     theta, ratio, q_GS = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6))
     GS, r_M, SM = np.empty((N, 6, 3)), np.empty((N, 6, 3)), np.empty((N, 6, 3))
@@ -354,22 +381,72 @@ def chain_kinematics(
     condyle_flags, condyles = np.zeros(Nc, dtype=np.int64), np.empty((Nc, 2, 3))
     cond_J_theta1, cond_J_EE = np.empty(Nc), np.empty(Nc)
     pk = pack(mech)
-    batch.chain_kinematics(pk.P, pk.C, x6, np.ascontiguousarray(motion.R), np.ascontiguousarray(motion.A),
-                           qd, t_EE, t_EE_dot, level, use_hint, hint, check, n == 6, theta, ratio, GS,
-                           r_M, SM, q_GS, J_EE, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M,
-                           gram_chol, flags, ujoint_sin, condyle_flags, condyles, cond_J_theta1,
-                           cond_J_EE)
+    batch.chain_kinematics(
+        pk.P,
+        pk.C,
+        x6,
+        np.ascontiguousarray(motion.R),
+        np.ascontiguousarray(motion.A),
+        qd,
+        t_EE,
+        t_EE_dot,
+        level,
+        use_hint,
+        hint,
+        check,
+        n == 6,
+        theta,
+        ratio,
+        GS,
+        r_M,
+        SM,
+        q_GS,
+        J_EE,
+        J_theta1,
+        theta_d,
+        theta_dd,
+        V_S,
+        V_M,
+        A_S,
+        A_M,
+        gram_chol,
+        flags,
+        ujoint_sin,
+        condyle_flags,
+        condyles,
+        cond_J_theta1,
+        cond_J_EE,
+    )
     if check:
-        _raise_workspace(mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_GS, sample_offset)
+        _raise_workspace(
+            mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_GS, sample_offset
+        )
         conds = ([("J_EE", cond_J_EE)] if n == 6 else []) + [("J_theta1", cond_J_theta1)]
         _check_conds(conds, sample_offset, COND_LIMIT, allow_near_singular)
     kw = dict(Z_C=mech.Z_C, L=mech.coupler_length, gram_chol=gram_chol if check else None)
     if level == 0:
         return ChainKinematics(motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, **kw)
     if level == 1:
-        return ChainKinematics(motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, None, V_S, V_M, **kw)
-    return ChainKinematics(motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M,
-                           **kw)
+        return ChainKinematics(
+            motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, None, V_S, V_M, **kw
+        )
+    return ChainKinematics(
+        motion,
+        theta,
+        GS,
+        r_M,
+        SM,
+        q_GS,
+        J_EE,
+        J_theta1,
+        theta_d,
+        theta_dd,
+        V_S,
+        V_M,
+        A_S,
+        A_M,
+        **kw,
+    )
 
 
 def _branch(mech: Mechanism) -> np.ndarray:
@@ -379,8 +456,14 @@ def _branch(mech: Mechanism) -> np.ndarray:
 
 def _raise_workspace(mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_GS, sample_offset):
     """``WorkspaceError`` for the first sample flagged by ``kernels.checks``, check by check."""
-    _raise_first_chain(mech, (flags & checks.NO_CRANK_SOLUTION) != 0, sample_offset, lambda n, k: (
-        f"no real crank solution (the coupler cannot reach the crank circle, |c/rho| = {abs(ratio[n, k]):.6g} > 1)"))
+    _raise_first_chain(
+        mech,
+        (flags & checks.NO_CRANK_SOLUTION) != 0,
+        sample_offset,
+        lambda n, k: (
+            f"no real crank solution (the coupler cannot reach the crank circle, |c/rho| = {abs(ratio[n, k]):.6g} > 1)"
+        ),
+    )
     for side, bit, s in (("left", checks.CONDYLE_LEFT, 0), ("right", checks.CONDYLE_RIGHT, 1)):
         bad = (condyle_flags & bit) != 0
         if np.any(bad):
@@ -391,19 +474,33 @@ def _raise_workspace(mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_
                 f"hkp.x_range {list(mech.hkp.x_range)} / hkp.y_abs_range {list(mech.hkp.y_abs_range)}",
                 n + sample_offset,
             )
-    _raise_first_chain(mech, (flags & checks.DEAD_POINT) != 0, sample_offset, lambda n, k: (
-        f"dead point, the coupler is in the plane of the crank shaft (Q_GS = {q_GS[n, k]:.3e}), theta_d is unbounded"))
-    _raise_first_chain(mech, (flags & checks.UJOINT_LOCK) != 0, sample_offset, lambda n, k: (
-        f"coupler aligned with the universal-joint axis Y_N at S (angle {np.degrees(np.arcsin(ujoint_sin[n, k])):.3g} "
-        f"deg): the URDF tree is at gimbal lock"))
+    _raise_first_chain(
+        mech,
+        (flags & checks.DEAD_POINT) != 0,
+        sample_offset,
+        lambda n, k: (
+            f"dead point, the coupler is in the plane of the crank shaft (Q_GS = {q_GS[n, k]:.3e}), theta_d is unbounded"
+        ),
+    )
+    _raise_first_chain(
+        mech,
+        (flags & checks.UJOINT_LOCK) != 0,
+        sample_offset,
+        lambda n, k: (
+            f"coupler aligned with the universal-joint axis Y_N at S (angle {np.degrees(np.arcsin(ujoint_sin[n, k])):.3g} "
+            f"deg): the URDF tree is at gimbal lock"
+        ),
+    )
 
 
 def _raise_first_chain(mech, bad: np.ndarray, sample_offset: int, reason) -> None:
     """``WorkspaceError`` for the first ``(sample, chain)`` flagged in ``bad (N, 6)``."""
     if np.any(bad):
         n, k = np.argwhere(bad)[0]
-        raise WorkspaceError(f"sample {n + sample_offset}: chain {mech.chain_names[k]}: {reason(n, k)}",
-                             int(n + sample_offset))
+        raise WorkspaceError(
+            f"sample {n + sample_offset}: chain {mech.chain_names[k]}: {reason(n, k)}",
+            int(n + sample_offset),
+        )
 
 
 #: ``|cos|`` of the angle between a coupler and the first universal-joint axis of the URDF tree
@@ -413,16 +510,30 @@ UJOINT_MIN_SIN = checks.UJOINT_MIN_SIN
 
 def _check_universal_joints(mech, theta, SM, sample_offset):
     """``WorkspaceError`` where a coupler ``SM (N, 6, 3)`` is along the first universal-joint axis
-    of the URDF tree at cranks ``theta (N, 6)`` (``kernels.checks.ujoint_sine``)."""
+    of the URDF tree at cranks ``theta (N, 6)`` (``kernels.checks.ujoint_sine``).
+    """
     sin = np.empty(np.shape(theta))
-    batch.ujoint_sines(pack(mech).C, np.ascontiguousarray(theta, dtype=float), np.ascontiguousarray(SM, dtype=float),
-                       sin)
+    batch.ujoint_sines(
+        pack(mech).C,
+        np.ascontiguousarray(theta, dtype=float),
+        np.ascontiguousarray(SM, dtype=float),
+        sin,
+    )
     flags = np.where(sin < UJOINT_MIN_SIN, checks.UJOINT_LOCK, 0)
-    _raise_workspace(mech, flags, sin, np.zeros(len(sin), dtype=np.int64), None, None, None, sample_offset)
+    _raise_workspace(
+        mech, flags, sin, np.zeros(len(sin), dtype=np.int64), None, None, None, sample_offset
+    )
 
 
-def check_conditioning(mech, J_EE, J_theta1, sample_offset: int = 0, limit: float | None = None, *,
-                       allow_near_singular: bool = False) -> np.ndarray:
+def check_conditioning(
+    mech,
+    J_EE,
+    J_theta1,
+    sample_offset: int = 0,
+    limit: float | None = None,
+    *,
+    allow_near_singular: bool = False,
+) -> np.ndarray:
     """Raise ``WorkspaceError`` where ``J_EE`` is singular or ``J_theta1`` rank deficient.
 
     ``J_theta1`` (the RAPM's ``theta_d = J_theta1 q_EE_dot``) is always checked; ``J_EE`` only
@@ -457,7 +568,11 @@ def _check_conds(conds, sample_offset, limit, allow_near_singular):
             n = int(np.argmax(bad))
             what = "singular" if hard[n] else "near-singular"
             lim = COND_HARD_LIMIT if hard[n] else limit
-            hint = "" if hard[n] else " (allow_near_singular / --allow-near-singular accepts it with a warning)"
+            hint = (
+                ""
+                if hard[n]
+                else " (allow_near_singular / --allow-near-singular accepts it with a warning)"
+            )
             raise WorkspaceError(
                 f"sample {n + sample_offset}: all chains: {name} is {what} (cond = {cond[n]:.3e} >= {lim:.0e}){hint}",
                 n + sample_offset,
@@ -467,7 +582,8 @@ def _check_conds(conds, sample_offset, limit, allow_near_singular):
             listed = ", ".join(map(str, idx[:20])) + (" ..." if idx.size > 20 else "")
             warnings.warn(
                 f"{name} near-singular (cond >= {limit:.0e}, max {np.nanmax(cond):.3e}) at {idx.size} samples: {listed}",
-                NearSingularWarning, stacklevel=4,
+                NearSingularWarning,
+                stacklevel=4,
             )
 
 
@@ -482,13 +598,21 @@ def chain_rates_dot(mech: Mechanism, ck: ChainKinematics) -> dict[str, np.ndarra
     B_SM_d = skew(dV) / (mech.coupler_length**2)[:, None, None]
     zero_blk = np.zeros_like(B_SM_d)
     half = np.broadcast_to(0.5 * _I3, B_SM_d.shape)
-    C_EE_d = np.concatenate([B_SM_d, zero_blk], -2) @ ck.A_EE + np.concatenate([ck.B_SM, half], -2) @ A_EE_d
-    D_EE_d = np.concatenate([-B_SM_d, zero_blk], -2) @ ck.M_2GS + np.concatenate([-ck.B_SM, half], -2) @ M_2GS_d
+    C_EE_d = (
+        np.concatenate([B_SM_d, zero_blk], -2) @ ck.A_EE
+        + np.concatenate([ck.B_SM, half], -2) @ A_EE_d
+    )
+    D_EE_d = (
+        np.concatenate([-B_SM_d, zero_blk], -2) @ ck.M_2GS
+        + np.concatenate([-ck.B_SM, half], -2) @ M_2GS_d
+    )
     q_GS_d = np.einsum("nki,nki->nk", dV, cross(mech.Z_C, ck.GS)) + np.einsum(
         "nki,nki->nk", ck.SM, cross(mech.Z_C, ck.V_S)
     )
     J_EE_d = np.concatenate([cross(r_M_d, ck.SM) + cross(ck.r_M, dV), dV], -1)
-    return dict(M_2GS=M_2GS_d, A_EE=A_EE_d, B_SM=B_SM_d, C_EE=C_EE_d, D_EE=D_EE_d, q_GS=q_GS_d, J_EE=J_EE_d)
+    return dict(
+        M_2GS=M_2GS_d, A_EE=A_EE_d, B_SM=B_SM_d, C_EE=C_EE_d, D_EE=D_EE_d, q_GS=q_GS_d, J_EE=J_EE_d
+    )
 
 
 def J_theta1_dot(mech: Mechanism, ck: ChainKinematics, rates: dict | None = None) -> np.ndarray:
@@ -536,11 +660,16 @@ def forward_kinematics(
     A sample has converged when its step is below ``step_tol`` (Gauss-Newton converges
     quadratically on exact data, so the pose after that step is accurate to ~``step_tol**2``
     times the curvature: 5e-16 on the reference chew); a residual above
-    ``residual_limit`` (m) or no convergence raises ``WorkspaceError`` naming the sample."""
+    ``residual_limit`` (m) or no convergence raises ``WorkspaceError`` naming the sample.
+    """
     th, single = as_batch(theta, 6, "theta")
     th = np.ascontiguousarray(th)
     N = th.shape[0]
-    q = np.zeros((N, 4)) if q0 is None else np.array(np.broadcast_to(as_batch(q0, 4, "q0")[0], (N, 4)))
+    q = (
+        np.zeros((N, 4))
+        if q0 is None
+        else np.array(np.broadcast_to(as_batch(q0, 4, "q0")[0], (N, 4)))
+    )
     iters = np.empty(N, dtype=np.int64)
     res_norm = np.empty(N)
     pk = pack(mech)
@@ -568,14 +697,18 @@ def coupler_directions(ck: ChainKinematics) -> np.ndarray:
 
 def coupler_angles(ck: ChainKinematics) -> np.ndarray:
     """``(N, 6, 2)``: the angles ``beta_i, gamma_i`` of ``{N_i}`` (about ``Y`` then ``Z``, no spin,
-    Eq. 14): ``X_Ni = Ry(beta_i) Rz(gamma_i) X_S``."""
+    Eq. 14): ``X_Ni = Ry(beta_i) Rz(gamma_i) X_S``.
+    """
     x = coupler_directions(ck)
-    return np.stack([np.arctan2(-x[..., 2], x[..., 0]), np.arcsin(np.clip(x[..., 1], -1.0, 1.0))], -1)
+    return np.stack(
+        [np.arctan2(-x[..., 2], x[..., 0]), np.arcsin(np.clip(x[..., 1], -1.0, 1.0))], -1
+    )
 
 
 def universal_angles(mech: Mechanism, ck: ChainKinematics) -> np.ndarray:
     """``(N, 6, 2)``: the universal-joint angles at ``S_i`` of the URDF tree (first about
-    ``Y_Ni``, then about the rotated ``Z_Ni``) that point the coupler along ``S_iM_i``."""
+    ``Y_Ni``, then about the rotated ``Z_Ni``) that point the coupler along ``S_iM_i``.
+    """
     c, s = np.cos(ck.theta), np.sin(ck.theta)
     # crank rotation about Z_C by theta, expressed in {S}: R_C0 Rz(theta) R_C0^T
     N = ck.theta.shape[0]
@@ -583,18 +716,33 @@ def universal_angles(mech: Mechanism, ck: ChainKinematics) -> np.ndarray:
     Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1], Rz[..., 2, 2] = c, -s, s, c, 1.0
     R_u0 = mech.R_C0 @ Rz @ np.swapaxes(mech.R_C0, -1, -2) @ mech.R_N0
     u = np.einsum("nkji,nkj->nki", R_u0, ck.SM / mech.coupler_length[:, None])
-    return np.stack([np.arctan2(-u[..., 2], u[..., 0]), np.arcsin(np.clip(u[..., 1], -1.0, 1.0))], -1)
+    return np.stack(
+        [np.arctan2(-u[..., 2], u[..., 0]), np.arcsin(np.clip(u[..., 1], -1.0, 1.0))], -1
+    )
 
 
-def tree_joint_values(mech: Mechanism, q, *, check: bool = True, six_dof: bool = False, sample_offset: int = 0,
-                      allow_near_singular: bool = False) -> dict[str, np.ndarray]:
+def tree_joint_values(
+    mech: Mechanism,
+    q,
+    *,
+    check: bool = True,
+    six_dof: bool = False,
+    sample_offset: int = 0,
+    allow_near_singular: bool = False,
+) -> dict[str, np.ndarray]:
     """Joint values ``(N,)`` of the URDF tree (see ``rapm_pin.urdf``) that close every loop at
     the task pose(s) ``q`` (or 6-D poses ``x6``): the end-effector joints, cranks and universal joints.
-    With ``check`` the workspace checks of ``chain_kinematics`` run on the way."""
+    With ``check`` the workspace checks of ``chain_kinematics`` run on the way.
+    """
     qb, _ = as_batch(q, 6 if six_dof else 4, "x6" if six_dof else "q")
     motion = ee_motion(mech, qb, six_dof=six_dof)
-    ck = chain_kinematics(mech, motion, check=check, sample_offset=sample_offset,
-                          allow_near_singular=allow_near_singular)
+    ck = chain_kinematics(
+        mech,
+        motion,
+        check=check,
+        sample_offset=sample_offset,
+        allow_near_singular=allow_near_singular,
+    )
     ua = universal_angles(mech, ck)
     out = {j: motion.x6[:, k] for k, j in enumerate(("PX", "PY", "PZ", "RX", "RY", "RZ"))}
     for k, c in enumerate(mech.chains):

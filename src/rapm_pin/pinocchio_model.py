@@ -27,14 +27,21 @@ POSITION_TOL = 1e-12
 
 def build_model(mech: Mechanism, urdf_path: str | Path | None = None) -> pin.Model:
     """``pin.Model`` of the tree: from ``urdf_path``, the checked-in reference URDF when ``mech``
-    generates exactly that file, or else the URDF generated from ``mech``."""
+    generates exactly that file, or else the URDF generated from ``mech``.
+    """
     if urdf_path is not None:
         model = pin.buildModelFromUrdf(str(urdf_path))
     else:
         text = urdf_string(mech)
         ref = reference_urdf_path()
-        model = pin.buildModelFromUrdf(str(ref)) if ref.is_file() and ref.read_text() == text else pin.buildModelFromXML(text)
-    model.gravity.linear = np.asarray(mech.gravity, float)  # URDF has no gravity; the mechanism file does
+        model = (
+            pin.buildModelFromUrdf(str(ref))
+            if ref.is_file() and ref.read_text() == text
+            else pin.buildModelFromXML(text)
+        )
+    model.gravity.linear = np.asarray(
+        mech.gravity, float
+    )  # URDF has no gravity; the mechanism file does
     return model
 
 
@@ -61,14 +68,21 @@ class PinocchioRAPM:
             tip = model.frames[fid(f"{c.name}_M_coupler")]
             on_ee = model.frames[fid(f"{c.name}_M_ee")]
             cm = pin.RigidConstraintModel(
-                pin.ContactType.CONTACT_3D, model, tip.parentJoint, tip.placement, on_ee.parentJoint,
-                on_ee.placement, pin.LOCAL_WORLD_ALIGNED,
+                pin.ContactType.CONTACT_3D,
+                model,
+                tip.parentJoint,
+                tip.placement,
+                on_ee.parentJoint,
+                on_ee.placement,
+                pin.LOCAL_WORLD_ALIGNED,
             )
             cm.name = f"loop_{c.name}"
             loops.append(cm)
         n = mech.hkp.normal
         offset = mech.hkp.p2 / np.sqrt(1.0 + mech.hkp.p1**2)  # Z = p1 X + p2  <=>  n . p = offset
-        planes = [PlaneContact(f"hkp_{side}", fid(f"condyle_{side}"), n, offset) for side in ("L", "R")]
+        planes = [
+            PlaneContact(f"hkp_{side}", fid(f"condyle_{side}"), n, offset) for side in ("L", "R")
+        ]
         cranks = [f"{c.name}_crank" for c in mech.chains]
         self.rapm = ConstrainedModel(model, loops, cranks, list(RAPM_TASK), planes)
         self.free = ConstrainedModel(model, loops, cranks, list(EE_JOINTS))
@@ -77,30 +91,51 @@ class PinocchioRAPM:
         self.crank_v = self.rapm.actuated_v
 
     @classmethod
-    def from_mechanism(cls, mech: Mechanism, urdf_path: str | Path | None = None) -> "PinocchioRAPM":
+    def from_mechanism(
+        cls, mech: Mechanism, urdf_path: str | Path | None = None
+    ) -> "PinocchioRAPM":
         return cls(mech, build_model(mech, urdf_path))
 
     def seed_configuration(self, x: np.ndarray, six_dof: bool = False, **checks) -> np.ndarray:
         """Tree configurations ``(N, nq)`` from the closed-form inverse kinematics (a Newton
         seed; the state completion then closes the Pinocchio constraints). ``checks``
-        (``check``, ``sample_offset``, ``allow_near_singular``) run the workspace checks on the way."""
+        (``check``, ``sample_offset``, ``allow_near_singular``) run the workspace checks on the way.
+        """
         values = K.tree_joint_values(self.mech, x, six_dof=six_dof, **({"check": False} | checks))
         Q = np.zeros((np.atleast_2d(x).shape[0], self.model.nq))
         for name, v in values.items():
             Q[:, self._q_index[name]] = v
         return Q
 
-    def inverse_dynamics(self, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
-                         check: bool = True, allow_near_singular: bool = False) -> PinocchioResult:
+    def inverse_dynamics(
+        self,
+        x,
+        xd,
+        xdd,
+        bite_force,
+        *,
+        counterpart: bool = False,
+        sample_offset: int = 0,
+        check: bool = True,
+        allow_near_singular: bool = False,
+    ) -> PinocchioResult:
         """Torques, HKP and loop forces along samples of the task motion (``x = q_EE``) or, for
-        the counterpart, the 6-D motion ``x6``."""
+        the counterpart, the 6-D motion ``x6``.
+        """
         x, xd, xdd = (np.atleast_2d(np.asarray(a, float)) for a in (x, xd, xdd))
         f = np.atleast_2d(np.asarray(bite_force, float))
         cm = self.free if counterpart else self.rapm
         # the same workspace checks (and messages) as the other methods, on the seed's kinematics
-        seeds = self.seed_configuration(x, six_dof=counterpart, check=check, sample_offset=sample_offset,
-                                        allow_near_singular=allow_near_singular)
-        tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(seeds, xd, xdd, [(self.bite_frame, f)])
+        seeds = self.seed_configuration(
+            x,
+            six_dof=counterpart,
+            check=check,
+            sample_offset=sample_offset,
+            allow_near_singular=allow_near_singular,
+        )
+        tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(
+            seeds, xd, xdd, [(self.bite_frame, f)]
+        )
         if residuals["position"] > POSITION_TOL:
             n = int(np.argmax([np.max(np.abs(cm.residual(q))) for q in Q]))
             raise WorkspaceError(
@@ -112,7 +147,9 @@ class PinocchioRAPM:
         N = x.shape[0]
         loops = -lam[:, : cm.n_rigid_rows].reshape(N, 6, 3)
         hkp = lam[:, cm.n_rigid_rows :] if cm.planes else None
-        return PinocchioResult(tau, hkp, loops, Q[:, crank_q], V[:, self.crank_v], A[:, self.crank_v], residuals)
+        return PinocchioResult(
+            tau, hkp, loops, Q[:, crank_q], V[:, self.crank_v], A[:, self.crank_v], residuals
+        )
 
     def forward_dynamics(self, q, v, tau, bite_force, *, counterpart: bool = False):
         """Tree accelerations and constraint forces for given crank torques (KKT solve)."""

@@ -30,7 +30,9 @@ class _RK4:
 
     def rk4(self, x, xd, tau, bite_force, dt, xdd0=None):
         """One RK4 step of ``d/dt (x, xd) = (xd, xdd(x, xd, tau))`` with ``tau`` held; ``xdd0`` is
-        the first stage's acceleration when the caller already has it."""
+        the first stage's acceleration when the caller already has it.
+        """
+
         def f(y, yd):
             return yd, self.acceleration(y, yd, tau, bite_force)[0]
 
@@ -38,13 +40,16 @@ class _RK4:
         k2 = f(x + 0.5 * dt * k1[0], xd + 0.5 * dt * k1[1])
         k3 = f(x + 0.5 * dt * k2[0], xd + 0.5 * dt * k2[1])
         k4 = f(x + dt * k3[0], xd + dt * k3[1])
-        return (x + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
-                xd + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]))
+        return (
+            x + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+            xd + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]),
+        )
 
 
 class Plant(_RK4):
     """Constrained forward dynamics of the RAPM (or, ``counterpart=True``, the 6RSS) on the
-    Pinocchio tree: independent of the DeNOC kernels that the controller uses."""
+    Pinocchio tree: independent of the DeNOC kernels that the controller uses.
+    """
 
     def __init__(self, mech: Mechanism, counterpart: bool = False):
         self.mech = mech
@@ -54,7 +59,9 @@ class Plant(_RK4):
         self.n = 6 if counterpart else 4
         self.crank_v = self.model.crank_v
         self.max_residual = 0.0  # largest position residual seen after completion (m)
-        self._last = None  # (key, q, v): the controller, the HKP record and RK4's first stage share a state
+        self._last = (
+            None  # (key, q, v): the controller, the HKP record and RK4's first stage share a state
+        )
 
     def complete(self, x: np.ndarray, xd: np.ndarray):
         """Tree configuration and velocity closing every constraint (the last one is reused)."""
@@ -65,7 +72,9 @@ class Plant(_RK4):
         if not np.all(np.isfinite(seed)):
             from .errors import WorkspaceError
 
-            K.chain_kinematics(self.mech, K.ee_motion(self.mech, x[None], six_dof=self.counterpart))  # names the chain
+            K.chain_kinematics(
+                self.mech, K.ee_motion(self.mech, x[None], six_dof=self.counterpart)
+            )  # names the chain
             raise WorkspaceError(f"the simulated state {x.tolist()} left the workspace")
         st = self.cm.complete_state(seed, xd, np.zeros(self.n))
         self.max_residual = max(self.max_residual, st.residuals["position"])
@@ -75,7 +84,9 @@ class Plant(_RK4):
     def acceleration(self, x, xd, tau, bite_force):
         """Task accelerations and constraint forces for crank torques ``tau``."""
         q, v = self.complete(x, xd)
-        a, lam = self.cm.forward_dynamics(q, v, tau, [(self.model.bite_frame, np.asarray(bite_force, float))])
+        a, lam = self.cm.forward_dynamics(
+            q, v, tau, [(self.model.bite_frame, np.asarray(bite_force, float))]
+        )
         return a[self.cm.task_v], lam
 
     def crank_state(self, x, xd):
@@ -121,8 +132,18 @@ class LeanPlant(_RK4):
         x, xd = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(xd, dtype=float)
         xdd, lam = np.empty(4), np.empty(2)
         status = self._kernel.forward_dynamics(
-            self._packed.P, self._packed.C, self._opts, *self._work, self._flags, x, xd,
-            np.ascontiguousarray(tau, dtype=float), np.ascontiguousarray(bite_force, dtype=float), xdd, lam)
+            self._packed.P,
+            self._packed.C,
+            self._opts,
+            *self._work,
+            self._flags,
+            x,
+            xd,
+            np.ascontiguousarray(tau, dtype=float),
+            np.ascontiguousarray(bite_force, dtype=float),
+            xdd,
+            lam,
+        )
         if status != self._kernel.OK:
             self._left_workspace(x)
         return xdd, lam
@@ -130,9 +151,15 @@ class LeanPlant(_RK4):
     def crank_state(self, x, xd):
         """Crank angles and rates (6,) at the task state."""
         theta, theta_d = np.empty(6), np.empty(6)
-        res = self._kernel.crank_state(self._packed.P, self._packed.C, *self._work,
-                                       np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(xd, dtype=float),
-                                       theta, theta_d)
+        res = self._kernel.crank_state(
+            self._packed.P,
+            self._packed.C,
+            *self._work,
+            np.ascontiguousarray(x, dtype=float),
+            np.ascontiguousarray(xd, dtype=float),
+            theta,
+            theta_d,
+        )
         if not res <= 1e-9:
             self._left_workspace(x)
         self.max_residual = max(self.max_residual, res)
@@ -141,7 +168,9 @@ class LeanPlant(_RK4):
     def _left_workspace(self, x):
         from .errors import WorkspaceError
 
-        K.chain_kinematics(self.mech, K.ee_motion(self.mech, np.asarray(x, float)[None]))  # names the chain
+        K.chain_kinematics(
+            self.mech, K.ee_motion(self.mech, np.asarray(x, float)[None])
+        )  # names the chain
         raise WorkspaceError(f"the simulated state {np.asarray(x).tolist()} left the workspace")
 
 
@@ -167,7 +196,8 @@ class Encoders:
 @dataclass
 class ComputedTorque:
     """Computed torque in the joint space: ``theta_dd_cmd = theta_dd_ref + Kd e_d + Kp e`` mapped
-    to the task through ``J_theta1`` and solved with the (possibly wrong) model ``mech``."""
+    to the task through ``J_theta1`` and solved with the (possibly wrong) model ``mech``.
+    """
 
     mech: Mechanism
     kp: float = (2 * np.pi * 15) ** 2
@@ -180,8 +210,11 @@ class ComputedTorque:
     def __post_init__(self):
         from .online import OnlineInverseDynamics
 
-        self.online = OnlineInverseDynamics(self.mech, distribution=self.distribution,
-                                            distribution_options=self.distribution_options)
+        self.online = OnlineInverseDynamics(
+            self.mech,
+            distribution=self.distribution,
+            distribution_options=self.distribution_options,
+        )
 
     def __call__(self, th, thd, th_ref, thd_ref, thdd_ref, f) -> np.ndarray:
         cmd = thdd_ref + self.kd * (thd_ref - thd) + self.kp * (th_ref - th)
@@ -227,13 +260,25 @@ class SimulationResult:
         }
 
 
-def simulate(plant: Plant, controller, reference, *, dt: float = 1e-3, encoders: Encoders | None = None,
-             velocity_cutoff: float = 40.0, x0=None, xd0=None, progress=None, reference_at=None) -> SimulationResult:
+def simulate(
+    plant: Plant,
+    controller,
+    reference,
+    *,
+    dt: float = 1e-3,
+    encoders: Encoders | None = None,
+    velocity_cutoff: float = 40.0,
+    x0=None,
+    xd0=None,
+    progress=None,
+    reference_at=None,
+) -> SimulationResult:
     """Track ``reference`` (a ``Trajectory``) at ``1/dt`` Hz: measure the cranks, command torques,
     integrate one period. Joint rates come from differenced encoder angles, low-pass filtered at
     ``velocity_cutoff`` Hz (first order). ``controller=None`` replays the motion open loop with the
     exact inverse-dynamics torques of the plant's own mechanism at every RK4 stage; it needs
-    ``reference_at(t) -> Trajectory`` to evaluate the motion between samples."""
+    ``reference_at(t) -> Trajectory`` to evaluate the motion between samples.
+    """
     from .solve import inverse_dynamics
 
     if controller is None and reference_at is None:
@@ -290,7 +335,9 @@ def simulate(plant: Plant, controller, reference, *, dt: float = 1e-3, encoders:
             progress(k + 1, N)
     if plant.counterpart:
         inc = K.point_position(K.ee_motion(mech, X, six_dof=True), mech.end_effector.incisor)
-        inc_ref = K.point_position(K.ee_motion(mech, x_ref, six_dof=True), mech.end_effector.incisor)
+        inc_ref = K.point_position(
+            K.ee_motion(mech, x_ref, six_dof=True), mech.end_effector.incisor
+        )
     else:
         inc = K.incisor_position(mech, X)
         inc_ref = K.incisor_position(mech, x_ref)
@@ -303,7 +350,9 @@ def _rk4_replay(plant, x, xd, t0, h, ref_at):
     from .solve import inverse_dynamics
 
     def tau_at(t):
-        return inverse_dynamics(plant.mech, ref_at(np.array([t])), counterpart=plant.counterpart).tau[0]
+        return inverse_dynamics(
+            plant.mech, ref_at(np.array([t])), counterpart=plant.counterpart
+        ).tau[0]
 
     def fn(y, yd, t):
         return yd, plant.acceleration(y, yd, tau_at(t), ref_at(np.array([t])).bite_force[0])[0]
@@ -312,7 +361,10 @@ def _rk4_replay(plant, x, xd, t0, h, ref_at):
     k2 = fn(x + 0.5 * h * k1[0], xd + 0.5 * h * k1[1], t0 + 0.5 * h)
     k3 = fn(x + 0.5 * h * k2[0], xd + 0.5 * h * k2[1], t0 + 0.5 * h)
     k4 = fn(x + h * k3[0], xd + h * k3[1], t0 + h)
-    return (x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]), xd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]))
+    return (
+        x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+        xd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]),
+    )
 
 
 def with_model_error(mech: Mechanism, mass: float = 0.0) -> Mechanism:

@@ -59,16 +59,25 @@ class Trajectory:
             raise TrajectoryError(f"{self.source}: the trajectory has no samples")
         f = np.zeros((N, 3)) if self.bite_force is None else self.bite_force
         arrays = {"t": t}
-        for name, a, width in (("q", self.q, 4), ("qd", self.qd, 4), ("qdd", self.qdd, 4), ("bite_force", f, 3)):
+        for name, a, width in (
+            ("q", self.q, 4),
+            ("qd", self.qd, 4),
+            ("qdd", self.qdd, 4),
+            ("bite_force", f, 3),
+        ):
             a = np.asarray(a, dtype=float)
             if a.shape != (N, width):
-                raise TrajectoryError(f"{self.source}: {name} must have shape ({N}, {width}), got {a.shape}")
+                raise TrajectoryError(
+                    f"{self.source}: {name} must have shape ({N}, {width}), got {a.shape}"
+                )
             arrays[name] = a
         for name, a in arrays.items():
             finite = np.isfinite(a.reshape(N, -1)).all(axis=1)
             if not finite.all():
                 n = int(np.argmin(finite))
-                raise TrajectoryError(f"{self.source}: sample {n} (t = {t[n]:.6g} s): {name} is not finite")
+                raise TrajectoryError(
+                    f"{self.source}: sample {n} (t = {t[n]:.6g} s): {name} is not finite"
+                )
         # strictly increasing, no near-duplicate stamp, seconds (validation.check_sampling)
         check_sampling(self.source, t, check_units=self.check_units)
         if self.check_units:
@@ -91,8 +100,13 @@ class Trajectory:
 
     def slice(self, start: int, stop: int) -> "Trajectory":
         return Trajectory(
-            self.t[start:stop], self.q[start:stop], self.qd[start:stop], self.qdd[start:stop],
-            self.bite_force[start:stop], source=self.source, check_units=self.check_units,
+            self.t[start:stop],
+            self.q[start:stop],
+            self.qd[start:stop],
+            self.qdd[start:stop],
+            self.bite_force[start:stop],
+            source=self.source,
+            check_units=self.check_units,
         )
 
 
@@ -109,8 +123,11 @@ def _check_units(source: str, a: dict) -> None:
         bad = np.abs(col) > limit
         if np.any(bad):
             n = int(np.argmax(bad))
-            unit, hint = ("rad", "angles look like degrees; give radians") if j >= 2 else (
-                "m", "positions look like millimetres; give metres")
+            unit, hint = (
+                ("rad", "angles look like degrees; give radians")
+                if j >= 2
+                else ("m", "positions look like millimetres; give metres")
+            )
             raise TrajectoryError(
                 f"{source}: sample {n} (t = {a['t'][n]:.6g} s): {name} = {col[n]:.6g} {unit} is beyond "
                 f"+-{limit:g} {unit}: {hint}"
@@ -130,7 +147,9 @@ def _check_units(source: str, a: dict) -> None:
                 )
     f = a["bite_force"]
     loaded = np.linalg.norm(f, axis=1) > 1e-9
-    if np.count_nonzero(loaded) and np.count_nonzero(f[loaded, 2] > 0) > 0.5 * np.count_nonzero(loaded):
+    if np.count_nonzero(loaded) and np.count_nonzero(f[loaded, 2] > 0) > 0.5 * np.count_nonzero(
+        loaded
+    ):
         raise TrajectoryError(
             f"{source}: bite force points up (Fz > 0) at {np.count_nonzero(f[loaded, 2] > 0)} of "
             f"{np.count_nonzero(loaded)} loaded samples: Fx,Fy,Fz must be the force of the food ON THE MANDIBLE "
@@ -163,7 +182,9 @@ def reference_bite_force(t: np.ndarray) -> np.ndarray:
     k = np.floor(CHEW_FREQUENCY * t)
     phi = np.mod(ph, 2 * np.pi)
     on = phi >= 1.4 * np.pi
-    mag = np.where(on, 20.0 * 0.75**k * np.sin(np.pi * (phi - 1.4 * np.pi) / (0.6 * np.pi)) ** 2, 0.0)
+    mag = np.where(
+        on, 20.0 * 0.75**k * np.sin(np.pi * (phi - 1.4 * np.pi) / (0.6 * np.pi)) ** 2, 0.0
+    )
     return mag[:, None] * BITE_DIRECTION
 
 
@@ -262,7 +283,9 @@ def trajectory_from_samples(
         raise TrajectoryError(
             f"{source}: {t.shape[0]} samples are too few to estimate derivatives (need at least {MIN_SAMPLES})"
         )
-    Trajectory(t, q, np.zeros_like(q), np.zeros_like(q), bite_force, source=source)  # validate before fitting
+    Trajectory(
+        t, q, np.zeros_like(q), np.zeros_like(q), bite_force, source=source
+    )  # validate before fitting
     try:
         q_fit, qd, qdd = spline_derivatives(t, q, smoothing)
     except TrajectoryError as exc:
@@ -275,9 +298,12 @@ def trajectory_from_samples(
 # ---------------------------------------------------------------------------------------
 # CSV
 # ---------------------------------------------------------------------------------------
-def _read_csv_columns(path: Path, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]):
+def _read_csv_columns(
+    path: Path, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]
+):
     """Stream a CSV into ``(N, columns)`` floats (a few bytes per cell beyond the data: a 10-minute
-    file at 1 kHz is not held as text or lists of strings)."""
+    file at 1 kHz is not held as text or lists of strings).
+    """
     source = str(path)
     try:
         # a BOM (Excel "CSV UTF-8") is not data
@@ -365,9 +391,14 @@ def _parse_csv(
 
 def _check_times(source: str, t: np.ndarray, line_numbers: list[int]) -> None:
     """The sampling rules of ``validation.check_sampling`` with file line numbers; irregular
-    steps give an ``IrregularSamplingWarning``."""
-    sampling = check_sampling(source, t, max_median_step=MAX_MEDIAN_STEP,
-                              where=lambda n: f"line {line_numbers[n]}: column 't'")
+    steps give an ``IrregularSamplingWarning``.
+    """
+    sampling = check_sampling(
+        source,
+        t,
+        max_median_step=MAX_MEDIAN_STEP,
+        where=lambda n: f"line {line_numbers[n]}: column 't'",
+    )
     warn_irregular(source, sampling)
 
 
@@ -380,7 +411,9 @@ def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> T
     path = Path(path)
     source = str(path)
     cols, present, line_numbers = _read_csv_columns(
-        path, ("t",) + Q_COLUMNS, {"velocity": QD_COLUMNS, "acceleration": QDD_COLUMNS, "bite force": FORCE_COLUMNS}
+        path,
+        ("t",) + Q_COLUMNS,
+        {"velocity": QD_COLUMNS, "acceleration": QDD_COLUMNS, "bite force": FORCE_COLUMNS},
     )
     if present["velocity"] != present["acceleration"]:
         raise TrajectoryError(
@@ -414,7 +447,9 @@ def trajectory_csv_text(traj: Trajectory, *, derivatives: bool = True, force: bo
     return csv_text(cols, blocks)
 
 
-def write_trajectory_csv(traj: Trajectory, path: str | Path, *, derivatives: bool = True, force: bool = True) -> None:
+def write_trajectory_csv(
+    traj: Trajectory, path: str | Path, *, derivatives: bool = True, force: bool = True
+) -> None:
     from .io import atomic_write_text
 
     atomic_write_text(Path(path), trajectory_csv_text(traj, derivatives=derivatives, force=force))
@@ -426,15 +461,26 @@ def write_trajectory_csv(traj: Trajectory, path: str | Path, *, derivatives: boo
 def read_incisor_csv(path: str | Path):
     """Read an incisor path ``t,x,y,z`` [``Fx,Fy,Fz``] (m, in ``{S}``); returns ``t, p, f``."""
     path = Path(path)
-    cols, present, line_numbers = _read_csv_columns(path, ("t",) + INCISOR_COLUMNS, {"bite force": FORCE_COLUMNS})
+    cols, present, line_numbers = _read_csv_columns(
+        path, ("t",) + INCISOR_COLUMNS, {"bite force": FORCE_COLUMNS}
+    )
     _check_times(str(path), cols["t"], line_numbers)
     p = np.column_stack([cols[c] for c in INCISOR_COLUMNS])
     f = np.column_stack([cols[c] for c in FORCE_COLUMNS]) if present["bite force"] else None
     return cols["t"], p, f
 
 
-def incisor_to_task(mech, t, incisor, bite_force=None, *, q0=None, tol: float = 1e-13, max_iter: int = 20,
-                    source: str = "<incisor path>") -> Trajectory:
+def incisor_to_task(
+    mech,
+    t,
+    incisor,
+    bite_force=None,
+    *,
+    q0=None,
+    tol: float = 1e-13,
+    max_iter: int = 20,
+    source: str = "<incisor path>",
+) -> Trajectory:
     """Turn a 3-D incisor path into ``q_EE`` by minimum-norm differential inverse kinematics.
 
     Each sample takes the minimum-norm step ``dq = J_I^+ (p_target - p_I(q))`` from the previous
@@ -449,7 +495,9 @@ def incisor_to_task(mech, t, incisor, bite_force=None, *, q0=None, tol: float = 
     if t.ndim != 1:
         raise TrajectoryError(f"{source}: t must have shape (N,), got {t.shape}")
     if incisor.ndim != 2 or incisor.shape[1] != 3 or incisor.shape[0] != t.shape[0]:
-        raise TrajectoryError(f"{source}: incisor path must have shape ({t.shape[0]}, 3), got {incisor.shape}")
+        raise TrajectoryError(
+            f"{source}: incisor path must have shape ({t.shape[0]}, 3), got {incisor.shape}"
+        )
     for name, a in (("t", t[:, None]), ("incisor path", incisor)):
         finite = np.isfinite(a).all(axis=1)
         if not finite.all():

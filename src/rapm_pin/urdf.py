@@ -50,14 +50,14 @@ def _origin(xyz, R=None) -> str:
 def _inertial(mass: float, inertia: np.ndarray, com=(0.0, 0.0, 0.0)) -> str:
     I = np.asarray(inertia)
     return (
-        f"    <inertial>\n      {_origin(com)}\n      <mass value=\"{_f(mass)}\"/>\n"
+        f'    <inertial>\n      {_origin(com)}\n      <mass value="{_f(mass)}"/>\n'
         f'      <inertia ixx="{_f(I[0, 0])}" ixy="{_f(I[0, 1])}" ixz="{_f(I[0, 2])}" '
         f'iyy="{_f(I[1, 1])}" iyz="{_f(I[1, 2])}" izz="{_f(I[2, 2])}"/>\n    </inertial>\n'
     )
 
 
 def _visual(geometry: str, xyz=(0.0, 0.0, 0.0), R=None, material: str = "grey") -> str:
-    return f"    <visual>\n      {_origin(xyz, R)}\n      <geometry>{geometry}</geometry>\n      <material name=\"{material}\"/>\n    </visual>\n"
+    return f'    <visual>\n      {_origin(xyz, R)}\n      <geometry>{geometry}</geometry>\n      <material name="{material}"/>\n    </visual>\n'
 
 
 _ALONG_X = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # cylinder z -> x
@@ -72,7 +72,9 @@ def _rod_visual(a, b, radius: float, material: str) -> str:
     x = np.cross([0.0, 1.0, 0.0], z) if abs(z[1]) < 0.9 else np.cross([1.0, 0.0, 0.0], z)
     x /= np.linalg.norm(x)
     R = np.column_stack([x, np.cross(z, x), z])
-    return _visual(f'<cylinder radius="{_f(radius)}" length="{_f(length)}"/>', 0.5 * (a + b), R, material)
+    return _visual(
+        f'<cylinder radius="{_f(radius)}" length="{_f(length)}"/>', 0.5 * (a + b), R, material
+    )
 
 
 def _link(name: str, body: str = "") -> str:
@@ -109,21 +111,38 @@ def urdf_string(mech: Mechanism, name: str = "rapm") -> str:
     xl, xh = mech.hkp.x_range
     yl, yh = mech.hkp.y_abs_range
     tilt = np.arctan(p1)
-    R_plane = np.array([[np.cos(tilt), 0, -np.sin(tilt)], [0, 1, 0], [np.sin(tilt), 0, np.cos(tilt)]])
+    R_plane = np.array(
+        [[np.cos(tilt), 0, -np.sin(tilt)], [0, 1, 0], [np.sin(tilt), 0, np.cos(tilt)]]
+    )
     base_body = ""
     r_ball = 0.004
     for sgn in (1.0, -1.0):
         xc = 0.5 * (xl + xh)
-        centre = np.array([xc, sgn * 0.5 * (yl + yh), p1 * xc + p2]) + R_plane @ [0, 0, r_ball + 0.001]
+        centre = np.array([xc, sgn * 0.5 * (yl + yh), p1 * xc + p2]) + R_plane @ [
+            0,
+            0,
+            r_ball + 0.001,
+        ]
         length = (xh - xl) * np.sqrt(1 + p1**2)
-        base_body += _visual(f'<box size="{_vec([length, yh - yl + 2 * r_ball, 0.002])}"/>', centre, R_plane, "socket")
+        base_body += _visual(
+            f'<box size="{_vec([length, yh - yl + 2 * r_ball, 0.002])}"/>',
+            centre,
+            R_plane,
+            "socket",
+        )
     for c in mech.chains:
         base_body += _visual('<sphere radius="0.003"/>', c.G, None, "joint")
     out.append(_link("base", base_body))
 
     parent = "base"
-    axes = {"PX": ("prismatic", [1, 0, 0]), "PY": ("prismatic", [0, 1, 0]), "PZ": ("prismatic", [0, 0, 1]),
-            "RX": ("revolute", [1, 0, 0]), "RY": ("revolute", [0, 1, 0]), "RZ": ("revolute", [0, 0, 1])}
+    axes = {
+        "PX": ("prismatic", [1, 0, 0]),
+        "PY": ("prismatic", [0, 1, 0]),
+        "PZ": ("prismatic", [0, 0, 1]),
+        "RX": ("revolute", [1, 0, 0]),
+        "RY": ("revolute", [0, 1, 0]),
+        "RZ": ("revolute", [0, 0, 1]),
+    }
     for j in EE_JOINTS:
         child = "mandible" if j == "RZ" else f"ee_{j.lower()}"
         kind, axis = axes[j]
@@ -147,8 +166,12 @@ def urdf_string(mech: Mechanism, name: str = "rapm") -> str:
     for c in mech.chains:
         body += _visual('<sphere radius="0.0025"/>', c.M, None, "joint")
     out.append(_link("mandible", body))
-    for fname, pos in (("condyle_L", mech.hkp.condyle_left), ("condyle_R", mech.hkp.condyle_right),
-                       ("incisor", ee.incisor), ("bite_point", ee.bite_point)):
+    for fname, pos in (
+        ("condyle_L", mech.hkp.condyle_left),
+        ("condyle_R", mech.hkp.condyle_right),
+        ("incisor", ee.incisor),
+        ("bite_point", ee.bite_point),
+    ):
         out.append(_link(fname))
         out.append(_joint(f"{fname}_fixed", "fixed", "mandible", fname, xyz=pos))
 
@@ -157,20 +180,49 @@ def urdf_string(mech: Mechanism, name: str = "rapm") -> str:
         R_C0, R_N0 = c.R_C0, c.R_N0
         rc, L = c.crank_radius, c.coupler_length
         crank_body = _inertial(c.crank_mass, np.diag(c.crank_inertia))
-        crank_body += _visual(f'<cylinder radius="0.002" length="{_f(rc)}"/>', [rc / 2, 0, 0], _ALONG_X, "crank")
+        crank_body += _visual(
+            f'<cylinder radius="0.002" length="{_f(rc)}"/>', [rc / 2, 0, 0], _ALONG_X, "crank"
+        )
         crank_body += _visual('<cylinder radius="0.004" length="0.006"/>', [0, 0, 0], None, "crank")
         out.append(_link(f"{n}_crank", crank_body))
-        out.append(_joint(f"{n}_crank", "revolute", "base", f"{n}_crank", xyz=c.G, R=R_C0, axis=[0, 0, 1], limit=(-pi, pi)))
+        out.append(
+            _joint(
+                f"{n}_crank",
+                "revolute",
+                "base",
+                f"{n}_crank",
+                xyz=c.G,
+                R=R_C0,
+                axis=[0, 0, 1],
+                limit=(-pi, pi),
+            )
+        )
         out.append(_link(f"{n}_u"))
-        out.append(_joint(f"{n}_u1", "revolute", f"{n}_crank", f"{n}_u", xyz=[rc, 0, 0], R=R_C0.T @ R_N0,
-                          axis=[0, 1, 0], limit=(-pi, pi)))
+        out.append(
+            _joint(
+                f"{n}_u1",
+                "revolute",
+                f"{n}_crank",
+                f"{n}_u",
+                xyz=[rc, 0, 0],
+                R=R_C0.T @ R_N0,
+                axis=[0, 1, 0],
+                limit=(-pi, pi),
+            )
+        )
         cb = _inertial(c.coupler_mass, np.diag(c.coupler_inertia), com=(L / 2, 0.0, 0.0))
-        cb += _visual(f'<cylinder radius="0.0012" length="{_f(L)}"/>', [L / 2, 0, 0], _ALONG_X, "coupler")
+        cb += _visual(
+            f'<cylinder radius="0.0012" length="{_f(L)}"/>', [L / 2, 0, 0], _ALONG_X, "coupler"
+        )
         cb += _visual('<sphere radius="0.0022"/>', [0, 0, 0], None, "joint")
         out.append(_link(f"{n}_coupler", cb))
-        out.append(_joint(f"{n}_u2", "revolute", f"{n}_u", f"{n}_coupler", axis=[0, 0, 1], limit=(-pi, pi)))
+        out.append(
+            _joint(f"{n}_u2", "revolute", f"{n}_u", f"{n}_coupler", axis=[0, 0, 1], limit=(-pi, pi))
+        )
         out.append(_link(f"{n}_M_coupler"))
-        out.append(_joint(f"{n}_M_coupler_fixed", "fixed", f"{n}_coupler", f"{n}_M_coupler", xyz=[L, 0, 0]))
+        out.append(
+            _joint(f"{n}_M_coupler_fixed", "fixed", f"{n}_coupler", f"{n}_M_coupler", xyz=[L, 0, 0])
+        )
         out.append(_link(f"{n}_M_ee"))
         out.append(_joint(f"{n}_M_ee_fixed", "fixed", "mandible", f"{n}_M_ee", xyz=c.M))
     out.append("</robot>\n")

@@ -28,7 +28,9 @@ class RapmViewer:
 
         self.mech = mech
         self.model = build_model(mech)
-        self.visual_model = pin.buildGeomFromUrdfString(self.model, urdf_string(mech), pin.GeometryType.VISUAL)
+        self.visual_model = pin.buildGeomFromUrdfString(
+            self.model, urdf_string(mech), pin.GeometryType.VISUAL
+        )
         self.pinocchio = PinocchioRAPM(mech, self.model)
         self.viz = MeshcatVisualizer(self.model, self.visual_model, self.visual_model)
         with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL; we expose .url
@@ -60,7 +62,8 @@ class RapmViewer:
 
     def add_reference(self, offset=(0.0, -0.22, 0.0)) -> None:
         """A second copy of the mechanism (root node ``reference``), shifted by ``offset`` (m),
-        to show a reference motion beside the main one."""
+        to show a reference motion beside the main one.
+        """
         from pinocchio.visualize import MeshcatVisualizer
 
         self.ref_viz = MeshcatVisualizer(self.model, self.visual_model, self.visual_model)
@@ -68,10 +71,18 @@ class RapmViewer:
         self.ref_viz.loadViewerModel(rootNodeName="reference")
         self.viz.viewer["reference"].set_transform(_translation(offset))
 
-    def animate(self, q_EE: np.ndarray, fps: float = 30.0, *, play: bool = True, repetitions: int = 1,
-                q_reference: np.ndarray | None = None) -> None:
+    def animate(
+        self,
+        q_EE: np.ndarray,
+        fps: float = 30.0,
+        *,
+        play: bool = True,
+        repetitions: int = 1,
+        q_reference: np.ndarray | None = None,
+    ) -> None:
         """Record the poses ``q_EE (N, 4)`` (and, beside them, ``q_reference``; see
-        ``add_reference``) as a meshcat animation at ``fps`` frames per second."""
+        ``add_reference``) as a meshcat animation at ``fps`` frames per second.
+        """
         from meshcat.animation import Animation
 
         pairs = [(self.viz, self.configurations(q_EE))]
@@ -137,7 +148,10 @@ def start_detached_server(timeout: float = 30.0):
     try:
         proc = subprocess.Popen(
             [sys.executable, "-u", "-m", "meshcat.servers.zmqserver"],
-            stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
         )
         deadline = time.monotonic() + timeout
         while True:
@@ -160,7 +174,9 @@ def _translation(p) -> np.ndarray:
     return T
 
 
-def show(mech: Mechanism, q_EE, viewer: RapmViewer | None = None, *, open: bool = False) -> RapmViewer:
+def show(
+    mech: Mechanism, q_EE, viewer: RapmViewer | None = None, *, open: bool = False
+) -> RapmViewer:
     """Display ``mech`` at the pose ``q_EE`` in a (new or given) meshcat viewer."""
     viewer = viewer or RapmViewer(mech, open=open)
     viewer.show(q_EE)

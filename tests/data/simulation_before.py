@@ -18,6 +18,14 @@ a = S.simulate(plant, S.ComputedTorque(mech), ref)
 enc = S.Encoders(bits=17, sigma=2e-5, seed=1)
 b = S.simulate(plant, S.ComputedTorque(S.with_model_error(mech, 0.10)), ref, encoders=enc)
 tb = b.tracking()
-np.savez("tests/data/simulation_before.npz", x=a.x, tau=a.tau, hkp_force=a.hkp_force, incisor=a.incisor,
-         noisy_q_rms=np.array(tb["q_rms"]), noisy_q_max=np.array(tb["q_max"]),
-         noisy_incisor_rms_m=tb["incisor_rms_m"], noisy_incisor_max_m=tb["incisor_max_m"])
+np.savez(
+    "tests/data/simulation_before.npz",
+    x=a.x,
+    tau=a.tau,
+    hkp_force=a.hkp_force,
+    incisor=a.incisor,
+    noisy_q_rms=np.array(tb["q_rms"]),
+    noisy_q_max=np.array(tb["q_max"]),
+    noisy_incisor_rms_m=tb["incisor_rms_m"],
+    noisy_incisor_max_m=tb["incisor_max_m"],
+)

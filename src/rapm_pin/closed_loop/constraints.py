@@ -90,7 +90,12 @@ def frame_point_constraint(model: pin.Model, frame_id: int) -> pin.RigidConstrai
     """
     frame = model.frames[frame_id]
     return pin.RigidConstraintModel(
-        CONTACT_3D, model, frame.parentJoint, frame.placement, 0, pin.SE3.Identity(),
+        CONTACT_3D,
+        model,
+        frame.parentJoint,
+        frame.placement,
+        0,
+        pin.SE3.Identity(),
         pin.LOCAL_WORLD_ALIGNED,
     )
 

@@ -29,8 +29,9 @@ def attachment_vectors(C, R, r_M):
     """``r_M (6, 3)``: ``O_M M_i`` in ``{S}`` for the end-effector orientation ``R``."""
     for k in range(6):
         for i in range(3):
-            r_M[k, i] = (R[i, 0] * C[k, M_LOCAL] + R[i, 1] * C[k, M_LOCAL + 1]
-                         + R[i, 2] * C[k, M_LOCAL + 2])
+            r_M[k, i] = (
+                R[i, 0] * C[k, M_LOCAL] + R[i, 1] * C[k, M_LOCAL + 1] + R[i, 2] * C[k, M_LOCAL + 2]
+            )
 
 
 @njit(cache=True, error_model="numpy")
@@ -142,14 +143,17 @@ def chain_pose(C, p, R, A, use_hint, theta_hint, theta, ratio, GS, r_M, SM, q_GS
 @njit(cache=True, error_model="numpy")
 def _z_x_gs(C, k, GS):
     """``Z_C x G_iS_i``: the velocity of ``S_i`` per unit ``theta_d``."""
-    return (C[k, Z_C + 1] * GS[k, 2] - C[k, Z_C + 2] * GS[k, 1],
-            C[k, Z_C + 2] * GS[k, 0] - C[k, Z_C] * GS[k, 2],
-            C[k, Z_C] * GS[k, 1] - C[k, Z_C + 1] * GS[k, 0])
+    return (
+        C[k, Z_C + 1] * GS[k, 2] - C[k, Z_C + 2] * GS[k, 1],
+        C[k, Z_C + 2] * GS[k, 0] - C[k, Z_C] * GS[k, 2],
+        C[k, Z_C] * GS[k, 1] - C[k, Z_C + 1] * GS[k, 0],
+    )
 
 
 @njit(cache=True, error_model="numpy")
-def chain_rates(C, level, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta_d, theta_dd,
-                V_S, V_M, A_S, A_M):
+def chain_rates(
+    C, level, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M
+):
     """Crank rates and accelerations, joint velocities and accelerations of one sample.
 
     At the configuration of ``chain_pose``: with ``level >= 1`` ``theta_d`` (Eq. 25), ``V_S``,
@@ -178,9 +182,15 @@ def chain_rates(C, level, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta
         A_M[k, 2] = t_EE_dot[5] + (ax * ry - ay * rx) + (wx * wry - wy * wrx)
         dV0, dV1, dV2 = V_M[k, 0] - V_S[k, 0], V_M[k, 1] - V_S[k, 1], V_M[k, 2] - V_S[k, 2]
         s2 = s * s
-        tdd = (dV0 * dV0 + dV1 * dV1 + dV2 * dV2
-               + SM[k, 0] * A_M[k, 0] + SM[k, 1] * A_M[k, 1] + SM[k, 2] * A_M[k, 2]
-               + (SM[k, 0] * GS[k, 0] + SM[k, 1] * GS[k, 1] + SM[k, 2] * GS[k, 2]) * s2) / q_GS[k]
+        tdd = (
+            dV0 * dV0
+            + dV1 * dV1
+            + dV2 * dV2
+            + SM[k, 0] * A_M[k, 0]
+            + SM[k, 1] * A_M[k, 1]
+            + SM[k, 2] * A_M[k, 2]
+            + (SM[k, 0] * GS[k, 0] + SM[k, 1] * GS[k, 1] + SM[k, 2] * GS[k, 2]) * s2
+        ) / q_GS[k]
         theta_dd[k] = tdd
         A_S[k, 0] = zx * tdd - GS[k, 0] * s2
         A_S[k, 1] = zy * tdd - GS[k, 1] * s2
@@ -188,9 +198,49 @@ def chain_rates(C, level, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta
 
 
 @njit(cache=True, error_model="numpy")
-def chain_kinematics(C, p, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_hint, theta, ratio,
-                     GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M):
+def chain_kinematics(
+    C,
+    p,
+    R,
+    A,
+    qd,
+    t_EE,
+    t_EE_dot,
+    level,
+    use_hint,
+    theta_hint,
+    theta,
+    ratio,
+    GS,
+    r_M,
+    SM,
+    q_GS,
+    J_EE,
+    J_theta1,
+    theta_d,
+    theta_dd,
+    V_S,
+    V_M,
+    A_S,
+    A_M,
+):
     """``chain_pose`` then ``chain_rates`` (Eqs. 9-25) of one sample."""
     chain_pose(C, p, R, A, use_hint, theta_hint, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
-    chain_rates(C, level, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta_d, theta_dd, V_S,
-                V_M, A_S, A_M)
+    chain_rates(
+        C,
+        level,
+        qd,
+        t_EE,
+        t_EE_dot,
+        GS,
+        r_M,
+        SM,
+        q_GS,
+        J_theta1,
+        theta_d,
+        theta_dd,
+        V_S,
+        V_M,
+        A_S,
+        A_M,
+    )

@@ -153,20 +153,28 @@ def min_max(tau_min, N2, z, M, rhs):
                     s = 1.0 if idx[r] < m else -1.0
                     M[r, 0], M[r, 1], M[r, 2] = s * N2[k, 0], s * N2[k, 1], -1.0
                     rhs[r] = -s * tau_min[k]
-                det = (M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
-                       - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
-                       + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0]))
+                det = (
+                    M[0, 0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
+                    - M[0, 1] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+                    + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0])
+                )
                 if abs(det) < 1e-14:
                     continue
-                z0 = (rhs[0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
-                      - M[0, 1] * (rhs[1] * M[2, 2] - M[1, 2] * rhs[2])
-                      + M[0, 2] * (rhs[1] * M[2, 1] - M[1, 1] * rhs[2])) / det
-                z1 = (M[0, 0] * (rhs[1] * M[2, 2] - M[1, 2] * rhs[2])
-                      - rhs[0] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
-                      + M[0, 2] * (M[1, 0] * rhs[2] - rhs[1] * M[2, 0])) / det
-                t = (M[0, 0] * (M[1, 1] * rhs[2] - rhs[1] * M[2, 1])
-                     - M[0, 1] * (M[1, 0] * rhs[2] - rhs[1] * M[2, 0])
-                     + rhs[0] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0])) / det
+                z0 = (
+                    rhs[0] * (M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1])
+                    - M[0, 1] * (rhs[1] * M[2, 2] - M[1, 2] * rhs[2])
+                    + M[0, 2] * (rhs[1] * M[2, 1] - M[1, 1] * rhs[2])
+                ) / det
+                z1 = (
+                    M[0, 0] * (rhs[1] * M[2, 2] - M[1, 2] * rhs[2])
+                    - rhs[0] * (M[1, 0] * M[2, 2] - M[1, 2] * M[2, 0])
+                    + M[0, 2] * (M[1, 0] * rhs[2] - rhs[1] * M[2, 0])
+                ) / det
+                t = (
+                    M[0, 0] * (M[1, 1] * rhs[2] - rhs[1] * M[2, 1])
+                    - M[0, 1] * (M[1, 0] * rhs[2] - rhs[1] * M[2, 0])
+                    + rhs[0] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0])
+                ) / det
                 if t >= best:
                     continue
                 ok = True
@@ -203,7 +211,6 @@ def hkp_sensitivity(B, J_EE, q_GS, N2, Lam):
             b1 += B[i, 1] * r
         Lam[0, col] = (a11 * b0 - a01 * b1) / det
         Lam[1, col] = (a00 * b1 - a01 * b0) / det
-
 
 
 # strategies (the order of rapm_pin.distribution.STRATEGIES)

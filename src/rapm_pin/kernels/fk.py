@@ -16,8 +16,31 @@ from .task import ee_pose
 
 
 @njit(cache=True, error_model="numpy")
-def forward_kinematics(P, C, theta, q, step_tol, max_iter, x6, R, E, A, Phi_q, H, trig, r_M, GS,
-                       SM, lengths, res, J_EE, J, G, Lf, step):
+def forward_kinematics(
+    P,
+    C,
+    theta,
+    q,
+    step_tol,
+    max_iter,
+    x6,
+    R,
+    E,
+    A,
+    Phi_q,
+    H,
+    trig,
+    r_M,
+    GS,
+    SM,
+    lengths,
+    res,
+    J_EE,
+    J,
+    G,
+    Lf,
+    step,
+):
     """Warm-started Gauss-Newton forward kinematics of one sample.
 
     Gauss-Newton from ``q (4,)`` (updated in place) to the pose that closes the loops at

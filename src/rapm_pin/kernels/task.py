@@ -132,8 +132,9 @@ def ee_pose(P, q, hessians, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig):
 
 
 @njit(cache=True, error_model="numpy")
-def ee_rates(qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
-             Phi_q_dot):
+def ee_rates(
+    qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot
+):
     """Velocity and acceleration of the end effector at the pose of ``ee_pose``.
 
     Motion of one sample at the pose of ``ee_pose`` (computed with its Hessians for the RAPM):
@@ -179,22 +180,48 @@ def ee_rates(qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_d
             s += Phi_q[i, j] * qdd[j] + Phi_q_dot[i, j] * qd[j]
         x6_dd[i] = s
     for i in range(3):
-        t_EE_dot[i] = (E[i, 0] * x6_dd[3] + E[i, 1] * x6_dd[4] + E[i, 2] * x6_dd[5]
-                       + E_dot[i, 0] * x6_d[3] + E_dot[i, 1] * x6_d[4] + E_dot[i, 2] * x6_d[5])
+        t_EE_dot[i] = (
+            E[i, 0] * x6_dd[3]
+            + E[i, 1] * x6_dd[4]
+            + E[i, 2] * x6_dd[5]
+            + E_dot[i, 0] * x6_d[3]
+            + E_dot[i, 1] * x6_d[4]
+            + E_dot[i, 2] * x6_d[5]
+        )
         t_EE_dot[3 + i] = x6_dd[i]
 
 
 @njit(cache=True, error_model="numpy")
-def ee_motion(P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
-              Phi_q_dot, Z_qq, gamma_qq, trig):
+def ee_motion(
+    P,
+    q,
+    qd,
+    qdd,
+    level,
+    x6,
+    R,
+    E,
+    A,
+    Phi_q,
+    x6_d,
+    x6_dd,
+    t_EE,
+    t_EE_dot,
+    E_dot,
+    Phi_q_dot,
+    Z_qq,
+    gamma_qq,
+    trig,
+):
     """``ee_pose`` and ``ee_rates`` of one sample.
 
     ``ee_pose`` and ``ee_rates`` of one sample (``level`` 0: pose only; scratch ``Z_qq,
     gamma_qq (4, 4)``, ``trig (6,)``).
     """
     ee_pose(P, q, level >= 1, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig)
-    ee_rates(qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
-             Phi_q_dot)
+    ee_rates(
+        qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot
+    )
 
 
 @njit(cache=True, error_model="numpy")
