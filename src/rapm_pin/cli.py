@@ -1,22 +1,47 @@
-"""The ``rapm`` command: main job, solve, compare, check, urdf, view, animate, bench."""
+"""The ``rapm`` command: main job, solve, compare, check, urdf, view, animate, bench.
+
+Each ``cmd_*`` parses, calls the library and prints: the reports come from
+``rapm_pin.reports``, the file layouts from ``rapm_pin.outputs``.
+"""
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import time
+import warnings
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .errors import RapmError
-
-NOC_FACTORS = {"RAPM": 3, "6RSS": 2}
-#: Default of ``solve --sanity-factor`` (``rapm_pin.sanity.SANITY_FACTOR``, kept here so that the
-#: parser does not import numerical modules).
-SANITY_FACTOR_DEFAULT = 1e3
+from . import __version__, benchmark, reports, solve
+from .distribution import STRATEGIES
+from .errors import IrregularSamplingWarning, NearSingularWarning, RapmError
+from .io import atomic_write_text
+from .mechanism import load_mechanism
+from .outputs import (
+    OutputRun,
+    check_output_file,
+    write_demo,
+    write_distributions,
+    write_json,
+    write_simulation,
+    write_solution,
+    write_table1,
+)
+from .plots import plot_solution
+from .sanity import SANITY_FACTOR
+from .trajectory import (
+    check_workspace,
+    incisor_to_task,
+    read_incisor_csv,
+    read_trajectory_csv,
+    reference_trajectory,
+)
+from .urdf import write_urdf
+from .validation import check_distribution
 
 
 class Progress:
@@ -55,32 +80,28 @@ class Progress:
                 )
 
 
+def _progress_for(args):
+    """``label -> Progress`` for the library's report functions."""
+    return lambda label: Progress(label, args.quiet)
+
+
 def _say(args, *lines: str) -> None:
     if not getattr(args, "quiet", False):
         print(*lines, sep="\n")
-
-
-# ---------------------------------------------------------------------------------------
-# loading inputs (all validation happens before any output is written)
-# ---------------------------------------------------------------------------------------
-def _load_mechanism(args):
-    from .mechanism import load_mechanism
-
-    return load_mechanism(getattr(args, "mechanism", None))
 
 
 def _warn(args, message: str) -> None:
     print(f"rapm {args.command}: warning: {message}", file=sys.stderr)
 
 
-def _load_trajectory(args, mech):
-    from .trajectory import (
-        incisor_to_task,
-        read_incisor_csv,
-        read_trajectory_csv,
-        reference_trajectory,
-    )
+# ---------------------------------------------------------------------------------------
+# loading inputs (all validation happens before any output is written)
+# ---------------------------------------------------------------------------------------
+def _load_mechanism(args):
+    return load_mechanism(getattr(args, "mechanism", None))
 
+
+def _load_trajectory(args, mech):
     traj_path = getattr(args, "trajectory", None)
     incisor = getattr(args, "incisor", None)
     smoothing = getattr(args, "smoothing", 0.0)
@@ -88,10 +109,6 @@ def _load_trajectory(args, mech):
         raise RapmError("give either --trajectory or --incisor, not both")
     if not (incisor or traj_path):
         return reference_trajectory()
-    import warnings
-
-    from .errors import IrregularSamplingWarning
-
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IrregularSamplingWarning)
         if incisor:
@@ -105,17 +122,21 @@ def _load_trajectory(args, mech):
     return traj
 
 
-def _check_workspace(mech, traj) -> None:
-    """The whole trajectory inside the workspace (cranks, condyle limits, conditioning)."""
-    from .trajectory import check_workspace
-
-    check_workspace(mech, traj.q, traj.t, traj.source)
+def _distribution_options(args) -> dict:
+    opts = {}
+    if getattr(args, "torque_limit", None) is not None:
+        opts["torque_limit"] = args.torque_limit
+    if getattr(args, "weights", None) is not None:
+        opts["weights"] = args.weights
+    if getattr(args, "margin", None) is not None:
+        opts["margin"] = args.margin
+    if getattr(args, "fallback", False):
+        opts["fallback"] = True
+    return opts
 
 
 def _checked_distribution(args, mech) -> dict:
     """The distribution options of the command line, validated before any work."""
-    from .validation import check_distribution
-
     opts = _distribution_options(args)
     check_distribution("min-norm", opts, n_chains=mech.n_chains)  # values, whatever the strategy
     return check_distribution(
@@ -135,54 +156,45 @@ def _plain(options: dict) -> dict:
 # subcommands
 # ---------------------------------------------------------------------------------------
 def cmd_solve(args) -> int:
-    """``rapm solve``: one method (``--check-methods``: all three) into an output run."""
-    import warnings
-
-    from .errors import NearSingularWarning
-    from .outputs import OutputRun, write_solution
-    from .solve import METHODS, inverse_dynamics, task_motion_6d
-
+    """``rapm solve``: one method (``--check-methods``: all of them) into an output run."""
     mech = _load_mechanism(args)
     _checked_distribution(args, mech)
     traj = _load_trajectory(args, mech)
     label = f"{args.method} {'6RSS' if args.counterpart else 'RAPM'}"
     options = _distribution_options(args)
+
+    def run_method(method: str, progress_label: str):
+        return solve.inverse_dynamics(
+            mech,
+            traj,
+            method,
+            counterpart=args.counterpart,
+            progress=Progress(progress_label, args.quiet),
+            allow_near_singular=args.allow_near_singular,
+            distribution=args.distribution,
+            distribution_options=options,
+            sanity_factor=args.sanity_factor,
+        )
+
     with OutputRun(args.out, force=args.force, force_all=args.force_all, command="solve") as run:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", NearSingularWarning)
-            sol = inverse_dynamics(
-                mech,
-                traj,
-                args.method,
-                counterpart=args.counterpart,
-                progress=Progress(label, args.quiet),
-                allow_near_singular=args.allow_near_singular,
-                distribution=args.distribution,
-                distribution_options=options,
-                sanity_factor=args.sanity_factor,
-            )
+            sol = run_method(args.method, label)
             # the independent methods, only on request (--check-methods): same torques expected
             checks = {}
             if args.check_methods:
-                for m in (m for m in METHODS if m != args.method):
-                    checks[m] = inverse_dynamics(
-                        mech,
-                        traj,
-                        m,
-                        counterpart=args.counterpart,
-                        progress=Progress(f"{m} (check)", args.quiet),
-                        allow_near_singular=args.allow_near_singular,
-                        distribution=args.distribution,
-                        distribution_options=options,
-                        sanity_factor=args.sanity_factor,
-                    )
+                checks = {
+                    m: run_method(m, f"{m} (check)")
+                    for m in solve.METHODS
+                    if m != args.method
+                }
         near_singular = sorted(
             {str(w.message) for w in caught if issubclass(w.category, NearSingularWarning)}
         )
         for msg in near_singular:
             _warn(args, msg)
-        x6, _, _ = task_motion_6d(mech, traj)
-        differences = {m: _differences(sol, c) for m, c in checks.items()}
+        x6, _, _ = solve.task_motion_6d(mech, traj)
+        differences = {m: reports.differences(sol, c) for m, c in checks.items()}
         settings = dict(
             command="solve",
             method=args.method,
@@ -215,48 +227,236 @@ def cmd_solve(args) -> int:
             args.format,
             extra={"method_check": differences} if checks else None,
         )
-        _plots(
+        plot_solution(
             out,
-            mech,
-            traj,
+            mech.chain_names,
+            traj.t,
             x6,
+            traj.bite_force,
             {label: sol},
             sol,
             {f"{m} - {args.method}": c for m, c in checks.items()},
         )
         run.finish(settings)
-    lines = [f"{label}: {traj.n_samples} samples in {sol.elapsed:.3f} s, F = {sol.F:.6g} N*m"]
-    lines += [
-        f"max |tau_{m} - tau_{args.method}| / max |tau| = {d['tau_rel']:.3e}"
-        for m, d in differences.items()
-    ]
-    _say(args, *lines, f"results in {out}/")
+    _say(args, *reports.solve_lines(label, sol, traj.n_samples, differences), f"results in {out}/")
     return 0
 
 
-def _differences(sol, other) -> dict:
-    """Largest differences of ``other`` from ``sol``: absolute and relative to ``sol``'s peak."""
-    d = float(np.max(np.abs(other.tau - sol.tau)))
-    out = {"tau_abs": d, "tau_rel": d / max(float(np.max(np.abs(sol.tau))), 1e-300)}
-    if sol.hkp_force is not None and other.hkp_force is not None:
-        dh = float(np.max(np.abs(other.hkp_force - sol.hkp_force)))
-        out |= {"hkp_abs": dh, "hkp_rel": dh / max(float(np.max(np.abs(sol.hkp_force))), 1e-300)}
-    return out
+def cmd_demo(args) -> int:
+    """``rapm demo``: the main job on the packaged reference model."""
+    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="demo") as run:
+        mech = load_mechanism()
+        traj = reference_trajectory()
+        methods = reports.DEMO_METHODS
+        sols = reports.solve_both(mech, traj, methods, _progress_for(args))
+        x6, _, _ = solve.task_motion_6d(mech, traj)
+        run.clear()
+        write_demo(run.path, mech, traj, x6, sols, methods)
+        run.finish({"command": "demo", "trajectory": "reference"})
+    _say(args, *reports.demo_lines(mech, traj, sols, methods), "", f"results in {run.path}/")
+    return 0
 
 
-def _distribution_options(args) -> dict:
-    opts = {}
-    if getattr(args, "torque_limit", None) is not None:
-        opts["torque_limit"] = args.torque_limit
-    if getattr(args, "weights", None) is not None:
-        opts["weights"] = args.weights
-    if getattr(args, "margin", None) is not None:
-        opts["margin"] = args.margin
-    if getattr(args, "fallback", False):
-        opts["fallback"] = True
-    return opts
+def cmd_compare(args) -> int:
+    """``rapm compare``: Table 1 (or ``--distributions``) into an output run."""
+    mech = load_mechanism(args.mechanism)
+    _checked_distribution(args, mech)
+    traj = _load_trajectory(args, mech)
+    options = _distribution_options(args)
+    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="compare") as run:
+        if args.distributions:
+            rows, sols = reports.compare_distributions(mech, traj, options, _progress_for(args))
+            run.clear()
+            write_distributions(run.path, traj, reports.distributions_summary(options, rows), sols)
+            lines = reports.distributions_lines(rows)
+        else:
+            sols = reports.solve_both(mech, traj, reports.TABLE1_METHODS, _progress_for(args))
+            run.clear()
+            write_table1(run.path, mech, traj, sols)
+            lines = reports.table1_lines(sols, reports.TABLE1_METHODS)
+        run.finish(
+            {
+                "command": "compare",
+                "distributions": args.distributions,
+                "trajectory": str(args.trajectory or "reference"),
+                "distribution_options": _plain(options),
+            }
+        )
+    _say(args, *lines, f"results in {run.path}/")
+    return 0
 
 
+def cmd_simulate(args) -> int:
+    """``rapm simulate``: closed-loop control of the chew into an output run."""
+    from . import simulation  # Pinocchio (the plant): loaded only by the command that needs it
+
+    mech = _load_mechanism(args)
+    _checked_distribution(args, mech)
+    traj = _load_trajectory(args, mech)
+    if traj.n_samples < 2:
+        raise RapmError(
+            f"{traj.source}: simulate needs at least 2 samples (the control period), "
+            f"got {traj.n_samples}"
+        )
+    if args.duration is not None:
+        n = int(np.searchsorted(traj.t, traj.t[0] + args.duration, side="right"))
+        traj = traj.slice(0, max(n, 2))
+    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="simulate") as run:
+        dt = float(np.median(np.diff(traj.t)))
+        if not np.allclose(np.diff(traj.t), dt, rtol=1e-6, atol=1e-12):
+            raise RapmError(
+                f"{traj.source}: simulate needs a uniformly sampled trajectory (the control period)"
+            )
+        model = simulation.with_model_error(mech, args.model_error) if args.model_error else mech
+        encoders = simulation.Encoders(bits=args.encoder_bits, sigma=args.noise, seed=args.seed)
+        plant = simulation.Plant(mech)
+        controllers = {
+            "computed-torque": lambda: simulation.ComputedTorque(
+                model,
+                distribution=args.distribution,
+                distribution_options=_distribution_options(args),
+                hold=dt,
+            ),
+            "pd": lambda: simulation.PDOnly(),
+        }
+        chosen = list(controllers) if args.controller == "both" else [args.controller]
+        results = {
+            name: simulation.simulate(
+                plant,
+                controllers[name](),
+                traj,
+                dt=dt,
+                encoders=encoders,
+                progress=Progress(f"simulate {name}", args.quiet),
+            )
+            for name in chosen
+        }
+        summary = reports.simulation_summary(
+            mech,
+            results,
+            samples=traj.n_samples,
+            dt=dt,
+            model_error=args.model_error,
+            encoder_bits=args.encoder_bits,
+            noise=args.noise,
+            seed=args.seed,
+        )
+        run.clear()
+        write_simulation(run.path, mech, results, summary, dt)
+        run.finish(
+            {
+                "command": "simulate",
+                "samples": int(traj.n_samples),
+                "model_error_mass": args.model_error,
+                "encoder_bits": args.encoder_bits,
+                "noise_rad": args.noise,
+                "seed": args.seed,
+                "controller": args.controller,
+                "distribution": args.distribution,
+            }
+        )
+    _say(
+        args,
+        *reports.simulation_lines(summary),
+        f"results in {run.path}/ (simulation.html: simulated motion beside the reference)",
+    )
+    return 0
+
+
+def cmd_check(args) -> int:
+    """``rapm check``: validate a mechanism file, print its workspace summary."""
+    _say(args, *reports.workspace_lines(_load_mechanism(args), reference_trajectory()))
+    return 0
+
+
+def cmd_urdf(args) -> int:
+    """``rapm urdf``: write the URDF tree (an existing file needs ``--force``)."""
+    out = check_output_file(args.out, args.force)
+    mech = _load_mechanism(args)
+    _say(args, str(write_urdf(mech, out)))
+    return 0
+
+
+def _frame_step(traj, fps: float) -> int:
+    """Every how many samples a frame is drawn at ``fps`` (1 for a single pose)."""
+    if traj.n_samples < 2:
+        return 1
+    return max(1, int(round(1.0 / (fps * float(np.median(np.diff(traj.t)))))))
+
+
+def cmd_view(args) -> int:
+    """``rapm view``: a live meshcat viewer; the server lives as long as the command."""
+    from .viz import RapmViewer, start_detached_server  # meshcat and Pinocchio: this command only
+
+    mech = _load_mechanism(args)
+    traj = _load_trajectory(args, mech)
+    check_workspace(mech, traj.q, traj.t, traj.source)
+    step = _frame_step(traj, args.fps)
+    if args.no_wait:
+        # the server must outlive this command: our own, in its own session, stopped by its pid
+        proc, zmq_url, _ = start_detached_server()
+        try:
+            viewer = RapmViewer(mech, zmq_url=zmq_url)
+            viewer.show(traj.q[0])
+            viewer.animate(traj.q[::step], fps=args.fps, repetitions=1000)
+        except BaseException:
+            proc.terminate()
+            raise
+        print(f"meshcat viewer: {viewer.url}", flush=True)
+        _say(
+            args,
+            f"the meshcat server (pid {proc.pid}) keeps running; stop it with: kill {proc.pid}",
+        )
+        return 0
+    viewer = RapmViewer(mech)
+    try:
+        viewer.show(traj.q[0])
+        viewer.animate(traj.q[::step], fps=args.fps, repetitions=1000)
+        print(f"meshcat viewer: {viewer.url}", flush=True)
+        print("press Ctrl-C to stop", flush=True)
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        viewer.close()  # also on SIGTERM (raised as Terminated): no orphaned server
+
+
+def cmd_animate(args) -> int:
+    """``rapm animate``: a self-contained HTML animation."""
+    from .viz import RapmViewer  # meshcat and Pinocchio: this command only
+
+    out = check_output_file(args.html, args.force)
+    mech = _load_mechanism(args)
+    traj = _load_trajectory(args, mech)
+    check_workspace(mech, traj.q, traj.t, traj.source)
+    step = _frame_step(traj, args.fps)
+    with RapmViewer(mech) as viewer:
+        viewer.show(traj.q[0])
+        viewer.animate(traj.q[::step], fps=args.fps, repetitions=1000)
+        html = viewer.static_html()
+    atomic_write_text(out, html)
+    _say(
+        args,
+        f"{out}: {len(traj.q[::step])} frames at {args.fps:g} fps "
+        f"({len(html) / 1e6:.1f} MB, self-contained)",
+    )
+    return 0
+
+
+def cmd_bench(args) -> int:
+    """``rapm bench``: the benchmark (an existing report needs ``--force``)."""
+    out = check_output_file(args.json or "benchmark.json", args.force)
+    say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    report = benchmark.run(args.smoke, say)
+    write_json(out, report)
+    _say(args, benchmark.table(report), f"report: {out}")
+    return 0
+
+
+# ---------------------------------------------------------------------------------------
+# argument types
+# ---------------------------------------------------------------------------------------
 def _floats(text: str) -> list[float]:
     try:
         values = [float(v) for v in text.split(",")]
@@ -317,294 +517,6 @@ def _encoder_bits(text: str) -> int:
     return v
 
 
-def _plots(out: Path, mech, traj, x6, torque_series: dict, reference, others: dict) -> None:
-    from . import plots
-
-    names = mech.chain_names
-    plots.plot_torques(
-        out / "torques.png", traj.t, {k: s.tau for k, s in torque_series.items()}, names
-    )
-    if others:
-        plots.plot_differences(
-            out / "method_differences.png",
-            traj.t,
-            reference.tau,
-            {k: s.tau for k, s in others.items()},
-            names,
-        )
-    sol_hkp = next((s for s in torque_series.values() if s.hkp_force is not None), None)
-    if sol_hkp is not None:
-        plots.plot_hkp(out / "hkp_forces.png", traj.t, sol_hkp.hkp_force)
-    plots.plot_pose(out / "pose.png", traj.t, x6)
-    plots.plot_bite_force(out / "bite_force.png", traj.t, traj.bite_force)
-
-
-def _run_all(args, mech, traj, methods):
-    from .solve import inverse_dynamics
-
-    sols = {}
-    for kind in ("RAPM", "6RSS"):
-        for m in methods:
-            sols[(m, kind)] = inverse_dynamics(
-                mech,
-                traj,
-                m,
-                counterpart=(kind == "6RSS"),
-                progress=Progress(f"{m} {kind}", args.quiet),
-            )
-    return sols
-
-
-def _table1(sols, methods) -> list[str]:
-    F_r, F_6 = sols[("denoc", "RAPM")].F, sols[("denoc", "6RSS")].F
-    w = 14
-    lines = [
-        f"{'':<34}{'RAPM':>{w}}{'6RSS':>{w}}",
-        f"{'matrices in the NOC':<34}{NOC_FACTORS['RAPM']:>{w}}{NOC_FACTORS['6RSS']:>{w}}",
-    ]
-    for m in methods:
-        a, b = sols[(m, "RAPM")].elapsed, sols[(m, "6RSS")].elapsed
-        lines.append(f"{'time, ' + m + ' (s)':<34}{a:>{w}.4f}{b:>{w}.4f}")
-    lines.append(f"{'F (N*m), Eq. (39)':<34}{F_r:>{w}.6f}{F_6:>{w}.6f}")
-    lines.append(f"{'F_6RSS / F_RAPM':<34}{F_6 / F_r:>{w}.4f}")
-    lines.append(f"{'(paper: 22.709 s / 2.526 s, F 0.1985 / 0.2727 N*m, ratio 1.37)':<34}")
-    return lines
-
-
-def cmd_demo(args) -> int:
-    """``rapm demo``: the main job on the packaged reference model."""
-    from .outputs import OutputRun
-
-    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="demo") as run:
-        _demo(args, run)
-        run.finish({"command": "demo", "trajectory": "reference"})
-    return 0
-
-
-def _demo(args, run) -> None:
-    from . import plots
-    from .mechanism import load_mechanism
-    from .outputs import write_json, write_npz, write_solution
-    from .solve import task_motion_6d
-    from .trajectory import reference_trajectory
-
-    out = run.path
-    mech = load_mechanism()
-    traj = reference_trajectory()
-    methods = ("denoc", "pinocchio", "lagrange")
-    sols = _run_all(args, mech, traj, methods)
-    x6, _, _ = task_motion_6d(mech, traj)
-    lines = [
-        "",
-        f"Reference chew: {traj.n_samples} samples over {traj.t[-1]:.1f} s, "
-        f"mechanism {Path(mech.source).name}",
-        "",
-        *_table1(sols, methods),
-        "",
-        "Largest differences from DeNOC (max |difference| / max |DeNOC|):",
-    ]
-    diffs = {}
-    for kind in ("RAPM", "6RSS"):
-        ref = sols[("denoc", kind)]
-        for m in methods[1:]:
-            s = sols[(m, kind)]
-            d = float(np.max(np.abs(s.tau - ref.tau)))
-            rel = d / float(np.max(np.abs(ref.tau)))
-            entry = {"tau_abs": d, "tau_rel": rel}
-            text = f"  {kind} {m:<10} tau {d:.3e} N*m ({rel:.2e})"
-            if ref.hkp_force is not None:
-                dh = float(np.max(np.abs(s.hkp_force - ref.hkp_force)))
-                entry["hkp_abs"] = dh
-                text += f", HKP {dh:.3e} N"
-            diffs[f"{kind}/{m}"] = entry
-            lines.append(text)
-    rapm, six = sols[("denoc", "RAPM")], sols[("denoc", "6RSS")]
-    lines += ["", f"{'peak |torque| (N*m)':<20}{'RAPM':>10}{'6RSS':>10}"]
-    for k, name in enumerate(mech.chain_names):
-        lines.append(
-            f"{name:<20}{np.abs(rapm.tau[:, k]).max():>10.4f}{np.abs(six.tau[:, k]).max():>10.4f}"
-        )
-    lines += [
-        "",
-        "HKP normal forces (N, + along n): "
-        + ", ".join(
-            f"{side} [{rapm.hkp_force[:, j].min():.3f}, {rapm.hkp_force[:, j].max():.3f}]"
-            for j, side in enumerate(("left", "right"))
-        ),
-    ]
-    settings = dict(command="demo", trajectory="reference")
-    run.clear()
-    write_solution(out, rapm, mech, traj, x6, settings)
-    write_solution(out / "6rss", six, mech, traj, x6, settings)
-    table = {
-        "noc_factors": NOC_FACTORS,
-        "time_s": {f"{m}/{k}": sols[(m, k)].elapsed for m in methods for k in ("RAPM", "6RSS")},
-        "F": {"RAPM": rapm.F, "6RSS": six.F},
-        "F_ratio": six.F / rapm.F,
-        "paper": {
-            "time_s": {"RAPM": 22.709, "6RSS": 2.526},
-            "F": {"RAPM": 0.1985, "6RSS": 0.2727},
-            "F_ratio": 1.37,
-        },
-        "differences_from_denoc": diffs,
-    }
-    write_json(out / "comparison.json", table)  # holds the timings of Table 1
-    write_npz(
-        out / "comparison.npz",
-        {f"tau_{m}_{k.lower()}": sols[(m, k)].tau for m in methods for k in ("RAPM", "6RSS")}
-        | {
-            "t": traj.t,
-            "hkp_denoc": rapm.hkp_force,
-            "hkp_pinocchio": sols[("pinocchio", "RAPM")].hkp_force,
-            "hkp_lagrange": sols[("lagrange", "RAPM")].hkp_force,
-        },
-    )
-    _plots(
-        out,
-        mech,
-        traj,
-        x6,
-        {"RAPM (DeNOC, minimum norm)": rapm, "6RSS counterpart (DeNOC)": six},
-        rapm,
-        {f"{m} - DeNOC, RAPM": sols[(m, "RAPM")] for m in methods[1:]},
-    )
-    plots.plot_differences(
-        out / "6rss" / "method_differences.png",
-        traj.t,
-        six.tau,
-        {f"{m} - DeNOC, 6RSS": sols[(m, "6RSS")].tau for m in methods[1:]},
-        mech.chain_names,
-    )
-    lines += ["", f"results in {out}/"]
-    _say(args, *lines)
-
-
-def cmd_compare(args) -> int:
-    """``rapm compare``: Table 1 (or ``--distributions``) into an output run."""
-    from .mechanism import load_mechanism
-    from .outputs import OutputRun
-
-    mech = load_mechanism(args.mechanism)
-    _checked_distribution(args, mech)
-    traj = _load_trajectory(args, mech)
-    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="compare") as run:
-        if args.distributions:
-            _compare_distributions(args, mech, traj, run)
-        else:
-            _compare_table1(args, mech, traj, run)
-        run.finish(
-            {
-                "command": "compare",
-                "distributions": args.distributions,
-                "trajectory": str(args.trajectory or "reference"),
-                "distribution_options": _plain(_distribution_options(args)),
-            }
-        )
-    return 0
-
-
-def _compare_table1(args, mech, traj, run) -> None:
-    from . import plots
-    from .outputs import write_json
-
-    methods = ("denoc", "lagrange")
-    sols = _run_all(args, mech, traj, methods)
-    run.clear()
-    out = run.path
-    rapm, six = sols[("denoc", "RAPM")], sols[("denoc", "6RSS")]
-    plots.plot_torques(
-        out / "table1_torques.png",
-        traj.t,
-        {"RAPM (DeNOC)": rapm.tau, "6RSS (DeNOC)": six.tau},
-        mech.chain_names,
-    )
-    plots.plot_differences(
-        out / "table1_denoc_lagrange.png",
-        traj.t,
-        rapm.tau,
-        {"Lagrange - DeNOC, RAPM": sols[("lagrange", "RAPM")].tau},
-        mech.chain_names,
-    )
-    write_json(
-        out / "table1.json",
-        {
-            "noc_factors": NOC_FACTORS,
-            "time_s": {f"{m}/{k}": sols[(m, k)].elapsed for m in methods for k in ("RAPM", "6RSS")},
-            "F": {"RAPM": rapm.F, "6RSS": six.F},
-            "F_ratio": six.F / rapm.F,
-            "max_abs_denoc_minus_lagrange": {
-                k: float(np.max(np.abs(sols[("denoc", k)].tau - sols[("lagrange", k)].tau)))
-                for k in ("RAPM", "6RSS")
-            },
-        },
-    )
-    _say(args, *_table1(sols, methods), f"results in {out}/")
-
-
-def _compare_distributions(args, mech, traj, run) -> None:
-    from . import plots
-    from .distribution import STRATEGIES
-    from .outputs import write_json
-    from .solve import inverse_dynamics
-
-    opts = _distribution_options(args)
-    limit = opts.get("torque_limit", mech.torque_limits)
-    rows, sols = {}, {}
-    for strategy in STRATEGIES:
-        if strategy in ("bounded", "min-hkp-load") and limit is None:
-            rows[strategy] = {
-                "skipped": "needs torque limits (--torque-limit or torque_limit in the file)"
-            }
-            continue
-        o = {k: v for k, v in opts.items() if k != "torque_limit"} | (
-            {"torque_limit": limit} if limit is not None else {}
-        )
-        o = {k: v for k, v in o.items() if (k != "weights" or strategy == "weighted")}
-        sol = inverse_dynamics(
-            mech,
-            traj,
-            distribution=strategy,
-            distribution_options=o,
-            progress=Progress(strategy, args.quiet),
-        )
-        sols[strategy] = sol
-        flags = sol.extras.get("infeasible")
-        rows[strategy] = {
-            "F": sol.F,
-            "peak_abs_torque": float(np.abs(sol.tau).max()),
-            "hkp_min": float(sol.hkp_force.min()),
-            "hkp_max": float(sol.hkp_force.max()),
-            "hkp_rms": float(np.sqrt(np.mean(sol.hkp_force**2))),
-            "infeasible_samples": int(flags.sum()) if flags is not None else 0,
-        }
-    run.clear()
-    out = run.path
-    write_json(
-        out / "distributions.json",
-        {
-            "options": {
-                k: (list(v) if isinstance(v, (list, np.ndarray)) else v) for k, v in opts.items()
-            },
-            "strategies": rows,
-        },
-    )
-    plots.plot_distributions(out / "distributions.png", traj.t, sols)
-    w = 12
-    lines = [
-        f"{'strategy':<17}{'F (N*m)':>{w}}{'peak |tau|':>{w}}{'HKP min':>{w}}{'HKP max':>{w}}"
-        f"{'HKP rms':>{w}}{'flagged':>9}"
-    ]
-    for strategy, r in rows.items():
-        if "skipped" in r:
-            lines.append(f"{strategy:<17}  skipped: {r['skipped']}")
-            continue
-        lines.append(
-            f"{strategy:<17}{r['F']:>{w}.5f}{r['peak_abs_torque']:>{w}.4f}{r['hkp_min']:>{w}.3f}"
-            f"{r['hkp_max']:>{w}.3f}{r['hkp_rms']:>{w}.3f}{r['infeasible_samples']:>9}"
-        )
-    _say(args, *lines, f"results in {out}/")
-
-
 def _model_error(text: str) -> float:
     """``mass=+10%`` -> 0.10 (relative change of the controller's mandible mass)."""
     key, _, value = text.partition("=")
@@ -624,265 +536,7 @@ def _model_error(text: str) -> float:
     return rel
 
 
-def cmd_simulate(args) -> int:
-    """``rapm simulate``: closed-loop control of the chew into an output run."""
-    from .outputs import OutputRun
-
-    mech = _load_mechanism(args)
-    _checked_distribution(args, mech)
-    traj = _load_trajectory(args, mech)
-    if traj.n_samples < 2:
-        raise RapmError(
-            f"{traj.source}: simulate needs at least 2 samples (the control period), "
-            f"got {traj.n_samples}"
-        )
-    if args.duration is not None:
-        n = int(np.searchsorted(traj.t, traj.t[0] + args.duration, side="right"))
-        traj = traj.slice(0, max(n, 2))
-    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="simulate") as run:
-        _simulate(args, mech, traj, run)
-        run.finish(
-            {
-                "command": "simulate",
-                "samples": int(traj.n_samples),
-                "model_error_mass": args.model_error,
-                "encoder_bits": args.encoder_bits,
-                "noise_rad": args.noise,
-                "seed": args.seed,
-                "controller": args.controller,
-                "distribution": args.distribution,
-            }
-        )
-    return 0
-
-
-def _simulate(args, mech, traj, run) -> None:
-    from . import plots
-    from . import simulation as S
-    from .io import atomic_write_text, csv_text
-    from .outputs import write_json
-    from .viz import RapmViewer
-
-    dt = float(np.median(np.diff(traj.t)))
-    if not np.allclose(np.diff(traj.t), dt, rtol=1e-6, atol=1e-12):
-        raise RapmError(
-            f"{traj.source}: simulate needs a uniformly sampled trajectory (the control period)"
-        )
-    model = S.with_model_error(mech, args.model_error) if args.model_error else mech
-    encoders = S.Encoders(bits=args.encoder_bits, sigma=args.noise, seed=args.seed)
-    plant = S.Plant(mech)
-    controllers = {
-        "computed-torque": lambda: S.ComputedTorque(
-            model,
-            distribution=args.distribution,
-            distribution_options=_distribution_options(args),
-            hold=dt,
-        ),
-        "pd": lambda: S.PDOnly(),
-    }
-    chosen = list(controllers) if args.controller == "both" else [args.controller]
-    results = {}
-    for name in chosen:
-        results[name] = S.simulate(
-            plant,
-            controllers[name](),
-            traj,
-            dt=dt,
-            encoders=encoders,
-            progress=Progress(f"simulate {name}", args.quiet),
-        )
-    run.clear()
-    out = run.path
-    summary = {
-        "mechanism": {"file": mech.source, "sha256": mech.sha256},
-        "samples": int(traj.n_samples),
-        "control_period_s": dt,
-        "model_error_mass": args.model_error,
-        "encoders": {"bits": args.encoder_bits, "noise_rad": args.noise, "seed": args.seed},
-        "velocity_filter_hz": 40.0,
-        "max_constraint_residual_m": max(r.max_constraint_residual for r in results.values()),
-        "tracking": {k: r.tracking() for k, r in results.items()},
-    }
-    if len(results) == 2:
-        ct, pd = (results[k].tracking()["incisor_rms_m"] for k in ("computed-torque", "pd"))
-        summary["pd_over_computed_torque_incisor_rms"] = pd / ct
-    write_json(out / "simulation.json", summary)
-    names = list(mech.chain_names)
-    for k, r in results.items():
-        cols = ["t", "X", "Y", "alpha", "beta", "X_ref", "Y_ref", "alpha_ref", "beta_ref"] + [
-            f"tau_{c}" for c in names
-        ]
-        data = [r.t, r.x, r.x_ref, r.tau]
-        if r.hkp_force is not None:
-            cols += ["hkp_left", "hkp_right"]
-            data.append(r.hkp_force)
-        atomic_write_text(out / f"simulation_{k}.csv", csv_text(cols, data))
-    plots.plot_tracking(out / "tracking.png", results)
-    first = results[chosen[0]]
-    plots.plot_torques(
-        out / "torques.png",
-        first.t,
-        {f"{k}: applied torques": r.tau for k, r in results.items()},
-        names,
-    )
-    if first.hkp_force is not None:
-        plots.plot_hkp(out / "hkp_forces.png", first.t, first.hkp_force)
-    step = max(1, int(round(1.0 / (25.0 * dt))))
-    with RapmViewer(mech) as viewer:
-        viewer.add_reference()
-        viewer.show(first.x[0])
-        viewer.animate(first.x[::step], fps=25.0, repetitions=1000, q_reference=first.x_ref[::step])
-        atomic_write_text(out / "simulation.html", viewer.static_html())
-    lines = [
-        f"{'controller':<18}{'incisor rms (mm)':>18}{'incisor max (mm)':>18}{'max |q err|':>14}"
-    ]
-    for k, r in results.items():
-        tr = r.tracking()
-        lines.append(
-            f"{k:<18}{tr['incisor_rms_m'] * 1e3:>18.5f}{tr['incisor_max_m'] * 1e3:>18.5f}"
-            f"{max(tr['q_max']):>14.3e}"
-        )
-    if "pd_over_computed_torque_incisor_rms" in summary:
-        lines.append(
-            "PD-only / computed torque (incisor RMS): "
-            f"{summary['pd_over_computed_torque_incisor_rms']:.1f}"
-        )
-    lines.append(
-        f"largest constraint residual in the plant: {summary['max_constraint_residual_m']:.1e} m"
-    )
-    _say(
-        args, *lines, f"results in {out}/ (simulation.html: simulated motion beside the reference)"
-    )
-
-
-def cmd_check(args) -> int:
-    """``rapm check``: validate a mechanism file, print its workspace summary."""
-    from . import kinematics as K
-    from .trajectory import reference_trajectory
-
-    mech = _load_mechanism(args)
-    traj = reference_trajectory()
-    m = K.ee_motion(mech, traj.q, traj.qd, traj.qdd)
-    ck = K.chain_kinematics(mech, m)
-    inc = K.point_position(m, mech.end_effector.incisor)
-    lines = [
-        f"{mech.source}: valid ({mech.n_chains} chains, sha256 {mech.sha256[:16]})",
-        f"workspace over the reference chew ({traj.n_samples} samples):",
-        f"  parasitic Z [{m.x6[:, 2].min() * 1e3:.3f}, {m.x6[:, 2].max() * 1e3:.3f}] mm, "
-        f"gamma [{np.degrees(m.x6[:, 5].min()):.3f}, {np.degrees(m.x6[:, 5].max()):.3f}] deg",
-        "  incisor range "
-        + ", ".join(f"{a} {np.ptp(inc[:, k]) * 1e3:.2f} mm" for k, a in enumerate("xyz")),
-        f"  cond(J_EE) max {np.linalg.cond(ck.J_EE).max():.2f}, "
-        f"cond(J_theta1) max {np.linalg.cond(ck.J_theta1).max():.2f}"
-        f" (limit {K.COND_LIMIT:.0e})",
-        f"  {'chain':<14}{'crank min':>11}{'crank max':>11}{'|rate| max':>12}  (deg, deg/s)",
-    ]
-    for k, name in enumerate(mech.chain_names):
-        th = np.degrees(ck.theta[:, k])
-        lines.append(
-            f"  {name:<14}{th.min():>11.3f}{th.max():>11.3f}"
-            f"{np.degrees(np.abs(ck.theta_d[:, k]).max()):>12.2f}"
-        )
-    _say(args, *lines)
-    return 0
-
-
-def cmd_urdf(args) -> int:
-    """``rapm urdf``: write the URDF tree (an existing file needs ``--force``)."""
-    from .outputs import check_output_file
-    from .urdf import write_urdf
-
-    out = check_output_file(args.out, args.force)
-    mech = _load_mechanism(args)
-    _say(args, str(write_urdf(mech, out)))
-    return 0
-
-
-def _frame_step(traj, fps: float) -> int:
-    """Every how many samples a frame is drawn at ``fps`` (1 for a single pose)."""
-    if traj.n_samples < 2:
-        return 1
-    return max(1, int(round(1.0 / (fps * float(np.median(np.diff(traj.t)))))))
-
-
-def cmd_view(args) -> int:
-    """``rapm view``: a live meshcat viewer; the server lives as long as the command."""
-    from .viz import RapmViewer, start_detached_server
-
-    mech = _load_mechanism(args)
-    traj = _load_trajectory(args, mech)
-    _check_workspace(mech, traj)
-    step = _frame_step(traj, args.fps)
-    if args.no_wait:
-        # the server must outlive this command: our own, in its own session, stopped by its pid
-        proc, zmq_url, _ = start_detached_server()
-        try:
-            viewer = RapmViewer(mech, zmq_url=zmq_url)
-            viewer.show(traj.q[0])
-            viewer.animate(traj.q[::step], fps=args.fps, repetitions=1000)
-        except BaseException:
-            proc.terminate()
-            raise
-        print(f"meshcat viewer: {viewer.url}", flush=True)
-        _say(
-            args,
-            f"the meshcat server (pid {proc.pid}) keeps running; stop it with: kill {proc.pid}",
-        )
-        return 0
-    viewer = RapmViewer(mech)
-    try:
-        viewer.show(traj.q[0])
-        viewer.animate(traj.q[::step], fps=args.fps, repetitions=1000)
-        print(f"meshcat viewer: {viewer.url}", flush=True)
-        print("press Ctrl-C to stop", flush=True)
-        while True:
-            time.sleep(1.0)
-    except KeyboardInterrupt:
-        return 0
-    finally:
-        viewer.close()  # also on SIGTERM (raised as Terminated): no orphaned server
-
-
-def cmd_animate(args) -> int:
-    """``rapm animate``: a self-contained HTML animation."""
-    from .io import atomic_write_text
-    from .outputs import check_output_file
-    from .viz import RapmViewer
-
-    out = check_output_file(args.html, args.force)
-    mech = _load_mechanism(args)
-    traj = _load_trajectory(args, mech)
-    _check_workspace(mech, traj)
-    step = _frame_step(traj, args.fps)
-    with RapmViewer(mech) as viewer:
-        viewer.show(traj.q[0])
-        viewer.animate(traj.q[::step], fps=args.fps, repetitions=1000)
-        html = viewer.static_html()
-    atomic_write_text(out, html)
-    _say(
-        args,
-        f"{out}: {len(traj.q[::step])} frames at {args.fps:g} fps "
-        f"({len(html) / 1e6:.1f} MB, self-contained)",
-    )
-    return 0
-
-
-def cmd_bench(args) -> int:
-    """``rapm bench``: the benchmark (an existing report needs ``--force``)."""
-    from .benchmark import main as bench_main
-    from .outputs import check_output_file
-
-    out = check_output_file(args.json or "benchmark.json", args.force)
-    return bench_main(
-        (["--smoke"] if args.smoke else [])
-        + ["--json", str(out)]
-        + (["--quiet"] if args.quiet else [])
-    )
-
-
 def _distribution_arguments(p) -> None:
-    from .distribution import STRATEGIES
-
     p.add_argument(
         "--distribution",
         choices=STRATEGIES,
@@ -974,7 +628,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--incisor", help="incisor path CSV: t,x,y,z[,Fx,Fy,Fz] (turned into q_EE by min-norm IK)"
     )
-    s.add_argument("--method", choices=("denoc", "lagrange", "pinocchio"), default="denoc")
+    s.add_argument(
+        "--method",
+        choices=tuple(solve.METHODS),
+        default="denoc",
+        help="; ".join(f"{name}: {text}" for name, text in solve.METHODS.items()),
+    )
     s.add_argument(
         "--counterpart",
         action="store_true",
@@ -1003,13 +662,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--check-methods",
         action="store_true",
-        help="also solve with the other two methods; their largest differences go into "
+        help="also solve with every other method; their largest differences go into "
         "summary.json",
     )
     s.add_argument(
         "--sanity-factor",
         type=_sanity,
-        default=SANITY_FACTOR_DEFAULT,
+        default=SANITY_FACTOR,
         help="fail where a torque or HKP force exceeds this many static scales (rapm_pin.sanity; "
         "default %(default)g, inf: no bound)",
     )
@@ -1169,9 +828,6 @@ def _raise_terminated(signum, frame) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``rapm`` command line; returns the exit status (2: bad input, 130/143: signal)."""
-    import signal
-    import threading
-
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = None

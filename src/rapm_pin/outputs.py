@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, plots, reports
 from .errors import OutputDirError, RapmError
 from .io import atomic_write, atomic_write_text, csv_text, write_csv
 from .mechanism import Mechanism
@@ -410,3 +410,135 @@ def write_solution(
     )
     written += [out / "summary.json", out / "timing.json"]
     return written
+
+
+# ---------------------------------------------------------------------------------------
+# the file layouts of demo, compare and simulate (their reports come from rapm_pin.reports)
+# ---------------------------------------------------------------------------------------
+def comparison_arrays(
+    traj: Trajectory, sols: reports.Solutions, methods: tuple[str, ...]
+) -> dict[str, np.ndarray]:
+    """The arrays of the demo's ``comparison.npz``: every torque series, the RAPM's HKP forces.
+
+    ``tau_<method>_<rapm|6rss>`` ``(N, 6)`` N*m, ``t`` ``(N,)`` s, ``hkp_<method>`` ``(N, 2)`` N.
+    """
+    return (
+        {f"tau_{m}_{k.lower()}": sols[(m, k)].tau for m in methods for k in reports.KINDS}
+        | {"t": traj.t}
+        | {f"hkp_{m}": sols[(m, "RAPM")].hkp_force for m in methods}
+    )
+
+
+def write_demo(
+    out: Path,
+    mech: Mechanism,
+    traj: Trajectory,
+    x6: np.ndarray,
+    sols: reports.Solutions,
+    methods: tuple[str, ...],
+) -> None:
+    """The demo's files: the RAPM's solution in ``out``, the 6RSS's in ``out/6rss``.
+
+    Each with its tables, ``summary.json`` and plots; ``comparison.json``
+    (``reports.demo_summary``, it holds the timings) and ``comparison.npz``.
+    """
+    out = Path(out)
+    ref = reports.REFERENCE_METHOD
+    rapm, six = sols[(ref, "RAPM")], sols[(ref, "6RSS")]
+    settings = dict(command="demo", trajectory="reference")
+    write_solution(out, rapm, mech, traj, x6, settings)
+    write_solution(out / "6rss", six, mech, traj, x6, settings)
+    write_json(out / "comparison.json", reports.demo_summary(sols, methods))
+    write_npz(out / "comparison.npz", comparison_arrays(traj, sols, methods))
+    others = [m for m in methods if m != ref]
+    plots.plot_solution(
+        out,
+        mech.chain_names,
+        traj.t,
+        x6,
+        traj.bite_force,
+        {"RAPM (DeNOC, minimum norm)": rapm, "6RSS counterpart (DeNOC)": six},
+        rapm,
+        {f"{m} - DeNOC, RAPM": sols[(m, "RAPM")] for m in others},
+    )
+    plots.plot_differences(
+        out / "6rss" / "method_differences.png",
+        traj.t,
+        six.tau,
+        {f"{m} - DeNOC, 6RSS": sols[(m, "6RSS")].tau for m in others},
+        mech.chain_names,
+    )
+
+
+def write_table1(out: Path, mech: Mechanism, traj: Trajectory, sols: reports.Solutions) -> None:
+    """``rapm compare``: ``table1.json`` (``reports.compare_summary``) and its two plots."""
+    out = Path(out)
+    rapm, six = sols[("denoc", "RAPM")], sols[("denoc", "6RSS")]
+    plots.plot_torques(
+        out / "table1_torques.png",
+        traj.t,
+        {"RAPM (DeNOC)": rapm.tau, "6RSS (DeNOC)": six.tau},
+        mech.chain_names,
+    )
+    plots.plot_differences(
+        out / "table1_denoc_lagrange.png",
+        traj.t,
+        rapm.tau,
+        {"Lagrange - DeNOC, RAPM": sols[("lagrange", "RAPM")].tau},
+        mech.chain_names,
+    )
+    write_json(out / "table1.json", reports.compare_summary(sols))
+
+
+def write_distributions(out: Path, traj: Trajectory, summary: dict, sols: dict) -> None:
+    """``rapm compare --distributions``: ``distributions.json`` and ``distributions.png``."""
+    out = Path(out)
+    write_json(out / "distributions.json", summary)
+    plots.plot_distributions(out / "distributions.png", traj.t, sols)
+
+
+def simulation_table_columns(result, names) -> tuple[list[str], list[np.ndarray]]:
+    """``simulation_<controller>.csv``: ``t``, ``q_EE`` and its reference, torques, HKP forces.
+
+    Units: s; m, rad; N*m; N (``result`` is a ``simulation.SimulationResult``).
+    """
+    header = ["t", "X", "Y", "alpha", "beta", "X_ref", "Y_ref", "alpha_ref", "beta_ref"] + [
+        f"tau_{c}" for c in names
+    ]
+    columns = [result.t, result.x, result.x_ref, result.tau]
+    if result.hkp_force is not None:
+        header += ["hkp_left", "hkp_right"]
+        columns.append(result.hkp_force)
+    return header, columns
+
+
+def write_simulation(
+    out: Path, mech: Mechanism, results: dict, summary: dict, dt: float, fps: float = 25.0
+) -> None:
+    """``rapm simulate``: ``simulation.json``, one CSV per controller, plots, the animation.
+
+    ``simulation.html`` shows the first controller's motion beside the reference at ``fps``.
+    """
+    out = Path(out)
+    write_json(out / "simulation.json", summary)
+    names = list(mech.chain_names)
+    for k, r in results.items():
+        write_csv(out / f"simulation_{k}.csv", *simulation_table_columns(r, names))
+    plots.plot_tracking(out / "tracking.png", results)
+    first = next(iter(results.values()))
+    plots.plot_torques(
+        out / "torques.png",
+        first.t,
+        {f"{k}: applied torques": r.tau for k, r in results.items()},
+        names,
+    )
+    if first.hkp_force is not None:
+        plots.plot_hkp(out / "hkp_forces.png", first.t, first.hkp_force)
+    from .viz import RapmViewer  # meshcat and Pinocchio: only when an animation is written
+
+    step = max(1, int(round(1.0 / (fps * dt))))
+    with RapmViewer(mech) as viewer:
+        viewer.add_reference()
+        viewer.show(first.x[0])
+        viewer.animate(first.x[::step], fps=fps, repetitions=1000, q_reference=first.x_ref[::step])
+        atomic_write_text(out / "simulation.html", viewer.static_html())

@@ -42,8 +42,14 @@ def plot_torques(path: Path, t: np.ndarray, series: dict[str, np.ndarray], names
     return _save(fig, path)
 
 
-def plot_differences(path: Path, t: np.ndarray, reference: np.ndarray, others: dict[str, np.ndarray], names,
-                     title: str = "torque differences") -> Path:
+def plot_differences(
+    path: Path,
+    t: np.ndarray,
+    reference: np.ndarray,
+    others: dict[str, np.ndarray],
+    names,
+    title: str = "torque differences",
+) -> Path:
     """``other - reference`` per chain, one panel per other method (the paper's Fig. 4)."""
     fig, axes = _figure(len(others))
     for ax, (label, tau) in zip(axes, others.items()):
@@ -59,6 +65,7 @@ def plot_differences(path: Path, t: np.ndarray, reference: np.ndarray, others: d
 
 
 def plot_hkp(path: Path, t: np.ndarray, hkp: np.ndarray) -> Path:
+    """HKP normal forces ``(N, 2)`` (N, left/right, positive along ``+n``) over time."""
     fig, axes = _figure(1)
     axes[0].plot(t, hkp[:, 0], label="left condyle")
     axes[0].plot(t, hkp[:, 1], label="right condyle")
@@ -87,6 +94,7 @@ def plot_pose(path: Path, t: np.ndarray, x6: np.ndarray) -> Path:
 
 
 def plot_bite_force(path: Path, t: np.ndarray, f: np.ndarray) -> Path:
+    """Bite force ``(N, 3)`` on the mandible (N) and its magnitude over time."""
     fig, axes = _figure(1)
     for k, name in enumerate(("Fx", "Fy", "Fz")):
         axes[0].plot(t, f[:, k], label=name)
@@ -96,6 +104,39 @@ def plot_bite_force(path: Path, t: np.ndarray, f: np.ndarray) -> Path:
     axes[0].legend(fontsize=8)
     axes[0].grid(alpha=0.3)
     return _save(fig, path)
+
+
+def plot_solution(
+    out: Path,
+    names,
+    t: np.ndarray,
+    x6: np.ndarray,
+    bite_force: np.ndarray,
+    torque_series: dict,
+    reference=None,
+    others: dict | None = None,
+) -> None:
+    """The plots of a solve into directory ``out``.
+
+    ``torques.png`` (one panel per entry of ``torque_series``, label -> ``Solution``),
+    ``method_differences.png`` (``others``, label -> ``Solution``, minus ``reference``),
+    ``hkp_forces.png`` (the first solution with HKP forces), ``pose.png`` (``x6``, ``(N, 6)``)
+    and ``bite_force.png`` (``(N, 3)``, N).
+    """
+    plot_torques(out / "torques.png", t, {k: s.tau for k, s in torque_series.items()}, names)
+    if others:
+        plot_differences(
+            out / "method_differences.png",
+            t,
+            reference.tau,
+            {k: s.tau for k, s in others.items()},
+            names,
+        )
+    sol_hkp = next((s for s in torque_series.values() if s.hkp_force is not None), None)
+    if sol_hkp is not None:
+        plot_hkp(out / "hkp_forces.png", t, sol_hkp.hkp_force)
+    plot_pose(out / "pose.png", t, x6)
+    plot_bite_force(out / "bite_force.png", t, bite_force)
 
 
 def plot_distributions(path: Path, t: np.ndarray, sols: dict) -> Path:
@@ -135,8 +176,10 @@ def plot_tracking(path: Path, results: dict) -> Path:
     for name, r in results.items():
         e = r.x - r.x_ref
         axes[0].plot(r.t, np.linalg.norm(e[:, :2], axis=1) * 1e3, lw=1.0, label=name)
-        axes[1].plot(r.t, np.linalg.norm(e[:, 2:4] if e.shape[1] == 4 else e[:, 3:], axis=1) * 1e3, lw=1.0, label=name)
-        axes[2].plot(r.t, np.linalg.norm(r.incisor - r.incisor_ref, axis=1) * 1e3, lw=1.0, label=name)
+        angles = e[:, 2:4] if e.shape[1] == 4 else e[:, 3:]
+        axes[1].plot(r.t, np.linalg.norm(angles, axis=1) * 1e3, lw=1.0, label=name)
+        incisor = np.linalg.norm(r.incisor - r.incisor_ref, axis=1) * 1e3
+        axes[2].plot(r.t, incisor, lw=1.0, label=name)
     axes[0].set_ylabel("|X, Y error| (mm)")
     axes[1].set_ylabel("angle error (mrad)")
     axes[2].set_ylabel("incisor error (mm)")

@@ -15,7 +15,13 @@ from .sanity import SANITY_FACTOR, static_scales
 from .trajectory import Trajectory
 from .validation import check_choice, check_distribution, check_positive_int, check_sanity_factor
 
-METHODS = ("denoc", "lagrange", "pinocchio")
+#: The inverse-dynamics methods, name -> one-line description: the one list that the CLI's
+#: ``--method`` choices, ``rapm demo`` and ``--check-methods`` read (iterating gives the names).
+METHODS: dict[str, str] = {
+    "denoc": "the paper's joint-space DeNOC (Eqs. 21-38)",
+    "lagrange": "Lagrange's equations in the task coordinates (an independent derivation)",
+    "pinocchio": "the URDF tree in Pinocchio with loop-closure and HKP-plane constraints",
+}
 #: Samples per chunk: bounds the memory of long trajectories (a few hundred MB at most).
 DEFAULT_CHUNK = 2000
 

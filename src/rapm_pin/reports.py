@@ -1,0 +1,387 @@
+"""Reports: Table 1, method differences, workspace, distribution and simulation summaries.
+
+Each function returns JSON-ready data or lines of text; ``rapm_pin.outputs`` writes the files
+and the CLI prints the lines. The paper's published figures come from ``rapm_pin.paper``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from pathlib import Path
+
+import numpy as np
+
+from . import kinematics, paper, solve
+from .distribution import STRATEGIES
+from .mechanism import Mechanism
+from .solve import Solution
+from .trajectory import Trajectory
+
+#: The two mechanisms of Table 1: the RAPM and its 6RSS counterpart on the same 6-D motion.
+KINDS = ("RAPM", "6RSS")
+#: The paper's method: every difference between methods is taken from it.
+REFERENCE_METHOD = "denoc"
+#: Table 1 (``rapm compare``): the DeNOC beside the independent Lagrangian model.
+TABLE1_METHODS = ("denoc", "lagrange")
+#: ``rapm demo``: every registered method, in the order its report and ``comparison.npz`` list
+#: them (the reference, the Pinocchio layer, Lagrange); ``tests/test_registry.py`` keeps it equal
+#: to ``solve.METHODS`` as a set.
+DEMO_METHODS = ("denoc", "pinocchio", "lagrange")
+
+#: ``progress_for(label)``: a ``progress(done, total)`` callback for one solve, or None.
+ProgressFor = Callable[[str], Callable[[int, int], None] | None]
+
+Solutions = Mapping[tuple[str, str], Solution]
+
+
+def _no_progress(label: str) -> None:
+    return None
+
+
+# ---------------------------------------------------------------------------------------
+# solving every method for both mechanisms
+# ---------------------------------------------------------------------------------------
+def solve_both(
+    mech: Mechanism,
+    traj: Trajectory,
+    methods: tuple[str, ...],
+    progress_for: ProgressFor | None = None,
+) -> dict[tuple[str, str], Solution]:
+    """Every method of ``methods`` for the RAPM and its 6RSS counterpart.
+
+    Args:
+        mech: the mechanism.
+        traj: the task trajectory (the 6RSS follows its 6-D motion, Eq. 5).
+        methods: names of ``solve.METHODS``.
+        progress_for: ``progress_for("denoc RAPM")`` gives the progress callback of one solve.
+
+    Returns:
+        ``(method, kind) -> Solution`` for ``kind`` in ``KINDS``, RAPM first.
+    """
+    progress_for = progress_for or _no_progress
+    return {
+        (m, kind): solve.inverse_dynamics(
+            mech, traj, m, counterpart=(kind == "6RSS"), progress=progress_for(f"{m} {kind}")
+        )
+        for kind in KINDS
+        for m in methods
+    }
+
+
+# ---------------------------------------------------------------------------------------
+# method differences
+# ---------------------------------------------------------------------------------------
+def differences(sol: Solution, other: Solution) -> dict[str, float]:
+    """Largest differences of ``other`` from ``sol``: absolute and relative to ``sol``'s peak.
+
+    Returns:
+        ``tau_abs`` (N*m), ``tau_rel``; with HKP forces on both, ``hkp_abs`` (N) and ``hkp_rel``.
+    """
+    d = float(np.max(np.abs(other.tau - sol.tau)))
+    out = {"tau_abs": d, "tau_rel": d / max(float(np.max(np.abs(sol.tau))), 1e-300)}
+    if sol.hkp_force is not None and other.hkp_force is not None:
+        dh = float(np.max(np.abs(other.hkp_force - sol.hkp_force)))
+        out |= {"hkp_abs": dh, "hkp_rel": dh / max(float(np.max(np.abs(sol.hkp_force))), 1e-300)}
+    return out
+
+
+def solve_lines(label: str, sol: Solution, n_samples: int, checks: Mapping[str, dict]) -> list:
+    """What ``rapm solve`` prints: F, and the relative torque difference of each checked method."""
+    lines = [f"{label}: {n_samples} samples in {sol.elapsed:.3f} s, F = {sol.F:.6g} N*m"]
+    lines += [
+        f"max |tau_{m} - tau_{sol.method}| / max |tau| = {d['tau_rel']:.3e}"
+        for m, d in checks.items()
+    ]
+    return lines
+
+
+def differences_from_reference(sols: Solutions, methods: tuple[str, ...]) -> dict[str, dict]:
+    """``"<kind>/<method>" ->`` torque (and HKP) differences from ``REFERENCE_METHOD``."""
+    out = {}
+    for kind in KINDS:
+        ref = sols[(REFERENCE_METHOD, kind)]
+        for m in methods:
+            if m == REFERENCE_METHOD:
+                continue
+            d = differences(ref, sols[(m, kind)])
+            out[f"{kind}/{m}"] = {k: d[k] for k in ("tau_abs", "tau_rel", "hkp_abs") if k in d}
+    return out
+
+
+def differences_lines(diffs: Mapping[str, dict]) -> list[str]:
+    """The demo's lines for ``differences_from_reference``."""
+    lines = ["Largest differences from DeNOC (max |difference| / max |DeNOC|):"]
+    for key, d in diffs.items():
+        kind, m = key.split("/")
+        text = f"  {kind} {m:<10} tau {d['tau_abs']:.3e} N*m ({d['tau_rel']:.2e})"
+        if "hkp_abs" in d:
+            text += f", HKP {d['hkp_abs']:.3e} N"
+        lines.append(text)
+    return lines
+
+
+# ---------------------------------------------------------------------------------------
+# Table 1
+# ---------------------------------------------------------------------------------------
+def paper_line() -> str:
+    """The paper's Table 1 in one line."""
+    return (
+        f"(paper: {paper.TIME_S['RAPM']:g} s / {paper.TIME_S['6RSS']:g} s, "
+        f"F {paper.F['RAPM']:g} / {paper.F['6RSS']:g} N*m, ratio {paper.F_RATIO:g})"
+    )
+
+
+def table1_lines(sols: Solutions, methods: tuple[str, ...]) -> list[str]:
+    """Table 1 as text: NOC matrices, time per method, ``F`` (Eq. 39), the ratio, the paper's."""
+    F_r, F_6 = sols[("denoc", "RAPM")].F, sols[("denoc", "6RSS")].F
+    w = 14
+    noc = paper.NOC_MATRICES
+    lines = [
+        f"{'':<34}{'RAPM':>{w}}{'6RSS':>{w}}",
+        f"{'matrices in the NOC':<34}{noc['RAPM']:>{w}}{noc['6RSS']:>{w}}",
+    ]
+    for m in methods:
+        a, b = sols[(m, "RAPM")].elapsed, sols[(m, "6RSS")].elapsed
+        lines.append(f"{'time, ' + m + ' (s)':<34}{a:>{w}.4f}{b:>{w}.4f}")
+    lines.append(f"{'F (N*m), Eq. (39)':<34}{F_r:>{w}.6f}{F_6:>{w}.6f}")
+    lines.append(f"{'F_6RSS / F_RAPM':<34}{F_6 / F_r:>{w}.4f}")
+    lines.append(paper_line())
+    return lines
+
+
+def table1(sols: Solutions, methods: tuple[str, ...]) -> dict:
+    """Table 1 as data: ``noc_factors``, ``time_s`` per ``method/kind``, ``F``, ``F_ratio``."""
+    rapm, six = sols[("denoc", "RAPM")], sols[("denoc", "6RSS")]
+    return {
+        "noc_factors": dict(paper.NOC_MATRICES),
+        "time_s": {f"{m}/{k}": sols[(m, k)].elapsed for m in methods for k in KINDS},
+        "F": {"RAPM": rapm.F, "6RSS": six.F},
+        "F_ratio": six.F / rapm.F,
+    }
+
+
+def compare_summary(sols: Solutions) -> dict:
+    """``table1.json`` of ``rapm compare``: Table 1 and the largest DeNOC - Lagrange torques."""
+    return table1(sols, TABLE1_METHODS) | {
+        "max_abs_denoc_minus_lagrange": {
+            k: float(np.max(np.abs(sols[("denoc", k)].tau - sols[("lagrange", k)].tau)))
+            for k in KINDS
+        },
+    }
+
+
+def demo_summary(sols: Solutions, methods: tuple[str, ...]) -> dict:
+    """``comparison.json`` of ``rapm demo``: Table 1, the paper's figures, method differences."""
+    return table1(sols, methods) | {
+        "paper": {"time_s": dict(paper.TIME_S), "F": dict(paper.F), "F_ratio": paper.F_RATIO},
+        "differences_from_denoc": differences_from_reference(sols, methods),
+    }
+
+
+def demo_lines(
+    mech: Mechanism, traj: Trajectory, sols: Solutions, methods: tuple[str, ...]
+) -> list[str]:
+    """What ``rapm demo`` prints: Table 1, differences, peak torques, HKP force ranges."""
+    rapm, six = sols[("denoc", "RAPM")], sols[("denoc", "6RSS")]
+    lines = [
+        "",
+        f"Reference chew: {traj.n_samples} samples over {traj.t[-1]:.1f} s, "
+        f"mechanism {Path(mech.source).name}",
+        "",
+        *table1_lines(sols, methods),
+        "",
+        *differences_lines(differences_from_reference(sols, methods)),
+        "",
+        f"{'peak |torque| (N*m)':<20}{'RAPM':>10}{'6RSS':>10}",
+    ]
+    for k, name in enumerate(mech.chain_names):
+        lines.append(
+            f"{name:<20}{np.abs(rapm.tau[:, k]).max():>10.4f}{np.abs(six.tau[:, k]).max():>10.4f}"
+        )
+    lines += [
+        "",
+        "HKP normal forces (N, + along n): "
+        + ", ".join(
+            f"{side} [{rapm.hkp_force[:, j].min():.3f}, {rapm.hkp_force[:, j].max():.3f}]"
+            for j, side in enumerate(("left", "right"))
+        ),
+    ]
+    return lines
+
+
+# ---------------------------------------------------------------------------------------
+# torque distributions
+# ---------------------------------------------------------------------------------------
+def compare_distributions(
+    mech: Mechanism,
+    traj: Trajectory,
+    options: Mapping,
+    progress_for: ProgressFor | None = None,
+) -> tuple[dict[str, dict], dict[str, Solution]]:
+    """Every distribution strategy on ``traj`` (``rapm compare --distributions``).
+
+    Args:
+        mech: the mechanism (its ``torque_limits`` unless ``options`` has ``torque_limit``).
+        traj: the task trajectory.
+        options: distribution options (``rapm_pin.distribution``); ``weights`` go to
+            ``weighted`` only.
+        progress_for: ``progress_for(strategy)`` gives the progress callback of one solve.
+
+    Returns:
+        ``(rows, sols)``: per strategy ``F``, peak torque, HKP min/max/RMS and the number of
+        infeasible samples (or ``skipped`` with the reason: the strategies that need torque
+        limits when there are none), and the solutions of the strategies that ran.
+    """
+    progress_for = progress_for or _no_progress
+    limit = options.get("torque_limit", mech.torque_limits)
+    rows, sols = {}, {}
+    for strategy in STRATEGIES:
+        if strategy in ("bounded", "min-hkp-load") and limit is None:
+            rows[strategy] = {
+                "skipped": "needs torque limits (--torque-limit or torque_limit in the file)"
+            }
+            continue
+        o = {k: v for k, v in options.items() if k != "torque_limit"} | (
+            {"torque_limit": limit} if limit is not None else {}
+        )
+        o = {k: v for k, v in o.items() if (k != "weights" or strategy == "weighted")}
+        sol = solve.inverse_dynamics(
+            mech, traj, distribution=strategy, distribution_options=o,
+            progress=progress_for(strategy),
+        )
+        sols[strategy] = sol
+        flags = sol.extras.get("infeasible")
+        rows[strategy] = {
+            "F": sol.F,
+            "peak_abs_torque": float(np.abs(sol.tau).max()),
+            "hkp_min": float(sol.hkp_force.min()),
+            "hkp_max": float(sol.hkp_force.max()),
+            "hkp_rms": float(np.sqrt(np.mean(sol.hkp_force**2))),
+            "infeasible_samples": int(flags.sum()) if flags is not None else 0,
+        }
+    return rows, sols
+
+
+def distributions_summary(options: Mapping, rows: Mapping[str, dict]) -> dict:
+    """``distributions.json``: the options given and one row per strategy."""
+    return {
+        "options": {
+            k: (list(v) if isinstance(v, (list, np.ndarray)) else v) for k, v in options.items()
+        },
+        "strategies": dict(rows),
+    }
+
+
+def distributions_lines(rows: Mapping[str, dict]) -> list[str]:
+    """The distribution comparison as a table."""
+    w = 12
+    lines = [
+        f"{'strategy':<17}{'F (N*m)':>{w}}{'peak |tau|':>{w}}{'HKP min':>{w}}{'HKP max':>{w}}"
+        f"{'HKP rms':>{w}}{'flagged':>9}"
+    ]
+    for strategy, r in rows.items():
+        if "skipped" in r:
+            lines.append(f"{strategy:<17}  skipped: {r['skipped']}")
+            continue
+        lines.append(
+            f"{strategy:<17}{r['F']:>{w}.5f}{r['peak_abs_torque']:>{w}.4f}{r['hkp_min']:>{w}.3f}"
+            f"{r['hkp_max']:>{w}.3f}{r['hkp_rms']:>{w}.3f}{r['infeasible_samples']:>9}"
+        )
+    return lines
+
+
+# ---------------------------------------------------------------------------------------
+# closed-loop simulation
+# ---------------------------------------------------------------------------------------
+def simulation_summary(
+    mech: Mechanism,
+    results: Mapping,
+    *,
+    samples: int,
+    dt: float,
+    model_error: float,
+    encoder_bits: int,
+    noise: float,
+    seed: int,
+) -> dict:
+    """``simulation.json``: settings, tracking of each controller, the PD / CT incisor ratio.
+
+    Args:
+        mech: the plant.
+        results: controller name -> ``simulation.SimulationResult``.
+        samples: samples of the reference trajectory.
+        dt: control period (s).
+        model_error: relative mandible mass error of the controller's model.
+        encoder_bits: encoder resolution (counts = 2^bits per turn).
+        noise: encoder noise, standard deviation (rad).
+        seed: noise seed.
+    """
+    summary = {
+        "mechanism": {"file": mech.source, "sha256": mech.sha256},
+        "samples": int(samples),
+        "control_period_s": dt,
+        "model_error_mass": model_error,
+        "encoders": {"bits": encoder_bits, "noise_rad": noise, "seed": seed},
+        "velocity_filter_hz": 40.0,
+        "max_constraint_residual_m": max(r.max_constraint_residual for r in results.values()),
+        "tracking": {k: r.tracking() for k, r in results.items()},
+    }
+    if len(results) == 2:
+        ct, pd = (results[k].tracking()["incisor_rms_m"] for k in ("computed-torque", "pd"))
+        summary["pd_over_computed_torque_incisor_rms"] = pd / ct
+    return summary
+
+
+def simulation_lines(summary: Mapping) -> list[str]:
+    """The tracking table of ``simulation_summary``: incisor RMS and peak, largest joint error."""
+    lines = [
+        f"{'controller':<18}{'incisor rms (mm)':>18}{'incisor max (mm)':>18}{'max |q err|':>14}"
+    ]
+    for k, tr in summary["tracking"].items():
+        lines.append(
+            f"{k:<18}{tr['incisor_rms_m'] * 1e3:>18.5f}{tr['incisor_max_m'] * 1e3:>18.5f}"
+            f"{max(tr['q_max']):>14.3e}"
+        )
+    if "pd_over_computed_torque_incisor_rms" in summary:
+        lines.append(
+            "PD-only / computed torque (incisor RMS): "
+            f"{summary['pd_over_computed_torque_incisor_rms']:.1f}"
+        )
+    lines.append(
+        f"largest constraint residual in the plant: {summary['max_constraint_residual_m']:.1e} m"
+    )
+    return lines
+
+
+# ---------------------------------------------------------------------------------------
+# workspace (``rapm check``)
+# ---------------------------------------------------------------------------------------
+def workspace_lines(mech: Mechanism, traj: Trajectory) -> list[str]:
+    """A mechanism's workspace over ``traj``: parasitic motion, incisor range, conditioning, cranks.
+
+    Raises:
+        WorkspaceError: a pose of ``traj`` outside the workspace of ``mech``.
+    """
+    m = kinematics.ee_motion(mech, traj.q, traj.qd, traj.qdd)
+    ck = kinematics.chain_kinematics(mech, m)
+    inc = kinematics.point_position(m, mech.end_effector.incisor)
+    lines = [
+        f"{mech.source}: valid ({mech.n_chains} chains, sha256 {mech.sha256[:16]})",
+        f"workspace over the reference chew ({traj.n_samples} samples):",
+        f"  parasitic Z [{m.x6[:, 2].min() * 1e3:.3f}, {m.x6[:, 2].max() * 1e3:.3f}] mm, "
+        f"gamma [{np.degrees(m.x6[:, 5].min()):.3f}, {np.degrees(m.x6[:, 5].max()):.3f}] deg",
+        "  incisor range "
+        + ", ".join(f"{a} {np.ptp(inc[:, k]) * 1e3:.2f} mm" for k, a in enumerate("xyz")),
+        f"  cond(J_EE) max {np.linalg.cond(ck.J_EE).max():.2f}, "
+        f"cond(J_theta1) max {np.linalg.cond(ck.J_theta1).max():.2f}"
+        f" (limit {kinematics.COND_LIMIT:.0e})",
+        f"  {'chain':<14}{'crank min':>11}{'crank max':>11}{'|rate| max':>12}  (deg, deg/s)",
+    ]
+    for k, name in enumerate(mech.chain_names):
+        th = np.degrees(ck.theta[:, k])
+        lines.append(
+            f"  {name:<14}{th.min():>11.3f}{th.max():>11.3f}"
+            f"{np.degrees(np.abs(ck.theta_d[:, k]).max()):>12.2f}"
+        )
+    return lines
+
