@@ -219,3 +219,14 @@ def test_demo_end_to_end(tmp_path, mech, traj):
     for png in ("torques.png", "method_differences.png", "hkp_forces.png", "pose.png", "bite_force.png"):
         assert (out / png).exists()
     assert run("demo", "--out", out).returncode == 2  # not empty any more: needs --force
+
+
+def test_the_parser_loads_no_heavy_dependency():
+    """``rapm --help`` imports neither Pinocchio, meshcat nor matplotlib (commands load them)."""
+    code = (
+        "import sys, rapm_pin.cli as c; c.build_parser().format_help(); "
+        "print(sorted(m for m in ('pinocchio', 'meshcat', 'matplotlib') if m in sys.modules))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "[]"
