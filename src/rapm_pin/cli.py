@@ -28,10 +28,9 @@ from .outputs import (
     write_distributions,
     write_json,
     write_simulation,
-    write_solution,
+    write_solve,
     write_table1,
 )
-from .plots import plot_solution
 from .sanity import SANITY_FACTOR
 from .trajectory import (
     check_workspace,
@@ -215,30 +214,13 @@ def cmd_solve(args) -> int:
                 else []
             ),
         )
-        out = run.path
         run.clear()
-        write_solution(
-            out,
-            sol,
-            mech,
-            traj,
-            x6,
-            settings,
-            args.format,
-            extra={"method_check": differences} if checks else None,
-        )
-        plot_solution(
-            out,
-            mech.chain_names,
-            traj.t,
-            x6,
-            traj.bite_force,
-            {label: sol},
-            sol,
-            {f"{m} - {args.method}": c for m, c in checks.items()},
+        write_solve(
+            run.path, label, sol, mech, traj, x6, settings, args.format, checks, differences
         )
         run.finish(settings)
-    _say(args, *reports.solve_lines(label, sol, traj.n_samples, differences), f"results in {out}/")
+    lines = reports.solve_lines(label, sol, traj.n_samples, differences)
+    _say(args, *lines, f"results in {run.path}/")
     return 0
 
 

@@ -412,6 +412,39 @@ def write_solution(
     return written
 
 
+def write_solve(
+    out: Path,
+    label: str,
+    sol: Solution,
+    mech: Mechanism,
+    traj: Trajectory,
+    x6: np.ndarray,
+    settings: dict,
+    fmt: str = "both",
+    checks: dict[str, Solution] | None = None,
+    differences: dict[str, dict] | None = None,
+) -> None:
+    """``rapm solve``: ``write_solution`` and the plots of ``plots.plot_solution``.
+
+    With ``checks`` (method -> ``Solution`` of ``--check-methods``) ``summary.json`` gets
+    ``method_check`` (``differences``, from ``reports.differences``) and the plot
+    ``method_differences.png``; ``label`` titles the torque plot.
+    """
+    checks = checks or {}
+    extra = {"method_check": differences or {}} if checks else None
+    write_solution(out, sol, mech, traj, x6, settings, fmt, extra=extra)
+    plots.plot_solution(
+        Path(out),
+        mech.chain_names,
+        traj.t,
+        x6,
+        traj.bite_force,
+        {label: sol},
+        sol,
+        {f"{m} - {sol.method}": c for m, c in checks.items()},
+    )
+
+
 # ---------------------------------------------------------------------------------------
 # the file layouts of demo, compare and simulate (their reports come from rapm_pin.reports)
 # ---------------------------------------------------------------------------------------
