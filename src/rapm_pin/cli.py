@@ -518,6 +518,20 @@ def _model_error(text: str) -> float:
     return rel
 
 
+def _run_force_arguments(p) -> None:
+    """``--force`` and ``--force-all`` of the commands that write an output run (``OutputRun``)."""
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the files of a previous run (listed in its manifest.json)",
+    )
+    p.add_argument(
+        "--force-all",
+        action="store_true",
+        help="remove every file of a non-empty output directory, also files no manifest lists",
+    )
+
+
 def _distribution_arguments(p) -> None:
     p.add_argument(
         "--distribution",
@@ -585,16 +599,7 @@ def build_parser() -> argparse.ArgumentParser:
         cmd_demo,
     )
     d.add_argument("--out", default="results", help="output directory (default: results)")
-    d.add_argument(
-        "--force",
-        action="store_true",
-        help="replace the files of a previous run (listed in its manifest.json)",
-    )
-    d.add_argument(
-        "--force-all",
-        action="store_true",
-        help="remove every file of a non-empty output directory, also files no manifest lists",
-    )
+    _run_force_arguments(d)
 
     s = _sub(
         sub,
@@ -631,16 +636,7 @@ def build_parser() -> argparse.ArgumentParser:
         "(measured data), or a penalty > 0",
     )
     s.add_argument("--out", required=True, help="output directory")
-    s.add_argument(
-        "--force",
-        action="store_true",
-        help="replace the files of a previous run (listed in its manifest.json)",
-    )
-    s.add_argument(
-        "--force-all",
-        action="store_true",
-        help="remove every file of a non-empty output directory, also files no manifest lists",
-    )
+    _run_force_arguments(s)
     s.add_argument(
         "--check-methods",
         action="store_true",
@@ -672,16 +668,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--mechanism", help="mechanism TOML file (default: the packaged reference)")
     c.add_argument("--trajectory", help="task trajectory CSV (default: the reference chew)")
     c.add_argument("--out", default="results/table1", help="output directory")
-    c.add_argument(
-        "--force",
-        action="store_true",
-        help="replace the files of a previous run (listed in its manifest.json)",
-    )
-    c.add_argument(
-        "--force-all",
-        action="store_true",
-        help="remove every file of a non-empty output directory, also files no manifest lists",
-    )
+    _run_force_arguments(c)
     c.add_argument(
         "--distributions",
         action="store_true",
@@ -772,16 +759,7 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--controller", choices=("both", "computed-torque", "pd"), default="both")
     _distribution_arguments(m)
     m.add_argument("--out", required=True, help="output directory")
-    m.add_argument(
-        "--force",
-        action="store_true",
-        help="replace the files of a previous run (listed in its manifest.json)",
-    )
-    m.add_argument(
-        "--force-all",
-        action="store_true",
-        help="remove every file of a non-empty output directory, also files no manifest lists",
-    )
+    _run_force_arguments(m)
 
     b = _sub(
         sub,
