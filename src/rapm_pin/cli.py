@@ -46,8 +46,7 @@ from .validation import check_distribution
 class Progress:
     """``progress(done, total)`` callback printing to stderr.
 
-    A bar on a terminal, a line per
-    quarter otherwise); silent with ``quiet``.
+    A bar on a terminal, a line per quarter otherwise; silent with ``quiet``.
     """
 
     def __init__(self, label: str, quiet: bool = False):  # noqa: D107
