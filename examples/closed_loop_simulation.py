@@ -17,7 +17,7 @@ from rapm_pin import simulation
 
 
 def main(duration: float = 0.8) -> dict:
-    """Simulate ``duration`` seconds (s) with both controllers; return the incisor RMS errors (m)."""
+    """Simulate ``duration`` s with both controllers; return the incisor RMS errors (m)."""
     mech = rp.load_mechanism()
     reference = rp.reference_trajectory(duration=duration)
     plant = simulation.Plant(mech)  # the true robot

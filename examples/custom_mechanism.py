@@ -21,8 +21,10 @@ import rapm_pin as rp
 
 
 def heavier_mandible_toml(reference: rp.Mechanism, factor: float = 1.5) -> str:
-    """The reference file's text with the mandible's mass (kg) and inertia (kg*m^2) scaled by
-    ``factor`` and the bite point (m, in {M}) mirrored to the right molar (Y -> -Y).
+    """Return the reference file's text for a heavier mandible.
+
+    The mandible's mass (kg) and inertia (kg*m^2) are scaled by ``factor`` and the bite point
+    (m, in {M}) is mirrored to the right molar (Y -> -Y).
     """
     ee = reference.end_effector
     new = {
@@ -51,7 +53,8 @@ def main(out: Path | None = None) -> dict:
     )
     theta = custom.inverse_kinematics(traj.q)  # (N, 6) rad; WorkspaceError if a pose is unreachable
     print(
-        f"crank angles over the chew: {np.degrees(theta.min()):.2f} .. {np.degrees(theta.max()):.2f} deg"
+        f"crank angles over the chew: {np.degrees(theta.min()):.2f} .. "
+        f"{np.degrees(theta.max()):.2f} deg"
     )
     F = {
         name: rp.inverse_dynamics(m, traj).F

@@ -25,8 +25,9 @@ STRATEGIES = {
 
 
 def main(duration: float = 0.8) -> dict:
-    """Solve the first ``duration`` seconds with each strategy; return ``F``, peak torque and the
-    smallest HKP force of each.
+    """Solve the first ``duration`` seconds with each strategy.
+
+    Returns ``F``, peak torque and the smallest HKP force of each.
     """
     mech = rp.load_mechanism()
     traj = rp.reference_trajectory(duration=duration)

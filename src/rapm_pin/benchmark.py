@@ -29,6 +29,7 @@ from . import __version__
 
 
 def median_time(fn: Callable[[], object], repeat: int, warmup: int = 1) -> float:
+    """Median wall time (s) of ``repeat`` calls of ``fn()`` after ``warmup`` untimed calls."""
     for _ in range(warmup):
         fn()
     times = []
@@ -73,16 +74,19 @@ def percentile_times(fn: Callable[[int], object], calls: int) -> tuple[float, fl
 
 
 def jit_times(smoke: bool) -> dict:
-    """Compile time of the kernels: cold (an empty numba cache, in a fresh interpreter; skipped in
-    smoke mode) and cached (a fresh interpreter loading the cache), each the seconds from the
-    first batch solve to a constructed ``OnlineInverseDynamics``.
+    """Compile time of the kernels, cold and cached.
+
+    Cold is an empty numba cache in a fresh interpreter (skipped in smoke mode), cached a fresh
+    interpreter loading the cache; each is the seconds from the first batch solve to a
+    constructed ``OnlineInverseDynamics``.
     """
     script = (
         "import time, rapm_pin as rp\n"
         "from rapm_pin.online import OnlineInverseDynamics\n"
         "m = rp.load_mechanism(); tr = rp.reference_trajectory().slice(0, 10)\n"
         "t = time.perf_counter()\n"
-        "rp.inverse_dynamics(m, tr); rp.inverse_dynamics(m, tr, counterpart=True); OnlineInverseDynamics(m)\n"
+        "rp.inverse_dynamics(m, tr); rp.inverse_dynamics(m, tr, counterpart=True); "
+        "OnlineInverseDynamics(m)\n"
         "print(time.perf_counter() - t)\n"
     )
     src = str(Path(__file__).resolve().parents[1])
@@ -109,6 +113,17 @@ def jit_times(smoke: bool) -> dict:
 
 
 def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> dict:
+    """Measure every figure of the benchmark in one run and return the report (JSON-ready dict).
+
+    Args:
+        smoke: a few samples and repetitions only (checks that it runs, for the test suite).
+        progress: called with a one-line message before each stage (``None``: silent).
+
+    Returns:
+        The report: versions, ``rnea_unit_s`` (s), ``results`` (per method and mechanism:
+        seconds, microseconds and ``rnea`` units per sample), ``jit``, ``memory`` and the
+        speed-up over the paper's MATLAB times.
+    """
     from .mechanism import load_mechanism
     from .online import OnlineInverseDynamics, Status
     from .solve import inverse_dynamics
@@ -271,28 +286,34 @@ def peak_memory(mech, duration: float) -> dict:
 
 
 def table(report: dict) -> str:
+    """Format a report of :func:`run` as a plain-text table, one line per timed figure."""
     lines = [
-        f"{'':<34}{'s/trajectory':>14}{'us/sample':>12}{'rnea units':>12}{'p99 units':>11}{'RAPM/6RSS':>11}"
+        f"{'':<34}{'s/trajectory':>14}{'us/sample':>12}{'rnea units':>12}"
+        f"{'p99 units':>11}{'RAPM/6RSS':>11}"
     ]
     for key, r in report["results"].items():
         ratio = f"{r['ratio_to_6RSS']:.2f}" if "ratio_to_6RSS" in r else ""
         p99 = f"{r['p99_rnea_units']:.2f}" if "p99_rnea_units" in r else ""
         lines.append(
-            f"{key:<34}{r['seconds']:>14.4f}{r['us_per_sample']:>12.2f}{r['rnea_units_per_sample']:>12.2f}"
+            f"{key:<34}{r['seconds']:>14.4f}{r['us_per_sample']:>12.2f}"
+            f"{r['rnea_units_per_sample']:>12.2f}"
             f"{p99:>11}{ratio:>11}"
         )
     m = report["memory"]
     j = report["jit"]
     cold = "skipped (smoke)" if j["cold_s"] is None else f"{j['cold_s']:.1f} s"
     lines.append(
-        f"JIT compile: cold {cold}, cached {j['cached_s']:.2f} s, in process {j['warmup_in_process_s']:.3f} s"
+        f"JIT compile: cold {cold}, cached {j['cached_s']:.2f} s, "
+        f"in process {j['warmup_in_process_s']:.3f} s"
     )
     sp = report["speedup_over_paper"]
     lines.append(
-        f"speed-up over the paper's MATLAB (per sample): RAPM {sp['RAPM']:.0f}x, 6RSS {sp['6RSS']:.0f}x"
+        f"speed-up over the paper's MATLAB (per sample): RAPM {sp['RAPM']:.0f}x, "
+        f"6RSS {sp['6RSS']:.0f}x"
     )
     lines.append(
-        f"rnea unit: {report['rnea_unit_s'] * 1e6:.2f} us; {report['trajectory_samples']} samples per trajectory"
+        f"rnea unit: {report['rnea_unit_s'] * 1e6:.2f} us; "
+        f"{report['trajectory_samples']} samples per trajectory"
     )
     lines.append(
         f"memory: peak {m['peak_MB']:.1f} MB (traced) for a {m['duration_s']:.0f} s chew, "
@@ -302,6 +323,7 @@ def table(report: dict) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``rapm bench``: measure, write the JSON report, print the table; return exit status 0."""
     ap = argparse.ArgumentParser(
         prog="rapm bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )

@@ -20,9 +20,9 @@ With ``solver="exact"`` (the default) every QP and the LP is solved exactly by t
 enumeration of ``kernels.distribution`` (in two dimensions the optimum is at the unconstrained
 minimum, on one constraint or at a vertex; about 0.2-4 us per sample). ``solver="library"``
 keeps the general solvers as the cross-check: ProxQP (proxsuite, warm-started along the
-trajectory, then polished on the active set) and scipy's HiGHS (about 1 ms per sample). Infeasible samples raise
-``DistributionError`` listing them, or with ``fallback=True`` keep the minimum-norm torques and
-are flagged.
+trajectory, then polished on the active set) and scipy's HiGHS (about 1 ms per sample).
+Infeasible samples raise ``DistributionError`` listing them, or with ``fallback=True`` keep the
+minimum-norm torques and are flagged.
 """
 
 from __future__ import annotations
@@ -41,6 +41,8 @@ FEASIBILITY_TOL = 1e-9
 
 @dataclass(frozen=True)
 class Distributed:
+    """Torques and HKP forces of one distribution strategy over a trajectory of ``N`` samples."""
+
     tau: np.ndarray  # (N, 6)
     hkp_force: np.ndarray  # (N, 2)
     z: np.ndarray  # (N, 2) null-space coordinates
@@ -49,8 +51,9 @@ class Distributed:
 
 
 def null_space_basis(J_theta1: np.ndarray) -> np.ndarray:
-    """``(N, 6, 2)`` orthonormal basis of the null space of ``J_theta1^T`` (Householder QR of ``J``,
-    kernel ``kernels.distribution.null_space``).
+    """Return the ``(N, 6, 2)`` orthonormal basis of the null space of ``J_theta1^T``.
+
+    Computed by a Householder QR of ``J`` (kernel ``kernels.distribution.null_space``).
     """
     J = np.ascontiguousarray(J_theta1, dtype=float)
     N2 = np.empty((J.shape[0], J.shape[1], J.shape[1] - J.shape[2]))
@@ -73,8 +76,9 @@ def distribute(
     sample_offset: int = 0,
     solver: str = "exact",
 ) -> Distributed:
-    """Choose ``z`` per sample for ``strategy`` (see the module table); ``solver`` is ``"exact"``
-    (compiled enumeration) or ``"library"`` (ProxQP / HiGHS).
+    """Choose ``z`` per sample for ``strategy`` (see the module table).
+
+    ``solver`` is ``"exact"`` (compiled enumeration) or ``"library"`` (ProxQP / HiGHS).
     """
     if strategy not in STRATEGIES:
         raise ValueError(
@@ -170,7 +174,8 @@ def _weight_matrix(weights) -> np.ndarray:
 def _limits(torque_limit, strategy: str) -> np.ndarray:
     if torque_limit is None:
         raise ValueError(
-            f"{strategy} needs torque limits: add torque_limit to every [[chain]] of the mechanism file or pass torque_limit"
+            f"{strategy} needs torque limits: add torque_limit to every [[chain]] "
+            "of the mechanism file or pass torque_limit"
         )
     lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (6,))
     if not np.all(lim > 0):
@@ -248,8 +253,10 @@ def _polish(H, g, C, u, x, tol: float = 1e-7) -> np.ndarray:
 
 
 def _min_max(tau_min: np.ndarray, N2: np.ndarray):
-    """``min t  s.t.  -t <= tau_min + N2 z <= t``: an LP in ``(z1, z2, t)`` per sample, HiGHS
-    (scipy), about 2 ms each. (ProxQP reports these LPs primal infeasible, so it is not used.)
+    """Solve ``min t  s.t.  -t <= tau_min + N2 z <= t``, an LP in ``(z1, z2, t)`` per sample.
+
+    HiGHS (scipy), about 2 ms each. (ProxQP reports these LPs primal infeasible, so it is not
+    used.)
     """
     from scipy.optimize import linprog
 

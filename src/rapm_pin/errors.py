@@ -10,13 +10,15 @@ class MechanismError(RapmError, ValueError):
 
 
 class WorkspaceError(RapmError, ValueError):
-    """A pose is outside the workspace: no real crank solution, condyle off limits, singular Jacobian.
+    """A pose is outside the workspace.
 
-    ``sample`` is the index of the first bad sample (when known); messages start with
-    ``"sample N: "`` so that ``with_time`` can add the time of that sample.
+    No real crank solution, condyle off limits, or a singular Jacobian. ``sample`` is the index
+    of the first bad sample (when known); messages start with ``"sample N: "`` so that
+    ``with_time`` can add the time of that sample.
     """
 
     def __init__(self, message: str, sample: int | None = None):
+        """Keep the index of the first bad sample beside the message."""
         super().__init__(message)
         self.sample = sample
 
@@ -40,11 +42,14 @@ class TrajectoryError(RapmError, ValueError):
 
 
 class InfeasibleMotionError(RapmError, ValueError):
-    """The actuators cannot produce the asked motion (under-actuation, or a state off the
-    constraints); ``residual`` is the norm of what is left unbalanced.
+    """The actuators cannot produce the asked motion.
+
+    Under-actuation, or a state off the constraints; ``residual`` is the norm of what is left
+    unbalanced.
     """
 
     def __init__(self, message: str, residual: float | None = None):
+        """Keep the unbalanced residual beside the message."""
         super().__init__(message)
         self.residual = residual
 
@@ -78,21 +83,26 @@ class SingularDynamicsError(RapmError, ValueError):
 
 
 class OptionError(RapmError, ValueError):
-    """An argument of an API call or a command-line option is invalid (unknown name, wrong
-    shape, out of range); the message names the argument and the accepted values.
+    """An argument of an API call or a command-line option is invalid.
+
+    Unknown name, wrong shape, out of range; the message names the argument and the accepted
+    values.
     """
 
 
 class OutputDirError(RapmError):
-    """An output file or directory cannot be used: exists without ``--force``, holds files no
-    previous run's manifest lists, is claimed by another run, or is not writable.
+    """An output file or directory cannot be used.
+
+    It exists without ``--force``, holds files no previous run's manifest lists, is claimed by
+    another run, or is not writable.
     """
 
 
 class ImplausibleResultError(WorkspaceError):
-    """A torque or HKP force beyond ``sanity_factor`` times the mechanism's static scale
-    (``rapm_pin.sanity``): the sign of bad input, not of physics. ``sample`` is the first
-    offending sample.
+    """A torque or HKP force is beyond ``sanity_factor`` times the mechanism's static scale.
+
+    The scale is ``rapm_pin.sanity``'s; such a result is the sign of bad input, not of physics.
+    ``sample`` is the first offending sample.
     """
 
 

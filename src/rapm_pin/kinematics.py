@@ -38,7 +38,7 @@ _I3 = np.eye(3)
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` over the last axis (broadcasting); faster than ``np.cross`` on small trailing axes."""
+    """``a x b`` over the last axis (broadcasting); faster than ``np.cross`` on short axes."""
     out = np.empty(np.broadcast_shapes(np.shape(a), np.shape(b)))
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
@@ -52,6 +52,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a . b`` over the last axis (broadcasting): shape ``(...)`` from ``(..., k)`` operands."""
     return np.einsum("...i,...i->...", a, b)
 
 
@@ -93,7 +94,7 @@ def angular_velocity_map(alpha, beta) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Parasitic:
-    """``Z(q), gamma(q)`` of Eq. (5) with analytic gradients ``(N, 4)`` and Hessians ``(N, 4, 4)``."""
+    """``Z(q), gamma(q)`` of Eq. (5), analytic gradients ``(N, 4)`` and Hessians ``(N, 4, 4)``."""
 
     Z: np.ndarray
     gamma: np.ndarray
@@ -104,8 +105,9 @@ class Parasitic:
 
 
 def parasitic_derivatives(mech: Mechanism, q: np.ndarray, order: int = 2) -> Parasitic:
-    """Eq. (5) and its first and (``order=2``) second derivatives with respect to ``q`` (``(N, 4)``);
-    with ``order=1`` the Hessians are None.
+    """Eq. (5) and its first and (``order=2``) second derivatives with respect to ``q``.
+
+    ``q`` is ``(N, 4)``; with ``order=1`` the Hessians are None.
     """
     q = np.ascontiguousarray(q, dtype=float)
     N = q.shape[0]
@@ -160,8 +162,9 @@ class EEMotion:
 
     @cached_property
     def A_dot(self) -> np.ndarray | None:
-        """``(N, 6, n)``: time derivative of ``A`` (computed on first use; the DeNOC needs only
-        ``t_EE_dot``).
+        """``(N, 6, n)``: time derivative of ``A``.
+
+        Computed on first use; the DeNOC needs only ``t_EE_dot``.
         """
         if self.E_dot is None:
             return None
@@ -175,12 +178,14 @@ class EEMotion:
 
     @property
     def n(self) -> int:
+        """Number of generalised coordinates: 4 (RAPM task coordinates) or 6 (6RSS ``x6``)."""
         return self.A.shape[2]
 
 
 def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -> EEMotion:
-    """End-effector motion for the RAPM task coordinates ``q`` (``six_dof=False``, Eqs. 5-6) or
-    the 6RSS coordinates ``x6`` (``six_dof=True``). ``qd``/``qdd`` are optional.
+    """End-effector motion for the RAPM task coordinates ``q`` or the 6RSS coordinates ``x6``.
+
+    ``six_dof=False``: ``q`` (Eqs. 5-6); ``six_dof=True``: ``x6``. ``qd``/``qdd`` are optional.
 
     ``A = [[E Phi_ang], [Phi_pos]]`` with ``Phi = d x6/dq`` and ``E`` the angular velocity map
     (kernel ``kernels.task.ee_motion``).
@@ -240,6 +245,7 @@ def point_jacobian(motion: EEMotion, r_local: np.ndarray) -> np.ndarray:
 
 
 def point_position(motion: EEMotion, r_local: np.ndarray) -> np.ndarray:
+    """``(N, 3)`` position (m, in {S}) of a point fixed on the end effector (``r_local`` in {M})."""
     return motion.p + np.einsum("nij,j->ni", motion.R, r_local)
 
 
@@ -279,7 +285,7 @@ class ChainKinematics:
 
     @property
     def M_2GS(self) -> np.ndarray:
-        """``(N, 6, 3, 6)``: velocity of S_i from the crank twist, ``[-[G_iS_i]x, E_3]`` (Eq. 11)."""
+        """``(N, 6, 3, 6)``: velocity of S_i from the crank twist, ``[-[G_iS_i]x, E_3]``, Eq. 11."""
         return _point_velocity_operator(self.GS)
 
     @property
@@ -350,9 +356,10 @@ def chain_kinematics(
     theta_hint: np.ndarray | None = None,
     allow_near_singular: bool = False,
 ) -> ChainKinematics:
-    """Crank angles (closed form, home branch), Eqs. (11)-(20) and (25) and, when the motion
-    carries velocities/accelerations, ``theta_d`` (Eq. 25) and ``theta_dd``
-    (kernel ``kernels.chains.chain_kinematics``).
+    """Crank angles (closed form, home branch) and the chain quantities of Eqs. (11)-(20), (25).
+
+    When the motion carries velocities/accelerations, also ``theta_d`` (Eq. 25) and
+    ``theta_dd`` (kernel ``kernels.chains.chain_kinematics``).
 
     With ``check`` the workspace checks (``kernels.checks``) raise ``WorkspaceError`` for the
     first sample that fails, in this order: no real crank solution, condyle out of range, dead
@@ -461,7 +468,8 @@ def _raise_workspace(mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_
         (flags & checks.NO_CRANK_SOLUTION) != 0,
         sample_offset,
         lambda n, k: (
-            f"no real crank solution (the coupler cannot reach the crank circle, |c/rho| = {abs(ratio[n, k]):.6g} > 1)"
+            "no real crank solution (the coupler cannot reach the crank circle, "
+            f"|c/rho| = {abs(ratio[n, k]):.6g} > 1)"
         ),
     )
     for side, bit, s in (("left", checks.CONDYLE_LEFT, 0), ("right", checks.CONDYLE_RIGHT, 1)):
@@ -470,8 +478,10 @@ def _raise_workspace(mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_
             n = int(np.argmax(bad))
             P = condyles[:, s]
             raise WorkspaceError(
-                f"sample {n + sample_offset}: {side} condyle at X = {P[n, 0]:.6g} m, Y = {P[n, 1]:.6g} m is outside "
-                f"hkp.x_range {list(mech.hkp.x_range)} / hkp.y_abs_range {list(mech.hkp.y_abs_range)}",
+                f"sample {n + sample_offset}: {side} condyle at X = {P[n, 0]:.6g} m, "
+                f"Y = {P[n, 1]:.6g} m is outside "
+                f"hkp.x_range {list(mech.hkp.x_range)} / "
+                f"hkp.y_abs_range {list(mech.hkp.y_abs_range)}",
                 n + sample_offset,
             )
     _raise_first_chain(
@@ -479,7 +489,8 @@ def _raise_workspace(mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_
         (flags & checks.DEAD_POINT) != 0,
         sample_offset,
         lambda n, k: (
-            f"dead point, the coupler is in the plane of the crank shaft (Q_GS = {q_GS[n, k]:.3e}), theta_d is unbounded"
+            "dead point, the coupler is in the plane of the crank shaft "
+            f"(Q_GS = {q_GS[n, k]:.3e}), theta_d is unbounded"
         ),
     )
     _raise_first_chain(
@@ -487,7 +498,8 @@ def _raise_workspace(mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_
         (flags & checks.UJOINT_LOCK) != 0,
         sample_offset,
         lambda n, k: (
-            f"coupler aligned with the universal-joint axis Y_N at S (angle {np.degrees(np.arcsin(ujoint_sin[n, k])):.3g} "
+            "coupler aligned with the universal-joint axis Y_N at S "
+            f"(angle {np.degrees(np.arcsin(ujoint_sin[n, k])):.3g} "
             f"deg): the URDF tree is at gimbal lock"
         ),
     )
@@ -509,8 +521,10 @@ UJOINT_MIN_SIN = checks.UJOINT_MIN_SIN
 
 
 def _check_universal_joints(mech, theta, SM, sample_offset):
-    """``WorkspaceError`` where a coupler ``SM (N, 6, 3)`` is along the first universal-joint axis
-    of the URDF tree at cranks ``theta (N, 6)`` (``kernels.checks.ujoint_sine``).
+    """Raise ``WorkspaceError`` where a coupler is along the first universal-joint axis.
+
+    ``SM (N, 6, 3)`` are the couplers, ``theta (N, 6)`` the cranks of the URDF tree
+    (``kernels.checks.ujoint_sine``).
     """
     sin = np.empty(np.shape(theta))
     batch.ujoint_sines(
@@ -574,14 +588,16 @@ def _check_conds(conds, sample_offset, limit, allow_near_singular):
                 else " (allow_near_singular / --allow-near-singular accepts it with a warning)"
             )
             raise WorkspaceError(
-                f"sample {n + sample_offset}: all chains: {name} is {what} (cond = {cond[n]:.3e} >= {lim:.0e}){hint}",
+                f"sample {n + sample_offset}: all chains: {name} is {what} "
+                f"(cond = {cond[n]:.3e} >= {lim:.0e}){hint}",
                 n + sample_offset,
             )
         if np.any(near):
             idx = np.nonzero(near)[0] + sample_offset
             listed = ", ".join(map(str, idx[:20])) + (" ..." if idx.size > 20 else "")
             warnings.warn(
-                f"{name} near-singular (cond >= {limit:.0e}, max {np.nanmax(cond):.3e}) at {idx.size} samples: {listed}",
+                f"{name} near-singular (cond >= {limit:.0e}, max {np.nanmax(cond):.3e}) "
+                f"at {idx.size} samples: {listed}",
                 NearSingularWarning,
                 stacklevel=4,
             )
@@ -635,6 +651,7 @@ def inverse_kinematics(mech: Mechanism, q, *, check: bool = True) -> np.ndarray:
 
 
 def incisor_position(mech: Mechanism, q) -> np.ndarray:
+    """Incisor position (m, in {S}): ``(3,)`` for one pose ``q (4,)``, ``(N, 3)`` for ``(N, 4)``."""
     qb, single = as_batch(q, 4, "q")
     return _unbatch(point_position(ee_motion(mech, qb), mech.end_effector.incisor), single)
 
@@ -655,12 +672,13 @@ def forward_kinematics(
     residual_limit: float = FK_RESIDUAL_LIMIT,
     return_info: bool = False,
 ):
-    """Task pose(s) ``q_EE`` from crank angles: Gauss-Newton on the six loop equations in four
-    unknowns (least squares), all samples at once, warm-started from ``q0`` (default home).
-    A sample has converged when its step is below ``step_tol`` (Gauss-Newton converges
-    quadratically on exact data, so the pose after that step is accurate to ~``step_tol**2``
-    times the curvature: 5e-16 on the reference chew); a residual above
-    ``residual_limit`` (m) or no convergence raises ``WorkspaceError`` naming the sample.
+    """Task pose(s) ``q_EE`` from crank angles.
+
+    Gauss-Newton on the six loop equations in four unknowns (least squares), all samples at
+    once, warm-started from ``q0`` (default home). A sample has converged when its step is below
+    ``step_tol`` (Gauss-Newton converges quadratically on exact data, so the pose after that step
+    is accurate to ~``step_tol**2`` times the curvature: 5e-16 on the reference chew); a residual
+    above ``residual_limit`` (m) or no convergence raises ``WorkspaceError`` naming the sample.
     """
     th, single = as_batch(theta, 6, "theta")
     th = np.ascontiguousarray(th)
@@ -679,8 +697,10 @@ def forward_kinematics(
         n = int(np.argmax(bad))
         why = "did not converge" if iters[n] >= max_iter else "leaves a loop residual"
         raise WorkspaceError(
-            f"sample {n}: forward kinematics {why} (loop residual {res_norm[n]:.3e} m, limit {residual_limit:.0e} m, "
-            f"after {iters[n]} Gauss-Newton iterations): the crank angles do not fit the mechanism or are outside "
+            f"sample {n}: forward kinematics {why} (loop residual {res_norm[n]:.3e} m, "
+            f"limit {residual_limit:.0e} m, "
+            f"after {iters[n]} Gauss-Newton iterations): "
+            "the crank angles do not fit the mechanism or are outside "
             f"the workspace",
             n,
         )
@@ -696,8 +716,9 @@ def coupler_directions(ck: ChainKinematics) -> np.ndarray:
 
 
 def coupler_angles(ck: ChainKinematics) -> np.ndarray:
-    """``(N, 6, 2)``: the angles ``beta_i, gamma_i`` of ``{N_i}`` (about ``Y`` then ``Z``, no spin,
-    Eq. 14): ``X_Ni = Ry(beta_i) Rz(gamma_i) X_S``.
+    """``(N, 6, 2)``: the angles ``beta_i, gamma_i`` of ``{N_i}``.
+
+    About ``Y`` then ``Z``, no spin (Eq. 14): ``X_Ni = Ry(beta_i) Rz(gamma_i) X_S``.
     """
     x = coupler_directions(ck)
     return np.stack(
@@ -706,8 +727,10 @@ def coupler_angles(ck: ChainKinematics) -> np.ndarray:
 
 
 def universal_angles(mech: Mechanism, ck: ChainKinematics) -> np.ndarray:
-    """``(N, 6, 2)``: the universal-joint angles at ``S_i`` of the URDF tree (first about
-    ``Y_Ni``, then about the rotated ``Z_Ni``) that point the coupler along ``S_iM_i``.
+    """``(N, 6, 2)``: the universal-joint angles at ``S_i`` of the URDF tree.
+
+    First about ``Y_Ni``, then about the rotated ``Z_Ni``: they point the coupler along
+    ``S_iM_i``.
     """
     c, s = np.cos(ck.theta), np.sin(ck.theta)
     # crank rotation about Z_C by theta, expressed in {S}: R_C0 Rz(theta) R_C0^T
@@ -730,9 +753,10 @@ def tree_joint_values(
     sample_offset: int = 0,
     allow_near_singular: bool = False,
 ) -> dict[str, np.ndarray]:
-    """Joint values ``(N,)`` of the URDF tree (see ``rapm_pin.urdf``) that close every loop at
-    the task pose(s) ``q`` (or 6-D poses ``x6``): the end-effector joints, cranks and universal joints.
-    With ``check`` the workspace checks of ``chain_kinematics`` run on the way.
+    """Joint values ``(N,)`` of the URDF tree (see ``rapm_pin.urdf``) that close every loop.
+
+    At the task pose(s) ``q`` (or 6-D poses ``x6``): the end-effector joints, cranks and
+    universal joints. With ``check`` the workspace checks of ``chain_kinematics`` run on the way.
     """
     qb, _ = as_batch(q, 6 if six_dof else 4, "x6" if six_dof else "q")
     motion = ee_motion(mech, qb, six_dof=six_dof)

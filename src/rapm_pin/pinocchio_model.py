@@ -26,8 +26,10 @@ POSITION_TOL = 1e-12
 
 
 def build_model(mech: Mechanism, urdf_path: str | Path | None = None) -> pin.Model:
-    """``pin.Model`` of the tree: from ``urdf_path``, the checked-in reference URDF when ``mech``
-    generates exactly that file, or else the URDF generated from ``mech``.
+    """Build the ``pin.Model`` of the tree, with the mechanism's gravity.
+
+    From ``urdf_path``, the checked-in reference URDF when ``mech`` generates exactly that file,
+    or else the URDF generated from ``mech``.
     """
     if urdf_path is not None:
         model = pin.buildModelFromUrdf(str(urdf_path))
@@ -47,6 +49,8 @@ def build_model(mech: Mechanism, urdf_path: str | Path | None = None) -> pin.Mod
 
 @dataclass(frozen=True)
 class PinocchioResult:
+    """Inverse dynamics of ``N`` samples by the Pinocchio layer: torques, forces and cranks."""
+
     tau: np.ndarray  # (N, 6)
     hkp_force: np.ndarray | None  # (N, 2)
     loop_forces: np.ndarray  # (N, 6, 3): force of coupler i on the end effector at M_i, {S}
@@ -60,6 +64,7 @@ class PinocchioRAPM:
     """Constrained Pinocchio models of the RAPM and of its 6RSS counterpart."""
 
     def __init__(self, mech: Mechanism, model: pin.Model):
+        """Close the six loops (3-D contacts) and the two HKP planes on the tree ``model``."""
         self.mech = mech
         self.model = model
         fid = lambda name: model.getFrameId(name, pin.BODY)  # noqa: E731
@@ -94,12 +99,15 @@ class PinocchioRAPM:
     def from_mechanism(
         cls, mech: Mechanism, urdf_path: str | Path | None = None
     ) -> "PinocchioRAPM":
+        """Constrained models of ``mech`` on its tree (``urdf_path``: see :func:`build_model`)."""
         return cls(mech, build_model(mech, urdf_path))
 
     def seed_configuration(self, x: np.ndarray, six_dof: bool = False, **checks) -> np.ndarray:
-        """Tree configurations ``(N, nq)`` from the closed-form inverse kinematics (a Newton
-        seed; the state completion then closes the Pinocchio constraints). ``checks``
-        (``check``, ``sample_offset``, ``allow_near_singular``) run the workspace checks on the way.
+        """Tree configurations ``(N, nq)`` from the closed-form inverse kinematics.
+
+        A Newton seed; the state completion then closes the Pinocchio constraints. ``checks``
+        (``check``, ``sample_offset``, ``allow_near_singular``) run the workspace checks on the
+        way.
         """
         values = K.tree_joint_values(self.mech, x, six_dof=six_dof, **({"check": False} | checks))
         Q = np.zeros((np.atleast_2d(x).shape[0], self.model.nq))
@@ -119,8 +127,9 @@ class PinocchioRAPM:
         check: bool = True,
         allow_near_singular: bool = False,
     ) -> PinocchioResult:
-        """Torques, HKP and loop forces along samples of the task motion (``x = q_EE``) or, for
-        the counterpart, the 6-D motion ``x6``.
+        """Torques, HKP and loop forces along samples of the task motion (``x = q_EE``).
+
+        For the counterpart, ``x`` is the 6-D motion ``x6``.
         """
         x, xd, xdd = (np.atleast_2d(np.asarray(a, float)) for a in (x, xd, xdd))
         f = np.atleast_2d(np.asarray(bite_force, float))

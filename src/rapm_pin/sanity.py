@@ -1,5 +1,7 @@
-"""Sanity bounds on results: a torque or HKP force far beyond the mechanism's static scale is
-the sign of bad input (near-duplicate time stamps, a jump in a path, wrong units), not physics.
+"""Sanity bounds on results, against bad input.
+
+A torque or HKP force far beyond the mechanism's static scale is the sign of bad input
+(near-duplicate time stamps, a jump in a path, wrong units), not physics.
 
 The static scale of a sample is the load the mechanism carries standing still under its own
 weight and the bite force of that sample:

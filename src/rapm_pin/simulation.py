@@ -29,8 +29,9 @@ class _RK4:
     """Classical RK4 on ``(x, xd)`` with the torques held (zero-order hold)."""
 
     def rk4(self, x, xd, tau, bite_force, dt, xdd0=None):
-        """One RK4 step of ``d/dt (x, xd) = (xd, xdd(x, xd, tau))`` with ``tau`` held; ``xdd0`` is
-        the first stage's acceleration when the caller already has it.
+        """One RK4 step of ``d/dt (x, xd) = (xd, xdd(x, xd, tau))`` with ``tau`` held.
+
+        ``xdd0`` is the first stage's acceleration when the caller already has it.
         """
 
         def f(y, yd):
@@ -47,11 +48,14 @@ class _RK4:
 
 
 class Plant(_RK4):
-    """Constrained forward dynamics of the RAPM (or, ``counterpart=True``, the 6RSS) on the
-    Pinocchio tree: independent of the DeNOC kernels that the controller uses.
+    """Constrained forward dynamics of the RAPM (or the 6RSS) on the Pinocchio tree.
+
+    ``counterpart=True`` simulates the 6RSS. The plant is independent of the DeNOC kernels that
+    the controller uses.
     """
 
     def __init__(self, mech: Mechanism, counterpart: bool = False):
+        """Build the constrained Pinocchio model of ``mech`` (the 6RSS with ``counterpart``)."""
         self.mech = mech
         self.counterpart = counterpart
         self.model = PinocchioRAPM.from_mechanism(mech)
@@ -90,6 +94,7 @@ class Plant(_RK4):
         return a[self.cm.task_v], lam
 
     def crank_state(self, x, xd):
+        """Crank angles (rad) and rates (rad/s), each ``(6,)``, at the task state ``x, xd``."""
         q, v = self.complete(x, xd)
         crank_q = [self.model._q_index[f"{c.name}_crank"] for c in self.mech.chains]
         return q[crank_q], v[self.crank_v]
@@ -104,17 +109,19 @@ class Plant(_RK4):
 
 
 class LeanPlant(_RK4):
-    """Forward dynamics of the RAPM from the compiled DeNOC (``kernels.online.forward_dynamics``):
-    ``J_theta1^T tau = M(q) qdd + b(q, qd)`` in the four task coordinates, ``M`` and ``b`` from
-    the inverse dynamics at probe accelerations; the loops are closed by construction (closed-form
-    inverse kinematics). About 100x faster than ``Plant``, which stays the independent check
-    (tests compare the two). RAPM only.
+    """Forward dynamics of the RAPM from the compiled DeNOC.
+
+    Kernel ``kernels.online.forward_dynamics``: ``J_theta1^T tau = M(q) qdd + b(q, qd)`` in the
+    four task coordinates, ``M`` and ``b`` from the inverse dynamics at probe accelerations; the
+    loops are closed by construction (closed-form inverse kinematics). About 100x faster than
+    ``Plant``, which stays the independent check (tests compare the two). RAPM only.
     """
 
     counterpart = False
     n = 4
 
     def __init__(self, mech: Mechanism):
+        """Pack the parameters of ``mech`` and allocate the kernel's workspace."""
         from .kernels import online as kernel
         from .kernels.params import pack
 
@@ -183,6 +190,7 @@ class Encoders:
     seed: int = 0
 
     def sampler(self):
+        """Return ``measure(theta)``: readings (rad) of crank angles ``theta``, seeded."""
         rng = np.random.default_rng(self.seed)
         quantum = None if self.bits is None else 2 * np.pi / 2**self.bits
 
@@ -195,8 +203,10 @@ class Encoders:
 
 @dataclass
 class ComputedTorque:
-    """Computed torque in the joint space: ``theta_dd_cmd = theta_dd_ref + Kd e_d + Kp e`` mapped
-    to the task through ``J_theta1`` and solved with the (possibly wrong) model ``mech``.
+    """Computed torque in the joint space: ``theta_dd_cmd = theta_dd_ref + Kd e_d + Kp e``.
+
+    The command is mapped to the task through ``J_theta1`` and solved with the (possibly wrong)
+    model ``mech``.
     """
 
     mech: Mechanism
@@ -208,6 +218,7 @@ class ComputedTorque:
     name: str = "computed torque"
 
     def __post_init__(self):
+        """Build the online inverse dynamics of the model ``mech``."""
         from .online import OnlineInverseDynamics
 
         self.online = OnlineInverseDynamics(
@@ -217,6 +228,7 @@ class ComputedTorque:
         )
 
     def __call__(self, th, thd, th_ref, thd_ref, thdd_ref, f) -> np.ndarray:
+        """Crank torques ``(6,)`` (N*m) from measured and reference crank states, bite ``f``."""
         cmd = thdd_ref + self.kd * (thd_ref - thd) + self.kp * (th_ref - th)
         # the torque is held for one period: evaluate the model at the period's middle (state
         # predicted with the commanded acceleration), so the hold applies the mean torque
@@ -234,11 +246,14 @@ class PDOnly:
     name: str = "PD only"
 
     def __call__(self, th, thd, th_ref, thd_ref, thdd_ref, f) -> np.ndarray:
+        """Crank torques ``(6,)`` (N*m) from the crank errors; the rest is unused."""
         return self.kp * (th_ref - th) + self.kd * (thd_ref - thd)
 
 
 @dataclass(frozen=True)
 class SimulationResult:
+    """A simulated run of ``N`` control periods beside its reference (SI units)."""
+
     t: np.ndarray
     x: np.ndarray  # (N, n) simulated task motion
     x_ref: np.ndarray
@@ -250,6 +265,7 @@ class SimulationResult:
     controller: str
 
     def tracking(self) -> dict:
+        """RMS and maximum errors: per task coordinate and of the incisor position (m)."""
         e = self.x - self.x_ref
         ei = np.linalg.norm(self.incisor - self.incisor_ref, axis=1)
         return {
@@ -273,11 +289,13 @@ def simulate(
     progress=None,
     reference_at=None,
 ) -> SimulationResult:
-    """Track ``reference`` (a ``Trajectory``) at ``1/dt`` Hz: measure the cranks, command torques,
-    integrate one period. Joint rates come from differenced encoder angles, low-pass filtered at
-    ``velocity_cutoff`` Hz (first order). ``controller=None`` replays the motion open loop with the
-    exact inverse-dynamics torques of the plant's own mechanism at every RK4 stage; it needs
-    ``reference_at(t) -> Trajectory`` to evaluate the motion between samples.
+    """Track ``reference`` (a ``Trajectory``) at ``1/dt`` Hz.
+
+    Each period: measure the cranks, command torques, integrate one period. Joint rates come
+    from differenced encoder angles, low-pass filtered at ``velocity_cutoff`` Hz (first order).
+    ``controller=None`` replays the motion open loop with the exact inverse-dynamics torques of
+    the plant's own mechanism at every RK4 stage; it needs ``reference_at(t) -> Trajectory`` to
+    evaluate the motion between samples.
     """
     from .solve import inverse_dynamics
 

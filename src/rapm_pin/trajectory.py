@@ -40,7 +40,23 @@ def _frozen(a) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """Sampled task motion with its derivatives and the bite force."""
+    """Sampled task motion with its derivatives and the bite force.
+
+    Attributes:
+        t: ``(N,)`` sample times (s), strictly increasing.
+        q: ``(N, 4)`` task poses ``[X, Y, alpha, beta]`` (m, rad).
+        qd: ``(N, 4)`` their rates (m/s, rad/s).
+        qdd: ``(N, 4)`` their accelerations (m/s^2, rad/s^2).
+        bite_force: ``(N, 3)`` force of the food on the mandible (N, in ``{S}``); ``None`` at
+            construction means zero.
+        source: where the samples come from (file name), used in the error messages.
+        check_units: run the plausibility checks of units and sign conventions.
+
+    Raises:
+        TrajectoryError: on construction, for a wrong shape, a non-finite value, a bad sampling
+            (non-increasing or near-duplicate times) or, with ``check_units``, implausible
+            units or an upward bite force; the message names ``source`` and the sample.
+    """
 
     t: np.ndarray
     q: np.ndarray
@@ -51,6 +67,7 @@ class Trajectory:
     check_units: bool = field(default=True, compare=False, repr=False)
 
     def __post_init__(self) -> None:
+        """Validate shapes, finiteness, sampling and units; freeze the arrays (read-only)."""
         t = np.asarray(self.t, dtype=float)
         if t.ndim != 1:
             raise TrajectoryError(f"{self.source}: t must have shape (N,), got {t.shape}")
@@ -96,9 +113,11 @@ class Trajectory:
         return check_sampling(self.source, self.t, check_units=False)
 
     def __len__(self) -> int:
+        """Number of samples ``N``."""
         return self.n_samples
 
     def slice(self, start: int, stop: int) -> "Trajectory":
+        """The samples ``start:stop`` as a new ``Trajectory`` (same source and unit checks)."""
         return Trajectory(
             self.t[start:stop],
             self.q[start:stop],
@@ -129,7 +148,8 @@ def _check_units(source: str, a: dict) -> None:
                 else ("m", "positions look like millimetres; give metres")
             )
             raise TrajectoryError(
-                f"{source}: sample {n} (t = {a['t'][n]:.6g} s): {name} = {col[n]:.6g} {unit} is beyond "
+                f"{source}: sample {n} (t = {a['t'][n]:.6g} s): "
+                f"{name} = {col[n]:.6g} {unit} is beyond "
                 f"+-{limit:g} {unit}: {hint}"
             )
     for key, bounds, unit in (("qd", MAX_RATE, "/s"), ("qdd", MAX_ACCELERATION, "/s^2")):
@@ -152,8 +172,10 @@ def _check_units(source: str, a: dict) -> None:
     ):
         raise TrajectoryError(
             f"{source}: bite force points up (Fz > 0) at {np.count_nonzero(f[loaded, 2] > 0)} of "
-            f"{np.count_nonzero(loaded)} loaded samples: Fx,Fy,Fz must be the force of the food ON THE MANDIBLE "
-            f"(it resists closing, so Fz < 0); negate the columns if they are the force on the food"
+            f"{np.count_nonzero(loaded)} loaded samples: "
+            "Fx,Fy,Fz must be the force of the food ON THE MANDIBLE "
+            "(it resists closing, so Fz < 0); "
+            "negate the columns if they are the force on the food"
         )
 
 
@@ -176,7 +198,7 @@ def _ramp(t: np.ndarray):
 
 
 def reference_bite_force(t: np.ndarray) -> np.ndarray:
-    """Bite force on the mandible (N, 3): a decaying sin^2 pulse in the closing part of each cycle."""
+    """Bite force (N) on the mandible, ``(N, 3)``: a decaying sin^2 pulse when each cycle closes."""
     t = np.asarray(t, dtype=float)
     ph = 2 * np.pi * CHEW_FREQUENCY * t
     k = np.floor(CHEW_FREQUENCY * t)
@@ -189,7 +211,15 @@ def reference_bite_force(t: np.ndarray) -> np.ndarray:
 
 
 def reference_trajectory(duration: float = 5.0, rate: float = 1000.0) -> Trajectory:
-    """The 5 s peanut chew at 1 kHz (5001 samples) with analytic first and second derivatives."""
+    """The 5 s peanut chew at 1 kHz (5001 samples) with analytic first and second derivatives.
+
+    Args:
+        duration: length of the chew (s); the motion starts from rest at home.
+        rate: sampling rate (Hz); the samples are ``round(duration * rate) + 1``.
+
+    Returns:
+        The reference ``Trajectory`` with the reference bite force (source ``"reference chew"``).
+    """
     n = int(round(duration * rate)) + 1
     t = np.linspace(0.0, duration, n)
     return reference_trajectory_at(t)
@@ -273,7 +303,24 @@ def check_smoothing(smoothing) -> float | None:
 def trajectory_from_samples(
     t, q, bite_force=None, *, smoothing: float | None = 0.0, source: str = "<memory>"
 ) -> Trajectory:
-    """Trajectory from sampled poses only; velocities and accelerations by ``spline_derivatives``."""
+    """Trajectory from sampled poses only; velocities and accelerations by ``spline_derivatives``.
+
+    Args:
+        t: ``(N,)`` sample times (s), at least ``MIN_SAMPLES``.
+        q: ``(N, 4)`` task poses ``[X, Y, alpha, beta]`` (m, rad).
+        bite_force: ``(N, 3)`` force of the food on the mandible (N, in ``{S}``), or ``None``.
+        smoothing: ``0`` interpolates (the poses are kept exactly), ``None`` chooses the
+            smoothing penalty by generalised cross-validation, ``> 0`` is that penalty.
+        source: name used in the error messages.
+
+    Returns:
+        The ``Trajectory`` with the estimated ``qd, qdd``.
+
+    Raises:
+        TrajectoryError: too few samples, bad shapes, non-finite values, bad sampling or a
+            spline that cannot be fitted; the message names ``source``.
+        OptionError: ``smoothing`` is neither ``None`` nor a finite number >= 0.
+    """
     t = np.asarray(t, dtype=float)
     q = np.asarray(q, dtype=float)
     smoothing = check_smoothing(smoothing)
@@ -281,7 +328,8 @@ def trajectory_from_samples(
         raise TrajectoryError(f"{source}: t must have shape (N,), got {t.shape}")
     if t.shape[0] < MIN_SAMPLES:
         raise TrajectoryError(
-            f"{source}: {t.shape[0]} samples are too few to estimate derivatives (need at least {MIN_SAMPLES})"
+            f"{source}: {t.shape[0]} samples are too few to estimate derivatives "
+            f"(need at least {MIN_SAMPLES})"
         )
     Trajectory(
         t, q, np.zeros_like(q), np.zeros_like(q), bite_force, source=source
@@ -301,8 +349,10 @@ def trajectory_from_samples(
 def _read_csv_columns(
     path: Path, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]
 ):
-    """Stream a CSV into ``(N, columns)`` floats (a few bytes per cell beyond the data: a 10-minute
-    file at 1 kHz is not held as text or lists of strings).
+    """Stream a CSV into ``(N, columns)`` floats.
+
+    A few bytes per cell beyond the data: a 10-minute file at 1 kHz is not held as text or lists
+    of strings.
     """
     source = str(path)
     try:
@@ -331,7 +381,8 @@ def _parse_csv(
     for name in header:
         if name not in known:
             raise TrajectoryError(
-                f"{source}: line {header_line}: unknown column '{name}' (expected {', '.join(required)} and "
+                f"{source}: line {header_line}: unknown column '{name}' "
+                f"(expected {', '.join(required)} and "
                 f"optionally {'; '.join(','.join(g) for g in optional_groups.values())})"
             )
     if len(set(header)) != len(header):
@@ -346,7 +397,8 @@ def _parse_csv(
         if have and len(have) != len(group):
             missing = [c for c in group if c not in header]
             raise TrajectoryError(
-                f"{source}: line {header_line}: column '{missing[0]}' missing (the {gname} columns {','.join(group)} come together)"
+                f"{source}: line {header_line}: column '{missing[0]}' missing "
+                f"(the {gname} columns {','.join(group)} come together)"
             )
         present[gname] = bool(have)
     width = len(header)
@@ -390,8 +442,9 @@ def _parse_csv(
 
 
 def _check_times(source: str, t: np.ndarray, line_numbers: list[int]) -> None:
-    """The sampling rules of ``validation.check_sampling`` with file line numbers; irregular
-    steps give an ``IrregularSamplingWarning``.
+    """Apply the sampling rules of ``validation.check_sampling`` with file line numbers.
+
+    Irregular steps give an ``IrregularSamplingWarning``.
     """
     sampling = check_sampling(
         source,
@@ -406,7 +459,20 @@ def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> T
     """Read ``t,X,Y,alpha,beta`` [``X_d..beta_d,X_dd..beta_dd``] [``Fx,Fy,Fz``] (SI, radians).
 
     Without derivative columns, velocities and accelerations come from ``spline_derivatives``
-    with the given ``smoothing``.
+    with the given ``smoothing``. Lines starting with ``#`` are comments.
+
+    Args:
+        path: the CSV file (UTF-8, header line first).
+        smoothing: for the derivative estimate (see ``trajectory_from_samples``).
+
+    Returns:
+        The ``Trajectory``, with ``source`` the file name.
+
+    Raises:
+        TrajectoryError: the file cannot be read or is malformed (unknown, missing or duplicate
+            column, a non-number, a bad sampling, implausible units, derivative columns that
+            do not match the poses); the message names the file and the line or sample.
+        OptionError: ``smoothing`` is neither ``None`` nor a finite number >= 0.
     """
     path = Path(path)
     source = str(path)
@@ -417,7 +483,8 @@ def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> T
     )
     if present["velocity"] != present["acceleration"]:
         raise TrajectoryError(
-            f"{source}: give both the velocity columns {','.join(QD_COLUMNS)} and the acceleration columns "
+            f"{source}: give both the velocity columns {','.join(QD_COLUMNS)} "
+            "and the acceleration columns "
             f"{','.join(QDD_COLUMNS)}, or neither"
         )
     t = cols["t"]
@@ -434,6 +501,7 @@ def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> T
 
 
 def trajectory_csv_text(traj: Trajectory, *, derivatives: bool = True, force: bool = True) -> str:
+    """The CSV text ``read_trajectory_csv`` reads: poses, [derivatives], [bite force] (SI)."""
     cols = ["t", *Q_COLUMNS]
     blocks = [traj.t[:, None], traj.q]
     if derivatives:
@@ -450,6 +518,17 @@ def trajectory_csv_text(traj: Trajectory, *, derivatives: bool = True, force: bo
 def write_trajectory_csv(
     traj: Trajectory, path: str | Path, *, derivatives: bool = True, force: bool = True
 ) -> None:
+    """Write ``traj`` as a CSV file that ``read_trajectory_csv`` reads back (SI, radians).
+
+    Args:
+        traj: the trajectory to write.
+        path: the target file, written atomically (a failed write leaves nothing behind).
+        derivatives: include the velocity and acceleration columns.
+        force: include the bite-force columns ``Fx,Fy,Fz``.
+
+    Raises:
+        OSError: the file cannot be written.
+    """
     from .io import atomic_write_text
 
     atomic_write_text(Path(path), trajectory_csv_text(traj, derivatives=derivatives, force=force))
@@ -459,7 +538,19 @@ def write_trajectory_csv(
 # Incisor-path input (minimum-norm differential inverse kinematics)
 # ---------------------------------------------------------------------------------------
 def read_incisor_csv(path: str | Path):
-    """Read an incisor path ``t,x,y,z`` [``Fx,Fy,Fz``] (m, in ``{S}``); returns ``t, p, f``."""
+    """Read an incisor path ``t,x,y,z`` [``Fx,Fy,Fz``] (m, in ``{S}``).
+
+    Args:
+        path: the CSV file (UTF-8, header line first).
+
+    Returns:
+        ``t, p, f``: times ``(N,)`` (s), incisor positions ``(N, 3)`` (m) and the bite force
+        ``(N, 3)`` (N), or ``None`` without force columns.
+
+    Raises:
+        TrajectoryError: the file cannot be read or is malformed, or its sampling is bad; the
+            message names the file and the line.
+    """
     path = Path(path)
     cols, present, line_numbers = _read_csv_columns(
         path, ("t",) + INCISOR_COLUMNS, {"bite force": FORCE_COLUMNS}
@@ -487,6 +578,24 @@ def incisor_to_task(
     pose (the 3x4 incisor Jacobian's pseudo-inverse), repeated until the incisor is on the path:
     the repetition is the drift correction, so no error accumulates. Velocities and accelerations
     then come from the interpolating spline of ``q``.
+
+    Args:
+        mech: the ``Mechanism`` (its incisor point and workspace).
+        t: ``(N,)`` sample times (s).
+        incisor: ``(N, 3)`` incisor path (m, in ``{S}``).
+        bite_force: ``(N, 3)`` force of the food on the mandible (N), or ``None``.
+        q0: ``(4,)`` starting pose of the iteration (default home).
+        tol: largest incisor error accepted per sample (m).
+        max_iter: most minimum-norm steps per sample.
+        source: name used in the error messages.
+
+    Returns:
+        The task ``Trajectory`` whose incisor follows the path.
+
+    Raises:
+        TrajectoryError: bad shapes, non-finite values, bad sampling, or a point the iteration
+            cannot reach.
+        WorkspaceError: the first pose the cranks cannot reach (names the sample and time).
     """
     from .kinematics import ee_motion, point_jacobian, point_position
 
@@ -517,7 +626,8 @@ def incisor_to_task(
         else:
             _check_incisor_workspace(mech, t, q[:k], source)
             raise TrajectoryError(
-                f"{source}: sample {k} (t = {t[k]:.6g} s): incisor point unreachable (residual {np.max(np.abs(err)):.3e} m)"
+                f"{source}: sample {k} (t = {t[k]:.6g} s): incisor point unreachable "
+                f"(residual {np.max(np.abs(err)):.3e} m)"
             )
         q[k] = qk
     # the first pose the cranks cannot reach is the error, before any units hint on q

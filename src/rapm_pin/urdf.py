@@ -57,7 +57,11 @@ def _inertial(mass: float, inertia: np.ndarray, com=(0.0, 0.0, 0.0)) -> str:
 
 
 def _visual(geometry: str, xyz=(0.0, 0.0, 0.0), R=None, material: str = "grey") -> str:
-    return f'    <visual>\n      {_origin(xyz, R)}\n      <geometry>{geometry}</geometry>\n      <material name="{material}"/>\n    </visual>\n'
+    return (
+        f"    <visual>\n      {_origin(xyz, R)}\n"
+        f"      <geometry>{geometry}</geometry>\n"
+        f'      <material name="{material}"/>\n    </visual>\n'
+    )
 
 
 _ALONG_X = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # cylinder z -> x
@@ -82,11 +86,19 @@ def _link(name: str, body: str = "") -> str:
 
 
 def _joint(name, kind, parent, child, xyz=(0, 0, 0), R=None, axis=None, limit=None) -> str:
-    s = f'  <joint name="{escape(name)}" type="{kind}">\n    <parent link="{escape(parent)}"/>\n    <child link="{escape(child)}"/>\n    {_origin(xyz, R)}\n'
+    s = (
+        f'  <joint name="{escape(name)}" type="{kind}">\n'
+        f'    <parent link="{escape(parent)}"/>\n'
+        f'    <child link="{escape(child)}"/>\n'
+        f"    {_origin(xyz, R)}\n"
+    )
     if axis is not None:
         s += f'    <axis xyz="{_vec(axis)}"/>\n'
     if limit is not None:
-        s += f'    <limit lower="{_f(limit[0])}" upper="{_f(limit[1])}" effort="100" velocity="100"/>\n'
+        s += (
+            f'    <limit lower="{_f(limit[0])}" upper="{_f(limit[1])}" '
+            'effort="100" velocity="100"/>\n'
+        )
     return s + "  </joint>\n"
 
 
@@ -230,6 +242,7 @@ def urdf_string(mech: Mechanism, name: str = "rapm") -> str:
 
 
 def write_urdf(mech: Mechanism, path: str | Path) -> Path:
+    """Write the URDF tree of ``mech`` (``urdf_string``) to ``path`` atomically; return the path."""
     from .io import atomic_write_text
 
     path = Path(path)
@@ -238,6 +251,7 @@ def write_urdf(mech: Mechanism, path: str | Path) -> Path:
 
 
 def reference_urdf_path() -> Path:
+    """Path of the checked-in URDF of the reference mechanism (``models/urdf``)."""
     from .mechanism import models_dir
 
     return models_dir() / "urdf" / "rapm_reference.urdf"

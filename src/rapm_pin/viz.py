@@ -22,6 +22,7 @@ class RapmViewer:
     """A meshcat viewer of one mechanism."""
 
     def __init__(self, mech: Mechanism, *, zmq_url: str | None = None, open: bool = False):
+        """Load ``mech`` into meshcat: a new server or the one at ``zmq_url`` (``open``: a tab)."""
         from pinocchio.visualize import MeshcatVisualizer
 
         from .pinocchio_model import PinocchioRAPM, build_model
@@ -41,6 +42,7 @@ class RapmViewer:
 
     @property
     def url(self) -> str:
+        """The web address of the meshcat scene."""
         return self.viz.viewer.url()
 
     def set_camera(self) -> None:
@@ -61,8 +63,9 @@ class RapmViewer:
         self.viz.display(self.configurations(q_EE)[0])
 
     def add_reference(self, offset=(0.0, -0.22, 0.0)) -> None:
-        """A second copy of the mechanism (root node ``reference``), shifted by ``offset`` (m),
-        to show a reference motion beside the main one.
+        """Add a second copy of the mechanism (root node ``reference``), shifted by ``offset`` (m).
+
+        It shows a reference motion beside the main one.
         """
         from pinocchio.visualize import MeshcatVisualizer
 
@@ -80,8 +83,9 @@ class RapmViewer:
         repetitions: int = 1,
         q_reference: np.ndarray | None = None,
     ) -> None:
-        """Record the poses ``q_EE (N, 4)`` (and, beside them, ``q_reference``; see
-        ``add_reference``) as a meshcat animation at ``fps`` frames per second.
+        """Record the poses ``q_EE (N, 4)`` as a meshcat animation at ``fps`` frames per second.
+
+        ``q_reference`` (``(N, 4)``) is shown beside them (see ``add_reference``).
         """
         from meshcat.animation import Animation
 
@@ -120,9 +124,11 @@ class RapmViewer:
                 proc.wait(timeout=5)
 
     def __enter__(self) -> "RapmViewer":
+        """The viewer itself; leaving the ``with`` block closes it."""
         return self
 
     def __exit__(self, *exc) -> None:
+        """Stop the meshcat server (see ``close``)."""
         self.close()
 
 

@@ -928,8 +928,9 @@ class ConstrainedModel:
             singular = np.array([np.linalg.matrix_rank(a) < a.shape[0] for a in Jo])
         if np.any(singular):
             raise ConstraintModelError(
-                f"sample {int(np.argmax(singular))}: task joints {list(self.task)}: not independent "
-                "coordinates of the motion here (the other joints' columns are singular)"
+                f"sample {int(np.argmax(singular))}: "
+                f"task joints {list(self.task)}: not independent coordinates of the motion here "
+                "(the other joints' columns are singular)"
             )
         return inv
 
