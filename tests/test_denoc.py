@@ -90,7 +90,7 @@ def test_rapm_needs_no_more_torque_than_6rss(sols, mech, traj):
 
 
 def test_power_balance(mech, traj, sols):
-    """Tau . theta_d = dE/dt - f . v_bite, with dE/dt from the Lagrangian model's M_q and dM_q/dq."""
+    """Tau . theta_d = dE/dt - f . v_bite, dE/dt from the Lagrangian model's M_q and dM_q/dq."""
     lt = L.lagrange_terms(mech, traj.q, traj.qd, np.zeros_like(traj.bite_force))
     qd, qdd = traj.qd, traj.qdd
     dT = np.einsum("ni,nij,nj->n", qd, lt.M_q, qdd) + 0.5 * np.einsum(

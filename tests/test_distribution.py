@@ -91,8 +91,10 @@ def test_min_norm_and_identity_weights_are_the_pseudo_inverse(sols, base, mech, 
 
 @pytest.mark.parametrize("strategy", [k for k in CASES if k != "min-norm"])
 def test_optimal_against_brute_force(sols, base, strategy):
-    """On sampled instants, no feasible point of a fine grid in the 2-D null-space coordinates
-    beats the solution (the grid is centred on it and then refined around the grid's best).
+    """On sampled instants, no feasible point of a fine grid in the null space beats the solution.
+
+    The grid is in the 2-D null-space coordinates, centred on the solution and then refined
+    around the grid's best.
     """
     r, N2, Lam = base
     s = sols[strategy]

@@ -121,9 +121,10 @@ def _rod_inertia(m, length):
 
 
 def test_parallelogram_four_bar_with_two_motors():
-    """Hand-derived: a parallelogram whose coupler only translates; both cranks turn by phi, so
-    tau_1 + tau_2 = (2 m l^2/3 + m_c l^2) phi_dd + (m + m_c) g l cos(phi), and the minimum-norm
-    split is half each.
+    """Hand-derived: a parallelogram whose coupler only translates, driven by both cranks.
+
+    Both cranks turn by phi, so tau_1 + tau_2 = (2 m l^2/3 + m_c l^2) phi_dd + (m + m_c) g l
+    cos(phi), and the minimum-norm split is half each.
     """
     from rapm_pin.closed_loop import ConstrainedModel
 
@@ -156,7 +157,7 @@ def test_parallelogram_four_bar_with_two_motors():
         J, drift = cm.jacobian_and_drift(q, v)
         assert np.max(np.abs(J @ a + drift)) < 1e-12
         r = cm.inverse_dynamics(q, v, a)
-        tau, lam, res = r.tau, r.lam, r.residual
+        tau, res = r.tau, r.residual
         total = (2 * m * l**2 / 3 + mc * l**2) * phidd + (m + mc) * g * l * np.cos(phi)
         np.testing.assert_allclose(tau, [total / 2, total / 2], rtol=1e-12, atol=1e-12)
         assert res < 1e-12
@@ -190,7 +191,7 @@ def test_generic_layer_reduces_to_rnea_without_constraints(panda):
         q = pin.randomConfiguration(panda)
         v, a = rng.standard_normal(panda.nv), rng.standard_normal(panda.nv)
         r = cm.inverse_dynamics(q, v, a)
-        tau, lam, res = r.tau, r.lam, r.residual
+        tau, lam = r.tau, r.lam
         np.testing.assert_allclose(tau, pin.rnea(panda, data, q, v, a), rtol=1e-12, atol=1e-12)
         assert lam.size == 0
 

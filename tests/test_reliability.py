@@ -42,7 +42,7 @@ def test_workspace_error_names_sample_time_and_chain(mech, traj, method):
 
 
 def test_near_singular_is_an_error_or_a_listed_warning(mech, traj, monkeypatch):
-    """Lower the documented limit below the chew's cond(J_theta1) (about 51) to exercise both paths."""
+    """Lower the documented limit below the chew's cond(J_theta1) (~51) to exercise both paths."""
     monkeypatch.setattr(K, "COND_LIMIT", 45.0)
     sub = traj.slice(0, 2000)
     with pytest.raises(
@@ -110,8 +110,9 @@ def test_cli_allow_near_singular(tmp_path, traj, monkeypatch):
 # noisy measured data and long runs
 # ---------------------------------------------------------------------------------------
 def test_noisy_encoders_give_bounded_torque_errors(mech):
-    """17-bit encoders (quantum 4.8e-5 rad) plus 2e-5 rad Gaussian noise on a 2 s chew at 1 kHz:
-    forward kinematics (least squares), GCV smoothing spline, DeNOC. Measured here: torque RMS
+    """17-bit encoders (quantum 4.8e-5 rad) plus 2e-5 rad Gaussian noise on a 2 s chew at 1 kHz.
+
+    Forward kinematics (least squares), GCV smoothing spline, DeNOC. Measured here: torque RMS
     error 0.028 % of the RMS torque (documented bound: 2 %), max 0.033 % (bound 5 %).
     """
     tr = rp.reference_trajectory(duration=2.0)
@@ -133,8 +134,10 @@ def test_noisy_encoders_give_bounded_torque_errors(mech):
 
 
 def test_ten_minutes_of_forward_kinematics_without_drift(mech):
-    """600001 samples of encoder angles, solved chunk by chunk, each chunk warm-started from the
-    end of the previous one: the error stays at rounding level from the first to the last minute.
+    """600001 samples of encoder angles, solved chunk by chunk, each warm-started from the last.
+
+    Each chunk starts from the end of the previous one: the error stays at rounding level from
+    the first to the last minute.
     """
     t = np.linspace(0.0, 600.0, 600_001)
     worst = []

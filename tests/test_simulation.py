@@ -22,8 +22,10 @@ def plant(mech):
 
 
 def test_open_loop_replay_reproduces_the_motion(plant):
-    """Inverse-dynamics torques fed open loop (at every RK4 stage) over 1 s: the simulated task
-    motion stays on the commanded one; documented tolerance 1e-8 (m, rad), measured ~1e-10.
+    """Inverse-dynamics torques fed open loop (at every RK4 stage) over 1 s.
+
+    The simulated task motion stays on the commanded one; documented tolerance 1e-8 (m, rad),
+    measured ~1e-10.
     """
     ref = rp.reference_trajectory(duration=1.0)
     r = S.simulate(plant, None, ref, reference_at=reference_trajectory_at)
@@ -58,8 +60,9 @@ def test_computed_torque_with_a_perfect_model_tracks_below_a_microradian(plant, 
 
 
 def test_computed_torque_beats_pd_with_model_error_and_noise(plant, mech):
-    """+10 % mandible mass in the controller's model, 17-bit encoders with 2e-5 rad noise, 0.8 s:
-    the incisor RMS error of PD only is about 11x that of computed torque (asserted > 3x).
+    """+10 % mandible mass in the controller's model, 17-bit encoders with 2e-5 rad noise, 0.8 s.
+
+    The incisor RMS error of PD only is about 11x that of computed torque (asserted > 3x).
     """
     ref = rp.reference_trajectory(duration=0.8)
     enc = S.Encoders(bits=17, sigma=2e-5, seed=1)
@@ -133,7 +136,7 @@ def lean(mech):
 
 
 def test_lean_plant_equals_the_pinocchio_plant(plant, lean, mech, traj):
-    """Off the reference torques (so that the accelerations differ from the chew's), at three states."""
+    """Off the reference torques (so the accelerations differ from the chew's), at three states."""
     rng = np.random.default_rng(3)
     for n in (333, 1500, 4100):
         tau = rp.inverse_dynamics(mech, traj.slice(n, n + 1)).tau[0] + 0.02 * rng.standard_normal(6)
@@ -156,7 +159,9 @@ def test_lean_plant_leaving_the_workspace_names_the_chain(lean):
 
 
 def test_simulation_unchanged_from_before_the_compiled_path(lean, mech):
-    """``tests/data/simulation_before.npz`` was recorded at commit fc77082, before the compiled
+    """The simulation is unchanged from the one recorded before the compiled kernels.
+
+    ``tests/data/simulation_before.npz`` was recorded at commit fc77082, before the compiled
     kernels (Pinocchio plant, Python online controller), by ``tests/data/simulation_before.py``.
     Noise and quantisation off: motion, torques and HKP forces unchanged to 1e-9 with the lean
     plant and the compiled controller; on: the tracking figures within 1 %.

@@ -73,8 +73,10 @@ def test_csv_columns_found_by_name(tmp_path, traj):
 
 
 def test_spline_derivative_estimate_accuracy(traj):
-    """Interpolating quintic spline on exact 1 kHz data: derivatives to ~1e-9 relative where the
-    data are smooth; near t = 0.4 s, where the ramp's jerk jumps (the chew is only C2), 1e-6/1e-3.
+    """Interpolating quintic spline on exact 1 kHz data: derivatives to ~1e-9 relative.
+
+    That holds where the data are smooth; near t = 0.4 s, where the ramp's jerk jumps (the chew
+    is only C2), 1e-6/1e-3.
     """
     q, qd, qdd = spline_derivatives(traj.t, traj.q, 0.0)
     smooth = slice(600, -20)
@@ -122,16 +124,19 @@ def test_csv_without_derivatives_uses_the_spline(tmp_path, traj):
         ("", r"empty file"),
         (
             "t,X,Y,alpha,beta\n" + "".join(f"{k * 0.01},0,0,0,{5.7 * k / 9}\n" for k in range(10)),
-            r"sample 2 \(t = 0\.02 s\): beta = 1\.26667 rad is beyond \+-1 rad: angles look like degrees; give radians",
+            r"sample 2 \(t = 0\.02 s\): beta = 1\.26667 rad is beyond \+-1 rad: "
+            r"angles look like degrees; give radians",
         ),
         (
             "t,X,Y,alpha,beta\n" + "".join(f"{k * 0.01},{k * 0.3},0,0,0\n" for k in range(10)),
-            r"sample 1 \(t = 0\.01 s\): X = 0\.3 m is beyond \+-0\.1 m: positions look like millimetres; give metres",
+            r"sample 1 \(t = 0\.01 s\): X = 0\.3 m is beyond \+-0\.1 m: "
+            r"positions look like millimetres; give metres",
         ),
         (
             "t,X,Y,alpha,beta,Fx,Fy,Fz\n"
             + "".join(f"{k * 0.01},0,0,0,0,0,0,{float(k)}\n" for k in range(10)),
-            r"bite force points up \(Fz > 0\) at 9 of 9 loaded samples: Fx,Fy,Fz must be the force of the food ON THE MANDIBLE",
+            r"bite force points up \(Fz > 0\) at 9 of 9 loaded samples: "
+            r"Fx,Fy,Fz must be the force of the food ON THE MANDIBLE",
         ),
     ],
 )

@@ -1,5 +1,7 @@
-"""How ``simulation_before.npz`` was made: run at commit fc77082 (before issue 12: the Pinocchio
-plant and the Python online controller) from the repository root with ``PYTHONPATH=src``.
+"""How ``simulation_before.npz`` was made.
+
+Run at commit fc77082 (before issue 12: the Pinocchio plant and the Python online controller)
+from the repository root with ``PYTHONPATH=src``.
 
 Noise and quantisation off (ideal sensing): the closed-loop motion, torques and HKP forces of
 0.3 s of computed torque with a perfect model. With them on (17-bit encoders, 2e-5 rad noise,
