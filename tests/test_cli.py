@@ -14,7 +14,9 @@ SUBCOMMANDS = ("demo", "solve", "compare", "check", "urdf", "view", "animate", "
 
 
 def run(*args, cwd=None, timeout=600):
-    return subprocess.run([RAPM, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=timeout)
+    return subprocess.run(
+        [RAPM, *map(str, args)], capture_output=True, text=True, cwd=cwd, timeout=timeout
+    )
 
 
 def read_csv(path):
@@ -38,8 +40,18 @@ def test_help_for_every_subcommand(sub):
 
 def test_solve_end_to_end(tmp_path, short_csv, mech):
     out = tmp_path / "out"
-    r = run("solve", "--mechanism", rp.reference_mechanism_path(), "--trajectory", short_csv, "--method", "pinocchio",
-            "--check-methods", "--out", out)
+    r = run(
+        "solve",
+        "--mechanism",
+        rp.reference_mechanism_path(),
+        "--trajectory",
+        short_csv,
+        "--method",
+        "pinocchio",
+        "--check-methods",
+        "--out",
+        out,
+    )
     assert r.returncode == 0, r.stderr
     header, data = read_csv(out / "torques.csv")
     assert header == ["t", *mech.chain_names]
@@ -51,7 +63,11 @@ def test_solve_end_to_end(tmp_path, short_csv, mech):
     assert h == ["t", "left", "right"]
     np.testing.assert_allclose(hkp[:, 1:], sol.hkp_force, atol=1e-13)
     h, loops = read_csv(out / "loop_forces.csv")
-    assert h[1:4] == [f"{mech.chain_names[0]}_Fx", f"{mech.chain_names[0]}_Fy", f"{mech.chain_names[0]}_Fz"]
+    assert h[1:4] == [
+        f"{mech.chain_names[0]}_Fx",
+        f"{mech.chain_names[0]}_Fy",
+        f"{mech.chain_names[0]}_Fz",
+    ]
     np.testing.assert_allclose(loops[:, 1:].reshape(-1, 6, 3), sol.loop_forces, atol=1e-12)
     h, joints = read_csv(out / "joints.csv")
     np.testing.assert_allclose(joints[:, 1:7], sol.theta, atol=1e-15)
@@ -62,17 +78,37 @@ def test_solve_end_to_end(tmp_path, short_csv, mech):
     assert summary["F"] == pytest.approx(sol.F, rel=1e-12)
     # --check-methods: the other two methods, their largest differences in summary.json
     assert sorted(summary["method_check"]) == ["denoc", "lagrange"]
-    assert all(d["tau_rel"] < 1e-9 and d["hkp_rel"] < 1e-9 for d in summary["method_check"].values())
+    assert all(
+        d["tau_rel"] < 1e-9 and d["hkp_rel"] < 1e-9 for d in summary["method_check"].values()
+    )
     manifest = json.loads((out / "manifest.json").read_text())
-    assert manifest["complete"] and set(manifest["files"]) == {p.name for p in out.iterdir()} - {"manifest.json"}
-    for png in ("torques.png", "hkp_forces.png", "pose.png", "bite_force.png", "method_differences.png"):
+    assert manifest["complete"] and set(manifest["files"]) == {p.name for p in out.iterdir()} - {
+        "manifest.json"
+    }
+    for png in (
+        "torques.png",
+        "hkp_forces.png",
+        "pose.png",
+        "bite_force.png",
+        "method_differences.png",
+    ):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "F = " in r.stdout
 
 
 def test_solve_counterpart_npz_only(tmp_path, short_csv, mech):
     out = tmp_path / "out"
-    r = run("solve", "--trajectory", short_csv, "--counterpart", "--format", "npz", "--out", out, "--quiet")
+    r = run(
+        "solve",
+        "--trajectory",
+        short_csv,
+        "--counterpart",
+        "--format",
+        "npz",
+        "--out",
+        out,
+        "--quiet",
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout == "" and r.stderr == ""
     assert not (out / "torques.csv").exists() and not (out / "hkp_forces.png").exists()
@@ -86,8 +122,14 @@ def test_solve_incisor_path(tmp_path, mech, traj):
     sub = traj.slice(600, 800)
     p = incisor_position(mech, sub.q)
     path = tmp_path / "incisor.csv"
-    path.write_text("t,x,y,z,Fx,Fy,Fz\n" + "\n".join(",".join(repr(float(v)) for v in (t, *xyz, *f))
-                                                    for t, xyz, f in zip(sub.t, p, sub.bite_force)) + "\n")
+    path.write_text(
+        "t,x,y,z,Fx,Fy,Fz\n"
+        + "\n".join(
+            ",".join(repr(float(v)) for v in (t, *xyz, *f))
+            for t, xyz, f in zip(sub.t, p, sub.bite_force)
+        )
+        + "\n"
+    )
     out = tmp_path / "out"
     r = run("solve", "--incisor", path, "--out", out, "--format", "csv")
     assert r.returncode == 0, r.stderr
@@ -102,16 +144,24 @@ def test_non_empty_output_needs_force(tmp_path, short_csv):
     (out / "keep.txt").write_text("mine")
     r = run("solve", "--trajectory", short_csv, "--out", out)
     assert r.returncode == 2
-    assert r.stderr.strip() == f"rapm solve: error: {out}: output directory is not empty (use --force to replace a previous run)"
+    assert (
+        r.stderr.strip()
+        == f"rapm solve: error: {out}: output directory is not empty "
+        "(use --force to replace a previous run)"
+    )
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
     # --force replaces only a finished run's files (its manifest); a foreign file needs --force-all
     r = run("solve", "--trajectory", short_csv, "--out", out, "--force", "-q")
     assert r.returncode == 2
     assert r.stderr.strip() == (
-        f"rapm solve: error: {out}: holds no manifest.json (an interrupted run or other files), e.g. 'keep.txt' "
-        "(1 file(s)); --force replaces only the files of a finished run: use --force-all to remove everything in it")
+        f"rapm solve: error: {out}: holds no manifest.json (an interrupted run or other files), "
+        "e.g. 'keep.txt' (1 file(s)); --force replaces only the files of a finished run: "
+        "use --force-all to remove everything in it"
+    )
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]
-    assert run("solve", "--trajectory", short_csv, "--out", out, "--force-all", "-q").returncode == 0
+    assert (
+        run("solve", "--trajectory", short_csv, "--out", out, "--force-all", "-q").returncode == 0
+    )
     assert (out / "torques.csv").exists() and not (out / "keep.txt").exists()
 
 
@@ -120,11 +170,17 @@ def test_bad_mechanism_file(tmp_path, short_csv):
     text = rp.reference_mechanism_path().read_text().replace("mass = 0.30", "mass = -0.30", 1)
     bad.write_text(text)
     out = tmp_path / "out"
-    for args in (("solve", "--mechanism", bad, "--trajectory", short_csv, "--out", out), ("check", bad),
-                 ("urdf", bad, "-o", tmp_path / "x.urdf")):
+    for args in (
+        ("solve", "--mechanism", bad, "--trajectory", short_csv, "--out", out),
+        ("check", bad),
+        ("urdf", bad, "-o", tmp_path / "x.urdf"),
+    ):
         r = run(*args)
         assert r.returncode == 2
-        assert r.stderr.strip() == f"rapm {args[0]}: error: {bad}: end_effector.mass: must be positive, got -0.3"
+        assert (
+            r.stderr.strip()
+            == f"rapm {args[0]}: error: {bad}: end_effector.mass: must be positive, got -0.3"
+        )
         assert "Traceback" not in r.stderr
     assert not out.exists() and not (tmp_path / "x.urdf").exists()
 
@@ -135,16 +191,24 @@ def test_bad_trajectory_csv(tmp_path):
     out = tmp_path / "out"
     r = run("solve", "--trajectory", bad, "--out", out)
     assert r.returncode == 2
-    assert r.stderr.strip() == f"rapm solve: error: {bad}: line 3: column 'alpha': 'x' is not a number"
+    assert (
+        r.stderr.strip() == f"rapm solve: error: {bad}: line 3: column 'alpha': 'x' is not a number"
+    )
     assert not out.exists()
 
 
 def test_workspace_error_is_one_line(tmp_path, traj):
-    far = rp.Trajectory(t=traj.t[:10], q=traj.q[:10] + [0.05, 0, 0, 0], qd=traj.qd[:10], qdd=traj.qdd[:10])
+    far = rp.Trajectory(
+        t=traj.t[:10], q=traj.q[:10] + [0.05, 0, 0, 0], qd=traj.qd[:10], qdd=traj.qdd[:10]
+    )
     p = tmp_path / "far.csv"
     p.write_text(trajectory_csv_text(far))
     r = run("solve", "--trajectory", p, "--out", tmp_path / "out")
-    assert r.returncode == 2 and "no real crank solution" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert (
+        r.returncode == 2
+        and "no real crank solution" in r.stderr
+        and len(r.stderr.strip().splitlines()) == 1
+    )
     assert not (tmp_path / "out").exists()
 
 
@@ -173,7 +237,9 @@ def test_view_no_wait_leaves_the_server_running():
     r = run("view", "--no-wait", timeout=120)
     assert r.returncode == 0, r.stderr
     url = re.search(r"meshcat viewer: (http://127\.0\.0\.1:\d+/static/)", r.stdout).group(1)
-    pid = int(re.search(r"server \(pid (\d+)\) keeps running; stop it with: kill \d+", r.stdout).group(1))
+    pid = int(
+        re.search(r"server \(pid (\d+)\) keeps running; stop it with: kill \d+", r.stdout).group(1)
+    )
     try:
         with urllib.request.urlopen(url, timeout=10) as page:
             assert page.status == 200
@@ -203,20 +269,33 @@ def test_demo_end_to_end(tmp_path, mech, traj):
     out = tmp_path / "results"
     r = run("demo", "--out", out)
     assert r.returncode == 0, r.stderr
-    for text in ("matrices in the NOC", "F_6RSS / F_RAPM", "Largest differences from DeNOC", "peak |torque|",
-                 "HKP normal forces"):
+    for text in (
+        "matrices in the NOC",
+        "F_6RSS / F_RAPM",
+        "Largest differences from DeNOC",
+        "peak |torque|",
+        "HKP normal forces",
+    ):
         assert text in r.stdout
     header, data = read_csv(out / "torques.csv")
     assert header == ["t", *mech.chain_names]
     sol = rp.inverse_dynamics(mech, traj)
     np.testing.assert_allclose(data[:, 1:], sol.tau, atol=1e-15)
     _, six = read_csv(out / "6rss" / "torques.csv")
-    np.testing.assert_allclose(six[:, 1:], rp.inverse_dynamics(mech, traj, counterpart=True).tau, atol=1e-15)
+    np.testing.assert_allclose(
+        six[:, 1:], rp.inverse_dynamics(mech, traj, counterpart=True).tau, atol=1e-15
+    )
     c = json.loads((out / "comparison.json").read_text())
     assert c["noc_factors"] == {"RAPM": 3, "6RSS": 2}
     assert c["F"]["RAPM"] == pytest.approx(sol.F, rel=1e-12)
     assert all(d["tau_rel"] < 1e-9 for d in c["differences_from_denoc"].values())
-    for png in ("torques.png", "method_differences.png", "hkp_forces.png", "pose.png", "bite_force.png"):
+    for png in (
+        "torques.png",
+        "method_differences.png",
+        "hkp_forces.png",
+        "pose.png",
+        "bite_force.png",
+    ):
         assert (out / png).exists()
     assert run("demo", "--out", out).returncode == 2  # not empty any more: needs --force
 

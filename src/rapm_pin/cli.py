@@ -182,9 +182,7 @@ def cmd_solve(args) -> int:
             checks = {}
             if args.check_methods:
                 checks = {
-                    m: run_method(m, f"{m} (check)")
-                    for m in solve.METHODS
-                    if m != args.method
+                    m: run_method(m, f"{m} (check)") for m in solve.METHODS if m != args.method
                 }
         near_singular = sorted(
             {str(w.message) for w in caught if issubclass(w.category, NearSingularWarning)}
@@ -640,8 +638,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument(
         "--check-methods",
         action="store_true",
-        help="also solve with every other method; their largest differences go into "
-        "summary.json",
+        help="also solve with every other method; their largest differences go into summary.json",
     )
     s.add_argument(
         "--sanity-factor",
@@ -757,9 +754,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     m.add_argument("--seed", type=int, default=0, help="noise seed")
     m.add_argument("--controller", choices=("both", "computed-torque", "pd"), default="both")
-    m.add_argument("--plant", choices=("lean", "pinocchio"), default="lean",
-                   help="forward dynamics of the plant: lean = the compiled DeNOC in task coordinates "
-                        "(fast); pinocchio = the constrained Pinocchio tree (independent of the controller's model)")
+    m.add_argument(
+        "--plant",
+        choices=("lean", "pinocchio"),
+        default="lean",
+        help="forward dynamics of the plant: lean = the compiled DeNOC in task coordinates "
+        "(fast); pinocchio = the constrained Pinocchio tree (independent of the controller's "
+        "model)",
+    )
     _distribution_arguments(m)
     m.add_argument("--out", required=True, help="output directory")
     _run_force_arguments(m)

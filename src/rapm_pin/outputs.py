@@ -296,7 +296,8 @@ def solution_table_columns(sol: Solution, traj: Trajectory, x6: np.ndarray) -> d
             [t, sol.loop_forces.reshape(len(t), -1)],
         )
     files["task.csv"] = (
-        ["t", "X", "Y", "Z", "alpha", "beta", "gamma", "Fx", "Fy", "Fz"], [t, x6, traj.bite_force]
+        ["t", "X", "Y", "Z", "alpha", "beta", "gamma", "Fx", "Fy", "Fz"],
+        [t, x6, traj.bite_force],
     )
     return files
 

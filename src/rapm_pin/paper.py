@@ -21,5 +21,10 @@ NOC_MATRICES = {"RAPM": 3, "6RSS": 2}
 
 def table_1() -> dict:
     """The paper's Table 1 as JSON-ready data."""
-    return {"time_s": dict(TIME_S), "samples": SAMPLES, "F": dict(F), "F_ratio": F_RATIO,
-            "noc_matrices": dict(NOC_MATRICES)}
+    return {
+        "time_s": dict(TIME_S),
+        "samples": SAMPLES,
+        "F": dict(F),
+        "F_ratio": F_RATIO,
+        "noc_matrices": dict(NOC_MATRICES),
+    }

@@ -246,7 +246,10 @@ def compare_distributions(
         )
         o = {k: v for k, v in o.items() if (k != "weights" or strategy == "weighted")}
         sol = solve.inverse_dynamics(
-            mech, traj, distribution=strategy, distribution_options=o,
+            mech,
+            traj,
+            distribution=strategy,
+            distribution_options=o,
             progress=progress_for(strategy),
         )
         sols[strategy] = sol
@@ -387,4 +390,3 @@ def workspace_lines(mech: Mechanism, traj: Trajectory) -> list[str]:
             f"{np.degrees(np.abs(ck.theta_d[:, k]).max()):>12.2f}"
         )
     return lines
-
