@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from . import paper as paper_figures
 
 
 def median_time(fn: Callable[[], object], repeat: int, warmup: int = 1) -> float:
@@ -126,7 +127,7 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     """
     from .mechanism import load_mechanism
     from .online import OnlineInverseDynamics, Status
-    from .solve import inverse_dynamics
+    from .solve import METHODS, inverse_dynamics
     from .trajectory import reference_trajectory
 
     say = progress or (lambda s: None)
@@ -141,11 +142,8 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     jit["warmup_in_process_s"] = online.warmup_seconds
     unit = rnea_unit(200 if smoke else 5000)
     say(f"rnea unit: {unit * 1e6:.2f} us")
-    repeats = {
-        "denoc": 3 if smoke else 15,
-        "pinocchio": 1 if smoke else 3,
-        "lagrange": 1 if smoke else 3,
-    }
+    # every registered method, the fast one timed more often (the median of more runs)
+    repeats = {m: (3 if smoke else 15) if m == "denoc" else (1 if smoke else 3) for m in METHODS}
     rows = {}
     for method, rep in repeats.items():
         for kind in ("RAPM", "6RSS"):
@@ -242,7 +240,7 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
         rows[f"{method}/RAPM"]["ratio_to_6RSS"] = (
             rows[f"{method}/RAPM"]["seconds"] / rows[f"{method}/6RSS"]["seconds"]
         )
-    paper = {"RAPM": 22.709, "6RSS": 2.526, "samples": 5001}
+    paper = {**paper_figures.TIME_S, "samples": paper_figures.SAMPLES}
     speedup = {
         kind: paper[kind] / paper["samples"] / (rows[f"denoc/{kind}"]["seconds"] / N)
         for kind in ("RAPM", "6RSS")
