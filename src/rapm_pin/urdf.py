@@ -12,13 +12,20 @@ universal joint at ``S_i`` whose frame is ``{N_i}`` at home. Fixed frames: ``<na
 from __future__ import annotations
 
 from pathlib import Path
-from xml.sax.saxutils import escape
 
 import numpy as np
 
 from .mechanism import Mechanism
 
 EE_JOINTS = ("PX", "PY", "PZ", "RX", "RY", "RZ")
+
+
+def escape(text: str) -> str:
+    """``&``, ``<`` and ``>`` as XML entities.
+
+    Not ``xml.sax.saxutils.escape``: it imports urllib and ssl, 8 ms of every ``rapm`` start.
+    """
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
 def _comment(text: str) -> str:
