@@ -272,44 +272,22 @@ def cmd_simulate(args) -> int:
     mech = _load_mechanism(args)
     _checked_distribution(args, mech)
     traj = _load_trajectory(args, mech)
-    if traj.n_samples < 2:
-        raise RapmError(
-            f"{traj.source}: simulate needs at least 2 samples (the control period), "
-            f"got {traj.n_samples}"
-        )
     if args.duration is not None:
         n = int(np.searchsorted(traj.t, traj.t[0] + args.duration, side="right"))
         traj = traj.slice(0, max(n, 2))
     with OutputRun(args.out, force=args.force, force_all=args.force_all, command="simulate") as run:
+        results = simulation.run_chew(
+            mech,
+            traj,
+            controllers=simulation.CONTROLLERS if args.controller == "both" else (args.controller,),
+            plant=args.plant,
+            model_error=args.model_error,
+            encoders=simulation.Encoders(bits=args.encoder_bits, sigma=args.noise, seed=args.seed),
+            distribution=args.distribution,
+            distribution_options=_distribution_options(args),
+            progress=lambda name: Progress(f"simulate {name}", args.quiet),
+        )
         dt = float(np.median(np.diff(traj.t)))
-        if not np.allclose(np.diff(traj.t), dt, rtol=1e-6, atol=1e-12):
-            raise RapmError(
-                f"{traj.source}: simulate needs a uniformly sampled trajectory (the control period)"
-            )
-        model = simulation.with_model_error(mech, args.model_error) if args.model_error else mech
-        encoders = simulation.Encoders(bits=args.encoder_bits, sigma=args.noise, seed=args.seed)
-        plant = simulation.LeanPlant(mech) if args.plant == "lean" else simulation.Plant(mech)
-        controllers = {
-            "computed-torque": lambda: simulation.ComputedTorque(
-                model,
-                distribution=args.distribution,
-                distribution_options=_distribution_options(args),
-                hold=dt,
-            ),
-            "pd": lambda: simulation.PDOnly(),
-        }
-        chosen = list(controllers) if args.controller == "both" else [args.controller]
-        results = {
-            name: simulation.simulate(
-                plant,
-                controllers[name](),
-                traj,
-                dt=dt,
-                encoders=encoders,
-                progress=Progress(f"simulate {name}", args.quiet),
-            )
-            for name in chosen
-        }
         summary = reports.simulation_summary(
             mech,
             results,

@@ -390,3 +390,75 @@ def with_model_error(mech: Mechanism, mass: float = 0.0) -> Mechanism:
     ee = mech.end_effector
     scaled = replace(ee, mass=ee.mass * (1 + mass), com_inertia=ee.com_inertia * (1 + mass))
     return replace(mech, end_effector=scaled, source=f"{mech.source} (mandible mass {mass:+.0%})")
+
+
+#: The controllers ``run_chew`` can compare, by the names the CLI and the reports use.
+CONTROLLERS = ("computed-torque", "pd")
+
+
+def run_chew(
+    mech: Mechanism,
+    reference,
+    *,
+    controllers: tuple[str, ...] = CONTROLLERS,
+    plant: str = "lean",
+    model_error: float = 0.0,
+    encoders: Encoders | None = None,
+    distribution: str = "min-norm",
+    distribution_options: dict | None = None,
+    progress=None,
+) -> dict[str, SimulationResult]:
+    """Closed-loop runs of ``reference`` on ``mech``, one per controller (``rapm simulate``).
+
+    Args:
+        mech: the robot (the plant).
+        reference: a uniformly sampled ``Trajectory``; its step is the control period.
+        controllers: names from ``CONTROLLERS``.
+        plant: ``"lean"`` (``LeanPlant``) or ``"pinocchio"`` (``Plant``).
+        model_error: relative mandible mass error of the computed-torque controller's model.
+        encoders: crank encoders (default: ideal sensing).
+        distribution: torque distribution of the computed-torque controller.
+        distribution_options: its options.
+        progress: ``progress(name)`` returns the ``simulate`` progress callback of a controller.
+
+    Returns:
+        Controller name -> ``SimulationResult``.
+
+    Raises:
+        TrajectoryError: fewer than two samples, or a non-uniform time step.
+    """
+    from .errors import TrajectoryError
+
+    if reference.n_samples < 2:
+        raise TrajectoryError(
+            f"{reference.source}: simulate needs at least 2 samples (the control period), "
+            f"got {reference.n_samples}"
+        )
+    dt = float(np.median(np.diff(reference.t)))
+    if not np.allclose(np.diff(reference.t), dt, rtol=1e-6, atol=1e-12):
+        raise TrajectoryError(
+            f"{reference.source}: simulate needs a uniformly sampled trajectory "
+            "(the control period)"
+        )
+    model = with_model_error(mech, model_error) if model_error else mech
+    the_plant = LeanPlant(mech) if plant == "lean" else Plant(mech)
+    make = {
+        "computed-torque": lambda: ComputedTorque(
+            model,
+            distribution=distribution,
+            distribution_options=dict(distribution_options or {}),
+            hold=dt,
+        ),
+        "pd": PDOnly,
+    }
+    return {
+        name: simulate(
+            the_plant,
+            make[name](),
+            reference,
+            dt=dt,
+            encoders=encoders,
+            progress=None if progress is None else progress(name),
+        )
+        for name in controllers
+    }
