@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from . import kinematics as K
+from . import kinematics
 from .closed_loop import ConstrainedModel, PlaneContact
 from .errors import WorkspaceError
 from .mechanism import Mechanism
@@ -109,7 +109,9 @@ class PinocchioRAPM:
         (``check``, ``sample_offset``, ``allow_near_singular``) run the workspace checks on the
         way.
         """
-        values = K.tree_joint_values(self.mech, x, six_dof=six_dof, **({"check": False} | checks))
+        values = kinematics.tree_joint_values(
+            self.mech, x, six_dof=six_dof, **({"check": False} | checks)
+        )
         Q = np.zeros((np.atleast_2d(x).shape[0], self.model.nq))
         for name, v in values.items():
             Q[:, self._q_index[name]] = v

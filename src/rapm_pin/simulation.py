@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pinocchio as pin
 
-from . import kinematics as K
+from . import kinematics
 from .mechanism import Mechanism
 from .pinocchio_model import PinocchioRAPM
 
@@ -76,8 +76,8 @@ class Plant(_RK4):
         if not np.all(np.isfinite(seed)):
             from .errors import WorkspaceError
 
-            K.chain_kinematics(
-                self.mech, K.ee_motion(self.mech, x[None], six_dof=self.counterpart)
+            kinematics.chain_kinematics(
+                self.mech, kinematics.ee_motion(self.mech, x[None], six_dof=self.counterpart)
             )  # names the chain
             raise WorkspaceError(f"the simulated state {x.tolist()} left the workspace")
         st = self.cm.complete_state(seed, xd, np.zeros(self.n))
@@ -129,7 +129,7 @@ class LeanPlant(_RK4):
         self._kernel = kernel
         self._packed = pack(mech)
         self._opts = np.zeros(kernel.N_OPT)
-        self._opts[kernel.OPT_COND_LIMIT] = K.COND_LIMIT
+        self._opts[kernel.OPT_COND_LIMIT] = kinematics.COND_LIMIT
         self._work = kernel.new_workspace()
         self._flags = np.zeros(6, dtype=np.int64)
         self.max_residual = 0.0  # largest loop residual of the crank states handed out (m)
@@ -175,8 +175,8 @@ class LeanPlant(_RK4):
     def _left_workspace(self, x):
         from .errors import WorkspaceError
 
-        K.chain_kinematics(
-            self.mech, K.ee_motion(self.mech, np.asarray(x, float)[None])
+        kinematics.chain_kinematics(
+            self.mech, kinematics.ee_motion(self.mech, np.asarray(x, float)[None])
         )  # names the chain
         raise WorkspaceError(f"the simulated state {np.asarray(x).tolist()} left the workspace")
 
@@ -307,8 +307,8 @@ def simulate(
     N = t.size
     ref_sol = inverse_dynamics(mech, reference, counterpart=plant.counterpart)
     if plant.counterpart:
-        x_ref = K.ee_motion(mech, reference.q, reference.qd, reference.qdd).x6
-        xd_ref = K.ee_motion(mech, reference.q, reference.qd, reference.qdd).x6_d
+        motion = kinematics.ee_motion(mech, reference.q, reference.qd, reference.qdd)
+        x_ref, xd_ref = motion.x6, motion.x6_d
     else:
         x_ref, xd_ref = reference.q, reference.qd
     x = np.array(x_ref[0] if x0 is None else x0, float)
@@ -352,13 +352,15 @@ def simulate(
         if progress is not None and (k + 1) % 100 == 0:
             progress(k + 1, N)
     if plant.counterpart:
-        inc = K.point_position(K.ee_motion(mech, X, six_dof=True), mech.end_effector.incisor)
-        inc_ref = K.point_position(
-            K.ee_motion(mech, x_ref, six_dof=True), mech.end_effector.incisor
+        inc = kinematics.point_position(
+            kinematics.ee_motion(mech, X, six_dof=True), mech.end_effector.incisor
+        )
+        inc_ref = kinematics.point_position(
+            kinematics.ee_motion(mech, x_ref, six_dof=True), mech.end_effector.incisor
         )
     else:
-        inc = K.incisor_position(mech, X)
-        inc_ref = K.incisor_position(mech, x_ref)
+        inc = kinematics.incisor_position(mech, X)
+        inc_ref = kinematics.incisor_position(mech, x_ref)
     name = "open loop" if controller is None else controller.name
     return SimulationResult(t, X, x_ref, TAU, HKP, inc, inc_ref, plant.max_residual, name)
 
