@@ -227,16 +227,24 @@ class Result:
     hkp_force: np.ndarray | None
     R: np.ndarray | None
     chains: K.ChainKinematics
+    tau_friction: np.ndarray | None = None  # (N, 6) motor friction part of tau (None: frictionless)
+    quadrant: np.ndarray | None = None  # (N,) row of friction.QUADRANTS chosen (HKP friction)
 
 
 def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
-          check: bool = True, allow_near_singular: bool = False) -> Result:
+          check: bool = True, allow_near_singular: bool = False, weights=None) -> Result:
     """DeNOC inverse dynamics, projecting body by body (same equations as ``solve_blocks``;
     kernels ``kernels.dynamics``).
 
     RAPM: ``R = J_theta1^T c + A^T W`` (Eq. 37 with ``T = T_h T_d J_theta1`` and
     ``t_EE = A q_EE_dot``), ``tau = (J_theta1^T)^+ R`` (Eq. 38), and the HKP forces from the 6-D
     balance ``J_EE^T diag(1/q_GS) (tau - c) = W - W_hkp lambda``. 6RSS: ``tau = c + K^T W``.
+
+    With friction (``mech.has_friction``, issue 16): ``tau_dyn = a + sum_k (g_k N_k + mu |N_k|
+    h_k)`` with ``a = c + K^T W``; the normal forces of least ``tau_dyn^T W_w tau_dyn``
+    (``weights`` ``W_w (6, 6)``, default the identity: the minimum norm) by the exact quadrant
+    search of ``rapm_pin.friction``, and the motors deliver ``tau = tau_dyn + b theta_d +
+    c tanh(theta_d / w)``. The 6RSS gets only the motor friction.
     """
     f = np.ascontiguousarray(np.atleast_2d(np.asarray(bite_force, dtype=float)))
     motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
@@ -251,6 +259,15 @@ def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False,
     c, W, tau = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6))
     R, lam = np.empty((N, n)), np.empty((N, 2))
     pk = pack(mech)
+    if mech.has_friction or weights is not None:
+        L_T = np.eye(6) if weights is None else np.ascontiguousarray(np.linalg.cholesky(weights).T)
+        tau_dyn, tau_friction, quadrant = np.empty((N, 6)), np.empty((N, 6)), np.empty(N, np.int64)
+        batch.denoc_friction(pk.P, pk.C, counterpart, motion.R, motion.t_EE, motion.t_EE_dot, ck.GS,
+                             ck.r_M, ck.SM, ck.q_GS, ck.J_EE, ck.theta_d, ck.theta_dd, ck.A_S, ck.A_M,
+                             f, L_T, c, W, tau_dyn, tau_friction, tau, lam, quadrant)
+        if counterpart:
+            return Result(tau, None, None, ck, tau_friction)
+        return Result(tau, lam, None, ck, tau_friction, quadrant)
     batch.denoc(pk.P, pk.C, counterpart, motion.R, motion.A, motion.t_EE, motion.t_EE_dot, ck.GS, ck.r_M,
                 ck.SM, ck.q_GS, ck.J_EE, ck.J_theta1, ck.theta_dd, ck.A_S, ck.A_M, L, f, c, W, R, tau, lam)
     if counterpart:

@@ -150,7 +150,7 @@ def min_norm_normal_forces(a, G, H, mu, L_T, N_out):
 
     ``tau_dyn(N) = a + sum_k (G[:, k] N_k + mu |N_k| H[:, k])``. ``L_T`` is the transposed Cholesky
     factor of the weight (``W = L L^T``: the objective ``tau_dyn^T W tau_dyn``; the identity for
-    the minimum norm).
+    the minimum norm). Allocates its scratch; ``min_norm_normal_forces_into`` does not.
 
     Args:
         a: ``(6,)`` torques at ``N = 0`` (N*m).
@@ -164,10 +164,19 @@ def min_norm_normal_forces(a, G, H, mu, L_T, N_out):
         The index of the winning quadrant in ``QUADRANTS``.
     """
     n = a.shape[0]
-    aw = L_T @ a
-    C = np.empty((n, 2))
-    Cw = np.empty((n, 2))
-    y = np.empty(2)
+    return min_norm_normal_forces_into(a, G, H, mu, L_T, N_out, np.empty(n), np.empty((n, 2)),
+                                       np.empty((n, 2)), np.empty(2))
+
+
+@njit(cache=True)
+def min_norm_normal_forces_into(a, G, H, mu, L_T, N_out, aw, C, Cw, y):
+    """``min_norm_normal_forces`` with its scratch given: ``aw (6,)``, ``C, Cw (6, 2)``, ``y (2,)``."""
+    n = a.shape[0]
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += L_T[i, j] * a[j]
+        aw[i] = s
     best = np.inf
     winner = 0
     for q in range(4):
@@ -175,7 +184,12 @@ def min_norm_normal_forces(a, G, H, mu, L_T, N_out):
             s = QUADRANTS[q, k]
             for i in range(n):
                 C[i, k] = s * G[i, k] + mu * H[i, k]
-        Cw[:, :] = L_T @ C
+        for i in range(n):
+            for k in range(2):
+                s = 0.0
+                for j in range(n):
+                    s += L_T[i, j] * C[j, k]
+                Cw[i, k] = s
         r2 = nnls2(aw, Cw, y)
         if r2 < best:
             best = r2

@@ -29,10 +29,11 @@ NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
 #: The keys each table of a mechanism file may hold; anything else is a (mistyped) error.
 KEYS = {
     "<root>": ("gravity", "hkp", "end_effector", "chain"),
-    "hkp": ("p1", "p2", "x_range", "y_abs_range", "condyle_left"),
+    "hkp": ("p1", "p2", "x_range", "y_abs_range", "condyle_left", "friction", "friction_velocity"),
     "end_effector": ("mass", "com_inertia", "incisor", "bite_point"),
     "chain": ("name", "G", "axis", "S0", "M", "crank_mass", "crank_inertia", "coupler_mass",
-              "coupler_inertia", "torque_limit"),
+              "coupler_inertia", "torque_limit", "viscous_friction", "coulomb_friction",
+              "coulomb_velocity"),
 }
 
 
@@ -77,6 +78,8 @@ class HKP:
     x_range: tuple[float, float]
     y_abs_range: tuple[float, float]
     condyle_left: np.ndarray  # T_L in {M}; the right condyle mirrors Y
+    friction: float = 0.0  # Coulomb coefficient mu between condyle and plane (issue 16)
+    friction_velocity: float = 0.0  # m/s, regularisation speed v_s of the slip direction
 
     @property
     def condyle_right(self) -> np.ndarray:
@@ -115,6 +118,9 @@ class Chain:
     coupler_mass: float
     coupler_inertia: np.ndarray  # principal, in {N_i}
     torque_limit: float | None = None
+    viscous_friction: float = 0.0  # N*m*s/rad, b_i of the motor friction (issue 16)
+    coulomb_friction: float = 0.0  # N*m, c_i
+    coulomb_velocity: float = 0.0  # rad/s, regularisation speed w_i of tanh(theta_d / w_i)
 
     @property
     def crank_radius(self) -> float:
@@ -210,6 +216,31 @@ class Mechanism:
         return _frozen([c.coupler_inertia[1] for c in self.chains])
 
     @cached_property
+    def viscous_friction(self) -> np.ndarray:
+        """``(6,)``: motor viscous coefficients ``b_i`` (N*m*s/rad)."""
+        return _frozen([c.viscous_friction for c in self.chains])
+
+    @cached_property
+    def coulomb_friction(self) -> np.ndarray:
+        """``(6,)``: motor Coulomb torques ``c_i`` (N*m)."""
+        return _frozen([c.coulomb_friction for c in self.chains])
+
+    @cached_property
+    def coulomb_velocity(self) -> np.ndarray:
+        """``(6,)``: regularisation speeds ``w_i`` (rad/s; 0 where ``c_i = 0``)."""
+        return _frozen([c.coulomb_velocity for c in self.chains])
+
+    @cached_property
+    def has_motor_friction(self) -> bool:
+        """True when any motor has viscous or Coulomb friction."""
+        return bool(np.any(self.viscous_friction != 0.0) or np.any(self.coulomb_friction != 0.0))
+
+    @cached_property
+    def has_friction(self) -> bool:
+        """True when the HKPs (``mu > 0``) or any motor have friction (issue 16)."""
+        return self.hkp.friction != 0.0 or self.has_motor_friction
+
+    @cached_property
     def torque_limits(self) -> np.ndarray | None:
         lims = [c.torque_limit for c in self.chains]
         return None if any(v is None for v in lims) else _frozen(lims)
@@ -220,6 +251,50 @@ class Mechanism:
         from .kinematics import parasitic
 
         return parasitic(self, q)
+
+    def with_friction(self, *, friction: float | None = None, friction_velocity: float | None = None,
+                      viscous_friction=None, coulomb_friction=None, coulomb_velocity=None) -> Mechanism:
+        """A copy with other friction parameters (issue 16), validated as the file keys are.
+
+        Args:
+            friction: HKP Coulomb coefficient ``mu`` (None: keep).
+            friction_velocity: HKP regularisation speed ``v_s`` (m/s).
+            viscous_friction: motor ``b_i`` (N*m*s/rad): a number for every chain or ``(6,)``.
+            coulomb_friction: motor ``c_i`` (N*m), likewise.
+            coulomb_velocity: motor ``w_i`` (rad/s), likewise.
+
+        Raises:
+            MechanismError: a negative coefficient or a non-positive speed where it is needed.
+        """
+        import dataclasses
+
+        rd = _Reader(f"{self.source} (with_friction)")
+
+        h = self.hkp
+        t = {"friction": h.friction if friction is None else friction}
+        if friction_velocity is not None or h.friction_velocity > 0.0:
+            t["friction_velocity"] = h.friction_velocity if friction_velocity is None else friction_velocity
+        mu, v_s = _friction_pair(rd, t, "friction", "friction_velocity", "hkp")
+        hkp = dataclasses.replace(h, friction=mu, friction_velocity=v_s)
+
+        def per_chain(v, i, old):
+            if v is None:
+                return old
+            a = np.broadcast_to(np.asarray(v, dtype=float), (len(self.chains),))
+            return float(a[i])
+
+        chains = []
+        for i, c in enumerate(self.chains):
+            t = {"viscous_friction": per_chain(viscous_friction, i, c.viscous_friction),
+                 "coulomb_friction": per_chain(coulomb_friction, i, c.coulomb_friction)}
+            w = per_chain(coulomb_velocity, i, c.coulomb_velocity)
+            if w != 0.0 or coulomb_velocity is not None:
+                t["coulomb_velocity"] = w
+            b = _optional_nonnegative(rd, t, "viscous_friction", f"chain[{i}]")
+            cc, ww = _friction_pair(rd, t, "coulomb_friction", "coulomb_velocity", f"chain[{i}]")
+            chains.append(dataclasses.replace(c, viscous_friction=b, coulomb_friction=cc,
+                                              coulomb_velocity=ww))
+        return dataclasses.replace(self, hkp=hkp, chains=tuple(chains))
 
     def inverse_kinematics(self, q, *, check: bool = True):
         """Crank angles ``theta`` (6,) or (N, 6) for the task pose(s) ``q``."""
@@ -345,7 +420,9 @@ def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") 
         raise rd.fail("hkp.condyle_left", f"X = {condyle[0]} outside hkp.x_range {x_range.tolist()}")
     if not y_range[0] <= condyle[1] <= y_range[1]:
         raise rd.fail("hkp.condyle_left", f"Y = {condyle[1]} outside hkp.y_abs_range {y_range.tolist()}")
-    hkp = HKP(p1, p2, (float(x_range[0]), float(x_range[1])), (float(y_range[0]), float(y_range[1])), condyle)
+    mu, v_s = _friction_pair(rd, hkp_t, "friction", "friction_velocity", "hkp")
+    hkp = HKP(p1, p2, (float(x_range[0]), float(x_range[1])), (float(y_range[0]), float(y_range[1])), condyle,
+              mu, v_s)
 
     ee_t = rd.get(data, "end_effector", "end_effector")
     ee_mass = rd.number(ee_t, "mass", "end_effector.mass", positive=True)
@@ -416,6 +493,8 @@ def _read_chain(rd: _Reader, t: dict, i: int) -> Chain:
             f"{f}.coupler_inertia",
             f"must be [0, I, I] (axisymmetric rod without axial moment, Eq. 14), got {coupler_inertia.tolist()}",
         )
+    viscous = _optional_nonnegative(rd, t, "viscous_friction", f)
+    coulomb, coulomb_velocity = _friction_pair(rd, t, "coulomb_friction", "coulomb_velocity", f)
     torque_limit = None
     if "torque_limit" in t:
         torque_limit = rd.number(t, "torque_limit", f"{f}.torque_limit", positive=True)
@@ -430,4 +509,34 @@ def _read_chain(rd: _Reader, t: dict, i: int) -> Chain:
         coupler_mass=rd.number(t, "coupler_mass", f"{f}.coupler_mass", positive=True),
         coupler_inertia=coupler_inertia,
         torque_limit=torque_limit,
+        viscous_friction=viscous,
+        coulomb_friction=coulomb,
+        coulomb_velocity=coulomb_velocity,
     )
+
+
+def _optional_nonnegative(rd: _Reader, t: dict, key: str, table: str) -> float:
+    """An optional friction coefficient (default 0): a finite number ``>= 0``."""
+    if key not in t:
+        return 0.0
+    v = rd.number(t, key, f"{table}.{key}")
+    if v < 0.0:
+        raise rd.fail(f"{table}.{key}", f"must be >= 0 (0: no friction), got {v}")
+    return v
+
+
+def _friction_pair(rd: _Reader, t: dict, key: str, speed_key: str, table: str) -> tuple[float, float]:
+    """A Coulomb coefficient and its regularisation speed (issue 16).
+
+    The coefficient defaults to 0 (frictionless); where it is non-zero the speed is required and
+    must be positive (it divides the velocity in the regularised sign).
+    """
+    coef = _optional_nonnegative(rd, t, key, table)
+    if speed_key not in t:
+        if coef != 0.0:
+            raise rd.fail(f"{table}.{speed_key}", f"missing required field (needed with {key} = {coef:g})")
+        return coef, 0.0
+    speed = rd.number(t, speed_key, f"{table}.{speed_key}")
+    if not speed > 0.0:
+        raise rd.fail(f"{table}.{speed_key}", f"must be positive, got {speed}")
+    return coef, speed

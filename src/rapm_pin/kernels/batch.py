@@ -119,6 +119,24 @@ def denoc(P, C, counterpart, R, A, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, J_th
 
 
 @njit(cache=True, error_model="numpy")
+def denoc_friction(P, C, counterpart, R, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, theta_d,
+                   theta_dd, A_S, A_M, bite, L_T, c, W, tau_dyn, tau_friction, tau, lam, quadrant):
+    """DeNOC torques with friction of every sample (``dynamics.friction_torques``, issue 16)."""
+    LU = np.empty((6, 6))
+    B, G, H, Cq, Cw = (np.empty((6, 2)), np.empty((6, 2)), np.empty((6, 2)), np.empty((6, 2)),
+                       np.empty((6, 2)))
+    y, aw, u, y2 = np.empty(6), np.empty(6), np.empty(3), np.empty(2)
+    for i in range(R.shape[0]):
+        b = bite[i if bite.shape[0] > 1 else 0]
+        dynamics.joint_and_ee_terms(P, C, R[i], t_EE[i], t_EE_dot[i], GS[i], r_M[i], SM[i],
+                                    theta_dd[i], A_S[i], A_M[i], b, c[i], W[i])
+        quadrant[i] = dynamics.friction_torques(P, C, counterpart, R[i], t_EE[i], J_EE[i], q_GS[i],
+                                                theta_d[i], c[i], W[i], L_T, LU, B, y, u, G, H,
+                                                aw, Cq, Cw, y2, tau_dyn[i], tau_friction[i],
+                                                tau[i], lam[i])
+
+
+@njit(cache=True, error_model="numpy")
 def forward_kinematics(P, C, theta, q, step_tol, max_iter, iterations, residual):
     """``fk.forward_kinematics`` for every sample (``q (N, 4)`` holds the seeds, updated)."""
     x6 = np.empty(6)

@@ -10,18 +10,24 @@ from __future__ import annotations
 
 from numba import njit
 
+from ..friction import min_norm_normal_forces_into, motor_friction_torque, slip_direction, torques_at
 from .checks import cholesky_solve
 from .params import (
+    B_VISC,
     BITE_POINT,
+    C_COUL,
     COUPLER_IT,
     COUPLER_MASS,
     CRANK_IZZ,
     EE_INERTIA,
     EE_MASS,
     GRAVITY,
+    MU,
     NORMAL,
     T_LEFT,
     T_RIGHT,
+    V_SLIP,
+    W_COUL,
     Z_C,
 )
 from .params import L as L_COL
@@ -230,3 +236,84 @@ def counterpart_torques(J_EE, q_GS, c, W, LU, tau):
     for i in range(6):
         tau[i] = c[i] + q_GS[i] * tau[i]
 
+
+
+# ---------------------------------------------------------------------------------------
+# Friction (issue 16): the 2-D family tau_dyn = a + sum_k (g_k N_k + mu |N_k| h_k)
+# ---------------------------------------------------------------------------------------
+@njit(cache=True, error_model="numpy")
+def friction_basis(P, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H):
+    """Torques per unit normal force ``G (6, 2)`` and per unit friction magnitude ``H (6, 2)``.
+
+    With ``K^T = diag(q_GS) J_EE^-T``: ``g_k = -K^T B_k`` (``B_k = [r_k x n; n]``, the wrench of a
+    unit normal force, ``hkp_wrench_basis``) and ``h_k = K^T [r_k x u_k; u_k]``, where
+    ``u_k = v_k / sqrt(|v_k|^2 + v_s^2)`` and ``v_k = v + omega x r_k`` is the velocity of the
+    condyle point (``t_EE = [omega; v]``): the tangential force ``T_k = -mu |N_k| u_k`` has the
+    wrench ``-mu |N_k| [r_k x u_k; u_k]``, which the chains must make up. ``H = 0`` without HKP
+    friction. Scratch: ``B (6, 2)``, ``LU (6, 6)``, ``y (6,)``, ``u (3,)``.
+    """
+    hkp_wrench_basis(P, R, B)
+    mu = P[MU]
+    for s in range(2):
+        for i in range(6):
+            y[i] = -B[i, s]
+        lu_solve_transpose(J_EE, y, LU)
+        for i in range(6):
+            G[i, s] = q_GS[i] * y[i]
+        if mu == 0.0:
+            for i in range(6):
+                H[i, s] = 0.0
+            continue
+        o = T_LEFT if s == 0 else T_RIGHT
+        r0 = R[0, 0] * P[o] + R[0, 1] * P[o + 1] + R[0, 2] * P[o + 2]
+        r1 = R[1, 0] * P[o] + R[1, 1] * P[o + 1] + R[1, 2] * P[o + 2]
+        r2 = R[2, 0] * P[o] + R[2, 1] * P[o + 1] + R[2, 2] * P[o + 2]
+        w0, w1, w2 = t_EE[0], t_EE[1], t_EE[2]
+        y[0] = t_EE[3] + w1 * r2 - w2 * r1
+        y[1] = t_EE[4] + w2 * r0 - w0 * r2
+        y[2] = t_EE[5] + w0 * r1 - w1 * r0
+        slip_direction(y[:3], P[V_SLIP], u)
+        y[0], y[1], y[2] = r1 * u[2] - r2 * u[1], r2 * u[0] - r0 * u[2], r0 * u[1] - r1 * u[0]
+        y[3], y[4], y[5] = u[0], u[1], u[2]
+        lu_solve_transpose(J_EE, y, LU)
+        for i in range(6):
+            H[i, s] = q_GS[i] * y[i]
+
+
+@njit(cache=True, error_model="numpy")
+def motor_friction(C, theta_d, tau_friction):
+    """Motor friction ``b_i theta_d_i + c_i tanh(theta_d_i / w_i)`` of every chain (N*m)."""
+    motor_friction_torque(theta_d, C[:, B_VISC], C[:, C_COUL], C[:, W_COUL], tau_friction)
+
+
+@njit(cache=True, error_model="numpy")
+def friction_torques(P, C, counterpart, R, t_EE, J_EE, q_GS, theta_d, c, W, L_T, LU, B, y, u, G,
+                     H, aw, Cq, Cw, y2, tau_dyn, tau_friction, tau, lam):
+    """Torques with friction of one sample (issue 16); returns the winning sign quadrant.
+
+    ``a = c + K^T W`` (the 6RSS torques on the same 6-D motion, ``counterpart_torques``); the RAPM
+    picks the normal forces ``lam (2,)`` of least ``||L_T tau_dyn||`` over the 2-D family
+    ``tau_dyn = a + sum_k (g_k N_k + mu |N_k| h_k)`` by the exact quadrant search
+    (``friction.min_norm_normal_forces``); the 6RSS has ``tau_dyn = a`` (and ``lam = 0``,
+    quadrant -1). Motors deliver ``tau = tau_dyn + tau_friction``.
+    """
+    counterpart_torques(J_EE, q_GS, c, W, LU, y)
+    for i in range(6):
+        aw[i] = y[i]  # a, kept apart: the search below uses y and aw as scratch
+    quadrant = -1
+    if counterpart:
+        for i in range(6):
+            tau_dyn[i] = aw[i]
+        lam[0] = lam[1] = 0.0
+    else:
+        for i in range(6):
+            tau_dyn[i] = aw[i]
+        friction_basis(P, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H)
+        quadrant = min_norm_normal_forces_into(tau_dyn, G, H, P[MU], L_T, lam, aw, Cq, Cw, y2)
+        for i in range(6):
+            y[i] = tau_dyn[i]
+        torques_at(y, G, H, P[MU], lam, tau_dyn)
+    motor_friction(C, theta_d, tau_friction)
+    for i in range(6):
+        tau[i] = tau_dyn[i] + tau_friction[i]
+    return quadrant

@@ -17,14 +17,16 @@ X_LO, X_HI, Y_LO, Y_HI = 10, 11, 12, 13  # hkp.x_range and hkp.y_abs_range
 NORMAL = 14  # unit plane normal (3)
 EE_MASS, EE_INERTIA, BITE_POINT, GRAVITY = 17, 18, 27, 30  # inertia about O_M in {M} (9, row-major)
 WEIGHT, CRANK_RADIUS_MAX = 33, 34  # the static scale of rapm_pin.sanity
-N_P = 35
+MU, V_SLIP = 35, 36  # HKP Coulomb coefficient and its regularisation speed (issue 16)
+N_P = 37
 
 # ---- C: one row per chain -----------------------------------------------------------------
 G, X_C, Y_C, Z_C, M_LOCAL = 0, 3, 6, 9, 12  # 3 columns each
 RC, L, BRANCH = 15, 16, 17  # crank radius, coupler length, sign of acos on the home branch
 Y_PERP, Z_X_Y, UJ_A = 18, 21, 24  # universal-joint axis Y_N0 split along and across Z_C
 CRANK_IZZ, CRANK_MASS, COUPLER_MASS, COUPLER_IT = 25, 26, 27, 28
-N_COL = 29
+B_VISC, C_COUL, W_COUL = 29, 30, 31  # motor friction b_i, c_i, w_i (issue 16)
+N_COL = 32
 
 
 class Packed(NamedTuple):
@@ -56,6 +58,7 @@ def pack(mech) -> Packed:
     P[GRAVITY:GRAVITY + 3] = mech.gravity
     P[WEIGHT] = sanity.total_mass(mech) * float(np.linalg.norm(mech.gravity))
     P[CRANK_RADIUS_MAX] = float(np.max(mech.crank_radius))
+    P[MU], P[V_SLIP] = hkp.friction, hkp.friction_velocity
 
     C = np.zeros((6, N_COL))
     C[:, G:G + 3] = mech.G
@@ -73,6 +76,8 @@ def pack(mech) -> Packed:
     C[:, CRANK_IZZ] = [c.crank_inertia[2] for c in mech.chains]
     C[:, CRANK_MASS], C[:, COUPLER_MASS] = mech.crank_mass, mech.coupler_mass
     C[:, COUPLER_IT] = mech.coupler_transverse_inertia
+    C[:, B_VISC], C[:, C_COUL] = mech.viscous_friction, mech.coulomb_friction
+    C[:, W_COUL] = mech.coulomb_velocity
     C[:, BRANCH] = home_branch(P, C)
     packed = mech.__dict__["_kernel_params"] = Packed(P, np.ascontiguousarray(C))
     return packed
