@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import denoc as D
+from . import friction
 from . import kinematics as K
 from .mechanism import Mechanism, skew
 
@@ -73,12 +74,20 @@ class LagrangeResult:
     hkp_force: np.ndarray | None
     chains: K.ChainKinematics
     terms: LagrangeTerms
+    tau_friction: np.ndarray | None = None  # (N, 6) motor friction part of tau (issue 16)
 
 
 def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
-          check: bool = True, allow_near_singular: bool = False) -> LagrangeResult:
+          check: bool = True, allow_near_singular: bool = False, weights=None) -> LagrangeResult:
     """Torques from Lagrange's equations: minimum norm (Eq. 38) for the RAPM, the square solve
-    for the 6RSS. For the RAPM the HKP normal forces come from the 6-coordinate equations."""
+    for the 6RSS. For the RAPM the HKP normal forces come from the 6-coordinate equations.
+
+    With friction (``mech.has_friction``) or ``weights``: ``solve_with_friction``.
+    """
+    if mech.has_friction or weights is not None:
+        return solve_with_friction(mech, x, xd, xdd, bite_force, counterpart=counterpart,
+                                   sample_offset=sample_offset, check=check,
+                                   allow_near_singular=allow_near_singular, weights=weights)
     if counterpart:
         L6 = lagrange_terms(mech, x, xd, bite_force, six_dof=True, check=check, sample_offset=sample_offset,
                             allow_near_singular=allow_near_singular)
@@ -99,3 +108,68 @@ def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False,
     Gt = np.swapaxes(G, 1, 2)
     lam = np.linalg.solve(Gt @ G, np.einsum("nij,nj->ni", Gt, rhs)[..., None])[..., 0]
     return LagrangeResult(tau, R, lam, L.chains, L)
+
+
+def condyle_jacobians(mech: Mechanism, x6) -> np.ndarray:
+    """``(N, 2, 3, 6)``: velocity of each condyle point of the mandible per unit ``x6_d``.
+
+    ``v_k = v_O + omega x r_k = [-[r_k]x  E_3] t_EE`` with ``t_EE = A6 x6_d`` and ``r_k = R T_k``.
+    """
+    m6 = K.ee_motion(mech, x6, six_dof=True)
+    r = np.einsum("nij,kj->nki", m6.R, mech.hkp.condyles)  # (N, 2, 3)
+    P = np.concatenate([-skew(r), np.broadcast_to(np.eye(3), r.shape[:2] + (3, 3))], -1)
+    return P @ m6.A[:, None]
+
+
+def motor_friction(mech: Mechanism, theta_d: np.ndarray) -> np.ndarray:
+    """``(N, 6)``: ``b_i theta_d_i + c_i tanh(theta_d_i / w_i)`` (N*m), vectorised."""
+    c, w = mech.coulomb_friction, mech.coulomb_velocity
+    safe_w = np.where(c != 0.0, w, 1.0)
+    return mech.viscous_friction * theta_d + c * np.tanh(theta_d / safe_w)
+
+
+def solve_with_friction(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False,
+                        sample_offset: int = 0, check: bool = True,
+                        allow_near_singular: bool = False, weights=None) -> LagrangeResult:
+    """Lagrange's equations with HKP and motor friction (issue 16), in the 6RSS coordinates ``x6``.
+
+    ``M6 x6_dd + c6 - Q6 = J6^T tau_dyn + sum_k J_k^T (N_k n + T_k)`` with the condyle point
+    Jacobians ``J_k`` (``condyle_jacobians``), ``T_k = -mu |N_k| u_k``,
+    ``u_k = v_k / sqrt(|v_k|^2 + v_s^2)`` and ``v_k = J_k x6_d``; so
+    ``tau_dyn = a + sum_k (g_k N_k + mu |N_k| h_k)`` with ``a = J6^-T (M6 x6_dd + c6 - Q6)``,
+    ``g_k = -J6^-T J_k^T n`` and ``h_k = J6^-T J_k^T u_k``; the RAPM's normal forces are the
+    exact minimum of ``tau_dyn^T W tau_dyn`` (``friction.min_norm``), the 6RSS has
+    ``tau_dyn = a``. ``tau = tau_dyn + b theta_d + c tanh(theta_d / w)``.
+
+    Args:
+        mech: the mechanism.
+        x, xd, xdd: ``(N, 4)`` task motion, or ``(N, 6)`` ``x6`` for the counterpart.
+        bite_force: ``(N, 3)`` (N).
+        counterpart: the 6RSS (no HKPs).
+        sample_offset, check, allow_near_singular: as ``solve``.
+        weights: ``(6, 6)`` SPD weight of the objective (None: the minimum norm).
+
+    Returns:
+        ``LagrangeResult`` with ``tau`` (delivered), ``hkp_force`` and ``tau_friction``.
+    """
+    motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
+    ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset,
+                            allow_near_singular=allow_near_singular)
+    L6 = lagrange_terms(mech, motion.x6, motion.x6_d, bite_force, six_dof=True, check=False)
+    R6 = np.einsum("nij,nj->ni", L6.M_q, motion.x6_dd) + L6.c - L6.Q
+    J6_T = np.swapaxes(L6.J_theta, 1, 2)
+    a = np.linalg.solve(J6_T, R6[..., None])[..., 0]
+    tau_friction = motor_friction(mech, L6.chains.theta_d)
+    if counterpart:
+        return LagrangeResult(a + tau_friction, R6, None, ck, L6, tau_friction)
+    Jc = condyle_jacobians(mech, motion.x6)  # (N, 2, 3, 6)
+    v = np.einsum("nkij,nj->nki", Jc, motion.x6_d)
+    mu, v_s = mech.hkp.friction, mech.hkp.friction_velocity
+    u = v / np.sqrt(np.sum(v * v, -1, keepdims=True) + v_s**2) if mu != 0.0 else np.zeros_like(v)
+    JcT = np.swapaxes(Jc, -1, -2)  # (N, 2, 6, 3)
+    gen_n = JcT @ mech.hkp.normal  # (N, 2, 6): generalised force of a unit normal force
+    gen_u = np.einsum("nkij,nkj->nki", JcT, u)
+    G = -np.linalg.solve(J6_T[:, None], gen_n[..., None])[..., 0]
+    H = np.linalg.solve(J6_T[:, None], gen_u[..., None])[..., 0]
+    tau_dyn, N, _ = friction.min_norm(a, np.swapaxes(G, 1, 2), np.swapaxes(H, 1, 2), mu, weights)
+    return LagrangeResult(tau_dyn + tau_friction, R6, N, ck, L6, tau_friction)

@@ -36,6 +36,9 @@ class Solution:
     loop_forces: np.ndarray | None = None  # (N, 6, 3) N: force of coupler i on the end effector at M_i, in {S}
     chain_names: tuple[str, ...] = ()
     extras: dict = field(default_factory=dict, repr=False)
+    #: (N, 6) N*m: the motor friction part of ``tau`` (``b theta_d + c tanh(theta_d / w)``, issue
+    #: 16); zeros without friction. ``tau - tau_friction`` are the torques the chains receive.
+    tau_friction: np.ndarray | None = None
 
     @property
     def F(self) -> float:
@@ -109,23 +112,35 @@ def inverse_dynamics(
     sanity_factor = check_sanity_factor(sanity_factor)
     options = check_distribution(distribution, distribution_options, counterpart=counterpart,
                                  n_chains=mech.n_chains, mechanism_limits=mech.torque_limits)
+    _check_friction_support(mech, method, distribution)
+    # with friction, min-norm and weighted are the exact quadrant search of the solvers
+    searched = mech.has_friction and distribution in ("min-norm", "weighted")
+    weights = None
+    if searched and distribution == "weighted":
+        from .distribution import _weight_matrix
+
+        weights = _weight_matrix(options.get("weights"))
     N = traj.n_samples
     if counterpart:
         x, xd, xdd = task_motion_6d(mech, traj)
     else:
         x, xd, xdd = traj.q, traj.qd, traj.qdd
     f = traj.bite_force
-    parts: dict[str, list] = {k: [] for k in ("tau", "hkp", "theta", "theta_d", "theta_dd", "loop", "z", "flag")}
+    parts: dict[str, list] = {k: [] for k in ("tau", "hkp", "theta", "theta_d", "theta_dd", "loop", "z", "flag",
+                                              "tau_friction")}
     solver = _solver(mech, method)
     start = time.perf_counter()
     for a in range(0, N, chunk_size):
         b = min(N, a + chunk_size)
         try:
+            kw = {"weights": weights} if searched else {}
             out = solver(x[a:b], xd[a:b], xdd[a:b], f[a:b], counterpart=counterpart, sample_offset=a, check=check,
-                         allow_near_singular=allow_near_singular)
+                         allow_near_singular=allow_near_singular, **kw)
         except WorkspaceError as exc:
             raise exc.with_time(traj.t) from None
-        if distribution != "min-norm":
+        if out.get("tau_friction") is None:
+            out["tau_friction"] = np.zeros_like(out["tau"])
+        if distribution != "min-norm" and not searched:
             out.update(_distribute(mech, distribution, options, out, x[a:b], xd[a:b], xdd[a:b], traj.t[a:b], a))
         if sanity_factor is not None:
             check_sanity(mech, out["tau"], out.get("hkp"), f[a:b], traj.t, sanity_factor, a)
@@ -139,7 +154,7 @@ def inverse_dynamics(
         return None if parts[k][0] is None else np.concatenate(parts[k])
 
     extras = {}
-    if distribution != "min-norm":
+    if distribution != "min-norm" and not searched:
         extras = {"distribution": distribution, "z": cat("z"), "infeasible": cat("flag"), "options": options}
     return Solution(
         method=method,
@@ -154,7 +169,26 @@ def inverse_dynamics(
         loop_forces=cat("loop"),
         chain_names=mech.chain_names,
         extras=extras,
+        tau_friction=cat("tau_friction"),
     )
+
+
+def _check_friction_support(mech: Mechanism, method: str, distribution: str) -> None:
+    """Refuse the combinations the friction model (issue 16) does not solve exactly yet."""
+    if not mech.has_friction:
+        return
+    if method == "pinocchio":
+        raise OptionError(
+            "method 'pinocchio': friction (hkp.friction or a chain's viscous/coulomb_friction) is "
+            "not supported by the Pinocchio layer yet; use method 'denoc' or 'lagrange'"
+        )
+    if mech.hkp.friction != 0.0 and distribution not in ("min-norm", "weighted"):
+        raise OptionError(
+            f"distribution {distribution!r}: with HKP friction (hkp.friction = "
+            f"{mech.hkp.friction:g}) only min-norm and weighted are solved exactly (the quadrant "
+            f"search of rapm_pin.friction); the others need per-quadrant versions of their "
+            f"solvers, not built yet (motor friction alone works with every distribution)"
+        )
 
 
 def check_sanity(
@@ -206,11 +240,15 @@ def _distribute(mech, strategy, options, out, x, xd, xdd, t, offset) -> dict:
 
     ck = out.get("ck") or K.chain_kinematics(mech, K.ee_motion(mech, x, xd, xdd), check=False)
     N2 = null_space_basis(ck.J_theta1)
-    d = distribute(strategy, out["tau"], out["hkp"], N2, denoc.hkp_sensitivity(mech, ck, N2), t=t,
-                   sample_offset=offset, **options)
-    res = {"tau": d.tau, "hkp": d.hkp_force, "z": d.z, "flag": d.infeasible}
+    # motor friction (it does not depend on z): torque limits (bounded, min-max, min-hkp-load)
+    # apply to the delivered torques tau, the other objectives to the chains' tau - tau_friction
+    shift = 0.0 if strategy in ("bounded", "min-max", "min-hkp-load") else out["tau_friction"]
+    d = distribute(strategy, out["tau"] - shift, out["hkp"], N2, denoc.hkp_sensitivity(mech, ck, N2),
+                   t=t, sample_offset=offset, **options)
+    tau = d.tau + shift
+    res = {"tau": tau, "hkp": d.hkp_force, "z": d.z, "flag": d.infeasible}
     if out.get("loop") is not None:
-        res["loop"] = denoc.loop_forces(mech, ck, d.tau)
+        res["loop"] = denoc.loop_forces(mech, ck, tau - out["tau_friction"])
     return res
 
 
@@ -221,7 +259,8 @@ def _solver(mech: Mechanism, method: str):
         def run(x, xd, xdd, f, **kw):
             r = denoc.solve(mech, x, xd, xdd, f, **kw)
             ck = r.chains
-            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=ck.theta_dd, ck=ck)
+            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=ck.theta_dd, ck=ck,
+                        tau_friction=r.tau_friction)
 
         return run
     if method == "lagrange":
@@ -235,7 +274,8 @@ def _solver(mech: Mechanism, method: str):
             theta_dd = np.einsum("nkj,nj->nk", ck.J_theta1, np.asarray(xdd)) + np.einsum(
                 "nkj,nj->nk", K.J_theta1_dot(mech, K.chain_kinematics(mech, m, check=False)), np.asarray(xd)
             )
-            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=theta_dd)
+            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=theta_dd,
+                        tau_friction=r.tau_friction)
 
         return run
     from .pinocchio_model import PinocchioRAPM
