@@ -67,6 +67,8 @@ class OnlineResult:
     q: np.ndarray
     qd: np.ndarray
     qdd: np.ndarray
+    #: ``(6,)`` the motor friction part of ``tau`` (N*m, issue 16); zeros without friction
+    tau_friction: np.ndarray | None = None
 
 
 class OnlineInverseDynamics:
@@ -119,6 +121,14 @@ class OnlineInverseDynamics:
             limits = dist._limits(opts.get("torque_limit"), distribution)
             self._opts[kernel.OPT_LIMIT:kernel.OPT_LIMIT + 6] = limits
         self._work[6][2] = dist._weight_matrix(opts.get("weights"))
+        if mech.has_friction:  # issue 16: the exact quadrant search of rapm_pin.friction
+            if mech.hkp.friction != 0.0 and distribution not in ("min-norm", "weighted"):
+                raise ValueError(
+                    f"distribution {distribution!r}: with HKP friction only min-norm and weighted "
+                    f"are solved exactly (motor friction alone works with every distribution)")
+            self._opts[kernel.OPT_FRICTION] = 1.0
+            if distribution == "weighted":
+                self._work[6][3] = np.linalg.cholesky(self._work[6][2]).T
         self._flags = np.zeros(6, dtype=np.int64)
         self._state = np.zeros((3, 4))
         self._tau = np.zeros(6)
@@ -194,8 +204,11 @@ class OnlineInverseDynamics:
         status = self.compute(th, thd, thdd, f, tau, hkp)
         if status != Status.OK:
             self._raise(Status(status), th, f, q_prev, tau, hkp)
+        a = kernel.TAU_FRICTION_START
+        tau_friction = (self._work[0][a:a + 6].copy() if self.mech.has_friction
+                        else np.zeros(6))
         return OnlineResult(tau, hkp, self._state[0].copy(), self._state[1].copy(),
-                            self._state[2].copy())
+                            self._state[2].copy(), tau_friction)
 
     def __call__(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
         """``solve``."""

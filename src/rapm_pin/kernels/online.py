@@ -36,7 +36,8 @@ INFEASIBLE_DISTRIBUTION = 8
 OPT_STEP_TOL, OPT_MAX_ITER, OPT_RESIDUAL_LIMIT, OPT_COND_LIMIT, OPT_SANITY_FACTOR = 0, 1, 2, 3, 4
 OPT_STRATEGY, OPT_MARGIN, OPT_LIMIT = 5, 6, 7  # distribution (kernels.distribution); limits: 6
 OPT_FALLBACK = 13  # nonzero: an infeasible distribution keeps the minimum-norm torques
-N_OPT = 14
+OPT_FRICTION = 14  # nonzero: the mechanism has friction (issue 16; dynamics.friction_torques)
+N_OPT = 15
 
 
 @njit(cache=True, error_model="numpy")
@@ -110,14 +111,26 @@ def _views(ws, w22, w33, w44, w63, w64, w66, wd):
             A_scratch, Q, W_weights, H22, Lh, Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3)
 
 
+@njit(cache=True, error_model="numpy")
+def _friction_views(ws, w64, w66):
+    """The friction scratch (issue 16): vectors of ``ws``, ``(6, 2)`` parts of ``w64`` slots 7-10,
+    the weight factor ``L_T`` (``w66[3]``, set at construction) and ``LU`` (``w66[4]``)."""
+    return (ws[149:155], ws[155:161], ws[161:164], ws[164:166], ws[166:172], ws[172:178],
+            w64[7][:, 0:2], w64[8][:, 0:2], w64[9][:, 0:2], w64[10][:, 0:2], w66[3], w66[4])
+
+
 #: floats of the 1-D workspace
-WORK_SIZE = 149
+WORK_SIZE = 178
+#: where ``tau_friction (6,)`` of the last call starts in the 1-D workspace
+TAU_FRICTION_START = 172
 
 
 def new_workspace():
     """The preallocated workspace ``(ws, w22, w33, w44, w63, w64, w66, wd)`` of these kernels."""
+    w66 = np.zeros((5, 6, 6))
+    w66[3] = np.eye(6)  # L_T of the friction search: the minimum norm
     return (np.zeros(WORK_SIZE), np.zeros((3, 2, 2)), np.zeros((4, 3, 3)), np.zeros((5, 4, 4)),
-            np.zeros((8, 6, 3)), np.zeros((7, 6, 4)), np.zeros((3, 6, 6)), np.zeros((3, 12, 2)))
+            np.zeros((8, 6, 3)), np.zeros((11, 6, 4)), w66, np.zeros((3, 12, 2)))
 
 
 @njit(cache=True, error_model="numpy")
@@ -215,9 +228,23 @@ def _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q
     if status != OK:
         return status
     dynamics.joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, th_dd, A_S, A_M, bite, c, W)
-    dynamics.min_norm_torques(J_theta1, A, Lf, c, W, Rr, x, tau)
-    dynamics.hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, hkp)
     strategy = int(opts[OPT_STRATEGY])
+    if opts[OPT_FRICTION] != 0.0:
+        (fy, faw, fu, fy2, tau_dyn, tau_friction, Gf, Hf, Cq, Cw, L_T,
+         LU) = _friction_views(ws, w64, w66)
+        dynamics.friction_torques(P, C, False, R, t_EE, J_EE, q_GS, th_d, c, W, L_T, LU, B, fy,
+                                  fu, Gf, Hf, faw, Cq, Cw, fy2, tau_dyn, tau_friction, tau, hkp)
+        if strategy == distribution.MIN_NORM or strategy == distribution.WEIGHTED:
+            return sanity_status(P, opts[OPT_SANITY_FACTOR], bite, tau, hkp)
+        # motor friction only (HKP friction is refused at construction for these): the torque
+        # limits of bounded, min-max and min-hkp-load apply to the delivered torques, the
+        # compressive-hkp objective to the chains' torques
+        if strategy == distribution.COMPRESSIVE_HKP:
+            for k in range(6):
+                tau[k] = tau_dyn[k]
+    else:
+        dynamics.min_norm_torques(J_theta1, A, Lf, c, W, Rr, x, tau)
+        dynamics.hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, hkp)
     if strategy != distribution.MIN_NORM:
         distribution.null_space(J_theta1, Q, A_scratch, v6)
         for k in range(6):
@@ -227,6 +254,9 @@ def _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q
                                        W_weights, tau, hkp, N2, Lam, z2, H22, g2, C_d, u12, Lh, D_d,
                                        M3, rhs3) and opts[OPT_FALLBACK] == 0.0:
             return INFEASIBLE_DISTRIBUTION
+        if opts[OPT_FRICTION] != 0.0 and strategy == distribution.COMPRESSIVE_HKP:
+            for k in range(6):
+                tau[k] += ws[TAU_FRICTION_START + k]
     return sanity_status(P, opts[OPT_SANITY_FACTOR], bite, tau, hkp)
 
 
