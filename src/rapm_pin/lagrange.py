@@ -155,13 +155,38 @@ def solve_with_friction(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart:
     motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
     ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset,
                             allow_near_singular=allow_near_singular)
+    fam = friction_family(mech, motion, bite_force)
+    if counterpart:
+        return LagrangeResult(fam.a + fam.tau_friction, fam.R6, None, ck, fam.terms,
+                              fam.tau_friction)
+    tau_dyn, N, _ = friction.min_norm(fam.a, fam.G, fam.H, mech.hkp.friction, weights)
+    return LagrangeResult(tau_dyn + fam.tau_friction, fam.R6, N, ck, fam.terms, fam.tau_friction)
+
+
+@dataclass(frozen=True)
+class FrictionFamily:
+    """The torques satisfying the dynamics with friction: ``a + sum_k (G_k N_k + mu |N_k| H_k)``."""
+
+    a: np.ndarray  # (N, 6): the 6RSS torques on the same 6-D motion (N*m)
+    G: np.ndarray  # (N, 6, 2): per unit normal force
+    H: np.ndarray  # (N, 6, 2): per unit friction magnitude mu |N_k|
+    R6: np.ndarray  # (N, 6): M6 x6_dd + c6 - Q6
+    tau_friction: np.ndarray  # (N, 6): motor friction
+    terms: LagrangeTerms  # in x6
+
+    def torques(self, N: np.ndarray, mu: float) -> np.ndarray:
+        """``tau_dyn (S, 6)`` at normal forces ``N (S, 2)``."""
+        return (self.a + np.einsum("nik,nk->ni", self.G, N)
+                + mu * np.einsum("nik,nk->ni", self.H, np.abs(N)))
+
+
+def friction_family(mech: Mechanism, motion: K.EEMotion, bite_force) -> FrictionFamily:
+    """``a, G, H`` of ``solve_with_friction`` from the Lagrange equations in ``x6``."""
     L6 = lagrange_terms(mech, motion.x6, motion.x6_d, bite_force, six_dof=True, check=False)
     R6 = np.einsum("nij,nj->ni", L6.M_q, motion.x6_dd) + L6.c - L6.Q
     J6_T = np.swapaxes(L6.J_theta, 1, 2)
     a = np.linalg.solve(J6_T, R6[..., None])[..., 0]
     tau_friction = motor_friction(mech, L6.chains.theta_d)
-    if counterpart:
-        return LagrangeResult(a + tau_friction, R6, None, ck, L6, tau_friction)
     Jc = condyle_jacobians(mech, motion.x6)  # (N, 2, 3, 6)
     v = np.einsum("nkij,nj->nki", Jc, motion.x6_d)
     mu, v_s = mech.hkp.friction, mech.hkp.friction_velocity
@@ -171,5 +196,4 @@ def solve_with_friction(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart:
     gen_u = np.einsum("nkij,nkj->nki", JcT, u)
     G = -np.linalg.solve(J6_T[:, None], gen_n[..., None])[..., 0]
     H = np.linalg.solve(J6_T[:, None], gen_u[..., None])[..., 0]
-    tau_dyn, N, _ = friction.min_norm(a, np.swapaxes(G, 1, 2), np.swapaxes(H, 1, 2), mu, weights)
-    return LagrangeResult(tau_dyn + tau_friction, R6, N, ck, L6, tau_friction)
+    return FrictionFamily(a, np.swapaxes(G, 1, 2), np.swapaxes(H, 1, 2), R6, tau_friction, L6)
