@@ -199,9 +199,8 @@ def test_motor_friction_with_torque_limits_applies_to_delivered_torques(mech, ch
 
 
 def test_unsupported_combinations_say_so(mf, chew):
-    with pytest.raises(rp.OptionError, match="method 'pinocchio': friction .* not supported by the Pinocchio layer yet"):
+    with pytest.raises(rp.OptionError,
+                       match="method 'pinocchio': friction .* not supported by the Pinocchio layer yet"):
         rp.inverse_dynamics(mf, chew, method="pinocchio")
-    with pytest.raises(rp.OptionError, match="distribution 'bounded': with HKP friction .* only min-norm and weighted"):
-        rp.inverse_dynamics(mf, chew, distribution="bounded", distribution_options={"torque_limit": 1.0})
-    with pytest.raises(ValueError, match="with HKP friction only min-norm and weighted"):
-        OnlineInverseDynamics(mf, distribution="min-max")
+    with pytest.raises(rp.OptionError, match="method 'pinocchio': friction"):
+        rp.inverse_dynamics(mf, chew, method="pinocchio", counterpart=True)

@@ -17,7 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import kinematics as K
+from .distribution import STRATEGIES
 from .kernels import batch
+from .kernels.distribution import MIN_NORM
 from .kernels.params import pack
 from .mechanism import Mechanism, skew
 
@@ -229,10 +231,12 @@ class Result:
     chains: K.ChainKinematics
     tau_friction: np.ndarray | None = None  # (N, 6) motor friction part of tau (None: frictionless)
     quadrant: np.ndarray | None = None  # (N,) row of friction.QUADRANTS chosen (HKP friction)
+    infeasible: np.ndarray | None = None  # (N,) samples where the distribution has no solution
 
 
 def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
-          check: bool = True, allow_near_singular: bool = False, weights=None) -> Result:
+          check: bool = True, allow_near_singular: bool = False, weights=None,
+          distribution: str | None = None, torque_limit=None, margin: float = 0.0) -> Result:
     """DeNOC inverse dynamics, projecting body by body (same equations as ``solve_blocks``;
     kernels ``kernels.dynamics``).
 
@@ -244,7 +248,11 @@ def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False,
     h_k)`` with ``a = c + K^T W``; the normal forces of least ``tau_dyn^T W_w tau_dyn``
     (``weights`` ``W_w (6, 6)``, default the identity: the minimum norm) by the exact quadrant
     search of ``rapm_pin.friction``, and the motors deliver ``tau = tau_dyn + b theta_d +
-    c tanh(theta_d / w)``. The 6RSS gets only the motor friction.
+    c tanh(theta_d / w)``. The 6RSS gets only the motor friction. ``distribution`` (``min-max``,
+    ``bounded``, ``compressive-hkp``, ``min-hkp-load``, with ``torque_limit (6,)`` and
+    ``margin``) solves that strategy exactly over the sign quadrants instead
+    (``kernels.distribution.distribute_friction``; ``Result.infeasible`` flags the samples
+    without a solution, which keep the minimum-norm torques).
     """
     f = np.ascontiguousarray(np.atleast_2d(np.asarray(bite_force, dtype=float)))
     motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
@@ -259,15 +267,20 @@ def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False,
     c, W, tau = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6))
     R, lam = np.empty((N, n)), np.empty((N, 2))
     pk = pack(mech)
-    if mech.has_friction or weights is not None:
+    if mech.has_friction or weights is not None or distribution is not None:
         L_T = np.eye(6) if weights is None else np.ascontiguousarray(np.linalg.cholesky(weights).T)
+        strategy = MIN_NORM if distribution is None else STRATEGIES.index(distribution)
+        limit = np.zeros(6) if torque_limit is None else np.broadcast_to(
+            np.asarray(torque_limit, dtype=float), (6,)).copy()
         tau_dyn, tau_friction, quadrant = np.empty((N, 6)), np.empty((N, 6)), np.empty(N, np.int64)
+        infeasible = np.zeros(N, dtype=np.bool_)
         batch.denoc_friction(pk.P, pk.C, counterpart, motion.R, motion.t_EE, motion.t_EE_dot, ck.GS,
                              ck.r_M, ck.SM, ck.q_GS, ck.J_EE, ck.theta_d, ck.theta_dd, ck.A_S, ck.A_M,
-                             f, L_T, c, W, tau_dyn, tau_friction, tau, lam, quadrant)
+                             f, L_T, strategy, limit, float(margin), c, W, tau_dyn, tau_friction,
+                             tau, lam, quadrant, infeasible)
         if counterpart:
             return Result(tau, None, None, ck, tau_friction)
-        return Result(tau, lam, None, ck, tau_friction, quadrant)
+        return Result(tau, lam, None, ck, tau_friction, quadrant, infeasible)
     batch.denoc(pk.P, pk.C, counterpart, motion.R, motion.A, motion.t_EE, motion.t_EE_dot, ck.GS, ck.r_M,
                 ck.SM, ck.q_GS, ck.J_EE, ck.J_theta1, ck.theta_dd, ck.A_S, ck.A_M, L, f, c, W, R, tau, lam)
     if counterpart:

@@ -18,6 +18,8 @@ import numpy as np
 from . import denoc as D
 from . import friction
 from . import kinematics as K
+from .distribution import STRATEGIES
+from .kernels import batch
 from .mechanism import Mechanism, skew
 
 
@@ -75,19 +77,24 @@ class LagrangeResult:
     chains: K.ChainKinematics
     terms: LagrangeTerms
     tau_friction: np.ndarray | None = None  # (N, 6) motor friction part of tau (issue 16)
+    infeasible: np.ndarray | None = None  # (N,) samples where the distribution has no solution
 
 
 def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
-          check: bool = True, allow_near_singular: bool = False, weights=None) -> LagrangeResult:
+          check: bool = True, allow_near_singular: bool = False, weights=None,
+          distribution: str | None = None, torque_limit=None, margin: float = 0.0) -> LagrangeResult:
     """Torques from Lagrange's equations: minimum norm (Eq. 38) for the RAPM, the square solve
     for the 6RSS. For the RAPM the HKP normal forces come from the 6-coordinate equations.
 
-    With friction (``mech.has_friction``) or ``weights``: ``solve_with_friction``.
+    With friction (``mech.has_friction``), ``weights`` or ``distribution``:
+    ``solve_with_friction``.
     """
-    if mech.has_friction or weights is not None:
+    if mech.has_friction or weights is not None or distribution is not None:
         return solve_with_friction(mech, x, xd, xdd, bite_force, counterpart=counterpart,
                                    sample_offset=sample_offset, check=check,
-                                   allow_near_singular=allow_near_singular, weights=weights)
+                                   allow_near_singular=allow_near_singular, weights=weights,
+                                   distribution=distribution, torque_limit=torque_limit,
+                                   margin=margin)
     if counterpart:
         L6 = lagrange_terms(mech, x, xd, bite_force, six_dof=True, check=check, sample_offset=sample_offset,
                             allow_near_singular=allow_near_singular)
@@ -130,7 +137,9 @@ def motor_friction(mech: Mechanism, theta_d: np.ndarray) -> np.ndarray:
 
 def solve_with_friction(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False,
                         sample_offset: int = 0, check: bool = True,
-                        allow_near_singular: bool = False, weights=None) -> LagrangeResult:
+                        allow_near_singular: bool = False, weights=None,
+                        distribution: str | None = None, torque_limit=None,
+                        margin: float = 0.0) -> LagrangeResult:
     """Lagrange's equations with HKP and motor friction (issue 16), in the 6RSS coordinates ``x6``.
 
     ``M6 x6_dd + c6 - Q6 = J6^T tau_dyn + sum_k J_k^T (N_k n + T_k)`` with the condyle point
@@ -148,6 +157,10 @@ def solve_with_friction(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart:
         counterpart: the 6RSS (no HKPs).
         sample_offset, check, allow_near_singular: as ``solve``.
         weights: ``(6, 6)`` SPD weight of the objective (None: the minimum norm).
+        distribution: ``min-max``, ``bounded``, ``compressive-hkp`` or ``min-hkp-load`` (with
+            ``torque_limit``, ``margin``): that strategy over the sign quadrants
+            (``kernels.distribution.distribute_friction``) from the minimum norm.
+        torque_limit: ``(6,)`` or one number (N*m); margin: HKP margin (N).
 
     Returns:
         ``LagrangeResult`` with ``tau`` (delivered), ``hkp_force`` and ``tau_friction``.
@@ -159,8 +172,18 @@ def solve_with_friction(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart:
     if counterpart:
         return LagrangeResult(fam.a + fam.tau_friction, fam.R6, None, ck, fam.terms,
                               fam.tau_friction)
-    tau_dyn, N, _ = friction.min_norm(fam.a, fam.G, fam.H, mech.hkp.friction, weights)
-    return LagrangeResult(tau_dyn + fam.tau_friction, fam.R6, N, ck, fam.terms, fam.tau_friction)
+    mu = mech.hkp.friction
+    tau_dyn, N, quadrant = friction.min_norm(fam.a, fam.G, fam.H, mu, weights)
+    tau = tau_dyn + fam.tau_friction
+    infeasible = np.zeros(tau.shape[0], dtype=np.bool_)
+    if distribution not in (None, "min-norm", "weighted"):
+        limit = np.zeros(6) if torque_limit is None else np.broadcast_to(
+            np.asarray(torque_limit, dtype=float), (6,)).copy()
+        batch.distribute_friction(STRATEGIES.index(distribution), limit, float(margin),
+                                  np.ascontiguousarray(fam.a), np.ascontiguousarray(fam.tau_friction),
+                                  np.ascontiguousarray(fam.G), np.ascontiguousarray(fam.H), mu, tau,
+                                  tau_dyn, N, quadrant, infeasible)
+    return LagrangeResult(tau, fam.R6, N, ck, fam.terms, fam.tau_friction, infeasible)
 
 
 @dataclass(frozen=True)

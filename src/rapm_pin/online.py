@@ -121,11 +121,7 @@ class OnlineInverseDynamics:
             limits = dist._limits(opts.get("torque_limit"), distribution)
             self._opts[kernel.OPT_LIMIT:kernel.OPT_LIMIT + 6] = limits
         self._work[6][2] = dist._weight_matrix(opts.get("weights"))
-        if mech.has_friction:  # issue 16: the exact quadrant search of rapm_pin.friction
-            if mech.hkp.friction != 0.0 and distribution not in ("min-norm", "weighted"):
-                raise ValueError(
-                    f"distribution {distribution!r}: with HKP friction only min-norm and weighted "
-                    f"are solved exactly (motor friction alone works with every distribution)")
+        if mech.has_friction:  # issue 16: every strategy over the sign quadrants of N
             self._opts[kernel.OPT_FRICTION] = 1.0
             if distribution == "weighted":
                 self._work[6][3] = np.linalg.cholesky(self._work[6][2]).T

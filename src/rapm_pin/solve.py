@@ -112,14 +112,17 @@ def inverse_dynamics(
     sanity_factor = check_sanity_factor(sanity_factor)
     options = check_distribution(distribution, distribution_options, counterpart=counterpart,
                                  n_chains=mech.n_chains, mechanism_limits=mech.torque_limits)
-    _check_friction_support(mech, method, distribution)
-    # with friction, min-norm and weighted are the exact quadrant search of the solvers
-    searched = mech.has_friction and distribution in ("min-norm", "weighted")
-    weights = None
+    _check_friction_support(mech, method)
+    # with friction every strategy is solved exactly over the sign quadrants by the solvers
+    searched = mech.has_friction
+    friction_kw: dict = {}
     if searched and distribution == "weighted":
         from .distribution import _weight_matrix
 
-        weights = _weight_matrix(options.get("weights"))
+        friction_kw["weights"] = _weight_matrix(options.get("weights"))
+    elif searched and distribution != "min-norm":
+        friction_kw.update(distribution=distribution, torque_limit=options.get("torque_limit"),
+                           margin=float(options.get("margin", 0.0)))
     N = traj.n_samples
     if counterpart:
         x, xd, xdd = task_motion_6d(mech, traj)
@@ -133,13 +136,17 @@ def inverse_dynamics(
     for a in range(0, N, chunk_size):
         b = min(N, a + chunk_size)
         try:
-            kw = {"weights": weights} if searched else {}
             out = solver(x[a:b], xd[a:b], xdd[a:b], f[a:b], counterpart=counterpart, sample_offset=a, check=check,
-                         allow_near_singular=allow_near_singular, **kw)
+                         allow_near_singular=allow_near_singular, **friction_kw)
         except WorkspaceError as exc:
             raise exc.with_time(traj.t) from None
         if out.get("tau_friction") is None:
             out["tau_friction"] = np.zeros_like(out["tau"])
+        if out.get("flag") is not None:
+            from .distribution import _check_feasible
+
+            _check_feasible(distribution, out["flag"], bool(options.get("fallback", False)),
+                            traj.t[a:b], a)
         if distribution != "min-norm" and not searched:
             out.update(_distribute(mech, distribution, options, out, x[a:b], xd[a:b], xdd[a:b], traj.t[a:b], a))
         if sanity_factor is not None:
@@ -154,7 +161,7 @@ def inverse_dynamics(
         return None if parts[k][0] is None else np.concatenate(parts[k])
 
     extras = {}
-    if distribution != "min-norm" and not searched:
+    if distribution != "min-norm":
         extras = {"distribution": distribution, "z": cat("z"), "infeasible": cat("flag"), "options": options}
     return Solution(
         method=method,
@@ -173,21 +180,14 @@ def inverse_dynamics(
     )
 
 
-def _check_friction_support(mech: Mechanism, method: str, distribution: str) -> None:
-    """Refuse the combinations the friction model (issue 16) does not solve exactly yet."""
+def _check_friction_support(mech: Mechanism, method: str) -> None:
+    """Refuse the methods the friction model (issue 16) is not built in yet."""
     if not mech.has_friction:
         return
     if method == "pinocchio":
         raise OptionError(
             "method 'pinocchio': friction (hkp.friction or a chain's viscous/coulomb_friction) is "
             "not supported by the Pinocchio layer yet; use method 'denoc' or 'lagrange'"
-        )
-    if mech.hkp.friction != 0.0 and distribution not in ("min-norm", "weighted"):
-        raise OptionError(
-            f"distribution {distribution!r}: with HKP friction (hkp.friction = "
-            f"{mech.hkp.friction:g}) only min-norm and weighted are solved exactly (the quadrant "
-            f"search of rapm_pin.friction); the others need per-quadrant versions of their "
-            f"solvers, not built yet (motor friction alone works with every distribution)"
         )
 
 
@@ -240,15 +240,11 @@ def _distribute(mech, strategy, options, out, x, xd, xdd, t, offset) -> dict:
 
     ck = out.get("ck") or K.chain_kinematics(mech, K.ee_motion(mech, x, xd, xdd), check=False)
     N2 = null_space_basis(ck.J_theta1)
-    # motor friction (it does not depend on z): torque limits (bounded, min-max, min-hkp-load)
-    # apply to the delivered torques tau, the other objectives to the chains' tau - tau_friction
-    shift = 0.0 if strategy in ("bounded", "min-max", "min-hkp-load") else out["tau_friction"]
-    d = distribute(strategy, out["tau"] - shift, out["hkp"], N2, denoc.hkp_sensitivity(mech, ck, N2),
-                   t=t, sample_offset=offset, **options)
-    tau = d.tau + shift
-    res = {"tau": tau, "hkp": d.hkp_force, "z": d.z, "flag": d.infeasible}
+    d = distribute(strategy, out["tau"], out["hkp"], N2, denoc.hkp_sensitivity(mech, ck, N2), t=t,
+                   sample_offset=offset, **options)
+    res = {"tau": d.tau, "hkp": d.hkp_force, "z": d.z, "flag": d.infeasible}
     if out.get("loop") is not None:
-        res["loop"] = denoc.loop_forces(mech, ck, tau - out["tau_friction"])
+        res["loop"] = denoc.loop_forces(mech, ck, d.tau)
     return res
 
 
@@ -260,7 +256,7 @@ def _solver(mech: Mechanism, method: str):
             r = denoc.solve(mech, x, xd, xdd, f, **kw)
             ck = r.chains
             return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=ck.theta_dd, ck=ck,
-                        tau_friction=r.tau_friction)
+                        tau_friction=r.tau_friction, flag=r.infeasible if "distribution" in kw else None)
 
         return run
     if method == "lagrange":
@@ -275,7 +271,7 @@ def _solver(mech: Mechanism, method: str):
                 "nkj,nj->nk", K.J_theta1_dot(mech, K.chain_kinematics(mech, m, check=False)), np.asarray(xd)
             )
             return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=theta_dd,
-                        tau_friction=r.tau_friction)
+                        tau_friction=r.tau_friction, flag=r.infeasible if "distribution" in kw else None)
 
         return run
     from .pinocchio_model import PinocchioRAPM

@@ -10,6 +10,7 @@ import numpy as np
 from numba import njit
 
 from . import chains, checks, distribution, dynamics, fk, task
+from .params import MU
 
 
 @njit(cache=True, error_model="numpy")
@@ -120,20 +121,55 @@ def denoc(P, C, counterpart, R, A, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, J_th
 
 @njit(cache=True, error_model="numpy")
 def denoc_friction(P, C, counterpart, R, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, theta_d,
-                   theta_dd, A_S, A_M, bite, L_T, c, W, tau_dyn, tau_friction, tau, lam, quadrant):
-    """DeNOC torques with friction of every sample (``dynamics.friction_torques``, issue 16)."""
+                   theta_dd, A_S, A_M, bite, L_T, strategy, limit, margin, c, W, tau_dyn,
+                   tau_friction, tau, lam, quadrant, infeasible):
+    """DeNOC torques with friction of every sample (issue 16).
+
+    ``dynamics.friction_torques`` (minimum ``||L_T tau_dyn||``) and, for the other strategies,
+    ``distribution.distribute_friction`` from there (an infeasible sample keeps the former and
+    is flagged).
+    """
     LU = np.empty((6, 6))
     B, G, H, Cq, Cw = (np.empty((6, 2)), np.empty((6, 2)), np.empty((6, 2)), np.empty((6, 2)),
                        np.empty((6, 2)))
-    y, aw, u, y2 = np.empty(6), np.empty(6), np.empty(3), np.empty(2)
+    y, a, aw, u, y2 = np.empty(6), np.empty(6), np.empty(6), np.empty(3), np.empty(2)
+    H2, Lh, M3, g, Cd, D = (np.empty((2, 2)), np.empty((2, 2)), np.empty((3, 3)), np.empty(2),
+                            np.empty((14, 2)), np.empty((14, 2)))
+    ud, rhs = np.empty(14), np.empty(3)
+    other = strategy != distribution.MIN_NORM and strategy != distribution.WEIGHTED
     for i in range(R.shape[0]):
         b = bite[i if bite.shape[0] > 1 else 0]
         dynamics.joint_and_ee_terms(P, C, R[i], t_EE[i], t_EE_dot[i], GS[i], r_M[i], SM[i],
                                     theta_dd[i], A_S[i], A_M[i], b, c[i], W[i])
         quadrant[i] = dynamics.friction_torques(P, C, counterpart, R[i], t_EE[i], J_EE[i], q_GS[i],
-                                                theta_d[i], c[i], W[i], L_T, LU, B, y, u, G, H,
+                                                theta_d[i], c[i], W[i], L_T, LU, B, y, u, G, H, a,
                                                 aw, Cq, Cw, y2, tau_dyn[i], tau_friction[i],
                                                 tau[i], lam[i])
+        infeasible[i] = False
+        if other and not counterpart:
+            q = distribution.distribute_friction(strategy, limit, margin, a, tau_friction[i], G, H,
+                                                 P[MU], tau[i], tau_dyn[i], lam[i], Cq, y2, H2, g,
+                                                 Cd, ud, Lh, D, M3, rhs)
+            infeasible[i] = q < 0
+            if q >= 0:
+                quadrant[i] = q
+
+
+@njit(cache=True, error_model="numpy")
+def distribute_friction(strategy, limit, margin, a, f, G, H, mu, tau, tau_dyn, lam, quadrant,
+                        infeasible):
+    """``distribution.distribute_friction`` of every sample (``tau, tau_dyn, lam`` hold the
+    minimum-norm solution on entry, kept where infeasible)."""
+    Cs, Hq, Lh, M3 = np.empty((6, 2)), np.empty((2, 2)), np.empty((2, 2)), np.empty((3, 3))
+    y, g, rhs = np.empty(2), np.empty(2), np.empty(3)
+    Cd, D, u = np.empty((14, 2)), np.empty((14, 2)), np.empty(14)
+    for i in range(a.shape[0]):
+        q = distribution.distribute_friction(strategy, limit, margin, a[i], f[i], G[i], H[i], mu,
+                                             tau[i], tau_dyn[i], lam[i], Cs, y, Hq, g, Cd, u, Lh,
+                                             D, M3, rhs)
+        infeasible[i] = q < 0
+        if q >= 0:
+            quadrant[i] = q
 
 
 @njit(cache=True, error_model="numpy")

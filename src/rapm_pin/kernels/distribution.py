@@ -277,3 +277,142 @@ def distribute(strategy, limit, margin, W, tau, hkp, N2, Lam, z, H, g, C, u, Lh,
     for k in range(2):
         hkp[k] += Lam[k, 0] * z[0] + Lam[k, 1] * z[1]
     return True
+
+
+# ---------------------------------------------------------------------------------------
+# With HKP friction (issue 16): per sign quadrant of the normal forces
+# ---------------------------------------------------------------------------------------
+#: the sign quadrants of ``(N_L, N_R)`` (the order of ``rapm_pin.friction.QUADRANTS``)
+_SIGNS = ((1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0))
+
+
+@njit(cache=True, error_model="numpy")
+def _max_abs(tau0, Cs, y0, y1):
+    """``max_i |tau0_i + Cs_i . y|``."""
+    t = 0.0
+    for i in range(tau0.shape[0]):
+        t = max(t, abs(tau0[i] + Cs[i, 0] * y0 + Cs[i, 1] * y1))
+    return t
+
+
+@njit(cache=True, error_model="numpy")
+def min_max_face(tau0, Cs, k):
+    """Exact ``min_{t >= 0} max_i |tau0_i + Cs[i, k] t|``; returns ``(value, t)``.
+
+    A convex piecewise-linear function of one variable: its minimum on ``t >= 0`` is at ``t = 0``
+    or where two signed rows cross.
+    """
+    m = tau0.shape[0]
+    best = _max_abs(tau0, Cs, 0.0, 0.0)
+    best_t = 0.0
+    for a in range(2 * m):
+        for b in range(a + 1, 2 * m):
+            sa = 1.0 if a < m else -1.0
+            sb = 1.0 if b < m else -1.0
+            ia, ib = a % m, b % m
+            den = sa * Cs[ia, k] - sb * Cs[ib, k]
+            if den == 0.0:
+                continue
+            t = (sb * tau0[ib] - sa * tau0[ia]) / den
+            if not t > 0.0:
+                continue
+            v = _max_abs(tau0, Cs, t if k == 0 else 0.0, t if k == 1 else 0.0)
+            if v < best:
+                best, best_t = v, t
+    return best, best_t
+
+
+@njit(cache=True, error_model="numpy")
+def distribute_friction(strategy, limit, margin, a, f, G, Hf, mu, tau, tau_dyn, hkp, Cs, y, H, g,
+                        C, u, Lh, D, M3, rhs):
+    """A distribution with HKP friction: the exact optimum over the four sign quadrants.
+
+    The torques the chains need are ``tau_dyn = a + sum_k (G_k N_k + mu |N_k| Hf_k)``; on the
+    quadrant ``s`` (``N = s y``, ``y >= 0``) ``tau_dyn = a + Cs y`` with ``Cs_k = s_k G_k +
+    mu Hf_k`` is linear, so each strategy is its convex problem in ``y`` with ``y >= 0`` added:
+    ``bounded`` (minimum ``|tau_dyn|`` with ``|a + f + Cs y| <= limit``), ``compressive-hkp``
+    (minimum ``|tau_dyn|`` with ``s_k y_k >= margin``), ``min-hkp-load`` (minimum ``|y|`` within
+    the limits) by ``qp2``; ``min-max`` (minimum ``max |a + f + Cs y|``) by ``min_max`` and, where
+    its vertex leaves ``y >= 0``, the faces (``min_max_face``). The best quadrant wins; the limits
+    and ``min-max`` act on the delivered torques ``tau = tau_dyn + f``.
+
+    Args:
+        strategy: ``MIN_MAX``, ``BOUNDED``, ``COMPRESSIVE_HKP`` or ``MIN_HKP_LOAD``.
+        limit: ``(6,)`` torque limits; margin: the HKP margin (N).
+        a: ``(6,)`` torques at ``N = 0``; f: ``(6,)`` motor friction.
+        G, Hf: ``(6, 2)`` the friction family (``dynamics.friction_basis``); mu: the coefficient.
+        tau, tau_dyn, hkp: outputs ``(6,)``, ``(6,)``, ``(2,)``.
+        Cs, y, H, g, C, u, Lh, D, M3, rhs: scratch ``(6, 2)``, ``(2,)``, ``(2, 2)``, ``(2,)``,
+            ``(14, 2)``, ``(14,)``, ``(2, 2)``, ``(14, 2)``, ``(3, 3)``, ``(3,)``.
+
+    Returns:
+        The winning quadrant (row of ``rapm_pin.friction.QUADRANTS``), -1 when infeasible
+        (outputs then unchanged).
+    """
+    n = a.shape[0]
+    best = np.inf
+    winner = -1
+    by0 = by1 = 0.0
+    for q in range(4):
+        s0, s1 = _SIGNS[q]
+        for i in range(n):
+            Cs[i, 0] = s0 * G[i, 0] + mu * Hf[i, 0]
+            Cs[i, 1] = s1 * G[i, 1] + mu * Hf[i, 1]
+        for i in range(n):
+            tau[i] = a[i] + f[i]  # delivered torques at y = 0 (scratch until the end)
+        if strategy == MIN_MAX:
+            val = min_max(tau[:n], Cs, y, M3, rhs)
+            if not (val < np.inf and y[0] >= 0.0 and y[1] >= 0.0):
+                val = np.inf
+                for k in range(2):
+                    v, t = min_max_face(tau[:n], Cs, k)
+                    if v < val:
+                        val = v
+                        y[0], y[1] = (t, 0.0) if k == 0 else (0.0, t)
+        else:
+            for r in range(2):
+                for c in range(2):
+                    h = 0.0
+                    for i in range(n):
+                        h += Cs[i, r] * Cs[i, c]
+                    H[r, c] = h if strategy != MIN_HKP_LOAD else (1.0 if r == c else 0.0)
+                gg = 0.0
+                for i in range(n):
+                    gg += Cs[i, r] * a[i]
+                g[r] = gg if strategy != MIN_HKP_LOAD else 0.0
+            m = 0
+            if strategy == COMPRESSIVE_HKP:  # s_k y_k >= margin
+                C[0, 0], C[0, 1], u[0] = -s0, 0.0, -margin
+                C[1, 0], C[1, 1], u[1] = 0.0, -s1, -margin
+                m = 2
+            else:  # |a + f + Cs y| <= limit
+                for i in range(n):
+                    C[i, 0], C[i, 1] = Cs[i, 0], Cs[i, 1]
+                    C[n + i, 0], C[n + i, 1] = -Cs[i, 0], -Cs[i, 1]
+                    u[i] = limit[i] - tau[i]
+                    u[n + i] = limit[i] + tau[i]
+                m = 2 * n
+            C[m, 0], C[m, 1], u[m] = -1.0, 0.0, 0.0  # y >= 0
+            C[m + 1, 0], C[m + 1, 1], u[m + 1] = 0.0, -1.0, 0.0
+            if not qp2(H, g, C[:m + 2], u[:m + 2], y, Lh, D[:m + 2]):
+                continue
+            if strategy == MIN_HKP_LOAD:
+                val = y[0] * y[0] + y[1] * y[1]
+            else:
+                val = 0.0
+                for i in range(n):
+                    e = a[i] + Cs[i, 0] * y[0] + Cs[i, 1] * y[1]
+                    val += e * e
+        if val < best:
+            best, winner, by0, by1 = val, q, y[0], y[1]
+    if winner < 0:
+        for i in range(n):
+            tau[i] = tau_dyn[i] + f[i]  # unchanged
+        return -1
+    s0, s1 = _SIGNS[winner]
+    hkp[0], hkp[1] = s0 * by0, s1 * by1
+    for i in range(n):
+        tau_dyn[i] = (a[i] + G[i, 0] * hkp[0] + G[i, 1] * hkp[1]
+                      + mu * (abs(hkp[0]) * Hf[i, 0] + abs(hkp[1]) * Hf[i, 1]))
+        tau[i] = tau_dyn[i] + f[i]
+    return winner

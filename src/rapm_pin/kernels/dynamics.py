@@ -288,31 +288,26 @@ def motor_friction(C, theta_d, tau_friction):
 
 @njit(cache=True, error_model="numpy")
 def friction_torques(P, C, counterpart, R, t_EE, J_EE, q_GS, theta_d, c, W, L_T, LU, B, y, u, G,
-                     H, aw, Cq, Cw, y2, tau_dyn, tau_friction, tau, lam):
+                     H, a, aw, Cq, Cw, y2, tau_dyn, tau_friction, tau, lam):
     """Torques with friction of one sample (issue 16); returns the winning sign quadrant.
 
-    ``a = c + K^T W`` (the 6RSS torques on the same 6-D motion, ``counterpart_torques``); the RAPM
-    picks the normal forces ``lam (2,)`` of least ``||L_T tau_dyn||`` over the 2-D family
-    ``tau_dyn = a + sum_k (g_k N_k + mu |N_k| h_k)`` by the exact quadrant search
-    (``friction.min_norm_normal_forces``); the 6RSS has ``tau_dyn = a`` (and ``lam = 0``,
-    quadrant -1). Motors deliver ``tau = tau_dyn + tau_friction``.
+    ``a = c + K^T W (6,)`` (the 6RSS torques on the same 6-D motion, ``counterpart_torques``);
+    the RAPM picks the normal forces ``lam (2,)`` of least ``||L_T tau_dyn||`` over the 2-D
+    family ``tau_dyn = a + sum_k (g_k N_k + mu |N_k| h_k)`` (``G, H (6, 2)``, written) by the
+    exact quadrant search (``friction.min_norm_normal_forces``); the 6RSS has ``tau_dyn = a``
+    (``lam = 0``, quadrant -1). Motors deliver ``tau = tau_dyn + tau_friction``. Scratch:
+    ``LU (6, 6)``, ``B, Cq, Cw (6, 2)``, ``y, aw (6,)``, ``u (3,)``, ``y2 (2,)``.
     """
-    counterpart_torques(J_EE, q_GS, c, W, LU, y)
-    for i in range(6):
-        aw[i] = y[i]  # a, kept apart: the search below uses y and aw as scratch
+    counterpart_torques(J_EE, q_GS, c, W, LU, a)
     quadrant = -1
     if counterpart:
         for i in range(6):
-            tau_dyn[i] = aw[i]
+            tau_dyn[i] = a[i]
         lam[0] = lam[1] = 0.0
     else:
-        for i in range(6):
-            tau_dyn[i] = aw[i]
         friction_basis(P, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H)
-        quadrant = min_norm_normal_forces_into(tau_dyn, G, H, P[MU], L_T, lam, aw, Cq, Cw, y2)
-        for i in range(6):
-            y[i] = tau_dyn[i]
-        torques_at(y, G, H, P[MU], lam, tau_dyn)
+        quadrant = min_norm_normal_forces_into(a, G, H, P[MU], L_T, lam, aw, Cq, Cw, y2)
+        torques_at(a, G, H, P[MU], lam, tau_dyn)
     motor_friction(C, theta_d, tau_friction)
     for i in range(6):
         tau[i] = tau_dyn[i] + tau_friction[i]

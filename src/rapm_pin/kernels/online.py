@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from . import chains, checks, distribution, dynamics, fk, task
-from .params import CRANK_RADIUS_MAX, WEIGHT, L
+from .params import CRANK_RADIUS_MAX, MU, WEIGHT, L
 from ..sanity import sample_scales
 
 # status codes (documented in rapm_pin.online.Status)
@@ -103,7 +103,7 @@ def _views(ws, w22, w33, w44, w63, w64, w66, wd):
     Q = w66[1]
     W_weights = w66[2]
     H22, Lh, Lam = w22[0], w22[1], w22[2]
-    C_d, D_d, N2 = wd[0], wd[1], wd[2]
+    C_d, D_d, N2 = wd[0][:12], wd[1][:12], wd[2][:12]
     J_EE = w66[0]
     return (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig,
             th, ratio, q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1,
@@ -112,15 +112,20 @@ def _views(ws, w22, w33, w44, w63, w64, w66, wd):
 
 
 @njit(cache=True, error_model="numpy")
-def _friction_views(ws, w64, w66):
-    """The friction scratch (issue 16): vectors of ``ws``, ``(6, 2)`` parts of ``w64`` slots 7-10,
-    the weight factor ``L_T`` (``w66[3]``, set at construction) and ``LU`` (``w66[4]``)."""
+def _friction_views(ws, w64, w66, wd):
+    """Return the friction scratch (issue 16) as views of the workspace.
+
+    Vectors of ``ws``, ``(6, 2)`` parts of ``w64`` slots 7-10, the weight factor ``L_T``
+    (``w66[3]``, set at construction), ``LU`` (``w66[4]``) and the ``(14, 2)`` constraint rows
+    of ``distribution.distribute_friction`` (``wd[3]``, ``wd[4]``).
+    """
     return (ws[149:155], ws[155:161], ws[161:164], ws[164:166], ws[166:172], ws[172:178],
-            w64[7][:, 0:2], w64[8][:, 0:2], w64[9][:, 0:2], w64[10][:, 0:2], w66[3], w66[4])
+            w64[7][:, 0:2], w64[8][:, 0:2], w64[9][:, 0:2], w64[10][:, 0:2], w66[3], w66[4],
+            ws[178:184], ws[184:198], wd[3], wd[4])
 
 
 #: floats of the 1-D workspace
-WORK_SIZE = 178
+WORK_SIZE = 198
 #: where ``tau_friction (6,)`` of the last call starts in the 1-D workspace
 TAU_FRICTION_START = 172
 
@@ -130,7 +135,7 @@ def new_workspace():
     w66 = np.zeros((5, 6, 6))
     w66[3] = np.eye(6)  # L_T of the friction search: the minimum norm
     return (np.zeros(WORK_SIZE), np.zeros((3, 2, 2)), np.zeros((4, 3, 3)), np.zeros((5, 4, 4)),
-            np.zeros((8, 6, 3)), np.zeros((11, 6, 4)), w66, np.zeros((3, 12, 2)))
+            np.zeros((8, 6, 3)), np.zeros((11, 6, 4)), w66, np.zeros((5, 14, 2)))
 
 
 @njit(cache=True, error_model="numpy")
@@ -230,21 +235,19 @@ def _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q
     dynamics.joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, th_dd, A_S, A_M, bite, c, W)
     strategy = int(opts[OPT_STRATEGY])
     if opts[OPT_FRICTION] != 0.0:
-        (fy, faw, fu, fy2, tau_dyn, tau_friction, Gf, Hf, Cq, Cw, L_T,
-         LU) = _friction_views(ws, w64, w66)
+        (fy, faw, fu, fy2, tau_dyn, tau_friction, Gf, Hf, Cq, Cw, L_T, LU, fa, u14, C14,
+         D14) = _friction_views(ws, w64, w66, wd)
         dynamics.friction_torques(P, C, False, R, t_EE, J_EE, q_GS, th_d, c, W, L_T, LU, B, fy,
-                                  fu, Gf, Hf, faw, Cq, Cw, fy2, tau_dyn, tau_friction, tau, hkp)
-        if strategy == distribution.MIN_NORM or strategy == distribution.WEIGHTED:
-            return sanity_status(P, opts[OPT_SANITY_FACTOR], bite, tau, hkp)
-        # motor friction only (HKP friction is refused at construction for these): the torque
-        # limits of bounded, min-max and min-hkp-load apply to the delivered torques, the
-        # compressive-hkp objective to the chains' torques
-        if strategy == distribution.COMPRESSIVE_HKP:
-            for k in range(6):
-                tau[k] = tau_dyn[k]
-    else:
-        dynamics.min_norm_torques(J_theta1, A, Lf, c, W, Rr, x, tau)
-        dynamics.hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, hkp)
+                                  fu, Gf, Hf, fa, faw, Cq, Cw, fy2, tau_dyn, tau_friction, tau, hkp)
+        if strategy != distribution.MIN_NORM and strategy != distribution.WEIGHTED:
+            if distribution.distribute_friction(strategy, opts[OPT_LIMIT:OPT_LIMIT + 6],
+                                                opts[OPT_MARGIN], fa, tau_friction, Gf, Hf, P[MU],
+                                                tau, tau_dyn, hkp, Cq, fy2, H22, g2, C14, u14, Lh,
+                                                D14, M3, rhs3) < 0 and opts[OPT_FALLBACK] == 0.0:
+                return INFEASIBLE_DISTRIBUTION
+        return sanity_status(P, opts[OPT_SANITY_FACTOR], bite, tau, hkp)
+    dynamics.min_norm_torques(J_theta1, A, Lf, c, W, Rr, x, tau)
+    dynamics.hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, hkp)
     if strategy != distribution.MIN_NORM:
         distribution.null_space(J_theta1, Q, A_scratch, v6)
         for k in range(6):
@@ -254,9 +257,6 @@ def _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q
                                        W_weights, tau, hkp, N2, Lam, z2, H22, g2, C_d, u12, Lh, D_d,
                                        M3, rhs3) and opts[OPT_FALLBACK] == 0.0:
             return INFEASIBLE_DISTRIBUTION
-        if opts[OPT_FRICTION] != 0.0 and strategy == distribution.COMPRESSIVE_HKP:
-            for k in range(6):
-                tau[k] += ws[TAU_FRICTION_START + k]
     return sanity_status(P, opts[OPT_SANITY_FACTOR], bite, tau, hkp)
 
 
