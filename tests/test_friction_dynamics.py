@@ -204,3 +204,5 @@ def test_unsupported_combinations_say_so(mf, chew):
         rp.inverse_dynamics(mf, chew, method="pinocchio")
     with pytest.raises(rp.OptionError, match="method 'pinocchio': friction"):
         rp.inverse_dynamics(mf, chew, method="pinocchio", counterpart=True)
+    with pytest.raises(rp.OptionError, match="solver='library': with friction"):
+        rp.inverse_dynamics(mf, chew, distribution="min-max", distribution_options={"solver": "library"})

@@ -112,7 +112,7 @@ def inverse_dynamics(
     sanity_factor = check_sanity_factor(sanity_factor)
     options = check_distribution(distribution, distribution_options, counterpart=counterpart,
                                  n_chains=mech.n_chains, mechanism_limits=mech.torque_limits)
-    _check_friction_support(mech, method)
+    _check_friction_support(mech, method, options)
     # with friction every strategy is solved exactly over the sign quadrants by the solvers
     searched = mech.has_friction
     friction_kw: dict = {}
@@ -180,10 +180,15 @@ def inverse_dynamics(
     )
 
 
-def _check_friction_support(mech: Mechanism, method: str) -> None:
-    """Refuse the methods the friction model (issue 16) is not built in yet."""
+def _check_friction_support(mech: Mechanism, method: str, options: dict) -> None:
+    """Refuse the methods and options the friction model (issue 16) is not built in yet."""
     if not mech.has_friction:
         return
+    if options.get("solver", "exact") != "exact":
+        raise OptionError(
+            f"distribution option solver={options['solver']!r}: with friction the distributions "
+            f"are solved by the exact quadrant enumeration only (solver 'exact')"
+        )
     if method == "pinocchio":
         raise OptionError(
             "method 'pinocchio': friction (hkp.friction or a chain's viscous/coulomb_friction) is "
