@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import assert_rel
 
 import rapm_pin as rp
 from rapm_pin import denoc as D
@@ -9,8 +10,6 @@ from rapm_pin import kinematics as K
 from rapm_pin import lagrange as L
 from rapm_pin.online import OnlineInverseDynamics
 from rapm_pin.trajectory import reference_trajectory_at
-
-from conftest import assert_rel
 
 FRICTION = dict(friction=0.1, friction_velocity=1e-3, viscous_friction=1e-4, coulomb_friction=2e-3,
                 coulomb_velocity=0.05)
@@ -33,7 +32,9 @@ def limit(mf, chew):
 
 
 def _options(strategy, limit):
-    return {"torque_limit": limit, "fallback": True} if strategy in ("bounded", "min-hkp-load") else {}
+    if strategy in ("bounded", "min-hkp-load"):
+        return {"torque_limit": limit, "fallback": True}
+    return {}
 
 
 @pytest.mark.parametrize("strategy", STRATEGIES)

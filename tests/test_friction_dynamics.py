@@ -1,8 +1,12 @@
-"""Friction in the inverse dynamics (issue 16): DeNOC vs Lagrange, power balance, the 6-D
-balance of the end effector, the exact minimum over the normal forces, the online call."""
+"""Friction in the inverse dynamics (issue 16).
+
+DeNOC vs Lagrange, power balance, the 6-D
+balance of the end effector, the exact minimum over the normal forces, the online call.
+"""
 
 import numpy as np
 import pytest
+from conftest import assert_rel
 
 import rapm_pin as rp
 from rapm_pin import denoc as D
@@ -11,8 +15,6 @@ from rapm_pin import kinematics as K
 from rapm_pin import lagrange as L
 from rapm_pin.online import OnlineInverseDynamics, Status
 from rapm_pin.trajectory import reference_trajectory_at
-
-from conftest import assert_rel
 
 #: the issue's example: mu 0.1, v_s 1 mm/s, and the same friction in every motor
 FRICTION = dict(friction=0.1, friction_velocity=1e-3, viscous_friction=1e-4, coulomb_friction=2e-3,
@@ -37,8 +39,11 @@ def sols(mf, chew):
 
 
 def _tangential(mech, chew, hkp):
-    """``T_k (S, 2, 3)`` of the model and the condyle velocities ``v_k (S, 2, 3)``, from the
-    task-space point Jacobians of ``kinematics`` (a route of its own)."""
+    """``T_k (S, 2, 3)`` of the model and the condyle velocities ``v_k (S, 2, 3)``.
+
+    From the
+    task-space point Jacobians of ``kinematics`` (a route of its own).
+    """
     m = K.ee_motion(mech, chew.q, chew.qd)
     v = np.stack([np.einsum("nij,nj->ni", K.point_jacobian(m, T), chew.qd)
                   for T in mech.hkp.condyles], 1)
@@ -84,7 +89,8 @@ def test_power_balance_with_dissipation(mf, chew, sols):
     lt = L.lagrange_terms(mf, chew.q, chew.qd, np.zeros_like(chew.bite_force))
     qd, qdd = chew.qd, chew.qdd
     dE = (np.einsum("ni,nij,nj->n", qd, lt.M_q, qdd)
-          + 0.5 * np.einsum("ni,nijk,nj,nk->n", qd, lt.dM_q, qd, qd) - np.einsum("ni,ni->n", lt.Q, qd))
+          + 0.5 * np.einsum("ni,nijk,nj,nk->n", qd, lt.dM_q, qd, qd)
+          - np.einsum("ni,ni->n", lt.Q, qd))
     for method in ("denoc", "lagrange"):
         s = sols[method, False]
         T, v, m = _tangential(mf, chew, s.hkp_force)
@@ -119,9 +125,12 @@ def test_end_effector_balance_closes_with_normal_tangential_and_loop_forces(mf, 
 
 
 def test_no_point_of_a_brute_force_grid_beats_the_minimum(mf, chew, sols):
-    """On reference-chew samples (a quadrant change, a face, the largest loads), the DeNOC's
+    """The exact minimum: no point of a brute-force grid does better.
+
+    On reference-chew samples (a quadrant change, a face, the largest loads), the DeNOC's
     ``||tau_dyn||`` is no larger than at any point of a fine grid over ``(N_L, N_R)`` of
-    Lagrange's family, and the sign pattern agrees with the returned forces."""
+    Lagrange's family, and the sign pattern agrees with the returned forces.
+    """
     s = sols["denoc", False]
     N = s.hkp_force
     r = D.solve(mf, chew.q, chew.qd, chew.qdd, chew.bite_force)
@@ -131,8 +140,8 @@ def test_no_point_of_a_brute_force_grid_beats_the_minimum(mf, chew, sols):
     on_face = np.flatnonzero(np.any(N == 0.0, axis=1))
     assert on_face.size > 0  # the faces N_k = 0 are reached
     change = np.flatnonzero(np.diff(r.quadrant) != 0)
-    picks = sorted({int(on_face[0]), int(change[0]), int(change[0]) + 1, int(np.argmax(np.abs(N).max(1))),
-                    0, len(N) // 3, len(N) // 2})
+    picks = sorted({int(on_face[0]), int(change[0]), int(change[0]) + 1,
+                    int(np.argmax(np.abs(N).max(1))), 0, len(N) // 3, len(N) // 2})
     m = K.ee_motion(mf, chew.q[picks], chew.qd[picks], chew.qdd[picks])
     fam = L.friction_family(mf, m, chew.bite_force[picks])
     tau_dyn = (s.tau - s.tau_friction)[picks]
@@ -151,7 +160,8 @@ def test_online_equals_batch_with_friction(mf, chew, sols):
     s = sols["denoc", False]
     online = OnlineInverseDynamics(mf, chew.q[0])
     tau, hkp = np.empty(6), np.empty(2)
-    th, thd, thdd, f = (np.ascontiguousarray(a) for a in (s.theta, s.theta_d, s.theta_dd, chew.bite_force))
+    th, thd, thdd, f = (np.ascontiguousarray(a)
+                        for a in (s.theta, s.theta_d, s.theta_dd, chew.bite_force))
     err_tau = err_hkp = 0.0
     for n in range(chew.n_samples):
         assert online.compute(th[n], thd[n], thdd[n], f[n], tau, hkp) == Status.OK
@@ -176,7 +186,8 @@ def test_weighted_with_friction(mf, chew):
     obj = lambda s: np.einsum("ni,i,ni->n", s.tau - s.tau_friction, w, s.tau - s.tau_friction)  # noqa: E731
     assert np.all(obj(d) <= obj(mn) * (1 + 1e-12))
     # with the 6RSS and the online call, the same
-    online = OnlineInverseDynamics(mf, chew.q[0], distribution="weighted", distribution_options=opts)
+    online = OnlineInverseDynamics(mf, chew.q[0], distribution="weighted",
+                                   distribution_options=opts)
     r = online(d.theta[0], d.theta_d[0], d.theta_dd[0], chew.bite_force[0])
     assert_rel(r.tau, d.tau[0], 1e-10, "online weighted")
 
@@ -187,7 +198,7 @@ def test_motor_friction_with_torque_limits_applies_to_delivered_torques(mech, ch
     mm = rp.inverse_dynamics(motor, chew, distribution="min-max")
     # min-max minimises the largest delivered torque: never above the minimum-norm one's
     assert np.all(np.abs(mm.tau).max(1) <= np.abs(mn.tau).max(1) * (1 + 1e-12))
-    # and the chains still get torques that satisfy the dynamics (tau_dyn - tau_dyn_min in null space)
+    # the chains still get torques that satisfy the dynamics (the change is in the null space)
     ck = K.chain_kinematics(motor, K.ee_motion(motor, chew.q, chew.qd, chew.qdd), check=False)
     d_tau = (mm.tau - mm.tau_friction) - (mn.tau - mn.tau_friction)
     JtT = np.einsum("nki,nk->ni", ck.J_theta1, d_tau)
@@ -200,9 +211,10 @@ def test_motor_friction_with_torque_limits_applies_to_delivered_torques(mech, ch
 
 def test_unsupported_combinations_say_so(mf, chew):
     with pytest.raises(rp.OptionError,
-                       match="method 'pinocchio': friction .* not supported by the Pinocchio layer yet"):
+                       match="method 'pinocchio': friction .* not supported by the Pinocchio"):
         rp.inverse_dynamics(mf, chew, method="pinocchio")
     with pytest.raises(rp.OptionError, match="method 'pinocchio': friction"):
         rp.inverse_dynamics(mf, chew, method="pinocchio", counterpart=True)
     with pytest.raises(rp.OptionError, match="solver='library': with friction"):
-        rp.inverse_dynamics(mf, chew, distribution="min-max", distribution_options={"solver": "library"})
+        rp.inverse_dynamics(mf, chew, distribution="min-max",
+                            distribution_options={"solver": "library"})

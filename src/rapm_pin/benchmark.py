@@ -150,8 +150,8 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     mech_f = mech.with_friction(friction=0.1, friction_velocity=1e-3, viscous_friction=1e-4,
                                 coulomb_friction=2e-3, coulomb_velocity=0.05)
     say("friction: batch and online ...")
-    rows["denoc_friction/RAPM"] = {
-        "seconds": median_time(lambda: inverse_dynamics(mech_f, traj), repeats["denoc"]), "samples": N}
+    sec = median_time(lambda: inverse_dynamics(mech_f, traj), repeats["denoc"])
+    rows["denoc_friction/RAPM"] = {"seconds": sec, "samples": N}
     online_f = OnlineInverseDynamics(mech_f, traj.q[0])
 
     def online_friction_call(k):
@@ -161,7 +161,8 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     med, p99 = percentile_times(online_friction_call, calls)
     if statuses != {Status.OK}:
         raise RuntimeError(f"online call statuses {statuses} with friction on the reference chew")
-    rows["online_friction/RAPM"] = {"seconds": med, "samples": 1, "calls": calls, "p99_seconds": p99}
+    rows["online_friction/RAPM"] = {"seconds": med, "samples": 1, "calls": calls,
+                                    "p99_seconds": p99}
 
     def fk_call(k):  # warm start: the previous sample's pose
         n = k % N

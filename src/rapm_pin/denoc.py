@@ -274,10 +274,10 @@ def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False,
             np.asarray(torque_limit, dtype=float), (6,)).copy()
         tau_dyn, tau_friction, quadrant = np.empty((N, 6)), np.empty((N, 6)), np.empty(N, np.int64)
         infeasible = np.zeros(N, dtype=np.bool_)
-        batch.denoc_friction(pk.P, pk.C, counterpart, motion.R, motion.t_EE, motion.t_EE_dot, ck.GS,
-                             ck.r_M, ck.SM, ck.q_GS, ck.J_EE, ck.theta_d, ck.theta_dd, ck.A_S, ck.A_M,
-                             f, L_T, strategy, limit, float(margin), c, W, tau_dyn, tau_friction,
-                             tau, lam, quadrant, infeasible)
+        batch.denoc_friction(pk.P, pk.C, counterpart, motion.R, motion.t_EE, motion.t_EE_dot,
+                             ck.GS, ck.r_M, ck.SM, ck.q_GS, ck.J_EE, ck.theta_d, ck.theta_dd,
+                             ck.A_S, ck.A_M, f, L_T, strategy, limit, float(margin), c, W,
+                             tau_dyn, tau_friction, tau, lam, quadrant, infeasible)
         if counterpart:
             return Result(tau, None, None, ck, tau_friction)
         return Result(tau, lam, None, ck, tau_friction, quadrant, infeasible)

@@ -170,7 +170,7 @@ def min_norm_normal_forces(a, G, H, mu, L_T, N_out):
 
 @njit(cache=True)
 def min_norm_normal_forces_into(a, G, H, mu, L_T, N_out, aw, C, Cw, y):
-    """``min_norm_normal_forces`` with its scratch given: ``aw (6,)``, ``C, Cw (6, 2)``, ``y (2,)``."""
+    """``min_norm_normal_forces`` with its scratch: ``aw (6,)``, ``C, Cw (6, 2)``, ``y (2,)``."""
     n = a.shape[0]
     for i in range(n):
         s = 0.0

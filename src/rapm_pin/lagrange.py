@@ -82,7 +82,8 @@ class LagrangeResult:
 
 def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
           check: bool = True, allow_near_singular: bool = False, weights=None,
-          distribution: str | None = None, torque_limit=None, margin: float = 0.0) -> LagrangeResult:
+          distribution: str | None = None, torque_limit=None,
+          margin: float = 0.0) -> LagrangeResult:
     """Torques from Lagrange's equations: minimum norm (Eq. 38) for the RAPM, the square solve
     for the 6RSS. For the RAPM the HKP normal forces come from the 6-coordinate equations.
 
@@ -152,15 +153,20 @@ def solve_with_friction(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart:
 
     Args:
         mech: the mechanism.
-        x, xd, xdd: ``(N, 4)`` task motion, or ``(N, 6)`` ``x6`` for the counterpart.
+        x: ``(N, 4)`` task poses, or ``(N, 6)`` ``x6`` for the counterpart.
+        xd: their rates.
+        xdd: their accelerations.
         bite_force: ``(N, 3)`` (N).
         counterpart: the 6RSS (no HKPs).
-        sample_offset, check, allow_near_singular: as ``solve``.
+        sample_offset: index of the first sample (for the messages).
+        check: run the workspace checks.
+        allow_near_singular: warn instead of raising near singularities.
         weights: ``(6, 6)`` SPD weight of the objective (None: the minimum norm).
         distribution: ``min-max``, ``bounded``, ``compressive-hkp`` or ``min-hkp-load`` (with
             ``torque_limit``, ``margin``): that strategy over the sign quadrants
             (``kernels.distribution.distribute_friction``) from the minimum norm.
-        torque_limit: ``(6,)`` or one number (N*m); margin: HKP margin (N).
+        torque_limit: ``(6,)`` or one number (N*m).
+        margin: HKP margin (N) of ``compressive-hkp``.
 
     Returns:
         ``LagrangeResult`` with ``tau`` (delivered), ``hkp_force`` and ``tau_friction``.
@@ -179,10 +185,9 @@ def solve_with_friction(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart:
     if distribution not in (None, "min-norm", "weighted"):
         limit = np.zeros(6) if torque_limit is None else np.broadcast_to(
             np.asarray(torque_limit, dtype=float), (6,)).copy()
-        batch.distribute_friction(STRATEGIES.index(distribution), limit, float(margin),
-                                  np.ascontiguousarray(fam.a), np.ascontiguousarray(fam.tau_friction),
-                                  np.ascontiguousarray(fam.G), np.ascontiguousarray(fam.H), mu, tau,
-                                  tau_dyn, N, quadrant, infeasible)
+        a, f, G, H = (np.ascontiguousarray(v) for v in (fam.a, fam.tau_friction, fam.G, fam.H))
+        batch.distribute_friction(STRATEGIES.index(distribution), limit, float(margin), a, f, G, H,
+                                  mu, tau, tau_dyn, N, quadrant, infeasible)
     return LagrangeResult(tau, fam.R6, N, ck, fam.terms, fam.tau_friction, infeasible)
 
 

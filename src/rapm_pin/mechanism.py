@@ -252,8 +252,9 @@ class Mechanism:
 
         return parasitic(self, q)
 
-    def with_friction(self, *, friction: float | None = None, friction_velocity: float | None = None,
-                      viscous_friction=None, coulomb_friction=None, coulomb_velocity=None) -> Mechanism:
+    def with_friction(self, *, friction: float | None = None,
+                      friction_velocity: float | None = None, viscous_friction=None,
+                      coulomb_friction=None, coulomb_velocity=None) -> Mechanism:
         """A copy with other friction parameters (issue 16), validated as the file keys are.
 
         Args:
@@ -273,7 +274,8 @@ class Mechanism:
         h = self.hkp
         t = {"friction": h.friction if friction is None else friction}
         if friction_velocity is not None or h.friction_velocity > 0.0:
-            t["friction_velocity"] = h.friction_velocity if friction_velocity is None else friction_velocity
+            t["friction_velocity"] = (h.friction_velocity if friction_velocity is None
+                                      else friction_velocity)
         mu, v_s = _friction_pair(rd, t, "friction", "friction_velocity", "hkp")
         hkp = dataclasses.replace(h, friction=mu, friction_velocity=v_s)
 
@@ -421,8 +423,8 @@ def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") 
     if not y_range[0] <= condyle[1] <= y_range[1]:
         raise rd.fail("hkp.condyle_left", f"Y = {condyle[1]} outside hkp.y_abs_range {y_range.tolist()}")
     mu, v_s = _friction_pair(rd, hkp_t, "friction", "friction_velocity", "hkp")
-    hkp = HKP(p1, p2, (float(x_range[0]), float(x_range[1])), (float(y_range[0]), float(y_range[1])), condyle,
-              mu, v_s)
+    hkp = HKP(p1, p2, (float(x_range[0]), float(x_range[1])),
+              (float(y_range[0]), float(y_range[1])), condyle, mu, v_s)
 
     ee_t = rd.get(data, "end_effector", "end_effector")
     ee_mass = rd.number(ee_t, "mass", "end_effector.mass", positive=True)
@@ -525,7 +527,8 @@ def _optional_nonnegative(rd: _Reader, t: dict, key: str, table: str) -> float:
     return v
 
 
-def _friction_pair(rd: _Reader, t: dict, key: str, speed_key: str, table: str) -> tuple[float, float]:
+def _friction_pair(rd: _Reader, t: dict, key: str, speed_key: str,
+                   table: str) -> tuple[float, float]:
     """A Coulomb coefficient and its regularisation speed (issue 16).
 
     The coefficient defaults to 0 (frictionless); where it is non-zero the speed is required and
@@ -534,7 +537,8 @@ def _friction_pair(rd: _Reader, t: dict, key: str, speed_key: str, table: str) -
     coef = _optional_nonnegative(rd, t, key, table)
     if speed_key not in t:
         if coef != 0.0:
-            raise rd.fail(f"{table}.{speed_key}", f"missing required field (needed with {key} = {coef:g})")
+            raise rd.fail(f"{table}.{speed_key}",
+                          f"missing required field (needed with {key} = {coef:g})")
         return coef, 0.0
     speed = rd.number(t, speed_key, f"{table}.{speed_key}")
     if not speed > 0.0:

@@ -129,8 +129,8 @@ def inverse_dynamics(
     else:
         x, xd, xdd = traj.q, traj.qd, traj.qdd
     f = traj.bite_force
-    parts: dict[str, list] = {k: [] for k in ("tau", "hkp", "theta", "theta_d", "theta_dd", "loop", "z", "flag",
-                                              "tau_friction")}
+    keys = ("tau", "hkp", "theta", "theta_d", "theta_dd", "loop", "z", "flag", "tau_friction")
+    parts: dict[str, list] = {k: [] for k in keys}
     solver = _solver(mech, method)
     start = time.perf_counter()
     for a in range(0, N, chunk_size):
@@ -260,8 +260,9 @@ def _solver(mech: Mechanism, method: str):
         def run(x, xd, xdd, f, **kw):
             r = denoc.solve(mech, x, xd, xdd, f, **kw)
             ck = r.chains
-            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=ck.theta_dd, ck=ck,
-                        tau_friction=r.tau_friction, flag=r.infeasible if "distribution" in kw else None)
+            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d,
+                        theta_dd=ck.theta_dd, ck=ck, tau_friction=r.tau_friction,
+                        flag=r.infeasible if "distribution" in kw else None)
 
         return run
     if method == "lagrange":
@@ -275,8 +276,9 @@ def _solver(mech: Mechanism, method: str):
             theta_dd = np.einsum("nkj,nj->nk", ck.J_theta1, np.asarray(xdd)) + np.einsum(
                 "nkj,nj->nk", K.J_theta1_dot(mech, K.chain_kinematics(mech, m, check=False)), np.asarray(xd)
             )
-            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=theta_dd,
-                        tau_friction=r.tau_friction, flag=r.infeasible if "distribution" in kw else None)
+            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d,
+                        theta_dd=theta_dd, tau_friction=r.tau_friction,
+                        flag=r.infeasible if "distribution" in kw else None)
 
         return run
     from .pinocchio_model import PinocchioRAPM

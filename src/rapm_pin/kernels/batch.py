@@ -158,8 +158,10 @@ def denoc_friction(P, C, counterpart, R, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE
 @njit(cache=True, error_model="numpy")
 def distribute_friction(strategy, limit, margin, a, f, G, H, mu, tau, tau_dyn, lam, quadrant,
                         infeasible):
-    """``distribution.distribute_friction`` of every sample (``tau, tau_dyn, lam`` hold the
-    minimum-norm solution on entry, kept where infeasible)."""
+    """``distribution.distribute_friction`` of every sample.
+
+    ``tau, tau_dyn, lam`` hold the minimum-norm solution on entry, kept where infeasible.
+    """
     Cs, Hq, Lh, M3 = np.empty((6, 2)), np.empty((2, 2)), np.empty((2, 2)), np.empty((3, 3))
     y, g, rhs = np.empty(2), np.empty(2), np.empty(3)
     Cd, D, u = np.empty((14, 2)), np.empty((14, 2)), np.empty(14)

@@ -336,14 +336,32 @@ def distribute_friction(strategy, limit, margin, a, f, G, Hf, mu, tau, tau_dyn, 
     its vertex leaves ``y >= 0``, the faces (``min_max_face``). The best quadrant wins; the limits
     and ``min-max`` act on the delivered torques ``tau = tau_dyn + f``.
 
+    ``tau, tau_dyn, hkp`` hold the minimum-norm solution on entry (kept when infeasible).
+    Scratch: ``Cs (6, 2)``, ``y, g (2,)``, ``H, Lh (2, 2)``, ``C, D (14, 2)``, ``u (14,)``,
+    ``M3 (3, 3)``, ``rhs (3,)``.
+
     Args:
         strategy: ``MIN_MAX``, ``BOUNDED``, ``COMPRESSIVE_HKP`` or ``MIN_HKP_LOAD``.
-        limit: ``(6,)`` torque limits; margin: the HKP margin (N).
-        a: ``(6,)`` torques at ``N = 0``; f: ``(6,)`` motor friction.
-        G, Hf: ``(6, 2)`` the friction family (``dynamics.friction_basis``); mu: the coefficient.
-        tau, tau_dyn, hkp: outputs ``(6,)``, ``(6,)``, ``(2,)``.
-        Cs, y, H, g, C, u, Lh, D, M3, rhs: scratch ``(6, 2)``, ``(2,)``, ``(2, 2)``, ``(2,)``,
-            ``(14, 2)``, ``(14,)``, ``(2, 2)``, ``(14, 2)``, ``(3, 3)``, ``(3,)``.
+        limit: ``(6,)`` torque limits (N*m).
+        margin: the HKP margin (N).
+        a: ``(6,)`` torques at ``N = 0``.
+        f: ``(6,)`` motor friction.
+        G: ``(6, 2)`` torques per unit normal force (``dynamics.friction_basis``).
+        Hf: ``(6, 2)`` torques per unit friction magnitude.
+        mu: the Coulomb coefficient.
+        tau: ``(6,)`` output, the delivered torques.
+        tau_dyn: ``(6,)`` output, the chains' torques.
+        hkp: ``(2,)`` output, the normal forces.
+        Cs: scratch.
+        y: scratch.
+        H: scratch.
+        g: scratch.
+        C: scratch.
+        u: scratch.
+        Lh: scratch.
+        D: scratch.
+        M3: scratch.
+        rhs: scratch.
 
     Returns:
         The winning quadrant (row of ``rapm_pin.friction.QUADRANTS``), -1 when infeasible

@@ -10,7 +10,12 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..friction import min_norm_normal_forces_into, motor_friction_torque, slip_direction, torques_at
+from ..friction import (
+    min_norm_normal_forces_into,
+    motor_friction_torque,
+    slip_direction,
+    torques_at,
+)
 from .checks import cholesky_solve
 from .params import (
     B_VISC,
