@@ -10,7 +10,7 @@ from conftest import assert_rel
 
 import rapm_pin as rp
 from rapm_pin import denoc as D
-from rapm_pin import friction
+from rapm_pin import friction, simulation
 from rapm_pin import kinematics as K
 from rapm_pin import lagrange as L
 from rapm_pin.online import OnlineInverseDynamics, Status
@@ -218,3 +218,20 @@ def test_unsupported_combinations_say_so(mf, chew):
     with pytest.raises(rp.OptionError, match="solver='library': with friction"):
         rp.inverse_dynamics(mf, chew, distribution="min-max",
                             distribution_options={"solver": "library"})
+
+
+def test_the_controller_models_friction_and_the_plants_refuse_it(mf, mech, chew, sols):
+    """The controller models friction; the plants refuse it (not built yet).
+
+    The computed-torque controller's model is the online call (friction included); the plants
+    do not model friction yet and say so instead of simulating without it.
+    """
+    controller = simulation.ComputedTorque(mf)
+    s = sols["denoc", False]
+    n = 40
+    r = controller.online(s.theta[n], s.theta_d[n], s.theta_dd[n], chew.bite_force[n])
+    assert_rel(r.tau, s.tau[n], 1e-9, "controller model with friction")
+    for plant in (simulation.LeanPlant, simulation.Plant):
+        with pytest.raises(rp.OptionError, match="the simulation plant does not model friction"):
+            plant(mf)
+    simulation.LeanPlant(mech)  # frictionless: as before

@@ -21,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import kinematics as K
+from .errors import OptionError
 from .mechanism import Mechanism
 from .pinocchio_model import PinocchioRAPM
 
@@ -42,11 +43,22 @@ class _RK4:
                 xd + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]))
 
 
+def _refuse_friction(mech: Mechanism) -> None:
+    """The plants have no friction yet (issue 16): refuse rather than simulate without it."""
+    if mech.has_friction:
+        raise OptionError(
+            f"{mech.source}: the simulation plant does not model friction yet (hkp.friction or a "
+            f"chain's viscous/coulomb_friction); simulate a frictionless mechanism (the "
+            f"controller's model may have friction: ComputedTorque(mech_with_friction))"
+        )
+
+
 class Plant(_RK4):
     """Constrained forward dynamics of the RAPM (or, ``counterpart=True``, the 6RSS) on the
     Pinocchio tree: independent of the DeNOC kernels that the controller uses."""
 
     def __init__(self, mech: Mechanism, counterpart: bool = False):
+        _refuse_friction(mech)
         self.mech = mech
         self.counterpart = counterpart
         self.model = PinocchioRAPM.from_mechanism(mech)
@@ -107,6 +119,7 @@ class LeanPlant(_RK4):
         from .kernels import online as kernel
         from .kernels.params import pack
 
+        _refuse_friction(mech)
         self.mech = mech
         self._kernel = kernel
         self._packed = pack(mech)

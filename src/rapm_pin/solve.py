@@ -89,12 +89,19 @@ def inverse_dynamics(
     ``min-hkp-load``); ``distribution_options`` holds ``weights``, ``torque_limit`` (default: the
     mechanism file's), ``margin`` and ``fallback``. HKP and loop forces follow the chosen torques.
 
+    With friction in the mechanism file (``hkp.friction``, the chains' ``viscous_friction`` and
+    ``coulomb_friction``; issue 16, ``rapm_pin.friction``) ``sol.tau`` are the torques the motors
+    deliver and ``sol.tau_friction`` their motor friction part; every distribution is solved
+    exactly over the sign quadrants of the normal forces (``method="pinocchio"`` refuses
+    friction: not built yet).
+
     ``sanity_factor`` bounds the result (``rapm_pin.sanity``): a torque beyond ``sanity_factor *
     tau_s`` or an HKP force beyond ``sanity_factor * F_s`` raises ``ImplausibleResultError``
     naming the sample (``None`` or ``inf``: no bound).
 
     Raises:
-        OptionError: an unknown method or distribution, bad options, a non-positive chunk size.
+        OptionError: an unknown method or distribution, bad options, a non-positive chunk size,
+            friction with method "pinocchio" or solver "library".
         WorkspaceError: a pose outside the workspace (``ImplausibleResultError``: an absurd result).
         TrajectoryError: raised when ``traj`` was built.
     """
