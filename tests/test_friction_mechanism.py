@@ -76,6 +76,7 @@ def test_with_friction_copies_and_validates(mech):
     np.testing.assert_array_equal(m.viscous_friction, np.arange(6.0))
     np.testing.assert_array_equal(m.coulomb_velocity, np.full(6, 0.1))
     assert not mech.has_friction  # the original is unchanged
+    assert m.sha256 == "" and mech.sha256  # the copy is no longer the file's content
     np.testing.assert_array_equal(m.G, mech.G)
     with pytest.raises(rp.MechanismError,
                        match=re.escape("hkp.friction_velocity: missing required")):

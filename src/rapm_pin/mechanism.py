@@ -296,7 +296,8 @@ class Mechanism:
             cc, ww = _friction_pair(rd, t, "coulomb_friction", "coulomb_velocity", f"chain[{i}]")
             chains.append(dataclasses.replace(c, viscous_friction=b, coulomb_friction=cc,
                                               coulomb_velocity=ww))
-        return dataclasses.replace(self, hkp=hkp, chains=tuple(chains))
+        # no longer the file's content: drop its hash
+        return dataclasses.replace(self, hkp=hkp, chains=tuple(chains), sha256="")
 
     def inverse_kinematics(self, q, *, check: bool = True):
         """Crank angles ``theta`` (6,) or (N, 6) for the task pose(s) ``q``."""
