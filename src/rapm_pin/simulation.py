@@ -21,6 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import kinematics
+from .errors import OptionError
 from .mechanism import Mechanism
 from .pinocchio_model import PinocchioRAPM
 
@@ -47,6 +48,16 @@ class _RK4:
         )
 
 
+def _refuse_friction(mech: Mechanism) -> None:
+    """The plants have no friction yet (issue 16): refuse rather than simulate without it."""
+    if mech.has_friction:
+        raise OptionError(
+            f"{mech.source}: the simulation plant does not model friction yet (hkp.friction or a "
+            f"chain's viscous/coulomb_friction); simulate a frictionless mechanism (the "
+            f"controller's model may have friction: ComputedTorque(mech_with_friction))"
+        )
+
+
 class Plant(_RK4):
     """Constrained forward dynamics of the RAPM (or the 6RSS) on the Pinocchio tree.
 
@@ -56,6 +67,7 @@ class Plant(_RK4):
 
     def __init__(self, mech: Mechanism, counterpart: bool = False):
         """Build the constrained Pinocchio model of ``mech`` (the 6RSS with ``counterpart``)."""
+        _refuse_friction(mech)
         self.mech = mech
         self.counterpart = counterpart
         self.model = PinocchioRAPM.from_mechanism(mech)
@@ -125,6 +137,7 @@ class LeanPlant(_RK4):
         from .kernels import online as kernel
         from .kernels.params import pack
 
+        _refuse_friction(mech)
         self.mech = mech
         self._kernel = kernel
         self._packed = pack(mech)

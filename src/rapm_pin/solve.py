@@ -42,6 +42,9 @@ class Solution:
     loop_forces: np.ndarray | None = None  # (N, 6, 3) N: force of coupler i on the end effector at M_i, in {S}
     chain_names: tuple[str, ...] = ()
     extras: dict = field(default_factory=dict, repr=False)
+    #: (N, 6) N*m: the motor friction part of ``tau`` (``b theta_d + c tanh(theta_d / w)``, issue
+    #: 16); zeros without friction. ``tau - tau_friction`` are the torques the chains receive.
+    tau_friction: np.ndarray | None = None
 
     @property
     def F(self) -> float:
@@ -92,12 +95,19 @@ def inverse_dynamics(
     ``min-hkp-load``); ``distribution_options`` holds ``weights``, ``torque_limit`` (default: the
     mechanism file's), ``margin`` and ``fallback``. HKP and loop forces follow the chosen torques.
 
+    With friction in the mechanism file (``hkp.friction``, the chains' ``viscous_friction`` and
+    ``coulomb_friction``; issue 16, ``rapm_pin.friction``) ``sol.tau`` are the torques the motors
+    deliver and ``sol.tau_friction`` their motor friction part; every distribution is solved
+    exactly over the sign quadrants of the normal forces (``method="pinocchio"`` refuses
+    friction: not built yet).
+
     ``sanity_factor`` bounds the result (``rapm_pin.sanity``): a torque beyond ``sanity_factor *
     tau_s`` or an HKP force beyond ``sanity_factor * F_s`` raises ``ImplausibleResultError``
     naming the sample (``None`` or ``inf``: no bound).
 
     Raises:
-        OptionError: an unknown method or distribution, bad options, a non-positive chunk size.
+        OptionError: an unknown method or distribution, bad options, a non-positive chunk size,
+            friction with method "pinocchio" or solver "library".
         WorkspaceError: a pose outside the workspace (``ImplausibleResultError``: an absurd result).
         TrajectoryError: raised when ``traj`` was built.
     """
@@ -115,23 +125,42 @@ def inverse_dynamics(
     sanity_factor = check_sanity_factor(sanity_factor)
     options = check_distribution(distribution, distribution_options, counterpart=counterpart,
                                  n_chains=mech.n_chains, mechanism_limits=mech.torque_limits)
+    _check_friction_support(mech, method, options)
+    # with friction every strategy is solved exactly over the sign quadrants by the solvers
+    searched = mech.has_friction
+    friction_kw: dict = {}
+    if searched and distribution == "weighted":
+        from .distribution import _weight_matrix
+
+        friction_kw["weights"] = _weight_matrix(options.get("weights"))
+    elif searched and distribution != "min-norm":
+        friction_kw.update(distribution=distribution, torque_limit=options.get("torque_limit"),
+                           margin=float(options.get("margin", 0.0)))
     N = traj.n_samples
     if counterpart:
         x, xd, xdd = task_motion_6d(mech, traj)
     else:
         x, xd, xdd = traj.q, traj.qd, traj.qdd
     f = traj.bite_force
-    parts: dict[str, list] = {k: [] for k in ("tau", "hkp", "theta", "theta_d", "theta_dd", "loop", "z", "flag")}
+    keys = ("tau", "hkp", "theta", "theta_d", "theta_dd", "loop", "z", "flag", "tau_friction")
+    parts: dict[str, list] = {k: [] for k in keys}
     solver = _solver(mech, method)
     start = time.perf_counter()
     for a in range(0, N, chunk_size):
         b = min(N, a + chunk_size)
         try:
             out = solver(x[a:b], xd[a:b], xdd[a:b], f[a:b], counterpart=counterpart, sample_offset=a, check=check,
-                         allow_near_singular=allow_near_singular)
+                         allow_near_singular=allow_near_singular, **friction_kw)
         except WorkspaceError as exc:
             raise exc.with_time(traj.t) from None
-        if distribution != "min-norm":
+        if out.get("tau_friction") is None:
+            out["tau_friction"] = np.zeros_like(out["tau"])
+        if out.get("flag") is not None:
+            from .distribution import _check_feasible
+
+            _check_feasible(distribution, out["flag"], bool(options.get("fallback", False)),
+                            traj.t[a:b], a)
+        if distribution != "min-norm" and not searched:
             out.update(_distribute(mech, distribution, options, out, x[a:b], xd[a:b], xdd[a:b], traj.t[a:b], a))
         if sanity_factor is not None:
             check_sanity(mech, out["tau"], out.get("hkp"), f[a:b], traj.t, sanity_factor, a)
@@ -160,7 +189,24 @@ def inverse_dynamics(
         loop_forces=cat("loop"),
         chain_names=mech.chain_names,
         extras=extras,
+        tau_friction=cat("tau_friction"),
     )
+
+
+def _check_friction_support(mech: Mechanism, method: str, options: dict) -> None:
+    """Refuse the methods and options the friction model (issue 16) is not built in yet."""
+    if not mech.has_friction:
+        return
+    if options.get("solver", "exact") != "exact":
+        raise OptionError(
+            f"distribution option solver={options['solver']!r}: with friction the distributions "
+            f"are solved by the exact quadrant enumeration only (solver 'exact')"
+        )
+    if method == "pinocchio":
+        raise OptionError(
+            "method 'pinocchio': friction (hkp.friction or a chain's viscous/coulomb_friction) is "
+            "not supported by the Pinocchio layer yet; use method 'denoc' or 'lagrange'"
+        )
 
 
 def check_sanity(
@@ -227,7 +273,9 @@ def _solver(mech: Mechanism, method: str):
         def run(x, xd, xdd, f, **kw):
             r = denoc.solve(mech, x, xd, xdd, f, **kw)
             ck = r.chains
-            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=ck.theta_dd, ck=ck)
+            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d,
+                        theta_dd=ck.theta_dd, ck=ck, tau_friction=r.tau_friction,
+                        flag=r.infeasible if "distribution" in kw else None)
 
         return run
     if method == "lagrange":
@@ -241,7 +289,9 @@ def _solver(mech: Mechanism, method: str):
             theta_dd = np.einsum("nkj,nj->nk", ck.J_theta1, np.asarray(xdd)) + np.einsum(
                 "nkj,nj->nk", K.J_theta1_dot(mech, K.chain_kinematics(mech, m, check=False)), np.asarray(xd)
             )
-            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d, theta_dd=theta_dd)
+            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d,
+                        theta_dd=theta_dd, tau_friction=r.tau_friction,
+                        flag=r.infeasible if "distribution" in kw else None)
 
         return run
     from .pinocchio_model import PinocchioRAPM
