@@ -84,6 +84,50 @@ def _check_torques(regressor: ProjectedRegressor, tau) -> np.ndarray:
     return tau
 
 
+def _variances(torque_std, n_m: int) -> np.ndarray:
+    s2 = (
+        np.ones(n_m)
+        if torque_std is None
+        else np.broadcast_to(np.asarray(torque_std, float), (n_m,)) ** 2
+    )
+    if not np.all(np.isfinite(s2) & (s2 > 0)):
+        raise IdentificationError(
+            f"torque_std must be positive and finite, got {np.sqrt(s2).tolist()}"
+        )
+    return s2
+
+
+def _whitened(base: BaseParameters, regressor: ProjectedRegressor, s2: np.ndarray):
+    """``G (N, 4, 4)``, its Cholesky factor ``L`` and the whitened scaled base regressor ``A``.
+
+    ``A (4 N, n_b)`` stacks ``L^-1 Y_b diag(base.scale)`` over the samples.
+    """
+    J = regressor.J_theta1
+    G = np.swapaxes(J, 1, 2) @ (s2[:, None] * J)
+    L = np.linalg.cholesky(G)
+    Yb = base.regressor(regressor.Y) * base.scale  # scaled columns
+    return G, L, np.linalg.solve(L, Yb).reshape(-1, base.size)
+
+
+def condition_number(base: BaseParameters, regressor: ProjectedRegressor, *, torque_std=None):
+    """Condition number of the whitened base regressor with scaled columns on a motion.
+
+    The quantity ``estimate`` reports (``Estimate.condition_number``) without torques: what an
+    excitation is designed for (``rapm_pin.identification.excitation``).
+
+    Args:
+        base: the base parameters.
+        regressor: the projected regressor on the motion.
+        torque_std: ``(6,)`` relative noise level per motor (default equal).
+
+    Returns:
+        ``sigma_max / sigma_min`` (``inf`` when some base parameter is not excited).
+    """
+    A = _whitened(base, regressor, _variances(torque_std, regressor.J_theta1.shape[1]))[2]
+    sv = np.linalg.svd(np.linalg.qr(A, mode="r"), compute_uv=False)
+    return float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+
+
 def estimate(
     base: BaseParameters, regressor: ProjectedRegressor, tau, *, torque_std=None
 ) -> Estimate:
@@ -108,21 +152,10 @@ def estimate(
     n_b = base.size
     if 4 * N <= n_b:
         raise IdentificationError(f"{N} samples give {4 * N} equations for {n_b} base parameters")
-    s2 = (
-        np.ones(n_m)
-        if torque_std is None
-        else np.broadcast_to(np.asarray(torque_std, float), (n_m,)) ** 2
-    )
-    if not np.all(np.isfinite(s2) & (s2 > 0)):
-        raise IdentificationError(
-            f"torque_std must be positive and finite, got {np.sqrt(s2).tolist()}"
-        )
+    s2 = _variances(torque_std, n_m)
     J = regressor.J_theta1
-    G = np.swapaxes(J, 1, 2) @ (s2[:, None] * J)
-    L = np.linalg.cholesky(G)
-    Yb = base.regressor(regressor.Y) * base.scale  # scaled columns
+    G, L, A = _whitened(base, regressor, s2)
     y = regressor.project(tau) - regressor.known
-    A = np.linalg.solve(L, Yb).reshape(-1, n_b)
     b = np.linalg.solve(L, y[..., None]).reshape(-1)
     Q, R = np.linalg.qr(A)  # then the SVD of the small R (A = Q U S V^T)
     U, sv, Vt = np.linalg.svd(R)

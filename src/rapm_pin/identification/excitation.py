@@ -1,0 +1,354 @@
+"""Excitation trajectories: finite Fourier series optimised for the base regressor's conditioning.
+
+Each task coordinate ``q_j`` of ``q_EE = [X, Y, alpha, beta]`` follows
+
+    q_j(t) = c_j + sum_k a_jk sin(k w t) + b_jk cos(k w t),   w = 2 pi F,  k = 1..K,
+
+over a whole number of periods ``1/F``. At rest at both ends (``q_d = q_dd = 0`` at ``t = 0``,
+so at every multiple of the period) by construction: ``a_j1 = -sum_{k>1} k a_jk`` and
+``b_j1 = -sum_{k>1} k^2 b_jk``; the free coefficients are ``c_j`` and ``a_jk, b_jk`` for
+``k >= 2`` (``4 (2 K - 1)`` numbers).
+
+The objective is ``log`` of the condition number of the whitened base regressor with scaled
+columns (``estimation.condition_number``, what ``estimate`` reports) on one period, the
+dynamics evaluated analytically by the DeNOC regressor. The workspace margins enter as smooth
+quadratic penalties on ``EVAL_PER_HARMONIC K`` samples of the period (``excitation_margins``):
+
+- condyles: ``X`` inside ``hkp.x_range`` and ``|Y|`` inside ``hkp.y_abs_range``, each shrunk by
+  ``CONDYLE_MARGIN`` of the range's width at both ends;
+- crank solutions: ``|c / rho| <= CRANK_MARGIN`` (the coupler reaches the crank circle well
+  inside, away from the two solutions' merging);
+- conditioning: ``cond(J_theta1) <= COND_MARGIN * kinematics.COND_LIMIT``;
+- torque limits of the file (when given): the nominal model's minimum-norm torques (Eq. 38,
+  no bite force) within ``TORQUE_MARGIN`` of each limit.
+
+The outer optimisation (``scipy.optimize.minimize``, L-BFGS-B) differentiates the objective
+numerically: it is a design choice over a condition number, not a solver of the dynamics.
+The result is checked on every sample with the project's workspace checks
+(``trajectory.check_workspace``) and the margins.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import scipy.optimize
+
+from .. import kinematics
+from ..errors import OptionError, WorkspaceError
+from ..mechanism import Mechanism
+from ..trajectory import Trajectory, check_workspace
+from .base_parameters import BaseParameters
+from .estimation import condition_number
+from .parameters import mechanism_parameters
+from .regressor_denoc import denoc_regressor
+
+#: Fraction of ``hkp.x_range`` / ``hkp.y_abs_range`` kept free at each end.
+CONDYLE_MARGIN = 0.1
+#: Largest ``|c / rho|`` of a crank's closure equation (1 is the edge of the workspace).
+CRANK_MARGIN = 0.95
+#: Largest ``cond(J_theta1)`` as a fraction of ``kinematics.COND_LIMIT``.
+COND_MARGIN = 0.1
+#: Largest torque as a fraction of the file's ``torque_limit``.
+TORQUE_MARGIN = 0.8
+#: Initial and typical amplitudes of ``X, Y, alpha, beta`` (m, rad): the variables' scale.
+AMPLITUDE = np.array([0.0019, 0.0026, 0.026, 0.095])
+#: Initial centre (the reference chew's range).
+CENTRE = np.array([0.0017, 0.0, 0.0, 0.09])
+#: Samples of one period per harmonic on which the objective and margins are evaluated.
+EVAL_PER_HARMONIC = 24
+#: Weight of the squared margin violations against ``log cond``.
+PENALTY = 1e3
+
+
+@dataclass(frozen=True)
+class FourierExcitation:
+    """A finite Fourier series in ``X, Y, alpha, beta`` at rest at every whole period.
+
+    Attributes:
+        base_frequency: ``F`` (Hz).
+        centre: ``(4,)`` ``c_j``.
+        sin: ``(4, K)`` ``a_jk``.
+        cos: ``(4, K)`` ``b_jk``.
+    """
+
+    base_frequency: float
+    centre: np.ndarray
+    sin: np.ndarray
+    cos: np.ndarray
+
+    @property
+    def harmonics(self) -> int:
+        """Number of harmonics ``K``."""
+        return self.sin.shape[1]
+
+    @classmethod
+    def from_free(cls, base_frequency: float, x: np.ndarray, harmonics: int) -> FourierExcitation:
+        """The series of the free coefficients ``x`` (scaled by ``AMPLITUDE``; module docstring).
+
+        ``x = [c (4), a_k>=2 (4, K-1), b_k>=2 (4, K-1)]`` flattened, each divided by the
+        coordinate's ``AMPLITUDE``.
+        """
+        K = harmonics
+        x = np.asarray(x, float)
+        s = AMPLITUDE[:, None]
+        c = x[:4] * AMPLITUDE
+        a_free = x[4 : 4 + 4 * (K - 1)].reshape(4, K - 1) * s
+        b_free = x[4 + 4 * (K - 1) :].reshape(4, K - 1) * s
+        k = np.arange(2, K + 1)
+        a = np.concatenate([-(a_free @ k)[:, None], a_free], 1)
+        b = np.concatenate([-(b_free @ k**2)[:, None], b_free], 1)
+        return cls(float(base_frequency), c, a, b)
+
+    def evaluate(self, t: np.ndarray):
+        """``q, qd, qdd (N, 4)`` at times ``t (N,)`` (analytic derivatives)."""
+        w = 2 * np.pi * self.base_frequency * np.arange(1, self.harmonics + 1)
+        arg = np.asarray(t, float)[:, None] * w  # (N, K)
+        S, C = np.sin(arg), np.cos(arg)
+        q = self.centre + S @ self.sin.T + C @ self.cos.T
+        qd = (C * w) @ self.sin.T - (S * w) @ self.cos.T
+        qdd = -(S * w**2) @ self.sin.T - (C * w**2) @ self.cos.T
+        return q, qd, qdd
+
+    def as_dict(self) -> dict:
+        """The coefficients as lists (for the JSON report)."""
+        return {
+            "base_frequency_hz": self.base_frequency,
+            "centre": self.centre.tolist(),
+            "sin": self.sin.tolist(),
+            "cos": self.cos.tolist(),
+        }
+
+
+def excitation_margins(mech: Mechanism, q, qd=None, qdd=None, regressor=None) -> dict:
+    """Normalised margin violations per sample: ``<= 0`` inside the margins, ``> 0`` outside.
+
+    Args:
+        mech: the mechanism.
+        q: ``(N, 4)`` poses (and ``qd``, ``qdd`` for the torque limits).
+        qd: ``(N, 4)`` task rates, or None.
+        qdd: ``(N, 4)`` task accelerations, or None.
+        regressor: the DeNOC regressor on the samples (for the torques; computed if needed).
+
+    Returns:
+        ``name -> (N, m)`` arrays: ``condyle_x``, ``condyle_y`` (in range widths beyond the
+        margin), ``crank`` (``(|c/rho| - CRANK_MARGIN) / (1 - CRANK_MARGIN)``), ``conditioning``
+        (``log`` of ``cond(J_theta1)`` over its bound) and, with torque limits, ``torque``
+        (``|tau| / (TORQUE_MARGIN limit) - 1``).
+    """
+    q = np.atleast_2d(np.asarray(q, float))
+    motion = kinematics.ee_motion(mech, q)
+    lo, hi = mech.hkp.x_range
+    ylo, yhi = mech.hkp.y_abs_range
+    wx, wy = hi - lo, yhi - ylo
+    cx, cy = [], []
+    for T in mech.hkp.condyles:
+        P = kinematics.point_position(motion, T)
+        cx.append(np.maximum(lo + CONDYLE_MARGIN * wx - P[:, 0], P[:, 0] - hi + CONDYLE_MARGIN * wx) / wx)
+        ay = np.abs(P[:, 1])
+        cy.append(np.maximum(ylo + CONDYLE_MARGIN * wy - ay, ay - yhi + CONDYLE_MARGIN * wy) / wy)
+    ratio = kinematics._crank_angles(mech, motion.p, motion.R)[2]  # the closure equation's c/rho
+    out = {
+        "condyle_x": np.column_stack(cx),
+        "condyle_y": np.column_stack(cy),
+        "crank": (np.abs(ratio) - CRANK_MARGIN) / (1.0 - CRANK_MARGIN),
+    }
+    ck = kinematics.chain_kinematics(mech, motion, check=False)
+    cond = np.full(q.shape[0], np.inf)
+    real = np.isfinite(ck.J_theta1).all(axis=(1, 2))  # NaN where a crank has no solution
+    with np.errstate(divide="ignore"):
+        sv = np.linalg.svd(ck.J_theta1[real], compute_uv=False)
+        cond[real] = sv[:, 0] / sv[:, -1]
+    bound = COND_MARGIN * kinematics.COND_LIMIT
+    out["conditioning"] = np.where(np.isfinite(cond), np.log(cond / bound), np.inf)[:, None]
+    limits = mech.torque_limits
+    if limits is not None and qd is not None:
+        reg = regressor or denoc_regressor(mech, q, qd, qdd, check=False)
+        out["torque"] = np.abs(min_norm_torques(reg, mechanism_parameters(mech))) / (
+            TORQUE_MARGIN * limits
+        ) - 1.0
+    return out
+
+
+def min_norm_torques(regressor, pi: np.ndarray) -> np.ndarray:
+    """``tau = J_theta1 (J_theta1^T J_theta1)^-1 (Y pi + known)`` (Eq. 38), ``(N, 6)``."""
+    J = regressor.J_theta1
+    rhs = regressor.predict(pi)
+    return np.einsum("nkj,nj->nk", J, np.linalg.solve(np.swapaxes(J, 1, 2) @ J, rhs))
+
+
+#: The optimiser aims this far (normalised) inside the margins: the penalty is soft, and the
+#: check samples finer than the optimiser's grid.
+SAFETY = 0.05
+
+
+def _penalty(margins: dict) -> float:
+    total = 0.0
+    for v in margins.values():
+        v = np.where(np.isfinite(v), v + SAFETY, 1e3)
+        total += float(np.sum(np.maximum(v, 0.0) ** 2))
+    return total
+
+
+@dataclass(frozen=True)
+class Excitation:
+    """An optimised excitation.
+
+    Attributes:
+        series: the Fourier series.
+        periods: whole periods in the duration.
+        condition_number: of the whitened scaled base regressor on the sampled trajectory.
+        initial_condition_number: of the seeded starting series (on the optimiser's grid).
+        worst_margin: ``name -> largest normalised violation`` over every sample (``<= 0``).
+        iterations: optimiser iterations; evaluations: objective evaluations.
+    """
+
+    series: FourierExcitation
+    periods: int
+    condition_number: float
+    initial_condition_number: float
+    worst_margin: dict
+    iterations: int
+    evaluations: int
+
+    def trajectory(self, rate: float) -> Trajectory:
+        """The excitation sampled at ``rate`` (Hz) from rest to rest, zero bite force."""
+        duration = self.periods / self.series.base_frequency
+        n = int(round(duration * rate))
+        t = np.linspace(0.0, duration, n + 1)
+        q, qd, qdd = self.series.evaluate(t)
+        return Trajectory(t, q, qd, qdd, source="excitation")
+
+
+def _period_grid(frequency: float, harmonics: int) -> np.ndarray:
+    n = EVAL_PER_HARMONIC * harmonics
+    return np.arange(n) / (n * frequency)
+
+
+def optimise_excitation(
+    mech: Mechanism,
+    base: BaseParameters,
+    *,
+    duration: float,
+    base_frequency: float = 0.5,
+    harmonics: int = 5,
+    seed: int = 0,
+    max_iter: int = 60,
+    progress: Callable[[int, float], None] | None = None,
+) -> Excitation:
+    """The Fourier excitation of best conditioning inside the workspace margins.
+
+    The base frequency is rounded so that ``duration`` holds a whole number of periods
+    (at least one): ``F = round(duration F) / duration``.
+
+    Args:
+        mech: the mechanism (its torque limits, when given, bound the motion).
+        base: its base parameters.
+        duration: of the trajectory (s).
+        base_frequency: ``F`` (Hz) before rounding.
+        harmonics: ``K >= 2``.
+        seed: of the random starting coefficients.
+        max_iter: iterations of L-BFGS-B.
+        progress: ``progress(iteration, condition_number)`` after each iteration.
+
+    Returns:
+        The ``Excitation``.
+
+    Raises:
+        OptionError: bad duration, frequency or harmonics.
+        WorkspaceError: no start inside the workspace, or the result leaves it.
+    """
+    if not (np.isfinite(duration) and duration > 0):
+        raise OptionError(f"duration must be a positive number of seconds, got {duration!r}")
+    if not (np.isfinite(base_frequency) and base_frequency > 0):
+        raise OptionError(f"base frequency must be positive (Hz), got {base_frequency!r}")
+    if int(harmonics) != harmonics or harmonics < 2:
+        raise OptionError(
+            f"harmonics must be an integer >= 2 (rest at both ends takes two), got {harmonics!r}"
+        )
+    harmonics = int(harmonics)
+    periods = max(1, int(round(duration * base_frequency)))
+    F = periods / duration
+    t = _period_grid(F, harmonics)
+    n_free = 4 * (2 * harmonics - 1)
+
+    def parts(x):
+        q, qd, qdd = FourierExcitation.from_free(F, x, harmonics).evaluate(t)
+        margins = excitation_margins(mech, q)
+        pen = _penalty(margins)
+        if not all(np.isfinite(v).all() for v in margins.values()) or margins["crank"].max() >= 1:
+            return np.inf, pen, None  # no crank solution or singular: nothing to evaluate
+        reg = denoc_regressor(mech, q, qd, qdd, w=base.w, check=False)
+        if not np.isfinite(reg.Y).all():
+            return np.inf, pen, None
+        if mech.torque_limits is not None:
+            pen += _penalty({"torque": excitation_margins(mech, q, qd, qdd, reg)["torque"]})
+        return condition_number(base, reg), pen, reg
+
+    def objective(x):
+        cond, pen, _ = parts(x)
+        if not np.isfinite(cond):
+            return 1e3 + PENALTY * min(pen, 1e6)
+        return float(np.log(cond) + PENALTY * pen)
+
+    rng = np.random.default_rng(seed)
+    x0 = np.concatenate([CENTRE / AMPLITUDE, rng.normal(size=n_free - 4)])
+    # scale the deviations to half the typical amplitude (the rest conditions are linear)
+    dev = FourierExcitation.from_free(F, x0, harmonics)
+    peak = np.abs(dev.evaluate(t)[0] - dev.centre).max(0)
+    x0[4:] *= np.tile(0.5 * AMPLITUDE / peak, 2 * (harmonics - 1))
+    cond0, pen0, _ = parts(x0)
+    if not np.isfinite(cond0):
+        raise WorkspaceError("excitation: the starting series leaves the workspace")
+    state = {"it": 0}
+
+    def callback(xk):
+        state["it"] += 1
+        if progress is not None:
+            progress(state["it"], float(np.exp(objective(xk))))
+
+    res = scipy.optimize.minimize(
+        objective,
+        x0,
+        method="L-BFGS-B",
+        callback=callback,
+        options={"maxiter": max_iter, "eps": 1e-6},
+    )
+    x = res.x if objective(res.x) < objective(x0) else x0
+    exc = FourierExcitation.from_free(F, x, harmonics)
+    result = Excitation(exc, periods, np.nan, float(cond0), {}, int(res.nit), int(res.nfev))
+    return _checked(mech, base, result)
+
+
+#: Sampling rate of the final check and condition number (Hz).
+CHECK_RATE = 200.0
+
+
+def _checked(mech: Mechanism, base: BaseParameters, exc: Excitation) -> Excitation:
+    """The excitation with its condition number and worst margins on a fine sampling.
+
+    Raises:
+        WorkspaceError: a sample outside the workspace or its margins.
+    """
+    traj = exc.trajectory(CHECK_RATE)
+    check_workspace(mech, traj.q, traj.t, "excitation")
+    reg = denoc_regressor(mech, traj.q, traj.qd, traj.qdd, w=base.w)
+    margins = excitation_margins(mech, traj.q, traj.qd, traj.qdd, reg)
+    worst = {k: float(np.max(v)) for k, v in margins.items()}
+    bad = [k for k, v in worst.items() if v > 0.0]
+    if bad:
+        raise WorkspaceError(
+            f"excitation: the optimised series violates the {bad[0]} margin "
+            f"(normalised {worst[bad[0]]:.3g} > 0); try fewer harmonics or a lower frequency"
+        )
+    return Excitation(
+        exc.series,
+        exc.periods,
+        condition_number(base, reg),
+        exc.initial_condition_number,
+        worst,
+        exc.iterations,
+        exc.evaluations,
+    )
