@@ -276,18 +276,28 @@ def check_output_file(path: str | Path, force: bool) -> Path:
     return path
 
 
+def joints_header(names) -> list[str]:
+    """Header of ``joints.csv``: ``t``, then ``theta_``, ``theta_d_``, ``theta_dd_`` per chain."""
+    names = list(names)
+    return (
+        ["t"]
+        + [f"theta_{n}" for n in names]
+        + [f"theta_d_{n}" for n in names]
+        + [f"theta_dd_{n}" for n in names]
+    )
+
+
+def joints_table(names, t, theta, theta_d, theta_dd) -> tuple[list[str], list[np.ndarray]]:
+    """``joints.csv`` as ``(header, columns)``: crank angles, rates and accelerations per chain."""
+    return joints_header(names), [t, theta, theta_d, theta_dd]
+
+
 def solution_table_columns(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str, tuple]:
     """The CSV tables of a solution, name -> ``(header, columns)``."""
     names = list(sol.chain_names)
     t = sol.t
     files = {"torques.csv": (["t", *names], [t, sol.tau])}
-    files["joints.csv"] = (
-        ["t"]
-        + [f"theta_{n}" for n in names]
-        + [f"theta_d_{n}" for n in names]
-        + [f"theta_dd_{n}" for n in names],
-        [t, sol.theta, sol.theta_d, sol.theta_dd],
-    )
+    files["joints.csv"] = joints_table(names, t, sol.theta, sol.theta_d, sol.theta_dd)
     if sol.hkp_force is not None:
         files["hkp_forces.csv"] = (["t", "left", "right"], [t, sol.hkp_force])
     if sol.loop_forces is not None:

@@ -146,9 +146,10 @@ def excitation_margins(mech: Mechanism, q, qd=None, qdd=None, regressor=None) ->
     cx, cy = [], []
     for T in mech.hkp.condyles:
         P = kinematics.point_position(motion, T)
-        cx.append(np.maximum(lo + CONDYLE_MARGIN * wx - P[:, 0], P[:, 0] - hi + CONDYLE_MARGIN * wx) / wx)
+        mx, my = CONDYLE_MARGIN * wx, CONDYLE_MARGIN * wy
+        cx.append(np.maximum(lo + mx - P[:, 0], P[:, 0] - hi + mx) / wx)
         ay = np.abs(P[:, 1])
-        cy.append(np.maximum(ylo + CONDYLE_MARGIN * wy - ay, ay - yhi + CONDYLE_MARGIN * wy) / wy)
+        cy.append(np.maximum(ylo + my - ay, ay - yhi + my) / wy)
     ratio = kinematics._crank_angles(mech, motion.p, motion.R)[2]  # the closure equation's c/rho
     out = {
         "condyle_x": np.column_stack(cx),
@@ -176,7 +177,8 @@ def min_norm_torques(regressor, pi: np.ndarray) -> np.ndarray:
     """``tau = J_theta1 (J_theta1^T J_theta1)^-1 (Y pi + known)`` (Eq. 38), ``(N, 6)``."""
     J = regressor.J_theta1
     rhs = regressor.predict(pi)
-    return np.einsum("nkj,nj->nk", J, np.linalg.solve(np.swapaxes(J, 1, 2) @ J, rhs))
+    x = np.linalg.solve(np.swapaxes(J, 1, 2) @ J, rhs[..., None])[..., 0]
+    return np.einsum("nkj,nj->nk", J, x)
 
 
 #: The optimiser aims this far (normalised) inside the margins: the penalty is soft, and the

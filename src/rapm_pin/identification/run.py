@@ -1,0 +1,504 @@
+"""The two identification jobs, files in and files out: ``excite`` and ``identify_files``.
+
+What ``rapm excite`` and ``rapm identify`` run: paths and numbers in, a small report (a dict,
+also written as JSON) out. Every file goes through ``outputs.OutputRun`` (an exclusive output
+directory, ``manifest.json`` written last, rolled back on error).
+
+Measurement files are the layouts ``rapm solve`` writes (``outputs.UNITS``): ``joints.csv``
+(``t``, ``theta_<chain>`` and optionally ``theta_d_<chain>``, ``theta_dd_<chain>``),
+``torques.csv`` (``t``, one column per chain) and a bite force ``t,Fx,Fy,Fz`` (N, on the
+mandible, in ``{S}``). Their sample times must agree.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .. import kinematics
+from ..errors import IdentificationError, OptionError, TrajectoryError, WorkspaceError
+from ..io import atomic_write_text, write_csv
+from ..mechanism import Mechanism, load_mechanism
+from ..outputs import OutputRun, joints_table, write_json
+from ..plots import _figure, _save
+from ..trajectory import (
+    FORCE_COLUMNS,
+    _check_times,
+    _read_csv_columns,
+    reference_trajectory,
+    write_trajectory_csv,
+)
+from .base_parameters import BaseParameters, base_parameters
+from .consistent import consistent_mechanism
+from .estimation import Estimate, condition_number, identify
+from .excitation import (
+    COND_MARGIN,
+    CONDYLE_MARGIN,
+    CRANK_MARGIN,
+    TORQUE_MARGIN,
+    optimise_excitation,
+)
+from .mechanism_toml import mechanism_toml
+from .parameters import mechanism_parameters
+from .plots import plot_base_parameters, plot_projected_torques
+from .regressor_denoc import denoc_regressor
+
+#: Smoothing penalty of the spline through encoder poses (17-bit angles at 1 kHz; the GCV
+#: choice over-smooths quantised data, ``estimation.task_states_from_encoders``).
+SMOOTHING = 1e-6
+#: Time dropped at each end when rates are estimated (natural spline end conditions), s.
+TRIM_TIME = 0.1
+#: Largest difference of two files' sample times, as a fraction of the median step.
+TIME_TOLERANCE = 1e-6
+#: Sampling of the reference chew for the comparison of condition numbers (Hz).
+REFERENCE_RATE = 200.0
+
+Progress = Callable[[str], None]
+
+
+def _say(progress: Progress | None, message: str) -> None:
+    if progress is not None:
+        progress(message)
+
+
+# ---------------------------------------------------------------------------------------
+# measurement files
+# ---------------------------------------------------------------------------------------
+def read_joints_csv(path: str | Path, names):
+    """``t, theta, theta_d, theta_dd`` of a ``joints.csv`` (rates None when the file has none).
+
+    Raises:
+        TrajectoryError: unreadable file, a missing or unknown column, a bad number or time.
+    """
+    names = list(names)
+    cols, present, lines = _read_csv_columns(
+        Path(path),
+        ("t", *[f"theta_{n}" for n in names]),
+        {
+            "rate": tuple(f"theta_d_{n}" for n in names),
+            "acceleration": tuple(f"theta_dd_{n}" for n in names),
+        },
+    )
+    if present["rate"] != present["acceleration"]:
+        raise TrajectoryError(
+            f"{path}: give both the theta_d_<chain> and the theta_dd_<chain> columns, or neither"
+        )
+    _check_times(str(path), cols["t"], lines)
+
+    def block(prefix):
+        return np.column_stack([cols[f"{prefix}{n}"] for n in names])
+
+    if present["rate"]:
+        return cols["t"], block("theta_"), block("theta_d_"), block("theta_dd_"), lines
+    return cols["t"], block("theta_"), None, None, lines
+
+
+def read_torques_csv(path: str | Path, names):
+    """``t, tau (N, 6)`` of a ``torques.csv`` (one column per chain, N*m)."""
+    names = list(names)
+    cols, _, lines = _read_csv_columns(Path(path), ("t", *names), {})
+    _check_times(str(path), cols["t"], lines)
+    return cols["t"], np.column_stack([cols[n] for n in names]), lines
+
+
+def read_bite_csv(path: str | Path):
+    """``t, f (N, 3)`` of a bite-force file ``t,Fx,Fy,Fz`` (N)."""
+    cols, _, lines = _read_csv_columns(Path(path), ("t", *FORCE_COLUMNS), {})
+    _check_times(str(path), cols["t"], lines)
+    return cols["t"], np.column_stack([cols[c] for c in FORCE_COLUMNS]), lines
+
+
+def check_same_times(reference: str, t_ref, other: str, t, lines) -> None:
+    """Refuse a file whose sample times differ from the reference file's.
+
+    Raises:
+        IdentificationError: naming the file and the line of the first difference.
+    """
+    if t.shape[0] != t_ref.shape[0]:
+        raise IdentificationError(
+            f"{other}: {t.shape[0]} samples, but {reference} has {t_ref.shape[0]} "
+            f"(the files must hold the same sample times)"
+        )
+    tol = TIME_TOLERANCE * float(np.median(np.diff(t_ref))) if t_ref.size > 1 else 0.0
+    bad = np.abs(t - t_ref) > tol
+    if np.any(bad):
+        n = int(np.argmax(bad))
+        raise IdentificationError(
+            f"{other}: line {lines[n]}: column 't': t = {t[n]:.9g} s differs from "
+            f"{reference}'s {t_ref[n]:.9g} s (the files must hold the same sample times)"
+        )
+
+
+def _measurements(mech: Mechanism, joints, torques, bite=None) -> dict:
+    t, theta, theta_d, theta_dd, _ = read_joints_csv(joints, mech.chain_names)
+    t_tau, tau, lines = read_torques_csv(torques, mech.chain_names)
+    check_same_times(str(joints), t, str(torques), t_tau, lines)
+    f = None
+    if bite is not None:
+        t_f, f, lines = read_bite_csv(bite)
+        check_same_times(str(joints), t, str(bite), t_f, lines)
+    return dict(t=t, theta=theta, theta_d=theta_d, theta_dd=theta_dd, tau=tau, bite_force=f)
+
+
+def _trim(data: dict, trim_time: float) -> int:
+    """Samples dropped at each end: ``trim_time`` when the rates are estimated, else none."""
+    if data["theta_d"] is not None:
+        return 0
+    return int(round(trim_time / float(np.median(np.diff(data["t"])))))
+
+
+def _identify_data(mech, base, data, smoothing, trim_time, source):
+    trim = _trim(data, trim_time)
+    try:
+        return identify(
+            mech,
+            base,
+            data["t"],
+            data["theta"],
+            data["tau"],
+            bite_force=data["bite_force"],
+            theta_d=data["theta_d"],
+            theta_dd=data["theta_dd"],
+            smoothing=smoothing,
+            trim=trim,
+        ), trim
+    except WorkspaceError as exc:
+        raise WorkspaceError(f"{source}: {exc}", exc.sample) from None
+    except IdentificationError as exc:
+        raise IdentificationError(f"{source}: {exc}") from None
+
+
+def _base_of(mech: Mechanism) -> BaseParameters:
+    """The nominal file's base parameters, or the reason it cannot be identified linearly."""
+    try:
+        return base_parameters(mech)
+    except WorkspaceError as exc:
+        raise IdentificationError(
+            f"{mech.source}: cannot be identified linearly: no consistent random states ({exc})"
+        ) from None
+
+
+# ---------------------------------------------------------------------------------------
+# rapm identify
+# ---------------------------------------------------------------------------------------
+def _prediction_errors(measured: np.ndarray, predicted: dict) -> dict:
+    """Per model: max and RMS error of projected torques over the measured scale (max |.|)."""
+    scale = float(np.abs(measured).max())
+    out = {"scale": scale}
+    for name, p in predicted.items():
+        e = p - measured
+        out[name] = {
+            "max_relative": float(np.abs(e).max() / scale),
+            "rms_relative": float(np.sqrt(np.mean(e**2)) / scale),
+        }
+    return out
+
+
+def identify_files(
+    mechanism: str | Path,
+    joints: str | Path,
+    torques: str | Path,
+    out: str | Path,
+    *,
+    bite: str | Path | None = None,
+    validate: tuple[str | Path, str | Path] | None = None,
+    smoothing: float | None = SMOOTHING,
+    trim_time: float = TRIM_TIME,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> dict:
+    """Identify the base parameters and a physical mechanism from measurement files.
+
+    Writes into ``out``: ``identified.toml`` (the nominal file with the fitted inertial values,
+    loadable by every command; the motor friction, which the file format does not hold, is in
+    the JSON), ``identification.json`` (the returned report), ``projected_torques.png``
+    (measured vs identified vs nominal ``J_theta1^T tau``), ``base_parameters.png`` and, with
+    ``validate``, ``validation.png``.
+
+    Args:
+        mechanism: the nominal mechanism file.
+        joints: ``joints.csv`` (crank angles; rates and accelerations optional, else
+            estimated by the smoothing spline through the poses).
+        torques: ``torques.csv`` (motor torques, N*m).
+        out: output directory.
+        bite: optional bite-force file ``t,Fx,Fy,Fz``.
+        validate: ``(joints.csv, torques.csv[, bite.csv])`` of another motion, predicted and
+            compared (``validation`` in the report).
+        smoothing: spline penalty when rates are estimated (``None``: GCV).
+        trim_time: time dropped at each end when rates are estimated (s).
+        force: replace a previous run in ``out``.
+        progress: called with a line of text at each stage.
+
+    Returns:
+        The report (what ``identification.json`` holds).
+
+    Raises:
+        TrajectoryError: a malformed measurement file (file, line, column).
+        IdentificationError: files that disagree, too few samples, no excitation, or a nominal
+            file that cannot be identified linearly.
+        WorkspaceError: crank angles outside the workspace.
+        MechanismError, OutputDirError: a bad mechanism file or output directory.
+    """
+    started = time.perf_counter()
+    mech = load_mechanism(mechanism)
+    with OutputRun(out, force=force, command="identify") as run:
+        _say(progress, "base parameters of the nominal mechanism")
+        base = _base_of(mech)
+        _say(progress, f"reading {joints} and {torques}")
+        data = _measurements(mech, joints, torques, bite)
+        _say(progress, f"estimating {base.size} base parameters from {data['t'].size} samples")
+        (est, reg), trim = _identify_data(mech, base, data, smoothing, trim_time, str(joints))
+        _say(progress, "physically consistent parameters nearest the nominal")
+        fit = consistent_mechanism(mech, est)
+        toml = mechanism_toml(
+            fit.mechanism, header=f"identified by rapm identify from {joints} and {torques}\n"
+            f"nominal: {mech.source}"
+        )
+        pi_nominal = mechanism_parameters(mech)
+        beta_nominal = base.values(pi_nominal)
+        measured = reg.project(data["tau"][trim : data["tau"].shape[0] - trim])
+        t_used = data["t"][trim : data["t"].shape[0] - trim]
+        predicted = {
+            "identified": est.predict(reg),
+            "consistent": reg.predict(fit.pi),
+            "nominal": reg.predict(pi_nominal),
+        }
+        report = {
+            "mechanism": {"nominal": str(mechanism), "sha256": mech.sha256},
+            "measurements": {
+                "joints": str(joints),
+                "torques": str(torques),
+                "bite": None if bite is None else str(bite),
+                "samples": int(data["t"].size),
+                "samples_used": int(est.n_samples),
+                "rates": "measured" if data["theta_d"] is not None else "spline",
+                "smoothing": smoothing,
+                "trim_s": float(trim_time) if trim else 0.0,
+            },
+            "n_base_parameters": base.size,
+            "n_parameters": base.layout.size,
+            "condition_number": est.condition_number,
+            "sigma": est.sigma,
+            "residual_rms": dict(zip(mech.chain_names, map(float, est.residual_rms))),
+            "base_parameters": [
+                row
+                | {
+                    "nominal": float(bn),
+                    "relative_to_nominal": float(abs(row["value"] - bn) / max(abs(bn), s)),
+                    "consistent": float(bc),
+                }
+                for row, bn, s, bc in zip(
+                    est.table(), beta_nominal, base.scale, base.values(fit.pi)
+                )
+            ],
+            "unused_parameters": [base.layout.names[i] for i in base.unused],
+            "motor_friction": {
+                "w": base.w.tolist(),
+                "viscous": dict(zip(mech.chain_names, map(float, fit.viscous))),
+                "coulomb": dict(zip(mech.chain_names, map(float, fit.coulomb))),
+            },
+            "consistent_fit": {
+                "success": fit.success,
+                "max_abs_base_residual_std": float(np.abs(fit.base_residual).max()),
+            },
+            "fit_errors": _prediction_errors(measured, predicted),
+        }
+        run.clear()
+        atomic_write_text(run.path / "identified.toml", toml)
+        load_mechanism(run.path / "identified.toml")  # the file validation accepts it
+        plot_projected_torques(
+            run.path / "projected_torques.png",
+            t_used,
+            measured,
+            predicted["identified"],
+            predicted["nominal"],
+        )
+        plot_base_parameters(run.path / "base_parameters.png", est)
+        if validate is not None:
+            if len(validate) not in (2, 3):
+                raise IdentificationError(
+                    f"validate takes joints.csv, torques.csv [and bite.csv], got {len(validate)} "
+                    f"paths"
+                )
+            _say(progress, f"validating on {', '.join(map(str, validate))}")
+            report["validation"] = _validation(
+                mech, base, est, fit, *validate[:2], smoothing, trim_time, run.path,
+                bite=validate[2] if len(validate) == 3 else None,
+            )
+        write_json(run.path / "identification.json", report)
+        # the only output that differs between runs: kept apart (as ``rapm solve`` does)
+        write_json(run.path / "timing.json", {"elapsed_s": time.perf_counter() - started})
+        run.finish({"smoothing": smoothing, "trim_time": trim_time})
+    return report
+
+
+def _validation(
+    mech, base, est: Estimate, fit, joints, torques, smoothing, trim_time, out, bite=None
+):
+    data = _measurements(mech, joints, torques, bite)
+    trim = _trim(data, trim_time)
+    N = data["t"].size
+    if not 0 <= 2 * trim < N:
+        raise IdentificationError(f"{joints}: {N} samples are too few to trim {trim_time} s")
+    try:
+        q, qd, qdd = _states(mech, data, smoothing)
+    except WorkspaceError as exc:
+        raise WorkspaceError(f"{joints}: {exc}", exc.sample) from None
+    keep = slice(trim, N - trim)
+    f = None if data["bite_force"] is None else data["bite_force"][keep]
+    reg = denoc_regressor(mech, q[keep], qd[keep], qdd[keep], f, w=base.w)
+    measured = reg.project(data["tau"][keep])
+    predicted = {
+        "identified": est.predict(reg),
+        "consistent": reg.predict(fit.pi),
+        "nominal": reg.predict(mechanism_parameters(mech)),
+    }
+    plot_projected_torques(
+        out / "validation.png",
+        data["t"][keep],
+        measured,
+        predicted["identified"],
+        predicted["nominal"],
+    )
+    return {
+        "joints": str(joints),
+        "torques": str(torques),
+        "bite": None if bite is None else str(bite),
+        "samples_used": int(reg.n_samples),
+        "errors": _prediction_errors(measured, predicted),
+    }
+
+
+def _states(mech: Mechanism, data: dict, smoothing):
+    from .estimation import task_states_from_encoders, task_states_from_joints
+
+    if data["theta_d"] is None:
+        return task_states_from_encoders(mech, data["t"], data["theta"], smoothing=smoothing)
+    return task_states_from_joints(mech, data["theta"], data["theta_d"], data["theta_dd"])
+
+
+# ---------------------------------------------------------------------------------------
+# rapm excite
+# ---------------------------------------------------------------------------------------
+def excite(
+    mechanism: str | Path,
+    out: str | Path,
+    *,
+    duration: float,
+    base_frequency: float = 0.5,
+    harmonics: int = 5,
+    rate: float = 1000.0,
+    seed: int = 0,
+    max_iter: int = 60,
+    force: bool = False,
+    progress: Progress | None = None,
+) -> dict:
+    """Optimise an excitation trajectory and write it with the crank motion a robot follows.
+
+    Writes into ``out``: ``trajectory.csv`` (the trajectory layout with derivative columns, no
+    bite force), ``joints.csv`` (crank angles, rates, accelerations: the layout ``rapm solve``
+    writes), ``excitation.png`` and ``excitation.json`` (the returned report: condition number
+    against the reference chew's, margins, coefficients).
+
+    Args:
+        mechanism: the mechanism file (torque limits, when given, bound the motion).
+        out: output directory.
+        duration: of the excitation (s); the base frequency is rounded to a whole number of
+            periods in it.
+        base_frequency: ``F`` (Hz).
+        harmonics: ``K >= 2``.
+        rate: sampling rate of the written files (Hz).
+        seed: of the starting coefficients (the result is deterministic for a seed).
+        max_iter: iterations of the optimiser.
+        force: replace a previous run in ``out``.
+        progress: called with a line of text per stage and per iteration.
+
+    Returns:
+        The report.
+
+    Raises:
+        OptionError: bad numbers. WorkspaceError: no excitation inside the margins.
+        MechanismError, OutputDirError: a bad mechanism file or output directory.
+    """
+    if not (np.isfinite(rate) and rate > 0):
+        raise OptionError(f"rate must be a positive number of samples per second, got {rate!r}")
+    started = time.perf_counter()
+    mech = load_mechanism(mechanism)
+    with OutputRun(out, force=force, command="excite") as run:
+        _say(progress, "base parameters")
+        base = _base_of(mech)
+        ref = reference_trajectory(5.0, REFERENCE_RATE)
+        ref_reg = denoc_regressor(mech, ref.q, ref.qd, ref.qdd, ref.bite_force, w=base.w)
+        cond_ref = condition_number(base, ref_reg)
+        _say(progress, f"optimising {harmonics} harmonics (reference chew: cond {cond_ref:.3g})")
+        exc = optimise_excitation(
+            mech,
+            base,
+            duration=duration,
+            base_frequency=base_frequency,
+            harmonics=harmonics,
+            seed=seed,
+            max_iter=max_iter,
+            progress=None
+            if progress is None
+            else (lambda k, c: progress(f"  iteration {k}: condition number {c:.4g}")),
+        )
+        traj = exc.trajectory(rate)
+        ck = kinematics.chain_kinematics(
+            mech, kinematics.ee_motion(mech, traj.q, traj.qd, traj.qdd)
+        )
+        report = {
+            "mechanism": {"file": str(mechanism), "sha256": mech.sha256},
+            "duration_s": float(traj.t[-1]),
+            "samples": int(traj.n_samples),
+            "rate_hz": float(rate),
+            "base_frequency_hz": exc.series.base_frequency,
+            "requested_base_frequency_hz": float(base_frequency),
+            "periods": exc.periods,
+            "harmonics": exc.series.harmonics,
+            "seed": int(seed),
+            "n_base_parameters": base.size,
+            "condition_number": exc.condition_number,
+            "initial_condition_number": exc.initial_condition_number,
+            "reference_chew_condition_number": cond_ref,
+            "margins": {
+                "condyle_range_fraction": CONDYLE_MARGIN,
+                "crank_max_abs_c_over_rho": CRANK_MARGIN,
+                "J_theta1_max_cond": COND_MARGIN * kinematics.COND_LIMIT,
+                "torque_limit_fraction": TORQUE_MARGIN
+                if mech.torque_limits is not None
+                else None,
+                "worst_normalised": exc.worst_margin,
+            },
+            "iterations": exc.iterations,
+            "evaluations": exc.evaluations,
+            "series": exc.series.as_dict(),
+        }
+        run.clear()
+        write_trajectory_csv(traj, run.path / "trajectory.csv", force=False)
+        header, columns = joints_table(
+            mech.chain_names, traj.t, ck.theta, ck.theta_d, ck.theta_dd
+        )
+        write_csv(run.path / "joints.csv", header, columns)
+        fig, axes = _figure(5, height=1.9)
+        for k, (ax, name) in enumerate(zip(axes, ("X (m)", "Y (m)", "alpha (rad)", "beta (rad)"))):
+            ax.plot(traj.t, traj.q[:, k], lw=1.0)
+            ax.set_ylabel(name)
+            ax.grid(alpha=0.3)
+        axes[-1].plot(traj.t, ck.theta, lw=0.8)
+        axes[-1].set_ylabel("theta (rad)")
+        axes[-1].legend(mech.chain_names, ncol=3, fontsize=7)
+        axes[-1].set_xlabel("t (s)")
+        axes[0].set_title(
+            f"excitation: condition number {exc.condition_number:.3g} "
+            f"(reference chew {cond_ref:.3g})"
+        )
+        _save(fig, run.path / "excitation.png")
+        write_json(run.path / "excitation.json", report)
+        # the only output that differs between runs: kept apart (as ``rapm solve`` does)
+        write_json(run.path / "timing.json", {"elapsed_s": time.perf_counter() - started})
+        run.finish({"duration": duration, "harmonics": harmonics, "seed": seed})
+    return report
