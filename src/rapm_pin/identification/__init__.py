@@ -3,13 +3,16 @@
 ``parameters`` (the vector ``pi``: Pinocchio's ten per body, the coupler's three, motor
 friction), ``regressor_denoc`` and ``regressor_pinocchio`` (two independent constructions of
 ``J_theta1^T tau = Y pi + known``), ``base_parameters`` (the identifiable combinations, pivoted
-QR) and ``estimation`` (weighted least squares, standard deviations, residuals).
+QR), ``estimation`` (weighted least squares, standard deviations, residuals),
+``excitation`` (Fourier trajectories optimised for the conditioning) and ``run`` (the jobs
+``excite`` and ``identify_files`` behind ``rapm excite`` / ``rapm identify``, files in and out).
 """
 
 from .base_parameters import BaseParameters, base_parameters, random_states
 from .estimation import (
     Estimate,
     IdentificationError,
+    condition_number,
     estimate,
     identify,
     task_states_from_encoders,
@@ -27,6 +30,7 @@ __all__ = [
     "ParameterLayout",
     "ProjectedRegressor",
     "base_parameters",
+    "condition_number",
     "denoc_regressor",
     "estimate",
     "identify",

@@ -123,9 +123,16 @@ def condition_number(base: BaseParameters, regressor: ProjectedRegressor, *, tor
     Returns:
         ``sigma_max / sigma_min`` (``inf`` when some base parameter is not excited).
     """
-    A = _whitened(base, regressor, _variances(torque_std, regressor.J_theta1.shape[1]))[2]
+    A = whitened_base_regressor(base, regressor, torque_std=torque_std)
     sv = np.linalg.svd(np.linalg.qr(A, mode="r"), compute_uv=False)
     return float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+
+
+def whitened_base_regressor(
+    base: BaseParameters, regressor: ProjectedRegressor, *, torque_std=None
+) -> np.ndarray:
+    """``A (4 N, n_b)``: the base regressor, columns scaled, rows whitened (as ``estimate``)."""
+    return _whitened(base, regressor, _variances(torque_std, regressor.J_theta1.shape[1]))[2]
 
 
 def estimate(

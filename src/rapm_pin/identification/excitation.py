@@ -41,8 +41,9 @@ from ..errors import OptionError, WorkspaceError
 from ..mechanism import Mechanism
 from ..trajectory import Trajectory, check_workspace
 from .base_parameters import BaseParameters
-from .estimation import condition_number
+from .estimation import condition_number, whitened_base_regressor
 from .parameters import mechanism_parameters
+from .regressor import ProjectedRegressor
 from .regressor_denoc import denoc_regressor
 
 #: Fraction of ``hkp.x_range`` / ``hkp.y_abs_range`` kept free at each end.
@@ -55,10 +56,14 @@ COND_MARGIN = 0.1
 TORQUE_MARGIN = 0.8
 #: Initial and typical amplitudes of ``X, Y, alpha, beta`` (m, rad): the variables' scale.
 AMPLITUDE = np.array([0.0019, 0.0026, 0.026, 0.095])
+#: Peak deviation of the starting series from its centre, as a fraction of ``AMPLITUDE``.
+START_FRACTION = 0.5
 #: Initial centre (the reference chew's range).
 CENTRE = np.array([0.0017, 0.0, 0.0, 0.09])
 #: Samples of one period per harmonic on which the objective and margins are evaluated.
-EVAL_PER_HARMONIC = 24
+EVAL_PER_HARMONIC = 16
+#: Step of the forward differences of the outer objective (the free coefficients are O(1)).
+FD_STEP = 1e-6
 #: Weight of the squared margin violations against ``log cond``.
 PENALTY = 1e3
 
@@ -186,6 +191,20 @@ def min_norm_torques(regressor, pi: np.ndarray) -> np.ndarray:
 SAFETY = 0.05
 
 
+def _condition_numbers(base: BaseParameters, regressor, groups: int) -> np.ndarray:
+    """``condition_number`` of ``groups`` equal consecutive runs of samples, ``(groups,)``.
+
+    A QR per run (a loop: faster here than numpy's stacked QR), then one stacked SVD of the
+    small triangular factors; not the Gram matrix, whose rounding ``eps cond^2`` would drown
+    the differences the optimiser takes at ``cond ~ 1e7``.
+    """
+    A = whitened_base_regressor(base, regressor).reshape(groups, -1, base.size)
+    R = np.stack([np.linalg.qr(a, mode="r") for a in A])
+    sv = np.linalg.svd(R, compute_uv=False)
+    with np.errstate(divide="ignore"):
+        return np.where(sv[:, -1] > 0, sv[:, 0] / sv[:, -1], np.inf)
+
+
 def _penalty(margins: dict) -> float:
     total = 0.0
     for v in margins.values():
@@ -237,7 +256,7 @@ def optimise_excitation(
     base_frequency: float = 0.5,
     harmonics: int = 5,
     seed: int = 0,
-    max_iter: int = 60,
+    max_iter: int = 30,
     progress: Callable[[int, float], None] | None = None,
 ) -> Excitation:
     """The Fourier excitation of best conditioning inside the workspace margins.
@@ -276,33 +295,65 @@ def optimise_excitation(
     t = _period_grid(F, harmonics)
     n_free = 4 * (2 * harmonics - 1)
 
-    def parts(x):
-        q, qd, qdd = FourierExcitation.from_free(F, x, harmonics).evaluate(t)
-        margins = excitation_margins(mech, q)
-        pen = _penalty(margins)
-        if not all(np.isfinite(v).all() for v in margins.values()) or margins["crank"].max() >= 1:
-            return np.inf, pen, None  # no crank solution or singular: nothing to evaluate
-        reg = denoc_regressor(mech, q, qd, qdd, w=base.w, check=False)
-        if not np.isfinite(reg.Y).all():
-            return np.inf, pen, None
-        if mech.torque_limits is not None:
-            pen += _penalty({"torque": excitation_margins(mech, q, qd, qdd, reg)["torque"]})
-        return condition_number(base, reg), pen, reg
+    N = t.size
+    limited = mech.torque_limits is not None
+
+    def objectives(X):
+        """``log cond + PENALTY * penalty`` of each row of free coefficients ``X (m, n)``.
+
+        All rows in one batch of the kinematics and the regressor (their samples stacked).
+        """
+        X = np.atleast_2d(X)
+        m = X.shape[0]
+        motions = [FourierExcitation.from_free(F, x, harmonics).evaluate(t) for x in X]
+        q, qd, qdd = (np.concatenate([mo[k] for mo in motions]) for k in range(3))
+        margins = {k: v.reshape(m, N, -1) for k, v in excitation_margins(mech, q).items()}
+        pen = np.array([_penalty({k: v[i] for k, v in margins.items()}) for i in range(m)])
+        # no crank solution or singular somewhere: nothing to evaluate, only the way back
+        ok = np.all([np.isfinite(v).all(axis=(1, 2)) for v in margins.values()], axis=0)
+        ok &= margins["crank"].max(axis=(1, 2)) < 1.0
+        out = 1e3 + PENALTY * np.minimum(pen, 1e6)
+        if not ok.any():
+            return out
+        rows = np.repeat(ok, N)
+        reg = denoc_regressor(mech, q[rows], qd[rows], qdd[rows], w=base.w, check=False)
+        good = np.isfinite(reg.Y).reshape(int(ok.sum()), -1).all(axis=1)
+        if limited:
+            tau = excitation_margins(mech, q[rows], qd[rows], qdd[rows], reg)["torque"]
+            tau = tau.reshape(int(ok.sum()), N, -1)
+            pen[ok] += [_penalty({"torque": v}) for v in tau]
+        cond = np.full(int(ok.sum()), np.inf)
+        if good.all():
+            cond = _condition_numbers(base, reg, int(ok.sum()))
+        else:  # a NaN in one motion: evaluate the others one by one
+            for i in np.nonzero(good)[0]:
+                sl = slice(i * N, (i + 1) * N)
+                one = ProjectedRegressor(reg.Y[sl], reg.known[sl], reg.J_theta1[sl],
+                                         reg.theta_d[sl])
+                cond[i] = _condition_numbers(base, one, 1)[0]
+        finite = np.isfinite(cond)
+        idx = np.nonzero(ok)[0]
+        out[idx[finite]] = np.log(cond[finite]) + PENALTY * pen[idx[finite]]
+        return out
 
     def objective(x):
-        cond, pen, _ = parts(x)
-        if not np.isfinite(cond):
-            return 1e3 + PENALTY * min(pen, 1e6)
-        return float(np.log(cond) + PENALTY * pen)
+        return float(objectives(x)[0])
+
+    def objective_and_gradient(x):
+        # forward differences of the outer objective, all in one batch (module docstring)
+        h = FD_STEP
+        v = objectives(np.vstack([x, x + h * np.eye(x.size)]))
+        return float(v[0]), (v[1:] - v[0]) / h
 
     rng = np.random.default_rng(seed)
     x0 = np.concatenate([CENTRE / AMPLITUDE, rng.normal(size=n_free - 4)])
-    # scale the deviations to half the typical amplitude (the rest conditions are linear)
+    # scale the deviations to START_FRACTION of the typical amplitude (the rest conditions are
+    # linear in the coefficients)
     dev = FourierExcitation.from_free(F, x0, harmonics)
     peak = np.abs(dev.evaluate(t)[0] - dev.centre).max(0)
-    x0[4:] *= np.tile(0.5 * AMPLITUDE / peak, 2 * (harmonics - 1))
-    cond0, pen0, _ = parts(x0)
-    if not np.isfinite(cond0):
+    x0[4:] *= np.tile(START_FRACTION * AMPLITUDE / peak, 2 * (harmonics - 1))
+    f0 = objective(x0)
+    if not f0 < 1e3:
         raise WorkspaceError("excitation: the starting series leaves the workspace")
     state = {"it": 0}
 
@@ -312,15 +363,18 @@ def optimise_excitation(
             progress(state["it"], float(np.exp(objective(xk))))
 
     res = scipy.optimize.minimize(
-        objective,
+        objective_and_gradient,
         x0,
+        jac=True,
         method="L-BFGS-B",
         callback=callback,
-        options={"maxiter": max_iter, "eps": 1e-6},
+        options={"maxiter": max_iter},
     )
-    x = res.x if objective(res.x) < objective(x0) else x0
+    x = res.x if objective(res.x) < f0 else x0
     exc = FourierExcitation.from_free(F, x, harmonics)
-    result = Excitation(exc, periods, np.nan, float(cond0), {}, int(res.nit), int(res.nfev))
+    q, qd, qdd = FourierExcitation.from_free(F, x0, harmonics).evaluate(t)
+    cond0 = condition_number(base, denoc_regressor(mech, q, qd, qdd, w=base.w, check=False))
+    result = Excitation(exc, periods, np.nan, cond0, {}, int(res.nit), int(res.nfev))
     return _checked(mech, base, result)
 
 

@@ -245,10 +245,10 @@ def identify_files(
     started = time.perf_counter()
     mech = load_mechanism(mechanism)
     with OutputRun(out, force=force, command="identify") as run:
-        _say(progress, "base parameters of the nominal mechanism")
-        base = _base_of(mech)
         _say(progress, f"reading {joints} and {torques}")
         data = _measurements(mech, joints, torques, bite)
+        _say(progress, "base parameters of the nominal mechanism")
+        base = _base_of(mech)
         _say(progress, f"estimating {base.size} base parameters from {data['t'].size} samples")
         (est, reg), trim = _identify_data(mech, base, data, smoothing, trim_time, str(joints))
         _say(progress, "physically consistent parameters nearest the nominal")
@@ -392,7 +392,7 @@ def excite(
     harmonics: int = 5,
     rate: float = 1000.0,
     seed: int = 0,
-    max_iter: int = 60,
+    max_iter: int = 30,
     force: bool = False,
     progress: Progress | None = None,
 ) -> dict:
