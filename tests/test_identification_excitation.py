@@ -126,3 +126,29 @@ def test_excitation_options_are_checked(mech, base):
         optimise_excitation(mech, base, duration=-1.0)
     with pytest.raises(OptionError, match="base frequency must be positive"):
         optimise_excitation(mech, base, duration=2.0, base_frequency=0.0)
+
+
+def test_excitation_respects_torque_limits(mech, base, job):
+    """Torque limits of the file bind: the inverse dynamics stays within 80 % of each limit."""
+    import dataclasses
+
+    from rapm_pin.identification.excitation import TORQUE_MARGIN
+
+    out, _, _ = job
+    exc_traj = rp.read_trajectory_csv(out / "trajectory.csv")
+    free = np.abs(rp.inverse_dynamics(mech, exc_traj).tau).max()
+    still = rp.Trajectory(exc_traj.t, exc_traj.q, 0 * exc_traj.qd, 0 * exc_traj.qdd)
+    static = np.abs(rp.inverse_dynamics(mech, still).tau).max()
+    # gravity alone takes most of this small robot's torque: 80 % of the limit halfway
+    # between the static peak and the unlimited excitation's peak binds the motion
+    limit = 0.5 * (free + static) / TORQUE_MARGIN
+    limited = dataclasses.replace(
+        mech, chains=tuple(dataclasses.replace(c, torque_limit=limit) for c in mech.chains)
+    )
+    exc = optimise_excitation(
+        limited, base, duration=2.0, base_frequency=0.5, harmonics=3, max_iter=8
+    )
+    tau = rp.inverse_dynamics(limited, exc.trajectory(1000.0)).tau
+    assert np.abs(tau).max() <= TORQUE_MARGIN * limit, (np.abs(tau).max(), limit)
+    assert -0.1 < exc.worst_margin["torque"] <= 0  # the limit binds (the start exceeds it)
+    assert np.isfinite(exc.condition_number)

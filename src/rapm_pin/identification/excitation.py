@@ -298,10 +298,11 @@ def optimise_excitation(
     N = t.size
     limited = mech.torque_limits is not None
 
-    def objectives(X):
+    def objectives(X, feasible=None):
         """``log cond + PENALTY * penalty`` of each row of free coefficients ``X (m, n)``.
 
         All rows in one batch of the kinematics and the regressor (their samples stacked).
+        ``feasible`` (a list) receives whether each row has crank solutions everywhere.
         """
         X = np.atleast_2d(X)
         m = X.shape[0]
@@ -313,6 +314,8 @@ def optimise_excitation(
         ok = np.all([np.isfinite(v).all(axis=(1, 2)) for v in margins.values()], axis=0)
         ok &= margins["crank"].max(axis=(1, 2)) < 1.0
         out = 1e3 + PENALTY * np.minimum(pen, 1e6)
+        if feasible is not None:
+            feasible.extend(ok.tolist())
         if not ok.any():
             return out
         rows = np.repeat(ok, N)
@@ -352,15 +355,20 @@ def optimise_excitation(
     dev = FourierExcitation.from_free(F, x0, harmonics)
     peak = np.abs(dev.evaluate(t)[0] - dev.centre).max(0)
     x0[4:] *= np.tile(START_FRACTION * AMPLITUDE / peak, 2 * (harmonics - 1))
-    f0 = objective(x0)
-    if not f0 < 1e3:
+    start_ok: list[bool] = []
+    f0 = float(objectives(x0, start_ok)[0])
+    if not start_ok[0]:
         raise WorkspaceError("excitation: the starting series leaves the workspace")
     state = {"it": 0}
 
+    iterates = [(f0, x0)]
+
     def callback(xk):
         state["it"] += 1
+        f = objective(xk)
+        iterates.append((f, np.array(xk)))
         if progress is not None:
-            progress(state["it"], float(np.exp(objective(xk))))
+            progress(state["it"], float(np.exp(min(f, 700.0))))
 
     res = scipy.optimize.minimize(
         objective_and_gradient,
@@ -370,12 +378,21 @@ def optimise_excitation(
         callback=callback,
         options={"maxiter": max_iter},
     )
-    x = res.x if objective(res.x) < f0 else x0
-    exc = FourierExcitation.from_free(F, x, harmonics)
+    iterates.append((objective(res.x), res.x))
     q, qd, qdd = FourierExcitation.from_free(F, x0, harmonics).evaluate(t)
     cond0 = condition_number(base, denoc_regressor(mech, q, qd, qdd, w=base.w, check=False))
-    result = Excitation(exc, periods, np.nan, cond0, {}, int(res.nit), int(res.nfev))
-    return _checked(mech, base, result)
+    # the best iterate that passes the check on every sample (the penalty is soft: an
+    # unconverged iterate may still lean over a margin)
+    first_error = None
+    for _, x in sorted(iterates, key=lambda fx: fx[0]):
+        exc = FourierExcitation.from_free(F, x, harmonics)
+        try:
+            return _checked(
+                mech, base, Excitation(exc, periods, np.nan, cond0, {}, int(res.nit), int(res.nfev))
+            )
+        except WorkspaceError as exc_error:
+            first_error = first_error or exc_error
+    raise first_error
 
 
 #: Sampling rate of the final check and condition number (Hz).
