@@ -23,9 +23,11 @@ quadratic penalties on ``EVAL_PER_HARMONIC K`` samples of the period (``excitati
   no bite force) within ``TORQUE_MARGIN`` of each limit.
 
 The outer optimisation (``scipy.optimize.minimize``, L-BFGS-B) differentiates the objective
-numerically: it is a design choice over a condition number, not a solver of the dynamics.
-The result is checked on every sample with the project's workspace checks
-(``trajectory.check_workspace``) and the margins.
+by forward differences, every perturbed coefficient set evaluated in one batch of the
+kinematics and the regressor: it is a design choice over a condition number, not a solver of
+the dynamics (which stays analytic). The penalty is soft, so the best iterate that passes the
+check on every sample at ``CHECK_RATE`` (the project's workspace checks,
+``trajectory.check_workspace``, and the margins) is returned.
 """
 
 from __future__ import annotations
