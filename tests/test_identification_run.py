@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from test_identification import (
     ENCODER_BITS,
+    TRUE_COULOMB,
     TRUE_VISCOUS,
     fourier_trajectory,
     measured_torques,
@@ -14,7 +15,12 @@ from test_identification import (
 
 import rapm_pin as rp
 from rapm_pin.errors import IdentificationError, RapmError, TrajectoryError
-from rapm_pin.identification import denoc_regressor, motor_friction
+from rapm_pin.identification import (
+    base_parameters,
+    denoc_regressor,
+    mechanism_parameters,
+    motor_friction,
+)
 from rapm_pin.identification.parameters import friction_speeds
 from rapm_pin.identification.run import identify_files
 from rapm_pin.io import write_csv
@@ -43,6 +49,7 @@ def files(mech, tmp_path_factory):
     true_mech = perturbed_mechanism(mech, seed=11)
     traj = fourier_trajectory(3.0, 1000.0, seed=2, base_frequency=1.2)
     tau, sol = measured_torques(true_mech, traj)
+    _write_measurements(root / "exact", mech, traj, sol.theta, tau, sol=sol)
     step = 2 * np.pi / 2**ENCODER_BITS
     theta = np.round(sol.theta / step) * step
     noisy = tau + np.random.default_rng(22).normal(size=tau.shape) * 0.01 * np.abs(tau).max()
@@ -174,3 +181,24 @@ def test_bad_measurement_files(mech, files, tmp_path):
                    for r in jl[1:]]) + "\n")
     _expect(tmp_path, mech, still, val / "torques.csv", IdentificationError,
             "the motion does not excite the base parameters")
+
+
+def test_exact_files_give_the_true_base_parameters(mech, files):
+    """Exact crank angles, rates, accelerations and torques through the files: the truth."""
+    root, true_mech, *_ = files
+    exact = root / "exact"
+    report = identify_files(
+        rp.mechanism.reference_mechanism_path(),
+        exact / "joints.csv",
+        exact / "torques.csv",
+        root / "out_exact",
+        bite=exact / "bite.csv",
+    )
+    assert report["measurements"]["rates"] == "measured"
+    assert report["measurements"]["samples_used"] == 3001
+    base = base_parameters(mech)
+    truth = base.values(mechanism_parameters(true_mech, TRUE_VISCOUS, TRUE_COULOMB))
+    values = np.array([row["value"] for row in report["base_parameters"]])
+    rel = np.abs(values - truth) / np.maximum(np.abs(truth), base.scale)
+    assert rel.max() < 1e-8, rel.max()
+    assert [row["name"] for row in report["base_parameters"]] == list(base.names)
