@@ -111,7 +111,11 @@ def test_identify_round_trip(mech, files, job):
     J = denoc_regressor(mech, held.q, held.qd, held.qdd).J_theta1
     measured = np.einsum("nki,nk->ni", J, tau_h)
     moving = measured - projected(true_mech, still, None)
-    pred = projected(identified, held, (b, c))
+    # the file holds the identified motor friction: its inverse dynamics delivers it
+    np.testing.assert_allclose(identified.viscous_friction, np.maximum(b, 0.0), rtol=1e-12)
+    np.testing.assert_allclose(identified.coulomb_friction, np.maximum(c, 0.0), rtol=1e-12)
+    np.testing.assert_allclose(identified.coulomb_velocity, w, rtol=1e-12)
+    pred = projected(identified, held, None)
     pred_moving = pred - projected(identified, still, None)
     err = np.abs(pred - measured).max() / np.abs(measured).max()
     err_moving = np.abs(pred_moving - moving).max() / np.abs(moving).max()
@@ -202,3 +206,20 @@ def test_exact_files_give_the_true_base_parameters(mech, files):
     rel = np.abs(values - truth) / np.maximum(np.abs(truth), base.scale)
     assert rel.max() < 1e-8, rel.max()
     assert [row["name"] for row in report["base_parameters"]] == list(base.names)
+
+
+def test_a_nominal_with_hkp_friction_is_refused(mech, files, tmp_path):
+    """HKP friction makes the projected dynamics nonlinear in the parameters: refused, why said."""
+    root, *_, fit, _ = files
+    nominal = tmp_path / "mu.toml"
+    text = rp.mechanism.reference_mechanism_path().read_text()
+    nominal.write_text(text.replace("[hkp]\n", "[hkp]\nfriction = 0.1\nfriction_velocity = 1e-3\n", 1))
+    out = tmp_path / "out"
+    with pytest.raises(rp.IdentificationError) as info:
+        identify_files(nominal, fit / "joints.csv", fit / "torques.csv", out)
+    assert str(info.value) == (
+        f"{nominal}: hkp.friction = 0.1: cannot be identified linearly (the HKP friction forces "
+        "scale with the unmeasured normal forces, which depend on the parameters); identify with "
+        "hkp.friction = 0"
+    )
+    assert not out.exists()

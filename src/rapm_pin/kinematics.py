@@ -276,6 +276,9 @@ class ChainKinematics:
     gram_chol: np.ndarray | None = None  # (N, n, n) Cholesky factor of J_theta1^T J_theta1
     Z_C: np.ndarray | None = None  # (6, 3) shaft axes
     L: np.ndarray | None = None  # (6,) coupler lengths
+    #: (N, 6) ``c / rho`` of each crank's closure ``a cos(theta) + b sin(theta) = c``: a real
+    #: crank solution exists where ``|crank_ratio| <= 1`` (the workspace margin of a chain)
+    crank_ratio: np.ndarray | None = None
 
     # ---- the paper's matrices (blocks) ---------------------------------------------------
     @property
@@ -430,7 +433,12 @@ def chain_kinematics(
         )
         conds = ([("J_EE", cond_J_EE)] if n == 6 else []) + [("J_theta1", cond_J_theta1)]
         _check_conds(conds, sample_offset, COND_LIMIT, allow_near_singular)
-    kw = dict(Z_C=mech.Z_C, L=mech.coupler_length, gram_chol=gram_chol if check else None)
+    kw = dict(
+        Z_C=mech.Z_C,
+        L=mech.coupler_length,
+        gram_chol=gram_chol if check else None,
+        crank_ratio=ratio,
+    )
     if level == 0:
         return ChainKinematics(motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, **kw)
     if level == 1:

@@ -157,13 +157,13 @@ def excitation_margins(mech: Mechanism, q, qd=None, qdd=None, regressor=None) ->
         cx.append(np.maximum(lo + mx - P[:, 0], P[:, 0] - hi + mx) / wx)
         ay = np.abs(P[:, 1])
         cy.append(np.maximum(ylo + my - ay, ay - yhi + my) / wy)
-    ratio = kinematics._crank_angles(mech, motion.p, motion.R)[2]  # the closure equation's c/rho
+    ck = kinematics.chain_kinematics(mech, motion, check=False)
+    ratio = ck.crank_ratio  # the closure equation's c/rho
     out = {
         "condyle_x": np.column_stack(cx),
         "condyle_y": np.column_stack(cy),
         "crank": (np.abs(ratio) - CRANK_MARGIN) / (1.0 - CRANK_MARGIN),
     }
-    ck = kinematics.chain_kinematics(mech, motion, check=False)
     cond = np.full(q.shape[0], np.inf)
     real = np.isfinite(ck.J_theta1).all(axis=(1, 2))  # NaN where a crank has no solution
     with np.errstate(divide="ignore"):

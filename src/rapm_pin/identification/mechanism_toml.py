@@ -31,6 +31,9 @@ def mechanism_table(mech: Mechanism) -> dict:
         }
         if c.torque_limit is not None:
             t["torque_limit"] = float(c.torque_limit)
+        for key in ("viscous_friction", "coulomb_friction", "coulomb_velocity"):
+            if getattr(c, key):
+                t[key] = float(getattr(c, key))
         chains.append(t)
     return {
         "gravity": np.asarray(mech.gravity).tolist(),
@@ -40,7 +43,8 @@ def mechanism_table(mech: Mechanism) -> dict:
             "x_range": list(mech.hkp.x_range),
             "y_abs_range": list(mech.hkp.y_abs_range),
             "condyle_left": np.asarray(mech.hkp.condyle_left).tolist(),
-        },
+        }
+        | {k: getattr(mech.hkp, k) for k in ("friction", "friction_velocity") if getattr(mech.hkp, k)},
         "end_effector": {
             "mass": float(ee.mass),
             "com_inertia": np.asarray(ee.com_inertia, float).tolist(),

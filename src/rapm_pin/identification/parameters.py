@@ -174,14 +174,17 @@ def mechanism_parameters(mech: Mechanism, viscous=None, coulomb=None) -> np.ndar
 
 
 def friction_speeds(mech: Mechanism, w=None) -> np.ndarray:
-    """``(6,)`` regularisation speeds ``w_i`` (rad/s) from a scalar, a sequence or None (default).
+    """``(6,)`` regularisation speeds ``w_i`` (rad/s) from a scalar, a sequence or None.
+
+    None takes each chain's ``coulomb_velocity`` from the mechanism file, or
+    ``DEFAULT_FRICTION_SPEED`` where the file gives none.
 
     Raises:
         ValueError: a speed is not positive and finite.
     """
-    w = np.broadcast_to(
-        DEFAULT_FRICTION_SPEED if w is None else np.asarray(w, float), (mech.n_chains,)
-    ).copy()
+    if w is None:  # the file's coulomb_velocity where it gives one
+        w = np.where(mech.coulomb_velocity > 0, mech.coulomb_velocity, DEFAULT_FRICTION_SPEED)
+    w = np.broadcast_to(np.asarray(w, float), (mech.n_chains,)).copy()
     if not np.all(np.isfinite(w) & (w > 0)):
         raise ValueError(
             f"friction regularisation speeds w must be positive and finite, got {w.tolist()}"

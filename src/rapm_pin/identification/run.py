@@ -173,6 +173,12 @@ def _identify_data(mech, base, data, smoothing, trim_time, source):
 
 def _base_of(mech: Mechanism) -> BaseParameters:
     """The nominal file's base parameters, or the reason it cannot be identified linearly."""
+    if mech.hkp.friction > 0:
+        raise IdentificationError(
+            f"{mech.source}: hkp.friction = {mech.hkp.friction:g}: cannot be identified linearly "
+            "(the HKP friction forces scale with the unmeasured normal forces, which depend on "
+            "the parameters); identify with hkp.friction = 0"
+        )
     try:
         return base_parameters(mech)
     except WorkspaceError as exc:
@@ -213,8 +219,8 @@ def identify_files(
     """Identify the base parameters and a physical mechanism from measurement files.
 
     Writes into ``out``: ``identified.toml`` (the nominal file with the fitted inertial values,
-    loadable by every command; the motor friction, which the file format does not hold, is in
-    the JSON), ``identification.json`` (the returned report), ``projected_torques.png``
+    loadable by every command, with the fitted motor friction; negative fitted friction
+    coefficients, which a file cannot hold, are written as 0 and reported in the JSON), ``identification.json`` (the returned report), ``projected_torques.png``
     (measured vs identified vs nominal ``J_theta1^T tau``), ``base_parameters.png`` and, with
     ``validate``, ``validation.png``.
 
@@ -253,8 +259,13 @@ def identify_files(
         (est, reg), trim = _identify_data(mech, base, data, smoothing, trim_time, str(joints))
         _say(progress, "physically consistent parameters nearest the nominal")
         fit = consistent_mechanism(mech, est)
+        identified = fit.mechanism.with_friction(  # the fitted motor friction goes in the file
+            viscous_friction=np.maximum(fit.viscous, 0.0),
+            coulomb_friction=np.maximum(fit.coulomb, 0.0),
+            coulomb_velocity=base.w,
+        )
         toml = mechanism_toml(
-            fit.mechanism, header=f"identified by rapm identify from {joints} and {torques}\n"
+            identified, header=f"identified by rapm identify from {joints} and {torques}\n"
             f"nominal: {mech.source}"
         )
         pi_nominal = mechanism_parameters(mech)
