@@ -10,7 +10,19 @@ import rapm_pin as rp
 from rapm_pin.trajectory import trajectory_csv_text
 
 RAPM = str(Path(sys.executable).parent / "rapm")
-SUBCOMMANDS = ("demo", "solve", "compare", "check", "urdf", "view", "animate", "bench", "simulate")
+SUBCOMMANDS = (
+    "demo",
+    "solve",
+    "compare",
+    "check",
+    "urdf",
+    "view",
+    "animate",
+    "bench",
+    "simulate",
+    "excite",
+    "identify",
+)
 
 
 def run(*args, cwd=None, timeout=600):
@@ -145,8 +157,7 @@ def test_non_empty_output_needs_force(tmp_path, short_csv):
     r = run("solve", "--trajectory", short_csv, "--out", out)
     assert r.returncode == 2
     assert (
-        r.stderr.strip()
-        == f"rapm solve: error: {out}: output directory is not empty "
+        r.stderr.strip() == f"rapm solve: error: {out}: output directory is not empty "
         "(use --force to replace a previous run)"
     )
     assert sorted(p.name for p in out.iterdir()) == ["keep.txt"]

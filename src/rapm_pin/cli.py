@@ -1,7 +1,8 @@
-"""The ``rapm`` command: main job, solve, compare, check, urdf, view, animate, bench.
+"""The ``rapm`` command and its subcommands.
 
-Each ``cmd_*`` parses, calls the library and prints: the reports come from
-``rapm_pin.reports``, the file layouts from ``rapm_pin.outputs``.
+demo, solve, compare, check, urdf, view, animate, simulate, excite, identify, bench. Each
+``cmd_*`` parses, calls the library and prints: the reports come from ``rapm_pin.reports``, the
+file layouts from ``rapm_pin.outputs``.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from . import __version__, benchmark, reports, solve
 from .distribution import STRATEGIES
 from .errors import IrregularSamplingWarning, NearSingularWarning, RapmError
 from .io import atomic_write_text
-from .mechanism import load_mechanism
+from .mechanism import load_mechanism, reference_mechanism_path
 from .outputs import (
     OutputRun,
     check_output_file,
@@ -402,6 +403,48 @@ def cmd_animate(args) -> int:
     return 0
 
 
+def cmd_excite(args) -> int:
+    """``rapm excite``: an excitation trajectory optimised for identification."""
+    from .identification.run import excite  # scipy's optimiser, the regressors: this command only
+
+    say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    report = excite(
+        args.mechanism or reference_mechanism_path(),
+        args.out,
+        duration=args.duration,
+        base_frequency=args.base_frequency,
+        harmonics=args.harmonics,
+        seed=args.seed,
+        max_iter=args.iterations,
+        force=args.force,
+        force_all=args.force_all,
+        progress=say,
+    )
+    _say(args, *reports.excitation_lines(report), f"results in {args.out}/")
+    return 0
+
+
+def cmd_identify(args) -> int:
+    """``rapm identify``: base parameters and an identified mechanism file from measurements."""
+    from .identification.run import identify_files  # the regressors: this command only
+
+    say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    report = identify_files(
+        args.mechanism or reference_mechanism_path(),
+        args.joints,
+        args.torques,
+        args.out,
+        bite=args.bite,
+        validate=tuple(args.validate) if args.validate else None,
+        smoothing=args.smoothing,
+        force=args.force,
+        force_all=args.force_all,
+        progress=say,
+    )
+    _say(args, *reports.identification_lines(report), f"results in {args.out}/")
+    return 0
+
+
 def cmd_bench(args) -> int:
     """``rapm bench``: the benchmark (an existing report needs ``--force``)."""
     out = check_output_file(args.json or "benchmark.json", args.force)
@@ -461,6 +504,16 @@ def _sanity(text: str) -> float:
 
 #: Encoder resolutions accepted by ``simulate --encoder-bits`` (counts = 2^bits per turn).
 ENCODER_BITS = (1, 48)
+
+
+def _at_least_two(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 2:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}")
+    return v
 
 
 def _encoder_bits(text: str) -> int:
@@ -743,6 +796,54 @@ def build_parser() -> argparse.ArgumentParser:
     _distribution_arguments(m)
     m.add_argument("--out", required=True, help="output directory")
     _run_force_arguments(m)
+
+    x = _sub(
+        sub,
+        "excite",
+        "optimise an excitation trajectory for parameter identification (finite Fourier series "
+        "at rest at both ends, inside the workspace margins)",
+        "rapm excite --duration 10 --harmonics 5 --out excitation",
+        cmd_excite,
+    )
+    x.add_argument("--mechanism", help="mechanism TOML file (default: the packaged reference)")
+    x.add_argument("--duration", type=_positive, required=True, help="seconds (> 0)")
+    x.add_argument(
+        "--base-frequency", type=_positive, default=0.5, help="Hz, rounded to whole periods"
+    )
+    x.add_argument("--harmonics", type=_at_least_two, default=5, help="harmonics K (>= 2)")
+    x.add_argument("--seed", type=int, default=0, help="seed of the starting coefficients")
+    x.add_argument(
+        "--iterations", type=_at_least_two, default=30, help="optimiser iterations (default 30)"
+    )
+    x.add_argument("--out", required=True, help="output directory")
+    _run_force_arguments(x)
+
+    i = _sub(
+        sub,
+        "identify",
+        "identify the dynamic parameters from measured crank angles and motor torques",
+        "rapm identify --joints joints.csv --torques torques.csv --out identified",
+        cmd_identify,
+    )
+    i.add_argument("--mechanism", help="the nominal mechanism file (default: the reference)")
+    i.add_argument("--joints", required=True, help="joints.csv: t, theta_* [, rates, accel.]")
+    i.add_argument("--torques", required=True, help="torques.csv: t and one column per chain")
+    i.add_argument("--bite", help="bite force CSV: t,Fx,Fy,Fz (N, on the mandible)")
+    i.add_argument(
+        "--validate",
+        nargs="+",
+        metavar="FILE",
+        help="joints.csv torques.csv [bite.csv] of another motion, predicted and compared",
+    )
+    i.add_argument(
+        "--smoothing",
+        type=_smoothing,
+        default=1e-6,
+        help="spline penalty for the rates when joints.csv has none (default 1e-6; 'gcv' "
+        "over-smooths quantised angles)",
+    )
+    i.add_argument("--out", required=True, help="output directory")
+    _run_force_arguments(i)
 
     b = _sub(
         sub,

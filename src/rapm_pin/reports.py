@@ -390,3 +390,38 @@ def workspace_lines(mech: Mechanism, traj: Trajectory) -> list[str]:
             f"{np.degrees(np.abs(ck.theta_d[:, k]).max()):>12.2f}"
         )
     return lines
+
+
+def excitation_lines(report: Mapping) -> list[str]:
+    """What ``rapm excite`` prints of its report (``excitation.json``)."""
+    return [
+        f"excitation: {report['harmonics']} harmonics of {report['base_frequency_hz']:.4g} Hz, "
+        f"{report['periods']} period(s), {report['samples']} samples over "
+        f"{report['duration_s']:g} s",
+        f"condition number of the base regressor ({report['n_base_parameters']} base "
+        f"parameters): {report['condition_number']:.4g} "
+        f"(start {report['initial_condition_number']:.4g}; "
+        f"reference chew {report['reference_chew_condition_number']:.4g})",
+    ]
+
+
+def identification_lines(report: Mapping) -> list[str]:
+    """What ``rapm identify`` prints of its report (``identification.json``)."""
+    fit = report["fit_errors"]
+    lines = [
+        f"{report['n_base_parameters']} base parameters of {report['n_parameters']} from "
+        f"{report['measurements']['samples_used']} samples (rates: "
+        f"{report['measurements']['rates']}); condition number {report['condition_number']:.4g}",
+        "projected torques, largest error / their scale: " + _model_errors(fit),
+    ]
+    if "validation" in report:
+        val = report["validation"]["errors"]
+        lines.append("validation motion, largest error / scale: " + _model_errors(val))
+    return lines
+
+
+def _model_errors(errors: Mapping) -> str:
+    """``identified 0.06%, consistent ...``: each model's largest error over the scale."""
+    return ", ".join(
+        f"{k} {v['max_relative']:.2%}" for k, v in errors.items() if isinstance(v, Mapping)
+    )

@@ -214,13 +214,15 @@ def identify_files(
     smoothing: float | None = SMOOTHING,
     trim_time: float = TRIM_TIME,
     force: bool = False,
+    force_all: bool = False,
     progress: Progress | None = None,
 ) -> dict:
     """Identify the base parameters and a physical mechanism from measurement files.
 
-    Writes into ``out``: ``identified.toml`` (the nominal file with the fitted inertial values,
-    loadable by every command, with the fitted motor friction; negative fitted friction
-    coefficients, which a file cannot hold, are written as 0 and reported in the JSON), ``identification.json`` (the returned report), ``projected_torques.png``
+    Writes into ``out``: ``identified.toml`` (the nominal file with the fitted inertial values
+    and motor friction, loadable by every command; a negative fitted friction coefficient,
+    which a file cannot hold, is written as 0 and reported in the JSON),
+    ``identification.json`` (the returned report), ``projected_torques.png``
     (measured vs identified vs nominal ``J_theta1^T tau``), ``base_parameters.png`` and, with
     ``validate``, ``validation.png``.
 
@@ -236,6 +238,7 @@ def identify_files(
         smoothing: spline penalty when rates are estimated (``None``: GCV).
         trim_time: time dropped at each end when rates are estimated (s).
         force: replace a previous run in ``out``.
+        force_all: also remove files no previous manifest lists.
         progress: called with a line of text at each stage.
 
     Returns:
@@ -250,7 +253,7 @@ def identify_files(
     """
     started = time.perf_counter()
     mech = load_mechanism(mechanism)
-    with OutputRun(out, force=force, command="identify") as run:
+    with OutputRun(out, force=force, force_all=force_all, command="identify") as run:
         _say(progress, f"reading {joints} and {torques}")
         data = _measurements(mech, joints, torques, bite)
         _say(progress, "base parameters of the nominal mechanism")
@@ -265,8 +268,9 @@ def identify_files(
             coulomb_velocity=base.w,
         )
         toml = mechanism_toml(
-            identified, header=f"identified by rapm identify from {joints} and {torques}\n"
-            f"nominal: {mech.source}"
+            identified,
+            header=f"identified by rapm identify from {joints} and {torques}\n"
+            f"nominal: {mech.source}",
         )
         pi_nominal = mechanism_parameters(mech)
         beta_nominal = base.values(pi_nominal)
@@ -336,7 +340,14 @@ def identify_files(
                 )
             _say(progress, f"validating on {', '.join(map(str, validate))}")
             report["validation"] = _validation(
-                mech, base, est, fit, *validate[:2], smoothing, trim_time, run.path,
+                mech,
+                base,
+                est,
+                fit,
+                *validate[:2],
+                smoothing,
+                trim_time,
+                run.path,
                 bite=validate[2] if len(validate) == 3 else None,
             )
         write_json(run.path / "identification.json", report)
@@ -405,6 +416,7 @@ def excite(
     seed: int = 0,
     max_iter: int = 30,
     force: bool = False,
+    force_all: bool = False,
     progress: Progress | None = None,
 ) -> dict:
     """Optimise an excitation trajectory and write it with the crank motion a robot follows.
@@ -425,6 +437,7 @@ def excite(
         seed: of the starting coefficients (the result is deterministic for a seed).
         max_iter: iterations of the optimiser.
         force: replace a previous run in ``out``.
+        force_all: also remove files no previous manifest lists.
         progress: called with a line of text per stage and per iteration.
 
     Returns:
@@ -438,7 +451,7 @@ def excite(
         raise OptionError(f"rate must be a positive number of samples per second, got {rate!r}")
     started = time.perf_counter()
     mech = load_mechanism(mechanism)
-    with OutputRun(out, force=force, command="excite") as run:
+    with OutputRun(out, force=force, force_all=force_all, command="excite") as run:
         _say(progress, "base parameters")
         base = _base_of(mech)
         ref = reference_trajectory(5.0, REFERENCE_RATE)
@@ -479,9 +492,7 @@ def excite(
                 "condyle_range_fraction": CONDYLE_MARGIN,
                 "crank_max_abs_c_over_rho": CRANK_MARGIN,
                 "J_theta1_max_cond": COND_MARGIN * kinematics.COND_LIMIT,
-                "torque_limit_fraction": TORQUE_MARGIN
-                if mech.torque_limits is not None
-                else None,
+                "torque_limit_fraction": TORQUE_MARGIN if mech.torque_limits is not None else None,
                 "worst_normalised": exc.worst_margin,
             },
             "iterations": exc.iterations,
@@ -490,9 +501,7 @@ def excite(
         }
         run.clear()
         write_trajectory_csv(traj, run.path / "trajectory.csv", force=False)
-        header, columns = joints_table(
-            mech.chain_names, traj.t, ck.theta, ck.theta_d, ck.theta_dd
-        )
+        header, columns = joints_table(mech.chain_names, traj.t, ck.theta, ck.theta_d, ck.theta_dd)
         write_csv(run.path / "joints.csv", header, columns)
         fig, axes = _figure(5, height=1.9)
         for k, (ax, name) in enumerate(zip(axes, ("X (m)", "Y (m)", "alpha (rad)", "beta (rad)"))):
