@@ -68,13 +68,18 @@ def test_weighted_objective():
     grid = np.linspace(-4.0, 4.0, 121)
     for n in range(a.shape[0]):
         best = objective(a[n], G[n], H[n], 0.3, N[n], W)
-        assert all(best <= objective(a[n], G[n], H[n], 0.3, np.array([x, y]), W) + 1e-12
-                   for x in grid[::4] for y in grid[::4])
+        assert all(
+            best <= objective(a[n], G[n], H[n], 0.3, np.array([x, y]), W) + 1e-12
+            for x in grid[::4]
+            for y in grid[::4]
+        )
 
 
 def test_faces_are_reached_where_the_interior_has_the_wrong_sign():
-    """A problem whose unconstrained minimum sits in a quadrant where friction pushes it out:
-    the answer lies on a face (one normal force exactly zero) and beats both neighbours."""
+    """A problem whose unconstrained minimum sits in a quadrant where friction pushes it out.
+
+    The answer lies on a face (one normal force exactly zero) and beats both neighbours.
+    """
     G = np.zeros((6, 2))
     G[0, 0], G[1, 1] = 1.0, 1.0
     H = np.zeros((6, 2))
@@ -93,7 +98,9 @@ def test_motor_friction_and_its_power():
     out = np.empty(6)
     friction.motor_friction_torque(theta_d, b, c, w, out)
     assert np.allclose(out, b * theta_d + c * np.tanh(theta_d / w), rtol=1e-15)
-    assert friction.motor_friction_power(theta_d, b, c, w) == pytest.approx(out @ theta_d, rel=1e-14)
+    assert friction.motor_friction_power(theta_d, b, c, w) == pytest.approx(
+        out @ theta_d, rel=1e-14
+    )
     assert friction.motor_friction_power(theta_d, b, c, w) >= 0.0  # it only dissipates
 
 

@@ -11,8 +11,13 @@ from rapm_pin import lagrange as L
 from rapm_pin.online import OnlineInverseDynamics
 from rapm_pin.trajectory import reference_trajectory_at
 
-FRICTION = dict(friction=0.1, friction_velocity=1e-3, viscous_friction=1e-4, coulomb_friction=2e-3,
-                coulomb_velocity=0.05)
+FRICTION = dict(
+    friction=0.1,
+    friction_velocity=1e-3,
+    viscous_friction=1e-4,
+    coulomb_friction=2e-3,
+    coulomb_velocity=0.05,
+)
 STRATEGIES = ("min-max", "bounded", "compressive-hkp", "min-hkp-load")
 
 
@@ -41,10 +46,12 @@ def _options(strategy, limit):
 def test_without_friction_the_quadrant_solver_is_todays_distribution(mech, chew, strategy):
     """``mu = 0``, no motor friction: the per-quadrant kernel equals the null-space solvers."""
     lim = 0.9 * float(np.abs(rp.inverse_dynamics(mech, chew).tau).max())
-    ref = rp.inverse_dynamics(mech, chew, distribution=strategy,
-                              distribution_options=_options(strategy, lim))
-    r = D.solve(mech, chew.q, chew.qd, chew.qdd, chew.bite_force, distribution=strategy,
-                torque_limit=lim)
+    ref = rp.inverse_dynamics(
+        mech, chew, distribution=strategy, distribution_options=_options(strategy, lim)
+    )
+    r = D.solve(
+        mech, chew.q, chew.qd, chew.qdd, chew.bite_force, distribution=strategy, torque_limit=lim
+    )
     assert_rel(r.tau, ref.tau, 1e-12, strategy)
     assert_rel(r.hkp_force, ref.hkp_force, 1e-12, strategy)
     np.testing.assert_array_equal(r.infeasible, ref.extras["infeasible"])
@@ -66,8 +73,9 @@ def _objective(strategy, tau_dyn, tau, N, lim):
 def test_denoc_lagrange_online_and_a_brute_force_grid_agree(mf, chew, limit, strategy):
     opts = _options(strategy, limit)
     d = rp.inverse_dynamics(mf, chew, distribution=strategy, distribution_options=opts)
-    g = rp.inverse_dynamics(mf, chew, method="lagrange", distribution=strategy,
-                            distribution_options=opts)
+    g = rp.inverse_dynamics(
+        mf, chew, method="lagrange", distribution=strategy, distribution_options=opts
+    )
     assert_rel(g.tau, d.tau, 1e-9, f"{strategy} tau")
     assert_rel(g.hkp_force, d.hkp_force, 1e-9, f"{strategy} HKP")
     online = OnlineInverseDynamics(mf, chew.q[0], distribution=strategy, distribution_options=opts)
@@ -97,14 +105,20 @@ def test_denoc_lagrange_online_and_a_brute_force_grid_agree(mf, chew, limit, str
 
 
 def test_compressive_hkp_pushes_and_bounded_respects_the_delivered_limits(mf, chew, limit):
-    c = rp.inverse_dynamics(mf, chew, distribution="compressive-hkp",
-                            distribution_options={"margin": 0.5})
+    c = rp.inverse_dynamics(
+        mf, chew, distribution="compressive-hkp", distribution_options={"margin": 0.5}
+    )
     assert c.hkp_force.min() >= 0.5 - 1e-9
-    b = rp.inverse_dynamics(mf, chew, distribution="bounded",
-                            distribution_options={"torque_limit": limit, "fallback": True})
+    b = rp.inverse_dynamics(
+        mf,
+        chew,
+        distribution="bounded",
+        distribution_options={"torque_limit": limit, "fallback": True},
+    )
     ok = ~b.extras["infeasible"]
     assert ok.sum() > 0.9 * ok.size
     assert np.abs(b.tau[ok]).max() <= limit * (1 + 1e-9)  # the delivered torques, friction in
     with pytest.raises(rp.DistributionError, match="bounded: infeasible at samples"):
-        rp.inverse_dynamics(mf, chew, distribution="bounded",
-                            distribution_options={"torque_limit": 0.5 * limit})
+        rp.inverse_dynamics(
+            mf, chew, distribution="bounded", distribution_options={"torque_limit": 0.5 * limit}
+        )

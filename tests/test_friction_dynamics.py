@@ -17,8 +17,13 @@ from rapm_pin.online import OnlineInverseDynamics, Status
 from rapm_pin.trajectory import reference_trajectory_at
 
 #: the issue's example: mu 0.1, v_s 1 mm/s, and the same friction in every motor
-FRICTION = dict(friction=0.1, friction_velocity=1e-3, viscous_friction=1e-4, coulomb_friction=2e-3,
-                coulomb_velocity=0.05)
+FRICTION = dict(
+    friction=0.1,
+    friction_velocity=1e-3,
+    viscous_friction=1e-4,
+    coulomb_friction=2e-3,
+    coulomb_velocity=0.05,
+)
 
 
 @pytest.fixture(scope="module")
@@ -34,8 +39,11 @@ def chew(traj):
 
 @pytest.fixture(scope="module")
 def sols(mf, chew):
-    return {(m, cp): rp.inverse_dynamics(mf, chew, method=m, counterpart=cp)
-            for m in ("denoc", "lagrange") for cp in (False, True)}
+    return {
+        (m, cp): rp.inverse_dynamics(mf, chew, method=m, counterpart=cp)
+        for m in ("denoc", "lagrange")
+        for cp in (False, True)
+    }
 
 
 def _tangential(mech, chew, hkp):
@@ -45,8 +53,9 @@ def _tangential(mech, chew, hkp):
     task-space point Jacobians of ``kinematics`` (a route of its own).
     """
     m = K.ee_motion(mech, chew.q, chew.qd)
-    v = np.stack([np.einsum("nij,nj->ni", K.point_jacobian(m, T), chew.qd)
-                  for T in mech.hkp.condyles], 1)
+    v = np.stack(
+        [np.einsum("nij,nj->ni", K.point_jacobian(m, T), chew.qd) for T in mech.hkp.condyles], 1
+    )
     u = v / np.sqrt(np.sum(v * v, -1, keepdims=True) + mech.hkp.friction_velocity**2)
     return -mech.hkp.friction * np.abs(hkp)[..., None] * u, v, m
 
@@ -88,9 +97,11 @@ def test_power_balance_with_dissipation(mf, chew, sols):
     """``tau . theta_d = dE/dt - f . v_bite - sum_k T_k . v_k + motor dissipation``."""
     lt = L.lagrange_terms(mf, chew.q, chew.qd, np.zeros_like(chew.bite_force))
     qd, qdd = chew.qd, chew.qdd
-    dE = (np.einsum("ni,nij,nj->n", qd, lt.M_q, qdd)
-          + 0.5 * np.einsum("ni,nijk,nj,nk->n", qd, lt.dM_q, qd, qd)
-          - np.einsum("ni,ni->n", lt.Q, qd))
+    dE = (
+        np.einsum("ni,nij,nj->n", qd, lt.M_q, qdd)
+        + 0.5 * np.einsum("ni,nijk,nj,nk->n", qd, lt.dM_q, qd, qd)
+        - np.einsum("ni,ni->n", lt.Q, qd)
+    )
     for method in ("denoc", "lagrange"):
         s = sols[method, False]
         T, v, m = _tangential(mf, chew, s.hkp_force)
@@ -98,8 +109,14 @@ def test_power_balance_with_dissipation(mf, chew, sols):
         slip_power = np.einsum("nki,nki->nk", T, v)
         assert np.all(slip_power <= 0.0)  # the condyle friction only dissipates
         assert slip_power.min() < -1e-4
-        motor = np.array([friction.motor_friction_power(w, mf.viscous_friction, mf.coulomb_friction,
-                                                        mf.coulomb_velocity) for w in s.theta_d])
+        motor = np.array(
+            [
+                friction.motor_friction_power(
+                    w, mf.viscous_friction, mf.coulomb_friction, mf.coulomb_velocity
+                )
+                for w in s.theta_d
+            ]
+        )
         expected = dE - np.einsum("ni,ni->n", chew.bite_force, v_bite) - slip_power.sum(1) + motor
         power = np.einsum("ni,ni->n", s.tau, s.theta_d)
         assert np.max(np.abs(power - expected)) <= 1e-9 * np.max(np.abs(expected)), method
@@ -140,8 +157,17 @@ def test_no_point_of_a_brute_force_grid_beats_the_minimum(mf, chew, sols):
     on_face = np.flatnonzero(np.any(N == 0.0, axis=1))
     assert on_face.size > 0  # the faces N_k = 0 are reached
     change = np.flatnonzero(np.diff(r.quadrant) != 0)
-    picks = sorted({int(on_face[0]), int(change[0]), int(change[0]) + 1,
-                    int(np.argmax(np.abs(N).max(1))), 0, len(N) // 3, len(N) // 2})
+    picks = sorted(
+        {
+            int(on_face[0]),
+            int(change[0]),
+            int(change[0]) + 1,
+            int(np.argmax(np.abs(N).max(1))),
+            0,
+            len(N) // 3,
+            len(N) // 2,
+        }
+    )
     m = K.ee_motion(mf, chew.q[picks], chew.qd[picks], chew.qdd[picks])
     fam = L.friction_family(mf, m, chew.bite_force[picks])
     tau_dyn = (s.tau - s.tau_friction)[picks]
@@ -160,8 +186,9 @@ def test_online_equals_batch_with_friction(mf, chew, sols):
     s = sols["denoc", False]
     online = OnlineInverseDynamics(mf, chew.q[0])
     tau, hkp = np.empty(6), np.empty(2)
-    th, thd, thdd, f = (np.ascontiguousarray(a)
-                        for a in (s.theta, s.theta_d, s.theta_dd, chew.bite_force))
+    th, thd, thdd, f = (
+        np.ascontiguousarray(a) for a in (s.theta, s.theta_d, s.theta_dd, chew.bite_force)
+    )
     err_tau = err_hkp = 0.0
     for n in range(chew.n_samples):
         assert online.compute(th[n], thd[n], thdd[n], f[n], tau, hkp) == Status.OK
@@ -177,8 +204,9 @@ def test_weighted_with_friction(mf, chew):
     w = np.array([1.0, 2.0, 1.0, 3.0, 1.0, 0.5])
     opts = {"weights": w}
     d = rp.inverse_dynamics(mf, chew, distribution="weighted", distribution_options=opts)
-    g = rp.inverse_dynamics(mf, chew, method="lagrange", distribution="weighted",
-                            distribution_options=opts)
+    g = rp.inverse_dynamics(
+        mf, chew, method="lagrange", distribution="weighted", distribution_options=opts
+    )
     assert_rel(g.tau, d.tau, 1e-9, "weighted tau")
     assert_rel(g.hkp_force, d.hkp_force, 1e-9, "weighted HKP")
     # the weighted objective is no larger than at the minimum-norm forces
@@ -186,8 +214,9 @@ def test_weighted_with_friction(mf, chew):
     obj = lambda s: np.einsum("ni,i,ni->n", s.tau - s.tau_friction, w, s.tau - s.tau_friction)  # noqa: E731
     assert np.all(obj(d) <= obj(mn) * (1 + 1e-12))
     # with the 6RSS and the online call, the same
-    online = OnlineInverseDynamics(mf, chew.q[0], distribution="weighted",
-                                   distribution_options=opts)
+    online = OnlineInverseDynamics(
+        mf, chew.q[0], distribution="weighted", distribution_options=opts
+    )
     r = online(d.theta[0], d.theta_d[0], d.theta_dd[0], chew.bite_force[0])
     assert_rel(r.tau, d.tau[0], 1e-10, "online weighted")
 
@@ -210,14 +239,16 @@ def test_motor_friction_with_torque_limits_applies_to_delivered_torques(mech, ch
 
 
 def test_unsupported_combinations_say_so(mf, chew):
-    with pytest.raises(rp.OptionError,
-                       match="method 'pinocchio': friction .* not supported by the Pinocchio"):
+    with pytest.raises(
+        rp.OptionError, match="method 'pinocchio': friction .* not supported by the Pinocchio"
+    ):
         rp.inverse_dynamics(mf, chew, method="pinocchio")
     with pytest.raises(rp.OptionError, match="method 'pinocchio': friction"):
         rp.inverse_dynamics(mf, chew, method="pinocchio", counterpart=True)
     with pytest.raises(rp.OptionError, match="solver='library': with friction"):
-        rp.inverse_dynamics(mf, chew, distribution="min-max",
-                            distribution_options={"solver": "library"})
+        rp.inverse_dynamics(
+            mf, chew, distribution="min-max", distribution_options={"solver": "library"}
+        )
 
 
 def test_the_controller_models_friction_and_the_plants_refuse_it(mf, mech, chew, sols):

@@ -37,23 +37,44 @@ def test_keys_are_read():
 
 
 CASES = [
-    ("hkp", {"friction": -0.1, "friction_velocity": 1e-3},
-     "hkp.friction: must be >= 0 (0: no friction), got -0.1"),
-    ("hkp", {"friction": 0.1},
-     "hkp.friction_velocity: missing required field (needed with friction = 0.1)"),
-    ("hkp", {"friction": 0.1, "friction_velocity": 0.0},
-     "hkp.friction_velocity: must be positive, got 0.0"),
+    (
+        "hkp",
+        {"friction": -0.1, "friction_velocity": 1e-3},
+        "hkp.friction: must be >= 0 (0: no friction), got -0.1",
+    ),
+    (
+        "hkp",
+        {"friction": 0.1},
+        "hkp.friction_velocity: missing required field (needed with friction = 0.1)",
+    ),
+    (
+        "hkp",
+        {"friction": 0.1, "friction_velocity": 0.0},
+        "hkp.friction_velocity: must be positive, got 0.0",
+    ),
     ("hkp", {"friction": "0.1"}, "hkp.friction: must be a number, got str"),
     ("hkp", {"friction": float("nan")}, "hkp.friction: must be finite, got nan"),
     ("hkp", {"frictoin": 0.1}, "hkp.frictoin: unknown key (did you mean 'friction'?)"),
-    (1, {"viscous_friction": -1e-4},
-     "chain[1].viscous_friction: must be >= 0 (0: no friction), got -0.0001"),
-    (4, {"coulomb_friction": 2e-3},
-     "chain[4].coulomb_velocity: missing required field (needed with coulomb_friction = 0.002)"),
-    (4, {"coulomb_friction": 2e-3, "coulomb_velocity": -0.05},
-     "chain[4].coulomb_velocity: must be positive, got -0.05"),
-    (5, {"coulomb_velocty": 0.05},
-     "chain[5].coulomb_velocty: unknown key (did you mean 'coulomb_velocity'?)"),
+    (
+        1,
+        {"viscous_friction": -1e-4},
+        "chain[1].viscous_friction: must be >= 0 (0: no friction), got -0.0001",
+    ),
+    (
+        4,
+        {"coulomb_friction": 2e-3},
+        "chain[4].coulomb_velocity: missing required field (needed with coulomb_friction = 0.002)",
+    ),
+    (
+        4,
+        {"coulomb_friction": 2e-3, "coulomb_velocity": -0.05},
+        "chain[4].coulomb_velocity: must be positive, got -0.05",
+    ),
+    (
+        5,
+        {"coulomb_velocty": 0.05},
+        "chain[5].coulomb_velocty: unknown key (did you mean 'coulomb_velocity'?)",
+    ),
 ]
 
 
@@ -69,18 +90,24 @@ def test_bad_values_give_one_line_errors(table, update, message):
 
 
 def test_with_friction_copies_and_validates(mech):
-    m = mech.with_friction(friction=0.2, friction_velocity=2e-3,
-                           viscous_friction=[0, 1, 2, 3, 4, 5], coulomb_friction=1e-3,
-                           coulomb_velocity=0.1)
+    m = mech.with_friction(
+        friction=0.2,
+        friction_velocity=2e-3,
+        viscous_friction=[0, 1, 2, 3, 4, 5],
+        coulomb_friction=1e-3,
+        coulomb_velocity=0.1,
+    )
     assert (m.hkp.friction, m.hkp.friction_velocity) == (0.2, 2e-3)
     np.testing.assert_array_equal(m.viscous_friction, np.arange(6.0))
     np.testing.assert_array_equal(m.coulomb_velocity, np.full(6, 0.1))
     assert not mech.has_friction  # the original is unchanged
     assert m.sha256 == "" and mech.sha256  # the copy is no longer the file's content
     np.testing.assert_array_equal(m.G, mech.G)
-    with pytest.raises(rp.MechanismError,
-                       match=re.escape("hkp.friction_velocity: missing required")):
+    with pytest.raises(
+        rp.MechanismError, match=re.escape("hkp.friction_velocity: missing required")
+    ):
         mech.with_friction(friction=0.1)
-    with pytest.raises(rp.MechanismError,
-                       match=re.escape("chain[0].coulomb_velocity: must be positive")):
+    with pytest.raises(
+        rp.MechanismError, match=re.escape("chain[0].coulomb_velocity: must be positive")
+    ):
         mech.with_friction(coulomb_friction=1e-3, coulomb_velocity=0.0)

@@ -78,7 +78,11 @@ def test_excitation_job(mech, base, job, traj):
     """
     out, report, lines = job
     assert {p.name for p in out.iterdir()} == {
-        "trajectory.csv", "joints.csv", "excitation.png", "excitation.json", "timing.json",
+        "trajectory.csv",
+        "joints.csv",
+        "excitation.png",
+        "excitation.json",
+        "timing.json",
         "manifest.json",
     }
     assert json.loads((out / "excitation.json").read_text()) == report
@@ -99,9 +103,7 @@ def test_excitation_job(mech, base, job, traj):
     est = estimate(base, reg, sol.tau)
     assert est.condition_number == pytest.approx(report["condition_number"], rel=0.05)
     ref = rp.reference_trajectory(5.0, 200.0)
-    cond_ref = condition_number(
-        base, denoc_regressor(mech, ref.q, ref.qd, ref.qdd, ref.bite_force)
-    )
+    cond_ref = condition_number(base, denoc_regressor(mech, ref.q, ref.qd, ref.qdd, ref.bite_force))
     assert report["reference_chew_condition_number"] == pytest.approx(cond_ref, rel=1e-9)
     assert report["condition_number"] < 0.5 * cond_ref, (report["condition_number"], cond_ref)
     assert report["condition_number"] < report["initial_condition_number"]

@@ -34,8 +34,9 @@ def _write_measurements(folder, mech, traj, theta, tau, sol=None, bite=True):
     if sol is None:
         write_csv(folder / "joints.csv", ["t", *[f"theta_{n}" for n in names]], [traj.t, theta])
     else:
-        write_csv(folder / "joints.csv", *joints_table(names, traj.t, theta, sol.theta_d,
-                                                       sol.theta_dd))
+        write_csv(
+            folder / "joints.csv", *joints_table(names, traj.t, theta, sol.theta_d, sol.theta_dd)
+        )
     write_csv(folder / "torques.csv", ["t", *names], [traj.t, tau])
     if bite:
         write_csv(folder / "bite.csv", ["t", "Fx", "Fy", "Fz"], [traj.t, traj.bite_force])
@@ -87,8 +88,13 @@ def test_identify_round_trip(mech, files, job):
     _, true_mech, _, held, tau_h, _, _ = files
     out, report, lines = job
     assert {p.name for p in out.iterdir()} == {
-        "identified.toml", "identification.json", "projected_torques.png",
-        "base_parameters.png", "validation.png", "timing.json", "manifest.json",
+        "identified.toml",
+        "identification.json",
+        "projected_torques.png",
+        "base_parameters.png",
+        "validation.png",
+        "timing.json",
+        "manifest.json",
     }
     assert json.loads((out / "identification.json").read_text()) == report
     assert report["n_base_parameters"] == 42 and len(report["base_parameters"]) == 42
@@ -156,35 +162,88 @@ def test_bad_measurement_files(mech, files, tmp_path):
     row = lines[41].split(",")
     row[0] = repr(float(row[0]) + 3e-4)
     shifted = variant("shifted.csv", "\n".join(lines[:41] + [",".join(row)] + lines[42:]) + "\n")
-    _expect(tmp_path, mech, j, shifted, IdentificationError,
-            r"shifted.csv: line 42: column 't': t = .* differs from .*joints.csv's")
+    _expect(
+        tmp_path,
+        mech,
+        j,
+        shifted,
+        IdentificationError,
+        r"shifted.csv: line 42: column 't': t = .* differs from .*joints.csv's",
+    )
     short = variant("short.csv", "\n".join(lines[:-5]) + "\n")
-    _expect(tmp_path, mech, j, short, IdentificationError,
-            r"short.csv: 2996 samples, but .*joints.csv has 3001")
+    _expect(
+        tmp_path,
+        mech,
+        j,
+        short,
+        IdentificationError,
+        r"short.csv: 2996 samples, but .*joints.csv has 3001",
+    )
     row = lines[10].split(",")
     row[3] = "nan"
     bad = variant("nan.csv", "\n".join(lines[:10] + [",".join(row)] + lines[11:]) + "\n")
-    _expect(tmp_path, mech, j, bad, TrajectoryError,
-            rf"nan.csv: line 11: column '{names[2]}': value nan is not finite")
-    missing = variant("missing.csv", "\n".join(
-        [",".join(h for h in lines[0].split(",") if h != names[4])]
-        + [",".join(r.split(",")[:5] + r.split(",")[6:]) for r in lines[1:]]) + "\n")
-    _expect(tmp_path, mech, j, missing, TrajectoryError,
-            rf"missing.csv: line 1: missing column '{names[4]}'")
+    _expect(
+        tmp_path,
+        mech,
+        j,
+        bad,
+        TrajectoryError,
+        rf"nan.csv: line 11: column '{names[2]}': value nan is not finite",
+    )
+    missing = variant(
+        "missing.csv",
+        "\n".join(
+            [",".join(h for h in lines[0].split(",") if h != names[4])]
+            + [",".join(r.split(",")[:5] + r.split(",")[6:]) for r in lines[1:]]
+        )
+        + "\n",
+    )
+    _expect(
+        tmp_path,
+        mech,
+        j,
+        missing,
+        TrajectoryError,
+        rf"missing.csv: line 1: missing column '{names[4]}'",
+    )
     jl = (val / "joints.csv").read_text().splitlines()
     head = jl[0].split(",")
     keep = [k for k, h in enumerate(head) if not h.startswith("theta_dd_")]
     half = variant("half.csv", "\n".join(",".join(r.split(",")[k] for k in keep) for r in jl))
-    _expect(tmp_path, mech, half, val / "torques.csv", TrajectoryError,
-            "give both the theta_d_<chain> and the theta_dd_<chain> columns, or neither")
-    _expect(tmp_path, mech, j, tq, IdentificationError,
-            "validate takes joints.csv, torques.csv", validate=(val / "joints.csv",))
+    _expect(
+        tmp_path,
+        mech,
+        half,
+        val / "torques.csv",
+        TrajectoryError,
+        "give both the theta_d_<chain> and the theta_dd_<chain> columns, or neither",
+    )
+    _expect(
+        tmp_path,
+        mech,
+        j,
+        tq,
+        IdentificationError,
+        "validate takes joints.csv, torques.csv",
+        validate=(val / "joints.csv",),
+    )
     # a motion that does not excite the parameters: the robot standing still
-    still = variant("still.csv", "\n".join(
-        [jl[0]] + [",".join(jl[1].split(",")[1:]).join([r.split(",")[0] + ",", ""])
-                   for r in jl[1:]]) + "\n")
-    _expect(tmp_path, mech, still, val / "torques.csv", IdentificationError,
-            "the motion does not excite the base parameters")
+    still = variant(
+        "still.csv",
+        "\n".join(
+            [jl[0]]
+            + [",".join(jl[1].split(",")[1:]).join([r.split(",")[0] + ",", ""]) for r in jl[1:]]
+        )
+        + "\n",
+    )
+    _expect(
+        tmp_path,
+        mech,
+        still,
+        val / "torques.csv",
+        IdentificationError,
+        "the motion does not excite the base parameters",
+    )
 
 
 def test_exact_files_give_the_true_base_parameters(mech, files):
@@ -213,7 +272,9 @@ def test_a_nominal_with_hkp_friction_is_refused(mech, files, tmp_path):
     root, *_, fit, _ = files
     nominal = tmp_path / "mu.toml"
     text = rp.mechanism.reference_mechanism_path().read_text()
-    nominal.write_text(text.replace("[hkp]\n", "[hkp]\nfriction = 0.1\nfriction_velocity = 1e-3\n", 1))
+    nominal.write_text(
+        text.replace("[hkp]\n", "[hkp]\nfriction = 0.1\nfriction_velocity = 1e-3\n", 1)
+    )
     out = tmp_path / "out"
     with pytest.raises(rp.IdentificationError) as info:
         identify_files(nominal, fit / "joints.csv", fit / "torques.csv", out)

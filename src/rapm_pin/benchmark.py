@@ -182,8 +182,13 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     }
 
     # friction (issue 16): the issue's example, mu 0.1 and motor friction, batch and online
-    mech_f = mech.with_friction(friction=0.1, friction_velocity=1e-3, viscous_friction=1e-4,
-                                coulomb_friction=2e-3, coulomb_velocity=0.05)
+    mech_f = mech.with_friction(
+        friction=0.1,
+        friction_velocity=1e-3,
+        viscous_friction=1e-4,
+        coulomb_friction=2e-3,
+        coulomb_velocity=0.05,
+    )
     say("friction: batch and online ...")
     sec = median_time(lambda: inverse_dynamics(mech_f, traj), repeats["denoc"])
     rows["denoc_friction/RAPM"] = {"seconds": sec, "samples": N}
@@ -196,8 +201,12 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     med, p99 = percentile_times(online_friction_call, calls)
     if statuses != {Status.OK}:
         raise RuntimeError(f"online call statuses {statuses} with friction on the reference chew")
-    rows["online_friction/RAPM"] = {"seconds": med, "samples": 1, "calls": calls,
-                                    "p99_seconds": p99}
+    rows["online_friction/RAPM"] = {
+        "seconds": med,
+        "samples": 1,
+        "calls": calls,
+        "p99_seconds": p99,
+    }
 
     def fk_call(k):  # warm start: the previous sample's pose
         n = k % N

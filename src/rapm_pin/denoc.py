@@ -75,7 +75,11 @@ class NOCBlocks:
         crank = np.einsum("ki,nki->nk", self.M_1GS, w[:, 0:12:2])
         coupler = w[:, 1:12:2]
         w_ee = w[:, EE] + np.einsum("nkji,nkj->ni", self.C, coupler)
-        return crank + np.einsum("nki,nki->nk", self.D1, coupler) + np.einsum("nji,nj->ni", self.K, w_ee)
+        return (
+            crank
+            + np.einsum("nki,nki->nk", self.D1, coupler)
+            + np.einsum("nji,nj->ni", self.K, w_ee)
+        )
 
 
 def noc_blocks(mech: Mechanism, ck: K.ChainKinematics, with_rates: bool = True) -> NOCBlocks:
@@ -115,7 +119,9 @@ def T_h_dot(mech: Mechanism, ck: K.ChainKinematics) -> np.ndarray:
     r = K.chain_rates_dot(mech, ck)
     N = ck.theta.shape[0]
     JQ = np.linalg.solve(ck.J_EE, ck.Q_GS)
-    Q_GS_dot = np.einsum("nki,nkij->nkj", ck.V_M - ck.V_S, ck.M_2GS) + np.einsum("nki,nkij->nkj", ck.SM, r["M_2GS"])
+    Q_GS_dot = np.einsum("nki,nkij->nkj", ck.V_M - ck.V_S, ck.M_2GS) + np.einsum(
+        "nki,nkij->nkj", ck.SM, r["M_2GS"]
+    )
     JQ_dot = np.linalg.solve(ck.J_EE, K._block_diag_rows(Q_GS_dot) - r["J_EE"] @ JQ)
     out = np.zeros((N, 78, 36))
     for i in range(6):
@@ -171,8 +177,11 @@ def angular_velocity_blocks(t: np.ndarray) -> np.ndarray:
 
 
 def working_wrenches(mech: Mechanism, ck: K.ChainKinematics, bite_force: np.ndarray) -> np.ndarray:
-    """``(N, 13, 6)``: gravity on every body (Eqs. 31-33) and the bite wrench on the end
-    effector about ``O_M``; the actuator wrenches ``M_1GS tau`` are kept apart (they are the unknowns)."""
+    """``(N, 13, 6)``: gravity on every body (Eqs. 31-33) and the bite wrench on the end effector.
+
+    The bite wrench is taken about ``O_M``; the actuator wrenches ``M_1GS tau`` are kept apart
+    (they are the unknowns).
+    """
     N = ck.theta.shape[0]
     m = body_masses(mech)
     w = np.zeros((N, N_BODIES, 6))
@@ -211,13 +220,22 @@ def crank_axial_inertia(mech: Mechanism) -> np.ndarray:
 
 
 def coupler_wrenches(mech: Mechanism, ck: K.ChainKinematics) -> tuple[np.ndarray, np.ndarray]:
-    """``M t_dot + W M t - w^G`` of the couplers (moment about ``E_i``, force), ``(N, 6, 3)`` each
-    (kernel ``kernels.dynamics.coupler_wrench``)."""
+    """``M t_dot + W M t - w^G`` of the couplers (moment about ``E_i``, force), ``(N, 6, 3)`` each.
+
+    Kernel ``kernels.dynamics.coupler_wrench``.
+    """
     N = ck.theta.shape[0]
     n_c, F_c = np.empty((N, 6, 3)), np.empty((N, 6, 3))
     pk = pack(mech)
-    batch.coupler_wrenches(pk.P, pk.C, np.ascontiguousarray(ck.SM), np.ascontiguousarray(ck.A_S),
-                           np.ascontiguousarray(ck.A_M), n_c, F_c)
+    batch.coupler_wrenches(
+        pk.P,
+        pk.C,
+        np.ascontiguousarray(ck.SM),
+        np.ascontiguousarray(ck.A_S),
+        np.ascontiguousarray(ck.A_M),
+        n_c,
+        F_c,
+    )
     return n_c, F_c
 
 
@@ -234,11 +252,25 @@ class Result:
     infeasible: np.ndarray | None = None  # (N,) samples where the distribution has no solution
 
 
-def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
-          check: bool = True, allow_near_singular: bool = False, weights=None,
-          distribution: str | None = None, torque_limit=None, margin: float = 0.0) -> Result:
-    """DeNOC inverse dynamics, projecting body by body (same equations as ``solve_blocks``;
-    kernels ``kernels.dynamics``).
+def solve(
+    mech: Mechanism,
+    x,
+    xd,
+    xdd,
+    bite_force,
+    *,
+    counterpart: bool = False,
+    sample_offset: int = 0,
+    check: bool = True,
+    allow_near_singular: bool = False,
+    weights=None,
+    distribution: str | None = None,
+    torque_limit=None,
+    margin: float = 0.0,
+) -> Result:
+    """DeNOC inverse dynamics, projecting body by body.
+
+    Same equations as ``solve_blocks``; kernels ``kernels.dynamics``.
 
     RAPM: ``R = J_theta1^T c + A^T W`` (Eq. 37 with ``T = T_h T_d J_theta1`` and
     ``t_EE = A q_EE_dot``), ``tau = (J_theta1^T)^+ R`` (Eq. 38), and the HKP forces from the 6-D
@@ -256,8 +288,13 @@ def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False,
     """
     f = np.ascontiguousarray(np.atleast_2d(np.asarray(bite_force, dtype=float)))
     motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
-    ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset,
-                            allow_near_singular=allow_near_singular)
+    ck = K.chain_kinematics(
+        mech,
+        motion,
+        check=check,
+        sample_offset=sample_offset,
+        allow_near_singular=allow_near_singular,
+    )
     N, n = ck.theta.shape[0], motion.n
     if ck.gram_chol is not None:
         L = ck.gram_chol
@@ -270,27 +307,81 @@ def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False,
     if mech.has_friction or weights is not None or distribution is not None:
         L_T = np.eye(6) if weights is None else np.ascontiguousarray(np.linalg.cholesky(weights).T)
         strategy = MIN_NORM if distribution is None else STRATEGIES.index(distribution)
-        limit = np.zeros(6) if torque_limit is None else np.broadcast_to(
-            np.asarray(torque_limit, dtype=float), (6,)).copy()
+        limit = (
+            np.zeros(6)
+            if torque_limit is None
+            else np.broadcast_to(np.asarray(torque_limit, dtype=float), (6,)).copy()
+        )
         tau_dyn, tau_friction, quadrant = np.empty((N, 6)), np.empty((N, 6)), np.empty(N, np.int64)
         infeasible = np.zeros(N, dtype=np.bool_)
-        batch.denoc_friction(pk.P, pk.C, counterpart, motion.R, motion.t_EE, motion.t_EE_dot,
-                             ck.GS, ck.r_M, ck.SM, ck.q_GS, ck.J_EE, ck.theta_d, ck.theta_dd,
-                             ck.A_S, ck.A_M, f, L_T, strategy, limit, float(margin), c, W,
-                             tau_dyn, tau_friction, tau, lam, quadrant, infeasible)
+        batch.denoc_friction(
+            pk.P,
+            pk.C,
+            counterpart,
+            motion.R,
+            motion.t_EE,
+            motion.t_EE_dot,
+            ck.GS,
+            ck.r_M,
+            ck.SM,
+            ck.q_GS,
+            ck.J_EE,
+            ck.theta_d,
+            ck.theta_dd,
+            ck.A_S,
+            ck.A_M,
+            f,
+            L_T,
+            strategy,
+            limit,
+            float(margin),
+            c,
+            W,
+            tau_dyn,
+            tau_friction,
+            tau,
+            lam,
+            quadrant,
+            infeasible,
+        )
         if counterpart:
             return Result(tau, None, None, ck, tau_friction)
         return Result(tau, lam, None, ck, tau_friction, quadrant, infeasible)
-    batch.denoc(pk.P, pk.C, counterpart, motion.R, motion.A, motion.t_EE, motion.t_EE_dot, ck.GS, ck.r_M,
-                ck.SM, ck.q_GS, ck.J_EE, ck.J_theta1, ck.theta_dd, ck.A_S, ck.A_M, L, f, c, W, R, tau, lam)
+    batch.denoc(
+        pk.P,
+        pk.C,
+        counterpart,
+        motion.R,
+        motion.A,
+        motion.t_EE,
+        motion.t_EE_dot,
+        ck.GS,
+        ck.r_M,
+        ck.SM,
+        ck.q_GS,
+        ck.J_EE,
+        ck.J_theta1,
+        ck.theta_dd,
+        ck.A_S,
+        ck.A_M,
+        L,
+        f,
+        c,
+        W,
+        R,
+        tau,
+        lam,
+    )
     if counterpart:
         return Result(tau, None, None, ck)
     return Result(tau, lam, R, ck)
 
 
 def hkp_sensitivity(mech: Mechanism, ck: K.ChainKinematics, N2: np.ndarray) -> np.ndarray:
-    """``(N, 2, 2)``: change of the HKP forces per unit null-space torque coordinate ``z``
-    (``tau = tau_min + N2 z``), from ``W_hkp lambda = W - J_EE^T diag(1/q_GS) (tau - c)``."""
+    """``(N, 2, 2)``: change of the HKP forces per unit null-space torque coordinate ``z``.
+
+    With ``tau = tau_min + N2 z``, from ``W_hkp lambda = W - J_EE^T diag(1/q_GS) (tau - c)``.
+    """
     B = hkp_wrench_basis(mech, ck.motion)
     Bt = np.swapaxes(B, 1, 2)
     rhs = -(np.swapaxes(ck.J_EE, 1, 2) @ (N2 / ck.q_GS[..., None]))  # (N, 6, 2)
@@ -302,6 +393,8 @@ def hkp_sensitivity(mech: Mechanism, ck: K.ChainKinematics, N2: np.ndarray) -> n
 # ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class DeNOCResult:
+    """DeNOC solve with the paper's matrices: torques ``tau (N, 6)`` N*m, HKP forces, blocks."""
+
     tau: np.ndarray  # (N, 6)
     tau_6rss: np.ndarray  # (N, 6): the counterpart's torques on the same 6-D motion
     R: np.ndarray | None  # (N, 4): right-hand side of Eq. (37) (RAPM only)
@@ -323,16 +416,23 @@ def min_norm_torques(J_theta1: np.ndarray, R: np.ndarray) -> np.ndarray:
 
 
 def hkp_wrench_basis(mech: Mechanism, motion: K.EEMotion) -> np.ndarray:
-    """``(N, 6, 2)``: wrench on the end effector (about ``O_M``) of a unit normal force at each condyle
-    (kernel ``kernels.dynamics.hkp_wrench_basis``)."""
+    """``(N, 6, 2)``: wrench on the end effector of a unit normal force at each condyle.
+
+    The wrench is taken about ``O_M`` (kernel ``kernels.dynamics.hkp_wrench_basis``).
+    """
     B = np.empty((motion.R.shape[0], 6, 2))
     batch.hkp_wrench_basis(pack(mech).P, np.ascontiguousarray(motion.R), B)
     return B
 
 
-def hkp_forces(mech: Mechanism, blocks: NOCBlocks, motion: K.EEMotion, tau_6rss: np.ndarray, tau: np.ndarray):
-    """Normal forces ``lambda (N, 2)`` with ``K^T W_hkp lambda = tau_6rss - tau``: the 6-D joint-space
-    equations of the free end effector, closed by the two HKP reactions."""
+def hkp_forces(
+    mech: Mechanism, blocks: NOCBlocks, motion: K.EEMotion, tau_6rss: np.ndarray, tau: np.ndarray
+):
+    """Normal forces ``lambda (N, 2)`` with ``K^T W_hkp lambda = tau_6rss - tau``.
+
+    These are the 6-D joint-space equations of the free end effector, closed by the two HKP
+    reactions.
+    """
     G = np.swapaxes(blocks.K, 1, 2) @ hkp_wrench_basis(mech, motion)  # (N, 6, 2)
     Gt = np.swapaxes(G, 1, 2)
     return np.linalg.solve(Gt @ G, np.einsum("nij,nj->ni", Gt, tau_6rss - tau)[..., None])[..., 0]
@@ -349,10 +449,13 @@ def solve_blocks(
     sample_offset: int = 0,
     check: bool = True,
 ) -> DeNOCResult:
-    """DeNOC inverse dynamics with the paper's matrices (the straightforward form): ``T_h T_d``
-    by blocks, the system twist and its rate (Eqs. 23-24), ``M t_dot + W M t - w^W`` per body
-    and the projection by ``T^T`` (Eqs. 36-38). Samples of the task motion (``x = q_EE``) or,
-    with ``counterpart=True``, of the 6RSS on the 6-D motion (``x = [X, Y, Z, alpha, beta, gamma]``)."""
+    """DeNOC inverse dynamics with the paper's matrices (the straightforward form).
+
+    ``T_h T_d`` by blocks, the system twist and its rate (Eqs. 23-24), ``M t_dot + W M t - w^W``
+    per body and the projection by ``T^T`` (Eqs. 36-38). Samples of the task motion
+    (``x = q_EE``) or, with ``counterpart=True``, of the 6RSS on the 6-D motion
+    (``x = [X, Y, Z, alpha, beta, gamma]``).
+    """
     motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
     ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset)
     blocks = noc_blocks(mech, ck)
@@ -366,7 +469,9 @@ def solve_blocks(
     # torques, and the RAPM's R of Eq. (37) is J_theta1^T times them. (Eq. (37) as printed
     # groups the velocity terms as (M + W M) T_h_dot T_d theta_d; the physics is
     # M (T_h_dot T_d theta_d + T_h T_d theta_dd) + W M T_h T_d theta_d, which is what is used.)
-    w_hat = inertia_wrenches(I, m, t, t_dot) - working_wrenches(mech, ck, np.asarray(bite_force, float))
+    w_hat = inertia_wrenches(I, m, t, t_dot) - working_wrenches(
+        mech, ck, np.asarray(bite_force, float)
+    )
     tau_6rss = blocks.project(w_hat)
     if counterpart:
         return DeNOCResult(tau_6rss, tau_6rss, None, None, ck, t, t_dot, blocks)
@@ -390,7 +495,8 @@ def body_jacobian_rates(blocks: NOCBlocks, J_theta, J_theta_dot, A, A_dot) -> np
     """``(N, 13, 6, n)``: time derivative of ``T`` along the motion carried by ``blocks``."""
     n = J_theta.shape[2]
     cols = [
-        blocks.body_twist_rates(J_theta[:, :, j], J_theta_dot[:, :, j], A[:, :, j], A_dot[:, :, j]) for j in range(n)
+        blocks.body_twist_rates(J_theta[:, :, j], J_theta_dot[:, :, j], A[:, :, j], A_dot[:, :, j])
+        for j in range(n)
     ]
     return np.stack(cols, -1)
 

@@ -48,7 +48,10 @@ def motor_friction_torque(theta_d, b, c, w, out):
 
 @njit(cache=True)
 def motor_friction_power(theta_d, b, c, w):
-    """Power dissipated in the motors, ``sum_i b_i theta_d_i^2 + c_i theta_d_i tanh(theta_d_i/w_i)`` (W)."""
+    """Power dissipated in the motors (W).
+
+    ``sum_i b_i theta_d_i^2 + c_i theta_d_i tanh(theta_d_i/w_i)``.
+    """
     p = 0.0
     for i in range(theta_d.shape[0]):
         p += b[i] * theta_d[i] * theta_d[i]
@@ -164,8 +167,9 @@ def min_norm_normal_forces(a, G, H, mu, L_T, N_out):
         The index of the winning quadrant in ``QUADRANTS``.
     """
     n = a.shape[0]
-    return min_norm_normal_forces_into(a, G, H, mu, L_T, N_out, np.empty(n), np.empty((n, 2)),
-                                       np.empty((n, 2)), np.empty(2))
+    return min_norm_normal_forces_into(
+        a, G, H, mu, L_T, N_out, np.empty(n), np.empty((n, 2)), np.empty((n, 2)), np.empty(2)
+    )
 
 
 @njit(cache=True)
@@ -203,19 +207,29 @@ def min_norm_normal_forces_into(a, G, H, mu, L_T, N_out, aw, C, Cw, y):
 def torques_at(a, G, H, mu, N, out):
     """``tau_dyn = a + sum_k (G_k N_k + mu |N_k| H_k)`` into ``out (6,)``."""
     for i in range(a.shape[0]):
-        out[i] = a[i] + G[i, 0] * N[0] + G[i, 1] * N[1] + mu * (abs(N[0]) * H[i, 0] + abs(N[1]) * H[i, 1])
+        out[i] = (
+            a[i]
+            + G[i, 0] * N[0]
+            + G[i, 1] * N[1]
+            + mu * (abs(N[0]) * H[i, 0] + abs(N[1]) * H[i, 1])
+        )
 
 
 @njit(cache=True)
 def min_norm_batch(a, G, H, mu, L_T, N_out, tau_out, quadrant_out):
-    """``min_norm_normal_forces`` and ``torques_at`` over samples: ``a (S, 6)``, ``G, H (S, 6, 2)``,
-    outputs ``N_out (S, 2)``, ``tau_out (S, 6)``, ``quadrant_out (S,)``."""
+    """``min_norm_normal_forces`` and ``torques_at`` over samples.
+
+    Inputs ``a (S, 6)``, ``G, H (S, 6, 2)``; outputs ``N_out (S, 2)``, ``tau_out (S, 6)``,
+    ``quadrant_out (S,)``.
+    """
     for n in range(a.shape[0]):
         quadrant_out[n] = min_norm_normal_forces(a[n], G[n], H[n], mu, L_T, N_out[n])
         torques_at(a[n], G[n], H[n], mu, N_out[n], tau_out[n])
 
 
-def min_norm(a: np.ndarray, G: np.ndarray, H: np.ndarray, mu: float, weight: np.ndarray | None = None):
+def min_norm(
+    a: np.ndarray, G: np.ndarray, H: np.ndarray, mu: float, weight: np.ndarray | None = None
+):
     """Exact minimum-(weighted-)norm torques with HKP friction over samples.
 
     Args:

@@ -19,8 +19,9 @@ from .solve import Solution, inverse_dynamics
 from .trajectory import Trajectory
 
 
-def tangential_forces(mech: Mechanism, traj: Trajectory,
-                      hkp_force: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def tangential_forces(
+    mech: Mechanism, traj: Trajectory, hkp_force: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """HKP friction forces and condyle velocities along the task motion.
 
     Args:
@@ -34,8 +35,10 @@ def tangential_forces(mech: Mechanism, traj: Trajectory,
         (m/s).
     """
     motion = K.ee_motion(mech, traj.q, traj.qd)
-    v = np.stack([np.einsum("nij,nj->ni", K.point_jacobian(motion, T), traj.qd)
-                  for T in mech.hkp.condyles], 1)
+    v = np.stack(
+        [np.einsum("nij,nj->ni", K.point_jacobian(motion, T), traj.qd) for T in mech.hkp.condyles],
+        1,
+    )
     mu = mech.hkp.friction
     if mu == 0.0:
         return np.zeros_like(v), v
@@ -101,8 +104,9 @@ class FrictionCase:
         return self.F_6rss / self.F_rapm
 
 
-def friction_comparison(mech: Mechanism, traj: Trajectory, cases: dict[str, dict],
-                        method: str = "denoc") -> list[FrictionCase]:
+def friction_comparison(
+    mech: Mechanism, traj: Trajectory, cases: dict[str, dict], method: str = "denoc"
+) -> list[FrictionCase]:
     """The RAPM and its 6RSS counterpart under several friction settings.
 
     Args:
@@ -119,6 +123,9 @@ def friction_comparison(mech: Mechanism, traj: Trajectory, cases: dict[str, dict
         m = mech.with_friction(**kw) if kw else mech
         rapm = inverse_dynamics(m, traj, method)
         rss = inverse_dynamics(m, traj, method, counterpart=True)
-        rows.append(FrictionCase(label, rapm.F, rss.F, friction_work(m, traj, rapm),
-                                 friction_work(m, traj, rss)))
+        rows.append(
+            FrictionCase(
+                label, rapm.F, rss.F, friction_work(m, traj, rapm), friction_work(m, traj, rss)
+            )
+        )
     return rows

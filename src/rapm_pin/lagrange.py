@@ -25,6 +25,8 @@ from .mechanism import Mechanism, skew
 
 @dataclass(frozen=True)
 class LagrangeTerms:
+    """Terms of Lagrange's equations per sample: ``M_q``, ``dM_q/dq``, ``c``, ``Q``, ``J_theta``."""
+
     M_q: np.ndarray  # (N, n, n)
     dM_q: np.ndarray  # (N, n, n, n): dM_q/dq_k along the last axis
     c: np.ndarray  # (N, n)
@@ -33,14 +35,30 @@ class LagrangeTerms:
     chains: K.ChainKinematics
 
 
-def lagrange_terms(mech: Mechanism, x, xd, bite_force, *, six_dof: bool = False, check: bool = True,
-                   sample_offset: int = 0, allow_near_singular: bool = False) -> LagrangeTerms:
+def lagrange_terms(
+    mech: Mechanism,
+    x,
+    xd,
+    bite_force,
+    *,
+    six_dof: bool = False,
+    check: bool = True,
+    sample_offset: int = 0,
+    allow_near_singular: bool = False,
+) -> LagrangeTerms:
     """Mass matrix, its configuration derivatives, Coriolis/centrifugal and generalised forces."""
     motion = K.ee_motion(mech, x, xd, six_dof=six_dof)
-    ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset,
-                            allow_near_singular=allow_near_singular)
+    ck = K.chain_kinematics(
+        mech,
+        motion,
+        check=check,
+        sample_offset=sample_offset,
+        allow_near_singular=allow_near_singular,
+    )
     N, n = motion.A.shape[0], motion.A.shape[2]
-    T = D.body_jacobians(D.noc_blocks(mech, ck, with_rates=False), ck.J_theta1, motion.A)  # (N,13,6,n)
+    T = D.body_jacobians(
+        D.noc_blocks(mech, ck, with_rates=False), ck.J_theta1, motion.A
+    )  # (N,13,6,n)
     I, m = D.body_inertias(mech, ck)
     Mb = D.mass_blocks(I, m)
     MT = np.einsum("nbij,nbjl->nbil", Mb, T)
@@ -71,6 +89,8 @@ def lagrange_terms(mech: Mechanism, x, xd, bite_force, *, six_dof: bool = False,
 
 @dataclass(frozen=True)
 class LagrangeResult:
+    """Lagrange solve: torques ``tau (N, 6)`` N*m, ``R``, HKP forces ``(N, 2)`` N and the terms."""
+
     tau: np.ndarray
     R: np.ndarray
     hkp_force: np.ndarray | None
@@ -80,30 +100,69 @@ class LagrangeResult:
     infeasible: np.ndarray | None = None  # (N,) samples where the distribution has no solution
 
 
-def solve(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False, sample_offset: int = 0,
-          check: bool = True, allow_near_singular: bool = False, weights=None,
-          distribution: str | None = None, torque_limit=None,
-          margin: float = 0.0) -> LagrangeResult:
-    """Torques from Lagrange's equations: minimum norm (Eq. 38) for the RAPM, the square solve
-    for the 6RSS. For the RAPM the HKP normal forces come from the 6-coordinate equations.
+def solve(
+    mech: Mechanism,
+    x,
+    xd,
+    xdd,
+    bite_force,
+    *,
+    counterpart: bool = False,
+    sample_offset: int = 0,
+    check: bool = True,
+    allow_near_singular: bool = False,
+    weights=None,
+    distribution: str | None = None,
+    torque_limit=None,
+    margin: float = 0.0,
+) -> LagrangeResult:
+    """Torques from Lagrange's equations.
+
+    Minimum norm (Eq. 38) for the RAPM, the square solve for the 6RSS. For the RAPM the HKP
+    normal forces come from the 6-coordinate equations.
 
     With friction (``mech.has_friction``), ``weights`` or ``distribution``:
     ``solve_with_friction``.
     """
     if mech.has_friction or weights is not None or distribution is not None:
-        return solve_with_friction(mech, x, xd, xdd, bite_force, counterpart=counterpart,
-                                   sample_offset=sample_offset, check=check,
-                                   allow_near_singular=allow_near_singular, weights=weights,
-                                   distribution=distribution, torque_limit=torque_limit,
-                                   margin=margin)
+        return solve_with_friction(
+            mech,
+            x,
+            xd,
+            xdd,
+            bite_force,
+            counterpart=counterpart,
+            sample_offset=sample_offset,
+            check=check,
+            allow_near_singular=allow_near_singular,
+            weights=weights,
+            distribution=distribution,
+            torque_limit=torque_limit,
+            margin=margin,
+        )
     if counterpart:
-        L6 = lagrange_terms(mech, x, xd, bite_force, six_dof=True, check=check, sample_offset=sample_offset,
-                            allow_near_singular=allow_near_singular)
+        L6 = lagrange_terms(
+            mech,
+            x,
+            xd,
+            bite_force,
+            six_dof=True,
+            check=check,
+            sample_offset=sample_offset,
+            allow_near_singular=allow_near_singular,
+        )
         R6 = np.einsum("nij,nj->ni", L6.M_q, np.asarray(xdd, float)) + L6.c - L6.Q
         tau = np.linalg.solve(np.swapaxes(L6.J_theta, 1, 2), R6[..., None])[..., 0]
         return LagrangeResult(tau, R6, None, L6.chains, L6)
-    L = lagrange_terms(mech, x, xd, bite_force, check=check, sample_offset=sample_offset,
-                       allow_near_singular=allow_near_singular)
+    L = lagrange_terms(
+        mech,
+        x,
+        xd,
+        bite_force,
+        check=check,
+        sample_offset=sample_offset,
+        allow_near_singular=allow_near_singular,
+    )
     R = np.einsum("nij,nj->ni", L.M_q, np.asarray(xdd, float)) + L.c - L.Q
     tau = D.min_norm_torques(L.J_theta, R)
     # HKP forces: the six equations in x6 with the two normal-force generalised forces
@@ -136,11 +195,22 @@ def motor_friction(mech: Mechanism, theta_d: np.ndarray) -> np.ndarray:
     return mech.viscous_friction * theta_d + c * np.tanh(theta_d / safe_w)
 
 
-def solve_with_friction(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart: bool = False,
-                        sample_offset: int = 0, check: bool = True,
-                        allow_near_singular: bool = False, weights=None,
-                        distribution: str | None = None, torque_limit=None,
-                        margin: float = 0.0) -> LagrangeResult:
+def solve_with_friction(
+    mech: Mechanism,
+    x,
+    xd,
+    xdd,
+    bite_force,
+    *,
+    counterpart: bool = False,
+    sample_offset: int = 0,
+    check: bool = True,
+    allow_near_singular: bool = False,
+    weights=None,
+    distribution: str | None = None,
+    torque_limit=None,
+    margin: float = 0.0,
+) -> LagrangeResult:
     """Lagrange's equations with HKP and motor friction (issue 16), in the 6RSS coordinates ``x6``.
 
     ``M6 x6_dd + c6 - Q6 = J6^T tau_dyn + sum_k J_k^T (N_k n + T_k)`` with the condyle point
@@ -172,22 +242,44 @@ def solve_with_friction(mech: Mechanism, x, xd, xdd, bite_force, *, counterpart:
         ``LagrangeResult`` with ``tau`` (delivered), ``hkp_force`` and ``tau_friction``.
     """
     motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
-    ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset,
-                            allow_near_singular=allow_near_singular)
+    ck = K.chain_kinematics(
+        mech,
+        motion,
+        check=check,
+        sample_offset=sample_offset,
+        allow_near_singular=allow_near_singular,
+    )
     fam = friction_family(mech, motion, bite_force)
     if counterpart:
-        return LagrangeResult(fam.a + fam.tau_friction, fam.R6, None, ck, fam.terms,
-                              fam.tau_friction)
+        return LagrangeResult(
+            fam.a + fam.tau_friction, fam.R6, None, ck, fam.terms, fam.tau_friction
+        )
     mu = mech.hkp.friction
     tau_dyn, N, quadrant = friction.min_norm(fam.a, fam.G, fam.H, mu, weights)
     tau = tau_dyn + fam.tau_friction
     infeasible = np.zeros(tau.shape[0], dtype=np.bool_)
     if distribution not in (None, "min-norm", "weighted"):
-        limit = np.zeros(6) if torque_limit is None else np.broadcast_to(
-            np.asarray(torque_limit, dtype=float), (6,)).copy()
+        limit = (
+            np.zeros(6)
+            if torque_limit is None
+            else np.broadcast_to(np.asarray(torque_limit, dtype=float), (6,)).copy()
+        )
         a, f, G, H = (np.ascontiguousarray(v) for v in (fam.a, fam.tau_friction, fam.G, fam.H))
-        batch.distribute_friction(STRATEGIES.index(distribution), limit, float(margin), a, f, G, H,
-                                  mu, tau, tau_dyn, N, quadrant, infeasible)
+        batch.distribute_friction(
+            STRATEGIES.index(distribution),
+            limit,
+            float(margin),
+            a,
+            f,
+            G,
+            H,
+            mu,
+            tau,
+            tau_dyn,
+            N,
+            quadrant,
+            infeasible,
+        )
     return LagrangeResult(tau, fam.R6, N, ck, fam.terms, fam.tau_friction, infeasible)
 
 
@@ -204,8 +296,11 @@ class FrictionFamily:
 
     def torques(self, N: np.ndarray, mu: float) -> np.ndarray:
         """``tau_dyn (S, 6)`` at normal forces ``N (S, 2)``."""
-        return (self.a + np.einsum("nik,nk->ni", self.G, N)
-                + mu * np.einsum("nik,nk->ni", self.H, np.abs(N)))
+        return (
+            self.a
+            + np.einsum("nik,nk->ni", self.G, N)
+            + mu * np.einsum("nik,nk->ni", self.H, np.abs(N))
+        )
 
 
 def friction_family(mech: Mechanism, motion: K.EEMotion, bite_force) -> FrictionFamily:

@@ -31,9 +31,21 @@ KEYS = {
     "<root>": ("gravity", "hkp", "end_effector", "chain"),
     "hkp": ("p1", "p2", "x_range", "y_abs_range", "condyle_left", "friction", "friction_velocity"),
     "end_effector": ("mass", "com_inertia", "incisor", "bite_point"),
-    "chain": ("name", "G", "axis", "S0", "M", "crank_mass", "crank_inertia", "coupler_mass",
-              "coupler_inertia", "torque_limit", "viscous_friction", "coulomb_friction",
-              "coulomb_velocity"),
+    "chain": (
+        "name",
+        "G",
+        "axis",
+        "S0",
+        "M",
+        "crank_mass",
+        "crank_inertia",
+        "coupler_mass",
+        "coupler_inertia",
+        "torque_limit",
+        "viscous_friction",
+        "coulomb_friction",
+        "coulomb_velocity",
+    ),
 }
 
 
@@ -46,6 +58,7 @@ def models_dir() -> Path:
 
 
 def reference_mechanism_path() -> Path:
+    """Path of the packaged reference mechanism file ``rapm_reference.toml``."""
     return models_dir() / "rapm_reference.toml"
 
 
@@ -83,6 +96,7 @@ class HKP:
 
     @property
     def condyle_right(self) -> np.ndarray:
+        """``(3,)``: right condyle centre ``T_R`` in ``{M}`` (the left one with Y mirrored)."""
         return _frozen(self.condyle_left * np.array([1.0, -1.0, 1.0]))
 
     @property
@@ -92,12 +106,17 @@ class HKP:
 
     @property
     def normal(self) -> np.ndarray:
-        """Unit plane normal ``n = (-p1, 0, 1)/sqrt(1 + p1^2)``; HKP forces are positive along it."""
+        """Unit plane normal ``n = (-p1, 0, 1)/sqrt(1 + p1^2)``.
+
+        HKP forces are positive along it.
+        """
         return _frozen(np.array([-self.p1, 0.0, 1.0]) / math.sqrt(1.0 + self.p1**2))
 
 
 @dataclass(frozen=True)
 class EndEffector:
+    """The end effector (mandible): mass (kg), central inertia, incisor and bite point in {M}."""
+
     mass: float
     com_inertia: np.ndarray  # (3, 3) about the mass centre, in {M}
     incisor: np.ndarray  # in {M}
@@ -124,10 +143,12 @@ class Chain:
 
     @property
     def crank_radius(self) -> float:
+        """Crank length ``|S0 - G|`` (m)."""
         return float(np.linalg.norm(self.S0 - self.G))
 
     @property
     def coupler_length(self) -> float:
+        """Coupler length ``|M - S0|`` (m), constant over the motion."""
         # {M} = {S} at home, so M in {M} is also M at home in {S}.
         return float(np.linalg.norm(self.M - self.S0))
 
@@ -161,22 +182,27 @@ class Mechanism:
     # ---- convenience arrays over chains (shape (6, ...)) -------------------------------
     @cached_property
     def chain_names(self) -> tuple[str, ...]:
+        """Chain names in file order."""
         return tuple(c.name for c in self.chains)
 
     @cached_property
     def n_chains(self) -> int:
+        """Number of RSS chains (6)."""
         return len(self.chains)
 
     @cached_property
     def G(self) -> np.ndarray:
+        """``(6, 3)``: crank pivots ``G_i`` in ``{S}`` (m)."""
         return _frozen(np.stack([c.G for c in self.chains]))
 
     @cached_property
     def Z_C(self) -> np.ndarray:
+        """``(6, 3)``: unit actuator axes ``Z_Ci`` in ``{S}``."""
         return _frozen(np.stack([c.axis for c in self.chains]))
 
     @cached_property
     def R_C0(self) -> np.ndarray:
+        """``(6, 3, 3)``: ``{C_i}`` at home."""
         return _frozen(np.stack([c.R_C0 for c in self.chains]))
 
     @cached_property
@@ -191,10 +217,12 @@ class Mechanism:
 
     @cached_property
     def crank_radius(self) -> np.ndarray:
+        """``(6,)``: crank lengths ``|S0_i - G_i|`` (m)."""
         return _frozen([c.crank_radius for c in self.chains])
 
     @cached_property
     def coupler_length(self) -> np.ndarray:
+        """``(6,)``: coupler lengths ``|M_i - S0_i|`` (m)."""
         return _frozen([c.coupler_length for c in self.chains])
 
     @cached_property
@@ -204,10 +232,12 @@ class Mechanism:
 
     @cached_property
     def crank_mass(self) -> np.ndarray:
+        """``(6,)``: crank masses (kg)."""
         return _frozen([c.crank_mass for c in self.chains])
 
     @cached_property
     def coupler_mass(self) -> np.ndarray:
+        """``(6,)``: coupler masses (kg)."""
         return _frozen([c.coupler_mass for c in self.chains])
 
     @cached_property
@@ -242,6 +272,7 @@ class Mechanism:
 
     @cached_property
     def torque_limits(self) -> np.ndarray | None:
+        """``(6,)``: motor torque limits (N*m), or None unless every chain has one."""
         lims = [c.torque_limit for c in self.chains]
         return None if any(v is None for v in lims) else _frozen(lims)
 
@@ -252,9 +283,15 @@ class Mechanism:
 
         return parasitic(self, q)
 
-    def with_friction(self, *, friction: float | None = None,
-                      friction_velocity: float | None = None, viscous_friction=None,
-                      coulomb_friction=None, coulomb_velocity=None) -> Mechanism:
+    def with_friction(
+        self,
+        *,
+        friction: float | None = None,
+        friction_velocity: float | None = None,
+        viscous_friction=None,
+        coulomb_friction=None,
+        coulomb_velocity=None,
+    ) -> Mechanism:
         """A copy with other friction parameters (issue 16), validated as the file keys are.
 
         Args:
@@ -274,8 +311,9 @@ class Mechanism:
         h = self.hkp
         t = {"friction": h.friction if friction is None else friction}
         if friction_velocity is not None or h.friction_velocity > 0.0:
-            t["friction_velocity"] = (h.friction_velocity if friction_velocity is None
-                                      else friction_velocity)
+            t["friction_velocity"] = (
+                h.friction_velocity if friction_velocity is None else friction_velocity
+            )
         mu, v_s = _friction_pair(rd, t, "friction", "friction_velocity", "hkp")
         hkp = dataclasses.replace(h, friction=mu, friction_velocity=v_s)
 
@@ -287,15 +325,18 @@ class Mechanism:
 
         chains = []
         for i, c in enumerate(self.chains):
-            t = {"viscous_friction": per_chain(viscous_friction, i, c.viscous_friction),
-                 "coulomb_friction": per_chain(coulomb_friction, i, c.coulomb_friction)}
+            t = {
+                "viscous_friction": per_chain(viscous_friction, i, c.viscous_friction),
+                "coulomb_friction": per_chain(coulomb_friction, i, c.coulomb_friction),
+            }
             w = per_chain(coulomb_velocity, i, c.coulomb_velocity)
             if w != 0.0 or coulomb_velocity is not None:
                 t["coulomb_velocity"] = w
             b = _optional_nonnegative(rd, t, "viscous_friction", f"chain[{i}]")
             cc, ww = _friction_pair(rd, t, "coulomb_friction", "coulomb_velocity", f"chain[{i}]")
-            chains.append(dataclasses.replace(c, viscous_friction=b, coulomb_friction=cc,
-                                              coulomb_velocity=ww))
+            chains.append(
+                dataclasses.replace(c, viscous_friction=b, coulomb_friction=cc, coulomb_velocity=ww)
+            )
         # no longer the file's content: drop its hash
         return dataclasses.replace(self, hkp=hkp, chains=tuple(chains), sha256="")
 
@@ -367,7 +408,9 @@ class _Reader:
 
     def inertia_principal(self, a: np.ndarray, field: str) -> None:
         if np.any(a < 0.0):
-            raise self.fail(field, f"principal moments must be >= 0 (positive semi-definite), got {a.tolist()}")
+            raise self.fail(
+                field, f"principal moments must be >= 0 (positive semi-definite), got {a.tolist()}"
+            )
         self.triangle(a, field)
 
     def triangle(self, m: np.ndarray, field: str) -> None:
@@ -375,7 +418,9 @@ class _Reader:
         for k in range(3):
             if m[k] > m[(k + 1) % 3] + m[(k + 2) % 3] + tol:
                 raise self.fail(
-                    field, f"principal moments {m.tolist()} violate the triangle inequality (I{k + 1} > sum of the others)"
+                    field,
+                    f"principal moments {m.tolist()} violate the triangle inequality "
+                    f"(I{k + 1} > sum of the others)",
                 )
 
 
@@ -418,14 +463,27 @@ def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") 
     scale = max(1.0, float(np.max(np.abs(condyle))))
     off = condyle[2] - (p1 * condyle[0] + p2)
     if abs(off) > GEOMETRY_TOL * scale:
-        raise rd.fail("hkp.condyle_left", f"not on the plane Z = p1*X + p2 at home (off by {off:.3e} m)")
+        raise rd.fail(
+            "hkp.condyle_left", f"not on the plane Z = p1*X + p2 at home (off by {off:.3e} m)"
+        )
     if not x_range[0] <= condyle[0] <= x_range[1]:
-        raise rd.fail("hkp.condyle_left", f"X = {condyle[0]} outside hkp.x_range {x_range.tolist()}")
+        raise rd.fail(
+            "hkp.condyle_left", f"X = {condyle[0]} outside hkp.x_range {x_range.tolist()}"
+        )
     if not y_range[0] <= condyle[1] <= y_range[1]:
-        raise rd.fail("hkp.condyle_left", f"Y = {condyle[1]} outside hkp.y_abs_range {y_range.tolist()}")
+        raise rd.fail(
+            "hkp.condyle_left", f"Y = {condyle[1]} outside hkp.y_abs_range {y_range.tolist()}"
+        )
     mu, v_s = _friction_pair(rd, hkp_t, "friction", "friction_velocity", "hkp")
-    hkp = HKP(p1, p2, (float(x_range[0]), float(x_range[1])),
-              (float(y_range[0]), float(y_range[1])), condyle, mu, v_s)
+    hkp = HKP(
+        p1,
+        p2,
+        (float(x_range[0]), float(x_range[1])),
+        (float(y_range[0]), float(y_range[1])),
+        condyle,
+        mu,
+        v_s,
+    )
 
     ee_t = rd.get(data, "end_effector", "end_effector")
     ee_mass = rd.number(ee_t, "mass", "end_effector.mass", positive=True)
@@ -434,7 +492,9 @@ def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") 
         raise rd.fail("end_effector.com_inertia", "must be symmetric")
     eig = np.linalg.eigvalsh(inertia)
     if eig[0] < -1e-12 * eig[-1]:
-        raise rd.fail("end_effector.com_inertia", f"not positive semi-definite (eigenvalues {eig.tolist()})")
+        raise rd.fail(
+            "end_effector.com_inertia", f"not positive semi-definite (eigenvalues {eig.tolist()})"
+        )
     rd.triangle(eig, "end_effector.com_inertia")
     ee = EndEffector(
         ee_mass,
@@ -479,7 +539,9 @@ def _read_chain(rd: _Reader, t: dict, i: int) -> Chain:
         raise rd.fail(f"{f}.S0", "coincides with G (zero crank length)")
     if abs(np.dot(r, axis)) > GEOMETRY_TOL * radius:
         raise rd.fail(
-            f"{f}.S0", f"S0 - G must be perpendicular to the axis (cos angle = {np.dot(r, axis) / radius:.3e})"
+            f"{f}.S0",
+            "S0 - G must be perpendicular to the axis "
+            f"(cos angle = {np.dot(r, axis) / radius:.3e})",
         )
     M = rd.array(t, "M", f"{f}.M", (3,))
     if np.linalg.norm(M - S0) <= 0.0:
@@ -494,7 +556,8 @@ def _read_chain(rd: _Reader, t: dict, i: int) -> Chain:
     if Ix != 0.0 or abs(Iy - Iz) > 1e-12 * max(Iy, Iz, 1e-300):
         raise rd.fail(
             f"{f}.coupler_inertia",
-            f"must be [0, I, I] (axisymmetric rod without axial moment, Eq. 14), got {coupler_inertia.tolist()}",
+            "must be [0, I, I] (axisymmetric rod without axial moment, Eq. 14), "
+            f"got {coupler_inertia.tolist()}",
         )
     viscous = _optional_nonnegative(rd, t, "viscous_friction", f)
     coulomb, coulomb_velocity = _friction_pair(rd, t, "coulomb_friction", "coulomb_velocity", f)
@@ -528,8 +591,9 @@ def _optional_nonnegative(rd: _Reader, t: dict, key: str, table: str) -> float:
     return v
 
 
-def _friction_pair(rd: _Reader, t: dict, key: str, speed_key: str,
-                   table: str) -> tuple[float, float]:
+def _friction_pair(
+    rd: _Reader, t: dict, key: str, speed_key: str, table: str
+) -> tuple[float, float]:
     """A Coulomb coefficient and its regularisation speed (issue 16).
 
     The coefficient defaults to 0 (frictionless); where it is non-zero the speed is required and
@@ -538,8 +602,9 @@ def _friction_pair(rd: _Reader, t: dict, key: str, speed_key: str,
     coef = _optional_nonnegative(rd, t, key, table)
     if speed_key not in t:
         if coef != 0.0:
-            raise rd.fail(f"{table}.{speed_key}",
-                          f"missing required field (needed with {key} = {coef:g})")
+            raise rd.fail(
+                f"{table}.{speed_key}", f"missing required field (needed with {key} = {coef:g})"
+            )
         return coef, 0.0
     speed = rd.number(t, speed_key, f"{table}.{speed_key}")
     if not speed > 0.0:

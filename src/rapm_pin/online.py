@@ -88,10 +88,20 @@ class OnlineInverseDynamics:
         warmup: compile (or load from cache) the kernels now.
     """
 
-    def __init__(self, mech: Mechanism, q0=None, *, step_tol: float = 1e-9, max_iter: int = 30,
-                 residual_limit: float = K.FK_RESIDUAL_LIMIT, cond_limit: float = K.COND_LIMIT,
-                 sanity_factor: float = SANITY_FACTOR, distribution: str = "min-norm",
-                 distribution_options: dict | None = None, warmup: bool = True):
+    def __init__(
+        self,
+        mech: Mechanism,
+        q0=None,
+        *,
+        step_tol: float = 1e-9,
+        max_iter: int = 30,
+        residual_limit: float = K.FK_RESIDUAL_LIMIT,
+        cond_limit: float = K.COND_LIMIT,
+        sanity_factor: float = SANITY_FACTOR,
+        distribution: str = "min-norm",
+        distribution_options: dict | None = None,
+        warmup: bool = True,
+    ):
         """Pack the options and the workspace; compile the kernel unless ``warmup=False``."""
         from . import distribution as dist
 
@@ -119,7 +129,7 @@ class OnlineInverseDynamics:
         self._opts[kernel.OPT_FALLBACK] = float(bool(opts.get("fallback", False)))
         if distribution in ("bounded", "min-hkp-load"):
             limits = dist._limits(opts.get("torque_limit"), distribution)
-            self._opts[kernel.OPT_LIMIT:kernel.OPT_LIMIT + 6] = limits
+            self._opts[kernel.OPT_LIMIT : kernel.OPT_LIMIT + 6] = limits
         self._work[6][2] = dist._weight_matrix(opts.get("weights"))
         if mech.has_friction:  # issue 16: every strategy over the sign quadrants of N
             self._opts[kernel.OPT_FRICTION] = 1.0
@@ -145,9 +155,20 @@ class OnlineInverseDynamics:
         t = time.perf_counter()
         saved = self._state.copy()
         theta = K.inverse_kinematics(self.mech, self.q[0], check=False)
-        kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, *self._work,
-                                self._flags, theta, np.zeros(6), np.zeros(6), self._bite,
-                                self._state, self._tau, self._hkp)
+        kernel.inverse_dynamics(
+            self._packed.P,
+            self._packed.C,
+            self._opts,
+            *self._work,
+            self._flags,
+            theta,
+            np.zeros(6),
+            np.zeros(6),
+            self._bite,
+            self._state,
+            self._tau,
+            self._hkp,
+        )
         self._state[:] = saved
         return time.perf_counter() - t
 
@@ -165,9 +186,20 @@ class OnlineInverseDynamics:
         Returns:
             A ``Status`` code (an int; 0 is OK). Never raises, allocates nothing.
         """
-        return kernel.inverse_dynamics(self._packed.P, self._packed.C, self._opts, *self._work,
-                                       self._flags, theta, theta_d, theta_dd, bite, self._state,
-                                       tau_out, hkp_out)
+        return kernel.inverse_dynamics(
+            self._packed.P,
+            self._packed.C,
+            self._opts,
+            *self._work,
+            self._flags,
+            theta,
+            theta_d,
+            theta_dd,
+            bite,
+            self._state,
+            tau_out,
+            hkp_out,
+        )
 
     def forward_kinematics(self, theta, q_out) -> int:
         """Warm-started forward kinematics alone.
@@ -179,8 +211,9 @@ class OnlineInverseDynamics:
             ``Status.OK`` or ``Status.FK_NOT_CONVERGED``. Never raises, allocates nothing.
         """
         q_out[:] = self._state[0]
-        return kernel.forward_kinematics(self._packed.P, self._packed.C, self._opts, *self._work,
-                                         theta, q_out)
+        return kernel.forward_kinematics(
+            self._packed.P, self._packed.C, self._opts, *self._work, theta, q_out
+        )
 
     def solve(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
         """Torques and HKP forces for one joint-space state.
@@ -193,18 +226,26 @@ class OnlineInverseDynamics:
         th = np.ascontiguousarray(theta, dtype=float).reshape(6)
         thd = np.ascontiguousarray(theta_d, dtype=float).reshape(6)
         thdd = np.ascontiguousarray(theta_dd, dtype=float).reshape(6)
-        f = np.zeros(3) if bite_force is None else np.ascontiguousarray(bite_force,
-                                                                        dtype=float).reshape(3)
+        f = (
+            np.zeros(3)
+            if bite_force is None
+            else np.ascontiguousarray(bite_force, dtype=float).reshape(3)
+        )
         tau, hkp = np.empty(6), np.empty(2)
         q_prev = self._state[0].copy()
         status = self.compute(th, thd, thdd, f, tau, hkp)
         if status != Status.OK:
             self._raise(Status(status), th, f, q_prev, tau, hkp)
         a = kernel.TAU_FRICTION_START
-        tau_friction = (self._work[0][a:a + 6].copy() if self.mech.has_friction
-                        else np.zeros(6))
-        return OnlineResult(tau, hkp, self._state[0].copy(), self._state[1].copy(),
-                            self._state[2].copy(), tau_friction)
+        tau_friction = self._work[0][a : a + 6].copy() if self.mech.has_friction else np.zeros(6)
+        return OnlineResult(
+            tau,
+            hkp,
+            self._state[0].copy(),
+            self._state[1].copy(),
+            self._state[2].copy(),
+            tau_friction,
+        )
 
     def __call__(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
         """``solve``."""
@@ -226,10 +267,14 @@ class OnlineInverseDynamics:
 
             _check_feasible(self.distribution, np.array([True]), False, None, 0)
         if status == Status.FK_NOT_CONVERGED:
-            K.forward_kinematics(self.mech, theta, q0=q_prev,
-                                 step_tol=self._opts[kernel.OPT_STEP_TOL],
-                                 max_iter=int(self._opts[kernel.OPT_MAX_ITER]),
-                                 residual_limit=self.residual_limit)
+            K.forward_kinematics(
+                self.mech,
+                theta,
+                q0=q_prev,
+                step_tol=self._opts[kernel.OPT_STEP_TOL],
+                max_iter=int(self._opts[kernel.OPT_MAX_ITER]),
+                residual_limit=self.residual_limit,
+            )
         elif status != Status.BEYOND_SANITY_BOUND:
             q, qd, qdd = (self._state[i][None] for i in range(3))
             denoc.solve(self.mech, q, qd, qdd, f[None])
@@ -239,6 +284,8 @@ class OnlineInverseDynamics:
                 f"sample 0: result beyond the sanity bound (max |tau| = "
                 f"{np.max(np.abs(tau)):.3e} N*m, max |N| = {np.max(np.abs(hkp)):.3e} N; bound "
                 f"{self.sanity_factor:g} x the static scale tau_s = {tau_s[0]:.3e} N*m, "
-                f"F_s = {F_s[0]:.3e} N): the state is not a physical one", 0)
+                f"F_s = {F_s[0]:.3e} N): the state is not a physical one",
+                0,
+            )
         what = status.name.lower().replace("_", " ")
         raise WorkspaceError(f"sample 0: {what} (status {int(status)})", 0)

@@ -39,7 +39,9 @@ class Solution:
     theta_d: np.ndarray
     theta_dd: np.ndarray
     elapsed: float  # s spent in the solve
-    loop_forces: np.ndarray | None = None  # (N, 6, 3) N: force of coupler i on the end effector at M_i, in {S}
+    loop_forces: np.ndarray | None = (
+        None  # (N, 6, 3) N: force of coupler i on the end effector at M_i, in {S}
+    )
     chain_names: tuple[str, ...] = ()
     extras: dict = field(default_factory=dict, repr=False)
     #: (N, 6) N*m: the motor friction part of ``tau`` (``b theta_d + c tanh(theta_d / w)``, issue
@@ -53,12 +55,15 @@ class Solution:
 
     @property
     def n_samples(self) -> int:
+        """Number of trajectory samples ``N``."""
         return self.t.shape[0]
 
 
 def task_motion_6d(mech: Mechanism, traj: Trajectory):
-    """The 6-D motion ``x6, x6_d, x6_dd`` of the RAPM (Eq. 5 and its derivatives), which the
-    6RSS counterpart follows."""
+    """The 6-D motion ``x6, x6_d, x6_dd`` of the RAPM (Eq. 5 and its derivatives).
+
+    The 6RSS counterpart follows this motion.
+    """
     parts = []
     for a in range(0, traj.n_samples, DEFAULT_CHUNK):  # chunks bound the memory of long runs
         b = a + DEFAULT_CHUNK
@@ -123,8 +128,13 @@ def inverse_dynamics(
     check_choice("method", method, METHODS)
     chunk_size = check_positive_int("chunk_size", chunk_size)
     sanity_factor = check_sanity_factor(sanity_factor)
-    options = check_distribution(distribution, distribution_options, counterpart=counterpart,
-                                 n_chains=mech.n_chains, mechanism_limits=mech.torque_limits)
+    options = check_distribution(
+        distribution,
+        distribution_options,
+        counterpart=counterpart,
+        n_chains=mech.n_chains,
+        mechanism_limits=mech.torque_limits,
+    )
     _check_friction_support(mech, method, options)
     # with friction every strategy is solved exactly over the sign quadrants by the solvers
     searched = mech.has_friction
@@ -134,8 +144,11 @@ def inverse_dynamics(
 
         friction_kw["weights"] = _weight_matrix(options.get("weights"))
     elif searched and distribution != "min-norm":
-        friction_kw.update(distribution=distribution, torque_limit=options.get("torque_limit"),
-                           margin=float(options.get("margin", 0.0)))
+        friction_kw.update(
+            distribution=distribution,
+            torque_limit=options.get("torque_limit"),
+            margin=float(options.get("margin", 0.0)),
+        )
     N = traj.n_samples
     if counterpart:
         x, xd, xdd = task_motion_6d(mech, traj)
@@ -145,12 +158,24 @@ def inverse_dynamics(
     keys = ("tau", "hkp", "theta", "theta_d", "theta_dd", "loop", "z", "flag", "tau_friction")
     parts: dict[str, list] = {k: [] for k in keys}
     solver = _solver(mech, method)
+    # one sample first: loading the compiled kernels from numba's cache (about 0.3 s in a new
+    # process) is not part of the solve's time (Table 1 compares those times)
+    solver(x[:1], xd[:1], xdd[:1], f[:1], counterpart=counterpart, check=False, **friction_kw)
     start = time.perf_counter()
     for a in range(0, N, chunk_size):
         b = min(N, a + chunk_size)
         try:
-            out = solver(x[a:b], xd[a:b], xdd[a:b], f[a:b], counterpart=counterpart, sample_offset=a, check=check,
-                         allow_near_singular=allow_near_singular, **friction_kw)
+            out = solver(
+                x[a:b],
+                xd[a:b],
+                xdd[a:b],
+                f[a:b],
+                counterpart=counterpart,
+                sample_offset=a,
+                check=check,
+                allow_near_singular=allow_near_singular,
+                **friction_kw,
+            )
         except WorkspaceError as exc:
             raise exc.with_time(traj.t) from None
         if out.get("tau_friction") is None:
@@ -158,10 +183,15 @@ def inverse_dynamics(
         if out.get("flag") is not None:
             from .distribution import _check_feasible
 
-            _check_feasible(distribution, out["flag"], bool(options.get("fallback", False)),
-                            traj.t[a:b], a)
+            _check_feasible(
+                distribution, out["flag"], bool(options.get("fallback", False)), traj.t[a:b], a
+            )
         if distribution != "min-norm" and not searched:
-            out.update(_distribute(mech, distribution, options, out, x[a:b], xd[a:b], xdd[a:b], traj.t[a:b], a))
+            out.update(
+                _distribute(
+                    mech, distribution, options, out, x[a:b], xd[a:b], xdd[a:b], traj.t[a:b], a
+                )
+            )
         if sanity_factor is not None:
             check_sanity(mech, out["tau"], out.get("hkp"), f[a:b], traj.t, sanity_factor, a)
         for k in parts:
@@ -175,7 +205,12 @@ def inverse_dynamics(
 
     extras = {}
     if distribution != "min-norm":
-        extras = {"distribution": distribution, "z": cat("z"), "infeasible": cat("flag"), "options": options}
+        extras = {
+            "distribution": distribution,
+            "z": cat("z"),
+            "infeasible": cat("flag"),
+            "options": options,
+        }
     return Solution(
         method=method,
         counterpart=counterpart,
@@ -247,7 +282,8 @@ def check_sanity(
         f"sample {k} (t = {float(t[k]):.6g} s): {what} the static scale "
         f"(bound {factor:g}, rapm_pin.sanity): "
         f"look for near-duplicate time stamps, a jump in the path or wrong units "
-        f"(sanity_factor / --sanity-factor raises the bound)", k,
+        f"(sanity_factor / --sanity-factor raises the bound)",
+        k,
     )
 
 
@@ -258,8 +294,16 @@ def _distribute(mech, strategy, options, out, x, xd, xdd, t, offset) -> dict:
 
     ck = out.get("ck") or K.chain_kinematics(mech, K.ee_motion(mech, x, xd, xdd), check=False)
     N2 = null_space_basis(ck.J_theta1)
-    d = distribute(strategy, out["tau"], out["hkp"], N2, denoc.hkp_sensitivity(mech, ck, N2), t=t,
-                   sample_offset=offset, **options)
+    d = distribute(
+        strategy,
+        out["tau"],
+        out["hkp"],
+        N2,
+        denoc.hkp_sensitivity(mech, ck, N2),
+        t=t,
+        sample_offset=offset,
+        **options,
+    )
     res = {"tau": d.tau, "hkp": d.hkp_force, "z": d.z, "flag": d.infeasible}
     if out.get("loop") is not None:
         res["loop"] = denoc.loop_forces(mech, ck, d.tau)
@@ -273,9 +317,16 @@ def _solver(mech: Mechanism, method: str):
         def run(x, xd, xdd, f, **kw):
             r = denoc.solve(mech, x, xd, xdd, f, **kw)
             ck = r.chains
-            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d,
-                        theta_dd=ck.theta_dd, ck=ck, tau_friction=r.tau_friction,
-                        flag=r.infeasible if "distribution" in kw else None)
+            return dict(
+                tau=r.tau,
+                hkp=r.hkp_force,
+                theta=ck.theta,
+                theta_d=ck.theta_d,
+                theta_dd=ck.theta_dd,
+                ck=ck,
+                tau_friction=r.tau_friction,
+                flag=r.infeasible if "distribution" in kw else None,
+            )
 
         return run
     if method == "lagrange":
@@ -287,11 +338,19 @@ def _solver(mech: Mechanism, method: str):
             ck = r.chains
             m = K.ee_motion(mech, x, xd, xdd, six_dof=kw["counterpart"])
             theta_dd = np.einsum("nkj,nj->nk", ck.J_theta1, np.asarray(xdd)) + np.einsum(
-                "nkj,nj->nk", K.J_theta1_dot(mech, K.chain_kinematics(mech, m, check=False)), np.asarray(xd)
+                "nkj,nj->nk",
+                K.J_theta1_dot(mech, K.chain_kinematics(mech, m, check=False)),
+                np.asarray(xd),
             )
-            return dict(tau=r.tau, hkp=r.hkp_force, theta=ck.theta, theta_d=ck.theta_d,
-                        theta_dd=theta_dd, tau_friction=r.tau_friction,
-                        flag=r.infeasible if "distribution" in kw else None)
+            return dict(
+                tau=r.tau,
+                hkp=r.hkp_force,
+                theta=ck.theta,
+                theta_d=ck.theta_d,
+                theta_dd=theta_dd,
+                tau_friction=r.tau_friction,
+                flag=r.infeasible if "distribution" in kw else None,
+            )
 
         return run
     from .pinocchio_model import PinocchioRAPM
@@ -300,7 +359,13 @@ def _solver(mech: Mechanism, method: str):
 
     def run(x, xd, xdd, f, **kw):
         r = model.inverse_dynamics(x, xd, xdd, f, **kw)
-        return dict(tau=r.tau, hkp=r.hkp_force, theta=r.theta, theta_d=r.theta_d, theta_dd=r.theta_dd,
-                    loop=r.loop_forces)
+        return dict(
+            tau=r.tau,
+            hkp=r.hkp_force,
+            theta=r.theta,
+            theta_d=r.theta_d,
+            theta_dd=r.theta_dd,
+            loop=r.loop_forces,
+        )
 
     return run

@@ -174,9 +174,10 @@ def excitation_margins(mech: Mechanism, q, qd=None, qdd=None, regressor=None) ->
     limits = mech.torque_limits
     if limits is not None and qd is not None:
         reg = regressor or denoc_regressor(mech, q, qd, qdd, check=False)
-        out["torque"] = np.abs(min_norm_torques(reg, mechanism_parameters(mech))) / (
-            TORQUE_MARGIN * limits
-        ) - 1.0
+        out["torque"] = (
+            np.abs(min_norm_torques(reg, mechanism_parameters(mech))) / (TORQUE_MARGIN * limits)
+            - 1.0
+        )
     return out
 
 
@@ -333,8 +334,9 @@ def optimise_excitation(
         else:  # a NaN in one motion: evaluate the others one by one
             for i in np.nonzero(good)[0]:
                 sl = slice(i * N, (i + 1) * N)
-                one = ProjectedRegressor(reg.Y[sl], reg.known[sl], reg.J_theta1[sl],
-                                         reg.theta_d[sl])
+                one = ProjectedRegressor(
+                    reg.Y[sl], reg.known[sl], reg.J_theta1[sl], reg.theta_d[sl]
+                )
                 cond[i] = _condition_numbers(base, one, 1)[0]
         finite = np.isfinite(cond)
         idx = np.nonzero(ok)[0]

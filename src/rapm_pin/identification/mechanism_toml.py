@@ -44,7 +44,11 @@ def mechanism_table(mech: Mechanism) -> dict:
             "y_abs_range": list(mech.hkp.y_abs_range),
             "condyle_left": np.asarray(mech.hkp.condyle_left).tolist(),
         }
-        | {k: getattr(mech.hkp, k) for k in ("friction", "friction_velocity") if getattr(mech.hkp, k)},
+        | {
+            k: getattr(mech.hkp, k)
+            for k in ("friction", "friction_velocity")
+            if getattr(mech.hkp, k)
+        },
         "end_effector": {
             "mass": float(ee.mass),
             "com_inertia": np.asarray(ee.com_inertia, float).tolist(),

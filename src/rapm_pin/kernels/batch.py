@@ -18,8 +18,9 @@ def parasitic(P, q, order, Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq):
     """Eq. (5) and its derivatives for ``q (N, 4)``."""
     trig = np.empty(6)
     for i in range(q.shape[0]):
-        Z[i], gamma[i] = task.parasitic(P, q[i], order, Z_q[i], gamma_q[i], Z_qq[i], gamma_qq[i],
-                                        trig)
+        Z[i], gamma[i] = task.parasitic(
+            P, q[i], order, Z_q[i], gamma_q[i], Z_qq[i], gamma_qq[i], trig
+        )
 
 
 @njit(cache=True, error_model="numpy")
@@ -39,8 +40,9 @@ def angular_velocity_map(alpha, beta, E):
 
 
 @njit(cache=True, error_model="numpy")
-def ee_motion(P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
-              Phi_q_dot):
+def ee_motion(
+    P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot
+):
     """``task.ee_motion`` for every sample; the rate outputs have one row below their level."""
     H1 = np.empty((4, 4))
     H2 = np.empty((4, 4))
@@ -48,15 +50,66 @@ def ee_motion(P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_
     for i in range(q.shape[0]):
         j1 = i if level >= 1 else 0
         j2 = i if level >= 2 else 0
-        task.ee_motion(P, q[i], qd[j1], qdd[j2], level, x6[i], R[i], E[i], A[i], Phi_q[i], x6_d[j1],
-                       x6_dd[j2], t_EE[j1], t_EE_dot[j2], E_dot[j1], Phi_q_dot[j1], H1, H2, trig)
+        task.ee_motion(
+            P,
+            q[i],
+            qd[j1],
+            qdd[j2],
+            level,
+            x6[i],
+            R[i],
+            E[i],
+            A[i],
+            Phi_q[i],
+            x6_d[j1],
+            x6_dd[j2],
+            t_EE[j1],
+            t_EE_dot[j2],
+            E_dot[j1],
+            Phi_q_dot[j1],
+            H1,
+            H2,
+            trig,
+        )
 
 
 @njit(cache=True, error_model="numpy")
-def chain_kinematics(P, C, x6, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_hint, check,
-                     check_J_EE, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d,
-                     theta_dd, V_S, V_M, A_S, A_M, gram_chol, flags, ujoint_sin, condyle_flags,
-                     condyles, cond_J_theta1, cond_J_EE):
+def chain_kinematics(
+    P,
+    C,
+    x6,
+    R,
+    A,
+    qd,
+    t_EE,
+    t_EE_dot,
+    level,
+    use_hint,
+    theta_hint,
+    check,
+    check_J_EE,
+    theta,
+    ratio,
+    GS,
+    r_M,
+    SM,
+    q_GS,
+    J_EE,
+    J_theta1,
+    theta_d,
+    theta_dd,
+    V_S,
+    V_M,
+    A_S,
+    A_M,
+    gram_chol,
+    flags,
+    ujoint_sin,
+    condyle_flags,
+    condyles,
+    cond_J_theta1,
+    cond_J_EE,
+):
     """Chain kinematics, Gram factors and (with ``check``) workspace flags of every sample.
 
     ``chains.chain_kinematics``, the Cholesky factor of ``J_theta1^T J_theta1`` and, with
@@ -71,15 +124,38 @@ def chain_kinematics(P, C, x6, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_
         j1 = i if level >= 1 else 0
         j2 = i if level >= 2 else 0
         h = i if use_hint else 0
-        chains.chain_kinematics(C, x6[i, :3], R[i], A[i], qd[j1], t_EE[j1], t_EE_dot[j2], level,
-                                use_hint, theta_hint[h], theta[i], ratio[i], GS[i], r_M[i], SM[i],
-                                q_GS[i], J_EE[i], J_theta1[i], theta_d[j1], theta_dd[j2], V_S[j1],
-                                V_M[j1], A_S[j2], A_M[j2])
+        chains.chain_kinematics(
+            C,
+            x6[i, :3],
+            R[i],
+            A[i],
+            qd[j1],
+            t_EE[j1],
+            t_EE_dot[j2],
+            level,
+            use_hint,
+            theta_hint[h],
+            theta[i],
+            ratio[i],
+            GS[i],
+            r_M[i],
+            SM[i],
+            q_GS[i],
+            J_EE[i],
+            J_theta1[i],
+            theta_d[j1],
+            theta_dd[j2],
+            V_S[j1],
+            V_M[j1],
+            A_S[j2],
+            A_M[j2],
+        )
         checks.gram(J_theta1[i], G)
         checks.cholesky(G, gram_chol[i])
         if check:
-            checks.chain_flags(C, theta[i], ratio[i], GS[i], SM[i], q_GS[i], flags[i],
-                               ujoint_sin[i])
+            checks.chain_flags(
+                C, theta[i], ratio[i], GS[i], SM[i], q_GS[i], flags[i], ujoint_sin[i]
+            )
             condyle_flags[i] = checks.condyle_flags(P, x6[i, :3], R[i], condyles[i])
             cond_J_theta1[i] = np.sqrt(checks.spd_cond(G, gram_chol[i], hi[:n], lo[:n], w[:n]))
             if check_J_EE:
@@ -96,8 +172,31 @@ def conditioning(J, G, Lf, cond):
 
 
 @njit(cache=True, error_model="numpy")
-def denoc(P, C, counterpart, R, A, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_dd,
-          A_S, A_M, gram_chol, bite, c, W, R_rhs, tau, lam):
+def denoc(
+    P,
+    C,
+    counterpart,
+    R,
+    A,
+    t_EE,
+    t_EE_dot,
+    GS,
+    r_M,
+    SM,
+    q_GS,
+    J_EE,
+    J_theta1,
+    theta_dd,
+    A_S,
+    A_M,
+    gram_chol,
+    bite,
+    c,
+    W,
+    R_rhs,
+    tau,
+    lam,
+):
     """DeNOC torques (and HKP forces) of every sample.
 
     DeNOC of every sample (``dynamics``): the RAPM's minimum-norm torques and HKP forces, or
@@ -109,20 +208,62 @@ def denoc(P, C, counterpart, R, A, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, J_th
     LU = np.empty((6, 6))
     for i in range(R.shape[0]):
         b = bite[i if bite.shape[0] > 1 else 0]
-        dynamics.joint_and_ee_terms(P, C, R[i], t_EE[i], t_EE_dot[i], GS[i], r_M[i], SM[i],
-                                    theta_dd[i], A_S[i], A_M[i], b, c[i], W[i])
+        dynamics.joint_and_ee_terms(
+            P,
+            C,
+            R[i],
+            t_EE[i],
+            t_EE_dot[i],
+            GS[i],
+            r_M[i],
+            SM[i],
+            theta_dd[i],
+            A_S[i],
+            A_M[i],
+            b,
+            c[i],
+            W[i],
+        )
         if counterpart:
             dynamics.counterpart_torques(J_EE[i], q_GS[i], c[i], W[i], LU, tau[i])
         else:
-            dynamics.min_norm_torques(J_theta1[i], A[i], gram_chol[i], c[i], W[i], R_rhs[i], x,
-                                      tau[i])
+            dynamics.min_norm_torques(
+                J_theta1[i], A[i], gram_chol[i], c[i], W[i], R_rhs[i], x, tau[i]
+            )
             dynamics.hkp_forces(P, R[i], J_EE[i], q_GS[i], c[i], tau[i], W[i], B, lam[i])
 
 
 @njit(cache=True, error_model="numpy")
-def denoc_friction(P, C, counterpart, R, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, theta_d,
-                   theta_dd, A_S, A_M, bite, L_T, strategy, limit, margin, c, W, tau_dyn,
-                   tau_friction, tau, lam, quadrant, infeasible):
+def denoc_friction(
+    P,
+    C,
+    counterpart,
+    R,
+    t_EE,
+    t_EE_dot,
+    GS,
+    r_M,
+    SM,
+    q_GS,
+    J_EE,
+    theta_d,
+    theta_dd,
+    A_S,
+    A_M,
+    bite,
+    L_T,
+    strategy,
+    limit,
+    margin,
+    c,
+    W,
+    tau_dyn,
+    tau_friction,
+    tau,
+    lam,
+    quadrant,
+    infeasible,
+):
     """DeNOC torques with friction of every sample (issue 16).
 
     ``dynamics.friction_torques`` (minimum ``||L_T tau_dyn||``) and, for the other strategies,
@@ -130,34 +271,104 @@ def denoc_friction(P, C, counterpart, R, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE
     is flagged).
     """
     LU = np.empty((6, 6))
-    B, G, H, Cq, Cw = (np.empty((6, 2)), np.empty((6, 2)), np.empty((6, 2)), np.empty((6, 2)),
-                       np.empty((6, 2)))
+    B, G, H, Cq, Cw = (
+        np.empty((6, 2)),
+        np.empty((6, 2)),
+        np.empty((6, 2)),
+        np.empty((6, 2)),
+        np.empty((6, 2)),
+    )
     y, a, aw, u, y2 = np.empty(6), np.empty(6), np.empty(6), np.empty(3), np.empty(2)
-    H2, Lh, M3, g, Cd, D = (np.empty((2, 2)), np.empty((2, 2)), np.empty((3, 3)), np.empty(2),
-                            np.empty((14, 2)), np.empty((14, 2)))
+    H2, Lh, M3, g, Cd, D = (
+        np.empty((2, 2)),
+        np.empty((2, 2)),
+        np.empty((3, 3)),
+        np.empty(2),
+        np.empty((14, 2)),
+        np.empty((14, 2)),
+    )
     ud, rhs = np.empty(14), np.empty(3)
     other = strategy != distribution.MIN_NORM and strategy != distribution.WEIGHTED
     for i in range(R.shape[0]):
         b = bite[i if bite.shape[0] > 1 else 0]
-        dynamics.joint_and_ee_terms(P, C, R[i], t_EE[i], t_EE_dot[i], GS[i], r_M[i], SM[i],
-                                    theta_dd[i], A_S[i], A_M[i], b, c[i], W[i])
-        quadrant[i] = dynamics.friction_torques(P, C, counterpart, R[i], t_EE[i], J_EE[i], q_GS[i],
-                                                theta_d[i], c[i], W[i], L_T, LU, B, y, u, G, H, a,
-                                                aw, Cq, Cw, y2, tau_dyn[i], tau_friction[i],
-                                                tau[i], lam[i])
+        dynamics.joint_and_ee_terms(
+            P,
+            C,
+            R[i],
+            t_EE[i],
+            t_EE_dot[i],
+            GS[i],
+            r_M[i],
+            SM[i],
+            theta_dd[i],
+            A_S[i],
+            A_M[i],
+            b,
+            c[i],
+            W[i],
+        )
+        quadrant[i] = dynamics.friction_torques(
+            P,
+            C,
+            counterpart,
+            R[i],
+            t_EE[i],
+            J_EE[i],
+            q_GS[i],
+            theta_d[i],
+            c[i],
+            W[i],
+            L_T,
+            LU,
+            B,
+            y,
+            u,
+            G,
+            H,
+            a,
+            aw,
+            Cq,
+            Cw,
+            y2,
+            tau_dyn[i],
+            tau_friction[i],
+            tau[i],
+            lam[i],
+        )
         infeasible[i] = False
         if other and not counterpart:
-            q = distribution.distribute_friction(strategy, limit, margin, a, tau_friction[i], G, H,
-                                                 P[MU], tau[i], tau_dyn[i], lam[i], Cq, y2, H2, g,
-                                                 Cd, ud, Lh, D, M3, rhs)
+            q = distribution.distribute_friction(
+                strategy,
+                limit,
+                margin,
+                a,
+                tau_friction[i],
+                G,
+                H,
+                P[MU],
+                tau[i],
+                tau_dyn[i],
+                lam[i],
+                Cq,
+                y2,
+                H2,
+                g,
+                Cd,
+                ud,
+                Lh,
+                D,
+                M3,
+                rhs,
+            )
             infeasible[i] = q < 0
             if q >= 0:
                 quadrant[i] = q
 
 
 @njit(cache=True, error_model="numpy")
-def distribute_friction(strategy, limit, margin, a, f, G, H, mu, tau, tau_dyn, lam, quadrant,
-                        infeasible):
+def distribute_friction(
+    strategy, limit, margin, a, f, G, H, mu, tau, tau_dyn, lam, quadrant, infeasible
+):
     """``distribution.distribute_friction`` of every sample.
 
     ``tau, tau_dyn, lam`` hold the minimum-norm solution on entry, kept where infeasible.
@@ -166,9 +377,29 @@ def distribute_friction(strategy, limit, margin, a, f, G, H, mu, tau, tau_dyn, l
     y, g, rhs = np.empty(2), np.empty(2), np.empty(3)
     Cd, D, u = np.empty((14, 2)), np.empty((14, 2)), np.empty(14)
     for i in range(a.shape[0]):
-        q = distribution.distribute_friction(strategy, limit, margin, a[i], f[i], G[i], H[i], mu,
-                                             tau[i], tau_dyn[i], lam[i], Cs, y, Hq, g, Cd, u, Lh,
-                                             D, M3, rhs)
+        q = distribution.distribute_friction(
+            strategy,
+            limit,
+            margin,
+            a[i],
+            f[i],
+            G[i],
+            H[i],
+            mu,
+            tau[i],
+            tau_dyn[i],
+            lam[i],
+            Cs,
+            y,
+            Hq,
+            g,
+            Cd,
+            u,
+            Lh,
+            D,
+            M3,
+            rhs,
+        )
         infeasible[i] = q < 0
         if q >= 0:
             quadrant[i] = q
@@ -187,8 +418,30 @@ def forward_kinematics(P, C, theta, q, step_tol, max_iter, iterations, residual)
     G, Lf, step = np.empty((4, 4)), np.empty((4, 4)), np.empty(4)
     for i in range(theta.shape[0]):
         iterations[i], residual[i] = fk.forward_kinematics(
-            P, C, theta[i], q[i], step_tol, max_iter, x6, R, E, A, Phi_q, H, trig, r_M, GS, SM,
-            lengths, res, J_EE, J, G, Lf, step)
+            P,
+            C,
+            theta[i],
+            q[i],
+            step_tol,
+            max_iter,
+            x6,
+            R,
+            E,
+            A,
+            Phi_q,
+            H,
+            trig,
+            r_M,
+            GS,
+            SM,
+            lengths,
+            res,
+            J_EE,
+            J,
+            G,
+            Lf,
+            step,
+        )
 
 
 @njit(cache=True, error_model="numpy")
@@ -196,8 +449,9 @@ def coupler_wrenches(P, C, SM, A_S, A_M, n_c, F_c):
     """``dynamics.coupler_wrench`` of every chain and sample into ``n_c, F_c (N, 6, 3)``."""
     for i in range(SM.shape[0]):
         for k in range(6):
-            (n_c[i, k, 0], n_c[i, k, 1], n_c[i, k, 2], F_c[i, k, 0], F_c[i, k, 1],
-             F_c[i, k, 2]) = dynamics.coupler_wrench(P, C, k, SM[i], A_S[i], A_M[i])
+            (n_c[i, k, 0], n_c[i, k, 1], n_c[i, k, 2], F_c[i, k, 0], F_c[i, k, 1], F_c[i, k, 2]) = (
+                dynamics.coupler_wrench(P, C, k, SM[i], A_S[i], A_M[i])
+            )
 
 
 @njit(cache=True, error_model="numpy")
@@ -232,6 +486,22 @@ def distribute(strategy, limit, margin, W, tau, hkp, N2, Lam, z, infeasible):
     g, u, rhs = np.empty(2), np.empty(12), np.empty(3)
     C, D = np.empty((12, 2)), np.empty((12, 2))
     for i in range(tau.shape[0]):
-        infeasible[i] = not distribution.distribute(strategy, limit, margin, W, tau[i], hkp[i],
-                                                    N2[i],
-                                                    Lam[i], z[i], H, g, C, u, Lh, D, M3, rhs)
+        infeasible[i] = not distribution.distribute(
+            strategy,
+            limit,
+            margin,
+            W,
+            tau[i],
+            hkp[i],
+            N2[i],
+            Lam[i],
+            z[i],
+            H,
+            g,
+            C,
+            u,
+            Lh,
+            D,
+            M3,
+            rhs,
+        )

@@ -330,8 +330,9 @@ def min_max_face(tau0, Cs, k):
 
 
 @njit(cache=True, error_model="numpy")
-def distribute_friction(strategy, limit, margin, a, f, G, Hf, mu, tau, tau_dyn, hkp, Cs, y, H, g,
-                        C, u, Lh, D, M3, rhs):
+def distribute_friction(
+    strategy, limit, margin, a, f, G, Hf, mu, tau, tau_dyn, hkp, Cs, y, H, g, C, u, Lh, D, M3, rhs
+):
     """A distribution with HKP friction: the exact optimum over the four sign quadrants.
 
     The torques the chains need are ``tau_dyn = a + sum_k (G_k N_k + mu |N_k| Hf_k)``; on the
@@ -419,7 +420,7 @@ def distribute_friction(strategy, limit, margin, a, f, G, Hf, mu, tau, tau_dyn, 
                 m = 2 * n
             C[m, 0], C[m, 1], u[m] = -1.0, 0.0, 0.0  # y >= 0
             C[m + 1, 0], C[m + 1, 1], u[m + 1] = 0.0, -1.0, 0.0
-            if not qp2(H, g, C[:m + 2], u[:m + 2], y, Lh, D[:m + 2]):
+            if not qp2(H, g, C[: m + 2], u[: m + 2], y, Lh, D[: m + 2]):
                 continue
             if strategy == MIN_HKP_LOAD:
                 val = y[0] * y[0] + y[1] * y[1]
@@ -437,7 +438,11 @@ def distribute_friction(strategy, limit, margin, a, f, G, Hf, mu, tau, tau_dyn, 
     s0, s1 = _SIGNS[winner]
     hkp[0], hkp[1] = s0 * by0, s1 * by1
     for i in range(n):
-        tau_dyn[i] = (a[i] + G[i, 0] * hkp[0] + G[i, 1] * hkp[1]
-                      + mu * (abs(hkp[0]) * Hf[i, 0] + abs(hkp[1]) * Hf[i, 1]))
+        tau_dyn[i] = (
+            a[i]
+            + G[i, 0] * hkp[0]
+            + G[i, 1] * hkp[1]
+            + mu * (abs(hkp[0]) * Hf[i, 0] + abs(hkp[1]) * Hf[i, 1])
+        )
         tau[i] = tau_dyn[i] + f[i]
     return winner

@@ -50,11 +50,14 @@ def coupler_wrench(P, C, k, SM, A_S, A_M):
     e0, e1, e2 = A_M[k, 0] - A_S[k, 0], A_M[k, 1] - A_S[k, 1], A_M[k, 2] - A_S[k, 2]
     s0, s1, s2 = SM[k, 0], SM[k, 1], SM[k, 2]
     It, mc = C[k, COUPLER_IT], C[k, COUPLER_MASS]
-    return (It * (s1 * e2 - s2 * e1) / L2, It * (s2 * e0 - s0 * e2) / L2,
-            It * (s0 * e1 - s1 * e0) / L2,
-            mc * (0.5 * (A_S[k, 0] + A_M[k, 0]) - P[GRAVITY]),
-            mc * (0.5 * (A_S[k, 1] + A_M[k, 1]) - P[GRAVITY + 1]),
-            mc * (0.5 * (A_S[k, 2] + A_M[k, 2]) - P[GRAVITY + 2]))
+    return (
+        It * (s1 * e2 - s2 * e1) / L2,
+        It * (s2 * e0 - s0 * e2) / L2,
+        It * (s0 * e1 - s1 * e0) / L2,
+        mc * (0.5 * (A_S[k, 0] + A_M[k, 0]) - P[GRAVITY]),
+        mc * (0.5 * (A_S[k, 1] + A_M[k, 1]) - P[GRAVITY + 1]),
+        mc * (0.5 * (A_S[k, 2] + A_M[k, 2]) - P[GRAVITY + 2]),
+    )
 
 
 @njit(cache=True, error_model="numpy")
@@ -242,7 +245,6 @@ def counterpart_torques(J_EE, q_GS, c, W, LU, tau):
         tau[i] = c[i] + q_GS[i] * tau[i]
 
 
-
 # ---------------------------------------------------------------------------------------
 # Friction (issue 16): the 2-D family tau_dyn = a + sum_k (g_k N_k + mu |N_k| h_k)
 # ---------------------------------------------------------------------------------------
@@ -292,8 +294,34 @@ def motor_friction(C, theta_d, tau_friction):
 
 
 @njit(cache=True, error_model="numpy")
-def friction_torques(P, C, counterpart, R, t_EE, J_EE, q_GS, theta_d, c, W, L_T, LU, B, y, u, G,
-                     H, a, aw, Cq, Cw, y2, tau_dyn, tau_friction, tau, lam):
+def friction_torques(
+    P,
+    C,
+    counterpart,
+    R,
+    t_EE,
+    J_EE,
+    q_GS,
+    theta_d,
+    c,
+    W,
+    L_T,
+    LU,
+    B,
+    y,
+    u,
+    G,
+    H,
+    a,
+    aw,
+    Cq,
+    Cw,
+    y2,
+    tau_dyn,
+    tau_friction,
+    tau,
+    lam,
+):
     """Torques with friction of one sample (issue 16); returns the winning sign quadrant.
 
     ``a = c + K^T W (6,)`` (the 6RSS torques on the same 6-D motion, ``counterpart_torques``);

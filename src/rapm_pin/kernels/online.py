@@ -17,9 +17,9 @@ import math
 import numpy as np
 from numba import njit
 
+from ..sanity import sample_scales
 from . import chains, checks, distribution, dynamics, fk, task
 from .params import CRANK_RADIUS_MAX, MU, WEIGHT, L
-from ..sanity import sample_scales
 
 # status codes (documented in rapm_pin.online.Status)
 OK = 0
@@ -105,10 +105,69 @@ def _views(ws, w22, w33, w44, w63, w64, w66, wd):
     H22, Lh, Lam = w22[0], w22[1], w22[2]
     C_d, D_d, N2 = wd[0][:12], wd[1][:12], wd[2][:12]
     J_EE = w66[0]
-    return (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig,
-            th, ratio, q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1,
-            G, Lf, hi, lo, w, ujs, condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3,
-            A_scratch, Q, W_weights, H22, Lh, Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3)
+    return (
+        x6,
+        x6_d,
+        x6_dd,
+        t_EE,
+        t_EE_dot,
+        R,
+        E,
+        E_dot,
+        A,
+        Phi_q,
+        Phi_q_dot,
+        H1,
+        H2,
+        trig,
+        th,
+        ratio,
+        q_GS,
+        th_d,
+        th_dd,
+        GS,
+        r_M,
+        SM,
+        V_S,
+        V_M,
+        A_S,
+        A_M,
+        J_EE,
+        J_theta1,
+        G,
+        Lf,
+        hi,
+        lo,
+        w,
+        ujs,
+        condyles,
+        lengths,
+        res,
+        J,
+        q_ws,
+        x,
+        c,
+        W,
+        Rr,
+        B,
+        zero,
+        M,
+        M3,
+        A_scratch,
+        Q,
+        W_weights,
+        H22,
+        Lh,
+        Lam,
+        C_d,
+        D_d,
+        N2,
+        v6,
+        g2,
+        u12,
+        z2,
+        rhs3,
+    )
 
 
 @njit(cache=True, error_model="numpy")
@@ -119,9 +178,24 @@ def _friction_views(ws, w64, w66, wd):
     (``w66[3]``, set at construction), ``LU`` (``w66[4]``) and the ``(14, 2)`` constraint rows
     of ``distribution.distribute_friction`` (``wd[3]``, ``wd[4]``).
     """
-    return (ws[149:155], ws[155:161], ws[161:164], ws[164:166], ws[166:172], ws[172:178],
-            w64[7][:, 0:2], w64[8][:, 0:2], w64[9][:, 0:2], w64[10][:, 0:2], w66[3], w66[4],
-            ws[178:184], ws[184:198], wd[3], wd[4])
+    return (
+        ws[149:155],
+        ws[155:161],
+        ws[161:164],
+        ws[164:166],
+        ws[166:172],
+        ws[172:178],
+        w64[7][:, 0:2],
+        w64[8][:, 0:2],
+        w64[9][:, 0:2],
+        w64[10][:, 0:2],
+        w66[3],
+        w66[4],
+        ws[178:184],
+        ws[184:198],
+        wd[3],
+        wd[4],
+    )
 
 
 #: floats of the 1-D workspace
@@ -134,13 +208,40 @@ def new_workspace():
     """The preallocated workspace ``(ws, w22, w33, w44, w63, w64, w66, wd)`` of these kernels."""
     w66 = np.zeros((5, 6, 6))
     w66[3] = np.eye(6)  # L_T of the friction search: the minimum norm
-    return (np.zeros(WORK_SIZE), np.zeros((3, 2, 2)), np.zeros((4, 3, 3)), np.zeros((5, 4, 4)),
-            np.zeros((8, 6, 3)), np.zeros((11, 6, 4)), w66, np.zeros((5, 14, 2)))
+    return (
+        np.zeros(WORK_SIZE),
+        np.zeros((3, 2, 2)),
+        np.zeros((4, 3, 3)),
+        np.zeros((5, 4, 4)),
+        np.zeros((8, 6, 3)),
+        np.zeros((11, 6, 4)),
+        w66,
+        np.zeros((5, 14, 2)),
+    )
 
 
 @njit(cache=True, error_model="numpy")
-def inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, theta, theta_d,
-                     theta_dd, bite, state, tau, hkp):
+def inverse_dynamics(
+    P,
+    C,
+    opts,
+    ws,
+    w22,
+    w33,
+    w44,
+    w63,
+    w64,
+    w66,
+    wd,
+    flags,
+    theta,
+    theta_d,
+    theta_dd,
+    bite,
+    state,
+    tau,
+    hkp,
+):
     """Minimum-norm torques ``tau (6,)`` and HKP forces ``hkp (2,)`` for one joint-space state.
 
     ``state (3, 4)``: row 0 holds the warm start of the forward kinematics on entry and ``q`` on
@@ -148,10 +249,69 @@ def inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, th
     ``ws (WORK_SIZE,)`` and ``flags (6,)`` (int64) are the preallocated workspace.
     Returns a status code (``OK`` = 0; see ``rapm_pin.online.Status``).
     """
-    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
-     q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3, A_scratch, Q, W_weights, H22, Lh,
-     Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
+    (
+        x6,
+        x6_d,
+        x6_dd,
+        t_EE,
+        t_EE_dot,
+        R,
+        E,
+        E_dot,
+        A,
+        Phi_q,
+        Phi_q_dot,
+        H1,
+        H2,
+        trig,
+        th,
+        ratio,
+        q_GS,
+        th_d,
+        th_dd,
+        GS,
+        r_M,
+        SM,
+        V_S,
+        V_M,
+        A_S,
+        A_M,
+        J_EE,
+        J_theta1,
+        G,
+        Lf,
+        hi,
+        lo,
+        w,
+        ujs,
+        condyles,
+        lengths,
+        res,
+        J,
+        q_ws,
+        x,
+        c,
+        W,
+        Rr,
+        B,
+        zero,
+        M,
+        M3,
+        A_scratch,
+        Q,
+        W_weights,
+        H22,
+        Lh,
+        Lam,
+        C_d,
+        D_d,
+        N2,
+        v6,
+        g2,
+        u12,
+        z2,
+        rhs3,
+    ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     q, qd, qdd = state[0], state[1], state[2]
     status = forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, q)
     if status != OK:
@@ -166,13 +326,15 @@ def inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, th
     for j in range(4):
         zero[j] = 0.0
     task.ee_rates(qd, zero, 2, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
-    chains.chain_rates(C, 2, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, th_d, th_dd, V_S, V_M,
-                       A_S, A_M)
+    chains.chain_rates(
+        C, 2, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, th_d, th_dd, V_S, V_M, A_S, A_M
+    )
     for k in range(6):
         res[k] = theta_dd[k] - th_dd[k]
     _least_squares(J_theta1, Lf, res, qdd)
-    return _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd,
-                             bite, tau, hkp)
+    return _dynamics_at_pose(
+        P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd, bite, tau, hkp
+    )
 
 
 @njit(cache=True, error_model="numpy")
@@ -182,16 +344,97 @@ def forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, 
     Warm-started forward kinematics alone: ``q (4,)`` holds the warm start and receives the
     pose (left unchanged on failure). Returns ``OK`` or ``FK_NOT_CONVERGED``.
     """
-    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
-     q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3, A_scratch, Q, W_weights, H22, Lh,
-     Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
+    (
+        x6,
+        x6_d,
+        x6_dd,
+        t_EE,
+        t_EE_dot,
+        R,
+        E,
+        E_dot,
+        A,
+        Phi_q,
+        Phi_q_dot,
+        H1,
+        H2,
+        trig,
+        th,
+        ratio,
+        q_GS,
+        th_d,
+        th_dd,
+        GS,
+        r_M,
+        SM,
+        V_S,
+        V_M,
+        A_S,
+        A_M,
+        J_EE,
+        J_theta1,
+        G,
+        Lf,
+        hi,
+        lo,
+        w,
+        ujs,
+        condyles,
+        lengths,
+        res,
+        J,
+        q_ws,
+        x,
+        c,
+        W,
+        Rr,
+        B,
+        zero,
+        M,
+        M3,
+        A_scratch,
+        Q,
+        W_weights,
+        H22,
+        Lh,
+        Lam,
+        C_d,
+        D_d,
+        N2,
+        v6,
+        g2,
+        u12,
+        z2,
+        rhs3,
+    ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     for j in range(4):
         q_ws[j] = q[j]
     max_iter = int(opts[OPT_MAX_ITER])
-    iters, worst = fk.forward_kinematics(P, C, theta, q_ws, opts[OPT_STEP_TOL], max_iter, x6, R, E,
-                                         A, Phi_q, H1, trig, r_M, GS, SM, lengths, res, J_EE, J, G,
-                                         Lf, x)
+    iters, worst = fk.forward_kinematics(
+        P,
+        C,
+        theta,
+        q_ws,
+        opts[OPT_STEP_TOL],
+        max_iter,
+        x6,
+        R,
+        E,
+        A,
+        Phi_q,
+        H1,
+        trig,
+        r_M,
+        GS,
+        SM,
+        lengths,
+        res,
+        J_EE,
+        J,
+        G,
+        Lf,
+        x,
+    )
     if iters >= max_iter or not worst <= opts[OPT_RESIDUAL_LIMIT]:
         return FK_NOT_CONVERGED
     for j in range(4):
@@ -200,50 +443,223 @@ def forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, 
 
 
 @njit(cache=True, error_model="numpy")
-def task_inverse_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q, qd, qdd,
-                          bite, tau, hkp):
+def task_inverse_dynamics(
+    P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q, qd, qdd, bite, tau, hkp
+):
     """The checked DeNOC of one task state.
 
     The checked DeNOC of one task state ``q, qd, qdd (4,)``: minimum-norm torques ``tau (6,)``
     and HKP forces ``hkp (2,)`` (``ws``/``flags`` as in ``inverse_dynamics``). Returns a status.
     """
-    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
-     q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3, A_scratch, Q, W_weights, H22, Lh,
-     Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
+    (
+        x6,
+        x6_d,
+        x6_dd,
+        t_EE,
+        t_EE_dot,
+        R,
+        E,
+        E_dot,
+        A,
+        Phi_q,
+        Phi_q_dot,
+        H1,
+        H2,
+        trig,
+        th,
+        ratio,
+        q_GS,
+        th_d,
+        th_dd,
+        GS,
+        r_M,
+        SM,
+        V_S,
+        V_M,
+        A_S,
+        A_M,
+        J_EE,
+        J_theta1,
+        G,
+        Lf,
+        hi,
+        lo,
+        w,
+        ujs,
+        condyles,
+        lengths,
+        res,
+        J,
+        q_ws,
+        x,
+        c,
+        W,
+        Rr,
+        B,
+        zero,
+        M,
+        M3,
+        A_scratch,
+        Q,
+        W_weights,
+        H22,
+        Lh,
+        Lam,
+        C_d,
+        D_d,
+        N2,
+        v6,
+        g2,
+        u12,
+        z2,
+        rhs3,
+    ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
     chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
-    return _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd,
-                             bite, tau, hkp)
+    return _dynamics_at_pose(
+        P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd, bite, tau, hkp
+    )
 
 
 @njit(cache=True, error_model="numpy")
-def _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd, bite, tau,
-                      hkp):
+def _dynamics_at_pose(
+    P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd, bite, tau, hkp
+):
     """Rates, checks and DeNOC at the pose in the workspace (``ee_pose``, ``chain_pose``)."""
-    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
-     q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero, M, M3, A_scratch, Q, W_weights, H22, Lh,
-     Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
+    (
+        x6,
+        x6_d,
+        x6_dd,
+        t_EE,
+        t_EE_dot,
+        R,
+        E,
+        E_dot,
+        A,
+        Phi_q,
+        Phi_q_dot,
+        H1,
+        H2,
+        trig,
+        th,
+        ratio,
+        q_GS,
+        th_d,
+        th_dd,
+        GS,
+        r_M,
+        SM,
+        V_S,
+        V_M,
+        A_S,
+        A_M,
+        J_EE,
+        J_theta1,
+        G,
+        Lf,
+        hi,
+        lo,
+        w,
+        ujs,
+        condyles,
+        lengths,
+        res,
+        J,
+        q_ws,
+        x,
+        c,
+        W,
+        Rr,
+        B,
+        zero,
+        M,
+        M3,
+        A_scratch,
+        Q,
+        W_weights,
+        H22,
+        Lh,
+        Lam,
+        C_d,
+        D_d,
+        N2,
+        v6,
+        g2,
+        u12,
+        z2,
+        rhs3,
+    ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     task.ee_rates(qd, qdd, 2, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
-    chains.chain_rates(C, 2, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, th_d, th_dd, V_S, V_M,
-                       A_S, A_M)
-    status = _check(P, C, opts, flags, th, ratio, GS, SM, q_GS, x6, R, condyles, ujs, J_theta1, G,
-                    Lf, hi, lo, w)
+    chains.chain_rates(
+        C, 2, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, th_d, th_dd, V_S, V_M, A_S, A_M
+    )
+    status = _check(
+        P, C, opts, flags, th, ratio, GS, SM, q_GS, x6, R, condyles, ujs, J_theta1, G, Lf, hi, lo, w
+    )
     if status != OK:
         return status
     dynamics.joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, th_dd, A_S, A_M, bite, c, W)
     strategy = int(opts[OPT_STRATEGY])
     if opts[OPT_FRICTION] != 0.0:
-        (fy, faw, fu, fy2, tau_dyn, tau_friction, Gf, Hf, Cq, Cw, L_T, LU, fa, u14, C14,
-         D14) = _friction_views(ws, w64, w66, wd)
-        dynamics.friction_torques(P, C, False, R, t_EE, J_EE, q_GS, th_d, c, W, L_T, LU, B, fy,
-                                  fu, Gf, Hf, fa, faw, Cq, Cw, fy2, tau_dyn, tau_friction, tau, hkp)
+        (fy, faw, fu, fy2, tau_dyn, tau_friction, Gf, Hf, Cq, Cw, L_T, LU, fa, u14, C14, D14) = (
+            _friction_views(ws, w64, w66, wd)
+        )
+        dynamics.friction_torques(
+            P,
+            C,
+            False,
+            R,
+            t_EE,
+            J_EE,
+            q_GS,
+            th_d,
+            c,
+            W,
+            L_T,
+            LU,
+            B,
+            fy,
+            fu,
+            Gf,
+            Hf,
+            fa,
+            faw,
+            Cq,
+            Cw,
+            fy2,
+            tau_dyn,
+            tau_friction,
+            tau,
+            hkp,
+        )
         if strategy != distribution.MIN_NORM and strategy != distribution.WEIGHTED:
-            if distribution.distribute_friction(strategy, opts[OPT_LIMIT:OPT_LIMIT + 6],
-                                                opts[OPT_MARGIN], fa, tau_friction, Gf, Hf, P[MU],
-                                                tau, tau_dyn, hkp, Cq, fy2, H22, g2, C14, u14, Lh,
-                                                D14, M3, rhs3) < 0 and opts[OPT_FALLBACK] == 0.0:
+            if (
+                distribution.distribute_friction(
+                    strategy,
+                    opts[OPT_LIMIT : OPT_LIMIT + 6],
+                    opts[OPT_MARGIN],
+                    fa,
+                    tau_friction,
+                    Gf,
+                    Hf,
+                    P[MU],
+                    tau,
+                    tau_dyn,
+                    hkp,
+                    Cq,
+                    fy2,
+                    H22,
+                    g2,
+                    C14,
+                    u14,
+                    Lh,
+                    D14,
+                    M3,
+                    rhs3,
+                )
+                < 0
+                and opts[OPT_FALLBACK] == 0.0
+            ):
                 return INFEASIBLE_DISTRIBUTION
         return sanity_status(P, opts[OPT_SANITY_FACTOR], bite, tau, hkp)
     dynamics.min_norm_torques(J_theta1, A, Lf, c, W, Rr, x, tau)
@@ -253,9 +669,28 @@ def _dynamics_at_pose(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q
         for k in range(6):
             N2[k, 0], N2[k, 1] = Q[k, 4], Q[k, 5]
         distribution.hkp_sensitivity(B, J_EE, q_GS, N2, Lam)
-        if not distribution.distribute(strategy, opts[OPT_LIMIT:OPT_LIMIT + 6], opts[OPT_MARGIN],
-                                       W_weights, tau, hkp, N2, Lam, z2, H22, g2, C_d, u12, Lh, D_d,
-                                       M3, rhs3) and opts[OPT_FALLBACK] == 0.0:
+        if (
+            not distribution.distribute(
+                strategy,
+                opts[OPT_LIMIT : OPT_LIMIT + 6],
+                opts[OPT_MARGIN],
+                W_weights,
+                tau,
+                hkp,
+                N2,
+                Lam,
+                z2,
+                H22,
+                g2,
+                C_d,
+                u12,
+                Lh,
+                D_d,
+                M3,
+                rhs3,
+            )
+            and opts[OPT_FALLBACK] == 0.0
+        ):
             return INFEASIBLE_DISTRIBUTION
     return sanity_status(P, opts[OPT_SANITY_FACTOR], bite, tau, hkp)
 
@@ -273,8 +708,9 @@ def _least_squares(J, Lf, b, out):
 
 
 @njit(cache=True, error_model="numpy")
-def _check(P, C, opts, flags, theta, ratio, GS, SM, q_GS, x6, R, condyles, ujs, J_theta1, G, Lf,
-           hi, lo, w):
+def _check(
+    P, C, opts, flags, theta, ratio, GS, SM, q_GS, x6, R, condyles, ujs, J_theta1, G, Lf, hi, lo, w
+):
     """The workspace checks as one status code.
 
     The workspace checks of ``rapm_pin.kinematics.chain_kinematics`` as one status code, in the
@@ -320,8 +756,9 @@ PROBE = 1e3
 
 
 @njit(cache=True, error_model="numpy")
-def forward_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q, qd, tau, bite,
-                     qdd, hkp):
+def forward_dynamics(
+    P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q, qd, tau, bite, qdd, hkp
+):
     """Task accelerations ``qdd (4,)`` and HKP forces ``hkp (2,)`` under crank torques ``tau``.
 
     ``J_theta1^T tau = R(q, qd, qdd)`` (Eq. 37) is affine in ``qdd``: ``R = M qdd + b``, with
@@ -330,24 +767,142 @@ def forward_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q,
     balance at the solved ``qdd`` with the applied ``tau``. Returns a status of the workspace
     checks at ``q``.
     """
-    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
-     q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero,
-     M, M3, A_scratch, Q, W_weights, H22, Lh,
-     Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
+    (
+        x6,
+        x6_d,
+        x6_dd,
+        t_EE,
+        t_EE_dot,
+        R,
+        E,
+        E_dot,
+        A,
+        Phi_q,
+        Phi_q_dot,
+        H1,
+        H2,
+        trig,
+        th,
+        ratio,
+        q_GS,
+        th_d,
+        th_dd,
+        GS,
+        r_M,
+        SM,
+        V_S,
+        V_M,
+        A_S,
+        A_M,
+        J_EE,
+        J_theta1,
+        G,
+        Lf,
+        hi,
+        lo,
+        w,
+        ujs,
+        condyles,
+        lengths,
+        res,
+        J,
+        q_ws,
+        x,
+        c,
+        W,
+        Rr,
+        B,
+        zero,
+        M,
+        M3,
+        A_scratch,
+        Q,
+        W_weights,
+        H22,
+        Lh,
+        Lam,
+        C_d,
+        D_d,
+        N2,
+        v6,
+        g2,
+        u12,
+        z2,
+        rhs3,
+    ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
     chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
     for j in range(4):
         zero[j] = 0.0
-    _generalised_forces(P, C, qd, zero, bite, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot,
-                        E_dot, Phi_q_dot, R, GS, r_M, SM, q_GS, J_theta1, A, th_d, th_dd, V_S,
-                        V_M, A_S, A_M, c, W, hi)
+    _generalised_forces(
+        P,
+        C,
+        qd,
+        zero,
+        bite,
+        E,
+        Phi_q,
+        H1,
+        H2,
+        x6_d,
+        x6_dd,
+        t_EE,
+        t_EE_dot,
+        E_dot,
+        Phi_q_dot,
+        R,
+        GS,
+        r_M,
+        SM,
+        q_GS,
+        J_theta1,
+        A,
+        th_d,
+        th_dd,
+        V_S,
+        V_M,
+        A_S,
+        A_M,
+        c,
+        W,
+        hi,
+    )
     for j in range(4):
         for i in range(4):
             lo[i] = PROBE if i == j else 0.0
-        _generalised_forces(P, C, qd, lo, bite, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot,
-                            E_dot, Phi_q_dot, R, GS, r_M, SM, q_GS, J_theta1, A, th_d, th_dd,
-                            V_S, V_M, A_S, A_M, c, W, Rr)
+        _generalised_forces(
+            P,
+            C,
+            qd,
+            lo,
+            bite,
+            E,
+            Phi_q,
+            H1,
+            H2,
+            x6_d,
+            x6_dd,
+            t_EE,
+            t_EE_dot,
+            E_dot,
+            Phi_q_dot,
+            R,
+            GS,
+            r_M,
+            SM,
+            q_GS,
+            J_theta1,
+            A,
+            th_d,
+            th_dd,
+            V_S,
+            V_M,
+            A_S,
+            A_M,
+            c,
+            W,
+            Rr,
+        )
         for i in range(4):
             M[i, j] = (Rr[i] - hi[i]) / PROBE
     for i in range(4):  # symmetric in exact arithmetic: use the mean of both triangles
@@ -359,22 +914,84 @@ def forward_dynamics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q,
         qdd[i] = s
     checks.cholesky(M, Lf)
     checks.cholesky_solve(Lf, qdd)
-    _generalised_forces(P, C, qd, qdd, bite, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
-                        Phi_q_dot, R, GS, r_M, SM, q_GS, J_theta1, A, th_d, th_dd, V_S, V_M, A_S,
-                        A_M, c, W, Rr)
+    _generalised_forces(
+        P,
+        C,
+        qd,
+        qdd,
+        bite,
+        E,
+        Phi_q,
+        H1,
+        H2,
+        x6_d,
+        x6_dd,
+        t_EE,
+        t_EE_dot,
+        E_dot,
+        Phi_q_dot,
+        R,
+        GS,
+        r_M,
+        SM,
+        q_GS,
+        J_theta1,
+        A,
+        th_d,
+        th_dd,
+        V_S,
+        V_M,
+        A_S,
+        A_M,
+        c,
+        W,
+        Rr,
+    )
     dynamics.hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, hkp)
-    return _check(P, C, opts, flags, th, ratio, GS, SM, q_GS, x6, R, condyles, ujs, J_theta1, G, Lf,
-                  hi, lo, w)
+    return _check(
+        P, C, opts, flags, th, ratio, GS, SM, q_GS, x6, R, condyles, ujs, J_theta1, G, Lf, hi, lo, w
+    )
 
 
 @njit(cache=True, error_model="numpy")
-def _generalised_forces(P, C, qd, qdd, bite, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot,
-                        Phi_q_dot, R, GS, r_M, SM, q_GS, J_theta1, A, th_d, th_dd, V_S, V_M, A_S,
-                        A_M, c, W, out):
+def _generalised_forces(
+    P,
+    C,
+    qd,
+    qdd,
+    bite,
+    E,
+    Phi_q,
+    H1,
+    H2,
+    x6_d,
+    x6_dd,
+    t_EE,
+    t_EE_dot,
+    E_dot,
+    Phi_q_dot,
+    R,
+    GS,
+    r_M,
+    SM,
+    q_GS,
+    J_theta1,
+    A,
+    th_d,
+    th_dd,
+    V_S,
+    V_M,
+    A_S,
+    A_M,
+    c,
+    W,
+    out,
+):
     """``R(q, qd, qdd)`` of Eq. (37) into ``out (4,)`` at the pose in the workspace."""
     task.ee_rates(qd, qdd, 2, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
-    chains.chain_rates(C, 2, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, th_d, th_dd, V_S, V_M,
-                       A_S, A_M)
+    chains.chain_rates(
+        C, 2, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, th_d, th_dd, V_S, V_M, A_S, A_M
+    )
     dynamics.joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, th_dd, A_S, A_M, bite, c, W)
     dynamics.task_forces(J_theta1, A, c, W, out)
 
@@ -386,16 +1003,75 @@ def crank_state(P, C, ws, w22, w33, w44, w63, w64, w66, wd, q, qd, theta, theta_
     Crank angles and rates ``(6,)`` at the task state ``q, qd``; returns the largest loop
     residual ``| |S_iM_i| - L_i |`` (m) of the closed-form solution (NaN off the workspace).
     """
-    (x6, x6_d, x6_dd, t_EE, t_EE_dot, R, E, E_dot, A, Phi_q, Phi_q_dot, H1, H2, trig, th, ratio,
-     q_GS, th_d, th_dd, GS, r_M, SM, V_S, V_M, A_S, A_M, J_EE, J_theta1, G, Lf, hi, lo, w, ujs,
-     condyles, lengths, res, J, q_ws, x, c, W, Rr, B, zero,
-     M, M3, A_scratch, Q, W_weights, H22, Lh,
-     Lam, C_d, D_d, N2, v6, g2, u12, z2, rhs3) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
+    (
+        x6,
+        x6_d,
+        x6_dd,
+        t_EE,
+        t_EE_dot,
+        R,
+        E,
+        E_dot,
+        A,
+        Phi_q,
+        Phi_q_dot,
+        H1,
+        H2,
+        trig,
+        th,
+        ratio,
+        q_GS,
+        th_d,
+        th_dd,
+        GS,
+        r_M,
+        SM,
+        V_S,
+        V_M,
+        A_S,
+        A_M,
+        J_EE,
+        J_theta1,
+        G,
+        Lf,
+        hi,
+        lo,
+        w,
+        ujs,
+        condyles,
+        lengths,
+        res,
+        J,
+        q_ws,
+        x,
+        c,
+        W,
+        Rr,
+        B,
+        zero,
+        M,
+        M3,
+        A_scratch,
+        Q,
+        W_weights,
+        H22,
+        Lh,
+        Lam,
+        C_d,
+        D_d,
+        N2,
+        v6,
+        g2,
+        u12,
+        z2,
+        rhs3,
+    ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
     chains.chain_pose(C, x6[:3], R, A, False, th, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
     task.ee_rates(qd, qd, 1, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
-    chains.chain_rates(C, 1, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta_d, th_dd, V_S,
-                       V_M, A_S, A_M)
+    chains.chain_rates(
+        C, 1, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta_d, th_dd, V_S, V_M, A_S, A_M
+    )
     worst = 0.0
     for k in range(6):
         d = abs(math.sqrt(SM[k, 0] ** 2 + SM[k, 1] ** 2 + SM[k, 2] ** 2) - C[k, L])
