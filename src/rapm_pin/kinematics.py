@@ -11,6 +11,35 @@ Twists ``[omega; v]`` and wrenches ``[moment; force]`` are in ``{S}``; the end-e
 the one of its mass centre ``O_M``.
 
 Arrays carry a leading sample axis ``N``; chain quantities a second axis of length 6.
+
+Notation (the paper's symbols; ``n`` = 4 task coordinates, or 6 for the 6RSS):
+
+================  =========  ===================================  ==============
+symbol            equation   attribute                            shape
+================  =========  ===================================  ==============
+Z, gamma          (5)        ``EEMotion.x6[:, 2]``, ``x6[:, 5]``  (N,)
+R                 (5)        ``EEMotion.R``                       (N, 3, 3)
+t_EE              (20)       ``EEMotion.t_EE`` = ``A q_d``        (N, 6)
+A                 (20, 25)   ``EEMotion.A`` (``t_EE = A q_d``)    (N, 6, n)
+theta_i           (7-9)      ``ChainKinematics.theta``            (N, 6)
+G_iS_i            (9)        ``ChainKinematics.GS``               (N, 6, 3)
+O_M M_i           (12)       ``ChainKinematics.r_M``              (N, 6, 3)
+S_iM_i            (13)       ``ChainKinematics.SM``               (N, 6, 3)
+M_1GS             (10)       ``ChainKinematics.M_1GS``            (6, 6)
+M_2GS             (11)       ``ChainKinematics.M_2GS``            (N, 6, 3, 6)
+A_EE              (12)       ``ChainKinematics.A_EE``             (N, 6, 3, 6)
+B_SM              (14)       ``ChainKinematics.B_SM``             (N, 6, 3, 3)
+C_EE, D_EE        (16)       ``ChainKinematics.C_EE``, ``D_EE``   (N, 6, 6, 6)
+Q_GS              (19)       ``ChainKinematics.Q_GS``; diagonal   (N, 6, 36);
+                             of ``Q_GS T_d``: ``q_GS``            (N, 6)
+T_d               (19)       ``ChainKinematics.T_d``              (36, 6)
+J_EE              (19)       ``ChainKinematics.J_EE``             (N, 6, 6)
+K = J_EE^-1 Q_GS  (20)       ``ChainKinematics.K``                (N, 6, 6)
+T_d
+J_theta1          (25)       ``ChainKinematics.J_theta1``         (N, 6, n)
+theta_d,          (25)       ``ChainKinematics.theta_d``,         (N, 6)
+theta_dd                     ``theta_dd``
+================  =========  ===================================  ==============
 """
 
 from __future__ import annotations
@@ -137,7 +166,7 @@ def full_pose(mech: Mechanism, q) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 # End-effector motion in either coordinate set
 # ---------------------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class EEMotion:
     """End-effector pose, twist Jacobian and motion for ``n`` generalised coordinates.
 
@@ -228,13 +257,13 @@ def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -
         E_dot,
         Phi_q_dot,
     )
-    p = x6[:, :3].copy()
+    pose = dict(x6=x6, p=x6[:, :3].copy(), R=R, A=A, Phi_q=Phi_q, E=E)
     if level == 0:
-        return EEMotion(x6, p, R, A, Phi_q, E=E)
-    Phi_q_dot = None if six_dof else Phi_q_dot
+        return EEMotion(**pose)
+    rates = dict(qd=qd, x6_d=x6_d, t_EE=t_EE, E_dot=E_dot, Phi_q_dot=None if six_dof else Phi_q_dot)
     if level == 1:
-        return EEMotion(x6, p, R, A, Phi_q, qd, None, x6_d, None, t_EE, None, E, E_dot, Phi_q_dot)
-    return EEMotion(x6, p, R, A, Phi_q, qd, qdd, x6_d, x6_dd, t_EE, t_EE_dot, E, E_dot, Phi_q_dot)
+        return EEMotion(**pose, **rates)
+    return EEMotion(**pose, **rates, qdd=qdd, x6_dd=x6_dd, t_EE_dot=t_EE_dot)
 
 
 def point_jacobian(motion: EEMotion, r_local: np.ndarray) -> np.ndarray:
@@ -252,7 +281,7 @@ def point_position(motion: EEMotion, r_local: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 # Chains: inverse kinematics, Eqs. (7)-(20), (25) and their time derivatives
 # ---------------------------------------------------------------------------------------
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ChainKinematics:
     """Configuration, velocity and acceleration of the six chains (paper names, Eqs. 9-25).
 
@@ -433,34 +462,26 @@ def chain_kinematics(
         )
         conds = ([("J_EE", cond_J_EE)] if n == 6 else []) + [("J_theta1", cond_J_theta1)]
         _check_conds(conds, sample_offset, COND_LIMIT, allow_near_singular)
-    kw = dict(
+    pose = dict(
+        motion=motion,
+        theta=theta,
+        GS=GS,
+        r_M=r_M,
+        SM=SM,
+        q_GS=q_GS,
+        J_EE=J_EE,
+        J_theta1=J_theta1,
         Z_C=mech.Z_C,
         L=mech.coupler_length,
         gram_chol=gram_chol if check else None,
         crank_ratio=ratio,
     )
     if level == 0:
-        return ChainKinematics(motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, **kw)
+        return ChainKinematics(**pose)
     if level == 1:
-        return ChainKinematics(
-            motion, theta, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, None, V_S, V_M, **kw
-        )
+        return ChainKinematics(**pose, theta_d=theta_d, V_S=V_S, V_M=V_M)
     return ChainKinematics(
-        motion,
-        theta,
-        GS,
-        r_M,
-        SM,
-        q_GS,
-        J_EE,
-        J_theta1,
-        theta_d,
-        theta_dd,
-        V_S,
-        V_M,
-        A_S,
-        A_M,
-        **kw,
+        **pose, theta_d=theta_d, V_S=V_S, V_M=V_M, theta_dd=theta_dd, A_S=A_S, A_M=A_M
     )
 
 

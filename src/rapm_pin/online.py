@@ -24,7 +24,7 @@ from enum import IntEnum
 import numpy as np
 
 from . import denoc
-from . import kinematics as K
+from . import kinematics
 from .errors import WorkspaceError
 from .kernels import online as kernel
 from .kernels.params import pack
@@ -95,8 +95,8 @@ class OnlineInverseDynamics:
         *,
         step_tol: float = 1e-9,
         max_iter: int = 30,
-        residual_limit: float = K.FK_RESIDUAL_LIMIT,
-        cond_limit: float = K.COND_LIMIT,
+        residual_limit: float = kinematics.FK_RESIDUAL_LIMIT,
+        cond_limit: float = kinematics.COND_LIMIT,
         sanity_factor: float = SANITY_FACTOR,
         distribution: str = "min-norm",
         distribution_options: dict | None = None,
@@ -154,7 +154,7 @@ class OnlineInverseDynamics:
         """
         t = time.perf_counter()
         saved = self._state.copy()
-        theta = K.inverse_kinematics(self.mech, self.q[0], check=False)
+        theta = kinematics.inverse_kinematics(self.mech, self.q[0], check=False)
         kernel.inverse_dynamics(
             self._packed.P,
             self._packed.C,
@@ -267,7 +267,7 @@ class OnlineInverseDynamics:
 
             _check_feasible(self.distribution, np.array([True]), False, None, 0)
         if status == Status.FK_NOT_CONVERGED:
-            K.forward_kinematics(
+            kinematics.forward_kinematics(
                 self.mech,
                 theta,
                 q0=q_prev,
