@@ -23,8 +23,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from . import denoc
-from . import kinematics
+from . import denoc, kinematics
 from .errors import WorkspaceError
 from .kernels import online as kernel
 from .kernels.params import pack
