@@ -380,10 +380,11 @@ def _parse_csv(
     known = set(required).union(*optional_groups.values())
     for name in header:
         if name not in known:
+            optional = "; ".join(",".join(g) for g in optional_groups.values() if g)
             raise TrajectoryError(
                 f"{source}: line {header_line}: unknown column '{name}' "
-                f"(expected {', '.join(required)} and "
-                f"optionally {'; '.join(','.join(g) for g in optional_groups.values())})"
+                f"(expected {', '.join(required)}"
+                + (f" and optionally {optional})" if optional else ")")
             )
     if len(set(header)) != len(header):
         dup = next(h for h in header if header.count(h) > 1)
