@@ -12,6 +12,7 @@ the code next to the paper; the solver uses their block structure (``*_blocks``)
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,9 +47,19 @@ class NOCBlocks:
     K_dot: np.ndarray | None = None
     C_dot: np.ndarray | None = None
     D1_dot: np.ndarray | None = None
+    # general bodies: r (N, 13, 3) from each body's reference point (G_i, the coupler's midpoint,
+    # O_M) to its mass centre, and its rate omega x r along the motion; None: r = 0
+    com_offset: np.ndarray | None = None
+    com_offset_dot: np.ndarray | None = None
 
     def body_twists(self, theta_d: np.ndarray, t_EE: np.ndarray | None = None) -> np.ndarray:
-        """``(N, 13, 6)`` twists ``T_h T_d theta_d`` (Eq. 23)."""
+        """``(N, 13, 6)`` twists ``T_h T_d theta_d`` (Eq. 23) of the mass centres."""
+        t = self._reference_twists(theta_d, t_EE)
+        if self.com_offset is not None:  # v_c = v + omega x r
+            t[..., 3:] += np.cross(t[..., :3], self.com_offset)
+        return t
+
+    def _reference_twists(self, theta_d: np.ndarray, t_EE: np.ndarray | None) -> np.ndarray:
         if t_EE is None:
             t_EE = np.einsum("nij,nj->ni", self.K, theta_d)
         t = np.empty(theta_d.shape[:1] + (N_BODIES, 6))
@@ -58,7 +69,19 @@ class NOCBlocks:
         return t
 
     def body_twist_rates(self, theta_d, theta_dd, t_EE, t_EE_dot) -> np.ndarray:
-        """``(N, 13, 6)`` twist derivatives ``T_h_dot T_d theta_d + T_h T_d theta_dd`` (Eq. 24)."""
+        """``(N, 13, 6)`` twist derivatives ``T_h_dot T_d theta_d + T_h T_d theta_dd`` (Eq. 24).
+
+        At the mass centres: ``v_c_dot = v_dot + omega_dot x r + omega x (omega_motion x r)``.
+        """
+        td = self._reference_twist_rates(theta_d, theta_dd, t_EE, t_EE_dot)
+        if self.com_offset is not None:
+            w = self._reference_twists(theta_d, t_EE)[..., :3]
+            td[..., 3:] += np.cross(td[..., :3], self.com_offset) + np.cross(
+                w, self.com_offset_dot
+            )
+        return td
+
+    def _reference_twist_rates(self, theta_d, theta_dd, t_EE, t_EE_dot) -> np.ndarray:
         td = np.empty(theta_d.shape[:1] + (N_BODIES, 6))
         td[:, 0:12:2] = self.M_1GS * theta_dd[..., None]
         td[:, 1:12:2] = (
@@ -71,7 +94,13 @@ class NOCBlocks:
         return td
 
     def project(self, w: np.ndarray) -> np.ndarray:
-        """``(T_h T_d)^T w`` for body wrenches ``w (N, 13, 6)``: the joint-space forces (N, 6)."""
+        """``(T_h T_d)^T w`` for body wrenches ``w (N, 13, 6)``: the joint-space forces (N, 6).
+
+        The wrenches are about the mass centres; moved to the reference points: ``n + r x f``.
+        """
+        if self.com_offset is not None:
+            w = w.copy()
+            w[..., :3] += np.cross(self.com_offset, w[..., 3:])
         crank = np.einsum("ki,nki->nk", self.M_1GS, w[:, 0:12:2])
         coupler = w[:, 1:12:2]
         w_ee = w[:, EE] + np.einsum("nkji,nkj->ni", self.C, coupler)
@@ -88,13 +117,40 @@ def noc_blocks(mech: Mechanism, ck: K.ChainKinematics, with_rates: bool = True) 
     K_ = ck.K
     C = ck.C_EE
     D1 = np.einsum("nkij,kj->nki", ck.D_EE, M_1GS)
+    offset = com_offsets(mech, ck)
     if not with_rates:
-        return NOCBlocks(K_, C, D1, M_1GS)
+        return NOCBlocks(K_, C, D1, M_1GS, com_offset=offset)
     r = K.chain_rates_dot(mech, ck)
     # K = J_EE^-1 diag(q_GS):  K_dot = J_EE^-1 (diag(q_GS_dot) - J_EE_dot K)
     K_dot = np.linalg.solve(ck.J_EE, np.eye(6) * r["q_GS"][:, None, :] - r["J_EE"] @ K_)
     D1_dot = np.einsum("nkij,kj->nki", r["D_EE"], M_1GS)
-    return NOCBlocks(K_, C, D1, M_1GS, K_dot, r["C_EE"], D1_dot)
+    blocks = NOCBlocks(K_, C, D1, M_1GS, K_dot, r["C_EE"], D1_dot)
+    if offset is None:
+        return blocks
+    omega = blocks._reference_twists(ck.theta_d, ck.motion.t_EE)[..., :3]
+    return dataclasses.replace(
+        blocks, com_offset=offset, com_offset_dot=np.cross(omega, offset)
+    )
+
+
+def com_offsets(mech: Mechanism, ck: K.ChainKinematics) -> np.ndarray | None:
+    """``(N, 13, 3)``: from each body's reference point to its mass centre, in ``{S}``.
+
+    A crank's mass centre ``c`` in ``{C_i}`` lies at ``R_C(theta) c`` from ``G_i``; a coupler's
+    at ``(d - L / 2) X_N`` from its midpoint; the end effector's is ``O_M``. None when every
+    crank is balanced and every coupler's mass centre at its midpoint (no shift at all).
+    """
+    if not mech.general_bodies:
+        return None
+    N = ck.theta.shape[0]
+    r = np.zeros((N, N_BODIES, 3))
+    com = mech.crank_com_C
+    X_C = ck.GS / mech.crank_radius[:, None]
+    Y_C = np.cross(mech.Z_C, X_C)
+    r[:, 0:12:2] = com[:, 0:1] * X_C + com[:, 1:2] * Y_C + com[:, 2:3] * mech.Z_C
+    L = mech.coupler_length
+    r[:, 1:12:2] = ((mech.coupler_com_distance - 0.5 * L) / L)[:, None] * ck.SM
+    return r
 
 
 # ---------------------------------------------------------------------------------------
@@ -151,7 +207,7 @@ def body_inertias(mech: Mechanism, ck: K.ChainKinematics) -> tuple[np.ndarray, n
     Rz = np.zeros((N, 6, 3, 3))
     Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1], Rz[..., 2, 2] = c, -s, s, c, 1.0
     R_C = mech.R_C0 @ Rz  # crank frames {C_i}
-    Ic = np.stack([np.diag(ch.crank_inertia) for ch in mech.chains])
+    Ic = np.stack([ch.crank_com_inertia for ch in mech.chains])  # about the mass centres
     I[:, 0:12:2] = R_C @ Ic @ np.swapaxes(R_C, -1, -2)
     x = ck.SM / mech.coupler_length[:, None]  # X_Ni
     It = mech.coupler_transverse_inertia
@@ -215,8 +271,15 @@ def inertia_wrenches(I: np.ndarray, m: np.ndarray, t: np.ndarray, t_dot: np.ndar
 # The projection by T^T body by body (the fast path)
 # ---------------------------------------------------------------------------------------
 def crank_axial_inertia(mech: Mechanism) -> np.ndarray:
-    """``(6,)``: ``Z_C^T I_crank Z_C`` (constant: the crank turns about ``Z_C``)."""
-    return np.array([c.crank_inertia[2] for c in mech.chains])
+    """``(6,)``: ``Z_C^T I_G Z_C`` about the shaft (constant: the crank turns about ``Z_C``)."""
+    return np.array([c.crank_axial_inertia for c in mech.chains])
+
+
+def crank_gravity_moments(mech: Mechanism, ck: K.ChainKinematics) -> np.ndarray:
+    """``(N, 6)``: ``Z_C . (r_c x m g)``, the gravity moment of each crank about its shaft."""
+    r = mech.crank_com_C[:, 0:1] * ck.GS + mech.crank_com_C[:, 1:2] * K.cross(mech.Z_C, ck.GS)
+    r = r / mech.crank_radius[:, None]  # the part normal to the shaft
+    return mech.crank_mass * K.dot(mech.Z_C, K.cross(r, mech.gravity))
 
 
 def coupler_wrenches(mech: Mechanism, ck: K.ChainKinematics) -> tuple[np.ndarray, np.ndarray]:
@@ -510,13 +573,18 @@ def loop_forces(mech: Mechanism, ck: K.ChainKinematics, tau: np.ndarray) -> np.n
     Per chain, the coupler's Newton-Euler equations give its end forces up to their axial
     difference (no axial inertia, Eq. 14), which the crank's shaft equation with ``tau_i`` fixes.
     """
-    n_c, F_c = coupler_wrenches(mech, ck)  # F_c = f_S + f_M, n_c = (L/2) x X (f_M - f_S)
+    # F_c = f_S + f_M and, about the mass centre S + lam S_iM_i, n_c = L X x u with
+    # u = (1 - lam) f_M - lam f_S: f_M = lam F_c + u, f_S = (1 - lam) F_c - u
+    n_c, F_c = coupler_wrenches(mech, ck)
     L = mech.coupler_length[:, None]
+    lam = mech.coupler_com_distance[:, None] / L
     x = ck.SM / L
-    u_perp = (2.0 / L) * K.cross(n_c, x)  # (f_M - f_S) perpendicular to the rod
-    # crank about its shaft: Izz theta_dd = tau - (Z_C x GS) . f_S,  f_S = (F_c - u_perp - mu x)/2
+    u_perp = K.cross(n_c, x) / L  # u perpendicular to the rod
+    # crank about its shaft: Izz theta_dd = tau - (Z_C x GS) . f_S + Z_C . (r_c x m g)
     zc_gs = K.cross(mech.Z_C, ck.GS)
     h_ax = crank_axial_inertia(mech) * ck.theta_dd
-    mu = (K.dot(zc_gs, F_c - u_perp) - 2.0 * (tau - h_ax)) / K.dot(zc_gs, x)
-    f_M = 0.5 * (F_c + u_perp + mu[..., None] * x)  # force of the end effector on the coupler
+    if mech.general_bodies:
+        h_ax = h_ax - crank_gravity_moments(mech, ck)
+    mu = (K.dot(zc_gs, (1.0 - lam) * F_c - u_perp) - (tau - h_ax)) / K.dot(zc_gs, x)
+    f_M = lam * F_c + u_perp + mu[..., None] * x  # force of the end effector on the coupler
     return -f_M

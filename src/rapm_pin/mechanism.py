@@ -41,6 +41,8 @@ KEYS = {
         "crank_inertia",
         "coupler_mass",
         "coupler_inertia",
+        "crank_com",
+        "coupler_com",
         "torque_limit",
         "viscous_friction",
         "coulomb_friction",
@@ -133,13 +135,43 @@ class Chain:
     S0: np.ndarray  # crank tip at home, in {S}
     M: np.ndarray  # coupler attachment on the end effector, in {M}
     crank_mass: float
-    crank_inertia: np.ndarray  # principal, in {C_i}
+    crank_inertia: np.ndarray  # about the crank's mass centre in {C_i}: (3,) principal or (3, 3)
     coupler_mass: float
-    coupler_inertia: np.ndarray  # principal, in {N_i}
+    coupler_inertia: np.ndarray  # principal about the coupler's mass centre, in {N_i}
     torque_limit: float | None = None
     viscous_friction: float = 0.0  # N*m*s/rad, b_i of the motor friction (issue 16)
     coulomb_friction: float = 0.0  # N*m, c_i
     coulomb_velocity: float = 0.0  # rad/s, regularisation speed w_i of tanh(theta_d / w_i)
+    crank_com: np.ndarray | None = None  # crank mass centre in {C_i} (m); None: at G (balanced)
+    coupler_com: float | None = None  # mass centre's distance from S along S->M; None: L / 2
+
+    @property
+    def crank_com_C(self) -> np.ndarray:
+        """``(3,)``: the crank's mass centre in ``{C_i}`` (m), zero for a balanced crank."""
+        return np.zeros(3) if self.crank_com is None else np.asarray(self.crank_com, float)
+
+    @property
+    def crank_com_inertia(self) -> np.ndarray:
+        """``(3, 3)``: the crank's inertia tensor about its mass centre, in ``{C_i}``."""
+        a = np.asarray(self.crank_inertia, float)
+        return np.diag(a) if a.ndim == 1 else a
+
+    @property
+    def crank_inertia_G(self) -> np.ndarray:
+        """``(3, 3)``: the crank's inertia about ``G_i`` in ``{C_i}`` (parallel-axis theorem)."""
+        c = self.crank_com_C
+        shift = np.dot(c, c) * np.eye(3) - np.outer(c, c)
+        return self.crank_com_inertia + self.crank_mass * shift
+
+    @property
+    def crank_axial_inertia(self) -> float:
+        """The crank's moment about its shaft ``Z_Ci`` (through ``G_i``)."""
+        return float(self.crank_inertia_G[2, 2])
+
+    @property
+    def coupler_com_distance(self) -> float:
+        """Distance ``d`` of the coupler's mass centre from ``S_i`` along ``S_iM_i`` (m)."""
+        return 0.5 * self.coupler_length if self.coupler_com is None else float(self.coupler_com)
 
     @property
     def crank_radius(self) -> float:
@@ -228,7 +260,22 @@ class Mechanism:
     @cached_property
     def crank_inertia_S0(self) -> np.ndarray:
         """``(6, 3, 3)`` crank inertia about G in {S} at home (rotates with theta)."""
-        return _frozen([c.R_C0 @ np.diag(c.crank_inertia) @ c.R_C0.T for c in self.chains])
+        return _frozen([c.R_C0 @ c.crank_inertia_G @ c.R_C0.T for c in self.chains])
+
+    @cached_property
+    def crank_com_C(self) -> np.ndarray:
+        """``(6, 3)``: crank mass centres in their frames ``{C_i}`` (m)."""
+        return _frozen(np.stack([c.crank_com_C for c in self.chains]))
+
+    @cached_property
+    def coupler_com_distance(self) -> np.ndarray:
+        """``(6,)``: distances of the coupler mass centres from ``S_i`` along ``S_iM_i`` (m)."""
+        return _frozen([c.coupler_com_distance for c in self.chains])
+
+    @cached_property
+    def general_bodies(self) -> bool:
+        """Whether some crank is unbalanced or some coupler's mass centre is off its midpoint."""
+        return any(c.crank_com is not None or c.coupler_com is not None for c in self.chains)
 
     @cached_property
     def crank_mass(self) -> np.ndarray:
@@ -546,8 +593,7 @@ def _read_chain(rd: _Reader, t: dict, i: int) -> Chain:
     M = rd.array(t, "M", f"{f}.M", (3,))
     if np.linalg.norm(M - S0) <= 0.0:
         raise rd.fail(f"{f}.M", "coincides with S0 (zero coupler length)")
-    crank_inertia = rd.array(t, "crank_inertia", f"{f}.crank_inertia", (3,))
-    rd.inertia_principal(crank_inertia, f"{f}.crank_inertia")
+    crank_inertia = _crank_inertia(rd, t, f)
     coupler_inertia = rd.array(t, "coupler_inertia", f"{f}.coupler_inertia", (3,))
     rd.inertia_principal(coupler_inertia, f"{f}.coupler_inertia")
     # Eq. (14) drops the coupler's spin; that is exact only for a rod with no axial moment and
@@ -559,6 +605,19 @@ def _read_chain(rd: _Reader, t: dict, i: int) -> Chain:
             "must be [0, I, I] (axisymmetric rod without axial moment, Eq. 14), "
             f"got {coupler_inertia.tolist()}",
         )
+    crank_com = None
+    if "crank_com" in t:
+        crank_com = rd.array(t, "crank_com", f"{f}.crank_com", (3,))
+    coupler_com = None
+    if "coupler_com" in t:
+        L = float(np.linalg.norm(M - S0))
+        coupler_com = rd.number(t, "coupler_com", f"{f}.coupler_com")
+        if not 0.0 <= coupler_com <= L:
+            raise rd.fail(
+                f"{f}.coupler_com",
+                f"the mass centre's distance from S0 must lie on the rod, in [0, {L:.12g}] m, "
+                f"got {coupler_com}",
+            )
     viscous = _optional_nonnegative(rd, t, "viscous_friction", f)
     coulomb, coulomb_velocity = _friction_pair(rd, t, "coulomb_friction", "coulomb_velocity", f)
     torque_limit = None
@@ -578,7 +637,27 @@ def _read_chain(rd: _Reader, t: dict, i: int) -> Chain:
         viscous_friction=viscous,
         coulomb_friction=coulomb,
         coulomb_velocity=coulomb_velocity,
+        crank_com=crank_com,
+        coupler_com=coupler_com,
     )
+
+
+def _crank_inertia(rd: _Reader, t: dict, f: str) -> np.ndarray:
+    """``crank_inertia``: 3 principal moments, or a symmetric 3x3 tensor (about the mass centre)."""
+    field = f"{f}.crank_inertia"
+    v = rd.get(t, "crank_inertia", field)
+    if isinstance(v, list) and v and all(isinstance(row, list) for row in v):
+        a = rd.array(t, "crank_inertia", field, (3, 3))
+        if not np.allclose(a, a.T, rtol=0.0, atol=1e-12 * max(float(np.max(np.abs(a))), 1e-300)):
+            raise rd.fail(field, "a 3x3 tensor must be symmetric")
+        eig = np.linalg.eigvalsh(a)
+        if np.any(eig < -1e-12 * max(float(np.max(np.abs(eig))), 1e-300)):
+            raise rd.fail(field, f"not positive semi-definite (eigenvalues {eig.tolist()})")
+        rd.triangle(eig, field)
+        return a
+    a = rd.array(t, "crank_inertia", field, (3,))
+    rd.inertia_principal(a, field)
+    return a
 
 
 def _optional_nonnegative(rd: _Reader, t: dict, key: str, table: str) -> float:

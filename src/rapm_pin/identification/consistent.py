@@ -77,7 +77,7 @@ def _unknowns(mech: Mechanism, viscous, coulomb) -> np.ndarray:
     """The unknowns ``x`` of a mechanism (second moments floored to stay off ``log 0``)."""
     x = []
     for c in mech.chains:
-        Ic = np.asarray(c.crank_inertia, float)
+        Ic = np.diagonal(c.crank_com_inertia)  # a tensor's diagonal keeps the triangle inequality
         sig = 0.5 * Ic.sum() - Ic  # principal second moments
         sig = np.maximum(sig, 1e-3 * Ic.sum())
         x += [np.log(c.crank_mass), *np.log(sig)]
@@ -106,16 +106,21 @@ def _parameters(mech: Mechanism, x: np.ndarray, layout):
         m = np.exp(x[k])
         sig = np.exp(x[k + 1 : k + 4])
         Ic = np.array([sig[1] + sig[2], sig[0] + sig[2], sig[0] + sig[1]])
+        # the mass centres stay where the nominal file puts them (c in {C_i}, d along the rod)
+        com = c.crank_com_C
+        shift = m * inertia_vector(np.dot(com, com) * np.eye(3) - np.outer(com, com))
         pi[cr[0]], D[cr[0], k] = m, m
+        pi[cr[1:4]], D[cr[1:4], k] = m * com, m * com
+        pi[cr[4:]], D[cr[4:], k] = shift, shift
         for r, row in enumerate((cr[4], cr[6], cr[9])):  # I_xx, I_yy, I_zz
-            pi[row] = Ic[r]
+            pi[row] += Ic[r]
             for p in range(3):
                 if p != r:
                     D[row, k + 1 + p] = sig[p]
         mc, Im = np.exp(x[k + 4]), np.exp(x[k + 5])
-        L = c.coupler_length
-        pi[cp] = [mc, 0.5 * mc * L, Im + 0.25 * mc * L**2]
-        D[cp, k + 4] = [mc, 0.5 * mc * L, 0.25 * mc * L**2]
+        d = c.coupler_com_distance
+        pi[cp] = [mc, mc * d, Im + mc * d**2]
+        D[cp, k + 4] = [mc, mc * d, mc * d**2]
         D[cp[2], k + 5] = Im
         bodies.append((m, Ic, mc, Im))
         k += 6

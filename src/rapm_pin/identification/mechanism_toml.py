@@ -29,6 +29,10 @@ def mechanism_table(mech: Mechanism) -> dict:
             "coupler_mass": float(c.coupler_mass),
             "coupler_inertia": np.asarray(c.coupler_inertia, float).tolist(),
         }
+        if c.crank_com is not None:  # general bodies: only where the file gave them
+            t["crank_com"] = np.asarray(c.crank_com, float).tolist()
+        if c.coupler_com is not None:
+            t["coupler_com"] = float(c.coupler_com)
         if c.torque_limit is not None:
             t["torque_limit"] = float(c.torque_limit)
         for key in ("viscous_friction", "coulomb_friction", "coulomb_velocity"):

@@ -141,9 +141,10 @@ def inertia_vector(I: np.ndarray) -> np.ndarray:
 def mechanism_parameters(mech: Mechanism, viscous=None, coulomb=None) -> np.ndarray:
     """``pi`` of a mechanism (its nominal values) with the given motor friction.
 
-    The mechanism file holds balanced cranks (mass centre at ``G_i``) and uniform-rod couplers
-    (mass centre at the midpoint, transverse moment ``I`` about it), so ``mc = 0`` for the
-    cranks, ``mc_x = m L / 2`` and ``I_t = I + m L^2 / 4`` for the couplers.
+    A crank with mass centre ``c`` in ``{C_i}`` (0 when balanced) and inertia ``I_c`` about it
+    has ``m c`` and ``I_c + m (|c|^2 E - c c^T)`` about ``G_i``; a coupler with mass centre at
+    ``d`` from ``S_i`` (``L / 2`` for a uniform rod) and transverse moment ``I`` about it has
+    ``mc_x = m d`` and ``I_t = I + m d^2``.
 
     Args:
         mech: the mechanism.
@@ -157,12 +158,13 @@ def mechanism_parameters(mech: Mechanism, viscous=None, coulomb=None) -> np.ndar
     pi = np.zeros(lay.size)
     for k, c in enumerate(mech.chains):
         pi[lay.crank[k, 0]] = c.crank_mass
-        pi[lay.crank[k, 4:]] = inertia_vector(np.diag(c.crank_inertia))
-        L = c.coupler_length
+        pi[lay.crank[k, 1:4]] = c.crank_mass * c.crank_com_C
+        pi[lay.crank[k, 4:]] = inertia_vector(c.crank_inertia_G)
+        d = c.coupler_com_distance
         pi[lay.coupler[k]] = [
             c.coupler_mass,
-            0.5 * c.coupler_mass * L,
-            c.coupler_inertia[1] + 0.25 * c.coupler_mass * L**2,
+            c.coupler_mass * d,
+            c.coupler_inertia[1] + c.coupler_mass * d**2,
         ]
     ee = mech.end_effector
     pi[lay.mandible[0]] = ee.mass

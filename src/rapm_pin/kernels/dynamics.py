@@ -21,9 +21,12 @@ from .params import (
     B_VISC,
     BITE_POINT,
     C_COUL,
+    COUPLER_COM,
     COUPLER_IT,
     COUPLER_MASS,
     CRANK_IZZ,
+    CRANK_MCX,
+    CRANK_MCY,
     EE_INERTIA,
     EE_MASS,
     GRAVITY,
@@ -40,23 +43,26 @@ from .params import L as L_COL
 
 @njit(cache=True, error_model="numpy")
 def coupler_wrench(P, C, k, SM, A_S, A_M):
-    """``M t_dot + W M t - w^G`` of coupler ``k``: moment about its centre and force (Eq. 14).
+    """``M t_dot + W M t - w^G`` of coupler ``k``: moment about its mass centre and force (Eq. 14).
 
-    ``omega_dot = S_iM_i x (A_M - A_S) / L^2`` is perpendicular to the rod, so for the inertia
-    ``I (E - x x^T)`` the moment is ``I omega_dot`` and the gyroscopic term vanishes. Returns the
-    six components ``(n_c, F_c)``.
+    The mass centre ``E = S + d X_N`` (``lam = d / L``, 1/2 for a uniform rod) accelerates at
+    ``(1 - lam) A_S + lam A_M``. ``omega_dot = S_iM_i x (A_M - A_S) / L^2`` is perpendicular to
+    the rod, so for the inertia ``I (E - x x^T)`` about ``E`` the moment is ``I omega_dot`` and
+    the gyroscopic term vanishes. Returns the six components ``(n_c, F_c)``.
     """
     L2 = C[k, L_COL] ** 2
     e0, e1, e2 = A_M[k, 0] - A_S[k, 0], A_M[k, 1] - A_S[k, 1], A_M[k, 2] - A_S[k, 2]
     s0, s1, s2 = SM[k, 0], SM[k, 1], SM[k, 2]
     It, mc = C[k, COUPLER_IT], C[k, COUPLER_MASS]
+    lam = C[k, COUPLER_COM]
+    lam_S = 1.0 - lam
     return (
         It * (s1 * e2 - s2 * e1) / L2,
         It * (s2 * e0 - s0 * e2) / L2,
         It * (s0 * e1 - s1 * e0) / L2,
-        mc * (0.5 * (A_S[k, 0] + A_M[k, 0]) - P[GRAVITY]),
-        mc * (0.5 * (A_S[k, 1] + A_M[k, 1]) - P[GRAVITY + 1]),
-        mc * (0.5 * (A_S[k, 2] + A_M[k, 2]) - P[GRAVITY + 2]),
+        mc * (lam_S * A_S[k, 0] + lam * A_M[k, 0] - P[GRAVITY]),
+        mc * (lam_S * A_S[k, 1] + lam * A_M[k, 1] - P[GRAVITY + 1]),
+        mc * (lam_S * A_S[k, 2] + lam * A_M[k, 2] - P[GRAVITY + 2]),
     )
 
 
@@ -68,6 +74,12 @@ def joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, theta_dd, A_S, A_M,
     ``c (6,)`` carried by each chain's own rate (crank, and coupler through ``D_EE M_1GS``) and
     ``W (6,)`` the wrench reaching the end effector about ``O_M`` (its own, gravity and bite
     included, and the couplers' through ``C_EE``).
+
+    The coupler's wrench ``(n, F)`` about its mass centre ``S + lam S_iM_i`` splits into the
+    forces ``lam F + x`` at ``M_i`` and ``(1 - lam) F - x`` at ``S_i``, ``x = n x S_iM_i / L^2``.
+    A crank turns about its fixed shaft, so only ``Z_C . (I_G Z_C) theta_dd`` (its gyroscopic
+    moment is normal to the shaft) and the gravity moment of its mass centre ``c`` enter:
+    ``-m Z_C . (c x g) = -(m / r_c) (c_x g . (Z_C x GS) - c_y g . GS)``.
     """
     gx, gy, gz = P[GRAVITY], P[GRAVITY + 1], P[GRAVITY + 2]
     Wm0 = Wm1 = Wm2 = Wf0 = Wf1 = Wf2 = 0.0
@@ -76,13 +88,18 @@ def joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, theta_dd, A_S, A_M,
         s0, s1, s2 = SM[k, 0], SM[k, 1], SM[k, 2]
         n0, n1, n2, F0, F1, F2 = coupler_wrench(P, C, k, SM, A_S, A_M)
         x0, x1, x2 = (n1 * s2 - n2 * s1) / L2, (n2 * s0 - n0 * s2) / L2, (n0 * s1 - n1 * s0) / L2
-        gM0, gM1, gM2 = x0 + 0.5 * F0, x1 + 0.5 * F1, x2 + 0.5 * F2  # C_EE^T w_c = A_EE^T g_M
-        gS0, gS1, gS2 = 0.5 * F0 - x0, 0.5 * F1 - x1, 0.5 * F2 - x2  # D_EE^T w_c = M_2GS^T g_S
+        lam = C[k, COUPLER_COM]
+        lam_S = 1.0 - lam
+        gM0, gM1, gM2 = x0 + lam * F0, x1 + lam * F1, x2 + lam * F2  # C_EE^T w_c = A_EE^T g_M
+        gS0, gS1, gS2 = lam_S * F0 - x0, lam_S * F1 - x1, lam_S * F2 - x2  # D_EE^T w_c, M_2GS^T
         z0, z1, z2 = C[k, Z_C], C[k, Z_C + 1], C[k, Z_C + 2]
         zg0 = z1 * GS[k, 2] - z2 * GS[k, 1]
         zg1 = z2 * GS[k, 0] - z0 * GS[k, 2]
         zg2 = z0 * GS[k, 1] - z1 * GS[k, 0]
         c[k] = C[k, CRANK_IZZ] * theta_dd[k] + gS0 * zg0 + gS1 * zg1 + gS2 * zg2
+        c[k] -= C[k, CRANK_MCX] * (gx * zg0 + gy * zg1 + gz * zg2) - C[k, CRANK_MCY] * (
+            gx * GS[k, 0] + gy * GS[k, 1] + gz * GS[k, 2]
+        )
         r0, r1, r2 = r_M[k, 0], r_M[k, 1], r_M[k, 2]
         Wm0 += r1 * gM2 - r2 * gM1
         Wm1 += r2 * gM0 - r0 * gM2

@@ -26,7 +26,10 @@ RC, L, BRANCH = 15, 16, 17  # crank radius, coupler length, sign of acos on the 
 Y_PERP, Z_X_Y, UJ_A = 18, 21, 24  # universal-joint axis Y_N0 split along and across Z_C
 CRANK_IZZ, CRANK_MASS, COUPLER_MASS, COUPLER_IT = 25, 26, 27, 28
 B_VISC, C_COUL, W_COUL = 29, 30, 31  # motor friction b_i, c_i, w_i (issue 16)
-N_COL = 32
+# general bodies: m c_x / r_c and m c_y / r_c of the crank's mass centre c in {C_i} (its gravity
+# moment about the shaft) and d / L, the coupler's mass centre S + d X_N as a fraction of the rod
+CRANK_MCX, CRANK_MCY, COUPLER_COM = 32, 33, 34
+N_COL = 35
 
 
 class Packed(NamedTuple):
@@ -73,7 +76,10 @@ def pack(mech) -> Packed:
     C[:, Y_PERP : Y_PERP + 3] = Y_perp
     C[:, Z_X_Y : Z_X_Y + 3] = np.cross(mech.Z_C, Y_perp)
     C[:, UJ_A] = a
-    C[:, CRANK_IZZ] = [c.crank_inertia[2] for c in mech.chains]
+    C[:, CRANK_IZZ] = [c.crank_axial_inertia for c in mech.chains]  # about the shaft through G
+    C[:, CRANK_MCX] = mech.crank_mass * mech.crank_com_C[:, 0] / mech.crank_radius
+    C[:, CRANK_MCY] = mech.crank_mass * mech.crank_com_C[:, 1] / mech.crank_radius
+    C[:, COUPLER_COM] = mech.coupler_com_distance / mech.coupler_length
     C[:, CRANK_MASS], C[:, COUPLER_MASS] = mech.crank_mass, mech.coupler_mass
     C[:, COUPLER_IT] = mech.coupler_transverse_inertia
     C[:, B_VISC], C[:, C_COUL] = mech.viscous_friction, mech.coulomb_friction
