@@ -187,3 +187,32 @@ def test_balanced_keys_give_todays_results(mech, sub):
         a = rp.inverse_dynamics(mech, sub, m).tau
         b = rp.inverse_dynamics(explicit, sub, m).tau
         assert_rel(b, a, 1e-13, m)
+
+
+def test_parameters_back_to_a_file(mech, general, tmp_path):
+    """``pi`` of a general mechanism, written onto the nominal file, reads back to the same."""
+    from rapm_pin.identification import mechanism_with_parameters
+
+    pi = mechanism_parameters(general)
+    path = tmp_path / "identified.toml"
+    path.write_text(mechanism_toml(mechanism_with_parameters(mech, pi)))
+    back = rp.load_mechanism(path)
+    np.testing.assert_allclose(mechanism_parameters(back), pi, rtol=1e-13, atol=1e-18)
+    for a, b in zip(general.chains, back.chains):
+        np.testing.assert_allclose(b.crank_com, a.crank_com, rtol=1e-13, atol=1e-18)
+        assert b.coupler_com == pytest.approx(a.coupler_com, rel=1e-13)
+
+
+def test_unphysical_parameters_are_refused(mech):
+    from rapm_pin.identification import mechanism_with_parameters, parameter_layout
+
+    lay = parameter_layout(mech)
+    pi = mechanism_parameters(mech)
+    m, L = pi[lay.coupler[0][0]], mech.coupler_length[0]
+    pi[lay.coupler[0][1:]] = [2.0 * m * L, m * (2.0 * L) ** 2 + 1e-5]  # d = 2 L, I = 1e-5
+    with pytest.raises(MechanismError, match="chain.0..coupler_com: the mass centre's distance"):
+        mechanism_with_parameters(mech, pi)
+    pi = mechanism_parameters(mech)
+    pi[lay.mandible[1]] = 1e-3
+    with pytest.raises(MechanismError, match="end_effector: the mass centre must be O_M"):
+        mechanism_with_parameters(mech, pi)

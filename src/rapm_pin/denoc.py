@@ -76,9 +76,7 @@ class NOCBlocks:
         td = self._reference_twist_rates(theta_d, theta_dd, t_EE, t_EE_dot)
         if self.com_offset is not None:
             w = self._reference_twists(theta_d, t_EE)[..., :3]
-            td[..., 3:] += np.cross(td[..., :3], self.com_offset) + np.cross(
-                w, self.com_offset_dot
-            )
+            td[..., 3:] += np.cross(td[..., :3], self.com_offset) + np.cross(w, self.com_offset_dot)
         return td
 
     def _reference_twist_rates(self, theta_d, theta_dd, t_EE, t_EE_dot) -> np.ndarray:
@@ -128,9 +126,7 @@ def noc_blocks(mech: Mechanism, ck: K.ChainKinematics, with_rates: bool = True) 
     if offset is None:
         return blocks
     omega = blocks._reference_twists(ck.theta_d, ck.motion.t_EE)[..., :3]
-    return dataclasses.replace(
-        blocks, com_offset=offset, com_offset_dot=np.cross(omega, offset)
-    )
+    return dataclasses.replace(blocks, com_offset=offset, com_offset_dot=np.cross(omega, offset))
 
 
 def com_offsets(mech: Mechanism, ck: K.ChainKinematics) -> np.ndarray | None:

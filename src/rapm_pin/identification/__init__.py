@@ -18,7 +18,13 @@ from .estimation import (
     task_states_from_encoders,
     task_states_from_joints,
 )
-from .parameters import ParameterLayout, mechanism_parameters, motor_friction, parameter_layout
+from .parameters import (
+    ParameterLayout,
+    mechanism_parameters,
+    mechanism_with_parameters,
+    motor_friction,
+    parameter_layout,
+)
 from .regressor import ProjectedRegressor
 from .regressor_denoc import denoc_regressor
 from .regressor_pinocchio import pinocchio_regressor
@@ -35,6 +41,7 @@ __all__ = [
     "estimate",
     "identify",
     "mechanism_parameters",
+    "mechanism_with_parameters",
     "motor_friction",
     "parameter_layout",
     "pinocchio_regressor",

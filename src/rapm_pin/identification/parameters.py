@@ -24,7 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..mechanism import Mechanism
+from ..errors import MechanismError
+from ..mechanism import Mechanism, mechanism_from_dict
+from .mechanism_toml import mechanism_table
 
 #: Pinocchio's order of a body's ten dynamic parameters.
 BODY_PARAMETERS = ("m", "mc_x", "mc_y", "mc_z", "I_xx", "I_xy", "I_yy", "I_xz", "I_yz", "I_zz")
@@ -173,6 +175,68 @@ def mechanism_parameters(mech: Mechanism, viscous=None, coulomb=None) -> np.ndar
     pi[lay.viscous] = np.broadcast_to(0.0 if viscous is None else np.asarray(viscous, float), (n,))
     pi[lay.coulomb] = np.broadcast_to(0.0 if coulomb is None else np.asarray(coulomb, float), (n,))
     return pi
+
+
+def mechanism_with_parameters(mech: Mechanism, pi: np.ndarray) -> Mechanism:
+    """``mech`` with the bodies of ``pi`` (the inverse of ``mechanism_parameters``).
+
+    Cranks get their mass centre ``c = mc / m`` and inertia tensor about it
+    (``I_G - m (|c|^2 E - c c^T)``), couplers ``d = mc_x / m`` and ``I = I_t - m d^2``, the
+    mandible its mass and central inertia; the motor friction ``b_i, c_i`` too. The result goes
+    through the mechanism file's validation (``mechanism_from_dict``).
+
+    Args:
+        mech: the nominal mechanism (geometry, friction speeds, limits).
+        pi: ``(P,)`` in the order of ``parameter_layout(mech)``.
+
+    Returns:
+        The validated ``Mechanism``.
+
+    Raises:
+        MechanismError: a body ``pi`` holds is not physical (or not in the file's terms: the
+            mandible's mass centre must be ``O_M``).
+    """
+    lay = parameter_layout(mech)
+    pi = np.asarray(pi, float)
+    table = mechanism_table(mech)
+    for k, row in enumerate(table["chain"]):
+        m, mc = pi[lay.crank[k, 0]], pi[lay.crank[k, 1:4]]
+        if not m > 0.0:
+            raise MechanismError(f"chain[{k}].crank_mass: must be positive, got {m}")
+        com = mc / m
+        I_G = _inertia_matrix(pi[lay.crank[k, 4:]])
+        row["crank_mass"] = float(m)
+        row["crank_com"] = com.tolist()
+        row["crank_inertia"] = (
+            I_G - m * (np.dot(com, com) * np.eye(3) - np.outer(com, com))
+        ).tolist()
+        m_c, mc_x, I_t = pi[lay.coupler[k]]
+        if not m_c > 0.0:
+            raise MechanismError(f"chain[{k}].coupler_mass: must be positive, got {m_c}")
+        d = mc_x / m_c
+        row["coupler_mass"] = float(m_c)
+        row["coupler_com"] = float(d)
+        row["coupler_inertia"] = [0.0, float(I_t - m_c * d**2), float(I_t - m_c * d**2)]
+        for key, idx in (("viscous_friction", lay.viscous), ("coulomb_friction", lay.coulomb)):
+            row[key] = float(pi[idx[k]])
+        if row["coulomb_friction"] and "coulomb_velocity" not in row:
+            row["coulomb_velocity"] = float(DEFAULT_FRICTION_SPEED)
+    md = lay.mandible
+    mc_ee = pi[md[1:4]]
+    if np.any(np.abs(mc_ee) > 1e-12 * max(pi[md[0]], 1e-300)):
+        raise MechanismError(
+            f"end_effector: the mass centre must be O_M (the file's frame), got m c = "
+            f"{mc_ee.tolist()}"
+        )
+    table["end_effector"]["mass"] = float(pi[md[0]])
+    table["end_effector"]["com_inertia"] = _inertia_matrix(pi[md[4:]]).tolist()
+    return mechanism_from_dict(table, source=f"{mech.source} (parameters)")
+
+
+def _inertia_matrix(v: np.ndarray) -> np.ndarray:
+    """The symmetric ``(3, 3)`` of ``inertia_vector``'s ``[I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]``."""
+    xx, xy, yy, xz, yz, zz = v
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
 
 
 def friction_speeds(mech: Mechanism, w=None) -> np.ndarray:
