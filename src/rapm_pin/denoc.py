@@ -575,7 +575,7 @@ def loop_forces(mech: Mechanism, ck: K.ChainKinematics, tau: np.ndarray) -> np.n
     L = mech.coupler_length[:, None]
     lam = mech.coupler_com_distance[:, None] / L
     x = ck.SM / L
-    u_perp = K.cross(n_c, x) / L  # u perpendicular to the rod
+    u_perp = (1.0 / L) * K.cross(n_c, x)  # u perpendicular to the rod (today's rounding)
     # crank about its shaft: Izz theta_dd = tau - (Z_C x GS) . f_S + Z_C . (r_c x m g)
     zc_gs = K.cross(mech.Z_C, ck.GS)
     h_ax = crank_axial_inertia(mech) * ck.theta_dd
