@@ -216,3 +216,55 @@ def test_unphysical_parameters_are_refused(mech):
     pi[lay.mandible[1]] = 1e-3
     with pytest.raises(MechanismError, match="end_effector: the mass centre must be O_M"):
         mechanism_with_parameters(mech, pi)
+
+
+def test_consistent_mechanism_keeps_general_bodies(mech, general, tmp_path):
+    """Noise-free data of a heavier general robot, fitted from the general nominal.
+
+    ``consistent_mechanism`` keeps the nominal's mass-centre offsets and reproduces the true
+    base parameters; the written file loads with the fitted parameters.
+    """
+    from test_identification import fourier_trajectory
+
+    from rapm_pin.identification import base_parameters, estimate
+    from rapm_pin.identification.consistent import _parameters, _unknowns, consistent_mechanism
+
+    t = general_table(mech)
+    for row in t["chain"]:
+        row["crank_mass"] *= 1.2
+        row["coupler_mass"] *= 0.8
+        row["crank_inertia"] = (1.1 * np.array(row["crank_inertia"])).tolist()
+        row["coupler_inertia"] = (1.3 * np.array(row["coupler_inertia"])).tolist()
+    true = mechanism_from_dict(t, source="true.toml")
+    traj = fourier_trajectory(2.0, 500.0, seed=2, base_frequency=1.2)
+    base = base_parameters(general)
+    reg = denoc_regressor(general, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    fit = consistent_mechanism(general, estimate(base, reg, rp.inverse_dynamics(true, traj).tau))
+    truth = base.values(mechanism_parameters(true))
+    assert np.abs(base.values(fit.pi) - truth).max() < 1e-10 * np.abs(truth).max()
+    path = tmp_path / "identified.toml"
+    path.write_text(mechanism_toml(fit.mechanism))
+    loaded = rp.load_mechanism(path)
+    for a, b in zip(general.chains, loaded.chains):
+        np.testing.assert_array_equal(b.crank_com, a.crank_com)
+        assert b.coupler_com == a.coupler_com
+    np.testing.assert_allclose(
+        mechanism_parameters(loaded, fit.viscous, fit.coulomb), fit.pi, rtol=1e-14, atol=1e-20
+    )
+    # the analytic d pi / d x with the offsets (central differences)
+    x = _unknowns(general, np.full(6, 0.01), np.full(6, 0.02))
+    x = x + np.random.default_rng(0).normal(size=x.size) * 0.1
+    D_x = _parameters(general, x, base.layout)[1]
+    h = 1e-6
+    D_n = np.stack(
+        [
+            (
+                _parameters(general, x + h * e, base.layout)[0]
+                - _parameters(general, x - h * e, base.layout)[0]
+            )
+            / (2 * h)
+            for e in np.eye(x.size)
+        ],
+        1,
+    )
+    assert np.abs(D_x - D_n).max() < 1e-8 * np.abs(D_x).max()
