@@ -239,12 +239,6 @@ def test_motor_friction_with_torque_limits_applies_to_delivered_torques(mech, ch
 
 
 def test_unsupported_combinations_say_so(mf, chew):
-    with pytest.raises(
-        rp.OptionError, match="method 'pinocchio': friction .* not supported by the Pinocchio"
-    ):
-        rp.inverse_dynamics(mf, chew, method="pinocchio")
-    with pytest.raises(rp.OptionError, match="method 'pinocchio': friction"):
-        rp.inverse_dynamics(mf, chew, method="pinocchio", counterpart=True)
     with pytest.raises(rp.OptionError, match="solver='library': with friction"):
         rp.inverse_dynamics(
             mf, chew, distribution="min-max", distribution_options={"solver": "library"}

@@ -103,8 +103,7 @@ def inverse_dynamics(
     With friction in the mechanism file (``hkp.friction``, the chains' ``viscous_friction`` and
     ``coulomb_friction``; issue 16, ``rapm_pin.friction``) ``sol.tau`` are the torques the motors
     deliver and ``sol.tau_friction`` their motor friction part; every distribution is solved
-    exactly over the sign quadrants of the normal forces (``method="pinocchio"`` refuses
-    friction: not built yet).
+    exactly over the sign quadrants of the normal forces, by every method.
 
     ``sanity_factor`` bounds the result (``rapm_pin.sanity``): a torque beyond ``sanity_factor *
     tau_s`` or an HKP force beyond ``sanity_factor * F_s`` raises ``ImplausibleResultError``
@@ -112,7 +111,7 @@ def inverse_dynamics(
 
     Raises:
         OptionError: an unknown method or distribution, bad options, a non-positive chunk size,
-            friction with method "pinocchio" or solver "library".
+            friction with solver "library".
         WorkspaceError: a pose outside the workspace (``ImplausibleResultError``: an absurd result).
         TrajectoryError: raised when ``traj`` was built.
     """
@@ -236,11 +235,6 @@ def _check_friction_support(mech: Mechanism, method: str, options: dict) -> None
         raise OptionError(
             f"distribution option solver={options['solver']!r}: with friction the distributions "
             f"are solved by the exact quadrant enumeration only (solver 'exact')"
-        )
-    if method == "pinocchio":
-        raise OptionError(
-            "method 'pinocchio': friction (hkp.friction or a chain's viscous/coulomb_friction) is "
-            "not supported by the Pinocchio layer yet; use method 'denoc' or 'lagrange'"
         )
 
 
@@ -366,6 +360,8 @@ def _solver(mech: Mechanism, method: str):
             theta_d=r.theta_d,
             theta_dd=r.theta_dd,
             loop=r.loop_forces,
+            tau_friction=r.tau_friction,
+            flag=r.infeasible if "distribution" in kw else None,
         )
 
     return run
