@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pinocchio as pin
 
-from . import kinematics
+from . import friction, kinematics
 from .errors import OptionError
 from .mechanism import Mechanism
 from .pinocchio_model import PinocchioRAPM
@@ -49,12 +49,12 @@ class _RK4:
 
 
 def _refuse_friction(mech: Mechanism) -> None:
-    """The plants have no friction yet (issue 16): refuse rather than simulate without it."""
+    """``LeanPlant`` has no friction (issue 16): refuse rather than simulate without it."""
     if mech.has_friction:
         raise OptionError(
-            f"{mech.source}: the simulation plant does not model friction yet (hkp.friction or a "
-            f"chain's viscous/coulomb_friction); simulate a frictionless mechanism (the "
-            f"controller's model may have friction: ComputedTorque(mech_with_friction))"
+            f"{mech.source}: the lean simulation plant does not model friction (hkp.friction or "
+            f"a chain's viscous/coulomb_friction); use the Pinocchio plant (Plant, "
+            f"--plant pinocchio), which does"
         )
 
 
@@ -63,11 +63,22 @@ class Plant(_RK4):
 
     ``counterpart=True`` simulates the 6RSS. The plant is independent of the DeNOC kernels that
     the controller uses.
+
+    Friction (issue 16, ``rapm_pin.friction``): the chains receive ``tau - b theta_d - c
+    tanh(theta_d / w)``; the base exerts ``T_k = -mu |N_k| u_k`` on the mandible at condyle
+    ``k`` (an external force at the condyle frame, ``u_k`` from Pinocchio's frame velocity). The
+    plane forces ``N`` depend on the accelerations, which depend on ``T``: the constrained
+    forward dynamics is affine in the external forces, so ``N = N_0 + mu D |N|`` with ``N_0``
+    the plane forces without condyle friction and ``D[:, k]`` their change per unit force
+    ``-u_k`` at condyle ``k`` (two more solves). This piecewise-linear equation is solved
+    exactly on the sign quadrants (``_coupled_normal_forces``: the linear solution of the
+    quadrant whose signs it has), so the coupled problem holds to rounding, no iteration
+    tolerance; the solution is unique while ``mu |D|_inf < 1`` (a contraction), which is
+    checked.
     """
 
     def __init__(self, mech: Mechanism, counterpart: bool = False):
         """Build the constrained Pinocchio model of ``mech`` (the 6RSS with ``counterpart``)."""
-        _refuse_friction(mech)
         self.mech = mech
         self.counterpart = counterpart
         self.model = PinocchioRAPM.from_mechanism(mech)
@@ -100,10 +111,67 @@ class Plant(_RK4):
     def acceleration(self, x, xd, tau, bite_force):
         """Task accelerations and constraint forces for crank torques ``tau``."""
         q, v = self.complete(x, xd)
-        a, lam = self.cm.forward_dynamics(
-            q, v, tau, [(self.model.bite_frame, np.asarray(bite_force, float))]
-        )
+        mech = self.mech
+        forces = [(self.model.bite_frame, np.asarray(bite_force, float))]
+        tau = np.asarray(tau, float)
+        if mech.has_friction:
+            tau = tau - self.motor_friction(v[self.crank_v])
+        a, lam = self.cm.forward_dynamics(q, v, tau, forces)
+        mu = mech.hkp.friction
+        if self.counterpart or mu == 0.0:
+            return a[self.cm.task_v], lam
+        u = self.slip_directions(q, v)
+        unit = [
+            self.cm.forward_dynamics(q, v, tau, forces + [(frame, -u[k])])
+            for k, frame in enumerate(self.model.condyle_frames)
+        ]
+        dA = np.stack([ak - a for ak, _ in unit], axis=1)  # per unit force -u_k
+        dL = np.stack([lk - lam for _, lk in unit], axis=1)
+        N = _coupled_normal_forces(lam[-2:], mu * dL[-2:])
+        a = a + mu * dA @ np.abs(N)
+        lam = lam + mu * dL @ np.abs(N)
+        lam[-2:] = N  # equal to rounding; exact on the returned forces
         return a[self.cm.task_v], lam
+
+    def motor_friction(self, theta_d: np.ndarray) -> np.ndarray:
+        """Motor friction torques ``(6,)`` (N*m) at crank rates ``theta_d`` (``friction``)."""
+        mech, out = self.mech, np.empty(6)
+        friction.motor_friction_torque(
+            np.ascontiguousarray(theta_d, dtype=float),
+            np.ascontiguousarray(mech.viscous_friction, dtype=float),
+            np.ascontiguousarray(mech.coulomb_friction, dtype=float),
+            np.ascontiguousarray(mech.coulomb_velocity, dtype=float),
+            out,
+        )
+        return out
+
+    def slip_directions(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """``u_k (2, 3)``: the condyle velocities over ``sqrt(|v_k|^2 + v_s^2)`` (Pinocchio)."""
+        model, data = self.cm.model, self.cm.data
+        pin.forwardKinematics(model, data, q, v)
+        u = np.empty((2, 3))
+        for k, frame in enumerate(self.model.condyle_frames):
+            vk = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear
+            friction.slip_direction(np.ascontiguousarray(vk), self.mech.hkp.friction_velocity, u[k])
+        return u
+
+    def dissipated_power(self, x, xd, hkp_force) -> float:
+        """Friction power (W, >= 0) at a task state with plane forces ``hkp_force (2,)``.
+
+        ``sum_k mu |N_k| u_k . v_k + sum_i (b_i theta_d_i^2 + c_i theta_d_i tanh(theta_d_i /
+        w_i))``.
+        """
+        q, v = self.complete(x, xd)
+        theta_d = v[self.crank_v]
+        p = float(self.motor_friction(theta_d) @ theta_d)
+        if self.counterpart or self.mech.hkp.friction == 0.0:
+            return p
+        model, data = self.cm.model, self.cm.data
+        u = self.slip_directions(q, v)
+        for k, frame in enumerate(self.model.condyle_frames):
+            vk = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear
+            p += self.mech.hkp.friction * abs(float(hkp_force[k])) * float(u[k] @ vk)
+        return p
 
     def crank_state(self, x, xd):
         """Crank angles (rad) and rates (rad/s), each ``(6,)``, at the task state ``x, xd``."""
@@ -118,6 +186,36 @@ class Plant(_RK4):
         M = pin.crba(model, data, q)
         M = np.triu(M) + np.triu(M, 1).T
         return 0.5 * v @ M @ v, pin.computePotentialEnergy(model, data, q)
+
+
+def _coupled_normal_forces(N0: np.ndarray, D: np.ndarray) -> np.ndarray:
+    """The exact solution ``N (2,)`` of ``N = N0 + D |N|`` (``D (2, 2)``: ``mu`` included).
+
+    On the sign quadrant ``s`` the equation is linear, ``(I - D diag(s)) N = N0``; the answer is
+    the solution that has its quadrant's signs (searched from the signs of ``N0``). With
+    ``|D|_inf < 1`` the map ``N -> N0 + D |N|`` is a contraction, so exactly one exists.
+
+    Raises:
+        SingularDynamicsError: ``|D|_inf >= 1`` (friction too large for a unique solution).
+    """
+    from .errors import SingularDynamicsError
+
+    if not np.abs(D).sum(axis=1).max() < 1.0:
+        raise SingularDynamicsError(
+            f"simulation plant: the HKP friction makes the normal forces ambiguous "
+            f"(mu |dN/dT|_inf = {np.abs(D).sum(axis=1).max():.3g} >= 1); lower hkp.friction"
+        )
+    first = np.where(N0 < 0.0, -1.0, 1.0)
+    candidates = [first] + [s for s in friction.QUADRANTS if not np.array_equal(s, first)]
+    best, best_violation = None, np.inf
+    for s in candidates:
+        N = np.linalg.solve(np.eye(2) - D * s, N0)
+        violation = float(np.max(np.maximum(-s * N, 0.0)))
+        if violation == 0.0:
+            return N
+        if violation < best_violation:  # a force at zero may miss its sign by rounding
+            best, best_violation = N, violation
+    return best
 
 
 class LeanPlant(_RK4):
