@@ -218,6 +218,7 @@ def cmd_solve(args) -> int:
         )
         run.finish(settings)
     lines = reports.solve_lines(label, sol, traj.n_samples, differences)
+    lines += reports.friction_lines(mech, traj, sol)
     _say(args, *lines, f"results in {run.path}/")
     return 0
 
@@ -251,9 +252,11 @@ def cmd_compare(args) -> int:
             lines = reports.distributions_lines(rows)
         else:
             sols = reports.solve_both(mech, traj, reports.TABLE1_METHODS, _progress_for(args))
+            friction = reports.friction_table(mech, traj, sols)
             run.clear()
-            write_table1(run.path, mech, traj, sols)
+            write_table1(run.path, mech, traj, sols, friction)
             lines = reports.table1_lines(sols, reports.TABLE1_METHODS)
+            lines += reports.friction_table_lines(friction)
         run.finish(
             {
                 "command": "compare",

@@ -129,3 +129,47 @@ def friction_comparison(
             )
         )
     return rows
+
+
+def frictionless(mech: Mechanism) -> Mechanism:
+    """``mech`` with every friction coefficient at zero (the paper's model)."""
+    return mech.with_friction(friction=0.0, viscous_friction=0.0, coulomb_friction=0.0)
+
+
+def integrate_record(t: np.ndarray, record: np.ndarray) -> FrictionWork:
+    """``FrictionWork`` of a simulated run from its friction record (trapezoidal rule).
+
+    Args:
+        t: ``(N,)`` times (s).
+        record: ``(N, 5)``: the powers dissipated at the left and right HKP and in the motors
+            (W) and ``|T_L|, |T_R|`` (N), as ``simulation.Plant.friction_record`` gives them.
+
+    Returns:
+        ``FrictionWork``.
+    """
+    hkp = np.array([_integral(t, record[:, k]) for k in range(2)]) + 0.0
+    return FrictionWork(hkp, _integral(t, record[:, 2]), record[:, 3:5].max(0) + 0.0)
+
+
+def work_summary(work: FrictionWork) -> dict:
+    """JSON-ready ``FrictionWork``: J dissipated at each HKP and in the motors, peak ``|T_k|``."""
+    return {
+        "hkp_work_J": {"left": float(work.hkp_work[0]), "right": float(work.hkp_work[1])},
+        "motor_work_J": float(work.motor_work),
+        "total_J": work.total,
+        "peak_tangential_force_N": {
+            "left": float(work.peak_tangential[0]),
+            "right": float(work.peak_tangential[1]),
+        },
+    }
+
+
+def work_line(label: str, work: FrictionWork) -> str:
+    """One printed line of ``FrictionWork`` (mJ, N)."""
+    w = work.hkp_work * 1e3
+    T = work.peak_tangential
+    return (
+        f"{label}friction work: HKP left {w[0]:.4g} mJ, right {w[1]:.4g} mJ, motors "
+        f"{work.motor_work * 1e3:.4g} mJ (total {work.total * 1e3:.4g} mJ); peak |T| left "
+        f"{T[0]:.3g} N, right {T[1]:.3g} N"
+    )

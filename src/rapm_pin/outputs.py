@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, plots, reports
+from . import __version__, friction_work, plots, reports
 from .errors import OutputDirError, RapmError
 from .io import atomic_write, atomic_write_text, csv_text, write_csv
 from .mechanism import Mechanism
@@ -379,6 +379,9 @@ def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) ->
             "left": [float(sol.hkp_force[:, 0].min()), float(sol.hkp_force[:, 0].max())],
             "right": [float(sol.hkp_force[:, 1].min()), float(sol.hkp_force[:, 1].max())],
         }
+    if mech.has_friction:  # absent without friction: frictionless files stay as they were
+        work = friction_work.friction_work(mech, traj, sol)
+        out["friction_work"] = friction_work.work_summary(work)
     return out
 
 
@@ -437,6 +440,8 @@ def write_solve(
 ) -> None:
     """``rapm solve``: ``write_solution`` and the plots of ``plots.plot_solution``.
 
+    With HKP friction, also ``hkp_tangential_forces.png`` (``plots.plot_tangential``).
+
     With ``checks`` (method -> ``Solution`` of ``--check-methods``) ``summary.json`` gets
     ``method_check`` (``differences``, from ``reports.differences``) and the plot
     ``method_differences.png``; ``label`` titles the torque plot.
@@ -454,6 +459,9 @@ def write_solve(
         sol,
         {f"{m} - {sol.method}": c for m, c in checks.items()},
     )
+    if mech.hkp.friction != 0.0 and sol.hkp_force is not None:
+        T, _ = friction_work.tangential_forces(mech, traj, sol.hkp_force)
+        plots.plot_tangential(Path(out) / "hkp_tangential_forces.png", traj.t, T)
 
 
 # ---------------------------------------------------------------------------------------
@@ -514,8 +522,17 @@ def write_demo(
     )
 
 
-def write_table1(out: Path, mech: Mechanism, traj: Trajectory, sols: reports.Solutions) -> None:
-    """``rapm compare``: ``table1.json`` (``reports.compare_summary``) and its two plots."""
+def write_table1(
+    out: Path,
+    mech: Mechanism,
+    traj: Trajectory,
+    sols: reports.Solutions,
+    friction: dict | None = None,
+) -> None:
+    """``rapm compare``: ``table1.json`` (``reports.compare_summary``) and its two plots.
+
+    ``friction``: ``reports.friction_table`` (with friction; None leaves the file as it was).
+    """
     out = Path(out)
     rapm, six = sols[("denoc", "RAPM")], sols[("denoc", "6RSS")]
     plots.plot_torques(
@@ -531,7 +548,7 @@ def write_table1(out: Path, mech: Mechanism, traj: Trajectory, sols: reports.Sol
         {"Lagrange - DeNOC, RAPM": sols[("lagrange", "RAPM")].tau},
         mech.chain_names,
     )
-    write_json(out / "table1.json", reports.compare_summary(sols))
+    write_json(out / "table1.json", reports.compare_summary(sols, friction))
 
 
 def write_distributions(out: Path, traj: Trajectory, summary: dict, sols: dict) -> None:
@@ -578,6 +595,8 @@ def write_simulation(
     )
     if first.hkp_force is not None:
         plots.plot_hkp(out / "hkp_forces.png", first.t, first.hkp_force)
+    if first.friction is not None and mech.hkp.friction != 0.0:  # |T_k| of the simulated run
+        plots.plot_tangential(out / "hkp_tangential_forces.png", first.t, first.friction[:, 3:5])
     from .viz import RapmViewer  # meshcat and Pinocchio: only when an animation is written
 
     step = max(1, int(round(1.0 / (fps * dt))))

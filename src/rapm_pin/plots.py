@@ -189,3 +189,23 @@ def plot_tracking(path: Path, results: dict) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     return _save(fig, path)
+
+
+def plot_tangential(path: Path, t: np.ndarray, T: np.ndarray) -> Path:
+    """HKP friction forces over time, one panel per side.
+
+    ``T (N, 2, 3)``: the forces (N, in ``{S}``), components and magnitude; ``T (N, 2)``: their
+    magnitudes only.
+    """
+    fig, axes = _figure(2, height=2.8)
+    for k, side in enumerate(("left", "right")):
+        if T.ndim == 3:
+            for j, c in enumerate("xyz"):
+                axes[k].plot(t, T[:, k, j], lw=0.9, label=f"T_{c}")
+        size = np.linalg.norm(T[:, k], axis=1) if T.ndim == 3 else T[:, k]
+        axes[k].plot(t, size, "k", lw=0.8, label="|T|")
+        axes[k].set_ylabel(f"{side} HKP friction (N)")
+        axes[k].grid(alpha=0.3)
+        axes[k].legend(fontsize=8, ncol=4)
+    axes[-1].set_xlabel("t (s)")
+    return _save(fig, path)

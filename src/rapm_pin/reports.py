@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import kinematics, paper, solve
+from . import friction_work, kinematics, paper, solve
 from .distribution import STRATEGIES
 from .mechanism import Mechanism
 from .solve import Solution
@@ -160,14 +160,20 @@ def table1(sols: Solutions, methods: tuple[str, ...]) -> dict:
     }
 
 
-def compare_summary(sols: Solutions) -> dict:
-    """``table1.json`` of ``rapm compare``: Table 1 and the largest DeNOC - Lagrange torques."""
-    return table1(sols, TABLE1_METHODS) | {
+def compare_summary(sols: Solutions, friction: Mapping | None = None) -> dict:
+    """``table1.json`` of ``rapm compare``: Table 1 and the largest DeNOC - Lagrange torques.
+
+    With friction, ``friction`` (``friction_table``) goes under the key ``friction``.
+    """
+    out = table1(sols, TABLE1_METHODS) | {
         "max_abs_denoc_minus_lagrange": {
             k: float(np.max(np.abs(sols[("denoc", k)].tau - sols[("lagrange", k)].tau)))
             for k in KINDS
         },
     }
+    if friction is not None:
+        out["friction"] = dict(friction)
+    return out
 
 
 def demo_summary(sols: Solutions, methods: tuple[str, ...]) -> dict:
@@ -335,6 +341,11 @@ def simulation_summary(
     if len(results) == 2:
         ct, pd = (results[k].tracking()["incisor_rms_m"] for k in ("computed-torque", "pd"))
         summary["pd_over_computed_torque_incisor_rms"] = pd / ct
+    if mech.has_friction:  # absent without friction: frictionless files stay as they were
+        summary["friction_work"] = {
+            k: friction_work.work_summary(friction_work.integrate_record(r.t, r.friction))
+            for k, r in results.items()
+        }
     return summary
 
 
@@ -356,6 +367,71 @@ def simulation_lines(summary: Mapping) -> list[str]:
     lines.append(
         f"largest constraint residual in the plant: {summary['max_constraint_residual_m']:.1e} m"
     )
+    for k, w in summary.get("friction_work", {}).items():
+        lines.append(_work_line(f"{k}: ", w))
+    return lines
+
+
+def _work_line(label: str, w: Mapping) -> str:
+    """``friction_work.work_line`` of a ``work_summary``."""
+    h, T = w["hkp_work_J"], w["peak_tangential_force_N"]
+    return friction_work.work_line(
+        label,
+        friction_work.FrictionWork(
+            np.array([h["left"], h["right"]]), w["motor_work_J"], np.array([T["left"], T["right"]])
+        ),
+    )
+
+
+def friction_lines(mech: Mechanism, traj: Trajectory, sol: Solution) -> list[str]:
+    """What ``rapm solve`` adds with friction: the work dissipated at each HKP and in the motors."""
+    if not mech.has_friction:
+        return []
+    return [friction_work.work_line("", friction_work.friction_work(mech, traj, sol))]
+
+
+def friction_table(mech: Mechanism, traj: Trajectory, sols: Solutions) -> dict | None:
+    """``rapm compare``'s friction column: F with and without friction, RAPM vs 6RSS, the work.
+
+    None without friction (``table1.json`` then stays as it was). The frictionless solutions are
+    the DeNOC's.
+    """
+    if not mech.has_friction:
+        return None
+    bare = friction_work.frictionless(mech)
+    F0 = {k: solve.inverse_dynamics(bare, traj, counterpart=(k == "6RSS")).F for k in KINDS}
+    F = {k: sols[("denoc", k)].F for k in KINDS}
+    work = {
+        k: friction_work.work_summary(friction_work.friction_work(mech, traj, sols[("denoc", k)]))
+        for k in KINDS
+    }
+    return {
+        "F_with_friction": F,
+        "F_without_friction": F0,
+        "F_ratio_with_friction": F["6RSS"] / F["RAPM"],
+        "F_ratio_without_friction": F0["6RSS"] / F0["RAPM"],
+        "friction_work": work,
+    }
+
+
+def friction_table_lines(table: Mapping | None) -> list[str]:
+    """The rows of ``friction_table`` under Table 1 (nothing without friction)."""
+    if table is None:
+        return []
+    w = 14
+    F, F0 = table["F_with_friction"], table["F_without_friction"]
+    lines = [
+        f"{'F (N*m), with friction':<34}{F['RAPM']:>{w}.6f}{F['6RSS']:>{w}.6f}",
+        f"{'F (N*m), without friction':<34}{F0['RAPM']:>{w}.6f}{F0['6RSS']:>{w}.6f}",
+        f"{'F_6RSS / F_RAPM with friction':<34}{table['F_ratio_with_friction']:>{w}.4f}",
+        f"{'F_6RSS / F_RAPM without friction':<34}{table['F_ratio_without_friction']:>{w}.4f}",
+    ]
+    work = table["friction_work"]
+    lines.append(
+        f"{'friction work (mJ)':<34}"
+        f"{work['RAPM']['total_J'] * 1e3:>{w}.4g}{work['6RSS']['total_J'] * 1e3:>{w}.4g}"
+    )
+    lines += [_work_line(f"{k}: ", work[k]) for k in KINDS]
     return lines
 
 

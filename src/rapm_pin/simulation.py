@@ -155,23 +155,31 @@ class Plant(_RK4):
             friction.slip_direction(np.ascontiguousarray(vk), self.mech.hkp.friction_velocity, u[k])
         return u
 
-    def dissipated_power(self, x, xd, hkp_force) -> float:
-        """Friction power (W, >= 0) at a task state with plane forces ``hkp_force (2,)``.
+    def friction_record(self, x, xd, hkp_force) -> np.ndarray:
+        """Friction at a task state with plane forces ``hkp_force (2,)``: ``(5,)``.
 
-        ``sum_k mu |N_k| u_k . v_k + sum_i (b_i theta_d_i^2 + c_i theta_d_i tanh(theta_d_i /
-        w_i))``.
+        The powers (W, >= 0) dissipated at the left and right HKP, ``mu |N_k| u_k . v_k``, and in
+        the motors, ``sum_i b_i theta_d_i^2 + c_i theta_d_i tanh(theta_d_i / w_i)``, then the
+        tangential force magnitudes ``|T_L|, |T_R|`` (N).
         """
         q, v = self.complete(x, xd)
         theta_d = v[self.crank_v]
-        p = float(self.motor_friction(theta_d) @ theta_d)
-        if self.counterpart or self.mech.hkp.friction == 0.0:
-            return p
+        out = np.zeros(5)
+        out[2] = float(self.motor_friction(theta_d) @ theta_d)
+        mu = self.mech.hkp.friction
+        if self.counterpart or mu == 0.0:
+            return out
         model, data = self.cm.model, self.cm.data
         u = self.slip_directions(q, v)
         for k, frame in enumerate(self.model.condyle_frames):
             vk = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear
-            p += self.mech.hkp.friction * abs(float(hkp_force[k])) * float(u[k] @ vk)
-        return p
+            out[k] = mu * abs(float(hkp_force[k])) * float(u[k] @ vk)
+            out[3 + k] = mu * abs(float(hkp_force[k])) * float(np.linalg.norm(u[k]))
+        return out
+
+    def dissipated_power(self, x, xd, hkp_force) -> float:
+        """All the friction power (W) of ``friction_record``."""
+        return float(self.friction_record(x, xd, hkp_force)[:3].sum())
 
     def crank_state(self, x, xd):
         """Crank angles (rad) and rates (rad/s), each ``(6,)``, at the task state ``x, xd``."""
@@ -374,6 +382,8 @@ class SimulationResult:
     incisor_ref: np.ndarray
     max_constraint_residual: float
     controller: str
+    #: (N, 5) with friction (``Plant.friction_record`` at each period's start), else None
+    friction: np.ndarray | None = None
 
     def tracking(self) -> dict:
         """RMS and maximum errors: per task coordinate and of the incisor position (m)."""
@@ -428,6 +438,7 @@ def simulate(
     X = np.empty((N, plant.n))
     TAU = np.zeros((N, 6))
     HKP = np.zeros((N, 2)) if not plant.counterpart else None
+    FRICTION = np.zeros((N, 5)) if mech.has_friction else None
     alpha = 1.0 - np.exp(-2 * np.pi * velocity_cutoff * dt)
     th_prev, thd_est = None, None
     for k in range(N):
@@ -454,6 +465,8 @@ def simulate(
         if HKP is not None:
             xdd0, lam = plant.acceleration(x, xd, tau, f)
             HKP[k] = lam[-2:]
+        if FRICTION is not None:
+            FRICTION[k] = plant.friction_record(x, xd, HKP[k] if HKP is not None else np.zeros(2))
         if k + 1 < N:
             h = t[k + 1] - t[k]
             if controller is None:  # exact feed-forward at every RK4 stage time
@@ -473,7 +486,7 @@ def simulate(
         inc = kinematics.incisor_position(mech, X)
         inc_ref = kinematics.incisor_position(mech, x_ref)
     name = "open loop" if controller is None else controller.name
-    return SimulationResult(t, X, x_ref, TAU, HKP, inc, inc_ref, plant.max_residual, name)
+    return SimulationResult(t, X, x_ref, TAU, HKP, inc, inc_ref, plant.max_residual, name, FRICTION)
 
 
 def _rk4_replay(plant, x, xd, t0, h, ref_at):
