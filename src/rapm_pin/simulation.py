@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import friction, kinematics
-from .errors import OptionError
+from .errors import OptionError, SingularDynamicsError
 from .mechanism import Mechanism
 from .pinocchio_model import PinocchioRAPM
 
@@ -206,8 +206,6 @@ def _coupled_normal_forces(N0: np.ndarray, D: np.ndarray) -> np.ndarray:
     Raises:
         SingularDynamicsError: ``|D|_inf >= 1`` (friction too large for a unique solution).
     """
-    from .errors import SingularDynamicsError
-
     if not np.abs(D).sum(axis=1).max() < 1.0:
         raise SingularDynamicsError(
             f"simulation plant: the HKP friction makes the normal forces ambiguous "
