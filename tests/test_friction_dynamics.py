@@ -239,30 +239,24 @@ def test_motor_friction_with_torque_limits_applies_to_delivered_torques(mech, ch
 
 
 def test_unsupported_combinations_say_so(mf, chew):
-    with pytest.raises(
-        rp.OptionError, match="method 'pinocchio': friction .* not supported by the Pinocchio"
-    ):
-        rp.inverse_dynamics(mf, chew, method="pinocchio")
-    with pytest.raises(rp.OptionError, match="method 'pinocchio': friction"):
-        rp.inverse_dynamics(mf, chew, method="pinocchio", counterpart=True)
     with pytest.raises(rp.OptionError, match="solver='library': with friction"):
         rp.inverse_dynamics(
             mf, chew, distribution="min-max", distribution_options={"solver": "library"}
         )
 
 
-def test_the_controller_models_friction_and_the_plants_refuse_it(mf, mech, chew, sols):
-    """The controller models friction; the plants refuse it (not built yet).
+def test_the_controller_models_friction_and_the_lean_plant_refuses_it(mf, mech, chew, sols):
+    """The controller models friction; the lean plant refuses it.
 
-    The computed-torque controller's model is the online call (friction included); the plants
-    do not model friction yet and say so instead of simulating without it.
+    The computed-torque controller's model is the online call (friction included); the lean
+    plant does not model friction and says so instead of simulating without it.
     """
     controller = simulation.ComputedTorque(mf)
     s = sols["denoc", False]
     n = 40
     r = controller.online(s.theta[n], s.theta_d[n], s.theta_dd[n], chew.bite_force[n])
     assert_rel(r.tau, s.tau[n], 1e-9, "controller model with friction")
-    for plant in (simulation.LeanPlant, simulation.Plant):
-        with pytest.raises(rp.OptionError, match="the simulation plant does not model friction"):
-            plant(mf)
+    with pytest.raises(rp.OptionError, match="the lean simulation plant does not model friction"):
+        simulation.LeanPlant(mf)
+    simulation.Plant(mf)  # the Pinocchio plant models it (tests/test_friction_simulation.py)
     simulation.LeanPlant(mech)  # frictionless: as before
