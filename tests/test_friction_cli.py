@@ -96,8 +96,6 @@ def test_rapm_simulate_reports_the_friction_work(tmp_path, mf_file):
         "simulate",
         "--mechanism",
         mf_file,
-        "--plant",
-        "pinocchio",
         "--controller",
         "computed-torque",
         "--duration",
@@ -106,6 +104,7 @@ def test_rapm_simulate_reports_the_friction_work(tmp_path, mf_file):
         out,
     )
     s = json.loads((out / "simulation.json").read_text())
+    assert s["plant"] == "pinocchio"  # the default plant for a mechanism with friction
     w = s["friction_work"]["computed-torque"]
     # the same run in the library (17-bit encoders, the CLI's default): its friction record
     mech = rp.load_mechanism(mf_file)
@@ -123,7 +122,7 @@ def test_rapm_simulate_reports_the_friction_work(tmp_path, mf_file):
     assert (out / "hkp_tangential_forces.png").stat().st_size > 1000
     assert "computed-torque: friction work" in r.stdout
     bad = subprocess.run(
-        [RAPM, "simulate", "--mechanism", mf_file, "--out", tmp_path / "x"],
+        [RAPM, "simulate", "--mechanism", mf_file, "--plant", "lean", "--out", tmp_path / "x"],
         capture_output=True,
         text=True,
     )

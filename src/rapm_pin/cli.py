@@ -284,7 +284,7 @@ def cmd_simulate(args) -> int:
             mech,
             traj,
             controllers=simulation.CONTROLLERS if args.controller == "both" else (args.controller,),
-            plant=args.plant,
+            plant=simulation.plant_name(mech, args.plant),
             model_error=args.model_error,
             encoders=simulation.Encoders(bits=args.encoder_bits, sigma=args.noise, seed=args.seed),
             distribution=args.distribution,
@@ -301,7 +301,7 @@ def cmd_simulate(args) -> int:
             encoder_bits=args.encoder_bits,
             noise=args.noise,
             seed=args.seed,
-            plant=args.plant,
+            plant=simulation.plant_name(mech, args.plant),
         )
         run.clear()
         write_simulation(run.path, mech, results, summary, dt)
@@ -790,11 +790,12 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--controller", choices=("both", "computed-torque", "pd"), default="both")
     m.add_argument(
         "--plant",
-        choices=("lean", "pinocchio"),
-        default="lean",
+        choices=("auto", "lean", "pinocchio"),
+        default="auto",
         help="forward dynamics of the plant: lean = the compiled DeNOC in task coordinates "
         "(fast); pinocchio = the constrained Pinocchio tree (independent of the controller's "
-        "model)",
+        "model, and the one that models friction); auto (default) = lean, or pinocchio for a "
+        "mechanism with friction",
     )
     _distribution_arguments(m)
     m.add_argument("--out", required=True, help="output directory")

@@ -518,6 +518,18 @@ def with_model_error(mech: Mechanism, mass: float = 0.0) -> Mechanism:
 
 #: The controllers ``run_chew`` can compare, by the names the CLI and the reports use.
 CONTROLLERS = ("computed-torque", "pd")
+#: The plants: ``auto`` is the lean one, or the Pinocchio one where the mechanism has friction
+#: (which only the Pinocchio plant models).
+PLANTS = ("auto", "lean", "pinocchio")
+
+
+def plant_name(mech: Mechanism, plant: str = "auto") -> str:
+    """The plant ``run_chew`` uses for ``plant`` (``auto`` resolved for ``mech``)."""
+    if plant not in PLANTS:
+        raise OptionError(f"unknown plant {plant!r}; choose one of {', '.join(PLANTS)}")
+    if plant == "auto":
+        return "pinocchio" if mech.has_friction else "lean"
+    return plant
 
 
 def run_chew(
@@ -525,7 +537,7 @@ def run_chew(
     reference,
     *,
     controllers: tuple[str, ...] = CONTROLLERS,
-    plant: str = "lean",
+    plant: str = "auto",
     model_error: float = 0.0,
     encoders: Encoders | None = None,
     distribution: str = "min-norm",
@@ -538,7 +550,8 @@ def run_chew(
         mech: the robot (the plant).
         reference: a uniformly sampled ``Trajectory``; its step is the control period.
         controllers: names from ``CONTROLLERS``.
-        plant: ``"lean"`` (``LeanPlant``) or ``"pinocchio"`` (``Plant``).
+        plant: ``"lean"`` (``LeanPlant``), ``"pinocchio"`` (``Plant``) or ``"auto"``
+            (``plant_name``).
         model_error: relative mandible mass error of the computed-torque controller's model.
         encoders: crank encoders (default: ideal sensing).
         distribution: torque distribution of the computed-torque controller.
@@ -565,7 +578,7 @@ def run_chew(
             "(the control period)"
         )
     model = with_model_error(mech, model_error) if model_error else mech
-    the_plant = LeanPlant(mech) if plant == "lean" else Plant(mech)
+    the_plant = LeanPlant(mech) if plant_name(mech, plant) == "lean" else Plant(mech)
     make = {
         "computed-torque": lambda: ComputedTorque(
             model,
