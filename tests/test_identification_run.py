@@ -14,6 +14,7 @@ from test_identification import (
 )
 
 import rapm_pin as rp
+from rapm_pin import simulation
 from rapm_pin.errors import IdentificationError, RapmError, TrajectoryError
 from rapm_pin.identification import (
     base_parameters,
@@ -284,3 +285,42 @@ def test_a_nominal_with_hkp_friction_is_refused(mech, files, tmp_path):
         "hkp.friction = 0"
     )
     assert not out.exists()
+
+
+def test_identify_from_a_closed_loop_simulation(mech, files, tmp_path):
+    """Identify from a closed-loop simulation of the true robot.
+
+    The true robot (with motor friction) in the Pinocchio plant tracks a multi-sine under
+    computed torque from 17-bit encoders; its applied torques with 1 % noise and the quantised
+    crank angles of the simulated motion, identified from the nominal file, predict the
+    held-out motion of the true robot within 2 % of its scale.
+    """
+    root, true_mech, traj, held, tau_h, fit, val = files
+    robot = true_mech.with_friction(
+        viscous_friction=TRUE_VISCOUS,
+        coulomb_friction=TRUE_COULOMB,
+        coulomb_velocity=friction_speeds(mech),
+    )
+    run = simulation.run_chew(
+        robot,
+        traj.slice(0, 2001),
+        controllers=("computed-torque",),
+        plant="pinocchio",
+        encoders=simulation.Encoders(bits=ENCODER_BITS, sigma=0.0, seed=0),
+    )["computed-torque"]
+    step = 2 * np.pi / 2**ENCODER_BITS
+    theta = np.round(robot.inverse_kinematics(run.x) / step) * step
+    noise = np.random.default_rng(5).normal(size=run.tau.shape) * 0.01 * np.abs(run.tau).max()
+    sim = traj.slice(0, 2001)
+    folder = _write_measurements(tmp_path / "sim", mech, sim, theta, run.tau + noise)
+    report = identify_files(
+        rp.mechanism.reference_mechanism_path(),
+        folder / "joints.csv",
+        folder / "torques.csv",
+        tmp_path / "out",
+        bite=folder / "bite.csv",
+        validate=(val / "joints.csv", val / "torques.csv", val / "bite.csv"),
+    )
+    errors = report["validation"]["errors"]
+    assert errors["identified"]["max_relative"] < 0.02, errors
+    assert errors["nominal"]["max_relative"] > 5 * errors["identified"]["max_relative"]
