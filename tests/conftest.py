@@ -31,6 +31,22 @@ def traj():
     return rp.reference_trajectory()
 
 
+#: The friction of issue 16's example: mu 0.1, v_s 1 mm/s, the same friction in every motor.
+FRICTION = dict(
+    friction=0.1,
+    friction_velocity=1e-3,
+    viscous_friction=1e-4,
+    coulomb_friction=2e-3,
+    coulomb_velocity=0.05,
+)
+
+
+@pytest.fixture(scope="session")
+def mf(mech):
+    """The reference mechanism with ``FRICTION``."""
+    return mech.with_friction(**FRICTION)
+
+
 @pytest.fixture(scope="session")
 def golden():
     return dict(np.load(DATA / "golden_reference_chew.npz"))

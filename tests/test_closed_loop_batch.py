@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 from conftest import assert_rel, random_feasible_poses
 
-from rapm_pin import kinematics as K
+from rapm_pin import kinematics
 from rapm_pin.closed_loop import ConstrainedModel, load_closed_loop
 from rapm_pin.errors import ConstraintModelError
 from rapm_pin.pinocchio_model import PinocchioRAPM
@@ -26,7 +26,7 @@ def pmodel(mech):
 def _seeds(pmodel, mech, counterpart, n=12, seed=31):
     q = random_feasible_poses(mech, n, seed=seed)
     if counterpart:
-        x = K.ee_motion(mech, q).x6
+        x = kinematics.ee_motion(mech, q).x6
         return pmodel.free, pmodel.seed_configuration(x, six_dof=True)
     return pmodel.rapm, pmodel.seed_configuration(q)
 
@@ -85,7 +85,9 @@ def test_svd_free_completion_and_forward_dynamics_equal_the_svd_path(
     tau = np.random.default_rng(7).standard_normal(6)
     for n in (300, 2500):
         if counterpart:
-            m = K.ee_motion(mech, traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1])
+            m = kinematics.ee_motion(
+                mech, traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1]
+            )
             x, xd, xdd = m.x6, m.x6_d[0], m.x6_dd[0]
         else:
             x, xd, xdd = traj.q[n : n + 1], traj.qd[n], traj.qdd[n]

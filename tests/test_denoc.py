@@ -3,9 +3,7 @@ import pytest
 from conftest import assert_rel, central_difference, random_feasible_poses, time_derivative
 
 import rapm_pin as rp
-from rapm_pin import denoc as D
-from rapm_pin import kinematics as K
-from rapm_pin import lagrange as L
+from rapm_pin import denoc, kinematics, lagrange
 from rapm_pin.trajectory import reference_trajectory_at
 
 T_CHECK = np.array([0.13, 0.41, 0.9, 1.37, 2.2, 3.71, 4.6])
@@ -20,10 +18,10 @@ def sols(mech, traj):
     }
 
 
-def _result(mech, t, counterpart=False, solver=D.solve_blocks):
+def _result(mech, t, counterpart=False, solver=denoc.solve_blocks):
     tr = reference_trajectory_at(np.atleast_1d(t))
     if counterpart:
-        m = K.ee_motion(mech, tr.q, tr.qd, tr.qdd)
+        m = kinematics.ee_motion(mech, tr.q, tr.qd, tr.qdd)
         return solver(mech, m.x6, m.x6_d, m.x6_dd, tr.bite_force, counterpart=True)
     return solver(mech, tr.q, tr.qd, tr.qdd, tr.bite_force)
 
@@ -33,8 +31,8 @@ def test_fast_path_equals_the_paper_matrices(mech, traj, counterpart):
     """The body-by-body projection gives the torques of the explicit T_h, T_d blocks to 1e-12."""
     t = traj.t[::7]
     fast, ref = (
-        _result(mech, t, counterpart, D.solve),
-        _result(mech, t, counterpart, D.solve_blocks),
+        _result(mech, t, counterpart, denoc.solve),
+        _result(mech, t, counterpart, denoc.solve_blocks),
     )
     assert_rel(fast.tau, ref.tau, 1e-12, "tau")
     if not counterpart:
@@ -83,7 +81,7 @@ def test_rapm_needs_no_more_torque_than_6rss(sols, mech, traj):
     t_rapm, t_6rss = sols[("denoc", False)].tau, sols[("denoc", True)].tau
     assert np.all(np.linalg.norm(t_rapm, axis=1) <= np.linalg.norm(t_6rss, axis=1) * (1 + 1e-12))
     # the 6RSS torques also satisfy the RAPM's four equations J_theta1^T tau = R
-    r = D.solve_blocks(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    r = denoc.solve_blocks(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
     lhs = np.einsum("nki,nk->ni", r.chains.J_theta1, t_6rss)
     assert_rel(lhs, r.R, 1e-12, "J_theta1^T tau_6RSS = R")
     assert_rel(np.einsum("nki,nk->ni", r.chains.J_theta1, r.tau), r.R, 1e-12, "J_theta1^T tau = R")
@@ -91,14 +89,14 @@ def test_rapm_needs_no_more_torque_than_6rss(sols, mech, traj):
 
 def test_power_balance(mech, traj, sols):
     """Tau . theta_d = dE/dt - f . v_bite, dE/dt from the Lagrangian model's M_q and dM_q/dq."""
-    lt = L.lagrange_terms(mech, traj.q, traj.qd, np.zeros_like(traj.bite_force))
+    lt = lagrange.lagrange_terms(mech, traj.q, traj.qd, np.zeros_like(traj.bite_force))
     qd, qdd = traj.qd, traj.qdd
     dT = np.einsum("ni,nij,nj->n", qd, lt.M_q, qdd) + 0.5 * np.einsum(
         "ni,nijk,nj,nk->n", qd, lt.dM_q, qd, qd
     )
     dV = -np.einsum("ni,ni->n", lt.Q, qd)  # lt.Q is gravity only here
-    m = K.ee_motion(mech, traj.q, traj.qd)
-    v_bite = np.einsum("nij,nj->ni", K.point_jacobian(m, mech.end_effector.bite_point), qd)
+    m = kinematics.ee_motion(mech, traj.q, traj.qd)
+    v_bite = np.einsum("nij,nj->ni", kinematics.point_jacobian(m, mech.end_effector.bite_point), qd)
     expected = dT + dV - np.einsum("ni,ni->n", traj.bite_force, v_bite)
     for key in (("denoc", False), ("lagrange", False), ("denoc", True)):
         s = sols[key]
@@ -111,13 +109,13 @@ def test_energy_derivative_matches_finite_difference_in_time(mech):
 
     def energy(t):
         tr = reference_trajectory_at(t)
-        lt = L.lagrange_terms(mech, tr.q, tr.qd, np.zeros((len(t), 3)))
+        lt = lagrange.lagrange_terms(mech, tr.q, tr.qd, np.zeros((len(t), 3)))
         kin = 0.5 * np.einsum("ni,nij,nj->n", tr.qd, lt.M_q, tr.qd)
         return kin, None
 
     kin_fd = time_derivative(lambda t: energy(t)[0], T_CHECK)
     tr = reference_trajectory_at(T_CHECK)
-    lt = L.lagrange_terms(mech, tr.q, tr.qd, np.zeros((len(T_CHECK), 3)))
+    lt = lagrange.lagrange_terms(mech, tr.q, tr.qd, np.zeros((len(T_CHECK), 3)))
     dT = np.einsum("ni,nij,nj->n", tr.qd, lt.M_q, tr.qdd) + 0.5 * np.einsum(
         "ni,nijk,nj,nk->n", tr.qd, lt.dM_q, tr.qd, tr.qd
     )
@@ -125,30 +123,32 @@ def test_energy_derivative_matches_finite_difference_in_time(mech):
 
 
 def test_mass_matrix_is_symmetric_positive_definite(mech, traj):
-    lt = L.lagrange_terms(mech, traj.q[::100], traj.qd[::100], traj.bite_force[::100])
+    lt = lagrange.lagrange_terms(mech, traj.q[::100], traj.qd[::100], traj.bite_force[::100])
     np.testing.assert_allclose(lt.M_q, np.swapaxes(lt.M_q, 1, 2), rtol=0, atol=1e-15)
     assert np.all(np.linalg.eigvalsh(lt.M_q) > 0)
     q = traj.q[[300, 1700, 4200]]
     fd = central_difference(
-        lambda x: L.lagrange_terms(mech, x, np.zeros_like(x), np.zeros((len(x), 3))).M_q, q, 1e-5
+        lambda x: lagrange.lagrange_terms(mech, x, np.zeros_like(x), np.zeros((len(x), 3))).M_q,
+        q,
+        1e-5,
     )
-    lt = L.lagrange_terms(mech, q, np.zeros_like(q), np.zeros((3, 3)))
+    lt = lagrange.lagrange_terms(mech, q, np.zeros_like(q), np.zeros((3, 3)))
     assert_rel(lt.dM_q, fd, 1e-7, "dM_q/dq")
 
 
 def test_dense_matrices_match_the_block_forms(mech):
     r = _result(mech, T_CHECK)
     ck = r.chains
-    Th, Td = D.T_h(ck), ck.T_d
+    Th, Td = denoc.T_h(ck), ck.T_d
     t_dense = (Th @ Td @ ck.theta_d[..., None])[..., 0].reshape(-1, 13, 6)
     assert_rel(t_dense, r.twists, 1e-12, "t = T_h T_d theta_d (Eq. 23)")
-    Thd = D.T_h_dot(mech, ck)
+    Thd = denoc.T_h_dot(mech, ck)
     td_dense = (Thd @ Td @ ck.theta_d[..., None] + Th @ Td @ ck.theta_dd[..., None])[
         ..., 0
     ].reshape(-1, 13, 6)
     assert_rel(td_dense, r.twist_rates, 1e-12, "t_dot (Eq. 24)")
     assert_rel(
-        Thd, time_derivative(lambda t: D.T_h(_result(mech, t).chains), T_CHECK), 1e-7, "T_h_dot"
+        Thd, time_derivative(lambda t: denoc.T_h(_result(mech, t).chains), T_CHECK), 1e-7, "T_h_dot"
     )
     # the EE rows of Eq. (24) equal the task-space t_EE_dot used by the solver
     b = r.blocks
@@ -158,11 +158,11 @@ def test_dense_matrices_match_the_block_forms(mech):
     assert_rel(t_ee_24, ck.motion.t_EE_dot, 1e-12, "EE rows of Eq. 24")
     # the NOC T = T_h T_d J_theta1 (Eq. 26) and the dense solve of Eq. (36)
     T = Th @ Td @ ck.J_theta1
-    I, m = D.body_inertias(mech, ck)
-    Mbig = D.block_diag_13(D.mass_blocks(I, m))
-    Wbig = D.block_diag_13(D.angular_velocity_blocks(r.twists))
+    I, m = denoc.body_inertias(mech, ck)
+    Mbig = denoc.block_diag_13(denoc.mass_blocks(I, m))
+    Wbig = denoc.block_diag_13(denoc.angular_velocity_blocks(r.twists))
     tr = reference_trajectory_at(T_CHECK)
-    wW = D.working_wrenches(mech, ck, tr.bite_force).reshape(-1, 78)
+    wW = denoc.working_wrenches(mech, ck, tr.bite_force).reshape(-1, 78)
     t, td = r.twists.reshape(-1, 78), r.twist_rates.reshape(-1, 78)
     R_dense = np.einsum(
         "nji,nj->ni", T, (Mbig @ td[..., None] + Wbig @ Mbig @ t[..., None])[..., 0] - wW
@@ -173,14 +173,14 @@ def test_dense_matrices_match_the_block_forms(mech):
 
 
 def test_end_effector_newton_euler_closes_with_hkp_and_loop_forces(mech, traj):
-    r = D.solve_blocks(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
-    f_loop = D.loop_forces(mech, r.chains, r.tau)  # on the end effector at M_i
+    r = denoc.solve_blocks(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    f_loop = denoc.loop_forces(mech, r.chains, r.tau)  # on the end effector at M_i
     ck = r.chains
-    I, m = D.body_inertias(mech, ck)
-    h_ee = D.inertia_wrenches(I, m, r.twists, r.twist_rates)[:, D.EE]
-    w_ee = D.working_wrenches(mech, ck, traj.bite_force)[:, D.EE]
+    I, m = denoc.body_inertias(mech, ck)
+    h_ee = denoc.inertia_wrenches(I, m, r.twists, r.twist_rates)[:, denoc.EE]
+    w_ee = denoc.working_wrenches(mech, ck, traj.bite_force)[:, denoc.EE]
     w_loop = np.concatenate([np.cross(ck.r_M, f_loop).sum(1), f_loop.sum(1)], -1)
-    w_hkp = np.einsum("nij,nj->ni", D.hkp_wrench_basis(mech, ck.motion), r.hkp_force)
+    w_hkp = np.einsum("nij,nj->ni", denoc.hkp_wrench_basis(mech, ck.motion), r.hkp_force)
     residual = h_ee - w_ee - w_loop - w_hkp
     scale = np.max(np.abs(np.concatenate([h_ee, w_ee, w_loop, w_hkp], -1)))
     assert np.max(np.abs(residual)) <= 1e-9 * scale
@@ -190,8 +190,8 @@ def test_end_effector_newton_euler_closes_with_hkp_and_loop_forces(mech, traj):
 
 def _potential_and_bite(mech, q):
     """Independent statics: potential energy and bite-point position from positions only."""
-    x6 = K.full_pose(mech, q)
-    R = K.rotation_xyz(x6[:, 3], x6[:, 4], x6[:, 5])
+    x6 = kinematics.full_pose(mech, q)
+    R = kinematics.rotation_xyz(x6[:, 3], x6[:, 4], x6[:, 5])
     p = x6[:, :3]
     theta = mech.inverse_kinematics(q)
     g = mech.gravity

@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 import rapm_pin as rp
-from rapm_pin import denoc as D
-from rapm_pin import kinematics as K
+from rapm_pin import denoc, kinematics
 from rapm_pin.distribution import DistributionError, null_space_basis
 
 
@@ -16,9 +15,9 @@ def chew(traj):
 
 @pytest.fixture(scope="module")
 def base(mech, chew):
-    r = D.solve(mech, chew.q, chew.qd, chew.qdd, chew.bite_force)
+    r = denoc.solve(mech, chew.q, chew.qd, chew.qdd, chew.bite_force)
     N2 = null_space_basis(r.chains.J_theta1)
-    return r, N2, D.hkp_sensitivity(mech, r.chains, N2)
+    return r, N2, denoc.hkp_sensitivity(mech, r.chains, N2)
 
 
 CASES = {
@@ -66,16 +65,16 @@ def test_dynamics_and_constraints_hold(sols, base, strategy, mech, chew):
     assert np.all(feasible(strategy, s.tau, s.hkp_force, CASES[strategy]))
     # the HKP forces follow the torques: the end effector's 6-D balance closes with them
     ck = r.chains
-    I, m = D.body_inertias(mech, ck)
-    twists = D.noc_blocks(mech, ck).body_twists(ck.theta_d, ck.motion.t_EE)
-    rates = D.noc_blocks(mech, ck).body_twist_rates(
+    I, m = denoc.body_inertias(mech, ck)
+    twists = denoc.noc_blocks(mech, ck).body_twists(ck.theta_d, ck.motion.t_EE)
+    rates = denoc.noc_blocks(mech, ck).body_twist_rates(
         ck.theta_d, ck.theta_dd, ck.motion.t_EE, ck.motion.t_EE_dot
     )
-    h_ee = D.inertia_wrenches(I, m, twists, rates)[:, D.EE]
-    w_ee = D.working_wrenches(mech, ck, chew.bite_force)[:, D.EE]
-    f_loop = D.loop_forces(mech, ck, s.tau)
-    w_loop = np.concatenate([K.cross(ck.r_M, f_loop).sum(1), f_loop.sum(1)], -1)
-    w_hkp = np.einsum("nij,nj->ni", D.hkp_wrench_basis(mech, ck.motion), s.hkp_force)
+    h_ee = denoc.inertia_wrenches(I, m, twists, rates)[:, denoc.EE]
+    w_ee = denoc.working_wrenches(mech, ck, chew.bite_force)[:, denoc.EE]
+    f_loop = denoc.loop_forces(mech, ck, s.tau)
+    w_loop = np.concatenate([kinematics.cross(ck.r_M, f_loop).sum(1), f_loop.sum(1)], -1)
+    w_hkp = np.einsum("nij,nj->ni", denoc.hkp_wrench_basis(mech, ck.motion), s.hkp_force)
     assert np.max(np.abs(h_ee - w_ee - w_loop - w_hkp)) <= 1e-9 * np.max(np.abs(w_ee))
 
 

@@ -5,30 +5,16 @@ import pytest
 from conftest import assert_rel
 
 import rapm_pin as rp
-from rapm_pin import denoc as D
-from rapm_pin import kinematics as K
-from rapm_pin import lagrange as L
+from rapm_pin import denoc, kinematics, lagrange
 from rapm_pin.online import OnlineInverseDynamics
 from rapm_pin.trajectory import reference_trajectory_at
 
-FRICTION = dict(
-    friction=0.1,
-    friction_velocity=1e-3,
-    viscous_friction=1e-4,
-    coulomb_friction=2e-3,
-    coulomb_velocity=0.05,
-)
 STRATEGIES = ("min-max", "bounded", "compressive-hkp", "min-hkp-load")
 
 
 @pytest.fixture(scope="module")
 def chew(traj):
     return reference_trajectory_at(traj.t[::10])
-
-
-@pytest.fixture(scope="module")
-def mf(mech):
-    return mech.with_friction(**FRICTION)
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +35,7 @@ def test_without_friction_the_quadrant_solver_is_todays_distribution(mech, chew,
     ref = rp.inverse_dynamics(
         mech, chew, distribution=strategy, distribution_options=_options(strategy, lim)
     )
-    r = D.solve(
+    r = denoc.solve(
         mech, chew.q, chew.qd, chew.qdd, chew.bite_force, distribution=strategy, torque_limit=lim
     )
     assert_rel(r.tau, ref.tau, 1e-12, strategy)
@@ -84,8 +70,8 @@ def test_denoc_lagrange_online_and_a_brute_force_grid_agree(mf, chew, limit, str
         assert_rel(r.tau, d.tau[n], 1e-9, f"online {strategy}")
     # no grid point of Lagrange's family does better, and the answer itself is feasible
     picks = [0, 61, 67, 133, 250, 400]
-    m = K.ee_motion(mf, chew.q[picks], chew.qd[picks], chew.qdd[picks])
-    fam = L.friction_family(mf, m, chew.bite_force[picks])
+    m = kinematics.ee_motion(mf, chew.q[picks], chew.qd[picks], chew.qdd[picks])
+    fam = lagrange.friction_family(mf, m, chew.bite_force[picks])
     mu = mf.hkp.friction
     coarse = np.linspace(-15.0, 15.0, 151)
     fine = np.linspace(-0.05, 0.05, 51)

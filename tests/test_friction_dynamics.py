@@ -9,26 +9,9 @@ import pytest
 from conftest import assert_rel
 
 import rapm_pin as rp
-from rapm_pin import denoc as D
-from rapm_pin import friction, simulation
-from rapm_pin import kinematics as K
-from rapm_pin import lagrange as L
+from rapm_pin import denoc, friction, kinematics, lagrange, simulation
 from rapm_pin.online import OnlineInverseDynamics, Status
 from rapm_pin.trajectory import reference_trajectory_at
-
-#: the issue's example: mu 0.1, v_s 1 mm/s, and the same friction in every motor
-FRICTION = dict(
-    friction=0.1,
-    friction_velocity=1e-3,
-    viscous_friction=1e-4,
-    coulomb_friction=2e-3,
-    coulomb_velocity=0.05,
-)
-
-
-@pytest.fixture(scope="module")
-def mf(mech):
-    return mech.with_friction(**FRICTION)
 
 
 @pytest.fixture(scope="module")
@@ -52,9 +35,13 @@ def _tangential(mech, chew, hkp):
     From the
     task-space point Jacobians of ``kinematics`` (a route of its own).
     """
-    m = K.ee_motion(mech, chew.q, chew.qd)
+    m = kinematics.ee_motion(mech, chew.q, chew.qd)
     v = np.stack(
-        [np.einsum("nij,nj->ni", K.point_jacobian(m, T), chew.qd) for T in mech.hkp.condyles], 1
+        [
+            np.einsum("nij,nj->ni", kinematics.point_jacobian(m, T), chew.qd)
+            for T in mech.hkp.condyles
+        ],
+        1,
     )
     u = v / np.sqrt(np.sum(v * v, -1, keepdims=True) + mech.hkp.friction_velocity**2)
     return -mech.hkp.friction * np.abs(hkp)[..., None] * u, v, m
@@ -68,7 +55,7 @@ def test_frictionless_keys_and_paths_give_todays_results(mech, chew):
     np.testing.assert_array_equal(again.tau, today[False].tau)
     np.testing.assert_array_equal(again.tau_friction, np.zeros_like(again.tau))
     # the friction path itself at mu = 0 (forced by an identity weight): Eq. (38) to rounding
-    for solver in (D.solve, L.solve):
+    for solver in (denoc.solve, lagrange.solve):
         r = solver(mech, chew.q, chew.qd, chew.qdd, chew.bite_force, weights=np.eye(6))
         assert_rel(r.tau, today[False].tau, 1e-12, f"{solver.__module__} tau at mu = 0")
         assert_rel(r.hkp_force, today[False].hkp_force, 1e-12, f"{solver.__module__} HKP at mu = 0")
@@ -95,7 +82,7 @@ def test_denoc_and_lagrange_agree_with_friction(sols, counterpart):
 
 def test_power_balance_with_dissipation(mf, chew, sols):
     """``tau . theta_d = dE/dt - f . v_bite - sum_k T_k . v_k + motor dissipation``."""
-    lt = L.lagrange_terms(mf, chew.q, chew.qd, np.zeros_like(chew.bite_force))
+    lt = lagrange.lagrange_terms(mf, chew.q, chew.qd, np.zeros_like(chew.bite_force))
     qd, qdd = chew.qd, chew.qdd
     dE = (
         np.einsum("ni,nij,nj->n", qd, lt.M_q, qdd)
@@ -105,7 +92,9 @@ def test_power_balance_with_dissipation(mf, chew, sols):
     for method in ("denoc", "lagrange"):
         s = sols[method, False]
         T, v, m = _tangential(mf, chew, s.hkp_force)
-        v_bite = np.einsum("nij,nj->ni", K.point_jacobian(m, mf.end_effector.bite_point), qd)
+        v_bite = np.einsum(
+            "nij,nj->ni", kinematics.point_jacobian(m, mf.end_effector.bite_point), qd
+        )
         slip_power = np.einsum("nki,nki->nk", T, v)
         assert np.all(slip_power <= 0.0)  # the condyle friction only dissipates
         assert slip_power.min() < -1e-4
@@ -124,14 +113,14 @@ def test_power_balance_with_dissipation(mf, chew, sols):
 
 def test_end_effector_balance_closes_with_normal_tangential_and_loop_forces(mf, chew, sols):
     s = sols["denoc", False]
-    r = D.solve_blocks(mf, chew.q, chew.qd, chew.qdd, chew.bite_force)  # frictionless blocks
+    r = denoc.solve_blocks(mf, chew.q, chew.qd, chew.qdd, chew.bite_force)  # frictionless blocks
     ck = r.chains
-    f_loop = D.loop_forces(mf, ck, s.tau - s.tau_friction)  # the chains get tau_dyn
-    I, m = D.body_inertias(mf, ck)
-    h_ee = D.inertia_wrenches(I, m, r.twists, r.twist_rates)[:, D.EE]
-    w_ee = D.working_wrenches(mf, ck, chew.bite_force)[:, D.EE]
+    f_loop = denoc.loop_forces(mf, ck, s.tau - s.tau_friction)  # the chains get tau_dyn
+    I, m = denoc.body_inertias(mf, ck)
+    h_ee = denoc.inertia_wrenches(I, m, r.twists, r.twist_rates)[:, denoc.EE]
+    w_ee = denoc.working_wrenches(mf, ck, chew.bite_force)[:, denoc.EE]
     w_loop = np.concatenate([np.cross(ck.r_M, f_loop).sum(1), f_loop.sum(1)], -1)
-    w_normal = np.einsum("nij,nj->ni", D.hkp_wrench_basis(mf, ck.motion), s.hkp_force)
+    w_normal = np.einsum("nij,nj->ni", denoc.hkp_wrench_basis(mf, ck.motion), s.hkp_force)
     T, _, motion = _tangential(mf, chew, s.hkp_force)
     r_k = np.einsum("nij,kj->nki", motion.R, mf.hkp.condyles)
     w_tan = np.concatenate([np.cross(r_k, T).sum(1), T.sum(1)], -1)
@@ -150,7 +139,7 @@ def test_no_point_of_a_brute_force_grid_beats_the_minimum(mf, chew, sols):
     """
     s = sols["denoc", False]
     N = s.hkp_force
-    r = D.solve(mf, chew.q, chew.qd, chew.qdd, chew.bite_force)
+    r = denoc.solve(mf, chew.q, chew.qd, chew.qdd, chew.bite_force)
     signs = friction.QUADRANTS[r.quadrant]
     assert np.all(signs * N >= 0.0)
     assert len(set(r.quadrant.tolist())) >= 2  # the normal forces do change sign
@@ -168,8 +157,8 @@ def test_no_point_of_a_brute_force_grid_beats_the_minimum(mf, chew, sols):
             len(N) // 2,
         }
     )
-    m = K.ee_motion(mf, chew.q[picks], chew.qd[picks], chew.qdd[picks])
-    fam = L.friction_family(mf, m, chew.bite_force[picks])
+    m = kinematics.ee_motion(mf, chew.q[picks], chew.qd[picks], chew.qdd[picks])
+    fam = lagrange.friction_family(mf, m, chew.bite_force[picks])
     tau_dyn = (s.tau - s.tau_friction)[picks]
     best = np.linalg.norm(tau_dyn, axis=1)
     coarse = np.linspace(-20.0, 20.0, 201)
@@ -228,7 +217,9 @@ def test_motor_friction_with_torque_limits_applies_to_delivered_torques(mech, ch
     # min-max minimises the largest delivered torque: never above the minimum-norm one's
     assert np.all(np.abs(mm.tau).max(1) <= np.abs(mn.tau).max(1) * (1 + 1e-12))
     # the chains still get torques that satisfy the dynamics (the change is in the null space)
-    ck = K.chain_kinematics(motor, K.ee_motion(motor, chew.q, chew.qd, chew.qdd), check=False)
+    ck = kinematics.chain_kinematics(
+        motor, kinematics.ee_motion(motor, chew.q, chew.qd, chew.qdd), check=False
+    )
     d_tau = (mm.tau - mm.tau_friction) - (mn.tau - mn.tau_friction)
     JtT = np.einsum("nki,nk->ni", ck.J_theta1, d_tau)
     assert np.max(np.abs(JtT)) <= 1e-12 * np.abs(mn.tau).max()

@@ -11,19 +11,6 @@ from conftest import assert_rel
 import rapm_pin as rp
 from rapm_pin.trajectory import reference_trajectory_at
 
-FRICTION = dict(
-    friction=0.1,
-    friction_velocity=1e-3,
-    viscous_friction=1e-4,
-    coulomb_friction=2e-3,
-    coulomb_velocity=0.05,
-)
-
-
-@pytest.fixture(scope="module")
-def mf(mech):
-    return mech.with_friction(**FRICTION)
-
 
 @pytest.fixture(scope="module")
 def chew(traj):
@@ -58,11 +45,12 @@ def test_denoc_lagrange_and_pinocchio_agree_with_friction(mf, chew, counterpart)
 
 def test_pinocchio_loop_forces_follow_the_friction(mf, chew):
     """The loop forces with friction: same as DeNOC's loop forces of the chosen torques."""
-    from rapm_pin import denoc
-    from rapm_pin import kinematics as K
+    from rapm_pin import denoc, kinematics
 
     p = rp.inverse_dynamics(mf, chew, method="pinocchio")
-    ck = K.chain_kinematics(mf, K.ee_motion(mf, chew.q, chew.qd, chew.qdd), check=False)
+    ck = kinematics.chain_kinematics(
+        mf, kinematics.ee_motion(mf, chew.q, chew.qd, chew.qdd), check=False
+    )
     ref = denoc.loop_forces(mf, ck, p.tau - p.tau_friction)
     assert_rel(p.loop_forces, ref, 1e-8, "loop forces pinocchio vs DeNOC")
 

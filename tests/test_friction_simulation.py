@@ -10,17 +10,10 @@ import numpy as np
 import pytest
 
 import rapm_pin as rp
-from rapm_pin import kinematics as K
+from rapm_pin import kinematics
 from rapm_pin import simulation as S
 from rapm_pin.trajectory import reference_trajectory_at
 
-FRICTION = dict(
-    friction=0.1,
-    friction_velocity=1e-3,
-    viscous_friction=1e-4,
-    coulomb_friction=2e-3,
-    coulomb_velocity=0.05,
-)
 #: friction weak enough that the free motion keeps moving for the energy test's 0.5 s
 WEAK = dict(
     friction=0.1,
@@ -29,11 +22,6 @@ WEAK = dict(
     coulomb_friction=1e-6,
     coulomb_velocity=0.05,
 )
-
-
-@pytest.fixture(scope="module")
-def mf(mech):
-    return mech.with_friction(**FRICTION)
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +82,7 @@ def test_simulated_friction_work_is_that_of_the_inverse_dynamics(plant, mf):
 
 def _dissipation(mech, x, xd, N, theta_d):
     """Friction power from the task-space point Jacobians of ``kinematics`` (own route)."""
-    m = K.ee_motion(mech, x[None], xd[None])
+    m = kinematics.ee_motion(mech, x[None], xd[None])
     p = float(
         np.sum(
             mech.viscous_friction * theta_d**2
@@ -102,7 +90,7 @@ def _dissipation(mech, x, xd, N, theta_d):
         )
     )
     for k, T in enumerate(mech.hkp.condyles):
-        v = K.point_jacobian(m, T)[0] @ xd
+        v = kinematics.point_jacobian(m, T)[0] @ xd
         u = v / np.sqrt(v @ v + mech.hkp.friction_velocity**2)
         p += mech.hkp.friction * abs(N[k]) * (u @ v)
     return p
@@ -146,6 +134,6 @@ def test_the_6rss_plant_has_motor_friction_only(mf, mech, traj):
     n = 1500
     six = S.Plant(mf, counterpart=True)
     sol = rp.inverse_dynamics(mf, traj.slice(n, n + 1), counterpart=True)
-    m = K.ee_motion(mech, traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1])
+    m = kinematics.ee_motion(mech, traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1])
     xdd, _ = six.acceleration(m.x6[0], m.x6_d[0], sol.tau[0], traj.bite_force[n])
     np.testing.assert_allclose(xdd, m.x6_dd[0], rtol=1e-8, atol=1e-8 * np.abs(m.x6_dd).max())

@@ -11,7 +11,7 @@ import pytest
 from conftest import assert_rel
 
 import rapm_pin as rp
-from rapm_pin import denoc as D
+from rapm_pin import denoc
 from rapm_pin.errors import MechanismError
 from rapm_pin.identification import denoc_regressor
 from rapm_pin.identification.mechanism_toml import mechanism_table, mechanism_toml
@@ -79,7 +79,7 @@ def test_three_methods_agree(solutions, method):
 
 
 def test_dense_denoc_agrees_with_the_kernels(general, sub, solutions):
-    r = D.solve_blocks(general, sub.q, sub.qd, sub.qdd, sub.bite_force)
+    r = denoc.solve_blocks(general, sub.q, sub.qd, sub.qdd, sub.bite_force)
     assert_rel(r.tau, solutions["denoc"].tau, 1e-9, "dense tau")
     assert_rel(r.hkp_force, solutions["denoc"].hkp_force, 1e-9, "dense hkp")
 
@@ -108,9 +108,12 @@ def test_kernels_single_equals_batch(general, traj):
 
 
 def test_loop_forces_agree_with_pinocchio(general, sub, solutions):
-    r = D.solve(general, sub.q, sub.qd, sub.qdd, sub.bite_force)
+    r = denoc.solve(general, sub.q, sub.qd, sub.qdd, sub.bite_force)
     assert_rel(
-        solutions["pinocchio"].loop_forces, D.loop_forces(general, r.chains, r.tau), 1e-8, "loop"
+        solutions["pinocchio"].loop_forces,
+        denoc.loop_forces(general, r.chains, r.tau),
+        1e-8,
+        "loop",
     )
 
 

@@ -7,8 +7,7 @@ from hypothesis import assume, given
 from test_reliability import mechanisms, smooth_trajectories
 
 import rapm_pin as rp
-from rapm_pin import denoc
-from rapm_pin import kinematics as K
+from rapm_pin import denoc, kinematics
 from rapm_pin.kernels import online as kernel
 from rapm_pin.kernels.params import pack
 from rapm_pin.online import OnlineInverseDynamics
@@ -18,7 +17,7 @@ def single_sample_solve(mech, q, qd, qdd, f):
     """The checked DeNOC one compiled call per sample (``kernels.online.task_inverse_dynamics``)."""
     pk = pack(mech)
     opts = np.zeros(kernel.N_OPT)
-    opts[kernel.OPT_COND_LIMIT] = K.COND_LIMIT
+    opts[kernel.OPT_COND_LIMIT] = kinematics.COND_LIMIT
     opts[kernel.OPT_SANITY_FACTOR] = rp.sanity.SANITY_FACTOR
     work, flags = kernel.new_workspace(), np.zeros(6, dtype=np.int64)
     tau, hkp = np.empty((len(q), 6)), np.empty((len(q), 2))
@@ -41,9 +40,9 @@ def test_single_sample_equals_batch_and_golden(mech, golden):
     assert_rel(batch.chains.theta, golden["theta"], 1e-12, "theta vs golden")
     six = denoc.solve(
         mech,
-        K.full_pose(mech, args[0]),
-        K.ee_motion(mech, *args[:2]).x6_d,
-        K.ee_motion(mech, *args[:3]).x6_dd,
+        kinematics.full_pose(mech, args[0]),
+        kinematics.ee_motion(mech, *args[:2]).x6_d,
+        kinematics.ee_motion(mech, *args[:3]).x6_dd,
         args[3],
         counterpart=True,
     )
@@ -51,7 +50,7 @@ def test_single_sample_equals_batch_and_golden(mech, golden):
 
 
 def test_forward_kinematics_kernel_recovers_the_golden_poses(mech, golden):
-    q = K.forward_kinematics(mech, golden["theta"])
+    q = kinematics.forward_kinematics(mech, golden["theta"])
     np.testing.assert_allclose(q, golden["q"], rtol=0, atol=1e-13)
 
 
@@ -86,9 +85,9 @@ def test_single_sample_online_and_batch_agree_on_random_mechanisms(mech, traj):
 def test_kernels_do_not_raise_on_bad_states(mech):
     """NaN and unreachable poses give flags (then our WorkspaceError), never a numba exception."""
     q = np.array([[0.05, 0.0, 0.0, 0.0], [np.nan, 0.0, 0.0, 0.0]])
-    ck = K.chain_kinematics(
-        mech, K.ee_motion(mech, q, np.zeros((2, 4)), np.zeros((2, 4))), check=False
+    ck = kinematics.chain_kinematics(
+        mech, kinematics.ee_motion(mech, q, np.zeros((2, 4)), np.zeros((2, 4))), check=False
     )
     assert np.all(np.isnan(ck.theta[1]))
     with pytest.raises(rp.WorkspaceError, match=r"^sample 0: chain \w+: no real crank solution"):
-        K.chain_kinematics(mech, K.ee_motion(mech, q))
+        kinematics.chain_kinematics(mech, kinematics.ee_motion(mech, q))

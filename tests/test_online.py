@@ -4,8 +4,7 @@ import numpy as np
 import pytest
 
 import rapm_pin as rp
-from rapm_pin import denoc
-from rapm_pin import kinematics as K
+from rapm_pin import denoc, kinematics
 from rapm_pin.online import OnlineInverseDynamics, Status
 
 
@@ -37,7 +36,7 @@ def test_whole_chew_sample_by_sample_equals_the_batch_denoc(mech, traj, chew):
 
 def _bad_state(mech, q):
     """Crank angles of a task pose (unchecked) and zero rates."""
-    return K.inverse_kinematics(mech, q, check=False), np.zeros(6), np.zeros(6)
+    return kinematics.inverse_kinematics(mech, q, check=False), np.zeros(6), np.zeros(6)
 
 
 def test_bad_state_status_and_the_batch_error(mech):
@@ -62,7 +61,7 @@ def test_forward_kinematics_failure_is_a_status_and_keeps_the_warm_start(mech):
     assert status == Status.FK_NOT_CONVERGED
     assert np.all(online.q == 0.0)
     with pytest.raises(rp.WorkspaceError) as batch_error:
-        K.forward_kinematics(mech, theta)
+        kinematics.forward_kinematics(mech, theta)
     with pytest.raises(rp.WorkspaceError) as online_error:
         online(theta, np.zeros(6), np.zeros(6))
     assert str(online_error.value) == str(batch_error.value)

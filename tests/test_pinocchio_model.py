@@ -4,8 +4,7 @@ import pytest
 from conftest import assert_rel, random_feasible_poses
 
 import rapm_pin as rp
-from rapm_pin import denoc as D
-from rapm_pin import kinematics as K
+from rapm_pin import denoc, kinematics
 from rapm_pin.pinocchio_model import PinocchioRAPM
 
 
@@ -41,9 +40,9 @@ def test_pinocchio_layer_agrees_with_denoc(pin_sols, denoc_sols, counterpart):
 
 
 def test_loop_forces_agree_with_the_chain_equations(mech, traj, pin_sols):
-    r = D.solve(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
+    r = denoc.solve(mech, traj.q, traj.qd, traj.qdd, traj.bite_force)
     assert_rel(
-        pin_sols[False].loop_forces, D.loop_forces(mech, r.chains, r.tau), 1e-8, "loop forces"
+        pin_sols[False].loop_forces, denoc.loop_forces(mech, r.chains, r.tau), 1e-8, "loop forces"
     )
 
 
@@ -82,7 +81,7 @@ def test_drift_against_finite_differences(pmodel, mech, traj):
 def test_loop_frames_agree_with_kinematics(pmodel, mech):
     q = random_feasible_poses(mech, 30, seed=22)
     model, data = pmodel.model, pmodel.model.createData()
-    ck = K.chain_kinematics(mech, K.ee_motion(mech, q))
+    ck = kinematics.chain_kinematics(mech, kinematics.ee_motion(mech, q))
     for n, qt in enumerate(pmodel.seed_configuration(q)):
         assert np.max(np.abs(pmodel.rapm.residual(qt))) < 1e-14
         pin.framesForwardKinematics(model, data, qt)
@@ -96,7 +95,9 @@ def test_forward_dynamics_reproduces_the_task_acceleration(pmodel, mech, traj):
         cm = pmodel.free if cp else pmodel.rapm
         for n in (120, 777, 2100, 3999):
             if cp:
-                m = K.ee_motion(mech, traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1])
+                m = kinematics.ee_motion(
+                    mech, traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1]
+                )
                 x, xd, xdd = m.x6, m.x6_d, m.x6_dd
             else:
                 x, xd, xdd = traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1]

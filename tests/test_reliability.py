@@ -10,8 +10,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 import rapm_pin as rp
-from rapm_pin import cli
-from rapm_pin import kinematics as K
+from rapm_pin import cli, kinematics
 from rapm_pin.mechanism import mechanism_from_dict, reference_mechanism_path
 from rapm_pin.trajectory import reference_trajectory_at, trajectory_csv_text
 
@@ -43,7 +42,7 @@ def test_workspace_error_names_sample_time_and_chain(mech, traj, method):
 
 def test_near_singular_is_an_error_or_a_listed_warning(mech, traj, monkeypatch):
     """Lower the documented limit below the chew's cond(J_theta1) (~51) to exercise both paths."""
-    monkeypatch.setattr(K, "COND_LIMIT", 45.0)
+    monkeypatch.setattr(kinematics, "COND_LIMIT", 45.0)
     sub = traj.slice(0, 2000)
     with pytest.raises(
         rp.WorkspaceError,
@@ -55,7 +54,7 @@ def test_near_singular_is_an_error_or_a_listed_warning(mech, traj, monkeypatch):
         sol = rp.inverse_dynamics(mech, sub, allow_near_singular=True)
     msgs = [str(w.message) for w in caught if issubclass(w.category, rp.errors.NearSingularWarning)]
     assert msgs and "J_theta1 near-singular (cond >= 4e+01" in msgs[0] and "samples: " in msgs[0]
-    monkeypatch.setattr(K, "COND_LIMIT", 1e4)
+    monkeypatch.setattr(kinematics, "COND_LIMIT", 1e4)
     np.testing.assert_array_equal(
         sol.tau, rp.inverse_dynamics(mech, sub).tau
     )  # the warning changes no torque
@@ -65,11 +64,11 @@ def test_singular_is_always_an_error(mech):
     J = np.tile(np.eye(6)[:, :4], (3, 1, 1))
     J[1, :, 3] = J[1, :, 2]
     with pytest.raises(rp.WorkspaceError, match=r"^sample 1: all chains: J_theta1 is singular"):
-        K.check_conditioning(mech, None, J, allow_near_singular=True)
+        kinematics.check_conditioning(mech, None, J, allow_near_singular=True)
 
 
 def test_universal_joint_gimbal_lock_is_detected(mech):
-    ck = K.chain_kinematics(mech, K.ee_motion(mech, np.zeros((2, 4))))
+    ck = kinematics.chain_kinematics(mech, kinematics.ee_motion(mech, np.zeros((2, 4))))
     SM = ck.SM.copy()
     # point chain 2's coupler along its universal-joint axis (Y_N at home, crank at theta = 0)
     SM[1, 2] = mech.chains[2].R_N0[:, 1] * mech.coupler_length[2]
@@ -77,11 +76,11 @@ def test_universal_joint_gimbal_lock_is_detected(mech):
         rp.WorkspaceError,
         match=r"^sample 1: chain temporalis_L: coupler aligned with the universal-joint axis",
     ):
-        K._check_universal_joints(mech, ck.theta, SM, 0)
+        kinematics._check_universal_joints(mech, ck.theta, SM, 0)
 
 
 def test_cli_allow_near_singular(tmp_path, traj, monkeypatch):
-    monkeypatch.setattr(K, "COND_LIMIT", 45.0)
+    monkeypatch.setattr(kinematics, "COND_LIMIT", 45.0)
     p = tmp_path / "chew.csv"
     p.write_text(trajectory_csv_text(traj.slice(600, 800)))
     assert cli.main(["solve", "--trajectory", str(p), "--out", str(tmp_path / "a"), "-q"]) == 2
@@ -232,14 +231,16 @@ def test_methods_agree_on_random_mechanisms(mech, traj):
         ), m
     assert np.all(np.linalg.norm(ref.tau, axis=1) <= np.linalg.norm(six.tau, axis=1) * (1 + 1e-12))
     # power balance against the Lagrangian energy rate
-    from rapm_pin import lagrange as L
+    from rapm_pin import lagrange
 
-    lt = L.lagrange_terms(mech, traj.q, traj.qd, np.zeros_like(traj.bite_force))
+    lt = lagrange.lagrange_terms(mech, traj.q, traj.qd, np.zeros_like(traj.bite_force))
     dT = np.einsum("ni,nij,nj->n", traj.qd, lt.M_q, traj.qdd) + 0.5 * np.einsum(
         "ni,nijk,nj,nk->n", traj.qd, lt.dM_q, traj.qd, traj.qd
     )
-    m = K.ee_motion(mech, traj.q, traj.qd)
-    v_bite = np.einsum("nij,nj->ni", K.point_jacobian(m, mech.end_effector.bite_point), traj.qd)
+    m = kinematics.ee_motion(mech, traj.q, traj.qd)
+    v_bite = np.einsum(
+        "nij,nj->ni", kinematics.point_jacobian(m, mech.end_effector.bite_point), traj.qd
+    )
     expected = (
         dT - np.einsum("ni,ni->n", lt.Q, traj.qd) - np.einsum("ni,ni->n", traj.bite_force, v_bite)
     )

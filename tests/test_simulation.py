@@ -117,10 +117,10 @@ def test_rapm_simulate_end_to_end(tmp_path):
 
 
 def test_6rss_forward_dynamics_inverts_its_inverse_dynamics(mech, traj):
-    from rapm_pin import kinematics as K
+    from rapm_pin import kinematics
 
     six = S.Plant(mech, counterpart=True)
-    m = K.ee_motion(mech, traj.q, traj.qd, traj.qdd)
+    m = kinematics.ee_motion(mech, traj.q, traj.qd, traj.qdd)
     for n in (700, 2600):
         sol = rp.inverse_dynamics(mech, traj.slice(n, n + 1), counterpart=True)
         xdd, _ = six.acceleration(m.x6[n], m.x6_d[n], sol.tau[0], traj.bite_force[n])

@@ -4,7 +4,7 @@ import pytest
 import yourdfpy
 from conftest import random_feasible_poses
 
-from rapm_pin import kinematics as K
+from rapm_pin import kinematics
 from rapm_pin.urdf import reference_urdf_path, urdf_string
 
 
@@ -14,14 +14,14 @@ def test_checked_in_urdf_is_regenerated_identically(mech):
 
 def _expected_frames(mech, q):
     """Every named point of the URDF, from the kinematics module: name -> (N, 3)."""
-    m = K.ee_motion(mech, q)
-    ck = K.chain_kinematics(mech, m)
+    m = kinematics.ee_motion(mech, q)
+    ck = kinematics.chain_kinematics(mech, m)
     out = {
         "mandible": m.p,
-        "condyle_L": K.point_position(m, mech.hkp.condyle_left),
-        "condyle_R": K.point_position(m, mech.hkp.condyle_right),
-        "incisor": K.point_position(m, mech.end_effector.incisor),
-        "bite_point": K.point_position(m, mech.end_effector.bite_point),
+        "condyle_L": kinematics.point_position(m, mech.hkp.condyle_left),
+        "condyle_R": kinematics.point_position(m, mech.hkp.condyle_right),
+        "incisor": kinematics.point_position(m, mech.end_effector.incisor),
+        "bite_point": kinematics.point_position(m, mech.end_effector.bite_point),
     }
     for k, c in enumerate(mech.chains):
         S = mech.G[k] + ck.GS[:, k]
@@ -42,7 +42,7 @@ def test_pinocchio_frames_match_kinematics(mech, poses):
     model = pin.buildModelFromUrdf(str(reference_urdf_path()))
     data = model.createData()
     assert model.nq == model.nv == 24
-    values = K.tree_joint_values(mech, poses)
+    values = kinematics.tree_joint_values(mech, poses)
     expected, m, ck = _expected_frames(mech, poses)
     worst = 0.0
     for n in range(len(poses)):
@@ -68,7 +68,7 @@ def test_yourdfpy_frames_match_kinematics(mech, poses):
     robot = yourdfpy.URDF.load(
         str(reference_urdf_path()), load_meshes=False, build_scene_graph=True
     )
-    values = K.tree_joint_values(mech, poses)
+    values = kinematics.tree_joint_values(mech, poses)
     expected, _, _ = _expected_frames(mech, poses)
     worst = 0.0
     for n in range(len(poses)):

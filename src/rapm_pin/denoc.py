@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kinematics as K
+from . import kinematics
 from .distribution import STRATEGIES
 from .kernels import batch
 from .kernels.distribution import MIN_NORM
@@ -109,7 +109,9 @@ class NOCBlocks:
         )
 
 
-def noc_blocks(mech: Mechanism, ck: K.ChainKinematics, with_rates: bool = True) -> NOCBlocks:
+def noc_blocks(
+    mech: Mechanism, ck: kinematics.ChainKinematics, with_rates: bool = True
+) -> NOCBlocks:
     """The blocks of ``T_h T_d`` (Eqs. 20-23) and, if asked, of ``T_h_dot T_d`` (Eq. 24)."""
     M_1GS = ck.M_1GS
     K_ = ck.K
@@ -118,7 +120,7 @@ def noc_blocks(mech: Mechanism, ck: K.ChainKinematics, with_rates: bool = True) 
     offset = com_offsets(mech, ck)
     if not with_rates:
         return NOCBlocks(K_, C, D1, M_1GS, com_offset=offset)
-    r = K.chain_rates_dot(mech, ck)
+    r = kinematics.chain_rates_dot(mech, ck)
     # K = J_EE^-1 diag(q_GS):  K_dot = J_EE^-1 (diag(q_GS_dot) - J_EE_dot K)
     K_dot = np.linalg.solve(ck.J_EE, np.eye(6) * r["q_GS"][:, None, :] - r["J_EE"] @ K_)
     D1_dot = np.einsum("nkij,kj->nki", r["D_EE"], M_1GS)
@@ -129,7 +131,7 @@ def noc_blocks(mech: Mechanism, ck: K.ChainKinematics, with_rates: bool = True) 
     return dataclasses.replace(blocks, com_offset=offset, com_offset_dot=np.cross(omega, offset))
 
 
-def com_offsets(mech: Mechanism, ck: K.ChainKinematics) -> np.ndarray | None:
+def com_offsets(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.ndarray | None:
     """``(N, 13, 3)``: from each body's reference point to its mass centre, in ``{S}``.
 
     A crank's mass centre ``c`` in ``{C_i}`` lies at ``R_C(theta) c`` from ``G_i``; a coupler's
@@ -152,7 +154,7 @@ def com_offsets(mech: Mechanism, ck: K.ChainKinematics) -> np.ndarray | None:
 # ---------------------------------------------------------------------------------------
 # Dense matrices of the paper (for reading and for the tests of the block forms)
 # ---------------------------------------------------------------------------------------
-def T_h(ck: K.ChainKinematics) -> np.ndarray:
+def T_h(ck: kinematics.ChainKinematics) -> np.ndarray:
     """``(N, 78, 36)``: ``T_h = E_EE J_EE^-1 Q_GS + F_EE`` (Eq. 23)."""
     N = ck.theta.shape[0]
     JQ = np.linalg.solve(ck.J_EE, ck.Q_GS)  # J_EE^-1 Q_GS, (N, 6, 36)
@@ -166,15 +168,15 @@ def T_h(ck: K.ChainKinematics) -> np.ndarray:
     return out
 
 
-def T_h_dot(mech: Mechanism, ck: K.ChainKinematics) -> np.ndarray:
+def T_h_dot(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.ndarray:
     """``(N, 78, 36)``: analytic time derivative of ``T_h`` along the motion (Eq. 24)."""
-    r = K.chain_rates_dot(mech, ck)
+    r = kinematics.chain_rates_dot(mech, ck)
     N = ck.theta.shape[0]
     JQ = np.linalg.solve(ck.J_EE, ck.Q_GS)
     Q_GS_dot = np.einsum("nki,nkij->nkj", ck.V_M - ck.V_S, ck.M_2GS) + np.einsum(
         "nki,nkij->nkj", ck.SM, r["M_2GS"]
     )
-    JQ_dot = np.linalg.solve(ck.J_EE, K._block_diag_rows(Q_GS_dot) - r["J_EE"] @ JQ)
+    JQ_dot = np.linalg.solve(ck.J_EE, kinematics._block_diag_rows(Q_GS_dot) - r["J_EE"] @ JQ)
     out = np.zeros((N, 78, 36))
     for i in range(6):
         out[:, 12 * i + 6 : 12 * i + 12] = r["C_EE"][:, i] @ JQ + ck.C_EE[:, i] @ JQ_dot
@@ -195,7 +197,7 @@ def block_diag_13(blocks: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 # Newton-Euler of the uncoupled bodies (Eqs. 27-33)
 # ---------------------------------------------------------------------------------------
-def body_inertias(mech: Mechanism, ck: K.ChainKinematics) -> tuple[np.ndarray, np.ndarray]:
+def body_inertias(mech: Mechanism, ck: kinematics.ChainKinematics) -> tuple[np.ndarray, np.ndarray]:
     """Inertia tensors in ``{S}`` about the mass centres ``(N, 13, 3, 3)`` and masses ``(13,)``."""
     N = ck.theta.shape[0]
     I = np.empty((N, N_BODIES, 3, 3))
@@ -228,7 +230,9 @@ def angular_velocity_blocks(t: np.ndarray) -> np.ndarray:
     return Wb
 
 
-def working_wrenches(mech: Mechanism, ck: K.ChainKinematics, bite_force: np.ndarray) -> np.ndarray:
+def working_wrenches(
+    mech: Mechanism, ck: kinematics.ChainKinematics, bite_force: np.ndarray
+) -> np.ndarray:
     """``(N, 13, 6)``: gravity on every body (Eqs. 31-33) and the bite wrench on the end effector.
 
     The bite wrench is taken about ``O_M``; the actuator wrenches ``M_1GS tau`` are kept apart
@@ -271,14 +275,18 @@ def crank_axial_inertia(mech: Mechanism) -> np.ndarray:
     return np.array([c.crank_axial_inertia for c in mech.chains])
 
 
-def crank_gravity_moments(mech: Mechanism, ck: K.ChainKinematics) -> np.ndarray:
+def crank_gravity_moments(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.ndarray:
     """``(N, 6)``: ``Z_C . (r_c x m g)``, the gravity moment of each crank about its shaft."""
-    r = mech.crank_com_C[:, 0:1] * ck.GS + mech.crank_com_C[:, 1:2] * K.cross(mech.Z_C, ck.GS)
+    r = mech.crank_com_C[:, 0:1] * ck.GS + mech.crank_com_C[:, 1:2] * kinematics.cross(
+        mech.Z_C, ck.GS
+    )
     r = r / mech.crank_radius[:, None]  # the part normal to the shaft
-    return mech.crank_mass * K.dot(mech.Z_C, K.cross(r, mech.gravity))
+    return mech.crank_mass * kinematics.dot(mech.Z_C, kinematics.cross(r, mech.gravity))
 
 
-def coupler_wrenches(mech: Mechanism, ck: K.ChainKinematics) -> tuple[np.ndarray, np.ndarray]:
+def coupler_wrenches(
+    mech: Mechanism, ck: kinematics.ChainKinematics
+) -> tuple[np.ndarray, np.ndarray]:
     """``M t_dot + W M t - w^G`` of the couplers (moment about ``E_i``, force), ``(N, 6, 3)`` each.
 
     Kernel ``kernels.dynamics.coupler_wrench``.
@@ -305,7 +313,7 @@ class Result:
     tau: np.ndarray
     hkp_force: np.ndarray | None
     R: np.ndarray | None
-    chains: K.ChainKinematics
+    chains: kinematics.ChainKinematics
     tau_friction: np.ndarray | None = None  # (N, 6) motor friction part of tau (None: frictionless)
     quadrant: np.ndarray | None = None  # (N,) row of friction.QUADRANTS chosen (HKP friction)
     infeasible: np.ndarray | None = None  # (N,) samples where the distribution has no solution
@@ -346,8 +354,8 @@ def solve(
     without a solution, which keep the minimum-norm torques).
     """
     f = np.ascontiguousarray(np.atleast_2d(np.asarray(bite_force, dtype=float)))
-    motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
-    ck = K.chain_kinematics(
+    motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
+    ck = kinematics.chain_kinematics(
         mech,
         motion,
         check=check,
@@ -436,7 +444,7 @@ def solve(
     return Result(tau, lam, R, ck)
 
 
-def hkp_sensitivity(mech: Mechanism, ck: K.ChainKinematics, N2: np.ndarray) -> np.ndarray:
+def hkp_sensitivity(mech: Mechanism, ck: kinematics.ChainKinematics, N2: np.ndarray) -> np.ndarray:
     """``(N, 2, 2)``: change of the HKP forces per unit null-space torque coordinate ``z``.
 
     With ``tau = tau_min + N2 z``, from ``W_hkp lambda = W - J_EE^T diag(1/q_GS) (tau - c)``.
@@ -458,7 +466,7 @@ class DeNOCResult:
     tau_6rss: np.ndarray  # (N, 6): the counterpart's torques on the same 6-D motion
     R: np.ndarray | None  # (N, 4): right-hand side of Eq. (37) (RAPM only)
     hkp_force: np.ndarray | None  # (N, 2)
-    chains: K.ChainKinematics
+    chains: kinematics.ChainKinematics
     twists: np.ndarray  # (N, 13, 6)
     twist_rates: np.ndarray  # (N, 13, 6)
     blocks: NOCBlocks
@@ -474,7 +482,7 @@ def min_norm_torques(J_theta1: np.ndarray, R: np.ndarray) -> np.ndarray:
     return np.einsum("nij,nj->ni", J_theta1, np.linalg.solve(JtJ, R[..., None])[..., 0])
 
 
-def hkp_wrench_basis(mech: Mechanism, motion: K.EEMotion) -> np.ndarray:
+def hkp_wrench_basis(mech: Mechanism, motion: kinematics.EEMotion) -> np.ndarray:
     """``(N, 6, 2)``: wrench on the end effector of a unit normal force at each condyle.
 
     The wrench is taken about ``O_M`` (kernel ``kernels.dynamics.hkp_wrench_basis``).
@@ -485,7 +493,11 @@ def hkp_wrench_basis(mech: Mechanism, motion: K.EEMotion) -> np.ndarray:
 
 
 def hkp_forces(
-    mech: Mechanism, blocks: NOCBlocks, motion: K.EEMotion, tau_6rss: np.ndarray, tau: np.ndarray
+    mech: Mechanism,
+    blocks: NOCBlocks,
+    motion: kinematics.EEMotion,
+    tau_6rss: np.ndarray,
+    tau: np.ndarray,
 ):
     """Normal forces ``lambda (N, 2)`` with ``K^T W_hkp lambda = tau_6rss - tau``.
 
@@ -515,8 +527,8 @@ def solve_blocks(
     (``x = q_EE``) or, with ``counterpart=True``, of the 6RSS on the 6-D motion
     (``x = [X, Y, Z, alpha, beta, gamma]``).
     """
-    motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
-    ck = K.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset)
+    motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
+    ck = kinematics.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset)
     blocks = noc_blocks(mech, ck)
     # Eqs. (23)-(24); t_EE and t_EE_dot from the task motion equal K theta_d and the EE rows of
     # Eq. (24) (a test checks that), and are cheaper.
@@ -563,7 +575,7 @@ def body_jacobian_rates(blocks: NOCBlocks, J_theta, J_theta_dot, A, A_dot) -> np
 # ---------------------------------------------------------------------------------------
 # Joint reactions: loop forces at M_i from the chains' Newton-Euler equations
 # ---------------------------------------------------------------------------------------
-def loop_forces(mech: Mechanism, ck: K.ChainKinematics, tau: np.ndarray) -> np.ndarray:
+def loop_forces(mech: Mechanism, ck: kinematics.ChainKinematics, tau: np.ndarray) -> np.ndarray:
     """``(N, 6, 3)``: force of coupler ``i`` on the end effector at ``M_i`` (in ``{S}``).
 
     Per chain, the coupler's Newton-Euler equations give its end forces up to their axial
@@ -575,12 +587,14 @@ def loop_forces(mech: Mechanism, ck: K.ChainKinematics, tau: np.ndarray) -> np.n
     L = mech.coupler_length[:, None]
     lam = mech.coupler_com_distance[:, None] / L
     x = ck.SM / L
-    u_perp = (1.0 / L) * K.cross(n_c, x)  # u perpendicular to the rod (today's rounding)
+    u_perp = (1.0 / L) * kinematics.cross(n_c, x)  # u perpendicular to the rod (today's rounding)
     # crank about its shaft: Izz theta_dd = tau - (Z_C x GS) . f_S + Z_C . (r_c x m g)
-    zc_gs = K.cross(mech.Z_C, ck.GS)
+    zc_gs = kinematics.cross(mech.Z_C, ck.GS)
     h_ax = crank_axial_inertia(mech) * ck.theta_dd
     if mech.general_bodies:
         h_ax = h_ax - crank_gravity_moments(mech, ck)
-    mu = (K.dot(zc_gs, (1.0 - lam) * F_c - u_perp) - (tau - h_ax)) / K.dot(zc_gs, x)
+    mu = (kinematics.dot(zc_gs, (1.0 - lam) * F_c - u_perp) - (tau - h_ax)) / kinematics.dot(
+        zc_gs, x
+    )
     f_M = lam * F_c + u_perp + mu[..., None] * x  # force of the end effector on the coupler
     return -f_M

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kinematics as K
+from . import kinematics
 from .mechanism import Mechanism
 from .solve import Solution, inverse_dynamics
 from .trajectory import Trajectory
@@ -34,9 +34,12 @@ def tangential_forces(
         ``{S}``; zeros without friction), and ``v (N, 2, 3)``: the condyle points' velocities
         (m/s).
     """
-    motion = K.ee_motion(mech, traj.q, traj.qd)
+    motion = kinematics.ee_motion(mech, traj.q, traj.qd)
     v = np.stack(
-        [np.einsum("nij,nj->ni", K.point_jacobian(motion, T), traj.qd) for T in mech.hkp.condyles],
+        [
+            np.einsum("nij,nj->ni", kinematics.point_jacobian(motion, T), traj.qd)
+            for T in mech.hkp.condyles
+        ],
         1,
     )
     mu = mech.hkp.friction

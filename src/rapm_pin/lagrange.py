@@ -15,9 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import denoc as D
-from . import friction
-from . import kinematics as K
+from . import denoc, friction, kinematics
 from .distribution import STRATEGIES
 from .kernels import batch
 from .mechanism import Mechanism, skew
@@ -32,7 +30,7 @@ class LagrangeTerms:
     c: np.ndarray  # (N, n)
     Q: np.ndarray  # (N, n): gravity plus bite generalised forces
     J_theta: np.ndarray  # (N, 6, n)
-    chains: K.ChainKinematics
+    chains: kinematics.ChainKinematics
 
 
 def lagrange_terms(
@@ -47,8 +45,8 @@ def lagrange_terms(
     allow_near_singular: bool = False,
 ) -> LagrangeTerms:
     """Mass matrix, its configuration derivatives, Coriolis/centrifugal and generalised forces."""
-    motion = K.ee_motion(mech, x, xd, six_dof=six_dof)
-    ck = K.chain_kinematics(
+    motion = kinematics.ee_motion(mech, x, xd, six_dof=six_dof)
+    ck = kinematics.chain_kinematics(
         mech,
         motion,
         check=check,
@@ -56,22 +54,24 @@ def lagrange_terms(
         allow_near_singular=allow_near_singular,
     )
     N, n = motion.A.shape[0], motion.A.shape[2]
-    T = D.body_jacobians(
-        D.noc_blocks(mech, ck, with_rates=False), ck.J_theta1, motion.A
+    T = denoc.body_jacobians(
+        denoc.noc_blocks(mech, ck, with_rates=False), ck.J_theta1, motion.A
     )  # (N,13,6,n)
-    I, m = D.body_inertias(mech, ck)
-    Mb = D.mass_blocks(I, m)
+    I, m = denoc.body_inertias(mech, ck)
+    Mb = denoc.mass_blocks(I, m)
     MT = np.einsum("nbij,nbjl->nbil", Mb, T)
     M_q = np.einsum("nbik,nbil->nkl", T, MT)
 
     # dT/dq_k: derivative along qd = e_k, for all k at once (N*n samples)
     xr = np.repeat(motion.x6 if six_dof else np.atleast_2d(np.asarray(x, float)), n, axis=0)
     er = np.tile(np.eye(n), (N, 1))
-    mk = K.ee_motion(mech, xr, er, six_dof=six_dof)
-    ckk = K.chain_kinematics(mech, mk, check=False)
-    bk = D.noc_blocks(mech, ckk)
-    dT = D.body_jacobian_rates(bk, ckk.J_theta1, K.J_theta1_dot(mech, ckk), mk.A, mk.A_dot)
-    dT = dT.reshape(N, n, D.N_BODIES, 6, n)  # [sample, k, body, row, col]
+    mk = kinematics.ee_motion(mech, xr, er, six_dof=six_dof)
+    ckk = kinematics.chain_kinematics(mech, mk, check=False)
+    bk = denoc.noc_blocks(mech, ckk)
+    dT = denoc.body_jacobian_rates(
+        bk, ckk.J_theta1, kinematics.J_theta1_dot(mech, ckk), mk.A, mk.A_dot
+    )
+    dT = dT.reshape(N, n, denoc.N_BODIES, 6, n)  # [sample, k, body, row, col]
     # dI/dq_k with the body's angular velocity per unit q_k
     w_k = np.moveaxis(T[:, :, :3, :], -1, 1)  # (N, k, 13, 3)
     Wk = skew(w_k)
@@ -82,7 +82,7 @@ def lagrange_terms(
     dM_q = np.moveaxis(dM, 1, -1)  # (N, i, j, k)
     qd = motion.qd
     c = np.einsum("nijk,nj,nk->ni", dM_q, qd, qd) - 0.5 * np.einsum("njki,nj,nk->ni", dM_q, qd, qd)
-    w = D.working_wrenches(mech, ck, np.asarray(bite_force, float))
+    w = denoc.working_wrenches(mech, ck, np.asarray(bite_force, float))
     Q = np.einsum("nbik,nbi->nk", T, w)
     return LagrangeTerms(M_q, dM_q, c, Q, ck.J_theta1, ck)
 
@@ -94,7 +94,7 @@ class LagrangeResult:
     tau: np.ndarray
     R: np.ndarray
     hkp_force: np.ndarray | None
-    chains: K.ChainKinematics
+    chains: kinematics.ChainKinematics
     terms: LagrangeTerms
     tau_friction: np.ndarray | None = None  # (N, 6) motor friction part of tau (issue 16)
     infeasible: np.ndarray | None = None  # (N,) samples where the distribution has no solution
@@ -164,13 +164,13 @@ def solve(
         allow_near_singular=allow_near_singular,
     )
     R = np.einsum("nij,nj->ni", L.M_q, np.asarray(xdd, float)) + L.c - L.Q
-    tau = D.min_norm_torques(L.J_theta, R)
+    tau = denoc.min_norm_torques(L.J_theta, R)
     # HKP forces: the six equations in x6 with the two normal-force generalised forces
-    motion = K.ee_motion(mech, x, xd, xdd)
+    motion = kinematics.ee_motion(mech, x, xd, xdd)
     L6 = lagrange_terms(mech, motion.x6, motion.x6_d, bite_force, six_dof=True, check=False)
     R6 = np.einsum("nij,nj->ni", L6.M_q, motion.x6_dd) + L6.c - L6.Q
-    A6 = K.ee_motion(mech, motion.x6, six_dof=True).A
-    G = np.swapaxes(A6, 1, 2) @ D.hkp_wrench_basis(mech, motion)  # (N, 6, 2)
+    A6 = kinematics.ee_motion(mech, motion.x6, six_dof=True).A
+    G = np.swapaxes(A6, 1, 2) @ denoc.hkp_wrench_basis(mech, motion)  # (N, 6, 2)
     rhs = R6 - np.einsum("nki,nk->ni", L6.J_theta, tau)
     Gt = np.swapaxes(G, 1, 2)
     lam = np.linalg.solve(Gt @ G, np.einsum("nij,nj->ni", Gt, rhs)[..., None])[..., 0]
@@ -182,7 +182,7 @@ def condyle_jacobians(mech: Mechanism, x6) -> np.ndarray:
 
     ``v_k = v_O + omega x r_k = [-[r_k]x  E_3] t_EE`` with ``t_EE = A6 x6_d`` and ``r_k = R T_k``.
     """
-    m6 = K.ee_motion(mech, x6, six_dof=True)
+    m6 = kinematics.ee_motion(mech, x6, six_dof=True)
     r = np.einsum("nij,kj->nki", m6.R, mech.hkp.condyles)  # (N, 2, 3)
     P = np.concatenate([-skew(r), np.broadcast_to(np.eye(3), r.shape[:2] + (3, 3))], -1)
     return P @ m6.A[:, None]
@@ -241,8 +241,8 @@ def solve_with_friction(
     Returns:
         ``LagrangeResult`` with ``tau`` (delivered), ``hkp_force`` and ``tau_friction``.
     """
-    motion = K.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
-    ck = K.chain_kinematics(
+    motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
+    ck = kinematics.chain_kinematics(
         mech,
         motion,
         check=check,
@@ -303,7 +303,7 @@ class FrictionFamily:
         )
 
 
-def friction_family(mech: Mechanism, motion: K.EEMotion, bite_force) -> FrictionFamily:
+def friction_family(mech: Mechanism, motion: kinematics.EEMotion, bite_force) -> FrictionFamily:
     """``a, G, H`` of ``solve_with_friction`` from the Lagrange equations in ``x6``."""
     L6 = lagrange_terms(mech, motion.x6, motion.x6_d, bite_force, six_dof=True, check=False)
     R6 = np.einsum("nij,nj->ni", L6.M_q, motion.x6_dd) + L6.c - L6.Q

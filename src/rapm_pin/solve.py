@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import kinematics as K
+from . import kinematics
 from .errors import ImplausibleResultError, OptionError, WorkspaceError
 from .mechanism import Mechanism
 from .sanity import SANITY_FACTOR, static_scales
@@ -67,7 +67,7 @@ def task_motion_6d(mech: Mechanism, traj: Trajectory):
     parts = []
     for a in range(0, traj.n_samples, DEFAULT_CHUNK):  # chunks bound the memory of long runs
         b = a + DEFAULT_CHUNK
-        m = K.ee_motion(mech, traj.q[a:b], traj.qd[a:b], traj.qdd[a:b])
+        m = kinematics.ee_motion(mech, traj.q[a:b], traj.qd[a:b], traj.qdd[a:b])
         parts.append((m.x6, m.x6_d, m.x6_dd))
     return tuple(np.concatenate(p) for p in zip(*parts))
 
@@ -286,7 +286,9 @@ def _distribute(mech, strategy, options, out, x, xd, xdd, t, offset) -> dict:
     from . import denoc
     from .distribution import distribute, null_space_basis
 
-    ck = out.get("ck") or K.chain_kinematics(mech, K.ee_motion(mech, x, xd, xdd), check=False)
+    ck = out.get("ck") or kinematics.chain_kinematics(
+        mech, kinematics.ee_motion(mech, x, xd, xdd), check=False
+    )
     N2 = null_space_basis(ck.J_theta1)
     d = distribute(
         strategy,
@@ -330,10 +332,10 @@ def _solver(mech: Mechanism, method: str):
             r = lagrange.solve(mech, x, xd, xdd, f, **kw)
             # the Lagrangian model works with velocities only; crank accelerations from Eq. (25)
             ck = r.chains
-            m = K.ee_motion(mech, x, xd, xdd, six_dof=kw["counterpart"])
+            m = kinematics.ee_motion(mech, x, xd, xdd, six_dof=kw["counterpart"])
             theta_dd = np.einsum("nkj,nj->nk", ck.J_theta1, np.asarray(xdd)) + np.einsum(
                 "nkj,nj->nk",
-                K.J_theta1_dot(mech, K.chain_kinematics(mech, m, check=False)),
+                kinematics.J_theta1_dot(mech, kinematics.chain_kinematics(mech, m, check=False)),
                 np.asarray(xd),
             )
             return dict(
