@@ -22,7 +22,8 @@ from .distribution import STRATEGIES
 from .kernels import batch
 from .kernels.distribution import MIN_NORM
 from .kernels.params import pack
-from .mechanism import Mechanism, skew
+from .mechanism import Mechanism
+from .spatial import skew
 
 N_BODIES = 13
 EE = 12  # index of the end effector among the bodies

@@ -22,6 +22,22 @@ class WorkspaceError(RapmError, ValueError):
         super().__init__(message)
         self.sample = sample
 
+    def shifted(self, offset: int) -> "WorkspaceError":
+        """The same error with its sample index (and the message's ``sample N``) shifted.
+
+        The per-chunk functions number samples from 0 within the chunk; the chunk loop calls this
+        once, so no function below it needs to know where its chunk starts.
+        """
+        if self.sample is None or offset == 0:
+            return self
+        prefix = f"sample {self.sample}"
+        msg = str(self)
+        if msg.startswith(prefix):
+            msg = f"sample {self.sample + offset}" + msg[len(prefix) :]
+        err = type(self).__new__(type(self))
+        WorkspaceError.__init__(err, msg, self.sample + offset)
+        return err
+
     def with_time(self, t) -> "WorkspaceError":
         """The same error with ``(t = ... s)`` after the sample index."""
         if self.sample is None or t is None:
@@ -30,7 +46,9 @@ class WorkspaceError(RapmError, ValueError):
         msg = str(self)
         if msg.startswith(prefix):
             msg = f"sample {self.sample} (t = {float(t[self.sample]):.6g} s): " + msg[len(prefix) :]
-        return WorkspaceError(msg, self.sample)
+        err = type(self).__new__(type(self))  # keeps the subclass (ImplausibleResultError)
+        WorkspaceError.__init__(err, msg, self.sample)
+        return err
 
 
 class NearSingularWarning(UserWarning):

@@ -53,7 +53,15 @@ import numpy as np
 from .errors import NearSingularWarning, WorkspaceError
 from .kernels import batch, checks
 from .kernels.params import BRANCH, pack
-from .mechanism import Mechanism, skew
+from .mechanism import Mechanism
+from .spatial import (  # noqa: F401  (re-exported: kinematics.cross etc. stay public)
+    angular_velocity_map,
+    cross,
+    dot,
+    point_velocity_operator,
+    rotation_xyz,
+    skew,
+)
 
 #: ``cond(J_EE)`` or ``cond(J_theta1)`` at or above this is near-singular: a WorkspaceError, or a
 #: NearSingularWarning with ``allow_near_singular`` (torque errors grow like cond * data errors).
@@ -64,25 +72,6 @@ COND_HARD_LIMIT = 1e12
 DEAD_POINT_COS = checks.DEAD_POINT_COS
 
 _I3 = np.eye(3)
-
-
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` over the last axis (broadcasting); faster than ``np.cross`` on short axes."""
-    out = np.empty(np.broadcast_shapes(np.shape(a), np.shape(b)))
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    np.multiply(a1, b2, out=out[..., 0])
-    out[..., 0] -= a2 * b1
-    np.multiply(a2, b0, out=out[..., 1])
-    out[..., 1] -= a0 * b2
-    np.multiply(a0, b1, out=out[..., 2])
-    out[..., 2] -= a1 * b0
-    return out
-
-
-def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a . b`` over the last axis (broadcasting): shape ``(...)`` from ``(..., k)`` operands."""
-    return np.einsum("...i,...i->...", a, b)
 
 
 # ---------------------------------------------------------------------------------------
@@ -105,22 +94,6 @@ def _unbatch(x: np.ndarray, single: bool) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 # End effector: parasitic motions (Eq. 5) and the 6-D pose
 # ---------------------------------------------------------------------------------------
-def rotation_xyz(alpha, beta, gamma) -> np.ndarray:
-    """``Rx(alpha) Ry(beta) Rz(gamma)`` for arrays of angles, shape ``(..., 3, 3)``."""
-    a, b, g = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (alpha, beta, gamma)))
-    R = np.empty((a.size, 3, 3))
-    batch.rotation_xyz(a.ravel(), b.ravel(), g.ravel(), R)
-    return R.reshape(a.shape + (3, 3))
-
-
-def angular_velocity_map(alpha, beta) -> np.ndarray:
-    """``E`` with ``omega = E [alpha_d, beta_d, gamma_d]``: columns ``e_x, Rx e_y, Rx Ry e_z``."""
-    a, b = np.broadcast_arrays(np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float))
-    E = np.empty((a.size, 3, 3))
-    batch.angular_velocity_map(a.ravel(), b.ravel(), E)
-    return E.reshape(a.shape + (3, 3))
-
-
 @dataclass(frozen=True)
 class Parasitic:
     """``Z(q), gamma(q)`` of Eq. (5), analytic gradients ``(N, 4)`` and Hessians ``(N, 4, 4)``."""
@@ -318,12 +291,12 @@ class ChainKinematics:
     @property
     def M_2GS(self) -> np.ndarray:
         """``(N, 6, 3, 6)``: velocity of S_i from the crank twist, ``[-[G_iS_i]x, E_3]``, Eq. 11."""
-        return _point_velocity_operator(self.GS)
+        return point_velocity_operator(self.GS)
 
     @property
     def A_EE(self) -> np.ndarray:
         """``(N, 6, 3, 6)``: velocity of M_i from ``t_EE``, ``[-[O_M M_i]x, E_3]`` (Eq. 12)."""
-        return _point_velocity_operator(self.r_M)
+        return point_velocity_operator(self.r_M)
 
     @property
     def B_SM(self) -> np.ndarray:
@@ -363,11 +336,6 @@ class ChainKinematics:
     def K(self) -> np.ndarray:
         """``(N, 6, 6)``: ``J_EE^-1 Q_GS T_d``, so that ``t_EE = K theta_d`` (Eq. 20)."""
         return np.linalg.solve(self.J_EE, np.eye(6) * self.q_GS[:, None, :])
-
-
-def _point_velocity_operator(r: np.ndarray) -> np.ndarray:
-    """``[-[r]x, E_3]`` of shape ``(..., 3, 6)``: velocity of the point ``r`` from a twist."""
-    return np.concatenate([-skew(r), np.broadcast_to(_I3, r.shape + (3,))], -1)
 
 
 def _block_diag_rows(rows: np.ndarray) -> np.ndarray:

@@ -18,7 +18,8 @@ import numpy as np
 from . import denoc, friction, kinematics
 from .distribution import STRATEGIES
 from .kernels import batch
-from .mechanism import Mechanism, skew
+from .mechanism import Mechanism
+from .spatial import skew
 
 
 @dataclass(frozen=True)

@@ -70,20 +70,6 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def skew(v: np.ndarray) -> np.ndarray:
-    """Cross-product matrix ``[v]x`` for ``v`` of shape ``(..., 3)``."""
-    v = np.asarray(v)
-    z = np.zeros_like(v[..., 0])
-    return np.stack(
-        [
-            np.stack([z, -v[..., 2], v[..., 1]], -1),
-            np.stack([v[..., 2], z, -v[..., 0]], -1),
-            np.stack([-v[..., 1], v[..., 0], z], -1),
-        ],
-        -2,
-    )
-
-
 @dataclass(frozen=True)
 class HKP:
     """The two condyle planes ``Z_i = p1 X_i + p2`` (Eq. 1) and their limits."""

@@ -32,6 +32,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ConstraintModelError
+from ..spatial import skew
 
 CONTACT_3D = pin.ContactType.CONTACT_3D
 CONTACT_6D = pin.ContactType.CONTACT_6D
@@ -48,11 +49,6 @@ class PlaneContact:
     frame_id: int
     normal: np.ndarray
     offset: float
-
-
-def skew(w: np.ndarray) -> np.ndarray:
-    """``[w]_x (3, 3)``: ``skew(a) @ b`` is ``a x b`` (np.cross is slow on one vector)."""
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
 
 
 def as_rigid_constraint(model: pin.Model, constraint) -> pin.RigidConstraintModel:

@@ -41,13 +41,13 @@ from ..errors import (
     InfeasibleMotionError,
     SingularDynamicsError,
 )
+from ..spatial import skew
 from .constraints import (
     ConstraintRows,
     PlaneRows,
     as_rigid_constraint,
     frame_point_constraint,
     generated_name,
-    skew,
 )
 from .points import FramePoints
 

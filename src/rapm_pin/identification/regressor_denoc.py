@@ -21,7 +21,8 @@ from __future__ import annotations
 import numpy as np
 
 from .. import kinematics
-from ..mechanism import Mechanism, skew
+from ..mechanism import Mechanism
+from ..spatial import skew
 from .parameters import friction_speeds, parameter_layout
 from .regressor import ProjectedRegressor, friction_columns
 

@@ -1,0 +1,108 @@
+"""Spatial algebra helpers shared by every method: cross products, rotations, twist operators.
+
+Arrays carry leading batch axes; the last axis (or the last two) is the 3-vector (3 x 3 matrix).
+Twists are ``[omega; v]`` and wrenches ``[moment; force]`` (the paper's convention).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .kernels import batch
+
+_I3 = np.eye(3)
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrix ``[v]x``: ``skew(a) @ b == a x b``.
+
+    Args:
+        v: ``(..., 3)`` vectors.
+
+    Returns:
+        ``(..., 3, 3)`` skew-symmetric matrices.
+    """
+    v = np.asarray(v)
+    if v.ndim == 1:  # one vector: a literal is ~5x faster than the stacked form
+        return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    z = np.zeros_like(v[..., 0])
+    return np.stack(
+        [
+            np.stack([z, -v[..., 2], v[..., 1]], -1),
+            np.stack([v[..., 2], z, -v[..., 0]], -1),
+            np.stack([-v[..., 1], v[..., 0], z], -1),
+        ],
+        -2,
+    )
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` over the last axis (broadcasting); faster than ``np.cross`` on short axes.
+
+    Args:
+        a: ``(..., 3)`` vectors.
+        b: ``(..., 3)`` vectors, broadcastable against ``a``.
+
+    Returns:
+        ``(..., 3)`` cross products.
+    """
+    out = np.empty(np.broadcast_shapes(np.shape(a), np.shape(b)))
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    np.multiply(a1, b2, out=out[..., 0])
+    out[..., 0] -= a2 * b1
+    np.multiply(a2, b0, out=out[..., 1])
+    out[..., 1] -= a0 * b2
+    np.multiply(a0, b1, out=out[..., 2])
+    out[..., 2] -= a1 * b0
+    return out
+
+
+def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a . b`` over the last axis (broadcasting): shape ``(...)`` from ``(..., k)`` operands."""
+    return np.einsum("...i,...i->...", a, b)
+
+
+def rotation_xyz(alpha, beta, gamma) -> np.ndarray:
+    """Eq. (5)'s orientation ``R = Rx(alpha) Ry(beta) Rz(gamma)``.
+
+    Args:
+        alpha: angles (rad), any shape; ``beta`` and ``gamma`` broadcast against it.
+        beta: angles (rad).
+        gamma: angles (rad).
+
+    Returns:
+        ``(..., 3, 3)`` rotation matrices.
+    """
+    a, b, g = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (alpha, beta, gamma)))
+    R = np.empty((a.size, 3, 3))
+    batch.rotation_xyz(a.ravel(), b.ravel(), g.ravel(), R)
+    return R.reshape(a.shape + (3, 3))
+
+
+def angular_velocity_map(alpha, beta) -> np.ndarray:
+    """``E`` with ``omega = E [alpha_d, beta_d, gamma_d]``: columns ``e_x, Rx e_y, Rx Ry e_z``.
+
+    Args:
+        alpha: angles (rad), any shape; ``beta`` broadcasts against it.
+        beta: angles (rad).
+
+    Returns:
+        ``(..., 3, 3)`` maps from the XYZ Euler rates to the angular velocity in ``{S}``.
+    """
+    a, b = np.broadcast_arrays(np.asarray(alpha, dtype=float), np.asarray(beta, dtype=float))
+    E = np.empty((a.size, 3, 3))
+    batch.angular_velocity_map(a.ravel(), b.ravel(), E)
+    return E.reshape(a.shape + (3, 3))
+
+
+def point_velocity_operator(r: np.ndarray) -> np.ndarray:
+    """``[-[r]x, E_3]``: the velocity of the point at ``r`` from a twist ``[omega; v]``.
+
+    Args:
+        r: ``(..., 3)`` point offsets from the twist's reference point.
+
+    Returns:
+        ``(..., 3, 6)`` operators.
+    """
+    return np.concatenate([-skew(r), np.broadcast_to(_I3, r.shape + (3,))], -1)
