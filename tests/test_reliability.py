@@ -42,7 +42,7 @@ def test_workspace_error_names_sample_time_and_chain(mech, traj, method):
 
 def test_near_singular_is_an_error_or_a_listed_warning(mech, traj, monkeypatch):
     """Lower the documented limit below the chew's cond(J_theta1) (~51) to exercise both paths."""
-    monkeypatch.setattr(kinematics, "COND_LIMIT", 45.0)
+    monkeypatch.setattr(kinematics.workspace, "COND_LIMIT", 45.0)
     sub = traj.slice(0, 2000)
     with pytest.raises(
         rp.WorkspaceError,
@@ -54,7 +54,7 @@ def test_near_singular_is_an_error_or_a_listed_warning(mech, traj, monkeypatch):
         sol = rp.inverse_dynamics(mech, sub, allow_near_singular=True)
     msgs = [str(w.message) for w in caught if issubclass(w.category, rp.errors.NearSingularWarning)]
     assert msgs and "J_theta1 near-singular (cond >= 4e+01" in msgs[0] and "samples: " in msgs[0]
-    monkeypatch.setattr(kinematics, "COND_LIMIT", 1e4)
+    monkeypatch.setattr(kinematics.workspace, "COND_LIMIT", 1e4)
     np.testing.assert_array_equal(
         sol.tau, rp.inverse_dynamics(mech, sub).tau
     )  # the warning changes no torque
@@ -76,11 +76,11 @@ def test_universal_joint_gimbal_lock_is_detected(mech):
         rp.WorkspaceError,
         match=r"^sample 1: chain temporalis_L: coupler aligned with the universal-joint axis",
     ):
-        kinematics._check_universal_joints(mech, ck.theta, SM, 0)
+        kinematics.workspace.check_universal_joints(mech, ck.theta, SM)
 
 
 def test_cli_allow_near_singular(tmp_path, traj, monkeypatch):
-    monkeypatch.setattr(kinematics, "COND_LIMIT", 45.0)
+    monkeypatch.setattr(kinematics.workspace, "COND_LIMIT", 45.0)
     p = tmp_path / "chew.csv"
     p.write_text(trajectory_csv_text(traj.slice(600, 800)))
     assert cli.main(["solve", "--trajectory", str(p), "--out", str(tmp_path / "a"), "-q"]) == 2

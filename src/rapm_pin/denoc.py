@@ -360,7 +360,6 @@ def solve(
         mech,
         motion,
         check=check,
-        sample_offset=sample_offset,
         allow_near_singular=allow_near_singular,
     )
     N, n = ck.theta.shape[0], motion.n
@@ -529,7 +528,7 @@ def solve_blocks(
     (``x = [X, Y, Z, alpha, beta, gamma]``).
     """
     motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
-    ck = kinematics.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset)
+    ck = kinematics.chain_kinematics(mech, motion, check=check)
     blocks = noc_blocks(mech, ck)
     # Eqs. (23)-(24); t_EE and t_EE_dot from the task motion equal K theta_d and the EE rows of
     # Eq. (24) (a test checks that), and are cheaper.

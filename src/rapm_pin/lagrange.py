@@ -51,7 +51,6 @@ def lagrange_terms(
         mech,
         motion,
         check=check,
-        sample_offset=sample_offset,
         allow_near_singular=allow_near_singular,
     )
     N, n = motion.A.shape[0], motion.A.shape[2]
@@ -247,7 +246,6 @@ def solve_with_friction(
         mech,
         motion,
         check=check,
-        sample_offset=sample_offset,
         allow_near_singular=allow_near_singular,
     )
     fam = friction_family(mech, motion, bite_force)

@@ -161,7 +161,6 @@ class PinocchioRAPM:
             x,
             six_dof=counterpart,
             check=check,
-            sample_offset=sample_offset,
             allow_near_singular=allow_near_singular,
         )
         tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(
@@ -217,7 +216,6 @@ class PinocchioRAPM:
             x,
             six_dof=counterpart,
             check=check,
-            sample_offset=sample_offset,
             allow_near_singular=allow_near_singular,
         )
         bite = (self.bite_frame, f)

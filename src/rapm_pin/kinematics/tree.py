@@ -1,0 +1,110 @@
+"""Joint values of the URDF tree (``rapm_pin.urdf``) that close every loop at a pose.
+
+The tree cuts each chain at ``M_i``: a crank joint at ``G_i``, a universal joint (two revolute
+joints) at ``S_i`` and a 6-D end-effector joint. The closed-form chain kinematics give every
+value, so the tree is closed by construction.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .chains import ChainKinematics, chain_kinematics
+from .samples import as_batch
+from .task import ee_motion
+
+if TYPE_CHECKING:  # the type only: mechanism imports nothing from here, and no cycle forms
+    from ..mechanism import Mechanism
+
+
+def coupler_directions(ck: ChainKinematics) -> np.ndarray:
+    """Unit vectors ``X_Ni`` from ``S_i`` to ``M_i``.
+
+    Args:
+        ck: chain kinematics.
+
+    Returns:
+        ``(N, 6, 3)``: ``S_iM_i / L_i`` in {S}.
+    """
+    return ck.SM / ck.L[:, None]
+
+
+def coupler_angles(ck: ChainKinematics) -> np.ndarray:
+    """The angles ``beta_i, gamma_i`` of the coupler frames ``{N_i}`` (Eq. 14).
+
+    About ``Y`` then ``Z``, no spin: ``X_Ni = Ry(beta_i) Rz(gamma_i) X_S``.
+
+    Args:
+        ck: chain kinematics.
+
+    Returns:
+        ``(N, 6, 2)``: ``[beta_i, gamma_i]`` (rad).
+    """
+    x = coupler_directions(ck)
+    return np.stack(
+        [np.arctan2(-x[..., 2], x[..., 0]), np.arcsin(np.clip(x[..., 1], -1.0, 1.0))], -1
+    )
+
+
+def universal_angles(mech: Mechanism, ck: ChainKinematics) -> np.ndarray:
+    """The universal-joint angles at ``S_i`` of the URDF tree.
+
+    First about ``Y_Ni``, then about the rotated ``Z_Ni``: they point the coupler along
+    ``S_iM_i``.
+
+    Args:
+        mech: the mechanism (crank frames ``R_C0``, coupler frames ``R_N0`` at home).
+        ck: chain kinematics.
+
+    Returns:
+        ``(N, 6, 2)``: the two joint angles (rad) of each chain.
+    """
+    c, s = np.cos(ck.theta), np.sin(ck.theta)
+    # crank rotation about Z_C by theta, expressed in {S}: R_C0 Rz(theta) R_C0^T
+    N = ck.theta.shape[0]
+    Rz = np.zeros((N, 6, 3, 3))
+    Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1], Rz[..., 2, 2] = c, -s, s, c, 1.0
+    R_u0 = mech.R_C0 @ Rz @ np.swapaxes(mech.R_C0, -1, -2) @ mech.R_N0
+    u = np.einsum("nkji,nkj->nki", R_u0, ck.SM / mech.coupler_length[:, None])
+    return np.stack(
+        [np.arctan2(-u[..., 2], u[..., 0]), np.arcsin(np.clip(u[..., 1], -1.0, 1.0))], -1
+    )
+
+
+def tree_joint_values(
+    mech: Mechanism,
+    q,
+    *,
+    check: bool = True,
+    six_dof: bool = False,
+    allow_near_singular: bool = False,
+) -> dict[str, np.ndarray]:
+    """Joint values of the URDF tree that close every loop at the task pose(s) ``q``.
+
+    Args:
+        mech: the mechanism.
+        q: task poses ``(N, 4)`` or ``(4,)`` (m, rad), or with ``six_dof`` 6-D poses ``x6``.
+        check: run the workspace checks of ``chain_kinematics`` on the way.
+        six_dof: ``q`` is ``x6`` (the 6RSS counterpart).
+        allow_near_singular: warn instead of raising for near-singular Jacobians.
+
+    Returns:
+        joint name -> ``(N,)`` values (m or rad): ``PX, PY, PZ, RX, RY, RZ`` (the end effector),
+        ``<chain>_crank``, ``<chain>_u1``, ``<chain>_u2`` (the universal joint).
+
+    Raises:
+        ValueError: ``q`` has the wrong shape.
+        WorkspaceError: with ``check``, the first pose (local index) outside the workspace.
+    """
+    qb, _ = as_batch(q, 6 if six_dof else 4, "x6" if six_dof else "q")
+    motion = ee_motion(mech, qb, six_dof=six_dof)
+    ck = chain_kinematics(mech, motion, check=check, allow_near_singular=allow_near_singular)
+    ua = universal_angles(mech, ck)
+    out = {j: motion.x6[:, k] for k, j in enumerate(("PX", "PY", "PZ", "RX", "RY", "RZ"))}
+    for k, c in enumerate(mech.chains):
+        out[f"{c.name}_crank"] = ck.theta[:, k]
+        out[f"{c.name}_u1"] = ua[:, k, 0]
+        out[f"{c.name}_u2"] = ua[:, k, 1]
+    return out
