@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..kernels import batch
 from ..kernels.params import pack
@@ -131,7 +132,7 @@ def chain_kinematics(
     motion: EEMotion,
     *,
     check: bool = True,
-    theta_hint: np.ndarray | None = None,
+    theta_hint: ArrayLike | None = None,
     allow_near_singular: bool = False,
 ) -> ChainKinematics:
     """Crank angles (closed form, home branch) and the chain quantities of Eqs. (11)-(20), (25).
@@ -161,6 +162,9 @@ def chain_kinematics(
     Raises:
         WorkspaceError: with ``check``, the first failing sample (local index: 0 is the first
             row of ``motion``), its chain and the reason.
+
+    Warns:
+        NearSingularWarning: with ``allow_near_singular``, the near-singular samples.
     """
     x6 = np.ascontiguousarray(motion.x6)
     N, n = x6.shape[0], motion.n
@@ -285,7 +289,9 @@ def chain_rates_dot(mech: Mechanism, ck: ChainKinematics) -> dict[str, np.ndarra
     )
 
 
-def J_theta1_dot(mech: Mechanism, ck: ChainKinematics, rates: dict | None = None) -> np.ndarray:
+def J_theta1_dot(
+    mech: Mechanism, ck: ChainKinematics, rates: dict[str, np.ndarray] | None = None
+) -> np.ndarray:
     """Time derivative of ``J_theta1 = diag(1/q_GS) J_EE A`` (Eq. 25) along the motion.
 
     Args:
@@ -303,7 +309,7 @@ def J_theta1_dot(mech: Mechanism, ck: ChainKinematics, rates: dict | None = None
     return num_d / ck.q_GS[..., None] - num * (rates["q_GS"] / ck.q_GS**2)[..., None]
 
 
-def inverse_kinematics(mech: Mechanism, q, *, check: bool = True) -> np.ndarray:
+def inverse_kinematics(mech: Mechanism, q: ArrayLike, *, check: bool = True) -> np.ndarray:
     """Closed-form crank angles ``theta(q_EE)`` on the branch continuous with home (Eqs. 7-9).
 
     Args:

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import WorkspaceError
 from ..kernels import batch
@@ -22,14 +23,14 @@ FK_RESIDUAL_LIMIT = 1e-5
 
 def forward_kinematics(
     mech: Mechanism,
-    theta,
-    q0=None,
+    theta: ArrayLike,
+    q0: ArrayLike | None = None,
     *,
     step_tol: float = 1e-9,
     max_iter: int = 30,
     residual_limit: float = FK_RESIDUAL_LIMIT,
     return_info: bool = False,
-):
+) -> np.ndarray | tuple[np.ndarray, dict[str, np.ndarray]]:
     """Task pose(s) ``q_EE`` from crank angles.
 
     Gauss-Newton on the six loop equations in four unknowns (least squares), all samples at

@@ -7,9 +7,10 @@ kind; the arrays handed to the kernels always carry the leading sample axis.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def as_batch(a, width: int, name: str) -> tuple[np.ndarray, bool]:
+def as_batch(a: ArrayLike, width: int, name: str) -> tuple[np.ndarray, bool]:
     """Return ``a`` as a float ``(N, width)`` array and whether it was a single sample.
 
     Args:

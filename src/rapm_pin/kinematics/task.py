@@ -12,6 +12,7 @@ from functools import cached_property
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..kernels import batch
 from ..kernels.params import pack
@@ -60,7 +61,7 @@ def parasitic_derivatives(mech: Mechanism, q: np.ndarray, order: int = 2) -> Par
     return Parasitic(Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq)
 
 
-def parasitic(mech: Mechanism, q) -> tuple[np.ndarray, np.ndarray]:
+def parasitic(mech: Mechanism, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """The parasitic motions ``Z, gamma`` of Eq. (5).
 
     Args:
@@ -78,7 +79,7 @@ def parasitic(mech: Mechanism, q) -> tuple[np.ndarray, np.ndarray]:
     return unbatch(par.Z, single), unbatch(par.gamma, single)
 
 
-def full_pose(mech: Mechanism, q) -> np.ndarray:
+def full_pose(mech: Mechanism, q: ArrayLike) -> np.ndarray:
     """The 6-D pose ``x6 = [X, Y, Z, alpha, beta, gamma]`` of task pose(s) ``q`` (Eqs. 5-6).
 
     Args:
@@ -144,7 +145,14 @@ class EEMotion:
         return self.A.shape[2]
 
 
-def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -> EEMotion:
+def ee_motion(
+    mech: Mechanism,
+    q: ArrayLike,
+    qd: ArrayLike | None = None,
+    qdd: ArrayLike | None = None,
+    *,
+    six_dof: bool = False,
+) -> EEMotion:
     """End-effector motion for the RAPM task coordinates ``q`` or the 6RSS coordinates ``x6``.
 
     ``A = [[E Phi_ang], [Phi_pos]]`` with ``Phi = d x6/dq`` and ``E`` the angular velocity map
@@ -216,7 +224,7 @@ def ee_motion(mech: Mechanism, q, qd=None, qdd=None, *, six_dof: bool = False) -
 # ---------------------------------------------------------------------------------------
 # Points fixed on the end effector
 # ---------------------------------------------------------------------------------------
-def point_jacobian(motion: EEMotion, r_local: np.ndarray) -> np.ndarray:
+def point_jacobian(motion: EEMotion, r_local: ArrayLike) -> np.ndarray:
     """Velocity Jacobian of a point fixed on the end effector: ``v_P = J qd``.
 
     Args:
@@ -231,7 +239,7 @@ def point_jacobian(motion: EEMotion, r_local: np.ndarray) -> np.ndarray:
     return -skew(r) @ motion.A[:, :3] + motion.A[:, 3:]
 
 
-def point_position(motion: EEMotion, r_local: np.ndarray) -> np.ndarray:
+def point_position(motion: EEMotion, r_local: ArrayLike) -> np.ndarray:
     """Position of a point fixed on the end effector.
 
     Args:
@@ -244,7 +252,7 @@ def point_position(motion: EEMotion, r_local: np.ndarray) -> np.ndarray:
     return motion.p + np.einsum("nij,j->ni", motion.R, r_local)
 
 
-def incisor_position(mech: Mechanism, q) -> np.ndarray:
+def incisor_position(mech: Mechanism, q: ArrayLike) -> np.ndarray:
     """Incisor position of task pose(s) ``q``.
 
     Args:

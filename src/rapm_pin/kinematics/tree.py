@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .chains import ChainKinematics, chain_kinematics
 from .samples import as_batch
@@ -75,7 +76,7 @@ def universal_angles(mech: Mechanism, ck: ChainKinematics) -> np.ndarray:
 
 def tree_joint_values(
     mech: Mechanism,
-    q,
+    q: ArrayLike,
     *,
     check: bool = True,
     six_dof: bool = False,
@@ -97,6 +98,9 @@ def tree_joint_values(
     Raises:
         ValueError: ``q`` has the wrong shape.
         WorkspaceError: with ``check``, the first pose (local index) outside the workspace.
+
+    Warns:
+        NearSingularWarning: with ``allow_near_singular``, the near-singular samples.
     """
     qb, _ = as_batch(q, 6 if six_dof else 4, "x6" if six_dof else "q")
     motion = ee_motion(mech, qb, six_dof=six_dof)

@@ -100,7 +100,7 @@ def raise_workspace_flags(
     )
 
 
-def _raise_first_chain(mech: Mechanism, bad: np.ndarray, reason: Callable[[int, int], str]):
+def _raise_first_chain(mech: Mechanism, bad: np.ndarray, reason: Callable[[int, int], str]) -> None:
     """``WorkspaceError`` for the first ``(sample, chain)`` flagged in ``bad (N, 6)``."""
     if np.any(bad):
         n, k = np.argwhere(bad)[0]
@@ -165,6 +165,9 @@ def check_conditioning(
 
     Raises:
         WorkspaceError: the first sample (local index) at or above the limit.
+
+    Warns:
+        NearSingularWarning: with ``allow_near_singular``, the near-singular samples.
     """
     conds = []
     L_t = None
