@@ -20,7 +20,9 @@ module            concept
 ================  ==========================================================================
 
 Every public name is importable from here (``kinematics.ee_motion``, ``kinematics.COND_LIMIT``,
-and the spatial helpers ``kinematics.cross`` etc. of ``rapm_pin.spatial``). Errors carry the
+and the spatial helpers ``kinematics.cross`` etc. of ``rapm_pin.spatial``); the limits are
+read where they are defined, so a test that lowers one patches ``kinematics.workspace``
+(``kinematics.COND_LIMIT`` is the same number, for reading). Errors carry the
 local index of the sample (0 = the first row given); a caller that works on a slice shifts it
 once with ``WorkspaceError.shifted``.
 

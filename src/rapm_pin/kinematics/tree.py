@@ -1,8 +1,8 @@
 """Joint values of the URDF tree (``rapm_pin.urdf``) that close every loop at a pose.
 
-The tree cuts each chain at ``M_i``: a crank joint at ``G_i``, a universal joint (two revolute
-joints) at ``S_i`` and a 6-D end-effector joint. The closed-form chain kinematics give every
-value, so the tree is closed by construction.
+The tree cuts each loop at ``M_i``: six joints ``PX ... RZ`` carry the end effector, and each
+chain has a crank joint at ``G_i`` and a universal joint (two revolute joints) at ``S_i``. The
+closed-form chain kinematics give every value, so the loops close by construction.
 """
 
 from __future__ import annotations
