@@ -13,7 +13,7 @@ import pytest
 from conftest import assert_rel, random_feasible_poses
 
 from rapm_pin import kinematics
-from rapm_pin.closed_loop import ConstrainedModel, load_closed_loop
+from rapm_pin.closed_loop import ConstrainedModel, batch, inverse, load_closed_loop
 from rapm_pin.errors import ConstraintModelError
 from rapm_pin.pinocchio_model import PinocchioRAPM
 
@@ -37,10 +37,10 @@ def test_batch_rows_drift_and_force_jacobians_equal_the_per_row_ones(pmodel, mec
     assert cm._points is not None and cm._stacked is not None  # the bulk path is the one tested
     Q[3, cm.other_v[:2]] += 1e-3  # one seed off the constraints: projected in the batch
     bite = pmodel.bite_frame
-    J, J_f, pos_res, P = cm._batch_rows(Q, [bite], tol=1e-13)
+    J, J_f, pos_res, P = batch.batch_rows(cm, Q, [bite], tol=1e-13)
     rng = np.random.default_rng(5)
     V = rng.standard_normal((Q.shape[0], cm.model.nv))  # J_dot v holds for any v
-    drift = cm._batch_drift(Q, V, P)
+    drift = batch.batch_drift(cm, Q, V, P)
     assert pos_res.max() < 1e-13
     for n, q in enumerate(Q):
         assert np.abs(cm.residual(q)).max() < 1e-13
@@ -52,12 +52,12 @@ def test_batch_rows_drift_and_force_jacobians_equal_the_per_row_ones(pmodel, mec
 
 def test_certified_minimum_norm_equals_the_svd_and_hands_doubtful_samples_to_it(pmodel, mech):
     cm, Q = _seeds(pmodel, mech, False)
-    J, _, _, _ = cm._batch_rows(Q, [], tol=1e-13)
+    J, _, _, _ = batch.batch_rows(cm, Q, [], tol=1e-13)
     J[4, 7] *= 1e-11  # a nearly dependent row: the SVD drops it, the certificate must refuse
     B = np.random.default_rng(6).standard_normal((Q.shape[0], cm.model.nv))
     Jo_inv = np.linalg.inv(J[:, :, cm.other_v])
-    fast = cm._task_minimum_norm(J, Jo_inv, Jo_inv @ J[:, :, cm.task_v], B)
-    svd = cm._minimum_norm(J, B, lambda n: f"sample {n}: ")
+    fast = batch.task_minimum_norm(cm, J, Jo_inv, Jo_inv @ J[:, :, cm.task_v], B)
+    svd = inverse.minimum_norm(cm, J, B, lambda n: f"sample {n}: ")
     assert list(svd.rank) == [20] * 4 + [19] + [20] * (Q.shape[0] - 5)
     np.testing.assert_array_equal(fast.rank, svd.rank)
     np.testing.assert_array_equal(fast.internal, svd.internal)
@@ -68,10 +68,10 @@ def test_certified_minimum_norm_equals_the_svd_and_hands_doubtful_samples_to_it(
 
 def test_singular_other_columns_name_the_sample(pmodel, mech):
     cm, Q = _seeds(pmodel, mech, False, n=4)
-    J, _, _, _ = cm._batch_rows(Q, [], tol=1e-13)
+    J, _, _, _ = batch.batch_rows(cm, Q, [], tol=1e-13)
     J[2, 1] = J[2, 0]
     with pytest.raises(ConstraintModelError, match=r"^sample 2: task joints .*singular"):
-        cm._batch_task_inverse(J)
+        batch.task_inverses(cm, J)
 
 
 @pytest.mark.parametrize("counterpart", [False, True])

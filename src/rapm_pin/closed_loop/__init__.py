@@ -1,22 +1,40 @@
 """Generic constrained dynamics of closed-loop Pinocchio models.
 
-``constraints`` (rows of every constraint kind and frame), ``dynamics`` (completion, inverse and
-forward dynamics, infeasibility), ``points`` (positions and accelerations of many frames for the
-batch), ``loaders`` (URDF + YAML closures, MJCF equality constraints).
+One concept a module, each using only those above it:
+
+* ``rank``: the rank tolerance ``RANK_RTOL``, the SVD test and a cheaper certificate;
+* ``constraints``: the rows of one constraint (3-D contact, 6-D weld, plane) in any frame;
+* ``points``: positions and accelerations of many frame origins (the batch's bulk reads);
+* ``rows``: all rows of a model stacked (``ConstraintStack``: residual, ``J_c``, drift, names);
+* ``results``: what the layer returns;
+* ``projection``: closing the loops and completing ``v``, ``a`` from the task rates;
+* ``inverse``: minimum-norm inverse dynamics, infeasibility (``STATE_TOL``,
+  ``FEASIBILITY_RTOL``);
+* ``batch``: completion and inverse dynamics of many task samples at once;
+* ``forward``: forward dynamics, singular mass on the motions (``MASS_RTOL``);
+* ``model``: ``ConstrainedModel``, the rows with the actuated and task joints, the algorithms
+  bound as its methods;
+* ``loaders`` (URDF + YAML closures, MJCF equality constraints), ``four_bar``, ``visuals``,
+  ``benchmark``: built on the model.
 """
 
 from .constraints import PlaneContact
-from .dynamics import (
-    CompletedState,
-    ConstrainedModel,
-    InverseDynamicsResult,
-    InverseDynamicsSamples,
-)
+from .forward import MASS_RTOL
+from .inverse import FEASIBILITY_RTOL, STATE_TOL
 from .loaders import load_closed_loop
+from .model import ConstrainedModel
+from .rank import RANK_RTOL
+from .results import CompletedState, InverseDynamicsResult, InverseDynamicsSamples
+from .rows import ConstraintStack
 
 __all__ = [
+    "FEASIBILITY_RTOL",
+    "MASS_RTOL",
+    "RANK_RTOL",
+    "STATE_TOL",
     "CompletedState",
     "ConstrainedModel",
+    "ConstraintStack",
     "InverseDynamicsResult",
     "InverseDynamicsSamples",
     "PlaneContact",

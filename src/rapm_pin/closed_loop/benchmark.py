@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .dynamics import ConstrainedModel
 from .four_bar import four_bar
 from .loaders import load_closed_loop
+from .model import ConstrainedModel
 
 #: the peer models shipped with the test data of a source tree
 PEER_MODELS = Path(__file__).resolve().parents[3] / "tests" / "data" / "peer_models"

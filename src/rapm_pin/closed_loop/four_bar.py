@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .dynamics import ConstrainedModel
+from .model import ConstrainedModel
 
 LENGTH_A, MASS_A = 1.0, 10.0
 LENGTH_B, MASS_B = 0.6, 5.0

@@ -23,7 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ConstraintModelError
-from .dynamics import ConstrainedModel
+from .model import ConstrainedModel
 
 _YAML_KEYS = {"closed_loop", "type", "name_mot", "joint_name", "joint_type"}
 

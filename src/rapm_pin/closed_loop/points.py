@@ -12,6 +12,9 @@ its spatial acceleration at ``a = 0``. A point ``p`` of that body moves with ``p
 x p`` and has the classical acceleration
 
     p_ddot = a_j + alpha_j x p + w_j x p_dot    (+ J_point a, zero here).
+
+:class:`PointRows` turns such vectors into constraint rows: ``x_1 - x_2`` for a contact, ``n . x
+- offset`` for a plane.
 """
 
 from __future__ import annotations
@@ -74,3 +77,45 @@ class FramePoints:
         w = twist[..., 3:]
         p_dot = twist[..., :3] + np.cross(w, P)
         return acc[..., :3] + np.cross(acc[..., 3:], P) + np.cross(w, p_dot)
+
+
+class PointRows:
+    """Constraint rows that depend on frame origins only: 3-D point contacts and planes.
+
+    Args:
+        model: the model carrying the frames.
+        contacts: ``(frame 1, frame 2)`` of each 3-D contact (rows ``x_1 - x_2``, world axes).
+        planes: ``(frame, normal (3,), offset)`` of each plane contact (row ``n . x - offset``).
+
+    """
+
+    def __init__(self, model: pin.Model, contacts, planes):
+        """Index the frames: contact pairs first, then the plane points."""
+        contacts, planes = list(contacts), list(planes)
+        frames = [f for pair in contacts for f in pair] + [frame for frame, _, _ in planes]
+        #: the frame origins read per sample
+        self.frames = FramePoints(model, frames)
+        n = len(contacts)
+        self._first, self._second = np.arange(0, 2 * n, 2), np.arange(1, 2 * n, 2)
+        self._plane_points = np.arange(2 * n, len(frames))
+        #: ``(n_planes, 3)`` plane normals
+        self.normals = np.array([np.asarray(normal, float) for _, normal, _ in planes])
+        self.normals = self.normals.reshape(-1, 3)
+        #: ``(n_planes,)`` plane offsets (m)
+        self.offsets = np.array([float(offset) for _, _, offset in planes])
+
+    def values(self, X: np.ndarray, offsets: np.ndarray | float = 0.0) -> np.ndarray:
+        """Row values from frame vectors (positions: the residual; accelerations: the drift).
+
+        Args:
+            X: ``(N, n_frames, 3)`` positions or classical accelerations of the frames.
+            offsets: subtracted from the plane rows: ``self.offsets`` for positions, 0 for
+                accelerations (the drift of a fixed plane).
+
+        Returns:
+            ``(N, n_rows)``: the contacts' ``x_1 - x_2`` (3 rows each), then ``n . x - offset``.
+
+        """
+        contact = np.take(X, self._first, axis=1) - np.take(X, self._second, axis=1)
+        plane = np.einsum("npk,pk->np", np.take(X, self._plane_points, axis=1), self.normals)
+        return np.concatenate([contact.reshape(X.shape[0], -1), plane - offsets], axis=1)

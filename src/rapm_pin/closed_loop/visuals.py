@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from .dynamics import ConstrainedModel
+from .model import ConstrainedModel
 
 
 def simple_geometry(cm: ConstrainedModel, radius: float | None = None) -> pin.GeometryModel:

@@ -1,0 +1,354 @@
+"""Completion and inverse dynamics of many task samples: Pinocchio per sample, algebra batched.
+
+For a task selection whose other joints resolve the constraint rows one to one (square,
+invertible ``J_o``, e.g. the RAPM), with ``X = J_o^-1 J_t`` (``dv_o / dv_t``):
+
+    v_o = -X v_t,        a_o = -X a_t - J_o^-1 drift,        b = M a + h - J_f^T f,
+
+and the torques in the task basis ``N = [I; -X]`` with ``G = (S N)^T (k, na)``:
+
+    tau = G^T (G G^T)^-1 N^T b,        lambda = J_o^-T (b - S^T tau)_o,
+
+the same minimum-norm solution as the SVD of :mod:`.inverse` (``P S^T tau = P b`` holds iff
+``N^T S^T tau = N^T b``; ``lambda`` is unique when ``J_c`` has full row rank). A sample takes
+these formulas when both ranks are certain with a margin of 10 over ``RANK_RTOL``: ``J_c`` has
+full row rank (:func:`.rank.certainly_full_row_rank`) and the singular values of ``P S^T = N
+(N^T N)^-1 G``, whose condition number is at most ``cond(G) cond(N)``, are all kept. The other
+samples go through the SVDs of :func:`.inverse.minimum_norm`.
+
+Pinocchio runs twice per sample: the rows at ``q`` (for point rows one ``computeJointJacobians``
+and one ``getConstraintsJacobian`` that also gives the plane and force points' Jacobians, see
+:func:`.constraints.frame_point_constraint`), then the drift (``computeJointJacobiansTimeVariation``
+and the bulk reads of :mod:`.points`) and ``rnea`` at ``(q, v)`` for all samples in one
+``pin.rneaInParallel`` call.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ClosureError, ConstraintModelError
+from .constraints import frame_point_constraint
+from .inverse import minimum_norm
+from .projection import project_configuration
+from .rank import RANK_RTOL, certainly_full_row_rank
+from .results import InverseDynamicsSamples
+from .rows import stacked_constraints
+
+if TYPE_CHECKING:  # the model binds batch_inverse_dynamics as its method
+    from .model import ConstrainedModel
+
+#: threads of ``pin.rneaInParallel`` in the batch (1: on a shared 2-core machine a second
+#: thread was slower than none; the batched call still saves the Python loop)
+RNEA_THREADS = 1
+
+
+def batch_inverse_dynamics(
+    cm: ConstrainedModel,
+    Q_seed: np.ndarray,
+    V_task: np.ndarray,
+    A_task: np.ndarray,
+    forces=(),
+    *,
+    tol: float = 1e-13,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
+    """State completion and minimum-norm inverse dynamics of ``N`` samples (module equations).
+
+    Args:
+        cm: the constrained model (``self`` of :meth:`.ConstrainedModel.batch_inverse_dynamics`),
+            with a task selection leaving one other joint rate per constraint row.
+        Q_seed: ``(N, nq)`` configurations near the constraints; those whose residual exceeds
+            ``tol`` are projected with the task joints fixed.
+        V_task: ``(N, k)`` task velocities.
+        A_task: ``(N, k)`` task accelerations.
+        forces: ``[(frame_id, F (N, 3))]`` external point forces in world axes (N).
+        tol: position tolerance (max abs, m and rad).
+
+    Returns:
+        ``tau (N, na)``, ``lambda (N, n_rows)``, the completed ``Q (N, nq)``, ``V (N, nv)``,
+        ``A (N, nv)`` and the residuals ``{"position", "velocity", "acceleration",
+        "dynamics"}`` (max abs over the samples; a seed that could not be closed shows in
+        ``position``).
+
+    Raises:
+        ConstraintModelError: no task selection, ``J_o`` not square, or singular at a sample
+            (``"sample n: "``).
+        InfeasibleMotionError: a sample beyond the actuators (``"sample n: "``).
+
+    """
+    if cm.task_v is None or cm.other_v.size != cm.n_rows:
+        raise ConstraintModelError(
+            "batch_inverse_dynamics needs a task selection leaving one other joint rate per "
+            f"constraint row ({cm.n_rows} rows)"
+        )
+    Q = np.array(Q_seed, dtype=float)
+    V_task, A_task = np.asarray(V_task, float), np.asarray(A_task, float)
+    N, nv = Q.shape[0], cm.model.nv
+    t, o = cm.task_v, cm.other_v
+    J, J_f, pos_res, P = batch_rows(cm, Q, [frame_id for frame_id, _ in forces], tol)
+    Jo_inv = task_inverses(cm, J)
+    X = Jo_inv @ np.take(J, t, axis=2)  # dv_o / dv_t
+    V = np.empty((N, nv))
+    V[:, t] = V_task
+    V[:, o] = -(X @ V_task[..., None])[..., 0]
+    drift = batch_drift(cm, Q, V, P)
+    A = np.empty((N, nv))
+    A[:, t] = A_task
+    A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
+    B = batch_rnea(cm, Q, V, A)
+    for i, (_, F) in enumerate(forces):  # M a + h - J_f^T f
+        B -= (np.swapaxes(J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
+    solution = task_minimum_norm(cm, J, Jo_inv, X, B)
+    tau, lam = solution.tau, solution.lam
+    residuals = dict(
+        position=float(pos_res.max(initial=0.0)),
+        velocity=float(np.abs((J @ V[..., None])[..., 0]).max(initial=0.0)),
+        acceleration=float(np.abs((J @ A[..., None])[..., 0] + drift).max(initial=0.0)),
+        dynamics=float(solution.residual.max(initial=0.0)),
+    )
+    return tau, lam, Q, V, A, residuals
+
+
+def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:
+    """``J_o^-1`` of every sample: used three times, and its norm certifies the rank.
+
+    Args:
+        cm: the constrained model (its ``other_v``).
+        J: ``(N, m, nv)`` constraint rows, ``m = len(other_v)``.
+
+    Returns:
+        ``(N, m, m)`` inverses of the other joints' columns.
+
+    Raises:
+        ConstraintModelError: ``J_o`` singular at a sample (names the first).
+
+    """
+    Jo = np.take(J, cm.other_v, axis=2)  # take: 3x faster than J[..., o]
+    try:
+        inv = np.linalg.inv(Jo)
+        with np.errstate(over="ignore", invalid="ignore"):
+            size = np.sqrt((inv**2).sum(axis=(-2, -1)) * (Jo**2).sum(axis=(-2, -1)))
+        # LU meets an exact zero pivot only by luck of rounding: judge by the condition bound
+        singular = ~(size < 1.0 / np.finfo(float).eps)
+    except np.linalg.LinAlgError:
+        inv = None
+        singular = np.array([np.linalg.matrix_rank(a) < a.shape[0] for a in Jo])
+    if np.any(singular):
+        raise ConstraintModelError(
+            f"sample {int(np.argmax(singular))}: "
+            f"task joints {list(cm.task)}: not independent coordinates of the motion here "
+            "(the other joints' columns are singular)"
+        )
+    return inv
+
+
+def batch_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames, tol: float):
+    """Rows, point-force Jacobians and position residuals of ``N`` configurations.
+
+    Args:
+        cm: the constrained model.
+        Q: ``(N, nq)`` configurations; those whose residual exceeds ``tol`` are projected in
+            place (the task joints fixed).
+        force_frames: frame ids of the points where external forces act.
+        tol: position tolerance (max abs, m and rad).
+
+    Returns:
+        ``J (N, n_rows, nv)``, ``J_f (len(force_frames), N, 3, nv)`` (linear rows in world
+        axes), the ``(N,)`` residuals and, for point rows, the frame positions ``P (N,
+        n_frames, 3)`` (else ``None``).
+
+    """
+    model, data = cm.model, cm.data
+    N, nv, m = Q.shape[0], model.nv, cm.n_rows
+    if cm._points is not None and cm._stacked is not None:
+        return _batch_point_rows(cm, Q, list(force_frames), tol)
+    J = np.empty((N, m, nv))
+    J_f = np.empty((len(force_frames), N, 3, nv))  # LOCAL_WORLD_ALIGNED, linear rows
+    R = np.empty((N, m))
+
+    def evaluate(n: int) -> None:
+        cm.jacobian(Q[n], out=J[n])
+        cm._residual_from_data(out=R[n])
+        for i, frame_id in enumerate(force_frames):
+            J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+
+    for n in range(N):
+        evaluate(n)
+    pos_res = np.abs(R).max(axis=1, initial=0.0)
+    for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
+        _project_sample(cm, Q, n, tol, pos_res)
+        evaluate(n)
+    return J, J_f, pos_res, None
+
+
+def _project_sample(cm: ConstrainedModel, Q: np.ndarray, n: int, tol: float, pos_res) -> None:
+    try:
+        Q[n] = project_configuration(cm, Q[n], fixed=cm.task_v, tol=tol)
+    except ClosureError:
+        pass  # reported through the position residual
+    pos_res[n] = np.abs(cm.residual(Q[n])).max(initial=0.0)
+
+
+def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, tol: float):
+    """:func:`batch_rows` for point rows, three reads per sample.
+
+    One ``computeJointJacobians``, one ``getConstraintsJacobian`` (loops, plane points and force
+    points stacked, see :func:`.constraints.frame_point_constraint`) and the parent joints'
+    placements.
+    """
+    model, data = cm.model, cm.data
+    N, nv, m = Q.shape[0], model.nv, cm.n_rows
+    point_rows = cm._points
+    points, normals = point_rows.frames, point_rows.normals
+    n_rigid, n_planes = cm.n_rigid_rows, normals.shape[0]
+    key = tuple(force_frames)
+    if key not in cm._point_stacks:
+        aux = [r.plane.frame_id for r in cm.rows[len(cm.constraints) :]] + force_frames
+        cm._point_stacks[key] = stacked_constraints(
+            cm.constraints + [frame_point_constraint(model, f) for f in aux]
+        )
+    models, datas, pairs = cm._point_stacks[key]
+    stacked = np.empty((N, n_rigid + 3 * (n_planes + len(force_frames)), nv))
+    H = np.empty((N, len(points.joints), 4, 4))
+
+    def evaluate(n: int) -> None:
+        pin.computeJointJacobians(model, data, Q[n])
+        for c, cd in pairs:
+            c.calc(model, data, cd)
+        stacked[n] = pin.getConstraintsJacobian(model, data, models, datas)
+        points.read_placements(data, H[n])
+
+    for n in range(N):
+        evaluate(n)
+    P = points.positions(H)
+    pos_res = np.abs(point_rows.values(P, point_rows.offsets)).max(axis=1, initial=0.0)
+    for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
+        _project_sample(cm, Q, n, tol, pos_res)
+        evaluate(n)
+        P[n] = points.positions(H[n : n + 1])[0]
+    J = np.empty((N, m, nv))
+    J[:, :n_rigid] = stacked[:, :n_rigid]
+    plane_points = stacked[:, n_rigid : n_rigid + 3 * n_planes].reshape(N, n_planes, 3, nv)
+    J[:, n_rigid:] = np.einsum("npkv,pk->npv", plane_points, normals)
+    J_f = stacked[:, n_rigid + 3 * n_planes :].reshape(N, len(force_frames), 3, nv)
+    return J, np.swapaxes(J_f, 0, 1), pos_res, P
+
+
+def batch_drift(cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, P) -> np.ndarray:
+    """``drift = J_c_dot v`` of ``N`` states.
+
+    Point rows: ``J`` and ``dJ`` read once per sample, the frames' classical accelerations in
+    bulk (:mod:`.points`); other rows: row by row.
+
+    Args:
+        cm: the constrained model.
+        Q: ``(N, nq)`` configurations.
+        V: ``(N, nv)`` velocities.
+        P: ``(N, n_frames, 3)`` frame positions from :func:`batch_rows` (``None`` unless point
+            rows).
+
+    Returns:
+        ``(N, n_rows)`` drifts.
+
+    """
+    N = Q.shape[0]
+    drift = np.empty((N, cm.n_rows))
+    if cm._points is None:
+        for n in range(N):
+            cm.drift(Q[n], V[n], out=drift[n])
+        return drift
+    model, data = cm.model, cm.data
+    nv = model.nv
+    Jw, dJw = np.empty((N, 6, nv)), np.empty((N, 6, nv))
+    for n in range(N):
+        pin.computeJointJacobiansTimeVariation(model, data, Q[n], V[n])
+        Jw[n] = data.J
+        dJw[n] = data.dJ
+    return cm._points.values(cm._points.frames.classical_accelerations(Jw, dJw, V, P))
+
+
+def batch_rnea(cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """``M a + h`` of ``N`` states in one ``pin.rneaInParallel`` call (``RNEA_THREADS``).
+
+    The pool copies the model now: ``cm.model`` may have been edited since construction
+    (loaders set damping and armature).
+
+    Args:
+        cm: the constrained model.
+        Q: ``(N, nq)`` configurations.
+        V: ``(N, nv)`` velocities.
+        A: ``(N, nv)`` accelerations.
+
+    Returns:
+        ``(N, nv)`` generalised forces (N, N*m).
+
+    """
+    B = np.empty((Q.shape[0], cm.model.nv))  # B.T is column-major: written in place
+    pool = pin.ModelPool(cm.model, RNEA_THREADS)
+    Q, V, A = (np.ascontiguousarray(x) for x in (Q, V, A))
+    pin.rneaInParallel(RNEA_THREADS, pool, Q.T, V.T, A.T, B.T)
+    return B
+
+
+def task_minimum_norm(
+    cm: ConstrainedModel, J: np.ndarray, Jo_inv: np.ndarray, X: np.ndarray, B: np.ndarray
+) -> InverseDynamicsSamples:
+    """:func:`.inverse.minimum_norm` through the task coordinates, SVD-free where certified.
+
+    The module's formulas on every sample, the ones whose ranks are not certain overwritten by
+    the SVD path.
+
+    Args:
+        cm: the constrained model (task selection, actuated coordinates).
+        J: ``(N, m, nv)`` constraint rows.
+        Jo_inv: ``(N, m, m)`` inverse of the other joints' columns.
+        X: ``(N, m, k)`` ``J_o^-1 J_t``.
+        B: ``(N, nv)`` ``b = M a + h - J_f^T f - tau_p``.
+
+    Returns:
+        The :class:`~.results.InverseDynamicsSamples`.
+
+    Raises:
+        InfeasibleMotionError: the first sample beyond the actuators (``"sample n: "``).
+
+    """
+    n_samples, m, nv = J.shape
+    t, o, act = cm.task_v, cm.other_v, cm.actuated_v
+    k, na = t.size, act.size
+    Nb = np.empty((n_samples, nv, k))  # N = [I; -X]
+    Nb[:, t] = np.eye(k)
+    Nb[:, o] = -X
+    G = np.swapaxes(np.take(Nb, act, axis=1), 1, 2)  # (N, k, na)
+    GGt = G @ np.swapaxes(G, 1, 2)
+    w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
+    # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
+    cond2_N = 1.0 + (X**2).sum(axis=(1, 2))
+    margin = (0.1 / RANK_RTOL) ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cond2 = (w_G[:, -1] / w_G[:, 0]) * cond2_N
+    fast = (w_G[:, 0] > 0) & (cond2 < margin) & certainly_full_row_rank(J, Jo_inv)
+    fast &= k <= na
+    rank = np.full(n_samples, m)
+    internal = np.full(n_samples, na - k)
+    # every sample through the fast formulas (no gathers), the doubtful ones overwritten
+    GGt[~fast] = np.eye(k)
+    with np.errstate(all="ignore"):
+        B_o = np.take(B, o, axis=1)
+        Ntb = np.take(B, t, axis=1) - (np.swapaxes(X, 1, 2) @ B_o[..., None])[..., 0]
+        tau = (np.swapaxes(G, 1, 2) @ np.linalg.solve(GGt, Ntb[..., None]))[..., 0]
+        rest = B.copy()
+        rest[:, act] -= tau
+        rest_o = np.take(rest, o, axis=1)
+        lam = (np.swapaxes(Jo_inv, 1, 2) @ rest_o[..., None])[..., 0]
+        resid = np.abs(rest - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]).max(
+            axis=1, initial=0.0
+        )
+    slow = np.flatnonzero(~fast)
+    if slow.size:
+        sol = minimum_norm(cm, J[slow], B[slow], lambda i: f"sample {slow[i]}: ")
+        tau[slow], lam[slow], resid[slow] = sol.tau, sol.lam, sol.residual
+        rank[slow], internal[slow] = sol.rank, sol.internal
+    return InverseDynamicsSamples(tau, lam, resid, rank, internal, cm.slices)

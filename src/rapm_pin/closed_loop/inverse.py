@@ -1,0 +1,232 @@
+"""Minimum-norm inverse dynamics of states on the constraints, and the refusal of infeasible ones.
+
+With ``b = M a + h - J_f^T f - tau_p`` (the left side of (*) in :mod:`.model`) and ``N`` a basis
+of the allowed motions, the torques solve ``(S N)^T tau = N^T b``, written ``P S^T tau = P b``
+with the projector ``P = I - V_r V_r^T`` (``V_r``: the independent rows of the SVD of ``J_c``).
+Its minimum-norm least-squares solution (truncated SVD of ``P S^T``) is the torque: a
+redundantly actuated mechanism has internal torques that do no work. When ``|P S^T tau - P b|``
+exceeds ``FEASIBILITY_RTOL (1 + |b|)`` the actuators cannot produce the motion
+(under-actuation) and it is refused. Then ``lambda`` is the minimum-norm solution of ``J_c^T
+lambda = b - S^T tau``: forces in dependent directions are not determined by rigid bodies.
+
+Pinocchio runs once per sample (rows, drift, ``rnea``); the SVDs and solves run on all samples
+at once, so one state (:func:`inverse_dynamics`) is the batch of one
+(:func:`inverse_dynamics_samples`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import InfeasibleMotionError
+from .rank import RANK_RTOL
+from .results import InverseDynamicsResult, InverseDynamicsSamples
+
+if TYPE_CHECKING:  # the model binds these functions as its methods
+    from .model import ConstrainedModel
+
+#: A state given to :func:`inverse_dynamics` must satisfy the constraints to this (m, rad; m/s;
+#: m/s^2), times ``1 + |q|, |v|, |a|``.
+STATE_TOL = 1e-8
+#: The actuators must balance ``N^T b`` to this fraction of ``|b|`` (else the motion is refused).
+FEASIBILITY_RTOL = 1e-8
+
+
+def inverse_dynamics(
+    cm: ConstrainedModel,
+    q: np.ndarray,
+    v: np.ndarray,
+    a: np.ndarray,
+    forces=(),
+    passive: np.ndarray | None = None,
+    *,
+    state_tol: float = STATE_TOL,
+) -> InverseDynamicsResult:
+    """Minimum-norm actuator torques and constraint forces at a state on the constraints.
+
+    One sample of :func:`inverse_dynamics_samples` (the same computation, module equations).
+
+    Args:
+        cm: the constrained model (``self`` of :meth:`.ConstrainedModel.inverse_dynamics`).
+        q: ``(nq,)`` configuration.
+        v: ``(nv,)`` velocity.
+        a: ``(nv,)`` acceleration.
+        forces: external point forces ``[(frame_id, f (3,))]`` in world axes (N).
+        passive: ``(nv,)`` passive joint torques ``tau_p`` acting on the tree (springs, dampers).
+        state_tol: tolerance on the state's constraint residuals (see ``STATE_TOL``).
+
+    Returns:
+        The :class:`~.results.InverseDynamicsResult`.
+
+    Raises:
+        InfeasibleMotionError: the state is off the constraints (the message names the
+            constraint), or the actuators cannot produce the motion (``residual`` holds the
+            unbalanced generalised force).
+
+    """
+    batch = inverse_dynamics_samples(
+        cm,
+        np.asarray(q, float)[None],
+        np.asarray(v, float)[None],
+        np.asarray(a, float)[None],
+        [(frame_id, np.asarray(f, float)[None]) for frame_id, f in forces],
+        None if passive is None else np.asarray(passive, float)[None],
+        state_tol=state_tol,
+        _one_sample=True,
+    )
+    rank = int(batch.rank[0])
+    return InverseDynamicsResult(
+        batch.tau[0],
+        cm.split(batch.lam[0]),
+        float(batch.residual[0]),
+        rank,
+        cm.model.nv - rank,
+        int(batch.internal[0]),
+        batch.lam[0],
+    )
+
+
+def inverse_dynamics_samples(
+    cm: ConstrainedModel,
+    Q: np.ndarray,
+    V: np.ndarray,
+    A: np.ndarray,
+    forces=(),
+    passive: np.ndarray | None = None,
+    *,
+    state_tol: float = STATE_TOL,
+    _one_sample: bool = False,
+) -> InverseDynamicsSamples:
+    """Minimum-norm torques and constraint forces of ``N`` states, the algebra batched.
+
+    Args:
+        cm: the constrained model (``self`` of
+            :meth:`.ConstrainedModel.inverse_dynamics_samples`).
+        Q: ``(N, nq)`` configurations.
+        V: ``(N, nv)`` velocities.
+        A: ``(N, nv)`` accelerations.
+        forces: ``[(frame_id, F (N, 3))]`` point forces in world axes (N).
+        passive: ``(N, nv)`` passive joint torques.
+        state_tol: tolerance on the states' constraint residuals (see ``STATE_TOL``).
+        _one_sample: messages without the ``"sample n: "`` prefix (for :func:`inverse_dynamics`).
+
+    Returns:
+        The :class:`~.results.InverseDynamicsSamples`.
+
+    Raises:
+        InfeasibleMotionError: the first sample off the constraints or beyond the actuators,
+            its message starting with ``"sample n: "``.
+
+    """
+    Q, V, A = (np.atleast_2d(np.asarray(x, float)) for x in (Q, V, A))
+    prefix = (lambda n: "") if _one_sample else (lambda n: f"sample {n}: ")
+    J, R, D, B = _gather(cm, Q, V, A, forces, passive)
+    if cm.n_rows:
+        _check_states(cm, Q, V, A, J, R, D, state_tol, prefix)
+    return minimum_norm(cm, J, B, prefix)
+
+
+def _gather(cm: ConstrainedModel, Q, V, A, forces, passive):
+    """Pinocchio per sample: ``J (N, m, nv)``, residual, drift ``(N, m)``, ``b (N, nv)``."""
+    n_samples, m, nv = Q.shape[0], cm.n_rows, cm.model.nv
+    J = np.empty((n_samples, m, nv))
+    R = np.empty((n_samples, m))
+    D = np.empty((n_samples, m))
+    B = np.empty((n_samples, nv))
+    for n in range(n_samples):
+        cm.jacobian(Q[n], out=J[n])
+        R[n] = cm._residual_from_data()
+        cm.drift(Q[n], V[n], out=D[n])
+        B[n] = cm.bias(Q[n], V[n], A[n], [(fid, F[n]) for fid, F in forces])
+    if passive is not None:
+        B -= passive
+    return J, R, D, B
+
+
+def _check_states(cm: ConstrainedModel, Q, V, A, J, R, D, state_tol: float, prefix) -> None:
+    """Refuse the first sample whose state is off the constraints (names the constraint)."""
+    levels = (
+        ("position", R, Q),
+        ("velocity", (J @ V[..., None])[..., 0], V),
+        ("acceleration", (J @ A[..., None])[..., 0] + D, A),
+    )
+    for level, values, x in levels:
+        bad = np.abs(values).max(axis=1, initial=0.0) > state_tol * (1 + np.abs(x).max(axis=1))
+        if np.any(bad):
+            n = int(np.argmax(bad))
+            name, worst = cm.worst_constraint(values[n])
+            raise InfeasibleMotionError(
+                f"{prefix(n)}constraint {name!r}: the state is off the constraints "
+                f"({level} residual {worst:.3e})",
+                worst,
+            )
+
+
+def minimum_norm(
+    cm: ConstrainedModel, J: np.ndarray, B: np.ndarray, prefix: Callable[[int], str]
+) -> InverseDynamicsSamples:
+    """The batched algebra of the module on given rows and left sides, rank revealing.
+
+    Args:
+        cm: the constrained model (its actuated coordinates ``S`` and row names).
+        J: ``(N, m, nv)`` constraint rows.
+        B: ``(N, nv)`` ``b = M a + h - J_f^T f - tau_p``.
+        prefix: sample index -> the start of an error message (``"sample n: "``).
+
+    Returns:
+        The :class:`~.results.InverseDynamicsSamples`.
+
+    Raises:
+        InfeasibleMotionError: the first sample beyond the actuators.
+
+    """
+    n_samples, m, nv = J.shape
+    if m:
+        u, s, vt = np.linalg.svd(J, full_matrices=False)  # V_r is within the thin factors
+        keep = s > RANK_RTOL * s[:, :1]
+        rank = keep.sum(axis=1)
+        rows = vt[:, : s.shape[1], :] * keep[..., None]  # V_r^T, zero beyond the rank
+        P = np.eye(nv) - np.swapaxes(rows, 1, 2) @ rows
+    else:
+        rank = np.zeros(n_samples, dtype=int)
+        P = np.broadcast_to(np.eye(nv), (n_samples, nv, nv))
+    PS = P[:, :, cm.actuated_v]  # (N, nv, na) = P S^T
+    Pb = (P @ B[..., None])[..., 0]
+    tau = np.zeros((n_samples, cm.actuated_v.size))
+    spanned = np.zeros(n_samples, dtype=int)
+    if cm.actuated_v.size:
+        u2, s2, vt2 = np.linalg.svd(PS, full_matrices=False)
+        keep2 = s2 > RANK_RTOL * s2[:, :1]
+        inv2 = np.divide(1.0, s2, out=np.zeros_like(s2), where=keep2)
+        coef = inv2 * (np.swapaxes(u2, 1, 2) @ Pb[..., None])[..., 0]
+        tau = (np.swapaxes(vt2, 1, 2) @ coef[..., None])[..., 0]
+        spanned = keep2.sum(axis=1)
+    unbalanced = np.linalg.norm((PS @ tau[..., None])[..., 0] - Pb, axis=1)
+    bad = unbalanced > FEASIBILITY_RTOL * (1.0 + np.linalg.norm(B, axis=1))
+    if np.any(bad):
+        n = int(np.argmax(bad))
+        raise InfeasibleMotionError(
+            f"{prefix(n)}the actuators cannot produce this motion: {nv - rank[n]} directions "
+            f"of motion, the actuated joints {list(cm.actuated)} span {spanned[n]} of them; "
+            f"unbalanced generalised force {unbalanced[n]:.3e} (N, N*m)",
+            float(unbalanced[n]),
+        )
+    rest = B.copy()
+    rest[:, cm.actuated_v] -= tau
+    lam = np.zeros((n_samples, m))
+    if m:  # minimum-norm lambda of J^T lambda = rest: U_r S_r^-1 V_r^T rest
+        inv = np.divide(1.0, s, out=np.zeros_like(s), where=keep)
+        coef = inv * (vt[:, : s.shape[1], :] @ rest[..., None])[..., 0]
+        lam = (u[:, :, : s.shape[1]] @ coef[..., None])[..., 0]
+    resid = rest - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]
+    return InverseDynamicsSamples(
+        tau,
+        lam,
+        np.abs(resid).max(axis=1, initial=0.0),
+        rank,
+        cm.actuated_v.size - spanned,
+        cm.slices,
+    )

@@ -1,0 +1,264 @@
+"""The constrained model: a tree, the rows that close it, its actuated and task joints.
+
+With actuated joints ``S`` (rows of the identity), passive joint torques ``tau_p`` (springs,
+dampers), external point forces ``f`` and the constraint rows ``J_c`` of :mod:`.rows`,
+
+    M a + h - J_f^T f - tau_p = S^T tau + J_c^T lambda,        J_c a + drift = 0.       (*)
+
+Everything is rank revealing (:mod:`.rank`): ``J_c = U diag(s) V^T``; ``N`` (the last ``nv -
+rank`` columns of ``V``) spans the motions the constraints allow, its dimension is the mobility.
+A task selection (joints whose coordinates parametrise the motion, the others ``o``) gives the
+basis ``N = [I; -J_o^-1 J_t]`` instead, without SVD where the ranks are certain.
+
+:class:`ConstrainedModel` holds the selection and the tree's dynamics terms; the algorithms are
+modules, each one concept, bound here as methods:
+
+* :mod:`.projection`: closing the loops (``phi(q) = 0``) and completing ``v``, ``a`` from the
+  task rates: :meth:`~ConstrainedModel.project_configuration`,
+  :meth:`~ConstrainedModel.complete_state`;
+* :mod:`.inverse`: minimum-norm torques and forces of given states, refusing infeasible ones:
+  :meth:`~ConstrainedModel.inverse_dynamics`, :meth:`~ConstrainedModel.inverse_dynamics_samples`;
+* :mod:`.batch`: completion and inverse dynamics of many task samples at once:
+  :meth:`~ConstrainedModel.batch_inverse_dynamics`;
+* :mod:`.forward`: accelerations and forces for given torques:
+  :meth:`~ConstrainedModel.forward_dynamics`.
+
+Configurations move with ``pin.integrate`` and ``pin.difference`` only, so ball joints,
+free-flyers and other ``nq != nv`` joints are handled like revolute ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ConstraintModelError
+from ..spatial import skew
+from . import batch, forward, inverse, projection
+from .constraints import PlaneContact
+from .rank import RANK_RTOL, certainly_full_row_rank, svd_rank
+from .rows import ConstraintStack
+
+
+def joint_v_indices(model: pin.Model, names, what: str) -> np.ndarray:
+    """The velocity coordinates of named joints, in their order.
+
+    Args:
+        model: the tree.
+        names: joint names.
+        what: how the list is called in messages (``"actuated joints"``).
+
+    Returns:
+        ``(sum of the joints' nv,)`` integer indices into ``v``.
+
+    Raises:
+        ConstraintModelError: an unknown joint, or one listed twice.
+
+    """
+    idx = []
+    for name in names:
+        if not model.existJointName(name):
+            raise ConstraintModelError(f"{what}: no joint named {name!r} in the model")
+        joint = model.joints[model.getJointId(name)]
+        idx.extend(range(joint.idx_v, joint.idx_v + joint.nv))
+    if len(set(idx)) != len(idx):
+        raise ConstraintModelError(f"{what}: a joint is listed twice")
+    return np.array(idx, dtype=int)
+
+
+class ConstrainedModel(ConstraintStack):
+    """A kinematic tree, the constraints that close it, its actuated and (optionally) task joints.
+
+    The rows (``residual``, ``jacobian``, ``drift``, ``slices``, ...) are those of
+    :class:`~.rows.ConstraintStack`; the dynamics are the equations (*) of the module.
+
+    Args:
+        model: the tree (copied; two frames per rigid constraint are added to the copy).
+        constraints: ``RigidConstraintModel``s (``CONTACT_3D``/``CONTACT_6D``, any reference
+            frame, between any two joints) or Pinocchio 4 anchor constraints that convert.
+            Unnamed ones get ``"connect <joint1>-<joint2>"`` / ``"weld <joint1>-<joint2>"``.
+        actuated: joint names; their velocity coordinates, in this order, are ``tau``.
+        task: joint names whose coordinates parametrise the motion (for :meth:`complete_state`
+            and :meth:`batch_inverse_dynamics`).
+        planes: bilateral :class:`~.constraints.PlaneContact`s.
+
+    Raises:
+        ConstraintModelError: an unsupported constraint, an unknown joint, a duplicate name.
+
+    """
+
+    def __init__(
+        self,
+        model: pin.Model,
+        constraints=(),
+        actuated=(),
+        task=None,
+        planes: tuple[PlaneContact, ...] = (),
+    ):
+        """Copy the model, add the constraint frames, index the rows and the selections."""
+        super().__init__(model, constraints, planes)
+        self.actuated = tuple(actuated)
+        #: ``(na,)`` velocity coordinates of the actuated joints (``S``)
+        self.actuated_v = joint_v_indices(self.model, self.actuated, "actuated joints")
+        self.task = None if task is None else tuple(task)
+        #: ``(k,)`` velocity coordinates of the task joints (``None`` without a task)
+        self.task_v = (
+            None if task is None else joint_v_indices(self.model, self.task, "task joints")
+        )
+        #: ``(nv - k,)`` the other velocity coordinates (``o``)
+        self.other_v = None if task is None else np.setdiff1d(np.arange(self.model.nv), self.task_v)
+        #: joint torque per unit motor command of each actuated coordinate (1 unless loaded)
+        self.gear = np.ones(self.actuated_v.size)
+        #: joint springs ``tau = -k * difference(spring_reference, q)`` per velocity coordinate
+        self.stiffness = np.zeros(self.model.nv)
+        self.spring_reference = pin.neutral(self.model)
+        #: a configuration on (or near) the constraints, used for the rank and the mobility
+        self.q_reference = pin.neutral(self.model)
+        self._rank_at_reference = None
+        # (q bytes, v bytes, J, drift, J_o^-1) of the last complete_state, for forward_dynamics
+        self._last_rows = None
+
+    # ---- the algorithms, one module each -----------------------------------------------
+    project_configuration = projection.project_configuration
+    complete_state = projection.complete_state
+    inverse_dynamics = inverse.inverse_dynamics
+    inverse_dynamics_samples = inverse.inverse_dynamics_samples
+    batch_inverse_dynamics = batch.batch_inverse_dynamics
+    forward_dynamics = forward.forward_dynamics
+
+    # ---- rank and mobility -------------------------------------------------------------
+    def _reference_rank(self) -> int:
+        if self._rank_at_reference is None:
+            self._rank_at_reference = self.rank(self.project_configuration(self.q_reference))
+        return self._rank_at_reference
+
+    @property
+    def n_independent_rows(self) -> int:
+        """Independent constraint rows at the (closed) reference configuration."""
+        return self._reference_rank()
+
+    @property
+    def mobility(self) -> int:
+        """Degrees of freedom of the closed mechanism at the reference configuration."""
+        return self.model.nv - self._reference_rank()
+
+    def null_space_basis(self, J: np.ndarray) -> np.ndarray:
+        """A basis ``N`` of the motions the rows allow (``J_c N = 0``).
+
+        Args:
+            J: ``(n_rows, nv)`` constraint rows.
+
+        Returns:
+            ``N (nv, k)``: ``dv / dv_task`` (``[I; -J_o^+ J_t]``) with a task selection, else
+            orthonormal (the last ``nv - rank`` right singular vectors).
+
+        """
+        if self.task_v is not None:
+            t, o = self.task_v, self.other_v
+            N = np.zeros((self.model.nv, t.size))
+            N[t] = np.eye(t.size)
+            N[o] = -np.linalg.lstsq(J[:, o], J[:, t], rcond=RANK_RTOL)[0]
+            return N
+        if J.shape[0] == 0:
+            return np.eye(self.model.nv)
+        _, _, vt, rank = svd_rank(J)
+        return vt[rank:].T
+
+    # ---- the task selection ------------------------------------------------------------
+    def _task_inverse(self, J: np.ndarray) -> np.ndarray | None:
+        """``J_o^-1 (m, m)`` when ``J_o`` is square and ``J`` certainly has full row rank.
+
+        At full rank the SVDs of :meth:`_check_task` and :func:`.rank.svd_rank` would keep
+        every row; on ``None`` the caller takes the SVD path.
+        """
+        if self.task_v is None or self.other_v.size != self.n_rows or not self.n_rows:
+            return None
+        try:
+            Jo_inv = np.linalg.inv(J[:, self.other_v])
+        except np.linalg.LinAlgError:
+            return None
+        return Jo_inv if certainly_full_row_rank(J, Jo_inv) else None
+
+    def _check_task(self, J: np.ndarray):
+        """SVD of the other joints' columns; they must resolve every independent row.
+
+        Raises:
+            ConstraintModelError: the task joints are not independent coordinates at ``J``.
+
+        """
+        u, s, vt, rank_o = svd_rank(J[:, self.other_v])
+        rank = rank_o if rank_o == self.n_rows else svd_rank(J)[3]
+        if rank_o < rank:
+            raise ConstraintModelError(
+                f"task joints {list(self.task)}: not independent coordinates of the motion here "
+                f"(the other joints resolve {rank_o} of the {rank} independent constraint rows)"
+            )
+        return u, s, vt, rank_o
+
+    # ---- the tree's dynamics terms -----------------------------------------------------
+    def external_joint_forces(self, q: np.ndarray, forces) -> list:
+        """Point forces as the joint ``Force``s of ``pin.rnea`` (``-J_f^T f`` in (*)).
+
+        Args:
+            q: ``(nq,)`` configuration; ``data`` must hold the placements at ``q``.
+            forces: ``[(frame_id, f (3,))]``, ``f`` in world axes (N) at the frame's origin.
+
+        Returns:
+            ``njoints`` ``pin.Force``s in the joints' local frames.
+
+        """
+        fext = [pin.Force.Zero() for _ in range(self.model.njoints)]
+        for frame_id, f in forces:
+            frame = self.model.frames[frame_id]
+            oMi = self.data.oMi[frame.parentJoint]
+            R = oMi.rotation
+            f_local = R.T @ np.asarray(f, float)
+            r_local = R.T @ (self.data.oMf[frame_id].translation - oMi.translation)
+            fext[frame.parentJoint] += pin.Force(f_local, skew(r_local) @ f_local)
+        return fext
+
+    def bias(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, forces=()) -> np.ndarray:
+        """The left side of (*) without the passive torques, by ``pin.rnea``.
+
+        Args:
+            q: ``(nq,)`` configuration.
+            v: ``(nv,)`` velocity.
+            a: ``(nv,)`` acceleration.
+            forces: ``[(frame_id, f (3,))]`` external point forces in world axes.
+
+        Returns:
+            ``M a + h - J_f^T f (nv,)`` (N, N*m).
+
+        """
+        pin.forwardKinematics(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        fext = self.external_joint_forces(q, list(forces))
+        return pin.rnea(self.model, self.data, q, v, a, fext).copy()
+
+    def passive_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Joint springs and dampers ``tau_p`` of (*).
+
+        Args:
+            q: ``(nq,)`` configuration.
+            v: ``(nv,)`` velocity.
+
+        Returns:
+            ``-k * difference(spring_reference, q) - d * v (nv,)`` (``k``: :attr:`stiffness`,
+            ``d``: ``model.damping``).
+
+        """
+        spring = -self.stiffness * pin.difference(self.model, self.spring_reference, q)
+        return spring - self.model.damping * v
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """The joint-space mass matrix ``M`` of (*), armature included.
+
+        Args:
+            q: ``(nq,)`` configuration.
+
+        Returns:
+            ``M (nv, nv)``, symmetric (``pin.crba`` fills one triangle).
+
+        """
+        M = pin.crba(self.model, self.data, q)
+        return np.triu(M) + np.triu(M, 1).T
