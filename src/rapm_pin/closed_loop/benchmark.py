@@ -24,7 +24,12 @@ PEER_MODELS = Path(__file__).resolve().parents[3] / "tests" / "data" / "peer_mod
 
 
 def peer_models() -> dict[str, ConstrainedModel]:
-    """Pinocchio's four-bar and the peer models found in the source tree (name -> model)."""
+    """The models the generic layer is timed on.
+
+    Returns:
+        ``{name: model}``: Pinocchio's four-bar and the peer models found in the source tree.
+
+    """
     models = {"four_bar": four_bar()}
     epr = PEER_MODELS / "example_parallel_robots"
     for name in ("5bar_linkage", "5bar_linkage_iso3d", "robot_delta", "digit_like"):
@@ -37,7 +42,19 @@ def peer_models() -> dict[str, ConstrainedModel]:
 
 
 def consistent_states(cm: ConstrainedModel, n: int, seed: int = 0) -> list[tuple]:
-    """``n`` states ``(q, v, a, tau)`` on the constraints: ``a`` from random motor torques."""
+    """States on the constraints to time the dynamics on.
+
+    Args:
+        cm: the model.
+        n: number of states.
+        seed: of the random perturbations, velocities and torques.
+
+    Returns:
+        ``n`` tuples ``(q (nq,), v (nv,), a (nv,), tau (na,))``: ``q`` closed near the
+        reference, ``v`` in the null space of ``J_c``, ``a`` the forward dynamics of the
+        random motor torques ``tau``.
+
+    """
     rng = np.random.default_rng(seed)
     q0 = cm.project_configuration(cm.q_reference)
     states = []

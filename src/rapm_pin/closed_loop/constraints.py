@@ -54,6 +54,13 @@ class PlaneContact:
 def as_rigid_constraint(model: pin.Model, constraint) -> pin.RigidConstraintModel:
     """A ``RigidConstraintModel`` from itself or from Pinocchio 4's newer anchor constraints.
 
+    Args:
+        model: the model the constraint refers to.
+        constraint: a ``RigidConstraintModel`` (returned as is) or an anchor constraint.
+
+    Returns:
+        The rigid constraint, keeping the name.
+
     Raises:
         ConstraintModelError: a constraint type that has no rigid equivalent.
 
@@ -72,7 +79,16 @@ def as_rigid_constraint(model: pin.Model, constraint) -> pin.RigidConstraintMode
 
 
 def generated_name(model: pin.Model, c: pin.RigidConstraintModel) -> str:
-    """``"<kind> <joint1>-<joint2>"`` for a constraint the file left unnamed."""
+    """The name of a constraint the file left unnamed.
+
+    Args:
+        model: the model (for the joint names).
+        c: the constraint.
+
+    Returns:
+        ``"connect <joint1>-<joint2>"`` (3-D) or ``"weld <joint1>-<joint2>"`` (6-D).
+
+    """
     kind = "connect" if c.type == CONTACT_3D else "weld"
     return f"{kind} {model.names[c.joint1_id]}-{model.names[c.joint2_id]}"
 
@@ -83,6 +99,14 @@ def frame_point_constraint(model: pin.Model, frame_id: int) -> pin.RigidConstrai
     Its rows are the frame's linear Jacobian in world axes, so that stacked with the loop
     constraints one ``getConstraintsJacobian`` call also gives the Jacobians of plane contacts
     and of the points where external forces act.
+
+    Args:
+        model: the model carrying the frame.
+        frame_id: the frame whose origin is constrained.
+
+    Returns:
+        The constraint (its 3 rows: ``J_frame,lin`` in world axes).
+
     """
     frame = model.frames[frame_id]
     return pin.RigidConstraintModel(
@@ -156,11 +180,27 @@ class ConstraintRows:
         return oMc1.toActionMatrix() @ rows
 
     def placements(self, data: pin.Data) -> tuple[pin.SE3, pin.SE3]:
-        """``oMc1, oMc2`` (``data`` after ``updateFramePlacements``)."""
+        """The placements of the constraint's two frames.
+
+        Args:
+            data: after ``updateFramePlacements`` at ``q``.
+
+        Returns:
+            ``oMc1, oMc2``.
+
+        """
         return data.oMf[self.frames[0]], data.oMf[self.frames[1]]
 
     def residual(self, data: pin.Data) -> np.ndarray:
-        """Position residual (``dim,``): ``p_1 - p_2`` (m) or ``log6(c1Mc2)`` (m, rad)."""
+        """The position residual ``phi`` of the constraint.
+
+        Args:
+            data: after ``updateFramePlacements`` at ``q``.
+
+        Returns:
+            ``(dim,)``: ``p_1 - p_2`` in world axes (m) or ``log6(c1Mc2)`` (m, rad).
+
+        """
         if self.dim == 3:  # ``homogeneous`` is read ~3x faster than ``translation``
             f1, f2 = self.frames
             return data.oMf[f1].homogeneous[:3, 3] - data.oMf[f2].homogeneous[:3, 3]
@@ -168,7 +208,16 @@ class ConstraintRows:
         return pin.log6(oMc1.actInv(oMc2)).vector
 
     def local_jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """The LOCAL rows ``(dim, nv)`` (``data`` after ``computeJointJacobians``)."""
+        """The rows in ``LOCAL`` (module formulas), whatever the reference frame.
+
+        Args:
+            model: the model carrying the frames.
+            data: after ``computeJointJacobians`` and ``updateFramePlacements`` at ``q``.
+
+        Returns:
+            ``(dim, nv)``: ``J_1,lin - c1Rc2 J_2,lin`` (3-D) or ``J_1 - ^{c1}X_{c2} J_2`` (6-D).
+
+        """
         oMc1, oMc2 = self.placements(data)
         c1Mc2 = oMc1.actInv(oMc2)
         J1 = pin.getFrameJacobian(model, data, self.frames[0], pin.LOCAL)
@@ -178,16 +227,33 @@ class ConstraintRows:
         return J1 - c1Mc2.toActionMatrix() @ J2
 
     def frame_jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """Rows ``(dim, nv)`` in the reference frame, from the two frames' Jacobians."""
+        """The rows in the reference frame, from the two frames' Jacobians.
+
+        Args:
+            model: the model carrying the frames.
+            data: after ``computeJointJacobians`` and ``updateFramePlacements`` at ``q``.
+
+        Returns:
+            ``(dim, nv)``: :meth:`local_jacobian` expressed in ``reference_frame``.
+
+        """
         return self._frame_transform(
             data, self.local_jacobian(model, data), self.placements(data)[0]
         )
 
     def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """Rows ``(dim, nv)`` in the reference frame (``data`` after ``computeJointJacobians``).
+        """The velocity rows ``J_c`` of the constraint (``J_c v = 0``) in the reference frame.
 
         Pinocchio's ``getConstraintJacobian`` (one C++ call) where it has the frame;
         :meth:`frame_jacobian`, which equals it there (tested), for ``WORLD``.
+
+        Args:
+            model: the model carrying the frames.
+            data: after ``computeJointJacobians`` and ``updateFramePlacements`` at ``q``.
+
+        Returns:
+            ``(dim, nv)`` rows.
+
         """
         if self.reference_frame == pin.WORLD:
             return self.frame_jacobian(model, data)
@@ -195,7 +261,16 @@ class ConstraintRows:
         return pin.getConstraintJacobian(model, data, self.constraint, self.constraint_data)
 
     def residual_jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """``d residual / d dq (dim, nv)``, exact (``Jlog6`` for a weld)."""
+        """The exact derivative of :meth:`residual` with respect to a tangent step ``dq``.
+
+        Args:
+            model: the model carrying the frames.
+            data: after ``computeJointJacobians`` and ``updateFramePlacements`` at ``q``.
+
+        Returns:
+            ``d phi(q + dq) / d dq (dim, nv)`` at ``dq = 0`` (``Jlog6`` for a weld).
+
+        """
         oMc1, oMc2 = self.placements(data)
         L = self.local_jacobian(model, data)
         if self.dim == 3:
@@ -205,7 +280,17 @@ class ConstraintRows:
         return -pin.Jlog6(c1Mc2) @ c1Mc2.inverse().toActionMatrix() @ L
 
     def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """``J_c_dot v (dim,)`` (``data`` after ``forwardKinematics(q, v, 0)`` and placements)."""
+        """The acceleration rows' constant term: ``J_c a + drift = 0`` on the constraint.
+
+        Args:
+            model: the model carrying the frames.
+            data: after ``forwardKinematics(q, v, 0)`` (and ``updateFramePlacements`` for a
+                weld or a ``LOCAL`` contact).
+
+        Returns:
+            ``drift = J_c_dot v (dim,)`` in the reference frame.
+
+        """
         f1, f2 = self.frames
         if self.dim == 3:
             lwa = pin.LOCAL_WORLD_ALIGNED
@@ -250,19 +335,45 @@ class PlaneRows:
         self.normal = np.asarray(plane.normal, float)
 
     def residual(self, data: pin.Data) -> np.ndarray:
-        """``n . p - offset`` (m)."""
+        """The position residual of the plane contact.
+
+        Args:
+            data: after ``updateFramePlacements`` at ``q``.
+
+        Returns:
+            ``(1,)``: ``n . p - offset`` (m).
+
+        """
         p = data.oMf[self.plane.frame_id].homogeneous[:3, 3]
         return np.array([self.normal @ p - self.plane.offset])
 
     def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """``n^T J_frame,lin (1, nv)``."""
+        """The velocity row of the plane contact (also its residual's exact derivative).
+
+        Args:
+            model: the model carrying the frame.
+            data: after ``computeJointJacobians`` at ``q``.
+
+        Returns:
+            ``n^T J_frame,lin (1, nv)`` (world axes).
+
+        """
         J = pin.getFrameJacobian(model, data, self.plane.frame_id, pin.LOCAL_WORLD_ALIGNED)
         return (self.normal @ J[:3])[None]
 
     residual_jacobian = jacobian
 
     def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
-        """``n . (classical acceleration at a = 0)``."""
+        """The drift of the plane row (``J_c a + drift = 0``).
+
+        Args:
+            model: the model carrying the frame.
+            data: after ``forwardKinematics(q, v, 0)``.
+
+        Returns:
+            ``(1,)``: ``n .`` the frame origin's classical acceleration at ``a = 0``.
+
+        """
         acc = pin.getFrameClassicalAcceleration(
             model, data, self.plane.frame_id, pin.LOCAL_WORLD_ALIGNED
         )

@@ -30,7 +30,13 @@ def _link(
 
 
 def four_bar_model() -> tuple[pin.Model, pin.RigidConstraintModel]:
-    """The tree and its loop-closing ``RigidConstraintModel`` (named ``"four-bar loop"``)."""
+    """The four-bar's tree and its loop.
+
+    Returns:
+        The three-joint ``pin.Model`` and its loop-closing ``RigidConstraintModel`` (named
+        ``"four-bar loop"``, 3 rows of rank 2).
+
+    """
     model = pin.Model()
     model.name = "four_bar"
     j1 = _link(model, 0, LENGTH_A / 2, "link_B1", LENGTH_B, MASS_B)
@@ -54,6 +60,16 @@ def four_bar(actuated=("link_B1",)) -> ConstrainedModel:
 
     The links form a parallelogram (1, 0.6, 1, 0.6 m); the reference configuration is the loop
     closed by projection from ``(1.2, 1.5, 1.7)`` rad, away from its folded singularity.
+
+    Args:
+        actuated: the driven joints (``link_B1``, ``link_A2``, ``link_B2``).
+
+    Returns:
+        The model (nq = nv = 3, 3 rows, rank 2, mobility 1).
+
+    Raises:
+        ConstraintModelError: an unknown joint name.
+
     """
     model, loop = four_bar_model()
     cm = ConstrainedModel(model, [loop], actuated)

@@ -51,13 +51,27 @@ class FramePoints:
                     self.support[k, joint.idx_v : joint.idx_v + joint.nv] = 1.0
 
     def read_placements(self, data: pin.Data, out: np.ndarray) -> None:
-        """``oMi`` of the parent joints as ``(n_joints, 4, 4)`` (``data`` after kinematics)."""
+        """Read the placements of the parent joints.
+
+        Args:
+            data: after ``forwardKinematics`` (or ``computeJointJacobians``) at ``q``.
+            out: ``(n_joints, 4, 4)`` filled with the homogeneous ``oMi``.
+
+        """
         oMi = data.oMi.tolist()  # one conversion; indexing the StdVec costs ~1 us a read
         for k, j in enumerate(self.joints):
             out[k] = oMi[j].homogeneous
 
     def positions(self, H: np.ndarray) -> np.ndarray:
-        """World positions ``(N, n_frames, 3)`` from ``H (N, n_joints, 4, 4)``."""
+        """World positions of the frame origins.
+
+        Args:
+            H: ``(N, n_joints, 4, 4)`` parent placements (:meth:`read_placements`).
+
+        Returns:
+            ``(N, n_frames, 3)`` positions (m).
+
+        """
         Hf = np.take(H, self.joint_of, axis=1)  # np.take: ~3x faster than fancy indexing
         return (Hf[..., :3, :3] @ self.local[..., None])[..., 0] + Hf[..., :3, 3]
 
@@ -69,6 +83,9 @@ class FramePoints:
             dJ: ``(N, 6, nv)`` its time variation ``data.dJ``.
             v: ``(N, nv)`` velocities.
             P: ``(N, n_frames, 3)`` positions.
+
+        Returns:
+            ``(N, n_frames, 3)`` classical accelerations in world axes (m/s^2).
 
         """
         masked_v = v[:, :, None] * self.support.T  # (N, nv, n_joints)

@@ -61,7 +61,16 @@ def simple_geometry(cm: ConstrainedModel, radius: float | None = None) -> pin.Ge
 
 
 def show(cm: ConstrainedModel, q: np.ndarray):
-    """Open a meshcat viewer on ``q`` (for the examples' ``--show``); returns the visualizer."""
+    """Open a meshcat viewer on a configuration (for the examples' ``--show``).
+
+    Args:
+        cm: the closed-loop model.
+        q: ``(nq,)`` configuration to display.
+
+    Returns:
+        The ``MeshcatVisualizer`` (keep it to animate).
+
+    """
     from pinocchio.visualize import MeshcatVisualizer  # meshcat: optional, heavy
 
     geom = simple_geometry(cm)
