@@ -1,6 +1,6 @@
-"""Constraint rows of every kind and frame against Pinocchio and finite differences; loaders.
+"""Constraint rows of every kind and frame against Pinocchio and finite differences.
 
-Also the loaders' errors.
+``closed_loop.constraints`` and the stacked rows of ``closed_loop.rows``.
 """
 
 from pathlib import Path
@@ -114,17 +114,6 @@ def test_rows_on_ball_and_free_flyer_joints_against_finite_differences():
     np.testing.assert_allclose(cm.drift(q, v), d_Jv, rtol=0, atol=1e-6 * np.abs(d_Jv).max())
 
 
-def test_constraint_names_come_from_the_files():
-    cassie = load_closed_loop(CASSIE)
-    assert cassie.names == (
-        "connect left-achilles-rod-left-heel-spring",
-        "connect left-plantar-rod-left-foot",
-        "connect right-achilles-rod-right-heel-spring",
-        "connect right-plantar-rod-right-foot",
-    )
-    assert load_closed_loop(DELTA).names[0] == "closedloop1_A=closedloop1_B"
-
-
 def test_unsupported_constraint_errors_name_the_constraint(delta_tree):
     c = _between_moving_joints(delta_tree, pin.ContactType.CONTACT_3D, pin.LOCAL)
     c.name = "knee loop"
@@ -137,71 +126,6 @@ def test_unsupported_constraint_errors_name_the_constraint(delta_tree):
         ConstrainedModel(delta_tree, [], ["nope"])
 
 
-def _write(tmp_path, text, name="robot.xml"):
-    path = tmp_path / name
-    path.write_text(text)
-    return path
-
-
-def test_mjcf_second_top_level_body_is_an_error(tmp_path):
-    text = CASSIE.read_text().replace(
-        "  </worldbody>",
-        '    <body name="box"><inertial pos="0 0 0" '
-        'mass="1" diaginertia="1 1 1"/><freejoint/></body>\n  </worldbody>',
-    )
-    with pytest.raises(
-        ConstraintModelError, match=r"2 top-level bodies \['cassie-pelvis', 'box'\]"
-    ):
-        load_closed_loop(_write(tmp_path, text))
-
-
-def test_mjcf_unsupported_equality_and_actuator_are_errors(tmp_path):
-    text = CASSIE.read_text().replace(
-        "<equality>", '<equality>\n    <joint joint1="left-shin" joint2="right-shin"/>'
-    )
-    with pytest.raises(ConstraintModelError, match=r"<equality><joint> \(only connect and weld\)"):
-        load_closed_loop(_write(tmp_path, text))
-    text = CASSIE.read_text().replace('<motor name="left-foot" ', '<position name="left-foot" ')
-    with pytest.raises(ConstraintModelError, match="actuator 'left-foot': only <motor joint=...>"):
-        load_closed_loop(_write(tmp_path, text))
-
-
-def test_yaml_errors_name_the_file_and_field(tmp_path):
-    folder = tmp_path / "robot"
-    folder.mkdir()
-    (folder / "robot.urdf").write_text((DELTA / "robot.urdf").read_text())
-    (folder / "robot.yaml").write_text(
-        "closed_loop: [['closedloop1_A', 'nowhere']]\ntype: ['6d']\nname_mot: ['mot1_rod1']\n"
-    )
-    with pytest.raises(
-        ConstraintModelError, match=r"robot.yaml: closed_loop\[0\]: no frame 'nowhere'"
-    ):
-        load_closed_loop(folder)
-    (folder / "robot.yaml").write_text("closed_loop: []\nname_mot: []\nspeed: 3\n")
-    with pytest.raises(
-        ConstraintModelError, match=r"robot.yaml: unsupported field\(s\) \['speed'\]"
-    ):
-        load_closed_loop(folder)
-    (folder / "robot.yaml").write_text(
-        "closed_loop: [['closedloop1_A', 'closedloop1_B']]\ntype: ['2d']\nname_mot: []\n"
-    )
-    with pytest.raises(ConstraintModelError, match=r"type\[0\] = '2d' \(3d or 6d\)"):
-        load_closed_loop(folder)
-
-
-def test_yaml_spherical_joint_type_is_applied(tmp_path):
-    folder = tmp_path / "robot"
-    folder.mkdir()
-    (folder / "robot.urdf").write_text((DELTA / "robot.urdf").read_text())
-    (folder / "robot.yaml").write_text(
-        (DELTA / "robot.yaml").read_text()
-        + "joint_name: ['free2_rod1']\njoint_type: ['SPHERICAL']\n"
-    )
-    cm = load_closed_loop(folder)
-    assert cm.model.nq == cm.model.nv + 1
-    assert cm.model.joints[cm.model.getJointId("free2_rod1")].shortname() == "JointModelSpherical"
-
-
 def test_pinocchio_4_anchor_constraints_convert_to_the_same_rows():
     model, anchors = pin.buildModelAndConstraintsFromMJCF(str(CASSIE))[:2]
     assert {type(c).__name__ for c in anchors} == {"PointAnchorConstraintModel"}
@@ -212,60 +136,3 @@ def test_pinocchio_4_anchor_constraints_convert_to_the_same_rows():
     )
     np.testing.assert_allclose(converted.jacobian(q), legacy.jacobian(q), rtol=0, atol=1e-15)
     np.testing.assert_allclose(converted.residual(q), legacy.residual(q), rtol=0, atol=1e-15)
-
-
-WELD_MJCF = """<mujoco model="weld_chain">
-  <worldbody>
-    <body name="b1" pos="0.5 0 0">
-      <inertial pos="0.3 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
-      <joint name="j1" type="hinge" axis="0 1 0"/>
-      <body name="b2" pos="0.6 0 0">
-        <inertial pos="0.5 0 0" mass="2" diaginertia="0.02 0.02 0.02"/>
-        <joint name="j2" type="hinge" axis="0 1 0"/>
-        <body name="b3" pos="1.0 0 0">
-          <inertial pos="0.3 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>
-          <joint name="j3" type="hinge" axis="0 1 0"/>
-        </body>
-      </body>
-    </body>
-  </worldbody>
-  <equality><weld name="tip" body1="b3" body2="b1"/></equality>
-  <actuator><motor name="m1" joint="j1" gear="3"/></actuator>
-</mujoco>
-"""
-
-
-def test_mjcf_weld_between_moving_bodies(tmp_path):
-    """A weld of b3 to its grand-parent b1 locks j2 and j3 (6 rows of rank 2) and leaves j1."""
-    cm = load_closed_loop(_write(tmp_path, WELD_MJCF))
-    assert cm.names == ("tip",) and cm.constraints[0].type == pin.ContactType.CONTACT_6D
-    assert (cm.n_rows, cm.n_independent_rows, cm.mobility) == (6, 2, 1)
-    assert list(cm.gear) == [3.0] and cm.actuated == ("j1",)
-    q = cm.project_configuration(np.array([0.3, 0.2, -0.1]))
-    np.testing.assert_allclose(q[1:], [0.0, 0.0], atol=1e-12)  # the welded relative pose
-    a, _ = cm.forward_dynamics(q, np.array([0.5, 0.0, 0.0]), np.array([1.0]))
-    np.testing.assert_allclose(cm.inverse_dynamics(q, np.array([0.5, 0.0, 0.0]), a).tau, [1.0])
-
-
-def test_mjcf_gravity_option_and_geom_inertia(tmp_path):
-    text = WELD_MJCF.replace("<worldbody>", '<option gravity="0 0 -1.62"/>\n  <worldbody>')
-    cm = load_closed_loop(_write(tmp_path, text))
-    np.testing.assert_allclose(cm.model.gravity.linear, [0, 0, -1.62])
-    text = WELD_MJCF.replace(
-        '<inertial pos="0.3 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>\n      <joint name="j1"',
-        '<geom type="sphere" size="0.1"/>\n      <joint name="j1"',
-    )
-    with pytest.raises(ConstraintModelError, match="body 'b1' has no <inertial>"):
-        load_closed_loop(_write(tmp_path, text))
-
-
-def test_yaml_fixed_joint_type_freezes_the_joint(tmp_path):
-    folder = tmp_path / "robot"
-    folder.mkdir()
-    (folder / "robot.urdf").write_text((DELTA / "robot.urdf").read_text())
-    (folder / "robot.yaml").write_text(
-        (DELTA / "robot.yaml").read_text() + "joint_name: ['free1_rod3']\njoint_type: ['FIXED']\n"
-    )
-    cm = load_closed_loop(folder)
-    assert cm.model.nv == 13 and not cm.model.existJointName("free1_rod3")
-    assert (cm.n_rows, cm.n_independent_rows, cm.mobility) == (18, 9, 4)
