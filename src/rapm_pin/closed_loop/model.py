@@ -29,6 +29,8 @@ free-flyers and other ``nq != nv`` joints are handled like revolute ones.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pinocchio as pin
 
@@ -93,7 +95,7 @@ class ConstrainedModel(ConstraintStack):
         constraints=(),
         actuated=(),
         task=None,
-        planes: tuple[PlaneContact, ...] = (),
+        planes: Sequence[PlaneContact] = (),
     ):
         """Copy the model, add the constraint frames, index the rows and the selections."""
         super().__init__(model, constraints, planes)

@@ -15,6 +15,8 @@ the batch (:mod:`.batch`).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pinocchio as pin
 
@@ -46,7 +48,7 @@ class ConstraintStack:
 
     """
 
-    def __init__(self, model: pin.Model, constraints=(), planes: tuple[PlaneContact, ...] = ()):
+    def __init__(self, model: pin.Model, constraints=(), planes: Sequence[PlaneContact] = ()):
         """Copy the model, add the constraint frames and index the rows (see the class)."""
         self.model = pin.Model(model)
         #: the rigid constraints (converted), in row order
