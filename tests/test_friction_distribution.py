@@ -35,7 +35,7 @@ def test_without_friction_the_quadrant_solver_is_todays_distribution(mech, chew,
     ref = rp.inverse_dynamics(
         mech, chew, distribution=strategy, distribution_options=_options(strategy, lim)
     )
-    r = denoc.solve(
+    r = denoc.solve_with_friction(  # the quadrant route at mu = 0 (solve takes it with friction)
         mech, chew.q, chew.qd, chew.qdd, chew.bite_force, distribution=strategy, torque_limit=lim
     )
     assert_rel(r.tau, ref.tau, 1e-12, strategy)

@@ -55,7 +55,7 @@ def test_frictionless_keys_and_paths_give_todays_results(mech, chew):
     np.testing.assert_array_equal(again.tau, today[False].tau)
     np.testing.assert_array_equal(again.tau_friction, np.zeros_like(again.tau))
     # the friction path itself at mu = 0 (forced by an identity weight): Eq. (38) to rounding
-    for solver in (denoc.solve, lagrange.solve):
+    for solver in (denoc.solve_with_friction, lagrange.solve_with_friction):
         r = solver(mech, chew.q, chew.qd, chew.qdd, chew.bite_force, weights=np.eye(6))
         assert_rel(r.tau, today[False].tau, 1e-12, f"{solver.__module__} tau at mu = 0")
         assert_rel(r.hkp_force, today[False].hkp_force, 1e-12, f"{solver.__module__} HKP at mu = 0")

@@ -1,4 +1,4 @@
-"""One method registry (``solve.METHODS``): the CLI, the demo, Table 1 and the README follow it."""
+"""One method registry (``methods.METHODS``): the CLI, demo, Table 1 and README follow it."""
 
 import re
 from pathlib import Path
@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 import rapm_pin as rp
-from rapm_pin import cli, reports
+from rapm_pin import cli, methods, reports
 from rapm_pin.solve import METHODS
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -19,8 +19,13 @@ def solve_parser():
 
 def test_registry_names_and_descriptions():
     assert list(METHODS) == ["denoc", "lagrange", "pinocchio"]  # iterating gives the names
-    for name, description in METHODS.items():
+    assert METHODS is methods.METHODS  # rapm_pin.solve re-exports the registry
+    for name, entry in METHODS.items():
+        assert entry.name == name and str(entry) == entry.description, name
+        description = entry.description
         assert description and "\n" not in description and len(description) < 100, name
+        module = entry.load()  # every entry's module implements the contract
+        assert callable(module.prepare) and callable(module.solve), name
 
 
 def test_cli_method_choices_are_the_registry():
@@ -28,8 +33,8 @@ def test_cli_method_choices_are_the_registry():
     assert tuple(method.choices) == tuple(METHODS)
     assert method.default == reports.REFERENCE_METHOD
     text = " ".join(solve_parser().format_help().split())
-    for name, description in METHODS.items():
-        assert f"{name}: {description}" in text
+    for name, entry in METHODS.items():
+        assert f"{name}: {entry.description}" in text
 
 
 def test_unknown_method_lists_the_registry(capsys):
@@ -57,4 +62,5 @@ def test_readme_method_lists_are_the_registry():
     # the table of methods below it: name and description, in registry order
     section = text.split("\n### Methods\n", 1)[1].split("\n#", 1)[0]
     rows = re.findall(r"^\| `([a-z]+)` \| (.+?) \|$", section, re.M)
-    assert dict(rows) == METHODS and [name for name, _ in rows] == list(METHODS)
+    assert dict(rows) == {name: m.description for name, m in METHODS.items()}
+    assert [name for name, _ in rows] == list(METHODS)

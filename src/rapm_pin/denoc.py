@@ -13,16 +13,17 @@ the code next to the paper; the solver uses their block structure (``*_blocks``)
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import kinematics
-from .distribution import STRATEGIES
+from .distribution import STRATEGIES, distribute, null_space_basis, weight_matrix
 from .kernels import batch
-from .kernels.distribution import MIN_NORM
 from .kernels.params import pack
 from .mechanism import Mechanism
+from .methods import ChunkSolver, MethodResult
 from .spatial import skew
 
 N_BODIES = 13
@@ -307,17 +308,9 @@ def coupler_wrenches(
     return n_c, F_c
 
 
-@dataclass(frozen=True)
-class Result:
-    """Fast-path result: torques, HKP forces and the chain kinematics they came from."""
-
-    tau: np.ndarray
-    hkp_force: np.ndarray | None
-    R: np.ndarray | None
-    chains: kinematics.ChainKinematics
-    tau_friction: np.ndarray | None = None  # (N, 6) motor friction part of tau (None: frictionless)
-    quadrant: np.ndarray | None = None  # (N,) row of friction.QUADRANTS chosen (HKP friction)
-    infeasible: np.ndarray | None = None  # (N,) samples where the distribution has no solution
+def prepare(mech: Mechanism) -> ChunkSolver:
+    """The chunk solver of the method contract (``rapm_pin.methods``): ``solve`` on ``mech``."""
+    return functools.partial(solve, mech)
 
 
 def solve(
@@ -328,40 +321,65 @@ def solve(
     bite_force,
     *,
     counterpart: bool = False,
-    sample_offset: int = 0,
     check: bool = True,
     allow_near_singular: bool = False,
+    distribution: str = "min-norm",
     weights=None,
-    distribution: str | None = None,
     torque_limit=None,
     margin: float = 0.0,
-) -> Result:
-    """DeNOC inverse dynamics, projecting body by body.
+    solver: str = "exact",
+) -> MethodResult:
+    """DeNOC inverse dynamics, projecting body by body (the method contract, ``rapm_pin.methods``).
 
     Same equations as ``solve_blocks``; kernels ``kernels.dynamics``.
 
     RAPM: ``R = J_theta1^T c + A^T W`` (Eq. 37 with ``T = T_h T_d J_theta1`` and
     ``t_EE = A q_EE_dot``), ``tau = (J_theta1^T)^+ R`` (Eq. 38), and the HKP forces from the 6-D
     balance ``J_EE^T diag(1/q_GS) (tau - c) = W - W_hkp lambda``. 6RSS: ``tau = c + K^T W``.
+    A ``distribution`` other than ``min-norm`` moves the torques in the null space with the HKP
+    sensitivity of that balance (``hkp_sensitivity``, ``rapm_pin.distribution.distribute``).
+    With friction: ``solve_with_friction``.
 
-    With friction (``mech.has_friction``, issue 16): ``tau_dyn = a + sum_k (g_k N_k + mu |N_k|
-    h_k)`` with ``a = c + K^T W``; the normal forces of least ``tau_dyn^T W_w tau_dyn``
-    (``weights`` ``W_w (6, 6)``, default the identity: the minimum norm) by the exact quadrant
-    search of ``rapm_pin.friction``, and the motors deliver ``tau = tau_dyn + b theta_d +
-    c tanh(theta_d / w)``. The 6RSS gets only the motor friction. ``distribution`` (``min-max``,
-    ``bounded``, ``compressive-hkp``, ``min-hkp-load``, with ``torque_limit (6,)`` and
-    ``margin``) solves that strategy exactly over the sign quadrants instead
-    (``kernels.distribution.distribute_friction``; ``Result.infeasible`` flags the samples
-    without a solution, which keep the minimum-norm torques).
+    Args:
+        mech: the mechanism.
+        x: ``(n, 4)`` task poses ``q_EE`` (m, rad), or ``(n, 6)`` ``x6`` for the counterpart.
+        xd: their rates.
+        xdd: their accelerations.
+        bite_force: ``(n, 3)`` (N).
+        counterpart: the 6RSS on the 6-D motion (no HKPs).
+        check: run the workspace checks.
+        allow_near_singular: warn instead of raising near singularities.
+        distribution: a strategy of ``rapm_pin.distribution.STRATEGIES``.
+        weights: ``weighted``: 6 positive numbers or an SPD ``(6, 6)`` matrix.
+        torque_limit: ``(6,)`` or one number (N*m), for ``bounded`` and ``min-hkp-load``.
+        margin: HKP margin (N) of ``compressive-hkp``.
+        solver: ``"exact"`` or ``"library"`` (``distribution.distribute``).
+
+    Returns:
+        ``MethodResult`` (with ``chains`` and, without friction, ``R``).
+
+    Raises:
+        WorkspaceError: a pose outside the workspace (sample index from 0 in the chunk).
     """
+    if mech.has_friction:
+        return solve_with_friction(
+            mech,
+            x,
+            xd,
+            xdd,
+            bite_force,
+            counterpart=counterpart,
+            check=check,
+            allow_near_singular=allow_near_singular,
+            weights=weights if distribution == "weighted" else None,
+            distribution=distribution,
+            torque_limit=torque_limit,
+            margin=margin,
+        )
     f = np.ascontiguousarray(np.atleast_2d(np.asarray(bite_force, dtype=float)))
     motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
     ck = kinematics.chain_kinematics(
-        mech,
-        motion,
-        check=check,
-        sample_offset=sample_offset,
-        allow_near_singular=allow_near_singular,
+        mech, motion, check=check, allow_near_singular=allow_near_singular
     )
     N, n = ck.theta.shape[0], motion.n
     if ck.gram_chol is not None:
@@ -372,49 +390,6 @@ def solve(
     c, W, tau = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6))
     R, lam = np.empty((N, n)), np.empty((N, 2))
     pk = pack(mech)
-    if mech.has_friction or weights is not None or distribution is not None:
-        L_T = np.eye(6) if weights is None else np.ascontiguousarray(np.linalg.cholesky(weights).T)
-        strategy = MIN_NORM if distribution is None else STRATEGIES.index(distribution)
-        limit = (
-            np.zeros(6)
-            if torque_limit is None
-            else np.broadcast_to(np.asarray(torque_limit, dtype=float), (6,)).copy()
-        )
-        tau_dyn, tau_friction, quadrant = np.empty((N, 6)), np.empty((N, 6)), np.empty(N, np.int64)
-        infeasible = np.zeros(N, dtype=np.bool_)
-        batch.denoc_friction(
-            pk.P,
-            pk.C,
-            counterpart,
-            motion.R,
-            motion.t_EE,
-            motion.t_EE_dot,
-            ck.GS,
-            ck.r_M,
-            ck.SM,
-            ck.q_GS,
-            ck.J_EE,
-            ck.theta_d,
-            ck.theta_dd,
-            ck.A_S,
-            ck.A_M,
-            f,
-            L_T,
-            strategy,
-            limit,
-            float(margin),
-            c,
-            W,
-            tau_dyn,
-            tau_friction,
-            tau,
-            lam,
-            quadrant,
-            infeasible,
-        )
-        if counterpart:
-            return Result(tau, None, None, ck, tau_friction)
-        return Result(tau, lam, None, ck, tau_friction, quadrant, infeasible)
     batch.denoc(
         pk.P,
         pk.C,
@@ -440,9 +415,142 @@ def solve(
         tau,
         lam,
     )
+    z = infeasible = None
+    if not counterpart and distribution != "min-norm":
+        N2 = null_space_basis(ck.J_theta1)
+        d = distribute(
+            distribution,
+            tau,
+            lam,
+            N2,
+            hkp_sensitivity(mech, ck, N2),
+            weights=weights,
+            torque_limit=torque_limit,
+            margin=margin,
+            fallback=True,
+            solver=solver,
+        )
+        tau, lam, z, infeasible = d.tau, d.hkp_force, d.z, d.infeasible
+    return _result(
+        ck,
+        tau,
+        None if counterpart else lam,
+        np.zeros_like(tau),
+        R=R,
+        z=z,
+        infeasible=infeasible,
+    )
+
+
+def solve_with_friction(
+    mech: Mechanism,
+    x,
+    xd,
+    xdd,
+    bite_force,
+    *,
+    counterpart: bool = False,
+    check: bool = True,
+    allow_near_singular: bool = False,
+    weights=None,
+    distribution: str = "min-norm",
+    torque_limit=None,
+    margin: float = 0.0,
+) -> MethodResult:
+    """DeNOC with HKP and motor friction (issue 16), in one compiled kernel per sample.
+
+    ``tau_dyn = a + sum_k (g_k N_k + mu |N_k| h_k)`` with ``a = c + K^T W``; the normal forces of
+    least ``tau_dyn^T W_w tau_dyn`` (``weights`` ``W_w``, default the identity: the minimum
+    norm) by the exact quadrant search of ``rapm_pin.friction``, and the motors deliver
+    ``tau = tau_dyn + b theta_d + c tanh(theta_d / w)``. The 6RSS gets only the motor friction.
+    ``distribution`` (``min-max``, ``bounded``, ``compressive-hkp``, ``min-hkp-load``, with
+    ``torque_limit (6,)`` and ``margin``) solves that strategy exactly over the sign quadrants
+    instead (``kernels.distribution.distribute_friction``; ``infeasible`` flags the samples
+    without a solution, which keep the minimum-norm torques). Works at ``mu = 0`` as well (the
+    quadrant route without friction; ``solve`` takes it only for a mechanism with friction).
+
+    Args and Returns: as ``solve`` (without ``solver``: the quadrant search is exact).
+    """
+    f = np.ascontiguousarray(np.atleast_2d(np.asarray(bite_force, dtype=float)))
+    motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
+    ck = kinematics.chain_kinematics(
+        mech, motion, check=check, allow_near_singular=allow_near_singular
+    )
+    N = ck.theta.shape[0]
+    c, W, tau = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6))
+    lam = np.empty((N, 2))
+    pk = pack(mech)
+    L_T = (
+        np.eye(6)
+        if weights is None
+        else np.ascontiguousarray(np.linalg.cholesky(weight_matrix(weights)).T)
+    )
+    strategy = STRATEGIES.index(distribution)
+    limit = (
+        np.zeros(6)
+        if torque_limit is None
+        else np.broadcast_to(np.asarray(torque_limit, dtype=float), (6,)).copy()
+    )
+    tau_dyn, tau_friction, quadrant = np.empty((N, 6)), np.empty((N, 6)), np.empty(N, np.int64)
+    infeasible = np.zeros(N, dtype=np.bool_)
+    batch.denoc_friction(
+        pk.P,
+        pk.C,
+        counterpart,
+        motion.R,
+        motion.t_EE,
+        motion.t_EE_dot,
+        ck.GS,
+        ck.r_M,
+        ck.SM,
+        ck.q_GS,
+        ck.J_EE,
+        ck.theta_d,
+        ck.theta_dd,
+        ck.A_S,
+        ck.A_M,
+        f,
+        L_T,
+        strategy,
+        limit,
+        float(margin),
+        c,
+        W,
+        tau_dyn,
+        tau_friction,
+        tau,
+        lam,
+        quadrant,
+        infeasible,
+    )
     if counterpart:
-        return Result(tau, None, None, ck)
-    return Result(tau, lam, R, ck)
+        return _result(ck, tau, None, tau_friction)
+    return _result(
+        ck,
+        tau,
+        lam,
+        tau_friction,
+        quadrant=quadrant,
+        infeasible=infeasible if distribution != "min-norm" else None,
+    )
+
+
+def _result(ck, tau, hkp, tau_friction, **extra) -> MethodResult:
+    """The ``MethodResult`` of a DeNOC solve on the chain kinematics ``ck``."""
+    m = ck.motion
+    return MethodResult(
+        tau=tau,
+        hkp_force=hkp,
+        theta=ck.theta,
+        theta_d=ck.theta_d,
+        theta_dd=ck.theta_dd,
+        x6=m.x6,
+        x6_d=m.x6_d,
+        x6_dd=m.x6_dd,
+        tau_friction=tau_friction,
+        chains=ck,
+        **extra,
+    )
 
 
 def hkp_sensitivity(mech: Mechanism, ck: kinematics.ChainKinematics, N2: np.ndarray) -> np.ndarray:
@@ -518,7 +626,6 @@ def solve_blocks(
     bite_force,
     *,
     counterpart: bool = False,
-    sample_offset: int = 0,
     check: bool = True,
 ) -> DeNOCResult:
     """DeNOC inverse dynamics with the paper's matrices (the straightforward form).
@@ -529,7 +636,7 @@ def solve_blocks(
     (``x = [X, Y, Z, alpha, beta, gamma]``).
     """
     motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
-    ck = kinematics.chain_kinematics(mech, motion, check=check, sample_offset=sample_offset)
+    ck = kinematics.chain_kinematics(mech, motion, check=check)
     blocks = noc_blocks(mech, ck)
     # Eqs. (23)-(24); t_EE and t_EE_dot from the task motion equal K theta_d and the EE rows of
     # Eq. (24) (a test checks that), and are cheaper.

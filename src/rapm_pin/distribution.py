@@ -2,8 +2,10 @@
 
 ``N2 (N, 6, 2)`` is an orthonormal basis of the null space of ``J_theta1^T``: every ``z`` keeps
 ``J_theta1^T tau = R``. The HKP normal forces are affine in ``z`` as well,
-``lambda = lambda_min + Lambda z``, from the 6-D balance of the free end effector
-(``denoc.hkp_sensitivity``). Each strategy is a convex problem in the two coordinates ``z``:
+``lambda = lambda_min + Lambda z``, from the 6-D balance of the free end effector; each method
+gives its own ``Lambda`` (``denoc.hkp_sensitivity``, ``lagrange.HKPEquations.hkp_sensitivity``,
+the Pinocchio layer's unit condyle forces; ``rapm_pin.methods``). Each strategy is a convex
+problem in the two coordinates ``z``:
 
 ==================  ==========================================  ===============================
 strategy            objective                                   constraints
@@ -22,7 +24,7 @@ minimum, on one constraint or at a vertex; about 0.2-4 us per sample). ``solver=
 keeps the general solvers as the cross-check: ProxQP (proxsuite, warm-started along the
 trajectory, then polished on the active set) and scipy's HiGHS (about 1 ms per sample).
 Infeasible samples raise ``DistributionError`` listing them, or with ``fallback=True`` keep the
-minimum-norm torques and are flagged.
+minimum-norm torques and are flagged (the methods flag them; ``rp.inverse_dynamics`` raises).
 """
 
 from __future__ import annotations
@@ -72,13 +74,28 @@ def distribute(
     torque_limit=None,
     margin: float = 0.0,
     fallback: bool = False,
-    t: np.ndarray | None = None,
-    sample_offset: int = 0,
     solver: str = "exact",
 ) -> Distributed:
     """Choose ``z`` per sample for ``strategy`` (see the module table).
 
-    ``solver`` is ``"exact"`` (compiled enumeration) or ``"library"`` (ProxQP / HiGHS).
+    Args:
+        strategy: one of ``STRATEGIES``.
+        tau_min: ``(N, 6)`` minimum-norm torques (N*m, Eq. 38).
+        hkp_min: ``(N, 2)`` their HKP normal forces (N).
+        N2: ``(N, 6, 2)`` orthonormal null-space basis of ``J_theta1^T`` (``null_space_basis``).
+        Lam: ``(N, 2, 2)`` change of the HKP forces per unit ``z`` (the method's own model).
+        weights: ``weighted``: 6 positive numbers or an SPD ``(6, 6)`` matrix.
+        torque_limit: ``bounded``, ``min-hkp-load``: one or 6 positive limits (N*m).
+        margin: ``compressive-hkp``: the least normal force (N).
+        fallback: keep the minimum-norm torques at infeasible samples and flag them, instead of
+            raising.
+        solver: ``"exact"`` (compiled enumeration) or ``"library"`` (ProxQP / HiGHS).
+
+    Returns:
+        The distributed torques and HKP forces, ``z`` and the infeasible flags.
+
+    Raises:
+        DistributionError: infeasible samples without ``fallback`` (indices from 0).
     """
     if strategy not in STRATEGIES:
         raise ValueError(
@@ -93,7 +110,7 @@ def distribute(
             if strategy in ("bounded", "min-hkp-load")
             else np.zeros(6)
         )
-        W = _weight_matrix(weights) if strategy == "weighted" else np.eye(6)
+        W = weight_matrix(weights) if strategy == "weighted" else np.eye(6)
         tau, hkp = np.array(tau_min, dtype=float), np.array(hkp_min, dtype=float)
         z, infeasible = np.zeros((N, 2)), np.zeros(N, dtype=bool)
         batch.distribute(
@@ -108,12 +125,12 @@ def distribute(
             z,
             infeasible,
         )
-        _check_feasible(strategy, infeasible, fallback, t, sample_offset)
+        check_feasible(strategy, infeasible, fallback)
         return Distributed(tau, hkp, z, infeasible, strategy)
     z = np.zeros((N, 2))
     infeasible = np.zeros(N, dtype=bool)
     if strategy == "weighted":
-        W = _weight_matrix(weights)
+        W = weight_matrix(weights)
         A = np.swapaxes(N2, 1, 2) @ W @ N2
         b = np.swapaxes(N2, 1, 2) @ (W @ tau_min[..., None])
         z = -np.linalg.solve(A, b)[..., 0]
@@ -138,28 +155,24 @@ def distribute(
                 H = np.swapaxes(Lam, 1, 2) @ Lam
                 g = (np.swapaxes(Lam, 1, 2) @ hkp_min[..., None])[..., 0]
         z, infeasible = solve_qps(H, g, C, upper)
-    _check_feasible(strategy, infeasible, fallback, t, sample_offset)
+    check_feasible(strategy, infeasible, fallback)
     z[infeasible] = 0.0
     tau = tau_min + (N2 @ z[..., None])[..., 0]
     hkp = hkp_min + (Lam @ z[..., None])[..., 0]
     return Distributed(tau, hkp, z, infeasible, strategy)
 
 
-def _check_feasible(strategy, infeasible, fallback, t, sample_offset):
+def check_feasible(strategy: str, infeasible: np.ndarray, fallback: bool = False) -> None:
+    """Raise ``DistributionError`` listing the flagged samples, unless ``fallback``.
+
+    The indices are those of ``infeasible`` (the chunk loop shifts and times them).
+    """
     if np.any(infeasible) and not fallback:
-        idx = np.nonzero(infeasible)[0]
-        where = ", ".join(
-            f"{i + sample_offset}" + (f" (t = {t[i]:.4g} s)" if t is not None else "")
-            for i in idx[:10]
-        )
-        more = " ..." if idx.size > 10 else ""
-        raise DistributionError(
-            f"{strategy}: infeasible at samples {where}{more} (fallback=True / --fallback keeps "
-            f"the minimum-norm torques there and flags the samples)"
-        )
+        raise DistributionError(strategy, np.flatnonzero(infeasible))
 
 
-def _weight_matrix(weights) -> np.ndarray:
+def weight_matrix(weights) -> np.ndarray:
+    """``(6, 6)`` SPD weight ``W`` from 6 positive numbers, a matrix, or None (the identity)."""
     if weights is None:
         return np.eye(6)
     W = np.asarray(weights, dtype=float)
@@ -169,6 +182,9 @@ def _weight_matrix(weights) -> np.ndarray:
             "weights must be 6 positive numbers or a symmetric positive-definite 6x6 matrix"
         )
     return W
+
+
+_weight_matrix = weight_matrix  # the name rapm_pin.online uses
 
 
 def _limits(torque_limit, strategy: str) -> np.ndarray:
@@ -191,7 +207,7 @@ def solve_qps(
     ProxQP, warm-started from the previous sample, then polished on the active set (exact KKT
     solve). Returns ``z (N, 2)`` and the infeasible flags.
     """
-    import proxsuite
+    import proxsuite  # optional and heavy: only the library cross-check needs it
 
     N, m, n = C.shape
     qp = proxsuite.proxqp.dense.QP(n, 0, m)
@@ -258,7 +274,7 @@ def _min_max(tau_min: np.ndarray, N2: np.ndarray):
     HiGHS (scipy), about 2 ms each. (ProxQP reports these LPs primal infeasible, so it is not
     used.)
     """
-    from scipy.optimize import linprog
+    from scipy.optimize import linprog  # scipy's optimiser loads only for this cross-check
 
     N = tau_min.shape[0]
     z = np.zeros((N, 2))

@@ -52,7 +52,23 @@ class WorkspaceError(RapmError, ValueError):
 
 
 class NearSingularWarning(UserWarning):
-    """Samples whose Jacobian condition number exceeds the limit, accepted on request."""
+    """Samples whose Jacobian condition number exceeds the limit, accepted on request.
+
+    The message ends with ``"samples: i, j, ..."`` (chunk-local indices until ``shifted``).
+    """
+
+    def shifted(self, offset: int) -> "NearSingularWarning":
+        """The same warning with the listed sample indices shifted by ``offset``."""
+        msg = str(self)
+        head, sep, listed = msg.rpartition("samples: ")
+        if offset == 0 or not sep:
+            return self
+        more = listed.endswith(" ...")
+        numbers = listed.removesuffix(" ...").split(", ")
+        if not all(n.isdigit() for n in numbers):
+            return self
+        listed = ", ".join(str(int(n) + offset) for n in numbers) + (" ..." if more else "")
+        return type(self)(head + sep + listed)
 
 
 class TrajectoryError(RapmError, ValueError):
@@ -136,4 +152,34 @@ class IdentificationError(RapmError, ValueError):
 
 
 class DistributionError(RapmError):
-    """A torque distribution is infeasible at some samples."""
+    """A torque distribution is infeasible at some samples.
+
+    ``strategy`` is the distribution, ``samples`` the infeasible sample indices (numbered from 0
+    in the chunk until the chunk loop calls ``shifted``) and ``times`` their times (s) once
+    ``with_time`` has given them; the message lists the first ten.
+    """
+
+    def __init__(self, strategy: str, samples, times=None):
+        """Keep the strategy, the sample indices and their times beside the message."""
+        self.strategy = strategy
+        self.samples = tuple(int(i) for i in samples)
+        self.times = None if times is None else tuple(float(t) for t in times)
+        listed = ", ".join(
+            f"{i}" + (f" (t = {self.times[k]:.4g} s)" if self.times is not None else "")
+            for k, i in enumerate(self.samples[:10])
+        )
+        more = " ..." if len(self.samples) > 10 else ""
+        super().__init__(
+            f"{strategy}: infeasible at samples {listed}{more} (fallback=True / --fallback keeps "
+            f"the minimum-norm torques there and flags the samples)"
+        )
+
+    def shifted(self, offset: int) -> "DistributionError":
+        """The same error with its sample indices shifted by ``offset`` (see WorkspaceError)."""
+        return DistributionError(self.strategy, [i + offset for i in self.samples], self.times)
+
+    def with_time(self, t) -> "DistributionError":
+        """The same error with the time ``t[i]`` of each listed sample."""
+        if t is None:
+            return self
+        return DistributionError(self.strategy, self.samples, [t[i] for i in self.samples])

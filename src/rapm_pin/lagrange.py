@@ -11,14 +11,16 @@ In the 6RSS coordinates ``x6`` the same code gives the counterpart's six equatio
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import denoc, friction, kinematics
-from .distribution import STRATEGIES
+from .distribution import STRATEGIES, distribute, null_space_basis, weight_matrix
 from .kernels import batch
 from .mechanism import Mechanism
+from .methods import ChunkSolver, MethodResult
 from .spatial import skew
 
 
@@ -42,17 +44,12 @@ def lagrange_terms(
     *,
     six_dof: bool = False,
     check: bool = True,
-    sample_offset: int = 0,
     allow_near_singular: bool = False,
 ) -> LagrangeTerms:
     """Mass matrix, its configuration derivatives, Coriolis/centrifugal and generalised forces."""
     motion = kinematics.ee_motion(mech, x, xd, six_dof=six_dof)
     ck = kinematics.chain_kinematics(
-        mech,
-        motion,
-        check=check,
-        sample_offset=sample_offset,
-        allow_near_singular=allow_near_singular,
+        mech, motion, check=check, allow_near_singular=allow_near_singular
     )
     N, n = motion.A.shape[0], motion.A.shape[2]
     T = denoc.body_jacobians(
@@ -88,17 +85,9 @@ def lagrange_terms(
     return LagrangeTerms(M_q, dM_q, c, Q, ck.J_theta1, ck)
 
 
-@dataclass(frozen=True)
-class LagrangeResult:
-    """Lagrange solve: torques ``tau (N, 6)`` N*m, ``R``, HKP forces ``(N, 2)`` N and the terms."""
-
-    tau: np.ndarray
-    R: np.ndarray
-    hkp_force: np.ndarray | None
-    chains: kinematics.ChainKinematics
-    terms: LagrangeTerms
-    tau_friction: np.ndarray | None = None  # (N, 6) motor friction part of tau (issue 16)
-    infeasible: np.ndarray | None = None  # (N,) samples where the distribution has no solution
+def prepare(mech: Mechanism) -> ChunkSolver:
+    """The chunk solver of the method contract (``rapm_pin.methods``): ``solve`` on ``mech``."""
+    return functools.partial(solve, mech)
 
 
 def solve(
@@ -109,23 +98,46 @@ def solve(
     bite_force,
     *,
     counterpart: bool = False,
-    sample_offset: int = 0,
     check: bool = True,
     allow_near_singular: bool = False,
+    distribution: str = "min-norm",
     weights=None,
-    distribution: str | None = None,
     torque_limit=None,
     margin: float = 0.0,
-) -> LagrangeResult:
-    """Torques from Lagrange's equations.
+    solver: str = "exact",
+) -> MethodResult:
+    """Torques from Lagrange's equations (the method contract, ``rapm_pin.methods``).
 
     Minimum norm (Eq. 38) for the RAPM, the square solve for the 6RSS. For the RAPM the HKP
-    normal forces come from the 6-coordinate equations.
-
-    With friction (``mech.has_friction``), ``weights`` or ``distribution``:
+    normal forces come from the 6-coordinate equations ``M6 x6_dd + c6 - Q6 = J6^T tau +
+    A6^T W_hkp lambda`` (``hkp_forces``); a ``distribution`` other than ``min-norm`` moves the
+    torques in the null space with the HKP sensitivity of these equations
+    (``hkp_sensitivity``, ``rapm_pin.distribution.distribute``). The crank accelerations are
+    ``J_theta1 xdd + J_theta1_dot xd`` (Eq. 25 differentiated). With friction:
     ``solve_with_friction``.
+
+    Args:
+        mech: the mechanism.
+        x: ``(n, 4)`` task poses ``q_EE`` (m, rad), or ``(n, 6)`` ``x6`` for the counterpart.
+        xd: their rates.
+        xdd: their accelerations.
+        bite_force: ``(n, 3)`` (N).
+        counterpart: the 6RSS on the 6-D motion (no HKPs).
+        check: run the workspace checks.
+        allow_near_singular: warn instead of raising near singularities.
+        distribution: a strategy of ``rapm_pin.distribution.STRATEGIES``.
+        weights: ``weighted``: 6 positive numbers or an SPD ``(6, 6)`` matrix.
+        torque_limit: ``(6,)`` or one number (N*m), for ``bounded`` and ``min-hkp-load``.
+        margin: HKP margin (N) of ``compressive-hkp``.
+        solver: ``"exact"`` or ``"library"`` (``distribution.distribute``).
+
+    Returns:
+        ``MethodResult`` (with ``chains`` and ``R``).
+
+    Raises:
+        WorkspaceError: a pose outside the workspace (sample index from 0 in the chunk).
     """
-    if mech.has_friction or weights is not None or distribution is not None:
+    if mech.has_friction:
         return solve_with_friction(
             mech,
             x,
@@ -133,14 +145,14 @@ def solve(
             xdd,
             bite_force,
             counterpart=counterpart,
-            sample_offset=sample_offset,
             check=check,
             allow_near_singular=allow_near_singular,
-            weights=weights,
+            weights=weights if distribution == "weighted" else None,
             distribution=distribution,
             torque_limit=torque_limit,
             margin=margin,
         )
+    xdd = np.atleast_2d(np.asarray(xdd, float))
     if counterpart:
         L6 = lagrange_terms(
             mech,
@@ -149,33 +161,103 @@ def solve(
             bite_force,
             six_dof=True,
             check=check,
-            sample_offset=sample_offset,
             allow_near_singular=allow_near_singular,
         )
-        R6 = np.einsum("nij,nj->ni", L6.M_q, np.asarray(xdd, float)) + L6.c - L6.Q
+        R6 = np.einsum("nij,nj->ni", L6.M_q, xdd) + L6.c - L6.Q
         tau = np.linalg.solve(np.swapaxes(L6.J_theta, 1, 2), R6[..., None])[..., 0]
-        return LagrangeResult(tau, R6, None, L6.chains, L6)
+        return _result(mech, L6.chains, xdd, xdd, tau, None, np.zeros_like(tau), R=R6)
     L = lagrange_terms(
-        mech,
-        x,
-        xd,
-        bite_force,
-        check=check,
-        sample_offset=sample_offset,
-        allow_near_singular=allow_near_singular,
+        mech, x, xd, bite_force, check=check, allow_near_singular=allow_near_singular
     )
-    R = np.einsum("nij,nj->ni", L.M_q, np.asarray(xdd, float)) + L.c - L.Q
+    R = np.einsum("nij,nj->ni", L.M_q, xdd) + L.c - L.Q
     tau = denoc.min_norm_torques(L.J_theta, R)
-    # HKP forces: the six equations in x6 with the two normal-force generalised forces
     motion = kinematics.ee_motion(mech, x, xd, xdd)
+    six = hkp_equations(mech, motion, bite_force)
+    lam = six.hkp_forces(tau)
+    z = infeasible = None
+    if distribution != "min-norm":
+        N2 = null_space_basis(L.J_theta)
+        d = distribute(
+            distribution,
+            tau,
+            lam,
+            N2,
+            six.hkp_sensitivity(N2),
+            weights=weights,
+            torque_limit=torque_limit,
+            margin=margin,
+            fallback=True,
+            solver=solver,
+        )
+        tau, lam, z, infeasible = d.tau, d.hkp_force, d.z, d.infeasible
+    zeros = np.zeros_like(tau)
+    extra = dict(R=R, z=z, infeasible=infeasible)
+    return _result(mech, L.chains, xdd, motion.x6_dd, tau, lam, zeros, **extra)
+
+
+@dataclass(frozen=True)
+class HKPEquations:
+    """Lagrange's six equations in ``x6`` closed by the two HKP normal forces.
+
+    ``M6 x6_dd + c6 - Q6 = J6^T tau + G lambda`` with ``G = A6^T W_hkp (n, 6, 2)``, the
+    generalised forces of unit normal forces (``denoc.hkp_wrench_basis``).
+    """
+
+    R6: np.ndarray  # (n, 6): M6 x6_dd + c6 - Q6
+    J6: np.ndarray  # (n, 6, 6): J_theta of the 6RSS coordinates
+    G: np.ndarray  # (n, 6, 2)
+
+    def hkp_forces(self, tau: np.ndarray) -> np.ndarray:
+        """``lambda (n, 2)`` (N) balancing the torques ``tau (n, 6)`` (least squares)."""
+        rhs = self.R6 - np.einsum("nki,nk->ni", self.J6, tau)
+        Gt = np.swapaxes(self.G, 1, 2)
+        return np.linalg.solve(Gt @ self.G, np.einsum("nij,nj->ni", Gt, rhs)[..., None])[..., 0]
+
+    def hkp_sensitivity(self, N2: np.ndarray) -> np.ndarray:
+        """``(n, 2, 2)``: change of ``lambda`` per unit null-space coordinate (``tau += N2 z``)."""
+        Gt = np.swapaxes(self.G, 1, 2)
+        return -np.linalg.solve(Gt @ self.G, Gt @ np.swapaxes(self.J6, 1, 2) @ N2)
+
+
+def hkp_equations(mech: Mechanism, motion: kinematics.EEMotion, bite_force) -> HKPEquations:
+    """``HKPEquations`` along the RAPM's motion (its 6-D motion ``x6``, the same bite force)."""
     L6 = lagrange_terms(mech, motion.x6, motion.x6_d, bite_force, six_dof=True, check=False)
     R6 = np.einsum("nij,nj->ni", L6.M_q, motion.x6_dd) + L6.c - L6.Q
     A6 = kinematics.ee_motion(mech, motion.x6, six_dof=True).A
-    G = np.swapaxes(A6, 1, 2) @ denoc.hkp_wrench_basis(mech, motion)  # (N, 6, 2)
-    rhs = R6 - np.einsum("nki,nk->ni", L6.J_theta, tau)
-    Gt = np.swapaxes(G, 1, 2)
-    lam = np.linalg.solve(Gt @ G, np.einsum("nij,nj->ni", Gt, rhs)[..., None])[..., 0]
-    return LagrangeResult(tau, R, lam, L.chains, L)
+    G = np.swapaxes(A6, 1, 2) @ denoc.hkp_wrench_basis(mech, motion)
+    return HKPEquations(R6, L6.J_theta, G)
+
+
+def crank_accelerations(
+    mech: Mechanism, ck: kinematics.ChainKinematics, xd: np.ndarray, xdd: np.ndarray
+) -> np.ndarray:
+    """``(n, 6)``: ``theta_dd = J_theta1 xdd + J_theta1_dot xd`` (Eq. 25 differentiated).
+
+    The Lagrangian model works with velocities only (``ck`` from a motion without
+    accelerations), so the crank accelerations come from the Jacobian and its rate.
+    """
+    xd = np.atleast_2d(np.asarray(xd, float))
+    return np.einsum("nkj,nj->nk", ck.J_theta1, xdd) + np.einsum(
+        "nkj,nj->nk", kinematics.J_theta1_dot(mech, ck), xd
+    )
+
+
+def _result(mech, ck, xdd, x6_dd, tau, hkp, tau_friction, **extra) -> MethodResult:
+    """The ``MethodResult`` of a Lagrange solve on the chain kinematics ``ck`` (no ``xdd``)."""
+    m = ck.motion
+    return MethodResult(
+        tau=tau,
+        hkp_force=hkp,
+        theta=ck.theta,
+        theta_d=ck.theta_d,
+        theta_dd=crank_accelerations(mech, ck, m.qd, xdd),
+        x6=m.x6,
+        x6_d=m.x6_d,
+        x6_dd=x6_dd,
+        tau_friction=tau_friction,
+        chains=ck,
+        **extra,
+    )
 
 
 def condyle_jacobians(mech: Mechanism, x6) -> np.ndarray:
@@ -204,14 +286,13 @@ def solve_with_friction(
     bite_force,
     *,
     counterpart: bool = False,
-    sample_offset: int = 0,
     check: bool = True,
     allow_near_singular: bool = False,
     weights=None,
-    distribution: str | None = None,
+    distribution: str = "min-norm",
     torque_limit=None,
     margin: float = 0.0,
-) -> LagrangeResult:
+) -> MethodResult:
     """Lagrange's equations with HKP and motor friction (issue 16), in the 6RSS coordinates ``x6``.
 
     ``M6 x6_dd + c6 - Q6 = J6^T tau_dyn + sum_k J_k^T (N_k n + T_k)`` with the condyle point
@@ -229,37 +310,37 @@ def solve_with_friction(
         xdd: their accelerations.
         bite_force: ``(N, 3)`` (N).
         counterpart: the 6RSS (no HKPs).
-        sample_offset: index of the first sample (for the messages).
         check: run the workspace checks.
         allow_near_singular: warn instead of raising near singularities.
-        weights: ``(6, 6)`` SPD weight of the objective (None: the minimum norm).
+        weights: 6 positive numbers or a ``(6, 6)`` SPD weight of the objective (None: the
+            minimum norm).
         distribution: ``min-max``, ``bounded``, ``compressive-hkp`` or ``min-hkp-load`` (with
             ``torque_limit``, ``margin``): that strategy over the sign quadrants
-            (``kernels.distribution.distribute_friction``) from the minimum norm.
+            (``kernels.distribution.distribute_friction``) from the minimum norm; ``min-norm``
+            and ``weighted``: the (weighted) minimum norm alone. Works at ``mu = 0`` as well
+            (``solve`` takes this route only for a mechanism with friction).
         torque_limit: ``(6,)`` or one number (N*m).
         margin: HKP margin (N) of ``compressive-hkp``.
 
     Returns:
-        ``LagrangeResult`` with ``tau`` (delivered), ``hkp_force`` and ``tau_friction``.
+        ``MethodResult`` with ``tau`` (delivered), ``hkp_force``, ``tau_friction`` and
+        ``quadrant``.
     """
+    xdd = np.atleast_2d(np.asarray(xdd, float))
     motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
     ck = kinematics.chain_kinematics(
-        mech,
-        motion,
-        check=check,
-        sample_offset=sample_offset,
-        allow_near_singular=allow_near_singular,
+        mech, motion, check=check, allow_near_singular=allow_near_singular
     )
     fam = friction_family(mech, motion, bite_force)
     if counterpart:
-        return LagrangeResult(
-            fam.a + fam.tau_friction, fam.R6, None, ck, fam.terms, fam.tau_friction
-        )
+        tau = fam.a + fam.tau_friction
+        return _result(mech, ck, xdd, motion.x6_dd, tau, None, fam.tau_friction, R=fam.R6)
     mu = mech.hkp.friction
-    tau_dyn, N, quadrant = friction.min_norm(fam.a, fam.G, fam.H, mu, weights)
+    W = None if weights is None else weight_matrix(weights)
+    tau_dyn, N, quadrant = friction.min_norm(fam.a, fam.G, fam.H, mu, W)
     tau = tau_dyn + fam.tau_friction
     infeasible = np.zeros(tau.shape[0], dtype=np.bool_)
-    if distribution not in (None, "min-norm", "weighted"):
+    if distribution not in ("min-norm", "weighted"):
         limit = (
             np.zeros(6)
             if torque_limit is None
@@ -281,7 +362,10 @@ def solve_with_friction(
             quadrant,
             infeasible,
         )
-    return LagrangeResult(tau, fam.R6, N, ck, fam.terms, fam.tau_friction, infeasible)
+    extra = dict(R=fam.R6, quadrant=quadrant)
+    if distribution != "min-norm":
+        extra["infeasible"] = infeasible
+    return _result(mech, ck, xdd, motion.x6_dd, tau, N, fam.tau_friction, **extra)
 
 
 @dataclass(frozen=True)

@@ -262,9 +262,9 @@ class OnlineInverseDynamics:
     def _raise(self, status: Status, theta, f, q_prev, tau, hkp):
         """Raise the batch path's error for a bad status (the batch code names the chain)."""
         if status == Status.INFEASIBLE_DISTRIBUTION:
-            from .distribution import _check_feasible
+            from .distribution import check_feasible
 
-            _check_feasible(self.distribution, np.array([True]), False, None, 0)
+            check_feasible(self.distribution, np.array([True]))
         if status == Status.FK_NOT_CONVERGED:
             kinematics.forward_kinematics(
                 self.mech,

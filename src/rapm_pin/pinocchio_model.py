@@ -8,7 +8,6 @@ plane contacts of the condyle frames (the slot holds the ball both ways). The ta
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -16,10 +15,11 @@ import pinocchio as pin
 
 from . import friction, kinematics
 from .closed_loop import ConstrainedModel, PlaneContact
-from .distribution import STRATEGIES
+from .distribution import STRATEGIES, distribute, null_space_basis, weight_matrix
 from .errors import WorkspaceError
 from .kernels import batch
 from .mechanism import Mechanism
+from .methods import ChunkSolver, MethodResult
 from .urdf import EE_JOINTS, reference_urdf_path, urdf_string
 
 RAPM_TASK = ("PX", "PY", "RX", "RY")
@@ -47,21 +47,6 @@ def build_model(mech: Mechanism, urdf_path: str | Path | None = None) -> pin.Mod
         mech.gravity, float
     )  # URDF has no gravity; the mechanism file does
     return model
-
-
-@dataclass(frozen=True)
-class PinocchioResult:
-    """Inverse dynamics of ``N`` samples by the Pinocchio layer: torques, forces and cranks."""
-
-    tau: np.ndarray  # (N, 6)
-    hkp_force: np.ndarray | None  # (N, 2)
-    loop_forces: np.ndarray  # (N, 6, 3): force of coupler i on the end effector at M_i, {S}
-    theta: np.ndarray
-    theta_d: np.ndarray
-    theta_dd: np.ndarray
-    residuals: dict  # max over samples: position, velocity, acceleration, dynamics
-    tau_friction: np.ndarray | None = None  # (N, 6): motor friction part of tau (issue 16)
-    infeasible: np.ndarray | None = None  # (N,) bool: distribution infeasible (kept min-norm)
 
 
 class PinocchioRAPM:
@@ -111,8 +96,7 @@ class PinocchioRAPM:
         """Tree configurations ``(N, nq)`` from the closed-form inverse kinematics.
 
         A Newton seed; the state completion then closes the Pinocchio constraints. ``checks``
-        (``check``, ``sample_offset``, ``allow_near_singular``) run the workspace checks on the
-        way.
+        (``check``, ``allow_near_singular``) run the workspace checks on the way.
         """
         values = kinematics.tree_joint_values(
             self.mech, x, six_dof=six_dof, **({"check": False} | checks)
@@ -130,50 +114,146 @@ class PinocchioRAPM:
         bite_force,
         *,
         counterpart: bool = False,
-        sample_offset: int = 0,
         check: bool = True,
         allow_near_singular: bool = False,
-        **friction_options,
-    ) -> PinocchioResult:
+        distribution: str = "min-norm",
+        weights=None,
+        torque_limit=None,
+        margin: float = 0.0,
+        solver: str = "exact",
+    ) -> MethodResult:
         """Torques, HKP and loop forces along samples of the task motion (``x = q_EE``).
 
-        For the counterpart, ``x`` is the 6-D motion ``x6``. With friction in the mechanism
-        (or ``friction_options``: ``weights``, or ``distribution``, ``torque_limit``, ``margin``)
-        see :meth:`_inverse_dynamics_with_friction`.
+        The chunk solver of the method contract (``rapm_pin.methods``, ``prepare``); for the
+        counterpart, ``x`` is the 6-D motion ``x6``. The RAPM model (loops and HKP planes) gives
+        the minimum-norm torques and its constraint forces. A ``distribution`` other than
+        ``min-norm`` moves the torques in the null space; the HKP and loop forces then follow
+        from the 6RSS model with unit normal forces at the condyle frames
+        (``condyle_force_batches``: torques and loop forces are affine in them). With friction
+        in the mechanism see :meth:`_inverse_dynamics_with_friction`.
+
+        Args and Raises: as ``rapm_pin.denoc.solve``.
+
+        Returns:
+            ``MethodResult`` with ``loop_forces`` and ``residuals`` (the largest position,
+            velocity, acceleration and dynamics residuals of the state completion).
         """
         x, xd, xdd = (np.atleast_2d(np.asarray(a, float)) for a in (x, xd, xdd))
         f = np.atleast_2d(np.asarray(bite_force, float))
-        if self.mech.has_friction or friction_options:
+        if self.mech.has_friction:
             return self._inverse_dynamics_with_friction(
                 x,
                 xd,
                 xdd,
                 f,
                 counterpart=counterpart,
-                sample_offset=sample_offset,
                 check=check,
                 allow_near_singular=allow_near_singular,
-                **friction_options,
+                weights=weights if distribution == "weighted" else None,
+                distribution=distribution,
+                torque_limit=torque_limit,
+                margin=margin,
             )
         cm = self.free if counterpart else self.rapm
         # the same workspace checks (and messages) as the other methods, on the seed's kinematics
         seeds = self.seed_configuration(
-            x,
-            six_dof=counterpart,
-            check=check,
-            sample_offset=sample_offset,
-            allow_near_singular=allow_near_singular,
+            x, six_dof=counterpart, check=check, allow_near_singular=allow_near_singular
         )
         tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(
             seeds, xd, xdd, [(self.bite_frame, f)]
         )
-        _check_closed(cm, Q, residuals, sample_offset)
-        crank_q = np.array([self._q_index[f"{c.name}_crank"] for c in self.mech.chains])
-        N = x.shape[0]
-        loops = -lam[:, : cm.n_rigid_rows].reshape(N, 6, 3)
+        _check_closed(cm, Q, residuals)
+        S = x.shape[0]
+        loops = -lam[:, : cm.n_rigid_rows].reshape(S, 6, 3)
         hkp = lam[:, cm.n_rigid_rows :] if cm.planes else None
-        return PinocchioResult(
-            tau, hkp, loops, Q[:, crank_q], V[:, self.crank_v], A[:, self.crank_v], residuals
+        motion = kinematics.ee_motion(self.mech, x, xd, xdd, six_dof=counterpart)
+        z = infeasible = None
+        if not counterpart and distribution != "min-norm":
+            normal = np.tile(np.asarray(self.mech.hkp.normal, float), (S, 1))
+            zero = np.zeros((S, 3))
+            tau3, loop3, res6 = self.condyle_force_batches(
+                Q, V, A, f, [(zero, zero), (normal, zero), (zero, normal)]
+            )
+            G = np.stack([tau3[1] - tau3[0], tau3[2] - tau3[0]], axis=2)  # (S, 6, 2) per unit N
+            dloops = np.stack([loop3[1] - loop3[0], loop3[2] - loop3[0]], axis=-1)
+            ck = kinematics.chain_kinematics(self.mech, motion, check=False)
+            N2 = null_space_basis(ck.J_theta1)
+            Gt = np.swapaxes(G, 1, 2)
+            Lam = np.linalg.solve(Gt @ G, Gt @ N2)  # G dN = N2 dz
+            d = distribute(
+                distribution,
+                tau,
+                hkp,
+                N2,
+                Lam,
+                weights=weights,
+                torque_limit=torque_limit,
+                margin=margin,
+                fallback=True,
+                solver=solver,
+            )
+            loops = loops + np.einsum("nijk,nk->nij", dloops, d.hkp_force - hkp)
+            tau, hkp, z, infeasible = d.tau, d.hkp_force, d.z, d.infeasible
+            residuals = {k: max(v, res6[k]) for k, v in residuals.items()}
+        return self._result(
+            motion,
+            Q,
+            V,
+            A,
+            tau,
+            hkp,
+            np.zeros_like(tau),
+            loop_forces=loops,
+            residuals=residuals,
+            z=z,
+            infeasible=infeasible,
+        )
+
+    def condyle_force_batches(self, Q, V, A, bite_force, condyle_forces):
+        """The 6RSS model on completed RAPM states with given forces at the condyle frames.
+
+        Torques and loop forces are affine in the condyle forces, so a few batches (e.g. none,
+        a unit normal force at each condyle) give their sensitivities.
+
+        Args:
+            Q: ``(S, nq)`` completed tree configurations.
+            V: ``(S, nv)`` completed tree rates.
+            A: ``(S, nv)`` completed tree accelerations.
+            bite_force: ``(S, 3)`` (N).
+            condyle_forces: ``B`` pairs ``(F_L, F_R)`` of ``(S, 3)`` forces (N, in ``{S}``) on
+                the left and right condyle frames.
+
+        Returns:
+            ``tau (B, S, 6)``, loop forces ``(B, S, 6, 3)`` (of coupler ``i`` on the end
+            effector at ``M_i``) and the residuals of the batch.
+        """
+        B, S = len(condyle_forces), Q.shape[0]
+        forces = [
+            (self.bite_frame, np.tile(bite_force, (B, 1))),
+            (self.condyle_frames[0], np.concatenate([p[0] for p in condyle_forces])),
+            (self.condyle_frames[1], np.concatenate([p[1] for p in condyle_forces])),
+        ]
+        ee_v = self.free.task_v
+        tau, lam, _, _, _, res6 = self.free.batch_inverse_dynamics(
+            np.tile(Q, (B, 1)), np.tile(V[:, ee_v], (B, 1)), np.tile(A[:, ee_v], (B, 1)), forces
+        )
+        loops = -lam[:, : self.free.n_rigid_rows].reshape(B, S, 6, 3)
+        return tau.reshape(B, S, 6), loops, res6
+
+    def _result(self, motion, Q, V, A, tau, hkp, tau_friction, **extra) -> MethodResult:
+        """The ``MethodResult`` of a solve on the completed tree states ``Q, V, A``."""
+        crank_q = np.array([self._q_index[f"{c.name}_crank"] for c in self.mech.chains])
+        return MethodResult(
+            tau=tau,
+            hkp_force=hkp,
+            theta=Q[:, crank_q],
+            theta_d=V[:, self.crank_v],
+            theta_dd=A[:, self.crank_v],
+            x6=motion.x6,
+            x6_d=motion.x6_d,
+            x6_dd=motion.x6_dd,
+            tau_friction=tau_friction,
+            **extra,
         )
 
     def forward_dynamics(self, q, v, tau, bite_force, *, counterpart: bool = False):
@@ -189,42 +269,37 @@ class PinocchioRAPM:
         f,
         *,
         counterpart: bool,
-        sample_offset: int,
         check: bool,
         allow_near_singular: bool,
         weights=None,
-        distribution: str | None = None,
+        distribution: str = "min-norm",
         torque_limit=None,
         margin: float = 0.0,
-    ) -> PinocchioResult:
+    ) -> MethodResult:
         """The friction model of issue 16 (``rapm_pin.friction``) on the Pinocchio models.
 
         The RAPM's state is completed by its own model (loops and HKP planes). The torques that
         satisfy the dynamics with the normal forces ``N_k n`` and the tangential forces
         ``T_k = -mu |N_k| u_k`` at the condyle frames are those of the 6RSS model (no planes)
         with these as external forces; they are affine in the forces, so one batch of the 6RSS
-        model per unit force gives ``a`` (no condyle force), ``G_k`` (per unit force ``n``) and
-        ``H_k`` (per unit force ``-u_k``), ``tau_dyn = a + sum_k (G_k N_k + mu |N_k| H_k)``, and
-        likewise the loop forces. ``u_k = v_k / sqrt(|v_k|^2 + v_s^2)`` with ``v_k`` the
-        condyle velocity from Pinocchio's frame velocity. The normal forces then come from the
-        same exact quadrant search and distribution kernels as DeNOC and Lagrange
-        (``friction.min_norm``, ``kernels.batch.distribute_friction``). Motors deliver
-        ``tau = tau_dyn + b theta_d + c tanh(theta_d / w)``.
+        model per unit force (``condyle_force_batches``) gives ``a`` (no condyle force), ``G_k``
+        (per unit force ``n``) and ``H_k`` (per unit force ``-u_k``), ``tau_dyn = a + sum_k (G_k
+        N_k + mu |N_k| H_k)``, and likewise the loop forces. ``u_k = v_k / sqrt(|v_k|^2 +
+        v_s^2)`` with ``v_k`` the condyle velocity from Pinocchio's frame velocity. The normal
+        forces then come from the same exact quadrant search and distribution kernels as DeNOC
+        and Lagrange (``friction.min_norm``, ``kernels.batch.distribute_friction``). Motors
+        deliver ``tau = tau_dyn + b theta_d + c tanh(theta_d / w)``.
         """
         mech, model = self.mech, self.model
         cm = self.free if counterpart else self.rapm
         seeds = self.seed_configuration(
-            x,
-            six_dof=counterpart,
-            check=check,
-            sample_offset=sample_offset,
-            allow_near_singular=allow_near_singular,
+            x, six_dof=counterpart, check=check, allow_near_singular=allow_near_singular
         )
         bite = (self.bite_frame, f)
         tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(seeds, xd, xdd, [bite])
-        _check_closed(cm, Q, residuals, sample_offset)
+        _check_closed(cm, Q, residuals)
+        motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
         S = x.shape[0]
-        crank_q = np.array([self._q_index[f"{c.name}_crank"] for c in mech.chains])
         theta_d = V[:, self.crank_v]
         tau_friction = np.empty((S, 6))
         b, c, w = (
@@ -233,12 +308,10 @@ class PinocchioRAPM:
         )
         for n in range(S):
             friction.motor_friction_torque(theta_d[n], b, c, w, tau_friction[n])
-        infeasible = np.zeros(S, dtype=np.bool_)
         if counterpart:  # no HKPs: only the motors' friction
             loops = -lam[:, : cm.n_rigid_rows].reshape(S, 6, 3)
-            out = (tau + tau_friction, None, loops, Q[:, crank_q], theta_d, A[:, self.crank_v])
-            return PinocchioResult(*out, residuals, tau_friction, infeasible)
-        ee_v = self.free.task_v
+            out = (motion, Q, V, A, tau + tau_friction, None, tau_friction)
+            return self._result(*out, loop_forces=loops, residuals=residuals)
         normal = np.asarray(mech.hkp.normal, float)
         u = np.empty((2, S, 3))
         data, v_s = cm.data, mech.hkp.friction_velocity
@@ -251,24 +324,16 @@ class PinocchioRAPM:
         zero = np.zeros((S, 3))
         unit = [(zero, zero), (np.tile(normal, (S, 1)), zero), (zero, np.tile(normal, (S, 1)))]
         unit += [(-u[0], zero), (zero, -u[1])]
-        forces = [
-            (self.bite_frame, np.tile(f, (5, 1))),
-            (self.condyle_frames[0], np.concatenate([p[0] for p in unit])),
-            (self.condyle_frames[1], np.concatenate([p[1] for p in unit])),
-        ]
-        rep = lambda X: np.tile(X, (5, 1))  # noqa: E731
-        tau5, lam5, _, _, _, res6 = self.free.batch_inverse_dynamics(
-            rep(Q), rep(V[:, ee_v]), rep(A[:, ee_v]), forces
-        )
-        tau5 = tau5.reshape(5, S, 6)
-        loop5 = -lam5[:, : self.free.n_rigid_rows].reshape(5, S, 6, 3)
+        tau5, loop5, res6 = self.condyle_force_batches(Q, V, A, f, unit)
         a = np.ascontiguousarray(tau5[0])
         G = np.ascontiguousarray(np.stack([tau5[1] - a, tau5[2] - a], axis=2))
         H = np.ascontiguousarray(np.stack([tau5[3] - a, tau5[4] - a], axis=2))
         mu = mech.hkp.friction
-        tau_dyn, N, quadrant = friction.min_norm(a, G, H, mu, weights)
+        W = None if weights is None else weight_matrix(weights)
+        tau_dyn, N, quadrant = friction.min_norm(a, G, H, mu, W)
         tau = tau_dyn + tau_friction
-        if distribution not in (None, "min-norm", "weighted"):
+        infeasible = np.zeros(S, dtype=np.bool_)
+        if distribution not in ("min-norm", "weighted"):
             limit = (
                 np.zeros(6)
                 if torque_limit is None
@@ -296,16 +361,45 @@ class PinocchioRAPM:
         )
         # the 6RSS batch runs on the completed states: its residuals count as well
         residuals = {k: max(v, res6[k]) for k, v in residuals.items()}
-        out = (tau, N, loops, Q[:, crank_q], theta_d, A[:, self.crank_v])
-        return PinocchioResult(*out, residuals, tau_friction, infeasible)
+        return self._result(
+            motion,
+            Q,
+            V,
+            A,
+            tau,
+            N,
+            tau_friction,
+            loop_forces=loops,
+            residuals=residuals,
+            quadrant=quadrant,
+            infeasible=infeasible if distribution != "min-norm" else None,
+        )
 
 
-def _check_closed(cm: ConstrainedModel, Q: np.ndarray, residuals: dict, sample_offset: int):
-    """Raise ``WorkspaceError`` naming the first sample whose constraints do not close."""
+def prepare(mech: Mechanism) -> ChunkSolver:
+    """The chunk solver of the method contract (``rapm_pin.methods``).
+
+    Builds the Pinocchio models of ``mech`` once (tree, loops, planes: tens of ms) and returns
+    their :meth:`PinocchioRAPM.inverse_dynamics`.
+    """
+    return PinocchioRAPM.from_mechanism(mech).inverse_dynamics
+
+
+def solve(mech: Mechanism, x, xd, xdd, bite_force, **keywords) -> MethodResult:
+    """One call of the method contract: ``prepare(mech)(x, xd, xdd, bite_force, **keywords)``.
+
+    Keywords as ``rapm_pin.denoc.solve``; builds the models each call (use ``prepare`` for
+    many chunks).
+    """
+    return prepare(mech)(x, xd, xdd, bite_force, **keywords)
+
+
+def _check_closed(cm: ConstrainedModel, Q: np.ndarray, residuals: dict):
+    """Raise ``WorkspaceError`` naming the first sample (from 0) whose constraints do not close."""
     if residuals["position"] > POSITION_TOL:
         n = int(np.argmax([np.max(np.abs(cm.residual(q))) for q in Q]))
         raise WorkspaceError(
-            f"sample {n + sample_offset}: all chains: the Pinocchio constraints do not close "
+            f"sample {n}: all chains: the Pinocchio constraints do not close "
             f"(residual {residuals['position']:.3e} m)",
-            n + sample_offset,
+            n,
         )

@@ -3,25 +3,28 @@
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import kinematics
-from .errors import ImplausibleResultError, OptionError, WorkspaceError
+from .distribution import check_feasible
+from .errors import (
+    DistributionError,
+    ImplausibleResultError,
+    NearSingularWarning,
+    OptionError,
+    WorkspaceError,
+)
 from .mechanism import Mechanism
+from .methods import METHODS, MethodResult
 from .sanity import SANITY_FACTOR, static_scales
 from .trajectory import Trajectory
 from .validation import check_choice, check_distribution, check_positive_int, check_sanity_factor
 
-#: The inverse-dynamics methods, name -> one-line description: the one list that the CLI's
-#: ``--method`` choices, ``rapm demo`` and ``--check-methods`` read (iterating gives the names).
-METHODS: dict[str, str] = {
-    "denoc": "the paper's joint-space DeNOC (Eqs. 21-38)",
-    "lagrange": "Lagrange's equations in the task coordinates (an independent derivation)",
-    "pinocchio": "the URDF tree in Pinocchio with loop-closure and HKP-plane constraints",
-}
+__all__ = ["DEFAULT_CHUNK", "METHODS", "Solution", "check_sanity", "inverse_dynamics"]
 #: Samples per chunk: bounds the memory of long trajectories (a few hundred MB at most).
 DEFAULT_CHUNK = 2000
 
@@ -88,17 +91,20 @@ def inverse_dynamics(
 ) -> Solution:
     """Actuator torques (and HKP normal forces) of ``mech`` along ``traj``.
 
-    ``method``: ``"denoc"`` (the paper's joint-space DeNOC), ``"lagrange"`` (task-space Lagrange)
-    or ``"pinocchio"`` (URDF tree + Pinocchio constraint models). ``counterpart=True`` solves the
-    6RSS without HKPs on the same 6-D motion. Samples are processed in chunks of ``chunk_size``;
-    ``progress(done, total)`` is called after each chunk. Workspace problems raise
-    ``WorkspaceError`` naming the first bad sample and its time; ``allow_near_singular`` turns
-    the near-singular condition-number error into a ``NearSingularWarning`` listing the samples.
+    ``method``: a name of the registry ``rapm_pin.methods.METHODS`` (``"denoc"``, the paper's
+    joint-space DeNOC; ``"lagrange"``, task-space Lagrange; ``"pinocchio"``, URDF tree +
+    Pinocchio constraint models). ``counterpart=True`` solves the 6RSS without HKPs on the same
+    6-D motion. Samples are processed in chunks of ``chunk_size`` by the method's chunk solver
+    (built once, ``Method.prepare``); ``progress(done, total)`` is called after each chunk.
+    Workspace problems raise ``WorkspaceError`` naming the first bad sample and its time;
+    ``allow_near_singular`` turns the near-singular condition-number error into a
+    ``NearSingularWarning`` listing the samples.
 
     ``distribution`` picks the torques among the redundant family (``rapm_pin.distribution``:
     ``min-norm`` (default, Eq. 38), ``weighted``, ``min-max``, ``bounded``, ``compressive-hkp``,
     ``min-hkp-load``); ``distribution_options`` holds ``weights``, ``torque_limit`` (default: the
-    mechanism file's), ``margin`` and ``fallback``. HKP and loop forces follow the chosen torques.
+    mechanism file's), ``margin``, ``fallback`` and ``solver``. HKP and loop forces follow the
+    chosen torques, from the asked method's own model.
 
     With friction in the mechanism file (``hkp.friction``, the chains' ``viscous_friction`` and
     ``coulomb_friction``; issue 16, ``rapm_pin.friction``) ``sol.tau`` are the torques the motors
@@ -113,6 +119,8 @@ def inverse_dynamics(
         OptionError: an unknown method or distribution, bad options, a non-positive chunk size,
             friction with solver "library".
         WorkspaceError: a pose outside the workspace (``ImplausibleResultError``: an absurd result).
+        DistributionError: the distribution is infeasible at some samples (without
+            ``fallback``).
         TrajectoryError: raised when ``traj`` was built.
     """
     if not isinstance(mech, Mechanism):
@@ -135,79 +143,64 @@ def inverse_dynamics(
         mechanism_limits=mech.torque_limits,
     )
     _check_friction_support(mech, method, options)
-    # with friction every strategy is solved exactly over the sign quadrants by the solvers
-    searched = mech.has_friction
-    friction_kw: dict = {}
-    if searched and distribution == "weighted":
-        from .distribution import _weight_matrix
-
-        friction_kw["weights"] = _weight_matrix(options.get("weights"))
-    elif searched and distribution != "min-norm":
-        friction_kw.update(
-            distribution=distribution,
-            torque_limit=options.get("torque_limit"),
-            margin=float(options.get("margin", 0.0)),
-        )
+    keywords = dict(
+        counterpart=counterpart,
+        distribution=distribution,
+        weights=options.get("weights"),
+        torque_limit=options.get("torque_limit"),
+        margin=float(options.get("margin", 0.0)),
+        solver=options.get("solver", "exact"),
+    )
+    fallback = bool(options.get("fallback", False))
     N = traj.n_samples
     if counterpart:
         x, xd, xdd = task_motion_6d(mech, traj)
     else:
         x, xd, xdd = traj.q, traj.qd, traj.qdd
     f = traj.bite_force
-    keys = ("tau", "hkp", "theta", "theta_d", "theta_dd", "loop", "z", "flag", "tau_friction")
-    parts: dict[str, list] = {k: [] for k in keys}
-    solver = _solver(mech, method)
+    solver = METHODS[method].prepare(mech)
     # one sample first: loading the compiled kernels from numba's cache (about 0.3 s in a new
     # process) is not part of the solve's time (Table 1 compares those times)
-    solver(x[:1], xd[:1], xdd[:1], f[:1], counterpart=counterpart, check=False, **friction_kw)
+    solver(x[:1], xd[:1], xdd[:1], f[:1], check=False, **keywords)
+    parts: list[MethodResult] = []
     start = time.perf_counter()
     for a in range(0, N, chunk_size):
         b = min(N, a + chunk_size)
         try:
-            out = solver(
-                x[a:b],
-                xd[a:b],
-                xdd[a:b],
-                f[a:b],
-                counterpart=counterpart,
-                sample_offset=a,
-                check=check,
-                allow_near_singular=allow_near_singular,
-                **friction_kw,
-            )
-        except WorkspaceError as exc:
-            raise exc.with_time(traj.t) from None
-        if out.get("tau_friction") is None:
-            out["tau_friction"] = np.zeros_like(out["tau"])
-        if out.get("flag") is not None:
-            from .distribution import _check_feasible
-
-            _check_feasible(
-                distribution, out["flag"], bool(options.get("fallback", False)), traj.t[a:b], a
-            )
-        if distribution != "min-norm" and not searched:
-            out.update(
-                _distribute(
-                    mech, distribution, options, out, x[a:b], xd[a:b], xdd[a:b], traj.t[a:b], a
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", NearSingularWarning)
+                r = solver(
+                    x[a:b],
+                    xd[a:b],
+                    xdd[a:b],
+                    f[a:b],
+                    check=check,
+                    allow_near_singular=allow_near_singular,
+                    **keywords,
                 )
-            )
-        if sanity_factor is not None:
-            check_sanity(mech, out["tau"], out.get("hkp"), f[a:b], traj.t, sanity_factor, a)
-        for k in parts:
-            parts[k].append(out.get(k))
+            _rewarn(caught, a)
+            if r.infeasible is not None:
+                check_feasible(distribution, r.infeasible, fallback)
+            if sanity_factor is not None:
+                check_sanity(mech, r.tau, r.hkp_force, f[a:b], sanity_factor)
+        except (WorkspaceError, DistributionError) as exc:
+            # the chunk's errors number samples from 0: shifted once, here
+            raise exc.shifted(a).with_time(traj.t) from None
+        parts.append(r)
         if progress is not None:
             progress(b, N)
     elapsed = time.perf_counter() - start
 
-    def cat(k):
-        return None if parts[k][0] is None else np.concatenate(parts[k])
+    def cat(name: str):
+        first = getattr(parts[0], name)
+        return None if first is None else np.concatenate([getattr(p, name) for p in parts])
 
     extras = {}
     if distribution != "min-norm":
         extras = {
             "distribution": distribution,
             "z": cat("z"),
-            "infeasible": cat("flag"),
+            "infeasible": cat("infeasible"),
             "options": options,
         }
     return Solution(
@@ -215,16 +208,25 @@ def inverse_dynamics(
         counterpart=counterpart,
         t=traj.t,
         tau=cat("tau"),
-        hkp_force=cat("hkp"),
+        hkp_force=cat("hkp_force"),
         theta=cat("theta"),
         theta_d=cat("theta_d"),
         theta_dd=cat("theta_dd"),
         elapsed=elapsed,
-        loop_forces=cat("loop"),
+        loop_forces=cat("loop_forces"),
         chain_names=mech.chain_names,
         extras=extras,
         tau_friction=cat("tau_friction"),
     )
+
+
+def _rewarn(caught: list, offset: int) -> None:
+    """Emit the chunk's warnings again, ``NearSingularWarning`` with global sample indices."""
+    for w in caught:
+        message = w.message
+        if isinstance(message, NearSingularWarning):
+            message = message.shifted(offset)
+        warnings.warn_explicit(message, w.category, w.filename, w.lineno, source=w.source)
 
 
 def _check_friction_support(mech: Mechanism, method: str, options: dict) -> None:
@@ -243,20 +245,20 @@ def check_sanity(
     tau: np.ndarray,
     hkp_force: np.ndarray | None,
     bite_force: np.ndarray,
-    t: np.ndarray,
     factor: float = SANITY_FACTOR,
-    sample_offset: int = 0,
 ) -> None:
     """Raise ``ImplausibleResultError`` at the first sample beyond ``factor`` static scales.
 
     Args:
         mech: the mechanism (its static scales, ``rapm_pin.sanity.static_scales``).
-        tau: ``(n, 6)`` torques (N*m) of samples ``sample_offset ...``.
+        tau: ``(n, 6)`` torques (N*m).
         hkp_force: ``(n, 2)`` HKP normal forces (N), or None (6RSS).
         bite_force: ``(n, 3)`` bite force (N).
-        t: ``(N,)`` times of the whole trajectory (for the message).
         factor: the bound, in static scales.
-        sample_offset: index of the first row.
+
+    Raises:
+        ImplausibleResultError: naming the sample by its row (``"sample n: "``; the chunk loop
+            shifts it and adds its time).
     """
     tau_s, F_s = static_scales(mech, bite_force)
     ratio = np.max(np.abs(tau), axis=1) / tau_s
@@ -267,103 +269,14 @@ def check_sanity(
     if not np.any(bad):
         return
     n = int(np.argmax(bad))
-    k = n + sample_offset
     if ratio[n] > factor:
         what = f"|tau| = {np.max(np.abs(tau[n])):.4g} N*m is {ratio[n]:.3g} times"
     else:
         what = f"|N| = {np.max(np.abs(hkp_force[n])):.4g} N is {hkp_ratio[n]:.3g} times"
     raise ImplausibleResultError(
-        f"sample {k} (t = {float(t[k]):.6g} s): {what} the static scale "
+        f"sample {n}: {what} the static scale "
         f"(bound {factor:g}, rapm_pin.sanity): "
         f"look for near-duplicate time stamps, a jump in the path or wrong units "
         f"(sanity_factor / --sanity-factor raises the bound)",
-        k,
+        n,
     )
-
-
-def _distribute(mech, strategy, options, out, x, xd, xdd, t, offset) -> dict:
-    """Re-distribute the minimum-norm torques of one chunk; HKP and loop forces follow."""
-    from . import denoc
-    from .distribution import distribute, null_space_basis
-
-    ck = out.get("ck") or kinematics.chain_kinematics(
-        mech, kinematics.ee_motion(mech, x, xd, xdd), check=False
-    )
-    N2 = null_space_basis(ck.J_theta1)
-    d = distribute(
-        strategy,
-        out["tau"],
-        out["hkp"],
-        N2,
-        denoc.hkp_sensitivity(mech, ck, N2),
-        t=t,
-        sample_offset=offset,
-        **options,
-    )
-    res = {"tau": d.tau, "hkp": d.hkp_force, "z": d.z, "flag": d.infeasible}
-    if out.get("loop") is not None:
-        res["loop"] = denoc.loop_forces(mech, ck, d.tau)
-    return res
-
-
-def _solver(mech: Mechanism, method: str):
-    if method == "denoc":
-        from . import denoc
-
-        def run(x, xd, xdd, f, **kw):
-            r = denoc.solve(mech, x, xd, xdd, f, **kw)
-            ck = r.chains
-            return dict(
-                tau=r.tau,
-                hkp=r.hkp_force,
-                theta=ck.theta,
-                theta_d=ck.theta_d,
-                theta_dd=ck.theta_dd,
-                ck=ck,
-                tau_friction=r.tau_friction,
-                flag=r.infeasible if "distribution" in kw else None,
-            )
-
-        return run
-    if method == "lagrange":
-        from . import lagrange
-
-        def run(x, xd, xdd, f, **kw):
-            r = lagrange.solve(mech, x, xd, xdd, f, **kw)
-            # the Lagrangian model works with velocities only; crank accelerations from Eq. (25)
-            ck = r.chains
-            m = kinematics.ee_motion(mech, x, xd, xdd, six_dof=kw["counterpart"])
-            theta_dd = np.einsum("nkj,nj->nk", ck.J_theta1, np.asarray(xdd)) + np.einsum(
-                "nkj,nj->nk",
-                kinematics.J_theta1_dot(mech, kinematics.chain_kinematics(mech, m, check=False)),
-                np.asarray(xd),
-            )
-            return dict(
-                tau=r.tau,
-                hkp=r.hkp_force,
-                theta=ck.theta,
-                theta_d=ck.theta_d,
-                theta_dd=theta_dd,
-                tau_friction=r.tau_friction,
-                flag=r.infeasible if "distribution" in kw else None,
-            )
-
-        return run
-    from .pinocchio_model import PinocchioRAPM
-
-    model = PinocchioRAPM.from_mechanism(mech)
-
-    def run(x, xd, xdd, f, **kw):
-        r = model.inverse_dynamics(x, xd, xdd, f, **kw)
-        return dict(
-            tau=r.tau,
-            hkp=r.hkp_force,
-            theta=r.theta,
-            theta_d=r.theta_d,
-            theta_dd=r.theta_dd,
-            loop=r.loop_forces,
-            tau_friction=r.tau_friction,
-            flag=r.infeasible if "distribution" in kw else None,
-        )
-
-    return run
