@@ -34,13 +34,11 @@ import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import ModuleType
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # annotations only: the registry imports no method module at import time
-    from .kinematics import ChainKinematics
-    from .mechanism import Mechanism
+from .kinematics import ChainKinematics
+from .mechanism import Mechanism
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -128,9 +128,9 @@ class PinocchioRAPM:
         counterpart, ``x`` is the 6-D motion ``x6``. The RAPM model (loops and HKP planes) gives
         the minimum-norm torques and its constraint forces. A ``distribution`` other than
         ``min-norm`` moves the torques in the null space; the HKP and loop forces then follow
-        from the 6RSS model with unit normal forces at the condyle frames
-        (``condyle_force_batches``: torques and loop forces are affine in them). With friction
-        in the mechanism see :meth:`_inverse_dynamics_with_friction`.
+        from the 6RSS model with the RAPM's normal forces plus a unit one at each condyle frame
+        in turn (``condyle_force_batches``: torques and loop forces are affine in them). With
+        friction in the mechanism see :meth:`_inverse_dynamics_with_friction`.
 
         Args and Raises: as ``rapm_pin.denoc.solve``.
 
@@ -169,13 +169,14 @@ class PinocchioRAPM:
         motion = kinematics.ee_motion(self.mech, x, xd, xdd, six_dof=counterpart)
         z = infeasible = None
         if not counterpart and distribution != "min-norm":
-            normal = np.tile(np.asarray(self.mech.hkp.normal, float), (S, 1))
-            zero = np.zeros((S, 3))
-            tau3, loop3, res6 = self.condyle_force_batches(
-                Q, V, A, f, [(zero, zero), (normal, zero), (zero, normal)]
-            )
-            G = np.stack([tau3[1] - tau3[0], tau3[2] - tau3[0]], axis=2)  # (S, 6, 2) per unit N
-            dloops = np.stack([loop3[1] - loop3[0], loop3[2] - loop3[0]], axis=-1)
+            # the 6RSS model with the RAPM's normal forces plus one unit at each condyle in turn:
+            # it reproduces tau and the loops at hkp, so the differences are per unit force
+            n = np.asarray(self.mech.hkp.normal, float)
+            at_hkp = [hkp[:, k, None] * n for k in range(2)]
+            unit = [(at_hkp[0] + n, at_hkp[1]), (at_hkp[0], at_hkp[1] + n)]
+            tau2, loop2, res6 = self.condyle_force_batches(Q, V, A, f, unit)
+            G = np.stack([tau2[0] - tau, tau2[1] - tau], axis=2)  # (S, 6, 2) per unit N
+            dloops = np.stack([loop2[0] - loops, loop2[1] - loops], axis=-1)
             ck = kinematics.chain_kinematics(self.mech, motion, check=False)
             N2 = null_space_basis(ck.J_theta1)
             Gt = np.swapaxes(G, 1, 2)
