@@ -174,6 +174,10 @@ class DistributionError(RapmError):
             f"the minimum-norm torques there and flags the samples)"
         )
 
+    def __reduce__(self):
+        """Pickle by the structured fields (the message is rebuilt from them)."""
+        return (DistributionError, (self.strategy, self.samples, self.times))
+
     def shifted(self, offset: int) -> "DistributionError":
         """The same error with its sample indices shifted by ``offset`` (see WorkspaceError)."""
         return DistributionError(self.strategy, [i + offset for i in self.samples], self.times)

@@ -16,6 +16,7 @@ from .errors import (
     ImplausibleResultError,
     NearSingularWarning,
     OptionError,
+    RapmError,
     WorkspaceError,
 )
 from .mechanism import Mechanism
@@ -161,7 +162,11 @@ def inverse_dynamics(
     solver = METHODS[method].prepare(mech)
     # one sample first: loading the compiled kernels from numba's cache (about 0.3 s in a new
     # process) is not part of the solve's time (Table 1 compares those times)
-    solver(x[:1], xd[:1], xdd[:1], f[:1], check=False, **keywords)
+    try:
+        solver(x[:1], xd[:1], xdd[:1], f[:1], check=False, **keywords)
+    except RapmError:
+        pass  # a bad first sample: the chunk loop raises it with its index and time
+
     parts: list[MethodResult] = []
     start = time.perf_counter()
     for a in range(0, N, chunk_size):
