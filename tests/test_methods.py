@@ -1,5 +1,6 @@
 """The method contract (``rapm_pin.methods``): one result type, local errors, own distributions."""
 
+import inspect
 import warnings
 
 import numpy as np
@@ -235,3 +236,17 @@ def test_distributions_use_no_denoc_formula_outside_denoc(mech, bite, monkeypatc
             assert_rel(s.hkp_force, want.hkp_force, 1e-9, f"{m} {solver}")
     with pytest.raises(AssertionError, match="a DeNOC formula was called"):
         rp.inverse_dynamics(mech, bite, "denoc", distribution="bounded", distribution_options=opts)
+
+
+def test_the_chunk_solvers_share_one_signature(mech):
+    """Same parameters, kinds and defaults for every method (``rapm_pin.methods``)."""
+    signatures = {name: inspect.signature(entry.prepare(mech)) for name, entry in METHODS.items()}
+    first = signatures["denoc"]
+    assert list(first.parameters)[:4] == ["x", "xd", "xdd", "bite_force"]
+    assert {"counterpart", "check", "allow_near_singular", "distribution", "solver"} <= set(
+        first.parameters
+    )
+    for name, sig in signatures.items():
+        assert [(p.name, p.kind, p.default) for p in sig.parameters.values()] == [
+            (p.name, p.kind, p.default) for p in first.parameters.values()
+        ], name

@@ -159,11 +159,11 @@ def inverse_dynamics(
     else:
         x, xd, xdd = traj.q, traj.qd, traj.qdd
     f = traj.bite_force
-    solver = METHODS[method].prepare(mech)
+    solve_chunk = METHODS[method].prepare(mech)
     # one sample first: loading the compiled kernels from numba's cache (about 0.3 s in a new
     # process) is not part of the solve's time (Table 1 compares those times)
     try:
-        solver(x[:1], xd[:1], xdd[:1], f[:1], check=False, **keywords)
+        solve_chunk(x[:1], xd[:1], xdd[:1], f[:1], check=False, **keywords)
     except RapmError:
         pass  # a bad first sample: the chunk loop raises it with its index and time
 
@@ -174,7 +174,7 @@ def inverse_dynamics(
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", NearSingularWarning)
-                r = solver(
+                r = solve_chunk(
                     x[a:b],
                     xd[a:b],
                     xdd[a:b],
