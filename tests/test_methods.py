@@ -145,7 +145,7 @@ def test_infeasible_distribution_samples_are_global(mech, bite, name):
 
 
 def test_near_singular_warning_lists_global_samples(mech, traj, monkeypatch):
-    monkeypatch.setattr(kinematics, "COND_LIMIT", 45.0)  # below the chew's cond(J_theta1) ~ 51
+    monkeypatch.setattr(kinematics.workspace, "COND_LIMIT", 45.0)  # below the chew's cond(J_theta1) ~ 51
     sub = traj.slice(0, 1000)
 
     def listed(chunk_size):
