@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import rapm_pin as rp
+from rapm_pin import kinematics
 
 
 def heavier_mandible_toml(reference: rp.Mechanism, factor: float = 1.5) -> str:
@@ -51,7 +52,8 @@ def main(out: Path | None = None) -> dict:
     print(
         f"mandible mass: {reference.end_effector.mass:.3g} kg -> {custom.end_effector.mass:.3g} kg"
     )
-    theta = custom.inverse_kinematics(traj.q)  # (N, 6) rad; WorkspaceError if a pose is unreachable
+    # (N, 6) rad; WorkspaceError if a pose is unreachable
+    theta = kinematics.inverse_kinematics(custom, traj.q)
     print(
         f"crank angles over the chew: {np.degrees(theta.min()):.2f} .. "
         f"{np.degrees(theta.max()):.2f} deg"

@@ -5,6 +5,7 @@ import pytest
 from hypothesis import HealthCheck, settings
 
 import rapm_pin as rp
+from rapm_pin import kinematics
 
 # Property-based tests: a fast default profile; HYPOTHESIS_PROFILE=thorough for a long run.
 settings.register_profile(
@@ -84,7 +85,7 @@ def random_feasible_poses(mech, n, seed=0):
     while len(out) < n:
         q = lo + (hi - lo) * rng.random(4)
         try:
-            mech.inverse_kinematics(q)
+            kinematics.inverse_kinematics(mech, q)
         except rp.WorkspaceError:
             continue
         out.append(q)

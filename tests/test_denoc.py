@@ -193,7 +193,7 @@ def _potential_and_bite(mech, q):
     x6 = kinematics.full_pose(mech, q)
     R = kinematics.rotation_xyz(x6[:, 3], x6[:, 4], x6[:, 5])
     p = x6[:, :3]
-    theta = mech.inverse_kinematics(q)
+    theta = kinematics.inverse_kinematics(mech, q)
     g = mech.gravity
     V = -mech.end_effector.mass * p @ g
     for k, c in enumerate(mech.chains):
@@ -210,7 +210,7 @@ def test_statics_by_virtual_work(mech):
     h = 1e-5  # fourth-order differences: truncation and rounding both near 1e-11 here
     dV = central_difference(lambda x: _potential_and_bite(mech, x)[0], q, h)  # (N, 4)
     dP = central_difference(lambda x: _potential_and_bite(mech, x)[1], q, h)  # (N, 3, 4)
-    J = central_difference(lambda x: mech.inverse_kinematics(x), q, h)  # (N, 6, 4)
+    J = central_difference(lambda x: kinematics.inverse_kinematics(mech, x), q, h)  # (N, 6, 4)
     # virtual work: tau . dtheta = dV - f . dp_bite  for every virtual dq
     rhs = dV - np.einsum("ni,nij->nj", f, dP)
     tau_vw = np.einsum("nij,nj->ni", np.linalg.pinv(np.swapaxes(J, 1, 2)), rhs)

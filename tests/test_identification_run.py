@@ -14,7 +14,7 @@ from test_identification import (
 )
 
 import rapm_pin as rp
-from rapm_pin import simulation
+from rapm_pin import kinematics, simulation
 from rapm_pin.errors import IdentificationError, RapmError, TrajectoryError
 from rapm_pin.identification import (
     base_parameters,
@@ -309,7 +309,7 @@ def test_identify_from_a_closed_loop_simulation(mech, files, tmp_path):
         encoders=simulation.Encoders(bits=ENCODER_BITS, sigma=0.0, seed=0),
     )["computed-torque"]
     step = 2 * np.pi / 2**ENCODER_BITS
-    theta = np.round(robot.inverse_kinematics(run.x) / step) * step
+    theta = np.round(kinematics.inverse_kinematics(robot, run.x) / step) * step
     noise = np.random.default_rng(5).normal(size=run.tau.shape) * 0.01 * np.abs(run.tau).max()
     sim = traj.slice(0, 2001)
     folder = _write_measurements(tmp_path / "sim", mech, sim, theta, run.tau + noise)

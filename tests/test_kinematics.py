@@ -21,34 +21,34 @@ def _chains(mech, t):
 
 def test_shapes_single_and_batch(mech):
     q = np.array([0.001, 0.0005, 0.01, 0.05])
-    th = mech.inverse_kinematics(q)
+    th = kinematics.inverse_kinematics(mech, q)
     assert th.shape == (6,)
-    assert mech.inverse_kinematics(q[None]).shape == (1, 6)
-    Z, g = mech.parasitic(q)
+    assert kinematics.inverse_kinematics(mech, q[None]).shape == (1, 6)
+    Z, g = kinematics.parasitic(mech, q)
     assert np.ndim(Z) == 0 and np.ndim(g) == 0
-    assert mech.forward_kinematics(th).shape == (4,)
+    assert kinematics.forward_kinematics(mech, th).shape == (4,)
     with pytest.raises(ValueError, match=r"q must have shape \(4,\) or \(N, 4\), got \(3,\)"):
-        mech.inverse_kinematics(q[:3])
+        kinematics.inverse_kinematics(mech, q[:3])
 
 
 def test_home_is_zero(mech):
-    np.testing.assert_allclose(mech.inverse_kinematics(np.zeros(4)), 0.0, atol=1e-14)
-    Z, g = mech.parasitic(np.zeros(4))
+    np.testing.assert_allclose(kinematics.inverse_kinematics(mech, np.zeros(4)), 0.0, atol=1e-14)
+    Z, g = kinematics.parasitic(mech, np.zeros(4))
     assert abs(Z) < 1e-15 and g == 0.0
 
 
 def test_round_trips(mech):
     q = random_feasible_poses(mech, 200, seed=1)
-    theta = mech.inverse_kinematics(q)
-    q_back = mech.forward_kinematics(theta)
+    theta = kinematics.inverse_kinematics(mech, q)
+    q_back = kinematics.forward_kinematics(mech, theta)
     assert np.max(np.abs(q_back - q)) < 1e-10
-    theta_back = mech.inverse_kinematics(q_back)
+    theta_back = kinematics.inverse_kinematics(mech, q_back)
     assert np.max(np.abs(theta_back - theta)) < 1e-10
 
 
 def test_forward_kinematics_warm_start_and_info(mech, traj):
-    theta = mech.inverse_kinematics(traj.q[::50])
-    q, info = mech.forward_kinematics(theta, q0=traj.q[::50], return_info=True)
+    theta = kinematics.inverse_kinematics(mech, traj.q[::50])
+    q, info = kinematics.forward_kinematics(mech, theta, q0=traj.q[::50], return_info=True)
     assert np.all(info["iterations"] <= 2)
     assert np.max(info["residual"]) < 1e-13
     np.testing.assert_allclose(q, traj.q[::50], atol=1e-12)
@@ -59,7 +59,7 @@ def test_forward_kinematics_unreachable(mech):
         rp.WorkspaceError,
         match=r"sample 1: forward kinematics (did not converge|leaves a loop residual)",
     ):
-        mech.forward_kinematics(np.array([[0.0] * 6, [2.0, -2.0, 1.5, 0.0, 3.0, 0.0]]))
+        kinematics.forward_kinematics(mech, np.array([[0.0] * 6, [2.0, -2.0, 1.5, 0.0, 3.0, 0.0]]))
 
 
 def test_condyles_stay_on_plane(mech, traj):
@@ -159,14 +159,14 @@ def test_workspace_errors(mech):
     q = np.zeros((3, 4))
     q[2, 0] = 0.05  # far beyond what the couplers reach
     with pytest.raises(rp.WorkspaceError, match=r"^sample 2: chain \w+: no real crank solution"):
-        mech.inverse_kinematics(q)
+        kinematics.inverse_kinematics(mech, q)
     q = np.zeros((2, 4))
     q[1, 0] = -0.003  # condyles pushed behind x_range
     with pytest.raises(
         rp.WorkspaceError,
         match=r"^sample 1: left condyle at X = -0\.029 m, Y = 0\.072 m is outside hkp\.x_range",
     ):
-        mech.inverse_kinematics(q)
+        kinematics.inverse_kinematics(mech, q)
     J = np.tile(np.eye(6), (3, 1, 1))
     Jt = np.tile(np.eye(6)[:, :4], (3, 1, 1))
     Jt[2, :, 3] = Jt[2, :, 2]

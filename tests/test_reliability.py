@@ -116,11 +116,11 @@ def test_noisy_encoders_give_bounded_torque_errors(mech):
     """
     tr = rp.reference_trajectory(duration=2.0)
     exact = rp.inverse_dynamics(mech, tr)
-    theta = mech.inverse_kinematics(tr.q)
+    theta = kinematics.inverse_kinematics(mech, tr.q)
     rng = np.random.default_rng(42)
     quantum = 2 * np.pi / 2**17
     measured = np.round((theta + 2e-5 * rng.standard_normal(theta.shape)) / quantum) * quantum
-    q, info = mech.forward_kinematics(measured, return_info=True)
+    q, info = kinematics.forward_kinematics(mech, measured, return_info=True)
     assert info["residual"].max() < 1e-5
     est = rp.trajectory_from_samples(tr.t, q, tr.bite_force, smoothing=None)
     sol = rp.inverse_dynamics(mech, est)
@@ -143,8 +143,8 @@ def test_ten_minutes_of_forward_kinematics_without_drift(mech):
     q_prev = np.zeros(4)
     for a in range(0, t.size, 20_000):
         tr = reference_trajectory_at(t[a : a + 20_000])
-        theta = mech.inverse_kinematics(tr.q)
-        q = mech.forward_kinematics(theta, q0=q_prev)
+        theta = kinematics.inverse_kinematics(mech, tr.q)
+        q = kinematics.forward_kinematics(mech, theta, q0=q_prev)
         q_prev = q[-1]
         worst.append(np.max(np.abs(q - tr.q)))
     assert max(worst) < 1e-11

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import rapm_pin as rp
-from rapm_pin import cli
+from rapm_pin import cli, kinematics
 from rapm_pin.kinematics import incisor_position
 from rapm_pin.mechanism import reference_mechanism_path
 from rapm_pin.trajectory import trajectory_csv_text
@@ -374,9 +374,11 @@ def test_8_animate_and_view_check_the_workspace(
     code, _, err = rapm(capsys, command, "--trajectory", p, *extra)
     assert code == 2
     k = int(re.search(message, one_line_error(err, command)).group(1))
-    mech.inverse_kinematics(q[:k])  # the first pose outside: every earlier one is inside
+    kinematics.inverse_kinematics(
+        mech, q[:k]
+    )  # the first pose outside: every earlier one is inside
     with pytest.raises(rp.WorkspaceError):
-        mech.inverse_kinematics(q[k])
+        kinematics.inverse_kinematics(mech, q[k])
     assert not (tmp_path / "a.html").exists()
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rapm_pin import outputs, paper, reports
+from rapm_pin import kinematics, outputs, paper, reports
 from rapm_pin.distribution import STRATEGIES
 from rapm_pin.simulation import SimulationResult
 from rapm_pin.solve import METHODS, Solution
@@ -198,7 +198,9 @@ def test_workspace_lines(mech, short):
     lines = reports.workspace_lines(mech, short)
     assert lines[0] == f"{mech.source}: valid (6 chains, sha256 {mech.sha256[:16]})"
     assert len(lines) == 6 + mech.n_chains
-    theta = np.degrees(mech.inverse_kinematics(short.q))  # closed-form IK, independently
+    theta = np.degrees(
+        kinematics.inverse_kinematics(mech, short.q)
+    )  # closed-form IK, independently
     for k, name in enumerate(mech.chain_names):
         row = lines[6 + k].split()
         assert row[:3] == [name, f"{theta[:, k].min():.3f}", f"{theta[:, k].max():.3f}"]

@@ -38,10 +38,37 @@ def test_energy_is_conserved_without_gravity_bite_and_torques(mech):
     x, xd = np.array([0.001, 0.0, 0.005, 0.04]), np.array([0.002, -0.001, 0.01, 0.03])
     E0 = free.energy(x, xd)
     assert E0[1] == 0.0 and E0[0] > 0
-    for _ in range(1000):  # 1 s at 1 kHz
-        x, xd = free.rk4(x, xd, np.zeros(6), np.zeros(3), 1e-3)
+
+    def held(y, yd, _t):  # no torque, no bite
+        return free.acceleration(y, yd, np.zeros(6), np.zeros(3))[0]
+
+    for k in range(1000):  # 1 s at 1 kHz
+        x, xd = S.rk4_step(held, x, xd, k * 1e-3, 1e-3)
     assert abs(free.energy(x, xd)[0] - E0[0]) <= 1e-6 * E0[0]
     assert free.max_residual < 1e-12
+
+
+def test_rk4_step_is_fourth_order_and_passes_stage_times():
+    """RK4 is fourth order on ``xdd = -x + cos(t)``, which needs the stage times.
+
+    The error over 1 s falls by 2^4 when the step halves (the forcing is resonant, so stage times
+    matter); a given first-stage acceleration is used as is.
+    """
+
+    def acceleration(x, xd, t):
+        return -x + np.cos(t)
+
+    def error(n):  # x(0) = 0, xd(0) = 0: x = t sin(t) / 2
+        x, xd, h = np.zeros(1), np.zeros(1), 1.0 / n
+        for k in range(n):
+            x, xd = S.rk4_step(acceleration, x, xd, k * h, h)
+        return abs(x[0] - 0.5 * np.sin(1.0))
+
+    ratio = error(20) / error(40)
+    assert 15.0 < ratio < 17.5, ratio
+    x0, xd0 = np.array([0.3]), np.array([0.1])
+    same = S.rk4_step(acceleration, x0, xd0, 0.2, 0.01, xdd0=acceleration(x0, xd0, 0.2))
+    assert np.array_equal(same[0], S.rk4_step(acceleration, x0, xd0, 0.2, 0.01)[0])
 
 
 def test_forward_dynamics_inverts_the_inverse_dynamics(plant, mech, traj):

@@ -1,5 +1,6 @@
 """rapm-pin: dynamics of redundantly actuated parallel mechanisms held by higher kinematic pairs."""
 
+import importlib
 from importlib.metadata import PackageNotFoundError, version
 
 from .errors import (
@@ -33,7 +34,7 @@ from .trajectory import (
 
 
 def __getattr__(name: str):
-    """``rp.viz`` (meshcat) and ``rp.simulation`` load on first use."""
+    """Submodules load on first use (``rp.viz``: meshcat, ``rp.simulation``: Pinocchio, ...)."""
     if name in (
         "viz",
         "simulation",
@@ -43,8 +44,6 @@ def __getattr__(name: str):
         "lagrange",
         "identification",
     ):
-        import importlib
-
         return importlib.import_module(f".{name}", __name__)
     if name == "load_closed_loop":  # the generic closed-loop layer; Pinocchio loads on first use
         from .closed_loop import load_closed_loop

@@ -25,8 +25,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from . import __version__, kinematics
 from . import paper as paper_figures
+from .io import atomic_write_text
+from .mechanism import load_mechanism
+from .online import OnlineInverseDynamics, Status
+from .solve import METHODS, inverse_dynamics
+from .trajectory import reference_trajectory
 
 
 def median_time(fn: Callable[[], object], repeat: int, warmup: int = 1) -> float:
@@ -43,11 +48,9 @@ def median_time(fn: Callable[[], object], repeat: int, warmup: int = 1) -> float
 
 def rnea_unit(repeat: int = 2000) -> float:
     """Seconds of one ``pin.rnea`` on the reference tree at a closed-loop state of the chew."""
-    import pinocchio as pin
+    import pinocchio as pin  # heavy (Pinocchio): loaded only when the benchmark runs
 
-    from .mechanism import load_mechanism
-    from .pinocchio_model import PinocchioRAPM
-    from .trajectory import reference_trajectory
+    from .pinocchio_model import PinocchioRAPM  # Pinocchio, likewise
 
     mech = load_mechanism()
     traj = reference_trajectory()
@@ -72,6 +75,12 @@ def percentile_times(fn: Callable[[int], object], calls: int) -> tuple[float, fl
         fn(k)
         times[k] = clock() - t
     return float(np.median(times)), float(np.percentile(times, 99))
+
+
+def per_call_row(fn: Callable[[int], object], calls: int) -> dict:
+    """A benchmark row of ``fn(k)`` timed call by call (``percentile_times``): one sample a call."""
+    med, p99 = percentile_times(fn, calls)
+    return {"seconds": med, "samples": 1, "calls": calls, "p99_seconds": p99}
 
 
 def jit_times(smoke: bool) -> dict:
@@ -125,11 +134,6 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
         seconds, microseconds and ``rnea`` units per sample), ``jit``, ``memory`` and the
         speed-up over the paper's MATLAB times.
     """
-    from .mechanism import load_mechanism
-    from .online import OnlineInverseDynamics, Status
-    from .solve import METHODS, inverse_dynamics
-    from .trajectory import reference_trajectory
-
     say = progress or (lambda s: None)
     mech = load_mechanism()
     traj = reference_trajectory()
@@ -161,25 +165,24 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     tau, hkp, q = np.empty(6), np.empty(2), np.empty(4)
     say(f"online: {calls} calls ...")
     online.q[0] = traj.q[0]
-    statuses = set()
 
-    def online_call(k):
-        n = k % N
-        statuses.add(online.compute(th[n], thd[n], thdd[n], f[n], tau, hkp))
+    def online_row(model, what: str) -> dict:
+        """Time ``model.compute`` over the chew, call by call; every call must succeed."""
+        statuses = set()
 
-    med, p99 = percentile_times(online_call, calls)
-    if statuses != {Status.OK}:
-        raise RuntimeError(f"online call statuses {statuses} on the reference chew")
-    rows["online/RAPM"] = {"seconds": med, "samples": 1, "calls": calls, "p99_seconds": p99}
-    med, p99 = percentile_times(
+        def call(k):
+            n = k % N
+            statuses.add(model.compute(th[n], thd[n], thdd[n], f[n], tau, hkp))
+
+        row = per_call_row(call, calls)
+        if statuses != {Status.OK}:
+            raise RuntimeError(f"online call statuses {statuses} {what}")
+        return row
+
+    rows["online/RAPM"] = online_row(online, "on the reference chew")
+    rows["online_solve/RAPM"] = per_call_row(
         lambda k: online.solve(th[k % N], thd[k % N], thdd[k % N], f[k % N]), calls // 10
     )
-    rows["online_solve/RAPM"] = {
-        "seconds": med,
-        "samples": 1,
-        "calls": calls // 10,
-        "p99_seconds": p99,
-    }
 
     # friction (issue 16): the issue's example, mu 0.1 and motor friction, batch and online
     mech_f = mech.with_friction(
@@ -192,36 +195,18 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     say("friction: batch and online ...")
     sec = median_time(lambda: inverse_dynamics(mech_f, traj), repeats["denoc"])
     rows["denoc_friction/RAPM"] = {"seconds": sec, "samples": N}
-    online_f = OnlineInverseDynamics(mech_f, traj.q[0])
-
-    def online_friction_call(k):
-        n = k % N
-        statuses.add(online_f.compute(th[n], thd[n], thdd[n], f[n], tau, hkp))
-
-    med, p99 = percentile_times(online_friction_call, calls)
-    if statuses != {Status.OK}:
-        raise RuntimeError(f"online call statuses {statuses} with friction on the reference chew")
-    rows["online_friction/RAPM"] = {
-        "seconds": med,
-        "samples": 1,
-        "calls": calls,
-        "p99_seconds": p99,
-    }
+    rows["online_friction/RAPM"] = online_row(
+        OnlineInverseDynamics(mech_f, traj.q[0]), "with friction on the reference chew"
+    )
 
     def fk_call(k):  # warm start: the previous sample's pose
         n = k % N
         online.q[0] = traj.q[n - 1] if n else traj.q[0]
         online.forward_kinematics(th[n], q)
 
-    med, p99 = percentile_times(fk_call, calls)
-    rows["forward_kinematics_warm/RAPM"] = {
-        "seconds": med,
-        "samples": 1,
-        "calls": calls,
-        "p99_seconds": p99,
-    }
+    rows["forward_kinematics_warm/RAPM"] = per_call_row(fk_call, calls)
     rows["forward_kinematics_batch/RAPM"] = {
-        "seconds": median_time(lambda: mech.forward_kinematics(sol.theta), 3),
+        "seconds": median_time(lambda: kinematics.forward_kinematics(mech, sol.theta), 3),
         "samples": N,
     }
     # torque distributions (batch)
@@ -237,7 +222,7 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
         )
         rows[f"distribution_{name}/RAPM"] = {"seconds": sec, "samples": N}
     # closed loop: plant + computed-torque controller, per 1 ms control period
-    from . import simulation
+    from . import simulation  # Pinocchio (the plant): loaded only when the benchmark runs
 
     say("simulate ...")
     duration = 0.02 if smoke else 0.3
@@ -255,7 +240,7 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
             "samples": ref.n_samples,
             "per": "1 ms period",
         }
-    from .closed_loop.benchmark import time_models  # the generic layer on the peer models
+    from .closed_loop.benchmark import time_models  # Pinocchio: the generic layer, peer models
 
     rows.update(time_models(smoke))
     for key, r in rows.items():
@@ -291,9 +276,6 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
 
 def peak_memory(mech, duration: float) -> dict:
     """Peak traced memory of the DeNOC over a long 1 kHz chew (processed in chunks)."""
-    from .solve import inverse_dynamics
-    from .trajectory import reference_trajectory
-
     traj = reference_trajectory(duration=duration)
     tracemalloc.start()
     t = time.perf_counter()
@@ -358,8 +340,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     report = run(args.smoke, say)
-    from .io import atomic_write_text
-
     out = Path(args.json or "benchmark.json")
     atomic_write_text(out, json.dumps(report, indent=2) + "\n")
     if not args.quiet:

@@ -84,6 +84,11 @@ def _progress_for(args):
     return lambda label: Progress(label, args.quiet)
 
 
+def _stage_messages(args):
+    """``say(line)`` for the library's stage messages (stderr), or None with ``--quiet``."""
+    return None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+
+
 def _say(args, *lines: str) -> None:
     if not getattr(args, "quiet", False):
         print(*lines, sep="\n")
@@ -408,9 +413,9 @@ def cmd_animate(args) -> int:
 
 def cmd_excite(args) -> int:
     """``rapm excite``: an excitation trajectory optimised for identification."""
-    from .identification.run import excite  # scipy's optimiser, the regressors: this command only
+    from .identification.run import excite  # Pinocchio, scipy.optimize: this command only
 
-    say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    say = _stage_messages(args)
     report = excite(
         args.mechanism or reference_mechanism_path(),
         args.out,
@@ -429,9 +434,9 @@ def cmd_excite(args) -> int:
 
 def cmd_identify(args) -> int:
     """``rapm identify``: base parameters and an identified mechanism file from measurements."""
-    from .identification.run import identify_files  # the regressors: this command only
+    from .identification.run import identify_files  # Pinocchio, scipy: this command only
 
-    say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    say = _stage_messages(args)
     report = identify_files(
         args.mechanism or reference_mechanism_path(),
         args.joints,
@@ -451,7 +456,7 @@ def cmd_identify(args) -> int:
 def cmd_bench(args) -> int:
     """``rapm bench``: the benchmark (an existing report needs ``--force``)."""
     out = check_output_file(args.json or "benchmark.json", args.force)
-    say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    say = _stage_messages(args)
     report = benchmark.run(args.smoke, say)
     write_json(out, report)
     _say(args, benchmark.table(report), f"report: {out}")

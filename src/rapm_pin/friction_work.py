@@ -135,7 +135,14 @@ def friction_comparison(
 
 
 def frictionless(mech: Mechanism) -> Mechanism:
-    """``mech`` with every friction coefficient at zero (the paper's model)."""
+    """The paper's frictionless model of a mechanism.
+
+    Args:
+        mech: any mechanism.
+
+    Returns:
+        A copy with every friction coefficient at zero.
+    """
     return mech.with_friction(friction=0.0, viscous_friction=0.0, coulomb_friction=0.0)
 
 
@@ -155,7 +162,15 @@ def integrate_record(t: np.ndarray, record: np.ndarray) -> FrictionWork:
 
 
 def work_summary(work: FrictionWork) -> dict:
-    """JSON-ready ``FrictionWork``: J dissipated at each HKP and in the motors, peak ``|T_k|``."""
+    """``FrictionWork`` as a JSON-ready dict.
+
+    Args:
+        work: the friction work of one run.
+
+    Returns:
+        ``hkp_work_J`` (left, right), ``motor_work_J``, ``total_J`` (J dissipated) and
+        ``peak_tangential_force_N`` (left, right; peak ``|T_k|``).
+    """
     return {
         "hkp_work_J": {"left": float(work.hkp_work[0]), "right": float(work.hkp_work[1])},
         "motor_work_J": float(work.motor_work),
@@ -168,7 +183,15 @@ def work_summary(work: FrictionWork) -> dict:
 
 
 def work_line(label: str, work: FrictionWork) -> str:
-    """One printed line of ``FrictionWork`` (mJ, N)."""
+    """``FrictionWork`` as one printed line.
+
+    Args:
+        label: the line's prefix (e.g. ``"RAPM: "``).
+        work: the friction work of one run.
+
+    Returns:
+        The line (mJ and N).
+    """
     w = work.hkp_work * 1e3
     T = work.peak_tangential
     return (

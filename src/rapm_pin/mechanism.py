@@ -12,13 +12,14 @@ import hashlib
 import math
 import re
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .arrays import frozen_array
 from .errors import MechanismError
 
 #: Relative tolerance of the geometric checks (unit axes, perpendicular crank, condyles on plane).
@@ -52,7 +53,11 @@ KEYS = {
 
 
 def models_dir() -> Path:
-    """Directory of the packaged models (installed wheel), or ``models/`` of a source checkout."""
+    """Where the packaged models are.
+
+    Returns:
+        The ``models`` directory of the installed wheel, or ``models/`` of a source checkout.
+    """
     packaged = Path(__file__).resolve().parent / "models"
     if packaged.is_dir():
         return packaged
@@ -60,14 +65,12 @@ def models_dir() -> Path:
 
 
 def reference_mechanism_path() -> Path:
-    """Path of the packaged reference mechanism file ``rapm_reference.toml``."""
+    """The packaged reference mechanism file.
+
+    Returns:
+        The path of ``rapm_reference.toml`` (the chewing robot of the paper).
+    """
     return models_dir() / "rapm_reference.toml"
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -85,12 +88,12 @@ class HKP:
     @property
     def condyle_right(self) -> np.ndarray:
         """``(3,)``: right condyle centre ``T_R`` in ``{M}`` (the left one with Y mirrored)."""
-        return _frozen(self.condyle_left * np.array([1.0, -1.0, 1.0]))
+        return frozen_array(self.condyle_left * np.array([1.0, -1.0, 1.0]))
 
     @property
     def condyles(self) -> np.ndarray:
         """``(2, 3)``: left and right condyle centres in ``{M}``."""
-        return _frozen(np.stack([self.condyle_left, self.condyle_right]))
+        return frozen_array(np.stack([self.condyle_left, self.condyle_right]))
 
     @property
     def normal(self) -> np.ndarray:
@@ -98,7 +101,7 @@ class HKP:
 
         HKP forces are positive along it.
         """
-        return _frozen(np.array([-self.p1, 0.0, 1.0]) / math.sqrt(1.0 + self.p1**2))
+        return frozen_array(np.array([-self.p1, 0.0, 1.0]) / math.sqrt(1.0 + self.p1**2))
 
 
 @dataclass(frozen=True)
@@ -175,7 +178,7 @@ class Chain:
         """Orientation of ``{C_i}`` at home: columns ``X_Ci`` (G->S0), ``Y_Ci``, ``Z_Ci``."""
         x = (self.S0 - self.G) / self.crank_radius
         z = self.axis
-        return _frozen(np.column_stack([x, np.cross(z, x), z]))
+        return frozen_array(np.column_stack([x, np.cross(z, x), z]))
 
     @property
     def R_N0(self) -> np.ndarray:
@@ -183,7 +186,7 @@ class Chain:
         x = (self.M - self.S0) / self.coupler_length
         y = np.cross(x, [1.0, 0.0, 0.0])
         y = y / np.linalg.norm(y)
-        return _frozen(np.column_stack([x, y, np.cross(x, y)]))
+        return frozen_array(np.column_stack([x, y, np.cross(x, y)]))
 
 
 @dataclass(frozen=True)
@@ -211,52 +214,52 @@ class Mechanism:
     @cached_property
     def G(self) -> np.ndarray:
         """``(6, 3)``: crank pivots ``G_i`` in ``{S}`` (m)."""
-        return _frozen(np.stack([c.G for c in self.chains]))
+        return frozen_array(np.stack([c.G for c in self.chains]))
 
     @cached_property
     def Z_C(self) -> np.ndarray:
         """``(6, 3)``: unit actuator axes ``Z_Ci`` in ``{S}``."""
-        return _frozen(np.stack([c.axis for c in self.chains]))
+        return frozen_array(np.stack([c.axis for c in self.chains]))
 
     @cached_property
     def R_C0(self) -> np.ndarray:
         """``(6, 3, 3)``: ``{C_i}`` at home."""
-        return _frozen(np.stack([c.R_C0 for c in self.chains]))
+        return frozen_array(np.stack([c.R_C0 for c in self.chains]))
 
     @cached_property
     def R_N0(self) -> np.ndarray:
         """``(6, 3, 3)``: ``{N_i}`` at home."""
-        return _frozen(np.stack([c.R_N0 for c in self.chains]))
+        return frozen_array(np.stack([c.R_N0 for c in self.chains]))
 
     @cached_property
     def M_local(self) -> np.ndarray:
         """``(6, 3)``: coupler attachments ``M_i`` in ``{M}``."""
-        return _frozen(np.stack([c.M for c in self.chains]))
+        return frozen_array(np.stack([c.M for c in self.chains]))
 
     @cached_property
     def crank_radius(self) -> np.ndarray:
         """``(6,)``: crank lengths ``|S0_i - G_i|`` (m)."""
-        return _frozen([c.crank_radius for c in self.chains])
+        return frozen_array([c.crank_radius for c in self.chains])
 
     @cached_property
     def coupler_length(self) -> np.ndarray:
         """``(6,)``: coupler lengths ``|M_i - S0_i|`` (m)."""
-        return _frozen([c.coupler_length for c in self.chains])
+        return frozen_array([c.coupler_length for c in self.chains])
 
     @cached_property
     def crank_inertia_S0(self) -> np.ndarray:
         """``(6, 3, 3)`` crank inertia about G in {S} at home (rotates with theta)."""
-        return _frozen([c.R_C0 @ c.crank_inertia_G @ c.R_C0.T for c in self.chains])
+        return frozen_array([c.R_C0 @ c.crank_inertia_G @ c.R_C0.T for c in self.chains])
 
     @cached_property
     def crank_com_C(self) -> np.ndarray:
         """``(6, 3)``: crank mass centres in their frames ``{C_i}`` (m)."""
-        return _frozen(np.stack([c.crank_com_C for c in self.chains]))
+        return frozen_array(np.stack([c.crank_com_C for c in self.chains]))
 
     @cached_property
     def coupler_com_distance(self) -> np.ndarray:
         """``(6,)``: distances of the coupler mass centres from ``S_i`` along ``S_iM_i`` (m)."""
-        return _frozen([c.coupler_com_distance for c in self.chains])
+        return frozen_array([c.coupler_com_distance for c in self.chains])
 
     @cached_property
     def general_bodies(self) -> bool:
@@ -266,32 +269,32 @@ class Mechanism:
     @cached_property
     def crank_mass(self) -> np.ndarray:
         """``(6,)``: crank masses (kg)."""
-        return _frozen([c.crank_mass for c in self.chains])
+        return frozen_array([c.crank_mass for c in self.chains])
 
     @cached_property
     def coupler_mass(self) -> np.ndarray:
         """``(6,)``: coupler masses (kg)."""
-        return _frozen([c.coupler_mass for c in self.chains])
+        return frozen_array([c.coupler_mass for c in self.chains])
 
     @cached_property
     def coupler_transverse_inertia(self) -> np.ndarray:
         """``(6,)``: the coupler's moment about any axis through E_i perpendicular to the rod."""
-        return _frozen([c.coupler_inertia[1] for c in self.chains])
+        return frozen_array([c.coupler_inertia[1] for c in self.chains])
 
     @cached_property
     def viscous_friction(self) -> np.ndarray:
         """``(6,)``: motor viscous coefficients ``b_i`` (N*m*s/rad)."""
-        return _frozen([c.viscous_friction for c in self.chains])
+        return frozen_array([c.viscous_friction for c in self.chains])
 
     @cached_property
     def coulomb_friction(self) -> np.ndarray:
         """``(6,)``: motor Coulomb torques ``c_i`` (N*m)."""
-        return _frozen([c.coulomb_friction for c in self.chains])
+        return frozen_array([c.coulomb_friction for c in self.chains])
 
     @cached_property
     def coulomb_velocity(self) -> np.ndarray:
         """``(6,)``: regularisation speeds ``w_i`` (rad/s; 0 where ``c_i = 0``)."""
-        return _frozen([c.coulomb_velocity for c in self.chains])
+        return frozen_array([c.coulomb_velocity for c in self.chains])
 
     @cached_property
     def has_motor_friction(self) -> bool:
@@ -307,14 +310,7 @@ class Mechanism:
     def torque_limits(self) -> np.ndarray | None:
         """``(6,)``: motor torque limits (N*m), or None unless every chain has one."""
         lims = [c.torque_limit for c in self.chains]
-        return None if any(v is None for v in lims) else _frozen(lims)
-
-    # ---- kinematics (delegates to the one implementation in ``kinematics``) -------------
-    def parasitic(self, q):
-        """``Z, gamma`` of Eq. (5) for ``q = [X, Y, alpha, beta]`` of shape (4,) or (N, 4)."""
-        from .kinematics import parasitic
-
-        return parasitic(self, q)
+        return None if any(v is None for v in lims) else frozen_array(lims)
 
     def with_friction(
         self,
@@ -334,11 +330,12 @@ class Mechanism:
             coulomb_friction: motor ``c_i`` (N*m), likewise.
             coulomb_velocity: motor ``w_i`` (rad/s), likewise.
 
+        Returns:
+            The new ``Mechanism`` (its ``sha256`` is empty: it is no longer the file's content).
+
         Raises:
             MechanismError: a negative coefficient or a non-positive speed where it is needed.
         """
-        import dataclasses
-
         rd = _Reader(f"{self.source} (with_friction)")
 
         h = self.hkp
@@ -348,7 +345,7 @@ class Mechanism:
                 h.friction_velocity if friction_velocity is None else friction_velocity
             )
         mu, v_s = _friction_pair(rd, t, "friction", "friction_velocity", "hkp")
-        hkp = dataclasses.replace(h, friction=mu, friction_velocity=v_s)
+        hkp = replace(h, friction=mu, friction_velocity=v_s)
 
         def per_chain(v, i, old):
             if v is None:
@@ -367,23 +364,9 @@ class Mechanism:
                 t["coulomb_velocity"] = w
             b = _optional_nonnegative(rd, t, "viscous_friction", f"chain[{i}]")
             cc, ww = _friction_pair(rd, t, "coulomb_friction", "coulomb_velocity", f"chain[{i}]")
-            chains.append(
-                dataclasses.replace(c, viscous_friction=b, coulomb_friction=cc, coulomb_velocity=ww)
-            )
+            chains.append(replace(c, viscous_friction=b, coulomb_friction=cc, coulomb_velocity=ww))
         # no longer the file's content: drop its hash
-        return dataclasses.replace(self, hkp=hkp, chains=tuple(chains), sha256="")
-
-    def inverse_kinematics(self, q, *, check: bool = True):
-        """Crank angles ``theta`` (6,) or (N, 6) for the task pose(s) ``q``."""
-        from .kinematics import inverse_kinematics
-
-        return inverse_kinematics(self, q, check=check)
-
-    def forward_kinematics(self, theta, q0=None, **kwargs):
-        """Task pose(s) ``q_EE`` from crank angles by warm-started Gauss-Newton."""
-        from .kinematics import forward_kinematics
-
-        return forward_kinematics(self, theta, q0=q0, **kwargs)
+        return replace(self, hkp=hkp, chains=tuple(chains), sha256="")
 
 
 # ---------------------------------------------------------------------------------------
@@ -437,7 +420,7 @@ class _Reader:
             raise self.fail(field, f"must have shape {shape}, got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise self.fail(field, "must contain only finite numbers")
-        return _frozen(a)
+        return frozen_array(a)
 
     def inertia_principal(self, a: np.ndarray, field: str) -> None:
         if np.any(a < 0.0):
@@ -458,7 +441,18 @@ class _Reader:
 
 
 def load_mechanism(path: str | Path | None = None) -> Mechanism:
-    """Load and validate a mechanism TOML file; without ``path`` the packaged reference."""
+    """Load and validate a mechanism TOML file (the format of ``models/rapm_reference.toml``).
+
+    Args:
+        path: the file; None for the packaged reference (``reference_mechanism_path``).
+
+    Returns:
+        The validated, immutable ``Mechanism`` (SI units, ``{S}`` unless a field says otherwise).
+
+    Raises:
+        MechanismError: the file cannot be read, is not TOML, or has a missing, unknown,
+            mistyped or implausible field (the message names the file, the field and the reason).
+    """
     path = Path(path) if path is not None else reference_mechanism_path()
     source = str(path)
     try:
@@ -473,7 +467,20 @@ def load_mechanism(path: str | Path | None = None) -> Mechanism:
 
 
 def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") -> Mechanism:
-    """Build a validated ``Mechanism`` from the parsed TOML tables."""
+    """Build a validated ``Mechanism`` from the parsed TOML tables.
+
+    Args:
+        data: the tables of a mechanism file (``tomllib.loads``).
+        source: the name the error messages start with (the file).
+        sha256: hash of the file's bytes, kept in ``Mechanism.sha256`` for the manifests.
+
+    Returns:
+        The validated, immutable ``Mechanism``.
+
+    Raises:
+        MechanismError: a missing, unknown, mistyped or implausible field (names the field and
+            the reason).
+    """
     rd = _Reader(source)
     if not isinstance(data, dict):
         raise rd.fail("<root>", "must be a table")

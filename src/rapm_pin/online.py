@@ -24,6 +24,7 @@ from enum import IntEnum
 import numpy as np
 
 from . import denoc, kinematics
+from .distribution import STRATEGIES, _check_feasible, _limits, _weight_matrix
 from .errors import WorkspaceError
 from .kernels import online as kernel
 from .kernels.params import pack
@@ -55,10 +56,16 @@ class Status(IntEnum):
 
 @dataclass(frozen=True)
 class OnlineResult:
-    """One call's result.
+    """One call's result (``OnlineInverseDynamics.solve``).
 
-    One call's result: torques ``tau (6,)`` (N*m), HKP normal forces ``hkp_force (2,)`` (N)
-    and the task state ``q, qd, qdd (4,)`` it was computed at.
+    Attributes:
+        tau: ``(6,)`` crank torques (N*m).
+        hkp_force: ``(2,)`` HKP normal forces (N).
+        q: ``(4,)`` the task pose it was computed at (m, rad).
+        qd: ``(4,)`` its rate.
+        qdd: ``(4,)`` its acceleration.
+        tau_friction: ``(6,)`` the motor friction part of ``tau`` (N*m, issue 16); zeros
+            without friction.
     """
 
     tau: np.ndarray
@@ -66,7 +73,6 @@ class OnlineResult:
     q: np.ndarray
     qd: np.ndarray
     qdd: np.ndarray
-    #: ``(6,)`` the motor friction part of ``tau`` (N*m, issue 16); zeros without friction
     tau_friction: np.ndarray | None = None
 
 
@@ -85,6 +91,17 @@ class OnlineInverseDynamics:
         distribution_options: its options (``torque_limit``, ``margin``, ``weights``; ``fallback``
             keeps the minimum-norm torques where it is infeasible, as in the batch path).
         warmup: compile (or load from cache) the kernels now.
+
+    Attributes:
+        q: ``(1, 4)`` the last task pose ``[X, Y, alpha, beta]`` (m, rad), a view of the warm
+            start of the next call (write it to restart the forward kinematics elsewhere).
+        warmup_seconds: seconds the construction spent compiling or loading the kernels
+            (None with ``warmup=False``).
+
+    Raises:
+        ValueError: an unknown distribution or distribution option, missing or non-positive
+            torque limits for ``bounded`` / ``min-hkp-load``, weights that are not positive
+            definite.
     """
 
     def __init__(
@@ -102,8 +119,6 @@ class OnlineInverseDynamics:
         warmup: bool = True,
     ):
         """Pack the options and the workspace; compile the kernel unless ``warmup=False``."""
-        from . import distribution as dist
-
         self.mech = mech
         self._packed = pack(mech)
         self._opts = np.zeros(kernel.N_OPT)
@@ -115,21 +130,21 @@ class OnlineInverseDynamics:
         self.residual_limit = residual_limit
         self.sanity_factor = sanity_factor
         self._work = kernel.new_workspace()
-        if distribution not in dist.STRATEGIES:
-            choices = ", ".join(dist.STRATEGIES)
+        if distribution not in STRATEGIES:
+            choices = ", ".join(STRATEGIES)
             raise ValueError(f"unknown distribution {distribution!r}; choose one of {choices}")
         opts = dict(distribution_options or {})
         unknown = set(opts) - {"torque_limit", "margin", "weights", "fallback"}
         if unknown:
             raise ValueError(f"unknown distribution options {sorted(unknown)} for the online call")
         self.distribution = distribution
-        self._opts[kernel.OPT_STRATEGY] = dist.STRATEGIES.index(distribution)
+        self._opts[kernel.OPT_STRATEGY] = STRATEGIES.index(distribution)
         self._opts[kernel.OPT_MARGIN] = float(opts.get("margin", 0.0))
         self._opts[kernel.OPT_FALLBACK] = float(bool(opts.get("fallback", False)))
         if distribution in ("bounded", "min-hkp-load"):
-            limits = dist._limits(opts.get("torque_limit"), distribution)
+            limits = _limits(opts.get("torque_limit"), distribution)
             self._opts[kernel.OPT_LIMIT : kernel.OPT_LIMIT + 6] = limits
-        self._work[6][2] = dist._weight_matrix(opts.get("weights"))
+        self._work[6][2] = _weight_matrix(opts.get("weights"))
         if mech.has_friction:  # issue 16: every strategy over the sign quadrants of N
             self._opts[kernel.OPT_FRICTION] = 1.0
             if distribution == "weighted":
@@ -146,10 +161,12 @@ class OnlineInverseDynamics:
         self.warmup_seconds = self.warmup() if warmup else None
 
     def warmup(self) -> float:
-        """Compile (or load from numba's cache) the kernel.
+        """Compile (or load from numba's cache) the kernel with a call at the warm start.
 
-        Compile (or load from numba's cache) the kernel with a call at the warm start; returns
-        the seconds it took. The warm start is left as it was.
+        The warm start is left as it was.
+
+        Returns:
+            The seconds it took.
         """
         t = time.perf_counter()
         saved = self._state.copy()
@@ -201,10 +218,14 @@ class OnlineInverseDynamics:
         )
 
     def forward_kinematics(self, theta, q_out) -> int:
-        """Warm-started forward kinematics alone.
+        """Warm-started forward kinematics alone (the loop equations, Eqs. 9-10, by Gauss-Newton).
 
-        Warm-started forward kinematics alone (the warm start is the last pose, which this
-        call does not change): the task pose of crank angles ``theta (6,)`` into ``q_out (4,)``.
+        The warm start is the last pose, which this call does not change.
+
+        Args:
+            theta: crank angles (rad), float64 ``(6,)``.
+            q_out: the task pose ``[X, Y, alpha, beta]`` (m, rad), float64 ``(4,)``, written in
+                place.
 
         Returns:
             ``Status.OK`` or ``Status.FK_NOT_CONVERGED``. Never raises, allocates nothing.
@@ -215,7 +236,18 @@ class OnlineInverseDynamics:
         )
 
     def solve(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
-        """Torques and HKP forces for one joint-space state.
+        """Torques and HKP forces for one joint-space state (``compute`` that raises).
+
+        Args:
+            theta: crank angles ``(6,)`` (rad).
+            theta_d: crank rates ``(6,)`` (rad/s).
+            theta_dd: crank accelerations ``(6,)`` (rad/s^2).
+            bite_force: force of the food on the mandible ``(3,)`` (N, in ``{S}``; default 0).
+
+        Returns:
+            An ``OnlineResult``: ``tau (6,)`` (N*m, Eq. 38 with the chosen distribution),
+            ``hkp_force (2,)`` (N), the task state ``q, qd, qdd (4,)`` it was computed at and
+            ``tau_friction (6,)``.
 
         Raises:
             WorkspaceError: the state is outside the workspace (the message of the batch path),
@@ -247,14 +279,32 @@ class OnlineInverseDynamics:
         )
 
     def __call__(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
-        """``solve``."""
+        """``solve``: torques and HKP forces for one joint-space state.
+
+        Args:
+            theta: crank angles ``(6,)`` (rad).
+            theta_d: crank rates ``(6,)`` (rad/s).
+            theta_dd: crank accelerations ``(6,)`` (rad/s^2).
+            bite_force: force of the food on the mandible ``(3,)`` (N; default 0).
+
+        Returns:
+            The ``OnlineResult`` of ``solve`` (which also lists the errors raised).
+        """
         return self.solve(theta, theta_d, theta_dd, bite_force)
 
     def task_state(self, theta, theta_d, theta_dd):
-        """``q, qd, qdd`` from crank angles, rates and accelerations.
+        """The task state of crank angles, rates and accelerations (Eq. 25 and its derivative).
 
-        ``q, qd, qdd`` (each ``(1, 4)``) from crank angles, rates and accelerations (raises
-        like ``solve``).
+        Args:
+            theta: crank angles ``(6,)`` (rad).
+            theta_d: crank rates ``(6,)`` (rad/s).
+            theta_dd: crank accelerations ``(6,)`` (rad/s^2).
+
+        Returns:
+            ``q, qd, qdd``, each ``(1, 4)`` (m, rad and their rates).
+
+        Raises:
+            WorkspaceError: as ``solve``.
         """
         r = self.solve(theta, theta_d, theta_dd)
         return r.q[None], r.qd[None], r.qdd[None]
@@ -262,8 +312,6 @@ class OnlineInverseDynamics:
     def _raise(self, status: Status, theta, f, q_prev, tau, hkp):
         """Raise the batch path's error for a bad status (the batch code names the chain)."""
         if status == Status.INFEASIBLE_DISTRIBUTION:
-            from .distribution import _check_feasible
-
             _check_feasible(self.distribution, np.array([True]), False, None, 0)
         if status == Status.FK_NOT_CONVERGED:
             kinematics.forward_kinematics(

@@ -6,6 +6,7 @@ import hashlib
 import io
 import json
 import os
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -341,7 +342,6 @@ def solution_arrays(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Compressed NPZ with fixed zip timestamps, so equal arrays give equal bytes."""
-    import zipfile
 
     def write(p: Path):
         with zipfile.ZipFile(p, "w", compression=zipfile.ZIP_DEFLATED) as zf:

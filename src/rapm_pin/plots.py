@@ -10,7 +10,7 @@ from .io import atomic_write
 
 
 def _figure(rows: int = 1, cols: int = 1, height: float = 3.2, width: float = 9.0):
-    import matplotlib
+    import matplotlib  # ~0.2 s to import: only when a figure is drawn (same below)
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt

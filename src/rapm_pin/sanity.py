@@ -28,7 +28,14 @@ SANITY_FACTOR = 1e3
 
 
 def total_mass(mech: Mechanism) -> float:
-    """Mass (kg) of the end effector, the six cranks and the six couplers."""
+    """The moving mass of a mechanism.
+
+    Args:
+        mech: the mechanism.
+
+    Returns:
+        The mass (kg) of the end effector, the six cranks and the six couplers.
+    """
     return float(mech.end_effector.mass + np.sum(mech.crank_mass) + np.sum(mech.coupler_mass))
 
 

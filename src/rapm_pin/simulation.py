@@ -21,31 +21,43 @@ import numpy as np
 import pinocchio as pin
 
 from . import friction, kinematics
-from .errors import OptionError, SingularDynamicsError
+from .errors import OptionError, SingularDynamicsError, TrajectoryError, WorkspaceError
+from .kernels import online as kernel
+from .kernels.params import pack
 from .mechanism import Mechanism
+from .online import OnlineInverseDynamics
 from .pinocchio_model import PinocchioRAPM
+from .solve import inverse_dynamics
 
 
-class _RK4:
-    """Classical RK4 on ``(x, xd)`` with the torques held (zero-order hold)."""
+def rk4_step(acceleration, x, xd, t, h, xdd0=None):
+    """One classical RK4 step of ``d/dt (x, xd) = (xd, xdd)`` over ``[t, t + h]``.
 
-    def rk4(self, x, xd, tau, bite_force, dt, xdd0=None):
-        """One RK4 step of ``d/dt (x, xd) = (xd, xdd(x, xd, tau))`` with ``tau`` held.
+    The one integrator of the plants: the torques held over the step (zero-order hold, closed
+    loop) or re-evaluated at every stage time (open-loop replay) live in ``acceleration``.
 
-        ``xdd0`` is the first stage's acceleration when the caller already has it.
-        """
+    Args:
+        acceleration: ``acceleration(x, xd, t) -> xdd``, each ``(n,)`` (SI; ``t`` in s).
+        x: task position ``(n,)`` at ``t``.
+        xd: task velocity ``(n,)`` at ``t``.
+        t: step start (s).
+        h: step length (s).
+        xdd0: the first stage's acceleration when the caller already has it (else evaluated).
 
-        def f(y, yd):
-            return yd, self.acceleration(y, yd, tau, bite_force)[0]
-
-        k1 = (xd, xdd0) if xdd0 is not None else f(x, xd)
-        k2 = f(x + 0.5 * dt * k1[0], xd + 0.5 * dt * k1[1])
-        k3 = f(x + 0.5 * dt * k2[0], xd + 0.5 * dt * k2[1])
-        k4 = f(x + dt * k3[0], xd + dt * k3[1])
-        return (
-            x + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
-            xd + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]),
-        )
+    Returns:
+        ``(x, xd)`` at ``t + h``, each ``(n,)``.
+    """
+    k1 = (xd, acceleration(x, xd, t) if xdd0 is None else xdd0)
+    y, yd = x + 0.5 * h * k1[0], xd + 0.5 * h * k1[1]
+    k2 = (yd, acceleration(y, yd, t + 0.5 * h))
+    y, yd = x + 0.5 * h * k2[0], xd + 0.5 * h * k2[1]
+    k3 = (yd, acceleration(y, yd, t + 0.5 * h))
+    y, yd = x + h * k3[0], xd + h * k3[1]
+    k4 = (yd, acceleration(y, yd, t + h))
+    return (
+        x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
+        xd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]),
+    )
 
 
 def _refuse_friction(mech: Mechanism) -> None:
@@ -58,7 +70,7 @@ def _refuse_friction(mech: Mechanism) -> None:
         )
 
 
-class Plant(_RK4):
+class Plant:
     """Constrained forward dynamics of the RAPM (or the 6RSS) on the Pinocchio tree.
 
     ``counterpart=True`` simulates the 6RSS. The plant is independent of the DeNOC kernels that
@@ -75,6 +87,15 @@ class Plant(_RK4):
     quadrant whose signs it has), so the coupled problem holds to rounding, no iteration
     tolerance; the solution is unique while ``mu |D|_inf < 1`` (a contraction), which is
     checked.
+
+    Args:
+        mech: the simulated robot.
+        counterpart: simulate the 6RSS (task ``x6``, 6 coordinates) instead of the RAPM
+            (``q_EE``, 4).
+
+    Attributes:
+        n: the number of task coordinates (4 or 6).
+        max_residual: the largest loop-closure position residual after completion so far (m).
     """
 
     def __init__(self, mech: Mechanism, counterpart: bool = False):
@@ -91,14 +112,23 @@ class Plant(_RK4):
         )
 
     def complete(self, x: np.ndarray, xd: np.ndarray):
-        """Tree configuration and velocity closing every constraint (the last one is reused)."""
+        """Tree configuration and velocity closing every constraint (the last one is reused).
+
+        Args:
+            x: task position ``(n,)`` (m, rad).
+            xd: task velocity ``(n,)``.
+
+        Returns:
+            ``q (nq,)`` and ``v (nv,)`` of the Pinocchio tree.
+
+        Raises:
+            WorkspaceError: the state is outside the workspace (names the chain).
+        """
         key = (np.asarray(x, float).tobytes(), np.asarray(xd, float).tobytes())
         if self._last is not None and self._last[0] == key:
             return self._last[1], self._last[2]
         seed = self.model.seed_configuration(x[None], six_dof=self.counterpart)[0]
         if not np.all(np.isfinite(seed)):
-            from .errors import WorkspaceError
-
             kinematics.chain_kinematics(
                 self.mech, kinematics.ee_motion(self.mech, x[None], six_dof=self.counterpart)
             )  # names the chain
@@ -109,7 +139,22 @@ class Plant(_RK4):
         return st.q, st.v
 
     def acceleration(self, x, xd, tau, bite_force):
-        """Task accelerations and constraint forces for crank torques ``tau``."""
+        """Task accelerations and constraint forces for crank torques ``tau`` (KKT system).
+
+        Args:
+            x: task position ``(n,)`` (m, rad).
+            xd: task velocity ``(n,)``.
+            tau: crank torques ``(6,)`` (N*m), before motor friction.
+            bite_force: force of the food on the mandible ``(3,)`` (N, in ``{S}``).
+
+        Returns:
+            ``xdd (n,)`` and the constraint forces ``lam`` (one per constraint row; for the
+            RAPM the last two are the HKP normal forces ``N`` (N)).
+
+        Raises:
+            WorkspaceError: the state is outside the workspace.
+            SingularDynamicsError: the HKP friction makes the normal forces ambiguous.
+        """
         q, v = self.complete(x, xd)
         mech = self.mech
         forces = [(self.model.bite_frame, np.asarray(bite_force, float))]
@@ -134,7 +179,14 @@ class Plant(_RK4):
         return a[self.cm.task_v], lam
 
     def motor_friction(self, theta_d: np.ndarray) -> np.ndarray:
-        """Motor friction torques ``(6,)`` (N*m) at crank rates ``theta_d`` (``friction``)."""
+        """Motor friction ``b theta_d + c tanh(theta_d / w)`` (``friction``, issue 16).
+
+        Args:
+            theta_d: crank rates ``(6,)`` (rad/s).
+
+        Returns:
+            The friction torques ``(6,)`` (N*m) that oppose the motors.
+        """
         mech, out = self.mech, np.empty(6)
         friction.motor_friction_torque(
             np.ascontiguousarray(theta_d, dtype=float),
@@ -146,7 +198,15 @@ class Plant(_RK4):
         return out
 
     def slip_directions(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """``u_k (2, 3)``: the condyle velocities over ``sqrt(|v_k|^2 + v_s^2)`` (Pinocchio)."""
+        """Regularised slip directions of the two condyles (Pinocchio frame velocities).
+
+        Args:
+            q: tree configuration ``(nq,)``.
+            v: tree velocity ``(nv,)``.
+
+        Returns:
+            ``u (2, 3)``: the condyle velocities ``v_k`` over ``sqrt(|v_k|^2 + v_s^2)``.
+        """
         model, data = self.cm.model, self.cm.data
         pin.forwardKinematics(model, data, q, v)
         u = np.empty((2, 3))
@@ -156,11 +216,17 @@ class Plant(_RK4):
         return u
 
     def friction_record(self, x, xd, hkp_force) -> np.ndarray:
-        """Friction at a task state with plane forces ``hkp_force (2,)``: ``(5,)``.
+        """Friction powers and forces at a task state.
 
-        The powers (W, >= 0) dissipated at the left and right HKP, ``mu |N_k| u_k . v_k``, and in
-        the motors, ``sum_i b_i theta_d_i^2 + c_i theta_d_i tanh(theta_d_i / w_i)``, then the
-        tangential force magnitudes ``|T_L|, |T_R|`` (N).
+        Args:
+            x: task position ``(n,)`` (m, rad).
+            xd: task velocity ``(n,)``.
+            hkp_force: the plane forces ``N (2,)`` (N) at this state.
+
+        Returns:
+            ``(5,)``: the powers (W, >= 0) dissipated at the left and right HKP,
+            ``mu |N_k| u_k . v_k``, and in the motors, ``sum_i b_i theta_d_i^2 + c_i theta_d_i
+            tanh(theta_d_i / w_i)``, then the tangential force magnitudes ``|T_L|, |T_R|`` (N).
         """
         q, v = self.complete(x, xd)
         theta_d = v[self.crank_v]
@@ -178,17 +244,42 @@ class Plant(_RK4):
         return out
 
     def dissipated_power(self, x, xd, hkp_force) -> float:
-        """All the friction power (W) of ``friction_record``."""
+        """All the friction power of ``friction_record``.
+
+        Args:
+            x: task position ``(n,)`` (m, rad).
+            xd: task velocity ``(n,)``.
+            hkp_force: the plane forces ``N (2,)`` (N).
+
+        Returns:
+            The dissipated power (W, >= 0).
+        """
         return float(self.friction_record(x, xd, hkp_force)[:3].sum())
 
     def crank_state(self, x, xd):
-        """Crank angles (rad) and rates (rad/s), each ``(6,)``, at the task state ``x, xd``."""
+        """Crank angles and rates at a task state (what the encoders see).
+
+        Args:
+            x: task position ``(n,)`` (m, rad).
+            xd: task velocity ``(n,)``.
+
+        Returns:
+            ``theta (6,)`` (rad) and ``theta_d (6,)`` (rad/s).
+        """
         q, v = self.complete(x, xd)
         crank_q = [self.model._q_index[f"{c.name}_crank"] for c in self.mech.chains]
         return q[crank_q], v[self.crank_v]
 
     def energy(self, x, xd) -> tuple[float, float]:
-        """Kinetic ``1/2 v^T M v`` and potential energy of the tree at a task state."""
+        """Energy of the tree at a task state.
+
+        Args:
+            x: task position ``(n,)`` (m, rad).
+            xd: task velocity ``(n,)``.
+
+        Returns:
+            The kinetic ``1/2 v^T M v`` and potential energy (J).
+        """
         q, v = self.complete(x, xd)
         model, data = self.cm.model, self.cm.data
         M = pin.crba(model, data, q)
@@ -224,13 +315,24 @@ def _coupled_normal_forces(N0: np.ndarray, D: np.ndarray) -> np.ndarray:
     return best
 
 
-class LeanPlant(_RK4):
+class LeanPlant:
     """Forward dynamics of the RAPM from the compiled DeNOC.
 
     Kernel ``kernels.online.forward_dynamics``: ``J_theta1^T tau = M(q) qdd + b(q, qd)`` in the
     four task coordinates, ``M`` and ``b`` from the inverse dynamics at probe accelerations; the
     loops are closed by construction (closed-form inverse kinematics). About 100x faster than
-    ``Plant``, which stays the independent check (tests compare the two). RAPM only.
+    ``Plant``, which stays the independent check (tests compare the two). RAPM only, and
+    without friction.
+
+    Args:
+        mech: the simulated robot.
+
+    Attributes:
+        n: the number of task coordinates (4).
+        max_residual: the largest loop residual of the crank states handed out so far (m).
+
+    Raises:
+        OptionError: ``mech`` has friction (which only ``Plant`` models).
     """
 
     counterpart = False
@@ -238,9 +340,6 @@ class LeanPlant(_RK4):
 
     def __init__(self, mech: Mechanism):
         """Pack the parameters of ``mech`` and allocate the kernel's workspace."""
-        from .kernels import online as kernel
-        from .kernels.params import pack
-
         _refuse_friction(mech)
         self.mech = mech
         self._kernel = kernel
@@ -252,7 +351,20 @@ class LeanPlant(_RK4):
         self.max_residual = 0.0  # largest loop residual of the crank states handed out (m)
 
     def acceleration(self, x, xd, tau, bite_force):
-        """Task accelerations ``(4,)`` and HKP normal forces ``(2,)`` for crank torques ``tau``."""
+        """Task accelerations and HKP normal forces for crank torques ``tau``.
+
+        Args:
+            x: task pose ``q_EE (4,)`` (m, rad).
+            xd: its rate ``(4,)``.
+            tau: crank torques ``(6,)`` (N*m).
+            bite_force: force of the food on the mandible ``(3,)`` (N, in ``{S}``).
+
+        Returns:
+            ``qdd (4,)`` and the HKP normal forces ``N (2,)`` (N).
+
+        Raises:
+            WorkspaceError: the state is outside the workspace (names the chain).
+        """
         x, xd = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(xd, dtype=float)
         xdd, lam = np.empty(4), np.empty(2)
         status = self._kernel.forward_dynamics(
@@ -273,7 +385,18 @@ class LeanPlant(_RK4):
         return xdd, lam
 
     def crank_state(self, x, xd):
-        """Crank angles and rates (6,) at the task state."""
+        """Crank angles and rates at a task state (closed-form IK, Eq. 25).
+
+        Args:
+            x: task pose ``q_EE (4,)`` (m, rad).
+            xd: its rate ``(4,)``.
+
+        Returns:
+            ``theta (6,)`` (rad) and ``theta_d (6,)`` (rad/s).
+
+        Raises:
+            WorkspaceError: the state is outside the workspace (names the chain).
+        """
         theta, theta_d = np.empty(6), np.empty(6)
         res = self._kernel.crank_state(
             self._packed.P,
@@ -290,8 +413,6 @@ class LeanPlant(_RK4):
         return theta, theta_d
 
     def _left_workspace(self, x):
-        from .errors import WorkspaceError
-
         kinematics.chain_kinematics(
             self.mech, kinematics.ee_motion(self.mech, np.asarray(x, float)[None])
         )  # names the chain
@@ -307,7 +428,12 @@ class Encoders:
     seed: int = 0
 
     def sampler(self):
-        """Return ``measure(theta)``: readings (rad) of crank angles ``theta``, seeded."""
+        """A seeded reader of these encoders.
+
+        Returns:
+            ``measure(theta) -> readings``: quantised, noisy readings (rad) of the crank angles
+            ``theta (6,)``.
+        """
         rng = np.random.default_rng(self.seed)
         quantum = None if self.bits is None else 2 * np.pi / 2**self.bits
 
@@ -323,7 +449,16 @@ class ComputedTorque:
     """Computed torque in the joint space: ``theta_dd_cmd = theta_dd_ref + Kd e_d + Kp e``.
 
     The command is mapped to the task through ``J_theta1`` and solved with the (possibly wrong)
-    model ``mech``.
+    model ``mech`` (``OnlineInverseDynamics``).
+
+    Attributes:
+        mech: the controller's model.
+        kp: position gain (1/s^2).
+        kd: rate gain (1/s).
+        distribution: torque distribution (``rapm_pin.distribution``).
+        distribution_options: its options.
+        hold: control period (s): the model is evaluated mid-period (see ``__call__``).
+        name: the label of the reports.
     """
 
     mech: Mechanism
@@ -331,13 +466,11 @@ class ComputedTorque:
     kd: float = 2 * 2 * np.pi * 15
     distribution: str = "min-norm"
     distribution_options: dict = field(default_factory=dict)
-    hold: float = 1e-3  # control period (s): the model is evaluated mid-period (see __call__)
+    hold: float = 1e-3
     name: str = "computed torque"
 
     def __post_init__(self):
         """Build the online inverse dynamics of the model ``mech``."""
-        from .online import OnlineInverseDynamics
-
         self.online = OnlineInverseDynamics(
             self.mech,
             distribution=self.distribution,
@@ -345,7 +478,22 @@ class ComputedTorque:
         )
 
     def __call__(self, th, thd, th_ref, thd_ref, thdd_ref, f) -> np.ndarray:
-        """Crank torques ``(6,)`` (N*m) from measured and reference crank states, bite ``f``."""
+        """Crank torques from measured and reference crank states and the bite force.
+
+        Args:
+            th: measured crank angles ``(6,)`` (rad).
+            thd: estimated crank rates ``(6,)`` (rad/s).
+            th_ref: reference crank angles ``(6,)`` (rad).
+            thd_ref: reference crank rates ``(6,)`` (rad/s).
+            thdd_ref: reference crank accelerations ``(6,)`` (rad/s^2), feed-forward.
+            f: bite force ``(3,)`` (N, in ``{S}``).
+
+        Returns:
+            The crank torques ``(6,)`` (N*m).
+
+        Raises:
+            WorkspaceError: the model's inverse dynamics fails at the predicted state.
+        """
         cmd = thdd_ref + self.kd * (thd_ref - thd) + self.kp * (th_ref - th)
         # the torque is held for one period: evaluate the model at the period's middle (state
         # predicted with the commanded acceleration), so the hold applies the mean torque
@@ -363,28 +511,58 @@ class PDOnly:
     name: str = "PD only"
 
     def __call__(self, th, thd, th_ref, thd_ref, thdd_ref, f) -> np.ndarray:
-        """Crank torques ``(6,)`` (N*m) from the crank errors; the rest is unused."""
+        """Crank torques from the crank errors (``thdd_ref`` and ``f`` are unused).
+
+        Args:
+            th: measured crank angles ``(6,)`` (rad).
+            thd: estimated crank rates ``(6,)`` (rad/s).
+            th_ref: reference crank angles ``(6,)`` (rad).
+            thd_ref: reference crank rates ``(6,)`` (rad/s).
+            thdd_ref: reference crank accelerations ``(6,)`` (rad/s^2), feed-forward.
+            f: bite force ``(3,)`` (N, in ``{S}``).
+
+        Returns:
+            The crank torques ``(6,)`` (N*m).
+        """
         return self.kp * (th_ref - th) + self.kd * (thd_ref - thd)
 
 
 @dataclass(frozen=True)
 class SimulationResult:
-    """A simulated run of ``N`` control periods beside its reference (SI units)."""
+    """A simulated run of ``N`` control periods beside its reference (SI units).
+
+    Attributes:
+        t: ``(N,)`` sample times (s).
+        x: ``(N, n)`` simulated task motion (m, rad).
+        x_ref: ``(N, n)`` the reference.
+        tau: ``(N, 6)`` applied crank torques (N*m).
+        hkp_force: ``(N, 2)`` HKP normal forces (N), None for the 6RSS.
+        incisor: ``(N, 3)`` simulated incisor path (m, in ``{S}``).
+        incisor_ref: ``(N, 3)`` the reference's.
+        max_constraint_residual: largest loop-closure residual of the run (m).
+        controller: the controller's name.
+        friction: ``(N, 5)`` with friction (``Plant.friction_record`` at each period's start),
+            else None.
+    """
 
     t: np.ndarray
-    x: np.ndarray  # (N, n) simulated task motion
+    x: np.ndarray
     x_ref: np.ndarray
-    tau: np.ndarray  # (N, 6) applied
+    tau: np.ndarray
     hkp_force: np.ndarray | None
     incisor: np.ndarray
     incisor_ref: np.ndarray
     max_constraint_residual: float
     controller: str
-    #: (N, 5) with friction (``Plant.friction_record`` at each period's start), else None
     friction: np.ndarray | None = None
 
     def tracking(self) -> dict:
-        """RMS and maximum errors: per task coordinate and of the incisor position (m)."""
+        """Tracking errors of the run.
+
+        Returns:
+            ``q_rms``, ``q_max`` (per task coordinate, m or rad) and ``incisor_rms_m``,
+            ``incisor_max_m`` (the incisor position error, m).
+        """
         e = self.x - self.x_ref
         ei = np.linalg.norm(self.incisor - self.incisor_ref, axis=1)
         return {
@@ -410,14 +588,32 @@ def simulate(
 ) -> SimulationResult:
     """Track ``reference`` (a ``Trajectory``) at ``1/dt`` Hz.
 
-    Each period: measure the cranks, command torques, integrate one period. Joint rates come
-    from differenced encoder angles, low-pass filtered at ``velocity_cutoff`` Hz (first order).
-    ``controller=None`` replays the motion open loop with the exact inverse-dynamics torques of
-    the plant's own mechanism at every RK4 stage; it needs ``reference_at(t) -> Trajectory`` to
-    evaluate the motion between samples.
-    """
-    from .solve import inverse_dynamics
+    Each period: measure the cranks, command torques, integrate one period (``rk4_step``, torques
+    held). Joint rates come from differenced encoder angles, low-pass filtered at
+    ``velocity_cutoff`` Hz (first order). ``controller=None`` replays the motion open loop with
+    the exact inverse-dynamics torques of the plant's own mechanism at every RK4 stage.
 
+    Args:
+        plant: ``Plant`` or ``LeanPlant``.
+        controller: ``controller(th, thd, th_ref, thd_ref, thdd_ref, f) -> tau (6,)`` (e.g.
+            ``ComputedTorque``, ``PDOnly``), or None for the open-loop replay.
+        reference: the ``Trajectory`` to track, ``N`` samples.
+        dt: the control period (s), used for the rate filter.
+        encoders: crank encoders (default: ideal sensing, exact rates).
+        velocity_cutoff: the rate filter's cut-off (Hz).
+        x0: initial task position (default the reference's first).
+        xd0: initial task velocity (default the reference's first).
+        progress: ``progress(done, total)``, called every 100 periods.
+        reference_at: ``reference_at(t (k,)) -> Trajectory``, the motion between samples
+            (needed by the open-loop replay).
+
+    Returns:
+        A ``SimulationResult`` of ``N`` periods.
+
+    Raises:
+        ValueError: an open-loop replay without ``reference_at``.
+        WorkspaceError: the reference, or the simulated state, leaves the workspace.
+    """
     if controller is None and reference_at is None:
         raise ValueError("open-loop replay needs reference_at(t), the motion between samples")
 
@@ -470,7 +666,9 @@ def simulate(
             if controller is None:  # exact feed-forward at every RK4 stage time
                 x, xd = _rk4_replay(plant, x, xd, t[k], h, reference_at)
             else:
-                x, xd = plant.rk4(x, xd, tau, f, h, xdd0=xdd0)
+                x, xd = rk4_step(
+                    lambda y, yd, _t: plant.acceleration(y, yd, tau, f)[0], x, xd, t[k], h, xdd0
+                )
         if progress is not None and (k + 1) % 100 == 0:
             progress(k + 1, N)
     if plant.counterpart:
@@ -489,28 +687,25 @@ def simulate(
 
 def _rk4_replay(plant, x, xd, t0, h, ref_at):
     """RK4 with the torques of the reference motion at each stage time (open-loop replay)."""
-    from .solve import inverse_dynamics
 
-    def tau_at(t):
-        return inverse_dynamics(
-            plant.mech, ref_at(np.array([t])), counterpart=plant.counterpart
-        ).tau[0]
+    def acceleration(y, yd, t):
+        ref = ref_at(np.array([t]))
+        tau = inverse_dynamics(plant.mech, ref, counterpart=plant.counterpart).tau[0]
+        return plant.acceleration(y, yd, tau, ref.bite_force[0])[0]
 
-    def fn(y, yd, t):
-        return yd, plant.acceleration(y, yd, tau_at(t), ref_at(np.array([t])).bite_force[0])[0]
-
-    k1 = fn(x, xd, t0)
-    k2 = fn(x + 0.5 * h * k1[0], xd + 0.5 * h * k1[1], t0 + 0.5 * h)
-    k3 = fn(x + 0.5 * h * k2[0], xd + 0.5 * h * k2[1], t0 + 0.5 * h)
-    k4 = fn(x + h * k3[0], xd + h * k3[1], t0 + h)
-    return (
-        x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
-        xd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]),
-    )
+    return rk4_step(acceleration, x, xd, t0, h)
 
 
 def with_model_error(mech: Mechanism, mass: float = 0.0) -> Mechanism:
-    """A copy of ``mech`` whose mandible mass and inertia are scaled by ``1 + mass``."""
+    """A model with a wrong mandible (the computed-torque controller's model error).
+
+    Args:
+        mech: the true mechanism.
+        mass: the relative error (``0.1``: 10 % heavier).
+
+    Returns:
+        A copy of ``mech`` whose mandible mass and inertia are scaled by ``1 + mass``.
+    """
     ee = mech.end_effector
     scaled = replace(ee, mass=ee.mass * (1 + mass), com_inertia=ee.com_inertia * (1 + mass))
     return replace(mech, end_effector=scaled, source=f"{mech.source} (mandible mass {mass:+.0%})")
@@ -524,7 +719,19 @@ PLANTS = ("auto", "lean", "pinocchio")
 
 
 def plant_name(mech: Mechanism, plant: str = "auto") -> str:
-    """The plant ``run_chew`` uses for ``plant`` (``auto`` resolved for ``mech``)."""
+    """The plant ``run_chew`` uses.
+
+    Args:
+        mech: the simulated robot.
+        plant: one of ``PLANTS``.
+
+    Returns:
+        ``"lean"`` or ``"pinocchio"`` (``auto``: the Pinocchio plant where ``mech`` has
+        friction, which only it models).
+
+    Raises:
+        OptionError: an unknown plant.
+    """
     if plant not in PLANTS:
         raise OptionError(f"unknown plant {plant!r}; choose one of {', '.join(PLANTS)}")
     if plant == "auto":
@@ -564,8 +771,6 @@ def run_chew(
     Raises:
         TrajectoryError: fewer than two samples, or a non-uniform time step.
     """
-    from .errors import TrajectoryError
-
     if reference.n_samples < 2:
         raise TrajectoryError(
             f"{reference.source}: simulate needs at least 2 samples (the control period), "

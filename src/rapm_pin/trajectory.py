@@ -13,7 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import OptionError, TrajectoryError
+from .arrays import frozen_array
+from .errors import OptionError, TrajectoryError, WorkspaceError
+from .io import atomic_write_text, csv_text
+from .kinematics import chain_kinematics, ee_motion, point_jacobian, point_position
 from .validation import (
     MAX_ACCELERATION,
     MAX_MEDIAN_STEP,
@@ -30,12 +33,6 @@ FORCE_COLUMNS = ("Fx", "Fy", "Fz")
 INCISOR_COLUMNS = ("x", "y", "z")
 #: Fewest samples for which the spline derivative estimate is meaningful.
 MIN_SAMPLES = 6
-
-
-def _frozen(a) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -100,7 +97,7 @@ class Trajectory:
         if self.check_units:
             _check_units(self.source, arrays)
         for name, a in arrays.items():
-            object.__setattr__(self, name, _frozen(a))
+            object.__setattr__(self, name, frozen_array(a))
 
     @property
     def n_samples(self) -> int:
@@ -117,7 +114,18 @@ class Trajectory:
         return self.n_samples
 
     def slice(self, start: int, stop: int) -> "Trajectory":
-        """The samples ``start:stop`` as a new ``Trajectory`` (same source and unit checks)."""
+        """The samples ``start:stop`` as a new ``Trajectory`` (same source and unit checks).
+
+        Args:
+            start: first sample (Python slice semantics).
+            stop: one past the last sample.
+
+        Returns:
+            The new ``Trajectory`` (``stop - start`` samples).
+
+        Raises:
+            TrajectoryError: the slice is empty.
+        """
         return Trajectory(
             self.t[start:stop],
             self.q[start:stop],
@@ -198,7 +206,14 @@ def _ramp(t: np.ndarray):
 
 
 def reference_bite_force(t: np.ndarray) -> np.ndarray:
-    """Bite force (N) on the mandible, ``(N, 3)``: a decaying sin^2 pulse when each cycle closes."""
+    """The reference chew's bite force: a decaying sin^2 pulse when each cycle closes.
+
+    Args:
+        t: sample times ``(N,)`` (s).
+
+    Returns:
+        The force of the food on the mandible ``(N, 3)`` (N, in ``{S}``).
+    """
     t = np.asarray(t, dtype=float)
     ph = 2 * np.pi * CHEW_FREQUENCY * t
     k = np.floor(CHEW_FREQUENCY * t)
@@ -226,7 +241,14 @@ def reference_trajectory(duration: float = 5.0, rate: float = 1000.0) -> Traject
 
 
 def reference_trajectory_at(t: np.ndarray) -> Trajectory:
-    """The reference chew evaluated at arbitrary times ``t``."""
+    """The reference chew evaluated at arbitrary times (analytic derivatives).
+
+    Args:
+        t: times ``(N,)`` (s), in any order or spacing (finite-difference stencils are fine).
+
+    Returns:
+        The ``Trajectory`` at ``t`` with the reference bite force (no unit checks).
+    """
     t = np.asarray(t, dtype=float)
     w = 2 * np.pi * CHEW_FREQUENCY
     ph = w * t
@@ -267,7 +289,20 @@ def spline_derivatives(t: np.ndarray, y: np.ndarray, smoothing: float | None = 0
     ``scipy.interpolate.make_smoothing_spline``; about 1 ms per sample and column, so a 5 s chew
     at 1 kHz takes ~20 s; fitting GCV to decimated samples over-smoothed quantised data, so
     it is not done). ``smoothing > 0``: that penalty ``lam``.
+
+    Args:
+        t: sample times ``(N,)`` (s), strictly increasing.
+        y: samples ``(N, m)``.
+        smoothing: ``0``, ``None`` (GCV) or a penalty ``lam > 0``.
+
+    Returns:
+        ``y, y_d, y_dd``, each ``(N, m)``: the spline's values and first two derivatives.
+
+    Raises:
+        OptionError: a bad ``smoothing``.
+        TrajectoryError: scipy cannot fit the smoothing spline (too few points).
     """
+    # scipy.interpolate costs ~0.3 s to import: only when derivatives are estimated
     from scipy.interpolate import make_interp_spline, make_smoothing_spline
 
     smoothing = check_smoothing(smoothing)
@@ -286,7 +321,17 @@ def spline_derivatives(t: np.ndarray, y: np.ndarray, smoothing: float | None = 0
 
 
 def check_smoothing(smoothing) -> float | None:
-    """``None`` (GCV) or a finite penalty >= 0, else ``OptionError``."""
+    """Validate a smoothing option.
+
+    Args:
+        smoothing: ``None`` (GCV) or a number.
+
+    Returns:
+        ``None`` or the penalty as a float (finite, >= 0).
+
+    Raises:
+        OptionError: anything else.
+    """
     if smoothing is None:
         return None
     try:
@@ -502,7 +547,16 @@ def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> T
 
 
 def trajectory_csv_text(traj: Trajectory, *, derivatives: bool = True, force: bool = True) -> str:
-    """The CSV text ``read_trajectory_csv`` reads: poses, [derivatives], [bite force] (SI)."""
+    """The CSV text ``read_trajectory_csv`` reads: poses, [derivatives], [bite force] (SI).
+
+    Args:
+        traj: the trajectory.
+        derivatives: include the velocity and acceleration columns.
+        force: include the bite-force columns ``Fx,Fy,Fz``.
+
+    Returns:
+        The text, header line first (full float precision).
+    """
     cols = ["t", *Q_COLUMNS]
     blocks = [traj.t[:, None], traj.q]
     if derivatives:
@@ -511,8 +565,6 @@ def trajectory_csv_text(traj: Trajectory, *, derivatives: bool = True, force: bo
     if force:
         cols += list(FORCE_COLUMNS)
         blocks.append(traj.bite_force)
-    from .io import csv_text
-
     return csv_text(cols, blocks)
 
 
@@ -530,8 +582,6 @@ def write_trajectory_csv(
     Raises:
         OSError: the file cannot be written.
     """
-    from .io import atomic_write_text
-
     atomic_write_text(Path(path), trajectory_csv_text(traj, derivatives=derivatives, force=force))
 
 
@@ -598,8 +648,6 @@ def incisor_to_task(
             cannot reach.
         WorkspaceError: the first pose the cranks cannot reach (names the sample and time).
     """
-    from .kinematics import ee_motion, point_jacobian, point_position
-
     t = np.asarray(t, dtype=float)
     incisor = np.asarray(incisor, dtype=float)
     if t.ndim != 1:
@@ -641,10 +689,15 @@ def first_workspace_error(mech, q):
 
     ``kinematics.chain_kinematics`` runs its checks one kind after the other over all samples;
     repeating them on the samples before the reported one finds the earliest of any kind.
-    """
-    from .errors import WorkspaceError
-    from .kinematics import chain_kinematics, ee_motion
 
+    Args:
+        mech: the ``Mechanism``.
+        q: task poses ``(N, 4)`` (m, rad).
+
+    Returns:
+        The ``WorkspaceError`` of the earliest bad sample (its ``sample`` index set), or None
+        when every pose is inside.
+    """
     q = np.asarray(q, dtype=float)
     found = None
     while len(q):
@@ -659,9 +712,17 @@ def first_workspace_error(mech, q):
 
 
 def check_workspace(mech, q, t, source: str) -> None:
-    """Raise the ``WorkspaceError`` of the first pose outside the workspace (source and time)."""
-    from .errors import WorkspaceError
+    """Raise the ``WorkspaceError`` of the first pose outside the workspace.
 
+    Args:
+        mech: the ``Mechanism``.
+        q: task poses ``(N, 4)`` (m, rad).
+        t: their times ``(N,)`` (s), named in the message.
+        source: the input's name, which the message starts with.
+
+    Raises:
+        WorkspaceError: the earliest pose outside (source, sample, time and reason).
+    """
     err = first_workspace_error(mech, q)
     if err is not None:
         err = err.with_time(t)

@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .mechanism import Mechanism
+from .io import atomic_write_text
+from .mechanism import Mechanism, models_dir
 
 EE_JOINTS = ("PX", "PY", "PZ", "RX", "RY", "RZ")
 
@@ -24,6 +25,12 @@ def escape(text: str) -> str:
     """``&``, ``<`` and ``>`` as XML entities.
 
     Not ``xml.sax.saxutils.escape``: it imports urllib and ssl, 8 ms of every ``rapm`` start.
+
+    Args:
+        text: any text.
+
+    Returns:
+        The text, safe in an XML attribute or element.
     """
     return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
@@ -42,7 +49,15 @@ def _vec(v) -> str:
 
 
 def matrix_to_rpy(R: np.ndarray) -> np.ndarray:
-    """URDF roll-pitch-yaw with ``R = Rz(yaw) Ry(pitch) Rx(roll)``."""
+    """URDF roll-pitch-yaw angles of a rotation matrix.
+
+    Args:
+        R: rotation matrix ``(3, 3)``.
+
+    Returns:
+        ``[roll, pitch, yaw]`` (rad) with ``R = Rz(yaw) Ry(pitch) Rx(roll)``; at gimbal lock
+        (``|pitch| = pi/2``) the yaw is folded into the roll.
+    """
     pitch = np.arctan2(-R[2, 0], np.hypot(R[0, 0], R[1, 0]))
     if np.hypot(R[0, 0], R[1, 0]) < 1e-12:  # gimbal lock: put everything in roll
         return np.array([np.arctan2(-R[1, 2], R[1, 1]), pitch, 0.0])
@@ -110,7 +125,15 @@ def _joint(name, kind, parent, child, xyz=(0, 0, 0), R=None, axis=None, limit=No
 
 
 def urdf_string(mech: Mechanism, name: str = "rapm") -> str:
-    """The URDF text of ``mech`` (deterministic: the same mechanism gives the same bytes)."""
+    """The URDF tree of ``mech``: each chain's crank, universal joint and coupler on the base.
+
+    Args:
+        mech: the mechanism.
+        name: the robot's name in the URDF.
+
+    Returns:
+        The URDF text (deterministic: the same mechanism gives the same bytes).
+    """
     pi = np.pi
     ee = mech.end_effector
     out = [
@@ -252,16 +275,27 @@ def urdf_string(mech: Mechanism, name: str = "rapm") -> str:
 
 
 def write_urdf(mech: Mechanism, path: str | Path) -> Path:
-    """Write the URDF tree of ``mech`` (``urdf_string``) to ``path`` atomically; return the path."""
-    from .io import atomic_write_text
+    """Write the URDF tree of ``mech`` (``urdf_string``) atomically.
 
+    Args:
+        mech: the mechanism.
+        path: the target file.
+
+    Returns:
+        ``path`` as a ``Path``.
+
+    Raises:
+        OSError: the file cannot be written (nothing is left behind).
+    """
     path = Path(path)
     atomic_write_text(path, urdf_string(mech))
     return path
 
 
 def reference_urdf_path() -> Path:
-    """Path of the checked-in URDF of the reference mechanism (``models/urdf``)."""
-    from .mechanism import models_dir
+    """The checked-in URDF of the reference mechanism.
 
+    Returns:
+        The path of ``models/urdf/rapm_reference.urdf``.
+    """
     return models_dir() / "urdf" / "rapm_reference.urdf"

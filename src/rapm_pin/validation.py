@@ -22,6 +22,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from .distribution import STRATEGIES
 from .errors import IrregularSamplingWarning, OptionError, TrajectoryError
 
 #: A step shorter than this fraction of the median step is an error: near-duplicate time
@@ -134,6 +135,7 @@ def _integral_mismatch(t: np.ndarray, y: np.ndarray, y_d: np.ndarray):
     The misfit is the RMS of ``y - (c + integral of y_d)`` (best constant ``c``) over the larger
     range (at least ``DERIVATIVE_FLOOR``); the ratio is ``ptp(integral) / ptp(y)``.
     """
+    # scipy.interpolate costs ~0.3 s to import: only when derivatives are checked
     from scipy.interpolate import make_interp_spline
 
     integral = make_interp_spline(t, y_d, k=3, axis=0).antiderivative()(t)
@@ -263,8 +265,6 @@ def check_distribution(
             limits missing for ``bounded``/``min-hkp-load``, a strategy for the 6RSS.
 
     """
-    from .distribution import STRATEGIES
-
     check_choice("distribution", distribution, STRATEGIES)
     if counterpart and distribution != "min-norm":
         raise OptionError(

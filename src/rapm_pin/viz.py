@@ -7,25 +7,37 @@ server subprocess; ``RapmViewer.close()`` stops it.
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import io
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from .mechanism import Mechanism
+from .pinocchio_model import PinocchioRAPM, build_model
 from .urdf import urdf_string
 
 
 class RapmViewer:
-    """A meshcat viewer of one mechanism."""
+    """A meshcat viewer of one mechanism.
+
+    Args:
+        mech: the mechanism to show.
+        zmq_url: an existing meshcat server's ZMQ address (None: start a new server).
+        open: open the scene in a browser tab.
+    """
 
     def __init__(self, mech: Mechanism, *, zmq_url: str | None = None, open: bool = False):
         """Load ``mech`` into meshcat: a new server or the one at ``zmq_url`` (``open``: a tab)."""
-        from pinocchio.visualize import MeshcatVisualizer
-
-        from .pinocchio_model import PinocchioRAPM, build_model
+        from pinocchio.visualize import MeshcatVisualizer  # imports meshcat: only for a viewer
 
         self.mech = mech
         self.model = build_model(mech)
@@ -55,19 +67,33 @@ class RapmViewer:
         viewer["/Cameras/default/rotated/<object>"].set_property("position", [0.2, 0.07, -0.13])
 
     def configurations(self, q_EE) -> np.ndarray:
-        """Tree configurations ``(N, nq)`` for task poses ``(N, 4)`` (or one ``(4,)``)."""
+        """Tree configurations of task poses (closed-form IK: every loop closed).
+
+        Args:
+            q_EE: task poses ``(N, 4)`` or one ``(4,)`` (m, rad).
+
+        Returns:
+            The Pinocchio configurations ``(N, nq)``.
+        """
         return self.pinocchio.seed_configuration(np.atleast_2d(np.asarray(q_EE, float)))
 
     def show(self, q_EE) -> None:
-        """Display one pose ``q_EE = [X, Y, alpha, beta]``."""
+        """Display one pose.
+
+        Args:
+            q_EE: the task pose ``[X, Y, alpha, beta]`` ``(4,)`` (m, rad).
+        """
         self.viz.display(self.configurations(q_EE)[0])
 
     def add_reference(self, offset=(0.0, -0.22, 0.0)) -> None:
-        """Add a second copy of the mechanism (root node ``reference``), shifted by ``offset`` (m).
+        """Add a second copy of the mechanism (root node ``reference``) beside the main one.
 
-        It shows a reference motion beside the main one.
+        It shows a reference motion beside the simulated one.
+
+        Args:
+            offset: its shift ``(3,)`` (m, in ``{S}``).
         """
-        from pinocchio.visualize import MeshcatVisualizer
+        from pinocchio.visualize import MeshcatVisualizer  # imports meshcat: only for a viewer
 
         self.ref_viz = MeshcatVisualizer(self.model, self.visual_model, self.visual_model)
         self.ref_viz.initViewer(viewer=self.viz.viewer)
@@ -83,11 +109,16 @@ class RapmViewer:
         repetitions: int = 1,
         q_reference: np.ndarray | None = None,
     ) -> None:
-        """Record the poses ``q_EE (N, 4)`` as a meshcat animation at ``fps`` frames per second.
+        """Record task poses as a meshcat animation.
 
-        ``q_reference`` (``(N, 4)``) is shown beside them (see ``add_reference``).
+        Args:
+            q_EE: the poses ``(N, 4)`` (m, rad), one a frame.
+            fps: frames per second.
+            play: start playing at once.
+            repetitions: how many times it plays.
+            q_reference: poses ``(N, 4)`` shown beside them (see ``add_reference``), or None.
         """
-        from meshcat.animation import Animation
+        from meshcat.animation import Animation  # meshcat: optional, only for a viewer
 
         pairs = [(self.viz, self.configurations(q_EE))]
         if q_reference is not None:
@@ -108,7 +139,11 @@ class RapmViewer:
         viewer.set_animation(anim, play=play, repetitions=repetitions)
 
     def static_html(self) -> str:
-        """The current scene (and animation) as one self-contained HTML page."""
+        """The current scene (and animation) as one self-contained HTML page.
+
+        Returns:
+            The HTML text (scripts and meshes inlined).
+        """
         return self.viz.viewer.static_html()
 
     def close(self) -> None:
@@ -137,19 +172,15 @@ def start_detached_server(timeout: float = 30.0):
 
     Its output goes to an unlinked temporary file (so no pipe breaks when we exit).
 
+    Args:
+        timeout: seconds to wait for the server to report its URLs.
+
     Returns:
         ``(proc, zmq_url, web_url)``; stop the server with ``proc.terminate()`` or ``kill pid``.
 
     Raises:
         RuntimeError: the server did not report its URLs within ``timeout`` seconds.
     """
-    import os
-    import re
-    import subprocess
-    import sys
-    import tempfile
-    import time
-
     log = tempfile.NamedTemporaryFile(prefix="rapm-meshcat-", suffix=".log", delete=False)
     try:
         proc = subprocess.Popen(
@@ -183,18 +214,32 @@ def _translation(p) -> np.ndarray:
 def show(
     mech: Mechanism, q_EE, viewer: RapmViewer | None = None, *, open: bool = False
 ) -> RapmViewer:
-    """Display ``mech`` at the pose ``q_EE`` in a (new or given) meshcat viewer."""
+    """Display ``mech`` at a pose in a (new or given) meshcat viewer.
+
+    Args:
+        mech: the mechanism.
+        q_EE: the task pose ``(4,)`` (m, rad).
+        viewer: a viewer to reuse (None: a new one, with its own server).
+        open: open a new viewer's scene in a browser tab.
+
+    Returns:
+        The viewer (its ``url`` is the scene's address; ``close()`` stops its server).
+    """
     viewer = viewer or RapmViewer(mech, open=open)
     viewer.show(q_EE)
     return viewer
 
 
 def scene_commands(html: str) -> list[dict]:
-    """Decode the meshcat commands embedded in a ``static_html`` page (msgpack, base64)."""
-    import base64
-    import re
+    """Decode the meshcat commands embedded in a ``static_html`` page (msgpack, base64).
 
-    import umsgpack
+    Args:
+        html: the page.
+
+    Returns:
+        The commands (dicts with ``type``, ``path``, ...), in page order.
+    """
+    import umsgpack  # meshcat's msgpack codec: only when a page is decoded
 
     blobs = re.findall(r'data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"', html)
     return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]

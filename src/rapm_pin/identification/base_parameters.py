@@ -93,17 +93,37 @@ class BaseParameters:
         return np.abs(self.matrix) @ self.layout.scale
 
     def values(self, pi: np.ndarray) -> np.ndarray:
-        """``beta (n_b,)`` of a full parameter vector ``pi (P,)``."""
+        """The base parameters of a full parameter vector.
+
+        Args:
+            pi: the full vector ``(P,)`` (``parameters.ParameterLayout``, SI).
+
+        Returns:
+            ``beta = matrix @ pi`` ``(n_b,)``.
+        """
         return self.matrix @ np.asarray(pi, float)
 
     def regressor(self, Y: np.ndarray) -> np.ndarray:
-        """The base regressor ``Y_b (..., n_b)`` of a full ``Y (..., P)``: ``Y pi = Y_b beta``."""
+        """The base regressor of a full one.
+
+        Args:
+            Y: the full regressor ``(..., P)``.
+
+        Returns:
+            ``Y_b (..., n_b)``, its independent columns, with ``Y pi = Y_b beta``.
+        """
         return Y[..., self.independent]
 
     def expressions(self, digits: int = 6) -> list[str]:
         """A readable expression of each base parameter.
 
         E.g. ``masseter_L.crank.I_zz + 0.000625 masseter_L.coupler.m - ...``.
+
+        Args:
+            digits: significant digits of the coefficients.
+
+        Returns:
+            One expression per base parameter, in the order of ``names``.
         """
         names = self.layout.names
         out = []
@@ -117,7 +137,11 @@ class BaseParameters:
         return out
 
     def describe(self) -> str:
-        """The base parameters and the unused ones as text (one per line)."""
+        """The base parameters and the unused ones as text.
+
+        Returns:
+            The text, one parameter a line.
+        """
         lines = [f"{self.size} base parameters (of {self.layout.size}):"]
         lines += [f"  b{k + 1:<3d} = {e}" for k, e in enumerate(self.expressions())]
         lines.append(f"{self.unused.size} parameters do not matter at all:")
@@ -130,6 +154,15 @@ def random_states(mech: Mechanism, n: int, seed: int = 0, pose_box=POSE_BOX):
 
     Poses uniform in ``pose_box`` that pass every workspace check, rates and accelerations
     normal with ``RATE_SCALE`` and ``ACCELERATION_SCALE``.
+
+    Args:
+        mech: the mechanism.
+        n: how many states.
+        seed: the random generator's seed.
+        pose_box: ``(lo, hi)``, each ``(4,)``: the box of poses ``[X, Y, alpha, beta]`` (m, rad).
+
+    Returns:
+        ``q, qd, qdd``, each ``(n, 4)`` (m, rad and their rates).
 
     Raises:
         WorkspaceError: the box holds (almost) no feasible pose.

@@ -51,19 +51,36 @@ class Estimate:
     n_samples: int
 
     def predict(self, regressor: ProjectedRegressor) -> np.ndarray:
-        """Projected torques ``Y_b beta + known (N, 4)`` on another motion."""
+        """Predict the projected torques of another motion.
+
+        Args:
+            regressor: the ``ProjectedRegressor`` of that motion (``N`` samples).
+
+        Returns:
+            ``J_theta1^T tau = Y_b beta + known`` ``(N, 4)`` (N, N*m).
+        """
         return self.base.regressor(regressor.Y) @ self.values + regressor.known
 
     def relative_errors(self, truth: np.ndarray) -> np.ndarray:
         """``|beta_hat - beta| / max(|beta|, scale)`` per base parameter for the true ``beta``.
 
         The scale keeps base parameters that are zero (e.g. a balanced crank's ``mc_y``).
+
+        Args:
+            truth: the true ``beta`` ``(n_b,)``.
+
+        Returns:
+            The relative errors ``(n_b,)``.
         """
         truth = np.asarray(truth, float)
         return np.abs(self.values - truth) / np.maximum(np.abs(truth), self.base.scale)
 
     def table(self) -> list[dict]:
-        """One row per base parameter: name, expression, value, standard deviation."""
+        """The estimate as a table.
+
+        Returns:
+            One dict per base parameter: ``name``, ``expression``, ``value``, ``std``.
+        """
         return [
             {"name": n, "expression": e, "value": float(v), "std": float(s)}
             for n, e, v, s in zip(self.base.names, self.base.expressions(), self.values, self.std)

@@ -71,7 +71,13 @@ class ParameterLayout:
         return np.arange(self.viscous[0])
 
     def index(self, name: str) -> int:
-        """Position of the parameter ``name`` in ``pi``.
+        """Position of a parameter in ``pi``.
+
+        Args:
+            name: its name (e.g. ``"masseter_L.crank.I_zz"``).
+
+        Returns:
+            The index.
 
         Raises:
             KeyError: no parameter has that name.
@@ -136,7 +142,14 @@ def parameter_layout(mech: Mechanism) -> ParameterLayout:
 
 
 def inertia_vector(I: np.ndarray) -> np.ndarray:
-    """``[I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` (Pinocchio's order) of a symmetric ``(3, 3)``."""
+    """The six independent entries of an inertia tensor.
+
+    Args:
+        I: symmetric ``(3, 3)`` (kg*m^2).
+
+    Returns:
+        ``[I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` (Pinocchio's order).
+    """
     return np.array([I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]])
 
 
@@ -245,6 +258,13 @@ def friction_speeds(mech: Mechanism, w=None) -> np.ndarray:
     None takes each chain's ``coulomb_velocity`` from the mechanism file, or
     ``DEFAULT_FRICTION_SPEED`` where the file gives none.
 
+    Args:
+        mech: the mechanism.
+        w: a speed for every chain, six speeds, or None.
+
+    Returns:
+        The speeds ``(6,)`` (rad/s).
+
     Raises:
         ValueError: a speed is not positive and finite.
     """
@@ -263,6 +283,15 @@ def motor_friction(theta_d: np.ndarray, viscous, coulomb, w) -> np.ndarray:
 
     The torque the motors spend on their own friction: the measured torque is the rigid-body
     one plus ``tau_f``.
+
+    Args:
+        theta_d: crank rates ``(N, 6)`` (rad/s).
+        viscous: ``b`` ``(6,)`` (N*m*s/rad).
+        coulomb: ``c`` ``(6,)`` (N*m).
+        w: regularisation speeds ``(6,)`` (rad/s).
+
+    Returns:
+        ``tau_f`` ``(N, 6)`` (N*m).
     """
     theta_d = np.asarray(theta_d, float)
     return np.asarray(viscous, float) * theta_d + np.asarray(coulomb, float) * np.tanh(

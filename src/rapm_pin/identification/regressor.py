@@ -39,11 +39,25 @@ class ProjectedRegressor:
         return self.Y.shape[0]
 
     def project(self, tau: np.ndarray) -> np.ndarray:
-        """``J_theta1^T tau`` for torques ``tau (N, 6)``: ``(N, 4)``."""
+        """Project motor torques on the task (the left side of the regression).
+
+        Args:
+            tau: motor torques ``(N, 6)`` (N*m).
+
+        Returns:
+            ``J_theta1^T tau`` ``(N, 4)`` (N, N*m).
+        """
         return np.einsum("nki,nk->ni", self.J_theta1, np.asarray(tau, float))
 
     def predict(self, pi: np.ndarray) -> np.ndarray:
-        """``Y pi + known (N, 4)``: the projected torques of the parameters ``pi``."""
+        """The projected torques of a parameter vector.
+
+        Args:
+            pi: the full parameter vector ``(P,)``.
+
+        Returns:
+            ``Y pi + known`` ``(N, 4)`` (N, N*m).
+        """
         return self.Y @ np.asarray(pi, float) + self.known
 
 
@@ -52,6 +66,14 @@ def friction_columns(J_theta1: np.ndarray, theta_d: np.ndarray, w: np.ndarray) -
 
     ``[J_theta1^T diag(theta_d), J_theta1^T diag(tanh(theta_d / w))]`` for the motor friction
     ``b theta_d + c tanh(theta_d / w)``.
+
+    Args:
+        J_theta1: ``(N, 6, 4)``, ``theta_d = J_theta1 q_EE_dot`` (Eq. 25).
+        theta_d: crank rates ``(N, 6)`` (rad/s).
+        w: regularisation speeds ``(6,)`` (rad/s).
+
+    Returns:
+        The columns ``(N, 4, 12)`` of ``b`` (first six) and ``c``.
     """
     Jt = np.swapaxes(J_theta1, 1, 2)
     return np.concatenate([Jt * theta_d[:, None, :], Jt * np.tanh(theta_d / w)[:, None, :]], -1)

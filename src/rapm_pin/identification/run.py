@@ -33,7 +33,13 @@ from ..trajectory import (
 )
 from .base_parameters import BaseParameters, base_parameters
 from .consistent import consistent_mechanism
-from .estimation import Estimate, condition_number, identify
+from .estimation import (
+    Estimate,
+    condition_number,
+    identify,
+    task_states_from_encoders,
+    task_states_from_joints,
+)
 from .excitation import (
     COND_MARGIN,
     CONDYLE_MARGIN,
@@ -395,8 +401,6 @@ def _validation(
 
 
 def _states(mech: Mechanism, data: dict, smoothing):
-    from .estimation import task_states_from_encoders, task_states_from_joints
-
     if data["theta_d"] is None:
         return task_states_from_encoders(mech, data["t"], data["theta"], smoothing=smoothing)
     return task_states_from_joints(mech, data["theta"], data["theta_d"], data["theta_dd"])

@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 
 from . import chains, checks, distribution, dynamics, fk, task
-from .params import MU
+from .layout import MU
 
 
 @njit(cache=True, error_model="numpy")

@@ -12,7 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .params import BRANCH, M_LOCAL, RC, X_C, Y_C, Z_C, G, L
+from .layout import BRANCH, M_LOCAL, RC, X_C, Y_C, Z_C, G, L
 from .task import parasitic, rotation
 
 TWO_PI = 2.0 * math.pi

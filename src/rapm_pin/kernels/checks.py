@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .params import (
+from .layout import (
     RC,
     T_LEFT,
     T_RIGHT,

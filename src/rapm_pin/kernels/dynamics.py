@@ -17,7 +17,7 @@ from ..friction import (
     torques_at,
 )
 from .checks import cholesky_solve
-from .params import (
+from .layout import (
     B_VISC,
     BITE_POINT,
     C_COUL,
@@ -38,7 +38,7 @@ from .params import (
     W_COUL,
     Z_C,
 )
-from .params import L as L_COL
+from .layout import L as L_COL
 
 
 @njit(cache=True, error_model="numpy")

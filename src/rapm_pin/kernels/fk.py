@@ -11,7 +11,7 @@ from numba import njit
 
 from .chains import coupler_vectors, crank_vectors, jacobians
 from .checks import cholesky, cholesky_solve, gram
-from .params import L
+from .layout import L
 from .task import ee_pose
 
 

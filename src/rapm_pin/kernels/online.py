@@ -19,7 +19,7 @@ from numba import njit
 
 from ..sanity import sample_scales
 from . import chains, checks, distribution, dynamics, fk, task
-from .params import CRANK_RADIUS_MAX, MU, WEIGHT, L
+from .layout import CRANK_RADIUS_MAX, MU, WEIGHT, L
 
 # status codes (documented in rapm_pin.online.Status)
 OK = 0

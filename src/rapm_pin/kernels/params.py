@@ -1,7 +1,7 @@
 """Mechanism constants packed once per mechanism into two contiguous arrays for the kernels.
 
 ``P`` (1-D) holds the end effector, the HKP planes and the sanity scale; ``C`` (6, ``N_COL``) one
-row per chain. The column names below are compile-time constants of the kernels.
+row per chain. Their column names are the compile-time constants of ``layout``.
 """
 
 from __future__ import annotations
@@ -10,26 +10,52 @@ from typing import NamedTuple
 
 import numpy as np
 
-# ---- P: end effector and HKPs -------------------------------------------------------------
-P1, P2, TX, TZ = 0, 1, 2, 3  # Eq. (1) plane slope/offset, left condyle's x and z in {M}
-T_LEFT, T_RIGHT = 4, 7  # condyles T_L, T_R in {M} (3 each)
-X_LO, X_HI, Y_LO, Y_HI = 10, 11, 12, 13  # hkp.x_range and hkp.y_abs_range
-NORMAL = 14  # unit plane normal (3)
-EE_MASS, EE_INERTIA, BITE_POINT, GRAVITY = 17, 18, 27, 30  # inertia about O_M in {M} (9, row-major)
-WEIGHT, CRANK_RADIUS_MAX = 33, 34  # the static scale of rapm_pin.sanity
-MU, V_SLIP = 35, 36  # HKP Coulomb coefficient and its regularisation speed (issue 16)
-N_P = 37
-
-# ---- C: one row per chain -----------------------------------------------------------------
-G, X_C, Y_C, Z_C, M_LOCAL = 0, 3, 6, 9, 12  # 3 columns each
-RC, L, BRANCH = 15, 16, 17  # crank radius, coupler length, sign of acos on the home branch
-Y_PERP, Z_X_Y, UJ_A = 18, 21, 24  # universal-joint axis Y_N0 split along and across Z_C
-CRANK_IZZ, CRANK_MASS, COUPLER_MASS, COUPLER_IT = 25, 26, 27, 28
-B_VISC, C_COUL, W_COUL = 29, 30, 31  # motor friction b_i, c_i, w_i (issue 16)
-# general bodies: m c_x / r_c and m c_y / r_c of the crank's mass centre c in {C_i} (its gravity
-# moment about the shaft) and d / L, the coupler's mass centre S + d X_N as a fraction of the rod
-CRANK_MCX, CRANK_MCY, COUPLER_COM = 32, 33, 34
-N_COL = 35
+from .. import sanity
+from .chains import home_branch
+from .layout import (
+    B_VISC,
+    BITE_POINT,
+    BRANCH,
+    C_COUL,
+    COUPLER_COM,
+    COUPLER_IT,
+    COUPLER_MASS,
+    CRANK_IZZ,
+    CRANK_MASS,
+    CRANK_MCX,
+    CRANK_MCY,
+    CRANK_RADIUS_MAX,
+    EE_INERTIA,
+    EE_MASS,
+    GRAVITY,
+    M_LOCAL,
+    MU,
+    N_COL,
+    N_P,
+    NORMAL,
+    P1,
+    P2,
+    RC,
+    T_LEFT,
+    T_RIGHT,
+    TX,
+    TZ,
+    UJ_A,
+    V_SLIP,
+    W_COUL,
+    WEIGHT,
+    X_C,
+    X_HI,
+    X_LO,
+    Y_C,
+    Y_HI,
+    Y_LO,
+    Y_PERP,
+    Z_C,
+    Z_X_Y,
+    G,
+    L,
+)
 
 
 class Packed(NamedTuple):
@@ -44,9 +70,6 @@ def pack(mech) -> Packed:
     cached = mech.__dict__.get("_kernel_params")
     if cached is not None:
         return cached
-    from .. import sanity
-    from .chains import home_branch
-
     hkp, ee = mech.hkp, mech.end_effector
     P = np.zeros(N_P)
     P[P1], P[P2] = hkp.p1, hkp.p2

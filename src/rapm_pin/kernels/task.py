@@ -11,7 +11,7 @@ import math
 
 from numba import njit
 
-from .params import P1, P2, TX, TZ
+from .layout import P1, P2, TX, TZ
 
 
 @njit(cache=True, error_model="numpy")
