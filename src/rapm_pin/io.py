@@ -32,7 +32,12 @@ def _temporary_path(path: Path) -> Path:
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
-    """Call ``write(tmp_path)`` and move the result onto ``path``; nothing is left on failure."""
+    """Call ``write(tmp_path)`` and move the result onto ``path``; nothing is left on failure.
+
+    Args:
+        path: the target file (its directory is created).
+        write: writes the content to the temporary path it is given (same directory).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp_path = _temporary_path(path)
@@ -45,17 +50,33 @@ def atomic_write(path: Path, write: Callable[[Path], None]) -> None:
 
 
 def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    """Write ``text`` (UTF-8) to ``path`` atomically.
+
+    Args:
+        path: the target file.
+        text: its content.
+    """
     atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically."""
+    """Write ``data`` to ``path`` atomically.
+
+    Args:
+        path: the target file.
+        data: its content.
+    """
     atomic_write(path, lambda p: p.write_bytes(data))
 
 
 def write_csv(path: Path, header: list[str], columns: list[np.ndarray]) -> None:
-    """Write the same table as ``csv_text`` to ``path`` atomically, streamed to the file."""
+    """Write the same table as ``csv_text`` to ``path`` atomically, streamed to the file.
+
+    Args:
+        path: the target file.
+        header: the column names.
+        columns: arrays ``(N,)`` or ``(N, k)``, stacked side by side (``N`` rows).
+    """
 
     def write(p: Path) -> None:
         data = np.column_stack(columns)
@@ -68,7 +89,15 @@ def write_csv(path: Path, header: list[str], columns: list[np.ndarray]) -> None:
 
 
 def csv_text(header: list[str], columns: list[np.ndarray]) -> str:
-    """A CSV table: the header line, then the columns (stacked side by side) at full precision."""
+    """A CSV table: the header line, then the columns at full precision (``%.17g``).
+
+    Args:
+        header: the column names.
+        columns: arrays ``(N,)`` or ``(N, k)``, stacked side by side (``N`` rows).
+
+    Returns:
+        The text.
+    """
     data = np.column_stack(columns)
     out = io.StringIO()
     out.write(",".join(header) + "\n")

@@ -64,7 +64,14 @@ def _sha256(path: Path) -> str:
 
 
 def read_manifest(path: Path) -> dict | None:
-    """The manifest of a finished run in directory ``path``, or None (absent or unreadable)."""
+    """The manifest of a finished run.
+
+    Args:
+        path: the run's directory.
+
+    Returns:
+        The parsed ``manifest.json``, or None when it is absent or unreadable.
+    """
     try:
         data = json.loads((Path(path) / MANIFEST_NAME).read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -88,6 +95,12 @@ class OutputRun:
     run created it, so no directory ever looks like a complete run that is not one.
 
     Used as a context manager around the work: ``with OutputRun(out, force=...) as run: ...``.
+
+    Args:
+        path: the output directory.
+        force: may replace a previous run's files (those its manifest lists).
+        force_all: may replace any files.
+        command: the command's name, recorded in the manifest.
     """
 
     def __init__(  # noqa: D107
@@ -100,7 +113,15 @@ class OutputRun:
 
     # -- claiming ---------------------------------------------------------------------------
     def claim(self) -> "OutputRun":
-        """Create or take the directory and its lock; refuse what may not be overwritten."""
+        """Create or take the directory and its lock; refuse what may not be overwritten.
+
+        Returns:
+            This run (claimed).
+
+        Raises:
+            OutputDirError: the path is not a directory, cannot be created or locked, another
+                run holds it, or it holds files that may not be replaced.
+        """
         path = self.path
         if path.exists() and not path.is_dir():
             raise OutputDirError(f"{path}: exists and is not a directory")
@@ -203,7 +224,14 @@ class OutputRun:
                 os.rmdir(dirpath)
 
     def finish(self, settings: dict | None = None) -> Path:
-        """Write ``manifest.json`` (files, sizes, SHA-256, settings) last and release the lock."""
+        """Write ``manifest.json`` (files, sizes, SHA-256, settings) last and release the lock.
+
+        Args:
+            settings: the run's settings, recorded in the manifest.
+
+        Returns:
+            The manifest's path.
+        """
         self.clear()
         files = {}
         for rel in _contents(self.path):
@@ -262,6 +290,16 @@ def check_output_file(path: str | Path, force: bool) -> Path:
 
     The one rule of every command that writes a single file (``urdf -o``, ``bench --json``,
     ``animate --html``).
+
+    Args:
+        path: the file to write.
+        force: may overwrite an existing file.
+
+    Returns:
+        ``path`` as a ``Path``.
+
+    Raises:
+        OutputDirError: it is a directory, exists without ``force``, or cannot be written.
     """
     path = Path(path)
     if path.is_dir():
@@ -278,7 +316,14 @@ def check_output_file(path: str | Path, force: bool) -> Path:
 
 
 def joints_header(names) -> list[str]:
-    """Header of ``joints.csv``: ``t``, then ``theta_``, ``theta_d_``, ``theta_dd_`` per chain."""
+    """The header of ``joints.csv``.
+
+    Args:
+        names: the chain names.
+
+    Returns:
+        ``t``, then ``theta_<name>``, ``theta_d_<name>``, ``theta_dd_<name>`` per chain.
+    """
     names = list(names)
     return (
         ["t"]
@@ -289,12 +334,32 @@ def joints_header(names) -> list[str]:
 
 
 def joints_table(names, t, theta, theta_d, theta_dd) -> tuple[list[str], list[np.ndarray]]:
-    """``joints.csv`` as ``(header, columns)``: crank angles, rates and accelerations per chain."""
+    """``joints.csv`` as a table.
+
+    Args:
+        names: the chain names.
+        t: times ``(N,)`` (s).
+        theta: crank angles ``(N, 6)`` (rad).
+        theta_d: crank rates ``(N, 6)`` (rad/s).
+        theta_dd: crank accelerations ``(N, 6)`` (rad/s^2).
+
+    Returns:
+        ``(header, columns)`` for ``io.write_csv``.
+    """
     return joints_header(names), [t, theta, theta_d, theta_dd]
 
 
 def solution_table_columns(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str, tuple]:
-    """The CSV tables of a solution, name -> ``(header, columns)``."""
+    """The CSV tables of a solution.
+
+    Args:
+        sol: the solution (``N`` samples).
+        traj: the trajectory it solved.
+        x6: the 6-D motion ``(N, 6)`` ``[X, Y, Z, alpha, beta, gamma]`` (m, rad).
+
+    Returns:
+        File name -> ``(header, columns)``: torques, joints, HKP forces, loop forces, task.
+    """
     names = list(sol.chain_names)
     t = sol.t
     files = {"torques.csv": (["t", *names], [t, sol.tau])}
@@ -314,12 +379,30 @@ def solution_table_columns(sol: Solution, traj: Trajectory, x6: np.ndarray) -> d
 
 
 def solution_tables(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str, str]:
-    """The CSV files of a solution, name -> text."""
+    """The CSV files of a solution as text (``solution_table_columns``).
+
+    Args:
+        sol: the solution (``N`` samples).
+        traj: the trajectory it solved.
+        x6: the 6-D motion ``(N, 6)`` ``[X, Y, Z, alpha, beta, gamma]`` (m, rad).
+
+    Returns:
+        File name -> CSV text.
+    """
     return {name: csv_text(*table) for name, table in solution_table_columns(sol, traj, x6).items()}
 
 
 def solution_arrays(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str, np.ndarray]:
-    """The arrays of ``results.npz``, name -> array."""
+    """The arrays of ``results.npz``.
+
+    Args:
+        sol: the solution (``N`` samples).
+        traj: the trajectory it solved.
+        x6: the 6-D motion ``(N, 6)`` ``[X, Y, Z, alpha, beta, gamma]`` (m, rad).
+
+    Returns:
+        Name -> array (SI units, as in ``UNITS``).
+    """
     arrays = dict(
         t=sol.t,
         tau=sol.tau,
@@ -341,7 +424,12 @@ def solution_arrays(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str
 
 
 def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Compressed NPZ with fixed zip timestamps, so equal arrays give equal bytes."""
+    """Write a compressed NPZ with fixed zip timestamps, so equal arrays give equal bytes.
+
+    Args:
+        path: the file (written atomically).
+        arrays: name -> array (no object arrays).
+    """
 
     def write(p: Path):
         with zipfile.ZipFile(p, "w", compression=zipfile.ZIP_DEFLATED) as zf:
@@ -356,7 +444,18 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 
 def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) -> dict:
-    """The content of ``summary.json``: provenance, settings, F, peak torques and HKP forces."""
+    """The content of ``summary.json``.
+
+    Args:
+        sol: the solution.
+        mech: the mechanism it was solved for.
+        traj: the trajectory.
+        settings: the command's settings.
+
+    Returns:
+        Provenance (version, mechanism hash, trajectory), settings, ``F``, peak torques and HKP
+        forces, and the friction work where the mechanism has friction.
+    """
     peak = np.max(np.abs(sol.tau), axis=0)
     out = {
         "rapm_pin_version": __version__,
@@ -386,7 +485,15 @@ def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) ->
 
 
 def write_json(path: Path, data: dict) -> None:
-    """Write ``data`` as strict JSON (a NaN or infinity is an error, never a bare ``NaN``)."""
+    """Write ``data`` as strict JSON, atomically.
+
+    Args:
+        path: the file.
+        data: JSON-ready data.
+
+    Raises:
+        RapmError: ``data`` holds a NaN or an infinity (never written as a bare ``NaN``).
+    """
     try:
         text = json.dumps(data, indent=2, sort_keys=False, allow_nan=False)
     except ValueError as exc:
@@ -404,9 +511,20 @@ def write_solution(
     fmt: str = "both",
     extra: dict | None = None,
 ) -> list[Path]:
-    """Write the tables (``fmt`` csv, npz or both) and ``summary.json`` into ``out``.
+    """Write the tables and ``summary.json`` (and ``timing.json``) of a solution.
 
-    ``extra`` holds further top-level entries of ``summary.json`` (e.g. ``method_check``).
+    Args:
+        out: the output directory.
+        sol: the solution (``N`` samples).
+        mech: the mechanism it was solved for.
+        traj: the trajectory.
+        x6: the 6-D motion ``(N, 6)`` (m, rad).
+        settings: the command's settings.
+        fmt: ``"csv"``, ``"npz"`` or ``"both"``.
+        extra: further top-level entries of ``summary.json`` (e.g. ``method_check``).
+
+    Returns:
+        The files written.
     """
     written = []
     if fmt in ("csv", "both"):
@@ -442,9 +560,18 @@ def write_solve(
 
     With HKP friction, also ``hkp_tangential_forces.png`` (``plots.plot_tangential``).
 
-    With ``checks`` (method -> ``Solution`` of ``--check-methods``) ``summary.json`` gets
-    ``method_check`` (``differences``, from ``reports.differences``) and the plot
-    ``method_differences.png``; ``label`` titles the torque plot.
+    Args:
+        out: the output directory.
+        label: the torque plot's title.
+        sol: the solution.
+        mech: the mechanism.
+        traj: the trajectory.
+        x6: the 6-D motion ``(N, 6)`` (m, rad).
+        settings: the command's settings.
+        fmt: ``"csv"``, ``"npz"`` or ``"both"``.
+        checks: method -> ``Solution`` of ``--check-methods``: ``summary.json`` gets
+            ``method_check`` and the plot ``method_differences.png``.
+        differences: the ``method_check`` entry (``reports.differences``).
     """
     checks = checks or {}
     extra = {"method_check": differences or {}} if checks else None
@@ -472,7 +599,14 @@ def comparison_arrays(
 ) -> dict[str, np.ndarray]:
     """The arrays of the demo's ``comparison.npz``: every torque series, the RAPM's HKP forces.
 
-    ``tau_<method>_<rapm|6rss>`` ``(N, 6)`` N*m, ``t`` ``(N,)`` s, ``hkp_<method>`` ``(N, 2)`` N.
+    Args:
+        traj: the trajectory.
+        sols: ``(method, kind)`` -> ``Solution``.
+        methods: the methods to include.
+
+    Returns:
+        ``tau_<method>_<rapm|6rss>`` ``(N, 6)`` N*m, ``t`` ``(N,)`` s, ``hkp_<method>``
+        ``(N, 2)`` N.
     """
     return (
         {f"tau_{m}_{k.lower()}": sols[(m, k)].tau for m in methods for k in reports.KINDS}
@@ -493,6 +627,14 @@ def write_demo(
 
     Each with its tables, ``summary.json`` and plots; ``comparison.json``
     (``reports.demo_summary``, it holds the timings) and ``comparison.npz``.
+
+    Args:
+        out: the output directory.
+        mech: the mechanism.
+        traj: the trajectory.
+        x6: the 6-D motion ``(N, 6)`` (m, rad).
+        sols: ``(method, kind)`` -> ``Solution``.
+        methods: the methods solved.
     """
     out = Path(out)
     ref = reports.REFERENCE_METHOD
@@ -531,7 +673,12 @@ def write_table1(
 ) -> None:
     """``rapm compare``: ``table1.json`` (``reports.compare_summary``) and its two plots.
 
-    ``friction``: ``reports.friction_table`` (with friction; None leaves the file as it was).
+    Args:
+        out: the output directory.
+        mech: the mechanism.
+        traj: the trajectory.
+        sols: ``(method, kind)`` -> ``Solution``.
+        friction: ``reports.friction_table`` (with friction; None leaves the file as it was).
     """
     out = Path(out)
     rapm, six = sols[("denoc", "RAPM")], sols[("denoc", "6RSS")]
@@ -552,7 +699,14 @@ def write_table1(
 
 
 def write_distributions(out: Path, traj: Trajectory, summary: dict, sols: dict) -> None:
-    """``rapm compare --distributions``: ``distributions.json`` and ``distributions.png``."""
+    """``rapm compare --distributions``: ``distributions.json`` and ``distributions.png``.
+
+    Args:
+        out: the output directory.
+        traj: the trajectory.
+        summary: ``reports.distributions_summary``.
+        sols: strategy -> ``Solution``.
+    """
     out = Path(out)
     write_json(out / "distributions.json", summary)
     plots.plot_distributions(out / "distributions.png", traj.t, sols)
@@ -561,7 +715,12 @@ def write_distributions(out: Path, traj: Trajectory, summary: dict, sols: dict) 
 def simulation_table_columns(result, names) -> tuple[list[str], list[np.ndarray]]:
     """``simulation_<controller>.csv``: ``t``, ``q_EE`` and its reference, torques, HKP forces.
 
-    Units: s; m, rad; N*m; N (``result`` is a ``simulation.SimulationResult``).
+    Args:
+        result: a ``simulation.SimulationResult``.
+        names: the chain names.
+
+    Returns:
+        ``(header, columns)`` (units: s; m, rad; N*m; N).
     """
     header = ["t", "X", "Y", "alpha", "beta", "X_ref", "Y_ref", "alpha_ref", "beta_ref"] + [
         f"tau_{c}" for c in names
@@ -578,7 +737,14 @@ def write_simulation(
 ) -> None:
     """``rapm simulate``: ``simulation.json``, one CSV per controller, plots, the animation.
 
-    ``simulation.html`` shows the first controller's motion beside the reference at ``fps``.
+    Args:
+        out: the output directory.
+        mech: the simulated robot.
+        results: controller -> ``simulation.SimulationResult``.
+        summary: ``reports.simulation_summary``.
+        dt: the control period (s).
+        fps: frames per second of ``simulation.html`` (the first controller's motion beside
+            the reference).
     """
     out = Path(out)
     write_json(out / "simulation.json", summary)

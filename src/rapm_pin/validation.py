@@ -49,7 +49,15 @@ DERIVATIVE_FLOOR = 1e-6
 
 
 def did_you_mean(name: str, choices: Iterable[str]) -> str:
-    """`` (did you mean 'x'?)`` for the closest of ``choices``, or ``""``."""
+    """A hint for a mistyped name.
+
+    Args:
+        name: what was given.
+        choices: the accepted names.
+
+    Returns:
+        `` (did you mean 'x'?)`` for the closest of ``choices``, or ``""``.
+    """
     close = difflib.get_close_matches(str(name), list(choices), n=1, cutoff=0.6)
     return f" (did you mean '{close[0]}'?)" if close else ""
 
@@ -119,7 +127,12 @@ def check_sampling(
 
 
 def warn_irregular(source: str, sampling: dict) -> None:
-    """Emit an ``IrregularSamplingWarning`` when ``check_sampling`` flagged the steps."""
+    """Emit an ``IrregularSamplingWarning`` when ``check_sampling`` flagged the steps.
+
+    Args:
+        source: the input's name, which the warning starts with.
+        sampling: the result of ``check_sampling``.
+    """
     if sampling.get("irregular"):
         warnings.warn(
             f"{source}: irregular sampling: steps from {sampling['min_step_s']:.6g} s to "
@@ -189,7 +202,19 @@ def check_derivatives(source: str, t, q, qd, qdd, names: tuple[str, ...]) -> Non
 # arguments
 # ---------------------------------------------------------------------------------------
 def check_choice(what: str, value, choices: Iterable[str]) -> str:
-    """``value`` if it is one of ``choices``, else ``OptionError`` listing them."""
+    """Check a choice.
+
+    Args:
+        what: the option's name (for the message).
+        value: what was given.
+        choices: the accepted values.
+
+    Returns:
+        ``value``.
+
+    Raises:
+        OptionError: ``value`` is not one of ``choices`` (lists them, with a did-you-mean).
+    """
     choices = tuple(choices)
     if value not in choices:
         raise OptionError(
@@ -200,14 +225,37 @@ def check_choice(what: str, value, choices: Iterable[str]) -> str:
 
 
 def check_positive_int(what: str, value) -> int:
-    """``value`` as an int >= 1, else ``OptionError``."""
+    """Check a positive integer.
+
+    Args:
+        what: the option's name (for the message).
+        value: what was given.
+
+    Returns:
+        ``value`` as an int >= 1.
+
+    Raises:
+        OptionError: not an integer (a bool is not one), or below 1.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise OptionError(f"{what} must be a positive integer, got {value!r}")
     return int(value)
 
 
 def check_positive(what: str, value, *, allow_zero: bool = False) -> float:
-    """``value`` as a finite float > 0 (or >= 0), else ``OptionError``."""
+    """Check a positive number.
+
+    Args:
+        what: the option's name (for the message).
+        value: what was given.
+        allow_zero: accept 0.
+
+    Returns:
+        ``value`` as a finite float > 0 (or >= 0).
+
+    Raises:
+        OptionError: not a number, not finite, or not positive.
+    """
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -220,7 +268,17 @@ def check_positive(what: str, value, *, allow_zero: bool = False) -> float:
 
 
 def check_sanity_factor(value) -> float | None:
-    """``None`` (no bound) or a factor > 0 (``inf`` also means no bound)."""
+    """Check the sanity factor (``rapm_pin.sanity``).
+
+    Args:
+        value: None (no bound) or a factor > 0 (``inf`` also means no bound).
+
+    Returns:
+        The factor, or None for no bound.
+
+    Raises:
+        OptionError: not a number, or not > 0.
+    """
     if value is None:
         return None
     try:

@@ -278,6 +278,13 @@ def pseudo_inertia(p: np.ndarray) -> np.ndarray:
 
     A body is physically consistent (a mass distribution exists) iff it is positive
     semi-definite (Wensing, Kim, Slotine 2018).
+
+    Args:
+        p: Pinocchio's ten parameters ``[m, m c (3), I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]`` of one
+            body (inertia about the frame origin).
+
+    Returns:
+        The pseudo-inertia ``(4, 4)``.
     """
     m, h = p[0], p[1:4]
     I = np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])

@@ -148,7 +148,16 @@ def condition_number(base: BaseParameters, regressor: ProjectedRegressor, *, tor
 def whitened_base_regressor(
     base: BaseParameters, regressor: ProjectedRegressor, *, torque_std=None
 ) -> np.ndarray:
-    """``A (4 N, n_b)``: the base regressor, columns scaled, rows whitened (as ``estimate``)."""
+    """The base regressor as ``estimate`` solves it: columns scaled, rows whitened.
+
+    Args:
+        base: the base parameters.
+        regressor: the projected regressor on the motion (``N`` samples).
+        torque_std: ``(6,)`` relative noise level per motor (default equal).
+
+    Returns:
+        ``A (4 N, n_b)``.
+    """
     return _whitened(base, regressor, _variances(torque_std, regressor.J_theta1.shape[1]))[2]
 
 

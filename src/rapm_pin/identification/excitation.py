@@ -97,6 +97,15 @@ class FourierExcitation:
 
         ``x = [c (4), a_k>=2 (4, K-1), b_k>=2 (4, K-1)]`` flattened, each divided by the
         coordinate's ``AMPLITUDE``.
+
+        Args:
+            base_frequency: the fundamental (Hz).
+            x: the free coefficients ``(4 + 8 (K - 1),)``.
+            harmonics: ``K``.
+
+        Returns:
+            The ``FourierExcitation`` (the first harmonic fixed so that it starts and ends at
+            rest).
         """
         K = harmonics
         x = np.asarray(x, float)
@@ -110,7 +119,14 @@ class FourierExcitation:
         return cls(float(base_frequency), c, a, b)
 
     def evaluate(self, t: np.ndarray):
-        """``q, qd, qdd (N, 4)`` at times ``t (N,)`` (analytic derivatives)."""
+        """The series at given times (analytic derivatives).
+
+        Args:
+            t: times ``(N,)`` (s).
+
+        Returns:
+            ``q, qd, qdd``, each ``(N, 4)`` (m, rad and their rates).
+        """
         w = 2 * np.pi * self.base_frequency * np.arange(1, self.harmonics + 1)
         arg = np.asarray(t, float)[:, None] * w  # (N, K)
         S, C = np.sin(arg), np.cos(arg)
@@ -120,7 +136,11 @@ class FourierExcitation:
         return q, qd, qdd
 
     def as_dict(self) -> dict:
-        """The coefficients as lists (for the JSON report)."""
+        """The coefficients as lists (for the JSON report).
+
+        Returns:
+            ``base_frequency_hz``, ``centre`` (4), ``sin`` and ``cos`` (4 x K).
+        """
         return {
             "base_frequency_hz": self.base_frequency,
             "centre": self.centre.tolist(),
@@ -182,7 +202,15 @@ def excitation_margins(mech: Mechanism, q, qd=None, qdd=None, regressor=None) ->
 
 
 def min_norm_torques(regressor, pi: np.ndarray) -> np.ndarray:
-    """``tau = J_theta1 (J_theta1^T J_theta1)^-1 (Y pi + known)`` (Eq. 38), ``(N, 6)``."""
+    """Minimum-norm torques of a parameter vector (Eq. 38).
+
+    Args:
+        regressor: the ``ProjectedRegressor`` of the motion.
+        pi: the full parameter vector ``(P,)``.
+
+    Returns:
+        ``tau = J_theta1 (J_theta1^T J_theta1)^-1 (Y pi + known)`` ``(N, 6)`` (N*m).
+    """
     J = regressor.J_theta1
     rhs = regressor.predict(pi)
     x = np.linalg.solve(np.swapaxes(J, 1, 2) @ J, rhs[..., None])[..., 0]
@@ -238,7 +266,14 @@ class Excitation:
     evaluations: int
 
     def trajectory(self, rate: float) -> Trajectory:
-        """The excitation sampled at ``rate`` (Hz) from rest to rest, zero bite force."""
+        """The excitation sampled from rest to rest, zero bite force.
+
+        Args:
+            rate: sampling rate (Hz).
+
+        Returns:
+            The ``Trajectory`` (source ``"excitation"``).
+        """
         duration = self.periods / self.series.base_frequency
         n = int(round(duration * rate))
         t = np.linspace(0.0, duration, n + 1)

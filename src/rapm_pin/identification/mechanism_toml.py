@@ -14,7 +14,15 @@ from ..mechanism import Mechanism
 
 
 def mechanism_table(mech: Mechanism) -> dict:
-    """The parsed-TOML tables of ``mech`` (the input of ``mechanism_from_dict``)."""
+    """The parsed-TOML tables of a mechanism.
+
+    Args:
+        mech: the mechanism.
+
+    Returns:
+        The tables ``mechanism_from_dict`` takes (``gravity``, ``hkp``, ``end_effector``,
+        ``chain``).
+    """
     ee = mech.end_effector
     chains = []
     for c in mech.chains:
@@ -79,6 +87,9 @@ def mechanism_toml(mech: Mechanism, header: str = "") -> str:
     Args:
         mech: the mechanism.
         header: comment lines to put first (without ``#``).
+
+    Returns:
+        The TOML text.
     """
     t = mechanism_table(mech)
     out = [f"# {line}\n" for line in header.splitlines()]

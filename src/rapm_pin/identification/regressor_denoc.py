@@ -90,6 +90,13 @@ def inertial_regressor(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.nd
 
     ``ck`` must carry rates and accelerations, e.g.
     ``chain_kinematics(mech, ee_motion(mech, q, qd, qdd))``.
+
+    Args:
+        mech: the mechanism (its layout of ``pi``).
+        ck: the chain kinematics of ``N`` samples.
+
+    Returns:
+        ``(N, 4, P_inertial)``: ``Y`` restricted to the inertial parameters.
     """
     lay = parameter_layout(mech)
     motion = ck.motion
@@ -144,6 +151,14 @@ def bite_term(mech: Mechanism, motion: kinematics.EEMotion, bite_force) -> np.nd
     """``(N, n)``: ``-A^T [r_b x f; f]``, the known part of the projected torques.
 
     ``f`` is the food's force on the mandible at the bite point.
+
+    Args:
+        mech: the mechanism (its bite point).
+        motion: the end-effector motion of ``N`` samples.
+        bite_force: ``f`` ``(N, 3)`` or ``(3,)`` (N, in ``{S}``).
+
+    Returns:
+        ``(N, n)`` (N, N*m).
     """
     f = np.broadcast_to(np.asarray(bite_force, float), motion.p.shape)
     r_b = np.einsum("nij,j->ni", motion.R, mech.end_effector.bite_point)

@@ -50,6 +50,18 @@ def complete_tree_states(rapm: PinocchioRAPM, q, qd, qdd) -> TreeStates:
 
     The one place that uses the Pinocchio layer's internals (seed, state completion and the
     null-space basis of the constrained model); everything else here is plain Pinocchio.
+
+    Args:
+        rapm: the Pinocchio layer of the mechanism.
+        q: task poses ``(N, 4)`` (m, rad).
+        qd: their rates ``(N, 4)``.
+        qdd: their accelerations ``(N, 4)``.
+
+    Returns:
+        ``TreeStates``: ``q (N, nq)``, ``v, a (N, nv)``, ``null_space (N, nv, 4)``, the tree.
+
+    Raises:
+        WorkspaceError: a pose outside the workspace.
     """
     cm = rapm.rapm
     seeds = rapm.seed_configuration(q, check=True)  # the workspace checks, same messages

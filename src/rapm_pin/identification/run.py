@@ -74,7 +74,15 @@ def _say(progress: Progress | None, message: str) -> None:
 # measurement files
 # ---------------------------------------------------------------------------------------
 def read_joints_csv(path: str | Path, names):
-    """``t, theta, theta_d, theta_dd`` of a ``joints.csv`` (rates None when the file has none).
+    """Read a ``joints.csv``: crank angles, and rates and accelerations where it has them.
+
+    Args:
+        path: the file.
+        names: the chain names (columns ``theta_<name>``, ``theta_d_<name>``, ...).
+
+    Returns:
+        ``t (N,)`` (s), ``theta (N, 6)`` (rad), ``theta_d``, ``theta_dd`` (``(N, 6)`` or None)
+        and the file's line numbers of the samples.
 
     Raises:
         TrajectoryError: unreadable file, a missing or unknown column, a bad number or time.
@@ -103,7 +111,18 @@ def read_joints_csv(path: str | Path, names):
 
 
 def read_torques_csv(path: str | Path, names):
-    """``t, tau (N, 6)`` of a ``torques.csv`` (one column per chain, N*m)."""
+    """Read a ``torques.csv`` (one column per chain).
+
+    Args:
+        path: the file.
+        names: the chain names (the column headers).
+
+    Returns:
+        ``t (N,)`` (s), ``tau (N, 6)`` (N*m) and the samples' line numbers.
+
+    Raises:
+        TrajectoryError: unreadable file, a missing column, a bad number or time.
+    """
     names = list(names)
     cols, _, lines = _read_csv_columns(Path(path), ("t", *names), {})
     _check_times(str(path), cols["t"], lines)
@@ -111,7 +130,17 @@ def read_torques_csv(path: str | Path, names):
 
 
 def read_bite_csv(path: str | Path):
-    """``t, f (N, 3)`` of a bite-force file ``t,Fx,Fy,Fz`` (N)."""
+    """Read a bite-force file ``t,Fx,Fy,Fz``.
+
+    Args:
+        path: the file.
+
+    Returns:
+        ``t (N,)`` (s), ``f (N, 3)`` (N, in ``{S}``) and the samples' line numbers.
+
+    Raises:
+        TrajectoryError: unreadable file, a missing column, a bad number or time.
+    """
     cols, _, lines = _read_csv_columns(Path(path), ("t", *FORCE_COLUMNS), {})
     _check_times(str(path), cols["t"], lines)
     return cols["t"], np.column_stack([cols[c] for c in FORCE_COLUMNS]), lines
@@ -119,6 +148,13 @@ def read_bite_csv(path: str | Path):
 
 def check_same_times(reference: str, t_ref, other: str, t, lines) -> None:
     """Refuse a file whose sample times differ from the reference file's.
+
+    Args:
+        reference: the reference file's name.
+        t_ref: its times ``(N,)`` (s).
+        other: the checked file's name.
+        t: its times.
+        lines: its samples' line numbers.
 
     Raises:
         IdentificationError: naming the file and the line of the first difference.
