@@ -35,7 +35,16 @@ from .trajectory import reference_trajectory
 
 
 def median_time(fn: Callable[[], object], repeat: int, warmup: int = 1) -> float:
-    """Median wall time (s) of ``repeat`` calls of ``fn()`` after ``warmup`` untimed calls."""
+    """Median wall time of repeated calls.
+
+    Args:
+        fn: the call to time.
+        repeat: timed calls.
+        warmup: untimed calls first (JIT, caches).
+
+    Returns:
+        The median (s).
+    """
     for _ in range(warmup):
         fn()
     times = []
@@ -47,7 +56,14 @@ def median_time(fn: Callable[[], object], repeat: int, warmup: int = 1) -> float
 
 
 def rnea_unit(repeat: int = 2000) -> float:
-    """Seconds of one ``pin.rnea`` on the reference tree at a closed-loop state of the chew."""
+    """The benchmark's unit: one ``pin.rnea`` on the reference tree.
+
+    Args:
+        repeat: calls averaged (at a closed-loop state of the chew).
+
+    Returns:
+        Seconds per call.
+    """
     import pinocchio as pin  # heavy (Pinocchio): loaded only when the benchmark runs
 
     from .pinocchio_model import PinocchioRAPM  # Pinocchio, likewise
@@ -67,7 +83,15 @@ def rnea_unit(repeat: int = 2000) -> float:
 
 
 def percentile_times(fn: Callable[[int], object], calls: int) -> tuple[float, float]:
-    """Median and 99th percentile (s) of ``fn(k)`` timed call by call, ``k = 0 .. calls - 1``."""
+    """Time ``fn(k)`` call by call, ``k = 0 .. calls - 1``.
+
+    Args:
+        fn: the call to time.
+        calls: how many calls.
+
+    Returns:
+        The median and the 99th percentile (s).
+    """
     times = np.empty(calls)
     clock = time.perf_counter
     for k in range(calls):
@@ -78,7 +102,15 @@ def percentile_times(fn: Callable[[int], object], calls: int) -> tuple[float, fl
 
 
 def per_call_row(fn: Callable[[int], object], calls: int) -> dict:
-    """A benchmark row of ``fn(k)`` timed call by call (``percentile_times``): one sample a call."""
+    """A benchmark row of ``fn(k)`` timed call by call (``percentile_times``).
+
+    Args:
+        fn: ``fn(k)``, one sample a call.
+        calls: how many calls.
+
+    Returns:
+        ``seconds`` (median), ``samples`` (1), ``calls`` and ``p99_seconds``.
+    """
     med, p99 = percentile_times(fn, calls)
     return {"seconds": med, "samples": 1, "calls": calls, "p99_seconds": p99}
 
@@ -89,6 +121,12 @@ def jit_times(smoke: bool) -> dict:
     Cold is an empty numba cache in a fresh interpreter (skipped in smoke mode), cached a fresh
     interpreter loading the cache; each is the seconds from the first batch solve to a
     constructed ``OnlineInverseDynamics``.
+
+    Args:
+        smoke: skip the cold compile.
+
+    Returns:
+        ``cold_s`` (None in smoke mode) and ``cached_s``.
     """
     script = (
         "import time, rapm_pin as rp\n"
@@ -275,7 +313,16 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
 
 
 def peak_memory(mech, duration: float) -> dict:
-    """Peak traced memory of the DeNOC over a long 1 kHz chew (processed in chunks)."""
+    """Peak traced memory of the DeNOC over a long 1 kHz chew (processed in chunks).
+
+    Args:
+        mech: the mechanism.
+        duration: the chew's length (s).
+
+    Returns:
+        ``duration_s``, ``samples``, ``peak_MB`` (traced), ``seconds`` and the size of the
+        input and output arrays ``input_and_output_MB``.
+    """
     traj = reference_trajectory(duration=duration)
     tracemalloc.start()
     t = time.perf_counter()
@@ -293,7 +340,14 @@ def peak_memory(mech, duration: float) -> dict:
 
 
 def table(report: dict) -> str:
-    """Format a report of :func:`run` as a plain-text table, one line per timed figure."""
+    """Format a report of :func:`run` as a plain-text table.
+
+    Args:
+        report: the report of ``run``.
+
+    Returns:
+        The table, one line per timed figure, then the JIT, speed-up, unit and memory lines.
+    """
     lines = [
         f"{'':<34}{'s/trajectory':>14}{'us/sample':>12}{'rnea units':>12}"
         f"{'p99 units':>11}{'RAPM/6RSS':>11}"
@@ -330,7 +384,14 @@ def table(report: dict) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``rapm bench``: measure, write the JSON report, print the table; return exit status 0."""
+    """Run ``rapm bench`` (``scripts/benchmark.py``): measure, write the JSON report, print.
+
+    Args:
+        argv: the command-line arguments (None: ``sys.argv[1:]``).
+
+    Returns:
+        The exit status 0.
+    """
     ap = argparse.ArgumentParser(
         prog="rapm bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )

@@ -619,7 +619,11 @@ def _sub(sub, name, help, example, func):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``rapm`` argument parser with every subcommand."""
+    """The ``rapm`` argument parser with every subcommand.
+
+    Returns:
+        The parser; each subcommand sets ``func`` to its ``cmd_*``.
+    """
     p = argparse.ArgumentParser(
         prog="rapm",
         description="Dynamics of the redundantly actuated chewing robot (6 RSS chains + 2 HKPs).",
@@ -880,7 +884,15 @@ def _raise_terminated(signum, frame) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``rapm`` command line; returns the exit status (2: bad input, 130/143: signal)."""
+    """Run the ``rapm`` command line.
+
+    Args:
+        argv: the arguments (None: ``sys.argv[1:]``).
+
+    Returns:
+        The exit status: 0, 2 for bad input (a one-line message, no traceback), 130/143 after
+        SIGINT/SIGTERM (the output directory rolled back).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = None

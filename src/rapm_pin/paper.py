@@ -20,7 +20,12 @@ NOC_MATRICES = {"RAPM": 3, "6RSS": 2}
 
 
 def table_1() -> dict:
-    """The paper's Table 1 as JSON-ready data."""
+    """The paper's Table 1 as JSON-ready data.
+
+    Returns:
+        ``time_s`` (MATLAB, per mechanism), ``samples``, ``F`` (N*m, Eq. 39), ``F_ratio`` and
+        ``noc_matrices``.
+    """
     return {
         "time_s": dict(TIME_S),
         "samples": SAMPLES,

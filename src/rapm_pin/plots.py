@@ -29,7 +29,17 @@ def _save(fig, path: Path) -> Path:
 
 
 def plot_torques(path: Path, t: np.ndarray, series: dict[str, np.ndarray], names) -> Path:
-    """Torques over time per chain; one panel per entry of ``series`` (e.g. RAPM and 6RSS)."""
+    """Torques over time per chain; one panel per entry of ``series`` (e.g. RAPM and 6RSS).
+
+    Args:
+        path: the PNG file.
+        t: times ``(N,)`` (s).
+        series: panel title -> torques ``(N, 6)`` (N*m).
+        names: the chain names (the legend).
+
+    Returns:
+        ``path`` as a ``Path`` (PNG, written atomically).
+    """
     fig, axes = _figure(len(series))
     for ax, (label, tau) in zip(axes, series.items()):
         for k, name in enumerate(names):
@@ -50,7 +60,19 @@ def plot_differences(
     names,
     title: str = "torque differences",
 ) -> Path:
-    """``other - reference`` per chain, one panel per other method (the paper's Fig. 4)."""
+    """``other - reference`` per chain, one panel per other method (the paper's Fig. 4).
+
+    Args:
+        path: the PNG file.
+        t: times ``(N,)`` (s).
+        reference: the reference torques ``(N, 6)`` (N*m).
+        others: panel label -> torques ``(N, 6)`` (N*m).
+        names: the chain names (the legend).
+        title: the panels' title prefix.
+
+    Returns:
+        ``path`` as a ``Path`` (PNG, written atomically).
+    """
     fig, axes = _figure(len(others))
     for ax, (label, tau) in zip(axes, others.items()):
         for k, name in enumerate(names):
@@ -65,7 +87,16 @@ def plot_differences(
 
 
 def plot_hkp(path: Path, t: np.ndarray, hkp: np.ndarray) -> Path:
-    """HKP normal forces ``(N, 2)`` (N, left/right, positive along ``+n``) over time."""
+    """HKP normal forces over time.
+
+    Args:
+        path: the PNG file.
+        t: times ``(N,)`` (s).
+        hkp: the forces ``(N, 2)`` (N, left/right, positive along ``+n``).
+
+    Returns:
+        ``path`` as a ``Path`` (PNG, written atomically).
+    """
     fig, axes = _figure(1)
     axes[0].plot(t, hkp[:, 0], label="left condyle")
     axes[0].plot(t, hkp[:, 1], label="right condyle")
@@ -78,7 +109,16 @@ def plot_hkp(path: Path, t: np.ndarray, hkp: np.ndarray) -> Path:
 
 
 def plot_pose(path: Path, t: np.ndarray, x6: np.ndarray) -> Path:
-    """``q_EE`` and the parasitic ``Z, gamma`` (mm, deg)."""
+    """``q_EE`` and the parasitic ``Z, gamma`` (mm, deg).
+
+    Args:
+        path: the PNG file.
+        t: times ``(N,)`` (s).
+        x6: the 6-D motion ``(N, 6)`` (m, rad).
+
+    Returns:
+        ``path`` as a ``Path`` (PNG, written atomically).
+    """
     fig, axes = _figure(2)
     for k, name in ((0, "X"), (1, "Y"), (2, "Z (parasitic)")):
         axes[0].plot(t, x6[:, k] * 1e3, label=name, ls="--" if k == 2 else "-")
@@ -94,7 +134,16 @@ def plot_pose(path: Path, t: np.ndarray, x6: np.ndarray) -> Path:
 
 
 def plot_bite_force(path: Path, t: np.ndarray, f: np.ndarray) -> Path:
-    """Bite force ``(N, 3)`` on the mandible (N) and its magnitude over time."""
+    """Bite force on the mandible and its magnitude over time.
+
+    Args:
+        path: the PNG file.
+        t: times ``(N,)`` (s).
+        f: the force ``(N, 3)`` (N, in ``{S}``).
+
+    Returns:
+        ``path`` as a ``Path`` (PNG, written atomically).
+    """
     fig, axes = _figure(1)
     for k, name in enumerate(("Fx", "Fy", "Fz")):
         axes[0].plot(t, f[:, k], label=name)
@@ -122,6 +171,16 @@ def plot_solution(
     ``method_differences.png`` (``others``, label -> ``Solution``, minus ``reference``),
     ``hkp_forces.png`` (the first solution with HKP forces), ``pose.png`` (``x6``, ``(N, 6)``)
     and ``bite_force.png`` (``(N, 3)``, N).
+
+    Args:
+        out: the output directory.
+        names: the chain names.
+        t: times ``(N,)`` (s).
+        x6: the 6-D motion ``(N, 6)`` (m, rad).
+        bite_force: ``(N, 3)`` (N).
+        torque_series: label -> ``Solution``, one torque panel each.
+        reference: the ``Solution`` the differences are taken from.
+        others: label -> ``Solution`` compared with ``reference`` (None or empty: no plot).
     """
     plot_torques(out / "torques.png", t, {k: s.tau for k, s in torque_series.items()}, names)
     if others:
@@ -140,7 +199,16 @@ def plot_solution(
 
 
 def plot_distributions(path: Path, t: np.ndarray, sols: dict) -> Path:
-    """Strategies side by side: largest |torque| over time, HKP forces, and F / peak bars."""
+    """Strategies side by side: largest |torque| over time, HKP forces, and F / peak bars.
+
+    Args:
+        path: the PNG file.
+        t: times ``(N,)`` (s).
+        sols: strategy -> ``Solution``.
+
+    Returns:
+        ``path`` as a ``Path`` (PNG, written atomically).
+    """
     fig, axes = _figure(2, height=2.8)
     import matplotlib.pyplot as plt
 
@@ -171,7 +239,15 @@ def plot_distributions(path: Path, t: np.ndarray, sols: dict) -> Path:
 
 
 def plot_tracking(path: Path, results: dict) -> Path:
-    """Task tracking errors (mm, mrad) and incisor error of each simulated controller."""
+    """Task tracking errors (mm, mrad) and incisor error of each simulated controller.
+
+    Args:
+        path: the PNG file.
+        results: controller -> ``simulation.SimulationResult``.
+
+    Returns:
+        ``path`` as a ``Path`` (PNG, written atomically).
+    """
     fig, axes = _figure(3, height=2.6)
     for name, r in results.items():
         e = r.x - r.x_ref
@@ -194,8 +270,14 @@ def plot_tracking(path: Path, results: dict) -> Path:
 def plot_tangential(path: Path, t: np.ndarray, T: np.ndarray) -> Path:
     """HKP friction forces over time, one panel per side.
 
-    ``T (N, 2, 3)``: the forces (N, in ``{S}``), components and magnitude; ``T (N, 2)``: their
-    magnitudes only.
+    Args:
+        path: the PNG file.
+        t: times ``(N,)`` (s).
+        T: ``(N, 2, 3)``, the forces (N, in ``{S}``: components and magnitude are drawn), or
+            ``(N, 2)``, their magnitudes only.
+
+    Returns:
+        ``path`` as a ``Path`` (PNG, written atomically).
     """
     fig, axes = _figure(2, height=2.8)
     for k, side in enumerate(("left", "right")):

@@ -74,6 +74,10 @@ def solve_both(
 def differences(sol: Solution, other: Solution) -> dict[str, float]:
     """Largest differences of ``other`` from ``sol``: absolute and relative to ``sol``'s peak.
 
+    Args:
+        sol: the reference solution.
+        other: the same motion solved otherwise (same samples).
+
     Returns:
         ``tau_abs`` (N*m), ``tau_rel``; with HKP forces on both, ``hkp_abs`` (N) and ``hkp_rel``.
     """
@@ -86,7 +90,17 @@ def differences(sol: Solution, other: Solution) -> dict[str, float]:
 
 
 def solve_lines(label: str, sol: Solution, n_samples: int, checks: Mapping[str, dict]) -> list:
-    """What ``rapm solve`` prints: F, and the relative torque difference of each checked method."""
+    """What ``rapm solve`` prints: F, and the relative torque difference of each checked method.
+
+    Args:
+        label: the solve's name (method and mechanism kind).
+        sol: the solution.
+        n_samples: the samples solved.
+        checks: method -> ``differences`` from ``sol`` (``--check-methods``).
+
+    Returns:
+        The lines, without newlines.
+    """
     lines = [f"{label}: {n_samples} samples in {sol.elapsed:.3f} s, F = {sol.F:.6g} N*m"]
     lines += [
         f"max |tau_{m} - tau_{sol.method}| / max |tau| = {d['tau_rel']:.3e}"
@@ -96,7 +110,15 @@ def solve_lines(label: str, sol: Solution, n_samples: int, checks: Mapping[str, 
 
 
 def differences_from_reference(sols: Solutions, methods: tuple[str, ...]) -> dict[str, dict]:
-    """``"<kind>/<method>" ->`` torque (and HKP) differences from ``REFERENCE_METHOD``."""
+    """Differences of every method from ``REFERENCE_METHOD`` (the DeNOC), both kinds.
+
+    Args:
+        sols: ``(method, kind) -> Solution`` (``solve_both``).
+        methods: the methods solved.
+
+    Returns:
+        ``"<kind>/<method>" ->`` ``tau_abs``, ``tau_rel`` (and ``hkp_abs``).
+    """
     out = {}
     for kind in KINDS:
         ref = sols[(REFERENCE_METHOD, kind)]
@@ -109,7 +131,14 @@ def differences_from_reference(sols: Solutions, methods: tuple[str, ...]) -> dic
 
 
 def differences_lines(diffs: Mapping[str, dict]) -> list[str]:
-    """The demo's lines for ``differences_from_reference``."""
+    """The demo's lines for ``differences_from_reference``.
+
+    Args:
+        diffs: the result of ``differences_from_reference``.
+
+    Returns:
+        The lines, without newlines.
+    """
     lines = ["Largest differences from DeNOC (max |difference| / max |DeNOC|):"]
     for key, d in diffs.items():
         kind, m = key.split("/")
@@ -124,7 +153,11 @@ def differences_lines(diffs: Mapping[str, dict]) -> list[str]:
 # Table 1
 # ---------------------------------------------------------------------------------------
 def paper_line() -> str:
-    """The paper's Table 1 in one line."""
+    """The paper's Table 1 in one line.
+
+    Returns:
+        The line (times, ``F`` and their ratio, from ``paper``).
+    """
     return (
         f"(paper: {paper.TIME_S['RAPM']:g} s / {paper.TIME_S['6RSS']:g} s, "
         f"F {paper.F['RAPM']:g} / {paper.F['6RSS']:g} N*m, ratio {paper.F_RATIO:g})"
@@ -132,7 +165,15 @@ def paper_line() -> str:
 
 
 def table1_lines(sols: Solutions, methods: tuple[str, ...]) -> list[str]:
-    """Table 1 as text: NOC matrices, time per method, ``F`` (Eq. 39), the ratio, the paper's."""
+    """Table 1 as text: NOC matrices, time per method, ``F`` (Eq. 39), the ratio, the paper's.
+
+    Args:
+        sols: ``(method, kind) -> Solution`` (``solve_both``).
+        methods: the methods timed.
+
+    Returns:
+        The lines, without newlines.
+    """
     F_r, F_6 = sols[("denoc", "RAPM")].F, sols[("denoc", "6RSS")].F
     w = 14
     noc = paper.NOC_MATRICES
@@ -150,7 +191,15 @@ def table1_lines(sols: Solutions, methods: tuple[str, ...]) -> list[str]:
 
 
 def table1(sols: Solutions, methods: tuple[str, ...]) -> dict:
-    """Table 1 as data: ``noc_factors``, ``time_s`` per ``method/kind``, ``F``, ``F_ratio``."""
+    """Table 1 as data.
+
+    Args:
+        sols: ``(method, kind) -> Solution`` (``solve_both``).
+        methods: the methods timed.
+
+    Returns:
+        ``noc_factors``, ``time_s`` per ``method/kind`` (s), ``F`` (N*m, Eq. 39), ``F_ratio``.
+    """
     rapm, six = sols[("denoc", "RAPM")], sols[("denoc", "6RSS")]
     return {
         "noc_factors": dict(paper.NOC_MATRICES),
@@ -163,7 +212,12 @@ def table1(sols: Solutions, methods: tuple[str, ...]) -> dict:
 def compare_summary(sols: Solutions, friction: Mapping | None = None) -> dict:
     """``table1.json`` of ``rapm compare``: Table 1 and the largest DeNOC - Lagrange torques.
 
-    With friction, ``friction`` (``friction_table``) goes under the key ``friction``.
+    Args:
+        sols: ``(method, kind) -> Solution`` (``solve_both``).
+        friction: ``friction_table`` (with friction), stored under the key ``friction``.
+
+    Returns:
+        The JSON-ready dict.
     """
     out = table1(sols, TABLE1_METHODS) | {
         "max_abs_denoc_minus_lagrange": {
@@ -177,7 +231,15 @@ def compare_summary(sols: Solutions, friction: Mapping | None = None) -> dict:
 
 
 def demo_summary(sols: Solutions, methods: tuple[str, ...]) -> dict:
-    """``comparison.json`` of ``rapm demo``: Table 1, the paper's figures, method differences."""
+    """``comparison.json`` of ``rapm demo``: Table 1, the paper's figures, method differences.
+
+    Args:
+        sols: ``(method, kind) -> Solution`` (``solve_both``).
+        methods: the methods solved.
+
+    Returns:
+        The JSON-ready dict.
+    """
     return table1(sols, methods) | {
         "paper": {"time_s": dict(paper.TIME_S), "F": dict(paper.F), "F_ratio": paper.F_RATIO},
         "differences_from_denoc": differences_from_reference(sols, methods),
@@ -187,7 +249,17 @@ def demo_summary(sols: Solutions, methods: tuple[str, ...]) -> dict:
 def demo_lines(
     mech: Mechanism, traj: Trajectory, sols: Solutions, methods: tuple[str, ...]
 ) -> list[str]:
-    """What ``rapm demo`` prints: Table 1, differences, peak torques, HKP force ranges."""
+    """What ``rapm demo`` prints: Table 1, differences, peak torques, HKP force ranges.
+
+    Args:
+        mech: the mechanism.
+        traj: the trajectory.
+        sols: ``(method, kind) -> Solution`` (``solve_both``).
+        methods: the methods solved.
+
+    Returns:
+        The lines, without newlines.
+    """
     rapm, six = sols[("denoc", "RAPM")], sols[("denoc", "6RSS")]
     lines = [
         "",
@@ -272,7 +344,15 @@ def compare_distributions(
 
 
 def distributions_summary(options: Mapping, rows: Mapping[str, dict]) -> dict:
-    """``distributions.json``: the options given and one row per strategy."""
+    """``distributions.json``: the options given and one row per strategy.
+
+    Args:
+        options: the distribution options of the command.
+        rows: strategy -> its row (``F``, peaks, ...).
+
+    Returns:
+        The JSON-ready dict.
+    """
     return {
         "options": {
             k: (list(v) if isinstance(v, (list, np.ndarray)) else v) for k, v in options.items()
@@ -282,7 +362,14 @@ def distributions_summary(options: Mapping, rows: Mapping[str, dict]) -> dict:
 
 
 def distributions_lines(rows: Mapping[str, dict]) -> list[str]:
-    """The distribution comparison as a table."""
+    """The distribution comparison as a table.
+
+    Args:
+        rows: strategy -> its row, as in ``distributions_summary``.
+
+    Returns:
+        The lines, without newlines.
+    """
     w = 12
     lines = [
         f"{'strategy':<17}{'F (N*m)':>{w}}{'peak |tau|':>{w}}{'HKP min':>{w}}{'HKP max':>{w}}"
@@ -326,6 +413,9 @@ def simulation_summary(
         noise: encoder noise, standard deviation (rad).
         seed: noise seed.
         plant: the plant's forward dynamics (``lean`` or ``pinocchio``).
+
+    Returns:
+        The JSON-ready dict.
     """
     summary = {
         "mechanism": {"file": mech.source, "sha256": mech.sha256},
@@ -350,7 +440,14 @@ def simulation_summary(
 
 
 def simulation_lines(summary: Mapping) -> list[str]:
-    """The tracking table of ``simulation_summary``: incisor RMS and peak, largest joint error."""
+    """The tracking table of ``simulation_summary``: incisor RMS and peak, largest joint error.
+
+    Args:
+        summary: the result of ``simulation_summary``.
+
+    Returns:
+        The lines, without newlines.
+    """
     lines = [
         f"{'controller':<18}{'incisor rms (mm)':>18}{'incisor max (mm)':>18}{'max |q err|':>14}"
     ]
@@ -384,7 +481,16 @@ def _work_line(label: str, w: Mapping) -> str:
 
 
 def friction_lines(mech: Mechanism, traj: Trajectory, sol: Solution) -> list[str]:
-    """What ``rapm solve`` adds with friction: the work dissipated at each HKP and in the motors."""
+    """What ``rapm solve`` adds with friction: the work dissipated at each HKP and in the motors.
+
+    Args:
+        mech: the mechanism (with friction).
+        traj: the trajectory.
+        sol: its solution.
+
+    Returns:
+        The lines, without newlines.
+    """
     if not mech.has_friction:
         return []
     return [friction_work.work_line("", friction_work.friction_work(mech, traj, sol))]
@@ -393,8 +499,14 @@ def friction_lines(mech: Mechanism, traj: Trajectory, sol: Solution) -> list[str
 def friction_table(mech: Mechanism, traj: Trajectory, sols: Solutions) -> dict | None:
     """``rapm compare``'s friction column: F with and without friction, RAPM vs 6RSS, the work.
 
-    None without friction (``table1.json`` then stays as it was). The frictionless solutions are
-    the DeNOC's.
+    Args:
+        mech: the mechanism.
+        traj: the trajectory.
+        sols: ``(method, kind) -> Solution`` (``solve_both``).
+
+    Returns:
+        The column (JSON-ready), or None without friction (``table1.json`` then stays as it
+        was). The frictionless solutions are the DeNOC's.
     """
     if not mech.has_friction:
         return None
@@ -415,7 +527,14 @@ def friction_table(mech: Mechanism, traj: Trajectory, sols: Solutions) -> dict |
 
 
 def friction_table_lines(table: Mapping | None) -> list[str]:
-    """The rows of ``friction_table`` under Table 1 (nothing without friction)."""
+    """The rows of ``friction_table`` under Table 1.
+
+    Args:
+        table: the result of ``friction_table``.
+
+    Returns:
+        The lines (none without friction).
+    """
     if table is None:
         return []
     w = 14
@@ -440,6 +559,13 @@ def friction_table_lines(table: Mapping | None) -> list[str]:
 # ---------------------------------------------------------------------------------------
 def workspace_lines(mech: Mechanism, traj: Trajectory) -> list[str]:
     """A mechanism's workspace over ``traj``: parasitic motion, incisor range, conditioning, cranks.
+
+    Args:
+        mech: the mechanism.
+        traj: the trajectory.
+
+    Returns:
+        The lines, without newlines.
 
     Raises:
         WorkspaceError: a pose of ``traj`` outside the workspace of ``mech``.
@@ -469,7 +595,14 @@ def workspace_lines(mech: Mechanism, traj: Trajectory) -> list[str]:
 
 
 def excitation_lines(report: Mapping) -> list[str]:
-    """What ``rapm excite`` prints of its report (``excitation.json``)."""
+    """What ``rapm excite`` prints of its report.
+
+    Args:
+        report: the report (``excitation.json``).
+
+    Returns:
+        The lines, without newlines.
+    """
     return [
         f"excitation: {report['harmonics']} harmonics of {report['base_frequency_hz']:.4g} Hz, "
         f"{report['periods']} period(s), {report['samples']} samples over "
@@ -482,7 +615,14 @@ def excitation_lines(report: Mapping) -> list[str]:
 
 
 def identification_lines(report: Mapping) -> list[str]:
-    """What ``rapm identify`` prints of its report (``identification.json``)."""
+    """What ``rapm identify`` prints of its report.
+
+    Args:
+        report: the report (``identification.json``).
+
+    Returns:
+        The lines, without newlines.
+    """
     fit = report["fit_errors"]
     lines = [
         f"{report['n_base_parameters']} base parameters of {report['n_parameters']} from "
