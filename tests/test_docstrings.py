@@ -32,6 +32,8 @@ MODULES = (
     "rapm_pin.io",
     "rapm_pin.validation",
     "rapm_pin.benchmark",
+    "rapm_pin.cli",
+    "rapm_pin.paper",
     "rapm_pin.identification",
     "rapm_pin.identification.base_parameters",
     "rapm_pin.identification.consistent",

@@ -48,6 +48,10 @@ class Progress:
     """``progress(done, total)`` callback printing to stderr.
 
     A bar on a terminal, a line per quarter otherwise; silent with ``quiet``.
+
+    Args:
+        label: what is progressing (printed first).
+        quiet: print nothing.
     """
 
     def __init__(self, label: str, quiet: bool = False):  # noqa: D107
@@ -57,7 +61,12 @@ class Progress:
         self._last_quarter = -1
 
     def __call__(self, done: int, total: int) -> None:
-        """Report ``done`` of ``total`` samples."""
+        """Report progress.
+
+        Args:
+            done: samples done.
+            total: samples in all.
+        """
         if self.quiet:
             return
         frac = done / max(total, 1)
@@ -160,7 +169,14 @@ def _plain(options: dict) -> dict:
 # subcommands
 # ---------------------------------------------------------------------------------------
 def cmd_solve(args) -> int:
-    """``rapm solve``: one method (``--check-methods``: all of them) into an output run."""
+    """``rapm solve``: one method (``--check-methods``: all of them) into an output run.
+
+    Args:
+        args: the parsed command line (``build_parser``).
+
+    Returns:
+        The exit status 0 (errors are raised and reported by ``main``).
+    """
     mech = _load_mechanism(args)
     _checked_distribution(args, mech)
     traj = _load_trajectory(args, mech)
@@ -229,7 +245,14 @@ def cmd_solve(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    """``rapm demo``: the main job on the packaged reference model."""
+    """``rapm demo``: the main job on the packaged reference model.
+
+    Args:
+        args: the parsed command line (``build_parser``).
+
+    Returns:
+        The exit status 0 (errors are raised and reported by ``main``).
+    """
     with OutputRun(args.out, force=args.force, force_all=args.force_all, command="demo") as run:
         mech = load_mechanism()
         traj = reference_trajectory()
@@ -244,7 +267,14 @@ def cmd_demo(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    """``rapm compare``: Table 1 (or ``--distributions``) into an output run."""
+    """``rapm compare``: Table 1 (or ``--distributions``) into an output run.
+
+    Args:
+        args: the parsed command line (``build_parser``).
+
+    Returns:
+        The exit status 0 (errors are raised and reported by ``main``).
+    """
     mech = load_mechanism(args.mechanism)
     _checked_distribution(args, mech)
     traj = _load_trajectory(args, mech)
@@ -275,7 +305,14 @@ def cmd_compare(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    """``rapm simulate``: closed-loop control of the chew into an output run."""
+    """``rapm simulate``: closed-loop control of the chew into an output run.
+
+    Args:
+        args: the parsed command line (``build_parser``).
+
+    Returns:
+        The exit status 0 (errors are raised and reported by ``main``).
+    """
     from . import simulation  # Pinocchio (the plant): loaded only by the command that needs it
 
     mech = _load_mechanism(args)
@@ -331,13 +368,27 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_check(args) -> int:
-    """``rapm check``: validate a mechanism file, print its workspace summary."""
+    """``rapm check``: validate a mechanism file, print its workspace summary.
+
+    Args:
+        args: the parsed command line (``build_parser``).
+
+    Returns:
+        The exit status 0 (errors are raised and reported by ``main``).
+    """
     _say(args, *reports.workspace_lines(_load_mechanism(args), reference_trajectory()))
     return 0
 
 
 def cmd_urdf(args) -> int:
-    """``rapm urdf``: write the URDF tree (an existing file needs ``--force``)."""
+    """``rapm urdf``: write the URDF tree (an existing file needs ``--force``).
+
+    Args:
+        args: the parsed command line (``build_parser``).
+
+    Returns:
+        The exit status 0 (errors are raised and reported by ``main``).
+    """
     out = check_output_file(args.out, args.force)
     mech = _load_mechanism(args)
     _say(args, str(write_urdf(mech, out)))
@@ -352,7 +403,14 @@ def _frame_step(traj, fps: float) -> int:
 
 
 def cmd_view(args) -> int:
-    """``rapm view``: a live meshcat viewer; the server lives as long as the command."""
+    """``rapm view``: a live meshcat viewer; the server lives as long as the command.
+
+    Args:
+        args: the parsed command line (``build_parser``).
+
+    Returns:
+        The exit status 0 (errors are raised and reported by ``main``).
+    """
     from .viz import RapmViewer, start_detached_server  # meshcat and Pinocchio: this command only
 
     mech = _load_mechanism(args)
@@ -390,7 +448,14 @@ def cmd_view(args) -> int:
 
 
 def cmd_animate(args) -> int:
-    """``rapm animate``: a self-contained HTML animation."""
+    """``rapm animate``: a self-contained HTML animation.
+
+    Args:
+        args: the parsed command line (``build_parser``).
+
+    Returns:
+        The exit status 0 (errors are raised and reported by ``main``).
+    """
     from .viz import RapmViewer  # meshcat and Pinocchio: this command only
 
     out = check_output_file(args.html, args.force)
@@ -412,7 +477,14 @@ def cmd_animate(args) -> int:
 
 
 def cmd_excite(args) -> int:
-    """``rapm excite``: an excitation trajectory optimised for identification."""
+    """``rapm excite``: an excitation trajectory optimised for identification.
+
+    Args:
+        args: the parsed command line (``build_parser``).
+
+    Returns:
+        The exit status 0 (errors are raised and reported by ``main``).
+    """
     from .identification.run import excite  # Pinocchio, scipy.optimize: this command only
 
     say = _stage_messages(args)
@@ -433,7 +505,14 @@ def cmd_excite(args) -> int:
 
 
 def cmd_identify(args) -> int:
-    """``rapm identify``: base parameters and an identified mechanism file from measurements."""
+    """``rapm identify``: base parameters and an identified mechanism file from measurements.
+
+    Args:
+        args: the parsed command line (``build_parser``).
+
+    Returns:
+        The exit status 0 (errors are raised and reported by ``main``).
+    """
     from .identification.run import identify_files  # Pinocchio, scipy: this command only
 
     say = _stage_messages(args)
@@ -454,7 +533,14 @@ def cmd_identify(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    """``rapm bench``: the benchmark (an existing report needs ``--force``)."""
+    """``rapm bench``: the benchmark (an existing report needs ``--force``).
+
+    Args:
+        args: the parsed command line (``build_parser``).
+
+    Returns:
+        The exit status 0 (errors are raised and reported by ``main``).
+    """
     out = check_output_file(args.json or "benchmark.json", args.force)
     say = _stage_messages(args)
     report = benchmark.run(args.smoke, say)
