@@ -1,6 +1,7 @@
 """One source of the per-sample mathematics, as numba ``@njit(cache=True)`` kernels.
 
-- ``params``: the mechanism's constants packed once into contiguous arrays;
+- ``layout``: the column layout of the packed arrays (compile-time constants; imports nothing);
+- ``params``: the mechanism's constants packed once into contiguous arrays (``pack``);
 - ``task``: Eq. (5) with its derivatives and the end-effector motion;
 - ``chains``: closed-form crank inverse kinematics (home branch) and the chain quantities;
 - ``checks``: workspace and conditioning checks as flags (kernels never raise);
@@ -14,6 +15,6 @@ numpy's (NaN/inf, flagged by the checks) so a kernel never raises.
 
 Development note: numba's cache (``__pycache__/*.nbi, *.nbc`` here) is invalidated by a change of
 the file that defines a compiled function, not by a change of the kernels it calls from another
-file. After editing a kernel, delete ``src/rapm_pin/kernels/__pycache__`` (the next run then
-compiles everything again, 40-45 s).
+file, nor by a change of ``layout``'s constants. After editing a kernel or the layout, delete
+``src/rapm_pin/kernels/__pycache__`` (the next run then compiles everything again, 40-45 s).
 """
