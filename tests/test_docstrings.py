@@ -100,6 +100,8 @@ def public_api(module_name: str):
     for name, obj in vars(module).items():
         if name.startswith("_") or getattr(obj, "__module__", None) != module_name:
             continue
+        if module_name == "rapm_pin.cli" and name.startswith("cmd_"):
+            continue  # argparse handlers of one namespace argument; ``rapm X --help`` is their doc
         if inspect.isfunction(obj):
             yield f"{module_name}.{name}", obj, None
         elif inspect.isclass(obj):

@@ -169,14 +169,7 @@ def _plain(options: dict) -> dict:
 # subcommands
 # ---------------------------------------------------------------------------------------
 def cmd_solve(args) -> int:
-    """``rapm solve``: one method (``--check-methods``: all of them) into an output run.
-
-    Args:
-        args: the parsed command line (``build_parser``).
-
-    Returns:
-        The exit status 0 (errors are raised and reported by ``main``).
-    """
+    """``rapm solve``: one method (``--check-methods``: all of them) into an output run."""
     mech = _load_mechanism(args)
     _checked_distribution(args, mech)
     traj = _load_trajectory(args, mech)
@@ -245,14 +238,7 @@ def cmd_solve(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    """``rapm demo``: the main job on the packaged reference model.
-
-    Args:
-        args: the parsed command line (``build_parser``).
-
-    Returns:
-        The exit status 0 (errors are raised and reported by ``main``).
-    """
+    """``rapm demo``: the main job on the packaged reference model."""
     with OutputRun(args.out, force=args.force, force_all=args.force_all, command="demo") as run:
         mech = load_mechanism()
         traj = reference_trajectory()
@@ -267,14 +253,7 @@ def cmd_demo(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    """``rapm compare``: Table 1 (or ``--distributions``) into an output run.
-
-    Args:
-        args: the parsed command line (``build_parser``).
-
-    Returns:
-        The exit status 0 (errors are raised and reported by ``main``).
-    """
+    """``rapm compare``: Table 1 (or ``--distributions``) into an output run."""
     mech = load_mechanism(args.mechanism)
     _checked_distribution(args, mech)
     traj = _load_trajectory(args, mech)
@@ -305,14 +284,7 @@ def cmd_compare(args) -> int:
 
 
 def cmd_simulate(args) -> int:
-    """``rapm simulate``: closed-loop control of the chew into an output run.
-
-    Args:
-        args: the parsed command line (``build_parser``).
-
-    Returns:
-        The exit status 0 (errors are raised and reported by ``main``).
-    """
+    """``rapm simulate``: closed-loop control of the chew into an output run."""
     from . import simulation  # Pinocchio (the plant): loaded only by the command that needs it
 
     mech = _load_mechanism(args)
@@ -368,27 +340,13 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_check(args) -> int:
-    """``rapm check``: validate a mechanism file, print its workspace summary.
-
-    Args:
-        args: the parsed command line (``build_parser``).
-
-    Returns:
-        The exit status 0 (errors are raised and reported by ``main``).
-    """
+    """``rapm check``: validate a mechanism file, print its workspace summary."""
     _say(args, *reports.workspace_lines(_load_mechanism(args), reference_trajectory()))
     return 0
 
 
 def cmd_urdf(args) -> int:
-    """``rapm urdf``: write the URDF tree (an existing file needs ``--force``).
-
-    Args:
-        args: the parsed command line (``build_parser``).
-
-    Returns:
-        The exit status 0 (errors are raised and reported by ``main``).
-    """
+    """``rapm urdf``: write the URDF tree (an existing file needs ``--force``)."""
     out = check_output_file(args.out, args.force)
     mech = _load_mechanism(args)
     _say(args, str(write_urdf(mech, out)))
@@ -403,14 +361,7 @@ def _frame_step(traj, fps: float) -> int:
 
 
 def cmd_view(args) -> int:
-    """``rapm view``: a live meshcat viewer; the server lives as long as the command.
-
-    Args:
-        args: the parsed command line (``build_parser``).
-
-    Returns:
-        The exit status 0 (errors are raised and reported by ``main``).
-    """
+    """``rapm view``: a live meshcat viewer; the server lives as long as the command."""
     from .viz import RapmViewer, start_detached_server  # meshcat and Pinocchio: this command only
 
     mech = _load_mechanism(args)
@@ -448,14 +399,7 @@ def cmd_view(args) -> int:
 
 
 def cmd_animate(args) -> int:
-    """``rapm animate``: a self-contained HTML animation.
-
-    Args:
-        args: the parsed command line (``build_parser``).
-
-    Returns:
-        The exit status 0 (errors are raised and reported by ``main``).
-    """
+    """``rapm animate``: a self-contained HTML animation."""
     from .viz import RapmViewer  # meshcat and Pinocchio: this command only
 
     out = check_output_file(args.html, args.force)
@@ -477,14 +421,7 @@ def cmd_animate(args) -> int:
 
 
 def cmd_excite(args) -> int:
-    """``rapm excite``: an excitation trajectory optimised for identification.
-
-    Args:
-        args: the parsed command line (``build_parser``).
-
-    Returns:
-        The exit status 0 (errors are raised and reported by ``main``).
-    """
+    """``rapm excite``: an excitation trajectory optimised for identification."""
     from .identification.run import excite  # Pinocchio, scipy.optimize: this command only
 
     say = _stage_messages(args)
@@ -505,14 +442,7 @@ def cmd_excite(args) -> int:
 
 
 def cmd_identify(args) -> int:
-    """``rapm identify``: base parameters and an identified mechanism file from measurements.
-
-    Args:
-        args: the parsed command line (``build_parser``).
-
-    Returns:
-        The exit status 0 (errors are raised and reported by ``main``).
-    """
+    """``rapm identify``: base parameters and an identified mechanism file from measurements."""
     from .identification.run import identify_files  # Pinocchio, scipy: this command only
 
     say = _stage_messages(args)
@@ -533,14 +463,7 @@ def cmd_identify(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    """``rapm bench``: the benchmark (an existing report needs ``--force``).
-
-    Args:
-        args: the parsed command line (``build_parser``).
-
-    Returns:
-        The exit status 0 (errors are raised and reported by ``main``).
-    """
+    """``rapm bench``: the benchmark (an existing report needs ``--force``)."""
     out = check_output_file(args.json or "benchmark.json", args.force)
     say = _stage_messages(args)
     report = benchmark.run(args.smoke, say)
