@@ -48,6 +48,10 @@ class Progress:
     """``progress(done, total)`` callback printing to stderr.
 
     A bar on a terminal, a line per quarter otherwise; silent with ``quiet``.
+
+    Args:
+        label: what is progressing (printed first).
+        quiet: print nothing.
     """
 
     def __init__(self, label: str, quiet: bool = False):  # noqa: D107
@@ -57,7 +61,12 @@ class Progress:
         self._last_quarter = -1
 
     def __call__(self, done: int, total: int) -> None:
-        """Report ``done`` of ``total`` samples."""
+        """Report progress.
+
+        Args:
+            done: samples done.
+            total: samples in all.
+        """
         if self.quiet:
             return
         frac = done / max(total, 1)
@@ -82,6 +91,11 @@ class Progress:
 def _progress_for(args):
     """``label -> Progress`` for the library's report functions."""
     return lambda label: Progress(label, args.quiet)
+
+
+def _stage_messages(args):
+    """``say(line)`` for the library's stage messages (stderr), or None with ``--quiet``."""
+    return None if args.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
 
 
 def _say(args, *lines: str) -> None:
@@ -408,9 +422,9 @@ def cmd_animate(args) -> int:
 
 def cmd_excite(args) -> int:
     """``rapm excite``: an excitation trajectory optimised for identification."""
-    from .identification.run import excite  # scipy's optimiser, the regressors: this command only
+    from .identification.run import excite  # Pinocchio, scipy.optimize: this command only
 
-    say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    say = _stage_messages(args)
     report = excite(
         args.mechanism or reference_mechanism_path(),
         args.out,
@@ -429,9 +443,9 @@ def cmd_excite(args) -> int:
 
 def cmd_identify(args) -> int:
     """``rapm identify``: base parameters and an identified mechanism file from measurements."""
-    from .identification.run import identify_files  # the regressors: this command only
+    from .identification.run import identify_files  # Pinocchio, scipy: this command only
 
-    say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    say = _stage_messages(args)
     report = identify_files(
         args.mechanism or reference_mechanism_path(),
         args.joints,
@@ -451,7 +465,7 @@ def cmd_identify(args) -> int:
 def cmd_bench(args) -> int:
     """``rapm bench``: the benchmark (an existing report needs ``--force``)."""
     out = check_output_file(args.json or "benchmark.json", args.force)
-    say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    say = _stage_messages(args)
     report = benchmark.run(args.smoke, say)
     write_json(out, report)
     _say(args, benchmark.table(report), f"report: {out}")
@@ -614,7 +628,11 @@ def _sub(sub, name, help, example, func):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``rapm`` argument parser with every subcommand."""
+    """The ``rapm`` argument parser with every subcommand.
+
+    Returns:
+        The parser; each subcommand sets ``func`` to its ``cmd_*``.
+    """
     p = argparse.ArgumentParser(
         prog="rapm",
         description="Dynamics of the redundantly actuated chewing robot (6 RSS chains + 2 HKPs).",
@@ -875,7 +893,15 @@ def _raise_terminated(signum, frame) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the ``rapm`` command line; returns the exit status (2: bad input, 130/143: signal)."""
+    """Run the ``rapm`` command line.
+
+    Args:
+        argv: the arguments (None: ``sys.argv[1:]``).
+
+    Returns:
+        The exit status: 0, 2 for bad input (a one-line message, no traceback), 130/143 after
+        SIGINT/SIGTERM (the output directory rolled back).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     previous = None
