@@ -104,5 +104,14 @@ def test_samples_batch_returns_the_torques_and_names_the_bad_sample(models):
     assert batch.constraint_forces[cm.names[1]].shape == (4, 6)
     assert list(batch.rank) == [18] * 4 and list(batch.internal) == [0] * 4
     A[2] += states[2][3] @ rng.standard_normal(states[2][3].shape[1])  # an unpowered motion
-    with pytest.raises(InfeasibleMotionError, match="^sample 2: the actuators cannot produce"):
+    with pytest.raises(InfeasibleMotionError, match="^sample 2: the actuators cannot produce") as e:
         cm.inverse_dynamics_samples(Q, V, A)
+    # the batch is a chunk: its index moves once, keeping the class and the residual
+    assert e.value.sample == 2 and e.value.residual > 0
+    later = e.value.shifted(3000).with_time(np.arange(4000) * 1e-3)
+    assert type(later) is InfeasibleMotionError and later.sample == 3002
+    assert later.residual == e.value.residual
+    assert str(later).startswith("sample 3002 (t = 3.002 s): the actuators cannot produce")
+    with pytest.raises(InfeasibleMotionError) as one:  # one state: no index, nothing to shift
+        cm.inverse_dynamics(Q[2], V[2], A[2])
+    assert one.value.sample is None and one.value.shifted(5) is one.value

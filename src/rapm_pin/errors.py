@@ -1,5 +1,7 @@
 """Exceptions raised for bad input: each message names where the problem is and why."""
 
+import copy
+
 
 class RapmError(Exception):
     """Base class of every error the package raises on purpose."""
@@ -9,24 +11,41 @@ class MechanismError(RapmError, ValueError):
     """A mechanism file is missing a field, has a wrong shape or describes an unphysical body."""
 
 
-class WorkspaceError(RapmError, ValueError):
-    """A pose is outside the workspace.
+class SampleError(RapmError, ValueError):
+    """An error at one sample of a trajectory or batch.
 
-    No real crank solution, condyle off limits, or a singular Jacobian. ``sample`` is the index
-    of the first bad sample (when known); messages start with ``"sample N: "`` so that
-    ``with_time`` can add the time of that sample.
+    ``sample`` is the index of the first bad sample (None: not known); the message then starts
+    with ``"sample N: "``. Functions that work on a chunk number its samples from 0; the chunk
+    loop of ``rp.inverse_dynamics`` calls ``shifted`` and ``with_time`` once, so that no function
+    below it needs to know where its chunk starts.
     """
 
     def __init__(self, message: str, sample: int | None = None):
-        """Keep the index of the first bad sample beside the message."""
+        """Keep the index of the first bad sample beside the message.
+
+        Args:
+            message: one line, ``"sample N: ..."`` when ``sample`` is given.
+            sample: the index of the first bad sample, or None.
+        """
         super().__init__(message)
         self.sample = sample
 
-    def shifted(self, offset: int) -> "WorkspaceError":
+    def _rewritten(self, message: str, sample: int | None):
+        """A copy of this error (same class, same other fields) with a new message and index."""
+        err = copy.copy(self)
+        err.args = (message,)
+        err.sample = sample
+        return err
+
+    def shifted(self, offset: int):
         """The same error with its sample index (and the message's ``sample N``) shifted.
 
-        The per-chunk functions number samples from 0 within the chunk; the chunk loop calls this
-        once, so no function below it needs to know where its chunk starts.
+        Args:
+            offset: the index of the chunk's first sample in the whole trajectory.
+
+        Returns:
+            An error of the same class naming sample ``sample + offset`` (itself when there is
+            no index or ``offset`` is 0).
         """
         if self.sample is None or offset == 0:
             return self
@@ -34,21 +53,33 @@ class WorkspaceError(RapmError, ValueError):
         msg = str(self)
         if msg.startswith(prefix):
             msg = f"sample {self.sample + offset}" + msg[len(prefix) :]
-        err = type(self).__new__(type(self))
-        WorkspaceError.__init__(err, msg, self.sample + offset)
-        return err
+        return self._rewritten(msg, self.sample + offset)
 
-    def with_time(self, t) -> "WorkspaceError":
-        """The same error with ``(t = ... s)`` after the sample index."""
+    def with_time(self, t):
+        """The same error with ``(t = ... s)`` after the sample index.
+
+        Args:
+            t: ``(N,)`` times (s) of the whole trajectory, or None.
+
+        Returns:
+            An error of the same class (itself when there is no index or no ``t``).
+        """
         if self.sample is None or t is None:
             return self
         prefix = f"sample {self.sample}: "
         msg = str(self)
-        if msg.startswith(prefix):
-            msg = f"sample {self.sample} (t = {float(t[self.sample]):.6g} s): " + msg[len(prefix) :]
-        err = type(self).__new__(type(self))  # keeps the subclass (ImplausibleResultError)
-        WorkspaceError.__init__(err, msg, self.sample)
-        return err
+        if not msg.startswith(prefix):
+            return self
+        msg = f"sample {self.sample} (t = {float(t[self.sample]):.6g} s): " + msg[len(prefix) :]
+        return self._rewritten(msg, self.sample)
+
+
+class WorkspaceError(SampleError):
+    """A pose is outside the workspace.
+
+    No real crank solution, condyle off limits, or a singular Jacobian. ``sample`` is the index
+    of the first bad sample (when known), see ``SampleError``.
+    """
 
 
 class NearSingularWarning(UserWarning):
@@ -75,16 +106,22 @@ class TrajectoryError(RapmError, ValueError):
     """A trajectory file or array is malformed (shape, NaN, non-increasing time, missing column)."""
 
 
-class InfeasibleMotionError(RapmError, ValueError):
+class InfeasibleMotionError(SampleError):
     """The actuators cannot produce the asked motion.
 
     Under-actuation, or a state off the constraints; ``residual`` is the norm of what is left
-    unbalanced.
+    unbalanced, ``sample`` the first such sample of a batch (see ``SampleError``).
     """
 
-    def __init__(self, message: str, residual: float | None = None):
-        """Keep the unbalanced residual beside the message."""
-        super().__init__(message)
+    def __init__(self, message: str, residual: float | None = None, sample: int | None = None):
+        """Keep the unbalanced residual and the sample beside the message.
+
+        Args:
+            message: one line naming the constraint or the actuated joints.
+            residual: the norm of what is left unbalanced.
+            sample: the index of the sample in a batch, or None.
+        """
+        super().__init__(message, sample)
         self.residual = residual
 
 

@@ -17,7 +17,7 @@ from .errors import (
     NearSingularWarning,
     OptionError,
     RapmError,
-    WorkspaceError,
+    SampleError,
 )
 from .mechanism import Mechanism
 from .methods import METHODS, MethodResult
@@ -188,7 +188,7 @@ def inverse_dynamics(
                 check_feasible(distribution, r.infeasible, fallback)
             if sanity_factor is not None:
                 check_sanity(mech, r.tau, r.hkp_force, f[a:b], sanity_factor)
-        except (WorkspaceError, DistributionError) as exc:
+        except (SampleError, DistributionError) as exc:
             # the chunk's errors number samples from 0: shifted once, here
             raise exc.shifted(a).with_time(traj.t) from None
         parts.append(r)

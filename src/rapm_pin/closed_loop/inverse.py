@@ -162,6 +162,7 @@ def _check_states(cm: ConstrainedModel, Q, V, A, J, R, D, state_tol: float, pref
                 f"{prefix(n)}constraint {name!r}: the state is off the constraints "
                 f"({level} residual {worst:.3e})",
                 worst,
+                n if prefix(n) else None,  # a batch: the chunk loop shifts it
             )
 
 
@@ -213,6 +214,7 @@ def minimum_norm(
             f"of motion, the actuated joints {list(cm.actuated)} span {spanned[n]} of them; "
             f"unbalanced generalised force {unbalanced[n]:.3e} (N, N*m)",
             float(unbalanced[n]),
+            n if prefix(n) else None,
         )
     rest = B.copy()
     rest[:, cm.actuated_v] -= tau
