@@ -3,7 +3,7 @@
 Per chain (``chain_flags``): no real crank solution, dead point (the coupler in the plane of the
 crank shaft), universal-joint lock of the URDF tree. Per sample: a condyle outside the HKP
 plane's limits (``condyle_flags``) and the estimated condition numbers (``spd_cond``).
-``rapm_pin.kinematics`` turns the first flagged sample into a ``WorkspaceError``;
+``rapm_pin.kinematics.workspace`` turns the first flagged sample into a ``WorkspaceError``;
 ``rapm_pin.online`` into a status code.
 """
 
