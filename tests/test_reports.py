@@ -204,3 +204,27 @@ def test_workspace_lines(mech, short):
     for k, name in enumerate(mech.chain_names):
         row = lines[6 + k].split()
         assert row[:3] == [name, f"{theta[:, k].min():.3f}", f"{theta[:, k].max():.3f}"]
+
+
+def test_solve_checked_runs_the_other_methods_and_collects_the_warnings(mech, short, monkeypatch):
+    alone = reports.solve_checked(mech, short, "lagrange")
+    assert alone.checks == {} and alone.differences == {} and alone.near_singular == []
+    monkeypatch.setattr(kinematics.workspace, "COND_LIMIT", 45.0)  # below cond(J_theta1) ~ 51
+    labels = []
+    checked = reports.solve_checked(
+        mech,
+        short,
+        "lagrange",
+        check_methods=True,
+        progress_for=lambda label: labels.append(label),
+        allow_near_singular=True,
+    )
+    assert labels == ["lagrange RAPM", "denoc (check)", "pinocchio (check)"]
+    assert set(checked.checks) == {"denoc", "pinocchio"}
+    np.testing.assert_allclose(checked.solution.tau, alone.solution.tau, rtol=0, atol=0)
+    for name, diff in checked.differences.items():  # independent methods, the same torques
+        assert diff == reports.differences(checked.solution, checked.checks[name])
+        assert diff["tau_rel"] < 1e-9
+    # one message per method at most, each listing near-singular samples of this run
+    assert 1 <= len(checked.near_singular) <= 3
+    assert all("samples: " in m for m in checked.near_singular)

@@ -19,7 +19,7 @@ import numpy as np
 
 from . import __version__, benchmark, reports, solve
 from .distribution import STRATEGIES
-from .errors import IrregularSamplingWarning, NearSingularWarning, RapmError
+from .errors import IrregularSamplingWarning, RapmError
 from .io import atomic_write_text
 from .mechanism import load_mechanism, reference_mechanism_path
 from .outputs import (
@@ -175,37 +175,24 @@ def cmd_solve(args) -> int:
     traj = _load_trajectory(args, mech)
     label = f"{args.method} {'6RSS' if args.counterpart else 'RAPM'}"
     options = _distribution_options(args)
-
-    def run_method(method: str, progress_label: str):
-        return solve.inverse_dynamics(
+    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="solve") as run:
+        checked = reports.solve_checked(
             mech,
             traj,
-            method,
+            args.method,
+            check_methods=args.check_methods,
+            progress_for=_progress_for(args),
             counterpart=args.counterpart,
-            progress=Progress(progress_label, args.quiet),
             allow_near_singular=args.allow_near_singular,
             distribution=args.distribution,
             distribution_options=options,
             sanity_factor=args.sanity_factor,
         )
-
-    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="solve") as run:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", NearSingularWarning)
-            sol = run_method(args.method, label)
-            # the independent methods, only on request (--check-methods): same torques expected
-            checks = {}
-            if args.check_methods:
-                checks = {
-                    m: run_method(m, f"{m} (check)") for m in solve.METHODS if m != args.method
-                }
-        near_singular = sorted(
-            {str(w.message) for w in caught if issubclass(w.category, NearSingularWarning)}
-        )
+        sol, checks, near_singular = checked.solution, checked.checks, checked.near_singular
         for msg in near_singular:
             _warn(args, msg)
         x6, _, _ = solve.task_motion_6d(mech, traj)
-        differences = {m: reports.differences(sol, c) for m, c in checks.items()}
+        differences = checked.differences
         settings = dict(
             command="solve",
             method=args.method,

@@ -6,13 +6,16 @@ and the CLI prints the lines. The paper's published figures come from ``rapm_pin
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import friction_work, kinematics, paper, solve
 from .distribution import STRATEGIES
+from .errors import NearSingularWarning
 from .mechanism import Mechanism
 from .solve import Solution
 from .trajectory import Trajectory
@@ -66,6 +69,70 @@ def solve_both(
         for kind in KINDS
         for m in methods
     }
+
+
+@dataclass(frozen=True, kw_only=True)
+class CheckedSolve:
+    """One method's solution with the independent methods' on request (``rapm solve``)."""
+
+    solution: Solution
+    #: method -> its ``Solution`` on the same input (``--check-methods``; empty otherwise).
+    checks: dict[str, Solution]
+    #: method -> ``differences(solution, checks[method])``.
+    differences: dict[str, dict[str, float]]
+    #: the distinct ``NearSingularWarning`` messages of all the solves, sorted.
+    near_singular: list[str]
+
+
+def solve_checked(
+    mech: Mechanism,
+    traj: Trajectory,
+    method: str,
+    *,
+    check_methods: bool = False,
+    progress_for: ProgressFor | None = None,
+    **solve_options,
+) -> CheckedSolve:
+    """``method`` on ``traj``; with ``check_methods`` every other method too, and the differences.
+
+    Args:
+        mech: the mechanism.
+        traj: the task trajectory.
+        method: a name of ``solve.METHODS``.
+        check_methods: also solve with the other methods (the same torques are expected).
+        progress_for: ``progress_for(label)`` gives the progress callback of one solve.
+        **solve_options: keywords of ``solve.inverse_dynamics`` (``counterpart``,
+            ``distribution``, ``allow_near_singular``, ...).
+
+    Returns:
+        The :class:`CheckedSolve`; near-singular warnings are collected, not re-emitted.
+
+    Raises:
+        RapmError: as ``solve.inverse_dynamics``.
+    """
+    progress_for = progress_for or _no_progress
+    kind = "6RSS" if solve_options.get("counterpart") else "RAPM"
+
+    def run(name: str, label: str) -> Solution:
+        return solve.inverse_dynamics(
+            mech, traj, name, progress=progress_for(label), **solve_options
+        )
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", NearSingularWarning)
+        sol = run(method, f"{method} {kind}")
+        checks = {}
+        if check_methods:
+            checks = {m: run(m, f"{m} (check)") for m in solve.METHODS if m != method}
+    near_singular = sorted(
+        {str(w.message) for w in caught if issubclass(w.category, NearSingularWarning)}
+    )
+    return CheckedSolve(
+        solution=sol,
+        checks=checks,
+        differences={m: differences(sol, c) for m, c in checks.items()},
+        near_singular=near_singular,
+    )
 
 
 # ---------------------------------------------------------------------------------------
