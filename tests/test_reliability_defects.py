@@ -139,7 +139,7 @@ def test_2_force_replaces_exactly_the_previous_run(tmp_path, capsys, traj):
     assert (
         "hkp_forces.csv" not in present and "results.npz" not in present
     )  # the RAPM run's files are gone
-    assert json.loads((out / "summary.json").read_text())["mechanism_type"] == "6RSS"
+    assert json.loads((out / "summary.json").read_text())["kind"] == "6RSS"
     assert np.loadtxt(out / "torques.csv", delimiter=",", skiprows=1).shape == (6, 7)
     for name, entry in manifest["files"].items():
         import hashlib

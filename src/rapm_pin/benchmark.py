@@ -28,7 +28,7 @@ import numpy as np
 from . import __version__, kinematics
 from . import paper as paper_figures
 from .io import atomic_write_text
-from .mechanism import load_mechanism
+from .mechanism import COUNTERPART, KINDS, load_mechanism
 from .online import OnlineInverseDynamics, Status
 from .solve import METHODS, inverse_dynamics
 from .trajectory import reference_trajectory
@@ -188,10 +188,10 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     repeats = {m: (3 if smoke else 15) if m == "denoc" else (1 if smoke else 3) for m in METHODS}
     rows = {}
     for method, rep in repeats.items():
-        for kind in ("RAPM", "6RSS"):
+        for kind in KINDS:
             say(f"{method} {kind} ...")
             sec = median_time(
-                lambda: inverse_dynamics(mech, traj, method, counterpart=(kind == "6RSS")), rep
+                lambda: inverse_dynamics(mech, traj, method, counterpart=(kind == COUNTERPART)), rep
             )
             rows[f"{method}/{kind}"] = {"seconds": sec, "samples": N}
     # a controller's call: encoder angles in, torques and HKP forces out, every check included
@@ -293,7 +293,7 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     paper = {**paper_figures.TIME_S, "samples": paper_figures.SAMPLES}
     speedup = {
         kind: paper[kind] / paper["samples"] / (rows[f"denoc/{kind}"]["seconds"] / N)
-        for kind in ("RAPM", "6RSS")
+        for kind in KINDS
     }
     memory = peak_memory(mech, 2.0 if smoke else 60.0)
     say(f"memory: {memory['peak_MB']:.1f} MB for {memory['samples']} samples")

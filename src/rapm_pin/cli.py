@@ -21,7 +21,7 @@ from . import __version__, benchmark, reports, solve
 from .distribution import STRATEGIES
 from .errors import IrregularSamplingWarning, RapmError
 from .io import atomic_write_text
-from .mechanism import load_mechanism, reference_mechanism_path
+from .mechanism import kind_label, load_mechanism, reference_mechanism_path
 from .outputs import (
     OutputRun,
     check_output_file,
@@ -173,7 +173,7 @@ def cmd_solve(args) -> int:
     mech = _load_mechanism(args)
     _checked_distribution(args, mech)
     traj = _load_trajectory(args, mech)
-    label = f"{args.method} {'6RSS' if args.counterpart else 'RAPM'}"
+    label = f"{args.method} {kind_label(args.counterpart)}"
     options = _distribution_options(args)
     with OutputRun(args.out, force=args.force, force_all=args.force_all, command="solve") as run:
         checked = reports.solve_checked(

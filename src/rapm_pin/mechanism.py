@@ -22,6 +22,26 @@ import numpy as np
 from .arrays import frozen_array
 from .errors import MechanismError
 
+#: The two mechanisms every method solves, by their labels in reports, files and the CLI: the
+#: RAPM, and its 6RSS counterpart (``counterpart=True``: the same chains without the HKPs,
+#: following the RAPM's 6-D motion, Eq. 5).
+RAPM = "RAPM"
+COUNTERPART = "6RSS"
+KINDS = (RAPM, COUNTERPART)
+
+
+def kind_label(counterpart: bool) -> str:
+    """The label of a mechanism kind.
+
+    Args:
+        counterpart: True for the 6RSS counterpart, False for the RAPM.
+
+    Returns:
+        ``"6RSS"`` or ``"RAPM"`` (``KINDS``).
+    """
+    return COUNTERPART if counterpart else RAPM
+
+
 #: Relative tolerance of the geometric checks (unit axes, perpendicular crank, condyles on plane).
 GEOMETRY_TOL = 1e-9
 #: Chain names become CSV headers, URDF link names and meshcat paths: a letter, then letters,

@@ -14,7 +14,7 @@ import numpy as np
 from . import __version__, friction_work, plots, reports
 from .errors import OutputDirError, RapmError
 from .io import atomic_write, atomic_write_text, csv_text, write_csv
-from .mechanism import Mechanism
+from .mechanism import Mechanism, kind_label
 from .solve import Solution
 from .trajectory import Trajectory
 
@@ -468,7 +468,7 @@ def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) ->
         },
         "settings": settings,
         "method": sol.method,
-        "mechanism_type": "6RSS" if sol.counterpart else "RAPM",
+        "kind": kind_label(sol.counterpart),
         "F": sol.F,
         "peak_abs_torque": dict(zip(sol.chain_names, map(float, peak))),
         "units": UNITS,

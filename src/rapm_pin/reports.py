@@ -16,12 +16,10 @@ import numpy as np
 from . import friction_work, kinematics, paper, solve
 from .distribution import STRATEGIES
 from .errors import NearSingularWarning
-from .mechanism import Mechanism
+from .mechanism import COUNTERPART, KINDS, Mechanism, kind_label
 from .solve import Solution
 from .trajectory import Trajectory
 
-#: The two mechanisms of Table 1: the RAPM and its 6RSS counterpart on the same 6-D motion.
-KINDS = ("RAPM", "6RSS")
 #: The paper's method: every difference between methods is taken from it.
 REFERENCE_METHOD = "denoc"
 #: Table 1 (``rapm compare``): the DeNOC beside the independent Lagrangian model.
@@ -64,7 +62,7 @@ def solve_both(
     progress_for = progress_for or _no_progress
     return {
         (m, kind): solve.inverse_dynamics(
-            mech, traj, m, counterpart=(kind == "6RSS"), progress=progress_for(f"{m} {kind}")
+            mech, traj, m, counterpart=(kind == COUNTERPART), progress=progress_for(f"{m} {kind}")
         )
         for kind in KINDS
         for m in methods
@@ -111,7 +109,7 @@ def solve_checked(
         RapmError: as ``solve.inverse_dynamics``.
     """
     progress_for = progress_for or _no_progress
-    kind = "6RSS" if solve_options.get("counterpart") else "RAPM"
+    kind = kind_label(bool(solve_options.get("counterpart")))
 
     def run(name: str, label: str) -> Solution:
         return solve.inverse_dynamics(
@@ -578,7 +576,7 @@ def friction_table(mech: Mechanism, traj: Trajectory, sols: Solutions) -> dict |
     if not mech.has_friction:
         return None
     bare = friction_work.frictionless(mech)
-    F0 = {k: solve.inverse_dynamics(bare, traj, counterpart=(k == "6RSS")).F for k in KINDS}
+    F0 = {k: solve.inverse_dynamics(bare, traj, counterpart=(k == COUNTERPART)).F for k in KINDS}
     F = {k: sols[("denoc", k)].F for k in KINDS}
     work = {
         k: friction_work.work_summary(friction_work.friction_work(mech, traj, sols[("denoc", k)]))
