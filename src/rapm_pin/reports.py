@@ -6,19 +6,20 @@ and the CLI prints the lines. The paper's published figures come from ``rapm_pin
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import friction_work, kinematics, paper, solve
 from .distribution import STRATEGIES
-from .mechanism import Mechanism
+from .errors import NearSingularWarning
+from .mechanism import COUNTERPART, KINDS, Mechanism, kind_label
 from .solve import Solution
 from .trajectory import Trajectory
 
-#: The two mechanisms of Table 1: the RAPM and its 6RSS counterpart on the same 6-D motion.
-KINDS = ("RAPM", "6RSS")
 #: The paper's method: every difference between methods is taken from it.
 REFERENCE_METHOD = "denoc"
 #: Table 1 (``rapm compare``): the DeNOC beside the independent Lagrangian model.
@@ -61,11 +62,75 @@ def solve_both(
     progress_for = progress_for or _no_progress
     return {
         (m, kind): solve.inverse_dynamics(
-            mech, traj, m, counterpart=(kind == "6RSS"), progress=progress_for(f"{m} {kind}")
+            mech, traj, m, counterpart=(kind == COUNTERPART), progress=progress_for(f"{m} {kind}")
         )
         for kind in KINDS
         for m in methods
     }
+
+
+@dataclass(frozen=True, kw_only=True)
+class CheckedSolve:
+    """One method's solution with the independent methods' on request (``rapm solve``)."""
+
+    solution: Solution
+    #: method -> its ``Solution`` on the same input (``--check-methods``; empty otherwise).
+    checks: dict[str, Solution]
+    #: method -> ``differences(solution, checks[method])``.
+    differences: dict[str, dict[str, float]]
+    #: the distinct ``NearSingularWarning`` messages of all the solves, sorted.
+    near_singular: list[str]
+
+
+def solve_checked(
+    mech: Mechanism,
+    traj: Trajectory,
+    method: str,
+    *,
+    check_methods: bool = False,
+    progress_for: ProgressFor | None = None,
+    **solve_options,
+) -> CheckedSolve:
+    """``method`` on ``traj``; with ``check_methods`` every other method too, and the differences.
+
+    Args:
+        mech: the mechanism.
+        traj: the task trajectory.
+        method: a name of ``solve.METHODS``.
+        check_methods: also solve with the other methods (the same torques are expected).
+        progress_for: ``progress_for(label)`` gives the progress callback of one solve.
+        **solve_options: keywords of ``solve.inverse_dynamics`` (``counterpart``,
+            ``distribution``, ``allow_near_singular``, ...).
+
+    Returns:
+        The :class:`CheckedSolve`; near-singular warnings are collected, not re-emitted.
+
+    Raises:
+        RapmError: as ``solve.inverse_dynamics``.
+    """
+    progress_for = progress_for or _no_progress
+    kind = kind_label(bool(solve_options.get("counterpart")))
+
+    def run(name: str, label: str) -> Solution:
+        return solve.inverse_dynamics(
+            mech, traj, name, progress=progress_for(label), **solve_options
+        )
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", NearSingularWarning)
+        sol = run(method, f"{method} {kind}")
+        checks = {}
+        if check_methods:
+            checks = {m: run(m, f"{m} (check)") for m in solve.METHODS if m != method}
+    near_singular = sorted(
+        {str(w.message) for w in caught if issubclass(w.category, NearSingularWarning)}
+    )
+    return CheckedSolve(
+        solution=sol,
+        checks=checks,
+        differences={m: differences(sol, c) for m, c in checks.items()},
+        near_singular=near_singular,
+    )
 
 
 # ---------------------------------------------------------------------------------------
@@ -511,7 +576,7 @@ def friction_table(mech: Mechanism, traj: Trajectory, sols: Solutions) -> dict |
     if not mech.has_friction:
         return None
     bare = friction_work.frictionless(mech)
-    F0 = {k: solve.inverse_dynamics(bare, traj, counterpart=(k == "6RSS")).F for k in KINDS}
+    F0 = {k: solve.inverse_dynamics(bare, traj, counterpart=(k == COUNTERPART)).F for k in KINDS}
     F = {k: sols[("denoc", k)].F for k in KINDS}
     work = {
         k: friction_work.work_summary(friction_work.friction_work(mech, traj, sols[("denoc", k)]))
