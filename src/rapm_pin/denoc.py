@@ -17,6 +17,7 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import kinematics
 from .distribution import STRATEGIES, distribute, null_space_basis, weight_matrix
@@ -55,7 +56,17 @@ class NOCBlocks:
     com_offset_dot: np.ndarray | None = None
 
     def body_twists(self, theta_d: np.ndarray, t_EE: np.ndarray | None = None) -> np.ndarray:
-        """``(N, 13, 6)`` twists ``T_h T_d theta_d`` (Eq. 23) of the mass centres."""
+        """``(N, 13, 6)`` twists ``T_h T_d theta_d`` (Eq. 23) of the mass centres.
+
+        Args:
+            theta_d: ``(N, 6)`` crank rates (rad/s), or any ``(N, 6)`` column of ``J_theta``.
+            t_EE: ``(N, 6)`` end-effector twist ``[omega; v]`` at ``O_M`` if known (it equals
+                ``K theta_d``, computed when None).
+
+        Returns:
+            ``(N, 13, 6)`` twists ``[omega; v]`` of the 13 bodies (paper's order), ``v`` at the
+            mass centres, in ``{S}``.
+        """
         t = self._reference_twists(theta_d, t_EE)
         if self.com_offset is not None:  # v_c = v + omega x r
             t[..., 3:] += np.cross(t[..., :3], self.com_offset)
@@ -70,10 +81,26 @@ class NOCBlocks:
         t[:, EE] = t_EE
         return t
 
-    def body_twist_rates(self, theta_d, theta_dd, t_EE, t_EE_dot) -> np.ndarray:
+    def body_twist_rates(
+        self,
+        theta_d: np.ndarray,
+        theta_dd: np.ndarray,
+        t_EE: np.ndarray,
+        t_EE_dot: np.ndarray,
+    ) -> np.ndarray:
         """``(N, 13, 6)`` twist derivatives ``T_h_dot T_d theta_d + T_h T_d theta_dd`` (Eq. 24).
 
         At the mass centres: ``v_c_dot = v_dot + omega_dot x r + omega x (omega_motion x r)``.
+        Needs the blocks built with rates (``noc_blocks(..., with_rates=True)``).
+
+        Args:
+            theta_d: ``(N, 6)`` crank rates (rad/s).
+            theta_dd: ``(N, 6)`` crank accelerations (rad/s^2).
+            t_EE: ``(N, 6)`` end-effector twist at ``O_M``.
+            t_EE_dot: ``(N, 6)`` its time derivative.
+
+        Returns:
+            ``(N, 13, 6)`` twist rates of the 13 bodies, in ``{S}``.
         """
         td = self._reference_twist_rates(theta_d, theta_dd, t_EE, t_EE_dot)
         if self.com_offset is not None:
@@ -97,6 +124,13 @@ class NOCBlocks:
         """``(T_h T_d)^T w`` for body wrenches ``w (N, 13, 6)``: the joint-space forces (N, 6).
 
         The wrenches are about the mass centres; moved to the reference points: ``n + r x f``.
+
+        Args:
+            w: ``(N, 13, 6)`` body wrenches ``[moment; force]`` (N*m, N) in ``{S}``.
+
+        Returns:
+            ``(N, 6)`` joint-space forces, one per crank (N*m): the 6RSS torques of Eq. (36)
+            when ``w = M t_dot + W M t - w^W``.
         """
         if self.com_offset is not None:
             w = w.copy()
@@ -114,7 +148,16 @@ class NOCBlocks:
 def noc_blocks(
     mech: Mechanism, ck: kinematics.ChainKinematics, with_rates: bool = True
 ) -> NOCBlocks:
-    """The blocks of ``T_h T_d`` (Eqs. 20-23) and, if asked, of ``T_h_dot T_d`` (Eq. 24)."""
+    """The blocks of ``T_h T_d`` (Eqs. 20-23) and, if asked, of ``T_h_dot T_d`` (Eq. 24).
+
+    Args:
+        mech: the mechanism.
+        ck: the chain kinematics of ``N`` samples.
+        with_rates: also compute the time derivatives (``K_dot``, ``C_dot``, ``D1_dot``).
+
+    Returns:
+        The ``NOCBlocks`` of the ``N`` samples.
+    """
     M_1GS = ck.M_1GS
     K_ = ck.K
     C = ck.C_EE
@@ -139,6 +182,13 @@ def com_offsets(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.ndarray |
     A crank's mass centre ``c`` in ``{C_i}`` lies at ``R_C(theta) c`` from ``G_i``; a coupler's
     at ``(d - L / 2) X_N`` from its midpoint; the end effector's is ``O_M``. None when every
     crank is balanced and every coupler's mass centre at its midpoint (no shift at all).
+
+    Args:
+        mech: the mechanism.
+        ck: the chain kinematics of ``N`` samples.
+
+    Returns:
+        ``(N, 13, 3)`` offsets (m), or None (no general bodies).
     """
     if not mech.general_bodies:
         return None
@@ -157,7 +207,14 @@ def com_offsets(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.ndarray |
 # Dense matrices of the paper (for reading and for the tests of the block forms)
 # ---------------------------------------------------------------------------------------
 def T_h(ck: kinematics.ChainKinematics) -> np.ndarray:
-    """``(N, 78, 36)``: ``T_h = E_EE J_EE^-1 Q_GS + F_EE`` (Eq. 23)."""
+    """``(N, 78, 36)``: ``T_h = E_EE J_EE^-1 Q_GS + F_EE`` (Eq. 23).
+
+    Args:
+        ck: the chain kinematics of ``N`` samples.
+
+    Returns:
+        ``(N, 78, 36)`` dense ``T_h``: 13 body twists per six 6-D joint twists.
+    """
     N = ck.theta.shape[0]
     JQ = np.linalg.solve(ck.J_EE, ck.Q_GS)  # J_EE^-1 Q_GS, (N, 6, 36)
     out = np.zeros((N, 78, 36))
@@ -171,7 +228,15 @@ def T_h(ck: kinematics.ChainKinematics) -> np.ndarray:
 
 
 def T_h_dot(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.ndarray:
-    """``(N, 78, 36)``: analytic time derivative of ``T_h`` along the motion (Eq. 24)."""
+    """``(N, 78, 36)``: analytic time derivative of ``T_h`` along the motion (Eq. 24).
+
+    Args:
+        mech: the mechanism.
+        ck: the chain kinematics of ``N`` samples.
+
+    Returns:
+        ``(N, 78, 36)`` dense ``T_h_dot``.
+    """
     r = kinematics.chain_rates_dot(mech, ck)
     N = ck.theta.shape[0]
     JQ = np.linalg.solve(ck.J_EE, ck.Q_GS)
@@ -188,7 +253,14 @@ def T_h_dot(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.ndarray:
 
 
 def block_diag_13(blocks: np.ndarray) -> np.ndarray:
-    """``(N, 13, 6, 6)`` -> ``(N, 78, 78)``."""
+    """``(N, 13, 6, 6)`` -> ``(N, 78, 78)``.
+
+    Args:
+        blocks: ``(N, 13, 6, 6)`` one block per body (e.g. ``mass_blocks``).
+
+    Returns:
+        ``(N, 78, 78)`` block-diagonal matrices (``M`` or ``W`` of Eqs. 29-30).
+    """
     N = blocks.shape[0]
     out = np.zeros((N, 78, 78))
     for b in range(N_BODIES):
@@ -200,7 +272,15 @@ def block_diag_13(blocks: np.ndarray) -> np.ndarray:
 # Newton-Euler of the uncoupled bodies (Eqs. 27-33)
 # ---------------------------------------------------------------------------------------
 def body_inertias(mech: Mechanism, ck: kinematics.ChainKinematics) -> tuple[np.ndarray, np.ndarray]:
-    """Inertia tensors in ``{S}`` about the mass centres ``(N, 13, 3, 3)`` and masses ``(13,)``."""
+    """Inertia tensors in ``{S}`` about the mass centres ``(N, 13, 3, 3)`` and masses ``(13,)``.
+
+    Args:
+        mech: the mechanism.
+        ck: the chain kinematics of ``N`` samples (crank angles, couplers, EE orientation).
+
+    Returns:
+        ``I (N, 13, 3, 3)`` (kg*m^2) and ``m (13,)`` (kg), in the body order.
+    """
     N = ck.theta.shape[0]
     I = np.empty((N, N_BODIES, 3, 3))
     c, s = np.cos(ck.theta), np.sin(ck.theta)
@@ -218,7 +298,15 @@ def body_inertias(mech: Mechanism, ck: kinematics.ChainKinematics) -> tuple[np.n
 
 
 def mass_blocks(I: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """``(N, 13, 6, 6)``: inertia dyads ``diag(I, m E_3)`` (Eq. 29)."""
+    """``(N, 13, 6, 6)``: inertia dyads ``diag(I, m E_3)`` (Eq. 29).
+
+    Args:
+        I: ``(N, 13, 3, 3)`` inertia tensors about the mass centres (kg*m^2).
+        m: ``(13,)`` masses (kg).
+
+    Returns:
+        ``(N, 13, 6, 6)`` mass blocks ``M_b``.
+    """
     Mb = np.zeros(I.shape[:2] + (6, 6))
     Mb[..., :3, :3] = I
     Mb[..., 3:, 3:] = m[:, None, None] * np.eye(3)
@@ -226,7 +314,14 @@ def mass_blocks(I: np.ndarray, m: np.ndarray) -> np.ndarray:
 
 
 def angular_velocity_blocks(t: np.ndarray) -> np.ndarray:
-    """``(N, 13, 6, 6)``: angular velocity dyads ``diag([omega]x, 0)`` (Eq. 30)."""
+    """``(N, 13, 6, 6)``: angular velocity dyads ``diag([omega]x, 0)`` (Eq. 30).
+
+    Args:
+        t: ``(N, 13, 6)`` body twists ``[omega; v]``.
+
+    Returns:
+        ``(N, 13, 6, 6)`` blocks ``W_b``.
+    """
     Wb = np.zeros(t.shape[:2] + (6, 6))
     Wb[..., :3, :3] = skew(t[..., :3])
     return Wb
@@ -239,6 +334,14 @@ def working_wrenches(
 
     The bite wrench is taken about ``O_M``; the actuator wrenches ``M_1GS tau`` are kept apart
     (they are the unknowns).
+
+    Args:
+        mech: the mechanism (masses, gravity, bite point).
+        ck: the chain kinematics of ``N`` samples.
+        bite_force: ``(N, 3)`` bite force on the end effector (N, in ``{S}``).
+
+    Returns:
+        ``(N, 13, 6)`` wrenches ``[moment; force]`` (N*m, N), the bite's about ``O_M``.
     """
     N = ck.theta.shape[0]
     m = body_masses(mech)
@@ -251,7 +354,14 @@ def working_wrenches(
 
 
 def body_masses(mech: Mechanism) -> np.ndarray:
-    """``(13,)`` masses in the body order."""
+    """``(13,)`` masses in the body order.
+
+    Args:
+        mech: the mechanism.
+
+    Returns:
+        ``(13,)`` masses (kg): crank, coupler per chain, then the end effector.
+    """
     m = np.empty(N_BODIES)
     m[0:12:2] = mech.crank_mass
     m[1:12:2] = mech.coupler_mass
@@ -260,7 +370,17 @@ def body_masses(mech: Mechanism) -> np.ndarray:
 
 
 def inertia_wrenches(I: np.ndarray, m: np.ndarray, t: np.ndarray, t_dot: np.ndarray) -> np.ndarray:
-    """``M t_dot + W M t`` per body, ``(N, 13, 6)``: ``[I w_dot + w x I w; m v_dot]``."""
+    """``M t_dot + W M t`` per body, ``(N, 13, 6)``: ``[I w_dot + w x I w; m v_dot]``.
+
+    Args:
+        I: ``(N, 13, 3, 3)`` inertia tensors about the mass centres (kg*m^2).
+        m: ``(13,)`` masses (kg).
+        t: ``(N, 13, 6)`` body twists (Eq. 23).
+        t_dot: ``(N, 13, 6)`` their rates (Eq. 24).
+
+    Returns:
+        ``(N, 13, 6)`` inertia wrenches (N*m, N) about the mass centres.
+    """
     w, wd = t[..., :3], t_dot[..., :3]
     Iw = np.einsum("nbij,nbj->nbi", I, w)
     out = np.empty_like(t)
@@ -273,12 +393,27 @@ def inertia_wrenches(I: np.ndarray, m: np.ndarray, t: np.ndarray, t_dot: np.ndar
 # The projection by T^T body by body (the fast path)
 # ---------------------------------------------------------------------------------------
 def crank_axial_inertia(mech: Mechanism) -> np.ndarray:
-    """``(6,)``: ``Z_C^T I_G Z_C`` about the shaft (constant: the crank turns about ``Z_C``)."""
+    """``(6,)``: ``Z_C^T I_G Z_C`` about the shaft (constant: the crank turns about ``Z_C``).
+
+    Args:
+        mech: the mechanism.
+
+    Returns:
+        ``(6,)`` axial inertias of the cranks (kg*m^2).
+    """
     return np.array([c.crank_axial_inertia for c in mech.chains])
 
 
 def crank_gravity_moments(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.ndarray:
-    """``(N, 6)``: ``Z_C . (r_c x m g)``, the gravity moment of each crank about its shaft."""
+    """``(N, 6)``: ``Z_C . (r_c x m g)``, the gravity moment of each crank about its shaft.
+
+    Args:
+        mech: the mechanism (crank mass centres ``crank_com_C``).
+        ck: the chain kinematics of ``N`` samples.
+
+    Returns:
+        ``(N, 6)`` moments (N*m).
+    """
     r = mech.crank_com_C[:, 0:1] * ck.GS + mech.crank_com_C[:, 1:2] * kinematics.cross(
         mech.Z_C, ck.GS
     )
@@ -292,6 +427,14 @@ def coupler_wrenches(
     """``M t_dot + W M t - w^G`` of the couplers (moment about ``E_i``, force), ``(N, 6, 3)`` each.
 
     Kernel ``kernels.dynamics.coupler_wrench``.
+
+    Args:
+        mech: the mechanism.
+        ck: the chain kinematics of ``N`` samples (with the accelerations ``A_S``, ``A_M``).
+
+    Returns:
+        ``n_c (N, 6, 3)`` moments about ``E_i`` (N*m) and ``F_c (N, 6, 3)`` forces (N), in
+        ``{S}``.
     """
     N = ck.theta.shape[0]
     n_c, F_c = np.empty((N, 6, 3)), np.empty((N, 6, 3))
@@ -309,23 +452,30 @@ def coupler_wrenches(
 
 
 def prepare(mech: Mechanism) -> ChunkSolver:
-    """The chunk solver of the method contract (``rapm_pin.methods``): ``solve`` on ``mech``."""
+    """The chunk solver of the method contract (``rapm_pin.methods``): ``solve`` on ``mech``.
+
+    Args:
+        mech: the mechanism.
+
+    Returns:
+        ``solve`` with ``mech`` bound (DeNOC builds nothing per mechanism).
+    """
     return functools.partial(solve, mech)
 
 
 def solve(
     mech: Mechanism,
-    x,
-    xd,
-    xdd,
-    bite_force,
+    x: ArrayLike,
+    xd: ArrayLike,
+    xdd: ArrayLike,
+    bite_force: ArrayLike,
     *,
     counterpart: bool = False,
     check: bool = True,
     allow_near_singular: bool = False,
     distribution: str = "min-norm",
-    weights=None,
-    torque_limit=None,
+    weights: ArrayLike | None = None,
+    torque_limit: ArrayLike | None = None,
     margin: float = 0.0,
     solver: str = "exact",
 ) -> MethodResult:
@@ -342,10 +492,11 @@ def solve(
 
     Args:
         mech: the mechanism.
-        x: ``(n, 4)`` task poses ``q_EE`` (m, rad), or ``(n, 6)`` ``x6`` for the counterpart.
-        xd: their rates.
-        xdd: their accelerations.
-        bite_force: ``(n, 3)`` (N).
+        x: ``(n, 4)`` task poses ``q_EE = [X, Y, alpha, beta]`` (m, rad; Eq. 6), or ``(n, 6)``
+            ``x6`` (Eq. 5) for the counterpart.
+        xd: their rates (m/s, rad/s), same shape.
+        xdd: their accelerations (m/s^2, rad/s^2), same shape.
+        bite_force: ``(n, 3)`` bite force on the end effector in ``{S}`` (N).
         counterpart: the 6RSS on the 6-D motion (no HKPs).
         check: run the workspace checks.
         allow_near_singular: warn instead of raising near singularities.
@@ -360,6 +511,9 @@ def solve(
 
     Raises:
         WorkspaceError: a pose outside the workspace (sample index from 0 in the chunk).
+
+    Warns:
+        NearSingularWarning: near-singular samples with ``allow_near_singular=True``.
     """
     if mech.has_friction:
         return solve_with_friction(
@@ -444,17 +598,17 @@ def solve(
 
 def solve_with_friction(
     mech: Mechanism,
-    x,
-    xd,
-    xdd,
-    bite_force,
+    x: ArrayLike,
+    xd: ArrayLike,
+    xdd: ArrayLike,
+    bite_force: ArrayLike,
     *,
     counterpart: bool = False,
     check: bool = True,
     allow_near_singular: bool = False,
-    weights=None,
+    weights: ArrayLike | None = None,
     distribution: str = "min-norm",
-    torque_limit=None,
+    torque_limit: ArrayLike | None = None,
     margin: float = 0.0,
 ) -> MethodResult:
     """DeNOC with HKP and motor friction (issue 16), in one compiled kernel per sample.
@@ -469,7 +623,30 @@ def solve_with_friction(
     without a solution, which keep the minimum-norm torques). Works at ``mu = 0`` as well (the
     quadrant route without friction; ``solve`` takes it only for a mechanism with friction).
 
-    Args and Returns: as ``solve`` (without ``solver``: the quadrant search is exact).
+    Args:
+        mech: the mechanism (its ``hkp.friction`` ``mu`` and the chains' motor friction).
+        x: ``(n, 4)`` task poses ``q_EE`` (m, rad; Eq. 6), or ``(n, 6)`` ``x6`` (Eq. 5) for the
+            counterpart.
+        xd: their rates, same shape.
+        xdd: their accelerations, same shape.
+        bite_force: ``(n, 3)`` bite force on the end effector in ``{S}`` (N).
+        counterpart: the 6RSS on the 6-D motion (no HKPs, motor friction only).
+        check: run the workspace checks.
+        allow_near_singular: warn instead of raising near singularities.
+        weights: ``W_w``, 6 positive numbers or an SPD ``(6, 6)`` matrix (None: the identity).
+        distribution: a strategy of ``rapm_pin.distribution.STRATEGIES``.
+        torque_limit: ``(6,)`` or one number (N*m), for ``bounded`` and ``min-hkp-load``.
+        margin: HKP margin (N) of ``compressive-hkp``.
+
+    Returns:
+        ``MethodResult`` with ``tau_friction`` and, for the RAPM, ``quadrant`` (and
+        ``infeasible`` unless ``min-norm``).
+
+    Raises:
+        WorkspaceError: a pose outside the workspace (sample index from 0 in the chunk).
+
+    Warns:
+        NearSingularWarning: near-singular samples with ``allow_near_singular=True``.
     """
     f = np.ascontiguousarray(np.atleast_2d(np.asarray(bite_force, dtype=float)))
     motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
@@ -557,6 +734,14 @@ def hkp_sensitivity(mech: Mechanism, ck: kinematics.ChainKinematics, N2: np.ndar
     """``(N, 2, 2)``: change of the HKP forces per unit null-space torque coordinate ``z``.
 
     With ``tau = tau_min + N2 z``, from ``W_hkp lambda = W - J_EE^T diag(1/q_GS) (tau - c)``.
+
+    Args:
+        mech: the mechanism.
+        ck: the chain kinematics of ``N`` RAPM samples.
+        N2: ``(N, 6, 2)`` null-space basis of ``J_theta1^T`` (``distribution.null_space_basis``).
+
+    Returns:
+        ``(N, 2, 2)`` ``Lambda = d lambda / d z`` (N per unit ``z``).
     """
     B = hkp_wrench_basis(mech, ck.motion)
     Bt = np.swapaxes(B, 1, 2)
@@ -586,6 +771,14 @@ def min_norm_torques(J_theta1: np.ndarray, R: np.ndarray) -> np.ndarray:
 
     ``J_theta1`` has full column rank (checked by ``kinematics.check_conditioning``), so
     ``(J^T)^+ = J (J^T J)^-1``.
+
+    Args:
+        J_theta1: ``(N, 6, n)`` crank-rate Jacobian ``theta_d = J_theta1 q_EE_dot`` (Eq. 25;
+            ``n = 4`` for the RAPM).
+        R: ``(N, n)`` right-hand side of Eq. (37).
+
+    Returns:
+        ``(N, 6)`` minimum-norm torques (N*m).
     """
     JtJ = np.swapaxes(J_theta1, 1, 2) @ J_theta1
     return np.einsum("nij,nj->ni", J_theta1, np.linalg.solve(JtJ, R[..., None])[..., 0])
@@ -595,6 +788,14 @@ def hkp_wrench_basis(mech: Mechanism, motion: kinematics.EEMotion) -> np.ndarray
     """``(N, 6, 2)``: wrench on the end effector of a unit normal force at each condyle.
 
     The wrench is taken about ``O_M`` (kernel ``kernels.dynamics.hkp_wrench_basis``).
+
+    Args:
+        mech: the mechanism (HKP plane and condyle points).
+        motion: the end-effector motion of ``N`` samples (its orientation ``R``).
+
+    Returns:
+        ``(N, 6, 2)`` wrenches ``[moment; force]`` per unit normal force (m, 1), columns left
+        and right.
     """
     B = np.empty((motion.R.shape[0], 6, 2))
     batch.hkp_wrench_basis(pack(mech).P, np.ascontiguousarray(motion.R), B)
@@ -607,11 +808,21 @@ def hkp_forces(
     motion: kinematics.EEMotion,
     tau_6rss: np.ndarray,
     tau: np.ndarray,
-):
+) -> np.ndarray:
     """Normal forces ``lambda (N, 2)`` with ``K^T W_hkp lambda = tau_6rss - tau``.
 
     These are the 6-D joint-space equations of the free end effector, closed by the two HKP
     reactions.
+
+    Args:
+        mech: the mechanism.
+        blocks: the ``NOCBlocks`` of the samples (their ``K``).
+        motion: the end-effector motion of ``N`` samples.
+        tau_6rss: ``(N, 6)`` torques of the 6RSS counterpart on the same 6-D motion (N*m).
+        tau: ``(N, 6)`` RAPM torques (N*m).
+
+    Returns:
+        ``(N, 2)`` HKP normal forces (N), left/right, positive along ``+n`` (least squares).
     """
     G = np.swapaxes(blocks.K, 1, 2) @ hkp_wrench_basis(mech, motion)  # (N, 6, 2)
     Gt = np.swapaxes(G, 1, 2)
@@ -620,10 +831,10 @@ def hkp_forces(
 
 def solve_blocks(
     mech: Mechanism,
-    x,
-    xd,
-    xdd,
-    bite_force,
+    x: ArrayLike,
+    xd: ArrayLike,
+    xdd: ArrayLike,
+    bite_force: ArrayLike,
     *,
     counterpart: bool = False,
     check: bool = True,
@@ -634,6 +845,22 @@ def solve_blocks(
     per body and the projection by ``T^T`` (Eqs. 36-38). Samples of the task motion
     (``x = q_EE``) or, with ``counterpart=True``, of the 6RSS on the 6-D motion
     (``x = [X, Y, Z, alpha, beta, gamma]``).
+
+    Args:
+        mech: the mechanism.
+        x: ``(n, 4)`` task poses ``q_EE`` (m, rad; Eq. 6), or ``(n, 6)`` ``x6`` (Eq. 5).
+        xd: their rates, same shape.
+        xdd: their accelerations, same shape.
+        bite_force: ``(n, 3)`` bite force on the end effector in ``{S}`` (N).
+        counterpart: the 6RSS on the 6-D motion (no HKPs).
+        check: run the workspace checks.
+
+    Returns:
+        ``DeNOCResult``: torques, the 6RSS torques, ``R`` and HKP forces (RAPM), the chain
+        kinematics, body twists and rates, and the ``NOCBlocks``.
+
+    Raises:
+        WorkspaceError: a pose outside the workspace.
     """
     motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
     ck = kinematics.chain_kinematics(mech, motion, check=check)
@@ -664,14 +891,40 @@ def solve_blocks(
 # Body Jacobians with respect to generalised coordinates (used by the Lagrangian model)
 # ---------------------------------------------------------------------------------------
 def body_jacobians(blocks: NOCBlocks, J_theta: np.ndarray, A: np.ndarray) -> np.ndarray:
-    """``(N, 13, 6, n)``: ``T = T_h T_d J_theta`` (Eq. 26) by body, column by column."""
+    """``(N, 13, 6, n)``: ``T = T_h T_d J_theta`` (Eq. 26) by body, column by column.
+
+    Args:
+        blocks: the ``NOCBlocks`` of ``N`` samples.
+        J_theta: ``(N, 6, n)`` crank rates per unit generalised rate.
+        A: ``(N, 6, n)`` end-effector twists per unit generalised rate.
+
+    Returns:
+        ``(N, 13, 6, n)`` body Jacobians (twists of the mass centres per unit rate).
+    """
     n = J_theta.shape[2]
     cols = [blocks.body_twists(J_theta[:, :, j], A[:, :, j]) for j in range(n)]
     return np.stack(cols, -1)
 
 
-def body_jacobian_rates(blocks: NOCBlocks, J_theta, J_theta_dot, A, A_dot) -> np.ndarray:
-    """``(N, 13, 6, n)``: time derivative of ``T`` along the motion carried by ``blocks``."""
+def body_jacobian_rates(
+    blocks: NOCBlocks,
+    J_theta: np.ndarray,
+    J_theta_dot: np.ndarray,
+    A: np.ndarray,
+    A_dot: np.ndarray,
+) -> np.ndarray:
+    """``(N, 13, 6, n)``: time derivative of ``T`` along the motion carried by ``blocks``.
+
+    Args:
+        blocks: the ``NOCBlocks`` of ``N`` samples, built with rates.
+        J_theta: ``(N, 6, n)`` crank rates per unit generalised rate.
+        J_theta_dot: ``(N, 6, n)`` its time derivative.
+        A: ``(N, 6, n)`` end-effector twists per unit generalised rate.
+        A_dot: ``(N, 6, n)`` its time derivative.
+
+    Returns:
+        ``(N, 13, 6, n)`` rates of the body Jacobians.
+    """
     n = J_theta.shape[2]
     cols = [
         blocks.body_twist_rates(J_theta[:, :, j], J_theta_dot[:, :, j], A[:, :, j], A_dot[:, :, j])
@@ -688,6 +941,14 @@ def loop_forces(mech: Mechanism, ck: kinematics.ChainKinematics, tau: np.ndarray
 
     Per chain, the coupler's Newton-Euler equations give its end forces up to their axial
     difference (no axial inertia, Eq. 14), which the crank's shaft equation with ``tau_i`` fixes.
+
+    Args:
+        mech: the mechanism.
+        ck: the chain kinematics of ``N`` samples.
+        tau: ``(N, 6)`` torques the chains receive (N*m; motor friction removed).
+
+    Returns:
+        ``(N, 6, 3)`` loop forces (N).
     """
     # F_c = f_S + f_M and, about the mass centre S + lam S_iM_i, n_c = L X x u with
     # u = (1 - lam) f_M - lam f_S: f_M = lam F_c + u, f_S = (1 - lam) F_c - u

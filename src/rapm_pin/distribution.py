@@ -32,6 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .errors import DistributionError
 from .kernels import batch
@@ -56,6 +57,12 @@ def null_space_basis(J_theta1: np.ndarray) -> np.ndarray:
     """Return the ``(N, 6, 2)`` orthonormal basis of the null space of ``J_theta1^T``.
 
     Computed by a Householder QR of ``J`` (kernel ``kernels.distribution.null_space``).
+
+    Args:
+        J_theta1: ``(N, 6, 4)`` crank-rate Jacobians (Eq. 25), full column rank.
+
+    Returns:
+        ``(N, 6, 2)`` ``N2`` with ``J_theta1^T N2 = 0`` and ``N2^T N2 = E_2``.
     """
     J = np.ascontiguousarray(J_theta1, dtype=float)
     N2 = np.empty((J.shape[0], J.shape[1], J.shape[1] - J.shape[2]))
@@ -70,8 +77,8 @@ def distribute(
     N2: np.ndarray,
     Lam: np.ndarray,
     *,
-    weights=None,
-    torque_limit=None,
+    weights: ArrayLike | None = None,
+    torque_limit: ArrayLike | None = None,
     margin: float = 0.0,
     fallback: bool = False,
     solver: str = "exact",
@@ -96,6 +103,8 @@ def distribute(
 
     Raises:
         DistributionError: infeasible samples without ``fallback`` (indices from 0).
+        ValueError: an unknown strategy or solver, bad weights, missing or non-positive torque
+            limits (``rp.inverse_dynamics`` checks its options before, as ``OptionError``).
     """
     if strategy not in STRATEGIES:
         raise ValueError(
@@ -166,13 +175,32 @@ def check_feasible(strategy: str, infeasible: np.ndarray, fallback: bool = False
     """Raise ``DistributionError`` listing the flagged samples, unless ``fallback``.
 
     The indices are those of ``infeasible`` (the chunk loop shifts and times them).
+
+    Args:
+        strategy: the distribution strategy (named in the message).
+        infeasible: ``(N,)`` bool flags of the samples without a solution.
+        fallback: accept them (they keep the minimum-norm torques): no error.
+
+    Raises:
+        DistributionError: some samples are flagged and ``fallback`` is False.
     """
     if np.any(infeasible) and not fallback:
         raise DistributionError(strategy, np.flatnonzero(infeasible))
 
 
-def weight_matrix(weights) -> np.ndarray:
-    """``(6, 6)`` SPD weight ``W`` from 6 positive numbers, a matrix, or None (the identity)."""
+def weight_matrix(weights: ArrayLike | None) -> np.ndarray:
+    """``(6, 6)`` SPD weight ``W`` from 6 positive numbers, a matrix, or None (the identity).
+
+    Args:
+        weights: ``(6,)`` positive diagonal, a symmetric positive-definite ``(6, 6)`` matrix, or
+            None.
+
+    Returns:
+        ``(6, 6)`` weight matrix ``W`` of ``tau^T W tau``.
+
+    Raises:
+        ValueError: neither 6 positive numbers nor an SPD 6 x 6 matrix.
+    """
     if weights is None:
         return np.eye(6)
     W = np.asarray(weights, dtype=float)
@@ -201,11 +229,21 @@ def _limits(torque_limit, strategy: str) -> np.ndarray:
 
 def solve_qps(
     H: np.ndarray, g: np.ndarray, C: np.ndarray, upper: np.ndarray, *, eps: float = 1e-11
-):
+) -> tuple[np.ndarray, np.ndarray]:
     """``min 1/2 z^T H z + g^T z  s.t.  C z <= upper`` for every sample (``z`` in R^2).
 
     ProxQP, warm-started from the previous sample, then polished on the active set (exact KKT
-    solve). Returns ``z (N, 2)`` and the infeasible flags.
+    solve).
+
+    Args:
+        H: ``(N, 2, 2)`` positive-definite Hessians.
+        g: ``(N, 2)`` linear terms.
+        C: ``(N, m, 2)`` constraint rows.
+        upper: ``(N, m)`` their upper bounds.
+        eps: ProxQP's absolute tolerance.
+
+    Returns:
+        ``z (N, 2)`` and the ``(N,)`` bool infeasible flags.
     """
     import proxsuite  # optional and heavy: only the library cross-check needs it
 

@@ -229,7 +229,7 @@ def min_norm_batch(a, G, H, mu, L_T, N_out, tau_out, quadrant_out):
 
 def min_norm(
     a: np.ndarray, G: np.ndarray, H: np.ndarray, mu: float, weight: np.ndarray | None = None
-):
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact minimum-(weighted-)norm torques with HKP friction over samples.
 
     Args:

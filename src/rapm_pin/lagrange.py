@@ -15,6 +15,7 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import denoc, friction, kinematics
 from .distribution import STRATEGIES, distribute, null_space_basis, weight_matrix
@@ -38,15 +39,36 @@ class LagrangeTerms:
 
 def lagrange_terms(
     mech: Mechanism,
-    x,
-    xd,
-    bite_force,
+    x: ArrayLike,
+    xd: ArrayLike,
+    bite_force: ArrayLike,
     *,
     six_dof: bool = False,
     check: bool = True,
     allow_near_singular: bool = False,
 ) -> LagrangeTerms:
-    """Mass matrix, its configuration derivatives, Coriolis/centrifugal and generalised forces."""
+    """Mass matrix, its configuration derivatives, Coriolis/centrifugal and generalised forces.
+
+    ``M_q = T^T M T`` (Eqs. 26, 29) with ``dM_q/dq_k`` analytic (module docstring), ``c`` from
+    its Christoffel symbols and ``Q = T^T w^W`` (gravity and bite, Eqs. 31-33).
+
+    Args:
+        mech: the mechanism.
+        x: ``(N, n)`` generalised coordinates: task poses ``q_EE`` (``n = 4``, m, rad; Eq. 6)
+            or, with ``six_dof``, ``x6`` (``n = 6``; Eq. 5).
+        xd: ``(N, n)`` their rates.
+        bite_force: ``(N, 3)`` bite force on the end effector in ``{S}`` (N).
+        six_dof: use the 6RSS coordinates ``x6``.
+        check: run the workspace checks.
+        allow_near_singular: warn instead of raising near singularities.
+
+    Returns:
+        ``LagrangeTerms``: ``M_q (N, n, n)``, ``dM_q (N, n, n, n)``, ``c (N, n)``, ``Q (N, n)``,
+        ``J_theta (N, 6, n)`` and the chain kinematics (velocity level).
+
+    Raises:
+        WorkspaceError: a pose outside the workspace.
+    """
     motion = kinematics.ee_motion(mech, x, xd, six_dof=six_dof)
     ck = kinematics.chain_kinematics(
         mech, motion, check=check, allow_near_singular=allow_near_singular
@@ -86,23 +108,30 @@ def lagrange_terms(
 
 
 def prepare(mech: Mechanism) -> ChunkSolver:
-    """The chunk solver of the method contract (``rapm_pin.methods``): ``solve`` on ``mech``."""
+    """The chunk solver of the method contract (``rapm_pin.methods``): ``solve`` on ``mech``.
+
+    Args:
+        mech: the mechanism.
+
+    Returns:
+        ``solve`` with ``mech`` bound (Lagrange builds nothing per mechanism).
+    """
     return functools.partial(solve, mech)
 
 
 def solve(
     mech: Mechanism,
-    x,
-    xd,
-    xdd,
-    bite_force,
+    x: ArrayLike,
+    xd: ArrayLike,
+    xdd: ArrayLike,
+    bite_force: ArrayLike,
     *,
     counterpart: bool = False,
     check: bool = True,
     allow_near_singular: bool = False,
     distribution: str = "min-norm",
-    weights=None,
-    torque_limit=None,
+    weights: ArrayLike | None = None,
+    torque_limit: ArrayLike | None = None,
     margin: float = 0.0,
     solver: str = "exact",
 ) -> MethodResult:
@@ -118,10 +147,11 @@ def solve(
 
     Args:
         mech: the mechanism.
-        x: ``(n, 4)`` task poses ``q_EE`` (m, rad), or ``(n, 6)`` ``x6`` for the counterpart.
-        xd: their rates.
-        xdd: their accelerations.
-        bite_force: ``(n, 3)`` (N).
+        x: ``(n, 4)`` task poses ``q_EE = [X, Y, alpha, beta]`` (m, rad; Eq. 6), or ``(n, 6)``
+            ``x6`` (Eq. 5) for the counterpart.
+        xd: their rates (m/s, rad/s), same shape.
+        xdd: their accelerations (m/s^2, rad/s^2), same shape.
+        bite_force: ``(n, 3)`` bite force on the end effector in ``{S}`` (N).
         counterpart: the 6RSS on the 6-D motion (no HKPs).
         check: run the workspace checks.
         allow_near_singular: warn instead of raising near singularities.
@@ -136,6 +166,9 @@ def solve(
 
     Raises:
         WorkspaceError: a pose outside the workspace (sample index from 0 in the chunk).
+
+    Warns:
+        NearSingularWarning: near-singular samples with ``allow_near_singular=True``.
     """
     if mech.has_friction:
         return solve_with_friction(
@@ -208,19 +241,45 @@ class HKPEquations:
     G: np.ndarray  # (n, 6, 2)
 
     def hkp_forces(self, tau: np.ndarray) -> np.ndarray:
-        """``lambda (n, 2)`` (N) balancing the torques ``tau (n, 6)`` (least squares)."""
+        """``lambda (n, 2)`` (N) balancing the torques ``tau (n, 6)`` (least squares).
+
+        Args:
+            tau: ``(n, 6)`` motor torques (N*m).
+
+        Returns:
+            ``(n, 2)`` HKP normal forces (N), left/right, positive along ``+n``.
+        """
         rhs = self.R6 - np.einsum("nki,nk->ni", self.J6, tau)
         Gt = np.swapaxes(self.G, 1, 2)
         return np.linalg.solve(Gt @ self.G, np.einsum("nij,nj->ni", Gt, rhs)[..., None])[..., 0]
 
     def hkp_sensitivity(self, N2: np.ndarray) -> np.ndarray:
-        """``(n, 2, 2)``: change of ``lambda`` per unit null-space coordinate (``tau += N2 z``)."""
+        """``(n, 2, 2)``: change of ``lambda`` per unit null-space coordinate (``tau += N2 z``).
+
+        Args:
+            N2: ``(n, 6, 2)`` null-space basis of ``J_theta1^T``
+                (``distribution.null_space_basis``).
+
+        Returns:
+            ``(n, 2, 2)`` ``Lambda = d lambda / d z`` (N per unit ``z``).
+        """
         Gt = np.swapaxes(self.G, 1, 2)
         return -np.linalg.solve(Gt @ self.G, Gt @ np.swapaxes(self.J6, 1, 2) @ N2)
 
 
-def hkp_equations(mech: Mechanism, motion: kinematics.EEMotion, bite_force) -> HKPEquations:
-    """``HKPEquations`` along the RAPM's motion (its 6-D motion ``x6``, the same bite force)."""
+def hkp_equations(
+    mech: Mechanism, motion: kinematics.EEMotion, bite_force: ArrayLike
+) -> HKPEquations:
+    """``HKPEquations`` along the RAPM's motion (its 6-D motion ``x6``, the same bite force).
+
+    Args:
+        mech: the mechanism.
+        motion: the RAPM's end-effector motion of ``n`` samples (with accelerations).
+        bite_force: ``(n, 3)`` bite force on the end effector in ``{S}`` (N).
+
+    Returns:
+        The ``HKPEquations`` ``R6 (n, 6)``, ``J6 (n, 6, 6)`` and ``G (n, 6, 2)``.
+    """
     L6 = lagrange_terms(mech, motion.x6, motion.x6_d, bite_force, six_dof=True, check=False)
     R6 = np.einsum("nij,nj->ni", L6.M_q, motion.x6_dd) + L6.c - L6.Q
     A6 = kinematics.ee_motion(mech, motion.x6, six_dof=True).A
@@ -235,6 +294,15 @@ def crank_accelerations(
 
     The Lagrangian model works with velocities only (``ck`` from a motion without
     accelerations), so the crank accelerations come from the Jacobian and its rate.
+
+    Args:
+        mech: the mechanism.
+        ck: the chain kinematics of ``n`` samples.
+        xd: ``(n, k)`` generalised rates (``q_EE_dot`` or ``x6_d``).
+        xdd: ``(n, k)`` generalised accelerations.
+
+    Returns:
+        ``(n, 6)`` crank accelerations (rad/s^2).
     """
     xd = np.atleast_2d(np.asarray(xd, float))
     return np.einsum("nkj,nj->nk", ck.J_theta1, xdd) + np.einsum(
@@ -260,10 +328,17 @@ def _result(mech, ck, xdd, x6_dd, tau, hkp, tau_friction, **extra) -> MethodResu
     )
 
 
-def condyle_jacobians(mech: Mechanism, x6) -> np.ndarray:
+def condyle_jacobians(mech: Mechanism, x6: ArrayLike) -> np.ndarray:
     """``(N, 2, 3, 6)``: velocity of each condyle point of the mandible per unit ``x6_d``.
 
     ``v_k = v_O + omega x r_k = [-[r_k]x  E_3] t_EE`` with ``t_EE = A6 x6_d`` and ``r_k = R T_k``.
+
+    Args:
+        mech: the mechanism (condyle points ``hkp.condyles``).
+        x6: ``(N, 6)`` 6-D poses ``[X, Y, Z, alpha, beta, gamma]`` (m, rad; Eq. 5).
+
+    Returns:
+        ``(N, 2, 3, 6)`` point Jacobians, left then right (m/s per unit rate).
     """
     m6 = kinematics.ee_motion(mech, x6, six_dof=True)
     r = np.einsum("nij,kj->nki", m6.R, mech.hkp.condyles)  # (N, 2, 3)
@@ -272,7 +347,16 @@ def condyle_jacobians(mech: Mechanism, x6) -> np.ndarray:
 
 
 def motor_friction(mech: Mechanism, theta_d: np.ndarray) -> np.ndarray:
-    """``(N, 6)``: ``b_i theta_d_i + c_i tanh(theta_d_i / w_i)`` (N*m), vectorised."""
+    """``(N, 6)``: ``b_i theta_d_i + c_i tanh(theta_d_i / w_i)`` (N*m), vectorised.
+
+    Args:
+        mech: the mechanism (the chains' ``viscous_friction``, ``coulomb_friction`` and
+            ``coulomb_velocity``).
+        theta_d: ``(N, 6)`` crank rates (rad/s).
+
+    Returns:
+        ``(N, 6)`` motor friction torques (N*m).
+    """
     c, w = mech.coulomb_friction, mech.coulomb_velocity
     safe_w = np.where(c != 0.0, w, 1.0)
     return mech.viscous_friction * theta_d + c * np.tanh(theta_d / safe_w)
@@ -280,17 +364,17 @@ def motor_friction(mech: Mechanism, theta_d: np.ndarray) -> np.ndarray:
 
 def solve_with_friction(
     mech: Mechanism,
-    x,
-    xd,
-    xdd,
-    bite_force,
+    x: ArrayLike,
+    xd: ArrayLike,
+    xdd: ArrayLike,
+    bite_force: ArrayLike,
     *,
     counterpart: bool = False,
     check: bool = True,
     allow_near_singular: bool = False,
-    weights=None,
+    weights: ArrayLike | None = None,
     distribution: str = "min-norm",
-    torque_limit=None,
+    torque_limit: ArrayLike | None = None,
     margin: float = 0.0,
 ) -> MethodResult:
     """Lagrange's equations with HKP and motor friction (issue 16), in the 6RSS coordinates ``x6``.
@@ -305,10 +389,11 @@ def solve_with_friction(
 
     Args:
         mech: the mechanism.
-        x: ``(N, 4)`` task poses, or ``(N, 6)`` ``x6`` for the counterpart.
-        xd: their rates.
-        xdd: their accelerations.
-        bite_force: ``(N, 3)`` (N).
+        x: ``(N, 4)`` task poses ``q_EE`` (m, rad; Eq. 6), or ``(N, 6)`` ``x6`` (Eq. 5) for the
+            counterpart.
+        xd: their rates, same shape.
+        xdd: their accelerations, same shape.
+        bite_force: ``(N, 3)`` bite force on the end effector in ``{S}`` (N).
         counterpart: the 6RSS (no HKPs).
         check: run the workspace checks.
         allow_near_singular: warn instead of raising near singularities.
@@ -325,6 +410,12 @@ def solve_with_friction(
     Returns:
         ``MethodResult`` with ``tau`` (delivered), ``hkp_force``, ``tau_friction`` and
         ``quadrant``.
+
+    Raises:
+        WorkspaceError: a pose outside the workspace (sample index from 0 in the chunk).
+
+    Warns:
+        NearSingularWarning: near-singular samples with ``allow_near_singular=True``.
     """
     xdd = np.atleast_2d(np.asarray(xdd, float))
     motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
@@ -380,7 +471,15 @@ class FrictionFamily:
     terms: LagrangeTerms  # in x6
 
     def torques(self, N: np.ndarray, mu: float) -> np.ndarray:
-        """``tau_dyn (S, 6)`` at normal forces ``N (S, 2)``."""
+        """``tau_dyn (S, 6)`` at normal forces ``N (S, 2)``.
+
+        Args:
+            N: ``(S, 2)`` HKP normal forces (N).
+            mu: the HKP friction coefficient.
+
+        Returns:
+            ``(S, 6)`` torques the chains receive (N*m, motor friction excluded).
+        """
         return (
             self.a
             + np.einsum("nik,nk->ni", self.G, N)
@@ -388,8 +487,20 @@ class FrictionFamily:
         )
 
 
-def friction_family(mech: Mechanism, motion: kinematics.EEMotion, bite_force) -> FrictionFamily:
-    """``a, G, H`` of ``solve_with_friction`` from the Lagrange equations in ``x6``."""
+def friction_family(
+    mech: Mechanism, motion: kinematics.EEMotion, bite_force: ArrayLike
+) -> FrictionFamily:
+    """``a, G, H`` of ``solve_with_friction`` from the Lagrange equations in ``x6``.
+
+    Args:
+        mech: the mechanism (HKP friction ``mu``, ``friction_velocity`` and motor friction).
+        motion: the end-effector motion of ``N`` samples (its 6-D motion is used).
+        bite_force: ``(N, 3)`` bite force on the end effector in ``{S}`` (N).
+
+    Returns:
+        The ``FrictionFamily``: ``a (N, 6)``, ``G, H (N, 6, 2)``, ``R6 (N, 6)``, the motor
+        friction ``(N, 6)`` and the Lagrange terms in ``x6``.
+    """
     L6 = lagrange_terms(mech, motion.x6, motion.x6_d, bite_force, six_dof=True, check=False)
     R6 = np.einsum("nij,nj->ni", L6.M_q, motion.x6_dd) + L6.c - L6.Q
     J6_T = np.swapaxes(L6.J_theta, 1, 2)

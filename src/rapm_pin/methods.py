@@ -34,8 +34,10 @@ import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from types import ModuleType
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .kinematics import ChainKinematics
 from .mechanism import Mechanism
@@ -114,15 +116,54 @@ class Method:
         return self.description
 
     def load(self) -> ModuleType:
-        """The method's module, imported on first use."""
+        """The method's module, imported on first use.
+
+        Returns:
+            The module ``rapm_pin.<module>`` (its ``prepare`` and ``solve``).
+        """
         return importlib.import_module(f"{__package__}.{self.module}")
 
     def prepare(self, mech: Mechanism) -> ChunkSolver:
-        """The chunk solver of ``mech`` (builds the method's per-mechanism state once)."""
+        """The chunk solver of ``mech`` (builds the method's per-mechanism state once).
+
+        Args:
+            mech: the mechanism.
+
+        Returns:
+            ``solver(x, xd, xdd, bite_force, **keywords) -> MethodResult`` for chunks of
+            samples (the keywords are listed in the module docstring).
+
+        """
         return self.load().prepare(mech)
 
-    def solve(self, mech: Mechanism, x, xd, xdd, bite_force, **keywords) -> MethodResult:
-        """One call of the method on ``mech`` (see the module docstring for the keywords)."""
+    def solve(
+        self,
+        mech: Mechanism,
+        x: ArrayLike,
+        xd: ArrayLike,
+        xdd: ArrayLike,
+        bite_force: ArrayLike,
+        **keywords: Any,
+    ) -> MethodResult:
+        """One call of the method on ``mech``: ``prepare(mech)(x, xd, xdd, bite_force, ...)``.
+
+        Args:
+            mech: the mechanism.
+            x: ``(n, 4)`` task motion ``q_EE`` (m, rad; Eq. 6), or ``(n, 6)`` 6-D motion ``x6``
+                (Eq. 5) with ``counterpart=True``.
+            xd: its rates, same shape.
+            xdd: its accelerations, same shape.
+            bite_force: ``(n, 3)`` bite force on the end effector in ``{S}`` (N).
+            **keywords: the chunk solver's keywords (``counterpart``, ``check``,
+                ``allow_near_singular``, ``distribution``, ``weights``, ``torque_limit``,
+                ``margin``, ``solver``; see the module docstring).
+
+        Returns:
+            The chunk's ``MethodResult``.
+
+        Raises:
+            WorkspaceError: a sample outside the workspace, numbered from 0 in this chunk.
+        """
         return self.load().solve(mech, x, xd, xdd, bite_force, **keywords)
 
 

@@ -8,10 +8,13 @@ plane contacts of the condyle frames (the slot holds the ball both ways). The ta
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from . import friction, kinematics
 from .closed_loop import ConstrainedModel, PlaneContact
@@ -32,6 +35,14 @@ def build_model(mech: Mechanism, urdf_path: str | Path | None = None) -> pin.Mod
 
     From ``urdf_path``, the checked-in reference URDF when ``mech`` generates exactly that file,
     or else the URDF generated from ``mech``.
+
+    Args:
+        mech: the mechanism (its gravity; its URDF unless ``urdf_path`` is given).
+        urdf_path: a URDF file of the tree, or None.
+
+    Returns:
+        The tree model: cranks, couplers (``u1``, ``u2`` joints) and the end effector on the
+        joints ``PX..RZ``, gravity ``mech.gravity`` (m/s^2).
     """
     if urdf_path is not None:
         model = pin.buildModelFromUrdf(str(urdf_path))
@@ -52,8 +63,14 @@ def build_model(mech: Mechanism, urdf_path: str | Path | None = None) -> pin.Mod
 class PinocchioRAPM:
     """Constrained Pinocchio models of the RAPM and of its 6RSS counterpart."""
 
-    def __init__(self, mech: Mechanism, model: pin.Model):
-        """Close the six loops (3-D contacts) and the two HKP planes on the tree ``model``."""
+    def __init__(self, mech: Mechanism, model: pin.Model) -> None:
+        """Close the six loops (3-D contacts) and the two HKP planes on the tree ``model``.
+
+        Args:
+            mech: the mechanism (chain names, HKP plane ``Z = p1 X + p2``).
+            model: its tree (``build_model``), with the frames ``<chain>_M_coupler``,
+                ``<chain>_M_ee``, ``condyle_L``, ``condyle_R`` and ``bite_point``.
+        """
         self.mech = mech
         self.model = model
         fid = lambda name: model.getFrameId(name, pin.BODY)  # noqa: E731
@@ -89,14 +106,36 @@ class PinocchioRAPM:
     def from_mechanism(
         cls, mech: Mechanism, urdf_path: str | Path | None = None
     ) -> "PinocchioRAPM":
-        """Constrained models of ``mech`` on its tree (``urdf_path``: see :func:`build_model`)."""
+        """Constrained models of ``mech`` on its tree (``urdf_path``: see :func:`build_model`).
+
+        Args:
+            mech: the mechanism.
+            urdf_path: a URDF file of the tree, or None (generated from ``mech``).
+
+        Returns:
+            The ``PinocchioRAPM`` (tens of ms to build).
+        """
         return cls(mech, build_model(mech, urdf_path))
 
-    def seed_configuration(self, x: np.ndarray, six_dof: bool = False, **checks) -> np.ndarray:
+    def seed_configuration(
+        self, x: np.ndarray, six_dof: bool = False, **checks: bool
+    ) -> np.ndarray:
         """Tree configurations ``(N, nq)`` from the closed-form inverse kinematics.
 
         A Newton seed; the state completion then closes the Pinocchio constraints. ``checks``
         (``check``, ``allow_near_singular``) run the workspace checks on the way.
+
+        Args:
+            x: ``(N, 4)`` task poses ``q_EE`` (m, rad; Eq. 6), or ``(N, 6)`` ``x6`` (Eq. 5).
+            six_dof: ``x`` is the 6-D motion of the 6RSS.
+            **checks: ``check`` and ``allow_near_singular`` of the workspace checks (default:
+                no checks).
+
+        Returns:
+            ``(N, nq)`` tree configurations (rad, m).
+
+        Raises:
+            WorkspaceError: with ``check=True``, a pose outside the workspace.
         """
         values = kinematics.tree_joint_values(
             self.mech, x, six_dof=six_dof, **({"check": False} | checks)
@@ -108,17 +147,17 @@ class PinocchioRAPM:
 
     def inverse_dynamics(
         self,
-        x,
-        xd,
-        xdd,
-        bite_force,
+        x: ArrayLike,
+        xd: ArrayLike,
+        xdd: ArrayLike,
+        bite_force: ArrayLike,
         *,
         counterpart: bool = False,
         check: bool = True,
         allow_near_singular: bool = False,
         distribution: str = "min-norm",
-        weights=None,
-        torque_limit=None,
+        weights: ArrayLike | None = None,
+        torque_limit: ArrayLike | None = None,
         margin: float = 0.0,
         solver: str = "exact",
     ) -> MethodResult:
@@ -132,11 +171,31 @@ class PinocchioRAPM:
         in turn (``condyle_force_batches``: torques and loop forces are affine in them). With
         friction in the mechanism see :meth:`_inverse_dynamics_with_friction`.
 
-        Args and Raises: as ``rapm_pin.denoc.solve``.
+        Args:
+            x: ``(n, 4)`` task poses ``q_EE = [X, Y, alpha, beta]`` (m, rad; Eq. 6), or
+                ``(n, 6)`` ``x6`` (Eq. 5) for the counterpart.
+            xd: their rates (m/s, rad/s), same shape.
+            xdd: their accelerations (m/s^2, rad/s^2), same shape.
+            bite_force: ``(n, 3)`` bite force on the end effector in ``{S}`` (N).
+            counterpart: the 6RSS on the 6-D motion (no HKP planes).
+            check: run the workspace checks (on the closed-form seed's kinematics).
+            allow_near_singular: warn instead of raising near singularities.
+            distribution: a strategy of ``rapm_pin.distribution.STRATEGIES``.
+            weights: ``weighted``: 6 positive numbers or an SPD ``(6, 6)`` matrix.
+            torque_limit: ``(6,)`` or one number (N*m), for ``bounded`` and ``min-hkp-load``.
+            margin: HKP margin (N) of ``compressive-hkp``.
+            solver: ``"exact"`` or ``"library"`` (``distribution.distribute``).
 
         Returns:
             ``MethodResult`` with ``loop_forces`` and ``residuals`` (the largest position,
             velocity, acceleration and dynamics residuals of the state completion).
+
+        Raises:
+            WorkspaceError: a pose outside the workspace, or constraints that do not close
+                (sample index from 0 in the chunk).
+
+        Warns:
+            NearSingularWarning: near-singular samples with ``allow_near_singular=True``.
         """
         x, xd, xdd = (np.atleast_2d(np.asarray(a, float)) for a in (x, xd, xdd))
         f = np.atleast_2d(np.asarray(bite_force, float))
@@ -210,7 +269,14 @@ class PinocchioRAPM:
             infeasible=infeasible,
         )
 
-    def condyle_force_batches(self, Q, V, A, bite_force, condyle_forces):
+    def condyle_force_batches(
+        self,
+        Q: np.ndarray,
+        V: np.ndarray,
+        A: np.ndarray,
+        bite_force: np.ndarray,
+        condyle_forces: Sequence[tuple[np.ndarray, np.ndarray]],
+    ) -> tuple[np.ndarray, np.ndarray, dict]:
         """The 6RSS model on completed RAPM states with given forces at the condyle frames.
 
         Torques and loop forces are affine in the condyle forces, so a few batches (e.g. none,
@@ -257,8 +323,31 @@ class PinocchioRAPM:
             **extra,
         )
 
-    def forward_dynamics(self, q, v, tau, bite_force, *, counterpart: bool = False):
-        """Tree accelerations and constraint forces for given crank torques (KKT solve)."""
+    def forward_dynamics(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        tau: np.ndarray,
+        bite_force: ArrayLike,
+        *,
+        counterpart: bool = False,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Tree accelerations and constraint forces for given crank torques (KKT solve).
+
+        Args:
+            q: ``(nq,)`` tree configuration on the constraints.
+            v: ``(nv,)`` tree velocity on the constraints.
+            tau: ``(6,)`` crank torques (N*m).
+            bite_force: ``(3,)`` bite force on the end effector in world axes (N).
+            counterpart: the 6RSS model (no HKP planes).
+
+        Returns:
+            ``a (nv,)`` tree accelerations and ``lambda (n_rows,)`` constraint forces (loops
+            ``18``, then the two HKP planes for the RAPM).
+
+        Raises:
+            SingularDynamicsError: the constrained mass matrix is singular.
+        """
         cm = self.free if counterpart else self.rapm
         return cm.forward_dynamics(q, v, tau, [(self.bite_frame, np.asarray(bite_force, float))])
 
@@ -382,15 +471,42 @@ def prepare(mech: Mechanism) -> ChunkSolver:
 
     Builds the Pinocchio models of ``mech`` once (tree, loops, planes: tens of ms) and returns
     their :meth:`PinocchioRAPM.inverse_dynamics`.
+
+    Args:
+        mech: the mechanism.
+
+    Returns:
+        The bound :meth:`PinocchioRAPM.inverse_dynamics` of ``mech``'s models.
     """
     return PinocchioRAPM.from_mechanism(mech).inverse_dynamics
 
 
-def solve(mech: Mechanism, x, xd, xdd, bite_force, **keywords) -> MethodResult:
+def solve(
+    mech: Mechanism,
+    x: ArrayLike,
+    xd: ArrayLike,
+    xdd: ArrayLike,
+    bite_force: ArrayLike,
+    **keywords: Any,
+) -> MethodResult:
     """One call of the method contract: ``prepare(mech)(x, xd, xdd, bite_force, **keywords)``.
 
-    Keywords as ``rapm_pin.denoc.solve``; builds the models each call (use ``prepare`` for
-    many chunks).
+    Builds the models each call (use ``prepare`` for many chunks).
+
+    Args:
+        mech: the mechanism.
+        x: ``(n, 4)`` task poses ``q_EE`` (m, rad; Eq. 6), or ``(n, 6)`` ``x6`` (Eq. 5) with
+            ``counterpart=True``.
+        xd: their rates, same shape.
+        xdd: their accelerations, same shape.
+        bite_force: ``(n, 3)`` bite force on the end effector in ``{S}`` (N).
+        **keywords: those of :meth:`PinocchioRAPM.inverse_dynamics` (as ``denoc.solve``).
+
+    Returns:
+        The chunk's ``MethodResult``.
+
+    Raises:
+        WorkspaceError: a pose outside the workspace (sample index from 0 in the chunk).
     """
     return prepare(mech)(x, xd, xdd, bite_force, **keywords)
 

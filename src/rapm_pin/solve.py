@@ -63,10 +63,18 @@ class Solution:
         return self.t.shape[0]
 
 
-def task_motion_6d(mech: Mechanism, traj: Trajectory):
+def task_motion_6d(mech: Mechanism, traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The 6-D motion ``x6, x6_d, x6_dd`` of the RAPM (Eq. 5 and its derivatives).
 
     The 6RSS counterpart follows this motion.
+
+    Args:
+        mech: the mechanism (its HKP planes give the parasitic ``Z`` and ``gamma``).
+        traj: the task trajectory ``q_EE`` (Eq. 6).
+
+    Returns:
+        ``x6, x6_d, x6_dd``, each ``(N, 6)`` ``[X, Y, Z, alpha, beta, gamma]`` (m, rad) and its
+        first and second time derivatives.
     """
     parts = []
     for a in range(0, traj.n_samples, DEFAULT_CHUNK):  # chunks bound the memory of long runs
@@ -116,6 +124,27 @@ def inverse_dynamics(
     tau_s`` or an HKP force beyond ``sanity_factor * F_s`` raises ``ImplausibleResultError``
     naming the sample (``None`` or ``inf``: no bound).
 
+    Args:
+        mech: the mechanism (``rapm_pin.load_mechanism``).
+        traj: the task trajectory: ``N`` samples of ``q_EE = [X, Y, alpha, beta]`` (m, rad;
+            Eq. 6), its rates and accelerations, and the bite force ``(N, 3)`` (N).
+        method: a name of ``rapm_pin.methods.METHODS``.
+        counterpart: solve the 6RSS counterpart on the RAPM's 6-D motion (no HKPs).
+        chunk_size: samples per call of the method's chunk solver.
+        progress: ``progress(done, total)`` after each chunk, or None.
+        check: run the workspace checks (reach, conditioning, ...).
+        allow_near_singular: warn instead of raising at near-singular samples.
+        distribution: a strategy of ``rapm_pin.distribution.STRATEGIES``.
+        distribution_options: ``weights``, ``torque_limit``, ``margin``, ``fallback``,
+            ``solver`` (``rapm_pin.validation.check_distribution``).
+        sanity_factor: bound of the result in static scales, or None/``inf``.
+
+    Returns:
+        The ``Solution``: ``tau (N, 6)`` (N*m), ``hkp_force (N, 2)`` (N; None for the 6RSS),
+        crank angles, rates and accelerations ``(N, 6)``, ``loop_forces (N, 6, 3)`` (N) when
+        the method computes them, ``tau_friction``, the solve time, and in ``extras`` the
+        distribution's ``z`` and ``infeasible`` samples.
+
     Raises:
         OptionError: an unknown method or distribution, bad options, a non-positive chunk size,
             friction with solver "library".
@@ -123,6 +152,10 @@ def inverse_dynamics(
         DistributionError: the distribution is infeasible at some samples (without
             ``fallback``).
         TrajectoryError: raised when ``traj`` was built.
+
+    Warns:
+        NearSingularWarning: near-singular samples (``allow_near_singular=True``), with their
+            indices in the whole trajectory.
     """
     if not isinstance(mech, Mechanism):
         raise OptionError(

@@ -7,6 +7,7 @@ Twists are ``[omega; v]`` and wrenches ``[moment; force]`` (the paper's conventi
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .kernels import batch
 
@@ -59,11 +60,19 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a . b`` over the last axis (broadcasting): shape ``(...)`` from ``(..., k)`` operands."""
+    """``a . b`` over the last axis (broadcasting).
+
+    Args:
+        a: ``(..., k)`` vectors.
+        b: ``(..., k)`` vectors, broadcastable against ``a``.
+
+    Returns:
+        ``(...)`` dot products.
+    """
     return np.einsum("...i,...i->...", a, b)
 
 
-def rotation_xyz(alpha, beta, gamma) -> np.ndarray:
+def rotation_xyz(alpha: ArrayLike, beta: ArrayLike, gamma: ArrayLike) -> np.ndarray:
     """Eq. (5)'s orientation ``R = Rx(alpha) Ry(beta) Rz(gamma)``.
 
     Args:
@@ -80,7 +89,7 @@ def rotation_xyz(alpha, beta, gamma) -> np.ndarray:
     return R.reshape(a.shape + (3, 3))
 
 
-def angular_velocity_map(alpha, beta) -> np.ndarray:
+def angular_velocity_map(alpha: ArrayLike, beta: ArrayLike) -> np.ndarray:
     """``E`` with ``omega = E [alpha_d, beta_d, gamma_d]``: columns ``e_x, Rx e_y, Rx Ry e_z``.
 
     Args:
