@@ -1,9 +1,24 @@
-"""The public API documents its arguments and results (Google style: ``Args:``, ``Returns:``).
+"""The public API documents and types its arguments and results (Google style, issue 15 item 5).
 
-Every public function, class and method defined in the modules below has a docstring; one that
-takes arguments has an ``Args:`` section (a class may hold its constructor's), one that returns a
-value a ``Returns:`` section. The modules are those of issue 15's "imports" branch; the lead adds
-the others' modules (``solve``, ``denoc``, ``closed_loop``, ...) after the merge.
+Every public function, class and method defined in a ``rapm_pin`` module has a docstring; one
+that takes arguments has an ``Args:`` section (a class may hold its constructor's), one that
+returns a value a ``Returns:`` section. Every argument of a public function or method is
+annotated, and so is its result (``__init__`` returns nothing).
+
+The modules are found by walking the package, so a new module is checked without being listed.
+Left out, on purpose:
+
+- ``rapm_pin.kernels.*`` and the ``@njit`` kernels of ``rapm_pin.friction``: numba compiles them
+  for the argument types of each call (an annotation is not read), and their docstrings are
+  prose for compiled functions (inputs, outputs written in place); they are not Python
+  functions to ``inspect`` either;
+- ``rapm_pin.cli``'s ``cmd_*`` handlers: argparse handlers of one namespace argument;
+  ``rapm X --help`` is their documentation;
+- the ``__init__`` that ``@dataclass`` generates: the class documents its fields.
+
+``KNOWN_GAPS`` lists, exactly, what is still missing in modules other branches own in this round;
+the tests fail on any gap not listed and on any listed gap that was filled (so the list only
+shrinks: remove the entry when you fill it).
 """
 
 from __future__ import annotations
@@ -11,54 +26,204 @@ from __future__ import annotations
 import ast
 import importlib
 import inspect
+import pkgutil
 import textwrap
+from pathlib import Path
 
 import pytest
 
-MODULES = (
-    "rapm_pin",
-    "rapm_pin.arrays",
-    "rapm_pin.mechanism",
-    "rapm_pin.trajectory",
-    "rapm_pin.online",
-    "rapm_pin.simulation",
-    "rapm_pin.friction_work",
-    "rapm_pin.sanity",
-    "rapm_pin.urdf",
-    "rapm_pin.viz",
-    "rapm_pin.outputs",
-    "rapm_pin.reports",
-    "rapm_pin.plots",
-    "rapm_pin.io",
-    "rapm_pin.validation",
-    "rapm_pin.benchmark",
-    "rapm_pin.cli",
-    "rapm_pin.paper",
-    "rapm_pin.identification",
-    "rapm_pin.identification.base_parameters",
-    "rapm_pin.identification.consistent",
-    "rapm_pin.identification.estimation",
-    "rapm_pin.identification.excitation",
-    "rapm_pin.identification.mechanism_toml",
-    "rapm_pin.identification.parameters",
-    "rapm_pin.identification.regressor",
-    "rapm_pin.identification.regressor_denoc",
-    "rapm_pin.identification.regressor_pinocchio",
-    "rapm_pin.identification.run",
-)
-#: ``rp.*`` names that live in the modules above (the rest of ``rapm_pin.__all__`` is others')
-OWN_EXPORTS = (
-    "Mechanism",
-    "Trajectory",
-    "incisor_to_task",
-    "load_mechanism",
-    "read_incisor_csv",
-    "read_trajectory_csv",
-    "reference_mechanism_path",
-    "reference_trajectory",
-    "trajectory_from_samples",
-    "write_trajectory_csv",
-)
+import rapm_pin
+
+#: compiled numba kernels (see the module docstring)
+EXCLUDED_PACKAGES = ("rapm_pin.kernels",)
+
+
+def _modules() -> tuple[str, ...]:
+    names = ["rapm_pin"]
+    for info in pkgutil.walk_packages(rapm_pin.__path__, "rapm_pin."):
+        if not any(info.name == p or info.name.startswith(p + ".") for p in EXCLUDED_PACKAGES):
+            names.append(info.name)
+    return tuple(sorted(names))
+
+
+MODULES = _modules()
+
+#: The gaps left, by module, as the checks word them. ``errors.py`` is the lead's in this round
+#: (edited beside this branch); the annotations of the other modules are their owners' to add.
+KNOWN_GAPS: dict[str, tuple[str, ...]] = {
+    "rapm_pin.arrays": ("frozen_array: untyped a",),
+    "rapm_pin.benchmark": ("peak_memory: untyped mech",),
+    "rapm_pin.closed_loop.batch": (
+        "batch_drift: untyped P",
+        "batch_inverse_dynamics: untyped forces",
+        "batch_rows: untyped force_frames",
+        "batch_rows: untyped result",
+    ),
+    "rapm_pin.closed_loop.constraints": (
+        "PlaneRows.__init__: no Args section",
+        "as_rigid_constraint: untyped constraint",
+    ),
+    "rapm_pin.closed_loop.forward": ("forward_dynamics: untyped forces",),
+    "rapm_pin.closed_loop.four_bar": ("four_bar: untyped actuated",),
+    "rapm_pin.closed_loop.inverse": (
+        "inverse_dynamics: untyped forces",
+        "inverse_dynamics_samples: untyped forces",
+    ),
+    "rapm_pin.closed_loop.model": (
+        "ConstrainedModel.__init__: untyped constraints, actuated, task",
+        "ConstrainedModel.bias: untyped forces",
+        "ConstrainedModel.external_joint_forces: untyped forces",
+        "joint_v_indices: untyped names",
+    ),
+    "rapm_pin.closed_loop.points": (
+        "FramePoints.__init__: untyped frame_ids",
+        "FramePoints.classical_accelerations: untyped J, dJ, v, P",
+        "PointRows.__init__: untyped contacts, planes",
+    ),
+    "rapm_pin.closed_loop.projection": ("project_configuration: untyped fixed",),
+    "rapm_pin.closed_loop.rows": (
+        "ConstraintStack.__init__: untyped constraints",
+        "stacked_constraints: untyped constraints",
+    ),
+    "rapm_pin.closed_loop.visuals": ("show: untyped result",),
+    "rapm_pin.errors": (
+        "ClosureError.__init__: no Args section",
+        "DistributionError.__init__: no Args section",
+        "DistributionError.__init__: untyped samples, times",
+        "DistributionError.shifted: no Args section",
+        "DistributionError.shifted: no Returns section",
+        "DistributionError.with_time: no Args section",
+        "DistributionError.with_time: no Returns section",
+        "DistributionError.with_time: untyped t",
+        "InfeasibleMotionError.__init__: no Args section",
+        "NearSingularWarning.shifted: no Args section",
+        "NearSingularWarning.shifted: no Returns section",
+        "WorkspaceError.__init__: no Args section",
+        "WorkspaceError.shifted: no Args section",
+        "WorkspaceError.shifted: no Returns section",
+        "WorkspaceError.with_time: no Args section",
+        "WorkspaceError.with_time: no Returns section",
+        "WorkspaceError.with_time: untyped t",
+    ),
+    "rapm_pin.identification.base_parameters": (
+        "base_parameters: untyped w",
+        "random_states: untyped pose_box",
+        "random_states: untyped result",
+    ),
+    "rapm_pin.identification.consistent": ("consistent_mechanism: untyped viscous, coulomb",),
+    "rapm_pin.identification.estimation": (
+        "condition_number: untyped result",
+        "condition_number: untyped torque_std",
+        "estimate: untyped tau, torque_std",
+        "identify: untyped t, theta, tau, bite_force, theta_d, theta_dd, torque_std, regressor",
+        "task_states_from_encoders: untyped result",
+        "task_states_from_encoders: untyped t, theta, q0",
+        "task_states_from_joints: untyped result",
+        "task_states_from_joints: untyped theta, theta_d, theta_dd, q0",
+        "whitened_base_regressor: untyped torque_std",
+    ),
+    "rapm_pin.identification.excitation": (
+        "FourierExcitation.evaluate: untyped result",
+        "excitation_margins: untyped q, qd, qdd, regressor",
+        "min_norm_torques: untyped regressor",
+    ),
+    "rapm_pin.identification.parameters": (
+        "friction_speeds: untyped w",
+        "mechanism_parameters: untyped viscous, coulomb",
+        "motor_friction: untyped viscous, coulomb, w",
+    ),
+    "rapm_pin.identification.plots": (
+        "plot_base_parameters: untyped truth",
+        "plot_projected_torques: untyped nominal",
+    ),
+    "rapm_pin.identification.regressor_denoc": (
+        "bite_term: untyped bite_force",
+        "body_wrench_regressor: untyped R, omega, omega_dot, a_O, gravity",
+        "denoc_regressor: untyped q, qd, qdd, bite_force, w",
+    ),
+    "rapm_pin.identification.regressor_pinocchio": (
+        "complete_tree_states: untyped q, qd, qdd",
+        "pinocchio_regressor: untyped q, qd, qdd, bite_force, w",
+    ),
+    "rapm_pin.identification.run": (
+        "check_same_times: untyped t_ref, t, lines",
+        "read_bite_csv: untyped result",
+        "read_joints_csv: untyped names",
+        "read_joints_csv: untyped result",
+        "read_torques_csv: untyped names",
+        "read_torques_csv: untyped result",
+    ),
+    "rapm_pin.mechanism": (
+        "Mechanism.with_friction: untyped viscous_friction, coulomb_friction, coulomb_velocity",
+    ),
+    "rapm_pin.online": (
+        "OnlineInverseDynamics.__call__: untyped theta, theta_d, theta_dd, bite_force",
+        "OnlineInverseDynamics.__init__: untyped q0",
+        "OnlineInverseDynamics.compute: untyped theta, theta_d, theta_dd, bite, tau_out, hkp_out",
+        "OnlineInverseDynamics.forward_kinematics: untyped theta, q_out",
+        "OnlineInverseDynamics.solve: untyped theta, theta_d, theta_dd, bite_force",
+        "OnlineInverseDynamics.task_state: untyped result",
+        "OnlineInverseDynamics.task_state: untyped theta, theta_d, theta_dd",
+    ),
+    "rapm_pin.outputs": (
+        "joints_header: untyped names",
+        "joints_table: untyped names, t, theta, theta_d, theta_dd",
+        "simulation_table_columns: untyped result, names",
+    ),
+    "rapm_pin.plots": (
+        "plot_differences: untyped names",
+        "plot_solution: untyped names, reference",
+        "plot_torques: untyped names",
+    ),
+    "rapm_pin.sanity": ("static_scales: untyped bite_force",),
+    "rapm_pin.simulation": (
+        "ComputedTorque.__call__: untyped th, thd, th_ref, thd_ref, thdd_ref, f",
+        "Encoders.sampler: untyped result",
+        "LeanPlant.acceleration: untyped result",
+        "LeanPlant.acceleration: untyped x, xd, tau, bite_force",
+        "LeanPlant.crank_state: untyped result",
+        "LeanPlant.crank_state: untyped x, xd",
+        "PDOnly.__call__: untyped th, thd, th_ref, thd_ref, thdd_ref, f",
+        "Plant.acceleration: untyped result",
+        "Plant.acceleration: untyped x, xd, tau, bite_force",
+        "Plant.complete: untyped result",
+        "Plant.crank_state: untyped result",
+        "Plant.crank_state: untyped x, xd",
+        "Plant.dissipated_power: untyped x, xd, hkp_force",
+        "Plant.energy: untyped x, xd",
+        "Plant.friction_record: untyped x, xd, hkp_force",
+        "rk4_step: untyped acceleration, x, xd, t, h, xdd0",
+        "rk4_step: untyped result",
+        "run_chew: untyped reference, progress",
+        "simulate: untyped controller, reference, x0, xd0, progress, reference_at",
+    ),
+    "rapm_pin.trajectory": (
+        "check_smoothing: untyped smoothing",
+        "check_workspace: untyped mech, q, t",
+        "first_workspace_error: untyped mech, q",
+        "first_workspace_error: untyped result",
+        "incisor_to_task: untyped mech, t, incisor, bite_force, q0",
+        "read_incisor_csv: untyped result",
+        "spline_derivatives: untyped result",
+        "trajectory_from_samples: untyped t, q, bite_force",
+    ),
+    "rapm_pin.validation": (
+        "check_choice: untyped value",
+        "check_derivatives: untyped t, q, qd, qdd",
+        "check_distribution: untyped mechanism_limits",
+        "check_positive: untyped value",
+        "check_positive_int: untyped value",
+        "check_sampling: untyped where",
+        "check_sanity_factor: untyped value",
+    ),
+    "rapm_pin.viz": (
+        "RapmViewer.add_reference: untyped offset",
+        "RapmViewer.configurations: untyped q_EE",
+        "RapmViewer.show: untyped q_EE",
+        "show: untyped q_EE",
+        "start_detached_server: untyped result",
+    ),
+}
 
 
 def _returns_value(fn) -> bool:
@@ -94,6 +259,20 @@ def _problems(fn, where: str, owner_doc: str = "") -> list[str]:
     return out
 
 
+def _type_problems(fn, where: str) -> list[str]:
+    """``"<where>: untyped a, b"`` for unannotated arguments, ``"...: untyped result"``."""
+    signature = inspect.signature(fn)
+    untyped = [
+        name
+        for name, p in signature.parameters.items()
+        if name not in ("self", "cls") and p.annotation is inspect.Parameter.empty
+    ]
+    out = [f"{where}: untyped {', '.join(untyped)}"] if untyped else []
+    if fn.__name__ != "__init__" and signature.return_annotation is inspect.Signature.empty:
+        out.append(f"{where}: untyped result")
+    return out
+
+
 def public_api(module_name: str):
     """``(qualified name, object, owner class or None)`` of what ``module_name`` defines."""
     module = importlib.import_module(module_name)
@@ -118,8 +297,8 @@ def public_api(module_name: str):
                     yield f"{module_name}.{name}.{attr}", member, obj
 
 
-@pytest.mark.parametrize("module_name", MODULES)
-def test_public_callables_have_args_and_returns(module_name):
+def module_problems(module_name: str) -> list[str]:
+    """Every missing docstring, section and annotation of ``module_name``'s public API."""
     problems = []
     for where, obj, owner in public_api(module_name):
         if inspect.isclass(obj):
@@ -128,21 +307,47 @@ def test_public_callables_have_args_and_returns(module_name):
         elif owner == "property":
             if not (obj.__doc__ or "").strip():
                 problems.append(f"{where}: no docstring")
+            problems += _type_problems(obj, where)
         elif inspect.isfunction(obj):
             if obj.__name__ == "__init__" and obj.__code__.co_filename == "<string>":
                 continue  # generated by @dataclass: the class documents its fields
             owner_doc = inspect.getdoc(owner) if owner is not None else ""
             problems += _problems(obj, where, owner_doc or "")
-    assert not problems, "\n".join(problems)
+            problems += _type_problems(obj, where)
+    return problems
 
 
-def test_own_exports_are_checked():
-    """Each ``rp.*`` name of this branch is defined in a module of ``MODULES``."""
-    import rapm_pin as rp
+@pytest.mark.parametrize("module_name", MODULES)
+def test_public_callables_are_documented_and_typed(module_name):
+    problems = set(module_problems(module_name))
+    known = {f"{module_name}.{gap}" for gap in KNOWN_GAPS.get(module_name, ())}
+    new = sorted(problems - known)
+    filled = sorted(known - problems)
+    assert not new, "\n".join(new)
+    assert not filled, "filled: remove from KNOWN_GAPS:\n" + "\n".join(filled)
 
-    for name in OWN_EXPORTS:
-        assert name in rp.__all__
-        assert getattr(rp, name).__module__ in MODULES, name
+
+def test_known_gaps_name_checked_modules():
+    assert set(KNOWN_GAPS) <= set(MODULES)
+
+
+def test_every_module_but_the_kernels_is_checked():
+    """``MODULES`` holds every ``.py`` file of the package outside ``rapm_pin/kernels``."""
+    package = Path(rapm_pin.__file__).parent
+    expected = set()
+    for path in package.rglob("*.py"):
+        parts = ("rapm_pin",) + path.relative_to(package).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        if not name.startswith("rapm_pin.kernels"):
+            expected.add(name)
+    assert set(MODULES) == expected
+    assert "rapm_pin.solve" in MODULES and "rapm_pin.closed_loop.model" in MODULES
+
+
+def test_public_exports_are_checked():
+    """Each ``rp.*`` name is defined in a module of ``MODULES``."""
+    for name in rapm_pin.__all__:
+        assert getattr(rapm_pin, name).__module__ in MODULES, name
 
 
 def test_the_checker_flags_a_missing_section():
@@ -172,3 +377,18 @@ def test_the_checker_flags_a_missing_section():
     assert _problems(documented, "documented") == []
     assert _problems(undocumented, "u") == ["u: no Args section", "u: no Returns section"]
     assert _problems(no_result, "n") == []
+
+
+def test_the_checker_flags_a_missing_annotation():
+    def typed(x: float, *, scale: float = 2.0, **rest: object) -> float:
+        return scale * x
+
+    def untyped(x, y: int, *args, **rest):
+        return x
+
+    def untyped_result(x: float):
+        return x
+
+    assert _type_problems(typed, "t") == []
+    assert _type_problems(untyped, "u") == ["u: untyped x, args, rest", "u: untyped result"]
+    assert _type_problems(untyped_result, "r") == ["r: untyped result"]
