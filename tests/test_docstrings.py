@@ -323,8 +323,15 @@ def test_public_callables_are_documented_and_typed(module_name):
     known = {f"{module_name}.{gap}" for gap in KNOWN_GAPS.get(module_name, ())}
     new = sorted(problems - known)
     filled = sorted(known - problems)
-    assert not new, "\n".join(new)
-    assert not filled, "filled: remove from KNOWN_GAPS:\n" + "\n".join(filled)
+    # after a merge that changed the module's API, the message gives the entry to paste
+    entry = "".join(f"\n    {p[len(module_name) + 1 :]!r}," for p in sorted(problems))
+    hint = f"\nKNOWN_GAPS[{module_name!r}] of today's code: ({entry}\n)" if problems else ""
+    message = "".join(
+        f"\n{title}:\n" + "\n".join(items)
+        for title, items in (("new (document and annotate)", new), ("filled", filled))
+        if items
+    )
+    assert not new and not filled, message + hint
 
 
 def test_known_gaps_name_checked_modules():
