@@ -132,7 +132,6 @@ class Method:
         Returns:
             ``solver(x, xd, xdd, bite_force, **keywords) -> MethodResult`` for chunks of
             samples (the keywords are listed in the module docstring).
-
         """
         return self.load().prepare(mech)
 

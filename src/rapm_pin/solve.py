@@ -69,7 +69,7 @@ def task_motion_6d(mech: Mechanism, traj: Trajectory) -> tuple[np.ndarray, np.nd
     The 6RSS counterpart follows this motion.
 
     Args:
-        mech: the mechanism (its HKP planes give the parasitic ``Z`` and ``gamma``).
+        mech: the mechanism (its HKP planes give the parasitic motions ``Z``, ``gamma``).
         traj: the task trajectory ``q_EE`` (Eq. 6).
 
     Returns:
@@ -142,8 +142,8 @@ def inverse_dynamics(
     Returns:
         The ``Solution``: ``tau (N, 6)`` (N*m), ``hkp_force (N, 2)`` (N; None for the 6RSS),
         crank angles, rates and accelerations ``(N, 6)``, ``loop_forces (N, 6, 3)`` (N) when
-        the method computes them, ``tau_friction``, the solve time, and in ``extras`` the
-        distribution's ``z`` and ``infeasible`` samples.
+        the method computes them, ``tau_friction``, the solve time and, for a distribution
+        other than ``min-norm``, its ``z`` and ``infeasible`` samples in ``extras``.
 
     Raises:
         OptionError: an unknown method or distribution, bad options, a non-positive chunk size,
