@@ -1,6 +1,10 @@
 """Exceptions raised for bad input: each message names where the problem is and why."""
 
+from __future__ import annotations
+
 import copy
+from collections.abc import Iterable, Sequence
+from typing import Self
 
 
 class RapmError(Exception):
@@ -37,7 +41,7 @@ class SampleError(RapmError, ValueError):
         err.sample = sample
         return err
 
-    def shifted(self, offset: int):
+    def shifted(self, offset: int) -> Self:
         """The same error with its sample index (and the message's ``sample N``) shifted.
 
         Args:
@@ -55,7 +59,7 @@ class SampleError(RapmError, ValueError):
             msg = f"sample {self.sample + offset}" + msg[len(prefix) :]
         return self._rewritten(msg, self.sample + offset)
 
-    def with_time(self, t):
+    def with_time(self, t: Sequence[float] | None) -> Self:
         """The same error with ``(t = ... s)`` after the sample index.
 
         Args:
@@ -88,8 +92,16 @@ class NearSingularWarning(UserWarning):
     The message ends with ``"samples: i, j, ..."`` (chunk-local indices until ``shifted``).
     """
 
-    def shifted(self, offset: int) -> "NearSingularWarning":
-        """The same warning with the listed sample indices shifted by ``offset``."""
+    def shifted(self, offset: int) -> NearSingularWarning:
+        """The same warning with the listed sample indices shifted by ``offset``.
+
+        Args:
+            offset: the index of the chunk's first sample in the whole trajectory.
+
+        Returns:
+            A warning listing the global indices (itself when ``offset`` is 0 or the message
+            lists no samples).
+        """
         msg = str(self)
         head, sep, listed = msg.rpartition("samples: ")
         if offset == 0 or not sep:
@@ -140,7 +152,12 @@ class ClosureError(RapmError, ValueError):
     """
 
     def __init__(self, message: str, residual: float | None = None):
-        """Keep the residual beside the message."""
+        """Keep the residual beside the message.
+
+        Args:
+            message: one line naming the worst constraint.
+            residual: that constraint's residual.
+        """
         super().__init__(message)
         self.residual = residual
 
@@ -196,8 +213,14 @@ class DistributionError(RapmError):
     ``with_time`` has given them; the message lists the first ten.
     """
 
-    def __init__(self, strategy: str, samples, times=None):
-        """Keep the strategy, the sample indices and their times beside the message."""
+    def __init__(self, strategy: str, samples: Iterable[int], times: Iterable[float] | None = None):
+        """Keep the strategy, the sample indices and their times beside the message.
+
+        Args:
+            strategy: the distribution (``distribution.STRATEGIES``).
+            samples: the infeasible sample indices.
+            times: their times (s), or None.
+        """
         self.strategy = strategy
         self.samples = tuple(int(i) for i in samples)
         self.times = None if times is None else tuple(float(t) for t in times)
@@ -215,12 +238,26 @@ class DistributionError(RapmError):
         """Pickle by the structured fields (the message is rebuilt from them)."""
         return (DistributionError, (self.strategy, self.samples, self.times))
 
-    def shifted(self, offset: int) -> "DistributionError":
-        """The same error with its sample indices shifted by ``offset`` (see WorkspaceError)."""
+    def shifted(self, offset: int) -> DistributionError:
+        """The same error with its sample indices shifted by ``offset`` (see ``SampleError``).
+
+        Args:
+            offset: the index of the chunk's first sample in the whole trajectory.
+
+        Returns:
+            The error naming the global indices.
+        """
         return DistributionError(self.strategy, [i + offset for i in self.samples], self.times)
 
-    def with_time(self, t) -> "DistributionError":
-        """The same error with the time ``t[i]`` of each listed sample."""
+    def with_time(self, t: Sequence[float] | None) -> DistributionError:
+        """The same error with the time ``t[i]`` of each listed sample.
+
+        Args:
+            t: ``(N,)`` times (s) of the whole trajectory, or None.
+
+        Returns:
+            The error with the times (itself when ``t`` is None).
+        """
         if t is None:
             return self
         return DistributionError(self.strategy, self.samples, [t[i] for i in self.samples])

@@ -10,6 +10,7 @@ import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -89,7 +90,7 @@ def solve_checked(
     *,
     check_methods: bool = False,
     progress_for: ProgressFor | None = None,
-    **solve_options,
+    **solve_options: Any,
 ) -> CheckedSolve:
     """``method`` on ``traj``; with ``check_methods`` every other method too, and the differences.
 
