@@ -27,7 +27,7 @@ def _seeds(pmodel, mech, counterpart, n=12, seed=31):
     q = random_feasible_poses(mech, n, seed=seed)
     if counterpart:
         x = kinematics.ee_motion(mech, q).x6
-        return pmodel.free, pmodel.seed_configuration(x, six_dof=True)
+        return pmodel.free, pmodel.seed_configuration(x, counterpart=True)
     return pmodel.rapm, pmodel.seed_configuration(q)
 
 
@@ -91,7 +91,7 @@ def test_svd_free_completion_and_forward_dynamics_equal_the_svd_path(
             x, xd, xdd = m.x6, m.x6_d[0], m.x6_dd[0]
         else:
             x, xd, xdd = traj.q[n : n + 1], traj.qd[n], traj.qdd[n]
-        seed = pmodel.seed_configuration(x, six_dof=counterpart)[0]
+        seed = pmodel.seed_configuration(x, counterpart=counterpart)[0]
         st, ref = cm.complete_state(seed, xd, xdd), svd_cm.complete_state(seed, xd, xdd)
         for name in ("q", "v", "a"):
             assert_rel(getattr(st, name), getattr(ref, name), 1e-12, f"completed {name}")

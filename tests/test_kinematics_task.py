@@ -45,17 +45,19 @@ def test_parasitic_derivatives_against_finite_differences(mech):
     assert_rel(par.gamma_qq, gqq, 1e-7, "gamma_qq")
 
 
-@pytest.mark.parametrize("six_dof", [False, True])
-def test_twist_jacobian_against_finite_differences(mech, six_dof):
+@pytest.mark.parametrize("counterpart", [False, True])
+def test_twist_jacobian_against_finite_differences(mech, counterpart):
     q = random_feasible_poses(mech, 10, seed=3)
-    x = kinematics.full_pose(mech, q) if six_dof else q
-    m = kinematics.ee_motion(mech, x, six_dof=six_dof)
+    x = kinematics.full_pose(mech, q) if counterpart else q
+    m = kinematics.ee_motion(mech, x, counterpart=counterpart)
     dR = central_difference(
-        lambda y: kinematics.ee_motion(mech, y, six_dof=six_dof).R, x, 1e-5
+        lambda y: kinematics.ee_motion(mech, y, counterpart=counterpart).R, x, 1e-5
     )  # (N,3,3,n)
     W = np.einsum("nijk,nlj->nkil", dR, m.R)  # dR/dq_k R^T = [w_k]x
     omega = np.stack([W[..., 2, 1], W[..., 0, 2], W[..., 1, 0]], -1)  # (N,n,3)
-    dp = central_difference(lambda y: kinematics.ee_motion(mech, y, six_dof=six_dof).p, x, 1e-5)
+    dp = central_difference(
+        lambda y: kinematics.ee_motion(mech, y, counterpart=counterpart).p, x, 1e-5
+    )
     assert_rel(m.A[:, :3], np.swapaxes(omega, 1, 2), 1e-7, "A omega rows")
     assert_rel(m.A[:, 3:], dp, 1e-7, "A v rows")
 

@@ -26,7 +26,7 @@ def test_tree_joint_values_from_task_and_6d_poses_agree(mech):
         np.testing.assert_array_equal(values[joint], x6[:, k])
     for k, c in enumerate(mech.chains):
         np.testing.assert_array_equal(values[f"{c.name}_crank"], ck.theta[:, k])
-    six = kinematics.tree_joint_values(mech, x6, six_dof=True)
+    six = kinematics.tree_joint_values(mech, x6, counterpart=True)
     assert six.keys() == values.keys()
     for name in values:
         np.testing.assert_allclose(six[name], values[name], rtol=0, atol=1e-14, err_msg=name)

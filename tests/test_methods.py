@@ -66,7 +66,7 @@ def test_every_method_returns_the_one_result_type(mech, mf, traj, name, counterp
     for got, want in ((r.x6, x6), (r.x6_d, x6_d), (r.x6_dd, x6_dd)):
         assert_rel(got, want, 1e-12, "x6")
     # every method gives its own crank motion; they agree with the closed-form kinematics
-    motion = kinematics.ee_motion(mech, x6, x6_d, x6_dd, six_dof=True)
+    motion = kinematics.ee_motion(mech, x6, x6_d, x6_dd, counterpart=True)
     ck = kinematics.chain_kinematics(mech, motion)
     for got, want in ((r.theta, ck.theta), (r.theta_d, ck.theta_d), (r.theta_dd, ck.theta_dd)):
         assert_rel(got, want, 1e-8, "crank motion")

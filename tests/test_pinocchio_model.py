@@ -102,7 +102,7 @@ def test_forward_dynamics_reproduces_the_task_acceleration(pmodel, mech, traj):
             else:
                 x, xd, xdd = traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1]
             r = pmodel.inverse_dynamics(x, xd, xdd, traj.bite_force[n : n + 1], counterpart=cp)
-            st = cm.complete_state(pmodel.seed_configuration(x, six_dof=cp)[0], xd[0], xdd[0])
+            st = cm.complete_state(pmodel.seed_configuration(x, counterpart=cp)[0], xd[0], xdd[0])
             a, lam = pmodel.forward_dynamics(
                 st.q, st.v, r.tau[0], traj.bite_force[n], counterpart=cp
             )

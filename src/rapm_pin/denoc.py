@@ -531,16 +531,16 @@ def solve(
             margin=margin,
         )
     f = np.ascontiguousarray(np.atleast_2d(np.asarray(bite_force, dtype=float)))
-    motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
+    motion = kinematics.ee_motion(mech, x, xd, xdd, counterpart=counterpart)
     ck = kinematics.chain_kinematics(
         mech, motion, check=check, allow_near_singular=allow_near_singular
     )
     N, n = ck.theta.shape[0], motion.n
     if ck.gram_chol is not None:
-        L = ck.gram_chol
+        gram_chol = ck.gram_chol
     else:
-        L = np.empty((N, n, n))
-        batch.conditioning(ck.J_theta1, np.empty((N, n, n)), L, np.empty(N))
+        gram_chol = np.empty((N, n, n))
+        batch.conditioning(ck.J_theta1, np.empty((N, n, n)), gram_chol, np.empty(N))
     c, W, tau = np.empty((N, 6)), np.empty((N, 6)), np.empty((N, 6))
     R, lam = np.empty((N, n)), np.empty((N, 2))
     pk = pack(mech)
@@ -561,7 +561,7 @@ def solve(
         ck.theta_dd,
         ck.A_S,
         ck.A_M,
-        L,
+        gram_chol,
         f,
         c,
         W,
@@ -649,7 +649,7 @@ def solve_with_friction(
         NearSingularWarning: near-singular samples with ``allow_near_singular=True``.
     """
     f = np.ascontiguousarray(np.atleast_2d(np.asarray(bite_force, dtype=float)))
-    motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
+    motion = kinematics.ee_motion(mech, x, xd, xdd, counterpart=counterpart)
     ck = kinematics.chain_kinematics(
         mech, motion, check=check, allow_near_singular=allow_near_singular
     )
@@ -862,7 +862,7 @@ def solve_blocks(
     Raises:
         WorkspaceError: a pose outside the workspace.
     """
-    motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
+    motion = kinematics.ee_motion(mech, x, xd, xdd, counterpart=counterpart)
     ck = kinematics.chain_kinematics(mech, motion, check=check)
     blocks = noc_blocks(mech, ck)
     # Eqs. (23)-(24); t_EE and t_EE_dot from the task motion equal K theta_d and the EE rows of

@@ -43,7 +43,7 @@ def lagrange_terms(
     xd: ArrayLike,
     bite_force: ArrayLike,
     *,
-    six_dof: bool = False,
+    counterpart: bool = False,
     check: bool = True,
     allow_near_singular: bool = False,
 ) -> LagrangeTerms:
@@ -55,10 +55,10 @@ def lagrange_terms(
     Args:
         mech: the mechanism.
         x: ``(N, n)`` generalised coordinates: task poses ``q_EE`` (``n = 4``, m, rad; Eq. 6)
-            or, with ``six_dof``, ``x6`` (``n = 6``; Eq. 5).
+            or, with ``counterpart``, ``x6`` (``n = 6``; Eq. 5).
         xd: ``(N, n)`` their rates.
         bite_force: ``(N, 3)`` bite force on the end effector in ``{S}`` (N).
-        six_dof: use the 6RSS coordinates ``x6``.
+        counterpart: use the 6RSS coordinates ``x6``.
         check: run the workspace checks.
         allow_near_singular: warn instead of raising near singularities.
 
@@ -69,7 +69,7 @@ def lagrange_terms(
     Raises:
         WorkspaceError: a pose outside the workspace.
     """
-    motion = kinematics.ee_motion(mech, x, xd, six_dof=six_dof)
+    motion = kinematics.ee_motion(mech, x, xd, counterpart=counterpart)
     ck = kinematics.chain_kinematics(
         mech, motion, check=check, allow_near_singular=allow_near_singular
     )
@@ -83,9 +83,9 @@ def lagrange_terms(
     M_q = np.einsum("nbik,nbil->nkl", T, MT)
 
     # dT/dq_k: derivative along qd = e_k, for all k at once (N*n samples)
-    xr = np.repeat(motion.x6 if six_dof else np.atleast_2d(np.asarray(x, float)), n, axis=0)
+    xr = np.repeat(motion.x6 if counterpart else np.atleast_2d(np.asarray(x, float)), n, axis=0)
     er = np.tile(np.eye(n), (N, 1))
-    mk = kinematics.ee_motion(mech, xr, er, six_dof=six_dof)
+    mk = kinematics.ee_motion(mech, xr, er, counterpart=counterpart)
     ckk = kinematics.chain_kinematics(mech, mk, check=False)
     bk = denoc.noc_blocks(mech, ckk)
     dT = denoc.body_jacobian_rates(
@@ -187,29 +187,29 @@ def solve(
         )
     xdd = np.atleast_2d(np.asarray(xdd, float))
     if counterpart:
-        L6 = lagrange_terms(
+        terms6 = lagrange_terms(
             mech,
             x,
             xd,
             bite_force,
-            six_dof=True,
+            counterpart=True,
             check=check,
             allow_near_singular=allow_near_singular,
         )
-        R6 = np.einsum("nij,nj->ni", L6.M_q, xdd) + L6.c - L6.Q
-        tau = np.linalg.solve(np.swapaxes(L6.J_theta, 1, 2), R6[..., None])[..., 0]
-        return _result(mech, L6.chains, xdd, xdd, tau, None, np.zeros_like(tau), R=R6)
-    L = lagrange_terms(
+        R6 = np.einsum("nij,nj->ni", terms6.M_q, xdd) + terms6.c - terms6.Q
+        tau = np.linalg.solve(np.swapaxes(terms6.J_theta, 1, 2), R6[..., None])[..., 0]
+        return _result(mech, terms6.chains, xdd, xdd, tau, None, np.zeros_like(tau), R=R6)
+    terms = lagrange_terms(
         mech, x, xd, bite_force, check=check, allow_near_singular=allow_near_singular
     )
-    R = np.einsum("nij,nj->ni", L.M_q, xdd) + L.c - L.Q
-    tau = denoc.min_norm_torques(L.J_theta, R)
+    R = np.einsum("nij,nj->ni", terms.M_q, xdd) + terms.c - terms.Q
+    tau = denoc.min_norm_torques(terms.J_theta, R)
     motion = kinematics.ee_motion(mech, x, xd, xdd)
     six = hkp_equations(mech, motion, bite_force)
     lam = six.hkp_forces(tau)
     z = infeasible = None
     if distribution != "min-norm":
-        N2 = null_space_basis(L.J_theta)
+        N2 = null_space_basis(terms.J_theta)
         d = distribute(
             distribution,
             tau,
@@ -225,7 +225,7 @@ def solve(
         tau, lam, z, infeasible = d.tau, d.hkp_force, d.z, d.infeasible
     zeros = np.zeros_like(tau)
     extra = dict(R=R, z=z, infeasible=infeasible)
-    return _result(mech, L.chains, xdd, motion.x6_dd, tau, lam, zeros, **extra)
+    return _result(mech, terms.chains, xdd, motion.x6_dd, tau, lam, zeros, **extra)
 
 
 @dataclass(frozen=True)
@@ -280,11 +280,11 @@ def hkp_equations(
     Returns:
         The ``HKPEquations`` ``R6 (n, 6)``, ``J6 (n, 6, 6)`` and ``G (n, 6, 2)``.
     """
-    L6 = lagrange_terms(mech, motion.x6, motion.x6_d, bite_force, six_dof=True, check=False)
-    R6 = np.einsum("nij,nj->ni", L6.M_q, motion.x6_dd) + L6.c - L6.Q
-    A6 = kinematics.ee_motion(mech, motion.x6, six_dof=True).A
+    terms6 = lagrange_terms(mech, motion.x6, motion.x6_d, bite_force, counterpart=True, check=False)
+    R6 = np.einsum("nij,nj->ni", terms6.M_q, motion.x6_dd) + terms6.c - terms6.Q
+    A6 = kinematics.ee_motion(mech, motion.x6, counterpart=True).A
     G = np.swapaxes(A6, 1, 2) @ denoc.hkp_wrench_basis(mech, motion)
-    return HKPEquations(R6, L6.J_theta, G)
+    return HKPEquations(R6, terms6.J_theta, G)
 
 
 def crank_accelerations(
@@ -340,7 +340,7 @@ def condyle_jacobians(mech: Mechanism, x6: ArrayLike) -> np.ndarray:
     Returns:
         ``(N, 2, 3, 6)`` point Jacobians, left then right (m/s per unit rate).
     """
-    m6 = kinematics.ee_motion(mech, x6, six_dof=True)
+    m6 = kinematics.ee_motion(mech, x6, counterpart=True)
     r = np.einsum("nij,kj->nki", m6.R, mech.hkp.condyles)  # (N, 2, 3)
     P = np.concatenate([-skew(r), np.broadcast_to(np.eye(3), r.shape[:2] + (3, 3))], -1)
     return P @ m6.A[:, None]
@@ -418,7 +418,7 @@ def solve_with_friction(
         NearSingularWarning: near-singular samples with ``allow_near_singular=True``.
     """
     xdd = np.atleast_2d(np.asarray(xdd, float))
-    motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
+    motion = kinematics.ee_motion(mech, x, xd, xdd, counterpart=counterpart)
     ck = kinematics.chain_kinematics(
         mech, motion, check=check, allow_near_singular=allow_near_singular
     )
@@ -501,11 +501,11 @@ def friction_family(
         The ``FrictionFamily``: ``a (N, 6)``, ``G, H (N, 6, 2)``, ``R6 (N, 6)``, the motor
         friction ``(N, 6)`` and the Lagrange terms in ``x6``.
     """
-    L6 = lagrange_terms(mech, motion.x6, motion.x6_d, bite_force, six_dof=True, check=False)
-    R6 = np.einsum("nij,nj->ni", L6.M_q, motion.x6_dd) + L6.c - L6.Q
-    J6_T = np.swapaxes(L6.J_theta, 1, 2)
+    terms6 = lagrange_terms(mech, motion.x6, motion.x6_d, bite_force, counterpart=True, check=False)
+    R6 = np.einsum("nij,nj->ni", terms6.M_q, motion.x6_dd) + terms6.c - terms6.Q
+    J6_T = np.swapaxes(terms6.J_theta, 1, 2)
     a = np.linalg.solve(J6_T, R6[..., None])[..., 0]
-    tau_friction = motor_friction(mech, L6.chains.theta_d)
+    tau_friction = motor_friction(mech, terms6.chains.theta_d)
     Jc = condyle_jacobians(mech, motion.x6)  # (N, 2, 3, 6)
     v = np.einsum("nkij,nj->nki", Jc, motion.x6_d)
     mu, v_s = mech.hkp.friction, mech.hkp.friction_velocity
@@ -515,4 +515,4 @@ def friction_family(
     gen_u = np.einsum("nkij,nkj->nki", JcT, u)
     G = -np.linalg.solve(J6_T[:, None], gen_n[..., None])[..., 0]
     H = np.linalg.solve(J6_T[:, None], gen_u[..., None])[..., 0]
-    return FrictionFamily(a, np.swapaxes(G, 1, 2), np.swapaxes(H, 1, 2), R6, tau_friction, L6)
+    return FrictionFamily(a, np.swapaxes(G, 1, 2), np.swapaxes(H, 1, 2), R6, tau_friction, terms6)

@@ -118,7 +118,7 @@ class PinocchioRAPM:
         return cls(mech, build_model(mech, urdf_path))
 
     def seed_configuration(
-        self, x: np.ndarray, six_dof: bool = False, **checks: bool
+        self, x: np.ndarray, counterpart: bool = False, **checks: bool
     ) -> np.ndarray:
         """Tree configurations ``(N, nq)`` from the closed-form inverse kinematics.
 
@@ -127,7 +127,7 @@ class PinocchioRAPM:
 
         Args:
             x: ``(N, 4)`` task poses ``q_EE`` (m, rad; Eq. 6), or ``(N, 6)`` ``x6`` (Eq. 5).
-            six_dof: ``x`` is the 6-D motion of the 6RSS.
+            counterpart: ``x`` is the 6-D motion of the 6RSS.
             **checks: ``check`` and ``allow_near_singular`` of the workspace checks (default:
                 no checks).
 
@@ -138,7 +138,7 @@ class PinocchioRAPM:
             WorkspaceError: with ``check=True``, a pose outside the workspace.
         """
         values = kinematics.tree_joint_values(
-            self.mech, x, six_dof=six_dof, **({"check": False} | checks)
+            self.mech, x, counterpart=counterpart, **({"check": False} | checks)
         )
         Q = np.zeros((np.atleast_2d(x).shape[0], self.model.nq))
         for name, v in values.items():
@@ -216,7 +216,7 @@ class PinocchioRAPM:
         cm = self.free if counterpart else self.rapm
         # the same workspace checks (and messages) as the other methods, on the seed's kinematics
         seeds = self.seed_configuration(
-            x, six_dof=counterpart, check=check, allow_near_singular=allow_near_singular
+            x, counterpart=counterpart, check=check, allow_near_singular=allow_near_singular
         )
         tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(
             seeds, xd, xdd, [(self.bite_frame, f)]
@@ -225,7 +225,7 @@ class PinocchioRAPM:
         S = x.shape[0]
         loops = -lam[:, : cm.n_rigid_rows].reshape(S, 6, 3)
         hkp = lam[:, cm.n_rigid_rows :] if cm.planes else None
-        motion = kinematics.ee_motion(self.mech, x, xd, xdd, six_dof=counterpart)
+        motion = kinematics.ee_motion(self.mech, x, xd, xdd, counterpart=counterpart)
         z = infeasible = None
         if not counterpart and distribution != "min-norm":
             # the 6RSS model with the RAPM's normal forces plus one unit at each condyle in turn:
@@ -383,12 +383,12 @@ class PinocchioRAPM:
         mech, model = self.mech, self.model
         cm = self.free if counterpart else self.rapm
         seeds = self.seed_configuration(
-            x, six_dof=counterpart, check=check, allow_near_singular=allow_near_singular
+            x, counterpart=counterpart, check=check, allow_near_singular=allow_near_singular
         )
         bite = (self.bite_frame, f)
         tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(seeds, xd, xdd, [bite])
         _check_closed(cm, Q, residuals)
-        motion = kinematics.ee_motion(mech, x, xd, xdd, six_dof=counterpart)
+        motion = kinematics.ee_motion(mech, x, xd, xdd, counterpart=counterpart)
         S = x.shape[0]
         theta_d = V[:, self.crank_v]
         tau_friction = np.empty((S, 6))

@@ -127,10 +127,10 @@ class Plant:
         key = (np.asarray(x, float).tobytes(), np.asarray(xd, float).tobytes())
         if self._last is not None and self._last[0] == key:
             return self._last[1], self._last[2]
-        seed = self.model.seed_configuration(x[None], six_dof=self.counterpart)[0]
+        seed = self.model.seed_configuration(x[None], counterpart=self.counterpart)[0]
         if not np.all(np.isfinite(seed)):
             kinematics.chain_kinematics(
-                self.mech, kinematics.ee_motion(self.mech, x[None], six_dof=self.counterpart)
+                self.mech, kinematics.ee_motion(self.mech, x[None], counterpart=self.counterpart)
             )  # names the chain
             raise WorkspaceError(f"the simulated state {x.tolist()} left the workspace")
         st = self.cm.complete_state(seed, xd, np.zeros(self.n))
@@ -673,10 +673,10 @@ def simulate(
             progress(k + 1, N)
     if plant.counterpart:
         inc = kinematics.point_position(
-            kinematics.ee_motion(mech, X, six_dof=True), mech.end_effector.incisor
+            kinematics.ee_motion(mech, X, counterpart=True), mech.end_effector.incisor
         )
         inc_ref = kinematics.point_position(
-            kinematics.ee_motion(mech, x_ref, six_dof=True), mech.end_effector.incisor
+            kinematics.ee_motion(mech, x_ref, counterpart=True), mech.end_effector.incisor
         )
     else:
         inc = kinematics.incisor_position(mech, X)

@@ -151,7 +151,7 @@ def ee_motion(
     qd: ArrayLike | None = None,
     qdd: ArrayLike | None = None,
     *,
-    six_dof: bool = False,
+    counterpart: bool = False,
 ) -> EEMotion:
     """End-effector motion for the RAPM task coordinates ``q`` or the 6RSS coordinates ``x6``.
 
@@ -161,10 +161,10 @@ def ee_motion(
     Args:
         mech: the mechanism.
         q: ``(N, n)`` or ``(n,)`` coordinates (m, rad): ``q = [X, Y, alpha, beta]`` (``n = 4``)
-            or, with ``six_dof``, ``x6 = [X, Y, Z, alpha, beta, gamma]`` (``n = 6``).
+            or, with ``counterpart``, ``x6 = [X, Y, Z, alpha, beta, gamma]`` (``n = 6``).
         qd: their rates (m/s, rad/s), same shape, or None for the pose alone.
         qdd: their accelerations (m/s^2, rad/s^2), or None (ignored without ``qd``).
-        six_dof: the coordinates are the 6RSS counterpart's ``x6``.
+        counterpart: the coordinates are the 6RSS counterpart's ``x6`` (else the RAPM's ``q``).
 
     Returns:
         ``EEMotion`` with the pose (``x6, p, R, A, Phi_q, E``), with ``qd`` also ``x6_d``,
@@ -174,8 +174,8 @@ def ee_motion(
     Raises:
         ValueError: an input has the wrong shape.
     """
-    n = 6 if six_dof else 4
-    q, _ = as_batch(q, n, "x6" if six_dof else "q")
+    n = 6 if counterpart else 4
+    q, _ = as_batch(q, n, "x6" if counterpart else "q")
     q = np.ascontiguousarray(q)
     N = q.shape[0]
     level = 0
@@ -215,7 +215,9 @@ def ee_motion(
     pose = dict(x6=x6, p=x6[:, :3].copy(), R=R, A=A, Phi_q=Phi_q, E=E)
     if level == 0:
         return EEMotion(**pose)
-    rates = dict(qd=qd, x6_d=x6_d, t_EE=t_EE, E_dot=E_dot, Phi_q_dot=None if six_dof else Phi_q_dot)
+    rates = dict(
+        qd=qd, x6_d=x6_d, t_EE=t_EE, E_dot=E_dot, Phi_q_dot=None if counterpart else Phi_q_dot
+    )
     if level == 1:
         return EEMotion(**pose, **rates)
     return EEMotion(**pose, **rates, qdd=qdd, x6_dd=x6_dd, t_EE_dot=t_EE_dot)

@@ -79,16 +79,16 @@ def tree_joint_values(
     q: ArrayLike,
     *,
     check: bool = True,
-    six_dof: bool = False,
+    counterpart: bool = False,
     allow_near_singular: bool = False,
 ) -> dict[str, np.ndarray]:
     """Joint values of the URDF tree that close every loop at the task pose(s) ``q``.
 
     Args:
         mech: the mechanism.
-        q: task poses ``(N, 4)`` or ``(4,)`` (m, rad), or with ``six_dof`` 6-D poses ``x6``.
+        q: task poses ``(N, 4)`` or ``(4,)`` (m, rad), or with ``counterpart`` 6-D poses ``x6``.
         check: run the workspace checks of ``chain_kinematics`` on the way.
-        six_dof: ``q`` is ``x6`` (the 6RSS counterpart).
+        counterpart: ``q`` is ``x6`` (the 6RSS counterpart).
         allow_near_singular: warn instead of raising for near-singular Jacobians.
 
     Returns:
@@ -102,8 +102,8 @@ def tree_joint_values(
     Warns:
         NearSingularWarning: with ``allow_near_singular``, the near-singular samples.
     """
-    qb, _ = as_batch(q, 6 if six_dof else 4, "x6" if six_dof else "q")
-    motion = ee_motion(mech, qb, six_dof=six_dof)
+    qb, _ = as_batch(q, 6 if counterpart else 4, "x6" if counterpart else "q")
+    motion = ee_motion(mech, qb, counterpart=counterpart)
     ck = chain_kinematics(mech, motion, check=check, allow_near_singular=allow_near_singular)
     ua = universal_angles(mech, ck)
     out = {j: motion.x6[:, k] for k, j in enumerate(("PX", "PY", "PZ", "RX", "RY", "RZ"))}
