@@ -225,8 +225,9 @@ def test_distributions_use_no_denoc_formula_outside_denoc(mech, bite, monkeypatc
     def refuse(*args, **kwargs):
         raise AssertionError("a DeNOC formula was called")
 
-    monkeypatch.setattr(denoc, "hkp_sensitivity", refuse)
-    monkeypatch.setattr(denoc, "loop_forces", refuse)
+    for where in (denoc, denoc.method):  # the package's names and the ones its solve calls
+        monkeypatch.setattr(where, "hkp_sensitivity", refuse)
+        monkeypatch.setattr(where, "loop_forces", refuse)
     want = ref.pop("denoc")  # computed before the DeNOC formulas were refused
     for m in ref:
         for solver in ("exact", "library"):
