@@ -7,9 +7,10 @@ Its own module, importing numpy only: ``mechanism`` (which must stay below the k
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def frozen_array(a) -> np.ndarray:
+def frozen_array(a: ArrayLike) -> np.ndarray:
     """A float copy of ``a`` that cannot be written to.
 
     Args:

@@ -28,7 +28,7 @@ import numpy as np
 from . import __version__, kinematics
 from . import paper as paper_figures
 from .io import atomic_write_text
-from .mechanism import COUNTERPART, KINDS, load_mechanism
+from .mechanism import COUNTERPART, KINDS, Mechanism, load_mechanism
 from .online import OnlineInverseDynamics, Status
 from .solve import METHODS, inverse_dynamics
 from .trajectory import reference_trajectory
@@ -312,7 +312,7 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     }
 
 
-def peak_memory(mech, duration: float) -> dict:
+def peak_memory(mech: Mechanism, duration: float) -> dict:
     """Peak traced memory of the DeNOC over a long 1 kHz chew (processed in chunks).
 
     Args:

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .arrays import frozen_array
 from .errors import MechanismError
@@ -337,9 +338,9 @@ class Mechanism:
         *,
         friction: float | None = None,
         friction_velocity: float | None = None,
-        viscous_friction=None,
-        coulomb_friction=None,
-        coulomb_velocity=None,
+        viscous_friction: ArrayLike | None = None,
+        coulomb_friction: ArrayLike | None = None,
+        coulomb_velocity: ArrayLike | None = None,
     ) -> Mechanism:
         """A copy with other friction parameters (issue 16), validated as the file keys are.
 

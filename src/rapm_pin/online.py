@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import denoc, kinematics
 from .distribution import STRATEGIES, _limits, _weight_matrix, check_feasible
@@ -107,7 +108,7 @@ class OnlineInverseDynamics:
     def __init__(
         self,
         mech: Mechanism,
-        q0=None,
+        q0: ArrayLike | None = None,
         *,
         step_tol: float = 1e-9,
         max_iter: int = 30,
@@ -188,7 +189,15 @@ class OnlineInverseDynamics:
         self._state[:] = saved
         return time.perf_counter() - t
 
-    def compute(self, theta, theta_d, theta_dd, bite, tau_out, hkp_out) -> int:
+    def compute(
+        self,
+        theta: np.ndarray,
+        theta_d: np.ndarray,
+        theta_dd: np.ndarray,
+        bite: np.ndarray,
+        tau_out: np.ndarray,
+        hkp_out: np.ndarray,
+    ) -> int:
         """Torques and HKP forces into ``tau_out (6,)`` and ``hkp_out (2,)`` (float64 arrays).
 
         Args:
@@ -217,7 +226,7 @@ class OnlineInverseDynamics:
             hkp_out,
         )
 
-    def forward_kinematics(self, theta, q_out) -> int:
+    def forward_kinematics(self, theta: np.ndarray, q_out: np.ndarray) -> int:
         """Warm-started forward kinematics alone (the loop equations, Eqs. 9-10, by Gauss-Newton).
 
         The warm start is the last pose, which this call does not change.
@@ -235,7 +244,13 @@ class OnlineInverseDynamics:
             self._packed.P, self._packed.C, self._opts, *self._work, theta, q_out
         )
 
-    def solve(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
+    def solve(
+        self,
+        theta: ArrayLike,
+        theta_d: ArrayLike,
+        theta_dd: ArrayLike,
+        bite_force: ArrayLike | None = None,
+    ) -> OnlineResult:
         """Torques and HKP forces for one joint-space state (``compute`` that raises).
 
         Args:
@@ -278,7 +293,13 @@ class OnlineInverseDynamics:
             tau_friction,
         )
 
-    def __call__(self, theta, theta_d, theta_dd, bite_force=None) -> OnlineResult:
+    def __call__(
+        self,
+        theta: ArrayLike,
+        theta_d: ArrayLike,
+        theta_dd: ArrayLike,
+        bite_force: ArrayLike | None = None,
+    ) -> OnlineResult:
         """``solve``: torques and HKP forces for one joint-space state.
 
         Args:
@@ -292,7 +313,9 @@ class OnlineInverseDynamics:
         """
         return self.solve(theta, theta_d, theta_dd, bite_force)
 
-    def task_state(self, theta, theta_d, theta_dd):
+    def task_state(
+        self, theta: ArrayLike, theta_d: ArrayLike, theta_dd: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The task state of crank angles, rates and accelerations (Eq. 25 and its derivative).
 
         Args:

@@ -7,7 +7,9 @@ import io
 import json
 import os
 import zipfile
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,6 +19,9 @@ from .io import atomic_write, atomic_write_text, csv_text, write_csv
 from .mechanism import Mechanism, kind_label
 from .solve import Solution
 from .trajectory import Trajectory
+
+if TYPE_CHECKING:  # the type only: simulation imports pinocchio, which writing needs not
+    from .simulation import SimulationResult
 
 UNITS = {
     "torques.csv": "t [s]; one column per chain [N*m]",
@@ -315,7 +320,7 @@ def check_output_file(path: str | Path, force: bool) -> Path:
     return path
 
 
-def joints_header(names) -> list[str]:
+def joints_header(names: Iterable[str]) -> list[str]:
     """The header of ``joints.csv``.
 
     Args:
@@ -333,7 +338,13 @@ def joints_header(names) -> list[str]:
     )
 
 
-def joints_table(names, t, theta, theta_d, theta_dd) -> tuple[list[str], list[np.ndarray]]:
+def joints_table(
+    names: Iterable[str],
+    t: np.ndarray,
+    theta: np.ndarray,
+    theta_d: np.ndarray,
+    theta_dd: np.ndarray,
+) -> tuple[list[str], list[np.ndarray]]:
     """``joints.csv`` as a table.
 
     Args:
@@ -712,7 +723,9 @@ def write_distributions(out: Path, traj: Trajectory, summary: dict, sols: dict) 
     plots.plot_distributions(out / "distributions.png", traj.t, sols)
 
 
-def simulation_table_columns(result, names) -> tuple[list[str], list[np.ndarray]]:
+def simulation_table_columns(
+    result: SimulationResult, names: Sequence[str]
+) -> tuple[list[str], list[np.ndarray]]:
     """``simulation_<controller>.csv``: ``t``, ``q_EE`` and its reference, torques, HKP forces.
 
     Args:

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .io import atomic_write
+
+if TYPE_CHECKING:  # the type only: plots stays below the solvers
+    from .solve import Solution
 
 
 def _figure(rows: int = 1, cols: int = 1, height: float = 3.2, width: float = 9.0):
@@ -28,7 +33,9 @@ def _save(fig, path: Path) -> Path:
     return Path(path)
 
 
-def plot_torques(path: Path, t: np.ndarray, series: dict[str, np.ndarray], names) -> Path:
+def plot_torques(
+    path: Path, t: np.ndarray, series: dict[str, np.ndarray], names: Sequence[str]
+) -> Path:
     """Torques over time per chain; one panel per entry of ``series`` (e.g. RAPM and 6RSS).
 
     Args:
@@ -57,7 +64,7 @@ def plot_differences(
     t: np.ndarray,
     reference: np.ndarray,
     others: dict[str, np.ndarray],
-    names,
+    names: Sequence[str],
     title: str = "torque differences",
 ) -> Path:
     """``other - reference`` per chain, one panel per other method (the paper's Fig. 4).
@@ -157,12 +164,12 @@ def plot_bite_force(path: Path, t: np.ndarray, f: np.ndarray) -> Path:
 
 def plot_solution(
     out: Path,
-    names,
+    names: Sequence[str],
     t: np.ndarray,
     x6: np.ndarray,
     bite_force: np.ndarray,
     torque_series: dict,
-    reference=None,
+    reference: Solution | None = None,
     others: dict | None = None,
 ) -> None:
     """The plots of a solve into directory ``out``.

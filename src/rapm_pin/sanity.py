@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 
 from .mechanism import Mechanism
 
@@ -39,7 +40,9 @@ def total_mass(mech: Mechanism) -> float:
     return float(mech.end_effector.mass + np.sum(mech.crank_mass) + np.sum(mech.coupler_mass))
 
 
-def static_scales(mech: Mechanism, bite_force=None) -> tuple[np.ndarray, np.ndarray]:
+def static_scales(
+    mech: Mechanism, bite_force: ArrayLike | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Torque scale (N*m) and force scale (N) per sample.
 
     Args:

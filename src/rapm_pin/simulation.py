@@ -15,10 +15,12 @@ theta_dd_ref + Kd e_d + Kp e``); the PD-only baseline applies ``Kp e + Kd e_d`` 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from . import friction, kinematics
 from .errors import OptionError, SingularDynamicsError, TrajectoryError, WorkspaceError
@@ -28,9 +30,25 @@ from .mechanism import Mechanism
 from .online import OnlineInverseDynamics
 from .pinocchio_model import PinocchioRAPM
 from .solve import inverse_dynamics
+from .trajectory import Trajectory
+
+#: ``controller(th, thd, th_ref, thd_ref, thdd_ref, f) -> tau``: crank states ``(6,)`` (rad,
+#: rad/s, rad/s^2), the bite force ``(3,)`` (N) -> the crank torques ``(6,)`` (N*m).
+Controller = Callable[
+    [np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray
+]
+#: ``progress(done, total)``: periods simulated so far, of ``total``.
+Progress = Callable[[int, int], object]
 
 
-def rk4_step(acceleration, x, xd, t, h, xdd0=None):
+def rk4_step(
+    acceleration: Callable[[np.ndarray, np.ndarray, float], np.ndarray],
+    x: np.ndarray,
+    xd: np.ndarray,
+    t: float,
+    h: float,
+    xdd0: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """One classical RK4 step of ``d/dt (x, xd) = (xd, xdd)`` over ``[t, t + h]``.
 
     The one integrator of the plants: the torques held over the step (zero-order hold, closed
@@ -111,7 +129,7 @@ class Plant:
             None  # (key, q, v): the controller, the HKP record and RK4's first stage share a state
         )
 
-    def complete(self, x: np.ndarray, xd: np.ndarray):
+    def complete(self, x: np.ndarray, xd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Tree configuration and velocity closing every constraint (the last one is reused).
 
         Args:
@@ -138,7 +156,9 @@ class Plant:
         self._last = (key, st.q, st.v)
         return st.q, st.v
 
-    def acceleration(self, x, xd, tau, bite_force):
+    def acceleration(
+        self, x: np.ndarray, xd: np.ndarray, tau: ArrayLike, bite_force: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Task accelerations and constraint forces for crank torques ``tau`` (KKT system).
 
         Args:
@@ -215,7 +235,7 @@ class Plant:
             friction.slip_direction(np.ascontiguousarray(vk), self.mech.hkp.friction_velocity, u[k])
         return u
 
-    def friction_record(self, x, xd, hkp_force) -> np.ndarray:
+    def friction_record(self, x: np.ndarray, xd: np.ndarray, hkp_force: np.ndarray) -> np.ndarray:
         """Friction powers and forces at a task state.
 
         Args:
@@ -243,7 +263,7 @@ class Plant:
             out[3 + k] = mu * abs(float(hkp_force[k])) * float(np.linalg.norm(u[k]))
         return out
 
-    def dissipated_power(self, x, xd, hkp_force) -> float:
+    def dissipated_power(self, x: np.ndarray, xd: np.ndarray, hkp_force: np.ndarray) -> float:
         """All the friction power of ``friction_record``.
 
         Args:
@@ -256,7 +276,7 @@ class Plant:
         """
         return float(self.friction_record(x, xd, hkp_force)[:3].sum())
 
-    def crank_state(self, x, xd):
+    def crank_state(self, x: np.ndarray, xd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Crank angles and rates at a task state (what the encoders see).
 
         Args:
@@ -270,7 +290,7 @@ class Plant:
         crank_q = [self.model._q_index[f"{c.name}_crank"] for c in self.mech.chains]
         return q[crank_q], v[self.crank_v]
 
-    def energy(self, x, xd) -> tuple[float, float]:
+    def energy(self, x: np.ndarray, xd: np.ndarray) -> tuple[float, float]:
         """Energy of the tree at a task state.
 
         Args:
@@ -350,7 +370,9 @@ class LeanPlant:
         self._flags = np.zeros(6, dtype=np.int64)
         self.max_residual = 0.0  # largest loop residual of the crank states handed out (m)
 
-    def acceleration(self, x, xd, tau, bite_force):
+    def acceleration(
+        self, x: ArrayLike, xd: ArrayLike, tau: ArrayLike, bite_force: ArrayLike
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Task accelerations and HKP normal forces for crank torques ``tau``.
 
         Args:
@@ -384,7 +406,7 @@ class LeanPlant:
             self._left_workspace(x)
         return xdd, lam
 
-    def crank_state(self, x, xd):
+    def crank_state(self, x: ArrayLike, xd: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Crank angles and rates at a task state (closed-form IK, Eq. 25).
 
         Args:
@@ -427,7 +449,7 @@ class Encoders:
     sigma: float = 0.0
     seed: int = 0
 
-    def sampler(self):
+    def sampler(self) -> Callable[[np.ndarray], np.ndarray]:
         """A seeded reader of these encoders.
 
         Returns:
@@ -477,7 +499,15 @@ class ComputedTorque:
             distribution_options=self.distribution_options,
         )
 
-    def __call__(self, th, thd, th_ref, thd_ref, thdd_ref, f) -> np.ndarray:
+    def __call__(
+        self,
+        th: np.ndarray,
+        thd: np.ndarray,
+        th_ref: np.ndarray,
+        thd_ref: np.ndarray,
+        thdd_ref: np.ndarray,
+        f: np.ndarray,
+    ) -> np.ndarray:
         """Crank torques from measured and reference crank states and the bite force.
 
         Args:
@@ -510,7 +540,15 @@ class PDOnly:
     kd: float = 0.02  # N*m*s/rad
     name: str = "PD only"
 
-    def __call__(self, th, thd, th_ref, thd_ref, thdd_ref, f) -> np.ndarray:
+    def __call__(
+        self,
+        th: np.ndarray,
+        thd: np.ndarray,
+        th_ref: np.ndarray,
+        thd_ref: np.ndarray,
+        thdd_ref: np.ndarray,
+        f: np.ndarray,
+    ) -> np.ndarray:
         """Crank torques from the crank errors (``thdd_ref`` and ``f`` are unused).
 
         Args:
@@ -574,17 +612,17 @@ class SimulationResult:
 
 
 def simulate(
-    plant: Plant,
-    controller,
-    reference,
+    plant: Plant | LeanPlant,
+    controller: Controller | None,
+    reference: Trajectory,
     *,
     dt: float = 1e-3,
     encoders: Encoders | None = None,
     velocity_cutoff: float = 40.0,
-    x0=None,
-    xd0=None,
-    progress=None,
-    reference_at=None,
+    x0: ArrayLike | None = None,
+    xd0: ArrayLike | None = None,
+    progress: Progress | None = None,
+    reference_at: Callable[[np.ndarray], Trajectory] | None = None,
 ) -> SimulationResult:
     """Track ``reference`` (a ``Trajectory``) at ``1/dt`` Hz.
 
@@ -741,7 +779,7 @@ def plant_name(mech: Mechanism, plant: str = "auto") -> str:
 
 def run_chew(
     mech: Mechanism,
-    reference,
+    reference: Trajectory,
     *,
     controllers: tuple[str, ...] = CONTROLLERS,
     plant: str = "auto",
@@ -749,7 +787,7 @@ def run_chew(
     encoders: Encoders | None = None,
     distribution: str = "min-norm",
     distribution_options: dict | None = None,
-    progress=None,
+    progress: Callable[[str], Progress | None] | None = None,
 ) -> dict[str, SimulationResult]:
     """Closed-loop runs of ``reference`` on ``mech``, one per controller (``rapm simulate``).
 

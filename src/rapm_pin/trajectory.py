@@ -10,8 +10,10 @@ import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .arrays import frozen_array
 from .errors import OptionError, TrajectoryError, WorkspaceError
@@ -25,6 +27,9 @@ from .validation import (
     check_sampling,
     warn_irregular,
 )
+
+if TYPE_CHECKING:  # the type only: mechanism imports nothing from here, and no cycle forms
+    from .mechanism import Mechanism
 
 Q_COLUMNS = ("X", "Y", "alpha", "beta")
 QD_COLUMNS = tuple(c + "_d" for c in Q_COLUMNS)
@@ -280,7 +285,9 @@ def reference_trajectory_at(t: np.ndarray) -> Trajectory:
 # ---------------------------------------------------------------------------------------
 # Derivative estimation
 # ---------------------------------------------------------------------------------------
-def spline_derivatives(t: np.ndarray, y: np.ndarray, smoothing: float | None = 0.0):
+def spline_derivatives(
+    t: np.ndarray, y: np.ndarray, smoothing: float | None = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """First and second derivatives of sampled data ``y (N, m)``.
 
     ``smoothing = 0`` (default): an interpolating quintic spline (exact data, e.g. generated
@@ -320,7 +327,7 @@ def spline_derivatives(t: np.ndarray, y: np.ndarray, smoothing: float | None = 0
     )
 
 
-def check_smoothing(smoothing) -> float | None:
+def check_smoothing(smoothing: object) -> float | None:
     """Validate a smoothing option.
 
     Args:
@@ -346,7 +353,12 @@ def check_smoothing(smoothing) -> float | None:
 
 
 def trajectory_from_samples(
-    t, q, bite_force=None, *, smoothing: float | None = 0.0, source: str = "<memory>"
+    t: ArrayLike,
+    q: ArrayLike,
+    bite_force: ArrayLike | None = None,
+    *,
+    smoothing: float | None = 0.0,
+    source: str = "<memory>",
 ) -> Trajectory:
     """Trajectory from sampled poses only; velocities and accelerations by ``spline_derivatives``.
 
@@ -588,7 +600,7 @@ def write_trajectory_csv(
 # ---------------------------------------------------------------------------------------
 # Incisor-path input (minimum-norm differential inverse kinematics)
 # ---------------------------------------------------------------------------------------
-def read_incisor_csv(path: str | Path):
+def read_incisor_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Read an incisor path ``t,x,y,z`` [``Fx,Fy,Fz``] (m, in ``{S}``).
 
     Args:
@@ -613,12 +625,12 @@ def read_incisor_csv(path: str | Path):
 
 
 def incisor_to_task(
-    mech,
-    t,
-    incisor,
-    bite_force=None,
+    mech: Mechanism,
+    t: ArrayLike,
+    incisor: ArrayLike,
+    bite_force: ArrayLike | None = None,
     *,
-    q0=None,
+    q0: ArrayLike | None = None,
     tol: float = 1e-13,
     max_iter: int = 20,
     source: str = "<incisor path>",
@@ -684,7 +696,7 @@ def incisor_to_task(
     return trajectory_from_samples(t, q, bite_force, smoothing=0.0, source=source)
 
 
-def first_workspace_error(mech, q):
+def first_workspace_error(mech: Mechanism, q: ArrayLike) -> WorkspaceError | None:
     """The ``WorkspaceError`` of the earliest pose of ``q (N, 4)`` outside the workspace, or None.
 
     ``kinematics.chain_kinematics`` runs its checks one kind after the other over all samples;
@@ -711,7 +723,7 @@ def first_workspace_error(mech, q):
     return found
 
 
-def check_workspace(mech, q, t, source: str) -> None:
+def check_workspace(mech: Mechanism, q: ArrayLike, t: np.ndarray, source: str) -> None:
     """Raise the ``WorkspaceError`` of the first pose outside the workspace.
 
     Args:

@@ -18,9 +18,10 @@ from __future__ import annotations
 import difflib
 import math
 import warnings
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .distribution import STRATEGIES
 from .errors import IrregularSamplingWarning, OptionError, TrajectoryError
@@ -71,7 +72,7 @@ def check_sampling(
     *,
     check_units: bool = True,
     max_median_step: float | None = None,
-    where=None,
+    where: Callable[[int], str] | None = None,
 ) -> dict:
     """Validate the time stamps ``t (N,)`` and describe the sampling.
 
@@ -159,7 +160,14 @@ def _integral_mismatch(t: np.ndarray, y: np.ndarray, y_d: np.ndarray):
     return rms / scale, np.ptp(integral, axis=0) / np.maximum(np.ptp(y, axis=0), 1e-300)
 
 
-def check_derivatives(source: str, t, q, qd, qdd, names: tuple[str, ...]) -> None:
+def check_derivatives(
+    source: str,
+    t: ArrayLike,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    names: tuple[str, ...],
+) -> None:
     """Check given rate and acceleration columns against the positions (``DERIVATIVE_TOL``).
 
     Args:
@@ -201,7 +209,7 @@ def check_derivatives(source: str, t, q, qd, qdd, names: tuple[str, ...]) -> Non
 # ---------------------------------------------------------------------------------------
 # arguments
 # ---------------------------------------------------------------------------------------
-def check_choice(what: str, value, choices: Iterable[str]) -> str:
+def check_choice(what: str, value: str, choices: Iterable[str]) -> str:
     """Check a choice.
 
     Args:
@@ -224,7 +232,7 @@ def check_choice(what: str, value, choices: Iterable[str]) -> str:
     return value
 
 
-def check_positive_int(what: str, value) -> int:
+def check_positive_int(what: str, value: object) -> int:
     """Check a positive integer.
 
     Args:
@@ -242,7 +250,7 @@ def check_positive_int(what: str, value) -> int:
     return int(value)
 
 
-def check_positive(what: str, value, *, allow_zero: bool = False) -> float:
+def check_positive(what: str, value: object, *, allow_zero: bool = False) -> float:
     """Check a positive number.
 
     Args:
@@ -267,7 +275,7 @@ def check_positive(what: str, value, *, allow_zero: bool = False) -> float:
     return v
 
 
-def check_sanity_factor(value) -> float | None:
+def check_sanity_factor(value: object) -> float | None:
     """Check the sanity factor (``rapm_pin.sanity``).
 
     Args:
@@ -302,7 +310,7 @@ def check_distribution(
     *,
     counterpart: bool = False,
     n_chains: int = 6,
-    mechanism_limits=None,
+    mechanism_limits: ArrayLike | None = None,
 ) -> dict:
     """Validate a distribution strategy and its options before any sample is solved.
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from .mechanism import Mechanism
 from .pinocchio_model import PinocchioRAPM, build_model
@@ -66,7 +67,7 @@ class RapmViewer:
         # meshcat's camera frame is Y-up: [x, z, -y] of {S}
         viewer["/Cameras/default/rotated/<object>"].set_property("position", [0.2, 0.07, -0.13])
 
-    def configurations(self, q_EE) -> np.ndarray:
+    def configurations(self, q_EE: ArrayLike) -> np.ndarray:
         """Tree configurations of task poses (closed-form IK: every loop closed).
 
         Args:
@@ -77,7 +78,7 @@ class RapmViewer:
         """
         return self.pinocchio.seed_configuration(np.atleast_2d(np.asarray(q_EE, float)))
 
-    def show(self, q_EE) -> None:
+    def show(self, q_EE: ArrayLike) -> None:
         """Display one pose.
 
         Args:
@@ -85,7 +86,7 @@ class RapmViewer:
         """
         self.viz.display(self.configurations(q_EE)[0])
 
-    def add_reference(self, offset=(0.0, -0.22, 0.0)) -> None:
+    def add_reference(self, offset: ArrayLike = (0.0, -0.22, 0.0)) -> None:
         """Add a second copy of the mechanism (root node ``reference``) beside the main one.
 
         It shows a reference motion beside the simulated one.
@@ -167,7 +168,7 @@ class RapmViewer:
         self.close()
 
 
-def start_detached_server(timeout: float = 30.0):
+def start_detached_server(timeout: float = 30.0) -> tuple[subprocess.Popen, str, str]:
     """A meshcat server in its own session that outlives this process (``rapm view --no-wait``).
 
     Its output goes to an unlinked temporary file (so no pipe breaks when we exit).
@@ -212,7 +213,7 @@ def _translation(p) -> np.ndarray:
 
 
 def show(
-    mech: Mechanism, q_EE, viewer: RapmViewer | None = None, *, open: bool = False
+    mech: Mechanism, q_EE: ArrayLike, viewer: RapmViewer | None = None, *, open: bool = False
 ) -> RapmViewer:
     """Display ``mech`` at a pose in a (new or given) meshcat viewer.
 
