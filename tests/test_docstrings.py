@@ -51,39 +51,6 @@ MODULES = _modules()
 #: The gaps left, by module, as the checks word them. ``errors.py`` is the lead's in this round
 #: (edited beside this branch); the annotations of the other modules are their owners' to add.
 KNOWN_GAPS: dict[str, tuple[str, ...]] = {
-    "rapm_pin.closed_loop.batch": (
-        "batch_drift: untyped P",
-        "batch_inverse_dynamics: untyped forces",
-        "batch_rows: untyped force_frames",
-        "batch_rows: untyped result",
-    ),
-    "rapm_pin.closed_loop.constraints": (
-        "PlaneRows.__init__: no Args section",
-        "as_rigid_constraint: untyped constraint",
-    ),
-    "rapm_pin.closed_loop.forward": ("forward_dynamics: untyped forces",),
-    "rapm_pin.closed_loop.four_bar": ("four_bar: untyped actuated",),
-    "rapm_pin.closed_loop.inverse": (
-        "inverse_dynamics: untyped forces",
-        "inverse_dynamics_samples: untyped forces",
-    ),
-    "rapm_pin.closed_loop.model": (
-        "ConstrainedModel.__init__: untyped constraints, actuated, task",
-        "ConstrainedModel.bias: untyped forces",
-        "ConstrainedModel.external_joint_forces: untyped forces",
-        "joint_v_indices: untyped names",
-    ),
-    "rapm_pin.closed_loop.points": (
-        "FramePoints.__init__: untyped frame_ids",
-        "FramePoints.classical_accelerations: untyped J, dJ, v, P",
-        "PointRows.__init__: untyped contacts, planes",
-    ),
-    "rapm_pin.closed_loop.projection": ("project_configuration: untyped fixed",),
-    "rapm_pin.closed_loop.rows": (
-        "ConstraintStack.__init__: untyped constraints",
-        "stacked_constraints: untyped constraints",
-    ),
-    "rapm_pin.closed_loop.visuals": ("show: untyped result",),
     "rapm_pin.identification.base_parameters": (
         "base_parameters: untyped w",
         "random_states: untyped pose_box",

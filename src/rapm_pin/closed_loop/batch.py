@@ -25,10 +25,12 @@ and the bulk reads of :mod:`.points`) and ``rnea`` at ``(q, v)`` for all samples
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ..errors import ClosureError, ConstraintModelError
 from .constraints import frame_point_constraint
@@ -51,7 +53,7 @@ def batch_inverse_dynamics(
     Q_seed: np.ndarray,
     V_task: np.ndarray,
     A_task: np.ndarray,
-    forces=(),
+    forces: Sequence[tuple[int, ArrayLike]] = (),
     *,
     tol: float = 1e-13,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -145,7 +147,9 @@ def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:
     return inv
 
 
-def batch_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames, tol: float):
+def batch_rows(
+    cm: ConstrainedModel, Q: np.ndarray, force_frames: Iterable[int], tol: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     """Rows, point-force Jacobians and position residuals of ``N`` configurations.
 
     Args:
@@ -237,7 +241,9 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
     return J, np.swapaxes(J_f, 0, 1), pos_res, P
 
 
-def batch_drift(cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, P) -> np.ndarray:
+def batch_drift(
+    cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, P: np.ndarray | None
+) -> np.ndarray:
     """``drift = J_c_dot v`` of ``N`` states.
 
     Point rows: ``J`` and ``dJ`` read once per sample, the frames' classical accelerations in

@@ -34,6 +34,12 @@ import pinocchio as pin
 from ..errors import ConstraintModelError
 from ..spatial import skew
 
+#: A constraint the layer takes: rigid, or one of Pinocchio 4's anchor constraints, which
+#: ``as_rigid_constraint`` converts.
+AnyConstraint = (
+    pin.RigidConstraintModel | pin.PointAnchorConstraintModel | pin.FrameAnchorConstraintModel
+)
+
 CONTACT_3D = pin.ContactType.CONTACT_3D
 CONTACT_6D = pin.ContactType.CONTACT_6D
 
@@ -51,7 +57,7 @@ class PlaneContact:
     offset: float
 
 
-def as_rigid_constraint(model: pin.Model, constraint) -> pin.RigidConstraintModel:
+def as_rigid_constraint(model: pin.Model, constraint: AnyConstraint) -> pin.RigidConstraintModel:
     """A ``RigidConstraintModel`` from itself or from Pinocchio 4's newer anchor constraints.
 
     Args:
@@ -329,7 +335,12 @@ class PlaneRows:
     dim = 1
 
     def __init__(self, plane: PlaneContact):
-        """Wrap ``plane``."""
+        """Wrap ``plane``.
+
+        Args:
+            plane: the plane contact (its frame, normal in world axes and offset).
+
+        """
         self.plane = plane
         self.name = plane.name
         self.normal = np.asarray(plane.normal, float)

@@ -18,9 +18,11 @@ keeps the last word on rank and singular mass.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import SingularDynamicsError
 from .rank import svd_rank
@@ -37,7 +39,7 @@ def forward_dynamics(
     q: np.ndarray,
     v: np.ndarray,
     tau: np.ndarray,
-    forces=(),
+    forces: Iterable[tuple[int, ArrayLike]] = (),
     passive: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Accelerations and constraint forces for given actuator torques (module equations).

@@ -9,6 +9,8 @@ Geometry and inertias as in Pinocchio's example; the driven joints are our choic
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 import pinocchio as pin
 
@@ -55,7 +57,7 @@ def four_bar_model() -> tuple[pin.Model, pin.RigidConstraintModel]:
     return model, loop
 
 
-def four_bar(actuated=("link_B1",)) -> ConstrainedModel:
+def four_bar(actuated: Iterable[str] = ("link_B1",)) -> ConstrainedModel:
     """The four-bar as a :class:`ConstrainedModel` (one crank driven unless told otherwise).
 
     The links form a parallelogram (1, 0.6, 1, 0.6 m); the reference configuration is the loop

@@ -16,10 +16,11 @@ at once, so one state (:func:`inverse_dynamics`) is the batch of one
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import InfeasibleMotionError
 from .rank import RANK_RTOL
@@ -40,7 +41,7 @@ def inverse_dynamics(
     q: np.ndarray,
     v: np.ndarray,
     a: np.ndarray,
-    forces=(),
+    forces: Iterable[tuple[int, ArrayLike]] = (),
     passive: np.ndarray | None = None,
     *,
     state_tol: float = STATE_TOL,
@@ -94,7 +95,7 @@ def inverse_dynamics_samples(
     Q: np.ndarray,
     V: np.ndarray,
     A: np.ndarray,
-    forces=(),
+    forces: Sequence[tuple[int, np.ndarray]] = (),
     passive: np.ndarray | None = None,
     *,
     state_tol: float = STATE_TOL,

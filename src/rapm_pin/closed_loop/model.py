@@ -29,20 +29,21 @@ free-flyers and other ``nq != nv`` joints are handled like revolute ones.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ..errors import ConstraintModelError
 from ..spatial import skew
 from . import batch, forward, inverse, projection
-from .constraints import PlaneContact
+from .constraints import AnyConstraint, PlaneContact
 from .rank import RANK_RTOL, certainly_full_row_rank, svd_rank
 from .rows import ConstraintStack
 
 
-def joint_v_indices(model: pin.Model, names, what: str) -> np.ndarray:
+def joint_v_indices(model: pin.Model, names: Iterable[str], what: str) -> np.ndarray:
     """The velocity coordinates of named joints, in their order.
 
     Args:
@@ -92,9 +93,9 @@ class ConstrainedModel(ConstraintStack):
     def __init__(
         self,
         model: pin.Model,
-        constraints=(),
-        actuated=(),
-        task=None,
+        constraints: Iterable[AnyConstraint] = (),
+        actuated: Iterable[str] = (),
+        task: Iterable[str] | None = None,
         planes: Sequence[PlaneContact] = (),
     ):
         """Copy the model, add the constraint frames, index the rows and the selections."""
@@ -198,7 +199,7 @@ class ConstrainedModel(ConstraintStack):
         return u, s, vt, rank_o
 
     # ---- the tree's dynamics terms -----------------------------------------------------
-    def external_joint_forces(self, q: np.ndarray, forces) -> list:
+    def external_joint_forces(self, q: np.ndarray, forces: Iterable[tuple[int, ArrayLike]]) -> list:
         """Point forces as the joint ``Force``s of ``pin.rnea`` (``-J_f^T f`` in (*)).
 
         Args:
@@ -219,7 +220,13 @@ class ConstrainedModel(ConstraintStack):
             fext[frame.parentJoint] += pin.Force(f_local, skew(r_local) @ f_local)
         return fext
 
-    def bias(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, forces=()) -> np.ndarray:
+    def bias(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        a: np.ndarray,
+        forces: Iterable[tuple[int, ArrayLike]] = (),
+    ) -> np.ndarray:
         """The left side of (*) without the passive torques, by ``pin.rnea``.
 
         Args:

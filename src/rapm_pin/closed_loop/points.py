@@ -19,8 +19,11 @@ x p`` and has the classical acceleration
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 
 class FramePoints:
@@ -32,7 +35,7 @@ class FramePoints:
 
     """
 
-    def __init__(self, model: pin.Model, frame_ids):
+    def __init__(self, model: pin.Model, frame_ids: Iterable[int]):
         """Index the parent joints, their support columns and the frames' local origins."""
         self.frame_ids = list(frame_ids)
         parents = [model.frames[f].parentJoint for f in self.frame_ids]
@@ -75,7 +78,9 @@ class FramePoints:
         Hf = np.take(H, self.joint_of, axis=1)  # np.take: ~3x faster than fancy indexing
         return (Hf[..., :3, :3] @ self.local[..., None])[..., 0] + Hf[..., :3, 3]
 
-    def classical_accelerations(self, J, dJ, v, P) -> np.ndarray:
+    def classical_accelerations(
+        self, J: np.ndarray, dJ: np.ndarray, v: np.ndarray, P: np.ndarray
+    ) -> np.ndarray:
         """``p_ddot (N, n_frames, 3)`` at ``a = 0`` (module equation).
 
         Args:
@@ -106,7 +111,12 @@ class PointRows:
 
     """
 
-    def __init__(self, model: pin.Model, contacts, planes):
+    def __init__(
+        self,
+        model: pin.Model,
+        contacts: Iterable[tuple[int, int]],
+        planes: Iterable[tuple[int, ArrayLike, float]],
+    ):
         """Index the frames: contact pairs first, then the plane points."""
         contacts, planes = list(contacts), list(planes)
         frames = [f for pair in contacts for f in pair] + [frame for frame, _, _ in planes]

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ..errors import ClosureError, ConstraintModelError
 from .rank import svd_rank
@@ -31,7 +32,7 @@ def project_configuration(
     cm: ConstrainedModel,
     q_guess: np.ndarray,
     *,
-    fixed=None,
+    fixed: ArrayLike | None = None,
     tol: float = 1e-12,
     max_iter: int = 100,
 ) -> np.ndarray:

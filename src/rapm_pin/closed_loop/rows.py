@@ -15,13 +15,14 @@ the batch (:mod:`.batch`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 import pinocchio as pin
 
 from ..errors import ConstraintModelError
 from .constraints import (
+    AnyConstraint,
     ConstraintRows,
     PlaneContact,
     PlaneRows,
@@ -48,7 +49,12 @@ class ConstraintStack:
 
     """
 
-    def __init__(self, model: pin.Model, constraints=(), planes: Sequence[PlaneContact] = ()):
+    def __init__(
+        self,
+        model: pin.Model,
+        constraints: Iterable[AnyConstraint] = (),
+        planes: Sequence[PlaneContact] = (),
+    ):
         """Copy the model, add the constraint frames and index the rows (see the class)."""
         self.model = pin.Model(model)
         #: the rigid constraints (converted), in row order
@@ -276,7 +282,7 @@ class ConstraintStack:
         return svd_rank(self.jacobian(q))[3] if self.n_rows else 0
 
 
-def stacked_constraints(constraints) -> tuple:
+def stacked_constraints(constraints: Iterable[pin.RigidConstraintModel]) -> tuple:
     """Constraints ready for one ``pin.getConstraintsJacobian`` call.
 
     Args:

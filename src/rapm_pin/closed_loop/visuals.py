@@ -6,10 +6,15 @@ constraint frame, so a loop shows as closed when its two sides meet.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pinocchio as pin
 
 from .model import ConstrainedModel
+
+if TYPE_CHECKING:  # the type only: meshcat is optional and heavy
+    from pinocchio.visualize import MeshcatVisualizer
 
 
 def simple_geometry(cm: ConstrainedModel, radius: float | None = None) -> pin.GeometryModel:
@@ -60,7 +65,7 @@ def simple_geometry(cm: ConstrainedModel, radius: float | None = None) -> pin.Ge
     return geom
 
 
-def show(cm: ConstrainedModel, q: np.ndarray):
+def show(cm: ConstrainedModel, q: np.ndarray) -> MeshcatVisualizer:
     """Open a meshcat viewer on a configuration (for the examples' ``--show``).
 
     Args:
