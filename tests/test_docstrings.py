@@ -16,9 +16,9 @@ Left out, on purpose:
   ``rapm X --help`` is their documentation;
 - the ``__init__`` that ``@dataclass`` generates: the class documents its fields.
 
-``KNOWN_GAPS`` lists, exactly, what is still missing in modules other branches own in this round;
-the tests fail on any gap not listed and on any listed gap that was filled (so the list only
-shrinks: remove the entry when you fill it).
+``KNOWN_GAPS`` lists, exactly, the gaps left on purpose (none today): the tests fail on any gap
+not listed and on any listed gap that was filled, so an entry needs a one-line reason beside it
+and goes when the gap is filled.
 """
 
 from __future__ import annotations
@@ -48,58 +48,9 @@ def _modules() -> tuple[str, ...]:
 
 MODULES = _modules()
 
-#: The gaps left, by module, as the checks word them. ``errors.py`` is the lead's in this round
-#: (edited beside this branch); the annotations of the other modules are their owners' to add.
-KNOWN_GAPS: dict[str, tuple[str, ...]] = {
-    "rapm_pin.identification.base_parameters": (
-        "base_parameters: untyped w",
-        "random_states: untyped pose_box",
-        "random_states: untyped result",
-    ),
-    "rapm_pin.identification.consistent": ("consistent_mechanism: untyped viscous, coulomb",),
-    "rapm_pin.identification.estimation": (
-        "condition_number: untyped result",
-        "condition_number: untyped torque_std",
-        "estimate: untyped tau, torque_std",
-        "identify: untyped t, theta, tau, bite_force, theta_d, theta_dd, torque_std, regressor",
-        "task_states_from_encoders: untyped result",
-        "task_states_from_encoders: untyped t, theta, q0",
-        "task_states_from_joints: untyped result",
-        "task_states_from_joints: untyped theta, theta_d, theta_dd, q0",
-        "whitened_base_regressor: untyped torque_std",
-    ),
-    "rapm_pin.identification.excitation": (
-        "FourierExcitation.evaluate: untyped result",
-        "excitation_margins: untyped q, qd, qdd, regressor",
-        "min_norm_torques: untyped regressor",
-    ),
-    "rapm_pin.identification.parameters": (
-        "friction_speeds: untyped w",
-        "mechanism_parameters: untyped viscous, coulomb",
-        "motor_friction: untyped viscous, coulomb, w",
-    ),
-    "rapm_pin.identification.plots": (
-        "plot_base_parameters: untyped truth",
-        "plot_projected_torques: untyped nominal",
-    ),
-    "rapm_pin.identification.regressor_denoc": (
-        "bite_term: untyped bite_force",
-        "body_wrench_regressor: untyped R, omega, omega_dot, a_O, gravity",
-        "denoc_regressor: untyped q, qd, qdd, bite_force, w",
-    ),
-    "rapm_pin.identification.regressor_pinocchio": (
-        "complete_tree_states: untyped q, qd, qdd",
-        "pinocchio_regressor: untyped q, qd, qdd, bite_force, w",
-    ),
-    "rapm_pin.identification.run": (
-        "check_same_times: untyped t_ref, t, lines",
-        "read_bite_csv: untyped result",
-        "read_joints_csv: untyped names",
-        "read_joints_csv: untyped result",
-        "read_torques_csv: untyped names",
-        "read_torques_csv: untyped result",
-    ),
-}
+#: The gaps left on purpose, by module, as the checks word them (each with its reason); the
+#: public API is documented and typed throughout, so there are none.
+KNOWN_GAPS: dict[str, tuple[str, ...]] = {}
 
 
 def _returns_value(fn) -> bool:

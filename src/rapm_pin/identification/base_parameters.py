@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
+from numpy.typing import ArrayLike
 
 from .. import kinematics
 from ..errors import WorkspaceError
@@ -149,7 +150,9 @@ class BaseParameters:
         return "\n".join(lines)
 
 
-def random_states(mech: Mechanism, n: int, seed: int = 0, pose_box=POSE_BOX):
+def random_states(
+    mech: Mechanism, n: int, seed: int = 0, pose_box: tuple[ArrayLike, ArrayLike] = POSE_BOX
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``n`` random consistent task states ``q, qd, qdd (n, 4)``.
 
     Poses uniform in ``pose_box`` that pass every workspace check, rates and accelerations
@@ -203,7 +206,7 @@ def _preference(lay: ParameterLayout) -> np.ndarray:
 def base_parameters(
     mech: Mechanism,
     *,
-    w=None,
+    w: ArrayLike | None = None,
     n_samples: int = 200,
     seed: int = 0,
     zero_tol: float = ZERO_TOL,

@@ -38,6 +38,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
 from ..mechanism import Mechanism
@@ -192,7 +193,12 @@ def _fit(
 
 
 def consistent_mechanism(
-    mech: Mechanism, est: Estimate, *, viscous=0.0, coulomb=0.0, weight: float = 1e-3
+    mech: Mechanism,
+    est: Estimate,
+    *,
+    viscous: ArrayLike = 0.0,
+    coulomb: ArrayLike = 0.0,
+    weight: float = 1e-3,
 ) -> ConsistentFit:
     """The physical mechanism (file body types) nearest the nominal that reproduces ``est``.
 

@@ -14,9 +14,11 @@ motion was excited.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import kinematics
 from ..errors import IdentificationError
@@ -126,7 +128,9 @@ def _whitened(base: BaseParameters, regressor: ProjectedRegressor, s2: np.ndarra
     return G, L, np.linalg.solve(L, Yb).reshape(-1, base.size)
 
 
-def condition_number(base: BaseParameters, regressor: ProjectedRegressor, *, torque_std=None):
+def condition_number(
+    base: BaseParameters, regressor: ProjectedRegressor, *, torque_std: ArrayLike | None = None
+) -> float:
     """Condition number of the whitened base regressor with scaled columns on a motion.
 
     The quantity ``estimate`` reports (``Estimate.condition_number``) without torques: what an
@@ -146,7 +150,7 @@ def condition_number(base: BaseParameters, regressor: ProjectedRegressor, *, tor
 
 
 def whitened_base_regressor(
-    base: BaseParameters, regressor: ProjectedRegressor, *, torque_std=None
+    base: BaseParameters, regressor: ProjectedRegressor, *, torque_std: ArrayLike | None = None
 ) -> np.ndarray:
     """The base regressor as ``estimate`` solves it: columns scaled, rows whitened.
 
@@ -162,7 +166,11 @@ def whitened_base_regressor(
 
 
 def estimate(
-    base: BaseParameters, regressor: ProjectedRegressor, tau, *, torque_std=None
+    base: BaseParameters,
+    regressor: ProjectedRegressor,
+    tau: ArrayLike,
+    *,
+    torque_std: ArrayLike | None = None,
 ) -> Estimate:
     """Weighted least squares of the base parameters from measured torques.
 
@@ -213,7 +221,13 @@ def estimate(
     return Estimate(base, values, std, float(np.sqrt(sigma2)), cond, rms, N)
 
 
-def task_states_from_joints(mech: Mechanism, theta, theta_d, theta_dd, q0=None):
+def task_states_from_joints(
+    mech: Mechanism,
+    theta: ArrayLike,
+    theta_d: ArrayLike,
+    theta_dd: ArrayLike,
+    q0: ArrayLike | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Task motion from measured crank angles, rates and accelerations.
 
     ``q`` by forward kinematics; ``q_EE_dot`` and ``q_EE_ddot`` by least squares on
@@ -243,7 +257,14 @@ def task_states_from_joints(mech: Mechanism, theta, theta_d, theta_dd, q0=None):
     return q, qd, qdd
 
 
-def task_states_from_encoders(mech: Mechanism, t, theta, *, smoothing: float | None, q0=None):
+def task_states_from_encoders(
+    mech: Mechanism,
+    t: ArrayLike,
+    theta: ArrayLike,
+    *,
+    smoothing: float | None,
+    q0: ArrayLike | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Task motion from encoder angles alone.
 
     Forward kinematics of every sample, then rates and accelerations by
@@ -279,17 +300,17 @@ def _measured(name: str, a, shape: tuple[int, ...]) -> np.ndarray:
 def identify(
     mech: Mechanism,
     base: BaseParameters,
-    t,
-    theta,
-    tau,
+    t: ArrayLike,
+    theta: ArrayLike,
+    tau: ArrayLike,
     *,
-    bite_force=None,
-    theta_d=None,
-    theta_dd=None,
+    bite_force: ArrayLike | None = None,
+    theta_d: ArrayLike | None = None,
+    theta_dd: ArrayLike | None = None,
     smoothing: float | None = None,
     trim: int = 0,
-    torque_std=None,
-    regressor=None,
+    torque_std: ArrayLike | None = None,
+    regressor: Callable[..., ProjectedRegressor] | None = None,
 ) -> tuple[Estimate, ProjectedRegressor]:
     """Base parameters from measured crank angles and motor torques (the whole chain).
 

@@ -37,6 +37,7 @@ from typing import Callable
 
 import numpy as np
 import scipy.optimize
+from numpy.typing import ArrayLike
 
 from .. import kinematics
 from ..errors import OptionError, WorkspaceError
@@ -118,7 +119,7 @@ class FourierExcitation:
         b = np.concatenate([-(b_free @ k**2)[:, None], b_free], 1)
         return cls(float(base_frequency), c, a, b)
 
-    def evaluate(self, t: np.ndarray):
+    def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The series at given times (analytic derivatives).
 
         Args:
@@ -149,7 +150,13 @@ class FourierExcitation:
         }
 
 
-def excitation_margins(mech: Mechanism, q, qd=None, qdd=None, regressor=None) -> dict:
+def excitation_margins(
+    mech: Mechanism,
+    q: ArrayLike,
+    qd: ArrayLike | None = None,
+    qdd: ArrayLike | None = None,
+    regressor: ProjectedRegressor | None = None,
+) -> dict:
     """Normalised margin violations per sample: ``<= 0`` inside the margins, ``> 0`` outside.
 
     Args:
@@ -201,7 +208,7 @@ def excitation_margins(mech: Mechanism, q, qd=None, qdd=None, regressor=None) ->
     return out
 
 
-def min_norm_torques(regressor, pi: np.ndarray) -> np.ndarray:
+def min_norm_torques(regressor: ProjectedRegressor, pi: np.ndarray) -> np.ndarray:
     """Minimum-norm torques of a parameter vector (Eq. 38).
 
     Args:

@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..errors import MechanismError
 from ..mechanism import Mechanism, mechanism_from_dict
@@ -153,7 +154,9 @@ def inertia_vector(I: np.ndarray) -> np.ndarray:
     return np.array([I[0, 0], I[0, 1], I[1, 1], I[0, 2], I[1, 2], I[2, 2]])
 
 
-def mechanism_parameters(mech: Mechanism, viscous=None, coulomb=None) -> np.ndarray:
+def mechanism_parameters(
+    mech: Mechanism, viscous: ArrayLike | None = None, coulomb: ArrayLike | None = None
+) -> np.ndarray:
     """``pi`` of a mechanism (its nominal values) with the given motor friction.
 
     A crank with mass centre ``c`` in ``{C_i}`` (0 when balanced) and inertia ``I_c`` about it
@@ -252,7 +255,7 @@ def _inertia_matrix(v: np.ndarray) -> np.ndarray:
     return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
 
 
-def friction_speeds(mech: Mechanism, w=None) -> np.ndarray:
+def friction_speeds(mech: Mechanism, w: ArrayLike | None = None) -> np.ndarray:
     """``(6,)`` regularisation speeds ``w_i`` (rad/s) from a scalar, a sequence or None.
 
     None takes each chain's ``coulomb_velocity`` from the mechanism file, or
@@ -278,7 +281,9 @@ def friction_speeds(mech: Mechanism, w=None) -> np.ndarray:
     return w
 
 
-def motor_friction(theta_d: np.ndarray, viscous, coulomb, w) -> np.ndarray:
+def motor_friction(
+    theta_d: np.ndarray, viscous: ArrayLike, coulomb: ArrayLike, w: ArrayLike
+) -> np.ndarray:
     """``tau_f = b theta_d + c tanh(theta_d / w)`` per motor, ``(N, 6)``.
 
     The torque the motors spend on their own friction: the measured torque is the rigid-body

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..plots import _figure, _save
 from .estimation import Estimate
@@ -14,7 +15,11 @@ EQUATIONS = ("X (N)", "Y (N)", "alpha (N m)", "beta (N m)")
 
 
 def plot_projected_torques(
-    path: Path, t: np.ndarray, measured: np.ndarray, predicted: np.ndarray, nominal=None
+    path: Path,
+    t: np.ndarray,
+    measured: np.ndarray,
+    predicted: np.ndarray,
+    nominal: np.ndarray | None = None,
 ) -> Path:
     """``J_theta1^T tau`` measured and predicted (and by the nominal model), one panel each.
 
@@ -42,7 +47,7 @@ def plot_projected_torques(
     return _save(fig, path)
 
 
-def plot_base_parameters(path: Path, est: Estimate, truth=None) -> Path:
+def plot_base_parameters(path: Path, est: Estimate, truth: ArrayLike | None = None) -> Path:
     """Each base parameter over its scale with 3-sigma bars (and the truth when known).
 
     Args:

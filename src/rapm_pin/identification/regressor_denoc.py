@@ -19,6 +19,7 @@ coupler's angular velocity is Eq. (14) (no spin) with ``O = S_i``, the mandible 
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .. import kinematics
 from ..mechanism import Mechanism
@@ -33,7 +34,9 @@ for _p, (_i, _j) in enumerate(_PAIRS):
     _INERTIA_BASIS[_p, _i, _j] = _INERTIA_BASIS[_p, _j, _i] = 1.0
 
 
-def body_wrench_regressor(R, omega, omega_dot, a_O, gravity) -> np.ndarray:
+def body_wrench_regressor(
+    R: np.ndarray, omega: np.ndarray, omega_dot: np.ndarray, a_O: np.ndarray, gravity: np.ndarray
+) -> np.ndarray:
     """``(..., 6, 10)``: Newton-Euler wrench ``[moment about O; force]`` per parameter.
 
     In body coordinates, one column for each of the ten parameters (Pinocchio's order).
@@ -147,7 +150,7 @@ def inertial_regressor(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.nd
     return Y
 
 
-def bite_term(mech: Mechanism, motion: kinematics.EEMotion, bite_force) -> np.ndarray:
+def bite_term(mech: Mechanism, motion: kinematics.EEMotion, bite_force: ArrayLike) -> np.ndarray:
     """``(N, n)``: ``-A^T [r_b x f; f]``, the known part of the projected torques.
 
     ``f`` is the food's force on the mandible at the bite point.
@@ -168,12 +171,12 @@ def bite_term(mech: Mechanism, motion: kinematics.EEMotion, bite_force) -> np.nd
 
 def denoc_regressor(
     mech: Mechanism,
-    q,
-    qd,
-    qdd,
-    bite_force=None,
+    q: ArrayLike,
+    qd: ArrayLike | None,
+    qdd: ArrayLike | None,
+    bite_force: ArrayLike | None = None,
     *,
-    w=None,
+    w: ArrayLike | None = None,
     check: bool = True,
     allow_near_singular: bool = False,
 ) -> ProjectedRegressor:

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+from numpy.typing import ArrayLike
 
 from ..errors import WorkspaceError
 from ..mechanism import Mechanism
@@ -45,7 +46,9 @@ class TreeStates:
     bite_frame: int
 
 
-def complete_tree_states(rapm: PinocchioRAPM, q, qd, qdd) -> TreeStates:
+def complete_tree_states(
+    rapm: PinocchioRAPM, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+) -> TreeStates:
     """Tree states ``q, v, a`` and ``N = dv / dq_EE_dot`` from task samples ``(N, 4)``.
 
     The one place that uses the Pinocchio layer's internals (seed, state completion and the
@@ -95,7 +98,14 @@ def _tree_columns(mech: Mechanism, model: pin.Model) -> tuple[list[int], list[np
 
 
 def pinocchio_regressor(
-    mech: Mechanism, q, qd, qdd, bite_force=None, *, w=None, rapm: PinocchioRAPM | None = None
+    mech: Mechanism,
+    q: ArrayLike,
+    qd: ArrayLike,
+    qdd: ArrayLike,
+    bite_force: ArrayLike | None = None,
+    *,
+    w: ArrayLike | None = None,
+    rapm: PinocchioRAPM | None = None,
 ) -> ProjectedRegressor:
     """The projected regressor from ``pin.computeJointTorqueRegressor`` on the tree.
 

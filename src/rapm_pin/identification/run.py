@@ -13,6 +13,7 @@ mandible, in ``{S}``). Their sample times must agree.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Callable
 
@@ -73,7 +74,9 @@ def _say(progress: Progress | None, message: str) -> None:
 # ---------------------------------------------------------------------------------------
 # measurement files
 # ---------------------------------------------------------------------------------------
-def read_joints_csv(path: str | Path, names):
+def read_joints_csv(
+    path: str | Path, names: Iterable[str]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, list[int]]:
     """Read a ``joints.csv``: crank angles, and rates and accelerations where it has them.
 
     Args:
@@ -110,7 +113,9 @@ def read_joints_csv(path: str | Path, names):
     return cols["t"], block("theta_"), None, None, lines
 
 
-def read_torques_csv(path: str | Path, names):
+def read_torques_csv(
+    path: str | Path, names: Iterable[str]
+) -> tuple[np.ndarray, np.ndarray, list[int]]:
     """Read a ``torques.csv`` (one column per chain).
 
     Args:
@@ -129,7 +134,7 @@ def read_torques_csv(path: str | Path, names):
     return cols["t"], np.column_stack([cols[n] for n in names]), lines
 
 
-def read_bite_csv(path: str | Path):
+def read_bite_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, list[int]]:
     """Read a bite-force file ``t,Fx,Fy,Fz``.
 
     Args:
@@ -146,7 +151,9 @@ def read_bite_csv(path: str | Path):
     return cols["t"], np.column_stack([cols[c] for c in FORCE_COLUMNS]), lines
 
 
-def check_same_times(reference: str, t_ref, other: str, t, lines) -> None:
+def check_same_times(
+    reference: str, t_ref: np.ndarray, other: str, t: np.ndarray, lines: Sequence[int]
+) -> None:
     """Refuse a file whose sample times differ from the reference file's.
 
     Args:
