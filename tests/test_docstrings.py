@@ -2,7 +2,8 @@
 
 Every public function, class and method defined in a ``rapm_pin`` module has a docstring; one
 that takes arguments has an ``Args:`` section (a class may hold its constructor's), one that
-returns a value a ``Returns:`` section. Every argument of a public function or method is
+returns a value a ``Returns:`` section, one that raises an exception class by name a ``Raises:``
+section naming it. Every argument of a public function or method is
 annotated, and so is its result (``__init__`` returns nothing).
 
 The modules are found by walking the package, so a new module is checked without being listed.
@@ -53,20 +54,41 @@ MODULES = _modules()
 KNOWN_GAPS: dict[str, tuple[str, ...]] = {}
 
 
-def _returns_value(fn) -> bool:
-    """Whether the function's own body has a ``return <value>`` (not None)."""
+def _own_nodes(fn):
+    """The AST nodes of the function's own body (nested functions and classes left out)."""
     tree = ast.parse(textwrap.dedent(inspect.getsource(fn)))
-    top = tree.body[0]
-    stack = list(ast.iter_child_nodes(top))
+    stack = list(ast.iter_child_nodes(tree.body[0]))
     while stack:
         node = stack.pop()
         if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)):
-            continue  # nested scopes return for themselves
-        if isinstance(node, ast.Return) and node.value is not None:
-            if not (isinstance(node.value, ast.Constant) and node.value.value is None):
-                return True
+            continue  # nested scopes return and raise for themselves
+        yield node
         stack.extend(ast.iter_child_nodes(node))
-    return False
+
+
+def _returns_value(fn) -> bool:
+    """Whether the function's own body has a ``return <value>`` (not None)."""
+    return any(
+        isinstance(node, ast.Return)
+        and node.value is not None
+        and not (isinstance(node.value, ast.Constant) and node.value.value is None)
+        for node in _own_nodes(fn)
+    )
+
+
+def _raised(fn) -> set[str]:
+    """The exception classes the function's own body raises by name (``raise Name(...)``).
+
+    A re-raise, a raise of a variable (an error built elsewhere) or of a method's result is the
+    caller's to document; a class named here must appear in the ``Raises:`` section.
+    """
+    out = set()
+    for node in _own_nodes(fn):
+        if isinstance(node, ast.Raise) and node.exc is not None:
+            exc = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+            if isinstance(exc, ast.Name) and exc.id.endswith(("Error", "Exception")):
+                out.add(exc.id)
+    return out
 
 
 def _arguments(fn) -> list[str]:
@@ -83,6 +105,12 @@ def _problems(fn, where: str, owner_doc: str = "") -> list[str]:
         out.append(f"{where}: no Args section")
     if fn.__name__ != "__init__" and _returns_value(fn) and "Returns:" not in doc:
         out.append(f"{where}: no Returns section")
+    # a class may document its constructor's errors, as its arguments
+    docs = (doc, owner_doc) if fn.__name__ == "__init__" else (doc,)
+    raises_doc = "".join(d.partition("Raises:")[2] for d in docs)
+    missing = sorted(e for e in _raised(fn) if e not in raises_doc)
+    if missing:
+        out.append(f"{where}: Raises section misses {', '.join(missing)}")
     return out
 
 
@@ -208,9 +236,41 @@ def test_the_checker_flags_a_missing_section():
         """
         print(x)
 
+    def raising(x):
+        """Refuse a negative ``x``.
+
+        Args:
+            x: a number.
+
+        Raises:
+            ValueError: ``x < 0``.
+        """
+        if x < 0:
+            raise ValueError(f"x = {x} < 0")
+        try:
+            return None
+        except KeyError as exc:
+            raise exc  # a variable: where it was built documents it
+
+    def raising_undocumented(x):
+        """Refuse ``x``.
+
+        Args:
+            x: a number.
+
+        Raises:
+            ValueError: never; the section names another error.
+        """
+        if x:
+            raise TypeError("no")
+        raise ValueError("no")
+
     assert _problems(documented, "documented") == []
     assert _problems(undocumented, "u") == ["u: no Args section", "u: no Returns section"]
     assert _problems(no_result, "n") == []
+    assert _raised(raising) == {"ValueError"}
+    assert _problems(raising, "r") == []
+    assert _problems(raising_undocumented, "r") == ["r: Raises section misses TypeError"]
 
 
 def test_the_checker_flags_a_missing_annotation():

@@ -224,6 +224,13 @@ def base_parameters(
 
     Returns:
         The ``BaseParameters``.
+
+    Raises:
+        ValueError: a friction speed is not positive and finite (``friction_speeds``).
+        WorkspaceError: the random poses find (almost) no state inside the workspace
+            (``random_states``).
+        RuntimeError: ``rank_tol`` falls where the spectrum of the regressor has no gap (the
+            leading columns do not match the rank).
     """
     w = friction_speeds(mech, w)
     lay = parameter_layout(mech)
