@@ -29,6 +29,7 @@ import importlib
 import inspect
 import pkgutil
 import textwrap
+import warnings
 from pathlib import Path
 
 import pytest
@@ -187,6 +188,54 @@ def test_public_callables_are_documented_and_typed(module_name):
         if items
     )
     assert not new and not filled, message + hint
+
+
+def _hint_namespace(module) -> dict:
+    """The module's globals with its ``if TYPE_CHECKING:`` imports run (the names hints use)."""
+    namespace = dict(vars(module))
+    for node in ast.parse(inspect.getsource(module)).body:
+        if isinstance(node, ast.If) and ast.unparse(node.test) in (
+            "TYPE_CHECKING",
+            "typing.TYPE_CHECKING",
+        ):
+            with warnings.catch_warnings():  # meshcat's pyzmq deprecation notice is not ours
+                warnings.simplefilter("ignore", DeprecationWarning)
+                exec(compile(ast.Module(node.body, []), module.__file__, "exec"), namespace)
+    return namespace
+
+
+@pytest.mark.parametrize("module_name", MODULES)
+def test_annotations_name_real_types(module_name):
+    """Every annotation of the public API evaluates to something (hints are never run else).
+
+    With ``from __future__ import annotations`` a hint is a string: a misspelt name or a
+    missing ``TYPE_CHECKING`` import would pass every other test.
+    """
+    namespace, bad = None, []
+    for where, obj, _ in public_api(module_name):
+        if obj is None or inspect.isclass(obj):
+            continue
+        for arg, hint in getattr(obj, "__annotations__", {}).items():
+            if not isinstance(hint, str):
+                continue
+            if namespace is None:
+                namespace = _hint_namespace(importlib.import_module(module_name))
+            try:
+                eval(hint, namespace)
+            except Exception as exc:
+                bad.append(f"{where}: {arg}: {hint!r}: {type(exc).__name__}: {exc}")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_hint_check_reads_type_checking_imports():
+    """``outputs`` names ``SimulationResult`` under ``TYPE_CHECKING`` only; the check finds it."""
+    import rapm_pin.outputs as outputs
+
+    assert "SimulationResult" not in vars(outputs)
+    namespace = _hint_namespace(outputs)
+    assert namespace["SimulationResult"].__module__ == "rapm_pin.simulation"
+    with pytest.raises(NameError):
+        eval("Mechanismm", namespace)
 
 
 def test_known_gaps_name_checked_modules():
