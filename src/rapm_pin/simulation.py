@@ -32,13 +32,12 @@ from .pinocchio_model import PinocchioRAPM
 from .solve import inverse_dynamics
 from .trajectory import Trajectory
 
-#: ``controller(th, thd, th_ref, thd_ref, thdd_ref, f) -> tau``: crank states ``(6,)`` (rad,
-#: rad/s, rad/s^2), the bite force ``(3,)`` (N) -> the crank torques ``(6,)`` (N*m).
+#: ``controller(th, thd, th_ref, thd_ref, thdd_ref, f) -> tau`` (``ComputedTorque``, ``PDOnly``):
+#: the measured crank angles and rates, the reference angles, rates and accelerations (each
+#: ``(6,)``; rad, rad/s, rad/s^2) and the bite force ``(3,)`` (N) -> crank torques ``(6,)`` (N*m).
 Controller = Callable[
     [np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], np.ndarray
 ]
-#: ``progress(done, total)``: periods simulated so far, of ``total``.
-Progress = Callable[[int, int], object]
 
 
 def rk4_step(
@@ -621,7 +620,7 @@ def simulate(
     velocity_cutoff: float = 40.0,
     x0: ArrayLike | None = None,
     xd0: ArrayLike | None = None,
-    progress: Progress | None = None,
+    progress: Callable[[int, int], None] | None = None,
     reference_at: Callable[[np.ndarray], Trajectory] | None = None,
 ) -> SimulationResult:
     """Track ``reference`` (a ``Trajectory``) at ``1/dt`` Hz.
@@ -787,7 +786,7 @@ def run_chew(
     encoders: Encoders | None = None,
     distribution: str = "min-norm",
     distribution_options: dict | None = None,
-    progress: Callable[[str], Progress | None] | None = None,
+    progress: Callable[[str], Callable[[int, int], None] | None] | None = None,
 ) -> dict[str, SimulationResult]:
     """Closed-loop runs of ``reference`` on ``mech``, one per controller (``rapm simulate``).
 
