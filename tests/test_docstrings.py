@@ -3,8 +3,9 @@
 Every public function, class and method defined in a ``rapm_pin`` module has a docstring; one
 that takes arguments has an ``Args:`` section (a class may hold its constructor's), one that
 returns a value a ``Returns:`` section, one that raises an exception class by name a ``Raises:``
-section naming it. Every argument of a public function or method is
-annotated, and so is its result (``__init__`` returns nothing).
+section naming it. Every argument of a public function or method is annotated, and so is its
+result (``__init__`` returns nothing); every annotation evaluates, the names imported under
+``TYPE_CHECKING`` included.
 
 The modules are found by walking the package, so a new module is checked without being listed.
 Left out, on purpose:
