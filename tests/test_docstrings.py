@@ -2,8 +2,10 @@
 
 Every public function, class and method defined in a ``rapm_pin`` module has a docstring; one
 that takes arguments has an ``Args:`` section (a class may hold its constructor's), one that
-returns a value a ``Returns:`` section. Every argument of a public function or method is
-annotated, and so is its result (``__init__`` returns nothing).
+returns a value a ``Returns:`` section, one that raises an exception class by name a ``Raises:``
+section naming it. Every argument of a public function or method is annotated, and so is its
+result (``__init__`` returns nothing); every annotation evaluates, the names imported under
+``TYPE_CHECKING`` included.
 
 The modules are found by walking the package, so a new module is checked without being listed.
 Left out, on purpose:
@@ -16,9 +18,9 @@ Left out, on purpose:
   ``rapm X --help`` is their documentation;
 - the ``__init__`` that ``@dataclass`` generates: the class documents its fields.
 
-``KNOWN_GAPS`` lists, exactly, what is still missing in modules other branches own in this round;
-the tests fail on any gap not listed and on any listed gap that was filled (so the list only
-shrinks: remove the entry when you fill it).
+``KNOWN_GAPS`` lists, exactly, the gaps left on purpose (none today): the tests fail on any gap
+not listed and on any listed gap that was filled, so an entry needs a one-line reason beside it
+and goes when the gap is filled.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import importlib
 import inspect
 import pkgutil
 import textwrap
+import warnings
 from pathlib import Path
 
 import pytest
@@ -48,179 +51,46 @@ def _modules() -> tuple[str, ...]:
 
 MODULES = _modules()
 
-#: The gaps left, by module, as the checks word them. ``errors.py`` is the lead's in this round
-#: (edited beside this branch); the annotations of the other modules are their owners' to add.
-KNOWN_GAPS: dict[str, tuple[str, ...]] = {
-    "rapm_pin.arrays": ("frozen_array: untyped a",),
-    "rapm_pin.benchmark": ("peak_memory: untyped mech",),
-    "rapm_pin.closed_loop.batch": (
-        "batch_drift: untyped P",
-        "batch_inverse_dynamics: untyped forces",
-        "batch_rows: untyped force_frames",
-        "batch_rows: untyped result",
-    ),
-    "rapm_pin.closed_loop.constraints": (
-        "PlaneRows.__init__: no Args section",
-        "as_rigid_constraint: untyped constraint",
-    ),
-    "rapm_pin.closed_loop.forward": ("forward_dynamics: untyped forces",),
-    "rapm_pin.closed_loop.four_bar": ("four_bar: untyped actuated",),
-    "rapm_pin.closed_loop.inverse": (
-        "inverse_dynamics: untyped forces",
-        "inverse_dynamics_samples: untyped forces",
-    ),
-    "rapm_pin.closed_loop.model": (
-        "ConstrainedModel.__init__: untyped constraints, actuated, task",
-        "ConstrainedModel.bias: untyped forces",
-        "ConstrainedModel.external_joint_forces: untyped forces",
-        "joint_v_indices: untyped names",
-    ),
-    "rapm_pin.closed_loop.points": (
-        "FramePoints.__init__: untyped frame_ids",
-        "FramePoints.classical_accelerations: untyped J, dJ, v, P",
-        "PointRows.__init__: untyped contacts, planes",
-    ),
-    "rapm_pin.closed_loop.projection": ("project_configuration: untyped fixed",),
-    "rapm_pin.closed_loop.rows": (
-        "ConstraintStack.__init__: untyped constraints",
-        "stacked_constraints: untyped constraints",
-    ),
-    "rapm_pin.closed_loop.visuals": ("show: untyped result",),
-    "rapm_pin.identification.base_parameters": (
-        "base_parameters: untyped w",
-        "random_states: untyped pose_box",
-        "random_states: untyped result",
-    ),
-    "rapm_pin.identification.consistent": ("consistent_mechanism: untyped viscous, coulomb",),
-    "rapm_pin.identification.estimation": (
-        "condition_number: untyped result",
-        "condition_number: untyped torque_std",
-        "estimate: untyped tau, torque_std",
-        "identify: untyped t, theta, tau, bite_force, theta_d, theta_dd, torque_std, regressor",
-        "task_states_from_encoders: untyped result",
-        "task_states_from_encoders: untyped t, theta, q0",
-        "task_states_from_joints: untyped result",
-        "task_states_from_joints: untyped theta, theta_d, theta_dd, q0",
-        "whitened_base_regressor: untyped torque_std",
-    ),
-    "rapm_pin.identification.excitation": (
-        "FourierExcitation.evaluate: untyped result",
-        "excitation_margins: untyped q, qd, qdd, regressor",
-        "min_norm_torques: untyped regressor",
-    ),
-    "rapm_pin.identification.parameters": (
-        "friction_speeds: untyped w",
-        "mechanism_parameters: untyped viscous, coulomb",
-        "motor_friction: untyped viscous, coulomb, w",
-    ),
-    "rapm_pin.identification.plots": (
-        "plot_base_parameters: untyped truth",
-        "plot_projected_torques: untyped nominal",
-    ),
-    "rapm_pin.identification.regressor_denoc": (
-        "bite_term: untyped bite_force",
-        "body_wrench_regressor: untyped R, omega, omega_dot, a_O, gravity",
-        "denoc_regressor: untyped q, qd, qdd, bite_force, w",
-    ),
-    "rapm_pin.identification.regressor_pinocchio": (
-        "complete_tree_states: untyped q, qd, qdd",
-        "pinocchio_regressor: untyped q, qd, qdd, bite_force, w",
-    ),
-    "rapm_pin.identification.run": (
-        "check_same_times: untyped t_ref, t, lines",
-        "read_bite_csv: untyped result",
-        "read_joints_csv: untyped names",
-        "read_joints_csv: untyped result",
-        "read_torques_csv: untyped names",
-        "read_torques_csv: untyped result",
-    ),
-    "rapm_pin.mechanism": (
-        "Mechanism.with_friction: untyped viscous_friction, coulomb_friction, coulomb_velocity",
-    ),
-    "rapm_pin.online": (
-        "OnlineInverseDynamics.__call__: untyped theta, theta_d, theta_dd, bite_force",
-        "OnlineInverseDynamics.__init__: untyped q0",
-        "OnlineInverseDynamics.compute: untyped theta, theta_d, theta_dd, bite, tau_out, hkp_out",
-        "OnlineInverseDynamics.forward_kinematics: untyped theta, q_out",
-        "OnlineInverseDynamics.solve: untyped theta, theta_d, theta_dd, bite_force",
-        "OnlineInverseDynamics.task_state: untyped result",
-        "OnlineInverseDynamics.task_state: untyped theta, theta_d, theta_dd",
-    ),
-    "rapm_pin.outputs": (
-        "joints_header: untyped names",
-        "joints_table: untyped names, t, theta, theta_d, theta_dd",
-        "simulation_table_columns: untyped result, names",
-    ),
-    "rapm_pin.plots": (
-        "plot_differences: untyped names",
-        "plot_solution: untyped names, reference",
-        "plot_torques: untyped names",
-    ),
-    "rapm_pin.sanity": ("static_scales: untyped bite_force",),
-    "rapm_pin.simulation": (
-        "ComputedTorque.__call__: untyped th, thd, th_ref, thd_ref, thdd_ref, f",
-        "Encoders.sampler: untyped result",
-        "LeanPlant.acceleration: untyped result",
-        "LeanPlant.acceleration: untyped x, xd, tau, bite_force",
-        "LeanPlant.crank_state: untyped result",
-        "LeanPlant.crank_state: untyped x, xd",
-        "PDOnly.__call__: untyped th, thd, th_ref, thd_ref, thdd_ref, f",
-        "Plant.acceleration: untyped result",
-        "Plant.acceleration: untyped x, xd, tau, bite_force",
-        "Plant.complete: untyped result",
-        "Plant.crank_state: untyped result",
-        "Plant.crank_state: untyped x, xd",
-        "Plant.dissipated_power: untyped x, xd, hkp_force",
-        "Plant.energy: untyped x, xd",
-        "Plant.friction_record: untyped x, xd, hkp_force",
-        "rk4_step: untyped acceleration, x, xd, t, h, xdd0",
-        "rk4_step: untyped result",
-        "run_chew: untyped reference, progress",
-        "simulate: untyped controller, reference, x0, xd0, progress, reference_at",
-    ),
-    "rapm_pin.trajectory": (
-        "check_smoothing: untyped smoothing",
-        "check_workspace: untyped mech, q, t",
-        "first_workspace_error: untyped mech, q",
-        "first_workspace_error: untyped result",
-        "incisor_to_task: untyped mech, t, incisor, bite_force, q0",
-        "read_incisor_csv: untyped result",
-        "spline_derivatives: untyped result",
-        "trajectory_from_samples: untyped t, q, bite_force",
-    ),
-    "rapm_pin.validation": (
-        "check_choice: untyped value",
-        "check_derivatives: untyped t, q, qd, qdd",
-        "check_distribution: untyped mechanism_limits",
-        "check_positive: untyped value",
-        "check_positive_int: untyped value",
-        "check_sampling: untyped where",
-        "check_sanity_factor: untyped value",
-    ),
-    "rapm_pin.viz": (
-        "RapmViewer.add_reference: untyped offset",
-        "RapmViewer.configurations: untyped q_EE",
-        "RapmViewer.show: untyped q_EE",
-        "show: untyped q_EE",
-        "start_detached_server: untyped result",
-    ),
-}
+#: The gaps left on purpose, by module, as the checks word them (each with its reason); the
+#: public API is documented and typed throughout, so there are none.
+KNOWN_GAPS: dict[str, tuple[str, ...]] = {}
+
+
+def _own_nodes(fn):
+    """The AST nodes of the function's own body (nested functions and classes left out)."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(fn)))
+    stack = list(ast.iter_child_nodes(tree.body[0]))
+    while stack:
+        node = stack.pop()
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)):
+            continue  # nested scopes return and raise for themselves
+        yield node
+        stack.extend(ast.iter_child_nodes(node))
 
 
 def _returns_value(fn) -> bool:
     """Whether the function's own body has a ``return <value>`` (not None)."""
-    tree = ast.parse(textwrap.dedent(inspect.getsource(fn)))
-    top = tree.body[0]
-    stack = list(ast.iter_child_nodes(top))
-    while stack:
-        node = stack.pop()
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)):
-            continue  # nested scopes return for themselves
-        if isinstance(node, ast.Return) and node.value is not None:
-            if not (isinstance(node.value, ast.Constant) and node.value.value is None):
-                return True
-        stack.extend(ast.iter_child_nodes(node))
-    return False
+    return any(
+        isinstance(node, ast.Return)
+        and node.value is not None
+        and not (isinstance(node.value, ast.Constant) and node.value.value is None)
+        for node in _own_nodes(fn)
+    )
+
+
+def _raised(fn) -> set[str]:
+    """The exception classes the function's own body raises by name (``raise Name(...)``).
+
+    A re-raise, a raise of a variable (an error built elsewhere) or of a method's result is the
+    caller's to document; a class named here must appear in the ``Raises:`` section.
+    """
+    out = set()
+    for node in _own_nodes(fn):
+        if isinstance(node, ast.Raise) and node.exc is not None:
+            exc = node.exc.func if isinstance(node.exc, ast.Call) else node.exc
+            if isinstance(exc, ast.Name) and exc.id.endswith(("Error", "Exception")):
+                out.add(exc.id)
+    return out
 
 
 def _arguments(fn) -> list[str]:
@@ -237,6 +107,12 @@ def _problems(fn, where: str, owner_doc: str = "") -> list[str]:
         out.append(f"{where}: no Args section")
     if fn.__name__ != "__init__" and _returns_value(fn) and "Returns:" not in doc:
         out.append(f"{where}: no Returns section")
+    # a class may document its constructor's errors, as its arguments
+    docs = (doc, owner_doc) if fn.__name__ == "__init__" else (doc,)
+    raises_doc = "".join(d.partition("Raises:")[2] for d in docs)
+    missing = sorted(e for e in _raised(fn) if e not in raises_doc)
+    if missing:
+        out.append(f"{where}: Raises section misses {', '.join(missing)}")
     return out
 
 
@@ -315,6 +191,54 @@ def test_public_callables_are_documented_and_typed(module_name):
     assert not new and not filled, message + hint
 
 
+def _hint_namespace(module) -> dict:
+    """The module's globals with its ``if TYPE_CHECKING:`` imports run (the names hints use)."""
+    namespace = dict(vars(module))
+    for node in ast.parse(inspect.getsource(module)).body:
+        if isinstance(node, ast.If) and ast.unparse(node.test) in (
+            "TYPE_CHECKING",
+            "typing.TYPE_CHECKING",
+        ):
+            with warnings.catch_warnings():  # meshcat's pyzmq deprecation notice is not ours
+                warnings.simplefilter("ignore", DeprecationWarning)
+                exec(compile(ast.Module(node.body, []), module.__file__, "exec"), namespace)
+    return namespace
+
+
+@pytest.mark.parametrize("module_name", MODULES)
+def test_annotations_name_real_types(module_name):
+    """Every annotation of the public API evaluates to something (hints are never run else).
+
+    With ``from __future__ import annotations`` a hint is a string: a misspelt name or a
+    missing ``TYPE_CHECKING`` import would pass every other test.
+    """
+    namespace, bad = None, []
+    for where, obj, _ in public_api(module_name):
+        if obj is None or inspect.isclass(obj):
+            continue
+        for arg, hint in getattr(obj, "__annotations__", {}).items():
+            if not isinstance(hint, str):
+                continue
+            if namespace is None:
+                namespace = _hint_namespace(importlib.import_module(module_name))
+            try:
+                eval(hint, namespace)
+            except Exception as exc:
+                bad.append(f"{where}: {arg}: {hint!r}: {type(exc).__name__}: {exc}")
+    assert not bad, "\n".join(bad)
+
+
+def test_the_hint_check_reads_type_checking_imports():
+    """``outputs`` names ``SimulationResult`` under ``TYPE_CHECKING`` only; the check finds it."""
+    import rapm_pin.outputs as outputs
+
+    assert "SimulationResult" not in vars(outputs)
+    namespace = _hint_namespace(outputs)
+    assert namespace["SimulationResult"].__module__ == "rapm_pin.simulation"
+    with pytest.raises(NameError):
+        eval("Mechanismm", namespace)
+
+
 def test_known_gaps_name_checked_modules():
     assert set(KNOWN_GAPS) <= set(MODULES)
 
@@ -362,9 +286,41 @@ def test_the_checker_flags_a_missing_section():
         """
         print(x)
 
+    def raising(x):
+        """Refuse a negative ``x``.
+
+        Args:
+            x: a number.
+
+        Raises:
+            ValueError: ``x < 0``.
+        """
+        if x < 0:
+            raise ValueError(f"x = {x} < 0")
+        try:
+            return None
+        except KeyError as exc:
+            raise exc  # a variable: where it was built documents it
+
+    def raising_undocumented(x):
+        """Refuse ``x``.
+
+        Args:
+            x: a number.
+
+        Raises:
+            ValueError: never; the section names another error.
+        """
+        if x:
+            raise TypeError("no")
+        raise ValueError("no")
+
     assert _problems(documented, "documented") == []
     assert _problems(undocumented, "u") == ["u: no Args section", "u: no Returns section"]
     assert _problems(no_result, "n") == []
+    assert _raised(raising) == {"ValueError"}
+    assert _problems(raising, "r") == []
+    assert _problems(raising_undocumented, "r") == ["r: Raises section misses TypeError"]
 
 
 def test_the_checker_flags_a_missing_annotation():
