@@ -193,10 +193,12 @@ def inverse_dynamics(
         x, xd, xdd = traj.q, traj.qd, traj.qdd
     f = traj.bite_force
     solve_chunk = METHODS[method].prepare(mech)
-    # one sample first: loading the compiled kernels from numba's cache (about 0.3 s in a new
-    # process) is not part of the solve's time (Table 1 compares those times)
+    # one sample first: loading (or, on a fresh install, compiling) the kernels of the solve and
+    # of the sanity bound is not part of the solve's time (Table 1 compares those times)
     try:
-        solve_chunk(x[:1], xd[:1], xdd[:1], f[:1], check=False, **keywords)
+        r = solve_chunk(x[:1], xd[:1], xdd[:1], f[:1], check=False, **keywords)
+        if sanity_factor is not None:
+            check_sanity(mech, r.tau, r.hkp_force, f[:1], sanity_factor)
     except RapmError:
         pass  # a bad first sample: the chunk loop raises it with its index and time
 
