@@ -97,7 +97,7 @@ def test_motor_friction_and_its_power():
     c[2] = 0.0
     out = np.empty(6)
     friction.motor_friction_torque(theta_d, b, c, w, out)
-    assert np.allclose(out, b * theta_d + c * np.tanh(theta_d / w), rtol=1e-15)
+    np.testing.assert_allclose(out, b * theta_d + c * np.tanh(theta_d / w), rtol=1e-14, atol=0)
     assert friction.motor_friction_power(theta_d, b, c, w) == pytest.approx(
         out @ theta_d, rel=1e-14
     )
@@ -108,5 +108,5 @@ def test_slip_direction():
     v = np.array([3e-3, -4e-3, 0.0])
     u = np.empty(3)
     friction.slip_direction(v, 1e-3, u)
-    assert np.allclose(u, v / np.sqrt(25e-6 + 1e-6), rtol=1e-15)
+    np.testing.assert_allclose(u, v / np.sqrt(25e-6 + 1e-6), rtol=1e-14, atol=0)
     assert np.linalg.norm(u) < 1.0

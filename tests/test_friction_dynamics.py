@@ -202,7 +202,7 @@ def test_weighted_with_friction(mf, chew):
     mn = rp.inverse_dynamics(mf, chew)
     obj = lambda s: np.einsum("ni,i,ni->n", s.tau - s.tau_friction, w, s.tau - s.tau_friction)  # noqa: E731
     assert np.all(obj(d) <= obj(mn) * (1 + 1e-12))
-    # with the 6RSS and the online call, the same
+    # the online call, the same
     online = OnlineInverseDynamics(
         mf, chew.q[0], distribution="weighted", distribution_options=opts
     )

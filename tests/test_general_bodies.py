@@ -74,20 +74,20 @@ def test_general_bodies_change_the_torques(mech, general, sub):
 @pytest.mark.parametrize("method", ["lagrange", "pinocchio"])
 def test_three_methods_agree(solutions, method):
     d, o = solutions["denoc"], solutions[method]
-    assert_rel(o.tau, d.tau, 1e-9, f"tau {method}")
-    assert_rel(o.hkp_force, d.hkp_force, 1e-9, f"hkp {method}")
+    assert_rel(o.tau, d.tau, 1e-11, f"tau {method}")
+    assert_rel(o.hkp_force, d.hkp_force, 1e-11, f"hkp {method}")
 
 
 def test_dense_denoc_agrees_with_the_kernels(general, sub, solutions):
     r = denoc.solve_blocks(general, sub.q, sub.qd, sub.qdd, sub.bite_force)
-    assert_rel(r.tau, solutions["denoc"].tau, 1e-9, "dense tau")
-    assert_rel(r.hkp_force, solutions["denoc"].hkp_force, 1e-9, "dense hkp")
+    assert_rel(r.tau, solutions["denoc"].tau, 1e-11, "dense tau")
+    assert_rel(r.hkp_force, solutions["denoc"].hkp_force, 1e-11, "dense hkp")
 
 
 def test_counterpart_agrees(general, sub):
     d = rp.inverse_dynamics(general, sub, "denoc", counterpart=True).tau
     p = rp.inverse_dynamics(general, sub, "pinocchio", counterpart=True).tau
-    assert_rel(p, d, 1e-9, "6RSS tau")
+    assert_rel(p, d, 1e-11, "6RSS tau")
 
 
 def test_kernels_single_equals_batch(general, traj):
@@ -112,7 +112,7 @@ def test_loop_forces_agree_with_pinocchio(general, sub, solutions):
     assert_rel(
         solutions["pinocchio"].loop_forces,
         denoc.loop_forces(general, r.chains, r.tau),
-        1e-8,
+        1e-11,
         "loop",
     )
 

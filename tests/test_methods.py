@@ -176,13 +176,13 @@ def test_the_three_methods_agree_on_distributed_results(mech, bite, distributed,
     assert np.any(d.extras["z"] != 0.0)  # the strategy does move the torques
     for name in ("lagrange", "pinocchio"):
         s = distributed[name, strategy]
-        assert_rel(s.tau, d.tau, 1e-9, f"{name} tau")
-        assert_rel(s.hkp_force, d.hkp_force, 1e-9, f"{name} HKP")
+        assert_rel(s.tau, d.tau, 1e-11, f"{name} tau")
+        assert_rel(s.hkp_force, d.hkp_force, 1e-11, f"{name} HKP")
         np.testing.assert_array_equal(s.extras["infeasible"], d.extras["infeasible"])
     # loop forces: the Pinocchio constraint forces against DeNOC's chain equations
     ck = kinematics.chain_kinematics(mech, kinematics.ee_motion(mech, bite.q, bite.qd, bite.qdd))
     loops = distributed["pinocchio", strategy].loop_forces
-    assert_rel(loops, denoc.loop_forces(mech, ck, d.tau), 1e-8, "loop forces")
+    assert_rel(loops, denoc.loop_forces(mech, ck, d.tau), 1e-11, "loop forces")
 
 
 @pytest.mark.parametrize("strategy", list(CASES))

@@ -1,5 +1,7 @@
 """The real-time call: warm-started, checked, status codes, and the batch path's errors."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -78,11 +80,12 @@ def test_result_beyond_the_sanity_bound(mech, traj, chew):
         online(chew.theta[n], chew.theta_d[n], absurd, traj.bite_force[n])
 
 
-def test_warmup_is_documented_and_repeatable(mech):
+def test_warmup_is_documented_and_repeatable(mech, traj):
     online = OnlineInverseDynamics(mech, warmup=False)
     assert online.warmup_seconds is None
-    assert online.warmup() > 0.0
-    assert np.all(online.q == 0.0)
+    online.q[0] = traj.q[10]  # a warm start elsewhere: the warm-up call must leave it
+    online.warmup()
+    np.testing.assert_array_equal(online.q[0], traj.q[10])
 
 
 def test_forward_kinematics_alone(mech, traj, chew):
@@ -136,3 +139,23 @@ def test_infeasible_online_distribution(mech, traj, chew):
     np.testing.assert_allclose(
         kept(*args).tau, chew.tau[700], rtol=0, atol=1e-10 * np.abs(chew.tau).max()
     )
+
+
+def test_online_distribution_takes_the_mechanism_file_limits(mech, traj):
+    """As the batch path: ``bounded`` without ``torque_limit`` uses every chain's own limit."""
+    limited = dataclasses.replace(
+        mech, chains=tuple(dataclasses.replace(c, torque_limit=0.31) for c in mech.chains)
+    )
+    sub = traj.slice(560, 600)
+    batch = rp.inverse_dynamics(limited, sub, distribution="bounded")
+    online = OnlineInverseDynamics(limited, sub.q[0], distribution="bounded")
+    assert np.abs(batch.extras["z"]).max() > 0  # the limits are active
+    for n in range(sub.n_samples):
+        r = online(batch.theta[n], batch.theta_d[n], batch.theta_dd[n], sub.bite_force[n])
+        np.testing.assert_allclose(r.tau, batch.tau[n], rtol=0, atol=1e-12)
+    with pytest.raises(rp.OptionError, match="bounded needs torque limits"):
+        OnlineInverseDynamics(mech, distribution="bounded", warmup=False)
+    with pytest.raises(rp.OptionError, match="the online call solves the distributions exactly"):
+        OnlineInverseDynamics(
+            limited, distribution="bounded", distribution_options={"solver": "library"}
+        )

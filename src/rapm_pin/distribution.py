@@ -114,11 +114,7 @@ def distribute(
         raise ValueError(f"unknown solver {solver!r}; choose exact or library")
     N = tau_min.shape[0]
     if solver == "exact":
-        lim = (
-            _limits(torque_limit, strategy)
-            if strategy in ("bounded", "min-hkp-load")
-            else np.zeros(6)
-        )
+        lim = strategy_limits(torque_limit, strategy)
         W = weight_matrix(weights) if strategy == "weighted" else np.eye(6)
         tau, hkp = np.array(tau_min, dtype=float), np.array(hkp_min, dtype=float)
         z, infeasible = np.zeros((N, 2)), np.zeros(N, dtype=bool)
@@ -146,7 +142,7 @@ def distribute(
     elif strategy == "min-max":
         z, infeasible = _min_max(tau_min, N2)
     elif strategy != "min-norm":
-        lim = _limits(torque_limit, strategy) if strategy in ("bounded", "min-hkp-load") else None
+        lim = strategy_limits(torque_limit, strategy)
         if strategy == "compressive-hkp":
             # lambda_min + Lam z >= margin   ->   -Lam z <= lambda_min - margin
             C, upper = -Lam, hkp_min - margin
@@ -212,16 +208,29 @@ def weight_matrix(weights: ArrayLike | None) -> np.ndarray:
     return W
 
 
-_weight_matrix = weight_matrix  # the name rapm_pin.online uses
 
 
-def _limits(torque_limit, strategy: str) -> np.ndarray:
+def strategy_limits(torque_limit: ArrayLike | None, strategy: str) -> np.ndarray:
+    """The ``(6,)`` torque limits a strategy works with (N*m).
+
+    Args:
+        torque_limit: one number or ``(6,)`` (N*m), or None.
+        strategy: one of ``STRATEGIES``.
+
+    Returns:
+        ``(6,)`` positive limits for ``bounded`` and ``min-hkp-load``; zeros (unused) otherwise.
+
+    Raises:
+        ValueError: ``bounded`` / ``min-hkp-load`` without limits, or a limit that is not positive.
+    """
+    if strategy not in ("bounded", "min-hkp-load"):
+        return np.zeros(6)
     if torque_limit is None:
         raise ValueError(
             f"{strategy} needs torque limits: add torque_limit to every [[chain]] "
             "of the mechanism file or pass torque_limit"
         )
-    lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (6,))
+    lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (6,)).copy()
     if not np.all(lim > 0):
         raise ValueError(f"torque limits must be positive, got {lim.tolist()}")
     return lim

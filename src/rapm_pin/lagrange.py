@@ -18,7 +18,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import denoc, friction, kinematics
-from .distribution import STRATEGIES, distribute, null_space_basis, weight_matrix
+from .distribution import (
+    STRATEGIES,
+    distribute,
+    null_space_basis,
+    strategy_limits,
+    weight_matrix,
+)
 from .kernels import batch
 from .mechanism import Mechanism
 from .methods import ChunkSolver, MethodResult
@@ -432,11 +438,7 @@ def solve_with_friction(
     tau = tau_dyn + fam.tau_friction
     infeasible = np.zeros(tau.shape[0], dtype=np.bool_)
     if distribution not in ("min-norm", "weighted"):
-        limit = (
-            np.zeros(6)
-            if torque_limit is None
-            else np.broadcast_to(np.asarray(torque_limit, dtype=float), (6,)).copy()
-        )
+        limit = strategy_limits(torque_limit, distribution)
         a, f, G, H = (np.ascontiguousarray(v) for v in (fam.a, fam.tau_friction, fam.G, fam.H))
         batch.distribute_friction(
             STRATEGIES.index(distribution),

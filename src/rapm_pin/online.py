@@ -25,12 +25,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import denoc, kinematics
-from .distribution import STRATEGIES, _limits, _weight_matrix, check_feasible
-from .errors import WorkspaceError
+from .distribution import STRATEGIES, check_feasible, strategy_limits, weight_matrix
+from .errors import OptionError, WorkspaceError
 from .kernels import online as kernel
 from .kernels.params import pack
 from .mechanism import Mechanism
 from .sanity import SANITY_FACTOR, static_scales
+from .validation import check_distribution
 
 
 class Status(IntEnum):
@@ -100,9 +101,9 @@ class OnlineInverseDynamics:
             (None with ``warmup=False``).
 
     Raises:
-        ValueError: an unknown distribution or distribution option, missing or non-positive
-            torque limits for ``bounded`` / ``min-hkp-load``, weights that are not positive
-            definite.
+        OptionError: an unknown distribution or distribution option, missing or non-positive
+            torque limits for ``bounded`` / ``min-hkp-load`` (the mechanism file's are the
+            default, as in ``rp.inverse_dynamics``), bad weights, ``solver`` other than exact.
     """
 
     def __init__(
@@ -131,21 +132,25 @@ class OnlineInverseDynamics:
         self.residual_limit = residual_limit
         self.sanity_factor = sanity_factor
         self._work = kernel.new_workspace()
-        if distribution not in STRATEGIES:
-            choices = ", ".join(STRATEGIES)
-            raise ValueError(f"unknown distribution {distribution!r}; choose one of {choices}")
-        opts = dict(distribution_options or {})
-        unknown = set(opts) - {"torque_limit", "margin", "weights", "fallback"}
-        if unknown:
-            raise ValueError(f"unknown distribution options {sorted(unknown)} for the online call")
+        # the batch path's validation: the same messages, the mechanism's limits by default
+        opts = check_distribution(
+            distribution,
+            distribution_options,
+            n_chains=mech.n_chains,
+            mechanism_limits=mech.torque_limits,
+        )
+        if opts.get("solver", "exact") != "exact":
+            raise OptionError(
+                f"distribution option solver={opts['solver']!r}: the online call solves the "
+                f"distributions exactly (solver 'exact')"
+            )
         self.distribution = distribution
         self._opts[kernel.OPT_STRATEGY] = STRATEGIES.index(distribution)
         self._opts[kernel.OPT_MARGIN] = float(opts.get("margin", 0.0))
         self._opts[kernel.OPT_FALLBACK] = float(bool(opts.get("fallback", False)))
-        if distribution in ("bounded", "min-hkp-load"):
-            limits = _limits(opts.get("torque_limit"), distribution)
-            self._opts[kernel.OPT_LIMIT : kernel.OPT_LIMIT + 6] = limits
-        self._work[6][2] = _weight_matrix(opts.get("weights"))
+        limits = strategy_limits(opts.get("torque_limit"), distribution)
+        self._opts[kernel.OPT_LIMIT : kernel.OPT_LIMIT + 6] = limits
+        self._work[6][2] = weight_matrix(opts.get("weights"))
         if mech.has_friction:  # issue 16: every strategy over the sign quadrants of N
             self._opts[kernel.OPT_FRICTION] = 1.0
             if distribution == "weighted":

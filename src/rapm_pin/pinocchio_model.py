@@ -18,7 +18,13 @@ from numpy.typing import ArrayLike
 
 from . import friction, kinematics
 from .closed_loop import ConstrainedModel, PlaneContact
-from .distribution import STRATEGIES, distribute, null_space_basis, weight_matrix
+from .distribution import (
+    STRATEGIES,
+    distribute,
+    null_space_basis,
+    strategy_limits,
+    weight_matrix,
+)
 from .errors import WorkspaceError
 from .kernels import batch
 from .mechanism import Mechanism
@@ -424,11 +430,7 @@ class PinocchioRAPM:
         tau = tau_dyn + tau_friction
         infeasible = np.zeros(S, dtype=np.bool_)
         if distribution not in ("min-norm", "weighted"):
-            limit = (
-                np.zeros(6)
-                if torque_limit is None
-                else np.broadcast_to(np.asarray(torque_limit, dtype=float), (6,)).copy()
-            )
+            limit = strategy_limits(torque_limit, distribution)
             batch.distribute_friction(
                 STRATEGIES.index(distribution),
                 limit,

@@ -239,9 +239,12 @@ class ConstrainedModel(ConstraintStack):
             ``M a + h - J_f^T f (nv,)`` (N, N*m).
 
         """
+        forces = list(forces)
+        if not forces:  # rnea does its own kinematics: the frames are only needed for forces
+            return pin.rnea(self.model, self.data, q, v, a).copy()
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
-        fext = self.external_joint_forces(q, list(forces))
+        fext = self.external_joint_forces(q, forces)
         return pin.rnea(self.model, self.data, q, v, a, fext).copy()
 
     def passive_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -13,7 +13,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .. import kinematics
-from ..distribution import STRATEGIES, distribute, null_space_basis, weight_matrix
+from ..distribution import (
+    STRATEGIES,
+    distribute,
+    null_space_basis,
+    strategy_limits,
+    weight_matrix,
+)
 from ..kernels import batch
 from ..kernels.params import pack
 from ..mechanism import Mechanism
@@ -234,11 +240,7 @@ def solve_with_friction(
         else np.ascontiguousarray(np.linalg.cholesky(weight_matrix(weights)).T)
     )
     strategy = STRATEGIES.index(distribution)
-    limit = (
-        np.zeros(6)
-        if torque_limit is None
-        else np.broadcast_to(np.asarray(torque_limit, dtype=float), (6,)).copy()
-    )
+    limit = strategy_limits(torque_limit, distribution)
     tau_dyn, tau_friction, quadrant = np.empty((N, 6)), np.empty((N, 6)), np.empty(N, np.int64)
     infeasible = np.zeros(N, dtype=np.bool_)
     batch.denoc_friction(
