@@ -262,6 +262,8 @@ def test_view_no_wait_leaves_the_server_running():
         except ProcessLookupError:
             break
         time.sleep(0.05)
+    else:
+        pytest.fail(f"the meshcat server (pid {pid}) still runs after SIGTERM")
 
 
 def test_compare_table(tmp_path):

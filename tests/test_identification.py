@@ -192,7 +192,6 @@ def test_regressor_reproduces_every_method(mech, traj, golden, method):
 
     And of the golden data (an independent implementation).
     """
-    sub = traj.slice(0, traj.n_samples)
     idx = np.arange(0, traj.n_samples, 10)
     sub = rp.Trajectory(traj.t[idx], traj.q[idx], traj.qd[idx], traj.qdd[idx], traj.bite_force[idx])
     reg = denoc_regressor(mech, sub.q, sub.qd, sub.qdd, sub.bite_force)

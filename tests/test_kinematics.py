@@ -22,7 +22,11 @@ def _runtime_imports(tree: ast.Module):
 
 
 def test_kinematics_imports_mechanism_for_types_only():
-    """``mechanism`` may import ``kinematics`` at module level: the reverse would be a cycle."""
+    """Kinematics needs ``Mechanism`` for its type hints only: it never imports ``mechanism``.
+
+    (``mechanism``, the parameters, uses no other layer; ``tests/test_imports.py`` checks that
+    direction and the whole graph.)
+    """
     for path in sorted(PACKAGE.glob("*.py")):
         for level, module, names in _runtime_imports(ast.parse(path.read_text())):
             absolute = module if level == 0 else "rapm_pin." * (level == 2) + module

@@ -11,6 +11,8 @@ from hypothesis import strategies as st
 
 import rapm_pin as rp
 from rapm_pin import cli, kinematics
+from rapm_pin.kernels import checks
+from rapm_pin.kernels.params import pack
 from rapm_pin.mechanism import mechanism_from_dict, reference_mechanism_path
 from rapm_pin.trajectory import reference_trajectory_at, trajectory_csv_text
 
@@ -72,11 +74,20 @@ def test_universal_joint_gimbal_lock_is_detected(mech):
     SM = ck.SM.copy()
     # point chain 2's coupler along its universal-joint axis (Y_N at home, crank at theta = 0)
     SM[1, 2] = mech.chains[2].R_N0[:, 1] * mech.coupler_length[2]
+    # the production flags: the compiled per-sample check the batch and online paths run
+    C = pack(mech).C
+    flags, sin = np.zeros((2, 6), dtype=np.int64), np.empty((2, 6))
+    for n in range(2):
+        checks.chain_flags(C, ck.theta[n], ck.crank_ratio[n], ck.GS[n], SM[n], ck.q_GS[n],
+                           flags[n], sin[n])  # fmt: skip
+    assert flags[0].max() == 0 and flags[1, 2] == checks.UJOINT_LOCK
     with pytest.raises(
         rp.WorkspaceError,
         match=r"^sample 1: chain temporalis_L: coupler aligned with the universal-joint axis",
     ):
-        kinematics.workspace.check_universal_joints(mech, ck.theta, SM)
+        kinematics.raise_workspace_flags(
+            mech, flags, sin, np.zeros(2, dtype=np.int64), None, ck.crank_ratio, ck.q_GS
+        )
 
 
 def test_cli_allow_near_singular(tmp_path, traj, monkeypatch):

@@ -208,8 +208,6 @@ def weight_matrix(weights: ArrayLike | None) -> np.ndarray:
     return W
 
 
-
-
 def strategy_limits(torque_limit: ArrayLike | None, strategy: str) -> np.ndarray:
     """The ``(6,)`` torque limits a strategy works with (N*m).
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 
 #: The four sign patterns of ``(N_L, N_R)``, in the order they are searched (ties keep the first).
 QUADRANTS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
@@ -44,6 +45,32 @@ def motor_friction_torque(theta_d, b, c, w, out):
     for i in range(theta_d.shape[0]):
         coulomb = c[i] * np.tanh(theta_d[i] / w[i]) if c[i] != 0.0 else 0.0
         out[i] = b[i] * theta_d[i] + coulomb
+
+
+@njit(cache=True)
+def motor_friction_batch(theta_d, b, c, w, out):
+    """``motor_friction_torque`` of every sample: ``theta_d (N, 6)`` into ``out (N, 6)``."""
+    for n in range(theta_d.shape[0]):
+        motor_friction_torque(theta_d[n], b, c, w, out[n])
+
+
+def motor_friction(theta_d: ArrayLike, b: ArrayLike, c: ArrayLike, w: ArrayLike) -> np.ndarray:
+    """Motor friction torques of many samples, by the kernel ``motor_friction_torque``.
+
+    Args:
+        theta_d: ``(N, 6)`` crank rates (rad/s).
+        b: ``(6,)`` viscous coefficients (N*m*s/rad).
+        c: ``(6,)`` Coulomb torques (N*m).
+        w: ``(6,)`` regularisation speeds (rad/s; unused where ``c_i = 0``).
+
+    Returns:
+        ``(N, 6)`` ``b_i theta_d_i + c_i tanh(theta_d_i / w_i)`` (N*m).
+    """
+    theta_d = np.ascontiguousarray(np.atleast_2d(np.asarray(theta_d, dtype=float)))
+    coefficients = (np.ascontiguousarray(np.broadcast_to(v, (6,)), dtype=float) for v in (b, c, w))
+    out = np.empty(theta_d.shape)
+    motor_friction_batch(theta_d, *coefficients, out)
+    return out
 
 
 @njit(cache=True)

@@ -363,9 +363,9 @@ def motor_friction(mech: Mechanism, theta_d: np.ndarray) -> np.ndarray:
     Returns:
         ``(N, 6)`` motor friction torques (N*m).
     """
-    c, w = mech.coulomb_friction, mech.coulomb_velocity
-    safe_w = np.where(c != 0.0, w, 1.0)
-    return mech.viscous_friction * theta_d + c * np.tanh(theta_d / safe_w)
+    return friction.motor_friction(
+        theta_d, mech.viscous_friction, mech.coulomb_friction, mech.coulomb_velocity
+    )
 
 
 def solve_with_friction(
@@ -470,23 +470,6 @@ class FrictionFamily:
     H: np.ndarray  # (N, 6, 2): per unit friction magnitude mu |N_k|
     R6: np.ndarray  # (N, 6): M6 x6_dd + c6 - Q6
     tau_friction: np.ndarray  # (N, 6): motor friction
-    terms: LagrangeTerms  # in x6
-
-    def torques(self, N: np.ndarray, mu: float) -> np.ndarray:
-        """``tau_dyn (S, 6)`` at normal forces ``N (S, 2)``.
-
-        Args:
-            N: ``(S, 2)`` HKP normal forces (N).
-            mu: the HKP friction coefficient.
-
-        Returns:
-            ``(S, 6)`` torques the chains receive (N*m, motor friction excluded).
-        """
-        return (
-            self.a
-            + np.einsum("nik,nk->ni", self.G, N)
-            + mu * np.einsum("nik,nk->ni", self.H, np.abs(N))
-        )
 
 
 def friction_family(
@@ -517,4 +500,4 @@ def friction_family(
     gen_u = np.einsum("nkij,nkj->nki", JcT, u)
     G = -np.linalg.solve(J6_T[:, None], gen_n[..., None])[..., 0]
     H = np.linalg.solve(J6_T[:, None], gen_u[..., None])[..., 0]
-    return FrictionFamily(a, np.swapaxes(G, 1, 2), np.swapaxes(H, 1, 2), R6, tau_friction, terms6)
+    return FrictionFamily(a, np.swapaxes(G, 1, 2), np.swapaxes(H, 1, 2), R6, tau_friction)

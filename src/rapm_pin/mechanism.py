@@ -268,11 +268,6 @@ class Mechanism:
         return frozen_array([c.coupler_length for c in self.chains])
 
     @cached_property
-    def crank_inertia_S0(self) -> np.ndarray:
-        """``(6, 3, 3)`` crank inertia about G in {S} at home (rotates with theta)."""
-        return frozen_array([c.R_C0 @ c.crank_inertia_G @ c.R_C0.T for c in self.chains])
-
-    @cached_property
     def crank_com_C(self) -> np.ndarray:
         """``(6, 3)``: crank mass centres in their frames ``{C_i}`` (m)."""
         return frozen_array(np.stack([c.crank_com_C for c in self.chains]))

@@ -69,7 +69,8 @@ class MethodResult:
             ``tau = tau_min + N2 z`` (``distribution.null_space_basis``); None for ``min-norm``
             and with friction (the family is then not affine).
         chains: the ``ChainKinematics`` of the chunk when the method built them (for reuse).
-        R: ``(n, k)`` right-hand side of Eq. (37) (``k = 4`` RAPM, ``6`` 6RSS) when computed.
+        R: ``(n, k)`` right-hand side of Eq. (37) (``k = 4`` RAPM, ``6`` 6RSS) when computed;
+            Lagrange with friction gives its 6-coordinate ``R6`` for both.
         quadrant: ``(n,)`` row of ``friction.QUADRANTS`` chosen (HKP friction), else None.
         residuals: largest constraint residuals of the state completion (Pinocchio), else None.
     """

@@ -318,25 +318,6 @@ class OnlineInverseDynamics:
         """
         return self.solve(theta, theta_d, theta_dd, bite_force)
 
-    def task_state(
-        self, theta: ArrayLike, theta_d: ArrayLike, theta_dd: ArrayLike
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The task state of crank angles, rates and accelerations (Eq. 25 and its derivative).
-
-        Args:
-            theta: crank angles ``(6,)`` (rad).
-            theta_d: crank rates ``(6,)`` (rad/s).
-            theta_dd: crank accelerations ``(6,)`` (rad/s^2).
-
-        Returns:
-            ``q, qd, qdd``, each ``(1, 4)`` (m, rad and their rates).
-
-        Raises:
-            WorkspaceError: as ``solve``.
-        """
-        r = self.solve(theta, theta_d, theta_dd)
-        return r.q[None], r.qd[None], r.qdd[None]
-
     def _raise(self, status: Status, theta, f, q_prev, tau, hkp):
         """Raise the batch path's error for a bad status (the batch code names the chain)."""
         if status == Status.INFEASIBLE_DISTRIBUTION:

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import __version__, friction_work, plots, reports
 from .errors import OutputDirError, RapmError
-from .io import atomic_write, atomic_write_text, csv_text, write_csv
+from .io import atomic_write, atomic_write_text, write_csv
 from .mechanism import Mechanism, kind_label
 from .solve import Solution
 from .trajectory import Trajectory
@@ -387,20 +387,6 @@ def solution_table_columns(sol: Solution, traj: Trajectory, x6: np.ndarray) -> d
         [t, x6, traj.bite_force],
     )
     return files
-
-
-def solution_tables(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str, str]:
-    """The CSV files of a solution as text (``solution_table_columns``).
-
-    Args:
-        sol: the solution (``N`` samples).
-        traj: the trajectory it solved.
-        x6: the 6-D motion ``(N, 6)`` ``[X, Y, Z, alpha, beta, gamma]`` (m, rad).
-
-    Returns:
-        File name -> CSV text.
-    """
-    return {name: csv_text(*table) for name, table in solution_table_columns(sol, traj, x6).items()}
 
 
 def solution_arrays(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str, np.ndarray]:

@@ -397,13 +397,9 @@ class PinocchioRAPM:
         motion = kinematics.ee_motion(mech, x, xd, xdd, counterpart=counterpart)
         S = x.shape[0]
         theta_d = V[:, self.crank_v]
-        tau_friction = np.empty((S, 6))
-        b, c, w = (
-            np.ascontiguousarray(v, dtype=float)
-            for v in (mech.viscous_friction, mech.coulomb_friction, mech.coulomb_velocity)
+        tau_friction = friction.motor_friction(
+            theta_d, mech.viscous_friction, mech.coulomb_friction, mech.coulomb_velocity
         )
-        for n in range(S):
-            friction.motor_friction_torque(theta_d[n], b, c, w, tau_friction[n])
         if counterpart:  # no HKPs: only the motors' friction
             loops = -lam[:, : cm.n_rigid_rows].reshape(S, 6, 3)
             out = (motion, Q, V, A, tau + tau_friction, None, tau_friction)

@@ -250,7 +250,14 @@ class Plant:
         q, v = self.complete(x, xd)
         theta_d = v[self.crank_v]
         out = np.zeros(5)
-        out[2] = float(self.motor_friction(theta_d) @ theta_d)
+        mech = self.mech
+        out[2] = friction.motor_friction_power(
+            np.ascontiguousarray(theta_d, dtype=float),
+            *(
+                np.ascontiguousarray(c, dtype=float)
+                for c in (mech.viscous_friction, mech.coulomb_friction, mech.coulomb_velocity)
+            ),
+        )
         mu = self.mech.hkp.friction
         if self.counterpart or mu == 0.0:
             return out
@@ -361,7 +368,6 @@ class LeanPlant:
         """Pack the parameters of ``mech`` and allocate the kernel's workspace."""
         _refuse_friction(mech)
         self.mech = mech
-        self._kernel = kernel
         self._packed = pack(mech)
         self._opts = np.zeros(kernel.N_OPT)
         self._opts[kernel.OPT_COND_LIMIT] = kinematics.COND_LIMIT
@@ -388,7 +394,7 @@ class LeanPlant:
         """
         x, xd = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(xd, dtype=float)
         xdd, lam = np.empty(4), np.empty(2)
-        status = self._kernel.forward_dynamics(
+        status = kernel.forward_dynamics(
             self._packed.P,
             self._packed.C,
             self._opts,
@@ -401,7 +407,7 @@ class LeanPlant:
             xdd,
             lam,
         )
-        if status != self._kernel.OK:
+        if status != kernel.OK:
             self._left_workspace(x)
         return xdd, lam
 
@@ -419,7 +425,7 @@ class LeanPlant:
             WorkspaceError: the state is outside the workspace (names the chain).
         """
         theta, theta_d = np.empty(6), np.empty(6)
-        res = self._kernel.crank_state(
+        res = kernel.crank_state(
             self._packed.P,
             self._packed.C,
             *self._work,

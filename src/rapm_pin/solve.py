@@ -176,7 +176,7 @@ def inverse_dynamics(
         n_chains=mech.n_chains,
         mechanism_limits=mech.torque_limits,
     )
-    _check_friction_support(mech, method, options)
+    _check_friction_solver(mech, options)
     keywords = dict(
         counterpart=counterpart,
         distribution=distribution,
@@ -269,8 +269,8 @@ def _rewarn(caught: list, offset: int) -> None:
         warnings.warn_explicit(message, w.category, w.filename, w.lineno, source=w.source)
 
 
-def _check_friction_support(mech: Mechanism, method: str, options: dict) -> None:
-    """Refuse the methods and options the friction model (issue 16) is not built in yet."""
+def _check_friction_solver(mech: Mechanism, options: dict) -> None:
+    """With friction, refuse ``solver="library"``: only the exact quadrant search is built."""
     if not mech.has_friction:
         return
     if options.get("solver", "exact") != "exact":

@@ -222,8 +222,7 @@ def urdf_string(mech: Mechanism, name: str = "rapm") -> str:
         R_C0, R_N0 = c.R_C0, c.R_N0
         rc, L = c.crank_radius, c.coupler_length
         # inertial origins at the mass centres (a balanced crank's is G, a rod's its midpoint)
-        crank_com = (0.0, 0.0, 0.0) if c.crank_com is None else c.crank_com_C
-        crank_body = _inertial(c.crank_mass, c.crank_com_inertia, com=crank_com)
+        crank_body = _inertial(c.crank_mass, c.crank_com_inertia, com=c.crank_com_C)
         crank_body += _visual(
             f'<cylinder radius="0.002" length="{_f(rc)}"/>', [rc / 2, 0, 0], _ALONG_X, "crank"
         )
@@ -254,7 +253,7 @@ def urdf_string(mech: Mechanism, name: str = "rapm") -> str:
                 limit=(-pi, pi),
             )
         )
-        d = L / 2 if c.coupler_com is None else c.coupler_com
+        d = c.coupler_com_distance
         cb = _inertial(c.coupler_mass, np.diag(c.coupler_inertia), com=(d, 0.0, 0.0))
         cb += _visual(
             f'<cylinder radius="0.0012" length="{_f(L)}"/>', [L / 2, 0, 0], _ALONG_X, "coupler"

@@ -250,31 +250,6 @@ def check_positive_int(what: str, value: object) -> int:
     return int(value)
 
 
-def check_positive(what: str, value: object, *, allow_zero: bool = False) -> float:
-    """Check a positive number.
-
-    Args:
-        what: the option's name (for the message).
-        value: what was given.
-        allow_zero: accept 0.
-
-    Returns:
-        ``value`` as a finite float > 0 (or >= 0).
-
-    Raises:
-        OptionError: not a number, not finite, or not positive.
-    """
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise OptionError(f"{what} must be a number, got {value!r}") from None
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise OptionError(
-            f"{what} must be a finite number {'>=' if allow_zero else '>'} 0, got {value!r}"
-        )
-    return v
-
-
 def check_sanity_factor(value: object) -> float | None:
     """Check the sanity factor (``rapm_pin.sanity``).
 

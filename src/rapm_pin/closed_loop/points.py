@@ -25,6 +25,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from ..spatial import cross
+
 
 class FramePoints:
     """The origins of ``frame_ids``, grouped by parent joint.
@@ -97,8 +99,8 @@ class FramePoints:
         twist = np.take(np.swapaxes(J @ masked_v, 1, 2), self.joint_of, axis=1)  # (N, n_f, 6)
         acc = np.take(np.swapaxes(dJ @ masked_v, 1, 2), self.joint_of, axis=1)
         w = twist[..., 3:]
-        p_dot = twist[..., :3] + np.cross(w, P)
-        return acc[..., :3] + np.cross(acc[..., 3:], P) + np.cross(w, p_dot)
+        p_dot = twist[..., :3] + cross(w, P)
+        return acc[..., :3] + cross(acc[..., 3:], P) + cross(w, p_dot)
 
 
 class PointRows:

@@ -218,28 +218,6 @@ class ConstraintStack:
         """
         return self.jacobian(q), self.drift(q, v)
 
-    def state_residuals(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> dict:
-        """How far a state is from the constraints, and where.
-
-        Args:
-            q: ``(nq,)`` configuration.
-            v: ``(nv,)`` velocity.
-            a: ``(nv,)`` acceleration.
-
-        Returns:
-            ``{"position"|"velocity"|"acceleration": (worst constraint, value)}`` for
-            ``phi(q)``, ``J_c v`` and ``J_c a + drift`` (see :meth:`worst_constraint`).
-
-        """
-        J = self.jacobian(q)
-        r = self._residual_from_data()
-        drift = self.drift(q, v)
-        return {
-            "position": self.worst_constraint(r),
-            "velocity": self.worst_constraint(J @ v),
-            "acceleration": self.worst_constraint(J @ a + drift),
-        }
-
     def split(self, lam: np.ndarray) -> dict[str, np.ndarray]:
         """Stacked values (forces, residuals) by constraint name.
 

@@ -237,7 +237,7 @@ def T_h_dot(mech: Mechanism, ck: kinematics.ChainKinematics) -> np.ndarray:
     Q_GS_dot = np.einsum("nki,nkij->nkj", ck.V_M - ck.V_S, ck.M_2GS) + np.einsum(
         "nki,nkij->nkj", ck.SM, r["M_2GS"]
     )
-    JQ_dot = np.linalg.solve(ck.J_EE, kinematics._block_diag_rows(Q_GS_dot) - r["J_EE"] @ JQ)
+    JQ_dot = np.linalg.solve(ck.J_EE, kinematics.block_diag_rows(Q_GS_dot) - r["J_EE"] @ JQ)
     out = np.zeros((N, 78, 36))
     for i in range(6):
         out[:, 12 * i + 6 : 12 * i + 12] = r["C_EE"][:, i] @ JQ + ck.C_EE[:, i] @ JQ_dot

@@ -44,7 +44,7 @@ class DeNOCResult:
 def min_norm_torques(J_theta1: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Eq. (38), ``tau = (J_theta1^T)^+ R`` (the paper writes ``J_theta``; it is ``J_theta1``).
 
-    ``J_theta1`` has full column rank (checked by ``kinematics.check_conditioning``), so
+    ``J_theta1`` has full column rank (the conditioning check of ``chain_kinematics``), so
     ``(J^T)^+ = J (J^T J)^-1``.
 
     Args:

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .. import friction
 from ..errors import MechanismError
 from ..mechanism import Mechanism, mechanism_from_dict
 from .mechanism_toml import mechanism_table
@@ -298,7 +299,4 @@ def motor_friction(
     Returns:
         ``tau_f`` ``(N, 6)`` (N*m).
     """
-    theta_d = np.asarray(theta_d, float)
-    return np.asarray(viscous, float) * theta_d + np.asarray(coulomb, float) * np.tanh(
-        theta_d / np.asarray(w, float)
-    )
+    return friction.motor_friction(theta_d, viscous, coulomb, w)

@@ -300,6 +300,10 @@ def identify_files(
         WorkspaceError: crank angles outside the workspace.
         MechanismError, OutputDirError: a bad mechanism file or output directory.
     """
+    if validate is not None and len(validate) not in (2, 3):  # before any work
+        raise IdentificationError(
+            f"validate takes joints.csv, torques.csv [and bite.csv], got {len(validate)} paths"
+        )
     started = time.perf_counter()
     mech = load_mechanism(mechanism)
     with OutputRun(out, force=force, force_all=force_all, command="identify") as run:
@@ -382,11 +386,6 @@ def identify_files(
         )
         plot_base_parameters(run.path / "base_parameters.png", est)
         if validate is not None:
-            if len(validate) not in (2, 3):
-                raise IdentificationError(
-                    f"validate takes joints.csv, torques.csv [and bite.csv], got {len(validate)} "
-                    f"paths"
-                )
             _say(progress, f"validating on {', '.join(map(str, validate))}")
             report["validation"] = _validation(
                 mech,

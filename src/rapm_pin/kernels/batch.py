@@ -462,14 +462,6 @@ def hkp_wrench_basis(P, R, B):
 
 
 @njit(cache=True, error_model="numpy")
-def ujoint_sines(C, theta, SM, out):
-    """``checks.ujoint_sine`` of every chain and sample into ``out (N, 6)``."""
-    for i in range(theta.shape[0]):
-        for k in range(6):
-            out[i, k] = checks.ujoint_sine(C, k, theta[i, k], SM[i])
-
-
-@njit(cache=True, error_model="numpy")
 def null_space_basis(J, N2):
     """``distribution.null_space`` of every sample: ``N2 (N, m, m - n)``."""
     m, n = J.shape[1], J.shape[2]

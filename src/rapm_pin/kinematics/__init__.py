@@ -101,12 +101,8 @@ from .workspace import (
     UJOINT_MIN_SIN,
     check_condition_numbers,
     check_conditioning,
-    check_universal_joints,
     raise_workspace_flags,
 )
-
-# the old private name, still called by ``denoc`` (to be renamed at its call site)
-_block_diag_rows = block_diag_rows
 
 __all__ = [
     "COND_HARD_LIMIT",
@@ -125,7 +121,6 @@ __all__ = [
     "chain_rates_dot",
     "check_condition_numbers",
     "check_conditioning",
-    "check_universal_joints",
     "coupler_angles",
     "coupler_directions",
     "cross",

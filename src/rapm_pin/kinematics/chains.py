@@ -142,7 +142,7 @@ def chain_kinematics(
 
     With ``check`` the workspace checks (``kernels.checks``) raise ``WorkspaceError`` for the
     first sample that fails, in this order: no real crank solution, condyle out of range, dead
-    point, universal-joint lock, conditioning (see ``workspace.check_conditioning``).
+    point, universal-joint lock, conditioning (``workspace.check_condition_numbers``).
 
     Args:
         mech: the mechanism.

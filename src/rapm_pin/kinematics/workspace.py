@@ -16,7 +16,6 @@ import numpy as np
 
 from ..errors import NearSingularWarning, WorkspaceError
 from ..kernels import batch, checks
-from ..kernels.params import pack
 
 if TYPE_CHECKING:  # the type only: mechanism imports nothing from here, and no cycle forms
     from ..mechanism import Mechanism
@@ -108,31 +107,6 @@ def _raise_first_chain(mech: Mechanism, bad: np.ndarray, reason: Callable[[int, 
             f"sample {n}: chain {mech.chain_names[k]}: {reason(n, k)}",
             int(n),
         )
-
-
-def check_universal_joints(mech: Mechanism, theta: np.ndarray, SM: np.ndarray) -> None:
-    """Raise ``WorkspaceError`` where a coupler is along the first universal-joint axis.
-
-    The URDF tree's universal joint at ``S_i`` locks there (kernel
-    ``kernels.checks.ujoint_sine``); the closed-form kinematics are not affected.
-
-    Args:
-        mech: the mechanism.
-        theta: ``(N, 6)`` crank angles (rad) of the URDF tree.
-        SM: ``(N, 6, 3)`` the couplers ``S_iM_i`` (m, {S}).
-
-    Raises:
-        WorkspaceError: the first sample (local index) and chain at gimbal lock.
-    """
-    sin = np.empty(np.shape(theta))
-    batch.ujoint_sines(
-        pack(mech).C,
-        np.ascontiguousarray(theta, dtype=float),
-        np.ascontiguousarray(SM, dtype=float),
-        sin,
-    )
-    flags = np.where(sin < UJOINT_MIN_SIN, checks.UJOINT_LOCK, 0)
-    raise_workspace_flags(mech, flags, sin, np.zeros(len(sin), dtype=np.int64), None, None, None)
 
 
 def check_conditioning(
