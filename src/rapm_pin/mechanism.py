@@ -445,6 +445,16 @@ class _Reader:
             )
         self.triangle(a, field)
 
+    def inertia_tensor(self, a: np.ndarray, field: str) -> None:
+        """A 3x3 inertia tensor: symmetric, positive semi-definite, triangle inequality."""
+        scale = max(float(np.max(np.abs(a))), 1e-300)
+        if not np.allclose(a, a.T, rtol=0.0, atol=1e-12 * scale):
+            raise self.fail(field, "must be symmetric")
+        eig = np.linalg.eigvalsh(a)
+        if eig[0] < -1e-12 * max(float(np.max(np.abs(eig))), 1e-300):
+            raise self.fail(field, f"not positive semi-definite (eigenvalues {eig.tolist()})")
+        self.triangle(eig, field)
+
     def triangle(self, m: np.ndarray, field: str) -> None:
         tol = 1e-12 * max(float(np.max(m)), 1e-300)
         for k in range(3):
@@ -544,14 +554,7 @@ def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") 
     ee_t = rd.get(data, "end_effector", "end_effector")
     ee_mass = rd.number(ee_t, "mass", "end_effector.mass", positive=True)
     inertia = rd.array(ee_t, "com_inertia", "end_effector.com_inertia", (3, 3))
-    if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-12 * np.max(np.abs(inertia))):
-        raise rd.fail("end_effector.com_inertia", "must be symmetric")
-    eig = np.linalg.eigvalsh(inertia)
-    if eig[0] < -1e-12 * eig[-1]:
-        raise rd.fail(
-            "end_effector.com_inertia", f"not positive semi-definite (eigenvalues {eig.tolist()})"
-        )
-    rd.triangle(eig, "end_effector.com_inertia")
+    rd.inertia_tensor(inertia, "end_effector.com_inertia")
     ee = EndEffector(
         ee_mass,
         inertia,
@@ -657,12 +660,7 @@ def _crank_inertia(rd: _Reader, t: dict, f: str) -> np.ndarray:
     v = rd.get(t, "crank_inertia", field)
     if isinstance(v, list) and v and all(isinstance(row, list) for row in v):
         a = rd.array(t, "crank_inertia", field, (3, 3))
-        if not np.allclose(a, a.T, rtol=0.0, atol=1e-12 * max(float(np.max(np.abs(a))), 1e-300)):
-            raise rd.fail(field, "a 3x3 tensor must be symmetric")
-        eig = np.linalg.eigvalsh(a)
-        if np.any(eig < -1e-12 * max(float(np.max(np.abs(eig))), 1e-300)):
-            raise rd.fail(field, f"not positive semi-definite (eigenvalues {eig.tolist()})")
-        rd.triangle(eig, field)
+        rd.inertia_tensor(a, field)
         return a
     a = rd.array(t, "crank_inertia", field, (3,))
     rd.inertia_principal(a, field)
