@@ -36,7 +36,7 @@ from ..errors import ClosureError, ConstraintModelError
 from .constraints import frame_point_constraint
 from .inverse import minimum_norm
 from .projection import project_configuration
-from .rank import RANK_RTOL, certainly_full_row_rank
+from .rank import RANK_RTOL, certainly_full_row_rank, task_basis
 from .results import InverseDynamicsSamples
 from .rows import stacked_constraints
 
@@ -324,9 +324,7 @@ def task_minimum_norm(
     n_samples, m, nv = J.shape
     t, o, act = cm.task_v, cm.other_v, cm.actuated_v
     k, na = t.size, act.size
-    Nb = np.empty((n_samples, nv, k))  # N = [I; -X]
-    Nb[:, t] = np.eye(k)
-    Nb[:, o] = -X
+    Nb = task_basis(t, o, X)  # (N, nv, k)
     G = np.swapaxes(np.take(Nb, act, axis=1), 1, 2)  # (N, k, na)
     GGt = G @ np.swapaxes(G, 1, 2)
     w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import SingularDynamicsError
-from .rank import svd_rank
+from .rank import svd_rank, task_basis
 
 if TYPE_CHECKING:  # the model binds these functions as its methods
     from .model import ConstrainedModel
@@ -114,9 +114,7 @@ def _task_forward_dynamics(cm: ConstrainedModel, J, Jo_inv, drift, M, rhs):
     """
     t, o = cm.task_v, cm.other_v
     X = Jo_inv @ J[:, t]
-    Nb = np.empty((cm.model.nv, t.size))
-    Nb[t] = np.eye(t.size)
-    Nb[o] = -X
+    Nb = task_basis(t, o, X)
     a_p = np.zeros(cm.model.nv)
     a_p[o] = -Jo_inv @ drift
     Mr = Nb.T @ M @ Nb

@@ -39,7 +39,7 @@ from ..errors import ConstraintModelError
 from ..spatial import skew
 from . import batch, forward, inverse, projection
 from .constraints import AnyConstraint, PlaneContact
-from .rank import RANK_RTOL, certainly_full_row_rank, svd_rank
+from .rank import RANK_RTOL, certainly_full_row_rank, svd_rank, task_basis
 from .rows import ConstraintStack
 
 
@@ -158,10 +158,7 @@ class ConstrainedModel(ConstraintStack):
         """
         if self.task_v is not None:
             t, o = self.task_v, self.other_v
-            N = np.zeros((self.model.nv, t.size))
-            N[t] = np.eye(t.size)
-            N[o] = -np.linalg.lstsq(J[:, o], J[:, t], rcond=RANK_RTOL)[0]
-            return N
+            return task_basis(t, o, np.linalg.lstsq(J[:, o], J[:, t], rcond=RANK_RTOL)[0])
         if J.shape[0] == 0:
             return np.eye(self.model.nv)
         _, _, vt, rank = svd_rank(J)

@@ -46,3 +46,24 @@ def certainly_full_row_rank(J: np.ndarray, Jo_inv: np.ndarray) -> np.ndarray:
     with np.errstate(over="ignore", invalid="ignore"):
         bound = np.sqrt((Jo_inv**2).sum(axis=(-2, -1)) * (J**2).sum(axis=(-2, -1)))
     return bound < 0.1 / RANK_RTOL
+
+
+def task_basis(task_v: np.ndarray, other_v: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """The basis ``N = [I; -X]`` of the motions: ``v = N v_task`` with ``v_other = -X v_task``.
+
+    ``X = J_o^-1 J_t`` (or its least-squares value) from the rows split into the other and the
+    task columns; ``N^T N = I + X^T X``, so ``cond(N^T N) <= 1 + |X|_F^2``.
+
+    Args:
+        task_v: ``(k,)`` velocity indices of the task joints.
+        other_v: ``(nv - k,)`` the other velocity indices.
+        X: ``(..., nv - k, k)``, one per sample or a batch.
+
+    Returns:
+        ``(..., nv, k)`` bases.
+    """
+    k = task_v.size
+    N = np.empty(X.shape[:-2] + (task_v.size + other_v.size, k))
+    N[..., task_v, :] = np.eye(k)
+    N[..., other_v, :] = -X
+    return N
