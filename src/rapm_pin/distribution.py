@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import friction
 from .errors import DistributionError
 from .kernels import batch
 
@@ -335,3 +336,63 @@ def _min_max(tau_min: np.ndarray, N2: np.ndarray):
         else:
             z[k] = r.x[:2]
     return z, infeasible
+
+
+def distribute_with_friction(
+    a: np.ndarray,
+    G: np.ndarray,
+    H: np.ndarray,
+    tau_friction: np.ndarray,
+    mu: float,
+    distribution: str = "min-norm",
+    *,
+    weights: ArrayLike | None = None,
+    torque_limit: ArrayLike | None = None,
+    margin: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A strategy on a method's friction family, exactly over the sign quadrants of ``N``.
+
+    The shared step of every method with friction: each builds its own family ``tau_dyn = a +
+    sum_k (G_k N_k + mu |N_k| H_k)`` (the independent part), then this minimum norm
+    (``friction.min_norm``) or, for the other strategies, ``kernels.batch.distribute_friction``.
+
+    Args:
+        a: ``(S, 6)`` torques at zero normal force (N*m).
+        G: ``(S, 6, 2)`` torques per unit normal force.
+        H: ``(S, 6, 2)`` torques per unit friction magnitude ``mu |N_k|``.
+        tau_friction: ``(S, 6)`` motor friction (N*m), added to the delivered torques.
+        mu: the HKP Coulomb coefficient.
+        distribution: one of ``STRATEGIES``.
+        weights: the weights of ``tau_dyn^T W tau_dyn`` (``weighted``; None: the identity).
+        torque_limit: ``(6,)`` or one number (N*m), for ``bounded`` and ``min-hkp-load``.
+        margin: the HKP margin (N) of ``compressive-hkp``.
+
+    Returns:
+        ``tau (S, 6)`` delivered, ``N (S, 2)`` normal forces, ``quadrant (S,)`` and
+        ``infeasible (S,)`` (all False for ``min-norm`` and ``weighted``).
+
+    Raises:
+        ValueError: bad weights, missing or non-positive torque limits.
+    """
+    a, tau_friction, G, H = (np.ascontiguousarray(v, dtype=float) for v in (a, tau_friction, G, H))
+    W = None if weights is None else weight_matrix(weights)
+    tau_dyn, N, quadrant = friction.min_norm(a, G, H, mu, W)
+    tau = tau_dyn + tau_friction
+    infeasible = np.zeros(tau.shape[0], dtype=np.bool_)
+    if distribution not in ("min-norm", "weighted"):
+        batch.distribute_friction(
+            STRATEGIES.index(distribution),
+            strategy_limits(torque_limit, distribution),
+            float(margin),
+            a,
+            tau_friction,
+            G,
+            H,
+            mu,
+            tau,
+            tau_dyn,
+            N,
+            quadrant,
+            infeasible,
+        )
+    return tau, N, quadrant, infeasible

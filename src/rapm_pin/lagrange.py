@@ -19,13 +19,10 @@ from numpy.typing import ArrayLike
 
 from . import denoc, friction, kinematics
 from .distribution import (
-    STRATEGIES,
     distribute,
+    distribute_with_friction,
     null_space_basis,
-    strategy_limits,
-    weight_matrix,
 )
-from .kernels import batch
 from .mechanism import Mechanism
 from .methods import ChunkSolver, MethodResult
 from .spatial import skew
@@ -432,29 +429,17 @@ def solve_with_friction(
     if counterpart:
         tau = fam.a + fam.tau_friction
         return _result(mech, ck, xdd, motion.x6_dd, tau, None, fam.tau_friction, R=fam.R6)
-    mu = mech.hkp.friction
-    W = None if weights is None else weight_matrix(weights)
-    tau_dyn, N, quadrant = friction.min_norm(fam.a, fam.G, fam.H, mu, W)
-    tau = tau_dyn + fam.tau_friction
-    infeasible = np.zeros(tau.shape[0], dtype=np.bool_)
-    if distribution not in ("min-norm", "weighted"):
-        limit = strategy_limits(torque_limit, distribution)
-        a, f, G, H = (np.ascontiguousarray(v) for v in (fam.a, fam.tau_friction, fam.G, fam.H))
-        batch.distribute_friction(
-            STRATEGIES.index(distribution),
-            limit,
-            float(margin),
-            a,
-            f,
-            G,
-            H,
-            mu,
-            tau,
-            tau_dyn,
-            N,
-            quadrant,
-            infeasible,
-        )
+    tau, N, quadrant, infeasible = distribute_with_friction(
+        fam.a,
+        fam.G,
+        fam.H,
+        fam.tau_friction,
+        mech.hkp.friction,
+        distribution,
+        weights=weights,
+        torque_limit=torque_limit,
+        margin=margin,
+    )
     extra = dict(R=fam.R6, quadrant=quadrant)
     if distribution != "min-norm":
         extra["infeasible"] = infeasible

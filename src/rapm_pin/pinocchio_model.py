@@ -19,14 +19,11 @@ from numpy.typing import ArrayLike
 from . import friction, kinematics
 from .closed_loop import ConstrainedModel, PlaneContact
 from .distribution import (
-    STRATEGIES,
     distribute,
+    distribute_with_friction,
     null_space_basis,
-    strategy_limits,
-    weight_matrix,
 )
 from .errors import WorkspaceError
-from .kernels import batch
 from .mechanism import Mechanism
 from .methods import ChunkSolver, MethodResult
 from .urdf import EE_JOINTS, reference_urdf_path, urdf_string
@@ -421,27 +418,17 @@ class PinocchioRAPM:
         G = np.ascontiguousarray(np.stack([tau5[1] - a, tau5[2] - a], axis=2))
         H = np.ascontiguousarray(np.stack([tau5[3] - a, tau5[4] - a], axis=2))
         mu = mech.hkp.friction
-        W = None if weights is None else weight_matrix(weights)
-        tau_dyn, N, quadrant = friction.min_norm(a, G, H, mu, W)
-        tau = tau_dyn + tau_friction
-        infeasible = np.zeros(S, dtype=np.bool_)
-        if distribution not in ("min-norm", "weighted"):
-            limit = strategy_limits(torque_limit, distribution)
-            batch.distribute_friction(
-                STRATEGIES.index(distribution),
-                limit,
-                float(margin),
-                a,
-                tau_friction,
-                G,
-                H,
-                mu,
-                tau,
-                tau_dyn,
-                N,
-                quadrant,
-                infeasible,
-            )
+        tau, N, quadrant, infeasible = distribute_with_friction(
+            a,
+            G,
+            H,
+            tau_friction,
+            mu,
+            distribution,
+            weights=weights,
+            torque_limit=torque_limit,
+            margin=margin,
+        )
         loops = loop5[0] + sum(
             (loop5[1 + k] - loop5[0]) * N[:, k, None, None]
             + mu * (loop5[3 + k] - loop5[0]) * np.abs(N[:, k, None, None])
