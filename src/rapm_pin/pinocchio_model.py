@@ -140,13 +140,20 @@ class PinocchioRAPM:
         Raises:
             WorkspaceError: with ``check=True``, a pose outside the workspace.
         """
-        values = kinematics.tree_joint_values(
-            self.mech, x, counterpart=counterpart, **({"check": False} | checks)
+        return self._seeded(x, counterpart, **({"check": False} | checks))[1]
+
+    def _seeded(
+        self, x: np.ndarray, counterpart: bool, check: bool, allow_near_singular: bool = False
+    ) -> tuple[kinematics.ChainKinematics, np.ndarray]:
+        """The closed-form chain kinematics of the poses (checked) and the seeds built on them."""
+        motion = kinematics.ee_motion(self.mech, x, counterpart=counterpart)
+        ck = kinematics.chain_kinematics(
+            self.mech, motion, check=check, allow_near_singular=allow_near_singular
         )
-        Q = np.zeros((np.atleast_2d(x).shape[0], self.model.nq))
-        for name, v in values.items():
+        Q = np.zeros((motion.x6.shape[0], self.model.nq))
+        for name, v in kinematics.chain_joint_values(self.mech, ck).items():
             Q[:, self._q_index[name]] = v
-        return Q
+        return ck, Q
 
     def inverse_dynamics(
         self,
@@ -218,9 +225,7 @@ class PinocchioRAPM:
             )
         cm = self.free if counterpart else self.rapm
         # the same workspace checks (and messages) as the other methods, on the seed's kinematics
-        seeds = self.seed_configuration(
-            x, counterpart=counterpart, check=check, allow_near_singular=allow_near_singular
-        )
+        ck, seeds = self._seeded(x, counterpart, check, allow_near_singular)
         tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(
             seeds, xd, xdd, [(self.bite_frame, f)]
         )
@@ -239,8 +244,7 @@ class PinocchioRAPM:
             tau2, loop2, res6 = self.condyle_force_batches(Q, V, A, f, unit)
             G = np.stack([tau2[0] - tau, tau2[1] - tau], axis=2)  # (S, 6, 2) per unit N
             dloops = np.stack([loop2[0] - loops, loop2[1] - loops], axis=-1)
-            ck = kinematics.chain_kinematics(self.mech, motion, check=False)
-            N2 = null_space_basis(ck.J_theta1)
+            N2 = null_space_basis(ck.J_theta1)  # the seed's kinematics: J_theta1 of the poses
             Gt = np.swapaxes(G, 1, 2)
             Lam = np.linalg.solve(Gt @ G, Gt @ N2)  # G dN = N2 dz
             d = distribute(

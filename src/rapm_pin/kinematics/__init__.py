@@ -93,7 +93,13 @@ from .task import (
     point_jacobian,
     point_position,
 )
-from .tree import coupler_angles, coupler_directions, tree_joint_values, universal_angles
+from .tree import (
+    chain_joint_values,
+    coupler_angles,
+    coupler_directions,
+    tree_joint_values,
+    universal_angles,
+)
 from .workspace import (
     COND_HARD_LIMIT,
     COND_LIMIT,
@@ -105,6 +111,7 @@ from .workspace import (
 )
 
 __all__ = [
+    "chain_joint_values",
     "COND_HARD_LIMIT",
     "COND_LIMIT",
     "DEAD_POINT_COS",

@@ -105,8 +105,22 @@ def tree_joint_values(
     qb, _ = as_batch(q, 6 if counterpart else 4, "x6" if counterpart else "q")
     motion = ee_motion(mech, qb, counterpart=counterpart)
     ck = chain_kinematics(mech, motion, check=check, allow_near_singular=allow_near_singular)
+    return chain_joint_values(mech, ck)
+
+
+def chain_joint_values(mech: Mechanism, ck: ChainKinematics) -> dict[str, np.ndarray]:
+    """``tree_joint_values`` from chain kinematics already computed.
+
+    Args:
+        mech: the mechanism.
+        ck: the chain kinematics of ``N`` poses.
+
+    Returns:
+        joint name -> ``(N,)`` values (m or rad), as ``tree_joint_values``.
+    """
     ua = universal_angles(mech, ck)
-    out = {j: motion.x6[:, k] for k, j in enumerate(("PX", "PY", "PZ", "RX", "RY", "RZ"))}
+    x6 = ck.motion.x6
+    out = {j: x6[:, k] for k, j in enumerate(("PX", "PY", "PZ", "RX", "RY", "RZ"))}
     for k, c in enumerate(mech.chains):
         out[f"{c.name}_crank"] = ck.theta[:, k]
         out[f"{c.name}_u1"] = ua[:, k, 0]
