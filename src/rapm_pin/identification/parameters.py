@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .. import friction
+from .. import friction, sanity
 from ..errors import MechanismError
 from ..mechanism import Mechanism, mechanism_from_dict
 from .mechanism_toml import mechanism_table
@@ -120,12 +120,9 @@ def parameter_layout(mech: Mechanism) -> ParameterLayout:
     ee = mech.end_effector
     size = float(np.sqrt(np.trace(ee.com_inertia) / (2.0 * ee.mass)))  # radius of gyration
     mandible = body("mandible", BODY_PARAMETERS, ee.mass, size)
-    # friction scales: the torque of the static load on the crank (see rapm_pin.sanity), per
+    # friction scales: the torque of the static load on the crank (rapm_pin.sanity's scale), per
     # unit rate for b; 1 rad/s is a typical crank rate of a chew
-    tau_scale = float(np.linalg.norm(mech.gravity)) * (
-        ee.mass + np.sum(mech.crank_mass + mech.coupler_mass)
-    )
-    tau_scale *= float(np.max(mech.crank_radius))
+    tau_scale = float(sanity.static_scales(mech)[0][0])
     viscous = list(range(len(names), len(names) + mech.n_chains))
     names += [f"{c.name}.b" for c in mech.chains]
     coulomb = list(range(len(names), len(names) + mech.n_chains))
