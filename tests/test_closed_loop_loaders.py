@@ -1,5 +1,7 @@
 """Closed-loop model files (``closed_loop.loaders``): URDF + YAML and MJCF, and their errors."""
 
+import re
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -52,11 +54,11 @@ def test_cassie_springs_and_gears_come_from_the_file(models):
 
 def test_constraint_names_come_from_the_files():
     cassie = load_closed_loop(CASSIE)
-    assert cassie.names == (
-        "connect left-achilles-rod-left-heel-spring",
+    assert cassie.names == (  # the file's (MuJoCo's) order
         "connect left-plantar-rod-left-foot",
-        "connect right-achilles-rod-right-heel-spring",
+        "connect left-achilles-rod-left-heel-spring",
         "connect right-plantar-rod-right-foot",
+        "connect right-achilles-rod-right-heel-spring",
     )
     assert load_closed_loop(DELTA).names[0] == "closedloop1_A=closedloop1_B"
 
@@ -67,27 +69,43 @@ def _write(tmp_path, text, name="robot.xml"):
     return path
 
 
-def test_mjcf_second_top_level_body_is_an_error(tmp_path):
-    text = CASSIE.read_text().replace(
-        "  </worldbody>",
-        '    <body name="box"><inertial pos="0 0 0" '
-        'mass="1" diaginertia="1 1 1"/><freejoint/></body>\n  </worldbody>',
+def test_mjcf_second_top_level_body_is_a_second_tree(tmp_path):
+    """A free box beside Cassie: MuJoCo's second tree, kept (nv + 6), checked at load."""
+    text = (
+        CASSIE.read_text()
+        .replace(
+            "  </worldbody>",
+            '    <body name="box"><inertial pos="0 0 0" '
+            'mass="1" diaginertia="1 1 1"/><freejoint/></body>\n  </worldbody>',
+        )
+        .replace("<keyframe>", "<!--")
+        .replace("</keyframe>", "-->")
     )
+    cm = load_closed_loop(_write(tmp_path, text))
+    assert (cm.model.nq, cm.model.nv, cm.mobility) == (42, 38, 28)
+    box = cm.model.frames[cm.model.getFrameId("box", pin.BODY)]
+    assert cm.model.inertias[box.parentJoint].mass == 1.0
+
+
+def test_mjcf_what_cannot_be_represented_is_refused_or_dropped(tmp_path):
+    text = CASSIE.read_text().replace(
+        "<equality>",
+        '<tendon><fixed name="shins"><joint joint="left-shin" coef="1"/></fixed>'
+        '</tendon>\n  <equality>\n    <tendon name="tie" tendon1="shins"/>',
+    )
+    text = re.sub(r'(<motor name="left-foot" +)joint="left-foot"', r'\1site="s"', text)
+    text = text.replace('<joint name="left-foot"', '<site name="s"/><joint name="left-foot"')
+    path = _write(tmp_path, text)
     with pytest.raises(
-        ConstraintModelError, match=r"2 top-level bodies \['cassie-pelvis', 'box'\]"
+        ConstraintModelError,
+        match=r"cannot be represented: equality 'tie' \(tendon\): no rigid-row equivalent; "
+        r"actuator 'left-foot': site transmission \(only hinge/slide joints, fixed tendons\)",
     ):
-        load_closed_loop(_write(tmp_path, text))
-
-
-def test_mjcf_unsupported_equality_and_actuator_are_errors(tmp_path):
-    text = CASSIE.read_text().replace(
-        "<equality>", '<equality>\n    <joint joint1="left-shin" joint2="right-shin"/>'
-    )
-    with pytest.raises(ConstraintModelError, match=r"<equality><joint> \(only connect and weld\)"):
-        load_closed_loop(_write(tmp_path, text))
-    text = CASSIE.read_text().replace('<motor name="left-foot" ', '<position name="left-foot" ')
-    with pytest.raises(ConstraintModelError, match="actuator 'left-foot': only <motor joint=...>"):
-        load_closed_loop(_write(tmp_path, text))
+        load_closed_loop(path)
+    with pytest.warns(UserWarning, match="dropped equality 'tie'"):
+        cm = load_closed_loop(path, strict=False)
+    assert len(cm.actuators) == 9 and "left-foot" not in cm.actuators
+    assert cm.mujoco.dropped[0].startswith("equality 'tie'")
 
 
 def test_yaml_errors_name_the_file_and_field(tmp_path):
@@ -144,10 +162,12 @@ def test_mjcf_gravity_option_and_geom_inertia(tmp_path):
     np.testing.assert_allclose(cm.model.gravity.linear, [0, 0, -1.62])
     text = WELD_MJCF.replace(
         '<inertial pos="0.3 0 0" mass="1" diaginertia="0.01 0.01 0.01"/>\n      <joint name="j1"',
-        '<geom type="sphere" size="0.1"/>\n      <joint name="j1"',
+        '<geom type="sphere" size="0.1" pos="0.3 0 0"/>\n      <joint name="j1"',
     )
-    with pytest.raises(ConstraintModelError, match="body 'b1' has no <inertial>"):
-        load_closed_loop(_write(tmp_path, text))
+    cm = load_closed_loop(_write(tmp_path, text))  # MuJoCo's inertia of the geom
+    inertia = cm.model.inertias[cm.model.getJointId("j1")]
+    assert inertia.mass == pytest.approx(1000 * 4 / 3 * np.pi * 0.1**3, rel=1e-12)
+    np.testing.assert_allclose(inertia.lever, [0.3, 0, 0], atol=1e-15)
 
 
 def test_yaml_fixed_joint_type_freezes_the_joint(tmp_path):

@@ -322,10 +322,10 @@ def task_minimum_norm(
 
     """
     n_samples, m, nv = J.shape
-    t, o, act = cm.task_v, cm.other_v, cm.actuated_v
-    k, na = t.size, act.size
+    t, o, actuation = cm.task_v, cm.other_v, cm.actuation_matrix
+    k, na = t.size, actuation.shape[1]
     Nb = task_basis(t, o, X)  # (N, nv, k)
-    G = np.swapaxes(np.take(Nb, act, axis=1), 1, 2)  # (N, k, na)
+    G = np.swapaxes(Nb, 1, 2) @ actuation  # (N, k, na) = (S N)^T
     GGt = G @ np.swapaxes(G, 1, 2)
     w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
     # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
@@ -343,8 +343,7 @@ def task_minimum_norm(
         B_o = np.take(B, o, axis=1)
         Ntb = np.take(B, t, axis=1) - (np.swapaxes(X, 1, 2) @ B_o[..., None])[..., 0]
         tau = (np.swapaxes(G, 1, 2) @ np.linalg.solve(GGt, Ntb[..., None]))[..., 0]
-        rest = B.copy()
-        rest[:, act] -= tau
+        rest = B - tau @ actuation.T
         rest_o = np.take(rest, o, axis=1)
         lam = (np.swapaxes(Jo_inv, 1, 2) @ rest_o[..., None])[..., 0]
         resid = np.abs(rest - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]).max(

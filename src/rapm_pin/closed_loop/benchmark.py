@@ -64,7 +64,7 @@ def consistent_states(cm: ConstrainedModel, n: int, seed: int = 0) -> list[tuple
         )
         N = cm.null_space_basis(cm.jacobian(q))
         v = N @ rng.standard_normal(N.shape[1])
-        tau = rng.standard_normal(cm.actuated_v.size)
+        tau = rng.standard_normal(len(cm.actuators))
         a, _ = cm.forward_dynamics(q, v, tau)
         states.append((q, v, a, tau))
     return states
@@ -105,7 +105,7 @@ def time_models(smoke: bool = False) -> dict:
             "rows": cm.n_rows,
             "rank": cm.n_independent_rows,
             "mobility": cm.mobility,
-            "motors": int(cm.actuated_v.size),
+            "motors": len(cm.actuators),
             "nq": cm.model.nq,
             "nv": cm.model.nv,
         }

@@ -7,7 +7,8 @@ velocity rows ``J_c v = 0`` and acceleration rows ``J_c a + drift = 0`` (``drift
   ``c2`` (on ``joint2``; joint 0 is the world) coincide; 3 rows;
 * a ``CONTACT_6D`` ``RigidConstraintModel``: the frames ``c1`` and ``c2`` are welded; 6 rows
   (linear, then angular);
-* a :class:`PlaneContact`: the origin of a frame stays on a fixed plane ``n . p = offset``; 1 row.
+* a :class:`PlaneContact`: the origin of a frame stays on a fixed plane ``n . p = offset``; 1 row;
+* a :class:`JointCoupling`: two scalar joints coupled by a polynomial ``q_1 = poly(q_2)``; 1 row.
 
 The rows of a rigid constraint are those of Pinocchio's ``getConstraintJacobian`` in its
 ``reference_frame`` (``LOCAL``: axes of ``c1``; ``LOCAL_WORLD_ALIGNED``: world axes at the origin of
@@ -389,3 +390,134 @@ class PlaneRows:
             model, data, self.plane.frame_id, pin.LOCAL_WORLD_ALIGNED
         )
         return np.array([self.normal @ acc.linear])
+
+
+@dataclass(frozen=True)
+class JointCoupling:
+    """Two scalar joints coupled by a polynomial (MJCF ``<equality><joint>``); 1 row.
+
+    ``y = c_0 + c_1 x + c_2 x^2 + c_3 x^3 + c_4 x^4`` with ``y = q_1 - reference1`` and
+    ``x = q_2 - reference2`` (``x = 0`` without ``joint2``: ``joint1`` is locked at
+    ``reference1 + c_0``). The residual is ``y - poly(x)`` (m or rad); its force acts on
+    ``joint1`` with ``+lambda`` and on ``joint2`` with ``-poly'(x) lambda``.
+    """
+
+    name: str
+    joint1: str
+    joint2: str | None
+    polycoef: tuple[float, ...] = (0.0, 1.0, 0.0, 0.0, 0.0)
+    reference1: float = 0.0
+    reference2: float = 0.0
+
+
+class TreeState:
+    """The configuration and velocity the stack last placed ``data`` at.
+
+    Pinocchio's ``data`` does not keep ``q``; the rows written on joint coordinates
+    (:class:`CouplingRows`) read it here.
+    """
+
+    def __init__(self, model: pin.Model):
+        """Start at the neutral configuration, at rest.
+
+        Args:
+            model: the tree.
+
+        """
+        self.q = pin.neutral(model)
+        self.v = np.zeros(model.nv)
+
+
+class CouplingRows:
+    """The single row of a :class:`JointCoupling`, read from the stack's :class:`TreeState`.
+
+    Args:
+        model: the tree.
+        coupling: the coupling.
+        state: the stack's state (``q``, ``v`` of the last placement).
+
+    Raises:
+        ConstraintModelError: an unknown joint, or one that is not scalar (``nq = nv = 1``).
+
+    """
+
+    dim = 1
+
+    def __init__(self, model: pin.Model, coupling: JointCoupling, state: TreeState):
+        """Resolve the joints' coordinates."""
+        self.coupling = coupling
+        self.name = coupling.name
+        self.state = state
+        self.coef = np.asarray(coupling.polycoef, float)
+        self.iq, self.iv = [], []
+        for joint in (coupling.joint1, coupling.joint2):
+            if joint is None:
+                continue
+            if not model.existJointName(joint):
+                raise ConstraintModelError(f"constraint {self.name!r}: no joint {joint!r}")
+            j = model.joints[model.getJointId(joint)]
+            if j.nq != 1 or j.nv != 1:
+                raise ConstraintModelError(
+                    f"constraint {self.name!r}: joint {joint!r} is not a scalar joint"
+                )
+            self.iq.append(j.idx_q)
+            self.iv.append(j.idx_v)
+        if len(self.iv) == 2 and self.iv[0] == self.iv[1]:
+            raise ConstraintModelError(f"constraint {self.name!r}: a joint coupled to itself")
+
+    def _x(self) -> float:
+        if len(self.iq) == 1:
+            return 0.0
+        return float(self.state.q[self.iq[1]]) - self.coupling.reference2
+
+    def _poly(self, x: float, derivative: int = 0) -> float:
+        c = np.polynomial.polynomial.polyder(self.coef, derivative) if derivative else self.coef
+        return float(np.polynomial.polynomial.polyval(x, c))
+
+    def residual(self, data: pin.Data) -> np.ndarray:
+        """The position residual ``y - poly(x)`` (m, rad).
+
+        Args:
+            data: unused (the coordinates come from the stack's state).
+
+        Returns:
+            ``(1,)``.
+
+        """
+        y = float(self.state.q[self.iq[0]]) - self.coupling.reference1
+        return np.array([y - self._poly(self._x())])
+
+    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """The velocity row (also the residual's exact derivative).
+
+        Args:
+            model: the tree.
+            data: unused.
+
+        Returns:
+            ``(1, nv)``: ``1`` at ``joint1``, ``-poly'(x)`` at ``joint2``.
+
+        """
+        row = np.zeros((1, model.nv))
+        row[0, self.iv[0]] = 1.0
+        if len(self.iv) == 2:
+            row[0, self.iv[1]] -= self._poly(self._x(), 1)
+        return row
+
+    residual_jacobian = jacobian
+
+    def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """The drift of the row (``J_c a + drift = 0``).
+
+        Args:
+            model: the tree.
+            data: unused.
+
+        Returns:
+            ``(1,)``: ``-poly''(x) v_2^2``.
+
+        """
+        if len(self.iv) == 1:
+            return np.zeros(1)
+        v2 = float(self.state.v[self.iv[1]])
+        return np.array([-self._poly(self._x(), 2) * v2 * v2])

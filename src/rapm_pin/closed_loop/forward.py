@@ -48,7 +48,7 @@ def forward_dynamics(
         cm: the constrained model (``self`` of :meth:`.ConstrainedModel.forward_dynamics`).
         q: ``(nq,)`` configuration on the constraints.
         v: ``(nv,)`` velocity on the constraints.
-        tau: ``(na,)`` actuator torques.
+        tau: ``(na,)`` actuator forces, in the order of ``cm.actuators``.
         forces: external point forces ``[(frame_id, f (3,))]`` in world axes (N).
         passive: ``(nv,)`` passive joint torques ``tau_p``.
 
@@ -70,7 +70,7 @@ def forward_dynamics(
         Jo_inv = cm._task_inverse(J)
     M = cm.mass_matrix(q)
     rhs = -cm.bias(q, v, cm._zero, forces)
-    rhs[cm.actuated_v] += tau
+    rhs += cm.actuation_matrix @ np.asarray(tau, float)
     if passive is not None:
         rhs += np.asarray(passive, float)
     if Jo_inv is not None:

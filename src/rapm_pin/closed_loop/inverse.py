@@ -1,8 +1,9 @@
 """Minimum-norm inverse dynamics of states on the constraints, and the refusal of infeasible ones.
 
-With ``b = M a + h - J_f^T f - tau_p`` (the left side of (*) in :mod:`.model`) and ``N`` a basis
-of the allowed motions, the torques solve ``(S N)^T tau = N^T b``, written ``P S^T tau = P b``
-with the projector ``P = I - V_r V_r^T`` (``V_r``: the independent rows of the SVD of ``J_c``).
+With ``b = M a + h - J_f^T f - tau_p`` (the left side of (*) in :mod:`.model`), ``S^T`` the
+actuation matrix and ``N`` a basis of the allowed motions, the torques solve
+``(S N)^T tau = N^T b``, written ``P S^T tau = P b`` with the projector ``P = I - V_r V_r^T``
+(``V_r``: the independent rows of the SVD of ``J_c``).
 Its minimum-norm least-squares solution (truncated SVD of ``P S^T``) is the torque: a
 redundantly actuated mechanism has internal torques that do no work. When ``|P S^T tau - P b|``
 exceeds ``FEASIBILITY_RTOL (1 + |b|)`` the actuators cannot produce the motion
@@ -195,11 +196,12 @@ def minimum_norm(
     else:
         rank = np.zeros(n_samples, dtype=int)
         P = np.broadcast_to(np.eye(nv), (n_samples, nv, nv))
-    PS = P[:, :, cm.actuated_v]  # (N, nv, na) = P S^T
+    actuation = cm.actuation_matrix  # S^T (nv, na)
+    PS = P @ actuation  # (N, nv, na) = P S^T
     Pb = (P @ B[..., None])[..., 0]
-    tau = np.zeros((n_samples, cm.actuated_v.size))
+    tau = np.zeros((n_samples, actuation.shape[1]))
     spanned = np.zeros(n_samples, dtype=int)
-    if cm.actuated_v.size:
+    if actuation.shape[1]:
         u2, s2, vt2 = np.linalg.svd(PS, full_matrices=False)
         keep2 = s2 > RANK_RTOL * s2[:, :1]
         inv2 = np.divide(1.0, s2, out=np.zeros_like(s2), where=keep2)
@@ -212,13 +214,12 @@ def minimum_norm(
         n = int(np.argmax(bad))
         raise InfeasibleMotionError(
             f"{prefix(n)}the actuators cannot produce this motion: {nv - rank[n]} directions "
-            f"of motion, the actuated joints {list(cm.actuated)} span {spanned[n]} of them; "
+            f"of motion, the actuators {list(cm.actuators)} span {spanned[n]} of them; "
             f"unbalanced generalised force {unbalanced[n]:.3e} (N, N*m)",
             float(unbalanced[n]),
             n if prefix(n) else None,
         )
-    rest = B.copy()
-    rest[:, cm.actuated_v] -= tau
+    rest = B - tau @ actuation.T
     lam = np.zeros((n_samples, m))
     if m:  # minimum-norm lambda of J^T lambda = rest: U_r S_r^-1 V_r^T rest
         inv = np.divide(1.0, s, out=np.zeros_like(s), where=keep)
@@ -230,6 +231,6 @@ def minimum_norm(
         lam,
         np.abs(resid).max(axis=1, initial=0.0),
         rank,
-        cm.actuated_v.size - spanned,
+        actuation.shape[1] - spanned,
         cm.slices,
     )

@@ -5,6 +5,11 @@ dampers), external point forces ``f`` and the constraint rows ``J_c`` of :mod:`.
 
     M a + h - J_f^T f - tau_p = S^T tau + J_c^T lambda,        J_c a + drift = 0.       (*)
 
+``S^T`` is :attr:`ConstrainedModel.actuation_matrix` ``(nv, n_actuators)``: by default the
+columns of the identity at the actuated joints times their ``gear``; a loader sets it for
+actuators that drive several joints (an MJCF fixed tendon). ``tau`` holds one force per actuator
+(:attr:`ConstrainedModel.actuators`).
+
 Everything is rank revealing (:mod:`.rank`): ``J_c = U diag(s) V^T``; ``N`` (the last ``nv -
 rank`` columns of ``V``) spans the motions the constraints allow, its dimension is the mobility.
 A task selection (joints whose coordinates parametrise the motion, the others ``o``) gives the
@@ -38,7 +43,7 @@ from numpy.typing import ArrayLike
 from ..errors import ConstraintModelError
 from ..spatial import skew
 from . import batch, forward, inverse, projection
-from .constraints import AnyConstraint, PlaneContact
+from .constraints import AnyConstraint, JointCoupling, PlaneContact
 from .rank import RANK_RTOL, certainly_full_row_rank, svd_rank, task_basis
 from .rows import ConstraintStack
 
@@ -84,6 +89,7 @@ class ConstrainedModel(ConstraintStack):
         task: joint names whose coordinates parametrise the motion (for :meth:`complete_state`
             and :meth:`batch_inverse_dynamics`).
         planes: bilateral :class:`~.constraints.PlaneContact`s.
+        couplings: :class:`~.constraints.JointCoupling`s of scalar joints.
 
     Raises:
         ConstraintModelError: an unsupported constraint, an unknown joint, a duplicate name.
@@ -97,9 +103,10 @@ class ConstrainedModel(ConstraintStack):
         actuated: Iterable[str] = (),
         task: Iterable[str] | None = None,
         planes: Sequence[PlaneContact] = (),
+        couplings: Sequence[JointCoupling] = (),
     ):
         """Copy the model, add the constraint frames, index the rows and the selections."""
-        super().__init__(model, constraints, planes)
+        super().__init__(model, constraints, planes, couplings)
         self.actuated = tuple(actuated)
         #: ``(na,)`` velocity coordinates of the actuated joints (``S``)
         self.actuated_v = joint_v_indices(self.model, self.actuated, "actuated joints")
@@ -118,6 +125,10 @@ class ConstrainedModel(ConstraintStack):
         #: a configuration on (or near) the constraints, used for the rank and the mobility
         self.q_reference = pin.neutral(self.model)
         self._rank_at_reference = None
+        self._actuators = None  # set by set_actuation; else the actuated joints with gear
+        self._actuation_matrix = None
+        #: the compiled MuJoCo model and its coordinate maps (a model loaded from MJCF)
+        self.mujoco = None
         # (q bytes, v bytes, J, drift, J_o^-1) of the last complete_state, for forward_dynamics
         self._last_rows = None
 
@@ -128,6 +139,57 @@ class ConstrainedModel(ConstraintStack):
     inverse_dynamics_samples = inverse.inverse_dynamics_samples
     batch_inverse_dynamics = batch.batch_inverse_dynamics
     forward_dynamics = forward.forward_dynamics
+
+    # ---- the actuators ------------------------------------------------------------------
+    @property
+    def actuators(self) -> tuple[str, ...]:
+        """The actuators' names, the order of ``tau`` (default: the actuated coordinates)."""
+        if self._actuators is not None:
+            return self._actuators
+        names = []
+        for name in self.actuated:
+            nv = self.model.joints[self.model.getJointId(name)].nv
+            names.extend([name] if nv == 1 else [f"{name}[{k}]" for k in range(nv)])
+        return tuple(names)
+
+    @property
+    def actuation_matrix(self) -> np.ndarray:
+        """``S^T (nv, n_actuators)``: the generalised force of each unit actuator force.
+
+        Default: ``gear`` at the actuated coordinates (a copy; set it with
+        :meth:`set_actuation`).
+        """
+        if self._actuation_matrix is not None:
+            return self._actuation_matrix
+        A = np.zeros((self.model.nv, self.actuated_v.size))
+        A[self.actuated_v, np.arange(self.actuated_v.size)] = self.gear
+        return A
+
+    def set_actuation(self, names: Sequence[str], actuation_matrix: ArrayLike) -> None:
+        """Actuators that are not (only) joint motors: their names and ``S^T``.
+
+        Args:
+            names: the actuators, the order of ``tau``.
+            actuation_matrix: ``(nv, len(names))`` generalised force per unit actuator force.
+
+        Raises:
+            ConstraintModelError: a wrong shape, a non-finite entry, a duplicate name.
+
+        """
+        names = tuple(str(n) for n in names)
+        A = np.array(actuation_matrix, dtype=float)
+        if A.size == 0:
+            A = A.reshape(self.model.nv, 0)
+        if A.shape != (self.model.nv, len(names)):
+            raise ConstraintModelError(
+                f"actuation_matrix: shape {A.shape}, expected ({self.model.nv}, {len(names)})"
+            )
+        if not np.all(np.isfinite(A)):
+            raise ConstraintModelError("actuation_matrix: non-finite entries")
+        if len(set(names)) != len(names):
+            raise ConstraintModelError("actuators: a name is listed twice")
+        A.setflags(write=False)
+        self._actuators, self._actuation_matrix = names, A
 
     # ---- rank and mobility -------------------------------------------------------------
     def _reference_rank(self) -> int:

@@ -24,8 +24,11 @@ from ..errors import ConstraintModelError
 from .constraints import (
     AnyConstraint,
     ConstraintRows,
+    CouplingRows,
+    JointCoupling,
     PlaneContact,
     PlaneRows,
+    TreeState,
     as_rigid_constraint,
     generated_name,
 )
@@ -43,6 +46,7 @@ class ConstraintStack:
             Unnamed ones get ``"connect <joint1>-<joint2>"`` / ``"weld <joint1>-<joint2>"``
             (``" #2"``, ... when that name repeats).
         planes: bilateral :class:`~.constraints.PlaneContact`s.
+        couplings: :class:`~.constraints.JointCoupling`s (their rows come after the planes').
 
     Raises:
         ConstraintModelError: an unsupported constraint, a duplicate name.
@@ -54,6 +58,7 @@ class ConstraintStack:
         model: pin.Model,
         constraints: Iterable[AnyConstraint] = (),
         planes: Sequence[PlaneContact] = (),
+        couplings: Sequence[JointCoupling] = (),
     ):
         """Copy the model, add the constraint frames and index the rows (see the class)."""
         self.model = pin.Model(model)
@@ -79,6 +84,14 @@ class ConstraintStack:
                 raise ConstraintModelError(f"constraint {p.name!r}: the name is used twice")
             seen.add(p.name)
             self.rows.append(PlaneRows(p))
+        #: ``q``, ``v`` of the last placement (read by the coupling rows)
+        self._state = TreeState(self.model)
+        self.couplings = list(couplings)
+        for c in self.couplings:
+            if c.name in seen:
+                raise ConstraintModelError(f"constraint {c.name!r}: the name is used twice")
+            seen.add(c.name)
+            self.rows.append(CouplingRows(self.model, c, self._state))
         self.data = self.model.createData()
         #: rows of the rigid constraints (they come first)
         self.n_rigid_rows = sum(r.dim for r in self.rows[: len(self.constraints)])
@@ -108,6 +121,8 @@ class ConstraintStack:
     def _point_rows(self) -> PointRows | None:
         """The rows as :class:`~.points.PointRows` when every row is a point row, else ``None``."""
         rigid, planes = self.rows[: len(self.constraints)], self.rows[len(self.constraints) :]
+        if self.couplings:
+            return None
         if not self.rows or any(r.dim != 3 or r.reference_frame == pin.LOCAL for r in rigid):
             return None
         return PointRows(
@@ -117,6 +132,7 @@ class ConstraintStack:
         )
 
     def _place(self, q: np.ndarray) -> None:
+        self._state.q = q
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
 
@@ -131,6 +147,7 @@ class ConstraintStack:
             weld, ``n . p - offset`` (m) for a plane. Leaves ``data`` placed at ``q``.
 
         """
+        self._state.q = q
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
         return self._residual_from_data()
@@ -197,6 +214,7 @@ class ConstraintStack:
             ``drift = J_c_dot v (n_rows,)`` (m/s^2, rad/s^2), in the rows' frames.
 
         """
+        self._state.q, self._state.v = q, v
         pin.forwardKinematics(self.model, self.data, q, v, self._zero)
         if self._drift_reads_frames:
             pin.updateFramePlacements(self.model, self.data)
