@@ -69,10 +69,10 @@ def static_scale(cm: ConstrainedModel, q: np.ndarray) -> float:
     weigh 654,498 kg each).
     """
     g = cm.bias(q, np.zeros(cm.model.nv), np.zeros(cm.model.nv))
-    return max(1.0, float(np.abs(g[cm.actuated_v]).max()))
+    return max(1.0, float(np.abs(cm.actuation_matrix.T @ g).max(initial=0.0)))
 
 
-def constraint_dynamics(cm: ConstrainedModel, q, v, tau):
+def constraint_dynamics(cm: ConstrainedModel, q, v, tau, passive=None):
     """``pin.constraintDynamics`` with proximal settings; ``(a, converged)``."""
     models = pin.StdVec_RigidConstraintModel()
     datas = pin.StdVec_RigidConstraintData()
@@ -82,8 +82,9 @@ def constraint_dynamics(cm: ConstrainedModel, q, v, tau):
     data = cm.model.createData()
     pin.initConstraintDynamics(cm.model, data, models, datas)
     prox = pin.ProximalSettings(1e-12, 1e-10, 1e-8, 200)
-    full = np.zeros(cm.model.nv)
-    full[cm.actuated_v] = tau
+    full = cm.actuation_matrix @ tau
+    if passive is not None:
+        full = full + passive
     a = pin.constraintDynamics(cm.model, data, q, v, full, models, datas, prox)
     return a, prox.iter < 200
 

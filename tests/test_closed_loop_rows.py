@@ -130,9 +130,11 @@ def test_pinocchio_4_anchor_constraints_convert_to_the_same_rows():
     model, anchors = pin.buildModelAndConstraintsFromMJCF(str(CASSIE))[:2]
     assert {type(c).__name__ for c in anchors} == {"PointAnchorConstraintModel"}
     converted = ConstrainedModel(model, list(anchors), [])
-    legacy = load_closed_loop(CASSIE)
+    legacy = ConstrainedModel(*pin.buildModelAndLegacyConstraintsFromMJCF(str(CASSIE)))
     q = pin.integrate(
-        model, legacy.q_reference, np.random.default_rng(5).standard_normal(model.nv) * 0.1
+        model,
+        model.referenceConfigurations["home"],
+        np.random.default_rng(5).standard_normal(model.nv) * 0.1,
     )
     np.testing.assert_allclose(converted.jacobian(q), legacy.jacobian(q), rtol=0, atol=1e-15)
     np.testing.assert_allclose(converted.residual(q), legacy.residual(q), rtol=0, atol=1e-15)

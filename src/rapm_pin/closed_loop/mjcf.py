@@ -38,6 +38,7 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -45,6 +46,9 @@ import pinocchio as pin
 from ..errors import ConstraintModelError
 from .constraints import JointCoupling
 from .model import ConstrainedModel
+
+if TYPE_CHECKING:
+    import mujoco
 
 #: the built model agrees with MuJoCo to this, relative to the size of each compared quantity
 MUJOCO_RTOL = 1e-9
@@ -222,7 +226,29 @@ def _name(m, objtype, i: int, fallback: str) -> str:
     return name if name else f"{fallback} {int(i)}"
 
 
-def compile_mjcf(path: str | Path):
+def joint_name(m: mujoco.MjModel, j: int) -> str:
+    """The Pinocchio name of MuJoCo joint ``j``: its own, else ``<body>_free`` or ``_joint<k>``.
+
+    Args:
+        m: the ``mujoco.MjModel``.
+        j: the joint id.
+
+    Returns:
+        The name (Pinocchio's MJCF parser's for an unnamed free joint).
+
+    """
+    mj = _mujoco()
+    name = mj.mj_id2name(m, mj.mjtObj.mjOBJ_JOINT, int(j))
+    if name:
+        return name
+    b = int(m.jnt_bodyid[j])
+    body = _name(m, mj.mjtObj.mjOBJ_BODY, b, "body")
+    if int(m.jnt_type[j]) == mj.mjtJoint.mjJNT_FREE:
+        return f"{body}_free"
+    return f"{body}_joint{int(j) - int(m.body_jntadr[b])}"
+
+
+def compile_mjcf(path: str | Path) -> mujoco.MjModel:
     """MuJoCo's compiled model of an MJCF file.
 
     Args:
@@ -262,7 +288,9 @@ def load_mjcf(path: str | Path, *, strict: bool = True) -> ConstrainedModel:
     return from_mujoco(compile_mjcf(path), strict=strict, source=path)
 
 
-def from_mujoco(mj_model, *, strict: bool = True, source: str | Path | None = None):
+def from_mujoco(
+    mj_model: mujoco.MjModel, *, strict: bool = True, source: str | Path | None = None
+) -> ConstrainedModel:
     """A :class:`ConstrainedModel` of a compiled ``mujoco.MjModel`` (not modified).
 
     Args:
@@ -295,7 +323,7 @@ def from_mujoco(mj_model, *, strict: bool = True, source: str | Path | None = No
         warnings.warn(f"{where}: dropped {'; '.join(refused)}", stacklevel=3)
     # joint motors also as ``actuated`` joints with ``gear`` (the columns are the same)
     joint_actuated = [
-        _name(m, mj.mjtObj.mjOBJ_JOINT, m.actuator_trnid[i, 0], "joint")
+        joint_name(m, m.actuator_trnid[i, 0])
         for i in ref.actuator_ids
         if int(m.actuator_trntype[i]) == mj.mjtTrn.mjTRN_JOINT
     ]
@@ -332,10 +360,7 @@ def _unrepresentable(m) -> list[str]:
     for i in range(m.nv):
         if m.dof_frictionloss[i]:
             j = m.dof_jntid[i]
-            out.append(
-                f"joint {_name(m, mj.mjtObj.mjOBJ_JOINT, j, 'joint')!r}: frictionloss (dry "
-                "friction)"
-            )
+            out.append(f"joint {joint_name(m, j)!r}: frictionloss (dry friction)")
     for t in range(m.ntendon):
         if m.tendon_stiffness[t] or m.tendon_damping[t] or m.tendon_frictionloss[t]:
             out.append(
@@ -373,7 +398,7 @@ def _tree(m, ref: MujocoReference) -> pin.Model:
         joint_id, frame_id = parent_joint, parent_frame
         for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
             kind = int(m.jnt_type[j])
-            name = _name(m, mj.mjtObj.mjOBJ_JOINT, j, "joint")
+            name = joint_name(m, j)
             if name in joint_names:
                 raise ConstraintModelError(f"joint {name!r}: the name is used twice")
             joint_names.add(name)
@@ -427,8 +452,7 @@ def _set_passive(cm: ConstrainedModel, m, ref: MujocoReference) -> None:
         if not k:
             continue
         if kind == mj.mjtJoint.mjJNT_FREE:
-            name = _name(m, mj.mjtObj.mjOBJ_JOINT, j, "joint")
-            raise ConstraintModelError(f"joint {name!r}: stiffness on a free joint")
+            raise ConstraintModelError(f"joint {joint_name(m, j)!r}: stiffness on a free joint")
         cm.stiffness[idx : idx + _NV[int(kind)]] = k
     cm.spring_reference = ref.q(m.qpos_spring)
 
@@ -477,8 +501,8 @@ def _equalities(m, model, ref: MujocoReference, refused: list):
                 j2, M2, l2 = _anchor(m, model, ref, objtype, o2, pin.SE3(np.eye(3), data[0:3]))
             ctype, frame, label = pin.ContactType.CONTACT_6D, pin.LOCAL, "weld"
         elif kind == mj.mjtEq.mjEQ_JOINT:
-            n1 = _name(m, mj.mjtObj.mjOBJ_JOINT, o1, "joint")
-            n2 = None if o2 < 0 else _name(m, mj.mjtObj.mjOBJ_JOINT, o2, "joint")
+            n1 = joint_name(m, o1)
+            n2 = None if o2 < 0 else joint_name(m, o2)
             name = _unique(given or (f"joint {n1}-{n2}" if n2 else f"joint {n1}"), used)
             couplings.append(
                 JointCoupling(
@@ -633,7 +657,7 @@ def check_against_mujoco(
 
     def joint_of(diff):
         j = dof_joint[int(np.argmax(np.abs(diff)))] if diff.size else 0
-        return _name(m, mj.mjtObj.mjOBJ_JOINT, j, "joint")
+        return joint_name(m, j)
 
     for label, q in configurations or check_configurations(cm):
         v = rng.standard_normal(m.nv)

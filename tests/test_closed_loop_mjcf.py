@@ -1,0 +1,232 @@
+"""MJCF through MuJoCo's compiler (``closed_loop.mjcf``): every model checked against MuJoCo."""
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+from closed_loop_peers import CASSIE, PEERS, constraint_dynamics, static_scale
+
+from rapm_pin.closed_loop import load_closed_loop, mjcf
+from rapm_pin.errors import ConstraintModelError
+
+REPRO = PEERS / "repro"
+ROBOTIQ = PEERS / "mujoco_menagerie" / "robotiq_2f85" / "2f85.xml"
+OWN = Path(__file__).parent / "data" / "mjcf"
+FILES = {
+    "robotiq_2f85": ROBOTIQ,
+    "cassie": CASSIE,
+    "five_bar_classes": OWN / "five_bar_classes.xml",
+    "site_connect": OWN / "site_connect.xml",
+    "weld_relpose": OWN / "weld_relpose.xml",
+    "joint_polycoef": OWN / "joint_polycoef.xml",
+    "connect_joint_pos": REPRO / "connect_joint_pos.xml",
+}
+#: nq, nv, rows, independent rows, mobility, actuators
+EXPECTED = {
+    "robotiq_2f85": (8, 8, 7, 5, 3, 1),
+    "cassie": (35, 32, 12, 10, 22, 10),
+    "five_bar_classes": (4, 4, 3, 2, 2, 2),
+    "site_connect": (6, 5, 3, 3, 2, 2),
+    "weld_relpose": (4, 4, 6, 3, 1, 2),
+    "joint_polycoef": (4, 4, 4, 3, 1, 1),
+    "connect_joint_pos": (3, 3, 3, 2, 1, 1),
+}
+PIN_JOINT = {0: "FreeFlyer", 1: "Spherical", 2: "P", 3: "R"}  # MuJoCo type -> Pinocchio name
+
+
+@pytest.fixture(scope="module")
+def models():
+    return {name: load_closed_loop(path) for name, path in FILES.items()}
+
+
+def mujoco_data(cm, q, v=None):
+    """MuJoCo's data at a Pinocchio state (``mj_forward``)."""
+    ref = cm.mujoco
+    data = mujoco.MjData(ref.model)
+    data.qpos[:] = ref.qpos(q)
+    data.qvel[:] = 0.0 if v is None else ref.velocity_map(q) @ v
+    mujoco.mj_forward(ref.model, data)
+    return data
+
+
+def mujoco_force(cm, q, v, a):
+    """MuJoCo's ``M qacc + qfrc_bias - qfrc_passive`` in Pinocchio's coordinates."""
+    ref = cm.mujoco
+    data = mujoco_data(cm, q, v)
+    M = np.zeros((ref.model.nv, ref.model.nv))
+    mujoco.mj_fullM(ref.model, data, M)
+    T = ref.velocity_map(q)
+    return T.T @ (M @ ref.qacc(q, v, a) + data.qfrc_bias - data.qfrc_passive)
+
+
+def mujoco_equality_residual(cm, q):
+    data = mujoco_data(cm, q)
+    return data.efc_pos[data.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY]
+
+
+@pytest.mark.parametrize("name", list(FILES))
+def test_loads_as_published_and_agrees_with_mujoco_on_the_structure(models, name):
+    cm = models[name]
+    m = cm.mujoco.model
+    nq, nv, rows, rank, mobility, n_act = EXPECTED[name]
+    assert (cm.model.nq, cm.model.nv) == (m.nq, m.nv) == (nq, nv)
+    assert (cm.n_rows, cm.n_independent_rows, cm.mobility, len(cm.actuators)) == (
+        rows,
+        rank,
+        mobility,
+        n_act,
+    )
+    for j in range(m.njnt):
+        joint = cm.model.joints[cm.model.getJointId(mjcf.joint_name(m, j))]
+        assert PIN_JOINT[int(m.jnt_type[j])] in joint.shortname()
+    moving = sum(m.body_mass[b] for b in range(1, m.nbody) if m.body_weldid[b] != 0)
+    pin_moving = sum(cm.model.inertias[j].mass for j in range(1, cm.model.njoints))
+    assert pin_moving == pytest.approx(moving, rel=1e-12)
+    assert len(cm.names) == m.neq
+    assert cm.actuators == tuple(
+        mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, i) or f"actuator {i}"
+        for i in range(m.nu)
+    )
+    worst = mjcf.check_against_mujoco(cm)  # what the loader checked, at the same points
+    assert max(worst.values()) < 1e-13
+
+
+@pytest.mark.parametrize("name", list(FILES))
+def test_random_consistent_motions_reproduce_mujoco(models, name):
+    """Forward dynamics of random torques, then inverse dynamics, against MuJoCo's forces.
+
+    The closure found by ``project_configuration`` closes MuJoCo's equality rows; the
+    inverse dynamics returns the torques and ``S^T tau + J_c^T lambda`` is MuJoCo's ``M qacc +
+    qfrc_bias - qfrc_passive``; ``pin.constraintDynamics`` gives the same accelerations.
+    """
+    cm = models[name]
+    rng = np.random.default_rng(21)
+    q0 = cm.project_configuration(cm.q_reference)
+    for _ in range(3):
+        q = cm.project_configuration(
+            pin.integrate(cm.model, q0, 0.05 * rng.standard_normal(cm.model.nv))
+        )
+        assert np.abs(mujoco_equality_residual(cm, q)).max() < 1e-10
+        J = cm.jacobian(q)
+        N = cm.null_space_basis(J)
+        v = N @ rng.standard_normal(N.shape[1])
+        passive = cm.passive_torques(q, v)
+        tau = static_scale(cm, q) * rng.standard_normal(len(cm.actuators))
+        a, _ = cm.forward_dynamics(q, v, tau, passive=passive)
+        assert np.abs(J @ a + cm.drift(q, v)).max() < 1e-9 * (1 + np.abs(a).max())
+        if not cm.couplings:
+            a_pin, _ = constraint_dynamics(cm, q, v, tau, passive)  # proximal: rank deficient
+            np.testing.assert_allclose(a_pin, a, rtol=0, atol=1e-8 * (1 + np.abs(a).max()))
+        result = cm.inverse_dynamics(q, v, a, passive=passive)
+        # the same generalised force on the motions; the same torques unless redundant
+        SN = cm.actuation_matrix.T @ N
+        gap = SN.T @ (result.tau - tau)
+        assert np.abs(gap).max() < 1e-8 * np.abs(tau).max() * (1 + np.abs(SN).max())
+        if result.internal == 0:
+            np.testing.assert_allclose(result.tau, tau, rtol=0, atol=1e-8 * np.abs(tau).max())
+        b = mujoco_force(cm, q, v, a)
+        gap = b - cm.actuation_matrix @ result.tau - J.T @ result.lam
+        assert np.abs(gap).max() < 1e-8 * (1 + np.abs(b).max())
+
+
+def test_f1_connect_on_a_body_whose_hinge_is_offset(models):
+    """F1: the loop is closed at the connect anchor, not at the hinge; all three joints move."""
+    cm = models["connect_joint_pos"]
+    q = cm.q_reference
+    assert np.abs(cm.residual(q)).max() < 1e-15  # MuJoCo's loop is closed at qpos0
+    motion = cm.null_space_basis(cm.jacobian(q))[:, 0]
+    assert np.all(np.abs(motion) > 0.2 * np.abs(motion).max())
+    # a model closed at the hinge (the old loader's model) is caught by the check
+    broken = load_closed_loop(FILES["connect_joint_pos"])
+    follower = broken.model.getJointId("follower")
+    broken.model.jointPlacements[follower] = pin.SE3(np.eye(3), np.array([0, 0.1, 0.1]))
+    broken.data = broken.model.createData()
+    with pytest.raises(ConstraintModelError, match="body 'follower': position: differs from"):
+        mjcf.check_against_mujoco(broken)
+
+
+def test_f2_fixed_top_level_body_keeps_its_pose():
+    """F2: a base rotated 90 deg about x turns the hinge axis vertical: no gravity torque."""
+    cm = load_closed_loop(REPRO / "toplevel_quat.xml")
+    for angle in (0.0, 0.4, -1.2):
+        q = np.array([angle])
+        g = cm.bias(q, np.zeros(1), np.zeros(1))
+        np.testing.assert_allclose(g, mujoco_force(cm, q, np.zeros(1), np.zeros(1)), atol=1e-15)
+        assert abs(g[0]) < 1e-15
+    cm.model.jointPlacements[1] = pin.SE3.Identity()  # the pose dropped, as before
+    cm.data = cm.model.createData()
+    with pytest.raises(ConstraintModelError, match="body 'link': position: differs from MuJoCo"):
+        mjcf.check_against_mujoco(cm)
+
+
+def test_malformed_files_name_the_file_and_element(tmp_path):
+    with pytest.raises(
+        ConstraintModelError,
+        match=r"bad_class.xml: MuJoCo cannot compile it: XML Error: unknown default class "
+        r"name 'collision' Element 'geom', line 6",
+    ):
+        load_closed_loop(REPRO / "bad_class.xml")
+    text = (OWN / "site_connect.xml").read_text().replace('site2="coupler_tip"', 'site2="nowhere"')
+    path = tmp_path / "undefined_site.xml"
+    path.write_text(text)
+    for _ in range(2):  # the second load in one process used to crash the interpreter
+        with pytest.raises(ConstraintModelError, match=r"undefined_site.xml: MuJoCo .*'nowhere'"):
+            load_closed_loop(path)
+    path.write_text("<mujoco><worldbody><body></mujoco>")
+    with pytest.raises(ConstraintModelError, match="MuJoCo cannot compile it: XML parse error"):
+        load_closed_loop(path)
+
+
+def test_the_mujoco_model_passed_in_is_not_modified():
+    m = mjcf.compile_mjcf(ROBOTIQ)
+    fields = ("body_pos", "body_quat", "jnt_pos", "qpos0", "eq_data", "actuator_gear", "body_mass")
+    before = {f: getattr(m, f).copy() for f in fields}
+    cm = mjcf.from_mujoco(m, source=ROBOTIQ)
+    cm.model.jointPlacements[1] = pin.SE3.Identity()
+    for f in fields:
+        np.testing.assert_array_equal(getattr(m, f), before[f])
+    assert cm.mujoco.model is m
+
+
+def test_robotiq_tendon_actuator_and_coupling(models):
+    """The tendon ``split`` drives both drivers with half the actuator force each."""
+    cm = models["robotiq_2f85"]
+    A = cm.actuation_matrix
+    for joint in ("right_driver_joint", "left_driver_joint"):
+        assert A[cm.model.joints[cm.model.getJointId(joint)].idx_v, 0] == 0.5
+    assert np.count_nonzero(A) == 2
+    coupling = cm.couplings[0]
+    assert (coupling.joint1, coupling.joint2) == ("right_driver_joint", "left_driver_joint")
+    assert coupling.polycoef == (0.0, 1.0, 0.0, 0.0, 0.0)
+    # the position-like actuator: the control that produces a force, MuJoCo's affine map
+    q, v = cm.q_reference, np.zeros(cm.model.nv)
+    ctrl = cm.mujoco.actuator_controls(cm, np.array([1.5]), q, v)
+    data = mujoco_data(cm, q, v)
+    data.ctrl[:] = ctrl
+    mujoco.mj_forward(cm.mujoco.model, data)
+    assert data.actuator_force[0] == pytest.approx(1.5, rel=1e-12)
+
+
+def test_weld_relpose_is_kept_and_closed(models):
+    """The explicit relpose does not hold at qpos0; the projection closes MuJoCo's rows."""
+    cm = models["weld_relpose"]
+    q0 = cm.model.referenceConfigurations["qpos0"]
+    assert np.abs(mujoco_equality_residual(cm, q0)).max() > 0.01
+    q = cm.project_configuration(q0)
+    assert np.abs(mujoco_equality_residual(cm, q)).max() < 1e-12
+
+
+def test_polynomial_coupling_rows(models):
+    """``second - 0.2 = poly(crank)``: residual, its derivative and the drift by differences."""
+    cm = models["joint_polycoef"]
+    c = np.polynomial.polynomial.Polynomial([0.05, 0.8, 0.3, -0.2, 0.0])
+    crank, second = (cm.model.joints[cm.model.getJointId(n)].idx_q for n in ("crank", "second"))
+    q = cm.project_configuration(cm.q_reference)
+    assert q[second] - 0.2 == pytest.approx(c(q[crank]), abs=1e-13)
+    row = cm.slices["gear"]
+    v = cm.null_space_basis(cm.jacobian(q)) @ np.array([0.7])
+    J = cm.jacobian(q)[row]
+    assert J[0, crank] == pytest.approx(-c.deriv()(q[crank]), rel=1e-14)
+    assert cm.drift(q, v)[row][0] == pytest.approx(-c.deriv(2)(q[crank]) * v[crank] ** 2)
