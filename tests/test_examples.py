@@ -77,6 +77,25 @@ def check_cassie(out: str) -> None:
         assert text in out, out
 
 
+def check_robotiq_gripper(out: str) -> None:
+    assert "rows 7, independent 5, mobility 3, actuators ['fingers_actuator']" in out, out
+    agreement = numbers(
+        r"agreement with MuJoCo at load: \{'pose': '([\d.e+-]+)', 'mass': "
+        r"'([\d.e+-]+)', 'bias': '([\d.e+-]+)'",
+        out,
+    )
+    assert max(agreement) < 1e-12
+    (force,) = numbers(r"actuator force to hold it ([\d.e+-]+) N", out)
+    (tau,) = numbers(r"inverse dynamics of the resulting motion: tau ([\d.e+-]+) N", out)
+    ctrl, mj_force, eom, loop = numbers(
+        r"ctrl ([\d.]+) of 0..255 gives actuator_force ([\d.e+-]+) N .*residual "
+        r"([\d.e+-]+) N\*m; loop residual ([\d.e+-]+)",
+        out,
+    )
+    assert force == tau == mj_force and 0 < ctrl < 255 and abs(force) < 5
+    assert eom < 1e-10 and loop < 1e-10
+
+
 CHECKS = {
     "reference_chew.py": (["--duration", "1"], check_reference_chew),
     "custom_mechanism.py": ([], check_custom_mechanism),
@@ -85,6 +104,7 @@ CHECKS = {
     "four_bar.py": (["--both"], check_four_bar),  # both cranks driven: the redundant variant
     "delta.py": ([], check_delta),
     "cassie.py": ([], check_cassie),
+    "robotiq_gripper.py": ([], check_robotiq_gripper),
 }
 
 
