@@ -14,11 +14,13 @@ One concept a module, each using only those above it:
 * ``forward``: forward dynamics, singular mass on the motions (``MASS_RTOL``);
 * ``model``: ``ConstrainedModel``, the rows with the actuated and task joints, the algorithms
   bound as its methods;
-* ``loaders`` (URDF + YAML closures, MJCF equality constraints), ``four_bar``, ``visuals``,
+* ``mjcf``: MJCF files compiled by MuJoCo, the tree and rows built from the compiled model and
+  checked against it;
+* ``loaders`` (URDF + YAML closures, MJCF through ``mjcf``), ``four_bar``, ``visuals``,
   ``benchmark``: built on the model.
 """
 
-from .constraints import PlaneContact
+from .constraints import JointCoupling, PlaneContact
 from .forward import MASS_RTOL
 from .inverse import FEASIBILITY_RTOL, STATE_TOL
 from .loaders import load_closed_loop
@@ -37,6 +39,7 @@ __all__ = [
     "ConstraintStack",
     "InverseDynamicsResult",
     "InverseDynamicsSamples",
+    "JointCoupling",
     "PlaneContact",
     "load_closed_loop",
 ]

@@ -308,7 +308,8 @@ def from_mujoco(
     """
     mj = _mujoco()
     m = mj_model
-    where = str(source) if source is not None else f"MuJoCo model {m.names[:20]!r}"
+    model_name = bytes(m.names).split(b"\0")[0].decode()
+    where = str(source) if source is not None else f"MuJoCo model {model_name!r}"
     ref = MujocoReference(m, None if source is None else Path(source))
     refused = _unrepresentable(m)
     model = _tree(m, ref)
