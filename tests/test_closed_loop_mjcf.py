@@ -8,7 +8,7 @@ import pinocchio as pin
 import pytest
 from closed_loop_peers import CASSIE, PEERS, constraint_dynamics, static_scale
 
-from rapm_pin.closed_loop import load_closed_loop, mjcf
+from rapm_pin.closed_loop import ConstrainedModel, load_closed_loop, mjcf
 from rapm_pin.errors import ConstraintModelError
 
 REPRO = PEERS / "repro"
@@ -230,3 +230,52 @@ def test_polynomial_coupling_rows(models):
     J = cm.jacobian(q)[row]
     assert J[0, crank] == pytest.approx(-c.deriv()(q[crank]), rel=1e-14)
     assert cm.drift(q, v)[row][0] == pytest.approx(-c.deriv(2)(q[crank]) * v[crank] ** 2)
+
+
+def test_actuation_matrix_in_the_batch_equals_the_per_sample_path():
+    """Two tendon-like actuators on the 3-D 5-bar's motors: batch and per-sample agree."""
+    src = load_closed_loop(PEERS / "example_parallel_robots" / "5bar_linkage_iso3d")
+    cm = ConstrainedModel(src.model, src.constraints, src.actuated, task=src.actuated)
+    S = cm.actuation_matrix
+    cm.set_actuation(["sum", "difference"], S @ np.array([[0.5, 1.0], [0.5, -1.0]]))
+    rng = np.random.default_rng(8)
+    q0 = src.project_configuration(src.q_reference)
+    Q = np.array(
+        [pin.integrate(cm.model, q0, 0.05 * rng.standard_normal(cm.model.nv)) for _ in range(4)]
+    )
+    V_t, A_t = rng.standard_normal((4, 2)), rng.standard_normal((4, 2))
+    tau, lam, Qc, V, A, res = cm.batch_inverse_dynamics(Q, V_t, A_t, tol=1e-12)
+    assert res["dynamics"] < 1e-9
+    for n in range(4):
+        ref = cm.inverse_dynamics(Qc[n], V[n], A[n])
+        np.testing.assert_allclose(tau[n], ref.tau, rtol=1e-10, atol=1e-12)
+        joint_torques = src.inverse_dynamics(Qc[n], V[n], A[n]).tau  # the motors' own torques
+        np.testing.assert_allclose(cm.actuation_matrix[src.actuated_v] @ tau[n], joint_torques)
+        a, _ = cm.forward_dynamics(Qc[n], V[n], tau[n])
+        np.testing.assert_allclose(a, A[n], rtol=0, atol=1e-9 * (1 + np.abs(A[n]).max()))
+    with pytest.raises(ConstraintModelError, match=r"actuation_matrix: shape \(2, 2\)"):
+        cm.set_actuation(["a", "b"], np.eye(2))
+
+
+def test_contact_pairs_are_refused_or_dropped_with_a_warning(tmp_path):
+    text = (
+        (OWN / "five_bar_classes.xml")
+        .read_text()
+        .replace(
+            "  <equality>",
+            '  <contact><pair geom1="g1" geom2="g2"/></contact>\n  <equality>',
+        )
+    )
+    text = text.replace(
+        '<geom fromto="0 0 0 0 0 0.1"/>', '<geom name="g1" fromto="0 0 0 0 0 0.1"/>', 1
+    )
+    text = text.replace(
+        '<geom fromto="0 0 0 -0.05 0 0.08"/>', '<geom name="g2" fromto="0 0 0 -0.05 0 0.08"/>'
+    )
+    path = tmp_path / "pair.xml"
+    path.write_text(text)
+    with pytest.raises(ConstraintModelError, match=r"pair.xml: cannot be represented: 1 explicit"):
+        load_closed_loop(path)
+    with pytest.warns(UserWarning, match=r"pair.xml: dropped 1 explicit <contact><pair>"):
+        cm = load_closed_loop(path, strict=False)
+    assert cm.mobility == 2 and cm.mujoco.dropped
