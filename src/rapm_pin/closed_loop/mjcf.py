@@ -86,6 +86,20 @@ class MujocoReference:
     actuator_ids: list = field(default_factory=list)
     dropped: list = field(default_factory=list)
 
+    def _reordered(self, x: np.ndarray, to_mujoco: bool) -> np.ndarray:
+        """``x`` in the other program's layout: joint blocks moved, quaternions reordered."""
+        out = np.empty(self.model.nq)
+        for kind, adr, idx in self.joint_q:
+            n = _NQ[int(kind)]
+            src, dst = (idx, adr) if to_mujoco else (adr, idx)
+            block = np.asarray(x[src : src + n], float)
+            if n in (4, 7):  # ball, free: w x y z <-> x y z w
+                quat = block[-4:] / np.linalg.norm(block[-4:])
+                quat = np.roll(quat, 1 if to_mujoco else -1)
+                block = np.concatenate([block[:-4], quat])
+            out[dst : dst + n] = block
+        return out
+
     def qpos(self, q: np.ndarray) -> np.ndarray:
         """MuJoCo's ``qpos`` of a Pinocchio configuration.
 
@@ -93,19 +107,10 @@ class MujocoReference:
             q: ``(nq,)`` Pinocchio configuration.
 
         Returns:
-            ``(nq,)`` ``qpos`` (quaternions ``w x y z``).
+            ``(nq,)`` ``qpos`` (quaternions ``w x y z``, normalised).
 
         """
-        mj = _mujoco()
-        qpos = np.empty(self.model.nq)
-        for kind, adr, idx in self.joint_q:
-            n = _NQ[int(kind)]
-            block = np.asarray(q[idx : idx + n], float)
-            if kind in (mj.mjtJoint.mjJNT_FREE, mj.mjtJoint.mjJNT_BALL):
-                quat = block[-4:]
-                block = np.concatenate([block[:-4], quat[3:], quat[:3]])
-            qpos[adr : adr + n] = block
-        return qpos
+        return self._reordered(q, True)
 
     def q(self, qpos: np.ndarray) -> np.ndarray:
         """The Pinocchio configuration of a MuJoCo ``qpos``.
@@ -117,16 +122,7 @@ class MujocoReference:
             ``(nq,)`` Pinocchio configuration (quaternions ``x y z w``, normalised).
 
         """
-        mj = _mujoco()
-        q = np.empty(self.model.nq)
-        for kind, adr, idx in self.joint_q:
-            n = _NQ[int(kind)]
-            block = np.asarray(qpos[adr : adr + n], float)
-            if kind in (mj.mjtJoint.mjJNT_FREE, mj.mjtJoint.mjJNT_BALL):
-                quat = block[-4:] / np.linalg.norm(block[-4:])
-                block = np.concatenate([block[:-4], quat[1:], quat[:1]])
-            q[idx : idx + n] = block
-        return q
+        return self._reordered(qpos, False)
 
     def velocity_map(self, q: np.ndarray) -> np.ndarray:
         """``T (nv, nv)`` with MuJoCo's ``qvel = T v``: the identity but for free joints.
