@@ -20,6 +20,7 @@ FILES = {
     "five_bar_classes": OWN / "five_bar_classes.xml",
     "site_connect": OWN / "site_connect.xml",
     "weld_relpose": OWN / "weld_relpose.xml",
+    "site_weld": OWN / "site_weld.xml",
     "joint_polycoef": OWN / "joint_polycoef.xml",
     "connect_joint_pos": REPRO / "connect_joint_pos.xml",
 }
@@ -30,6 +31,7 @@ EXPECTED = {
     "five_bar_classes": (4, 4, 3, 2, 2, 2),
     "site_connect": (6, 5, 3, 3, 2, 2),
     "weld_relpose": (4, 4, 6, 3, 1, 2),
+    "site_weld": (8, 7, 6, 6, 1, 1),
     "joint_polycoef": (4, 4, 4, 3, 1, 1),
     "connect_joint_pos": (3, 3, 3, 2, 1, 1),
 }

@@ -742,16 +742,18 @@ def _check_constraints(cm, ref, data, q, T, label, prefix, note) -> None:
             oMc1, oMc2 = row.placements(cm.data)
             ours = oMc1.translation - oMc2.translation
             _mismatch(f"{what}: position residual", label, ours, pos_ref[:3], 1.0)
-            # MuJoCo's rotational rows: torquescale * sin(angle / 2) * axis
-            angle = np.linalg.norm(pin.log3(oMc1.rotation.T @ oMc2.rotation))
-            ts = m.eq_data[e, 10]
-            _mismatch(
-                f"{what}: rotation residual",
-                label,
-                ts * np.sin(angle / 2),
-                np.linalg.norm(pos_ref[3:6]),
-                1.0,
+            # MuJoCo's rotational rows: the axis part of the quaternion of c2^-1 c1 (either sign)
+            # times torquescale: -torquescale sin(angle / 2) axis, axis * angle = log3(c1^-1 c2)
+            omega = pin.log3(oMc1.rotation.T @ oMc2.rotation)
+            angle = np.linalg.norm(omega)
+            unit = omega / angle if angle > 0 else np.zeros(3)
+            expected = -m.eq_data[e, 10] * np.sin(angle / 2) * unit
+            sign = (
+                1.0
+                if np.abs(pos_ref[3:6] - expected).max() <= np.abs(pos_ref[3:6] + expected).max()
+                else -1.0
             )
+            _mismatch(f"{what}: rotation residual", label, sign * expected, pos_ref[3:6], 1.0)
             note("constraints", ours, pos_ref[:3], 1.0)
             continue
         _mismatch(f"{what}: residual", label, residual[s], pos_ref, 1.0)
