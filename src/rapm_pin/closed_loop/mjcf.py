@@ -185,7 +185,7 @@ class MujocoReference:
             ``(n_actuators,)`` controls.
 
         Raises:
-            ConstraintModelError: an actuator with activation dynamics or a non-fixed gain.
+            ConstraintModelError: an actuator with activation dynamics, a non-fixed or zero gain.
 
         """
         mj = _mujoco()
@@ -209,6 +209,8 @@ class MujocoReference:
             if int(m.actuator_biastype[i]) == mj.mjtBias.mjBIAS_AFFINE:
                 b = m.actuator_biasprm[i]
                 bias = b[0] + b[1] * data.actuator_length[i] + b[2] * data.actuator_velocity[i]
+            if not m.actuator_gainprm[i, 0]:
+                raise ConstraintModelError(f"actuator {name!r}: gain 0, no ctrl gives a force")
             ctrl[k] = (tau[k] - bias) / m.actuator_gainprm[i, 0]
         return ctrl
 
@@ -551,7 +553,8 @@ def _actuation(m, model, ref: MujocoReference, refused: list):
             m.actuator_gear[i],
         )
         column = np.zeros(model.nv)
-        if trn == mj.mjtTrn.mjTRN_JOINT and int(m.jnt_type[target]) in (
+        joint_trn = trn in (mj.mjtTrn.mjTRN_JOINT, mj.mjtTrn.mjTRN_JOINTINPARENT)
+        if joint_trn and int(m.jnt_type[target]) in (
             mj.mjtJoint.mjJNT_HINGE,
             mj.mjtJoint.mjJNT_SLIDE,
         ):
