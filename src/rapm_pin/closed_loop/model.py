@@ -177,8 +177,11 @@ class ConstrainedModel(ConstraintStack):
 
         """
         names = tuple(str(n) for n in names)
-        A = np.array(actuation_matrix, dtype=float)
-        if A.size == 0:
+        try:
+            A = np.array(actuation_matrix, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ConstraintModelError(f"actuation_matrix: not numbers ({exc})") from exc
+        if A.size == 0 and not names:
             A = A.reshape(self.model.nv, 0)
         if A.shape != (self.model.nv, len(names)):
             raise ConstraintModelError(
