@@ -275,6 +275,10 @@ def test_compare_table(tmp_path):
     assert t1["F_ratio"] == pytest.approx(t1["F"]["6RSS"] / t1["F"]["RAPM"])
     assert max(t1["max_abs_denoc_minus_lagrange"].values()) < 1e-10
     assert "F_6RSS / F_RAPM" in r.stdout
+    # the paper's F beside ours, with why they differ: the paper gives no masses, geometry, chew
+    assert "no masses or inertias" in r.stdout and "this package's own" in r.stdout
+    assert t1["paper"]["F"] == {"RAPM": 0.1985, "6RSS": 0.2727}
+    assert "masses or inertias" in t1["paper"]["provenance"]["paper_does_not_give"]
     assert (out / "table1_torques.png").exists() and (out / "table1_denoc_lagrange.png").exists()
 
 

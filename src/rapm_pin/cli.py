@@ -23,6 +23,7 @@ from .errors import IrregularSamplingWarning, RapmError
 from .io import atomic_write_text
 from .mechanism import kind_label, load_mechanism, reference_mechanism_path
 from .outputs import (
+    SOLUTION_FORMATS,
     OutputRun,
     check_output_file,
     write_demo,
@@ -663,7 +664,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="solve the 6RSS counterpart on the same 6-D motion",
     )
-    s.add_argument("--format", choices=("csv", "npz", "both"), default="both")
+    s.add_argument("--format", choices=SOLUTION_FORMATS, default="both")
     s.add_argument(
         "--smoothing",
         type=_smoothing,

@@ -440,6 +440,41 @@ def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     atomic_write(path, write)
 
 
+#: ``--format`` of ``rapm solve``: which of the tables (CSV), ``results.npz`` and ``results.mat``.
+SOLUTION_FORMATS = ("csv", "npz", "mat", "both")
+#: The 116-byte text of a MAT-file header; scipy writes the date there, which would make equal
+#: results differ byte for byte.
+MAT_HEADER = b"MATLAB 5.0 MAT-file, written by rapm-pin".ljust(116, b" ")
+
+
+def write_mat(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Write ``arrays`` as a MATLAB v5 MAT-file (``load`` in MATLAB, ``scipy.io.loadmat``).
+
+    The same arrays as ``results.npz``: 1-D arrays become columns ``(N, 1)``, string arrays cell
+    arrays of char rows, so MATLAB's ``chain_names{i}`` is the ``i``-th chain's name. The file is
+    compressed, and its header holds no date, so equal arrays give equal bytes.
+
+    Args:
+        path: the file (written atomically).
+        arrays: name -> array (numbers or strings; names valid MATLAB identifiers).
+    """
+    from scipy.io import savemat  # scipy.io only for this format: not on every start
+
+    content = {
+        name: (a.astype(object) if a.dtype.kind == "U" else a)
+        for name, a in ((k, np.asanyarray(v)) for k, v in arrays.items())
+    }
+
+    def write(p: Path):
+        buf = io.BytesIO()
+        savemat(buf, content, do_compression=True, oned_as="column")
+        data = bytearray(buf.getvalue())
+        data[: len(MAT_HEADER)] = MAT_HEADER
+        p.write_bytes(bytes(data))
+
+    atomic_write(path, write)
+
+
 def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) -> dict:
     """The content of ``summary.json``.
 
@@ -517,7 +552,7 @@ def write_solution(
         traj: the trajectory.
         x6: the 6-D motion ``(N, 6)`` (m, rad).
         settings: the command's settings.
-        fmt: ``"csv"``, ``"npz"`` or ``"both"``.
+        fmt: one of ``SOLUTION_FORMATS`` (``"both"``: CSV and NPZ).
         extra: further top-level entries of ``summary.json`` (e.g. ``method_check``).
 
     Returns:
@@ -531,6 +566,9 @@ def write_solution(
     if fmt in ("npz", "both"):
         write_npz(out / "results.npz", solution_arrays(sol, traj, x6))
         written.append(out / "results.npz")
+    if fmt == "mat":
+        write_mat(out / "results.mat", solution_arrays(sol, traj, x6))
+        written.append(out / "results.mat")
     write_json(out / "summary.json", summary(sol, mech, traj, settings) | (extra or {}))
     # the only output that differs between runs: kept apart so the rest is bit-for-bit reproducible
     write_json(
@@ -565,7 +603,7 @@ def write_solve(
         traj: the trajectory.
         x6: the 6-D motion ``(N, 6)`` (m, rad).
         settings: the command's settings.
-        fmt: ``"csv"``, ``"npz"`` or ``"both"``.
+        fmt: one of ``SOLUTION_FORMATS``.
         checks: method -> ``Solution`` of ``--check-methods``: ``summary.json`` gets
             ``method_check`` and the plot ``method_differences.png``.
         differences: the ``method_check`` entry (``reports.differences``).

@@ -1,7 +1,9 @@
 """The figures the paper publishes (Table 1 and the text around it), in one place.
 
 Every report that sets our results beside the paper's (``rapm compare``, ``rapm demo``, the
-benchmark) reads them from here.
+benchmark) reads them from here, with ``PROVENANCE``: what the paper gives and what it does not,
+so that nobody expects the packaged reference robot to reproduce the paper's ``F``
+(docs/reference.md tells the whole story).
 """
 
 from __future__ import annotations
@@ -17,6 +19,29 @@ F_RATIO = 1.37
 #: Table 1's "number of matrices decomposed from the NOC" (Eq. 26: ``T_h T_d J_theta1`` for the
 #: RAPM, ``T_h T_d`` for the 6RSS).
 NOC_MATRICES = {"RAPM": 3, "6RSS": 2}
+
+#: What the paper publishes of its robot and its run, and what it does not.
+PROVENANCE = {
+    "paper_gives": [
+        "the structure (six RSS chains, two point-contact HKPs, 4 DOF)",
+        "the condyle planes and their ranges (Eq. 1)",
+        "the model (Eqs. 2-38) and F (Eq. 39)",
+        "Table 1",
+        "the incisor path and the bite force as plots only (Figs. 2, 3)",
+    ],
+    "paper_does_not_give": [
+        "masses or inertias",
+        "chain geometry (G, axis, S0, M)",
+        "condyle, incisor or bite points",
+        "chew as numbers",
+    ],
+    "this_package": (
+        "the reference robot (models/rapm_reference.toml: the planes of Eq. 1, every other "
+        "number chosen for a jaw-sized robot) and the reference chew "
+        "(rapm_pin.trajectory.reference_trajectory, analytic) are this package's own, so F is "
+        "not the paper's: only F_RAPM < F_6RSS carries over"
+    ),
+}
 
 
 def table_1() -> dict:

@@ -230,6 +230,22 @@ def paper_line() -> str:
     )
 
 
+def provenance_lines() -> list[str]:
+    """Why the paper's ``F`` is not this run's: what the paper gives and what it does not.
+
+    Returns:
+        The lines (from ``paper.PROVENANCE``), without newlines.
+    """
+    import textwrap
+
+    text = (
+        f"Provenance: the paper gives {'; '.join(paper.PROVENANCE['paper_gives'])}. "
+        f"It gives no {'; no '.join(paper.PROVENANCE['paper_does_not_give'])}. "
+        f"Hence {paper.PROVENANCE['this_package']} (docs/reference.md)."
+    )
+    return textwrap.wrap(text, 96, subsequent_indent="  ")
+
+
 def table1_lines(sols: Solutions, methods: tuple[str, ...]) -> list[str]:
     """Table 1 as text: NOC matrices, time per method, ``F`` (Eq. 39), the ratio, the paper's.
 
@@ -253,6 +269,7 @@ def table1_lines(sols: Solutions, methods: tuple[str, ...]) -> list[str]:
     lines.append(f"{'F (N*m), Eq. (39)':<34}{F_r:>{w}.6f}{F_6:>{w}.6f}")
     lines.append(f"{'F_6RSS / F_RAPM':<34}{F_6 / F_r:>{w}.4f}")
     lines.append(paper_line())
+    lines += provenance_lines()
     return lines
 
 
@@ -286,6 +303,7 @@ def compare_summary(sols: Solutions, friction: Mapping | None = None) -> dict:
         The JSON-ready dict.
     """
     out = table1(sols, TABLE1_METHODS) | {
+        "paper": paper.table_1() | {"provenance": paper.PROVENANCE},
         "max_abs_denoc_minus_lagrange": {
             k: float(np.max(np.abs(sols[("denoc", k)].tau - sols[("lagrange", k)].tau)))
             for k in KINDS
@@ -308,6 +326,7 @@ def demo_summary(sols: Solutions, methods: tuple[str, ...]) -> dict:
     """
     return table1(sols, methods) | {
         "paper": {"time_s": dict(paper.TIME_S), "F": dict(paper.F), "F_ratio": paper.F_RATIO},
+        "paper_provenance": paper.PROVENANCE,
         "differences_from_denoc": differences_from_reference(sols, methods),
     }
 

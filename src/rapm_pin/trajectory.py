@@ -193,7 +193,8 @@ def _check_units(source: str, a: dict) -> None:
 
 
 # ---------------------------------------------------------------------------------------
-# The reference peanut chew (shared/reference/README.md)
+# The reference peanut chew: this package's own analytic chew (the paper publishes its chew
+# only as plots, Figs. 2-3; docs/reference.md gives the formulas and why)
 # ---------------------------------------------------------------------------------------
 RAMP_TIME = 0.4
 CHEW_FREQUENCY = 1.25  # Hz
