@@ -16,6 +16,7 @@ SUBCOMMANDS = (
     "compare",
     "check",
     "urdf",
+    "mjcf",
     "view",
     "animate",
     "bench",

@@ -1,6 +1,6 @@
 """The ``rapm`` command and its subcommands.
 
-demo, solve, compare, check, urdf, view, animate, simulate, excite, identify, bench. Each
+demo, solve, compare, check, urdf, mjcf, view, animate, simulate, excite, identify, bench. Each
 ``cmd_*`` parses, calls the library and prints: the reports come from ``rapm_pin.reports``, the
 file layouts from ``rapm_pin.outputs``.
 """
@@ -338,6 +338,16 @@ def cmd_urdf(args) -> int:
     out = check_output_file(args.out, args.force)
     mech = _load_mechanism(args)
     _say(args, str(write_urdf(mech, out)))
+    return 0
+
+
+def cmd_mjcf(args) -> int:
+    """``rapm mjcf``: write the closed-loop MJCF (an existing file needs ``--force``)."""
+    from .mjcf_export import write_mjcf
+
+    out = check_output_file(args.out, args.force)
+    mech = _load_mechanism(args)
+    _say(args, str(write_mjcf(mech, out)))
     return 0
 
 
@@ -732,6 +742,17 @@ def build_parser() -> argparse.ArgumentParser:
     u.add_argument("mechanism", help="mechanism TOML file")
     u.add_argument("-o", "--out", required=True, help="output URDF file")
     u.add_argument("--force", action="store_true", help="overwrite an existing file")
+
+    mj = _sub(
+        sub,
+        "mjcf",
+        "write the closed-loop mechanism as MJCF for MuJoCo (loops, HKP planes, six motors)",
+        "rapm mjcf models/rapm_reference.toml -o rapm.xml",
+        cmd_mjcf,
+    )
+    mj.add_argument("mechanism", help="mechanism TOML file")
+    mj.add_argument("-o", "--out", required=True, help="output MJCF file")
+    mj.add_argument("--force", action="store_true", help="overwrite an existing file")
 
     v = _sub(
         sub,
