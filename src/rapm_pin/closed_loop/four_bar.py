@@ -1,4 +1,4 @@
-"""Pinocchio's four-bar linkage (``examples/simulation-closed-kinematic-chains.py``), in code.
+"""Pinocchio's four-bar linkage (its example ``simulation-closed-kinematic-chains.py``), in code.
 
 Three ``RY`` joints in series (``link_B1``, ``link_A2``, ``link_B2``: a 0.6 m, 5 kg link, a
 1 m, 10 kg link, a 0.6 m, 5 kg link, box inertias 0.01 x 0.1 m across) hang from the middle of
