@@ -82,9 +82,9 @@ def _load(mj, qpos, qvel, tau, bite):
     data.qpos[:], data.qvel[:], data.ctrl[:] = qpos, qvel, tau
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
-    mandible, bite_body = model.body("mandible").id, model.body("bite_point").id
+    mandible = model.body("mandible").id
     data.xfrc_applied[:] = 0.0
-    r = data.xpos[bite_body] - data.xipos[mandible]
+    r = data.site("bite_point").xpos - data.xipos[mandible]
     data.xfrc_applied[mandible] = np.concatenate([bite, np.cross(r, bite)])
     mujoco.mj_forward(model, data)
 
@@ -101,10 +101,13 @@ def test_the_mjcf_is_the_closed_mechanism(mech, mj, state, traj):
         assert np.abs(data.efc_pos).max() < 1e-14
         J = data.efc_J.reshape(data.nefc, model.nv)
         assert np.abs(J @ data.qvel).max() < 1e-13
-        for side, T in zip(("L", "R"), mech.hkp.condyles):
-            point = data.xpos[model.body(f"condyle_{side}").id]
+        for side in ("L", "R"):
+            point = data.site(f"condyle_{side}").xpos
             assert point[2] == pytest.approx(mech.hkp.p1 * point[0] + mech.hkp.p2, abs=1e-15)
-        incisor = data.xpos[model.body("incisor").id]
+        for c in mech.chains:  # the loop's two ends, as sites
+            tip, on_ee = data.site(f"{c.name}_M_coupler").xpos, data.site(f"{c.name}_M_ee").xpos
+            assert np.abs(tip - on_ee).max() < 1e-15
+        incisor = data.site("incisor").xpos
         want = rp.kinematics.incisor_position(mech, traj.q[k : k + 1])[0]
         np.testing.assert_allclose(incisor, want, atol=1e-15)
 
@@ -123,11 +126,12 @@ def test_rigid_dynamics_of_the_mjcf_gives_the_chews_accelerations(mech, mj, stat
         mujoco.mj_fullM(model, data, M)
         J = data.efc_J.reshape(data.nefc, model.nv)
         drift = []
-        for i in range(model.neq):
+        for c in mech.chains:  # the loops' drift: the two ends' Jacobian rates, mj_jacDot
             rows = []
-            for body in (model.eq_obj1id[i], model.eq_obj2id[i]):
+            for end in (f"{c.name}_M_coupler", f"{c.name}_M_ee"):
                 jac_dot = np.zeros((3, model.nv))
-                mujoco.mj_jacDot(model, data, jac_dot, None, data.xpos[body], body)
+                body = model.site(end).bodyid[0]
+                mujoco.mj_jacDot(model, data, jac_dot, None, data.site(end).xpos, body)
                 rows.append(jac_dot @ qvel)
             drift.append(rows[0] - rows[1])
         external = np.zeros(model.nv)
@@ -162,8 +166,9 @@ def test_inverse_inverts_forward(mech, mj, state, traj, chew):
             mandible,
             applied,
         )
+        scale = np.abs(applied).max() + np.abs(data.qfrc_bias).max()  # gravity: about 3 N
         mujoco.mj_inverse(model, data)  # at mj_forward's qacc: the forces that caused it
-        np.testing.assert_allclose(data.qfrc_inverse, applied, atol=1e-11 * np.abs(applied).max())
+        np.testing.assert_allclose(data.qfrc_inverse, applied, atol=1e-11 * scale)
 
 
 def test_a_short_simulation_follows_the_chew(mech, mj, state, traj, chew):
@@ -173,12 +178,12 @@ def test_a_short_simulation_follows_the_chew(mech, mj, state, traj, chew):
     """
     model, data = mj
     _load(mj, *state(0)[:2], chew.tau[0], traj.bite_force[0])
-    mandible, bite_body, incisor = (model.body(b).id for b in ("mandible", "bite_point", "incisor"))
+    mandible = model.body("mandible").id
     worst = 0.0
     for k in range(300):
         data.ctrl[:] = chew.tau[k]
         mujoco.mj_kinematics(model, data)
-        r = data.xpos[bite_body] - data.xipos[mandible]
+        r = data.site("bite_point").xpos - data.xipos[mandible]
         data.xfrc_applied[mandible] = np.concatenate(
             [traj.bite_force[k], np.cross(r, traj.bite_force[k])]
         )
@@ -186,9 +191,37 @@ def test_a_short_simulation_follows_the_chew(mech, mj, state, traj, chew):
         if (k + 1) % 50 == 0:
             mujoco.mj_kinematics(model, data)
             want = rp.kinematics.incisor_position(mech, traj.q[k + 1 : k + 2])[0]
-            worst = max(worst, np.abs(data.xpos[incisor] - want).max())
+            worst = max(worst, np.abs(data.site("incisor").xpos - want).max())
     print(f"largest incisor deviation over 0.3 s: {worst:.2e} m")
     assert worst < 2e-4  # the incisor travels 16 mm vertically
+
+
+def test_the_packages_own_mjcf_reader_gives_the_denoc_torques(
+    tmp_path, mech, mj, state, traj, chew
+):
+    """Another route: Pinocchio's MJCF reader (rp.load_closed_loop) and the generic layer."""
+    path = tmp_path / "rapm.xml"
+    path.write_text(mjcf_string(mech))
+    cm = rp.load_closed_loop(path)
+    assert (cm.n_rows, cm.n_independent_rows, cm.mobility) == (18, 18, 4)
+    assert list(cm.actuated) == [f"{c}_crank" for c in mech.chain_names]
+    model_mj, model = mj[0], cm.model
+    # MuJoCo joint -> Pinocchio coordinate: a body's joints form one composite joint, in order
+    index = {}
+    for j in range(1, model.njoints):
+        body = model_mj.joint(model.names[j].removeprefix("Composite_")).bodyid[0]
+        first = model_mj.body_jntadr[body]
+        for k in range(model_mj.body_jntnum[body]):
+            index[first + k] = model.joints[j].idx_q + k
+    order = np.array([index[k] for k in range(model_mj.njnt)])
+    bite = model.getFrameId("bite_point")
+    for k in SAMPLES:
+        qpos, qvel, qacc = state(k)
+        q, v, a = (np.empty(model.nq) for _ in range(3))
+        q[order], v[order], a[order] = qpos, qvel, qacc
+        r = cm.inverse_dynamics(q, v, a, forces=[(bite, traj.bite_force[k])])
+        scale = np.abs(chew.tau[k]).max()
+        np.testing.assert_allclose(r.tau, chew.tau[k], atol=1e-10 * scale)  # minimum norm both
 
 
 def test_cli_writes_the_file_once(tmp_path):

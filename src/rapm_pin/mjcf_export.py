@@ -2,13 +2,17 @@
 
 The kinematic tree is the URDF's (``rapm_pin.urdf.urdf_string``), translated element by element:
 every link a body, every joint a MuJoCo joint with the same name and axis, every inertial the same
-mass, mass centre and tensor, every visual a geom that neither collides nor weighs, fixed joints
-bodies without joints; joints separated only by a massless frame share one body (MuJoCo refuses
-massless moving bodies and composes a body's joints in order, as the chain of frames did).
+mass, mass centre and tensor, every visual a geom that neither collides nor weighs, every named
+point (``condyle_L``, ``incisor``, ``bite_point``, ``<chain>_M_coupler``, ``<chain>_M_ee``) a
+site; joints separated only by a massless frame share one body (MuJoCo refuses massless moving
+bodies and composes a body's joints in order, as the chain of frames did).
 Nothing of the geometry is computed here, so the MJCF follows the URDF wherever it changes.
 
-- Loops: each ``<chain>_M_coupler = <chain>_M_ee`` is an ``<equality><connect>`` (the
-  coupler's ball joint at ``M_i``), exact: the two frames coincide at the home pose (``qpos0``).
+- Loops: each ``<chain>_M_coupler = <chain>_M_ee`` is an ``<equality><connect>`` between the
+  coupler and the mandible (the ball joint at ``M_i``), its anchor the coupler's tip; MuJoCo
+  places the mandible's point where the anchor is at ``qpos0``, the home pose, where every loop
+  is closed, so it is ``M_i`` exactly. Body-and-anchor (not site) connects, so that Pinocchio's
+  MJCF reader, and with it ``rp.load_closed_loop``, reads the file too.
 - HKP planes: MuJoCo has no point-on-plane equality. A carriage sliding on the plane, joined to
   the condyle by a ``connect``, would need a mass (MuJoCo refuses a moving body without one), and
   MuJoCo's constraint regulariser grows with its inverse mass: light, it is soft; heavy, it is
@@ -222,6 +226,19 @@ def mjcf_string(mech: Mechanism, name: str = "rapm") -> str:
         )
         return joint if identity and joint.get("type") != "fixed" else None
 
+    def is_frame(joint: ET.Element) -> bool:
+        """A fixed joint to an empty leaf link: a named point, written as a site."""
+        link = links[joint.find("child").get("link")]
+        return (
+            joint.get("type") == "fixed"
+            and len(link) == 0  # no inertial, no visual
+            and not children.get(link.get("name"))
+        )
+
+    def site(joint: ET.Element, indent: str) -> list[str]:
+        name = escape(joint.find("child").get("link"))
+        return [f'{indent}<site name="{name}"{_placement(joint.find("origin"))}/>']
+
     def body(joint: ET.Element, indent: str) -> list[str]:
         # MuJoCo refuses massless moving bodies: joints separated only by a massless frame with
         # an identity origin (a universal joint's u1, u2) go into one body, in order
@@ -247,29 +264,40 @@ def mjcf_string(mech: Mechanism, name: str = "rapm") -> str:
                 f'{i2}<joint name="hkp_axis" type="hinge" pos="{_vec(C)}" axis="0 1 0"/>',
             ]
             joints = []
-        for j in joints:
-            limit = j.find("limit")
-            rng = f' range="{limit.get("lower")} {limit.get("upper")}"' if limit is not None else ""
+        for j in joints:  # no limits: the URDF's are +-pi, and the loops bound the motion
             lines.append(
                 f'{i2}<joint name="{escape(j.get("name"))}" type="{_JOINT_TYPES[j.get("type")]}" '
-                f'axis="{j.find("axis").get("xyz")}"{rng} limited="false"/>'
+                f'axis="{j.find("axis").get("xyz")}"/>'
             )
         lines += _inertial(link, i2) + _geoms(link, colours, i2)
         for grandchild in children.get(child, []):
-            lines += body(grandchild, i2)
+            lines += site(grandchild, i2) if is_frame(grandchild) else body(grandchild, i2)
         return lines + [f"{indent}</body>"]
 
-    world = ['    <body name="base">', *_geoms(links["base"], colours, "      ")]
+    # the base's visuals on the world; one top-level body (Pinocchio's MJCF reader keeps only one)
+    # (a fixed body without mass: Pinocchio's reader needs an <inertial> on every body)
+    world = [
+        *_geoms(links["base"], colours, "    "),
+        '    <body name="base">',
+        '      <inertial pos="0 0 0" mass="0" diaginertia="0 0 0"/>',
+    ]
     for joint in children["base"]:
         world += body(joint, "      ")
     world.append("    </body>")
 
     eq = f'solref="{EQUALITY_SOLREF}" solimp="{EQUALITY_SOLIMP}"'
-    equality = [
-        f'    <connect name="loop_{c.name}" body1="{c.name}_M_coupler" body2="{c.name}_M_ee" '
-        f'anchor="0 0 0" {eq}/>'
-        for c in mech.chains
-    ]
+    # loop i: the coupler's tip <chain>_M_coupler on the mandible's <chain>_M_ee. A connect
+    # names bodies and an anchor in body1 (the tip in the coupler's frame, from the URDF); the
+    # point on body2 is where the anchor is at qpos0 = home, where every loop is closed.
+    fixed = {j.find("child").get("link"): j for j in robot.findall("joint")}
+    equality = []
+    for c in mech.chains:
+        tip, on_ee = fixed[f"{c.name}_M_coupler"], fixed[f"{c.name}_M_ee"]
+        assert on_ee.find("parent").get("link") == "mandible"  # the URDF's layout
+        equality.append(
+            f'    <connect name="loop_{c.name}" body1="{tip.find("parent").get("link")}" '
+            f'body2="mandible" anchor="{tip.find("origin").get("xyz")}" {eq}/>'
+        )
     motors = [
         f'    <motor name="{c.name}" joint="{c.name}_crank" gear="1" ctrllimited="false"/>'
         for c in mech.chains
@@ -280,7 +308,8 @@ def mjcf_string(mech: Mechanism, name: str = "rapm") -> str:
             "URDF tree, six loops and two HKP planes as equality constraints, six motors; "
             "do not edit. -->",
             f'<mujoco model="{escape(name)}">',
-            '  <compiler angle="radian" inertiafromgeom="false"/>',
+            # no angle appears (orientations are quaternions): MuJoCo's default unit is harmless
+            '  <compiler inertiafromgeom="false"/>',
             f'  <option timestep="{_num(TIMESTEP)}" gravity="{_vec(mech.gravity)}" '
             'integrator="RK4"/>',
             "  <worldbody>",
