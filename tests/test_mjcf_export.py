@@ -233,3 +233,14 @@ def test_cli_writes_the_file_once(tmp_path):
     assert out.read_text() == mjcf_string(rp.load_mechanism(toml))
     r = subprocess.run([RAPM, "mjcf", str(toml), "-o", str(out)], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--force" in r.stderr
+
+
+def test_a_model_mujoco_refuses_is_not_written(tmp_path, mech, monkeypatch):
+    from rapm_pin import mjcf_export
+
+    broken = mjcf_string(mech).replace('mass="0.3"', 'mass="-0.3"', 1)
+    assert broken != mjcf_string(mech)
+    monkeypatch.setattr(mjcf_export, "mjcf_string", lambda m: broken)
+    with pytest.raises(rp.MechanismError, match=r"rapm_reference\.toml: MuJoCo refuses its MJCF"):
+        mjcf_export.write_mjcf(mech, tmp_path / "rapm.xml")
+    assert list(tmp_path.iterdir()) == []

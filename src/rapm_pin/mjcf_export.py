@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import MechanismError
 from .io import atomic_write_text
 from .mechanism import Mechanism
 from .urdf import escape, urdf_string
@@ -328,7 +329,7 @@ def mjcf_string(mech: Mechanism, name: str = "rapm") -> str:
 
 
 def write_mjcf(mech: Mechanism, path: str | Path) -> Path:
-    """Write the MJCF of ``mech`` (``mjcf_string``) atomically.
+    """Write the MJCF of ``mech`` (``mjcf_string``) atomically, once MuJoCo has compiled it.
 
     Args:
         mech: the mechanism.
@@ -338,8 +339,17 @@ def write_mjcf(mech: Mechanism, path: str | Path) -> Path:
         ``path`` as a ``Path``.
 
     Raises:
+        MechanismError: MuJoCo refuses the model (nothing is written).
         OSError: the file cannot be written (nothing is left behind).
     """
+    import mujoco  # the reference compiler of MJCF: only this command needs it
+
+    text = mjcf_string(mech)
+    try:
+        mujoco.MjModel.from_xml_string(text)
+    except ValueError as exc:
+        reason = " ".join(str(exc).split())
+        raise MechanismError(f"{mech.source}: MuJoCo refuses its MJCF ({reason})") from None
     path = Path(path)
-    atomic_write_text(path, mjcf_string(mech))
+    atomic_write_text(path, text)
     return path
