@@ -6,7 +6,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 from scipy.io import loadmat
 
 import rapm_pin as rp
@@ -14,13 +13,6 @@ from rapm_pin.outputs import MAT_HEADER, solution_arrays, write_mat
 from rapm_pin.trajectory import trajectory_csv_text
 
 RAPM = str(Path(sys.executable).parent / "rapm")
-
-
-@pytest.fixture(scope="module")
-def chew_csv(tmp_path_factory, traj):
-    p = tmp_path_factory.mktemp("in") / "chew.csv"
-    p.write_text(trajectory_csv_text(traj.slice(500, 700)))
-    return p
 
 
 def _solve(csv, out, fmt):
@@ -33,7 +25,9 @@ def _solve(csv, out, fmt):
     return out
 
 
-def test_results_mat_holds_the_npz_arrays(tmp_path, chew_csv):
+def test_results_mat_holds_the_npz_arrays(tmp_path, traj):
+    chew_csv = tmp_path / "chew.csv"
+    chew_csv.write_text(trajectory_csv_text(traj.slice(500, 700)))
     mat_dir = _solve(chew_csv, tmp_path / "mat", "mat")
     npz_dir = _solve(chew_csv, tmp_path / "npz", "npz")
     assert not (mat_dir / "results.npz").exists() and not (mat_dir / "torques.csv").exists()

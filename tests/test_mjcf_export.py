@@ -89,6 +89,16 @@ def _load(mj, qpos, qvel, tau, bite):
     mujoco.mj_forward(model, data)
 
 
+def _bite_generalised_force(mj):
+    """The bite's wrench on the mandible (``_load``) as joint forces ``(nv,)``."""
+    model, data = mj
+    out = np.zeros(model.nv)
+    mandible = model.body("mandible").id
+    force, moment = np.split(data.xfrc_applied[mandible], 2)
+    mujoco.mj_applyFT(model, data, force, moment, data.xipos[mandible], mandible, out)
+    return out
+
+
 def test_the_mjcf_is_the_closed_mechanism(mech, mj, state, traj):
     model, data = mj
     assert (model.nq, model.nv, model.nu, model.neq) == (22, 22, 6, 6)  # 4 + 6 x 3 joints
@@ -134,16 +144,7 @@ def test_rigid_dynamics_of_the_mjcf_gives_the_chews_accelerations(mech, mj, stat
                 mujoco.mj_jacDot(model, data, jac_dot, None, data.site(end).xpos, body)
                 rows.append(jac_dot @ qvel)
             drift.append(rows[0] - rows[1])
-        external = np.zeros(model.nv)
-        mandible = model.body("mandible").id
-        mujoco.mj_applyFT(
-            model,
-            data,
-            *np.split(data.xfrc_applied[mandible], 2),
-            data.xipos[mandible],
-            mandible,
-            external,
-        )
+        external = _bite_generalised_force(mj)
         rhs = data.qfrc_actuator + external + data.qfrc_passive - data.qfrc_bias
         K = np.block([[M, -J.T], [J, np.zeros((J.shape[0],) * 2)]])
         a = np.linalg.solve(K, np.concatenate([rhs, -np.concatenate(drift)]))[: model.nv]
@@ -156,16 +157,7 @@ def test_inverse_inverts_forward(mech, mj, state, traj, chew):
     model, data = mj
     for k in SAMPLES:
         _load(mj, *state(k)[:2], chew.tau[k], traj.bite_force[k])
-        applied = data.qfrc_actuator.copy()
-        mandible = model.body("mandible").id
-        mujoco.mj_applyFT(
-            model,
-            data,
-            *np.split(data.xfrc_applied[mandible], 2),
-            data.xipos[mandible],
-            mandible,
-            applied,
-        )
+        applied = data.qfrc_actuator + _bite_generalised_force(mj)
         scale = np.abs(applied).max() + np.abs(data.qfrc_bias).max()  # gravity: about 3 N
         mujoco.mj_inverse(model, data)  # at mj_forward's qacc: the forces that caused it
         np.testing.assert_allclose(data.qfrc_inverse, applied, atol=1e-11 * scale)

@@ -732,27 +732,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     k.add_argument("mechanism", help="mechanism TOML file")
 
-    u = _sub(
-        sub,
-        "urdf",
-        "generate the URDF kinematic tree of a mechanism file",
-        "rapm urdf models/rapm_reference.toml -o rapm.urdf",
-        cmd_urdf,
-    )
-    u.add_argument("mechanism", help="mechanism TOML file")
-    u.add_argument("-o", "--out", required=True, help="output URDF file")
-    u.add_argument("--force", action="store_true", help="overwrite an existing file")
-
-    mj = _sub(
-        sub,
-        "mjcf",
-        "write the closed-loop mechanism as MJCF for MuJoCo (loops, HKP planes, six motors)",
-        "rapm mjcf models/rapm_reference.toml -o rapm.xml",
-        cmd_mjcf,
-    )
-    mj.add_argument("mechanism", help="mechanism TOML file")
-    mj.add_argument("-o", "--out", required=True, help="output MJCF file")
-    mj.add_argument("--force", action="store_true", help="overwrite an existing file")
+    for name, text, example, func, kind in (
+        (
+            "urdf",
+            "generate the URDF kinematic tree of a mechanism file",
+            "rapm urdf models/rapm_reference.toml -o rapm.urdf",
+            cmd_urdf,
+            "URDF",
+        ),
+        (
+            "mjcf",
+            "write the closed-loop mechanism as MJCF for MuJoCo (loops, HKP planes, six motors)",
+            "rapm mjcf models/rapm_reference.toml -o rapm.xml",
+            cmd_mjcf,
+            "MJCF",
+        ),
+    ):  # the two model exports: a mechanism file in, one file out
+        e = _sub(sub, name, text, example, func)
+        e.add_argument("mechanism", help="mechanism TOML file")
+        e.add_argument("-o", "--out", required=True, help=f"output {kind} file")
+        e.add_argument("--force", action="store_true", help="overwrite an existing file")
 
     v = _sub(
         sub,
