@@ -4,7 +4,7 @@
 condyle velocities ``v_k`` from the task-space point Jacobians; ``friction_work`` the energy
 dissipated over the trajectory at each HKP and in the motors (trapezoidal rule over the samples)
 and the peak tangential forces; ``friction_comparison`` the RAPM against its 6RSS counterpart
-with and without friction (the table of the README).
+with and without friction (the table of docs/methods.md).
 """
 
 from __future__ import annotations
