@@ -1,6 +1,6 @@
 """The ``rapm`` command and its subcommands.
 
-demo, solve, compare, check, urdf, view, animate, simulate, excite, identify, bench. Each
+demo, solve, compare, check, urdf, mjcf, view, animate, simulate, excite, identify, bench. Each
 ``cmd_*`` parses, calls the library and prints: the reports come from ``rapm_pin.reports``, the
 file layouts from ``rapm_pin.outputs``.
 """
@@ -23,6 +23,7 @@ from .errors import IrregularSamplingWarning, RapmError
 from .io import atomic_write_text
 from .mechanism import kind_label, load_mechanism, reference_mechanism_path
 from .outputs import (
+    SOLUTION_FORMATS,
     OutputRun,
     check_output_file,
     write_demo,
@@ -337,6 +338,16 @@ def cmd_urdf(args) -> int:
     out = check_output_file(args.out, args.force)
     mech = _load_mechanism(args)
     _say(args, str(write_urdf(mech, out)))
+    return 0
+
+
+def cmd_mjcf(args) -> int:
+    """``rapm mjcf``: write the closed-loop MJCF (an existing file needs ``--force``)."""
+    from .mjcf_export import write_mjcf
+
+    out = check_output_file(args.out, args.force)
+    mech = _load_mechanism(args)
+    _say(args, str(write_mjcf(mech, out)))
     return 0
 
 
@@ -663,7 +674,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="solve the 6RSS counterpart on the same 6-D motion",
     )
-    s.add_argument("--format", choices=("csv", "npz", "both"), default="both")
+    s.add_argument("--format", choices=SOLUTION_FORMATS, default="both")
     s.add_argument(
         "--smoothing",
         type=_smoothing,
@@ -721,16 +732,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     k.add_argument("mechanism", help="mechanism TOML file")
 
-    u = _sub(
-        sub,
-        "urdf",
-        "generate the URDF kinematic tree of a mechanism file",
-        "rapm urdf models/rapm_reference.toml -o rapm.urdf",
-        cmd_urdf,
-    )
-    u.add_argument("mechanism", help="mechanism TOML file")
-    u.add_argument("-o", "--out", required=True, help="output URDF file")
-    u.add_argument("--force", action="store_true", help="overwrite an existing file")
+    for name, text, example, func, kind in (
+        (
+            "urdf",
+            "generate the URDF kinematic tree of a mechanism file",
+            "rapm urdf models/rapm_reference.toml -o rapm.urdf",
+            cmd_urdf,
+            "URDF",
+        ),
+        (
+            "mjcf",
+            "write the closed-loop mechanism as MJCF for MuJoCo (loops, HKP planes, six motors)",
+            "rapm mjcf models/rapm_reference.toml -o rapm.xml",
+            cmd_mjcf,
+            "MJCF",
+        ),
+    ):  # the two model exports: a mechanism file in, one file out
+        e = _sub(sub, name, text, example, func)
+        e.add_argument("mechanism", help="mechanism TOML file")
+        e.add_argument("-o", "--out", required=True, help=f"output {kind} file")
+        e.add_argument("--force", action="store_true", help="overwrite an existing file")
 
     v = _sub(
         sub,
