@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from . import friction
-from .errors import DistributionError
+from .errors import DistributionError, OptionError
 from .kernels import batch
 
 STRATEGIES = ("min-norm", "weighted", "min-max", "bounded", "compressive-hkp", "min-hkp-load")
@@ -193,20 +193,26 @@ def weight_matrix(weights: ArrayLike | None) -> np.ndarray:
             None.
 
     Returns:
-        ``(6, 6)`` weight matrix ``W`` of ``tau^T W tau``.
+        ``(6, 6)`` weight matrix ``W`` of ``tau^T W tau``, scaled to a largest diagonal entry of 1
+        (the minimiser does not depend on the scale; weights of 1e-300 would underflow).
 
     Raises:
-        ValueError: neither 6 positive numbers nor an SPD 6 x 6 matrix.
+        OptionError: neither 6 positive numbers nor an SPD 6 x 6 matrix.
     """
     if weights is None:
         return np.eye(6)
     W = np.asarray(weights, dtype=float)
     W = np.diag(W) if W.ndim == 1 else W
-    if W.shape != (6, 6) or not np.allclose(W, W.T) or np.linalg.eigvalsh(W)[0] <= 0:
-        raise ValueError(
+    if (
+        W.shape != (6, 6)
+        or not np.all(np.isfinite(W))
+        or not np.allclose(W, W.T, rtol=1e-5, atol=0.0)
+        or not np.linalg.eigvalsh(W / np.max(np.abs(W)))[0] > 0
+    ):
+        raise OptionError(
             "weights must be 6 positive numbers or a symmetric positive-definite 6x6 matrix"
         )
-    return W
+    return W / np.max(np.diag(W))
 
 
 def strategy_limits(torque_limit: ArrayLike | None, strategy: str) -> np.ndarray:

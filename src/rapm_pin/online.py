@@ -10,13 +10,18 @@ construction (``warmup``), so a control loop never meets a JIT compile.
 Two calls:
 
 - ``compute(theta, theta_d, theta_dd, bite, tau_out, hkp_out) -> status`` writes into the given
-  arrays, allocates nothing and never raises: it returns a ``Status`` code;
+  arrays and never raises: it returns a ``Status`` code. Every array is checked per call
+  (shape, dtype, layout, writability, finite values; docs/realtime.md): an input that is not
+  the one warmed signature (float64, C-contiguous, writable, 1-D) is copied into a
+  preallocated buffer first, so the compiled call never meets a new signature (no JIT compile
+  in the loop), and a bad reading returns a status and keeps the warm start;
 - ``solve(...)`` / ``__call__(...)`` return an ``OnlineResult`` and raise the same
   ``WorkspaceError`` as the batch path (``rapm_pin.denoc.solve``) on a bad state.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from enum import IntEnum
@@ -31,7 +36,7 @@ from .kernels import online as kernel
 from .kernels.params import pack
 from .mechanism import Mechanism
 from .sanity import SANITY_FACTOR, static_scales
-from .validation import check_distribution
+from .validation import check_distribution, check_positive_int, check_sanity_factor
 
 
 class Status(IntEnum):
@@ -54,6 +59,67 @@ class Status(IntEnum):
     BEYOND_SANITY_BOUND = kernel.BEYOND_SANITY_BOUND
     #: the distribution chosen at construction has no solution at this state
     INFEASIBLE_DISTRIBUTION = kernel.INFEASIBLE_DISTRIBUTION
+    #: a NaN or an infinity in an input (or in the warm start ``q``); the warm start is kept
+    NON_FINITE_INPUT = kernel.NON_FINITE_INPUT
+    #: an input of the wrong shape, or not real numbers
+    INVALID_INPUT = kernel.INVALID_INPUT
+    #: an output that is not a writable float64 array of its shape (``(6,)``, ``(2,)``, ``(4,)``)
+    INVALID_OUTPUT = kernel.INVALID_OUTPUT
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _warmed(a) -> bool:
+    """True when ``a`` has the compiled call's one signature (float64, C-contiguous, 1-D)."""
+    if type(a) is not np.ndarray or a.dtype != _F64 or a.ndim != 1:
+        return False
+    flags = a.flags
+    return flags.c_contiguous and flags.writeable and flags.aligned
+
+
+def _to_buffer(a, buf: np.ndarray) -> bool:
+    """Copy ``a`` (any array-like of real numbers of ``buf``'s shape) into ``buf``."""
+    try:
+        arr = np.asarray(a)
+    except (TypeError, ValueError):
+        return False
+    if arr.dtype.kind not in "iuf" or arr.shape != buf.shape:
+        return False
+    buf[:] = arr
+    return True
+
+
+def _output_ok(a, n: int) -> bool:
+    """True when ``a`` can receive the result: a writable float64 array of shape ``(n,)``."""
+    return (
+        isinstance(a, np.ndarray) and a.dtype == _F64 and a.shape == (n,) and a.flags.writeable
+    )
+
+
+def _vector(what: str, value, n: int) -> np.ndarray:
+    """``value`` as ``n`` finite floats (C-contiguous), or ``OptionError`` naming ``what``."""
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise OptionError(f"{what} must be {n} numbers, got {value!r}") from None
+    if a.shape != (n,):
+        raise OptionError(f"{what} must have shape ({n},), got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise OptionError(f"{what} must be finite, got {a.tolist()}")
+    return a
+
+
+def _positive(what: str, value, *, allow_inf: bool = False) -> float:
+    """``value`` as a float > 0 (finite unless ``allow_inf``), or ``OptionError``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise OptionError(f"{what} must be a number > 0, got {value!r}") from None
+    if isinstance(value, bool) or not v > 0 or (math.isinf(v) and not allow_inf):
+        kind = "a number" if allow_inf else "a finite number"
+        raise OptionError(f"{what} must be {kind} > 0, got {value!r}")
+    return v
 
 
 @dataclass(frozen=True)
@@ -103,7 +169,10 @@ class OnlineInverseDynamics:
     Raises:
         OptionError: an unknown distribution or distribution option, missing or non-positive
             torque limits for ``bounded`` / ``min-hkp-load`` (the mechanism file's are the
-            default, as in ``rp.inverse_dynamics``), bad weights, ``solver`` other than exact.
+            default, as in ``rp.inverse_dynamics``), bad weights, ``solver`` other than exact;
+            ``q0`` not 4 finite numbers, ``max_iter`` not a positive integer, ``step_tol`` or
+            ``residual_limit`` not a finite number > 0, ``cond_limit`` not > 1,
+            ``sanity_factor`` not > 0 (None or inf: no bound).
     """
 
     def __init__(
@@ -121,6 +190,19 @@ class OnlineInverseDynamics:
         warmup: bool = True,
     ):
         """Pack the options and the workspace; compile the kernel unless ``warmup=False``."""
+        if not isinstance(mech, Mechanism):
+            raise OptionError(
+                f"mech must be a Mechanism (rapm_pin.load_mechanism), got {type(mech).__name__}"
+            )
+        step_tol = _positive("step_tol", step_tol)
+        max_iter = check_positive_int("max_iter", max_iter)
+        residual_limit = _positive("residual_limit", residual_limit)
+        cond_limit = _positive("cond_limit", cond_limit, allow_inf=True)
+        if not cond_limit > 1:  # cond(J) >= 1: a limit of 1 or less refuses every state
+            raise OptionError(f"cond_limit must be > 1 (cond(J_theta1) >= 1), got {cond_limit!r}")
+        factor = check_sanity_factor(sanity_factor)
+        sanity_factor = math.inf if factor is None else factor
+        q0 = None if q0 is None else _vector("q0", q0, 4)
         self.mech = mech
         self._packed = pack(mech)
         self._opts = np.zeros(kernel.N_OPT)
@@ -160,10 +242,13 @@ class OnlineInverseDynamics:
         self._tau = np.zeros(6)
         self._hkp = np.zeros(2)
         self._bite = np.zeros(3)
+        # the buffers of inputs and outputs not of the warmed signature (copied, never compiled)
+        self._in = (np.zeros(6), np.zeros(6), np.zeros(6), np.zeros(3))
+        self._q_out = np.zeros(4)
         #: the last task pose ``(1, 4)`` (a view of the warm start of the next call)
         self.q = self._state[0:1]
         if q0 is not None:
-            self.q[0] = np.asarray(q0, float).reshape(4)
+            self.q[0] = q0
         self.warmup_seconds = self.warmup() if warmup else None
 
     def warmup(self) -> float:
@@ -176,21 +261,10 @@ class OnlineInverseDynamics:
         """
         t = time.perf_counter()
         saved = self._state.copy()
-        theta = kinematics.inverse_kinematics(self.mech, self.q[0], check=False)
-        kernel.inverse_dynamics(
-            self._packed.P,
-            self._packed.C,
-            self._opts,
-            *self._work,
-            self._flags,
-            theta,
-            np.zeros(6),
-            np.zeros(6),
-            self._bite,
-            self._state,
-            self._tau,
-            self._hkp,
-        )
+        theta = np.zeros(6)
+        theta[:] = kinematics.inverse_kinematics(self.mech, self.q[0], check=False)
+        self.compute(theta, np.zeros(6), np.zeros(6), self._bite, self._tau, self._hkp)
+        self.forward_kinematics(theta, self._q_out)
         self._state[:] = saved
         return time.perf_counter() - t
 
@@ -205,18 +279,37 @@ class OnlineInverseDynamics:
     ) -> int:
         """Torques and HKP forces into ``tau_out (6,)`` and ``hkp_out (2,)`` (float64 arrays).
 
+        Inputs of the compiled signature (float64, C-contiguous, writable ``(n,)`` arrays) go
+        straight to the kernel; other real arrays or lists of the right length (read-only,
+        float32, int, strided) are first copied into preallocated buffers. A non-finite input
+        returns ``NON_FINITE_INPUT`` and keeps the warm start: the next valid sample recovers.
+
         Args:
-            theta: crank angles (rad), float64 ``(6,)``.
-            theta_d: crank rates (rad/s), float64 ``(6,)``.
-            theta_dd: crank accelerations (rad/s^2), float64 ``(6,)``.
-            bite: bite force on the mandible (N), float64 ``(3,)``.
-            tau_out: the torques (N*m), written in place (meaningless unless the status is OK).
-            hkp_out: the HKP normal forces (N), written in place.
+            theta: crank angles (rad), ``(6,)``.
+            theta_d: crank rates (rad/s), ``(6,)``.
+            theta_dd: crank accelerations (rad/s^2), ``(6,)``.
+            bite: bite force on the mandible (N), ``(3,)``.
+            tau_out: the torques (N*m), a writable float64 ``(6,)`` array written in place
+                (meaningless unless the status is OK; untouched on an input or output status).
+            hkp_out: the HKP normal forces (N), a writable float64 ``(2,)`` array.
 
         Returns:
-            A ``Status`` code (an int; 0 is OK). Never raises, allocates nothing.
+            A ``Status`` code (an int; 0 is OK): ``INVALID_INPUT`` for an input of the wrong
+            shape or type, ``INVALID_OUTPUT`` for an output that cannot receive the result.
+            Never raises; allocates nothing for inputs of the compiled signature.
         """
-        return kernel.inverse_dynamics(
+        if not (_warmed(theta) and _warmed(theta_d) and _warmed(theta_dd) and _warmed(bite)):
+            buffers = self._in
+            for a, buf in zip((theta, theta_d, theta_dd, bite), buffers):
+                if not _to_buffer(a, buf):
+                    return Status.INVALID_INPUT
+            theta, theta_d, theta_dd, bite = buffers
+        tau, hkp = tau_out, hkp_out
+        if not (_warmed(tau_out) and _warmed(hkp_out)):
+            if not (_output_ok(tau_out, 6) and _output_ok(hkp_out, 2)):
+                return Status.INVALID_OUTPUT
+            tau, hkp = self._tau, self._hkp  # strided outputs: computed here, copied out
+        status = kernel.inverse_dynamics(
             self._packed.P,
             self._packed.C,
             self._opts,
@@ -227,9 +320,13 @@ class OnlineInverseDynamics:
             theta_dd,
             bite,
             self._state,
-            tau_out,
-            hkp_out,
+            tau,
+            hkp,
         )
+        if tau is not tau_out:
+            tau_out[:] = tau
+            hkp_out[:] = hkp
+        return status
 
     def forward_kinematics(self, theta: np.ndarray, q_out: np.ndarray) -> int:
         """Warm-started forward kinematics alone (the loop equations, Eqs. 9-10, by Gauss-Newton).
@@ -237,17 +334,29 @@ class OnlineInverseDynamics:
         The warm start is the last pose, which this call does not change.
 
         Args:
-            theta: crank angles (rad), float64 ``(6,)``.
-            q_out: the task pose ``[X, Y, alpha, beta]`` (m, rad), float64 ``(4,)``, written in
-                place.
+            theta: crank angles (rad), ``(6,)`` (copied first unless float64, C-contiguous and
+                writable, as in ``compute``).
+            q_out: the task pose ``[X, Y, alpha, beta]`` (m, rad), a writable float64 ``(4,)``
+                array, written in place.
 
         Returns:
-            ``Status.OK`` or ``Status.FK_NOT_CONVERGED``. Never raises, allocates nothing.
+            ``Status.OK``, ``Status.FK_NOT_CONVERGED``, ``NON_FINITE_INPUT``, ``INVALID_INPUT``
+            or ``INVALID_OUTPUT``. Never raises.
         """
-        q_out[:] = self._state[0]
-        return kernel.forward_kinematics(
-            self._packed.P, self._packed.C, self._opts, *self._work, theta, q_out
+        if not _warmed(theta):
+            if not _to_buffer(theta, self._in[0]):
+                return Status.INVALID_INPUT
+            theta = self._in[0]
+        if not _output_ok(q_out, 4):
+            return Status.INVALID_OUTPUT
+        q = q_out if _warmed(q_out) else self._q_out
+        q[:] = self._state[0]
+        status = kernel.forward_kinematics(
+            self._packed.P, self._packed.C, self._opts, *self._work, theta, q
         )
+        if q is not q_out:
+            q_out[:] = q
+        return status
 
     def solve(
         self,
@@ -270,18 +379,17 @@ class OnlineInverseDynamics:
             ``tau_friction (6,)``.
 
         Raises:
+            OptionError: an argument that is not finite numbers of its shape (named).
             WorkspaceError: the state is outside the workspace (the message of the batch path),
                 the forward kinematics failed, or the result is beyond the sanity bound.
             DistributionError: the distribution has no solution at this state.
         """
-        th = np.ascontiguousarray(theta, dtype=float).reshape(6)
-        thd = np.ascontiguousarray(theta_d, dtype=float).reshape(6)
-        thdd = np.ascontiguousarray(theta_dd, dtype=float).reshape(6)
-        f = (
-            np.zeros(3)
-            if bite_force is None
-            else np.ascontiguousarray(bite_force, dtype=float).reshape(3)
-        )
+        th = _vector("theta", theta, 6)
+        thd = _vector("theta_d", theta_d, 6)
+        thdd = _vector("theta_dd", theta_dd, 6)
+        f = np.zeros(3) if bite_force is None else _vector("bite_force", bite_force, 3)
+        if not np.all(np.isfinite(self._state[0])):
+            raise OptionError(f"the warm start q must be finite, got {self._state[0].tolist()}")
         tau, hkp = np.empty(6), np.empty(2)
         q_prev = self._state[0].copy()
         status = self.compute(th, thd, thdd, f, tau, hkp)

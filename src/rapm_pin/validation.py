@@ -369,7 +369,9 @@ def _weights(value, n: int) -> np.ndarray:
                 f"weights must be {n} positive numbers (one per chain), got {W.tolist()}"
             )
         return W
-    if W.shape != (n, n) or not np.allclose(W, W.T) or np.linalg.eigvalsh(W)[0] <= 0:
+    # scale-free: weights of 1e-300 are the identity, not an underflow
+    Wn = W / np.max(np.abs(W)) if W.size and np.max(np.abs(W)) > 0 else W
+    if W.shape != (n, n) or not np.allclose(Wn, Wn.T) or not np.linalg.eigvalsh(Wn)[0] > 0:
         raise OptionError(
             f"weights must be {n} positive numbers or a symmetric positive-definite {n}x{n} matrix"
         )

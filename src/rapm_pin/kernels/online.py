@@ -31,6 +31,9 @@ NEAR_SINGULAR = 5
 FK_NOT_CONVERGED = 6
 BEYOND_SANITY_BOUND = 7
 INFEASIBLE_DISTRIBUTION = 8
+NON_FINITE_INPUT = 9  # a NaN or an infinity in the inputs or the warm start
+INVALID_INPUT = 10  # an input of the wrong shape or not numbers (refused before the kernel)
+INVALID_OUTPUT = 11  # an output that is not a writable float64 array of its shape
 
 # options vector
 OPT_STEP_TOL, OPT_MAX_ITER, OPT_RESIDUAL_LIMIT, OPT_COND_LIMIT, OPT_SANITY_FACTOR = 0, 1, 2, 3, 4
@@ -312,6 +315,27 @@ def inverse_dynamics(
         z2,
         rhs3,
     ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
+    # entry checks (issue 24): never read or write past an array; a bad reading keeps the warm
+    # start, so the next valid sample recovers
+    if (
+        theta.shape[0] != 6
+        or theta_d.shape[0] != 6
+        or theta_dd.shape[0] != 6
+        or bite.shape[0] != 3
+        or state.shape[0] != 3
+        or state.shape[1] != 4
+    ):
+        return INVALID_INPUT
+    if tau.shape[0] != 6 or hkp.shape[0] != 2:
+        return INVALID_OUTPUT
+    for k in range(6):
+        if not (
+            math.isfinite(theta[k]) and math.isfinite(theta_d[k]) and math.isfinite(theta_dd[k])
+        ):
+            return NON_FINITE_INPUT
+    for k in range(3):
+        if not math.isfinite(bite[k]):
+            return NON_FINITE_INPUT
     q, qd, qdd = state[0], state[1], state[2]
     status = forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, q)
     if status != OK:
@@ -342,7 +366,8 @@ def forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, 
     """Warm-started forward kinematics alone.
 
     Warm-started forward kinematics alone: ``q (4,)`` holds the warm start and receives the
-    pose (left unchanged on failure). Returns ``OK`` or ``FK_NOT_CONVERGED``.
+    pose (left unchanged on failure). Returns ``OK``, ``FK_NOT_CONVERGED`` or the status of an
+    entry check (``INVALID_INPUT``, ``NON_FINITE_INPUT``).
     """
     (
         x6,
@@ -407,7 +432,14 @@ def forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, 
         z2,
         rhs3,
     ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
+    if theta.shape[0] != 6 or q.shape[0] != 4:
+        return INVALID_INPUT
+    for k in range(6):
+        if not math.isfinite(theta[k]):
+            return NON_FINITE_INPUT
     for j in range(4):
+        if not math.isfinite(q[j]):
+            return NON_FINITE_INPUT
         q_ws[j] = q[j]
     max_iter = int(opts[OPT_MAX_ITER])
     iters, worst = fk.forward_kinematics(
@@ -437,6 +469,9 @@ def forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, 
     )
     if iters >= max_iter or not worst <= opts[OPT_RESIDUAL_LIMIT]:
         return FK_NOT_CONVERGED
+    for j in range(4):
+        if not math.isfinite(q_ws[j]):
+            return FK_NOT_CONVERGED
     for j in range(4):
         q[j] = q_ws[j]
     return OK

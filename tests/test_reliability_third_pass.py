@@ -1,0 +1,190 @@
+"""One test per defect of the third reliability pass (issue 24).
+
+The real-time call survives bad readings and bad arrays, valid physics (zero gravity) is never
+refused, NaN never passes the sanity bound, and the CLI protects its inputs and its console.
+"""
+
+import numpy as np
+import pytest
+
+import rapm_pin as rp
+from rapm_pin import cli
+from rapm_pin.kernels import online as online_kernel
+from rapm_pin.online import OnlineInverseDynamics, Status
+
+
+def rapm(capsys, *args):
+    """Run the CLI in-process: (exit status, stdout, stderr); argparse errors give status 2 too."""
+    try:
+        code = cli.main([str(a) for a in args])
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def chew(mech, traj):
+    return rp.inverse_dynamics(mech, traj)
+
+
+def _state(chew, traj, n):
+    """The joint-space state of sample ``n`` as fresh float64 arrays."""
+    return (
+        chew.theta[n].copy(),
+        chew.theta_d[n].copy(),
+        chew.theta_dd[n].copy(),
+        traj.bite_force[n].copy(),
+    )
+
+
+# ---- 1: a bad encoder reading does not disable the online call --------------------------------
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_1_warm_start_survives_a_non_finite_crank_angle(mech, traj, chew, bad):
+    o = OnlineInverseDynamics(mech, q0=traj.q[1000])
+    tau, hkp = np.empty(6), np.empty(2)
+    theta, theta_d, theta_dd, bite = _state(chew, traj, 1000)
+    reading = theta.copy()
+    reading[0] = bad
+    assert o.compute(reading, theta_d, theta_dd, bite, tau, hkp) == Status.NON_FINITE_INPUT
+    np.testing.assert_array_equal(o.q[0], traj.q[1000])  # the warm start is kept
+    for n in (1000, 1001):  # the next valid sample recovers
+        theta, theta_d, theta_dd, bite = _state(chew, traj, n)
+        assert o.compute(theta, theta_d, theta_dd, bite, tau, hkp) == Status.OK
+        np.testing.assert_allclose(tau, chew.tau[n], rtol=0, atol=1e-10 * np.abs(chew.tau).max())
+    with pytest.raises(rp.OptionError, match=r"^theta must be finite"):
+        o.solve(reading, theta_d, theta_dd)
+    r = o.solve(*_state(chew, traj, 1002))
+    np.testing.assert_allclose(r.tau, chew.tau[1002], rtol=0, atol=1e-10 * np.abs(chew.tau).max())
+
+
+def test_1_non_finite_rate_or_bite_keeps_the_warm_start(mech, traj, chew):
+    o = OnlineInverseDynamics(mech, q0=traj.q[1000])
+    tau, hkp = np.empty(6), np.empty(2)
+    theta, theta_d, theta_dd, bite = _state(chew, traj, 1000)
+    for k, arr in enumerate((theta_d, theta_dd, bite)):
+        bad = [theta_d, theta_dd, bite]
+        bad[k] = arr.copy()
+        bad[k][-1] = np.nan
+        assert o.compute(theta, *bad, tau, hkp) == Status.NON_FINITE_INPUT
+    np.testing.assert_array_equal(o.q[0], traj.q[1000])
+    q = np.empty(4)
+    reading = theta.copy()
+    reading[3] = np.nan
+    assert o.forward_kinematics(reading, q) == Status.NON_FINITE_INPUT
+    assert o.compute(theta, theta_d, theta_dd, bite, tau, hkp) == Status.OK
+
+
+# ---- 2 and 5: every array is checked, never read or written past its end ---------------------
+def test_2_short_outputs_are_refused_and_untouched(mech, traj, chew):
+    o = OnlineInverseDynamics(mech, q0=traj.q[1000])
+    theta, theta_d, theta_dd, bite = _state(chew, traj, 1000)
+    buf = np.zeros(8)
+    tau, hkp = np.empty(6), np.empty(2)
+    assert o.compute(theta, theta_d, theta_dd, bite, buf[:5], hkp) == Status.INVALID_OUTPUT
+    assert o.compute(theta, theta_d, theta_dd, bite, tau, buf[:1]) == Status.INVALID_OUTPUT
+    np.testing.assert_array_equal(buf, 0.0)
+    assert o.forward_kinematics(theta, np.empty(3)) == Status.INVALID_OUTPUT
+
+
+@pytest.mark.parametrize("which", [0, 1, 2, 3])
+@pytest.mark.parametrize("size", [0, 5, 7])
+def test_2_inputs_of_the_wrong_length_are_refused(mech, traj, chew, which, size):
+    o = OnlineInverseDynamics(mech, q0=traj.q[1000])
+    args = list(_state(chew, traj, 1000))
+    args[which] = np.ones(size)
+    tau, hkp = np.full(6, 7.0), np.full(2, 7.0)
+    assert o.compute(*args, tau, hkp) == Status.INVALID_INPUT
+    np.testing.assert_array_equal(tau, 7.0)
+    np.testing.assert_array_equal(o.q[0], traj.q[1000])
+
+
+def test_5_read_only_and_2d_arrays_are_statuses_not_typing_errors(mech, traj, chew):
+    o = OnlineInverseDynamics(mech, q0=traj.q[1000])
+    theta, theta_d, theta_dd, bite = _state(chew, traj, 1000)
+    read_only = np.empty(6)
+    read_only.flags.writeable = False
+    hkp = np.empty(2)
+    assert o.compute(theta, theta_d, theta_dd, bite, read_only, hkp) == Status.INVALID_OUTPUT
+    assert o.compute(theta[None], theta_d, theta_dd, bite, np.empty(6), hkp) == (
+        Status.INVALID_INPUT
+    )
+    assert o.compute(["a"] * 6, theta_d, theta_dd, bite, np.empty(6), hkp) == Status.INVALID_INPUT
+    assert o.compute(theta, theta_d, theta_dd, bite, np.empty(6, np.float32), hkp) == (
+        Status.INVALID_OUTPUT
+    )
+
+
+def test_5_solve_names_the_argument(mech, traj, chew):
+    o = OnlineInverseDynamics(mech, q0=traj.q[1000])
+    theta, theta_d, theta_dd, bite = _state(chew, traj, 1000)
+    with pytest.raises(rp.OptionError, match=r"^theta must have shape \(6,\), got shape \(5,\)$"):
+        o.solve(theta[:5], theta_d, theta_dd)
+    with pytest.raises(rp.OptionError, match=r"^bite_force must have shape \(3,\)"):
+        o.solve(theta, theta_d, theta_dd, np.zeros(2))
+
+
+# ---- 6: no JIT compile after the warm-up --------------------------------------------------------
+def test_6_no_compile_after_warmup_for_any_input_layout(mech, traj, chew):
+    o = OnlineInverseDynamics(mech, q0=traj.q[1000])
+    compiled = (
+        len(online_kernel.inverse_dynamics.signatures),
+        len(online_kernel.forward_kinematics.signatures),
+    )
+    theta, theta_d, theta_dd, _ = _state(chew, traj, 1000)
+    bite = traj.bite_force[1000]  # the README's example: a read-only row
+    assert not bite.flags.writeable
+    read_only = theta.copy()
+    read_only.flags.writeable = False
+    strided = np.repeat(theta, 2)[::2]
+    tau, hkp = np.empty(6), np.empty(2)
+    expected = chew.tau[1000]
+    scale = 1e-10 * np.abs(chew.tau).max()
+    for th in (read_only, theta.astype(np.float32), list(theta), strided):
+        o.q[0] = traj.q[1000]
+        assert o.compute(th, theta_d, theta_dd, bite, tau, hkp) == Status.OK
+        tol = 1e-4 * np.abs(chew.tau).max() if isinstance(th, np.ndarray) and (
+            th.dtype == np.float32
+        ) else scale
+        np.testing.assert_allclose(tau, expected, rtol=0, atol=tol)
+    o.q[0] = traj.q[1000]
+    integer = np.zeros(3, dtype=np.int64)
+    assert o.compute(theta, theta_d, theta_dd, integer, tau, hkp) == Status.OK
+    strided_tau, strided_hkp = np.zeros(12)[::2], np.zeros(4)[::2]
+    o.q[0] = traj.q[1000]
+    assert o.compute(theta, theta_d, theta_dd, bite, strided_tau, strided_hkp) == Status.OK
+    np.testing.assert_allclose(strided_tau, expected, rtol=0, atol=scale)
+    q = np.zeros(8)[::2]
+    assert o.forward_kinematics(read_only, q) == Status.OK
+    assert (
+        len(online_kernel.inverse_dynamics.signatures),
+        len(online_kernel.forward_kinematics.signatures),
+    ) == compiled
+
+
+# ---- 8: constructor arguments -------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        ({"sanity_factor": -1}, r"^sanity_factor must be > 0"),
+        ({"sanity_factor": float("nan")}, r"^sanity_factor must be > 0"),
+        ({"max_iter": 0}, r"^max_iter must be a positive integer, got 0$"),
+        ({"max_iter": 2.5}, r"^max_iter must be a positive integer"),
+        ({"cond_limit": 0}, r"^cond_limit must be a number > 0, got 0$"),
+        ({"cond_limit": 1.0}, r"^cond_limit must be > 1"),
+        ({"step_tol": -1}, r"^step_tol must be a finite number > 0, got -1$"),
+        ({"residual_limit": float("nan")}, r"^residual_limit must be a finite number > 0"),
+        ({"q0": [0.0, 0.0, 0.0]}, r"^q0 must have shape \(4,\), got shape \(3,\)$"),
+        ({"q0": [0.0, np.nan, 0.0, 0.0]}, r"^q0 must be finite"),
+    ],
+)
+def test_8_constructor_arguments_are_checked(mech, kwargs, message):
+    with pytest.raises(rp.OptionError, match=message):
+        OnlineInverseDynamics(mech, warmup=False, **kwargs)
+
+
+def test_8_no_sanity_bound_is_accepted(mech, traj, chew):
+    o = OnlineInverseDynamics(mech, traj.q[100], sanity_factor=None)
+    tau, hkp = np.empty(6), np.empty(2)
+    theta, theta_d, _, bite = _state(chew, traj, 100)
+    assert o.compute(theta, theta_d, np.full(6, 1e9), bite, tau, hkp) == Status.OK
