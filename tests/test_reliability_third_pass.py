@@ -143,9 +143,11 @@ def test_6_no_compile_after_warmup_for_any_input_layout(mech, traj, chew):
     for th in (read_only, theta.astype(np.float32), list(theta), strided):
         o.q[0] = traj.q[1000]
         assert o.compute(th, theta_d, theta_dd, bite, tau, hkp) == Status.OK
-        tol = 1e-4 * np.abs(chew.tau).max() if isinstance(th, np.ndarray) and (
-            th.dtype == np.float32
-        ) else scale
+        tol = (
+            1e-4 * np.abs(chew.tau).max()
+            if isinstance(th, np.ndarray) and (th.dtype == np.float32)
+            else scale
+        )
         np.testing.assert_allclose(tau, expected, rtol=0, atol=tol)
     o.q[0] = traj.q[1000]
     integer = np.zeros(3, dtype=np.int64)

@@ -92,9 +92,7 @@ def _to_buffer(a, buf: np.ndarray) -> bool:
 
 def _output_ok(a, n: int) -> bool:
     """True when ``a`` can receive the result: a writable float64 array of shape ``(n,)``."""
-    return (
-        isinstance(a, np.ndarray) and a.dtype == _F64 and a.shape == (n,) and a.flags.writeable
-    )
+    return isinstance(a, np.ndarray) and a.dtype == _F64 and a.shape == (n,) and a.flags.writeable
 
 
 def _vector(what: str, value, n: int) -> np.ndarray:
