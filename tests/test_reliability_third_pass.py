@@ -190,3 +190,97 @@ def test_8_no_sanity_bound_is_accepted(mech, traj, chew):
     tau, hkp = np.empty(6), np.empty(2)
     theta, theta_d, _, bite = _state(chew, traj, 100)
     assert o.compute(theta, theta_d, np.full(6, 1e9), bite, tau, hkp) == Status.OK
+
+
+# ---- 3: NaN never passes the sanity bound; weights are scale-free -----------------------------
+def test_3_tiny_weights_give_the_unit_weight_torques(mech, traj):
+    sub = traj.slice(560, 660)
+    unit = rp.inverse_dynamics(
+        mech, sub, distribution="weighted", distribution_options={"weights": [1.0] * 6}
+    )
+    for solver in ("exact", "library"):
+        tiny = rp.inverse_dynamics(
+            mech,
+            sub,
+            distribution="weighted",
+            distribution_options={"weights": [1e-300] * 6, "solver": solver},
+        )
+        assert np.all(np.isfinite(tiny.tau))
+        np.testing.assert_allclose(tiny.tau, unit.tau, rtol=0, atol=1e-9 * np.abs(unit.tau).max())
+    o = OnlineInverseDynamics(
+        mech, sub.q[0], distribution="weighted", distribution_options={"weights": [1e-300] * 6}
+    )
+    r = o.solve(unit.theta[0], unit.theta_d[0], unit.theta_dd[0], sub.bite_force[0])
+    np.testing.assert_allclose(r.tau, unit.tau[0], rtol=0, atol=1e-9 * np.abs(unit.tau).max())
+
+
+@pytest.mark.parametrize("factor", [1e3, np.inf])
+def test_3_a_nan_result_is_refused_by_the_bound(mech, traj, factor):
+    from rapm_pin.solve import check_sanity
+
+    tau = np.zeros((4, 6))
+    hkp = np.zeros((4, 2))
+    tau[2, 1] = np.nan
+    with pytest.raises(rp.ImplausibleResultError, match=r"^sample 2: the result is not finite"):
+        check_sanity(mech, tau, hkp, np.zeros((4, 3)), factor)
+    tau[2, 1] = 0.0
+    hkp[1, 0] = np.inf
+    with pytest.raises(rp.ImplausibleResultError, match=r"^sample 1: the result is not finite"):
+        check_sanity(mech, tau, hkp, np.zeros((4, 3)), factor)
+
+
+# ---- 4: zero gravity and no bite force is valid physics ---------------------------------------
+def _zero_gravity(mech):
+    import dataclasses
+
+    return dataclasses.replace(mech, gravity=np.zeros(3))
+
+
+def _no_bite(traj):
+    return rp.Trajectory(
+        t=traj.t, q=traj.q, qd=traj.qd, qdd=traj.qdd, bite_force=np.zeros_like(traj.bite_force)
+    )
+
+
+def test_4_zero_gravity_through_every_method(mech, traj):
+    bench = _zero_gravity(mech)
+    sub = _no_bite(traj.slice(500, 900))
+    sols = {m: rp.inverse_dynamics(bench, sub, m) for m in ("denoc", "lagrange", "pinocchio")}
+    ref = sols["denoc"]
+    scale = np.abs(ref.tau).max()
+    assert scale > 0  # the inertial torques alone
+    for name, sol in sols.items():
+        np.testing.assert_allclose(sol.tau, ref.tau, rtol=0, atol=1e-9 * scale, err_msg=name)
+        np.testing.assert_allclose(
+            sol.hkp_force, ref.hkp_force, rtol=0, atol=1e-9 * np.abs(ref.hkp_force).max()
+        )
+    # with gravity the torques differ by the gravity load: the zero-gravity run is not a no-op
+    assert np.abs(rp.inverse_dynamics(mech, sub).tau - ref.tau).max() > 10 * scale
+    # the online call too, at rest (all torques zero) and in motion
+    o = OnlineInverseDynamics(bench, sub.q[0])
+    tau, hkp = np.empty(6), np.empty(2)
+    for n in (0, 200):
+        th, thd, thdd = ref.theta[n].copy(), ref.theta_d[n].copy(), ref.theta_dd[n].copy()
+        assert o.compute(th, thd, thdd, np.zeros(3), tau, hkp) == Status.OK
+        np.testing.assert_allclose(tau, ref.tau[n], rtol=0, atol=1e-9 * scale)
+    assert o.compute(th, np.zeros(6), np.zeros(6), np.zeros(3), tau, hkp) == Status.OK
+    np.testing.assert_allclose(tau, 0.0, rtol=0, atol=1e-12)
+
+
+def test_4_zero_gravity_rapm_solve(tmp_path, capsys, traj):
+    from rapm_pin.mechanism import reference_mechanism_path
+    from rapm_pin.trajectory import trajectory_csv_text
+
+    text = reference_mechanism_path().read_text()
+    assert "gravity = [0.0, 0.0, -9.81]" in text
+    mfile = tmp_path / "bench.toml"
+    mfile.write_text(text.replace("gravity = [0.0, 0.0, -9.81]", "gravity = [0.0, 0.0, 0.0]"))
+    tfile = tmp_path / "still.csv"
+    tfile.write_text(trajectory_csv_text(_no_bite(traj.slice(500, 700))))
+    out = tmp_path / "out"
+    code, _, err = rapm(
+        capsys, "solve", "--mechanism", mfile, "--trajectory", tfile, "--out", out, "-q"
+    )
+    assert code == 0, err
+    tau = np.loadtxt(out / "torques.csv", delimiter=",", skiprows=1)[:, 1:]
+    assert np.all(np.isfinite(tau)) and np.abs(tau).max() > 0

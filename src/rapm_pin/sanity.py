@@ -6,8 +6,13 @@ A torque or HKP force far beyond the mechanism's static scale is the sign of bad
 The static scale of a sample is the load the mechanism carries standing still under its own
 weight and the bite force of that sample:
 
-- force scale ``F_s = m_total |g| + |f|`` (N), ``m_total`` the mass of all 13 bodies;
+- force scale ``F_s = m_total max(|g|, g_0) + |f|`` (N), ``m_total`` the mass of all 13 bodies
+  and ``g_0 = MIN_SCALE_ACCELERATION`` (standard gravity): in low or zero gravity (a bench test,
+  a check of the inertial terms alone) the scale is the weight the mechanism would have on
+  Earth, never zero (issue 24);
 - torque scale ``tau_s = F_s * max_i |G_i S_i|`` (N*m), the same load on the longest crank.
+
+A NaN or infinite torque or force is always beyond the bound.
 
 A result is absurd when ``max_i |tau_i| > SANITY_FACTOR * tau_s`` or ``max_k |N_k| >
 SANITY_FACTOR * F_s``. On the reference chew the peak torque is 0.53 ``tau_s`` and the peak HKP
@@ -26,6 +31,9 @@ from .mechanism import Mechanism
 
 #: Multiple of the static scale beyond which a torque or HKP force is reported as absurd.
 SANITY_FACTOR = 1e3
+#: Smallest acceleration of the static scale (m/s^2, standard gravity): the scale of a mechanism
+#: in zero gravity is its weight on Earth, so valid inertial loads are never refused.
+MIN_SCALE_ACCELERATION = 9.80665
 
 
 def total_mass(mech: Mechanism) -> float:
@@ -40,6 +48,19 @@ def total_mass(mech: Mechanism) -> float:
     return float(mech.end_effector.mass + np.sum(mech.crank_mass) + np.sum(mech.coupler_mass))
 
 
+def scale_weight(mech: Mechanism) -> float:
+    """The weight term of the static scale, ``m_total max(|g|, MIN_SCALE_ACCELERATION)``.
+
+    Args:
+        mech: the mechanism.
+
+    Returns:
+        The force (N), > 0 for any mechanism (its masses are positive).
+    """
+    g = float(np.linalg.norm(mech.gravity))
+    return total_mass(mech) * max(g, MIN_SCALE_ACCELERATION)
+
+
 def static_scales(
     mech: Mechanism, bite_force: ArrayLike | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -52,7 +73,7 @@ def static_scales(
     Returns:
         ``tau_s (N,)`` and ``F_s (N,)`` (shape ``(1,)`` without a bite force).
     """
-    weight = total_mass(mech) * float(np.linalg.norm(mech.gravity))
+    weight = scale_weight(mech)
     f = np.zeros((1, 3)) if bite_force is None else np.atleast_2d(np.asarray(bite_force, float))
     f = np.ascontiguousarray(f, dtype=float)
     tau_s, F_s = np.empty(f.shape[0]), np.empty(f.shape[0])
@@ -65,7 +86,7 @@ def sample_scales(weight: float, crank_radius_max: float, bite) -> tuple[float, 
     """The static scales of one sample (the one formula; the online kernel calls it too).
 
     Args:
-        weight: ``m_total |g|`` (N).
+        weight: ``scale_weight(mech)`` (N).
         crank_radius_max: ``max_i |G_i S_i|`` (m).
         bite: ``(3,)`` bite force (N).
 

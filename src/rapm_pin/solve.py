@@ -169,6 +169,7 @@ def inverse_dynamics(
     check_choice("method", method, METHODS)
     chunk_size = check_positive_int("chunk_size", chunk_size)
     sanity_factor = check_sanity_factor(sanity_factor)
+    bound = np.inf if sanity_factor is None else sanity_factor
     options = check_distribution(
         distribution,
         distribution_options,
@@ -197,8 +198,7 @@ def inverse_dynamics(
     # of the sanity bound is not part of the solve's time (Table 1 compares those times)
     try:
         r = solve_chunk(x[:1], xd[:1], xdd[:1], f[:1], check=False, **keywords)
-        if sanity_factor is not None:
-            check_sanity(mech, r.tau, r.hkp_force, f[:1], sanity_factor)
+        check_sanity(mech, r.tau, r.hkp_force, f[:1], bound)
     except RapmError:
         pass  # a bad first sample: the chunk loop raises it with its index and time
 
@@ -221,8 +221,7 @@ def inverse_dynamics(
             _rewarn(caught, a)
             if r.infeasible is not None:
                 check_feasible(distribution, r.infeasible, fallback)
-            if sanity_factor is not None:
-                check_sanity(mech, r.tau, r.hkp_force, f[a:b], sanity_factor)
+            check_sanity(mech, r.tau, r.hkp_force, f[a:b], bound)  # always: NaN is never valid
         except (SampleError, DistributionError) as exc:
             # the chunk's errors number samples from 0: shifted once, here
             raise exc.shifted(a).with_time(traj.t) from None
@@ -289,27 +288,39 @@ def check_sanity(
 ) -> None:
     """Raise ``ImplausibleResultError`` at the first sample beyond ``factor`` static scales.
 
+    A NaN or infinite torque or HKP force is beyond any bound (``nan > factor`` is False, so the
+    comparison is written the other way round).
+
     Args:
         mech: the mechanism (its static scales, ``rapm_pin.sanity.static_scales``).
         tau: ``(n, 6)`` torques (N*m).
         hkp_force: ``(n, 2)`` HKP normal forces (N), or None (6RSS).
         bite_force: ``(n, 3)`` bite force (N).
-        factor: the bound, in static scales.
+        factor: the bound, in static scales (``inf``: only non-finite results are refused).
 
     Raises:
         ImplausibleResultError: naming the sample by its row (``"sample n: "``; the chunk loop
             shifts it and adds its time).
     """
     tau_s, F_s = static_scales(mech, bite_force)
+    finite = np.all(np.isfinite(tau), axis=1)
     ratio = np.max(np.abs(tau), axis=1) / tau_s
     hkp_ratio = np.zeros_like(ratio)
     if hkp_force is not None:
+        finite &= np.all(np.isfinite(hkp_force), axis=1)
         hkp_ratio = np.max(np.abs(hkp_force), axis=1) / F_s
-    bad = (ratio > factor) | (hkp_ratio > factor)
+    bad = ~finite | ~(ratio <= factor) | ~(hkp_ratio <= factor)
     if not np.any(bad):
         return
     n = int(np.argmax(bad))
-    if ratio[n] > factor:
+    if not finite[n]:
+        forces = "" if hkp_force is None else f", N = {np.asarray(hkp_force[n]).tolist()}"
+        raise ImplausibleResultError(
+            f"sample {n}: the result is not finite (tau = {np.asarray(tau[n]).tolist()}"
+            f"{forces}): look for extreme weights or options, or a degenerate state",
+            n,
+        )
+    if not ratio[n] <= factor:
         what = f"|tau| = {np.max(np.abs(tau[n])):.4g} N*m is {ratio[n]:.3g} times"
     else:
         what = f"|N| = {np.max(np.abs(hkp_force[n])):.4g} N is {hkp_ratio[n]:.3g} times"

@@ -82,7 +82,7 @@ def pack(mech) -> Packed:
     P[EE_INERTIA : EE_INERTIA + 9] = np.asarray(ee.com_inertia, float).ravel()
     P[BITE_POINT : BITE_POINT + 3] = ee.bite_point
     P[GRAVITY : GRAVITY + 3] = mech.gravity
-    P[WEIGHT] = sanity.total_mass(mech) * float(np.linalg.norm(mech.gravity))
+    P[WEIGHT] = sanity.scale_weight(mech)
     P[CRANK_RADIUS_MAX] = float(np.max(mech.crank_radius))
     P[MU], P[V_SLIP] = hkp.friction, hkp.friction_velocity
 
