@@ -284,3 +284,49 @@ def test_4_zero_gravity_rapm_solve(tmp_path, capsys, traj):
     assert code == 0, err
     tau = np.loadtxt(out / "torques.csv", delimiter=",", skiprows=1)[:, 1:]
     assert np.all(np.isfinite(tau)) and np.abs(tau).max() > 0
+
+
+# ---- 9: the earliest bad sample over all checks ------------------------------------------------
+def _ramped_out(traj):
+    """X ramped out of the workspace from sample 1000 (a condyle leaves first, at 1261)."""
+    sub = traj.slice(0, 3000)
+    q, qd = sub.q.copy(), sub.qd.copy()
+    q[:, 0] += np.clip(np.arange(3000) - 1000, 0, None) * 2e-5
+    qd[1000:, 0] += 2e-5 / np.median(np.diff(sub.t))
+    return rp.Trajectory(t=sub.t, q=q, qd=qd, qdd=sub.qdd, bite_force=sub.bite_force)
+
+
+def test_9_first_bad_sample_over_all_checks(tmp_path, capsys, mech, traj):
+    bad = _ramped_out(traj)
+    first = next(  # sample by sample: the first pose any check refuses
+        n for n in range(1000, 3000) if _fails(mech, bad.slice(n, n + 1))
+    )
+    assert first == 1261
+    for method in ("denoc", "lagrange", "pinocchio"):
+        with pytest.raises(rp.WorkspaceError, match=r"^sample 1261 \(t = 1\.261 s\): left condyle"):
+            rp.inverse_dynamics(mech, bad, method)
+    from rapm_pin.trajectory import trajectory_csv_text
+
+    p = tmp_path / "ramp.csv"
+    p.write_text(trajectory_csv_text(bad, derivatives=False))
+    code, _, err = rapm(capsys, "solve", "--trajectory", p, "--out", tmp_path / "out", "-q")
+    assert code == 2 and "sample 1261 (t = 1.261 s): left condyle" in err
+
+
+def _fails(mech, traj):
+    try:
+        rp.inverse_dynamics(mech, traj)
+    except rp.WorkspaceError:
+        return True
+    return False
+
+
+def test_9_an_absurd_result_before_a_workspace_error_in_the_same_chunk(mech, traj):
+    bad = _ramped_out(traj)
+    qdd = bad.qdd.copy()
+    qdd[300] = [1e5, 1e5, 1e6, 1e6]  # absurd at 300; the workspace is left at 1261
+    absurd = rp.Trajectory(
+        t=bad.t, q=bad.q, qd=bad.qd, qdd=qdd, bite_force=bad.bite_force, check_units=False
+    )
+    with pytest.raises(rp.ImplausibleResultError, match=r"^sample 300 \(t = 0\.3 s\)"):
+        rp.inverse_dynamics(mech, absurd)

@@ -202,10 +202,8 @@ def inverse_dynamics(
     except RapmError:
         pass  # a bad first sample: the chunk loop raises it with its index and time
 
-    parts: list[MethodResult] = []
-    start = time.perf_counter()
-    for a in range(0, N, chunk_size):
-        b = min(N, a + chunk_size)
+    def solve_checked(a: int, b: int) -> MethodResult:
+        """Samples ``a:b`` solved and checked; errors name the earliest bad sample of them."""
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", NearSingularWarning)
@@ -218,10 +216,22 @@ def inverse_dynamics(
                     allow_near_singular=allow_near_singular,
                     **keywords,
                 )
-            _rewarn(caught, a)
-            if r.infeasible is not None:
-                check_feasible(distribution, r.infeasible, fallback)
-            check_sanity(mech, r.tau, r.hkp_force, f[a:b], bound)  # always: NaN is never valid
+        except SampleError as exc:
+            if exc.sample:  # an absurd or infeasible result before it is the earlier error
+                solve_checked(a, a + exc.sample)
+            raise
+        _rewarn(caught, a)
+        if r.infeasible is not None:
+            check_feasible(distribution, r.infeasible, fallback)
+        check_sanity(mech, r.tau, r.hkp_force, f[a:b], bound)  # always: NaN is never valid
+        return r
+
+    parts: list[MethodResult] = []
+    start = time.perf_counter()
+    for a in range(0, N, chunk_size):
+        b = min(N, a + chunk_size)
+        try:
+            r = solve_checked(a, b)
         except (SampleError, DistributionError) as exc:
             # the chunk's errors number samples from 0: shifted once, here
             raise exc.shifted(a).with_time(traj.t) from None

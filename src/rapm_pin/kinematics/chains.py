@@ -19,7 +19,7 @@ from ..kernels.params import pack
 from ..spatial import cross, point_velocity_operator, skew
 from .samples import as_batch, unbatch
 from .task import EEMotion, ee_motion
-from .workspace import check_condition_numbers, raise_workspace_flags
+from .workspace import check_condition_numbers, first_workspace_error
 
 if TYPE_CHECKING:  # the type only: mechanism imports nothing from here, and no cycle forms
     from ..mechanism import Mechanism
@@ -225,10 +225,15 @@ def chain_kinematics(
         cond_J_theta1,
         cond_J_EE,
     )
-    if check:
-        raise_workspace_flags(mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_GS)
+    if check:  # the earliest bad sample over all checks (issue 24)
+        err = first_workspace_error(mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_GS)
+        upto = N if err is None else err.sample
         conds = ([("J_EE", cond_J_EE)] if n == 6 else []) + [("J_theta1", cond_J_theta1)]
-        check_condition_numbers(conds, allow_near_singular=allow_near_singular)
+        check_condition_numbers(
+            [(name, c[:upto]) for name, c in conds], allow_near_singular=allow_near_singular
+        )
+        if err is not None:
+            raise err
     pose = dict(
         motion=motion,
         theta=theta,

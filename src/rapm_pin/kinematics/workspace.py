@@ -43,8 +43,8 @@ def raise_workspace_flags(
 ) -> None:
     """Raise ``WorkspaceError`` for the first sample flagged by ``kernels.checks``.
 
-    The checks are reported one kind after the other: no real crank solution, condyle out of
-    range, dead point, universal-joint lock.
+    The earliest flagged sample over all checks is reported (issue 24); at one sample the order
+    is: no real crank solution, condyle out of range, dead point, universal-joint lock.
 
     Args:
         mech: the mechanism (chain names, HKP ranges for the messages).
@@ -60,53 +60,95 @@ def raise_workspace_flags(
     Raises:
         WorkspaceError: the first flagged sample (local index), its chain and the reason.
     """
-    _raise_first_chain(
-        mech,
-        (flags & checks.NO_CRANK_SOLUTION) != 0,
-        lambda n, k: (
-            "no real crank solution (the coupler cannot reach the crank circle, "
-            f"|c/rho| = {abs(ratio[n, k]):.6g} > 1)"
-        ),
-    )
+    err = first_workspace_error(mech, flags, ujoint_sin, condyle_flags, condyles, ratio, q_GS)
+    if err is not None:
+        raise err
+
+
+def first_workspace_error(
+    mech: Mechanism,
+    flags: np.ndarray,
+    ujoint_sin: np.ndarray,
+    condyle_flags: np.ndarray,
+    condyles: np.ndarray | None,
+    ratio: np.ndarray | None,
+    q_GS: np.ndarray | None,
+) -> WorkspaceError | None:
+    """The ``WorkspaceError`` of the earliest sample flagged by any check, or None.
+
+    Args:
+        mech: the mechanism.
+        flags: ``(N, 6)`` per-chain bits, as in ``raise_workspace_flags``.
+        ujoint_sin: ``(N, 6)`` sine of the coupler's angle to the universal-joint axis.
+        condyle_flags: ``(N,)`` condyle bits.
+        condyles: ``(N, 2, 3)`` condyle positions (m).
+        ratio: ``(N, 6)`` crank closure ratios.
+        q_GS: ``(N, 6)`` diagonal of ``Q_GS T_d``.
+
+    Returns:
+        The error (not raised) naming the earliest sample, ties broken in the order of
+        ``raise_workspace_flags``; None when nothing is flagged.
+    """
+    found = [
+        _first_chain(
+            mech,
+            (flags & checks.NO_CRANK_SOLUTION) != 0,
+            lambda n, k: (
+                "no real crank solution (the coupler cannot reach the crank circle, "
+                f"|c/rho| = {abs(ratio[n, k]):.6g} > 1)"
+            ),
+        )
+    ]
     for side, bit, s in (("left", checks.CONDYLE_LEFT, 0), ("right", checks.CONDYLE_RIGHT, 1)):
         bad = (condyle_flags & bit) != 0
         if np.any(bad):
             n = int(np.argmax(bad))
             P = condyles[:, s]
-            raise WorkspaceError(
-                f"sample {n}: {side} condyle at X = {P[n, 0]:.6g} m, "
-                f"Y = {P[n, 1]:.6g} m is outside "
-                f"hkp.x_range {list(mech.hkp.x_range)} / "
-                f"hkp.y_abs_range {list(mech.hkp.y_abs_range)}",
-                n,
+            found.append(
+                WorkspaceError(
+                    f"sample {n}: {side} condyle at X = {P[n, 0]:.6g} m, "
+                    f"Y = {P[n, 1]:.6g} m is outside "
+                    f"hkp.x_range {list(mech.hkp.x_range)} / "
+                    f"hkp.y_abs_range {list(mech.hkp.y_abs_range)}",
+                    n,
+                )
             )
-    _raise_first_chain(
-        mech,
-        (flags & checks.DEAD_POINT) != 0,
-        lambda n, k: (
-            "dead point, the coupler is in the plane of the crank shaft "
-            f"(Q_GS = {q_GS[n, k]:.3e}), theta_d is unbounded"
-        ),
+    found.append(
+        _first_chain(
+            mech,
+            (flags & checks.DEAD_POINT) != 0,
+            lambda n, k: (
+                "dead point, the coupler is in the plane of the crank shaft "
+                f"(Q_GS = {q_GS[n, k]:.3e}), theta_d is unbounded"
+            ),
+        )
     )
-    _raise_first_chain(
-        mech,
-        (flags & checks.UJOINT_LOCK) != 0,
-        lambda n, k: (
-            "coupler aligned with the universal-joint axis Y_N at S "
-            f"(angle {np.degrees(np.arcsin(ujoint_sin[n, k])):.3g} "
-            f"deg): the URDF tree is at gimbal lock"
-        ),
+    found.append(
+        _first_chain(
+            mech,
+            (flags & checks.UJOINT_LOCK) != 0,
+            lambda n, k: (
+                "coupler aligned with the universal-joint axis Y_N at S "
+                f"(angle {np.degrees(np.arcsin(ujoint_sin[n, k])):.3g} "
+                f"deg): the URDF tree is at gimbal lock"
+            ),
+        )
     )
+    found = [e for e in found if e is not None]
+    return min(found, key=lambda e: e.sample) if found else None  # min is stable: check order
 
 
-def _raise_first_chain(mech: Mechanism, bad: np.ndarray, reason: Callable[[int, int], str]) -> None:
-    """``WorkspaceError`` for the first ``(sample, chain)`` flagged in ``bad (N, 6)``."""
+def _first_chain(
+    mech: Mechanism, bad: np.ndarray, reason: Callable[[int, int], str]
+) -> WorkspaceError | None:
+    """``WorkspaceError`` for the first ``(sample, chain)`` flagged in ``bad (N, 6)``, or None."""
     if np.any(bad):
         n, k = np.argwhere(bad)[0]
-        raise WorkspaceError(
+        return WorkspaceError(
             f"sample {n}: chain {mech.chain_names[k]}: {reason(n, k)}",
             int(n),
         )
+    return None
 
 
 def check_conditioning(
