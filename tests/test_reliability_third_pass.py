@@ -330,3 +330,31 @@ def test_9_an_absurd_result_before_a_workspace_error_in_the_same_chunk(mech, tra
     )
     with pytest.raises(rp.ImplausibleResultError, match=r"^sample 300 \(t = 0\.3 s\)"):
         rp.inverse_dynamics(mech, absurd)
+
+
+# ---- 7: API argument errors are RapmError subclasses naming the argument ----------------------
+@pytest.mark.parametrize(
+    "kwargs,message",
+    [
+        (dict(viscous_friction=[1e-4, 2e-4]), r"viscous_friction: must be a number or 6 numbers"),
+        (dict(coulomb_friction="abc"), r"coulomb_friction: must be a number or 6 numbers"),
+        (dict(coulomb_velocity=[[1.0]]), r"coulomb_velocity: must be a number or 6 numbers"),
+    ],
+)
+def test_7_with_friction_errors_are_mechanism_errors(mech, kwargs, message):
+    with pytest.raises(rp.MechanismError, match=message):
+        mech.with_friction(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "call,message",
+    [
+        (lambda m: rp.kinematics.inverse_kinematics(m, np.zeros(3)), r"^q must have shape \(4,\)"),
+        (lambda m: rp.kinematics.forward_kinematics(m, np.zeros(5)), r"^theta must have shape"),
+        (lambda m: rp.kinematics.parasitic(m, np.zeros((2, 3))), r"^q must have shape \(4,\)"),
+        (lambda m: rp.kinematics.parasitic(m, "abc"), r"^q must be numbers of shape \(4,\)"),
+    ],
+)
+def test_7_kinematics_shape_errors_are_option_errors(mech, call, message):
+    with pytest.raises(rp.OptionError, match=message):
+        call(mech)

@@ -104,15 +104,15 @@ def distribute(
 
     Raises:
         DistributionError: infeasible samples without ``fallback`` (indices from 0).
-        ValueError: an unknown strategy or solver, bad weights, missing or non-positive torque
-            limits (``rp.inverse_dynamics`` checks its options before, as ``OptionError``).
+        OptionError: an unknown strategy or solver, bad weights, missing or non-positive torque
+            limits (``rp.inverse_dynamics`` checks its options before).
     """
     if strategy not in STRATEGIES:
-        raise ValueError(
+        raise OptionError(
             f"unknown distribution {strategy!r}; choose one of {', '.join(STRATEGIES)}"
         )
     if solver not in ("exact", "library"):
-        raise ValueError(f"unknown solver {solver!r}; choose exact or library")
+        raise OptionError(f"unknown solver {solver!r}; choose exact or library")
     N = tau_min.shape[0]
     if solver == "exact":
         lim = strategy_limits(torque_limit, strategy)
@@ -226,18 +226,19 @@ def strategy_limits(torque_limit: ArrayLike | None, strategy: str) -> np.ndarray
         ``(6,)`` positive limits for ``bounded`` and ``min-hkp-load``; zeros (unused) otherwise.
 
     Raises:
-        ValueError: ``bounded`` / ``min-hkp-load`` without limits, or a limit that is not positive.
+        OptionError: ``bounded`` / ``min-hkp-load`` without limits, or a limit that is not
+            positive.
     """
     if strategy not in ("bounded", "min-hkp-load"):
         return np.zeros(6)
     if torque_limit is None:
-        raise ValueError(
+        raise OptionError(
             f"{strategy} needs torque limits: add torque_limit to every [[chain]] "
             "of the mechanism file or pass torque_limit"
         )
     lim = np.broadcast_to(np.asarray(torque_limit, dtype=float), (6,)).copy()
     if not np.all(lim > 0):
-        raise ValueError(f"torque limits must be positive, got {lim.tolist()}")
+        raise OptionError(f"torque limits must be positive, got {lim.tolist()}")
     return lim
 
 
@@ -378,7 +379,7 @@ def distribute_with_friction(
         ``infeasible (S,)`` (all False for ``min-norm`` and ``weighted``).
 
     Raises:
-        ValueError: bad weights, missing or non-positive torque limits.
+        OptionError: bad weights, missing or non-positive torque limits.
     """
     a, tau_friction, G, H = (np.ascontiguousarray(v, dtype=float) for v in (a, tau_friction, G, H))
     W = None if weights is None else weight_matrix(weights)

@@ -350,7 +350,8 @@ class Mechanism:
             The new ``Mechanism`` (its ``sha256`` is empty: it is no longer the file's content).
 
         Raises:
-            MechanismError: a negative coefficient or a non-positive speed where it is needed.
+            MechanismError: a negative coefficient or a non-positive speed where it is needed,
+                a value that is not a number or one number per chain (the argument named).
         """
         rd = _Reader(f"{self.source} (with_friction)")
 
@@ -363,19 +364,30 @@ class Mechanism:
         mu, v_s = _friction_pair(rd, t, "friction", "friction_velocity", "hkp")
         hkp = replace(h, friction=mu, friction_velocity=v_s)
 
-        def per_chain(v, i, old):
+        n = len(self.chains)
+
+        def per_chain(v, i, old, key):
             if v is None:
                 return old
-            a = np.broadcast_to(np.asarray(v, dtype=float), (len(self.chains),))
-            return float(a[i])
+            try:
+                a = np.asarray(v, dtype=float)
+            except (TypeError, ValueError):
+                a = None
+            if a is None or a.shape not in ((), (n,)):
+                raise rd.fail(key, f"must be a number or {n} numbers (one per chain), got {v!r}")
+            return float(np.broadcast_to(a, (n,))[i])
 
         chains = []
         for i, c in enumerate(self.chains):
             t = {
-                "viscous_friction": per_chain(viscous_friction, i, c.viscous_friction),
-                "coulomb_friction": per_chain(coulomb_friction, i, c.coulomb_friction),
+                "viscous_friction": per_chain(
+                    viscous_friction, i, c.viscous_friction, "viscous_friction"
+                ),
+                "coulomb_friction": per_chain(
+                    coulomb_friction, i, c.coulomb_friction, "coulomb_friction"
+                ),
             }
-            w = per_chain(coulomb_velocity, i, c.coulomb_velocity)
+            w = per_chain(coulomb_velocity, i, c.coulomb_velocity, "coulomb_velocity")
             if w != 0.0 or coulomb_velocity is not None:
                 t["coulomb_velocity"] = w
             b = _optional_nonnegative(rd, t, "viscous_friction", f"chain[{i}]")

@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..errors import OptionError
+
 
 def as_batch(a: ArrayLike, width: int, name: str) -> tuple[np.ndarray, bool]:
     """Return ``a`` as a float ``(N, width)`` array and whether it was a single sample.
@@ -22,13 +24,16 @@ def as_batch(a: ArrayLike, width: int, name: str) -> tuple[np.ndarray, bool]:
         ``(batch, single)``: the ``(N, width)`` float array and True for a ``(width,)`` input.
 
     Raises:
-        ValueError: ``a`` has another shape (the message names ``name`` and the shape).
+        OptionError: ``a`` has another shape or is not numbers (the message names ``name``).
     """
-    arr = np.asarray(a, dtype=float)
+    try:
+        arr = np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise OptionError(f"{name} must be numbers of shape ({width},) or (N, {width})") from None
     single = arr.ndim == 1
     arr = np.atleast_2d(arr)
     if arr.ndim != 2 or arr.shape[1] != width:
-        raise ValueError(f"{name} must have shape ({width},) or (N, {width}), got {np.shape(a)}")
+        raise OptionError(f"{name} must have shape ({width},) or (N, {width}), got {np.shape(a)}")
     return arr, single
 
 
