@@ -358,3 +358,44 @@ def test_7_with_friction_errors_are_mechanism_errors(mech, kwargs, message):
 def test_7_kinematics_shape_errors_are_option_errors(mech, call, message):
     with pytest.raises(rp.OptionError, match=message):
         call(mech)
+
+
+# ---- 11: strings in TOML arrays, --weights without weighted, tiny weights ----------------------
+def test_11_strings_inside_toml_arrays_are_refused(tmp_path, capsys):
+    from rapm_pin.mechanism import reference_mechanism_path
+
+    text = reference_mechanism_path().read_text()
+    old = "G = [0.029107983736949443, 0.055720775535473555, 0.0320240582155769]"
+    assert old in text
+    p = tmp_path / "strings.toml"
+    p.write_text(text.replace(old, 'G = ["0.029107983736949443", 0.0557, 0.0320]', 1))
+    with pytest.raises(
+        rp.MechanismError, match=r"chain\[0\]\.G: must be an array of numbers .*str"
+    ):
+        rp.load_mechanism(p)
+    code, _, err = rapm(capsys, "solve", "--mechanism", p, "--out", tmp_path / "out", "-q")
+    assert code == 2 and "G: must be an array of numbers of shape (3,), got str '0.0291" in err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
+def test_11_weights_need_the_weighted_distribution(tmp_path, capsys):
+    out = tmp_path / "out"
+    code, _, err = rapm(capsys, "solve", "--weights", "1,1,1,1,1,2", "--out", out, "-q")
+    assert code == 2
+    assert "--weights applies to --distribution weighted only (got --distribution min-norm)" in err
+    assert not out.exists()
+
+
+def test_11_tiny_weights_through_rapm_solve(tmp_path, capsys, traj):
+    from rapm_pin.trajectory import trajectory_csv_text
+
+    tfile = tmp_path / "bite.csv"
+    tfile.write_text(trajectory_csv_text(traj.slice(560, 700)))
+    taus = []
+    for w in ("1e-300", "1"):
+        out = tmp_path / f"out{w}"
+        args = ("solve", "--trajectory", tfile, "--distribution", "weighted", "--out", out, "-q")
+        code, _, err = rapm(capsys, *args, "--weights", ",".join([w] * 6))
+        assert code == 0, err
+        taus.append(np.loadtxt(out / "torques.csv", delimiter=",", skiprows=1))
+    np.testing.assert_allclose(taus[0], taus[1], rtol=0, atol=1e-9 * np.abs(taus[1]).max())

@@ -19,7 +19,7 @@ import numpy as np
 
 from . import __version__, benchmark, reports, solve
 from .distribution import STRATEGIES
-from .errors import IrregularSamplingWarning, RapmError
+from .errors import IrregularSamplingWarning, OptionError, RapmError
 from .io import atomic_write_text
 from .mechanism import kind_label, load_mechanism, reference_mechanism_path
 from .outputs import (
@@ -152,6 +152,11 @@ def _checked_distribution(args, mech) -> dict:
     """The distribution options of the command line, validated before any work."""
     opts = _distribution_options(args)
     check_distribution("min-norm", opts, n_chains=mech.n_chains)  # values, whatever the strategy
+    strategy = getattr(args, "distribution", "min-norm")
+    if "weights" in opts and strategy != "weighted":  # never silently ignored
+        raise OptionError(
+            f"--weights applies to --distribution weighted only (got --distribution {strategy})"
+        )
     return check_distribution(
         getattr(args, "distribution", "min-norm"),
         opts,

@@ -400,6 +400,19 @@ class Mechanism:
 # ---------------------------------------------------------------------------------------
 # Loading and validation
 # ---------------------------------------------------------------------------------------
+def _first_non_number(v: Any) -> Any:
+    """The first leaf of a (nested) list that is not an int or a float (a bool is not), or None."""
+    if isinstance(v, (list, tuple)):
+        for item in v:
+            bad = _first_non_number(item)
+            if bad is not None:
+                return bad
+        return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return v
+    return None
+
+
 class _Reader:
     """Reads typed fields and raises ``MechanismError`` naming the file and the field."""
 
@@ -440,6 +453,12 @@ class _Reader:
 
     def array(self, table: dict, key: str, field: str, shape: tuple[int, ...]) -> np.ndarray:
         v = self.get(table, key, field)
+        bad = _first_non_number(v)
+        if bad is not None:  # numpy would read "0.029" as a number: a string is refused here too
+            raise self.fail(
+                field,
+                f"must be an array of numbers of shape {shape}, got {type(bad).__name__} {bad!r}",
+            )
         try:
             a = np.array(v, dtype=float)
         except (TypeError, ValueError):
