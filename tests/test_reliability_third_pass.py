@@ -4,6 +4,8 @@ The real-time call survives bad readings and bad arrays, valid physics (zero gra
 refused, NaN never passes the sanity bound, and the CLI protects its inputs and its console.
 """
 
+import os
+
 import numpy as np
 import pytest
 
@@ -399,3 +401,70 @@ def test_11_tiny_weights_through_rapm_solve(tmp_path, capsys, traj):
         assert code == 0, err
         taus.append(np.loadtxt(out / "torques.csv", delimiter=",", skiprows=1))
     np.testing.assert_allclose(taus[0], taus[1], rtol=0, atol=1e-9 * np.abs(taus[1]).max())
+
+
+# ---- 10: no command overwrites or deletes its own input ----------------------------------------
+def test_10_solve_force_never_deletes_its_input(tmp_path, capsys, traj):
+    from rapm_pin.trajectory import trajectory_csv_text
+
+    out = tmp_path / "D"
+    code, _, err = rapm(capsys, "solve", "--trajectory", _csv(tmp_path, traj), "--out", out, "-q")
+    assert code == 0, err
+    # the user keeps the trajectory beside the results of the previous run
+    p = out / "trajectory.csv"
+    text = trajectory_csv_text(traj.slice(0, 100))
+    p.write_text(text)
+    for force in ("--force", "--force-all"):
+        code, _, err = rapm(capsys, "solve", "--trajectory", p, "--out", out, force, "-q")
+        assert code == 2
+        assert f"{out}: output directory holds the input file {p} of this command" in err
+        assert p.read_text() == text
+    nested = out / "sub" / "bench.toml"  # also deeper inside, and for the mechanism file
+    nested.parent.mkdir()
+    from rapm_pin.mechanism import reference_mechanism_path
+
+    nested.write_text(reference_mechanism_path().read_text())
+    code, _, err = rapm(capsys, "solve", "--mechanism", nested, "--out", out, "--force-all", "-q")
+    assert code == 2 and f"holds the input file {nested}" in err and nested.exists()
+
+
+def _csv(tmp_path, traj):
+    from rapm_pin.trajectory import trajectory_csv_text
+
+    p = tmp_path / "in.csv"
+    p.write_text(trajectory_csv_text(traj.slice(0, 100)))
+    return p
+
+
+@pytest.mark.parametrize(
+    "command",
+    [
+        ["simulate", "--trajectory", "{input}", "--duration", "0.05"],
+        ["identify", "--joints", "{input}", "--torques", "{input}"],
+        ["excite", "--mechanism", "{input}", "--duration", "1"],
+        ["compare", "--trajectory", "{input}"],
+    ],
+)
+def test_10_every_command_with_out_refuses_its_input_inside(tmp_path, capsys, command):
+    from rapm_pin.mechanism import reference_mechanism_path
+
+    out = tmp_path / "D"
+    out.mkdir()
+    p = out / "input.toml"
+    p.write_text(reference_mechanism_path().read_text())
+    args = [a.replace("{input}", str(p)) for a in command]
+    code, _, err = rapm(capsys, *args, "--out", out, "--force-all", "-q")
+    assert code == 2
+    assert f"{out}: output directory holds the input file {p}" in err
+    assert p.exists() and sorted(os.listdir(out)) == ["input.toml"]
+
+
+def test_10_single_file_outputs_refuse_their_input(tmp_path, capsys):
+    from rapm_pin.mechanism import reference_mechanism_path
+
+    p = tmp_path / "m.toml"
+    text = reference_mechanism_path().read_text()
+    p.write_text(text)
+    code, _, err = rapm(capsys, "urdf", p, "-o", p, "--force")
+    assert code == 2 and f"{p}: is the input file {p} of this command" in err
+    assert p.read_text() == text

@@ -24,6 +24,7 @@ from .io import atomic_write_text
 from .mechanism import kind_label, load_mechanism, reference_mechanism_path
 from .outputs import (
     OutputRun,
+    check_inputs_outside,
     check_output_file,
     write_demo,
     write_distributions,
@@ -884,6 +885,22 @@ def _raise_terminated(signum, frame) -> None:
     raise Terminated()
 
 
+#: Options naming the files a command reads, and those naming what it writes: no output may
+#: be or hold an input (``outputs.check_inputs_outside``, checked for every command).
+INPUT_OPTIONS = ("mechanism", "trajectory", "incisor", "joints", "torques", "bite", "validate")
+OUTPUT_OPTIONS = ("out", "html", "json")
+
+
+def _paths(args, options: Sequence[str]) -> list[str]:
+    """The paths given to ``options`` (an option may take several)."""
+    paths = []
+    for key in options:
+        value = getattr(args, key, None)
+        if value:
+            paths += list(value) if isinstance(value, (list, tuple)) else [value]
+    return paths
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``rapm`` command line.
 
@@ -900,6 +917,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
+        check_inputs_outside(_paths(args, OUTPUT_OPTIONS), _paths(args, INPUT_OPTIONS))
         return args.func(args)
     except (RapmError, OSError) as exc:
         print(f"rapm {args.command}: error: {_one_line(exc)}", file=sys.stderr)

@@ -290,6 +290,38 @@ class OutputRun:
             self.rollback()
 
 
+def check_inputs_outside(outputs: Iterable[str | Path], inputs: Iterable[str | Path]) -> None:
+    """Refuse an output directory that holds, or an output file that is, an input of the run.
+
+    The one guard of every command that writes (issue 24): ``rapm solve --trajectory
+    D/trajectory.csv --out D --force`` would otherwise delete or overwrite its own input.
+    Paths are compared after resolving symbolic links; inputs that do not exist are left to
+    the readers' own errors.
+
+    Args:
+        outputs: the output directories and files of the command.
+        inputs: its input files.
+
+    Raises:
+        OutputDirError: naming the output and the input it holds or is.
+    """
+    for inp in inputs:
+        if not os.path.exists(inp):
+            continue
+        i = Path(os.path.realpath(inp))
+        for out in outputs:
+            o = Path(os.path.realpath(out))
+            if i == o or (o.exists() and os.path.samefile(i, o)):
+                raise OutputDirError(
+                    f"{out}: is the input file {inp} of this command: choose another output"
+                )
+            if o in i.parents:
+                raise OutputDirError(
+                    f"{out}: output directory holds the input file {inp} of this command, "
+                    f"which the run could overwrite or delete: choose another output directory"
+                )
+
+
 def check_output_file(path: str | Path, force: bool) -> Path:
     """Refuse an existing ``path`` without ``force``, a directory, or an unwritable parent.
 
