@@ -468,3 +468,87 @@ def test_10_single_file_outputs_refuse_their_input(tmp_path, capsys):
     code, _, err = rapm(capsys, "urdf", p, "-o", p, "--force")
     assert code == 2 and f"{p}: is the input file {p} of this command" in err
     assert p.read_text() == text
+
+
+# ---- 12: long inputs: bounded memory, streamed outputs, progress, a quiet console -------------
+def test_12_the_solve_keeps_only_its_results(mech):
+    """The chunks' intermediates (~1.6 kB a sample of chain kinematics) are not kept."""
+    import tracemalloc
+
+    long = rp.reference_trajectory(duration=40.0)  # 40001 samples
+    rp.inverse_dynamics(mech, rp.reference_trajectory(duration=0.1))  # kernels loaded first
+    tracemalloc.start()
+    sol = rp.inverse_dynamics(mech, long)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    kept = sum(
+        a.nbytes
+        for a in (sol.tau, sol.hkp_force, sol.theta, sol.theta_d, sol.theta_dd, sol.tau_friction)
+    )
+    chunk = 2000 * 4000  # one chunk's intermediates: 2000 samples, a few kB each
+    assert peak < kept + 3 * chunk, (peak / 1e6, kept / 1e6)
+
+
+def test_12_streamed_csv_is_the_same_text(tmp_path, monkeypatch):
+    from rapm_pin import io as rio
+
+    rng = np.random.default_rng(3)
+    t = np.arange(1001) * 1e-3
+    columns = [t, rng.standard_normal((1001, 6)) * 1e-7, np.arange(1001)]
+    header = ["t"] + [f"c{k}" for k in range(6)] + ["n"]
+    monkeypatch.setattr(rio, "CSV_CHUNK_ROWS", 64)  # many chunks, a partial last one
+    seen = []
+    rio.write_csv(tmp_path / "a.csv", header, columns, lambda done, total: seen.append(done))
+    assert (tmp_path / "a.csv").read_text() == rio.csv_text(header, columns)
+    assert seen[-1] == 1001 and len(seen) == 16
+
+
+def test_12_progress_through_writing_and_plotting(tmp_path, capsys, traj):
+    from rapm_pin.trajectory import trajectory_csv_text
+
+    p = tmp_path / "in.csv"
+    p.write_text(trajectory_csv_text(traj.slice(0, 300)))
+    code, _, err = rapm(capsys, "solve", "--trajectory", p, "--out", tmp_path / "out")
+    assert code == 0, err
+    for line in (
+        "writing torques.csv: 300/300 samples",
+        "writing joints.csv: 300/300 samples",
+        "writing results.npz: 12/12 arrays",
+        "plotting: 4/4 plots",
+    ):
+        assert line in err
+
+
+def test_12_plots_of_long_runs_are_thinned_to_the_same_envelope():
+    from rapm_pin import plots
+
+    t = np.linspace(0.0, 1000.0, 1_000_001)
+    y = np.column_stack([np.sin(t), np.where(np.arange(t.size) == 777_777, 5.0, 0.0)])
+    tt, yy = plots._thin(t, y)
+    assert tt.shape[0] <= plots.MAX_PLOT_POINTS and yy.shape == (tt.shape[0], 2)
+    assert np.all(np.diff(tt) >= 0) and tt[0] == t[0] and tt[-1] == t[-1]
+    np.testing.assert_array_equal(yy.max(axis=0), y.max(axis=0))  # a one-sample spike survives
+    np.testing.assert_array_equal(yy.min(axis=0), y.min(axis=0))
+    short_t, short_y = plots._thin(t[:100], y[:100])
+    assert short_t is not None and short_y.shape == (100, 2)
+
+
+def test_12_matplotlib_user_warnings_stay_off_the_console(tmp_path):
+    import warnings
+    from types import SimpleNamespace
+
+    from rapm_pin import plots
+
+    t = np.linspace(0.0, 1.0, 50)
+    perfect = SimpleNamespace(  # a controller without error: nothing to draw on a log axis
+        t=t,
+        x=np.zeros((50, 4)),
+        x_ref=np.zeros((50, 4)),
+        incisor=np.zeros((50, 3)),
+        incisor_ref=np.zeros((50, 3)),
+    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        plots.plot_tracking(tmp_path / "tracking.png", {"computed-torque": perfect})
+    assert [str(w.message) for w in caught] == []
+    assert (tmp_path / "tracking.png").stat().st_size > 0

@@ -53,10 +53,11 @@ class Progress:
     Args:
         label: what is progressing (printed first).
         quiet: print nothing.
+        unit: what ``done`` and ``total`` count (samples, arrays, plots).
     """
 
-    def __init__(self, label: str, quiet: bool = False):  # noqa: D107
-        self.label, self.quiet = label, quiet
+    def __init__(self, label: str, quiet: bool = False, unit: str = "samples"):  # noqa: D107
+        self.label, self.quiet, self.unit = label, quiet, unit
         self.tty = sys.stderr.isatty()
         self.start = time.perf_counter()
         self._last_quarter = -1
@@ -84,14 +85,14 @@ class Progress:
             if quarter != self._last_quarter and (quarter > 0 or done >= total):
                 self._last_quarter = quarter
                 sys.stderr.write(
-                    f"{self.label}: {done}/{total} samples "
+                    f"{self.label}: {done}/{total} {self.unit} "
                     f"({time.perf_counter() - self.start:.2f} s)\n"
                 )
 
 
 def _progress_for(args):
     """``label -> Progress`` for the library's report functions."""
-    return lambda label: Progress(label, args.quiet)
+    return lambda label, unit="samples": Progress(label, args.quiet, unit)
 
 
 def _stage_messages(args):
@@ -221,7 +222,17 @@ def cmd_solve(args) -> int:
         )
         run.clear()
         write_solve(
-            run.path, label, sol, mech, traj, x6, settings, args.format, checks, differences
+            run.path,
+            label,
+            sol,
+            mech,
+            traj,
+            x6,
+            settings,
+            args.format,
+            checks,
+            differences,
+            progress_for=_progress_for(args),
         )
         run.finish(settings)
     lines = reports.solve_lines(label, sol, traj.n_samples, differences)

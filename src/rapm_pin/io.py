@@ -69,21 +69,40 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     atomic_write(path, lambda p: p.write_bytes(data))
 
 
-def write_csv(path: Path, header: list[str], columns: list[np.ndarray]) -> None:
+#: Rows formatted at a time by ``write_csv``: the text and the stacked block stay a few MB.
+CSV_CHUNK_ROWS = 16384
+
+
+def write_csv(
+    path: Path,
+    header: list[str],
+    columns: list[np.ndarray],
+    progress: Callable[[int, int], None] | None = None,
+) -> None:
     """Write the same table as ``csv_text`` to ``path`` atomically, streamed to the file.
+
+    The columns are stacked and formatted ``CSV_CHUNK_ROWS`` rows at a time, so the memory
+    beyond the columns themselves is bounded (no copy of the whole table, no text of it).
 
     Args:
         path: the target file.
         header: the column names.
         columns: arrays ``(N,)`` or ``(N, k)``, stacked side by side (``N`` rows).
+        progress: ``progress(rows_written, N)`` after each chunk, or None.
     """
+    n = np.shape(columns[0])[0]
 
     def write(p: Path) -> None:
-        data = np.column_stack(columns)
         with open(p, "w", encoding="utf-8", newline="") as f:
             f.write(",".join(header) + "\n")
-            for a in range(0, data.shape[0], 65536):  # bounded text buffers
-                np.savetxt(f, data[a : a + 65536], delimiter=",", fmt="%.17g")
+            row = None
+            for a in range(0, n, CSV_CHUNK_ROWS):
+                data = np.column_stack([c[a : a + CSV_CHUNK_ROWS] for c in columns])
+                if row is None:  # one %-format of the whole block: savetxt's text, faster
+                    row = ",".join(["%.17g"] * data.shape[1]) + "\n"
+                f.write((row * data.shape[0]) % tuple(data.ravel().tolist()))
+                if progress is not None:
+                    progress(min(n, a + CSV_CHUNK_ROWS), n)
 
     atomic_write(path, write)
 

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import os
 import zipfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -452,22 +451,32 @@ def solution_arrays(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str
     return arrays
 
 
-def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+def write_npz(
+    path: Path,
+    arrays: dict[str, np.ndarray],
+    progress: Callable[[int, int], None] | None = None,
+) -> None:
     """Write a compressed NPZ with fixed zip timestamps, so equal arrays give equal bytes.
 
     Args:
         path: the file (written atomically).
         arrays: name -> array (no object arrays).
+        progress: ``progress(arrays_written, arrays)`` after each array, or None.
     """
 
     def write(p: Path):
         with zipfile.ZipFile(p, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-            for name, a in arrays.items():
+            for k, (name, a) in enumerate(arrays.items()):
+                if progress is not None:
+                    progress(k, len(arrays))
                 info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
                 info.compress_type = zipfile.ZIP_DEFLATED
-                buf = io.BytesIO()
-                np.lib.format.write_array(buf, np.asanyarray(a), allow_pickle=False)
-                zf.writestr(info, buf.getvalue())
+                a = np.asanyarray(a)
+                # streamed into the archive: no in-memory copy of the array (issue 24)
+                with zf.open(info, "w", force_zip64=a.nbytes > 2**31 - 2**20) as f:
+                    np.lib.format.write_array(f, a, allow_pickle=False)
+            if progress is not None:
+                progress(len(arrays), len(arrays))
 
     atomic_write(path, write)
 
@@ -539,8 +548,12 @@ def write_solution(
     settings: dict,
     fmt: str = "both",
     extra: dict | None = None,
+    progress_for: Callable[..., Callable[[int, int], None]] | None = None,
 ) -> list[Path]:
     """Write the tables and ``summary.json`` (and ``timing.json``) of a solution.
+
+    The tables are streamed in chunks (``io.write_csv``, ``write_npz``): the memory beyond the
+    solution's arrays is a few MB whatever the length of the run.
 
     Args:
         out: the output directory.
@@ -551,17 +564,24 @@ def write_solution(
         settings: the command's settings.
         fmt: ``"csv"``, ``"npz"`` or ``"both"``.
         extra: further top-level entries of ``summary.json`` (e.g. ``method_check``).
+        progress_for: ``progress_for(label, unit)`` gives the progress callback of one file
+            (``cli.Progress``), or None.
 
     Returns:
         The files written.
     """
     written = []
+
+    def progress(name: str, unit: str = "samples"):
+        return None if progress_for is None else progress_for(f"writing {name}", unit)
+
     if fmt in ("csv", "both"):
         for name, (header, columns) in solution_table_columns(sol, traj, x6).items():
-            write_csv(out / name, header, columns)  # streamed: no table is held as text
+            write_csv(out / name, header, columns, progress(name))  # streamed in chunks
             written.append(out / name)
     if fmt in ("npz", "both"):
-        write_npz(out / "results.npz", solution_arrays(sol, traj, x6))
+        arrays = solution_arrays(sol, traj, x6)
+        write_npz(out / "results.npz", arrays, progress("results.npz", "arrays"))
         written.append(out / "results.npz")
     write_json(out / "summary.json", summary(sol, mech, traj, settings) | (extra or {}))
     # the only output that differs between runs: kept apart so the rest is bit-for-bit reproducible
@@ -584,6 +604,7 @@ def write_solve(
     fmt: str = "both",
     checks: dict[str, Solution] | None = None,
     differences: dict[str, dict] | None = None,
+    progress_for: Callable[..., Callable[[int, int], None]] | None = None,
 ) -> None:
     """``rapm solve``: ``write_solution`` and the plots of ``plots.plot_solution``.
 
@@ -601,10 +622,12 @@ def write_solve(
         checks: method -> ``Solution`` of ``--check-methods``: ``summary.json`` gets
             ``method_check`` and the plot ``method_differences.png``.
         differences: the ``method_check`` entry (``reports.differences``).
+        progress_for: ``progress_for(label, unit)`` gives a progress callback
+            (``cli.Progress``) for each file written and for the plots, or None.
     """
     checks = checks or {}
     extra = {"method_check": differences or {}} if checks else None
-    write_solution(out, sol, mech, traj, x6, settings, fmt, extra=extra)
+    write_solution(out, sol, mech, traj, x6, settings, fmt, extra=extra, progress_for=progress_for)
     plots.plot_solution(
         Path(out),
         mech.chain_names,
@@ -614,6 +637,7 @@ def write_solve(
         {label: sol},
         sol,
         {f"{m} - {sol.method}": c for m, c in checks.items()},
+        progress=None if progress_for is None else progress_for("plotting", "plots"),
     )
     if mech.hkp.friction != 0.0 and sol.hkp_force is not None:
         T, _ = friction_work.tangential_forces(mech, traj, sol.hkp_force)

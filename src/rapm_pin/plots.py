@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -12,6 +14,42 @@ from .io import atomic_write
 
 if TYPE_CHECKING:  # the type only: plots stays below the solvers
     from .solve import Solution
+
+
+#: Most points a plotted line gets: longer series are drawn as their min/max envelope over
+#: equal blocks of samples, the same picture at the PNG's resolution (a 1e6-sample run is drawn
+#: in seconds and ~100 MB less memory; the data files keep every sample).
+MAX_PLOT_POINTS = 20000
+
+
+def _thin(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``t (N,)`` and ``y (N, ...)`` reduced to at most ``MAX_PLOT_POINTS`` envelope points."""
+    t, y = np.asarray(t), np.asarray(y)
+    N = t.shape[0]
+    if N <= MAX_PLOT_POINTS:
+        return t, y
+    k = MAX_PLOT_POINTS // 2
+    edges = np.linspace(0, N, k + 1).astype(np.int64)
+    lo = np.minimum.reduceat(y, edges[:-1], axis=0)
+    hi = np.maximum.reduceat(y, edges[:-1], axis=0)
+    tt = np.column_stack([t[edges[:-1]], t[edges[1:] - 1]]).ravel()
+    return tt, np.stack([lo, hi], axis=1).reshape((2 * k,) + y.shape[1:])
+
+
+def _quiet(plot):
+    """Run a plot function without matplotlib's UserWarnings on the console (issue 24).
+
+    Matplotlib warns (e.g. a log axis with no positive value: two identical methods) about the
+    picture, not the results; the data files hold the numbers.
+    """
+
+    @functools.wraps(plot)
+    def run(*args, **kwargs):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            return plot(*args, **kwargs)
+
+    return run
 
 
 def _figure(rows: int = 1, cols: int = 1, height: float = 3.2, width: float = 9.0):
@@ -33,6 +71,7 @@ def _save(fig, path: Path) -> Path:
     return Path(path)
 
 
+@_quiet
 def plot_torques(
     path: Path, t: np.ndarray, series: dict[str, np.ndarray], names: Sequence[str]
 ) -> Path:
@@ -50,7 +89,7 @@ def plot_torques(
     fig, axes = _figure(len(series))
     for ax, (label, tau) in zip(axes, series.items()):
         for k, name in enumerate(names):
-            ax.plot(t, tau[:, k], lw=1.0, label=name)
+            ax.plot(*_thin(t, tau[:, k]), lw=1.0, label=name)
         ax.set_ylabel("torque (N m)")
         ax.set_title(label)
         ax.grid(alpha=0.3)
@@ -59,6 +98,7 @@ def plot_torques(
     return _save(fig, path)
 
 
+@_quiet
 def plot_differences(
     path: Path,
     t: np.ndarray,
@@ -83,7 +123,7 @@ def plot_differences(
     fig, axes = _figure(len(others))
     for ax, (label, tau) in zip(axes, others.items()):
         for k, name in enumerate(names):
-            ax.plot(t, tau[:, k] - reference[:, k], lw=0.8, label=name)
+            ax.plot(*_thin(t, tau[:, k] - reference[:, k]), lw=0.8, label=name)
         ax.set_ylabel("difference (N m)")
         ax.set_title(f"{title}: {label}")
         ax.grid(alpha=0.3)
@@ -93,6 +133,7 @@ def plot_differences(
     return _save(fig, path)
 
 
+@_quiet
 def plot_hkp(path: Path, t: np.ndarray, hkp: np.ndarray) -> Path:
     """HKP normal forces over time.
 
@@ -105,8 +146,8 @@ def plot_hkp(path: Path, t: np.ndarray, hkp: np.ndarray) -> Path:
         ``path`` as a ``Path`` (PNG, written atomically).
     """
     fig, axes = _figure(1)
-    axes[0].plot(t, hkp[:, 0], label="left condyle")
-    axes[0].plot(t, hkp[:, 1], label="right condyle")
+    axes[0].plot(*_thin(t, hkp[:, 0]), label="left condyle")
+    axes[0].plot(*_thin(t, hkp[:, 1]), label="right condyle")
     axes[0].axhline(0.0, color="k", lw=0.6)
     axes[0].set_ylabel("normal force (N), + along n")
     axes[0].set_xlabel("t (s)")
@@ -115,6 +156,7 @@ def plot_hkp(path: Path, t: np.ndarray, hkp: np.ndarray) -> Path:
     return _save(fig, path)
 
 
+@_quiet
 def plot_pose(path: Path, t: np.ndarray, x6: np.ndarray) -> Path:
     """``q_EE`` and the parasitic ``Z, gamma`` (mm, deg).
 
@@ -128,10 +170,10 @@ def plot_pose(path: Path, t: np.ndarray, x6: np.ndarray) -> Path:
     """
     fig, axes = _figure(2)
     for k, name in ((0, "X"), (1, "Y"), (2, "Z (parasitic)")):
-        axes[0].plot(t, x6[:, k] * 1e3, label=name, ls="--" if k == 2 else "-")
+        axes[0].plot(*_thin(t, x6[:, k] * 1e3), label=name, ls="--" if k == 2 else "-")
     axes[0].set_ylabel("position (mm)")
     for k, name in ((3, "alpha"), (4, "beta"), (5, "gamma (parasitic)")):
-        axes[1].plot(t, np.degrees(x6[:, k]), label=name, ls="--" if k == 5 else "-")
+        axes[1].plot(*_thin(t, np.degrees(x6[:, k])), label=name, ls="--" if k == 5 else "-")
     axes[1].set_ylabel("angle (deg)")
     axes[1].set_xlabel("t (s)")
     for ax in axes:
@@ -140,6 +182,7 @@ def plot_pose(path: Path, t: np.ndarray, x6: np.ndarray) -> Path:
     return _save(fig, path)
 
 
+@_quiet
 def plot_bite_force(path: Path, t: np.ndarray, f: np.ndarray) -> Path:
     """Bite force on the mandible and its magnitude over time.
 
@@ -153,8 +196,8 @@ def plot_bite_force(path: Path, t: np.ndarray, f: np.ndarray) -> Path:
     """
     fig, axes = _figure(1)
     for k, name in enumerate(("Fx", "Fy", "Fz")):
-        axes[0].plot(t, f[:, k], label=name)
-    axes[0].plot(t, np.linalg.norm(f, axis=1), "k", lw=0.8, label="|F|")
+        axes[0].plot(*_thin(t, f[:, k]), label=name)
+    axes[0].plot(*_thin(t, np.linalg.norm(f, axis=1)), "k", lw=0.8, label="|F|")
     axes[0].set_ylabel("bite force on the mandible (N)")
     axes[0].set_xlabel("t (s)")
     axes[0].legend(fontsize=8)
@@ -162,6 +205,7 @@ def plot_bite_force(path: Path, t: np.ndarray, f: np.ndarray) -> Path:
     return _save(fig, path)
 
 
+@_quiet
 def plot_solution(
     out: Path,
     names: Sequence[str],
@@ -171,6 +215,7 @@ def plot_solution(
     torque_series: dict,
     reference: Solution | None = None,
     others: dict | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> None:
     """The plots of a solve into directory ``out``.
 
@@ -188,23 +233,35 @@ def plot_solution(
         torque_series: label -> ``Solution``, one torque panel each.
         reference: the ``Solution`` the differences are taken from.
         others: label -> ``Solution`` compared with ``reference`` (None or empty: no plot).
+        progress: ``progress(plots_done, plots)`` after each figure, or None.
     """
-    plot_torques(out / "torques.png", t, {k: s.tau for k, s in torque_series.items()}, names)
-    if others:
-        plot_differences(
-            out / "method_differences.png",
-            t,
-            reference.tau,
-            {k: s.tau for k, s in others.items()},
-            names,
-        )
     sol_hkp = next((s for s in torque_series.values() if s.hkp_force is not None), None)
+    figures = [
+        lambda: plot_torques(
+            out / "torques.png", t, {k: s.tau for k, s in torque_series.items()}, names
+        )
+    ]
+    if others:
+        figures.append(
+            lambda: plot_differences(
+                out / "method_differences.png",
+                t,
+                reference.tau,
+                {k: s.tau for k, s in others.items()},
+                names,
+            )
+        )
     if sol_hkp is not None:
-        plot_hkp(out / "hkp_forces.png", t, sol_hkp.hkp_force)
-    plot_pose(out / "pose.png", t, x6)
-    plot_bite_force(out / "bite_force.png", t, bite_force)
+        figures.append(lambda: plot_hkp(out / "hkp_forces.png", t, sol_hkp.hkp_force))
+    figures.append(lambda: plot_pose(out / "pose.png", t, x6))
+    figures.append(lambda: plot_bite_force(out / "bite_force.png", t, bite_force))
+    for k, draw in enumerate(figures):
+        draw()
+        if progress is not None:
+            progress(k + 1, len(figures))
 
 
+@_quiet
 def plot_distributions(path: Path, t: np.ndarray, sols: dict) -> Path:
     """Strategies side by side: largest |torque| over time, HKP forces, and F / peak bars.
 
@@ -226,8 +283,8 @@ def plot_distributions(path: Path, t: np.ndarray, sols: dict) -> Path:
     axes = [axes[0], axes[1], fig.add_subplot(gs[2])]
     del plt
     for name, sol in sols.items():
-        axes[0].plot(t, np.abs(sol.tau).max(axis=1), lw=1.0, label=name)
-        axes[1].plot(t, sol.hkp_force[:, 0], lw=1.0, label=f"{name}")
+        axes[0].plot(*_thin(t, np.abs(sol.tau).max(axis=1)), lw=1.0, label=name)
+        axes[1].plot(*_thin(t, sol.hkp_force[:, 0]), lw=1.0, label=f"{name}")
     axes[0].set_ylabel("max_i |tau_i| (N m)")
     axes[1].set_ylabel("left HKP force (N)")
     axes[1].axhline(0.0, color="k", lw=0.6)
@@ -245,6 +302,7 @@ def plot_distributions(path: Path, t: np.ndarray, sols: dict) -> Path:
     return _save(fig, path)
 
 
+@_quiet
 def plot_tracking(path: Path, results: dict) -> Path:
     """Task tracking errors (mm, mrad) and incisor error of each simulated controller.
 
@@ -258,11 +316,11 @@ def plot_tracking(path: Path, results: dict) -> Path:
     fig, axes = _figure(3, height=2.6)
     for name, r in results.items():
         e = r.x - r.x_ref
-        axes[0].plot(r.t, np.linalg.norm(e[:, :2], axis=1) * 1e3, lw=1.0, label=name)
+        axes[0].plot(*_thin(r.t, np.linalg.norm(e[:, :2], axis=1) * 1e3), lw=1.0, label=name)
         angles = e[:, 2:4] if e.shape[1] == 4 else e[:, 3:]
-        axes[1].plot(r.t, np.linalg.norm(angles, axis=1) * 1e3, lw=1.0, label=name)
+        axes[1].plot(*_thin(r.t, np.linalg.norm(angles, axis=1) * 1e3), lw=1.0, label=name)
         incisor = np.linalg.norm(r.incisor - r.incisor_ref, axis=1) * 1e3
-        axes[2].plot(r.t, incisor, lw=1.0, label=name)
+        axes[2].plot(*_thin(r.t, incisor), lw=1.0, label=name)
     axes[0].set_ylabel("|X, Y error| (mm)")
     axes[1].set_ylabel("angle error (mrad)")
     axes[2].set_ylabel("incisor error (mm)")
@@ -274,6 +332,7 @@ def plot_tracking(path: Path, results: dict) -> Path:
     return _save(fig, path)
 
 
+@_quiet
 def plot_tangential(path: Path, t: np.ndarray, T: np.ndarray) -> Path:
     """HKP friction forces over time, one panel per side.
 
@@ -290,9 +349,9 @@ def plot_tangential(path: Path, t: np.ndarray, T: np.ndarray) -> Path:
     for k, side in enumerate(("left", "right")):
         if T.ndim == 3:
             for j, c in enumerate("xyz"):
-                axes[k].plot(t, T[:, k, j], lw=0.9, label=f"T_{c}")
+                axes[k].plot(*_thin(t, T[:, k, j]), lw=0.9, label=f"T_{c}")
         size = np.linalg.norm(T[:, k], axis=1) if T.ndim == 3 else T[:, k]
-        axes[k].plot(t, size, "k", lw=0.8, label="|T|")
+        axes[k].plot(*_thin(t, size), "k", lw=0.8, label="|T|")
         axes[k].set_ylabel(f"{side} HKP friction (N)")
         axes[k].grid(alpha=0.3)
         axes[k].legend(fontsize=8, ncol=4)

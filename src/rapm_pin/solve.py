@@ -76,12 +76,14 @@ def task_motion_6d(mech: Mechanism, traj: Trajectory) -> tuple[np.ndarray, np.nd
         ``x6, x6_d, x6_dd``, each ``(N, 6)`` ``[X, Y, Z, alpha, beta, gamma]`` (m, rad) and its
         first and second time derivatives.
     """
-    parts = []
-    for a in range(0, traj.n_samples, DEFAULT_CHUNK):  # chunks bound the memory of long runs
+    N = traj.n_samples
+    out = tuple(np.empty((N, 6)) for _ in range(3))
+    for a in range(0, N, DEFAULT_CHUNK):  # chunks bound the memory of long runs
         b = a + DEFAULT_CHUNK
         m = kinematics.ee_motion(mech, traj.q[a:b], traj.qd[a:b], traj.qdd[a:b])
-        parts.append((m.x6, m.x6_d, m.x6_dd))
-    return tuple(np.concatenate(p) for p in zip(*parts))
+        for whole, part in zip(out, (m.x6, m.x6_d, m.x6_dd)):
+            whole[a:b] = part
+    return out
 
 
 def inverse_dynamics(
@@ -226,7 +228,9 @@ def inverse_dynamics(
         check_sanity(mech, r.tau, r.hkp_force, f[a:b], bound)  # always: NaN is never valid
         return r
 
-    parts: list[MethodResult] = []
+    # the results go into arrays of the whole trajectory as each chunk is solved; the chunk's
+    # intermediates (its chain kinematics, ~1.6 kB a sample) are dropped with it (issue 24)
+    results: dict[str, np.ndarray | None] = {}
     start = time.perf_counter()
     for a in range(0, N, chunk_size):
         b = min(N, a + chunk_size)
@@ -235,14 +239,22 @@ def inverse_dynamics(
         except (SampleError, DistributionError) as exc:
             # the chunk's errors number samples from 0: shifted once, here
             raise exc.shifted(a).with_time(traj.t) from None
-        parts.append(r)
+        if not results:
+            results = {
+                name: None if v is None else np.empty((N,) + v.shape[1:], v.dtype)
+                for name in _RESULT_FIELDS
+                for v in [getattr(r, name)]
+            }
+        for name, whole in results.items():
+            if whole is not None:
+                whole[a:b] = getattr(r, name)
+        del r
         if progress is not None:
             progress(b, N)
     elapsed = time.perf_counter() - start
 
     def cat(name: str):
-        first = getattr(parts[0], name)
-        return None if first is None else np.concatenate([getattr(p, name) for p in parts])
+        return results.get(name)
 
     extras = {}
     if distribution != "min-norm":
@@ -267,6 +279,20 @@ def inverse_dynamics(
         extras=extras,
         tau_friction=cat("tau_friction"),
     )
+
+
+#: The fields of a chunk's ``MethodResult`` that the ``Solution`` keeps.
+_RESULT_FIELDS = (
+    "tau",
+    "hkp_force",
+    "theta",
+    "theta_d",
+    "theta_dd",
+    "loop_forces",
+    "tau_friction",
+    "z",
+    "infeasible",
+)
 
 
 def _rewarn(caught: list, offset: int) -> None:
