@@ -552,3 +552,11 @@ def test_12_matplotlib_user_warnings_stay_off_the_console(tmp_path):
         plots.plot_tracking(tmp_path / "tracking.png", {"computed-torque": perfect})
     assert [str(w.message) for w in caught] == []
     assert (tmp_path / "tracking.png").stat().st_size > 0
+
+
+def test_12_the_benchmark_measures_a_long_solve():
+    from rapm_pin import benchmark
+
+    r = benchmark.long_run(1001)
+    assert r["samples"] == 1001 and r["csv_MB"] > 0.2
+    assert r["peak_rss_MB"] > 50 and r["cpu_s"] > 0 and r["wall_s"] > 0

@@ -160,12 +160,18 @@ def jit_times(smoke: bool) -> dict:
     return out
 
 
-def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> dict:
+def run(
+    smoke: bool = False,
+    progress: Callable[[str], None] | None = None,
+    long_samples: int | None = None,
+) -> dict:
     """Measure every figure of the benchmark in one run and return the report (JSON-ready dict).
 
     Args:
         smoke: a few samples and repetitions only (checks that it runs, for the test suite).
         progress: called with a one-line message before each stage (``None``: silent).
+        long_samples: also time ``rapm solve`` on a trajectory of this many samples and report
+            its peak memory (``long_run``; minutes for 1e6), or None.
 
     Returns:
         The report: versions, ``rnea_unit_s`` (s), ``results`` (per method and mechanism:
@@ -297,6 +303,12 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     }
     memory = peak_memory(mech, 2.0 if smoke else 60.0)
     say(f"memory: {memory['peak_MB']:.1f} MB for {memory['samples']} samples")
+    if long_samples:
+        say(f"rapm solve on {long_samples} samples (peak memory, time) ...")
+        memory["long_run"] = long_run(long_samples)
+        memory["long_run"]["wall_rnea_units_per_sample"] = (
+            memory["long_run"]["wall_s"] / long_samples / unit
+        )
     return {
         "rapm_pin_version": __version__,
         "python": platform.python_version(),
@@ -336,6 +348,60 @@ def peak_memory(mech: Mechanism, duration: float) -> dict:
         "peak_MB": peak / 1e6,
         "seconds": elapsed,
         "input_and_output_MB": (traj.n_samples * (1 + 12 + 3 + 6 * 3 + 2) * 8) / 1e6,
+    }
+
+
+#: The help of ``--long-samples`` (``rapm bench`` and ``scripts/benchmark.py``).
+LONG_SAMPLES_HELP = (
+    "also run rapm solve on a trajectory of this many samples and report its peak memory and "
+    "time (1000000: several minutes)"
+)
+
+
+def long_run(samples: int, method: str = "denoc") -> dict:
+    """Peak memory and time of ``rapm solve`` on a long trajectory CSV, in a fresh process.
+
+    The trajectory is the reference chew continued at 1 kHz (``reference_trajectory``), written
+    with its derivative columns; the solve writes every output (CSV, NPZ, plots). The child's
+    peak resident set size is ``getrusage(RUSAGE_CHILDREN).ru_maxrss`` (the largest child of
+    this process so far: the JIT-timing interpreters are smaller). Timings on a shared machine
+    are noisy: ``cpu_s`` (user + system of the child) is steadier than ``wall_s``.
+
+    Args:
+        samples: the number of samples (e.g. 1,000,000: 16.7 minutes at 1 kHz).
+        method: the method solved.
+
+    Returns:
+        ``samples``, ``csv_MB`` (input), ``peak_rss_MB``, ``wall_s``, ``cpu_s``, and
+        ``wall_us_per_sample``.
+    """
+    import resource
+
+    from .io import write_csv
+    from .trajectory import FORCE_COLUMNS, Q_COLUMNS, QD_COLUMNS, QDD_COLUMNS
+
+    traj = reference_trajectory(duration=(samples - 1) / 1000.0)
+    with tempfile.TemporaryDirectory() as tmp:
+        csv = Path(tmp) / "long.csv"
+        header = ["t", *Q_COLUMNS, *QD_COLUMNS, *QDD_COLUMNS, *FORCE_COLUMNS]
+        write_csv(csv, header, [traj.t, traj.q, traj.qd, traj.qdd, traj.bite_force])
+        del traj
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        start = time.perf_counter()
+        cmd = [sys.executable, "-m", "rapm_pin.cli", "solve", "--trajectory", str(csv)]
+        cmd += ["--method", method, "--out", str(Path(tmp) / "out"), "--quiet"]
+        subprocess.run(cmd, check=True)
+        wall = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        size = csv.stat().st_size
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {
+        "samples": samples,
+        "csv_MB": size / 1e6,
+        "peak_rss_MB": after.ru_maxrss / 1024.0,  # KiB on Linux
+        "wall_s": wall,
+        "cpu_s": cpu,
+        "wall_us_per_sample": wall / samples * 1e6,
     }
 
 
@@ -380,6 +446,13 @@ def table(report: dict) -> str:
         f"memory: peak {m['peak_MB']:.1f} MB (traced) for a {m['duration_s']:.0f} s chew, "
         f"{m['samples']} samples, in {m['seconds']:.2f} s"
     )
+    if "long_run" in m:
+        r = m["long_run"]
+        lines.append(
+            f"rapm solve, {r['samples']} samples ({r['csv_MB']:.0f} MB CSV): peak RSS "
+            f"{r['peak_rss_MB']:.0f} MB, {r['wall_s']:.1f} s wall, {r['cpu_s']:.1f} s CPU, "
+            f"{r['wall_rnea_units_per_sample']:.1f} rnea units per sample (wall)"
+        )
     return "\n".join(lines)
 
 
@@ -398,9 +471,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--smoke", action="store_true", help="a few samples only (checks that it runs)")
     ap.add_argument("--json", default=None, help="write the report here (default: benchmark.json)")
     ap.add_argument("--quiet", "-q", action="store_true")
+    ap.add_argument("--long-samples", type=int, default=None, help=LONG_SAMPLES_HELP)
     args = ap.parse_args(argv)
     say = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
-    report = run(args.smoke, say)
+    report = run(args.smoke, say, args.long_samples)
     out = Path(args.json or "benchmark.json")
     atomic_write_text(out, json.dumps(report, indent=2) + "\n")
     if not args.quiet:

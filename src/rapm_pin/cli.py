@@ -470,7 +470,7 @@ def cmd_bench(args) -> int:
     """``rapm bench``: the benchmark (an existing report needs ``--force``)."""
     out = check_output_file(args.json or "benchmark.json", args.force)
     say = _stage_messages(args)
-    report = benchmark.run(args.smoke, say)
+    report = benchmark.run(args.smoke, say, args.long_samples)
     write_json(out, report)
     _say(args, benchmark.table(report), f"report: {out}")
     return 0
@@ -534,6 +534,16 @@ def _at_least_two(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
     if v < 2:
         raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}")
+    return v
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
     return v
 
 
@@ -881,6 +891,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--smoke", action="store_true", help="a few samples only")
     b.add_argument("--json", help="report file (default: benchmark.json)")
     b.add_argument("--force", action="store_true", help="overwrite an existing report file")
+    b.add_argument(
+        "--long-samples", type=_positive_int, default=None, help=benchmark.LONG_SAMPLES_HELP
+    )
     return p
 
 
