@@ -772,15 +772,15 @@ def sanity_status(P, factor, bite, tau, hkp):
     """Status of a result against the sanity bound.
 
     ``BEYOND_SANITY_BOUND`` when a torque or HKP force exceeds ``factor`` times the static
-    scale of ``rapm_pin.sanity`` (``F_s = m_total |g| + |f|``, ``tau_s = F_s max |G_iS_i|``);
-    also for a non-finite result.
+    scale of ``rapm_pin.sanity`` (``F_s = m_total max(|g|, g_0) + |f|``,
+    ``tau_s = F_s max |G_iS_i|``); also for a non-finite result, whatever ``factor``.
     """
     tau_s, F_s = sample_scales(P[WEIGHT], P[CRANK_RADIUS_MAX], bite)
-    for k in range(6):
-        if not abs(tau[k]) <= factor * tau_s:
+    for k in range(6):  # written so that NaN fails; inf fails even with no bound
+        if not (math.isfinite(tau[k]) and abs(tau[k]) <= factor * tau_s):
             return BEYOND_SANITY_BOUND
     for k in range(2):
-        if not abs(hkp[k]) <= factor * F_s:
+        if not (math.isfinite(hkp[k]) and abs(hkp[k]) <= factor * F_s):
             return BEYOND_SANITY_BOUND
     return OK
 
