@@ -8,21 +8,11 @@ import os
 
 import numpy as np
 import pytest
+from test_reliability_defects import rapm  # the CLI run in-process
 
 import rapm_pin as rp
-from rapm_pin import cli
 from rapm_pin.kernels import online as online_kernel
 from rapm_pin.online import OnlineInverseDynamics, Status
-
-
-def rapm(capsys, *args):
-    """Run the CLI in-process: (exit status, stdout, stderr); argparse errors give status 2 too."""
-    try:
-        code = cli.main([str(a) for a in args])
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture(scope="module")

@@ -527,24 +527,22 @@ def _sanity(text: str) -> float:
 ENCODER_BITS = (1, 48)
 
 
-def _at_least_two(text: str) -> int:
+def _integer(text: str, lo: int) -> int:
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 2:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}")
+    if v < lo:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {text!r}")
     return v
+
+
+def _at_least_two(text: str) -> int:
+    return _integer(text, 2)
 
 
 def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return v
+    return _integer(text, 1)
 
 
 def _encoder_bits(text: str) -> int:
