@@ -19,12 +19,13 @@ import numpy as np
 
 from . import __version__, benchmark, reports, solve
 from .distribution import STRATEGIES
-from .errors import IrregularSamplingWarning, RapmError
+from .errors import IrregularSamplingWarning, OptionError, RapmError
 from .io import atomic_write_text
 from .mechanism import kind_label, load_mechanism, reference_mechanism_path
 from .outputs import (
     SOLUTION_FORMATS,
     OutputRun,
+    check_inputs_outside,
     check_output_file,
     write_demo,
     write_distributions,
@@ -53,10 +54,11 @@ class Progress:
     Args:
         label: what is progressing (printed first).
         quiet: print nothing.
+        unit: what ``done`` and ``total`` count (samples, arrays, plots).
     """
 
-    def __init__(self, label: str, quiet: bool = False):  # noqa: D107
-        self.label, self.quiet = label, quiet
+    def __init__(self, label: str, quiet: bool = False, unit: str = "samples"):  # noqa: D107
+        self.label, self.quiet, self.unit = label, quiet, unit
         self.tty = sys.stderr.isatty()
         self.start = time.perf_counter()
         self._last_quarter = -1
@@ -84,14 +86,14 @@ class Progress:
             if quarter != self._last_quarter and (quarter > 0 or done >= total):
                 self._last_quarter = quarter
                 sys.stderr.write(
-                    f"{self.label}: {done}/{total} samples "
+                    f"{self.label}: {done}/{total} {self.unit} "
                     f"({time.perf_counter() - self.start:.2f} s)\n"
                 )
 
 
 def _progress_for(args):
     """``label -> Progress`` for the library's report functions."""
-    return lambda label: Progress(label, args.quiet)
+    return lambda label, unit="samples": Progress(label, args.quiet, unit)
 
 
 def _stage_messages(args):
@@ -153,6 +155,11 @@ def _checked_distribution(args, mech) -> dict:
     """The distribution options of the command line, validated before any work."""
     opts = _distribution_options(args)
     check_distribution("min-norm", opts, n_chains=mech.n_chains)  # values, whatever the strategy
+    strategy = getattr(args, "distribution", "min-norm")
+    if "weights" in opts and strategy != "weighted":  # never silently ignored
+        raise OptionError(
+            f"--weights applies to --distribution weighted only (got --distribution {strategy})"
+        )
     return check_distribution(
         getattr(args, "distribution", "min-norm"),
         opts,
@@ -216,7 +223,17 @@ def cmd_solve(args) -> int:
         )
         run.clear()
         write_solve(
-            run.path, label, sol, mech, traj, x6, settings, args.format, checks, differences
+            run.path,
+            label,
+            sol,
+            mech,
+            traj,
+            x6,
+            settings,
+            args.format,
+            checks,
+            differences,
+            progress_for=_progress_for(args),
         )
         run.finish(settings)
     lines = reports.solve_lines(label, sol, traj.n_samples, differences)
@@ -464,7 +481,7 @@ def cmd_bench(args) -> int:
     """``rapm bench``: the benchmark (an existing report needs ``--force``)."""
     out = check_output_file(args.json or "benchmark.json", args.force)
     say = _stage_messages(args)
-    report = benchmark.run(args.smoke, say)
+    report = benchmark.run(args.smoke, say, args.long_samples)
     write_json(out, report)
     _say(args, benchmark.table(report), f"report: {out}")
     return 0
@@ -521,14 +538,22 @@ def _sanity(text: str) -> float:
 ENCODER_BITS = (1, 48)
 
 
-def _at_least_two(text: str) -> int:
+def _integer(text: str, lo: int) -> int:
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 2:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}")
+    if v < lo:
+        raise argparse.ArgumentTypeError(f"expected an integer >= {lo}, got {text!r}")
     return v
+
+
+def _at_least_two(text: str) -> int:
+    return _integer(text, 2)
+
+
+def _positive_int(text: str) -> int:
+    return _integer(text, 1)
 
 
 def _encoder_bits(text: str) -> int:
@@ -885,6 +910,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--smoke", action="store_true", help="a few samples only")
     b.add_argument("--json", help="report file (default: benchmark.json)")
     b.add_argument("--force", action="store_true", help="overwrite an existing report file")
+    b.add_argument(
+        "--long-samples", type=_positive_int, default=None, help=benchmark.LONG_SAMPLES_HELP
+    )
     return p
 
 
@@ -898,6 +926,22 @@ class Terminated(BaseException):
 
 def _raise_terminated(signum, frame) -> None:
     raise Terminated()
+
+
+#: Options naming the files a command reads, and those naming what it writes: no output may
+#: be or hold an input (``outputs.check_inputs_outside``, checked for every command).
+INPUT_OPTIONS = ("mechanism", "trajectory", "incisor", "joints", "torques", "bite", "validate")
+OUTPUT_OPTIONS = ("out", "html", "json")
+
+
+def _paths(args, options: Sequence[str]) -> list[str]:
+    """The paths given to ``options`` (an option may take several)."""
+    paths = []
+    for key in options:
+        value = getattr(args, key, None)
+        if value:
+            paths += list(value) if isinstance(value, (list, tuple)) else [value]
+    return paths
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -916,6 +960,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
+        check_inputs_outside(_paths(args, OUTPUT_OPTIONS), _paths(args, INPUT_OPTIONS))
         return args.func(args)
     except (RapmError, OSError) as exc:
         print(f"rapm {args.command}: error: {_one_line(exc)}", file=sys.stderr)

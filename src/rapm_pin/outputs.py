@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import os
 import zipfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -290,6 +289,38 @@ class OutputRun:
             self.rollback()
 
 
+def check_inputs_outside(outputs: Iterable[str | Path], inputs: Iterable[str | Path]) -> None:
+    """Refuse an output directory that holds, or an output file that is, an input of the run.
+
+    The one guard of every command that writes (issue 24): ``rapm solve --trajectory
+    D/trajectory.csv --out D --force`` would otherwise delete or overwrite its own input.
+    Paths are compared after resolving symbolic links; inputs that do not exist are left to
+    the readers' own errors.
+
+    Args:
+        outputs: the output directories and files of the command.
+        inputs: its input files.
+
+    Raises:
+        OutputDirError: naming the output and the input it holds or is.
+    """
+    for inp in inputs:
+        if not os.path.exists(inp):
+            continue
+        i = Path(os.path.realpath(inp))
+        for out in outputs:
+            o = Path(os.path.realpath(out))
+            if i == o or (o.exists() and os.path.samefile(i, o)):
+                raise OutputDirError(
+                    f"{out}: is the input file {inp} of this command: choose another output"
+                )
+            if o in i.parents:
+                raise OutputDirError(
+                    f"{out}: output directory holds the input file {inp} of this command, "
+                    f"which the run could overwrite or delete: choose another output directory"
+                )
+
+
 def check_output_file(path: str | Path, force: bool) -> Path:
     """Refuse an existing ``path`` without ``force``, a directory, or an unwritable parent.
 
@@ -420,22 +451,32 @@ def solution_arrays(sol: Solution, traj: Trajectory, x6: np.ndarray) -> dict[str
     return arrays
 
 
-def write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+def write_npz(
+    path: Path,
+    arrays: dict[str, np.ndarray],
+    progress: Callable[[int, int], None] | None = None,
+) -> None:
     """Write a compressed NPZ with fixed zip timestamps, so equal arrays give equal bytes.
 
     Args:
         path: the file (written atomically).
         arrays: name -> array (no object arrays).
+        progress: ``progress(arrays_written, arrays)`` after each array, or None.
     """
 
     def write(p: Path):
         with zipfile.ZipFile(p, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-            for name, a in arrays.items():
+            for k, (name, a) in enumerate(arrays.items()):
+                if progress is not None:
+                    progress(k, len(arrays))
                 info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
                 info.compress_type = zipfile.ZIP_DEFLATED
-                buf = io.BytesIO()
-                np.lib.format.write_array(buf, np.asanyarray(a), allow_pickle=False)
-                zf.writestr(info, buf.getvalue())
+                a = np.asanyarray(a)
+                # streamed into the archive: no in-memory copy of the array (issue 24)
+                with zf.open(info, "w", force_zip64=a.nbytes > 2**31 - 2**20) as f:
+                    np.lib.format.write_array(f, a, allow_pickle=False)
+            if progress is not None:
+                progress(len(arrays), len(arrays))
 
     atomic_write(path, write)
 
@@ -542,8 +583,12 @@ def write_solution(
     settings: dict,
     fmt: str = "both",
     extra: dict | None = None,
+    progress_for: Callable[..., Callable[[int, int], None]] | None = None,
 ) -> list[Path]:
     """Write the tables and ``summary.json`` (and ``timing.json``) of a solution.
+
+    The tables are streamed in chunks (``io.write_csv``, ``write_npz``): the memory beyond the
+    solution's arrays is a few MB whatever the length of the run.
 
     Args:
         out: the output directory.
@@ -554,17 +599,24 @@ def write_solution(
         settings: the command's settings.
         fmt: one of ``SOLUTION_FORMATS`` (``"both"``: CSV and NPZ).
         extra: further top-level entries of ``summary.json`` (e.g. ``method_check``).
+        progress_for: ``progress_for(label, unit)`` gives the progress callback of one file
+            (``cli.Progress``), or None.
 
     Returns:
         The files written.
     """
     written = []
+
+    def progress(name: str, unit: str = "samples"):
+        return None if progress_for is None else progress_for(f"writing {name}", unit)
+
     if fmt in ("csv", "both"):
         for name, (header, columns) in solution_table_columns(sol, traj, x6).items():
-            write_csv(out / name, header, columns)  # streamed: no table is held as text
+            write_csv(out / name, header, columns, progress(name))  # streamed in chunks
             written.append(out / name)
     if fmt in ("npz", "both"):
-        write_npz(out / "results.npz", solution_arrays(sol, traj, x6))
+        arrays = solution_arrays(sol, traj, x6)
+        write_npz(out / "results.npz", arrays, progress("results.npz", "arrays"))
         written.append(out / "results.npz")
     if fmt == "mat":
         write_mat(out / "results.mat", solution_arrays(sol, traj, x6))
@@ -590,6 +642,7 @@ def write_solve(
     fmt: str = "both",
     checks: dict[str, Solution] | None = None,
     differences: dict[str, dict] | None = None,
+    progress_for: Callable[..., Callable[[int, int], None]] | None = None,
 ) -> None:
     """``rapm solve``: ``write_solution`` and the plots of ``plots.plot_solution``.
 
@@ -607,10 +660,12 @@ def write_solve(
         checks: method -> ``Solution`` of ``--check-methods``: ``summary.json`` gets
             ``method_check`` and the plot ``method_differences.png``.
         differences: the ``method_check`` entry (``reports.differences``).
+        progress_for: ``progress_for(label, unit)`` gives a progress callback
+            (``cli.Progress``) for each file written and for the plots, or None.
     """
     checks = checks or {}
     extra = {"method_check": differences or {}} if checks else None
-    write_solution(out, sol, mech, traj, x6, settings, fmt, extra=extra)
+    write_solution(out, sol, mech, traj, x6, settings, fmt, extra=extra, progress_for=progress_for)
     plots.plot_solution(
         Path(out),
         mech.chain_names,
@@ -620,6 +675,7 @@ def write_solve(
         {label: sol},
         sol,
         {f"{m} - {sol.method}": c for m, c in checks.items()},
+        progress=None if progress_for is None else progress_for("plotting", "plots"),
     )
     if mech.hkp.friction != 0.0 and sol.hkp_force is not None:
         T, _ = friction_work.tangential_forces(mech, traj, sol.hkp_force)

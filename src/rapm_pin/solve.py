@@ -76,12 +76,14 @@ def task_motion_6d(mech: Mechanism, traj: Trajectory) -> tuple[np.ndarray, np.nd
         ``x6, x6_d, x6_dd``, each ``(N, 6)`` ``[X, Y, Z, alpha, beta, gamma]`` (m, rad) and its
         first and second time derivatives.
     """
-    parts = []
-    for a in range(0, traj.n_samples, DEFAULT_CHUNK):  # chunks bound the memory of long runs
+    N = traj.n_samples
+    out = tuple(np.empty((N, 6)) for _ in range(3))
+    for a in range(0, N, DEFAULT_CHUNK):  # chunks bound the memory of long runs
         b = a + DEFAULT_CHUNK
         m = kinematics.ee_motion(mech, traj.q[a:b], traj.qd[a:b], traj.qdd[a:b])
-        parts.append((m.x6, m.x6_d, m.x6_dd))
-    return tuple(np.concatenate(p) for p in zip(*parts))
+        for whole, part in zip(out, (m.x6, m.x6_d, m.x6_dd)):
+            whole[a:b] = part
+    return out
 
 
 def inverse_dynamics(
@@ -169,6 +171,7 @@ def inverse_dynamics(
     check_choice("method", method, METHODS)
     chunk_size = check_positive_int("chunk_size", chunk_size)
     sanity_factor = check_sanity_factor(sanity_factor)
+    bound = np.inf if sanity_factor is None else sanity_factor
     options = check_distribution(
         distribution,
         distribution_options,
@@ -197,15 +200,12 @@ def inverse_dynamics(
     # of the sanity bound is not part of the solve's time (Table 1 compares those times)
     try:
         r = solve_chunk(x[:1], xd[:1], xdd[:1], f[:1], check=False, **keywords)
-        if sanity_factor is not None:
-            check_sanity(mech, r.tau, r.hkp_force, f[:1], sanity_factor)
+        check_sanity(mech, r.tau, r.hkp_force, f[:1], bound)
     except RapmError:
         pass  # a bad first sample: the chunk loop raises it with its index and time
 
-    parts: list[MethodResult] = []
-    start = time.perf_counter()
-    for a in range(0, N, chunk_size):
-        b = min(N, a + chunk_size)
+    def solve_checked(a: int, b: int) -> MethodResult:
+        """Samples ``a:b`` solved and checked; errors name the earliest bad sample of them."""
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", NearSingularWarning)
@@ -218,22 +218,43 @@ def inverse_dynamics(
                     allow_near_singular=allow_near_singular,
                     **keywords,
                 )
-            _rewarn(caught, a)
-            if r.infeasible is not None:
-                check_feasible(distribution, r.infeasible, fallback)
-            if sanity_factor is not None:
-                check_sanity(mech, r.tau, r.hkp_force, f[a:b], sanity_factor)
+        except SampleError as exc:
+            if exc.sample:  # an absurd or infeasible result before it is the earlier error
+                solve_checked(a, a + exc.sample)
+            raise
+        _rewarn(caught, a)
+        if r.infeasible is not None:
+            check_feasible(distribution, r.infeasible, fallback)
+        check_sanity(mech, r.tau, r.hkp_force, f[a:b], bound)  # always: NaN is never valid
+        return r
+
+    # the results go into arrays of the whole trajectory as each chunk is solved; the chunk's
+    # intermediates (its chain kinematics, ~1.6 kB a sample) are dropped with it (issue 24)
+    results: dict[str, np.ndarray | None] = {}
+    start = time.perf_counter()
+    for a in range(0, N, chunk_size):
+        b = min(N, a + chunk_size)
+        try:
+            r = solve_checked(a, b)
         except (SampleError, DistributionError) as exc:
             # the chunk's errors number samples from 0: shifted once, here
             raise exc.shifted(a).with_time(traj.t) from None
-        parts.append(r)
+        if not results:
+            results = {
+                name: None if v is None else np.empty((N,) + v.shape[1:], v.dtype)
+                for name in _RESULT_FIELDS
+                for v in [getattr(r, name)]
+            }
+        for name, whole in results.items():
+            if whole is not None:
+                whole[a:b] = getattr(r, name)
+        del r
         if progress is not None:
             progress(b, N)
     elapsed = time.perf_counter() - start
 
     def cat(name: str):
-        first = getattr(parts[0], name)
-        return None if first is None else np.concatenate([getattr(p, name) for p in parts])
+        return results.get(name)
 
     extras = {}
     if distribution != "min-norm":
@@ -258,6 +279,20 @@ def inverse_dynamics(
         extras=extras,
         tau_friction=cat("tau_friction"),
     )
+
+
+#: The fields of a chunk's ``MethodResult`` that the ``Solution`` keeps.
+_RESULT_FIELDS = (
+    "tau",
+    "hkp_force",
+    "theta",
+    "theta_d",
+    "theta_dd",
+    "loop_forces",
+    "tau_friction",
+    "z",
+    "infeasible",
+)
 
 
 def _rewarn(caught: list, offset: int) -> None:
@@ -289,27 +324,39 @@ def check_sanity(
 ) -> None:
     """Raise ``ImplausibleResultError`` at the first sample beyond ``factor`` static scales.
 
+    A NaN or infinite torque or HKP force is beyond any bound (``nan > factor`` is False, so the
+    comparison is written the other way round).
+
     Args:
         mech: the mechanism (its static scales, ``rapm_pin.sanity.static_scales``).
         tau: ``(n, 6)`` torques (N*m).
         hkp_force: ``(n, 2)`` HKP normal forces (N), or None (6RSS).
         bite_force: ``(n, 3)`` bite force (N).
-        factor: the bound, in static scales.
+        factor: the bound, in static scales (``inf``: only non-finite results are refused).
 
     Raises:
         ImplausibleResultError: naming the sample by its row (``"sample n: "``; the chunk loop
             shifts it and adds its time).
     """
     tau_s, F_s = static_scales(mech, bite_force)
+    finite = np.all(np.isfinite(tau), axis=1)
     ratio = np.max(np.abs(tau), axis=1) / tau_s
     hkp_ratio = np.zeros_like(ratio)
     if hkp_force is not None:
+        finite &= np.all(np.isfinite(hkp_force), axis=1)
         hkp_ratio = np.max(np.abs(hkp_force), axis=1) / F_s
-    bad = (ratio > factor) | (hkp_ratio > factor)
+    bad = ~finite | ~(ratio <= factor) | ~(hkp_ratio <= factor)
     if not np.any(bad):
         return
     n = int(np.argmax(bad))
-    if ratio[n] > factor:
+    if not finite[n]:
+        forces = "" if hkp_force is None else f", N = {np.asarray(hkp_force[n]).tolist()}"
+        raise ImplausibleResultError(
+            f"sample {n}: the result is not finite (tau = {np.asarray(tau[n]).tolist()}"
+            f"{forces}): look for extreme weights or options, or a degenerate state",
+            n,
+        )
+    if not ratio[n] <= factor:
         what = f"|tau| = {np.max(np.abs(tau[n])):.4g} N*m is {ratio[n]:.3g} times"
     else:
         what = f"|N| = {np.max(np.abs(hkp_force[n])):.4g} N is {hkp_ratio[n]:.3g} times"
