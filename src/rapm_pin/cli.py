@@ -221,6 +221,8 @@ def cmd_solve(args) -> int:
     lines = reports.solve_lines(label, sol, traj.n_samples, differences)
     lines += reports.friction_lines(mech, traj, sol)
     _say(args, *lines, f"results in {run.path}/")
+    for line in sol.physical_warnings():
+        _warn(args, line)
     return 0
 
 
@@ -236,6 +238,8 @@ def cmd_demo(args) -> int:
         write_demo(run.path, mech, traj, x6, sols, methods)
         run.finish({"command": "demo", "trajectory": "reference"})
     _say(args, *reports.demo_lines(mech, traj, sols, methods), "", f"results in {run.path}/")
+    for line in sols[(reports.REFERENCE_METHOD, "RAPM")].physical_warnings():
+        _warn(args, line)
     return 0
 
 

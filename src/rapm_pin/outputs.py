@@ -451,7 +451,8 @@ def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) ->
 
     Returns:
         Provenance (version, mechanism hash, trajectory), settings, ``F``, peak torques and HKP
-        forces, and the friction work where the mechanism has friction.
+        forces, ``hkp_tension``, ``torque_limit_exceeded`` and ``fallback_samples``
+        (``Solution.physical_issues``), and the friction work where the mechanism has friction.
     """
     peak = np.max(np.abs(sol.tau), axis=0)
     out = {
@@ -475,6 +476,8 @@ def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) ->
             "left": [float(sol.hkp_force[:, 0].min()), float(sol.hkp_force[:, 0].max())],
             "right": [float(sol.hkp_force[:, 1].min()), float(sol.hkp_force[:, 1].max())],
         }
+    # is the answer physical? (rapm_pin.physical; samples == 0: nowhere)
+    out |= sol.physical_issues()
     if mech.has_friction:  # absent without friction: frictionless files stay as they were
         work = friction_work.friction_work(mech, traj, sol)
         out["friction_work"] = friction_work.work_summary(work)
@@ -582,6 +585,7 @@ def write_solve(
         {label: sol},
         sol,
         {f"{m} - {sol.method}": c for m, c in checks.items()},
+        torque_limit=sol.torque_limit,
     )
     if mech.hkp.friction != 0.0 and sol.hkp_force is not None:
         T, _ = friction_work.tangential_forces(mech, traj, sol.hkp_force)

@@ -34,7 +34,11 @@ def _save(fig, path: Path) -> Path:
 
 
 def plot_torques(
-    path: Path, t: np.ndarray, series: dict[str, np.ndarray], names: Sequence[str]
+    path: Path,
+    t: np.ndarray,
+    series: dict[str, np.ndarray],
+    names: Sequence[str],
+    limit: np.ndarray | None = None,
 ) -> Path:
     """Torques over time per chain; one panel per entry of ``series`` (e.g. RAPM and 6RSS).
 
@@ -43,6 +47,7 @@ def plot_torques(
         t: times ``(N,)`` (s).
         series: panel title -> torques ``(N, 6)`` (N*m).
         names: the chain names (the legend).
+        limit: torque limits ``(6,)`` (N*m) drawn as dashed lines at ``+-limit``, or None.
 
     Returns:
         ``path`` as a ``Path`` (PNG, written atomically).
@@ -51,11 +56,60 @@ def plot_torques(
     for ax, (label, tau) in zip(axes, series.items()):
         for k, name in enumerate(names):
             ax.plot(t, tau[:, k], lw=1.0, label=name)
+        _limit_lines(ax, limit)
         ax.set_ylabel("torque (N m)")
         ax.set_title(label)
         ax.grid(alpha=0.3)
     axes[0].legend(ncol=3, fontsize=8)
     axes[-1].set_xlabel("t (s)")
+    return _save(fig, path)
+
+
+def _limit_lines(ax, limit: np.ndarray | None) -> None:
+    """Dashed red lines at each distinct ``+-limit`` (N*m)."""
+    if limit is None:
+        return
+    for k, value in enumerate(sorted(set(np.asarray(limit, float).ravel().tolist()))):
+        for sign in (1.0, -1.0):
+            ax.axhline(
+                sign * value,
+                color="tab:red",
+                ls="--",
+                lw=0.8,
+                label="torque limit" if k == 0 and sign > 0 else None,
+            )
+
+
+def plot_torque_norm(
+    path: Path, t: np.ndarray, series: dict[str, np.ndarray], limit: np.ndarray | None = None
+) -> Path:
+    """``||tau||_2`` over time, the quantity whose mean is ``F`` (Eq. 39), with ``F`` drawn.
+
+    Args:
+        path: the PNG file.
+        t: times ``(N,)`` (s).
+        series: label -> torques ``(N, 6)`` (N*m), one curve each.
+        limit: torque limits ``(6,)`` (N*m): the largest is drawn as the bound of ``max |tau|``.
+
+    Returns:
+        ``path`` as a ``Path`` (PNG, written atomically).
+    """
+    fig, axes = _figure(1)
+    ax = axes[0]
+    for label, tau in series.items():
+        norm = np.linalg.norm(tau, axis=1)
+        (line,) = ax.plot(t, norm, lw=1.0, label=f"{label}: ||tau||_2")
+        ax.axhline(
+            norm.mean(), color=line.get_color(), ls=":", lw=1.0, label=f"F = {norm.mean():.4g} N m"
+        )
+        ax.plot(t, np.abs(tau).max(axis=1), lw=0.6, alpha=0.6, label=f"{label}: max_i |tau_i|")
+    if limit is not None:
+        ax.axhline(float(np.max(limit)), color="tab:red", ls="--", lw=0.8, label="torque limit")
+    ax.set_ylabel("torque (N m)")
+    ax.set_xlabel("t (s)")
+    ax.set_title("torque norm (F is its mean, Eq. 39)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
     return _save(fig, path)
 
 
@@ -171,10 +225,12 @@ def plot_solution(
     torque_series: dict,
     reference: Solution | None = None,
     others: dict | None = None,
+    torque_limit: np.ndarray | None = None,
 ) -> None:
     """The plots of a solve into directory ``out``.
 
     ``torques.png`` (one panel per entry of ``torque_series``, label -> ``Solution``),
+    ``torque_norm.png`` (``||tau||_2``, whose mean is F),
     ``method_differences.png`` (``others``, label -> ``Solution``, minus ``reference``),
     ``hkp_forces.png`` (the first solution with HKP forces), ``pose.png`` (``x6``, ``(N, 6)``)
     and ``bite_force.png`` (``(N, 3)``, N).
@@ -188,8 +244,12 @@ def plot_solution(
         torque_series: label -> ``Solution``, one torque panel each.
         reference: the ``Solution`` the differences are taken from.
         others: label -> ``Solution`` compared with ``reference`` (None or empty: no plot).
+        torque_limit: torque limits ``(6,)`` (N*m) drawn on ``torques.png`` and
+            ``torque_norm.png``, or None.
     """
-    plot_torques(out / "torques.png", t, {k: s.tau for k, s in torque_series.items()}, names)
+    series = {k: s.tau for k, s in torque_series.items()}
+    plot_torques(out / "torques.png", t, series, names, torque_limit)
+    plot_torque_norm(out / "torque_norm.png", t, series, torque_limit)
     if others:
         plot_differences(
             out / "method_differences.png",

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import kinematics
+from . import kinematics, physical
 from .distribution import check_feasible
 from .errors import (
     DistributionError,
@@ -51,6 +51,9 @@ class Solution:
     #: (N, 6) N*m: the motor friction part of ``tau`` (``b theta_d + c tanh(theta_d / w)``, issue
     #: 16); zeros without friction. ``tau - tau_friction`` are the torques the chains receive.
     tau_friction: np.ndarray | None = None
+    #: (6,) N*m: the torque limits the answer is checked against (``--torque-limit`` or the
+    #: mechanism file's ``torque_limit``), None without limits.
+    torque_limit: np.ndarray | None = None
 
     @property
     def F(self) -> float:
@@ -61,6 +64,27 @@ class Solution:
     def n_samples(self) -> int:
         """Number of trajectory samples ``N``."""
         return self.t.shape[0]
+
+    def physical_issues(self) -> dict:
+        """Where the answer is not physical (``rapm_pin.physical.issues``).
+
+        Returns:
+            ``hkp_tension`` (``{"samples", "first_t", "min_force"}``, None for the 6RSS),
+            ``torque_limit_exceeded`` (``{"samples", "first_t", "max_abs_torque", "limit"}``,
+            None without ``torque_limit``) and ``fallback_samples``; ``samples == 0`` means
+            none.
+        """
+        return physical.issues(self, self.torque_limit)
+
+    def physical_warnings(self) -> list[str]:
+        """``physical_issues`` as one line of text per problem (empty when physical).
+
+        Returns:
+            The lines (``rapm_pin.physical.warning_lines``).
+        """
+        return physical.warning_lines(
+            self.physical_issues(), self.n_samples, self.extras.get("distribution", "min-norm")
+        )
 
 
 def task_motion_6d(mech: Mechanism, traj: Trajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -257,6 +281,11 @@ def inverse_dynamics(
         chain_names=mech.chain_names,
         extras=extras,
         tau_friction=cat("tau_friction"),
+        torque_limit=(
+            np.asarray(options["torque_limit"], float)
+            if options.get("torque_limit") is not None
+            else mech.torque_limits
+        ),
     )
 
 
