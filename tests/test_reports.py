@@ -190,8 +190,14 @@ def test_simulation_summary(mech):
         seed=0,
     )
     assert (
-        "pd_over_computed_torque_incisor_rms" not in one and len(reports.simulation_lines(one)) == 3
+        "pd_over_computed_torque_incisor_rms" not in one and len(reports.simulation_lines(one)) == 4
     )
+    # the console states the errors the run used
+    assert lines[0] == (
+        "model error: mandible mass and inertia +0.1 (+10%, x1.1); encoders 17 bits, noise "
+        "2e-05 rad (seed 0), rates by differences filtered at 40 Hz; 2 samples, period 0.001 s"
+    )
+    assert reports.simulation_lines(one)[0].startswith("perfect model; ")
 
 
 def test_workspace_lines(mech, short):

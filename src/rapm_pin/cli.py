@@ -280,10 +280,20 @@ def cmd_simulate(args) -> int:
 
     mech = _load_mechanism(args)
     _checked_distribution(args, mech)
-    traj = _load_trajectory(args, mech)
-    if args.duration is not None:
-        n = int(np.searchsorted(traj.t, traj.t[0] + args.duration, side="right"))
-        traj = traj.slice(0, max(n, 2))
+    if args.ideal_sensing and (args.noise or args.encoder_bits is not None):
+        raise RapmError("--ideal-sensing reads exact angles: give no --noise or --encoder-bits")
+    if args.ideal_sensing and args.velocity_filter != 40.0:
+        raise RapmError("--ideal-sensing reads exact rates: give no --velocity-filter")
+    gains = simulation.Gains(
+        **{k: v for k in ("kp", "kd", "pd_kp", "pd_kd") if (v := getattr(args, k)) is not None}
+    )
+    encoder_bits = 17 if args.encoder_bits is None else args.encoder_bits
+    encoders = (
+        None
+        if args.ideal_sensing
+        else simulation.Encoders(bits=encoder_bits, sigma=args.noise, seed=args.seed)
+    )
+    traj = simulation.reference_window(_load_trajectory(args, mech), args.duration)
     with OutputRun(args.out, force=args.force, force_all=args.force_all, command="simulate") as run:
         results = simulation.run_chew(
             mech,
@@ -291,10 +301,12 @@ def cmd_simulate(args) -> int:
             controllers=simulation.CONTROLLERS if args.controller == "both" else (args.controller,),
             plant=simulation.plant_name(mech, args.plant),
             model_error=args.model_error,
-            encoders=simulation.Encoders(bits=args.encoder_bits, sigma=args.noise, seed=args.seed),
+            encoders=encoders,
             distribution=args.distribution,
             distribution_options=_distribution_options(args),
             progress=lambda name: Progress(f"simulate {name}", args.quiet),
+            gains=gains,
+            velocity_cutoff=args.velocity_filter,
         )
         dt = float(np.median(np.diff(traj.t)))
         summary = reports.simulation_summary(
@@ -303,10 +315,13 @@ def cmd_simulate(args) -> int:
             samples=traj.n_samples,
             dt=dt,
             model_error=args.model_error,
-            encoder_bits=args.encoder_bits,
+            encoder_bits=encoder_bits,
             noise=args.noise,
             seed=args.seed,
             plant=simulation.plant_name(mech, args.plant),
+            velocity_filter=args.velocity_filter,
+            ideal_sensing=args.ideal_sensing,
+            gains=gains.as_dict(),
         )
         run.clear()
         write_simulation(run.path, mech, results, summary, dt)
@@ -315,8 +330,11 @@ def cmd_simulate(args) -> int:
                 "command": "simulate",
                 "samples": int(traj.n_samples),
                 "model_error_mass": args.model_error,
-                "encoder_bits": args.encoder_bits,
+                "encoder_bits": None if args.ideal_sensing else encoder_bits,
                 "noise_rad": args.noise,
+                "ideal_sensing": args.ideal_sensing,
+                "velocity_filter_hz": None if args.ideal_sensing else args.velocity_filter,
+                "gains": gains.as_dict(),
                 "seed": args.seed,
                 "controller": args.controller,
                 "distribution": args.distribution,
@@ -506,6 +524,12 @@ def _non_negative(text: str) -> float:
     return _number(text, lo=0.0)
 
 
+def _cutoff(text: str) -> float | None:
+    if text.strip().lower() == "none":
+        return None
+    return _positive(text)
+
+
 def _sanity(text: str) -> float:
     return _number(text, lo=0.0, lo_open=True, allow_inf=True)
 
@@ -537,17 +561,28 @@ def _encoder_bits(text: str) -> int:
 
 
 def _model_error(text: str) -> float:
-    """``mass=+10%`` -> 0.10 (relative change of the controller's mandible mass)."""
+    """``mass=+10%`` or ``mass=x1.1`` -> 0.10 (relative change of the controller's mandible mass).
+
+    A bare number is refused: ``mass=10`` could mean +10 % or x10.
+    """
     key, _, value = text.partition("=")
     if key.strip() != "mass" or not value:
         raise argparse.ArgumentTypeError(
-            f"expected mass=+10% (only the mandible mass is supported), got {text!r}"
+            f"expected mass=+10% or mass=x1.1 (only the mandible mass is supported), got {text!r}"
         )
     v = value.strip()
     try:
-        rel = float(v[:-1]) / 100 if v.endswith("%") else float(v)
+        if v.endswith("%"):
+            rel = float(v[:-1]) / 100
+        elif v[:1] in ("x", "*"):
+            rel = float(v[1:]) - 1.0
+        else:
+            raise argparse.ArgumentTypeError(
+                f"expected mass=+10% or mass=x1.1, got {text!r} (a bare number is ambiguous: "
+                "a percentage or a factor?)"
+            )
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected mass=+10%, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected mass=+10% or mass=x1.1, got {text!r}") from None
     if not (np.isfinite(rel) and rel > -1.0):
         raise argparse.ArgumentTypeError(
             f"the mass change must be finite and above -100% (a positive mass), got {text!r}"
@@ -776,14 +811,17 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--mechanism", help="the plant (default: the packaged reference)")
     m.add_argument("--trajectory", help="reference trajectory CSV (default: the reference chew)")
     m.add_argument(
-        "--duration", type=_positive, help="simulate only the first DURATION seconds (> 0)"
+        "--duration",
+        type=_positive,
+        help="simulate only the first DURATION seconds (> 0; past the trajectory's end: an error)",
     )
     m.add_argument(
         "--model-error",
         type=_model_error,
         default=0.0,
         metavar="mass=+10%",
-        help="error of the controller's model: relative mandible mass (and inertia) change",
+        help="error of the controller's model: mandible mass (and inertia) change, as a "
+        "percentage (mass=+10%%, mass=-5%%) or a factor (mass=x1.1); default: a perfect model",
     )
     m.add_argument(
         "--noise", type=_non_negative, default=0.0, help="encoder noise, standard deviation (rad)"
@@ -791,12 +829,49 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument(
         "--encoder-bits",
         type=_encoder_bits,
-        default=17,
+        default=None,
         help="encoder resolution, counts = 2^bits per turn "
-        f"({ENCODER_BITS[0]} to {ENCODER_BITS[1]})",
+        f"({ENCODER_BITS[0]} to {ENCODER_BITS[1]}; default 17)",
     )
-    m.add_argument("--seed", type=int, default=0, help="noise seed")
-    m.add_argument("--controller", choices=("both", "computed-torque", "pd"), default="both")
+    m.add_argument(
+        "--ideal-sensing",
+        action="store_true",
+        help="the controllers read the exact crank angles and rates (no encoders, no filter)",
+    )
+    m.add_argument(
+        "--velocity-filter",
+        type=_cutoff,
+        default=40.0,
+        metavar="HZ|none",
+        help="cut-off of the first-order filter on the differenced encoder angles (Hz, default "
+        "40), or 'none' for the raw differences",
+    )
+    m.add_argument(
+        "--kp",
+        type=_non_negative,
+        help=f"computed torque's position gain (1/s^2; default (2 pi 15 Hz)^2 = "
+        f"{(2 * np.pi * 15) ** 2:.0f})",
+    )
+    m.add_argument(
+        "--kd",
+        type=_non_negative,
+        help=f"computed torque's rate gain (1/s; default 2 * 2 pi 15 Hz = {4 * np.pi * 15:.1f}, "
+        "critically damped)",
+    )
+    m.add_argument(
+        "--pd-kp", type=_non_negative, help="PD only's position gain (N*m/rad; default 5)"
+    )
+    m.add_argument(
+        "--pd-kd", type=_non_negative, help="PD only's rate gain (N*m*s/rad; default 0.02)"
+    )
+    m.add_argument("--seed", type=int, default=0, help="seed of the encoder noise")
+    m.add_argument(
+        "--controller",
+        choices=("both", "computed-torque", "pd"),
+        default="both",
+        help="which controller(s) to run (default both: computed torque from the model, and "
+        "joint PD only)",
+    )
     m.add_argument(
         "--plant",
         choices=("auto", "lean", "pinocchio"),

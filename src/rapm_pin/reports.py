@@ -466,6 +466,9 @@ def simulation_summary(
     noise: float,
     seed: int,
     plant: str = "lean",
+    velocity_filter: float | None = 40.0,
+    ideal_sensing: bool = False,
+    gains: Mapping | None = None,
 ) -> dict:
     """``simulation.json``: settings, tracking of each controller, the PD / CT incisor ratio.
 
@@ -479,6 +482,9 @@ def simulation_summary(
         noise: encoder noise, standard deviation (rad).
         seed: noise seed.
         plant: the plant's forward dynamics (``lean`` or ``pinocchio``).
+        velocity_filter: cut-off of the encoder-rate filter (Hz), None: no filter.
+        ideal_sensing: the controllers read exact crank angles and rates (no encoders).
+        gains: the controllers' gains (``simulation.Gains.as_dict``), or None.
 
     Returns:
         The JSON-ready dict.
@@ -488,8 +494,11 @@ def simulation_summary(
         "samples": int(samples),
         "control_period_s": dt,
         "model_error_mass": model_error,
-        "encoders": {"bits": encoder_bits, "noise_rad": noise, "seed": seed},
-        "velocity_filter_hz": 40.0,
+        "encoders": (
+            "ideal" if ideal_sensing else {"bits": encoder_bits, "noise_rad": noise, "seed": seed}
+        ),
+        "velocity_filter_hz": None if ideal_sensing else velocity_filter,
+        "gains": dict(gains) if gains is not None else None,
         "plant": plant,
         "max_constraint_residual_m": max(r.max_constraint_residual for r in results.values()),
         "tracking": {k: r.tracking() for k, r in results.items()},
@@ -514,9 +523,10 @@ def simulation_lines(summary: Mapping) -> list[str]:
     Returns:
         The lines, without newlines.
     """
-    lines = [
+    lines = [_simulation_settings_line(summary)]
+    lines.append(
         f"{'controller':<18}{'incisor rms (mm)':>18}{'incisor max (mm)':>18}{'max |q err|':>14}"
-    ]
+    )
     for k, tr in summary["tracking"].items():
         lines.append(
             f"{k:<18}{tr['incisor_rms_m'] * 1e3:>18.5f}{tr['incisor_max_m'] * 1e3:>18.5f}"
@@ -533,6 +543,28 @@ def simulation_lines(summary: Mapping) -> list[str]:
     for k, w in summary.get("friction_work", {}).items():
         lines.append(_work_line(f"{k}: ", w))
     return lines
+
+
+def _simulation_settings_line(summary: Mapping) -> str:
+    """The errors a simulation ran with: the model's, the sensing's."""
+    m = summary["model_error_mass"]
+    model = (
+        "perfect model"
+        if m == 0
+        else f"model error: mandible mass and inertia {m:+.4g} ({100 * m:+.4g}%, x{1 + m:.6g})"
+    )
+    enc = summary["encoders"]
+    if enc == "ideal":
+        sensing = "ideal sensing (exact crank angles and rates)"
+    else:
+        vf = summary.get("velocity_filter_hz")
+        filt = "unfiltered differences" if vf is None else f"differences filtered at {vf:g} Hz"
+        sensing = (
+            f"encoders {enc['bits']} bits, noise {enc['noise_rad']:g} rad (seed {enc['seed']}), "
+            f"rates by {filt}"
+        )
+    period = summary["control_period_s"]
+    return f"{model}; {sensing}; {summary['samples']} samples, period {period:g} s"
 
 
 def _work_line(label: str, w: Mapping) -> str:

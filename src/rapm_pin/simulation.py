@@ -623,7 +623,7 @@ def simulate(
     *,
     dt: float = 1e-3,
     encoders: Encoders | None = None,
-    velocity_cutoff: float = 40.0,
+    velocity_cutoff: float | None = 40.0,
     x0: ArrayLike | None = None,
     xd0: ArrayLike | None = None,
     progress: Callable[[int, int], None] | None = None,
@@ -643,7 +643,7 @@ def simulate(
         reference: the ``Trajectory`` to track, ``N`` samples.
         dt: the control period (s), used for the rate filter.
         encoders: crank encoders (default: ideal sensing, exact rates).
-        velocity_cutoff: the rate filter's cut-off (Hz).
+        velocity_cutoff: the rate filter's cut-off (Hz); None: the raw differences (no filter).
         x0: initial task position (default the reference's first).
         xd0: initial task velocity (default the reference's first).
         progress: ``progress(done, total)``, called every 100 periods.
@@ -676,7 +676,7 @@ def simulate(
     TAU = np.zeros((N, 6))
     HKP = np.zeros((N, 2)) if not plant.counterpart else None
     FRICTION = np.zeros((N, 5)) if mech.has_friction else None
-    alpha = 1.0 - np.exp(-2 * np.pi * velocity_cutoff * dt)
+    alpha = 1.0 if velocity_cutoff is None else 1.0 - np.exp(-2 * np.pi * velocity_cutoff * dt)
     th_prev, thd_est = None, None
     for k in range(N):
         X[k] = x
@@ -754,6 +754,73 @@ def with_model_error(mech: Mechanism, mass: float = 0.0) -> Mechanism:
     return replace(mech, end_effector=scaled, source=f"{mech.source} (mandible mass {mass:+.0%})")
 
 
+@dataclass(frozen=True)
+class Gains:
+    """The gains of ``run_chew``'s controllers (``rapm simulate --kp --kd --pd-kp --pd-kd``).
+
+    Attributes:
+        kp: computed torque's position gain (1/s^2); default ``(2 pi 15 Hz)^2``.
+        kd: computed torque's rate gain (1/s); default ``2 * 2 pi 15 Hz`` (critically damped).
+        pd_kp: PD only's position gain (N*m/rad).
+        pd_kd: PD only's rate gain (N*m*s/rad).
+
+    Raises:
+        OptionError: a gain that is not a finite number >= 0.
+    """
+
+    kp: float = ComputedTorque.kp
+    kd: float = ComputedTorque.kd
+    pd_kp: float = PDOnly.kp
+    pd_kd: float = PDOnly.kd
+
+    def __post_init__(self):
+        """Refuse negative or non-finite gains."""
+        for name in ("kp", "kd", "pd_kp", "pd_kd"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+                raise OptionError(f"gain {name} must be a finite number >= 0, got {v!r}")
+
+    def as_dict(self) -> dict:
+        """The gains by name (JSON-ready).
+
+        Returns:
+            ``{"computed-torque": {"kp", "kd"}, "pd": {"kp", "kd"}}``.
+        """
+        return {
+            "computed-torque": {"kp": float(self.kp), "kd": float(self.kd)},
+            "pd": {"kp": float(self.pd_kp), "kd": float(self.pd_kd)},
+        }
+
+
+def reference_window(reference: Trajectory, duration: float | None) -> Trajectory:
+    """The first ``duration`` seconds of ``reference`` (``rapm simulate --duration``).
+
+    Args:
+        reference: the trajectory.
+        duration: seconds from its first sample (> 0), or None for all of it.
+
+    Returns:
+        The samples with ``t <= t[0] + duration`` (at least two).
+
+    Raises:
+        OptionError: ``duration`` is not positive or reaches past the trajectory's end (a
+            simulation never runs shorter than asked without saying so).
+    """
+    if duration is None:
+        return reference
+    if not (np.isfinite(duration) and duration > 0):
+        raise OptionError(f"duration must be a positive number of seconds, got {duration!r}")
+    length = float(reference.t[-1] - reference.t[0])
+    step = float(np.median(np.diff(reference.t))) if reference.n_samples > 1 else 0.0
+    if duration > length + 0.5 * step:
+        raise OptionError(
+            f"--duration {duration:g} s is past the end of {reference.source} "
+            f"({length:g} s long): give at most {length:g} s"
+        )
+    n = int(np.searchsorted(reference.t, reference.t[0] + duration, side="right"))
+    return reference.slice(0, max(n, 2))
+
+
 #: The controllers ``run_chew`` can compare, by the names the CLI and the reports use.
 CONTROLLERS = ("computed-torque", "pd")
 #: The plants: ``auto`` is the lean one, or the Pinocchio one where the mechanism has friction
@@ -793,6 +860,8 @@ def run_chew(
     distribution: str = "min-norm",
     distribution_options: dict | None = None,
     progress: Callable[[str], Callable[[int, int], None] | None] | None = None,
+    gains: Gains | None = None,
+    velocity_cutoff: float | None = 40.0,
 ) -> dict[str, SimulationResult]:
     """Closed-loop runs of ``reference`` on ``mech``, one per controller (``rapm simulate``).
 
@@ -807,6 +876,9 @@ def run_chew(
         distribution: torque distribution of the computed-torque controller.
         distribution_options: its options.
         progress: ``progress(name)`` returns the ``simulate`` progress callback of a controller.
+        gains: the controllers' gains (default ``Gains()``: 15 Hz critically damped computed
+            torque, the PD's 5 N*m/rad and 0.02 N*m*s/rad).
+        velocity_cutoff: the encoder-rate filter (Hz), None: raw differences.
 
     Returns:
         Controller name -> ``SimulationResult``.
@@ -814,6 +886,7 @@ def run_chew(
     Raises:
         TrajectoryError: fewer than two samples, or a non-uniform time step.
     """
+    gains = gains or Gains()
     if reference.n_samples < 2:
         raise TrajectoryError(
             f"{reference.source}: simulate needs at least 2 samples (the control period), "
@@ -833,8 +906,10 @@ def run_chew(
             distribution=distribution,
             distribution_options=dict(distribution_options or {}),
             hold=dt,
+            kp=gains.kp,
+            kd=gains.kd,
         ),
-        "pd": PDOnly,
+        "pd": lambda: PDOnly(kp=gains.pd_kp, kd=gains.pd_kd),
     }
     return {
         name: simulate(
@@ -843,6 +918,7 @@ def run_chew(
             reference,
             dt=dt,
             encoders=encoders,
+            velocity_cutoff=velocity_cutoff,
             progress=None if progress is None else progress(name),
         )
         for name in controllers
