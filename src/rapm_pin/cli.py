@@ -21,6 +21,7 @@ from . import __version__, benchmark, reports, solve
 from .distribution import STRATEGIES
 from .errors import IrregularSamplingWarning, RapmError
 from .io import atomic_write_text
+from .joint_input import read_joints_trajectory
 from .mechanism import kind_label, load_mechanism, reference_mechanism_path
 from .outputs import (
     OutputRun,
@@ -117,14 +118,21 @@ def _load_mechanism(args):
 def _load_trajectory(args, mech):
     traj_path = getattr(args, "trajectory", None)
     incisor = getattr(args, "incisor", None)
+    joints = getattr(args, "joints", None)
     smoothing = getattr(args, "smoothing", 0.0)
-    if traj_path and incisor:
-        raise RapmError("give either --trajectory or --incisor, not both")
-    if not (incisor or traj_path):
+    given = [name for name, v in (("--trajectory", traj_path), ("--incisor", incisor),
+                                  ("--joints", joints)) if v]  # fmt: skip
+    if len(given) > 1:
+        raise RapmError(f"give one of --trajectory, --incisor, --joints, not {' and '.join(given)}")
+    if getattr(args, "bite", None) and not joints:
+        raise RapmError("--bite goes with --joints (the other inputs hold Fx,Fy,Fz columns)")
+    if not given:
         return reference_trajectory()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IrregularSamplingWarning)
-        if incisor:
+        if joints:
+            traj = read_joints_trajectory(mech, joints, bite=args.bite, smoothing=smoothing)
+        elif incisor:
             t, p, f = read_incisor_csv(incisor)
             traj = incisor_to_task(mech, t, p, f, source=str(incisor))
         else:
@@ -198,7 +206,8 @@ def cmd_solve(args) -> int:
             method=args.method,
             counterpart=args.counterpart,
             format=args.format,
-            trajectory=str(args.trajectory or args.incisor or "reference"),
+            trajectory=str(args.trajectory or args.incisor or args.joints or "reference"),
+            bite=None if args.bite is None else str(args.bite),
             smoothing=args.smoothing,
             check_methods=sorted(checks),
             allow_near_singular=args.allow_near_singular,
@@ -681,15 +690,31 @@ def build_parser() -> argparse.ArgumentParser:
         sub,
         "solve",
         "solve the inverse dynamics of a mechanism along a trajectory",
-        "rapm solve --mechanism models/rapm_reference.toml --trajectory chew.csv --out out",
+        "rapm solve --trajectory examples/data/reference_chew.csv --out out\n"
+        "  rapm solve --joints examples/data/reference_chew_joints.csv "
+        "--bite examples/data/reference_chew_bite.csv --out out",
         cmd_solve,
     )
     s.add_argument("--mechanism", help="mechanism TOML file (default: the packaged reference)")
     s.add_argument(
-        "--trajectory", help="task trajectory CSV: t,X,Y,alpha,beta[,X_d..,X_dd..][,Fx,Fy,Fz]"
+        "--trajectory",
+        help="task trajectory CSV: t,X,Y,alpha,beta[,X_d..,X_dd..][,Fx,Fy,Fz] (m, rad; a "
+        "task.csv or simulation_*.csv written by rapm reads back); default: the reference chew",
     )
     s.add_argument(
-        "--incisor", help="incisor path CSV: t,x,y,z[,Fx,Fy,Fz] (turned into q_EE by min-norm IK)"
+        "--incisor",
+        help="incisor path CSV: t,x,y,z[,alpha][,Fx,Fy,Fz] (m, rad; turned into q_EE by "
+        "inverse kinematics; without alpha the roll is chosen by minimum norm, with a warning)",
+    )
+    s.add_argument(
+        "--joints",
+        help="crank angles CSV: t,theta_<chain>..[,theta_d_<chain>..,theta_dd_<chain>..] (rad; "
+        "a joints.csv written by rapm reads back); q_EE by forward kinematics",
+    )
+    s.add_argument(
+        "--bite",
+        help="bite force CSV for --joints: t,Fx,Fy,Fz (N, on the mandible, in {S}; the same "
+        "sample times)",
     )
     s.add_argument(
         "--method",

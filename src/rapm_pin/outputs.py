@@ -18,7 +18,7 @@ from .errors import OutputDirError, RapmError
 from .io import atomic_write, atomic_write_text, write_csv
 from .mechanism import Mechanism, kind_label
 from .solve import Solution
-from .trajectory import Trajectory
+from .trajectory import QD_COLUMNS, QDD_COLUMNS, Trajectory
 
 if TYPE_CHECKING:  # the type only: simulation imports pinocchio, which writing needs not
     from .simulation import SimulationResult
@@ -30,7 +30,8 @@ UNITS = {
     "loop_forces.csv": "t [s]; <chain>_Fx,Fy,Fz [N]: force of the coupler on the mandible at M_i, "
     "in {S}",
     "task.csv": "t [s]; X, Y, Z [m]; alpha, beta, gamma [rad] (Z, gamma parasitic, Eq. 5); "
-    "Fx, Fy, Fz bite force [N]",
+    "Fx, Fy, Fz bite force [N]; X_d..beta_d [m/s, rad/s], X_dd..beta_dd [m/s^2, rad/s^2] "
+    "(reads back with --trajectory)",
 }
 
 
@@ -382,9 +383,10 @@ def solution_table_columns(sol: Solution, traj: Trajectory, x6: np.ndarray) -> d
             ["t"] + [f"{n}_{c}" for n in names for c in ("Fx", "Fy", "Fz")],
             [t, sol.loop_forces.reshape(len(t), -1)],
         )
+    # the task rates too, so that ``--trajectory task.csv`` reads back the same motion exactly
     files["task.csv"] = (
-        ["t", "X", "Y", "Z", "alpha", "beta", "gamma", "Fx", "Fy", "Fz"],
-        [t, x6, traj.bite_force],
+        ["t", "X", "Y", "Z", "alpha", "beta", "gamma", "Fx", "Fy", "Fz", *QD_COLUMNS, *QDD_COLUMNS],
+        [t, x6, traj.bite_force, traj.qd, traj.qdd],
     )
     return files
 

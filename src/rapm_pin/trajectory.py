@@ -36,6 +36,22 @@ QD_COLUMNS = tuple(c + "_d" for c in Q_COLUMNS)
 QDD_COLUMNS = tuple(c + "_dd" for c in Q_COLUMNS)
 FORCE_COLUMNS = ("Fx", "Fy", "Fz")
 INCISOR_COLUMNS = ("x", "y", "z")
+#: Columns of the package's own motion files that a trajectory input skips: the parasitic
+#: ``Z, gamma`` of ``task.csv`` (they follow from the HKP planes, Eq. 5) and, in
+#: ``simulation_<controller>.csv``, the reference, torque and HKP columns beside the motion.
+PARASITIC_COLUMNS = ("Z", "gamma")
+
+
+def _written_beside_the_motion(name: str) -> bool:
+    """A column ``rapm`` writes beside a motion that ``read_trajectory_csv`` skips."""
+    return (
+        name in PARASITIC_COLUMNS
+        or name in tuple(c + "_ref" for c in Q_COLUMNS)
+        or name.startswith("tau_")
+        or name in ("hkp_left", "hkp_right")
+    )
+
+
 #: Fewest samples for which the spline derivative estimate is meaningful.
 MIN_SAMPLES = 6
 
@@ -404,18 +420,21 @@ def trajectory_from_samples(
 # CSV
 # ---------------------------------------------------------------------------------------
 def _read_csv_columns(
-    path: Path, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]
+    path: Path,
+    required: tuple[str, ...],
+    optional_groups: dict[str, tuple[str, ...]],
+    skipped=None,
 ):
     """Stream a CSV into ``(N, columns)`` floats.
 
     A few bytes per cell beyond the data: a 10-minute file at 1 kHz is not held as text or lists
-    of strings.
+    of strings. ``skipped(name)`` is true for known columns that are read but not needed.
     """
     source = str(path)
     try:
         # a BOM (Excel "CSV UTF-8") is not data
         with open(path, encoding="utf-8-sig", newline="") as fh:
-            return _parse_csv(source, csv.reader(fh), required, optional_groups)
+            return _parse_csv(source, csv.reader(fh), required, optional_groups, skipped)
     except OSError as exc:
         raise TrajectoryError(f"{source}: cannot read file ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
@@ -425,7 +444,11 @@ def _read_csv_columns(
 
 
 def _parse_csv(
-    source: str, reader, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]
+    source: str,
+    reader,
+    required: tuple[str, ...],
+    optional_groups: dict[str, tuple[str, ...]],
+    skipped=None,
 ):
     header = None
     for row in reader:
@@ -435,8 +458,14 @@ def _parse_csv(
     if header is None:
         raise TrajectoryError(f"{source}: empty file (expected a header {','.join(required)})")
     known = set(required).union(*optional_groups.values())
+    if len(header) == 1 and header[0].count(";") >= 1:
+        raise TrajectoryError(
+            f"{source}: line {header_line}: the header '{header[0]}' is one column: the file "
+            "looks separated by ';' (a spreadsheet with a decimal comma?); rapm reads "
+            "comma-separated values with a decimal point"
+        )
     for name in header:
-        if name not in known:
+        if name not in known and not (skipped is not None and skipped(name)):
             optional = "; ".join(",".join(g) for g in optional_groups.values() if g)
             raise TrajectoryError(
                 f"{source}: line {header_line}: unknown column '{name}' "
@@ -517,7 +546,10 @@ def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> T
     """Read ``t,X,Y,alpha,beta`` [``X_d..beta_d,X_dd..beta_dd``] [``Fx,Fy,Fz``] (SI, radians).
 
     Without derivative columns, velocities and accelerations come from ``spline_derivatives``
-    with the given ``smoothing``. Lines starting with ``#`` are comments.
+    with the given ``smoothing``. Lines starting with ``#`` are comments. The motion files the
+    package writes read back: ``task.csv`` (its parasitic ``Z, gamma`` are skipped: they follow
+    from the mechanism's HKP planes) and ``simulation_<controller>.csv`` (the simulated motion;
+    its ``*_ref``, ``tau_*`` and ``hkp_*`` columns are skipped).
 
     Args:
         path: the CSV file (UTF-8, header line first).
@@ -538,6 +570,7 @@ def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> T
         path,
         ("t",) + Q_COLUMNS,
         {"velocity": QD_COLUMNS, "acceleration": QDD_COLUMNS, "bite force": FORCE_COLUMNS},
+        skipped=_written_beside_the_motion,
     )
     if present["velocity"] != present["acceleration"]:
         raise TrajectoryError(
