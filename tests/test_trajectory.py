@@ -99,7 +99,7 @@ def test_csv_without_derivatives_uses_the_spline(tmp_path, traj):
     "text,message",
     [
         ("t,X,Y,alpha\n0,0,0,0\n", r"line 1: missing column 'beta'"),
-        ("t,X,Y,alpha,beta,gamma\n0,0,0,0,0,0\n", r"line 1: unknown column 'gamma'"),
+        ("t,X,Y,alpha,beta,gamma_d\n0,0,0,0,0,0\n", r"line 1: unknown column 'gamma_d'"),
         (
             "t,X,Y,alpha,beta,Fx,Fy\n0,0,0,0,0,0,0\n",
             r"line 1: column 'Fz' missing \(the bite force columns Fx,Fy,Fz come together\)",

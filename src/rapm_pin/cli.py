@@ -19,7 +19,7 @@ import numpy as np
 
 from . import __version__, benchmark, reports, solve
 from .distribution import STRATEGIES
-from .errors import IrregularSamplingWarning, RapmError
+from .errors import IncisorRollWarning, IrregularSamplingWarning, RapmError
 from .io import atomic_write_text
 from .joint_input import read_joints_trajectory
 from .mechanism import kind_label, load_mechanism, reference_mechanism_path
@@ -133,12 +133,13 @@ def _load_trajectory(args, mech):
         if joints:
             traj = read_joints_trajectory(mech, joints, bite=args.bite, smoothing=smoothing)
         elif incisor:
-            t, p, f = read_incisor_csv(incisor)
-            traj = incisor_to_task(mech, t, p, f, source=str(incisor))
+            warnings.simplefilter("always", IncisorRollWarning)
+            t, p, roll, f = read_incisor_csv(incisor, with_roll=True)
+            traj = incisor_to_task(mech, t, p, f, source=str(incisor), roll=roll)
         else:
             traj = read_trajectory_csv(traj_path, smoothing=smoothing)
     for w in caught:
-        if issubclass(w.category, IrregularSamplingWarning):
+        if issubclass(w.category, (IrregularSamplingWarning, IncisorRollWarning)):
             _warn(args, str(w.message))
     return traj
 

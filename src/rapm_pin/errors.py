@@ -261,3 +261,11 @@ class DistributionError(RapmError):
         if t is None:
             return self
         return DistributionError(self.strategy, self.samples, [t[i] for i in self.samples])
+
+
+class IncisorRollWarning(UserWarning):
+    """An incisor path without its roll: 3 of the 4 task coordinates are fixed by the path.
+
+    ``trajectory.incisor_to_task`` then chooses ``alpha`` by minimum-norm steps from the
+    previous pose (a roll of the jaw becomes part sideways shift); an ``alpha`` column fixes it.
+    """

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -16,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .arrays import frozen_array
-from .errors import OptionError, TrajectoryError, WorkspaceError
+from .errors import IncisorRollWarning, OptionError, TrajectoryError, WorkspaceError
 from .io import atomic_write_text, csv_text
 from .kinematics import chain_kinematics, ee_motion, point_jacobian, point_position
 from .validation import (
@@ -633,15 +634,20 @@ def write_trajectory_csv(
 # ---------------------------------------------------------------------------------------
 # Incisor-path input (minimum-norm differential inverse kinematics)
 # ---------------------------------------------------------------------------------------
-def read_incisor_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Read an incisor path ``t,x,y,z`` [``Fx,Fy,Fz``] (m, in ``{S}``).
+def read_incisor_csv(path: str | Path, *, with_roll: bool = False) -> tuple:
+    """Read an incisor path ``t,x,y,z`` [``alpha``] [``Fx,Fy,Fz``] (m, rad, in ``{S}``).
+
+    The path fixes three of the four task coordinates; the optional ``alpha`` column (the roll
+    of the mandible, rad) fixes the fourth (see ``incisor_to_task``).
 
     Args:
         path: the CSV file (UTF-8, header line first).
+        with_roll: also return the ``alpha`` column.
 
     Returns:
         ``t, p, f``: times ``(N,)`` (s), incisor positions ``(N, 3)`` (m) and the bite force
-        ``(N, 3)`` (N), or ``None`` without force columns.
+        ``(N, 3)`` (N), or ``None`` without force columns; with ``with_roll``,
+        ``t, p, alpha, f`` (``alpha (N,)`` rad, or None without the column).
 
     Raises:
         TrajectoryError: the file cannot be read or is malformed, or its sampling is bad; the
@@ -649,11 +655,17 @@ def read_incisor_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarr
     """
     path = Path(path)
     cols, present, line_numbers = _read_csv_columns(
-        path, ("t",) + INCISOR_COLUMNS, {"bite force": FORCE_COLUMNS}
+        path, ("t",) + INCISOR_COLUMNS, {"roll": ("alpha",), "bite force": FORCE_COLUMNS}
     )
     _check_times(str(path), cols["t"], line_numbers)
     p = np.column_stack([cols[c] for c in INCISOR_COLUMNS])
     f = np.column_stack([cols[c] for c in FORCE_COLUMNS]) if present["bite force"] else None
+    if with_roll:
+        return cols["t"], p, (cols["alpha"] if present["roll"] else None), f
+    if present["roll"]:
+        raise TrajectoryError(
+            f"{path}: has an alpha column: read it with read_incisor_csv(path, with_roll=True)"
+        )
     return cols["t"], p, f
 
 
@@ -667,12 +679,17 @@ def incisor_to_task(
     tol: float = 1e-13,
     max_iter: int = 20,
     source: str = "<incisor path>",
+    roll: ArrayLike | None = None,
 ) -> Trajectory:
-    """Turn a 3-D incisor path into ``q_EE`` by minimum-norm differential inverse kinematics.
+    """Turn a 3-D incisor path into ``q_EE`` by differential inverse kinematics.
 
-    Each sample takes the minimum-norm step ``dq = J_I^+ (p_target - p_I(q))`` from the previous
-    pose (the 3x4 incisor Jacobian's pseudo-inverse), repeated until the incisor is on the path:
-    the repetition is the drift correction, so no error accumulates. Velocities and accelerations
+    The path fixes three of the four task coordinates. With ``roll`` (``alpha`` per sample)
+    the other three ``X, Y, beta`` solve ``p_I(q) = p_target`` exactly (Newton steps on the
+    3x3 Jacobian). Without it the rule is minimum norm: each sample takes the minimum-norm step
+    ``dq = J_I^+ (p_target - p_I(q))`` from the previous pose (the 3x4 incisor Jacobian's
+    pseudo-inverse), so a roll of the jaw comes out partly as a sideways shift, and an
+    ``IncisorRollWarning`` says so. The steps repeat until the incisor is on the path: the
+    repetition is the drift correction, so no error accumulates. Velocities and accelerations
     then come from the interpolating spline of ``q``.
 
     Args:
@@ -684,14 +701,19 @@ def incisor_to_task(
         tol: largest incisor error accepted per sample (m).
         max_iter: most minimum-norm steps per sample.
         source: name used in the error messages.
+        roll: ``(N,)`` the roll ``alpha`` (rad), or None (minimum norm, with a warning).
 
     Returns:
         The task ``Trajectory`` whose incisor follows the path.
 
     Raises:
-        TrajectoryError: bad shapes, non-finite values, bad sampling, or a point the iteration
-            cannot reach.
+        TrajectoryError: bad shapes, non-finite values, bad sampling, a path far from the
+            incisor's home (a hint when it looks like millimetres), a roll beyond 1 rad
+            (degrees?), or a point the iteration cannot reach.
         WorkspaceError: the first pose the cranks cannot reach (names the sample and time).
+
+    Warns:
+        IncisorRollWarning: without ``roll``.
     """
     t = np.asarray(t, dtype=float)
     incisor = np.asarray(incisor, dtype=float)
@@ -708,15 +730,29 @@ def incisor_to_task(
             raise TrajectoryError(f"{source}: sample {n}: {name} is not finite")
     check_sampling(source, t)
     r = mech.end_effector.incisor
+    _check_incisor_units(mech, t, incisor, roll, source)
+    if roll is None:
+        warnings.warn(
+            f"{source}: the incisor path fixes 3 of the 4 task coordinates; the roll alpha is "
+            "chosen by minimum-norm steps (a roll of the jaw comes out partly as a sideways "
+            "shift): add an alpha column (rad) to fix it",
+            IncisorRollWarning,
+            stacklevel=2,
+        )
+    else:
+        roll = np.asarray(roll, dtype=float)
+    free = [0, 1, 2, 3] if roll is None else [0, 1, 3]  # with the roll given: X, Y, beta
     q = np.zeros((t.shape[0], 4))
     qk = np.zeros(4) if q0 is None else np.asarray(q0, dtype=float).copy()
     for k in range(t.shape[0]):
+        if roll is not None:
+            qk[2] = roll[k]
         for _ in range(max_iter):
             m = ee_motion(mech, qk[None])
             err = incisor[k] - point_position(m, r)[0]
             if np.max(np.abs(err)) < tol:
                 break
-            qk = qk + np.linalg.pinv(point_jacobian(m, r)[0]) @ err
+            qk[free] = qk[free] + np.linalg.pinv(point_jacobian(m, r)[0][:, free]) @ err
         else:
             _check_incisor_workspace(mech, t, q[:k], source)
             raise TrajectoryError(
@@ -776,3 +812,28 @@ def check_workspace(mech: Mechanism, q: ArrayLike, t: np.ndarray, source: str) -
 
 def _check_incisor_workspace(mech, t, q, source: str) -> None:
     check_workspace(mech, q, t, source)
+
+
+def _check_incisor_units(mech, t, incisor, roll, source: str) -> None:
+    """The unit hints of ``--trajectory`` for an incisor path: millimetres, degrees."""
+    home = point_position(ee_motion(mech, np.zeros((1, 4))), mech.end_effector.incisor)[0]
+    far = np.max(np.abs(incisor - home), axis=1) > MAX_POSITION
+    if np.any(far):
+        n = int(np.argmax(far))
+        raise TrajectoryError(
+            f"{source}: sample {n} (t = {t[n]:.6g} s): incisor at "
+            f"({', '.join(f'{v:.6g}' for v in incisor[n])}) m is more than {MAX_POSITION:g} m "
+            f"from its home ({', '.join(f'{v:.6g}' for v in home)}) m: positions look like "
+            "millimetres; give metres, in {S}"
+        )
+    if roll is not None:
+        roll = np.asarray(roll, dtype=float)
+        if roll.shape != t.shape or not np.isfinite(roll).all():
+            raise TrajectoryError(f"{source}: roll alpha must be {t.shape[0]} finite values")
+        bad = np.abs(roll) > MAX_ANGLE
+        if np.any(bad):
+            n = int(np.argmax(bad))
+            raise TrajectoryError(
+                f"{source}: sample {n} (t = {t[n]:.6g} s): alpha = {roll[n]:.6g} rad is beyond "
+                f"+-{MAX_ANGLE:g} rad: angles look like degrees; give radians"
+            )
