@@ -8,6 +8,7 @@ file layouts from ``rapm_pin.outputs``.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -26,6 +27,7 @@ from .mechanism import kind_label, load_mechanism, reference_mechanism_path
 from .outputs import (
     OutputRun,
     check_output_file,
+    previous_command,
     write_demo,
     write_distributions,
     write_json,
@@ -237,8 +239,16 @@ def cmd_solve(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    """``rapm demo``: the main job on the packaged reference model."""
-    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="demo") as run:
+    """``rapm demo``: the main job on the packaged reference model.
+
+    A previous demo run in ``--out`` is replaced without ``--force`` (the quick start re-runs);
+    any other content is refused as by every command.
+    """
+    again = previous_command(args.out) == "demo"
+    if again:
+        _say(args, f"replacing the previous demo run in {args.out}/")
+    force = args.force or again
+    with OutputRun(args.out, force=force, force_all=args.force_all, command="demo") as run:
         mech = load_mechanism()
         traj = reference_trajectory()
         methods = reports.DEMO_METHODS
@@ -1000,7 +1010,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
-        return args.func(args)
+        if args.command != "urdf" and not getattr(args, "quiet", False):
+            from .kernels import cache_is_cold
+
+            if cache_is_cold():
+                print("rapm: compiling kernels (first run only, ~40 s)", file=sys.stderr)
+        code = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handlers below
+        return code
+    except BrokenPipeError:
+        # the reader stopped reading (``rapm check ... | head -1``): no traceback, no message;
+        # every output file was finished before anything was printed
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141  # as a process killed by SIGPIPE (128 + 13)
     except (RapmError, OSError) as exc:
         print(f"rapm {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2

@@ -587,6 +587,8 @@ def _read_chain(rd: _Reader, t: dict, i: int) -> Chain:
             f"{name!r} is not a safe name (a letter, then letters, digits, '_' or '-'; "
             "at most 64): it becomes CSV headers and URDF link names",
         )
+    if name == "t":  # torques.csv would have two 't' columns
+        raise rd.fail(f"{f}.name", "'t' is the time column of every CSV rapm writes: rename it")
     G = rd.array(t, "G", f"{f}.G", (3,))
     axis = rd.array(t, "axis", f"{f}.axis", (3,))
     if abs(np.linalg.norm(axis) - 1.0) > GEOMETRY_TOL:

@@ -87,6 +87,22 @@ def read_manifest(path: Path) -> dict | None:
     return data
 
 
+def previous_command(path: str | Path) -> str | None:
+    """The command of the finished run in ``path`` (its ``manifest.json``), or None.
+
+    ``rapm demo`` replaces its own previous run without ``--force`` (re-running the quick start
+    works), and nothing else.
+
+    Args:
+        path: an output directory.
+
+    Returns:
+        The manifest's ``command`` (``"demo"``, ``"solve"``, ...), or None without a manifest.
+    """
+    manifest = read_manifest(Path(path)) if Path(path).is_dir() else None
+    return None if manifest is None else manifest.get("command")
+
+
 class OutputRun:
     """Exclusive use of an output directory by one run.
 

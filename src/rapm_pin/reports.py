@@ -167,7 +167,10 @@ def solve_lines(label: str, sol: Solution, n_samples: int, checks: Mapping[str, 
     Returns:
         The lines, without newlines.
     """
-    lines = [f"{label}: {n_samples} samples in {sol.elapsed:.3f} s, F = {sol.F:.6g} N*m"]
+    lines = [
+        f"{label}: {n_samples} samples in {sol.elapsed:.3f} s (the solve alone: kernels loaded "
+        f"before, reading and writing not counted), F = {sol.F:.6g} N*m"
+    ]
     lines += [
         f"max |tau_{m} - tau_{sol.method}| / max |tau| = {d['tau_rel']:.3e}"
         for m, d in checks.items()
@@ -250,6 +253,7 @@ def table1_lines(sols: Solutions, methods: tuple[str, ...]) -> list[str]:
     for m in methods:
         a, b = sols[(m, "RAPM")].elapsed, sols[(m, "6RSS")].elapsed
         lines.append(f"{'time, ' + m + ' (s)':<34}{a:>{w}.4f}{b:>{w}.4f}")
+    lines.append("  (times: the solve alone, kernels loaded before; reading, writing not counted)")
     lines.append(f"{'F (N*m), Eq. (39)':<34}{F_r:>{w}.6f}{F_6:>{w}.6f}")
     lines.append(f"{'F_6RSS / F_RAPM':<34}{F_6 / F_r:>{w}.4f}")
     lines.append(paper_line())
@@ -722,9 +726,15 @@ def identification_lines(report: Mapping) -> list[str]:
         The lines, without newlines.
     """
     fit = report["fit_errors"]
+    used, read = report["measurements"]["samples_used"], report["measurements"].get("samples")
+    of = (
+        f" of the {read} read ({read - used} dropped at the ends, where spline rates are biased)"
+        if read is not None and read != used
+        else ""
+    )
     lines = [
         f"{report['n_base_parameters']} base parameters of {report['n_parameters']} from "
-        f"{report['measurements']['samples_used']} samples (rates: "
+        f"{used} samples{of} (rates: "
         f"{report['measurements']['rates']}); condition number {report['condition_number']:.4g}",
         "projected torques, largest error / their scale: " + _model_errors(fit),
     ]

@@ -18,3 +18,24 @@ the file that defines a compiled function, not by a change of the kernels it cal
 file, nor by a change of ``layout``'s constants. After editing a kernel or the layout, delete
 ``src/rapm_pin/kernels/__pycache__`` (the next run then compiles everything again, 40-45 s).
 """
+
+from pathlib import Path
+
+
+def cache_is_cold() -> bool:
+    """Whether the next solve compiles the kernels (numba's on-disk cache holds none yet).
+
+    Looks for the cache index of a few kernels every command runs (``batch.denoc``,
+    ``batch.chain_kinematics``, ``online.inverse_dynamics``) where numba keeps it (next to the
+    sources, or ``NUMBA_CACHE_DIR``). A fresh install compiles for ~40 s on first use.
+
+    Returns:
+        True when an index is missing (False also when numba's cache cannot be inspected).
+    """
+    try:
+        from . import batch, online
+
+        dispatchers = (batch.denoc, batch.chain_kinematics, online.inverse_dynamics)
+        return any(not Path(d._cache._cache_file._index_path).exists() for d in dispatchers)
+    except Exception:  # numba's private cache layout changed: no message rather than a wrong one
+        return False
