@@ -71,3 +71,30 @@ def test_a_chain_named_t_is_refused(tmp_path):
     bad.write_text(text.replace('name = "masseter_L"', 'name = "t"', 1))
     with pytest.raises(MechanismError, match=r"chain\[0\]\.name: 't' is the time column"):
         rp.load_mechanism(bad)
+
+
+def test_every_option_has_a_help_text():
+    import argparse
+
+    from rapm_pin.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    missing = [
+        f"{name} {action.option_strings or action.dest}"
+        for name, command in sub.choices.items()
+        for action in command._actions
+        if not action.help or action.help == argparse.SUPPRESS
+    ]
+    assert missing == []
+
+
+def test_the_files_solve_help_names_exist():
+    from rapm_pin.cli import build_parser
+
+    root = Path(__file__).resolve().parents[1]
+    parser = build_parser()
+    sub = next(a for a in parser._actions if hasattr(a, "choices") and a.choices)
+    text = sub.choices["solve"].format_help()
+    named = [w for w in text.split() if w.startswith("examples/")]
+    assert len(named) == 3 and all((root / w).is_file() for w in named), named

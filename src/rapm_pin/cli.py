@@ -738,12 +738,18 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="solve the 6RSS counterpart on the same 6-D motion",
     )
-    s.add_argument("--format", choices=("csv", "npz", "both"), default="both")
+    s.add_argument(
+        "--format",
+        choices=("csv", "npz", "both"),
+        default="both",
+        help="the tables as CSV files, as one results.npz, or both (default)",
+    )
     s.add_argument(
         "--smoothing",
         type=_smoothing,
         default=0.0,
-        help="derivative estimate for CSVs without derivatives: 0 = interpolating quintic spline "
+        help="derivative estimate for CSVs without derivatives (--trajectory, --joints without "
+        "rates): 0 = interpolating quintic spline "
         "(exact data, default), 'gcv' = smoothing spline with the penalty by cross-validation "
         "(measured data), or a penalty > 0",
     )
@@ -814,8 +820,10 @@ def build_parser() -> argparse.ArgumentParser:
         "rapm view",
         cmd_view,
     )
-    v.add_argument("--mechanism")
-    v.add_argument("--trajectory")
+    v.add_argument("--mechanism", help="mechanism TOML file (default: the packaged reference)")
+    v.add_argument(
+        "--trajectory", help="task trajectory CSV as for solve (default: the reference chew)"
+    )
     v.add_argument("--fps", type=_positive, default=30.0, help="frames per second (> 0)")
     v.add_argument(
         "--no-wait",
@@ -830,8 +838,10 @@ def build_parser() -> argparse.ArgumentParser:
         "rapm animate --html chew.html",
         cmd_animate,
     )
-    a.add_argument("--mechanism")
-    a.add_argument("--trajectory")
+    a.add_argument("--mechanism", help="mechanism TOML file (default: the packaged reference)")
+    a.add_argument(
+        "--trajectory", help="task trajectory CSV as for solve (default: the reference chew)"
+    )
     a.add_argument("--html", required=True, help="output HTML file")
     a.add_argument("--fps", type=_positive, default=25.0, help="frames per second (> 0)")
     a.add_argument("--force", action="store_true", help="overwrite an existing file")
