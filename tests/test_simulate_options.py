@@ -120,3 +120,27 @@ def test_model_error_forms_and_console_statement(tmp_path, capsys):
     assert summary["model_error_mass"] == pytest.approx(0.1)
     assert main([*args, "--model-error", "mass=-5%", "--force"]) == 0
     assert "(-5%, x0.95)" in capsys.readouterr().out
+
+
+def test_the_animation_labels_each_robot_and_shows_the_time(tmp_path, capsys):
+    import re
+
+    import numpy as np
+
+    from rapm_pin import viz
+
+    code, _, _ = simulate(tmp_path, capsys, "--duration", "0.4", "--controller", "pd")
+    page = (tmp_path / "sim" / "simulation.html").read_text()
+    legend = re.search(r'<div id="rapm-overlay".*?</div></div>', page).group(0)
+    assert "at the origin: the simulated robot (PD only)" in legend
+    assert "shifted 0.22 m along -y: the reference motion" in legend
+    # the reference copy is where the legend says
+    moved = [
+        c
+        for c in viz.scene_commands(page)
+        if c.get("path") == "/meshcat/reference" and c.get("type") == "set_transform"
+    ]
+    assert np.allclose(np.array(moved[0]["matrix"]).reshape(4, 4).T[:3, 3], [0, -0.22, 0])
+    times = json.loads(re.search(r"var times = (\[.*?\]), fps = 25\.0;", page).group(1))
+    np.testing.assert_allclose(times, np.arange(0, 0.4001, 0.04), atol=1e-9)  # 25 fps of 1 kHz
+    assert "viewer.animator" in page and f'id="{viz.TIME_READOUT_ID}"' in page

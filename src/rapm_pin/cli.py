@@ -429,7 +429,7 @@ def cmd_view(args) -> int:
 
 def cmd_animate(args) -> int:
     """``rapm animate``: a self-contained HTML animation."""
-    from .viz import RapmViewer  # meshcat and Pinocchio: this command only
+    from .viz import RapmViewer, with_overlay  # meshcat and Pinocchio: this command only
 
     out = check_output_file(args.html, args.force)
     mech = _load_mechanism(args)
@@ -439,7 +439,7 @@ def cmd_animate(args) -> int:
     with RapmViewer(mech) as viewer:
         viewer.show(traj.q[0])
         viewer.animate(traj.q[::step], fps=args.fps, repetitions=1000)
-        html = viewer.static_html()
+        html = with_overlay(viewer.static_html(), [traj.source], traj.t[::step], args.fps)
     atomic_write_text(out, html)
     _say(
         args,

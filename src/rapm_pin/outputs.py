@@ -784,11 +784,16 @@ def write_simulation(
         plots.plot_hkp(out / "hkp_forces.png", first.t, first.hkp_force)
     if first.friction is not None and mech.hkp.friction != 0.0:  # |T_k| of the simulated run
         plots.plot_tangential(out / "hkp_tangential_forces.png", first.t, first.friction[:, 3:5])
-    from .viz import RapmViewer  # meshcat and Pinocchio: only when an animation is written
+    from .viz import RapmViewer, with_overlay  # meshcat and Pinocchio: only for an animation
 
     step = max(1, int(round(1.0 / (fps * dt))))
     with RapmViewer(mech) as viewer:
         viewer.add_reference()
         viewer.show(first.x[0])
         viewer.animate(first.x[::step], fps=fps, repetitions=1000, q_reference=first.x_ref[::step])
-        atomic_write_text(out / "simulation.html", viewer.static_html())
+        labels = [
+            f"at the origin: the simulated robot ({first.controller})",
+            "shifted 0.22 m along -y: the reference motion",
+        ]
+        page = with_overlay(viewer.static_html(), labels, first.t[::step], fps)
+        atomic_write_text(out / "simulation.html", page)

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import base64
 import contextlib
+import html as html_text
 import io
+import json
 import os
 import re
 import subprocess
@@ -229,6 +231,50 @@ def show(
     viewer = viewer or RapmViewer(mech, open=open)
     viewer.show(q_EE)
     return viewer
+
+
+#: The id of the time readout ``with_overlay`` adds to a page.
+TIME_READOUT_ID = "rapm-time"
+
+
+def with_overlay(html: str, labels: list[str], frame_times: ArrayLike, fps: float) -> str:
+    """A ``static_html`` page with a legend naming each robot and a readout of the motion's time.
+
+    The readout follows meshcat's animation player (``viewer.animator.time``, seconds of
+    playback at ``fps``): frame ``k`` shows ``t = frame_times[k]``.
+
+    Args:
+        html: the page (``RapmViewer.static_html``).
+        labels: one line each (e.g. which robot is the simulated one and which the reference).
+        frame_times: ``(n_frames,)`` the motion's time at each animation frame (s).
+        fps: the animation's frames per second.
+
+    Returns:
+        The page with the legend and the readout (fixed, top left).
+    """
+    times = [round(float(v), 6) for v in np.asarray(frame_times, dtype=float)]
+    lines = "".join(f"<div>{html_text.escape(line)}</div>" for line in labels)
+    overlay = (
+        '<div id="rapm-overlay" style="position:fixed;left:12px;top:12px;z-index:10;'
+        "font:14px sans-serif;background:rgba(255,255,255,0.85);padding:6px 10px;"
+        f'border-radius:4px">{lines}<div id="{TIME_READOUT_ID}" style="font-weight:bold">'
+        f"t = {times[0]:.3f} s</div></div>\n"
+        "<script>(function () {\n"
+        f"  var times = {json.dumps(times)}, fps = {float(fps)!r};\n"
+        f'  var readout = document.getElementById("{TIME_READOUT_ID}");\n'
+        "  function tick() {\n"
+        "    var a = (typeof viewer !== 'undefined') ? viewer.animator : null;\n"
+        "    if (a) {\n"
+        "      var k = Math.min(times.length - 1, Math.max(0, Math.round(a.time * fps)));\n"
+        "      readout.textContent = 't = ' + times[k].toFixed(3) + ' s';\n"
+        "    }\n"
+        "    window.requestAnimationFrame(tick);\n"
+        "  }\n"
+        "  tick();\n"
+        "})();</script>\n"
+    )
+    head, sep, tail = html.rpartition("</body>")
+    return head + overlay + sep + tail if sep else html + overlay
 
 
 def scene_commands(html: str) -> list[dict]:
