@@ -55,7 +55,7 @@ def test_encoders_and_the_rate_filter_set_the_tracking_error(tmp_path, capsys):
 
 def test_pd_over_computed_torque_with_model_error_and_noise_is_about_11(tmp_path, capsys):
     # docs/cli.md: rapm simulate --duration 0.8 --model-error mass=+10% --noise 2e-5 --seed 1
-    code, s, _ = simulate(
+    code, s, err = simulate(
         tmp_path,
         capsys,
         "--duration",
@@ -69,6 +69,16 @@ def test_pd_over_computed_torque_with_model_error_and_noise_is_about_11(tmp_path
     )
     assert code == 0 and s["model_error_mass"] == pytest.approx(0.10)
     assert 9.0 < s["pd_over_computed_torque_incisor_rms"] < 14.0
+    # the simulated contacts pull too (minimum-norm torques): counted, warned
+    import numpy as np
+
+    header = (tmp_path / "sim" / "simulation_pd.csv").read_text().split("\n", 1)[0].split(",")
+    data = np.loadtxt(tmp_path / "sim" / "simulation_pd.csv", delimiter=",", skiprows=1)
+    hkp = data[:, [header.index("hkp_left"), header.index("hkp_right")]]
+    n = int(np.count_nonzero((hkp < 0).any(1)))
+    assert s["physical"]["pd"]["hkp_tension"]["samples"] == n > 0
+    assert f"warning: pd: HKP tension at {n} of 801 samples" in err
+    assert "warning: computed-torque: HKP tension" in err
 
 
 def test_gains_are_used_and_recorded(tmp_path, capsys):

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from . import __version__, benchmark, reports, solve
+from . import __version__, benchmark, physical, reports, solve
 from .distribution import STRATEGIES
 from .errors import IncisorRollWarning, IrregularSamplingWarning, RapmError
 from .io import atomic_write_text
@@ -275,6 +275,7 @@ def cmd_compare(args) -> int:
             run.clear()
             write_distributions(run.path, traj, reports.distributions_summary(options, rows), sols)
             lines = reports.distributions_lines(rows)
+            physical_warnings = []  # the table lists each strategy's HKP minimum and peak
         else:
             sols = reports.solve_both(mech, traj, reports.TABLE1_METHODS, _progress_for(args))
             friction = reports.friction_table(mech, traj, sols)
@@ -282,6 +283,7 @@ def cmd_compare(args) -> int:
             write_table1(run.path, mech, traj, sols, friction)
             lines = reports.table1_lines(sols, reports.TABLE1_METHODS)
             lines += reports.friction_table_lines(friction)
+            physical_warnings = sols[("denoc", "RAPM")].physical_warnings()
         run.finish(
             {
                 "command": "compare",
@@ -291,6 +293,8 @@ def cmd_compare(args) -> int:
             }
         )
     _say(args, *lines, f"results in {run.path}/")
+    for line in physical_warnings:
+        _warn(args, f"Table 1's RAPM: {line}")
     return 0
 
 
@@ -365,6 +369,12 @@ def cmd_simulate(args) -> int:
         *reports.simulation_lines(summary),
         f"results in {run.path}/ (simulation.html: simulated motion beside the reference)",
     )
+    for name, found in summary["physical"].items():
+        lines = physical.warning_lines(
+            found, traj.n_samples, args.distribution, suggest=name == "computed-torque"
+        )
+        for line in lines:
+            _warn(args, f"{name}: {line}")
     return 0
 
 

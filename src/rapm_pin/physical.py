@@ -96,7 +96,9 @@ def issues(sol: Solution, torque_limit: ArrayLike | None = None) -> dict:
     }
 
 
-def warning_lines(found: dict, n_samples: int, distribution: str = "min-norm") -> list[str]:
+def warning_lines(
+    found: dict, n_samples: int, distribution: str = "min-norm", *, suggest: bool = True
+) -> list[str]:
     """One line per finding of ``issues`` that makes the answer not physical.
 
     Args:
@@ -104,6 +106,8 @@ def warning_lines(found: dict, n_samples: int, distribution: str = "min-norm") -
         n_samples: the samples solved (the counts are given out of them).
         distribution: the distribution used (the suggestion is left out when it already is
             the one suggested).
+        suggest: add the suggested distribution (False: torques that no distribution chose,
+            e.g. a PD controller's).
 
     Returns:
         The warning lines (empty when the answer is physical).
@@ -113,7 +117,7 @@ def warning_lines(found: dict, n_samples: int, distribution: str = "min-norm") -
     if hkp and hkp["samples"]:
         hint = (
             "; use --distribution compressive-hkp to keep the HKPs pressed"
-            if distribution != "compressive-hkp"
+            if suggest and distribution != "compressive-hkp"
             else ""
         )
         lines.append(
@@ -125,7 +129,7 @@ def warning_lines(found: dict, n_samples: int, distribution: str = "min-norm") -
     if lim and lim["samples"]:
         hint = (
             "; use --distribution bounded to respect it"
-            if distribution not in ("bounded", "min-hkp-load")
+            if suggest and distribution not in ("bounded", "min-hkp-load")
             else ""
         )
         lines.append(

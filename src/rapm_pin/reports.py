@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from . import friction_work, kinematics, paper, solve
+from . import friction_work, kinematics, paper, physical, solve
 from .distribution import STRATEGIES
 from .errors import NearSingularWarning
 from .mechanism import COUNTERPART, KINDS, Mechanism, kind_label
@@ -491,7 +491,8 @@ def simulation_summary(
         gains: the controllers' gains (``simulation.Gains.as_dict``), or None.
 
     Returns:
-        The JSON-ready dict.
+        The JSON-ready dict (``physical``: per controller, the HKP tension and exceeded torque
+        limits of the simulated run, ``rapm_pin.physical``).
     """
     summary = {
         "mechanism": {"file": mech.source, "sha256": mech.sha256},
@@ -506,6 +507,16 @@ def simulation_summary(
         "plant": plant,
         "max_constraint_residual_m": max(r.max_constraint_residual for r in results.values()),
         "tracking": {k: r.tracking() for k, r in results.items()},
+        # the simulated contacts and torques: physical? (rapm_pin.physical)
+        "physical": {
+            k: {
+                "hkp_tension": physical.hkp_tension(r.t, r.hkp_force),
+                "torque_limit_exceeded": physical.torque_limit_exceeded(
+                    r.t, r.tau, mech.torque_limits
+                ),
+            }
+            for k, r in results.items()
+        },
     }
     if len(results) == 2:
         ct, pd = (results[k].tracking()["incisor_rms_m"] for k in ("computed-torque", "pd"))
