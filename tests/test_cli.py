@@ -310,7 +310,11 @@ def test_demo_end_to_end(tmp_path, mech, traj):
         "bite_force.png",
     ):
         assert (out / png).exists()
-    assert run("demo", "--out", out).returncode == 2  # not empty any more: needs --force
+    # the quick start re-runs: demo replaces its own previous run, nothing else
+    again = run("demo", "--out", out)
+    assert again.returncode == 0 and f"replacing the previous demo run in {out}/" in again.stdout
+    (out / "mine.txt").write_text("keep")
+    assert run("demo", "--out", out).returncode == 2  # a foreign file: needs --force-all
 
 
 def test_the_parser_loads_no_heavy_dependency():

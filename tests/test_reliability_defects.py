@@ -631,8 +631,8 @@ def test_irregular_sampling_is_flagged(tmp_path, capsys, traj):
         rp.read_trajectory_csv(p)
     code, _, err = rapm(capsys, "solve", "--trajectory", p, "--out", tmp_path / "o", "-q")
     assert code == 0
-    assert (
-        err.strip()
+    assert (  # the first line; the HKP tension of these samples follows (issue 23)
+        err.splitlines()[0]
         == f"rapm solve: warning: {p}: irregular sampling: steps from 0.001 s to 0.0015 s"
         f" (median 0.001 s)"
     )
