@@ -104,7 +104,9 @@ def plot_torque_norm(
         )
         ax.plot(t, np.abs(tau).max(axis=1), lw=0.6, alpha=0.6, label=f"{label}: max_i |tau_i|")
     if limit is not None:
-        ax.axhline(float(np.max(limit)), color="tab:red", ls="--", lw=0.8, label="torque limit")
+        ax.axhline(
+            float(np.max(limit)), color="tab:red", ls="--", lw=0.8, label="limit of max_i |tau_i|"
+        )
     ax.set_ylabel("torque (N m)")
     ax.set_xlabel("t (s)")
     ax.set_title("torque norm (F is its mean, Eq. 39)")
