@@ -8,6 +8,7 @@ file layouts from ``rapm_pin.outputs``.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -17,16 +18,18 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from . import __version__, benchmark, reports, solve
+from . import __version__, benchmark, physical, reports, solve
 from .distribution import STRATEGIES
-from .errors import IrregularSamplingWarning, OptionError, RapmError
+from .errors import IncisorRollWarning, IrregularSamplingWarning, OptionError, RapmError
 from .io import atomic_write_text
+from .joint_input import read_joints_trajectory
 from .mechanism import kind_label, load_mechanism, reference_mechanism_path
 from .outputs import (
     SOLUTION_FORMATS,
     OutputRun,
     check_inputs_outside,
     check_output_file,
+    previous_command,
     write_demo,
     write_distributions,
     write_json,
@@ -120,20 +123,28 @@ def _load_mechanism(args):
 def _load_trajectory(args, mech):
     traj_path = getattr(args, "trajectory", None)
     incisor = getattr(args, "incisor", None)
+    joints = getattr(args, "joints", None)
     smoothing = getattr(args, "smoothing", 0.0)
-    if traj_path and incisor:
-        raise RapmError("give either --trajectory or --incisor, not both")
-    if not (incisor or traj_path):
+    given = [name for name, v in (("--trajectory", traj_path), ("--incisor", incisor),
+                                  ("--joints", joints)) if v]  # fmt: skip
+    if len(given) > 1:
+        raise RapmError(f"give one of --trajectory, --incisor, --joints, not {' and '.join(given)}")
+    if getattr(args, "bite", None) and not joints:
+        raise RapmError("--bite goes with --joints (the other inputs hold Fx,Fy,Fz columns)")
+    if not given:
         return reference_trajectory()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IrregularSamplingWarning)
-        if incisor:
-            t, p, f = read_incisor_csv(incisor)
-            traj = incisor_to_task(mech, t, p, f, source=str(incisor))
+        if joints:
+            traj = read_joints_trajectory(mech, joints, bite=args.bite, smoothing=smoothing)
+        elif incisor:
+            warnings.simplefilter("always", IncisorRollWarning)
+            t, p, roll, f = read_incisor_csv(incisor, with_roll=True)
+            traj = incisor_to_task(mech, t, p, f, source=str(incisor), roll=roll)
         else:
             traj = read_trajectory_csv(traj_path, smoothing=smoothing)
     for w in caught:
-        if issubclass(w.category, IrregularSamplingWarning):
+        if issubclass(w.category, (IrregularSamplingWarning, IncisorRollWarning)):
             _warn(args, str(w.message))
     return traj
 
@@ -206,7 +217,8 @@ def cmd_solve(args) -> int:
             method=args.method,
             counterpart=args.counterpart,
             format=args.format,
-            trajectory=str(args.trajectory or args.incisor or "reference"),
+            trajectory=str(args.trajectory or args.incisor or args.joints or "reference"),
+            bite=None if args.bite is None else str(args.bite),
             smoothing=args.smoothing,
             check_methods=sorted(checks),
             allow_near_singular=args.allow_near_singular,
@@ -239,12 +251,22 @@ def cmd_solve(args) -> int:
     lines = reports.solve_lines(label, sol, traj.n_samples, differences)
     lines += reports.friction_lines(mech, traj, sol)
     _say(args, *lines, f"results in {run.path}/")
+    for line in sol.physical_warnings():
+        _warn(args, line)
     return 0
 
 
 def cmd_demo(args) -> int:
-    """``rapm demo``: the main job on the packaged reference model."""
-    with OutputRun(args.out, force=args.force, force_all=args.force_all, command="demo") as run:
+    """``rapm demo``: the main job on the packaged reference model.
+
+    A previous demo run in ``--out`` is replaced without ``--force`` (the quick start re-runs);
+    any other content is refused as by every command.
+    """
+    again = previous_command(args.out) == "demo"
+    if again:
+        _say(args, f"replacing the previous demo run in {args.out}/")
+    force = args.force or again
+    with OutputRun(args.out, force=force, force_all=args.force_all, command="demo") as run:
         mech = load_mechanism()
         traj = reference_trajectory()
         methods = reports.DEMO_METHODS
@@ -254,6 +276,8 @@ def cmd_demo(args) -> int:
         write_demo(run.path, mech, traj, x6, sols, methods)
         run.finish({"command": "demo", "trajectory": "reference"})
     _say(args, *reports.demo_lines(mech, traj, sols, methods), "", f"results in {run.path}/")
+    for line in sols[(reports.REFERENCE_METHOD, "RAPM")].physical_warnings():
+        _warn(args, line)
     return 0
 
 
@@ -269,6 +293,7 @@ def cmd_compare(args) -> int:
             run.clear()
             write_distributions(run.path, traj, reports.distributions_summary(options, rows), sols)
             lines = reports.distributions_lines(rows)
+            physical_warnings = []  # the table lists each strategy's HKP minimum and peak
         else:
             sols = reports.solve_both(mech, traj, reports.TABLE1_METHODS, _progress_for(args))
             friction = reports.friction_table(mech, traj, sols)
@@ -276,6 +301,7 @@ def cmd_compare(args) -> int:
             write_table1(run.path, mech, traj, sols, friction)
             lines = reports.table1_lines(sols, reports.TABLE1_METHODS)
             lines += reports.friction_table_lines(friction)
+            physical_warnings = sols[("denoc", "RAPM")].physical_warnings()
         run.finish(
             {
                 "command": "compare",
@@ -285,6 +311,8 @@ def cmd_compare(args) -> int:
             }
         )
     _say(args, *lines, f"results in {run.path}/")
+    for line in physical_warnings:
+        _warn(args, f"Table 1's RAPM: {line}")
     return 0
 
 
@@ -294,10 +322,20 @@ def cmd_simulate(args) -> int:
 
     mech = _load_mechanism(args)
     _checked_distribution(args, mech)
-    traj = _load_trajectory(args, mech)
-    if args.duration is not None:
-        n = int(np.searchsorted(traj.t, traj.t[0] + args.duration, side="right"))
-        traj = traj.slice(0, max(n, 2))
+    if args.ideal_sensing and (args.noise or args.encoder_bits is not None):
+        raise RapmError("--ideal-sensing reads exact angles: give no --noise or --encoder-bits")
+    if args.ideal_sensing and args.velocity_filter != 40.0:
+        raise RapmError("--ideal-sensing reads exact rates: give no --velocity-filter")
+    gains = simulation.Gains(
+        **{k: v for k in ("kp", "kd", "pd_kp", "pd_kd") if (v := getattr(args, k)) is not None}
+    )
+    encoder_bits = 17 if args.encoder_bits is None else args.encoder_bits
+    encoders = (
+        None
+        if args.ideal_sensing
+        else simulation.Encoders(bits=encoder_bits, sigma=args.noise, seed=args.seed)
+    )
+    traj = simulation.reference_window(_load_trajectory(args, mech), args.duration)
     with OutputRun(args.out, force=args.force, force_all=args.force_all, command="simulate") as run:
         results = simulation.run_chew(
             mech,
@@ -305,10 +343,12 @@ def cmd_simulate(args) -> int:
             controllers=simulation.CONTROLLERS if args.controller == "both" else (args.controller,),
             plant=simulation.plant_name(mech, args.plant),
             model_error=args.model_error,
-            encoders=simulation.Encoders(bits=args.encoder_bits, sigma=args.noise, seed=args.seed),
+            encoders=encoders,
             distribution=args.distribution,
             distribution_options=_distribution_options(args),
             progress=lambda name: Progress(f"simulate {name}", args.quiet),
+            gains=gains,
+            velocity_cutoff=args.velocity_filter,
         )
         dt = float(np.median(np.diff(traj.t)))
         summary = reports.simulation_summary(
@@ -317,10 +357,13 @@ def cmd_simulate(args) -> int:
             samples=traj.n_samples,
             dt=dt,
             model_error=args.model_error,
-            encoder_bits=args.encoder_bits,
+            encoder_bits=encoder_bits,
             noise=args.noise,
             seed=args.seed,
             plant=simulation.plant_name(mech, args.plant),
+            velocity_filter=args.velocity_filter,
+            ideal_sensing=args.ideal_sensing,
+            gains=gains.as_dict(),
         )
         run.clear()
         write_simulation(run.path, mech, results, summary, dt)
@@ -329,8 +372,11 @@ def cmd_simulate(args) -> int:
                 "command": "simulate",
                 "samples": int(traj.n_samples),
                 "model_error_mass": args.model_error,
-                "encoder_bits": args.encoder_bits,
+                "encoder_bits": None if args.ideal_sensing else encoder_bits,
                 "noise_rad": args.noise,
+                "ideal_sensing": args.ideal_sensing,
+                "velocity_filter_hz": None if args.ideal_sensing else args.velocity_filter,
+                "gains": gains.as_dict(),
                 "seed": args.seed,
                 "controller": args.controller,
                 "distribution": args.distribution,
@@ -341,6 +387,12 @@ def cmd_simulate(args) -> int:
         *reports.simulation_lines(summary),
         f"results in {run.path}/ (simulation.html: simulated motion beside the reference)",
     )
+    for name, found in summary["physical"].items():
+        lines = physical.warning_lines(
+            found, traj.n_samples, args.distribution, suggest=name == "computed-torque"
+        )
+        for line in lines:
+            _warn(args, f"{name}: {line}")
     return 0
 
 
@@ -415,7 +467,7 @@ def cmd_view(args) -> int:
 
 def cmd_animate(args) -> int:
     """``rapm animate``: a self-contained HTML animation."""
-    from .viz import RapmViewer  # meshcat and Pinocchio: this command only
+    from .viz import RapmViewer, with_overlay  # meshcat and Pinocchio: this command only
 
     out = check_output_file(args.html, args.force)
     mech = _load_mechanism(args)
@@ -425,7 +477,7 @@ def cmd_animate(args) -> int:
     with RapmViewer(mech) as viewer:
         viewer.show(traj.q[0])
         viewer.animate(traj.q[::step], fps=args.fps, repetitions=1000)
-        html = viewer.static_html()
+        html = with_overlay(viewer.static_html(), [traj.source], traj.t[::step], args.fps)
     atomic_write_text(out, html)
     _say(
         args,
@@ -530,6 +582,12 @@ def _non_negative(text: str) -> float:
     return _number(text, lo=0.0)
 
 
+def _cutoff(text: str) -> float | None:
+    if text.strip().lower() == "none":
+        return None
+    return _positive(text)
+
+
 def _sanity(text: str) -> float:
     return _number(text, lo=0.0, lo_open=True, allow_inf=True)
 
@@ -569,17 +627,28 @@ def _encoder_bits(text: str) -> int:
 
 
 def _model_error(text: str) -> float:
-    """``mass=+10%`` -> 0.10 (relative change of the controller's mandible mass)."""
+    """``mass=+10%`` or ``mass=x1.1`` -> 0.10 (relative change of the controller's mandible mass).
+
+    A bare number is refused: ``mass=10`` could mean +10 % or x10.
+    """
     key, _, value = text.partition("=")
     if key.strip() != "mass" or not value:
         raise argparse.ArgumentTypeError(
-            f"expected mass=+10% (only the mandible mass is supported), got {text!r}"
+            f"expected mass=+10% or mass=x1.1 (only the mandible mass is supported), got {text!r}"
         )
     v = value.strip()
     try:
-        rel = float(v[:-1]) / 100 if v.endswith("%") else float(v)
+        if v.endswith("%"):
+            rel = float(v[:-1]) / 100
+        elif v[:1] in ("x", "*"):
+            rel = float(v[1:]) - 1.0
+        else:
+            raise argparse.ArgumentTypeError(
+                f"expected mass=+10% or mass=x1.1, got {text!r} (a bare number is ambiguous: "
+                "a percentage or a factor?)"
+            )
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected mass=+10%, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected mass=+10% or mass=x1.1, got {text!r}") from None
     if not (np.isfinite(rel) and rel > -1.0):
         raise argparse.ArgumentTypeError(
             f"the mass change must be finite and above -100% (a positive mass), got {text!r}"
@@ -678,15 +747,31 @@ def build_parser() -> argparse.ArgumentParser:
         sub,
         "solve",
         "solve the inverse dynamics of a mechanism along a trajectory",
-        "rapm solve --mechanism models/rapm_reference.toml --trajectory chew.csv --out out",
+        "rapm solve --trajectory examples/data/reference_chew.csv --out out\n"
+        "  rapm solve --joints examples/data/reference_chew_joints.csv "
+        "--bite examples/data/reference_chew_bite.csv --out out",
         cmd_solve,
     )
     s.add_argument("--mechanism", help="mechanism TOML file (default: the packaged reference)")
     s.add_argument(
-        "--trajectory", help="task trajectory CSV: t,X,Y,alpha,beta[,X_d..,X_dd..][,Fx,Fy,Fz]"
+        "--trajectory",
+        help="task trajectory CSV: t,X,Y,alpha,beta[,X_d..,X_dd..][,Fx,Fy,Fz] (m, rad; a "
+        "task.csv or simulation_*.csv written by rapm reads back); default: the reference chew",
     )
     s.add_argument(
-        "--incisor", help="incisor path CSV: t,x,y,z[,Fx,Fy,Fz] (turned into q_EE by min-norm IK)"
+        "--incisor",
+        help="incisor path CSV: t,x,y,z[,alpha][,Fx,Fy,Fz] (m, rad; turned into q_EE by "
+        "inverse kinematics; without alpha the roll is chosen by minimum norm, with a warning)",
+    )
+    s.add_argument(
+        "--joints",
+        help="crank angles CSV: t,theta_<chain>..[,theta_d_<chain>..,theta_dd_<chain>..] (rad; "
+        "a joints.csv written by rapm reads back); q_EE by forward kinematics",
+    )
+    s.add_argument(
+        "--bite",
+        help="bite force CSV for --joints: t,Fx,Fy,Fz (N, on the mandible, in {S}; the same "
+        "sample times)",
     )
     s.add_argument(
         "--method",
@@ -699,12 +784,18 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="solve the 6RSS counterpart on the same 6-D motion",
     )
-    s.add_argument("--format", choices=SOLUTION_FORMATS, default="both")
+    s.add_argument(
+        "--format",
+        choices=SOLUTION_FORMATS,
+        default="both",
+        help="the tables as CSV files, as one results.npz, both (default), or results.mat (MATLAB)",
+    )
     s.add_argument(
         "--smoothing",
         type=_smoothing,
         default=0.0,
-        help="derivative estimate for CSVs without derivatives: 0 = interpolating quintic spline "
+        help="derivative estimate for CSVs without derivatives (--trajectory, --joints without "
+        "rates): 0 = interpolating quintic spline "
         "(exact data, default), 'gcv' = smoothing spline with the penalty by cross-validation "
         "(measured data), or a penalty > 0",
     )
@@ -785,8 +876,10 @@ def build_parser() -> argparse.ArgumentParser:
         "rapm view",
         cmd_view,
     )
-    v.add_argument("--mechanism")
-    v.add_argument("--trajectory")
+    v.add_argument("--mechanism", help="mechanism TOML file (default: the packaged reference)")
+    v.add_argument(
+        "--trajectory", help="task trajectory CSV as for solve (default: the reference chew)"
+    )
     v.add_argument("--fps", type=_positive, default=30.0, help="frames per second (> 0)")
     v.add_argument(
         "--no-wait",
@@ -801,8 +894,10 @@ def build_parser() -> argparse.ArgumentParser:
         "rapm animate --html chew.html",
         cmd_animate,
     )
-    a.add_argument("--mechanism")
-    a.add_argument("--trajectory")
+    a.add_argument("--mechanism", help="mechanism TOML file (default: the packaged reference)")
+    a.add_argument(
+        "--trajectory", help="task trajectory CSV as for solve (default: the reference chew)"
+    )
     a.add_argument("--html", required=True, help="output HTML file")
     a.add_argument("--fps", type=_positive, default=25.0, help="frames per second (> 0)")
     a.add_argument("--force", action="store_true", help="overwrite an existing file")
@@ -818,14 +913,17 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--mechanism", help="the plant (default: the packaged reference)")
     m.add_argument("--trajectory", help="reference trajectory CSV (default: the reference chew)")
     m.add_argument(
-        "--duration", type=_positive, help="simulate only the first DURATION seconds (> 0)"
+        "--duration",
+        type=_positive,
+        help="simulate only the first DURATION seconds (> 0; past the trajectory's end: an error)",
     )
     m.add_argument(
         "--model-error",
         type=_model_error,
         default=0.0,
         metavar="mass=+10%",
-        help="error of the controller's model: relative mandible mass (and inertia) change",
+        help="error of the controller's model: mandible mass (and inertia) change, as a "
+        "percentage (mass=+10%%, mass=-5%%) or a factor (mass=x1.1); default: a perfect model",
     )
     m.add_argument(
         "--noise", type=_non_negative, default=0.0, help="encoder noise, standard deviation (rad)"
@@ -833,12 +931,49 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument(
         "--encoder-bits",
         type=_encoder_bits,
-        default=17,
+        default=None,
         help="encoder resolution, counts = 2^bits per turn "
-        f"({ENCODER_BITS[0]} to {ENCODER_BITS[1]})",
+        f"({ENCODER_BITS[0]} to {ENCODER_BITS[1]}; default 17)",
     )
-    m.add_argument("--seed", type=int, default=0, help="noise seed")
-    m.add_argument("--controller", choices=("both", "computed-torque", "pd"), default="both")
+    m.add_argument(
+        "--ideal-sensing",
+        action="store_true",
+        help="the controllers read the exact crank angles and rates (no encoders, no filter)",
+    )
+    m.add_argument(
+        "--velocity-filter",
+        type=_cutoff,
+        default=40.0,
+        metavar="HZ|none",
+        help="cut-off of the first-order filter on the differenced encoder angles (Hz, default "
+        "40), or 'none' for the raw differences",
+    )
+    m.add_argument(
+        "--kp",
+        type=_non_negative,
+        help=f"computed torque's position gain (1/s^2; default (2 pi 15 Hz)^2 = "
+        f"{(2 * np.pi * 15) ** 2:.0f})",
+    )
+    m.add_argument(
+        "--kd",
+        type=_non_negative,
+        help=f"computed torque's rate gain (1/s; default 2 * 2 pi 15 Hz = {4 * np.pi * 15:.1f}, "
+        "critically damped)",
+    )
+    m.add_argument(
+        "--pd-kp", type=_non_negative, help="PD only's position gain (N*m/rad; default 5)"
+    )
+    m.add_argument(
+        "--pd-kd", type=_non_negative, help="PD only's rate gain (N*m*s/rad; default 0.02)"
+    )
+    m.add_argument("--seed", type=int, default=0, help="seed of the encoder noise")
+    m.add_argument(
+        "--controller",
+        choices=("both", "computed-torque", "pd"),
+        default="both",
+        help="which controller(s) to run (default both: computed torque from the model, and "
+        "joint PD only)",
+    )
     m.add_argument(
         "--plant",
         choices=("auto", "lean", "pinocchio"),
@@ -961,7 +1096,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         check_inputs_outside(_paths(args, OUTPUT_OPTIONS), _paths(args, INPUT_OPTIONS))
-        return args.func(args)
+        if args.command != "urdf" and not getattr(args, "quiet", False):
+            from .kernels import cache_is_cold
+
+            if cache_is_cold():
+                print("rapm: compiling kernels (first run only, ~40 s)", file=sys.stderr)
+        code = args.func(args)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handlers below
+        return code
+    except BrokenPipeError:
+        # the reader stopped reading (``rapm check ... | head -1``): no traceback, no message;
+        # every output file was finished before anything was printed
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 141  # as a process killed by SIGPIPE (128 + 13)
     except (RapmError, OSError) as exc:
         print(f"rapm {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2

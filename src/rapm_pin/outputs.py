@@ -17,7 +17,7 @@ from .errors import OutputDirError, RapmError
 from .io import atomic_write, atomic_write_text, write_csv
 from .mechanism import Mechanism, kind_label
 from .solve import Solution
-from .trajectory import Trajectory
+from .trajectory import QD_COLUMNS, QDD_COLUMNS, Trajectory
 
 if TYPE_CHECKING:  # the type only: simulation imports pinocchio, which writing needs not
     from .simulation import SimulationResult
@@ -29,7 +29,8 @@ UNITS = {
     "loop_forces.csv": "t [s]; <chain>_Fx,Fy,Fz [N]: force of the coupler on the mandible at M_i, "
     "in {S}",
     "task.csv": "t [s]; X, Y, Z [m]; alpha, beta, gamma [rad] (Z, gamma parasitic, Eq. 5); "
-    "Fx, Fy, Fz bite force [N]",
+    "Fx, Fy, Fz bite force [N]; X_d..beta_d [m/s, rad/s], X_dd..beta_dd [m/s^2, rad/s^2] "
+    "(reads back with --trajectory)",
 }
 
 
@@ -83,6 +84,22 @@ def read_manifest(path: Path) -> dict | None:
     if not isinstance(data, dict) or not isinstance(data.get("files"), dict):
         return None
     return data
+
+
+def previous_command(path: str | Path) -> str | None:
+    """The command of the finished run in ``path`` (its ``manifest.json``), or None.
+
+    ``rapm demo`` replaces its own previous run without ``--force`` (re-running the quick start
+    works), and nothing else.
+
+    Args:
+        path: an output directory.
+
+    Returns:
+        The manifest's ``command`` (``"demo"``, ``"solve"``, ...), or None without a manifest.
+    """
+    manifest = read_manifest(Path(path)) if Path(path).is_dir() else None
+    return None if manifest is None else manifest.get("command")
 
 
 class OutputRun:
@@ -413,9 +430,10 @@ def solution_table_columns(sol: Solution, traj: Trajectory, x6: np.ndarray) -> d
             ["t"] + [f"{n}_{c}" for n in names for c in ("Fx", "Fy", "Fz")],
             [t, sol.loop_forces.reshape(len(t), -1)],
         )
+    # the task rates too, so that ``--trajectory task.csv`` reads back the same motion exactly
     files["task.csv"] = (
-        ["t", "X", "Y", "Z", "alpha", "beta", "gamma", "Fx", "Fy", "Fz"],
-        [t, x6, traj.bite_force],
+        ["t", "X", "Y", "Z", "alpha", "beta", "gamma", "Fx", "Fy", "Fz", *QD_COLUMNS, *QDD_COLUMNS],
+        [t, x6, traj.bite_force, traj.qd, traj.qdd],
     )
     return files
 
@@ -527,7 +545,8 @@ def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) ->
 
     Returns:
         Provenance (version, mechanism hash, trajectory), settings, ``F``, peak torques and HKP
-        forces, and the friction work where the mechanism has friction.
+        forces, ``hkp_tension``, ``torque_limit_exceeded`` and ``fallback_samples``
+        (``Solution.physical_issues``), and the friction work where the mechanism has friction.
     """
     peak = np.max(np.abs(sol.tau), axis=0)
     out = {
@@ -551,6 +570,8 @@ def summary(sol: Solution, mech: Mechanism, traj: Trajectory, settings: dict) ->
             "left": [float(sol.hkp_force[:, 0].min()), float(sol.hkp_force[:, 0].max())],
             "right": [float(sol.hkp_force[:, 1].min()), float(sol.hkp_force[:, 1].max())],
         }
+    # is the answer physical? (rapm_pin.physical; samples == 0: nowhere)
+    out |= sol.physical_issues()
     if mech.has_friction:  # absent without friction: frictionless files stay as they were
         work = friction_work.friction_work(mech, traj, sol)
         out["friction_work"] = friction_work.work_summary(work)
@@ -676,6 +697,7 @@ def write_solve(
         sol,
         {f"{m} - {sol.method}": c for m, c in checks.items()},
         progress=None if progress_for is None else progress_for("plotting", "plots"),
+        torque_limit=sol.torque_limit,
     )
     if mech.hkp.friction != 0.0 and sol.hkp_force is not None:
         T, _ = friction_work.tangential_forces(mech, traj, sol.hkp_force)
@@ -856,11 +878,16 @@ def write_simulation(
         plots.plot_hkp(out / "hkp_forces.png", first.t, first.hkp_force)
     if first.friction is not None and mech.hkp.friction != 0.0:  # |T_k| of the simulated run
         plots.plot_tangential(out / "hkp_tangential_forces.png", first.t, first.friction[:, 3:5])
-    from .viz import RapmViewer  # meshcat and Pinocchio: only when an animation is written
+    from .viz import RapmViewer, with_overlay  # meshcat and Pinocchio: only for an animation
 
     step = max(1, int(round(1.0 / (fps * dt))))
     with RapmViewer(mech) as viewer:
         viewer.add_reference()
         viewer.show(first.x[0])
         viewer.animate(first.x[::step], fps=fps, repetitions=1000, q_reference=first.x_ref[::step])
-        atomic_write_text(out / "simulation.html", viewer.static_html())
+        labels = [
+            f"at the origin: the simulated robot ({first.controller})",
+            "shifted 0.22 m along -y: the reference motion",
+        ]
+        page = with_overlay(viewer.static_html(), labels, first.t[::step], fps)
+        atomic_write_text(out / "simulation.html", page)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from . import friction_work, kinematics, paper, solve
+from . import friction_work, kinematics, paper, physical, solve
 from .distribution import STRATEGIES
 from .errors import NearSingularWarning
 from .mechanism import COUNTERPART, KINDS, Mechanism, kind_label
@@ -167,7 +167,10 @@ def solve_lines(label: str, sol: Solution, n_samples: int, checks: Mapping[str, 
     Returns:
         The lines, without newlines.
     """
-    lines = [f"{label}: {n_samples} samples in {sol.elapsed:.3f} s, F = {sol.F:.6g} N*m"]
+    lines = [
+        f"{label}: {n_samples} samples in {sol.elapsed:.3f} s (the solve alone: kernels loaded "
+        f"before, reading and writing not counted), F = {sol.F:.6g} N*m"
+    ]
     lines += [
         f"max |tau_{m} - tau_{sol.method}| / max |tau| = {d['tau_rel']:.3e}"
         for m, d in checks.items()
@@ -266,6 +269,7 @@ def table1_lines(sols: Solutions, methods: tuple[str, ...]) -> list[str]:
     for m in methods:
         a, b = sols[(m, "RAPM")].elapsed, sols[(m, "6RSS")].elapsed
         lines.append(f"{'time, ' + m + ' (s)':<34}{a:>{w}.4f}{b:>{w}.4f}")
+    lines.append("  (times: the solve alone, kernels loaded before; reading, writing not counted)")
     lines.append(f"{'F (N*m), Eq. (39)':<34}{F_r:>{w}.6f}{F_6:>{w}.6f}")
     lines.append(f"{'F_6RSS / F_RAPM':<34}{F_6 / F_r:>{w}.4f}")
     lines.append(paper_line())
@@ -485,6 +489,9 @@ def simulation_summary(
     noise: float,
     seed: int,
     plant: str = "lean",
+    velocity_filter: float | None = 40.0,
+    ideal_sensing: bool = False,
+    gains: Mapping | None = None,
 ) -> dict:
     """``simulation.json``: settings, tracking of each controller, the PD / CT incisor ratio.
 
@@ -498,20 +505,37 @@ def simulation_summary(
         noise: encoder noise, standard deviation (rad).
         seed: noise seed.
         plant: the plant's forward dynamics (``lean`` or ``pinocchio``).
+        velocity_filter: cut-off of the encoder-rate filter (Hz), None: no filter.
+        ideal_sensing: the controllers read exact crank angles and rates (no encoders).
+        gains: the controllers' gains (``simulation.Gains.as_dict``), or None.
 
     Returns:
-        The JSON-ready dict.
+        The JSON-ready dict (``physical``: per controller, the HKP tension and exceeded torque
+        limits of the simulated run, ``rapm_pin.physical``).
     """
     summary = {
         "mechanism": {"file": mech.source, "sha256": mech.sha256},
         "samples": int(samples),
         "control_period_s": dt,
         "model_error_mass": model_error,
-        "encoders": {"bits": encoder_bits, "noise_rad": noise, "seed": seed},
-        "velocity_filter_hz": 40.0,
+        "encoders": (
+            "ideal" if ideal_sensing else {"bits": encoder_bits, "noise_rad": noise, "seed": seed}
+        ),
+        "velocity_filter_hz": None if ideal_sensing else velocity_filter,
+        "gains": dict(gains) if gains is not None else None,
         "plant": plant,
         "max_constraint_residual_m": max(r.max_constraint_residual for r in results.values()),
         "tracking": {k: r.tracking() for k, r in results.items()},
+        # the simulated contacts and torques: physical? (rapm_pin.physical)
+        "physical": {
+            k: {
+                "hkp_tension": physical.hkp_tension(r.t, r.hkp_force),
+                "torque_limit_exceeded": physical.torque_limit_exceeded(
+                    r.t, r.tau, mech.torque_limits
+                ),
+            }
+            for k, r in results.items()
+        },
     }
     if len(results) == 2:
         ct, pd = (results[k].tracking()["incisor_rms_m"] for k in ("computed-torque", "pd"))
@@ -533,9 +557,10 @@ def simulation_lines(summary: Mapping) -> list[str]:
     Returns:
         The lines, without newlines.
     """
-    lines = [
+    lines = [_simulation_settings_line(summary)]
+    lines.append(
         f"{'controller':<18}{'incisor rms (mm)':>18}{'incisor max (mm)':>18}{'max |q err|':>14}"
-    ]
+    )
     for k, tr in summary["tracking"].items():
         lines.append(
             f"{k:<18}{tr['incisor_rms_m'] * 1e3:>18.5f}{tr['incisor_max_m'] * 1e3:>18.5f}"
@@ -552,6 +577,28 @@ def simulation_lines(summary: Mapping) -> list[str]:
     for k, w in summary.get("friction_work", {}).items():
         lines.append(_work_line(f"{k}: ", w))
     return lines
+
+
+def _simulation_settings_line(summary: Mapping) -> str:
+    """The errors a simulation ran with: the model's, the sensing's."""
+    m = summary["model_error_mass"]
+    model = (
+        "perfect model"
+        if m == 0
+        else f"model error: mandible mass and inertia {m:+.4g} ({100 * m:+.4g}%, x{1 + m:.6g})"
+    )
+    enc = summary["encoders"]
+    if enc == "ideal":
+        sensing = "ideal sensing (exact crank angles and rates)"
+    else:
+        vf = summary.get("velocity_filter_hz")
+        filt = "unfiltered differences" if vf is None else f"differences filtered at {vf:g} Hz"
+        sensing = (
+            f"encoders {enc['bits']} bits, noise {enc['noise_rad']:g} rad (seed {enc['seed']}), "
+            f"rates by {filt}"
+        )
+    period = summary["control_period_s"]
+    return f"{model}; {sensing}; {summary['samples']} samples, period {period:g} s"
 
 
 def _work_line(label: str, w: Mapping) -> str:
@@ -709,9 +756,15 @@ def identification_lines(report: Mapping) -> list[str]:
         The lines, without newlines.
     """
     fit = report["fit_errors"]
+    used, read = report["measurements"]["samples_used"], report["measurements"].get("samples")
+    of = (
+        f" of the {read} read ({read - used} dropped at the ends, where spline rates are biased)"
+        if read is not None and read != used
+        else ""
+    )
     lines = [
         f"{report['n_base_parameters']} base parameters of {report['n_parameters']} from "
-        f"{report['measurements']['samples_used']} samples (rates: "
+        f"{used} samples{of} (rates: "
         f"{report['measurements']['rates']}); condition number {report['condition_number']:.4g}",
         "projected torques, largest error / their scale: " + _model_errors(fit),
     ]

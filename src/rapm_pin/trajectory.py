@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -16,7 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .arrays import frozen_array
-from .errors import OptionError, TrajectoryError, WorkspaceError
+from .errors import IncisorRollWarning, OptionError, TrajectoryError, WorkspaceError
 from .io import atomic_write_text, csv_text
 from .kinematics import chain_kinematics, ee_motion, point_jacobian, point_position
 from .validation import (
@@ -36,6 +37,22 @@ QD_COLUMNS = tuple(c + "_d" for c in Q_COLUMNS)
 QDD_COLUMNS = tuple(c + "_dd" for c in Q_COLUMNS)
 FORCE_COLUMNS = ("Fx", "Fy", "Fz")
 INCISOR_COLUMNS = ("x", "y", "z")
+#: Columns of the package's own motion files that a trajectory input skips: the parasitic
+#: ``Z, gamma`` of ``task.csv`` (they follow from the HKP planes, Eq. 5) and, in
+#: ``simulation_<controller>.csv``, the reference, torque and HKP columns beside the motion.
+PARASITIC_COLUMNS = ("Z", "gamma")
+
+
+def _written_beside_the_motion(name: str) -> bool:
+    """A column ``rapm`` writes beside a motion that ``read_trajectory_csv`` skips."""
+    return (
+        name in PARASITIC_COLUMNS
+        or name in tuple(c + "_ref" for c in Q_COLUMNS)
+        or name.startswith("tau_")
+        or name in ("hkp_left", "hkp_right")
+    )
+
+
 #: Fewest samples for which the spline derivative estimate is meaningful.
 MIN_SAMPLES = 6
 
@@ -405,18 +422,21 @@ def trajectory_from_samples(
 # CSV
 # ---------------------------------------------------------------------------------------
 def _read_csv_columns(
-    path: Path, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]
+    path: Path,
+    required: tuple[str, ...],
+    optional_groups: dict[str, tuple[str, ...]],
+    skipped=None,
 ):
     """Stream a CSV into ``(N, columns)`` floats.
 
     A few bytes per cell beyond the data: a 10-minute file at 1 kHz is not held as text or lists
-    of strings.
+    of strings. ``skipped(name)`` is true for known columns that are read but not needed.
     """
     source = str(path)
     try:
         # a BOM (Excel "CSV UTF-8") is not data
         with open(path, encoding="utf-8-sig", newline="") as fh:
-            return _parse_csv(source, csv.reader(fh), required, optional_groups)
+            return _parse_csv(source, csv.reader(fh), required, optional_groups, skipped)
     except OSError as exc:
         raise TrajectoryError(f"{source}: cannot read file ({exc.strerror or exc})") from None
     except UnicodeDecodeError:
@@ -426,7 +446,11 @@ def _read_csv_columns(
 
 
 def _parse_csv(
-    source: str, reader, required: tuple[str, ...], optional_groups: dict[str, tuple[str, ...]]
+    source: str,
+    reader,
+    required: tuple[str, ...],
+    optional_groups: dict[str, tuple[str, ...]],
+    skipped=None,
 ):
     header = None
     for row in reader:
@@ -436,8 +460,14 @@ def _parse_csv(
     if header is None:
         raise TrajectoryError(f"{source}: empty file (expected a header {','.join(required)})")
     known = set(required).union(*optional_groups.values())
+    if len(header) == 1 and header[0].count(";") >= 1:
+        raise TrajectoryError(
+            f"{source}: line {header_line}: the header '{header[0]}' is one column: the file "
+            "looks separated by ';' (a spreadsheet with a decimal comma?); rapm reads "
+            "comma-separated values with a decimal point"
+        )
     for name in header:
-        if name not in known:
+        if name not in known and not (skipped is not None and skipped(name)):
             optional = "; ".join(",".join(g) for g in optional_groups.values() if g)
             raise TrajectoryError(
                 f"{source}: line {header_line}: unknown column '{name}' "
@@ -518,7 +548,10 @@ def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> T
     """Read ``t,X,Y,alpha,beta`` [``X_d..beta_d,X_dd..beta_dd``] [``Fx,Fy,Fz``] (SI, radians).
 
     Without derivative columns, velocities and accelerations come from ``spline_derivatives``
-    with the given ``smoothing``. Lines starting with ``#`` are comments.
+    with the given ``smoothing``. Lines starting with ``#`` are comments. The motion files the
+    package writes read back: ``task.csv`` (its parasitic ``Z, gamma`` are skipped: they follow
+    from the mechanism's HKP planes) and ``simulation_<controller>.csv`` (the simulated motion;
+    its ``*_ref``, ``tau_*`` and ``hkp_*`` columns are skipped).
 
     Args:
         path: the CSV file (UTF-8, header line first).
@@ -539,6 +572,7 @@ def read_trajectory_csv(path: str | Path, *, smoothing: float | None = 0.0) -> T
         path,
         ("t",) + Q_COLUMNS,
         {"velocity": QD_COLUMNS, "acceleration": QDD_COLUMNS, "bite force": FORCE_COLUMNS},
+        skipped=_written_beside_the_motion,
     )
     if present["velocity"] != present["acceleration"]:
         raise TrajectoryError(
@@ -601,15 +635,20 @@ def write_trajectory_csv(
 # ---------------------------------------------------------------------------------------
 # Incisor-path input (minimum-norm differential inverse kinematics)
 # ---------------------------------------------------------------------------------------
-def read_incisor_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """Read an incisor path ``t,x,y,z`` [``Fx,Fy,Fz``] (m, in ``{S}``).
+def read_incisor_csv(path: str | Path, *, with_roll: bool = False) -> tuple:
+    """Read an incisor path ``t,x,y,z`` [``alpha``] [``Fx,Fy,Fz``] (m, rad, in ``{S}``).
+
+    The path fixes three of the four task coordinates; the optional ``alpha`` column (the roll
+    of the mandible, rad) fixes the fourth (see ``incisor_to_task``).
 
     Args:
         path: the CSV file (UTF-8, header line first).
+        with_roll: also return the ``alpha`` column.
 
     Returns:
         ``t, p, f``: times ``(N,)`` (s), incisor positions ``(N, 3)`` (m) and the bite force
-        ``(N, 3)`` (N), or ``None`` without force columns.
+        ``(N, 3)`` (N), or ``None`` without force columns; with ``with_roll``,
+        ``t, p, alpha, f`` (``alpha (N,)`` rad, or None without the column).
 
     Raises:
         TrajectoryError: the file cannot be read or is malformed, or its sampling is bad; the
@@ -617,11 +656,17 @@ def read_incisor_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarr
     """
     path = Path(path)
     cols, present, line_numbers = _read_csv_columns(
-        path, ("t",) + INCISOR_COLUMNS, {"bite force": FORCE_COLUMNS}
+        path, ("t",) + INCISOR_COLUMNS, {"roll": ("alpha",), "bite force": FORCE_COLUMNS}
     )
     _check_times(str(path), cols["t"], line_numbers)
     p = np.column_stack([cols[c] for c in INCISOR_COLUMNS])
     f = np.column_stack([cols[c] for c in FORCE_COLUMNS]) if present["bite force"] else None
+    if with_roll:
+        return cols["t"], p, (cols["alpha"] if present["roll"] else None), f
+    if present["roll"]:
+        raise TrajectoryError(
+            f"{path}: has an alpha column: read it with read_incisor_csv(path, with_roll=True)"
+        )
     return cols["t"], p, f
 
 
@@ -635,12 +680,17 @@ def incisor_to_task(
     tol: float = 1e-13,
     max_iter: int = 20,
     source: str = "<incisor path>",
+    roll: ArrayLike | None = None,
 ) -> Trajectory:
-    """Turn a 3-D incisor path into ``q_EE`` by minimum-norm differential inverse kinematics.
+    """Turn a 3-D incisor path into ``q_EE`` by differential inverse kinematics.
 
-    Each sample takes the minimum-norm step ``dq = J_I^+ (p_target - p_I(q))`` from the previous
-    pose (the 3x4 incisor Jacobian's pseudo-inverse), repeated until the incisor is on the path:
-    the repetition is the drift correction, so no error accumulates. Velocities and accelerations
+    The path fixes three of the four task coordinates. With ``roll`` (``alpha`` per sample)
+    the other three ``X, Y, beta`` solve ``p_I(q) = p_target`` exactly (Newton steps on the
+    3x3 Jacobian). Without it the rule is minimum norm: each sample takes the minimum-norm step
+    ``dq = J_I^+ (p_target - p_I(q))`` from the previous pose (the 3x4 incisor Jacobian's
+    pseudo-inverse), so a roll of the jaw comes out partly as a sideways shift, and an
+    ``IncisorRollWarning`` says so. The steps repeat until the incisor is on the path: the
+    repetition is the drift correction, so no error accumulates. Velocities and accelerations
     then come from the interpolating spline of ``q``.
 
     Args:
@@ -652,14 +702,19 @@ def incisor_to_task(
         tol: largest incisor error accepted per sample (m).
         max_iter: most minimum-norm steps per sample.
         source: name used in the error messages.
+        roll: ``(N,)`` the roll ``alpha`` (rad), or None (minimum norm, with a warning).
 
     Returns:
         The task ``Trajectory`` whose incisor follows the path.
 
     Raises:
-        TrajectoryError: bad shapes, non-finite values, bad sampling, or a point the iteration
-            cannot reach.
+        TrajectoryError: bad shapes, non-finite values, bad sampling, a path far from the
+            incisor's home (a hint when it looks like millimetres), a roll beyond 1 rad
+            (degrees?), or a point the iteration cannot reach.
         WorkspaceError: the first pose the cranks cannot reach (names the sample and time).
+
+    Warns:
+        IncisorRollWarning: without ``roll``.
     """
     t = np.asarray(t, dtype=float)
     incisor = np.asarray(incisor, dtype=float)
@@ -676,15 +731,29 @@ def incisor_to_task(
             raise TrajectoryError(f"{source}: sample {n}: {name} is not finite")
     check_sampling(source, t)
     r = mech.end_effector.incisor
+    _check_incisor_units(mech, t, incisor, roll, source)
+    if roll is None:
+        warnings.warn(
+            f"{source}: the incisor path fixes 3 of the 4 task coordinates; the roll alpha is "
+            "chosen by minimum-norm steps (a roll of the jaw comes out partly as a sideways "
+            "shift): add an alpha column (rad) to fix it",
+            IncisorRollWarning,
+            stacklevel=2,
+        )
+    else:
+        roll = np.asarray(roll, dtype=float)
+    free = [0, 1, 2, 3] if roll is None else [0, 1, 3]  # with the roll given: X, Y, beta
     q = np.zeros((t.shape[0], 4))
     qk = np.zeros(4) if q0 is None else np.asarray(q0, dtype=float).copy()
     for k in range(t.shape[0]):
+        if roll is not None:
+            qk[2] = roll[k]
         for _ in range(max_iter):
             m = ee_motion(mech, qk[None])
             err = incisor[k] - point_position(m, r)[0]
             if np.max(np.abs(err)) < tol:
                 break
-            qk = qk + np.linalg.pinv(point_jacobian(m, r)[0]) @ err
+            qk[free] = qk[free] + np.linalg.pinv(point_jacobian(m, r)[0][:, free]) @ err
         else:
             _check_incisor_workspace(mech, t, q[:k], source)
             raise TrajectoryError(
@@ -744,3 +813,28 @@ def check_workspace(mech: Mechanism, q: ArrayLike, t: np.ndarray, source: str) -
 
 def _check_incisor_workspace(mech, t, q, source: str) -> None:
     check_workspace(mech, q, t, source)
+
+
+def _check_incisor_units(mech, t, incisor, roll, source: str) -> None:
+    """The unit hints of ``--trajectory`` for an incisor path: millimetres, degrees."""
+    home = point_position(ee_motion(mech, np.zeros((1, 4))), mech.end_effector.incisor)[0]
+    far = np.max(np.abs(incisor - home), axis=1) > MAX_POSITION
+    if np.any(far):
+        n = int(np.argmax(far))
+        raise TrajectoryError(
+            f"{source}: sample {n} (t = {t[n]:.6g} s): incisor at "
+            f"({', '.join(f'{v:.6g}' for v in incisor[n])}) m is more than {MAX_POSITION:g} m "
+            f"from its home ({', '.join(f'{v:.6g}' for v in home)}) m: positions look like "
+            "millimetres; give metres, in {S}"
+        )
+    if roll is not None:
+        roll = np.asarray(roll, dtype=float)
+        if roll.shape != t.shape or not np.isfinite(roll).all():
+            raise TrajectoryError(f"{source}: roll alpha must be {t.shape[0]} finite values")
+        bad = np.abs(roll) > MAX_ANGLE
+        if np.any(bad):
+            n = int(np.argmax(bad))
+            raise TrajectoryError(
+                f"{source}: sample {n} (t = {t[n]:.6g} s): alpha = {roll[n]:.6g} rad is beyond "
+                f"+-{MAX_ANGLE:g} rad: angles look like degrees; give radians"
+            )
