@@ -142,7 +142,9 @@ def plot_torque_norm(
         ax.axhline(
             norm.mean(), color=line.get_color(), ls=":", lw=1.0, label=f"F = {norm.mean():.4g} N m"
         )
-        ax.plot(*_thin(t, np.abs(tau).max(axis=1)), lw=0.6, alpha=0.6, label=f"{label}: max_i |tau_i|")
+        ax.plot(
+            *_thin(t, np.abs(tau).max(axis=1)), lw=0.6, alpha=0.6, label=f"{label}: max_i |tau_i|"
+        )
     if limit is not None:
         ax.axhline(
             float(np.max(limit)), color="tab:red", ls="--", lw=0.8, label="limit of max_i |tau_i|"
