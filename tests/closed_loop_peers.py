@@ -17,6 +17,7 @@ EXPECTED = {
     "four_bar": (3, 2, 1, 1),
     "5bar_linkage": (6, 3, 3, 2),
     "5bar_linkage_iso3d": (3, 3, 2, 2),
+    "5bar_linkage_iso6d": (6, 6, 2, 2),
     "robot_delta": (18, 9, 5, 2),
     "digit_like": (18, 18, 9, 6),
     "cassie": (12, 10, 22, 10),

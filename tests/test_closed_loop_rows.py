@@ -136,3 +136,28 @@ def test_pinocchio_4_anchor_constraints_convert_to_the_same_rows():
     )
     np.testing.assert_allclose(converted.jacobian(q), legacy.jacobian(q), rtol=0, atol=1e-15)
     np.testing.assert_allclose(converted.residual(q), legacy.residual(q), rtol=0, atol=1e-15)
+
+
+def test_a_model_holding_old_constraint_frames_gets_fresh_ones():
+    """F3: a repeated constraint name on ``cm.model`` (holding the old frames) is a new one.
+
+    The new anchor 0.05 m away gives a 0.05 m residual, and no model passed in changes.
+    """
+    from rapm_pin.closed_loop.four_bar import four_bar
+
+    cm = four_bar()
+    c = cm.constraints[0]
+    moved = pin.SE3(np.eye(3), c.joint1_placement.translation + np.array([0.05, 0.0, 0.0]))
+    c2 = pin.RigidConstraintModel(
+        c.type, cm.model, c.joint1_id, moved, c.joint2_id, c.joint2_placement, c.reference_frame
+    )
+    c2.name = c.name
+    n_frames = cm.model.nframes
+    cm2 = ConstrainedModel(cm.model, [c2], cm.actuated)
+    assert cm.model.nframes == n_frames  # the model passed in is not touched
+    q = cm.project_configuration(cm.q_reference)
+    assert np.linalg.norm(cm.residual(q)) < 1e-12
+    assert np.linalg.norm(cm2.residual(q)) == pytest.approx(0.05, rel=1e-12)
+    placed = cm2.data.oMf[cm2.rows[0].frames[0]].translation
+    expected = cm2.data.oMi[c.joint1_id].act(moved.translation)
+    np.testing.assert_allclose(placed, expected, atol=1e-15)

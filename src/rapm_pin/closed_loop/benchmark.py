@@ -32,7 +32,13 @@ def peer_models() -> dict[str, ConstrainedModel]:
     """
     models = {"four_bar": four_bar()}
     epr = PEER_MODELS / "example_parallel_robots"
-    for name in ("5bar_linkage", "5bar_linkage_iso3d", "robot_delta", "digit_like"):
+    for name in (
+        "5bar_linkage",
+        "5bar_linkage_iso3d",
+        "5bar_linkage_iso6d",
+        "robot_delta",
+        "digit_like",
+    ):
         if (epr / name).is_dir():
             models[name] = load_closed_loop(epr / name)
     cassie = PEER_MODELS / "mujoco_menagerie" / "cassie_dyn.xml"

@@ -130,7 +130,8 @@ class ConstraintRows:
     """The rows of one rigid constraint, evaluated on a model that carries its two frames.
 
     Args:
-        model: the (copied) model; two operational frames are added to it here.
+        model: the (copied) model; two operational frames are added to it here (with fresh
+            names when the model already has frames of those names).
         constraint: a ``CONTACT_3D`` or ``CONTACT_6D`` ``RigidConstraintModel``.
         name: the constraint's name (used in every message).
 
@@ -170,7 +171,12 @@ class ConstraintRows:
             )
         ):
             parent = model.getFrameId(model.names[jid], pin.JOINT) if jid else 0
-            frame = pin.Frame(f"_{name}_c{side + 1}", jid, parent, placement, pin.OP_FRAME)
+            # addFrame returns an existing frame of the same name and type instead of adding
+            # one: a model that already carries a constraint's frames needs fresh names
+            label, k = f"_{name}_c{side + 1}", 2
+            while model.existFrame(label):
+                label, k = f"_{name}_c{side + 1} #{k}", k + 1
+            frame = pin.Frame(label, jid, parent, placement, pin.OP_FRAME)
             self.frames.append(model.addFrame(frame, False))
 
     # -- helpers on a data placed at q ------------------------------------------------------

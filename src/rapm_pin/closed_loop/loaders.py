@@ -1,11 +1,10 @@
 """Closed-loop models from files: a ``robot.urdf`` + ``robot.yaml`` directory, or an MJCF file.
 
-URDF + YAML (the convention of Gepetto's example-parallel-robots): the URDF is a tree whose loops
-are cut; ``robot.yaml`` lists ``closed_loop`` (pairs of frame names made equal by the closure),
-``type`` (``6d``: the two frames are welded; ``3d``: their origins coincide), ``name_mot`` (the
-actuated joints) and optionally ``joint_name`` / ``joint_type`` (joints to be made ``SPHERICAL``
-or ``FIXED``). Constraints are built in ``LOCAL`` and named ``"<frame A>=<frame B>"``. Meshes are
-not loaded (the files name meshes that are not shipped).
+URDF + YAML (the convention of Gepetto's example-parallel-robots, read by :mod:`.urdf_yaml`):
+``closed_loop`` pairs, ``type``, ``name_mot``, ``joint_name`` / ``joint_type`` (``SPHERICAL``,
+``FIXED``, ``UJOINT_ab``) and revolute triples made ball joints. Constraints are built in
+``LOCAL`` and named ``"<frame A>=<frame B>"``. Meshes are not loaded (the files name meshes that
+are not shipped).
 
 MJCF: the tree and the ``<equality>`` ``connect`` (``CONTACT_3D``) and ``weld`` (``CONTACT_6D``)
 constraints come from ``pin.buildModelAndLegacyConstraintsFromMJCF``; what it drops is read from
@@ -24,15 +23,16 @@ import pinocchio as pin
 
 from ..errors import ConstraintModelError
 from .model import ConstrainedModel
+from .urdf_yaml import urdf_yaml_tree
 
-_YAML_KEYS = {"closed_loop", "type", "name_mot", "joint_name", "joint_type"}
 
-
-def load_closed_loop(path: str | Path) -> ConstrainedModel:
+def load_closed_loop(path: str | Path, *, free_flyer: bool = False) -> ConstrainedModel:
     """A :class:`ConstrainedModel` from a URDF+YAML directory or an MJCF ``.xml`` file.
 
     Args:
-        path: a directory holding ``robot.urdf`` and ``robot.yaml``, or an MJCF file.
+        path: a directory holding ``robot.urdf`` and ``robot.yaml`` (read as
+            :mod:`.urdf_yaml` says), or an MJCF file.
+        free_flyer: URDF+YAML only: give the tree a free-flyer root joint.
 
     Returns:
         The model with its named constraints, actuated joints (``gear``, ``stiffness``,
@@ -45,7 +45,9 @@ def load_closed_loop(path: str | Path) -> ConstrainedModel:
     """
     path = Path(path)
     if path.is_dir():
-        return _load_urdf_yaml(path)
+        return _load_urdf_yaml(path, free_flyer)
+    if free_flyer:
+        raise ConstraintModelError(f"{path}: free_flyer is for URDF+YAML (MJCF has <freejoint>)")
     if path.suffix.lower() in (".xml", ".mjcf") and path.is_file():
         return _load_mjcf(path)
     raise ConstraintModelError(
@@ -54,101 +56,11 @@ def load_closed_loop(path: str | Path) -> ConstrainedModel:
 
 
 # ---- URDF + YAML ----------------------------------------------------------------------------
-def _read_yaml(path: Path) -> dict:
-    import yaml  # PyYAML: only this loader needs it
-
-    try:
-        content = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ConstraintModelError(f"{path}: not valid YAML ({exc})") from exc
-    if not isinstance(content, dict):
-        raise ConstraintModelError(f"{path}: expected a mapping of fields")
-    unknown = sorted(set(content) - _YAML_KEYS)
-    if unknown:
-        raise ConstraintModelError(f"{path}: unsupported field(s) {unknown}")
-    for key in ("closed_loop", "name_mot"):
-        if key not in content:
-            raise ConstraintModelError(f"{path}: field {key!r} is missing")
-    return content
-
-
-def _retyped(model: pin.Model, names: list, types: list, where: str) -> pin.Model:
-    """The model with the listed joints made spherical or fixed."""
-    if len(names) != len(types):
-        raise ConstraintModelError(f"{where}: 'joint_name' and 'joint_type' differ in length")
-    kinds = {}
-    for name, kind in zip(names, types):
-        if not model.existJointName(name):
-            raise ConstraintModelError(f"{where}: joint_name: no joint {name!r} in the URDF")
-        if str(kind).upper() not in ("SPHERICAL", "FIXED"):
-            raise ConstraintModelError(f"{where}: joint_type {kind!r} (SPHERICAL or FIXED)")
-        kinds[name] = str(kind).upper()
-    new = pin.Model()
-    new.name, new.gravity = model.name, model.gravity
-    fixed = []
-    for j in range(1, model.njoints):
-        name = model.names[j]
-        joint = pin.JointModelSpherical() if kinds.get(name) == "SPHERICAL" else model.joints[j]
-        jid = new.addJoint(model.parents[j], joint, model.jointPlacements[j], name)
-        new.appendBodyToJoint(jid, model.inertias[j], pin.SE3.Identity())
-        if kinds.get(name) == "FIXED":
-            fixed.append(jid)
-    for f in list(model.frames)[1:]:
-        new.addFrame(
-            pin.Frame(f.name, f.parentJoint, f.parentFrame, f.placement, f.type, f.inertia), False
-        )
-    return pin.buildReducedModel(new, fixed, pin.neutral(new)) if fixed else new
-
-
-def _load_urdf_yaml(folder: Path) -> ConstrainedModel:
-    urdf, yml = folder / "robot.urdf", folder / "robot.yaml"
-    for f in (urdf, yml):
-        if not f.is_file():
-            raise ConstraintModelError(f"{folder}: {f.name} is missing")
-    content = _read_yaml(yml)
-    model = pin.buildModelFromUrdf(str(urdf))
-    if "joint_name" in content or "joint_type" in content:
-        model = _retyped(
-            model,
-            list(content.get("joint_name") or []),
-            list(content.get("joint_type") or []),
-            str(yml),
-        )
-    pairs = content["closed_loop"] or []
-    types = content.get("type") or ["6d"] * len(pairs)  # the authors' default
-    if len(types) != len(pairs):
-        raise ConstraintModelError(f"{yml}: 'type' has {len(types)} entries for {len(pairs)} loops")
-    constraints = []
-    for k, (pair, kind) in enumerate(zip(pairs, types)):
-        if not (isinstance(pair, (list, tuple)) and len(pair) == 2):
-            raise ConstraintModelError(f"{yml}: closed_loop[{k}] is not a pair of frame names")
-        ends = []
-        for name in pair:
-            if not model.existFrame(str(name)):
-                raise ConstraintModelError(
-                    f"{yml}: closed_loop[{k}]: no frame {name!r} in {urdf.name}"
-                )
-            ends.append(model.frames[model.getFrameId(str(name))])
-        kind = str(kind).lower()
-        if kind not in ("3d", "6d"):
-            raise ConstraintModelError(f"{yml}: type[{k}] = {kind!r} (3d or 6d)")
-        ctype = pin.ContactType.CONTACT_3D if kind == "3d" else pin.ContactType.CONTACT_6D
-        c = pin.RigidConstraintModel(
-            ctype,
-            model,
-            ends[0].parentJoint,
-            ends[0].placement,
-            ends[1].parentJoint,
-            ends[1].placement,
-            pin.LOCAL,
-        )
-        c.name = f"{pair[0]}={pair[1]}"
-        constraints.append(c)
-    motors = [str(m) for m in content["name_mot"] or []]
-    for m in motors:
-        if not model.existJointName(m):
-            raise ConstraintModelError(f"{yml}: name_mot: no joint {m!r} in {urdf.name}")
-    return ConstrainedModel(model, constraints, motors)
+def _load_urdf_yaml(folder: Path, free_flyer: bool) -> ConstrainedModel:
+    model, constraints, motors, frozen = urdf_yaml_tree(folder, free_flyer)
+    cm = ConstrainedModel(model, constraints, motors)
+    cm.frozen_motors = tuple(frozen)
+    return cm
 
 
 # ---- MJCF -----------------------------------------------------------------------------------

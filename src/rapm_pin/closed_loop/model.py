@@ -103,6 +103,8 @@ class ConstrainedModel(ConstraintStack):
         self.actuated = tuple(actuated)
         #: ``(na,)`` velocity coordinates of the actuated joints (``S``)
         self.actuated_v = joint_v_indices(self.model, self.actuated, "actuated joints")
+        #: motors the file names but froze (a URDF+YAML ``FIXED`` motor): not in ``actuated``
+        self.frozen_motors = ()
         self.task = None if task is None else tuple(task)
         #: ``(k,)`` velocity coordinates of the task joints (``None`` without a task)
         self.task_v = (
