@@ -2,7 +2,8 @@
 
 One concept a module, each using only those above it:
 
-* ``rank``: the rank tolerance ``RANK_RTOL``, the SVD test and a cheaper certificate;
+* ``rank``: the tolerances (``Tolerances``, constructor options), the SVD test and a
+  cheaper certificate;
 * ``constraints``: the rows of one constraint (3-D contact, 6-D weld, plane) in any frame;
 * ``points``: positions and accelerations of many frame origins (the batch's bulk reads);
 * ``rows``: all rows of a model stacked (``ConstraintStack``: residual, ``J_c``, drift, names);
@@ -23,7 +24,7 @@ from .forward import MASS_RTOL
 from .inverse import FEASIBILITY_RTOL, STATE_TOL
 from .loaders import load_closed_loop
 from .model import ConstrainedModel
-from .rank import RANK_RTOL
+from .rank import RANK_RTOL, Tolerances
 from .results import CompletedState, InverseDynamicsResult, InverseDynamicsSamples
 from .rows import ConstraintStack
 
@@ -38,5 +39,6 @@ __all__ = [
     "InverseDynamicsResult",
     "InverseDynamicsSamples",
     "PlaneContact",
+    "Tolerances",
     "load_closed_loop",
 ]

@@ -11,7 +11,7 @@ and the torques in the task basis ``N = [I; -X]`` with ``G = (S N)^T (k, na)``:
 
 the same minimum-norm solution as the SVD of :mod:`.inverse` (``P S^T tau = P b`` holds iff
 ``N^T S^T tau = N^T b``; ``lambda`` is unique when ``J_c`` has full row rank). A sample takes
-these formulas when both ranks are certain with a margin of 10 over ``RANK_RTOL``: ``J_c`` has
+these formulas when both ranks are certain with a margin of 10 over ``rank_rtol``: ``J_c`` has
 full row rank (:func:`.rank.certainly_full_row_rank`) and the singular values of ``P S^T = N
 (N^T N)^-1 G``, whose condition number is at most ``cond(G) cond(N)``, are all kept. The other
 samples go through the SVDs of :func:`.inverse.minimum_norm`.
@@ -36,7 +36,7 @@ from ..errors import ClosureError, ConstraintModelError
 from .constraints import frame_point_constraint
 from .inverse import minimum_norm
 from .projection import project_configuration
-from .rank import RANK_RTOL, certainly_full_row_rank, task_basis
+from .rank import certainly_full_row_rank, single_blas_thread, task_basis
 from .results import InverseDynamicsSamples
 from .rows import stacked_constraints
 
@@ -103,7 +103,8 @@ def batch_inverse_dynamics(
     B = batch_rnea(cm, Q, V, A)
     for i, (_, F) in enumerate(forces):  # M a + h - J_f^T f
         B -= (np.swapaxes(J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
-    solution = task_minimum_norm(cm, J, Jo_inv, X, B)
+    with single_blas_thread():
+        solution = task_minimum_norm(cm, J, Jo_inv, X, B)
     tau, lam = solution.tau, solution.lam
     residuals = dict(
         position=float(pos_res.max(initial=0.0)),
@@ -330,10 +331,11 @@ def task_minimum_norm(
     w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
     # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
     cond2_N = 1.0 + (X**2).sum(axis=(1, 2))
-    margin = (0.1 / RANK_RTOL) ** 2
+    rtol = cm.tolerances.rank_rtol
+    margin = (0.1 / rtol) ** 2
     with np.errstate(divide="ignore", invalid="ignore"):
         cond2 = (w_G[:, -1] / w_G[:, 0]) * cond2_N
-    fast = (w_G[:, 0] > 0) & (cond2 < margin) & certainly_full_row_rank(J, Jo_inv)
+    fast = (w_G[:, 0] > 0) & (cond2 < margin) & certainly_full_row_rank(J, Jo_inv, rtol)
     fast &= k <= na
     rank = np.full(n_samples, m)
     internal = np.full(n_samples, na - k)

@@ -25,13 +25,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import SingularDynamicsError
-from .rank import svd_rank, task_basis
+from .rank import DEFAULT_TOLERANCES, svd_rank, task_basis
 
 if TYPE_CHECKING:  # the model binds these functions as its methods
     from .model import ConstrainedModel
 
-#: ``N^T M N`` is singular when its smallest eigenvalue is below this fraction of its largest.
-MASS_RTOL = 1e-11
+#: ``N^T M N`` is singular when its smallest eigenvalue is below this fraction of its largest
+#: (the default of ``Tolerances.mass_rtol``).
+MASS_RTOL = DEFAULT_TOLERANCES.mass_rtol
 
 
 def forward_dynamics(
@@ -78,7 +79,7 @@ def forward_dynamics(
         if solved is not None:
             return solved
     if cm.n_rows:
-        u, s, vt, rank = svd_rank(J)
+        u, s, vt, rank = svd_rank(J, cm.tolerances.rank_rtol)
     else:
         u, s, vt, rank = np.zeros((0, 0)), np.zeros(0), np.eye(nv), 0
     N = vt[rank:].T
@@ -86,7 +87,7 @@ def forward_dynamics(
     Mr = N.T @ M @ N
     if N.shape[1]:
         w, vec = np.linalg.eigh(Mr)
-        if w[0] <= MASS_RTOL * max(w[-1], 1e-300):
+        if w[0] <= cm.tolerances.mass_rtol * max(w[-1], 1e-300):
             joints = _joints_moving(cm, N @ vec[:, 0])
             raise SingularDynamicsError(
                 f"forward dynamics: the mass matrix is singular on the {N.shape[1]}-"
@@ -119,7 +120,7 @@ def _task_forward_dynamics(cm: ConstrainedModel, J, Jo_inv, drift, M, rhs):
     a_p[o] = -Jo_inv @ drift
     Mr = Nb.T @ M @ Nb
     w = np.linalg.eigvalsh(Mr)
-    if not w[0] > 10.0 * MASS_RTOL * w[-1] * (1.0 + float((X**2).sum())):
+    if not w[0] > 10.0 * cm.tolerances.mass_rtol * w[-1] * (1.0 + float((X**2).sum())):
         return None
     a = a_p + Nb @ np.linalg.solve(Mr, Nb.T @ (rhs - M @ a_p))
     lam = Jo_inv.T @ (M @ a - rhs)[o]

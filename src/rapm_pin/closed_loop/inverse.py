@@ -23,17 +23,18 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import InfeasibleMotionError
-from .rank import RANK_RTOL
+from .rank import DEFAULT_TOLERANCES, single_blas_thread, split_residual
 from .results import InverseDynamicsResult, InverseDynamicsSamples
 
 if TYPE_CHECKING:  # the model binds these functions as its methods
     from .model import ConstrainedModel
 
 #: A state given to :func:`inverse_dynamics` must satisfy the constraints to this (m, rad; m/s;
-#: m/s^2), times ``1 + |q|, |v|, |a|``.
-STATE_TOL = 1e-8
-#: The actuators must balance ``N^T b`` to this fraction of ``|b|`` (else the motion is refused).
-FEASIBILITY_RTOL = 1e-8
+#: m/s^2), times ``1 + |q|, |v|, |a|`` (the default of ``Tolerances.state_tol``).
+STATE_TOL = DEFAULT_TOLERANCES.state_tol
+#: The actuators must balance ``N^T b`` to this fraction of ``|b|`` (else the motion is refused;
+#: the default of ``Tolerances.feasibility_rtol``).
+FEASIBILITY_RTOL = DEFAULT_TOLERANCES.feasibility_rtol
 
 
 def inverse_dynamics(
@@ -44,7 +45,7 @@ def inverse_dynamics(
     forces: Iterable[tuple[int, ArrayLike]] = (),
     passive: np.ndarray | None = None,
     *,
-    state_tol: float = STATE_TOL,
+    state_tol: float | None = None,
 ) -> InverseDynamicsResult:
     """Minimum-norm actuator torques and constraint forces at a state on the constraints.
 
@@ -57,7 +58,8 @@ def inverse_dynamics(
         a: ``(nv,)`` acceleration.
         forces: external point forces ``[(frame_id, f (3,))]`` in world axes (N).
         passive: ``(nv,)`` passive joint torques ``tau_p`` acting on the tree (springs, dampers).
-        state_tol: tolerance on the state's constraint residuals (see ``STATE_TOL``).
+        state_tol: tolerance on the state's constraint residuals (default
+            ``cm.tolerances.state_tol``).
 
     Returns:
         The :class:`~.results.InverseDynamicsResult`.
@@ -98,7 +100,7 @@ def inverse_dynamics_samples(
     forces: Sequence[tuple[int, np.ndarray]] = (),
     passive: np.ndarray | None = None,
     *,
-    state_tol: float = STATE_TOL,
+    state_tol: float | None = None,
     _one_sample: bool = False,
 ) -> InverseDynamicsSamples:
     """Minimum-norm torques and constraint forces of ``N`` states, the algebra batched.
@@ -111,7 +113,8 @@ def inverse_dynamics_samples(
         A: ``(N, nv)`` accelerations.
         forces: ``[(frame_id, F (N, 3))]`` point forces in world axes (N).
         passive: ``(N, nv)`` passive joint torques.
-        state_tol: tolerance on the states' constraint residuals (see ``STATE_TOL``).
+        state_tol: tolerance on the states' constraint residuals (default
+            ``cm.tolerances.state_tol``).
         _one_sample: messages without the ``"sample n: "`` prefix (for :func:`inverse_dynamics`).
 
     Returns:
@@ -125,8 +128,9 @@ def inverse_dynamics_samples(
     Q, V, A = (np.atleast_2d(np.asarray(x, float)) for x in (Q, V, A))
     prefix = (lambda n: "") if _one_sample else (lambda n: f"sample {n}: ")
     J, R, D, B = _gather(cm, Q, V, A, forces, passive)
+    state_tol = cm.tolerances.state_tol if state_tol is None else state_tol
     if cm.n_rows:
-        _check_states(cm, Q, V, A, J, R, D, state_tol, prefix)
+        check_states(cm, Q, V, A, J, R, D, state_tol, prefix)
     return minimum_norm(cm, J, B, prefix)
 
 
@@ -147,15 +151,57 @@ def _gather(cm: ConstrainedModel, Q, V, A, forces, passive):
     return J, R, D, B
 
 
-def _check_states(cm: ConstrainedModel, Q, V, A, J, R, D, state_tol: float, prefix) -> None:
-    """Refuse the first sample whose state is off the constraints (names the constraint)."""
+def check_states(
+    cm: ConstrainedModel,
+    Q: np.ndarray,
+    V: np.ndarray,
+    A: np.ndarray,
+    J: np.ndarray,
+    R: np.ndarray,
+    D: np.ndarray,
+    state_tol: float,
+    prefix: Callable[[int], str],
+) -> None:
+    """Refuse the first sample whose state is off the constraints (names the constraint).
+
+    A residual passes when it is within ``state_tol (1 + |x|)``, or when its part in the span
+    of the independent rows is and the rest (the dependent rows' directions, where the data
+    may be inconsistent to its precision) is within ``dependent_tol`` (positions) or ``10
+    rank_rtol s_max (1 + |x|)`` (rates).
+
+    Args:
+        cm: the constrained model.
+        Q: ``(N, nq)`` configurations.
+        V: ``(N, nv)`` velocities.
+        A: ``(N, nv)`` accelerations.
+        J: ``(N, m, nv)`` rows at ``Q``.
+        R: ``(N, m)`` position residuals.
+        D: ``(N, m)`` drifts.
+        state_tol: the tolerance.
+        prefix: sample index -> the start of an error message (``"sample n: "``).
+
+    Raises:
+        InfeasibleMotionError: the first sample off the constraints.
+
+    """
+    tols = cm.tolerances
     levels = (
         ("position", R, Q),
         ("velocity", (J @ V[..., None])[..., 0], V),
         ("acceleration", (J @ A[..., None])[..., 0] + D, A),
     )
     for level, values, x in levels:
-        bad = np.abs(values).max(axis=1, initial=0.0) > state_tol * (1 + np.abs(x).max(axis=1))
+        scale = 1 + np.abs(x).max(axis=1)
+        bad = np.abs(values).max(axis=1, initial=0.0) > state_tol * scale
+        for n in np.flatnonzero(bad):  # rare on consistent data: split by the rows' SVD
+            if level == "position":
+                rows, dependent_tol = cm.residual_jacobian(Q[n])[1], tols.dependent_tol
+            else:
+                rows = J[n]
+                s_max = np.linalg.norm(rows, 2) if rows.size else 0.0
+                dependent_tol = 10 * tols.rank_rtol * s_max * scale[n]
+            independent, rest = split_residual(rows, values[n], tols.rank_rtol)
+            bad[n] = independent > state_tol * scale[n] or rest > dependent_tol
         if np.any(bad):
             n = int(np.argmax(bad))
             name, worst = cm.worst_constraint(values[n])
@@ -185,10 +231,18 @@ def minimum_norm(
         InfeasibleMotionError: the first sample beyond the actuators.
 
     """
+    with single_blas_thread():
+        return _minimum_norm(cm, J, B, prefix)
+
+
+def _minimum_norm(
+    cm: ConstrainedModel, J: np.ndarray, B: np.ndarray, prefix
+) -> InverseDynamicsSamples:
     n_samples, m, nv = J.shape
+    rtol = cm.tolerances.rank_rtol
     if m:
         u, s, vt = np.linalg.svd(J, full_matrices=False)  # V_r is within the thin factors
-        keep = s > RANK_RTOL * s[:, :1]
+        keep = s > rtol * s[:, :1]
         rank = keep.sum(axis=1)
         rows = vt[:, : s.shape[1], :] * keep[..., None]  # V_r^T, zero beyond the rank
         P = np.eye(nv) - np.swapaxes(rows, 1, 2) @ rows
@@ -201,13 +255,13 @@ def minimum_norm(
     spanned = np.zeros(n_samples, dtype=int)
     if cm.actuated_v.size:
         u2, s2, vt2 = np.linalg.svd(PS, full_matrices=False)
-        keep2 = s2 > RANK_RTOL * s2[:, :1]
+        keep2 = s2 > rtol * s2[:, :1]
         inv2 = np.divide(1.0, s2, out=np.zeros_like(s2), where=keep2)
         coef = inv2 * (np.swapaxes(u2, 1, 2) @ Pb[..., None])[..., 0]
         tau = (np.swapaxes(vt2, 1, 2) @ coef[..., None])[..., 0]
         spanned = keep2.sum(axis=1)
     unbalanced = np.linalg.norm((PS @ tau[..., None])[..., 0] - Pb, axis=1)
-    bad = unbalanced > FEASIBILITY_RTOL * (1.0 + np.linalg.norm(B, axis=1))
+    bad = unbalanced > cm.tolerances.feasibility_rtol * (1.0 + np.linalg.norm(B, axis=1))
     if np.any(bad):
         n = int(np.argmax(bad))
         raise InfeasibleMotionError(

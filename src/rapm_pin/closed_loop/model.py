@@ -29,6 +29,7 @@ free-flyers and other ``nq != nv`` joints are handled like revolute ones.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable, Sequence
 
 import numpy as np
@@ -39,7 +40,7 @@ from ..errors import ConstraintModelError
 from ..spatial import skew
 from . import batch, forward, inverse, projection
 from .constraints import AnyConstraint, PlaneContact
-from .rank import RANK_RTOL, certainly_full_row_rank, svd_rank, task_basis
+from .rank import Tolerances, certainly_full_row_rank, svd_rank, task_basis
 from .rows import ConstraintStack
 
 
@@ -84,9 +85,19 @@ class ConstrainedModel(ConstraintStack):
         task: joint names whose coordinates parametrise the motion (for :meth:`complete_state`
             and :meth:`batch_inverse_dynamics`).
         planes: bilateral :class:`~.constraints.PlaneContact`s.
+        tolerances: a :class:`~.rank.Tolerances` to start from (default: the documented
+            defaults); the keyword options below override its fields.
+        rank_rtol: relative singular-value threshold of dependent rows (default 1e-5).
+        closure_tol: position residual accepted by the projection in the independent rows'
+            directions (default ``1e-12 max(1, L)``, ``L`` the model's size in m).
+        dependent_tol: residual accepted in the dependent rows' directions (default
+            ``10 rank_rtol L``: what a geometric error the rank test ignores leaves open).
+        state_tol: states given to the dynamics must satisfy the independent rows to
+            ``state_tol (1 + |x|)`` (default 1e-8).
 
     Raises:
-        ConstraintModelError: an unsupported constraint, an unknown joint, a duplicate name.
+        ConstraintModelError: an unsupported constraint, an unknown joint, a duplicate name, a
+            tolerance that is not a positive number.
 
     """
 
@@ -97,9 +108,27 @@ class ConstrainedModel(ConstraintStack):
         actuated: Iterable[str] = (),
         task: Iterable[str] | None = None,
         planes: Sequence[PlaneContact] = (),
+        tolerances: Tolerances | None = None,
+        *,
+        rank_rtol: float | None = None,
+        closure_tol: float | None = None,
+        dependent_tol: float | None = None,
+        state_tol: float | None = None,
     ):
         """Copy the model, add the constraint frames, index the rows and the selections."""
         super().__init__(model, constraints, planes)
+        options = dict(
+            rank_rtol=rank_rtol,
+            closure_tol=closure_tol,
+            dependent_tol=dependent_tol,
+            state_tol=state_tol,
+        )
+        base = Tolerances() if tolerances is None else tolerances
+        if not isinstance(base, Tolerances):
+            raise ConstraintModelError(f"tolerances: a Tolerances, not {type(base).__name__}")
+        given = {k: v for k, v in options.items() if v is not None}
+        #: the resolved :class:`~.rank.Tolerances` every algorithm reads
+        self.tolerances = dataclasses.replace(base, **given).resolved(self.model)
         self.actuated = tuple(actuated)
         #: ``(na,)`` velocity coordinates of the actuated joints (``S``)
         self.actuated_v = joint_v_indices(self.model, self.actuated, "actuated joints")
@@ -160,10 +189,11 @@ class ConstrainedModel(ConstraintStack):
         """
         if self.task_v is not None:
             t, o = self.task_v, self.other_v
-            return task_basis(t, o, np.linalg.lstsq(J[:, o], J[:, t], rcond=RANK_RTOL)[0])
+            rcond = self.tolerances.rank_rtol
+            return task_basis(t, o, np.linalg.lstsq(J[:, o], J[:, t], rcond=rcond)[0])
         if J.shape[0] == 0:
             return np.eye(self.model.nv)
-        _, _, vt, rank = svd_rank(J)
+        _, _, vt, rank = svd_rank(J, self.tolerances.rank_rtol)
         return vt[rank:].T
 
     # ---- the task selection ------------------------------------------------------------
@@ -179,7 +209,8 @@ class ConstrainedModel(ConstraintStack):
             Jo_inv = np.linalg.inv(J[:, self.other_v])
         except np.linalg.LinAlgError:
             return None
-        return Jo_inv if certainly_full_row_rank(J, Jo_inv) else None
+        full = certainly_full_row_rank(J, Jo_inv, self.tolerances.rank_rtol)
+        return Jo_inv if full else None
 
     def _check_task(self, J: np.ndarray):
         """SVD of the other joints' columns; they must resolve every independent row.
@@ -188,8 +219,9 @@ class ConstrainedModel(ConstraintStack):
             ConstraintModelError: the task joints are not independent coordinates at ``J``.
 
         """
-        u, s, vt, rank_o = svd_rank(J[:, self.other_v])
-        rank = rank_o if rank_o == self.n_rows else svd_rank(J)[3]
+        rtol = self.tolerances.rank_rtol
+        u, s, vt, rank_o = svd_rank(J[:, self.other_v], rtol)
+        rank = rank_o if rank_o == self.n_rows else svd_rank(J, rtol)[3]
         if rank_o < rank:
             raise ConstraintModelError(
                 f"task joints {list(self.task)}: not independent coordinates of the motion here "

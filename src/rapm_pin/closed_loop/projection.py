@@ -33,7 +33,7 @@ def project_configuration(
     q_guess: np.ndarray,
     *,
     fixed: ArrayLike | None = None,
-    tol: float = 1e-12,
+    tol: float | None = None,
     max_iter: int = 100,
 ) -> np.ndarray:
     """A configuration near ``q_guess`` that satisfies every constraint (module docstring).
@@ -42,11 +42,13 @@ def project_configuration(
         cm: the constrained model (``self`` of :meth:`.ConstrainedModel.project_configuration`).
         q_guess: ``(nq,)`` starting configuration.
         fixed: velocity indices that must not move (e.g. ``task_v``).
-        tol: largest accepted residual (max abs, m and rad).
+        tol: largest accepted residual (max abs, m and rad) in the directions the free joints
+            can close (default ``cm.tolerances.closure_tol``); in the other directions (rows
+            dependent to ``rank_rtol``) up to ``cm.tolerances.dependent_tol`` is accepted.
         max_iter: iteration limit.
 
     Returns:
-        ``q (nq,)`` with ``max |phi(q)| <= tol``.
+        ``q (nq,)`` with ``max |phi(q)| <= tol`` (or the split residual within its bounds).
 
     Raises:
         ClosureError: a non-finite or misshapen ``q_guess``, or no convergence; the message
@@ -56,9 +58,11 @@ def project_configuration(
     return _project(cm, q_guess, fixed, tol, max_iter)[0]
 
 
-def _project(cm: ConstrainedModel, q_guess, fixed, tol: float, max_iter: int):
+def _project(cm: ConstrainedModel, q_guess, fixed, tol: float | None, max_iter: int):
     """:func:`project_configuration`, also returning the residual at the answer."""
     model = cm.model
+    tol = cm.tolerances.closure_tol if tol is None else tol
+    rtol, dependent_tol = cm.tolerances.rank_rtol, cm.tolerances.dependent_tol
     q = np.array(q_guess, dtype=float)
     if q.shape != (model.nq,) or not np.all(np.isfinite(q)):
         raise ClosureError(f"configuration of shape {q.shape} (expected ({model.nq},), finite)")
@@ -78,9 +82,13 @@ def _project(cm: ConstrainedModel, q_guess, fixed, tol: float, max_iter: int):
     for _ in range(max_iter):
         if np.max(np.abs(r), initial=0.0) <= tol:
             return q, r
-        u, s, vt, rank = svd_rank(Jr[:, free])
+        u, s, vt, rank = svd_rank(Jr[:, free], rtol)
         if rank == 0:
             break
+        # what the free joints can close is closed; the rest is the data's inconsistency
+        closable = u[:, :rank] @ (u[:, :rank].T @ r)
+        if np.abs(closable).max() <= tol and np.abs(r - closable).max() <= dependent_tol:
+            return q, r
         s_r = s[:rank]
         gain = s_r / (s_r**2 + damping * s_r[0] ** 2)
         step = np.zeros(model.nv)
@@ -117,7 +125,7 @@ def complete_state(
     v_task: np.ndarray,
     a_task: np.ndarray,
     *,
-    tol: float = 1e-12,
+    tol: float | None = None,
     max_iter: int = 100,
 ) -> CompletedState:
     """Full ``q, v, a`` on the constraints with the task coordinates given (module equations).
@@ -131,7 +139,7 @@ def complete_state(
         q_guess: ``(nq,)`` configuration near the constraints.
         v_task: ``(k,)`` task velocity coordinates (``k = len(task_v)``).
         a_task: ``(k,)`` task accelerations.
-        tol: position tolerance of the projection.
+        tol: position tolerance of the projection (default ``cm.tolerances.closure_tol``).
         max_iter: iteration limit of the projection.
 
     Returns:

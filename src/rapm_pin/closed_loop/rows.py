@@ -30,7 +30,7 @@ from .constraints import (
     generated_name,
 )
 from .points import PointRows
-from .rank import svd_rank
+from .rank import DEFAULT_TOLERANCES, svd_rank
 
 
 class ConstraintStack:
@@ -57,6 +57,8 @@ class ConstraintStack:
     ):
         """Copy the model, add the constraint frames and index the rows (see the class)."""
         self.model = pin.Model(model)
+        #: the numerical tolerances (a :class:`~.model.ConstrainedModel` sets its own)
+        self.tolerances = DEFAULT_TOLERANCES
         #: the rigid constraints (converted), in row order
         self.constraints = []
         #: one :class:`~.constraints.ConstraintRows` or :class:`~.constraints.PlaneRows` each
@@ -248,7 +250,7 @@ class ConstraintStack:
         return best
 
     def rank(self, q: np.ndarray) -> int:
-        """Independent constraint rows at ``q`` (singular values above ``RANK_RTOL * s_max``).
+        """Independent constraint rows at ``q`` (singular values above ``rank_rtol * s_max``).
 
         Args:
             q: ``(nq,)`` configuration.
@@ -257,7 +259,7 @@ class ConstraintStack:
             The numerical rank of ``J_c(q)``.
 
         """
-        return svd_rank(self.jacobian(q))[3] if self.n_rows else 0
+        return svd_rank(self.jacobian(q), self.tolerances.rank_rtol)[3] if self.n_rows else 0
 
 
 def stacked_constraints(constraints: Iterable[pin.RigidConstraintModel]) -> tuple:
