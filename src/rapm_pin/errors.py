@@ -261,3 +261,11 @@ class DistributionError(RapmError):
         if t is None:
             return self
         return DistributionError(self.strategy, self.samples, [t[i] for i in self.samples])
+
+
+class ArgumentError(RapmError, ValueError):
+    """An argument of a closed-loop model's method has the wrong kind, shape or values.
+
+    Not numbers, a ragged batch, another shape, NaN or infinite values, a non-unit quaternion,
+    an unknown frame; the message starts with ``"<method>: <argument>: "``.
+    """

@@ -33,6 +33,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from ..errors import ClosureError, ConstraintModelError
+from .arguments import configurations, numbers, point_forces, positive
 from .constraints import frame_point_constraint
 from .inverse import minimum_norm
 from .projection import project_configuration
@@ -79,6 +80,8 @@ def batch_inverse_dynamics(
         ConstraintModelError: no task selection, ``J_o`` not square, or singular at a sample
             (``"sample n: "``).
         InfeasibleMotionError: a sample beyond the actuators (``"sample n: "``).
+        ArgumentError: an argument of the wrong kind or shape (a ragged batch, sample counts
+            that differ), or not finite (named).
 
     """
     if cm.task_v is None or cm.other_v.size != cm.n_rows:
@@ -86,8 +89,13 @@ def batch_inverse_dynamics(
             "batch_inverse_dynamics needs a task selection leaving one other joint rate per "
             f"constraint row ({cm.n_rows} rows)"
         )
-    Q = np.array(Q_seed, dtype=float)
-    V_task, A_task = np.asarray(V_task, float), np.asarray(A_task, float)
+    where = "batch_inverse_dynamics"
+    Q = configurations(where, "Q_seed", cm.model, Q_seed, True).copy()
+    k = cm.task_v.size
+    V_task = numbers(where, "V_task", V_task, (Q.shape[0], k))
+    A_task = numbers(where, "A_task", A_task, (Q.shape[0], k))
+    forces = point_forces(where, cm, forces, Q.shape[0])
+    tol = positive(where, "tol", tol)
     N, nv = Q.shape[0], cm.model.nv
     t, o = cm.task_v, cm.other_v
     J, J_f, pos_res, P = batch_rows(cm, Q, [frame_id for frame_id, _ in forces], tol)
@@ -175,7 +183,7 @@ def batch_rows(
     R = np.empty((N, m))
 
     def evaluate(n: int) -> None:
-        cm.jacobian(Q[n], out=J[n])
+        cm._jacobian(Q[n], out=J[n])
         cm._residual_from_data(out=R[n])
         for i, frame_id in enumerate(force_frames):
             J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
@@ -194,7 +202,7 @@ def _project_sample(cm: ConstrainedModel, Q: np.ndarray, n: int, tol: float, pos
         Q[n] = project_configuration(cm, Q[n], fixed=cm.task_v, tol=tol)
     except ClosureError:
         pass  # reported through the position residual
-    pos_res[n] = np.abs(cm.residual(Q[n])).max(initial=0.0)
+    pos_res[n] = np.abs(cm._residual(Q[n])).max(initial=0.0)
 
 
 def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, tol: float):
@@ -265,7 +273,7 @@ def batch_drift(
     drift = np.empty((N, cm.n_rows))
     if cm._points is None:
         for n in range(N):
-            cm.drift(Q[n], V[n], out=drift[n])
+            cm._drift(Q[n], V[n], out=drift[n])
         return drift
     model, data = cm.model, cm.data
     nv = model.nv

@@ -25,6 +25,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import SingularDynamicsError
+from .arguments import configurations, numbers, point_forces
+from .inverse import check_states
 from .rank import DEFAULT_TOLERANCES, svd_rank, task_basis
 
 if TYPE_CHECKING:  # the model binds these functions as its methods
@@ -59,21 +61,41 @@ def forward_dynamics(
     Raises:
         SingularDynamicsError: ``N^T M N`` singular; the message names the joints that move
             without inertia.
+        InfeasibleMotionError: ``q`` or ``v`` off the constraints (the constraint named).
+        ArgumentError: an argument of the wrong kind or shape, or not finite (named).
 
     """
-    q, v = np.asarray(q, float), np.asarray(v, float)
-    nv = cm.model.nv
+    where, nv = "forward_dynamics", cm.model.nv
+    q = configurations(where, "q", cm.model, q, False)
+    v = numbers(where, "v", v, (nv,))
+    tau = numbers(where, "tau", tau, (cm.actuated_v.size,))
+    forces = point_forces(where, cm, forces, None)
+    passive = None if passive is None else numbers(where, "passive", passive, (nv,))
     last = cm._last_rows  # the state complete_state just returned (a simulation step)
     if last is not None and last[0] == q.tobytes() and last[1] == v.tobytes():
         J, drift, Jo_inv = last[2:]
     else:
-        J, drift = cm.jacobian_and_drift(q, v)
+        J = cm._jacobian(q)
+        residual = cm._residual_from_data()
+        drift = cm._drift(q, v)
+        if cm.n_rows:  # the accelerations of a state off the constraints mean nothing
+            check_states(
+                cm,
+                q[None],
+                v[None],
+                None,
+                J[None],
+                residual[None],
+                None,
+                cm.tolerances.state_tol,
+                lambda n: "",
+            )
         Jo_inv = cm._task_inverse(J)
-    M = cm.mass_matrix(q)
-    rhs = -cm.bias(q, v, cm._zero, forces)
+    M = cm._mass_matrix(q)
+    rhs = -cm._bias(q, v, cm._zero, forces)
     rhs[cm.actuated_v] += tau
     if passive is not None:
-        rhs += np.asarray(passive, float)
+        rhs += passive
     if Jo_inv is not None:
         solved = _task_forward_dynamics(cm, J, Jo_inv, drift, M, rhs)
         if solved is not None:

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import InfeasibleMotionError
+from .arguments import configurations, numbers, point_forces, positive
 from .rank import DEFAULT_TOLERANCES, single_blas_thread, split_residual
 from .results import InverseDynamicsResult, InverseDynamicsSamples
 
@@ -68,17 +69,26 @@ def inverse_dynamics(
         InfeasibleMotionError: the state is off the constraints (the message names the
             constraint), or the actuators cannot produce the motion (``residual`` holds the
             unbalanced generalised force).
+        ArgumentError: an argument of the wrong kind or shape, or not finite (named).
 
     """
-    batch = inverse_dynamics_samples(
+    where, nv = "inverse_dynamics", cm.model.nv
+    q = configurations(where, "q", cm.model, q, False)
+    v, a = numbers(where, "v", v, (nv,)), numbers(where, "a", a, (nv,))
+    forces = point_forces(where, cm, forces, None)
+    passive = None if passive is None else numbers(where, "passive", passive, (nv,))
+    state_tol = (
+        cm.tolerances.state_tol if state_tol is None else positive(where, "state_tol", state_tol)
+    )
+    batch = _samples(
         cm,
-        np.asarray(q, float)[None],
-        np.asarray(v, float)[None],
-        np.asarray(a, float)[None],
-        [(frame_id, np.asarray(f, float)[None]) for frame_id, f in forces],
-        None if passive is None else np.asarray(passive, float)[None],
-        state_tol=state_tol,
-        _one_sample=True,
+        q[None],
+        v[None],
+        a[None],
+        [(frame_id, f[None]) for frame_id, f in forces],
+        None if passive is None else passive[None],
+        state_tol,
+        lambda n: "",
     )
     rank = int(batch.rank[0])
     return InverseDynamicsResult(
@@ -101,7 +111,6 @@ def inverse_dynamics_samples(
     passive: np.ndarray | None = None,
     *,
     state_tol: float | None = None,
-    _one_sample: bool = False,
 ) -> InverseDynamicsSamples:
     """Minimum-norm torques and constraint forces of ``N`` states, the algebra batched.
 
@@ -115,7 +124,6 @@ def inverse_dynamics_samples(
         passive: ``(N, nv)`` passive joint torques.
         state_tol: tolerance on the states' constraint residuals (default
             ``cm.tolerances.state_tol``).
-        _one_sample: messages without the ``"sample n: "`` prefix (for :func:`inverse_dynamics`).
 
     Returns:
         The :class:`~.results.InverseDynamicsSamples`.
@@ -123,12 +131,25 @@ def inverse_dynamics_samples(
     Raises:
         InfeasibleMotionError: the first sample off the constraints or beyond the actuators,
             its message starting with ``"sample n: "``.
+        ArgumentError: an argument of the wrong kind or shape (a ragged batch, sample counts
+            that differ), or not finite (named).
 
     """
-    Q, V, A = (np.atleast_2d(np.asarray(x, float)) for x in (Q, V, A))
-    prefix = (lambda n: "") if _one_sample else (lambda n: f"sample {n}: ")
+    where, nv = "inverse_dynamics_samples", cm.model.nv
+    Q = configurations(where, "Q", cm.model, Q, True)
+    V, A = numbers(where, "V", V, (Q.shape[0], nv)), numbers(where, "A", A, (Q.shape[0], nv))
+    forces = point_forces(where, cm, forces, Q.shape[0])
+    if passive is not None:
+        passive = numbers(where, "passive", passive, (Q.shape[0], nv))
+    state_tol = (
+        cm.tolerances.state_tol if state_tol is None else positive(where, "state_tol", state_tol)
+    )
+    return _samples(cm, Q, V, A, forces, passive, state_tol, lambda n: f"sample {n}: ")
+
+
+def _samples(cm: ConstrainedModel, Q, V, A, forces, passive, state_tol: float, prefix):
+    """:func:`inverse_dynamics_samples` on checked arguments."""
     J, R, D, B = _gather(cm, Q, V, A, forces, passive)
-    state_tol = cm.tolerances.state_tol if state_tol is None else state_tol
     if cm.n_rows:
         check_states(cm, Q, V, A, J, R, D, state_tol, prefix)
     return minimum_norm(cm, J, B, prefix)
@@ -142,10 +163,10 @@ def _gather(cm: ConstrainedModel, Q, V, A, forces, passive):
     D = np.empty((n_samples, m))
     B = np.empty((n_samples, nv))
     for n in range(n_samples):
-        cm.jacobian(Q[n], out=J[n])
+        cm._jacobian(Q[n], out=J[n])
         R[n] = cm._residual_from_data()
-        cm.drift(Q[n], V[n], out=D[n])
-        B[n] = cm.bias(Q[n], V[n], A[n], [(fid, F[n]) for fid, F in forces])
+        cm._drift(Q[n], V[n], out=D[n])
+        B[n] = cm._bias(Q[n], V[n], A[n], [(fid, F[n]) for fid, F in forces])
     if passive is not None:
         B -= passive
     return J, R, D, B
@@ -155,10 +176,10 @@ def check_states(
     cm: ConstrainedModel,
     Q: np.ndarray,
     V: np.ndarray,
-    A: np.ndarray,
+    A: np.ndarray | None,
     J: np.ndarray,
     R: np.ndarray,
-    D: np.ndarray,
+    D: np.ndarray | None,
     state_tol: float,
     prefix: Callable[[int], str],
 ) -> None:
@@ -173,10 +194,10 @@ def check_states(
         cm: the constrained model.
         Q: ``(N, nq)`` configurations.
         V: ``(N, nv)`` velocities.
-        A: ``(N, nv)`` accelerations.
+        A: ``(N, nv)`` accelerations (``None``: positions and velocities only).
         J: ``(N, m, nv)`` rows at ``Q``.
         R: ``(N, m)`` position residuals.
-        D: ``(N, m)`` drifts.
+        D: ``(N, m)`` drifts (``None`` with ``A``).
         state_tol: the tolerance.
         prefix: sample index -> the start of an error message (``"sample n: "``).
 
@@ -185,17 +206,15 @@ def check_states(
 
     """
     tols = cm.tolerances
-    levels = (
-        ("position", R, Q),
-        ("velocity", (J @ V[..., None])[..., 0], V),
-        ("acceleration", (J @ A[..., None])[..., 0] + D, A),
-    )
+    levels = [("position", R, Q), ("velocity", (J @ V[..., None])[..., 0], V)]
+    if A is not None:
+        levels.append(("acceleration", (J @ A[..., None])[..., 0] + D, A))
     for level, values, x in levels:
         scale = 1 + np.abs(x).max(axis=1)
         bad = np.abs(values).max(axis=1, initial=0.0) > state_tol * scale
         for n in np.flatnonzero(bad):  # rare on consistent data: split by the rows' SVD
             if level == "position":
-                rows, dependent_tol = cm.residual_jacobian(Q[n])[1], tols.dependent_tol
+                rows, dependent_tol = cm._residual_jacobian(Q[n])[1], tols.dependent_tol
             else:
                 rows = J[n]
                 s_max = np.linalg.norm(rows, 2) if rows.size else 0.0

@@ -39,6 +39,7 @@ from numpy.typing import ArrayLike
 from ..errors import ConstraintModelError
 from ..spatial import skew
 from . import batch, forward, inverse, projection
+from .arguments import configurations, numbers, point_forces
 from .constraints import AnyConstraint, PlaneContact
 from .rank import Tolerances, certainly_full_row_rank, svd_rank, task_basis
 from .rows import ConstraintStack
@@ -186,7 +187,11 @@ class ConstrainedModel(ConstraintStack):
             ``N (nv, k)``: ``dv / dv_task`` (``[I; -J_o^+ J_t]``) with a task selection, else
             orthonormal (the last ``nv - rank`` right singular vectors).
 
+        Raises:
+            ArgumentError: ``J`` of the wrong shape or not finite.
+
         """
+        J = numbers("null_space_basis", "J", J, (self.n_rows, self.model.nv))
         if self.task_v is not None:
             t, o = self.task_v, self.other_v
             rcond = self.tolerances.rank_rtol
@@ -240,13 +245,22 @@ class ConstrainedModel(ConstraintStack):
         Returns:
             ``njoints`` ``pin.Force``s in the joints' local frames.
 
+        Raises:
+            ArgumentError: ``q`` or a force of the wrong shape, an unknown frame.
+
         """
+        configurations("external_joint_forces", "q", self.model, q, False)
+        return self._external_joint_forces(
+            point_forces("external_joint_forces", self, forces, None)
+        )
+
+    def _external_joint_forces(self, forces: list) -> list:
         fext = [pin.Force.Zero() for _ in range(self.model.njoints)]
         for frame_id, f in forces:
             frame = self.model.frames[frame_id]
             oMi = self.data.oMi[frame.parentJoint]
             R = oMi.rotation
-            f_local = R.T @ np.asarray(f, float)
+            f_local = R.T @ f
             r_local = R.T @ (self.data.oMf[frame_id].translation - oMi.translation)
             fext[frame.parentJoint] += pin.Force(f_local, skew(r_local) @ f_local)
         return fext
@@ -269,13 +283,21 @@ class ConstrainedModel(ConstraintStack):
         Returns:
             ``M a + h - J_f^T f (nv,)`` (N, N*m).
 
+        Raises:
+            ArgumentError: an argument of the wrong kind or shape, or not finite (named).
+
         """
-        forces = list(forces)
+        nv = self.model.nv
+        q = configurations("bias", "q", self.model, q, False)
+        v, a = numbers("bias", "v", v, (nv,)), numbers("bias", "a", a, (nv,))
+        return self._bias(q, v, a, point_forces("bias", self, forces, None))
+
+    def _bias(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, forces: list) -> np.ndarray:
         if not forces:  # rnea does its own kinematics: the frames are only needed for forces
             return pin.rnea(self.model, self.data, q, v, a).copy()
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
-        fext = self.external_joint_forces(q, forces)
+        fext = self._external_joint_forces(forces)
         return pin.rnea(self.model, self.data, q, v, a, fext).copy()
 
     def passive_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -289,7 +311,12 @@ class ConstrainedModel(ConstraintStack):
             ``-k * difference(spring_reference, q) - d * v (nv,)`` (``k``: :attr:`stiffness`,
             ``d``: ``model.damping``).
 
+        Raises:
+            ArgumentError: ``q`` or ``v`` of the wrong shape or not finite.
+
         """
+        q = configurations("passive_torques", "q", self.model, q, False)
+        v = numbers("passive_torques", "v", v, (self.model.nv,))
         spring = -self.stiffness * pin.difference(self.model, self.spring_reference, q)
         return spring - self.model.damping * v
 
@@ -302,6 +329,12 @@ class ConstrainedModel(ConstraintStack):
         Returns:
             ``M (nv, nv)``, symmetric (``pin.crba`` fills one triangle).
 
+        Raises:
+            ArgumentError: ``q`` of the wrong shape, not finite, non-unit quaternions.
+
         """
+        return self._mass_matrix(configurations("mass_matrix", "q", self.model, q, False))
+
+    def _mass_matrix(self, q: np.ndarray) -> np.ndarray:
         M = pin.crba(self.model, self.data, q)
         return np.triu(M) + np.triu(M, 1).T

@@ -20,7 +20,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from ..errors import ClosureError, ConstraintModelError
+from ..errors import ArgumentError, ClosureError, ConstraintModelError
+from .arguments import numbers, positive
 from .rank import svd_rank
 from .results import CompletedState
 
@@ -51,11 +52,26 @@ def project_configuration(
         ``q (nq,)`` with ``max |phi(q)| <= tol`` (or the split residual within its bounds).
 
     Raises:
-        ClosureError: a non-finite or misshapen ``q_guess``, or no convergence; the message
-            names the worst constraint and ``residual`` holds its value.
+        ClosureError: no convergence; the message names the worst constraint and ``residual``
+            holds its value.
+        ArgumentError: an argument of the wrong kind or shape, or not finite (named).
 
     """
-    return _project(cm, q_guess, fixed, tol, max_iter)[0]
+    where = "project_configuration"
+    q_guess = numbers(where, "q_guess", q_guess, (cm.model.nq,))
+    if fixed is not None and fixed is not cm.task_v:
+        fixed = numbers(where, "fixed", fixed, (-1,))
+        if np.any(fixed != np.round(fixed)) or np.any((fixed < 0) | (fixed >= cm.model.nv)):
+            raise ArgumentError(f"{where}: fixed: not velocity indices 0..{cm.model.nv - 1}")
+        fixed = fixed.astype(int)
+    tol = None if tol is None else positive(where, "tol", tol)
+    return _project(cm, q_guess, fixed, tol, _iterations(where, max_iter))[0]
+
+
+def _iterations(where: str, max_iter: object) -> int:
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise ArgumentError(f"{where}: max_iter={max_iter!r}: not a positive integer")
+    return int(max_iter)
 
 
 def _project(cm: ConstrainedModel, q_guess, fixed, tol: float | None, max_iter: int):
@@ -63,20 +79,17 @@ def _project(cm: ConstrainedModel, q_guess, fixed, tol: float | None, max_iter: 
     model = cm.model
     tol = cm.tolerances.closure_tol if tol is None else tol
     rtol, dependent_tol = cm.tolerances.rank_rtol, cm.tolerances.dependent_tol
-    q = np.array(q_guess, dtype=float)
-    if q.shape != (model.nq,) or not np.all(np.isfinite(q)):
-        raise ClosureError(f"configuration of shape {q.shape} (expected ({model.nq},), finite)")
-    q = pin.normalize(model, q)
+    q = pin.normalize(model, np.array(q_guess, dtype=float))
     if fixed is None:
         free = np.arange(model.nv)
     elif fixed is cm.task_v:
         free = cm.other_v
     else:
         free = np.setdiff1d(np.arange(model.nv), fixed)
-    r = cm.residual(q)
+    r = cm._residual(q)
     if np.max(np.abs(r), initial=0.0) <= tol:  # the common case: already closed
         return q, r
-    r, Jr = cm.residual_jacobian(q)
+    r, Jr = cm._residual_jacobian(q)
     cost = float(r @ r)
     damping = 0.0
     for _ in range(max_iter):
@@ -96,7 +109,7 @@ def _project(cm: ConstrainedModel, q_guess, fixed, tol: float | None, max_iter: 
         alpha, accepted = 1.0, False
         while alpha > 1e-4:
             q_new = pin.integrate(model, q, alpha * step)
-            r_new, J_new = cm.residual_jacobian(q_new)
+            r_new, J_new = cm._residual_jacobian(q_new)
             cost_new = float(r_new @ r_new)
             if cost_new < cost * (1.0 - 1e-4 * alpha) or cost_new < tol**2:
                 accepted = True
@@ -148,18 +161,25 @@ def complete_state(
     Raises:
         ConstraintModelError: no task, or task joints that are not independent coordinates.
         ClosureError: the loops do not close.
+        ArgumentError: an argument of the wrong kind or shape, or not finite (named).
 
     """
     if cm.task_v is None:
         raise ConstraintModelError("complete_state needs a task selection")
     t, o = cm.task_v, cm.other_v
+    where = "complete_state"
+    q_guess = numbers(where, "q_guess", q_guess, (cm.model.nq,))
+    v_task = numbers(where, "v_task", v_task, (t.size,))
+    a_task = numbers(where, "a_task", a_task, (t.size,))
+    tol = None if tol is None else positive(where, "tol", tol)
+    max_iter = _iterations(where, max_iter)
     try:
         q, r = _project(cm, q_guess, t, tol, max_iter)
     except ClosureError as exc:  # a task that cannot be held is the likelier cause
-        cm._check_task(cm.jacobian(np.asarray(q_guess, float)))
+        cm._check_task(cm._jacobian(pin.normalize(cm.model, q_guess.copy())))
         raise exc
     pos_res = float(np.max(np.abs(r), initial=0.0))
-    J = cm.jacobian(q)
+    J = cm._jacobian(q)
     v = np.zeros(cm.model.nv)
     a = np.zeros(cm.model.nv)
     v[t], a[t] = v_task, a_task
@@ -169,7 +189,7 @@ def complete_state(
             u, s, vt, rank_o = cm._check_task(J)
             pinv_o = (vt[:rank_o].T / s[:rank_o]) @ u[:, :rank_o].T
         v[o] = -pinv_o @ (J[:, t] @ v[t])
-        drift = cm.drift(q, v)
+        drift = cm._drift(q, v)
         a[o] = -pinv_o @ (J[:, t] @ a[t] + drift)
     else:
         drift, Jo_inv = np.zeros(0), None

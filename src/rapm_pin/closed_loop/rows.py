@@ -20,7 +20,8 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ConstraintModelError
+from ..errors import ArgumentError, ConstraintModelError
+from .arguments import configurations, numbers
 from .constraints import (
     AnyConstraint,
     ConstraintRows,
@@ -132,7 +133,13 @@ class ConstraintStack:
             ``(n_rows,)``: ``p_1 - p_2`` (m) for a point contact, ``log6(c1Mc2)`` (m, rad) for a
             weld, ``n . p - offset`` (m) for a plane. Leaves ``data`` placed at ``q``.
 
+        Raises:
+            ArgumentError: ``q`` of the wrong shape, not finite, non-unit quaternions.
+
         """
+        return self._residual(configurations("residual", "q", self.model, q, False))
+
+    def _residual(self, q: np.ndarray) -> np.ndarray:
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
         return self._residual_from_data()
@@ -154,7 +161,18 @@ class ConstraintStack:
             ``J_c (n_rows, nv)``, each block in its constraint's reference frame. Leaves
             ``data`` at ``q`` (joint Jacobians and frame placements).
 
+        Raises:
+            ArgumentError: ``q`` or ``out`` of the wrong shape, ``q`` not finite.
+
         """
+        q = configurations("jacobian", "q", self.model, q, False)
+        if out is not None and (
+            not isinstance(out, np.ndarray) or out.shape != (self.n_rows, self.model.nv)
+        ):
+            raise ArgumentError(f"jacobian: out: expected a ({self.n_rows}, {self.model.nv}) array")
+        return self._jacobian(q, out)
+
+    def _jacobian(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         self._place(q)
         J = np.empty((self.n_rows, self.model.nv)) if out is None else out
         rows = self.rows
@@ -180,7 +198,15 @@ class ConstraintStack:
             ``phi(q) (n_rows,)`` and ``d phi(q + dq) / d dq (n_rows, nv)`` at ``dq = 0``
             (``q + dq`` by ``pin.integrate``; ``Jlog6`` for a weld).
 
+        Raises:
+            ArgumentError: ``q`` of the wrong shape, not finite, non-unit quaternions.
+
         """
+        return self._residual_jacobian(
+            configurations("residual_jacobian", "q", self.model, q, False)
+        )
+
+    def _residual_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self._place(q)
         J = np.empty((self.n_rows, self.model.nv))
         for r in self.rows:
@@ -198,7 +224,17 @@ class ConstraintStack:
         Returns:
             ``drift = J_c_dot v (n_rows,)`` (m/s^2, rad/s^2), in the rows' frames.
 
+        Raises:
+            ArgumentError: ``q`` or ``v`` of the wrong shape or not finite.
+
         """
+        q = configurations("drift", "q", self.model, q, False)
+        v = numbers("drift", "v", v, (self.model.nv,))
+        if out is not None and (not isinstance(out, np.ndarray) or out.shape != (self.n_rows,)):
+            raise ArgumentError(f"drift: out: expected a ({self.n_rows},) array")
+        return self._drift(q, v, out)
+
+    def _drift(self, q: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         pin.forwardKinematics(self.model, self.data, q, v, self._zero)
         if self._drift_reads_frames:
             pin.updateFramePlacements(self.model, self.data)
@@ -216,6 +252,9 @@ class ConstraintStack:
 
         Returns:
             ``J_c (n_rows, nv)`` and ``J_c_dot v (n_rows,)``.
+
+        Raises:
+            ArgumentError: ``q`` or ``v`` of the wrong shape or not finite.
 
         """
         return self.jacobian(q), self.drift(q, v)
@@ -258,8 +297,12 @@ class ConstraintStack:
         Returns:
             The numerical rank of ``J_c(q)``.
 
+        Raises:
+            ArgumentError: ``q`` of the wrong shape, not finite, non-unit quaternions.
+
         """
-        return svd_rank(self.jacobian(q), self.tolerances.rank_rtol)[3] if self.n_rows else 0
+        J = self.jacobian(q)
+        return svd_rank(J, self.tolerances.rank_rtol)[3] if self.n_rows else 0
 
 
 def stacked_constraints(constraints: Iterable[pin.RigidConstraintModel]) -> tuple:
