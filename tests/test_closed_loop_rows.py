@@ -161,3 +161,19 @@ def test_a_model_holding_old_constraint_frames_gets_fresh_ones():
     placed = cm2.data.oMf[cm2.rows[0].frames[0]].translation
     expected = cm2.data.oMi[c.joint1_id].act(moved.translation)
     np.testing.assert_allclose(placed, expected, atol=1e-15)
+
+
+def test_a_tree_not_numbered_depth_first_is_refused():
+    """Two branches added in turn: Pinocchio's crba is then not rnea's mass matrix."""
+    model = pin.Model()
+    inertia = pin.Inertia.FromSphere(1.0, 0.1)
+    for name, parent in (("a", 0), ("b", 0), ("c", 1)):
+        placement = pin.SE3(np.eye(3), np.array([0.3, 0.1, 0.0]))
+        jid = model.addJoint(parent, pin.JointModelRY(), placement, name)
+        model.appendBodyToJoint(jid, inertia, pin.SE3(np.eye(3), np.array([0.2, 0, 0])))
+    data, q, a = model.createData(), np.array([0.3, -0.2, 0.5]), np.array([1.0, 2.0, 3.0])
+    zero = np.zeros(3)
+    Ma = pin.rnea(model, data, q, zero, a) - pin.rnea(model, data, q, zero, zero)
+    assert np.abs(pin.crba(model, data, q) @ a - Ma).max() > 1e-3  # why it is refused
+    with pytest.raises(ConstraintModelError, match="joint 'a': the tree's joints are not numbered"):
+        ConstrainedModel(model)

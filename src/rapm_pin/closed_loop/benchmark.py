@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 
 from .four_bar import four_bar
+from .ladder_quadruped import ladder_quadruped
 from .loaders import load_closed_loop
 from .model import ConstrainedModel
 
@@ -27,7 +28,8 @@ def peer_models() -> dict[str, ConstrainedModel]:
     """The models the generic layer is timed on.
 
     Returns:
-        ``{name: model}``: Pinocchio's four-bar and the peer models found in the source tree.
+        ``{name: model}``: Pinocchio's four-bar, the peer models found in the source tree and
+        the 16-loop :func:`.ladder_quadruped.ladder_quadruped`.
 
     """
     models = {"four_bar": four_bar()}
@@ -44,6 +46,7 @@ def peer_models() -> dict[str, ConstrainedModel]:
     cassie = PEER_MODELS / "mujoco_menagerie" / "cassie_dyn.xml"
     if cassie.is_file():
         models["cassie"] = load_closed_loop(cassie)
+    models["ladder_quadruped"] = ladder_quadruped()  # 16 loops, 44 DOF, built in code
     return models
 
 

@@ -257,6 +257,19 @@ def minimum_norm(
 def _minimum_norm(
     cm: ConstrainedModel, J: np.ndarray, B: np.ndarray, prefix
 ) -> InverseDynamicsSamples:
+    fast = certified_minimum_norm(cm, J, B)
+    if fast is None:
+        return _solved(cm, J, B, prefix, *_svd_solution(cm, J, B))
+    ok, solved = fast[0], list(fast[1:])
+    doubtful = np.flatnonzero(~ok)
+    if doubtful.size:  # the SVD decides for the samples whose ranks are not certain
+        for mine, theirs in zip(solved, _svd_solution(cm, J[doubtful], B[doubtful])):
+            mine[doubtful] = theirs
+    return _solved(cm, J, B, prefix, *solved)
+
+
+def _svd_solution(cm: ConstrainedModel, J: np.ndarray, B: np.ndarray) -> tuple:
+    """The module's algebra by two truncated SVDs: ``(P S^T, P b, tau, lambda, rank, spanned)``."""
     n_samples, m, nv = J.shape
     rtol = cm.tolerances.rank_rtol
     if m:
@@ -279,6 +292,19 @@ def _minimum_norm(
         coef = inv2 * (np.swapaxes(u2, 1, 2) @ Pb[..., None])[..., 0]
         tau = (np.swapaxes(vt2, 1, 2) @ coef[..., None])[..., 0]
         spanned = keep2.sum(axis=1)
+    lam = np.zeros((n_samples, m))
+    if m:  # minimum-norm lambda of J^T lambda = rest: U_r S_r^-1 V_r^T rest
+        rest = B.copy()
+        rest[:, cm.actuated_v] -= tau
+        inv = np.divide(1.0, s, out=np.zeros_like(s), where=keep)
+        coef = inv * (vt[:, : s.shape[1], :] @ rest[..., None])[..., 0]
+        lam = (u[:, :, : s.shape[1]] @ coef[..., None])[..., 0]
+    return PS, Pb, tau, lam, rank, spanned
+
+
+def _solved(cm: ConstrainedModel, J, B, prefix, PS, Pb, tau, lam, rank, spanned):
+    """Feasibility check and residual of solved samples (both paths)."""
+    nv = J.shape[2]
     unbalanced = np.linalg.norm((PS @ tau[..., None])[..., 0] - Pb, axis=1)
     bad = unbalanced > cm.tolerances.feasibility_rtol * (1.0 + np.linalg.norm(B, axis=1))
     if np.any(bad):
@@ -292,11 +318,6 @@ def _minimum_norm(
         )
     rest = B.copy()
     rest[:, cm.actuated_v] -= tau
-    lam = np.zeros((n_samples, m))
-    if m:  # minimum-norm lambda of J^T lambda = rest: U_r S_r^-1 V_r^T rest
-        inv = np.divide(1.0, s, out=np.zeros_like(s), where=keep)
-        coef = inv * (vt[:, : s.shape[1], :] @ rest[..., None])[..., 0]
-        lam = (u[:, :, : s.shape[1]] @ coef[..., None])[..., 0]
     resid = rest - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]
     return InverseDynamicsSamples(
         tau,
@@ -306,3 +327,77 @@ def _minimum_norm(
         cm.actuated_v.size - spanned,
         cm.slices,
     )
+
+
+def certified_minimum_norm(cm: ConstrainedModel, J: np.ndarray, B: np.ndarray) -> tuple | None:
+    """:func:`minimum_norm` without SVD where the ranks are certain (module equations).
+
+    With ``J_r`` the model's ``r`` reference-independent rows (:meth:`~.model.ConstrainedModel.
+    _row_basis`), ``G = J_r J_r^T`` and the other rows ``J_d = C J_r + E`` (``C = J_d J_r^T
+    G^-1``): ``P = I - J_r^T G^-1 J_r``; with ``H = S P S^T`` (the actuators independent on the
+    motions) ``tau = H^-1 S P b``; ``mu = G^-1 J_r (b - S^T tau)`` and the minimum-norm
+    ``lambda_r = (I + C^T C)^-1 mu``, ``lambda_d = C lambda_r``. A sample is certified when the
+    SVD would find the same ranks (rigorous bounds, a margin of 2) and the same answers:
+    ``|E|_F < 1e-4 rtol |J_r|_F / sqrt(r)`` (Weyl: ``s_{r+1}(J) <= |E|``; the answers differ
+    from the SVD's by ``O(|E| / s_r)``, so CAD-rounded rows go to the SVD), ``|G^-1|_F^-1/2 > 2
+    rtol |J|_F`` (``s_r(J) >= s_r(J_r)``) and ``|H^-1|_F^-1 > 4 rtol^2 trace(H)``.
+
+    Args:
+        cm: the constrained model.
+        J: ``(N, m, nv)`` rows.
+        B: ``(N, nv)`` left sides ``b``.
+
+    Returns:
+        ``(certified (N,), P S^T, P b, tau, lambda, rank, spanned)`` (values of uncertified
+        samples are meaningless), or ``None`` when the layout does not allow it (no rows, no
+        actuators, more actuators than motions, no reference row basis).
+
+    """
+    n_samples, m, nv = J.shape
+    act, na = cm.actuated_v, cm.actuated_v.size
+    rows = cm._row_basis() if m and na else None
+    if rows is None or na > nv - rows.size or rows.size == 0:
+        return None
+    rtol = cm.tolerances.rank_rtol
+    others = np.setdiff1d(np.arange(m), rows)
+    J_r = np.take(J, rows, axis=1)
+    with np.errstate(all="ignore"):
+        G = J_r @ np.swapaxes(J_r, 1, 2)
+        ok = np.linalg.det(G) > 0  # np.linalg.inv raises on one exactly singular sample
+        G[~ok] = np.eye(rows.size)
+        G_inv = np.linalg.inv(G)
+        size_J = np.sqrt((J**2).sum(axis=(1, 2)))
+        ok &= 1.0 / np.sqrt(np.sqrt((G_inv**2).sum(axis=(1, 2)))) > 2 * rtol * size_J
+        Y = G_inv @ J_r  # (N, r, nv) = G^-1 J_r
+        P = np.eye(nv) - np.swapaxes(J_r, 1, 2) @ Y
+        if others.size:
+            J_d = np.take(J, others, axis=1)
+            C = J_d @ np.swapaxes(Y, 1, 2)  # (N, m - r, r)
+            E = J_d - C @ J_r
+            size_r = np.sqrt((J_r**2).sum(axis=(1, 2)) / rows.size)
+            ok &= np.sqrt((E**2).sum(axis=(1, 2))) < 1e-4 * rtol * size_r
+        PS = P[:, :, act]
+        Pb = (P @ B[..., None])[..., 0]
+        H = np.take(PS, act, axis=1)  # S P S^T (P is symmetric and idempotent)
+        det_H = np.linalg.det(H)
+        ok &= det_H > 0
+        H[~ok] = np.eye(na)
+        H_inv = np.linalg.inv(H)
+        trace = np.trace(H, axis1=1, axis2=2)
+        ok &= 1.0 / np.sqrt((H_inv**2).sum(axis=(1, 2))) > 4 * rtol**2 * trace
+        tau = (H_inv @ np.take(Pb, act, axis=1)[..., None])[..., 0]
+        rest = B.copy()
+        rest[:, act] -= tau
+        mu = (Y @ rest[..., None])[..., 0]
+        lam = np.empty((n_samples, m))
+        if others.size:
+            K = np.eye(rows.size) + np.swapaxes(C, 1, 2) @ C
+            K[~ok] = np.eye(rows.size)
+            lam_r = np.linalg.solve(K, mu[..., None])[..., 0]
+            lam[:, rows] = lam_r
+            lam[:, others] = (C @ lam_r[..., None])[..., 0]
+        else:
+            lam[:, rows] = mu
+    rank = np.full(n_samples, rows.size)
+    spanned = np.full(n_samples, na)
+    return ok, PS, Pb, tau, lam, rank, spanned

@@ -36,7 +36,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from ..errors import ConstraintModelError
+from ..errors import ConstraintModelError, RapmError
 from ..spatial import skew
 from . import batch, forward, inverse, projection
 from .arguments import configurations, numbers, point_forces
@@ -166,6 +166,26 @@ class ConstrainedModel(ConstraintStack):
         if self._rank_at_reference is None:
             self._rank_at_reference = self.rank(self.project_configuration(self.q_reference))
         return self._rank_at_reference
+
+    def _row_basis(self) -> np.ndarray | None:
+        """Indices of ``rank`` independent rows at the reference (pivoted QR), or ``None``.
+
+        The inverse dynamics certify per sample that these rows stay independent and span the
+        others (:func:`.inverse.certified_minimum_norm`) instead of an SVD per sample.
+        """
+        key = self.q_reference.tobytes()
+        if getattr(self, "_row_basis_cache", (None,))[0] != key:
+            import scipy.linalg  # only here: the pivoted QR
+
+            try:
+                J = self.jacobian(self.project_configuration(self.q_reference))
+            except RapmError:
+                rows = None
+            else:
+                rank = svd_rank(J, self.tolerances.rank_rtol)[3]
+                rows = np.sort(scipy.linalg.qr(J.T, pivoting=True, mode="r")[1][:rank])
+            self._row_basis_cache = (key, rows)
+        return self._row_basis_cache[1]
 
     @property
     def n_independent_rows(self) -> int:

@@ -46,7 +46,8 @@ class ConstraintStack:
         planes: bilateral :class:`~.constraints.PlaneContact`s.
 
     Raises:
-        ConstraintModelError: an unsupported constraint, a duplicate name.
+        ConstraintModelError: an unsupported constraint, a duplicate name, a tree whose joints
+            are not in depth-first order.
 
     """
 
@@ -58,6 +59,7 @@ class ConstraintStack:
     ):
         """Copy the model, add the constraint frames and index the rows (see the class)."""
         self.model = pin.Model(model)
+        check_depth_first(self.model)
         #: the numerical tolerances (a :class:`~.model.ConstrainedModel` sets its own)
         self.tolerances = DEFAULT_TOLERANCES
         #: the rigid constraints (converted), in row order
@@ -303,6 +305,29 @@ class ConstraintStack:
         """
         J = self.jacobian(q)
         return svd_rank(J, self.tolerances.rank_rtol)[3] if self.n_rows else 0
+
+
+def check_depth_first(model: pin.Model) -> None:
+    """Refuse a tree whose joints are not numbered depth-first.
+
+    Pinocchio's parsers number joints depth-first and its algorithms (``crba``'s subtree
+    blocks) rely on it: a hand-built tree that adds the joints of two branches in turn gets a
+    mass matrix that is not ``rnea``'s, with no error.
+
+    Args:
+        model: the tree.
+
+    Raises:
+        ConstraintModelError: the first joint whose subtree is not a contiguous range of ids.
+
+    """
+    for j in range(1, model.njoints):
+        subtree = list(model.subtrees[j])
+        if subtree != list(range(j, j + len(subtree))):
+            raise ConstraintModelError(
+                f"joint {model.names[j]!r}: the tree's joints are not numbered depth-first (its "
+                "subtree is not contiguous); add each branch's joints before the next branch"
+            )
 
 
 def stacked_constraints(constraints: Iterable[pin.RigidConstraintModel]) -> tuple:
