@@ -54,3 +54,16 @@ def test_ladder_quadruped_is_the_documented_mechanism():
         12,
     )
     assert np.abs(cm.residual(cm.q_reference)).max() < 1e-15  # built closed
+
+
+@pytest.mark.parametrize("name", ["5bar_linkage", "robot_delta", "digit_like", "ladder_quadruped"])
+def test_bulk_drifts_are_the_per_row_drifts(name):
+    """Welds (``points.WeldDrifts``) and point rows in bulk against ``ConstraintRows.drift``."""
+    cm = ladder_quadruped() if name == "ladder_quadruped" else load(name)
+    assert (cm._welds if name != "ladder_quadruped" else cm._points) is not None
+    states = consistent_states(cm, 4, seed=2)
+    Q, V = np.array([s[0] for s in states]), np.array([s[1] for s in states])
+    per_row = np.array([cm.drift(q, v) for q, v in zip(Q, V)])
+    np.testing.assert_allclose(
+        cm._drifts(Q, V), per_row, rtol=0, atol=1e-13 * np.abs(per_row).max()
+    )

@@ -255,34 +255,21 @@ def batch_drift(
 ) -> np.ndarray:
     """``drift = J_c_dot v`` of ``N`` states.
 
-    Point rows: ``J`` and ``dJ`` read once per sample, the frames' classical accelerations in
-    bulk (:mod:`.points`); other rows: row by row.
+    :meth:`.rows.ConstraintStack._drifts`: point rows and LOCAL welds from ``J`` and ``dJ`` read
+    once per sample, the frames' accelerations in bulk (:mod:`.points`); other rows row by row.
 
     Args:
         cm: the constrained model.
         Q: ``(N, nq)`` configurations.
         V: ``(N, nv)`` velocities.
-        P: ``(N, n_frames, 3)`` frame positions from :func:`batch_rows` (``None`` unless point
-            rows).
+        P: frame positions from :func:`batch_rows` (kept for the callers; the positions are
+            read again with the Jacobian rates).
 
     Returns:
         ``(N, n_rows)`` drifts.
 
     """
-    N = Q.shape[0]
-    drift = np.empty((N, cm.n_rows))
-    if cm._points is None:
-        for n in range(N):
-            cm._drift(Q[n], V[n], out=drift[n])
-        return drift
-    model, data = cm.model, cm.data
-    nv = model.nv
-    Jw, dJw = np.empty((N, 6, nv)), np.empty((N, 6, nv))
-    for n in range(N):
-        pin.computeJointJacobiansTimeVariation(model, data, Q[n], V[n])
-        Jw[n] = data.J
-        dJw[n] = data.dJ
-    return cm._points.values(cm._points.frames.classical_accelerations(Jw, dJw, V, P))
+    return cm._drifts(Q, V)
 
 
 def batch_rnea(cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> np.ndarray:

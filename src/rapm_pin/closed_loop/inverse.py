@@ -160,13 +160,12 @@ def _gather(cm: ConstrainedModel, Q, V, A, forces, passive):
     n_samples, m, nv = Q.shape[0], cm.n_rows, cm.model.nv
     J = np.empty((n_samples, m, nv))
     R = np.empty((n_samples, m))
-    D = np.empty((n_samples, m))
     B = np.empty((n_samples, nv))
     for n in range(n_samples):
         cm._jacobian(Q[n], out=J[n])
         R[n] = cm._residual_from_data()
-        cm._drift(Q[n], V[n], out=D[n])
         B[n] = cm._bias(Q[n], V[n], A[n], [(fid, F[n]) for fid, F in forces])
+    D = cm._drifts(Q, V)
     if passive is not None:
         B -= passive
     return J, R, D, B

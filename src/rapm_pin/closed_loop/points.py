@@ -148,3 +148,73 @@ class PointRows:
         contact = np.take(X, self._first, axis=1) - np.take(X, self._second, axis=1)
         plane = np.einsum("npk,pk->np", np.take(X, self._plane_points, axis=1), self.normals)
         return np.concatenate([contact.reshape(X.shape[0], -1), plane - offsets], axis=1)
+
+
+class WeldDrifts:
+    """The drift of ``LOCAL`` welds (6-D constraints) from the world Jacobian and its rate.
+
+    With ``(v_j; w_j) = J_j v`` and ``(a_j; alpha_j) = dJ_j v`` the twist and the spatial
+    acceleration at ``a = 0`` of joint ``j``'s body (world axes, at the world origin; zero for
+    the world), a weld between frames ``c1`` (on ``j1``) and ``c2`` has the relative twist
+    ``nu_w = V_1 - V_2`` and, in the axes of ``c1`` (``X``: world-at-origin to ``c1``),
+
+        drift = X (A_1 - A_2) - (X V_1) x (X nu_w),
+
+    the same as :meth:`.constraints.ConstraintRows.drift` (``a_1 - X a_2 + v_1 x X v_2`` with
+    the frames' local quantities), from one ``computeJointJacobiansTimeVariation`` per sample.
+
+    Args:
+        model: the model carrying the frames.
+        pairs: ``(frame 1, frame 2)`` of each weld.
+
+    """
+
+    def __init__(self, model: pin.Model, pairs: Iterable[tuple[int, int]]):
+        """Index the frames of the welds (:class:`FramePoints` for their parent joints)."""
+        pairs = list(pairs)
+        self.points = FramePoints(model, [f for pair in pairs for f in pair])
+        self.n = len(pairs)
+        #: ``(n_frames, 3, 3)`` frame rotations in their joint's axes
+        self.rotations = np.array(
+            [model.frames[f].placement.rotation for f in self.points.frame_ids]
+        ).reshape(-1, 3, 3)
+
+    def drifts(self, J: np.ndarray, dJ: np.ndarray, v: np.ndarray, H: np.ndarray) -> np.ndarray:
+        """``(N, 6 n)`` drifts of the welds (module formula), linear then angular rows each.
+
+        Args:
+            J: ``(N, 6, nv)`` world Jacobians ``data.J``.
+            dJ: ``(N, 6, nv)`` their time variations ``data.dJ``.
+            v: ``(N, nv)`` velocities.
+            H: ``(N, n_joints, 4, 4)`` parent joint placements (``FramePoints.read_placements``).
+
+        Returns:
+            The drifts (m/s^2, rad/s^2) in the axes of each weld's first frame.
+
+        """
+        pts = self.points
+        masked_v = v[:, :, None] * pts.support.T  # (N, nv, n_joints)
+        twist = np.take(np.swapaxes(J @ masked_v, 1, 2), pts.joint_of, axis=1)  # (N, n_f, 6)
+        acc = np.take(np.swapaxes(dJ @ masked_v, 1, 2), pts.joint_of, axis=1)
+        P = pts.positions(H)  # (N, n_f, 3) frame origins
+        Hf = np.take(H, pts.joint_of, axis=1)
+        R = Hf[..., :3, :3] @ self.rotations  # (N, n_f, 3, 3) frame axes in the world
+        first, second = slice(0, 2 * self.n, 2), slice(1, 2 * self.n, 2)
+        R1, p1 = R[:, first], P[:, first]
+
+        def local(m: np.ndarray) -> np.ndarray:  # world-at-origin motion -> c1 axes at c1
+            lin, ang = m[..., :3], m[..., 3:]
+            Rt = np.swapaxes(R1, -1, -2)
+            return np.concatenate(
+                [(Rt @ (lin + cross(ang, p1))[..., None])[..., 0], (Rt @ ang[..., None])[..., 0]],
+                axis=-1,
+            )
+
+        v1 = local(twist[:, first])
+        nu = local(twist[:, first] - twist[:, second])
+        alpha = local(acc[:, first] - acc[:, second])
+        w1, u1 = v1[..., 3:], v1[..., :3]
+        v1_cross_nu = np.concatenate(
+            [cross(w1, nu[..., :3]) + cross(u1, nu[..., 3:]), cross(w1, nu[..., 3:])], axis=-1
+        )
+        return (alpha - v1_cross_nu).reshape(v.shape[0], -1)

@@ -30,7 +30,7 @@ from .constraints import (
     as_rigid_constraint,
     generated_name,
 )
-from .points import PointRows
+from .points import PointRows, WeldDrifts
 from .rank import DEFAULT_TOLERANCES, svd_rank
 
 
@@ -108,6 +108,14 @@ class ConstraintStack:
         if rigid and all(r.reference_frame != pin.WORLD for r in rigid):
             self._stacked = stacked_constraints(self.constraints)
         self._points = self._point_rows()
+        # only LOCAL welds: their drifts in bulk (``_drifts``), no per-row Python
+        local_welds = bool(self.rows) and all(
+            isinstance(r, ConstraintRows) and r.dim == 6 and r.reference_frame == pin.LOCAL
+            for r in self.rows
+        )
+        self._welds = (
+            WeldDrifts(self.model, [tuple(r.frames) for r in self.rows]) if local_welds else None
+        )
         self._point_stacks = {}  # force frames -> the stacked constraints of the point batch
 
     def _point_rows(self) -> PointRows | None:
@@ -244,6 +252,31 @@ class ConstraintStack:
         for r, s in self._row_slices:
             out[s] = r.drift(self.model, self.data)
         return out
+
+    def _drifts(self, Q: np.ndarray, V: np.ndarray) -> np.ndarray:
+        """``(N, n_rows)`` drifts of ``N`` states, in bulk where the rows allow.
+
+        LOCAL welds and point rows from one Jacobian rate per sample (:mod:`.points`), other
+        rows row by row.
+        """
+        D = np.empty((Q.shape[0], self.n_rows))
+        bulk = self._welds.points if self._welds is not None else None
+        if bulk is None and self._points is not None:
+            bulk = self._points.frames
+        if bulk is None:
+            for n in range(Q.shape[0]):
+                self._drift(Q[n], V[n], out=D[n])
+            return D
+        N, nv = Q.shape[0], self.model.nv
+        J, dJ = np.empty((N, 6, nv)), np.empty((N, 6, nv))
+        H = np.empty((N, len(bulk.joints), 4, 4))
+        for n in range(N):
+            pin.computeJointJacobiansTimeVariation(self.model, self.data, Q[n], V[n])
+            J[n], dJ[n] = self.data.J, self.data.dJ
+            bulk.read_placements(self.data, H[n])
+        if self._welds is not None:
+            return self._welds.drifts(J, dJ, V, H)
+        return self._points.values(bulk.classical_accelerations(J, dJ, V, bulk.positions(H)))
 
     def jacobian_and_drift(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`jacobian` and :meth:`drift` at one state.
