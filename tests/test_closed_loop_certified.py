@@ -56,9 +56,19 @@ def test_ladder_quadruped_is_the_documented_mechanism():
     assert np.abs(cm.residual(cm.q_reference)).max() < 1e-15  # built closed
 
 
-@pytest.mark.parametrize("name", ["5bar_linkage", "robot_delta", "digit_like", "ladder_quadruped"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "5bar_linkage",
+        "5bar_linkage_iso3d",
+        "robot_delta",
+        "digit_like",
+        "cassie",
+        "ladder_quadruped",
+    ],
+)
 def test_bulk_drifts_are_the_per_row_drifts(name):
-    """Welds (``points.WeldDrifts``) and point rows in bulk against ``ConstraintRows.drift``."""
+    """LOCAL rows (``points.LocalDrifts``) and point rows in bulk against the per-row drifts."""
     cm = ladder_quadruped() if name == "ladder_quadruped" else load(name)
     assert (cm._welds if name != "ladder_quadruped" else cm._points) is not None
     states = consistent_states(cm, 4, seed=2)

@@ -161,10 +161,17 @@ def _gather(cm: ConstrainedModel, Q, V, A, forces, passive):
     J = np.empty((n_samples, m, nv))
     R = np.empty((n_samples, m))
     B = np.empty((n_samples, nv))
+    points = cm._points  # point rows: the residuals from the parent placements, in bulk
+    H = None if points is None else np.empty((n_samples, len(points.frames.joints), 4, 4))
     for n in range(n_samples):
         cm._jacobian(Q[n], out=J[n])
-        R[n] = cm._residual_from_data()
+        if points is None:
+            R[n] = cm._residual_from_data()
+        else:
+            points.frames.read_placements(cm.data, H[n])
         B[n] = cm._bias(Q[n], V[n], A[n], [(fid, F[n]) for fid, F in forces])
+    if points is not None:
+        R = points.values(points.frames.positions(H), points.offsets)
     D = cm._drifts(Q, V)
     if passive is not None:
         B -= passive
@@ -362,24 +369,29 @@ def certified_minimum_norm(cm: ConstrainedModel, J: np.ndarray, B: np.ndarray) -
     J_r = np.take(J, rows, axis=1)
     with np.errstate(all="ignore"):
         G = J_r @ np.swapaxes(J_r, 1, 2)
-        ok = np.linalg.det(G) > 0  # np.linalg.inv raises on one exactly singular sample
-        G[~ok] = np.eye(rows.size)
-        G_inv = np.linalg.inv(G)
+        try:
+            G_inv = np.linalg.inv(G)
+            ok = np.isfinite(G_inv).all(axis=(1, 2))
+        except np.linalg.LinAlgError:  # one exactly singular sample: find it
+            ok = np.linalg.det(G) > 0
+            G[~ok] = np.eye(rows.size)
+            G_inv = np.linalg.inv(G)
         size_J = np.sqrt((J**2).sum(axis=(1, 2)))
         ok &= 1.0 / np.sqrt(np.sqrt((G_inv**2).sum(axis=(1, 2)))) > 2 * rtol * size_J
         Y = G_inv @ J_r  # (N, r, nv) = G^-1 J_r
-        P = np.eye(nv) - np.swapaxes(J_r, 1, 2) @ Y
+        J_rT = np.swapaxes(J_r, 1, 2)
         if others.size:
             J_d = np.take(J, others, axis=1)
             C = J_d @ np.swapaxes(Y, 1, 2)  # (N, m - r, r)
             E = J_d - C @ J_r
             size_r = np.sqrt((J_r**2).sum(axis=(1, 2)) / rows.size)
             ok &= np.sqrt((E**2).sum(axis=(1, 2))) < 1e-4 * rtol * size_r
-        PS = P[:, :, act]
-        Pb = (P @ B[..., None])[..., 0]
+        # P = I - J_r^T Y, never formed: P S^T and P b only
+        PS = -(J_rT @ np.take(Y, act, axis=2))
+        PS[:, act, np.arange(na)] += 1.0
+        Pb = B - (J_rT @ (Y @ B[..., None]))[..., 0]
         H = np.take(PS, act, axis=1)  # S P S^T (P is symmetric and idempotent)
-        det_H = np.linalg.det(H)
-        ok &= det_H > 0
+        ok &= np.linalg.det(H) > 0
         H[~ok] = np.eye(na)
         H_inv = np.linalg.inv(H)
         trace = np.trace(H, axis1=1, axis2=2)

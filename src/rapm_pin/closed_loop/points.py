@@ -150,28 +150,32 @@ class PointRows:
         return np.concatenate([contact.reshape(X.shape[0], -1), plane - offsets], axis=1)
 
 
-class WeldDrifts:
-    """The drift of ``LOCAL`` welds (6-D constraints) from the world Jacobian and its rate.
+class LocalDrifts:
+    """The drifts of ``LOCAL`` rigid constraints from the world Jacobian and its rate.
 
     With ``(v_j; w_j) = J_j v`` and ``(a_j; alpha_j) = dJ_j v`` the twist and the spatial
     acceleration at ``a = 0`` of joint ``j``'s body (world axes, at the world origin; zero for
-    the world), a weld between frames ``c1`` (on ``j1``) and ``c2`` has the relative twist
-    ``nu_w = V_1 - V_2`` and, in the axes of ``c1`` (``X``: world-at-origin to ``c1``),
+    the world), a constraint between frames ``c1`` (on ``j1``) and ``c2`` has, with ``X`` the
+    change from world-at-origin to ``c1``'s axes at ``c1``:
 
-        drift = X (A_1 - A_2) - (X V_1) x (X nu_w),
+    * a weld (6 rows): ``drift = X (A_1 - A_2) - (X V_1) x (X (V_1 - V_2))``;
+    * a point contact (3 rows): ``drift = R_1^T ddp - w_1,local x (R_1^T dp)`` with ``dp``,
+      ``ddp`` the difference of the origins' velocities and classical accelerations
+      (:meth:`FramePoints.classical_accelerations`),
 
     the same as :meth:`.constraints.ConstraintRows.drift` (``a_1 - X a_2 + v_1 x X v_2`` with
     the frames' local quantities), from one ``computeJointJacobiansTimeVariation`` per sample.
 
     Args:
         model: the model carrying the frames.
-        pairs: ``(frame 1, frame 2)`` of each weld.
+        pairs: ``(frame 1, frame 2)`` of each constraint.
+        dims: ``3`` or ``6`` for each.
 
     """
 
-    def __init__(self, model: pin.Model, pairs: Iterable[tuple[int, int]]):
-        """Index the frames of the welds (:class:`FramePoints` for their parent joints)."""
-        pairs = list(pairs)
+    def __init__(self, model: pin.Model, pairs: Iterable[tuple[int, int]], dims: Iterable[int]):
+        """Index the frames of the constraints (:class:`FramePoints` for their parent joints)."""
+        pairs, self.dims = list(pairs), list(dims)
         self.points = FramePoints(model, [f for pair in pairs for f in pair])
         self.n = len(pairs)
         #: ``(n_frames, 3, 3)`` frame rotations in their joint's axes
@@ -180,7 +184,7 @@ class WeldDrifts:
         ).reshape(-1, 3, 3)
 
     def drifts(self, J: np.ndarray, dJ: np.ndarray, v: np.ndarray, H: np.ndarray) -> np.ndarray:
-        """``(N, 6 n)`` drifts of the welds (module formula), linear then angular rows each.
+        """``(N, n_rows)`` drifts (module formulas), in the constraints' order.
 
         Args:
             J: ``(N, 6, nv)`` world Jacobians ``data.J``.
@@ -189,7 +193,7 @@ class WeldDrifts:
             H: ``(N, n_joints, 4, 4)`` parent joint placements (``FramePoints.read_placements``).
 
         Returns:
-            The drifts (m/s^2, rad/s^2) in the axes of each weld's first frame.
+            The drifts (m/s^2, rad/s^2) in the axes of each constraint's first frame.
 
         """
         pts = self.points
@@ -200,21 +204,28 @@ class WeldDrifts:
         Hf = np.take(H, pts.joint_of, axis=1)
         R = Hf[..., :3, :3] @ self.rotations  # (N, n_f, 3, 3) frame axes in the world
         first, second = slice(0, 2 * self.n, 2), slice(1, 2 * self.n, 2)
-        R1, p1 = R[:, first], P[:, first]
+        Rt, p1 = np.swapaxes(R[:, first], -1, -2), P[:, first]
+
+        def rotate(x: np.ndarray) -> np.ndarray:  # world axes -> c1 axes
+            return (Rt @ x[..., None])[..., 0]
 
         def local(m: np.ndarray) -> np.ndarray:  # world-at-origin motion -> c1 axes at c1
-            lin, ang = m[..., :3], m[..., 3:]
-            Rt = np.swapaxes(R1, -1, -2)
             return np.concatenate(
-                [(Rt @ (lin + cross(ang, p1))[..., None])[..., 0], (Rt @ ang[..., None])[..., 0]],
-                axis=-1,
+                [rotate(m[..., :3] + cross(m[..., 3:], p1)), rotate(m[..., 3:])], -1
             )
 
         v1 = local(twist[:, first])
         nu = local(twist[:, first] - twist[:, second])
         alpha = local(acc[:, first] - acc[:, second])
         w1, u1 = v1[..., 3:], v1[..., :3]
-        v1_cross_nu = np.concatenate(
+        weld = alpha - np.concatenate(
             [cross(w1, nu[..., :3]) + cross(u1, nu[..., 3:]), cross(w1, nu[..., 3:])], axis=-1
         )
-        return (alpha - v1_cross_nu).reshape(v.shape[0], -1)
+        w = twist[..., 3:]
+        p_dot = twist[..., :3] + cross(w, P)
+        p_ddot = acc[..., :3] + cross(acc[..., 3:], P) + cross(w, p_dot)
+        dp = rotate(p_dot[:, first] - p_dot[:, second])
+        point = rotate(p_ddot[:, first] - p_ddot[:, second]) - cross(w1, dp)
+        return np.concatenate(
+            [weld[:, k] if d == 6 else point[:, k] for k, d in enumerate(self.dims)], axis=1
+        )

@@ -30,7 +30,7 @@ from .constraints import (
     as_rigid_constraint,
     generated_name,
 )
-from .points import PointRows, WeldDrifts
+from .points import LocalDrifts, PointRows
 from .rank import DEFAULT_TOLERANCES, svd_rank
 
 
@@ -108,13 +108,16 @@ class ConstraintStack:
         if rigid and all(r.reference_frame != pin.WORLD for r in rigid):
             self._stacked = stacked_constraints(self.constraints)
         self._points = self._point_rows()
-        # only LOCAL welds: their drifts in bulk (``_drifts``), no per-row Python
-        local_welds = bool(self.rows) and all(
-            isinstance(r, ConstraintRows) and r.dim == 6 and r.reference_frame == pin.LOCAL
-            for r in self.rows
+        # only LOCAL rigid constraints: their drifts in bulk (``_drifts``), no per-row Python
+        local = bool(self.rows) and all(
+            isinstance(r, ConstraintRows) and r.reference_frame == pin.LOCAL for r in self.rows
         )
         self._welds = (
-            WeldDrifts(self.model, [tuple(r.frames) for r in self.rows]) if local_welds else None
+            LocalDrifts(
+                self.model, [tuple(r.frames) for r in self.rows], [r.dim for r in self.rows]
+            )
+            if local
+            else None
         )
         self._point_stacks = {}  # force frames -> the stacked constraints of the point batch
 
@@ -256,8 +259,8 @@ class ConstraintStack:
     def _drifts(self, Q: np.ndarray, V: np.ndarray) -> np.ndarray:
         """``(N, n_rows)`` drifts of ``N`` states, in bulk where the rows allow.
 
-        LOCAL welds and point rows from one Jacobian rate per sample (:mod:`.points`), other
-        rows row by row.
+        LOCAL rigid rows and point rows from one Jacobian rate per sample (:mod:`.points`),
+        other rows row by row.
         """
         D = np.empty((Q.shape[0], self.n_rows))
         bulk = self._welds.points if self._welds is not None else None
