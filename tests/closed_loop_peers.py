@@ -18,6 +18,7 @@ EXPECTED = {
     "5bar_linkage": (6, 3, 3, 2),
     "5bar_linkage_iso3d": (3, 3, 2, 2),
     "5bar_linkage_iso6d": (6, 6, 2, 2),
+    "5bar_linkage_iso6d_spherical": (6, 6, 2, 2),
     "robot_delta": (18, 9, 5, 2),
     "digit_like": (18, 18, 9, 6),
     "cassie": (12, 10, 22, 10),

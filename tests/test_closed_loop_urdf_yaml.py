@@ -17,6 +17,7 @@ AUTHORS = {
     "5bar_linkage": (6, 6, 0, 6, 3, 3, 2),
     "5bar_linkage_iso3d": (5, 5, 0, 3, 3, 2, 2),
     "5bar_linkage_iso6d": (9, 8, 1, 6, 6, 2, 2),
+    "5bar_linkage_iso6d_spherical": (9, 8, 1, 6, 6, 2, 2),
     "robot_delta": (14, 14, 0, 18, 9, 5, 2),
     "digit_like": (33, 27, 6, 18, 18, 9, 6),
 }
@@ -42,7 +43,8 @@ def test_models_load_as_their_authors_load_them(name):
     raw = pin.buildModelFromUrdf(str(EPR / name / "robot.urdf"))
     assert _masses(cm.model) == pytest.approx(_masses(raw), rel=1e-12)
     assert revolute_triples(cm.model) == []
-    assert len(revolute_triples(raw)) == balls
+    if not name.endswith("_spherical"):  # there the ball comes from the YAML
+        assert len(revolute_triples(raw)) == balls
 
 
 def _ball_configuration(raw: pin.Model, new: pin.Model, q_raw: np.ndarray) -> np.ndarray:
@@ -184,3 +186,57 @@ def test_a_motor_inside_a_triple_is_refused(tmp_path):
     )
     with pytest.raises(ConstraintModelError, match="'part_4_part_6_rev0' is one of the revolute"):
         load_closed_loop(_folder(tmp_path, text, source))
+
+
+def test_the_two_published_ball_joint_files_are_one_mechanism():
+    """5bar_linkage_iso6d written with a revolute triple and with a YAML ``SPHERICAL`` joint.
+
+    Two files, two routes of the loader (triple collapse, ``joint_type``). The ball's frame of the
+    second file is turned by its ``rpy``: a closed state of the first, the ball's rotation
+    expressed in that frame, is a closed state of the second, with the same effector pose and
+    the same torques for the same motion.
+    """
+    triple = load_closed_loop(EPR / "5bar_linkage_iso6d")
+    ball = load_closed_loop(EPR / "5bar_linkage_iso6d_spherical")
+    j_t = triple.model.getJointId("part_4_part_6_rev2")
+    j_b = ball.model.getJointId("spherical_free3")
+    turn = ball.model.jointPlacements[j_b].rotation.T @ triple.model.jointPlacements[j_t].rotation
+    rng = np.random.default_rng(11)
+    q0 = triple.project_configuration(triple.q_reference)
+    for _ in range(4):
+        q_t = triple.project_configuration(
+            pin.integrate(triple.model, q0, 0.05 * rng.standard_normal(8))
+        )
+        v_t = triple.null_space_basis(triple.jacobian(q_t)) @ rng.standard_normal(2)
+        tau = rng.standard_normal(2)
+        a_t, _ = triple.forward_dynamics(q_t, v_t, tau)
+        q_b, v_b, a_b = np.empty(9), np.empty(8), np.empty(8)
+        for j in range(1, ball.model.njoints):  # the same coordinates, the ball's turned
+            jb, jt = (
+                ball.model.joints[j],
+                triple.model.joints[
+                    triple.model.getJointId(
+                        "part_4_part_6_rev2" if j == j_b else ball.model.names[j]
+                    )
+                ],
+            )
+            if j != j_b:
+                q_b[jb.idx_q], v_b[jb.idx_v], a_b[jb.idx_v] = (
+                    q_t[jt.idx_q],
+                    v_t[jt.idx_v],
+                    a_t[jt.idx_v],
+                )
+                continue
+            rotation = pin.Quaternion(q_t[jt.idx_q : jt.idx_q + 4]).toRotationMatrix()
+            q_b[jb.idx_q : jb.idx_q + 4] = pin.Quaternion(turn @ rotation).coeffs()
+            # the ball's rates are in its moving frame, the same body in both files
+            v_b[jb.idx_v : jb.idx_v + 3] = v_t[jt.idx_v : jt.idx_v + 3]
+            a_b[jb.idx_v : jb.idx_v + 3] = a_t[jt.idx_v : jt.idx_v + 3]
+        assert np.abs(ball.residual(q_b)).max() < 1e-12
+        poses = []
+        for cm, q in ((triple, q_t), (ball, q_b)):
+            data = cm.model.createData()
+            pin.framesForwardKinematics(cm.model, data, q)
+            poses.append(data.oMf[cm.model.getFrameId("effector")].homogeneous)
+        np.testing.assert_allclose(poses[1], poses[0], atol=1e-12)
+        np.testing.assert_allclose(ball.inverse_dynamics(q_b, v_b, a_b).tau, tau, atol=1e-8)

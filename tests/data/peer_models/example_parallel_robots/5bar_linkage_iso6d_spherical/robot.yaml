@@ -1,0 +1,5 @@
+closed_loop: [['closedloop6D_1B', 'closedloop6D_1A']]
+type: ['6d']
+name_mot: ['mot2', 'mot1']
+joint_name: ['spherical_free3']
+joint_type: ['SPHERICAL']
