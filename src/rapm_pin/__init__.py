@@ -4,6 +4,7 @@ import importlib
 from importlib.metadata import PackageNotFoundError, version
 
 from .errors import (
+    ArgumentError,
     ClosureError,
     ConstraintModelError,
     DistributionError,
@@ -59,6 +60,7 @@ except PackageNotFoundError:  # source tree without installation
     __version__ = "0.0.0+unknown"
 
 __all__ = [
+    "ArgumentError",
     "ClosureError",
     "ConstraintModelError",
     "DistributionError",

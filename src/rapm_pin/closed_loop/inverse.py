@@ -339,13 +339,14 @@ def certified_minimum_norm(cm: ConstrainedModel, J: np.ndarray, B: np.ndarray) -
     """:func:`minimum_norm` without SVD where the ranks are certain (module equations).
 
     With ``J_r`` the model's ``r`` reference-independent rows (:meth:`~.model.ConstrainedModel.
-    _row_basis`), ``G = J_r J_r^T`` and the other rows ``J_d = C J_r + E`` (``C = J_d J_r^T
-    G^-1``): ``P = I - J_r^T G^-1 J_r``; with ``H = S P S^T`` (the actuators independent on the
-    motions) ``tau = H^-1 S P b``; ``mu = G^-1 J_r (b - S^T tau)`` and the minimum-norm
-    ``lambda_r = (I + C^T C)^-1 mu``, ``lambda_d = C lambda_r``. A sample is certified when the
-    SVD would find the same ranks (rigorous bounds, a margin of 2) and the same answers:
+    _row_basis`), ``G = J_r J_r^T``, ``J_r^T = Q R`` (thin QR) and the other rows ``J_d = C J_r +
+    E`` (``C = J_d J_r^T G^-1``): ``P = I - J_r^T G^-1 J_r = I - Q Q^T``; with ``H = S P S^T``
+    (the actuators independent on the motions) ``tau = H^-1 S P b``; ``mu = G^-1 J_r (b - S^T
+    tau) = R^-1 Q^T (b - S^T tau)`` and the minimum-norm ``lambda_r = (I + C^T C)^-1 mu``,
+    ``lambda_d = C lambda_r``. A sample is certified when the SVD would find the same ranks
+    (rigorous bounds, a margin of 2) and the same answers:
     ``|E|_F < 1e-4 rtol |J_r|_F / sqrt(r)`` (Weyl: ``s_{r+1}(J) <= |E|``; the answers differ
-    from the SVD's by ``O(|E| / s_r)``, so CAD-rounded rows go to the SVD), ``|G^-1|_F^-1/2 > 2
+    from the SVD's by ``O(|E| / s_r)``, so CAD-rounded rows go to the SVD), ``|R^-1|_F^-1 > 2
     rtol |J|_F`` (``s_r(J) >= s_r(J_r)``) and ``|H^-1|_F^-1 > 4 rtol^2 trace(H)``.
 
     Args:
@@ -368,28 +369,32 @@ def certified_minimum_norm(cm: ConstrainedModel, J: np.ndarray, B: np.ndarray) -
     others = np.setdiff1d(np.arange(m), rows)
     J_r = np.take(J, rows, axis=1)
     with np.errstate(all="ignore"):
-        G = J_r @ np.swapaxes(J_r, 1, 2)
+        # J_r^T = Q R (thin QR): P = I - Q Q^T and G^-1 J_r = R^-1 Q^T, the conditioning of
+        # J_r not squared as by normal equations
+        Qm, Rm = np.linalg.qr(np.swapaxes(J_r, 1, 2))
+        QT = np.swapaxes(Qm, 1, 2)
         try:
-            G_inv = np.linalg.inv(G)
-            ok = np.isfinite(G_inv).all(axis=(1, 2))
+            R_inv = np.linalg.inv(Rm)
+            ok = np.isfinite(R_inv).all(axis=(1, 2))
         except np.linalg.LinAlgError:  # one exactly singular sample: find it
-            ok = np.linalg.det(G) > 0
-            G[~ok] = np.eye(rows.size)
-            G_inv = np.linalg.inv(G)
+            ok = np.abs(np.diagonal(Rm, axis1=1, axis2=2)).min(axis=1) > 0
+            Rm[~ok] = np.eye(rows.size)
+            R_inv = np.linalg.inv(Rm)
         size_J = np.sqrt((J**2).sum(axis=(1, 2)))
-        ok &= 1.0 / np.sqrt(np.sqrt((G_inv**2).sum(axis=(1, 2)))) > 2 * rtol * size_J
-        Y = G_inv @ J_r  # (N, r, nv) = G^-1 J_r
-        J_rT = np.swapaxes(J_r, 1, 2)
+        # s_r(J) >= s_r(J_r) = s_min(R) >= 1 / |R^-1|_F
+        ok &= 1.0 / np.sqrt((R_inv**2).sum(axis=(1, 2))) > 2 * rtol * size_J
+        Y = R_inv @ QT  # (N, r, nv) = G^-1 J_r
         if others.size:
             J_d = np.take(J, others, axis=1)
-            C = J_d @ np.swapaxes(Y, 1, 2)  # (N, m - r, r)
-            E = J_d - C @ J_r
+            J_dQ = J_d @ Qm
+            C = J_dQ @ np.swapaxes(R_inv, 1, 2)  # (N, m - r, r) = J_d J_r^T G^-1
+            E = J_d - J_dQ @ QT
             size_r = np.sqrt((J_r**2).sum(axis=(1, 2)) / rows.size)
             ok &= np.sqrt((E**2).sum(axis=(1, 2))) < 1e-4 * rtol * size_r
-        # P = I - J_r^T Y, never formed: P S^T and P b only
-        PS = -(J_rT @ np.take(Y, act, axis=2))
+        # P = I - Q Q^T, never formed: P S^T and P b only
+        PS = -(Qm @ np.take(QT, act, axis=2))
         PS[:, act, np.arange(na)] += 1.0
-        Pb = B - (J_rT @ (Y @ B[..., None]))[..., 0]
+        Pb = B - (Qm @ (QT @ B[..., None]))[..., 0]
         H = np.take(PS, act, axis=1)  # S P S^T (P is symmetric and idempotent)
         ok &= np.linalg.det(H) > 0
         H[~ok] = np.eye(na)
