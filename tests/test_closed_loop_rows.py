@@ -138,3 +138,44 @@ def test_pinocchio_4_anchor_constraints_convert_to_the_same_rows():
     )
     np.testing.assert_allclose(converted.jacobian(q), legacy.jacobian(q), rtol=0, atol=1e-15)
     np.testing.assert_allclose(converted.residual(q), legacy.residual(q), rtol=0, atol=1e-15)
+
+
+def test_a_model_holding_old_constraint_frames_gets_fresh_ones():
+    """F3: a repeated constraint name on ``cm.model`` (holding the old frames) is a new one.
+
+    The new anchor 0.05 m away gives a 0.05 m residual, and no model passed in changes.
+    """
+    from rapm_pin.closed_loop.four_bar import four_bar
+
+    cm = four_bar()
+    c = cm.constraints[0]
+    moved = pin.SE3(np.eye(3), c.joint1_placement.translation + np.array([0.05, 0.0, 0.0]))
+    c2 = pin.RigidConstraintModel(
+        c.type, cm.model, c.joint1_id, moved, c.joint2_id, c.joint2_placement, c.reference_frame
+    )
+    c2.name = c.name
+    n_frames = cm.model.nframes
+    cm2 = ConstrainedModel(cm.model, [c2], cm.actuated)
+    assert cm.model.nframes == n_frames  # the model passed in is not touched
+    q = cm.project_configuration(cm.q_reference)
+    assert np.linalg.norm(cm.residual(q)) < 1e-12
+    assert np.linalg.norm(cm2.residual(q)) == pytest.approx(0.05, rel=1e-12)
+    placed = cm2.data.oMf[cm2.rows[0].frames[0]].translation
+    expected = cm2.data.oMi[c.joint1_id].act(moved.translation)
+    np.testing.assert_allclose(placed, expected, atol=1e-15)
+
+
+def test_a_tree_not_numbered_depth_first_is_refused():
+    """Two branches added in turn: Pinocchio's crba is then not rnea's mass matrix."""
+    model = pin.Model()
+    inertia = pin.Inertia.FromSphere(1.0, 0.1)
+    for name, parent in (("a", 0), ("b", 0), ("c", 1)):
+        placement = pin.SE3(np.eye(3), np.array([0.3, 0.1, 0.0]))
+        jid = model.addJoint(parent, pin.JointModelRY(), placement, name)
+        model.appendBodyToJoint(jid, inertia, pin.SE3(np.eye(3), np.array([0.2, 0, 0])))
+    data, q, a = model.createData(), np.array([0.3, -0.2, 0.5]), np.array([1.0, 2.0, 3.0])
+    zero = np.zeros(3)
+    Ma = pin.rnea(model, data, q, zero, a) - pin.rnea(model, data, q, zero, zero)
+    assert np.abs(pin.crba(model, data, q) @ a - Ma).max() > 1e-3  # why it is refused
+    with pytest.raises(ConstraintModelError, match="joint 'a': the tree's joints are not numbered"):
+        ConstrainedModel(model)

@@ -269,3 +269,11 @@ class IncisorRollWarning(UserWarning):
     ``trajectory.incisor_to_task`` then chooses ``alpha`` by minimum-norm steps from the
     previous pose (a roll of the jaw becomes part sideways shift); an ``alpha`` column fixes it.
     """
+
+
+class ArgumentError(RapmError, ValueError):
+    """An argument of a closed-loop model's method has the wrong kind, shape or values.
+
+    Not numbers, a ragged batch, another shape, NaN or infinite values, a non-unit quaternion,
+    an unknown frame; the message starts with ``"<method>: <argument>: "``.
+    """

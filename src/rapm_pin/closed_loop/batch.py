@@ -11,7 +11,7 @@ and the torques in the task basis ``N = [I; -X]`` with ``G = (S N)^T (k, na)``:
 
 the same minimum-norm solution as the SVD of :mod:`.inverse` (``P S^T tau = P b`` holds iff
 ``N^T S^T tau = N^T b``; ``lambda`` is unique when ``J_c`` has full row rank). A sample takes
-these formulas when both ranks are certain with a margin of 10 over ``RANK_RTOL``: ``J_c`` has
+these formulas when both ranks are certain with a margin of 10 over ``rank_rtol``: ``J_c`` has
 full row rank (:func:`.rank.certainly_full_row_rank`) and the singular values of ``P S^T = N
 (N^T N)^-1 G``, whose condition number is at most ``cond(G) cond(N)``, are all kept. The other
 samples go through the SVDs of :func:`.inverse.minimum_norm`.
@@ -33,10 +33,11 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from ..errors import ClosureError, ConstraintModelError
+from .arguments import configurations, numbers, point_forces, positive
 from .constraints import frame_point_constraint
 from .inverse import minimum_norm
 from .projection import project_configuration
-from .rank import RANK_RTOL, certainly_full_row_rank, task_basis
+from .rank import certainly_full_row_rank, single_blas_thread, task_basis
 from .results import InverseDynamicsSamples
 from .rows import stacked_constraints
 
@@ -79,6 +80,8 @@ def batch_inverse_dynamics(
         ConstraintModelError: no task selection, ``J_o`` not square, or singular at a sample
             (``"sample n: "``).
         InfeasibleMotionError: a sample beyond the actuators (``"sample n: "``).
+        ArgumentError: an argument of the wrong kind or shape (a ragged batch, sample counts
+            that differ), or not finite (named).
 
     """
     if cm.task_v is None or cm.other_v.size != cm.n_rows:
@@ -86,8 +89,13 @@ def batch_inverse_dynamics(
             "batch_inverse_dynamics needs a task selection leaving one other joint rate per "
             f"constraint row ({cm.n_rows} rows)"
         )
-    Q = np.array(Q_seed, dtype=float)
-    V_task, A_task = np.asarray(V_task, float), np.asarray(A_task, float)
+    where = "batch_inverse_dynamics"
+    Q = configurations(where, "Q_seed", cm.model, Q_seed, True).copy()
+    k = cm.task_v.size
+    V_task = numbers(where, "V_task", V_task, (Q.shape[0], k))
+    A_task = numbers(where, "A_task", A_task, (Q.shape[0], k))
+    forces = point_forces(where, cm, forces, Q.shape[0])
+    tol = positive(where, "tol", tol)
     N, nv = Q.shape[0], cm.model.nv
     t, o = cm.task_v, cm.other_v
     J, J_f, pos_res, P = batch_rows(cm, Q, [frame_id for frame_id, _ in forces], tol)
@@ -103,7 +111,8 @@ def batch_inverse_dynamics(
     B = batch_rnea(cm, Q, V, A)
     for i, (_, F) in enumerate(forces):  # M a + h - J_f^T f
         B -= (np.swapaxes(J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
-    solution = task_minimum_norm(cm, J, Jo_inv, X, B)
+    with single_blas_thread():
+        solution = task_minimum_norm(cm, J, Jo_inv, X, B)
     tau, lam = solution.tau, solution.lam
     residuals = dict(
         position=float(pos_res.max(initial=0.0)),
@@ -174,7 +183,7 @@ def batch_rows(
     R = np.empty((N, m))
 
     def evaluate(n: int) -> None:
-        cm.jacobian(Q[n], out=J[n])
+        cm._jacobian(Q[n], out=J[n])
         cm._residual_from_data(out=R[n])
         for i, frame_id in enumerate(force_frames):
             J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
@@ -193,7 +202,7 @@ def _project_sample(cm: ConstrainedModel, Q: np.ndarray, n: int, tol: float, pos
         Q[n] = project_configuration(cm, Q[n], fixed=cm.task_v, tol=tol)
     except ClosureError:
         pass  # reported through the position residual
-    pos_res[n] = np.abs(cm.residual(Q[n])).max(initial=0.0)
+    pos_res[n] = np.abs(cm._residual(Q[n])).max(initial=0.0)
 
 
 def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, tol: float):
@@ -246,34 +255,21 @@ def batch_drift(
 ) -> np.ndarray:
     """``drift = J_c_dot v`` of ``N`` states.
 
-    Point rows: ``J`` and ``dJ`` read once per sample, the frames' classical accelerations in
-    bulk (:mod:`.points`); other rows: row by row.
+    :meth:`.rows.ConstraintStack._drifts`: point rows and LOCAL welds from ``J`` and ``dJ`` read
+    once per sample, the frames' accelerations in bulk (:mod:`.points`); other rows row by row.
 
     Args:
         cm: the constrained model.
         Q: ``(N, nq)`` configurations.
         V: ``(N, nv)`` velocities.
-        P: ``(N, n_frames, 3)`` frame positions from :func:`batch_rows` (``None`` unless point
-            rows).
+        P: frame positions from :func:`batch_rows` (kept for the callers; the positions are
+            read again with the Jacobian rates).
 
     Returns:
         ``(N, n_rows)`` drifts.
 
     """
-    N = Q.shape[0]
-    drift = np.empty((N, cm.n_rows))
-    if cm._points is None:
-        for n in range(N):
-            cm.drift(Q[n], V[n], out=drift[n])
-        return drift
-    model, data = cm.model, cm.data
-    nv = model.nv
-    Jw, dJw = np.empty((N, 6, nv)), np.empty((N, 6, nv))
-    for n in range(N):
-        pin.computeJointJacobiansTimeVariation(model, data, Q[n], V[n])
-        Jw[n] = data.J
-        dJw[n] = data.dJ
-    return cm._points.values(cm._points.frames.classical_accelerations(Jw, dJw, V, P))
+    return cm._drifts(Q, V)
 
 
 def batch_rnea(cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> np.ndarray:
@@ -330,10 +326,11 @@ def task_minimum_norm(
     w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
     # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
     cond2_N = 1.0 + (X**2).sum(axis=(1, 2))
-    margin = (0.1 / RANK_RTOL) ** 2
+    rtol = cm.tolerances.rank_rtol
+    margin = (0.1 / rtol) ** 2
     with np.errstate(divide="ignore", invalid="ignore"):
         cond2 = (w_G[:, -1] / w_G[:, 0]) * cond2_N
-    fast = (w_G[:, 0] > 0) & (cond2 < margin) & certainly_full_row_rank(J, Jo_inv)
+    fast = (w_G[:, 0] > 0) & (cond2 < margin) & certainly_full_row_rank(J, Jo_inv, rtol)
     fast &= k <= na
     rank = np.full(n_samples, m)
     internal = np.full(n_samples, na - k)

@@ -25,13 +25,16 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..errors import SingularDynamicsError
-from .rank import svd_rank, task_basis
+from .arguments import configurations, numbers, point_forces
+from .inverse import check_states
+from .rank import DEFAULT_TOLERANCES, svd_rank, task_basis
 
 if TYPE_CHECKING:  # the model binds these functions as its methods
     from .model import ConstrainedModel
 
-#: ``N^T M N`` is singular when its smallest eigenvalue is below this fraction of its largest.
-MASS_RTOL = 1e-11
+#: ``N^T M N`` is singular when its smallest eigenvalue is below this fraction of its largest
+#: (the default of ``Tolerances.mass_rtol``).
+MASS_RTOL = DEFAULT_TOLERANCES.mass_rtol
 
 
 def forward_dynamics(
@@ -58,27 +61,47 @@ def forward_dynamics(
     Raises:
         SingularDynamicsError: ``N^T M N`` singular; the message names the joints that move
             without inertia.
+        InfeasibleMotionError: ``q`` or ``v`` off the constraints (the constraint named).
+        ArgumentError: an argument of the wrong kind or shape, or not finite (named).
 
     """
-    q, v = np.asarray(q, float), np.asarray(v, float)
-    nv = cm.model.nv
+    where, nv = "forward_dynamics", cm.model.nv
+    q = configurations(where, "q", cm.model, q, False)
+    v = numbers(where, "v", v, (nv,))
+    tau = numbers(where, "tau", tau, (cm.actuation_matrix.shape[1],))
+    forces = point_forces(where, cm, forces, None)
+    passive = None if passive is None else numbers(where, "passive", passive, (nv,))
     last = cm._last_rows  # the state complete_state just returned (a simulation step)
     if last is not None and last[0] == q.tobytes() and last[1] == v.tobytes():
         J, drift, Jo_inv = last[2:]
     else:
-        J, drift = cm.jacobian_and_drift(q, v)
+        J = cm._jacobian(q)
+        residual = cm._residual_from_data()
+        drift = cm._drift(q, v)
+        if cm.n_rows:  # the accelerations of a state off the constraints mean nothing
+            check_states(
+                cm,
+                q[None],
+                v[None],
+                None,
+                J[None],
+                residual[None],
+                None,
+                cm.tolerances.state_tol,
+                lambda n: "",
+            )
         Jo_inv = cm._task_inverse(J)
-    M = cm.mass_matrix(q)
-    rhs = -cm.bias(q, v, cm._zero, forces)
-    rhs += cm.actuation_matrix @ np.asarray(tau, float)
+    M = cm._mass_matrix(q)
+    rhs = -cm._bias(q, v, cm._zero, forces)
+    rhs += cm.actuation_matrix @ tau
     if passive is not None:
-        rhs += np.asarray(passive, float)
+        rhs += passive
     if Jo_inv is not None:
         solved = _task_forward_dynamics(cm, J, Jo_inv, drift, M, rhs)
         if solved is not None:
             return solved
     if cm.n_rows:
-        u, s, vt, rank = svd_rank(J)
+        u, s, vt, rank = svd_rank(J, cm.tolerances.rank_rtol)
     else:
         u, s, vt, rank = np.zeros((0, 0)), np.zeros(0), np.eye(nv), 0
     N = vt[rank:].T
@@ -86,7 +109,7 @@ def forward_dynamics(
     Mr = N.T @ M @ N
     if N.shape[1]:
         w, vec = np.linalg.eigh(Mr)
-        if w[0] <= MASS_RTOL * max(w[-1], 1e-300):
+        if w[0] <= cm.tolerances.mass_rtol * max(w[-1], 1e-300):
             joints = _joints_moving(cm, N @ vec[:, 0])
             raise SingularDynamicsError(
                 f"forward dynamics: the mass matrix is singular on the {N.shape[1]}-"
@@ -119,7 +142,7 @@ def _task_forward_dynamics(cm: ConstrainedModel, J, Jo_inv, drift, M, rhs):
     a_p[o] = -Jo_inv @ drift
     Mr = Nb.T @ M @ Nb
     w = np.linalg.eigvalsh(Mr)
-    if not w[0] > 10.0 * MASS_RTOL * w[-1] * (1.0 + float((X**2).sum())):
+    if not w[0] > 10.0 * cm.tolerances.mass_rtol * w[-1] * (1.0 + float((X**2).sum())):
         return None
     a = a_p + Nb @ np.linalg.solve(Mr, Nb.T @ (rhs - M @ a_p))
     lam = Jo_inv.T @ (M @ a - rhs)[o]

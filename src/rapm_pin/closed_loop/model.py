@@ -34,17 +34,19 @@ free-flyers and other ``nq != nv`` joints are handled like revolute ones.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable, Sequence
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from ..errors import ConstraintModelError
+from ..errors import ConstraintModelError, RapmError
 from ..spatial import skew
 from . import batch, forward, inverse, projection
+from .arguments import configurations, numbers, point_forces
 from .constraints import AnyConstraint, JointCoupling, PlaneContact
-from .rank import RANK_RTOL, certainly_full_row_rank, svd_rank, task_basis
+from .rank import Tolerances, certainly_full_row_rank, svd_rank, task_basis
 from .rows import ConstraintStack
 
 
@@ -90,9 +92,19 @@ class ConstrainedModel(ConstraintStack):
             and :meth:`batch_inverse_dynamics`).
         planes: bilateral :class:`~.constraints.PlaneContact`s.
         couplings: :class:`~.constraints.JointCoupling`s of scalar joints.
+        tolerances: a :class:`~.rank.Tolerances` to start from (default: the documented
+            defaults); the keyword options below override its fields.
+        rank_rtol: relative singular-value threshold of dependent rows (default 1e-5).
+        closure_tol: position residual accepted by the projection in the independent rows'
+            directions (default ``1e-12 max(1, L)``, ``L`` the model's size in m).
+        dependent_tol: residual accepted in the dependent rows' directions (default
+            ``10 rank_rtol L``: what a geometric error the rank test ignores leaves open).
+        state_tol: states given to the dynamics must satisfy the independent rows to
+            ``state_tol (1 + |x|)`` (default 1e-8).
 
     Raises:
-        ConstraintModelError: an unsupported constraint, an unknown joint, a duplicate name.
+        ConstraintModelError: an unsupported constraint, an unknown joint, a duplicate name, a
+            tolerance that is not a positive number.
 
     """
 
@@ -104,12 +116,32 @@ class ConstrainedModel(ConstraintStack):
         task: Iterable[str] | None = None,
         planes: Sequence[PlaneContact] = (),
         couplings: Sequence[JointCoupling] = (),
+        tolerances: Tolerances | None = None,
+        *,
+        rank_rtol: float | None = None,
+        closure_tol: float | None = None,
+        dependent_tol: float | None = None,
+        state_tol: float | None = None,
     ):
         """Copy the model, add the constraint frames, index the rows and the selections."""
         super().__init__(model, constraints, planes, couplings)
+        options = dict(
+            rank_rtol=rank_rtol,
+            closure_tol=closure_tol,
+            dependent_tol=dependent_tol,
+            state_tol=state_tol,
+        )
+        base = Tolerances() if tolerances is None else tolerances
+        if not isinstance(base, Tolerances):
+            raise ConstraintModelError(f"tolerances: a Tolerances, not {type(base).__name__}")
+        given = {k: v for k, v in options.items() if v is not None}
+        #: the resolved :class:`~.rank.Tolerances` every algorithm reads
+        self.tolerances = dataclasses.replace(base, **given).resolved(self.model)
         self.actuated = tuple(actuated)
         #: ``(na,)`` velocity coordinates of the actuated joints (``S``)
         self.actuated_v = joint_v_indices(self.model, self.actuated, "actuated joints")
+        #: motors the file names but froze (a URDF+YAML ``FIXED`` motor): not in ``actuated``
+        self.frozen_motors = ()
         self.task = None if task is None else tuple(task)
         #: ``(k,)`` velocity coordinates of the task joints (``None`` without a task)
         self.task_v = (
@@ -200,6 +232,26 @@ class ConstrainedModel(ConstraintStack):
             self._rank_at_reference = self.rank(self.project_configuration(self.q_reference))
         return self._rank_at_reference
 
+    def _row_basis(self) -> np.ndarray | None:
+        """Indices of ``rank`` independent rows at the reference (pivoted QR), or ``None``.
+
+        The inverse dynamics certify per sample that these rows stay independent and span the
+        others (:func:`.inverse.certified_minimum_norm`) instead of an SVD per sample.
+        """
+        key = self.q_reference.tobytes()
+        if getattr(self, "_row_basis_cache", (None,))[0] != key:
+            import scipy.linalg  # only here: the pivoted QR
+
+            try:
+                J = self.jacobian(self.project_configuration(self.q_reference))
+            except RapmError:
+                rows = None
+            else:
+                rank = svd_rank(J, self.tolerances.rank_rtol)[3]
+                rows = np.sort(scipy.linalg.qr(J.T, pivoting=True, mode="r")[1][:rank])
+            self._row_basis_cache = (key, rows)
+        return self._row_basis_cache[1]
+
     @property
     def n_independent_rows(self) -> int:
         """Independent constraint rows at the (closed) reference configuration."""
@@ -220,13 +272,18 @@ class ConstrainedModel(ConstraintStack):
             ``N (nv, k)``: ``dv / dv_task`` (``[I; -J_o^+ J_t]``) with a task selection, else
             orthonormal (the last ``nv - rank`` right singular vectors).
 
+        Raises:
+            ArgumentError: ``J`` of the wrong shape or not finite.
+
         """
+        J = numbers("null_space_basis", "J", J, (self.n_rows, self.model.nv))
         if self.task_v is not None:
             t, o = self.task_v, self.other_v
-            return task_basis(t, o, np.linalg.lstsq(J[:, o], J[:, t], rcond=RANK_RTOL)[0])
+            rcond = self.tolerances.rank_rtol
+            return task_basis(t, o, np.linalg.lstsq(J[:, o], J[:, t], rcond=rcond)[0])
         if J.shape[0] == 0:
             return np.eye(self.model.nv)
-        _, _, vt, rank = svd_rank(J)
+        _, _, vt, rank = svd_rank(J, self.tolerances.rank_rtol)
         return vt[rank:].T
 
     # ---- the task selection ------------------------------------------------------------
@@ -242,7 +299,8 @@ class ConstrainedModel(ConstraintStack):
             Jo_inv = np.linalg.inv(J[:, self.other_v])
         except np.linalg.LinAlgError:
             return None
-        return Jo_inv if certainly_full_row_rank(J, Jo_inv) else None
+        full = certainly_full_row_rank(J, Jo_inv, self.tolerances.rank_rtol)
+        return Jo_inv if full else None
 
     def _check_task(self, J: np.ndarray):
         """SVD of the other joints' columns; they must resolve every independent row.
@@ -251,8 +309,9 @@ class ConstrainedModel(ConstraintStack):
             ConstraintModelError: the task joints are not independent coordinates at ``J``.
 
         """
-        u, s, vt, rank_o = svd_rank(J[:, self.other_v])
-        rank = rank_o if rank_o == self.n_rows else svd_rank(J)[3]
+        rtol = self.tolerances.rank_rtol
+        u, s, vt, rank_o = svd_rank(J[:, self.other_v], rtol)
+        rank = rank_o if rank_o == self.n_rows else svd_rank(J, rtol)[3]
         if rank_o < rank:
             raise ConstraintModelError(
                 f"task joints {list(self.task)}: not independent coordinates of the motion here "
@@ -271,13 +330,22 @@ class ConstrainedModel(ConstraintStack):
         Returns:
             ``njoints`` ``pin.Force``s in the joints' local frames.
 
+        Raises:
+            ArgumentError: ``q`` or a force of the wrong shape, an unknown frame.
+
         """
+        configurations("external_joint_forces", "q", self.model, q, False)
+        return self._external_joint_forces(
+            point_forces("external_joint_forces", self, forces, None)
+        )
+
+    def _external_joint_forces(self, forces: list) -> list:
         fext = [pin.Force.Zero() for _ in range(self.model.njoints)]
         for frame_id, f in forces:
             frame = self.model.frames[frame_id]
             oMi = self.data.oMi[frame.parentJoint]
             R = oMi.rotation
-            f_local = R.T @ np.asarray(f, float)
+            f_local = R.T @ f
             r_local = R.T @ (self.data.oMf[frame_id].translation - oMi.translation)
             fext[frame.parentJoint] += pin.Force(f_local, skew(r_local) @ f_local)
         return fext
@@ -300,13 +368,21 @@ class ConstrainedModel(ConstraintStack):
         Returns:
             ``M a + h - J_f^T f (nv,)`` (N, N*m).
 
+        Raises:
+            ArgumentError: an argument of the wrong kind or shape, or not finite (named).
+
         """
-        forces = list(forces)
+        nv = self.model.nv
+        q = configurations("bias", "q", self.model, q, False)
+        v, a = numbers("bias", "v", v, (nv,)), numbers("bias", "a", a, (nv,))
+        return self._bias(q, v, a, point_forces("bias", self, forces, None))
+
+    def _bias(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, forces: list) -> np.ndarray:
         if not forces:  # rnea does its own kinematics: the frames are only needed for forces
             return pin.rnea(self.model, self.data, q, v, a).copy()
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
-        fext = self.external_joint_forces(q, forces)
+        fext = self._external_joint_forces(forces)
         return pin.rnea(self.model, self.data, q, v, a, fext).copy()
 
     def passive_torques(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -320,7 +396,12 @@ class ConstrainedModel(ConstraintStack):
             ``-k * difference(spring_reference, q) - d * v (nv,)`` (``k``: :attr:`stiffness`,
             ``d``: ``model.damping``).
 
+        Raises:
+            ArgumentError: ``q`` or ``v`` of the wrong shape or not finite.
+
         """
+        q = configurations("passive_torques", "q", self.model, q, False)
+        v = numbers("passive_torques", "v", v, (self.model.nv,))
         spring = -self.stiffness * pin.difference(self.model, self.spring_reference, q)
         return spring - self.model.damping * v
 
@@ -333,6 +414,12 @@ class ConstrainedModel(ConstraintStack):
         Returns:
             ``M (nv, nv)``, symmetric (``pin.crba`` fills one triangle).
 
+        Raises:
+            ArgumentError: ``q`` of the wrong shape, not finite, non-unit quaternions.
+
         """
+        return self._mass_matrix(configurations("mass_matrix", "q", self.model, q, False))
+
+    def _mass_matrix(self, q: np.ndarray) -> np.ndarray:
         M = pin.crba(self.model, self.data, q)
         return np.triu(M) + np.triu(M, 1).T

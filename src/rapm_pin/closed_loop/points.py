@@ -148,3 +148,84 @@ class PointRows:
         contact = np.take(X, self._first, axis=1) - np.take(X, self._second, axis=1)
         plane = np.einsum("npk,pk->np", np.take(X, self._plane_points, axis=1), self.normals)
         return np.concatenate([contact.reshape(X.shape[0], -1), plane - offsets], axis=1)
+
+
+class LocalDrifts:
+    """The drifts of ``LOCAL`` rigid constraints from the world Jacobian and its rate.
+
+    With ``(v_j; w_j) = J_j v`` and ``(a_j; alpha_j) = dJ_j v`` the twist and the spatial
+    acceleration at ``a = 0`` of joint ``j``'s body (world axes, at the world origin; zero for
+    the world), a constraint between frames ``c1`` (on ``j1``) and ``c2`` has, with ``X`` the
+    change from world-at-origin to ``c1``'s axes at ``c1``:
+
+    * a weld (6 rows): ``drift = X (A_1 - A_2) - (X V_1) x (X (V_1 - V_2))``;
+    * a point contact (3 rows): ``drift = R_1^T ddp - w_1,local x (R_1^T dp)`` with ``dp``,
+      ``ddp`` the difference of the origins' velocities and classical accelerations
+      (:meth:`FramePoints.classical_accelerations`),
+
+    the same as :meth:`.constraints.ConstraintRows.drift` (``a_1 - X a_2 + v_1 x X v_2`` with
+    the frames' local quantities), from one ``computeJointJacobiansTimeVariation`` per sample.
+
+    Args:
+        model: the model carrying the frames.
+        pairs: ``(frame 1, frame 2)`` of each constraint.
+        dims: ``3`` or ``6`` for each.
+
+    """
+
+    def __init__(self, model: pin.Model, pairs: Iterable[tuple[int, int]], dims: Iterable[int]):
+        """Index the frames of the constraints (:class:`FramePoints` for their parent joints)."""
+        pairs, self.dims = list(pairs), list(dims)
+        self.points = FramePoints(model, [f for pair in pairs for f in pair])
+        self.n = len(pairs)
+        #: ``(n_frames, 3, 3)`` frame rotations in their joint's axes
+        self.rotations = np.array(
+            [model.frames[f].placement.rotation for f in self.points.frame_ids]
+        ).reshape(-1, 3, 3)
+
+    def drifts(self, J: np.ndarray, dJ: np.ndarray, v: np.ndarray, H: np.ndarray) -> np.ndarray:
+        """``(N, n_rows)`` drifts (module formulas), in the constraints' order.
+
+        Args:
+            J: ``(N, 6, nv)`` world Jacobians ``data.J``.
+            dJ: ``(N, 6, nv)`` their time variations ``data.dJ``.
+            v: ``(N, nv)`` velocities.
+            H: ``(N, n_joints, 4, 4)`` parent joint placements (``FramePoints.read_placements``).
+
+        Returns:
+            The drifts (m/s^2, rad/s^2) in the axes of each constraint's first frame.
+
+        """
+        pts = self.points
+        masked_v = v[:, :, None] * pts.support.T  # (N, nv, n_joints)
+        twist = np.take(np.swapaxes(J @ masked_v, 1, 2), pts.joint_of, axis=1)  # (N, n_f, 6)
+        acc = np.take(np.swapaxes(dJ @ masked_v, 1, 2), pts.joint_of, axis=1)
+        P = pts.positions(H)  # (N, n_f, 3) frame origins
+        Hf = np.take(H, pts.joint_of, axis=1)
+        R = Hf[..., :3, :3] @ self.rotations  # (N, n_f, 3, 3) frame axes in the world
+        first, second = slice(0, 2 * self.n, 2), slice(1, 2 * self.n, 2)
+        Rt, p1 = np.swapaxes(R[:, first], -1, -2), P[:, first]
+
+        def rotate(x: np.ndarray) -> np.ndarray:  # world axes -> c1 axes
+            return (Rt @ x[..., None])[..., 0]
+
+        def local(m: np.ndarray) -> np.ndarray:  # world-at-origin motion -> c1 axes at c1
+            return np.concatenate(
+                [rotate(m[..., :3] + cross(m[..., 3:], p1)), rotate(m[..., 3:])], -1
+            )
+
+        v1 = local(twist[:, first])
+        nu = local(twist[:, first] - twist[:, second])
+        alpha = local(acc[:, first] - acc[:, second])
+        w1, u1 = v1[..., 3:], v1[..., :3]
+        weld = alpha - np.concatenate(
+            [cross(w1, nu[..., :3]) + cross(u1, nu[..., 3:]), cross(w1, nu[..., 3:])], axis=-1
+        )
+        w = twist[..., 3:]
+        p_dot = twist[..., :3] + cross(w, P)
+        p_ddot = acc[..., :3] + cross(acc[..., 3:], P) + cross(w, p_dot)
+        dp = rotate(p_dot[:, first] - p_dot[:, second])
+        point = rotate(p_ddot[:, first] - p_ddot[:, second]) - cross(w1, dp)
+        return np.concatenate(
+            [weld[:, k] if d == 6 else point[:, k] for k, d in enumerate(self.dims)], axis=1
+        )

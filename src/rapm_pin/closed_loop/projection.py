@@ -20,7 +20,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from ..errors import ClosureError, ConstraintModelError
+from ..errors import ArgumentError, ClosureError, ConstraintModelError
+from .arguments import numbers, positive
 from .rank import svd_rank
 from .results import CompletedState
 
@@ -33,7 +34,7 @@ def project_configuration(
     q_guess: np.ndarray,
     *,
     fixed: ArrayLike | None = None,
-    tol: float = 1e-12,
+    tol: float | None = None,
     max_iter: int = 100,
 ) -> np.ndarray:
     """A configuration near ``q_guess`` that satisfies every constraint (module docstring).
@@ -42,45 +43,65 @@ def project_configuration(
         cm: the constrained model (``self`` of :meth:`.ConstrainedModel.project_configuration`).
         q_guess: ``(nq,)`` starting configuration.
         fixed: velocity indices that must not move (e.g. ``task_v``).
-        tol: largest accepted residual (max abs, m and rad).
+        tol: largest accepted residual (max abs, m and rad) in the directions the free joints
+            can close (default ``cm.tolerances.closure_tol``); in the other directions (rows
+            dependent to ``rank_rtol``) up to ``cm.tolerances.dependent_tol`` is accepted.
         max_iter: iteration limit.
 
     Returns:
-        ``q (nq,)`` with ``max |phi(q)| <= tol``.
+        ``q (nq,)`` with ``max |phi(q)| <= tol`` (or the split residual within its bounds).
 
     Raises:
-        ClosureError: a non-finite or misshapen ``q_guess``, or no convergence; the message
-            names the worst constraint and ``residual`` holds its value.
+        ClosureError: no convergence; the message names the worst constraint and ``residual``
+            holds its value.
+        ArgumentError: an argument of the wrong kind or shape, or not finite (named).
 
     """
-    return _project(cm, q_guess, fixed, tol, max_iter)[0]
+    where = "project_configuration"
+    q_guess = numbers(where, "q_guess", q_guess, (cm.model.nq,))
+    if fixed is not None and fixed is not cm.task_v:
+        fixed = numbers(where, "fixed", fixed, (-1,))
+        if np.any(fixed != np.round(fixed)) or np.any((fixed < 0) | (fixed >= cm.model.nv)):
+            raise ArgumentError(f"{where}: fixed: not velocity indices 0..{cm.model.nv - 1}")
+        fixed = fixed.astype(int)
+    tol = None if tol is None else positive(where, "tol", tol)
+    return _project(cm, q_guess, fixed, tol, _iterations(where, max_iter))[0]
 
 
-def _project(cm: ConstrainedModel, q_guess, fixed, tol: float, max_iter: int):
+def _iterations(where: str, max_iter: object) -> int:
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise ArgumentError(f"{where}: max_iter={max_iter!r}: not a positive integer")
+    return int(max_iter)
+
+
+def _project(cm: ConstrainedModel, q_guess, fixed, tol: float | None, max_iter: int):
     """:func:`project_configuration`, also returning the residual at the answer."""
     model = cm.model
-    q = np.array(q_guess, dtype=float)
-    if q.shape != (model.nq,) or not np.all(np.isfinite(q)):
-        raise ClosureError(f"configuration of shape {q.shape} (expected ({model.nq},), finite)")
-    q = pin.normalize(model, q)
+    tol = cm.tolerances.closure_tol if tol is None else tol
+    rtol, dependent_tol = cm.tolerances.rank_rtol, cm.tolerances.dependent_tol
+    q = pin.normalize(model, np.array(q_guess, dtype=float))
     if fixed is None:
         free = np.arange(model.nv)
     elif fixed is cm.task_v:
         free = cm.other_v
     else:
         free = np.setdiff1d(np.arange(model.nv), fixed)
-    r = cm.residual(q)
+    r = cm._residual(q)
     if np.max(np.abs(r), initial=0.0) <= tol:  # the common case: already closed
         return q, r
-    r, Jr = cm.residual_jacobian(q)
+    r, Jr = cm._residual_jacobian(q)
     cost = float(r @ r)
     damping = 0.0
     for _ in range(max_iter):
         if np.max(np.abs(r), initial=0.0) <= tol:
             return q, r
-        u, s, vt, rank = svd_rank(Jr[:, free])
+        u, s, vt, rank = svd_rank(Jr[:, free], rtol)
         if rank == 0:
             break
+        # what the free joints can close is closed; the rest is the data's inconsistency
+        closable = u[:, :rank] @ (u[:, :rank].T @ r)
+        if np.abs(closable).max() <= tol and np.abs(r - closable).max() <= dependent_tol:
+            return q, r
         s_r = s[:rank]
         gain = s_r / (s_r**2 + damping * s_r[0] ** 2)
         step = np.zeros(model.nv)
@@ -88,7 +109,7 @@ def _project(cm: ConstrainedModel, q_guess, fixed, tol: float, max_iter: int):
         alpha, accepted = 1.0, False
         while alpha > 1e-4:
             q_new = pin.integrate(model, q, alpha * step)
-            r_new, J_new = cm.residual_jacobian(q_new)
+            r_new, J_new = cm._residual_jacobian(q_new)
             cost_new = float(r_new @ r_new)
             if cost_new < cost * (1.0 - 1e-4 * alpha) or cost_new < tol**2:
                 accepted = True
@@ -117,7 +138,7 @@ def complete_state(
     v_task: np.ndarray,
     a_task: np.ndarray,
     *,
-    tol: float = 1e-12,
+    tol: float | None = None,
     max_iter: int = 100,
 ) -> CompletedState:
     """Full ``q, v, a`` on the constraints with the task coordinates given (module equations).
@@ -131,7 +152,7 @@ def complete_state(
         q_guess: ``(nq,)`` configuration near the constraints.
         v_task: ``(k,)`` task velocity coordinates (``k = len(task_v)``).
         a_task: ``(k,)`` task accelerations.
-        tol: position tolerance of the projection.
+        tol: position tolerance of the projection (default ``cm.tolerances.closure_tol``).
         max_iter: iteration limit of the projection.
 
     Returns:
@@ -140,18 +161,25 @@ def complete_state(
     Raises:
         ConstraintModelError: no task, or task joints that are not independent coordinates.
         ClosureError: the loops do not close.
+        ArgumentError: an argument of the wrong kind or shape, or not finite (named).
 
     """
     if cm.task_v is None:
         raise ConstraintModelError("complete_state needs a task selection")
     t, o = cm.task_v, cm.other_v
+    where = "complete_state"
+    q_guess = numbers(where, "q_guess", q_guess, (cm.model.nq,))
+    v_task = numbers(where, "v_task", v_task, (t.size,))
+    a_task = numbers(where, "a_task", a_task, (t.size,))
+    tol = None if tol is None else positive(where, "tol", tol)
+    max_iter = _iterations(where, max_iter)
     try:
         q, r = _project(cm, q_guess, t, tol, max_iter)
     except ClosureError as exc:  # a task that cannot be held is the likelier cause
-        cm._check_task(cm.jacobian(np.asarray(q_guess, float)))
+        cm._check_task(cm._jacobian(pin.normalize(cm.model, q_guess.copy())))
         raise exc
     pos_res = float(np.max(np.abs(r), initial=0.0))
-    J = cm.jacobian(q)
+    J = cm._jacobian(q)
     v = np.zeros(cm.model.nv)
     a = np.zeros(cm.model.nv)
     v[t], a[t] = v_task, a_task
@@ -161,7 +189,7 @@ def complete_state(
             u, s, vt, rank_o = cm._check_task(J)
             pinv_o = (vt[:rank_o].T / s[:rank_o]) @ u[:, :rank_o].T
         v[o] = -pinv_o @ (J[:, t] @ v[t])
-        drift = cm.drift(q, v)
+        drift = cm._drift(q, v)
         a[o] = -pinv_o @ (J[:, t] @ a[t] + drift)
     else:
         drift, Jo_inv = np.zeros(0), None

@@ -20,7 +20,8 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ConstraintModelError
+from ..errors import ArgumentError, ConstraintModelError
+from .arguments import configurations, numbers
 from .constraints import (
     AnyConstraint,
     ConstraintRows,
@@ -32,8 +33,8 @@ from .constraints import (
     as_rigid_constraint,
     generated_name,
 )
-from .points import PointRows
-from .rank import svd_rank
+from .points import LocalDrifts, PointRows
+from .rank import DEFAULT_TOLERANCES, svd_rank
 
 
 class ConstraintStack:
@@ -49,7 +50,8 @@ class ConstraintStack:
         couplings: :class:`~.constraints.JointCoupling`s (their rows come after the planes').
 
     Raises:
-        ConstraintModelError: an unsupported constraint, a duplicate name.
+        ConstraintModelError: an unsupported constraint, a duplicate name, a tree whose joints
+            are not in depth-first order.
 
     """
 
@@ -62,6 +64,9 @@ class ConstraintStack:
     ):
         """Copy the model, add the constraint frames and index the rows (see the class)."""
         self.model = pin.Model(model)
+        check_depth_first(self.model)
+        #: the numerical tolerances (a :class:`~.model.ConstrainedModel` sets its own)
+        self.tolerances = DEFAULT_TOLERANCES
         #: the rigid constraints (converted), in row order
         self.constraints = []
         #: one :class:`~.constraints.ConstraintRows` or :class:`~.constraints.PlaneRows` each
@@ -116,6 +121,17 @@ class ConstraintStack:
         if rigid and all(r.reference_frame != pin.WORLD for r in rigid):
             self._stacked = stacked_constraints(self.constraints)
         self._points = self._point_rows()
+        # only LOCAL rigid constraints: their drifts in bulk (``_drifts``), no per-row Python
+        local = bool(self.rows) and all(
+            isinstance(r, ConstraintRows) and r.reference_frame == pin.LOCAL for r in self.rows
+        )
+        self._welds = (
+            LocalDrifts(
+                self.model, [tuple(r.frames) for r in self.rows], [r.dim for r in self.rows]
+            )
+            if local
+            else None
+        )
         self._point_stacks = {}  # force frames -> the stacked constraints of the point batch
 
     def _point_rows(self) -> PointRows | None:
@@ -146,7 +162,13 @@ class ConstraintStack:
             ``(n_rows,)``: ``p_1 - p_2`` (m) for a point contact, ``log6(c1Mc2)`` (m, rad) for a
             weld, ``n . p - offset`` (m) for a plane. Leaves ``data`` placed at ``q``.
 
+        Raises:
+            ArgumentError: ``q`` of the wrong shape, not finite, non-unit quaternions.
+
         """
+        return self._residual(configurations("residual", "q", self.model, q, False))
+
+    def _residual(self, q: np.ndarray) -> np.ndarray:
         self._state.q = q
         pin.forwardKinematics(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
@@ -169,7 +191,18 @@ class ConstraintStack:
             ``J_c (n_rows, nv)``, each block in its constraint's reference frame. Leaves
             ``data`` at ``q`` (joint Jacobians and frame placements).
 
+        Raises:
+            ArgumentError: ``q`` or ``out`` of the wrong shape, ``q`` not finite.
+
         """
+        q = configurations("jacobian", "q", self.model, q, False)
+        if out is not None and (
+            not isinstance(out, np.ndarray) or out.shape != (self.n_rows, self.model.nv)
+        ):
+            raise ArgumentError(f"jacobian: out: expected a ({self.n_rows}, {self.model.nv}) array")
+        return self._jacobian(q, out)
+
+    def _jacobian(self, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         self._place(q)
         J = np.empty((self.n_rows, self.model.nv)) if out is None else out
         rows = self.rows
@@ -195,7 +228,15 @@ class ConstraintStack:
             ``phi(q) (n_rows,)`` and ``d phi(q + dq) / d dq (n_rows, nv)`` at ``dq = 0``
             (``q + dq`` by ``pin.integrate``; ``Jlog6`` for a weld).
 
+        Raises:
+            ArgumentError: ``q`` of the wrong shape, not finite, non-unit quaternions.
+
         """
+        return self._residual_jacobian(
+            configurations("residual_jacobian", "q", self.model, q, False)
+        )
+
+    def _residual_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self._place(q)
         J = np.empty((self.n_rows, self.model.nv))
         for r in self.rows:
@@ -213,7 +254,17 @@ class ConstraintStack:
         Returns:
             ``drift = J_c_dot v (n_rows,)`` (m/s^2, rad/s^2), in the rows' frames.
 
+        Raises:
+            ArgumentError: ``q`` or ``v`` of the wrong shape or not finite.
+
         """
+        q = configurations("drift", "q", self.model, q, False)
+        v = numbers("drift", "v", v, (self.model.nv,))
+        if out is not None and (not isinstance(out, np.ndarray) or out.shape != (self.n_rows,)):
+            raise ArgumentError(f"drift: out: expected a ({self.n_rows},) array")
+        return self._drift(q, v, out)
+
+    def _drift(self, q: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         self._state.q, self._state.v = q, v
         pin.forwardKinematics(self.model, self.data, q, v, self._zero)
         if self._drift_reads_frames:
@@ -222,6 +273,31 @@ class ConstraintStack:
         for r, s in self._row_slices:
             out[s] = r.drift(self.model, self.data)
         return out
+
+    def _drifts(self, Q: np.ndarray, V: np.ndarray) -> np.ndarray:
+        """``(N, n_rows)`` drifts of ``N`` states, in bulk where the rows allow.
+
+        LOCAL rigid rows and point rows from one Jacobian rate per sample (:mod:`.points`),
+        other rows row by row.
+        """
+        D = np.empty((Q.shape[0], self.n_rows))
+        bulk = self._welds.points if self._welds is not None else None
+        if bulk is None and self._points is not None:
+            bulk = self._points.frames
+        if bulk is None:
+            for n in range(Q.shape[0]):
+                self._drift(Q[n], V[n], out=D[n])
+            return D
+        N, nv = Q.shape[0], self.model.nv
+        J, dJ = np.empty((N, 6, nv)), np.empty((N, 6, nv))
+        H = np.empty((N, len(bulk.joints), 4, 4))
+        for n in range(N):
+            pin.computeJointJacobiansTimeVariation(self.model, self.data, Q[n], V[n])
+            J[n], dJ[n] = self.data.J, self.data.dJ
+            bulk.read_placements(self.data, H[n])
+        if self._welds is not None:
+            return self._welds.drifts(J, dJ, V, H)
+        return self._points.values(bulk.classical_accelerations(J, dJ, V, bulk.positions(H)))
 
     def jacobian_and_drift(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`jacobian` and :meth:`drift` at one state.
@@ -232,6 +308,9 @@ class ConstraintStack:
 
         Returns:
             ``J_c (n_rows, nv)`` and ``J_c_dot v (n_rows,)``.
+
+        Raises:
+            ArgumentError: ``q`` or ``v`` of the wrong shape or not finite.
 
         """
         return self.jacobian(q), self.drift(q, v)
@@ -266,7 +345,7 @@ class ConstraintStack:
         return best
 
     def rank(self, q: np.ndarray) -> int:
-        """Independent constraint rows at ``q`` (singular values above ``RANK_RTOL * s_max``).
+        """Independent constraint rows at ``q`` (singular values above ``rank_rtol * s_max``).
 
         Args:
             q: ``(nq,)`` configuration.
@@ -274,8 +353,35 @@ class ConstraintStack:
         Returns:
             The numerical rank of ``J_c(q)``.
 
+        Raises:
+            ArgumentError: ``q`` of the wrong shape, not finite, non-unit quaternions.
+
         """
-        return svd_rank(self.jacobian(q))[3] if self.n_rows else 0
+        J = self.jacobian(q)
+        return svd_rank(J, self.tolerances.rank_rtol)[3] if self.n_rows else 0
+
+
+def check_depth_first(model: pin.Model) -> None:
+    """Refuse a tree whose joints are not numbered depth-first.
+
+    Pinocchio's parsers number joints depth-first and its algorithms (``crba``'s subtree
+    blocks) rely on it: a hand-built tree that adds the joints of two branches in turn gets a
+    mass matrix that is not ``rnea``'s, with no error.
+
+    Args:
+        model: the tree.
+
+    Raises:
+        ConstraintModelError: the first joint whose subtree is not a contiguous range of ids.
+
+    """
+    for j in range(1, model.njoints):
+        subtree = list(model.subtrees[j])
+        if subtree != list(range(j, j + len(subtree))):
+            raise ConstraintModelError(
+                f"joint {model.names[j]!r}: the tree's joints are not numbered depth-first (its "
+                "subtree is not contiguous); add each branch's joints before the next branch"
+            )
 
 
 def stacked_constraints(constraints: Iterable[pin.RigidConstraintModel]) -> tuple:
