@@ -90,3 +90,19 @@ def random_feasible_poses(mech, n, seed=0):
             continue
         out.append(q)
     return np.array(out)
+
+
+def pytest_sessionstart(session):
+    """Compile the kernels once before the tests when numba's cache is cold (a fresh clone).
+
+    The ``rapm`` subprocesses of the CLI tests would otherwise print the first-run notice
+    ("compiling kernels ...") on stderr, which those tests compare exactly;
+    ``tests/test_userpath_small.py`` tests the notice itself.
+    """
+    from rapm_pin import kernels
+    from rapm_pin.online import OnlineInverseDynamics
+
+    if kernels.cache_is_cold():
+        mech, chew = rp.load_mechanism(), rp.reference_trajectory()
+        rp.inverse_dynamics(mech, chew.slice(0, 20))
+        OnlineInverseDynamics(mech, q0=chew.q[0])

@@ -14,8 +14,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pinocchio as pin
-
 from ..errors import ConstraintModelError
 from .mjcf import load_mjcf
 from .model import ConstrainedModel
