@@ -286,8 +286,34 @@ def hkp_equations(
     terms6 = lagrange_terms(mech, motion.x6, motion.x6_d, bite_force, counterpart=True, check=False)
     R6 = np.einsum("nij,nj->ni", terms6.M_q, motion.x6_dd) + terms6.c - terms6.Q
     A6 = kinematics.ee_motion(mech, motion.x6, counterpart=True).A
-    G = np.swapaxes(A6, 1, 2) @ denoc.hkp_wrench_basis(mech, motion)
+    if mech.hkp.curved:
+        # issue 26: the generalised force of a unit force along each condyle's surface normal,
+        # through the condyle point Jacobians (independent of the DeNOC wrench kernel)
+        G = np.swapaxes(_normal_generalised_forces(mech, motion.x6), 1, 2)
+    else:
+        G = np.swapaxes(A6, 1, 2) @ denoc.hkp_wrench_basis(mech, motion)
     return HKPEquations(R6, terms6.J_theta, G)
+
+
+def condyle_positions(mech: Mechanism, x6: ArrayLike) -> np.ndarray:
+    """``(N, 2, 3)``: the condyle centres ``p + R T_k`` in ``{S}`` (m), left then right.
+
+    Args:
+        mech: the mechanism (condyle points ``hkp.condyles``).
+        x6: ``(N, 6)`` 6-D poses (m, rad; Eq. 5).
+
+    Returns:
+        ``(N, 2, 3)`` condyle centres (m).
+    """
+    x6 = np.atleast_2d(np.asarray(x6, float))
+    R = kinematics.ee_motion(mech, x6, counterpart=True).R
+    return x6[:, None, :3] + np.einsum("nij,kj->nki", R, mech.hkp.condyles)
+
+
+def _normal_generalised_forces(mech: Mechanism, x6: np.ndarray) -> np.ndarray:
+    """``(N, 2, 6)``: ``J_k^T n_k``, the ``x6`` generalised force of a unit normal force."""
+    n = mech.hkp.normals_at(condyle_positions(mech, x6))
+    return np.einsum("nkji,nkj->nki", condyle_jacobians(mech, x6), n)
 
 
 def crank_accelerations(
@@ -481,7 +507,10 @@ def friction_family(
     mu, v_s = mech.hkp.friction, mech.hkp.friction_velocity
     u = v / np.sqrt(np.sum(v * v, -1, keepdims=True) + v_s**2) if mu != 0.0 else np.zeros_like(v)
     JcT = np.swapaxes(Jc, -1, -2)  # (N, 2, 6, 3)
-    gen_n = JcT @ mech.hkp.normal  # (N, 2, 6): generalised force of a unit normal force
+    if mech.hkp.curved:  # issue 26: the normal at each contact point
+        gen_n = _normal_generalised_forces(mech, motion.x6)
+    else:
+        gen_n = JcT @ mech.hkp.normal  # (N, 2, 6): generalised force of a unit normal force
     gen_u = np.einsum("nkij,nkj->nki", JcT, u)
     G = -np.linalg.solve(J6_T[:, None], gen_n[..., None])[..., 0]
     H = np.linalg.solve(J6_T[:, None], gen_u[..., None])[..., 0]

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import surfaces
 from .arrays import frozen_array
 from .errors import MechanismError
 
@@ -51,7 +52,18 @@ NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
 #: The keys each table of a mechanism file may hold; anything else is a (mistyped) error.
 KEYS = {
     "<root>": ("gravity", "hkp", "end_effector", "chain"),
-    "hkp": ("p1", "p2", "x_range", "y_abs_range", "condyle_left", "friction", "friction_velocity"),
+    "hkp": (
+        "p1",
+        "p2",
+        "x_range",
+        "y_abs_range",
+        "condyle_left",
+        "friction",
+        "friction_velocity",
+        "surface",
+        "quadric_left",
+        "quadric_right",
+    ),
     "end_effector": ("mass", "com_inertia", "incisor", "bite_point"),
     "chain": (
         "name",
@@ -105,6 +117,41 @@ class HKP:
     condyle_left: np.ndarray  # T_L in {M}; the right condyle mirrors Y
     friction: float = 0.0  # Coulomb coefficient mu between condyle and plane (issue 16)
     friction_velocity: float = 0.0  # m/s, regularisation speed v_s of the slip direction
+    # issue 26: "plane" (Eq. 1) or "quadric" (quadric (2, 6): Z = c0 + c1 X + c2 Y + c3 X^2 +
+    # c4 X Y + c5 Y^2, left and right, in {S}); for a quadric p1, p2 are the left surface's
+    # tangent plane at the home contact (the Newton solve of the parasitic motion starts there)
+    surface: str = "plane"
+    quadric: np.ndarray | None = None
+
+    @property
+    def curved(self) -> bool:
+        """True for second-order surfaces (``surface = "quadric"``)."""
+        return self.surface == "quadric"
+
+    @property
+    def coefficients(self) -> np.ndarray:
+        """``(2, 6)``: the quadric coefficients of the left and right surfaces (a plane too)."""
+        if self.curved:
+            return frozen_array(np.asarray(self.quadric, float))
+        c = surfaces.plane_coefficients(self.p1, self.p2)
+        return frozen_array(np.stack([c, c]))
+
+    def normals_at(self, condyles: ArrayLike) -> np.ndarray:
+        """Unit surface normals at the condyle centres.
+
+        Args:
+            condyles: ``(..., 2, 3)`` condyle centres in ``{S}`` (left, right).
+
+        Returns:
+            ``(..., 2, 3)`` unit normals (HKP forces positive along them).
+        """
+        P = np.asarray(condyles, float)
+        if not self.curved:
+            return np.broadcast_to(self.normal, P.shape).copy()
+        c = self.coefficients
+        return np.stack(
+            [surfaces.unit_normal(c[s], P[..., s, 0], P[..., s, 1]) for s in range(2)], axis=-2
+        )
 
     @property
     def condyle_right(self) -> np.ndarray:
@@ -121,7 +168,16 @@ class HKP:
         """Unit plane normal ``n = (-p1, 0, 1)/sqrt(1 + p1^2)``.
 
         HKP forces are positive along it.
+
+        Raises:
+            MechanismError: the surfaces are curved (the normal depends on the contact point:
+                ``normals_at``).
         """
+        if self.curved:
+            raise MechanismError(
+                "hkp.surface = \"quadric\": the normal depends on the contact point "
+                "(HKP.normals_at); this path supports planes only"
+            )
         return frozen_array(np.array([-self.p1, 0.0, 1.0]) / math.sqrt(1.0 + self.p1**2))
 
 
@@ -516,8 +572,33 @@ def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") 
     gravity = rd.array(data, "gravity", "gravity", (3,))
 
     hkp_t = rd.get(data, "hkp", "hkp")
-    p1 = rd.number(hkp_t, "p1", "hkp.p1")
-    p2 = rd.number(hkp_t, "p2", "hkp.p2")
+    surface = hkp_t.get("surface", "plane") if isinstance(hkp_t, dict) else "plane"
+    if surface not in surfaces.SURFACES:
+        raise rd.fail("hkp.surface", f"must be one of {', '.join(surfaces.SURFACES)}, got {surface!r}")
+    quadric = None
+    if surface == "quadric":
+        for key in ("p1", "p2"):
+            if key in hkp_t:
+                raise rd.fail(
+                    f"hkp.{key}",
+                    'describes a plane; with surface = "quadric" give quadric_left/quadric_right',
+                )
+        quadric = frozen_array(
+            np.stack(
+                [
+                    rd.array(hkp_t, "quadric_left", "hkp.quadric_left", (6,)),
+                    rd.array(hkp_t, "quadric_right", "hkp.quadric_right", (6,)),
+                ]
+            )
+        )
+        c_home = rd.array(hkp_t, "condyle_left", "hkp.condyle_left", (3,))
+        p1, p2 = surfaces.tangent_plane(quadric[0], c_home[0], c_home[1])
+    else:
+        for key in ("quadric_left", "quadric_right"):
+            if key in hkp_t:
+                raise rd.fail(f"hkp.{key}", 'needs surface = "quadric"')
+        p1 = rd.number(hkp_t, "p1", "hkp.p1")
+        p2 = rd.number(hkp_t, "p2", "hkp.p2")
     x_range = rd.array(hkp_t, "x_range", "hkp.x_range", (2,))
     y_range = rd.array(hkp_t, "y_abs_range", "hkp.y_abs_range", (2,))
     if not x_range[0] < x_range[1]:
@@ -528,7 +609,17 @@ def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") 
     # At home {M} = {S}: the condyle must lie on the plane and inside its limits.
     scale = max(1.0, float(np.max(np.abs(condyle))))
     off = condyle[2] - (p1 * condyle[0] + p2)
-    if abs(off) > GEOMETRY_TOL * scale:
+    if quadric is not None:
+        reason = surfaces.validate(
+            quadric,
+            np.stack([condyle, condyle * np.array([1.0, -1.0, 1.0])]),
+            (float(x_range[0]), float(x_range[1])),
+            (float(y_range[0]), float(y_range[1])),
+            GEOMETRY_TOL * scale,
+        )
+        if reason is not None:
+            raise rd.fail("hkp.quadric_left/quadric_right", reason)
+    elif abs(off) > GEOMETRY_TOL * scale:
         raise rd.fail(
             "hkp.condyle_left", f"not on the plane Z = p1*X + p2 at home (off by {off:.3e} m)"
         )
@@ -549,6 +640,8 @@ def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") 
         condyle,
         mu,
         v_s,
+        surface,
+        quadric,
     )
 
     ee_t = rd.get(data, "end_effector", "end_effector")

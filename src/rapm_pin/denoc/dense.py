@@ -73,7 +73,9 @@ def hkp_wrench_basis(mech: Mechanism, motion: kinematics.EEMotion) -> np.ndarray
         and right.
     """
     B = np.empty((motion.R.shape[0], 6, 2))
-    batch.hkp_wrench_basis(pack(mech).P, np.ascontiguousarray(motion.R), B)
+    batch.hkp_wrench_basis(
+        pack(mech).P, np.ascontiguousarray(motion.p), np.ascontiguousarray(motion.R), B
+    )
     return B
 
 

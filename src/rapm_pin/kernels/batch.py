@@ -176,6 +176,7 @@ def denoc(
     P,
     C,
     counterpart,
+    p,
     R,
     A,
     t_EE,
@@ -200,7 +201,8 @@ def denoc(
     """DeNOC torques (and HKP forces) of every sample.
 
     DeNOC of every sample (``dynamics``): the RAPM's minimum-norm torques and HKP forces, or
-    with ``counterpart`` the 6RSS's torques.
+    with ``counterpart`` the 6RSS's torques (``p (N, 3)``: ``O_M``, where the surface normals are
+    taken on second-order surfaces).
     """
     n = A.shape[2]
     x = np.empty(n)
@@ -230,7 +232,7 @@ def denoc(
             dynamics.min_norm_torques(
                 J_theta1[i], A[i], gram_chol[i], c[i], W[i], R_rhs[i], x, tau[i]
             )
-            dynamics.hkp_forces(P, R[i], J_EE[i], q_GS[i], c[i], tau[i], W[i], B, lam[i])
+            dynamics.hkp_forces(P, p[i], R[i], J_EE[i], q_GS[i], c[i], tau[i], W[i], B, lam[i])
 
 
 @njit(cache=True, error_model="numpy")
@@ -238,6 +240,7 @@ def denoc_friction(
     P,
     C,
     counterpart,
+    p,
     R,
     t_EE,
     t_EE_dot,
@@ -311,6 +314,7 @@ def denoc_friction(
             P,
             C,
             counterpart,
+            p[i],
             R[i],
             t_EE[i],
             J_EE[i],
@@ -455,10 +459,10 @@ def coupler_wrenches(P, C, SM, A_S, A_M, n_c, F_c):
 
 
 @njit(cache=True, error_model="numpy")
-def hkp_wrench_basis(P, R, B):
-    """``dynamics.hkp_wrench_basis`` of every sample into ``B (N, 6, 2)``."""
+def hkp_wrench_basis(P, p, R, B):
+    """``dynamics.hkp_wrench_basis`` of every sample (``p (N, 3)`` = ``O_M``) into ``B (N, 6, 2)``."""
     for i in range(R.shape[0]):
-        dynamics.hkp_wrench_basis(P, R[i], B[i])
+        dynamics.hkp_wrench_basis(P, p[i], R[i], B[i])
 
 
 @njit(cache=True, error_model="numpy")

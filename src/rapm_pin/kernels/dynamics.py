@@ -8,6 +8,8 @@ Every kernel writes into the arrays it is given and allocates nothing.
 
 from __future__ import annotations
 
+import math
+
 from numba import njit
 
 from ..friction import (
@@ -32,12 +34,14 @@ from .layout import (
     GRAVITY,
     MU,
     NORMAL,
+    SURFACE,
     T_LEFT,
     T_RIGHT,
     V_SLIP,
     W_COUL,
     Z_C,
 )
+from .task import surface_terms
 from .layout import L as L_COL
 
 
@@ -145,11 +149,20 @@ def joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, theta_dd, A_S, A_M,
 
 
 @njit(cache=True, error_model="numpy")
-def hkp_wrench_basis(P, R, B):
+def contact_normal(P, s, x, y):
+    """Unit normal ``(-f_x, -f_y, 1)/|.|`` of surface ``s`` at the condyle centre ``(x, y)``."""
+    _, fx, fy = surface_terms(P, s, x, y)
+    inv = 1.0 / math.sqrt(1.0 + fx * fx + fy * fy)
+    return -fx * inv, -fy * inv, inv
+
+
+@njit(cache=True, error_model="numpy")
+def hkp_wrench_basis(P, p, R, B):
     """Wrench of a unit normal force at each condyle.
 
     ``B (6, 2)``: wrench on the end effector (about ``O_M``) of a unit normal force at each
-    condyle, ``[r x n; n]``.
+    condyle, ``[r x n; n]``; ``n`` is the plane's normal, or on second-order surfaces
+    (issue 26) the normal at the condyle centre ``p + r`` (``p = O_M``, ``p[:3]`` used).
     """
     n0, n1, n2 = P[NORMAL], P[NORMAL + 1], P[NORMAL + 2]
     for s in range(2):
@@ -157,6 +170,8 @@ def hkp_wrench_basis(P, R, B):
         r0 = R[0, 0] * P[o] + R[0, 1] * P[o + 1] + R[0, 2] * P[o + 2]
         r1 = R[1, 0] * P[o] + R[1, 1] * P[o + 1] + R[1, 2] * P[o + 2]
         r2 = R[2, 0] * P[o] + R[2, 1] * P[o + 1] + R[2, 2] * P[o + 2]
+        if P[SURFACE] != 0.0:
+            n0, n1, n2 = contact_normal(P, s, p[0] + r0, p[1] + r1)
         B[0, s], B[1, s], B[2, s] = r1 * n2 - r2 * n1, r2 * n0 - r0 * n2, r0 * n1 - r1 * n0
         B[3, s], B[4, s], B[5, s] = n0, n1, n2
 
@@ -197,14 +212,14 @@ def min_norm_torques(J_theta1, A, gram_chol, c, W, R_rhs, x, tau):
 
 
 @njit(cache=True, error_model="numpy")
-def hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, lam):
+def hkp_forces(P, p, R, J_EE, q_GS, c, tau, W, B, lam):
     """HKP normal forces from the 6-D balance of the end effector.
 
     HKP normal forces ``lam (2,)`` from the 6-D balance of the end effector,
     ``W_hkp lam = W - J_EE^T diag(1/q_GS) (tau - c)``, in the least-squares sense (``B (6, 2)``
     scratch for ``W_hkp``).
     """
-    hkp_wrench_basis(P, R, B)
+    hkp_wrench_basis(P, p, R, B)
     a00 = a01 = a11 = b0 = b1 = 0.0
     for i in range(6):
         rhs = W[i]
@@ -266,7 +281,7 @@ def counterpart_torques(J_EE, q_GS, c, W, LU, tau):
 # Friction (issue 16): the 2-D family tau_dyn = a + sum_k (g_k N_k + mu |N_k| h_k)
 # ---------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")
-def friction_basis(P, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H):
+def friction_basis(P, p, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H):
     """Torques per unit normal force ``G (6, 2)`` and per unit friction magnitude ``H (6, 2)``.
 
     With ``K^T = diag(q_GS) J_EE^-T``: ``g_k = -K^T B_k`` (``B_k = [r_k x n; n]``, the wrench of a
@@ -276,7 +291,7 @@ def friction_basis(P, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H):
     wrench ``-mu |N_k| [r_k x u_k; u_k]``, which the chains must make up. ``H = 0`` without HKP
     friction. Scratch: ``B (6, 2)``, ``LU (6, 6)``, ``y (6,)``, ``u (3,)``.
     """
-    hkp_wrench_basis(P, R, B)
+    hkp_wrench_basis(P, p, R, B)
     mu = P[MU]
     for s in range(2):
         for i in range(6):
@@ -315,6 +330,7 @@ def friction_torques(
     P,
     C,
     counterpart,
+    p,
     R,
     t_EE,
     J_EE,
@@ -355,7 +371,7 @@ def friction_torques(
             tau_dyn[i] = a[i]
         lam[0] = lam[1] = 0.0
     else:
-        friction_basis(P, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H)
+        friction_basis(P, p, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H)
         quadrant = min_norm_normal_forces_into(a, G, H, P[MU], L_T, lam, aw, Cq, Cw, y2)
         torques_at(a, G, H, P[MU], lam, tau_dyn)
     motor_friction(C, theta_d, tau_friction)

@@ -13,7 +13,10 @@ NORMAL = 14  # unit plane normal (3)
 EE_MASS, EE_INERTIA, BITE_POINT, GRAVITY = 17, 18, 27, 30  # inertia about O_M in {M} (9, row-major)
 WEIGHT, CRANK_RADIUS_MAX = 33, 34  # the static scale of rapm_pin.sanity
 MU, V_SLIP = 35, 36  # HKP Coulomb coefficient and its regularisation speed (issue 16)
-N_P = 37
+# issue 26: 0 plane (Eq. 5 in closed form), 1 quadric (Newton); then the six coefficients
+# c0..c5 of Z = c0 + c1 X + c2 Y + c3 X^2 + c4 X Y + c5 Y^2 of the left and of the right surface
+SURFACE, QUADRIC_LEFT, QUADRIC_RIGHT = 37, 38, 44
+N_P = 50
 
 # ---- C: one row per chain -----------------------------------------------------------------
 G, X_C, Y_C, Z_C, M_LOCAL = 0, 3, 6, 9, 12  # 3 columns each

@@ -608,6 +608,7 @@ def _dynamics_at_pose(
             P,
             C,
             False,
+            x6,
             R,
             t_EE,
             J_EE,
@@ -663,7 +664,7 @@ def _dynamics_at_pose(
                 return INFEASIBLE_DISTRIBUTION
         return sanity_status(P, opts[OPT_SANITY_FACTOR], bite, tau, hkp)
     dynamics.min_norm_torques(J_theta1, A, Lf, c, W, Rr, x, tau)
-    dynamics.hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, hkp)
+    dynamics.hkp_forces(P, x6, R, J_EE, q_GS, c, tau, W, B, hkp)
     if strategy != distribution.MIN_NORM:
         distribution.null_space(J_theta1, Q, A_scratch, v6)
         for k in range(6):
@@ -947,7 +948,7 @@ def forward_dynamics(
         W,
         Rr,
     )
-    dynamics.hkp_forces(P, R, J_EE, q_GS, c, tau, W, B, hkp)
+    dynamics.hkp_forces(P, x6, R, J_EE, q_GS, c, tau, W, B, hkp)
     return _check(
         P, C, opts, flags, th, ratio, GS, SM, q_GS, x6, R, condyles, ujs, J_theta1, G, Lf, hi, lo, w
     )

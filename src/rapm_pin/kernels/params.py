@@ -35,7 +35,10 @@ from .layout import (
     NORMAL,
     P1,
     P2,
+    QUADRIC_LEFT,
+    QUADRIC_RIGHT,
     RC,
+    SURFACE,
     T_LEFT,
     T_RIGHT,
     TX,
@@ -77,7 +80,11 @@ def pack(mech) -> Packed:
     P[T_LEFT : T_LEFT + 3], P[T_RIGHT : T_RIGHT + 3] = hkp.condyles
     P[X_LO], P[X_HI] = hkp.x_range
     P[Y_LO], P[Y_HI] = hkp.y_abs_range
-    P[NORMAL : NORMAL + 3] = hkp.normal
+    # a quadric's normal depends on the contact point (dynamics.contact_normal): keep its
+    # home tangent plane's here
+    P[NORMAL : NORMAL + 3] = (
+        hkp.normal if not hkp.curved else np.array([-hkp.p1, 0, 1]) / np.hypot(1.0, hkp.p1)
+    )
     P[EE_MASS] = ee.mass
     P[EE_INERTIA : EE_INERTIA + 9] = np.asarray(ee.com_inertia, float).ravel()
     P[BITE_POINT : BITE_POINT + 3] = ee.bite_point
@@ -85,6 +92,8 @@ def pack(mech) -> Packed:
     P[WEIGHT] = sanity.total_mass(mech) * float(np.linalg.norm(mech.gravity))
     P[CRANK_RADIUS_MAX] = float(np.max(mech.crank_radius))
     P[MU], P[V_SLIP] = hkp.friction, hkp.friction_velocity
+    P[SURFACE] = 1.0 if hkp.curved else 0.0
+    P[QUADRIC_LEFT : QUADRIC_LEFT + 6], P[QUADRIC_RIGHT : QUADRIC_RIGHT + 6] = hkp.coefficients
 
     C = np.zeros((6, N_COL))
     C[:, G : G + 3] = mech.G

@@ -9,13 +9,187 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
-from .layout import P1, P2, TX, TZ
+from .layout import P1, P2, QUADRIC_LEFT, QUADRIC_RIGHT, SURFACE, T_LEFT, T_RIGHT, TX, TZ
+
+#: Newton iterations of the parasitic motion on second-order surfaces, and the step (m, rad)
+#: below which it has converged (one more step is taken there).
+NEWTON_MAX_ITER = 30
+NEWTON_STEP_TOL = 1e-12
+#: Largest residual (m) of the surface equations accepted after the Newton solve.
+NEWTON_RESIDUAL_TOL = 1e-11
 
 
 @njit(cache=True, error_model="numpy")
 def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig):
+    """Eq. (5), or its Newton solve on second-order surfaces (issue 26), with derivatives.
+
+    ``Z(q), gamma(q)`` with gradients ``Z_q, gamma_q (4,)`` and, for ``order >= 2``, Hessians
+    ``Z_qq, gamma_qq (4, 4)`` (written in place); ``trig (6,)`` receives the cosines and sines
+    of ``alpha, beta, gamma``. Planes (``P[SURFACE] = 0``) use the closed form
+    (``parasitic_plane``), quadrics ``parasitic_quadric``. Returns ``(Z, gamma)`` (NaN where the
+    Newton solve fails).
+    """
+    if P[SURFACE] == 0.0:
+        return parasitic_plane(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig)
+    return parasitic_quadric(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig)
+
+
+@njit(cache=True, error_model="numpy")
+def _derivative_cs(c, s, n):
+    """``(C, S, e)`` of the ``n``-th derivative of a rotation by an angle with cosine ``c``."""
+    if n == 0:
+        return c, s, 1.0
+    if n == 1:
+        return -s, c, 0.0
+    return -c, -s, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def rotated_derivative(trig, i, j, k, tx, ty, tz):
+    """``d^(i+j+k) (R t) / d alpha^i d beta^j d gamma^k`` for ``R = Rx Ry Rz`` (3 scalars)."""
+    C, S, e = _derivative_cs(trig[4], trig[5], k)
+    u0, u1, u2 = C * tx - S * ty, S * tx + C * ty, e * tz
+    C, S, e = _derivative_cs(trig[2], trig[3], j)
+    w0, w1, w2 = C * u0 + S * u2, e * u1, -S * u0 + C * u2
+    C, S, e = _derivative_cs(trig[0], trig[1], i)
+    return e * w0, C * w1 - S * w2, S * w1 + C * w2
+
+
+@njit(cache=True, error_model="numpy")
+def surface_terms(P, s, x, y):
+    """``(f, f_x, f_y)`` of surface ``s`` (0 left, 1 right) at ``(x, y)``."""
+    o = QUADRIC_LEFT if s == 0 else QUADRIC_RIGHT
+    c0, c1, c2, c3, c4, c5 = P[o], P[o + 1], P[o + 2], P[o + 3], P[o + 4], P[o + 5]
+    f = c0 + c1 * x + c2 * y + c3 * x * x + c4 * x * y + c5 * y * y
+    return f, c1 + 2.0 * c3 * x + c4 * y, c2 + c4 * x + 2.0 * c5 * y
+
+
+@njit(cache=True, error_model="numpy")
+def _residual(P, s, q, Z, trig):
+    """``F_s = Z_s - f_s(X_s, Y_s)`` of condyle ``s`` and ``dF_s/dgamma``."""
+    o = T_LEFT if s == 0 else T_RIGHT
+    tx, ty, tz = P[o], P[o + 1], P[o + 2]
+    vx, vy, vz = rotated_derivative(trig, 0, 0, 0, tx, ty, tz)
+    gx, gy, gz = rotated_derivative(trig, 0, 0, 1, tx, ty, tz)
+    f, fx, fy = surface_terms(P, s, q[0] + vx, q[1] + vy)
+    return Z + vz - f, gz - fx * gx - fy * gy
+
+
+@njit(cache=True, error_model="numpy")
+def parasitic_quadric(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig):
+    """The parasitic motions on second-order surfaces by Newton, derivatives by the IFT.
+
+    The two condyle centres ``p_s = [X, Y, Z] + R t_s`` satisfy ``F_s = p_s,z - f_s(p_s,x,
+    p_s,y) = 0`` (s = left, right); Newton on ``u = (Z, gamma)`` starts from Eq. (5) on the
+    left surface's tangent plane at home (``P[P1], P[P2]``). With ``w = (q, u)``, ``D = dw/dq =
+    [I; u_q]``: ``u_q = -F_u^-1 F_q`` and ``u_qq = -F_u^-1 [D^T F_s,ww D]_s`` (exact; no finite
+    differences). Same outputs as ``parasitic_plane``; NaN when Newton does not converge or
+    ``F_u`` is singular.
+    """
+    Z, gamma = parasitic_plane(P, q, 1, Z_q, gamma_q, Z_qq, gamma_qq, trig)
+    if not (Z == Z and gamma == gamma):
+        Z, gamma = 0.0, 0.0
+    ok = False
+    for _ in range(NEWTON_MAX_ITER):
+        trig[4], trig[5] = math.cos(gamma), math.sin(gamma)
+        FL, gL = _residual(P, 0, q, Z, trig)
+        FR, gR = _residual(P, 1, q, Z, trig)
+        det = gR - gL
+        if not abs(det) > 1e-12:
+            break
+        d_gamma = -(FR - FL) / det
+        d_Z = -FL - gL * d_gamma
+        Z += d_Z
+        gamma += d_gamma
+        if abs(d_Z) < NEWTON_STEP_TOL and abs(d_gamma) < NEWTON_STEP_TOL:
+            ok = True
+            break
+    trig[4], trig[5] = math.cos(gamma), math.sin(gamma)
+    FL, gL = _residual(P, 0, q, Z, trig)
+    FR, gR = _residual(P, 1, q, Z, trig)
+    det = gR - gL
+    if not (
+        ok and abs(FL) < NEWTON_RESIDUAL_TOL and abs(FR) < NEWTON_RESIDUAL_TOL and abs(det) > 1e-12
+    ):
+        Z_q[:] = np.nan
+        gamma_q[:] = np.nan
+        Z_qq[:] = np.nan
+        gamma_qq[:] = np.nan
+        return np.nan, np.nan
+    # gradients: w = (X, Y, alpha, beta, Z, gamma); dp/dw columns and d2p/dw2 (angle pairs only)
+    Fw = np.empty((2, 6))
+    Fww = np.zeros((2, 6, 6))
+    dp = np.zeros((6, 3))
+    d2p = np.zeros((6, 6, 3))
+    ang = (2, 3, 5)
+    for s in range(2):
+        o = T_LEFT if s == 0 else T_RIGHT
+        tx, ty, tz = P[o], P[o + 1], P[o + 2]
+        vx, vy, _ = rotated_derivative(trig, 0, 0, 0, tx, ty, tz)
+        _, fx, fy = surface_terms(P, s, q[0] + vx, q[1] + vy)
+        oq = QUADRIC_LEFT if s == 0 else QUADRIC_RIGHT
+        fxx, fxy, fyy = 2.0 * P[oq + 3], P[oq + 4], 2.0 * P[oq + 5]
+        dp[:] = 0.0
+        dp[0, 0] = dp[1, 1] = dp[4, 2] = 1.0
+        for m in range(3):
+            e = (1 if m == 0 else 0, 1 if m == 1 else 0, 1 if m == 2 else 0)
+            dp[ang[m], 0], dp[ang[m], 1], dp[ang[m], 2] = rotated_derivative(
+                trig, e[0], e[1], e[2], tx, ty, tz
+            )
+            if order >= 2:
+                for n in range(m, 3):
+                    i = e[0] + (1 if n == 0 else 0)
+                    j = e[1] + (1 if n == 1 else 0)
+                    k = e[2] + (1 if n == 2 else 0)
+                    a0, a1, a2 = rotated_derivative(trig, i, j, k, tx, ty, tz)
+                    r, t = ang[m], ang[n]
+                    d2p[r, t, 0] = d2p[t, r, 0] = a0
+                    d2p[r, t, 1] = d2p[t, r, 1] = a1
+                    d2p[r, t, 2] = d2p[t, r, 2] = a2
+        for i in range(6):
+            Fw[s, i] = dp[i, 2] - fx * dp[i, 0] - fy * dp[i, 1]
+        if order >= 2:
+            for i in range(6):
+                for j in range(6):
+                    Fww[s, i, j] = (
+                        d2p[i, j, 2]
+                        - fx * d2p[i, j, 0]
+                        - fy * d2p[i, j, 1]
+                        - fxx * dp[i, 0] * dp[j, 0]
+                        - fxy * (dp[i, 0] * dp[j, 1] + dp[i, 1] * dp[j, 0])
+                        - fyy * dp[i, 1] * dp[j, 1]
+                    )
+    # F_u = [[Fw[0,4], Fw[0,5]], [Fw[1,4], Fw[1,5]]] with Fw[s,4] = 1
+    a, b, c, d = Fw[0, 4], Fw[0, 5], Fw[1, 4], Fw[1, 5]
+    inv_det = 1.0 / (a * d - b * c)
+    D = np.zeros((6, 4))
+    for i in range(4):
+        D[i, i] = 1.0
+        Z_q[i] = -(d * Fw[0, i] - b * Fw[1, i]) * inv_det
+        gamma_q[i] = -(-c * Fw[0, i] + a * Fw[1, i]) * inv_det
+        D[4, i], D[5, i] = Z_q[i], gamma_q[i]
+    if order < 2:
+        return Z, gamma
+    for i in range(4):
+        for j in range(i, 4):
+            h0 = 0.0
+            h1 = 0.0
+            for k in range(6):
+                for m in range(6):
+                    h0 += D[k, i] * Fww[0, k, m] * D[m, j]
+                    h1 += D[k, i] * Fww[1, k, m] * D[m, j]
+            zq = -(d * h0 - b * h1) * inv_det
+            gq = -(-c * h0 + a * h1) * inv_det
+            Z_qq[i, j] = Z_qq[j, i] = zq
+            gamma_qq[i, j] = gamma_qq[j, i] = gq
+    return Z, gamma
+
+
+@njit(cache=True, error_model="numpy")
+def parasitic_plane(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig):
     """Eq. (5): the parasitic motions with their derivatives.
 
     Eq. (5): ``Z(q), gamma(q)`` with gradients ``Z_q, gamma_q (4,)`` and, for ``order >= 2``,

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..errors import WorkspaceError
 from ..kernels import batch
 from ..kernels.params import pack
 from ..spatial import skew
@@ -49,6 +50,9 @@ def parasitic_derivatives(mech: Mechanism, q: np.ndarray, order: int = 2) -> Par
     Returns:
         ``Parasitic`` with ``Z, gamma (N,)``, ``Z_q, gamma_q (N, 4)`` and
         ``Z_qq, gamma_qq (N, 4, 4)`` (None with ``order=1``).
+
+    Raises:
+        WorkspaceError: the Newton solve on second-order HKP surfaces fails at a sample.
     """
     q = np.ascontiguousarray(q, dtype=float)
     N = q.shape[0]
@@ -56,9 +60,33 @@ def parasitic_derivatives(mech: Mechanism, q: np.ndarray, order: int = 2) -> Par
     Z_q, gamma_q = np.empty((N, 4)), np.empty((N, 4))
     Z_qq, gamma_qq = np.empty((N, 4, 4)), np.empty((N, 4, 4))
     batch.parasitic(pack(mech).P, q, order, Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq)
+    if mech.hkp.curved:
+        check_parasitic_solved(Z, q)
     if order < 2:
         return Parasitic(Z, gamma, Z_q, gamma_q, None, None)
     return Parasitic(Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq)
+
+
+def check_parasitic_solved(Z: np.ndarray, q: np.ndarray) -> None:
+    """Raise at the first sample where the Newton solve on the HKP surfaces failed (issue 26).
+
+    Args:
+        Z: ``(N,)`` parasitic ``Z`` of the kernels (NaN where the solve failed).
+        q: ``(N, 4)`` the task poses.
+
+    Raises:
+        WorkspaceError: the first such sample (local index) and its pose.
+    """
+    bad = ~np.isfinite(Z)
+    if np.any(bad):
+        n = int(np.argmax(bad))
+        X, Y, alpha, beta = (float(v) for v in q[n])
+        raise WorkspaceError(
+            f"sample {n}: no regular solution Z, gamma of the HKP surface equations at X = "
+            f"{X:.6g} m, Y = {Y:.6g} m, alpha = {alpha:.6g}, beta = {beta:.6g} rad (Newton "
+            "did not converge or dF/d(Z, gamma) is singular)",
+            n,
+        )
 
 
 def parasitic(mech: Mechanism, q: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
@@ -173,6 +201,7 @@ def ee_motion(
 
     Raises:
         ValueError: an input has the wrong shape.
+        WorkspaceError: the Newton solve on second-order HKP surfaces fails at a sample.
     """
     n = 6 if counterpart else 4
     q, _ = as_batch(q, n, "x6" if counterpart else "q")
@@ -212,6 +241,8 @@ def ee_motion(
         E_dot,
         Phi_q_dot,
     )
+    if not counterpart and mech.hkp.curved:
+        check_parasitic_solved(x6[:, 2], q)
     pose = dict(x6=x6, p=x6[:, :3].copy(), R=R, A=A, Phi_q=Phi_q, E=E)
     if level == 0:
         return EEMotion(**pose)
