@@ -175,7 +175,7 @@ class HKP:
         """
         if self.curved:
             raise MechanismError(
-                "hkp.surface = \"quadric\": the normal depends on the contact point "
+                'hkp.surface = "quadric": the normal depends on the contact point '
                 "(HKP.normals_at); this path supports planes only"
             )
         return frozen_array(np.array([-self.p1, 0.0, 1.0]) / math.sqrt(1.0 + self.p1**2))
@@ -574,7 +574,9 @@ def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") 
     hkp_t = rd.get(data, "hkp", "hkp")
     surface = hkp_t.get("surface", "plane") if isinstance(hkp_t, dict) else "plane"
     if surface not in surfaces.SURFACES:
-        raise rd.fail("hkp.surface", f"must be one of {', '.join(surfaces.SURFACES)}, got {surface!r}")
+        raise rd.fail(
+            "hkp.surface", f"must be one of {', '.join(surfaces.SURFACES)}, got {surface!r}"
+        )
     quadric = None
     if surface == "quadric":
         for key in ("p1", "p2"):

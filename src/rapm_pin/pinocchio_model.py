@@ -23,7 +23,7 @@ from .distribution import (
     distribute_with_friction,
     null_space_basis,
 )
-from .errors import WorkspaceError
+from .errors import MechanismError, WorkspaceError
 from .mechanism import Mechanism
 from .methods import ChunkSolver, MethodResult
 from .urdf import EE_JOINTS, reference_urdf_path, urdf_string
@@ -73,6 +73,9 @@ class PinocchioRAPM:
             mech: the mechanism (chain names, HKP plane ``Z = p1 X + p2``).
             model: its tree (``build_model``), with the frames ``<chain>_M_coupler``,
                 ``<chain>_M_ee``, ``condyle_L``, ``condyle_R`` and ``bite_point``.
+
+        Raises:
+            MechanismError: the HKPs are second-order surfaces (issue 26; not modelled here).
         """
         self.mech = mech
         self.model = model
@@ -92,6 +95,12 @@ class PinocchioRAPM:
             )
             cm.name = f"loop_{c.name}"
             loops.append(cm)
+        if mech.hkp.curved:
+            raise MechanismError(
+                'hkp.surface = "quadric": the Pinocchio layer models plane HKPs only (no '
+                "point-on-surface constraint rows yet); use method 'denoc' or 'lagrange' and the "
+                "lean simulation plant"
+            )
         n = mech.hkp.normal
         offset = mech.hkp.p2 / np.sqrt(1.0 + mech.hkp.p1**2)  # Z = p1 X + p2  <=>  n . p = offset
         planes = [

@@ -460,7 +460,7 @@ def coupler_wrenches(P, C, SM, A_S, A_M, n_c, F_c):
 
 @njit(cache=True, error_model="numpy")
 def hkp_wrench_basis(P, p, R, B):
-    """``dynamics.hkp_wrench_basis`` of every sample (``p (N, 3)`` = ``O_M``) into ``B (N, 6, 2)``."""
+    """``dynamics.hkp_wrench_basis`` of every sample (``p (N, 3)``: ``O_M``) into ``B``."""
     for i in range(R.shape[0]):
         dynamics.hkp_wrench_basis(P, p[i], R[i], B[i])
 

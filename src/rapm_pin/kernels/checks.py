@@ -107,7 +107,8 @@ def condyle_flags(P, p, R, condyles):
             condyles[s, i] = p[i] + R[i, 0] * P[o] + R[i, 1] * P[o + 1] + R[i, 2] * P[o + 2]
         x, y = condyles[s, 0], abs(condyles[s, 1])
         tol = CONDYLE_TOL
-        if x < P[X_LO] - tol or x > P[X_HI] + tol or y < P[Y_LO] - tol or y > P[Y_HI] + tol:
+        # written so that a NaN position (a failed parasitic solve on a curved surface) is flagged
+        if not (P[X_LO] - tol <= x <= P[X_HI] + tol and P[Y_LO] - tol <= y <= P[Y_HI] + tol):
             f |= CONDYLE_LEFT if s == 0 else CONDYLE_RIGHT
     return f
 

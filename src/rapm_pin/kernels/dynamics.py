@@ -41,8 +41,8 @@ from .layout import (
     W_COUL,
     Z_C,
 )
-from .task import surface_terms
 from .layout import L as L_COL
+from .task import surface_terms
 
 
 @njit(cache=True, error_model="numpy")
