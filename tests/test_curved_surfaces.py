@@ -1,5 +1,8 @@
 """Second-order HKP surfaces (issue 26): parsing, parasitic motion, forces, agreement."""
 
+import json
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -10,11 +13,12 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import rapm_pin as rp
-from rapm_pin import kinematics, lagrange, mechanism, surfaces
+from rapm_pin import kinematics, lagrange, mechanism, reports, surfaces
 from rapm_pin import simulation as S
 from rapm_pin.online import OnlineInverseDynamics, Status
 from rapm_pin.trajectory import reference_trajectory_at
 
+RAPM = str(Path(sys.executable).parent / "rapm")
 EXAMPLE = Path(__file__).parents[1] / "examples" / "data" / "rapm_curved_eminence.toml"
 #: Eq. (1)'s plane bent with Z'' = 16 /m (the issue's example), and the home condyle (m).
 BENT = [0.018623, -0.684, 0.0, 8.0, 0.0, 0.0]
@@ -247,3 +251,32 @@ def test_open_loop_replay_follows_the_motion_on_curved_surfaces(curved):
 def test_the_pinocchio_layer_refuses_quadrics(curved, traj):
     with pytest.raises(rp.MechanismError, match=r'hkp\.surface = "quadric": the Pinocchio layer'):
         rp.inverse_dynamics(curved, traj.slice(0, 3), method="pinocchio")
+
+
+# ---------------------------------------------------------------------------------------
+# rapm compare --surfaces
+# ---------------------------------------------------------------------------------------
+def test_surface_pair_of_the_reference_is_the_example(mech, curved):
+    pair = reports.surface_pair(mech)
+    assert pair["plane"] is mech
+    np.testing.assert_allclose(pair["quadric"].hkp.coefficients, [BENT, BENT], rtol=0, atol=1e-12)
+    back = reports.surface_pair(curved)["plane"]
+    assert not back.hkp.curved
+    assert back.hkp.p1 == pytest.approx(mech.hkp.p1, abs=1e-12)
+    assert back.hkp.p2 == pytest.approx(mech.hkp.p2, abs=1e-9)
+
+
+def test_compare_surfaces_cli(tmp_path, mech, curved):
+    out = tmp_path / "surf"
+    r = subprocess.run(
+        [RAPM, "compare", "--surfaces", "--out", str(out)], capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    rows = json.loads((out / "surfaces.json").read_text())["surfaces"]
+    assert set(rows) == {"plane", "quadric"} and (out / "surfaces.png").exists()
+    traj = rp.reference_trajectory()
+    for surface, m in (("plane", mech), ("quadric", curved)):
+        sol = rp.inverse_dynamics(m, traj)
+        assert rows[surface]["F"] == pytest.approx(sol.F, rel=1e-12)
+        assert rows[surface]["hkp_left_range"][0] == pytest.approx(sol.hkp_force[:, 0].min())
+    assert "time per sample (us)" in r.stdout and "HKP left min (N)" in r.stdout

@@ -30,6 +30,7 @@ from .outputs import (
     write_json,
     write_simulation,
     write_solve,
+    write_surfaces,
     write_table1,
 )
 from .sanity import SANITY_FACTOR
@@ -246,7 +247,14 @@ def cmd_compare(args) -> int:
     traj = _load_trajectory(args, mech)
     options = _distribution_options(args)
     with OutputRun(args.out, force=args.force, force_all=args.force_all, command="compare") as run:
-        if args.distributions:
+        if args.surfaces:
+            rows, sols, poses = reports.compare_surfaces(
+                mech, traj, args.curvature, progress_for=_progress_for(args)
+            )
+            run.clear()
+            write_surfaces(run.path, traj, rows, sols, poses)
+            lines = reports.surfaces_lines(rows, mech.chain_names)
+        elif args.distributions:
             rows, sols = reports.compare_distributions(mech, traj, options, _progress_for(args))
             run.clear()
             write_distributions(run.path, traj, reports.distributions_summary(options, rows), sols)
@@ -262,6 +270,7 @@ def cmd_compare(args) -> int:
             {
                 "command": "compare",
                 "distributions": args.distributions,
+                "surfaces": args.surfaces,
                 "trajectory": str(args.trajectory or "reference"),
                 "distribution_options": _plain(options),
             }
@@ -709,6 +718,18 @@ def build_parser() -> argparse.ArgumentParser:
         "--distributions",
         action="store_true",
         help="compare the torque distributions instead (peak torque, F, HKP loads) with a plot",
+    )
+    c.add_argument(
+        "--surfaces",
+        action="store_true",
+        help="compare plane and second-order HKP surfaces with the same tangent plane at the "
+        "home contact (F, peak torques, HKP forces, parasitic motion, time) with a plot",
+    )
+    c.add_argument(
+        "--curvature",
+        type=_finite,
+        default=reports.DEFAULT_CURVATURE,
+        help="with --surfaces and a plane mechanism: Z'' (1/m) of the quadric (default 16)",
     )
     _distribution_arguments(c)
 

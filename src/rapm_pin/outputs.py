@@ -770,3 +770,18 @@ def write_simulation(
         viewer.show(first.x[0])
         viewer.animate(first.x[::step], fps=fps, repetitions=1000, q_reference=first.x_ref[::step])
         atomic_write_text(out / "simulation.html", viewer.static_html())
+
+
+def write_surfaces(out: Path, traj: Trajectory, rows: dict, sols: dict, poses: dict) -> None:
+    """``rapm compare --surfaces``: ``surfaces.json`` and ``surfaces.png`` (issue 26).
+
+    Args:
+        out: the output directory.
+        traj: the trajectory.
+        rows: ``reports.compare_surfaces`` rows (surface -> row).
+        sols: surface -> ``Solution``.
+        poses: surface -> ``x6 (N, 6)``.
+    """
+    out = Path(out)
+    write_json(out / "surfaces.json", {"surfaces": rows})
+    plots.plot_surfaces(out / "surfaces.png", traj.t, sols, poses)

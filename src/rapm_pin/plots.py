@@ -298,3 +298,33 @@ def plot_tangential(path: Path, t: np.ndarray, T: np.ndarray) -> Path:
         axes[k].legend(fontsize=8, ncol=4)
     axes[-1].set_xlabel("t (s)")
     return _save(fig, path)
+
+
+def plot_surfaces(path: Path, t: np.ndarray, sols: dict, poses: dict) -> Path:
+    """Plane vs quadric HKPs (issue 26): HKP forces and the parasitic motion over time.
+
+    Args:
+        path: the PNG file.
+        t: times ``(N,)`` (s).
+        sols: surface ("plane", "quadric") -> ``Solution``.
+        poses: surface -> the 6-D poses ``x6 (N, 6)`` (m, rad).
+
+    Returns:
+        ``path`` as a ``Path`` (PNG, written atomically).
+    """
+    fig, axes = _figure(3, height=2.6)
+    for name, sol in sols.items():
+        for s, side in enumerate(("left", "right")):
+            ls = "-" if s == 0 else "--"
+            axes[0].plot(t, sol.hkp_force[:, s], lw=1.0, ls=ls, label=f"{name} {side}")
+        axes[1].plot(t, 1e3 * poses[name][:, 2], lw=1.0, label=name)
+        axes[2].plot(t, np.degrees(poses[name][:, 5]), lw=1.0, label=name)
+    axes[0].set_ylabel("HKP force (N)")
+    axes[0].axhline(0.0, color="k", lw=0.6)
+    axes[1].set_ylabel("parasitic Z (mm)")
+    axes[2].set_ylabel("parasitic gamma (deg)")
+    axes[2].set_xlabel("t (s)")
+    axes[0].legend(fontsize=7, ncol=2)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return _save(fig, path)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -707,3 +707,118 @@ def _model_errors(errors: Mapping) -> str:
     return ", ".join(
         f"{k} {v['max_relative']:.2%}" for k, v in errors.items() if isinstance(v, Mapping)
     )
+
+
+# ---------------------------------------------------------------------------------------
+# plane vs second-order HKP surfaces (issue 26)
+# ---------------------------------------------------------------------------------------
+#: The curvature ``Z''`` (1/m) of the quadric made from a plane mechanism by ``surface_pair``
+#: (the issue's example: Eq. 1's plane bent with 16 /m).
+DEFAULT_CURVATURE = 16.0
+
+
+def surface_pair(mech: Mechanism, curvature: float = DEFAULT_CURVATURE) -> dict[str, Mechanism]:
+    """The mechanism on a plane and on a quadric with the same tangent plane at the home contact.
+
+    A plane mechanism is bent along X: ``Z = p2 + p1 X + curvature/2 (X - X0)^2`` on both
+    condyles (``X0`` the home contact); a quadric mechanism is paired with the plane
+    ``Z = p1 X + p2`` of its left surface's tangent at home (``hkp.p1, hkp.p2``).
+
+    Args:
+        mech: the mechanism (plane or quadric HKPs).
+        curvature: ``Z''`` (1/m) of the quadric made from a plane.
+
+    Returns:
+        ``{"plane": ..., "quadric": ...}``.
+    """
+    hkp = mech.hkp
+    if hkp.curved:
+        plane = replace(hkp, surface="plane", quadric=None)
+        return {"plane": replace(mech, hkp=plane, sha256=""), "quadric": mech}
+    x0, k = float(hkp.condyle_left[0]), float(curvature)
+    c = np.array([hkp.p2 + 0.5 * k * x0 * x0, hkp.p1 - k * x0, 0.0, 0.5 * k, 0.0, 0.0])
+    quadric = replace(hkp, surface="quadric", quadric=np.stack([c, c]))
+    return {"plane": mech, "quadric": replace(mech, hkp=quadric, sha256="")}
+
+
+def compare_surfaces(
+    mech: Mechanism,
+    traj: Trajectory,
+    curvature: float = DEFAULT_CURVATURE,
+    progress_for: ProgressFor | None = None,
+) -> tuple[dict[str, dict], dict[str, Solution], dict[str, np.ndarray]]:
+    """DeNOC on the plane and on the quadric of ``surface_pair`` (``rapm compare --surfaces``).
+
+    Args:
+        mech: the mechanism (plane or quadric HKPs).
+        traj: the task trajectory.
+        curvature: ``Z''`` (1/m) of the quadric made from a plane mechanism.
+        progress_for: ``progress_for(surface)`` gives the progress callback of one solve.
+
+    Returns:
+        ``(rows, sols, poses)``: per surface ``F``, peak torque per chain, HKP force ranges, the
+        parasitic motion's range, the time per sample (us and ``rnea`` units of this run) and
+        the surface coefficients; the solutions; the 6-D poses ``x6 (N, 6)``.
+    """
+    from .benchmark import rnea_unit
+
+    progress_for = progress_for or _no_progress
+    unit = rnea_unit(2000)
+    rows, sols, poses = {}, {}, {}
+    for surface, m in surface_pair(mech, curvature).items():
+        solve.inverse_dynamics(m, traj.slice(0, 2))  # loads the compiled kernels
+        sol = solve.inverse_dynamics(m, traj, progress=progress_for(surface))
+        sols[surface] = sol
+        poses[surface] = x6 = kinematics.full_pose(m, traj.q)
+        Z, gamma = x6[:, 2], x6[:, 5]
+        per_sample = sol.elapsed / traj.n_samples
+        rows[surface] = {
+            "coefficients": m.hkp.coefficients.tolist(),
+            "F": sol.F,
+            "peak_abs_torque": np.abs(sol.tau).max(axis=0).tolist(),
+            "hkp_left_range": [float(sol.hkp_force[:, 0].min()), float(sol.hkp_force[:, 0].max())],
+            "hkp_right_range": [
+                float(sol.hkp_force[:, 1].min()),
+                float(sol.hkp_force[:, 1].max()),
+            ],
+            "Z_range_m": [float(Z.min()), float(Z.max())],
+            "gamma_range_rad": [float(gamma.min()), float(gamma.max())],
+            "us_per_sample": per_sample * 1e6,
+            "rnea_units_per_sample": per_sample / unit,
+        }
+    return rows, sols, poses
+
+
+def surfaces_lines(rows: Mapping[str, dict], names: tuple[str, ...]) -> list[str]:
+    """The plane-vs-quadric comparison as a table.
+
+    Args:
+        rows: surface -> its row, as in ``compare_surfaces``.
+        names: the chain names (peak torque columns).
+
+    Returns:
+        The lines, without newlines.
+    """
+    w = 12
+    lines = [f"{'':<32}" + "".join(f"{s:>{w}}" for s in rows)]
+
+    def add(label, values, fmt):
+        lines.append(f"{label:<32}" + "".join(f"{v:>{w}{fmt}}" for v in values))
+
+    add("F (N*m)", [r["F"] for r in rows.values()], ".5f")
+    for k, name in enumerate(names):
+        add(f"peak |tau| {name} (N*m)", [r["peak_abs_torque"][k] for r in rows.values()], ".4f")
+    for side in ("left", "right"):
+        for j, end in enumerate(("min", "max")):
+            add(f"HKP {side} {end} (N)", [r[f"hkp_{side}_range"][j] for r in rows.values()], ".3f")
+    for j, end in enumerate(("min", "max")):
+        add(f"Z {end} (mm)", [1e3 * r["Z_range_m"][j] for r in rows.values()], ".4f")
+    for j, end in enumerate(("min", "max")):
+        add(
+            f"gamma {end} (deg)",
+            [np.degrees(r["gamma_range_rad"][j]) for r in rows.values()],
+            ".4f",
+        )
+    add("time per sample (us)", [r["us_per_sample"] for r in rows.values()], ".2f")
+    add("  in rnea units", [r["rnea_units_per_sample"] for r in rows.values()], ".2f")
+    return lines
