@@ -623,6 +623,37 @@ def friction_table_lines(table: Mapping | None) -> list[str]:
 # ---------------------------------------------------------------------------------------
 # workspace (``rapm check``)
 # ---------------------------------------------------------------------------------------
+def surface_lines(mech: Mechanism, x6: np.ndarray) -> list[str]:
+    """The second-order HKP surfaces (issue 26) over the HKP range and along a motion.
+
+    Args:
+        mech: the mechanism (quadric HKPs).
+        x6: ``(N, 6)`` 6-D poses of the motion (m, rad).
+
+    Returns:
+        Per condyle: the coefficients, the surface's height range over the HKP range, the
+        contact points' X range and the normal's tilt from ``+Z`` along the motion.
+    """
+    from . import lagrange, surfaces
+
+    P = lagrange.condyle_positions(mech, x6)
+    n = mech.hkp.normals_at(P)
+    xs = np.linspace(*mech.hkp.x_range, 21)
+    lines = ["  HKP surfaces: quadric Z = c0 + c1 X + c2 Y + c3 X^2 + c4 X Y + c5 Y^2"]
+    for s, side in enumerate(("left", "right")):
+        c = mech.hkp.coefficients[s]
+        y = (1.0 if s == 0 else -1.0) * float(np.mean(mech.hkp.y_abs_range))
+        z = surfaces.height(c, xs, np.full_like(xs, y))
+        tilt = np.degrees(np.arccos(np.clip(n[:, s, 2], -1.0, 1.0)))
+        lines += [
+            f"    {side:<5} c = [{', '.join(f'{v:.6g}' for v in c)}], Z over hkp.x_range "
+            f"[{z.min() * 1e3:.3f}, {z.max() * 1e3:.3f}] mm",
+            f"          contact X [{P[:, s, 0].min() * 1e3:.3f}, {P[:, s, 0].max() * 1e3:.3f}] "
+            f"mm, normal tilt [{tilt.min():.2f}, {tilt.max():.2f}] deg along the chew",
+        ]
+    return lines
+
+
 def workspace_lines(mech: Mechanism, traj: Trajectory) -> list[str]:
     """A mechanism's workspace over ``traj``: parasitic motion, incisor range, conditioning, cranks.
 
@@ -651,6 +682,8 @@ def workspace_lines(mech: Mechanism, traj: Trajectory) -> list[str]:
         f" (limit {kinematics.COND_LIMIT:.0e})",
         f"  {'chain':<14}{'crank min':>11}{'crank max':>11}{'|rate| max':>12}  (deg, deg/s)",
     ]
+    if mech.hkp.curved:
+        lines[3:3] = surface_lines(mech, m.x6)
     for k, name in enumerate(mech.chain_names):
         th = np.degrees(ck.theta[:, k])
         lines.append(
