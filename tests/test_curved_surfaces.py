@@ -248,9 +248,56 @@ def test_open_loop_replay_follows_the_motion_on_curved_surfaces(curved):
     assert np.max(np.abs(r.x - r.x_ref)) < 1e-8
 
 
-def test_the_pinocchio_layer_refuses_quadrics(curved, traj):
-    with pytest.raises(rp.MechanismError, match=r'hkp\.surface = "quadric": the Pinocchio layer'):
-        rp.inverse_dynamics(curved, traj.slice(0, 3), method="pinocchio")
+def test_three_methods_agree_on_the_curved_chew(chew_curved, curved):
+    """Pinocchio's point-on-surface rows (its own velocities and accelerations) vs the IFT."""
+    traj, sols = chew_curved
+    pin_sol = rp.inverse_dynamics(curved, traj, method="pinocchio")
+    assert_rel(pin_sol.tau, sols["denoc"].tau, 1e-9, "tau")
+    assert_rel(pin_sol.hkp_force, sols["denoc"].hkp_force, 1e-9, "HKP forces")
+
+
+@given(
+    c3=st.floats(-20.0, 20.0),
+    c4=st.floats(-5.0, 5.0),
+    c5=st.floats(-5.0, 5.0),
+    c2=st.floats(-0.1, 0.1),
+)
+def test_three_methods_agree_on_random_surfaces(c3, c4, c5, c2):
+    left = through_home(c3, c4, c5, c2)
+    mech = mechanism.mechanism_from_dict(with_surfaces(left, mirrored(left)), "random")
+    part = rp.reference_trajectory(duration=0.4)
+    sols = {
+        m: rp.inverse_dynamics(mech, part, method=m) for m in ("denoc", "lagrange", "pinocchio")
+    }
+    for m in ("lagrange", "pinocchio"):
+        assert_rel(sols[m].tau, sols["denoc"].tau, 1e-9, f"{m} tau")
+        assert_rel(sols[m].hkp_force, sols["denoc"].hkp_force, 1e-9, f"{m} HKP forces")
+
+
+def test_three_methods_agree_with_friction_on_curved_surfaces(curved):
+    from conftest import FRICTION
+
+    mf = curved.with_friction(**FRICTION)
+    part = rp.reference_trajectory(duration=0.1)
+    sols = {m: rp.inverse_dynamics(mf, part, method=m) for m in ("denoc", "lagrange", "pinocchio")}
+    for m in ("lagrange", "pinocchio"):
+        assert_rel(sols[m].tau, sols["denoc"].tau, 1e-9, f"{m} tau")
+        assert_rel(sols[m].hkp_force, sols["denoc"].hkp_force, 1e-9, f"{m} HKP forces")
+
+
+def test_lean_plant_equals_the_pinocchio_plant_on_curved_surfaces(curved):
+    traj = rp.reference_trajectory(duration=1.0)
+    plant, lean = S.Plant(curved), S.LeanPlant(curved)
+    rng = np.random.default_rng(3)
+    for n in (150, 500, 900):
+        tau = rp.inverse_dynamics(curved, traj.slice(n, n + 1)).tau[0]
+        tau = tau + 0.02 * rng.standard_normal(6)
+        a_pin, lam_pin = plant.acceleration(traj.q[n], traj.qd[n], tau, traj.bite_force[n])
+        a_lean, lam_lean = lean.acceleration(traj.q[n], traj.qd[n], tau, traj.bite_force[n])
+        np.testing.assert_allclose(a_lean, a_pin, rtol=0, atol=1e-10 * np.abs(a_pin).max())
+        np.testing.assert_allclose(
+            lam_lean, lam_pin[-2:], rtol=0, atol=1e-10 * np.abs(lam_pin[-2:]).max()
+        )
 
 
 # ---------------------------------------------------------------------------------------

@@ -18,12 +18,13 @@ from numpy.typing import ArrayLike
 
 from . import friction, kinematics
 from .closed_loop import ConstrainedModel, PlaneContact
+from .closed_loop.constraints import SurfaceContact
 from .distribution import (
     distribute,
     distribute_with_friction,
     null_space_basis,
 )
-from .errors import MechanismError, WorkspaceError
+from .errors import WorkspaceError
 from .mechanism import Mechanism
 from .methods import ChunkSolver, MethodResult
 from .urdf import EE_JOINTS, reference_urdf_path, urdf_string
@@ -73,9 +74,6 @@ class PinocchioRAPM:
             mech: the mechanism (chain names, HKP plane ``Z = p1 X + p2``).
             model: its tree (``build_model``), with the frames ``<chain>_M_coupler``,
                 ``<chain>_M_ee``, ``condyle_L``, ``condyle_R`` and ``bite_point``.
-
-        Raises:
-            MechanismError: the HKPs are second-order surfaces (issue 26; not modelled here).
         """
         self.mech = mech
         self.model = model
@@ -95,17 +93,18 @@ class PinocchioRAPM:
             )
             cm.name = f"loop_{c.name}"
             loops.append(cm)
-        if mech.hkp.curved:
-            raise MechanismError(
-                'hkp.surface = "quadric": the Pinocchio layer models plane HKPs only (no '
-                "point-on-surface constraint rows yet); use method 'denoc' or 'lagrange' and the "
-                "lean simulation plant"
-            )
-        n = mech.hkp.normal
-        offset = mech.hkp.p2 / np.sqrt(1.0 + mech.hkp.p1**2)  # Z = p1 X + p2  <=>  n . p = offset
-        planes = [
-            PlaneContact(f"hkp_{side}", fid(f"condyle_{side}"), n, offset) for side in ("L", "R")
-        ]
+        if mech.hkp.curved:  # issue 26: point-on-surface rows Z - f(X, Y)
+            planes = [
+                SurfaceContact(f"hkp_{side}", fid(f"condyle_{side}"), c)
+                for side, c in zip(("L", "R"), mech.hkp.coefficients)
+            ]
+        else:
+            n = mech.hkp.normal
+            offset = mech.hkp.p2 / np.sqrt(1.0 + mech.hkp.p1**2)  # Z = p1 X + p2 <=> n.p = offset
+            planes = [
+                PlaneContact(f"hkp_{side}", fid(f"condyle_{side}"), n, offset)
+                for side in ("L", "R")
+            ]
         cranks = [f"{c.name}_crank" for c in mech.chains]
         self.rapm = ConstrainedModel(model, loops, cranks, list(RAPM_TASK), planes)
         self.free = ConstrainedModel(model, loops, cranks, list(EE_JOINTS))
@@ -113,6 +112,14 @@ class PinocchioRAPM:
         self.condyle_frames = (fid("condyle_L"), fid("condyle_R"))
         self._q_index = {model.names[j]: model.joints[j].idx_q for j in range(1, model.njoints)}
         self.crank_v = self.rapm.actuated_v
+
+    def _condyle_normals(self, x6: np.ndarray) -> np.ndarray:
+        """``(S, 2, 3)``: the HKP normals at the condyles of the 6-D poses (a plane's: constant)."""
+        hkp = self.mech.hkp
+        if not hkp.curved:
+            return np.broadcast_to(np.asarray(hkp.normal, float), (x6.shape[0], 2, 3)).copy()
+        R = kinematics.ee_motion(self.mech, x6, counterpart=True).R
+        return hkp.normals_at(x6[:, None, :3] + np.einsum("nij,kj->nki", R, hkp.condyles))
 
     @classmethod
     def from_mechanism(
@@ -247,9 +254,9 @@ class PinocchioRAPM:
         if not counterpart and distribution != "min-norm":
             # the 6RSS model with the RAPM's normal forces plus one unit at each condyle in turn:
             # it reproduces tau and the loops at hkp, so the differences are per unit force
-            n = np.asarray(self.mech.hkp.normal, float)
-            at_hkp = [hkp[:, k, None] * n for k in range(2)]
-            unit = [(at_hkp[0] + n, at_hkp[1]), (at_hkp[0], at_hkp[1] + n)]
+            n = self._condyle_normals(motion.x6)  # (S, 2, 3)
+            at_hkp = [hkp[:, k, None] * n[:, k] for k in range(2)]
+            unit = [(at_hkp[0] + n[:, 0], at_hkp[1]), (at_hkp[0], at_hkp[1] + n[:, 1])]
             tau2, loop2, res6 = self.condyle_force_batches(Q, V, A, f, unit)
             G = np.stack([tau2[0] - tau, tau2[1] - tau], axis=2)  # (S, 6, 2) per unit N
             dloops = np.stack([loop2[0] - loops, loop2[1] - loops], axis=-1)
@@ -414,7 +421,7 @@ class PinocchioRAPM:
             loops = -lam[:, : cm.n_rigid_rows].reshape(S, 6, 3)
             out = (motion, Q, V, A, tau + tau_friction, None, tau_friction)
             return self._result(*out, loop_forces=loops, residuals=residuals)
-        normal = np.asarray(mech.hkp.normal, float)
+        normal = self._condyle_normals(motion.x6)  # (S, 2, 3)
         u = np.empty((2, S, 3))
         data, v_s = cm.data, mech.hkp.friction_velocity
         for n in range(S):
@@ -424,7 +431,7 @@ class PinocchioRAPM:
                 friction.slip_direction(np.ascontiguousarray(v), v_s, u[k, n])
         # one 6RSS batch: no condyle force, n at L, n at R, -u_L at L, -u_R at R
         zero = np.zeros((S, 3))
-        unit = [(zero, zero), (np.tile(normal, (S, 1)), zero), (zero, np.tile(normal, (S, 1)))]
+        unit = [(zero, zero), (normal[:, 0], zero), (zero, normal[:, 1])]
         unit += [(-u[0], zero), (zero, -u[1])]
         tau5, loop5, res6 = self.condyle_force_batches(Q, V, A, f, unit)
         a = np.ascontiguousarray(tau5[0])

@@ -57,6 +57,19 @@ class PlaneContact:
     offset: float
 
 
+@dataclass(frozen=True)
+class SurfaceContact:
+    """Bilateral contact keeping the origin of ``frame_id`` on ``z = f(x, y)`` (world axes).
+
+    ``f = c0 + c1 x + c2 y + c3 x^2 + c4 x y + c5 y^2`` (a second-order surface, issue 26). Its
+    force is positive along the unit normal ``(-f_x, -f_y, 1)/|.|`` at the point.
+    """
+
+    name: str
+    frame_id: int
+    coefficients: np.ndarray  # (6,)
+
+
 def as_rigid_constraint(model: pin.Model, constraint: AnyConstraint) -> pin.RigidConstraintModel:
     """A ``RigidConstraintModel`` from itself or from Pinocchio 4's newer anchor constraints.
 
@@ -389,3 +402,97 @@ class PlaneRows:
             model, data, self.plane.frame_id, pin.LOCAL_WORLD_ALIGNED
         )
         return np.array([self.normal @ acc.linear])
+
+
+class SurfaceRows:
+    """The single row of a :class:`SurfaceContact` (generalises :class:`PlaneRows`)."""
+
+    dim = 1
+
+    def __init__(self, surface: SurfaceContact):
+        """Wrap ``surface``.
+
+        Args:
+            surface: the surface contact (its frame and coefficients in world axes).
+
+        """
+        self.plane = surface  # the frame and name, read like a plane's
+        self.name = surface.name
+        self.c = np.asarray(surface.coefficients, float)
+        self.H = np.array([[2 * self.c[3], self.c[4]], [self.c[4], 2 * self.c[5]]])
+
+    def _gradient(self, p: np.ndarray) -> np.ndarray:
+        """``g = (-f_x, -f_y, 1)`` at the point ``p`` (normal, not unit)."""
+        c = self.c
+        fx = c[1] + 2 * c[3] * p[0] + c[4] * p[1]
+        fy = c[2] + c[4] * p[0] + 2 * c[5] * p[1]
+        return np.array([-fx, -fy, 1.0])
+
+    def _point(self, data: pin.Data) -> np.ndarray:
+        return data.oMf[self.plane.frame_id].homogeneous[:3, 3]
+
+    def residual(self, data: pin.Data) -> np.ndarray:
+        """The position residual of the surface contact.
+
+        Args:
+            data: after ``updateFramePlacements`` at ``q``.
+
+        Returns:
+            ``(1,)``: ``z - f(x, y)`` (m).
+
+        """
+        p, c = self._point(data), self.c
+        x, y = p[0], p[1]
+        return np.array(
+            [p[2] - (c[0] + c[1] * x + c[2] * y + c[3] * x * x + c[4] * x * y + c[5] * y * y)]
+        )
+
+    def residual_jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """The exact derivative of ``residual``.
+
+        Args:
+            model: the model carrying the frame.
+            data: after ``computeJointJacobians`` and ``updateFramePlacements`` at ``q``.
+
+        Returns:
+            ``g^T J_frame,lin (1, nv)``, ``g = (-f_x, -f_y, 1)``.
+
+        """
+        J = pin.getFrameJacobian(model, data, self.plane.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        return (self._gradient(self._point(data)) @ J[:3])[None]
+
+    def jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """The velocity row (its force is the normal force, N).
+
+        Args:
+            model: the model carrying the frame.
+            data: after ``computeJointJacobians`` and ``updateFramePlacements`` at ``q``.
+
+        Returns:
+            ``n^T J_frame,lin (1, nv)`` with the unit normal ``n = g/|g|``.
+
+        """
+        g = self._gradient(self._point(data))
+        return self.residual_jacobian(model, data) / np.linalg.norm(g)
+
+    def drift(self, model: pin.Model, data: pin.Data) -> np.ndarray:
+        """The drift of the row (``J_c a + drift = 0``).
+
+        ``d/dt (g . v) = g . a - v_xy^T H_f v_xy`` (``g_dot = -(H_f v_xy, 0)``), divided by
+        ``|g|`` as the row is (on the constraint ``g . v = 0``).
+
+        Args:
+            model: the model carrying the frame.
+            data: after ``forwardKinematics(q, v, 0)`` (and ``updateFramePlacements``).
+
+        Returns:
+            ``(1,)``: ``(g . a_0 - v_xy^T H_f v_xy) / |g|``, ``a_0`` the frame origin's
+            classical acceleration at ``a = 0``.
+
+        """
+        f = self.plane.frame_id
+        acc = pin.getFrameClassicalAcceleration(model, data, f, pin.LOCAL_WORLD_ALIGNED)
+        v = pin.getFrameVelocity(model, data, f, pin.LOCAL_WORLD_ALIGNED).linear
+        p = pin.updateFramePlacement(model, data, f).translation
+        g = self._gradient(p)
+        return np.array([(g @ acc.linear - v[:2] @ self.H @ v[:2]) / np.linalg.norm(g)])

@@ -26,6 +26,8 @@ from .constraints import (
     ConstraintRows,
     PlaneContact,
     PlaneRows,
+    SurfaceContact,
+    SurfaceRows,
     as_rigid_constraint,
     generated_name,
 )
@@ -78,7 +80,7 @@ class ConstraintStack:
             if p.name in seen:
                 raise ConstraintModelError(f"constraint {p.name!r}: the name is used twice")
             seen.add(p.name)
-            self.rows.append(PlaneRows(p))
+            self.rows.append(SurfaceRows(p) if isinstance(p, SurfaceContact) else PlaneRows(p))
         self.data = self.model.createData()
         #: rows of the rigid constraints (they come first)
         self.n_rigid_rows = sum(r.dim for r in self.rows[: len(self.constraints)])
@@ -109,6 +111,8 @@ class ConstraintStack:
         """The rows as :class:`~.points.PointRows` when every row is a point row, else ``None``."""
         rigid, planes = self.rows[: len(self.constraints)], self.rows[len(self.constraints) :]
         if not self.rows or any(r.dim != 3 or r.reference_frame == pin.LOCAL for r in rigid):
+            return None
+        if any(isinstance(r, SurfaceRows) for r in planes):  # row by row (issue 26)
             return None
         return PointRows(
             self.model,
