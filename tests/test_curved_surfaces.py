@@ -327,3 +327,12 @@ def test_compare_surfaces_cli(tmp_path, mech, curved):
         assert rows[surface]["F"] == pytest.approx(sol.F, rel=1e-12)
         assert rows[surface]["hkp_left_range"][0] == pytest.approx(sol.hkp_force[:, 0].min())
     assert "time per sample (us)" in r.stdout and "HKP left min (N)" in r.stdout
+
+
+def test_identification_writes_the_surfaces_back(curved):
+    """A mechanism written by identification keeps its quadrics (geometry, not parameters)."""
+    from rapm_pin.identification.mechanism_toml import mechanism_toml
+
+    back = mechanism.mechanism_from_dict(tomllib.loads(mechanism_toml(curved)), "back.toml")
+    assert back.hkp.curved
+    np.testing.assert_array_equal(back.hkp.coefficients, curved.hkp.coefficients)

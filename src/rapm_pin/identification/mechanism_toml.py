@@ -49,9 +49,16 @@ def mechanism_table(mech: Mechanism) -> dict:
         chains.append(t)
     return {
         "gravity": np.asarray(mech.gravity).tolist(),
-        "hkp": {
-            "p1": mech.hkp.p1,
-            "p2": mech.hkp.p2,
+        "hkp": (
+            {
+                "surface": "quadric",  # issue 26: the surfaces are geometry, written as read
+                "quadric_left": mech.hkp.coefficients[0].tolist(),
+                "quadric_right": mech.hkp.coefficients[1].tolist(),
+            }
+            if mech.hkp.curved
+            else {"p1": mech.hkp.p1, "p2": mech.hkp.p2}
+        )
+        | {
             "x_range": list(mech.hkp.x_range),
             "y_abs_range": list(mech.hkp.y_abs_range),
             "condyle_left": np.asarray(mech.hkp.condyle_left).tolist(),
