@@ -1,5 +1,6 @@
 """Second-order HKP surfaces (issue 26): parsing, parasitic motion, forces, agreement."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -174,9 +175,20 @@ def test_parasitic_derivatives_on_random_surfaces(c3, c4, c5, c2, slope):
 
 def test_a_singular_parasitic_solve_is_a_workspace_error(curved):
     # at the parabola's vertex (f_x = 0 under both condyles) gamma is undetermined
-    q = np.array([[0.0, 0.0, 0.0, 0.0], [0.026 + 0.684 / 16, 0.0, 0.0, 0.0]])
+    vertex = [0.026 + 0.684 / 16, 0.0, 0.0, 0.0]
+    q = np.array([[0.0, 0.0, 0.0, 0.0], vertex])
     with pytest.raises(rp.WorkspaceError, match=r"^sample 1: no regular solution Z, gamma"):
         kinematics.parasitic(curved, q)
+    traj = rp.reference_trajectory(duration=0.01)
+    q = traj.q.copy()
+    q[4] = vertex
+    bad = dataclasses.replace(traj, q=q)
+    with pytest.raises(
+        rp.WorkspaceError,
+        match=r"^sample 4 \(t = 0.004 s\): no regular solution Z, gamma of the HKP surface "
+        r"equations at X = 0.06875 m, Y = 0 m, alpha = 0, beta = 0 rad",
+    ):
+        rp.inverse_dynamics(curved, bad)
 
 
 # ---------------------------------------------------------------------------------------
