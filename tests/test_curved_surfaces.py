@@ -253,11 +253,15 @@ def test_online_call_equals_the_batch_on_curved_surfaces(curved, chew_curved):
         )
 
 
-def test_open_loop_replay_follows_the_motion_on_curved_surfaces(curved):
-    """The computed torques fed open loop to the lean plant: drift <= 1e-8 over 1 s."""
+@pytest.mark.parametrize("plant", ["lean", "pinocchio"])
+def test_open_loop_replay_follows_the_motion_on_curved_surfaces(curved, plant):
+    """The computed torques fed open loop to either plant: drift <= 1e-8 over 1 s (~9e-11)."""
     ref = rp.reference_trajectory(duration=1.0)
-    r = S.simulate(S.LeanPlant(curved), None, ref, reference_at=reference_trajectory_at)
+    model = S.LeanPlant(curved) if plant == "lean" else S.Plant(curved)
+    r = S.simulate(model, None, ref, reference_at=reference_trajectory_at)
     assert np.max(np.abs(r.x - r.x_ref)) < 1e-8
+    if plant == "pinocchio":  # the point-on-surface rows stay closed
+        assert r.max_constraint_residual < 1e-12
 
 
 def test_three_methods_agree_on_the_curved_chew(chew_curved, curved):
