@@ -892,3 +892,18 @@ def write_simulation(
         ]
         page = with_overlay(viewer.static_html(), labels, first.t[::step], fps)
         atomic_write_text(out / "simulation.html", page)
+
+
+def write_surfaces(out: Path, traj: Trajectory, rows: dict, sols: dict, poses: dict) -> None:
+    """``rapm compare --surfaces``: ``surfaces.json`` and ``surfaces.png`` (issue 26).
+
+    Args:
+        out: the output directory.
+        traj: the trajectory.
+        rows: ``reports.compare_surfaces`` rows (surface -> row).
+        sols: surface -> ``Solution``.
+        poses: surface -> ``x6 (N, 6)``.
+    """
+    out = Path(out)
+    write_json(out / "surfaces.json", {"surfaces": rows})
+    plots.plot_surfaces(out / "surfaces.png", traj.t, sols, poses)

@@ -29,6 +29,8 @@ from .constraints import (
     JointCoupling,
     PlaneContact,
     PlaneRows,
+    SurfaceContact,
+    SurfaceRows,
     TreeState,
     as_rigid_constraint,
     generated_name,
@@ -88,7 +90,7 @@ class ConstraintStack:
             if p.name in seen:
                 raise ConstraintModelError(f"constraint {p.name!r}: the name is used twice")
             seen.add(p.name)
-            self.rows.append(PlaneRows(p))
+            self.rows.append(SurfaceRows(p) if isinstance(p, SurfaceContact) else PlaneRows(p))
         #: ``q``, ``v`` of the last placement (read by the coupling rows)
         self._state = TreeState(self.model)
         self.couplings = list(couplings)
@@ -140,6 +142,8 @@ class ConstraintStack:
         if self.couplings:
             return None
         if not self.rows or any(r.dim != 3 or r.reference_frame == pin.LOCAL for r in rigid):
+            return None
+        if any(isinstance(r, SurfaceRows) for r in planes):  # row by row (issue 26)
             return None
         return PointRows(
             self.model,
