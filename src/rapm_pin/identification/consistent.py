@@ -7,9 +7,10 @@ parametrisation of each body's pseudo-inertia (a 2x2 one for a coupler, whose ma
 axis). ``consistent_mechanism``: the bodies the mechanism file can hold, written back as a
 ``Mechanism``:
 
-- crank ``i`` (balanced, principal axes ``{C_i}``): ``m = exp(a)`` and the principal second
-  moments of the mass ``Sigma_k = exp(s_k)`` (``I_1 = Sigma_2 + Sigma_3`` etc., so the
-  triangle inequality holds by construction);
+- crank ``i`` (mass centre where the nominal file puts it): ``m = exp(a)`` and the second
+  moment of the mass about the mass centre ``Sigma = L L^T`` (log-Cholesky, as the mandible's
+  below): a full inertia tensor, products of inertia included, triangle inequality by
+  construction;
 - coupler ``i`` (mass centre at the midpoint): ``m = exp(a)``, transverse moment about the
   midpoint ``exp(u)``;
 - mandible (mass centre at ``O_M``): ``m = exp(a)`` and the second moment of the mass about
@@ -25,7 +26,7 @@ combinations are matched, the rest stays near the nominal (a crank's transverse 
 when its axial one must grow, its mass stays).
 
 What the file format lacks for the general case: a crank's mass-centre offset from ``G_i``
-and a full inertia tensor (the base holds ``mc_x, mc_y`` of each crank whose shaft is not
+(the base holds ``mc_x, mc_y`` of each crank whose shaft is not
 vertical); a coupler's mass centre off the midpoint (``mc_x`` free: the base holds the
 coupler's point masses at ``S_i`` and ``M_i`` separately); the mandible's mass centre off
 ``O_M`` (``{M}`` is defined at it; the base holds ``mandible.mc``). Base parameters outside the
@@ -74,23 +75,56 @@ class ConsistentFit:
     nfev: int
 
 
+def _cholesky_unknowns(I: np.ndarray) -> np.ndarray:
+    """``(6,)`` log-Cholesky unknowns of a central inertia tensor ``I (3, 3)``.
+
+    ``Sigma = tr(I)/2 E - I = L L^T`` (floored to stay positive definite), the diagonal of ``L``
+    as logarithms, in the order ``_TRIL``.
+    """
+    I = 0.5 * (np.asarray(I, float) + np.asarray(I, float).T)
+    S = 0.5 * np.trace(I) * np.eye(3) - I
+    S = S + 1e-3 * np.trace(S) * np.eye(3) * (np.linalg.eigvalsh(S)[0] <= 1e-6 * np.trace(S))
+    Lc = np.linalg.cholesky(S)
+    lv = np.array([Lc[i, j] for i, j in _TRIL])
+    lv[list(_DIAG)] = np.log(lv[list(_DIAG)])
+    return lv
+
+
+def _cholesky_inertia(lv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The inertia ``I = tr(Sigma) E - Sigma`` of log-Cholesky unknowns and its derivative.
+
+    Returns:
+        ``I (3, 3)`` and ``d inertia_vector(I) / d lv (6, 6)``.
+    """
+    lv = np.asarray(lv, float).copy()
+    dl = np.ones(6)
+    lv[list(_DIAG)] = np.exp(lv[list(_DIAG)])
+    dl[list(_DIAG)] = lv[list(_DIAG)]
+    Lc = np.zeros((3, 3))
+    for v, (i, j) in zip(lv, _TRIL):
+        Lc[i, j] = v
+    S = Lc @ Lc.T
+    D = np.zeros((6, 6))
+    for t, (i, j) in enumerate(_TRIL):  # d Sigma / d L_ij = E_ij L^T + L E_ji
+        E = np.zeros((3, 3))
+        E[i, j] = 1.0
+        dS = E @ Lc.T + Lc @ E.T
+        D[:, t] = inertia_vector(np.trace(dS) * np.eye(3) - dS) * dl[t]
+    return np.trace(S) * np.eye(3) - S, D
+
+
+#: Unknowns per chain: crank ``log m`` and six log-Cholesky, coupler ``log m`` and ``log I``.
+_PER_CHAIN = 9
+
+
 def _unknowns(mech: Mechanism, viscous, coulomb) -> np.ndarray:
     """The unknowns ``x`` of a mechanism (second moments floored to stay off ``log 0``)."""
     x = []
     for c in mech.chains:
-        Ic = np.diagonal(c.crank_com_inertia)  # a tensor's diagonal keeps the triangle inequality
-        sig = 0.5 * Ic.sum() - Ic  # principal second moments
-        sig = np.maximum(sig, 1e-3 * Ic.sum())
-        x += [np.log(c.crank_mass), *np.log(sig)]
+        x += [np.log(c.crank_mass), *_cholesky_unknowns(c.crank_com_inertia)]
         x += [np.log(c.coupler_mass), np.log(max(c.coupler_inertia[1], 1e-6 * c.coupler_mass))]
     ee = mech.end_effector
-    I = np.asarray(ee.com_inertia, float)
-    S = 0.5 * np.trace(I) * np.eye(3) - I
-    S = S + 1e-3 * np.trace(S) * np.eye(3) * (np.linalg.eigvalsh(S)[0] <= 0)
-    Lc = np.linalg.cholesky(S)
-    lv = np.array([Lc[i, j] for i, j in _TRIL])
-    lv[list(_DIAG)] = np.log(lv[list(_DIAG)])
-    x += [np.log(ee.mass), *lv]
+    x += [np.log(ee.mass), *_cholesky_unknowns(ee.com_inertia)]
     n = mech.n_chains
     return np.concatenate([x, np.broadcast_to(viscous, (n,)), np.broadcast_to(coulomb, (n,))])
 
@@ -105,44 +139,27 @@ def _parameters(mech: Mechanism, x: np.ndarray, layout):
     for i, c in enumerate(mech.chains):
         cr, cp = layout.crank[i], layout.coupler[i]
         m = np.exp(x[k])
-        sig = np.exp(x[k + 1 : k + 4])
-        Ic = np.array([sig[1] + sig[2], sig[0] + sig[2], sig[0] + sig[1]])
+        Ic, dIc = _cholesky_inertia(x[k + 1 : k + 7])
         # the mass centres stay where the nominal file puts them (c in {C_i}, d along the rod)
         com = c.crank_com_C
         shift = m * inertia_vector(np.dot(com, com) * np.eye(3) - np.outer(com, com))
         pi[cr[0]], D[cr[0], k] = m, m
         pi[cr[1:4]], D[cr[1:4], k] = m * com, m * com
-        pi[cr[4:]], D[cr[4:], k] = shift, shift
-        for r, row in enumerate((cr[4], cr[6], cr[9])):  # I_xx, I_yy, I_zz
-            pi[row] += Ic[r]
-            for p in range(3):
-                if p != r:
-                    D[row, k + 1 + p] = sig[p]
-        mc, Im = np.exp(x[k + 4]), np.exp(x[k + 5])
+        pi[cr[4:]], D[cr[4:], k] = shift + inertia_vector(Ic), shift
+        D[cr[4:], k + 1 : k + 7] = dIc
+        mc, Im = np.exp(x[k + 7]), np.exp(x[k + 8])
         d = c.coupler_com_distance
         pi[cp] = [mc, mc * d, Im + mc * d**2]
-        D[cp, k + 4] = [mc, mc * d, mc * d**2]
-        D[cp[2], k + 5] = Im
+        D[cp, k + 7] = [mc, mc * d, mc * d**2]
+        D[cp[2], k + 8] = Im
         bodies.append((m, Ic, mc, Im))
-        k += 6
+        k += _PER_CHAIN
     me = np.exp(x[k])
-    lv = x[k + 1 : k + 7].copy()
-    dl = np.ones(6)
-    lv[list(_DIAG)] = np.exp(lv[list(_DIAG)])
-    dl[list(_DIAG)] = lv[list(_DIAG)]
-    Lc = np.zeros((3, 3))
-    for v, (i, j) in zip(lv, _TRIL):
-        Lc[i, j] = v
-    S = Lc @ Lc.T
-    I_ee = np.trace(S) * np.eye(3) - S
+    I_ee, dI = _cholesky_inertia(x[k + 1 : k + 7])
     md = layout.mandible
     pi[md[0]], D[md[0], k] = me, me
     pi[md[4:]] = inertia_vector(I_ee)
-    for t, (i, j) in enumerate(_TRIL):  # d Sigma / d L_ij = E_ij L^T + L E_ji
-        E = np.zeros((3, 3))
-        E[i, j] = 1.0
-        dS = E @ Lc.T + Lc @ E.T
-        D[md[4:], k + 1 + t] = inertia_vector(np.trace(dS) * np.eye(3) - dS) * dl[t]
+    D[md[4:], k + 1 : k + 7] = dI
     k += 7
     n = len(mech.chains)
     pi[layout.viscous], D[layout.viscous, k : k + n] = x[k : k + n], np.eye(n)
@@ -150,29 +167,53 @@ def _parameters(mech: Mechanism, x: np.ndarray, layout):
     return pi, D, bodies, (me, I_ee)
 
 
+def misfit_weights(est: Estimate) -> np.ndarray:
+    """``W (n_b, n_b)`` with ``|W (beta - beta_hat)|^2`` the misfit in standard deviations.
+
+    The square root of the estimate's information matrix (``Estimate.information_root``), so
+    that a combination the data determine well is matched well even where each base parameter
+    alone is uncertain (strongly correlated estimates); its singular values capped at
+    ``1 / STD_FLOOR`` (noise-free data). Without the root: the diagonal ``1 / std``.
+
+    Args:
+        est: the estimate.
+
+    Returns:
+        ``W`` (acting on ``beta`` in SI units).
+    """
+    scale = est.base.scale
+    if est.information_root is None:
+        return np.diag(1.0 / np.maximum(est.std, STD_FLOOR * scale))
+    _, sv, Vt = np.linalg.svd(est.information_root)
+    return (np.minimum(sv, 1.0 / STD_FLOOR)[:, None] * Vt) / scale[None, :]
+
+
 def _fit(
     est: Estimate, params, x0, x_scale, logs, n_friction: int, weight: float, max_nfev: int = 200
 ):
     """Least squares of the base misfit plus ``weight`` times the distance to ``x0``.
 
-    The misfit is in standard deviations, the distance in ``x_scale``;
+    The misfit is in standard deviations with the estimate's correlations
+    (``misfit_weights``), the distance in ``x_scale``;
     ``params(x) -> (pi, d pi / dx)``.
 
     Bounds: friction (the last ``2 n_friction`` unknowns) ``>= 0``; the logarithms ``logs``
     within ``log(RANGE)`` of the nominal (they would otherwise run to -inf where the data push
     a moment to zero, e.g. a flat crank's second moment along its shaft).
     """
-    Pb = est.base.matrix
     # noise-free data have standard deviations at rounding level: floor them
     std = np.maximum(est.std, STD_FLOOR * est.base.scale)
+    W = misfit_weights(est)
+    Pb = W @ est.base.matrix
+    target = W @ est.values
 
     def residual(x):
         pi = params(x)[0]
-        return np.concatenate([(Pb @ pi - est.values) / std, weight * (x - x0) / x_scale])
+        return np.concatenate([Pb @ pi - target, weight * (x - x0) / x_scale])
 
     def jacobian(x):
         D = params(x)[1]
-        return np.vstack([(Pb @ D) / std[:, None], weight * np.diag(1.0 / x_scale)])
+        return np.vstack([Pb @ D, weight * np.diag(1.0 / x_scale)])
 
     lo, hi = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)
     lo[logs], hi[logs] = x0[logs] - np.log(RANGE), x0[logs] + np.log(RANGE)
@@ -220,18 +261,25 @@ def consistent_mechanism(
     # distance to the nominal: logarithms (relative changes) for the positive quantities, the
     # Cholesky factor's off-diagonal entries against its diagonal, friction against its scale
     x_scale = np.ones(x0.size)
-    k = 6 * len(mech.chains)
-    off = [k + 1 + j for j in range(6) if j not in _DIAG]  # Cholesky off-diagonals
-    x_scale[off] = np.sqrt(np.trace(np.asarray(mech.end_effector.com_inertia)) / 6.0)  # ~ L_kk
+    off: list[int] = []  # Cholesky off-diagonals, against the body's typical L_kk
+    tensors = [(_PER_CHAIN * i + 1, c.crank_com_inertia) for i, c in enumerate(mech.chains)]
+    tensors.append((_PER_CHAIN * n + 1, mech.end_effector.com_inertia))
+    for start, inertia in tensors:
+        idx = [start + j for j in range(6) if j not in _DIAG]
+        x_scale[idx] = np.sqrt(max(np.trace(np.asarray(inertia, float)), 1e-30) / 6.0)
+        off += idx
     x_scale[-2 * n :] = lay.scale[lay.viscous[0]]
     logs = np.setdiff1d(np.arange(x0.size - 2 * n), off)
-    sol, std = _fit(est, lambda x: _parameters(mech, x, lay)[:2], x0, x_scale, logs, n, weight)
+    # the directions the data do not see drift slowly to the nominal: ~500 evaluations
+    sol, std = _fit(
+        est, lambda x: _parameters(mech, x, lay)[:2], x0, x_scale, logs, n, weight, max_nfev=1000
+    )
     pi, _, bodies, (me, I_ee) = _parameters(mech, sol.x, lay)
     chains = tuple(
         dataclasses.replace(
             c,
             crank_mass=float(m),
-            crank_inertia=Ic,
+            crank_inertia=0.5 * (Ic + Ic.T),
             coupler_mass=float(mc),
             coupler_inertia=np.array([0.0, Im, Im]),
         )

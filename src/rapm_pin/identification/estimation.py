@@ -1,21 +1,40 @@
 """Estimation of the base parameters from measured motion and motor torques (linear).
 
-Per sample the model is ``J_theta1^T tau = Y_b beta + known`` (``regressor.py``). Torque noise
-``e`` with covariance ``diag(s^2) sigma^2`` on the six motors reaches the four projected
-equations as ``J_theta1^T e``, covariance ``G sigma^2`` with ``G = J_theta1^T diag(s^2)
-J_theta1``; weighted least squares whitens every sample with the Cholesky factor of ``G``. The
-residual ``r`` of a sample corresponds to the smallest (weighted) torque change that explains
-it, ``delta_tau = diag(s^2) J_theta1 G^-1 r``: its RMS per motor is the reported residual (the
-null-space part of measured torques, internal preload, is invisible to any model). ``sigma^2``
-is estimated from the weighted residual, and the standard deviations of ``beta`` follow from
-``sigma^2 (A^T A)^-1`` (``A`` the whitened base regressor). Nothing here depends on how the
-motion was excited.
+Per sample the model is ``J_theta1^T tau = Y_b beta + known`` (``regressor.py``), four
+equations, one per task coordinate ``X, Y, alpha, beta``.
+
+Noise model (estimated from the data). Torque noise ``e`` on the six motors, covariance
+``diag(s^2) sigma^2``, reaches the projected equations as ``J_theta1^T e``, covariance
+``sigma^2 G`` with ``G = J_theta1^T diag(s^2) J_theta1``; what the model misses per task
+coordinate (rates estimated from quantised angles, unmodelled effects) adds ``diag(e_j^2)``.
+The residual covariance of a sample is ``C = sigma^2 G + diag(e_X^2, e_Y^2, e_alpha^2,
+e_beta^2)``: five variance components, estimated from the residuals by least squares on
+their second moments (``r r^T`` against ``G`` and the four unit matrices), and the estimate
+is iterated (iteratively reweighted least squares, ``IRLS_ITERATIONS``). Every sample is
+whitened with the Cholesky factor of its ``C``, so that each task coordinate counts by its own
+noise: the roll equation, whose generalised force is ~1000 times smaller than ``X``'s, is not
+drowned by it.
+
+Prior (``Prior``, from the nominal file: ``nominal_prior``). ``beta ~ N(beta_0,
+diag(w^2))`` with ``w = width max(|beta_0|, scale)`` (``width`` is ``PRIOR_WIDTH`` by default,
+i.e. 100 % of the nominal value). The estimate is the posterior mean (ridge regression toward
+the nominal): ``(A^T A + W^-2)^-1 (A^T b + W^-2 beta_0)`` in scaled coordinates (``A`` the
+whitened base regressor, ``b`` the whitened measurements), solved as one stacked least-squares
+problem by QR and SVD. A base parameter whose posterior standard deviation is below
+``DATA_SHARE`` times its prior one came from the data (they carry at least three quarters of
+its information), otherwise from the prior. Without a prior the estimate is weighted least
+squares and refuses a motion that leaves a base parameter unexcited.
+
+The residual ``r`` of a sample corresponds to the smallest (weighted) torque change that
+explains it, ``delta_tau = diag(s^2) J_theta1 G^-1 r``: its RMS per motor is the reported
+residual (the null-space part of measured torques, internal preload, is invisible to any
+model). Nothing here depends on how the motion was excited.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -27,6 +46,51 @@ from ..trajectory import spline_derivatives
 from .base_parameters import BaseParameters
 from .regressor import ProjectedRegressor
 from .regressor_denoc import denoc_regressor
+
+
+#: Prior standard deviation of a base parameter, as a fraction of ``max(|nominal|, scale)``.
+PRIOR_WIDTH = 1.0
+#: Posterior over prior standard deviation below which a base parameter came from the data.
+DATA_SHARE = 0.5
+#: Reweighting passes of the noise model (the components settle in one or two).
+IRLS_ITERATIONS = 3
+#: Largest condition number of the whitened, scaled base regressor without a prior.
+COND_LIMIT = 1e12
+#: Task coordinates, the four equations of a sample.
+COORDINATES = ("X", "Y", "alpha", "beta")
+
+
+@dataclass(frozen=True)
+class Prior:
+    """A Gaussian prior on the base parameters: ``beta ~ N(values, diag(std^2))``.
+
+    Attributes:
+        values: ``(n_b,)`` prior means (the nominal file's base parameters).
+        std: ``(n_b,)`` prior standard deviations.
+    """
+
+    values: np.ndarray
+    std: np.ndarray
+
+
+def nominal_prior(base: BaseParameters, pi_nominal: ArrayLike, width: float = PRIOR_WIDTH) -> Prior:
+    """The prior of a nominal file: its base parameters, ``width`` of their size wide.
+
+    Args:
+        base: the base parameters.
+        pi_nominal: ``(P,)`` the nominal parameter vector (``mechanism_parameters``).
+        width: relative prior standard deviation (of ``max(|beta_0|, base.scale)``).
+
+    Returns:
+        The ``Prior``.
+
+    Raises:
+        IdentificationError: ``width`` not positive and finite.
+    """
+    if not (np.isfinite(width) and width > 0):
+        raise IdentificationError(f"prior width must be positive and finite, got {width!r}")
+    beta0 = base.values(np.asarray(pi_nominal, float))
+    return Prior(beta0, width * np.maximum(np.abs(beta0), base.scale))
 
 
 @dataclass(frozen=True)
@@ -42,6 +106,14 @@ class Estimate:
             ``base.scale`` (how well the motion excites the base parameters).
         residual_rms: ``(6,)`` RMS per motor of the unexplained torques (N*m).
         n_samples: number of samples used.
+        information_root: ``(n_b, n_b)`` ``R`` with ``R^T R`` the inverse covariance of
+            ``values / base.scale`` (correlations included).
+        coordinate_std: ``(4,)`` estimated model-error standard deviation per task coordinate
+            ``e_j`` (N, N*m).
+        residual_by_coordinate: ``(4,)`` RMS residual of the projected equations per task
+            coordinate (N, N*m).
+        source: per base parameter ``"data"`` or ``"prior"`` (``"data"`` without a prior).
+        prior: the prior used, or None.
     """
 
     base: BaseParameters
@@ -51,6 +123,11 @@ class Estimate:
     condition_number: float
     residual_rms: np.ndarray
     n_samples: int
+    information_root: np.ndarray | None = None
+    coordinate_std: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    residual_by_coordinate: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    source: tuple[str, ...] = ()
+    prior: Prior | None = None
 
     def predict(self, regressor: ProjectedRegressor) -> np.ndarray:
         """Predict the projected torques of another motion.
@@ -81,11 +158,23 @@ class Estimate:
         """The estimate as a table.
 
         Returns:
-            One dict per base parameter: ``name``, ``expression``, ``value``, ``std``.
+            One dict per base parameter: ``name``, ``expression``, ``value``, ``std``,
+            ``relative_std`` (of ``max(|value|, scale)``) and ``source`` (data or prior).
         """
+        source = self.source or ("data",) * self.base.size
+        rel = self.std / np.maximum(np.abs(self.values), self.base.scale)
         return [
-            {"name": n, "expression": e, "value": float(v), "std": float(s)}
-            for n, e, v, s in zip(self.base.names, self.base.expressions(), self.values, self.std)
+            {
+                "name": n,
+                "expression": e,
+                "value": float(v),
+                "std": float(s),
+                "relative_std": float(r),
+                "source": src,
+            }
+            for n, e, v, s, r, src in zip(
+                self.base.names, self.base.expressions(), self.values, self.std, rel, source
+            )
         ]
 
 
@@ -165,14 +254,56 @@ def whitened_base_regressor(
     return _whitened(base, regressor, _variances(torque_std, regressor.J_theta1.shape[1]))[2]
 
 
+def _variance_components(G: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """``[sigma^2, e_X^2, e_Y^2, e_alpha^2, e_beta^2]`` of ``C = sigma^2 G + diag(e^2)``.
+
+    Least squares of the residuals' second moments ``r r^T`` (the ten distinct entries per
+    sample) on ``G`` and the unit matrices; negative components are set to zero, and
+    ``sigma^2`` is kept at least ``1e-6`` of the value that puts all the variance on ``G``
+    (``C`` stays positive definite).
+    """
+    iu = np.triu_indices(4)
+    rr = (r[:, :, None] * r[:, None, :])[:, iu[0], iu[1]]  # (N, 10)
+    E = (iu[0] == iu[1])[:, None] * (iu[0][:, None] == np.arange(4))  # (10, 4)
+    M = np.concatenate([G[:, iu[0], iu[1]][..., None], np.broadcast_to(E, rr.shape + (4,))], -1)
+    v = np.linalg.lstsq(M.reshape(-1, 5), rr.reshape(-1), rcond=None)[0]
+    all_on_G = float(np.mean(np.einsum("ni,ni->n", r, np.linalg.solve(G, r[..., None])[..., 0])))
+    v = np.maximum(v, 0.0)
+    v[0] = max(v[0], 1e-6 * all_on_G / 4.0, 1e-300)
+    return v
+
+
+def _posterior(A: np.ndarray, b: np.ndarray, prior_rows, prior_rhs):
+    """Stacked least squares ``[A; P] x = [b; p]`` by QR and SVD.
+
+    Returns:
+        ``x``, ``sv`` and ``Vt`` of the stacked matrix's ``R`` (the information root is
+        ``diag(sv) Vt``), and the singular values of ``A`` alone.
+    """
+    Q_A, R_A = np.linalg.qr(A)
+    sv_A = np.linalg.svd(R_A, compute_uv=False)
+    R, rhs = R_A, Q_A.T @ b
+    if prior_rows is not None:
+        Q, R = np.linalg.qr(np.vstack([R_A, prior_rows]))
+        rhs = Q.T @ np.concatenate([rhs, prior_rhs])
+    U, sv, Vt = np.linalg.svd(R)
+    with np.errstate(divide="ignore"):
+        x = Vt.T @ ((U.T @ rhs) / sv)
+    return x, sv, Vt, sv_A
+
+
 def estimate(
     base: BaseParameters,
     regressor: ProjectedRegressor,
     tau: ArrayLike,
     *,
     torque_std: ArrayLike | None = None,
+    prior: Prior | None = None,
+    iterations: int = IRLS_ITERATIONS,
 ) -> Estimate:
-    """Weighted least squares of the base parameters from measured torques.
+    """Iteratively reweighted least squares of the base parameters, with an optional prior.
+
+    The noise model and the prior are those of the module docstring.
 
     Args:
         base: the base parameters of the (nominal) mechanism.
@@ -180,13 +311,16 @@ def estimate(
         tau: ``(N, 6)`` measured motor torques (N*m).
         torque_std: ``(6,)`` relative noise level of each motor's torque (default equal); the
             absolute level is estimated from the residual.
+        prior: a prior on ``beta`` (``nominal_prior``); None for plain weighted least squares.
+        iterations: reweighting passes of the noise model (0: ``C = sigma^2 G`` only, no
+            per-coordinate components).
 
     Returns:
         The ``Estimate``.
 
     Raises:
-        IdentificationError: bad torque array, fewer equations than base parameters, or a
-            motion that does not excite every base parameter.
+        IdentificationError: bad torque array, fewer equations than base parameters, or (no
+            prior) a motion that does not excite every base parameter.
     """
     tau = _check_torques(regressor, tau)
     N, n_m = tau.shape
@@ -195,30 +329,62 @@ def estimate(
         raise IdentificationError(f"{N} samples give {4 * N} equations for {n_b} base parameters")
     s2 = _variances(torque_std, n_m)
     J = regressor.J_theta1
-    G, L, A = _whitened(base, regressor, s2)
+    G = np.swapaxes(J, 1, 2) @ (s2[:, None] * J)
+    Yb = base.regressor(regressor.Y)
+    Ys = Yb * base.scale  # scaled columns
     y = regressor.project(tau) - regressor.known
-    b = np.linalg.solve(L, y[..., None]).reshape(-1)
-    Q, R = np.linalg.qr(A)  # then the SVD of the small R (A = Q U S V^T)
-    U, sv, Vt = np.linalg.svd(R)
-    U = Q @ U
-    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf
-    if not cond < 1e12:
-        weakest = int(np.argmax(np.abs(Vt[-1])))
-        raise IdentificationError(
-            f"the motion does not excite the base parameters (condition number {cond:.3e}); "
-            f"worst determined: {base.names[weakest]}"
-        )
-    x = Vt.T @ ((U.T @ b) / sv)
-    r_w = b - A @ x
-    dof = A.shape[0] - n_b
-    sigma2 = float(r_w @ r_w) / dof
-    cov_x = (Vt.T / sv**2) @ Vt
+    def whitened(C):
+        L = np.linalg.cholesky(C)
+        return np.linalg.solve(L, Ys).reshape(-1, n_b), np.linalg.solve(L, y[..., None]).reshape(-1)
+
+    # first pass: C = G (equal motor noise, scale unknown), no prior
+    A, b = whitened(G)
+    x, sv, Vt, sv_A = _posterior(A, b, None, None)
+    cond = float(sv_A[0] / sv_A[-1]) if sv_A[-1] > 0 else np.inf
+    if not cond < COND_LIMIT:
+        if prior is None:
+            weakest = int(np.argmax(np.abs(Vt[-1])))
+            raise IdentificationError(
+                f"the motion does not excite the base parameters (condition number {cond:.3e}); "
+                f"worst determined: {base.names[weakest]}"
+            )
+        x = prior.values / base.scale  # the unexcited directions start from the prior
+    rows = None if prior is None else np.diag(base.scale / prior.std)
+    rhs = None if prior is None else prior.values / prior.std
+    for _ in range(max(int(iterations), 1)):
+        r = y - Ys @ x
+        if iterations > 0:
+            v = _variance_components(G, r)
+        else:  # C = sigma^2 G, sigma^2 from the whitened residual
+            dof = A.shape[0] - n_b
+            v = np.array([max(float(np.sum((b - A @ x) ** 2)) / dof, 1e-300), 0, 0, 0, 0])
+        A, b = whitened(v[0] * G + np.diag(v[1:]))
+        x, sv, Vt, sv_A = _posterior(A, b, rows, rhs)
+    sigma2, coordinate_var = float(v[0]), v[1:]
     values = x * base.scale
-    std = np.sqrt(sigma2 * np.diag(cov_x)) * base.scale
-    r = y - (base.regressor(regressor.Y) @ values)
+    with np.errstate(divide="ignore"):
+        std = np.sqrt(np.sum((Vt.T / sv) ** 2, axis=1)) * base.scale
+    if prior is None:
+        source = ("data",) * n_b
+    else:
+        source = tuple("data" if s < DATA_SHARE * p else "prior" for s, p in zip(std, prior.std))
+    r = y - Yb @ values
     delta_tau = s2 * np.einsum("nki,ni->nk", J, np.linalg.solve(G, r[..., None])[..., 0])
     rms = np.sqrt(np.mean(delta_tau**2, axis=0))
-    return Estimate(base, values, std, float(np.sqrt(sigma2)), cond, rms, N)
+    return Estimate(
+        base,
+        values,
+        std,
+        float(np.sqrt(sigma2)),
+        cond,
+        rms,
+        N,
+        information_root=sv[:, None] * Vt,
+        coordinate_std=np.sqrt(coordinate_var),
+        residual_by_coordinate=np.sqrt(np.mean(r**2, axis=0)),
+        source=source,
+        prior=prior,
+    )
 
 
 def task_states_from_joints(
