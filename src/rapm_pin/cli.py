@@ -430,10 +430,24 @@ def cmd_excite(args) -> int:
 
 def cmd_identify(args) -> int:
     """``rapm identify``: base parameters and an identified mechanism file from measurements."""
+    say = _stage_messages(args)
+    with warnings.catch_warnings(record=True) as caught:  # printed as one line each
+        warnings.simplefilter("always", IrregularSamplingWarning)
+        report = _identify(args, say)
+    for w in caught:
+        if issubclass(w.category, IrregularSamplingWarning):
+            _warn(args, str(w.message))
+    for message in report.get("warnings", []):
+        _warn(args, message)
+    _say(args, *reports.identification_lines(report), f"results in {args.out}/")
+    return 0
+
+
+def _identify(args, say) -> dict:
+    """The identification job of ``rapm identify``'s arguments."""
     from .identification.run import identify_files  # Pinocchio, scipy: this command only
 
-    say = _stage_messages(args)
-    report = identify_files(
+    return identify_files(
         args.mechanism or reference_mechanism_path(),
         args.joints,
         args.torques,
@@ -443,10 +457,11 @@ def cmd_identify(args) -> int:
         smoothing=args.smoothing,
         force=args.force,
         force_all=args.force_all,
+        prior_width=None if args.prior_width == 0 else args.prior_width,
+        mass_factor=args.mass_factor,
+        force_fit=args.force_fit,
         progress=say,
     )
-    _say(args, *reports.identification_lines(report), f"results in {args.out}/")
-    return 0
 
 
 def cmd_bench(args) -> int:
@@ -850,6 +865,26 @@ def build_parser() -> argparse.ArgumentParser:
         default=1e-6,
         help="spline penalty for the rates when joints.csv has none (default 1e-6; 'gcv' "
         "over-smooths quantised angles)",
+    )
+    i.add_argument(
+        "--prior-width",
+        type=float,
+        default=1.0,
+        help="relative standard deviation of the nominal file as the prior of the base "
+        "parameters (default 1 = 100 %%; 0: no prior, plain weighted least squares)",
+    )
+    i.add_argument(
+        "--mass-factor",
+        type=float,
+        default=10.0,
+        help="identified masses and inertias must lie within this factor of the nominal "
+        "(default 10)",
+    )
+    i.add_argument(
+        "--force-fit",
+        action="store_true",
+        help="write the model even when the fit fails its credibility checks (warnings in "
+        "identification.json)",
     )
     i.add_argument("--out", required=True, help="output directory")
     _run_force_arguments(i)

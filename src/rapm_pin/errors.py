@@ -261,3 +261,11 @@ class DistributionError(RapmError):
         if t is None:
             return self
         return DistributionError(self.strategy, self.samples, [t[i] for i in self.samples])
+
+
+class FitRejectedError(IdentificationError):
+    """An identification whose result fails its credibility checks (no model is written).
+
+    The message lists what is wrong and the likely cause (``identification.checks``);
+    ``rapm identify --force-fit`` writes the model anyway, the failures as warnings in the JSON.
+    """

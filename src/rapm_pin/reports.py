@@ -696,14 +696,32 @@ def identification_lines(report: Mapping) -> list[str]:
         f"{report['measurements']['rates']}); condition number {report['condition_number']:.4g}",
         "projected torques, largest error / their scale: " + _model_errors(fit),
     ]
+    lines.append("per coordinate, RMS error / RMS: " + _coordinate_errors(fit))
+    if report.get("prior"):
+        lines.append(
+            f"prior: the nominal file, width {report['prior']['width']:g}; "
+            f"{report['prior']['from_prior']} base parameters come from the prior"
+        )
     if "validation" in report:
         val = report["validation"]["errors"]
         lines.append("validation motion, largest error / scale: " + _model_errors(val))
+        lines.append("validation per coordinate, RMS error / RMS: " + _coordinate_errors(val))
     return lines
+
+
+def _coordinate_errors(errors: Mapping) -> str:
+    """``identified X 0.1% Y 0.6% ...; nominal ...``: each model's per-coordinate errors."""
+    return "; ".join(
+        f"{k} " + " ".join(f"{c} {e:.2%}" for c, e in v["by_coordinate"].items())
+        for k, v in errors.items()
+        if isinstance(v, Mapping) and "by_coordinate" in v
+    )
 
 
 def _model_errors(errors: Mapping) -> str:
     """``identified 0.06%, consistent ...``: each model's largest error over the scale."""
     return ", ".join(
-        f"{k} {v['max_relative']:.2%}" for k, v in errors.items() if isinstance(v, Mapping)
+        f"{k} {v['max_relative']:.2%}"
+        for k, v in errors.items()
+        if isinstance(v, Mapping) and "max_relative" in v
     )

@@ -178,7 +178,19 @@ def _check_units(source: str, a: dict) -> None:
                     f"{base}{unit} is beyond +-{limit:g} {base}{unit}: a jump in the path, "
                     f"near-duplicate times or wrong units"
                 )
-    f = a["bite_force"]
+    check_bite_force_direction(source, a["bite_force"])
+
+
+def check_bite_force_direction(source: str, f: np.ndarray) -> None:
+    """Refuse a bite force that points up at most loaded samples (the force on the food).
+
+    Args:
+        source: the file's name for the message.
+        f: ``(N, 3)`` the force of the food on the mandible (N, in ``{S}``).
+
+    Raises:
+        TrajectoryError: ``Fz > 0`` at more than half of the loaded samples.
+    """
     loaded = np.linalg.norm(f, axis=1) > 1e-9
     if np.count_nonzero(loaded) and np.count_nonzero(f[loaded, 2] > 0) > 0.5 * np.count_nonzero(
         loaded

@@ -239,7 +239,7 @@ def consistent_mechanism(
     *,
     viscous: ArrayLike = 0.0,
     coulomb: ArrayLike = 0.0,
-    weight: float = 1e-3,
+    weight: float = 1.0,
 ) -> ConsistentFit:
     """The physical mechanism (file body types) nearest the nominal that reproduces ``est``.
 
@@ -249,7 +249,10 @@ def consistent_mechanism(
         viscous: nominal ``b_i`` (scalar or ``(6,)``).
         coulomb: nominal ``c_i`` (scalar or ``(6,)``).
         weight: of the distance to the nominal against the base misfit (in standard
-            deviations); small, so that the data decide what they determine.
+            deviations): 1 makes the distance a log-normal prior of one e-fold on every mass
+            and second moment, so that what the data do not determine (a coupler's transverse
+            inertia, a crank's transverse moments) stays near the nominal, while what they
+            determine (many standard deviations of information) is matched.
 
     Returns:
         The ``ConsistentFit``.

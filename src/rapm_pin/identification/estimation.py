@@ -477,6 +477,7 @@ def identify(
     trim: int = 0,
     torque_std: ArrayLike | None = None,
     regressor: Callable[..., ProjectedRegressor] | None = None,
+    prior: Prior | None = None,
 ) -> tuple[Estimate, ProjectedRegressor]:
     """Base parameters from measured crank angles and motor torques (the whole chain).
 
@@ -498,6 +499,7 @@ def identify(
         trim: samples dropped at each end.
         torque_std: relative noise level per motor (``estimate``).
         regressor: the construction, ``denoc_regressor`` (default) or ``pinocchio_regressor``.
+        prior: a prior on the base parameters (``estimate``).
 
     Returns:
         The ``Estimate`` and the ``ProjectedRegressor`` of the samples used.
@@ -531,4 +533,4 @@ def identify(
     keep = slice(trim, N - trim)
     build = denoc_regressor if regressor is None else regressor
     reg = build(mech, q[keep], qd[keep], qdd[keep], f[keep], w=base.w)
-    return estimate(base, reg, tau[keep], torque_std=torque_std), reg
+    return estimate(base, reg, tau[keep], torque_std=torque_std, prior=prior), reg

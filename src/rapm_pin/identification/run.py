@@ -20,7 +20,13 @@ from typing import Callable
 import numpy as np
 
 from .. import kinematics
-from ..errors import IdentificationError, OptionError, TrajectoryError, WorkspaceError
+from ..errors import (
+    FitRejectedError,
+    IdentificationError,
+    OptionError,
+    TrajectoryError,
+    WorkspaceError,
+)
 from ..io import atomic_write_text, write_csv
 from ..mechanism import Mechanism, load_mechanism
 from ..outputs import OutputRun, joints_table, write_json
@@ -33,11 +39,15 @@ from ..trajectory import (
     write_trajectory_csv,
 )
 from .base_parameters import BaseParameters, base_parameters
+from .checks import MASS_FACTOR, check_measurements, fit_problems
 from .consistent import consistent_mechanism
 from .estimation import (
+    COORDINATES,
+    PRIOR_WIDTH,
     Estimate,
     condition_number,
     identify,
+    nominal_prior,
     task_states_from_encoders,
     task_states_from_joints,
 )
@@ -199,7 +209,7 @@ def _trim(data: dict, trim_time: float) -> int:
     return int(round(trim_time / float(np.median(np.diff(data["t"])))))
 
 
-def _identify_data(mech, base, data, smoothing, trim_time, source):
+def _identify_data(mech, base, data, smoothing, trim_time, source, prior=None):
     trim = _trim(data, trim_time)
     try:
         return identify(
@@ -213,6 +223,7 @@ def _identify_data(mech, base, data, smoothing, trim_time, source):
             theta_dd=data["theta_dd"],
             smoothing=smoothing,
             trim=trim,
+            prior=prior,
         ), trim
     except WorkspaceError as exc:
         raise WorkspaceError(f"{source}: {exc}", exc.sample) from None
@@ -240,16 +251,36 @@ def _base_of(mech: Mechanism) -> BaseParameters:
 # rapm identify
 # ---------------------------------------------------------------------------------------
 def _prediction_errors(measured: np.ndarray, predicted: dict) -> dict:
-    """Per model: max and RMS error of projected torques over the measured scale (max |.|)."""
+    """Per model: errors of the projected torques, overall and per task coordinate.
+
+    ``max_relative``, ``rms_relative``: over the measured scale (max ``|.|`` of all
+    coordinates); ``by_coordinate``: RMS error over the RMS of that coordinate's measured
+    projected torques (the small roll equation counts as much as ``X``).
+    """
     scale = float(np.abs(measured).max())
-    out = {"scale": scale}
+    rms = np.sqrt(np.maximum(np.mean(measured**2, 0), 1e-300))
+    out = {"scale": scale, "rms_by_coordinate": dict(zip(COORDINATES, map(float, rms)))}
     for name, p in predicted.items():
         e = p - measured
         out[name] = {
             "max_relative": float(np.abs(e).max() / scale),
             "rms_relative": float(np.sqrt(np.mean(e**2)) / scale),
+            "by_coordinate": dict(zip(COORDINATES, map(float, np.sqrt(np.mean(e**2, 0)) / rms))),
         }
     return out
+
+
+def _likely_cause(measured: np.ndarray, nominal: np.ndarray, bite, problems) -> str:
+    """The likely cause of a rejected fit, from the symptoms (``checks`` module docstring)."""
+    rms = np.sqrt(np.maximum(np.mean(measured**2, 0), 1e-300))
+    agreement = np.sum(np.mean(measured * nominal, 0) / rms**2)
+    if agreement < 0:
+        return "torques look negated (the nominal model predicts the opposite sign)"
+    if any(p.startswith("the model explains") for p in problems):
+        return "the torques look like noise (the wrong file or columns?)"
+    if bite is None:
+        return "a bite force was present but not given? (--bite)"
+    return "the measurements do not match the nominal mechanism (units, files of another motion?)"
 
 
 def identify_files(
@@ -264,6 +295,9 @@ def identify_files(
     trim_time: float = TRIM_TIME,
     force: bool = False,
     force_all: bool = False,
+    prior_width: float | None = PRIOR_WIDTH,
+    mass_factor: float = MASS_FACTOR,
+    force_fit: bool = False,
     progress: Progress | None = None,
 ) -> dict:
     """Identify the base parameters and a physical mechanism from measurement files.
@@ -288,6 +322,12 @@ def identify_files(
         trim_time: time dropped at each end when rates are estimated (s).
         force: replace a previous run in ``out``.
         force_all: also remove files no previous manifest lists.
+        prior_width: relative standard deviation of the nominal prior
+            (``estimation.nominal_prior``); None: no prior (weighted least squares).
+        mass_factor: identified masses and inertias must lie within this factor of the
+            nominal ones (``checks``).
+        force_fit: write the model even when the credibility checks fail (their messages go
+            to ``warnings`` in the report).
         progress: called with a line of text at each stage.
 
     Returns:
@@ -295,8 +335,11 @@ def identify_files(
 
     Raises:
         TrajectoryError: a malformed measurement file (file, line, column).
-        IdentificationError: files that disagree, too few samples, no excitation, or a nominal
-            file that cannot be identified linearly.
+        IdentificationError: files that disagree, too few samples, no excitation, a nominal
+            file that cannot be identified linearly, angles in degrees, rate columns that do
+            not integrate, a bite force pointing up.
+        FitRejectedError: the fit fails its credibility checks (``checks.fit_problems``),
+            unless ``force_fit``; nothing is written.
         WorkspaceError: crank angles outside the workspace.
         MechanismError, OutputDirError: a bad mechanism file or output directory.
     """
@@ -309,10 +352,15 @@ def identify_files(
     with OutputRun(out, force=force, force_all=force_all, command="identify") as run:
         _say(progress, f"reading {joints} and {torques}")
         data = _measurements(mech, joints, torques, bite)
+        check_measurements(mech, data, str(joints), None if bite is None else str(bite))
         _say(progress, "base parameters of the nominal mechanism")
         base = _base_of(mech)
+        pi_nominal = mechanism_parameters(mech)
+        prior = None if prior_width is None else nominal_prior(base, pi_nominal, prior_width)
         _say(progress, f"estimating {base.size} base parameters from {data['t'].size} samples")
-        (est, reg), trim = _identify_data(mech, base, data, smoothing, trim_time, str(joints))
+        (est, reg), trim = _identify_data(
+            mech, base, data, smoothing, trim_time, str(joints), prior
+        )
         _say(progress, "physically consistent parameters nearest the nominal")
         fit = consistent_mechanism(mech, est)
         identified = fit.mechanism.with_friction(  # the fitted motor friction goes in the file
@@ -325,7 +373,6 @@ def identify_files(
             header=f"identified by rapm identify from {joints} and {torques}\n"
             f"nominal: {mech.source}",
         )
-        pi_nominal = mechanism_parameters(mech)
         beta_nominal = base.values(pi_nominal)
         measured = reg.project(data["tau"][trim : data["tau"].shape[0] - trim])
         t_used = data["t"][trim : data["t"].shape[0] - trim]
@@ -334,6 +381,18 @@ def identify_files(
             "consistent": reg.predict(fit.pi),
             "nominal": reg.predict(pi_nominal),
         }
+        tau_used = data["tau"][trim : data["tau"].shape[0] - trim]
+        problems, credibility = fit_problems(
+            measured, predicted, reg.J_theta1, tau_used, mech, fit.mechanism, mass_factor
+        )
+        if problems:
+            cause = _likely_cause(measured, predicted["nominal"], bite, problems)
+            if not force_fit:
+                raise FitRejectedError(
+                    f"{torques}: the fit is not credible: {'; '.join(problems)}; likely cause: "
+                    f"{cause} (--force-fit writes the model anyway)"
+                )
+            problems = [*problems, f"likely cause: {cause}"]
         report = {
             "mechanism": {"nominal": str(mechanism), "sha256": mech.sha256},
             "measurements": {
@@ -351,6 +410,18 @@ def identify_files(
             "condition_number": est.condition_number,
             "sigma": est.sigma,
             "residual_rms": dict(zip(mech.chain_names, map(float, est.residual_rms))),
+            "prior": None
+            if prior is None
+            else {"width": float(prior_width), "from_prior": est.source.count("prior")},
+            "noise_model": {
+                "motor_sigma": est.sigma,
+                "coordinate_std": dict(zip(COORDINATES, map(float, est.coordinate_std))),
+                "residual_by_coordinate": dict(
+                    zip(COORDINATES, map(float, est.residual_by_coordinate))
+                ),
+            },
+            "credibility": credibility,
+            "warnings": problems,
             "base_parameters": [
                 row
                 | {
