@@ -84,9 +84,12 @@ def multisine_motion(duration, rate, seed, n_sines=6, f_lo=0.3, f_hi=2.5, bite=T
     """Sums of sines with random frequencies and phases per task coordinate.
 
     Args:
-        duration: s. rate: Hz. seed: random seed.
+        duration: s.
+        rate: Hz.
+        seed: random seed.
         n_sines: sines per coordinate.
-        f_lo: lowest frequency (Hz). f_hi: highest frequency (Hz).
+        f_lo: lowest frequency (Hz).
+        f_hi: highest frequency (Hz).
         bite: with the reference chew's bite force pattern (else none).
 
     Returns:

@@ -67,7 +67,10 @@ def test_noisy_robot_every_coordinate_within_five_percent(mech, robot, held_out,
     theta, tau, _ = robot_measurements(*robot, traj)
     data = _write(tmp_path / "d", mech.chain_names, traj.t, theta, tau, traj.bite_force)
     report = identify_files(
-        mech.source, data / "joints.csv", data / "torques.csv", tmp_path / "out",
+        mech.source,
+        data / "joints.csv",
+        data / "torques.csv",
+        tmp_path / "out",
         bite=data / "bite.csv",
     )
     err = projected_errors(mech, _identified_pi(tmp_path / "out"), held_out[1], held_out[0])
@@ -89,11 +92,19 @@ def test_exact_robot_within_1e_3(mech, robot, held_out, tmp_path):
     traj = multisine_motion(4.0, 500.0, seed=4)
     tau, sol = robot_torques(*robot, traj)
     data = _write(
-        tmp_path / "d", mech.chain_names, traj.t, sol.theta, tau, traj.bite_force,
+        tmp_path / "d",
+        mech.chain_names,
+        traj.t,
+        sol.theta,
+        tau,
+        traj.bite_force,
         rates=(sol.theta_d, sol.theta_dd),
     )
     identify_files(
-        mech.source, data / "joints.csv", data / "torques.csv", tmp_path / "out",
+        mech.source,
+        data / "joints.csv",
+        data / "torques.csv",
+        tmp_path / "out",
         bite=data / "bite.csv",
     )
     err = projected_errors(mech, _identified_pi(tmp_path / "out"), held_out[1], held_out[0])
@@ -124,7 +135,11 @@ def _run(folder, *extra, bite=True):
 def _case(chew, name, tau=None, rates=None, bite=None):
     root, traj, sol, noisy = chew
     folder = _write(
-        root / name, sol.chain_names, traj.t, sol.theta, noisy if tau is None else tau,
+        root / name,
+        sol.chain_names,
+        traj.t,
+        sol.theta,
+        noisy if tau is None else tau,
         traj.bite_force if bite is None else bite,
         rates=(sol.theta_d, sol.theta_dd) if rates is None else rates,
     )
@@ -149,7 +164,9 @@ def test_good_chew_is_accepted(chew):
 
 def test_no_bite_force(chew):
     folder = _case(chew, "nobite")
-    _refused(_run(folder, bite=False), folder, "not credible", "a bite force was present but not given?")
+    _refused(
+        _run(folder, bite=False), folder, "not credible", "a bite force was present but not given?"
+    )
 
 
 def test_negated_torques(chew):

@@ -49,7 +49,8 @@ def check_measurements(mech: Mechanism, data: dict, joints: str, bite: str | Non
     Args:
         mech: the nominal mechanism (chain names).
         data: ``t, theta, theta_d, theta_dd, tau, bite_force`` as read (``run._measurements``).
-        joints: the joints file's name. bite: the bite file's name or None.
+        joints: the joints file's name.
+        bite: the bite file's name or None.
 
     Raises:
         IdentificationError: angles in degrees, rate/acceleration columns that do not
@@ -106,7 +107,8 @@ def explained_fraction(measured: np.ndarray, predicted: np.ndarray) -> np.ndarra
     """``1 - mean(r^2) / mean(P^2)`` per task coordinate.
 
     Args:
-        measured: ``(N, 4)`` measured projected torques. predicted: ``(N, 4)`` the model's.
+        measured: ``(N, 4)`` measured projected torques.
+        predicted: ``(N, 4)`` the model's.
 
     Returns:
         ``(4,)``.
@@ -122,7 +124,8 @@ def residual_chi2(J_theta1: np.ndarray, noise: np.ndarray, r: np.ndarray) -> flo
     ``mean_n r_n^T (J^T diag(s^2) J)^-1 r_n / 4``: 1 when the residual is the measured noise.
 
     Args:
-        J_theta1: ``(N, 6, 4)``. noise: ``(6,)`` per motor standard deviations.
+        J_theta1: ``(N, 6, 4)``.
+        noise: ``(6,)`` per motor standard deviations.
         r: ``(N, 4)`` residual of the projected equations.
 
     Returns:
@@ -137,7 +140,9 @@ def _body_values(mech: Mechanism) -> list[tuple[str, float, str]]:
     out = []
     for c in mech.chains:
         out.append((f"{c.name}.crank_mass", c.crank_mass, "kg"))
-        out.append((f"{c.name}.crank_inertia (trace)", float(np.trace(c.crank_com_inertia)), "kg m^2"))
+        out.append(
+            (f"{c.name}.crank_inertia (trace)", float(np.trace(c.crank_com_inertia)), "kg m^2")
+        )
         out.append((f"{c.name}.coupler_mass", c.coupler_mass, "kg"))
         out.append((f"{c.name}.coupler_inertia", float(c.coupler_inertia[1]), "kg m^2"))
     ee = mech.end_effector
@@ -150,7 +155,9 @@ def range_problems(nominal: Mechanism, identified: Mechanism, factor: float) -> 
     """Identified masses and inertias more than ``factor`` from the nominal ones.
 
     Args:
-        nominal: the nominal mechanism. identified: the fitted one. factor: ``> 1``.
+        nominal: the nominal mechanism.
+        identified: the fitted one.
+        factor: ``> 1``.
 
     Returns:
         One message per body value out of range (worst first).
@@ -160,8 +167,13 @@ def range_problems(nominal: Mechanism, identified: Mechanism, factor: float) -> 
         if v0 > 0 and not (v0 / factor <= v <= v0 * factor):
             ratio = v / v0
             how = f"{ratio:.3g} times" if ratio > 1 else f"1/{1 / max(ratio, 1e-300):.3g} of"
-            rows.append((abs(np.log(max(ratio, 1e-300))), f"{name} = {v:.3g} {unit} is {how} the "
-                         f"nominal {v0:.3g} {unit} (allowed factor {factor:g})"))
+            rows.append(
+                (
+                    abs(np.log(max(ratio, 1e-300))),
+                    f"{name} = {v:.3g} {unit} is {how} the "
+                    f"nominal {v0:.3g} {unit} (allowed factor {factor:g})",
+                )
+            )
     return [m for _, m in sorted(rows, reverse=True)]
 
 
@@ -179,8 +191,10 @@ def fit_problems(
     Args:
         measured: ``(N, 4)`` measured projected torques of the samples used.
         predicted: ``{"consistent": (N, 4), "nominal": (N, 4)}`` the models' predictions.
-        J_theta1: ``(N, 6, 4)`` of those samples. tau: ``(N, 6)`` their torques.
-        nominal: the nominal mechanism. identified: the identified one.
+        J_theta1: ``(N, 6, 4)`` of those samples.
+        tau: ``(N, 6)`` their torques.
+        nominal: the nominal mechanism.
+        identified: the identified one.
         mass_factor: allowed factor of masses and inertias to the nominal ones.
 
     Returns:
@@ -194,7 +208,8 @@ def fit_problems(
     chi2 = residual_chi2(J_theta1, noise, r)
     rel = np.sqrt(np.mean(r**2, 0) / np.maximum(np.mean(measured**2, 0), 1e-300))
     rel_nominal = np.sqrt(
-        np.mean((predicted["nominal"] - measured) ** 2, 0) / np.maximum(np.mean(measured**2, 0), 1e-300)
+        np.mean((predicted["nominal"] - measured) ** 2, 0)
+        / np.maximum(np.mean(measured**2, 0), 1e-300)
     )
     if explained.max() < MIN_EXPLAINED:
         problems.append(

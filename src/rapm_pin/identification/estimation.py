@@ -47,7 +47,6 @@ from .base_parameters import BaseParameters
 from .regressor import ProjectedRegressor
 from .regressor_denoc import denoc_regressor
 
-
 #: Prior standard deviation of a base parameter, as a fraction of ``max(|nominal|, scale)``.
 PRIOR_WIDTH = 1.0
 #: Posterior over prior standard deviation below which a base parameter came from the data.
@@ -333,6 +332,7 @@ def estimate(
     Yb = base.regressor(regressor.Y)
     Ys = Yb * base.scale  # scaled columns
     y = regressor.project(tau) - regressor.known
+
     def whitened(C):
         L = np.linalg.cholesky(C)
         return np.linalg.solve(L, Ys).reshape(-1, n_b), np.linalg.solve(L, y[..., None]).reshape(-1)
