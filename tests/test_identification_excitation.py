@@ -43,11 +43,12 @@ def job(mech, tmp_path_factory):
 
 
 def test_series_is_at_rest_at_every_whole_period():
-    """``q_d = q_dd = 0`` at 0 and at whole periods for any free coefficients; ``qd = dq/dt``."""
+    """At home, ``q_d = q_dd = 0`` at 0 and whole periods for any coefficients; ``qd = dq/dt``."""
     rng = np.random.default_rng(3)
-    exc = FourierExcitation.from_free(0.7, rng.normal(size=4 * (2 * 4 - 1)), 4)
+    exc = FourierExcitation.from_free(0.7, rng.normal(size=8 * (4 - 1)), 4)
     ends = np.array([0.0, 1 / 0.7, 3 / 0.7])
-    _, qd, qdd = exc.evaluate(ends)
+    q_end, qd, qdd = exc.evaluate(ends)
+    np.testing.assert_allclose(q_end, 0.0, rtol=0, atol=1e-15)  # home
     scale_d = np.abs(exc.sin).sum(1) * 2 * np.pi * 0.7 * 4
     assert np.abs(qd).max() < 1e-12 * scale_d.max()
     assert np.abs(qdd).max() < 1e-12 * scale_d.max() * 2 * np.pi * 0.7 * 4
@@ -89,7 +90,12 @@ def test_excitation_job(mech, base, job, traj):
     exc_traj = rp.read_trajectory_csv(out / "trajectory.csv")
     assert exc_traj.t[0] == 0.0 and exc_traj.t[-1] == pytest.approx(2.0)
     for k in (0, -1):
+        assert np.abs(exc_traj.q[k]).max() < 1e-15  # at home
         assert np.abs(exc_traj.qd[k]).max() < 1e-12 and np.abs(exc_traj.qdd[k]).max() < 1e-10
+    # the incisor never rises above its closed (home) height: the upper teeth
+    incisor = mech.end_effector.incisor
+    z = rp.kinematics.point_position(rp.kinematics.ee_motion(mech, exc_traj.q), incisor)[:, 2]
+    assert z.max() <= z[0] + 1e-12, z.max() - z[0]
     assert np.abs(exc_traj.qd).max() > 1e-3  # and it moves
     rp.trajectory.check_workspace(mech, exc_traj.q, exc_traj.t, "excitation")
     margins = excitation_margins(mech, exc_traj.q)
@@ -121,11 +127,19 @@ def test_excitation_is_deterministic(mech, base):
     assert runs[0] == runs[1] and runs[0] != runs[2]
 
 
-def test_excitation_options_are_checked(mech, base):
-    with pytest.raises(OptionError, match="harmonics must be an integer >= 2"):
+def test_excitation_options_are_checked(mech, base, tmp_path):
+    with pytest.raises(OptionError, match="harmonics must be an integer from 2 .* to 20"):
         optimise_excitation(mech, base, duration=2.0, harmonics=1)
-    with pytest.raises(OptionError, match="duration must be a positive number of seconds"):
+    with pytest.raises(OptionError, match="harmonics must be an integer from 2 .* to 20"):
+        optimise_excitation(mech, base, duration=2.0, harmonics=21)
+    with pytest.raises(OptionError, match=r"duration must be a number of seconds in \(0, 3600\]"):
         optimise_excitation(mech, base, duration=-1.0)
+    # before any work and any file: no optimisation, then a 1.46 TiB allocation
+    with pytest.raises(OptionError, match=r"duration must be a number of seconds in \(0, 3600\]"):
+        excite(rp.mechanism.reference_mechanism_path(), tmp_path / "o", duration=1e9)
+    with pytest.raises(OptionError, match="more than 1e\\+07: shorten the duration"):
+        excite(rp.mechanism.reference_mechanism_path(), tmp_path / "o", duration=3000, rate=1e4)
+    assert not (tmp_path / "o").exists()
     with pytest.raises(OptionError, match="base frequency must be positive"):
         optimise_excitation(mech, base, duration=2.0, base_frequency=0.0)
 

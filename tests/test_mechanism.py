@@ -177,3 +177,22 @@ def test_bad_toml_and_missing_file(tmp_path):
 def test_from_dict_source_label():
     with pytest.raises(rp.MechanismError, match=r"^<memory>: gravity: missing required field$"):
         mechanism_from_dict({})
+
+
+def test_incisor_gap_key():
+    """``end_effector.incisor_gap``: 0 by default, metres in [0, 0.05], kept by the writer."""
+    from rapm_pin.identification.mechanism_toml import mechanism_table
+
+    data = tomllib.loads(reference_mechanism_path().read_text())
+    assert mechanism_from_dict(data).end_effector.incisor_gap == 0.0
+    data["end_effector"]["incisor_gap"] = 0.0005
+    mech = mechanism_from_dict(data)
+    assert mech.end_effector.incisor_gap == 0.0005
+    assert mechanism_table(mech)["end_effector"]["incisor_gap"] == 0.0005
+    data["end_effector"]["incisor_gap"] = 0.5  # millimetres
+    with pytest.raises(
+        rp.MechanismError,
+        match=r"end_effector\.incisor_gap: must be between 0 and 0\.05 m \(metres, not "
+        r"millimetres\), got 0\.5",
+    ):
+        mechanism_from_dict(data)

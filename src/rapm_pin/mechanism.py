@@ -52,7 +52,7 @@ NAME_PATTERN = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,63}")
 KEYS = {
     "<root>": ("gravity", "hkp", "end_effector", "chain"),
     "hkp": ("p1", "p2", "x_range", "y_abs_range", "condyle_left", "friction", "friction_velocity"),
-    "end_effector": ("mass", "com_inertia", "incisor", "bite_point"),
+    "end_effector": ("mass", "com_inertia", "incisor", "bite_point", "incisor_gap"),
     "chain": (
         "name",
         "G",
@@ -133,6 +133,9 @@ class EndEffector:
     com_inertia: np.ndarray  # (3, 3) about the mass centre, in {M}
     incisor: np.ndarray  # in {M}
     bite_point: np.ndarray  # in {M}
+    #: m: how far the incisor may rise above its height at home (the closed pose, against the
+    #: upper teeth) in an excitation (``rapm excite``); 0 by default
+    incisor_gap: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -560,6 +563,7 @@ def mechanism_from_dict(data: dict, source: str = "<memory>", sha256: str = "") 
         inertia,
         rd.array(ee_t, "incisor", "end_effector.incisor", (3,)),
         rd.array(ee_t, "bite_point", "end_effector.bite_point", (3,)),
+        _optional_length(rd, ee_t, "incisor_gap", "end_effector"),
     )
 
     chains_t = rd.get(data, "chain", "chain")
@@ -665,6 +669,23 @@ def _crank_inertia(rd: _Reader, t: dict, f: str) -> np.ndarray:
     a = rd.array(t, "crank_inertia", field, (3,))
     rd.inertia_principal(a, field)
     return a
+
+
+#: Largest plausible incisor gap (m): beyond, the file holds millimetres.
+MAX_INCISOR_GAP = 0.05
+
+
+def _optional_length(rd: _Reader, t: dict, key: str, table: str) -> float:
+    """An optional small length (default 0): a finite number of metres in ``[0, 0.05]``."""
+    if key not in t:
+        return 0.0
+    v = rd.number(t, key, f"{table}.{key}")
+    if not 0.0 <= v <= MAX_INCISOR_GAP:
+        raise rd.fail(
+            f"{table}.{key}",
+            f"must be between 0 and {MAX_INCISOR_GAP:g} m (metres, not millimetres), got {v}",
+        )
+    return v
 
 
 def _optional_nonnegative(rd: _Reader, t: dict, key: str, table: str) -> float:

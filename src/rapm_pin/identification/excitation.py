@@ -4,10 +4,11 @@ Each task coordinate ``q_j`` of ``q_EE = [X, Y, alpha, beta]`` follows
 
     q_j(t) = c_j + sum_k a_jk sin(k w t) + b_jk cos(k w t),   w = 2 pi F,  k = 1..K,
 
-over a whole number of periods ``1/F``. At rest at both ends (``q_d = q_dd = 0`` at ``t = 0``,
-so at every multiple of the period) by construction: ``a_j1 = -sum_{k>1} k a_jk`` and
-``b_j1 = -sum_{k>1} k^2 b_jk``; the free coefficients are ``c_j`` and ``a_jk, b_jk`` for
-``k >= 2`` (``4 (2 K - 1)`` numbers).
+over a whole number of periods ``1/F``. At rest at home at both ends (``q = HOME``,
+``q_d = q_dd = 0`` at ``t = 0``, so at every multiple of the period) by construction:
+``a_j1 = -sum_{k>1} k a_jk``, ``b_j1 = -sum_{k>1} k^2 b_jk`` and ``c_j = HOME_j - sum_k b_jk``;
+the free coefficients are ``a_jk, b_jk`` for ``k >= 2`` (``8 (K - 1)`` numbers). A robot can
+run it from where it stands and stops where it started.
 
 The objective is ``log`` of the condition number of the whitened base regressor with scaled
 columns (``estimation.condition_number``, what ``estimate`` reports) on one period, the
@@ -20,7 +21,9 @@ quadratic penalties on ``EVAL_PER_HARMONIC K`` samples of the period (``excitati
   inside, away from the two solutions' merging);
 - conditioning: ``cond(J_theta1) <= COND_MARGIN * kinematics.COND_LIMIT``;
 - torque limits of the file (when given): the nominal model's minimum-norm torques (Eq. 38,
-  no bite force) within ``TORQUE_MARGIN`` of each limit.
+  no bite force) within ``TORQUE_MARGIN`` of each limit;
+- incisor: its height in ``{S}`` never above the closed pose's (home) plus the file's
+  ``end_effector.incisor_gap`` (0 by default: the upper teeth), in units of ``INCISOR_SCALE``.
 
 The outer optimisation (``scipy.optimize.minimize``, L-BFGS-B) differentiates the objective
 by forward differences, every perturbed coefficient set evaluated in one batch of the
@@ -59,10 +62,19 @@ COND_MARGIN = 0.1
 TORQUE_MARGIN = 0.8
 #: Initial and typical amplitudes of ``X, Y, alpha, beta`` (m, rad): the variables' scale.
 AMPLITUDE = np.array([0.0019, 0.0026, 0.026, 0.095])
-#: Peak deviation of the starting series from its centre, as a fraction of ``AMPLITUDE``.
-START_FRACTION = 0.5
-#: Initial centre (the reference chew's range).
-CENTRE = np.array([0.0017, 0.0, 0.0, 0.09])
+#: Peak of the starting series' random part, as a fraction of ``AMPLITUDE``.
+START_FRACTION = 0.05
+#: Peak pose of the starting series' opening from home (m, rad): inside the workspace.
+START_PEAK = np.array([0.003, 0.0, 0.0, 0.12])
+#: The pose an excitation starts and ends at, at rest (the closed mouth).
+HOME = np.zeros(4)
+#: Normalisation of the incisor margin (m).
+INCISOR_SCALE = 1e-3
+#: Most harmonics of a series (each adds 8 coefficients to the optimisation).
+MAX_HARMONICS = 20
+#: Longest excitation (s) and most samples of the written files.
+MAX_DURATION = 3600.0
+MAX_SAMPLES = 10_000_000
 #: Samples of one period per harmonic on which the objective and margins are evaluated.
 EVAL_PER_HARMONIC = 16
 #: Step of the forward differences of the outer objective (the free coefficients are O(1)).
@@ -96,28 +108,27 @@ class FourierExcitation:
     def from_free(cls, base_frequency: float, x: np.ndarray, harmonics: int) -> FourierExcitation:
         """The series of the free coefficients ``x`` (scaled by ``AMPLITUDE``; module docstring).
 
-        ``x = [c (4), a_k>=2 (4, K-1), b_k>=2 (4, K-1)]`` flattened, each divided by the
+        ``x = [a_k>=2 (4, K-1), b_k>=2 (4, K-1)]`` flattened, each divided by the
         coordinate's ``AMPLITUDE``.
 
         Args:
             base_frequency: the fundamental (Hz).
-            x: the free coefficients ``(4 + 8 (K - 1),)``.
+            x: the free coefficients ``(8 (K - 1),)``.
             harmonics: ``K``.
 
         Returns:
-            The ``FourierExcitation`` (the first harmonic fixed so that it starts and ends at
-            rest).
+            The ``FourierExcitation`` (the first harmonic and the centre fixed so that it
+            starts and ends at rest at ``HOME``).
         """
         K = harmonics
         x = np.asarray(x, float)
         s = AMPLITUDE[:, None]
-        c = x[:4] * AMPLITUDE
-        a_free = x[4 : 4 + 4 * (K - 1)].reshape(4, K - 1) * s
-        b_free = x[4 + 4 * (K - 1) :].reshape(4, K - 1) * s
+        a_free = x[: 4 * (K - 1)].reshape(4, K - 1) * s
+        b_free = x[4 * (K - 1) :].reshape(4, K - 1) * s
         k = np.arange(2, K + 1)
         a = np.concatenate([-(a_free @ k)[:, None], a_free], 1)
         b = np.concatenate([-(b_free @ k**2)[:, None], b_free], 1)
-        return cls(float(base_frequency), c, a, b)
+        return cls(float(base_frequency), HOME - b.sum(axis=1), a, b)
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The series at given times (analytic derivatives).
@@ -169,7 +180,8 @@ def excitation_margins(
     Returns:
         ``name -> (N, m)`` arrays: ``condyle_x``, ``condyle_y`` (in range widths beyond the
         margin), ``crank`` (``(|c/rho| - CRANK_MARGIN) / (1 - CRANK_MARGIN)``), ``conditioning``
-        (``log`` of ``cond(J_theta1)`` over its bound) and, with torque limits, ``torque``
+        (``log`` of ``cond(J_theta1)`` over its bound), ``incisor`` (height above the closed
+        pose's plus the gap, over ``INCISOR_SCALE``) and, with torque limits, ``torque``
         (``|tau| / (TORQUE_MARGIN limit) - 1``).
     """
     q = np.atleast_2d(np.asarray(q, float))
@@ -198,6 +210,13 @@ def excitation_margins(
         cond[real] = sv[:, 0] / sv[:, -1]
     bound = COND_MARGIN * kinematics.COND_LIMIT
     out["conditioning"] = np.where(np.isfinite(cond), np.log(cond / bound), np.inf)[:, None]
+    incisor = np.asarray(mech.end_effector.incisor, float)
+    z = kinematics.point_position(motion, incisor)[:, 2]
+    z_closed = kinematics.point_position(kinematics.ee_motion(mech, HOME[None]), incisor)[0, 2]
+    # at home the incisor is on its limit: rounding there is not a violation
+    out["incisor"] = ((z - z_closed - mech.end_effector.incisor_gap) / INCISOR_SCALE - 1e-9)[
+        :, None
+    ]
     limits = mech.torque_limits
     if limits is not None and qd is not None:
         reg = regressor or denoc_regressor(mech, q, qd, qdd, check=False)
@@ -293,6 +312,36 @@ def _period_grid(frequency: float, harmonics: int) -> np.ndarray:
     return np.arange(n) / (n * frequency)
 
 
+def check_excitation_options(duration: float, harmonics: int, rate: float | None = None) -> None:
+    """Refuse an excitation too long, with too many harmonics or too many samples.
+
+    Checked before any work (``--duration 1e9`` would otherwise optimise, then fail to
+    allocate the samples).
+
+    Args:
+        duration: s, in ``(0, MAX_DURATION]``.
+        harmonics: an integer in ``[2, MAX_HARMONICS]``.
+        rate: sampling rate of the written files (Hz), or None; at most ``MAX_SAMPLES``.
+
+    Raises:
+        OptionError: naming the option and its bound.
+    """
+    if not (np.isfinite(duration) and 0 < duration <= MAX_DURATION):
+        raise OptionError(
+            f"duration must be a number of seconds in (0, {MAX_DURATION:g}], got {duration!r}"
+        )
+    if int(harmonics) != harmonics or not 2 <= harmonics <= MAX_HARMONICS:
+        raise OptionError(
+            f"harmonics must be an integer from 2 (rest at both ends takes two) to "
+            f"{MAX_HARMONICS}, got {harmonics!r}"
+        )
+    if rate is not None and duration * rate > MAX_SAMPLES:
+        raise OptionError(
+            f"duration {duration:g} s at {rate:g} Hz gives {duration * rate:.3g} samples, more "
+            f"than {MAX_SAMPLES:.0e}: shorten the duration or lower the rate"
+        )
+
+
 def optimise_excitation(
     mech: Mechanism,
     base: BaseParameters,
@@ -326,19 +375,14 @@ def optimise_excitation(
         OptionError: bad duration, frequency or harmonics.
         WorkspaceError: no start inside the workspace, or the result leaves it.
     """
-    if not (np.isfinite(duration) and duration > 0):
-        raise OptionError(f"duration must be a positive number of seconds, got {duration!r}")
+    check_excitation_options(duration, harmonics)
     if not (np.isfinite(base_frequency) and base_frequency > 0):
         raise OptionError(f"base frequency must be positive (Hz), got {base_frequency!r}")
-    if int(harmonics) != harmonics or harmonics < 2:
-        raise OptionError(
-            f"harmonics must be an integer >= 2 (rest at both ends takes two), got {harmonics!r}"
-        )
     harmonics = int(harmonics)
     periods = max(1, int(round(duration * base_frequency)))
     F = periods / duration
     t = _period_grid(F, harmonics)
-    n_free = 4 * (2 * harmonics - 1)
+    n_free = 8 * (harmonics - 1)
 
     N = t.size
     limited = mech.torque_limits is not None
@@ -395,12 +439,14 @@ def optimise_excitation(
         return float(v[0]), (v[1:] - v[0]) / h
 
     rng = np.random.default_rng(seed)
-    x0 = np.concatenate([CENTRE / AMPLITUDE, rng.normal(size=n_free - 4)])
-    # scale the deviations to START_FRACTION of the typical amplitude (the rest conditions are
-    # linear in the coefficients)
+    x0 = rng.normal(size=n_free)
+    # random deviations of START_FRACTION of the typical amplitude (the rest conditions are
+    # linear in the coefficients) about an opening and closing from home to START_PEAK
     dev = FourierExcitation.from_free(F, x0, harmonics)
     peak = np.abs(dev.evaluate(t)[0] - dev.centre).max(0)
-    x0[4:] *= np.tile(START_FRACTION * AMPLITUDE / peak, 2 * (harmonics - 1))
+    x0 *= np.tile(START_FRACTION * AMPLITUDE / peak, 2 * (harmonics - 1))
+    b2 = 4 * (harmonics - 1) + np.arange(4) * (harmonics - 1)  # b_j2 in x
+    x0[b2] += START_PEAK / 8.0 / AMPLITUDE  # 3 - 4 cos + cos 2: 0 at home, peak 8 b_2
     start_ok: list[bool] = []
     f0 = float(objectives(x0, start_ok)[0])
     if not start_ok[0]:

@@ -66,7 +66,8 @@ def mechanism_table(mech: Mechanism) -> dict:
             "com_inertia": np.asarray(ee.com_inertia, float).tolist(),
             "incisor": np.asarray(ee.incisor).tolist(),
             "bite_point": np.asarray(ee.bite_point).tolist(),
-        },
+        }
+        | ({"incisor_gap": float(ee.incisor_gap)} if ee.incisor_gap else {}),
         "chain": chains,
     }
 

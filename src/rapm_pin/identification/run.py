@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .. import kinematics
 from ..errors import (
@@ -56,6 +57,7 @@ from .excitation import (
     CONDYLE_MARGIN,
     CRANK_MARGIN,
     TORQUE_MARGIN,
+    check_excitation_options,
     optimise_excitation,
 )
 from .mechanism_toml import mechanism_toml
@@ -70,6 +72,9 @@ SMOOTHING = 1e-6
 TRIM_TIME = 0.1
 #: Largest difference of two files' sample times, as a fraction of the median step.
 TIME_TOLERANCE = 1e-6
+#: BLAS threads of the jobs: their matrices are small (a few hundred rows per QR, 4x4 per
+#: sample), where threads only cost (100x slower QRs measured on a loaded 2-core machine).
+BLAS_THREADS = 1
 #: Sampling of the reference chew for the comparison of condition numbers (Hz).
 REFERENCE_RATE = 200.0
 
@@ -283,6 +288,7 @@ def _likely_cause(measured: np.ndarray, nominal: np.ndarray, bite, problems) -> 
     return "the measurements do not match the nominal mechanism (units, files of another motion?)"
 
 
+@threadpool_limits.wrap(limits=BLAS_THREADS, user_api="blas")
 def identify_files(
     mechanism: str | Path,
     joints: str | Path,
@@ -522,6 +528,7 @@ def _states(mech: Mechanism, data: dict, smoothing):
 # ---------------------------------------------------------------------------------------
 # rapm excite
 # ---------------------------------------------------------------------------------------
+@threadpool_limits.wrap(limits=BLAS_THREADS, user_api="blas")
 def excite(
     mechanism: str | Path,
     out: str | Path,
@@ -566,6 +573,7 @@ def excite(
     """
     if not (np.isfinite(rate) and rate > 0):
         raise OptionError(f"rate must be a positive number of samples per second, got {rate!r}")
+    check_excitation_options(duration, harmonics, rate)
     started = time.perf_counter()
     mech = load_mechanism(mechanism)
     with OutputRun(out, force=force, force_all=force_all, command="excite") as run:
