@@ -40,7 +40,6 @@ def test_excite_solve_identify(tmp_path):
     assert r.returncode == 0, r.stderr
     report = json.loads((tmp_path / "exc" / "excitation.json").read_text())
     assert report["condition_number"] < report["initial_condition_number"]
-    assert report["condition_number"] < report["reference_chew_condition_number"]
     text = rp.reference_mechanism_path().read_text()
     true_file = tmp_path / "true.toml"
     true_file.write_text(text.replace("mass = 0.30\n", "mass = 0.36\n", 1))

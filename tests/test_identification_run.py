@@ -228,13 +228,12 @@ def test_bad_measurement_files(mech, files, tmp_path):
         "validate takes joints.csv, torques.csv",
         validate=(val / "joints.csv",),
     )
-    # a motion that does not excite the parameters: the robot standing still
+    # a motion that does not excite the parameters: the robot standing still (the angles of
+    # the first sample, zero rates and accelerations); without the nominal prior
+    angles = jl[1].split(",")[1:7]
     still = variant(
         "still.csv",
-        "\n".join(
-            [jl[0]]
-            + [",".join(jl[1].split(",")[1:]).join([r.split(",")[0] + ",", ""]) for r in jl[1:]]
-        )
+        "\n".join([jl[0]] + [",".join([r.split(",")[0], *angles, *["0"] * 12]) for r in jl[1:]])
         + "\n",
     )
     _expect(
@@ -244,6 +243,7 @@ def test_bad_measurement_files(mech, files, tmp_path):
         val / "torques.csv",
         IdentificationError,
         "the motion does not excite the base parameters",
+        prior_width=None,
     )
 
 

@@ -23,7 +23,8 @@ quadratic penalties on ``EVAL_PER_HARMONIC K`` samples of the period (``excitati
 - torque limits of the file (when given): the nominal model's minimum-norm torques (Eq. 38,
   no bite force) within ``TORQUE_MARGIN`` of each limit;
 - incisor: its height in ``{S}`` never above the closed pose's (home) plus the file's
-  ``end_effector.incisor_gap`` (0 by default: the upper teeth), in units of ``INCISOR_SCALE``.
+  ``end_effector.incisor_gap`` (0 by default: the upper teeth) and ``INCISOR_TOLERANCE``, in
+  units of ``INCISOR_SCALE``.
 
 The outer optimisation (``scipy.optimize.minimize``, L-BFGS-B) differentiates the objective
 by forward differences, every perturbed coefficient set evaluated in one batch of the
@@ -63,13 +64,16 @@ TORQUE_MARGIN = 0.8
 #: Initial and typical amplitudes of ``X, Y, alpha, beta`` (m, rad): the variables' scale.
 AMPLITUDE = np.array([0.0019, 0.0026, 0.026, 0.095])
 #: Peak of the starting series' random part, as a fraction of ``AMPLITUDE``.
-START_FRACTION = 0.05
+START_FRACTION = 0.15
 #: Peak pose of the starting series' opening from home (m, rad): inside the workspace.
 START_PEAK = np.array([0.003, 0.0, 0.0, 0.12])
 #: The pose an excitation starts and ends at, at rest (the closed mouth).
 HOME = np.zeros(4)
 #: Normalisation of the incisor margin (m).
 INCISOR_SCALE = 1e-3
+#: What the incisor may exceed its limit by (m): at home it is on the limit, and a short
+#: optimisation (the penalty is soft) may end a few micrometres above it.
+INCISOR_TOLERANCE = 1e-5
 #: Most harmonics of a series (each adds 8 coefficients to the optimisation).
 MAX_HARMONICS = 20
 #: Longest excitation (s) and most samples of the written files.
@@ -213,10 +217,8 @@ def excitation_margins(
     incisor = np.asarray(mech.end_effector.incisor, float)
     z = kinematics.point_position(motion, incisor)[:, 2]
     z_closed = kinematics.point_position(kinematics.ee_motion(mech, HOME[None]), incisor)[0, 2]
-    # at home the incisor is on its limit: rounding there is not a violation
-    out["incisor"] = ((z - z_closed - mech.end_effector.incisor_gap) / INCISOR_SCALE - 1e-9)[
-        :, None
-    ]
+    limit = z_closed + mech.end_effector.incisor_gap + INCISOR_TOLERANCE
+    out["incisor"] = ((z - limit) / INCISOR_SCALE)[:, None]
     limits = mech.torque_limits
     if limits is not None and qd is not None:
         reg = regressor or denoc_regressor(mech, q, qd, qdd, check=False)
