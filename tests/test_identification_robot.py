@@ -61,19 +61,20 @@ def _identified_pi(out):
     return mechanism_parameters(ident, ident.viscous_friction, ident.coulomb_friction)
 
 
+def _identify(mech, data, out, held_out):
+    """Identify from ``data``'s files; the report and the held-out errors of the model."""
+    report = identify_files(
+        mech.source, data / "joints.csv", data / "torques.csv", out, bite=data / "bite.csv"
+    )
+    return report, projected_errors(mech, _identified_pi(out), held_out[1], held_out[0])
+
+
 def test_noisy_robot_every_coordinate_within_five_percent(mech, robot, held_out, tmp_path):
     """Quantised angles, 1 % noise: every coordinate and its dynamic part within 5 %."""
     traj = multisine_motion(10.0, 1000.0, seed=3)
     theta, tau, _ = robot_measurements(*robot, traj)
     data = _write(tmp_path / "d", mech.chain_names, traj.t, theta, tau, traj.bite_force)
-    report = identify_files(
-        mech.source,
-        data / "joints.csv",
-        data / "torques.csv",
-        tmp_path / "out",
-        bite=data / "bite.csv",
-    )
-    err = projected_errors(mech, _identified_pi(tmp_path / "out"), held_out[1], held_out[0])
+    report, err = _identify(mech, data, tmp_path / "out", held_out)
     nominal = projected_errors(mech, mechanism_parameters(mech), held_out[1], held_out[0])
     assert err["total"].max() < 0.05, err
     assert err["dynamic"].max() < 0.05, err
@@ -100,14 +101,7 @@ def test_exact_robot_within_1e_3(mech, robot, held_out, tmp_path):
         traj.bite_force,
         rates=(sol.theta_d, sol.theta_dd),
     )
-    identify_files(
-        mech.source,
-        data / "joints.csv",
-        data / "torques.csv",
-        tmp_path / "out",
-        bite=data / "bite.csv",
-    )
-    err = projected_errors(mech, _identified_pi(tmp_path / "out"), held_out[1], held_out[0])
+    _, err = _identify(mech, data, tmp_path / "out", held_out)
     assert err["total"].max() < 1e-3, err
     assert err["dynamic"].max() < 1e-3, err
 
