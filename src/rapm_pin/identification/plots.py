@@ -12,6 +12,8 @@ from .estimation import Estimate
 
 #: The four projected equations, one per task coordinate of ``q_EE``.
 EQUATIONS = ("X (N)", "Y (N)", "alpha (N m)", "beta (N m)")
+#: Most samples drawn per curve (evenly strided).
+PLOT_POINTS = 2500
 
 
 def plot_projected_torques(
@@ -33,6 +35,10 @@ def plot_projected_torques(
     Returns:
         ``path``.
     """
+    # a page is ~1000 pixels wide: more points than PLOT_POINTS only cost drawing time
+    step = max(1, t.shape[0] // PLOT_POINTS)
+    t, measured, predicted = t[::step], measured[::step], predicted[::step]
+    nominal = None if nominal is None else nominal[::step]
     fig, axes = _figure(4, height=2.4)
     for k, ax in enumerate(axes):
         ax.plot(t, measured[:, k], lw=0.8, color="0.5", label="measured")
