@@ -279,9 +279,12 @@ def _posterior(A: np.ndarray, b: np.ndarray, prior_rows, prior_rhs):
         ``x``, ``sv`` and ``Vt`` of the stacked matrix's ``R`` (the information root is
         ``diag(sv) Vt``), and the singular values of ``A`` alone.
     """
-    Q_A, R_A = np.linalg.qr(A)
+    # the triangular factor of [A b]: R of A and Q^T b in its last column, without forming Q
+    n = A.shape[1]
+    R_Ab = np.linalg.qr(np.column_stack([A, b]), mode="r")
+    R_A, rhs = R_Ab[:n, :n], R_Ab[:n, n]
     sv_A = np.linalg.svd(R_A, compute_uv=False)
-    R, rhs = R_A, Q_A.T @ b
+    R = R_A
     if prior_rows is not None:
         Q, R = np.linalg.qr(np.vstack([R_A, prior_rows]))
         rhs = Q.T @ np.concatenate([rhs, prior_rhs])
