@@ -3,7 +3,8 @@
 ``parameters`` (the vector ``pi``: Pinocchio's ten per body, the coupler's three, motor
 friction), ``regressor_denoc`` and ``regressor_pinocchio`` (two independent constructions of
 ``J_theta1^T tau = Y pi + known``), ``base_parameters`` (the identifiable combinations, pivoted
-QR), ``estimation`` (weighted least squares, standard deviations, residuals),
+QR), ``estimation`` (iteratively reweighted least squares with the nominal prior, standard
+deviations, residuals), ``checks`` (the credibility of data and fit),
 ``excitation`` (Fourier trajectories optimised for the conditioning) and ``run`` (the jobs
 ``excite`` and ``identify_files`` behind ``rapm excite`` / ``rapm identify``, files in and out).
 """
@@ -12,9 +13,11 @@ from .base_parameters import BaseParameters, base_parameters, random_states
 from .estimation import (
     Estimate,
     IdentificationError,
+    Prior,
     condition_number,
     estimate,
     identify,
+    nominal_prior,
     task_states_from_encoders,
     task_states_from_joints,
 )
@@ -34,6 +37,7 @@ __all__ = [
     "Estimate",
     "IdentificationError",
     "ParameterLayout",
+    "Prior",
     "ProjectedRegressor",
     "base_parameters",
     "condition_number",
@@ -43,6 +47,7 @@ __all__ = [
     "mechanism_parameters",
     "mechanism_with_parameters",
     "motor_friction",
+    "nominal_prior",
     "parameter_layout",
     "pinocchio_regressor",
     "random_states",
