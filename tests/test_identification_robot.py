@@ -177,7 +177,12 @@ def test_pure_noise_torques(chew):
 def test_rates_in_degrees(chew):
     sol = chew[2]
     folder = _case(chew, "deg", rates=(np.degrees(sol.theta_d), sol.theta_dd))
-    _refused(_run(folder), folder, "rates do not match the positions", "degrees per second?")
+    _refused(
+        _run(folder),
+        folder,
+        "column 'theta_d_temporalis_L': rates do not match the positions 'theta_temporalis_L'",
+        "degrees per second?",
+    )
 
 
 def test_rates_and_accelerations_swapped(chew):

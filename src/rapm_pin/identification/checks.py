@@ -70,19 +70,28 @@ def check_measurements(mech: Mechanism, data: dict, joints: str, bite: str | Non
         try:
             check_derivatives(joints, t, theta, d, dd, names)
         except TrajectoryError as exc:
+            message = _joint_columns(str(exc), mech.chain_names)
             try:
                 check_derivatives(joints, t, theta, dd, d, names)
             except TrajectoryError:
-                raise IdentificationError(str(exc)) from None
+                raise IdentificationError(message) from None
             raise IdentificationError(
                 f"{joints}: the theta_d_* and theta_dd_* columns look swapped (the accelerations "
-                f"integrate to the angles, the rates do not): {exc}"
+                f"integrate to the angles, the rates do not): {message}"
             ) from None
     if data["bite_force"] is not None:
         try:
             check_bite_force_direction(str(bite), data["bite_force"])
         except TrajectoryError as exc:
             raise IdentificationError(str(exc)) from None
+
+
+def _joint_columns(message: str, chains) -> str:
+    """``check_derivatives`` names ``<base>_d``: ``joints.csv`` calls them ``theta_d_<chain>``."""
+    for n in chains:
+        message = message.replace(f"'theta_{n}_dd'", f"'theta_dd_{n}'")
+        message = message.replace(f"'theta_{n}_d'", f"'theta_d_{n}'")
+    return message
 
 
 def torque_noise(tau: np.ndarray) -> np.ndarray:
