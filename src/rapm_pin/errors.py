@@ -277,3 +277,11 @@ class ArgumentError(RapmError, ValueError):
     Not numbers, a ragged batch, another shape, NaN or infinite values, a non-unit quaternion,
     an unknown frame; the message starts with ``"<method>: <argument>: "``.
     """
+
+
+class FitRejectedError(IdentificationError):
+    """An identification whose result fails its credibility checks (no model is written).
+
+    The message lists what is wrong and the likely cause (``identification.checks``);
+    ``rapm identify --force-fit`` writes the model anyway, the failures as warnings in the JSON.
+    """
