@@ -70,7 +70,10 @@ def test_ladder_quadruped_is_the_documented_mechanism():
 def test_bulk_drifts_are_the_per_row_drifts(name):
     """LOCAL rows (``points.LocalDrifts``) and point rows in bulk against the per-row drifts."""
     cm = ladder_quadruped() if name == "ladder_quadruped" else load(name)
-    assert (cm._welds if name != "ladder_quadruped" else cm._points) is not None
+    # URDF+YAML rows are LOCAL (LocalDrifts); the MJCF loader's connects are world-aligned point
+    # rows (Cassie), as are the ladder's
+    bulk = cm._points if name in ("cassie", "ladder_quadruped") else cm._welds
+    assert bulk is not None
     states = consistent_states(cm, 4, seed=2)
     Q, V = np.array([s[0] for s in states]), np.array([s[1] for s in states])
     per_row = np.array([cm.drift(q, v) for q, v in zip(Q, V)])
