@@ -281,3 +281,24 @@ def test_contact_pairs_are_refused_or_dropped_with_a_warning(tmp_path):
     with pytest.warns(UserWarning, match=r"pair.xml: dropped 1 explicit <contact><pair>"):
         cm = load_closed_loop(path, strict=False)
     assert cm.mobility == 2 and cm.mujoco.dropped
+
+
+@pytest.mark.parametrize("name", ["site_connect", "site_weld", "robotiq_2f85"])
+def test_named_sites_are_frames_at_mujocos_site_poses(models, name):
+    """Each named site is an OP_FRAME whose placement is MuJoCo's site_xpos / site_xmat."""
+    cm = models[name]
+    m = cm.mujoco.model
+    rng = np.random.default_rng(5)
+    q = pin.integrate(cm.model, cm.q_reference, 0.2 * rng.standard_normal(cm.model.nv))
+    data = mujoco_data(cm, q)
+    pdata = cm.model.createData()
+    pin.framesForwardKinematics(cm.model, pdata, q)
+    named = [k for k in range(m.nsite) if mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, k)]
+    assert named
+    for k in named:
+        fid = cm.model.getFrameId(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, k))
+        assert cm.model.frames[fid].type == pin.OP_FRAME
+        np.testing.assert_allclose(pdata.oMf[fid].translation, data.site_xpos[k], atol=1e-14)
+        np.testing.assert_allclose(
+            pdata.oMf[fid].rotation, data.site_xmat[k].reshape(3, 3), atol=1e-14
+        )

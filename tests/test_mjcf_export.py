@@ -191,26 +191,21 @@ def test_a_short_simulation_follows_the_chew(mech, mj, state, traj, chew):
 def test_the_packages_own_mjcf_reader_gives_the_denoc_torques(
     tmp_path, mech, mj, state, traj, chew
 ):
-    """Another route: Pinocchio's MJCF reader (rp.load_closed_loop) and the generic layer."""
+    """Another route: the generic layer's MJCF loader (MuJoCo's compiler, rp.load_closed_loop)."""
     path = tmp_path / "rapm.xml"
     path.write_text(mjcf_string(mech))
     cm = rp.load_closed_loop(path)
     assert (cm.n_rows, cm.n_independent_rows, cm.mobility) == (18, 18, 4)
     assert list(cm.actuated) == [f"{c}_crank" for c in mech.chain_names]
-    model_mj, model = mj[0], cm.model
-    # MuJoCo joint -> Pinocchio coordinate: a body's joints form one composite joint, in order
-    index = {}
-    for j in range(1, model.njoints):
-        body = model_mj.joint(model.names[j].removeprefix("Composite_")).bodyid[0]
-        first = model_mj.body_jntadr[body]
-        for k in range(model_mj.body_jntnum[body]):
-            index[first + k] = model.joints[j].idx_q + k
-    order = np.array([index[k] for k in range(model_mj.njnt)])
+    model = cm.model
     bite = model.getFrameId("bite_point")
     for k in SAMPLES:
         qpos, qvel, qacc = state(k)
-        q, v, a = (np.empty(model.nq) for _ in range(3))
-        q[order], v[order], a[order] = qpos, qvel, qacc
+        # MuJoCo's coordinates -> Pinocchio's (the loader's map: qvel = T v, qacc = T a + T_dot v)
+        q = cm.mujoco.q(qpos)
+        T = cm.mujoco.velocity_map(q)
+        v = np.linalg.solve(T, qvel)
+        a = np.linalg.solve(T, qacc - cm.mujoco.qacc(q, v, np.zeros(model.nv)))
         r = cm.inverse_dynamics(q, v, a, forces=[(bite, traj.bite_force[k])])
         scale = np.abs(chew.tau[k]).max()
         np.testing.assert_allclose(r.tau, chew.tau[k], atol=1e-10 * scale)  # minimum norm both

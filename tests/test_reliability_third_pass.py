@@ -504,7 +504,7 @@ def test_12_progress_through_writing_and_plotting(tmp_path, capsys, traj):
         "writing torques.csv: 300/300 samples",
         "writing joints.csv: 300/300 samples",
         "writing results.npz: 12/12 arrays",
-        "plotting: 4/4 plots",
+        "plotting: 5/5 plots",  # torques, torque norm, HKP forces, pose, bite force
     ):
         assert line in err
 

@@ -431,6 +431,26 @@ def _tree(m, ref: MujocoReference) -> pin.Model:
             pin.Frame(body, joint_id, frame_id, current, pin.BODY), False
         )
         place[b] = (joint_id, frame_id, current)
+    for k in range(m.nsite):  # named sites as frames: where users apply forces and read poses
+        site = mj.mj_id2name(m, mj.mjtObj.mjOBJ_SITE, k)
+        if not site:
+            continue
+        body = int(m.site_bodyid[k])
+        local = pin.SE3(pin.Quaternion(*m.site_quat[k]).matrix(), np.array(m.site_pos[k], float))
+        if body == 0:
+            model.addFrame(pin.Frame(site, 0, 0, local, pin.OP_FRAME), False)
+            continue
+        parent = model.frames[ref.body_frames[body]]
+        model.addFrame(
+            pin.Frame(
+                site,
+                parent.parentJoint,
+                ref.body_frames[body],
+                parent.placement * local,
+                pin.OP_FRAME,
+            ),
+            False,
+        )
     model.armature[:] = 0.0
     for kind, adr, idx in ref.joint_v:
         n = _NV[int(kind)]
