@@ -170,7 +170,21 @@ def test_parasitic_derivatives_on_random_surfaces(c3, c4, c5, c2, slope):
     left = through_home(c3, c4, c5, c2, slope)
     mech = mechanism.mechanism_from_dict(with_surfaces(left, mirrored(left)), "random")
     q = np.array([[0.001, 0.0005, 0.01, 0.05], [0.003, -0.001, -0.02, 0.15], [0.0, 0.0, 0.0, 0.0]])
-    _check_surface_kinematics(mech, q)
+    # the file's validation covers condyles inside x_range / y_abs_range: keep the poses whose
+    # condyles (and the difference stencil, 2e-5 around them) stay inside by 1e-4 m; outside,
+    # a steep surface can reach its vertex, where the solve is singular and refused
+    inside = []
+    for row in q:
+        try:
+            P = lagrange.condyle_positions(mech, kinematics.full_pose(mech, row[None]))
+        except rp.WorkspaceError:
+            inside.append(False)
+            continue
+        (x_lo, x_hi), y_max = mech.hkp.x_range, mech.hkp.y_abs_range[1]
+        x, y = P[0, :, 0], np.abs(P[0, :, 1])
+        inside.append(bool(np.all((x > x_lo + 1e-4) & (x < x_hi - 1e-4) & (y < y_max - 1e-4))))
+    assert inside[-1]  # home is always inside
+    _check_surface_kinematics(mech, q[[k for k, ok in enumerate(inside) if ok]])
 
 
 def test_a_singular_parasitic_solve_is_a_workspace_error(curved):
