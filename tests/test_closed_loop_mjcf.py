@@ -281,3 +281,112 @@ def test_contact_pairs_are_refused_or_dropped_with_a_warning(tmp_path):
     with pytest.warns(UserWarning, match=r"pair.xml: dropped 1 explicit <contact><pair>"):
         cm = load_closed_loop(path, strict=False)
     assert cm.mobility == 2 and cm.mujoco.dropped
+
+
+PENDULUM = """<mujoco>{option}<worldbody>
+  <body name="link" pos="0 0 1"><joint name="hinge" axis="0 1 0" {joint}/>
+    <geom size="0.05" pos="0.2 0 0" mass="1"/>
+    <body name="tip" pos="0.4 0 0"><joint name="elbow" axis="0 1 0" {joint}/>
+      <geom size="0.05" mass="1"/></body></body>
+</worldbody>{equality}</mujoco>"""
+
+
+def write_mjcf(tmp_path, name, option="", joint="", equality="", body=PENDULUM):
+    path = tmp_path / name
+    path.write_text(body.format(option=option, joint=joint, equality=equality))
+    return path
+
+
+def test_one_dof_model_with_a_connect_on_its_hinge_axis(tmp_path):
+    """With nv = 1 Pinocchio returns Jacobians as vectors; MuJoCo drops a zero-Jacobian row."""
+    one_dof = """<mujoco><worldbody><body name="link"><joint name="hinge" axis="0 1 0"/>
+      <geom size="0.05" pos="0.2 0 0" mass="1"/></body></worldbody>
+      <equality><connect body1="link" anchor="{anchor}"/></equality></mujoco>"""
+    on_axis = tmp_path / "on_axis.xml"
+    on_axis.write_text(one_dof.format(anchor="0 0 0"))
+    cm = load_closed_loop(on_axis)  # the anchor never moves: 3 rows, rank 0
+    assert (cm.n_rows, cm.n_independent_rows, cm.mobility) == (3, 0, 1)
+    q, v = cm.q_reference, np.zeros(1)
+    assert cm.jacobian(q).shape == (3, 1) and not cm.jacobian(q).any()
+    a, lam = cm.forward_dynamics(q, v, np.zeros(0))  # a free pendulum, as in MuJoCo
+    data = mujoco_data(cm, q)
+    assert a[0] == pytest.approx(data.qacc[0], rel=1e-12) and a[0] != 0
+    off_axis = tmp_path / "off_axis.xml"
+    off_axis.write_text(one_dof.format(anchor="0.2 0 0"))
+    cm = load_closed_loop(off_axis)  # the anchor is held: locked
+    assert (cm.n_independent_rows, cm.mobility) == (1, 0)
+    J = cm.jacobian(cm.q_reference)
+    np.testing.assert_allclose(J[:, 0], [0.0, 0.0, -0.2], atol=1e-15)  # d/dq of R_y(q) (0.2,0,0)
+
+
+def test_disabled_gravity_springs_and_dampers_follow_mujoco(tmp_path):
+    """``<option><flag gravity/spring/damper="disable"/>``: MuJoCo's dynamics has none of them."""
+    path = write_mjcf(
+        tmp_path,
+        "flags.xml",
+        option='<option><flag gravity="disable" spring="disable" damper="disable"/></option>',
+        joint='stiffness="3" damping="0.5" springref="0.3"',
+    )
+    cm = load_closed_loop(path)  # used to be refused: "M a + h: differs from MuJoCo's"
+    q, v = np.array([0.4, -0.2]), np.array([1.0, 2.0])
+    assert not cm.model.gravity.linear.any()
+    np.testing.assert_array_equal(cm.passive_torques(q, v), np.zeros(2))
+    np.testing.assert_allclose(
+        cm.bias(q, np.zeros(2), np.zeros(2)), mujoco_force(cm, q, np.zeros(2), np.zeros(2))
+    )
+    assert np.abs(cm.bias(q, np.zeros(2), np.zeros(2))).max() < 1e-15
+
+
+def test_disabled_equalities_are_left_out_with_a_warning(tmp_path):
+    """``<flag equality="disable"/>`` (or ``constraint``): MuJoCo has no loop, nor do we."""
+    equality = '<equality><connect body1="tip" anchor="0 0 0.3"/></equality>'
+    for flag in ("equality", "constraint"):
+        path = write_mjcf(
+            tmp_path,
+            f"{flag}_off.xml",
+            option=f'<option><flag {flag}="disable"/></option>',
+            equality=equality,
+        )
+        with pytest.warns(UserWarning, match=rf'<flag {flag}="disable"/>: the 1 equality'):
+            cm = load_closed_loop(path)
+        assert (cm.n_rows, cm.mobility) == (0, 2)
+        assert mujoco_data(cm, cm.q_reference).nefc == 0
+    cm = load_closed_loop(write_mjcf(tmp_path, "on.xml", equality=equality))
+    assert (cm.n_rows, cm.n_independent_rows, cm.mobility) == (3, 2, 0)
+
+
+def test_a_urdf_named_xml_is_refused(tmp_path):
+    """MuJoCo would import it by its own URDF rules; the URDF loader is the folder form."""
+    path = tmp_path / "robot.xml"
+    path.write_text(
+        '<robot name="r"><link name="base"/><link name="arm"><inertial><mass value="1"/>'
+        '<inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        '<joint name="j" type="continuous"><parent link="base"/><child link="arm"/>'
+        '<axis xyz="0 1 0"/></joint></robot>'
+    )
+    assert mujoco.MjModel.from_xml_path(str(path)).njnt == 1  # MuJoCo itself takes it
+    with pytest.raises(ConstraintModelError, match=r"robot.xml: a URDF \(<robot>\), not MJCF"):
+        load_closed_loop(path)
+
+
+def test_force_and_control_limits_are_reported(models):
+    """MuJoCo clamps ``forcerange``/``ctrlrange``: a force beyond them is said so."""
+    cm = models["robotiq_2f85"]
+    ref = cm.mujoco
+    (lo, hi), (_, ctrl_hi) = ref.model.actuator_forcerange[0], ref.model.actuator_ctrlrange[0]
+    q, v = cm.q_reference, np.zeros(cm.model.nv)
+    assert ref.limits_exceeded(np.array([0.5 * (lo + hi)])) == []
+    beyond = np.array([hi + 1.0])
+    assert ref.limits_exceeded(beyond) == [
+        f"actuator 'fingers_actuator': force {hi + 1.0:.6g} outside forcerange [{lo:g}, {hi:g}]"
+    ]
+    with pytest.warns(UserWarning, match=r"MuJoCo clamps .*force .* outside forcerange"):
+        ctrl = ref.actuator_controls(cm, beyond, q, v)
+    data = mujoco_data(cm, q, v)
+    data.ctrl[:] = ctrl
+    mujoco.mj_forward(ref.model, data)
+    assert data.actuator_force[0] == pytest.approx(hi)  # clamped: not the force asked for
+    pulling = np.array([lo - 1.0])  # a negative force needs a control below ctrlrange's 0
+    with pytest.warns(UserWarning, match=r"force .* outside forcerange .* ctrl .* outside ctrl"):
+        ctrl = ref.actuator_controls(cm, pulling, q, v)
+    assert ctrl[0] < 0 <= ctrl_hi

@@ -33,7 +33,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from ..errors import ClosureError, ConstraintModelError
-from .constraints import frame_point_constraint
+from .constraints import frame_point_constraint, jacobian_rows
 from .inverse import minimum_norm
 from .projection import project_configuration
 from .rank import RANK_RTOL, certainly_full_row_rank, task_basis
@@ -177,7 +177,8 @@ def batch_rows(
         cm.jacobian(Q[n], out=J[n])
         cm._residual_from_data(out=R[n])
         for i, frame_id in enumerate(force_frames):
-            J_f[i, n] = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+            J_frame = pin.getFrameJacobian(model, data, frame_id, pin.LOCAL_WORLD_ALIGNED)
+            J_f[i, n] = jacobian_rows(J_frame, model.nv)[:3]
 
     for n in range(N):
         evaluate(n)
@@ -222,7 +223,7 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
         pin.computeJointJacobians(model, data, Q[n])
         for c, cd in pairs:
             c.calc(model, data, cd)
-        stacked[n] = pin.getConstraintsJacobian(model, data, models, datas)
+        stacked[n] = jacobian_rows(pin.getConstraintsJacobian(model, data, models, datas), model.nv)
         points.read_placements(data, H[n])
 
     for n in range(N):

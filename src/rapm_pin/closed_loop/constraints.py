@@ -58,6 +58,20 @@ class PlaneContact:
     offset: float
 
 
+def jacobian_rows(J: np.ndarray, nv: int) -> np.ndarray:
+    """A Jacobian from Pinocchio as a matrix: with ``nv = 1`` Pinocchio returns a vector.
+
+    Args:
+        J: what ``getFrameJacobian`` / ``getConstraintsJacobian`` returned.
+        nv: the model's velocity dimension.
+
+    Returns:
+        ``(rows, nv)`` (a view when no copy is needed).
+
+    """
+    return np.reshape(J, (-1, nv))
+
+
 def as_rigid_constraint(model: pin.Model, constraint: AnyConstraint) -> pin.RigidConstraintModel:
     """A ``RigidConstraintModel`` from itself or from Pinocchio 4's newer anchor constraints.
 
@@ -227,8 +241,8 @@ class ConstraintRows:
         """
         oMc1, oMc2 = self.placements(data)
         c1Mc2 = oMc1.actInv(oMc2)
-        J1 = pin.getFrameJacobian(model, data, self.frames[0], pin.LOCAL)
-        J2 = pin.getFrameJacobian(model, data, self.frames[1], pin.LOCAL)
+        J1 = jacobian_rows(pin.getFrameJacobian(model, data, self.frames[0], pin.LOCAL), model.nv)
+        J2 = jacobian_rows(pin.getFrameJacobian(model, data, self.frames[1], pin.LOCAL), model.nv)
         if self.dim == 3:
             return J1[:3] - c1Mc2.rotation @ J2[:3]
         return J1 - c1Mc2.toActionMatrix() @ J2
@@ -265,7 +279,8 @@ class ConstraintRows:
         if self.reference_frame == pin.WORLD:
             return self.frame_jacobian(model, data)
         self.constraint.calc(model, data, self.constraint_data)
-        return pin.getConstraintJacobian(model, data, self.constraint, self.constraint_data)
+        J = pin.getConstraintJacobian(model, data, self.constraint, self.constraint_data)
+        return jacobian_rows(J, model.nv)
 
     def residual_jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
         """The exact derivative of :meth:`residual` with respect to a tangent step ``dq``.
@@ -371,6 +386,7 @@ class PlaneRows:
 
         """
         J = pin.getFrameJacobian(model, data, self.plane.frame_id, pin.LOCAL_WORLD_ALIGNED)
+        J = jacobian_rows(J, model.nv)
         return (self.normal @ J[:3])[None]
 
     residual_jacobian = jacobian

@@ -212,11 +212,50 @@ class MujocoReference:
             if not m.actuator_gainprm[i, 0]:
                 raise ConstraintModelError(f"actuator {name!r}: gain 0, no ctrl gives a force")
             ctrl[k] = (tau[k] - bias) / m.actuator_gainprm[i, 0]
+        beyond = self.limits_exceeded(tau, ctrl)
+        if beyond:
+            warnings.warn(
+                f"MuJoCo clamps what is beyond its limits: {'; '.join(beyond)}", stacklevel=2
+            )
         return ctrl
+
+    def limits_exceeded(self, tau: np.ndarray, ctrl: np.ndarray | None = None) -> list[str]:
+        """The actuator forces outside ``forcerange`` and controls outside ``ctrlrange``.
+
+        MuJoCo clamps both (``forcelimited``, ``ctrllimited``; the control unless
+        ``<flag clampctrl="disable"/>``), so such a force is not what MuJoCo's actuator exerts.
+
+        Args:
+            tau: ``(n_actuators,)`` actuator forces (the order of ``cm.actuators``).
+            ctrl: ``(n_actuators,)`` controls, or ``None`` (forces only).
+
+        Returns:
+            One line per limit exceeded (empty: all within their limits).
+
+        """
+        mj = _mujoco()
+        m, out = self.model, []
+        clamp_ctrl = ctrl is not None and not _disabled(m, "CLAMPCTRL")
+        for k, i in enumerate(self.actuator_ids):
+            name = _name(m, mj.mjtObj.mjOBJ_ACTUATOR, i, "actuator")
+            checks = [("force", tau[k], m.actuator_forcelimited[i], m.actuator_forcerange[i])]
+            if clamp_ctrl:
+                checks.append(("ctrl", ctrl[k], m.actuator_ctrllimited[i], m.actuator_ctrlrange[i]))
+            for what, x, limited, (lo, hi) in checks:
+                if limited and not lo <= x <= hi:
+                    out.append(
+                        f"actuator {name!r}: {what} {x:.6g} outside {what}range [{lo:g}, {hi:g}]"
+                    )
+        return out
 
 
 _NQ = {0: 7, 1: 4, 2: 1, 3: 1}  # free, ball, slide, hinge
 _NV = {0: 6, 1: 3, 2: 1, 3: 1}
+
+
+def _disabled(m, flag: str) -> bool:
+    """``<option><flag NAME="disable"/>`` is set (``flag``: ``GRAVITY``, ``SPRING`` ...)."""
+    return bool(int(m.opt.disableflags) & int(getattr(_mujoco().mjtDisableBit, f"mjDSBL_{flag}")))
 
 
 def _name(m, objtype, i: int, fallback: str) -> str:
@@ -260,11 +299,28 @@ def compile_mjcf(path: str | Path) -> mujoco.MjModel:
 
     """
     mj = _mujoco()
+    if _root_tag(path) == "robot":
+        raise ConstraintModelError(
+            f"{path}: a URDF (<robot>), not MJCF (<mujoco>): MuJoCo would import it by its own "
+            "URDF conventions; load a folder with robot.urdf and robot.yaml instead"
+        )
     try:
         return mj.MjModel.from_xml_path(str(path))
     except Exception as exc:  # MuJoCo raises ValueError with the XML error
         message = " ".join(str(exc).split())
         raise ConstraintModelError(f"{path}: MuJoCo cannot compile it: {message}") from exc
+
+
+def _root_tag(path: str | Path) -> str | None:
+    """The first element's tag (``None``: not XML, or unreadable; MuJoCo then says why)."""
+    from xml.etree import ElementTree
+
+    try:
+        for _, element in ElementTree.iterparse(str(path), events=("start",)):
+            return element.tag
+    except (ElementTree.ParseError, OSError):
+        return None
+    return None
 
 
 def load_mjcf(path: str | Path, *, strict: bool = True) -> ConstrainedModel:
@@ -327,9 +383,15 @@ def from_mujoco(
         if int(m.actuator_trntype[i]) == mj.mjtTrn.mjTRN_JOINT
     ]
     motors_only = len(set(joint_actuated)) == len(ref.actuator_ids)
-    cm = ConstrainedModel(
-        model, constraints, joint_actuated if motors_only else (), couplings=couplings
-    )
+    try:
+        cm = ConstrainedModel(
+            model, constraints, joint_actuated if motors_only else (), couplings=couplings
+        )
+    except MemoryError as exc:  # pinocchio.Data holds nv x nv x nv tensors
+        raise ConstraintModelError(
+            f"{where}: {model.nv} degrees of freedom: too large for Pinocchio's data "
+            "(out of memory)"
+        ) from exc
     if motors_only:
         cm.gear = np.array([m.actuator_gear[i, 0] for i in ref.actuator_ids])
     cm.set_actuation(actuators, np.array(columns).T if columns else np.zeros((m.nv, 0)))
@@ -357,11 +419,15 @@ def _unrepresentable(m) -> list[str]:
         if m.body_gravcomp[i]:
             out.append(f"body {_name(m, mj.mjtObj.mjOBJ_BODY, i, 'body')!r}: gravcomp")
     for i in range(m.nv):
-        if m.dof_frictionloss[i]:
+        if m.dof_frictionloss[i] and not _disabled(m, "FRICTIONLOSS"):
             j = m.dof_jntid[i]
             out.append(f"joint {joint_name(m, j)!r}: frictionloss (dry friction)")
     for t in range(m.ntendon):
-        if m.tendon_stiffness[t] or m.tendon_damping[t] or m.tendon_frictionloss[t]:
+        if (
+            (m.tendon_stiffness[t] and not _disabled(m, "SPRING"))
+            or (m.tendon_damping[t] and not _disabled(m, "DAMPER"))
+            or (m.tendon_frictionloss[t] and not _disabled(m, "FRICTIONLOSS"))
+        ):
             out.append(
                 f"tendon {_name(m, mj.mjtObj.mjOBJ_TENDON, t, 'tendon')!r}: stiffness, damping "
                 "or frictionloss (a passive tendon force)"
@@ -384,7 +450,8 @@ def _tree(m, ref: MujocoReference) -> pin.Model:
     mj = _mujoco()
     model = pin.Model()
     model.name = _mujoco().mj_id2name(m, mj.mjtObj.mjOBJ_BODY, 0) or "mujoco"
-    model.gravity.linear = np.array(m.opt.gravity, float)
+    # MuJoCo's dynamics leaves out what ``<option><flag .../>`` disables
+    model.gravity.linear = np.zeros(3) if _disabled(m, "GRAVITY") else np.array(m.opt.gravity)
     # MuJoCo body -> (Pinocchio joint, frame of that joint's id, body placement in the joint)
     place = {0: (0, 0, pin.SE3.Identity())}
     joint_names = set()
@@ -435,7 +502,8 @@ def _tree(m, ref: MujocoReference) -> pin.Model:
     for kind, adr, idx in ref.joint_v:
         n = _NV[int(kind)]
         model.armature[idx : idx + n] = m.dof_armature[adr : adr + n]
-        model.damping[idx : idx + n] = m.dof_damping[adr : adr + n]
+        if not _disabled(m, "DAMPER"):
+            model.damping[idx : idx + n] = m.dof_damping[adr : adr + n]
     model.referenceConfigurations["qpos0"] = ref.q(m.qpos0)
     for k in range(m.nkey):
         key = _name(m, mj.mjtObj.mjOBJ_KEY, k, "key")
@@ -447,7 +515,7 @@ def _set_passive(cm: ConstrainedModel, m, ref: MujocoReference) -> None:
     """Joint springs of the file: ``stiffness`` per velocity coordinate, ``qpos_spring``."""
     mj = _mujoco()
     for j, (kind, _, idx) in enumerate(ref.joint_v):
-        k = m.jnt_stiffness[j]
+        k = 0.0 if _disabled(m, "SPRING") else m.jnt_stiffness[j]
         if not k:
             continue
         if kind == mj.mjtJoint.mjJNT_FREE:
@@ -476,6 +544,14 @@ def _anchor(m, model, ref, objtype, obj, local: pin.SE3) -> tuple[int, pin.SE3, 
 def _equalities(m, model, ref: MujocoReference, refused: list):
     mj = _mujoco()
     constraints, couplings, used = [], [], set()
+    if m.neq and (_disabled(m, "EQUALITY") or _disabled(m, "CONSTRAINT")):
+        flag = "equality" if _disabled(m, "EQUALITY") else "constraint"
+        warnings.warn(
+            f'<option><flag {flag}="disable"/>: the {m.neq} equality constraint(s) are left '
+            "out, as MuJoCo leaves them out of its dynamics: the model has no loops",
+            stacklevel=4,
+        )
+        return constraints, couplings
     for e in range(m.neq):
         if not m.eq_active0[e]:
             continue  # MuJoCo ignores it too
@@ -733,13 +809,17 @@ def _check_constraints(cm, ref, data, q, T, label, prefix, note) -> None:
             efc_J, data.efc_J, data.efc_J_rownnz, data.efc_J_rowadr, data.efc_J_colind
         )
     else:
-        efc_J = data.efc_J.reshape(data.nefc, m.nv)
+        efc_J = np.ravel(data.efc_J)[: data.nefc * m.nv].reshape(data.nefc, m.nv)
     for e, name in ref.equality:
         rows = eq_rows[data.efc_id[eq_rows] == e]
         s = cm.slices[name]
         what = f"{prefix}constraint {name!r}"
         kind = int(m.eq_type[e])
-        pos_ref = data.efc_pos[rows]
+        n_rows = s.stop - s.start
+        # MuJoCo leaves out an equality whose Jacobian is zero (a connect on a hinge axis):
+        # then its residual and Jacobian are zero
+        pos_ref = data.efc_pos[rows] if rows.size else np.zeros(n_rows)
+        J_ref = efc_J[rows] @ T if rows.size else np.zeros((n_rows, m.nv))
         if kind == mj.mjtEq.mjEQ_WELD:
             row = cm.rows[list(cm.slices).index(name)]
             oMc1, oMc2 = row.placements(cm.data)
@@ -760,7 +840,6 @@ def _check_constraints(cm, ref, data, q, T, label, prefix, note) -> None:
             note("constraints", ours, pos_ref[:3], 1.0)
             continue
         _mismatch(f"{what}: residual", label, residual[s], pos_ref, 1.0)
-        J_ref = efc_J[rows] @ T
         scale = float(np.abs(J_ref).max(initial=0.0))
         _mismatch(f"{what}: Jacobian", label, J[s], J_ref, scale)
         note("constraints", residual[s], pos_ref, 1.0)

@@ -31,6 +31,7 @@ from .constraints import (
     TreeState,
     as_rigid_constraint,
     generated_name,
+    jacobian_rows,
 )
 from .points import PointRows
 from .rank import svd_rank
@@ -177,8 +178,8 @@ class ConstraintStack:
             models, datas, pairs = self._stacked
             for c, cd in pairs:
                 c.calc(self.model, self.data, cd)
-            J[: self.n_rigid_rows] = pin.getConstraintsJacobian(
-                self.model, self.data, models, datas
+            J[: self.n_rigid_rows] = jacobian_rows(
+                pin.getConstraintsJacobian(self.model, self.data, models, datas), self.model.nv
             )
             rows = self.rows[len(self.constraints) :]
         for r in rows:
