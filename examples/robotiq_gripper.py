@@ -9,12 +9,15 @@ At a closed posture with the driver at ``--driver`` rad, at rest, the example fi
 force that holds the driver still against gravity and the finger springs (the pads, two
 unactuated degrees of freedom, still accelerate), the loop forces, and checks both against
 MuJoCo: its equations of motion with that force and those loop forces, and the control
-``ctrl`` for which MuJoCo's actuator produces that force.
+``ctrl`` for which MuJoCo's actuator produces that force. Where that force or control is beyond
+the actuator's ``forcerange``/``ctrlrange`` (near the open end, ``--driver 0``, the control is
+below 0), MuJoCo clamps it and the example says the posture is not held.
 
     python examples/robotiq_gripper.py [--driver 0.4]
 """
 
 import argparse
+import warnings
 from pathlib import Path
 
 import mujoco
@@ -67,7 +70,10 @@ def main(argv=None) -> int:
     ref = cm.mujoco
     data = mujoco.MjData(ref.model)
     data.qpos[:] = ref.qpos(q)
-    ctrl = ref.actuator_controls(cm, result.tau, q, v)
+    with warnings.catch_warnings():  # said below, in the example's words
+        warnings.simplefilter("ignore")
+        ctrl = ref.actuator_controls(cm, result.tau, q, v)
+    beyond = ref.limits_exceeded(result.tau, ctrl)
     data.ctrl[:] = ctrl
     mujoco.mj_forward(ref.model, data)
     M = np.zeros((ref.model.nv, ref.model.nv))
@@ -81,6 +87,8 @@ def main(argv=None) -> int:
         f"residual {np.abs(gap).max():.1e} N*m; loop residual "
         f"{np.abs(data.efc_pos[data.efc_type == 0]).max():.1e}"
     )
+    for line in beyond:  # MuJoCo clamps it: its actuator cannot hold this posture
+        print(f"NOT HELD in MuJoCo: {line} (MuJoCo clamps it)")
     return 0
 
 

@@ -94,6 +94,22 @@ def check_robotiq_gripper(out: str) -> None:
     )
     assert force == tau == mj_force and 0 < ctrl < 255 and abs(force) < 5
     assert eom < 1e-10 and loop < 1e-10
+    assert "NOT HELD" not in out
+
+
+def test_robotiq_gripper_says_when_mujoco_clamps_the_control(tmp_path):
+    """Fully open the holding force needs a control below ctrlrange's 0: MuJoCo clamps it."""
+    r = subprocess.run(
+        [sys.executable, str(EXAMPLES / "robotiq_gripper.py"), "--driver", "0.0"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr
+    out = r.stdout
+    assert "NOT HELD in MuJoCo: actuator 'fingers_actuator': ctrl -0.43" in out, out
+    assert "outside ctrlrange [0, 255] (MuJoCo clamps it)" in out
 
 
 CHECKS = {
