@@ -26,11 +26,11 @@ rows are rigid. Actuators with a joint or fixed-tendon transmission form the act
 
 Then :func:`check_against_mujoco` compares the built model with MuJoCo at ``qpos0``, every
 keyframe and random configurations near ``qpos0``: body poses, mass matrix, bias and passive
-forces, constraint residuals (and the Jacobians of connect and joint rows), actuation. A mismatch is a ``ConstraintModelError``
-naming the body, joint, constraint or actuator. What has no rigid-body equivalent (spatial
-tendons with force, explicit contact pairs, plugins, dry friction, gravity compensation, fluid
-forces, tendon equalities, other transmissions) is refused naming the element, or with
-``strict=False`` dropped with a warning that lists it.
+forces, constraint residuals (and the Jacobians of connect and joint rows), actuation. A
+mismatch is a ``ConstraintModelError`` naming the body, joint, constraint or actuator. What has
+no rigid-body equivalent (spatial tendons with force, explicit contact pairs, plugins, dry
+friction, gravity compensation, fluid forces, tendon equalities, other transmissions) is refused
+naming the element, or with ``strict=False`` dropped with a warning that lists it.
 """
 
 from __future__ import annotations
