@@ -390,3 +390,27 @@ def test_force_and_control_limits_are_reported(models):
     with pytest.warns(UserWarning, match=r"force .* outside forcerange .* ctrl .* outside ctrl"):
         ctrl = ref.actuator_controls(cm, pulling, q, v)
     assert ctrl[0] < 0 <= ctrl_hi
+
+
+def test_keyframes_in_the_files_order_and_qpos0_kept(tmp_path):
+    """``q_reference`` is the first keyframe of the file; no keyframe replaces ``qpos0``."""
+    body = PENDULUM.replace(
+        "</mujoco>",
+        '<keyframe><key name="zeta" qpos="0.3 0.2"/><key name="alpha" qpos="-0.1 0.4"/>'
+        "</keyframe></mujoco>",
+    )
+    cm = load_closed_loop(write_mjcf(tmp_path, "keys.xml", body=body))
+    np.testing.assert_array_equal(cm.q_reference, [0.3, 0.2])  # not alphabetical order
+    np.testing.assert_array_equal(cm.model.referenceConfigurations["qpos0"], [0.0, 0.0])
+    path = write_mjcf(tmp_path, "key_qpos0.xml", body=body.replace('"alpha"', '"qpos0"'))
+    with pytest.raises(ConstraintModelError, match=r"key_qpos0.xml: keyframe 'qpos0': the name"):
+        load_closed_loop(path)
+
+
+def test_disabled_actuation_is_said(tmp_path):
+    body = PENDULUM.replace("</mujoco>", '<actuator><motor joint="hinge"/></actuator></mujoco>')
+    option = '<option><flag actuation="disable"/></option>'
+    path = write_mjcf(tmp_path, "no_actuation.xml", option=option, body=body)
+    with pytest.warns(UserWarning, match=r"actuation=\"disable\"/>: MuJoCo's actuators exert no"):
+        cm = load_closed_loop(path)
+    assert cm.actuators == ("actuator 0",)

@@ -366,8 +366,11 @@ def from_mujoco(
     where = str(source) if source is not None else f"MuJoCo model {model_name!r}"
     ref = MujocoReference(m, None if source is None else Path(source))
     refused = _unrepresentable(m)
-    model = _tree(m, ref)
-    constraints, couplings = _equalities(m, model, ref, refused)
+    try:
+        model = _tree(m, ref)
+    except ConstraintModelError as exc:
+        raise ConstraintModelError(f"{where}: {exc}") from exc
+    constraints, couplings = _equalities(m, model, ref, refused, where)
     actuators, columns = _actuation(m, model, ref, refused)
     if refused and strict:
         raise ConstraintModelError(
@@ -383,6 +386,12 @@ def from_mujoco(
         if int(m.actuator_trntype[i]) == mj.mjtTrn.mjTRN_JOINT
     ]
     motors_only = len(set(joint_actuated)) == len(ref.actuator_ids)
+    if m.nu and _disabled(m, "ACTUATION"):
+        warnings.warn(
+            f"{where}: <option><flag actuation=\"disable\"/>: MuJoCo's actuators exert no "
+            "force; cm.actuators and the actuation matrix are kept",
+            stacklevel=3,
+        )
     try:
         cm = ConstrainedModel(
             model, constraints, joint_actuated if motors_only else (), couplings=couplings
@@ -397,9 +406,10 @@ def from_mujoco(
     cm.set_actuation(actuators, np.array(columns).T if columns else np.zeros((m.nv, 0)))
     _set_passive(cm, m, ref)
     cm.mujoco = ref
-    keys = [k.key() for k in cm.model.referenceConfigurations]
+    # the file's order (Pinocchio's map is sorted by name)
+    keys = [_name(m, mj.mjtObj.mjOBJ_KEY, k, "key") for k in range(m.nkey)]
     cm.q_reference = cm.model.referenceConfigurations[
-        "home" if "home" in keys else (keys[1] if len(keys) > 1 else "qpos0")
+        "home" if "home" in keys else (keys[0] if keys else "qpos0")
     ].copy()
     check_against_mujoco(cm, where=where)
     return cm
@@ -507,6 +517,11 @@ def _tree(m, ref: MujocoReference) -> pin.Model:
     model.referenceConfigurations["qpos0"] = ref.q(m.qpos0)
     for k in range(m.nkey):
         key = _name(m, mj.mjtObj.mjOBJ_KEY, k, "key")
+        if key in model.referenceConfigurations:
+            raise ConstraintModelError(
+                f"keyframe {key!r}: the name is taken ('qpos0' is MuJoCo's reference "
+                "configuration, 'key <k>' an unnamed keyframe's)"
+            )
         model.referenceConfigurations[key] = ref.q(m.key_qpos[k])
     return model
 
@@ -541,14 +556,14 @@ def _anchor(m, model, ref, objtype, obj, local: pin.SE3) -> tuple[int, pin.SE3, 
     return frame.parentJoint, frame.placement * local, label
 
 
-def _equalities(m, model, ref: MujocoReference, refused: list):
+def _equalities(m, model, ref: MujocoReference, refused: list, where: str):
     mj = _mujoco()
     constraints, couplings, used = [], [], set()
     if m.neq and (_disabled(m, "EQUALITY") or _disabled(m, "CONSTRAINT")):
         flag = "equality" if _disabled(m, "EQUALITY") else "constraint"
         warnings.warn(
-            f'<option><flag {flag}="disable"/>: the {m.neq} equality constraint(s) are left '
-            "out, as MuJoCo leaves them out of its dynamics: the model has no loops",
+            f'{where}: <option><flag {flag}="disable"/>: the {m.neq} equality constraint(s) '
+            "are left out, as MuJoCo leaves them out of its dynamics: the model has no loops",
             stacklevel=4,
         )
         return constraints, couplings
