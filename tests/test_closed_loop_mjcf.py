@@ -414,3 +414,55 @@ def test_disabled_actuation_is_said(tmp_path):
     with pytest.warns(UserWarning, match=r"actuation=\"disable\"/>: MuJoCo's actuators exert no"):
         cm = load_closed_loop(path)
     assert cm.actuators == ("actuator 0",)
+
+
+def test_actuator_and_tendon_armature(tmp_path):
+    """MuJoCo adds ``armature s s^T`` to ``M``: on one joint it is joint armature."""
+    body = PENDULUM.replace(
+        "</mujoco>",
+        '<tendon><fixed name="both"><joint joint="hinge" coef="1"/>'
+        '<joint joint="elbow" coef="-0.5"/></fixed>'
+        '<fixed name="elbow_only" armature="0.3"><joint joint="elbow" coef="2"/></fixed></tendon>'
+        '<actuator><motor name="shoulder" joint="hinge" gear="3" armature="0.2"/>'
+        '<motor name="pair" tendon="both" gear="2"/></actuator></mujoco>',
+    )
+    cm = load_closed_loop(write_mjcf(tmp_path, "armature.xml", body=body))
+    np.testing.assert_allclose(cm.model.armature, [0.2 * 3**2, 0.3 * 2**2])  # was a mismatch
+    M = np.zeros((2, 2))
+    data = mujoco_data(cm, cm.q_reference)
+    mujoco.mj_fullM(cm.mujoco.model, data, M)
+    np.testing.assert_allclose(cm.mass_matrix(cm.q_reference), M, rtol=1e-13)
+    several = write_mjcf(
+        tmp_path, "several.xml", body=body.replace('gear="2"/>', 'gear="2" armature="0.1"/>')
+    )
+    with pytest.raises(
+        ConstraintModelError,
+        match=r"several.xml: cannot be represented: actuator 'pair': armature moved by several",
+    ):
+        load_closed_loop(several)
+    with pytest.warns(UserWarning, match="dropped actuator 'pair': armature"):
+        cm = load_closed_loop(several, strict=False)
+    assert cm.mujoco.compared is not cm.mujoco.model
+    assert cm.mujoco.model.actuator_armature[1] == 0.1  # the user's model is not modified
+
+
+def test_strict_false_drops_passive_forces_and_checks_the_rest(tmp_path):
+    """Dropped tendon springs and gravcomp used to fail the check they were dropped from."""
+    body = PENDULUM.replace('<body name="link"', '<body name="link" gravcomp="1"').replace(
+        "</mujoco>",
+        '<tendon><fixed name="spring" stiffness="2" springlength="0.1">'
+        '<joint joint="hinge" coef="1"/></fixed></tendon></mujoco>',
+    )
+    path = write_mjcf(tmp_path, "passive.xml", body=body)
+    with pytest.raises(ConstraintModelError, match="gravcomp; tendon 'spring': stiffness"):
+        load_closed_loop(path)
+    with pytest.warns(UserWarning, match="dropped body 'link': gravcomp; tendon 'spring'"):
+        cm = load_closed_loop(path, strict=False)
+    q, v = np.array([0.3, -0.4]), np.zeros(2)
+    np.testing.assert_array_equal(cm.passive_torques(q, v), np.zeros(2))
+    assert max(mjcf.check_against_mujoco(cm).values()) < 1e-13
+    # the built model is still compared: a wrong mass is caught
+    cm.model.inertias[1].mass *= 2
+    cm.data = cm.model.createData()
+    with pytest.raises(ConstraintModelError, match="mass matrix: differs from MuJoCo's"):
+        mjcf.check_against_mujoco(cm)

@@ -75,6 +75,8 @@ class MujocoReference:
         equality: per active MuJoCo equality, ``(eq id, constraint name)``.
         actuator_ids: MuJoCo actuator id of each column of the actuation matrix.
         dropped: what ``strict=False`` left out (one line each).
+        compared: the ``MjModel`` the check compares with: a copy of ``model`` without what
+            ``strict=False`` dropped (``None``: ``model`` itself).
     """
 
     model: object
@@ -85,6 +87,7 @@ class MujocoReference:
     equality: list = field(default_factory=list)
     actuator_ids: list = field(default_factory=list)
     dropped: list = field(default_factory=list)
+    compared: object = None
 
     def _reordered(self, x: np.ndarray, to_mujoco: bool) -> np.ndarray:
         """``x`` in the other program's layout: joint blocks moved, quaternions reordered."""
@@ -372,12 +375,14 @@ def from_mujoco(
         raise ConstraintModelError(f"{where}: {exc}") from exc
     constraints, couplings = _equalities(m, model, ref, refused, where)
     actuators, columns = _actuation(m, model, ref, refused)
+    without = _reflected_inertia(m, model, ref, columns, refused)
     if refused and strict:
         raise ConstraintModelError(
             f"{where}: cannot be represented: {'; '.join(refused)} (strict=False drops them)"
         )
     if refused:
         ref.dropped = list(refused)
+        ref.compared = _without_dropped(m, without)
         warnings.warn(f"{where}: dropped {'; '.join(refused)}", stacklevel=3)
     # joint motors also as ``actuated`` joints with ``gear`` (the columns are the same)
     joint_actuated = [
@@ -388,7 +393,7 @@ def from_mujoco(
     motors_only = len(set(joint_actuated)) == len(ref.actuator_ids)
     if m.nu and _disabled(m, "ACTUATION"):
         warnings.warn(
-            f"{where}: <option><flag actuation=\"disable\"/>: MuJoCo's actuators exert no "
+            f'{where}: <option><flag actuation="disable"/>: MuJoCo\'s actuators exert no '
             "force; cm.actuators and the actuation matrix are kept",
             stacklevel=3,
         )
@@ -443,6 +448,67 @@ def _unrepresentable(m) -> list[str]:
                 "or frictionloss (a passive tendon force)"
             )
     return out
+
+
+def _reflected_inertia(m, model, ref: MujocoReference, columns: list, refused: list) -> tuple:
+    """Tendon and actuator ``armature`` (MuJoCo adds ``a s s^T`` to ``M``) as joint armature.
+
+    ``s``: the constant fixed-tendon coefficients or actuation column; on one coordinate the
+    term is diagonal, Pinocchio's armature; on several it is refused.
+
+    Returns:
+        ``(tendons, actuators)`` whose armature is refused (an inertia off the diagonal).
+
+    """
+    mj = _mujoco()
+    pin_v = {int(adr): idx for (_, adr, idx) in ref.joint_v}
+    tendons, actuators = [], []
+    for t in range(m.ntendon):
+        if not m.tendon_armature[t]:
+            continue
+        adr, num = m.tendon_adr[t], m.tendon_num[t]
+        s = np.zeros(model.nv)
+        fixed = all(int(m.wrap_type[w]) == mj.mjtWrap.mjWRAP_JOINT for w in range(adr, adr + num))
+        for w in range(adr, adr + num) if fixed else ():
+            s[pin_v[int(m.jnt_dofadr[m.wrap_objid[w]])]] += m.wrap_prm[w]
+        if not _add_armature(model, m.tendon_armature[t], s):
+            tendons.append(t)
+    for k, i in enumerate(ref.actuator_ids):
+        if m.actuator_armature[i] and not _add_armature(model, m.actuator_armature[i], columns[k]):
+            actuators.append(i)
+    actuators += [i for i in range(m.nu) if m.actuator_armature[i] and i not in ref.actuator_ids]
+    for t in tendons:
+        name = _name(m, mj.mjtObj.mjOBJ_TENDON, t, "tendon")
+        refused.append(f"tendon {name!r}: armature on several joints (an inertia off the diagonal)")
+    for i in actuators:
+        name = _name(m, mj.mjtObj.mjOBJ_ACTUATOR, i, "actuator")
+        refused.append(
+            f"actuator {name!r}: armature moved by several joints (an inertia off the diagonal)"
+        )
+    return tendons, actuators
+
+
+def _add_armature(model: pin.Model, armature: float, s: np.ndarray) -> bool:
+    """``armature s_i^2`` on the one coordinate ``s`` moves (``False``: none or several)."""
+    (moved,) = np.nonzero(s)
+    if len(moved) != 1:
+        return False
+    model.armature[moved[0]] += armature * s[moved[0]] ** 2
+    return True
+
+
+def _without_dropped(m, without: tuple):
+    """A copy of ``m`` without the passive forces and armatures ``strict=False`` dropped."""
+    import copy
+
+    compared = copy.deepcopy(m)
+    compared.tendon_stiffness[:] = compared.tendon_damping[:] = 0.0
+    compared.body_gravcomp[:] = 0.0
+    compared.opt.density = compared.opt.viscosity = 0.0
+    tendons, actuators = without
+    compared.tendon_armature[tendons] = 0.0
+    compared.actuator_armature[actuators] = 0.0
+    return compared
 
 
 # ---- the tree -------------------------------------------------------------------------------
@@ -731,7 +797,7 @@ def check_against_mujoco(
     """
     mj = _mujoco()
     ref = cm.mujoco
-    m = ref.model
+    m = ref.model if ref.compared is None else ref.compared
     prefix = f"{where}: " if where else ""
     data = mj.MjData(m)
     pdata = cm.model.createData()
@@ -790,7 +856,7 @@ def check_against_mujoco(
         _mismatch(f"{prefix}joint {joint_of(p - p_ref)!r}: passive force", label, p, p_ref, scale)
         note("passive", p, p_ref, scale)
         # constraints
-        _check_constraints(cm, ref, data, q, T, label, prefix, note)
+        _check_constraints(cm, ref, m, data, q, T, label, prefix, note)
         # actuation
         moment = np.zeros((m.nu, m.nv))
         mj.mju_sparse2dense(
@@ -810,9 +876,8 @@ def check_against_mujoco(
     return worst
 
 
-def _check_constraints(cm, ref, data, q, T, label, prefix, note) -> None:
+def _check_constraints(cm, ref, m, data, q, T, label, prefix, note) -> None:
     mj = _mujoco()
-    m = ref.model
     if not ref.equality:
         return
     residual = cm.residual(q)
