@@ -466,3 +466,22 @@ def test_strict_false_drops_passive_forces_and_checks_the_rest(tmp_path):
     cm.data = cm.model.createData()
     with pytest.raises(ConstraintModelError, match="mass matrix: differs from MuJoCo's"):
         mjcf.check_against_mujoco(cm)
+
+
+def test_joint_actuator_force_range_is_reported(tmp_path):
+    """``actuatorfrcrange`` clamps a joint's total actuator force (two motors on one joint)."""
+    body = PENDULUM.replace(
+        "</mujoco>",
+        '<actuator><motor joint="hinge" gear="3"/><motor joint="hinge"/></actuator></mujoco>',
+    )
+    path = write_mjcf(tmp_path, "actfrc.xml", joint='actuatorfrcrange="-1 1"', body=body)
+    ref = load_closed_loop(path).mujoco
+    assert ref.limits_exceeded(np.array([0.3, 0.1])) == []
+    tau = np.array([0.3, 0.2])  # 1.1 N*m on the hinge
+    assert ref.limits_exceeded(tau) == [
+        "joint 'hinge': actuator force 1.1 outside actuatorfrcrange [-1, 1]"
+    ]
+    data = mujoco.MjData(ref.model)
+    data.ctrl[:] = tau
+    mujoco.mj_forward(ref.model, data)
+    assert data.qfrc_actuator[0] == pytest.approx(1.0)  # MuJoCo's clamp

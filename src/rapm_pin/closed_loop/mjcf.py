@@ -75,6 +75,8 @@ class MujocoReference:
         equality: per active MuJoCo equality, ``(eq id, constraint name)``.
         actuator_ids: MuJoCo actuator id of each column of the actuation matrix.
         dropped: what ``strict=False`` left out (one line each).
+        actuation: ``(nv, n_actuators)`` the compiled actuation matrix (``gear`` times the
+            tendon coefficients).
         compared: the ``MjModel`` the check compares with: a copy of ``model`` without what
             ``strict=False`` dropped (``None``: ``model`` itself).
     """
@@ -88,6 +90,7 @@ class MujocoReference:
     actuator_ids: list = field(default_factory=list)
     dropped: list = field(default_factory=list)
     compared: object = None
+    actuation: np.ndarray | None = None
 
     def _reordered(self, x: np.ndarray, to_mujoco: bool) -> np.ndarray:
         """``x`` in the other program's layout: joint blocks moved, quaternions reordered."""
@@ -223,10 +226,11 @@ class MujocoReference:
         return ctrl
 
     def limits_exceeded(self, tau: np.ndarray, ctrl: np.ndarray | None = None) -> list[str]:
-        """The actuator forces outside ``forcerange`` and controls outside ``ctrlrange``.
+        """Forces beyond ``forcerange``, controls beyond ``ctrlrange``, joints' beyond theirs.
 
-        MuJoCo clamps both (``forcelimited``, ``ctrllimited``; the control unless
-        ``<flag clampctrl="disable"/>``), so such a force is not what MuJoCo's actuator exerts.
+        MuJoCo clamps all three (``forcelimited``, ``ctrllimited``, the control unless
+        ``<flag clampctrl="disable"/>``; ``actuatorfrclimited`` on the joint's total actuator
+        force, ``actuation @ tau``), so such a force is not what MuJoCo's actuators exert.
 
         Args:
             tau: ``(n_actuators,)`` actuator forces (the order of ``cm.actuators``).
@@ -249,6 +253,16 @@ class MujocoReference:
                     out.append(
                         f"actuator {name!r}: {what} {x:.6g} outside {what}range [{lo:g}, {hi:g}]"
                     )
+        total = self.actuation @ np.asarray(tau, float) if len(self.actuator_ids) else None
+        for j, (kind, _, idx) in enumerate(self.joint_v):
+            if total is None or not m.jnt_actfrclimited[j] or _NV[int(kind)] != 1:
+                continue
+            (lo, hi), x = m.jnt_actfrcrange[j], total[idx]
+            if not lo <= x <= hi:
+                out.append(
+                    f"joint {joint_name(m, j)!r}: actuator force {x:.6g} outside "
+                    f"actuatorfrcrange [{lo:g}, {hi:g}]"
+                )
         return out
 
 
@@ -376,6 +390,7 @@ def from_mujoco(
     constraints, couplings = _equalities(m, model, ref, refused, where)
     actuators, columns = _actuation(m, model, ref, refused)
     without = _reflected_inertia(m, model, ref, columns, refused)
+    ref.actuation = np.array(columns).T if columns else np.zeros((m.nv, 0))
     if refused and strict:
         raise ConstraintModelError(
             f"{where}: cannot be represented: {'; '.join(refused)} (strict=False drops them)"
