@@ -485,3 +485,8 @@ def test_joint_actuator_force_range_is_reported(tmp_path):
     data.ctrl[:] = tau
     mujoco.mj_forward(ref.model, data)
     assert data.qfrc_actuator[0] == pytest.approx(1.0)  # MuJoCo's clamp
+
+
+def test_a_missing_file_is_named_as_missing(tmp_path):
+    with pytest.raises(ConstraintModelError, match=r"robot.xml: no such file or directory"):
+        load_closed_loop(tmp_path / "robot.xml")

@@ -42,6 +42,8 @@ def load_closed_loop(path: str | Path, *, strict: bool = True) -> ConstrainedMod
 
     """
     path = Path(path)
+    if not path.exists():
+        raise ConstraintModelError(f"{path}: no such file or directory")
     if path.is_dir():
         return _load_urdf_yaml(path)
     if path.suffix.lower() in (".xml", ".mjcf") and path.is_file():
