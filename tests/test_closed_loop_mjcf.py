@@ -490,3 +490,14 @@ def test_joint_actuator_force_range_is_reported(tmp_path):
 def test_a_missing_file_is_named_as_missing(tmp_path):
     with pytest.raises(ConstraintModelError, match=r"robot.xml: no such file or directory"):
         load_closed_loop(tmp_path / "robot.xml")
+
+
+def test_a_model_too_large_for_pinocchio_is_a_package_error(tmp_path, monkeypatch):
+    """pinocchio.Data grows as nv^3 (1800 DOF: MemoryError); the loader names the size."""
+
+    def out_of_memory(*args, **kwargs):
+        raise MemoryError
+
+    monkeypatch.setattr(mjcf, "ConstrainedModel", out_of_memory)
+    with pytest.raises(ConstraintModelError, match=r"big.xml: 2 degrees of freedom: too large"):
+        load_closed_loop(write_mjcf(tmp_path, "big.xml"))
