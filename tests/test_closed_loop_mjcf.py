@@ -302,3 +302,223 @@ def test_named_sites_are_frames_at_mujocos_site_poses(models, name):
         np.testing.assert_allclose(
             pdata.oMf[fid].rotation, data.site_xmat[k].reshape(3, 3), atol=1e-14
         )
+
+
+PENDULUM = """<mujoco>{option}<worldbody>
+  <body name="link" pos="0 0 1"><joint name="hinge" axis="0 1 0" {joint}/>
+    <geom size="0.05" pos="0.2 0 0" mass="1"/>
+    <body name="tip" pos="0.4 0 0"><joint name="elbow" axis="0 1 0" {joint}/>
+      <geom size="0.05" mass="1"/></body></body>
+</worldbody>{equality}</mujoco>"""
+
+
+def write_mjcf(tmp_path, name, option="", joint="", equality="", body=PENDULUM):
+    path = tmp_path / name
+    path.write_text(body.format(option=option, joint=joint, equality=equality))
+    return path
+
+
+def test_one_dof_model_with_a_connect_on_its_hinge_axis(tmp_path):
+    """With nv = 1 Pinocchio returns Jacobians as vectors; MuJoCo drops a zero-Jacobian row."""
+    one_dof = """<mujoco><worldbody><body name="link"><joint name="hinge" axis="0 1 0"/>
+      <geom size="0.05" pos="0.2 0 0" mass="1"/></body></worldbody>
+      <equality><connect body1="link" anchor="{anchor}"/></equality></mujoco>"""
+    on_axis = tmp_path / "on_axis.xml"
+    on_axis.write_text(one_dof.format(anchor="0 0 0"))
+    cm = load_closed_loop(on_axis)  # the anchor never moves: 3 rows, rank 0
+    assert (cm.n_rows, cm.n_independent_rows, cm.mobility) == (3, 0, 1)
+    q, v = cm.q_reference, np.zeros(1)
+    assert cm.jacobian(q).shape == (3, 1) and not cm.jacobian(q).any()
+    a, lam = cm.forward_dynamics(q, v, np.zeros(0))  # a free pendulum, as in MuJoCo
+    data = mujoco_data(cm, q)
+    assert a[0] == pytest.approx(data.qacc[0], rel=1e-12) and a[0] != 0
+    off_axis = tmp_path / "off_axis.xml"
+    off_axis.write_text(one_dof.format(anchor="0.2 0 0"))
+    cm = load_closed_loop(off_axis)  # the anchor is held: locked
+    assert (cm.n_independent_rows, cm.mobility) == (1, 0)
+    J = cm.jacobian(cm.q_reference)
+    np.testing.assert_allclose(J[:, 0], [0.0, 0.0, -0.2], atol=1e-15)  # d/dq of R_y(q) (0.2,0,0)
+
+
+def test_disabled_gravity_springs_and_dampers_follow_mujoco(tmp_path):
+    """``<option><flag gravity/spring/damper="disable"/>``: MuJoCo's dynamics has none of them."""
+    path = write_mjcf(
+        tmp_path,
+        "flags.xml",
+        option='<option><flag gravity="disable" spring="disable" damper="disable"/></option>',
+        joint='stiffness="3" damping="0.5" springref="0.3"',
+    )
+    cm = load_closed_loop(path)  # used to be refused: "M a + h: differs from MuJoCo's"
+    q, v = np.array([0.4, -0.2]), np.array([1.0, 2.0])
+    assert not cm.model.gravity.linear.any()
+    np.testing.assert_array_equal(cm.passive_torques(q, v), np.zeros(2))
+    np.testing.assert_allclose(
+        cm.bias(q, np.zeros(2), np.zeros(2)), mujoco_force(cm, q, np.zeros(2), np.zeros(2))
+    )
+    assert np.abs(cm.bias(q, np.zeros(2), np.zeros(2))).max() < 1e-15
+
+
+def test_disabled_equalities_are_left_out_with_a_warning(tmp_path):
+    """``<flag equality="disable"/>`` (or ``constraint``): MuJoCo has no loop, nor do we."""
+    equality = '<equality><connect body1="tip" anchor="0 0 0.3"/></equality>'
+    for flag in ("equality", "constraint"):
+        path = write_mjcf(
+            tmp_path,
+            f"{flag}_off.xml",
+            option=f'<option><flag {flag}="disable"/></option>',
+            equality=equality,
+        )
+        with pytest.warns(UserWarning, match=rf'<flag {flag}="disable"/>: the 1 equality'):
+            cm = load_closed_loop(path)
+        assert (cm.n_rows, cm.mobility) == (0, 2)
+        assert mujoco_data(cm, cm.q_reference).nefc == 0
+    cm = load_closed_loop(write_mjcf(tmp_path, "on.xml", equality=equality))
+    assert (cm.n_rows, cm.n_independent_rows, cm.mobility) == (3, 2, 0)
+
+
+def test_a_urdf_named_xml_is_refused(tmp_path):
+    """MuJoCo would import it by its own URDF rules; the URDF loader is the folder form."""
+    path = tmp_path / "robot.xml"
+    path.write_text(
+        '<robot name="r"><link name="base"/><link name="arm"><inertial><mass value="1"/>'
+        '<inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>'
+        '<joint name="j" type="continuous"><parent link="base"/><child link="arm"/>'
+        '<axis xyz="0 1 0"/></joint></robot>'
+    )
+    assert mujoco.MjModel.from_xml_path(str(path)).njnt == 1  # MuJoCo itself takes it
+    with pytest.raises(ConstraintModelError, match=r"robot.xml: a URDF \(<robot>\), not MJCF"):
+        load_closed_loop(path)
+
+
+def test_force_and_control_limits_are_reported(models):
+    """MuJoCo clamps ``forcerange``/``ctrlrange``: a force beyond them is said so."""
+    cm = models["robotiq_2f85"]
+    ref = cm.mujoco
+    (lo, hi), (_, ctrl_hi) = ref.model.actuator_forcerange[0], ref.model.actuator_ctrlrange[0]
+    q, v = cm.q_reference, np.zeros(cm.model.nv)
+    assert ref.limits_exceeded(np.array([0.5 * (lo + hi)])) == []
+    beyond = np.array([hi + 1.0])
+    assert ref.limits_exceeded(beyond) == [
+        f"actuator 'fingers_actuator': force {hi + 1.0:.6g} outside forcerange [{lo:g}, {hi:g}]"
+    ]
+    with pytest.warns(UserWarning, match=r"MuJoCo clamps .*force .* outside forcerange"):
+        ctrl = ref.actuator_controls(cm, beyond, q, v)
+    data = mujoco_data(cm, q, v)
+    data.ctrl[:] = ctrl
+    mujoco.mj_forward(ref.model, data)
+    assert data.actuator_force[0] == pytest.approx(hi)  # clamped: not the force asked for
+    pulling = np.array([lo - 1.0])  # a negative force needs a control below ctrlrange's 0
+    with pytest.warns(UserWarning, match=r"force .* outside forcerange .* ctrl .* outside ctrl"):
+        ctrl = ref.actuator_controls(cm, pulling, q, v)
+    assert ctrl[0] < 0 <= ctrl_hi
+
+
+def test_keyframes_in_the_files_order_and_qpos0_kept(tmp_path):
+    """``q_reference`` is the first keyframe of the file; no keyframe replaces ``qpos0``."""
+    body = PENDULUM.replace(
+        "</mujoco>",
+        '<keyframe><key name="zeta" qpos="0.3 0.2"/><key name="alpha" qpos="-0.1 0.4"/>'
+        "</keyframe></mujoco>",
+    )
+    cm = load_closed_loop(write_mjcf(tmp_path, "keys.xml", body=body))
+    np.testing.assert_array_equal(cm.q_reference, [0.3, 0.2])  # not alphabetical order
+    np.testing.assert_array_equal(cm.model.referenceConfigurations["qpos0"], [0.0, 0.0])
+    path = write_mjcf(tmp_path, "key_qpos0.xml", body=body.replace('"alpha"', '"qpos0"'))
+    with pytest.raises(ConstraintModelError, match=r"key_qpos0.xml: keyframe 'qpos0': the name"):
+        load_closed_loop(path)
+
+
+def test_disabled_actuation_is_said(tmp_path):
+    body = PENDULUM.replace("</mujoco>", '<actuator><motor joint="hinge"/></actuator></mujoco>')
+    option = '<option><flag actuation="disable"/></option>'
+    path = write_mjcf(tmp_path, "no_actuation.xml", option=option, body=body)
+    with pytest.warns(UserWarning, match=r"actuation=\"disable\"/>: MuJoCo's actuators exert no"):
+        cm = load_closed_loop(path)
+    assert cm.actuators == ("actuator 0",)
+
+
+def test_actuator_and_tendon_armature(tmp_path):
+    """MuJoCo adds ``armature s s^T`` to ``M``: on one joint it is joint armature."""
+    body = PENDULUM.replace(
+        "</mujoco>",
+        '<tendon><fixed name="both"><joint joint="hinge" coef="1"/>'
+        '<joint joint="elbow" coef="-0.5"/></fixed>'
+        '<fixed name="elbow_only" armature="0.3"><joint joint="elbow" coef="2"/></fixed></tendon>'
+        '<actuator><motor name="shoulder" joint="hinge" gear="3" armature="0.2"/>'
+        '<motor name="pair" tendon="both" gear="2"/></actuator></mujoco>',
+    )
+    cm = load_closed_loop(write_mjcf(tmp_path, "armature.xml", body=body))
+    np.testing.assert_allclose(cm.model.armature, [0.2 * 3**2, 0.3 * 2**2])  # was a mismatch
+    M = np.zeros((2, 2))
+    data = mujoco_data(cm, cm.q_reference)
+    mujoco.mj_fullM(cm.mujoco.model, data, M)
+    np.testing.assert_allclose(cm.mass_matrix(cm.q_reference), M, rtol=1e-13)
+    several = write_mjcf(
+        tmp_path, "several.xml", body=body.replace('gear="2"/>', 'gear="2" armature="0.1"/>')
+    )
+    with pytest.raises(
+        ConstraintModelError,
+        match=r"several.xml: cannot be represented: actuator 'pair': armature moved by several",
+    ):
+        load_closed_loop(several)
+    with pytest.warns(UserWarning, match="dropped actuator 'pair': armature"):
+        cm = load_closed_loop(several, strict=False)
+    assert cm.mujoco.compared is not cm.mujoco.model
+    assert cm.mujoco.model.actuator_armature[1] == 0.1  # the user's model is not modified
+
+
+def test_strict_false_drops_passive_forces_and_checks_the_rest(tmp_path):
+    """Dropped tendon springs and gravcomp used to fail the check they were dropped from."""
+    body = PENDULUM.replace('<body name="link"', '<body name="link" gravcomp="1"').replace(
+        "</mujoco>",
+        '<tendon><fixed name="spring" stiffness="2" springlength="0.1">'
+        '<joint joint="hinge" coef="1"/></fixed></tendon></mujoco>',
+    )
+    path = write_mjcf(tmp_path, "passive.xml", body=body)
+    with pytest.raises(ConstraintModelError, match="gravcomp; tendon 'spring': stiffness"):
+        load_closed_loop(path)
+    with pytest.warns(UserWarning, match="dropped body 'link': gravcomp; tendon 'spring'"):
+        cm = load_closed_loop(path, strict=False)
+    q, v = np.array([0.3, -0.4]), np.zeros(2)
+    np.testing.assert_array_equal(cm.passive_torques(q, v), np.zeros(2))
+    assert max(mjcf.check_against_mujoco(cm).values()) < 1e-13
+    # the built model is still compared: a wrong mass is caught
+    cm.model.inertias[1].mass *= 2
+    cm.data = cm.model.createData()
+    with pytest.raises(ConstraintModelError, match="mass matrix: differs from MuJoCo's"):
+        mjcf.check_against_mujoco(cm)
+
+
+def test_joint_actuator_force_range_is_reported(tmp_path):
+    """``actuatorfrcrange`` clamps a joint's total actuator force (two motors on one joint)."""
+    body = PENDULUM.replace(
+        "</mujoco>",
+        '<actuator><motor joint="hinge" gear="3"/><motor joint="hinge"/></actuator></mujoco>',
+    )
+    path = write_mjcf(tmp_path, "actfrc.xml", joint='actuatorfrcrange="-1 1"', body=body)
+    ref = load_closed_loop(path).mujoco
+    assert ref.limits_exceeded(np.array([0.3, 0.1])) == []
+    tau = np.array([0.3, 0.2])  # 1.1 N*m on the hinge
+    assert ref.limits_exceeded(tau) == [
+        "joint 'hinge': actuator force 1.1 outside actuatorfrcrange [-1, 1]"
+    ]
+    data = mujoco.MjData(ref.model)
+    data.ctrl[:] = tau
+    mujoco.mj_forward(ref.model, data)
+    assert data.qfrc_actuator[0] == pytest.approx(1.0)  # MuJoCo's clamp
+
+
+def test_a_missing_file_is_named_as_missing(tmp_path):
+    with pytest.raises(ConstraintModelError, match=r"robot.xml: no such file or directory"):
+        load_closed_loop(tmp_path / "robot.xml")
+
+
+def test_a_model_too_large_for_pinocchio_is_a_package_error(tmp_path, monkeypatch):
+    """pinocchio.Data grows as nv^3 (1800 DOF: MemoryError); the loader names the size."""
+
+    def out_of_memory(*args, **kwargs):
+        raise MemoryError
+
+    monkeypatch.setattr(mjcf, "ConstrainedModel", out_of_memory)
+    with pytest.raises(ConstraintModelError, match=r"big.xml: 2 degrees of freedom: too large"):
+        load_closed_loop(write_mjcf(tmp_path, "big.xml"))

@@ -42,6 +42,8 @@ def load_closed_loop(
 
     """
     path = Path(path)
+    if not path.exists():
+        raise ConstraintModelError(f"{path}: no such file or directory")
     if path.is_dir():
         return _load_urdf_yaml(path, free_flyer)
     if free_flyer:

@@ -26,11 +26,11 @@ rows are rigid. Actuators with a joint or fixed-tendon transmission form the act
 
 Then :func:`check_against_mujoco` compares the built model with MuJoCo at ``qpos0``, every
 keyframe and random configurations near ``qpos0``: body poses, mass matrix, bias and passive
-forces, constraint residuals and Jacobians, actuation. A mismatch is a ``ConstraintModelError``
-naming the body, joint, constraint or actuator. What has no rigid-body equivalent (spatial
-tendons with force, explicit contact pairs, plugins, dry friction, gravity compensation, fluid
-forces, tendon equalities, other transmissions) is refused naming the element, or with
-``strict=False`` dropped with a warning that lists it.
+forces, constraint residuals (and the Jacobians of connect and joint rows), actuation. A
+mismatch is a ``ConstraintModelError`` naming the body, joint, constraint or actuator. What has
+no rigid-body equivalent (spatial tendons with force, explicit contact pairs, plugins, dry
+friction, gravity compensation, fluid forces, tendon equalities, other transmissions) is refused
+naming the element, or with ``strict=False`` dropped with a warning that lists it.
 """
 
 from __future__ import annotations
@@ -75,6 +75,10 @@ class MujocoReference:
         equality: per active MuJoCo equality, ``(eq id, constraint name)``.
         actuator_ids: MuJoCo actuator id of each column of the actuation matrix.
         dropped: what ``strict=False`` left out (one line each).
+        actuation: ``(nv, n_actuators)`` the compiled actuation matrix (``gear`` times the
+            tendon coefficients).
+        compared: the ``MjModel`` the check compares with: a copy of ``model`` without what
+            ``strict=False`` dropped (``None``: ``model`` itself).
     """
 
     model: object
@@ -85,6 +89,8 @@ class MujocoReference:
     equality: list = field(default_factory=list)
     actuator_ids: list = field(default_factory=list)
     dropped: list = field(default_factory=list)
+    compared: object = None
+    actuation: np.ndarray | None = None
 
     def _reordered(self, x: np.ndarray, to_mujoco: bool) -> np.ndarray:
         """``x`` in the other program's layout: joint blocks moved, quaternions reordered."""
@@ -212,11 +218,61 @@ class MujocoReference:
             if not m.actuator_gainprm[i, 0]:
                 raise ConstraintModelError(f"actuator {name!r}: gain 0, no ctrl gives a force")
             ctrl[k] = (tau[k] - bias) / m.actuator_gainprm[i, 0]
+        beyond = self.limits_exceeded(tau, ctrl)
+        if beyond:
+            warnings.warn(
+                f"MuJoCo clamps what is beyond its limits: {'; '.join(beyond)}", stacklevel=2
+            )
         return ctrl
+
+    def limits_exceeded(self, tau: np.ndarray, ctrl: np.ndarray | None = None) -> list[str]:
+        """Forces beyond ``forcerange``, controls beyond ``ctrlrange``, joints' beyond theirs.
+
+        MuJoCo clamps all three (``forcelimited``, ``ctrllimited``, the control unless
+        ``<flag clampctrl="disable"/>``; ``actuatorfrclimited`` on the joint's total actuator
+        force, ``actuation @ tau``), so such a force is not what MuJoCo's actuators exert.
+
+        Args:
+            tau: ``(n_actuators,)`` actuator forces (the order of ``cm.actuators``).
+            ctrl: ``(n_actuators,)`` controls, or ``None`` (forces only).
+
+        Returns:
+            One line per limit exceeded (empty: all within their limits).
+
+        """
+        mj = _mujoco()
+        m, out = self.model, []
+        clamp_ctrl = ctrl is not None and not _disabled(m, "CLAMPCTRL")
+        for k, i in enumerate(self.actuator_ids):
+            name = _name(m, mj.mjtObj.mjOBJ_ACTUATOR, i, "actuator")
+            checks = [("force", tau[k], m.actuator_forcelimited[i], m.actuator_forcerange[i])]
+            if clamp_ctrl:
+                checks.append(("ctrl", ctrl[k], m.actuator_ctrllimited[i], m.actuator_ctrlrange[i]))
+            for what, x, limited, (lo, hi) in checks:
+                if limited and not lo <= x <= hi:
+                    out.append(
+                        f"actuator {name!r}: {what} {x:.6g} outside {what}range [{lo:g}, {hi:g}]"
+                    )
+        total = self.actuation @ np.asarray(tau, float) if len(self.actuator_ids) else None
+        for j, (kind, _, idx) in enumerate(self.joint_v):
+            if total is None or not m.jnt_actfrclimited[j] or _NV[int(kind)] != 1:
+                continue
+            (lo, hi), x = m.jnt_actfrcrange[j], total[idx]
+            if not lo <= x <= hi:
+                out.append(
+                    f"joint {joint_name(m, j)!r}: actuator force {x:.6g} outside "
+                    f"actuatorfrcrange [{lo:g}, {hi:g}]"
+                )
+        return out
 
 
 _NQ = {0: 7, 1: 4, 2: 1, 3: 1}  # free, ball, slide, hinge
 _NV = {0: 6, 1: 3, 2: 1, 3: 1}
+
+
+def _disabled(m, flag: str) -> bool:
+    """``<option><flag NAME="disable"/>`` is set (``flag``: ``GRAVITY``, ``SPRING`` ...)."""
+    return bool(int(m.opt.disableflags) & int(getattr(_mujoco().mjtDisableBit, f"mjDSBL_{flag}")))
 
 
 def _name(m, objtype, i: int, fallback: str) -> str:
@@ -260,11 +316,28 @@ def compile_mjcf(path: str | Path) -> mujoco.MjModel:
 
     """
     mj = _mujoco()
+    if _root_tag(path) == "robot":
+        raise ConstraintModelError(
+            f"{path}: a URDF (<robot>), not MJCF (<mujoco>): MuJoCo would import it by its own "
+            "URDF conventions; load a folder with robot.urdf and robot.yaml instead"
+        )
     try:
         return mj.MjModel.from_xml_path(str(path))
     except Exception as exc:  # MuJoCo raises ValueError with the XML error
         message = " ".join(str(exc).split())
         raise ConstraintModelError(f"{path}: MuJoCo cannot compile it: {message}") from exc
+
+
+def _root_tag(path: str | Path) -> str | None:
+    """The first element's tag (``None``: not XML, or unreadable; MuJoCo then says why)."""
+    from xml.etree import ElementTree
+
+    try:
+        for _, element in ElementTree.iterparse(str(path), events=("start",)):
+            return element.tag
+    except (ElementTree.ParseError, OSError):
+        return None
+    return None
 
 
 def load_mjcf(path: str | Path, *, strict: bool = True) -> ConstrainedModel:
@@ -310,15 +383,21 @@ def from_mujoco(
     where = str(source) if source is not None else f"MuJoCo model {model_name!r}"
     ref = MujocoReference(m, None if source is None else Path(source))
     refused = _unrepresentable(m)
-    model = _tree(m, ref)
-    constraints, couplings = _equalities(m, model, ref, refused)
+    try:
+        model = _tree(m, ref)
+    except ConstraintModelError as exc:
+        raise ConstraintModelError(f"{where}: {exc}") from exc
+    constraints, couplings = _equalities(m, model, ref, refused, where)
     actuators, columns = _actuation(m, model, ref, refused)
+    without = _reflected_inertia(m, model, ref, columns, refused)
+    ref.actuation = np.array(columns).T if columns else np.zeros((m.nv, 0))
     if refused and strict:
         raise ConstraintModelError(
             f"{where}: cannot be represented: {'; '.join(refused)} (strict=False drops them)"
         )
     if refused:
         ref.dropped = list(refused)
+        ref.compared = _without_dropped(m, without)
         warnings.warn(f"{where}: dropped {'; '.join(refused)}", stacklevel=3)
     # joint motors also as ``actuated`` joints with ``gear`` (the columns are the same)
     joint_actuated = [
@@ -327,17 +406,30 @@ def from_mujoco(
         if int(m.actuator_trntype[i]) == mj.mjtTrn.mjTRN_JOINT
     ]
     motors_only = len(set(joint_actuated)) == len(ref.actuator_ids)
-    cm = ConstrainedModel(
-        model, constraints, joint_actuated if motors_only else (), couplings=couplings
-    )
+    if m.nu and _disabled(m, "ACTUATION"):
+        warnings.warn(
+            f'{where}: <option><flag actuation="disable"/>: MuJoCo\'s actuators exert no '
+            "force; cm.actuators and the actuation matrix are kept",
+            stacklevel=3,
+        )
+    try:
+        cm = ConstrainedModel(
+            model, constraints, joint_actuated if motors_only else (), couplings=couplings
+        )
+    except MemoryError as exc:  # pinocchio.Data holds nv x nv x nv tensors
+        raise ConstraintModelError(
+            f"{where}: {model.nv} degrees of freedom: too large for Pinocchio's data "
+            "(out of memory)"
+        ) from exc
     if motors_only:
         cm.gear = np.array([m.actuator_gear[i, 0] for i in ref.actuator_ids])
     cm.set_actuation(actuators, np.array(columns).T if columns else np.zeros((m.nv, 0)))
     _set_passive(cm, m, ref)
     cm.mujoco = ref
-    keys = [k.key() for k in cm.model.referenceConfigurations]
+    # the file's order (Pinocchio's map is sorted by name)
+    keys = [_name(m, mj.mjtObj.mjOBJ_KEY, k, "key") for k in range(m.nkey)]
     cm.q_reference = cm.model.referenceConfigurations[
-        "home" if "home" in keys else (keys[1] if len(keys) > 1 else "qpos0")
+        "home" if "home" in keys else (keys[0] if keys else "qpos0")
     ].copy()
     check_against_mujoco(cm, where=where)
     return cm
@@ -357,16 +449,81 @@ def _unrepresentable(m) -> list[str]:
         if m.body_gravcomp[i]:
             out.append(f"body {_name(m, mj.mjtObj.mjOBJ_BODY, i, 'body')!r}: gravcomp")
     for i in range(m.nv):
-        if m.dof_frictionloss[i]:
+        if m.dof_frictionloss[i] and not _disabled(m, "FRICTIONLOSS"):
             j = m.dof_jntid[i]
             out.append(f"joint {joint_name(m, j)!r}: frictionloss (dry friction)")
     for t in range(m.ntendon):
-        if m.tendon_stiffness[t] or m.tendon_damping[t] or m.tendon_frictionloss[t]:
+        if (
+            (m.tendon_stiffness[t] and not _disabled(m, "SPRING"))
+            or (m.tendon_damping[t] and not _disabled(m, "DAMPER"))
+            or (m.tendon_frictionloss[t] and not _disabled(m, "FRICTIONLOSS"))
+        ):
             out.append(
                 f"tendon {_name(m, mj.mjtObj.mjOBJ_TENDON, t, 'tendon')!r}: stiffness, damping "
                 "or frictionloss (a passive tendon force)"
             )
     return out
+
+
+def _reflected_inertia(m, model, ref: MujocoReference, columns: list, refused: list) -> tuple:
+    """Tendon and actuator ``armature`` (MuJoCo adds ``a s s^T`` to ``M``) as joint armature.
+
+    ``s``: the constant fixed-tendon coefficients or actuation column; on one coordinate the
+    term is diagonal, Pinocchio's armature; on several it is refused.
+
+    Returns:
+        ``(tendons, actuators)`` whose armature is refused (an inertia off the diagonal).
+
+    """
+    mj = _mujoco()
+    pin_v = {int(adr): idx for (_, adr, idx) in ref.joint_v}
+    tendons, actuators = [], []
+    for t in range(m.ntendon):
+        if not m.tendon_armature[t]:
+            continue
+        adr, num = m.tendon_adr[t], m.tendon_num[t]
+        s = np.zeros(model.nv)
+        fixed = all(int(m.wrap_type[w]) == mj.mjtWrap.mjWRAP_JOINT for w in range(adr, adr + num))
+        for w in range(adr, adr + num) if fixed else ():
+            s[pin_v[int(m.jnt_dofadr[m.wrap_objid[w]])]] += m.wrap_prm[w]
+        if not _add_armature(model, m.tendon_armature[t], s):
+            tendons.append(t)
+    for k, i in enumerate(ref.actuator_ids):
+        if m.actuator_armature[i] and not _add_armature(model, m.actuator_armature[i], columns[k]):
+            actuators.append(i)
+    actuators += [i for i in range(m.nu) if m.actuator_armature[i] and i not in ref.actuator_ids]
+    for t in tendons:
+        name = _name(m, mj.mjtObj.mjOBJ_TENDON, t, "tendon")
+        refused.append(f"tendon {name!r}: armature on several joints (an inertia off the diagonal)")
+    for i in actuators:
+        name = _name(m, mj.mjtObj.mjOBJ_ACTUATOR, i, "actuator")
+        refused.append(
+            f"actuator {name!r}: armature moved by several joints (an inertia off the diagonal)"
+        )
+    return tendons, actuators
+
+
+def _add_armature(model: pin.Model, armature: float, s: np.ndarray) -> bool:
+    """``armature s_i^2`` on the one coordinate ``s`` moves (``False``: none or several)."""
+    (moved,) = np.nonzero(s)
+    if len(moved) != 1:
+        return False
+    model.armature[moved[0]] += armature * s[moved[0]] ** 2
+    return True
+
+
+def _without_dropped(m, without: tuple):
+    """A copy of ``m`` without the passive forces and armatures ``strict=False`` dropped."""
+    import copy
+
+    compared = copy.deepcopy(m)
+    compared.tendon_stiffness[:] = compared.tendon_damping[:] = 0.0
+    compared.body_gravcomp[:] = 0.0
+    compared.opt.density = compared.opt.viscosity = 0.0
+    tendons, actuators = without
+    compared.tendon_armature[tendons] = 0.0
+    compared.actuator_armature[actuators] = 0.0
+    return compared
 
 
 # ---- the tree -------------------------------------------------------------------------------
@@ -384,7 +541,8 @@ def _tree(m, ref: MujocoReference) -> pin.Model:
     mj = _mujoco()
     model = pin.Model()
     model.name = _mujoco().mj_id2name(m, mj.mjtObj.mjOBJ_BODY, 0) or "mujoco"
-    model.gravity.linear = np.array(m.opt.gravity, float)
+    # MuJoCo's dynamics leaves out what ``<option><flag .../>`` disables
+    model.gravity.linear = np.zeros(3) if _disabled(m, "GRAVITY") else np.array(m.opt.gravity)
     # MuJoCo body -> (Pinocchio joint, frame of that joint's id, body placement in the joint)
     place = {0: (0, 0, pin.SE3.Identity())}
     joint_names = set()
@@ -455,10 +613,16 @@ def _tree(m, ref: MujocoReference) -> pin.Model:
     for kind, adr, idx in ref.joint_v:
         n = _NV[int(kind)]
         model.armature[idx : idx + n] = m.dof_armature[adr : adr + n]
-        model.damping[idx : idx + n] = m.dof_damping[adr : adr + n]
+        if not _disabled(m, "DAMPER"):
+            model.damping[idx : idx + n] = m.dof_damping[adr : adr + n]
     model.referenceConfigurations["qpos0"] = ref.q(m.qpos0)
     for k in range(m.nkey):
         key = _name(m, mj.mjtObj.mjOBJ_KEY, k, "key")
+        if key in model.referenceConfigurations:
+            raise ConstraintModelError(
+                f"keyframe {key!r}: the name is taken ('qpos0' is MuJoCo's reference "
+                "configuration, 'key <k>' an unnamed keyframe's)"
+            )
         model.referenceConfigurations[key] = ref.q(m.key_qpos[k])
     return model
 
@@ -467,7 +631,7 @@ def _set_passive(cm: ConstrainedModel, m, ref: MujocoReference) -> None:
     """Joint springs of the file: ``stiffness`` per velocity coordinate, ``qpos_spring``."""
     mj = _mujoco()
     for j, (kind, _, idx) in enumerate(ref.joint_v):
-        k = m.jnt_stiffness[j]
+        k = 0.0 if _disabled(m, "SPRING") else m.jnt_stiffness[j]
         if not k:
             continue
         if kind == mj.mjtJoint.mjJNT_FREE:
@@ -493,9 +657,17 @@ def _anchor(m, model, ref, objtype, obj, local: pin.SE3) -> tuple[int, pin.SE3, 
     return frame.parentJoint, frame.placement * local, label
 
 
-def _equalities(m, model, ref: MujocoReference, refused: list):
+def _equalities(m, model, ref: MujocoReference, refused: list, where: str):
     mj = _mujoco()
     constraints, couplings, used = [], [], set()
+    if m.neq and (_disabled(m, "EQUALITY") or _disabled(m, "CONSTRAINT")):
+        flag = "equality" if _disabled(m, "EQUALITY") else "constraint"
+        warnings.warn(
+            f'{where}: <option><flag {flag}="disable"/>: the {m.neq} equality constraint(s) '
+            "are left out, as MuJoCo leaves them out of its dynamics: the model has no loops",
+            stacklevel=4,
+        )
+        return constraints, couplings
     for e in range(m.neq):
         if not m.eq_active0[e]:
             continue  # MuJoCo ignores it too
@@ -660,7 +832,7 @@ def check_against_mujoco(
     """
     mj = _mujoco()
     ref = cm.mujoco
-    m = ref.model
+    m = ref.model if ref.compared is None else ref.compared
     prefix = f"{where}: " if where else ""
     data = mj.MjData(m)
     pdata = cm.model.createData()
@@ -719,7 +891,7 @@ def check_against_mujoco(
         _mismatch(f"{prefix}joint {joint_of(p - p_ref)!r}: passive force", label, p, p_ref, scale)
         note("passive", p, p_ref, scale)
         # constraints
-        _check_constraints(cm, ref, data, q, T, label, prefix, note)
+        _check_constraints(cm, ref, m, data, q, T, label, prefix, note)
         # actuation
         moment = np.zeros((m.nu, m.nv))
         mj.mju_sparse2dense(
@@ -739,9 +911,8 @@ def check_against_mujoco(
     return worst
 
 
-def _check_constraints(cm, ref, data, q, T, label, prefix, note) -> None:
+def _check_constraints(cm, ref, m, data, q, T, label, prefix, note) -> None:
     mj = _mujoco()
-    m = ref.model
     if not ref.equality:
         return
     residual = cm.residual(q)
@@ -753,13 +924,17 @@ def _check_constraints(cm, ref, data, q, T, label, prefix, note) -> None:
             efc_J, data.efc_J, data.efc_J_rownnz, data.efc_J_rowadr, data.efc_J_colind
         )
     else:
-        efc_J = data.efc_J.reshape(data.nefc, m.nv)
+        efc_J = np.ravel(data.efc_J)[: data.nefc * m.nv].reshape(data.nefc, m.nv)
     for e, name in ref.equality:
         rows = eq_rows[data.efc_id[eq_rows] == e]
         s = cm.slices[name]
         what = f"{prefix}constraint {name!r}"
         kind = int(m.eq_type[e])
-        pos_ref = data.efc_pos[rows]
+        n_rows = s.stop - s.start
+        # MuJoCo leaves out an equality whose Jacobian is zero (a connect on a hinge axis):
+        # then its residual and Jacobian are zero
+        pos_ref = data.efc_pos[rows] if rows.size else np.zeros(n_rows)
+        J_ref = efc_J[rows] @ T if rows.size else np.zeros((n_rows, m.nv))
         if kind == mj.mjtEq.mjEQ_WELD:
             row = cm.rows[list(cm.slices).index(name)]
             oMc1, oMc2 = row.placements(cm.data)
@@ -780,7 +955,6 @@ def _check_constraints(cm, ref, data, q, T, label, prefix, note) -> None:
             note("constraints", ours, pos_ref[:3], 1.0)
             continue
         _mismatch(f"{what}: residual", label, residual[s], pos_ref, 1.0)
-        J_ref = efc_J[rows] @ T
         scale = float(np.abs(J_ref).max(initial=0.0))
         _mismatch(f"{what}: Jacobian", label, J[s], J_ref, scale)
         note("constraints", residual[s], pos_ref, 1.0)

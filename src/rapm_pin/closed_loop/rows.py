@@ -34,6 +34,7 @@ from .constraints import (
     TreeState,
     as_rigid_constraint,
     generated_name,
+    jacobian_rows,
 )
 from .points import LocalDrifts, PointRows
 from .rank import DEFAULT_TOLERANCES, svd_rank
@@ -214,8 +215,8 @@ class ConstraintStack:
             models, datas, pairs = self._stacked
             for c, cd in pairs:
                 c.calc(self.model, self.data, cd)
-            J[: self.n_rigid_rows] = pin.getConstraintsJacobian(
-                self.model, self.data, models, datas
+            J[: self.n_rigid_rows] = jacobian_rows(
+                pin.getConstraintsJacobian(self.model, self.data, models, datas), self.model.nv
             )
             rows = self.rows[len(self.constraints) :]
         for r in rows:
