@@ -126,3 +126,31 @@ def test_batch_on_a_local_frame_peer_model_equals_the_per_sample_path():
         assert_rel(A[n], st.a, 1e-10, "acceleration")
         assert_rel(tau[n], ref.tau, 1e-10, "torques")
         assert_rel(lam[n], ref.lam, 1e-10, "constraint forces")
+
+
+def test_stacked_force_sets_equal_one_batch_per_set(pmodel, mech):
+    """Stacked force sets equal one batch per set (issue 25).
+
+    One completion and a stacked right-hand side per force set (``solve_samples``) give what a
+    full batch per set gives; the force points' Jacobians give their velocities.
+    """
+    cm, Q = _seeds(pmodel, mech, True, n=6)
+    rng = np.random.default_rng(25)
+    V_t, A_t = rng.standard_normal((6, 6)) * 0.05, rng.standard_normal((6, 6))
+    frames = [pmodel.bite_frame, *pmodel.condyle_frames]
+    sets = [[rng.standard_normal((6, 3)) * 10 for _ in frames] for _ in range(3)]
+    state = batch.complete_samples(cm, Q, V_t, A_t, frames)
+    tau, lam, res = batch.solve_samples(cm, state, sets)
+    assert tau.shape == (3, 6, 6) and lam.shape == (3, 6, cm.n_rows)
+    for b, forces in enumerate(sets):
+        one = cm.batch_inverse_dynamics(Q, V_t, A_t, list(zip(frames, forces)))
+        assert_rel(tau[b], one[0], 1e-14, f"torques of set {b}")
+        assert_rel(lam[b], one[1], 1e-14, f"constraint forces of set {b}")
+        assert_rel(state.V, one[3], 1e-14, "velocities")
+        assert res["dynamics"] >= one[5]["dynamics"]
+    data = cm.model.createData()
+    for n in range(6):
+        pin.forwardKinematics(cm.model, data, state.Q[n], state.V[n])
+        for i, frame in enumerate(frames):
+            v = pin.getFrameVelocity(cm.model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear
+            assert_rel(state.J_f[i, n] @ state.V[n], v, 1e-12, "frame velocity")

@@ -104,7 +104,7 @@ def test_rapm_simulate_reports_the_friction_work(tmp_path, mf_file):
         out,
     )
     s = json.loads((out / "simulation.json").read_text())
-    assert s["plant"] == "pinocchio"  # the default plant for a mechanism with friction
+    assert s["plant"] == "lean"  # the default plant, with friction too (issue 25)
     w = s["friction_work"]["computed-torque"]
     # the same run in the library (17-bit encoders, the CLI's default): its friction record
     mech = rp.load_mechanism(mf_file)
@@ -113,7 +113,7 @@ def test_rapm_simulate_reports_the_friction_work(tmp_path, mf_file):
         mech,
         traj,
         controllers=("computed-torque",),
-        plant="pinocchio",
+        plant="lean",
         encoders=simulation.Encoders(bits=17, sigma=0.0, seed=0),
     )
     work = friction_work.integrate_record(traj.t, res["computed-torque"].friction)
@@ -121,9 +121,14 @@ def test_rapm_simulate_reports_the_friction_work(tmp_path, mf_file):
     assert w["hkp_work_J"]["left"] > 0 and w["motor_work_J"] > 0
     assert (out / "hkp_tangential_forces.png").stat().st_size > 1000
     assert "computed-torque: friction work" in r.stdout
-    bad = subprocess.run(
-        [RAPM, "simulate", "--mechanism", mf_file, "--plant", "lean", "--out", tmp_path / "x"],
-        capture_output=True,
-        text=True,
-    )
-    assert bad.returncode == 2 and "the lean simulation plant does not model friction" in bad.stderr
+    # the Pinocchio plant, the independent check, dissipates the same work
+    _run(
+        "simulate", "--mechanism", mf_file, "--controller", "computed-torque", "--duration",
+        "0.1", "--plant", "pinocchio", "--out", tmp_path / "pin",
+    )  # fmt: skip
+    s_pin = json.loads((tmp_path / "pin" / "simulation.json").read_text())
+    assert s_pin["plant"] == "pinocchio"
+    w_pin = s_pin["friction_work"]["computed-torque"]
+    assert w_pin["motor_work_J"] == pytest.approx(w["motor_work_J"], rel=1e-9)
+    for side in ("left", "right"):
+        assert w_pin["hkp_work_J"][side] == pytest.approx(w["hkp_work_J"][side], rel=1e-9)

@@ -236,18 +236,16 @@ def test_unsupported_combinations_say_so(mf, chew):
         )
 
 
-def test_the_controller_models_friction_and_the_lean_plant_refuses_it(mf, mech, chew, sols):
-    """The controller models friction; the lean plant refuses it.
+def test_the_controller_models_friction_and_both_plants_do(mf, mech, chew, sols):
+    """The controller models friction; both plants do (issue 25).
 
     The computed-torque controller's model is the online call (friction included); the lean
-    plant does not model friction and says so instead of simulating without it.
+    plant models friction since issue 25 (tests/test_friction_simulation.py compares it with
+    the Pinocchio plant).
     """
     controller = simulation.ComputedTorque(mf)
     s = sols["denoc", False]
     n = 40
     r = controller.online(s.theta[n], s.theta_d[n], s.theta_dd[n], chew.bite_force[n])
     assert_rel(r.tau, s.tau[n], 1e-9, "controller model with friction")
-    with pytest.raises(rp.OptionError, match="the lean simulation plant does not model friction"):
-        simulation.LeanPlant(mf)
-    simulation.Plant(mf)  # the Pinocchio plant models it (tests/test_friction_simulation.py)
-    simulation.LeanPlant(mech)  # frictionless: as before
+    assert simulation.LeanPlant(mf)._friction and not simulation.LeanPlant(mech)._friction

@@ -137,3 +137,42 @@ def test_the_6rss_plant_has_motor_friction_only(mf, mech, traj):
     m = kinematics.ee_motion(mech, traj.q[n : n + 1], traj.qd[n : n + 1], traj.qdd[n : n + 1])
     xdd, _ = six.acceleration(m.x6[0], m.x6_d[0], sol.tau[0], traj.bite_force[n])
     np.testing.assert_allclose(xdd, m.x6_dd[0], rtol=1e-8, atol=1e-8 * np.abs(m.x6_dd).max())
+
+
+def test_the_lean_plant_with_friction_agrees_with_the_pinocchio_plant(plant, mf, mech, traj):
+    """Issue 25: the compiled DeNOC plant with friction against the Pinocchio plant.
+
+    Two independent models (the DeNOC's task-space mass matrix with the friction as equivalent
+    crank torques; Pinocchio's KKT system with the friction as external forces at the condyle
+    frames) give the same accelerations, normal forces and friction record, along a chew in
+    closed loop too; both refuse the same friction as too large for unique normal forces.
+    """
+    lean = S.LeanPlant(mf)
+    rng = np.random.default_rng(25)
+    for n in (333, 1500, 2600):
+        tau = rp.inverse_dynamics(mf, traj.slice(n, n + 1)).tau[0] + 0.05 * rng.normal(size=6)
+        args = (traj.q[n], traj.qd[n], tau, traj.bite_force[n])
+        (a_l, N_l), (a_p, lam_p) = lean.acceleration(*args), plant.acceleration(*args)
+        np.testing.assert_allclose(a_l, a_p, rtol=0, atol=1e-12 * np.abs(a_p).max())
+        np.testing.assert_allclose(N_l, lam_p[-2:], rtol=0, atol=1e-12 * np.abs(N_l).max())
+        rec_l, rec_p = lean.friction_record(*args[:2], N_l), plant.friction_record(*args[:2], N_l)
+        np.testing.assert_allclose(rec_l, rec_p, rtol=0, atol=1e-12 * np.abs(rec_p).max())
+    ref = rp.reference_trajectory(duration=0.05)
+    controller = S.ComputedTorque(mf)
+    r_l, r_p = S.simulate(lean, controller, ref), S.simulate(plant, controller, ref)
+    for name in ("x", "tau", "hkp_force", "friction"):
+        got, want = getattr(r_l, name), getattr(r_p, name)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-10 * np.abs(want).max(), err_msg=name)
+    # the friction changes the motion: the frictionless lean plant is off by far more
+    r_0 = S.simulate(S.LeanPlant(mech), controller, ref)
+    assert np.max(np.abs(r_0.x - r_p.x)) > 1e3 * np.max(np.abs(r_l.x - r_p.x))
+    sticky = mech.with_friction(friction=10.0, friction_velocity=1e-3)
+    n = 1500
+    tau = rp.inverse_dynamics(mech, traj.slice(n, n + 1)).tau[0]
+    for which in (S.LeanPlant(sticky), S.Plant(sticky)):
+        with pytest.raises(rp.SingularDynamicsError, match=r"ambiguous \(mu \|dN/dT\|_inf = 1.22"):
+            which.acceleration(traj.q[n], traj.qd[n], tau, traj.bite_force[n])
+
+
+def test_auto_picks_the_lean_plant_with_friction(mf):
+    assert S.plant_name(mf) == "lean" and S.plant_name(mf, "pinocchio") == "pinocchio"

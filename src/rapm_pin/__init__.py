@@ -3,6 +3,7 @@
 import importlib
 from importlib.metadata import PackageNotFoundError, version
 
+from . import numba_cache
 from .errors import (
     ClosureError,
     ConstraintModelError,
@@ -32,6 +33,8 @@ from .trajectory import (
     trajectory_from_samples,
     write_trajectory_csv,
 )
+
+numba_cache.refresh()  # before any kernel runs: no stale machine code from numba's cache
 
 
 def __getattr__(name: str):

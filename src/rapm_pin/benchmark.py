@@ -4,8 +4,10 @@ The unit of work is one ``pin.rnea`` call on the 24-joint tree, timed in the sam
 ratios carry over between machines. Each batch timing is the median of several repetitions after
 a warm-up; the online call and the warm forward kinematics are timed call by call (median and
 99th percentile over 10,000 calls). Also reported: the JIT compile time of the kernels (cold and
-cached), the torque distributions, the closed-loop simulation per 1 ms control period and the
-speed-up over the paper's MATLAB times. ``--smoke`` runs a few samples only (for the test suite).
+cached), the torque distributions, the closed-loop simulation per 1 ms control period (both
+plants, with and without friction), the Pinocchio layer with friction and with a distribution,
+the targets of issue 25 (``TARGETS``, met or not in this run) and the speed-up over the paper's
+MATLAB times. ``--smoke`` runs a few samples only (for the test suite).
 """
 
 from __future__ import annotations
@@ -32,6 +34,17 @@ from .mechanism import COUNTERPART, KINDS, Mechanism, load_mechanism
 from .online import OnlineInverseDynamics, Status
 from .solve import METHODS, inverse_dynamics
 from .trajectory import reference_trajectory
+
+#: The targets of issue 25 (real time with friction), in ``rnea`` units per sample (per 1 ms
+#: period for the simulations; the median call for the online one), by benchmark row.
+TARGETS = {
+    "simulate_friction/RAPM": 150.0,
+    "pinocchio_friction/RAPM": 25.0,
+    "pinocchio_compressive-hkp/RAPM": 20.0,
+    "pinocchio/RAPM": 12.0,
+    "denoc/RAPM": 1.0,
+    "online_friction/RAPM": 4.0,
+}
 
 
 def median_time(fn: Callable[[], object], repeat: int, warmup: int = 1) -> float:
@@ -169,7 +182,8 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
 
     Returns:
         The report: versions, ``rnea_unit_s`` (s), ``results`` (per method and mechanism:
-        seconds, microseconds and ``rnea`` units per sample), ``jit``, ``memory`` and the
+        seconds, microseconds and ``rnea`` units per sample), ``targets`` (``TARGETS``: the
+        target, the measured units and whether it is met), ``jit``, ``memory`` and the
         speed-up over the paper's MATLAB times.
     """
     say = progress or (lambda s: None)
@@ -236,6 +250,20 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     rows["online_friction/RAPM"] = online_row(
         OnlineInverseDynamics(mech_f, traj.q[0]), "with friction on the reference chew"
     )
+    say("pinocchio: friction and compressive-hkp ...")
+    rows["pinocchio_friction/RAPM"] = {
+        "seconds": median_time(
+            lambda: inverse_dynamics(mech_f, traj, "pinocchio"), repeats["pinocchio"]
+        ),
+        "samples": N,
+    }
+    rows["pinocchio_compressive-hkp/RAPM"] = {
+        "seconds": median_time(
+            lambda: inverse_dynamics(mech, traj, "pinocchio", distribution="compressive-hkp"),
+            repeats["pinocchio"],
+        ),
+        "samples": N,
+    }
 
     def fk_call(k):  # warm start: the previous sample's pose
         n = k % N
@@ -266,13 +294,16 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
     duration = 0.02 if smoke else 0.3
     ref = reference_trajectory(duration=duration)
     controller = simulation.ComputedTorque(mech)
-    for key, plant in (
-        ("simulate/RAPM", simulation.LeanPlant(mech)),
-        ("simulate_pinocchio_plant/RAPM", simulation.Plant(mech)),
+    controller_f = simulation.ComputedTorque(mech_f)
+    for key, plant, control in (
+        ("simulate/RAPM", simulation.LeanPlant(mech), controller),
+        ("simulate_pinocchio_plant/RAPM", simulation.Plant(mech), controller),
+        ("simulate_friction/RAPM", simulation.LeanPlant(mech_f), controller_f),
+        ("simulate_friction_pinocchio_plant/RAPM", simulation.Plant(mech_f), controller_f),
     ):
-        simulation.simulate(plant, controller, reference_trajectory(duration=0.005))  # warm-up
+        simulation.simulate(plant, control, reference_trajectory(duration=0.005))  # warm-up
         t0 = time.perf_counter()
-        simulation.simulate(plant, controller, ref)
+        simulation.simulate(plant, control, ref)
         rows[key] = {
             "seconds": time.perf_counter() - t0,
             "samples": ref.n_samples,
@@ -295,6 +326,14 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
         kind: paper[kind] / paper["samples"] / (rows[f"denoc/{kind}"]["seconds"] / N)
         for kind in KINDS
     }
+    targets = {
+        key: {
+            "target_rnea_units": target,
+            "rnea_units": rows[key]["rnea_units_per_sample"],
+            "met": rows[key]["rnea_units_per_sample"] <= target,
+        }
+        for key, target in TARGETS.items()
+    }
     memory = peak_memory(mech, 2.0 if smoke else 60.0)
     say(f"memory: {memory['peak_MB']:.1f} MB for {memory['samples']} samples")
     return {
@@ -305,6 +344,7 @@ def run(smoke: bool = False, progress: Callable[[str], None] | None = None) -> d
         "trajectory_samples": N,
         "rnea_unit_s": unit,
         "results": rows,
+        "targets": targets,
         "jit": jit,
         "memory": memory,
         "paper_matlab_s": paper,
@@ -359,6 +399,12 @@ def table(report: dict) -> str:
             f"{key:<34}{r['seconds']:>14.4f}{r['us_per_sample']:>12.2f}"
             f"{r['rnea_units_per_sample']:>12.2f}"
             f"{p99:>11}{ratio:>11}"
+        )
+    lines.append("targets of issue 25 (rnea units, this run):")
+    for key, t in report["targets"].items():
+        verdict = "met" if t["met"] else "NOT met"
+        lines.append(
+            f"  {key:<32}{t['rnea_units']:>10.2f} <= {t['target_rnea_units']:<8g}{verdict}"
         )
     m = report["memory"]
     j = report["jit"]

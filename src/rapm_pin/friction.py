@@ -279,3 +279,54 @@ def min_norm(
     N, tau, quadrant = np.empty((S, 2)), np.empty((S, 6)), np.empty(S, dtype=np.int64)
     min_norm_batch(a, G, H, float(mu), L_T, N, tau, quadrant)
     return tau, N, quadrant
+
+
+@njit(cache=True)
+def coupled_normal_forces(N0, D, N):
+    """The exact solution ``N (2,)`` of ``N = N0 + D |N|`` (``D (2, 2)``, ``mu`` included).
+
+    The forward dynamics with HKP friction (both simulation plants): on the sign quadrant ``s``
+    the equation is linear, ``(I - D diag(s)) N = N0``; the answer is the solution that has its
+    quadrant's signs, searched from the signs of ``N0`` and then in ``QUADRANTS`` order. With
+    ``|D|_inf < 1`` the map ``N -> N0 + D |N|`` is a contraction, so exactly one exists; a force
+    at zero may miss its sign by rounding, so the least violation wins if none is exact.
+
+    Args:
+        N0: the normal forces without condyle friction ``(2,)`` (N).
+        D: their change per unit friction magnitude ``|N_k|``, times ``mu`` ``(2, 2)``.
+        N: ``(2,)`` output (N).
+
+    Returns:
+        0, or -1 (``N`` untouched) where ``|D|_inf >= 1`` (no unique solution).
+    """
+    if not max(abs(D[0, 0]) + abs(D[0, 1]), abs(D[1, 0]) + abs(D[1, 1])) < 1.0:
+        return -1
+    f0 = -1.0 if N0[0] < 0.0 else 1.0
+    f1 = -1.0 if N0[1] < 0.0 else 1.0
+    best = np.inf
+    for c in range(5):  # the first quadrant, then the others in order
+        if c == 0:
+            s0, s1 = f0, f1
+        else:
+            s0, s1 = QUADRANTS[c - 1, 0], QUADRANTS[c - 1, 1]
+            if s0 == f0 and s1 == f1:
+                continue
+        a00, a01 = 1.0 - D[0, 0] * s0, -D[0, 1] * s1
+        a10, a11 = -D[1, 0] * s0, 1.0 - D[1, 1] * s1
+        det = a00 * a11 - a01 * a10
+        n0 = (a11 * N0[0] - a01 * N0[1]) / det
+        n1 = (a00 * N0[1] - a10 * N0[0]) / det
+        violation = max(-s0 * n0, -s1 * n1, 0.0)
+        if violation < best:
+            best = violation
+            N[0], N[1] = n0, n1
+            if violation == 0.0:
+                return 0
+    return 0
+
+
+@njit(cache=True)
+def slip_direction_batch(v, v_s, out):
+    """``slip_direction`` of every row: velocities ``v (n, 3)`` into ``out (n, 3)``."""
+    for n in range(v.shape[0]):
+        slip_direction(v[n], v_s, out[n])

@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike
 
 from . import friction, kinematics
 from .closed_loop import ConstrainedModel, PlaneContact
+from .closed_loop.batch import CompletedSamples, complete_samples, solve_samples
 from .distribution import (
     distribute,
     distribute_with_friction,
@@ -276,6 +277,22 @@ class PinocchioRAPM:
             infeasible=infeasible,
         )
 
+    def condyle_state(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> CompletedSamples:
+        """The 6RSS model's completion of RAPM states, forces at the bite point and condyles.
+
+        Args:
+            Q: ``(S, nq)`` completed tree configurations.
+            V: ``(S, nv)`` completed tree rates.
+            A: ``(S, nv)`` completed tree accelerations.
+
+        Returns:
+            The ``closed_loop.batch.CompletedSamples`` of the 6RSS model (force frames: bite
+            point, left and right condyle).
+        """
+        ee_v = self.free.task_v
+        frames = [self.bite_frame, *self.condyle_frames]
+        return complete_samples(self.free, Q, V[:, ee_v], A[:, ee_v], frames)
+
     def condyle_force_batches(
         self,
         Q: np.ndarray,
@@ -283,11 +300,13 @@ class PinocchioRAPM:
         A: np.ndarray,
         bite_force: np.ndarray,
         condyle_forces: Sequence[tuple[np.ndarray, np.ndarray]],
+        state: CompletedSamples | None = None,
     ) -> tuple[np.ndarray, np.ndarray, dict]:
         """The 6RSS model on completed RAPM states with given forces at the condyle frames.
 
-        Torques and loop forces are affine in the condyle forces, so a few batches (e.g. none,
-        a unit normal force at each condyle) give their sensitivities.
+        Torques and loop forces are affine in the condyle forces, so a few force sets (e.g.
+        none, a unit normal force at each condyle) give their sensitivities: one completion of
+        the states, one stacked right-hand side per set (``closed_loop.batch.solve_samples``).
 
         Args:
             Q: ``(S, nq)`` completed tree configurations.
@@ -296,23 +315,18 @@ class PinocchioRAPM:
             bite_force: ``(S, 3)`` (N).
             condyle_forces: ``B`` pairs ``(F_L, F_R)`` of ``(S, 3)`` forces (N, in ``{S}``) on
                 the left and right condyle frames.
+            state: ``condyle_state(Q, V, A)`` if already computed.
 
         Returns:
             ``tau (B, S, 6)``, loop forces ``(B, S, 6, 3)`` (of coupler ``i`` on the end
             effector at ``M_i``) and the residuals of the batch.
         """
+        state = self.condyle_state(Q, V, A) if state is None else state
+        sets = [(bite_force, F_L, F_R) for F_L, F_R in condyle_forces]
+        tau, lam, res6 = solve_samples(self.free, state, sets)
         B, S = len(condyle_forces), Q.shape[0]
-        forces = [
-            (self.bite_frame, np.tile(bite_force, (B, 1))),
-            (self.condyle_frames[0], np.concatenate([p[0] for p in condyle_forces])),
-            (self.condyle_frames[1], np.concatenate([p[1] for p in condyle_forces])),
-        ]
-        ee_v = self.free.task_v
-        tau, lam, _, _, _, res6 = self.free.batch_inverse_dynamics(
-            np.tile(Q, (B, 1)), np.tile(V[:, ee_v], (B, 1)), np.tile(A[:, ee_v], (B, 1)), forces
-        )
-        loops = -lam[:, : self.free.n_rigid_rows].reshape(B, S, 6, 3)
-        return tau.reshape(B, S, 6), loops, res6
+        loops = -lam[:, :, : self.free.n_rigid_rows].reshape(B, S, 6, 3)
+        return tau, loops, res6
 
     def _result(self, motion, Q, V, A, tau, hkp, tau_friction, **extra) -> MethodResult:
         """The ``MethodResult`` of a solve on the completed tree states ``Q, V, A``."""
@@ -382,12 +396,13 @@ class PinocchioRAPM:
         model per unit force (``condyle_force_batches``) gives ``a`` (no condyle force), ``G_k``
         (per unit force ``n``) and ``H_k`` (per unit force ``-u_k``), ``tau_dyn = a + sum_k (G_k
         N_k + mu |N_k| H_k)``, and likewise the loop forces. ``u_k = v_k / sqrt(|v_k|^2 +
-        v_s^2)`` with ``v_k`` the condyle velocity from Pinocchio's frame velocity. The normal
+        v_s^2)`` with ``v_k`` the condyle velocity, Pinocchio's frame Jacobian times ``v`` (all
+        samples at once). The normal
         forces then come from the same exact quadrant search and distribution kernels as DeNOC
         and Lagrange (``friction.min_norm``, ``kernels.batch.distribute_friction``). Motors
         deliver ``tau = tau_dyn + b theta_d + c tanh(theta_d / w)``.
         """
-        mech, model = self.mech, self.model
+        mech = self.mech
         cm = self.free if counterpart else self.rapm
         seeds = self.seed_configuration(
             x, counterpart=counterpart, check=check, allow_near_singular=allow_near_singular
@@ -406,18 +421,17 @@ class PinocchioRAPM:
             out = (motion, Q, V, A, tau + tau_friction, None, tau_friction)
             return self._result(*out, loop_forces=loops, residuals=residuals)
         normal = np.asarray(mech.hkp.normal, float)
+        state = self.condyle_state(Q, V, A)
+        # the condyle velocities in bulk: the frames' linear Jacobians (world axes) times v
+        velocity = np.ascontiguousarray((state.J_f[1:] @ V[None, :, :, None])[..., 0])
         u = np.empty((2, S, 3))
-        data, v_s = cm.data, mech.hkp.friction_velocity
-        for n in range(S):
-            pin.forwardKinematics(model, data, Q[n], V[n])
-            for k, frame in enumerate(self.condyle_frames):
-                v = pin.getFrameVelocity(model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear
-                friction.slip_direction(np.ascontiguousarray(v), v_s, u[k, n])
-        # one 6RSS batch: no condyle force, n at L, n at R, -u_L at L, -u_R at R
+        for k in range(2):
+            friction.slip_direction_batch(velocity[k], mech.hkp.friction_velocity, u[k])
+        # one 6RSS completion, five force sets: none, n at L, n at R, -u_L at L, -u_R at R
         zero = np.zeros((S, 3))
         unit = [(zero, zero), (np.tile(normal, (S, 1)), zero), (zero, np.tile(normal, (S, 1)))]
         unit += [(-u[0], zero), (zero, -u[1])]
-        tau5, loop5, res6 = self.condyle_force_batches(Q, V, A, f, unit)
+        tau5, loop5, res6 = self.condyle_force_batches(Q, V, A, f, unit, state)
         a = np.ascontiguousarray(tau5[0])
         G = np.ascontiguousarray(np.stack([tau5[1] - a, tau5[2] - a], axis=2))
         H = np.ascontiguousarray(np.stack([tau5[3] - a, tau5[4] - a], axis=2))

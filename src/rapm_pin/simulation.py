@@ -25,6 +25,7 @@ from numpy.typing import ArrayLike
 from . import friction, kinematics
 from .errors import OptionError, SingularDynamicsError, TrajectoryError, WorkspaceError
 from .kernels import online as kernel
+from .kernels import plant as plant_kernel
 from .kernels.params import pack
 from .mechanism import Mechanism
 from .online import OnlineInverseDynamics
@@ -75,16 +76,6 @@ def rk4_step(
         x + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0]),
         xd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1]),
     )
-
-
-def _refuse_friction(mech: Mechanism) -> None:
-    """``LeanPlant`` has no friction (issue 16): refuse rather than simulate without it."""
-    if mech.has_friction:
-        raise OptionError(
-            f"{mech.source}: the lean simulation plant does not model friction (hkp.friction or "
-            f"a chain's viscous/coulomb_friction); use the Pinocchio plant (Plant, "
-            f"--plant pinocchio), which does"
-        )
 
 
 class Plant:
@@ -323,22 +314,16 @@ def _coupled_normal_forces(N0: np.ndarray, D: np.ndarray) -> np.ndarray:
     Raises:
         SingularDynamicsError: ``|D|_inf >= 1`` (friction too large for a unique solution).
     """
-    if not np.abs(D).sum(axis=1).max() < 1.0:
+    if not np.abs(D).sum(axis=1).max() < 1.0:  # friction.coupled_normal_forces refuses it too
         raise SingularDynamicsError(
             f"simulation plant: the HKP friction makes the normal forces ambiguous "
             f"(mu |dN/dT|_inf = {np.abs(D).sum(axis=1).max():.3g} >= 1); lower hkp.friction"
         )
-    first = np.where(N0 < 0.0, -1.0, 1.0)
-    candidates = [first] + [s for s in friction.QUADRANTS if not np.array_equal(s, first)]
-    best, best_violation = None, np.inf
-    for s in candidates:
-        N = np.linalg.solve(np.eye(2) - D * s, N0)
-        violation = float(np.max(np.maximum(-s * N, 0.0)))
-        if violation == 0.0:
-            return N
-        if violation < best_violation:  # a force at zero may miss its sign by rounding
-            best, best_violation = N, violation
-    return best
+    N = np.empty(2)
+    friction.coupled_normal_forces(
+        np.ascontiguousarray(N0, dtype=float), np.ascontiguousarray(D, dtype=float), N
+    )
+    return N
 
 
 class LeanPlant:
@@ -347,8 +332,11 @@ class LeanPlant:
     Kernel ``kernels.online.forward_dynamics``: ``J_theta1^T tau = M(q) qdd + b(q, qd)`` in the
     four task coordinates, ``M`` and ``b`` from the inverse dynamics at probe accelerations; the
     loops are closed by construction (closed-form inverse kinematics). About 100x faster than
-    ``Plant``, which stays the independent check (tests compare the two). RAPM only, and
-    without friction.
+    ``Plant``, which stays the independent check (tests compare the two). RAPM only.
+
+    With friction (issue 25): ``kernels.plant.forward_dynamics_friction``, the HKP Coulomb and
+    motor friction of ``Plant`` (the same model, the same exact sign-quadrant solve of
+    ``N = N0 + mu D |N|`` and its uniqueness check) on the DeNOC.
 
     Args:
         mech: the simulated robot.
@@ -357,8 +345,6 @@ class LeanPlant:
         n: the number of task coordinates (4).
         max_residual: the largest loop residual of the crank states handed out so far (m).
 
-    Raises:
-        OptionError: ``mech`` has friction (which only ``Plant`` models).
     """
 
     counterpart = False
@@ -366,8 +352,9 @@ class LeanPlant:
 
     def __init__(self, mech: Mechanism):
         """Pack the parameters of ``mech`` and allocate the kernel's workspace."""
-        _refuse_friction(mech)
         self.mech = mech
+        self._friction = mech.has_friction
+        self._scratch = plant_kernel.new_scratch()
         self._packed = pack(mech)
         self._opts = np.zeros(kernel.N_OPT)
         self._opts[kernel.OPT_COND_LIMIT] = kinematics.COND_LIMIT
@@ -391,25 +378,62 @@ class LeanPlant:
 
         Raises:
             WorkspaceError: the state is outside the workspace (names the chain).
+            SingularDynamicsError: the HKP friction makes the normal forces ambiguous.
         """
         x, xd = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(xd, dtype=float)
         xdd, lam = np.empty(4), np.empty(2)
-        status = kernel.forward_dynamics(
-            self._packed.P,
-            self._packed.C,
-            self._opts,
-            *self._work,
-            self._flags,
-            x,
-            xd,
-            np.ascontiguousarray(tau, dtype=float),
-            np.ascontiguousarray(bite_force, dtype=float),
-            xdd,
-            lam,
-        )
+        P, C = self._packed.P, self._packed.C
+        tau = np.ascontiguousarray(tau, dtype=float)
+        bite_force = np.ascontiguousarray(bite_force, dtype=float)
+        if self._friction:
+            status = plant_kernel.forward_dynamics_friction(
+                P, C, self._opts, *self._work, self._flags, self._scratch, x, xd, tau,
+                bite_force, xdd, lam,
+            )  # fmt: skip
+            if status == plant_kernel.FRICTION_AMBIGUOUS:
+                D = self._scratch[7]
+                raise SingularDynamicsError(
+                    f"lean simulation plant: the HKP friction makes the normal forces ambiguous "
+                    f"(mu |dN/dT|_inf = {np.abs(D).sum(axis=1).max():.3g} >= 1); lower "
+                    f"hkp.friction"
+                )
+        else:
+            status = kernel.forward_dynamics(
+                P, C, self._opts, *self._work, self._flags, x, xd, tau, bite_force, xdd, lam
+            )
         if status != kernel.OK:
             self._left_workspace(x)
         return xdd, lam
+
+    def friction_record(self, x: ArrayLike, xd: ArrayLike, hkp_force: ArrayLike) -> np.ndarray:
+        """Friction powers and forces at a task state (as ``Plant.friction_record``).
+
+        Args:
+            x: task pose ``q_EE (4,)`` (m, rad).
+            xd: its rate ``(4,)``.
+            hkp_force: the plane forces ``N (2,)`` (N) at this state.
+
+        Returns:
+            ``(5,)``: the powers (W, >= 0) dissipated at the left and right HKP and in the
+            motors, then the tangential force magnitudes ``|T_L|, |T_R|`` (N).
+
+        Raises:
+            WorkspaceError: the state is outside the workspace (names the chain).
+        """
+        out = np.empty(5)
+        res = plant_kernel.friction_record(
+            self._packed.P,
+            self._packed.C,
+            *self._work,
+            self._scratch,
+            np.ascontiguousarray(x, dtype=float),
+            np.ascontiguousarray(xd, dtype=float),
+            np.ascontiguousarray(hkp_force, dtype=float),
+            out,
+        )
+        if not res <= 1e-9:
+            self._left_workspace(x)
+        return out
 
     def crank_state(self, x: ArrayLike, xd: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Crank angles and rates at a task state (closed-form IK, Eq. 25).
@@ -756,8 +780,8 @@ def with_model_error(mech: Mechanism, mass: float = 0.0) -> Mechanism:
 
 #: The controllers ``run_chew`` can compare, by the names the CLI and the reports use.
 CONTROLLERS = ("computed-torque", "pd")
-#: The plants: ``auto`` is the lean one, or the Pinocchio one where the mechanism has friction
-#: (which only the Pinocchio plant models).
+#: The plants: ``auto`` is the lean one (with or without friction, issue 25); the Pinocchio one
+#: is the independent check.
 PLANTS = ("auto", "lean", "pinocchio")
 
 
@@ -769,8 +793,7 @@ def plant_name(mech: Mechanism, plant: str = "auto") -> str:
         plant: one of ``PLANTS``.
 
     Returns:
-        ``"lean"`` or ``"pinocchio"`` (``auto``: the Pinocchio plant where ``mech`` has
-        friction, which only it models).
+        ``"lean"`` or ``"pinocchio"`` (``auto``: the lean plant, which models friction too).
 
     Raises:
         OptionError: an unknown plant.
@@ -778,7 +801,7 @@ def plant_name(mech: Mechanism, plant: str = "auto") -> str:
     if plant not in PLANTS:
         raise OptionError(f"unknown plant {plant!r}; choose one of {', '.join(PLANTS)}")
     if plant == "auto":
-        return "pinocchio" if mech.has_friction else "lean"
+        return "lean"
     return plant
 
 

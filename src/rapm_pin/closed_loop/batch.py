@@ -26,7 +26,7 @@ and the bulk reads of :mod:`.points`) and ``rnea`` at ``(q, v)`` for all samples
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -81,6 +81,65 @@ def batch_inverse_dynamics(
         InfeasibleMotionError: a sample beyond the actuators (``"sample n: "``).
 
     """
+    state = complete_samples(cm, Q_seed, V_task, A_task, [frame_id for frame_id, _ in forces], tol)
+    tau, lam, residuals = solve_samples(cm, state, [[F for _, F in forces]])
+    return tau[0], lam[0], state.Q, state.V, state.A, residuals
+
+
+class CompletedSamples(NamedTuple):
+    """The completed states of ``N`` samples and what their inverse dynamics is solved with.
+
+    Attributes:
+        Q: ``(N, nq)`` configurations on the constraints.
+        V: ``(N, nv)`` velocities.
+        A: ``(N, nv)`` accelerations.
+        J: ``(N, m, nv)`` constraint rows.
+        J_f: ``(n_forces, N, 3, nv)`` linear Jacobians of the force points (world axes).
+        Jo_inv: ``(N, m, m)`` inverse of the other joints' columns.
+        X: ``(N, m, k)`` ``J_o^-1 J_t``.
+        drift: ``(N, m)`` ``J_c_dot v``.
+        rnea: ``(N, nv)`` ``M a + h`` (no external forces).
+        position: ``(N,)`` position residuals.
+    """
+
+    Q: np.ndarray
+    V: np.ndarray
+    A: np.ndarray
+    J: np.ndarray
+    J_f: np.ndarray
+    Jo_inv: np.ndarray
+    X: np.ndarray
+    drift: np.ndarray
+    rnea: np.ndarray
+    position: np.ndarray
+
+
+def complete_samples(
+    cm: ConstrainedModel,
+    Q_seed: np.ndarray,
+    V_task: np.ndarray,
+    A_task: np.ndarray,
+    force_frames: Sequence[int],
+    tol: float = 1e-13,
+) -> CompletedSamples:
+    """The state completion of :func:`batch_inverse_dynamics`, for any number of force sets.
+
+    Args:
+        cm: the constrained model, with a task selection leaving one other joint rate per
+            constraint row.
+        Q_seed: ``(N, nq)`` configurations near the constraints (projected beyond ``tol``).
+        V_task: ``(N, k)`` task velocities.
+        A_task: ``(N, k)`` task accelerations.
+        force_frames: frame ids of the points where external forces act.
+        tol: position tolerance (max abs, m and rad).
+
+    Returns:
+        The :class:`CompletedSamples` (the force points' Jacobians give their velocities too,
+        ``J_f V``).
+
+    Raises:
+        ConstraintModelError: no task selection, ``J_o`` not square, or singular at a sample.
+    """
     if cm.task_v is None or cm.other_v.size != cm.n_rows:
         raise ConstraintModelError(
             "batch_inverse_dynamics needs a task selection leaving one other joint rate per "
@@ -90,7 +149,7 @@ def batch_inverse_dynamics(
     V_task, A_task = np.asarray(V_task, float), np.asarray(A_task, float)
     N, nv = Q.shape[0], cm.model.nv
     t, o = cm.task_v, cm.other_v
-    J, J_f, pos_res, P = batch_rows(cm, Q, [frame_id for frame_id, _ in forces], tol)
+    J, J_f, pos_res, P = batch_rows(cm, Q, force_frames, tol)
     Jo_inv = task_inverses(cm, J)
     X = Jo_inv @ np.take(J, t, axis=2)  # dv_o / dv_t
     V = np.empty((N, nv))
@@ -100,18 +159,52 @@ def batch_inverse_dynamics(
     A = np.empty((N, nv))
     A[:, t] = A_task
     A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
-    B = batch_rnea(cm, Q, V, A)
-    for i, (_, F) in enumerate(forces):  # M a + h - J_f^T f
-        B -= (np.swapaxes(J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
-    solution = task_minimum_norm(cm, J, Jo_inv, X, B)
+    rnea = batch_rnea(cm, Q, V, A)
+    return CompletedSamples(Q, V, A, J, J_f, Jo_inv, X, drift, rnea, pos_res)
+
+
+def solve_samples(
+    cm: ConstrainedModel, state: CompletedSamples, force_sets: Sequence[Sequence[ArrayLike]]
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Minimum-norm inverse dynamics of completed samples under several sets of point forces.
+
+    One stacked right-hand side ``b = M a + h - J_f^T f`` per set on the same states (the
+    forces enter only there), solved together by :func:`task_minimum_norm`.
+
+    Args:
+        cm: the constrained model of ``state``.
+        state: :func:`complete_samples` of ``N`` samples.
+        force_sets: ``B`` sets, each one ``F (N, 3)`` (N, world axes) per force frame of
+            ``state``.
+
+    Returns:
+        ``tau (B, N, na)``, ``lambda (B, N, n_rows)`` and the residuals ``{"position",
+        "velocity", "acceleration", "dynamics"}`` (max abs over samples and sets).
+
+    Raises:
+        InfeasibleMotionError: a sample beyond the actuators (``"sample n: "``).
+    """
+    J, V, A, X, Jo_inv = state.J, state.V, state.A, state.X, state.Jo_inv
+    N, nv = state.rnea.shape
+    sets = len(force_sets)
+    B = np.empty((sets, N, nv))
+    for b, forces in enumerate(force_sets):
+        B[b] = state.rnea
+        for i, F in enumerate(forces):  # M a + h - J_f^T f
+            B[b] -= (np.swapaxes(state.J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
+    if sets == 1:
+        solution = task_minimum_norm(cm, J, Jo_inv, X, B[0])
+    else:
+        tile = lambda a: np.tile(a, (sets,) + (1,) * (a.ndim - 1))  # noqa: E731
+        solution = task_minimum_norm(cm, tile(J), tile(Jo_inv), tile(X), B.reshape(-1, nv))
     tau, lam = solution.tau, solution.lam
     residuals = dict(
-        position=float(pos_res.max(initial=0.0)),
+        position=float(state.position.max(initial=0.0)),
         velocity=float(np.abs((J @ V[..., None])[..., 0]).max(initial=0.0)),
-        acceleration=float(np.abs((J @ A[..., None])[..., 0] + drift).max(initial=0.0)),
+        acceleration=float(np.abs((J @ A[..., None])[..., 0] + state.drift).max(initial=0.0)),
         dynamics=float(solution.residual.max(initial=0.0)),
     )
-    return tau, lam, Q, V, A, residuals
+    return tau.reshape(sets, N, -1), lam.reshape(sets, N, -1), residuals
 
 
 def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:

@@ -8,13 +8,15 @@
 - ``dynamics``: DeNOC terms, minimum-norm torques (Eq. 38), HKP forces, 6RSS torques;
 - ``fk``: warm-started Gauss-Newton forward kinematics;
 - ``batch``: the same kernels looped over samples (``rapm_pin.kinematics``/``denoc`` call these);
-- ``online``: one compiled call from encoder state to torques (``rapm_pin.online``).
+- ``online``: one compiled call from encoder state to torques (``rapm_pin.online``);
+- ``plant``: the lean plant's forward dynamics with friction (``simulation.LeanPlant``).
 
 Kernels write into arrays they are given and allocate nothing; the division-by-zero model is
 numpy's (NaN/inf, flagged by the checks) so a kernel never raises.
 
-Development note: numba's cache (``__pycache__/*.nbi, *.nbc`` here) is invalidated by a change of
-the file that defines a compiled function, not by a change of the kernels it calls from another
-file, nor by a change of ``layout``'s constants. After editing a kernel or the layout, delete
-``src/rapm_pin/kernels/__pycache__`` (the next run then compiles everything again, 40-45 s).
+Development note: numba's cache (``__pycache__/*.nbi, *.nbc`` here) is invalidated by numba only
+when the file that defines a compiled function changes, not when a kernel it calls from another
+file or ``layout``'s constants change; ``rapm_pin.numba_cache`` (run by ``import rapm_pin``)
+covers that: a stamp of the SHA-256 of every kernel source in each cache directory, and an
+emptied cache where it differs (the next run then compiles again, 40-45 s).
 """

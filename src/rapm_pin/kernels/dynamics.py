@@ -266,6 +266,25 @@ def counterpart_torques(J_EE, q_GS, c, W, LU, tau):
 # Friction (issue 16): the 2-D family tau_dyn = a + sum_k (g_k N_k + mu |N_k| h_k)
 # ---------------------------------------------------------------------------------------
 @njit(cache=True, error_model="numpy")
+def condyle_slip(P, R, t_EE, k, v, u):
+    """Velocity ``v[:3]`` and slip direction ``u (3,)`` of condyle ``k`` (0 left, 1 right).
+
+    ``v_k = v + omega x r_k`` (``t_EE = [omega; v]``, ``r_k = R T_k``) and ``u_k = v_k /
+    sqrt(|v_k|^2 + v_s^2)`` (``friction.slip_direction``). Returns ``r_k`` (3 floats).
+    """
+    o = T_LEFT if k == 0 else T_RIGHT
+    r0 = R[0, 0] * P[o] + R[0, 1] * P[o + 1] + R[0, 2] * P[o + 2]
+    r1 = R[1, 0] * P[o] + R[1, 1] * P[o + 1] + R[1, 2] * P[o + 2]
+    r2 = R[2, 0] * P[o] + R[2, 1] * P[o + 1] + R[2, 2] * P[o + 2]
+    w0, w1, w2 = t_EE[0], t_EE[1], t_EE[2]
+    v[0] = t_EE[3] + w1 * r2 - w2 * r1
+    v[1] = t_EE[4] + w2 * r0 - w0 * r2
+    v[2] = t_EE[5] + w0 * r1 - w1 * r0
+    slip_direction(v[:3], P[V_SLIP], u)
+    return r0, r1, r2
+
+
+@njit(cache=True, error_model="numpy")
 def friction_basis(P, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H):
     """Torques per unit normal force ``G (6, 2)`` and per unit friction magnitude ``H (6, 2)``.
 
@@ -288,15 +307,7 @@ def friction_basis(P, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H):
             for i in range(6):
                 H[i, s] = 0.0
             continue
-        o = T_LEFT if s == 0 else T_RIGHT
-        r0 = R[0, 0] * P[o] + R[0, 1] * P[o + 1] + R[0, 2] * P[o + 2]
-        r1 = R[1, 0] * P[o] + R[1, 1] * P[o + 1] + R[1, 2] * P[o + 2]
-        r2 = R[2, 0] * P[o] + R[2, 1] * P[o + 1] + R[2, 2] * P[o + 2]
-        w0, w1, w2 = t_EE[0], t_EE[1], t_EE[2]
-        y[0] = t_EE[3] + w1 * r2 - w2 * r1
-        y[1] = t_EE[4] + w2 * r0 - w0 * r2
-        y[2] = t_EE[5] + w0 * r1 - w1 * r0
-        slip_direction(y[:3], P[V_SLIP], u)
+        r0, r1, r2 = condyle_slip(P, R, t_EE, s, y, u)
         y[0], y[1], y[2] = r1 * u[2] - r2 * u[1], r2 * u[0] - r0 * u[2], r0 * u[1] - r1 * u[0]
         y[3], y[4], y[5] = u[0], u[1], u[2]
         lu_solve_transpose(J_EE, y, LU)
