@@ -798,9 +798,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("auto", "lean", "pinocchio"),
         default="auto",
         help="forward dynamics of the plant: lean = the compiled DeNOC in task coordinates "
-        "(fast); pinocchio = the constrained Pinocchio tree (independent of the controller's "
-        "model, and the one that models friction); auto (default) = lean, or pinocchio for a "
-        "mechanism with friction",
+        "(fast, friction included); pinocchio = the constrained Pinocchio tree (independent of "
+        "the controller's model, the check); auto (default) = lean",
     )
     _distribution_arguments(m)
     m.add_argument("--out", required=True, help="output directory")
