@@ -192,11 +192,7 @@ def solve_samples(
         B[b] = state.rnea
         for i, F in enumerate(forces):  # M a + h - J_f^T f
             B[b] -= (np.swapaxes(state.J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
-    if sets == 1:
-        solution = task_minimum_norm(cm, J, Jo_inv, X, B[0])
-    else:
-        tile = lambda a: np.tile(a, (sets,) + (1,) * (a.ndim - 1))  # noqa: E731
-        solution = task_minimum_norm(cm, tile(J), tile(Jo_inv), tile(X), B.reshape(-1, nv))
+    solution = task_minimum_norm(cm, J, Jo_inv, X, B[0] if sets == 1 else B)
     tau, lam = solution.tau, solution.lam
     residuals = dict(
         position=float(state.position.max(initial=0.0)),
@@ -405,10 +401,13 @@ def task_minimum_norm(
         J: ``(N, m, nv)`` constraint rows.
         Jo_inv: ``(N, m, m)`` inverse of the other joints' columns.
         X: ``(N, m, k)`` ``J_o^-1 J_t``.
-        B: ``(N, nv)`` ``b = M a + h - J_f^T f - tau_p``.
+        B: ``(N, nv)`` ``b = M a + h - J_f^T f - tau_p``, or ``(sets, N, nv)``: several
+            right-hand sides on the same samples (the factorisations and rank certificates
+            shared).
 
     Returns:
-        The :class:`~.results.InverseDynamicsSamples`.
+        The :class:`~.results.InverseDynamicsSamples` (with ``sets``: ``tau``, ``lam`` and the
+        residuals with the leading axis ``sets``).
 
     Raises:
         InfeasibleMotionError: the first sample beyond the actuators (``"sample n: "``).
@@ -433,19 +432,21 @@ def task_minimum_norm(
     # every sample through the fast formulas (no gathers), the doubtful ones overwritten
     GGt[~fast] = np.eye(k)
     with np.errstate(all="ignore"):
-        B_o = np.take(B, o, axis=1)
-        Ntb = np.take(B, t, axis=1) - (np.swapaxes(X, 1, 2) @ B_o[..., None])[..., 0]
+        B_o = np.take(B, o, axis=-1)
+        Ntb = np.take(B, t, axis=-1) - (np.swapaxes(X, 1, 2) @ B_o[..., None])[..., 0]
         tau = (np.swapaxes(G, 1, 2) @ np.linalg.solve(GGt, Ntb[..., None]))[..., 0]
         rest = B.copy()
-        rest[:, act] -= tau
-        rest_o = np.take(rest, o, axis=1)
+        rest[..., act] -= tau
+        rest_o = np.take(rest, o, axis=-1)
         lam = (np.swapaxes(Jo_inv, 1, 2) @ rest_o[..., None])[..., 0]
         resid = np.abs(rest - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]).max(
-            axis=1, initial=0.0
+            axis=-1, initial=0.0
         )
     slow = np.flatnonzero(~fast)
     if slow.size:
-        sol = minimum_norm(cm, J[slow], B[slow], lambda i: f"sample {slow[i]}: ")
-        tau[slow], lam[slow], resid[slow] = sol.tau, sol.lam, sol.residual
+        for b in range(B.shape[0]) if B.ndim == 3 else (None,):
+            at = slow if b is None else (b, slow)
+            sol = minimum_norm(cm, J[slow], B[at], lambda i: f"sample {slow[i]}: ")
+            tau[at], lam[at], resid[at] = sol.tau, sol.lam, sol.residual
         rank[slow], internal[slow] = sol.rank, sol.internal
     return InverseDynamicsSamples(tau, lam, resid, rank, internal, cm.slices)
