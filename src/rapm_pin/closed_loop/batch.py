@@ -26,7 +26,7 @@ and the bulk reads of :mod:`.points`) and ``rnea`` at ``(q, v)`` for all samples
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -84,6 +84,68 @@ def batch_inverse_dynamics(
             that differ), or not finite (named).
 
     """
+    where = "batch_inverse_dynamics"
+    Q_seed = configurations(where, "Q_seed", cm.model, Q_seed, True)
+    forces = point_forces(where, cm, forces, Q_seed.shape[0])
+    state = complete_samples(cm, Q_seed, V_task, A_task, [frame_id for frame_id, _ in forces], tol)
+    tau, lam, residuals = solve_samples(cm, state, [[F for _, F in forces]])
+    return tau[0], lam[0], state.Q, state.V, state.A, residuals
+
+
+class CompletedSamples(NamedTuple):
+    """The completed states of ``N`` samples and what their inverse dynamics is solved with.
+
+    Attributes:
+        Q: ``(N, nq)`` configurations on the constraints.
+        V: ``(N, nv)`` velocities.
+        A: ``(N, nv)`` accelerations.
+        J: ``(N, m, nv)`` constraint rows.
+        J_f: ``(n_forces, N, 3, nv)`` linear Jacobians of the force points (world axes).
+        Jo_inv: ``(N, m, m)`` inverse of the other joints' columns.
+        X: ``(N, m, k)`` ``J_o^-1 J_t``.
+        drift: ``(N, m)`` ``J_c_dot v``.
+        rnea: ``(N, nv)`` ``M a + h`` (no external forces).
+        position: ``(N,)`` position residuals.
+    """
+
+    Q: np.ndarray
+    V: np.ndarray
+    A: np.ndarray
+    J: np.ndarray
+    J_f: np.ndarray
+    Jo_inv: np.ndarray
+    X: np.ndarray
+    drift: np.ndarray
+    rnea: np.ndarray
+    position: np.ndarray
+
+
+def complete_samples(
+    cm: ConstrainedModel,
+    Q_seed: np.ndarray,
+    V_task: np.ndarray,
+    A_task: np.ndarray,
+    force_frames: Sequence[int],
+    tol: float = 1e-13,
+) -> CompletedSamples:
+    """The state completion of :func:`batch_inverse_dynamics`, for any number of force sets.
+
+    Args:
+        cm: the constrained model, with a task selection leaving one other joint rate per
+            constraint row.
+        Q_seed: ``(N, nq)`` configurations near the constraints (projected beyond ``tol``).
+        V_task: ``(N, k)`` task velocities.
+        A_task: ``(N, k)`` task accelerations.
+        force_frames: frame ids of the points where external forces act.
+        tol: position tolerance (max abs, m and rad).
+
+    Returns:
+        The :class:`CompletedSamples` (the force points' Jacobians give their velocities too,
+        ``J_f V``).
+
+    Raises:
+        ConstraintModelError: no task selection, ``J_o`` not square, or singular at a sample.
+    """
     if cm.task_v is None or cm.other_v.size != cm.n_rows:
         raise ConstraintModelError(
             "batch_inverse_dynamics needs a task selection leaving one other joint rate per "
@@ -94,11 +156,10 @@ def batch_inverse_dynamics(
     k = cm.task_v.size
     V_task = numbers(where, "V_task", V_task, (Q.shape[0], k))
     A_task = numbers(where, "A_task", A_task, (Q.shape[0], k))
-    forces = point_forces(where, cm, forces, Q.shape[0])
     tol = positive(where, "tol", tol)
     N, nv = Q.shape[0], cm.model.nv
     t, o = cm.task_v, cm.other_v
-    J, J_f, pos_res, P = batch_rows(cm, Q, [frame_id for frame_id, _ in forces], tol)
+    J, J_f, pos_res, P = batch_rows(cm, Q, force_frames, tol)
     Jo_inv = task_inverses(cm, J)
     X = Jo_inv @ np.take(J, t, axis=2)  # dv_o / dv_t
     V = np.empty((N, nv))
@@ -108,19 +169,49 @@ def batch_inverse_dynamics(
     A = np.empty((N, nv))
     A[:, t] = A_task
     A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
-    B = batch_rnea(cm, Q, V, A)
-    for i, (_, F) in enumerate(forces):  # M a + h - J_f^T f
-        B -= (np.swapaxes(J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
+    rnea = batch_rnea(cm, Q, V, A)
+    return CompletedSamples(Q, V, A, J, J_f, Jo_inv, X, drift, rnea, pos_res)
+
+
+def solve_samples(
+    cm: ConstrainedModel, state: CompletedSamples, force_sets: Sequence[Sequence[ArrayLike]]
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Minimum-norm inverse dynamics of completed samples under several sets of point forces.
+
+    One stacked right-hand side ``b = M a + h - J_f^T f`` per set on the same states (the
+    forces enter only there), solved together by :func:`task_minimum_norm`.
+
+    Args:
+        cm: the constrained model of ``state``.
+        state: :func:`complete_samples` of ``N`` samples.
+        force_sets: ``B`` sets, each one ``F (N, 3)`` (N, world axes) per force frame of
+            ``state``.
+
+    Returns:
+        ``tau (B, N, na)``, ``lambda (B, N, n_rows)`` and the residuals ``{"position",
+        "velocity", "acceleration", "dynamics"}`` (max abs over samples and sets).
+
+    Raises:
+        InfeasibleMotionError: a sample beyond the actuators (``"sample n: "``).
+    """
+    J, V, A, X, Jo_inv = state.J, state.V, state.A, state.X, state.Jo_inv
+    N, nv = state.rnea.shape
+    sets = len(force_sets)
+    B = np.empty((sets, N, nv))
+    for b, forces in enumerate(force_sets):
+        B[b] = state.rnea
+        for i, F in enumerate(forces):  # M a + h - J_f^T f
+            B[b] -= (np.swapaxes(state.J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
     with single_blas_thread():
-        solution = task_minimum_norm(cm, J, Jo_inv, X, B)
+        solution = task_minimum_norm(cm, J, Jo_inv, X, B[0] if sets == 1 else B)
     tau, lam = solution.tau, solution.lam
     residuals = dict(
-        position=float(pos_res.max(initial=0.0)),
+        position=float(state.position.max(initial=0.0)),
         velocity=float(np.abs((J @ V[..., None])[..., 0]).max(initial=0.0)),
-        acceleration=float(np.abs((J @ A[..., None])[..., 0] + drift).max(initial=0.0)),
+        acceleration=float(np.abs((J @ A[..., None])[..., 0] + state.drift).max(initial=0.0)),
         dynamics=float(solution.residual.max(initial=0.0)),
     )
-    return tau, lam, Q, V, A, residuals
+    return tau.reshape(sets, N, -1), lam.reshape(sets, N, -1), residuals
 
 
 def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:
@@ -309,10 +400,13 @@ def task_minimum_norm(
         J: ``(N, m, nv)`` constraint rows.
         Jo_inv: ``(N, m, m)`` inverse of the other joints' columns.
         X: ``(N, m, k)`` ``J_o^-1 J_t``.
-        B: ``(N, nv)`` ``b = M a + h - J_f^T f - tau_p``.
+        B: ``(N, nv)`` ``b = M a + h - J_f^T f - tau_p``, or ``(sets, N, nv)``: several
+            right-hand sides on the same samples (the factorisations and rank certificates
+            shared).
 
     Returns:
-        The :class:`~.results.InverseDynamicsSamples`.
+        The :class:`~.results.InverseDynamicsSamples` (with ``sets``: ``tau``, ``lam`` and the
+        residuals with the leading axis ``sets``).
 
     Raises:
         InfeasibleMotionError: the first sample beyond the actuators (``"sample n: "``).
@@ -338,18 +432,20 @@ def task_minimum_norm(
     # every sample through the fast formulas (no gathers), the doubtful ones overwritten
     GGt[~fast] = np.eye(k)
     with np.errstate(all="ignore"):
-        B_o = np.take(B, o, axis=1)
-        Ntb = np.take(B, t, axis=1) - (np.swapaxes(X, 1, 2) @ B_o[..., None])[..., 0]
+        B_o = np.take(B, o, axis=-1)
+        Ntb = np.take(B, t, axis=-1) - (np.swapaxes(X, 1, 2) @ B_o[..., None])[..., 0]
         tau = (np.swapaxes(G, 1, 2) @ np.linalg.solve(GGt, Ntb[..., None]))[..., 0]
         rest = B - tau @ actuation.T
-        rest_o = np.take(rest, o, axis=1)
+        rest_o = np.take(rest, o, axis=-1)
         lam = (np.swapaxes(Jo_inv, 1, 2) @ rest_o[..., None])[..., 0]
         resid = np.abs(rest - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]).max(
-            axis=1, initial=0.0
+            axis=-1, initial=0.0
         )
     slow = np.flatnonzero(~fast)
     if slow.size:
-        sol = minimum_norm(cm, J[slow], B[slow], lambda i: f"sample {slow[i]}: ")
-        tau[slow], lam[slow], resid[slow] = sol.tau, sol.lam, sol.residual
+        for b in range(B.shape[0]) if B.ndim == 3 else (None,):
+            at = slow if b is None else (b, slow)
+            sol = minimum_norm(cm, J[slow], B[at], lambda i: f"sample {slow[i]}: ")
+            tau[at], lam[at], resid[at] = sol.tau, sol.lam, sol.residual
         rank[slow], internal[slow] = sol.rank, sol.internal
     return InverseDynamicsSamples(tau, lam, resid, rank, internal, cm.slices)
