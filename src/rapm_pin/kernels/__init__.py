@@ -21,8 +21,6 @@ covers that: a stamp of the SHA-256 of every kernel source in each cache directo
 emptied cache where it differs (the next run then compiles again, 40-45 s).
 """
 
-from pathlib import Path
-
 
 def cache_is_cold() -> bool:
     """Whether the next solve compiles the kernels (numba's on-disk cache holds none yet).
@@ -32,12 +30,14 @@ def cache_is_cold() -> bool:
     sources, or ``NUMBA_CACHE_DIR``). A fresh install compiles for ~40 s on first use.
 
     Returns:
-        True when an index is missing (False also when numba's cache cannot be inspected).
+        True when an index is missing or empty (False also when numba's cache cannot be
+        inspected).
     """
     try:
         from . import batch, online
 
         dispatchers = (batch.denoc, batch.chain_kinematics, online.inverse_dynamics)
-        return any(not Path(d._cache._cache_file._index_path).exists() for d in dispatchers)
+        # an index that is missing or empty (``numba_cache.refresh`` flushes a stale one to empty)
+        return any(not d._cache._cache_file._load_index() for d in dispatchers)
     except Exception:  # numba's private cache layout changed: no message rather than a wrong one
         return False
