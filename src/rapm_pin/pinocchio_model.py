@@ -31,6 +31,8 @@ from .methods import ChunkSolver, MethodResult
 from .urdf import EE_JOINTS, reference_urdf_path, urdf_string
 
 RAPM_TASK = ("PX", "PY", "RX", "RY")
+#: rank tolerance of the RAPM's constrained models (exact geometry; the generic default is 1e-5)
+EXACT_RANK_RTOL = 1e-9
 #: Largest loop/plane residual (m) accepted from the state completion.
 POSITION_TOL = 1e-12
 
@@ -107,8 +109,15 @@ class PinocchioRAPM:
                 for side in ("L", "R")
             ]
         cranks = [f"{c.name}_crank" for c in mech.chains]
-        self.rapm = ConstrainedModel(model, loops, cranks, list(RAPM_TASK), planes)
-        self.free = ConstrainedModel(model, loops, cranks, list(EE_JOINTS))
+        # The tree is the mechanism file's exact geometry (no CAD rounding to class as dependent):
+        # the rank test keeps the tight 1e-9 of before the generic default (1e-5), so the
+        # batches' rank certificates hold and no sample falls back to the SVD path.
+        self.rapm = ConstrainedModel(
+            model, loops, cranks, list(RAPM_TASK), planes, rank_rtol=EXACT_RANK_RTOL
+        )
+        self.free = ConstrainedModel(
+            model, loops, cranks, list(EE_JOINTS), rank_rtol=EXACT_RANK_RTOL
+        )
         self.bite_frame = fid("bite_point")
         self.condyle_frames = (fid("condyle_L"), fid("condyle_R"))
         self._q_index = {model.names[j]: model.joints[j].idx_q for j in range(1, model.njoints)}
