@@ -324,3 +324,25 @@ def test_identify_from_a_closed_loop_simulation(mech, files, tmp_path):
     errors = report["validation"]["errors"]
     assert errors["identified"]["max_relative"] < 0.02, errors
     assert errors["nominal"]["max_relative"] > 5 * errors["identified"]["max_relative"]
+
+
+def test_likely_cause_of_a_fit_no_better_than_a_nominal_that_already_fits():
+    """A missing bite force leaves the nominal model far off; one that fits to 1e-4 is no bite case.
+
+    (Measured: noise-free data of the nominal robot, angles only, were refused as "a bite force
+    was present but not given?" although the nominal file fits them to 0.007 %.)
+    """
+    from rapm_pin.identification.run import _likely_cause
+
+    rng = np.random.default_rng(4)
+    measured = rng.standard_normal((500, 4))
+    worse = ["the identified model fits alpha worse than the nominal file (a fit no better ...)"]
+    cause = _likely_cause(measured, measured * (1 + 1e-4), None, worse)
+    assert cause.startswith("the nominal file already explains these data (residual at most 0.01 %")
+    assert "theta_d_*" in cause
+    far = measured + 0.3 * rng.standard_normal((500, 4))  # a bite force's torques left out
+    assert (
+        _likely_cause(measured, far, None, worse)
+        == "a bite force was present but not given? (--bite)"
+    )
+    assert _likely_cause(measured, -measured, None, worse).startswith("torques look negated")

@@ -18,7 +18,9 @@ After the fit (``fit_problems``), each a reason to refuse the model:
   (``never worse than the prior``).
 
 The likely cause (``likely_cause``) is named from the symptoms: torques of the wrong sign fit
-better negated; a residual without a bite force given suggests a bite force was present.
+better negated; a residual without a bite force given suggests a bite force was present,
+unless the nominal file already fits the data to 1 % in every coordinate (then the fit is
+just no better than the nominal, e.g. rates estimated by the spline on the nominal robot).
 """
 
 from __future__ import annotations

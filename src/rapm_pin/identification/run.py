@@ -275,6 +275,10 @@ def _prediction_errors(measured: np.ndarray, predicted: dict) -> dict:
     return out
 
 
+#: The nominal file "already explains" data it fits to this relative RMS in every coordinate.
+NOMINAL_EXPLAINS = 0.01
+
+
 def _likely_cause(measured: np.ndarray, nominal: np.ndarray, bite, problems) -> str:
     """The likely cause of a rejected fit, from the symptoms (``checks`` module docstring)."""
     rms = np.sqrt(np.maximum(np.mean(measured**2, 0), 1e-300))
@@ -283,6 +287,15 @@ def _likely_cause(measured: np.ndarray, nominal: np.ndarray, bite, problems) -> 
         return "torques look negated (the nominal model predicts the opposite sign)"
     if any(p.startswith("the model explains") for p in problems):
         return "the torques look like noise (the wrong file or columns?)"
+    nominal_residual = np.sqrt(np.mean((nominal - measured) ** 2, 0)) / rms
+    if nominal_residual.max() < NOMINAL_EXPLAINS:
+        # a missing bite force (or wrong units) would leave the nominal model far off too
+        return (
+            "the nominal file already explains these data (residual at most "
+            f"{100 * nominal_residual.max():.2g} % per coordinate) and the fit is no better: keep "
+            "the nominal file, or give the rates and accelerations (theta_d_*, theta_dd_*) if the "
+            "spline's estimates limit the fit"
+        )
     if bite is None:
         return "a bite force was present but not given? (--bite)"
     return "the measurements do not match the nominal mechanism (units, files of another motion?)"
