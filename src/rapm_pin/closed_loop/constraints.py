@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .. import surfaces
 from ..errors import ConstraintModelError
 from ..spatial import skew
 
@@ -573,13 +574,11 @@ class SurfaceRows:
         self.plane = surface  # the frame and name, read like a plane's
         self.name = surface.name
         self.c = np.asarray(surface.coefficients, float)
-        self.H = np.array([[2 * self.c[3], self.c[4]], [self.c[4], 2 * self.c[5]]])
+        self.H = surfaces.hessian(self.c)
 
     def _gradient(self, p: np.ndarray) -> np.ndarray:
         """``g = (-f_x, -f_y, 1)`` at the point ``p`` (normal, not unit)."""
-        c = self.c
-        fx = c[1] + 2 * c[3] * p[0] + c[4] * p[1]
-        fy = c[2] + c[4] * p[0] + 2 * c[5] * p[1]
+        fx, fy = surfaces.gradient(self.c, p[0], p[1])
         return np.array([-fx, -fy, 1.0])
 
     def _point(self, data: pin.Data) -> np.ndarray:
@@ -595,11 +594,8 @@ class SurfaceRows:
             ``(1,)``: ``z - f(x, y)`` (m).
 
         """
-        p, c = self._point(data), self.c
-        x, y = p[0], p[1]
-        return np.array(
-            [p[2] - (c[0] + c[1] * x + c[2] * y + c[3] * x * x + c[4] * x * y + c[5] * y * y)]
-        )
+        p = self._point(data)
+        return np.array([p[2] - surfaces.height(self.c, p[0], p[1])])
 
     def residual_jacobian(self, model: pin.Model, data: pin.Data) -> np.ndarray:
         """The exact derivative of ``residual``.
