@@ -179,3 +179,52 @@ def validate(
                 f"X = {tR[0] + dx:.6g}, Y = {tR[1]:.6g} m (det dF/d(Z, gamma) = {det:.3e})"
             )
     return None
+
+
+def side_y_range(y_abs_range: tuple[float, float], side: int, margin: float = 0.0):
+    """The Y interval of one condyle's HKP range in ``{S}``, widened by ``margin``.
+
+    Args:
+        y_abs_range: HKP |Y| limits (m).
+        side: 0 for the left condyle (``Y > 0``), 1 for the right (``Y < 0``).
+        margin: widening on each side (m), e.g. the condyle ball's radius.
+
+    Returns:
+        ``(y_lo, y_hi)`` (m), ``y_lo < y_hi``.
+    """
+    lo, hi = y_abs_range[0] - margin, y_abs_range[1] + margin
+    return (lo, hi) if side == 0 else (-hi, -lo)
+
+
+def patch(
+    c: ArrayLike,
+    x_range: tuple[float, float],
+    y_range: tuple[float, float],
+    offset: float = 0.0,
+    n_x: int = 14,
+    n_y: int = 5,
+) -> tuple[np.ndarray, np.ndarray]:
+    """A triangle mesh of the surface ``Z = f(X, Y)`` over a rectangle (the drawings).
+
+    Vertices on an ``n_x`` by ``n_y`` grid of ``(X, Y)``, each moved by ``offset`` along the
+    unit normal (``offset`` = the condyle ball's radius draws the guide the ball touches; 0 the
+    surface of the condyle centre).
+
+    Args:
+        c: the six coefficients.
+        x_range: X limits (m).
+        y_range: Y limits (m).
+        offset: distance along the unit normal (m).
+        n_x: grid points along X (>= 2).
+        n_y: grid points along Y (>= 2).
+
+    Returns:
+        ``vertices (n_x n_y, 3)`` (m, in ``{S}``) and ``faces (2 (n_x - 1)(n_y - 1), 3)``
+        (vertex indices, counter-clockwise seen from the normal's side).
+    """
+    X, Y = np.meshgrid(np.linspace(*x_range, n_x), np.linspace(*y_range, n_y), indexing="ij")
+    P = np.stack([X, Y, height(c, X, Y)], axis=-1) + offset * unit_normal(c, X, Y)
+    k = np.arange(n_x * n_y).reshape(n_x, n_y)
+    a, b, d, e = k[:-1, :-1], k[1:, :-1], k[:-1, 1:], k[1:, 1:]
+    faces = np.concatenate([np.stack([a, b, e], -1), np.stack([a, e, d], -1)], axis=0)
+    return P.reshape(-1, 3), faces.reshape(-1, 3)

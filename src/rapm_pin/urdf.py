@@ -17,6 +17,7 @@ import numpy as np
 
 from .io import atomic_write_text
 from .mechanism import Mechanism, models_dir
+from .surfaces import gradient, height, side_y_range, unit_normal
 
 EE_JOINTS = ("PX", "PY", "PZ", "RX", "RY", "RZ")
 
@@ -124,12 +125,77 @@ def _joint(name, kind, parent, child, xyz=(0, 0, 0), R=None, axis=None, limit=No
     return s + "  </joint>\n"
 
 
-def urdf_string(mech: Mechanism, name: str = "rapm") -> str:
+def _surface_comment(mech: Mechanism) -> str:
+    """An XML comment with the quadric HKP surfaces (constraints, not joints of the tree)."""
+    rows = "; ".join(
+        f"{side} [{', '.join(_f(v) for v in c)}]"
+        for side, c in zip(("left", "right"), mech.hkp.coefficients)
+    )
+    return (
+        "<!-- HKP surfaces (constraints closed outside this tree, drawn on the base as tiles "
+        f"of the guide the condyle balls touch): Z = c0 + c1 X + c2 Y + c3 X^2 + c4 X Y + c5 Y^2 "
+        f"in {{S}}, c = {_comment(rows)} -->\n"
+    )
+
+
+def _surface_visuals(mech: Mechanism, r_ball: float) -> str:
+    """The base's HKP guides: a plate per plane, tiles of the guide per quadric.
+
+    A plate (or tile) of 2 mm lies on the guide the condyle ball of radius ``r_ball`` touches:
+    its lower face ``r_ball`` along the normal from the surface of the condyle centre, which is
+    a plane (Eq. 1) or a quadric (issue 26; tiles tangent at their centres, 8 x 3 per condyle).
+    """
+    xl, xh = mech.hkp.x_range
+    out = ""
+    if not mech.hkp.curved:  # the paper's plane: one plate per condyle
+        p1, p2 = mech.hkp.p1, mech.hkp.p2
+        yl, yh = mech.hkp.y_abs_range
+        tilt = np.arctan(p1)
+        R_plane = np.array(
+            [[np.cos(tilt), 0, -np.sin(tilt)], [0, 1, 0], [np.sin(tilt), 0, np.cos(tilt)]]
+        )
+        for sgn in (1.0, -1.0):
+            xc = 0.5 * (xl + xh)
+            centre = np.array([xc, sgn * 0.5 * (yl + yh), p1 * xc + p2]) + R_plane @ [
+                0,
+                0,
+                r_ball + 0.001,
+            ]
+            length = (xh - xl) * np.sqrt(1 + p1**2)
+            out += _visual(
+                f'<box size="{_vec([length, yh - yl + 2 * r_ball, 0.002])}"/>',
+                centre,
+                R_plane,
+                "socket",
+            )
+        return out
+    n_x, n_y = 8, 3
+    for side, c in enumerate(mech.hkp.coefficients):
+        y_lo, y_hi = side_y_range(mech.hkp.y_abs_range, side, r_ball)
+        dx, dy = (xh - xl) / n_x, (y_hi - y_lo) / n_y
+        for i in range(n_x):
+            for j in range(n_y):
+                x, y = xl + (i + 0.5) * dx, y_lo + (j + 0.5) * dy
+                f_x, f_y = gradient(c, x, y)
+                n = unit_normal(c, x, y)
+                t = np.array([1.0, 0.0, f_x]) / np.hypot(1.0, f_x)
+                R = np.column_stack([t, np.cross(n, t), n])
+                centre = np.array([x, y, float(height(c, x, y))]) + (r_ball + 0.001) * n
+                size = [dx * np.hypot(1.0, f_x), dy * np.hypot(1.0, f_y), 0.002]
+                out += _visual(f'<box size="{_vec(size)}"/>', centre, R, "socket")
+    return out
+
+
+def urdf_string(mech: Mechanism, name: str = "rapm", *, surfaces: bool = True) -> str:
     """The URDF tree of ``mech``: each chain's crank, universal joint and coupler on the base.
+
+    The HKPs are constraints, not joints: the tree carries them as visuals on the base (a plate
+    per plane; tiles of each quadric, whose coefficients an XML comment gives).
 
     Args:
         mech: the mechanism.
         name: the robot's name in the URDF.
+        surfaces: draw the HKP guides on the base (False: a viewer draws them itself).
 
     Returns:
         The URDF text (deterministic: the same mechanism gives the same bytes).
@@ -148,30 +214,10 @@ def urdf_string(mech: Mechanism, name: str = "rapm") -> str:
         '  <material name="joint"><color rgba="0.15 0.15 0.15 1"/></material>\n',
         '  <material name="socket"><color rgba="0.3 0.7 0.4 0.6"/></material>\n',
     ]
-    # base: the two articular planes as thin plates
-    p1, p2 = mech.hkp.p1, mech.hkp.p2
-    xl, xh = mech.hkp.x_range
-    yl, yh = mech.hkp.y_abs_range
-    tilt = np.arctan(p1)
-    R_plane = np.array(
-        [[np.cos(tilt), 0, -np.sin(tilt)], [0, 1, 0], [np.sin(tilt), 0, np.cos(tilt)]]
-    )
-    base_body = ""
     r_ball = 0.004
-    for sgn in (1.0, -1.0):
-        xc = 0.5 * (xl + xh)
-        centre = np.array([xc, sgn * 0.5 * (yl + yh), p1 * xc + p2]) + R_plane @ [
-            0,
-            0,
-            r_ball + 0.001,
-        ]
-        length = (xh - xl) * np.sqrt(1 + p1**2)
-        base_body += _visual(
-            f'<box size="{_vec([length, yh - yl + 2 * r_ball, 0.002])}"/>',
-            centre,
-            R_plane,
-            "socket",
-        )
+    if mech.hkp.curved:
+        out.insert(2, _surface_comment(mech))
+    base_body = _surface_visuals(mech, r_ball) if surfaces else ""
     for c in mech.chains:
         base_body += _visual('<sphere radius="0.003"/>', c.G, None, "joint")
     out.append(_link("base", base_body))

@@ -1,7 +1,9 @@
 """Meshcat views of the mechanism: poses, animations and self-contained HTML exports.
 
 The tree configuration of a pose closes every loop (closed-form inverse kinematics), so the
-couplers visibly meet the mandible at ``M_i``. ``initViewer(open=False)`` starts a meshcat
+couplers visibly meet the mandible at ``M_i``. The two HKP surfaces (planes or quadrics) are
+drawn as meshes of the guides the condyle balls touch (``hkp_surface_meshes``), under
+``<root>/hkp_surfaces/left`` and ``right``. ``initViewer(open=False)`` starts a meshcat
 server subprocess; ``RapmViewer.close()`` stops it.
 """
 
@@ -26,7 +28,38 @@ from numpy.typing import ArrayLike
 
 from .mechanism import Mechanism
 from .pinocchio_model import PinocchioRAPM, build_model
+from .surfaces import patch, side_y_range
 from .urdf import urdf_string
+
+#: Radius of the condyle balls of the URDF's visuals (m): the guides are drawn touching them.
+CONDYLE_BALL_RADIUS = 0.004
+#: Colour and opacity of the drawn HKP guides.
+SURFACE_COLOUR, SURFACE_OPACITY = 0x4DB366, 0.6
+
+
+def hkp_surface_meshes(mech: Mechanism, offset: float = CONDYLE_BALL_RADIUS) -> dict:
+    """Triangle meshes of the two HKP guides over their ranges (``surfaces.patch``).
+
+    Each covers ``hkp.x_range`` and the condyle's ``y_abs_range`` (widened by ``offset``), on
+    the surface of the condyle centre (Eq. 1's plane or the quadric) moved by ``offset`` along
+    its unit normal: the guide a ball of radius ``offset`` touches.
+
+    Args:
+        mech: the mechanism.
+        offset: distance from the centre's surface along the normal (m).
+
+    Returns:
+        ``{"left": (vertices (n, 3), faces (m, 3)), "right": ...}`` in ``{S}`` (m).
+    """
+    return {
+        side: patch(
+            mech.hkp.coefficients[s],
+            mech.hkp.x_range,
+            side_y_range(mech.hkp.y_abs_range, s, offset),
+            offset,
+        )
+        for s, side in enumerate(("left", "right"))
+    }
 
 
 class RapmViewer:
@@ -44,14 +77,15 @@ class RapmViewer:
 
         self.mech = mech
         self.model = build_model(mech)
-        self.visual_model = pin.buildGeomFromUrdfString(
-            self.model, urdf_string(mech), pin.GeometryType.VISUAL
+        self.visual_model = pin.buildGeomFromUrdfString(  # the HKP guides: meshes below
+            self.model, urdf_string(mech, surfaces=False), pin.GeometryType.VISUAL
         )
         self.pinocchio = PinocchioRAPM(mech, self.model)
         self.viz = MeshcatVisualizer(self.model, self.visual_model, self.visual_model)
         with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL; we expose .url
             self.viz.initViewer(open=open, zmq_url=zmq_url)
         self.viz.loadViewerModel(rootNodeName="rapm")
+        self._draw_surfaces("rapm")
         self.viz.setBackgroundColor("white")
         self.set_camera()
 
@@ -68,6 +102,18 @@ class RapmViewer:
         viewer["/Cameras/default"].set_transform(_translation([0.0, 0.0, 0.03]))
         # meshcat's camera frame is Y-up: [x, z, -y] of {S}
         viewer["/Cameras/default/rotated/<object>"].set_property("position", [0.2, 0.07, -0.13])
+
+    def _draw_surfaces(self, root: str) -> None:
+        """The two HKP guides as fixed meshes under ``root/hkp_surfaces``."""
+        import meshcat.geometry as geometry  # meshcat: only for a viewer
+
+        material = geometry.MeshLambertMaterial(
+            color=SURFACE_COLOUR, opacity=SURFACE_OPACITY, transparent=True
+        )
+        for side, (vertices, faces) in hkp_surface_meshes(self.mech).items():
+            self.viz.viewer[f"{root}/hkp_surfaces/{side}"].set_object(
+                geometry.TriangularMeshGeometry(vertices, faces), material
+            )
 
     def configurations(self, q_EE: ArrayLike) -> np.ndarray:
         """Tree configurations of task poses (closed-form IK: every loop closed).
@@ -101,6 +147,7 @@ class RapmViewer:
         self.ref_viz = MeshcatVisualizer(self.model, self.visual_model, self.visual_model)
         self.ref_viz.initViewer(viewer=self.viz.viewer)
         self.ref_viz.loadViewerModel(rootNodeName="reference")
+        self._draw_surfaces("reference")
         self.viz.viewer["reference"].set_transform(_translation(offset))
 
     def animate(
