@@ -181,7 +181,9 @@ def validate(
     return None
 
 
-def side_y_range(y_abs_range: tuple[float, float], side: int, margin: float = 0.0):
+def side_y_range(
+    y_abs_range: tuple[float, float], side: int, margin: float = 0.0
+) -> tuple[float, float]:
     """The Y interval of one condyle's HKP range in ``{S}``, widened by ``margin``.
 
     Args:
