@@ -3,6 +3,7 @@
 Every drawn point is checked against the surface written out here (not ``rapm_pin.surfaces``).
 """
 
+import subprocess
 import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -112,3 +113,44 @@ def urdf_rotation(rpy):
     Ry = np.array([[np.cos(p), 0, np.sin(p)], [0, 1, 0], [-np.sin(p), 0, np.cos(p)]])
     Rz = np.array([[np.cos(y), -np.sin(y), 0], [np.sin(y), np.cos(y), 0], [0, 0, 1]])
     return Rz @ Ry @ Rx
+
+
+def test_check_draws_the_surfaces_it_checks(tmp_path, curved, monkeypatch):
+    """The side views: the profile is ``f`` above the home tangent plane; the path lies on it."""
+    from rapm_pin import plots, reports
+
+    figures = []
+    monkeypatch.setattr(plots, "_save", lambda fig, path: figures.append(fig) or Path(path))
+    traj = rp.reference_trajectory(duration=1.0)
+    reports.workspace_figure(curved, traj, tmp_path / "w.png")
+    side_views = [ax for ax in figures[0].axes if ax.name == "rectilinear"]
+    assert len(side_views) == 2 and len(figures[0].axes) == 4  # two 3-D views above
+    for s, ax in enumerate(side_views):
+        c = curved.hkp.coefficients[s]
+        x0, y0 = (-0.026, 0.072 * (1 if s == 0 else -1))
+        z0, slope = f_height(c, x0, y0), f_gradient(c, x0, y0)[0]
+        profile, path = ax.lines
+        x = profile.get_xdata() / 1e3
+        want = f_height(c, x, y0) - z0 - slope * (x - x0)
+        np.testing.assert_allclose(profile.get_ydata() / 1e3, want, rtol=0, atol=1e-15)
+        assert np.ptp(want) > 1e-3  # the bend of 16 /m: 1 mm over the range
+        np.testing.assert_allclose([x.min(), x.max()], curved.hkp.x_range, atol=1e-15)
+        # the condyle path on the surface (here f does not depend on Y: c2 = c4 = c5 = 0)
+        xp = path.get_xdata() / 1e3
+        z_path = path.get_ydata() / 1e3
+        np.testing.assert_allclose(z_path, f_height(c, xp, y0) - z0 - slope * (xp - x0), atol=1e-12)
+        assert np.ptp(xp) > 5e-3  # the chew slides the condyle 6-7 mm along the eminence
+
+
+def test_rapm_check_plot(tmp_path):
+    out = tmp_path / "surfaces.png"
+    r = subprocess.run(
+        [RAPM, "check", str(EXAMPLE), "--plot", str(out)], capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == f"figure of the HKP surfaces: {out}"
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20000
+    r = subprocess.run(
+        [RAPM, "check", str(EXAMPLE), "--plot", str(out)], capture_output=True, text=True
+    )
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--force" in r.stderr

@@ -413,8 +413,13 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_check(args) -> int:
-    """``rapm check``: validate a mechanism file, print its workspace summary."""
-    _say(args, *reports.workspace_lines(_load_mechanism(args), reference_trajectory()))
+    """``rapm check``: validate a mechanism file, print its workspace (``--plot``: draw it)."""
+    out = check_output_file(args.plot, args.force) if args.plot else None
+    mech, traj = _load_mechanism(args), reference_trajectory()
+    lines = reports.workspace_lines(mech, traj)
+    if out is not None:
+        lines.append(f"figure of the HKP surfaces: {reports.workspace_figure(mech, traj, out)}")
+    _say(args, *lines)
     return 0
 
 
@@ -890,6 +895,12 @@ def build_parser() -> argparse.ArgumentParser:
         cmd_check,
     )
     k.add_argument("mechanism", help="mechanism TOML file")
+    k.add_argument(
+        "--plot",
+        metavar="PNG",
+        help="also draw the HKP surfaces over their ranges with the condyle paths of the chew",
+    )
+    k.add_argument("--force", action="store_true", help="overwrite an existing --plot file")
 
     for name, text, example, func, kind in (
         (

@@ -13,6 +13,7 @@ import numpy as np
 from .io import atomic_write
 
 if TYPE_CHECKING:  # the type only: plots stays below the solvers
+    from .mechanism import Mechanism
     from .solve import Solution
 
 
@@ -449,4 +450,72 @@ def plot_surfaces(path: Path, t: np.ndarray, sols: dict, poses: dict) -> Path:
     axes[0].legend(fontsize=7, ncol=2)
     for ax in axes:
         ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_workspace(path: Path, mech: Mechanism, condyles: np.ndarray) -> Path:
+    """The HKP surfaces over their ranges with the condyle paths (``rapm check --plot``).
+
+    Top, per condyle: its surface of the condyle centre (Eq. 1's plane or the quadric of issue
+    26) over ``hkp.x_range`` and its ``y_abs_range``, with the path of the condyle centre.
+    Below, the side view: the surface's profile at the home condyle's ``Y`` and the path
+    ``(X, Z)``, both as heights above the surface's tangent plane at the home contact
+    (``Z - f(X0, Y0) - f_x(X0, Y0) (X - X0)``), where a plane is 0 and a quadric shows its bend.
+
+    Args:
+        path: the PNG file.
+        mech: the mechanism.
+        condyles: ``(N, 2, 3)`` condyle centres along the motion in ``{S}`` (m), left, right.
+
+    Returns:
+        ``path`` as a ``Path`` (PNG, written atomically).
+    """
+    import matplotlib
+
+    from .surfaces import gradient, height, patch, side_y_range
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(9.0, 7.5))
+    xs = np.linspace(*mech.hkp.x_range, 41)
+    kind = "quadric" if mech.hkp.curved else "plane"
+    for s, (side, colour) in enumerate((("left", "tab:green"), ("right", "tab:purple"))):
+        c = mech.hkp.coefficients[s]
+        P = 1e3 * condyles[:, s]
+        ax3 = fig.add_subplot(2, 2, 1 + s, projection="3d")
+        vertices, faces = patch(c, mech.hkp.x_range, side_y_range(mech.hkp.y_abs_range, s))
+        v = 1e3 * vertices
+        ax3.plot_trisurf(v[:, 0], v[:, 1], v[:, 2], triangles=faces, color=colour, alpha=0.4)
+        ax3.plot(P[:, 0], P[:, 1], P[:, 2], color="k", lw=1.2)
+        ax3.set_title(f"{side} condyle: {kind} and the condyle path", fontsize=9)
+        ax3.set_xlabel("X (mm)", fontsize=8)
+        ax3.set_ylabel("Y (mm)", fontsize=8)
+        ax3.set_zlabel("Z (mm)", fontsize=8)
+        ax3.tick_params(labelsize=7)
+        x0, y0 = (float(v) for v in mech.hkp.condyles[s, :2])
+        z0, slope = float(height(c, x0, y0)), float(gradient(c, x0, y0)[0])
+
+        def above(x, z):
+            return 1e3 * (z - z0 - slope * (x - x0))
+
+        ax = fig.add_subplot(2, 2, 3 + s)
+        ax.plot(
+            1e3 * xs,
+            above(xs, height(c, xs, np.full_like(xs, y0))),
+            color=colour,
+            lw=2.0,
+            label=f"surface at Y = {1e3 * y0:g} mm",
+        )
+        ax.plot(
+            P[:, 0],
+            above(condyles[:, s, 0], condyles[:, s, 2]),
+            color="k",
+            lw=1.0,
+            label="condyle centre",
+        )
+        ax.set_xlabel("X (mm)")
+        ax.set_ylabel("Z above the home tangent plane (mm)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
     return _save(fig, path)

@@ -720,6 +720,26 @@ def surface_lines(mech: Mechanism, x6: np.ndarray) -> list[str]:
     return lines
 
 
+def workspace_figure(mech: Mechanism, traj: Trajectory, path: str | Path) -> Path:
+    """The HKP surfaces with the condyle paths over ``traj`` (``rapm check --plot``).
+
+    Args:
+        mech: the mechanism.
+        traj: the trajectory.
+        path: the PNG file.
+
+    Returns:
+        ``path`` as a ``Path`` (``plots.plot_workspace``, written atomically).
+
+    Raises:
+        WorkspaceError: a pose of ``traj`` outside the workspace of ``mech``.
+    """
+    from . import lagrange, plots
+
+    condyles = lagrange.condyle_positions(mech, kinematics.full_pose(mech, traj.q))
+    return plots.plot_workspace(Path(path), mech, condyles)
+
+
 def workspace_lines(mech: Mechanism, traj: Trajectory) -> list[str]:
     """A mechanism's workspace over ``traj``: parasitic motion, incisor range, conditioning, cranks.
 
