@@ -154,3 +154,18 @@ def test_rapm_check_plot(tmp_path):
         [RAPM, "check", str(EXAMPLE), "--plot", str(out)], capture_output=True, text=True
     )
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--force" in r.stderr
+
+
+def test_the_animated_condyles_touch_the_drawn_guides(curved):
+    """Along the chew the viewer's condyle balls (radius ``BALL``) sit on the drawn surfaces."""
+    import pinocchio as pin
+
+    traj = rp.reference_trajectory()
+    with viz.RapmViewer(curved) as viewer:
+        model, data = viewer.model, viewer.model.createData()
+        for q in viewer.configurations(traj.q[::500]):
+            pin.framesForwardKinematics(model, data, q)
+            for s, side in enumerate("LR"):
+                p = data.oMf[model.getFrameId(f"condyle_{side}")].translation
+                c = curved.hkp.coefficients[s]
+                assert abs(p[2] - f_height(c, p[0], p[1])) < 1e-12

@@ -170,8 +170,9 @@ def check_against_mujoco(mech, traj, samples, rtol):
 
 
 def test_mujoco_gives_the_denoc_torques_on_the_curved_chew():
-    """The example eminence (Z'' = 16 /m) along the reference chew."""
-    check_against_mujoco(rp.load_mechanism(EXAMPLE), rp.reference_trajectory(), SAMPLES, 1e-9)
+    """The example eminence (Z'' = 16 /m): every 250th sample of the reference chew."""
+    samples = range(0, 5001, 250)
+    check_against_mujoco(rp.load_mechanism(EXAMPLE), rp.reference_trajectory(), samples, 1e-9)
 
 
 def test_mujoco_gives_the_denoc_torques_on_the_plane(mech, traj):
@@ -195,7 +196,7 @@ def test_mjcf_of_curved_surfaces_is_refused_by_name(tmp_path):
     out = tmp_path / "curved.xml"
     r = subprocess.run([RAPM, "mjcf", str(EXAMPLE), "-o", str(out)], capture_output=True, text=True)
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
-    assert r.stderr.startswith("rapm: ") or "rapm_curved_eminence.toml" in r.stderr
+    assert r.stderr.startswith("rapm mjcf: error: ")
     assert (
         'rapm_curved_eminence.toml: no MJCF for curved HKP surfaces (hkp.surface = "quadric"): '
         "MuJoCo has no point-on-surface constraint" in r.stderr
