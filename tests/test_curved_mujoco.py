@@ -26,6 +26,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from test_curved_surfaces import EXAMPLE, mirrored, through_home, with_surfaces
 
 import rapm_pin as rp
@@ -189,6 +191,20 @@ def test_mujoco_gives_the_denoc_torques_on_other_surfaces(c3, c4, c5, c2):
     mech = rp.mechanism.mechanism_from_dict(with_surfaces(left, mirrored(left)), "surface")
     traj = rp.reference_trajectory(duration=0.4)
     check_against_mujoco(mech, traj, (0, 100, 200, 300, 399), 1e-9)
+
+
+@given(
+    c3=st.floats(-20.0, 20.0),
+    c4=st.floats(-5.0, 5.0),
+    c5=st.floats(-5.0, 5.0),
+    c2=st.floats(-0.1, 0.1),
+)
+def test_mujoco_gives_the_denoc_torques_on_random_surfaces(c3, c4, c5, c2):
+    """Hypothesis-generated surfaces through the home contact (as test_curved_surfaces)."""
+    left = through_home(c3, c4, c5, c2)
+    mech = rp.mechanism.mechanism_from_dict(with_surfaces(left, mirrored(left)), "random")
+    traj = rp.reference_trajectory(duration=0.4)
+    check_against_mujoco(mech, traj, (0, 150, 300, 399), 1e-9)
 
 
 def test_mjcf_of_curved_surfaces_is_refused_by_name(tmp_path):
