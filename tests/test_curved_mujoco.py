@@ -182,29 +182,30 @@ def test_mujoco_gives_the_denoc_torques_on_the_plane(mech, traj):
     check_against_mujoco(mech, traj, SAMPLES[::2], 1e-9)
 
 
+def mirrored_surfaces(c3, c4, c5, c2):
+    """The reference mechanism on a quadric through the home contact, mirrored left/right."""
+    left = through_home(c3, c4, c5, c2)
+    return rp.mechanism.mechanism_from_dict(with_surfaces(left, mirrored(left)), "surface")
+
+
 @pytest.mark.parametrize(
     "c3, c4, c5, c2", [(-15.0, 3.0, -4.0, 0.05), (18.0, -4.5, 2.5, -0.08), (5.0, 0.0, 5.0, 0.0)]
 )
 def test_mujoco_gives_the_denoc_torques_on_other_surfaces(c3, c4, c5, c2):
-    """Surfaces curved in X, Y and across (c4), tilted in Y (c2), mirrored left/right."""
-    left = through_home(c3, c4, c5, c2)
-    mech = rp.mechanism.mechanism_from_dict(with_surfaces(left, mirrored(left)), "surface")
+    """Surfaces curved in X, Y and across (c4), tilted in Y (c2)."""
     traj = rp.reference_trajectory(duration=0.4)
-    check_against_mujoco(mech, traj, (0, 100, 200, 300, 399), 1e-9)
+    check_against_mujoco(mirrored_surfaces(c3, c4, c5, c2), traj, (0, 100, 200, 300, 399), 1e-9)
 
 
-@given(
-    c3=st.floats(-20.0, 20.0),
-    c4=st.floats(-5.0, 5.0),
-    c5=st.floats(-5.0, 5.0),
-    c2=st.floats(-0.1, 0.1),
-)
+#: The coefficient ranges of test_curved_surfaces' hypothesis surfaces (1/m, 1/m, 1/m, -).
+RANGES = {"c3": (-20.0, 20.0), "c4": (-5.0, 5.0), "c5": (-5.0, 5.0), "c2": (-0.1, 0.1)}
+
+
+@given(**{name: st.floats(*bounds) for name, bounds in RANGES.items()})
 def test_mujoco_gives_the_denoc_torques_on_random_surfaces(c3, c4, c5, c2):
-    """Hypothesis-generated surfaces through the home contact (as test_curved_surfaces)."""
-    left = through_home(c3, c4, c5, c2)
-    mech = rp.mechanism.mechanism_from_dict(with_surfaces(left, mirrored(left)), "random")
+    """Hypothesis-generated surfaces through the home contact."""
     traj = rp.reference_trajectory(duration=0.4)
-    check_against_mujoco(mech, traj, (0, 150, 300, 399), 1e-9)
+    check_against_mujoco(mirrored_surfaces(c3, c4, c5, c2), traj, (0, 150, 300, 399), 1e-9)
 
 
 def test_mjcf_of_curved_surfaces_is_refused_by_name(tmp_path):
