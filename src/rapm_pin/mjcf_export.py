@@ -22,6 +22,11 @@ Nothing of the geometry is computed here, so the MJCF follows the URDF wherever 
   about the condyle axis), so both condyles stay on the plane for every value
   (``mandible_joint_values`` maps a pose to them). MuJoCo reports the two normal forces only as
   the mandible's joint reaction.
+- Curved HKP surfaces (``hkp.surface = "quadric"``) are refused (``curved_refusal``): no chain
+  of joints keeps two points on two second-order surfaces, and MuJoCo has no point-on-surface
+  equality. ``mjcf_string(mech, hkp_joints=False)`` writes the tree with the loops and the
+  mandible's six free joints ``PX..RZ`` for a caller that closes the HKPs itself
+  (tests/test_curved_mujoco.py does, as an independent check of the torques).
 - Motors: a ``<motor>`` on each crank joint, gear 1 (the control is the torque, N*m).
 - A coupler's axial moment, zero in the mechanism file (its spin carries no energy, Eq. 14),
   becomes ``INERTIA_FLOOR`` times its transverse moment: MuJoCo needs positive moments.
