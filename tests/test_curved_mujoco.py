@@ -122,8 +122,13 @@ class MujocoReference:
             qpos[self.free] -= np.linalg.solve(A[:, self.free], residual)
         raise AssertionError(f"no closure: residual {np.abs(residual).max():.2e}")
 
-    def torques(self, q, qd, qdd, bite, qpos):
-        """Minimum-norm motor torques ``(6,)``, HKP normal forces ``(2,)``, closed ``qpos``."""
+    def balance(self, q, qd, qdd, bite, qpos):
+        """The closed state at a chew sample and what the motors and reactions must supply.
+
+        Returns:
+            ``(qpos, v, A, hkp_rows, rhs)``: ``rhs = M a + bias - J_bite^T f`` ``(nv,)``,
+            to be met by ``B tau + J_loop^T lambda + sum_k J_k^T F_k`` (``F_k`` at condyle k).
+        """
         qpos = self.close(q, qpos)
         nv = self.model.nv
         _, A, _ = self.rows()
@@ -140,17 +145,45 @@ class MujocoReference:
         inverse = np.zeros(nv)
         mujoco.mj_rne(self.model, self.data, 1, inverse)  # M a + bias (Coriolis and gravity)
         _, J_bite = self._site("bite_point")
-        rhs = inverse - J_bite.T @ bite
-        # M a + bias - J_bite^T f = B tau + J_loop^T lambda + J_hkp^T f_hkp: project on the
-        # tangent space (null space of all 20 rows) for the minimum-norm torques
-        null = np.linalg.svd(A)[2][A.shape[0] :].T  # (nv, 4)
-        B = np.zeros((nv, 6))
+        return qpos, v, A, hkp_rows, inverse - J_bite.T @ bite
+
+    def actuation(self):
+        """``B (nv, 6)``: the motors' generalised forces per unit crank torque."""
+        B = np.zeros((self.model.nv, 6))
         B[self.cranks, range(6)] = 1.0
+        return B
+
+    def torques(self, q, qd, qdd, bite, qpos):
+        """Minimum-norm motor torques ``(6,)``, HKP normal forces ``(2,)``, closed ``qpos``."""
+        qpos, _, A, hkp_rows, rhs = self.balance(q, qd, qdd, bite, qpos)
+        # project on the tangent space (null space of all 20 rows): minimum-norm torques
+        null = np.linalg.svd(A)[2][A.shape[0] :].T  # (nv, 4)
+        B = self.actuation()
         tau = np.linalg.pinv(null.T @ B) @ (null.T @ rhs)
         reactions = np.vstack([A[:18], hkp_rows]).T
         lam = np.linalg.lstsq(reactions, rhs - B @ tau, rcond=None)[0]
         assert np.abs(reactions @ lam - (rhs - B @ tau)).max() < 1e-12 * np.abs(rhs).max()
         return tau, lam[18:], qpos
+
+    def torques_with_friction(self, q, qd, qdd, bite, qpos, normal_forces):
+        """The torques the chains need ``(6,)`` given the HKP normal forces ``N (2,)``.
+
+        At condyle k the base pushes ``N_k n_k`` and rubs ``T_k = -mu |N_k| v_k /
+        sqrt(|v_k|^2 + v_s^2)`` (docs/methods.md, written out here); the six crank torques and
+        the 18 loop forces then follow uniquely from the 24 balance equations.
+
+        Returns:
+            ``(tau_dyn (6,), crank rates (6,), qpos)``.
+        """
+        qpos, v, A, hkp_rows, rhs = self.balance(q, qd, qdd, bite, qpos)
+        mu, v_s = self.mech.hkp.friction, self.mech.hkp.friction_velocity
+        for k, side in enumerate("LR"):
+            _, J = self._site(f"condyle_{side}")
+            v_k = J @ v
+            T_k = -mu * abs(normal_forces[k]) * v_k / np.sqrt(v_k @ v_k + v_s**2)
+            rhs = rhs - hkp_rows[k] * normal_forces[k] - J.T @ T_k
+        x = np.linalg.solve(np.column_stack([self.actuation(), A[:18].T]), rhs)
+        return x[:6], v[self.cranks], qpos
 
 
 def check_against_mujoco(mech, traj, samples, rtol):
@@ -206,6 +239,43 @@ def test_mujoco_gives_the_denoc_torques_on_random_surfaces(c3, c4, c5, c2):
     """Hypothesis-generated surfaces through the home contact."""
     traj = rp.reference_trajectory(duration=0.4)
     check_against_mujoco(mirrored_surfaces(c3, c4, c5, c2), traj, (0, 150, 300, 399), 1e-9)
+
+
+def test_mujoco_gives_the_denoc_torques_with_friction_on_the_curved_chew():
+    """HKP friction (mu 0.1) and motor friction on the curved chew.
+
+    Given the DeNOC's normal forces, MuJoCo's balance with the friction law written out gives
+    the torques the chains need (``sol.tau - sol.tau_friction``) and the motors' friction
+    ``b theta_d + c tanh(theta_d / w)``; no nearby pair of normal forces needs smaller torques.
+    """
+    from conftest import FRICTION
+
+    mech = rp.load_mechanism(EXAMPLE).with_friction(**FRICTION)
+    ref = MujocoReference(mech)
+    traj = rp.reference_trajectory()
+    sol = rp.inverse_dynamics(mech, traj, method="denoc")
+    scale = np.abs(sol.tau).max()
+    qpos, worst = np.zeros(ref.model.nq), 0.0
+    b, c, w = (
+        FRICTION["viscous_friction"],
+        FRICTION["coulomb_friction"],
+        FRICTION["coulomb_velocity"],
+    )
+    for k in range(0, 5001, 500):
+        args = (traj.q[k], traj.qd[k], traj.qdd[k], traj.bite_force[k])
+        N = sol.hkp_force[k]
+        tau_dyn, rates, qpos = ref.torques_with_friction(*args, qpos, N)
+        worst = max(worst, np.abs(tau_dyn - (sol.tau[k] - sol.tau_friction[k])).max() / scale)
+        np.testing.assert_allclose(
+            sol.tau_friction[k], b * rates + c * np.tanh(rates / w), rtol=0, atol=1e-14
+        )
+        best = np.linalg.norm(tau_dyn)
+        for angle in np.linspace(0.0, 2 * np.pi, 8, endpoint=False):
+            step = 1e-3 * np.abs(sol.hkp_force).max() * np.array([np.cos(angle), np.sin(angle)])
+            other = ref.torques_with_friction(*args, qpos, N + step)[0]
+            assert np.linalg.norm(other) >= best * (1 - 1e-12), (k, angle)
+    print(f"MuJoCo vs DeNOC with friction: tau {worst:.2e} (relative)")
+    assert worst <= 1e-9
 
 
 def test_mjcf_of_curved_surfaces_is_refused_by_name(tmp_path):
