@@ -20,6 +20,8 @@ from .mechanism import Mechanism, models_dir
 from .surfaces import gradient, height, side_y_range, unit_normal
 
 EE_JOINTS = ("PX", "PY", "PZ", "RX", "RY", "RZ")
+#: Radius of the condyle balls drawn on the mandible (m); the HKP guides are drawn touching them.
+CONDYLE_BALL_RADIUS = 0.004
 
 
 def escape(text: str) -> str:
@@ -214,7 +216,7 @@ def urdf_string(mech: Mechanism, name: str = "rapm", *, surfaces: bool = True) -
         '  <material name="joint"><color rgba="0.15 0.15 0.15 1"/></material>\n',
         '  <material name="socket"><color rgba="0.3 0.7 0.4 0.6"/></material>\n',
     ]
-    r_ball = 0.004
+    r_ball = CONDYLE_BALL_RADIUS
     if mech.hkp.curved:
         out.insert(2, _surface_comment(mech))
     base_body = _surface_visuals(mech, r_ball) if surfaces else ""

@@ -29,10 +29,8 @@ from numpy.typing import ArrayLike
 from .mechanism import Mechanism
 from .pinocchio_model import PinocchioRAPM, build_model
 from .surfaces import patch, side_y_range
-from .urdf import urdf_string
+from .urdf import CONDYLE_BALL_RADIUS, urdf_string
 
-#: Radius of the condyle balls of the URDF's visuals (m): the guides are drawn touching them.
-CONDYLE_BALL_RADIUS = 0.004
 #: Colour and opacity of the drawn HKP guides.
 SURFACE_COLOUR, SURFACE_OPACITY = 0x4DB366, 0.6
 
