@@ -150,10 +150,23 @@ def _refused(r, folder, *needles):
 
 
 def test_good_chew_is_accepted(chew):
+    """Accepted; validated on the chew's files without its bite file: the hint names it.
+
+    (The issue: 82.74 % for the identified, consistent and nominal models alike, no hint.)
+    """
     folder = _case(chew, "good")
-    r = _run(folder)
+    r = _run(folder, "--validate", "joints.csv", "torques.csv")
     assert r.returncode == 0, r.stderr
     assert (folder / "out" / "identified.toml").exists()
+    validation = json.loads((folder / "out" / "identification.json").read_text())["validation"]
+    worst = [
+        max(validation["errors"][m]["by_coordinate"].values()) for m in ("identified", "nominal")
+    ]
+    assert min(worst) > 0.5  # every model misses alike
+    assert (
+        "a bite force was present but not given? (the third --validate path" in validation["hint"]
+    )
+    assert r.stderr.strip() == f"rapm identify: warning: validation: {validation['hint']}"
 
 
 def test_no_bite_force(chew):

@@ -135,6 +135,7 @@ def test_identify_round_trip(mech, files, job):
     assert v["identified"]["max_relative"] < 0.02 and v["consistent"]["max_relative"] < 0.02
     assert v["nominal"]["max_relative"] > 5 * v["identified"]["max_relative"]
     assert v["consistent"]["max_relative"] == pytest.approx(err, rel=0.05, abs=1e-3)
+    assert report["validation"]["hint"] is None  # the bite file given, the models fit
     np.testing.assert_allclose(b, TRUE_VISCOUS, rtol=0.5)
     assert any("validating" in line for line in lines)
 

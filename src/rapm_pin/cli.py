@@ -535,6 +535,8 @@ def cmd_identify(args) -> int:
             _warn(args, str(w.message))
     for message in report.get("warnings", []):
         _warn(args, message)
+    if report.get("validation", {}).get("hint"):
+        _warn(args, f"validation: {report['validation']['hint']}")
     _say(args, *reports.identification_lines(report), f"results in {args.out}/")
     return 0
 

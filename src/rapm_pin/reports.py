@@ -803,10 +803,22 @@ def identification_lines(report: Mapping) -> list[str]:
     ]
     lines.append("per coordinate, RMS error / RMS: " + _coordinate_errors(fit))
     if report.get("prior"):
+        prior = report["prior"]
         lines.append(
-            f"prior: the nominal file, width {report['prior']['width']:g}; "
-            f"{report['prior']['from_prior']} base parameters come from the prior"
+            f"prior: the nominal file, width {prior['width']:g}; "
+            f"{prior['from_prior']} base parameters come from the prior"
         )
+        held = prior.get("never_worse", {})
+        if held.get("binding") or held.get("consistent_blend", 1.0) < 1.0:
+            lines.append(
+                "never worse than the nominal on the data: "
+                + (
+                    f"{', '.join(held['binding'])} held at the nominal's fit; "
+                    if held["binding"]
+                    else ""
+                )
+                + f"the file's bodies {held['consistent_blend']:.3g} fit, the rest nominal"
+            )
     if "validation" in report:
         val = report["validation"]["errors"]
         lines.append("validation motion, largest error / scale: " + _model_errors(val))

@@ -17,6 +17,12 @@ After the fit (``fit_problems``), each a reason to refuse the model:
 - prior: the identified model fits some task coordinate worse than the nominal file
   (``never worse than the prior``).
 
+On a validation motion (``validation_cause``): when every model misses the measured projected
+torques alike (each by more than ``VALIDATION_BAD`` in some coordinate, the best within
+``ALIKE`` of the worst) the parameters are not to blame; if a bite force at the bite point,
+pushing the mandible down, explains at least ``BITE_EXPLAINS`` of the nominal model's residual
+and no bite file was given, the hint names the missing bite force.
+
 The likely cause (``likely_cause``) is named from the symptoms: torques of the wrong sign fit
 better negated; a residual without a bite force given suggests a bite force was present,
 unless the nominal file already fits the data to 1 % in every coordinate (then the fit is
@@ -43,6 +49,12 @@ RESIDUAL_FLOOR = 1e-3
 MIN_EXPLAINED = 0.5
 #: Largest plausible crank angle (rad): beyond, the file holds degrees.
 MAX_CRANK_ANGLE = 2 * np.pi
+#: A validation motion every model misses by more than this (RMS error / RMS, some coordinate).
+VALIDATION_BAD = 0.05
+#: ... alike: the best model's worst coordinate error at least this fraction of the worst's.
+ALIKE = 0.5
+#: Fraction of the residual's mean square a downward bite force must explain to be named.
+BITE_EXPLAINS = 0.9
 
 
 def check_measurements(mech: Mechanism, data: dict, joints: str, bite: str | None) -> None:
@@ -253,3 +265,47 @@ def fit_problems(
         },
     }
     return problems, numbers
+
+
+def validation_cause(
+    measured: np.ndarray, predicted: dict, bite_map: np.ndarray, bite_given: bool
+) -> str | None:
+    """The likely cause when every model misses a validation motion alike (module docstring).
+
+    Args:
+        measured: ``(N, 4)`` measured projected torques.
+        predicted: ``{model: (N, 4)}`` predictions, ``"nominal"`` among them.
+        bite_map: ``(N, 4, 3)`` projected torques of a unit bite force along ``x, y, z`` of
+            ``{S}`` at each sample's pose (``regressor_denoc.bite_term``).
+        bite_given: whether the validation had a bite file.
+
+    Returns:
+        The hint, or None when some model explains the motion.
+    """
+    rms = np.sqrt(np.maximum(np.mean(measured**2, 0), 1e-300))
+    worst = {
+        k: float(np.max(np.sqrt(np.mean((p - measured) ** 2, 0)) / rms))
+        for k, p in predicted.items()
+    }
+    best, top = min(worst.values()), max(worst.values())
+    if not (best > VALIDATION_BAD and best >= ALIKE * top):
+        return None
+    alike = (
+        f"every model misses the validation motion alike ({100 * best:.3g} to {100 * top:.3g} % "
+        "in its worst coordinate): the parameters are not the cause"
+    )
+    r = measured - predicted["nominal"]
+    # per sample the bite force that best explains the residual (3 unknowns, 4 equations)
+    Bt = np.swapaxes(bite_map, 1, 2)
+    force = np.linalg.solve(Bt @ bite_map, np.einsum("nki,ni->nk", Bt, r)[..., None])[..., 0]
+    left = r - np.einsum("nij,nj->ni", bite_map, force)
+    explained = 1.0 - float(np.sum((left / rms) ** 2) / np.sum((r / rms) ** 2))
+    loaded = np.linalg.norm(force, axis=1) > 1e-9 * max(float(np.abs(force).max()), 1e-300)
+    down = np.count_nonzero(force[loaded, 2] < 0) > 0.5 * max(np.count_nonzero(loaded), 1)
+    if not bite_given and explained >= BITE_EXPLAINS and down:
+        return (
+            f"{alike}; a bite force pushing the mandible down explains {100 * explained:.3g} % of "
+            "the difference: a bite force was present but not given? (the third --validate "
+            "path, bite.csv)"
+        )
+    return f"{alike}: the wrong files, units or mechanism?"

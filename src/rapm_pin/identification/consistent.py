@@ -44,10 +44,15 @@ from scipy.optimize import least_squares
 
 from ..mechanism import Mechanism
 from .estimation import Estimate
-from .parameters import inertia_vector
+from .parameters import inertia_vector, mechanism_parameters
 
 #: Floor of the standard deviations (relative to the base parameters' scales) in the misfit.
 STD_FLOOR = 1e-6
+#: The same for the mechanism file's bodies (``consistent_mechanism``), which the never-worse
+#: rule judges on the data: low, to keep the data's weighting on nearly noise-free data (at
+#: 1e-6 the directions known better were weighted alike, and the fit to spline-rate data of
+#: the nominal robot lost the roll coordinate: 0.64 % against the nominal's 0.007 %).
+MECHANISM_STD_FLOOR = 1e-12
 #: Masses and second moments stay within this factor of the nominal (bounds).
 RANGE = 1e4
 _TRIL = ((0, 0), (1, 0), (1, 1), (2, 0), (2, 1), (2, 2))
@@ -167,29 +172,40 @@ def _parameters(mech: Mechanism, x: np.ndarray, layout):
     return pi, D, bodies, (me, I_ee)
 
 
-def misfit_weights(est: Estimate) -> np.ndarray:
+def misfit_weights(est: Estimate, std_floor: float = STD_FLOOR) -> np.ndarray:
     """``W (n_b, n_b)`` with ``|W (beta - beta_hat)|^2`` the misfit in standard deviations.
 
     The square root of the estimate's information matrix (``Estimate.information_root``), so
     that a combination the data determine well is matched well even where each base parameter
     alone is uncertain (strongly correlated estimates); its singular values capped at
-    ``1 / STD_FLOOR`` (noise-free data). Without the root: the diagonal ``1 / std``.
+    ``1 / std_floor`` (noise-free data). Without the root: the diagonal ``1 / std``. The
+    root is ``Estimate.misfit_root`` where the never-worse constraints bound the estimate.
 
     Args:
         est: the estimate.
+        std_floor: of the standard deviations, relative to the base parameters' scales.
 
     Returns:
         ``W`` (acting on ``beta`` in SI units).
     """
     scale = est.base.scale
-    if est.information_root is None:
-        return np.diag(1.0 / np.maximum(est.std, STD_FLOOR * scale))
-    _, sv, Vt = np.linalg.svd(est.information_root)
-    return (np.minimum(sv, 1.0 / STD_FLOOR)[:, None] * Vt) / scale[None, :]
+    root = est.information_root if est.misfit_root is None else est.misfit_root
+    if root is None:
+        return np.diag(1.0 / np.maximum(est.std, std_floor * scale))
+    _, sv, Vt = np.linalg.svd(root)
+    return (np.minimum(sv, 1.0 / std_floor)[:, None] * Vt) / scale[None, :]
 
 
 def _fit(
-    est: Estimate, params, x0, x_scale, logs, n_friction: int, weight: float, max_nfev: int = 200
+    est: Estimate,
+    params,
+    x0,
+    x_scale,
+    logs,
+    n_friction: int,
+    weight: float,
+    max_nfev: int = 200,
+    std_floor: float = STD_FLOOR,
 ):
     """Least squares of the base misfit plus ``weight`` times the distance to ``x0``.
 
@@ -202,8 +218,8 @@ def _fit(
     a moment to zero, e.g. a flat crank's second moment along its shaft).
     """
     # noise-free data have standard deviations at rounding level: floor them
-    std = np.maximum(est.std, STD_FLOOR * est.base.scale)
-    W = misfit_weights(est)
+    std = np.maximum(est.std, std_floor * est.base.scale)
+    W = misfit_weights(est, std_floor)
     Pb = W @ est.base.matrix
     target = W @ est.values
 
@@ -275,9 +291,30 @@ def consistent_mechanism(
     logs = np.setdiff1d(np.arange(x0.size - 2 * n), off)
     # the directions the data do not see drift slowly to the nominal: ~500 evaluations
     sol, std = _fit(
-        est, lambda x: _parameters(mech, x, lay)[:2], x0, x_scale, logs, n, weight, max_nfev=1000
+        est,
+        lambda x: _parameters(mech, x, lay)[:2],
+        x0,
+        x_scale,
+        logs,
+        n,
+        weight,
+        max_nfev=1000,
+        std_floor=MECHANISM_STD_FLOOR,
     )
-    pi, _, bodies, (me, I_ee) = _parameters(mech, sol.x, lay)
+    pi, _, bodies, mandible = _parameters(mech, sol.x, lay)
+    return ConsistentFit(
+        _with_bodies(mech, bodies, mandible),
+        pi[lay.viscous].copy(),
+        pi[lay.coulomb].copy(),
+        pi,
+        (est.base.matrix @ pi - est.values) / std,
+        bool(sol.success),
+        int(sol.nfev),
+    )
+
+
+def _with_bodies(mech: Mechanism, bodies, mandible) -> Mechanism:
+    """``mech`` with per chain ``(m, I_c, m_coupler, I_coupler)`` and the mandible's ``(m, I)``."""
     chains = tuple(
         dataclasses.replace(
             c,
@@ -288,18 +325,62 @@ def consistent_mechanism(
         )
         for c, (m, Ic, mc, Im) in zip(mech.chains, bodies)
     )
+    me, I_ee = mandible
     ee = dataclasses.replace(mech.end_effector, mass=float(me), com_inertia=0.5 * (I_ee + I_ee.T))
-    fitted = dataclasses.replace(
+    return dataclasses.replace(
         mech, chains=chains, end_effector=ee, source=f"{mech.source} (identified)", sha256=""
     )
+
+
+def blend_with_nominal(
+    mech: Mechanism, fit: ConsistentFit, t: float, est: Estimate
+) -> ConsistentFit:
+    """The fit moved toward the nominal: every body value ``(1 - t) nominal + t fitted``.
+
+    The file's bodies are linear in ``pi`` (fixed mass centres; masses, central inertias,
+    friction enter linearly) and physical values form a convex set, so the blend is physical
+    and its ``pi`` is ``pi_0 + t (pi_fit - pi_0)`` (nominal friction 0): its projected torques
+    blend linearly, which ``estimation.largest_blend`` uses to keep every task coordinate at
+    most as far from the data as the nominal's.
+
+    Args:
+        mech: the nominal mechanism.
+        fit: the consistent fit (``consistent_mechanism``).
+        t: in ``[0, 1]`` (1: the fit, 0: the nominal without motor friction).
+        est: the estimate the fit reproduces (for ``base_residual``).
+
+    Returns:
+        The blended ``ConsistentFit`` (``success`` and ``nfev`` of the fit).
+    """
+    t = float(np.clip(t, 0.0, 1.0))
+    if t == 1.0:
+        return fit
+    bodies = [
+        (
+            (1 - t) * c0.crank_mass + t * c1.crank_mass,
+            (1 - t) * np.asarray(c0.crank_com_inertia) + t * np.asarray(c1.crank_com_inertia),
+            (1 - t) * c0.coupler_mass + t * c1.coupler_mass,
+            (1 - t) * c0.coupler_inertia[1] + t * c1.coupler_inertia[1],
+        )
+        for c0, c1 in zip(mech.chains, fit.mechanism.chains)
+    ]
+    e0, e1 = mech.end_effector, fit.mechanism.end_effector
+    mandible = (
+        (1 - t) * e0.mass + t * e1.mass,
+        (1 - t) * np.asarray(e0.com_inertia) + t * np.asarray(e1.com_inertia),
+    )
+    blended = _with_bodies(mech, bodies, mandible)
+    viscous, coulomb = t * fit.viscous, t * fit.coulomb
+    pi = mechanism_parameters(blended, viscous, coulomb)
+    std = np.maximum(est.std, MECHANISM_STD_FLOOR * est.base.scale)
     return ConsistentFit(
-        fitted,
-        pi[lay.viscous].copy(),
-        pi[lay.coulomb].copy(),
+        blended,
+        viscous,
+        coulomb,
         pi,
         (est.base.matrix @ pi - est.values) / std,
-        bool(sol.success),
-        int(sol.nfev),
+        fit.success,
+        fit.nfev,
     )
 
 

@@ -25,6 +25,18 @@ problem by QR and SVD. A base parameter whose posterior standard deviation is be
 its information), otherwise from the prior. Without a prior the estimate is weighted least
 squares and refuses a motion that leaves a base parameter unexcited.
 
+Never worse than the prior (``never_worse``, with a prior). On the data, no task coordinate
+may be fitted worse than by the prior mean (the nominal file): the estimate minimises the
+posterior's objective subject to ``|r_j(beta)|^2 <= |r_j(beta_0)|^2`` per coordinate ``j``
+(sums over the samples of the unweighted projected residual). A convex problem (quadratic
+objective and constraints, ``beta_0`` feasible), solved through its four Lagrange
+multipliers: a binding constraint adds ``mu_j |r_j|^2 / |r_j(beta_0)|^2`` to the objective,
+i.e. raises that coordinate's weight until it fits as well as the nominal (where the data's
+other coordinates would pull it worse, e.g. rates estimated by a spline on data the nominal
+file explains). What remains violated in rounding is closed by the blend ``beta_0 + t
+(beta - beta_0)`` with the largest ``t <= 1`` that meets every constraint (``largest_blend``;
+``t = 0`` is the nominal itself). ``Estimate.multipliers`` and ``Estimate.blend`` report it.
+
 The residual ``r`` of a sample corresponds to the smallest (weighted) torque change that
 explains it, ``delta_tau = diag(s^2) J_theta1 G^-1 r``: its RMS per motor is the reported
 residual (the null-space part of measured torques, internal preload, is invisible to any
@@ -113,6 +125,11 @@ class Estimate:
             coordinate (N, N*m).
         source: per base parameter ``"data"`` or ``"prior"`` (``"data"`` without a prior).
         prior: the prior used, or None.
+        multipliers: ``(4,)`` Lagrange multipliers of the never-worse constraints per task
+            coordinate (0: not binding; module docstring).
+        blend: ``t`` of the final blend toward the prior mean (1: none).
+        misfit_root: ``(n_b, n_b)`` root of the constrained objective's Hessian (the
+            information root with the binding coordinates' weights raised), or None.
     """
 
     base: BaseParameters
@@ -127,6 +144,9 @@ class Estimate:
     residual_by_coordinate: np.ndarray = field(default_factory=lambda: np.zeros(4))
     source: tuple[str, ...] = ()
     prior: Prior | None = None
+    multipliers: np.ndarray = field(default_factory=lambda: np.zeros(4))
+    blend: float = 1.0
+    misfit_root: np.ndarray | None = None
 
     def predict(self, regressor: ProjectedRegressor) -> np.ndarray:
         """Predict the projected torques of another motion.
@@ -294,6 +314,80 @@ def _posterior(A: np.ndarray, b: np.ndarray, prior_rows, prior_rhs):
     return x, sv, Vt, sv_A
 
 
+def largest_blend(r0: np.ndarray, d: np.ndarray) -> float:
+    """The largest ``t`` in ``[0, 1]`` with ``|r0_j + t d_j| <= |r0_j|`` in every column ``j``.
+
+    Per column ``|r0 + t d|^2 - |r0|^2 = t (t |d|^2 + 2 r0 . d)``: the bound is
+    ``t <= -2 r0 . d / |d|^2`` (0 when ``d`` points away, ``r0 . d >= 0``).
+
+    Args:
+        r0: ``(N, m)`` residuals of the reference model (the nominal).
+        d: ``(N, m)`` their change from the reference to the candidate model.
+
+    Returns:
+        ``t`` (1 when the candidate itself meets every bound).
+    """
+    dd = np.einsum("nj,nj->j", d, d)
+    rd = np.einsum("nj,nj->j", r0, d)
+    t = 1.0
+    for a, c in zip(dd, rd):
+        if a > 0 and a + 2 * c > 0:  # the candidate is worse in this column
+            t = min(t, max(-2 * c / a, 0.0))
+    return float(t)
+
+
+def _never_worse(Ys: np.ndarray, y: np.ndarray, H0: np.ndarray, x: np.ndarray, x0: np.ndarray):
+    """The minimiser of ``|H0^(1/2) (z - x)|^2`` with no coordinate's residual above ``x0``'s.
+
+    ``Ys (N, 4, n)``, ``y (N, 4)``: the scaled regression ``Ys z = y``; ``H0`` the posterior's
+    Hessian (its minimiser ``x``). The dual (concave in the multipliers ``mu >= 0``) is
+    maximised by L-BFGS-B; the constraints are normalised by the nominal's residuals.
+
+    Returns:
+        ``z``, ``mu (4,)``, the blend ``t`` and the constrained Hessian ``(n, n)``.
+    """
+    N = y.shape[0]
+    MM = np.einsum("nji,njk->jik", Ys, Ys)  # (4, n, n)
+    My = np.einsum("nji,nj->ji", Ys, y)  # (4, n)
+    yy = np.einsum("nj,nj->j", y, y)
+
+    def sq(z):  # |r_j(z)|^2 per coordinate
+        return np.einsum("i,jik,k->j", z, MM, z) - 2 * My @ z + yy
+
+    limit = sq(x0)
+    tol = 1e-12 * np.maximum(limit, 1e-300)
+    if np.all(sq(x) <= limit + tol) or N == 0:
+        return x, np.zeros(4), 1.0, H0
+    w = 1.0 / np.maximum(limit, 1e-300)
+    g0 = H0 @ x
+
+    def solve(mu):
+        H = H0 + np.einsum("j,jik->ik", mu * w, MM)
+        return np.linalg.solve(H, g0 + (mu * w) @ My), H
+
+    def negative_dual(mu):
+        z, _ = solve(mu)
+        c = w * (sq(z) - limit)
+        dz = z - x
+        return -(float(dz @ H0 @ dz) + float(mu @ c)), -c
+
+    from scipy.optimize import minimize
+
+    res = minimize(
+        negative_dual,
+        np.zeros(4),
+        jac=True,
+        bounds=[(0.0, None)] * 4,
+        method="L-BFGS-B",
+        options={"maxiter": 200, "ftol": 1e-15, "gtol": 1e-12},
+    )
+    mu = np.maximum(res.x, 0.0)
+    z, H = solve(mu)
+    r0 = (Ys @ x0 - y).reshape(N, 4)
+    t = largest_blend(r0, (Ys @ (z - x0)).reshape(N, 4))
+    return x0 + t * (z - x0), mu, t, H
+
+
 def estimate(
     base: BaseParameters,
     regressor: ProjectedRegressor,
@@ -302,10 +396,12 @@ def estimate(
     torque_std: ArrayLike | None = None,
     prior: Prior | None = None,
     iterations: int = IRLS_ITERATIONS,
+    never_worse: bool = True,
 ) -> Estimate:
     """Iteratively reweighted least squares of the base parameters, with an optional prior.
 
-    The noise model and the prior are those of the module docstring.
+    The noise model, the prior and the never-worse constraints are those of the module
+    docstring.
 
     Args:
         base: the base parameters of the (nominal) mechanism.
@@ -316,6 +412,7 @@ def estimate(
         prior: a prior on ``beta`` (``nominal_prior``); None for plain weighted least squares.
         iterations: reweighting passes of the noise model (0: ``C = sigma^2 G`` only, no
             per-coordinate components).
+        never_worse: with a prior, no task coordinate fitted worse than by the prior mean.
 
     Returns:
         The ``Estimate``.
@@ -364,6 +461,13 @@ def estimate(
         A, b = whitened(v[0] * G + np.diag(v[1:]))
         x, sv, Vt, sv_A = _posterior(A, b, rows, rhs)
     sigma2, coordinate_var = float(v[0]), v[1:]
+    multipliers, blend, misfit_root = np.zeros(4), 1.0, None
+    if prior is not None and never_worse:
+        H0 = (Vt.T * sv**2) @ Vt
+        x, multipliers, blend, H = _never_worse(Ys, y, H0, x, prior.values / base.scale)
+        if np.any(multipliers > 0) or blend < 1.0:
+            ev, V = np.linalg.eigh(0.5 * (H + H.T))
+            misfit_root = np.sqrt(np.maximum(ev, 0.0))[:, None] * V.T
     values = x * base.scale
     with np.errstate(divide="ignore"):
         std = np.sqrt(np.sum((Vt.T / sv) ** 2, axis=1)) * base.scale
@@ -387,6 +491,9 @@ def estimate(
         residual_by_coordinate=np.sqrt(np.mean(r**2, axis=0)),
         source=source,
         prior=prior,
+        multipliers=multipliers,
+        blend=blend,
+        misfit_root=misfit_root,
     )
 
 

@@ -40,14 +40,15 @@ from ..trajectory import (
     write_trajectory_csv,
 )
 from .base_parameters import BaseParameters, base_parameters
-from .checks import MASS_FACTOR, check_measurements, fit_problems
-from .consistent import consistent_mechanism
+from .checks import MASS_FACTOR, check_measurements, fit_problems, validation_cause
+from .consistent import blend_with_nominal, consistent_mechanism
 from .estimation import (
     COORDINATES,
     PRIOR_WIDTH,
     Estimate,
     condition_number,
     identify,
+    largest_blend,
     nominal_prior,
     task_states_from_encoders,
     task_states_from_joints,
@@ -63,7 +64,7 @@ from .excitation import (
 from .mechanism_toml import mechanism_toml
 from .parameters import mechanism_parameters
 from .plots import plot_base_parameters, plot_projected_torques
-from .regressor_denoc import denoc_regressor
+from .regressor_denoc import bite_term, denoc_regressor
 
 #: Smoothing penalty of the spline through encoder poses (17-bit angles at 1 kHz; the GCV
 #: choice over-smooths quantised data, ``estimation.task_states_from_encoders``).
@@ -382,6 +383,13 @@ def identify_files(
         )
         _say(progress, "physically consistent parameters nearest the nominal")
         fit = consistent_mechanism(mech, est)
+        beta_nominal = base.values(pi_nominal)
+        measured = reg.project(data["tau"][trim : data["tau"].shape[0] - trim])
+        nominal_residual = reg.predict(pi_nominal) - measured
+        consistent_blend = 1.0
+        if prior is not None:  # never worse than the nominal: the file's bodies too
+            consistent_blend = largest_blend(nominal_residual, reg.Y @ (fit.pi - pi_nominal))
+            fit = blend_with_nominal(mech, fit, consistent_blend, est)
         identified = fit.mechanism.with_friction(  # the fitted motor friction goes in the file
             viscous_friction=np.maximum(fit.viscous, 0.0),
             coulomb_friction=np.maximum(fit.coulomb, 0.0),
@@ -392,8 +400,6 @@ def identify_files(
             header=f"identified by rapm identify from {joints} and {torques}\n"
             f"nominal: {mech.source}",
         )
-        beta_nominal = base.values(pi_nominal)
-        measured = reg.project(data["tau"][trim : data["tau"].shape[0] - trim])
         t_used = data["t"][trim : data["t"].shape[0] - trim]
         predicted = {
             "identified": est.predict(reg),
@@ -431,7 +437,17 @@ def identify_files(
             "residual_rms": dict(zip(mech.chain_names, map(float, est.residual_rms))),
             "prior": None
             if prior is None
-            else {"width": float(prior_width), "from_prior": est.source.count("prior")},
+            else {
+                "width": float(prior_width),
+                "from_prior": est.source.count("prior"),
+                "from_data": est.source.count("data"),
+                "never_worse": {
+                    "multipliers": dict(zip(COORDINATES, map(float, est.multipliers))),
+                    "binding": [c for c, m in zip(COORDINATES, est.multipliers) if m > 0],
+                    "estimate_blend": est.blend,
+                    "consistent_blend": consistent_blend,
+                },
+            },
             "noise_model": {
                 "motor_sigma": est.sigma,
                 "coordinate_std": dict(zip(COORDINATES, map(float, est.coordinate_std))),
@@ -516,6 +532,9 @@ def _validation(
         "consistent": reg.predict(fit.pi),
         "nominal": reg.predict(mechanism_parameters(mech)),
     }
+    motion = kinematics.ee_motion(mech, q[keep])
+    bite_map = np.stack([bite_term(mech, motion, unit) for unit in np.eye(3)], -1)
+    hint = validation_cause(measured, predicted, bite_map, bite is not None)
     plot_projected_torques(
         out / "validation.png",
         data["t"][keep],
@@ -529,6 +548,7 @@ def _validation(
         "bite": None if bite is None else str(bite),
         "samples_used": int(reg.n_samples),
         "errors": _prediction_errors(measured, predicted),
+        "hint": hint,
     }
 
 
