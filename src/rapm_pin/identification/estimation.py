@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.optimize import minimize
 
 from .. import kinematics
 from ..errors import IdentificationError
@@ -355,10 +356,11 @@ def _never_worse(Ys: np.ndarray, y: np.ndarray, H0: np.ndarray, x: np.ndarray, x
         return np.einsum("i,jik,k->j", z, MM, z) - 2 * My @ z + yy
 
     limit = sq(x0)
-    tol = 1e-12 * np.maximum(limit, 1e-300)
-    if np.all(sq(x) <= limit + tol) or N == 0:
+    # a nominal exact to rounding (relative residual 1e-10) counts as that: no infinite weights
+    floor = np.maximum(1e-20 * yy, 1e-300)
+    if np.all(sq(x) <= limit + 1e-12 * np.maximum(limit, floor)):
         return x, np.zeros(4), 1.0, H0
-    w = 1.0 / np.maximum(limit, 1e-300)
+    w = 1.0 / np.maximum(limit, floor)
     g0 = H0 @ x
 
     def solve(mu):
@@ -370,8 +372,6 @@ def _never_worse(Ys: np.ndarray, y: np.ndarray, H0: np.ndarray, x: np.ndarray, x
         c = w * (sq(z) - limit)
         dz = z - x
         return -(float(dz @ H0 @ dz) + float(mu @ c)), -c
-
-    from scipy.optimize import minimize
 
     res = minimize(
         negative_dual,
