@@ -1081,7 +1081,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=1.0,
         help="relative standard deviation of the nominal file as the prior of the base "
-        "parameters (default 1 = 100 %%; 0: no prior, plain weighted least squares)",
+        "parameters (default 1 = 100 %%); with a prior no task coordinate is fitted worse than "
+        "by the nominal (0: no prior, plain weighted least squares)",
     )
     i.add_argument(
         "--mass-factor",

@@ -222,13 +222,19 @@ def _fit(
     W = misfit_weights(est, std_floor)
     Pb = W @ est.base.matrix
     target = W @ est.values
+    last: dict = {}
+
+    def evaluated(x):  # the optimiser asks for the residual and the Jacobian at the same x
+        if "x" not in last or not np.array_equal(last["x"], x):
+            last["x"], last["value"] = np.array(x, copy=True), params(x)
+        return last["value"]
 
     def residual(x):
-        pi = params(x)[0]
+        pi = evaluated(x)[0]
         return np.concatenate([Pb @ pi - target, weight * (x - x0) / x_scale])
 
     def jacobian(x):
-        D = params(x)[1]
+        D = evaluated(x)[1]
         return np.vstack([Pb @ D, weight * np.diag(1.0 / x_scale)])
 
     lo, hi = np.full(x0.size, -np.inf), np.full(x0.size, np.inf)

@@ -68,6 +68,8 @@ DATA_SHARE = 0.5
 IRLS_ITERATIONS = 3
 #: Largest condition number of the whitened, scaled base regressor without a prior.
 COND_LIMIT = 1e12
+#: Relative residual (over the coordinate's RMS) that normalises a never-worse bound at least.
+EXACT = 1e-10
 #: Task coordinates, the four equations of a sample.
 COORDINATES = ("X", "Y", "alpha", "beta")
 
@@ -326,7 +328,7 @@ def largest_blend(r0: np.ndarray, d: np.ndarray) -> float:
         d: ``(N, m)`` their change from the reference to the candidate model.
 
     Returns:
-        ``t`` (1 when the candidate itself meets every bound).
+        ``t`` (1 when the candidate itself meets every bound; 0 is the reference).
     """
     dd = np.einsum("nj,nj->j", d, d)
     rd = np.einsum("nj,nj->j", r0, d)
@@ -356,11 +358,10 @@ def _never_worse(Ys: np.ndarray, y: np.ndarray, H0: np.ndarray, x: np.ndarray, x
         return np.einsum("i,jik,k->j", z, MM, z) - 2 * My @ z + yy
 
     limit = sq(x0)
-    # a nominal exact to rounding (relative residual 1e-10) counts as that: no infinite weights
-    floor = np.maximum(1e-20 * yy, 1e-300)
-    if np.all(sq(x) <= limit + 1e-12 * np.maximum(limit, floor)):
+    if np.all(sq(x) <= limit * (1 + 1e-12)):
         return x, np.zeros(4), 1.0, H0
-    w = 1.0 / np.maximum(limit, floor)
+    # normalised by the bound, floored at EXACT of the coordinate (a nominal exact to rounding)
+    w = 1.0 / np.maximum(limit, np.maximum(EXACT**2 * yy, 1e-300))
     g0 = H0 @ x
 
     def solve(mu):
