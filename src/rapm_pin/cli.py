@@ -540,6 +540,8 @@ def cmd_identify(args) -> int:
             _warn(args, str(w.message))
     for message in report.get("warnings", []):
         _warn(args, message)
+    if report.get("validation", {}).get("hint"):
+        _warn(args, f"validation: {report['validation']['hint']}")
     _say(args, *reports.identification_lines(report), f"results in {args.out}/")
     return 0
 
@@ -1090,7 +1092,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=1.0,
         help="relative standard deviation of the nominal file as the prior of the base "
-        "parameters (default 1 = 100 %%; 0: no prior, plain weighted least squares)",
+        "parameters (default 1 = 100 %%); with a prior no task coordinate is fitted worse than "
+        "by the nominal (0: no prior, plain weighted least squares)",
     )
     i.add_argument(
         "--mass-factor",
