@@ -18,7 +18,8 @@ from numpy.typing import ArrayLike
 
 from . import friction, kinematics
 from .closed_loop import ConstrainedModel, PlaneContact
-from .closed_loop.batch import CompletedSamples, complete_samples, solve_samples
+from .closed_loop.arguments import point_forces
+from .closed_loop.batch import CompletedSamples, complete_samples, solve_samples, sub_samples
 from .closed_loop.constraints import SurfaceContact
 from .distribution import (
     distribute,
@@ -252,22 +253,22 @@ class PinocchioRAPM:
         cm = self.free if counterpart else self.rapm
         # the same workspace checks (and messages) as the other methods, on the seed's kinematics
         ck, seeds = self._seeded(x, counterpart, check, allow_near_singular)
-        tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(
-            seeds, xd, xdd, [(self.bite_frame, f)]
-        )
-        _check_closed(cm, Q, residuals)
+        distributing = not counterpart and distribution != "min-norm"
+        state, tau, lam, residuals = self._completed(cm, seeds, xd, xdd, f, distributing)
+        Q, V, A = state.Q, state.V, state.A
         S = x.shape[0]
         loops = -lam[:, : cm.n_rigid_rows].reshape(S, 6, 3)
         hkp = lam[:, cm.n_rigid_rows :] if cm.planes else None
         motion = kinematics.ee_motion(self.mech, x, xd, xdd, counterpart=counterpart)
         z = infeasible = None
-        if not counterpart and distribution != "min-norm":
+        if distributing:
             # the 6RSS model with the RAPM's normal forces plus one unit at each condyle in turn:
             # it reproduces tau and the loops at hkp, so the differences are per unit force
             n = self._condyle_normals(motion.x6)  # (S, 2, 3)
             at_hkp = [hkp[:, k, None] * n[:, k] for k in range(2)]
             unit = [(at_hkp[0] + n[:, 0], at_hkp[1]), (at_hkp[0], at_hkp[1] + n[:, 1])]
-            tau2, loop2, res6 = self.condyle_force_batches(Q, V, A, f, unit)
+            state6 = self._condyle_state_of(state)
+            tau2, loop2, res6 = self.condyle_force_batches(Q, V, A, f, unit, state6)
             G = np.stack([tau2[0] - tau, tau2[1] - tau], axis=2)  # (S, 6, 2) per unit N
             dloops = np.stack([loop2[0] - loops, loop2[1] - loops], axis=-1)
             N2 = null_space_basis(ck.J_theta1)  # the seed's kinematics: J_theta1 of the poses
@@ -301,6 +302,34 @@ class PinocchioRAPM:
             z=z,
             infeasible=infeasible,
         )
+
+    def _completed(self, cm, seeds, xd, xdd, f, condyles: bool):
+        """``cm``'s completion of the seeds and its minimum-norm solve with the bite force.
+
+        With ``condyles`` the completion also holds the condyle frames' Jacobians (force
+        frames: bite point, left and right condyle), for :meth:`_condyle_state_of`.
+
+        Returns:
+            The ``CompletedSamples``, ``tau (S, 6)``, ``lambda (S, n_rows)`` and the residuals.
+
+        Raises:
+            WorkspaceError: constraints that do not close (``_check_closed``).
+        """
+        where = "batch_inverse_dynamics"
+        ((_, f),) = point_forces(where, cm, [(self.bite_frame, f)], seeds.shape[0])
+        frames = [self.bite_frame, *self.condyle_frames] if condyles else [self.bite_frame]
+        state = complete_samples(cm, seeds, xd, xdd, frames)
+        tau, lam, residuals = solve_samples(cm, state, [[f]])  # the bite force only
+        _check_closed(cm, state.Q, residuals)
+        return state, tau[0], lam[0], residuals
+
+    def _condyle_state_of(self, state: CompletedSamples) -> CompletedSamples:
+        """:meth:`condyle_state` from the RAPM's completion (``_completed`` with condyles).
+
+        The 6RSS rows are the RAPM's loop rows on the same states: no second Pinocchio pass.
+        """
+        rows = np.arange(self.free.n_rows)  # the loops come first in both models
+        return sub_samples(self.free, state, rows, state.J_f)
 
     def condyle_state(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> CompletedSamples:
         """The 6RSS model's completion of RAPM states, forces at the bite point and condyles.
@@ -432,9 +461,8 @@ class PinocchioRAPM:
         seeds = self.seed_configuration(
             x, counterpart=counterpart, check=check, allow_near_singular=allow_near_singular
         )
-        bite = (self.bite_frame, f)
-        tau, lam, Q, V, A, residuals = cm.batch_inverse_dynamics(seeds, xd, xdd, [bite])
-        _check_closed(cm, Q, residuals)
+        state, tau, lam, residuals = self._completed(cm, seeds, xd, xdd, f, not counterpart)
+        Q, V, A = state.Q, state.V, state.A
         motion = kinematics.ee_motion(mech, x, xd, xdd, counterpart=counterpart)
         S = x.shape[0]
         theta_d = V[:, self.crank_v]
@@ -446,7 +474,7 @@ class PinocchioRAPM:
             out = (motion, Q, V, A, tau + tau_friction, None, tau_friction)
             return self._result(*out, loop_forces=loops, residuals=residuals)
         normal = self._condyle_normals(motion.x6)  # (S, 2, 3)
-        state = self.condyle_state(Q, V, A)
+        state = self._condyle_state_of(state)
         # the condyle velocities in bulk: the frames' linear Jacobians (world axes) times v
         velocity = np.ascontiguousarray((state.J_f[1:] @ V[None, :, :, None])[..., 0])
         u = np.empty((2, S, 3))

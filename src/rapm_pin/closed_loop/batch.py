@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike
 
 from ..errors import ClosureError, ConstraintModelError
 from .arguments import configurations, numbers, point_forces, positive
+from .blocks import block_inverse, triangular_blocks
 from .constraints import frame_point_constraint, jacobian_rows
 from .inverse import minimum_norm
 from .projection import project_configuration
@@ -173,6 +174,42 @@ def complete_samples(
     return CompletedSamples(Q, V, A, J, J_f, Jo_inv, X, drift, rnea, pos_res)
 
 
+def sub_samples(
+    cm: ConstrainedModel, state: CompletedSamples, rows: np.ndarray, J_f: np.ndarray
+) -> CompletedSamples:
+    """The completed samples of a model whose rows are some rows of ``state``'s model.
+
+    The same tree and states (a state on all the rows is on some of them): the rows, drifts
+    and ``rnea`` are taken from ``state``, only ``J_o^-1`` and ``X`` of ``cm``'s task selection
+    are new; no Pinocchio pass (e.g. the 6RSS loops of the RAPM's completion).
+
+    Args:
+        cm: the constrained model, on ``state``'s tree, with a task selection leaving one
+            other joint rate per constraint row.
+        state: :func:`complete_samples` of the larger model.
+        rows: ``(cm.n_rows,)`` the indices of ``cm``'s rows among ``state``'s rows.
+        J_f: ``(n_forces, N, 3, nv)`` linear Jacobians of ``cm``'s force points at ``state.Q``.
+
+    Returns:
+        The :class:`CompletedSamples` of ``cm`` (``position``: the larger model's residuals).
+
+    Raises:
+        ConstraintModelError: no task selection, ``J_o`` not square, or singular at a sample.
+    """
+    if cm.task_v is None or cm.other_v.size != cm.n_rows or len(rows) != cm.n_rows:
+        raise ConstraintModelError(
+            "sub_samples needs a task selection leaving one other joint rate per constraint "
+            f"row ({cm.n_rows} rows, {len(rows)} given)"
+        )
+    J = np.take(state.J, rows, axis=1)
+    Jo_inv = task_inverses(cm, J)
+    X = Jo_inv @ np.take(J, cm.task_v, axis=2)
+    drift = np.take(state.drift, rows, axis=1)
+    return CompletedSamples(
+        state.Q, state.V, state.A, J, J_f, Jo_inv, X, drift, state.rnea, state.position
+    )
+
+
 def solve_samples(
     cm: ConstrainedModel, state: CompletedSamples, force_sets: Sequence[Sequence[ArrayLike]]
 ) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -229,10 +266,16 @@ def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:
 
     """
     Jo = np.take(J, cm.other_v, axis=2)  # take: 3x faster than J[..., o]
+    pattern = np.any(Jo != 0, axis=0)
+    key = pattern.tobytes()
+    if key not in cm._jo_blocks:
+        cm._jo_blocks[key] = triangular_blocks(pattern)
+    blocks = cm._jo_blocks[key]
     try:
-        inv = np.linalg.inv(Jo)
+        # block triangular (the RAPM: the planes' 2 x 2, then a 3 x 3 per chain): by blocks
+        inv = np.linalg.inv(Jo) if blocks is None else block_inverse(Jo, blocks)
         with np.errstate(over="ignore", invalid="ignore"):
-            size = np.sqrt((inv**2).sum(axis=(-2, -1)) * (Jo**2).sum(axis=(-2, -1)))
+            size = np.sqrt(np.einsum("nij,nij->n", inv, inv) * np.einsum("nij,nij->n", Jo, Jo))
         # LU meets an exact zero pivot only by luck of rounding: judge by the condition bound
         singular = ~(size < 1.0 / np.finfo(float).eps)
     except np.linalg.LinAlgError:
@@ -261,8 +304,8 @@ def batch_rows(
 
     Returns:
         ``J (N, n_rows, nv)``, ``J_f (len(force_frames), N, 3, nv)`` (linear rows in world
-        axes), the ``(N,)`` residuals and, for point rows, the frame positions ``P (N,
-        n_frames, 3)`` (else ``None``).
+        axes), the ``(N,)`` residuals and, for point rows, the :class:`PointStates` (frame
+        positions, placements and world Jacobians; else ``None``).
 
     """
     model, data = cm.model, cm.data
@@ -317,33 +360,52 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
         )
     models, datas, pairs = cm._point_stacks[key]
     stacked = np.empty((N, n_rigid + 3 * (n_planes + len(force_frames)), nv))
-    H = np.empty((N, len(points.joints), 4, 4))
+    J_world = np.empty((N, 6, nv))  # data.J: the drift needs it at the same q
+    joints, placements = points.joints, [None] * N
 
     def evaluate(n: int) -> None:
         pin.computeJointJacobians(model, data, Q[n])
         for c, cd in pairs:
             c.calc(model, data, cd)
         stacked[n] = jacobian_rows(pin.getConstraintsJacobian(model, data, models, datas), model.nv)
-        points.read_placements(data, H[n])
+        J_world[n] = data.J
+        oMi = data.oMi.tolist()  # one conversion; indexing the StdVec costs ~1 us a read
+        placements[n] = [oMi[j].homogeneous for j in joints]
 
     for n in range(N):
         evaluate(n)
+    H = np.array(placements).reshape(N, len(joints), 4, 4)  # one copy, not one per joint
     P = points.positions(H)
     pos_res = np.abs(point_rows.values(P, point_rows.offsets)).max(axis=1, initial=0.0)
     for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
         _project_sample(cm, Q, n, tol, pos_res)
         evaluate(n)
+        H[n] = placements[n]
         P[n] = points.positions(H[n : n + 1])[0]
     J = np.empty((N, m, nv))
     J[:, :n_rigid] = stacked[:, :n_rigid]
     plane_points = stacked[:, n_rigid : n_rigid + 3 * n_planes].reshape(N, n_planes, 3, nv)
     J[:, n_rigid:] = np.einsum("npkv,pk->npv", plane_points, normals)
     J_f = stacked[:, n_rigid + 3 * n_planes :].reshape(N, len(force_frames), 3, nv)
-    return J, np.swapaxes(J_f, 0, 1), pos_res, P
+    return J, np.swapaxes(J_f, 0, 1), pos_res, PointStates(P, H, J_world)
+
+
+class PointStates(NamedTuple):
+    """What :func:`batch_rows` read per sample for point rows, reused by the drift.
+
+    Attributes:
+        P: ``(N, n_frames, 3)`` frame positions (m).
+        H: ``(N, n_joints, 4, 4)`` their parent joints' placements.
+        J: ``(N, 6, nv)`` the world Jacobians ``data.J``.
+    """
+
+    P: np.ndarray
+    H: np.ndarray
+    J: np.ndarray
 
 
 def batch_drift(
-    cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, P: np.ndarray | None
+    cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, P: PointStates | None
 ) -> np.ndarray:
     """``drift = J_c_dot v`` of ``N`` states.
 
@@ -354,14 +416,16 @@ def batch_drift(
         cm: the constrained model.
         Q: ``(N, nq)`` configurations.
         V: ``(N, nv)`` velocities.
-        P: frame positions from :func:`batch_rows` (kept for the callers; the positions are
-            read again with the Jacobian rates).
+        P: the :class:`PointStates` :func:`batch_rows` read at ``Q`` (point rows: then only
+            the Jacobian rates are read), or ``None``.
 
     Returns:
         ``(N, n_rows)`` drifts.
 
     """
-    return cm._drifts(Q, V)
+    if P is None:
+        return cm._drifts(Q, V)
+    return cm._drifts(Q, V, J=P.J, H=P.H)
 
 
 def batch_rnea(cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> np.ndarray:

@@ -163,6 +163,8 @@ class ConstrainedModel(ConstraintStack):
         self.mujoco = None
         # (q bytes, v bytes, J, drift, J_o^-1) of the last complete_state, for forward_dynamics
         self._last_rows = None
+        # sparsity pattern of J_o -> its diagonal blocks (``blocks.triangular_blocks``)
+        self._jo_blocks = {}
 
     # ---- the algorithms, one module each -----------------------------------------------
     project_configuration = projection.project_configuration

@@ -1,0 +1,140 @@
+"""The inverse of ``J_o`` by its block-triangular structure (one small inverse per block).
+
+The other joints' columns ``J_o`` of a mechanism whose loops close on a common body are block
+triangular once rows and columns are ordered: the rows that only the common body's joints
+resolve (the RAPM's two HKP planes on ``PZ, RZ``) form a first block, each chain's loop rows
+a block on the chain's own joints that depends on the first block only. With a perfect
+matching of rows to columns (a structurally nonsingular ``J_o``) the strongly connected
+components of the row graph (row ``i`` -> row ``j`` when row ``i`` has an entry in the column
+matched to ``j``), in topological order, are the diagonal blocks ``D_k`` (Dulmage-Mendelsohn);
+then, by block forward substitution,
+
+    Y[c_k, :] = D_k^-1 (E_k - sum_{l < k} J_o[r_k, c_l] Y[c_l, :]),        Y = J_o^-1,
+
+with ``r_k, c_k`` the rows and columns of block ``k`` and ``E_k`` the rows ``r_k`` of the
+identity: the same inverse as a dense LU (to rounding), from inverses of the blocks' size.
+The pattern is that of the samples at hand (an entry zero at every sample is zero in the
+formula, exactly), so the structure never assumes what the data do not show.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+
+class Stage(NamedTuple):
+    """Diagonal blocks of one size solved together, after the blocks they depend on.
+
+    Attributes:
+        rows: ``(s, b)`` the rows of its ``s`` blocks of size ``b``.
+        cols: ``(s, b)`` their matched columns.
+        earlier: ``(p,)`` the columns of the blocks of the earlier stages.
+        earlier_rows: ``(p,)`` their rows: the only columns of ``J_o^-1`` besides ``rows``
+            that are nonzero in the rows ``cols`` of ``J_o^-1``.
+    """
+
+    rows: np.ndarray
+    cols: np.ndarray
+    earlier: np.ndarray
+    earlier_rows: np.ndarray
+
+
+def triangular_blocks(pattern: np.ndarray) -> list[Stage] | None:
+    """The diagonal blocks of a square sparsity pattern, grouped into stages of the substitution.
+
+    Args:
+        pattern: ``(m, m)`` booleans, ``True`` where ``J_o`` may be nonzero.
+
+    Returns:
+        The stages in the order of the module's substitution (a stage: blocks of one size
+        depending on earlier stages only), or ``None`` when the pattern is one block
+        (irreducible) or has no perfect matching (structurally singular).
+    """
+    from scipy.sparse import csr_matrix  # only here: the graph algorithms
+    from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching
+
+    m = pattern.shape[0]
+    if m < 2:
+        return None
+    match = maximum_bipartite_matching(csr_matrix(pattern), perm_type="column")  # row -> col
+    if np.any(match < 0):
+        return None
+    # row i depends on row j when row i has an entry in the column matched to row j
+    depends = pattern[:, match]
+    n_blocks, label = connected_components(csr_matrix(depends), directed=True, connection="strong")
+    if n_blocks < 2:
+        return None
+    members = [np.flatnonzero(label == b) for b in range(n_blocks)]
+    needs = [
+        {int(b) for b in label[np.flatnonzero(depends[rows].any(axis=0))]} - {k}
+        for k, rows in enumerate(members)
+    ]
+    stages, done = [], set()
+    while len(done) < n_blocks:  # Kahn: blocks after the blocks they depend on, by size
+        ready = [k for k in range(n_blocks) if k not in done and needs[k] <= done]
+        earlier_rows = np.sort(np.concatenate([members[k] for k in done] or [[]])).astype(int)
+        earlier = match[earlier_rows]
+        for size in sorted({members[k].size for k in ready}):
+            same = [k for k in ready if members[k].size == size]
+            rows = np.array([members[k] for k in same])
+            stages.append(Stage(rows, match[rows], earlier, earlier_rows))
+        done.update(ready)
+    return stages
+
+
+def block_inverse(Jo: np.ndarray, stages: list[Stage]) -> np.ndarray:
+    """``J_o^-1`` of every sample by block forward substitution (module equation).
+
+    Args:
+        Jo: ``(N, m, m)`` the other joints' columns, block triangular as ``stages`` say.
+        stages: :func:`triangular_blocks` of their pattern.
+
+    Returns:
+        ``(N, m, m)`` inverses (not finite where a diagonal block is singular).
+    """
+    N, m, _ = Jo.shape
+    inv = np.zeros((N, m, m))
+    with np.errstate(all="ignore"):
+        for stage in stages:
+            cols = stage.cols[:, :, None]
+            D = Jo[:, stage.rows[:, :, None], stage.cols[:, None, :]]  # (N, s, b, b)
+            D_inv = small_inverse(D)
+            inv[:, cols, stage.rows[:, None, :]] = D_inv  # Y[c_k, r_k] = D_k^-1
+            if stage.earlier.size:  # Y[c_k, r_<k] = -D_k^-1 J_o[r_k, c_<k] Y[c_<k, r_<k]
+                coupling = Jo[:, stage.rows[:, :, None], stage.earlier]  # (N, s, b, p)
+                solved = inv[:, stage.earlier[:, None], stage.earlier_rows]  # (N, p, p)
+                inv[:, cols, stage.earlier_rows] = -(D_inv @ (coupling @ solved[:, None]))
+    return inv
+
+
+def small_inverse(D: np.ndarray) -> np.ndarray:
+    """Inverses of many small matrices: closed form (adjugate over determinant) up to 3 x 3.
+
+    LAPACK's per-matrix call costs more than the arithmetic of a 3 x 3 (7500 of them: 2.6 ms
+    by ``np.linalg.inv``, ~0.3 ms here).
+
+    Args:
+        D: ``(..., b, b)`` matrices.
+
+    Returns:
+        ``(..., b, b)`` inverses (not finite where a matrix is exactly singular).
+    """
+    b = D.shape[-1]
+    with np.errstate(all="ignore"):
+        if b == 1:
+            return 1.0 / D
+        if b == 2:
+            a, c, d, e = D[..., 0, 0], D[..., 0, 1], D[..., 1, 0], D[..., 1, 1]
+            adj = np.stack([np.stack([e, -c], -1), np.stack([-d, a], -1)], -2)
+            return adj / (a * e - c * d)[..., None, None]
+        if b == 3:
+            r0, r1, r2 = D[..., 0, :], D[..., 1, :], D[..., 2, :]
+            adj = np.stack([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)], -1)
+            det = np.einsum("...i,...i->...", r0, adj[..., :, 0])
+            return adj / det[..., None, None]
+        try:
+            return np.linalg.inv(D)
+        except np.linalg.LinAlgError:  # an exactly singular matrix: flagged by the caller
+            return np.full_like(D, np.nan)

@@ -1,0 +1,90 @@
+"""The block-triangular ``J_o^-1`` and the 6RSS state from the RAPM's completion (issue 25).
+
+Both are shortcuts of the Pinocchio layer's batch: each is compared with the path it replaces
+(a dense inverse; the 6RSS model's own completion with its own Pinocchio pass).
+"""
+
+import numpy as np
+import pytest
+from conftest import assert_rel, random_feasible_poses
+
+from rapm_pin.closed_loop import batch
+from rapm_pin.closed_loop.blocks import block_inverse, small_inverse, triangular_blocks
+from rapm_pin.errors import ConstraintModelError
+from rapm_pin.pinocchio_model import PinocchioRAPM
+
+
+@pytest.fixture(scope="module")
+def pmodel(mech):
+    return PinocchioRAPM.from_mechanism(mech)
+
+
+@pytest.fixture(scope="module")
+def rapm_rows(pmodel, mech):
+    cm = pmodel.rapm
+    Q = pmodel.seed_configuration(random_feasible_poses(mech, 16, seed=41))
+    return cm, Q, batch.batch_rows(cm, Q, [], tol=1e-13)[0]
+
+
+def test_rapm_jo_is_the_planes_block_then_one_block_per_chain(rapm_rows):
+    cm, _, J = rapm_rows
+    Jo = J[:, :, cm.other_v]
+    stages = triangular_blocks(np.any(Jo != 0, axis=0))
+    # the two HKP planes resolve PZ and RZ alone; each chain's 3 loop rows its own 3 joints
+    assert [s.rows.shape for s in stages] == [(1, 2), (6, 3)]
+    assert sorted(stages[0].rows.ravel()) == [18, 19]
+    assert sorted(stages[1].earlier_rows) == [18, 19]
+    assert_rel(block_inverse(Jo, stages), np.linalg.inv(Jo), 1e-13, "J_o^-1 by blocks")
+
+
+def test_block_inverse_of_a_random_block_triangular_matrix():
+    rng = np.random.default_rng(3)
+    sizes = [2, 3, 1, 4, 3]
+    m = sum(sizes)
+    starts = np.cumsum([0] + sizes)
+    pattern = np.zeros((m, m), bool)
+    for k, (a, b) in enumerate(zip(starts[:-1], starts[1:])):
+        pattern[a:b, a:b] = True
+        for l in range(k):  # some couplings to earlier blocks
+            if (k + l) % 2:
+                pattern[a:b, starts[l] : starts[l + 1]] = True
+    rows, cols = rng.permutation(m), rng.permutation(m)  # hide the structure
+    pattern = pattern[rows][:, cols]
+    M = rng.standard_normal((7, m, m)) * pattern + 3 * np.eye(m)[rows][:, cols]
+    stages = triangular_blocks(np.any(M != 0, axis=0))
+    assert stages is not None and sum(s.rows.size for s in stages) == m
+    assert_rel(block_inverse(M, stages), np.linalg.inv(M), 1e-12, "random block triangular")
+
+
+def test_irreducible_or_structurally_singular_patterns_take_the_dense_path():
+    assert triangular_blocks(np.ones((4, 4), bool)) is None
+    singular = np.eye(3, dtype=bool)
+    singular[:, 2] = False
+    singular[2, 0] = True
+    assert triangular_blocks(singular) is None
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 5])
+def test_small_inverse_is_the_inverse(size):
+    D = np.random.default_rng(size).standard_normal((4, 6, size, size)) + 2 * np.eye(size)
+    assert_rel(small_inverse(D), np.linalg.inv(D), 1e-12, f"{size} x {size}")
+
+
+def test_a_singular_chain_block_names_the_sample(rapm_rows):
+    cm, _, J = rapm_rows
+    J = J.copy()
+    o = cm.other_v
+    J[5, 0:3, o[2]] = J[5, 0:3, o[3]]  # chain 1's block: two equal columns, det exactly 0
+    with pytest.raises(ConstraintModelError, match=r"^sample 5: task joints .*singular"):
+        batch.task_inverses(cm, J)
+
+
+def test_6rss_state_from_the_rapm_completion_is_its_own_completion(pmodel, mech, traj):
+    """``_condyle_state_of`` (no Pinocchio pass) equals the 6RSS model's own completion."""
+    seeds = pmodel.seed_configuration(traj.q[1000:1040])
+    xd, xdd, f = traj.qd[1000:1040], traj.qdd[1000:1040], traj.bite_force[1000:1040]
+    state, *_ = pmodel._completed(pmodel.rapm, seeds, xd, xdd, f, True)
+    derived = pmodel._condyle_state_of(state)
+    own = pmodel.condyle_state(state.Q, state.V, state.A)
+    for name in ("Q", "V", "A", "J", "J_f", "Jo_inv", "X", "drift", "rnea"):
+        assert_rel(getattr(derived, name), getattr(own, name), 1e-12, name)
