@@ -329,7 +329,7 @@ class PinocchioRAPM:
         The 6RSS rows are the RAPM's loop rows on the same states: no second Pinocchio pass.
         """
         rows = np.arange(self.free.n_rows)  # the loops come first in both models
-        return sub_samples(self.free, state, rows, state.J_f)
+        return sub_samples(self.free, state, rows, state.J_f, self.rapm)
 
     def condyle_state(self, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> CompletedSamples:
         """The 6RSS model's completion of RAPM states, forces at the bite point and condyles.

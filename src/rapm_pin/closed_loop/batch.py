@@ -38,7 +38,7 @@ from .blocks import block_inverse, triangular_blocks
 from .constraints import frame_point_constraint, jacobian_rows
 from .inverse import minimum_norm
 from .projection import project_configuration
-from .rank import certainly_full_row_rank, single_blas_thread, task_basis
+from .rank import certainly_full_row_rank, single_blas_thread
 from .results import InverseDynamicsSamples
 from .rows import stacked_constraints
 
@@ -175,7 +175,11 @@ def complete_samples(
 
 
 def sub_samples(
-    cm: ConstrainedModel, state: CompletedSamples, rows: np.ndarray, J_f: np.ndarray
+    cm: ConstrainedModel,
+    state: CompletedSamples,
+    rows: np.ndarray,
+    J_f: np.ndarray,
+    parent: ConstrainedModel | None = None,
 ) -> CompletedSamples:
     """The completed samples of a model whose rows are some rows of ``state``'s model.
 
@@ -189,6 +193,9 @@ def sub_samples(
         state: :func:`complete_samples` of the larger model.
         rows: ``(cm.n_rows,)`` the indices of ``cm``'s rows among ``state``'s rows.
         J_f: ``(n_forces, N, 3, nv)`` linear Jacobians of ``cm``'s force points at ``state.Q``.
+        parent: ``state``'s model. When its other rows are zero in ``cm``'s other columns at
+            every sample, its ``J_o`` is block triangular with ``cm``'s ``J_o`` as a diagonal
+            block, whose inverse is then a block of ``state.Jo_inv`` (not inverted again).
 
     Returns:
         The :class:`CompletedSamples` of ``cm`` (``position``: the larger model's residuals).
@@ -202,7 +209,16 @@ def sub_samples(
             f"row ({cm.n_rows} rows, {len(rows)} given)"
         )
     J = np.take(state.J, rows, axis=1)
-    Jo_inv = task_inverses(cm, J)
+    Jo_inv = None
+    if parent is not None and parent.other_v is not None and state.Jo_inv is not None:
+        cols = np.searchsorted(parent.other_v, cm.other_v)
+        rest = np.setdiff1d(np.arange(state.J.shape[1]), rows)
+        if np.array_equal(parent.other_v[np.minimum(cols, parent.other_v.size - 1)], cm.other_v):
+            coupling = np.take(np.take(state.J, rest, axis=1), cm.other_v, axis=2)
+            if not np.any(coupling):  # [[A, 0], [C, D]]: D^-1 is a block of the inverse
+                Jo_inv = np.take(np.take(state.Jo_inv, cols, axis=1), rows, axis=2)
+    if Jo_inv is None:
+        Jo_inv = task_inverses(cm, J)
     X = Jo_inv @ np.take(J, cm.task_v, axis=2)
     drift = np.take(state.drift, rows, axis=1)
     return CompletedSamples(
@@ -479,12 +495,12 @@ def task_minimum_norm(
     n_samples, m, nv = J.shape
     t, o, actuation = cm.task_v, cm.other_v, cm.actuation_matrix
     k, na = t.size, actuation.shape[1]
-    Nb = task_basis(t, o, X)  # (N, nv, k)
-    G = np.swapaxes(Nb, 1, 2) @ actuation  # (N, k, na) = (S N)^T
+    # G = (S N)^T with N = [I; -X] (rank.task_basis), without forming N: S^T_t - X^T S^T_o
+    G = actuation[t] - np.swapaxes(X, 1, 2) @ actuation[o]  # (N, k, na)
     GGt = G @ np.swapaxes(G, 1, 2)
     w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
     # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
-    cond2_N = 1.0 + (X**2).sum(axis=(1, 2))
+    cond2_N = 1.0 + np.einsum("nij,nij->n", X, X)
     rtol = cm.tolerances.rank_rtol
     margin = (0.1 / rtol) ** 2
     with np.errstate(divide="ignore", invalid="ignore"):

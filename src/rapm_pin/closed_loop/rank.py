@@ -171,7 +171,9 @@ def certainly_full_row_rank(
 
     """
     with np.errstate(over="ignore", invalid="ignore"):
-        bound = np.sqrt((Jo_inv**2).sum(axis=(-2, -1)) * (J**2).sum(axis=(-2, -1)))
+        bound = np.sqrt(
+            np.einsum("...ij,...ij->...", Jo_inv, Jo_inv) * np.einsum("...ij,...ij->...", J, J)
+        )
     return bound < 0.1 / rtol
 
 
