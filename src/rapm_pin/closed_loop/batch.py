@@ -35,12 +35,12 @@ from numpy.typing import ArrayLike
 from ..errors import ClosureError, ConstraintModelError
 from .arguments import configurations, numbers, point_forces, positive
 from .blocks import block_inverse, triangular_blocks
-from .constraints import frame_point_constraint, jacobian_rows
+from .constraints import jacobian_rows
 from .inverse import minimum_norm
+from .points import FramePoints
 from .projection import project_configuration
 from .rank import certainly_full_row_rank, single_blas_thread
 from .results import InverseDynamicsSamples
-from .rows import stacked_constraints
 
 if TYPE_CHECKING:  # the model binds batch_inverse_dynamics as its method
     from .model import ConstrainedModel
@@ -357,33 +357,27 @@ def _project_sample(cm: ConstrainedModel, Q: np.ndarray, n: int, tol: float, pos
 
 
 def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, tol: float):
-    """:func:`batch_rows` for point rows, three reads per sample.
+    """:func:`batch_rows` for point rows: two reads per sample, the rows in bulk.
 
-    One ``computeJointJacobians``, one ``getConstraintsJacobian`` (loops, plane points and force
-    points stacked, see :func:`.constraints.frame_point_constraint`) and the parent joints'
-    placements.
+    One ``computeJointJacobians`` per sample, then ``data.J`` and the parent joints' placements
+    are read; the frames' point Jacobians follow on all samples at once
+    (:meth:`.points.FramePoints.point_jacobians`): a loop's rows are ``J_p1 - J_p2``, exactly
+    what ``getConstraintsJacobian`` gives for a ``LOCAL_WORLD_ALIGNED`` ``CONTACT_3D``
+    (``tests/test_closed_loop_batch.py`` compares them), a plane's ``n . J_p``.
     """
     model, data = cm.model, cm.data
-    N, nv, m = Q.shape[0], model.nv, cm.n_rows
+    N, nv = Q.shape[0], model.nv
     point_rows = cm._points
-    points, normals = point_rows.frames, point_rows.normals
-    n_rigid, n_planes = cm.n_rigid_rows, normals.shape[0]
     key = tuple(force_frames)
-    if key not in cm._point_stacks:
-        aux = [r.plane.frame_id for r in cm.rows[len(cm.constraints) :]] + force_frames
-        cm._point_stacks[key] = stacked_constraints(
-            cm.constraints + [frame_point_constraint(model, f) for f in aux]
-        )
-    models, datas, pairs = cm._point_stacks[key]
-    stacked = np.empty((N, n_rigid + 3 * (n_planes + len(force_frames)), nv))
+    if key not in cm._point_stacks:  # the rows' frames, then the force points
+        cm._point_stacks[key] = FramePoints(model, point_rows.frames.frame_ids + force_frames)
+    points = cm._point_stacks[key]
+    n_row_frames = len(point_rows.frames.frame_ids)
     J_world = np.empty((N, 6, nv))  # data.J: the drift needs it at the same q
     joints, placements = points.joints, [None] * N
 
     def evaluate(n: int) -> None:
         pin.computeJointJacobians(model, data, Q[n])
-        for c, cd in pairs:
-            c.calc(model, data, cd)
-        stacked[n] = jacobian_rows(pin.getConstraintsJacobian(model, data, models, datas), model.nv)
         J_world[n] = data.J
         oMi = data.oMi.tolist()  # one conversion; indexing the StdVec costs ~1 us a read
         placements[n] = [oMi[j].homogeneous for j in joints]
@@ -392,26 +386,29 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
         evaluate(n)
     H = np.array(placements).reshape(N, len(joints), 4, 4)  # one copy, not one per joint
     P = points.positions(H)
-    pos_res = np.abs(point_rows.values(P, point_rows.offsets)).max(axis=1, initial=0.0)
+    pos_res = np.abs(point_rows.values(P[:, :n_row_frames], point_rows.offsets)).max(
+        axis=1, initial=0.0
+    )
     for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
         _project_sample(cm, Q, n, tol, pos_res)
         evaluate(n)
         H[n] = placements[n]
         P[n] = points.positions(H[n : n + 1])[0]
-    J = np.empty((N, m, nv))
-    J[:, :n_rigid] = stacked[:, :n_rigid]
-    plane_points = stacked[:, n_rigid : n_rigid + 3 * n_planes].reshape(N, n_planes, 3, nv)
-    J[:, n_rigid:] = np.einsum("npkv,pk->npv", plane_points, normals)
-    J_f = stacked[:, n_rigid + 3 * n_planes :].reshape(N, len(force_frames), 3, nv)
-    return J, np.swapaxes(J_f, 0, 1), pos_res, PointStates(P, H, J_world)
+    blocks = points.point_jacobians(J_world, P)  # per parent joint, its support's columns
+    J = point_rows.jacobian(blocks, N, nv)
+    J_f = np.zeros((len(force_frames), N, 3, nv))
+    for frames, columns, block in blocks:
+        for k in np.flatnonzero(frames >= n_row_frames):
+            J_f[frames[k] - n_row_frames][:, :, columns] = block[:, k]
+    return J, J_f, pos_res, PointStates(P[:, :n_row_frames], H, J_world)
 
 
 class PointStates(NamedTuple):
     """What :func:`batch_rows` read per sample for point rows, reused by the drift.
 
     Attributes:
-        P: ``(N, n_frames, 3)`` frame positions (m).
-        H: ``(N, n_joints, 4, 4)`` their parent joints' placements.
+        P: ``(N, n_frames, 3)`` positions of the rows' frames (m).
+        H: ``(N, n_joints, 4, 4)`` the parent joints' placements read.
         J: ``(N, 6, nv)`` the world Jacobians ``data.J``.
     """
 
@@ -441,7 +438,7 @@ def batch_drift(
     """
     if P is None:
         return cm._drifts(Q, V)
-    return cm._drifts(Q, V, J=P.J, H=P.H)
+    return cm._drifts(Q, V, J=P.J, P=P.P)
 
 
 def batch_rnea(cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> np.ndarray:

@@ -50,10 +50,15 @@ class FramePoints:
         #: ``(n_joints, nv)`` 1 on the velocity columns of the joint's support (root to joint)
         self.support = np.zeros((len(self.joints), model.nv))
         for k, j in enumerate(self.joints):
-            for i in model.supports[j]:
-                if i:
-                    joint = model.joints[i]
-                    self.support[k, joint.idx_v : joint.idx_v + joint.nv] = 1.0
+            self.support[k] = _support_columns(model, j)
+        #: for each joint: its support's velocity columns, and its frames (indices)
+        self.columns = [np.flatnonzero(row) for row in self.support]
+        self.frames_on = [np.flatnonzero(self.joint_of == k) for k in range(len(self.joints))]
+        #: ``(nv, nv)`` row ``i``: the support columns of the joint of velocity column ``i``
+        self.column_support = np.zeros((model.nv, model.nv))
+        for j in range(1, model.njoints):
+            joint = model.joints[j]
+            self.column_support[joint.idx_v : joint.idx_v + joint.nv] = _support_columns(model, j)
 
     def read_placements(self, data: pin.Data, out: np.ndarray) -> None:
         """Read the placements of the parent joints.
@@ -81,13 +86,14 @@ class FramePoints:
         return (Hf[..., :3, :3] @ self.local[..., None])[..., 0] + Hf[..., :3, 3]
 
     def classical_accelerations(
-        self, J: np.ndarray, dJ: np.ndarray, v: np.ndarray, P: np.ndarray
+        self, J: np.ndarray, dJ: np.ndarray | None, v: np.ndarray, P: np.ndarray
     ) -> np.ndarray:
         """``p_ddot (N, n_frames, 3)`` at ``a = 0`` (module equation).
 
         Args:
             J: ``(N, 6, nv)`` world Jacobian ``data.J``.
-            dJ: ``(N, 6, nv)`` its time variation ``data.dJ``.
+            dJ: ``(N, 6, nv)`` its time variation ``data.dJ``, or ``None``: then ``dJ v`` of
+                each joint by Pinocchio's own formula, in bulk (:meth:`joint_motions`).
             v: ``(N, nv)`` velocities.
             P: ``(N, n_frames, 3)`` positions.
 
@@ -95,12 +101,97 @@ class FramePoints:
             ``(N, n_frames, 3)`` classical accelerations in world axes (m/s^2).
 
         """
-        masked_v = v[:, :, None] * self.support.T  # (N, nv, n_joints)
-        twist = np.take(np.swapaxes(J @ masked_v, 1, 2), self.joint_of, axis=1)  # (N, n_f, 6)
-        acc = np.take(np.swapaxes(dJ @ masked_v, 1, 2), self.joint_of, axis=1)
+        if dJ is None:
+            twist, acc = self.joint_motions(J, v)
+            twist = np.take(twist, self.joint_of, axis=1)  # (N, n_f, 6)
+            acc = np.take(acc, self.joint_of, axis=1)
+        else:
+            masked_v = v[:, :, None] * self.support.T  # (N, nv, n_joints)
+            twist = np.take(np.swapaxes(J @ masked_v, 1, 2), self.joint_of, axis=1)
+            acc = np.take(np.swapaxes(dJ @ masked_v, 1, 2), self.joint_of, axis=1)
         w = twist[..., 3:]
         p_dot = twist[..., :3] + cross(w, P)
         return acc[..., :3] + cross(acc[..., 3:], P) + cross(w, p_dot)
+
+    def point_jacobians(self, J: np.ndarray, P: np.ndarray) -> list[tuple]:
+        """The linear Jacobians of the frame origins in world axes, from the joint Jacobians.
+
+        ``p_dot = v_j + w_j x p`` with ``(v_j; w_j) = J_j v`` (module docstring): each column
+        of the joint's support contributes ``J_lin + J_ang x p`` (what Pinocchio's
+        ``LOCAL_WORLD_ALIGNED`` frame Jacobian holds); the other columns are zero, so only the
+        support's are computed, all frames of a joint at once.
+
+        Args:
+            J: ``(N, 6, nv)`` world Jacobians ``data.J``.
+            P: ``(N, n_frames, 3)`` the frames' positions (:meth:`positions`).
+
+        Returns:
+            Per parent joint: ``(frames, columns, blocks)`` with ``frames`` the indices of its
+            frames, ``columns`` its support's velocity columns and ``blocks (N, len(frames),
+            3, len(columns))`` their Jacobians' nonzero columns.
+
+        """
+        out = []
+        for frames, columns in zip(self.frames_on, self.columns):
+            sub = np.take(J, columns, axis=2)  # (N, 6, c)
+            ang = sub[:, None, 3:, :]  # (N, 1, 3, c)
+            p = np.take(P, frames, axis=1)[..., None]  # (N, n, 3, 1)
+            block = np.empty((J.shape[0], frames.size, 3, columns.size))
+            np.multiply(ang[:, :, 1], p[:, :, 2], out=block[:, :, 0])
+            block[:, :, 0] -= ang[:, :, 2] * p[:, :, 1]
+            np.multiply(ang[:, :, 2], p[:, :, 0], out=block[:, :, 1])
+            block[:, :, 1] -= ang[:, :, 0] * p[:, :, 2]
+            np.multiply(ang[:, :, 0], p[:, :, 1], out=block[:, :, 2])
+            block[:, :, 2] -= ang[:, :, 1] * p[:, :, 0]
+            block += sub[:, None, :3, :]
+            out.append((frames, columns, block))
+        return out
+
+    def joint_motions(self, J: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Twists and accelerations at ``a = 0`` of the parent joints, from ``J`` alone.
+
+        Pinocchio's ``computeJointJacobiansTimeVariation`` sets each column of ``dJ`` to
+        ``o_v_i x J_i`` (spatial motion cross product, ``o_v_i`` the velocity of the column's
+        joint in world axes at the world origin); the same formula on all samples at once:
+        with ``c_k = J_k v_k``, ``o_v_i = sum_{k in support(i)} c_k`` and ``dJ_j v = sum_{i in
+        support(j)} o_v_i x c_i``.
+
+        Args:
+            J: ``(N, 6, nv)`` world Jacobians ``data.J``.
+            v: ``(N, nv)`` velocities.
+
+        Returns:
+            ``(N, n_joints, 6)`` twists ``(v_j; w_j)`` and accelerations ``(a_j; alpha_j) = dJ_j
+            v`` (world axes, at the world origin).
+
+        """
+        columns = np.swapaxes(J * v[:, None, :], 1, 2)  # (N, nv, 6): c_k
+        body = self.column_support @ columns  # (N, nv, 6): o_v of each column's joint
+        lin, ang = columns[..., :3], columns[..., 3:]
+        w = body[..., 3:]
+        rates = np.concatenate(
+            [cross(w, lin) + cross(body[..., :3], ang), cross(w, ang)], axis=-1
+        )  # (N, nv, 6): (dJ v)_i
+        return self.support @ columns, self.support @ rates
+
+
+def _add(J: np.ndarray, rows: np.ndarray, columns: np.ndarray, values: np.ndarray) -> None:
+    """``J[:, rows, columns] += values`` (distinct rows), by slices where the indices run on."""
+    rows_run = rows.size and np.all(np.diff(rows) == 1)
+    if rows_run and columns.size and np.all(np.diff(columns) == 1):
+        J[:, rows[0] : rows[-1] + 1, columns[0] : columns[-1] + 1] += values
+    else:
+        J[:, rows[:, None], columns] += values
+
+
+def _support_columns(model: pin.Model, joint_id: int) -> np.ndarray:
+    """``(nv,)``: 1 on the velocity columns of the joints from the root to ``joint_id``."""
+    out = np.zeros(model.nv)
+    for i in model.supports[joint_id]:
+        if i:
+            joint = model.joints[i]
+            out[joint.idx_v : joint.idx_v + joint.nv] = 1.0
+    return out
 
 
 class PointRows:
@@ -148,6 +239,34 @@ class PointRows:
         contact = np.take(X, self._first, axis=1) - np.take(X, self._second, axis=1)
         plane = np.einsum("npk,pk->np", np.take(X, self._plane_points, axis=1), self.normals)
         return np.concatenate([contact.reshape(X.shape[0], -1), plane - offsets], axis=1)
+
+    def jacobian(self, blocks: list[tuple], N: int, nv: int) -> np.ndarray:
+        """The rows' Jacobians (the derivative of :meth:`values`) from point Jacobians.
+
+        Args:
+            blocks: :meth:`FramePoints.point_jacobians` of frames whose first ones are
+                :attr:`frames`' (further frames, e.g. force points, are skipped).
+            N: samples.
+            nv: velocity dimension.
+
+        Returns:
+            ``(N, n_rows, nv)``: the contacts' ``J_1 - J_2`` (3 rows each), then ``n . J``.
+
+        """
+        n_contacts, n_planes = self._first.size, self.normals.shape[0]
+        J = np.zeros((N, 3 * n_contacts + n_planes, nv))
+        for frames, columns, block in blocks:
+            for side in (1.0, -1.0):  # frame 2c (+) and 2c + 1 (-) of contact c: rows 3c .. 3c + 2
+                on = (frames < 2 * n_contacts) & (frames % 2 == (side < 0))
+                if np.any(on):  # one sign at a time: no row twice in one assignment
+                    rows = (3 * (frames[on] // 2)[:, None] + np.arange(3)).ravel()
+                    _add(J, rows, columns, side * block[:, on].reshape(N, rows.size, -1))
+            plane = (frames >= 2 * n_contacts) & (frames < 2 * n_contacts + n_planes)
+            if np.any(plane):
+                k = frames[plane] - 2 * n_contacts
+                normal = np.einsum("npkc,pk->npc", block[:, plane], self.normals[k])
+                _add(J, 3 * n_contacts + k, columns, normal)
+        return J
 
 
 class LocalDrifts:

@@ -280,13 +280,14 @@ class ConstraintStack:
         return out
 
     def _drifts(
-        self, Q: np.ndarray, V: np.ndarray, J: np.ndarray | None = None, H: np.ndarray | None = None
+        self, Q: np.ndarray, V: np.ndarray, J: np.ndarray | None = None, P: np.ndarray | None = None
     ) -> np.ndarray:
         """``(N, n_rows)`` drifts of ``N`` states, in bulk where the rows allow.
 
         LOCAL rigid rows and point rows from one Jacobian rate per sample (:mod:`.points`),
         other rows row by row. Point rows take the world Jacobians ``J (N, 6, nv)`` and the
-        placements ``H`` already read at ``Q`` (``batch.PointStates``) when given.
+        rows' frame positions ``P`` already read at ``Q`` (``batch.PointStates``) when given:
+        then no Pinocchio call at all.
         """
         D = np.empty((Q.shape[0], self.n_rows))
         bulk = self._welds.points if self._welds is not None else None
@@ -297,12 +298,9 @@ class ConstraintStack:
                 self._drift(Q[n], V[n], out=D[n])
             return D
         N, nv = Q.shape[0], self.model.nv
-        if J is not None and H is not None and self._welds is None:
-            dJ = np.empty((N, 6, nv))
-            for n in range(N):
-                pin.computeJointJacobiansTimeVariation(self.model, self.data, Q[n], V[n])
-                dJ[n] = self.data.dJ
-            return self._points.values(bulk.classical_accelerations(J, dJ, V, bulk.positions(H)))
+        if J is not None and P is not None and self._welds is None:
+            # no Pinocchio pass: dJ v by Pinocchio's formula on the Jacobians read at Q
+            return self._points.values(bulk.classical_accelerations(J, None, V, P))
         J, dJ = np.empty((N, 6, nv)), np.empty((N, 6, nv))
         H = np.empty((N, len(bulk.joints), 4, 4))
         for n in range(N):
