@@ -4,10 +4,13 @@ Both are shortcuts of the Pinocchio layer's batch: each is compared with the pat
 (a dense inverse; the 6RSS model's own completion with its own Pinocchio pass).
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from conftest import assert_rel, random_feasible_poses
 
+import rapm_pin as rp
 from rapm_pin.closed_loop import batch
 from rapm_pin.closed_loop.blocks import block_inverse, small_inverse, triangular_blocks
 from rapm_pin.errors import ConstraintModelError
@@ -88,3 +91,66 @@ def test_6rss_state_from_the_rapm_completion_is_its_own_completion(pmodel, mech,
     own = pmodel.condyle_state(state.Q, state.V, state.A)
     for name in ("Q", "V", "A", "J", "J_f", "Jo_inv", "X", "drift", "rnea"):
         assert_rel(getattr(derived, name), getattr(own, name), 1e-12, name)
+
+
+def test_bulk_joint_rates_are_pinocchios_jacobian_time_variation(pmodel, mech):
+    """``FramePoints.joint_motions``: ``dJ_j v`` by ``o_v_i x J_i`` in bulk equals Pinocchio's."""
+    import pinocchio as pin
+
+    cm = pmodel.rapm
+    Q = pmodel.seed_configuration(random_feasible_poses(mech, 6, seed=43))
+    V = np.random.default_rng(8).standard_normal((Q.shape[0], cm.model.nv))
+    points = cm._points.frames
+    J, dJ = np.empty((6, 6, cm.model.nv)), np.empty((6, 6, cm.model.nv))
+    data = cm.model.createData()
+    for n in range(6):
+        pin.computeJointJacobiansTimeVariation(cm.model, data, Q[n], V[n])
+        J[n], dJ[n] = data.J, data.dJ
+    twist, acc = points.joint_motions(J, V)
+    masked = V[:, :, None] * points.support.T
+    assert_rel(twist, np.swapaxes(J @ masked, 1, 2), 1e-14, "twists")
+    assert_rel(acc, np.swapaxes(dJ @ masked, 1, 2), 1e-13, "dJ v")
+
+
+def test_bulk_point_jacobians_are_pinocchios_frame_jacobians(pmodel, mech):
+    import pinocchio as pin
+
+    cm = pmodel.rapm
+    Q = pmodel.seed_configuration(random_feasible_poses(mech, 3, seed=44))
+    frames = [pmodel.bite_frame, *pmodel.condyle_frames]
+    J, J_f, _, _ = batch.batch_rows(cm, Q, frames, tol=1e-13)
+    for n, q in enumerate(Q):
+        pin.computeJointJacobians(cm.model, cm.data, q)
+        pin.updateFramePlacements(cm.model, cm.data)
+        for k, frame in enumerate(frames):
+            own = pin.getFrameJacobian(cm.model, cm.data, frame, pin.LOCAL_WORLD_ALIGNED)[:3]
+            assert_rel(J_f[k, n], own, 1e-14, f"frame {frame}, sample {n}")
+
+
+BEFORE = Path(__file__).parent / "data" / "pinocchio_layer_before_issue25.npz"
+CURVED = Path(__file__).parents[1] / "examples" / "data" / "rapm_curved_eminence.toml"
+FRICTION = dict(
+    friction=0.1,
+    friction_velocity=1e-3,
+    viscous_friction=1e-4,
+    coulomb_friction=2e-3,
+    coulomb_velocity=0.05,
+)
+
+
+@pytest.mark.parametrize("surface", ["plane", "curved"])
+@pytest.mark.parametrize("with_friction", [False, True])
+@pytest.mark.parametrize("distribution", ["min-norm", "compressive-hkp"])
+def test_the_numbers_of_the_code_before_the_rework(surface, with_friction, distribution):
+    """The shortcuts change rounding only: 1e-12 against the dense, per-sample code's outputs."""
+    before = np.load(BEFORE)
+    if surface == "plane":
+        mech, traj = rp.load_mechanism(), rp.reference_trajectory().slice(1000, 1100)
+    else:
+        mech = rp.load_mechanism(CURVED)
+        traj = rp.reference_trajectory(duration=1.0).slice(500, 600)
+    mech = mech.with_friction(**FRICTION) if with_friction else mech
+    sol = rp.inverse_dynamics(mech, traj, "pinocchio", distribution=distribution)
+    name = f"{surface}/{'fric' if with_friction else 'nofric'}/{distribution}"
+    for key in ("tau", "hkp_force", "loop_forces"):
+        assert_rel(getattr(sol, key), before[f"{name}/{key}"], 1e-12, f"{name} {key}")

@@ -216,7 +216,11 @@ def sub_samples(
         if np.array_equal(parent.other_v[np.minimum(cols, parent.other_v.size - 1)], cm.other_v):
             coupling = np.take(np.take(state.J, rest, axis=1), cm.other_v, axis=2)
             if not np.any(coupling):  # [[A, 0], [C, D]]: D^-1 is a block of the inverse
-                Jo_inv = np.take(np.take(state.Jo_inv, cols, axis=1), rows, axis=2)
+                N, m = state.Jo_inv.shape[:2]
+                flat = (cols[:, None] * m + np.asarray(rows)).ravel()  # one take, not two
+                Jo_inv = np.take(state.Jo_inv.reshape(N, m * m), flat, axis=1).reshape(
+                    N, cols.size, len(rows)
+                )
     if Jo_inv is None:
         Jo_inv = task_inverses(cm, J)
     X = Jo_inv @ np.take(J, cm.task_v, axis=2)
