@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import assert_rel, random_feasible_poses
+from conftest import FRICTION, assert_rel, random_feasible_poses
 
 import rapm_pin as rp
 from rapm_pin.closed_loop import batch
@@ -129,13 +129,6 @@ def test_bulk_point_jacobians_are_pinocchios_frame_jacobians(pmodel, mech):
 
 BEFORE = Path(__file__).parent / "data" / "pinocchio_layer_before_issue25.npz"
 CURVED = Path(__file__).parents[1] / "examples" / "data" / "rapm_curved_eminence.toml"
-FRICTION = dict(
-    friction=0.1,
-    friction_velocity=1e-3,
-    viscous_friction=1e-4,
-    coulomb_friction=2e-3,
-    coulomb_velocity=0.05,
-)
 
 
 @pytest.mark.parametrize("surface", ["plane", "curved"])

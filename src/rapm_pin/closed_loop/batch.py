@@ -16,11 +16,15 @@ full row rank (:func:`.rank.certainly_full_row_rank`) and the singular values of
 (N^T N)^-1 G``, whose condition number is at most ``cond(G) cond(N)``, are all kept. The other
 samples go through the SVDs of :func:`.inverse.minimum_norm`.
 
-Pinocchio runs twice per sample: the rows at ``q`` (for point rows one ``computeJointJacobians``
-and one ``getConstraintsJacobian`` that also gives the plane and force points' Jacobians, see
-:func:`.constraints.frame_point_constraint`), then the drift (``computeJointJacobiansTimeVariation``
-and the bulk reads of :mod:`.points`) and ``rnea`` at ``(q, v)`` for all samples in one
-``pin.rneaInParallel`` call.
+For point rows (3-D contacts in ``LOCAL_WORLD_ALIGNED`` and planes, e.g. the RAPM) Pinocchio
+runs once per sample: ``computeJointJacobians`` at ``q``, whose ``data.J`` and parent-joint
+placements give, in bulk (:mod:`.points`), the rows (``J_p1 - J_p2``, ``n . J_p``), the force
+points' Jacobians and the drift (``dJ v`` by Pinocchio's own ``o_v x J_i``); then ``rnea`` at
+``(q, v, a)`` for all samples in one ``pin.rneaInParallel`` call. Other rows are read row by
+row. ``J_o^-1`` follows its block-triangular structure (:mod:`.blocks`); a model whose rows are
+some of another's (the RAPM's 6RSS) takes its completion from the other's
+(:func:`sub_samples`), and several sets of point forces share one completion
+(:func:`solve_samples`).
 """
 
 from __future__ import annotations
