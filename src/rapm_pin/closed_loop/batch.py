@@ -16,11 +16,15 @@ full row rank (:func:`.rank.certainly_full_row_rank`) and the singular values of
 (N^T N)^-1 G``, whose condition number is at most ``cond(G) cond(N)``, are all kept. The other
 samples go through the SVDs of :func:`.inverse.minimum_norm`.
 
-Pinocchio runs twice per sample: the rows at ``q`` (for point rows one ``computeJointJacobians``
-and one ``getConstraintsJacobian`` that also gives the plane and force points' Jacobians, see
-:func:`.constraints.frame_point_constraint`), then the drift (``computeJointJacobiansTimeVariation``
-and the bulk reads of :mod:`.points`) and ``rnea`` at ``(q, v)`` for all samples in one
-``pin.rneaInParallel`` call.
+For point rows (3-D contacts in ``LOCAL_WORLD_ALIGNED`` and planes, e.g. the RAPM) Pinocchio
+runs once per sample: ``computeJointJacobians`` at ``q``, whose ``data.J`` and parent-joint
+placements give, in bulk (:mod:`.points`), the rows (``J_p1 - J_p2``, ``n . J_p``), the force
+points' Jacobians and the drift (``dJ v`` by Pinocchio's own ``o_v x J_i``); then ``rnea`` at
+``(q, v, a)`` for all samples in one ``pin.rneaInParallel`` call. Other rows are read row by
+row. ``J_o^-1`` follows its block-triangular structure (:mod:`.blocks`); a model whose rows are
+some of another's (the RAPM's 6RSS) takes its completion from the other's
+(:func:`sub_samples`), and several sets of point forces share one completion
+(:func:`solve_samples`).
 """
 
 from __future__ import annotations
@@ -34,12 +38,13 @@ from numpy.typing import ArrayLike
 
 from ..errors import ClosureError, ConstraintModelError
 from .arguments import configurations, numbers, point_forces, positive
-from .constraints import frame_point_constraint, jacobian_rows
+from .blocks import block_inverse, triangular_blocks
+from .constraints import jacobian_rows
 from .inverse import minimum_norm
+from .points import FramePoints
 from .projection import project_configuration
-from .rank import certainly_full_row_rank, single_blas_thread, task_basis
+from .rank import certainly_full_row_rank, single_blas_thread
 from .results import InverseDynamicsSamples
-from .rows import stacked_constraints
 
 if TYPE_CHECKING:  # the model binds batch_inverse_dynamics as its method
     from .model import ConstrainedModel
@@ -173,6 +178,62 @@ def complete_samples(
     return CompletedSamples(Q, V, A, J, J_f, Jo_inv, X, drift, rnea, pos_res)
 
 
+def sub_samples(
+    cm: ConstrainedModel,
+    state: CompletedSamples,
+    rows: np.ndarray,
+    J_f: np.ndarray,
+    parent: ConstrainedModel | None = None,
+) -> CompletedSamples:
+    """The completed samples of a model whose rows are some rows of ``state``'s model.
+
+    The same tree and states (a state on all the rows is on some of them): the rows, drifts
+    and ``rnea`` are taken from ``state``, only ``J_o^-1`` and ``X`` of ``cm``'s task selection
+    are new; no Pinocchio pass (e.g. the 6RSS loops of the RAPM's completion).
+
+    Args:
+        cm: the constrained model, on ``state``'s tree, with a task selection leaving one
+            other joint rate per constraint row.
+        state: :func:`complete_samples` of the larger model.
+        rows: ``(cm.n_rows,)`` the indices of ``cm``'s rows among ``state``'s rows.
+        J_f: ``(n_forces, N, 3, nv)`` linear Jacobians of ``cm``'s force points at ``state.Q``.
+        parent: ``state``'s model. When its other rows are zero in ``cm``'s other columns at
+            every sample, its ``J_o`` is block triangular with ``cm``'s ``J_o`` as a diagonal
+            block, whose inverse is then a block of ``state.Jo_inv`` (not inverted again).
+
+    Returns:
+        The :class:`CompletedSamples` of ``cm`` (``position``: the larger model's residuals).
+
+    Raises:
+        ConstraintModelError: no task selection, ``J_o`` not square, or singular at a sample.
+    """
+    if cm.task_v is None or cm.other_v.size != cm.n_rows or len(rows) != cm.n_rows:
+        raise ConstraintModelError(
+            "sub_samples needs a task selection leaving one other joint rate per constraint "
+            f"row ({cm.n_rows} rows, {len(rows)} given)"
+        )
+    J = np.take(state.J, rows, axis=1)
+    Jo_inv = None
+    if parent is not None and parent.other_v is not None and state.Jo_inv is not None:
+        cols = np.searchsorted(parent.other_v, cm.other_v)
+        rest = np.setdiff1d(np.arange(state.J.shape[1]), rows)
+        if np.array_equal(parent.other_v[np.minimum(cols, parent.other_v.size - 1)], cm.other_v):
+            coupling = np.take(np.take(state.J, rest, axis=1), cm.other_v, axis=2)
+            if not np.any(coupling):  # [[A, 0], [C, D]]: D^-1 is a block of the inverse
+                N, m = state.Jo_inv.shape[:2]
+                flat = (cols[:, None] * m + np.asarray(rows)).ravel()  # one take, not two
+                Jo_inv = np.take(state.Jo_inv.reshape(N, m * m), flat, axis=1).reshape(
+                    N, cols.size, len(rows)
+                )
+    if Jo_inv is None:
+        Jo_inv = task_inverses(cm, J)
+    X = Jo_inv @ np.take(J, cm.task_v, axis=2)
+    drift = np.take(state.drift, rows, axis=1)
+    return CompletedSamples(
+        state.Q, state.V, state.A, J, J_f, Jo_inv, X, drift, state.rnea, state.position
+    )
+
+
 def solve_samples(
     cm: ConstrainedModel, state: CompletedSamples, force_sets: Sequence[Sequence[ArrayLike]]
 ) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -229,10 +290,16 @@ def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:
 
     """
     Jo = np.take(J, cm.other_v, axis=2)  # take: 3x faster than J[..., o]
+    pattern = np.any(Jo != 0, axis=0)
+    key = pattern.tobytes()
+    if key not in cm._jo_blocks:
+        cm._jo_blocks[key] = triangular_blocks(pattern)
+    blocks = cm._jo_blocks[key]
     try:
-        inv = np.linalg.inv(Jo)
+        # block triangular (the RAPM: the planes' 2 x 2, then a 3 x 3 per chain): by blocks
+        inv = np.linalg.inv(Jo) if blocks is None else block_inverse(Jo, blocks)
         with np.errstate(over="ignore", invalid="ignore"):
-            size = np.sqrt((inv**2).sum(axis=(-2, -1)) * (Jo**2).sum(axis=(-2, -1)))
+            size = np.sqrt(np.einsum("nij,nij->n", inv, inv) * np.einsum("nij,nij->n", Jo, Jo))
         # LU meets an exact zero pivot only by luck of rounding: judge by the condition bound
         singular = ~(size < 1.0 / np.finfo(float).eps)
     except np.linalg.LinAlgError:
@@ -261,8 +328,8 @@ def batch_rows(
 
     Returns:
         ``J (N, n_rows, nv)``, ``J_f (len(force_frames), N, 3, nv)`` (linear rows in world
-        axes), the ``(N,)`` residuals and, for point rows, the frame positions ``P (N,
-        n_frames, 3)`` (else ``None``).
+        axes), the ``(N,)`` residuals and, for point rows, the :class:`PointStates` (frame
+        positions, placements and world Jacobians; else ``None``).
 
     """
     model, data = cm.model, cm.data
@@ -298,52 +365,68 @@ def _project_sample(cm: ConstrainedModel, Q: np.ndarray, n: int, tol: float, pos
 
 
 def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, tol: float):
-    """:func:`batch_rows` for point rows, three reads per sample.
+    """:func:`batch_rows` for point rows: two reads per sample, the rows in bulk.
 
-    One ``computeJointJacobians``, one ``getConstraintsJacobian`` (loops, plane points and force
-    points stacked, see :func:`.constraints.frame_point_constraint`) and the parent joints'
-    placements.
+    One ``computeJointJacobians`` per sample, then ``data.J`` and the parent joints' placements
+    are read; the frames' point Jacobians follow on all samples at once
+    (:meth:`.points.FramePoints.point_jacobians`): a loop's rows are ``J_p1 - J_p2``, exactly
+    what ``getConstraintsJacobian`` gives for a ``LOCAL_WORLD_ALIGNED`` ``CONTACT_3D``
+    (``tests/test_closed_loop_batch.py`` compares them), a plane's ``n . J_p``.
     """
     model, data = cm.model, cm.data
-    N, nv, m = Q.shape[0], model.nv, cm.n_rows
+    N, nv = Q.shape[0], model.nv
     point_rows = cm._points
-    points, normals = point_rows.frames, point_rows.normals
-    n_rigid, n_planes = cm.n_rigid_rows, normals.shape[0]
     key = tuple(force_frames)
-    if key not in cm._point_stacks:
-        aux = [r.plane.frame_id for r in cm.rows[len(cm.constraints) :]] + force_frames
-        cm._point_stacks[key] = stacked_constraints(
-            cm.constraints + [frame_point_constraint(model, f) for f in aux]
-        )
-    models, datas, pairs = cm._point_stacks[key]
-    stacked = np.empty((N, n_rigid + 3 * (n_planes + len(force_frames)), nv))
-    H = np.empty((N, len(points.joints), 4, 4))
+    if key not in cm._point_stacks:  # the rows' frames, then the force points
+        cm._point_stacks[key] = FramePoints(model, point_rows.frames.frame_ids + force_frames)
+    points = cm._point_stacks[key]
+    n_row_frames = len(point_rows.frames.frame_ids)
+    J_world = np.empty((N, 6, nv))  # data.J: the drift needs it at the same q
+    joints, placements = points.joints, [None] * N
 
     def evaluate(n: int) -> None:
         pin.computeJointJacobians(model, data, Q[n])
-        for c, cd in pairs:
-            c.calc(model, data, cd)
-        stacked[n] = jacobian_rows(pin.getConstraintsJacobian(model, data, models, datas), model.nv)
-        points.read_placements(data, H[n])
+        J_world[n] = data.J
+        oMi = data.oMi.tolist()  # one conversion; indexing the StdVec costs ~1 us a read
+        placements[n] = [oMi[j].homogeneous for j in joints]
 
     for n in range(N):
         evaluate(n)
+    H = np.array(placements).reshape(N, len(joints), 4, 4)  # one copy, not one per joint
     P = points.positions(H)
-    pos_res = np.abs(point_rows.values(P, point_rows.offsets)).max(axis=1, initial=0.0)
+    pos_res = np.abs(point_rows.values(P[:, :n_row_frames], point_rows.offsets)).max(
+        axis=1, initial=0.0
+    )
     for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
         _project_sample(cm, Q, n, tol, pos_res)
         evaluate(n)
+        H[n] = placements[n]
         P[n] = points.positions(H[n : n + 1])[0]
-    J = np.empty((N, m, nv))
-    J[:, :n_rigid] = stacked[:, :n_rigid]
-    plane_points = stacked[:, n_rigid : n_rigid + 3 * n_planes].reshape(N, n_planes, 3, nv)
-    J[:, n_rigid:] = np.einsum("npkv,pk->npv", plane_points, normals)
-    J_f = stacked[:, n_rigid + 3 * n_planes :].reshape(N, len(force_frames), 3, nv)
-    return J, np.swapaxes(J_f, 0, 1), pos_res, P
+    blocks = points.point_jacobians(J_world, P)  # per parent joint, its support's columns
+    J = point_rows.jacobian(blocks, N, nv)
+    J_f = np.zeros((len(force_frames), N, 3, nv))
+    for frames, columns, block in blocks:
+        for k in np.flatnonzero(frames >= n_row_frames):
+            J_f[frames[k] - n_row_frames][:, :, columns] = block[:, k]
+    return J, J_f, pos_res, PointStates(P[:, :n_row_frames], H, J_world)
+
+
+class PointStates(NamedTuple):
+    """What :func:`batch_rows` read per sample for point rows, reused by the drift.
+
+    Attributes:
+        P: ``(N, n_frames, 3)`` positions of the rows' frames (m).
+        H: ``(N, n_joints, 4, 4)`` the parent joints' placements read.
+        J: ``(N, 6, nv)`` the world Jacobians ``data.J``.
+    """
+
+    P: np.ndarray
+    H: np.ndarray
+    J: np.ndarray
 
 
 def batch_drift(
-    cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, P: np.ndarray | None
+    cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, P: PointStates | None
 ) -> np.ndarray:
     """``drift = J_c_dot v`` of ``N`` states.
 
@@ -354,14 +437,16 @@ def batch_drift(
         cm: the constrained model.
         Q: ``(N, nq)`` configurations.
         V: ``(N, nv)`` velocities.
-        P: frame positions from :func:`batch_rows` (kept for the callers; the positions are
-            read again with the Jacobian rates).
+        P: the :class:`PointStates` :func:`batch_rows` read at ``Q`` (point rows: then only
+            the Jacobian rates are read), or ``None``.
 
     Returns:
         ``(N, n_rows)`` drifts.
 
     """
-    return cm._drifts(Q, V)
+    if P is None:
+        return cm._drifts(Q, V)
+    return cm._drifts(Q, V, J=P.J, P=P.P)
 
 
 def batch_rnea(cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> np.ndarray:
@@ -415,12 +500,12 @@ def task_minimum_norm(
     n_samples, m, nv = J.shape
     t, o, actuation = cm.task_v, cm.other_v, cm.actuation_matrix
     k, na = t.size, actuation.shape[1]
-    Nb = task_basis(t, o, X)  # (N, nv, k)
-    G = np.swapaxes(Nb, 1, 2) @ actuation  # (N, k, na) = (S N)^T
+    # G = (S N)^T with N = [I; -X] (rank.task_basis), without forming N: S^T_t - X^T S^T_o
+    G = actuation[t] - np.swapaxes(X, 1, 2) @ actuation[o]  # (N, k, na)
     GGt = G @ np.swapaxes(G, 1, 2)
     w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
     # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
-    cond2_N = 1.0 + (X**2).sum(axis=(1, 2))
+    cond2_N = 1.0 + np.einsum("nij,nij->n", X, X)
     rtol = cm.tolerances.rank_rtol
     margin = (0.1 / rtol) ** 2
     with np.errstate(divide="ignore", invalid="ignore"):

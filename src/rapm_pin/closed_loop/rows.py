@@ -279,11 +279,15 @@ class ConstraintStack:
             out[s] = r.drift(self.model, self.data)
         return out
 
-    def _drifts(self, Q: np.ndarray, V: np.ndarray) -> np.ndarray:
+    def _drifts(
+        self, Q: np.ndarray, V: np.ndarray, J: np.ndarray | None = None, P: np.ndarray | None = None
+    ) -> np.ndarray:
         """``(N, n_rows)`` drifts of ``N`` states, in bulk where the rows allow.
 
         LOCAL rigid rows and point rows from one Jacobian rate per sample (:mod:`.points`),
-        other rows row by row.
+        other rows row by row. Point rows take the world Jacobians ``J (N, 6, nv)`` and the
+        rows' frame positions ``P`` already read at ``Q`` (``batch.PointStates``) when given:
+        then no Pinocchio call at all.
         """
         D = np.empty((Q.shape[0], self.n_rows))
         bulk = self._welds.points if self._welds is not None else None
@@ -294,6 +298,9 @@ class ConstraintStack:
                 self._drift(Q[n], V[n], out=D[n])
             return D
         N, nv = Q.shape[0], self.model.nv
+        if J is not None and P is not None and self._welds is None:
+            # no Pinocchio pass: dJ v by Pinocchio's formula on the Jacobians read at Q
+            return self._points.values(bulk.classical_accelerations(J, None, V, P))
         J, dJ = np.empty((N, 6, nv)), np.empty((N, 6, nv))
         H = np.empty((N, len(bulk.joints), 4, 4))
         for n in range(N):
