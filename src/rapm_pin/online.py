@@ -65,6 +65,10 @@ class Status(IntEnum):
     INVALID_INPUT = kernel.INVALID_INPUT
     #: an output that is not a writable float64 array of its shape (``(6,)``, ``(2,)``, ``(4,)``)
     INVALID_OUTPUT = kernel.INVALID_OUTPUT
+    #: no regular solution ``Z, gamma`` of the HKP surface equations on second-order surfaces
+    #: (Newton did not converge or ``dF/d(Z, gamma)`` is singular) at the pose or at an iterate
+    #: of the forward kinematics; the warm start is kept
+    PARASITIC_SOLVE_FAILED = kernel.PARASITIC_SOLVE_FAILED
 
 
 _F64 = np.dtype(np.float64)
@@ -450,4 +454,11 @@ class OnlineInverseDynamics:
                 0,
             )
         what = status.name.lower().replace("_", " ")
+        if status == Status.PARASITIC_SOLVE_FAILED:  # at an iterate of the forward kinematics
+            what = (
+                "no regular solution Z, gamma of the HKP surface equations at an iterate of the "
+                "forward kinematics from the warm start q = "
+                f"{np.array2string(q_prev, precision=6)} (Newton did not converge or "
+                "dF/d(Z, gamma) is singular)"
+            )
         raise WorkspaceError(f"sample 0: {what} (status {int(status)})", 0)

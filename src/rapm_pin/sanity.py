@@ -101,3 +101,42 @@ def sample_scales(weight: float, crank_radius_max: float, bite) -> tuple[float, 
 def _scales_batch(weight, crank_radius_max, bite, tau_s, F_s):
     for n in range(bite.shape[0]):
         tau_s[n], F_s[n] = sample_scales(weight, crank_radius_max, bite[n])
+
+
+@njit(cache=True)
+def first_beyond(weight, crank_radius_max, tau, hkp, bite, factor):
+    """The first sample beyond ``factor`` static scales, or -1 (``solve.check_sanity``'s test).
+
+    A sample is beyond when a torque or HKP force is not finite, or ``max_i |tau_i| / tau_s``
+    or ``max_k |N_k| / F_s`` is not ``<= factor`` (the same divisions as the numpy path that
+    writes the message).
+
+    Args:
+        weight: ``scale_weight(mech)`` (N).
+        crank_radius_max: ``max_i |G_i S_i|`` (m).
+        tau: ``(n, 6)`` torques (N*m).
+        hkp: ``(n, 2)`` HKP forces (N), or ``(0, 2)`` for none.
+        bite: ``(n, 3)`` or ``(1, 3)`` bite forces (N).
+        factor: the bound in static scales.
+
+    Returns:
+        The sample's row, or -1.
+    """
+    for n in range(tau.shape[0]):
+        tau_s, F_s = sample_scales(weight, crank_radius_max, bite[n if bite.shape[0] > 1 else 0])
+        top = 0.0
+        for i in range(tau.shape[1]):
+            if not math.isfinite(tau[n, i]):
+                return n
+            top = max(top, abs(tau[n, i]))
+        if not top / tau_s <= factor:
+            return n
+        if hkp.shape[0] > 0:
+            top = 0.0
+            for k in range(hkp.shape[1]):
+                if not math.isfinite(hkp[n, k]):
+                    return n
+                top = max(top, abs(hkp[n, k]))
+            if not top / F_s <= factor:
+                return n
+    return -1

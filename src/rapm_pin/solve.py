@@ -21,7 +21,7 @@ from .errors import (
 )
 from .mechanism import Mechanism
 from .methods import METHODS, MethodResult
-from .sanity import SANITY_FACTOR, static_scales
+from .sanity import SANITY_FACTOR, first_beyond, scale_weight, static_scales
 from .trajectory import Trajectory
 from .validation import check_choice, check_distribution, check_positive_int, check_sanity_factor
 
@@ -367,6 +367,19 @@ def check_sanity(
         ImplausibleResultError: naming the sample by its row (``"sample n: "``; the chunk loop
             shifts it and adds its time).
     """
+    f = np.atleast_2d(np.asarray(bite_force, float))
+    if (
+        isinstance(tau, np.ndarray)
+        and tau.dtype == np.float64
+        and tau.ndim == 2
+        and f.shape[0] in (1, tau.shape[0])
+        and (hkp_force is None or np.shape(hkp_force) == (tau.shape[0], 2))
+    ):  # the compiled test first: the numpy path below only for a message
+        hkp = np.empty((0, 2)) if hkp_force is None else np.asarray(hkp_force, float)
+        contiguous = (np.ascontiguousarray(a) for a in (tau, hkp, f))
+        weight, radius = scale_weight(mech), float(np.max(mech.crank_radius))
+        if first_beyond(weight, radius, *contiguous, float(factor)) < 0:
+            return
     tau_s, F_s = static_scales(mech, bite_force)
     finite = np.all(np.isfinite(tau), axis=1)
     ratio = np.max(np.abs(tau), axis=1) / tau_s

@@ -22,6 +22,7 @@ from ..distribution import (
 )
 from ..kernels import batch
 from ..kernels.params import pack
+from ..kinematics import workspace
 from ..mechanism import Mechanism
 from ..methods import ChunkSolver, MethodResult
 from .bodies import coupler_wrenches, crank_axial_inertia, crank_gravity_moments
@@ -31,13 +32,148 @@ from .dense import hkp_wrench_basis
 def prepare(mech: Mechanism) -> ChunkSolver:
     """The chunk solver of the method contract (``rapm_pin.methods``): ``solve`` on ``mech``.
 
+    The chunk solver gives the numbers of ``solve`` in one compiled pass per sample
+    (``kernels.batch.denoc_fused``) that keeps only what a ``MethodResult`` holds: ``chains``
+    and ``R`` are None. A distribution without friction (its HKP sensitivity needs the chain
+    kinematics) and a sample that needs a message take ``solve`` itself.
+
     Args:
         mech: the mechanism.
 
     Returns:
-        ``solve`` with ``mech`` bound (DeNOC builds nothing per mechanism).
+        The chunk solver, ``solve``'s keywords, with ``mech`` bound (DeNOC builds nothing per
+        mechanism).
     """
-    return functools.partial(solve, mech)
+    return functools.partial(solve_lean, mech)
+
+
+def solve_lean(
+    mech: Mechanism,
+    x: ArrayLike,
+    xd: ArrayLike,
+    xdd: ArrayLike,
+    bite_force: ArrayLike,
+    *,
+    counterpart: bool = False,
+    check: bool = True,
+    allow_near_singular: bool = False,
+    distribution: str = "min-norm",
+    weights: ArrayLike | None = None,
+    torque_limit: ArrayLike | None = None,
+    margin: float = 0.0,
+    solver: str = "exact",
+) -> MethodResult:
+    """``solve`` without the intermediates: the same numbers, ``chains`` and ``R`` left None.
+
+    One pass of ``kernels.batch.denoc_fused`` over the samples writes the torques, the HKP
+    forces and the crank and 6-D motion, nothing else (issue 25: the intermediates of the
+    unfused path, ~2 kB a sample, cost as much as the arithmetic). Where the kernel flags a
+    sample (a workspace check, a condition number at the limit, a failed parasitic solve) the
+    chunk is solved again by ``solve``, which raises or warns with its message.
+
+    Args:
+        mech: the mechanism.
+        x: ``(n, 4)`` task poses (or ``(n, 6)`` ``x6`` for the counterpart), as in ``solve``.
+        xd: their rates, same shape.
+        xdd: their accelerations, same shape.
+        bite_force: ``(n, 3)`` bite force (N).
+        counterpart: the 6RSS on the 6-D motion (no HKPs).
+        check: run the workspace checks.
+        allow_near_singular: warn instead of raising near singularities.
+        distribution: a strategy of ``rapm_pin.distribution.STRATEGIES``.
+        weights: ``weighted``: 6 positive numbers or an SPD ``(6, 6)`` matrix.
+        torque_limit: ``(6,)`` or one number (N*m), for ``bounded`` and ``min-hkp-load``.
+        margin: HKP margin (N) of ``compressive-hkp``.
+        solver: ``"exact"`` or ``"library"`` (``distribution.distribute``).
+
+    Returns:
+        ``MethodResult`` as ``solve``'s, with ``chains`` and ``R`` None.
+
+    Raises:
+        WorkspaceError: a pose outside the workspace (sample index from 0 in the chunk).
+
+    Warns:
+        NearSingularWarning: near-singular samples with ``allow_near_singular=True``.
+    """
+    keywords = dict(
+        counterpart=counterpart,
+        check=check,
+        allow_near_singular=allow_near_singular,
+        distribution=distribution,
+        weights=weights,
+        torque_limit=torque_limit,
+        margin=margin,
+        solver=solver,
+    )
+    friction = mech.has_friction
+    if distribution != "min-norm" and not friction:
+        return solve(mech, x, xd, xdd, bite_force, **keywords)
+    n = 6 if counterpart else 4
+    name = "x6" if counterpart else "q"
+    q = np.ascontiguousarray(kinematics.as_batch(x, n, name)[0])
+    qd = np.ascontiguousarray(kinematics.as_batch(xd, n, "qd")[0])
+    qdd = np.ascontiguousarray(kinematics.as_batch(xdd, n, "qdd")[0])
+    f = np.ascontiguousarray(np.atleast_2d(np.asarray(bite_force, dtype=float)))
+    N = q.shape[0]
+    if qd.shape[0] != N or qdd.shape[0] != N:
+        return solve(mech, x, xd, xdd, bite_force, **keywords)
+    out = np.empty((7, N, 6))  # x6, x6_d, x6_dd, theta, theta_d, theta_dd, tau
+    lam = np.empty((N, 2))
+    N_f = N if friction else 1
+    tau_friction = np.zeros((N, 6)) if not friction else np.empty((N, 6))
+    quadrant, infeasible = np.empty(N_f, np.int64), np.zeros(N_f, dtype=np.bool_)
+    if friction:
+        L_T = (
+            np.eye(6)
+            if weights is None or distribution != "weighted"
+            else np.ascontiguousarray(np.linalg.cholesky(weight_matrix(weights)).T)
+        )
+        strategy = STRATEGIES.index(distribution)
+        limit = strategy_limits(torque_limit, distribution)
+    else:
+        L_T, strategy, limit = np.eye(6), 0, np.zeros(6)
+    pk = pack(mech)
+    first = batch.denoc_fused(
+        pk.P,
+        pk.C,
+        counterpart,
+        check,
+        float(workspace.COND_LIMIT),
+        friction,
+        q,
+        qd,
+        qdd,
+        f,
+        L_T,
+        strategy,
+        limit,
+        float(margin),
+        *out,
+        lam,
+        tau_friction,
+        quadrant,
+        infeasible,
+    )
+    if first >= 0:  # the unfused path names the sample (the same numbers where it does not)
+        return solve(mech, x, xd, xdd, bite_force, **keywords)
+    x6, x6_d, x6_dd, theta, theta_d, theta_dd, tau = out
+    extra = {}
+    if friction and not counterpart:
+        extra["quadrant"] = quadrant
+        if distribution != "min-norm":
+            extra["infeasible"] = infeasible
+    return MethodResult(
+        tau=tau,
+        hkp_force=None if counterpart else lam,
+        theta=theta,
+        theta_d=theta_d,
+        theta_dd=theta_dd,
+        x6=x6,
+        x6_d=x6_d,
+        x6_dd=x6_dd,
+        tau_friction=tau_friction,
+        **extra,
+    )
 
 
 def solve(

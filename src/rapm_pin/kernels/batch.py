@@ -10,16 +10,16 @@ import numpy as np
 from numba import njit
 
 from . import chains, checks, distribution, dynamics, fk, task
-from .layout import MU
+from .layout import MU, SURFACE
 
 
 @njit(cache=True, error_model="numpy")
 def parasitic(P, q, order, Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq):
-    """Eq. (5) and its derivatives for ``q (N, 4)``."""
-    trig = np.empty(6)
+    """Eq. (5) and its derivatives for ``q (N, 4)`` (warm-started along the samples)."""
+    trig, warm = np.empty(6), np.full(2, np.nan)
     for i in range(q.shape[0]):
         Z[i], gamma[i] = task.parasitic(
-            P, q[i], order, Z_q[i], gamma_q[i], Z_qq[i], gamma_qq[i], trig
+            P, q[i], order, Z_q[i], gamma_q[i], Z_qq[i], gamma_qq[i], trig, warm
         )
 
 
@@ -43,10 +43,13 @@ def angular_velocity_map(alpha, beta, E):
 def ee_motion(
     P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot
 ):
-    """``task.ee_motion`` for every sample; the rate outputs have one row below their level."""
+    """``task.ee_motion`` for every sample; the rate outputs have one row below their level.
+
+    The parasitic solve on second-order surfaces starts from the previous sample's solution.
+    """
     H1 = np.empty((4, 4))
     H2 = np.empty((4, 4))
-    trig = np.empty(6)
+    trig, warm = np.empty(6), np.full(2, np.nan)
     for i in range(q.shape[0]):
         j1 = i if level >= 1 else 0
         j2 = i if level >= 2 else 0
@@ -70,6 +73,7 @@ def ee_motion(
             H1,
             H2,
             trig,
+            warm,
         )
 
 
@@ -124,42 +128,42 @@ def chain_kinematics(
         j1 = i if level >= 1 else 0
         j2 = i if level >= 2 else 0
         h = i if use_hint else 0
-        chains.chain_kinematics(
-            C,
-            x6[i, :3],
-            R[i],
-            A[i],
-            qd[j1],
-            t_EE[j1],
-            t_EE_dot[j2],
-            level,
-            use_hint,
-            theta_hint[h],
-            theta[i],
-            ratio[i],
-            GS[i],
-            r_M[i],
-            SM[i],
-            q_GS[i],
-            J_EE[i],
-            J_theta1[i],
-            theta_d[j1],
-            theta_dd[j2],
-            V_S[j1],
-            V_M[j1],
-            A_S[j2],
-            A_M[j2],
-        )
-        checks.gram(J_theta1[i], G)
-        checks.cholesky(G, gram_chol[i])
-        if check:
-            checks.chain_flags(
-                C, theta[i], ratio[i], GS[i], SM[i], q_GS[i], flags[i], ujoint_sin[i]
-            )
-            condyle_flags[i] = checks.condyle_flags(P, x6[i, :3], R[i], condyles[i])
-            cond_J_theta1[i] = np.sqrt(checks.spd_cond(G, gram_chol[i], hi[:n], lo[:n], w[:n]))
-            if check_J_EE:
-                cond_J_EE[i] = checks.conditioning(J_EE[i], G6, L6, hi, lo, w)
+        c = i if check else 0
+        cond_J_theta1[c], cond_J_EE[c] = _chain_sample(
+            P, C, x6[i], R[i], A[i], qd[j1], t_EE[j1], t_EE_dot[j2], level, use_hint,
+            theta_hint[h], check, check_J_EE, theta[i], ratio[i], GS[i], r_M[i], SM[i],
+            q_GS[i], J_EE[i], J_theta1[i], theta_d[j1], theta_dd[j2], V_S[j1], V_M[j1],
+            A_S[j2], A_M[j2], gram_chol[i], flags[c], ujoint_sin[c], condyle_flags[c:c + 1],
+            condyles[c], G, G6, L6, hi, lo, w,
+        )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _chain_sample(
+    P, C, x6, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_hint, check, check_J_EE, theta,
+    ratio, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M, gram_chol,
+    flags, ujoint_sin, condyle_flag, condyles, G, G6, L6, hi, lo, w,
+):  # fmt: skip
+    """``chains.chain_kinematics``, the Gram factor and (with ``check``) the flags of one sample.
+
+    Writes ``condyle_flag[0]``; returns ``(cond(J_theta1), cond(J_EE))`` (only with ``check``,
+    the latter only with ``check_J_EE``; else the inputs' placeholders 0).
+    """
+    n = A.shape[1]
+    chains.chain_kinematics(
+        C, x6[:3], R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_hint, theta, ratio, GS,
+        r_M, SM, q_GS, J_EE, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M,
+    )  # fmt: skip
+    checks.gram(J_theta1, G)
+    checks.cholesky(G, gram_chol)
+    cond_theta1 = cond_EE = 0.0
+    if check:
+        checks.chain_flags(C, theta, ratio, GS, SM, q_GS, flags, ujoint_sin)
+        condyle_flag[0] = checks.condyle_flags(P, x6[:3], R, condyles)
+        cond_theta1 = np.sqrt(checks.spd_cond(G, gram_chol, hi[:n], lo[:n], w[:n]))
+        if check_J_EE:
+            cond_EE = checks.conditioning(J_EE, G6, L6, hi, lo, w)
+    return cond_theta1, cond_EE
 
 
 @njit(cache=True, error_model="numpy")
@@ -207,32 +211,30 @@ def denoc(
     n = A.shape[2]
     x = np.empty(n)
     B = np.empty((6, 2))
-    LU = np.empty((6, 6))
+    LU, piv = np.empty((6, 6)), np.empty(6)
     for i in range(R.shape[0]):
         b = bite[i if bite.shape[0] > 1 else 0]
-        dynamics.joint_and_ee_terms(
-            P,
-            C,
-            R[i],
-            t_EE[i],
-            t_EE_dot[i],
-            GS[i],
-            r_M[i],
-            SM[i],
-            theta_dd[i],
-            A_S[i],
-            A_M[i],
-            b,
-            c[i],
-            W[i],
-        )
-        if counterpart:
-            dynamics.counterpart_torques(J_EE[i], q_GS[i], c[i], W[i], LU, tau[i])
-        else:
-            dynamics.min_norm_torques(
-                J_theta1[i], A[i], gram_chol[i], c[i], W[i], R_rhs[i], x, tau[i]
-            )
-            dynamics.hkp_forces(P, p[i], R[i], J_EE[i], q_GS[i], c[i], tau[i], W[i], B, lam[i])
+        _denoc_sample(
+            P, C, counterpart, p[i], R[i], A[i], t_EE[i], t_EE_dot[i], GS[i], r_M[i], SM[i],
+            q_GS[i], J_EE[i], J_theta1[i], theta_dd[i], A_S[i], A_M[i], gram_chol[i], b, c[i],
+            W[i], R_rhs[i], tau[i], lam[i], x, B, LU, piv,
+        )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _denoc_sample(
+    P, C, counterpart, p, R, A, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_dd, A_S,
+    A_M, gram_chol, bite, c, W, R_rhs, tau, lam, x, B, LU, piv,
+):  # fmt: skip
+    """The DeNOC of one sample: ``c, W``, then the 6RSS's or the RAPM's torques and HKP forces."""
+    dynamics.joint_and_ee_terms(
+        P, C, R, t_EE, t_EE_dot, GS, r_M, SM, theta_dd, A_S, A_M, bite, c, W
+    )  # fmt: skip
+    if counterpart:
+        dynamics.counterpart_torques(J_EE, q_GS, c, W, LU, piv, tau)
+    else:
+        dynamics.min_norm_torques(J_theta1, A, gram_chol, c, W, R_rhs, x, tau)
+        dynamics.hkp_forces(P, p, R, J_EE, q_GS, c, tau, W, B, lam)
 
 
 @njit(cache=True, error_model="numpy")
@@ -273,24 +275,7 @@ def denoc_friction(
     ``distribution.distribute_friction`` from there (an infeasible sample keeps the former and
     is flagged).
     """
-    LU = np.empty((6, 6))
-    B, G, H, Cq, Cw = (
-        np.empty((6, 2)),
-        np.empty((6, 2)),
-        np.empty((6, 2)),
-        np.empty((6, 2)),
-        np.empty((6, 2)),
-    )
-    y, a, aw, u, y2 = np.empty(6), np.empty(6), np.empty(6), np.empty(3), np.empty(2)
-    H2, Lh, M3, g, Cd, D = (
-        np.empty((2, 2)),
-        np.empty((2, 2)),
-        np.empty((3, 3)),
-        np.empty(2),
-        np.empty((14, 2)),
-        np.empty((14, 2)),
-    )
-    ud, rhs = np.empty(14), np.empty(3)
+    scratch = _friction_scratch()
     other = strategy != distribution.MIN_NORM and strategy != distribution.WEIGHTED
     for i in range(R.shape[0]):
         b = bite[i if bite.shape[0] > 1 else 0]
@@ -310,63 +295,110 @@ def denoc_friction(
             c[i],
             W[i],
         )
-        quadrant[i] = dynamics.friction_torques(
-            P,
-            C,
-            counterpart,
-            p[i],
-            R[i],
-            t_EE[i],
-            J_EE[i],
-            q_GS[i],
-            theta_d[i],
-            c[i],
-            W[i],
-            L_T,
-            LU,
-            B,
-            y,
-            u,
+        quadrant[i], infeasible[i] = _friction_sample(
+            P, C, counterpart, other, p[i], R[i], t_EE[i], J_EE[i], q_GS[i], theta_d[i], c[i],
+            W[i], L_T, strategy, limit, margin, tau_dyn[i], tau_friction[i], tau[i], lam[i],
+            scratch,
+        )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _friction_scratch():
+    """The scratch arrays of ``_friction_sample`` (allocated once per batch)."""
+    return (
+        np.empty((6, 6)),
+        np.empty((6, 2)),
+        np.empty((6, 2)),
+        np.empty((6, 2)),
+        np.empty((6, 2)),
+        np.empty((6, 2)),
+        np.empty(6),
+        np.empty(6),
+        np.empty(6),
+        np.empty(3),
+        np.empty(2),
+        np.empty((2, 2)),
+        np.empty((2, 2)),
+        np.empty((3, 3)),
+        np.empty(2),
+        np.empty((14, 2)),
+        np.empty((14, 2)),
+        np.empty(14),
+        np.empty(3),
+        np.empty(6),
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def _friction_sample(
+    P, C, counterpart, other, p, R, t_EE, J_EE, q_GS, theta_d, c, W, L_T, strategy, limit,
+    margin, tau_dyn, tau_friction, tau, lam, scratch,
+):  # fmt: skip
+    """Torques with friction of one sample from its ``c, W``: ``(quadrant, infeasible)``.
+
+    ``dynamics.friction_torques`` (minimum ``||L_T tau_dyn||``) and, with ``other`` (a strategy
+    other than the minimum norm), ``distribution.distribute_friction`` from there (an
+    infeasible sample keeps the former and is flagged).
+    """
+    LU, B, G, H, Cq, Cw, y, a, aw, u, y2, H2, Lh, M3, g, Cd, D, ud, rhs, piv = scratch
+    quadrant = dynamics.friction_torques(
+        P,
+        C,
+        counterpart,
+        p,
+        R,
+        t_EE,
+        J_EE,
+        q_GS,
+        theta_d,
+        c,
+        W,
+        L_T,
+        LU,
+        piv,
+        B,
+        y,
+        u,
+        G,
+        H,
+        a,
+        aw,
+        Cq,
+        Cw,
+        y2,
+        tau_dyn,
+        tau_friction,
+        tau,
+        lam,
+    )
+    if other and not counterpart:
+        q = distribution.distribute_friction(
+            strategy,
+            limit,
+            margin,
+            a,
+            tau_friction,
             G,
             H,
-            a,
-            aw,
+            P[MU],
+            tau,
+            tau_dyn,
+            lam,
             Cq,
-            Cw,
             y2,
-            tau_dyn[i],
-            tau_friction[i],
-            tau[i],
-            lam[i],
+            H2,
+            g,
+            Cd,
+            ud,
+            Lh,
+            D,
+            M3,
+            rhs,
         )
-        infeasible[i] = False
-        if other and not counterpart:
-            q = distribution.distribute_friction(
-                strategy,
-                limit,
-                margin,
-                a,
-                tau_friction[i],
-                G,
-                H,
-                P[MU],
-                tau[i],
-                tau_dyn[i],
-                lam[i],
-                Cq,
-                y2,
-                H2,
-                g,
-                Cd,
-                ud,
-                Lh,
-                D,
-                M3,
-                rhs,
-            )
-            infeasible[i] = q < 0
-            if q >= 0:
-                quadrant[i] = q
+        if q < 0:
+            return quadrant, True
+        return q, False
+    return quadrant, False
 
 
 @njit(cache=True, error_model="numpy")
@@ -415,7 +447,7 @@ def forward_kinematics(P, C, theta, q, step_tol, max_iter, iterations, residual)
     x6 = np.empty(6)
     R, E = np.empty((3, 3)), np.empty((3, 3))
     A, Phi_q = np.empty((6, 4)), np.empty((6, 4))
-    H, trig = np.empty((4, 4)), np.empty(6)
+    H, trig, warm = np.empty((4, 4)), np.empty(6), np.full(2, np.nan)
     r_M, GS, SM = np.empty((6, 3)), np.empty((6, 3)), np.empty((6, 3))
     lengths, res = np.empty(6), np.empty(6)
     J_EE, J = np.empty((6, 6)), np.empty((6, 4))
@@ -445,6 +477,7 @@ def forward_kinematics(P, C, theta, q, step_tol, max_iter, iterations, residual)
             G,
             Lf,
             step,
+            warm,
         )
 
 
@@ -501,3 +534,101 @@ def distribute(strategy, limit, margin, W, tau, hkp, N2, Lam, z, infeasible):
             M3,
             rhs,
         )
+
+
+@njit(cache=True, error_model="numpy")
+def denoc_fused(
+    P,
+    C,
+    counterpart,
+    check,
+    cond_limit,
+    friction,
+    q,
+    qd,
+    qdd,
+    bite,
+    L_T,
+    strategy,
+    limit,
+    margin,
+    x6,
+    x6_d,
+    x6_dd,
+    theta,
+    theta_d,
+    theta_dd,
+    tau,
+    lam,
+    tau_friction,
+    quadrant,
+    infeasible,
+):
+    """The DeNOC of every sample in one pass, writing only the outputs of a ``MethodResult``.
+
+    The kernels of ``ee_motion``, ``chain_kinematics`` and ``denoc`` (or ``denoc_friction`` with
+    ``friction``) run per sample on scratch, so nothing else reaches memory: ``x6, x6_d, x6_dd,
+    theta, theta_d, theta_dd, tau (N, 6)``, ``lam (N, 2)`` and, with ``friction``,
+    ``tau_friction (N, 6)``, ``quadrant, infeasible (N,)`` (the other outputs: ``(1, ...)``
+    placeholders). ``q, qd, qdd (N, n)``: task coordinates (``n = 4``) or, with
+    ``counterpart``, ``x6`` (``n = 6``). Returns the first sample that needs a message (the
+    parasitic solve failed; with ``check`` also a workspace flag or a condition number not below
+    ``cond_limit``), or -1: the caller then takes the path that names it (the same numbers).
+    """
+    n = q.shape[1]
+    R, E, E_dot = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    A, Phi_q, Phi_q_dot = np.empty((6, n)), np.empty((6, n)), np.empty((6, n))
+    H1, H2, trig = np.empty((4, 4)), np.empty((4, 4)), np.empty(6)
+    t_EE, t_EE_dot = np.empty(6), np.empty(6)
+    ratio, q_GS, ujoint_sin = np.empty(6), np.empty(6), np.empty(6)
+    GS, r_M, SM = np.empty((6, 3)), np.empty((6, 3)), np.empty((6, 3))
+    V_S, V_M, A_S, A_M = np.empty((6, 3)), np.empty((6, 3)), np.empty((6, 3)), np.empty((6, 3))
+    J_EE, J_theta1, gram_chol = np.empty((6, 6)), np.empty((6, n)), np.empty((n, n))
+    flags, condyles, hint = np.zeros(6, dtype=np.int64), np.empty((2, 3)), np.zeros(6)
+    G, G6, L6 = np.empty((n, n)), np.empty((6, 6)), np.empty((6, 6))
+    hi, lo, w = np.empty(6), np.empty(6), np.empty(6)
+    c, W, R_rhs, x = np.empty(6), np.empty(6), np.empty(n), np.empty(n)
+    B, LU, piv = np.empty((6, 2)), np.empty((6, 6)), np.empty(6)
+    tau_dyn = np.empty(6)
+    scratch, warm = _friction_scratch(), np.full(2, np.nan)
+    other = strategy != distribution.MIN_NORM and strategy != distribution.WEIGHTED
+    curved = n == 4 and P[SURFACE] != 0.0
+    for i in range(q.shape[0]):
+        b = bite[i if bite.shape[0] > 1 else 0]
+        task.ee_motion(
+            P, q[i], qd[i], qdd[i], 2, x6[i], R, E, A, Phi_q, x6_d[i], x6_dd[i], t_EE, t_EE_dot,
+            E_dot, Phi_q_dot, H1, H2, trig, warm,
+        )  # fmt: skip
+        if curved and not np.isfinite(x6[i, 2]):
+            return i
+        chains.chain_kinematics(
+            C, x6[i, :3], R, A, qd[i], t_EE, t_EE_dot, 2, False, hint, theta[i], ratio, GS, r_M,
+            SM, q_GS, J_EE, J_theta1, theta_d[i], theta_dd[i], V_S, V_M, A_S, A_M,
+        )  # fmt: skip
+        checks.gram(J_theta1, G)
+        checks.cholesky(G, gram_chol)
+        if check:  # the decisions of chain_kinematics' checks, the conditioning by its bound
+            bad = checks.chain_flags(C, theta[i], ratio, GS, SM, q_GS, flags, ujoint_sin) != 0
+            bad = bad or checks.condyle_flags(P, x6[i, :3], R, condyles) != 0
+            bad = bad or not checks.cond_below(G, gram_chol, cond_limit, hi[:n], lo[:n], w[:n])
+            if n == 6 and not bad:
+                checks.gram(J_EE, G6)
+                checks.cholesky(G6, L6)
+                bad = not checks.cond_below(G6, L6, cond_limit, hi, lo, w)
+            if bad:
+                return i
+        if friction:
+            dynamics.joint_and_ee_terms(
+                P, C, R, t_EE, t_EE_dot, GS, r_M, SM, theta_dd[i], A_S, A_M, b, c, W
+            )
+            quadrant[i], infeasible[i] = _friction_sample(
+                P, C, counterpart, other, x6[i], R, t_EE, J_EE, q_GS, theta_d[i], c, W, L_T,
+                strategy, limit, margin, tau_dyn, tau_friction[i], tau[i], lam[i], scratch,
+            )  # fmt: skip
+        else:
+            _denoc_sample(
+                P, C, counterpart, x6[i], R, A, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE,
+                J_theta1, theta_dd[i], A_S, A_M, gram_chol, b, c, W, R_rhs, tau[i], lam[i], x, B,
+                LU, piv,
+            )  # fmt: skip
+    return -1

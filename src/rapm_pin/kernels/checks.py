@@ -216,3 +216,39 @@ def conditioning(J, G, Lf, hi, lo, w):
     gram(J, G)
     cholesky(G, Lf)
     return math.sqrt(spd_cond(G, Lf, hi, lo, w))
+
+
+@njit(cache=True, error_model="numpy")
+def spd_cond_bound(G, Lf, x):
+    """An upper bound of the 2-norm condition number of SPD ``G`` from its Cholesky factor.
+
+    ``lambda_max <= tr(G)`` and ``1 / lambda_min <= tr(G^-1) = ||Lf^-1||_F^2``, so
+    ``cond(G) <= tr(G) ||Lf^-1||_F^2`` (at most ``n^2`` times the true value; NaN where the
+    factorisation broke down). A triangular inverse, column by column into ``x (n,)``.
+    """
+    n = G.shape[0]
+    trace = 0.0
+    for i in range(n):
+        trace += G[i, i]
+    frob = 0.0
+    for j in range(n):  # column j of Lf^-1: forward substitution of e_j (rows i >= j)
+        for i in range(j, n):
+            s = 1.0 if i == j else 0.0
+            for k in range(j, i):
+                s -= Lf[i, k] * x[k]
+            x[i] = s / Lf[i, i]
+            frob += x[i] * x[i]
+    return trace * frob
+
+
+@njit(cache=True, error_model="numpy")
+def cond_below(G, Lf, limit, hi, lo, w):
+    """Whether ``sqrt(spd_cond(G, Lf))`` (``cond(J)`` for ``G = J^T J``) is below ``limit``.
+
+    Decided by ``spd_cond_bound`` where it suffices (the estimate of ``spd_cond`` never exceeds
+    the true value, which never exceeds the bound), else by the estimate itself: the same answer
+    as comparing the estimate, for the cost of a triangular inverse on well-conditioned samples.
+    """
+    if math.sqrt(spd_cond_bound(G, Lf, w) * (1.0 + 1e-9)) < limit:
+        return True
+    return math.sqrt(spd_cond(G, Lf, hi, lo, w)) < limit

@@ -236,11 +236,14 @@ def hkp_forces(P, p, R, J_EE, q_GS, c, tau, W, B, lam):
 
 
 @njit(cache=True, error_model="numpy")
-def lu_solve_transpose(M, b, LU):
-    """Solve ``M^T x = b`` in place by Gaussian elimination.
+def lu_factor_transpose(M, LU, piv):
+    """Factor ``M^T`` by Gaussian elimination with partial pivoting, for ``lu_solve_factored``.
 
-    Solve ``M^T x = b`` in place (``b (n,)``) by Gaussian elimination with partial pivoting
-    (``LU (n, n)`` scratch).
+    ``LU (n, n)`` receives ``U`` on and above the diagonal and, below it, the multiplier of
+    each row at its elimination step; ``piv (n,)`` the pivot row of each step (as floats).
+    Rows are swapped in the columns not yet eliminated only, so that the solve replays the
+    elimination's operations on the right-hand side in their order (the same rounding as
+    eliminating with it).
     """
     n = M.shape[0]
     for i in range(n):
@@ -251,15 +254,27 @@ def lu_solve_transpose(M, b, LU):
         for i in range(j + 1, n):
             if abs(LU[i, j]) > abs(LU[p, j]):
                 p = i
+        piv[j] = p
         if p != j:
-            for k in range(n):
+            for k in range(j, n):
                 LU[j, k], LU[p, k] = LU[p, k], LU[j, k]
-            b[j], b[p] = b[p], b[j]
         for i in range(j + 1, n):
             f = LU[i, j] / LU[j, j]
             for k in range(j + 1, n):
                 LU[i, k] -= f * LU[j, k]
-            b[i] -= f * b[j]
+            LU[i, j] = f
+
+
+@njit(cache=True, error_model="numpy")
+def lu_solve_factored(LU, piv, b):
+    """Solve ``M^T x = b`` in place (``b (n,)``) with the factors of ``lu_factor_transpose``."""
+    n = LU.shape[0]
+    for j in range(n):
+        p = int(piv[j])
+        if p != j:
+            b[j], b[p] = b[p], b[j]
+        for i in range(j + 1, n):
+            b[i] -= LU[i, j] * b[j]
     for i in range(n - 1, -1, -1):
         s = b[i]
         for k in range(i + 1, n):
@@ -268,11 +283,25 @@ def lu_solve_transpose(M, b, LU):
 
 
 @njit(cache=True, error_model="numpy")
-def counterpart_torques(J_EE, q_GS, c, W, LU, tau):
-    """6RSS: ``tau = c + K^T W = c + diag(q_GS) J_EE^-T W`` (Eq. 20) into ``tau (6,)``."""
+def lu_solve_transpose(M, b, LU, piv):
+    """Solve ``M^T x = b`` in place by Gaussian elimination with partial pivoting.
+
+    Solve ``M^T x = b`` in place (``b (n,)``): ``lu_factor_transpose`` then
+    ``lu_solve_factored`` (``LU (n, n)``, ``piv (n,)`` scratch, left holding the factors).
+    """
+    lu_factor_transpose(M, LU, piv)
+    lu_solve_factored(LU, piv, b)
+
+
+@njit(cache=True, error_model="numpy")
+def counterpart_torques(J_EE, q_GS, c, W, LU, piv, tau):
+    """6RSS: ``tau = c + K^T W = c + diag(q_GS) J_EE^-T W`` (Eq. 20) into ``tau (6,)``.
+
+    ``LU, piv`` are left holding the factors of ``J_EE^T`` (``lu_factor_transpose``).
+    """
     for i in range(6):
         tau[i] = W[i]
-    lu_solve_transpose(J_EE, tau, LU)
+    lu_solve_transpose(J_EE, tau, LU, piv)
     for i in range(6):
         tau[i] = c[i] + q_GS[i] * tau[i]
 
@@ -300,7 +329,7 @@ def condyle_slip(P, R, t_EE, k, v, u):
 
 
 @njit(cache=True, error_model="numpy")
-def friction_basis(P, p, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H):
+def friction_basis(P, p, R, t_EE, q_GS, B, LU, piv, y, u, G, H):
     """Torques per unit normal force ``G (6, 2)`` and per unit friction magnitude ``H (6, 2)``.
 
     With ``K^T = diag(q_GS) J_EE^-T``: ``g_k = -K^T B_k`` (``B_k = [r_k x n; n]``, the wrench of a
@@ -308,14 +337,15 @@ def friction_basis(P, p, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H):
     ``u_k = v_k / sqrt(|v_k|^2 + v_s^2)`` and ``v_k = v + omega x r_k`` is the velocity of the
     condyle point (``t_EE = [omega; v]``): the tangential force ``T_k = -mu |N_k| u_k`` has the
     wrench ``-mu |N_k| [r_k x u_k; u_k]``, which the chains must make up. ``H = 0`` without HKP
-    friction. Scratch: ``B (6, 2)``, ``LU (6, 6)``, ``y (6,)``, ``u (3,)``.
+    friction. ``LU, piv``: the factors of ``J_EE^T`` (``lu_factor_transpose``, once for the
+    four solves). Scratch: ``B (6, 2)``, ``y (6,)``, ``u (3,)``.
     """
     hkp_wrench_basis(P, p, R, B)
     mu = P[MU]
     for s in range(2):
         for i in range(6):
             y[i] = -B[i, s]
-        lu_solve_transpose(J_EE, y, LU)
+        lu_solve_factored(LU, piv, y)
         for i in range(6):
             G[i, s] = q_GS[i] * y[i]
         if mu == 0.0:
@@ -325,7 +355,7 @@ def friction_basis(P, p, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H):
         r0, r1, r2 = condyle_slip(P, R, t_EE, s, y, u)
         y[0], y[1], y[2] = r1 * u[2] - r2 * u[1], r2 * u[0] - r0 * u[2], r0 * u[1] - r1 * u[0]
         y[3], y[4], y[5] = u[0], u[1], u[2]
-        lu_solve_transpose(J_EE, y, LU)
+        lu_solve_factored(LU, piv, y)
         for i in range(6):
             H[i, s] = q_GS[i] * y[i]
 
@@ -351,6 +381,7 @@ def friction_torques(
     W,
     L_T,
     LU,
+    piv,
     B,
     y,
     u,
@@ -373,16 +404,17 @@ def friction_torques(
     family ``tau_dyn = a + sum_k (g_k N_k + mu |N_k| h_k)`` (``G, H (6, 2)``, written) by the
     exact quadrant search (``friction.min_norm_normal_forces``); the 6RSS has ``tau_dyn = a``
     (``lam = 0``, quadrant -1). Motors deliver ``tau = tau_dyn + tau_friction``. Scratch:
-    ``LU (6, 6)``, ``B, Cq, Cw (6, 2)``, ``y, aw (6,)``, ``u (3,)``, ``y2 (2,)``.
+    ``LU (6, 6)``, ``piv (6,)`` (left holding the factors of ``J_EE^T``), ``B, Cq, Cw (6, 2)``,
+    ``y, aw (6,)``, ``u (3,)``, ``y2 (2,)``.
     """
-    counterpart_torques(J_EE, q_GS, c, W, LU, a)
+    counterpart_torques(J_EE, q_GS, c, W, LU, piv, a)
     quadrant = -1
     if counterpart:
         for i in range(6):
             tau_dyn[i] = a[i]
         lam[0] = lam[1] = 0.0
     else:
-        friction_basis(P, p, R, t_EE, J_EE, q_GS, B, LU, y, u, G, H)
+        friction_basis(P, p, R, t_EE, q_GS, B, LU, piv, y, u, G, H)
         quadrant = min_norm_normal_forces_into(a, G, H, P[MU], L_T, lam, aw, Cq, Cw, y2)
         torques_at(a, G, H, P[MU], lam, tau_dyn)
     motor_friction(C, theta_d, tau_friction)

@@ -40,20 +40,21 @@ def forward_kinematics(
     G,
     Lf,
     step,
+    warm,
 ):
     """Warm-started Gauss-Newton forward kinematics of one sample.
 
     Gauss-Newton from ``q (4,)`` (updated in place) to the pose that closes the loops at
     ``theta (6,)``; the Jacobian of the residuals is ``J_EE A / L``. Returns ``(iterations,
     max |residual| before the last step)``; ``iterations == max_iter`` means no convergence. The
-    other arguments are scratch.
+    other arguments are scratch (``warm (2,)``: the parasitic solve's warm start, updated).
     """
     crank_vectors(C, theta, GS)
     for k in range(6):
         lengths[k] = C[k, L]
     worst = 0.0
     for it in range(max_iter):
-        ee_pose(P, q, False, x6, R, E, A, Phi_q, H, H, trig)
+        ee_pose(P, q, False, x6, R, E, A, Phi_q, H, H, trig, warm)
         coupler_vectors(C, x6[:3], R, GS, r_M, SM)
         worst = 0.0
         for k in range(6):

@@ -19,7 +19,7 @@ from numba import njit
 
 from ..sanity import sample_scales
 from . import chains, checks, distribution, dynamics, fk, task
-from .layout import CRANK_RADIUS_MAX, MU, WEIGHT, L
+from .layout import CRANK_RADIUS_MAX, MU, SURFACE, WEIGHT, L
 
 # status codes (documented in rapm_pin.online.Status)
 OK = 0
@@ -34,6 +34,7 @@ INFEASIBLE_DISTRIBUTION = 8
 NON_FINITE_INPUT = 9  # a NaN or an infinity in the inputs or the warm start
 INVALID_INPUT = 10  # an input of the wrong shape or not numbers (refused before the kernel)
 INVALID_OUTPUT = 11  # an output that is not a writable float64 array of its shape
+PARASITIC_SOLVE_FAILED = 12  # no regular solution Z, gamma of the HKP surface equations
 
 # options vector
 OPT_STEP_TOL, OPT_MAX_ITER, OPT_RESIDUAL_LIMIT, OPT_COND_LIMIT, OPT_SANITY_FACTOR = 0, 1, 2, 3, 4
@@ -41,6 +42,9 @@ OPT_STRATEGY, OPT_MARGIN, OPT_LIMIT = 5, 6, 7  # distribution (kernels.distribut
 OPT_FALLBACK = 13  # nonzero: an infeasible distribution keeps the minimum-norm torques
 OPT_FRICTION = 14  # nonzero: the mechanism has friction (issue 16; dynamics.friction_torques)
 N_OPT = 15
+#: where the warm start ``(Z, gamma)`` of the parasitic solve on second-order surfaces starts
+#: in the 1-D workspace (issue 26: the last pose's; NaN: none yet)
+WARM_START = 198
 
 
 @njit(cache=True, error_model="numpy")
@@ -79,6 +83,7 @@ def _views(ws, w22, w33, w44, w63, w64, w66, wd):
     u12 = ws[132:144]
     z2 = ws[144:146]
     rhs3 = ws[146:149]
+    warm = ws[WARM_START : WARM_START + 2]
     R = w33[0]
     E = w33[1]
     E_dot = w33[2]
@@ -170,6 +175,7 @@ def _views(ws, w22, w33, w44, w63, w64, w66, wd):
         u12,
         z2,
         rhs3,
+        warm,
     )
 
 
@@ -178,8 +184,8 @@ def _friction_views(ws, w64, w66, wd):
     """Return the friction scratch (issue 16) as views of the workspace.
 
     Vectors of ``ws``, ``(6, 2)`` parts of ``w64`` slots 7-10, the weight factor ``L_T``
-    (``w66[3]``, set at construction), ``LU`` (``w66[4]``) and the ``(14, 2)`` constraint rows
-    of ``distribution.distribute_friction`` (``wd[3]``, ``wd[4]``).
+    (``w66[3]``, set at construction), ``LU`` (``w66[4]``), the ``(14, 2)`` constraint rows
+    of ``distribution.distribute_friction`` (``wd[3]``, ``wd[4]``) and the pivots of ``LU``.
     """
     return (
         ws[149:155],
@@ -198,11 +204,12 @@ def _friction_views(ws, w64, w66, wd):
         ws[184:198],
         wd[3],
         wd[4],
+        ws[200:206],
     )
 
 
 #: floats of the 1-D workspace
-WORK_SIZE = 198
+WORK_SIZE = 206
 #: where ``tau_friction (6,)`` of the last call starts in the 1-D workspace
 TAU_FRICTION_START = 172
 
@@ -211,8 +218,10 @@ def new_workspace():
     """The preallocated workspace ``(ws, w22, w33, w44, w63, w64, w66, wd)`` of these kernels."""
     w66 = np.zeros((5, 6, 6))
     w66[3] = np.eye(6)  # L_T of the friction search: the minimum norm
+    ws = np.zeros(WORK_SIZE)
+    ws[WARM_START : WARM_START + 2] = np.nan
     return (
-        np.zeros(WORK_SIZE),
+        ws,
         np.zeros((3, 2, 2)),
         np.zeros((4, 3, 3)),
         np.zeros((5, 4, 4)),
@@ -314,6 +323,7 @@ def inverse_dynamics(
         u12,
         z2,
         rhs3,
+        warm,
     ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     # entry checks (issue 24): never read or write past an array; a bad reading keeps the warm
     # start, so the next valid sample recovers
@@ -342,7 +352,9 @@ def inverse_dynamics(
         return status
     # the pose once; task rates qd = J_theta1^+ theta_d, qdd = J_theta1^+ (theta_dd -
     # J_theta1_dot qd)
-    task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
+    task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig, warm)
+    if parasitic_failed(P, x6):
+        return PARASITIC_SOLVE_FAILED
     chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
     checks.gram(J_theta1, G)
     checks.cholesky(G, Lf)
@@ -366,8 +378,9 @@ def forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, 
     """Warm-started forward kinematics alone.
 
     Warm-started forward kinematics alone: ``q (4,)`` holds the warm start and receives the
-    pose (left unchanged on failure). Returns ``OK``, ``FK_NOT_CONVERGED`` or the status of an
-    entry check (``INVALID_INPUT``, ``NON_FINITE_INPUT``).
+    pose (left unchanged on failure). Returns ``OK``, ``FK_NOT_CONVERGED``,
+    ``PARASITIC_SOLVE_FAILED`` (the iterate left the surfaces' regular solutions) or the status
+    of an entry check (``INVALID_INPUT``, ``NON_FINITE_INPUT``).
     """
     (
         x6,
@@ -431,6 +444,7 @@ def forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, 
         u12,
         z2,
         rhs3,
+        warm,
     ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     if theta.shape[0] != 6 or q.shape[0] != 4:
         return INVALID_INPUT
@@ -466,12 +480,13 @@ def forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, 
         G,
         Lf,
         x,
+        warm,
     )
     if iters >= max_iter or not worst <= opts[OPT_RESIDUAL_LIMIT]:
-        return FK_NOT_CONVERGED
+        return PARASITIC_SOLVE_FAILED if parasitic_failed(P, x6) else FK_NOT_CONVERGED
     for j in range(4):
         if not math.isfinite(q_ws[j]):
-            return FK_NOT_CONVERGED
+            return PARASITIC_SOLVE_FAILED if parasitic_failed(P, x6) else FK_NOT_CONVERGED
     for j in range(4):
         q[j] = q_ws[j]
     return OK
@@ -548,8 +563,11 @@ def task_inverse_dynamics(
         u12,
         z2,
         rhs3,
+        warm,
     ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
-    task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
+    task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig, warm)
+    if parasitic_failed(P, x6):
+        return PARASITIC_SOLVE_FAILED
     chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
     return _dynamics_at_pose(
         P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, qd, qdd, bite, tau, hkp
@@ -623,6 +641,7 @@ def _dynamics_at_pose(
         u12,
         z2,
         rhs3,
+        warm,
     ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
     task.ee_rates(qd, qdd, 2, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
     chains.chain_rates(
@@ -636,9 +655,25 @@ def _dynamics_at_pose(
     dynamics.joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, th_dd, A_S, A_M, bite, c, W)
     strategy = int(opts[OPT_STRATEGY])
     if opts[OPT_FRICTION] != 0.0:
-        (fy, faw, fu, fy2, tau_dyn, tau_friction, Gf, Hf, Cq, Cw, L_T, LU, fa, u14, C14, D14) = (
-            _friction_views(ws, w64, w66, wd)
-        )
+        (
+            fy,
+            faw,
+            fu,
+            fy2,
+            tau_dyn,
+            tau_friction,
+            Gf,
+            Hf,
+            Cq,
+            Cw,
+            L_T,
+            LU,
+            fa,
+            u14,
+            C14,
+            D14,
+            piv,
+        ) = _friction_views(ws, w64, w66, wd)
         dynamics.friction_torques(
             P,
             C,
@@ -653,6 +688,7 @@ def _dynamics_at_pose(
             W,
             L_T,
             LU,
+            piv,
             B,
             fy,
             fu,
@@ -729,6 +765,12 @@ def _dynamics_at_pose(
         ):
             return INFEASIBLE_DISTRIBUTION
     return sanity_status(P, opts[OPT_SANITY_FACTOR], bite, tau, hkp)
+
+
+@njit(cache=True, error_model="numpy")
+def parasitic_failed(P, x6):
+    """Whether the parasitic solve on second-order surfaces failed at the pose ``x6`` (NaN Z)."""
+    return P[SURFACE] != 0.0 and not math.isfinite(x6[2])
 
 
 @njit(cache=True, error_model="numpy")
@@ -865,8 +907,11 @@ def forward_dynamics(
         u12,
         z2,
         rhs3,
+        warm,
     ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
-    task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
+    task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig, warm)
+    if parasitic_failed(P, x6):
+        return PARASITIC_SOLVE_FAILED
     chains.chain_pose(C, x6[:3], R, A, False, th, th, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
     for j in range(4):
         zero[j] = 0.0
@@ -1101,8 +1146,9 @@ def crank_state(P, C, ws, w22, w33, w44, w63, w64, w66, wd, q, qd, theta, theta_
         u12,
         z2,
         rhs3,
+        warm,
     ) = _views(ws, w22, w33, w44, w63, w64, w66, wd)
-    task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig)
+    task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig, warm)
     chains.chain_pose(C, x6[:3], R, A, False, th, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1)
     task.ee_rates(qd, qd, 1, E, Phi_q, H1, H2, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot)
     chains.chain_rates(

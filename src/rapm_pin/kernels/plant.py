@@ -74,7 +74,9 @@ def forward_dynamics_friction(
     t_EE, R, A, q_GS, J_EE, J_theta1 = v[3], v[5], v[8], v[16], v[26], v[27]
     c, W, Rr, B, M = v[40], v[41], v[42], v[43], v[45]
     LU = w66[4]  # the friction search's LU scratch (unused by the frictionless kernels)
-    dynamics.friction_basis(P, v[0], R, t_EE, J_EE, q_GS, B, LU, y, u, g, h)
+    piv = online._friction_views(ws, w64, w66, wd)[16]
+    dynamics.lu_factor_transpose(J_EE, LU, piv)
+    dynamics.friction_basis(P, v[0], R, t_EE, q_GS, B, LU, piv, y, u, g, h)
     checks.cholesky(M, Lm)  # M: the task-space mass matrix that forward_dynamics solved with
     for k in range(2):
         for j in range(4):  # generalised force of the unit torque change -h_k

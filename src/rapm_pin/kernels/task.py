@@ -23,18 +23,19 @@ NEWTON_RESIDUAL_TOL = 1e-11
 
 
 @njit(cache=True, error_model="numpy")
-def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig):
+def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig, warm):
     """Eq. (5), or its Newton solve on second-order surfaces (issue 26), with derivatives.
 
     ``Z(q), gamma(q)`` with gradients ``Z_q, gamma_q (4,)`` and, for ``order >= 2``, Hessians
     ``Z_qq, gamma_qq (4, 4)`` (written in place); ``trig (6,)`` receives the cosines and sines
     of ``alpha, beta, gamma``. Planes (``P[SURFACE] = 0``) use the closed form
-    (``parasitic_plane``), quadrics ``parasitic_quadric``. Returns ``(Z, gamma)`` (NaN where the
-    Newton solve fails).
+    (``parasitic_plane``; ``warm`` untouched), quadrics ``parasitic_quadric`` from the warm
+    start ``warm (2,)`` (the previous sample's ``Z, gamma``; NaN: none), which receives the
+    solution. Returns ``(Z, gamma)`` (NaN where the Newton solve fails).
     """
     if P[SURFACE] == 0.0:
         return parasitic_plane(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig)
-    return parasitic_quadric(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig)
+    return parasitic_quadric(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig, warm)
 
 
 @njit(cache=True, error_model="numpy")
@@ -79,19 +80,13 @@ def _residual(P, s, q, Z, trig):
 
 
 @njit(cache=True, error_model="numpy")
-def parasitic_quadric(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig):
-    """The parasitic motions on second-order surfaces by Newton, derivatives by the IFT.
+def _newton(P, q, Z, gamma, trig):
+    """Newton on ``F_L = F_R = 0`` in ``u = (Z, gamma)`` from ``(Z, gamma)``.
 
-    The two condyle centres ``p_s = [X, Y, Z] + R t_s`` satisfy ``F_s = p_s,z - f_s(p_s,x,
-    p_s,y) = 0`` (s = left, right); Newton on ``u = (Z, gamma)`` starts from Eq. (5) on the
-    left surface's tangent plane at home (``P[P1], P[P2]``). With ``w = (q, u)``, ``D = dw/dq =
-    [I; u_q]``: ``u_q = -F_u^-1 F_q`` and ``u_qq = -F_u^-1 [D^T F_s,ww D]_s`` (exact; no finite
-    differences). Same outputs as ``parasitic_plane``; NaN when Newton does not converge or
-    ``F_u`` is singular.
+    Returns ``(Z, gamma, ok)``: converged (a step below ``NEWTON_STEP_TOL``, then the residuals
+    below ``NEWTON_RESIDUAL_TOL`` and ``F_u`` regular at the last iterate, whose cosine and
+    sine of ``gamma`` are left in ``trig[4:6]``).
     """
-    Z, gamma = parasitic_plane(P, q, 1, Z_q, gamma_q, Z_qq, gamma_qq, trig)
-    if not (Z == Z and gamma == gamma):
-        Z, gamma = 0.0, 0.0
     ok = False
     for _ in range(NEWTON_MAX_ITER):
         trig[4], trig[5] = math.cos(gamma), math.sin(gamma)
@@ -111,14 +106,42 @@ def parasitic_quadric(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig):
     FL, gL = _residual(P, 0, q, Z, trig)
     FR, gR = _residual(P, 1, q, Z, trig)
     det = gR - gL
-    if not (
-        ok and abs(FL) < NEWTON_RESIDUAL_TOL and abs(FR) < NEWTON_RESIDUAL_TOL and abs(det) > 1e-12
-    ):
+    ok = ok and abs(FL) < NEWTON_RESIDUAL_TOL and abs(FR) < NEWTON_RESIDUAL_TOL
+    return Z, gamma, ok and abs(det) > 1e-12
+
+
+@njit(cache=True, error_model="numpy")
+def parasitic_quadric(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig, warm):
+    """The parasitic motions on second-order surfaces by Newton, derivatives by the IFT.
+
+    The two condyle centres ``p_s = [X, Y, Z] + R t_s`` satisfy ``F_s = p_s,z - f_s(p_s,x,
+    p_s,y) = 0`` (s = left, right); Newton on ``u = (Z, gamma)`` starts from the warm start
+    ``warm (2,)`` (issue 26: the previous sample's solution along a trajectory) where it is
+    finite, else (and again where the warm start does not converge) from Eq. (5) on the left
+    surface's tangent plane at home (``P[P1], P[P2]``); ``warm`` receives the solution (NaN on
+    failure). With ``w = (q, u)``, ``D = dw/dq = [I; u_q]``: ``u_q = -F_u^-1 F_q`` and
+    ``u_qq = -F_u^-1 [D^T F_s,ww D]_s`` (exact; no finite differences). Same outputs as
+    ``parasitic_plane``; NaN when Newton does not converge or ``F_u`` is singular.
+    """
+    ok = False
+    if math.isfinite(warm[0]) and math.isfinite(warm[1]):
+        # the cosines and sines of alpha, beta first (parasitic_plane writes them when cold)
+        trig[0], trig[1] = math.cos(q[2]), math.sin(q[2])
+        trig[2], trig[3] = math.cos(q[3]), math.sin(q[3])
+        Z, gamma, ok = _newton(P, q, warm[0], warm[1], trig)
+    if not ok:
+        Z, gamma = parasitic_plane(P, q, 1, Z_q, gamma_q, Z_qq, gamma_qq, trig)
+        if not (Z == Z and gamma == gamma):
+            Z, gamma = 0.0, 0.0
+        Z, gamma, ok = _newton(P, q, Z, gamma, trig)
+    if not ok:
+        warm[0] = warm[1] = np.nan
         Z_q[:] = np.nan
         gamma_q[:] = np.nan
         Z_qq[:] = np.nan
         gamma_qq[:] = np.nan
         return np.nan, np.nan
+    warm[0], warm[1] = Z, gamma
     # gradients: w = (X, Y, alpha, beta, Z, gamma); dp/dw columns and d2p/dw2 (angle pairs only)
     Fw = np.empty((2, 6))
     Fww = np.zeros((2, 6, 6))
@@ -278,13 +301,14 @@ def angular_velocity(trig, E):
 
 
 @njit(cache=True, error_model="numpy")
-def ee_pose(P, q, hessians, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig):
+def ee_pose(P, q, hessians, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig, warm):
     """Pose of one sample (Eqs. 5-6).
 
     Pose of one sample (Eqs. 5-6) for ``n = len(q)`` coordinates (4: RAPM task, 6: the 6RSS's
     ``x6``): ``x6``, ``R``, ``E``, ``Phi_q = d x6/dq (6, n)`` and ``A = [[E Phi_ang],
     [Phi_pos]]`` (``t_EE = A qd``); with ``hessians`` also ``Z_qq, gamma_qq (4, 4)`` of Eq. (5)
-    for ``ee_rates`` (``trig (6,)`` scratch).
+    for ``ee_rates`` (``trig (6,)`` scratch; ``warm (2,)`` the parasitic solve's warm start,
+    ``parasitic``).
     """
     n = q.shape[0]
     Phi_q[:] = 0.0
@@ -294,7 +318,9 @@ def ee_pose(P, q, hessians, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig):
             Phi_q[i, i] = 1.0
         angles_trig(q[3], q[4], q[5], trig)
     else:
-        Z, gamma = parasitic(P, q, 2 if hessians else 1, Phi_q[2], Phi_q[5], Z_qq, gamma_qq, trig)
+        Z, gamma = parasitic(
+            P, q, 2 if hessians else 1, Phi_q[2], Phi_q[5], Z_qq, gamma_qq, trig, warm
+        )
         x6[0], x6[1], x6[2], x6[3], x6[4], x6[5] = q[0], q[1], Z, q[2], q[3], gamma
         Phi_q[0, 0] = Phi_q[1, 1] = Phi_q[3, 2] = Phi_q[4, 3] = 1.0
     angular_velocity(trig, E)
@@ -386,13 +412,14 @@ def ee_motion(
     Z_qq,
     gamma_qq,
     trig,
+    warm,
 ):
     """``ee_pose`` and ``ee_rates`` of one sample.
 
     ``ee_pose`` and ``ee_rates`` of one sample (``level`` 0: pose only; scratch ``Z_qq,
-    gamma_qq (4, 4)``, ``trig (6,)``).
+    gamma_qq (4, 4)``, ``trig (6,)``; ``warm (2,)`` the parasitic solve's warm start).
     """
-    ee_pose(P, q, level >= 1, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig)
+    ee_pose(P, q, level >= 1, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig, warm)
     ee_rates(
         qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot
     )
