@@ -16,7 +16,7 @@ from .layout import MU, SURFACE
 @njit(cache=True, error_model="numpy")
 def parasitic(P, q, order, Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq):
     """Eq. (5) and its derivatives for ``q (N, 4)`` (warm-started along the samples)."""
-    trig, warm = np.empty(6), np.full(2, np.nan)
+    trig, warm = np.empty(6), np.full(6, np.nan)
     for i in range(q.shape[0]):
         Z[i], gamma[i] = task.parasitic(
             P, q[i], order, Z_q[i], gamma_q[i], Z_qq[i], gamma_qq[i], trig, warm
@@ -49,7 +49,7 @@ def ee_motion(
     """
     H1 = np.empty((4, 4))
     H2 = np.empty((4, 4))
-    trig, warm = np.empty(6), np.full(2, np.nan)
+    trig, warm = np.empty(6), np.full(6, np.nan)
     for i in range(q.shape[0]):
         j1 = i if level >= 1 else 0
         j2 = i if level >= 2 else 0
@@ -447,7 +447,7 @@ def forward_kinematics(P, C, theta, q, step_tol, max_iter, iterations, residual)
     x6 = np.empty(6)
     R, E = np.empty((3, 3)), np.empty((3, 3))
     A, Phi_q = np.empty((6, 4)), np.empty((6, 4))
-    H, trig, warm = np.empty((4, 4)), np.empty(6), np.full(2, np.nan)
+    H, trig, warm = np.empty((4, 4)), np.empty(6), np.full(6, np.nan)
     r_M, GS, SM = np.empty((6, 3)), np.empty((6, 3)), np.empty((6, 3))
     lengths, res = np.empty(6), np.empty(6)
     J_EE, J = np.empty((6, 6)), np.empty((6, 4))
@@ -590,7 +590,7 @@ def denoc_fused(
     c, W, R_rhs, x = np.empty(6), np.empty(6), np.empty(n), np.empty(n)
     B, LU, piv = np.empty((6, 2)), np.empty((6, 6)), np.empty(6)
     tau_dyn = np.empty(6)
-    scratch, warm = _friction_scratch(), np.full(2, np.nan)
+    scratch, warm = _friction_scratch(), np.full(6, np.nan)
     other = strategy != distribution.MIN_NORM and strategy != distribution.WEIGHTED
     curved = n == 4 and P[SURFACE] != 0.0
     for i in range(q.shape[0]):

@@ -67,7 +67,7 @@ def home_branch(P, C):
     """``(6,)``: the sign of ``acos`` in the crank solution that gives ``theta = 0`` at home."""
     q = np.zeros(4)
     grad, hess, trig = np.empty(4), np.empty((4, 4)), np.empty(6)
-    Z, _ = parasitic(P, q, 1, grad, grad, hess, hess, trig, np.full(2, np.nan))
+    Z, _ = parasitic(P, q, 1, grad, grad, hess, hess, trig, np.full(6, np.nan))
     R = np.empty((3, 3))
     rotation(trig, R)
     p = np.array([0.0, 0.0, Z])

@@ -47,7 +47,7 @@ def forward_kinematics(
     Gauss-Newton from ``q (4,)`` (updated in place) to the pose that closes the loops at
     ``theta (6,)``; the Jacobian of the residuals is ``J_EE A / L``. Returns ``(iterations,
     max |residual| before the last step)``; ``iterations == max_iter`` means no convergence. The
-    other arguments are scratch (``warm (2,)``: the parasitic solve's warm start, updated).
+    other arguments are scratch (``warm (6,)``: the parasitic solve's warm start, updated).
     """
     crank_vectors(C, theta, GS)
     for k in range(6):

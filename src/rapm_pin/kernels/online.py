@@ -42,8 +42,8 @@ OPT_STRATEGY, OPT_MARGIN, OPT_LIMIT = 5, 6, 7  # distribution (kernels.distribut
 OPT_FALLBACK = 13  # nonzero: an infeasible distribution keeps the minimum-norm torques
 OPT_FRICTION = 14  # nonzero: the mechanism has friction (issue 16; dynamics.friction_torques)
 N_OPT = 15
-#: where the warm start ``(Z, gamma)`` of the parasitic solve on second-order surfaces starts
-#: in the 1-D workspace (issue 26: the last pose's; NaN: none yet)
+#: where the warm start ``(Z, gamma, q)`` of the parasitic solve on second-order surfaces starts
+#: in the 1-D workspace (6 floats; issue 26: the last pose's; NaN: none yet)
 WARM_START = 198
 
 
@@ -83,7 +83,7 @@ def _views(ws, w22, w33, w44, w63, w64, w66, wd):
     u12 = ws[132:144]
     z2 = ws[144:146]
     rhs3 = ws[146:149]
-    warm = ws[WARM_START : WARM_START + 2]
+    warm = ws[WARM_START : WARM_START + 6]
     R = w33[0]
     E = w33[1]
     E_dot = w33[2]
@@ -204,12 +204,12 @@ def _friction_views(ws, w64, w66, wd):
         ws[184:198],
         wd[3],
         wd[4],
-        ws[200:206],
+        ws[204:210],
     )
 
 
 #: floats of the 1-D workspace
-WORK_SIZE = 206
+WORK_SIZE = 210
 #: where ``tau_friction (6,)`` of the last call starts in the 1-D workspace
 TAU_FRICTION_START = 172
 
@@ -219,7 +219,7 @@ def new_workspace():
     w66 = np.zeros((5, 6, 6))
     w66[3] = np.eye(6)  # L_T of the friction search: the minimum norm
     ws = np.zeros(WORK_SIZE)
-    ws[WARM_START : WARM_START + 2] = np.nan
+    ws[WARM_START : WARM_START + 6] = np.nan
     return (
         ws,
         np.zeros((3, 2, 2)),

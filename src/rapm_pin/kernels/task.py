@@ -20,6 +20,10 @@ NEWTON_MAX_ITER = 30
 NEWTON_STEP_TOL = 1e-12
 #: Largest residual (m) of the surface equations accepted after the Newton solve.
 NEWTON_RESIDUAL_TOL = 1e-11
+#: The Newton solve starts from the warm start (the last solution) only for a pose within this
+#: distance of the pose it was solved at (m and rad, each coordinate): the next sample of a
+#: trajectory, never a pose far away (whose start could lie in another root's basin).
+WARM_START_RADIUS = 1e-2
 
 
 @njit(cache=True, error_model="numpy")
@@ -30,8 +34,8 @@ def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig, warm):
     ``Z_qq, gamma_qq (4, 4)`` (written in place); ``trig (6,)`` receives the cosines and sines
     of ``alpha, beta, gamma``. Planes (``P[SURFACE] = 0``) use the closed form
     (``parasitic_plane``; ``warm`` untouched), quadrics ``parasitic_quadric`` from the warm
-    start ``warm (2,)`` (the previous sample's ``Z, gamma``; NaN: none), which receives the
-    solution. Returns ``(Z, gamma)`` (NaN where the Newton solve fails).
+    start ``warm (6,)`` (``Z, gamma`` of the previous sample and its ``q``; NaN: none), which
+    receives the solution. Returns ``(Z, gamma)`` (NaN where the Newton solve fails).
     """
     if P[SURFACE] == 0.0:
         return parasitic_plane(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig)
@@ -116,15 +120,19 @@ def parasitic_quadric(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig, warm):
 
     The two condyle centres ``p_s = [X, Y, Z] + R t_s`` satisfy ``F_s = p_s,z - f_s(p_s,x,
     p_s,y) = 0`` (s = left, right); Newton on ``u = (Z, gamma)`` starts from the warm start
-    ``warm (2,)`` (issue 26: the previous sample's solution along a trajectory) where it is
-    finite, else (and again where the warm start does not converge) from Eq. (5) on the left
-    surface's tangent plane at home (``P[P1], P[P2]``); ``warm`` receives the solution (NaN on
-    failure). With ``w = (q, u)``, ``D = dw/dq = [I; u_q]``: ``u_q = -F_u^-1 F_q`` and
+    ``warm (6,) = [Z, gamma, q]`` (issue 26: the previous sample's solution along a trajectory)
+    where ``q`` is within ``WARM_START_RADIUS`` of its pose, else (and again where the warm
+    start does not converge) from Eq. (5) on the left surface's tangent plane at home
+    (``P[P1], P[P2]``); ``warm`` receives the solution and ``q`` (NaN on failure). With
+    ``w = (q, u)``, ``D = dw/dq = [I; u_q]``: ``u_q = -F_u^-1 F_q`` and
     ``u_qq = -F_u^-1 [D^T F_s,ww D]_s`` (exact; no finite differences). Same outputs as
     ``parasitic_plane``; NaN when Newton does not converge or ``F_u`` is singular.
     """
     ok = False
-    if math.isfinite(warm[0]) and math.isfinite(warm[1]):
+    near = math.isfinite(warm[0]) and math.isfinite(warm[1])
+    for j in range(4):
+        near = near and abs(q[j] - warm[2 + j]) <= WARM_START_RADIUS  # False for NaN
+    if near:
         # the cosines and sines of alpha, beta first (parasitic_plane writes them when cold)
         trig[0], trig[1] = math.cos(q[2]), math.sin(q[2])
         trig[2], trig[3] = math.cos(q[3]), math.sin(q[3])
@@ -142,6 +150,8 @@ def parasitic_quadric(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig, warm):
         gamma_qq[:] = np.nan
         return np.nan, np.nan
     warm[0], warm[1] = Z, gamma
+    for j in range(4):
+        warm[2 + j] = q[j]
     # gradients: w = (X, Y, alpha, beta, Z, gamma); dp/dw columns and d2p/dw2 (angle pairs only)
     Fw = np.empty((2, 6))
     Fww = np.zeros((2, 6, 6))
@@ -307,7 +317,7 @@ def ee_pose(P, q, hessians, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig, warm):
     Pose of one sample (Eqs. 5-6) for ``n = len(q)`` coordinates (4: RAPM task, 6: the 6RSS's
     ``x6``): ``x6``, ``R``, ``E``, ``Phi_q = d x6/dq (6, n)`` and ``A = [[E Phi_ang],
     [Phi_pos]]`` (``t_EE = A qd``); with ``hessians`` also ``Z_qq, gamma_qq (4, 4)`` of Eq. (5)
-    for ``ee_rates`` (``trig (6,)`` scratch; ``warm (2,)`` the parasitic solve's warm start,
+    for ``ee_rates`` (``trig (6,)`` scratch; ``warm (6,)`` the parasitic solve's warm start,
     ``parasitic``).
     """
     n = q.shape[0]
@@ -417,7 +427,7 @@ def ee_motion(
     """``ee_pose`` and ``ee_rates`` of one sample.
 
     ``ee_pose`` and ``ee_rates`` of one sample (``level`` 0: pose only; scratch ``Z_qq,
-    gamma_qq (4, 4)``, ``trig (6,)``; ``warm (2,)`` the parasitic solve's warm start).
+    gamma_qq (4, 4)``, ``trig (6,)``; ``warm (6,)`` the parasitic solve's warm start).
     """
     ee_pose(P, q, level >= 1, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig, warm)
     ee_rates(
