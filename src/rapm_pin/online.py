@@ -72,14 +72,19 @@ class Status(IntEnum):
 
 
 _F64 = np.dtype(np.float64)
+#: ``ndarray.flags.num`` bits of the compiled signature: NPY_ARRAY_C_CONTIGUOUS (0x1),
+#: NPY_ARRAY_ALIGNED (0x100) and NPY_ARRAY_WRITEABLE (0x400), tested at once
+_SIGNATURE_FLAGS = 0x1 | 0x100 | 0x400
 
 
 def _warmed(a) -> bool:
     """True when ``a`` has the compiled call's one signature (float64, C-contiguous, 1-D)."""
-    if type(a) is not np.ndarray or a.dtype != _F64 or a.ndim != 1:
-        return False
-    flags = a.flags
-    return flags.c_contiguous and flags.writeable and flags.aligned
+    return (
+        type(a) is np.ndarray
+        and a.dtype == _F64
+        and a.ndim == 1
+        and a.flags.num & _SIGNATURE_FLAGS == _SIGNATURE_FLAGS
+    )
 
 
 def _to_buffer(a, buf: np.ndarray) -> bool:
@@ -251,6 +256,8 @@ class OnlineInverseDynamics:
         self.q = self._state[0:1]
         if q0 is not None:
             self.q[0] = q0
+        #: the kernel's leading arguments, the same arrays every call (modified in place only)
+        self._head = (self._packed.P, self._packed.C, self._opts, *self._work, self._flags)
         self.warmup_seconds = self.warmup() if warmup else None
 
     def warmup(self) -> float:
@@ -300,23 +307,24 @@ class OnlineInverseDynamics:
             shape or type, ``INVALID_OUTPUT`` for an output that cannot receive the result.
             Never raises; allocates nothing for inputs of the compiled signature.
         """
-        if not (_warmed(theta) and _warmed(theta_d) and _warmed(theta_dd) and _warmed(bite)):
-            buffers = self._in
-            for a, buf in zip((theta, theta_d, theta_dd, bite), buffers):
-                if not _to_buffer(a, buf):
-                    return Status.INVALID_INPUT
-            theta, theta_d, theta_dd, bite = buffers
+        buffers = self._in  # only an input not of the signature is copied (a read-only one too)
+        if not _warmed(theta):
+            theta = buffers[0] if _to_buffer(theta, buffers[0]) else None
+        if not _warmed(theta_d):
+            theta_d = buffers[1] if _to_buffer(theta_d, buffers[1]) else None
+        if not _warmed(theta_dd):
+            theta_dd = buffers[2] if _to_buffer(theta_dd, buffers[2]) else None
+        if not _warmed(bite):
+            bite = buffers[3] if _to_buffer(bite, buffers[3]) else None
+        if theta is None or theta_d is None or theta_dd is None or bite is None:
+            return Status.INVALID_INPUT
         tau, hkp = tau_out, hkp_out
         if not (_warmed(tau_out) and _warmed(hkp_out)):
             if not (_output_ok(tau_out, 6) and _output_ok(hkp_out, 2)):
                 return Status.INVALID_OUTPUT
             tau, hkp = self._tau, self._hkp  # strided outputs: computed here, copied out
         status = kernel.inverse_dynamics(
-            self._packed.P,
-            self._packed.C,
-            self._opts,
-            *self._work,
-            self._flags,
+            *self._head,
             theta,
             theta_d,
             theta_dd,

@@ -47,13 +47,15 @@ N_OPT = 15
 WARM_START = 198
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _views(ws, w22, w33, w44, w63, w64, w66, wd):
     """The intermediates of one call as views of the workspace.
 
     The intermediates of one call as views of the workspace (slices only: no reshape, which
     would cost ~60 ns a view). ``condyles (2, 3)`` and ``B (6, 2)`` use the leading part of a
-    ``(6, 3)`` and a ``(6, 4)`` slot.
+    ``(6, 3)`` and a ``(6, 4)`` slot. Inlined into each kernel (numba's ``inline="always"``):
+    called as a function, the tuple of 62 views cost ~1.5 us a call in reference counts (issue
+    25), inlined the views the kernel does not use vanish and the others cost nothing.
     """
     x6 = ws[0:6]
     x6_d = ws[6:12]
@@ -179,7 +181,7 @@ def _views(ws, w22, w33, w44, w63, w64, w66, wd):
     )
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _friction_views(ws, w64, w66, wd):
     """Return the friction scratch (issue 16) as views of the workspace.
 
@@ -805,7 +807,7 @@ def _check(
         return UJOINT_LOCK
     checks.gram(J_theta1, G)
     checks.cholesky(G, Lf)
-    if not math.sqrt(checks.spd_cond(G, Lf, hi, lo, w)) < opts[OPT_COND_LIMIT]:
+    if not checks.cond_below(G, Lf, opts[OPT_COND_LIMIT], hi, lo, w):  # sqrt(spd_cond) < limit
         return NEAR_SINGULAR
     return OK
 
