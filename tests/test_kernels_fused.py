@@ -249,3 +249,41 @@ def test_compiled_sanity_test_equals_the_numpy_one(mech, seed, factor):
             check_sanity(mech, tau, hkp, bite, factor)
     else:
         check_sanity(mech, tau, hkp, bite, factor)
+
+
+def test_online_start_extrapolated_along_the_chew_and_a_written_warm_start_honoured(mech):
+    # along the chew the forward kinematics starts from the last two poses extrapolated; a
+    # warm start the controller writes (a jump elsewhere) is used as it is, not the history
+    traj = rp.reference_trajectory()
+    sol = rp.inverse_dynamics(mech, traj)
+    online = OnlineInverseDynamics(mech, traj.q[1000])
+    tau, hkp = np.empty(6), np.empty(2)
+    scale = np.abs(sol.tau).max()
+    for n in [*range(1000, 1020), 3000, 3001, 3002]:
+        if n == 3000:
+            online.q[0] = traj.q[3000] + 1e-4  # the jump: the history points elsewhere
+        args = (sol.theta[n], sol.theta_d[n], sol.theta_dd[n], traj.bite_force[n])
+        assert online.compute(*args, tau, hkp) == Status.OK, n
+        np.testing.assert_allclose(tau, sol.tau[n], rtol=0, atol=1e-12 * scale)
+        np.testing.assert_allclose(online.q[0], traj.q[n], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "array, warmed",
+    [
+        (np.zeros(6), True),
+        (np.zeros((4, 6))[2], True),
+        (np.zeros(12)[::2], False),
+        (np.zeros(6, dtype=np.float32), False),
+        (np.zeros((6, 1)), False),
+        (np.frombuffer(np.zeros(6).tobytes()), False),  # read-only
+        ([0.0] * 6, False),
+    ],
+)
+def test_the_compiled_signature_test_reads_the_flags(array, warmed):
+    from rapm_pin.online import _warmed
+
+    assert _warmed(array) == warmed
+    if isinstance(array, np.ndarray) and array.ndim == 1 and array.dtype == np.float64:
+        flags = array.flags
+        assert _warmed(array) == (flags.c_contiguous and flags.writeable and flags.aligned)

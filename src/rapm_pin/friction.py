@@ -200,13 +200,31 @@ def min_norm_normal_forces(a, G, H, mu, L_T, N_out):
 
 
 @njit(cache=True)
+def _is_identity(M):
+    """Whether the square ``M`` is the identity, exactly."""
+    for i in range(M.shape[0]):
+        for j in range(M.shape[1]):
+            if M[i, j] != (1.0 if i == j else 0.0):
+                return False
+    return True
+
+
+@njit(cache=True)
 def min_norm_normal_forces_into(a, G, H, mu, L_T, N_out, aw, C, Cw, y):
-    """``min_norm_normal_forces`` with its scratch: ``aw (6,)``, ``C, Cw (6, 2)``, ``y (2,)``."""
+    """``min_norm_normal_forces`` with its scratch: ``aw (6,)``, ``C, Cw (6, 2)``, ``y (2,)``.
+
+    With ``L_T`` the identity (the minimum norm) the products by it are skipped: ``0.0 + x`` is
+    what the sum ``0.0 + sum_j L_T[i, j] x_j`` gives then (``-0.0`` becomes ``0.0``).
+    """
     n = a.shape[0]
+    identity = _is_identity(L_T)
     for i in range(n):
         s = 0.0
-        for j in range(n):
-            s += L_T[i, j] * a[j]
+        if identity:
+            s += a[i]
+        else:
+            for j in range(n):
+                s += L_T[i, j] * a[j]
         aw[i] = s
     best = np.inf
     winner = 0
@@ -218,8 +236,11 @@ def min_norm_normal_forces_into(a, G, H, mu, L_T, N_out, aw, C, Cw, y):
         for i in range(n):
             for k in range(2):
                 s = 0.0
-                for j in range(n):
-                    s += L_T[i, j] * C[j, k]
+                if identity:
+                    s += C[i, k]
+                else:
+                    for j in range(n):
+                        s += L_T[i, j] * C[j, k]
                 Cw[i, k] = s
         r2 = nnls2(aw, Cw, y)
         if r2 < best:

@@ -89,6 +89,9 @@ def _warmed(a) -> bool:
 
 def _to_buffer(a, buf: np.ndarray) -> bool:
     """Copy ``a`` (any array-like of real numbers of ``buf``'s shape) into ``buf``."""
+    if type(a) is np.ndarray and a.dtype == _F64 and a.shape == buf.shape:
+        buf[:] = a  # e.g. a read-only row of a trajectory's arrays
+        return True
     try:
         arr = np.asarray(a)
     except (TypeError, ValueError):

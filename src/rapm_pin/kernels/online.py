@@ -45,6 +45,11 @@ N_OPT = 15
 #: where the warm start ``(Z, gamma, q)`` of the parasitic solve on second-order surfaces starts
 #: in the 1-D workspace (6 floats; issue 26: the last pose's; NaN: none yet)
 WARM_START = 198
+#: where the last two poses of ``inverse_dynamics`` are kept (8 floats; NaN: none yet; then 4
+#: for the start), and the largest step between them (m, rad per coordinate) that is
+#: extrapolated for the next start
+HISTORY = 210
+EXTRAPOLATION_STEP = 1e-2
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -211,7 +216,7 @@ def _friction_views(ws, w64, w66, wd):
 
 
 #: floats of the 1-D workspace
-WORK_SIZE = 210
+WORK_SIZE = 222
 #: where ``tau_friction (6,)`` of the last call starts in the 1-D workspace
 TAU_FRICTION_START = 172
 
@@ -222,6 +227,7 @@ def new_workspace():
     w66[3] = np.eye(6)  # L_T of the friction search: the minimum norm
     ws = np.zeros(WORK_SIZE)
     ws[WARM_START : WARM_START + 6] = np.nan
+    ws[HISTORY : HISTORY + 8] = np.nan
     return (
         ws,
         np.zeros((3, 2, 2)),
@@ -349,9 +355,29 @@ def inverse_dynamics(
         if not math.isfinite(bite[k]):
             return NON_FINITE_INPUT
     q, qd, qdd = state[0], state[1], state[2]
-    status = forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, q)
+    # the forward kinematics starts from the last two poses extrapolated (one Gauss-Newton
+    # iteration fewer along a trajectory), when the warm start is the last pose and the step
+    # between them is small; from the warm start itself otherwise or where that fails
+    last, before = ws[HISTORY : HISTORY + 4], ws[HISTORY + 4 : HISTORY + 8]
+    start = ws[HISTORY + 8 : HISTORY + 12]
+    extrapolate = True
+    for j in range(4):
+        step = last[j] - before[j]
+        extrapolate = extrapolate and q[j] == last[j] and abs(step) <= EXTRAPOLATION_STEP
+        start[j] = last[j] + step
+    status = -1
+    if extrapolate:
+        status = forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, start)
+        if status == OK:
+            for j in range(4):
+                q[j] = start[j]
+    if status != OK:
+        status = forward_kinematics(P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, theta, q)
     if status != OK:
         return status
+    for j in range(4):
+        before[j] = last[j]
+        last[j] = q[j]
     # the pose once; task rates qd = J_theta1^+ theta_d, qdd = J_theta1^+ (theta_dd -
     # J_theta1_dot qd)
     task.ee_pose(P, q, True, x6, R, E, A, Phi_q, H1, H2, trig, warm)
