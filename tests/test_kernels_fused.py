@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import FRICTION
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -22,13 +23,6 @@ from rapm_pin.sanity import first_beyond, scale_weight
 from rapm_pin.solve import check_sanity, task_motion_6d
 
 EXAMPLE = Path(__file__).parents[1] / "examples" / "data" / "rapm_curved_eminence.toml"
-FRICTION = dict(
-    friction=0.1,
-    friction_velocity=1e-3,
-    viscous_friction=1e-4,
-    coulomb_friction=2e-3,
-    coulomb_velocity=0.05,
-)
 FIELDS = (
     "tau",
     "hkp_force",

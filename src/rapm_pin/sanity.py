@@ -124,19 +124,19 @@ def first_beyond(weight, crank_radius_max, tau, hkp, bite, factor):
     """
     for n in range(tau.shape[0]):
         tau_s, F_s = sample_scales(weight, crank_radius_max, bite[n if bite.shape[0] > 1 else 0])
-        top = 0.0
-        for i in range(tau.shape[1]):
-            if not math.isfinite(tau[n, i]):
-                return n
-            top = max(top, abs(tau[n, i]))
-        if not top / tau_s <= factor:
+        if not _row_within(tau[n], tau_s, factor):
             return n
-        if hkp.shape[0] > 0:
-            top = 0.0
-            for k in range(hkp.shape[1]):
-                if not math.isfinite(hkp[n, k]):
-                    return n
-                top = max(top, abs(hkp[n, k]))
-            if not top / F_s <= factor:
-                return n
+        if hkp.shape[0] > 0 and not _row_within(hkp[n], F_s, factor):
+            return n
     return -1
+
+
+@njit(cache=True)
+def _row_within(row, scale, factor):
+    """Whether ``row`` is finite and ``max |row| / scale <= factor``."""
+    top = 0.0
+    for i in range(row.shape[0]):
+        if not math.isfinite(row[i]):
+            return False
+        top = max(top, abs(row[i]))
+    return top / scale <= factor
