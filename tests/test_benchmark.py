@@ -63,14 +63,14 @@ def test_benchmark_smoke_json(tmp_path):
         assert np.isclose(
             row["ratio_to_6RSS"], row["seconds"] / rep["results"][f"{m}/6RSS"]["seconds"]
         )
-    # every target of issue 25 in the same run's rnea units
+    # every target of issues 25 and 26 in the same run's rnea units
     assert set(rep["targets"]) == set(benchmark.TARGETS)
     for key, t in rep["targets"].items():
         assert t["rnea_units"] == rep["results"][key]["rnea_units_per_sample"]
         assert t["met"] == (t["rnea_units"] <= t["target_rnea_units"])
     assert rep["memory"]["peak_MB"] > 0 and rep["memory"]["samples"] == 2001
     assert "rnea unit" in r.stdout and "denoc/RAPM" in r.stdout and "JIT compile" in r.stdout
-    assert "targets of issue 25" in r.stdout
+    assert "targets of issues 25 and 26" in r.stdout
 
 
 def test_rapm_bench_entry_point(tmp_path):

@@ -151,7 +151,7 @@ def test_4_concurrent_runs_exactly_one_succeeds(tmp_path, chew_csv):
 # ---------------------------------------------------------------------------------------
 @pytest.mark.parametrize("sig, status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_5_signal_during_a_run_cleans_up(tmp_path, traj, sig, status):
-    long = rp.reference_trajectory(duration=60.0)  # long enough to be running at the signal under load
+    long = rp.reference_trajectory(duration=60.0)  # still running at the signal, under load too
     p = tmp_path / "long.csv"
     p.write_text(trajectory_csv_text(long))
     out = tmp_path / "out"

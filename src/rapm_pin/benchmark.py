@@ -35,8 +35,9 @@ from .online import OnlineInverseDynamics, Status
 from .solve import METHODS, inverse_dynamics
 from .trajectory import reference_trajectory
 
-#: The targets of issue 25 (real time with friction), in ``rnea`` units per sample (per 1 ms
-#: period for the simulations; the median call for the online one), by benchmark row.
+#: The targets of issues 25 (real time with friction) and 26 (curved jaw joints: the reference
+#: chew on ``reports.surface_pair``'s quadric), in ``rnea`` units per sample (per 1 ms period for
+#: the simulations; the median call for the online one), by benchmark row.
 TARGETS = {
     "simulate_friction/RAPM": 150.0,
     "pinocchio_friction/RAPM": 25.0,
@@ -44,6 +45,8 @@ TARGETS = {
     "pinocchio/RAPM": 12.0,
     "denoc/RAPM": 1.0,
     "online_friction/RAPM": 4.0,
+    "denoc_quadric/RAPM": 2.0,
+    "online_quadric/RAPM": 6.0,
 }
 
 
@@ -271,6 +274,30 @@ def run(
         "samples": N,
     }
 
+    # curved jaw joints (issue 26): the plane bent with 16 /m, same tangent plane at home
+    from .reports import surface_pair
+
+    mech_q = surface_pair(mech)["quadric"]
+    say("quadric HKP surfaces: denoc, pinocchio and online ...")
+    for method in ("denoc", "pinocchio"):
+        rows[f"{method}_quadric/RAPM"] = {
+            "seconds": median_time(lambda: inverse_dynamics(mech_q, traj, method), repeats[method]),
+            "samples": N,
+        }
+    sol_q = inverse_dynamics(mech_q, traj)
+    th_q, thd_q, thdd_q = (
+        np.ascontiguousarray(a) for a in (sol_q.theta, sol_q.theta_d, sol_q.theta_dd)
+    )
+    online_q = OnlineInverseDynamics(mech_q, traj.q[0])
+
+    def quadric_call(k):
+        n = k % N
+        status = online_q.compute(th_q[n], thd_q[n], thdd_q[n], f[n], tau, hkp)
+        if status != Status.OK:
+            raise RuntimeError(f"online call status {status!r} on the quadric chew, sample {n}")
+
+    rows["online_quadric/RAPM"] = per_call_row(quadric_call, calls)
+
     def fk_call(k):  # warm start: the previous sample's pose
         n = k % N
         online.q[0] = traj.q[n - 1] if n else traj.q[0]
@@ -466,7 +493,7 @@ def table(report: dict) -> str:
             f"{r['rnea_units_per_sample']:>12.2f}"
             f"{p99:>11}{ratio:>11}"
         )
-    lines.append("targets of issue 25 (rnea units, this run):")
+    lines.append("targets of issues 25 and 26 (rnea units, this run):")
     for key, t in report["targets"].items():
         verdict = "met" if t["met"] else "NOT met"
         lines.append(
