@@ -124,12 +124,16 @@ class PinocchioRAPM:
         self._q_index = {model.names[j]: model.joints[j].idx_q for j in range(1, model.njoints)}
         self.crank_v = self.rapm.actuated_v
 
-    def _condyle_normals(self, x6: np.ndarray) -> np.ndarray:
-        """``(S, 2, 3)``: the HKP normals at the condyles of the 6-D poses (a plane's: constant)."""
+    def _condyle_normals(self, x6: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
+        """``(S, 2, 3)``: the HKP normals at the condyles of the 6-D poses (a plane's: constant).
+
+        ``R``: the poses' ``(S, 3, 3)`` rotations if known (the chunk's ``ee_motion``).
+        """
         hkp = self.mech.hkp
         if not hkp.curved:
             return np.broadcast_to(np.asarray(hkp.normal, float), (x6.shape[0], 2, 3)).copy()
-        R = kinematics.ee_motion(self.mech, x6, counterpart=True).R
+        if R is None:
+            R = kinematics.ee_motion(self.mech, x6, counterpart=True).R
         return hkp.normals_at(x6[:, None, :3] + np.einsum("nij,kj->nki", R, hkp.condyles))
 
     @classmethod
@@ -170,10 +174,20 @@ class PinocchioRAPM:
         return self._seeded(x, counterpart, **({"check": False} | checks))[1]
 
     def _seeded(
-        self, x: np.ndarray, counterpart: bool, check: bool, allow_near_singular: bool = False
+        self,
+        x: np.ndarray,
+        counterpart: bool,
+        check: bool,
+        allow_near_singular: bool = False,
+        motion: kinematics.EEMotion | None = None,
     ) -> tuple[kinematics.ChainKinematics, np.ndarray]:
-        """The closed-form chain kinematics of the poses (checked) and the seeds built on them."""
-        motion = kinematics.ee_motion(self.mech, x, counterpart=counterpart)
+        """The closed-form chain kinematics of the poses (checked) and the seeds built on them.
+
+        ``motion``: the poses' ``ee_motion`` if already computed (its pose is the same with or
+        without the rates: one evaluation per chunk).
+        """
+        if motion is None:
+            motion = kinematics.ee_motion(self.mech, x, counterpart=counterpart)
         ck = kinematics.chain_kinematics(
             self.mech, motion, check=check, allow_near_singular=allow_near_singular
         )
@@ -252,19 +266,19 @@ class PinocchioRAPM:
             )
         cm = self.free if counterpart else self.rapm
         # the same workspace checks (and messages) as the other methods, on the seed's kinematics
-        ck, seeds = self._seeded(x, counterpart, check, allow_near_singular)
+        motion = kinematics.ee_motion(self.mech, x, xd, xdd, counterpart=counterpart)
+        ck, seeds = self._seeded(x, counterpart, check, allow_near_singular, motion)
         distributing = not counterpart and distribution != "min-norm"
         state, tau, lam, residuals = self._completed(cm, seeds, xd, xdd, f, distributing)
         Q, V, A = state.Q, state.V, state.A
         S = x.shape[0]
         loops = -lam[:, : cm.n_rigid_rows].reshape(S, 6, 3)
         hkp = lam[:, cm.n_rigid_rows :] if cm.planes else None
-        motion = kinematics.ee_motion(self.mech, x, xd, xdd, counterpart=counterpart)
         z = infeasible = None
         if distributing:
             # the 6RSS model with the RAPM's normal forces plus one unit at each condyle in turn:
             # it reproduces tau and the loops at hkp, so the differences are per unit force
-            n = self._condyle_normals(motion.x6)  # (S, 2, 3)
+            n = self._condyle_normals(motion.x6, motion.R)  # (S, 2, 3)
             at_hkp = [hkp[:, k, None] * n[:, k] for k in range(2)]
             unit = [(at_hkp[0] + n[:, 0], at_hkp[1]), (at_hkp[0], at_hkp[1] + n[:, 1])]
             state6 = self._condyle_state_of(state)
@@ -458,12 +472,10 @@ class PinocchioRAPM:
         """
         mech = self.mech
         cm = self.free if counterpart else self.rapm
-        seeds = self.seed_configuration(
-            x, counterpart=counterpart, check=check, allow_near_singular=allow_near_singular
-        )
+        motion = kinematics.ee_motion(mech, x, xd, xdd, counterpart=counterpart)
+        seeds = self._seeded(x, counterpart, check, allow_near_singular, motion)[1]
         state, tau, lam, residuals = self._completed(cm, seeds, xd, xdd, f, not counterpart)
         Q, V, A = state.Q, state.V, state.A
-        motion = kinematics.ee_motion(mech, x, xd, xdd, counterpart=counterpart)
         S = x.shape[0]
         theta_d = V[:, self.crank_v]
         tau_friction = friction.motor_friction(
@@ -473,7 +485,7 @@ class PinocchioRAPM:
             loops = -lam[:, : cm.n_rigid_rows].reshape(S, 6, 3)
             out = (motion, Q, V, A, tau + tau_friction, None, tau_friction)
             return self._result(*out, loop_forces=loops, residuals=residuals)
-        normal = self._condyle_normals(motion.x6)  # (S, 2, 3)
+        normal = self._condyle_normals(motion.x6, motion.R)  # (S, 2, 3)
         state = self._condyle_state_of(state)
         # the condyle velocities in bulk: the frames' linear Jacobians (world axes) times v
         velocity = np.ascontiguousarray((state.J_f[1:] @ V[None, :, :, None])[..., 0])
