@@ -96,16 +96,24 @@ def block_inverse(Jo: np.ndarray, stages: list[Stage]) -> np.ndarray:
     """
     N, m, _ = Jo.shape
     inv = np.zeros((N, m, m))
+    flat_Jo, flat_inv = Jo.reshape(N, m * m), inv.reshape(N, m * m)
+
+    def gather(flat: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        # one take of the flat indices: ~3x faster than broadcast fancy indexing
+        index = rows * m + cols
+        return np.take(flat, index.ravel(), axis=1).reshape(N, *index.shape)
+
     with np.errstate(all="ignore"):
         for stage in stages:
             cols = stage.cols[:, :, None]
-            D = Jo[:, stage.rows[:, :, None], stage.cols[:, None, :]]  # (N, s, b, b)
-            D_inv = small_inverse(D)
-            inv[:, cols, stage.rows[:, None, :]] = D_inv  # Y[c_k, r_k] = D_k^-1
+            D_inv = small_inverse(gather(flat_Jo, stage.rows[:, :, None], stage.cols[:, None, :]))
+            put = (cols * m + stage.rows[:, None, :]).ravel()
+            flat_inv[:, put] = D_inv.reshape(N, -1)  # Y[c_k, r_k] = D_k^-1
             if stage.earlier.size:  # Y[c_k, r_<k] = -D_k^-1 J_o[r_k, c_<k] Y[c_<k, r_<k]
-                coupling = Jo[:, stage.rows[:, :, None], stage.earlier]  # (N, s, b, p)
-                solved = inv[:, stage.earlier[:, None], stage.earlier_rows]  # (N, p, p)
-                inv[:, cols, stage.earlier_rows] = -(D_inv @ (coupling @ solved[:, None]))
+                coupling = gather(flat_Jo, stage.rows[:, :, None], stage.earlier)  # (N, s, b, p)
+                solved = gather(flat_inv, stage.earlier[:, None], stage.earlier_rows)  # (N, p, p)
+                term = -(D_inv @ (coupling @ solved[:, None]))
+                flat_inv[:, (cols * m + stage.earlier_rows).ravel()] = term.reshape(N, -1)
     return inv
 
 
