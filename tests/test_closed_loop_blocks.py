@@ -14,6 +14,7 @@ import rapm_pin as rp
 from rapm_pin.closed_loop import batch
 from rapm_pin.closed_loop.blocks import block_inverse, small_inverse, triangular_blocks
 from rapm_pin.errors import ConstraintModelError
+from rapm_pin import pinocchio_model
 from rapm_pin.pinocchio_model import PinocchioRAPM
 
 
@@ -134,8 +135,16 @@ CURVED = Path(__file__).parents[1] / "examples" / "data" / "rapm_curved_eminence
 @pytest.mark.parametrize("surface", ["plane", "curved"])
 @pytest.mark.parametrize("with_friction", [False, True])
 @pytest.mark.parametrize("distribution", ["min-norm", "compressive-hkp"])
-def test_the_numbers_of_the_code_before_the_rework(surface, with_friction, distribution):
-    """The shortcuts change rounding only: 1e-12 against the dense, per-sample code's outputs."""
+@pytest.mark.parametrize("block", [None, 30])
+def test_the_numbers_of_the_code_before_the_rework(
+    surface, with_friction, distribution, block, monkeypatch
+):
+    """The shortcuts change rounding only: 1e-12 against the dense, per-sample code's outputs.
+
+    ``block``: the chunk solved in blocks of that many samples (``BLOCK_SAMPLES``).
+    """
+    if block is not None:
+        monkeypatch.setattr(pinocchio_model, "BLOCK_SAMPLES", block)
     before = np.load(BEFORE)
     if surface == "plane":
         mech, traj = rp.load_mechanism(), rp.reference_trajectory().slice(1000, 1100)
@@ -147,3 +156,21 @@ def test_the_numbers_of_the_code_before_the_rework(surface, with_friction, distr
     name = f"{surface}/{'fric' if with_friction else 'nofric'}/{distribution}"
     for key in ("tau", "hkp_force", "loop_forces"):
         assert_rel(getattr(sol, key), before[f"{name}/{key}"], 1e-12, f"{name} {key}")
+
+
+def test_blocks_name_samples_of_the_whole_chunk(monkeypatch):
+    """Solved in blocks, errors and residuals are those of the whole chunk."""
+    mech = rp.load_mechanism()
+    traj = rp.reference_trajectory().slice(1000, 1100)
+    x, xd, xdd, f = traj.q, traj.qd, traj.qdd, traj.bite_force
+    solver = pinocchio_model.prepare(mech)
+    whole = solver(x, xd, xdd, f)
+    monkeypatch.setattr(pinocchio_model, "BLOCK_SAMPLES", 30)
+    blocks = solver(x, xd, xdd, f)
+    assert blocks.tau.shape == whole.tau.shape and blocks.residuals.keys() == whole.residuals.keys()
+    assert_rel(blocks.tau, whole.tau, 1e-12, "tau by blocks")
+    far = x.copy()
+    far[70, 0] = 1.0  # 1 m: outside the workspace, in the third block
+    with pytest.raises(rp.WorkspaceError, match=r"^sample 70\b") as caught:
+        solver(far, xd, xdd, f)
+    assert caught.value.sample == 70
