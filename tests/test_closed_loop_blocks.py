@@ -11,10 +11,10 @@ import pytest
 from conftest import FRICTION, assert_rel, random_feasible_poses
 
 import rapm_pin as rp
+from rapm_pin import pinocchio_model
 from rapm_pin.closed_loop import batch
 from rapm_pin.closed_loop.blocks import block_inverse, small_inverse, triangular_blocks
 from rapm_pin.errors import ConstraintModelError
-from rapm_pin import pinocchio_model
 from rapm_pin.pinocchio_model import PinocchioRAPM
 
 
