@@ -174,3 +174,41 @@ def test_blocks_name_samples_of_the_whole_chunk(monkeypatch):
     with pytest.raises(rp.WorkspaceError, match=r"^sample 70\b") as caught:
         solver(far, xd, xdd, f)
     assert caught.value.sample == 70
+
+
+def test_bulk_quadric_rows_are_the_rows_per_sample():
+    """The curved HKPs' rows (``SurfaceRows``) in bulk are the per-sample methods' rows.
+
+    The residual, ``J_c`` and the drift, from Pinocchio's ``dJ`` and from ``J`` alone.
+    """
+    mech = rp.load_mechanism(CURVED)
+    pm = PinocchioRAPM.from_mechanism(mech)
+    cm = pm.rapm
+    assert cm._points is not None and cm._points.quadric_rows.tolist() == [0, 1]
+    Q = pm.seed_configuration(random_feasible_poses(mech, 8, seed=45))
+    Q[3] += 1e-3  # off the manifold: a residual to compare (and a projection in the batch)
+    R = cm._points.residuals(cm._points.frames.positions(_placements(cm, Q)))
+    V = np.random.default_rng(9).standard_normal((Q.shape[0], cm.model.nv))
+    J, _, _, states = batch.batch_rows(cm, Q, [], tol=1e-13)  # Q projected in place
+    drift_dJ, drift_J = cm._drifts(Q, V), cm._drifts(Q, V, J=states.J, P=states.P)
+    for n, q in enumerate(Q):
+        assert_rel(J[n], cm._jacobian(q), 1e-13, f"J_c, sample {n}")
+        own = cm._drift(q, V[n])
+        assert_rel(drift_dJ[n], own, 1e-12, f"drift (dJ), sample {n}")
+        assert_rel(drift_J[n], own, 1e-12, f"drift (J), sample {n}")
+    Q0 = pm.seed_configuration(random_feasible_poses(mech, 8, seed=45))
+    Q0[3] += 1e-3
+    own = np.array([cm._residual(q) for q in Q0])
+    assert np.abs(own[3]).max() > 1e-5  # the off sample's residual is not rounding
+    assert np.abs(R - own).max() < 1e-14, "residuals (m)"
+
+
+def _placements(cm, Q):
+    import pinocchio as pin
+
+    points = cm._points.frames
+    H = np.empty((Q.shape[0], len(points.joints), 4, 4))
+    for n, q in enumerate(Q):
+        pin.forwardKinematics(cm.model, cm.data, q)
+        points.read_placements(cm.data, H[n])
+    return H

@@ -16,8 +16,9 @@ full row rank (:func:`.rank.certainly_full_row_rank`) and the singular values of
 (N^T N)^-1 G``, whose condition number is at most ``cond(G) cond(N)``, are all kept. The other
 samples go through the SVDs of :func:`.inverse.minimum_norm`.
 
-For point rows (3-D contacts in ``LOCAL_WORLD_ALIGNED`` and planes, e.g. the RAPM) Pinocchio
-runs once per sample: ``computeJointJacobians`` at ``q``, whose ``data.J`` and parent-joint
+For point rows (3-D contacts in ``LOCAL_WORLD_ALIGNED``, planes and quadric surfaces, e.g. the
+RAPM with flat or curved HKPs) Pinocchio runs once per sample: ``computeJointJacobians`` at
+``q``, whose ``data.J`` and parent-joint
 placements give, in bulk (:mod:`.points`), the rows (``J_p1 - J_p2``, ``n . J_p``), the force
 points' Jacobians and the drift (``dJ v`` by Pinocchio's own ``o_v x J_i``); then ``rnea`` at
 ``(q, v, a)`` for all samples in one ``pin.rneaInParallel`` call. Other rows are read row by
@@ -394,16 +395,14 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
         evaluate(n)
     H = np.array(placements).reshape(N, len(joints), 4, 4)  # one copy, not one per joint
     P = points.positions(H)
-    pos_res = np.abs(point_rows.values(P[:, :n_row_frames], point_rows.offsets)).max(
-        axis=1, initial=0.0
-    )
+    pos_res = np.abs(point_rows.residuals(P[:, :n_row_frames])).max(axis=1, initial=0.0)
     for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
         _project_sample(cm, Q, n, tol, pos_res)
         evaluate(n)
         H[n] = placements[n]
         P[n] = points.positions(H[n : n + 1])[0]
     blocks = points.point_jacobians(J_world, P)  # per parent joint, its support's columns
-    J = point_rows.jacobian(blocks, N, nv)
+    J = point_rows.jacobian(blocks, N, nv, P)
     J_f = np.zeros((len(force_frames), N, 3, nv))
     for frames, columns, block in blocks:
         for k in np.flatnonzero(frames >= n_row_frames):

@@ -172,7 +172,7 @@ def _gather(cm: ConstrainedModel, Q, V, A, forces, passive):
             points.frames.read_placements(cm.data, H[n])
         B[n] = cm._bias(Q[n], V[n], A[n], [(fid, F[n]) for fid, F in forces])
     if points is not None:
-        R = points.values(points.frames.positions(H), points.offsets)
+        R = points.residuals(points.frames.positions(H))
     D = cm._drifts(Q, V)
     if passive is not None:
         B -= passive

@@ -14,7 +14,7 @@ x p`` and has the classical acceleration
     p_ddot = a_j + alpha_j x p + w_j x p_dot    (+ J_point a, zero here).
 
 :class:`PointRows` turns such vectors into constraint rows: ``x_1 - x_2`` for a contact, ``n . x
-- offset`` for a plane.
+- offset`` for a plane, ``z - f(x, y)`` for a quadric surface (its normal at the point).
 """
 
 from __future__ import annotations
@@ -101,6 +101,23 @@ class FramePoints:
             ``(N, n_frames, 3)`` classical accelerations in world axes (m/s^2).
 
         """
+        return self.point_motions(J, dJ, v, P)[1]
+
+    def point_motions(
+        self, J: np.ndarray, dJ: np.ndarray | None, v: np.ndarray, P: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``p_dot`` and ``p_ddot`` (at ``a = 0``) of the frame origins, ``(N, n_frames, 3)`` each.
+
+        Args:
+            J: ``(N, 6, nv)`` world Jacobian ``data.J``.
+            dJ: ``(N, 6, nv)`` its time variation, or ``None`` (:meth:`joint_motions`).
+            v: ``(N, nv)`` velocities.
+            P: ``(N, n_frames, 3)`` positions.
+
+        Returns:
+            Velocities (m/s) and classical accelerations (m/s^2) in world axes.
+
+        """
         if dJ is None:
             twist, acc = self.joint_motions(J, v)
             twist = np.take(twist, self.joint_of, axis=1)  # (N, n_f, 6)
@@ -111,7 +128,7 @@ class FramePoints:
             acc = np.take(np.swapaxes(dJ @ masked_v, 1, 2), self.joint_of, axis=1)
         w = twist[..., 3:]
         p_dot = twist[..., :3] + cross(w, P)
-        return acc[..., :3] + cross(acc[..., 3:], P) + cross(w, p_dot)
+        return p_dot, acc[..., :3] + cross(acc[..., 3:], P) + cross(w, p_dot)
 
     def point_jacobians(self, J: np.ndarray, P: np.ndarray) -> list[tuple]:
         """The linear Jacobians of the frame origins in world axes, from the joint Jacobians.
@@ -195,12 +212,19 @@ def _support_columns(model: pin.Model, joint_id: int) -> np.ndarray:
 
 
 class PointRows:
-    """Constraint rows that depend on frame origins only: 3-D point contacts and planes.
+    """Constraint rows that depend on frame origins only: 3-D point contacts, planes, quadrics.
+
+    A quadric row (:class:`.constraints.SurfaceRows`, ``z = f(x, y)``) is ``z - f(x, y)`` in
+    position, ``n . J_p`` in velocity (``n = g / |g|``, ``g = (-f_x, -f_y, 1)`` at the point) and
+    ``(g . p_ddot - v_xy^T H_f v_xy) / |g|`` in drift, as the row's per-sample methods.
 
     Args:
         model: the model carrying the frames.
         contacts: ``(frame 1, frame 2)`` of each 3-D contact (rows ``x_1 - x_2``, world axes).
         planes: ``(frame, normal (3,), offset)`` of each plane contact (row ``n . x - offset``).
+        quadrics: per entry of ``planes``: ``None`` (a plane) or the six coefficients of the
+            quadric ``f`` the point is kept on (its ``normal`` and ``offset`` unused); empty:
+            only planes.
 
     """
 
@@ -209,9 +233,15 @@ class PointRows:
         model: pin.Model,
         contacts: Iterable[tuple[int, int]],
         planes: Iterable[tuple[int, ArrayLike, float]],
+        quadrics: Iterable[ArrayLike | None] = (),
     ):
         """Index the frames: contact pairs first, then the plane points."""
         contacts, planes = list(contacts), list(planes)
+        quadrics = list(quadrics) or [None] * len(planes)
+        #: indices (among the planes) of the quadric rows, and their ``(n_q, 6)`` coefficients
+        self.quadric_rows = np.array([k for k, c in enumerate(quadrics) if c is not None], int)
+        self.quadrics = np.array([np.asarray(c, float) for c in quadrics if c is not None])
+        self.quadrics = self.quadrics.reshape(-1, 6)
         frames = [f for pair in contacts for f in pair] + [frame for frame, _, _ in planes]
         #: the frame origins read per sample
         self.frames = FramePoints(model, frames)
@@ -240,7 +270,51 @@ class PointRows:
         plane = np.einsum("npk,pk->np", np.take(X, self._plane_points, axis=1), self.normals)
         return np.concatenate([contact.reshape(X.shape[0], -1), plane - offsets], axis=1)
 
-    def jacobian(self, blocks: list[tuple], N: int, nv: int) -> np.ndarray:
+    def _quadric_terms(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The quadric rows' points ``(N, n_q, 3)``, ``g (N, n_q, 3)`` and ``|g| (N, n_q)``."""
+        p = np.take(P, self._plane_points[self.quadric_rows], axis=1)
+        c = self.quadrics
+        x, y = p[..., 0], p[..., 1]
+        g = np.empty(p.shape)
+        g[..., 0] = -(c[:, 1] + 2 * c[:, 3] * x + c[:, 4] * y)  # surfaces.gradient
+        g[..., 1] = -(c[:, 2] + c[:, 4] * x + 2 * c[:, 5] * y)
+        g[..., 2] = 1.0
+        return p, g, np.sqrt(np.einsum("nqk,nqk->nq", g, g))
+
+    def residuals(self, P: np.ndarray) -> np.ndarray:
+        """``(N, n_rows)`` position residuals from the frames' positions ``P (N, n_frames, 3)``.
+
+        :meth:`values` with the plane offsets; a quadric row ``z - f(x, y)`` (m).
+        """
+        R = self.values(P, self.offsets)
+        if self.quadric_rows.size:
+            p = np.take(P, self._plane_points[self.quadric_rows], axis=1)
+            c, x, y = self.quadrics, p[..., 0], p[..., 1]
+            f = c[:, 0] + c[:, 1] * x + c[:, 2] * y + c[:, 3] * x * x + c[:, 4] * x * y
+            f += c[:, 5] * y * y  # surfaces.height
+            R[:, 3 * self._first.size + self.quadric_rows] = p[..., 2] - f
+        return R
+
+    def drifts(self, P: np.ndarray, P_dot: np.ndarray, P_ddot: np.ndarray) -> np.ndarray:
+        """``(N, n_rows)`` drifts from the frames' positions, velocities and accelerations.
+
+        :meth:`values` of the classical accelerations ``P_ddot`` (:meth:`FramePoints.point_motions`
+        at ``a = 0``); a quadric row ``(g . p_ddot - v_xy^T H_f v_xy) / |g|``.
+        """
+        D = self.values(P_ddot)
+        if self.quadric_rows.size:
+            frames = self._plane_points[self.quadric_rows]
+            _, g, size = self._quadric_terms(P)
+            a, v = np.take(P_ddot, frames, axis=1), np.take(P_dot, frames, axis=1)
+            c, vx, vy = self.quadrics, v[..., 0], v[..., 1]
+            curvature = 2 * c[:, 3] * vx * vx + 2 * c[:, 4] * vx * vy + 2 * c[:, 5] * vy * vy
+            rows = 3 * self._first.size + self.quadric_rows
+            D[:, rows] = (np.einsum("nqk,nqk->nq", g, a) - curvature) / size
+        return D
+
+    def jacobian(
+        self, blocks: list[tuple], N: int, nv: int, P: np.ndarray | None = None
+    ) -> np.ndarray:
         """The rows' Jacobians (the derivative of :meth:`values`) from point Jacobians.
 
         Args:
@@ -248,12 +322,19 @@ class PointRows:
                 :attr:`frames`' (further frames, e.g. force points, are skipped).
             N: samples.
             nv: velocity dimension.
+            P: ``(N, n_frames, 3)`` the frames' positions (needed with quadric rows: their
+                normals).
 
         Returns:
             ``(N, n_rows, nv)``: the contacts' ``J_1 - J_2`` (3 rows each), then ``n . J``.
 
         """
         n_contacts, n_planes = self._first.size, self.normals.shape[0]
+        normals = self.normals
+        if self.quadric_rows.size:  # per sample: the planes' constant normals, the quadrics' n
+            _, g, size = self._quadric_terms(P)
+            normals = np.repeat(self.normals[None], N, axis=0)
+            normals[:, self.quadric_rows] = g / size[..., None]
         J = np.zeros((N, 3 * n_contacts + n_planes, nv))
         for frames, columns, block in blocks:
             for side in (1.0, -1.0):  # frame 2c (+) and 2c + 1 (-) of contact c: rows 3c .. 3c + 2
@@ -264,7 +345,10 @@ class PointRows:
             plane = (frames >= 2 * n_contacts) & (frames < 2 * n_contacts + n_planes)
             if np.any(plane):
                 k = frames[plane] - 2 * n_contacts
-                normal = np.einsum("npkc,pk->npc", block[:, plane], self.normals[k])
+                if normals.ndim == 2:
+                    normal = np.einsum("npkc,pk->npc", block[:, plane], normals[k])
+                else:
+                    normal = np.einsum("npkc,npk->npc", block[:, plane], normals[:, k])
                 _add(J, 3 * n_contacts + k, columns, normal)
         return J
 

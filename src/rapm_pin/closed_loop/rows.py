@@ -9,8 +9,8 @@ the same slice of the stacked forces. Per constraint the rows are those of :mod:
 Two shortcuts read Pinocchio fewer times and give the same rows (tested): every rigid row in
 one ``getConstraintsJacobian`` call when no constraint is in ``WORLD`` (Pinocchio has no
 ``WORLD`` 3-D contact), and, when every row is a point row (3-D contacts in
-``LOCAL_WORLD_ALIGNED`` or ``WORLD``, planes), the bulk frame reads of :mod:`.points` used by
-the batch (:mod:`.batch`).
+``LOCAL_WORLD_ALIGNED`` or ``WORLD``, planes, quadric surfaces), the bulk frame reads of
+:mod:`.points` used by the batch (:mod:`.batch`).
 """
 
 from __future__ import annotations
@@ -144,12 +144,17 @@ class ConstraintStack:
             return None
         if not self.rows or any(r.dim != 3 or r.reference_frame == pin.LOCAL for r in rigid):
             return None
-        if any(isinstance(r, SurfaceRows) for r in planes):  # row by row (issue 26)
-            return None
+        quadric = [isinstance(r, SurfaceRows) for r in planes]
         return PointRows(
             self.model,
             [tuple(r.frames) for r in rigid],
-            [(r.plane.frame_id, r.normal, r.plane.offset) for r in planes],
+            [
+                (r.plane.frame_id, (0.0, 0.0, 1.0), 0.0)
+                if q
+                else (r.plane.frame_id, r.normal, r.plane.offset)
+                for r, q in zip(planes, quadric)
+            ],
+            [r.c if q else None for r, q in zip(planes, quadric)],
         )
 
     def _place(self, q: np.ndarray) -> None:
@@ -300,7 +305,7 @@ class ConstraintStack:
         N, nv = Q.shape[0], self.model.nv
         if J is not None and P is not None and self._welds is None:
             # no Pinocchio pass: dJ v by Pinocchio's formula on the Jacobians read at Q
-            return self._points.values(bulk.classical_accelerations(J, None, V, P))
+            return self._points.drifts(P, *bulk.point_motions(J, None, V, P))
         J, dJ = np.empty((N, 6, nv)), np.empty((N, 6, nv))
         H = np.empty((N, len(bulk.joints), 4, 4))
         for n in range(N):
@@ -309,7 +314,8 @@ class ConstraintStack:
             bulk.read_placements(self.data, H[n])
         if self._welds is not None:
             return self._welds.drifts(J, dJ, V, H)
-        return self._points.values(bulk.classical_accelerations(J, dJ, V, bulk.positions(H)))
+        P = bulk.positions(H)
+        return self._points.drifts(P, *bulk.point_motions(J, dJ, V, P))
 
     def jacobian_and_drift(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`jacobian` and :meth:`drift` at one state.
