@@ -282,9 +282,14 @@ class PointRows:
         return p, g, np.sqrt(np.einsum("nqk,nqk->nq", g, g))
 
     def residuals(self, P: np.ndarray) -> np.ndarray:
-        """``(N, n_rows)`` position residuals from the frames' positions ``P (N, n_frames, 3)``.
+        """Position residuals: :meth:`values` with the plane offsets, a quadric's ``z - f(x, y)``.
 
-        :meth:`values` with the plane offsets; a quadric row ``z - f(x, y)`` (m).
+        Args:
+            P: ``(N, n_frames, 3)`` the frames' positions (:meth:`FramePoints.positions`).
+
+        Returns:
+            ``(N, n_rows)`` residuals (m).
+
         """
         R = self.values(P, self.offsets)
         if self.quadric_rows.size:
@@ -296,10 +301,16 @@ class PointRows:
         return R
 
     def drifts(self, P: np.ndarray, P_dot: np.ndarray, P_ddot: np.ndarray) -> np.ndarray:
-        """``(N, n_rows)`` drifts from the frames' positions, velocities and accelerations.
+        """Drifts: :meth:`values` of the accelerations; a quadric: ``(g . a - v^T H v) / |g|``.
 
-        :meth:`values` of the classical accelerations ``P_ddot`` (:meth:`FramePoints.point_motions`
-        at ``a = 0``); a quadric row ``(g . p_ddot - v_xy^T H_f v_xy) / |g|``.
+        Args:
+            P: ``(N, n_frames, 3)`` the frames' positions.
+            P_dot: ``(N, n_frames, 3)`` their velocities (:meth:`FramePoints.point_motions`).
+            P_ddot: ``(N, n_frames, 3)`` their classical accelerations at ``a = 0``.
+
+        Returns:
+            ``(N, n_rows)`` drifts ``J_c_dot v`` (m/s^2; ``v`` of a quadric: ``p_dot``'s x, y).
+
         """
         D = self.values(P_ddot)
         if self.quadric_rows.size:
