@@ -154,3 +154,37 @@ def test_stacked_force_sets_equal_one_batch_per_set(pmodel, mech):
         for i, frame in enumerate(frames):
             v = pin.getFrameVelocity(cm.model, data, frame, pin.LOCAL_WORLD_ALIGNED).linear
             assert_rel(state.J_f[i, n] @ state.V[n], v, 1e-12, "frame velocity")
+
+
+def test_world_loops_take_the_bulk_rows_of_their_local_world_aligned_twins(pmodel, mech):
+    """A ``WORLD`` 3-D contact's rows are its point velocity in world axes: ``J_p1 - J_p2``."""
+    from rapm_pin.pinocchio_model import EXACT_RANK_RTOL, RAPM_TASK
+
+    model, loops = pmodel.model, []
+    for c in mech.chains:
+        tip, on_ee = (model.frames[model.getFrameId(f"{c.name}_M_{b}")] for b in ("coupler", "ee"))
+        loop = pin.RigidConstraintModel(
+            pin.ContactType.CONTACT_3D,
+            model,
+            tip.parentJoint,
+            tip.placement,
+            on_ee.parentJoint,
+            on_ee.placement,
+            pin.LOCAL_WORLD_ALIGNED,
+        )
+        loop.reference_frame = pin.WORLD  # Pinocchio's constructor refuses WORLD; not the field
+        loops.append(loop)
+    cranks = [f"{c.name}_crank" for c in mech.chains]
+    world = ConstrainedModel(
+        model, loops, cranks, list(RAPM_TASK), pmodel.rapm.planes, rank_rtol=EXACT_RANK_RTOL
+    )
+    assert world._stacked is None and world._points is not None
+    _, Q = _seeds(pmodel, mech, False)
+    Q[3, world.other_v[:2]] += 1e-3  # projected in the batch
+    J, _, pos_res, P = batch.batch_rows(world, Q, [], tol=1e-13)
+    assert pos_res.max() < 1e-13
+    V = np.random.default_rng(6).standard_normal((Q.shape[0], world.model.nv))
+    drift = batch.batch_drift(world, Q, V, P)
+    for n, q in enumerate(Q):
+        assert_rel(J[n], world.jacobian(q), 1e-13, f"rows, sample {n}")
+        assert_rel(drift[n], world.drift(q, V[n]), 1e-12, f"drift, sample {n}")

@@ -335,7 +335,7 @@ def batch_rows(
     """
     model, data = cm.model, cm.data
     N, nv, m = Q.shape[0], model.nv, cm.n_rows
-    if cm._points is not None and cm._stacked is not None:
+    if cm._points is not None:  # LOCAL_WORLD_ALIGNED or WORLD 3-D contacts, planes, quadrics
         return _batch_point_rows(cm, Q, list(force_frames), tol)
     J = np.empty((N, m, nv))
     J_f = np.empty((len(force_frames), N, 3, nv))  # LOCAL_WORLD_ALIGNED, linear rows
