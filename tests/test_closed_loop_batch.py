@@ -158,22 +158,10 @@ def test_stacked_force_sets_equal_one_batch_per_set(pmodel, mech):
 
 def test_world_loops_take_the_bulk_rows_of_their_local_world_aligned_twins(pmodel, mech):
     """A ``WORLD`` 3-D contact's rows are its point velocity in world axes: ``J_p1 - J_p2``."""
-    from rapm_pin.pinocchio_model import EXACT_RANK_RTOL, RAPM_TASK
+    from rapm_pin.pinocchio_model import EXACT_RANK_RTOL, RAPM_TASK, loop_constraints
 
-    model, loops = pmodel.model, []
-    for c in mech.chains:
-        tip, on_ee = (model.frames[model.getFrameId(f"{c.name}_M_{b}")] for b in ("coupler", "ee"))
-        loop = pin.RigidConstraintModel(
-            pin.ContactType.CONTACT_3D,
-            model,
-            tip.parentJoint,
-            tip.placement,
-            on_ee.parentJoint,
-            on_ee.placement,
-            pin.LOCAL_WORLD_ALIGNED,
-        )
-        loop.reference_frame = pin.WORLD  # Pinocchio's constructor refuses WORLD; not the field
-        loops.append(loop)
+    model = pmodel.model
+    loops = loop_constraints(mech, model, pin.WORLD)
     cranks = [f"{c.name}_crank" for c in mech.chains]
     world = ConstrainedModel(
         model, loops, cranks, list(RAPM_TASK), pmodel.rapm.planes, rank_rtol=EXACT_RANK_RTOL

@@ -88,21 +88,7 @@ class PinocchioRAPM:
         self.mech = mech
         self.model = model
         fid = lambda name: model.getFrameId(name, pin.BODY)  # noqa: E731
-        loops = []
-        for c in mech.chains:
-            tip = model.frames[fid(f"{c.name}_M_coupler")]
-            on_ee = model.frames[fid(f"{c.name}_M_ee")]
-            cm = pin.RigidConstraintModel(
-                pin.ContactType.CONTACT_3D,
-                model,
-                tip.parentJoint,
-                tip.placement,
-                on_ee.parentJoint,
-                on_ee.placement,
-                pin.LOCAL_WORLD_ALIGNED,
-            )
-            cm.name = f"loop_{c.name}"
-            loops.append(cm)
+        loops = loop_constraints(mech, model)
         if mech.hkp.curved:  # issue 26: point-on-surface rows Z - f(X, Y)
             planes = [
                 SurfaceContact(f"hkp_{side}", fid(f"condyle_{side}"), c)
@@ -550,6 +536,39 @@ class PinocchioRAPM:
             quadrant=quadrant,
             infeasible=infeasible if distribution != "min-norm" else None,
         )
+
+
+def loop_constraints(
+    mech: Mechanism, model: pin.Model, reference_frame: pin.ReferenceFrame = pin.LOCAL_WORLD_ALIGNED
+) -> list[pin.RigidConstraintModel]:
+    """The six loop closures: a ``CONTACT_3D`` of ``<chain>_M_coupler`` with ``<chain>_M_ee``.
+
+    Args:
+        mech: the mechanism (its chains' names).
+        model: its tree (``build_model``).
+        reference_frame: of the rows (``WORLD``, which Pinocchio's constructor refuses, is set
+            afterwards: the same rows in world axes).
+
+    Returns:
+        ``loop_<chain>`` per chain, in the mechanism's order.
+    """
+    loops = []
+    for c in mech.chains:
+        tip = model.frames[model.getFrameId(f"{c.name}_M_coupler", pin.BODY)]
+        on_ee = model.frames[model.getFrameId(f"{c.name}_M_ee", pin.BODY)]
+        loop = pin.RigidConstraintModel(
+            pin.ContactType.CONTACT_3D,
+            model,
+            tip.parentJoint,
+            tip.placement,
+            on_ee.parentJoint,
+            on_ee.placement,
+            pin.LOCAL_WORLD_ALIGNED,
+        )
+        loop.reference_frame = reference_frame
+        loop.name = f"loop_{c.name}"
+        loops.append(loop)
+    return loops
 
 
 def _by_blocks(solver: ChunkSolver, arrays: tuple, keywords: dict) -> MethodResult:
