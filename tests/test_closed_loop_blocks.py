@@ -11,6 +11,7 @@ import pytest
 from conftest import FRICTION, assert_rel, random_feasible_poses
 
 import rapm_pin as rp
+from rapm_pin import pinocchio_model
 from rapm_pin.closed_loop import batch
 from rapm_pin.closed_loop.blocks import block_inverse, small_inverse, triangular_blocks
 from rapm_pin.errors import ConstraintModelError
@@ -134,8 +135,16 @@ CURVED = Path(__file__).parents[1] / "examples" / "data" / "rapm_curved_eminence
 @pytest.mark.parametrize("surface", ["plane", "curved"])
 @pytest.mark.parametrize("with_friction", [False, True])
 @pytest.mark.parametrize("distribution", ["min-norm", "compressive-hkp"])
-def test_the_numbers_of_the_code_before_the_rework(surface, with_friction, distribution):
-    """The shortcuts change rounding only: 1e-12 against the dense, per-sample code's outputs."""
+@pytest.mark.parametrize("block", [None, 30])
+def test_the_numbers_of_the_code_before_the_rework(
+    surface, with_friction, distribution, block, monkeypatch
+):
+    """The shortcuts change rounding only: 1e-12 against the dense, per-sample code's outputs.
+
+    ``block``: the chunk solved in blocks of that many samples (``BLOCK_SAMPLES``).
+    """
+    if block is not None:
+        monkeypatch.setattr(pinocchio_model, "BLOCK_SAMPLES", block)
     before = np.load(BEFORE)
     if surface == "plane":
         mech, traj = rp.load_mechanism(), rp.reference_trajectory().slice(1000, 1100)
@@ -147,3 +156,59 @@ def test_the_numbers_of_the_code_before_the_rework(surface, with_friction, distr
     name = f"{surface}/{'fric' if with_friction else 'nofric'}/{distribution}"
     for key in ("tau", "hkp_force", "loop_forces"):
         assert_rel(getattr(sol, key), before[f"{name}/{key}"], 1e-12, f"{name} {key}")
+
+
+def test_blocks_name_samples_of_the_whole_chunk(monkeypatch):
+    """Solved in blocks, errors and residuals are those of the whole chunk."""
+    mech = rp.load_mechanism()
+    traj = rp.reference_trajectory().slice(1000, 1100)
+    x, xd, xdd, f = traj.q, traj.qd, traj.qdd, traj.bite_force
+    solver = pinocchio_model.prepare(mech)
+    whole = solver(x, xd, xdd, f)
+    monkeypatch.setattr(pinocchio_model, "BLOCK_SAMPLES", 30)
+    blocks = solver(x, xd, xdd, f)
+    assert blocks.tau.shape == whole.tau.shape and blocks.residuals.keys() == whole.residuals.keys()
+    assert_rel(blocks.tau, whole.tau, 1e-12, "tau by blocks")
+    far = x.copy()
+    far[70, 0] = 1.0  # 1 m: outside the workspace, in the third block
+    with pytest.raises(rp.WorkspaceError, match=r"^sample 70\b") as caught:
+        solver(far, xd, xdd, f)
+    assert caught.value.sample == 70
+
+
+def test_bulk_quadric_rows_are_the_rows_per_sample():
+    """The curved HKPs' rows (``SurfaceRows``) in bulk are the per-sample methods' rows.
+
+    The residual, ``J_c`` and the drift, from Pinocchio's ``dJ`` and from ``J`` alone.
+    """
+    mech = rp.load_mechanism(CURVED)
+    pm = PinocchioRAPM.from_mechanism(mech)
+    cm = pm.rapm
+    assert cm._points is not None and cm._points.quadric_rows.tolist() == [0, 1]
+    Q = pm.seed_configuration(random_feasible_poses(mech, 8, seed=45))
+    Q[3] += 1e-3  # off the manifold: a residual to compare (and a projection in the batch)
+    R = cm._points.residuals(cm._points.frames.positions(_placements(cm, Q)))
+    V = np.random.default_rng(9).standard_normal((Q.shape[0], cm.model.nv))
+    J, _, _, states = batch.batch_rows(cm, Q, [], tol=1e-13)  # Q projected in place
+    drift_dJ, drift_J = cm._drifts(Q, V), cm._drifts(Q, V, J=states.J, P=states.P)
+    for n, q in enumerate(Q):
+        assert_rel(J[n], cm._jacobian(q), 1e-13, f"J_c, sample {n}")
+        own = cm._drift(q, V[n])
+        assert_rel(drift_dJ[n], own, 1e-12, f"drift (dJ), sample {n}")
+        assert_rel(drift_J[n], own, 1e-12, f"drift (J), sample {n}")
+    Q0 = pm.seed_configuration(random_feasible_poses(mech, 8, seed=45))
+    Q0[3] += 1e-3
+    own = np.array([cm._residual(q) for q in Q0])
+    assert np.abs(own[3]).max() > 1e-5  # the off sample's residual is not rounding
+    assert np.abs(R - own).max() < 1e-14, "residuals (m)"
+
+
+def _placements(cm, Q):
+    import pinocchio as pin
+
+    points = cm._points.frames
+    H = np.empty((Q.shape[0], len(points.joints), 4, 4))
+    for n, q in enumerate(Q):
+        pin.forwardKinematics(cm.model, cm.data, q)
+        points.read_placements(cm.data, H[n])
+    return H

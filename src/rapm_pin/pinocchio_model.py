@@ -8,6 +8,8 @@ plane contacts of the condyle frames (the slot holds the ball both ways). The ta
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -26,7 +28,7 @@ from .distribution import (
     distribute_with_friction,
     null_space_basis,
 )
-from .errors import WorkspaceError
+from .errors import ConstraintModelError, NearSingularWarning, SampleError, WorkspaceError
 from .mechanism import Mechanism
 from .methods import ChunkSolver, MethodResult
 from .urdf import EE_JOINTS, reference_urdf_path, urdf_string
@@ -36,6 +38,10 @@ RAPM_TASK = ("PX", "PY", "RX", "RY")
 EXACT_RANK_RTOL = 1e-9
 #: Largest loop/plane residual (m) accepted from the state completion.
 POSITION_TOL = 1e-12
+#: Samples per block of :meth:`PinocchioRAPM.inverse_dynamics`: a longer chunk is solved block by
+#: block (the same numbers; the batch's temporaries of ~500 samples stay in cache: ~10 % faster
+#: than one block of the solve layer's 2000)
+BLOCK_SAMPLES = 500
 
 
 def build_model(mech: Mechanism, urdf_path: str | Path | None = None) -> pin.Model:
@@ -82,21 +88,7 @@ class PinocchioRAPM:
         self.mech = mech
         self.model = model
         fid = lambda name: model.getFrameId(name, pin.BODY)  # noqa: E731
-        loops = []
-        for c in mech.chains:
-            tip = model.frames[fid(f"{c.name}_M_coupler")]
-            on_ee = model.frames[fid(f"{c.name}_M_ee")]
-            cm = pin.RigidConstraintModel(
-                pin.ContactType.CONTACT_3D,
-                model,
-                tip.parentJoint,
-                tip.placement,
-                on_ee.parentJoint,
-                on_ee.placement,
-                pin.LOCAL_WORLD_ALIGNED,
-            )
-            cm.name = f"loop_{c.name}"
-            loops.append(cm)
+        loops = loop_constraints(mech, model)
         if mech.hkp.curved:  # issue 26: point-on-surface rows Z - f(X, Y)
             planes = [
                 SurfaceContact(f"hkp_{side}", fid(f"condyle_{side}"), c)
@@ -124,12 +116,16 @@ class PinocchioRAPM:
         self._q_index = {model.names[j]: model.joints[j].idx_q for j in range(1, model.njoints)}
         self.crank_v = self.rapm.actuated_v
 
-    def _condyle_normals(self, x6: np.ndarray) -> np.ndarray:
-        """``(S, 2, 3)``: the HKP normals at the condyles of the 6-D poses (a plane's: constant)."""
+    def _condyle_normals(self, x6: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
+        """``(S, 2, 3)``: the HKP normals at the condyles of the 6-D poses (a plane's: constant).
+
+        ``R``: the poses' ``(S, 3, 3)`` rotations if known (the chunk's ``ee_motion``).
+        """
         hkp = self.mech.hkp
         if not hkp.curved:
             return np.broadcast_to(np.asarray(hkp.normal, float), (x6.shape[0], 2, 3)).copy()
-        R = kinematics.ee_motion(self.mech, x6, counterpart=True).R
+        if R is None:
+            R = kinematics.ee_motion(self.mech, x6, counterpart=True).R
         return hkp.normals_at(x6[:, None, :3] + np.einsum("nij,kj->nki", R, hkp.condyles))
 
     @classmethod
@@ -170,10 +166,20 @@ class PinocchioRAPM:
         return self._seeded(x, counterpart, **({"check": False} | checks))[1]
 
     def _seeded(
-        self, x: np.ndarray, counterpart: bool, check: bool, allow_near_singular: bool = False
+        self,
+        x: np.ndarray,
+        counterpart: bool,
+        check: bool,
+        allow_near_singular: bool = False,
+        motion: kinematics.EEMotion | None = None,
     ) -> tuple[kinematics.ChainKinematics, np.ndarray]:
-        """The closed-form chain kinematics of the poses (checked) and the seeds built on them."""
-        motion = kinematics.ee_motion(self.mech, x, counterpart=counterpart)
+        """The closed-form chain kinematics of the poses (checked) and the seeds built on them.
+
+        ``motion``: the poses' ``ee_motion`` if already computed (its pose is the same with or
+        without the rates: one evaluation per chunk).
+        """
+        if motion is None:
+            motion = kinematics.ee_motion(self.mech, x, counterpart=counterpart)
         ck = kinematics.chain_kinematics(
             self.mech, motion, check=check, allow_near_singular=allow_near_singular
         )
@@ -236,6 +242,18 @@ class PinocchioRAPM:
         """
         x, xd, xdd = (np.atleast_2d(np.asarray(a, float)) for a in (x, xd, xdd))
         f = np.atleast_2d(np.asarray(bite_force, float))
+        keywords = dict(
+            counterpart=counterpart,
+            check=check,
+            allow_near_singular=allow_near_singular,
+            distribution=distribution,
+            weights=weights,
+            torque_limit=torque_limit,
+            margin=margin,
+            solver=solver,
+        )
+        if x.shape[0] > BLOCK_SAMPLES:
+            return _by_blocks(self.inverse_dynamics, (x, xd, xdd, f), keywords)
         if self.mech.has_friction:
             return self._inverse_dynamics_with_friction(
                 x,
@@ -252,19 +270,19 @@ class PinocchioRAPM:
             )
         cm = self.free if counterpart else self.rapm
         # the same workspace checks (and messages) as the other methods, on the seed's kinematics
-        ck, seeds = self._seeded(x, counterpart, check, allow_near_singular)
+        motion = kinematics.ee_motion(self.mech, x, xd, xdd, counterpart=counterpart)
+        ck, seeds = self._seeded(x, counterpart, check, allow_near_singular, motion)
         distributing = not counterpart and distribution != "min-norm"
         state, tau, lam, residuals = self._completed(cm, seeds, xd, xdd, f, distributing)
         Q, V, A = state.Q, state.V, state.A
         S = x.shape[0]
         loops = -lam[:, : cm.n_rigid_rows].reshape(S, 6, 3)
         hkp = lam[:, cm.n_rigid_rows :] if cm.planes else None
-        motion = kinematics.ee_motion(self.mech, x, xd, xdd, counterpart=counterpart)
         z = infeasible = None
         if distributing:
             # the 6RSS model with the RAPM's normal forces plus one unit at each condyle in turn:
             # it reproduces tau and the loops at hkp, so the differences are per unit force
-            n = self._condyle_normals(motion.x6)  # (S, 2, 3)
+            n = self._condyle_normals(motion.x6, motion.R)  # (S, 2, 3)
             at_hkp = [hkp[:, k, None] * n[:, k] for k in range(2)]
             unit = [(at_hkp[0] + n[:, 0], at_hkp[1]), (at_hkp[0], at_hkp[1] + n[:, 1])]
             state6 = self._condyle_state_of(state)
@@ -458,12 +476,10 @@ class PinocchioRAPM:
         """
         mech = self.mech
         cm = self.free if counterpart else self.rapm
-        seeds = self.seed_configuration(
-            x, counterpart=counterpart, check=check, allow_near_singular=allow_near_singular
-        )
+        motion = kinematics.ee_motion(mech, x, xd, xdd, counterpart=counterpart)
+        seeds = self._seeded(x, counterpart, check, allow_near_singular, motion)[1]
         state, tau, lam, residuals = self._completed(cm, seeds, xd, xdd, f, not counterpart)
         Q, V, A = state.Q, state.V, state.A
-        motion = kinematics.ee_motion(mech, x, xd, xdd, counterpart=counterpart)
         S = x.shape[0]
         theta_d = V[:, self.crank_v]
         tau_friction = friction.motor_friction(
@@ -473,7 +489,7 @@ class PinocchioRAPM:
             loops = -lam[:, : cm.n_rigid_rows].reshape(S, 6, 3)
             out = (motion, Q, V, A, tau + tau_friction, None, tau_friction)
             return self._result(*out, loop_forces=loops, residuals=residuals)
-        normal = self._condyle_normals(motion.x6)  # (S, 2, 3)
+        normal = self._condyle_normals(motion.x6, motion.R)  # (S, 2, 3)
         state = self._condyle_state_of(state)
         # the condyle velocities in bulk: the frames' linear Jacobians (world axes) times v
         velocity = np.ascontiguousarray((state.J_f[1:] @ V[None, :, :, None])[..., 0])
@@ -520,6 +536,76 @@ class PinocchioRAPM:
             quadrant=quadrant,
             infeasible=infeasible if distribution != "min-norm" else None,
         )
+
+
+def loop_constraints(
+    mech: Mechanism, model: pin.Model, reference_frame: pin.ReferenceFrame = pin.LOCAL_WORLD_ALIGNED
+) -> list[pin.RigidConstraintModel]:
+    """The six loop closures: a ``CONTACT_3D`` of ``<chain>_M_coupler`` with ``<chain>_M_ee``.
+
+    Args:
+        mech: the mechanism (its chains' names).
+        model: its tree (``build_model``).
+        reference_frame: of the rows (``WORLD``, which Pinocchio's constructor refuses, is set
+            afterwards: the same rows in world axes).
+
+    Returns:
+        ``loop_<chain>`` per chain, in the mechanism's order.
+    """
+    loops = []
+    for c in mech.chains:
+        tip = model.frames[model.getFrameId(f"{c.name}_M_coupler", pin.BODY)]
+        on_ee = model.frames[model.getFrameId(f"{c.name}_M_ee", pin.BODY)]
+        loop = pin.RigidConstraintModel(
+            pin.ContactType.CONTACT_3D,
+            model,
+            tip.parentJoint,
+            tip.placement,
+            on_ee.parentJoint,
+            on_ee.placement,
+            pin.LOCAL_WORLD_ALIGNED,
+        )
+        loop.reference_frame = reference_frame
+        loop.name = f"loop_{c.name}"
+        loops.append(loop)
+    return loops
+
+
+def _by_blocks(solver: ChunkSolver, arrays: tuple, keywords: dict) -> MethodResult:
+    """``solver`` on blocks of ``BLOCK_SAMPLES`` samples, their results joined.
+
+    Errors and warnings name samples from 0 in the whole chunk, as one call would: a
+    ``SampleError`` and a ``NearSingularWarning`` are shifted, and so is the ``"sample n: "`` of
+    a ``ConstraintModelError`` (a singular ``J_o``).
+    """
+    from .solve import _rewarn  # the solve layer's own shift of the warnings' indices
+
+    S, parts = arrays[0].shape[0], []
+    for a in range(0, S, BLOCK_SAMPLES):
+        block = tuple(v[a : a + BLOCK_SAMPLES] for v in arrays)
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", NearSingularWarning)
+                parts.append(solver(*block, **keywords))
+        except SampleError as exc:
+            raise exc.shifted(a) from None
+        except ConstraintModelError as exc:
+            head, sep, rest = str(exc).partition(": ")
+            number = head.removeprefix("sample ")
+            if a == 0 or not sep or not number.isdigit():
+                raise
+            raise ConstraintModelError(f"sample {int(number) + a}: {rest}") from None
+        _rewarn(caught, a)
+    joined = {}
+    for field in dataclasses.fields(MethodResult):
+        values = [getattr(part, field.name) for part in parts]
+        if values[0] is None:
+            joined[field.name] = None
+        elif isinstance(values[0], dict):  # the residuals: the largest of the blocks
+            joined[field.name] = {k: max(v[k] for v in values) for k in values[0]}
+        else:
+            joined[field.name] = np.concatenate(values)
+    return MethodResult(**joined)
 
 
 def prepare(mech: Mechanism) -> ChunkSolver:
