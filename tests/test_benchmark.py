@@ -24,6 +24,7 @@ def test_benchmark_smoke_json(tmp_path):
     assert r.returncode == 0, r.stderr
     rep = json.loads(out.read_text())
     assert rep["smoke"] is True and rep["rnea_unit_s"] > 0
+    assert rep["rnea_unit_s"] == min(rep["rnea_unit_start_s"], rep["rnea_unit_end_s"])
     keys = {f"{m}/{k}" for m in ("denoc", "pinocchio", "lagrange") for k in ("RAPM", "6RSS")}
     keys |= {
         "online/RAPM",

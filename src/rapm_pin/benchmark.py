@@ -71,11 +71,15 @@ def median_time(fn: Callable[[], object], repeat: int, warmup: int = 1) -> float
     return statistics.median(times)
 
 
-def rnea_unit(repeat: int = 2000) -> float:
+def rnea_unit(repeat: int = 2000, blocks: int = 10) -> float:
     """The benchmark's unit: one ``pin.rnea`` on the reference tree.
 
+    The median over ``blocks`` blocks of the mean per call, so that one disturbed block (another
+    process, a page fault) does not move the unit.
+
     Args:
-        repeat: calls averaged (at a closed-loop state of the chew).
+        repeat: calls in all (at a closed-loop state of the chew).
+        blocks: blocks of ``repeat // blocks`` calls.
 
     Returns:
         Seconds per call.
@@ -92,10 +96,14 @@ def rnea_unit(repeat: int = 2000) -> float:
     )
     data = model.model.createData()
     pin.rnea(model.model, data, st.q, st.v, st.a)
-    t = time.perf_counter()
-    for _ in range(repeat):
-        pin.rnea(model.model, data, st.q, st.v, st.a)
-    return (time.perf_counter() - t) / repeat
+    per_block = max(repeat // blocks, 1)
+    means = []
+    for _ in range(blocks):
+        t = time.perf_counter()
+        for _ in range(per_block):
+            pin.rnea(model.model, data, st.q, st.v, st.a)
+        means.append((time.perf_counter() - t) / per_block)
+    return statistics.median(means)
 
 
 def percentile_times(fn: Callable[[int], object], calls: int) -> tuple[float, float]:
@@ -205,8 +213,8 @@ def run(
     jit = jit_times(smoke)
     online = OnlineInverseDynamics(mech, traj.q[0])
     jit["warmup_in_process_s"] = online.warmup_seconds
-    unit = rnea_unit(200 if smoke else 5000)
-    say(f"rnea unit: {unit * 1e6:.2f} us")
+    unit_start = rnea_unit(200 if smoke else 5000)
+    say(f"rnea unit: {unit_start * 1e6:.2f} us")
     # every registered method, the fast one timed more often (the median of more runs)
     repeats = {m: (3 if smoke else 15) if m == "denoc" else (1 if smoke else 3) for m in METHODS}
     rows = {}
@@ -345,6 +353,11 @@ def run(
     from .closed_loop.benchmark import time_models  # Pinocchio: the generic layer, peer models
 
     rows.update(time_models(smoke))
+    # measured again at the end: the faster of the two is the unit (a disturbed measurement
+    # would make every row look cheaper)
+    unit_end = rnea_unit(200 if smoke else 5000)
+    unit = min(unit_start, unit_end)
+    say(f"rnea unit at the end: {unit_end * 1e6:.2f} us")
     for key, r in rows.items():
         r["us_per_sample"] = r["seconds"] / r["samples"] * 1e6
         r["rnea_units_per_sample"] = r["seconds"] / r["samples"] / unit
@@ -382,6 +395,8 @@ def run(
         "smoke": smoke,
         "trajectory_samples": N,
         "rnea_unit_s": unit,
+        "rnea_unit_start_s": unit_start,
+        "rnea_unit_end_s": unit_end,
         "results": rows,
         "targets": targets,
         "jit": jit,
@@ -512,7 +527,9 @@ def table(report: dict) -> str:
         f"6RSS {sp['6RSS']:.0f}x"
     )
     lines.append(
-        f"rnea unit: {report['rnea_unit_s'] * 1e6:.2f} us; "
+        f"rnea unit: {report['rnea_unit_s'] * 1e6:.2f} us (the faster of "
+        f"{report['rnea_unit_start_s'] * 1e6:.2f} at the start and "
+        f"{report['rnea_unit_end_s'] * 1e6:.2f} at the end); "
         f"{report['trajectory_samples']} samples per trajectory"
     )
     lines.append(
