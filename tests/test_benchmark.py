@@ -24,7 +24,8 @@ def test_benchmark_smoke_json(tmp_path):
     assert r.returncode == 0, r.stderr
     rep = json.loads(out.read_text())
     assert rep["smoke"] is True and rep["rnea_unit_s"] > 0
-    assert rep["rnea_unit_s"] == min(rep["rnea_unit_start_s"], rep["rnea_unit_end_s"])
+    lo, hi = rep["rnea_unit_range_s"]
+    assert 0 < lo <= rep["rnea_unit_s"] <= hi
     keys = {f"{m}/{k}" for m in ("denoc", "pinocchio", "lagrange") for k in ("RAPM", "6RSS")}
     keys |= {
         "online/RAPM",
@@ -43,7 +44,7 @@ def test_benchmark_smoke_json(tmp_path):
     for key in ("online/RAPM", "forward_kinematics_warm/RAPM"):
         row = rep["results"][key]
         assert row["calls"] >= 1000 and row["p99_seconds"] >= row["seconds"]
-        assert np.isclose(row["p99_rnea_units"], row["p99_seconds"] / rep["rnea_unit_s"])
+        assert np.isclose(row["p99_rnea_units"], row["p99_seconds"] / row["rnea_unit_s"])
     assert (
         rep["jit"]["cold_s"] is None
         and rep["jit"]["cached_s"] > 0
@@ -57,7 +58,7 @@ def test_benchmark_smoke_json(tmp_path):
     for key, row in rep["results"].items():
         assert row["seconds"] > 0 and row["us_per_sample"] > 0
         assert np.isclose(
-            row["rnea_units_per_sample"], row["seconds"] / row["samples"] / rep["rnea_unit_s"]
+            row["rnea_units_per_sample"], row["seconds"] / row["samples"] / row["rnea_unit_s"]
         )
     for m in ("denoc", "pinocchio", "lagrange"):
         row = rep["results"][f"{m}/RAPM"]

@@ -6,7 +6,8 @@ a warm-up; the online call and the warm forward kinematics are timed call by cal
 99th percentile over 10,000 calls). Also reported: the JIT compile time of the kernels (cold and
 cached), the torque distributions, the closed-loop simulation per 1 ms control period (both
 plants, with and without friction), the Pinocchio layer with friction and with a distribution,
-the targets of issue 25 (``TARGETS``, met or not in this run) and the speed-up over the paper's
+the targets of issues 25 and 26 (``TARGETS``, met or not in this run; each row in the
+``rnea`` unit measured around it, ``UnitStampedRows``) and the speed-up over the paper's
 MATLAB times. ``--smoke`` runs a few samples only (for the test suite).
 """
 
@@ -106,6 +107,48 @@ def rnea_unit(repeat: int = 2000, blocks: int = 10) -> float:
     return statistics.median(means)
 
 
+class UnitStampedRows(dict):
+    """Benchmark rows, each stamped with the ``rnea`` unit measured around it.
+
+    The machine's speed drifts during a run (shared cores: one run measured 2.97 us per
+    ``pin.rnea`` at its start and 4.10 us at its end), so each row is divided by the unit of
+    its own moment: the mean of the unit measured just before it (after the previous row) and
+    just after it (``rnea_unit_s`` of the row).
+
+    Args:
+        repeat: ``pin.rnea`` calls per measurement of the unit.
+    """
+
+    def __init__(self, repeat: int):
+        """Measure the unit a first time."""
+        super().__init__()
+        self.repeat = repeat
+        self.units = [rnea_unit(repeat)]
+
+    def stamp(self) -> float:
+        """Measure the unit now.
+
+        Returns:
+            The mean of it and the previous measurement (s): the unit of the row between.
+        """
+        self.units.append(rnea_unit(self.repeat))
+        return 0.5 * (self.units[-2] + self.units[-1])
+
+    def __setitem__(self, key: str, row: dict) -> None:
+        """Store ``row`` (copied) with the unit of its moment."""
+        super().__setitem__(key, {**row, "rnea_unit_s": self.stamp()})
+
+    def update(self, rows: dict) -> None:
+        """Store rows timed together (``closed_loop.benchmark``), all with one unit.
+
+        Args:
+            rows: key -> row.
+        """
+        unit = self.stamp()
+        for key, row in rows.items():
+            super().__setitem__(key, {**row, "rnea_unit_s": unit})
+
+
 def percentile_times(fn: Callable[[int], object], calls: int) -> tuple[float, float]:
     """Time ``fn(k)`` call by call, ``k = 0 .. calls - 1``.
 
@@ -198,10 +241,11 @@ def run(
             its peak memory (``long_run``; minutes for 1e6), or None.
 
     Returns:
-        The report: versions, ``rnea_unit_s`` (s), ``results`` (per method and mechanism:
-        seconds, microseconds and ``rnea`` units per sample), ``targets`` (``TARGETS``: the
-        target, the measured units and whether it is met), ``jit``, ``memory`` and the
-        speed-up over the paper's MATLAB times.
+        The report: versions, ``rnea_unit_s`` (s, the median over the run) and
+        ``rnea_unit_range_s``, ``results`` (per method and mechanism: seconds, microseconds and
+        ``rnea`` units per sample, each in the unit measured around it, its ``rnea_unit_s``),
+        ``targets`` (``TARGETS``: the target, the measured units and whether it is met),
+        ``jit``, ``memory`` and the speed-up over the paper's MATLAB times.
     """
     say = progress or (lambda s: None)
     mech = load_mechanism()
@@ -213,11 +257,10 @@ def run(
     jit = jit_times(smoke)
     online = OnlineInverseDynamics(mech, traj.q[0])
     jit["warmup_in_process_s"] = online.warmup_seconds
-    unit_start = rnea_unit(200 if smoke else 5000)
-    say(f"rnea unit: {unit_start * 1e6:.2f} us")
+    rows = UnitStampedRows(200 if smoke else 5000)
+    say(f"rnea unit: {rows.units[0] * 1e6:.2f} us")
     # every registered method, the fast one timed more often (the median of more runs)
     repeats = {m: (3 if smoke else 15) if m == "denoc" else (1 if smoke else 3) for m in METHODS}
-    rows = {}
     for method, rep in repeats.items():
         for kind in KINDS:
             say(f"{method} {kind} ...")
@@ -353,16 +396,13 @@ def run(
     from .closed_loop.benchmark import time_models  # Pinocchio: the generic layer, peer models
 
     rows.update(time_models(smoke))
-    # measured again at the end: the faster of the two is the unit (a disturbed measurement
-    # would make every row look cheaper)
-    unit_end = rnea_unit(200 if smoke else 5000)
-    unit = min(unit_start, unit_end)
-    say(f"rnea unit at the end: {unit_end * 1e6:.2f} us")
+    unit = statistics.median(rows.units)  # the run's unit, for the figures of no one row
+    say(f"rnea unit: median {unit * 1e6:.2f} us over the run")
     for key, r in rows.items():
         r["us_per_sample"] = r["seconds"] / r["samples"] * 1e6
-        r["rnea_units_per_sample"] = r["seconds"] / r["samples"] / unit
+        r["rnea_units_per_sample"] = r["seconds"] / r["samples"] / r["rnea_unit_s"]
         if "p99_seconds" in r:
-            r["p99_rnea_units"] = r["p99_seconds"] / unit
+            r["p99_rnea_units"] = r["p99_seconds"] / r["rnea_unit_s"]
     for method in repeats:
         rows[f"{method}/RAPM"]["ratio_to_6RSS"] = (
             rows[f"{method}/RAPM"]["seconds"] / rows[f"{method}/6RSS"]["seconds"]
@@ -395,9 +435,8 @@ def run(
         "smoke": smoke,
         "trajectory_samples": N,
         "rnea_unit_s": unit,
-        "rnea_unit_start_s": unit_start,
-        "rnea_unit_end_s": unit_end,
-        "results": rows,
+        "rnea_unit_range_s": [min(rows.units), max(rows.units)],
+        "results": dict(rows),
         "targets": targets,
         "jit": jit,
         "memory": memory,
@@ -522,14 +561,15 @@ def table(report: dict) -> str:
         f"in process {j['warmup_in_process_s']:.3f} s"
     )
     sp = report["speedup_over_paper"]
+    lo, hi = report["rnea_unit_range_s"]
     lines.append(
         f"speed-up over the paper's MATLAB (per sample): RAPM {sp['RAPM']:.0f}x, "
         f"6RSS {sp['6RSS']:.0f}x"
     )
     lines.append(
-        f"rnea unit: {report['rnea_unit_s'] * 1e6:.2f} us (the faster of "
-        f"{report['rnea_unit_start_s'] * 1e6:.2f} at the start and "
-        f"{report['rnea_unit_end_s'] * 1e6:.2f} at the end); "
+        f"rnea unit: median {report['rnea_unit_s'] * 1e6:.2f} us, "
+        f"{lo * 1e6:.2f}-{hi * 1e6:.2f} us over the run (each row in the unit measured "
+        "around it); "
         f"{report['trajectory_samples']} samples per trajectory"
     )
     lines.append(
