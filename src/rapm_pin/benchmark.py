@@ -253,10 +253,7 @@ def run(
     if smoke:
         traj = traj.slice(1000, 1200)
     N = traj.n_samples
-    say("JIT compile (cold and cached, fresh interpreters) ...")
-    jit = jit_times(smoke)
     online = OnlineInverseDynamics(mech, traj.q[0])
-    jit["warmup_in_process_s"] = online.warmup_seconds
     rows = UnitStampedRows(200 if smoke else 5000)
     say(f"rnea unit: {rows.units[0] * 1e6:.2f} us")
     # every registered method, the fast one timed more often (the median of more runs)
@@ -396,6 +393,10 @@ def run(
     from .closed_loop.benchmark import time_models  # Pinocchio: the generic layer, peer models
 
     rows.update(time_models(smoke))
+    # last: compiling in fresh interpreters disturbs the machine for the rows timed after it
+    say("JIT compile (cold and cached, fresh interpreters) ...")
+    jit = jit_times(smoke)
+    jit["warmup_in_process_s"] = online.warmup_seconds
     unit = statistics.median(rows.units)  # the run's unit, for the figures of no one row
     say(f"rnea unit: median {unit * 1e6:.2f} us over the run")
     for key, r in rows.items():
