@@ -62,7 +62,7 @@ def test_cli_warns_and_writes_summary(tmp_path, capsys):
     assert len(err) == 2
     assert re.fullmatch(
         rf"rapm solve: warning: HKP tension at {n_tension} of 5001 samples, first at t = "
-        r"\S+ s, min normal force -9\.\d+ N: the condyle would lift off its plane; use "
+        r"\S+ s, min normal force -9\.\d+ N: the condyle would lift off its surface; use "
         r"--distribution compressive-hkp to keep the HKPs pressed",
         err[0],
     )

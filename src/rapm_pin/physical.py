@@ -123,7 +123,7 @@ def warning_lines(
         lines.append(
             f"HKP tension at {hkp['samples']} of {n_samples} samples, first at "
             f"t = {hkp['first_t']:.6g} s, min normal force {hkp['min_force']:.4g} N: the condyle "
-            f"would lift off its plane{hint}"
+            f"would lift off its surface{hint}"
         )
     lim = found.get("torque_limit_exceeded")
     if lim and lim["samples"]:
