@@ -28,7 +28,7 @@ def test_the_cli_says_it_compiles_on_a_cold_cache(monkeypatch, capsys):
     monkeypatch.setattr(kernels, "cache_is_cold", lambda: True)
     assert main(["check", str(rp.reference_mechanism_path())]) == 0
     err = capsys.readouterr().err
-    assert err == "rapm: compiling kernels (first run only, ~40 s)\n"
+    assert err == "rapm: compiling kernels (first run only, ~90 s)\n"
     assert main(["check", "-q", str(rp.reference_mechanism_path())]) == 0
     assert capsys.readouterr().err == ""
 

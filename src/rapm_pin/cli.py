@@ -1176,7 +1176,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             from .kernels import cache_is_cold
 
             if cache_is_cold():
-                print("rapm: compiling kernels (first run only, ~40 s)", file=sys.stderr)
+                print("rapm: compiling kernels (first run only, ~90 s)", file=sys.stderr)
         code = args.func(args)
         sys.stdout.flush()  # a closed pipe shows here, inside the handlers below
         return code

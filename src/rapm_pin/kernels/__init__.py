@@ -18,7 +18,7 @@ Development note: numba's cache (``__pycache__/*.nbi, *.nbc`` here) is invalidat
 when the file that defines a compiled function changes, not when a kernel it calls from another
 file or ``layout``'s constants change; ``rapm_pin.numba_cache`` (run by ``import rapm_pin``)
 covers that: a stamp of the SHA-256 of every kernel source in each cache directory, and an
-emptied cache where it differs (the next run then compiles again, 40-45 s).
+emptied cache where it differs (the next run then compiles again, 80-90 s).
 """
 
 
@@ -27,7 +27,7 @@ def cache_is_cold() -> bool:
 
     Looks for the cache index of a few kernels every command runs (``batch.denoc``,
     ``batch.chain_kinematics``, ``online.inverse_dynamics``) where numba keeps it (next to the
-    sources, or ``NUMBA_CACHE_DIR``). A fresh install compiles for ~40 s on first use.
+    sources, or ``NUMBA_CACHE_DIR``). A fresh install compiles for ~85 s on first use.
 
     Returns:
         True when an index is missing or empty (False also when numba's cache cannot be
