@@ -44,7 +44,7 @@ def test_benchmark_smoke_json(tmp_path):
     for key in ("online/RAPM", "forward_kinematics_warm/RAPM"):
         row = rep["results"][key]
         assert row["calls"] >= 1000 and row["p99_seconds"] >= row["seconds"]
-        assert np.isclose(row["p99_rnea_units"], row["p99_seconds"] / row["rnea_unit_s"])
+        assert len(row["blocks"]) == 10
     assert (
         rep["jit"]["cold_s"] is None
         and rep["jit"]["cached_s"] > 0
@@ -57,9 +57,22 @@ def test_benchmark_smoke_json(tmp_path):
         )
     for key, row in rep["results"].items():
         assert row["seconds"] > 0 and row["us_per_sample"] > 0
-        assert np.isclose(
-            row["rnea_units_per_sample"], row["seconds"] / row["samples"] / row["rnea_unit_s"]
-        )
+        if "repetitions" in row:  # each repetition in the unit measured around it
+            reps = row["repetitions"]
+            assert np.isclose(
+                row["rnea_units_per_sample"],
+                np.median([r["seconds"] / r["rnea_unit_s"] for r in reps]) / row["samples"],
+            )
+            assert np.isclose(row["seconds"], np.median([r["seconds"] for r in reps]))
+        elif "blocks" in row:  # each call in its block's unit
+            assert sum(b["calls"] for b in row["blocks"]) == row["calls"]
+            per_block = [b["median_s"] / b["rnea_unit_s"] for b in row["blocks"]]
+            assert min(per_block) <= row["rnea_units_per_sample"] <= max(per_block)
+            assert row["p99_rnea_units"] >= row["rnea_units_per_sample"]
+        else:  # timed once, between two measurements of the unit
+            assert np.isclose(
+                row["rnea_units_per_sample"], row["seconds"] / row["samples"] / row["rnea_unit_s"]
+            )
     for m in ("denoc", "pinocchio", "lagrange"):
         row = rep["results"][f"{m}/RAPM"]
         assert np.isclose(

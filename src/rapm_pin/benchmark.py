@@ -1,9 +1,11 @@
 """Benchmark: every figure measured in one run, as seconds, microseconds per sample and ratios.
 
 The unit of work is one ``pin.rnea`` call on the 24-joint tree, timed in the same run, so the
-ratios carry over between machines. Each batch timing is the median of several repetitions after
-a warm-up; the online call and the warm forward kinematics are timed call by call (median and
-99th percentile over 10,000 calls). Also reported: the JIT compile time of the kernels (cold and
+ratios carry over between machines. The unit is measured again between repetitions
+(``UnitStampedRows``): a batch row is the median over several repetitions, after a warm-up, of
+each repetition's time in the unit measured around it; the online call and the warm forward
+kinematics are timed call by call (median and 99th percentile over 10,000 calls, in ten blocks,
+each call in its block's unit). Also reported: the JIT compile time of the kernels (cold and
 cached), the torque distributions, the closed-loop simulation per 1 ms control period (both
 plants, with and without friction), the Pinocchio layer with friction and with a distribution,
 the targets of issues 25 and 26 (``TARGETS``, met or not in this run; each row in the
@@ -51,32 +53,55 @@ TARGETS = {
 }
 
 
-def median_time(fn: Callable[[], object], repeat: int, warmup: int = 1) -> float:
-    """Median wall time of repeated calls.
+class RneaClock:
+    """The benchmark's unit, ready to be measured again and again.
 
-    Args:
-        fn: the call to time.
-        repeat: timed calls.
-        warmup: untimed calls first (JIT, caches).
-
-    Returns:
-        The median (s).
+    One ``pin.rnea`` on the reference 24-joint tree at a closed-loop state of the chew; the
+    model, its data and the state are built once, so a measurement costs only the calls.
     """
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
+
+    def __init__(self):
+        """Build the reference tree and a closed-loop state of the reference chew."""
+        import pinocchio as pin  # heavy (Pinocchio): loaded only when the benchmark runs
+
+        from .pinocchio_model import PinocchioRAPM  # Pinocchio, likewise
+
+        traj = reference_trajectory()
+        model = PinocchioRAPM.from_mechanism(load_mechanism())
+        st = model.rapm.complete_state(
+            model.seed_configuration(traj.q[1200:1201])[0], traj.qd[1200], traj.qdd[1200]
+        )
+        self._rnea = pin.rnea
+        self._args = (model.model, model.model.createData(), st.q, st.v, st.a)
+        self._rnea(*self._args)
+
+    def per_call(self, calls: int = 2000, blocks: int = 10) -> float:
+        """Seconds per ``pin.rnea`` call now.
+
+        The median over ``blocks`` blocks of the mean per call, so that one disturbed block
+        (another process, a page fault) does not move the unit.
+
+        Args:
+            calls: calls in all.
+            blocks: blocks of ``calls // blocks`` calls.
+
+        Returns:
+            Seconds per call.
+        """
+        rnea, args = self._rnea, self._args
+        per_block = max(calls // blocks, 1)
+        clock = time.perf_counter
+        means = []
+        for _ in range(blocks):
+            t = clock()
+            for _ in range(per_block):
+                rnea(*args)
+            means.append((clock() - t) / per_block)
+        return statistics.median(means)
 
 
 def rnea_unit(repeat: int = 2000, blocks: int = 10) -> float:
-    """The benchmark's unit: one ``pin.rnea`` on the reference tree.
-
-    The median over ``blocks`` blocks of the mean per call, so that one disturbed block (another
-    process, a page fault) does not move the unit.
+    """The benchmark's unit: one ``pin.rnea`` on the reference tree (``RneaClock.per_call``).
 
     Args:
         repeat: calls in all (at a closed-loop state of the chew).
@@ -85,58 +110,52 @@ def rnea_unit(repeat: int = 2000, blocks: int = 10) -> float:
     Returns:
         Seconds per call.
     """
-    import pinocchio as pin  # heavy (Pinocchio): loaded only when the benchmark runs
-
-    from .pinocchio_model import PinocchioRAPM  # Pinocchio, likewise
-
-    mech = load_mechanism()
-    traj = reference_trajectory()
-    model = PinocchioRAPM.from_mechanism(mech)
-    st = model.rapm.complete_state(
-        model.seed_configuration(traj.q[1200:1201])[0], traj.qd[1200], traj.qdd[1200]
-    )
-    data = model.model.createData()
-    pin.rnea(model.model, data, st.q, st.v, st.a)
-    per_block = max(repeat // blocks, 1)
-    means = []
-    for _ in range(blocks):
-        t = time.perf_counter()
-        for _ in range(per_block):
-            pin.rnea(model.model, data, st.q, st.v, st.a)
-        means.append((time.perf_counter() - t) / per_block)
-    return statistics.median(means)
+    return RneaClock().per_call(repeat, blocks)
 
 
 class UnitStampedRows(dict):
-    """Benchmark rows, each stamped with the ``rnea`` unit measured around it.
+    """Benchmark rows, each divided by the ``rnea`` unit measured around it.
 
-    The machine's speed drifts during a run (shared cores: one run measured 2.97 us per
-    ``pin.rnea`` at its start and 4.10 us at its end), so each row is divided by the unit of
-    its own moment: the mean of the unit measured just before it (after the previous row) and
-    just after it (``rnea_unit_s`` of the row).
+    The machine's speed drifts during a run (shared cores: one run measured 2.9 us per
+    ``pin.rnea`` at its start and 5.2 us a minute later), so a row is never divided by the unit
+    of another moment. A batch row (``batch``) is timed in repetitions, each between two
+    measurements of the unit, and its ``rnea_units_per_sample`` is the median over the
+    repetitions of the time divided by the mean of the two units around it. A per-call row
+    (``per_call``) is timed in blocks of calls with the unit measured between the blocks, each
+    call divided by its block's unit. Rows timed once (``__setitem__``, ``update``) take the
+    mean of the units measured before and after them. Every row keeps its ``seconds`` (the
+    median time) and ``rnea_unit_s`` (the median unit around it), and the repetitions or
+    blocks it was computed from.
 
     Args:
-        repeat: ``pin.rnea`` calls per measurement of the unit.
+        calls: ``pin.rnea`` calls per measurement of the unit between rows.
+        calls_between: ``pin.rnea`` calls per measurement between repetitions or blocks.
     """
 
-    def __init__(self, repeat: int):
+    def __init__(self, calls: int, calls_between: int = 1000):
         """Measure the unit a first time."""
         super().__init__()
-        self.repeat = repeat
-        self.units = [rnea_unit(repeat)]
+        self.clock = RneaClock()
+        self.calls, self.calls_between = calls, calls_between
+        self.units = [self.clock.per_call(calls)]
 
-    def stamp(self) -> float:
+    def stamp(self, calls: int | None = None) -> float:
         """Measure the unit now.
 
+        Args:
+            calls: ``pin.rnea`` calls (None: ``calls`` of the constructor).
+
         Returns:
-            The mean of it and the previous measurement (s): the unit of the row between.
+            The mean of it and the previous measurement (s): the unit of the moment between.
         """
-        self.units.append(rnea_unit(self.repeat))
+        self.units.append(self.clock.per_call(calls or self.calls, 10))
         return 0.5 * (self.units[-2] + self.units[-1])
 
     def __setitem__(self, key: str, row: dict) -> None:
-        """Store ``row`` (copied) with the unit of its moment."""
-        super().__setitem__(key, {**row, "rnea_unit_s": self.stamp()})
+        """Store ``row`` (copied), timed once, in the unit of its moment."""
+        unit = self.stamp()
+        units = row["seconds"] / row["samples"] / unit
+        super().__setitem__(key, {**row, "rnea_unit_s": unit, "rnea_units_per_sample": units})
 
     def update(self, rows: dict) -> None:
         """Store rows timed together (``closed_loop.benchmark``), all with one unit.
@@ -146,40 +165,83 @@ class UnitStampedRows(dict):
         """
         unit = self.stamp()
         for key, row in rows.items():
-            super().__setitem__(key, {**row, "rnea_unit_s": unit})
+            units = row["seconds"] / row["samples"] / unit
+            super().__setitem__(key, {**row, "rnea_unit_s": unit, "rnea_units_per_sample": units})
 
+    def batch(
+        self, key: str, fn: Callable[[], object], repeat: int, samples: int, warmup: int = 1
+    ) -> None:
+        """Time ``fn()`` (``samples`` samples a call) in repetitions between unit measurements.
 
-def percentile_times(fn: Callable[[int], object], calls: int) -> tuple[float, float]:
-    """Time ``fn(k)`` call by call, ``k = 0 .. calls - 1``.
+        Args:
+            key: the row.
+            fn: the call to time.
+            repeat: timed repetitions.
+            samples: samples per call.
+            warmup: untimed calls first (JIT, caches).
+        """
+        for _ in range(warmup):
+            fn()
+        self.stamp()
+        clock = time.perf_counter
+        reps = []
+        for _ in range(repeat):
+            t = clock()
+            fn()
+            seconds = clock() - t
+            reps.append({"seconds": seconds, "rnea_unit_s": self.stamp(self.calls_between)})
+        super().__setitem__(
+            key,
+            {
+                "seconds": statistics.median(r["seconds"] for r in reps),
+                "samples": samples,
+                "rnea_unit_s": statistics.median(r["rnea_unit_s"] for r in reps),
+                "rnea_units_per_sample": statistics.median(
+                    r["seconds"] / r["rnea_unit_s"] for r in reps
+                )
+                / samples,
+                "repetitions": reps,
+            },
+        )
 
-    Args:
-        fn: the call to time.
-        calls: how many calls.
+    def per_call(self, key: str, fn: Callable[[int], object], calls: int, blocks: int = 10) -> None:
+        """Time ``fn(k)``, ``k = 0 .. calls - 1``, call by call, in blocks between units.
 
-    Returns:
-        The median and the 99th percentile (s).
-    """
-    times = np.empty(calls)
-    clock = time.perf_counter
-    for k in range(calls):
-        t = clock()
-        fn(k)
-        times[k] = clock() - t
-    return float(np.median(times)), float(np.percentile(times, 99))
+        The row's ``rnea_units_per_sample`` and ``p99_rnea_units`` are the median and 99th
+        percentile over the calls of each call's time divided by its block's unit.
 
-
-def per_call_row(fn: Callable[[int], object], calls: int) -> dict:
-    """A benchmark row of ``fn(k)`` timed call by call (``percentile_times``).
-
-    Args:
-        fn: ``fn(k)``, one sample a call.
-        calls: how many calls.
-
-    Returns:
-        ``seconds`` (median), ``samples`` (1), ``calls`` and ``p99_seconds``.
-    """
-    med, p99 = percentile_times(fn, calls)
-    return {"seconds": med, "samples": 1, "calls": calls, "p99_seconds": p99}
+        Args:
+            key: the row.
+            fn: ``fn(k)``, one sample a call.
+            calls: how many calls.
+            blocks: blocks of calls, with the unit measured between them.
+        """
+        bounds = np.linspace(0, calls, blocks + 1).astype(int)
+        times, ratios, block_rows = np.empty(calls), np.empty(calls), []
+        clock = time.perf_counter
+        self.stamp()
+        for lo, hi in zip(bounds[:-1], bounds[1:]):
+            for k in range(lo, hi):
+                t = clock()
+                fn(k)
+                times[k] = clock() - t
+            unit = self.stamp(self.calls_between)
+            ratios[lo:hi] = times[lo:hi] / unit
+            median = float(np.median(times[lo:hi]))
+            block_rows.append({"calls": int(hi - lo), "median_s": median, "rnea_unit_s": unit})
+        super().__setitem__(
+            key,
+            {
+                "seconds": float(np.median(times)),
+                "p99_seconds": float(np.percentile(times, 99)),
+                "samples": 1,
+                "calls": calls,
+                "rnea_unit_s": statistics.median(b["rnea_unit_s"] for b in block_rows),
+                "rnea_units_per_sample": float(np.median(ratios)),
+                "p99_rnea_units": float(np.percentile(ratios, 99)),
+                "blocks": block_rows,
+            },
+        )
 
 
 def jit_times(smoke: bool) -> dict:
@@ -254,17 +316,20 @@ def run(
         traj = traj.slice(1000, 1200)
     N = traj.n_samples
     online = OnlineInverseDynamics(mech, traj.q[0])
-    rows = UnitStampedRows(200 if smoke else 5000)
+    rows = UnitStampedRows(200 if smoke else 5000, 200 if smoke else 1000)
     say(f"rnea unit: {rows.units[0] * 1e6:.2f} us")
     # every registered method, the fast one timed more often (the median of more runs)
-    repeats = {m: (3 if smoke else 15) if m == "denoc" else (1 if smoke else 3) for m in METHODS}
+    repeats = {m: (3 if smoke else 15) if m == "denoc" else (1 if smoke else 5) for m in METHODS}
+    repeats["lagrange"] = min(repeats["lagrange"], 3)  # seconds a call
     for method, rep in repeats.items():
         for kind in KINDS:
             say(f"{method} {kind} ...")
-            sec = median_time(
-                lambda: inverse_dynamics(mech, traj, method, counterpart=(kind == COUNTERPART)), rep
+            rows.batch(
+                f"{method}/{kind}",
+                lambda: inverse_dynamics(mech, traj, method, counterpart=(kind == COUNTERPART)),
+                rep,
+                N,
             )
-            rows[f"{method}/{kind}"] = {"seconds": sec, "samples": N}
     # a controller's call: encoder angles in, torques and HKP forces out, every check included
     sol = inverse_dynamics(mech, traj)
     th, thd, thdd, f = (
@@ -275,7 +340,7 @@ def run(
     say(f"online: {calls} calls ...")
     online.q[0] = traj.q[0]
 
-    def online_row(model, what: str) -> dict:
+    def online_row(key: str, model, what: str) -> None:
         """Time ``model.compute`` over the chew, call by call; every call must succeed."""
         statuses = set()
 
@@ -283,14 +348,15 @@ def run(
             n = k % N
             statuses.add(model.compute(th[n], thd[n], thdd[n], f[n], tau, hkp))
 
-        row = per_call_row(call, calls)
+        rows.per_call(key, call, calls)
         if statuses != {Status.OK}:
             raise RuntimeError(f"online call statuses {statuses} {what}")
-        return row
 
-    rows["online/RAPM"] = online_row(online, "on the reference chew")
-    rows["online_solve/RAPM"] = per_call_row(
-        lambda k: online.solve(th[k % N], thd[k % N], thdd[k % N], f[k % N]), calls // 10
+    online_row("online/RAPM", online, "on the reference chew")
+    rows.per_call(
+        "online_solve/RAPM",
+        lambda k: online.solve(th[k % N], thd[k % N], thdd[k % N], f[k % N]),
+        calls // 10,
     )
 
     # friction (issue 16): the issue's example, mu 0.1 and motor friction, batch and online
@@ -302,25 +368,25 @@ def run(
         coulomb_velocity=0.05,
     )
     say("friction: batch and online ...")
-    sec = median_time(lambda: inverse_dynamics(mech_f, traj), repeats["denoc"])
-    rows["denoc_friction/RAPM"] = {"seconds": sec, "samples": N}
-    rows["online_friction/RAPM"] = online_row(
-        OnlineInverseDynamics(mech_f, traj.q[0]), "with friction on the reference chew"
+    rows.batch("denoc_friction/RAPM", lambda: inverse_dynamics(mech_f, traj), repeats["denoc"], N)
+    online_row(
+        "online_friction/RAPM",
+        OnlineInverseDynamics(mech_f, traj.q[0]),
+        "with friction on the reference chew",
     )
     say("pinocchio: friction and compressive-hkp ...")
-    rows["pinocchio_friction/RAPM"] = {
-        "seconds": median_time(
-            lambda: inverse_dynamics(mech_f, traj, "pinocchio"), repeats["pinocchio"]
-        ),
-        "samples": N,
-    }
-    rows["pinocchio_compressive-hkp/RAPM"] = {
-        "seconds": median_time(
-            lambda: inverse_dynamics(mech, traj, "pinocchio", distribution="compressive-hkp"),
-            repeats["pinocchio"],
-        ),
-        "samples": N,
-    }
+    rows.batch(
+        "pinocchio_friction/RAPM",
+        lambda: inverse_dynamics(mech_f, traj, "pinocchio"),
+        repeats["pinocchio"],
+        N,
+    )
+    rows.batch(
+        "pinocchio_compressive-hkp/RAPM",
+        lambda: inverse_dynamics(mech, traj, "pinocchio", distribution="compressive-hkp"),
+        repeats["pinocchio"],
+        N,
+    )
 
     # curved jaw joints (issue 26): the plane bent with 16 /m, same tangent plane at home
     from .reports import surface_pair
@@ -328,10 +394,12 @@ def run(
     mech_q = surface_pair(mech)["quadric"]
     say("quadric HKP surfaces: denoc, pinocchio and online ...")
     for method in ("denoc", "pinocchio"):
-        rows[f"{method}_quadric/RAPM"] = {
-            "seconds": median_time(lambda: inverse_dynamics(mech_q, traj, method), repeats[method]),
-            "samples": N,
-        }
+        rows.batch(
+            f"{method}_quadric/RAPM",
+            lambda: inverse_dynamics(mech_q, traj, method),
+            repeats[method],
+            N,
+        )
     sol_q = inverse_dynamics(mech_q, traj)
     th_q, thd_q, thdd_q = (
         np.ascontiguousarray(a) for a in (sol_q.theta, sol_q.theta_d, sol_q.theta_dd)
@@ -344,18 +412,20 @@ def run(
         if status != Status.OK:
             raise RuntimeError(f"online call status {status!r} on the quadric chew, sample {n}")
 
-    rows["online_quadric/RAPM"] = per_call_row(quadric_call, calls)
+    rows.per_call("online_quadric/RAPM", quadric_call, calls)
 
     def fk_call(k):  # warm start: the previous sample's pose
         n = k % N
         online.q[0] = traj.q[n - 1] if n else traj.q[0]
         online.forward_kinematics(th[n], q)
 
-    rows["forward_kinematics_warm/RAPM"] = per_call_row(fk_call, calls)
-    rows["forward_kinematics_batch/RAPM"] = {
-        "seconds": median_time(lambda: kinematics.forward_kinematics(mech, sol.theta), 3),
-        "samples": N,
-    }
+    rows.per_call("forward_kinematics_warm/RAPM", fk_call, calls)
+    rows.batch(
+        "forward_kinematics_batch/RAPM",
+        lambda: kinematics.forward_kinematics(mech, sol.theta),
+        3,
+        N,
+    )
     # torque distributions (batch)
     limit = 0.9 * float(np.max(np.abs(sol.tau)))
     for name, opts in (
@@ -364,10 +434,12 @@ def run(
         ("compressive-hkp", {}),
     ):
         say(f"distribution {name} ...")
-        sec = median_time(
-            lambda: inverse_dynamics(mech, traj, distribution=name, distribution_options=opts), 3
+        rows.batch(
+            f"distribution_{name}/RAPM",
+            lambda: inverse_dynamics(mech, traj, distribution=name, distribution_options=opts),
+            3,
+            N,
         )
-        rows[f"distribution_{name}/RAPM"] = {"seconds": sec, "samples": N}
     # closed loop: plant + computed-torque controller, per 1 ms control period
     from . import simulation  # Pinocchio (the plant): loaded only when the benchmark runs
 
@@ -376,20 +448,21 @@ def run(
     ref = reference_trajectory(duration=duration)
     controller = simulation.ComputedTorque(mech)
     controller_f = simulation.ComputedTorque(mech_f)
-    for key, plant, control in (
-        ("simulate/RAPM", simulation.LeanPlant(mech), controller),
-        ("simulate_pinocchio_plant/RAPM", simulation.Plant(mech), controller),
-        ("simulate_friction/RAPM", simulation.LeanPlant(mech_f), controller_f),
-        ("simulate_friction_pinocchio_plant/RAPM", simulation.Plant(mech_f), controller_f),
+    for key, plant, control, repeat in (
+        ("simulate/RAPM", simulation.LeanPlant(mech), controller, 3),
+        ("simulate_pinocchio_plant/RAPM", simulation.Plant(mech), controller, 1),
+        ("simulate_friction/RAPM", simulation.LeanPlant(mech_f), controller_f, 3),
+        ("simulate_friction_pinocchio_plant/RAPM", simulation.Plant(mech_f), controller_f, 1),
     ):
         simulation.simulate(plant, control, reference_trajectory(duration=0.005))  # warm-up
-        t0 = time.perf_counter()
-        simulation.simulate(plant, control, ref)
-        rows[key] = {
-            "seconds": time.perf_counter() - t0,
-            "samples": ref.n_samples,
-            "per": "1 ms period",
-        }
+        rows.batch(
+            key,
+            lambda: simulation.simulate(plant, control, ref),
+            1 if smoke else repeat,
+            ref.n_samples,
+            warmup=0,
+        )
+        rows[key]["per"] = "1 ms period"
     from .closed_loop.benchmark import time_models  # Pinocchio: the generic layer, peer models
 
     rows.update(time_models(smoke))
@@ -399,11 +472,8 @@ def run(
     jit["warmup_in_process_s"] = online.warmup_seconds
     unit = statistics.median(rows.units)  # the run's unit, for the figures of no one row
     say(f"rnea unit: median {unit * 1e6:.2f} us over the run")
-    for key, r in rows.items():
+    for r in rows.values():
         r["us_per_sample"] = r["seconds"] / r["samples"] * 1e6
-        r["rnea_units_per_sample"] = r["seconds"] / r["samples"] / r["rnea_unit_s"]
-        if "p99_seconds" in r:
-            r["p99_rnea_units"] = r["p99_seconds"] / r["rnea_unit_s"]
     for method in repeats:
         rows[f"{method}/RAPM"]["ratio_to_6RSS"] = (
             rows[f"{method}/RAPM"]["seconds"] / rows[f"{method}/6RSS"]["seconds"]
