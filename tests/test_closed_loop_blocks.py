@@ -212,3 +212,30 @@ def _placements(cm, Q):
         pin.forwardKinematics(cm.model, cm.data, q)
         points.read_placements(cm.data, H[n])
     return H
+
+
+def test_weighted_point_jacobians_are_pinocchios_frame_jacobians_weighted(pmodel, mech):
+    """``FramePoints.weighted_jacobians``: ``w . J_p`` in one product equals Pinocchio's."""
+    import pinocchio as pin
+
+    cm = pmodel.rapm
+    Q = pmodel.seed_configuration(random_feasible_poses(mech, 4, seed=45))
+    frames = [*cm._points.frames.frame_ids, pmodel.bite_frame]
+    points = batch.FramePoints(cm.model, frames)
+    J_world, H = np.empty((4, 6, cm.model.nv)), np.empty((4, len(points.joints), 4, 4))
+    for n, q in enumerate(Q):
+        pin.computeJointJacobians(cm.model, cm.data, q)
+        J_world[n] = cm.data.J
+        points.read_placements(cm.data, H[n])
+    P = points.positions(H)
+    rng = np.random.default_rng(9)
+    which = rng.integers(0, len(frames), 11)
+    for weights in (rng.standard_normal((11, 3)), rng.standard_normal((4, 11, 3))):
+        rows = points.weighted_jacobians(J_world, P, which, weights)
+        for n, q in enumerate(Q):
+            pin.computeJointJacobians(cm.model, cm.data, q)
+            pin.updateFramePlacements(cm.model, cm.data)
+            for r, f in enumerate(which):
+                own = pin.getFrameJacobian(cm.model, cm.data, frames[f], pin.LOCAL_WORLD_ALIGNED)
+                w = weights[r] if weights.ndim == 2 else weights[n, r]
+                assert_rel(rows[n, r], w @ own[:3], 1e-13, f"row {r}, sample {n}")

@@ -369,8 +369,8 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
     """:func:`batch_rows` for point rows: two reads per sample, the rows in bulk.
 
     One ``computeJointJacobians`` per sample, then ``data.J`` and the parent joints' placements
-    are read; the frames' point Jacobians follow on all samples at once
-    (:meth:`.points.FramePoints.point_jacobians`): a loop's rows are ``J_p1 - J_p2``, exactly
+    are read; the rows and the force points' Jacobians follow on all samples at once
+    (:meth:`.points.PointRows.jacobians`): a loop's rows are ``J_p1 - J_p2``, exactly
     what ``getConstraintsJacobian`` gives for a ``LOCAL_WORLD_ALIGNED`` ``CONTACT_3D``
     (``tests/test_closed_loop_batch.py`` compares them), a plane's ``n . J_p``.
     """
@@ -383,30 +383,26 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
     points = cm._point_stacks[key]
     n_row_frames = len(point_rows.frames.frame_ids)
     J_world = np.empty((N, 6, nv))  # data.J: the drift needs it at the same q
-    joints, placements = points.joints, [None] * N
+    joints, placements = points.joints, []
+    read = placements.extend
 
     def evaluate(n: int) -> None:
-        pin.computeJointJacobians(model, data, Q[n])
-        J_world[n] = data.J
+        J_world[n] = pin.computeJointJacobians(model, data, Q[n])  # data.J
         oMi = data.oMi.tolist()  # one conversion; indexing the StdVec costs ~1 us a read
-        placements[n] = [oMi[j].homogeneous for j in joints]
+        read([oMi[j].homogeneous for j in joints])
 
     for n in range(N):
         evaluate(n)
-    H = np.array(placements).reshape(N, len(joints), 4, 4)  # one copy, not one per joint
+    # one copy of the flat list (a nested list: 3x slower)
+    H = np.concatenate(placements).reshape(N, len(joints), 4, 4)
     P = points.positions(H)
     pos_res = np.abs(point_rows.residuals(P[:, :n_row_frames])).max(axis=1, initial=0.0)
     for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
         _project_sample(cm, Q, n, tol, pos_res)
         evaluate(n)
-        H[n] = placements[n]
+        H[n] = np.reshape(placements[-len(joints) :], (len(joints), 4, 4))
         P[n] = points.positions(H[n : n + 1])[0]
-    blocks = points.point_jacobians(J_world, P)  # per parent joint, its support's columns
-    J = point_rows.jacobian(blocks, N, nv, P)
-    J_f = np.zeros((len(force_frames), N, 3, nv))
-    for frames, columns, block in blocks:
-        for k in np.flatnonzero(frames >= n_row_frames):
-            J_f[frames[k] - n_row_frames][:, :, columns] = block[:, k]
+    J, J_f = point_rows.jacobians(points, J_world, P, len(force_frames))
     return J, J_f, pos_res, PointStates(P[:, :n_row_frames], H, J_world)
 
 

@@ -130,38 +130,39 @@ class FramePoints:
         p_dot = twist[..., :3] + cross(w, P)
         return p_dot, acc[..., :3] + cross(acc[..., 3:], P) + cross(w, p_dot)
 
-    def point_jacobians(self, J: np.ndarray, P: np.ndarray) -> list[tuple]:
-        """The linear Jacobians of the frame origins in world axes, from the joint Jacobians.
+    def weighted_jacobians(
+        self,
+        J: np.ndarray,
+        P: np.ndarray,
+        frames: np.ndarray,
+        weights: np.ndarray,
+        out: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Rows ``w . J_p`` of frame origins' linear Jacobians (world axes), all in one product.
 
-        ``p_dot = v_j + w_j x p`` with ``(v_j; w_j) = J_j v`` (module docstring): each column
-        of the joint's support contributes ``J_lin + J_ang x p`` (what Pinocchio's
-        ``LOCAL_WORLD_ALIGNED`` frame Jacobian holds); the other columns are zero, so only the
-        support's are computed, all frames of a joint at once.
+        ``p_dot = v_j + w_j x p`` with ``(v_j; w_j) = J_j v`` (module docstring), so ``w . p_dot
+        = (w; p x w) . J_j v``: each row is one ``(1, 6) @ (6, nv)`` product with the world
+        Jacobian ``data.J``, kept on the support of the frame's parent joint (the other columns
+        are zero in ``J_j``): what Pinocchio's ``LOCAL_WORLD_ALIGNED`` frame Jacobian holds,
+        row by row.
 
         Args:
             J: ``(N, 6, nv)`` world Jacobians ``data.J``.
             P: ``(N, n_frames, 3)`` the frames' positions (:meth:`positions`).
+            frames: ``(r,)`` the frame (index into ``frame_ids``) of each row.
+            weights: ``(r, 3)`` or ``(N, r, 3)`` the vector ``w`` of each row.
+            out: ``(N, r, nv)`` array to write into (else a new one).
 
         Returns:
-            Per parent joint: ``(frames, columns, blocks)`` with ``frames`` the indices of its
-            frames, ``columns`` its support's velocity columns and ``blocks (N, len(frames),
-            3, len(columns))`` their Jacobians' nonzero columns.
+            ``(N, r, nv)`` rows.
 
         """
-        out = []
-        for frames, columns in zip(self.frames_on, self.columns):
-            sub = np.take(J, columns, axis=2)  # (N, 6, c)
-            ang = sub[:, None, 3:, :]  # (N, 1, 3, c)
-            p = np.take(P, frames, axis=1)[..., None]  # (N, n, 3, 1)
-            block = np.empty((J.shape[0], frames.size, 3, columns.size))
-            np.multiply(ang[:, :, 1], p[:, :, 2], out=block[:, :, 0])
-            block[:, :, 0] -= ang[:, :, 2] * p[:, :, 1]
-            np.multiply(ang[:, :, 2], p[:, :, 0], out=block[:, :, 1])
-            block[:, :, 1] -= ang[:, :, 0] * p[:, :, 2]
-            np.multiply(ang[:, :, 0], p[:, :, 1], out=block[:, :, 2])
-            block[:, :, 2] -= ang[:, :, 1] * p[:, :, 0]
-            block += sub[:, None, :3, :]
-            out.append((frames, columns, block))
+        p = np.take(P, frames, axis=1)  # (N, r, 3)
+        a = np.empty(p.shape[:2] + (6,))
+        a[..., :3] = weights
+        a[..., 3:] = cross(p, weights)
+        out = np.matmul(a, J, out=out)
+        out *= np.take(self.support, np.take(self.joint_of, frames), axis=0)
         return out
 
     def joint_motions(self, J: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -190,15 +191,6 @@ class FramePoints:
             [cross(w, lin) + cross(body[..., :3], ang), cross(w, ang)], axis=-1
         )  # (N, nv, 6): (dJ v)_i
         return self.support @ columns, self.support @ rates
-
-
-def _add(J: np.ndarray, rows: np.ndarray, columns: np.ndarray, values: np.ndarray) -> None:
-    """``J[:, rows, columns] += values`` (distinct rows), by slices where the indices run on."""
-    rows_run = rows.size and np.all(np.diff(rows) == 1)
-    if rows_run and columns.size and np.all(np.diff(columns) == 1):
-        J[:, rows[0] : rows[-1] + 1, columns[0] : columns[-1] + 1] += values
-    else:
-        J[:, rows[:, None], columns] += values
 
 
 def _support_columns(model: pin.Model, joint_id: int) -> np.ndarray:
@@ -253,6 +245,10 @@ class PointRows:
         self.normals = self.normals.reshape(-1, 3)
         #: ``(n_planes,)`` plane offsets (m)
         self.offsets = np.array([float(offset) for _, _, offset in planes])
+        # the rows of :meth:`jacobians`: each row's first frame and vector, the contacts' second
+        self._first_frames = np.concatenate([np.repeat(self._first, 3), self._plane_points])
+        self._first_weights = np.concatenate([np.tile(np.eye(3), (n, 1)), self.normals])
+        self._second_frames = np.repeat(self._second, 3)
 
     def values(self, X: np.ndarray, offsets: np.ndarray | float = 0.0) -> np.ndarray:
         """Row values from frame vectors (positions: the residual; accelerations: the drift).
@@ -323,45 +319,46 @@ class PointRows:
             D[:, rows] = (np.einsum("nqk,nqk->nq", g, a) - curvature) / size
         return D
 
-    def jacobian(
-        self, blocks: list[tuple], N: int, nv: int, P: np.ndarray | None = None
-    ) -> np.ndarray:
-        """The rows' Jacobians (the derivative of :meth:`values`) from point Jacobians.
+    def jacobians(
+        self, points: FramePoints, J: np.ndarray, P: np.ndarray, n_forces: int = 0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The rows' Jacobians (the derivative of :meth:`values`) and the force points' ones.
+
+        Two products with the world Jacobians (:meth:`FramePoints.weighted_jacobians`): every
+        row's first term (a contact's ``J_1``, a plane's ``n . J``), then the contacts'
+        ``-J_2`` and the force points' ``J_p``.
 
         Args:
-            blocks: :meth:`FramePoints.point_jacobians` of frames whose first ones are
-                :attr:`frames`' (further frames, e.g. force points, are skipped).
-            N: samples.
-            nv: velocity dimension.
-            P: ``(N, n_frames, 3)`` the frames' positions (needed with quadric rows: their
-                normals).
+            points: the :class:`FramePoints` of :attr:`frames`' frames followed by ``n_forces``
+                force points.
+            J: ``(N, 6, nv)`` world Jacobians ``data.J``.
+            P: ``(N, n_frames + n_forces, 3)`` the frames' positions (with quadric rows: their
+                normals follow from them).
+            n_forces: force points after the rows' frames.
 
         Returns:
-            ``(N, n_rows, nv)``: the contacts' ``J_1 - J_2`` (3 rows each), then ``n . J``.
+            ``(N, n_rows, nv)``: the contacts' ``J_1 - J_2`` (3 rows each), then ``n . J``; and
+            ``(n_forces, N, 3, nv)`` the force points' linear Jacobians (world axes).
 
         """
-        n_contacts, n_planes = self._first.size, self.normals.shape[0]
-        normals = self.normals
+        N, nv = J.shape[0], J.shape[2]
+        n_contacts = self._first.size
+        weights = self._first_weights
         if self.quadric_rows.size:  # per sample: the planes' constant normals, the quadrics' n
             _, g, size = self._quadric_terms(P)
-            normals = np.repeat(self.normals[None], N, axis=0)
-            normals[:, self.quadric_rows] = g / size[..., None]
-        J = np.zeros((N, 3 * n_contacts + n_planes, nv))
-        for frames, columns, block in blocks:
-            for side in (1.0, -1.0):  # frame 2c (+) and 2c + 1 (-) of contact c: rows 3c .. 3c + 2
-                on = (frames < 2 * n_contacts) & (frames % 2 == (side < 0))
-                if np.any(on):  # one sign at a time: no row twice in one assignment
-                    rows = (3 * (frames[on] // 2)[:, None] + np.arange(3)).ravel()
-                    _add(J, rows, columns, side * block[:, on].reshape(N, rows.size, -1))
-            plane = (frames >= 2 * n_contacts) & (frames < 2 * n_contacts + n_planes)
-            if np.any(plane):
-                k = frames[plane] - 2 * n_contacts
-                if normals.ndim == 2:
-                    normal = np.einsum("npkc,pk->npc", block[:, plane], normals[k])
-                else:
-                    normal = np.einsum("npkc,npk->npc", block[:, plane], normals[:, k])
-                _add(J, 3 * n_contacts + k, columns, normal)
-        return J
+            weights = np.repeat(weights[None], N, axis=0)
+            weights[:, 3 * n_contacts + self.quadric_rows] = g / size[..., None]
+        rows = points.weighted_jacobians(J, P, self._first_frames, weights)
+        n_second = 3 * n_contacts
+        force = np.repeat(len(self.frames.frame_ids) + np.arange(n_forces), 3)
+        unit = np.eye(3)
+        weights = np.concatenate([np.tile(-unit, (n_contacts, 1)), np.tile(unit, (n_forces, 1))])
+        second = points.weighted_jacobians(
+            J, P, np.concatenate([self._second_frames, force]), weights
+        )
+        rows[:, :n_second] += second[:, :n_second]
+        J_f = second[:, n_second:].reshape(N, n_forces, 3, nv).transpose(1, 0, 2, 3)
+        return rows, np.ascontiguousarray(J_f)
 
 
 class LocalDrifts:
