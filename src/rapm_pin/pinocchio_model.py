@@ -572,7 +572,10 @@ def loop_constraints(
 
 
 def _by_blocks(solver: ChunkSolver, arrays: tuple, keywords: dict) -> MethodResult:
-    """``solver`` on blocks of ``BLOCK_SAMPLES`` samples, their results joined.
+    """``solver`` on blocks of at most ``BLOCK_SAMPLES`` samples, their results joined.
+
+    The blocks are of equal size (to one sample): no short last block (5001 samples: eleven of
+    455, not ten of 500 and one of 1, whose fixed costs would weigh on one sample).
 
     Errors and warnings name samples from 0 in the whole chunk, as one call would: a
     ``SampleError`` and a ``NearSingularWarning`` are shifted, and so is the ``"sample n: "`` of
@@ -581,8 +584,9 @@ def _by_blocks(solver: ChunkSolver, arrays: tuple, keywords: dict) -> MethodResu
     from .solve import _rewarn  # the solve layer's own shift of the warnings' indices
 
     S, parts = arrays[0].shape[0], []
-    for a in range(0, S, BLOCK_SAMPLES):
-        block = tuple(v[a : a + BLOCK_SAMPLES] for v in arrays)
+    bounds = np.linspace(0, S, -(-S // BLOCK_SAMPLES) + 1).round().astype(int)
+    for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+        block = tuple(v[a:b] for v in arrays)
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", NearSingularWarning)

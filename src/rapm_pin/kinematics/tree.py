@@ -63,12 +63,14 @@ def universal_angles(mech: Mechanism, ck: ChainKinematics) -> np.ndarray:
         ``(N, 6, 2)``: the two joint angles (rad) of each chain.
     """
     c, s = np.cos(ck.theta), np.sin(ck.theta)
-    # crank rotation about Z_C by theta, expressed in {S}: R_C0 Rz(theta) R_C0^T
-    N = ck.theta.shape[0]
-    Rz = np.zeros((N, 6, 3, 3))
-    Rz[..., 0, 0], Rz[..., 0, 1], Rz[..., 1, 0], Rz[..., 1, 1], Rz[..., 2, 2] = c, -s, s, c, 1.0
-    R_u0 = mech.R_C0 @ Rz @ np.swapaxes(mech.R_C0, -1, -2) @ mech.R_N0
-    u = np.einsum("nkji,nkj->nki", R_u0, ck.SM / mech.coupler_length[:, None])
+    # u = R_u0^T x with R_u0 = R_C0 Rz(theta) R_C0^T R_N0 (the crank rotation about Z_C, in {S}):
+    # applied to the vectors right to left, no (N, 6, 3, 3) matrices
+    x = np.einsum("kji,nkj->nki", mech.R_C0, ck.SM / mech.coupler_length[:, None])
+    w = np.empty_like(x)
+    w[..., 0] = c * x[..., 0] + s * x[..., 1]  # Rz(theta)^T
+    w[..., 1] = c * x[..., 1] - s * x[..., 0]
+    w[..., 2] = x[..., 2]
+    u = np.einsum("kij,nkj->nki", np.swapaxes(mech.R_N0, -1, -2) @ mech.R_C0, w)
     return np.stack(
         [np.arctan2(-u[..., 2], u[..., 0]), np.arcsin(np.clip(u[..., 1], -1.0, 1.0))], -1
     )
