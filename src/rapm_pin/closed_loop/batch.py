@@ -260,17 +260,22 @@ def solve_samples(
     N, nv = state.rnea.shape
     sets = len(force_sets)
     B = np.empty((sets, N, nv))
-    for b, forces in enumerate(force_sets):
-        B[b] = state.rnea
-        for i, F in enumerate(forces):  # M a + h - J_f^T f
-            B[b] -= (np.swapaxes(state.J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
+    B[:] = state.rnea
+    zero = np.zeros((N, 3))
+    for i in range(max(map(len, force_sets), default=0)):  # M a + h - J_f^T f, sets as columns
+        F = [
+            np.broadcast_to(np.asarray(forces[i], float), (N, 3)) if i < len(forces) else zero
+            for forces in force_sets
+        ]
+        B -= np.moveaxis(np.swapaxes(state.J_f[i], 1, 2) @ np.stack(F, axis=-1), -1, 0)
     with single_blas_thread():
         solution = task_minimum_norm(cm, J, Jo_inv, X, B[0] if sets == 1 else B)
     tau, lam = solution.tau, solution.lam
+    rates = J @ np.stack([V, A], axis=-1)  # (N, m, 2): J v and J a
     residuals = dict(
         position=float(state.position.max(initial=0.0)),
-        velocity=float(np.abs((J @ V[..., None])[..., 0]).max(initial=0.0)),
-        acceleration=float(np.abs((J @ A[..., None])[..., 0] + state.drift).max(initial=0.0)),
+        velocity=float(np.abs(rates[..., 0]).max(initial=0.0)),
+        acceleration=float(np.abs(rates[..., 1] + state.drift).max(initial=0.0)),
         dynamics=float(solution.residual.max(initial=0.0)),
     )
     return tau.reshape(sets, N, -1), lam.reshape(sets, N, -1), residuals
@@ -509,18 +514,21 @@ def task_minimum_norm(
     fast &= k <= na
     rank = np.full(n_samples, m)
     internal = np.full(n_samples, na - k)
-    # every sample through the fast formulas (no gathers), the doubtful ones overwritten
+    # every sample through the fast formulas (no gathers), the doubtful ones overwritten; the
+    # sets are the columns of one right-hand side per sample (one LU per sample, not per set)
     GGt[~fast] = np.eye(k)
+    sets = B.shape[0] if B.ndim == 3 else 1
+    rhs = np.moveaxis(B.reshape(sets, n_samples, nv), 0, -1)  # (N, nv, sets)
     with np.errstate(all="ignore"):
-        B_o = np.take(B, o, axis=-1)
-        Ntb = np.take(B, t, axis=-1) - (np.swapaxes(X, 1, 2) @ B_o[..., None])[..., 0]
-        tau = (np.swapaxes(G, 1, 2) @ np.linalg.solve(GGt, Ntb[..., None]))[..., 0]
-        rest = B - tau @ actuation.T
-        rest_o = np.take(rest, o, axis=-1)
-        lam = (np.swapaxes(Jo_inv, 1, 2) @ rest_o[..., None])[..., 0]
-        resid = np.abs(rest - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]).max(
-            axis=-1, initial=0.0
-        )
+        Ntb = np.take(rhs, t, axis=1) - np.swapaxes(X, 1, 2) @ np.take(rhs, o, axis=1)
+        tau = np.swapaxes(G, 1, 2) @ np.linalg.solve(GGt, Ntb)  # (N, na, sets)
+        rest = rhs - actuation @ tau
+        lam = np.swapaxes(Jo_inv, 1, 2) @ np.take(rest, o, axis=1)  # (N, m, sets)
+        rest -= np.swapaxes(J, 1, 2) @ lam
+        resid = np.abs(rest).max(axis=1, initial=0.0)  # (N, sets)
+    tau, lam, resid = (np.ascontiguousarray(np.moveaxis(a, -1, 0)) for a in (tau, lam, resid))
+    if B.ndim == 2:
+        tau, lam, resid = tau[0], lam[0], resid[0]
     slow = np.flatnonzero(~fast)
     if slow.size:
         for b in range(B.shape[0]) if B.ndim == 3 else (None,):
