@@ -37,25 +37,35 @@ def skew(v: np.ndarray) -> np.ndarray:
     )
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a x b`` over the last axis (broadcasting); faster than ``np.cross`` on short axes.
+def cross(
+    a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None, axis: int = -1
+) -> np.ndarray:
+    """``a x b`` over one axis (broadcasting); faster than ``np.cross`` on short axes.
 
     Args:
-        a: ``(..., 3)`` vectors.
+        a: ``(..., 3)`` vectors (the 3 on ``axis``).
         b: ``(..., 3)`` vectors, broadcastable against ``a``.
+        out: array (or view) to write into, not overlapping ``a`` or ``b``; else a new one.
+        axis: the vectors' axis, counted from the end (``-2``: the columns of ``(..., 3, n)``
+            arrays, each component a contiguous row).
 
     Returns:
-        ``(..., 3)`` cross products.
+        ``(..., 3)`` cross products (the 3 on ``axis``).
     """
-    out = np.empty(np.broadcast_shapes(np.shape(a), np.shape(b)))
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    np.multiply(a1, b2, out=out[..., 0])
-    out[..., 0] -= a2 * b1
-    np.multiply(a2, b0, out=out[..., 1])
-    out[..., 1] -= a0 * b2
-    np.multiply(a0, b1, out=out[..., 2])
-    out[..., 2] -= a1 * b0
+    if out is None:
+        out = np.empty(np.broadcast_shapes(np.shape(a), np.shape(b)))
+    if axis == -1:
+        a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+        b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+        o0, o1, o2 = out[..., 0], out[..., 1], out[..., 2]
+    else:
+        (a0, a1, a2), (b0, b1, b2), (o0, o1, o2) = (np.moveaxis(x, axis, 0) for x in (a, b, out))
+    np.multiply(a1, b2, out=o0)
+    o0 -= a2 * b1
+    np.multiply(a2, b0, out=o1)
+    o1 -= a0 * b2
+    np.multiply(a0, b1, out=o2)
+    o2 -= a1 * b0
     return out
 
 

@@ -165,16 +165,17 @@ def complete_samples(
     tol = positive(where, "tol", tol)
     N, nv = Q.shape[0], cm.model.nv
     t, o = cm.task_v, cm.other_v
-    J, J_f, pos_res, P = batch_rows(cm, Q, force_frames, tol)
-    Jo_inv = task_inverses(cm, J)
-    X = Jo_inv @ np.take(J, t, axis=2)  # dv_o / dv_t
-    V = np.empty((N, nv))
-    V[:, t] = V_task
-    V[:, o] = -(X @ V_task[..., None])[..., 0]
-    drift = batch_drift(cm, Q, V, P)
-    A = np.empty((N, nv))
-    A[:, t] = A_task
-    A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
+    with single_blas_thread():  # the (6 N, nv) products of the drift: one thread (rank.py)
+        J, J_f, pos_res, P = batch_rows(cm, Q, force_frames, tol)
+        Jo_inv = task_inverses(cm, J)
+        X = Jo_inv @ np.take(J, t, axis=2)  # dv_o / dv_t
+        V = np.empty((N, nv))
+        V[:, t] = V_task
+        V[:, o] = -(X @ V_task[..., None])[..., 0]
+        drift = batch_drift(cm, Q, V, P)
+        A = np.empty((N, nv))
+        A[:, t] = A_task
+        A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
     rnea = batch_rnea(cm, Q, V, A)
     return CompletedSamples(Q, V, A, J, J_f, Jo_inv, X, drift, rnea, pos_res)
 

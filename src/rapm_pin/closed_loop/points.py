@@ -183,14 +183,21 @@ class FramePoints:
             v`` (world axes, at the world origin).
 
         """
-        columns = np.swapaxes(J * v[:, None, :], 1, 2)  # (N, nv, 6): c_k
-        body = self.column_support @ columns  # (N, nv, 6): o_v of each column's joint
-        lin, ang = columns[..., :3], columns[..., 3:]
-        w = body[..., 3:]
-        rates = np.concatenate(
-            [cross(w, lin) + cross(body[..., :3], ang), cross(w, ang)], axis=-1
-        )  # (N, nv, 6): (dJ v)_i
-        return self.support @ columns, self.support @ rates
+        N, nv = v.shape
+        # the samples' six rows stacked: each sum over columns is one (6 N, nv) matrix product
+        columns = J * v[:, None, :]  # (N, 6, nv): c_k
+        body = (columns.reshape(-1, nv) @ self.column_support.T).reshape(N, 6, nv)  # o_v
+        rates = np.empty_like(columns)  # (N, 6, nv): (dJ v)_i, the vectors down axis 1
+        lin, ang, w = columns[:, :3], columns[:, 3:], body[:, 3:]
+        cross(w, lin, out=rates[:, :3], axis=-2)
+        rates[:, :3] += cross(body[:, :3], ang, axis=-2)
+        cross(w, ang, out=rates[:, 3:], axis=-2)
+        n_joints = self.support.shape[0]
+        twist, acc = (
+            np.swapaxes((x.reshape(-1, nv) @ self.support.T).reshape(N, 6, n_joints), 1, 2)
+            for x in (columns, rates)
+        )
+        return twist, acc
 
 
 def _support_columns(model: pin.Model, joint_id: int) -> np.ndarray:
