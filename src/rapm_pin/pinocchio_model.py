@@ -9,6 +9,7 @@ plane contacts of the condyle frames (the slot holds the ball both ways). The ta
 from __future__ import annotations
 
 import dataclasses
+import functools
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -108,13 +109,21 @@ class PinocchioRAPM:
         self.rapm = ConstrainedModel(
             model, loops, cranks, list(RAPM_TASK), planes, rank_rtol=EXACT_RANK_RTOL
         )
-        self.free = ConstrainedModel(
-            model, loops, cranks, list(EE_JOINTS), rank_rtol=EXACT_RANK_RTOL
-        )
+        self._loops, self._cranks = loops, cranks  # the 6RSS model: built on first use
         self.bite_frame = fid("bite_point")
         self.condyle_frames = (fid("condyle_L"), fid("condyle_R"))
         self._q_index = {model.names[j]: model.joints[j].idx_q for j in range(1, model.njoints)}
         self.crank_v = self.rapm.actuated_v
+
+    @functools.cached_property
+    def free(self) -> ConstrainedModel:
+        """The 6RSS counterpart's constrained model: the six loops, task joints ``PX..RZ``.
+
+        Built on first use (~3 ms: the RAPM's minimum-norm solve never needs it).
+        """
+        return ConstrainedModel(
+            self.model, self._loops, self._cranks, list(EE_JOINTS), rank_rtol=EXACT_RANK_RTOL
+        )
 
     def _condyle_normals(self, x6: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
         """``(S, 2, 3)``: the HKP normals at the condyles of the 6-D poses (a plane's: constant).

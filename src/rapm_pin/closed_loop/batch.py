@@ -217,15 +217,14 @@ def sub_samples(
     J = np.take(state.J, rows, axis=1)
     Jo_inv = None
     if parent is not None and parent.other_v is not None and state.Jo_inv is not None:
-        cols = np.searchsorted(parent.other_v, cm.other_v)
-        rest = np.setdiff1d(np.arange(state.J.shape[1]), rows)
-        if np.array_equal(parent.other_v[np.minimum(cols, parent.other_v.size - 1)], cm.other_v):
+        index = _sub_index(cm, parent, np.asarray(rows), state.J.shape[1])
+        if index is not None:
+            rest, flat = index
             coupling = np.take(np.take(state.J, rest, axis=1), cm.other_v, axis=2)
             if not np.any(coupling):  # [[A, 0], [C, D]]: D^-1 is a block of the inverse
                 N, m = state.Jo_inv.shape[:2]
-                flat = (cols[:, None] * m + np.asarray(rows)).ravel()  # one take, not two
                 Jo_inv = np.take(state.Jo_inv.reshape(N, m * m), flat, axis=1).reshape(
-                    N, cols.size, len(rows)
+                    N, cm.other_v.size, len(rows)
                 )
     if Jo_inv is None:
         Jo_inv = task_inverses(cm, J)
@@ -234,6 +233,24 @@ def sub_samples(
     return CompletedSamples(
         state.Q, state.V, state.A, J, J_f, Jo_inv, X, drift, state.rnea, state.position
     )
+
+
+def _sub_index(
+    cm: ConstrainedModel, parent: ConstrainedModel, rows: np.ndarray, m: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The parent's other rows and the flat indices of ``cm``'s block of ``J_o^-1`` (cached).
+
+    ``None`` when ``cm``'s other joints are not among the parent's (no block to take).
+    """
+    key = (parent.other_v.tobytes(), rows.tobytes(), m)  # all the index depends on
+    if key not in cm._sub_rows:
+        cols = np.searchsorted(parent.other_v, cm.other_v)
+        index = None
+        if np.array_equal(parent.other_v[np.minimum(cols, parent.other_v.size - 1)], cm.other_v):
+            rest = np.setdiff1d(np.arange(m), rows)
+            index = rest, (cols[:, None] * m + rows).ravel()  # one take, not two
+        cm._sub_rows[key] = index
+    return cm._sub_rows[key]
 
 
 def solve_samples(

@@ -23,6 +23,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..spatial import cross
+
 
 class Stage(NamedTuple):
     """Diagonal blocks of one size solved together, after the blocks they depend on.
@@ -139,7 +141,9 @@ def small_inverse(D: np.ndarray) -> np.ndarray:
             return adj / (a * e - c * d)[..., None, None]
         if b == 3:
             r0, r1, r2 = D[..., 0, :], D[..., 1, :], D[..., 2, :]
-            adj = np.stack([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)], -1)
+            adj = np.empty(D.shape)  # columns: the rows' cross products
+            for k, (u, w) in enumerate(((r1, r2), (r2, r0), (r0, r1))):
+                cross(u, w, out=adj[..., :, k])
             det = np.einsum("...i,...i->...", r0, adj[..., :, 0])
             return adj / det[..., None, None]
         try:

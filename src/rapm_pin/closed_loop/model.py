@@ -165,6 +165,7 @@ class ConstrainedModel(ConstraintStack):
         self._last_rows = None
         # sparsity pattern of J_o -> its diagonal blocks (``blocks.triangular_blocks``)
         self._jo_blocks = {}
+        self._sub_rows = {}  # (parent other_v, rows, m) -> the indices of batch.sub_samples
 
     # ---- the algorithms, one module each -----------------------------------------------
     project_configuration = projection.project_configuration
