@@ -59,7 +59,10 @@ def cross(
         b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
         o0, o1, o2 = out[..., 0], out[..., 1], out[..., 2]
     else:
-        (a0, a1, a2), (b0, b1, b2), (o0, o1, o2) = (np.moveaxis(x, axis, 0) for x in (a, b, out))
+        after = (slice(None),) * (-1 - axis)  # the axes after the vectors'
+        a0, a1, a2 = (a[(..., k, *after)] for k in range(3))
+        b0, b1, b2 = (b[(..., k, *after)] for k in range(3))
+        o0, o1, o2 = (out[(..., k, *after)] for k in range(3))
     np.multiply(a1, b2, out=o0)
     o0 -= a2 * b1
     np.multiply(a2, b0, out=o1)
