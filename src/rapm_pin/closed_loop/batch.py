@@ -44,7 +44,7 @@ from .constraints import jacobian_rows
 from .inverse import minimum_norm
 from .points import FramePoints
 from .projection import project_configuration
-from .rank import certainly_full_row_rank, single_blas_thread
+from .rank import certainly_full_row_rank, frobenius2, single_blas_thread
 from .results import InverseDynamicsSamples
 
 if TYPE_CHECKING:  # the model binds batch_inverse_dynamics as its method
@@ -214,10 +214,13 @@ def sub_samples(
             "sub_samples needs a task selection leaving one other joint rate per constraint "
             f"row ({cm.n_rows} rows, {len(rows)} given)"
         )
-    J = np.take(state.J, rows, axis=1)
+    rows = np.asarray(rows)
+    run = rows.size and np.array_equal(rows, np.arange(rows[0], rows[0] + rows.size))
+    pick = slice(rows[0], rows[0] + rows.size) if run else rows  # a run of rows: views
+    J = state.J[:, pick]
     Jo_inv = None
     if parent is not None and parent.other_v is not None and state.Jo_inv is not None:
-        index = _sub_index(cm, parent, np.asarray(rows), state.J.shape[1])
+        index = _sub_index(cm, parent, rows, state.J.shape[1])
         if index is not None:
             rest, flat = index
             coupling = np.take(np.take(state.J, rest, axis=1), cm.other_v, axis=2)
@@ -229,7 +232,7 @@ def sub_samples(
     if Jo_inv is None:
         Jo_inv = task_inverses(cm, J)
     X = Jo_inv @ np.take(J, cm.task_v, axis=2)
-    drift = np.take(state.drift, rows, axis=1)
+    drift = state.drift[:, pick]
     return CompletedSamples(
         state.Q, state.V, state.A, J, J_f, Jo_inv, X, drift, state.rnea, state.position
     )
@@ -323,7 +326,7 @@ def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:
         # block triangular (the RAPM: the planes' 2 x 2, then a 3 x 3 per chain): by blocks
         inv = np.linalg.inv(Jo) if blocks is None else block_inverse(Jo, blocks)
         with np.errstate(over="ignore", invalid="ignore"):
-            size = np.sqrt(np.einsum("nij,nij->n", inv, inv) * np.einsum("nij,nij->n", Jo, Jo))
+            size = np.sqrt(frobenius2(inv) * frobenius2(Jo))
         # LU meets an exact zero pivot only by luck of rounding: judge by the condition bound
         singular = ~(size < 1.0 / np.finfo(float).eps)
     except np.linalg.LinAlgError:
@@ -523,7 +526,7 @@ def task_minimum_norm(
     GGt = G @ np.swapaxes(G, 1, 2)
     w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
     # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
-    cond2_N = 1.0 + np.einsum("nij,nij->n", X, X)
+    cond2_N = 1.0 + frobenius2(X)
     rtol = cm.tolerances.rank_rtol
     margin = (0.1 / rtol) ** 2
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -171,10 +171,21 @@ def certainly_full_row_rank(
 
     """
     with np.errstate(over="ignore", invalid="ignore"):
-        bound = np.sqrt(
-            np.einsum("...ij,...ij->...", Jo_inv, Jo_inv) * np.einsum("...ij,...ij->...", J, J)
-        )
+        bound = np.sqrt(frobenius2(Jo_inv) * frobenius2(J))
     return bound < 0.1 / rtol
+
+
+def frobenius2(A: np.ndarray) -> np.ndarray:
+    """Squared Frobenius norms ``|A|_F^2`` of matrices, one dot product each.
+
+    Args:
+        A: ``(..., m, n)`` matrices (one or a batch).
+
+    Returns:
+        ``(...)`` the sums of their squared entries.
+    """
+    flat = A.reshape(*A.shape[:-2], 1, -1)  # ~2x faster than einsum("...ij,...ij->...")
+    return (flat @ np.swapaxes(flat, -1, -2))[..., 0, 0]
 
 
 def task_basis(task_v: np.ndarray, other_v: np.ndarray, X: np.ndarray) -> np.ndarray:
