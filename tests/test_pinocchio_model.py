@@ -235,3 +235,19 @@ def test_generic_layer_with_the_hand_welded_to_the_world(panda):
     SN = N[cm.actuated_v]
     assert np.linalg.norm(tau) <= np.linalg.norm(pin.rnea(panda, data, q0, v, a)) + 1e-12
     assert np.allclose(tau, SN @ np.linalg.lstsq(SN, tau, rcond=None)[0], atol=1e-10)
+
+
+def test_the_tree_parsed_once_per_mechanism_is_copied_to_each_model(mech):
+    """``build_model`` reuses the parse of a mechanism's URDF but never shares the model."""
+    from rapm_pin.pinocchio_model import build_model
+    from rapm_pin.urdf import urdf_string
+
+    first, second = build_model(mech), build_model(mech)
+    assert first is not second
+    first.gravity.linear = np.array([0.0, 0.0, 1.0])  # an edit of one stays in it
+    assert_rel(second.gravity.linear, mech.gravity, 0.0, "gravity of the other model")
+    fresh = pin.buildModelFromXML(urdf_string(mech))
+    assert second.names.tolist() == fresh.names.tolist()
+    assert_rel(second.jointPlacements[5].homogeneous, fresh.jointPlacements[5].homogeneous, 0.0, "")
+    other = mech.with_friction(friction=0.1, friction_velocity=1e-3)  # another object: parsed
+    assert build_model(other).nq == second.nq

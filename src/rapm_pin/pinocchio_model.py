@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import warnings
+import weakref
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -62,6 +63,26 @@ def build_model(mech: Mechanism, urdf_path: str | Path | None = None) -> pin.Mod
     if urdf_path is not None:
         model = pin.buildModelFromUrdf(str(urdf_path))
     else:
+        model = _generated_tree(mech).copy()
+    model.gravity.linear = np.asarray(
+        mech.gravity, float
+    )  # URDF has no gravity; the mechanism file does
+    return model
+
+
+#: id(mechanism) -> (a weak reference to it, its tree as parsed): a Mechanism is frozen (its
+#: arrays read-only), so its URDF never changes; the text and the parse cost ~4 ms a solve call
+_TREES: dict[int, tuple[weakref.ref, pin.Model]] = {}
+
+
+def _generated_tree(mech: Mechanism) -> pin.Model:
+    """The tree of ``mech``'s URDF (the reference file when it is the same text), parsed once.
+
+    The caller copies it (``pin.Model.copy``, ~25 us): the cached model is never handed out.
+    """
+    key = id(mech)
+    entry = _TREES.get(key)
+    if entry is None or entry[0]() is not mech:
         text = urdf_string(mech)
         ref = reference_urdf_path()
         model = (
@@ -69,10 +90,9 @@ def build_model(mech: Mechanism, urdf_path: str | Path | None = None) -> pin.Mod
             if ref.is_file() and ref.read_text() == text
             else pin.buildModelFromXML(text)
         )
-    model.gravity.linear = np.asarray(
-        mech.gravity, float
-    )  # URDF has no gravity; the mechanism file does
-    return model
+        entry = (weakref.ref(mech, lambda _: _TREES.pop(key, None)), model)
+        _TREES[key] = entry
+    return entry[1]
 
 
 class PinocchioRAPM:
