@@ -168,7 +168,7 @@ def complete_samples(
     with single_blas_thread():  # the (6 N, nv) products of the drift: one thread (rank.py)
         J, J_f, pos_res, P = batch_rows(cm, Q, force_frames, tol)
         Jo_inv = task_inverses(cm, J)
-        X = Jo_inv @ np.take(J, t, axis=2)  # dv_o / dv_t
+        X = Jo_inv @ _pick(J, t, 2)  # dv_o / dv_t
         V = np.empty((N, nv))
         V[:, t] = V_task
         V[:, o] = -(X @ V_task[..., None])[..., 0]
@@ -215,33 +215,35 @@ def sub_samples(
             f"row ({cm.n_rows} rows, {len(rows)} given)"
         )
     rows = np.asarray(rows)
-    run = rows.size and np.array_equal(rows, np.arange(rows[0], rows[0] + rows.size))
-    pick = slice(rows[0], rows[0] + rows.size) if run else rows  # a run of rows: views
-    J = state.J[:, pick]
+    J = _pick(state.J, rows, 1)
     Jo_inv = None
     if parent is not None and parent.other_v is not None and state.Jo_inv is not None:
         index = _sub_index(cm, parent, rows, state.J.shape[1])
         if index is not None:
-            rest, flat = index
+            rest, cols = index
             coupling = np.take(np.take(state.J, rest, axis=1), cm.other_v, axis=2)
             if not np.any(coupling):  # [[A, 0], [C, D]]: D^-1 is a block of the inverse
-                N, m = state.Jo_inv.shape[:2]
-                Jo_inv = np.take(state.Jo_inv.reshape(N, m * m), flat, axis=1).reshape(
-                    N, cm.other_v.size, len(rows)
-                )
+                Jo_inv = _pick(_pick(state.Jo_inv, cols, 1), rows, 2)
     if Jo_inv is None:
         Jo_inv = task_inverses(cm, J)
-    X = Jo_inv @ np.take(J, cm.task_v, axis=2)
-    drift = state.drift[:, pick]
+    X = Jo_inv @ _pick(J, cm.task_v, 2)
+    drift = _pick(state.drift, rows, 1)
     return CompletedSamples(
         state.Q, state.V, state.A, J, J_f, Jo_inv, X, drift, state.rnea, state.position
     )
 
 
+def _pick(a: np.ndarray, index: np.ndarray, axis: int) -> np.ndarray:
+    """``np.take(a, index, axis)``, a view when the indices run on (no gather)."""
+    if index.size and index[-1] - index[0] == index.size - 1 and np.all(np.diff(index) == 1):
+        return a[(slice(None),) * axis + (slice(index[0], index[-1] + 1),)]
+    return np.take(a, index, axis=axis)
+
+
 def _sub_index(
     cm: ConstrainedModel, parent: ConstrainedModel, rows: np.ndarray, m: int
 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """The parent's other rows and the flat indices of ``cm``'s block of ``J_o^-1`` (cached).
+    """The parent's other rows and the rows of ``J_o^-1`` of ``cm``'s other joints (cached).
 
     ``None`` when ``cm``'s other joints are not among the parent's (no block to take).
     """
@@ -250,8 +252,7 @@ def _sub_index(
         cols = np.searchsorted(parent.other_v, cm.other_v)
         index = None
         if np.array_equal(parent.other_v[np.minimum(cols, parent.other_v.size - 1)], cm.other_v):
-            rest = np.setdiff1d(np.arange(m), rows)
-            index = rest, (cols[:, None] * m + rows).ravel()  # one take, not two
+            index = np.setdiff1d(np.arange(m), rows), cols
         cm._sub_rows[key] = index
     return cm._sub_rows[key]
 
@@ -539,12 +540,12 @@ def task_minimum_norm(
     # sets are the columns of one right-hand side per sample (one LU per sample, not per set)
     GGt[~fast] = np.eye(k)
     sets = B.shape[0] if B.ndim == 3 else 1
-    rhs = np.moveaxis(B.reshape(sets, n_samples, nv), 0, -1)  # (N, nv, sets)
+    rhs = np.ascontiguousarray(np.moveaxis(B.reshape(sets, n_samples, nv), 0, -1))  # (N, nv, s)
     with np.errstate(all="ignore"):
-        Ntb = np.take(rhs, t, axis=1) - np.swapaxes(X, 1, 2) @ np.take(rhs, o, axis=1)
+        Ntb = _pick(rhs, t, 1) - np.swapaxes(X, 1, 2) @ _pick(rhs, o, 1)
         tau = np.swapaxes(G, 1, 2) @ np.linalg.solve(GGt, Ntb)  # (N, na, sets)
         rest = rhs - actuation @ tau
-        lam = np.swapaxes(Jo_inv, 1, 2) @ np.take(rest, o, axis=1)  # (N, m, sets)
+        lam = np.swapaxes(Jo_inv, 1, 2) @ _pick(rest, o, 1)  # (N, m, sets)
         rest -= np.swapaxes(J, 1, 2) @ lam
         resid = np.abs(rest).max(axis=1, initial=0.0)  # (N, sets)
     tau, lam, resid = (np.ascontiguousarray(np.moveaxis(a, -1, 0)) for a in (tau, lam, resid))
