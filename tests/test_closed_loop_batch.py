@@ -176,3 +176,21 @@ def test_world_loops_take_the_bulk_rows_of_their_local_world_aligned_twins(pmode
     for n, q in enumerate(Q):
         assert_rel(J[n], world.jacobian(q), 1e-13, f"rows, sample {n}")
         assert_rel(drift[n], world.drift(q, V[n]), 1e-12, f"drift, sample {n}")
+
+
+def test_batch_rnea_follows_an_edit_of_the_model_after_its_first_call(mech):
+    """The kept ``pin.ModelPool`` is rebuilt when the model changes (loaders edit armature)."""
+    cm = PinocchioRAPM.from_mechanism(mech).rapm
+    rng = np.random.default_rng(12)
+    Q = PinocchioRAPM.from_mechanism(mech).seed_configuration(random_feasible_poses(mech, 4))
+    V, A = rng.standard_normal((2, 4, cm.model.nv))
+
+    def per_sample():
+        data = cm.model.createData()
+        return np.array([pin.rnea(cm.model, data, q, v, a) for q, v, a in zip(Q, V, A)])
+
+    assert_rel(batch.batch_rnea(cm, Q, V, A), per_sample(), 1e-14, "as built")
+    cm.model.armature = np.full(cm.model.nv, 0.25)
+    edited = batch.batch_rnea(cm, Q, V, A)
+    assert_rel(edited, per_sample(), 1e-14, "after the armature edit")
+    assert np.abs(edited - (per_sample() - 0.25 * A)).max() > 0.1  # the edit does change it

@@ -474,8 +474,8 @@ def batch_drift(
 def batch_rnea(cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> np.ndarray:
     """``M a + h`` of ``N`` states in one ``pin.rneaInParallel`` call (``RNEA_THREADS``).
 
-    The pool copies the model now: ``cm.model`` may have been edited since construction
-    (loaders set damping and armature).
+    The pool holds a copy of the model, made again whenever ``cm.model`` is no longer equal to
+    it (loaders set damping and armature after construction).
 
     Args:
         cm: the constrained model.
@@ -488,7 +488,9 @@ def batch_rnea(cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray
 
     """
     B = np.empty((Q.shape[0], cm.model.nv))  # B.T is column-major: written in place
-    pool = pin.ModelPool(cm.model, RNEA_THREADS)
+    pool = cm._rnea_pool
+    if pool is None or pool.size() < RNEA_THREADS or not pool.getModel(0) == cm.model:
+        pool = cm._rnea_pool = pin.ModelPool(cm.model, RNEA_THREADS)
     Q, V, A = (np.ascontiguousarray(x) for x in (Q, V, A))
     pin.rneaInParallel(RNEA_THREADS, pool, Q.T, V.T, A.T, B.T)
     return B

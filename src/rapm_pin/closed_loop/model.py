@@ -166,6 +166,7 @@ class ConstrainedModel(ConstraintStack):
         # sparsity pattern of J_o -> its diagonal blocks (``blocks.triangular_blocks``)
         self._jo_blocks = {}
         self._sub_rows = {}  # (parent other_v, rows, m) -> the indices of batch.sub_samples
+        self._rnea_pool = None  # batch.batch_rnea's pin.ModelPool (a copy of the model)
 
     # ---- the algorithms, one module each -----------------------------------------------
     project_configuration = projection.project_configuration
