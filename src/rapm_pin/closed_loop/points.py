@@ -27,6 +27,10 @@ from numpy.typing import ArrayLike
 
 from ..spatial import cross
 
+#: Samples per product of :meth:`PointRows.jacobians`: its ``(n, rows, nv)`` temporaries stay
+#: in the L2 cache (a block of 500 samples: ~4 MB, written and read three times)
+SUB_BLOCK = 64
+
 
 class FramePoints:
     """The origins of ``frame_ids``, grouped by parent joint.
@@ -331,9 +335,9 @@ class PointRows:
     ) -> tuple[np.ndarray, np.ndarray]:
         """The rows' Jacobians (the derivative of :meth:`values`) and the force points' ones.
 
-        Two products with the world Jacobians (:meth:`FramePoints.weighted_jacobians`): every
-        row's first term (a contact's ``J_1``, a plane's ``n . J``), then the contacts'
-        ``-J_2`` and the force points' ``J_p``.
+        One product with the world Jacobians (:meth:`FramePoints.weighted_jacobians`) for
+        every row's first term (a contact's ``J_1``, a plane's ``n . J``), the contacts' ``-J_2``
+        and the force points' ``J_p``, ``SUB_BLOCK`` samples at a time.
 
         Args:
             points: the :class:`FramePoints` of :attr:`frames`' frames followed by ``n_forces``
@@ -349,23 +353,29 @@ class PointRows:
 
         """
         N, nv = J.shape[0], J.shape[2]
-        n_contacts = self._first.size
-        weights = self._first_weights
+        n_contacts, m = self._first.size, self._first_frames.size
+        n_second = 3 * n_contacts
+        unit = np.eye(3)
+        # one product for all: the rows' first terms, the contacts' -J_2, the force points
+        force = np.repeat(len(self.frames.frame_ids) + np.arange(n_forces), 3)
+        frames = np.concatenate([self._first_frames, self._second_frames, force])
+        weights = np.concatenate(
+            [self._first_weights, np.tile(-unit, (n_contacts, 1)), np.tile(unit, (n_forces, 1))]
+        )
         if self.quadric_rows.size:  # per sample: the planes' constant normals, the quadrics' n
             _, g, size = self._quadric_terms(P)
             weights = np.repeat(weights[None], N, axis=0)
             weights[:, 3 * n_contacts + self.quadric_rows] = g / size[..., None]
-        rows = points.weighted_jacobians(J, P, self._first_frames, weights)
-        n_second = 3 * n_contacts
-        force = np.repeat(len(self.frames.frame_ids) + np.arange(n_forces), 3)
-        unit = np.eye(3)
-        weights = np.concatenate([np.tile(-unit, (n_contacts, 1)), np.tile(unit, (n_forces, 1))])
-        second = points.weighted_jacobians(
-            J, P, np.concatenate([self._second_frames, force]), weights
-        )
-        rows[:, :n_second] += second[:, :n_second]
-        J_f = second[:, n_second:].reshape(N, n_forces, 3, nv).transpose(1, 0, 2, 3)
-        return rows, np.ascontiguousarray(J_f)
+        rows, J_f = np.empty((N, m, nv)), np.empty((n_forces, N, 3, nv))
+        part = np.empty((min(N, SUB_BLOCK), frames.size, nv))
+        for a in range(0, N, SUB_BLOCK):  # sub-blocks: the products stay in the cache
+            b = min(N, a + SUB_BLOCK)
+            w = weights if weights.ndim == 2 else weights[a:b]
+            out = points.weighted_jacobians(J[a:b], P[a:b], frames, w, out=part[: b - a])
+            np.add(out[:, :n_second], out[:, m : m + n_second], out=rows[a:b, :n_second])
+            rows[a:b, n_second:] = out[:, n_second:m]
+            J_f[:, a:b] = np.swapaxes(out[:, m + n_second :].reshape(b - a, n_forces, 3, nv), 0, 1)
+        return rows, J_f
 
 
 class LocalDrifts:
