@@ -209,6 +209,8 @@ class PinocchioRAPM:
         """
         if motion is None:
             motion = kinematics.ee_motion(self.mech, x, counterpart=counterpart)
+        elif motion.qd is not None:  # the seeds and checks need the poses only, not the rates
+            motion = dataclasses.replace(motion, qd=None, qdd=None)
         ck = kinematics.chain_kinematics(
             self.mech, motion, check=check, allow_near_singular=allow_near_singular
         )
