@@ -412,11 +412,14 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
     J_world = np.empty((N, 6, nv))  # data.J: the drift needs it at the same q
     joints, placements = points.joints, []
     read = placements.extend
+    # the bindings' SE3 of data.oMi are references: taken once, they follow every evaluation
+    # (converting data.oMi each sample cost ~2 us, a third of the loop)
+    oMi = data.oMi.tolist()
+    placed = [oMi[j] for j in joints]
 
     def evaluate(n: int) -> None:
         J_world[n] = pin.computeJointJacobians(model, data, Q[n])  # data.J
-        oMi = data.oMi.tolist()  # one conversion; indexing the StdVec costs ~1 us a read
-        read([oMi[j].homogeneous for j in joints])
+        read([placement.homogeneous for placement in placed])
 
     for n in range(N):
         evaluate(n)
