@@ -194,3 +194,17 @@ def test_batch_rnea_follows_an_edit_of_the_model_after_its_first_call(mech):
     edited = batch.batch_rnea(cm, Q, V, A)
     assert_rel(edited, per_sample(), 1e-14, "after the armature edit")
     assert np.abs(edited - (per_sample() - 0.25 * A)).max() > 0.1  # the edit does change it
+
+
+@pytest.mark.parametrize(
+    "index", [[], [3], [2, 3, 4], [0, 1, 3, 4], [2, *range(5, 24)], [0, 2, 4, 6, 8], [5, 4]]
+)
+def test_pick_by_slices_is_take(index):
+    """``batch._pick``: views and joined slices where indices run on, the same as ``np.take``."""
+    a = np.random.default_rng(4).standard_normal((3, 5, 24))
+    index = np.array(index, dtype=int)
+    for axis in (1, 2):
+        index_axis = index[index < a.shape[axis]]
+        np.testing.assert_array_equal(
+            batch._pick(a, index_axis, axis), np.take(a, index_axis, axis=axis)
+        )
