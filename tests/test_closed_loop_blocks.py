@@ -239,3 +239,17 @@ def test_weighted_point_jacobians_are_pinocchios_frame_jacobians_weighted(pmodel
                 own = pin.getFrameJacobian(cm.model, cm.data, frames[f], pin.LOCAL_WORLD_ALIGNED)
                 w = weights[r] if weights.ndim == 2 else weights[n, r]
                 assert_rel(rows[n, r], w @ own[:3], 1e-13, f"row {r}, sample {n}")
+
+
+def test_pattern_blocks_are_the_triangular_blocks_analysed_once(rapm_rows):
+    from rapm_pin.closed_loop.blocks import pattern_blocks
+
+    cm, _, J = rapm_rows
+    pattern = np.any(J[:, :, cm.other_v] != 0, axis=0)
+    first, again = pattern_blocks(pattern), pattern_blocks(pattern.copy())
+    assert first is again  # one analysis per distinct pattern
+    for cached, fresh in zip(first, triangular_blocks(pattern), strict=True):
+        for a, b in zip(cached, fresh, strict=True):
+            np.testing.assert_array_equal(a, b)
+            assert not a.flags.writeable
+    assert pattern_blocks(np.ones((4, 4), bool)) is None

@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike
 
 from ..errors import ClosureError, ConstraintModelError
 from .arguments import configurations, numbers, point_forces, positive
-from .blocks import block_inverse, triangular_blocks
+from .blocks import block_inverse, pattern_blocks
 from .constraints import jacobian_rows
 from .inverse import minimum_norm
 from .points import FramePoints
@@ -326,11 +326,7 @@ def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:
 
     """
     Jo = _pick(J, cm.other_v, 2)  # slices: faster than a gather (take, or J[..., o])
-    pattern = np.any(Jo != 0, axis=0)
-    key = pattern.tobytes()
-    if key not in cm._jo_blocks:
-        cm._jo_blocks[key] = triangular_blocks(pattern)
-    blocks = cm._jo_blocks[key]
+    blocks = pattern_blocks(np.any(Jo != 0, axis=0))
     try:
         # block triangular (the RAPM: the planes' 2 x 2, then a 3 x 3 per chain): by blocks
         inv = np.linalg.inv(Jo) if blocks is None else block_inverse(Jo, blocks)

@@ -19,6 +19,7 @@ formula, exactly), so the structure never assumes what the data do not show.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -84,6 +85,33 @@ def triangular_blocks(pattern: np.ndarray) -> list[Stage] | None:
             stages.append(Stage(rows, match[rows], earlier, earlier_rows))
         done.update(ready)
     return stages
+
+
+def pattern_blocks(pattern: np.ndarray) -> tuple[Stage, ...] | None:
+    """:func:`triangular_blocks` of a pattern, computed once per distinct pattern (cached).
+
+    The stages depend on the pattern alone; a model's solves (and its new instances: each
+    ``prepare``) meet the same few patterns, each ~1-2 ms to analyse.
+
+    Args:
+        pattern: ``(m, m)`` booleans, ``True`` where ``J_o`` may be nonzero.
+
+    Returns:
+        The stages, or ``None`` (as :func:`triangular_blocks`); shared: not to be modified.
+    """
+    pattern = np.asarray(pattern, dtype=bool)
+    return _cached_blocks(pattern.shape, pattern.tobytes())
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_blocks(shape: tuple[int, int], bits: bytes) -> tuple[Stage, ...] | None:
+    stages = triangular_blocks(np.frombuffer(bits, dtype=bool).reshape(shape))
+    if stages is None:
+        return None
+    for stage in stages:
+        for index in stage:
+            index.setflags(write=False)  # shared by every caller
+    return tuple(stages)
 
 
 def block_inverse(Jo: np.ndarray, stages: list[Stage]) -> np.ndarray:

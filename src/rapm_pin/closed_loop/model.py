@@ -163,8 +163,6 @@ class ConstrainedModel(ConstraintStack):
         self.mujoco = None
         # (q bytes, v bytes, J, drift, J_o^-1) of the last complete_state, for forward_dynamics
         self._last_rows = None
-        # sparsity pattern of J_o -> its diagonal blocks (``blocks.triangular_blocks``)
-        self._jo_blocks = {}
         self._sub_rows = {}  # (parent other_v, rows, m) -> the indices of batch.sub_samples
         self._rnea_pool = None  # batch.batch_rnea's pin.ModelPool (a copy of the model)
 
