@@ -253,3 +253,13 @@ def test_pattern_blocks_are_the_triangular_blocks_analysed_once(rapm_rows):
             np.testing.assert_array_equal(a, b)
             assert not a.flags.writeable
     assert pattern_blocks(np.ones((4, 4), bool)) is None
+
+
+def test_block_inverse_reads_jo_in_place_from_the_rows(rapm_rows):
+    """``block_inverse(J, stages, other_v)``: ``J_o`` read from the rows equals the gathered one."""
+    cm, _, J = rapm_rows
+    Jo = J[:, :, cm.other_v]
+    stages = triangular_blocks(np.any(Jo != 0, axis=0))
+    in_place = block_inverse(J, stages, cm.other_v)
+    np.testing.assert_array_equal(in_place, block_inverse(Jo, stages))
+    assert_rel(in_place, np.linalg.inv(Jo), 1e-13, "J_o^-1 from the rows")

@@ -325,18 +325,22 @@ def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:
         ConstraintModelError: ``J_o`` singular at a sample (names the first).
 
     """
-    Jo = _pick(J, cm.other_v, 2)  # slices: faster than a gather (take, or J[..., o])
-    blocks = pattern_blocks(np.any(Jo != 0, axis=0))
+    o = cm.other_v
+    blocks = pattern_blocks(np.any(J != 0, axis=0)[:, o])
     try:
-        # block triangular (the RAPM: the planes' 2 x 2, then a 3 x 3 per chain): by blocks
-        inv = np.linalg.inv(Jo) if blocks is None else block_inverse(Jo, blocks)
+        if blocks is None:
+            Jo = _pick(J, o, 2)
+            inv, size2_Jo = np.linalg.inv(Jo), frobenius2(Jo)
+        else:  # block triangular (the RAPM: the planes' 2 x 2, then a 3 x 3 per chain)
+            inv = block_inverse(J, blocks, o)  # J_o read in place, not gathered
+            size2_Jo = np.einsum("nij,nij->nj", J, J)[:, o].sum(axis=1)
         with np.errstate(over="ignore", invalid="ignore"):
-            size = np.sqrt(frobenius2(inv) * frobenius2(Jo))
+            size = np.sqrt(frobenius2(inv) * size2_Jo)
         # LU meets an exact zero pivot only by luck of rounding: judge by the condition bound
         singular = ~(size < 1.0 / np.finfo(float).eps)
     except np.linalg.LinAlgError:
         inv = None
-        singular = np.array([np.linalg.matrix_rank(a) < a.shape[0] for a in Jo])
+        singular = np.array([np.linalg.matrix_rank(a) < a.shape[0] for a in _pick(J, o, 2)])
     if np.any(singular):
         raise ConstraintModelError(
             f"sample {int(np.argmax(singular))}: "

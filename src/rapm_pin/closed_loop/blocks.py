@@ -114,34 +114,41 @@ def _cached_blocks(shape: tuple[int, int], bits: bytes) -> tuple[Stage, ...] | N
     return tuple(stages)
 
 
-def block_inverse(Jo: np.ndarray, stages: list[Stage]) -> np.ndarray:
+def block_inverse(
+    Jo: np.ndarray, stages: list[Stage], columns: np.ndarray | None = None
+) -> np.ndarray:
     """``J_o^-1`` of every sample by block forward substitution (module equation).
 
     Args:
-        Jo: ``(N, m, m)`` the other joints' columns, block triangular as ``stages`` say.
+        Jo: ``(N, m, m)`` the other joints' columns, block triangular as ``stages`` say; or,
+            with ``columns``, ``(N, m, n)`` rows of which ``J_o`` are those columns (read in
+            place: no gathered copy of ``J_o``).
         stages: :func:`triangular_blocks` of their pattern.
+        columns: ``(m,)`` the columns of ``J_o`` among ``Jo``'s, or None (all, in order).
 
     Returns:
         ``(N, m, m)`` inverses (not finite where a diagonal block is singular).
     """
-    N, m, _ = Jo.shape
+    N, m, n = Jo.shape
+    column = np.arange(m) if columns is None else np.asarray(columns)
     inv = np.zeros((N, m, m))
-    flat_Jo, flat_inv = Jo.reshape(N, m * m), inv.reshape(N, m * m)
+    flat_Jo, flat_inv = Jo.reshape(N, m * n), inv.reshape(N, m * m)
 
-    def gather(flat: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    def gather(flat: np.ndarray, index: np.ndarray) -> np.ndarray:
         # one take of the flat indices: ~3x faster than broadcast fancy indexing
-        index = rows * m + cols
         return np.take(flat, index.ravel(), axis=1).reshape(N, *index.shape)
 
     with np.errstate(all="ignore"):
         for stage in stages:
             cols = stage.cols[:, :, None]
-            D_inv = small_inverse(gather(flat_Jo, stage.rows[:, :, None], stage.cols[:, None, :]))
+            block = stage.rows[:, :, None] * n + column[stage.cols[:, None, :]]
+            D_inv = small_inverse(gather(flat_Jo, block))
             put = (cols * m + stage.rows[:, None, :]).ravel()
             flat_inv[:, put] = D_inv.reshape(N, -1)  # Y[c_k, r_k] = D_k^-1
             if stage.earlier.size:  # Y[c_k, r_<k] = -D_k^-1 J_o[r_k, c_<k] Y[c_<k, r_<k]
-                coupling = gather(flat_Jo, stage.rows[:, :, None], stage.earlier)  # (N, s, b, p)
-                solved = gather(flat_inv, stage.earlier[:, None], stage.earlier_rows)  # (N, p, p)
+                index = stage.rows[:, :, None] * n + column[stage.earlier]
+                coupling = gather(flat_Jo, index)  # (N, s, b, p)
+                solved = gather(flat_inv, stage.earlier[:, None] * m + stage.earlier_rows)
                 term = -(D_inv @ (coupling @ solved[:, None]))
                 flat_inv[:, (cols * m + stage.earlier_rows).ravel()] = term.reshape(N, -1)
     return inv
