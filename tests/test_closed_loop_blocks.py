@@ -212,3 +212,54 @@ def _placements(cm, Q):
         pin.forwardKinematics(cm.model, cm.data, q)
         points.read_placements(cm.data, H[n])
     return H
+
+
+def test_weighted_point_jacobians_are_pinocchios_frame_jacobians_weighted(pmodel, mech):
+    """``FramePoints.weighted_jacobians``: ``w . J_p`` in one product equals Pinocchio's."""
+    import pinocchio as pin
+
+    cm = pmodel.rapm
+    Q = pmodel.seed_configuration(random_feasible_poses(mech, 4, seed=45))
+    frames = [*cm._points.frames.frame_ids, pmodel.bite_frame]
+    points = batch.FramePoints(cm.model, frames)
+    J_world, H = np.empty((4, 6, cm.model.nv)), np.empty((4, len(points.joints), 4, 4))
+    for n, q in enumerate(Q):
+        pin.computeJointJacobians(cm.model, cm.data, q)
+        J_world[n] = cm.data.J
+        points.read_placements(cm.data, H[n])
+    P = points.positions(H)
+    rng = np.random.default_rng(9)
+    which = rng.integers(0, len(frames), 11)
+    for weights in (rng.standard_normal((11, 3)), rng.standard_normal((4, 11, 3))):
+        rows = points.weighted_jacobians(J_world, P, which, weights)
+        for n, q in enumerate(Q):
+            pin.computeJointJacobians(cm.model, cm.data, q)
+            pin.updateFramePlacements(cm.model, cm.data)
+            for r, f in enumerate(which):
+                own = pin.getFrameJacobian(cm.model, cm.data, frames[f], pin.LOCAL_WORLD_ALIGNED)
+                w = weights[r] if weights.ndim == 2 else weights[n, r]
+                assert_rel(rows[n, r], w @ own[:3], 1e-13, f"row {r}, sample {n}")
+
+
+def test_pattern_blocks_are_the_triangular_blocks_analysed_once(rapm_rows):
+    from rapm_pin.closed_loop.blocks import pattern_blocks
+
+    cm, _, J = rapm_rows
+    pattern = np.any(J[:, :, cm.other_v] != 0, axis=0)
+    first, again = pattern_blocks(pattern), pattern_blocks(pattern.copy())
+    assert first is again  # one analysis per distinct pattern
+    for cached, fresh in zip(first, triangular_blocks(pattern), strict=True):
+        for a, b in zip(cached, fresh, strict=True):
+            np.testing.assert_array_equal(a, b)
+            assert not a.flags.writeable
+    assert pattern_blocks(np.ones((4, 4), bool)) is None
+
+
+def test_block_inverse_reads_jo_in_place_from_the_rows(rapm_rows):
+    """``block_inverse(J, stages, other_v)``: ``J_o`` read from the rows equals the gathered one."""
+    cm, _, J = rapm_rows
+    Jo = J[:, :, cm.other_v]
+    stages = triangular_blocks(np.any(Jo != 0, axis=0))
+    in_place = block_inverse(J, stages, cm.other_v)
+    np.testing.assert_array_equal(in_place, block_inverse(Jo, stages))
+    assert_rel(in_place, np.linalg.inv(Jo), 1e-13, "J_o^-1 from the rows")

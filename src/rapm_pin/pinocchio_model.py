@@ -9,7 +9,9 @@ plane contacts of the condyle frames (the slot holds the ball both ways). The ta
 from __future__ import annotations
 
 import dataclasses
+import functools
 import warnings
+import weakref
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -61,6 +63,26 @@ def build_model(mech: Mechanism, urdf_path: str | Path | None = None) -> pin.Mod
     if urdf_path is not None:
         model = pin.buildModelFromUrdf(str(urdf_path))
     else:
+        model = _generated_tree(mech).copy()
+    model.gravity.linear = np.asarray(
+        mech.gravity, float
+    )  # URDF has no gravity; the mechanism file does
+    return model
+
+
+#: id(mechanism) -> (a weak reference to it, its tree as parsed): a Mechanism is frozen (its
+#: arrays read-only), so its URDF never changes; the text and the parse cost ~4 ms a solve call
+_TREES: dict[int, tuple[weakref.ref, pin.Model]] = {}
+
+
+def _generated_tree(mech: Mechanism) -> pin.Model:
+    """The tree of ``mech``'s URDF (the reference file when it is the same text), parsed once.
+
+    The caller copies it (``pin.Model.copy``, ~25 us): the cached model is never handed out.
+    """
+    key = id(mech)
+    entry = _TREES.get(key)
+    if entry is None or entry[0]() is not mech:
         text = urdf_string(mech)
         ref = reference_urdf_path()
         model = (
@@ -68,10 +90,9 @@ def build_model(mech: Mechanism, urdf_path: str | Path | None = None) -> pin.Mod
             if ref.is_file() and ref.read_text() == text
             else pin.buildModelFromXML(text)
         )
-    model.gravity.linear = np.asarray(
-        mech.gravity, float
-    )  # URDF has no gravity; the mechanism file does
-    return model
+        entry = (weakref.ref(mech, lambda _: _TREES.pop(key, None)), model)
+        _TREES[key] = entry
+    return entry[1]
 
 
 class PinocchioRAPM:
@@ -108,13 +129,21 @@ class PinocchioRAPM:
         self.rapm = ConstrainedModel(
             model, loops, cranks, list(RAPM_TASK), planes, rank_rtol=EXACT_RANK_RTOL
         )
-        self.free = ConstrainedModel(
-            model, loops, cranks, list(EE_JOINTS), rank_rtol=EXACT_RANK_RTOL
-        )
+        self._loops, self._cranks = loops, cranks  # the 6RSS model: built on first use
         self.bite_frame = fid("bite_point")
         self.condyle_frames = (fid("condyle_L"), fid("condyle_R"))
         self._q_index = {model.names[j]: model.joints[j].idx_q for j in range(1, model.njoints)}
         self.crank_v = self.rapm.actuated_v
+
+    @functools.cached_property
+    def free(self) -> ConstrainedModel:
+        """The 6RSS counterpart's constrained model: the six loops, task joints ``PX..RZ``.
+
+        Built on first use (~3 ms: the RAPM's minimum-norm solve never needs it).
+        """
+        return ConstrainedModel(
+            self.model, self._loops, self._cranks, list(EE_JOINTS), rank_rtol=EXACT_RANK_RTOL
+        )
 
     def _condyle_normals(self, x6: np.ndarray, R: np.ndarray | None = None) -> np.ndarray:
         """``(S, 2, 3)``: the HKP normals at the condyles of the 6-D poses (a plane's: constant).
@@ -180,6 +209,8 @@ class PinocchioRAPM:
         """
         if motion is None:
             motion = kinematics.ee_motion(self.mech, x, counterpart=counterpart)
+        elif motion.qd is not None:  # the seeds and checks need the poses only, not the rates
+            motion = dataclasses.replace(motion, qd=None, qdd=None)
         ck = kinematics.chain_kinematics(
             self.mech, motion, check=check, allow_near_singular=allow_near_singular
         )
@@ -572,7 +603,10 @@ def loop_constraints(
 
 
 def _by_blocks(solver: ChunkSolver, arrays: tuple, keywords: dict) -> MethodResult:
-    """``solver`` on blocks of ``BLOCK_SAMPLES`` samples, their results joined.
+    """``solver`` on blocks of at most ``BLOCK_SAMPLES`` samples, their results joined.
+
+    The blocks are of equal size (to one sample): no short last block (5001 samples: eleven of
+    455, not ten of 500 and one of 1, whose fixed costs would weigh on one sample).
 
     Errors and warnings name samples from 0 in the whole chunk, as one call would: a
     ``SampleError`` and a ``NearSingularWarning`` are shifted, and so is the ``"sample n: "`` of
@@ -581,8 +615,9 @@ def _by_blocks(solver: ChunkSolver, arrays: tuple, keywords: dict) -> MethodResu
     from .solve import _rewarn  # the solve layer's own shift of the warnings' indices
 
     S, parts = arrays[0].shape[0], []
-    for a in range(0, S, BLOCK_SAMPLES):
-        block = tuple(v[a : a + BLOCK_SAMPLES] for v in arrays)
+    bounds = np.linspace(0, S, -(-S // BLOCK_SAMPLES) + 1).round().astype(int)
+    for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+        block = tuple(v[a:b] for v in arrays)
         try:
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always", NearSingularWarning)

@@ -39,12 +39,12 @@ from numpy.typing import ArrayLike
 
 from ..errors import ClosureError, ConstraintModelError
 from .arguments import configurations, numbers, point_forces, positive
-from .blocks import block_inverse, triangular_blocks
+from .blocks import block_inverse, pattern_blocks
 from .constraints import jacobian_rows
 from .inverse import minimum_norm
 from .points import FramePoints
 from .projection import project_configuration
-from .rank import certainly_full_row_rank, single_blas_thread
+from .rank import certainly_full_row_rank, frobenius2, single_blas_thread
 from .results import InverseDynamicsSamples
 
 if TYPE_CHECKING:  # the model binds batch_inverse_dynamics as its method
@@ -165,16 +165,17 @@ def complete_samples(
     tol = positive(where, "tol", tol)
     N, nv = Q.shape[0], cm.model.nv
     t, o = cm.task_v, cm.other_v
-    J, J_f, pos_res, P = batch_rows(cm, Q, force_frames, tol)
-    Jo_inv = task_inverses(cm, J)
-    X = Jo_inv @ np.take(J, t, axis=2)  # dv_o / dv_t
-    V = np.empty((N, nv))
-    V[:, t] = V_task
-    V[:, o] = -(X @ V_task[..., None])[..., 0]
-    drift = batch_drift(cm, Q, V, P)
-    A = np.empty((N, nv))
-    A[:, t] = A_task
-    A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
+    with single_blas_thread():  # the (6 N, nv) products of the drift: one thread (rank.py)
+        J, J_f, pos_res, P = batch_rows(cm, Q, force_frames, tol)
+        Jo_inv = task_inverses(cm, J)
+        X = Jo_inv @ _pick(J, t, 2)  # dv_o / dv_t
+        V = np.empty((N, nv))
+        V[:, t] = V_task
+        V[:, o] = -(X @ V_task[..., None])[..., 0]
+        drift = batch_drift(cm, Q, V, P)
+        A = np.empty((N, nv))
+        A[:, t] = A_task
+        A[:, o] = -(X @ A_task[..., None])[..., 0] - (Jo_inv @ drift[..., None])[..., 0]
     rnea = batch_rnea(cm, Q, V, A)
     return CompletedSamples(Q, V, A, J, J_f, Jo_inv, X, drift, rnea, pos_res)
 
@@ -213,26 +214,55 @@ def sub_samples(
             "sub_samples needs a task selection leaving one other joint rate per constraint "
             f"row ({cm.n_rows} rows, {len(rows)} given)"
         )
-    J = np.take(state.J, rows, axis=1)
+    rows = np.asarray(rows)
+    J = _pick(state.J, rows, 1)
     Jo_inv = None
     if parent is not None and parent.other_v is not None and state.Jo_inv is not None:
-        cols = np.searchsorted(parent.other_v, cm.other_v)
-        rest = np.setdiff1d(np.arange(state.J.shape[1]), rows)
-        if np.array_equal(parent.other_v[np.minimum(cols, parent.other_v.size - 1)], cm.other_v):
+        index = _sub_index(cm, parent, rows, state.J.shape[1])
+        if index is not None:
+            rest, cols = index
             coupling = np.take(np.take(state.J, rest, axis=1), cm.other_v, axis=2)
             if not np.any(coupling):  # [[A, 0], [C, D]]: D^-1 is a block of the inverse
-                N, m = state.Jo_inv.shape[:2]
-                flat = (cols[:, None] * m + np.asarray(rows)).ravel()  # one take, not two
-                Jo_inv = np.take(state.Jo_inv.reshape(N, m * m), flat, axis=1).reshape(
-                    N, cols.size, len(rows)
-                )
+                Jo_inv = _pick(_pick(state.Jo_inv, cols, 1), rows, 2)
     if Jo_inv is None:
         Jo_inv = task_inverses(cm, J)
-    X = Jo_inv @ np.take(J, cm.task_v, axis=2)
-    drift = np.take(state.drift, rows, axis=1)
+    X = Jo_inv @ _pick(J, cm.task_v, 2)
+    drift = _pick(state.drift, rows, 1)
     return CompletedSamples(
         state.Q, state.V, state.A, J, J_f, Jo_inv, X, drift, state.rnea, state.position
     )
+
+
+def _pick(a: np.ndarray, index: np.ndarray, axis: int) -> np.ndarray:
+    """``np.take(a, index, axis)`` by slices where the indices run on.
+
+    One run: a view (no copy); a few runs: their slices joined (block copies; a gather of 20
+    of 24 columns took ~5x as long); else ``np.take``.
+    """
+    starts = np.flatnonzero(np.diff(index) != 1) + 1
+    if index.size == 0 or starts.size > 3:
+        return np.take(a, index, axis=axis)
+    head = (slice(None),) * axis
+    bounds = zip([0, *starts.tolist()], [*starts.tolist(), index.size])
+    parts = [a[(*head, slice(index[i], index[j - 1] + 1))] for i, j in bounds]
+    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=axis)
+
+
+def _sub_index(
+    cm: ConstrainedModel, parent: ConstrainedModel, rows: np.ndarray, m: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The parent's other rows and the rows of ``J_o^-1`` of ``cm``'s other joints (cached).
+
+    ``None`` when ``cm``'s other joints are not among the parent's (no block to take).
+    """
+    key = (parent.other_v.tobytes(), rows.tobytes(), m)  # all the index depends on
+    if key not in cm._sub_rows:
+        cols = np.searchsorted(parent.other_v, cm.other_v)
+        index = None
+        if np.array_equal(parent.other_v[np.minimum(cols, parent.other_v.size - 1)], cm.other_v):
+            index = np.setdiff1d(np.arange(m), rows), cols
+        cm._sub_rows[key] = index
+    return cm._sub_rows[key]
 
 
 def solve_samples(
@@ -260,17 +290,22 @@ def solve_samples(
     N, nv = state.rnea.shape
     sets = len(force_sets)
     B = np.empty((sets, N, nv))
-    for b, forces in enumerate(force_sets):
-        B[b] = state.rnea
-        for i, F in enumerate(forces):  # M a + h - J_f^T f
-            B[b] -= (np.swapaxes(state.J_f[i], 1, 2) @ np.asarray(F, float)[..., None])[..., 0]
+    B[:] = state.rnea
+    zero = np.zeros((N, 3))
+    for i in range(max(map(len, force_sets), default=0)):  # M a + h - J_f^T f, sets as columns
+        F = [
+            np.broadcast_to(np.asarray(forces[i], float), (N, 3)) if i < len(forces) else zero
+            for forces in force_sets
+        ]
+        B -= np.moveaxis(np.swapaxes(state.J_f[i], 1, 2) @ np.stack(F, axis=-1), -1, 0)
     with single_blas_thread():
         solution = task_minimum_norm(cm, J, Jo_inv, X, B[0] if sets == 1 else B)
     tau, lam = solution.tau, solution.lam
+    rates = J @ np.stack([V, A], axis=-1)  # (N, m, 2): J v and J a
     residuals = dict(
         position=float(state.position.max(initial=0.0)),
-        velocity=float(np.abs((J @ V[..., None])[..., 0]).max(initial=0.0)),
-        acceleration=float(np.abs((J @ A[..., None])[..., 0] + state.drift).max(initial=0.0)),
+        velocity=float(np.abs(rates[..., 0]).max(initial=0.0)),
+        acceleration=float(np.abs(rates[..., 1] + state.drift).max(initial=0.0)),
         dynamics=float(solution.residual.max(initial=0.0)),
     )
     return tau.reshape(sets, N, -1), lam.reshape(sets, N, -1), residuals
@@ -290,22 +325,22 @@ def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:
         ConstraintModelError: ``J_o`` singular at a sample (names the first).
 
     """
-    Jo = np.take(J, cm.other_v, axis=2)  # take: 3x faster than J[..., o]
-    pattern = np.any(Jo != 0, axis=0)
-    key = pattern.tobytes()
-    if key not in cm._jo_blocks:
-        cm._jo_blocks[key] = triangular_blocks(pattern)
-    blocks = cm._jo_blocks[key]
+    o = cm.other_v
+    blocks = pattern_blocks(np.any(J != 0, axis=0)[:, o])
     try:
-        # block triangular (the RAPM: the planes' 2 x 2, then a 3 x 3 per chain): by blocks
-        inv = np.linalg.inv(Jo) if blocks is None else block_inverse(Jo, blocks)
+        if blocks is None:
+            Jo = _pick(J, o, 2)
+            inv, size2_Jo = np.linalg.inv(Jo), frobenius2(Jo)
+        else:  # block triangular (the RAPM: the planes' 2 x 2, then a 3 x 3 per chain)
+            inv = block_inverse(J, blocks, o)  # J_o read in place, not gathered
+            size2_Jo = np.einsum("nij,nij->nj", J, J)[:, o].sum(axis=1)
         with np.errstate(over="ignore", invalid="ignore"):
-            size = np.sqrt(np.einsum("nij,nij->n", inv, inv) * np.einsum("nij,nij->n", Jo, Jo))
+            size = np.sqrt(frobenius2(inv) * size2_Jo)
         # LU meets an exact zero pivot only by luck of rounding: judge by the condition bound
         singular = ~(size < 1.0 / np.finfo(float).eps)
     except np.linalg.LinAlgError:
         inv = None
-        singular = np.array([np.linalg.matrix_rank(a) < a.shape[0] for a in Jo])
+        singular = np.array([np.linalg.matrix_rank(a) < a.shape[0] for a in _pick(J, o, 2)])
     if np.any(singular):
         raise ConstraintModelError(
             f"sample {int(np.argmax(singular))}: "
@@ -369,8 +404,8 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
     """:func:`batch_rows` for point rows: two reads per sample, the rows in bulk.
 
     One ``computeJointJacobians`` per sample, then ``data.J`` and the parent joints' placements
-    are read; the frames' point Jacobians follow on all samples at once
-    (:meth:`.points.FramePoints.point_jacobians`): a loop's rows are ``J_p1 - J_p2``, exactly
+    are read; the rows and the force points' Jacobians follow on all samples at once
+    (:meth:`.points.PointRows.jacobians`): a loop's rows are ``J_p1 - J_p2``, exactly
     what ``getConstraintsJacobian`` gives for a ``LOCAL_WORLD_ALIGNED`` ``CONTACT_3D``
     (``tests/test_closed_loop_batch.py`` compares them), a plane's ``n . J_p``.
     """
@@ -383,30 +418,29 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
     points = cm._point_stacks[key]
     n_row_frames = len(point_rows.frames.frame_ids)
     J_world = np.empty((N, 6, nv))  # data.J: the drift needs it at the same q
-    joints, placements = points.joints, [None] * N
+    joints, placements = points.joints, []
+    read = placements.extend
+    # the bindings' SE3 of data.oMi are references: taken once, they follow every evaluation
+    # (converting data.oMi each sample cost ~2 us, a third of the loop)
+    oMi = data.oMi.tolist()
+    placed = [oMi[j] for j in joints]
 
     def evaluate(n: int) -> None:
-        pin.computeJointJacobians(model, data, Q[n])
-        J_world[n] = data.J
-        oMi = data.oMi.tolist()  # one conversion; indexing the StdVec costs ~1 us a read
-        placements[n] = [oMi[j].homogeneous for j in joints]
+        J_world[n] = pin.computeJointJacobians(model, data, Q[n])  # data.J
+        read([placement.homogeneous for placement in placed])
 
     for n in range(N):
         evaluate(n)
-    H = np.array(placements).reshape(N, len(joints), 4, 4)  # one copy, not one per joint
+    # one copy of the flat list (a nested list: 3x slower)
+    H = np.concatenate(placements).reshape(N, len(joints), 4, 4)
     P = points.positions(H)
     pos_res = np.abs(point_rows.residuals(P[:, :n_row_frames])).max(axis=1, initial=0.0)
     for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
         _project_sample(cm, Q, n, tol, pos_res)
         evaluate(n)
-        H[n] = placements[n]
+        H[n] = np.reshape(placements[-len(joints) :], (len(joints), 4, 4))
         P[n] = points.positions(H[n : n + 1])[0]
-    blocks = points.point_jacobians(J_world, P)  # per parent joint, its support's columns
-    J = point_rows.jacobian(blocks, N, nv, P)
-    J_f = np.zeros((len(force_frames), N, 3, nv))
-    for frames, columns, block in blocks:
-        for k in np.flatnonzero(frames >= n_row_frames):
-            J_f[frames[k] - n_row_frames][:, :, columns] = block[:, k]
+    J, J_f = point_rows.jacobians(points, J_world, P, len(force_frames))
     return J, J_f, pos_res, PointStates(P[:, :n_row_frames], H, J_world)
 
 
@@ -451,8 +485,8 @@ def batch_drift(
 def batch_rnea(cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray) -> np.ndarray:
     """``M a + h`` of ``N`` states in one ``pin.rneaInParallel`` call (``RNEA_THREADS``).
 
-    The pool copies the model now: ``cm.model`` may have been edited since construction
-    (loaders set damping and armature).
+    The pool holds a copy of the model, made again whenever ``cm.model`` is no longer equal to
+    it (loaders set damping and armature after construction).
 
     Args:
         cm: the constrained model.
@@ -465,7 +499,9 @@ def batch_rnea(cm: ConstrainedModel, Q: np.ndarray, V: np.ndarray, A: np.ndarray
 
     """
     B = np.empty((Q.shape[0], cm.model.nv))  # B.T is column-major: written in place
-    pool = pin.ModelPool(cm.model, RNEA_THREADS)
+    pool = cm._rnea_pool
+    if pool is None or pool.size() < RNEA_THREADS or not pool.getModel(0) == cm.model:
+        pool = cm._rnea_pool = pin.ModelPool(cm.model, RNEA_THREADS)
     Q, V, A = (np.ascontiguousarray(x) for x in (Q, V, A))
     pin.rneaInParallel(RNEA_THREADS, pool, Q.T, V.T, A.T, B.T)
     return B
@@ -504,7 +540,7 @@ def task_minimum_norm(
     GGt = G @ np.swapaxes(G, 1, 2)
     w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
     # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
-    cond2_N = 1.0 + np.einsum("nij,nij->n", X, X)
+    cond2_N = 1.0 + frobenius2(X)
     rtol = cm.tolerances.rank_rtol
     margin = (0.1 / rtol) ** 2
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -513,18 +549,21 @@ def task_minimum_norm(
     fast &= k <= na
     rank = np.full(n_samples, m)
     internal = np.full(n_samples, na - k)
-    # every sample through the fast formulas (no gathers), the doubtful ones overwritten
+    # every sample through the fast formulas (no gathers), the doubtful ones overwritten; the
+    # sets are the columns of one right-hand side per sample (one LU per sample, not per set)
     GGt[~fast] = np.eye(k)
+    sets = B.shape[0] if B.ndim == 3 else 1
+    rhs = np.ascontiguousarray(np.moveaxis(B.reshape(sets, n_samples, nv), 0, -1))  # (N, nv, s)
     with np.errstate(all="ignore"):
-        B_o = np.take(B, o, axis=-1)
-        Ntb = np.take(B, t, axis=-1) - (np.swapaxes(X, 1, 2) @ B_o[..., None])[..., 0]
-        tau = (np.swapaxes(G, 1, 2) @ np.linalg.solve(GGt, Ntb[..., None]))[..., 0]
-        rest = B - tau @ actuation.T
-        rest_o = np.take(rest, o, axis=-1)
-        lam = (np.swapaxes(Jo_inv, 1, 2) @ rest_o[..., None])[..., 0]
-        resid = np.abs(rest - (np.swapaxes(J, 1, 2) @ lam[..., None])[..., 0]).max(
-            axis=-1, initial=0.0
-        )
+        Ntb = _pick(rhs, t, 1) - np.swapaxes(X, 1, 2) @ _pick(rhs, o, 1)
+        tau = np.swapaxes(G, 1, 2) @ np.linalg.solve(GGt, Ntb)  # (N, na, sets)
+        rest = rhs - actuation @ tau
+        lam = np.swapaxes(Jo_inv, 1, 2) @ _pick(rest, o, 1)  # (N, m, sets)
+        rest -= np.swapaxes(J, 1, 2) @ lam
+        resid = np.abs(rest).max(axis=1, initial=0.0)  # (N, sets)
+    tau, lam, resid = (np.ascontiguousarray(np.moveaxis(a, -1, 0)) for a in (tau, lam, resid))
+    if B.ndim == 2:
+        tau, lam, resid = tau[0], lam[0], resid[0]
     slow = np.flatnonzero(~fast)
     if slow.size:
         for b in range(B.shape[0]) if B.ndim == 3 else (None,):

@@ -19,9 +19,12 @@ formula, exactly), so the structure never assumes what the data do not show.
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
+
+from ..spatial import cross
 
 
 class Stage(NamedTuple):
@@ -84,34 +87,68 @@ def triangular_blocks(pattern: np.ndarray) -> list[Stage] | None:
     return stages
 
 
-def block_inverse(Jo: np.ndarray, stages: list[Stage]) -> np.ndarray:
+def pattern_blocks(pattern: np.ndarray) -> tuple[Stage, ...] | None:
+    """:func:`triangular_blocks` of a pattern, computed once per distinct pattern (cached).
+
+    The stages depend on the pattern alone; a model's solves (and its new instances: each
+    ``prepare``) meet the same few patterns, each ~1-2 ms to analyse.
+
+    Args:
+        pattern: ``(m, m)`` booleans, ``True`` where ``J_o`` may be nonzero.
+
+    Returns:
+        The stages, or ``None`` (as :func:`triangular_blocks`); shared: not to be modified.
+    """
+    pattern = np.asarray(pattern, dtype=bool)
+    return _cached_blocks(pattern.shape, pattern.tobytes())
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_blocks(shape: tuple[int, int], bits: bytes) -> tuple[Stage, ...] | None:
+    stages = triangular_blocks(np.frombuffer(bits, dtype=bool).reshape(shape))
+    if stages is None:
+        return None
+    for stage in stages:
+        for index in stage:
+            index.setflags(write=False)  # shared by every caller
+    return tuple(stages)
+
+
+def block_inverse(
+    Jo: np.ndarray, stages: list[Stage], columns: np.ndarray | None = None
+) -> np.ndarray:
     """``J_o^-1`` of every sample by block forward substitution (module equation).
 
     Args:
-        Jo: ``(N, m, m)`` the other joints' columns, block triangular as ``stages`` say.
+        Jo: ``(N, m, m)`` the other joints' columns, block triangular as ``stages`` say; or,
+            with ``columns``, ``(N, m, n)`` rows of which ``J_o`` are those columns (read in
+            place: no gathered copy of ``J_o``).
         stages: :func:`triangular_blocks` of their pattern.
+        columns: ``(m,)`` the columns of ``J_o`` among ``Jo``'s, or None (all, in order).
 
     Returns:
         ``(N, m, m)`` inverses (not finite where a diagonal block is singular).
     """
-    N, m, _ = Jo.shape
+    N, m, n = Jo.shape
+    column = np.arange(m) if columns is None else np.asarray(columns)
     inv = np.zeros((N, m, m))
-    flat_Jo, flat_inv = Jo.reshape(N, m * m), inv.reshape(N, m * m)
+    flat_Jo, flat_inv = Jo.reshape(N, m * n), inv.reshape(N, m * m)
 
-    def gather(flat: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    def gather(flat: np.ndarray, index: np.ndarray) -> np.ndarray:
         # one take of the flat indices: ~3x faster than broadcast fancy indexing
-        index = rows * m + cols
         return np.take(flat, index.ravel(), axis=1).reshape(N, *index.shape)
 
     with np.errstate(all="ignore"):
         for stage in stages:
             cols = stage.cols[:, :, None]
-            D_inv = small_inverse(gather(flat_Jo, stage.rows[:, :, None], stage.cols[:, None, :]))
+            block = stage.rows[:, :, None] * n + column[stage.cols[:, None, :]]
+            D_inv = small_inverse(gather(flat_Jo, block))
             put = (cols * m + stage.rows[:, None, :]).ravel()
             flat_inv[:, put] = D_inv.reshape(N, -1)  # Y[c_k, r_k] = D_k^-1
             if stage.earlier.size:  # Y[c_k, r_<k] = -D_k^-1 J_o[r_k, c_<k] Y[c_<k, r_<k]
-                coupling = gather(flat_Jo, stage.rows[:, :, None], stage.earlier)  # (N, s, b, p)
-                solved = gather(flat_inv, stage.earlier[:, None], stage.earlier_rows)  # (N, p, p)
+                index = stage.rows[:, :, None] * n + column[stage.earlier]
+                coupling = gather(flat_Jo, index)  # (N, s, b, p)
+                solved = gather(flat_inv, stage.earlier[:, None] * m + stage.earlier_rows)
                 term = -(D_inv @ (coupling @ solved[:, None]))
                 flat_inv[:, (cols * m + stage.earlier_rows).ravel()] = term.reshape(N, -1)
     return inv
@@ -139,7 +176,9 @@ def small_inverse(D: np.ndarray) -> np.ndarray:
             return adj / (a * e - c * d)[..., None, None]
         if b == 3:
             r0, r1, r2 = D[..., 0, :], D[..., 1, :], D[..., 2, :]
-            adj = np.stack([np.cross(r1, r2), np.cross(r2, r0), np.cross(r0, r1)], -1)
+            adj = np.empty(D.shape)  # columns: the rows' cross products
+            for k, (u, w) in enumerate(((r1, r2), (r2, r0), (r0, r1))):
+                cross(u, w, out=adj[..., :, k])
             det = np.einsum("...i,...i->...", r0, adj[..., :, 0])
             return adj / det[..., None, None]
         try:
