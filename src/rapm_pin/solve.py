@@ -110,6 +110,11 @@ def task_motion_6d(mech: Mechanism, traj: Trajectory) -> tuple[np.ndarray, np.nd
     return out
 
 
+#: The kinds of solve whose kernels this process has loaded: (method, counterpart,
+#: distribution, distribution solver, curved HKPs, friction).
+_LOADED: set[tuple] = set()
+
+
 def inverse_dynamics(
     mech: Mechanism,
     traj: Trajectory,
@@ -221,12 +226,23 @@ def inverse_dynamics(
     f = traj.bite_force
     solve_chunk = METHODS[method].prepare(mech)
     # one sample first: loading (or, on a fresh install, compiling) the kernels of the solve and
-    # of the sanity bound is not part of the solve's time (Table 1 compares those times)
-    try:
-        r = solve_chunk(x[:1], xd[:1], xdd[:1], f[:1], check=False, **keywords)
-        check_sanity(mech, r.tau, r.hkp_force, f[:1], bound)
-    except RapmError:
-        pass  # a bad first sample: the chunk loop raises it with its index and time
+    # of the sanity bound is not part of the solve's time (Table 1 compares those times); once
+    # per kind of solve and process (it costs 0.1-0.2 rnea units a sample on the chew)
+    loaded = (
+        method,
+        counterpart,
+        distribution,
+        keywords["solver"],
+        mech.hkp.curved,
+        mech.has_friction,
+    )
+    if loaded not in _LOADED:
+        try:
+            r = solve_chunk(x[:1], xd[:1], xdd[:1], f[:1], check=False, **keywords)
+            check_sanity(mech, r.tau, r.hkp_force, f[:1], bound)
+            _LOADED.add(loaded)
+        except RapmError:
+            pass  # a bad first sample: the chunk loop raises it with its index and time
 
     def solve_checked(a: int, b: int) -> MethodResult:
         """Samples ``a:b`` solved and checked; errors name the earliest bad sample of them."""
