@@ -19,12 +19,10 @@ def single_sample_solve(mech, q, qd, qdd, f):
     opts = np.zeros(kernel.N_OPT)
     opts[kernel.OPT_COND_LIMIT] = kinematics.COND_LIMIT
     opts[kernel.OPT_SANITY_FACTOR] = rp.sanity.SANITY_FACTOR
-    work, flags = kernel.new_workspace(), np.zeros(6, dtype=np.int64)
+    work = kernel.new_workspace(pk.P, pk.C, opts, np.zeros(6, dtype=np.int64))
     tau, hkp = np.empty((len(q), 6)), np.empty((len(q), 2))
     for n in range(len(q)):
-        status = kernel.task_inverse_dynamics(
-            pk.P, pk.C, opts, *work, flags, q[n], qd[n], qdd[n], f[n], tau[n], hkp[n]
-        )
+        status = kernel.task_inverse_dynamics(work, q[n], qd[n], qdd[n], f[n], tau[n], hkp[n])
         assert status == kernel.OK, (n, status)
     return tau, hkp
 

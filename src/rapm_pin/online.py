@@ -26,6 +26,7 @@ import time
 from dataclasses import dataclass
 from enum import IntEnum
 
+import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -105,6 +106,27 @@ def _to_buffer(a, buf: np.ndarray) -> bool:
 def _output_ok(a, n: int) -> bool:
     """True when ``a`` can receive the result: a writable float64 array of shape ``(n,)``."""
     return isinstance(a, np.ndarray) and a.dtype == _F64 and a.shape == (n,) and a.flags.writeable
+
+
+def _compiled_function(dispatcher, args: tuple):
+    """The machine code numba compiled for exactly the types of ``args``, or the dispatcher.
+
+    Calling it skips numba's type dispatch (the typing of each argument, ~0.5 us a call for
+    the online call's 8 arguments), so it must only ever get arguments of those types: the
+    online call passes its own buffers or arrays checked by ``_warmed``.
+
+    Args:
+        dispatcher: an ``@njit`` function, already compiled for these argument types.
+        args: example arguments.
+
+    Returns:
+        The compiled entry point (a C function), or ``dispatcher`` when it holds no
+        compilation for these types (or numba's internals differ).
+    """
+    try:
+        return dispatcher.overloads[tuple(numba.typeof(a) for a in args)].entry_point
+    except (AttributeError, KeyError):
+        return dispatcher
 
 
 def _vector(what: str, value, n: int) -> np.ndarray:
@@ -223,7 +245,8 @@ class OnlineInverseDynamics:
         self._opts[kernel.OPT_SANITY_FACTOR] = sanity_factor
         self.residual_limit = residual_limit
         self.sanity_factor = sanity_factor
-        self._work = kernel.new_workspace()
+        self._flags = np.zeros(6, dtype=np.int64)
+        self._work = kernel.new_workspace(self._packed.P, self._packed.C, self._opts, self._flags)
         # the batch path's validation: the same messages, the mechanism's limits by default
         opts = check_distribution(
             distribution,
@@ -242,12 +265,12 @@ class OnlineInverseDynamics:
         self._opts[kernel.OPT_FALLBACK] = float(bool(opts.get("fallback", False)))
         limits = strategy_limits(opts.get("torque_limit"), distribution)
         self._opts[kernel.OPT_LIMIT : kernel.OPT_LIMIT + 6] = limits
-        self._work[6][2] = weight_matrix(opts.get("weights"))
+        arrays = self._work.arrays
+        arrays["W_weights"][:] = weight_matrix(opts.get("weights"))
         if mech.has_friction:  # issue 16: every strategy over the sign quadrants of N
             self._opts[kernel.OPT_FRICTION] = 1.0
             if distribution == "weighted":
-                self._work[6][3] = np.linalg.cholesky(self._work[6][2]).T
-        self._flags = np.zeros(6, dtype=np.int64)
+                arrays["L_T"][:] = np.linalg.cholesky(arrays["W_weights"]).T
         self._state = np.zeros((3, 4))
         self._tau = np.zeros(6)
         self._hkp = np.zeros(2)
@@ -259,8 +282,8 @@ class OnlineInverseDynamics:
         self.q = self._state[0:1]
         if q0 is not None:
             self.q[0] = q0
-        #: the kernel's leading arguments, the same arrays every call (modified in place only)
-        self._head = (self._packed.P, self._packed.C, self._opts, *self._work, self._flags)
+        #: the compiled call: numba's dispatcher until ``warmup`` finds the compiled function
+        self._inverse_dynamics = kernel.inverse_dynamics
         self.warmup_seconds = self.warmup() if warmup else None
 
     def warmup(self) -> float:
@@ -278,6 +301,10 @@ class OnlineInverseDynamics:
         self.compute(theta, np.zeros(6), np.zeros(6), self._bite, self._tau, self._hkp)
         self.forward_kinematics(theta, self._q_out)
         self._state[:] = saved
+        self._inverse_dynamics = _compiled_function(
+            kernel.inverse_dynamics,
+            (self._work, theta, theta, theta, self._bite, self._state, self._tau, self._hkp),
+        )
         return time.perf_counter() - t
 
     def compute(
@@ -326,15 +353,10 @@ class OnlineInverseDynamics:
             if not (_output_ok(tau_out, 6) and _output_ok(hkp_out, 2)):
                 return Status.INVALID_OUTPUT
             tau, hkp = self._tau, self._hkp  # strided outputs: computed here, copied out
-        status = kernel.inverse_dynamics(
-            *self._head,
-            theta,
-            theta_d,
-            theta_dd,
-            bite,
-            self._state,
-            tau,
-            hkp,
+        # every array here has the warmed signature (checked above, or a buffer of ours), the
+        # one the compiled function was found for
+        status = self._inverse_dynamics(
+            self._work, theta, theta_d, theta_dd, bite, self._state, tau, hkp
         )
         if tau is not tau_out:
             tau_out[:] = tau
@@ -364,9 +386,7 @@ class OnlineInverseDynamics:
             return Status.INVALID_OUTPUT
         q = q_out if _warmed(q_out) else self._q_out
         q[:] = self._state[0]
-        status = kernel.forward_kinematics(
-            self._packed.P, self._packed.C, self._opts, *self._work, theta, q
-        )
+        status = kernel.forward_kinematics(self._work, theta, q)
         if q is not q_out:
             q_out[:] = q
         return status
@@ -408,8 +428,8 @@ class OnlineInverseDynamics:
         status = self.compute(th, thd, thdd, f, tau, hkp)
         if status != Status.OK:
             self._raise(Status(status), th, f, q_prev, tau, hkp)
-        a = kernel.TAU_FRICTION_START
-        tau_friction = self._work[0][a : a + 6].copy() if self.mech.has_friction else np.zeros(6)
+        friction = self._work.arrays["tau_friction"]
+        tau_friction = friction.copy() if self.mech.has_friction else np.zeros(6)
         return OnlineResult(
             tau,
             hkp,

@@ -354,12 +354,12 @@ class LeanPlant:
         """Pack the parameters of ``mech`` and allocate the kernel's workspace."""
         self.mech = mech
         self._friction = mech.has_friction
-        self._scratch = plant_kernel.new_scratch()
         self._packed = pack(mech)
         self._opts = np.zeros(kernel.N_OPT)
         self._opts[kernel.OPT_COND_LIMIT] = kinematics.COND_LIMIT
-        self._work = kernel.new_workspace()
-        self._flags = np.zeros(6, dtype=np.int64)
+        self._work = kernel.new_workspace(
+            self._packed.P, self._packed.C, self._opts, np.zeros(6, dtype=np.int64)
+        )
         self.max_residual = 0.0  # largest loop residual of the crank states handed out (m)
 
     def acceleration(
@@ -382,25 +382,21 @@ class LeanPlant:
         """
         x, xd = np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(xd, dtype=float)
         xdd, lam = np.empty(4), np.empty(2)
-        P, C = self._packed.P, self._packed.C
         tau = np.ascontiguousarray(tau, dtype=float)
         bite_force = np.ascontiguousarray(bite_force, dtype=float)
         if self._friction:
             status = plant_kernel.forward_dynamics_friction(
-                P, C, self._opts, *self._work, self._flags, self._scratch, x, xd, tau,
-                bite_force, xdd, lam,
-            )  # fmt: skip
+                self._work, x, xd, tau, bite_force, xdd, lam
+            )
             if status == plant_kernel.FRICTION_AMBIGUOUS:
-                D = self._scratch[7]
+                D = self._work.arrays["plant_D"]
                 raise SingularDynamicsError(
                     f"lean simulation plant: the HKP friction makes the normal forces ambiguous "
                     f"(mu |dN/dT|_inf = {np.abs(D).sum(axis=1).max():.3g} >= 1); lower "
                     f"hkp.friction"
                 )
         else:
-            status = kernel.forward_dynamics(
-                P, C, self._opts, *self._work, self._flags, x, xd, tau, bite_force, xdd, lam
-            )
+            status = kernel.forward_dynamics(self._work, x, xd, tau, bite_force, xdd, lam)
         if status != kernel.OK:
             self._left_workspace(x)
         return xdd, lam
@@ -422,10 +418,7 @@ class LeanPlant:
         """
         out = np.empty(5)
         res = plant_kernel.friction_record(
-            self._packed.P,
-            self._packed.C,
-            *self._work,
-            self._scratch,
+            self._work,
             np.ascontiguousarray(x, dtype=float),
             np.ascontiguousarray(xd, dtype=float),
             np.ascontiguousarray(hkp_force, dtype=float),
@@ -450,9 +443,7 @@ class LeanPlant:
         """
         theta, theta_d = np.empty(6), np.empty(6)
         res = kernel.crank_state(
-            self._packed.P,
-            self._packed.C,
-            *self._work,
+            self._work,
             np.ascontiguousarray(x, dtype=float),
             np.ascontiguousarray(xd, dtype=float),
             theta,

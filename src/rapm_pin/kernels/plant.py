@@ -25,59 +25,39 @@ from .layout import B_VISC, C_COUL, MU, W_COUL
 FRICTION_AMBIGUOUS = 100
 
 
-def new_scratch():
-    """The preallocated scratch of ``forward_dynamics_friction`` (a tuple of arrays).
-
-    Returns:
-        ``(v6 (6, 6), g (6, 2), h (6, 2), Lm (4, 4), dqdd (2, 4), v4 (4,), n2 (3, 2), D (2, 2),
-        u (3,))``.
-    """
-    import numpy as np
-
-    return (
-        np.zeros((6, 6)),
-        np.zeros((6, 2)),
-        np.zeros((6, 2)),
-        np.zeros((4, 4)),
-        np.zeros((2, 4)),
-        np.zeros(4),
-        np.zeros((3, 2)),
-        np.zeros((2, 2)),
-        np.zeros(3),
-    )
-
-
 @njit(cache=True, error_model="numpy")
-def forward_dynamics_friction(
-    P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, scratch, q, qd, tau, bite, qdd, hkp
-):
+def forward_dynamics_friction(work, q, qd, tau, bite, qdd, hkp):
     """Task accelerations ``qdd (4,)`` and HKP forces ``hkp (2,)`` with friction.
 
-    The same arguments as ``online.forward_dynamics`` plus ``scratch`` (``new_scratch()``; rows
-    of its ``(6, 6)`` array hold ``theta, theta_d``, the motor friction, the torques after it,
-    a probe's torques and a vector; ``D`` is left in ``scratch[7]``). Returns a status of
-    ``online`` (the workspace checks at ``q``) or ``FRICTION_AMBIGUOUS``.
+    The same arguments as ``online.forward_dynamics`` (its scratch: the ``plant_*`` fields of
+    the workspace; rows of ``plant_rows`` hold ``theta, theta_d``, the motor friction, the
+    torques after it, a probe's torques and a vector; ``D`` is left in ``plant_D``). Returns a
+    status of ``online`` (the workspace checks at ``q``) or ``FRICTION_AMBIGUOUS``.
     """
-    v6, g, h, Lm, dqdd, v4, n2, D, u = scratch
-    theta, theta_d, tau_f, tau_eff, tau_k, y = v6[0], v6[1], v6[2], v6[3], v6[4], v6[5]
-    online.crank_state(P, C, ws, w22, w33, w44, w63, w64, w66, wd, q, qd, theta, theta_d)
+    rows, g, h, Lm, dqdd = (
+        work.plant_rows,
+        work.plant_g,
+        work.plant_h,
+        work.plant_Lm,
+        work.plant_dqdd,
+    )
+    v4, n2, D, u = work.plant_v4, work.plant_n2, work.plant_D, work.plant_u
+    theta, theta_d, tau_f, tau_eff, tau_k, y = rows[0], rows[1], rows[2], rows[3], rows[4], rows[5]
+    P, C = work.P, work.C
+    online.crank_state(work, q, qd, theta, theta_d)
     dynamics.motor_friction(C, theta_d, tau_f)
     for i in range(6):
         tau_eff[i] = tau[i] - tau_f[i]
-    status = online.forward_dynamics(
-        P, C, opts, ws, w22, w33, w44, w63, w64, w66, wd, flags, q, qd, tau_eff, bite, qdd, hkp
-    )
+    status = online.forward_dynamics(work, q, qd, tau_eff, bite, qdd, hkp)
     mu = P[MU]
     if status != online.OK or mu == 0.0:
         return status
-    v = online._views(ws, w22, w33, w44, w63, w64, w66, wd)
-    t_EE, R, A, q_GS, J_EE, J_theta1 = v[3], v[5], v[8], v[16], v[26], v[27]
-    c, W, Rr, B, M = v[40], v[41], v[42], v[43], v[45]
-    LU = w66[4]  # the friction search's LU scratch (unused by the frictionless kernels)
-    piv = online._friction_views(ws, w64, w66, wd)[16]
+    x6, R, J_EE, q_GS, J_theta1 = work.x6, work.R, work.J_EE, work.q_GS, work.J_theta1
+    c, W, B = work.c, work.W, work.B
+    LU, piv = work.LU, work.piv  # the friction search's LU scratch
     dynamics.lu_factor_transpose(J_EE, LU, piv)
-    dynamics.friction_basis(P, v[0], R, t_EE, q_GS, B, LU, piv, y, u, g, h)
-    checks.cholesky(M, Lm)  # M: the task-space mass matrix that forward_dynamics solved with
+    dynamics.friction_basis(P, x6, R, work.t_EE, q_GS, B, LU, piv, y, u, g, h)
+    checks.cholesky(work.M, Lm)  # M: the task-space mass matrix that forward_dynamics solved with
     for k in range(2):
         for j in range(4):  # generalised force of the unit torque change -h_k
             s = 0.0
@@ -87,14 +67,10 @@ def forward_dynamics_friction(
         checks.cholesky_solve(Lm, dqdd[k])
         for j in range(4):
             v4[j] = qdd[j] + dqdd[k, j]
-        online._generalised_forces(
-            P, C, qd, v4, bite, v[6], v[9], v[11], v[12], v[1], v[2], t_EE, v[4], v[7], v[10],
-            R, v[19], v[20], v[21], q_GS, J_theta1, A, v[17], v[18], v[22], v[23], v[24], v[25],
-            c, W, Rr,
-        )  # fmt: skip
+        online._generalised_forces(work, qd, v4, bite, work.Rr)
         for i in range(6):
             tau_k[i] = tau_eff[i] - h[i, k]
-        dynamics.hkp_forces(P, v[0], R, J_EE, q_GS, c, tau_k, W, B, n2[2])
+        dynamics.hkp_forces(P, x6, R, J_EE, q_GS, c, tau_k, W, B, n2[2])
         D[0, k] = mu * (n2[2, 0] - hkp[0])
         D[1, k] = mu * (n2[2, 1] - hkp[1])
     n2[0, 0], n2[0, 1] = hkp[0], hkp[1]
@@ -109,20 +85,20 @@ def forward_dynamics_friction(
 
 
 @njit(cache=True, error_model="numpy")
-def friction_record(P, C, ws, w22, w33, w44, w63, w64, w66, wd, scratch, q, qd, hkp, out):
+def friction_record(work, q, qd, hkp, out):
     """Friction powers and forces ``out (5,)`` at the task state ``q, qd`` (``Plant``'s record).
 
     The powers (W) dissipated at the left and right HKP, ``mu |N_k| u_k . v_k``, and in the
     motors (``friction.motor_friction_power``), then ``|T_L|, |T_R|`` (N); ``hkp (2,)``: the
     normal forces. Returns the loop residual of ``online.crank_state`` (NaN off the workspace).
     """
-    v6, u = scratch[0], scratch[8]
-    theta, theta_d, y = v6[0], v6[1], v6[5]
-    res = online.crank_state(P, C, ws, w22, w33, w44, w63, w64, w66, wd, q, qd, theta, theta_d)
+    rows, u = work.plant_rows, work.plant_u
+    theta, theta_d, y = rows[0], rows[1], rows[5]
+    res = online.crank_state(work, q, qd, theta, theta_d)
+    P, C = work.P, work.C
     out[2] = motor_friction_power(theta_d, C[:, B_VISC], C[:, C_COUL], C[:, W_COUL])
     mu = P[MU]
-    v = online._views(ws, w22, w33, w44, w63, w64, w66, wd)
-    t_EE, R = v[3], v[5]
+    t_EE, R = work.t_EE, work.R
     for k in range(2):
         out[k] = out[3 + k] = 0.0
         if mu == 0.0:
