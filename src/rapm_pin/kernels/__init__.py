@@ -8,6 +8,7 @@
 - ``dynamics``: DeNOC terms, minimum-norm torques (Eq. 38), HKP forces, 6RSS torques;
 - ``fk``: warm-started Gauss-Newton forward kinematics;
 - ``batch``: the same kernels looped over samples (``rapm_pin.kinematics``/``denoc`` call these);
+- ``workspace``: the single-sample kernels' workspace, one structref listed once (``FIELDS``);
 - ``online``: one compiled call from encoder state to torques (``rapm_pin.online``);
 - ``plant``: the lean plant's forward dynamics with friction (``simulation.LeanPlant``).
 

@@ -39,8 +39,7 @@ def crank_equation(C, k, p, r_M):
     """The crank equation ``a cos(theta) + b sin(theta) = c`` of chain ``k``.
 
     ``a cos(theta) + b sin(theta) = c`` of chain ``k``: returns ``phi = atan2(b, a)``,
-    ``delta = acos(c / rho)`` (NaN where there is no real solution), ``c / rho`` and
-    ``cos(phi) = a / rho``, ``sin(phi) = b / rho`` (``rho = hypot(a, b)``).
+    ``delta = acos(c / rho)`` (NaN where there is no real solution) and ``c / rho``.
     """
     d0 = p[0] + r_M[k, 0] - C[k, G]
     d1 = p[1] + r_M[k, 1] - C[k, G + 1]
@@ -49,21 +48,15 @@ def crank_equation(C, k, p, r_M):
     b = d0 * C[k, Y_C] + d1 * C[k, Y_C + 1] + d2 * C[k, Y_C + 2]
     rc, Lk = C[k, RC], C[k, L]
     c = (d0 * d0 + d1 * d1 + d2 * d2 + rc * rc - Lk * Lk) / (2 * rc)
-    rho = math.hypot(a, b)
-    ratio = c / rho
+    ratio = c / math.hypot(a, b)
     delta = math.acos(ratio) if abs(ratio) <= 1.0 else np.nan
-    return math.atan2(b, a), delta, ratio, a / rho, b / rho
+    return math.atan2(b, a), delta, ratio
 
 
 @njit(cache=True, error_model="numpy")
 def crank_vector(C, k, theta, GS):
     """``G_i S_i`` of chain ``k`` at crank angle ``theta`` into ``GS[k]`` (Eq. 9)."""
-    crank_vector_cs(C, k, math.cos(theta), math.sin(theta), GS)
-
-
-@njit(cache=True, error_model="numpy")
-def crank_vector_cs(C, k, c, s, GS):
-    """``G_i S_i = r_c (cos(theta) X_C + sin(theta) Y_C)`` of chain ``k`` into ``GS[k]`` (Eq. 9)."""
+    c, s = math.cos(theta), math.sin(theta)
     rc = C[k, RC]
     for i in range(3):
         GS[k, i] = rc * (c * C[k, X_C + i] + s * C[k, Y_C + i])
@@ -82,7 +75,7 @@ def home_branch(P, C):
     attachment_vectors(C, R, r_M)
     out = np.empty(6)
     for k in range(6):
-        phi, delta, _, _, _ = crank_equation(C, k, p, r_M)
+        phi, delta, _ = crank_equation(C, k, p, r_M)
         out[k] = 1.0 if abs(wrap(phi + delta)) <= abs(wrap(phi - delta)) else -1.0
     return out
 
@@ -134,19 +127,12 @@ def chain_pose(C, p, R, A, use_hint, theta_hint, theta, ratio, GS, r_M, SM, q_GS
     """
     attachment_vectors(C, R, r_M)
     for k in range(6):
-        phi, delta, r, cos_phi, sin_phi = crank_equation(C, k, p, r_M)
-        ratio[k] = r
-        branch = C[k, BRANCH]
-        th = wrap(phi + branch * delta)
+        phi, delta, ratio[k] = crank_equation(C, k, p, r_M)
+        th = wrap(phi + C[k, BRANCH] * delta)
         if use_hint:
             th = theta_hint[k] + wrap(th - theta_hint[k])
         theta[k] = th
-        # cos and sin of theta = phi + branch delta from cos(delta) = r, sin(delta) >= 0: no
-        # sin/cos calls (issue 25; they differ from math.cos(theta) by rounding only)
-        sin_delta = branch * math.sqrt((1.0 - r) * (1.0 + r))  # NaN without a solution
-        crank_vector_cs(
-            C, k, cos_phi * r - sin_phi * sin_delta, sin_phi * r + cos_phi * sin_delta, GS
-        )
+    crank_vectors(C, theta, GS)
     coupler_vectors(C, p, R, GS, r_M, SM)
     for k in range(6):
         zx, zy, zz = _z_x_gs(C, k, GS)

@@ -192,14 +192,16 @@ def task_inverse_dynamics(work, q, qd, qdd, bite, tau, hkp):
 
 
 @njit(cache=True, error_model="numpy")
-def _pose(work, q, theta):
+def _pose(work, q, theta, stop_at_parasitic=True):
     """The end-effector pose and the chains at ``q`` into the workspace, crank angles to ``theta``.
 
-    Returns False where the parasitic solve on second-order surfaces failed (nothing else set).
+    Returns False where the parasitic solve on second-order surfaces failed (with
+    ``stop_at_parasitic``, nothing else is set then; without, the chains get the NaN pose).
     """
     P, x6, R, A = work.P, work.x6, work.R, work.A
     task.ee_pose(P, q, True, x6, R, work.E, A, work.Phi_q, work.H1, work.H2, work.trig, work.warm)
-    if parasitic_failed(P, x6):
+    failed = parasitic_failed(P, x6)
+    if failed and stop_at_parasitic:
         return False
     chains.chain_pose(
         work.C,
@@ -217,7 +219,7 @@ def _pose(work, q, theta):
         work.J_EE,
         work.J_theta1,
     )
-    return True
+    return not failed
 
 
 @njit(cache=True, error_model="numpy")
@@ -512,25 +514,7 @@ def crank_state(work, q, qd, theta, theta_d):
     Crank angles and rates ``(6,)`` at the task state ``q, qd``; returns the largest loop
     residual ``| |S_iM_i| - L_i |`` (m) of the closed-form solution (NaN off the workspace).
     """
-    P, x6, R, A = work.P, work.x6, work.R, work.A
-    # no parasitic check here: a NaN pose gives NaN angles and a NaN residual
-    task.ee_pose(P, q, True, x6, R, work.E, A, work.Phi_q, work.H1, work.H2, work.trig, work.warm)
-    chains.chain_pose(
-        work.C,
-        x6[:3],
-        R,
-        A,
-        False,
-        work.th,
-        theta,
-        work.ratio,
-        work.GS,
-        work.r_M,
-        work.SM,
-        work.q_GS,
-        work.J_EE,
-        work.J_theta1,
-    )
+    _pose(work, q, theta, False)  # a failed parasitic solve: NaN angles, a NaN residual
     _rates(work, qd, qd, 1, theta_d)
     SM, C = work.SM, work.C
     worst = 0.0
