@@ -94,6 +94,41 @@ def test_6rss_state_from_the_rapm_completion_is_its_own_completion(pmodel, mech,
         assert_rel(getattr(derived, name), getattr(own, name), 1e-12, name)
 
 
+def test_null_space_sensitivities_equal_the_6rss_batch_with_unit_condyle_forces(pmodel, traj):
+    """The distributions' ``d lambda / dz`` from the RAPM's own rows equals the 6RSS route.
+
+    The 6RSS model with the RAPM's normal forces plus a unit one at each condyle in turn gives
+    the torques and loop forces per unit HKP force (``condyle_force_batches``); the null-space
+    basis mapped through them must give the HKP and loop forces per unit ``z`` that
+    ``inverse_dynamics`` takes from ``-J_o^-T (S^T N2)_o``.
+    """
+    from rapm_pin import kinematics
+    from rapm_pin.distribution import null_space_basis
+
+    sl = slice(1000, 1040)
+    x, xd, xdd, f = traj.q[sl], traj.qd[sl], traj.qdd[sl], traj.bite_force[sl]
+    cm = pmodel.rapm
+    state, tau, lam, _ = pmodel._completed(cm, pmodel.seed_configuration(x), xd, xdd, f, True)
+    motion = kinematics.ee_motion(pmodel.mech, x, xd, xdd)
+    N2 = null_space_basis(kinematics.chain_kinematics(pmodel.mech, motion).J_theta1)
+    S, r = x.shape[0], cm.n_rigid_rows
+    hkp, loops = lam[:, r:], -lam[:, :r].reshape(S, 6, 3)
+    n = pmodel._condyle_normals(motion.x6, motion.R)
+    at_hkp = [hkp[:, k, None] * n[:, k] for k in range(2)]
+    unit = [(at_hkp[0] + n[:, 0], at_hkp[1]), (at_hkp[0], at_hkp[1] + n[:, 1])]
+    tau2, loop2, _ = pmodel.condyle_force_batches(
+        state.Q, state.V, state.A, f, unit, pmodel._condyle_state_of(state)
+    )
+    G = np.stack([tau2[0] - tau, tau2[1] - tau], axis=2)  # (S, 6, 2) torques per unit N
+    Lam_6rss = np.linalg.solve(np.swapaxes(G, 1, 2) @ G, np.swapaxes(G, 1, 2) @ N2)
+    dloops_6rss = np.stack([loop2[0] - loops, loop2[1] - loops], axis=-1) @ Lam_6rss[:, None]
+    d_lam = -np.swapaxes(state.Jo_inv, 1, 2) @ (cm.actuation_matrix @ N2)[:, cm.other_v]
+    assert_rel(d_lam[:, r:], Lam_6rss, 1e-10, "HKP forces per unit z")
+    assert_rel(-d_lam[:, :r].reshape(S, 6, 3, 2), dloops_6rss, 1e-10, "loop forces per unit z")
+    # and the torques along N2 keep the task equations: no task force
+    assert np.abs(np.einsum("nij,njk->nik", G, Lam_6rss) - N2).max() < 1e-10
+
+
 def test_bulk_joint_rates_are_pinocchios_jacobian_time_variation(pmodel, mech):
     """``FramePoints.joint_motions``: ``dJ_j v`` by ``o_v_i x J_i`` in bulk equals Pinocchio's."""
     import pinocchio as pin

@@ -240,10 +240,12 @@ class PinocchioRAPM:
         The chunk solver of the method contract (``rapm_pin.methods``, ``prepare``); for the
         counterpart, ``x`` is the 6-D motion ``x6``. The RAPM model (loops and HKP planes) gives
         the minimum-norm torques and its constraint forces. A ``distribution`` other than
-        ``min-norm`` moves the torques in the null space; the HKP and loop forces then follow
-        from the 6RSS model with the RAPM's normal forces plus a unit one at each condyle frame
-        in turn (``condyle_force_batches``: torques and loop forces are affine in them). With
-        friction in the mechanism see :meth:`_inverse_dynamics_with_friction`.
+        ``min-norm`` moves the torques in the null space of the task equations; the HKP and
+        loop forces then change by the RAPM's own constraint rows, ``d lambda = -J_o^-T
+        (S^T N2)_o`` per unit null-space coordinate (the 6RSS route of the last release, a
+        6RSS batch with a unit normal force at each condyle in turn, agreed to 9e-14 and cost
+        3.3 rnea units a sample). With friction in the mechanism see
+        :meth:`_inverse_dynamics_with_friction`.
 
         Args:
             x: ``(n, 4)`` task poses ``q_EE = [X, Y, alpha, beta]`` (m, rad; Eq. 6), or
@@ -304,25 +306,20 @@ class PinocchioRAPM:
         motion = kinematics.ee_motion(self.mech, x, xd, xdd, counterpart=counterpart)
         ck, seeds = self._seeded(x, counterpart, check, allow_near_singular, motion)
         distributing = not counterpart and distribution != "min-norm"
-        state, tau, lam, residuals = self._completed(cm, seeds, xd, xdd, f, distributing)
+        state, tau, lam, residuals = self._completed(cm, seeds, xd, xdd, f, False)
         Q, V, A = state.Q, state.V, state.A
         S = x.shape[0]
         loops = -lam[:, : cm.n_rigid_rows].reshape(S, 6, 3)
         hkp = lam[:, cm.n_rigid_rows :] if cm.planes else None
         z = infeasible = None
         if distributing:
-            # the 6RSS model with the RAPM's normal forces plus one unit at each condyle in turn:
-            # it reproduces tau and the loops at hkp, so the differences are per unit force
-            n = self._condyle_normals(motion.x6, motion.R)  # (S, 2, 3)
-            at_hkp = [hkp[:, k, None] * n[:, k] for k in range(2)]
-            unit = [(at_hkp[0] + n[:, 0], at_hkp[1]), (at_hkp[0], at_hkp[1] + n[:, 1])]
-            state6 = self._condyle_state_of(state)
-            tau2, loop2, res6 = self.condyle_force_batches(Q, V, A, f, unit, state6)
-            G = np.stack([tau2[0] - tau, tau2[1] - tau], axis=2)  # (S, 6, 2) per unit N
-            dloops = np.stack([loop2[0] - loops, loop2[1] - loops], axis=-1)
+            # torques moved in the null space of the task equations (N2, J_theta1^T N2 = 0)
+            # change the constraint forces only: per unit z, d lambda = -J_o^-T (S^T N2)_o, the
+            # RAPM's own rows (task_minimum_norm's lambda = J_o^-T (b - S^T tau)_o)
             N2 = null_space_basis(ck.J_theta1)  # the seed's kinematics: J_theta1 of the poses
-            Gt = np.swapaxes(G, 1, 2)
-            Lam = np.linalg.solve(Gt @ G, Gt @ N2)  # G dN = N2 dz
+            d_lam = -np.swapaxes(state.Jo_inv, 1, 2) @ (cm.actuation_matrix @ N2)[:, cm.other_v]
+            Lam = d_lam[:, cm.n_rigid_rows :]  # (S, 2, 2): HKP forces per unit z
+            dloops = -d_lam[:, : cm.n_rigid_rows].reshape(S, 6, 3, 2)  # loops = -lambda
             d = distribute(
                 distribution,
                 tau,
@@ -335,9 +332,8 @@ class PinocchioRAPM:
                 fallback=True,
                 solver=solver,
             )
-            loops = loops + np.einsum("nijk,nk->nij", dloops, d.hkp_force - hkp)
+            loops = loops + np.einsum("nijk,nk->nij", dloops, d.z)
             tau, hkp, z, infeasible = d.tau, d.hkp_force, d.z, d.infeasible
-            residuals = {k: max(v, res6[k]) for k, v in residuals.items()}
         return self._result(
             motion,
             Q,
