@@ -83,6 +83,8 @@ def test_benchmark_smoke_json(tmp_path):
     for key, t in rep["targets"].items():
         assert t["rnea_units"] == rep["results"][key]["rnea_units_per_sample"]
         assert t["met"] == (t["rnea_units"] <= t["target_rnea_units"])
+        lo, hi = t["spread_rnea_units"]
+        assert lo <= t["rnea_units"] <= hi
     assert rep["memory"]["peak_MB"] > 0 and rep["memory"]["samples"] == 2001
     assert "rnea unit" in r.stdout and "denoc/RAPM" in r.stdout and "JIT compile" in r.stdout
     assert "targets of issues 25 and 26" in r.stdout

@@ -244,6 +244,25 @@ class UnitStampedRows(dict):
         )
 
 
+def spread(row: dict) -> list[float]:
+    """The least and largest ``rnea`` units per sample of a row's repetitions or blocks.
+
+    Args:
+        row: a row of ``UnitStampedRows`` (``repetitions`` of a batch row, ``blocks`` of a
+            per-call row: their medians; a row timed once has its one value).
+
+    Returns:
+        ``[least, largest]``.
+    """
+    if "repetitions" in row:
+        values = [r["seconds"] / r["rnea_unit_s"] / row["samples"] for r in row["repetitions"]]
+    elif "blocks" in row:
+        values = [b["median_s"] / b["rnea_unit_s"] for b in row["blocks"]]
+    else:
+        values = [row["rnea_units_per_sample"]]
+    return [min(values), max(values)]
+
+
 def jit_times(smoke: bool) -> dict:
     """Compile time of the kernels, cold and cached.
 
@@ -488,6 +507,7 @@ def run(
             "target_rnea_units": target,
             "rnea_units": rows[key]["rnea_units_per_sample"],
             "met": rows[key]["rnea_units_per_sample"] <= target,
+            "spread_rnea_units": spread(rows[key]),
         }
         for key, target in TARGETS.items()
     }
@@ -618,11 +638,16 @@ def table(report: dict) -> str:
             f"{r['rnea_units_per_sample']:>12.2f}"
             f"{p99:>11}{ratio:>11}"
         )
-    lines.append("targets of issues 25 and 26 (rnea units, this run):")
+    lines.append(
+        "targets of issues 25 and 26 (rnea units, this run; the least and largest repetition "
+        "or block):"
+    )
     for key, t in report["targets"].items():
         verdict = "met" if t["met"] else "NOT met"
+        lo, hi = t["spread_rnea_units"]
         lines.append(
-            f"  {key:<32}{t['rnea_units']:>10.2f} <= {t['target_rnea_units']:<8g}{verdict}"
+            f"  {key:<32}{t['rnea_units']:>10.2f} <= {t['target_rnea_units']:<8g}{verdict:<9}"
+            f"({lo:.2f}-{hi:.2f})"
         )
     m = report["memory"]
     j = report["jit"]
