@@ -227,7 +227,8 @@ def inverse_dynamics(
     solve_chunk = METHODS[method].prepare(mech)
     # one sample first: loading (or, on a fresh install, compiling) the kernels of the solve and
     # of the sanity bound is not part of the solve's time (Table 1 compares those times); once
-    # per kind of solve and process (it costs 0.1-0.2 rnea units a sample on the chew)
+    # per kind of solve and process (on the chew it cost 0.12-0.15 rnea units a sample on the
+    # Pinocchio method, 0.01 on the DeNOC)
     loaded = (
         method,
         counterpart,
