@@ -24,14 +24,15 @@ samples inside numba and call the same kernels.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike
+
+from .kernels.jit import kernel, runtime_kernel
 
 #: The four sign patterns of ``(N_L, N_R)``, in the order they are searched (ties keep the first).
 QUADRANTS = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def motor_friction_torque(theta_d, b, c, w, out):
     """Motor friction ``b_i theta_d_i + c_i tanh(theta_d_i / w_i)`` (N*m) into ``out (6,)``.
 
@@ -47,7 +48,7 @@ def motor_friction_torque(theta_d, b, c, w, out):
         out[i] = b[i] * theta_d[i] + coulomb
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def motor_friction_batch(theta_d, b, c, w, out):
     """``motor_friction_torque`` of every sample: ``theta_d (N, 6)`` into ``out (N, 6)``."""
     for n in range(theta_d.shape[0]):
@@ -73,7 +74,7 @@ def motor_friction(theta_d: ArrayLike, b: ArrayLike, c: ArrayLike, w: ArrayLike)
     return out
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def motor_friction_power(theta_d, b, c, w):
     """Power dissipated in the motors (W).
 
@@ -87,7 +88,7 @@ def motor_friction_power(theta_d, b, c, w):
     return p
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def slip_direction(v, v_s, out):
     """``u = v / sqrt(|v|^2 + v_s^2)`` into ``out (3,)``: ``T_k = -mu |N_k| u``, ``|u| < 1``.
 
@@ -101,7 +102,7 @@ def slip_direction(v, v_s, out):
         out[j] = v[j] * s
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def _residual_norm2(a, C, y0, y1):
     r2 = 0.0
     for i in range(a.shape[0]):
@@ -110,7 +111,7 @@ def _residual_norm2(a, C, y0, y1):
     return r2
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def nnls2(a, C, y):
     """Exact ``min ||a + C y||^2`` subject to ``y >= 0`` for ``C (m, 2)``; ``y (2,)`` is written.
 
@@ -174,7 +175,7 @@ def nnls2(a, C, y):
     return best
 
 
-@njit(cache=True)
+@runtime_kernel(error_model="python")
 def min_norm_normal_forces(a, G, H, mu, L_T, N_out):
     """The normal forces ``N (2,)`` of least ``||L_T tau_dyn||`` over all four sign quadrants.
 
@@ -199,7 +200,7 @@ def min_norm_normal_forces(a, G, H, mu, L_T, N_out):
     )
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def _is_identity(M):
     """Whether the square ``M`` is the identity, exactly."""
     for i in range(M.shape[0]):
@@ -209,7 +210,7 @@ def _is_identity(M):
     return True
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def min_norm_normal_forces_into(a, G, H, mu, L_T, N_out, aw, C, Cw, y):
     """``min_norm_normal_forces`` with its scratch: ``aw (6,)``, ``C, Cw (6, 2)``, ``y (2,)``.
 
@@ -251,7 +252,7 @@ def min_norm_normal_forces_into(a, G, H, mu, L_T, N_out, aw, C, Cw, y):
     return winner
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def torques_at(a, G, H, mu, N, out):
     """``tau_dyn = a + sum_k (G_k N_k + mu |N_k| H_k)`` into ``out (6,)``."""
     for i in range(a.shape[0]):
@@ -263,7 +264,7 @@ def torques_at(a, G, H, mu, N, out):
         )
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def min_norm_batch(a, G, H, mu, L_T, N_out, tau_out, quadrant_out):
     """``min_norm_normal_forces`` and ``torques_at`` over samples.
 
@@ -302,7 +303,7 @@ def min_norm(
     return tau, N, quadrant
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def coupled_normal_forces(N0, D, N):
     """The exact solution ``N (2,)`` of ``N = N0 + D |N|`` (``D (2, 2)``, ``mu`` included).
 
@@ -346,7 +347,7 @@ def coupled_normal_forces(N0, D, N):
     return 0
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def slip_direction_batch(v, v_s, out):
     """``slip_direction`` of every row: velocities ``v (n, 3)`` into ``out (n, 3)``."""
     for n in range(v.shape[0]):

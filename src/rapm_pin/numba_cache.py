@@ -31,6 +31,7 @@ KERNEL_MODULES = (
     "rapm_pin.friction",
     "rapm_pin.sanity",
     "rapm_pin.kernels.layout",
+    "rapm_pin.kernels.jit",
     "rapm_pin.kernels.workspace",
     "rapm_pin.kernels.params",
     "rapm_pin.kernels.task",

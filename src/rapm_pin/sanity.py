@@ -24,9 +24,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike
 
+from .kernels.jit import kernel
 from .mechanism import Mechanism
 
 #: Multiple of the static scale beyond which a torque or HKP force is reported as absurd.
@@ -81,7 +81,7 @@ def static_scales(
     return tau_s, F_s
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def sample_scales(weight: float, crank_radius_max: float, bite) -> tuple[float, float]:
     """The static scales of one sample (the one formula; the online kernel calls it too).
 
@@ -97,13 +97,13 @@ def sample_scales(weight: float, crank_radius_max: float, bite) -> tuple[float, 
     return F_s * crank_radius_max, F_s
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def _scales_batch(weight, crank_radius_max, bite, tau_s, F_s):
     for n in range(bite.shape[0]):
         tau_s[n], F_s[n] = sample_scales(weight, crank_radius_max, bite[n])
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def first_beyond(weight, crank_radius_max, tau, hkp, bite, factor):
     """The first sample beyond ``factor`` static scales, or -1 (``solve.check_sanity``'s test).
 
@@ -131,7 +131,7 @@ def first_beyond(weight, crank_radius_max, tau, hkp, bite, factor):
     return -1
 
 
-@njit(cache=True)
+@kernel(error_model="python")
 def _row_within(row, scale, factor):
     """Whether ``row`` is finite and ``max |row| / scale <= factor``."""
     top = 0.0

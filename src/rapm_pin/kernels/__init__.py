@@ -1,5 +1,6 @@
-"""One source of the per-sample mathematics, as numba ``@njit(cache=True)`` kernels.
+"""One source of the per-sample mathematics, as numba kernels (``jit``: how they are compiled).
 
+- ``jit``: how a kernel is compiled (``kernel``: no reference counting; ``runtime_kernel``);
 - ``layout``: the column layout of the packed arrays (compile-time constants; imports nothing);
 - ``params``: the mechanism's constants packed once into contiguous arrays (``pack``);
 - ``task``: Eq. (5) with its derivatives and the end-effector motion;

@@ -7,13 +7,13 @@ The batch path: compiled loops over samples that call the per-sample kernels, wr
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from . import chains, checks, distribution, dynamics, fk, task
+from .jit import kernel, runtime_kernel
 from .layout import MU, SURFACE
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def parasitic(P, q, order, Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq):
     """Eq. (5) and its derivatives for ``q (N, 4)`` (warm-started along the samples)."""
     trig, warm = np.empty(6), np.full(6, np.nan)
@@ -23,7 +23,7 @@ def parasitic(P, q, order, Z, gamma, Z_q, gamma_q, Z_qq, gamma_qq):
         )
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def rotation_xyz(alpha, beta, gamma, R):
     """``Rx Ry Rz`` for flat angle arrays ``(M,)`` into ``R (M, 3, 3)``."""
     trig = np.empty(6)
@@ -31,7 +31,7 @@ def rotation_xyz(alpha, beta, gamma, R):
         task.rotation_xyz(alpha[i], beta[i], gamma[i], R[i], trig)
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def angular_velocity_map(alpha, beta, E):
     """``E`` for flat angle arrays ``(M,)`` into ``E (M, 3, 3)``."""
     trig = np.empty(6)
@@ -39,7 +39,7 @@ def angular_velocity_map(alpha, beta, E):
         task.angular_velocity_map(alpha[i], beta[i], E[i], trig)
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def ee_motion(
     P, q, qd, qdd, level, x6, R, E, A, Phi_q, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot
 ):
@@ -77,7 +77,7 @@ def ee_motion(
         )
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def chain_kinematics(
     P,
     C,
@@ -138,7 +138,7 @@ def chain_kinematics(
         )  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _chain_sample(
     P, C, x6, R, A, qd, t_EE, t_EE_dot, level, use_hint, theta_hint, check, check_J_EE, theta,
     ratio, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M, gram_chol,
@@ -166,7 +166,7 @@ def _chain_sample(
     return cond_theta1, cond_EE
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def conditioning(J, G, Lf, cond):
     """``cond(J[i])`` estimates and the Cholesky factors of ``J[i]^T J[i]`` for ``J (N, m, n)``."""
     n = J.shape[2]
@@ -175,7 +175,7 @@ def conditioning(J, G, Lf, cond):
         cond[i] = checks.conditioning(J[i], G[i], Lf[i], hi, lo, w)
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def denoc(
     P,
     C,
@@ -221,7 +221,7 @@ def denoc(
         )  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _denoc_sample(
     P, C, counterpart, p, R, A, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_EE, J_theta1, theta_dd, A_S,
     A_M, gram_chol, bite, c, W, R_rhs, tau, lam, x, B, LU, piv,
@@ -237,7 +237,7 @@ def _denoc_sample(
         dynamics.hkp_forces(P, p, R, J_EE, q_GS, c, tau, W, B, lam)
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def denoc_friction(
     P,
     C,
@@ -302,7 +302,7 @@ def denoc_friction(
         )  # fmt: skip
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def _friction_scratch():
     """The scratch arrays of ``_friction_sample`` (allocated once per batch)."""
     return (
@@ -329,7 +329,7 @@ def _friction_scratch():
     )
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _friction_sample(
     P, C, counterpart, other, p, R, t_EE, J_EE, q_GS, theta_d, c, W, L_T, strategy, limit,
     margin, tau_dyn, tau_friction, tau, lam, scratch,
@@ -401,7 +401,7 @@ def _friction_sample(
     return quadrant, False
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def distribute_friction(
     strategy, limit, margin, a, f, G, H, mu, tau, tau_dyn, lam, quadrant, infeasible
 ):
@@ -441,7 +441,7 @@ def distribute_friction(
             quadrant[i] = q
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def forward_kinematics(P, C, theta, q, step_tol, max_iter, iterations, residual):
     """``fk.forward_kinematics`` for every sample (``q (N, 4)`` holds the seeds, updated)."""
     x6 = np.empty(6)
@@ -481,7 +481,7 @@ def forward_kinematics(P, C, theta, q, step_tol, max_iter, iterations, residual)
         )
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def coupler_wrenches(P, C, SM, A_S, A_M, n_c, F_c):
     """``dynamics.coupler_wrench`` of every chain and sample into ``n_c, F_c (N, 6, 3)``."""
     for i in range(SM.shape[0]):
@@ -491,14 +491,14 @@ def coupler_wrenches(P, C, SM, A_S, A_M, n_c, F_c):
             )
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def hkp_wrench_basis(P, p, R, B):
     """``dynamics.hkp_wrench_basis`` of every sample (``p (N, 3)``: ``O_M``) into ``B``."""
     for i in range(R.shape[0]):
         dynamics.hkp_wrench_basis(P, p[i], R[i], B[i])
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def null_space_basis(J, N2):
     """``distribution.null_space`` of every sample: ``N2 (N, m, m - n)``."""
     m, n = J.shape[1], J.shape[2]
@@ -508,7 +508,7 @@ def null_space_basis(J, N2):
         N2[i] = Q[:, n:]
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def distribute(strategy, limit, margin, W, tau, hkp, N2, Lam, z, infeasible):
     """``distribution.distribute`` of every sample (``tau (N, 6)``, ``hkp (N, 2)`` in place)."""
     H, Lh, M3 = np.empty((2, 2)), np.empty((2, 2)), np.empty((3, 3))
@@ -536,7 +536,7 @@ def distribute(strategy, limit, margin, W, tau, hkp, N2, Lam, z, infeasible):
         )
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def denoc_fused(
     P,
     C,

@@ -10,21 +10,21 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from .jit import kernel, runtime_kernel
 from .layout import BRANCH, M_LOCAL, RC, X_C, Y_C, Z_C, G, L
 from .task import parasitic, rotation
 
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def wrap(x):
     """``x`` wrapped to ``[-pi, pi]``."""
     return x - TWO_PI * np.rint(x / TWO_PI)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def attachment_vectors(C, R, r_M):
     """``r_M (6, 3)``: ``O_M M_i`` in ``{S}`` for the end-effector orientation ``R``."""
     for k in range(6):
@@ -34,7 +34,7 @@ def attachment_vectors(C, R, r_M):
             )
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def crank_equation(C, k, p, r_M):
     """The crank equation ``a cos(theta) + b sin(theta) = c`` of chain ``k``.
 
@@ -53,7 +53,7 @@ def crank_equation(C, k, p, r_M):
     return math.atan2(b, a), delta, ratio
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def crank_vector(C, k, theta, GS):
     """``G_i S_i`` of chain ``k`` at crank angle ``theta`` into ``GS[k]`` (Eq. 9)."""
     c, s = math.cos(theta), math.sin(theta)
@@ -62,7 +62,7 @@ def crank_vector(C, k, theta, GS):
         GS[k, i] = rc * (c * C[k, X_C + i] + s * C[k, Y_C + i])
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def home_branch(P, C):
     """``(6,)``: the sign of ``acos`` in the crank solution that gives ``theta = 0`` at home."""
     q = np.zeros(4)
@@ -80,14 +80,14 @@ def home_branch(P, C):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def crank_vectors(C, theta, GS):
     """``GS (6, 3)``: ``G_i S_i`` of every chain at the crank angles ``theta (6,)`` (Eq. 9)."""
     for k in range(6):
         crank_vector(C, k, theta[k], GS)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def coupler_vectors(C, p, R, GS, r_M, SM):
     """``r_M = O_M M_i`` and ``SM = S_iM_i (6, 3)`` for the pose ``p, R`` and the crank vectors."""
     attachment_vectors(C, R, r_M)
@@ -96,7 +96,7 @@ def coupler_vectors(C, p, R, GS, r_M, SM):
             SM[k, i] = p[i] + r_M[k, i] - C[k, G + i] - GS[k, i]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def jacobians(C, A, r_M, SM, q_GS, J_EE, J_theta1):
     """``J_EE`` (Eq. 19) and ``J_theta1`` (Eq. 25) of one sample.
 
@@ -116,7 +116,7 @@ def jacobians(C, A, r_M, SM, q_GS, J_EE, J_theta1):
             J_theta1[k, j] = s / q_GS[k]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def chain_pose(C, p, R, A, use_hint, theta_hint, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1):
     """Crank angles and the chain quantities of one sample's pose (Eqs. 9-19, 25).
 
@@ -140,7 +140,7 @@ def chain_pose(C, p, R, A, use_hint, theta_hint, theta, ratio, GS, r_M, SM, q_GS
     jacobians(C, A, r_M, SM, q_GS, J_EE, J_theta1)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _z_x_gs(C, k, GS):
     """``Z_C x G_iS_i``: the velocity of ``S_i`` per unit ``theta_d``."""
     return (
@@ -150,7 +150,7 @@ def _z_x_gs(C, k, GS):
     )
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def chain_rates(
     C, level, qd, t_EE, t_EE_dot, GS, r_M, SM, q_GS, J_theta1, theta_d, theta_dd, V_S, V_M, A_S, A_M
 ):
@@ -197,7 +197,7 @@ def chain_rates(
         A_S[k, 2] = zz * tdd - GS[k, 2] * s2
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def chain_kinematics(
     C,
     p,

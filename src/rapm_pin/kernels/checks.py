@@ -12,8 +12,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from .jit import kernel
 from .layout import (
     RC,
     T_LEFT,
@@ -46,7 +46,7 @@ UJOINT_MIN_SIN = 1e-4
 CONDYLE_TOL = 1e-12
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def ujoint_sine_cs(C, k, cos_theta, sin_theta, SM):
     """Sine of the angle between coupler ``k`` and its universal-joint axis.
 
@@ -61,13 +61,13 @@ def ujoint_sine_cs(C, k, cos_theta, sin_theta, SM):
     return math.sqrt(max(1.0 - cos * cos, 0.0)) if cos == cos else np.nan
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def ujoint_sine(C, k, theta, SM):
     """``ujoint_sine_cs`` at the crank angle ``theta``."""
     return ujoint_sine_cs(C, k, math.cos(theta), math.sin(theta), SM)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def chain_flags(C, theta, ratio, GS, SM, q_GS, flags, ujoint_sin):
     """Per-chain workspace flags of one sample.
 
@@ -97,7 +97,7 @@ def chain_flags(C, theta, ratio, GS, SM, q_GS, flags, ujoint_sin):
     return out
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def condyle_flags(P, p, R, condyles):
     """Condyle positions ``condyles (2, 3)`` (left, right) in ``{S}`` and their flag bits."""
     f = 0
@@ -113,7 +113,7 @@ def condyle_flags(P, p, R, condyles):
     return f
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def gram(J, G):
     """``G = J^T J`` ``(n, n)``."""
     m, n = J.shape
@@ -126,7 +126,7 @@ def gram(J, G):
             G[b, a] = s
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def cholesky(G, Lf):
     """Lower Cholesky factor ``Lf`` of ``G`` (NaN entries where ``G`` is not positive definite)."""
     n = G.shape[0]
@@ -143,7 +143,7 @@ def cholesky(G, Lf):
             Lf[i, j] = s / Lf[j, j] if Lf[j, j] != 0.0 else np.nan
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def cholesky_solve(Lf, y):
     """Solve ``Lf Lf^T x = y`` in place (``y (n,)``)."""
     n = Lf.shape[0]
@@ -159,7 +159,7 @@ def cholesky_solve(Lf, y):
         y[i] = s / Lf[i, i]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _normalise(v):
     s = 0.0
     for i in range(v.shape[0]):
@@ -169,7 +169,7 @@ def _normalise(v):
         v[i] /= s
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _matvec(G, v, w):
     n = v.shape[0]
     for i in range(n):
@@ -179,7 +179,7 @@ def _matvec(G, v, w):
         w[i] = t
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _rayleigh(G, v, w):
     _matvec(G, v, w)
     q = 0.0
@@ -188,7 +188,7 @@ def _rayleigh(G, v, w):
     return q
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def spd_cond(G, Lf, hi, lo, w, iterations=4):
     """Estimated 2-norm condition number of a symmetric positive-definite matrix.
 
@@ -200,17 +200,19 @@ def spd_cond(G, Lf, hi, lo, w, iterations=4):
     for i in range(n):
         hi[i] = 1.0 + 0.37 * i / n
     _normalise(hi)
-    lo[:] = hi
+    for i in range(n):  # element by element: an array copy needs numba's runtime (jit.kernel)
+        lo[i] = hi[i]
     for _ in range(iterations):
         _matvec(G, hi, w)
-        hi[:] = w
+        for i in range(n):
+            hi[i] = w[i]
         _normalise(hi)
         cholesky_solve(Lf, lo)
         _normalise(lo)
     return _rayleigh(G, hi, w) / _rayleigh(G, lo, w)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def conditioning(J, G, Lf, hi, lo, w):
     """``cond(J)`` estimated from ``J^T J`` (into ``G``) with its Cholesky factor ``Lf``."""
     gram(J, G)
@@ -218,7 +220,7 @@ def conditioning(J, G, Lf, hi, lo, w):
     return math.sqrt(spd_cond(G, Lf, hi, lo, w))
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def spd_cond_bound(G, Lf, x):
     """An upper bound of the 2-norm condition number of SPD ``G`` from its Cholesky factor.
 
@@ -241,7 +243,7 @@ def spd_cond_bound(G, Lf, x):
     return trace * frob
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def cond_below(G, Lf, limit, hi, lo, w):
     """Whether ``sqrt(spd_cond(G, Lf))`` (``cond(J)`` for ``G = J^T J``) is below ``limit``.
 

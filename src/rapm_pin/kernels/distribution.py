@@ -15,15 +15,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from .checks import cholesky
+from .jit import kernel
 
 #: feasibility tolerance of a candidate, relative to the constraint scale
 CANDIDATE_TOL = 1e-12
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def null_space(J, Q, A, v):
     """Orthonormal null-space basis of ``J^T`` by Householder QR.
 
@@ -35,7 +35,8 @@ def null_space(J, Q, A, v):
     for i in range(m):
         for j in range(m):
             Q[i, j] = 1.0 if i == j else 0.0
-    A[:, :] = J
+        for j in range(n):  # element by element (jit.kernel)
+            A[i, j] = J[i, j]
     for k in range(n):
         s = 0.0
         for i in range(k, m):
@@ -67,7 +68,7 @@ def null_space(J, Q, A, v):
                 Q[r, i] -= f * v[i]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def qp2(H, g, C, u, z, Lh, D):
     """Exact solution of a two-variable convex QP with linear constraints.
 
@@ -129,7 +130,7 @@ def qp2(H, g, C, u, z, Lh, D):
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def min_max(tau_min, N2, z, M, rhs):
     """Exact ``min_z max_i |tau_min + N2 z|_i`` by vertex enumeration.
 
@@ -188,7 +189,7 @@ def min_max(tau_min, N2, z, M, rhs):
     return best
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def hkp_sensitivity(B, J_EE, q_GS, N2, Lam):
     """Change of the HKP forces per unit null-space coordinate.
 
@@ -217,7 +218,7 @@ def hkp_sensitivity(B, J_EE, q_GS, N2, Lam):
 MIN_NORM, WEIGHTED, MIN_MAX, BOUNDED, COMPRESSIVE_HKP, MIN_HKP_LOAD = 0, 1, 2, 3, 4, 5
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def distribute(strategy, limit, margin, W, tau, hkp, N2, Lam, z, H, g, C, u, Lh, D, M3, rhs):
     """Move the minimum-norm torques and HKP forces along the null space.
 
@@ -293,7 +294,7 @@ def distribute(strategy, limit, margin, W, tau, hkp, N2, Lam, z, H, g, C, u, Lh,
 _SIGNS = ((1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0))
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _max_abs(tau0, Cs, y0, y1):
     """``max_i |tau0_i + Cs_i . y|``."""
     t = 0.0
@@ -302,7 +303,7 @@ def _max_abs(tau0, Cs, y0, y1):
     return t
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def min_max_face(tau0, Cs, k):
     """Exact ``min_{t >= 0} max_i |tau0_i + Cs[i, k] t|``; returns ``(value, t)``.
 
@@ -329,7 +330,7 @@ def min_max_face(tau0, Cs, k):
     return best, best_t
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def distribute_friction(
     strategy, limit, margin, a, f, G, Hf, mu, tau, tau_dyn, hkp, Cs, y, H, g, C, u, Lh, D, M3, rhs
 ):

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
 from ..friction import (
     min_norm_normal_forces_into,
     motor_friction_torque,
@@ -19,6 +17,7 @@ from ..friction import (
     torques_at,
 )
 from .checks import cholesky_solve
+from .jit import kernel
 from .layout import (
     B_VISC,
     BITE_POINT,
@@ -45,7 +44,7 @@ from .layout import L as L_COL
 from .task import surface_terms
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def coupler_wrench(P, C, k, SM, A_S, A_M):
     """``M t_dot + W M t - w^G`` of coupler ``k``: moment about its mass centre and force (Eq. 14).
 
@@ -70,7 +69,7 @@ def coupler_wrench(P, C, k, SM, A_S, A_M):
     )
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, theta_dd, A_S, A_M, bite, c, W):
     """The joint-space and end-effector terms of the DeNOC projection.
 
@@ -148,7 +147,7 @@ def joint_and_ee_terms(P, C, R, t_EE, t_EE_dot, GS, r_M, SM, theta_dd, A_S, A_M,
     W[5] = m * (t_EE_dot[5] - gz) - f2 + Wf2
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def contact_normal(P, s, x, y):
     """Unit normal ``(-f_x, -f_y, 1)/|.|`` of surface ``s`` at the condyle centre ``(x, y)``."""
     _, fx, fy = surface_terms(P, s, x, y)
@@ -156,7 +155,7 @@ def contact_normal(P, s, x, y):
     return -fx * inv, -fy * inv, inv
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def hkp_wrench_basis(P, p, R, B):
     """Wrench of a unit normal force at each condyle.
 
@@ -176,7 +175,7 @@ def hkp_wrench_basis(P, p, R, B):
         B[3, s], B[4, s], B[5, s] = n0, n1, n2
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def task_forces(J_theta1, A, c, W, R_rhs):
     """Eq. (37): the generalised forces ``R`` that the torques balance.
 
@@ -191,7 +190,7 @@ def task_forces(J_theta1, A, c, W, R_rhs):
         R_rhs[j] = s
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def min_norm_torques(J_theta1, A, gram_chol, c, W, R_rhs, x, tau):
     """Eq. (38): the minimum-norm torques.
 
@@ -211,7 +210,7 @@ def min_norm_torques(J_theta1, A, gram_chol, c, W, R_rhs, x, tau):
         tau[k] = s
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def hkp_forces(P, p, R, J_EE, q_GS, c, tau, W, B, lam):
     """HKP normal forces from the 6-D balance of the end effector.
 
@@ -235,7 +234,7 @@ def hkp_forces(P, p, R, J_EE, q_GS, c, tau, W, B, lam):
     lam[1] = (a00 * b1 - a01 * b0) / det
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def lu_factor_transpose(M, LU, piv):
     """Factor ``M^T`` by Gaussian elimination with partial pivoting, for ``lu_solve_factored``.
 
@@ -265,7 +264,7 @@ def lu_factor_transpose(M, LU, piv):
             LU[i, j] = f
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def lu_solve_factored(LU, piv, b):
     """Solve ``M^T x = b`` in place (``b (n,)``) with the factors of ``lu_factor_transpose``."""
     n = LU.shape[0]
@@ -282,7 +281,7 @@ def lu_solve_factored(LU, piv, b):
         b[i] = s / LU[i, i]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def lu_solve_transpose(M, b, LU, piv):
     """Solve ``M^T x = b`` in place by Gaussian elimination with partial pivoting.
 
@@ -293,7 +292,7 @@ def lu_solve_transpose(M, b, LU, piv):
     lu_solve_factored(LU, piv, b)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def counterpart_torques(J_EE, q_GS, c, W, LU, piv, tau):
     """6RSS: ``tau = c + K^T W = c + diag(q_GS) J_EE^-T W`` (Eq. 20) into ``tau (6,)``.
 
@@ -309,7 +308,7 @@ def counterpart_torques(J_EE, q_GS, c, W, LU, piv, tau):
 # ---------------------------------------------------------------------------------------
 # Friction (issue 16): the 2-D family tau_dyn = a + sum_k (g_k N_k + mu |N_k| h_k)
 # ---------------------------------------------------------------------------------------
-@njit(cache=True, error_model="numpy")
+@kernel
 def condyle_slip(P, R, t_EE, k, v, u):
     """Velocity ``v[:3]`` and slip direction ``u (3,)`` of condyle ``k`` (0 left, 1 right).
 
@@ -328,7 +327,7 @@ def condyle_slip(P, R, t_EE, k, v, u):
     return r0, r1, r2
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def friction_basis(P, p, R, t_EE, q_GS, B, LU, piv, y, u, G, H):
     """Torques per unit normal force ``G (6, 2)`` and per unit friction magnitude ``H (6, 2)``.
 
@@ -360,13 +359,13 @@ def friction_basis(P, p, R, t_EE, q_GS, B, LU, piv, y, u, G, H):
             H[i, s] = q_GS[i] * y[i]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def motor_friction(C, theta_d, tau_friction):
     """Motor friction ``b_i theta_d_i + c_i tanh(theta_d_i / w_i)`` of every chain (N*m)."""
     motor_friction_torque(theta_d, C[:, B_VISC], C[:, C_COUL], C[:, W_COUL], tau_friction)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def friction_torques(
     P,
     C,

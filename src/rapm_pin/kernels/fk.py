@@ -7,15 +7,14 @@ warm-started from the previous pose.
 
 from __future__ import annotations
 
-from numba import njit
-
 from .chains import coupler_vectors, crank_vectors, jacobians
 from .checks import cholesky, cholesky_solve, gram
+from .jit import kernel
 from .layout import L
 from .task import ee_pose
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def forward_kinematics(
     P,
     C,

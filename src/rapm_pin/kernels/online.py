@@ -16,10 +16,9 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
 from ..sanity import sample_scales
 from . import chains, checks, distribution, dynamics, fk, task
+from .jit import kernel, runtime_kernel
 from .layout import CRANK_RADIUS_MAX, MU, SURFACE, WEIGHT, L
 from .workspace import new_workspace  # noqa: F401  (the kernels' one workspace, re-exported)
 
@@ -49,7 +48,7 @@ N_OPT = 15
 EXTRAPOLATION_STEP = 1e-2
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def inverse_dynamics(work, theta, theta_d, theta_dd, bite, state, tau, hkp):
     """Minimum-norm torques ``tau (6,)`` and HKP forces ``hkp (2,)`` for one joint-space state.
 
@@ -122,7 +121,7 @@ def inverse_dynamics(work, theta, theta_d, theta_dd, bite, state, tau, hkp):
     return _dynamics_at_pose(work, qd, qdd, bite, tau, hkp)
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def forward_kinematics(work, theta, q):
     """Warm-started forward kinematics alone.
 
@@ -179,7 +178,7 @@ def forward_kinematics(work, theta, q):
     return OK
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def task_inverse_dynamics(work, q, qd, qdd, bite, tau, hkp):
     """The checked DeNOC of one task state.
 
@@ -191,7 +190,7 @@ def task_inverse_dynamics(work, q, qd, qdd, bite, tau, hkp):
     return _dynamics_at_pose(work, qd, qdd, bite, tau, hkp)
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def _pose(work, q, theta, stop_at_parasitic=True):
     """The end-effector pose and the chains at ``q`` into the workspace, crank angles to ``theta``.
 
@@ -222,7 +221,7 @@ def _pose(work, q, theta, stop_at_parasitic=True):
     return not failed
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def _rates(work, qd, qdd, order, theta_d):
     """Task and chain rates at the pose in the workspace (``task.ee_rates``, ``chain_rates``)."""
     t_EE, t_EE_dot = work.t_EE, work.t_EE_dot
@@ -261,7 +260,7 @@ def _rates(work, qd, qdd, order, theta_d):
     )
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def _dynamics_at_pose(work, qd, qdd, bite, tau, hkp):
     """Rates, checks and DeNOC at the pose in the workspace (``ee_pose``, ``chain_pose``)."""
     _rates(work, qd, qdd, 2, work.th_d)
@@ -370,7 +369,7 @@ def _dynamics_at_pose(work, qd, qdd, bite, tau, hkp):
     return sanity_status(P, opts[OPT_SANITY_FACTOR], bite, tau, hkp)
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def _joint_and_ee_terms(work, bite):
     """The DeNOC's joint and end-effector terms ``c, W`` at the rates in the workspace."""
     dynamics.joint_and_ee_terms(
@@ -391,13 +390,13 @@ def _joint_and_ee_terms(work, bite):
     )
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def parasitic_failed(P, x6):
     """Whether the parasitic solve on second-order surfaces failed at the pose ``x6`` (NaN Z)."""
     return P[SURFACE] != 0.0 and not math.isfinite(x6[2])
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _least_squares(J, Lf, b, out):
     """``out = (J^T J)^-1 J^T b`` with ``Lf`` the Cholesky factor of ``J^T J``."""
     n = J.shape[1]
@@ -409,7 +408,7 @@ def _least_squares(J, Lf, b, out):
     checks.cholesky_solve(Lf, out)
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def _check(work):
     """The workspace checks as one status code.
 
@@ -437,7 +436,7 @@ def _check(work):
     return OK
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def sanity_status(P, factor, bite, tau, hkp):
     """Status of a result against the sanity bound.
 
@@ -460,7 +459,7 @@ def sanity_status(P, factor, bite, tau, hkp):
 PROBE = 1e3
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def forward_dynamics(work, q, qd, tau, bite, qdd, hkp):
     """Task accelerations ``qdd (4,)`` and HKP forces ``hkp (2,)`` under crank torques ``tau``.
 
@@ -499,7 +498,7 @@ def forward_dynamics(work, q, qd, tau, bite, qdd, hkp):
     return _check(work)
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def _generalised_forces(work, qd, qdd, bite, out):
     """``R(q, qd, qdd)`` of Eq. (37) into ``out (4,)`` at the pose in the workspace."""
     _rates(work, qd, qdd, 2, work.th_d)
@@ -507,7 +506,7 @@ def _generalised_forces(work, qd, qdd, bite, out):
     dynamics.task_forces(work.J_theta1, work.A, work.c, work.W, out)
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def crank_state(work, q, qd, theta, theta_d):
     """Crank angles and rates at a task state.
 

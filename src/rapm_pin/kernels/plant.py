@@ -14,10 +14,9 @@ check ``mu |D|_inf < 1``. Kernels allocate nothing and never raise.
 
 from __future__ import annotations
 
-from numba import njit
-
 from ..friction import coupled_normal_forces, motor_friction_power
 from . import checks, dynamics, online
+from .jit import runtime_kernel
 from .layout import B_VISC, C_COUL, MU, W_COUL
 
 #: status: the HKP friction makes the normal forces ambiguous (``mu |D|_inf >= 1``); distinct
@@ -25,7 +24,7 @@ from .layout import B_VISC, C_COUL, MU, W_COUL
 FRICTION_AMBIGUOUS = 100
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def forward_dynamics_friction(work, q, qd, tau, bite, qdd, hkp):
     """Task accelerations ``qdd (4,)`` and HKP forces ``hkp (2,)`` with friction.
 
@@ -84,7 +83,7 @@ def forward_dynamics_friction(work, q, qd, tau, bite, qdd, hkp):
     return online.OK
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def friction_record(work, q, qd, hkp, out):
     """Friction powers and forces ``out (5,)`` at the task state ``q, qd`` (``Plant``'s record).
 

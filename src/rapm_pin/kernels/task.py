@@ -10,8 +10,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from .jit import kernel, runtime_kernel
 from .layout import P1, P2, QUADRIC_LEFT, QUADRIC_RIGHT, SURFACE, T_LEFT, T_RIGHT, TX, TZ
 
 #: Newton iterations of the parasitic motion on second-order surfaces, and the step (m, rad)
@@ -26,7 +26,7 @@ NEWTON_RESIDUAL_TOL = 1e-11
 WARM_START_RADIUS = 1e-2
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig, warm):
     """Eq. (5), or its Newton solve on second-order surfaces (issue 26), with derivatives.
 
@@ -42,7 +42,7 @@ def parasitic(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig, warm):
     return parasitic_quadric(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig, warm)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _derivative_cs(c, s, n):
     """``(C, S, e)`` of the ``n``-th derivative of a rotation by an angle with cosine ``c``."""
     if n == 0:
@@ -52,7 +52,7 @@ def _derivative_cs(c, s, n):
     return -c, -s, 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def rotated_derivative(trig, i, j, k, tx, ty, tz):
     """``d^(i+j+k) (R t) / d alpha^i d beta^j d gamma^k`` for ``R = Rx Ry Rz`` (3 scalars)."""
     C, S, e = _derivative_cs(trig[4], trig[5], k)
@@ -63,7 +63,7 @@ def rotated_derivative(trig, i, j, k, tx, ty, tz):
     return e * w0, C * w1 - S * w2, S * w1 + C * w2
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def surface_terms(P, s, x, y):
     """``(f, f_x, f_y)`` of surface ``s`` (0 left, 1 right) at ``(x, y)``."""
     o = QUADRIC_LEFT if s == 0 else QUADRIC_RIGHT
@@ -72,7 +72,7 @@ def surface_terms(P, s, x, y):
     return f, c1 + 2.0 * c3 * x + c4 * y, c2 + c4 * x + 2.0 * c5 * y
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _residual(P, s, q, Z, trig):
     """``F_s = Z_s - f_s(X_s, Y_s)`` of condyle ``s`` and ``dF_s/dgamma``."""
     o = T_LEFT if s == 0 else T_RIGHT
@@ -83,7 +83,7 @@ def _residual(P, s, q, Z, trig):
     return Z + vz - f, gz - fx * gx - fy * gy
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def _newton(P, q, Z, gamma, trig):
     """Newton on ``F_L = F_R = 0`` in ``u = (Z, gamma)`` from ``(Z, gamma)``.
 
@@ -114,7 +114,7 @@ def _newton(P, q, Z, gamma, trig):
     return Z, gamma, ok and abs(det) > 1e-12
 
 
-@njit(cache=True, error_model="numpy")
+@runtime_kernel
 def parasitic_quadric(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig, warm):
     """The parasitic motions on second-order surfaces by Newton, derivatives by the IFT.
 
@@ -221,7 +221,7 @@ def parasitic_quadric(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig, warm):
     return Z, gamma
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def parasitic_plane(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig):
     """Eq. (5): the parasitic motions with their derivatives.
 
@@ -280,7 +280,7 @@ def parasitic_plane(P, q, order, Z_q, gamma_q, Z_qq, gamma_qq, trig):
     return Z, gamma
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def angles_trig(alpha, beta, gamma, trig):
     """``trig = [cos alpha, sin alpha, cos beta, sin beta, cos gamma, sin gamma]``."""
     trig[0], trig[1] = math.cos(alpha), math.sin(alpha)
@@ -288,7 +288,7 @@ def angles_trig(alpha, beta, gamma, trig):
     trig[4], trig[5] = math.cos(gamma), math.sin(gamma)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def rotation(trig, R):
     """``R = Rx(alpha) Ry(beta) Rz(gamma)`` into ``R (3, 3)`` (``trig`` of ``angles_trig``)."""
     ca, sa, cb, sb, cg, sg = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5]
@@ -297,7 +297,7 @@ def rotation(trig, R):
     R[2, 0], R[2, 1], R[2, 2] = sa * sg - ca * sb * cg, sa * cg + ca * sb * sg, ca * cb
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def angular_velocity(trig, E):
     """The angular velocity map ``E``.
 
@@ -310,7 +310,7 @@ def angular_velocity(trig, E):
     E[0, 2], E[1, 2], E[2, 2] = sb, -sa * cb, ca * cb
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def ee_pose(P, q, hessians, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig, warm):
     """Pose of one sample (Eqs. 5-6).
 
@@ -341,7 +341,7 @@ def ee_pose(P, q, hessians, x6, R, E, A, Phi_q, Z_qq, gamma_qq, trig, warm):
             A[3 + i, j] = Phi_q[i, j]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def ee_rates(
     qd, qdd, level, E, Phi_q, Z_qq, gamma_qq, x6_d, x6_dd, t_EE, t_EE_dot, E_dot, Phi_q_dot
 ):
@@ -401,7 +401,7 @@ def ee_rates(
         t_EE_dot[3 + i] = x6_dd[i]
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def ee_motion(
     P,
     q,
@@ -435,14 +435,14 @@ def ee_motion(
     )
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def rotation_xyz(alpha, beta, gamma, R, trig):
     """``R = Rx(alpha) Ry(beta) Rz(gamma)`` into ``R (3, 3)`` (``trig (6,)`` scratch)."""
     angles_trig(alpha, beta, gamma, trig)
     rotation(trig, R)
 
 
-@njit(cache=True, error_model="numpy")
+@kernel
 def angular_velocity_map(alpha, beta, E, trig):
     """``E (3, 3)`` from the angles (``trig (6,)`` scratch)."""
     angles_trig(alpha, beta, 0.0, trig)

@@ -14,10 +14,12 @@ dispatch) become 8. A namedtuple would be unboxed field by field, a jitclass can
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, types
+from numba import types
 from numba.core import cgutils
 from numba.core.extending import intrinsic
 from numba.experimental import structref
+
+from .jit import runtime_kernel
 
 #: Every intermediate: ``(name, shape)``, in the buffer's order. ``B``, ``condyles`` and the
 #: weight factor ``L_T`` keep the shapes the kernels were written for (``B`` uses 2 of its 4
@@ -197,7 +199,7 @@ def _assemble(typingctx, values):
     return inst_type(values), codegen
 
 
-@njit(cache=True)
+@runtime_kernel
 def _new(values):
     """The structref of the arrays ``values`` (``INPUTS`` then ``FIELDS``, in order)."""
     return _assemble(values)
