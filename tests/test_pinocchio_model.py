@@ -251,3 +251,37 @@ def test_the_tree_parsed_once_per_mechanism_is_copied_to_each_model(mech):
     assert_rel(second.jointPlacements[5].homogeneous, fresh.jointPlacements[5].homogeneous, 0.0, "")
     other = mech.with_friction(friction=0.1, friction_velocity=1e-3)  # another object: parsed
     assert build_model(other).nq == second.nq
+
+
+@pytest.mark.parametrize("counterpart", [False, True])
+def test_the_one_pass_seeds_are_those_of_the_chain_kinematics(pmodel, mech, traj, counterpart):
+    # kernels.batch.tree_seeds against the seeds built from the whole chain kinematics
+    x = rp.solve.task_motion_6d(mech, traj)[0] if counterpart else traj.q
+    ck, full = pmodel._seeded(x, counterpart, True, chains=True)
+    none, fast = pmodel._seeded(x, counterpart, True, chains=False)
+    assert ck is not None and none is None
+    np.testing.assert_array_equal(fast, full)
+    # and the seeds close the loops of the tree: Pinocchio's own residual of the constraints
+    assert max(np.abs(pmodel.free.residual(q)).max() for q in fast[::250]) < 1e-12
+
+
+def test_the_one_pass_seeds_hand_a_flagged_sample_to_the_path_that_names_it(
+    pmodel, mech, traj, monkeypatch
+):
+    q = traj.q[1000:1100].copy()
+    q[7, 0] = 0.2  # far outside the HKP range: condyle out of range at sample 7
+    with pytest.raises(rp.WorkspaceError) as want:
+        pmodel._seeded(q, False, True, chains=True)
+    with pytest.raises(rp.WorkspaceError) as got:
+        pmodel._seeded(q, False, True, chains=False)
+    assert str(got.value) == str(want.value) and got.value.sample == 7
+    # a condition number at the limit: the same warning on both routes, the same seeds
+    monkeypatch.setattr(kinematics.workspace, "COND_LIMIT", 45.0)  # the chew's cond ~ 51
+    caught = {}
+    for chains in (True, False):
+        with pytest.warns(rp.NearSingularWarning) as record:
+            caught[chains] = pmodel._seeded(traj.q[:200], False, True, True, chains=chains)[1]
+        assert len(record) == 1
+        caught[f"message {chains}"] = str(record[0].message)
+    assert caught["message True"] == caught["message False"]
+    np.testing.assert_array_equal(caught[True], caught[False])

@@ -31,6 +31,9 @@ from .distribution import (
     null_space_basis,
 )
 from .errors import ConstraintModelError, NearSingularWarning, SampleError, WorkspaceError
+from .kernels import batch
+from .kernels.params import pack
+from .kinematics import workspace
 from .mechanism import Mechanism
 from .methods import ChunkSolver, MethodResult
 from .urdf import EE_JOINTS, reference_urdf_path, urdf_string
@@ -192,7 +195,7 @@ class PinocchioRAPM:
         Raises:
             WorkspaceError: with ``check=True``, a pose outside the workspace.
         """
-        return self._seeded(x, counterpart, **({"check": False} | checks))[1]
+        return self._seeded(x, counterpart, **({"check": False} | checks), chains=False)[1]
 
     def _seeded(
         self,
@@ -201,23 +204,48 @@ class PinocchioRAPM:
         check: bool,
         allow_near_singular: bool = False,
         motion: kinematics.EEMotion | None = None,
-    ) -> tuple[kinematics.ChainKinematics, np.ndarray]:
+        chains: bool = True,
+    ) -> tuple[kinematics.ChainKinematics | None, np.ndarray]:
         """The closed-form chain kinematics of the poses (checked) and the seeds built on them.
 
         ``motion``: the poses' ``ee_motion`` if already computed (its pose is the same with or
-        without the rates: one evaluation per chunk).
+        without the rates: one evaluation per chunk). Without ``chains`` the seeds come from
+        one compiled pass that keeps nothing else (``kernels.batch.tree_seeds``; the chain
+        kinematics are then None), unless a sample needs a message: then from the path below,
+        which names it (the same seeds).
         """
         if motion is None:
             motion = kinematics.ee_motion(self.mech, x, counterpart=counterpart)
-        elif motion.qd is not None:  # the seeds and checks need the poses only, not the rates
+        Q = np.zeros((motion.x6.shape[0], self.model.nq))
+        if not chains:
+            first = batch.tree_seeds(
+                *pack(self.mech),
+                np.ascontiguousarray(motion.x6),
+                np.ascontiguousarray(motion.R),
+                np.ascontiguousarray(motion.A),
+                check,
+                float(workspace.COND_LIMIT),
+                self._seed_columns,
+                Q,
+            )
+            if first < 0:
+                return None, Q
+        if motion.qd is not None:  # the seeds and checks need the poses only, not the rates
             motion = dataclasses.replace(motion, qd=None, qdd=None)
         ck = kinematics.chain_kinematics(
             self.mech, motion, check=check, allow_near_singular=allow_near_singular
         )
-        Q = np.zeros((motion.x6.shape[0], self.model.nq))
         for name, v in kinematics.chain_joint_values(self.mech, ck).items():
             Q[:, self._q_index[name]] = v
         return ck, Q
+
+    @functools.cached_property
+    def _seed_columns(self) -> np.ndarray:
+        """``(4, 6)`` int64: the ``q`` indices of ``PX..RZ`` and of each chain's crank, u1, u2."""
+        names = [list(EE_JOINTS)] + [
+            [f"{c.name}_{joint}" for c in self.mech.chains] for joint in ("crank", "u1", "u2")
+        ]
+        return np.array([[self._q_index[n] for n in row] for row in names], dtype=np.int64)
 
     def inverse_dynamics(
         self,
@@ -304,8 +332,10 @@ class PinocchioRAPM:
         cm = self.free if counterpart else self.rapm
         # the same workspace checks (and messages) as the other methods, on the seed's kinematics
         motion = kinematics.ee_motion(self.mech, x, xd, xdd, counterpart=counterpart)
-        ck, seeds = self._seeded(x, counterpart, check, allow_near_singular, motion)
         distributing = not counterpart and distribution != "min-norm"
+        ck, seeds = self._seeded(
+            x, counterpart, check, allow_near_singular, motion, chains=distributing
+        )
         state, tau, lam, residuals = self._completed(cm, seeds, xd, xdd, f, False)
         Q, V, A = state.Q, state.V, state.A
         S = x.shape[0]
@@ -504,7 +534,7 @@ class PinocchioRAPM:
         mech = self.mech
         cm = self.free if counterpart else self.rapm
         motion = kinematics.ee_motion(mech, x, xd, xdd, counterpart=counterpart)
-        seeds = self._seeded(x, counterpart, check, allow_near_singular, motion)[1]
+        seeds = self._seeded(x, counterpart, check, allow_near_singular, motion, False)[1]
         state, tau, lam, residuals = self._completed(cm, seeds, xd, xdd, f, not counterpart)
         Q, V, A = state.Q, state.V, state.A
         S = x.shape[0]

@@ -481,6 +481,56 @@ def forward_kinematics(P, C, theta, q, step_tol, max_iter, iterations, residual)
         )
 
 
+@runtime_kernel
+def universal_angles(C, theta, SM, out):
+    """``chains.universal_angles`` of every sample and chain: ``out (N, 6, 2)``."""
+    for i in range(theta.shape[0]):
+        for k in range(6):
+            out[i, k, 0], out[i, k, 1] = chains.universal_angles(C, k, theta[i, k], SM[i])
+
+
+@runtime_kernel
+def tree_seeds(P, C, x6, R, A, check, cond_limit, columns, Q):
+    """Tree configurations of the poses in one pass: the closed-form chains, checks, joint values.
+
+    Per sample ``chains.chain_pose`` (home branch), with ``check`` the decisions of
+    ``chain_kinematics``' checks (the conditioning by ``checks.cond_below``; ``cond(J_EE)`` too
+    for ``x6`` poses), then the rows of ``Q (N, nq)``: ``x6`` at ``columns[0]``, the crank
+    angles at ``columns[1]``, the universal-joint angles at ``columns[2]``, ``columns[3]``
+    (``columns (4, 6)`` int64; the other entries of ``Q`` are left as they are). ``x6 (N,
+    6)``, ``R (N, 3, 3)``, ``A (N, 6, n)`` of ``ee_motion``. Returns the first sample that needs
+    a message (a workspace flag, a condition number not below ``cond_limit``), or -1.
+    """
+    n = A.shape[2]
+    theta, ratio, q_GS, ujoint_sin = np.empty(6), np.empty(6), np.empty(6), np.empty(6)
+    GS, r_M, SM = np.empty((6, 3)), np.empty((6, 3)), np.empty((6, 3))
+    J_EE, J_theta1, hint = np.empty((6, 6)), np.empty((6, n)), np.zeros(6)
+    G, gram_chol, G6, L6 = np.empty((n, n)), np.empty((n, n)), np.empty((6, 6)), np.empty((6, 6))
+    flags, condyles = np.zeros(6, dtype=np.int64), np.empty((2, 3))
+    hi, lo, w = np.empty(6), np.empty(6), np.empty(6)
+    for i in range(x6.shape[0]):
+        chains.chain_pose(
+            C, x6[i, :3], R[i], A[i], False, hint, theta, ratio, GS, r_M, SM, q_GS, J_EE, J_theta1
+        )
+        if check:
+            checks.gram(J_theta1, G)
+            checks.cholesky(G, gram_chol)
+            bad = checks.chain_flags(C, theta, ratio, GS, SM, q_GS, flags, ujoint_sin) != 0
+            bad = bad or checks.condyle_flags(P, x6[i, :3], R[i], condyles) != 0
+            bad = bad or not checks.cond_below(G, gram_chol, cond_limit, hi[:n], lo[:n], w[:n])
+            if n == 6 and not bad:
+                checks.gram(J_EE, G6)
+                checks.cholesky(G6, L6)
+                bad = not checks.cond_below(G6, L6, cond_limit, hi, lo, w)
+            if bad:
+                return i
+        for k in range(6):
+            Q[i, columns[0, k]] = x6[i, k]
+            Q[i, columns[1, k]] = theta[k]
+            Q[i, columns[2, k]], Q[i, columns[3, k]] = chains.universal_angles(C, k, theta[k], SM)
+    return -1
+
+
 @kernel
 def coupler_wrenches(P, C, SM, A_S, A_M, n_c, F_c):
     """``dynamics.coupler_wrench`` of every chain and sample into ``n_c, F_c (N, 6, 3)``."""

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from .jit import kernel, runtime_kernel
-from .layout import BRANCH, M_LOCAL, RC, X_C, Y_C, Z_C, G, L
+from .layout import BRANCH, M_LOCAL, RC, U_MAP, X_C, Y_C, Z_C, G, L
 from .task import parasitic, rotation
 
 TWO_PI = 2.0 * math.pi
@@ -244,3 +244,26 @@ def chain_kinematics(
         A_S,
         A_M,
     )
+
+
+@kernel
+def universal_angles(C, k, theta, SM):
+    """The universal-joint angles at ``S_i`` of the URDF tree, chain ``k`` (``kinematics.tree``).
+
+    First about ``Y_Ni``, then about the rotated ``Z_Ni``: they point the coupler along
+    ``S_iM_i``. With ``x = R_C0^T S_iM_i / L_i``, ``w = Rz(theta)^T x`` and ``u = R_N0^T R_C0 w``
+    (``C[k, U_MAP:]``; the crank rotation about ``Z_C`` in {S} is ``R_C0 Rz(theta) R_C0^T``):
+    returns ``(atan2(-u_z, u_x), asin(u_y))`` (rad), ``SM (6, 3)``.
+    """
+    Lk = C[k, L]
+    s0, s1, s2 = SM[k, 0] / Lk, SM[k, 1] / Lk, SM[k, 2] / Lk
+    x0 = C[k, X_C] * s0 + C[k, X_C + 1] * s1 + C[k, X_C + 2] * s2
+    x1 = C[k, Y_C] * s0 + C[k, Y_C + 1] * s1 + C[k, Y_C + 2] * s2
+    x2 = C[k, Z_C] * s0 + C[k, Z_C + 1] * s1 + C[k, Z_C + 2] * s2
+    c, s = math.cos(theta), math.sin(theta)
+    w0, w1 = c * x0 + s * x1, c * x1 - s * x0
+    u = C[k, U_MAP : U_MAP + 9]
+    u0 = u[0] * w0 + u[1] * w1 + u[2] * x2
+    u1 = u[3] * w0 + u[4] * w1 + u[5] * x2
+    u2 = u[6] * w0 + u[7] * w1 + u[8] * x2
+    return math.atan2(-u2, u0), math.asin(min(1.0, max(-1.0, u1)))

@@ -27,4 +27,5 @@ B_VISC, C_COUL, W_COUL = 29, 30, 31  # motor friction b_i, c_i, w_i (issue 16)
 # general bodies: m c_x / r_c and m c_y / r_c of the crank's mass centre c in {C_i} (its gravity
 # moment about the shaft) and d / L, the coupler's mass centre S + d X_N as a fraction of the rod
 CRANK_MCX, CRANK_MCY, COUPLER_COM = 32, 33, 34
-N_COL = 35
+U_MAP = 35  # R_N0^T R_C0 (9, row-major): the universal-joint angles of the URDF tree
+N_COL = 44

@@ -43,6 +43,7 @@ from .layout import (
     T_RIGHT,
     TX,
     TZ,
+    U_MAP,
     UJ_A,
     V_SLIP,
     W_COUL,
@@ -116,6 +117,7 @@ def pack(mech) -> Packed:
     C[:, COUPLER_IT] = mech.coupler_transverse_inertia
     C[:, B_VISC], C[:, C_COUL] = mech.viscous_friction, mech.coulomb_friction
     C[:, W_COUL] = mech.coulomb_velocity
+    C[:, U_MAP : U_MAP + 9] = (np.swapaxes(mech.R_N0, -1, -2) @ mech.R_C0).reshape(6, 9)
     C[:, BRANCH] = home_branch(P, C)
     packed = mech.__dict__["_kernel_params"] = Packed(P, np.ascontiguousarray(C))
     return packed

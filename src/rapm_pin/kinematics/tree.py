@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..kernels import batch
+from ..kernels.params import pack
 from .chains import ChainKinematics, chain_kinematics
 from .samples import as_batch
 from .task import ee_motion
@@ -53,7 +55,7 @@ def universal_angles(mech: Mechanism, ck: ChainKinematics) -> np.ndarray:
     """The universal-joint angles at ``S_i`` of the URDF tree.
 
     First about ``Y_Ni``, then about the rotated ``Z_Ni``: they point the coupler along
-    ``S_iM_i``.
+    ``S_iM_i`` (kernel ``kernels.chains.universal_angles``).
 
     Args:
         mech: the mechanism (crank frames ``R_C0``, coupler frames ``R_N0`` at home).
@@ -62,18 +64,10 @@ def universal_angles(mech: Mechanism, ck: ChainKinematics) -> np.ndarray:
     Returns:
         ``(N, 6, 2)``: the two joint angles (rad) of each chain.
     """
-    c, s = np.cos(ck.theta), np.sin(ck.theta)
-    # u = R_u0^T x with R_u0 = R_C0 Rz(theta) R_C0^T R_N0 (the crank rotation about Z_C, in {S}):
-    # applied to the vectors right to left, no (N, 6, 3, 3) matrices
-    x = np.einsum("kji,nkj->nki", mech.R_C0, ck.SM / mech.coupler_length[:, None])
-    w = np.empty_like(x)
-    w[..., 0] = c * x[..., 0] + s * x[..., 1]  # Rz(theta)^T
-    w[..., 1] = c * x[..., 1] - s * x[..., 0]
-    w[..., 2] = x[..., 2]
-    u = np.einsum("kij,nkj->nki", np.swapaxes(mech.R_N0, -1, -2) @ mech.R_C0, w)
-    return np.stack(
-        [np.arctan2(-u[..., 2], u[..., 0]), np.arcsin(np.clip(u[..., 1], -1.0, 1.0))], -1
-    )
+    theta, SM = (np.ascontiguousarray(a, dtype=float) for a in (ck.theta, ck.SM))
+    out = np.empty(theta.shape + (2,))
+    batch.universal_angles(pack(mech).C, theta, SM, out)
+    return out
 
 
 def tree_joint_values(
