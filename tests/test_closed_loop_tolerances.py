@@ -125,3 +125,22 @@ def test_bad_tolerances_are_refused(options, message):
     cm = four_bar()
     with pytest.raises(ConstraintModelError, match=message):
         ConstrainedModel(cm.model, cm.constraints, cm.actuated, **options)
+
+
+def test_nested_single_blas_thread_contexts_hold_one_limit_and_restore_it():
+    from threadpoolctl import threadpool_info
+
+    from rapm_pin.closed_loop.rank import single_blas_thread
+
+    def blas_threads():
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    before = blas_threads()
+    with single_blas_thread():
+        with single_blas_thread():
+            assert set(blas_threads()) == {1}
+        assert set(blas_threads()) == {1}  # the inner exit keeps the outer limit
+    assert blas_threads() == before
+    with pytest.raises(ZeroDivisionError), single_blas_thread():
+        1 / 0
+    assert blas_threads() == before

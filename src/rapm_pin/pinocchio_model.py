@@ -25,6 +25,7 @@ from .closed_loop import ConstrainedModel, PlaneContact
 from .closed_loop.arguments import point_forces
 from .closed_loop.batch import CompletedSamples, complete_samples, solve_samples, sub_samples
 from .closed_loop.constraints import SurfaceContact
+from .closed_loop.rank import single_blas_thread
 from .distribution import (
     distribute,
     distribute_with_friction,
@@ -642,21 +643,22 @@ def _by_blocks(solver: ChunkSolver, arrays: tuple, keywords: dict) -> MethodResu
 
     S, parts = arrays[0].shape[0], []
     bounds = np.linspace(0, S, -(-S // BLOCK_SAMPLES) + 1).round().astype(int)
-    for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
-        block = tuple(v[a:b] for v in arrays)
-        try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", NearSingularWarning)
-                parts.append(solver(*block, **keywords))
-        except SampleError as exc:
-            raise exc.shifted(a) from None
-        except ConstraintModelError as exc:
-            head, sep, rest = str(exc).partition(": ")
-            number = head.removeprefix("sample ")
-            if a == 0 or not sep or not number.isdigit():
-                raise
-            raise ConstraintModelError(f"sample {int(number) + a}: {rest}") from None
-        _rewarn(caught, a)
+    with single_blas_thread():  # one limit for all the blocks (each costs up to 0.2 ms)
+        for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+            block = tuple(v[a:b] for v in arrays)
+            try:
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always", NearSingularWarning)
+                    parts.append(solver(*block, **keywords))
+            except SampleError as exc:
+                raise exc.shifted(a) from None
+            except ConstraintModelError as exc:
+                head, sep, rest = str(exc).partition(": ")
+                number = head.removeprefix("sample ")
+                if a == 0 or not sep or not number.isdigit():
+                    raise
+                raise ConstraintModelError(f"sample {int(number) + a}: {rest}") from None
+            _rewarn(caught, a)
     joined = {}
     for field in dataclasses.fields(MethodResult):
         values = [getattr(part, field.name) for part in parts]

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -210,22 +211,34 @@ def task_basis(task_v: np.ndarray, other_v: np.ndarray, X: np.ndarray) -> np.nda
 
 
 _CONTROLLER = None
+_HELD = 0  # the depth of nested single_blas_thread contexts (the BLAS limit is process-wide)
 
 
-def single_blas_thread() -> contextlib.AbstractContextManager:
+@contextlib.contextmanager
+def single_blas_thread() -> Iterator[None]:
     """A context in which BLAS/LAPACK run on one thread (``threadpoolctl``).
 
     The layer's matrices are small (at most ~100 x 100) and batched over samples: OpenBLAS's
     threads cost more than they bring there (a 48 x 44 SVD: 2-4 ms on two threads, 0.9 ms on
     one, on the 2-core test machine), and a caller's own threads would be oversubscribed.
+    Nested contexts keep the outer one's limit: setting and restoring it cost 16-190 us each
+    time (the Pinocchio method holds one context over its blocks).
 
-    Returns:
-        A context manager (the BLAS thread count is restored on exit).
+    Yields:
+        None; the BLAS thread count is restored when the outermost context exits.
 
     """
-    global _CONTROLLER
+    global _CONTROLLER, _HELD
+    if _HELD:
+        yield
+        return
     if _CONTROLLER is None:
         from threadpoolctl import ThreadpoolController
 
-        _CONTROLLER = ThreadpoolController()  # ~0.1 s once; a limit then costs ~8 us
-    return _CONTROLLER.limit(limits=1, user_api="blas")
+        _CONTROLLER = ThreadpoolController()  # ~0.1 s once
+    with _CONTROLLER.limit(limits=1, user_api="blas"):
+        _HELD += 1
+        try:
+            yield
+        finally:
+            _HELD -= 1
