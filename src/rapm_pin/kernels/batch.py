@@ -515,14 +515,10 @@ def tree_seeds(P, C, x6, R, A, check, cond_limit, columns, Q):
         if check:
             checks.gram(J_theta1, G)
             checks.cholesky(G, gram_chol)
-            bad = checks.chain_flags(C, theta, ratio, GS, SM, q_GS, flags, ujoint_sin) != 0
-            bad = bad or checks.condyle_flags(P, x6[i, :3], R[i], condyles) != 0
-            bad = bad or not checks.cond_below(G, gram_chol, cond_limit, hi[:n], lo[:n], w[:n])
-            if n == 6 and not bad:
-                checks.gram(J_EE, G6)
-                checks.cholesky(G6, L6)
-                bad = not checks.cond_below(G6, L6, cond_limit, hi, lo, w)
-            if bad:
+            if checks.flagged(
+                P, C, x6[i, :3], R[i], theta, ratio, GS, SM, q_GS, J_EE, G, gram_chol, cond_limit,
+                n == 6, flags, ujoint_sin, condyles, G6, L6, hi, lo, w,
+            ):  # fmt: skip
                 return i
         for k in range(6):
             Q[i, columns[0, k]] = x6[i, k]
@@ -658,14 +654,10 @@ def denoc_fused(
         checks.gram(J_theta1, G)
         checks.cholesky(G, gram_chol)
         if check:  # the decisions of chain_kinematics' checks, the conditioning by its bound
-            bad = checks.chain_flags(C, theta[i], ratio, GS, SM, q_GS, flags, ujoint_sin) != 0
-            bad = bad or checks.condyle_flags(P, x6[i, :3], R, condyles) != 0
-            bad = bad or not checks.cond_below(G, gram_chol, cond_limit, hi[:n], lo[:n], w[:n])
-            if n == 6 and not bad:
-                checks.gram(J_EE, G6)
-                checks.cholesky(G6, L6)
-                bad = not checks.cond_below(G6, L6, cond_limit, hi, lo, w)
-            if bad:
+            if checks.flagged(
+                P, C, x6[i, :3], R, theta[i], ratio, GS, SM, q_GS, J_EE, G, gram_chol, cond_limit,
+                n == 6, flags, ujoint_sin, condyles, G6, L6, hi, lo, w,
+            ):  # fmt: skip
                 return i
         if friction:
             dynamics.joint_and_ee_terms(

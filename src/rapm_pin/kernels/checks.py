@@ -254,3 +254,29 @@ def cond_below(G, Lf, limit, hi, lo, w):
     if math.sqrt(spd_cond_bound(G, Lf, w) * (1.0 + 1e-9)) < limit:
         return True
     return math.sqrt(spd_cond(G, Lf, hi, lo, w)) < limit
+
+
+@kernel
+def flagged(
+    P, C, p, R, theta, ratio, GS, SM, q_GS, J_EE, G, gram_chol, cond_limit, check_J_EE, flags,
+    ujoint_sin, condyles, G6, L6, hi, lo, w,
+):  # fmt: skip
+    """Whether one sample needs a message: the decisions of ``chain_kinematics``' checks.
+
+    A chain flag, a condyle out of range, or ``cond(J_theta1)`` (from its Gram matrix ``G`` and
+    factor ``gram_chol``) not below ``cond_limit`` by ``cond_below``; with ``check_J_EE`` also
+    ``cond(J_EE)`` (the 6RSS; ``G6, L6 (6, 6)`` scratch). ``flags, ujoint_sin (6,)``,
+    ``condyles (2, 3)``, ``hi, lo, w (6,)`` scratch.
+    """
+    n = G.shape[0]
+    if chain_flags(C, theta, ratio, GS, SM, q_GS, flags, ujoint_sin) != 0:
+        return True
+    if condyle_flags(P, p, R, condyles) != 0:
+        return True
+    if not cond_below(G, gram_chol, cond_limit, hi[:n], lo[:n], w[:n]):
+        return True
+    if check_J_EE:
+        gram(J_EE, G6)
+        cholesky(G6, L6)
+        return not cond_below(G6, L6, cond_limit, hi, lo, w)
+    return False
