@@ -208,3 +208,37 @@ def test_pick_by_slices_is_take(index):
         np.testing.assert_array_equal(
             batch._pick(a, index_axis, axis), np.take(a, index_axis, axis=axis)
         )
+
+
+def test_placements_read_in_place_are_pinocchios_and_equal_the_joint_by_joint_reads(
+    mech, monkeypatch
+):
+    """``FramePoints.placement_block``: one view over ``data.oMi``, the same as ``.homogeneous``.
+
+    The batch with the view refused (``_placement_view`` -> ``None``: reads joint by joint)
+    gives the same rows, bit for bit.
+    """
+    from rapm_pin.closed_loop import points as points_module
+
+    pmodel = PinocchioRAPM.from_mechanism(mech)
+    cm, Q = _seeds(pmodel, mech, False, n=5, seed=33)
+    frames = cm._points.frames
+    assert frames.placement_block(cm.data) is not None  # the in-place reads are the tested ones
+    O = frames.empty_placements(1)[0]
+    for q in Q:
+        pin.forwardKinematics(cm.model, cm.data, q)
+        frames.read_placements(cm.data, O)
+        for k in range(frames.n_placements):
+            H = cm.data.oMi[frames.first_joint + k].homogeneous
+            assert np.array_equal(O[k, :9].reshape(3, 3).T, H[:3, :3])
+            assert np.array_equal(O[k, 9:], H[:3, 3])
+    oMi = cm.data.oMi.tolist()
+    assert points_module._placement_view([oMi[1], oMi[2], oMi[4]]) is None  # not one stride
+    assert points_module._placement_view([oMi[1], pin.SE3(oMi[2])]) is None  # a copy
+    fast = batch.batch_rows(cm, Q.copy(), [pmodel.bite_frame], tol=1e-13)
+    slow_model = PinocchioRAPM.from_mechanism(mech).rapm
+    monkeypatch.setattr(points_module, "_placement_view", lambda placed: None)
+    slow = batch.batch_rows(slow_model, Q.copy(), [pmodel.bite_frame], tol=1e-13)
+    assert slow_model._points.frames.placement_block(slow_model.data) is None
+    for a, b in zip(fast[:3], slow[:3]):
+        assert np.array_equal(a, b)

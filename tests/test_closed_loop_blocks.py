@@ -242,7 +242,7 @@ def _placements(cm, Q):
     import pinocchio as pin
 
     points = cm._points.frames
-    H = np.empty((Q.shape[0], len(points.joints), 4, 4))
+    H = points.empty_placements(Q.shape[0])
     for n, q in enumerate(Q):
         pin.forwardKinematics(cm.model, cm.data, q)
         points.read_placements(cm.data, H[n])
@@ -257,7 +257,7 @@ def test_weighted_point_jacobians_are_pinocchios_frame_jacobians_weighted(pmodel
     Q = pmodel.seed_configuration(random_feasible_poses(mech, 4, seed=45))
     frames = [*cm._points.frames.frame_ids, pmodel.bite_frame]
     points = batch.FramePoints(cm.model, frames)
-    J_world, H = np.empty((4, 6, cm.model.nv)), np.empty((4, len(points.joints), 4, 4))
+    J_world, H = np.empty((4, 6, cm.model.nv)), points.empty_placements(4)
     for n, q in enumerate(Q):
         pin.computeJointJacobians(cm.model, cm.data, q)
         J_world[n] = cm.data.J

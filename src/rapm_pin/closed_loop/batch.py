@@ -404,7 +404,8 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
     """:func:`batch_rows` for point rows: two reads per sample, the rows in bulk.
 
     One ``computeJointJacobians`` per sample, then ``data.J`` and the parent joints' placements
-    are read; the rows and the force points' Jacobians follow on all samples at once
+    are copied (one block of ``data.oMi``, :meth:`.points.FramePoints.placement_block`); the
+    rows and the force points' Jacobians follow on all samples at once, compiled
     (:meth:`.points.PointRows.jacobians`): a loop's rows are ``J_p1 - J_p2``, exactly
     what ``getConstraintsJacobian`` gives for a ``LOCAL_WORLD_ALIGNED`` ``CONTACT_3D``
     (``tests/test_closed_loop_batch.py`` compares them), a plane's ``n . J_p``.
@@ -418,30 +419,29 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
     points = cm._point_stacks[key]
     n_row_frames = len(point_rows.frames.frame_ids)
     J_world = np.empty((N, 6, nv))  # data.J: the drift needs it at the same q
-    joints, placements = points.joints, []
-    read = placements.extend
-    # the bindings' SE3 of data.oMi are references: taken once, they follow every evaluation
-    # (converting data.oMi each sample cost ~2 us, a third of the loop)
-    oMi = data.oMi.tolist()
-    placed = [oMi[j] for j in joints]
+    O = points.empty_placements(N)
+    block = points.placement_block(data)  # data.oMi in place: one copy a sample
+    joint_jacobians = pin.computeJointJacobians
 
     def evaluate(n: int) -> None:
-        J_world[n] = pin.computeJointJacobians(model, data, Q[n])  # data.J
-        read([placement.homogeneous for placement in placed])
+        J_world[n] = joint_jacobians(model, data, Q[n])  # data.J
+        points.read_placements(data, O[n])
 
-    for n in range(N):
-        evaluate(n)
-    # one copy of the flat list (a nested list: 3x slower)
-    H = np.concatenate(placements).reshape(N, len(joints), 4, 4)
-    P = points.positions(H)
+    if block is None:
+        for n in range(N):
+            evaluate(n)
+    else:  # the same reads, inlined
+        for n in range(N):
+            J_world[n] = joint_jacobians(model, data, Q[n])
+            O[n] = block
+    P = points.positions(O)
     pos_res = np.abs(point_rows.residuals(P[:, :n_row_frames])).max(axis=1, initial=0.0)
     for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
         _project_sample(cm, Q, n, tol, pos_res)
         evaluate(n)
-        H[n] = np.reshape(placements[-len(joints) :], (len(joints), 4, 4))
-        P[n] = points.positions(H[n : n + 1])[0]
+        P[n] = points.positions(O[n : n + 1])[0]
     J, J_f = point_rows.jacobians(points, J_world, P, len(force_frames))
-    return J, J_f, pos_res, PointStates(P[:, :n_row_frames], H, J_world)
+    return J, J_f, pos_res, PointStates(np.ascontiguousarray(P[:, :n_row_frames]), O, J_world)
 
 
 class PointStates(NamedTuple):
@@ -449,7 +449,8 @@ class PointStates(NamedTuple):
 
     Attributes:
         P: ``(N, n_frames, 3)`` positions of the rows' frames (m).
-        H: ``(N, n_joints, 4, 4)`` the parent joints' placements read.
+        H: ``(N, n_placements, 12)`` the parent joints' placements read
+            (``FramePoints.read_placements``: the rotation column by column, the translation).
         J: ``(N, 6, nv)`` the world Jacobians ``data.J``.
     """
 

@@ -163,7 +163,7 @@ def _gather(cm: ConstrainedModel, Q, V, A, forces, passive):
     R = np.empty((n_samples, m))
     B = np.empty((n_samples, nv))
     points = cm._points  # point rows: the residuals from the parent placements, in bulk
-    H = None if points is None else np.empty((n_samples, len(points.frames.joints), 4, 4))
+    H = None if points is None else points.frames.empty_placements(n_samples)
     for n in range(n_samples):
         cm._jacobian(Q[n], out=J[n])
         if points is None:

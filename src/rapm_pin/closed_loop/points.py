@@ -25,11 +25,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from ..kernels import points as point_kernels
 from ..spatial import cross
-
-#: Samples per product of :meth:`PointRows.jacobians`: its ``(n, rows, nv)`` temporaries stay
-#: in the L2 cache (a block of 500 samples: ~4 MB, written and read three times)
-SUB_BLOCK = 64
 
 
 class FramePoints:
@@ -63,31 +60,100 @@ class FramePoints:
         for j in range(1, model.njoints):
             joint = model.joints[j]
             self.column_support[joint.idx_v : joint.idx_v + joint.nv] = _support_columns(model, j)
+        # the supports as the kernels take them (kernels.points: start and index lists)
+        self.support_start, self.support_index = _compressed(self.support)
+        self.column_start, self.column_index = _compressed(self.column_support)
+        #: the placements read per sample: the joints ``first_joint ...`` (one block of
+        #: ``data.oMi``, ``n_placements`` rows of 12: ``kernels.points``' layout)
+        self.first_joint = self.joints[0]
+        self.n_placements = self.joints[-1] - self.first_joint + 1
+        #: for each frame: its parent joint's row among the placements
+        self.placement_of = np.array([j - self.first_joint for j in parents], dtype=np.intp)
+        self.joint_of = self.joint_of.astype(np.intp)
+        self.local = np.ascontiguousarray(self.local, dtype=float).reshape(-1, 3)
+        self._block = None  # (data, its placements' block): see placement_block
+
+    def placement_block(self, data: pin.Data) -> np.ndarray | None:
+        """The parent joints' placements in ``data``'s own memory, ``(n_placements, 12)``.
+
+        The bindings' ``SE3`` of ``data.oMi`` are references into a contiguous ``std::vector``
+        whose elements are the rotation (column-major) then the translation: one read-only
+        view over the block follows every evaluation, so a sample's placements are one copy
+        (reading each ``.homogeneous`` cost ~0.3 us a joint). ``None`` when the addresses do
+        not show that layout (then :meth:`read_placements` reads joint by joint).
+
+        Args:
+            data: the data the view follows (kept alive with it).
+
+        Returns:
+            The view, or ``None``.
+
+        """
+        if self._block is not None and self._block[0] is data:
+            return self._block[1]
+        oMi = data.oMi.tolist()  # references into data (not copies)
+        view = _placement_view(oMi[self.first_joint : self.first_joint + self.n_placements])
+        self._block = (data, view)
+        return view
 
     def read_placements(self, data: pin.Data, out: np.ndarray) -> None:
         """Read the placements of the parent joints.
 
         Args:
             data: after ``forwardKinematics`` (or ``computeJointJacobians``) at ``q``.
-            out: ``(n_joints, 4, 4)`` filled with the homogeneous ``oMi``.
+            out: ``(n_placements, 12)`` filled with ``oMi`` of the joints ``first_joint, ...``
+                (``kernels.points``' layout: the rotation column by column, the translation).
 
         """
+        block = self.placement_block(data)
+        if block is not None:
+            out[:] = block
+            return
         oMi = data.oMi.tolist()  # one conversion; indexing the StdVec costs ~1 us a read
-        for k, j in enumerate(self.joints):
-            out[k] = oMi[j].homogeneous
+        for k in range(self.n_placements):
+            H = oMi[self.first_joint + k].homogeneous
+            out[k, :9] = H[:3, :3].T.ravel()
+            out[k, 9:] = H[:3, 3]
 
-    def positions(self, H: np.ndarray) -> np.ndarray:
-        """World positions of the frame origins.
+    def empty_placements(self, n_samples: int) -> np.ndarray:
+        """``(n_samples, n_placements, 12)`` to be filled by :meth:`read_placements`.
 
         Args:
-            H: ``(N, n_joints, 4, 4)`` parent placements (:meth:`read_placements`).
+            n_samples: samples.
+
+        Returns:
+            An uninitialised array.
+
+        """
+        return np.empty((n_samples, self.n_placements, 12))
+
+    def positions(self, O: np.ndarray) -> np.ndarray:
+        """World positions of the frame origins, ``p = R l + t`` (``kernels.points``).
+
+        Args:
+            O: ``(N, n_placements, 12)`` parent placements (:meth:`read_placements`).
 
         Returns:
             ``(N, n_frames, 3)`` positions (m).
 
         """
-        Hf = np.take(H, self.joint_of, axis=1)  # np.take: ~3x faster than fancy indexing
-        return (Hf[..., :3, :3] @ self.local[..., None])[..., 0] + Hf[..., :3, 3]
+        O = np.ascontiguousarray(O, dtype=float)
+        P = np.empty((O.shape[0], len(self.frame_ids), 3))
+        point_kernels.frame_positions(O, self.placement_of, self.local, P)
+        return P
+
+    def rotations(self, O: np.ndarray) -> np.ndarray:
+        """The parent joints' rotations of the frames, ``(N, n_frames, 3, 3)``.
+
+        Args:
+            O: ``(N, n_placements, 12)`` parent placements (:meth:`read_placements`).
+
+        Returns:
+            World axes of each frame's parent joint.
+
+        """
+        R = np.take(O[..., :9], self.placement_of, axis=1).reshape(O.shape[0], -1, 3, 3)
+        return np.swapaxes(R, -1, -2)  # stored column by column
 
     def classical_accelerations(
         self, J: np.ndarray, dJ: np.ndarray | None, v: np.ndarray, P: np.ndarray
@@ -122,17 +188,48 @@ class FramePoints:
             Velocities (m/s) and classical accelerations (m/s^2) in world axes.
 
         """
-        if dJ is None:
-            twist, acc = self.joint_motions(J, v)
-            twist = np.take(twist, self.joint_of, axis=1)  # (N, n_f, 6)
-            acc = np.take(acc, self.joint_of, axis=1)
-        else:
-            masked_v = v[:, :, None] * self.support.T  # (N, nv, n_joints)
-            twist = np.take(np.swapaxes(J @ masked_v, 1, 2), self.joint_of, axis=1)
-            acc = np.take(np.swapaxes(dJ @ masked_v, 1, 2), self.joint_of, axis=1)
-        w = twist[..., 3:]
-        p_dot = twist[..., :3] + cross(w, P)
-        return p_dot, acc[..., :3] + cross(acc[..., 3:], P) + cross(w, p_dot)
+        twist, acc = self.joint_motions(J, v) if dJ is None else self.joint_rates(J, dJ, v)
+        return self.frame_motions(twist, acc, P)
+
+    def frame_motions(
+        self, twist: np.ndarray, acc: np.ndarray, P: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``p_dot`` and ``p_ddot`` (at ``a = 0``) from the parent joints' motions (module eq.).
+
+        Args:
+            twist: ``(N, n_joints, 6)`` the joints' twists (:meth:`joint_motions`).
+            acc: ``(N, n_joints, 6)`` their accelerations at ``a = 0``.
+            P: ``(N, n_frames, 3)`` positions.
+
+        Returns:
+            ``(N, n_frames, 3)`` velocities (m/s) and classical accelerations (m/s^2).
+
+        """
+        P = np.ascontiguousarray(P, dtype=float)
+        P_dot, P_ddot = np.empty(P.shape), np.empty(P.shape)
+        point_kernels.point_motions(twist, acc, self.joint_of, P, P_dot, P_ddot)
+        return P_dot, P_ddot
+
+    def joint_rates(
+        self, J: np.ndarray, dJ: np.ndarray, v: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Twists ``J_j v`` and accelerations ``dJ_j v`` of the parent joints (``data.dJ``).
+
+        Args:
+            J: ``(N, 6, nv)`` world Jacobians ``data.J``.
+            dJ: ``(N, 6, nv)`` their time variations ``data.dJ``.
+            v: ``(N, nv)`` velocities.
+
+        Returns:
+            ``(N, n_joints, 6)`` twists and accelerations at ``a = 0`` (world axes, origin).
+
+        """
+        J, dJ, v = (np.ascontiguousarray(x, dtype=float) for x in (J, dJ, v))
+        twist, acc = (np.empty((v.shape[0], len(self.joints), 6)) for _ in range(2))
+        point_kernels.joint_motions_from_rates(
+            J, dJ, v, self.support_start, self.support_index, twist, acc
+        )
+        return twist, acc
 
     def weighted_jacobians(
         self,
@@ -161,13 +258,45 @@ class FramePoints:
             ``(N, r, nv)`` rows.
 
         """
-        p = np.take(P, frames, axis=1)  # (N, r, 3)
-        a = np.empty(p.shape[:2] + (6,))
-        a[..., :3] = weights
-        a[..., 3:] = cross(p, weights)
-        out = np.matmul(a, J, out=out)
-        out *= np.take(self.support, np.take(self.joint_of, frames), axis=0)
+        J, P = (np.ascontiguousarray(x, dtype=float) for x in (J, P))
+        frames = np.asarray(frames, dtype=np.intp)
+        weights = np.asarray(weights, dtype=float)
+        weights = np.ascontiguousarray(weights[None] if weights.ndim == 2 else weights)
+        out = np.empty((J.shape[0], frames.size, J.shape[2])) if out is None else out
+        self.point_rows(J, P, frames, np.full(frames.size, -1, np.intp), weights, out)
         return out
+
+    def point_rows(
+        self,
+        J: np.ndarray,
+        P: np.ndarray,
+        first: np.ndarray,
+        second: np.ndarray,
+        weights: np.ndarray,
+        out: np.ndarray,
+    ) -> None:
+        """Rows ``w . (J_p1 - J_p2)`` (:meth:`weighted_jacobians`), by ``kernels.points``.
+
+        Args:
+            J: ``(N, 6, nv)`` world Jacobians (C-contiguous).
+            P: ``(N, n_frames, 3)`` the frames' positions (C-contiguous).
+            first: ``(r,)`` each row's frame (``np.intp``).
+            second: ``(r,)`` the frame whose rows are subtracted, or ``-1``.
+            weights: ``(1, r, 3)`` or ``(N, r, 3)`` the rows' vectors ``w``.
+            out: ``(N, r, nv)`` C-contiguous, written.
+
+        """
+        point_kernels.point_rows(
+            J,
+            P,
+            first,
+            second,
+            weights,
+            self.joint_of,
+            self.support_start,
+            self.support_index,
+            out,
+        )
 
     def joint_motions(self, J: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Twists and accelerations at ``a = 0`` of the parent joints, from ``J`` alone.
@@ -187,21 +316,56 @@ class FramePoints:
             v`` (world axes, at the world origin).
 
         """
-        N, nv = v.shape
-        # the samples' six rows stacked: each sum over columns is one (6 N, nv) matrix product
-        columns = J * v[:, None, :]  # (N, 6, nv): c_k
-        body = (columns.reshape(-1, nv) @ self.column_support.T).reshape(N, 6, nv)  # o_v
-        rates = np.empty_like(columns)  # (N, 6, nv): (dJ v)_i, the vectors down axis 1
-        lin, ang, w = columns[:, :3], columns[:, 3:], body[:, 3:]
-        cross(w, lin, out=rates[:, :3], axis=-2)
-        rates[:, :3] += cross(body[:, :3], ang, axis=-2)
-        cross(w, ang, out=rates[:, 3:], axis=-2)
-        n_joints = self.support.shape[0]
-        twist, acc = (
-            np.swapaxes((x.reshape(-1, nv) @ self.support.T).reshape(N, 6, n_joints), 1, 2)
-            for x in (columns, rates)
+        J, v = (np.ascontiguousarray(x, dtype=float) for x in (J, v))
+        twist, acc = (np.empty((v.shape[0], len(self.joints), 6)) for _ in range(2))
+        point_kernels.joint_motions(
+            J,
+            v,
+            self.column_start,
+            self.column_index,
+            self.support_start,
+            self.support_index,
+            np.empty((2, 6, v.shape[1])),
+            twist,
+            acc,
         )
         return twist, acc
+
+
+def _compressed(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The nonzero columns of each row of ``mask``: ``(start (rows + 1,), index)``."""
+    start = np.zeros(mask.shape[0] + 1, dtype=np.intp)
+    start[1:] = np.cumsum(np.count_nonzero(mask, axis=1))
+    return start, np.flatnonzero(np.ravel(mask)) % mask.shape[1]
+
+
+def _placement_view(placed: list) -> np.ndarray | None:
+    """One read-only ``(n, 12)`` view over consecutive ``SE3`` references, if laid out so.
+
+    Each ``SE3`` must hold its rotation column-major with the translation right after it, and
+    the next one must follow without a gap (the elements of one ``std::vector``), as the
+    addresses the bindings give show; else ``None``.
+    """
+
+    def address(a: np.ndarray) -> int:
+        return a.__array_interface__["data"][0]
+
+    rotations = [p.rotation for p in placed]
+    first, item = address(rotations[0]), rotations[0].itemsize
+    for k, p in enumerate(placed):
+        R, t = rotations[k], p.translation
+        if (
+            R.dtype != np.float64
+            or t.dtype != np.float64
+            or R.strides != (item, 3 * item)
+            or t.strides != (item,)
+            or address(R) != first + 12 * item * k
+            or address(t) != address(R) + 9 * item
+        ):
+            return None
+    return np.lib.stride_tricks.as_strided(
+        rotations[0], shape=(len(placed), 12), strides=(12 * item, item), writeable=False
+    )
 
 
 def _support_columns(model: pin.Model, joint_id: int) -> np.ndarray:
@@ -256,10 +420,13 @@ class PointRows:
         self.normals = self.normals.reshape(-1, 3)
         #: ``(n_planes,)`` plane offsets (m)
         self.offsets = np.array([float(offset) for _, _, offset in planes])
-        # the rows of :meth:`jacobians`: each row's first frame and vector, the contacts' second
-        self._first_frames = np.concatenate([np.repeat(self._first, 3), self._plane_points])
-        self._first_weights = np.concatenate([np.tile(np.eye(3), (n, 1)), self.normals])
-        self._second_frames = np.repeat(self._second, 3)
+        # the rows of :meth:`jacobians` as ``kernels.points.point_rows`` takes them: each row's
+        # frame, the contacts' second frame (-1: none) and the row's vector ``(1, rows, 3)``
+        self._row_first = np.concatenate([np.repeat(self._first, 3), self._plane_points])
+        self._row_first = self._row_first.astype(np.intp)
+        self._row_second = np.full(self._row_first.size, -1, np.intp)
+        self._row_second[: 3 * n] = np.repeat(self._second, 3)
+        self._row_weights = np.concatenate([np.tile(np.eye(3), (n, 1)), self.normals])[None]
 
     def values(self, X: np.ndarray, offsets: np.ndarray | float = 0.0) -> np.ndarray:
         """Row values from frame vectors (positions: the residual; accelerations: the drift).
@@ -335,9 +502,8 @@ class PointRows:
     ) -> tuple[np.ndarray, np.ndarray]:
         """The rows' Jacobians (the derivative of :meth:`values`) and the force points' ones.
 
-        One product with the world Jacobians (:meth:`FramePoints.weighted_jacobians`) for
-        every row's first term (a contact's ``J_1``, a plane's ``n . J``), the contacts' ``-J_2``
-        and the force points' ``J_p``, ``SUB_BLOCK`` samples at a time.
+        Each row ``w . (J_1 - J_2)`` (a contact's unit ``w``, a plane's ``n . J``) and the force
+        points' ``J_p`` from the world Jacobians (:meth:`FramePoints.point_rows`, compiled).
 
         Args:
             points: the :class:`FramePoints` of :attr:`frames`' frames followed by ``n_forces``
@@ -353,28 +519,19 @@ class PointRows:
 
         """
         N, nv = J.shape[0], J.shape[2]
-        n_contacts, m = self._first.size, self._first_frames.size
-        n_second = 3 * n_contacts
-        unit = np.eye(3)
-        # one product for all: the rows' first terms, the contacts' -J_2, the force points
-        force = np.repeat(len(self.frames.frame_ids) + np.arange(n_forces), 3)
-        frames = np.concatenate([self._first_frames, self._second_frames, force])
-        weights = np.concatenate(
-            [self._first_weights, np.tile(-unit, (n_contacts, 1)), np.tile(unit, (n_forces, 1))]
-        )
+        J, P = (np.ascontiguousarray(x, dtype=float) for x in (J, P))
+        weights = self._row_weights
         if self.quadric_rows.size:  # per sample: the planes' constant normals, the quadrics' n
             _, g, size = self._quadric_terms(P)
-            weights = np.repeat(weights[None], N, axis=0)
-            weights[:, 3 * n_contacts + self.quadric_rows] = g / size[..., None]
-        rows, J_f = np.empty((N, m, nv)), np.empty((n_forces, N, 3, nv))
-        part = np.empty((min(N, SUB_BLOCK), frames.size, nv))
-        for a in range(0, N, SUB_BLOCK):  # sub-blocks: the products stay in the cache
-            b = min(N, a + SUB_BLOCK)
-            w = weights if weights.ndim == 2 else weights[a:b]
-            out = points.weighted_jacobians(J[a:b], P[a:b], frames, w, out=part[: b - a])
-            np.add(out[:, :n_second], out[:, m : m + n_second], out=rows[a:b, :n_second])
-            rows[a:b, n_second:] = out[:, n_second:m]
-            J_f[:, a:b] = np.swapaxes(out[:, m + n_second :].reshape(b - a, n_forces, 3, nv), 0, 1)
+            weights = np.repeat(weights, N, axis=0)
+            weights[:, 3 * self._first.size + self.quadric_rows] = g / size[..., None]
+        rows = np.empty((N, self._row_first.size, nv))
+        points.point_rows(J, P, self._row_first, self._row_second, weights, rows)
+        J_f = np.empty((n_forces, N, 3, nv))
+        unit = np.eye(3)[None]
+        for i in range(n_forces):
+            frame = np.full(3, len(self.frames.frame_ids) + i, np.intp)
+            points.point_rows(J, P, frame, np.full(3, -1, np.intp), unit, J_f[i])
         return rows, J_f
 
 
@@ -411,26 +568,26 @@ class LocalDrifts:
             [model.frames[f].placement.rotation for f in self.points.frame_ids]
         ).reshape(-1, 3, 3)
 
-    def drifts(self, J: np.ndarray, dJ: np.ndarray, v: np.ndarray, H: np.ndarray) -> np.ndarray:
+    def drifts(self, J: np.ndarray, dJ: np.ndarray, v: np.ndarray, O: np.ndarray) -> np.ndarray:
         """``(N, n_rows)`` drifts (module formulas), in the constraints' order.
 
         Args:
             J: ``(N, 6, nv)`` world Jacobians ``data.J``.
             dJ: ``(N, 6, nv)`` their time variations ``data.dJ``.
             v: ``(N, nv)`` velocities.
-            H: ``(N, n_joints, 4, 4)`` parent joint placements (``FramePoints.read_placements``).
+            O: ``(N, n_placements, 12)`` parent joint placements (``FramePoints.read_placements``).
 
         Returns:
             The drifts (m/s^2, rad/s^2) in the axes of each constraint's first frame.
 
         """
         pts = self.points
-        masked_v = v[:, :, None] * pts.support.T  # (N, nv, n_joints)
-        twist = np.take(np.swapaxes(J @ masked_v, 1, 2), pts.joint_of, axis=1)  # (N, n_f, 6)
-        acc = np.take(np.swapaxes(dJ @ masked_v, 1, 2), pts.joint_of, axis=1)
-        P = pts.positions(H)  # (N, n_f, 3) frame origins
-        Hf = np.take(H, pts.joint_of, axis=1)
-        R = Hf[..., :3, :3] @ self.rotations  # (N, n_f, 3, 3) frame axes in the world
+        twist, acc = pts.joint_rates(J, dJ, v)
+        P = pts.positions(O)  # (N, n_f, 3) frame origins
+        p_dot, p_ddot = pts.frame_motions(twist, acc, P)
+        twist = np.take(twist, pts.joint_of, axis=1)  # (N, n_f, 6)
+        acc = np.take(acc, pts.joint_of, axis=1)
+        R = pts.rotations(O) @ self.rotations  # (N, n_f, 3, 3) frame axes in the world
         first, second = slice(0, 2 * self.n, 2), slice(1, 2 * self.n, 2)
         Rt, p1 = np.swapaxes(R[:, first], -1, -2), P[:, first]
 
@@ -449,9 +606,6 @@ class LocalDrifts:
         weld = alpha - np.concatenate(
             [cross(w1, nu[..., :3]) + cross(u1, nu[..., 3:]), cross(w1, nu[..., 3:])], axis=-1
         )
-        w = twist[..., 3:]
-        p_dot = twist[..., :3] + cross(w, P)
-        p_ddot = acc[..., :3] + cross(acc[..., 3:], P) + cross(w, p_dot)
         dp = rotate(p_dot[:, first] - p_dot[:, second])
         point = rotate(p_ddot[:, first] - p_ddot[:, second]) - cross(w1, dp)
         return np.concatenate(

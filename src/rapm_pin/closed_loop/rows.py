@@ -307,7 +307,7 @@ class ConstraintStack:
             # no Pinocchio pass: dJ v by Pinocchio's formula on the Jacobians read at Q
             return self._points.drifts(P, *bulk.point_motions(J, None, V, P))
         J, dJ = np.empty((N, 6, nv)), np.empty((N, 6, nv))
-        H = np.empty((N, len(bulk.joints), 4, 4))
+        H = bulk.empty_placements(N)
         for n in range(N):
             pin.computeJointJacobiansTimeVariation(self.model, self.data, Q[n], V[n])
             J[n], dJ[n] = self.data.J, self.data.dJ
