@@ -435,7 +435,7 @@ def _batch_point_rows(cm: ConstrainedModel, Q: np.ndarray, force_frames: list, t
             J_world[n] = joint_jacobians(model, data, Q[n])
             O[n] = block
     P = points.positions(O)
-    pos_res = np.abs(point_rows.residuals(P[:, :n_row_frames])).max(axis=1, initial=0.0)
+    pos_res = np.abs(point_rows.residuals(P)).max(axis=1, initial=0.0)  # the rows' frames
     for n in np.flatnonzero(pos_res > tol):  # rare: the seed is off the manifold
         _project_sample(cm, Q, n, tol, pos_res)
         evaluate(n)

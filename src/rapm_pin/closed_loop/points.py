@@ -413,11 +413,12 @@ class PointRows:
         #: the frame origins read per sample
         self.frames = FramePoints(model, frames)
         n = len(contacts)
-        self._first, self._second = np.arange(0, 2 * n, 2), np.arange(1, 2 * n, 2)
-        self._plane_points = np.arange(2 * n, len(frames))
+        self._first = np.arange(0, 2 * n, 2, dtype=np.intp)
+        self._second = np.arange(1, 2 * n, 2, dtype=np.intp)
+        self._plane_points = np.arange(2 * n, len(frames), dtype=np.intp)
         #: ``(n_planes, 3)`` plane normals
         self.normals = np.array([np.asarray(normal, float) for _, normal, _ in planes])
-        self.normals = self.normals.reshape(-1, 3)
+        self.normals = np.ascontiguousarray(self.normals.reshape(-1, 3))
         #: ``(n_planes,)`` plane offsets (m)
         self.offsets = np.array([float(offset) for _, _, offset in planes])
         # the rows of :meth:`jacobians` as ``kernels.points.point_rows`` takes them: each row's
@@ -432,7 +433,8 @@ class PointRows:
         """Row values from frame vectors (positions: the residual; accelerations: the drift).
 
         Args:
-            X: ``(N, n_frames, 3)`` positions or classical accelerations of the frames.
+            X: ``(N, n_frames, 3)`` positions or classical accelerations of the frames (any
+                frames after the rows' ones are not read).
             offsets: subtracted from the plane rows: ``self.offsets`` for positions, 0 for
                 accelerations (the drift of a fixed plane).
 
@@ -440,9 +442,13 @@ class PointRows:
             ``(N, n_rows)``: the contacts' ``x_1 - x_2`` (3 rows each), then ``n . x - offset``.
 
         """
-        contact = np.take(X, self._first, axis=1) - np.take(X, self._second, axis=1)
-        plane = np.einsum("npk,pk->np", np.take(X, self._plane_points, axis=1), self.normals)
-        return np.concatenate([contact.reshape(X.shape[0], -1), plane - offsets], axis=1)
+        X = np.ascontiguousarray(X, dtype=float)
+        offsets = np.array(np.broadcast_to(offsets, self.offsets.shape), dtype=float)
+        out = np.empty((X.shape[0], 3 * self._first.size + self._plane_points.size))
+        point_kernels.point_row_values(
+            X, self._first, self._second, self._plane_points, self.normals, offsets, out
+        )
+        return out
 
     def _quadric_terms(self, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The quadric rows' points ``(N, n_q, 3)``, ``g (N, n_q, 3)`` and ``|g| (N, n_q)``."""

@@ -189,3 +189,28 @@ def point_motions(twist, acc, joint_of, P, P_dot, P_ddot):
             P_ddot[n, f, 0] = acc[n, j, 0] + (e1 * p2 - e2 * p1) + (w1 * d2 - w2 * d1)
             P_ddot[n, f, 1] = acc[n, j, 1] + (e2 * p0 - e0 * p2) + (w2 * d0 - w0 * d2)
             P_ddot[n, f, 2] = acc[n, j, 2] + (e0 * p1 - e1 * p0) + (w0 * d1 - w1 * d0)
+
+
+@kernel
+def point_row_values(X, first, second, planes, normals, offsets, out):
+    """Row values from frame vectors: a contact's ``x_1 - x_2``, a plane's ``n . x - offset``.
+
+    Args:
+        X: ``(N, n_frames, 3)`` positions or classical accelerations of the frames.
+        first: ``(n_contacts,)`` each contact's first frame.
+        second: ``(n_contacts,)`` its second frame.
+        planes: ``(n_planes,)`` each plane's frame.
+        normals: ``(n_planes, 3)`` the planes' normals.
+        offsets: ``(n_planes,)`` subtracted from the plane rows.
+        out: ``(N, 3 n_contacts + n_planes)`` out: the contacts' 3 rows each, then the planes'.
+    """
+    n_contact_rows = 3 * first.size
+    for n in range(X.shape[0]):
+        for c in range(first.size):
+            a, b = first[c], second[c]
+            for r in range(3):
+                out[n, 3 * c + r] = X[n, a, r] - X[n, b, r]
+        for p in range(planes.size):
+            f = planes[p]
+            x = X[n, f, 0] * normals[p, 0] + X[n, f, 1] * normals[p, 1] + X[n, f, 2] * normals[p, 2]
+            out[n, n_contact_rows + p] = x - offsets[p]
