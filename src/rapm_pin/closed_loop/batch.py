@@ -449,13 +449,13 @@ class PointStates(NamedTuple):
 
     Attributes:
         P: ``(N, n_frames, 3)`` positions of the rows' frames (m).
-        H: ``(N, n_placements, 12)`` the parent joints' placements read
+        placements: ``(N, n_placements, 12)`` the parent joints' placements read
             (``FramePoints.read_placements``: the rotation column by column, the translation).
         J: ``(N, 6, nv)`` the world Jacobians ``data.J``.
     """
 
     P: np.ndarray
-    H: np.ndarray
+    placements: np.ndarray
     J: np.ndarray
 
 

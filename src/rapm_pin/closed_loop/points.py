@@ -3,8 +3,9 @@
 Reading one placement or one frame acceleration through the bindings costs about as much as a
 ``pin.rnea`` on a small tree, so a model whose rows are all point contacts (3-D contacts in
 ``LOCAL_WORLD_ALIGNED`` or ``WORLD``) and plane contacts reads, per sample, only the placements
-of the distinct parent joints and the world Jacobian ``J`` and its time variation ``dJ``
-(``pin.computeJointJacobiansTimeVariation``); the rest is array arithmetic over all samples.
+of the distinct parent joints and the world Jacobian ``J`` (and its time variation ``dJ``,
+``pin.computeJointJacobiansTimeVariation``, where the drift is not taken from ``J``); the rest is
+compiled arithmetic over all samples (``rapm_pin.kernels.points``).
 
 With ``J_j`` the columns of ``J`` on the support of joint ``j``, ``(v_j; w_j) = J_j v`` is the
 spatial velocity of the joint (world axes, at the world origin) and ``(a_j; alpha_j) = dJ_j v``

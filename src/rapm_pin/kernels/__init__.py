@@ -11,7 +11,9 @@
 - ``batch``: the same kernels looped over samples (``rapm_pin.kinematics``/``denoc`` call these);
 - ``workspace``: the single-sample kernels' workspace, one structref listed once (``FIELDS``);
 - ``online``: one compiled call from encoder state to torques (``rapm_pin.online``);
-- ``plant``: the lean plant's forward dynamics with friction (``simulation.LeanPlant``).
+- ``plant``: the lean plant's forward dynamics with friction (``simulation.LeanPlant``);
+- ``points``: the Pinocchio layer's point rows on Pinocchio's outputs (``closed_loop.points``:
+  frame positions, row Jacobians, joint and point motions; no kinematics of its own).
 
 Kernels write into arrays they are given and allocate nothing; the division-by-zero model is
 numpy's (NaN/inf, flagged by the checks) so a kernel never raises.
