@@ -5,6 +5,7 @@ The batch reads point rows in bulk (``closed_loop.points``), stacks every rigid 
 is compared with the path it replaces, on the RAPM and its 6RSS counterpart.
 """
 
+import copy
 from pathlib import Path
 
 import numpy as np
@@ -232,6 +233,11 @@ def test_placements_read_in_place_are_pinocchios_and_equal_the_joint_by_joint_re
             H = cm.data.oMi[frames.first_joint + k].homogeneous
             assert np.array_equal(O[k, :9].reshape(3, 3).T, H[:3, :3])
             assert np.array_equal(O[k, 9:], H[:3, 3])
+    frames_copy, data_copy = copy.deepcopy((frames, cm.data))  # the copy reads its own data
+    pin.forwardKinematics(cm.model, data_copy, Q[0])
+    frames_copy.read_placements(data_copy, O)
+    assert np.array_equal(O[-1, 9:], data_copy.oMi[frames.first_joint + len(O) - 1].translation)
+    assert not np.array_equal(O[-1, 9:], cm.data.oMi[frames.first_joint + len(O) - 1].translation)
     oMi = cm.data.oMi.tolist()
     assert points_module._placement_view([oMi[1], oMi[2], oMi[4]]) is None  # not one stride
     assert points_module._placement_view([oMi[1], pin.SE3(oMi[2])]) is None  # a copy

@@ -90,12 +90,19 @@ class FramePoints:
             The view, or ``None``.
 
         """
-        if self._block is not None and self._block[0] is data:
+        # the view is kept while it still starts where data's first placement is (a copied
+        # model's data, or a copied view, does not)
+        start = _address(data.oMi[self.first_joint].rotation)
+        if self._block is not None and self._block[0] is data and self._block[2] == start:
             return self._block[1]
         oMi = data.oMi.tolist()  # references into data (not copies)
         view = _placement_view(oMi[self.first_joint : self.first_joint + self.n_placements])
-        self._block = (data, view)
+        self._block = (data, view, None if view is None else _address(view))
         return view
+
+    def __getstate__(self) -> dict:
+        """A copy or a pickle holds no view of this data's memory (made again when read)."""
+        return {**self.__dict__, "_block": None}
 
     def read_placements(self, data: pin.Data, out: np.ndarray) -> None:
         """Read the placements of the parent joints.
@@ -106,7 +113,8 @@ class FramePoints:
                 (``kernels.points``' layout: the rotation column by column, the translation).
 
         """
-        block = self.placement_block(data)
+        known = self._block is not None and self._block[0] is data  # checked per batch, not here
+        block = self._block[1] if known else self.placement_block(data)
         if block is not None:
             out[:] = block
             return
@@ -340,6 +348,11 @@ def _compressed(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return start, np.flatnonzero(np.ravel(mask)) % mask.shape[1]
 
 
+def _address(a: np.ndarray) -> int:
+    """The address of an array's first element."""
+    return a.__array_interface__["data"][0]
+
+
 def _placement_view(placed: list) -> np.ndarray | None:
     """One read-only ``(n, 12)`` view over consecutive ``SE3`` references, if laid out so.
 
@@ -347,10 +360,7 @@ def _placement_view(placed: list) -> np.ndarray | None:
     the next one must follow without a gap (the elements of one ``std::vector``), as the
     addresses the bindings give show; else ``None``.
     """
-
-    def address(a: np.ndarray) -> int:
-        return a.__array_interface__["data"][0]
-
+    address = _address
     rotations = [p.rotation for p in placed]
     first, item = address(rotations[0]), rotations[0].itemsize
     for k, p in enumerate(placed):
