@@ -43,6 +43,7 @@ KERNEL_MODULES = (
     "rapm_pin.kernels.batch",
     "rapm_pin.kernels.online",
     "rapm_pin.kernels.plant",
+    "rapm_pin.kernels.closed_loop",
 )
 
 #: The stamp's file name in each cache directory.

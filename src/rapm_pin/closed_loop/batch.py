@@ -13,8 +13,11 @@ the same minimum-norm solution as the SVD of :mod:`.inverse` (``P S^T tau = P b`
 ``N^T S^T tau = N^T b``; ``lambda`` is unique when ``J_c`` has full row rank). A sample takes
 these formulas when both ranks are certain with a margin of 10 over ``rank_rtol``: ``J_c`` has
 full row rank (:func:`.rank.certainly_full_row_rank`) and the singular values of ``P S^T = N
-(N^T N)^-1 G``, whose condition number is at most ``cond(G) cond(N)``, are all kept. The other
-samples go through the SVDs of :func:`.inverse.minimum_norm`.
+(N^T N)^-1 G``, whose condition number is at most ``cond(G) cond(N)``, are all kept
+(``cond(G)^2 = cond(G G^T) <= tr(G G^T) |L^-1|_F^2`` from its Cholesky factor ``L``; where that
+bound, at most ``k^2`` times too large, does not suffice, by the eigenvalues of ``G G^T``).
+Per sample, in one compiled pass (:mod:`rapm_pin.kernels.closed_loop`). The other samples go
+through the SVDs of :func:`.inverse.minimum_norm`.
 
 For point rows (3-D contacts in ``LOCAL_WORLD_ALIGNED``, planes and quadric surfaces, e.g. the
 RAPM with flat or curved HKPs) Pinocchio runs once per sample: ``computeJointJacobians`` at
@@ -38,13 +41,14 @@ import pinocchio as pin
 from numpy.typing import ArrayLike
 
 from ..errors import ClosureError, ConstraintModelError
+from ..kernels import closed_loop as closed_loop_kernels
 from .arguments import configurations, numbers, point_forces, positive
-from .blocks import block_inverse, pattern_blocks
+from .blocks import block_inverse_and_bound, pattern_blocks
 from .constraints import jacobian_rows
 from .inverse import minimum_norm
 from .points import FramePoints
 from .projection import project_configuration
-from .rank import certainly_full_row_rank, frobenius2, single_blas_thread
+from .rank import frobenius2, single_blas_thread
 from .results import InverseDynamicsSamples
 
 if TYPE_CHECKING:  # the model binds batch_inverse_dynamics as its method
@@ -286,26 +290,32 @@ def solve_samples(
     Raises:
         InfeasibleMotionError: a sample beyond the actuators (``"sample n: "``).
     """
-    J, V, A, X, Jo_inv = state.J, state.V, state.A, state.X, state.Jo_inv
+    J, X, Jo_inv = np.ascontiguousarray(state.J, dtype=float), state.X, state.Jo_inv
     N, nv = state.rnea.shape
     sets = len(force_sets)
+    n_forces = max(map(len, force_sets), default=0)
+    F = np.zeros((n_forces, sets, N, 3))  # M a + h - J_f^T f, a missing force zero
+    for c, forces in enumerate(force_sets):
+        for i, force in enumerate(forces):
+            F[i, c] = np.asarray(force, float)
     B = np.empty((sets, N, nv))
-    B[:] = state.rnea
-    zero = np.zeros((N, 3))
-    for i in range(max(map(len, force_sets), default=0)):  # M a + h - J_f^T f, sets as columns
-        F = [
-            np.broadcast_to(np.asarray(forces[i], float), (N, 3)) if i < len(forces) else zero
-            for forces in force_sets
-        ]
-        B -= np.moveaxis(np.swapaxes(state.J_f[i], 1, 2) @ np.stack(F, axis=-1), -1, 0)
+    closed_loop_kernels.right_hand_sides(
+        np.ascontiguousarray(state.rnea, dtype=float),
+        np.ascontiguousarray(state.J_f[:n_forces], dtype=float),
+        F,
+        B,
+    )
     with single_blas_thread():
         solution = task_minimum_norm(cm, J, Jo_inv, X, B[0] if sets == 1 else B)
     tau, lam = solution.tau, solution.lam
-    rates = J @ np.stack([V, A], axis=-1)  # (N, m, 2): J v and J a
+    rates = np.empty(2)  # max |J v|, max |J a + drift|
+    closed_loop_kernels.rate_residuals(
+        J, *(np.ascontiguousarray(a, dtype=float) for a in (state.V, state.A, state.drift)), rates
+    )
     residuals = dict(
         position=float(state.position.max(initial=0.0)),
-        velocity=float(np.abs(rates[..., 0]).max(initial=0.0)),
-        acceleration=float(np.abs(rates[..., 1] + state.drift).max(initial=0.0)),
+        velocity=float(rates[0]),
+        acceleration=float(rates[1]),
         dynamics=float(solution.residual.max(initial=0.0)),
     )
     return tau.reshape(sets, N, -1), lam.reshape(sets, N, -1), residuals
@@ -326,16 +336,18 @@ def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:
 
     """
     o = cm.other_v
-    blocks = pattern_blocks(np.any(J != 0, axis=0)[:, o])
+    J = np.ascontiguousarray(J, dtype=float)
+    pattern = np.zeros((o.size, o.size), bool)
+    closed_loop_kernels.nonzero_pattern(J, o.astype(np.int64), pattern)
+    blocks = pattern_blocks(pattern)
     try:
         if blocks is None:
             Jo = _pick(J, o, 2)
-            inv, size2_Jo = np.linalg.inv(Jo), frobenius2(Jo)
+            inv = np.linalg.inv(Jo)
+            with np.errstate(over="ignore", invalid="ignore"):
+                size = np.sqrt(frobenius2(inv) * frobenius2(Jo))
         else:  # block triangular (the RAPM: the planes' 2 x 2, then a 3 x 3 per chain)
-            inv = block_inverse(J, blocks, o)  # J_o read in place, not gathered
-            size2_Jo = np.einsum("nij,nij->nj", J, J)[:, o].sum(axis=1)
-        with np.errstate(over="ignore", invalid="ignore"):
-            size = np.sqrt(frobenius2(inv) * size2_Jo)
+            inv, size = block_inverse_and_bound(J, blocks, o)  # J_o read in place
         # LU meets an exact zero pivot only by luck of rounding: judge by the condition bound
         singular = ~(size < 1.0 / np.finfo(float).eps)
     except np.linalg.LinAlgError:
@@ -535,33 +547,36 @@ def task_minimum_norm(
     n_samples, m, nv = J.shape
     t, o, actuation = cm.task_v, cm.other_v, cm.actuation_matrix
     k, na = t.size, actuation.shape[1]
-    # G = (S N)^T with N = [I; -X] (rank.task_basis), without forming N: S^T_t - X^T S^T_o
-    G = actuation[t] - np.swapaxes(X, 1, 2) @ actuation[o]  # (N, k, na)
-    GGt = G @ np.swapaxes(G, 1, 2)
-    w_G = np.linalg.eigvalsh(GGt)  # cond(G)^2 = w_max / w_min
-    # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
-    cond2_N = 1.0 + frobenius2(X)
+    sets = B.shape[0] if B.ndim == 3 else 1
+    tau, lam = np.empty((sets, n_samples, na)), np.empty((sets, n_samples, m))
+    resid, GGt = np.empty((sets, n_samples)), np.empty((n_samples, k, k))
+    status = np.empty(n_samples, np.int64)
     rtol = cm.tolerances.rank_rtol
-    margin = (0.1 / rtol) ** 2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cond2 = (w_G[:, -1] / w_G[:, 0]) * cond2_N
-    fast = (w_G[:, 0] > 0) & (cond2 < margin) & certainly_full_row_rank(J, Jo_inv, rtol)
-    fast &= k <= na
+    margin = (0.1 / rtol) ** 2  # on cond(G)^2 cond(N)^2
+    contiguous = (np.ascontiguousarray(a, dtype=float) for a in (J, Jo_inv, X, actuation))
+    closed_loop_kernels.task_minimum_norms(
+        *contiguous,
+        t.astype(np.int64),
+        o.astype(np.int64),
+        np.ascontiguousarray(B.reshape(sets, n_samples, nv), dtype=float),
+        0.1 / rtol,
+        margin,
+        tau,
+        lam,
+        resid,
+        GGt,
+        status,
+    )
+    fast = status == closed_loop_kernels.CERTIFIED
+    undecided = np.flatnonzero(status == closed_loop_kernels.UNDECIDED)
+    if undecided.size:  # the Cholesky bound (at most k^2 too large) was not enough: eigenvalues
+        w_G = np.linalg.eigvalsh(GGt[undecided])  # cond(G)^2 = w_max / w_min
+        # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cond2 = (w_G[:, -1] / w_G[:, 0]) * (1.0 + frobenius2(X[undecided]))
+        fast[undecided] = (w_G[:, 0] > 0) & (cond2 < margin)
     rank = np.full(n_samples, m)
     internal = np.full(n_samples, na - k)
-    # every sample through the fast formulas (no gathers), the doubtful ones overwritten; the
-    # sets are the columns of one right-hand side per sample (one LU per sample, not per set)
-    GGt[~fast] = np.eye(k)
-    sets = B.shape[0] if B.ndim == 3 else 1
-    rhs = np.ascontiguousarray(np.moveaxis(B.reshape(sets, n_samples, nv), 0, -1))  # (N, nv, s)
-    with np.errstate(all="ignore"):
-        Ntb = _pick(rhs, t, 1) - np.swapaxes(X, 1, 2) @ _pick(rhs, o, 1)
-        tau = np.swapaxes(G, 1, 2) @ np.linalg.solve(GGt, Ntb)  # (N, na, sets)
-        rest = rhs - actuation @ tau
-        lam = np.swapaxes(Jo_inv, 1, 2) @ _pick(rest, o, 1)  # (N, m, sets)
-        rest -= np.swapaxes(J, 1, 2) @ lam
-        resid = np.abs(rest).max(axis=1, initial=0.0)  # (N, sets)
-    tau, lam, resid = (np.ascontiguousarray(np.moveaxis(a, -1, 0)) for a in (tau, lam, resid))
     if B.ndim == 2:
         tau, lam, resid = tau[0], lam[0], resid[0]
     slow = np.flatnonzero(~fast)

@@ -20,11 +20,12 @@ formula, exactly), so the structure never assumes what the data do not show.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
 
-from ..spatial import cross
+from ..kernels import closed_loop as closed_loop_kernels
 
 
 class Stage(NamedTuple):
@@ -115,7 +116,7 @@ def _cached_blocks(shape: tuple[int, int], bits: bytes) -> tuple[Stage, ...] | N
 
 
 def block_inverse(
-    Jo: np.ndarray, stages: list[Stage], columns: np.ndarray | None = None
+    Jo: np.ndarray, stages: Sequence[Stage], columns: np.ndarray | None = None
 ) -> np.ndarray:
     """``J_o^-1`` of every sample by block forward substitution (module equation).
 
@@ -129,36 +130,74 @@ def block_inverse(
     Returns:
         ``(N, m, m)`` inverses (not finite where a diagonal block is singular).
     """
-    N, m, n = Jo.shape
+    return block_inverse_and_bound(Jo, stages, columns)[0]
+
+
+def block_inverse_and_bound(
+    Jo: np.ndarray, stages: Sequence[Stage], columns: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`block_inverse` and the bound ``|J_o|_F |J_o^-1|_F >= cond(J_o)`` of each sample.
+
+    One compiled pass over the samples (``kernels.closed_loop.block_inverses``).
+
+    Args:
+        Jo: as :func:`block_inverse`.
+        stages: :func:`triangular_blocks` of their pattern.
+        columns: as :func:`block_inverse`.
+
+    Returns:
+        ``(N, m, m)`` inverses and ``(N,)`` bounds (NaN or inf where a diagonal block is
+        singular).
+    """
+    N, m, _ = Jo.shape
     column = np.arange(m) if columns is None else np.asarray(columns)
-    inv = np.zeros((N, m, m))
-    flat_Jo, flat_inv = Jo.reshape(N, m * n), inv.reshape(N, m * m)
+    inv, size = np.empty((N, m, m)), np.empty(N)
+    closed_loop_kernels.block_inverses(
+        np.ascontiguousarray(Jo, dtype=float), column.astype(np.int64), *_packed(stages), inv, size
+    )
+    return inv, size
 
-    def gather(flat: np.ndarray, index: np.ndarray) -> np.ndarray:
-        # one take of the flat indices: ~3x faster than broadcast fancy indexing
-        return np.take(flat, index.ravel(), axis=1).reshape(N, *index.shape)
 
-    with np.errstate(all="ignore"):
-        for stage in stages:
-            cols = stage.cols[:, :, None]
-            block = stage.rows[:, :, None] * n + column[stage.cols[:, None, :]]
-            D_inv = small_inverse(gather(flat_Jo, block))
-            put = (cols * m + stage.rows[:, None, :]).ravel()
-            flat_inv[:, put] = D_inv.reshape(N, -1)  # Y[c_k, r_k] = D_k^-1
-            if stage.earlier.size:  # Y[c_k, r_<k] = -D_k^-1 J_o[r_k, c_<k] Y[c_<k, r_<k]
-                index = stage.rows[:, :, None] * n + column[stage.earlier]
-                coupling = gather(flat_Jo, index)  # (N, s, b, p)
-                solved = gather(flat_inv, stage.earlier[:, None] * m + stage.earlier_rows)
-                term = -(D_inv @ (coupling @ solved[:, None]))
-                flat_inv[:, (cols * m + stage.earlier_rows).ravel()] = term.reshape(N, -1)
-    return inv
+def _packed(stages: Sequence[Stage]) -> tuple[np.ndarray, ...]:
+    """The stages' blocks as the padded arrays of :mod:`rapm_pin.kernels.closed_loop`.
+
+    ``sizes (K,)``, ``rows, cols (K, b_max)``, ``n_earlier (K,)``, ``earlier, earlier_rows
+    (K, m)``, one row per diagonal block in the order of the substitution.
+    """
+    key = id(stages)
+    hit = _PACKED.get(key)
+    if hit is not None and hit[0] is stages:
+        return hit[1]
+    blocks = [(stage, r, c) for stage in stages for r, c in zip(stage.rows, stage.cols)]
+    K = len(blocks)
+    b_max = max(stage.rows.shape[1] for stage in stages)
+    m = sum(stage.rows.size for stage in stages)
+    sizes, n_earlier = np.zeros(K, np.int64), np.zeros(K, np.int64)
+    rows, cols = np.zeros((K, b_max), np.int64), np.zeros((K, b_max), np.int64)
+    earlier, earlier_rows = np.zeros((K, m), np.int64), np.zeros((K, m), np.int64)
+    for k, (stage, r, c) in enumerate(blocks):
+        sizes[k], n_earlier[k] = r.size, stage.earlier.size
+        rows[k, : r.size], cols[k, : r.size] = r, c
+        earlier[k, : stage.earlier.size] = stage.earlier
+        earlier_rows[k, : stage.earlier.size] = stage.earlier_rows
+    packed = (sizes, rows, cols, n_earlier, earlier, earlier_rows)
+    if isinstance(stages, tuple):  # the shared stages of pattern_blocks: packed once
+        if len(_PACKED) >= 64:
+            _PACKED.clear()
+        _PACKED[key] = (stages, packed)
+    return packed
+
+
+#: id of a tuple of stages -> (the stages, kept alive, and their packed arrays)
+_PACKED: dict[int, tuple[tuple[Stage, ...], tuple[np.ndarray, ...]]] = {}
 
 
 def small_inverse(D: np.ndarray) -> np.ndarray:
     """Inverses of many small matrices: closed form (adjugate over determinant) up to 3 x 3.
 
-    LAPACK's per-matrix call costs more than the arithmetic of a 3 x 3 (7500 of them: 2.6 ms
-    by ``np.linalg.inv``, ~0.3 ms here).
+    LAPACK's per-matrix call costs more than the arithmetic of a 3 x 3; beyond, LU with partial
+    pivoting (``kernels.closed_loop.invert``, the diagonal blocks' inverse of
+    :func:`block_inverse`).
 
     Args:
         D: ``(..., b, b)`` matrices.
@@ -167,21 +206,7 @@ def small_inverse(D: np.ndarray) -> np.ndarray:
         ``(..., b, b)`` inverses (not finite where a matrix is exactly singular).
     """
     b = D.shape[-1]
-    with np.errstate(all="ignore"):
-        if b == 1:
-            return 1.0 / D
-        if b == 2:
-            a, c, d, e = D[..., 0, 0], D[..., 0, 1], D[..., 1, 0], D[..., 1, 1]
-            adj = np.stack([np.stack([e, -c], -1), np.stack([-d, a], -1)], -2)
-            return adj / (a * e - c * d)[..., None, None]
-        if b == 3:
-            r0, r1, r2 = D[..., 0, :], D[..., 1, :], D[..., 2, :]
-            adj = np.empty(D.shape)  # columns: the rows' cross products
-            for k, (u, w) in enumerate(((r1, r2), (r2, r0), (r0, r1))):
-                cross(u, w, out=adj[..., :, k])
-            det = np.einsum("...i,...i->...", r0, adj[..., :, 0])
-            return adj / det[..., None, None]
-        try:
-            return np.linalg.inv(D)
-        except np.linalg.LinAlgError:  # an exactly singular matrix: flagged by the caller
-            return np.full_like(D, np.nan)
+    flat = np.ascontiguousarray(np.reshape(D, (-1, b, b)), dtype=float)
+    out = np.empty_like(flat)
+    closed_loop_kernels.inverses(flat, out)
+    return out.reshape(D.shape)

@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ConstraintModelError
+from ..kernels import closed_loop as closed_loop_kernels
 
 
 @dataclass(frozen=True)
@@ -170,9 +171,12 @@ def certainly_full_row_rank(
         ``(...)`` booleans; ``False`` means "not certain", never "rank deficient".
 
     """
-    with np.errstate(over="ignore", invalid="ignore"):
-        bound = np.sqrt(frobenius2(Jo_inv) * frobenius2(J))
-    return bound < 0.1 / rtol
+    m, nv = J.shape[-2:]
+    flat_J = np.ascontiguousarray(np.reshape(J, (-1, m, nv)), dtype=float)
+    flat_inv = np.ascontiguousarray(np.reshape(Jo_inv, (-1, m, m)), dtype=float)
+    out = np.empty(flat_J.shape[0], bool)
+    closed_loop_kernels.full_row_rank_certificates(flat_J, flat_inv, 0.1 / rtol, out)
+    return out.reshape(J.shape[:-2])
 
 
 def frobenius2(A: np.ndarray) -> np.ndarray:
