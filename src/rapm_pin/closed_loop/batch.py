@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike
 from ..errors import ClosureError, ConstraintModelError
 from ..kernels import closed_loop as closed_loop_kernels
 from .arguments import configurations, numbers, point_forces, positive
-from .blocks import block_inverse_and_bound, pattern_blocks
+from .blocks import block_solve, pattern_blocks
 from .constraints import jacobian_rows
 from .inverse import minimum_norm
 from .points import FramePoints
@@ -171,8 +171,7 @@ def complete_samples(
     t, o = cm.task_v, cm.other_v
     with single_blas_thread():  # the (6 N, nv) products of the drift: one thread (rank.py)
         J, J_f, pos_res, P = batch_rows(cm, Q, force_frames, tol)
-        Jo_inv = task_inverses(cm, J)
-        X = Jo_inv @ _pick(J, t, 2)  # dv_o / dv_t
+        Jo_inv, X = task_inverses_and_map(cm, J)  # X: dv_o / dv_t
         V = np.empty((N, nv))
         V[:, t] = V_task
         V[:, o] = -(X @ V_task[..., None])[..., 0]
@@ -335,19 +334,55 @@ def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:
         ConstraintModelError: ``J_o`` singular at a sample (names the first).
 
     """
-    o = cm.other_v
+    return task_inverses_and_map(cm, J)[0]
+
+
+def task_inverses_and_map(cm: ConstrainedModel, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`task_inverses` and ``X = J_o^-1 J_t`` (``dv_o / dv_t``), in one pass.
+
+    A block-triangular ``J_o`` is solved with the stages of the pattern this model's last
+    samples had (:mod:`.blocks`), checked in the same pass against the pattern of these
+    samples: where it differs, solved again with theirs (the numbers are always those of the
+    samples' own pattern).
+
+    Args:
+        cm: the constrained model (its ``other_v`` and ``task_v``).
+        J: ``(N, m, nv)`` constraint rows, ``m = len(other_v)``.
+
+    Returns:
+        ``(N, m, m)`` inverses of the other joints' columns and ``(N, m, k)`` ``X``.
+
+    Raises:
+        ConstraintModelError: ``J_o`` singular at a sample (names the first).
+    """
+    o, t = cm.other_v, cm.task_v
     J = np.ascontiguousarray(J, dtype=float)
-    pattern = np.zeros((o.size, o.size), bool)
-    closed_loop_kernels.nonzero_pattern(J, o.astype(np.int64), pattern)
-    blocks = pattern_blocks(pattern)
+    key = (J.shape[1:], o.tobytes(), t.tobytes())
+    pattern = _LAST_PATTERN.get(key)
+    if pattern is None:
+        total = np.empty(J.shape[1:])  # sum over the samples of |J|: their pattern
+        closed_loop_kernels.nonzero_pattern(J, total)
+        pattern = total[:, o] != 0
     try:
-        if blocks is None:
-            Jo = _pick(J, o, 2)
-            inv = np.linalg.inv(Jo)
-            with np.errstate(over="ignore", invalid="ignore"):
-                size = np.sqrt(frobenius2(inv) * frobenius2(Jo))
-        else:  # block triangular (the RAPM: the planes' 2 x 2, then a 3 x 3 per chain)
-            inv, size = block_inverse_and_bound(J, blocks, o)  # J_o read in place
+        while True:
+            blocks = pattern_blocks(pattern)
+            if blocks is None:
+                Jo = _pick(J, o, 2)
+                inv = np.linalg.inv(Jo)
+                X = inv @ _pick(J, t, 2)
+                with np.errstate(over="ignore", invalid="ignore"):
+                    size = np.sqrt(frobenius2(inv) * frobenius2(Jo))
+                break
+            # block triangular (the RAPM: the planes' 2 x 2, then a 3 x 3 per chain)
+            solution = block_solve(J, blocks, o, t)  # J_o read in place
+            seen = solution.magnitudes[:, o] != 0
+            if np.array_equal(seen, pattern):
+                inv, X, size = solution.inv, solution.X, solution.bound
+                break
+            pattern = seen  # the stages of another pattern: again with these samples' own
+        if len(_LAST_PATTERN) >= 64:
+            _LAST_PATTERN.clear()
+        _LAST_PATTERN[key] = pattern
         # LU meets an exact zero pivot only by luck of rounding: judge by the condition bound
         singular = ~(size < 1.0 / np.finfo(float).eps)
     except np.linalg.LinAlgError:
@@ -359,7 +394,11 @@ def task_inverses(cm: ConstrainedModel, J: np.ndarray) -> np.ndarray:
             f"task joints {list(cm.task)}: not independent coordinates of the motion here "
             "(the other joints' columns are singular)"
         )
-    return inv
+    return inv, X
+
+
+#: the pattern of ``J_o`` of the last samples, by (rows' shape, other and task columns)
+_LAST_PATTERN: dict[tuple, np.ndarray] = {}
 
 
 def batch_rows(
@@ -553,17 +592,20 @@ def task_minimum_norm(
     status = np.empty(n_samples, np.int64)
     rtol = cm.tolerances.rank_rtol
     margin = (0.1 / rtol) ** 2  # on cond(G)^2 cond(N)^2
-    contiguous = (np.ascontiguousarray(a, dtype=float) for a in (J, Jo_inv, X, actuation))
+    S_nz = np.argwhere(actuation != 0)  # (row, column, the row's place in o or -1)
+    place = np.full(nv, -1)
+    place[o] = np.arange(m)
+    S_nz = np.column_stack([S_nz, place[S_nz[:, 0]]]).astype(np.int64)
     closed_loop_kernels.task_minimum_norms(
-        *contiguous,
+        *(np.ascontiguousarray(a, dtype=float) for a in (J, Jo_inv, X, actuation[t])),
+        S_nz,
+        actuation[S_nz[:, 0], S_nz[:, 1]].astype(float),
         t.astype(np.int64),
         o.astype(np.int64),
         np.ascontiguousarray(B.reshape(sets, n_samples, nv), dtype=float),
         0.1 / rtol,
         margin,
-        tau,
-        lam,
-        resid,
+        (tau, lam, resid),
         GGt,
         status,
     )

@@ -130,32 +130,59 @@ def block_inverse(
     Returns:
         ``(N, m, m)`` inverses (not finite where a diagonal block is singular).
     """
-    return block_inverse_and_bound(Jo, stages, columns)[0]
+    return block_solve(Jo, stages, columns).inv
 
 
-def block_inverse_and_bound(
-    Jo: np.ndarray, stages: Sequence[Stage], columns: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`block_inverse` and the bound ``|J_o|_F |J_o^-1|_F >= cond(J_o)`` of each sample.
+class BlockSolution(NamedTuple):
+    """What :func:`block_solve` computes in its one pass over the samples.
+
+    Attributes:
+        inv: ``(N, m, m)`` ``J_o^-1`` (not finite where a diagonal block is singular).
+        X: ``(N, m, k)`` ``J_o^-1 J_t``, ``J_t`` the task columns.
+        bound: ``(N,)`` ``|J_o|_F |J_o^-1|_F >= cond(J_o)`` (NaN or inf where singular).
+        magnitudes: ``(m, n)`` the sums over the samples of ``|J|``: zero exactly where every
+            sample's entry is (the pattern the stages must be those of).
+    """
+
+    inv: np.ndarray
+    X: np.ndarray
+    bound: np.ndarray
+    magnitudes: np.ndarray
+
+
+def block_solve(
+    J: np.ndarray,
+    stages: Sequence[Stage],
+    columns: np.ndarray | None = None,
+    task_columns: np.ndarray | None = None,
+) -> BlockSolution:
+    """:func:`block_inverse` with ``J_o^-1 J_t``, the singularity bound and the pattern.
 
     One compiled pass over the samples (``kernels.closed_loop.block_inverses``).
 
     Args:
-        Jo: as :func:`block_inverse`.
-        stages: :func:`triangular_blocks` of their pattern.
+        J: as ``Jo`` of :func:`block_inverse`.
+        stages: :func:`triangular_blocks` of the pattern of ``J_o``.
         columns: as :func:`block_inverse`.
+        task_columns: ``(k,)`` the columns ``J_t`` among ``J``'s (none: ``k = 0``).
 
     Returns:
-        ``(N, m, m)`` inverses and ``(N,)`` bounds (NaN or inf where a diagonal block is
-        singular).
+        The :class:`BlockSolution`.
     """
-    N, m, _ = Jo.shape
+    N, m, n = J.shape
     column = np.arange(m) if columns is None else np.asarray(columns)
-    inv, size = np.empty((N, m, m)), np.empty(N)
-    closed_loop_kernels.block_inverses(
-        np.ascontiguousarray(Jo, dtype=float), column.astype(np.int64), *_packed(stages), inv, size
+    task = np.zeros(0, np.int64) if task_columns is None else np.asarray(task_columns, np.int64)
+    out = BlockSolution(
+        np.empty((N, m, m)), np.empty((N, m, task.size)), np.empty(N), np.empty((m, n))
     )
-    return inv, size
+    closed_loop_kernels.block_inverses(
+        np.ascontiguousarray(J, dtype=float),
+        column.astype(np.int64),
+        task,
+        *_packed(stages),
+        tuple(out),
+    )
+    return out
 
 
 def _packed(stages: Sequence[Stage]) -> tuple[np.ndarray, ...]:

@@ -43,14 +43,25 @@ def max_abs(r, x):
 
 
 @kernel
-def nonzero_pattern(J, o, pattern):
-    """``pattern |= J[n, :, o] != 0`` over every sample ``n`` (``pattern (m, m)`` booleans)."""
-    N, m = J.shape[0], J.shape[1]
-    for n in range(N):
-        for i in range(m):
-            for j in range(o.shape[0]):
-                if J[n, i, o[j]] != 0.0:
-                    pattern[i, j] = True
+def add_magnitudes(J, total):
+    """``total += |J|`` elementwise (``J, total (m, n)``; contiguous rows: vectorised)."""
+    for i in range(J.shape[0]):
+        for v in range(J.shape[1]):
+            total[i, v] += abs(J[i, v])
+
+
+@runtime_kernel
+def nonzero_pattern(J, total):
+    """``total[i, v] = sum_n |J[n, i, v]|``: nonzero (or NaN) where some sample's entry is.
+
+    A sum of magnitudes is zero only when every term is (no cancellation, no underflow of
+    positive terms to zero).
+    """
+    for i in range(total.shape[0]):
+        for v in range(total.shape[1]):
+            total[i, v] = 0.0
+    for n in range(J.shape[0]):
+        add_magnitudes(J[n], total)
 
 
 @kernel
@@ -119,62 +130,104 @@ def inverses(D, out):
         invert(D[n], b, out[n], lu, piv)
 
 
+@kernel(fastmath={"reassoc", "nsz"})
+def sum_squares(A):
+    """``|A|_F^2`` of a 2-D array (reassociated: SIMD, not one chain of additions)."""
+    s = 0.0
+    for i in range(A.shape[0]):
+        for j in range(A.shape[1]):
+            s += A[i, j] * A[i, j]
+    return s
+
+
 @kernel
 def block_inverse_sample(
-    J, o, sizes, rows, cols, n_earlier, earlier, earlier_rows, inv, D, D_inv, T, lu, piv
+    J, o, sizes, rows, cols, n_earlier, earlier, earlier_rows, inv, D, D_inv, C, T, lu, piv
 ):
     """``Y = J_o^-1`` of one sample by block forward substitution (``blocks`` module equation).
 
     ``J (m, n)`` the sample's rows, ``J_o`` its columns ``o``; ``inv (m, m)`` is overwritten.
-    Scratch: ``D, D_inv, lu (b_max, b_max)``, ``T (b_max, m)``, ``piv (b_max,)``.
-    Returns ``|J_o|_F^2 |Y|_F^2`` (NaN or inf where a block is singular).
+    Scratch: ``D, D_inv, lu (b_max, b_max)``, ``C, T (b_max, m)``, ``piv (b_max,)``.
+    Returns ``|J_o|_F^2 |Y|_F^2`` (NaN or inf where a block is singular); ``|J_o|_F^2`` from
+    the entries read, the only ones of the pattern (every other entry is zero).
     """
     m = inv.shape[0]
     for i in range(m):
         for j in range(m):
             inv[i, j] = 0.0
+    size_Jo = 0.0
     for k in range(sizes.shape[0]):
-        b = sizes[k]
+        b, p = sizes[k], n_earlier[k]
+        part = 0.0  # a sum per block: short chains of additions
         for i in range(b):
+            r = rows[k, i]
             for j in range(b):
-                D[i, j] = J[rows[k, i], o[cols[k, j]]]
+                D[i, j] = J[r, o[cols[k, j]]]
+                part += D[i, j] * D[i, j]
+            for e in range(p):
+                C[i, e] = J[r, o[earlier[k, e]]]
+                part += C[i, e] * C[i, e]
+        size_Jo += part
         invert(D, b, D_inv, lu, piv)
         for i in range(b):  # Y[c_k, r_k] = D_k^-1
             for j in range(b):
                 inv[cols[k, i], rows[k, j]] = D_inv[i, j]
-        p = n_earlier[k]
         if p == 0:
             continue
         # Y[c_k, r_<k] = -D_k^-1 (J_o[r_k, c_<k] Y[c_<k, r_<k])
         for i in range(b):
             for f in range(p):
-                s = 0.0
-                for e in range(p):
-                    s += J[rows[k, i], o[earlier[k, e]]] * inv[earlier[k, e], earlier_rows[k, f]]
-                T[i, f] = s
+                T[i, f] = 0.0
+            for e in range(p):
+                c, ce = C[i, e], earlier[k, e]
+                for f in range(p):
+                    T[i, f] += c * inv[ce, earlier_rows[k, f]]
         for i in range(b):
+            ci = cols[k, i]
             for f in range(p):
                 s = 0.0
                 for j in range(b):
                     s += D_inv[i, j] * T[j, f]
-                inv[cols[k, i], earlier_rows[k, f]] = -s
-    size_Jo, size_inv = 0.0, 0.0
-    for i in range(m):
-        for j in range(m):
-            size_Jo += J[i, o[j]] * J[i, o[j]]
-            size_inv += inv[i, j] * inv[i, j]
-    return size_Jo * size_inv
+                inv[ci, earlier_rows[k, f]] = -s
+    return size_Jo * sum_squares(inv)
+
+
+@kernel
+def task_map_sample(J, inv, t, sizes, rows, cols, n_earlier, earlier_rows, X):
+    """``X = J_o^-1 J_t`` of one sample from its block inverse (``J (m, n)``, ``X (m, k)``).
+
+    Row ``c_k`` of ``J_o^-1`` is nonzero in the columns ``r_k`` and ``r_<k`` only: ``(b + p)
+    k`` products a row instead of ``m k``.
+    """
+    k = t.shape[0]
+    for K in range(sizes.shape[0]):
+        b, p = sizes[K], n_earlier[K]
+        for i in range(b):
+            c = cols[K, i]
+            for j in range(k):
+                X[c, j] = 0.0
+            for e in range(b + p):
+                r = rows[K, e] if e < b else earlier_rows[K, e - b]
+                y = inv[c, r]
+                for j in range(k):
+                    X[c, j] += y * J[r, t[j]]
 
 
 @runtime_kernel
-def block_inverses(J, o, sizes, rows, cols, n_earlier, earlier, earlier_rows, inv, size):
-    """``block_inverse_sample`` of every sample of ``J (N, m, n)``.
+def block_inverses(J, o, t, sizes, rows, cols, n_earlier, earlier, earlier_rows, out):
+    """``block_inverse_sample`` and ``task_map_sample`` of every sample of ``J (N, m, n)``.
 
-    Into ``inv (N, m, m)`` and ``size (N,)``, the bounds ``|J_o|_F |J_o^-1|_F``.
+    ``out = (inv (N, m, m), X (N, m, k), size (N,), total (m, n))``: the inverses, ``J_o^-1
+    J_t``, the bounds ``|J_o|_F |J_o^-1|_F`` and the sums over the samples of ``|J|`` (their
+    pattern, to check the stages' against: ``nonzero_pattern``), in one pass over ``J``.
     """
+    inv, X, size, total = out
     b_max, m = rows.shape[1], inv.shape[1]
     D, D_inv, lu = np.empty((b_max, b_max)), np.empty((b_max, b_max)), np.empty((b_max, b_max))
-    T, piv = np.empty((b_max, m)), np.empty(b_max, np.int64)
+    C, T, piv = np.empty((b_max, m)), np.empty((b_max, m)), np.empty(b_max, np.int64)
+    for i in range(total.shape[0]):
+        for v in range(total.shape[1]):
+            total[i, v] = 0.0
     for n in range(J.shape[0]):
         size2 = block_inverse_sample(
             J[n],
@@ -188,11 +241,14 @@ def block_inverses(J, o, sizes, rows, cols, n_earlier, earlier, earlier_rows, in
             inv[n],
             D,
             D_inv,
+            C,
             T,
             lu,
             piv,
         )
         size[n] = math.sqrt(size2)
+        task_map_sample(J[n], inv[n], t, sizes, rows, cols, n_earlier, earlier_rows, X[n])
+        add_magnitudes(J[n], total)
 
 
 @kernel
@@ -202,13 +258,7 @@ def full_row_rank_certain(J, Jo_inv, limit):
     ``J (m, nv)`` rows, ``Jo_inv (m, m)`` the inverse of ``m`` of their columns:
     ``s_min(J) >= 1 / |J_o^-1|_F`` and ``s_max(J) <= |J|_F``.
     """
-    size_J, size_inv = 0.0, 0.0
-    for i in range(J.shape[0]):
-        for v in range(J.shape[1]):
-            size_J += J[i, v] * J[i, v]
-        for j in range(Jo_inv.shape[1]):
-            size_inv += Jo_inv[i, j] * Jo_inv[i, j]
-    return math.sqrt(size_inv * size_J) < limit
+    return math.sqrt(sum_squares(Jo_inv) * sum_squares(J)) < limit
 
 
 @runtime_kernel
@@ -220,27 +270,32 @@ def full_row_rank_certificates(J, Jo_inv, limit, out):
 
 @kernel
 def task_minimum_norm_sample(
-    J, Jo_inv, X, S, t, o, B, n, rank_limit, cond_limit, tau, lam, resid, G, GGt, Lf, y, rest
+    J, Jo_inv, X, S_t, S_nz, S_val, t, o, B, n, rank_limit, cond_limit, out, G, GGt, scratch
 ):
     """The task minimum norm of sample ``n`` for every right-hand side (``batch`` module).
 
-    ``J (m, nv)``, ``Jo_inv (m, m)``, ``X (m, k)`` of the sample; ``S (nv, na)`` the actuation
-    matrix; ``B (sets, N, nv)`` the right-hand sides, solved into ``tau (sets, N, na)``,
-    ``lam (sets, N, m)``, ``resid (sets, N)`` (max abs of ``b - S tau - J^T lambda``).
-    ``G (k, na)`` and ``GGt (k, k)`` are written; ``Lf (k, k)``, ``y (k,)``, ``rest (nv,)``
-    are scratch. Returns the status: ``CERTIFIED`` when ``|J_o^-1|_F |J|_F < rank_limit``
-    (``full_row_rank_certain``) and ``cond(G G^T) (1 + |X|_F^2)``, by
-    ``checks.spd_cond_bound``, is below ``cond_limit``; ``UNDECIDED`` when only the bound is too
-    loose; else ``DOUBTFUL``.
+    ``J (m, nv)``, ``Jo_inv (m, m)``, ``X (m, k)`` of the sample. The actuation matrix ``S (nv,
+    na)``: its task rows ``S_t (k, na)`` and its nonzeros ``S_nz (nnz, 3)`` (row, column, index
+    of the row in ``o`` or -1) with values ``S_val (nnz,)``. ``B (sets, N, nv)`` the right-hand
+    sides; ``out = (tau (sets, N, na), lam (sets, N, m), resid (sets, N))`` (``resid``: max abs
+    of ``b - S tau - J^T lambda``). ``G (k, na)`` and ``GGt (k, k)`` are written; ``scratch =
+    (Lf (k, k), y (k,), rest (nv,), lam (m,))``. Returns the status: ``CERTIFIED`` when
+    ``full_row_rank_certain`` (``rank_limit``) and ``cond(G G^T) (1 + |X|_F^2)``, by
+    ``checks.spd_cond_bound``, is below ``cond_limit``; ``UNDECIDED`` when only that bound is
+    too loose; else ``DOUBTFUL``.
     """
+    tau, lam, resid = out
+    Lf, y, rest, lam_n = scratch
     m, nv = J.shape
     k, na = G.shape
-    for i in range(k):
+    for i in range(k):  # G = S^T_t - X^T S^T_o
         for a in range(na):
-            s = S[t[i], a]
-            for j in range(m):
-                s -= X[j, i] * S[o[j], a]
-            G[i, a] = s
+            G[i, a] = S_t[i, a]
+    for z in range(S_nz.shape[0]):
+        j, a, value = S_nz[z, 2], S_nz[z, 1], S_val[z]
+        if j >= 0:
+            for i in range(k):
+                G[i, a] -= X[j, i] * value
     for i in range(k):
         for j in range(i, k):
             s = 0.0
@@ -248,10 +303,6 @@ def task_minimum_norm_sample(
                 s += G[i, a] * G[j, a]
             GGt[i, j] = s
             GGt[j, i] = s
-    size_X = 0.0
-    for i in range(m):
-        for j in range(k):
-            size_X += X[i, j] * X[i, j]
     full_rank = full_row_rank_certain(J, Jo_inv, rank_limit)
     cholesky(GGt, Lf)
     factorised = True
@@ -261,33 +312,36 @@ def task_minimum_norm_sample(
     status = DOUBTFUL
     if full_rank and factorised and k <= na:
         status = UNDECIDED
-        if spd_cond_bound(GGt, Lf, y) * (1.0 + size_X) < cond_limit:
+        if spd_cond_bound(GGt, Lf, y) * (1.0 + sum_squares(X)) < cond_limit:
             status = CERTIFIED
     for c in range(B.shape[0]):
+        b = B[c, n]
         for i in range(k):  # N^T b = b_t - X^T b_o
-            s = B[c, n, t[i]]
-            for j in range(m):
-                s -= X[j, i] * B[c, n, o[j]]
-            y[i] = s
+            y[i] = b[t[i]]
+        for j in range(m):
+            b_o = b[o[j]]
+            for i in range(k):
+                y[i] -= X[j, i] * b_o
         cholesky_solve(Lf, y)
         for a in range(na):  # tau = G^T (G G^T)^-1 N^T b
             s = 0.0
             for i in range(k):
                 s += G[i, a] * y[i]
             tau[c, n, a] = s
-        for v in range(nv):
-            s = B[c, n, v]
-            for a in range(na):
-                s -= S[v, a] * tau[c, n, a]
-            rest[v] = s
+        for v in range(nv):  # b - S tau
+            rest[v] = b[v]
+        for z in range(S_nz.shape[0]):
+            rest[S_nz[z, 0]] -= S_val[z] * tau[c, n, S_nz[z, 1]]
         for j in range(m):  # lambda = J_o^-T (b - S tau)_o
-            s = 0.0
-            for i in range(m):
-                s += Jo_inv[i, j] * rest[o[i]]
-            lam[c, n, j] = s
+            lam_n[j] = 0.0
+        for i in range(m):
+            r = rest[o[i]]
+            for j in range(m):
+                lam_n[j] += Jo_inv[i, j] * r
         for j in range(m):
+            lam[c, n, j] = lam_n[j]
             for v in range(nv):
-                rest[v] -= J[j, v] * lam[c, n, j]
+                rest[v] -= J[j, v] * lam_n[j]
         r = 0.0
         for v in range(nv):
             r = max_abs(r, rest[v])
@@ -297,32 +351,30 @@ def task_minimum_norm_sample(
 
 @runtime_kernel
 def task_minimum_norms(
-    J, Jo_inv, X, S, t, o, B, rank_limit, cond_limit, tau, lam, resid, GGt, status
+    J, Jo_inv, X, S_t, S_nz, S_val, t, o, B, rank_limit, cond_limit, out, GGt, status
 ):
     """``task_minimum_norm_sample`` of every sample (``GGt (N, k, k)``, ``status (N,)``)."""
-    k, na, nv = t.shape[0], S.shape[1], J.shape[2]
-    G, Lf = np.empty((k, na)), np.empty((k, k))
-    y, rest = np.empty(k), np.empty(nv)
+    m, k, na, nv = J.shape[1], t.shape[0], S_t.shape[1], J.shape[2]
+    G = np.empty((k, na))
+    scratch = (np.empty((k, k)), np.empty(k), np.empty(nv), np.empty(m))
     for n in range(J.shape[0]):
         status[n] = task_minimum_norm_sample(
             J[n],
             Jo_inv[n],
             X[n],
-            S,
+            S_t,
+            S_nz,
+            S_val,
             t,
             o,
             B,
             n,
             rank_limit,
             cond_limit,
-            tau,
-            lam,
-            resid,
+            out,
             G,
             GGt[n],
-            Lf,
-            y,
-            rest,
+            scratch,
         )
 
 
