@@ -304,13 +304,10 @@ def solve_samples(
         F,
         B,
     )
-    with single_blas_thread():
-        solution = task_minimum_norm(cm, J, Jo_inv, X, B[0] if sets == 1 else B)
+    rates = np.empty(2)  # max |J v|, max |J a + drift|, in the minimum norm's pass
+    states = (*(np.ascontiguousarray(a, dtype=float) for a in (state.V, state.A, state.drift)),)
+    solution = _task_minimum_norm(cm, J, Jo_inv, X, B[0] if sets == 1 else B, (*states, rates))
     tau, lam = solution.tau, solution.lam
-    rates = np.empty(2)  # max |J v|, max |J a + drift|
-    closed_loop_kernels.rate_residuals(
-        J, *(np.ascontiguousarray(a, dtype=float) for a in (state.V, state.A, state.drift)), rates
-    )
     residuals = dict(
         position=float(state.position.max(initial=0.0)),
         velocity=float(rates[0]),
@@ -583,6 +580,24 @@ def task_minimum_norm(
         InfeasibleMotionError: the first sample beyond the actuators (``"sample n: "``).
 
     """
+    nv = J.shape[2]
+    no_states = (np.empty((0, nv)), np.empty((0, nv)), np.empty((0, J.shape[1])), np.empty(2))
+    return _task_minimum_norm(cm, J, Jo_inv, X, B, no_states)
+
+
+def _task_minimum_norm(
+    cm: ConstrainedModel,
+    J: np.ndarray,
+    Jo_inv: np.ndarray,
+    X: np.ndarray,
+    B: np.ndarray,
+    rates: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> InverseDynamicsSamples:
+    """:func:`task_minimum_norm`, with the rate residuals of the states.
+
+    ``rates = (V, A, drift, out (2,))``: ``out`` receives ``max |J v|`` and ``max |J a +
+    drift|`` (no samples in ``V``: zeros), computed in the same pass.
+    """
     n_samples, m, nv = J.shape
     t, o, actuation = cm.task_v, cm.other_v, cm.actuation_matrix
     k, na = t.size, actuation.shape[1]
@@ -608,11 +623,13 @@ def task_minimum_norm(
         (tau, lam, resid),
         GGt,
         status,
+        rates,
     )
     fast = status == closed_loop_kernels.CERTIFIED
     undecided = np.flatnonzero(status == closed_loop_kernels.UNDECIDED)
     if undecided.size:  # the Cholesky bound (at most k^2 too large) was not enough: eigenvalues
-        w_G = np.linalg.eigvalsh(GGt[undecided])  # cond(G)^2 = w_max / w_min
+        with single_blas_thread():
+            w_G = np.linalg.eigvalsh(GGt[undecided])  # cond(G)^2 = w_max / w_min
         # N^T N = I + X^T X: its eigenvalues lie in [1, 1 + |X|_F^2], a bound on cond(N)^2
         with np.errstate(divide="ignore", invalid="ignore"):
             cond2 = (w_G[:, -1] / w_G[:, 0]) * (1.0 + frobenius2(X[undecided]))
@@ -625,7 +642,8 @@ def task_minimum_norm(
     if slow.size:
         for b in range(B.shape[0]) if B.ndim == 3 else (None,):
             at = slow if b is None else (b, slow)
-            sol = minimum_norm(cm, J[slow], B[at], lambda i: f"sample {slow[i]}: ")
+            with single_blas_thread():  # LAPACK only here and for the eigenvalues
+                sol = minimum_norm(cm, J[slow], B[at], lambda i: f"sample {slow[i]}: ")
             tau[at], lam[at], resid[at] = sol.tau, sol.lam, sol.residual
         rank[slow], internal[slow] = sol.rank, sol.internal
     return InverseDynamicsSamples(tau, lam, resid, rank, internal, cm.slices)

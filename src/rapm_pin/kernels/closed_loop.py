@@ -351,9 +351,16 @@ def task_minimum_norm_sample(
 
 @runtime_kernel
 def task_minimum_norms(
-    J, Jo_inv, X, S_t, S_nz, S_val, t, o, B, rank_limit, cond_limit, out, GGt, status
+    J, Jo_inv, X, S_t, S_nz, S_val, t, o, B, rank_limit, cond_limit, out, GGt, status, rates
 ):
-    """``task_minimum_norm_sample`` of every sample (``GGt (N, k, k)``, ``status (N,)``)."""
+    """``task_minimum_norm_sample`` of every sample (``GGt (N, k, k)``, ``status (N,)``).
+
+    With ``rates = (V (N, nv), A (N, nv), drift (N, m), residuals (2,))`` also the
+    ``rate_residuals`` of the states, while each sample's ``J`` is at hand (``V`` with no
+    samples: none).
+    """
+    V, A, drift, residuals = rates
+    residuals[0], residuals[1] = 0.0, 0.0
     m, k, na, nv = J.shape[1], t.shape[0], S_t.shape[1], J.shape[2]
     G = np.empty((k, na))
     scratch = (np.empty((k, k)), np.empty(k), np.empty(nv), np.empty(m))
@@ -376,6 +383,8 @@ def task_minimum_norms(
             GGt[n],
             scratch,
         )
+        if V.shape[0]:
+            rate_residuals(J[n], V[n], A[n], drift[n], residuals)
 
 
 @kernel
@@ -401,16 +410,12 @@ def right_hand_sides(rnea, J_f, F, B):
 
 
 @kernel
-def rate_residuals(J, V, A, drift, out):
-    """``out = [max |J v|, max |J a + drift|]`` over the samples (``J (N, m, nv)``)."""
-    velocity, acceleration = 0.0, 0.0
-    N, m, nv = J.shape
-    for n in range(N):
-        for i in range(m):
-            jv, ja = 0.0, drift[n, i]
-            for v in range(nv):
-                jv += J[n, i, v] * V[n, v]
-                ja += J[n, i, v] * A[n, v]
-            velocity = max_abs(velocity, jv)
-            acceleration = max_abs(acceleration, ja)
-    out[0], out[1] = velocity, acceleration
+def rate_residuals(J, v, a, drift, out):
+    """``out = [max |J v|, max |J a + drift|]``, running maxima over samples (``J (m, nv)``)."""
+    for i in range(J.shape[0]):
+        jv, ja = 0.0, 0.0
+        for k in range(J.shape[1]):
+            jv += J[i, k] * v[k]
+            ja += J[i, k] * a[k]
+        out[0] = max_abs(out[0], jv)
+        out[1] = max_abs(out[1], ja + drift[i])
