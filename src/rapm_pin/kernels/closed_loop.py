@@ -76,9 +76,9 @@ def invert(D, b, out, lu, piv):
         out[0, 0] = 1.0 / D[0, 0]
     elif b == 2:
         a, c, d, e = D[0, 0], D[0, 1], D[1, 0], D[1, 1]
-        det = a * e - c * d
-        out[0, 0], out[0, 1] = e / det, -c / det
-        out[1, 0], out[1, 1] = -d / det, a / det
+        scale = 1.0 / (a * e - c * d)  # one division, four products
+        out[0, 0], out[0, 1] = e * scale, -c * scale
+        out[1, 0], out[1, 1] = -d * scale, a * scale
     elif b == 3:
         # the adjugate's columns: the rows' cross products (r1 x r2, r2 x r0, r0 x r1)
         for k in range(3):
@@ -86,10 +86,10 @@ def invert(D, b, out, lu, piv):
             out[0, k] = D[u, 1] * D[w, 2] - D[u, 2] * D[w, 1]
             out[1, k] = D[u, 2] * D[w, 0] - D[u, 0] * D[w, 2]
             out[2, k] = D[u, 0] * D[w, 1] - D[u, 1] * D[w, 0]
-        det = D[0, 0] * out[0, 0] + D[0, 1] * out[1, 0] + D[0, 2] * out[2, 0]
+        scale = 1.0 / (D[0, 0] * out[0, 0] + D[0, 1] * out[1, 0] + D[0, 2] * out[2, 0])
         for i in range(3):
             for k in range(3):
-                out[i, k] /= det
+                out[i, k] *= scale
     else:
         for i in range(b):
             piv[i] = i
@@ -148,14 +148,14 @@ def block_inverse_sample(
 
     ``J (m, n)`` the sample's rows, ``J_o`` its columns ``o``; ``inv (m, m)`` is overwritten.
     Scratch: ``D, D_inv, lu (b_max, b_max)``, ``C, T (b_max, m)``, ``piv (b_max,)``.
-    Returns ``|J_o|_F^2 |Y|_F^2`` (NaN or inf where a block is singular); ``|J_o|_F^2`` from
-    the entries read, the only ones of the pattern (every other entry is zero).
+    Returns ``|J_o|_F^2 |Y|_F^2`` (NaN or inf where a block is singular), each from the entries
+    read or written: the only nonzero ones of the pattern.
     """
     m = inv.shape[0]
     for i in range(m):
         for j in range(m):
             inv[i, j] = 0.0
-    size_Jo = 0.0
+    size_Jo, size_inv = 0.0, 0.0  # |Y|_F^2 from the entries written (the others are zero)
     for k in range(sizes.shape[0]):
         b, p = sizes[k], n_earlier[k]
         part = 0.0  # a sum per block: short chains of additions
@@ -169,10 +169,13 @@ def block_inverse_sample(
                 part += C[i, e] * C[i, e]
         size_Jo += part
         invert(D, b, D_inv, lu, piv)
+        part = 0.0
         for i in range(b):  # Y[c_k, r_k] = D_k^-1
             for j in range(b):
                 inv[cols[k, i], rows[k, j]] = D_inv[i, j]
+                part += D_inv[i, j] * D_inv[i, j]
         if p == 0:
+            size_inv += part
             continue
         # Y[c_k, r_<k] = -D_k^-1 (J_o[r_k, c_<k] Y[c_<k, r_<k])
         for i in range(b):
@@ -189,17 +192,22 @@ def block_inverse_sample(
                 for j in range(b):
                     s += D_inv[i, j] * T[j, f]
                 inv[ci, earlier_rows[k, f]] = -s
-    return size_Jo * sum_squares(inv)
+                part += s * s
+        size_inv += part
+    return size_Jo * size_inv
 
 
 @kernel
-def task_map_sample(J, inv, t, sizes, rows, cols, n_earlier, earlier_rows, X):
+def task_map_sample(J, inv, t, sizes, rows, cols, n_earlier, earlier_rows, X, J_t):
     """``X = J_o^-1 J_t`` of one sample from its block inverse (``J (m, n)``, ``X (m, k)``).
 
     Row ``c_k`` of ``J_o^-1`` is nonzero in the columns ``r_k`` and ``r_<k`` only: ``(b + p)
-    k`` products a row instead of ``m k``.
+    k`` products a row instead of ``m k``. ``J_t (m, k)`` scratch (the task columns gathered).
     """
     k = t.shape[0]
+    for r in range(J.shape[0]):
+        for j in range(k):
+            J_t[r, j] = J[r, t[j]]
     for K in range(sizes.shape[0]):
         b, p = sizes[K], n_earlier[K]
         for i in range(b):
@@ -210,7 +218,7 @@ def task_map_sample(J, inv, t, sizes, rows, cols, n_earlier, earlier_rows, X):
                 r = rows[K, e] if e < b else earlier_rows[K, e - b]
                 y = inv[c, r]
                 for j in range(k):
-                    X[c, j] += y * J[r, t[j]]
+                    X[c, j] += y * J_t[r, j]
 
 
 @runtime_kernel
@@ -225,6 +233,7 @@ def block_inverses(J, o, t, sizes, rows, cols, n_earlier, earlier, earlier_rows,
     b_max, m = rows.shape[1], inv.shape[1]
     D, D_inv, lu = np.empty((b_max, b_max)), np.empty((b_max, b_max)), np.empty((b_max, b_max))
     C, T, piv = np.empty((b_max, m)), np.empty((b_max, m)), np.empty(b_max, np.int64)
+    J_t = np.empty((m, t.shape[0]))
     for i in range(total.shape[0]):
         for v in range(total.shape[1]):
             total[i, v] = 0.0
@@ -247,7 +256,7 @@ def block_inverses(J, o, t, sizes, rows, cols, n_earlier, earlier, earlier_rows,
             piv,
         )
         size[n] = math.sqrt(size2)
-        task_map_sample(J[n], inv[n], t, sizes, rows, cols, n_earlier, earlier_rows, X[n])
+        task_map_sample(J[n], inv[n], t, sizes, rows, cols, n_earlier, earlier_rows, X[n], J_t)
         add_magnitudes(J[n], total)
 
 
