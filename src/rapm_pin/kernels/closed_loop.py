@@ -23,7 +23,8 @@ import math
 
 import numpy as np
 
-from .checks import cholesky, cholesky_solve, spd_cond_bound
+from .checks import cholesky, cholesky_solve, gram, spd_cond_bound
+from .dynamics import lu_factor_transpose, lu_solve_factored
 from .jit import kernel, runtime_kernel
 
 #: task minimum norm status of a sample: the fast formulas are certified
@@ -69,7 +70,8 @@ def invert(D, b, out, lu, piv):
     """The inverse of the top-left ``b x b`` of ``D`` into ``out`` (module summary).
 
     Up to ``3 x 3`` the adjugate over the determinant (LAPACK's call per matrix costs more than
-    its arithmetic), beyond LU with partial pivoting (``lu (b, b)``, ``piv (b,)`` scratch).
+    its arithmetic), beyond LU with partial pivoting (``dynamics.lu_factor_transpose``; ``lu
+    (b, b)``, ``piv (b,)`` float scratch).
     Non-finite entries where the matrix is singular.
     """
     if b == 1:
@@ -90,42 +92,21 @@ def invert(D, b, out, lu, piv):
         for i in range(3):
             for k in range(3):
                 out[i, k] *= scale
-    else:
-        for i in range(b):
-            piv[i] = i
+    else:  # D^T x = e_c by dynamics' LU of the transpose: x is row c of D^-1
+        D_b, lu_b, piv_b = D[:b, :b], lu[:b, :b], piv[:b]
+        lu_factor_transpose(D_b, lu_b, piv_b)
+        for c in range(b):
+            row = out[c, :b]
             for j in range(b):
-                lu[i, j] = D[i, j]
-        for k in range(b):
-            p = k
-            for i in range(k + 1, b):
-                if abs(lu[i, k]) > abs(lu[p, k]):
-                    p = i
-            if p != k:
-                piv[k], piv[p] = piv[p], piv[k]
-                for j in range(b):
-                    lu[k, j], lu[p, j] = lu[p, j], lu[k, j]
-            for i in range(k + 1, b):
-                lu[i, k] /= lu[k, k]
-                for j in range(k + 1, b):
-                    lu[i, j] -= lu[i, k] * lu[k, j]
-        for c in range(b):  # column c of the inverse: L U x = P e_c
-            for i in range(b):
-                s = 1.0 if piv[i] == c else 0.0
-                for j in range(i):
-                    s -= lu[i, j] * out[j, c]
-                out[i, c] = s
-            for i in range(b - 1, -1, -1):
-                s = out[i, c]
-                for j in range(i + 1, b):
-                    s -= lu[i, j] * out[j, c]
-                out[i, c] = s / lu[i, i]
+                row[j] = 1.0 if j == c else 0.0
+            lu_solve_factored(lu_b, piv_b, row)
 
 
 @runtime_kernel
 def inverses(D, out):
     """``invert`` of every matrix of ``D (M, b, b)`` into ``out (M, b, b)``."""
     b = D.shape[1]
-    lu, piv = np.empty((b, b)), np.empty(b, np.int64)
+    lu, piv = np.empty((b, b)), np.empty(b)
     for n in range(D.shape[0]):
         invert(D[n], b, out[n], lu, piv)
 
@@ -232,7 +213,7 @@ def block_inverses(J, o, t, sizes, rows, cols, n_earlier, earlier, earlier_rows,
     inv, X, size, total = out
     b_max, m = rows.shape[1], inv.shape[1]
     D, D_inv, lu = np.empty((b_max, b_max)), np.empty((b_max, b_max)), np.empty((b_max, b_max))
-    C, T, piv = np.empty((b_max, m)), np.empty((b_max, m)), np.empty(b_max, np.int64)
+    C, T, piv = np.empty((b_max, m)), np.empty((b_max, m)), np.empty(b_max)
     J_t = np.empty((m, t.shape[0]))
     for i in range(total.shape[0]):
         for v in range(total.shape[1]):
@@ -279,7 +260,7 @@ def full_row_rank_certificates(J, Jo_inv, limit, out):
 
 @kernel
 def task_minimum_norm_sample(
-    J, Jo_inv, X, S_t, S_nz, S_val, t, o, B, n, rank_limit, cond_limit, out, G, GGt, scratch
+    J, Jo_inv, X, S_t, S_nz, S_val, t, o, B, n, rank_limit, cond_limit, out, G_T, GGt, scratch
 ):
     """The task minimum norm of sample ``n`` for every right-hand side (``batch`` module).
 
@@ -287,8 +268,8 @@ def task_minimum_norm_sample(
     na)``: its task rows ``S_t (k, na)`` and its nonzeros ``S_nz (nnz, 3)`` (row, column, index
     of the row in ``o`` or -1) with values ``S_val (nnz,)``. ``B (sets, N, nv)`` the right-hand
     sides; ``out = (tau (sets, N, na), lam (sets, N, m), resid (sets, N))`` (``resid``: max abs
-    of ``b - S tau - J^T lambda``). ``G (k, na)`` and ``GGt (k, k)`` are written; ``scratch =
-    (Lf (k, k), y (k,), rest (nv,), lam (m,))``. Returns the status: ``CERTIFIED`` when
+    of ``b - S tau - J^T lambda``). ``G_T (na, k)`` (``G^T``) and ``GGt (k, k)`` are written;
+    ``scratch = (Lf (k, k), y (k,), rest (nv,), lam (m,))``. Returns the status: ``CERTIFIED`` when
     ``full_row_rank_certain`` (``rank_limit``) and ``cond(G G^T) (1 + |X|_F^2)``, by
     ``checks.spd_cond_bound``, is below ``cond_limit``; ``UNDECIDED`` when only that bound is
     too loose; else ``DOUBTFUL``.
@@ -296,22 +277,16 @@ def task_minimum_norm_sample(
     tau, lam, resid = out
     Lf, y, rest, lam_n = scratch
     m, nv = J.shape
-    k, na = G.shape
-    for i in range(k):  # G = S^T_t - X^T S^T_o
-        for a in range(na):
-            G[i, a] = S_t[i, a]
+    na, k = G_T.shape
+    for a in range(na):  # G^T = S_t^T - S_o^T X
+        for i in range(k):
+            G_T[a, i] = S_t[i, a]
     for z in range(S_nz.shape[0]):
         j, a, value = S_nz[z, 2], S_nz[z, 1], S_val[z]
         if j >= 0:
             for i in range(k):
-                G[i, a] -= X[j, i] * value
-    for i in range(k):
-        for j in range(i, k):
-            s = 0.0
-            for a in range(na):
-                s += G[i, a] * G[j, a]
-            GGt[i, j] = s
-            GGt[j, i] = s
+                G_T[a, i] -= X[j, i] * value
+    gram(G_T, GGt)
     full_rank = full_row_rank_certain(J, Jo_inv, rank_limit)
     cholesky(GGt, Lf)
     factorised = True
@@ -335,7 +310,7 @@ def task_minimum_norm_sample(
         for a in range(na):  # tau = G^T (G G^T)^-1 N^T b
             s = 0.0
             for i in range(k):
-                s += G[i, a] * y[i]
+                s += G_T[a, i] * y[i]
             tau[c, n, a] = s
         for v in range(nv):  # b - S tau
             rest[v] = b[v]
@@ -371,7 +346,7 @@ def task_minimum_norms(
     V, A, drift, residuals = rates
     residuals[0], residuals[1] = 0.0, 0.0
     m, k, na, nv = J.shape[1], t.shape[0], S_t.shape[1], J.shape[2]
-    G = np.empty((k, na))
+    G_T = np.empty((na, k))
     scratch = (np.empty((k, k)), np.empty(k), np.empty(nv), np.empty(m))
     for n in range(J.shape[0]):
         status[n] = task_minimum_norm_sample(
@@ -388,7 +363,7 @@ def task_minimum_norms(
             rank_limit,
             cond_limit,
             out,
-            G,
+            G_T,
             GGt[n],
             scratch,
         )
