@@ -118,6 +118,16 @@ def test_the_last_pattern_never_changes_the_numbers(rapm):
     again, again_X = batch.task_inverses_and_map(cm, J)  # after the wider pattern
     np.testing.assert_array_equal(again, own)
     np.testing.assert_array_equal(again_X, own_X)
+    # after an irreducible pattern (a dense J_o: the dense route) the blocks' own numbers too
+    full = J.copy()
+    full[:, :, cm.other_v] += 1e-3 * np.random.default_rng(0).standard_normal(
+        (J.shape[0], J.shape[1], cm.other_v.size)
+    )
+    assert blocks.pattern_blocks(np.any(full[:, :, cm.other_v] != 0, axis=0)) is None
+    batch.task_inverses_and_map(cm, full)
+    after, after_X = batch.task_inverses_and_map(cm, J)
+    np.testing.assert_array_equal(after, own)
+    np.testing.assert_array_equal(after_X, own_X)
 
 
 @pytest.mark.parametrize("size", [4, 6])

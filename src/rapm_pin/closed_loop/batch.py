@@ -355,14 +355,21 @@ def task_inverses_and_map(cm: ConstrainedModel, J: np.ndarray) -> tuple[np.ndarr
     o, t = cm.other_v, cm.task_v
     J = np.ascontiguousarray(J, dtype=float)
     key = (J.shape[1:], o.tobytes(), t.tobytes())
-    pattern = _LAST_PATTERN.get(key)
-    if pattern is None:
+    def own_pattern() -> np.ndarray:
         total = np.empty(J.shape[1:])  # sum over the samples of |J|: their pattern
         closed_loop_kernels.nonzero_pattern(J, total)
-        pattern = total[:, o] != 0
+        return total[:, o] != 0
+
+    pattern = _LAST_PATTERN.get(key)
+    guessed = pattern is not None
+    if not guessed:
+        pattern = own_pattern()
     try:
         while True:
             blocks = pattern_blocks(pattern)
+            if blocks is None and guessed:  # the dense route only for these samples' own
+                pattern, guessed = own_pattern(), False
+                continue
             if blocks is None:
                 Jo = _pick(J, o, 2)
                 inv = np.linalg.inv(Jo)
