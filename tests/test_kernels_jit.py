@@ -73,6 +73,7 @@ _PATHS = textwrap.dedent(
     def every_path():
         for m in (mech, mech_f, mech_q):
             sol = inverse_dynamics(m, traj)
+            inverse_dynamics(m, traj, "pinocchio")  # the seeds, the closed-loop passes
             inverse_dynamics(m, traj, counterpart=True)
             inverse_dynamics(m, traj, distribution="compressive-hkp")
             online = OnlineInverseDynamics(m, traj.q[0])

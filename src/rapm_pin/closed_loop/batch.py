@@ -355,6 +355,7 @@ def task_inverses_and_map(cm: ConstrainedModel, J: np.ndarray) -> tuple[np.ndarr
     o, t = cm.other_v, cm.task_v
     J = np.ascontiguousarray(J, dtype=float)
     key = (J.shape[1:], o.tobytes(), t.tobytes())
+
     def own_pattern() -> np.ndarray:
         total = np.empty(J.shape[1:])  # sum over the samples of |J|: their pattern
         closed_loop_kernels.nonzero_pattern(J, total)

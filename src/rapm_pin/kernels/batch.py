@@ -481,7 +481,7 @@ def forward_kinematics(P, C, theta, q, step_tol, max_iter, iterations, residual)
         )
 
 
-@runtime_kernel
+@kernel
 def universal_angles(C, theta, SM, out):
     """``chains.universal_angles`` of every sample and chain: ``out (N, 6, 2)``."""
     for i in range(theta.shape[0]):
